@@ -1,0 +1,203 @@
+/* Unit tests of lib/: error, image, json_util, vecmath, rng, crc32, parallel, atomic_file. */
+#include "tests/unit/check.h"
+
+#include <errno.h>
+#include <stdint.h>
+#include <sys/stat.h>
+
+#include "lib/atomic_file.h"
+#include "lib/crc32.h"
+#include "lib/image.h"
+#include "lib/json_util.h"
+#include "lib/parallel.h"
+#include "lib/rng.h"
+#include "lib/vecmath.h"
+
+static void test_image_caps(void)
+{
+	struct vt_image img;
+	struct vt_err err = { "" };
+
+	CHECK(img_alloc(&img, 1000000, 1000000, 3, &err) == -VT_ERANGE);
+	CHECK(strstr(err.msg, "1000000x1000000x3") != NULL);
+	CHECK(img_alloc(&img, SIZE_MAX / 2, 4, 1, NULL) == -VT_ERANGE);
+	CHECK(img_alloc(&img, 0, 4, 1, NULL) == -VT_ERANGE);
+	CHECK_OK(img_alloc(&img, 7, 5, 4, &err));
+	CHECK(img_count(&img) == 140);
+	img_px(&img, 6, 4)[3] = 2.5f;
+	CHECK(img.data[139] == 2.5f);
+	img_free(&img);
+	img_free(&img); /* twice is fine */
+	img_free(NULL);
+}
+
+static void test_errors(void)
+{
+	struct vt_err err = { "" };
+
+	CHECK(strcmp(vt_strerror(-VT_ECORRUPT), "corrupt data") == 0);
+	CHECK(strcmp(vt_strerror(-ENOENT), strerror(ENOENT)) == 0);
+	CHECK(vt_errf(&err, -VT_ERANGE, "x=%d", 3) == -VT_ERANGE);
+	vt_err_prefix(&err, -VT_ERANGE, "in %s", "f.json");
+	CHECK(strcmp(err.msg, "in f.json: x=3") == 0);
+	CHECK(vt_errf(NULL, -5, "ignored") == -5);
+}
+
+static void test_json_fields(void)
+{
+	json_error_t je;
+	json_t *o = json_loads("{\"a\": 2.5, \"n\": 3, \"s\": \"hi\", \"v\": [1, 2, 3], \"bad\": \"x\"}",
+			       0, &je);
+	struct vt_err err = { "" };
+	double d, v[3];
+	long n;
+	const char *s;
+	static const char *const keys[] = { "a", "n", "s", "v", NULL };
+
+	CHECK(o != NULL);
+	CHECK_OK(vtj_num(o, "a", 0, 10, &d, "f.json: x", &err));
+	CHECK(d == 2.5);
+	CHECK(vtj_num(o, "a", 3, 10, &d, "f.json: x", &err) == -VT_ECONFIG);
+	CHECK(strstr(err.msg, "f.json: x.a: 2.5 is outside") != NULL);
+	CHECK(vtj_num(o, "bad", 0, 1, &d, "f.json: x", &err) == -VT_ECONFIG);
+	CHECK(strstr(err.msg, "expected a number, got a string") != NULL);
+	CHECK(vtj_num(o, "zz", 0, 1, &d, "f.json: x", &err) == -VT_EMISSING);
+	CHECK_OK(vtj_int(o, "n", 0, 5, &n, "w", &err));
+	CHECK(n == 3);
+	CHECK(vtj_int(o, "a", 0, 5, &n, "w", &err) == -VT_ECONFIG);
+	CHECK_OK(vtj_str(o, "s", &s, "w", &err));
+	CHECK(strcmp(s, "hi") == 0);
+	CHECK_OK(vtj_vec(o, "v", 3, 0, 5, v, "w", &err));
+	CHECK(v[2] == 3);
+	CHECK(vtj_vec(o, "v", 2, 0, 5, v, "w", &err) == -VT_ECONFIG);
+	CHECK(vtj_known_keys(o, keys, "f.json", &err) == -VT_ECONFIG);
+	CHECK(strcmp(err.msg, "f.json.bad: unknown field") == 0);
+	json_decref(o);
+}
+
+static void test_json_file_errors(void)
+{
+	const char *dir = check_tmpdir();
+	char path[512];
+	struct vt_err err = { "" };
+	json_t *o = NULL;
+
+	snprintf(path, sizeof(path), "%s/bad.json", dir);
+	FILE *f = fopen(path, "w");
+	fputs("{\n  \"a\": 1,\n  \"b\": ]\n}\n", f);
+	fclose(f);
+	CHECK(vtj_load(path, &o, &err) == -VT_EFORMAT);
+	CHECK(strstr(err.msg, ":3:") != NULL); /* the line is named */
+	CHECK(vtj_load("/nonexistent/x.json", &o, &err) == -VT_EFORMAT);
+	CHECK(strstr(err.msg, "/nonexistent/x.json") != NULL);
+}
+
+static void test_vecmath(void)
+{
+	struct mat3 r = m3_rot_axis(v3_norm(v3(1, 2, 3)), 0.7);
+	struct quat q = q_from_m3(&r);
+	struct mat3 r2 = q_to_m3(q);
+	struct vec3 a = v3(0.3, -1, 2), b = m3_apply(&r, a), c = m3_apply_t(&r, b);
+
+	for (int i = 0; i < 3; i++)
+		for (int j = 0; j < 3; j++)
+			CHECK_NEAR(r.m[i][j], r2.m[i][j], 1e-12);
+	CHECK_NEAR(c.x, a.x, 1e-12);
+	CHECK_NEAR(c.z, a.z, 1e-12);
+	CHECK_NEAR(v3_len(b), v3_len(a), 1e-12);
+	struct quat h = q_slerp((struct quat){ 1, 0, 0, 0 }, q_from_axis_angle(v3(0, 0, 1), 1.0), 0.5);
+	struct quat e = q_from_axis_angle(v3(0, 0, 1), 0.5);
+	CHECK_NEAR(h.w, e.w, 1e-12);
+	CHECK_NEAR(h.z, e.z, 1e-12);
+	struct vec3 t, bb, n = v3_norm(v3(0.2, -0.3, -0.9));
+	v3_basis(n, &t, &bb);
+	CHECK_NEAR(v3_dot(t, n), 0, 1e-12);
+	CHECK_NEAR(v3_dot(bb, n), 0, 1e-12);
+	CHECK_NEAR(v3_dot(t, bb), 0, 1e-12);
+	CHECK_NEAR(v3_len(t), 1, 1e-12);
+}
+
+static void test_rng_determinism(void)
+{
+	struct rng a, b;
+	double s = 0, s2 = 0;
+	const int n = 200000;
+
+	rng_seed(&a, rng_hash(42, 7));
+	rng_seed(&b, rng_hash(42, 7));
+	for (int i = 0; i < 100; i++)
+		CHECK(rng_next(&a) == rng_next(&b));
+	for (int i = 0; i < n; i++) {
+		double x = rng_normal(&a);
+		s += x;
+		s2 += x * x;
+	}
+	CHECK_NEAR(s / n, 0, 0.01);
+	CHECK_NEAR(s2 / n, 1, 0.02);
+	CHECK(rng_hash(1, 2) != rng_hash(2, 1));
+}
+
+static void test_crc32(void)
+{
+	/* the standard check value of CRC-32 */
+	CHECK(vt_crc32(0, "123456789", 9) == 0xCBF43926u);
+	CHECK(vt_crc32(vt_crc32(0, "1234", 4), "56789", 5) == 0xCBF43926u);
+}
+
+struct sum_ctx {
+	double part[64];
+};
+
+static void sum_fn(void *ctx, size_t b, size_t e, int thread)
+{
+	struct sum_ctx *c = ctx;
+	for (size_t i = b; i < e; i++)
+		c->part[thread] += (double)i;
+}
+
+static void test_parallel(void)
+{
+	struct sum_ctx c;
+	double total = 0;
+
+	memset(&c, 0, sizeof(c));
+	par_for(100001, 97, 4, sum_fn, &c);
+	for (int i = 0; i < 64; i++)
+		total += c.part[i];
+	CHECK(total == 100000.0 * 100001.0 / 2);
+	par_for(0, 10, 2, sum_fn, &c); /* empty range is fine */
+}
+
+static void test_atomic_write(void)
+{
+	const char *dir = check_tmpdir();
+	char path[512], tmp[600], sub[512];
+	struct stat st;
+	struct vt_err err = { "" };
+
+	snprintf(sub, sizeof(sub), "%s/a/b/c", dir);
+	CHECK_OK(af_mkdirs(sub, &err));
+	CHECK_OK(af_mkdirs(sub, &err));
+	snprintf(path, sizeof(path), "%s/file.bin", sub);
+	CHECK_OK(af_write(path, "hello", 5, &err));
+	CHECK(stat(path, &st) == 0 && st.st_size == 5);
+	CHECK_OK(af_tmp_path(path, tmp, sizeof(tmp)));
+	CHECK(stat(tmp, &st) != 0); /* no temp left behind */
+	CHECK(af_write("/nonexistent-dir/x", "a", 1, &err) == -ENOENT);
+	CHECK(strstr(err.msg, "/nonexistent-dir/x.tmp") != NULL);
+}
+
+int main(int argc, char **argv)
+{
+	check_init(argc, argv);
+	RUN(test_image_caps);
+	RUN(test_errors);
+	RUN(test_json_fields);
+	RUN(test_json_file_errors);
+	RUN(test_vecmath);
+	RUN(test_rng_determinism);
+	RUN(test_crc32);
+	RUN(test_parallel);
+	RUN(test_atomic_write);
+	return check_done();
+}
