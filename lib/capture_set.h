@@ -68,6 +68,7 @@ struct capture_set {
 	bool noiseless;
 	size_t n_images;
 	struct cs_image *image; /* owned */
+	size_t cap_images;      /* allocated entries of image */
 };
 
 /* Load and validate dir/captures.json (files checked for existence). Free with cs_free. */

@@ -70,6 +70,9 @@ int exrio_read_region(const char *path, const char *const *names, size_t n, size
 int exrio_write(const char *path, const struct vt_image *img, const char *const *names,
 		const struct exrio_write_opts *opts, struct vt_err *err);
 
+/* Name of an OpenEXRCore compression value ("zip", "dwab", ...; "unknown" if out of range). */
+const char *exrio_compression_name(int compression);
+
 /* Convenience: RGB (3-channel) images. */
 int exrio_read_rgb(const char *path, struct vt_image *img, struct vt_err *err);
 int exrio_write_rgb(const char *path, const struct vt_image *img,

@@ -456,7 +456,7 @@ int rig_camera_resize(struct rig_camera *cam, size_t width, size_t height, struc
 {
 	double sx = (double)width / (double)cam->width, sy = (double)height / (double)cam->height;
 
-	if (!width || !height || fabs(sx / sy - 1) > 0.01)
+	if (!width || !height || fabs(sx / sy - 1) > 0.03)
 		return vt_errf(err, -VT_ERANGE, "camera %s: %zux%zu does not keep the %zux%zu aspect",
 			       cam->serial, width, height, cam->width, cam->height);
 	cam->fx *= sx;

@@ -120,7 +120,7 @@ bool rig_camera_project(const struct rig_camera *cam, struct vec3 p, double *px,
 /*
  * Resample camera `cam` to width x height (binning / a smaller sensor mode):
  * intrinsics scale with the size, pose and distortion stay. -VT_ERANGE if
- * the aspect ratio changes by more than 1 %.
+ * the aspect ratio changes by more than 3 % (1360x1036 from 640x480 is 1.6 %).
  */
 int rig_camera_resize(struct rig_camera *cam, size_t width, size_t height, struct vt_err *err);
 

@@ -76,4 +76,26 @@ bool trace_hits_object(const struct trace_world *w, struct vec3 org, struct vec3
  */
 void trace_envmap_uv(struct vec3 dir, double *u, double *v);
 
+/*
+ * Test and debug hook: follow one path without splitting and record its
+ * vertices. At the i-th smooth dielectric vertex the path reflects if bit i
+ * of reflect_mask is set (or on total internal reflection) and refracts
+ * otherwise; mirrors reflect; a diffuse or rough vertex ends the path. The
+ * last vertex recorded is the path's end (object = -1): a monitor's front
+ * (end = TRACE_BACK / TRACE_BOTTOM, with u, v), or -1 (escaped, felt, depth).
+ * Returns the number of vertices written (<= max_v).
+ */
+struct trace_vertex {
+	struct vec3 p;                  /* lab frame, mm */
+	struct vec3 dir;                /* unit direction leaving p, lab frame */
+	int object;                     /* scene object index; -1 at the end */
+	int end;                        /* at the end: TRACE_BACK, TRACE_BOTTOM or -1 */
+	bool tir;                       /* total internal reflection here */
+	double u, v;                    /* monitor pixel coordinates at the end */
+	double w[3];                    /* throughput after this vertex */
+};
+
+int trace_path(const struct trace_world *w, struct vec3 org, struct vec3 dir,
+	       unsigned reflect_mask, struct trace_vertex *v, int max_v);
+
 #endif

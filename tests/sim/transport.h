@@ -85,6 +85,28 @@ int tr_synthesize(const struct transport *tr, const struct vt_image *const mon[2
 		  const float *light_level, struct vt_image *out, int threads,
 		  struct vt_err *err);
 
+/*
+ * The oracle for tr_synthesize: trace exactly the rays tr_compute traces and
+ * evaluate the emitters at once (no texel merging, no stored samples). out is
+ * allocated here (camera size x 3).
+ */
+int tr_render_direct(const struct rig *rig, const struct scene *scene, int camera,
+		     double turntable_deg, const struct tr_opts *opts,
+		     const struct vt_image *const mon[2], const float *light_level,
+		     struct vt_image *out, struct vt_err *err);
+
+/*
+ * tr_compute through a cache folder: the file is named by a hash of
+ * world_id (the caller's hash of the rig and scene files), the camera model,
+ * the angle and the options; a valid cached file is loaded, otherwise the
+ * transport is traced and saved. cache_dir NULL: always trace.
+ */
+int tr_cached(const char *cache_dir, uint64_t world_id, const struct rig *rig,
+	      const struct scene *scene, int camera, double turntable_deg,
+	      const struct tr_opts *opts, struct transport *tr, struct vt_err *err);
+/* Hash a file's bytes into h (for world ids); -errno if unreadable. */
+int tr_hash_file(const char *path, uint64_t *h, struct vt_err *err);
+
 /* Bytes the transport holds in memory. */
 size_t tr_bytes(const struct transport *tr);
 

@@ -1,0 +1,66 @@
+/*
+ * config — scannerd's configuration file (etc/scannerd.conf), read through one
+ * table of fields (name, type, bounds, default, help), as redis's config.c.
+ *
+ * The file is "key = value" lines; '#' starts a comment; blank lines are
+ * ignored; values may be double-quoted. Every key must be known, may appear
+ * once, and is checked against its bounds. An error names the file, the line
+ * and why: "etc/scannerd.conf:12: max_clients: 0 is outside [1, 4096]".
+ * The table is also the one list of knobs (cfg_describe() prints it for docs
+ * and tests). Loaded once at start-up; not thread-safe, not reloaded.
+ */
+#ifndef VT_CONFIG_H
+#define VT_CONFIG_H
+
+#include <limits.h>
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdio.h>
+
+#include "lib/error.h"
+
+struct scannerd_config {
+	char control_socket[108];   /* Unix socket path (sun_path limit) */
+	char control_group[64];     /* group owning the socket ("" = daemon's group) */
+	char operator_group[64];    /* peers in this group may change scans ("" = none) */
+	long max_clients;           /* concurrent control connections, 1..4096 */
+	long max_message_bytes;     /* longest request line, bytes, 1 KiB..16 MiB */
+	long client_buffer_bytes;   /* unsent output per client before it is dropped */
+	char spool_dir[PATH_MAX];   /* spool root: one folder per scan */
+	char plan_dir[PATH_MAX];    /* where scan.start looks up plans by name */
+	char rig[PATH_MAX];         /* rig description (lib/rig.h) */
+	char backdrop[PATH_MAX];    /* backdrop backend: "shm:NAME" or "drm:/dev/dri/cardN" */
+	char camera_driver[32];     /* camera backend name ("aravis") */
+	char lights_driver[32];     /* light array backend name ("udmx") */
+	char log_level[16];         /* error, warn, info, debug */
+	long min_free_mb;           /* pause the scan below this much free spool space, MiB */
+	long device_timeout_ms;     /* every driver call, ms */
+	long frame_timeout_ms;      /* one camera frame beyond its exposure, ms */
+	long retry_max;             /* attempts per device call before a fault, 1..100 */
+	long retry_backoff_ms;      /* first retry delay, doubles up to the max, ms */
+	long retry_backoff_max_ms;  /* ms */
+	long reconnect_poll_ms;     /* while paused on a fault: how often to retry, ms */
+	long workers;               /* fitting workers (0 = one per core) */
+	double time_scale;          /* rig waits (settle, warm-up) multiplied by this (simulator) */
+	bool auto_resume;           /* resume by itself when a faulted device is back */
+	bool resume_on_start;       /* continue an unfinished scan found in the spool */
+};
+
+/* Defaults for every field. */
+void cfg_defaults(struct scannerd_config *cfg);
+/* Read path over the defaults; errors "file:line: key: why". */
+int cfg_load(const char *path, struct scannerd_config *cfg, struct vt_err *err);
+/* Parse from memory (name is used in errors). */
+int cfg_parse(const char *text, const char *name, struct scannerd_config *cfg,
+	      struct vt_err *err);
+/* Set one field from a string (as a line would); errors name the key. */
+int cfg_set(struct scannerd_config *cfg, const char *key, const char *value,
+	    struct vt_err *err);
+/* Print every knob with its type, bounds, default and help, one a line. */
+void cfg_describe(FILE *out);
+/* Number of fields in the table (for tests). */
+size_t cfg_field_count(void);
+/* Name of field i (NULL past the end). */
+const char *cfg_field_name(size_t i);
+
+#endif

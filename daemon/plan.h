@@ -1,0 +1,166 @@
+/*
+ * plan — a scan plan (etc/plans/NAME.json): what the rig does at every turntable
+ * position, and the one enumeration of those steps that the sequencer, the
+ * journal, the spool and `scansim capture-set --plan` all share.
+ *
+ * The file (every count and wavelength is the plan's; unknown keys refused):
+ *
+ *   { "format": "vitrine-scan-plan", "version": 1, "name": "demo",
+ *     "turntable": {"positions": 4, "start_deg": 0, "step_deg": 90},
+ *     "exposure": {"bracket_us": [2000, 8000, 32000, 128000], "single_us": 8000,
+ *                  "hdr": true, "gain_db": 0},
+ *     "alpha": {"cameras": [0, 1, 2, 3, 4, 5], "monitor": "all", "hdr": false,
+ *               "backdrops": [{"wavelength_px": 37, "direction": [1, 0], "phase": 0,
+ *                              "colors": [[0, 0, 0], [1, 1, 1]]}, ...]},
+ *     "envmatte": {"cameras": [0, 4, 5], "monitor": "back", "hdr": true,
+ *                  "black": true, "white": true,
+ *                  "sweeps": [{"name": "h", "direction": [1, 0], "count": 100,
+ *                              "sigma_px": 6}, ...]},
+ *     "reflectance": {"cameras": [0, 1, 2, 3, 4, 5], "hdr": true,
+ *                     "rotations": 11, "rotation_step_deg": 24, "lights": [0, 1, 2, 3]},
+ *     "keep": {"raw_exposures": false},
+ *     "output": {"tile_px": 64} }
+ *
+ * A stage may be absent (skipped). "cameras" index the rig's cameras.
+ * Per turntable position the steps run in the order of DESIGN §1:
+ *   move (rotate, settle) → alpha: one step per backdrop, the sinusoid on the
+ *   stage's monitor(s), every alpha camera triggered together →
+ *   envmatte: black, white (if asked), then each sweep's `count` stripe
+ *   positions, on the back monitor → reflectance: monitors black, for each arc
+ *   rotation (ascending at even positions, descending at odd ones, so the arc
+ *   never rewinds) each light in turn.
+ *
+ * Sweep geometry: direction d is the Gaussian's axis (unit, monitor pixels;
+ * [1, 0] is a vertical stripe moving left to right, "horizontal" sweep). The
+ * stripe centres are `count` offsets spread evenly over the range of x·d on
+ * the monitor [lo, hi] (x over the corners (0,0),(W,0),(0,H),(W,H)):
+ *   offset_i = lo + (i + 0.5) * (hi - lo) / count.
+ * Arc rotation r is at r * rotation_step_deg.
+ *
+ * File names per viewpoint folder captures/p<pos>/c<cam>/ (DESIGN §3):
+ *   backdrop-<k>.exr (reference backdrop-<k>-ref.exr), black.exr, white.exr,
+ *   sweep-<name>-<iii>.exr, light-<rr>-<l>.exr, and raw exposures (if kept)
+ *   as <stem>.e<j>.exr. Stage "hdr": false shoots only single_us; true shoots
+ *   the whole bracket and merges it (HDR is only off globally when
+ *   exposure.hdr is false).
+ *
+ * Workload: the paper's plan is 72 positions × (3 + 2 + 300 + 44) steps; the
+ * enumeration is O(1) per step and allocation-free after plan_load().
+ */
+#ifndef VT_PLAN_H
+#define VT_PLAN_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include <jansson.h>
+
+#include "lib/capture_set.h"
+#include "lib/error.h"
+#include "lib/pattern.h"
+
+#define PLAN_MAX_POSITIONS 3600
+#define PLAN_MAX_CAMERAS 16
+#define PLAN_MAX_BACKDROPS 8
+#define PLAN_MAX_SWEEPS 8
+#define PLAN_MAX_SWEEP_COUNT 10000
+#define PLAN_MAX_BRACKET 8
+#define PLAN_MAX_LIGHTS 8
+#define PLAN_MAX_ROTATIONS 360
+
+enum plan_stage { PLAN_ALPHA = 0, PLAN_ENVMATTE = 1, PLAN_REFLECTANCE = 2, PLAN_N_STAGES };
+
+struct plan_backdrop {
+	double wavelength_px;   /* > 0 */
+	double dir[2];          /* unit */
+	double phase;           /* radians */
+	double c0[3], c1[3];    /* linear, [0, 1] */
+};
+
+struct plan_sweep {
+	char name[16];          /* file-name tag: "h", "v", "d" */
+	double dir[2];          /* unit */
+	size_t count;           /* stripe positions, 1..PLAN_MAX_SWEEP_COUNT */
+	double sigma_px;        /* > 0 */
+};
+
+struct plan_stage_cfg {
+	bool enabled;
+	size_t n_cameras;
+	int camera[PLAN_MAX_CAMERAS]; /* rig camera indices */
+	bool hdr;               /* shoot and merge the bracket */
+};
+
+struct plan {
+	char name[64];
+	size_t positions;       /* turntable positions, 1..PLAN_MAX_POSITIONS */
+	double start_deg, step_deg;
+	size_t n_bracket;
+	double bracket_us[PLAN_MAX_BRACKET]; /* exposure times, ascending, µs */
+	double single_us;       /* exposure when a stage is not HDR, µs */
+	bool hdr;               /* global switch */
+	double gain_db;
+
+	struct plan_stage_cfg stage[PLAN_N_STAGES];
+	int alpha_monitor;      /* RIG_BACK, RIG_BOTTOM or CS_MONITOR_ALL */
+	size_t n_backdrops;
+	struct plan_backdrop backdrop[PLAN_MAX_BACKDROPS];
+	bool env_black, env_white;
+	size_t n_sweeps;
+	struct plan_sweep sweep[PLAN_MAX_SWEEPS];
+	size_t rotations;       /* light arc rotations */
+	double rotation_step_deg;
+	size_t n_lights;
+	int light[PLAN_MAX_LIGHTS]; /* rig light indices */
+	bool keep_raw;
+	size_t tile_px;         /* EXR tile size, 16..1024 */
+
+	size_t steps_per_position; /* derived: every step after the move */
+};
+
+/* One step: a rig state in which the stage's cameras are all triggered. */
+struct plan_step {
+	size_t pos;             /* turntable position index */
+	size_t k;               /* index within the position, 0..steps_per_position-1 */
+	uint64_t id;            /* pos * steps_per_position + k: the journal's key */
+	enum plan_stage stage;
+	double turntable_deg;
+	struct pattern back, bottom; /* what each monitor shows */
+	int light;              /* rig light index lit, or -1 (all off) */
+	double arc_deg;         /* light arc rotation */
+	size_t rotation;        /* arc rotation index (reflectance) */
+	bool hdr;               /* whole bracket, else single_us */
+	char stem[48];          /* file name without ".exr": "sweep-h-007" */
+	struct cs_image image;  /* the captures.json entry (file, kind, pattern, ...) */
+};
+
+/* Load and validate a plan file; errors name the file and field. */
+int plan_load(const char *path, struct plan *plan, struct vt_err *err);
+/* Same from a parsed document (borrowed); `where` names it in errors. */
+int plan_parse(json_t *doc, const char *where, struct plan *plan, struct vt_err *err);
+
+/* Total steps (positions × steps_per_position). */
+uint64_t plan_total_steps(const struct plan *plan);
+/* Images the whole scan writes (HDR captures, one per camera per step). */
+uint64_t plan_total_images(const struct plan *plan);
+/* Exposures actually shot (brackets counted). */
+uint64_t plan_total_exposures(const struct plan *plan);
+
+/*
+ * Step `id` of the plan for monitors of back_w × back_h and bottom_w ×
+ * bottom_h pixels (sweep offsets depend on them). -VT_ERANGE if id is past the end.
+ */
+int plan_step(const struct plan *plan, uint64_t id, size_t back_w, size_t back_h,
+	      size_t bottom_w, size_t bottom_h, struct plan_step *step);
+
+/* Offset of stripe i of sweep s on a W × H monitor (formula above). */
+double plan_sweep_offset(const struct plan_sweep *s, size_t i, double width, double height);
+
+/* Whether rig camera `cam` takes part in the step's stage. */
+bool plan_step_has_camera(const struct plan *plan, const struct plan_step *step, int cam);
+
+/* Stage name: "alpha", "envmatte", "reflectance". */
+const char *plan_stage_name(enum plan_stage s);
+
+#endif

@@ -1,0 +1,90 @@
+/*
+ * backdrop — the two plasma monitors behind and under the object, showing
+ * patterns (lib/pattern.h), behind a table of operations chosen by the
+ * backend named in the config: "shm:PREFIX" (the simulator's shared-memory
+ * framebuffers, drivers/backdrop-shm.md) or "drm:/dev/dri/cardN" (DRM/KMS
+ * on the lab PC: dumb buffers, page flip, the vblank event as the latency
+ * reference; drivers/backdrop_drm.c).
+ *
+ * bd_show() renders the pattern at the monitor's size (into a buffer kept
+ * per monitor: no allocation per frame), publishes it and records when it
+ * will be on the glass (publication / vblank time + the panel's latency).
+ * bd_wait_visible() sleeps until everything shown is visible, so the
+ * sequencer triggers the cameras on the right pattern without guessing.
+ * Showing the pattern already on a monitor costs nothing and no wait.
+ *
+ * Not thread-safe: one owner (the sequencer).
+ */
+#ifndef VT_BACKDROP_H
+#define VT_BACKDROP_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "lib/error.h"
+#include "lib/image.h"
+#include "lib/pattern.h"
+#include "lib/rig.h"
+
+struct backdrop;
+
+struct bd_ops {
+	const char *name;
+	/* arg: the part of the spec after "name:" */
+	int (*open)(struct backdrop *bd, const char *arg, struct vt_err *err);
+	void (*close)(struct backdrop *bd);
+	/* Publish img on monitor m; set bd->visible_at_ns[m] (CLOCK_MONOTONIC). */
+	int (*publish)(struct backdrop *bd, int m, const struct vt_image *img, struct vt_err *err);
+};
+
+struct backdrop {
+	const struct bd_ops *ops;
+	size_t n_monitors;
+	struct rig_monitor mon[RIG_MAX_MONITORS];
+	struct vt_image frame[RIG_MAX_MONITORS];   /* render buffers, monitor size x 3 */
+	struct pattern shown[RIG_MAX_MONITORS];    /* last pattern published */
+	bool have_shown[RIG_MAX_MONITORS];
+	uint64_t latency_ns[RIG_MAX_MONITORS];     /* publication to light */
+	uint64_t visible_at_ns[RIG_MAX_MONITORS];  /* when the last frame is on the glass */
+	unsigned long frames;                      /* frames published */
+	void *priv;
+};
+
+/*
+ * Open backend spec ("shm:/vitrine-sim4711", "drm:/dev/dri/card0") for the
+ * rig's monitors. Caller owns *out; bd_close() frees. Errors name the
+ * segment or device and the field that does not match the rig.
+ */
+int bd_open(const char *spec, const struct rig *rig, struct backdrop **out, struct vt_err *err);
+void bd_close(struct backdrop *bd);
+
+/* Show pat on monitor m (RIG_BACK, RIG_BOTTOM). Image patterns are not supported. */
+int bd_show(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err *err);
+/* Sleep until every published frame is visible; returns the ns waited. */
+uint64_t bd_wait_visible(struct backdrop *bd);
+/* Whether two patterns show the same thing. */
+bool bd_same_pattern(const struct pattern *a, const struct pattern *b);
+
+extern const struct bd_ops bd_shm_ops;
+extern const struct bd_ops bd_drm_ops;
+
+/*
+ * DRM helpers, hardware-independent (tested without a display):
+ * linear [0, 1] RGB floats to XRGB8888 with the sRGB transfer curve (what a
+ * panel in its standard mode expects), clamped, NaN as 0; and the choice of a
+ * mode: the one of exactly want_w x want_h with the highest refresh, else
+ * the preferred one, else the first. Returns the index or -1 if n == 0.
+ */
+void bd_rgb_to_xrgb8888(const float *rgb, size_t n_pixels, uint32_t *out);
+struct bd_mode {
+	unsigned width, height;
+	unsigned refresh_mhz;
+	bool preferred;
+};
+int bd_choose_mode(const struct bd_mode *modes, size_t n, unsigned want_w, unsigned want_h);
+
+/* CLOCK_MONOTONIC now, ns. */
+uint64_t bd_now_ns(void);
+
+#endif

@@ -1,0 +1,367 @@
+#include "proto/rpc.h"
+
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+static void set_msg(char *msg, size_t size, const char *text)
+{
+	if (msg && size)
+		snprintf(msg, size, "%s", text);
+}
+
+int rpc_parse_request(const char *line, size_t len, struct rpc_request *req, char *msg,
+		      size_t msg_size)
+{
+	json_error_t je;
+	json_t *v;
+
+	memset(req, 0, sizeof(*req));
+	req->id = json_null();
+	if (memchr(line, 0, len)) {
+		set_msg(msg, msg_size, "NUL byte in request");
+		return RPC_PARSE_ERROR;
+	}
+	req->doc = json_loadb(line, len, JSON_REJECT_DUPLICATES, &je);
+	if (!req->doc) {
+		if (msg)
+			snprintf(msg, msg_size, "parse error at column %d: %s", je.column, je.text);
+		return RPC_PARSE_ERROR;
+	}
+	if (json_is_array(req->doc)) {
+		set_msg(msg, msg_size, "batch requests are not supported");
+		return RPC_INVALID_REQUEST;
+	}
+	if (!json_is_object(req->doc)) {
+		set_msg(msg, msg_size, "a request must be a JSON object");
+		return RPC_INVALID_REQUEST;
+	}
+	v = json_object_get(req->doc, "id");
+	if (v) {
+		if (!json_is_integer(v) && !json_is_string(v) && !json_is_null(v)) {
+			set_msg(msg, msg_size, "id must be an integer, a string or null");
+			return RPC_INVALID_REQUEST;
+		}
+		json_decref(req->id);
+		req->id = json_incref(v);
+	}
+	v = json_object_get(req->doc, "jsonrpc");
+	if (!json_is_string(v) || strcmp(json_string_value(v), "2.0")) {
+		set_msg(msg, msg_size, "\"jsonrpc\" must be \"2.0\"");
+		return RPC_INVALID_REQUEST;
+	}
+	v = json_object_get(req->doc, "method");
+	if (!json_is_string(v) || !json_string_length(v)) {
+		set_msg(msg, msg_size, "\"method\" must be a non-empty string");
+		return RPC_INVALID_REQUEST;
+	}
+	req->method = json_string_value(v);
+	v = json_object_get(req->doc, "params");
+	if (v && json_is_array(v) && json_array_size(v) == 0) {
+		req->params = json_object();
+	} else if (v && !json_is_object(v)) {
+		set_msg(msg, msg_size, "\"params\" must be an object");
+		return RPC_INVALID_PARAMS;
+	} else {
+		req->params = v ? json_incref(v) : json_object();
+	}
+	{
+		const char *key;
+		json_t *val;
+		json_object_foreach(req->doc, key, val)
+		{
+			if (strcmp(key, "jsonrpc") && strcmp(key, "method") &&
+			    strcmp(key, "params") && strcmp(key, "id")) {
+				if (msg)
+					snprintf(msg, msg_size, "unknown member \"%.64s\"", key);
+				return RPC_INVALID_REQUEST;
+			}
+		}
+	}
+	if (!json_object_get(req->doc, "id")) {
+		json_decref(req->id);
+		req->id = NULL;
+	}
+	return 0;
+}
+
+void rpc_request_free(struct rpc_request *req)
+{
+	json_decref(req->params);
+	json_decref(req->id);
+	json_decref(req->doc);
+	memset(req, 0, sizeof(*req));
+}
+
+int rpc_parse_response(const char *line, size_t len, struct rpc_response *r,
+		       struct vt_err *err)
+{
+	json_error_t je;
+	json_t *v, *e;
+
+	memset(r, 0, sizeof(*r));
+	r->id = -1;
+	r->doc = json_loadb(line, len, 0, &je);
+	if (!r->doc || !json_is_object(r->doc))
+		return vt_errf(err, -VT_EFORMAT, "scannerd sent a line that is not a JSON object: %s",
+			       r->doc ? "not an object" : je.text);
+	v = json_object_get(r->doc, "jsonrpc");
+	if (!json_is_string(v) || strcmp(json_string_value(v), "2.0"))
+		return vt_errf(err, -VT_EFORMAT, "scannerd reply lacks \"jsonrpc\": \"2.0\"");
+	v = json_object_get(r->doc, "method");
+	if (v) {
+		if (!json_is_string(v))
+			return vt_errf(err, -VT_EFORMAT, "notification method is not a string");
+		r->notification = true;
+		r->method = json_string_value(v);
+		r->params = json_object_get(r->doc, "params");
+		return 0;
+	}
+	v = json_object_get(r->doc, "id");
+	if (json_is_integer(v))
+		r->id = json_integer_value(v);
+	e = json_object_get(r->doc, "error");
+	if (e) {
+		json_t *c = json_object_get(e, "code"), *m = json_object_get(e, "message");
+		if (!json_is_integer(c) || !json_is_string(m))
+			return vt_errf(err, -VT_EFORMAT, "error object lacks code or message");
+		r->code = (int)json_integer_value(c);
+		if (r->code == 0)
+			r->code = RPC_INTERNAL_ERROR;
+		r->message = json_string_value(m);
+		r->data = json_object_get(e, "data");
+		return 0;
+	}
+	r->result = json_object_get(r->doc, "result");
+	if (!r->result)
+		return vt_errf(err, -VT_EFORMAT, "reply has neither result nor error");
+	return 0;
+}
+
+void rpc_response_free(struct rpc_response *r)
+{
+	json_decref(r->doc);
+	memset(r, 0, sizeof(*r));
+}
+
+static char *dump_line(json_t *doc, size_t *len)
+{
+	size_t n;
+	char *s;
+
+	if (!doc)
+		return NULL;
+	n = json_dumpb(doc, NULL, 0, JSON_COMPACT);
+	s = n ? malloc(n + 1) : NULL;
+	if (s && json_dumpb(doc, s, n, JSON_COMPACT) == n) {
+		s[n] = '\n';
+		if (len)
+			*len = n + 1;
+	} else {
+		free(s);
+		s = NULL;
+	}
+	json_decref(doc);
+	return s;
+}
+
+char *rpc_result_line(const json_t *id, json_t *result, size_t *len)
+{
+	return dump_line(json_pack("{s:s, s:o, s:O}", "jsonrpc", "2.0", "result",
+				   result ? result : json_null(), "id", id ? id : json_null()),
+			 len);
+}
+
+char *rpc_error_line(const json_t *id, int code, const char *message, json_t *data,
+		     size_t *len)
+{
+	json_t *e = json_pack("{s:i, s:s}", "code", code, "message", message ? message : "");
+
+	if (e && data)
+		json_object_set_new(e, "data", data);
+	else
+		json_decref(data);
+	if (!e)
+		return NULL;
+	return dump_line(json_pack("{s:s, s:o, s:O}", "jsonrpc", "2.0", "error", e, "id",
+				   id ? id : json_null()),
+			 len);
+}
+
+char *rpc_notify_line(const char *method, json_t *params, size_t *len)
+{
+	return dump_line(json_pack("{s:s, s:s, s:o}", "jsonrpc", "2.0", "method", method,
+				   "params", params ? params : json_object()),
+			 len);
+}
+
+char *rpc_request_line(json_int_t id, const char *method, json_t *params, size_t *len)
+{
+	return dump_line(json_pack("{s:s, s:s, s:o, s:I}", "jsonrpc", "2.0", "method", method,
+				   "params", params ? params : json_object(), "id", id),
+			 len);
+}
+
+void rpc_lb_init(struct rpc_linebuf *lb, size_t max_line)
+{
+	memset(lb, 0, sizeof(*lb));
+	lb->max = max_line ? max_line : RPC_MAX_LINE_DEFAULT;
+}
+
+void rpc_lb_free(struct rpc_linebuf *lb)
+{
+	free(lb->buf);
+	memset(lb, 0, sizeof(*lb));
+}
+
+/* Drop returned lines and make room for `want` more bytes (bounded by max + 1). */
+static int lb_reserve(struct rpc_linebuf *lb, size_t want)
+{
+	size_t need, cap;
+	char *nb;
+
+	if (lb->start) {
+		memmove(lb->buf, lb->buf + lb->start, lb->len - lb->start);
+		lb->len -= lb->start;
+		lb->start = 0;
+	}
+	need = lb->len + want + 1;
+	if (need <= lb->cap)
+		return 0;
+	cap = lb->cap ? lb->cap : 4096;
+	while (cap < need)
+		cap *= 2;
+	nb = realloc(lb->buf, cap);
+	if (!nb)
+		return -ENOMEM;
+	lb->buf = nb;
+	lb->cap = cap;
+	return 0;
+}
+
+/* -E2BIG if the unfinished line at the end is past the limit. */
+static int lb_check(const struct rpc_linebuf *lb)
+{
+	const char *nl;
+	size_t from = lb->start;
+
+	while ((nl = memchr(lb->buf + from, '\n', lb->len - from)) != NULL) {
+		if ((size_t)(nl - (lb->buf + from)) > lb->max)
+			return -E2BIG;
+		from = (size_t)(nl - lb->buf) + 1;
+	}
+	return lb->len - from > lb->max ? -E2BIG : 0;
+}
+
+int rpc_lb_feed(struct rpc_linebuf *lb, const void *data, size_t len)
+{
+	int rc = lb_reserve(lb, len);
+
+	if (rc)
+		return rc;
+	memcpy(lb->buf + lb->len, data, len);
+	lb->len += len;
+	return lb_check(lb);
+}
+
+long rpc_lb_read(struct rpc_linebuf *lb, int fd)
+{
+	size_t room = 65536;
+	ssize_t n;
+	int rc;
+
+	/* never hold more than one line's limit (+ a read) of unfinished bytes */
+	rc = lb_reserve(lb, room);
+	if (rc)
+		return rc;
+	do
+		n = read(fd, lb->buf + lb->len, room);
+	while (n < 0 && errno == EINTR);
+	if (n < 0)
+		return errno == EWOULDBLOCK ? -EAGAIN : -errno;
+	if (n == 0)
+		return 0;
+	lb->len += (size_t)n;
+	rc = lb_check(lb);
+	return rc ? rc : (long)n;
+}
+
+int rpc_lb_next(struct rpc_linebuf *lb, char **line, size_t *len)
+{
+	char *s, *nl;
+
+	if (lb->start >= lb->len)
+		return 0;
+	s = lb->buf + lb->start;
+	nl = memchr(s, '\n', lb->len - lb->start);
+	if (!nl)
+		return 0;
+	*nl = 0;
+	*line = s;
+	*len = (size_t)(nl - s);
+	if (*len && s[*len - 1] == '\r')
+		s[--*len] = 0;
+	lb->start = (size_t)(nl - lb->buf) + 1;
+	return 1;
+}
+
+void rpc_ob_init(struct rpc_outbuf *ob, size_t max_bytes)
+{
+	memset(ob, 0, sizeof(*ob));
+	ob->max = max_bytes;
+}
+
+void rpc_ob_free(struct rpc_outbuf *ob)
+{
+	free(ob->buf);
+	memset(ob, 0, sizeof(*ob));
+}
+
+int rpc_ob_append(struct rpc_outbuf *ob, const void *data, size_t len)
+{
+	size_t pending = ob->len - ob->off;
+
+	if (len > ob->max || pending > ob->max - len)
+		return -ENOBUFS;
+	if (ob->off) {
+		memmove(ob->buf, ob->buf + ob->off, pending);
+		ob->len = pending;
+		ob->off = 0;
+	}
+	if (ob->len + len > ob->cap) {
+		size_t cap = ob->cap ? ob->cap : 4096;
+		char *nb;
+		while (cap < ob->len + len)
+			cap *= 2;
+		nb = realloc(ob->buf, cap);
+		if (!nb)
+			return -ENOMEM;
+		ob->buf = nb;
+		ob->cap = cap;
+	}
+	memcpy(ob->buf + ob->len, data, len);
+	ob->len += len;
+	return 0;
+}
+
+int rpc_ob_flush(struct rpc_outbuf *ob, int fd)
+{
+	while (ob->off < ob->len) {
+		ssize_t n = send(fd, ob->buf + ob->off, ob->len - ob->off,
+				 MSG_NOSIGNAL | MSG_DONTWAIT);
+		if (n < 0 && errno == ENOTSOCK)
+			n = write(fd, ob->buf + ob->off, ob->len - ob->off);
+		if (n < 0 && errno == EINTR)
+			continue;
+		if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK))
+			return 0;
+		if (n < 0)
+			return -errno;
+		ob->off += (size_t)n;
+	}
+	ob->off = ob->len = 0;
+	return 0;
+}

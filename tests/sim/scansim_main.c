@@ -1,0 +1,695 @@
+/*
+ * scansim — the simulated rig (DESIGN §8).
+ *
+ *   scansim render       one camera frame of a rig state (radiance, or sensor DN)
+ *   scansim transport    trace and save one viewpoint's transport.bin
+ *   scansim capture-set  a whole capture set of one viewpoint for a plan (DESIGN §3)
+ *   scansim truth        true alpha, true transport and the rig of a viewpoint
+ *   scansim truth-render the object alone in an environment map from any pose
+ *   scansim serve        the rig's devices on their real protocols (tests/sim/serve.c)
+ *
+ * Every command takes --rig (default etc/rig-sim.json) and --scene NAME|FILE
+ * (NAME is tests/sim/scenes/NAME.json); `scansim CMD --help` lists the rest.
+ */
+#include <errno.h>
+#include <getopt.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+#include "daemon/plan.h"
+#include "lib/atomic_file.h"
+#include "lib/capture_set.h"
+#include "lib/exrio.h"
+#include "lib/log.h"
+#include "lib/pattern.h"
+#include "lib/pngio.h"
+#include "lib/rig.h"
+#include "lib/rng.h"
+#include "tests/sim/scene.h"
+#include "tests/sim/sensor.h"
+/* serve: tests/sim/serve.h (added when it lands) */
+#include "tests/sim/trace.h"
+#include "tests/sim/transport.h"
+#include "tests/sim/truth.h"
+#include "workers/hdr.h"
+
+struct args {
+	const char *rig_path, *scene_arg, *out, *plan_path, *cache, *transport_path;
+	const char *pattern, *pattern_bottom, *envmap, *preview;
+	char scene_path[1024];
+	int camera, light, threads, spp, spp_edge, depth;
+	size_t width, height;
+	double turntable_deg, arc_deg, exposure_ms, gain, orbit[3], fov_deg;
+	bool have_orbit, noise, noiseless, direct, no_reference;
+	uint64_t seed;
+};
+
+static double now_s(void)
+{
+	struct timespec t;
+	clock_gettime(CLOCK_MONOTONIC, &t);
+	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+static void usage(FILE *f)
+{
+	fputs("usage: scansim COMMAND [options]\n"
+	      "commands:\n"
+	      "  render       --camera C --turntable-deg T --pattern SPEC [--pattern-bottom SPEC]\n"
+	      "               [--light I [--arc-deg A]] [--exposure-ms E [--gain G] [--noise]]\n"
+	      "               [--transport FILE] [--direct] --out FILE.exr|FILE.png\n"
+	      "  transport    --camera C --turntable-deg T --out transport.bin\n"
+	      "  capture-set  --camera C --turntable-deg T --plan P --out DIR [--noiseless]\n"
+	      "  truth        --camera C --turntable-deg T --out DIR [--plan P]\n"
+	      "  truth-render --envmap E.exr (--camera C | --orbit AZ,EL,DIST) [--turntable-deg T]\n"
+	      "               --out FILE\n"
+	      "  serve        --scene S [--time-scale F] [--faults FILE] [--ready-file PATH]\n"
+	      "common options:\n"
+	      "  --rig FILE (etc/rig-sim.json)   --scene NAME|FILE   --size WxH (resample the camera)\n"
+	      "  --spp N (16)  --spp-edge N (64)  --seed N (1)  --threads N  --cache DIR\n"
+	      "patterns: black | white | sweep:dir=DX,DY:offset=PX:sigma=PX |\n"
+	      "          sinusoid:wavelength=PX:dir=DX,DY:phase=RAD:c0=R,G,B:c1=R,G,B | image:FILE\n",
+	      f);
+}
+
+static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
+{
+	enum { O_RIG = 256, O_SCENE, O_CAMERA, O_TT, O_PATTERN, O_PATTERN_BOTTOM, O_LIGHT, O_ARC,
+	       O_EXPOSURE, O_GAIN, O_NOISE, O_OUT, O_PLAN, O_NOISELESS, O_SIZE, O_SPP, O_SPP_EDGE,
+	       O_SEED, O_THREADS, O_CACHE, O_TRANSPORT, O_DIRECT, O_ENVMAP, O_ORBIT, O_FOV,
+	       O_DEPTH, O_PREVIEW, O_NO_REF, O_HELP };
+	static const struct option opts[] = {
+		{ "rig", required_argument, 0, O_RIG },
+		{ "scene", required_argument, 0, O_SCENE },
+		{ "camera", required_argument, 0, O_CAMERA },
+		{ "turntable-deg", required_argument, 0, O_TT },
+		{ "pattern", required_argument, 0, O_PATTERN },
+		{ "pattern-bottom", required_argument, 0, O_PATTERN_BOTTOM },
+		{ "light", required_argument, 0, O_LIGHT },
+		{ "arc-deg", required_argument, 0, O_ARC },
+		{ "exposure-ms", required_argument, 0, O_EXPOSURE },
+		{ "gain", required_argument, 0, O_GAIN },
+		{ "noise", no_argument, 0, O_NOISE },
+		{ "out", required_argument, 0, O_OUT },
+		{ "plan", required_argument, 0, O_PLAN },
+		{ "noiseless", no_argument, 0, O_NOISELESS },
+		{ "size", required_argument, 0, O_SIZE },
+		{ "spp", required_argument, 0, O_SPP },
+		{ "spp-edge", required_argument, 0, O_SPP_EDGE },
+		{ "seed", required_argument, 0, O_SEED },
+		{ "threads", required_argument, 0, O_THREADS },
+		{ "cache", required_argument, 0, O_CACHE },
+		{ "transport", required_argument, 0, O_TRANSPORT },
+		{ "direct", no_argument, 0, O_DIRECT },
+		{ "envmap", required_argument, 0, O_ENVMAP },
+		{ "orbit", required_argument, 0, O_ORBIT },
+		{ "fov-deg", required_argument, 0, O_FOV },
+		{ "alpha-depth", required_argument, 0, O_DEPTH },
+		{ "preview", required_argument, 0, O_PREVIEW },
+		{ "no-reference", no_argument, 0, O_NO_REF },
+		{ "help", no_argument, 0, O_HELP },
+		{ 0, 0, 0, 0 },
+	};
+	int c;
+	char *end;
+
+	memset(a, 0, sizeof(*a));
+	a->rig_path = "etc/rig-sim.json";
+	a->light = -1;
+	a->seed = 1;
+	a->fov_deg = 30;
+	optind = 1;
+	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+		errno = 0;
+		end = NULL;
+		switch (c) {
+		case O_RIG: a->rig_path = optarg; break;
+		case O_SCENE: a->scene_arg = optarg; break;
+		case O_CAMERA: a->camera = (int)strtol(optarg, &end, 10); break;
+		case O_TT: a->turntable_deg = strtod(optarg, &end); break;
+		case O_PATTERN: a->pattern = optarg; break;
+		case O_PATTERN_BOTTOM: a->pattern_bottom = optarg; break;
+		case O_LIGHT: a->light = (int)strtol(optarg, &end, 10); break;
+		case O_ARC: a->arc_deg = strtod(optarg, &end); break;
+		case O_EXPOSURE: a->exposure_ms = strtod(optarg, &end); break;
+		case O_GAIN: a->gain = strtod(optarg, &end); break;
+		case O_NOISE: a->noise = true; break;
+		case O_OUT: a->out = optarg; break;
+		case O_PLAN: a->plan_path = optarg; break;
+		case O_NOISELESS: a->noiseless = true; break;
+		case O_SIZE:
+			if (sscanf(optarg, "%zux%zu", &a->width, &a->height) != 2 || !a->width ||
+			    !a->height)
+				return vt_errf(err, -VT_EUSAGE, "--size %s: expected WxH", optarg);
+			break;
+		case O_SPP: a->spp = (int)strtol(optarg, &end, 10); break;
+		case O_SPP_EDGE: a->spp_edge = (int)strtol(optarg, &end, 10); break;
+		case O_SEED: a->seed = strtoull(optarg, &end, 10); break;
+		case O_THREADS: a->threads = (int)strtol(optarg, &end, 10); break;
+		case O_CACHE: a->cache = optarg; break;
+		case O_TRANSPORT: a->transport_path = optarg; break;
+		case O_DIRECT: a->direct = true; break;
+		case O_ENVMAP: a->envmap = optarg; break;
+		case O_ORBIT:
+			if (sscanf(optarg, "%lf,%lf,%lf", &a->orbit[0], &a->orbit[1], &a->orbit[2]) != 3)
+				return vt_errf(err, -VT_EUSAGE, "--orbit %s: expected AZ,EL,DIST", optarg);
+			a->have_orbit = true;
+			break;
+		case O_FOV: a->fov_deg = strtod(optarg, &end); break;
+		case O_DEPTH: a->depth = (int)strtol(optarg, &end, 10); break;
+		case O_PREVIEW: a->preview = optarg; break;
+		case O_NO_REF: a->no_reference = true; break;
+		case O_HELP: usage(stdout); exit(0);
+		default: return vt_errf(err, -VT_EUSAGE, "unknown option (see scansim --help)");
+		}
+		if (end && (*end || errno))
+			return vt_errf(err, -VT_EUSAGE, "--%s %s: not a number", opts[c - O_RIG].name,
+				       optarg);
+	}
+	if (optind < argc)
+		return vt_errf(err, -VT_EUSAGE, "unexpected argument \"%s\"", argv[optind]);
+	if (a->scene_arg) {
+		if (strchr(a->scene_arg, '/') || strstr(a->scene_arg, ".json"))
+			snprintf(a->scene_path, sizeof(a->scene_path), "%s", a->scene_arg);
+		else
+			snprintf(a->scene_path, sizeof(a->scene_path), "tests/sim/scenes/%s.json",
+				 a->scene_arg);
+	}
+	return 0;
+}
+
+static int load_world(const struct args *a, struct rig *rig, struct scene **scene,
+		      bool need_scene, struct vt_err *err)
+{
+	int rc = rig_load(a->rig_path, rig, err);
+
+	if (rc)
+		return rc;
+	if (a->camera < 0 || (size_t)a->camera >= rig->n_cameras)
+		return vt_errf(err, -VT_EUSAGE, "--camera %d: the rig has cameras 0..%zu", a->camera,
+			       rig->n_cameras - 1);
+	if (a->width && (rc = rig_camera_resize(&rig->cam[a->camera], a->width, a->height, err)))
+		return rc;
+	*scene = NULL;
+	if (!a->scene_arg) {
+		if (need_scene)
+			return vt_errf(err, -VT_EUSAGE, "--scene is required");
+		return 0;
+	}
+	return scene_load(a->scene_path, scene, err);
+}
+
+static uint64_t world_id(const struct args *a)
+{
+	uint64_t h = 0x76697472696e65ull;
+
+	tr_hash_file(a->rig_path, &h, NULL);
+	if (a->scene_arg)
+		tr_hash_file(a->scene_path, &h, NULL);
+	return h;
+}
+
+static struct tr_opts tr_opts_of(const struct args *a, bool object, const double *arc, int n_arc)
+{
+	struct tr_opts o = { .spp = a->spp, .spp_edge = a->spp_edge, .seed = a->seed,
+			     .threads = a->threads, .n_arc = n_arc, .arc_deg = arc,
+			     .object_present = object };
+	return o;
+}
+
+/* Monitor images for a rig state; mon[m] stays zeroed (black) without a pattern. */
+static int render_monitors(const struct rig *rig, const struct pattern *back,
+			   const struct pattern *bottom, struct vt_image mon[2], struct vt_err *err)
+{
+	int rc;
+
+	memset(mon, 0, 2 * sizeof(*mon));
+	if (back && (rc = pat_render(back, rig->mon[RIG_BACK].width_px, rig->mon[RIG_BACK].height_px,
+				     &mon[0], err)))
+		return rc;
+	if (bottom && rig->n_monitors > 1 &&
+	    (rc = pat_render(bottom, rig->mon[RIG_BOTTOM].width_px, rig->mon[RIG_BOTTOM].height_px,
+			     &mon[1], err))) {
+		img_free(&mon[0]);
+		return rc;
+	}
+	return 0;
+}
+
+static bool ends_with(const char *s, const char *suffix)
+{
+	size_t n = strlen(s), m = strlen(suffix);
+	return n >= m && !strcasecmp(s + n - m, suffix);
+}
+
+static int write_image(const char *path, const struct vt_image *img, double preview_stops,
+		       struct vt_err *err)
+{
+	if (ends_with(path, ".png"))
+		return pngio_write_preview(path, img, preview_stops, err);
+	return exrio_write_rgb(path, img, NULL, err);
+}
+
+/* The sensor and the HDR merge of one capture: radiance in, merged radiance out. */
+static int shoot(const struct rig_camera *cam, const struct vt_image *radiance,
+		 const double *exposures_ms, size_t n, double gain, uint64_t seed_base, int camera,
+		 double tt, const char *spec, int light, double arc, struct vt_image *merged,
+		 struct vt_err *err)
+{
+	struct vt_image dn[HDR_MAX_EXPOSURES], rgb[HDR_MAX_EXPOSURES];
+	struct hdr_exposure ex[HDR_MAX_EXPOSURES];
+	int rc = 0;
+
+	memset(dn, 0, sizeof(dn));
+	memset(rgb, 0, sizeof(rgb));
+	for (size_t i = 0; i < n && !rc; i++) {
+		struct sensor_shot s = { .exposure_ms = exposures_ms[i], .gain = gain, .noise = true };
+		s.seed = sensor_capture_seed(seed_base, camera, tt, spec, light, arc, exposures_ms[i]);
+		/* capture sets hold RGB radiance: a Bayer camera is simulated unmosaiced here */
+		struct rig_camera c = *cam;
+		c.bayer = false;
+		rc = sensor_expose(&c, radiance, &s, &dn[i], err);
+		ex[i] = (struct hdr_exposure){ &dn[i], exposures_ms[i], gain };
+	}
+	if (!rc)
+		rc = hdr_merge(cam, ex, n, NULL, merged, NULL, err);
+	for (size_t i = 0; i < n; i++) {
+		img_free(&dn[i]);
+		img_free(&rgb[i]);
+	}
+	return rc;
+}
+
+static int cmd_render(struct args *a, struct vt_err *err)
+{
+	struct rig rig;
+	struct scene *scene = NULL;
+	struct pattern pb, pbot;
+	struct vt_image mon[2], frame = { 0 }, out = { 0 };
+	struct transport tr = { 0 };
+	float *levels = NULL;
+	double t0 = now_s();
+	int rc;
+
+	if (!a->out || !a->pattern)
+		return vt_errf(err, -VT_EUSAGE, "render needs --pattern and --out");
+	if ((rc = pat_parse(a->pattern, &pb, err)) ||
+	    (a->pattern_bottom && (rc = pat_parse(a->pattern_bottom, &pbot, err))))
+		return rc;
+	if ((rc = load_world(a, &rig, &scene, !a->transport_path, err)))
+		return rc;
+	if (a->light >= (int)rig.n_lights) {
+		rc = vt_errf(err, -VT_EUSAGE, "--light %d: the rig has %zu lights", a->light, rig.n_lights);
+		goto out;
+	}
+	if ((rc = render_monitors(&rig, &pb, a->pattern_bottom ? &pbot : NULL, mon, err)))
+		goto out;
+	const struct vt_image *const monp[2] = { &mon[0], mon[1].data ? &mon[1] : NULL };
+	if (a->light >= 0) {
+		levels = calloc(rig.n_lights * 3, sizeof(float));
+		if (!levels) {
+			rc = -ENOMEM;
+			goto out;
+		}
+		for (int c = 0; c < 3; c++)
+			levels[a->light * 3 + c] = 1.0f;
+	}
+	struct tr_opts o = tr_opts_of(a, true, &a->arc_deg, 1);
+	if (a->direct) {
+		rc = tr_render_direct(&rig, scene, a->camera, a->turntable_deg, &o, monp, levels, &frame,
+				      err);
+	} else {
+		if (a->transport_path)
+			rc = tr_load(a->transport_path, &tr, err);
+		else
+			rc = tr_cached(a->cache, world_id(a), &rig, scene, a->camera, a->turntable_deg, &o,
+				       &tr, err);
+		if (!rc && a->light >= 0 && tr.n_arc != 1)
+			rc = vt_errf(err, -VT_EUSAGE, "--light with a transport of %u arc angles", tr.n_arc);
+		if (!rc)
+			rc = img_alloc(&frame, tr.width, tr.height, 3, err);
+		if (!rc)
+			rc = tr_synthesize(&tr, monp, levels, &frame, a->threads, err);
+	}
+	if (rc)
+		goto out;
+	if (a->exposure_ms > 0) {
+		struct sensor_shot s = { .exposure_ms = a->exposure_ms, .gain = a->gain,
+					 .noise = a->noise };
+		s.seed = sensor_capture_seed(a->seed, a->camera, a->turntable_deg, a->pattern, a->light,
+					     a->arc_deg, a->exposure_ms);
+		if ((rc = sensor_expose(&rig.cam[a->camera], &frame, &s, &out, err)))
+			goto out;
+		if (ends_with(a->out, ".png")) {
+			/* DN as 16-bit PNG, scaled to the full 16-bit range */
+			double scale = 1.0 / (double)((1u << rig.cam[a->camera].bits) - 1);
+			struct vt_image rgb = { 0 };
+			if ((rc = img_alloc(&rgb, out.width, out.height, 3, err)))
+				goto out;
+			for (size_t p = 0; p < out.width * out.height; p++)
+				for (int c = 0; c < 3; c++)
+					rgb.data[p * 3 + c] = (float)(out.data[p * out.channels +
+									    (out.channels == 3 ? c : 0)] * scale);
+			rc = pngio_write16(a->out, &rgb, err);
+			img_free(&rgb);
+		} else {
+			static const char *const rgbn[] = { "R", "G", "B" }, *const y[] = { "Y" };
+			rc = exrio_write(a->out, &out, out.channels == 3 ? rgbn : y, NULL, err);
+		}
+	} else {
+		rc = write_image(a->out, &frame, 0, err);
+	}
+	if (!rc)
+		vt_info("scansim", "render: wrote %s (%.3f s)", a->out, now_s() - t0);
+out:
+	free(levels);
+	img_free(&mon[0]);
+	img_free(&mon[1]);
+	img_free(&frame);
+	img_free(&out);
+	tr_free(&tr);
+	scene_free(scene);
+	return rc;
+}
+
+static int cmd_transport(struct args *a, struct vt_err *err)
+{
+	struct rig rig;
+	struct scene *scene = NULL;
+	struct transport tr;
+	double t0 = now_s(), arc = a->arc_deg;
+	int rc;
+
+	if (!a->out)
+		return vt_errf(err, -VT_EUSAGE, "transport needs --out");
+	if ((rc = load_world(a, &rig, &scene, true, err)))
+		return rc;
+	struct tr_opts o = tr_opts_of(a, true, &arc, 1);
+	if ((rc = tr_compute(&rig, scene, a->camera, a->turntable_deg, &o, &tr, err)) == 0) {
+		double t = now_s() - t0;
+		rc = tr_save(&tr, a->out, err);
+		printf("transport %s camera %d at %g deg: %ux%u, %llu samples (%.2f per pixel), %.1f MiB, %.2f s\n",
+		       scene_name(scene), a->camera, a->turntable_deg, tr.width, tr.height,
+		       (unsigned long long)tr.n_samples, (double)tr.n_samples / (tr.width * tr.height),
+		       tr_bytes(&tr) / 1048576.0, t);
+		tr_free(&tr);
+	}
+	scene_free(scene);
+	return rc;
+}
+
+/* Light levels for the capture-set's lights: slot (rotation * n_lights + light) at full power. */
+static void light_levels(float *levels, size_t n_slots, const struct plan_step *st, size_t n_lights)
+{
+	memset(levels, 0, n_slots * 3 * sizeof(float));
+	if (st->light < 0)
+		return;
+	size_t slot = st->rotation * n_lights + (size_t)st->light;
+	if (slot < n_slots)
+		levels[slot * 3] = levels[slot * 3 + 1] = levels[slot * 3 + 2] = 1.0f;
+}
+
+static int cmd_capture_set(struct args *a, struct vt_err *err)
+{
+	struct rig rig;
+	struct scene *scene = NULL;
+	struct plan plan;
+	struct transport tr = { 0 }, ref = { 0 };
+	struct capture_set cs;
+	struct vt_image mon[2] = { { 0 } }, frame = { 0 }, merged = { 0 };
+	double *arcs = NULL, t0 = now_s(), exposures[PLAN_MAX_BRACKET];
+	float *levels = NULL;
+	size_t n_slots, written = 0;
+	int rc;
+
+	memset(&cs, 0, sizeof(cs));
+	if (!a->out || !a->plan_path)
+		return vt_errf(err, -VT_EUSAGE, "capture-set needs --plan and --out");
+	if ((rc = plan_load(a->plan_path, &plan, err)) ||
+	    (rc = load_world(a, &rig, &scene, true, err)))
+		return rc;
+	if ((rc = af_mkdirs(a->out, err)))
+		goto out;
+	arcs = calloc(plan.rotations + 1, sizeof(double));
+	n_slots = (plan.rotations ? plan.rotations : 1) * rig.n_lights;
+	levels = calloc(n_slots * 3, sizeof(float));
+	if (!arcs || !levels) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	for (size_t r = 0; r < plan.rotations; r++)
+		arcs[r] = (double)r * plan.rotation_step_deg;
+	struct tr_opts o = tr_opts_of(a, true, arcs, (int)plan.rotations);
+	vt_info("scansim", "capture-set: tracing %s camera %d at %g deg", scene_name(scene), a->camera,
+		a->turntable_deg);
+	if ((rc = tr_cached(a->cache, world_id(a), &rig, scene, a->camera, a->turntable_deg, &o, &tr,
+			    err)))
+		goto out;
+	bool want_alpha = plan.stage[PLAN_ALPHA].enabled;
+	if (want_alpha) {
+		struct tr_opts r = tr_opts_of(a, false, NULL, 0);
+		if ((rc = tr_cached(a->cache, world_id(a), &rig, NULL, a->camera, a->turntable_deg, &r,
+				    &ref, err)))
+			goto out;
+	}
+	const struct rig_camera *cam = &rig.cam[a->camera];
+	snprintf(cs.dir, sizeof(cs.dir), "%s", a->out);
+	cs.camera = a->camera;
+	snprintf(cs.serial, sizeof(cs.serial), "%s", cam->serial);
+	cs.width = cam->width;
+	cs.height = cam->height;
+	cs.turntable_deg = a->turntable_deg;
+	cs.noiseless = a->noiseless;
+	for (size_t m = 0; m < rig.n_monitors; m++) {
+		snprintf(cs.monitor[m].name, sizeof(cs.monitor[m].name), "%s", rig.mon[m].name);
+		cs.monitor[m].width_px = rig.mon[m].width_px;
+		cs.monitor[m].height_px = rig.mon[m].height_px;
+	}
+	cs.n_monitors = rig.n_monitors;
+	if ((rc = img_alloc(&frame, cam->width, cam->height, 3, err)))
+		goto out;
+	for (size_t k = 0; k < plan.steps_per_position; k++) {
+		struct plan_step st;
+		char spec[512], path[PATH_MAX + 200];
+		if ((rc = plan_step(&plan, k, rig.mon[RIG_BACK].width_px, rig.mon[RIG_BACK].height_px,
+				    rig.mon[RIG_BOTTOM].width_px, rig.mon[RIG_BOTTOM].height_px, &st)))
+			goto out;
+		if (!plan_step_has_camera(&plan, &st, a->camera))
+			continue;
+		if ((rc = render_monitors(&rig, &st.back, rig.n_monitors > 1 ? &st.bottom : NULL, mon, err)))
+			goto out;
+		const struct vt_image *const monp[2] = { &mon[0], mon[1].data ? &mon[1] : NULL };
+		light_levels(levels, n_slots, &st, rig.n_lights);
+		pat_format(&st.back, spec, sizeof(spec));
+		size_t n_exp = st.hdr ? plan.n_bracket : 1;
+		for (size_t i = 0; i < n_exp; i++)
+			exposures[i] = (st.hdr ? plan.bracket_us[i] : plan.single_us) / 1000.0;
+		for (int pass = 0; pass < (st.stage == PLAN_ALPHA && !a->no_reference ? 2 : 1); pass++) {
+			/* pass 1: the object-free reference of an alpha backdrop */
+			const struct transport *t = pass ? &ref : &tr;
+			const char *file = pass ? st.image.reference : st.image.file;
+			if ((rc = tr_synthesize(t, monp, levels, &frame, a->threads, err)))
+				goto out;
+			const struct vt_image *result = &frame;
+			if (!a->noiseless) {
+				img_free(&merged);
+				if ((rc = shoot(cam, &frame, exposures, n_exp, pow(10, plan.gain_db / 20),
+						a->seed, a->camera, a->turntable_deg, spec, st.light, st.arc_deg,
+						&merged, err)))
+					goto out;
+				result = &merged;
+			}
+			struct exrio_write_opts wo = { .tiled = true, .tile_w = plan.tile_px,
+						       .tile_h = plan.tile_px, .half = true,
+						       .compression = EXRIO_ZIP };
+			cs_path(&cs, file, path, sizeof(path));
+			if ((rc = exrio_write_rgb(path, result, &wo, err)))
+				goto out;
+			written++;
+			if (a->preview && !pass && (st.stage == PLAN_ALPHA ||
+						    (st.stage == PLAN_ENVMATTE && st.image.kind == CS_SWEEP &&
+						     st.image.pat.dir[0] > 0.1 && st.image.pat.dir[1] > 0.1))) {
+				char png[PATH_MAX + 300];
+				snprintf(png, sizeof(png), "%s/%s.png", a->preview, st.stem);
+				if ((rc = af_mkdirs(a->preview, err)) ||
+				    (rc = pngio_write_preview(png, result, 0, err)))
+					goto out;
+			}
+		}
+		if ((rc = cs_add(&cs, &st.image))) {
+			rc = vt_errf(err, rc, "out of memory");
+			goto out;
+		}
+		img_free(&mon[0]);
+		img_free(&mon[1]);
+	}
+	if ((rc = cs_save(&cs, err)))
+		goto out;
+	printf("capture set %s: %zu images (%s) in %.1f s\n", a->out, written,
+	       a->noiseless ? "noiseless radiance" : "HDR-merged from the bracket", now_s() - t0);
+out:
+	img_free(&mon[0]);
+	img_free(&mon[1]);
+	img_free(&frame);
+	img_free(&merged);
+	tr_free(&tr);
+	tr_free(&ref);
+	cs_free(&cs);
+	free(arcs);
+	free(levels);
+	scene_free(scene);
+	return rc;
+}
+
+static int cmd_truth(struct args *a, struct vt_err *err)
+{
+	struct rig rig;
+	struct scene *scene = NULL;
+	struct vt_image alpha = { 0 };
+	struct transport tr = { 0 };
+	struct plan plan;
+	double *arcs = NULL, t0 = now_s();
+	int n_arc = 0, rc;
+	char path[PATH_MAX + 64];
+
+	if (!a->out)
+		return vt_errf(err, -VT_EUSAGE, "truth needs --out");
+	if ((rc = load_world(a, &rig, &scene, true, err)) || (rc = af_mkdirs(a->out, err)))
+		goto out;
+	if (a->plan_path) {
+		if ((rc = plan_load(a->plan_path, &plan, err)))
+			goto out;
+		arcs = calloc(plan.rotations + 1, sizeof(double));
+		if (!arcs) {
+			rc = -ENOMEM;
+			goto out;
+		}
+		for (size_t r = 0; r < plan.rotations; r++)
+			arcs[r] = (double)r * plan.rotation_step_deg;
+		n_arc = (int)plan.rotations;
+	}
+	struct truth_alpha_opts ao = { .depth = a->depth, .threads = a->threads };
+	if ((rc = truth_alpha(&rig, scene, a->camera, a->turntable_deg, &ao, &alpha, err)))
+		goto out;
+	static const char *const an[] = { "A" };
+	snprintf(path, sizeof(path), "%s/alpha.exr", a->out);
+	if ((rc = exrio_write(path, &alpha, an, NULL, err)))
+		goto out;
+	struct tr_opts o = tr_opts_of(a, true, arcs, n_arc);
+	if ((rc = tr_cached(a->cache, world_id(a), &rig, scene, a->camera, a->turntable_deg, &o, &tr,
+			    err)))
+		goto out;
+	snprintf(path, sizeof(path), "%s/transport.bin", a->out);
+	if ((rc = tr_save(&tr, path, err)))
+		goto out;
+	{
+		const struct rig_camera *c = &rig.cam[a->camera];
+		json_t *j = json_pack("{s:s,s:s,s:s,s:i,s:f,s:{s:I,s:I,s:f,s:f,s:f,s:f,s:[f,f,f,f,f],"
+				      "s:[f,f,f],s:[f,f,f,f,f,f,f,f,f]}}",
+				      "rig_file", a->rig_path, "scene", scene_name(scene), "alpha",
+				      "alpha.exr (A: area coverage)", "camera", a->camera, "turntable_deg",
+				      a->turntable_deg, "camera_model", "width", (json_int_t)c->width,
+				      "height", (json_int_t)c->height, "fx", c->fx, "fy", c->fy, "cx", c->cx,
+				      "cy", c->cy, "distortion", c->dist[0], c->dist[1], c->dist[2],
+				      c->dist[3], c->dist[4], "center_mm", c->center.x, c->center.y,
+				      c->center.z, "rotation", c->R.m[0][0], c->R.m[0][1], c->R.m[0][2],
+				      c->R.m[1][0], c->R.m[1][1], c->R.m[1][2], c->R.m[2][0], c->R.m[2][1],
+				      c->R.m[2][2]);
+		char *text = json_dumps(j, JSON_INDENT(1) | JSON_REAL_PRECISION(17));
+		snprintf(path, sizeof(path), "%s/truth.json", a->out);
+		rc = text ? af_write(path, text, strlen(text), err) : -ENOMEM;
+		free(text);
+		json_decref(j);
+	}
+	if (!rc)
+		printf("truth %s: alpha.exr, transport.bin (%llu samples), truth.json in %.1f s\n", a->out,
+		       (unsigned long long)tr.n_samples, now_s() - t0);
+out:
+	img_free(&alpha);
+	tr_free(&tr);
+	free(arcs);
+	scene_free(scene);
+	return rc;
+}
+
+static int cmd_truth_render(struct args *a, struct vt_err *err)
+{
+	struct rig rig;
+	struct scene *scene = NULL;
+	struct vt_image env = { 0 }, out = { 0 };
+	struct rig_camera cam;
+	int rc;
+
+	if (!a->out || !a->envmap)
+		return vt_errf(err, -VT_EUSAGE, "truth-render needs --envmap and --out");
+	if ((rc = load_world(a, &rig, &scene, true, err)))
+		return rc;
+	if ((rc = exrio_read_rgb(a->envmap, &env, err)))
+		goto out;
+	cam = rig.cam[a->camera];
+	if (a->have_orbit) {
+		/* a pinhole on a sphere around the turntable target, looking at it */
+		double az = a->orbit[0] * VT_PI / 180, el = a->orbit[1] * VT_PI / 180, d = a->orbit[2];
+		struct vec3 target = v3(0, 0, 70);
+		size_t w = a->width ? a->width : 512, h = a->height ? a->height : 512;
+		cam.center = v3_add(target, v3(d * cos(el) * cos(az), d * cos(el) * sin(az), d * sin(el)));
+		struct vec3 f = v3_norm(v3_sub(target, cam.center));
+		struct vec3 r = v3_norm(v3_cross(f, fabs(f.z) > 0.999 ? v3(0, 1, 0) : v3(0, 0, 1)));
+		struct vec3 dn = v3_cross(f, r);
+		cam.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+		cam.width = w;
+		cam.height = h;
+		cam.fy = cam.fx = 0.5 * (double)h / tan(0.5 * a->fov_deg * VT_PI / 180);
+		cam.cx = 0.5 * (double)w;
+		cam.cy = 0.5 * (double)h;
+		memset(cam.dist, 0, sizeof(cam.dist));
+	}
+	struct truth_render_opts o = { .spp = a->spp, .seed = a->seed, .threads = a->threads };
+	if ((rc = truth_render(&cam, scene, a->turntable_deg, &env, &o, &out, NULL, err)))
+		goto out;
+	rc = write_image(a->out, &out, 0, err);
+out:
+	img_free(&env);
+	img_free(&out);
+	scene_free(scene);
+	return rc;
+}
+
+int main(int argc, char **argv)
+{
+	struct args a;
+	struct vt_err err = { "" };
+	const char *cmd;
+	int rc;
+
+	if (argc < 2 || !strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")) {
+		usage(argc < 2 ? stderr : stdout);
+		return argc < 2 ? 2 : 0;
+	}
+	cmd = argv[1];
+	if (!strcmp(cmd, "serve"))
+		return fprintf(stderr, "scansim serve: not built yet\n"), 2;
+	if ((rc = parse_args(argc - 1, argv + 1, &a, &err)))
+		goto fail;
+	if (!strcmp(cmd, "render"))
+		rc = cmd_render(&a, &err);
+	else if (!strcmp(cmd, "transport"))
+		rc = cmd_transport(&a, &err);
+	else if (!strcmp(cmd, "capture-set"))
+		rc = cmd_capture_set(&a, &err);
+	else if (!strcmp(cmd, "truth"))
+		rc = cmd_truth(&a, &err);
+	else if (!strcmp(cmd, "truth-render"))
+		rc = cmd_truth_render(&a, &err);
+	else
+		rc = vt_errf(&err, -VT_EUSAGE, "unknown command \"%s\" (see scansim --help)", cmd);
+	if (!rc)
+		return 0;
+fail:
+	fprintf(stderr, "scansim %s: %s\n", cmd, vt_err_msg(&err, rc));
+	return rc == -VT_EUSAGE ? 2 : 1;
+}

@@ -1,0 +1,798 @@
+/*
+ * The simulator's ray tracer (contract in trace.h).
+ *
+ * Everything is traced in the object frame: the camera ray is rotated by
+ * -turntable_deg about z, and the monitors and lights are rotated into the
+ * object frame once, when the world is built. Physics notes:
+ *
+ * - Smooth dielectric interfaces split the path into a reflected and a
+ *   refracted branch weighted by the exact unpolarised Fresnel R and T = 1 - R
+ *   (no randomness); branches are followed depth-first from a fixed-size
+ *   stack. Total internal reflection keeps the whole weight.
+ * - Nested media (Schmidt & Budge 2002): every path carries the set of
+ *   dielectric objects it is inside; the medium is the one of highest
+ *   priority (the latest entered on ties). Crossing the surface of an object
+ *   that does not win there is a false intersection: the set changes, the ray
+ *   goes straight on. So liquid that overlaps the glass wall gives a
+ *   glass -> liquid interface with n 1.5 / 1.33 and no air gap.
+ * - Beer–Lambert: exp(-a t) per channel over every segment inside a medium.
+ * - The radiance factor (n2 / n1)^2 of refraction is left out: every emitter
+ *   and the camera are in air, so it cancels on every complete path.
+ * - Rough dielectrics and glossy coats: GGX with visible-normal sampling and
+ *   the separable Smith term; the branch (reflect / refract, or coat /
+ *   diffuse underneath) is chosen with probability F at the sampled
+ *   microfacet, so the weight is G1(wi) <= 1. The coat is a rough dielectric
+ *   interface over a Lambertian base; light is reflected by the coat with
+ *   probability F, else scattered by the base (albedo), inter-reflection
+ *   inside the coat ignored.
+ * - Diffuse vertices use next-event estimation to every light sphere
+ *   (uniform cone sampling of the sphere, shadow rays blocked by any object
+ *   surface, transparent or not, and by the monitors) and continue with a
+ *   cosine-sampled ray that may reach a monitor but does not count lights (the
+ *   lights were counted by NEE). Caustics from the lights onto diffuse
+ *   surfaces (light -> glass -> diffuse) are therefore not simulated.
+ * - Light spheres do not occlude: a ray reports every light sphere it passes
+ *   (at the arc angles traced) and goes on, since the lights at other arc
+ *   angles are not physically there when one slot is lit.
+ * - Monitors: only the front (the side v x u faces, where the viewer of
+ *   rig.h's u right / v down stands) emits; the back is felt.
+ * - Robustness: a new ray starts at the hit point nudged along the geometric
+ *   normal to the side it leaves by, and ignores hits closer than T_MIN;
+ *   a branch whose direction (from the interpolated shading normal) lies on
+ *   the wrong side of the geometric surface is dropped.
+ */
+#include "tests/sim/trace.h"
+
+#include <errno.h>
+#include <float.h>
+#include <limits.h>
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "tests/sim/bsdf.h"
+
+#define MAX_NEST 8
+#define MAX_BRANCH 64
+#define MAX_FALSE 64
+#define T_MIN 1e-6      /* mm: nearer hits are the surface the ray leaves */
+#define MON_T_MIN -1e-6 /* mm: a monitor touching the object still catches its rays */
+#define DEG (VT_PI / 180.0)
+
+struct tw_monitor {
+	struct vec3 o, u, v, n; /* object frame; n = emitting side */
+	double pitch, w_px, h_px;
+	enum trace_kind kind;
+};
+
+struct tw_light {
+	struct vec3 c;          /* object frame */
+	double r, r2;
+	double radiance[3];
+	int slot;
+};
+
+struct trace_world {
+	const struct scene *scene;
+	struct mat3 to_obj, to_lab;
+	int n_mon;
+	struct tw_monitor mon[RIG_MAX_MONITORS];
+	int n_light;
+	struct tw_light *light;
+	struct vec3 light_c0;   /* the arc centre: no light is inside light_r_in of it */
+	double light_r_in;
+	bool envmap;
+	int max_depth;
+	double min_weight;
+	int light_samples;
+};
+
+struct media {
+	int n;
+	signed char id[MAX_NEST];
+};
+
+struct pstate {
+	struct vec3 o, d;
+	double w[3];
+	int depth, falses;
+	bool after_diffuse;
+	struct media m;
+};
+
+/* Recording mode of trace_path(). */
+struct recorder {
+	unsigned mask;
+	int n_smooth;
+	struct trace_vertex *v;
+	int n, max;
+};
+
+int trace_world_new(const struct trace_setup *setup, struct trace_world **out,
+		    struct vt_err *err)
+{
+	struct trace_world *w;
+
+	*out = NULL;
+	if (!setup)
+		return vt_errf(err, -EINVAL, "trace: no setup");
+	if (!setup->envmap && !setup->rig)
+		return vt_errf(err, -EINVAL, "trace: a rig is required without an envmap");
+	if (!isfinite(setup->turntable_deg))
+		return vt_errf(err, -VT_ERANGE, "trace: turntable angle is not finite");
+	if (setup->max_depth < 0 || setup->max_depth > 1000 || setup->light_samples < 0 ||
+	    setup->light_samples > 4096 || !(setup->min_weight >= 0 && setup->min_weight < 1) ||
+	    setup->n_arc < 0 || (setup->n_arc > 0 && !setup->arc_deg))
+		return vt_errf(err, -VT_ERANGE,
+			       "trace: bad setup (max_depth %d, light_samples %d, min_weight %g, n_arc %d)",
+			       setup->max_depth, setup->light_samples, setup->min_weight, setup->n_arc);
+	if (setup->scene && setup->scene->n_objects > 127)
+		return vt_errf(err, -VT_ERANGE, "trace: too many objects");
+	w = calloc(1, sizeof(*w));
+	if (!w)
+		return vt_errf(err, -ENOMEM, "trace: out of memory");
+	w->scene = setup->scene;
+	w->to_obj = m3_rot_z(-setup->turntable_deg * DEG);
+	w->to_lab = m3_rot_z(setup->turntable_deg * DEG);
+	w->envmap = setup->envmap != NULL;
+	w->max_depth = setup->max_depth ? setup->max_depth : 16;
+	w->min_weight = setup->min_weight > 0 ? setup->min_weight : 1e-5;
+	w->light_samples = setup->light_samples ? setup->light_samples : 1;
+	if (!w->envmap) {
+		const struct rig *rig = setup->rig;
+		for (size_t i = 0; i < rig->n_monitors && i < RIG_MAX_MONITORS; i++) {
+			const struct rig_monitor *m = &rig->mon[i];
+			struct tw_monitor *t = &w->mon[w->n_mon++];
+			struct vec3 o, u, v;
+			rig_monitor_frame(m, setup->turntable_deg, &o, &u, &v);
+			t->o = m3_apply(&w->to_obj, o);
+			t->u = m3_apply(&w->to_obj, u);
+			t->v = m3_apply(&w->to_obj, v);
+			t->n = v3_norm(v3_cross(t->v, t->u));
+			t->pitch = m->pitch_mm;
+			t->w_px = (double)m->width_px;
+			t->h_px = (double)m->height_px;
+			t->kind = i == RIG_BOTTOM ? TRACE_BOTTOM : TRACE_BACK;
+		}
+		size_t nl = rig->n_lights < RIG_MAX_LIGHTS ? rig->n_lights : RIG_MAX_LIGHTS;
+		if (setup->n_arc > 0 && nl > 0) {
+			w->light = calloc((size_t)setup->n_arc * nl, sizeof(*w->light));
+			if (!w->light) {
+				free(w);
+				return vt_errf(err, -ENOMEM, "trace: out of memory");
+			}
+		}
+		w->light_c0 = v3(0, 0, rig->light_arc_z0_mm);
+		w->light_r_in = DBL_MAX;
+		for (int a = 0; a < setup->n_arc && nl > 0; a++) {
+			for (size_t i = 0; i < nl; i++) {
+				struct tw_light *l = &w->light[w->n_light++];
+				l->c = m3_apply(&w->to_obj, rig_light_position(rig, i, setup->arc_deg[a]));
+				l->r = rig->light[i].radius_mm;
+				l->r2 = l->r * l->r;
+				memcpy(l->radiance, rig->light[i].radiance, sizeof(l->radiance));
+				l->slot = a * (int)nl + (int)i;
+				w->light_r_in = fmin(w->light_r_in, v3_len(v3_sub(l->c, w->light_c0)) - l->r);
+			}
+		}
+	}
+	*out = w;
+	return 0;
+}
+
+void trace_world_free(struct trace_world *w)
+{
+	if (!w)
+		return;
+	free(w->light);
+	free(w);
+}
+
+void trace_envmap_uv(struct vec3 dir, double *u, double *v)
+{
+	struct vec3 d = v3_norm(dir);
+	*u = (atan2(d.y, d.x) + VT_PI) / (2 * VT_PI);
+	*v = acos(fmax(-1.0, fmin(1.0, d.z))) / VT_PI;
+}
+
+/* ---- geometry queries ---- */
+
+static inline struct vec3 safe_inv(struct vec3 d)
+{
+	return v3(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+}
+
+/* Nearest object hit in (T_MIN, tmax): object index or -1. */
+static int scene_hit(const struct scene *s, struct vec3 o, struct vec3 d, double tmax,
+		     struct geom_hit *hit)
+{
+	struct vec3 inv = safe_inv(d);
+	int best = -1;
+
+	if (!s)
+		return -1;
+	for (size_t i = 0; i < s->n_objects; i++) {
+		const struct geom_shape *g = &s->obj[i].shape;
+		if (!geom_box_hit(g->lo, g->hi, o, inv, T_MIN, tmax))
+			continue;
+		if (geom_intersect(g, o, d, T_MIN, tmax, false, hit)) {
+			tmax = hit->t;
+			best = (int)i;
+		}
+	}
+	return best;
+}
+
+static bool scene_occluded(const struct scene *s, struct vec3 o, struct vec3 d, double tmax)
+{
+	struct vec3 inv = safe_inv(d);
+	struct geom_hit h;
+
+	if (!s)
+		return false;
+	for (size_t i = 0; i < s->n_objects; i++) {
+		const struct geom_shape *g = &s->obj[i].shape;
+		if (geom_box_hit(g->lo, g->hi, o, inv, T_MIN, tmax) &&
+		    geom_intersect(g, o, d, T_MIN, tmax, true, &h))
+			return true;
+	}
+	return false;
+}
+
+/* Nearest monitor (either face) before tmax: index or -1. */
+static int monitor_hit(const struct trace_world *w, struct vec3 o, struct vec3 d, double tmax,
+		       double *t_out, double *u_out, double *v_out, bool *front)
+{
+	int best = -1;
+
+	for (int i = 0; i < w->n_mon; i++) {
+		const struct tw_monitor *m = &w->mon[i];
+		double dn = v3_dot(d, m->n);
+		if (dn == 0)
+			continue;
+		double t = v3_dot(v3_sub(m->o, o), m->n) / dn;
+		if (t >= tmax || t <= (dn < 0 ? MON_T_MIN : T_MIN))
+			continue;
+		struct vec3 q = v3_sub(v3_madd(o, d, t), m->o);
+		double u = v3_dot(q, m->u) / m->pitch, v = v3_dot(q, m->v) / m->pitch;
+		if (!(u >= 0 && u < m->w_px && v >= 0 && v < m->h_px))
+			continue;
+		best = i;
+		tmax = t;
+		*t_out = t;
+		*u_out = u;
+		*v_out = v;
+		*front = dn < 0;
+	}
+	return best;
+}
+
+static bool light_sphere_hit(const struct tw_light *l, struct vec3 o, struct vec3 d, double tmax)
+{
+	struct vec3 oc = v3_sub(o, l->c);
+	double b = v3_dot(oc, d);
+	struct vec3 perp = v3_sub(oc, v3_scale(d, b));
+	double disc = l->r2 - v3_dot(perp, perp);
+	if (disc < 0)
+		return false;
+	double s = sqrt(disc), t0 = -b - s, t1 = -b + s;
+	double t = t0 > T_MIN ? t0 : t1;
+	return t > T_MIN && t < tmax;
+}
+
+/* Could a segment o + t d, t < tmax, reach any light sphere? (cheap ball test) */
+static bool lights_reachable(const struct trace_world *w, struct vec3 o, struct vec3 d,
+			     double tmax)
+{
+	if (w->n_light == 0)
+		return false;
+	if (!(w->light_r_in > 0) || tmax == INFINITY)
+		return true;
+	struct vec3 oc = v3_sub(o, w->light_c0);
+	double c = v3_dot(oc, oc) - w->light_r_in * w->light_r_in;
+	if (c >= 0)
+		return true;
+	double b = v3_dot(oc, d), t_exit = -b + sqrt(b * b - c);
+	return t_exit < tmax;
+}
+
+bool trace_hits_object(const struct trace_world *w, struct vec3 org, struct vec3 dir)
+{
+	struct vec3 o = m3_apply(&w->to_obj, org), d = m3_apply(&w->to_obj, v3_norm(dir));
+	struct vec3 inv = safe_inv(d);
+	struct geom_hit h;
+	const struct scene *s = w->scene;
+
+	if (!s)
+		return false;
+	for (size_t i = 0; i < s->n_objects; i++) {
+		const struct geom_shape *g = &s->obj[i].shape;
+		if (geom_box_hit(g->lo, g->hi, o, inv, 0, INFINITY) &&
+		    geom_intersect(g, o, d, 0, INFINITY, true, &h))
+			return true;
+	}
+	return false;
+}
+
+/* ---- media ---- */
+
+static int media_top(const struct scene *s, const struct media *m)
+{
+	int best = -1, bp = INT_MIN;
+	for (int i = 0; i < m->n; i++) {
+		int p = s->obj[m->id[i]].priority;
+		if (p >= bp) {
+			bp = p;
+			best = m->id[i];
+		}
+	}
+	return best;
+}
+
+static bool media_has(const struct media *m, int k)
+{
+	for (int i = 0; i < m->n; i++)
+		if (m->id[i] == k)
+			return true;
+	return false;
+}
+
+static bool media_push(struct media *m, int k)
+{
+	if (m->n >= MAX_NEST)
+		return false;
+	m->id[m->n++] = (signed char)k;
+	return true;
+}
+
+static void media_remove(struct media *m, int k)
+{
+	for (int i = m->n - 1; i >= 0; i--) {
+		if (m->id[i] == k) {
+			memmove(&m->id[i], &m->id[i + 1], (size_t)(m->n - i - 1));
+			m->n--;
+			return;
+		}
+	}
+}
+
+static double media_ior(const struct scene *s, int k)
+{
+	return k < 0 ? 1.0 : s->obj[k].mat.ior;
+}
+
+/* ---- the tracer ---- */
+
+static inline double wmax(const double w[3])
+{
+	return fmax(w[0], fmax(w[1], w[2]));
+}
+
+/* The point a new ray leaving p by side `sign` of ng (+1 outside) starts at. */
+static inline struct vec3 spawn(struct vec3 p, struct vec3 ng, double sign)
+{
+	double s = 1e-12 * (1.0 + fmax(fabs(p.x), fmax(fabs(p.y), fabs(p.z))));
+	return v3_madd(p, ng, sign * s);
+}
+
+struct ctx {
+	const struct trace_world *w;
+	struct rng *rng;
+	trace_sink_fn sink;
+	void *sink_ctx;
+	double cut;             /* absolute throughput cut-off */
+	struct pstate stack[MAX_BRANCH];
+	int sp;
+	struct recorder *rec;
+};
+
+static void push_branch(struct ctx *c, const struct pstate *p)
+{
+	if (c->sp < MAX_BRANCH && wmax(p->w) >= c->cut)
+		c->stack[c->sp++] = *p;
+}
+
+static void record(struct ctx *c, struct vec3 p, struct vec3 dir, int obj, int end, bool tir,
+		   double u, double v, const double w[3])
+{
+	struct recorder *r = c->rec;
+	if (!r || r->n >= r->max)
+		return;
+	struct trace_vertex *x = &r->v[r->n++];
+	x->p = m3_apply(&c->w->to_lab, p);
+	x->dir = m3_apply(&c->w->to_lab, dir);
+	x->object = obj;
+	x->end = end;
+	x->tir = tir;
+	x->u = u;
+	x->v = v;
+	memcpy(x->w, w, sizeof(x->w));
+}
+
+static void emit(struct ctx *c, enum trace_kind kind, int slot, double u, double v,
+		 struct vec3 dir, const double w[3], const double *scale)
+{
+	struct trace_hit h;
+	if (c->rec)
+		return;
+	h.kind = kind;
+	h.light_slot = slot;
+	h.u = u;
+	h.v = v;
+	h.dir = kind == TRACE_ENV ? m3_apply(&c->w->to_lab, dir) : v3(0, 0, 0);
+	for (int k = 0; k < 3; k++)
+		h.w[k] = w[k] * (scale ? scale[k] : 1.0);
+	if (h.w[0] > 0 || h.w[1] > 0 || h.w[2] > 0)
+		c->sink(c->sink_ctx, &h);
+}
+
+/* Next-event estimation at a diffuse point p (facing normal n, geometric ng_f). */
+static void nee(struct ctx *c, struct vec3 p, struct vec3 n, struct vec3 ng_f, const double w[3],
+		const double albedo[3])
+{
+	const struct trace_world *W = c->w;
+	struct vec3 o = spawn(p, ng_f, 1);
+	int ns = W->light_samples;
+
+	for (int i = 0; i < W->n_light; i++) {
+		const struct tw_light *l = &W->light[i];
+		struct vec3 pc = v3_sub(l->c, o);
+		double d2 = v3_dot(pc, pc);
+		if (d2 <= l->r2)
+			continue;
+		double dist = sqrt(d2), sin2 = l->r2 / d2, cos_max = sqrt(1.0 - sin2);
+		struct vec3 axis = v3_scale(pc, 1.0 / dist), t, b;
+		/* the whole cap below the horizon: nothing to sample */
+		if (v3_dot(axis, n) < -sqrt(sin2))
+			continue;
+		v3_basis(axis, &t, &b);
+		/* 1 - cos_max without cancellation for tiny cones */
+		double one_m = sin2 / (1.0 + cos_max), omega = 2.0 * VT_PI * one_m, sum = 0;
+		for (int k = 0; k < ns; k++) {
+			double u1 = rng_uniform(c->rng), u2 = rng_uniform(c->rng);
+			double ct = 1.0 - u1 * one_m, st = sqrt(fmax(0.0, 1.0 - ct * ct));
+			double ph = 2.0 * VT_PI * u2;
+			struct vec3 dir = v3_add(v3_add(v3_scale(t, st * cos(ph)), v3_scale(b, st * sin(ph))),
+						 v3_scale(axis, ct));
+			double cn = v3_dot(dir, n);
+			if (cn <= 0 || v3_dot(dir, ng_f) <= 0)
+				continue;
+			/* the shadow ray ends at the near side of the sphere */
+			double tb = v3_dot(pc, dir), tl = tb - sqrt(fmax(0.0, l->r2 - (d2 - tb * tb)));
+			if (scene_occluded(W->scene, o, dir, tl))
+				continue;
+			double tm, um, vm;
+			bool fr;
+			if (monitor_hit(W, o, dir, tl, &tm, &um, &vm, &fr) >= 0)
+				continue;
+			sum += cn;
+		}
+		if (sum <= 0)
+			continue;
+		double f = sum * omega / (VT_PI * ns), ww[3];
+		for (int k = 0; k < 3; k++)
+			ww[k] = w[k] * albedo[k] * f;
+		emit(c, TRACE_LIGHT, l->slot, 0, 0, v3(0, 0, 0), ww, l->radiance);
+	}
+}
+
+/*
+ * A GGX microfacet vertex: sample h around the facing normal n, then reflect
+ * (probability F) or, if allow_refract, refract; else return 0 for "the
+ * coat let it through" (the diffuse base). Returns 1 reflect, 2 refract,
+ * -1 killed. *out gets the new direction, *g the weight G1(wi).
+ */
+static int ggx_vertex(struct ctx *c, struct vec3 d, struct vec3 n, double alpha, double eta,
+		      bool allow_refract, struct vec3 *out, double *g)
+{
+	struct vec3 t, b;
+	v3_basis(n, &t, &b);
+	struct vec3 wo = bsdf_to_local(v3_neg(d), t, b, n);
+	if (wo.z <= 1e-12)
+		return -1;
+	struct vec3 h = alpha > 0 ? bsdf_ggx_sample_vndf(wo, alpha, rng_uniform(c->rng),
+							  rng_uniform(c->rng))
+				  : v3(0, 0, 1);
+	double coh = v3_dot(wo, h);
+	if (coh <= 0)
+		return -1;
+	double ct, F = bsdf_fresnel(coh, eta, &ct);
+	double u = rng_uniform(c->rng);
+	struct vec3 wi;
+	int kind;
+	if (u < F) {
+		wi = v3_sub(v3_scale(h, 2 * coh), wo);
+		if (wi.z <= 0)
+			return -1;
+		kind = 1;
+	} else if (allow_refract) {
+		wi = bsdf_refract(v3_neg(wo), h, eta, coh, ct);
+		if (wi.z >= 0)
+			return -1;
+		kind = 2;
+	} else {
+		return 0;
+	}
+	*g = alpha > 0 ? bsdf_ggx_g1(wi, h, alpha) : 1.0;
+	*out = v3_norm(bsdf_to_world(wi, t, b, n));
+	return kind;
+}
+
+static void run_path(struct ctx *c, struct pstate p)
+{
+	const struct trace_world *W = c->w;
+	const struct scene *S = W->scene;
+
+	for (;;) {
+		if (p.depth >= W->max_depth || wmax(p.w) < c->cut) {
+			record(c, p.o, p.d, -1, -1, false, 0, 0, p.w);
+			return;
+		}
+		struct geom_hit h;
+		int k = scene_hit(S, p.o, p.d, INFINITY, &h);
+		double tend = k >= 0 ? h.t : INFINITY;
+		int med = S ? media_top(S, &p.m) : -1;
+		double tm = INFINITY, um = 0, vm = 0;
+		bool front = false;
+		int mi = -1;
+
+		if (med >= 0) {
+			const double *a = S->obj[med].mat.absorption;
+			if (tend == INFINITY) { /* escaped from inside a medium: only by a numerical slip */
+				record(c, p.o, p.d, -1, -1, false, 0, 0, p.w);
+				return;
+			}
+			for (int q = 0; q < 3; q++)
+				if (a[q] > 0)
+					p.w[q] *= exp(-a[q] * tend);
+		} else {
+			mi = monitor_hit(W, p.o, p.d, tend, &tm, &um, &vm, &front);
+			if (mi >= 0)
+				tend = tm;
+			if (!p.after_diffuse && !c->rec && lights_reachable(W, p.o, p.d, tend)) {
+				for (int i = 0; i < W->n_light; i++)
+					if (light_sphere_hit(&W->light[i], p.o, p.d, tend))
+						emit(c, TRACE_LIGHT, W->light[i].slot, 0, 0, p.d, p.w,
+						     W->light[i].radiance);
+			}
+			if (mi >= 0) {
+				if (front) {
+					emit(c, W->mon[mi].kind, 0, um, vm, p.d, p.w, NULL);
+					record(c, v3_madd(p.o, p.d, tm), p.d, -1, (int)W->mon[mi].kind,
+					       false, um, vm, p.w);
+				} else {
+					record(c, v3_madd(p.o, p.d, tm), p.d, -1, -1, false, 0, 0, p.w);
+				}
+				return;
+			}
+			if (k < 0) {
+				if (W->envmap)
+					emit(c, TRACE_ENV, 0, 0, 0, p.d, p.w, NULL);
+				record(c, p.o, p.d, -1, -1, false, 0, 0, p.w);
+				return;
+			}
+		}
+
+		const struct scene_material *mat = &S->obj[k].mat;
+		struct vec3 x = v3_madd(p.o, p.d, h.t);
+		bool entering = v3_dot(p.d, h.ng) < 0;
+		struct vec3 ng_f = entering ? h.ng : v3_neg(h.ng); /* facing the incoming side */
+		struct vec3 n_f = entering ? h.ns : v3_neg(h.ns);
+		if (v3_dot(p.d, n_f) >= 0)
+			n_f = ng_f; /* interpolated normal turned away: fall back to the true one */
+
+		if (mat->kind == SCENE_DIELECTRIC) {
+			struct media after = p.m;
+			double n1, n2;
+			bool real = true;
+			if (entering) {
+				int cur = med;
+				if (cur >= 0 && S->obj[cur].priority > S->obj[k].priority)
+					real = false;
+				n1 = media_ior(S, cur);
+				n2 = mat->ior;
+				if (!media_push(&after, k))
+					return;
+			} else {
+				if (media_has(&p.m, k)) {
+					if (med != k)
+						real = false;
+					media_remove(&after, k);
+				}
+				n1 = mat->ior;
+				n2 = media_ior(S, media_top(S, &after));
+			}
+			if (!real || n1 == n2) {
+				if (++p.falses > MAX_FALSE)
+					return;
+				p.m = after;
+				p.o = spawn(x, ng_f, -1);
+				continue;
+			}
+			double eta = n1 / n2;
+			p.depth++;
+			if (mat->roughness > 0) {
+				if (c->rec) {
+					record(c, x, p.d, k, -1, false, 0, 0, p.w);
+					return;
+				}
+				struct vec3 nd;
+				double g;
+				int r = ggx_vertex(c, p.d, n_f, mat->roughness, eta, true, &nd, &g);
+				if (r < 0)
+					return;
+				bool refl = r == 1;
+				if (v3_dot(nd, ng_f) * (refl ? 1 : -1) <= 0)
+					return;
+				for (int q = 0; q < 3; q++)
+					p.w[q] *= g;
+				if (!refl)
+					p.m = after;
+				p.o = spawn(x, ng_f, refl ? 1 : -1);
+				p.d = nd;
+				p.after_diffuse = false;
+				continue;
+			}
+			double ci = -v3_dot(p.d, n_f), ct;
+			double R = bsdf_fresnel(ci, eta, &ct);
+			struct vec3 rd = v3_norm(v3_madd(p.d, n_f, 2 * ci));
+			bool refl_ok = v3_dot(rd, ng_f) > 0;
+			struct pstate pr = p;
+			pr.o = spawn(x, ng_f, 1);
+			pr.d = rd;
+			pr.after_diffuse = false;
+			if (R >= 1.0) { /* total internal reflection */
+				if (!refl_ok)
+					return;
+				if (c->rec)
+					c->rec->n_smooth++;
+				record(c, x, rd, k, -1, true, 0, 0, p.w);
+				p = pr;
+				continue;
+			}
+			struct vec3 td = v3_norm(bsdf_refract(p.d, n_f, eta, ci, ct));
+			bool refr_ok = v3_dot(td, ng_f) < 0;
+			if (c->rec) {
+				unsigned bit = c->rec->n_smooth < 32 ? (c->rec->mask >> c->rec->n_smooth) & 1u : 0;
+				c->rec->n_smooth++;
+				double f = bit ? R : 1.0 - R;
+				for (int q = 0; q < 3; q++)
+					p.w[q] *= f;
+				if (bit) {
+					if (!refl_ok)
+						return;
+					for (int q = 0; q < 3; q++)
+						pr.w[q] = p.w[q];
+					record(c, x, rd, k, -1, false, 0, 0, p.w);
+					p = pr;
+				} else {
+					if (!refr_ok)
+						return;
+					record(c, x, td, k, -1, false, 0, 0, p.w);
+					p.m = after;
+					p.o = spawn(x, ng_f, -1);
+					p.d = td;
+					p.after_diffuse = false;
+				}
+				continue;
+			}
+			if (refl_ok) {
+				for (int q = 0; q < 3; q++)
+					pr.w[q] = p.w[q] * R;
+				push_branch(c, &pr);
+			}
+			if (!refr_ok)
+				return;
+			for (int q = 0; q < 3; q++)
+				p.w[q] *= 1.0 - R;
+			p.m = after;
+			p.o = spawn(x, ng_f, -1);
+			p.d = td;
+			p.after_diffuse = false;
+			continue;
+		}
+
+		p.depth++;
+		if (mat->kind == SCENE_MIRROR) {
+			struct vec3 rd = v3_norm(v3_madd(p.d, n_f, -2 * v3_dot(p.d, n_f)));
+			if (v3_dot(rd, ng_f) <= 0)
+				return;
+			for (int q = 0; q < 3; q++)
+				p.w[q] *= mat->reflectance[q];
+			record(c, x, rd, k, -1, false, 0, 0, p.w);
+			p.o = spawn(x, ng_f, 1);
+			p.d = rd;
+			p.after_diffuse = false;
+			continue;
+		}
+
+		/* diffuse, under an optional glossy coat */
+		if (c->rec) {
+			record(c, x, p.d, k, -1, false, 0, 0, p.w);
+			return;
+		}
+		if (mat->coat_ior > 0) {
+			struct vec3 nd;
+			double g;
+			int r = ggx_vertex(c, p.d, n_f, mat->coat_roughness, media_ior(S, med) / mat->coat_ior,
+					   false, &nd, &g);
+			if (r < 0)
+				return;
+			if (r == 1) {
+				if (v3_dot(nd, ng_f) <= 0)
+					return;
+				for (int q = 0; q < 3; q++)
+					p.w[q] *= g;
+				p.o = spawn(x, ng_f, 1);
+				p.d = nd;
+				p.after_diffuse = false;
+				continue;
+			}
+		}
+		if (med < 0 && W->n_light > 0)
+			nee(c, x, n_f, ng_f, p.w, mat->albedo);
+		for (int q = 0; q < 3; q++)
+			p.w[q] *= mat->albedo[q];
+		struct vec3 t, b;
+		v3_basis(n_f, &t, &b);
+		struct vec3 nd = bsdf_to_world(bsdf_cosine_sample(rng_uniform(c->rng), rng_uniform(c->rng)),
+					       t, b, n_f);
+		if (v3_dot(nd, ng_f) <= 0)
+			return;
+		p.o = spawn(x, ng_f, 1);
+		p.d = v3_norm(nd);
+		p.after_diffuse = true;
+	}
+}
+
+static void trace_start(struct ctx *c, struct vec3 org, struct vec3 dir, const double w0[3])
+{
+	struct pstate p;
+
+	memset(&p, 0, sizeof(p));
+	p.o = m3_apply(&c->w->to_obj, org);
+	p.d = m3_apply(&c->w->to_obj, v3_norm(dir));
+	for (int k = 0; k < 3; k++)
+		p.w[k] = w0[k];
+	c->cut = c->w->min_weight * wmax(w0);
+	c->sp = 0;
+	run_path(c, p);
+	while (c->sp > 0) {
+		c->sp--;
+		run_path(c, c->stack[c->sp]);
+	}
+}
+
+void trace_ray(const struct trace_world *w, struct vec3 org, struct vec3 dir, const double w0[3],
+	       struct rng *rng, trace_sink_fn sink, void *ctx)
+{
+	struct ctx c;
+
+	c.w = w;
+	c.rng = rng;
+	c.sink = sink;
+	c.sink_ctx = ctx;
+	c.rec = NULL;
+	trace_start(&c, org, dir, w0);
+}
+
+int trace_path(const struct trace_world *w, struct vec3 org, struct vec3 dir,
+	       unsigned reflect_mask, struct trace_vertex *v, int max_v)
+{
+	static const double one[3] = { 1, 1, 1 };
+	struct recorder rec = { reflect_mask, 0, v, 0, max_v > 0 ? max_v : 0 };
+	struct rng rng;
+	struct ctx *c = malloc(sizeof(*c));
+
+	if (!c)
+		return -ENOMEM;
+	rng_seed(&rng, 1);
+	c->w = w;
+	c->rng = &rng;
+	c->sink = NULL;
+	c->sink_ctx = NULL;
+	c->rec = &rec;
+	trace_start(c, org, dir, one);
+	free(c);
+	return rec.n;
+}

@@ -1,0 +1,204 @@
+#include "tests/sim/truth.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "lib/parallel.h"
+#include "lib/rng.h"
+#include "tests/sim/trace.h"
+
+struct alpha_ctx {
+	const struct rig_camera *cam;
+	const struct trace_world *world;
+	int depth;
+	struct vt_image *alpha;
+};
+
+static bool inside(const struct alpha_ctx *c, double x, double y)
+{
+	struct vec3 o, d;
+
+	rig_camera_ray(c->cam, x, y, &o, &d);
+	return trace_hits_object(c->world, o, d);
+}
+
+/*
+ * Coverage of the cell [x, x+s) x [y, y+s) given its corner values; the
+ * centre decides agreement, so features thinner than a cell between samples
+ * can be missed at the top level (the caller starts from a 4x4 grid).
+ */
+static double cover(const struct alpha_ctx *c, double x, double y, double s, bool c00, bool c10,
+		    bool c01, bool c11, int level)
+{
+	bool m = inside(c, x + s / 2, y + s / 2);
+	int n = c00 + c10 + c01 + c11 + m;
+
+	if ((n == 0 || n == 5) && level >= 2)
+		return n == 5 ? 1.0 : 0.0;
+	if (level >= c->depth)
+		return n / 5.0;
+	double h = s / 2;
+	bool t = inside(c, x + h, y), b = inside(c, x + h, y + s), l = inside(c, x, y + h),
+	     r = inside(c, x + s, y + h);
+	return 0.25 * (cover(c, x, y, h, c00, t, l, m, level + 1) +
+		       cover(c, x + h, y, h, t, c10, m, r, level + 1) +
+		       cover(c, x, y + h, h, l, m, c01, b, level + 1) +
+		       cover(c, x + h, y + h, h, m, r, b, c11, level + 1));
+}
+
+static void alpha_rows(void *ctx, size_t begin, size_t end, int thread)
+{
+	const struct alpha_ctx *c = ctx;
+
+	for (size_t y = begin; y < end; y++)
+		for (size_t x = 0; x < c->cam->width; x++) {
+			/* a 4x4 grid of sub-cells first, so thin stems are not skipped */
+			bool g[5][5];
+			double acc = 0;
+			for (int j = 0; j <= 4; j++)
+				for (int i = 0; i <= 4; i++)
+					g[j][i] = inside(c, (double)x + i / 4.0, (double)y + j / 4.0);
+			for (int j = 0; j < 4; j++)
+				for (int i = 0; i < 4; i++)
+					acc += cover(c, (double)x + i / 4.0, (double)y + j / 4.0, 0.25,
+						     g[j][i], g[j][i + 1], g[j + 1][i], g[j + 1][i + 1], 2);
+			c->alpha->data[y * c->cam->width + x] = (float)(acc / 16.0);
+		}
+}
+
+int truth_alpha(const struct rig *rig, const struct scene *scene, int camera,
+		double turntable_deg, const struct truth_alpha_opts *opts,
+		struct vt_image *alpha, struct vt_err *err)
+{
+	struct trace_setup setup = { .scene = scene, .rig = rig, .turntable_deg = turntable_deg };
+	struct trace_world *world = NULL;
+	struct alpha_ctx c;
+	int rc;
+
+	if (camera < 0 || (size_t)camera >= rig->n_cameras)
+		return vt_errf(err, -VT_ERANGE, "camera %d: the rig has %zu cameras", camera,
+			       rig->n_cameras);
+	if ((rc = trace_world_new(&setup, &world, err)))
+		return rc;
+	c.cam = &rig->cam[camera];
+	c.world = world;
+	c.depth = opts && opts->depth > 0 ? (opts->depth > 14 ? 14 : opts->depth) : 8;
+	c.alpha = alpha;
+	if ((rc = img_alloc(alpha, c.cam->width, c.cam->height, 1, err))) {
+		trace_world_free(world);
+		return rc;
+	}
+	par_for(c.cam->height, 1, opts ? opts->threads : 0, alpha_rows, &c);
+	trace_world_free(world);
+	return 0;
+}
+
+void truth_envmap_lookup(const struct vt_image *env, struct vec3 d, double rgb[3])
+{
+	double u, v;
+
+	trace_envmap_uv(d, &u, &v);
+	double fx = u - 0.5, fy = v - 0.5;
+	long x0 = (long)floor(fx), y0 = (long)floor(fy);
+	double ax = fx - (double)x0, ay = fy - (double)y0;
+	long W = (long)env->width, H = (long)env->height;
+
+	rgb[0] = rgb[1] = rgb[2] = 0;
+	for (int j = 0; j < 2; j++)
+		for (int i = 0; i < 2; i++) {
+			long x = ((x0 + i) % W + W) % W; /* longitude wraps */
+			long y = y0 + j < 0 ? 0 : y0 + j >= H ? H - 1 : y0 + j;
+			double wgt = (i ? ax : 1 - ax) * (j ? ay : 1 - ay);
+			const float *p = img_px(env, (size_t)x, (size_t)y);
+			for (int c = 0; c < 3; c++)
+				rgb[c] += wgt * p[c % env->channels];
+		}
+}
+
+struct render_ctx {
+	const struct rig_camera *cam;
+	const struct trace_world *world;
+	const struct vt_image *env;
+	int spp;
+	uint64_t seed;
+	struct vt_image *out, *alpha;
+};
+
+struct env_acc {
+	const struct vt_image *env;
+	double rgb[3];
+};
+
+static void env_sink(void *ctx, const struct trace_hit *h)
+{
+	struct env_acc *a = ctx;
+	double e[3];
+
+	if (h->kind != TRACE_ENV)
+		return;
+	truth_envmap_lookup(a->env, h->dir, e);
+	for (int c = 0; c < 3; c++)
+		a->rgb[c] += h->w[c] * e[c];
+}
+
+static void render_rows(void *ctx, size_t begin, size_t end, int thread)
+{
+	const struct render_ctx *r = ctx;
+	int side = (int)lrint(sqrt((double)r->spp));
+	bool strat = side * side == r->spp;
+
+	for (size_t y = begin; y < end; y++)
+		for (size_t x = 0; x < r->cam->width; x++) {
+			struct env_acc a = { r->env, { 0, 0, 0 } };
+			struct rng rng;
+			double w0[3] = { 1.0 / r->spp, 1.0 / r->spp, 1.0 / r->spp };
+			int hits = 0;
+			rng_seed(&rng, rng_hash(r->seed, (uint64_t)y * r->cam->width + x));
+			for (int s = 0; s < r->spp; s++) {
+				double jx = rng_uniform(&rng), jy = rng_uniform(&rng);
+				double sx = strat ? ((s % side) + jx) / side : jx;
+				double sy = strat ? ((s / side) + jy) / side : jy;
+				struct vec3 o, d;
+				rig_camera_ray(r->cam, (double)x + sx, (double)y + sy, &o, &d);
+				hits += trace_hits_object(r->world, o, d);
+				trace_ray(r->world, o, d, w0, &rng, env_sink, &a);
+			}
+			for (int c = 0; c < 3; c++)
+				img_px(r->out, x, y)[c] = (float)a.rgb[c];
+			if (r->alpha)
+				r->alpha->data[y * r->cam->width + x] = (float)hits / (float)r->spp;
+		}
+}
+
+int truth_render(const struct rig_camera *cam, const struct scene *scene, double turntable_deg,
+		 const struct vt_image *envmap, const struct truth_render_opts *opts,
+		 struct vt_image *out, struct vt_image *alpha, struct vt_err *err)
+{
+	struct trace_setup setup = { .scene = scene, .turntable_deg = turntable_deg,
+				     .envmap = envmap };
+	struct trace_world *world = NULL;
+	struct render_ctx r;
+	int rc;
+
+	if (!envmap || envmap->channels < 1 || envmap->width < 2 || envmap->height < 1)
+		return vt_errf(err, -VT_ERANGE, "truth-render: the environment map is empty");
+	if ((rc = trace_world_new(&setup, &world, err)))
+		return rc;
+	r.cam = cam;
+	r.world = world;
+	r.env = envmap;
+	r.spp = opts && opts->spp > 0 ? opts->spp : 64;
+	r.seed = opts && opts->seed ? opts->seed : 1;
+	r.out = out;
+	r.alpha = alpha;
+	if ((rc = img_alloc(out, cam->width, cam->height, 3, err)))
+		goto out;
+	if (alpha && (rc = img_alloc(alpha, cam->width, cam->height, 1, err))) {
+		img_free(out);
+		goto out;
+	}
+	par_for(cam->height, 1, opts ? opts->threads : 0, render_rows, &r);
+out:
+	trace_world_free(world);
+	return rc;
+}

@@ -1,0 +1,49 @@
+/*
+ * truth — exact answers the fitting stages and the renderer are judged by.
+ *
+ * truth_alpha(): true α of every camera pixel = the fraction of the pixel's
+ * area whose camera ray meets the object (area coverage, not transparency),
+ * by adaptive quad subdivision: a cell whose corners and centre agree is
+ * taken as uniform, a disagreeing one is split, down to 2^-depth of a pixel
+ * (default depth 8: coverage error well below 1e-3 on smooth silhouettes).
+ *
+ * truth_render(): the object alone in a lat-long environment map from any
+ * camera, supersampled; rays that miss the object see the map directly.
+ */
+#ifndef VT_TRUTH_H
+#define VT_TRUTH_H
+
+#include "lib/error.h"
+#include "lib/image.h"
+#include "lib/rig.h"
+#include "tests/sim/scene.h"
+
+struct truth_alpha_opts {
+	int depth;              /* subdivision levels below the pixel; default 8 */
+	int threads;            /* 0: par_threads() */
+};
+
+/* alpha (allocated here): camera width x height x 1 coverage in [0, 1]. */
+int truth_alpha(const struct rig *rig, const struct scene *scene, int camera,
+		double turntable_deg, const struct truth_alpha_opts *opts,
+		struct vt_image *alpha, struct vt_err *err);
+
+struct truth_render_opts {
+	int spp;                /* rays per pixel (square numbers stratify); default 64 */
+	uint64_t seed;
+	int threads;
+};
+
+/*
+ * Render `scene` at turntable_deg seen by camera `cam` (any pose, any size)
+ * inside envmap (lat-long RGB, trace_envmap_uv convention). out and, if not
+ * NULL, alpha (coverage estimated from the same rays) are allocated here.
+ */
+int truth_render(const struct rig_camera *cam, const struct scene *scene, double turntable_deg,
+		 const struct vt_image *envmap, const struct truth_render_opts *opts,
+		 struct vt_image *out, struct vt_image *alpha, struct vt_err *err);
+
+/* Bilinear lookup of a lat-long map in direction d (lab frame). */
+void truth_envmap_lookup(const struct vt_image *envmap, struct vec3 d, double rgb[3]);
+
+#endif

@@ -1,0 +1,423 @@
+/*
+ * Unit tests of workers/envmatte + workers/em_solver on synthetic pixels whose
+ * true transport is one or two known Gaussians on the monitor: the sweep
+ * responses are synthesised exactly as the rig shows them (the stripe constant
+ * per monitor pixel, the lobe's mass integrated over each pixel), independently
+ * of the model in em_solver.
+ */
+#include "tests/unit/check.h"
+
+#include <math.h>
+#include <time.h>
+
+#include "lib/rng.h"
+#include "workers/em_solver.h"
+#include "workers/envmatte.h"
+
+#define MW 480
+#define MH 270
+
+struct tlobe {
+	double a[3], u, v, smaj, smin, th;
+};
+
+static double phi(double z) { return 0.5 * erfc(-z * M_SQRT1_2); }
+
+/* Mass of each monitor pixel of a unit lobe (exact erf products when axis
+ * aligned; 8x8 midpoint sub-samples otherwise). */
+static void lobe_mass(const struct tlobe *l, double *mass)
+{
+	double c = cos(l->th), s = sin(l->th);
+	double a2 = l->smaj * l->smaj, b2 = l->smin * l->smin;
+	double suu = a2 * c * c + b2 * s * s, svv = a2 * s * s + b2 * c * c, suv = (a2 - b2) * c * s;
+	double det = suu * svv - suv * suv, iu = svv / det, iv = suu / det, iuv = -suv / det;
+	double norm = 1 / (2 * M_PI * sqrt(det));
+	bool aligned = fabs(suv) < 1e-12 * (suu + svv);
+	double ext = 8 * l->smaj + 2;
+	for (int j = 0; j < MH; j++)
+		for (int i = 0; i < MW; i++) {
+			double m = 0;
+			if (fabs(i + 0.5 - l->u) > ext || fabs(j + 0.5 - l->v) > ext) {
+				mass[j * MW + i] = 0;
+				continue;
+			}
+			if (aligned) {
+				double su = sqrt(suu), sv = sqrt(svv);
+				m = (phi((i + 1 - l->u) / su) - phi((i - l->u) / su)) *
+				    (phi((j + 1 - l->v) / sv) - phi((j - l->v) / sv));
+			} else {
+				for (int q = 0; q < 64; q++) {
+					double x = i + ((q & 7) + 0.5) / 8 - l->u;
+					double y = j + ((q >> 3) + 0.5) / 8 - l->v;
+					m += exp(-0.5 * (iu * x * x + 2 * iuv * x * y + iv * y * y));
+				}
+				m *= norm / 64;
+			}
+			mass[j * MW + i] = m;
+		}
+}
+
+struct tsweeps {
+	size_t n;
+	struct ems_sweep sw[400];
+};
+
+/* The plan's sweeps: nh horizontal, nv vertical, nd diagonal (and optionally anti-diagonal). */
+static void make_sweeps(struct tsweeps *t, int nh, int nv, int nd, int nad, double sigma)
+{
+	t->n = 0;
+	double r = M_SQRT1_2;
+	struct { double du, dv; int cnt; double len; } g[4] = {
+		{ 1, 0, nh, MW }, { 0, 1, nv, MH }, { r, r, nd, (MW + MH) * r },
+		{ r, -r, nad, MW * r + MH * r },
+	};
+	for (int k = 0; k < 4; k++)
+		for (int i = 0; i < g[k].cnt; i++) {
+			struct ems_sweep *s = &t->sw[t->n++];
+			s->du = g[k].du;
+			s->dv = g[k].dv;
+			s->offset_px = (i + 0.5) * g[k].len / g[k].cnt + (k == 3 ? -MH * r : 0);
+			s->sigma2 = sigma * sigma;
+			s->gain = 1;
+		}
+}
+
+static double mass_buf[2][MW * MH];
+static int nz_idx[2][MW * MH];
+
+/* y[3k + c] = sum over lobes of a_c * sum_pix mass * stripe(pixel centre). */
+static void synth(const struct tsweeps *t, const struct tlobe *l, int nl, float *y, double noise,
+		  uint64_t seed)
+{
+	struct rng r;
+	int nnz[2] = { 0, 0 };
+	rng_seed(&r, seed);
+	for (int i = 0; i < nl; i++) {
+		lobe_mass(&l[i], mass_buf[i]);
+		for (int p = 0; p < MW * MH; p++)
+			if (mass_buf[i][p] > 1e-15)
+				nz_idx[i][nnz[i]++] = p;
+	}
+	for (size_t k = 0; k < t->n; k++) {
+		const struct ems_sweep *s = &t->sw[k];
+		double resp[2] = { 0, 0 };
+		for (int q = 0; q < nl; q++)
+			for (int e = 0; e < nnz[q]; e++) {
+				int p = nz_idx[q][e], i = p % MW, j = p / MW;
+				double d = (i + 0.5) * s->du + (j + 0.5) * s->dv - s->offset_px;
+				double pv = s->gain * exp(-d * d / (2 * s->sigma2));
+				resp[q] += pv * mass_buf[q][p];
+			}
+		for (int c = 0; c < 3; c++) {
+			double v = 0;
+			for (int q = 0; q < nl; q++)
+				v += l[q].a[c] * resp[q];
+			y[3 * k + c] = (float)(v + noise * rng_normal(&r));
+		}
+	}
+}
+
+static struct em_sweepset ss;
+static struct tsweeps plan;
+static float ybuf[3 * 400];
+
+static void setup(int nh, int nv, int nd, int nad, double sigma)
+{
+	struct vt_err err = { "" };
+	em_sweepset_free(&ss);
+	make_sweeps(&plan, nh, nv, nd, nad, sigma);
+	int rc = em_sweepset_init(&ss, plan.sw, plan.n, MW, MH, &err);
+	if (rc)
+		printf("  sweepset: %s\n", err.msg);
+}
+
+static int fit(const struct tlobe *l, int nl, double noise, struct em_fit *f)
+{
+	struct em_opts o;
+	em_opts_default(&o);
+	synth(&plan, l, nl, ybuf, noise, 7);
+	struct em_work *w = em_work_new(&ss);
+	int rc = em_fit_pixel(&ss, &o, w, ybuf, f);
+	em_work_free(w);
+	return rc;
+}
+
+static bool fit_finite(const struct em_fit *f)
+{
+	if (!isfinite(f->residual))
+		return false;
+	for (int l = 0; l < EMS_MAX_LOBES; l++) {
+		const struct em_lobe *lo = &f->lobe[l];
+		double v[] = { lo->a[0], lo->a[1], lo->a[2], lo->u, lo->v, lo->sigma_major,
+			       lo->sigma_minor, lo->theta };
+		for (size_t i = 0; i < sizeof(v) / sizeof(v[0]); i++)
+			if (!isfinite(v[i]))
+				return false;
+	}
+	return true;
+}
+
+/* The analytic model against the exact pixel-integrated synthesis. */
+static void test_model_exact(void)
+{
+	setup(100, 75, 125, 0, 6);
+	struct tlobe cases[] = {
+		{ { 1, 1, 1 }, 200.5, 120.5, 0.2, 0.2, 0 },
+		{ { 1, 1, 1 }, 230, 140, 150, 110, 0.2 },
+		{ { 1, 1, 1 }, 2, 130, 6, 4, 0 },
+		{ { 1, 1, 1 }, 150.5, 100.0, 5, 2, 0.6 },
+		{ { 1, 1, 1 }, 240.0, 135.0, 40, 25, -0.3 },
+	};
+	for (size_t c = 0; c < 5; c++) {
+		synth(&plan, &cases[c], 1, ybuf, 0, 1);
+		double x[EMS_LOBE_PARAMS], pred[400], peak = 0, err = 0;
+		struct em_lobe l = { { 0 }, cases[c].u, cases[c].v, cases[c].smaj, cases[c].smin,
+				     cases[c].th };
+		em_params_from_lobe(&l, 3, x);
+		struct ems_problem p = { plan.n, plan.sw, NULL, NULL, MW, MH, c == 1 || c == 2 };
+		ems_predict(&p, 1, x, pred, NULL);
+		for (size_t k = 0; k < plan.n; k++) {
+			double yk = ybuf[3 * k] + ybuf[3 * k + 1] + ybuf[3 * k + 2];
+			peak = fmax(peak, yk);
+			err = fmax(err, fabs(pred[k] - yk));
+		}
+		if (!(err < 2e-3 * peak))
+			printf("  case %zu: max error %.3g of peak %.3g\n", c, err, peak);
+		CHECK(err < 2e-3 * peak);
+	}
+}
+
+static void test_single_oriented(void)
+{
+	setup(100, 75, 125, 0, 6);
+	struct tlobe l = { { 0.8, 0.6, 0.3 }, 173.4, 91.2, 4.0, 1.5, 0.7 };
+	struct em_fit f;
+	CHECK_OK(fit(&l, 1, 0, &f));
+	CHECK(f.count == 1);
+	CHECK_NEAR(f.lobe[0].u, l.u, 0.05);
+	CHECK_NEAR(f.lobe[0].v, l.v, 0.05);
+	CHECK_NEAR(f.lobe[0].sigma_major, l.smaj, 0.1);
+	CHECK_NEAR(f.lobe[0].sigma_minor, l.smin, 0.3);
+	CHECK_NEAR(f.lobe[0].theta, l.th, 0.05);
+	for (int c = 0; c < 3; c++)
+		CHECK_NEAR(f.lobe[0].a[c], l.a[c], 0.01 * l.a[c]);
+	CHECK(fit_finite(&f));
+}
+
+/* Mirror: a lobe far narrower than a monitor pixel keeps its position and weight. */
+static void test_subpixel_lobe(void)
+{
+	setup(100, 75, 125, 0, 6);
+	struct tlobe l = { { 0.9, 0.9, 0.9 }, 301.5, 77.5, 0.2, 0.2, 0 };
+	struct em_fit f;
+	CHECK_OK(fit(&l, 1, 0, &f));
+	CHECK(f.count == 1);
+	CHECK_NEAR(f.lobe[0].u, l.u, 0.1);
+	CHECK_NEAR(f.lobe[0].v, l.v, 0.1);
+	CHECK(f.lobe[0].sigma_major < 0.7);
+	CHECK_NEAR(f.lobe[0].a[0], 0.9, 0.01);
+	CHECK(fit_finite(&f));
+}
+
+/* Frosted: a lobe wider than a quarter of the monitor, cut by its edges. */
+static void test_wide_lobe(void)
+{
+	setup(100, 75, 125, 0, 6);
+	struct tlobe l = { { 0.5, 0.45, 0.4 }, 230, 140, 150, 110, 0.2 };
+	struct em_fit f;
+	CHECK_OK(fit(&l, 1, 0, &f));
+	CHECK(f.count >= 1);
+	CHECK_NEAR(f.lobe[0].u, l.u, 5);
+	CHECK_NEAR(f.lobe[0].v, l.v, 5);
+	CHECK_NEAR(f.lobe[0].sigma_major, l.smaj, 15);
+	CHECK_NEAR(f.lobe[0].a[0], l.a[0], 0.05);
+	CHECK(fit_finite(&f));
+}
+
+/* A lobe cut by the monitor's left edge. */
+static void test_edge_lobe(void)
+{
+	setup(100, 75, 125, 0, 6);
+	struct tlobe l = { { 0.7, 0.7, 0.7 }, 2.0, 130, 6, 4, 0 };
+	struct em_fit f;
+	CHECK_OK(fit(&l, 1, 0, &f));
+	CHECK(f.count >= 1);
+	CHECK_NEAR(f.lobe[0].u, l.u, 1.0);
+	CHECK_NEAR(f.lobe[0].v, l.v, 0.5);
+	CHECK_NEAR(f.lobe[0].a[0], l.a[0], 0.07);
+	CHECK(fit_finite(&f));
+}
+
+/* Two lobes one sigma apart. */
+static void test_two_close_lobes(void)
+{
+	setup(100, 75, 125, 0, 6);
+	struct tlobe l[2] = { { { 0.5, 0.5, 0.5 }, 200, 120, 4, 4, 0 },
+			      { { 0.35, 0.35, 0.35 }, 204, 120, 4, 4, 0 } };
+	struct em_fit f;
+	CHECK_OK(fit(l, 2, 0, &f));
+	CHECK(f.count == 2);
+	double ua = f.lobe[0].u, ub = f.lobe[1].u;
+	CHECK_NEAR(fmin(ua, ub), 200, 0.7);
+	CHECK_NEAR(fmax(ua, ub), 204, 0.7);
+	CHECK_NEAR(f.lobe[0].a[0] + f.lobe[1].a[0], 0.85, 0.03);
+	CHECK(fit_finite(&f));
+}
+
+/* Reflection + refraction: two far-apart lobes of different width. */
+static void test_two_far_lobes(void)
+{
+	setup(100, 75, 125, 0, 6);
+	struct tlobe l[2] = { { { 0.6, 0.5, 0.4 }, 120, 60, 3, 2, 0.3 },
+			      { { 0.1, 0.1, 0.1 }, 360, 200, 1, 1, 0 } };
+	struct em_fit f;
+	CHECK_OK(fit(l, 2, 0, &f));
+	CHECK(f.count == 2);
+	CHECK_NEAR(f.lobe[0].u, 120, 0.2);
+	CHECK_NEAR(f.lobe[0].v, 60, 0.2);
+	CHECK_NEAR(f.lobe[1].u, 360, 0.3);
+	CHECK_NEAR(f.lobe[1].v, 200, 0.3);
+	CHECK_NEAR(f.lobe[1].a[0], 0.1, 0.01);
+}
+
+/* With noise a single lobe stays single (the second must earn its keep). */
+static void test_no_overfit(void)
+{
+	setup(100, 75, 125, 0, 6);
+	struct tlobe l = { { 0.8, 0.8, 0.8 }, 250, 150, 3, 2, 0.4 };
+	struct em_fit f;
+	CHECK_OK(fit(&l, 1, 2e-3, &f));
+	CHECK(f.count == 1);
+	CHECK_NEAR(f.lobe[0].u, 250, 0.2);
+}
+
+/* Four directions only (Chuang et al.): h, v and both diagonals. */
+static void test_four_directions(void)
+{
+	setup(60, 40, 60, 60, 6);
+	struct tlobe l = { { 0.8, 0.6, 0.3 }, 173.4, 91.2, 4.0, 1.5, 0.7 };
+	struct em_fit f;
+	CHECK_OK(fit(&l, 1, 0, &f));
+	CHECK(f.count == 1);
+	CHECK_NEAR(f.lobe[0].u, l.u, 0.1);
+	CHECK_NEAR(f.lobe[0].v, l.v, 0.1);
+	CHECK_NEAR(f.lobe[0].theta, l.th, 0.1);
+	/* and the demo plan's sparse sweeps (8 / 6 / 10, sigma 24) */
+	setup(8, 6, 10, 0, 24);
+	CHECK_OK(fit(&l, 1, 0, &f));
+	CHECK(f.count >= 1);
+	CHECK_NEAR(f.lobe[0].u, l.u, 1.5);
+	CHECK_NEAR(f.lobe[0].v, l.v, 1.5);
+	CHECK(fit_finite(&f));
+}
+
+static void test_saturated_and_dark(void)
+{
+	setup(100, 75, 125, 0, 6);
+	struct em_opts o;
+	em_opts_default(&o);
+	struct em_work *w = em_work_new(&ss);
+	struct em_fit f;
+	for (size_t k = 0; k < 3 * plan.n; k++)
+		ybuf[k] = INFINITY;
+	CHECK_OK(em_fit_pixel(&ss, &o, w, ybuf, &f));
+	CHECK(f.count == 0 && f.residual == EM_RESIDUAL_SATURATED);
+	for (size_t k = 0; k < 3 * plan.n; k++)
+		ybuf[k] = NAN;
+	CHECK_OK(em_fit_pixel(&ss, &o, w, ybuf, &f));
+	CHECK(f.count == 0 && f.residual == EM_RESIDUAL_SATURATED);
+	for (size_t k = 0; k < 3 * plan.n; k++)
+		ybuf[k] = 0;
+	CHECK_OK(em_fit_pixel(&ss, &o, w, ybuf, &f));
+	CHECK(f.count == 0 && f.residual == 0);
+	struct rng r;
+	rng_seed(&r, 3);
+	for (size_t k = 0; k < 3 * plan.n; k++)
+		ybuf[k] = (float)(1e-6 * rng_normal(&r));
+	CHECK_OK(em_fit_pixel(&ss, &o, w, ybuf, &f));
+	CHECK(f.count == 0 && isfinite(f.residual) && f.residual >= 0);
+	/* partly saturated: the saturated sweeps are left out, the lobe still found */
+	struct tlobe l = { { 0.8, 0.8, 0.8 }, 250, 150, 3, 2, 0.4 };
+	synth(&plan, &l, 1, ybuf, 0, 1);
+	for (size_t k = 0; k < plan.n; k += 7)
+		ybuf[3 * k] = INFINITY;
+	CHECK_OK(em_fit_pixel(&ss, &o, w, ybuf, &f));
+	CHECK(f.count == 1);
+	CHECK_NEAR(f.lobe[0].u, 250, 0.1);
+	CHECK(fit_finite(&f));
+	em_work_free(w);
+}
+
+static void test_sweepset_errors(void)
+{
+	struct vt_err err = { "" };
+	struct em_sweepset s2;
+	make_sweeps(&plan, 20, 0, 0, 0, 6);
+	CHECK(em_sweepset_init(&s2, plan.sw, plan.n, MW, MH, &err) == -VT_ECONFIG);
+	CHECK(strstr(err.msg, "non-parallel") != NULL);
+	make_sweeps(&plan, 20, 20, 0, 0, 6);
+	plan.sw[3].offset_px = plan.sw[2].offset_px;
+	CHECK(em_sweepset_init(&s2, plan.sw, plan.n, MW, MH, &err) == -VT_ECONFIG);
+	CHECK(strstr(err.msg, "same direction and offset") != NULL);
+	make_sweeps(&plan, 20, 20, 0, 0, 6);
+	plan.sw[5].sigma2 = 0;
+	CHECK(em_sweepset_init(&s2, plan.sw, plan.n, MW, MH, &err) == -VT_ERANGE);
+	CHECK(strstr(err.msg, "sigma") != NULL);
+	make_sweeps(&plan, 20, 20, 0, 0, 6);
+	plan.sw[1].du = 3;
+	CHECK(em_sweepset_init(&s2, plan.sw, plan.n, MW, MH, &err) == -VT_ERANGE);
+}
+
+/* Per-pixel speed: the budget is ~100 us per pixel per core (issue 5). */
+static void test_speed(void)
+{
+	setup(100, 75, 125, 0, 6);
+	enum { N = 64 };
+	static float ys[N][3 * 400];
+	struct rng r;
+	rng_seed(&r, 11);
+	for (int i = 0; i < N; i++) {
+		struct tlobe l = { { 0.8, 0.7, 0.6 }, 50 + 380 * rng_uniform(&r),
+				   30 + 200 * rng_uniform(&r), 0.3 + 5 * rng_uniform(&r), 0.3, 0.5 };
+		l.smin = l.smaj * (0.3 + 0.7 * rng_uniform(&r));
+		synth(&plan, &l, 1, ys[i], 1e-3, (uint64_t)i);
+	}
+	struct em_opts o;
+	em_opts_default(&o);
+	struct em_work *w = em_work_new(&ss);
+	struct em_fit f;
+	struct timespec t0, t1;
+	clock_gettime(CLOCK_MONOTONIC, &t0);
+	int ones = 0;
+	for (int rep = 0; rep < 4; rep++)
+		for (int i = 0; i < N; i++) {
+			em_fit_pixel(&ss, &o, w, ys[i], &f);
+			ones += f.count == 1;
+		}
+	clock_gettime(CLOCK_MONOTONIC, &t1);
+	double us = ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / 1e3 / (4 * N);
+	printf("  envmatte: %.1f us per pixel (300 sweeps, 1 lobe, noise 1e-3), %d/%d single\n", us,
+	       ones, 4 * N);
+	CHECK(us < 1000);
+	CHECK(ones >= 4 * N - 8);
+	em_work_free(w);
+}
+
+int main(int argc, char **argv)
+{
+	check_init(argc, argv);
+	RUN(test_model_exact);
+	RUN(test_single_oriented);
+	RUN(test_subpixel_lobe);
+	RUN(test_wide_lobe);
+	RUN(test_edge_lobe);
+	RUN(test_two_close_lobes);
+	RUN(test_two_far_lobes);
+	RUN(test_no_overfit);
+	RUN(test_four_directions);
+	RUN(test_saturated_and_dark);
+	RUN(test_sweepset_errors);
+	RUN(test_speed);
+	em_sweepset_free(&ss);
+	return check_done();
+}

@@ -1,0 +1,226 @@
+/* Unit tests of daemon/journal: replay, and a file cut at every byte offset or corrupted. */
+#include <fcntl.h>
+#include <stdio.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include "daemon/journal.h"
+#include "tests/unit/check.h"
+
+struct seen {
+	uint64_t n;
+	uint64_t last_seq;
+	int bad;
+};
+
+static void count_cb(void *user, uint64_t seq, enum jr_type type, const void *payload,
+		     size_t len)
+{
+	struct seen *s = user;
+	char want[64];
+
+	/* payload of record seq is "record <seq>" repeated (seq % 5) times */
+	size_t n = 0;
+	for (uint64_t k = 0; k < seq % 5; k++)
+		n += (size_t)snprintf(want + n, sizeof(want) - n, "r%llu", (unsigned long long)seq);
+	if (len != n || memcmp(payload, want, n) || type != (seq % 2 ? JR_STEP_DONE : JR_NOTE) ||
+	    seq != s->last_seq + 1)
+		s->bad++;
+	s->last_seq = seq;
+	s->n++;
+}
+
+static size_t make_payload(uint64_t seq, char *buf, size_t size)
+{
+	size_t n = 0;
+
+	for (uint64_t k = 0; k < seq % 5; k++)
+		n += (size_t)snprintf(buf + n, size - n, "r%llu", (unsigned long long)seq);
+	return n;
+}
+
+#define N_REC 12
+
+/* Write a journal of N_REC records; record end offsets into ends[]. */
+static void write_journal(const char *path, size_t *ends)
+{
+	struct journal *j;
+	struct vt_err err;
+
+	unlink(path);
+	CHECK_OK(jr_open(path, NULL, NULL, &j, NULL, &err));
+	if (!j)
+		return;
+	for (uint64_t s = 1; s <= N_REC; s++) {
+		char buf[64];
+		size_t n = make_payload(s, buf, sizeof(buf));
+		CHECK_OK(jr_append(j, s % 2 ? JR_STEP_DONE : JR_NOTE, buf, n, s % 3 == 0, &err));
+		ends[s - 1] = (s == 1 ? 0 : ends[s - 2]) + JR_HEADER_BYTES + n + JR_TRAILER_BYTES;
+	}
+	jr_close(j);
+}
+
+static size_t read_file(const char *path, unsigned char *buf, size_t size)
+{
+	int fd = open(path, O_RDONLY);
+	ssize_t n = fd >= 0 ? read(fd, buf, size) : -1;
+	if (fd >= 0)
+		close(fd);
+	return n < 0 ? 0 : (size_t)n;
+}
+
+static void write_bytes(const char *path, const unsigned char *buf, size_t n)
+{
+	int fd = open(path, O_WRONLY | O_CREAT | O_TRUNC, 0644);
+	CHECK(fd >= 0);
+	if (fd < 0)
+		return;
+	CHECK(write(fd, buf, n) == (ssize_t)n);
+	close(fd);
+}
+
+static void test_roundtrip(void)
+{
+	char path[512];
+	size_t ends[N_REC];
+	struct journal *j = NULL;
+	struct jr_replay_info info;
+	struct seen s = {0, 0, 0};
+	struct vt_err err;
+
+	snprintf(path, sizeof(path), "%s/journal", check_tmpdir());
+	write_journal(path, ends);
+	CHECK_OK(jr_open(path, count_cb, &s, &j, &info, &err));
+	CHECK(s.n == N_REC && s.bad == 0);
+	CHECK(info.records == N_REC && info.discarded_bytes == 0 && info.valid_bytes == ends[N_REC - 1]);
+	CHECK(j && jr_next_seq(j) == N_REC + 1);
+	/* appending after replay continues the sequence */
+	{
+		char buf[64];
+		size_t n = make_payload(N_REC + 1, buf, sizeof(buf));
+		CHECK_OK(jr_append(j, (N_REC + 1) % 2 ? JR_STEP_DONE : JR_NOTE, buf, n, true, &err));
+	}
+	jr_close(j);
+	s = (struct seen){0, 0, 0};
+	CHECK_OK(jr_open(path, count_cb, &s, &j, &info, &err));
+	CHECK(s.n == N_REC + 1 && s.bad == 0);
+	jr_close(j);
+}
+
+/* A crash can cut the file anywhere: every prefix replays to the last whole record. */
+static void test_cut_every_offset(void)
+{
+	char path[512], cut[600];
+	size_t ends[N_REC], total;
+	unsigned char buf[8192];
+	int failures = 0;
+
+	snprintf(path, sizeof(path), "%s/journal", check_tmpdir());
+	snprintf(cut, sizeof(cut), "%s.cut", path);
+	write_journal(path, ends);
+	total = read_file(path, buf, sizeof(buf));
+	CHECK(total == ends[N_REC - 1]);
+	for (size_t len = 0; len <= total; len++) {
+		struct journal *j = NULL;
+		struct jr_replay_info info;
+		struct seen s = {0, 0, 0};
+		struct vt_err err;
+		struct stat st;
+		uint64_t whole = 0;
+		while (whole < N_REC && ends[whole] <= len)
+			whole++;
+		write_bytes(cut, buf, len);
+		if (jr_open(cut, count_cb, &s, &j, &info, &err) != 0 || s.n != whole || s.bad ||
+		    info.valid_bytes != (whole ? ends[whole - 1] : 0) ||
+		    info.discarded_bytes != len - info.valid_bytes)
+			failures++;
+		/* the torn tail is gone from the file, and the next append lands cleanly */
+		if (stat(cut, &st) != 0 || (uint64_t)st.st_size != info.valid_bytes)
+			failures++;
+		if (j) {
+			char p[64];
+			size_t n = make_payload(whole + 1, p, sizeof(p));
+			if (jr_append(j, (whole + 1) % 2 ? JR_STEP_DONE : JR_NOTE, p, n, false, &err))
+				failures++;
+			jr_close(j);
+			j = NULL;
+			s = (struct seen){0, 0, 0};
+			if (jr_open(cut, count_cb, &s, &j, &info, &err) || s.n != whole + 1 || s.bad)
+				failures++;
+			jr_close(j);
+		}
+	}
+	if (failures)
+		printf("  %d failures over %zu cut offsets\n", failures, total + 1);
+	CHECK(failures == 0);
+}
+
+/* A flipped byte anywhere loses its record and everything after it, never more. */
+static void test_corrupt_every_byte(void)
+{
+	char path[512], bad[600];
+	size_t ends[N_REC], total;
+	unsigned char buf[8192];
+	int failures = 0;
+
+	snprintf(path, sizeof(path), "%s/journal", check_tmpdir());
+	snprintf(bad, sizeof(bad), "%s.bad", path);
+	write_journal(path, ends);
+	total = read_file(path, buf, sizeof(buf));
+	for (size_t off = 0; off < total; off++) {
+		for (int pass = 0; pass < 2; pass++) {
+			struct journal *j = NULL;
+			struct jr_replay_info info;
+			struct seen s = {0, 0, 0};
+			struct vt_err err;
+			uint64_t rec = 0;
+			unsigned char save = buf[off];
+			while (ends[rec] <= off)
+				rec++;
+			buf[off] = pass ? (unsigned char)~save : (unsigned char)(save ^ 0x01);
+			write_bytes(bad, buf, total);
+			buf[off] = save;
+			/* records before the damaged one survive, the rest is discarded */
+			if (jr_open(bad, count_cb, &s, &j, &info, &err) != 0 || s.n != rec ||
+			    s.bad || info.valid_bytes != (rec ? ends[rec - 1] : 0))
+				failures++;
+			jr_close(j);
+		}
+	}
+	if (failures)
+		printf("  %d failures over %zu corrupted bytes\n", failures, total);
+	CHECK(failures == 0);
+}
+
+static void test_garbage_file(void)
+{
+	char path[512];
+	unsigned char junk[3000];
+	struct journal *j = NULL;
+	struct jr_replay_info info;
+	struct vt_err err;
+
+	snprintf(path, sizeof(path), "%s/journal", check_tmpdir());
+	for (size_t i = 0; i < sizeof(junk); i++)
+		junk[i] = (unsigned char)(i * 131 + 7);
+	/* a plausible header announcing a huge payload */
+	memcpy(junk, "VTJR\xff\xff\xff\x7f\x01\0\0\0\0\0\0\0", 16);
+	write_bytes(path, junk, sizeof(junk));
+	CHECK_OK(jr_open(path, NULL, NULL, &j, &info, &err));
+	CHECK(info.records == 0 && info.discarded_bytes == sizeof(junk));
+	CHECK(j && jr_next_seq(j) == 1);
+	jr_close(j);
+	CHECK(jr_open("/nonexistent/dir/journal", NULL, NULL, &j, &info, &err) < 0 && !j);
+	CHECK(strstr(err.msg, "/nonexistent/dir/journal") != NULL);
+}
+
+int main(int argc, char **argv)
+{
+	check_init(argc, argv);
+	RUN(test_roundtrip);
+	RUN(test_cut_every_offset);
+	RUN(test_corrupt_every_byte);
+	RUN(test_garbage_file);
+	return check_done();
+}

@@ -1,0 +1,665 @@
+/*
+ * Physics of the simulator's ray tracer (tests/sim/trace) against formulas
+ * written out here, independently of the tracer's own helpers: undeviated
+ * central ray, Snell exit directions through a sphere, Fresnel, total
+ * internal reflection, Beer–Lambert through a slab, the law of reflection,
+ * Lambert's cos / r^2, nested media, energy per ray, determinism.
+ */
+#include "tests/unit/check.h"
+
+#include <stdint.h>
+
+#include "lib/rig.h"
+#include "lib/rng.h"
+#include "tests/sim/ply.h"
+#include "tests/sim/scene.h"
+#include "tests/sim/trace.h"
+
+#define DEGR (3.14159265358979323846 / 180.0)
+
+/* ---- independent formulas ---- */
+
+/* Fresnel in the trigonometric form (Born & Wolf): Rs = sin^2(i-t)/sin^2(i+t), Rp = tan^2/tan^2. */
+static double fresnel_trig(double ti, double n1, double n2)
+{
+	if (ti < 1e-12) {
+		double r = (n1 - n2) / (n1 + n2);
+		return r * r;
+	}
+	double st = n1 / n2 * sin(ti);
+	if (st >= 1)
+		return 1;
+	double tt = asin(st);
+	double rs = sin(ti - tt) / sin(ti + tt), rp = tan(ti - tt) / tan(ti + tt);
+	return 0.5 * (rs * rs + rp * rp);
+}
+
+/* ---- fixtures ---- */
+
+struct hits {
+	int n;
+	struct trace_hit h[4096];
+};
+
+static void collect(void *ctx, const struct trace_hit *hit)
+{
+	struct hits *hs = ctx;
+	if (hs->n < 4096)
+		hs->h[hs->n++] = *hit;
+}
+
+/* The simulator rig's monitors (as etc/rig-sim.json), lights given by the caller. */
+static void make_rig(struct rig *rig, int n_mon)
+{
+	memset(rig, 0, sizeof(*rig));
+	rig->n_monitors = (size_t)n_mon;
+	struct rig_monitor *b = &rig->mon[RIG_BACK], *m = &rig->mon[RIG_BOTTOM];
+	strcpy(b->name, "back");
+	b->width_px = 960;
+	b->height_px = 540;
+	b->pitch_mm = 1.0;
+	b->origin = v3(-480, 320, 390);
+	b->u_axis = v3(1, 0, 0);
+	b->v_axis = v3(0, 0, -1);
+	strcpy(m->name, "bottom");
+	m->width_px = 640;
+	m->height_px = 360;
+	m->pitch_mm = 0.75;
+	m->origin = v3(-240, 135, 0);
+	m->u_axis = v3(1, 0, 0);
+	m->v_axis = v3(0, -1, 0);
+	m->on_turntable = true;
+	rig->light_arc_z0_mm = 0;
+}
+
+static void add_light(struct rig *rig, double el_deg, double az_deg, double dist, double radius,
+		      double radiance)
+{
+	struct rig_light *l = &rig->light[rig->n_lights++];
+	l->elevation_deg = el_deg;
+	l->azimuth_deg = az_deg;
+	l->distance_mm = dist;
+	l->radius_mm = radius;
+	l->radiance[0] = l->radiance[1] = l->radiance[2] = radiance;
+}
+
+static struct scene *load(const char *path)
+{
+	struct scene *s = NULL;
+	struct vt_err err = { "" };
+	if (scene_load(path, &s, &err)) {
+		printf("  %s\n", err.msg);
+		return NULL;
+	}
+	return s;
+}
+
+static struct trace_world *world(const struct scene *s, const struct rig *rig, double tt,
+				 const struct vt_image *env, double min_w, int depth)
+{
+	static const double arc0 = 0;
+	struct trace_setup st = { s, rig, tt, &arc0, rig && rig->n_lights ? 1 : 0, env, depth,
+				  min_w, 0 };
+	struct trace_world *w = NULL;
+	struct vt_err err = { "" };
+	if (trace_world_new(&st, &w, &err))
+		printf("  trace_world_new: %s\n", err.msg);
+	return w;
+}
+
+static void write_text(const char *path, const char *text)
+{
+	FILE *f = fopen(path, "w");
+	if (!f)
+		exit(2);
+	fputs(text, f);
+	fclose(f);
+}
+
+/* A box mesh [x0,x1]x[y0,y1]x[z0,z1] as PLY plus a one-object scene using it. */
+static struct scene *box_scene(double x0, double x1, double y0, double y1, double z0, double z1,
+			       const char *material)
+{
+	const char *dir = check_tmpdir();
+	double v[24];
+	for (int i = 0; i < 8; i++) {
+		v[3 * i] = (i & 1) ? x1 : x0;
+		v[3 * i + 1] = (i & 2) ? y1 : y0;
+		v[3 * i + 2] = (i & 4) ? z1 : z0;
+	}
+	/* outward counter-clockwise faces */
+	uint32_t t[36] = { 0, 2, 1, 1, 2, 3, 4, 5, 6, 5, 7, 6, 0, 1, 4, 1, 5, 4,
+			   2, 6, 3, 3, 6, 7, 0, 4, 2, 2, 4, 6, 1, 3, 5, 3, 7, 5 };
+	struct ply_mesh m = { 8, 12, v, t };
+	char path[512], json[2048];
+	snprintf(path, sizeof(path), "%s/box.ply", dir);
+	if (ply_save(path, &m, true, NULL))
+		return NULL;
+	snprintf(json, sizeof(json),
+		 "{\"name\": \"box\", \"objects\": [{\"name\": \"box\", \"shape\": "
+		 "{\"type\": \"mesh\", \"ply\": \"box.ply\"}, \"material\": %s}]}", material);
+	snprintf(path, sizeof(path), "%s/box.json", dir);
+	write_text(path, json);
+	return load(path);
+}
+
+/* ---- tests ---- */
+
+static void test_center_ray_undeviated(void)
+{
+	struct scene *s = load("tests/sim/scenes/glass-sphere.json");
+	struct rig rig;
+	make_rig(&rig, 2);
+	static const double one[3] = { 1, 1, 1 };
+	struct rng rng;
+	rng_seed(&rng, 7);
+	for (int k = 0; k < 2 && s; k++) {
+		double tt = k ? 37.5 : 0; /* the sphere is centred on the axis: any angle */
+		struct trace_world *w = world(s, &rig, tt, NULL, 1e-13, 64);
+		struct hits *hs = calloc(1, sizeof(*hs));
+		trace_ray(w, v3(0, -650, 45), v3(0, 1, 0), one, &rng, collect, hs);
+		double sum = 0;
+		int nb = 0;
+		for (int i = 0; i < hs->n; i++) {
+			CHECK(hs->h[i].kind == TRACE_BACK);
+			/* the back monitor at y = 320: x = 0 -> u = 480, z = 45 -> v = 390 - 45 */
+			CHECK_NEAR(hs->h[i].u, 480, 1e-9);
+			CHECK_NEAR(hs->h[i].v, 345, 1e-9);
+			sum += hs->h[i].w[0];
+			nb++;
+		}
+		CHECK(nb >= 2);
+		/* forward: T^2 (1 + R^2 + R^4 + ...) = (1 - R) / (1 + R), R = 0.04 */
+		CHECK_NEAR(sum, 0.96 / 1.04, 1e-10);
+		free(hs);
+		trace_world_free(w);
+	}
+	scene_free(s);
+}
+
+/* Exit direction of a ray refracted twice by a sphere: deviation 2 (ti - tt) towards the centre. */
+static struct vec3 snell_sphere_exit(struct vec3 o, struct vec3 d, struct vec3 c, double R, double n,
+				     double *T_total)
+{
+	struct vec3 oc = v3_sub(c, o);
+	struct vec3 e = v3_sub(oc, v3_scale(d, v3_dot(oc, d)));
+	double b = v3_len(e);
+	double ti = asin(b / R), tt = asin(sin(ti) / n), dev = 2 * (ti - tt);
+	struct vec3 eh = v3_scale(e, 1 / b);
+	double T = 1 - fresnel_trig(ti, 1, n);
+	*T_total = T * T; /* the inner angle is tt both times: same T by reciprocity */
+	return v3_add(v3_scale(d, cos(dev)), v3_scale(eh, sin(dev)));
+}
+
+static void test_snell_exit_directions(void)
+{
+	struct scene *s = load("tests/sim/scenes/glass-sphere.json");
+	struct vt_image env = { 4, 2, 3, NULL };
+	static const double one[3] = { 1, 1, 1 };
+	const double bs[] = { 0.5, 5, 17.3, 30, 36, 39.5 };
+	struct rng rng;
+	rng_seed(&rng, 3);
+	if (!s)
+		return;
+	for (int k = 0; k < 2; k++) {
+		double tt = k ? -71 : 0;
+		struct trace_world *w = world(s, NULL, tt, &env, 1e-13, 64);
+		for (size_t i = 0; i < sizeof(bs) / sizeof(bs[0]); i++) {
+			/* an oblique ray whose line passes bs[i] from the centre (0, 0, 45) */
+			struct vec3 d = v3_norm(v3(0.3, 1, -0.2)), c = v3(0, 0, 45);
+			struct vec3 side = v3_norm(v3_cross(d, v3(0.2, 0.1, 1)));
+			struct vec3 o = v3_add(v3_madd(c, d, -500), v3_scale(side, bs[i]));
+			double T2;
+			struct vec3 ex = snell_sphere_exit(o, d, c, 40, 1.5, &T2);
+			/* the unsplit refract-refract path */
+			struct trace_vertex v[8];
+			int nv = trace_path(w, o, d, 0, v, 8);
+			CHECK(nv == 3);
+			if (nv == 3) {
+				CHECK(v[0].object == 0 && v[1].object == 0 && v[2].object == -1);
+				CHECK_NEAR(v[1].dir.x, ex.x, 1e-9);
+				CHECK_NEAR(v[1].dir.y, ex.y, 1e-9);
+				CHECK_NEAR(v[1].dir.z, ex.z, 1e-9);
+				CHECK_NEAR(v[1].w[0], T2, 1e-10); /* grazing: R is steep in the angle */
+				/* both vertices on the sphere */
+				CHECK_NEAR(v3_len(v3_sub(v[0].p, c)), 40, 1e-9);
+				CHECK_NEAR(v3_len(v3_sub(v[1].p, c)), 40, 1e-9);
+			}
+			/* the full split trace reports the same direction with weight T^2 */
+			struct hits *hs = calloc(1, sizeof(*hs));
+			trace_ray(w, o, d, one, &rng, collect, hs);
+			int found = 0;
+			for (int j = 0; j < hs->n; j++)
+				if (hs->h[j].kind == TRACE_ENV && fabs(hs->h[j].w[0] - T2) < 1e-10 &&
+				    v3_len(v3_sub(hs->h[j].dir, ex)) < 1e-9)
+					found++;
+			CHECK(found == 1);
+			free(hs);
+		}
+		trace_world_free(w);
+	}
+	scene_free(s);
+}
+
+static void test_fresnel(void)
+{
+	struct scene *s = load("tests/sim/scenes/glass-sphere.json");
+	struct vt_image env = { 4, 2, 3, NULL };
+	static const double one[3] = { 1, 1, 1 };
+	struct rng rng;
+	rng_seed(&rng, 5);
+	if (!s)
+		return;
+	struct trace_world *w = world(s, NULL, 0, &env, 1e-14, 200);
+	struct trace_vertex v[8];
+	/* normal incidence: R = ((1.5 - 1) / (1.5 + 1))^2 = 0.04 */
+	int nv = trace_path(w, v3(0, -650, 45), v3(0, 1, 0), 1u, v, 8);
+	CHECK(nv >= 1);
+	CHECK_NEAR(v[0].w[0], 0.04, 1e-15);
+	CHECK_NEAR(v[0].dir.y, -1, 1e-15);
+	for (int a = 0; a <= 89; a += 4) {
+		double ti = a * DEGR, b = 40 * sin(ti);
+		struct vec3 o = v3(b, -650, 45), d = v3(0, 1, 0);
+		double Rt, Tt;
+		CHECK(trace_path(w, o, d, 1u, v, 2) >= 1);
+		Rt = v[0].w[0];
+		CHECK(trace_path(w, o, d, 0u, v, 2) >= 1);
+		Tt = v[0].w[0];
+		CHECK_NEAR(Rt, fresnel_trig(ti, 1, 1.5), 1e-12);
+		CHECK_NEAR(Rt + Tt, 1, 1e-15);
+		/* the whole split tree of a clear sphere loses nothing: sum of escapes = 1 */
+		struct hits *hs = calloc(1, sizeof(*hs));
+		trace_ray(w, o, d, one, &rng, collect, hs);
+		double sum = 0;
+		for (int j = 0; j < hs->n; j++)
+			sum += hs->h[j].w[1];
+		CHECK_NEAR(sum, 1, 1e-9);
+		free(hs);
+	}
+	trace_world_free(w);
+	scene_free(s);
+}
+
+static void test_total_internal_reflection(void)
+{
+	struct scene *s = box_scene(-50, 50, -50, 50, 0, 100, "{\"type\": \"dielectric\", \"ior\": 1.5}");
+	struct vt_image env = { 4, 2, 3, NULL };
+	static const double one[3] = { 1, 1, 1 };
+	struct rng rng;
+	rng_seed(&rng, 9);
+	if (!s)
+		return;
+	struct trace_world *w = world(s, NULL, 0, &env, 1e-14, 40);
+	/* inside the glass cube: 54.7 deg from every face normal > critical 41.8 deg: trapped */
+	struct vec3 o = v3(3, -7, 41), d = v3_norm(v3(1, 1, 1));
+	struct trace_vertex v[64];
+	int nv = trace_path(w, o, d, 0, v, 64);
+	CHECK(nv == 41); /* 40 vertices, all TIR, then the depth limit */
+	struct vec3 din = d;
+	for (int i = 0; i + 1 < nv; i++) {
+		CHECK(v[i].tir);
+		CHECK_NEAR(v[i].w[0], 1, 0);
+		/* a face of the cube: the component along its normal flips, the rest stay */
+		struct vec3 dout = v[i].dir;
+		int flipped = (fabs(dout.x + din.x) < 1e-12) + (fabs(dout.y + din.y) < 1e-12) +
+			      (fabs(dout.z + din.z) < 1e-12);
+		CHECK(flipped == 1);
+		CHECK_NEAR(fabs(dout.x), fabs(din.x), 1e-12);
+		CHECK_NEAR(fabs(dout.y), fabs(din.y), 1e-12);
+		CHECK_NEAR(fabs(dout.z), fabs(din.z), 1e-12);
+		din = dout;
+	}
+	struct hits *hs = calloc(1, sizeof(*hs));
+	trace_ray(w, o, d, one, &rng, collect, hs);
+	CHECK(hs->n == 0);
+	/* 1 degree inside the critical angle onto the top face: it gets out, Snell holds */
+	double tc = asin(1 / 1.5), ti = tc - 1 * DEGR;
+	d = v3(sin(ti), 0, cos(ti));
+	nv = trace_path(w, v3(0, 0, 50), d, 0, v, 8);
+	CHECK(nv == 2 && !v[0].tir);
+	CHECK_NEAR(v[0].dir.x, 1.5 * sin(ti), 1e-12);
+	CHECK_NEAR(v[0].w[0], 1 - fresnel_trig(ti, 1.5, 1), 1e-12);
+	/* and 1 degree past it, total reflection */
+	ti = tc + 1 * DEGR;
+	nv = trace_path(w, v3(0, 0, 50), v3(sin(ti), 0, cos(ti)), 0, v, 2);
+	CHECK(nv >= 1 && v[0].tir);
+	CHECK_NEAR(v[0].dir.z, -cos(ti), 1e-12);
+	free(hs);
+	trace_world_free(w);
+	scene_free(s);
+}
+
+static void test_beer_lambert_slab(void)
+{
+	const double a[3] = { 0.01, 0.03, 0.1 }, thick = 10, n = 1.5;
+	struct scene *s = box_scene(-200, 200, -200, 200, 20, 20 + thick,
+				    "{\"type\": \"dielectric\", \"ior\": 1.5, "
+				    "\"absorption\": [0.01, 0.03, 0.1]}");
+	struct vt_image env = { 4, 2, 3, NULL };
+	static const double one[3] = { 1, 1, 1 };
+	struct rng rng;
+	rng_seed(&rng, 11);
+	if (!s)
+		return;
+	struct trace_world *w = world(s, NULL, 0, &env, 1e-15, 100);
+	for (int deg = 0; deg <= 60; deg += 30) {
+		double ti = deg * DEGR, tt = asin(sin(ti) / n), len = thick / cos(tt);
+		double R = fresnel_trig(ti, 1, n), T = 1 - R;
+		struct vec3 d = v3(sin(ti), 0, -cos(ti));
+		struct hits *hs = calloc(1, sizeof(*hs));
+		trace_ray(w, v3(-30 * sin(ti), 0, 100), d, one, &rng, collect, hs);
+		double fw[3] = { 0, 0, 0 };
+		for (int j = 0; j < hs->n; j++)
+			if (v3_dot(hs->h[j].dir, d) > 1 - 1e-12)
+				for (int c = 0; c < 3; c++)
+					fw[c] += hs->h[j].w[c];
+		for (int c = 0; c < 3; c++) {
+			double e = exp(-a[c] * len);
+			/* T e^-ad through, plus the inter-reflections T^2 R^2k e^-(2k+1)ad */
+			double expect = T * T * e / (1 - R * R * e * e);
+			CHECK_NEAR(fw[c], expect, 1e-10);
+			if (c == 2)
+				CHECK(fw[c] < 0.5 * fw[0]); /* the attenuation really differs per channel */
+		}
+		free(hs);
+	}
+	trace_world_free(w);
+	scene_free(s);
+}
+
+static void test_mirror_reflection_law(void)
+{
+	struct scene *s = load("tests/sim/scenes/mirror-ball.json");
+	struct rig rig;
+	make_rig(&rig, 2);
+	static const double one[3] = { 1, 1, 1 };
+	struct rng rng;
+	rng_seed(&rng, 13);
+	if (!s)
+		return;
+	struct trace_world *w = world(s, &rig, 12, NULL, 0, 0);
+	struct vec3 c = v3(0, 0, 45);
+	for (int i = 0; i < 40; i++) {
+		double b = 39.9 * i / 40.0, ph = i * 0.7;
+		struct vec3 d = v3_norm(v3(0.1 * sin(i), 1, 0.05 * cos(i)));
+		struct vec3 side = v3_norm(v3_cross(d, v3(cos(ph), 0, sin(ph))));
+		struct vec3 o = v3_add(v3_madd(c, d, -600), v3_scale(side, b));
+		struct trace_vertex v[4];
+		int nv = trace_path(w, o, d, 0, v, 4);
+		CHECK(nv == 2);
+		if (nv != 2)
+			continue;
+		struct vec3 nrm = v3_scale(v3_sub(v[0].p, c), 1 / 40.0);
+		CHECK_NEAR(v3_len(v3_sub(v[0].p, c)), 40, 1e-9);
+		/* angle of incidence = angle of reflection, in the plane of incidence */
+		CHECK_NEAR(v3_dot(v[0].dir, nrm), -v3_dot(d, nrm), 1e-12);
+		CHECK_NEAR(v3_dot(v[0].dir, v3_cross(d, nrm)), 0, 1e-12);
+		CHECK_NEAR(v[0].w[0], 0.9, 1e-15);
+		CHECK_NEAR(v[0].w[2], 0.85, 1e-15);
+		/* where the reflected ray meets the back monitor (y = 320), independently */
+		if (v[0].dir.y > 0) {
+			double t = (320 - v[0].p.y) / v[0].dir.y;
+			struct vec3 q = v3_madd(v[0].p, v[0].dir, t);
+			double u = q.x + 480, vv = 390 - q.z;
+			if (u > 0 && u < 960 && vv > 0 && vv < 540) {
+				struct hits *hs = calloc(1, sizeof(*hs));
+				trace_ray(w, o, d, one, &rng, collect, hs);
+				CHECK(hs->n == 1 && hs->h[0].kind == TRACE_BACK);
+				if (hs->n == 1) {
+					CHECK_NEAR(hs->h[0].u, u, 1e-7);
+					CHECK_NEAR(hs->h[0].v, vv, 1e-7);
+				}
+				free(hs);
+			}
+		}
+	}
+	trace_world_free(w);
+	scene_free(s);
+}
+
+static void test_lambert_cos_over_r2(void)
+{
+	struct scene *s = box_scene(-300, 300, -300, 300, -2, 0,
+				    "{\"type\": \"diffuse\", \"albedo\": [0.5, 0.6, 0.7]}");
+	const double cases[][2] = { { 0, 300 }, { 30, 300 }, { 60, 300 }, { 0, 600 }, { 45, 450 }, { 75, 250 } };
+	const double L = 1000, rl = 1.0, alb[3] = { 0.5, 0.6, 0.7 };
+	static const double one[3] = { 1, 1, 1 };
+	double e0 = 0;
+	if (!s)
+		return;
+	for (size_t k = 0; k < sizeof(cases) / sizeof(cases[0]); k++) {
+		double th = cases[k][0], r = cases[k][1];
+		struct rig rig;
+		make_rig(&rig, 1);
+		add_light(&rig, 90 - th, 0, r, rl, L);
+		struct trace_setup st = { s, &rig, 0, (double[]){ 0 }, 1, NULL, 8, 0, 8 };
+		struct trace_world *w = NULL;
+		CHECK_OK(trace_world_new(&st, &w, NULL));
+		struct rng rng;
+		rng_seed(&rng, 100 + k);
+		double sum[3] = { 0, 0, 0 };
+		int nrays = 400;
+		for (int i = 0; i < nrays; i++) {
+			struct hits *hs = calloc(1, sizeof(*hs));
+			/* from the camera side to the plane's origin */
+			trace_ray(w, v3(0, -300, 300), v3_norm(v3(0, 300, -300)), one, &rng, collect, hs);
+			for (int j = 0; j < hs->n; j++)
+				if (hs->h[j].kind == TRACE_LIGHT)
+					for (int c = 0; c < 3; c++)
+						sum[c] += hs->h[j].w[c] / nrays;
+			free(hs);
+		}
+		/* radiance = albedo / pi * E, E = pi L (rl / r)^2 cos(theta) for a sphere above the horizon */
+		for (int c = 0; c < 3; c++)
+			CHECK_NEAR(sum[c], alb[c] * L * rl * rl / (r * r) * cos(th * DEGR),
+				   2e-3 * sum[c] + 1e-12);
+		if (k == 0)
+			e0 = sum[0];
+		else
+			CHECK_NEAR(sum[0] / e0, cos(th * DEGR) * 300.0 * 300.0 / (r * r), 3e-3);
+		trace_world_free(w);
+	}
+	scene_free(s);
+}
+
+static void test_nested_media_beer(void)
+{
+	struct scene *s = load("tests/sim/scenes/beer.json");
+	struct vt_image env = { 4, 2, 3, NULL };
+	if (!s)
+		return;
+	struct trace_world *w = world(s, NULL, 0, &env, 1e-14, 64);
+	/* a horizontal ray through the axis at z = 50, well below the foam */
+	struct trace_vertex v[16];
+	int nv = trace_path(w, v3(-200, 0, 50), v3(1, 0, 0), 0, v, 16);
+	/* air->glass, glass->beer (no air gap), beer->glass, glass->air, end */
+	CHECK(nv == 5);
+	if (nv != 5) {
+		trace_world_free(w);
+		scene_free(s);
+		return;
+	}
+	/* on the walls: outer r = 31 + 4 z / 125, inner 2 mm less (the ray tilts a little in z) */
+	CHECK_NEAR(v[0].p.x, -(31 + 4 * 50 / 125.0), 1e-9);
+	CHECK_NEAR(v[1].p.x, -(29 + 4 * v[1].p.z / 125.0), 1e-9);
+	CHECK_NEAR(v[2].p.x, 29 + 4 * v[2].p.z / 125.0, 1e-9);
+	CHECK_NEAR(v[3].p.x, 31 + 4 * v[3].p.z / 125.0, 1e-9);
+	for (int i = 0; i < 4; i++)
+		CHECK_NEAR(v[i].p.y, 0, 1e-12);
+	/* the tapered wall's outward normal at the left side: (-1, 0, -4/125) normalised */
+	struct vec3 nl = v3_norm(v3(-1, 0, -4 / 125.0));
+	double ti0 = acos(-v3_dot(v3(1, 0, 0), nl));
+	/* glass -> beer: Snell with 1.5 / 1.33 in the plane of incidence */
+	struct vec3 d1 = v[0].dir, d2 = v[1].dir;
+	double s1 = v3_len(v3_cross(d1, nl)), s2 = v3_len(v3_cross(d2, nl));
+	CHECK_NEAR(1.5 * s1, 1.33 * s2, 1e-12);
+	CHECK_NEAR(1.0 * sin(ti0), 1.5 * s1, 1e-12);
+	double t1 = 1 - fresnel_trig(ti0, 1, 1.5);
+	double t2 = 1 - fresnel_trig(asin(s1), 1.5, 1.33);
+	CHECK_NEAR(v[0].w[0], t1, 1e-12);
+	CHECK_NEAR(v[1].w[0] / v[0].w[0], t2 * exp(-0.0004 * v3_len(v3_sub(v[1].p, v[0].p))), 1e-12);
+	/* amber: across ~2 ri of beer, blue loses far more than red */
+	double lb = v3_len(v3_sub(v[2].p, v[1].p));
+	CHECK_NEAR(v[2].w[2] / v[1].w[2] / (v[2].w[0] / v[1].w[0]), exp(-(0.06 - 0.009) * lb), 1e-9);
+	trace_world_free(w);
+	scene_free(s);
+}
+
+static const char *const all_scenes[] = { "glass-sphere", "mirror-ball", "wine-glass",
+					  "beer", "mug", "frosted" };
+
+/* No ray of a non-emissive scene carries more than its own weight to the monitors. */
+static void test_energy_per_ray(void)
+{
+	struct rig rig;
+	make_rig(&rig, 2);
+	add_light(&rig, 15, 150, 700, 15, 800);
+	add_light(&rig, 55, 150, 700, 15, 800);
+	struct vt_image env = { 4, 2, 3, NULL };
+	static const double one[3] = { 1, 1, 1 };
+	for (size_t k = 0; k < sizeof(all_scenes) / sizeof(all_scenes[0]); k++) {
+		char path[256];
+		snprintf(path, sizeof(path), "tests/sim/scenes/%s.json", all_scenes[k]);
+		struct scene *s = load(path);
+		CHECK(s != NULL);
+		if (!s)
+			continue;
+		struct trace_world *w = world(s, &rig, 20, NULL, 0, 0);
+		struct trace_world *we = world(s, NULL, 20, &env, 0, 0);
+		struct rng rng;
+		rng_seed(&rng, 1000 + k);
+		double worst = 0, worst_env = 0, hit_any = 0;
+		bool finite = true;
+		struct hits *hs = calloc(1, sizeof(*hs));
+		for (int i = 0; i < 1500; i++) {
+			double el = (-10 + 70 * rng_uniform(&rng)) * DEGR;
+			struct vec3 o = v3(0, -650 * cos(el), 70 + 650 * sin(el));
+			struct vec3 tgt = v3(-50 + 100 * rng_uniform(&rng), -50 + 100 * rng_uniform(&rng),
+					     160 * rng_uniform(&rng));
+			struct vec3 d = v3_norm(v3_sub(tgt, o));
+			for (int pass = 0; pass < 2; pass++) {
+				hs->n = 0;
+				trace_ray(pass ? we : w, o, d, one, &rng, collect, hs);
+				double sum[3] = { 0, 0, 0 };
+				for (int j = 0; j < hs->n; j++) {
+					for (int c = 0; c < 3; c++) {
+						if (!(hs->h[j].w[c] >= 0 && isfinite(hs->h[j].w[c])))
+							finite = false;
+						if (hs->h[j].kind != TRACE_LIGHT)
+							sum[c] += hs->h[j].w[c];
+					}
+					if (hs->h[j].kind == TRACE_BACK || hs->h[j].kind == TRACE_BOTTOM)
+						if (!(hs->h[j].u >= 0 && hs->h[j].u < 960 && hs->h[j].v >= 0))
+							finite = false;
+				}
+				double m = fmax(sum[0], fmax(sum[1], sum[2]));
+				if (pass)
+					worst_env = fmax(worst_env, m);
+				else
+					worst = fmax(worst, m);
+				hit_any += m > 0;
+			}
+		}
+		if (worst > 1 + 1e-9 || worst_env > 1 + 1e-9)
+			printf("  %s: worst monitor weight %.12g, envmap %.12g\n", all_scenes[k], worst,
+			       worst_env);
+		CHECK(worst <= 1 + 1e-9);
+		CHECK(worst_env <= 1 + 1e-9);
+		CHECK(finite);
+		CHECK(hit_any > 100);
+		free(hs);
+		trace_world_free(w);
+		trace_world_free(we);
+		scene_free(s);
+	}
+}
+
+static void test_determinism(void)
+{
+	struct rig rig;
+	make_rig(&rig, 2);
+	add_light(&rig, 35, 150, 700, 15, 800);
+	static const double one[3] = { 1, 1, 1 };
+	const char *names[] = { "frosted", "mug", "beer" };
+	for (int k = 0; k < 3; k++) {
+		char path[256];
+		snprintf(path, sizeof(path), "tests/sim/scenes/%s.json", names[k]);
+		struct scene *s = load(path);
+		if (!s)
+			continue;
+		struct trace_world *w = world(s, &rig, 5, NULL, 0, 0);
+		struct hits *a = calloc(1, sizeof(*a)), *b = calloc(1, sizeof(*b)), *c = calloc(1, sizeof(*c));
+		bool same = true, differs = false;
+		for (int i = 0; i < 200; i++) {
+			struct vec3 o = v3(0, -650, 70), d = v3_norm(v3(-30 + 0.3 * i, 650, -20 + 0.1 * i));
+			struct rng r1, r2, r3;
+			rng_seed(&r1, 77 + i);
+			rng_seed(&r2, 77 + i);
+			rng_seed(&r3, 5077 + i);
+			a->n = b->n = c->n = 0;
+			trace_ray(w, o, d, one, &r1, collect, a);
+			trace_ray(w, o, d, one, &r2, collect, b);
+			trace_ray(w, o, d, one, &r3, collect, c);
+			if (a->n != b->n || memcmp(a->h, b->h, (size_t)a->n * sizeof(a->h[0])))
+				same = false;
+			if (a->n != c->n || memcmp(a->h, c->h, (size_t)a->n * sizeof(a->h[0])))
+				differs = true;
+		}
+		CHECK(same);
+		if (k < 2)
+			CHECK(differs); /* rough and diffuse lobes are really sampled */
+		free(a);
+		free(b);
+		free(c);
+		trace_world_free(w);
+		scene_free(s);
+	}
+}
+
+static void test_hits_object(void)
+{
+	struct scene *s = load("tests/sim/scenes/glass-sphere.json");
+	struct rig rig;
+	make_rig(&rig, 2);
+	if (!s)
+		return;
+	struct trace_world *w = world(s, &rig, 33, NULL, 0, 0);
+	for (int i = 0; i <= 100; i++) {
+		double b = 38 + 4 * i / 100.0;
+		if (fabs(b - 40) < 1e-6)
+			continue;
+		CHECK(trace_hits_object(w, v3(b, -650, 45), v3(0, 1, 0)) == (b < 40));
+		CHECK(trace_hits_object(w, v3(0, -650, 45 + b), v3(0, 1, 0)) == (b < 40));
+	}
+	CHECK(!trace_hits_object(w, v3(0, -650, 45), v3(0, -1, 0)));
+	trace_world_free(w);
+	/* an object-free world hits nothing */
+	struct trace_setup st = { NULL, &rig, 0, NULL, 0, NULL, 0, 0, 0 };
+	CHECK_OK(trace_world_new(&st, &w, NULL));
+	CHECK(!trace_hits_object(w, v3(0, -650, 45), v3(0, 1, 0)));
+	struct hits *hs = calloc(1, sizeof(*hs));
+	struct rng rng;
+	rng_seed(&rng, 1);
+	trace_ray(w, v3(0, -650, 45), v3(0, 1, 0), (double[]){ 1, 1, 1 }, &rng, collect, hs);
+	CHECK(hs->n == 1 && hs->h[0].kind == TRACE_BACK && fabs(hs->h[0].w[0] - 1) < 1e-15);
+	free(hs);
+	trace_world_free(w);
+	scene_free(s);
+}
+
+int main(int argc, char **argv)
+{
+	check_init(argc, argv);
+	RUN(test_center_ray_undeviated);
+	RUN(test_snell_exit_directions);
+	RUN(test_fresnel);
+	RUN(test_total_internal_reflection);
+	RUN(test_beer_lambert_slab);
+	RUN(test_mirror_reflection_law);
+	RUN(test_lambert_cos_over_r2);
+	RUN(test_nested_media_beer);
+	RUN(test_energy_per_ray);
+	RUN(test_determinism);
+	RUN(test_hits_object);
+	return check_done();
+}

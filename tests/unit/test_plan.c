@@ -1,0 +1,164 @@
+/* Unit tests of daemon/plan: the shipped plans, the step enumeration, bad fields. */
+#include <stdio.h>
+#include <string.h>
+
+#include "daemon/plan.h"
+#include "lib/rig.h"
+#include "tests/unit/check.h"
+
+static void test_paper_counts(void)
+{
+	struct plan p;
+	struct vt_err err = {{0}};
+	int rc = plan_load("etc/plans/paper.json", &p, &err);
+
+	CHECK(rc == 0);
+	if (rc) {
+		printf("  %s\n", err.msg);
+		return;
+	}
+	/* DESIGN §1: 3 backdrops + 300 sweeps + 11 x 4 lights per position */
+	CHECK(p.steps_per_position == 3 + 300 + 44);
+	CHECK(p.positions == 72);
+	CHECK(plan_total_images(&p) == 72u * (3 * 6 + 300 * 3 + 44 * 6));
+	/* the paper's 337,824 counts the 3 object-free references per alpha viewpoint */
+	CHECK(plan_total_exposures(&p) + 72u * 3 * 6 == 337824);
+}
+
+static void test_demo_enumeration(void)
+{
+	struct plan p;
+	struct plan_step s, prev;
+	struct vt_err err = {{0}};
+	size_t alpha = 0, env = 0, refl = 0;
+	int rc = plan_load("etc/plans/demo.json", &p, &err);
+
+	CHECK(rc == 0);
+	if (rc) {
+		printf("  %s\n", err.msg);
+		return;
+	}
+	for (uint64_t id = 0; id < plan_total_steps(&p); id++) {
+		CHECK_OK(plan_step(&p, id, 960, 540, 640, 640, &s));
+		CHECK(s.id == id);
+		if (s.pos == 0) {
+			alpha += s.stage == PLAN_ALPHA;
+			env += s.stage == PLAN_ENVMATTE;
+			refl += s.stage == PLAN_REFLECTANCE;
+		}
+		/* stage order within a position never goes back (DESIGN §1) */
+		if (id && prev.pos == s.pos)
+			CHECK(s.stage >= prev.stage);
+		/* the arc moves monotonically within a position and never rewinds between */
+		if (id && s.stage == PLAN_REFLECTANCE && prev.stage == PLAN_REFLECTANCE &&
+		    prev.pos == s.pos)
+			CHECK(s.pos % 2 ? s.arc_deg <= prev.arc_deg : s.arc_deg >= prev.arc_deg);
+		CHECK(strlen(s.image.file) > 4 &&
+		      !strcmp(s.image.file + strlen(s.image.file) - 4, ".exr"));
+		prev = s;
+	}
+	CHECK(alpha == 3 && env == 2 + 8 + 6 + 10 && refl == 12);
+	CHECK(plan_step(&p, plan_total_steps(&p), 960, 540, 640, 640, &s) == -VT_ERANGE);
+
+	/* last reflectance step of position 0 and first of position 1 share a rotation */
+	{
+		uint64_t last0 = p.steps_per_position - 1, first1 = p.steps_per_position + 3 + 26;
+		struct plan_step a, b;
+		CHECK_OK(plan_step(&p, last0, 960, 540, 640, 640, &a));
+		CHECK_OK(plan_step(&p, first1, 960, 540, 640, 640, &b));
+		CHECK(a.stage == PLAN_REFLECTANCE && b.stage == PLAN_REFLECTANCE);
+		CHECK(a.rotation == 2 && b.rotation == 2);
+	}
+	/* names and patterns */
+	CHECK_OK(plan_step(&p, 0, 960, 540, 640, 640, &s));
+	CHECK(!strcmp(s.image.file, "backdrop-0.exr") && s.back.kind == PAT_SINUSOID &&
+	      s.bottom.kind == PAT_SINUSOID && !strcmp(s.image.reference, "backdrop-0-ref.exr"));
+	CHECK_OK(plan_step(&p, 3, 960, 540, 640, 640, &s));
+	CHECK(!strcmp(s.stem, "black") && s.back.kind == PAT_BLACK && s.hdr);
+	CHECK_OK(plan_step(&p, 5, 960, 540, 640, 640, &s));
+	CHECK(!strcmp(s.stem, "sweep-h-000") && s.back.kind == PAT_SWEEP);
+	CHECK_NEAR(s.back.offset_px, 960.0 / 16, 1e-9);
+	CHECK(plan_step_has_camera(&p, &s, 4) && !plan_step_has_camera(&p, &s, 1));
+}
+
+static void test_sweep_offset(void)
+{
+	struct plan_sweep d = {"d", {0.6, 0.8}, 10, 4};
+	struct plan_sweep m = {"m", {-1, 0}, 4, 4};
+
+	/* range of x.d over a 100 x 50 monitor is [0, 100] */
+	CHECK_NEAR(plan_sweep_offset(&d, 0, 100, 50), 5, 1e-12);
+	CHECK_NEAR(plan_sweep_offset(&d, 9, 100, 50), 95, 1e-12);
+	/* negative direction: range [-100, 0] */
+	CHECK_NEAR(plan_sweep_offset(&m, 0, 100, 50), -87.5, 1e-12);
+}
+
+struct bad_case {
+	const char *json;
+	const char *expect; /* substring of the message */
+};
+
+static void test_bad_plans(void)
+{
+	static const struct bad_case cases[] = {
+		{"{\"format\":\"x\",\"version\":1}", "format"},
+		{"{\"format\":\"vitrine-scan-plan\",\"version\":2,\"name\":\"a\"}", "version"},
+		{"{\"format\":\"vitrine-scan-plan\",\"version\":1,\"name\":\"a\",\"bogus\":1}",
+		 "bogus"},
+		{"{\"format\":\"vitrine-scan-plan\",\"version\":1,\"name\":\"a\","
+		 "\"turntable\":{\"positions\":0,\"step_deg\":5}}",
+		 "turntable.positions"},
+		{"{\"format\":\"vitrine-scan-plan\",\"version\":1,\"name\":\"a\","
+		 "\"turntable\":{\"positions\":2,\"step_deg\":5},"
+		 "\"exposure\":{\"bracket_us\":[10,5]}}",
+		 "ascending"},
+		{"{\"format\":\"vitrine-scan-plan\",\"version\":1,\"name\":\"a\","
+		 "\"turntable\":{\"positions\":2,\"step_deg\":5},"
+		 "\"exposure\":{\"bracket_us\":[10]}}",
+		 "no stage"},
+		{"{\"format\":\"vitrine-scan-plan\",\"version\":1,\"name\":\"a\","
+		 "\"turntable\":{\"positions\":2,\"step_deg\":5},"
+		 "\"exposure\":{\"bracket_us\":[10]},"
+		 "\"envmatte\":{\"cameras\":[0],\"sweeps\":[{\"name\":\"h\",\"direction\":[1,1],"
+		 "\"count\":3,\"sigma_px\":2}]}}",
+		 "unit vector"},
+		{"{\"format\":\"vitrine-scan-plan\",\"version\":1,\"name\":\"a\","
+		 "\"turntable\":{\"positions\":2,\"step_deg\":5},"
+		 "\"exposure\":{\"bracket_us\":[10]},"
+		 "\"reflectance\":{\"cameras\":[0,0],\"rotations\":2,\"rotation_step_deg\":5,"
+		 "\"lights\":[0]}}",
+		 "twice"},
+		{"{\"format\":\"vitrine-scan-plan\",\"version\":1,\"name\":\"a\","
+		 "\"turntable\":{\"positions\":2,\"step_deg\":5},"
+		 "\"exposure\":{\"bracket_us\":[10]},"
+		 "\"alpha\":{\"cameras\":[0],\"backdrops\":[{\"wavelength_px\":-3,"
+		 "\"direction\":[1,0]}]}}",
+		 "alpha.backdrops[0].wavelength_px"},
+	};
+	for (size_t i = 0; i < sizeof(cases) / sizeof(cases[0]); i++) {
+		json_error_t je;
+		json_t *doc = json_loads(cases[i].json, 0, &je);
+		struct plan p;
+		struct vt_err err = {{0}};
+		CHECK(doc != NULL);
+		if (!doc)
+			continue;
+		CHECK(plan_parse(doc, "t.json", &p, &err) < 0);
+		if (!strstr(err.msg, cases[i].expect) || !strstr(err.msg, "t.json")) {
+			printf("  case %zu: message \"%s\" lacks \"%s\"\n", i, err.msg,
+			       cases[i].expect);
+			CHECK(0);
+		}
+		json_decref(doc);
+	}
+}
+
+int main(int argc, char **argv)
+{
+	check_init(argc, argv);
+	RUN(test_paper_counts);
+	RUN(test_demo_enumeration);
+	RUN(test_sweep_offset);
+	RUN(test_bad_plans);
+	return check_done();
+}

@@ -1,0 +1,300 @@
+// em_solver — Ceres TinySolver shim for the environment-matte sweep model
+// (see em_solver.h for the model and the parameterisation). C interface only;
+// nothing here prints, throws past the boundary, or touches global state.
+
+#include "workers/em_solver.h"
+
+#include <algorithm>
+#include <cmath>
+#include <new>
+#include <vector>
+
+#include <ceres/tiny_solver.h>
+
+#include "lib/error.h"
+
+namespace {
+
+struct LobeGeom {
+	double A, mu, mv;
+	double suu, svv, suv;         // Sigma (without the pixel box)
+	double dsuu_dlu, dsvv_dlv;    // d Sigma_uu / d lu, d Sigma_vv / d lv
+	double dsuv_dlu, dsuv_dlv, dsuv_drc;
+};
+
+LobeGeom geom(const double *x)
+{
+	LobeGeom g;
+	double lu = std::min(std::max(x[3], EMS_LOG_SIGMA_MIN), EMS_LOG_SIGMA_MAX);
+	double lv = std::min(std::max(x[4], EMS_LOG_SIGMA_MIN), EMS_LOG_SIGMA_MAX);
+	double rc = std::min(std::max(x[5], -8.0), 8.0);
+	bool clu = lu != x[3], clv = lv != x[4], crc = rc != x[5];
+	double eu = std::exp(lu), ev = std::exp(lv), t = std::tanh(rc);
+	g.A = x[0];
+	g.mu = x[1];
+	g.mv = x[2];
+	g.suu = eu * eu;
+	g.svv = ev * ev;
+	g.suv = t * eu * ev;
+	g.dsuu_dlu = clu ? 0 : 2 * g.suu;
+	g.dsvv_dlv = clv ? 0 : 2 * g.svv;
+	g.dsuv_dlu = clu ? 0 : g.suv;
+	g.dsuv_dlv = clv ? 0 : g.suv;
+	g.dsuv_drc = crc ? 0 : (1 - t * t) * eu * ev;
+	return g;
+}
+
+double phi(double z) { return 0.5 * std::erfc(-z * M_SQRT1_2); }
+
+// Interval [w0, w1] of w with p + w e inside [0, W] x [0, H]; false if empty.
+bool clip_line(double pu, double pv, double eu, double ev, double W, double H, double *w0,
+	       double *w1)
+{
+	double lo = -INFINITY, hi = INFINITY;
+	const double p[2] = { pu, pv }, e[2] = { eu, ev }, L[2] = { W, H };
+	for (int i = 0; i < 2; i++) {
+		if (std::fabs(e[i]) < 1e-12) {
+			if (p[i] < 0 || p[i] > L[i])
+				return false;
+			continue;
+		}
+		double a = -p[i] / e[i], b = (L[i] - p[i]) / e[i];
+		if (a > b)
+			std::swap(a, b);
+		lo = std::max(lo, a);
+		hi = std::min(hi, b);
+	}
+	*w0 = lo;
+	*w1 = hi;
+	return lo < hi;
+}
+
+// Mass of the product lobe x stripe inside the monitor [0, W] x [0, H]. The
+// product is narrow across the stripe (t, along d) and wide along it (w, along
+// e = d rotated): axis-aligned stripes use the separable erf product (exact
+// up to the product's small t-w correlation); oblique stripes integrate over t
+// by 5-point Gauss–Hermite and over w exactly by clipping each line to the monitor.
+double inside(const LobeGeom &g, const ems_sweep &sw, double T2, double r, double W, double H)
+{
+	double su = g.suu + EMS_BOX_VAR, sv = g.svv + EMS_BOX_VAR, suv = g.suv;
+	double ku = su * sw.du + suv * sw.dv, kv = suv * sw.du + sv * sw.dv;
+	double mu = g.mu - ku * r / T2, mv = g.mv - kv * r / T2;
+	double Suu = su - ku * ku / T2, Svv = sv - kv * kv / T2, Suv = suv - ku * kv / T2;
+	if (std::fabs(sw.du) < 1e-9 || std::fabs(sw.dv) < 1e-9) {
+		double pu = std::sqrt(std::max(Suu, 1e-12)), pv = std::sqrt(std::max(Svv, 1e-12));
+		double fu = phi((W - mu) / pu) - phi(-mu / pu);
+		double fv = phi((H - mv) / pv) - phi(-mv / pv);
+		return std::max(fu, 0.0) * std::max(fv, 0.0);
+	}
+	double du = sw.du, dv = sw.dv, eu = -dv, ev = du;
+	double Stt = du * du * Suu + 2 * du * dv * Suv + dv * dv * Svv;
+	double Sww = eu * eu * Suu + 2 * eu * ev * Suv + ev * ev * Svv;
+	double Stw = du * eu * Suu + (du * ev + dv * eu) * Suv + dv * ev * Svv;
+	Stt = std::max(Stt, 1e-12);
+	double st = std::sqrt(Stt), beta = Stw / Stt;
+	double sw_t = std::sqrt(std::max(Sww - Stw * beta, 1e-12));
+	static const double node[5] = { -2.8569700138728056, -1.3556261799742659, 0,
+					1.3556261799742659, 2.8569700138728056 };
+	static const double weight[5] = { 0.011257411327720691, 0.22207592200561266,
+					  0.53333333333333333, 0.22207592200561266,
+					  0.011257411327720691 };
+	double m = 0;
+	for (int i = 0; i < 5; i++) {
+		double t = node[i] * st, w0, w1;
+		double pu = mu + t * du, pv = mv + t * dv;
+		if (!clip_line(pu, pv, eu, ev, W, H, &w0, &w1))
+			continue;
+		double c = beta * t;
+		m += weight[i] * (phi((w1 - c) / sw_t) - phi((w0 - c) / sw_t));
+	}
+	return std::max(m, 0.0);
+}
+
+// Predictions (and optionally the analytic non-edge Jacobian) of n_lobes lobes.
+void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, double *jac,
+	     bool edge)
+{
+	size_t n = p->n;
+	for (size_t k = 0; k < n; k++)
+		pred[k] = 0;
+	if (jac)
+		std::fill(jac, jac + n * (size_t)(EMS_LOBE_PARAMS * n_lobes), 0.0);
+	for (int l = 0; l < n_lobes; l++) {
+		LobeGeom g = geom(x + EMS_LOBE_PARAMS * l);
+		double *J = jac ? jac + (size_t)EMS_LOBE_PARAMS * l * n : nullptr;
+		for (size_t k = 0; k < n; k++) {
+			const ems_sweep &sw = p->sweep[k];
+			double c = sw.du, s = sw.dv;
+			double v = c * c * (g.suu + EMS_BOX_VAR) + 2 * c * s * g.suv +
+				   s * s * (g.svv + EMS_BOX_VAR);
+			double T2 = sw.sigma2 + v;
+			double r = g.mu * c + g.mv * s - sw.offset_px;
+			double q = r * r / (2 * T2);
+			if (q > 50 && !edge)
+				continue;
+			double base = sw.gain * std::sqrt(sw.sigma2 / T2) * std::exp(-q);
+			double f = base;
+			if (edge)
+				f *= inside(g, sw, T2, r, p->mon_w, p->mon_h);
+			pred[k] += g.A * f;
+			if (J) {
+				double gA = g.A * base;
+				double dr = -r / T2;                      // d ln R / d (mu.d)
+				double dv = -0.5 / T2 + r * r / (2 * T2 * T2); // d ln R / d v
+				double dv_dlu = c * c * g.dsuu_dlu + 2 * c * s * g.dsuv_dlu;
+				double dv_dlv = s * s * g.dsvv_dlv + 2 * c * s * g.dsuv_dlv;
+				double dv_drc = 2 * c * s * g.dsuv_drc;
+				J[0 * n + k] = base;
+				J[1 * n + k] = gA * dr * c;
+				J[2 * n + k] = gA * dr * s;
+				J[3 * n + k] = gA * dv * dv_dlu;
+				J[4 * n + k] = gA * dv * dv_dlv;
+				J[5 * n + k] = gA * dv * dv_drc;
+			}
+		}
+	}
+}
+
+template <int P>
+struct SweepCost {
+	typedef double Scalar;
+	enum { NUM_RESIDUALS = Eigen::Dynamic, NUM_PARAMETERS = P };
+	const ems_problem *p = nullptr;
+	double *pred = nullptr;  // n scratch
+	double *pred2 = nullptr; // n scratch (numeric Jacobian)
+	int NumResiduals() const { return (int)p->n; }
+	bool operator()(const double *x, double *res, double *jac) const
+	{
+		size_t n = p->n;
+		int nl = P / EMS_LOBE_PARAMS;
+		if (p->edge && jac) {
+			predict(p, nl, x, pred, nullptr, true);
+			double xh[P];
+			std::copy(x, x + P, xh);
+			for (int j = 0; j < P; j++) {
+				double h = 1e-6 * (1 + std::fabs(x[j]));
+				xh[j] = x[j] + h;
+				predict(p, nl, xh, pred2, nullptr, true);
+				xh[j] = x[j];
+				for (size_t k = 0; k < n; k++)
+					jac[(size_t)j * n + k] = (pred2[k] - pred[k]) / h;
+			}
+		} else {
+			predict(p, nl, x, pred, jac, p->edge);
+		}
+		bool ok = true;
+		for (size_t k = 0; k < n; k++) {
+			double w = p->w ? p->w[k] : 1.0;
+			res[k] = w * (pred[k] - p->y[k]);
+			if (!std::isfinite(res[k]))
+				ok = false;
+		}
+		if (jac) {
+			for (int j = 0; j < P; j++)
+				for (size_t k = 0; k < n; k++) {
+					double w = p->w ? p->w[k] : 1.0;
+					double &J = jac[(size_t)j * n + k];
+					J *= w;
+					if (!std::isfinite(J))
+						J = 0, ok = false;
+				}
+		}
+		return ok;
+	}
+};
+
+} // namespace
+
+struct ems_solver {
+	std::vector<double> pred, pred2;
+	ceres::TinySolver<SweepCost<EMS_LOBE_PARAMS>> s1;
+	ceres::TinySolver<SweepCost<2 * EMS_LOBE_PARAMS>> s2;
+};
+
+extern "C" struct ems_solver *ems_new(size_t max_n)
+{
+	ems_solver *s = new (std::nothrow) ems_solver;
+	if (!s)
+		return nullptr;
+	try {
+		s->pred.resize(max_n ? max_n : 1);
+		s->pred2.resize(max_n ? max_n : 1);
+	} catch (...) {
+		delete s;
+		return nullptr;
+	}
+	return s;
+}
+
+extern "C" void ems_free(struct ems_solver *s) { delete s; }
+
+extern "C" void ems_predict(const struct ems_problem *p, int n_lobes, const double *x,
+			    double *pred, double *jac)
+{
+	predict(p, n_lobes, x, pred, p->edge ? nullptr : jac, p->edge);
+}
+
+extern "C" double ems_rss(struct ems_solver *s, const struct ems_problem *p, int n_lobes,
+			  const double *x)
+{
+	if (p->n > s->pred.size())
+		return INFINITY;
+	predict(p, n_lobes, x, s->pred.data(), nullptr, p->edge);
+	double rss = 0;
+	for (size_t k = 0; k < p->n; k++) {
+		double w = p->w ? p->w[k] : 1.0, r = w * (s->pred[k] - p->y[k]);
+		rss += r * r;
+	}
+	return std::isfinite(rss) ? rss : INFINITY;
+}
+
+template <int P, typename Solver>
+static int refine(Solver &solver, ems_solver *s, const ems_problem *p, double *x, int max_iter,
+		  double *rss)
+{
+	SweepCost<P> cost;
+	cost.p = p;
+	cost.pred = s->pred.data();
+	cost.pred2 = s->pred2.data();
+	typename Solver::Parameters xv;
+	for (int j = 0; j < P; j++)
+		xv[j] = x[j];
+	solver.options.max_num_iterations = std::max(1, max_iter);
+	solver.options.function_tolerance = 1e-10;
+	solver.options.parameter_tolerance = 1e-9;
+	solver.options.gradient_tolerance = 1e-14;
+	solver.options.cost_threshold = 0;
+	try {
+		solver.Solve(cost, &xv);
+	} catch (...) {
+		return -VT_ENUMERIC;
+	}
+	for (int j = 0; j < P; j++)
+		if (!std::isfinite(xv[j]))
+			return -VT_ENUMERIC;
+	double before = ems_rss(s, p, P / EMS_LOBE_PARAMS, x);
+	double after;
+	double xn[P];
+	for (int j = 0; j < P; j++)
+		xn[j] = xv[j];
+	after = ems_rss(s, p, P / EMS_LOBE_PARAMS, xn);
+	if (!(after <= before)) { // LM never increases the cost; keep the better
+		*rss = before;
+		return std::isfinite(before) ? 0 : -VT_ENUMERIC;
+	}
+	std::copy(xn, xn + P, x);
+	*rss = after;
+	return 0;
+}
+
+extern "C" int ems_refine(struct ems_solver *s, const struct ems_problem *p, int n_lobes,
+			  double *x, int max_iter, double *rss)
+{
+	if (!s || p->n > s->pred.size() || p->n == 0)
+		return -VT_ERANGE;
+	if (n_lobes == 1)
+		return refine<EMS_LOBE_PARAMS>(s->s1, s, p, x, max_iter, rss);
+	if (n_lobes == 2)
+		return refine<2 * EMS_LOBE_PARAMS>(s->s2, s, p, x, max_iter, rss);
+	return -VT_ERANGE;
+}

@@ -1,0 +1,917 @@
+#include "workers/envmatte.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "lib/exrio.h"
+#include "lib/log.h"
+#include "lib/parallel.h"
+#ifdef EM_TRACE
+#include <stdio.h>
+#endif
+
+#define VAR_FLOOR 0.0025        /* px^2: sigma 0.05, the solver's lower clamp */
+#define MIN_VALID 8             /* usable sweeps below which a pixel is unfittable */
+#define MAX_GROUPS 16
+#define EDGE_MODEL_REL 2e-3    /* relative accuracy of the monitor-edge truncation model */
+
+const char *const em_channel_names[EM_CHANNELS] = {
+	"g0.aR", "g0.aG", "g0.aB", "g0.u", "g0.v", "g0.smaj", "g0.smin", "g0.theta",
+	"g1.aR", "g1.aG", "g1.aB", "g1.u", "g1.v", "g1.smaj", "g1.smin", "g1.theta",
+	"residual", "count", "Du", "Dv",
+};
+
+void em_opts_default(struct em_opts *o)
+{
+	memset(o, 0, sizeof(*o));
+	o->max_iter = 10;
+	o->max_lobes = 2;
+	o->noise_rel = 1.5e-4;
+	o->noise_abs = 1e-5;
+	o->dark = 1e-4;
+	o->try2_rel = 1e-7;
+	o->min_amp_frac = 0.02;
+	o->active_set = true;
+	o->threads = 0;
+	o->sweep_step = 1;
+	o->dir_mask = 0;
+}
+
+/* ---- sweep sets ---------------------------------------------------------- */
+
+static const struct em_sweepset *sort_ss_;
+static int cmp_offset(const void *a, const void *b)
+{
+	double x = sort_ss_->sweep[*(const size_t *)a].offset_px;
+	double y = sort_ss_->sweep[*(const size_t *)b].offset_px;
+	return x < y ? -1 : x > y;
+}
+
+void em_sweepset_free(struct em_sweepset *ss)
+{
+	if (!ss)
+		return;
+	free(ss->sweep);
+	free(ss->group_start);
+	free(ss->order);
+	memset(ss, 0, sizeof(*ss));
+}
+
+int em_sweepset_init(struct em_sweepset *ss, const struct ems_sweep *sw, size_t n,
+		     double mon_w, double mon_h, struct vt_err *err)
+{
+	size_t gid_n = 0, *gid = NULL;
+	double gd[MAX_GROUPS][3];
+	int rc = 0;
+
+	memset(ss, 0, sizeof(*ss));
+	if (n < 4)
+		return vt_errf(err, -VT_EMISSING, "envmatte: %zu sweeps; at least 4 needed", n);
+	if (!(mon_w > 0 && mon_h > 0 && isfinite(mon_w) && isfinite(mon_h)))
+		return vt_errf(err, -VT_ERANGE, "envmatte: monitor size %gx%g", mon_w, mon_h);
+	ss->sweep = malloc(n * sizeof(*ss->sweep));
+	ss->order = malloc(n * sizeof(size_t));
+	gid = malloc(n * sizeof(size_t));
+	ss->group_start = malloc((MAX_GROUPS + 1) * sizeof(size_t));
+	if (!ss->sweep || !ss->order || !gid || !ss->group_start) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	memcpy(ss->sweep, sw, n * sizeof(*sw));
+	ss->n = n;
+	ss->mon_w = mon_w;
+	ss->mon_h = mon_h;
+	for (size_t k = 0; k < n; k++) {
+		struct ems_sweep *s = &ss->sweep[k];
+		double len = hypot(s->du, s->dv);
+		if (!(fabs(len - 1) < 1e-3) || !isfinite(s->offset_px)) {
+			rc = vt_errf(err, -VT_ERANGE, "envmatte: sweep %zu: direction (%g, %g) is not a unit vector",
+				     k, s->du, s->dv);
+			goto out;
+		}
+		if (!(s->sigma2 > 0) || !isfinite(s->sigma2)) {
+			rc = vt_errf(err, -VT_ERANGE, "envmatte: sweep %zu: sigma must be > 0", k);
+			goto out;
+		}
+		if (!(s->gain > 0) || !isfinite(s->gain)) {
+			rc = vt_errf(err, -VT_ERANGE, "envmatte: sweep %zu: stripe colour must be > 0", k);
+			goto out;
+		}
+		s->du /= len;
+		s->dv /= len;
+		size_t g;
+		for (g = 0; g < gid_n; g++)
+			if (fabs(gd[g][0] - s->du) < 1e-6 && fabs(gd[g][1] - s->dv) < 1e-6 &&
+			    fabs(gd[g][2] - s->sigma2) <= 1e-9 * s->sigma2)
+				break;
+		if (g == gid_n) {
+			if (gid_n == MAX_GROUPS) {
+				rc = vt_errf(err, -VT_ERANGE, "envmatte: more than %d sweep directions",
+					     MAX_GROUPS);
+				goto out;
+			}
+			gd[g][0] = s->du, gd[g][1] = s->dv, gd[g][2] = s->sigma2;
+			gid_n++;
+		}
+		gid[k] = g;
+	}
+	size_t pos = 0;
+	for (size_t g = 0; g < gid_n; g++) {
+		ss->group_start[g] = pos;
+		for (size_t k = 0; k < n; k++)
+			if (gid[k] == g)
+				ss->order[pos++] = k;
+		sort_ss_ = ss;
+		qsort(ss->order + ss->group_start[g], pos - ss->group_start[g], sizeof(size_t),
+		      cmp_offset);
+		for (size_t i = ss->group_start[g] + 1; i < pos; i++)
+			if (fabs(ss->sweep[ss->order[i]].offset_px -
+				 ss->sweep[ss->order[i - 1]].offset_px) < 1e-9) {
+				rc = vt_errf(err, -VT_ECONFIG,
+					     "envmatte: sweeps %zu and %zu have the same direction and offset %g",
+					     ss->order[i - 1], ss->order[i],
+					     ss->sweep[ss->order[i]].offset_px);
+				goto out;
+			}
+	}
+	ss->group_start[gid_n] = pos;
+	ss->n_groups = gid_n;
+	bool crossed = false;
+	for (size_t a = 0; a < gid_n; a++)
+		for (size_t b = a + 1; b < gid_n; b++)
+			if (fabs(gd[a][0] * gd[b][1] - gd[a][1] * gd[b][0]) > 1e-3)
+				crossed = true;
+	if (!crossed)
+		rc = vt_errf(err, -VT_ECONFIG,
+			     "envmatte: sweeps in %zu direction(s), none crossing: need two non-parallel directions",
+			     gid_n);
+out:
+	free(gid);
+	if (rc)
+		em_sweepset_free(ss);
+	return rc;
+}
+
+/* ---- lobe parameter conversions ------------------------------------------- */
+
+static void sigma_of(const double *x, double *suu, double *svv, double *suv)
+{
+	double lu = fmin(fmax(x[3], EMS_LOG_SIGMA_MIN), EMS_LOG_SIGMA_MAX);
+	double lv = fmin(fmax(x[4], EMS_LOG_SIGMA_MIN), EMS_LOG_SIGMA_MAX);
+	double eu = exp(lu), ev = exp(lv);
+	*suu = eu * eu;
+	*svv = ev * ev;
+	*suv = tanh(fmin(fmax(x[5], -8), 8)) * eu * ev;
+}
+
+static void params_from_cov(double suu, double svv, double suv, double *x)
+{
+	/* positive definite with eigenvalues >= VAR_FLOOR */
+	double tr = 0.5 * (suu + svv), df = 0.5 * (suu - svv);
+	double rad = sqrt(df * df + suv * suv);
+	double l1 = tr + rad, l2 = tr - rad, th = 0.5 * atan2(2 * suv, suu - svv);
+	double c = cos(th), s = sin(th);
+	l1 = fmin(fmax(l1, VAR_FLOOR), exp(2 * EMS_LOG_SIGMA_MAX));
+	l2 = fmin(fmax(l2, VAR_FLOOR), l1);
+	suu = l1 * c * c + l2 * s * s;
+	svv = l1 * s * s + l2 * c * c;
+	suv = (l1 - l2) * c * s;
+	x[3] = 0.5 * log(suu);
+	x[4] = 0.5 * log(svv);
+	double r = suv / sqrt(suu * svv);
+	r = fmin(fmax(r, -0.9999), 0.9999);
+	x[5] = atanh(r);
+}
+
+void em_lobe_from_params(const double *x, struct em_lobe *l)
+{
+	double suu, svv, suv;
+	sigma_of(x, &suu, &svv, &suv);
+	double tr = 0.5 * (suu + svv), df = 0.5 * (suu - svv);
+	double rad = sqrt(df * df + suv * suv);
+	l->u = x[1];
+	l->v = x[2];
+	l->sigma_major = sqrt(fmax(tr + rad, VAR_FLOOR));
+	l->sigma_minor = sqrt(fmax(tr - rad, VAR_FLOOR));
+	if (l->sigma_minor > l->sigma_major)
+		l->sigma_minor = l->sigma_major;
+	l->theta = 0.5 * atan2(2 * suv, suu - svv);
+	if (l->theta <= -M_PI / 2)
+		l->theta += M_PI;
+}
+
+void em_params_from_lobe(const struct em_lobe *l, double A, double *x)
+{
+	double c = cos(l->theta), s = sin(l->theta);
+	double a2 = l->sigma_major * l->sigma_major, b2 = l->sigma_minor * l->sigma_minor;
+	x[0] = A;
+	x[1] = l->u;
+	x[2] = l->v;
+	params_from_cov(a2 * c * c + b2 * s * s, a2 * s * s + b2 * c * c, (a2 - b2) * c * s, x);
+}
+
+/* ---- per-pixel fit --------------------------------------------------------- */
+
+struct peak {
+	double m, V, h; /* response mean (px along d), variance (px^2), height */
+};
+
+struct gpeaks {
+	int n;
+	struct peak p[2];
+};
+
+struct em_work {
+	struct ems_solver *solver;
+	size_t n;
+	double *ysum, *w, *pred, *basis, *tmp;
+	double *yact, *wact;
+	struct ems_sweep *sact;
+	unsigned char *mark;
+};
+
+void em_work_free(struct em_work *w)
+{
+	if (!w)
+		return;
+	ems_free(w->solver);
+	free(w->ysum);
+	free(w->w);
+	free(w->pred);
+	free(w->basis);
+	free(w->tmp);
+	free(w->yact);
+	free(w->wact);
+	free(w->sact);
+	free(w->mark);
+	free(w);
+}
+
+struct em_work *em_work_new(const struct em_sweepset *ss)
+{
+	struct em_work *w = calloc(1, sizeof(*w));
+	size_t n = ss->n ? ss->n : 1;
+	if (!w)
+		return NULL;
+	w->n = n;
+	w->solver = ems_new(n);
+	w->ysum = malloc(n * sizeof(double));
+	w->w = malloc(n * sizeof(double));
+	w->pred = malloc(n * sizeof(double));
+	w->basis = malloc(2 * n * sizeof(double));
+	w->tmp = malloc(2 * n * sizeof(double));
+	w->yact = malloc(n * sizeof(double));
+	w->wact = malloc(n * sizeof(double));
+	w->sact = malloc(n * sizeof(struct ems_sweep));
+	w->mark = malloc(n);
+	if (!w->solver || !w->ysum || !w->w || !w->pred || !w->basis || !w->tmp || !w->yact ||
+	    !w->wact || !w->sact || !w->mark) {
+		em_work_free(w);
+		return NULL;
+	}
+	return w;
+}
+
+/* Solve the 3x3 system A x = b (Gaussian elimination, partial pivoting). */
+static bool solve3(double A[3][3], double b[3], double x[3])
+{
+	int p[3] = { 0, 1, 2 };
+	for (int c = 0; c < 3; c++) {
+		int best = c;
+		for (int r = c + 1; r < 3; r++)
+			if (fabs(A[p[r]][c]) > fabs(A[p[best]][c]))
+				best = r;
+		int t = p[c];
+		p[c] = p[best];
+		p[best] = t;
+		if (!(fabs(A[p[c]][c]) > 1e-300))
+			return false;
+		for (int r = c + 1; r < 3; r++) {
+			double f = A[p[r]][c] / A[p[c]][c];
+			for (int k = c; k < 3; k++)
+				A[p[r]][k] -= f * A[p[c]][k];
+			b[p[r]] -= f * b[p[c]];
+		}
+	}
+	for (int c = 2; c >= 0; c--) {
+		double s = b[p[c]];
+		for (int k = c + 1; k < 3; k++)
+			s -= A[p[c]][k] * x[k];
+		x[c] = s / A[p[c]][c];
+	}
+	return isfinite(x[0]) && isfinite(x[1]) && isfinite(x[2]);
+}
+
+/*
+ * Fit a Gaussian in the offset to samples [lo, hi] of a group (t = offsets,
+ * y = responses): Guo's weighted log-parabola; falls back to the peak sample.
+ */
+static struct peak fit_peak(const double *t, const double *y, size_t m, size_t lo, size_t hi,
+			    size_t ip, double sigma2)
+{
+	struct peak pk = { t[ip], sigma2 + EMS_BOX_VAR + 0.25, y[ip] };
+	if (hi - lo < 2) { /* widen to the neighbours */
+		if (lo > 0)
+			lo--;
+		if (hi + 1 < m)
+			hi++;
+	}
+	if (hi - lo < 2)
+		return pk;
+	double sc = sqrt(sigma2), A[3][3] = { { 0 } }, b[3] = { 0 }, x[3];
+	double floor = 1e-4 * y[ip];
+	for (size_t i = lo; i <= hi; i++) {
+		double yi = y[i] > floor ? y[i] : floor;
+		double ti = (t[i] - t[ip]) / sc, w2 = yi * yi, ly = log(yi);
+		double pw[5] = { 1, ti, ti * ti, ti * ti * ti, ti * ti * ti * ti };
+		for (int r = 0; r < 3; r++) {
+			for (int c = 0; c < 3; c++)
+				A[r][c] += w2 * pw[r + c];
+			b[r] += w2 * ly * pw[r];
+		}
+	}
+	if (!solve3(A, b, x) || !(x[2] < 0))
+		return pk;
+	double V = -1 / (2 * x[2]), mu = -x[1] / (2 * x[2]);
+	if (!(fabs(mu) < 3 * sqrt(V) + 3))
+		return pk; /* vertex far from the data: not trustworthy */
+	pk.m = t[ip] + mu * sc;
+	pk.V = fmax(V * sigma2, 0.5 * sigma2);
+	pk.h = exp(x[0] + x[1] * mu + x[2] * mu * mu);
+	if (!isfinite(pk.h) || pk.h > 4 * y[ip])
+		pk.h = y[ip];
+	return pk;
+}
+
+/* Up to two peaks of group g of responses y (weights w). */
+static int group_peaks(const struct em_sweepset *ss, size_t g, const double *y, const double *w,
+		       double noise, double *tbuf, double *ybuf, struct gpeaks *out)
+{
+	size_t m = 0;
+	out->n = 0;
+	for (size_t i = ss->group_start[g]; i < ss->group_start[g + 1]; i++) {
+		size_t k = ss->order[i];
+		if (w[k] > 0) {
+			tbuf[m] = ss->sweep[k].offset_px;
+			ybuf[m] = y[k];
+			m++;
+		}
+	}
+	if (m == 0)
+		return 0;
+	double sigma2 = ss->sweep[ss->order[ss->group_start[g]]].sigma2;
+	size_t lo[2], hi[2];
+	for (int pass = 0; pass < 2; pass++) {
+		size_t ip = SIZE_MAX;
+		double best = 3 * noise;
+		if (pass == 1)
+			best = fmax(best, 0.05 * out->p[0].h);
+		for (size_t i = 0; i < m; i++) {
+			if (pass == 1 && i + 1 >= lo[0] && i <= hi[0] + 1)
+				continue;
+			if (pass == 1 && ((i > 0 && ybuf[i - 1] > ybuf[i]) ||
+					  (i + 1 < m && ybuf[i + 1] > ybuf[i])))
+				continue;
+			if (ybuf[i] > best)
+				best = ybuf[i], ip = i;
+		}
+		if (ip == SIZE_MAX)
+			break;
+		double thr = 0.1 * ybuf[ip];
+		size_t a = ip, b = ip;
+		while (a > 0 && ybuf[a - 1] > thr && ybuf[a - 1] <= ybuf[a] + noise)
+			a--;
+		while (b + 1 < m && ybuf[b + 1] > thr && ybuf[b + 1] <= ybuf[b] + noise)
+			b++;
+		lo[pass] = a;
+		hi[pass] = b;
+		out->p[pass] = fit_peak(tbuf, ybuf, m, a, b, ip, sigma2);
+		out->n = pass + 1;
+	}
+	return out->n;
+}
+
+/* Centre (least squares over the groups' means) for one peak choice per group. */
+static bool solve_centre(const struct em_sweepset *ss, const struct gpeaks *gp,
+			 const int *choice, double mu[2], double *incons)
+{
+	double M[2][2] = { { 0 } }, b[2] = { 0 }, sw = 0;
+	for (size_t g = 0; g < ss->n_groups; g++) {
+		if (!gp[g].n)
+			continue;
+		const struct ems_sweep *s = &ss->sweep[ss->order[ss->group_start[g]]];
+		const struct peak *p = &gp[g].p[choice[g]];
+		double w = p->h;
+		M[0][0] += w * s->du * s->du;
+		M[0][1] += w * s->du * s->dv;
+		M[1][1] += w * s->dv * s->dv;
+		b[0] += w * p->m * s->du;
+		b[1] += w * p->m * s->dv;
+		sw += w;
+	}
+	double det = M[0][0] * M[1][1] - M[0][1] * M[0][1];
+	if (!(sw > 0) || !(det > 1e-6 * sw * sw))
+		return false;
+	mu[0] = (M[1][1] * b[0] - M[0][1] * b[1]) / det;
+	mu[1] = (M[0][0] * b[1] - M[0][1] * b[0]) / det;
+	double e = 0;
+	for (size_t g = 0; g < ss->n_groups; g++) {
+		if (!gp[g].n)
+			continue;
+		const struct ems_sweep *s = &ss->sweep[ss->order[ss->group_start[g]]];
+		const struct peak *p = &gp[g].p[choice[g]];
+		double r = mu[0] * s->du + mu[1] * s->dv - p->m;
+		e += p->h * r * r;
+	}
+	*incons = e / sw;
+	return true;
+}
+
+/* Lobe parameters from one peak choice per group; false if not determined. */
+static bool lobe_from_peaks(const struct em_sweepset *ss, const struct gpeaks *gp,
+			    const int *choice, double *x, double *incons)
+{
+	double mu[2];
+	if (!solve_centre(ss, gp, choice, mu, incons))
+		return false;
+	double A[3][3] = { { 0 } }, b[3] = { 0 }, c[3], amp = 0, sh = 0;
+	for (size_t g = 0; g < ss->n_groups; g++) {
+		if (!gp[g].n)
+			continue;
+		const struct ems_sweep *s = &ss->sweep[ss->order[ss->group_start[g]]];
+		const struct peak *p = &gp[g].p[choice[g]];
+		double r[3] = { s->du * s->du, 2 * s->du * s->dv, s->dv * s->dv };
+		double v = p->V - s->sigma2 - EMS_BOX_VAR;
+		for (int i = 0; i < 3; i++) {
+			for (int j = 0; j < 3; j++)
+				A[i][j] += r[i] * r[j];
+			b[i] += r[i] * v;
+		}
+		amp += p->h * p->h * sqrt(p->V / s->sigma2) / s->gain;
+		sh += p->h;
+	}
+	double tr = A[0][0] + A[1][1] + A[2][2];
+	A[0][0] += 1e-9 * tr;
+	A[1][1] += 1e-6 * tr;
+	A[2][2] += 1e-9 * tr;
+	if (!solve3(A, b, c))
+		c[0] = c[2] = 1, c[1] = 0;
+	x[0] = amp / sh;
+	x[1] = mu[0];
+	x[2] = mu[1];
+	params_from_cov(c[0], c[2], c[1], x);
+	return isfinite(x[0]) && x[0] > 0;
+}
+
+/* Best-agreeing peak choice (lobe A) and its complement (lobe B, if different). */
+static int init_lobes(const struct em_sweepset *ss, const struct gpeaks *gp, double *xa,
+		      double *xb)
+{
+	int choice[MAX_GROUPS] = { 0 }, best[MAX_GROUPS] = { 0 }, two[MAX_GROUPS], n2 = 0;
+	double best_e = INFINITY, best_h = 0;
+	for (size_t g = 0; g < ss->n_groups; g++)
+		if (gp[g].n == 2 && n2 < 8)
+			two[n2++] = (int)g;
+	for (unsigned m = 0; m < (1u << n2); m++) {
+		double mu[2], e, h = 0;
+		for (int i = 0; i < n2; i++)
+			choice[two[i]] = (m >> i) & 1;
+		if (!solve_centre(ss, gp, choice, mu, &e))
+			continue;
+		for (size_t g = 0; g < ss->n_groups; g++)
+			if (gp[g].n)
+				h += gp[g].p[choice[g]].h;
+		/* agreement first (to a pixel), then the stronger lobe */
+		if (e < best_e - 1 || (e < best_e + 1 && h > best_h)) {
+			best_e = fmin(e, best_e);
+			best_h = h;
+			memcpy(best, choice, sizeof(best));
+		}
+	}
+	double inc;
+	if (!isfinite(best_e) || !lobe_from_peaks(ss, gp, best, xa, &inc))
+		return 0;
+	if (!n2)
+		return 1;
+	for (size_t g = 0; g < ss->n_groups; g++)
+		choice[g] = gp[g].n == 2 ? !best[g] : 0;
+	if (!lobe_from_peaks(ss, gp, choice, xb, &inc))
+		return 1;
+	return 2;
+}
+
+static bool near_edge(const double *x, int nl, double W, double H)
+{
+	for (int l = 0; l < nl; l++) {
+		const double *p = x + EMS_LOBE_PARAMS * l;
+		double suu, svv, suv;
+		sigma_of(p, &suu, &svv, &suv);
+		double su = 5 * sqrt(suu + EMS_BOX_VAR), sv = 5 * sqrt(svv + EMS_BOX_VAR);
+		if (p[1] - su < 0 || p[1] + su > W || p[2] - sv < 0 || p[2] + sv > H)
+			return true;
+	}
+	return false;
+}
+
+/* The sweeps that the lobes x (or the data) reach, dilated by two along each group. */
+static void active_problem(const struct em_sweepset *ss, struct em_work *w, const double *x,
+			   int nl, double noise, struct ems_problem *p)
+{
+	size_t n = ss->n, na = 0;
+	memset(w->mark, 0, n);
+	for (size_t k = 0; k < n; k++) {
+		const struct ems_sweep *s = &ss->sweep[k];
+		if (w->w[k] > 0 && fabs(w->ysum[k]) > 3 * noise) {
+			w->mark[k] = 1;
+			continue;
+		}
+		for (int l = 0; l < nl; l++) {
+			const double *q = x + EMS_LOBE_PARAMS * l;
+			double suu, svv, suv;
+			sigma_of(q, &suu, &svv, &suv);
+			double v = s->du * s->du * suu + 2 * s->du * s->dv * suv + s->dv * s->dv * svv;
+			double T2 = s->sigma2 + 4 * v + 4 + EMS_BOX_VAR;
+			double r = q[1] * s->du + q[2] * s->dv - s->offset_px;
+			if (r * r / (2 * T2) < 40)
+				w->mark[k] = 1;
+		}
+	}
+	for (size_t g = 0; g < ss->n_groups; g++) {
+		size_t a = ss->group_start[g], b = ss->group_start[g + 1];
+		for (int pass = 0; pass < 2; pass++)
+			for (size_t i = a; i < b; i++) {
+				size_t k = ss->order[i];
+				if (w->mark[k] != 1 + pass)
+					continue;
+				if (i > a && !w->mark[ss->order[i - 1]])
+					w->mark[ss->order[i - 1]] = 2 + pass;
+				if (i + 1 < b && !w->mark[ss->order[i + 1]]) {
+					w->mark[ss->order[i + 1]] = 2 + pass;
+					i++;
+				}
+			}
+	}
+	for (size_t k = 0; k < n; k++)
+		if (w->mark[k]) {
+			w->sact[na] = ss->sweep[k];
+			w->yact[na] = w->ysum[k];
+			w->wact[na] = w->w[k];
+			na++;
+		}
+	p->n = na;
+	p->sweep = w->sact;
+	p->y = w->yact;
+	p->w = w->wact;
+	p->mon_w = ss->mon_w;
+	p->mon_h = ss->mon_h;
+}
+
+/* Refine nl lobes x; returns the RSS over every sweep (INFINITY on failure). */
+static double refine(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
+		     double *x, int nl, double noise)
+{
+	struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w, ss->mon_h, false };
+	struct ems_problem act;
+	double rss;
+	for (int round = 0; round < 2; round++) {
+		bool edge = near_edge(x, nl, ss->mon_w, ss->mon_h);
+		if (o->active_set)
+			active_problem(ss, w, x, nl, noise, &act);
+		else
+			act = full;
+		act.edge = edge;
+		if (act.n < (size_t)(EMS_LOBE_PARAMS * nl + 2))
+			act = full, act.edge = edge;
+		if (ems_refine(w->solver, &act, nl, x, o->max_iter, &rss))
+			return INFINITY;
+		if (near_edge(x, nl, ss->mon_w, ss->mon_h) == edge)
+			break;
+	}
+	full.edge = near_edge(x, nl, ss->mon_w, ss->mon_h);
+	return ems_rss(w->solver, &full, nl, x);
+}
+
+static double rms_rgb(const struct em_sweepset *ss, const struct em_work *w, const float *y)
+{
+	double s = 0;
+	size_t c = 0;
+	for (size_t k = 0; k < ss->n; k++)
+		if (w->w[k] > 0)
+			for (int ch = 0; ch < 3; ch++)
+				s += (double)y[3 * k + ch] * y[3 * k + ch], c++;
+	return c ? sqrt(s / c) : 0;
+}
+
+/* RGB amplitudes for fixed geometry (non-negative least squares), and the residual. */
+static double amplitudes(const struct em_sweepset *ss, struct em_work *w, const double *x,
+			 int nl, const float *y, double a[2][3])
+{
+	struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w, ss->mon_h, false };
+	full.edge = near_edge(x, nl, ss->mon_w, ss->mon_h);
+	for (int l = 0; l < nl; l++) {
+		double xl[EMS_LOBE_PARAMS];
+		memcpy(xl, x + EMS_LOBE_PARAMS * l, sizeof(xl));
+		xl[0] = 1;
+		ems_predict(&full, 1, xl, w->basis + (size_t)l * ss->n, NULL);
+	}
+	const double *R0 = w->basis, *R1 = w->basis + ss->n;
+	double s2 = 0;
+	size_t cnt = 0;
+	for (int ch = 0; ch < 3; ch++) {
+		double m00 = 0, m01 = 0, m11 = 0, b0 = 0, b1 = 0, yy = 0;
+		for (size_t k = 0; k < ss->n; k++) {
+			if (!(w->w[k] > 0))
+				continue;
+			double yk = y[3 * k + ch];
+			m00 += R0[k] * R0[k];
+			b0 += R0[k] * yk;
+			yy += yk * yk;
+			if (nl == 2) {
+				m01 += R0[k] * R1[k];
+				m11 += R1[k] * R1[k];
+				b1 += R1[k] * yk;
+			}
+			cnt++;
+		}
+		double a0 = 0, a1 = 0;
+		if (nl == 2) {
+			double det = m00 * m11 - m01 * m01;
+			if (det > 1e-12 * m00 * m11) {
+				a0 = (m11 * b0 - m01 * b1) / det;
+				a1 = (m00 * b1 - m01 * b0) / det;
+			}
+			if (!(a0 >= 0 && a1 >= 0)) { /* best single non-negative */
+				double s0 = m00 > 0 ? fmax(b0 / m00, 0) : 0;
+				double s1 = m11 > 0 ? fmax(b1 / m11, 0) : 0;
+				double r0 = yy - 2 * s0 * b0 + s0 * s0 * m00;
+				double r1 = yy - 2 * s1 * b1 + s1 * s1 * m11;
+				if (r0 <= r1)
+					a0 = s0, a1 = 0;
+				else
+					a0 = 0, a1 = s1;
+			}
+		} else {
+			a0 = m00 > 0 ? fmax(b0 / m00, 0) : 0;
+		}
+		if (!isfinite(a0) || !isfinite(a1))
+			a0 = a1 = 0;
+		a[0][ch] = a0;
+		a[1][ch] = a1;
+		for (size_t k = 0; k < ss->n; k++) {
+			if (!(w->w[k] > 0))
+				continue;
+			double r = y[3 * k + ch] - a0 * R0[k] - (nl == 2 ? a1 * R1[k] : 0);
+			s2 += r * r;
+		}
+	}
+	return cnt ? sqrt(s2 / cnt) : 0;
+}
+
+/* Median of a[0..m) (reordered in place), m > 0. */
+static double median_inplace(double *a, size_t m)
+{
+	size_t h = m / 2, lo = 0, hi = m - 1;
+	while (lo < hi) {
+		double piv = a[(lo + hi) / 2];
+		size_t i = lo, j = hi;
+		while (i <= j) {
+			while (a[i] < piv)
+				i++;
+			while (a[j] > piv)
+				j--;
+			if (i <= j) {
+				double t = a[i];
+				a[i] = a[j];
+				a[j] = t;
+				i++;
+				if (j == 0)
+					break;
+				j--;
+			}
+		}
+		if (h <= j)
+			hi = j;
+		else if (h >= i)
+			lo = i;
+		else
+			break;
+	}
+	return a[h];
+}
+
+/*
+ * Noise variance from the sweeps the lobe x does not reach (robust: 1.4826 *
+ * median |y|, squared); 0 if there are too few of them.
+ */
+static double far_noise2(const struct em_sweepset *ss, struct em_work *w, const double *x,
+			 double peak)
+{
+	struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w, ss->mon_h, false };
+	ems_predict(&full, 1, x, w->pred, NULL);
+	size_t m = 0;
+	for (size_t k = 0; k < ss->n; k++)
+		if (w->w[k] > 0 && fabs(w->pred[k]) < 1e-4 * peak)
+			w->tmp[m++] = fabs(w->ysum[k]);
+	if (m < 16)
+		return 0;
+	double med = median_inplace(w->tmp, m);
+	double s = 1.4826 * med;
+	return s * s;
+}
+
+int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
+		 const float *y, struct em_fit *out)
+{
+	size_t n = ss->n, valid = 0;
+	double peak = 0, yy = 0;
+	struct gpeaks gp[MAX_GROUPS];
+	double x1[EMS_LOBE_PARAMS], xb[EMS_LOBE_PARAMS], x2[2 * EMS_LOBE_PARAMS];
+
+	memset(out, 0, sizeof(*out));
+	if (!w || w->n < n)
+		return -VT_ERANGE;
+	for (size_t k = 0; k < n; k++) {
+		float r = y[3 * k], g = y[3 * k + 1], b = y[3 * k + 2];
+		if (isfinite(r) && isfinite(g) && isfinite(b) && fabsf(r) < 1e30f &&
+		    fabsf(g) < 1e30f && fabsf(b) < 1e30f) {
+			w->w[k] = 1;
+			w->ysum[k] = (double)r + g + b;
+			peak = fmax(peak, w->ysum[k]);
+			yy += w->ysum[k] * w->ysum[k];
+			valid++;
+		} else {
+			w->w[k] = 0;
+			w->ysum[k] = 0;
+		}
+	}
+	if (valid < MIN_VALID) {
+		out->residual = EM_RESIDUAL_SATURATED;
+		return 0;
+	}
+	out->residual = rms_rgb(ss, w, y);
+	if (!(peak > o->dark))
+		return 0;
+	/* noise: the floor, or the robust spread of all samples (most sweeps miss the lobe) */
+	size_t m = 0;
+	for (size_t g = 0; g < ss->n_groups; g++)
+		for (size_t i = ss->group_start[g] + 1; i < ss->group_start[g + 1]; i++) {
+			size_t a = ss->order[i - 1], b = ss->order[i];
+			if (w->w[a] > 0 && w->w[b] > 0)
+				w->tmp[m++] = fabs(w->ysum[b] - w->ysum[a]);
+		}
+	double noise = o->noise_abs + o->noise_rel * peak;
+	if (m >= 16) /* differences of neighbours: the smooth response cancels */
+		noise = fmax(noise, 1.4826 * M_SQRT1_2 * median_inplace(w->tmp, m));
+	for (size_t g = 0; g < ss->n_groups; g++)
+		group_peaks(ss, g, w->ysum, w->w, noise, w->tmp, w->tmp + n, &gp[g]);
+	int ninit = init_lobes(ss, gp, x1, xb);
+	if (!ninit)
+		return 0;
+	double rss1 = refine(ss, o, w, x1, 1, noise);
+	if (!isfinite(rss1) || !(x1[0] > 0))
+		return 0;
+	int nl = 1;
+	double p1 = EMS_LOBE_PARAMS, p2 = 2 * EMS_LOBE_PARAMS, ln_n = log((double)valid);
+	double floor2 = noise * noise;
+	/* floor: half-float rounding of each sample, plus the absolute floor */
+	floor2 = o->noise_abs * o->noise_abs + o->noise_rel * o->noise_rel * yy / (double)valid;
+	if (near_edge(x1, 1, ss->mon_w, ss->mon_h)) /* the edge model's own error (~1e-3) */
+		floor2 += EDGE_MODEL_REL * EDGE_MODEL_REL * yy / (double)valid;
+	double s2_far = fmax(far_noise2(ss, w, x1, peak), floor2);
+#ifdef EM_TRACE
+	fprintf(stderr, "gate: rss1 %g yy %g s2far %g floor2 %g valid %zu\n", rss1, yy, s2_far,
+		floor2, valid);
+#endif
+	if (o->max_lobes >= 2 && rss1 > o->try2_rel * yy &&
+	    rss1 > ((double)valid - p1 + (p2 - p1) * ln_n) * s2_far && valid > (size_t)p2 + 2) {
+		double best = INFINITY, cand[2 * EMS_LOBE_PARAMS];
+		for (int start = 0; start < 3; start++) {
+			memcpy(cand, x1, sizeof(x1));
+			if (start == 0) {
+				if (ninit < 2)
+					continue;
+				memcpy(cand + EMS_LOBE_PARAMS, xb, sizeof(xb));
+			} else if (start == 1) { /* the residual's peaks */
+				struct ems_problem full = { n, ss->sweep, w->ysum, w->w, ss->mon_w,
+							    ss->mon_h, false };
+				full.edge = near_edge(x1, 1, ss->mon_w, ss->mon_h);
+				ems_predict(&full, 1, x1, w->pred, NULL);
+				for (size_t k = 0; k < n; k++)
+					w->pred[k] = w->ysum[k] - w->pred[k];
+				struct gpeaks rp[MAX_GROUPS];
+				for (size_t g = 0; g < ss->n_groups; g++) {
+					group_peaks(ss, g, w->pred, w->w, noise, w->tmp, w->tmp + n,
+						    &rp[g]);
+					rp[g].n = rp[g].n ? 1 : 0;
+				}
+				double dummy[EMS_LOBE_PARAMS];
+				if (!init_lobes(ss, rp, cand + EMS_LOBE_PARAMS, dummy))
+					continue;
+			} else { /* split along the major axis */
+				struct em_lobe l;
+				em_lobe_from_params(x1, &l);
+				double a2 = l.sigma_major * l.sigma_major,
+				       b2 = l.sigma_minor * l.sigma_minor;
+				double d = sqrt(fmax(a2 - b2, 0.25 * a2));
+				double c = cos(l.theta), s = sin(l.theta);
+				struct em_lobe la = l, lb = l;
+				la.sigma_major = lb.sigma_major = l.sigma_minor;
+				if (a2 - b2 < 0.25 * a2)
+					la.sigma_minor = lb.sigma_minor = la.sigma_major =
+						lb.sigma_major = sqrt(0.75 * b2);
+				la.u += d * c, la.v += d * s;
+				lb.u -= d * c, lb.v -= d * s;
+				em_params_from_lobe(&la, 0.5 * x1[0], cand);
+				em_params_from_lobe(&lb, 0.5 * x1[0], cand + EMS_LOBE_PARAMS);
+			}
+			double rss2 = refine(ss, o, w, cand, 2, noise);
+			if (rss2 < best && cand[0] > 0 && cand[EMS_LOBE_PARAMS] > 0) {
+				best = rss2;
+				memcpy(x2, cand, sizeof(x2));
+			}
+		}
+#ifdef EM_TRACE
+		fprintf(stderr, "rss1 %g yy %g best2 %g s2far %g floor2 %g valid %zu\n", rss1, yy, best,
+			s2_far, floor2, valid);
+#endif
+		if (isfinite(best)) {
+			double s2 = fmax(best / (double)(valid - (size_t)p2), s2_far);
+			double A1 = x2[0], A2 = x2[EMS_LOBE_PARAMS];
+			bool earns = (rss1 - best) / s2 > (p2 - p1) * ln_n;
+			bool both = A1 >= o->min_amp_frac * (A1 + A2) &&
+				    A2 >= o->min_amp_frac * (A1 + A2);
+			if (earns && both)
+				nl = 2;
+		}
+	}
+	double *x = nl == 2 ? x2 : x1;
+	if (nl == 2 && x2[EMS_LOBE_PARAMS] > x2[0]) { /* stronger first */
+		double t[EMS_LOBE_PARAMS];
+		memcpy(t, x2, sizeof(t));
+		memcpy(x2, x2 + EMS_LOBE_PARAMS, sizeof(t));
+		memcpy(x2 + EMS_LOBE_PARAMS, t, sizeof(t));
+	}
+	double a[2][3];
+	double res = amplitudes(ss, w, x, nl, y, a);
+	int kept = 0;
+	for (int l = 0; l < nl; l++) {
+		if (a[l][0] + a[l][1] + a[l][2] <= 0)
+			continue;
+		struct em_lobe *lo = &out->lobe[kept];
+		em_lobe_from_params(x + EMS_LOBE_PARAMS * l, lo);
+		memcpy(lo->a, a[l], sizeof(lo->a));
+		if (!isfinite(lo->u) || !isfinite(lo->v) || !isfinite(lo->sigma_major) ||
+		    !isfinite(lo->theta))
+			continue;
+		kept++;
+	}
+	out->count = kept;
+	if (kept && isfinite(res))
+		out->residual = res;
+	return 0;
+}
+
+void em_pack(const struct em_fit *f, float *px)
+{
+	memset(px, 0, EM_CHANNELS * sizeof(float));
+	for (int l = 0; l < f->count && l < EMS_MAX_LOBES; l++) {
+		const struct em_lobe *lo = &f->lobe[l];
+		float *q = px + 8 * l;
+		q[0] = (float)lo->a[0];
+		q[1] = (float)lo->a[1];
+		q[2] = (float)lo->a[2];
+		q[3] = (float)lo->u;
+		q[4] = (float)lo->v;
+		q[5] = (float)lo->sigma_major;
+		q[6] = (float)lo->sigma_minor;
+		q[7] = (float)lo->theta;
+	}
+	px[16] = (float)f->residual;
+	px[17] = (float)f->count;
+	px[18] = -1;
+	px[19] = -1;
+}
+
+void em_unpack(const float *px, struct em_fit *f)
+{
+	memset(f, 0, sizeof(*f));
+	f->count = (int)px[17];
+	if (f->count < 0 || f->count > EMS_MAX_LOBES || !isfinite(px[17]))
+		f->count = 0;
+	f->residual = px[16];
+	for (int l = 0; l < f->count; l++) {
+		const float *q = px + 8 * l;
+		struct em_lobe *lo = &f->lobe[l];
+		lo->a[0] = q[0];
+		lo->a[1] = q[1];
+		lo->a[2] = q[2];
+		lo->u = q[3];
+		lo->v = q[4];
+		lo->sigma_major = q[5];
+		lo->sigma_minor = q[6];
+		lo->theta = q[7];
+	}
+}

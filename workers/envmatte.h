@@ -1,0 +1,140 @@
+/*
+ * envmatte — the environment-matte stage (paper §3 eq. 3, §5.3; Chuang et al.
+ * 2000): per object pixel 0, 1 or 2 oriented elliptical Gaussians on the back
+ * monitor, with RGB amplitudes, from stripe sweeps in any set of directions.
+ *
+ * Per pixel:
+ *  1. Closed-form start. Sweeps are grouped by (direction, sigma); in each group
+ *     the response to a lobe is a 1D Gaussian in the offset s whose mean is the
+ *     lobe centre projected on d and whose variance is sigma^2 + d^T (Sigma +
+ *     I/12) d (workers/em_solver.h). Up to two peaks per group are fitted by a
+ *     weighted log-parabola (Guo's estimator, exact for a noiseless Gaussian at
+ *     any spacing). Centres come from least squares over the groups' means
+ *     (choosing one peak per group so the projections agree best), covariances
+ *     from least squares over the groups' variances (3 unknowns; with only two
+ *     directions the cross term is 0), projected to positive definite.
+ *  2. Refinement by Levenberg–Marquardt (em_solver, Ceres TinySolver) of the
+ *     geometry and a grey amplitude on the channel sum, over the active sweeps
+ *     (those the start lobe or the data reach; the others are 0 to 1e-20).
+ *  3. A second lobe is tried when one lobe leaves more than `try2_rel` of the
+ *     signal energy unexplained, from three starts (the other peaks, the
+ *     residual's peaks, the first lobe split along its major axis), and only if
+ *     RSS1 exceeds what noise explains ((n - 6 + 6 ln n) s_far^2, s_far from
+ *     the median |y| of the sweeps the lobe does not reach, at least the floor
+ *     noise_abs^2 + noise_rel^2 mean(y^2), plus (2e-3)^2 mean(y^2) for lobes cut by
+ *     the monitor edge, the accuracy of the truncation model). It is kept only when it earns its keep: the
+ *     Bayesian information criterion with noise variance s2 = max(RSS2 / (n - 12),
+ *     s_far^2), i.e. keep iff (RSS1 - RSS2) / s2 > 6 ln n, and each lobe carries
+ *     >= min_amp_frac of the total amplitude.
+ *  4. RGB amplitudes by non-negative linear least squares with the geometry fixed.
+ * Samples that are not finite (saturated in every exposure, flagged by the HDR
+ * merge) are left out of the fit; a pixel with fewer than 8 usable sweeps gets
+ * count 0 and residual -1 (EM_RESIDUAL_SATURATED). A pixel whose peak response is
+ * below `dark` gets count 0 and residual = its RMS response.
+ *
+ * Workload: a 1-megapixel view at 30 % coverage and 300 sweeps in <= 15 s on
+ * 2 cores, so ~100 us per pixel: the closed form is already close and the
+ * solver runs a few iterations over ~30 active sweeps.
+ */
+#ifndef VT_ENVMATTE_H
+#define VT_ENVMATTE_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include "lib/capture_set.h"
+#include "lib/error.h"
+#include "lib/image.h"
+#include "workers/em_solver.h"
+
+#define EM_RESIDUAL_SATURATED (-1.0)
+
+struct em_opts {
+	int max_iter;           /* LM iterations per solve (default 10) */
+	int max_lobes;          /* 1 or 2 (default 2) */
+	double noise_rel;       /* noise floor relative to the peak response (default 1.5e-4: half-float rounding) */
+	double noise_abs;       /* absolute noise floor, radiance (default 1e-5) */
+	double dark;            /* peak channel-sum response below this: no lobe (default 1e-4) */
+	double try2_rel;        /* try a 2nd lobe when RSS1 > try2_rel * sum y^2 (default 1e-7) */
+	double min_amp_frac;    /* each kept lobe >= this fraction of the amplitude (default 0.02) */
+	bool active_set;        /* solve over the active sweeps only (default true) */
+	int threads;            /* 0: par_threads() */
+	size_t sweep_step;      /* use every sweep_step-th sweep of each group (default 1) */
+	unsigned dir_mask;      /* bit g: use direction group g (default all: 0 means all) */
+};
+
+void em_opts_default(struct em_opts *o);
+
+/* One Gaussian (DESIGN §3). */
+struct em_lobe {
+	double a[3];            /* RGB amplitude: fraction of the backdrop's light, >= 0 */
+	double u, v;            /* centre on the monitor, px (u right, v down) */
+	double sigma_major;     /* px, >= sigma_minor */
+	double sigma_minor;     /* px, > 0 */
+	double theta;           /* major axis angle from +u towards +v, radians, (-pi/2, pi/2] */
+};
+
+struct em_fit {
+	int count;              /* lobes kept: 0, 1, 2 (lobe[0] the stronger) */
+	struct em_lobe lobe[EMS_MAX_LOBES];
+	double residual;        /* RMS RGB residual over the sweeps, radiance; -1 saturated */
+};
+
+/* The sweeps of a capture set, grouped by direction. */
+struct em_sweepset {
+	size_t n;
+	struct ems_sweep *sweep;        /* n, owned */
+	size_t n_groups;
+	size_t *group_start;            /* n_groups + 1 offsets into order, owned */
+	size_t *order;                  /* n sweep indices, by group then offset, owned */
+	double mon_w, mon_h;            /* back monitor, px */
+};
+
+/*
+ * Group n sweeps (copied) by direction and sigma. Errors: fewer than two
+ * non-parallel directions, sigma <= 0, duplicate offsets, non-unit directions.
+ * Free with em_sweepset_free.
+ */
+int em_sweepset_init(struct em_sweepset *ss, const struct ems_sweep *sw, size_t n,
+		     double mon_w, double mon_h, struct vt_err *err);
+void em_sweepset_free(struct em_sweepset *ss);
+
+/* Per-thread workspace for em_fit_pixel; NULL on allocation failure. */
+struct em_work *em_work_new(const struct em_sweepset *ss);
+void em_work_free(struct em_work *w);
+
+/*
+ * Fit one pixel. y holds ss->n RGB responses (sweep k at y[3k..3k+2]), black
+ * level already subtracted. Never fails on data: saturated/dark pixels give
+ * count 0. Returns 0, or a negative code for a bad workspace.
+ */
+int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
+		 const float *y, struct em_fit *out);
+
+/* Lobe parameters (em_solver layout, A ignored) <-> sigma major/minor/theta. */
+void em_lobe_from_params(const double *x, struct em_lobe *l);
+void em_params_from_lobe(const struct em_lobe *l, double A, double *x);
+
+/*
+ * The stage over a capture set: fits every pixel with mask != 0 (mask:
+ * width x height x 1, e.g. the silhouette from alpha.exr; NULL = every pixel
+ * with a response), 8x8 blocks with no such pixel skipped, reading the sweeps
+ * tile by tile. result: per pixel EM_CHANNELS floats (allocated here; free with
+ * img_free), block_used: (W/8 x H/8) x 1 with 1 for the fitted blocks.
+ * n_fitted (may be NULL) receives the number of fitted pixels.
+ * Channels: per lobe i (0, 1) "g<i>.aR/aG/aB/u/v/smaj/smin/theta", then
+ * "residual", "count", and "Du", "Dv": where the pixel looks on the monitor
+ * straight through (a smooth map fitted to the unoccluded pixels; -1 where
+ * unknown), used by compositing for the (1 - alpha) B term.
+ */
+#define EM_CHANNELS 20
+extern const char *const em_channel_names[EM_CHANNELS];
+int em_run(const struct capture_set *cs, const struct vt_image *mask, const struct em_opts *o,
+	   struct vt_image *result, struct vt_image *block_used, size_t *n_fitted,
+	   struct vt_err *err);
+
+/* Pack/unpack one pixel of an EM_CHANNELS result. */
+void em_pack(const struct em_fit *f, float *px);
+void em_unpack(const float *px, struct em_fit *f);
+
+#endif
