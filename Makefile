@@ -49,6 +49,11 @@ PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null) -lceres -lz -lpthre
 WARN := -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes -Wvla \
         -Wformat=2 -Wpointer-arith -Wundef -Wno-unused-parameter -Wno-format-truncation
 CXXWARN := -Wall -Wextra -Wshadow -Wformat=2 -Wno-unused-parameter
+ifneq ($(SAN),)
+# sanitizer instrumentation makes gcc's flow analysis report false "maybe uninitialized"
+WARN += -Wno-maybe-uninitialized
+CXXWARN += -Wno-maybe-uninitialized
+endif
 ifeq ($(WERROR),1)
 WARN += -Werror
 CXXWARN += -Werror

@@ -13,6 +13,11 @@
  * float in its unpack step: user_data_type EXR_PIXEL_FLOAT) and the part of
  * the chunk inside the requested region is copied out. Only chunks that
  * overlap the region are looked up and decoded.
+ *
+ * OpenEXRCore 3.1.5 (Debian 12) parses DWAA/DWAB files but does not decode
+ * their pixels (EXR_ERR_FEATURE_NOT_IMPLEMENTED); for any compression Core
+ * reports that way, the region is decoded through the OpenEXR C++ library
+ * instead (lib/exrcpp.cpp), again chunk by chunk.
  */
 #include "lib/exrio.h"
 

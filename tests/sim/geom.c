@@ -16,6 +16,33 @@ void geom_sphere(struct geom_shape *s, struct vec3 center, double radius)
 	s->hi = v3_add(center, v3(radius, radius, radius));
 }
 
+static double dmin(double a, double b) { return a < b ? a : b; }
+static double dmax(double a, double b) { return a > b ? a : b; }
+
+static void build_rnode(struct geom_shape *s, size_t ni, size_t first, size_t count)
+{
+	struct geom_rnode *nd = &s->rnode[ni];
+	nd->zlo = nd->rlo = DBL_MAX;
+	nd->zhi = nd->rhi = -DBL_MAX;
+	for (size_t i = first; i < first + count; i++) {
+		nd->zlo = dmin(nd->zlo, s->seg[i].zlo);
+		nd->zhi = dmax(nd->zhi, s->seg[i].zhi);
+		nd->rlo = dmin(nd->rlo, s->seg[i].rlo);
+		nd->rhi = dmax(nd->rhi, s->seg[i].rhi);
+	}
+	if (count <= 3) {
+		nd->first = (uint32_t)first;
+		nd->count = (uint32_t)count;
+		return;
+	}
+	size_t left = s->n_rnode;
+	s->n_rnode += 2;
+	nd->first = (uint32_t)left;
+	nd->count = 0;
+	build_rnode(s, left, first, count / 2);
+	build_rnode(s, left + 1, first + count / 2, count - count / 2);
+}
+
 int geom_revolve(struct geom_shape *s, const double *r, const double *z, size_t n,
 		 double smooth_deg, const char *where, struct vt_err *err)
 {
@@ -83,8 +110,16 @@ int geom_revolve(struct geom_shape *s, const double *r, const double *z, size_t 
 			a->n1z = b->n0z = nz / l;
 		}
 	}
-	s->kind = GEOM_REVOLVE;
+	s->rnode = calloc(2 * m, sizeof(*s->rnode));
+	if (!s->rnode) {
+		free(s->seg);
+		s->seg = NULL;
+		return vt_errf(err, -ENOMEM, "%s: out of memory", where);
+	}
 	s->n_seg = m;
+	s->n_rnode = 1;
+	build_rnode(s, 0, 0, m);
+	s->kind = GEOM_REVOLVE;
 	s->lo = v3(-rmax, -rmax, zmin);
 	s->hi = v3(rmax, rmax, zmax);
 	return 0;
@@ -220,6 +255,7 @@ void geom_free(struct geom_shape *s)
 	if (!s)
 		return;
 	free(s->seg);
+	free(s->rnode);
 	free(s->tri);
 	free(s->node);
 	memset(s, 0, sizeof(*s));
@@ -254,32 +290,56 @@ static bool sphere_hit(const struct geom_shape *s, struct vec3 o, struct vec3 d,
 	return true;
 }
 
-static bool seg_hit(const struct geom_seg *g, struct vec3 o, struct vec3 d, double a2,
-		    double b2, double c2, double tmin, double *tbest, double *sbest)
+/*
+ * Could the ray meet the annular slab zlo <= z <= zhi, rlo <= rho <= rhi for t in
+ * (tmin, tmax)? Conservative (a tolerance of 1e-9 mm), cheap, no square roots.
+ */
+static inline bool annulus_maybe(double zlo, double zhi, double rlo, double rhi, struct vec3 o,
+				 struct vec3 d, double a2, double b2, double c2, double tmin,
+				 double tmax)
 {
-	/* cull on the z range, then on the radius range along that stretch of ray */
-	double t_lo = tmin, t_hi = *tbest;
+	double t_lo = tmin, t_hi = tmax;
 	if (d.z != 0) {
-		double ta = (g->zlo - o.z) / d.z, tb = (g->zhi - o.z) / d.z;
+		double iz = 1.0 / d.z, ta = (zlo - o.z) * iz, tb = (zhi - o.z) * iz;
 		if (ta > tb) {
 			double t = ta;
 			ta = tb;
 			tb = t;
 		}
-		t_lo = fmax(t_lo, ta - 1e-9);
-		t_hi = fmin(t_hi, tb + 1e-9);
+		ta -= 1e-9;
+		tb += 1e-9;
+		if (ta > t_lo)
+			t_lo = ta;
+		if (tb < t_hi)
+			t_hi = tb;
 		if (t_lo > t_hi)
 			return false;
-	} else if (o.z < g->zlo - 1e-9 || o.z > g->zhi + 1e-9) {
+	} else if (o.z < zlo - 1e-9 || o.z > zhi + 1e-9) {
 		return false;
 	}
 	if (a2 > 0) {
-		double ts = fmin(fmax(-b2 / a2, t_lo), t_hi);
-		double rmin2 = (a2 * ts + 2 * b2) * ts + c2;
-		double rh = g->rhi + 1e-9;
+		double ts = -b2 / a2;
+		ts = ts < t_lo ? t_lo : ts > t_hi ? t_hi : ts;
+		double rmin2 = (a2 * ts + 2 * b2) * ts + c2, rh = rhi + 1e-9;
 		if (rmin2 > rh * rh)
 			return false;
+		if (rlo > 1e-9 && t_hi < INFINITY) {
+			double r_lo2 = (a2 * t_lo + 2 * b2) * t_lo + c2, r_hi2 = (a2 * t_hi + 2 * b2) * t_hi + c2;
+			double rl = rlo - 1e-9, rmax2 = r_lo2 > r_hi2 ? r_lo2 : r_hi2;
+			if (rmax2 < rl * rl)
+				return false;
+		}
+	} else if (c2 > (rhi + 1e-9) * (rhi + 1e-9) || (rlo > 1e-9 && c2 < (rlo - 1e-9) * (rlo - 1e-9))) {
+		return false;
 	}
+	return true;
+}
+
+static bool seg_hit(const struct geom_seg *g, struct vec3 o, struct vec3 d, double a2,
+		    double b2, double c2, double tmin, double *tbest, double *sbest)
+{
+	if (!annulus_maybe(g->zlo, g->zhi, g->rlo, g->rhi, o, d, a2, b2, c2, tmin, *tbest))
+		return false;
 	bool found = false;
 	double ts_[2];
 	int nt = 0;
@@ -316,7 +376,7 @@ static bool seg_hit(const struct geom_seg *g, struct vec3 o, struct vec3 d, doub
 		if (s < -1e-12 || s > 1 + 1e-12)
 			continue;
 		*tbest = t;
-		*sbest = fmin(fmax(s, 0), 1);
+		*sbest = s < 0 ? 0 : s > 1 ? 1 : s;
 		found = true;
 	}
 	return found;
@@ -329,13 +389,30 @@ static bool revolve_hit(const struct geom_shape *s, struct vec3 o, struct vec3 d
 	double tbest = tmax, sbest = 0;
 	const struct geom_seg *best = NULL;
 
-	for (size_t i = 0; i < s->n_seg; i++) {
-		if (seg_hit(&s->seg[i], o, d, a2, b2, c2, tmin, &tbest, &sbest)) {
-			best = &s->seg[i];
-			if (any)
-				break;
+	uint32_t stack[64];
+	int sp = 0;
+
+	stack[sp++] = 0;
+	while (sp > 0) {
+		const struct geom_rnode *nd = &s->rnode[stack[--sp]];
+		if (!annulus_maybe(nd->zlo, nd->zhi, nd->rlo, nd->rhi, o, d, a2, b2, c2, tmin, tbest))
+			continue;
+		if (nd->count == 0) {
+			if (sp + 2 <= 64) {
+				stack[sp++] = nd->first + 1;
+				stack[sp++] = nd->first;
+			}
+			continue;
+		}
+		for (uint32_t i = nd->first; i < nd->first + nd->count; i++) {
+			if (seg_hit(&s->seg[i], o, d, a2, b2, c2, tmin, &tbest, &sbest)) {
+				best = &s->seg[i];
+				if (any)
+					goto found;
+			}
 		}
 	}
+found:
 	if (!best)
 		return false;
 	struct vec3 p = v3_madd(o, d, tbest);
@@ -345,7 +422,7 @@ static bool revolve_hit(const struct geom_shape *s, struct vec3 o, struct vec3 d
 		cy = p.y / rho;
 	}
 	double nr = (1 - sbest) * best->n0r + sbest * best->n1r;
-	double nz = (1 - sbest) * best->n0z + sbest * best->n1z, l = hypot(nr, nz);
+	double nz = (1 - sbest) * best->n0z + sbest * best->n1z, l = sqrt(nr * nr + nz * nz);
 	hit->t = tbest;
 	hit->ng = v3_norm(v3(best->gnr * cx, best->gnr * cy, best->gnz));
 	hit->ns = v3_norm(v3(nr / l * cx, nr / l * cy, nz / l));

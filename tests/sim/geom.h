@@ -36,6 +36,12 @@ struct geom_seg {
 	double n0r, n0z, n1r, n1z; /* outward shading normals at both ends */
 };
 
+/* A node of the profile's segment tree: contiguous segments [first, first + count). */
+struct geom_rnode {
+	double zlo, zhi, rlo, rhi; /* bounds of the segments below, mm */
+	uint32_t first, count;  /* leaf: segments; inner: count = 0, children first, first + 1 */
+};
+
 struct geom_tri {
 	struct vec3 v0, e1, e2; /* v1 = v0 + e1, v2 = v0 + e2 */
 	struct vec3 n;          /* unit geometric normal (e1 x e2: counter-clockwise outward) */
@@ -54,8 +60,9 @@ struct geom_shape {
 	struct vec3 center;
 	double radius;
 	/* GEOM_REVOLVE (owned) */
-	size_t n_seg;
+	size_t n_seg, n_rnode;
 	struct geom_seg *seg;
+	struct geom_rnode *rnode;
 	/* GEOM_MESH (owned) */
 	size_t n_tri, n_node;
 	struct geom_tri *tri;

@@ -172,6 +172,18 @@ static struct simbd_slot *slot_at(uint8_t *map, size_t slot_bytes, uint64_t f)
 	return (struct simbd_slot *)(map + SIMBD_HEADER_BYTES + (f % SIMBD_N_SLOTS) * slot_bytes);
 }
 
+/* Content hash: what the panel shows, independent of frame numbers. */
+static uint64_t pixels_hash(const float *px, size_t n)
+{
+	uint64_t h = 0x6261636b64726f70ull;
+	for (size_t i = 0; i < n; i++) {
+		uint32_t w;
+		memcpy(&w, &px[i], sizeof(w));
+		h = (h ^ w) * 0x100000001b3ull;
+	}
+	return h ? h : 1;
+}
+
 /* Copy frame f out of its slot if it is stable and visible at t; NULL otherwise. */
 static struct simbd_snapshot *read_slot(struct simbd *bd, uint64_t f, uint64_t t, bool *visible)
 {
@@ -205,6 +217,7 @@ static struct simbd_snapshot *read_slot(struct simbd *bd, uint64_t f, uint64_t t
 		__atomic_thread_fence(__ATOMIC_ACQUIRE);
 		if (__atomic_load_n(&s->seq, __ATOMIC_RELAXED) == q1) {
 			snap->frame = f;
+			snap->hash = pixels_hash(snap->img.data, n);
 			return snap;
 		}
 		snap_unref(snap);

@@ -52,6 +52,7 @@ struct simbd;
 /* A frame as the panel shows it; shared, read-only, release with simbd_release(). */
 struct simbd_snapshot {
 	uint64_t frame;                 /* 0: nothing published yet (black) */
+	uint64_t hash;                  /* of the pixels as shown (0 for black): capture identity */
 	struct vt_image img;            /* width x height x 3, linear, clamped to [0, 1] */
 	int refs_;                      /* private */
 };

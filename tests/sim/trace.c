@@ -365,13 +365,16 @@ static double media_ior(const struct scene *s, int k)
 
 static inline double wmax(const double w[3])
 {
-	return fmax(w[0], fmax(w[1], w[2]));
+	double m = w[0] > w[1] ? w[0] : w[1];
+	return m > w[2] ? m : w[2];
 }
 
 /* The point a new ray leaving p by side `sign` of ng (+1 outside) starts at. */
 static inline struct vec3 spawn(struct vec3 p, struct vec3 ng, double sign)
 {
-	double s = 1e-12 * (1.0 + fmax(fabs(p.x), fmax(fabs(p.y), fabs(p.z))));
+	double ax = fabs(p.x), ay = fabs(p.y), az = fabs(p.z);
+	double m = ax > ay ? ax : ay;
+	double s = 1e-12 * (1.0 + (m > az ? m : az));
 	return v3_madd(p, ng, sign * s);
 }
 

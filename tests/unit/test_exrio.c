@@ -28,6 +28,7 @@
 #include <stdint.h>
 #include <sys/stat.h>
 
+#include "lib/exrcpp.h"
 #include "lib/exrio.h"
 #include "lib/image.h"
 
@@ -287,6 +288,154 @@ static void test_uint_and_half_channels(void)
 			CHECK(img.data[2 * i + 1] == 1.0f + (float)(i % 512) / 1024.0f);
 		}
 	img_free(&img);
+}
+
+
+/*
+ * A half RGB file in any compression OpenEXRCore 3.1 can encode (RLE, ZIPS,
+ * PXR24, B44, B44A as well as ours), written with OpenEXRCore directly.
+ */
+static int write_core_half(const char *path, exr_compression_t comp, bool tiled,
+			   const struct vt_image *img, int ox, int oy)
+{
+	exr_attr_box2i_t dw;
+	exr_context_t ctx;
+	exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
+	exr_encode_pipeline_t enc = EXR_ENCODE_PIPELINE_INITIALIZER;
+	int w = (int)img->width, h = (int)img->height, part, rc, cw, ch;
+	bool first = true;
+
+	dw.min.x = ox;
+	dw.min.y = oy;
+	dw.max.x = ox + w - 1;
+	dw.max.y = oy + h - 1;
+	rc = exr_start_write(&ctx, path, EXR_WRITE_FILE_DIRECTLY, &init);
+	rc = rc ? rc : exr_add_part(ctx, NULL, tiled ? EXR_STORAGE_TILED : EXR_STORAGE_SCANLINE,
+				    &part);
+	rc = rc ? rc : exr_initialize_required_attr_simple(ctx, part, w, h, comp);
+	rc = rc ? rc : exr_set_data_window(ctx, part, &dw);
+	if (!rc && tiled)
+		rc = exr_set_tile_descriptor(ctx, part, 16, 16, EXR_TILE_ONE_LEVEL,
+					     EXR_TILE_ROUND_DOWN);
+	for (int c = 0; c < 3 && !rc; c++)
+		rc = exr_add_channel(ctx, part, names3[c], EXR_PIXEL_HALF,
+				     EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
+	rc = rc ? rc : exr_write_header(ctx);
+	if (tiled) {
+		cw = ch = 16;
+	} else {
+		cw = w;
+		rc = rc ? rc : exr_get_scanlines_per_chunk(ctx, part, &ch);
+	}
+	for (int y = 0; y < h && !rc; y += ch)
+		for (int x = 0; x < w && !rc; x += cw) {
+			exr_chunk_info_t ci;
+
+			rc = tiled ? exr_write_tile_chunk_info(ctx, part, x / cw, y / ch, 0, 0, &ci)
+				   : exr_write_scanline_chunk_info(ctx, part, oy + y, &ci);
+			rc = rc ? rc : (first ? exr_encoding_initialize(ctx, part, &ci, &enc)
+					      : exr_encoding_update(ctx, part, &ci, &enc));
+			for (int c = 0; c < enc.channel_count && !rc; c++) {
+				const char *nm = enc.channels[c].channel_name;
+				int k = nm[0] == 'R' ? 0 : nm[0] == 'G' ? 1 : 2;
+
+				enc.channels[c].encode_from_ptr =
+					(const uint8_t *)(img_px(img, (size_t)x, (size_t)y) + k);
+				enc.channels[c].user_data_type = EXR_PIXEL_FLOAT;
+				enc.channels[c].user_bytes_per_element = 4;
+				enc.channels[c].user_pixel_stride = 12;
+				enc.channels[c].user_line_stride = 12 * w;
+			}
+			if (!rc && first)
+				rc = exr_encoding_choose_default_routines(ctx, part, &enc);
+			first = false;
+			rc = rc ? rc : exr_encoding_run(ctx, part, &enc);
+		}
+	exr_encoding_destroy(ctx, &enc);
+	int frc = exr_finish(&ctx);
+	return rc ? rc : frc;
+}
+
+static void test_core_compressions(void)
+{
+	static const struct {
+		exr_compression_t comp;
+		bool tiled;
+		bool lossless;
+		size_t lines; /* per scanline block */
+		int ox, oy;   /* data window origin */
+	} cases[] = {
+		{ EXR_COMPRESSION_ZIPS, false, true, 1, -3, 7 }, { EXR_COMPRESSION_ZIP, false, true, 16, 5, -9 },
+		{ EXR_COMPRESSION_ZIP, true, true, 16, -20, 33 },
+		{ EXR_COMPRESSION_RLE, false, true, 1, 0, 0 },    { EXR_COMPRESSION_ZIPS, false, true, 1, 0, 0 },
+		{ EXR_COMPRESSION_PXR24, false, true, 16, 0, 0 }, { EXR_COMPRESSION_B44, false, false, 32, 0, 0 },
+		{ EXR_COMPRESSION_B44A, false, false, 32, 0, 0 }, { EXR_COMPRESSION_RLE, true, true, 1, 0, 0 },
+		{ EXR_COMPRESSION_PXR24, true, true, 16, 0, 0 },  { EXR_COMPRESSION_B44, true, false, 32, 0, 0 },
+	};
+	struct vt_image src, back, reg;
+	struct exrio_info info;
+	struct vt_err err = { "" };
+
+	CHECK_OK(img_alloc(&src, 67, 45, 3, NULL));
+	fill_half_exact(&src);
+	for (size_t i = 0; i < sizeof(cases) / sizeof(cases[0]); i++) {
+		char name[64];
+		const char *p;
+		size_t chunks = 0;
+		double worst = 0;
+
+		snprintf(name, sizeof(name), "core-%zu.exr", i);
+		p = tpath(name);
+		if (write_core_half(p, cases[i].comp, cases[i].tiled, &src, cases[i].ox,
+				    cases[i].oy) != 0) {
+			printf("  OpenEXRCore cannot write %s\n", name);
+			CHECK(0);
+			continue;
+		}
+		CHECK_OK(exrio_info(p, &info, &err));
+		CHECK(info.compression == (int)cases[i].comp && info.tiled == cases[i].tiled);
+		CHECK(info.x0 == cases[i].ox && info.y0 == cases[i].oy);
+		CHECK(info.width == 67 && info.height == 45);
+		int rc = exrio_read(p, names3, 3, &back, &err);
+		CHECK(rc == 0);
+		if (rc) {
+			printf("  %s: %s\n", exrio_compression_name((int)cases[i].comp),
+			       vt_err_msg(&err, rc));
+			continue;
+		}
+		for (size_t k = 0; k < img_count(&src); k++) {
+			double d = fabs((double)back.data[k] - src.data[k]);
+			worst = d > worst ? d : worst;
+		}
+		/*
+		 * The OpenEXR C++ library (lib/exrcpp, exrio's fallback for
+		 * DWAA/DWAB) must decode the file bit for bit as Core does.
+		 * Lossy B44 (4x4 blocks; our data jumps from 11 to -5 at its
+		 * wrap) must stay near the source, the rest equal it.
+		 */
+		struct vt_image cpp;
+		size_t cpp_chunks = 0;
+		CHECK_OK(img_alloc(&cpp, 67, 45, 3, NULL));
+		CHECK_OK(exrcpp_read_region(p, cases[i].tiled, cases[i].lines, names3, 3, 0, 0, 67,
+					    45, cpp.data, &cpp_chunks, &err));
+		CHECK(same_bits(&cpp, &back));
+		CHECK(cpp_chunks == (cases[i].tiled ? 15 : (45 + cases[i].lines - 1) / cases[i].lines));
+		img_free(&cpp);
+		if (cases[i].lossless)
+			CHECK(same_bits(&src, &back));
+		else
+			CHECK(worst < 4.0);
+		CHECK_OK(exrio_read_region(p, names3, 3, 17, 18, 10, 9, &reg, &chunks, &err));
+		CHECK(is_crop(&back, &reg, 17, 18));
+		/* rows 18..26: tile row 1 (x 17..26: tile column 1), or the blocks holding them */
+		CHECK(chunks == (cases[i].tiled ? 1 : 26 / cases[i].lines - 18 / cases[i].lines + 1));
+		printf("  %s %s at (%d, %d): max |error| %.3g, region read %zu chunks\n",
+		       exrio_compression_name((int)cases[i].comp),
+		       cases[i].tiled ? "tiled" : "scanline", info.x0, info.y0, worst, chunks);
+		img_free(&reg);
+		img_free(&back);
+	}
+	img_free(&src);
 }
 
 static void test_region_reads(void)
@@ -581,6 +730,11 @@ static int find_probe(char *path, size_t size, char *why, size_t why_size)
 	snprintf(path, size, "%s/city.exr", dir);
 	if (file_size(path) > 0)
 		return 0;
+	if (file_size("tests/fetch-probes.sh") < 0) {
+		snprintf(why, why_size, "no %s and no tests/fetch-probes.sh here (run from the "
+			 "repository root)", path);
+		return -1;
+	}
 	snprintf(log, sizeof(log), "%s/fetch-probes.log", tmpdir_);
 	snprintf(cmd, sizeof(cmd), "sh tests/fetch-probes.sh >%s 2>&1", log);
 	int rc = system(cmd);
@@ -611,7 +765,10 @@ static void test_dwab_probe(void)
 	size_t chunks = 0;
 
 	if (find_probe(path, sizeof(path), why, sizeof(why))) {
-		SKIP("npm unreachable: %s", why);
+		if (strstr(why, "repository root"))
+			SKIP("%s", why);
+		else
+			SKIP("npm unreachable: %s", why);
 		return;
 	}
 	CHECK_OK(exrio_info(path, &info, &err));
@@ -751,6 +908,7 @@ int main(int argc, char **argv)
 	RUN(test_read_all_channels_in_file_order);
 	RUN(test_any_channel_names);
 	RUN(test_uint_and_half_channels);
+	RUN(test_core_compressions);
 	RUN(test_region_reads);
 	RUN(test_bad_input);
 	RUN(test_write_is_atomic);
