@@ -117,7 +117,9 @@ $(BUILD)/bench/%: $(BUILD)/obj/tests/bench/%.o $(LIBA)
 	@$(if $(Q),echo "  LINK $@")
 	$(Q)$(CXX) $(LDFLAGS) $^ $(PKG_LIBS) -o $@
 
+# test and demo first install any missing Debian package of etc/debian-packages (as root)
 test: all
+	$(Q)sh etc/install-deps.sh
 	$(Q)BUILD=$(BUILD) sh tests/run-tests.sh all
 
 unit: $(UNIT_BIN)
@@ -127,6 +129,7 @@ bench: all
 	$(Q)BUILD=$(BUILD) sh tests/bench/run-bench.sh
 
 demo: all
+	$(Q)sh etc/install-deps.sh
 	$(Q)BUILD=$(BUILD) sh tests/demo.sh
 
 deps:

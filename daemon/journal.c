@@ -221,6 +221,28 @@ out_free:
 	return rc;
 }
 
+int jr_scan(const char *path, jr_replay_fn fn, void *user, struct jr_replay_info *info,
+	    struct vt_err *err)
+{
+	struct jr_replay_info local;
+	struct journal j;
+	const char *why;
+	int rc;
+
+	if (!info)
+		info = &local;
+	memset(info, 0, sizeof(*info));
+	memset(&j, 0, sizeof(j));
+	j.fd = open(path, O_RDONLY | O_CLOEXEC);
+	if (j.fd < 0)
+		return vt_errf(err, -errno, "journal %s: %s", path, strerror(errno));
+	rc = replay(&j, fn, user, info, &why);
+	close(j.fd);
+	if (rc)
+		return vt_errf(err, rc, "journal %s: read failed: %s", path, vt_strerror(rc));
+	return 0;
+}
+
 int jr_append(struct journal *j, enum jr_type type, const void *payload, size_t len,
 	      bool sync, struct vt_err *err)
 {

@@ -62,6 +62,13 @@ int jr_open(const char *path, jr_replay_fn fn, void *user, struct journal **out,
 	    struct jr_replay_info *info, struct vt_err *err);
 
 /*
+ * Replay path read-only (nothing is truncated or created): for listing scans
+ * while another thread may be appending. A torn tail just ends the replay.
+ */
+int jr_scan(const char *path, jr_replay_fn fn, void *user, struct jr_replay_info *info,
+	    struct vt_err *err);
+
+/*
  * Append one record; with sync it is fsynced before returning (a finished
  * step). A failed or short write is cut back so the file never keeps a torn
  * record; the code is returned and err names the file.

@@ -21,7 +21,7 @@
 const char *const em_channel_names[EM_CHANNELS] = {
 	"g0.aR", "g0.aG", "g0.aB", "g0.u", "g0.v", "g0.smaj", "g0.smin", "g0.theta",
 	"g1.aR", "g1.aG", "g1.aB", "g1.u", "g1.v", "g1.smaj", "g1.smin", "g1.theta",
-	"residual", "count", "Du", "Dv",
+	"residual", "count", "Du", "Dv", "FR", "FG", "FB",
 };
 
 void em_opts_default(struct em_opts *o)

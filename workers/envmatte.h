@@ -123,11 +123,12 @@ void em_params_from_lobe(const struct em_lobe *l, double A, double *x);
  * img_free), block_used: (W/8 x H/8) x 1 with 1 for the fitted blocks.
  * n_fitted (may be NULL) receives the number of fitted pixels.
  * Channels: per lobe i (0, 1) "g<i>.aR/aG/aB/u/v/smaj/smin/theta", then
- * "residual", "count", and "Du", "Dv": where the pixel looks on the monitor
+ * "residual", "count", "Du", "Dv": where the pixel looks on the monitor
  * straight through (a smooth map fitted to the unoccluded pixels; -1 where
- * unknown), used by compositing for the (1 - alpha) B term.
+ * unknown), used by compositing for the (1 - alpha) B term, and "FR", "FG",
+ * "FB": the pixel with the monitor black (the foreground F of compositing).
  */
-#define EM_CHANNELS 20
+#define EM_CHANNELS 23
 extern const char *const em_channel_names[EM_CHANNELS];
 int em_run(const struct capture_set *cs, const struct vt_image *mask, const struct em_opts *o,
 	   struct vt_image *result, struct vt_image *block_used, size_t *n_fitted,

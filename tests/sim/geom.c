@@ -290,17 +290,24 @@ static bool sphere_hit(const struct geom_shape *s, struct vec3 o, struct vec3 d,
 	return true;
 }
 
+/* Per-ray constants of the profile tests: rho^2(t) = a2 t^2 + 2 b2 t + c2. */
+struct rray {
+	struct vec3 o, d;
+	double a2, b2, c2;
+	double iz;              /* 1 / d.z (0 if d.z == 0) */
+	double t_star;          /* t of the closest approach to the axis */
+};
+
 /*
  * Could the ray meet the annular slab zlo <= z <= zhi, rlo <= rho <= rhi for t in
- * (tmin, tmax)? Conservative (a tolerance of 1e-9 mm), cheap, no square roots.
+ * (tmin, tmax)? Conservative (a tolerance of 1e-9 mm), cheap: no division, no root.
  */
-static inline bool annulus_maybe(double zlo, double zhi, double rlo, double rhi, struct vec3 o,
-				 struct vec3 d, double a2, double b2, double c2, double tmin,
-				 double tmax)
+static inline bool annulus_maybe(double zlo, double zhi, double rlo, double rhi,
+				 const struct rray *q, double tmin, double tmax)
 {
 	double t_lo = tmin, t_hi = tmax;
-	if (d.z != 0) {
-		double iz = 1.0 / d.z, ta = (zlo - o.z) * iz, tb = (zhi - o.z) * iz;
+	if (q->d.z != 0) {
+		double ta = (zlo - q->o.z) * q->iz, tb = (zhi - q->o.z) * q->iz;
 		if (ta > tb) {
 			double t = ta;
 			ta = tb;
@@ -314,32 +321,36 @@ static inline bool annulus_maybe(double zlo, double zhi, double rlo, double rhi,
 			t_hi = tb;
 		if (t_lo > t_hi)
 			return false;
-	} else if (o.z < zlo - 1e-9 || o.z > zhi + 1e-9) {
+	} else if (q->o.z < zlo - 1e-9 || q->o.z > zhi + 1e-9) {
 		return false;
 	}
-	if (a2 > 0) {
-		double ts = -b2 / a2;
+	double rh = rhi + 1e-9;
+	if (q->a2 > 0) {
+		double ts = q->t_star;
 		ts = ts < t_lo ? t_lo : ts > t_hi ? t_hi : ts;
-		double rmin2 = (a2 * ts + 2 * b2) * ts + c2, rh = rhi + 1e-9;
+		double rmin2 = (q->a2 * ts + 2 * q->b2) * ts + q->c2;
 		if (rmin2 > rh * rh)
 			return false;
 		if (rlo > 1e-9 && t_hi < INFINITY) {
-			double r_lo2 = (a2 * t_lo + 2 * b2) * t_lo + c2, r_hi2 = (a2 * t_hi + 2 * b2) * t_hi + c2;
+			double r_lo2 = (q->a2 * t_lo + 2 * q->b2) * t_lo + q->c2;
+			double r_hi2 = (q->a2 * t_hi + 2 * q->b2) * t_hi + q->c2;
 			double rl = rlo - 1e-9, rmax2 = r_lo2 > r_hi2 ? r_lo2 : r_hi2;
 			if (rmax2 < rl * rl)
 				return false;
 		}
-	} else if (c2 > (rhi + 1e-9) * (rhi + 1e-9) || (rlo > 1e-9 && c2 < (rlo - 1e-9) * (rlo - 1e-9))) {
+	} else if (q->c2 > rh * rh || (rlo > 1e-9 && q->c2 < (rlo - 1e-9) * (rlo - 1e-9))) {
 		return false;
 	}
 	return true;
 }
 
-static bool seg_hit(const struct geom_seg *g, struct vec3 o, struct vec3 d, double a2,
-		    double b2, double c2, double tmin, double *tbest, double *sbest)
+static bool seg_hit(const struct geom_seg *g, const struct rray *rq, double tmin, double *tbest,
+		    double *sbest)
 {
-	if (!annulus_maybe(g->zlo, g->zhi, g->rlo, g->rhi, o, d, a2, b2, c2, tmin, *tbest))
+	if (!annulus_maybe(g->zlo, g->zhi, g->rlo, g->rhi, rq, tmin, *tbest))
 		return false;
+	struct vec3 o = rq->o, d = rq->d;
+	double a2 = rq->a2, b2 = rq->b2, c2 = rq->c2;
 	bool found = false;
 	double ts_[2];
 	int nt = 0;
@@ -385,7 +396,14 @@ static bool seg_hit(const struct geom_seg *g, struct vec3 o, struct vec3 d, doub
 static bool revolve_hit(const struct geom_shape *s, struct vec3 o, struct vec3 d, double tmin,
 			double tmax, bool any, struct geom_hit *hit)
 {
-	double a2 = d.x * d.x + d.y * d.y, b2 = o.x * d.x + o.y * d.y, c2 = o.x * o.x + o.y * o.y;
+	struct rray q;
+	q.o = o;
+	q.d = d;
+	q.a2 = d.x * d.x + d.y * d.y;
+	q.b2 = o.x * d.x + o.y * d.y;
+	q.c2 = o.x * o.x + o.y * o.y;
+	q.iz = d.z != 0 ? 1.0 / d.z : 0;
+	q.t_star = q.a2 > 0 ? -q.b2 / q.a2 : 0;
 	double tbest = tmax, sbest = 0;
 	const struct geom_seg *best = NULL;
 
@@ -395,7 +413,7 @@ static bool revolve_hit(const struct geom_shape *s, struct vec3 o, struct vec3 d
 	stack[sp++] = 0;
 	while (sp > 0) {
 		const struct geom_rnode *nd = &s->rnode[stack[--sp]];
-		if (!annulus_maybe(nd->zlo, nd->zhi, nd->rlo, nd->rhi, o, d, a2, b2, c2, tmin, tbest))
+		if (!annulus_maybe(nd->zlo, nd->zhi, nd->rlo, nd->rhi, &q, tmin, tbest))
 			continue;
 		if (nd->count == 0) {
 			if (sp + 2 <= 64) {
@@ -405,7 +423,7 @@ static bool revolve_hit(const struct geom_shape *s, struct vec3 o, struct vec3 d
 			continue;
 		}
 		for (uint32_t i = nd->first; i < nd->first + nd->count; i++) {
-			if (seg_hit(&s->seg[i], o, d, a2, b2, c2, tmin, &tbest, &sbest)) {
+			if (seg_hit(&s->seg[i], &q, tmin, &tbest, &sbest)) {
 				best = &s->seg[i];
 				if (any)
 					goto found;

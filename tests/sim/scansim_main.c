@@ -25,6 +25,7 @@
 #include "lib/capture_set.h"
 #include "lib/exrio.h"
 #include "lib/log.h"
+#include "lib/metrics.h"
 #include "lib/pattern.h"
 #include "lib/pngio.h"
 #include "lib/rig.h"
@@ -67,6 +68,7 @@ static void usage(FILE *f)
 	      "  truth        --camera C --turntable-deg T --out DIR [--plan P]\n"
 	      "  truth-render --envmap E.exr (--camera C | --orbit AZ,EL,DIST) [--turntable-deg T]\n"
 	      "               --out FILE\n"
+	      "  compare      RESULT.exr TRUTH.exr [--mask M.exr]  (PSNR, RMSE, SSIM; DESIGN §9)\n"
 	      "  serve        --scene S [--time-scale F] [--faults FILE] [--ready-file PATH]\n"
 	      "common options:\n"
 	      "  --rig FILE (etc/rig-sim.json)   --scene NAME|FILE   --size WxH (resample the camera)\n"
@@ -624,9 +626,16 @@ static int cmd_truth_render(struct args *a, struct vt_err *err)
 	struct rig_camera cam;
 	int rc;
 
+	size_t w = a->width, h = a->height;
+
 	if (!a->out || !a->envmap)
 		return vt_errf(err, -VT_EUSAGE, "truth-render needs --envmap and --out");
-	if ((rc = load_world(a, &rig, &scene, true, err)))
+	if (a->have_orbit)
+		a->width = a->height = 0; /* --size is the orbit camera's, not a rig camera's */
+	rc = load_world(a, &rig, &scene, true, err);
+	a->width = w;
+	a->height = h;
+	if (rc)
 		return rc;
 	if ((rc = exrio_read_rgb(a->envmap, &env, err)))
 		goto out;
@@ -635,7 +644,8 @@ static int cmd_truth_render(struct args *a, struct vt_err *err)
 		/* a pinhole on a sphere around the turntable target, looking at it */
 		double az = a->orbit[0] * VT_PI / 180, el = a->orbit[1] * VT_PI / 180, d = a->orbit[2];
 		struct vec3 target = v3(0, 0, 70);
-		size_t w = a->width ? a->width : 512, h = a->height ? a->height : 512;
+		w = w ? w : 512;
+		h = h ? h : 512;
 		cam.center = v3_add(target, v3(d * cos(el) * cos(az), d * cos(el) * sin(az), d * sin(el)));
 		struct vec3 f = v3_norm(v3_sub(target, cam.center));
 		struct vec3 r = v3_norm(v3_cross(f, fabs(f.z) > 0.999 ? v3(0, 1, 0) : v3(0, 0, 1)));
@@ -659,6 +669,31 @@ out:
 	return rc;
 }
 
+static int cmd_compare(int argc, char **argv, struct vt_err *err)
+{
+	struct vt_image a = { 0 }, b = { 0 }, mask = { 0 };
+	struct metrics m;
+	int rc;
+
+	if (argc != 3 && !(argc == 5 && !strcmp(argv[3], "--mask")))
+		return vt_errf(err, -VT_EUSAGE, "usage: scansim compare RESULT.exr TRUTH.exr [--mask M.exr]");
+	if ((rc = exrio_read_rgb(argv[1], &a, err)) || (rc = exrio_read_rgb(argv[2], &b, err)))
+		goto out;
+	if (argc == 5 && (rc = exrio_read(argv[4], NULL, 0, &mask, err)))
+		goto out;
+	if ((rc = metrics_compare(&a, &b, argc == 5 ? &mask : NULL, &m))) {
+		rc = vt_errf(err, rc, "%s and %s differ in size, or the mask is empty", argv[1], argv[2]);
+		goto out;
+	}
+	printf("pixels %zu  psnr_db %.3f  rmse %.6g  max_abs %.6g  peak %.6g  ssim %.5f\n", m.n,
+	       m.psnr_db, m.rmse, m.max_abs, m.peak, m.ssim);
+out:
+	img_free(&a);
+	img_free(&b);
+	img_free(&mask);
+	return rc;
+}
+
 int main(int argc, char **argv)
 {
 	struct args a;
@@ -673,6 +708,12 @@ int main(int argc, char **argv)
 	cmd = argv[1];
 	if (!strcmp(cmd, "serve"))
 		return fprintf(stderr, "scansim serve: not built yet\n"), 2;
+	if (!strcmp(cmd, "compare")) {
+		rc = cmd_compare(argc - 1, argv + 1, &err);
+		if (!rc)
+			return 0;
+		goto fail;
+	}
 	if ((rc = parse_args(argc - 1, argv + 1, &a, &err)))
 		goto fail;
 	if (!strcmp(cmd, "render"))

@@ -414,6 +414,25 @@ static void test_mirror_reflection_law(void)
 		}
 	}
 	trace_world_free(w);
+	/* a light sphere behind the camera, seen in the ball along the central ray */
+	add_light(&rig, 0, -90, 800, 5, 500);
+	rig.light_arc_z0_mm = 45;
+	double arc = 0;
+	struct trace_setup st = { s, &rig, 0, &arc, 1, NULL, 0, 0, 0 };
+	CHECK_OK(trace_world_new(&st, &w, NULL));
+	struct hits *hs = calloc(1, sizeof(*hs));
+	trace_ray(w, v3(0, -650, 45), v3(0, 1, 0), one, &rng, collect, hs);
+	CHECK(hs->n == 1 && hs->h[0].kind == TRACE_LIGHT && hs->h[0].light_slot == 0);
+	if (hs->n == 1) {
+		CHECK_NEAR(hs->h[0].w[0], 0.9 * 500, 1e-9);
+		CHECK_NEAR(hs->h[0].w[2], 0.85 * 500, 1e-9);
+	}
+	/* and directly, without the ball in the way */
+	hs->n = 0;
+	trace_ray(w, v3(0, -650, 45), v3(0, -1, 0), one, &rng, collect, hs);
+	CHECK(hs->n == 1 && hs->h[0].kind == TRACE_LIGHT && fabs(hs->h[0].w[1] - 500) < 1e-9);
+	free(hs);
+	trace_world_free(w);
 	scene_free(s);
 }
 
@@ -505,8 +524,92 @@ static void test_nested_media_beer(void)
 	scene_free(s);
 }
 
+/*
+ * Thin walls without acne: rays through the wine glass's 1 mm bowl never hit
+ * the surface they leave (consecutive vertices are at least a wall's width
+ * apart, near-grazing aside) and, the glass being nearly clear, lose almost no
+ * energy in the environment map: a self-hit would corrupt the media and drop
+ * the branch.
+ */
+static void sum_sink(void *ctx, const struct trace_hit *hit)
+{
+	*(double *)ctx += hit->w[1];
+}
+
+static void test_thin_walls_no_acne(void)
+{
+	struct scene *s = load("tests/sim/scenes/wine-glass.json");
+	struct vt_image env = { 4, 2, 3, NULL };
+	static const double one[3] = { 1, 1, 1 };
+	struct rng rng;
+	rng_seed(&rng, 21);
+	if (!s)
+		return;
+	struct trace_world *w = world(s, NULL, 0, &env, 1e-7, 64);
+	double worst = 1, mean = 0, closest = 1e9;
+	int n = 0, lossy = 0;
+	for (int i = 0; i < 1500; i++) {
+		double el = (-5 + 60 * rng_uniform(&rng)) * DEGR;
+		struct vec3 o = v3(0, -650 * cos(el), 70 + 650 * sin(el));
+		struct vec3 tgt = v3(-30 + 60 * rng_uniform(&rng), -20 + 40 * rng_uniform(&rng),
+				     95 + 50 * rng_uniform(&rng));
+		struct vec3 d = v3_norm(v3_sub(tgt, o));
+		if (!trace_hits_object(w, o, d))
+			continue;
+		double sum = 0;
+		trace_ray(w, o, d, one, &rng, sum_sink, &sum);
+		worst = fmin(worst, sum);
+		mean += sum;
+		lossy += sum < 0.99;
+		struct trace_vertex v[64];
+		int nv = trace_path(w, o, d, 0, v, 64);
+		for (int j = 0; j + 2 < nv; j++)
+			closest = fmin(closest, v3_len(v3_sub(v[j + 1].p, v[j].p)));
+		n++;
+	}
+	mean /= n > 0 ? n : 1;
+	printf("  %d rays through the bowl: energy kept mean %.6f, least %.6f, %d below 0.99; "
+	       "closest vertices %.3g mm\n", n, mean, worst, lossy, closest);
+	CHECK(n > 500);
+	CHECK(closest > 0.5); /* the walls are 1 mm */
+	/*
+	 * Losses: absorption 0.0004/mm, the cut-off, and light caught by total internal
+	 * reflection in the wall (a light guide from the rim down to the stem) until the
+	 * depth limit: a few rim rays only. Acne would lose energy on many rays.
+	 */
+	CHECK(mean > 0.995);
+	CHECK(lossy <= n / 100);
+	CHECK(worst <= 1 + 1e-9);
+	trace_world_free(w);
+	scene_free(s);
+}
+
 static const char *const all_scenes[] = { "glass-sphere", "mirror-ball", "wine-glass",
 					  "beer", "mug", "frosted" };
+
+/* Sums over every sink() call of one ray (no buffer to overflow). */
+struct esum {
+	double emit[3];         /* monitors and environment */
+	bool bad;               /* a negative, NaN or out-of-monitor report */
+	long lights;
+};
+
+static void esum_sink(void *ctx, const struct trace_hit *h)
+{
+	struct esum *e = ctx;
+	for (int c = 0; c < 3; c++) {
+		if (!(h->w[c] >= 0 && isfinite(h->w[c])))
+			e->bad = true;
+		if (h->kind != TRACE_LIGHT)
+			e->emit[c] += h->w[c];
+	}
+	if (h->kind == TRACE_LIGHT)
+		e->lights++;
+	if (h->kind == TRACE_BACK && !(h->u >= 0 && h->u < 960 && h->v >= 0 && h->v < 540))
+		e->bad = true;
+	if (h->kind == TRACE_BOTTOM && !(h->u >= 0 && h->u < 640 && h->v >= 0 && h->v < 360))
+		e->bad = true;
+}
 
 /* No ray of a non-emissive scene carries more than its own weight to the monitors. */
 static void test_energy_per_ray(void)
@@ -528,46 +631,38 @@ static void test_energy_per_ray(void)
 		struct trace_world *we = world(s, NULL, 20, &env, 0, 0);
 		struct rng rng;
 		rng_seed(&rng, 1000 + k);
-		double worst = 0, worst_env = 0, hit_any = 0;
-		bool finite = true;
-		struct hits *hs = calloc(1, sizeof(*hs));
+		double worst = 0, worst_env = 0;
+		long hit_any = 0, lights = 0, n_on = 0;
+		bool bad = false;
 		for (int i = 0; i < 1500; i++) {
 			double el = (-10 + 70 * rng_uniform(&rng)) * DEGR;
 			struct vec3 o = v3(0, -650 * cos(el), 70 + 650 * sin(el));
 			struct vec3 tgt = v3(-50 + 100 * rng_uniform(&rng), -50 + 100 * rng_uniform(&rng),
 					     160 * rng_uniform(&rng));
 			struct vec3 d = v3_norm(v3_sub(tgt, o));
+			bool on = trace_hits_object(w, o, d);
+			n_on += on;
 			for (int pass = 0; pass < 2; pass++) {
-				hs->n = 0;
-				trace_ray(pass ? we : w, o, d, one, &rng, collect, hs);
-				double sum[3] = { 0, 0, 0 };
-				for (int j = 0; j < hs->n; j++) {
-					for (int c = 0; c < 3; c++) {
-						if (!(hs->h[j].w[c] >= 0 && isfinite(hs->h[j].w[c])))
-							finite = false;
-						if (hs->h[j].kind != TRACE_LIGHT)
-							sum[c] += hs->h[j].w[c];
-					}
-					if (hs->h[j].kind == TRACE_BACK || hs->h[j].kind == TRACE_BOTTOM)
-						if (!(hs->h[j].u >= 0 && hs->h[j].u < 960 && hs->h[j].v >= 0))
-							finite = false;
-				}
-				double m = fmax(sum[0], fmax(sum[1], sum[2]));
+				struct esum e = { { 0, 0, 0 }, false, 0 };
+				trace_ray(pass ? we : w, o, d, one, &rng, esum_sink, &e);
+				double m = fmax(e.emit[0], fmax(e.emit[1], e.emit[2]));
+				if (!on)
+					continue; /* straight to a monitor: exactly 1 */
 				if (pass)
 					worst_env = fmax(worst_env, m);
 				else
 					worst = fmax(worst, m);
 				hit_any += m > 0;
+				bad |= e.bad;
+				lights += e.lights;
 			}
 		}
-		if (worst > 1 + 1e-9 || worst_env > 1 + 1e-9)
-			printf("  %s: worst monitor weight %.12g, envmap %.12g\n", all_scenes[k], worst,
-			       worst_env);
+		printf("  %s: %ld rays on the object: worst monitor weight per ray %.9f, envmap %.9f; "
+		       "%ld light reports\n", all_scenes[k], n_on, worst, worst_env, lights);
 		CHECK(worst <= 1 + 1e-9);
 		CHECK(worst_env <= 1 + 1e-9);
-		CHECK(finite);
-		CHECK(hit_any > 100);
-		free(hs);
+		CHECK(!bad);
+		CHECK(n_on > 300 && hit_any > 100);
 		trace_world_free(w);
 		trace_world_free(we);
 		scene_free(s);
@@ -658,6 +753,7 @@ int main(int argc, char **argv)
 	RUN(test_mirror_reflection_law);
 	RUN(test_lambert_cos_over_r2);
 	RUN(test_nested_media_beer);
+	RUN(test_thin_walls_no_acne);
 	RUN(test_energy_per_ray);
 	RUN(test_determinism);
 	RUN(test_hits_object);

@@ -1,0 +1,481 @@
+/*
+ * scannerd — the scanner daemon (DESIGN §2, §7): the control socket, the
+ * sequencer, the journal; under systemd Type=notify with a watchdog.
+ *
+ *   scannerd --config etc/scannerd.conf [--log-level debug] [--no-resume]
+ *   scannerd --describe-config | --check-config --config FILE
+ *
+ * Start-up order matters:
+ *   1. read the config (nothing else is running yet);
+ *   2. fork the worker pool HERE (next issue: workers/), while the process
+ *      is still single-threaded and before libusb or Aravis are initialised
+ *      (both start threads and hold fds and USB/GigE sessions a child must
+ *      not inherit); children close the control socket and the devices they
+ *      never open;
+ *   3. signals (handlers only set flags), the wake eventfd;
+ *   4. bind the control socket;
+ *   5. create the sequencer; devices (libusb, Aravis, libmodbus) are opened
+ *      only by the sequencer thread when a scan starts or resumes;
+ *   6. READY=1 to systemd, then the main loop: poll on the socket, the
+ *      sequencer's eventfd and the signal pipe; WATCHDOG=1 from the loop, so
+ *      a stuck loop gets the daemon restarted; STATUS= on every change.
+ * SIGTERM/SIGINT stop the scan at a step boundary without ending it: the
+ * journal makes the next start resume it.
+ */
+#include <dirent.h>
+#include <errno.h>
+#include <fcntl.h>
+#include <signal.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/eventfd.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <systemd/sd-daemon.h>
+
+#include "daemon/config.h"
+#include "daemon/control.h"
+#include "daemon/sequencer.h"
+#include "daemon/spool.h"
+#include "lib/log.h"
+#include "proto/rpc.h"
+
+static volatile sig_atomic_t got_stop, got_child;
+static int sig_pipe[2] = {-1, -1};
+
+static void on_signal(int sig)
+{
+	int saved = errno;
+	char c = 0;
+
+	if (sig == SIGCHLD)
+		got_child = 1;
+	else
+		got_stop = 1;
+	if (sig_pipe[1] >= 0 && write(sig_pipe[1], &c, 1) < 0) {
+		/* pipe full: the loop wakes anyway */
+	}
+	errno = saved;
+}
+
+struct daemon_ctx {
+	struct scannerd_config cfg;
+	struct sequencer *seq;
+	struct ctrl_server *ctrl;
+};
+
+/* ---- control methods (proto/schema.md) ---- */
+
+static int bad_params(struct ctrl_error *e, const char *fmt, ...)
+	__attribute__((format(printf, 2, 3)));
+static int bad_params(struct ctrl_error *e, const char *fmt, ...)
+{
+	va_list ap;
+
+	e->code = RPC_INVALID_PARAMS;
+	va_start(ap, fmt);
+	vsnprintf(e->message, sizeof(e->message), fmt, ap);
+	va_end(ap);
+	return RPC_INVALID_PARAMS;
+}
+
+/* Refuse members of params not in allowed. */
+static int only_keys(json_t *params, const char *const *allowed, struct ctrl_error *e)
+{
+	const char *key;
+	json_t *v;
+
+	json_object_foreach(params, key, v)
+	{
+		bool ok = false;
+		for (const char *const *a = allowed; *a; a++)
+			if (!strcmp(*a, key))
+				ok = true;
+		if (!ok)
+			return bad_params(e, "unknown parameter \"%.100s\"", key);
+	}
+	return 0;
+}
+
+static int seq_failure(int rc, const struct vt_err *err, struct ctrl_error *e)
+{
+	e->code = (rc == -EBUSY || rc == -VT_ERANGE) ? RPC_WRONG_STATE : RPC_FAILED;
+	snprintf(e->message, sizeof(e->message), "%s", err->msg[0] ? err->msg : vt_strerror(rc));
+	return e->code;
+}
+
+static int m_start(void *user, const struct ctrl_peer *peer, json_t *params, json_t **result,
+		   struct ctrl_error *e)
+{
+	static const char *const keys[] = {"plan", NULL};
+	struct daemon_ctx *d = user;
+	json_t *plan = json_object_get(params, "plan");
+	char id[128];
+	struct vt_err err = {{0}};
+	int rc;
+
+	if ((rc = only_keys(params, keys, e)))
+		return rc;
+	if (!json_is_string(plan) || !json_string_length(plan))
+		return bad_params(e, "%s", "params.plan must be a plan name or path (string)");
+	rc = seq_start(d->seq, json_string_value(plan), NULL, id, &err);
+	if (rc)
+		return seq_failure(rc, &err, e);
+	vt_info("scannerd", "scan %s started by uid %d (pid %d)", id, (int)peer->uid,
+		(int)peer->pid);
+	*result = json_pack("{s:s}", "scan_id", id);
+	return 0;
+}
+
+static int m_status(void *user, const struct ctrl_peer *peer, json_t *params, json_t **result,
+		    struct ctrl_error *e)
+{
+	static const char *const keys[] = {NULL};
+	struct daemon_ctx *d = user;
+	int rc;
+
+	(void)peer;
+	if ((rc = only_keys(params, keys, e)))
+		return rc;
+	*result = seq_status_json(d->seq);
+	return 0;
+}
+
+static int m_pause(void *user, const struct ctrl_peer *peer, json_t *params, json_t **result,
+		   struct ctrl_error *e)
+{
+	static const char *const keys[] = {"reason", NULL};
+	struct daemon_ctx *d = user;
+	json_t *r = json_object_get(params, "reason");
+	char why[256];
+	struct vt_err err = {{0}};
+	int rc;
+
+	if ((rc = only_keys(params, keys, e)))
+		return rc;
+	if (r && !json_is_string(r))
+		return bad_params(e, "%s", "params.reason must be a string");
+	snprintf(why, sizeof(why), "paused by uid %d%s%s", (int)peer->uid, r ? ": " : "",
+		 r ? json_string_value(r) : "");
+	if ((rc = seq_pause(d->seq, why, &err)))
+		return seq_failure(rc, &err, e);
+	*result = json_pack("{s:b}", "pausing", 1);
+	return 0;
+}
+
+static int m_resume(void *user, const struct ctrl_peer *peer, json_t *params, json_t **result,
+		    struct ctrl_error *e)
+{
+	static const char *const keys[] = {"scan_id", NULL};
+	struct daemon_ctx *d = user;
+	json_t *id = json_object_get(params, "scan_id");
+	struct vt_err err = {{0}};
+	char out[128];
+	int rc;
+
+	(void)peer;
+	if ((rc = only_keys(params, keys, e)))
+		return rc;
+	if (id) {
+		if (!json_is_string(id))
+			return bad_params(e, "%s", "params.scan_id must be a string");
+		rc = seq_start(d->seq, NULL, json_string_value(id), out, &err);
+		if (rc)
+			return seq_failure(rc, &err, e);
+		*result = json_pack("{s:s, s:b}", "scan_id", out, "resumed", 1);
+		return 0;
+	}
+	if ((rc = seq_resume(d->seq, &err)))
+		return seq_failure(rc, &err, e);
+	*result = json_pack("{s:b}", "resumed", 1);
+	return 0;
+}
+
+static int m_abort(void *user, const struct ctrl_peer *peer, json_t *params, json_t **result,
+		   struct ctrl_error *e)
+{
+	static const char *const keys[] = {NULL};
+	struct daemon_ctx *d = user;
+	struct vt_err err = {{0}};
+	int rc;
+
+	if ((rc = only_keys(params, keys, e)))
+		return rc;
+	if ((rc = seq_abort(d->seq, &err)))
+		return seq_failure(rc, &err, e);
+	vt_info("scannerd", "abort asked by uid %d (pid %d)", (int)peer->uid, (int)peer->pid);
+	*result = json_pack("{s:b}", "aborting", 1);
+	return 0;
+}
+
+static int m_list(void *user, const struct ctrl_peer *peer, json_t *params, json_t **result,
+		  struct ctrl_error *e)
+{
+	static const char *const keys[] = {NULL};
+	struct daemon_ctx *d = user;
+	struct spool_scan *scans = calloc(256, sizeof(*scans));
+	json_t *arr = json_array(), *plans = json_array();
+	size_t n;
+	int rc;
+
+	(void)peer;
+	if ((rc = only_keys(params, keys, e))) {
+		free(scans);
+		json_decref(arr);
+		json_decref(plans);
+		return rc;
+	}
+	n = scans ? spool_list(d->cfg.spool_dir, scans, 256) : 0;
+	for (size_t i = 0; i < n; i++)
+		json_array_append_new(arr, json_pack("{s:s, s:s, s:s, s:I, s:I}", "scan_id",
+						     scans[i].id, "plan", scans[i].plan, "state",
+						     scans[i].state, "steps_done",
+						     (json_int_t)scans[i].steps_done, "steps_total",
+						     (json_int_t)scans[i].steps_total));
+	free(scans);
+	{
+		/* plans: *.json in plan_dir */
+		DIR *dir = opendir(d->cfg.plan_dir);
+		struct dirent *de;
+		while (dir && (de = readdir(dir)) != NULL) {
+			size_t l = strlen(de->d_name);
+			if (l > 5 && !strcmp(de->d_name + l - 5, ".json") && de->d_name[0] != '.')
+				json_array_append_new(plans, json_stringn(de->d_name, l - 5));
+		}
+		if (dir)
+			closedir(dir);
+	}
+	*result = json_pack("{s:o, s:o}", "scans", arr, "plans", plans);
+	return 0;
+}
+
+static int m_rig(void *user, const struct ctrl_peer *peer, json_t *params, json_t **result,
+		 struct ctrl_error *e)
+{
+	static const char *const keys[] = {NULL};
+	struct daemon_ctx *d = user;
+	int rc;
+
+	(void)peer;
+	if ((rc = only_keys(params, keys, e)))
+		return rc;
+	*result = seq_rig_json(d->seq);
+	return 0;
+}
+
+static const struct ctrl_method methods[] = {
+	{"scan.start", true, m_start},   {"scan.status", false, m_status},
+	{"scan.pause", true, m_pause},   {"scan.resume", true, m_resume},
+	{"scan.abort", true, m_abort},   {"scan.list", false, m_list},
+	{"rig.status", false, m_rig},
+};
+
+static void broadcast(void *user, unsigned topic, const char *method, json_t *params)
+{
+	struct daemon_ctx *d = user;
+
+	ctrl_broadcast(d->ctrl, topic, method, params);
+}
+
+static void usage(FILE *f)
+{
+	fprintf(f, "usage: scannerd --config FILE [--log-level LEVEL] [--no-resume]\n"
+		   "       scannerd --check-config --config FILE\n"
+		   "       scannerd --describe-config\n");
+}
+
+static long long mono_ms(void)
+{
+	struct timespec ts;
+
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (long long)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
+}
+
+int main(int argc, char **argv)
+{
+	struct daemon_ctx d;
+	struct vt_err err = {{0}};
+	const char *config = NULL, *level = NULL;
+	bool check = false, no_resume = false;
+	struct pollfd *fds = NULL;
+	struct ctrl_config cc;
+	uint64_t wd_usec = 0;
+	long long last_wd = 0, last_status = 0;
+	char last_line[512] = "";
+	int wake_fd = -1, rc, status = 1;
+
+	memset(&d, 0, sizeof(d));
+	for (int i = 1; i < argc; i++) {
+		if (!strcmp(argv[i], "--config") && i + 1 < argc)
+			config = argv[++i];
+		else if (!strcmp(argv[i], "--log-level") && i + 1 < argc)
+			level = argv[++i];
+		else if (!strcmp(argv[i], "--check-config"))
+			check = true;
+		else if (!strcmp(argv[i], "--no-resume"))
+			no_resume = true;
+		else if (!strcmp(argv[i], "--describe-config")) {
+			cfg_describe(stdout);
+			return 0;
+		} else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
+			usage(stdout);
+			return 0;
+		} else {
+			usage(stderr);
+			return 2;
+		}
+	}
+	if (!config) {
+		usage(stderr);
+		return 2;
+	}
+	/* 1. config */
+	cfg_defaults(&d.cfg);
+	if (cfg_load(config, &d.cfg, &err)) {
+		fprintf(stderr, "scannerd: %s\n", err.msg);
+		return 1;
+	}
+	if (level && cfg_set(&d.cfg, "log_level", level, &err)) {
+		fprintf(stderr, "scannerd: --log-level: %s\n", err.msg);
+		return 2;
+	}
+	vt_log_set_level((enum vt_log_level)vt_log_parse_level(d.cfg.log_level));
+	if (check) {
+		printf("%s: ok\n", config);
+		return 0;
+	}
+	if (no_resume)
+		d.cfg.resume_on_start = false;
+
+	/* 2. the worker pool forks here (workers/, next issue), before any thread exists */
+
+	/* 3. signals and the wake fd */
+	if (pipe2(sig_pipe, O_CLOEXEC | O_NONBLOCK) < 0) {
+		vt_error("scannerd", "pipe: %s", strerror(errno));
+		return 1;
+	}
+	{
+		struct sigaction sa;
+		memset(&sa, 0, sizeof(sa));
+		sa.sa_handler = on_signal;
+		sigemptyset(&sa.sa_mask);
+		sa.sa_flags = SA_RESTART;
+		sigaction(SIGTERM, &sa, NULL);
+		sigaction(SIGINT, &sa, NULL);
+		sigaction(SIGCHLD, &sa, NULL);
+		sa.sa_handler = SIG_IGN;
+		sigaction(SIGPIPE, &sa, NULL);
+	}
+	wake_fd = eventfd(0, EFD_CLOEXEC | EFD_NONBLOCK);
+	if (wake_fd < 0) {
+		vt_error("scannerd", "eventfd: %s", strerror(errno));
+		goto out;
+	}
+	/* 4. the control socket */
+	{
+		char dir[sizeof(d.cfg.control_socket)];
+		char *slash;
+		snprintf(dir, sizeof(dir), "%s", d.cfg.control_socket);
+		slash = strrchr(dir, '/');
+		if (slash && slash != dir) {
+			*slash = 0;
+			mkdir(dir, 0755);
+		}
+	}
+	memset(&cc, 0, sizeof(cc));
+	cc.path = d.cfg.control_socket;
+	cc.group = d.cfg.control_group;
+	cc.operator_group = d.cfg.operator_group;
+	cc.max_clients = (size_t)d.cfg.max_clients;
+	cc.max_line_bytes = (size_t)d.cfg.max_message_bytes;
+	cc.max_output_bytes = (size_t)d.cfg.client_buffer_bytes;
+	if ((rc = ctrl_open(&cc, methods, sizeof(methods) / sizeof(methods[0]), &d, &d.ctrl,
+			    &err))) {
+		vt_error("scannerd", "%s", err.msg);
+		goto out;
+	}
+	/* 5. the sequencer (its thread and the devices come with the first scan) */
+	if ((rc = seq_create(&d.cfg, wake_fd, &d.seq, &err))) {
+		vt_error("scannerd", "%s", err.msg);
+		goto out;
+	}
+	if (d.cfg.resume_on_start) {
+		rc = seq_resume_unfinished(d.seq, &err);
+		if (rc < 0)
+			vt_error("scannerd", "resuming the unfinished scan: %s", err.msg);
+	}
+	fds = calloc(ctrl_max_fds(d.ctrl) + 2, sizeof(*fds));
+	if (!fds)
+		goto out;
+	/* 6. ready */
+	if (sd_watchdog_enabled(0, &wd_usec) <= 0)
+		wd_usec = 0;
+	sd_notifyf(0, "READY=1\nSTATUS=listening on %s", d.cfg.control_socket);
+	vt_info("scannerd", "listening on %s (pid %d)", d.cfg.control_socket, (int)getpid());
+
+	while (!got_stop) {
+		size_t n = ctrl_fill(d.ctrl, fds, ctrl_max_fds(d.ctrl));
+		int timeout = wd_usec ? (int)(wd_usec / 4000) : 1000;
+		char line[512];
+		long long t;
+		fds[n].fd = wake_fd;
+		fds[n].events = POLLIN;
+		fds[n].revents = 0;
+		fds[n + 1].fd = sig_pipe[0];
+		fds[n + 1].events = POLLIN;
+		fds[n + 1].revents = 0;
+		if (timeout > 1000)
+			timeout = 1000;
+		if (poll(fds, n + 2, timeout) < 0 && errno != EINTR) {
+			vt_error("scannerd", "poll: %s", strerror(errno));
+			break;
+		}
+		ctrl_handle(d.ctrl, fds, n);
+		if (fds[n].revents & POLLIN) {
+			uint64_t v;
+			if (read(wake_fd, &v, sizeof(v)) < 0) {
+				/* EAGAIN: nothing new */
+			}
+		}
+		seq_drain_events(d.seq, broadcast, &d);
+		if (fds[n + 1].revents & POLLIN) {
+			char buf[64];
+			while (read(sig_pipe[0], buf, sizeof(buf)) > 0)
+				;
+		}
+		if (got_child) {
+			got_child = 0;
+			while (waitpid(-1, NULL, WNOHANG) > 0)
+				;
+		}
+		t = mono_ms();
+		if (wd_usec && t - last_wd >= (long long)(wd_usec / 2000)) {
+			sd_notify(0, "WATCHDOG=1");
+			last_wd = t;
+		}
+		if (t - last_status >= 1000) {
+			seq_status_line(d.seq, line, sizeof(line));
+			if (strcmp(line, last_line)) {
+				sd_notifyf(0, "STATUS=%s", line);
+				snprintf(last_line, sizeof(last_line), "%s", line);
+			}
+			last_status = t;
+		}
+	}
+	sd_notify(0, "STOPPING=1\nSTATUS=stopping");
+	vt_info("scannerd", "stopping");
+	status = 0;
+out:
+	seq_destroy(d.seq);
+	ctrl_close(d.ctrl);
+	free(fds);
+	if (wake_fd >= 0)
+		close(wake_fd);
+	return status;
+}

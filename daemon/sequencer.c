@@ -1,0 +1,1384 @@
+#include "daemon/sequencer.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdatomic.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "daemon/control.h"
+#include "daemon/journal.h"
+#include "daemon/plan.h"
+#include "daemon/spool.h"
+#include "drivers/backdrop.h"
+#include "drivers/camera.h"
+#include "drivers/lights.h"
+#include "drivers/turntable.h"
+#include "lib/atomic_file.h"
+#include "lib/capture_set.h"
+#include "lib/log.h"
+#include "lib/rig.h"
+#include "workers/hdr.h"
+
+#define PROGRESS_MIN_NS 200000000ull /* at most 5 progress events per second */
+#define HOME_TIMEOUT_MS 600000
+#define MOVE_TIMEOUT_MS 600000
+#define MAX_EVENTS 10000
+
+struct event {
+	unsigned topic;
+	char method[40];
+	json_t *params;
+};
+
+/* Device counters copied for the control thread after every device call. */
+struct rig_snapshot {
+	bool have_tt[2];
+	struct tt_status tt[2];
+	bool have_lights;
+	struct lights_status lights;
+	uint8_t level[RIG_MAX_LIGHTS];
+	bool have_bd;
+	unsigned long bd_frames;
+	size_t n_cams;
+	bool have_cam[RIG_MAX_CAMERAS];
+	struct cam_status cam[RIG_MAX_CAMERAS];
+	char serial[RIG_MAX_CAMERAS][32];
+	double arc_deg, table_deg;
+};
+
+struct sequencer {
+	struct scannerd_config cfg;
+	int wake_fd;
+	pthread_t thread;
+	bool thread_started;
+	pthread_mutex_t mu;
+	pthread_cond_t cv;
+
+	/* requests from the control side (under mu) */
+	bool want_pause, want_resume, want_abort;
+	bool shutdown;          /* daemon stopping: leave the scan resumable */
+	char pause_why[256];
+
+	/* status (under mu) */
+	enum seq_state state;
+	char scan_id[128], plan_name[64], scan_dir[PATH_MAX];
+	size_t position, positions;
+	char step[16], substep[48];
+	uint64_t step_id, steps_total, steps_done, steps_done_here;
+	uint64_t images_captured, images_expected, bytes_written;
+	uint64_t t_start_ns, t_steps_ns;  /* wall start; time spent in timed steps */
+	char pause_reason[512];
+	json_t *last_fault;     /* owned */
+	bool fault_active;
+	struct rig_snapshot snap;
+
+	struct event *ev;       /* queue (under mu) */
+	size_t n_ev;
+
+	/* owned by the scan thread */
+	struct rig rig;
+	struct plan plan;
+	struct journal *jr;
+	uint8_t *done;          /* one byte per step */
+	uint8_t *pos_done;      /* one byte per position */
+	struct turntable *tt[2];/* 0 object, 1 light arc */
+	struct lights *lights;
+	struct backdrop *bd;
+	struct camera *cam[RIG_MAX_CAMERAS];
+	struct vt_image dn[RIG_MAX_CAMERAS][PLAN_MAX_BRACKET];
+	bool table_known, arc_known;
+	double table_deg, arc_deg;
+	uint8_t level[RIG_MAX_LIGHTS];
+	bool levels_unknown;    /* after a (re)start: send the levels even if unchanged */
+	uint64_t lamp_ready_ns;
+	uint64_t last_progress_ns;
+};
+
+const char *seq_state_name(enum seq_state st)
+{
+	static const char *const n[] = {"idle", "homing", "running", "paused",
+					"faulted", "done", "aborted"};
+	return (unsigned)st < sizeof(n) / sizeof(n[0]) ? n[st] : "?";
+}
+
+static uint64_t now_ns(void)
+{
+	struct timespec ts;
+
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
+}
+
+static void wake(struct sequencer *s)
+{
+	uint64_t one = 1;
+
+	if (s->wake_fd >= 0 && write(s->wake_fd, &one, sizeof(one)) < 0) {
+		/* eventfd full or closed: the main loop polls periodically anyway */
+	}
+}
+
+/* Queue an event (params stolen). Call with mu held. */
+static void emit_locked(struct sequencer *s, unsigned topic, const char *method, json_t *params)
+{
+	if (s->n_ev >= MAX_EVENTS) { /* nobody drains: drop the oldest */
+		json_decref(s->ev[0].params);
+		memmove(s->ev, s->ev + 1, (s->n_ev - 1) * sizeof(*s->ev));
+		s->n_ev--;
+	}
+	s->ev[s->n_ev].topic = topic;
+	snprintf(s->ev[s->n_ev].method, sizeof(s->ev[s->n_ev].method), "%s", method);
+	s->ev[s->n_ev].params = params ? params : json_object();
+	s->n_ev++;
+}
+
+static void emit(struct sequencer *s, unsigned topic, const char *method, json_t *params)
+{
+	pthread_mutex_lock(&s->mu);
+	emit_locked(s, topic, method, params);
+	pthread_mutex_unlock(&s->mu);
+	wake(s);
+}
+
+static void set_state_locked(struct sequencer *s, enum seq_state st, const char *why)
+{
+	if (s->state == st)
+		return;
+	vt_info("sequencer", "%s%s%s: %s -> %s%s%s", s->scan_id[0] ? "scan " : "", s->scan_id,
+		s->scan_id[0] ? "" : "idle", seq_state_name(s->state), seq_state_name(st),
+		why && *why ? ": " : "", why ? why : "");
+	emit_locked(s, CTRL_EV_STATE, "scan.state_changed",
+		    json_pack("{s:s, s:s, s:s, s:s}", "scan_id", s->scan_id, "from",
+			      seq_state_name(s->state), "to", seq_state_name(st), "reason",
+			      why ? why : ""));
+	s->state = st;
+}
+
+static void set_state(struct sequencer *s, enum seq_state st, const char *why)
+{
+	pthread_mutex_lock(&s->mu);
+	set_state_locked(s, st, why);
+	pthread_mutex_unlock(&s->mu);
+	wake(s);
+}
+
+static bool abort_requested(struct sequencer *s)
+{
+	bool a;
+
+	pthread_mutex_lock(&s->mu);
+	a = s->want_abort;
+	pthread_mutex_unlock(&s->mu);
+	return a;
+}
+
+/* Sleep up to ms, returning early (true) on abort. */
+static bool nap(struct sequencer *s, long ms)
+{
+	struct timespec ts;
+	bool a;
+
+	clock_gettime(CLOCK_REALTIME, &ts);
+	ts.tv_sec += ms / 1000;
+	ts.tv_nsec += (ms % 1000) * 1000000L;
+	if (ts.tv_nsec >= 1000000000L) {
+		ts.tv_sec++;
+		ts.tv_nsec -= 1000000000L;
+	}
+	pthread_mutex_lock(&s->mu);
+	while (!s->want_abort && !s->want_resume &&
+	       pthread_cond_timedwait(&s->cv, &s->mu, &ts) != ETIMEDOUT)
+		;
+	a = s->want_abort;
+	pthread_mutex_unlock(&s->mu);
+	return a;
+}
+
+static void sleep_until_ns(uint64_t t)
+{
+	uint64_t n = now_ns();
+
+	while (n < t) {
+		struct timespec ts = {(time_t)((t - n) / 1000000000u), (long)((t - n) % 1000000000u)};
+		nanosleep(&ts, NULL);
+		n = now_ns();
+	}
+}
+
+static void snapshot(struct sequencer *s)
+{
+	pthread_mutex_lock(&s->mu);
+	for (int i = 0; i < 2; i++) {
+		s->snap.have_tt[i] = s->tt[i] != NULL;
+		if (s->tt[i])
+			s->snap.tt[i] = s->tt[i]->st;
+	}
+	s->snap.have_lights = s->lights != NULL;
+	if (s->lights)
+		s->snap.lights = s->lights->st;
+	memcpy(s->snap.level, s->level, sizeof(s->level));
+	s->snap.have_bd = s->bd != NULL;
+	s->snap.bd_frames = s->bd ? s->bd->frames : 0;
+	s->snap.n_cams = s->rig.n_cameras;
+	for (size_t c = 0; c < s->rig.n_cameras; c++) {
+		s->snap.have_cam[c] = s->cam[c] != NULL;
+		if (s->cam[c])
+			s->snap.cam[c] = s->cam[c]->st;
+		snprintf(s->snap.serial[c], sizeof(s->snap.serial[c]), "%s", s->rig.cam[c].serial);
+	}
+	s->snap.arc_deg = s->arc_deg;
+	s->snap.table_deg = s->table_deg;
+	pthread_mutex_unlock(&s->mu);
+}
+
+/* ---- faults: retry with backoff, then pause until the device is back ---- */
+
+struct dev_call;
+typedef int (*dev_fn)(struct sequencer *s, struct dev_call *c, struct vt_err *err);
+
+struct dev_call {
+	const char *device;     /* "turntable object", "camera VT0", "lights", "backdrop", "disk" */
+	const char *hint;       /* what the operator can do */
+	dev_fn op, probe;
+	/* arguments */
+	struct turntable *tt;
+	double target;
+	const int *channels;
+	const uint8_t *values;
+	size_t n;
+	int monitor;
+	const struct pattern *pat;
+	struct camera *const *cams;
+	size_t n_cams;
+	double exposure_us;
+	struct vt_image *dn;
+};
+
+static void raise_fault(struct sequencer *s, const struct dev_call *c, const char *msg)
+{
+	char why[512];
+
+	snprintf(why, sizeof(why), "%s: %s", c->device, msg);
+	vt_error("sequencer", "fault: %s; pausing (%s)", why, c->hint);
+	pthread_mutex_lock(&s->mu);
+	json_decref(s->last_fault);
+	s->last_fault = json_pack("{s:s, s:s, s:s, s:b}", "device", c->device, "message", msg,
+				  "hint", c->hint, "active", 1);
+	s->fault_active = true;
+	snprintf(s->pause_reason, sizeof(s->pause_reason), "%s", why);
+	emit_locked(s, CTRL_EV_FAULT, "scan.fault_raised",
+		    json_pack("{s:s, s:s, s:s, s:s}", "scan_id", s->scan_id, "device", c->device,
+			      "message", msg, "hint", c->hint));
+	set_state_locked(s, SEQ_PAUSED, why);
+	pthread_mutex_unlock(&s->mu);
+	wake(s);
+}
+
+static void clear_fault(struct sequencer *s, const struct dev_call *c, bool by_operator)
+{
+	vt_info("sequencer", "%s is back; resuming%s", c->device,
+		by_operator ? " (operator)" : "");
+	pthread_mutex_lock(&s->mu);
+	if (s->last_fault)
+		json_object_set_new(s->last_fault, "active", json_false());
+	s->fault_active = false;
+	s->pause_reason[0] = 0;
+	emit_locked(s, CTRL_EV_FAULT, "scan.fault_cleared",
+		    json_pack("{s:s, s:s}", "scan_id", s->scan_id, "device", c->device));
+	set_state_locked(s, SEQ_RUNNING, "fault cleared");
+	pthread_mutex_unlock(&s->mu);
+	wake(s);
+}
+
+/* Run c->op with retries; stays away -> pause until c->probe passes. 0, or -ECANCELED (abort). */
+static int device_call(struct sequencer *s, struct dev_call *c)
+{
+	struct vt_err err;
+	int rc;
+
+	for (;;) {
+		long backoff = s->cfg.retry_backoff_ms;
+		for (long attempt = 0; attempt < s->cfg.retry_max; attempt++) {
+			if (abort_requested(s))
+				return -ECANCELED;
+			err.msg[0] = 0;
+			rc = c->op(s, c, &err);
+			snapshot(s);
+			if (rc == 0)
+				return 0;
+			if (rc == -VT_ECONFIG)
+				break; /* retrying a configuration error cannot help */
+			if (attempt + 1 < s->cfg.retry_max) {
+				vt_warn("sequencer", "%s (attempt %ld of %ld, retrying in %ld ms)",
+					err.msg, attempt + 1, s->cfg.retry_max, backoff);
+				if (nap(s, backoff))
+					return -ECANCELED;
+				backoff = backoff * 2 > s->cfg.retry_backoff_max_ms
+						  ? s->cfg.retry_backoff_max_ms
+						  : backoff * 2;
+			}
+		}
+		raise_fault(s, c, err.msg);
+		for (;;) {
+			bool by_op;
+			if (nap(s, s->cfg.reconnect_poll_ms))
+				return -ECANCELED;
+			pthread_mutex_lock(&s->mu);
+			by_op = s->want_resume;
+			s->want_resume = false;
+			pthread_mutex_unlock(&s->mu);
+			err.msg[0] = 0;
+			rc = c->probe ? c->probe(s, c, &err) : 0;
+			snapshot(s);
+			if (rc == 0 && (s->cfg.auto_resume || by_op)) {
+				clear_fault(s, c, by_op);
+				break;
+			}
+			if (by_op)
+				vt_warn("sequencer", "resume asked but %s is still away: %s", c->device,
+					err.msg);
+		}
+	}
+}
+
+static int op_home(struct sequencer *s, struct dev_call *c, struct vt_err *err)
+{
+	(void)s;
+	return tt_home(c->tt, HOME_TIMEOUT_MS, err);
+}
+
+static int op_move(struct sequencer *s, struct dev_call *c, struct vt_err *err)
+{
+	(void)s;
+	return tt_move(c->tt, c->target, MOVE_TIMEOUT_MS, err);
+}
+
+static int probe_tt(struct sequencer *s, struct dev_call *c, struct vt_err *err)
+{
+	(void)s;
+	return tt_poll(c->tt, err);
+}
+
+static int op_lights(struct sequencer *s, struct dev_call *c, struct vt_err *err)
+{
+	return lights_set_many(s->lights, c->channels, c->values, c->n, err);
+}
+
+static int probe_lights(struct sequencer *s, struct dev_call *c, struct vt_err *err)
+{
+	(void)c;
+	return lights_probe(s->lights, err);
+}
+
+static int op_show(struct sequencer *s, struct dev_call *c, struct vt_err *err)
+{
+	return bd_show(s->bd, c->monitor, c->pat, err);
+}
+
+static int op_open_bd(struct sequencer *s, struct dev_call *c, struct vt_err *err)
+{
+	(void)c;
+	if (s->bd)
+		return 0;
+	return bd_open(s->cfg.backdrop, &s->rig, &s->bd, err);
+}
+
+static int op_capture(struct sequencer *s, struct dev_call *c, struct vt_err *err)
+{
+	return cam_capture_all(c->cams, c->n_cams, c->exposure_us, c->dn,
+			       (int)s->cfg.retry_max, err);
+}
+
+static int probe_cams(struct sequencer *s, struct dev_call *c, struct vt_err *err)
+{
+	int rc;
+
+	(void)s;
+	for (size_t i = 0; i < c->n_cams; i++)
+		if (!c->cams[i]->st.connected && (rc = cam_reconnect(c->cams[i], err)))
+			return rc;
+	return 0;
+}
+
+static int op_disk(struct sequencer *s, struct dev_call *c, struct vt_err *err)
+{
+	long long mb = spool_free_mb(s->scan_dir);
+
+	(void)c;
+	if (mb < 0)
+		return vt_errf(err, -EIO, "cannot read the free space of %s", s->scan_dir);
+	if (mb < s->cfg.min_free_mb)
+		return vt_errf(err, -ENOSPC, "%lld MiB free in %s, below min_free_mb = %ld", mb,
+			       s->scan_dir, s->cfg.min_free_mb);
+	return 0;
+}
+
+/* ---- devices ---- */
+
+static int open_devices(struct sequencer *s, struct vt_err *err)
+{
+	struct vt_err e2;
+	int rc;
+
+	for (int i = 0; i < 2; i++) {
+		const struct rig_turntable *r = i ? &s->rig.light_tt : &s->rig.object_tt;
+		if (s->tt[i])
+			continue;
+		rc = tt_open(i ? "lights" : "object", r, (int)s->cfg.device_timeout_ms, &s->tt[i],
+			     &e2);
+		if (rc && !s->tt[i])
+			return vt_errf(err, rc, "%s", e2.msg);
+		if (rc)
+			vt_warn("sequencer", "%s (will retry)", e2.msg);
+	}
+	if (!s->lights) {
+		rc = lights_open(s->cfg.lights_driver, s->rig.light_vid, s->rig.light_pid,
+				 (int)s->cfg.device_timeout_ms, &s->lights, &e2);
+		if (rc && !s->lights)
+			return vt_errf(err, rc, "%s", e2.msg);
+		if (rc)
+			vt_warn("sequencer", "%s (will retry)", e2.msg);
+	}
+	for (size_t c = 0; c < s->rig.n_cameras; c++) {
+		if (s->cam[c])
+			continue;
+		if (abort_requested(s))
+			return vt_errf(err, -ECANCELED, "aborted");
+		rc = cam_open(s->cfg.camera_driver, &s->rig.cam[c], (int)c, s->plan.gain_db,
+			      (int)s->cfg.frame_timeout_ms, &s->cam[c], &e2);
+		if (rc && !s->cam[c])
+			return vt_errf(err, rc, "%s", e2.msg);
+		if (rc)
+			vt_warn("sequencer", "%s (will retry)", e2.msg);
+	}
+	snapshot(s);
+	return 0;
+}
+
+static void close_devices(struct sequencer *s)
+{
+	for (int i = 0; i < 2; i++) {
+		tt_close(s->tt[i]);
+		s->tt[i] = NULL;
+	}
+	lights_close(s->lights);
+	s->lights = NULL;
+	bd_close(s->bd);
+	s->bd = NULL;
+	for (size_t c = 0; c < RIG_MAX_CAMERAS; c++) {
+		cam_close(s->cam[c]);
+		s->cam[c] = NULL;
+		for (size_t j = 0; j < PLAN_MAX_BRACKET; j++)
+			img_free(&s->dn[c][j]);
+	}
+	s->table_known = s->arc_known = false;
+}
+
+/* ---- the scan ---- */
+
+static int move_tt(struct sequencer *s, int which, double target)
+{
+	char dev[32];
+	struct dev_call c = {0};
+
+	snprintf(dev, sizeof(dev), "turntable %s", which ? "lights" : "object");
+	c.device = dev;
+	c.hint = "check the drive's power, cable and that nothing blocks the table";
+	c.op = op_move;
+	c.probe = probe_tt;
+	c.tt = s->tt[which];
+	c.target = target;
+	return device_call(s, &c);
+}
+
+static int home_all(struct sequencer *s)
+{
+	for (int i = 0; i < 2; i++) {
+		struct dev_call c = {0};
+		c.device = i ? "turntable lights" : "turntable object";
+		c.hint = "check the drive's power and cable";
+		c.op = op_home;
+		c.probe = probe_tt;
+		c.tt = s->tt[i];
+		int rc = device_call(s, &c);
+		if (rc)
+			return rc;
+	}
+	s->table_known = s->arc_known = true;
+	s->table_deg = s->arc_deg = 0;
+	return 0;
+}
+
+static int set_lights(struct sequencer *s, int lit)
+{
+	int ch[RIG_MAX_LIGHTS];
+	uint8_t v[RIG_MAX_LIGHTS];
+	size_t n = 0;
+	bool changed = false, turned_on = false;
+	struct dev_call c = {0};
+	int rc;
+
+	for (size_t l = 0; l < s->rig.n_lights; l++) {
+		uint8_t want = (int)l == lit ? 255 : 0;
+		if (want != s->level[l])
+			changed = true;
+		if (want && !s->level[l])
+			turned_on = true;
+		ch[n] = s->rig.light[l].channel;
+		v[n++] = want;
+	}
+	if (!changed && !s->levels_unknown && s->lights->st.connected)
+		return 0;
+	c.device = "lights";
+	c.hint = "check the USB cable of the light array";
+	c.op = op_lights;
+	c.probe = probe_lights;
+	c.channels = ch;
+	c.values = v;
+	c.n = n;
+	if ((rc = device_call(s, &c)))
+		return rc;
+	s->levels_unknown = false;
+	for (size_t l = 0; l < s->rig.n_lights; l++)
+		s->level[l] = v[l];
+	if (turned_on) {
+		double ms = s->rig.light[lit].warmup_ms * s->cfg.time_scale;
+		s->lamp_ready_ns = now_ns() + (uint64_t)(ms * 1e6);
+	}
+	return 0;
+}
+
+static int show(struct sequencer *s, int m, const struct pattern *pat)
+{
+	struct dev_call c = {0};
+
+	if ((size_t)m >= s->rig.n_monitors)
+		return 0;
+	c.device = "backdrop";
+	c.hint = "check the backdrop output (scansim serve / display cable)";
+	c.op = op_show;
+	c.monitor = m;
+	c.pat = pat;
+	return device_call(s, &c);
+}
+
+/* Put the rig in the step's state and wait until it is there (DESIGN §1). */
+static int apply_step(struct sequencer *s, const struct plan_step *st)
+{
+	int rc;
+
+	if (!s->table_known || s->table_deg != st->turntable_deg) {
+		if ((rc = move_tt(s, 0, st->turntable_deg)))
+			return rc;
+		s->table_deg = st->turntable_deg;
+		s->table_known = true;
+	}
+	if (st->light >= 0 && (!s->arc_known || s->arc_deg != st->arc_deg)) {
+		/* lamps off while the arc turns, so no light image sees a moving lamp */
+		if ((rc = set_lights(s, -1)) || (rc = move_tt(s, 1, st->arc_deg)))
+			return rc;
+		s->arc_deg = st->arc_deg;
+		s->arc_known = true;
+	}
+	if ((rc = show(s, RIG_BACK, &st->back)) || (rc = show(s, RIG_BOTTOM, &st->bottom)) ||
+	    (rc = set_lights(s, st->light)))
+		return rc;
+	bd_wait_visible(s->bd);
+	if (st->light >= 0)
+		sleep_until_ns(s->lamp_ready_ns);
+	return 0;
+}
+
+static int capture_step(struct sequencer *s, const struct plan_step *st, uint64_t *bytes,
+			uint64_t *images)
+{
+	const struct plan_stage_cfg *sc = &s->plan.stage[st->stage];
+	struct camera *cams[PLAN_MAX_CAMERAS];
+	struct vt_image dn[PLAN_MAX_CAMERAS];
+	size_t n_exp = st->hdr ? s->plan.n_bracket : 1;
+	char dev[64] = "cameras";
+	struct vt_err err;
+	int rc;
+
+	for (size_t i = 0; i < sc->n_cameras; i++)
+		cams[i] = s->cam[sc->camera[i]];
+	for (size_t j = 0; j < n_exp; j++) {
+		struct dev_call c = {0};
+		double t_us = st->hdr ? s->plan.bracket_us[j] : s->plan.single_us;
+		for (size_t i = 0; i < sc->n_cameras; i++)
+			dn[i] = s->dn[sc->camera[i]][j];
+		c.device = dev;
+		c.hint = "check the camera's power and network link";
+		c.op = op_capture;
+		c.probe = probe_cams;
+		c.cams = cams;
+		c.n_cams = sc->n_cameras;
+		c.exposure_us = t_us;
+		c.dn = dn;
+		rc = device_call(s, &c);
+		for (size_t i = 0; i < sc->n_cameras; i++)
+			s->dn[sc->camera[i]][j] = dn[i]; /* buffers allocated on first use */
+		if (rc)
+			return rc;
+	}
+	{
+		struct dev_call c = {0};
+		c.device = "disk";
+		c.hint = "free space in the spool";
+		c.op = op_disk;
+		c.probe = op_disk;
+		if ((rc = device_call(s, &c)))
+			return rc;
+	}
+	for (size_t i = 0; i < sc->n_cameras; i++) {
+		int cam = sc->camera[i];
+		struct hdr_exposure ex[PLAN_MAX_BRACKET];
+		struct vt_image rad = {0};
+		char dir[PATH_MAX], path[PATH_MAX + 64];
+		uint64_t b = 0;
+		double gain = pow(10.0, s->plan.gain_db / 20.0);
+		for (size_t j = 0; j < n_exp; j++) {
+			ex[j].dn = &s->dn[cam][j];
+			ex[j].exposure_ms = (st->hdr ? s->plan.bracket_us[j] : s->plan.single_us) / 1000;
+			ex[j].gain = gain;
+		}
+		spool_viewpoint_dir(s->scan_dir, st->pos, cam, dir, sizeof(dir));
+		if ((rc = af_mkdirs(dir, &err)))
+			goto fail;
+		if ((rc = hdr_merge(&s->rig.cam[cam], ex, n_exp, NULL, &rad, NULL, &err)))
+			goto fail;
+		snprintf(path, sizeof(path), "%s/%s", dir, st->image.file);
+		rc = spool_write_exr(path, &rad, s->plan.tile_px, &b, &err);
+		img_free(&rad);
+		if (rc)
+			goto fail;
+		*bytes += b;
+		(*images)++;
+		if (s->plan.keep_raw)
+			for (size_t j = 0; j < n_exp; j++) {
+				snprintf(path, sizeof(path), "%s/%s.e%zu.exr", dir, st->stem, j);
+				if ((rc = spool_write_exr(path, &s->dn[cam][j], s->plan.tile_px, &b, &err)))
+					goto fail;
+				*bytes += b;
+			}
+	}
+	return 0;
+fail:
+	vt_error("sequencer", "writing step %s of position %zu: %s", st->stem, st->pos, err.msg);
+	return rc;
+}
+
+/* Write captures.json of every camera that took part at position pos. */
+static int finish_position(struct sequencer *s, size_t pos)
+{
+	unsigned char rec[8];
+	struct vt_err err;
+	int rc = 0;
+
+	for (size_t c = 0; c < s->rig.n_cameras; c++) {
+		struct capture_set cs;
+		bool any = false;
+		memset(&cs, 0, sizeof(cs));
+		for (size_t k = 0; k < s->plan.steps_per_position; k++) {
+			struct plan_step st;
+			uint64_t id = (uint64_t)pos * s->plan.steps_per_position + k;
+			plan_step(&s->plan, id, s->rig.mon[RIG_BACK].width_px,
+				  s->rig.mon[RIG_BACK].height_px, s->rig.mon[RIG_BOTTOM].width_px,
+				  s->rig.mon[RIG_BOTTOM].height_px, &st);
+			if (!plan_step_has_camera(&s->plan, &st, (int)c))
+				continue;
+			if (!any) {
+				spool_viewpoint_dir(s->scan_dir, pos, (int)c, cs.dir, sizeof(cs.dir));
+				cs.camera = (int)c;
+				snprintf(cs.serial, sizeof(cs.serial), "%s", s->rig.cam[c].serial);
+				cs.width = s->rig.cam[c].width;
+				cs.height = s->rig.cam[c].height;
+				cs.turntable_deg = st.turntable_deg;
+				cs.n_monitors = s->rig.n_monitors;
+				for (size_t m = 0; m < s->rig.n_monitors; m++) {
+					snprintf(cs.monitor[m].name, sizeof(cs.monitor[m].name), "%s",
+						 s->rig.mon[m].name);
+					cs.monitor[m].width_px = s->rig.mon[m].width_px;
+					cs.monitor[m].height_px = s->rig.mon[m].height_px;
+				}
+				any = true;
+			}
+			if (cs_add(&cs, &st.image)) {
+				cs_free(&cs);
+				return -ENOMEM;
+			}
+		}
+		if (any) {
+			rc = cs_save(&cs, &err);
+			if (rc)
+				vt_error("sequencer", "captures.json of p%zu c%zu: %s", pos, c, err.msg);
+			else
+				emit(s, CTRL_EV_VIEWPOINT, "scan.viewpoint_done",
+				     json_pack("{s:s, s:i, s:i, s:s}", "scan_id", s->scan_id, "position",
+					       (int)pos, "camera", (int)c, "dir", cs.dir));
+		}
+		cs_free(&cs);
+		if (rc)
+			return rc;
+	}
+	jr_put_u64(rec, pos);
+	if ((rc = jr_append(s->jr, JR_POSITION_DONE, rec, sizeof(rec), true, &err)))
+		vt_error("sequencer", "%s", err.msg);
+	s->pos_done[pos] = 1;
+	return rc;
+}
+
+static json_t *progress_params_locked(struct sequencer *s);
+
+static void progress(struct sequencer *s, bool force)
+{
+	uint64_t t = now_ns();
+
+	if (!force && t - s->last_progress_ns < PROGRESS_MIN_NS)
+		return;
+	s->last_progress_ns = t;
+	pthread_mutex_lock(&s->mu);
+	emit_locked(s, CTRL_EV_PROGRESS, "scan.progress", progress_params_locked(s));
+	pthread_mutex_unlock(&s->mu);
+	wake(s);
+}
+
+/* Honour pause / abort requests at a step boundary. Returns -ECANCELED on abort. */
+static int checkpoint(struct sequencer *s)
+{
+	pthread_mutex_lock(&s->mu);
+	if (s->want_pause && !s->want_abort) {
+		set_state_locked(s, SEQ_PAUSED, s->pause_why);
+		snprintf(s->pause_reason, sizeof(s->pause_reason), "%s", s->pause_why);
+		s->want_resume = false;
+		pthread_mutex_unlock(&s->mu);
+		wake(s);
+		pthread_mutex_lock(&s->mu);
+		while (!s->want_abort && !s->want_resume)
+			pthread_cond_wait(&s->cv, &s->mu);
+		s->want_pause = s->want_resume = false;
+		s->pause_reason[0] = 0;
+		if (!s->want_abort)
+			set_state_locked(s, SEQ_RUNNING, "resumed by the operator");
+	}
+	bool a = s->want_abort;
+	pthread_mutex_unlock(&s->mu);
+	wake(s);
+	return a ? -ECANCELED : 0;
+}
+
+static void end_scan(struct sequencer *s, enum seq_state st, const char *why)
+{
+	char *js;
+	struct vt_err err;
+
+	bool stopping;
+
+	pthread_mutex_lock(&s->mu);
+	stopping = s->shutdown;
+	pthread_mutex_unlock(&s->mu);
+	if (stopping && st == SEQ_ABORTED) {
+		/* the daemon is stopping, not the operator: the scan stays resumable */
+		set_state(s, SEQ_IDLE, "scannerd is stopping; the scan resumes on restart");
+		return;
+	}
+	{
+		json_t *o = json_pack("{s:s, s:s}", "state", seq_state_name(st), "reason",
+				      why ? why : "");
+		js = o ? json_dumps(o, JSON_COMPACT) : NULL;
+		json_decref(o);
+	}
+	if (s->jr && st != SEQ_FAULTED && js &&
+	    jr_append(s->jr, JR_SCAN_END, js, strlen(js), true, &err))
+		vt_error("sequencer", "%s", err.msg);
+	free(js);
+	set_state(s, st, why);
+	progress(s, true);
+}
+
+static void *scan_thread(void *arg)
+{
+	struct sequencer *s = arg;
+	struct vt_err err;
+	uint64_t total = plan_total_steps(&s->plan);
+	int rc;
+
+	set_state(s, SEQ_HOMING, "opening devices and homing");
+	if ((rc = open_devices(s, &err)) == -ECANCELED) {
+		end_scan(s, SEQ_ABORTED, "aborted by the operator");
+		return NULL;
+	}
+	if (rc) {
+		pthread_mutex_lock(&s->mu);
+		json_decref(s->last_fault);
+		s->last_fault = json_pack("{s:s, s:s, s:s, s:b}", "device", "rig", "message",
+					  err.msg, "hint", "fix the rig file or scannerd.conf",
+					  "active", 1);
+		pthread_mutex_unlock(&s->mu);
+		end_scan(s, SEQ_FAULTED, err.msg);
+		return NULL;
+	}
+	{
+		struct dev_call c = {0};
+		c.device = "backdrop";
+		c.hint = "start the backdrop output (scansim serve / displays)";
+		c.op = op_open_bd;
+		c.probe = op_open_bd;
+		if (device_call(s, &c)) {
+			end_scan(s, SEQ_ABORTED, "aborted by the operator");
+			return NULL;
+		}
+	}
+	if ((rc = home_all(s)) || (rc = set_lights(s, -1))) {
+		end_scan(s, SEQ_ABORTED, "aborted by the operator");
+		return NULL;
+	}
+	set_state(s, SEQ_RUNNING, NULL);
+	for (uint64_t id = 0; id < total; id++) {
+		struct plan_step st;
+		uint64_t bytes = 0, images = 0, t0;
+		if (checkpoint(s)) {
+			end_scan(s, SEQ_ABORTED, "aborted by the operator");
+			return NULL;
+		}
+		plan_step(&s->plan, id, s->rig.mon[RIG_BACK].width_px, s->rig.mon[RIG_BACK].height_px,
+			  s->rig.mon[RIG_BOTTOM].width_px, s->rig.mon[RIG_BOTTOM].height_px, &st);
+		pthread_mutex_lock(&s->mu);
+		s->position = st.pos;
+		s->step_id = id;
+		snprintf(s->step, sizeof(s->step), "%s", plan_stage_name(st.stage));
+		snprintf(s->substep, sizeof(s->substep), "%s", st.stem);
+		pthread_mutex_unlock(&s->mu);
+		if (!s->done[id]) {
+			unsigned char rec[20];
+			t0 = now_ns();
+			if ((rc = apply_step(s, &st)) || (rc = capture_step(s, &st, &bytes, &images))) {
+				if (rc == -ECANCELED)
+					end_scan(s, SEQ_ABORTED, "aborted by the operator");
+				else
+					end_scan(s, SEQ_FAULTED, "writing the spool failed");
+				return NULL;
+			}
+			/* the step is finished only once journalled (fsynced) */
+			jr_put_u64(rec, id);
+			jr_put_u64(rec + 8, bytes);
+			rec[16] = (unsigned char)images;
+			rec[17] = (unsigned char)(images >> 8);
+			rec[18] = rec[19] = 0;
+			if ((rc = jr_append(s->jr, JR_STEP_DONE, rec, sizeof(rec), true, &err))) {
+				vt_error("sequencer", "%s", err.msg);
+				end_scan(s, SEQ_FAULTED, err.msg);
+				return NULL;
+			}
+			s->done[id] = 1;
+			pthread_mutex_lock(&s->mu);
+			s->steps_done++;
+			s->steps_done_here++;
+			s->images_captured += images;
+			s->bytes_written += bytes;
+			s->t_steps_ns += now_ns() - t0;
+			pthread_mutex_unlock(&s->mu);
+		}
+		if (st.k + 1 == s->plan.steps_per_position) {
+			if (!s->pos_done[st.pos] && (rc = finish_position(s, st.pos))) {
+				end_scan(s, SEQ_FAULTED, "writing captures.json failed");
+				return NULL;
+			}
+			progress(s, true);
+		} else {
+			progress(s, false);
+		}
+	}
+	set_lights(s, -1);
+	{
+		struct pattern black;
+		memset(&black, 0, sizeof(black));
+		black.kind = PAT_BLACK;
+		show(s, RIG_BACK, &black);
+		show(s, RIG_BOTTOM, &black);
+	}
+	end_scan(s, SEQ_DONE, NULL);
+	return NULL;
+}
+
+/* ---- control side ---- */
+
+int seq_create(const struct scannerd_config *cfg, int wake_fd, struct sequencer **out,
+	       struct vt_err *err)
+{
+	struct sequencer *s = calloc(1, sizeof(*s));
+
+	*out = NULL;
+	if (!s)
+		return vt_errf(err, -ENOMEM, "sequencer: out of memory");
+	s->ev = calloc(MAX_EVENTS, sizeof(*s->ev));
+	if (!s->ev) {
+		free(s);
+		return vt_errf(err, -ENOMEM, "sequencer: out of memory");
+	}
+	s->cfg = *cfg;
+	s->wake_fd = wake_fd;
+	pthread_mutex_init(&s->mu, NULL);
+	pthread_cond_init(&s->cv, NULL);
+	s->state = SEQ_IDLE;
+	*out = s;
+	return 0;
+}
+
+static void join_finished(struct sequencer *s)
+{
+	if (s->thread_started) {
+		pthread_join(s->thread, NULL);
+		s->thread_started = false;
+	}
+	jr_close(s->jr);
+	s->jr = NULL;
+	free(s->done);
+	free(s->pos_done);
+	s->done = s->pos_done = NULL;
+}
+
+void seq_destroy(struct sequencer *s)
+{
+	if (!s)
+		return;
+	pthread_mutex_lock(&s->mu);
+	s->want_abort = true;
+	s->shutdown = true;
+	pthread_cond_broadcast(&s->cv);
+	pthread_mutex_unlock(&s->mu);
+	join_finished(s);
+	close_devices(s);
+	for (size_t i = 0; i < s->n_ev; i++)
+		json_decref(s->ev[i].params);
+	free(s->ev);
+	json_decref(s->last_fault);
+	pthread_mutex_destroy(&s->mu);
+	pthread_cond_destroy(&s->cv);
+	free(s);
+}
+
+static bool active_state(enum seq_state st)
+{
+	return st == SEQ_HOMING || st == SEQ_RUNNING || st == SEQ_PAUSED;
+}
+
+struct replay_ctx {
+	struct sequencer *s;
+	bool ended;
+	uint64_t steps, images, bytes;
+};
+
+static void replay_cb(void *user, uint64_t seq, enum jr_type type, const void *p, size_t len)
+{
+	struct replay_ctx *r = user;
+	const unsigned char *b = p;
+
+	(void)seq;
+	if (type == JR_STEP_DONE && len >= 20) {
+		uint64_t id = jr_get_u64(b);
+		if (id < plan_total_steps(&r->s->plan) && !r->s->done[id]) {
+			r->s->done[id] = 1;
+			r->steps++;
+			r->bytes += jr_get_u64(b + 8);
+			r->images += (uint64_t)b[16] | (uint64_t)b[17] << 8;
+		}
+	} else if (type == JR_POSITION_DONE && len >= 8) {
+		uint64_t pos = jr_get_u64(b);
+		if (pos < r->s->plan.positions)
+			r->s->pos_done[pos] = 1;
+	} else if (type == JR_SCAN_END) {
+		r->ended = true;
+	}
+}
+
+static int copy_file(const char *from, const char *to, struct vt_err *err)
+{
+	FILE *f = fopen(from, "rb");
+	char *buf = NULL;
+	long n;
+	int rc;
+
+	if (!f)
+		return vt_errf(err, -errno, "%s: %s", from, strerror(errno));
+	if (fseek(f, 0, SEEK_END) || (n = ftell(f)) < 0 || n > (64L << 20) ||
+	    fseek(f, 0, SEEK_SET)) {
+		fclose(f);
+		return vt_errf(err, -EIO, "%s: cannot read", from);
+	}
+	buf = malloc((size_t)n + 1);
+	if (!buf || fread(buf, 1, (size_t)n, f) != (size_t)n) {
+		free(buf);
+		fclose(f);
+		return vt_errf(err, -EIO, "%s: cannot read", from);
+	}
+	fclose(f);
+	rc = af_write(to, buf, (size_t)n, err);
+	free(buf);
+	return rc;
+}
+
+static int check_plan_rig(const struct plan *p, const struct rig *r, const char *plan_path,
+			  struct vt_err *err)
+{
+	for (int st = 0; st < PLAN_N_STAGES; st++)
+		for (size_t i = 0; i < p->stage[st].n_cameras; i++)
+			if ((size_t)p->stage[st].camera[i] >= r->n_cameras)
+				return vt_errf(err, -VT_ECONFIG,
+					       "plan %s: %s camera %d, but the rig has %zu cameras",
+					       plan_path, plan_stage_name((enum plan_stage)st),
+					       p->stage[st].camera[i], r->n_cameras);
+	if (p->stage[PLAN_REFLECTANCE].enabled)
+		for (size_t i = 0; i < p->n_lights; i++)
+			if ((size_t)p->light[i] >= r->n_lights)
+				return vt_errf(err, -VT_ECONFIG,
+					       "plan %s: light %d, but the rig has %zu lights",
+					       plan_path, p->light[i], r->n_lights);
+	if (p->n_bracket > HDR_MAX_EXPOSURES)
+		return vt_errf(err, -VT_ECONFIG, "plan %s: bracket longer than %d", plan_path,
+			       HDR_MAX_EXPOSURES);
+	return 0;
+}
+
+int seq_start(struct sequencer *s, const char *plan, const char *resume_id, char *id_out,
+	      struct vt_err *err)
+{
+	char plan_path[PATH_MAX], rig_path[PATH_MAX], jpath[PATH_MAX + 16], tmp[PATH_MAX + 16];
+	struct replay_ctx rc_ctx;
+	struct jr_replay_info info;
+	uint64_t total;
+	int rc;
+
+	pthread_mutex_lock(&s->mu);
+	if (active_state(s->state)) {
+		pthread_mutex_unlock(&s->mu);
+		return vt_errf(err, -EBUSY, "scan %s is %s; abort it first", s->scan_id,
+			       seq_state_name(s->state));
+	}
+	pthread_mutex_unlock(&s->mu);
+	join_finished(s);
+
+	if (resume_id) {
+		if (!spool_id_ok(resume_id))
+			return vt_errf(err, -VT_ECONFIG, "scan id \"%s\" is not a valid name", resume_id);
+		snprintf(s->scan_id, sizeof(s->scan_id), "%s", resume_id);
+		spool_dir(s->cfg.spool_dir, resume_id, s->scan_dir, sizeof(s->scan_dir));
+		snprintf(plan_path, sizeof(plan_path), "%s/plan.json", s->scan_dir);
+		snprintf(rig_path, sizeof(rig_path), "%s/rig.json", s->scan_dir);
+	} else {
+		if (strchr(plan, '/'))
+			snprintf(plan_path, sizeof(plan_path), "%s", plan);
+		else if (!spool_id_ok(plan))
+			return vt_errf(err, -VT_ECONFIG, "plan name \"%s\" is not valid", plan);
+		else
+			snprintf(plan_path, sizeof(plan_path), "%s/%s.json", s->cfg.plan_dir, plan);
+		snprintf(rig_path, sizeof(rig_path), "%s", s->cfg.rig);
+	}
+	if ((rc = plan_load(plan_path, &s->plan, err)))
+		return rc;
+	if ((rc = rig_load(rig_path, &s->rig, err)))
+		return rc;
+	if ((rc = check_plan_rig(&s->plan, &s->rig, plan_path, err)))
+		return rc;
+	if (!resume_id) {
+		spool_new_id(s->plan.name, s->scan_id, sizeof(s->scan_id));
+		spool_dir(s->cfg.spool_dir, s->scan_id, s->scan_dir, sizeof(s->scan_dir));
+		for (int k = 2; access(s->scan_dir, F_OK) == 0 && k < 100; k++) {
+			char base[128];
+			spool_new_id(s->plan.name, base, sizeof(base));
+			snprintf(s->scan_id, sizeof(s->scan_id), "%.100s-%d", base, k);
+			spool_dir(s->cfg.spool_dir, s->scan_id, s->scan_dir, sizeof(s->scan_dir));
+		}
+		if ((rc = af_mkdirs(s->scan_dir, err)))
+			return rc;
+		snprintf(tmp, sizeof(tmp), "%s/plan.json", s->scan_dir);
+		if ((rc = copy_file(plan_path, tmp, err)))
+			return rc;
+		snprintf(tmp, sizeof(tmp), "%s/rig.json", s->scan_dir);
+		if ((rc = copy_file(rig_path, tmp, err)))
+			return rc;
+	} else {
+		size_t n = spool_remove_tmp(s->scan_dir);
+		if (n)
+			vt_info("sequencer", "scan %s: removed %zu partial files", s->scan_id, n);
+	}
+	total = plan_total_steps(&s->plan);
+	s->done = calloc(total ? total : 1, 1);
+	s->pos_done = calloc(s->plan.positions, 1);
+	if (!s->done || !s->pos_done) {
+		join_finished(s);
+		return vt_errf(err, -ENOMEM, "out of memory");
+	}
+	memset(&rc_ctx, 0, sizeof(rc_ctx));
+	rc_ctx.s = s;
+	snprintf(jpath, sizeof(jpath), "%s/journal", s->scan_dir);
+	if (resume_id && access(jpath, F_OK) != 0) {
+		join_finished(s);
+		return vt_errf(err, -VT_EMISSING, "scan %s: no journal at %s", resume_id, jpath);
+	}
+	if ((rc = jr_open(jpath, replay_cb, &rc_ctx, &s->jr, &info, err))) {
+		join_finished(s);
+		return rc;
+	}
+	if (rc_ctx.ended) {
+		join_finished(s);
+		return vt_errf(err, -VT_ERANGE, "scan %s has already ended", s->scan_id);
+	}
+	if (!resume_id) {
+		json_t *o = json_pack("{s:s, s:s, s:I, s:I}", "scan_id", s->scan_id, "plan",
+				      s->plan.name, "total_steps", (json_int_t)total, "images",
+				      (json_int_t)plan_total_images(&s->plan));
+		char *js = o ? json_dumps(o, JSON_COMPACT) : NULL;
+		json_decref(o);
+		rc = js ? jr_append(s->jr, JR_SCAN_BEGIN, js, strlen(js), true, err) : -ENOMEM;
+		free(js);
+		if (rc) {
+			join_finished(s);
+			return rc;
+		}
+	} else {
+		vt_info("sequencer", "scan %s: resuming, %llu of %llu steps done", s->scan_id,
+			(unsigned long long)rc_ctx.steps, (unsigned long long)total);
+	}
+
+	pthread_mutex_lock(&s->mu);
+	s->want_abort = s->want_pause = s->want_resume = false;
+	snprintf(s->plan_name, sizeof(s->plan_name), "%s", s->plan.name);
+	s->positions = s->plan.positions;
+	s->position = 0;
+	s->steps_total = total;
+	s->steps_done = rc_ctx.steps;
+	s->steps_done_here = 0;
+	s->images_expected = plan_total_images(&s->plan);
+	s->images_captured = rc_ctx.images;
+	s->bytes_written = rc_ctx.bytes;
+	s->t_start_ns = now_ns();
+	s->t_steps_ns = 0;
+	s->step[0] = s->substep[0] = s->pause_reason[0] = 0;
+	s->fault_active = false;
+	json_decref(s->last_fault);
+	s->last_fault = NULL;
+	s->state = SEQ_IDLE;
+	pthread_mutex_unlock(&s->mu);
+	memset(s->level, 0, sizeof(s->level));
+	s->lamp_ready_ns = 0;
+	s->levels_unknown = true; /* the lamps' state is unknown after a restart */
+	if (id_out)
+		snprintf(id_out, 128, "%s", s->scan_id);
+	if (pthread_create(&s->thread, NULL, scan_thread, s)) {
+		join_finished(s);
+		return vt_errf(err, -EAGAIN, "cannot start the sequencer thread");
+	}
+	s->thread_started = true;
+	return 0;
+}
+
+int seq_resume_unfinished(struct sequencer *s, struct vt_err *err)
+{
+	struct spool_scan scans[64];
+	size_t n = spool_list(s->cfg.spool_dir, scans, 64);
+
+	for (size_t i = 0; i < n; i++)
+		if (!strcmp(scans[i].state, "unfinished")) {
+			int rc = seq_start(s, NULL, scans[i].id, NULL, err);
+			return rc ? rc : 1;
+		}
+	return 0;
+}
+
+int seq_pause(struct sequencer *s, const char *why, struct vt_err *err)
+{
+	int rc = 0;
+
+	pthread_mutex_lock(&s->mu);
+	if (s->state != SEQ_RUNNING && s->state != SEQ_HOMING)
+		rc = vt_errf(err, -VT_ERANGE, "no scan is running (state %s)",
+			     seq_state_name(s->state));
+	else {
+		s->want_pause = true;
+		snprintf(s->pause_why, sizeof(s->pause_why), "%s", why && *why ? why : "paused by the operator");
+	}
+	pthread_mutex_unlock(&s->mu);
+	return rc;
+}
+
+int seq_resume(struct sequencer *s, struct vt_err *err)
+{
+	int rc = 0;
+
+	pthread_mutex_lock(&s->mu);
+	if (s->state != SEQ_PAUSED && !(s->want_pause && s->state == SEQ_RUNNING))
+		rc = vt_errf(err, -VT_ERANGE, "the scan is not paused (state %s)",
+			     seq_state_name(s->state));
+	else {
+		s->want_resume = true;
+		if (!s->fault_active)
+			s->want_pause = false;
+		pthread_cond_broadcast(&s->cv);
+	}
+	pthread_mutex_unlock(&s->mu);
+	return rc;
+}
+
+int seq_abort(struct sequencer *s, struct vt_err *err)
+{
+	int rc = 0;
+
+	pthread_mutex_lock(&s->mu);
+	if (!active_state(s->state))
+		rc = vt_errf(err, -VT_ERANGE, "no scan to abort (state %s)", seq_state_name(s->state));
+	else {
+		s->want_abort = true;
+		pthread_cond_broadcast(&s->cv);
+	}
+	pthread_mutex_unlock(&s->mu);
+	return rc;
+}
+
+enum seq_state seq_get_state(struct sequencer *s)
+{
+	enum seq_state st;
+
+	pthread_mutex_lock(&s->mu);
+	st = s->state;
+	pthread_mutex_unlock(&s->mu);
+	return st;
+}
+
+static double elapsed_s_locked(const struct sequencer *s)
+{
+	return s->t_start_ns ? (double)(now_ns() - s->t_start_ns) / 1e9 : 0;
+}
+
+static double eta_s_locked(const struct sequencer *s)
+{
+	uint64_t left = s->steps_total - s->steps_done;
+
+	if (!s->steps_done_here)
+		return -1;
+	return (double)s->t_steps_ns / 1e9 / (double)s->steps_done_here * (double)left;
+}
+
+static json_t *progress_params_locked(struct sequencer *s)
+{
+	return json_pack("{s:s, s:s, s:i, s:i, s:s, s:s, s:I, s:I, s:I, s:I, s:f, s:f}", "scan_id",
+			 s->scan_id, "state", seq_state_name(s->state), "position", (int)s->position,
+			 "positions", (int)s->positions, "step", s->step, "substep", s->substep,
+			 "steps_done", (json_int_t)s->steps_done, "steps_total",
+			 (json_int_t)s->steps_total, "images_captured",
+			 (json_int_t)s->images_captured, "images_expected",
+			 (json_int_t)s->images_expected, "elapsed_s", elapsed_s_locked(s), "eta_s",
+			 eta_s_locked(s));
+}
+
+json_t *seq_status_json(struct sequencer *s)
+{
+	json_t *o;
+
+	pthread_mutex_lock(&s->mu);
+	o = progress_params_locked(s);
+	json_object_set_new(o, "plan", json_string(s->plan_name));
+	json_object_set_new(o, "scan_dir", json_string(s->scan_dir));
+	json_object_set_new(o, "step_index", json_integer((json_int_t)s->step_id));
+	json_object_set_new(o, "bytes_written", json_integer((json_int_t)s->bytes_written));
+	json_object_set_new(o, "pause_reason",
+			    s->pause_reason[0] ? json_string(s->pause_reason) : json_null());
+	json_object_set_new(o, "jobs", json_pack("{s:i, s:i, s:i, s:i}", "queued", 0, "running",
+						 0, "done", 0, "failed", 0));
+	json_object_set_new(o, "last_fault", s->last_fault ? json_deep_copy(s->last_fault)
+							   : json_null());
+	pthread_mutex_unlock(&s->mu);
+	return o;
+}
+
+json_t *seq_rig_json(struct sequencer *s)
+{
+	json_t *o = json_object(), *tts = json_array(), *cams = json_array();
+
+	pthread_mutex_lock(&s->mu);
+	for (int i = 0; i < 2; i++) {
+		const struct tt_status *t = &s->snap.tt[i];
+		json_array_append_new(
+			tts, json_pack("{s:s, s:b, s:b, s:b, s:f, s:I, s:I, s:I, s:I}", "name",
+				       i ? "lights" : "object", "connected",
+				       s->snap.have_tt[i] && t->connected, "homed", t->homed, "fault",
+				       t->fault, "position_deg", t->position_deg, "moves",
+				       (json_int_t)t->moves, "timeouts", (json_int_t)t->timeouts,
+				       "reconnects", (json_int_t)t->reconnects, "errors",
+				       (json_int_t)t->errors));
+	}
+	json_object_set_new(o, "turntables", tts);
+	{
+		json_t *lv = json_array();
+		for (size_t l = 0; l < RIG_MAX_LIGHTS && l < s->rig.n_lights; l++)
+			json_array_append_new(lv, json_integer(s->snap.level[l]));
+		json_object_set_new(
+			o, "lights",
+			json_pack("{s:b, s:I, s:I, s:I, s:o}", "connected",
+				  s->snap.have_lights && s->snap.lights.connected, "transfers",
+				  (json_int_t)s->snap.lights.transfers, "errors",
+				  (json_int_t)s->snap.lights.errors, "reopens",
+				  (json_int_t)s->snap.lights.reopens, "levels", lv));
+	}
+	json_object_set_new(o, "backdrop",
+			    json_pack("{s:s, s:b, s:I}", "backend", s->cfg.backdrop, "connected",
+				      s->snap.have_bd, "frames", (json_int_t)s->snap.bd_frames));
+	for (size_t c = 0; c < s->snap.n_cams; c++) {
+		const struct cam_status *cs = &s->snap.cam[c];
+		json_array_append_new(
+			cams, json_pack("{s:i, s:s, s:b, s:I, s:I, s:I, s:I, s:I}", "index", (int)c,
+					"serial", s->snap.serial[c], "connected",
+					s->snap.have_cam[c] && cs->connected, "frames",
+					(json_int_t)cs->frames, "retries", (json_int_t)cs->retries,
+					"timeouts", (json_int_t)cs->timeouts, "bad_buffers",
+					(json_int_t)cs->bad_buffers, "reconnects",
+					(json_int_t)cs->reconnects));
+	}
+	json_object_set_new(o, "cameras", cams);
+	pthread_mutex_unlock(&s->mu);
+	return o;
+}
+
+void seq_status_line(struct sequencer *s, char *buf, size_t size)
+{
+	pthread_mutex_lock(&s->mu);
+	if (s->state == SEQ_IDLE)
+		snprintf(buf, size, "idle");
+	else
+		snprintf(buf, size, "%s %s: position %zu/%zu, %s %s, %llu/%llu images%s%s",
+			 seq_state_name(s->state), s->scan_id, s->position + 1, s->positions,
+			 s->step, s->substep, (unsigned long long)s->images_captured,
+			 (unsigned long long)s->images_expected, s->pause_reason[0] ? " — " : "",
+			 s->pause_reason);
+	pthread_mutex_unlock(&s->mu);
+}
+
+size_t seq_drain_events(struct sequencer *s,
+			void (*fn)(void *user, unsigned topic, const char *method, json_t *params),
+			void *user)
+{
+	struct event local[256];
+	size_t total = 0;
+
+	for (;;) {
+		size_t n;
+		pthread_mutex_lock(&s->mu);
+		n = s->n_ev < 256 ? s->n_ev : 256;
+		memcpy(local, s->ev, n * sizeof(*local));
+		memmove(s->ev, s->ev + n, (s->n_ev - n) * sizeof(*s->ev));
+		s->n_ev -= n;
+		pthread_mutex_unlock(&s->mu);
+		if (!n)
+			return total;
+		for (size_t i = 0; i < n; i++)
+			fn(user, local[i].topic, local[i].method, local[i].params);
+		total += n;
+	}
+}

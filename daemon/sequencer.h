@@ -1,0 +1,89 @@
+/*
+ * sequencer — runs one scan plan on the rig (DESIGN §1, §7): a thread that
+ * moves the turntables, shows the backdrops, switches the lights, triggers
+ * every camera of a step together, merges each exposure bracket to HDR
+ * (workers/hdr.h), writes the captures to the spool, journals each finished
+ * step (fsynced) and writes each viewpoint's captures.json.
+ *
+ * Faults: every device call is retried with exponential backoff
+ * (retry_max, retry_backoff_ms .. retry_backoff_max_ms); a device that stays
+ * away pauses the scan with the reason and what to do; while paused on a
+ * fault the sequencer probes the device every reconnect_poll_ms and resumes
+ * by itself when it is back (auto_resume), or on seq_resume(). Free spool
+ * space below min_free_mb pauses the scan before any write can fail.
+ *
+ * Restart: seq_start() on a scan id whose journal exists resumes it: the
+ * journal says which steps are done, stale temp files are removed, the
+ * turntables are re-homed, and only unfinished steps run.
+ *
+ * Thread model: the control side (main loop) calls seq_* from one thread;
+ * the scan runs on the sequencer's own thread; status and rig counters are
+ * shared under a mutex; events (progress, viewpoint done, faults, state
+ * changes) are queued and signalled on wake_fd (an eventfd the main loop
+ * polls), then drained with seq_drain_events(). Devices are opened on the
+ * sequencer thread at the first scan (so after the workers are forked).
+ */
+#ifndef VT_SEQUENCER_H
+#define VT_SEQUENCER_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include <jansson.h>
+
+#include "daemon/config.h"
+#include "lib/error.h"
+
+enum seq_state {
+	SEQ_IDLE,
+	SEQ_HOMING,
+	SEQ_RUNNING,
+	SEQ_PAUSED,
+	SEQ_FAULTED,
+	SEQ_DONE,
+	SEQ_ABORTED,
+};
+
+const char *seq_state_name(enum seq_state s);
+
+struct sequencer;
+
+/* cfg is copied. wake_fd: an eventfd written once per batch of new events. */
+int seq_create(const struct scannerd_config *cfg, int wake_fd, struct sequencer **out,
+	       struct vt_err *err);
+/* Abort a running scan, join the thread, close devices. NULL is fine. */
+void seq_destroy(struct sequencer *s);
+
+/*
+ * Start plan (a name in plan_dir or a path) as a new scan, or, with
+ * resume_id, resume that scan from its journal (plan taken from its spool
+ * folder). *scan_id_out (if not NULL, 128 bytes) gets the id.
+ * -EBUSY if a scan is running or paused.
+ */
+int seq_start(struct sequencer *s, const char *plan, const char *resume_id, char *scan_id_out,
+	      struct vt_err *err);
+/* Resume the newest unfinished scan in the spool, if any: 1 started, 0 none, <0 error. */
+int seq_resume_unfinished(struct sequencer *s, struct vt_err *err);
+/* Pause at the next step boundary / resume / abort. -VT_ERANGE (wrong state) with a message. */
+int seq_pause(struct sequencer *s, const char *why, struct vt_err *err);
+int seq_resume(struct sequencer *s, struct vt_err *err);
+int seq_abort(struct sequencer *s, struct vt_err *err);
+
+enum seq_state seq_get_state(struct sequencer *s);
+/* The scan's status (proto/schema.md "scan.status"); caller owns. */
+json_t *seq_status_json(struct sequencer *s);
+/* Every device: connected, position, counters ("rig.status"); caller owns. */
+json_t *seq_rig_json(struct sequencer *s);
+/* One line for sd_notify STATUS=. */
+void seq_status_line(struct sequencer *s, char *buf, size_t size);
+
+/*
+ * Call fn for every queued event (topic: enum ctrl_topic bits; params owned
+ * by fn) in order; returns how many.
+ */
+size_t seq_drain_events(struct sequencer *s,
+			void (*fn)(void *user, unsigned topic, const char *method,
+				   json_t *params),
+			void *user);
+
+#endif

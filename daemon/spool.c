@@ -1,0 +1,169 @@
+#include "daemon/spool.h"
+
+#include <dirent.h>
+#include <errno.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <sys/statvfs.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <jansson.h>
+
+#include "daemon/journal.h"
+#include "lib/exrio.h"
+#include "lib/log.h"
+
+void spool_new_id(const char *plan_name, char *buf, size_t size)
+{
+	time_t t = time(NULL);
+	struct tm tm;
+
+	gmtime_r(&t, &tm);
+	snprintf(buf, size, "%04d%02d%02d-%02d%02d%02d-%s", tm.tm_year + 1900, tm.tm_mon + 1,
+		 tm.tm_mday, tm.tm_hour, tm.tm_min, tm.tm_sec, plan_name);
+}
+
+bool spool_id_ok(const char *id)
+{
+	size_t n = strlen(id);
+
+	if (n == 0 || n >= 128 || id[0] == '.')
+		return false;
+	return strspn(id, "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789._-") == n;
+}
+
+const char *spool_dir(const char *root, const char *id, char *buf, size_t size)
+{
+	snprintf(buf, size, "%s/%s", root, id);
+	return buf;
+}
+
+const char *spool_viewpoint_dir(const char *scan_dir, size_t pos, int cam, char *buf,
+				size_t size)
+{
+	snprintf(buf, size, "%s/captures/p%03zu/c%d", scan_dir, pos, cam);
+	return buf;
+}
+
+size_t spool_remove_tmp(const char *dir)
+{
+	DIR *d = opendir(dir);
+	struct dirent *e;
+	size_t n = 0;
+
+	if (!d)
+		return 0;
+	while ((e = readdir(d)) != NULL) {
+		char path[PATH_MAX];
+		size_t l = strlen(e->d_name);
+		if (!strcmp(e->d_name, ".") || !strcmp(e->d_name, ".."))
+			continue;
+		snprintf(path, sizeof(path), "%s/%s", dir, e->d_name);
+		if (e->d_type == DT_DIR) {
+			n += spool_remove_tmp(path);
+		} else if (l > 4 && !strcmp(e->d_name + l - 4, ".tmp")) {
+			if (unlink(path) == 0) {
+				vt_info("spool", "removed partial file %s", path);
+				n++;
+			}
+		}
+	}
+	closedir(d);
+	return n;
+}
+
+long long spool_free_mb(const char *path)
+{
+	struct statvfs st;
+
+	if (statvfs(path, &st) < 0)
+		return -1;
+	return (long long)((unsigned long long)st.f_bavail * st.f_frsize >> 20);
+}
+
+int spool_write_exr(const char *path, const struct vt_image *img, size_t tile_px,
+		    uint64_t *bytes, struct vt_err *err)
+{
+	struct exrio_write_opts o;
+	struct stat st;
+	int rc;
+
+	memset(&o, 0, sizeof(o));
+	o.tiled = true;
+	o.tile_w = o.tile_h = tile_px;
+	o.half = true;
+	o.compression = EXRIO_ZIP;
+	rc = exrio_write_rgb(path, img, &o, err);
+	if (rc)
+		return rc;
+	if (bytes)
+		*bytes = stat(path, &st) == 0 ? (uint64_t)st.st_size : 0;
+	return 0;
+}
+
+struct list_ctx {
+	struct spool_scan *s;
+};
+
+static void list_cb(void *user, uint64_t seq, enum jr_type type, const void *payload,
+		    size_t len)
+{
+	struct spool_scan *s = ((struct list_ctx *)user)->s;
+
+	(void)seq;
+	if (type == JR_STEP_DONE)
+		s->steps_done++;
+	if (type == JR_SCAN_BEGIN || type == JR_SCAN_END) {
+		json_t *doc = json_loadb(payload, len, 0, NULL);
+		if (doc && type == JR_SCAN_BEGIN) {
+			json_t *v = json_object_get(doc, "plan");
+			if (json_is_string(v))
+				snprintf(s->plan, sizeof(s->plan), "%s", json_string_value(v));
+			v = json_object_get(doc, "total_steps");
+			if (json_is_integer(v))
+				s->steps_total = (uint64_t)json_integer_value(v);
+		}
+		if (doc && type == JR_SCAN_END) {
+			json_t *v = json_object_get(doc, "state");
+			if (json_is_string(v))
+				snprintf(s->state, sizeof(s->state), "%s", json_string_value(v));
+		}
+		json_decref(doc);
+	}
+}
+
+static int cmp_desc(const void *a, const void *b)
+{
+	return strcmp(((const struct spool_scan *)b)->id, ((const struct spool_scan *)a)->id);
+}
+
+size_t spool_list(const char *root, struct spool_scan *out, size_t max)
+{
+	DIR *d = opendir(root);
+	struct dirent *e;
+	size_t n = 0;
+
+	if (!d)
+		return 0;
+	while ((e = readdir(d)) != NULL && n < max) {
+		char path[PATH_MAX];
+		struct list_ctx ctx;
+		if (!spool_id_ok(e->d_name))
+			continue;
+		snprintf(path, sizeof(path), "%s/%s/journal", root, e->d_name);
+		if (access(path, R_OK) != 0)
+			continue;
+		memset(&out[n], 0, sizeof(out[n]));
+		snprintf(out[n].id, sizeof(out[n].id), "%s", e->d_name);
+		snprintf(out[n].state, sizeof(out[n].state), "unfinished");
+		ctx.s = &out[n];
+		if (jr_scan(path, list_cb, &ctx, NULL, NULL) == 0)
+			n++;
+	}
+	closedir(d);
+	qsort(out, n, sizeof(*out), cmp_desc);
+	return n;
+}

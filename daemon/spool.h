@@ -1,0 +1,49 @@
+/*
+ * spool — the scan's folder on disk (DESIGN §3): spool/<scan-id>/ with
+ * plan.json, rig.json, journal, captures/p<pos>/c<cam>/<stem>.exr and each
+ * viewpoint's captures.json. Every file appears whole or not at all
+ * (lib/atomic_file.h); stale "*.tmp" files of an interrupted write are
+ * removed on resume. Also: finding an unfinished scan to resume, free space.
+ */
+#ifndef VT_SPOOL_H
+#define VT_SPOOL_H
+
+#include <limits.h>
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "lib/error.h"
+#include "lib/image.h"
+
+/* A new scan id "YYYYmmdd-HHMMSS-<plan>" (UTC) into buf. */
+void spool_new_id(const char *plan_name, char *buf, size_t size);
+/* Whether id is a safe folder name (no '/', no leading '.', [A-Za-z0-9._-]). */
+bool spool_id_ok(const char *id);
+/* "<root>/<id>" into buf. */
+const char *spool_dir(const char *root, const char *id, char *buf, size_t size);
+/* "<scan dir>/captures/p<pos>/c<cam>" into buf. */
+const char *spool_viewpoint_dir(const char *scan_dir, size_t pos, int cam, char *buf,
+				size_t size);
+/* Remove every "*.tmp" under dir (recursively); returns how many. */
+size_t spool_remove_tmp(const char *dir);
+/* Free space for unprivileged writers at path, MiB (-1 on error). */
+long long spool_free_mb(const char *path);
+/* Write a radiance image as tiled half-float RGB EXR atomically; bytes written into *bytes. */
+int spool_write_exr(const char *path, const struct vt_image *img, size_t tile_px,
+		    uint64_t *bytes, struct vt_err *err);
+
+/* One scan found in the spool root. */
+struct spool_scan {
+	char id[128];
+	char plan[64];
+	char state[16];         /* "done", "aborted" or "unfinished" */
+	uint64_t steps_done, steps_total;
+};
+/*
+ * List scans under root (newest first by id), at most max; returns the
+ * count. Reads each journal (read-only replay).
+ */
+size_t spool_list(const char *root, struct spool_scan *out, size_t max);
+
+#endif

@@ -1,0 +1,87 @@
+/*
+ * camera — a machine-vision camera behind a table of operations chosen by
+ * name ("aravis": drivers/camera_aravis.c, GigE Vision / USB3 Vision).
+ *
+ * A camera is found by serial number, configured once (pixel format from the
+ * rig's bits and Bayer flag, full-sensor ROI of the rig's size, gain), then
+ * shot by software trigger. A frame comes back as digital numbers (float, the
+ * sensor's own scale 0 .. 2^bits - 1), W x H x 3: mono frames replicated,
+ * Bayer frames demosaiced (cam_demosaic_rggb). A frame that times out or
+ * arrives damaged (missing packets) is re-triggered and counted; a camera
+ * that vanished is -ENODEV until cam_reconnect() finds it again (GigE
+ * cameras keep the old control session until its heartbeat expires, so a
+ * reconnect can fail for a few seconds and is simply retried).
+ *
+ * Aravis starts threads: cameras are opened only after scannerd forked its
+ * workers (scannerd_main.c). Not thread-safe per camera; different cameras
+ * may be used from one thread together (cam_capture_all).
+ */
+#ifndef VT_CAMERA_H
+#define VT_CAMERA_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include "lib/error.h"
+#include "lib/image.h"
+#include "lib/rig.h"
+
+struct cam_status {
+	bool connected;
+	unsigned long frames;       /* good frames delivered */
+	unsigned long retries;      /* frames re-triggered */
+	unsigned long timeouts;     /* frames that never came */
+	unsigned long bad_buffers;  /* frames with missing packets or wrong size */
+	unsigned long reconnects;   /* found again after vanishing */
+};
+
+struct camera;
+
+struct cam_ops {
+	const char *name;
+	int (*open)(struct camera *c, struct vt_err *err);  /* find by serial, configure */
+	void (*close)(struct camera *c);
+	int (*set_exposure)(struct camera *c, double exposure_us, struct vt_err *err);
+	int (*trigger)(struct camera *c, struct vt_err *err);
+	/* Wait for the triggered frame: 0, -VT_ETIMEOUT, -VT_EDEVICE (damaged), -ENODEV. */
+	int (*wait)(struct camera *c, int timeout_ms, struct vt_image *dn, struct vt_err *err);
+};
+
+struct camera {
+	const struct cam_ops *ops;
+	struct rig_camera rig;      /* serial, size, bits, bayer */
+	int index;                  /* rig camera index, for messages */
+	double gain_db;
+	double exposure_us;         /* as set; < 0 unknown */
+	int frame_timeout_ms;       /* beyond the exposure */
+	struct cam_status st;
+	void *priv;
+};
+
+/*
+ * Open camera rig->serial with backend `driver`. A camera that is not there
+ * yet comes back disconnected (*out set, rc -ENODEV). Caller owns *out, free
+ * with cam_close().
+ */
+int cam_open(const char *driver, const struct rig_camera *rig, int index, double gain_db,
+	     int frame_timeout_ms, struct camera **out, struct vt_err *err);
+void cam_close(struct camera *c);
+/* Find the camera again and reconfigure it (exposure restored). */
+int cam_reconnect(struct camera *c, struct vt_err *err);
+
+/*
+ * Shoot all n cameras together at exposure_us: set the exposure where it
+ * differs, trigger every camera, then collect every frame into dn[i]
+ * (allocated here if empty, else reused; W x H x 3 DN). A timed-out or
+ * damaged frame is re-triggered on its camera alone, up to max_retries
+ * times. On failure err names the camera.
+ */
+int cam_capture_all(struct camera *const *cams, size_t n, double exposure_us,
+		    struct vt_image *dn, int max_retries, struct vt_err *err);
+
+/* Bilinear demosaic of an RGGB mosaic (w x h values) into rgb (w x h x 3). */
+void cam_demosaic_rggb(const float *raw, size_t w, size_t h, float *rgb);
+
+extern const struct cam_ops cam_aravis_ops;
+
+#endif

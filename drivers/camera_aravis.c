@@ -1,0 +1,338 @@
+/*
+ * camera_aravis — the camera backend for GenICam cameras through Aravis 0.8.
+ *
+ * GErrors are converted here and go no further. One stream per camera with
+ * a few buffers; frames are collected with arv_stream_timeout_pop_buffer and
+ * their status checked (missing packets, timeout, size mismatch -> a damaged
+ * frame, re-triggered by cam_capture_all). Stale frames (a late answer to an
+ * earlier trigger) are drained before each trigger. The device's
+ * "control-lost" signal (heartbeat failed) marks the camera as vanished.
+ */
+#include "drivers/camera.h"
+
+#include <errno.h>
+#include <stdatomic.h>
+#include <stdint.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include <arv.h>
+
+#include "lib/log.h"
+
+#define N_BUFFERS 4
+
+struct arvcam {
+	ArvCamera *cam;
+	ArvStream *stream;
+	size_t payload;
+	ArvPixelFormat format;
+	gulong lost_handler;
+	atomic_int control_lost;
+	float *raw;             /* w x h workspace for Bayer frames */
+	bool warned_absent;
+};
+
+static int gerr(struct camera *c, GError *ge, int code, const char *what, struct vt_err *err)
+{
+	int rc = vt_errf(err, code, "camera %s (%d): %s: %s", c->rig.serial, c->index, what,
+			 ge && ge->message ? ge->message : "failed");
+	if (ge)
+		g_error_free(ge);
+	return rc;
+}
+
+static void on_control_lost(ArvGvDevice *dev, gpointer user)
+{
+	struct arvcam *a = user;
+
+	(void)dev;
+	atomic_store(&a->control_lost, 1);
+}
+
+static void release(struct camera *c)
+{
+	struct arvcam *a = c->priv;
+
+	if (!a)
+		return;
+	if (a->cam) {
+		GError *ge = NULL;
+		arv_camera_stop_acquisition(a->cam, &ge);
+		if (ge)
+			g_error_free(ge);
+	}
+	if (a->stream) {
+		g_object_unref(a->stream);
+		a->stream = NULL;
+	}
+	if (a->cam) {
+		ArvDevice *dev = arv_camera_get_device(a->cam);
+		if (a->lost_handler && dev)
+			g_signal_handler_disconnect(dev, a->lost_handler);
+		a->lost_handler = 0;
+		g_object_unref(a->cam);
+		a->cam = NULL;
+	}
+	c->st.connected = false;
+}
+
+static const char *lookup(const char *serial)
+{
+	unsigned n = arv_get_n_devices();
+
+	for (unsigned i = 0; i < n; i++) {
+		const char *s = arv_get_device_serial_nbr(i);
+		if (s && !strcmp(s, serial))
+			return arv_get_device_id(i);
+	}
+	return NULL;
+}
+
+/*
+ * Discovery broadcasts and waits for answers, so the device list is refreshed
+ * only when the serial is not in it, and at most twice a second (six cameras
+ * opened together cost one discovery).
+ */
+static const char *find_device(const char *serial)
+{
+	static gint64 last_update_us;
+	const char *id = last_update_us ? lookup(serial) : NULL;
+	gint64 now = g_get_monotonic_time();
+
+	if (id)
+		return id;
+	if (last_update_us && now - last_update_us < 500000)
+		return NULL;
+	arv_update_device_list();
+	last_update_us = g_get_monotonic_time();
+	return lookup(serial);
+}
+
+static int av_open(struct camera *c, struct vt_err *err)
+{
+	struct arvcam *a = c->priv;
+	GError *ge = NULL;
+	const char *id;
+	ArvPixelFormat want;
+
+	if (!a) {
+		a = calloc(1, sizeof(*a));
+		if (!a)
+			return vt_errf(err, -ENOMEM, "camera: out of memory");
+		c->priv = a;
+	}
+	release(c);
+	id = find_device(c->rig.serial);
+	if (!id) {
+		if (!a->warned_absent)
+			vt_warn("camera", "%s (%d): not found on any interface", c->rig.serial,
+				c->index);
+		a->warned_absent = true;
+		return vt_errf(err, -ENODEV, "camera %s (%d): not found", c->rig.serial, c->index);
+	}
+	a->cam = arv_camera_new(id, &ge);
+	if (!a->cam)
+		return gerr(c, ge, -ENODEV, "open", err);
+	if (c->rig.bayer)
+		want = c->rig.bits > 8 ? ARV_PIXEL_FORMAT_BAYER_RG_16 : ARV_PIXEL_FORMAT_BAYER_RG_8;
+	else
+		want = c->rig.bits > 8 ? ARV_PIXEL_FORMAT_MONO_16 : ARV_PIXEL_FORMAT_MONO_8;
+	arv_camera_set_pixel_format(a->cam, want, &ge);
+	if (ge) {
+		/* the camera may control privilege still held by a dead session */
+		int rc = gerr(c, ge, -VT_EDEVICE, "setting the pixel format", err);
+		release(c);
+		return rc;
+	}
+	a->format = arv_camera_get_pixel_format(a->cam, &ge);
+	if (ge) {
+		release(c);
+		return gerr(c, ge, -VT_EDEVICE, "reading the pixel format", err);
+	}
+	arv_camera_set_region(a->cam, 0, 0, (gint)c->rig.width, (gint)c->rig.height, &ge);
+	if (!ge && arv_camera_is_gain_available(a->cam, NULL))
+		arv_camera_set_gain(a->cam, c->gain_db, &ge);
+	if (!ge)
+		arv_camera_set_acquisition_mode(a->cam, ARV_ACQUISITION_MODE_CONTINUOUS, &ge);
+	if (!ge)
+		arv_camera_set_trigger(a->cam, "Software", &ge);
+	if (ge) {
+		release(c);
+		return gerr(c, ge, -VT_EDEVICE, "configuring ROI, gain and software trigger", err);
+	}
+	{
+		gint x, y, w, h;
+		arv_camera_get_region(a->cam, &x, &y, &w, &h, NULL);
+		if ((size_t)w != c->rig.width || (size_t)h != c->rig.height) {
+			release(c);
+			return vt_errf(err, -VT_ECONFIG,
+				       "camera %s (%d): ROI is %dx%d, the rig says %zux%zu",
+				       c->rig.serial, c->index, w, h, c->rig.width, c->rig.height);
+		}
+	}
+	a->payload = arv_camera_get_payload(a->cam, &ge);
+	if (!ge)
+		a->stream = arv_camera_create_stream(a->cam, NULL, NULL, &ge);
+	if (!a->stream) {
+		release(c);
+		return gerr(c, ge, -VT_EDEVICE, "creating the stream", err);
+	}
+	for (int i = 0; i < N_BUFFERS; i++)
+		arv_stream_push_buffer(a->stream, arv_buffer_new(a->payload, NULL));
+	if (arv_camera_is_gv_device(a->cam)) {
+		ArvDevice *dev = arv_camera_get_device(a->cam);
+		atomic_store(&a->control_lost, 0);
+		a->lost_handler =
+			g_signal_connect(dev, "control-lost", G_CALLBACK(on_control_lost), a);
+	}
+	arv_camera_start_acquisition(a->cam, &ge);
+	if (ge) {
+		release(c);
+		return gerr(c, ge, -VT_EDEVICE, "starting acquisition", err);
+	}
+	free(a->raw);
+	a->raw = NULL;
+	if (c->rig.bayer) {
+		a->raw = malloc(c->rig.width * c->rig.height * sizeof(float));
+		if (!a->raw) {
+			release(c);
+			return vt_errf(err, -ENOMEM, "camera %s: out of memory", c->rig.serial);
+		}
+	}
+	a->warned_absent = false;
+	c->st.connected = true;
+	return 0;
+}
+
+static void av_close(struct camera *c)
+{
+	struct arvcam *a = c->priv;
+
+	if (!a)
+		return;
+	release(c);
+	free(a->raw);
+	free(a);
+	c->priv = NULL;
+}
+
+static int lost(struct camera *c, struct vt_err *err)
+{
+	release(c);
+	return vt_errf(err, -ENODEV, "camera %s (%d): lost (control or heartbeat)",
+		       c->rig.serial, c->index);
+}
+
+static int av_set_exposure(struct camera *c, double us, struct vt_err *err)
+{
+	struct arvcam *a = c->priv;
+	GError *ge = NULL;
+
+	if (!a || !a->cam)
+		return vt_errf(err, -ENODEV, "camera %s: not connected", c->rig.serial);
+	if (atomic_load(&a->control_lost))
+		return lost(c, err);
+	arv_camera_set_exposure_time(a->cam, us, &ge);
+	if (ge) {
+		int rc = gerr(c, ge, -VT_EDEVICE, "setting the exposure", err);
+		release(c);
+		return rc == -VT_EDEVICE ? -ENODEV : rc;
+	}
+	return 0;
+}
+
+static int av_trigger(struct camera *c, struct vt_err *err)
+{
+	struct arvcam *a = c->priv;
+	ArvBuffer *b;
+	GError *ge = NULL;
+
+	if (!a || !a->cam)
+		return vt_errf(err, -ENODEV, "camera %s: not connected", c->rig.serial);
+	if (atomic_load(&a->control_lost))
+		return lost(c, err);
+	/* drop late frames of earlier triggers */
+	while ((b = arv_stream_try_pop_buffer(a->stream)) != NULL)
+		arv_stream_push_buffer(a->stream, b);
+	arv_camera_software_trigger(a->cam, &ge);
+	if (ge) {
+		gerr(c, ge, -ENODEV, "software trigger", err);
+		release(c);
+		return -ENODEV;
+	}
+	return 0;
+}
+
+static int convert(struct camera *c, ArvBuffer *b, struct vt_image *dn, struct vt_err *err)
+{
+	struct arvcam *a = c->priv;
+	size_t size = 0, n = c->rig.width * c->rig.height;
+	const void *data = arv_buffer_get_data(b, &size);
+	ArvPixelFormat f = arv_buffer_get_image_pixel_format(b);
+	bool sixteen = ARV_PIXEL_FORMAT_BIT_PER_PIXEL(f) == 16;
+	bool bayer = f == ARV_PIXEL_FORMAT_BAYER_RG_8 || f == ARV_PIXEL_FORMAT_BAYER_RG_16;
+
+	if ((size_t)arv_buffer_get_image_width(b) != c->rig.width ||
+	    (size_t)arv_buffer_get_image_height(b) != c->rig.height ||
+	    size < n * (sixteen ? 2 : 1))
+		return vt_errf(err, -VT_EDEVICE, "camera %s: frame %dx%d (%zu bytes), expected %zux%zu",
+			       c->rig.serial, arv_buffer_get_image_width(b),
+			       arv_buffer_get_image_height(b), size, c->rig.width, c->rig.height);
+	if (f != ARV_PIXEL_FORMAT_MONO_8 && f != ARV_PIXEL_FORMAT_MONO_16 && !bayer)
+		return vt_errf(err, -VT_ECONFIG, "camera %s: pixel format 0x%08x not supported",
+			       c->rig.serial, (unsigned)f);
+	if (bayer && !a->raw)
+		return vt_errf(err, -VT_ECONFIG, "camera %s: Bayer frames but the rig says mono",
+			       c->rig.serial);
+	for (size_t i = 0; i < n; i++) {
+		float v = sixteen ? (float)((const uint16_t *)data)[i]
+				  : (float)((const uint8_t *)data)[i];
+		if (bayer)
+			a->raw[i] = v;
+		else
+			dn->data[3 * i] = dn->data[3 * i + 1] = dn->data[3 * i + 2] = v;
+	}
+	if (bayer) {
+		cam_demosaic_rggb(a->raw, c->rig.width, c->rig.height, dn->data);
+	}
+	return 0;
+}
+
+static int av_wait(struct camera *c, int timeout_ms, struct vt_image *dn, struct vt_err *err)
+{
+	struct arvcam *a = c->priv;
+	ArvBuffer *b;
+	ArvBufferStatus st;
+	int rc;
+
+	if (!a || !a->cam)
+		return vt_errf(err, -ENODEV, "camera %s: not connected", c->rig.serial);
+	b = arv_stream_timeout_pop_buffer(a->stream, (guint64)timeout_ms * 1000);
+	if (!b) {
+		if (atomic_load(&a->control_lost))
+			return lost(c, err);
+		return vt_errf(err, -VT_ETIMEOUT, "camera %s (%d): frame timeout after %d ms",
+			       c->rig.serial, c->index, timeout_ms);
+	}
+	st = arv_buffer_get_status(b);
+	if (st != ARV_BUFFER_STATUS_SUCCESS) {
+		arv_stream_push_buffer(a->stream, b);
+		return vt_errf(err, st == ARV_BUFFER_STATUS_TIMEOUT ? -VT_ETIMEOUT : -VT_EDEVICE,
+			       "camera %s (%d): damaged frame (buffer status %d%s)", c->rig.serial,
+			       c->index, (int)st,
+			       st == ARV_BUFFER_STATUS_MISSING_PACKETS ? ", missing packets" : "");
+	}
+	rc = convert(c, b, dn, err);
+	arv_stream_push_buffer(a->stream, b);
+	return rc;
+}
+
+const struct cam_ops cam_aravis_ops = {
+	.name = "aravis",
+	.open = av_open,
+	.close = av_close,
+	.set_exposure = av_set_exposure,
+	.trigger = av_trigger,
+	.wait = av_wait,
+};

@@ -1,0 +1,75 @@
+#!/bin/sh
+# scansim's commands end to end: render (transport vs direct trace, sensor
+# determinism), capture-set, truth, truth-render, compare, and clear errors on
+# bad input. Prints one ok/FAIL line per check.
+set -u
+BUILD=${BUILD:-build}
+sim=$BUILD/bin/scansim
+tmp=$(mktemp -d "${TMPDIR:-/tmp}/vt-scansim-XXXXXX")
+trap 'rm -rf "$tmp"' EXIT
+fails=0
+ok() { echo "ok scansim_cli/$1"; }
+bad() { echo "FAIL scansim_cli/$1"; fails=$((fails + 1)); }
+check() { name=$1; shift; if "$@" >"$tmp/last.log" 2>&1; then ok "$name"; else bad "$name"; sed 's/^/  | /' "$tmp/last.log"; fi; }
+# expect_error NAME PATTERN CMD...: the command fails cleanly (exit 1 or 2) naming PATTERN
+expect_error() {
+    name=$1 pat=$2; shift 2
+    "$@" >"$tmp/err.log" 2>&1; rc=$?
+    if [ "$rc" -ge 1 ] && [ "$rc" -le 2 ] && grep -q -- "$pat" "$tmp/err.log"; then ok "$name"
+    else bad "$name"; echo "  | exit $rc, wanted '$pat' in:"; sed 's/^/  | /' "$tmp/err.log"; fi
+}
+common="--size 48x36 --spp 4 --spp-edge 16 --cache $tmp/cache"
+
+# a frame summed from transport.bin equals a direct trace of the same pattern
+$sim render --scene glass-sphere --camera 0 $common --pattern sweep:dir=0.7071,0.7071:offset=600:sigma=30 \
+    --out "$tmp/synth.exr" 2>/dev/null
+$sim render --scene glass-sphere --camera 0 $common --pattern sweep:dir=0.7071,0.7071:offset=600:sigma=30 \
+    --direct --out "$tmp/direct.exr" 2>/dev/null
+$sim compare "$tmp/synth.exr" "$tmp/direct.exr" >"$tmp/cmp.txt" 2>&1
+max=$(sed -n 's/.*max_abs \([^ ]*\).*/\1/p' "$tmp/cmp.txt")
+check synth_equals_direct awk -v m="${max:-9}" 'BEGIN { exit !(m < 1e-5) }'
+
+# the same capture twice is bit-identical, noise included; another exposure differs
+for i in 1 2; do
+    $sim render --scene beer --camera 1 $common --pattern white --exposure-ms 5 --noise --out "$tmp/n$i.exr" 2>/dev/null
+done
+$sim render --scene beer --camera 1 $common --pattern white --exposure-ms 6 --noise --out "$tmp/n3.exr" 2>/dev/null
+check noise_seeded_by_identity cmp -s "$tmp/n1.exr" "$tmp/n2.exr"
+check noise_differs_by_exposure sh -c "! cmp -s '$tmp/n1.exr' '$tmp/n3.exr'"
+
+# a whole capture set for the demo plan, in the DESIGN §3 format
+$sim capture-set --scene glass-sphere --camera 0 --turntable-deg 30 --plan etc/plans/demo.json $common \
+    --out "$tmp/cs" >"$tmp/cs.log" 2>&1
+n_kinds=$(grep -c '"kind"' "$tmp/cs/captures.json" 2>/dev/null || echo 0)
+n_exr=$(ls "$tmp/cs"/*.exr 2>/dev/null | wc -l)
+check capture_set_entries test "$n_kinds" -eq 41   # 3 backdrops, black, white, 8+6+10 sweeps, 3x4 lights
+check capture_set_files test "$n_exr" -eq 44       # plus 3 object-free references
+check capture_set_exr_opens sh -c "exrheader '$tmp/cs/sweep-d-004.exr' | grep -q tiledimage"
+
+$sim truth --scene glass-sphere --camera 0 --turntable-deg 30 $common --out "$tmp/truth" >/dev/null 2>&1
+check truth_files test -s "$tmp/truth/alpha.exr" -a -s "$tmp/truth/transport.bin" -a -s "$tmp/truth/truth.json"
+# the object's true alpha is the transport the captures were made from
+$sim render --transport "$tmp/truth/transport.bin" --pattern black --out "$tmp/black.exr" >/dev/null 2>&1
+check render_from_truth_transport test -s "$tmp/black.exr"
+
+# the renderer's truth: the object alone in an environment map (a capture serves as a map)
+$sim truth-render --scene mirror-ball --envmap "$tmp/synth.exr" --orbit 30,20,600 --size 32x32 --spp 4 \
+    --out "$tmp/tr.exr" >/dev/null 2>&1
+check truth_render test -s "$tmp/tr.exr"
+
+# bad input: a clear error naming what and where, never a crash
+printf '{"format": "vitrine-scene", "version": 1, "name": "x", "objects": [{"name": "s", "shape": {"type": "sphere", "center": [0,0,1], "radius": "big"}, "material": {"type": "mirror", "reflectance": [1, 1, 1]}}]}\n' >"$tmp/bad-scene.json"
+expect_error bad_scene_field 'radius' $sim render --scene "$tmp/bad-scene.json" --pattern black --out "$tmp/x.exr"
+printf '{"format": "vitrine-scene", \n' >"$tmp/trunc-scene.json"
+expect_error truncated_scene_json 'trunc-scene.json:' $sim render --scene "$tmp/trunc-scene.json" --pattern black --out "$tmp/x.exr"
+sed 's/"fy": 1100.0/"fy": 0/' etc/rig-sim.json >"$tmp/bad-rig.json"
+expect_error bad_rig_field 'cameras\[0\].fy' $sim render --rig "$tmp/bad-rig.json" --scene beer --pattern black --out "$tmp/x.exr"
+expect_error bad_pattern 'kind "zigzag"' $sim render --scene beer --pattern zigzag --out "$tmp/x.exr"
+expect_error sweep_without_sigma 'sigma' $sim render --scene beer --pattern sweep:dir=1,0:offset=3 --out "$tmp/x.exr"
+head -c 700 "$tmp/synth.exr" >"$tmp/trunc.exr"
+expect_error truncated_exr_pattern 'trunc.exr' $sim render --scene beer $common --pattern "image:$tmp/trunc.exr" --out "$tmp/x.exr"
+expect_error bad_camera '--camera 9' $sim render --scene beer --camera 9 --pattern black --out "$tmp/x.exr"
+expect_error unknown_command 'unknown command' $sim frobnicate
+head -c 1000 "$tmp/truth/transport.bin" >"$tmp/trunc.bin"
+expect_error truncated_transport 'truncated' $sim render --transport "$tmp/trunc.bin" --pattern black --out "$tmp/x.exr"
+exit $((fails > 0))

@@ -1,0 +1,734 @@
+#include "tests/sim/sim_camera.h"
+
+#include <errno.h>
+#include <math.h>
+#include <pthread.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include <arv.h>
+
+#include "lib/log.h"
+#include "lib/rng.h"
+#include "tests/sim/sensor.h"
+
+#define MAX_ENTRIES 96
+#define MAX_JOBS 256
+#define TRIGGER_POLL_HZ 500.0
+#define MAX_CAMS_TRACKED RIG_MAX_CAMERAS
+
+enum { E_FREE, E_COMPUTING, E_READY, E_FAILED };
+
+struct entry {
+	int state;
+	int cam;
+	int64_t key;                    /* angle / quantum */
+	int refs;
+	uint64_t last_use;
+	struct transport tr;
+	char err[512];
+	int rc;
+};
+
+struct job {
+	int cam;
+	int64_t key;
+};
+
+struct simcam_world {
+	struct simcam_world_opts o;
+	struct rig rig;
+	double quantum;
+	int64_t n_keys;                 /* keys per turn */
+
+	pthread_mutex_t revive_lock;    /* held while reviving a camera; taken before lock */
+	pthread_mutex_t lock;           /* store, jobs, camera list */
+	pthread_cond_t cond;            /* an entry changed state; a job or timer arrived */
+	struct entry e[MAX_ENTRIES];
+	uint64_t use_clock;
+	struct job jobs[MAX_JOBS];
+	size_t n_jobs;
+	bool quit;
+	pthread_t thread;
+	bool thread_started;
+	struct simcam *cams[MAX_CAMS_TRACKED];
+	uint64_t traced, loaded;
+};
+
+struct simcam {
+	struct simcam_world *w;
+	int cam;
+	char serial[32], address[64];
+	ArvGvFakeCamera *gv;            /* NULL while vanished */
+	double loss;
+	uint64_t revive_at_ns;          /* 0: not scheduled */
+	uint64_t frames;                /* atomic */
+	bool warned;
+	pthread_mutex_t lock;           /* gv, loss, revive_at_ns */
+};
+
+static uint64_t now_ns(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
+}
+
+static int64_t angle_key(const struct simcam_world *w, double deg)
+{
+	int64_t k = (int64_t)llround(deg / w->quantum) % w->n_keys;
+	return k < 0 ? k + w->n_keys : k;
+}
+
+/* ---- transport store ---- */
+
+static struct entry *find_entry(struct simcam_world *w, int cam, int64_t key)
+{
+	for (int i = 0; i < MAX_ENTRIES; i++)
+		if (w->e[i].state != E_FREE && w->e[i].cam == cam && w->e[i].key == key)
+			return &w->e[i];
+	return NULL;
+}
+
+/* A free slot, evicting the least recently used idle entry of the camera if it has too many. */
+static struct entry *new_entry(struct simcam_world *w, int cam)
+{
+	size_t count = 0;
+	struct entry *lru = NULL, *any_lru = NULL, *free_e = NULL;
+	for (int i = 0; i < MAX_ENTRIES; i++) {
+		struct entry *e = &w->e[i];
+		if (e->state == E_FREE) {
+			if (!free_e)
+				free_e = e;
+			continue;
+		}
+		bool idle = e->refs == 0 && (e->state == E_READY || e->state == E_FAILED);
+		if (e->cam == cam) {
+			count++;
+			if (idle && (!lru || e->last_use < lru->last_use))
+				lru = e;
+		}
+		if (idle && (!any_lru || e->last_use < any_lru->last_use))
+			any_lru = e;
+	}
+	struct entry *victim = count >= w->o.keep ? lru : NULL;
+	if (!victim && !free_e)
+		victim = any_lru;
+	if (victim) {
+		tr_free(&victim->tr);
+		memset(victim, 0, sizeof(*victim));
+		return victim;
+	}
+	return free_e;
+}
+
+/* The transport of (cam, key), loading or tracing it if needed; refs++ on success. */
+static struct entry *store_get(struct simcam_world *w, int cam, int64_t key, struct vt_err *err)
+{
+	pthread_mutex_lock(&w->lock);
+	for (;;) {
+		struct entry *e = find_entry(w, cam, key);
+		if (e && e->state == E_COMPUTING) {
+			pthread_cond_wait(&w->cond, &w->lock);
+			continue;
+		}
+		if (e && e->state == E_READY) {
+			e->refs++;
+			e->last_use = ++w->use_clock;
+			pthread_mutex_unlock(&w->lock);
+			return e;
+		}
+		if (e && e->state == E_FAILED && e->refs == 0) {
+			memset(e, 0, sizeof(*e)); /* try again */
+			continue;
+		}
+		e = new_entry(w, cam);
+		if (!e) {
+			pthread_mutex_unlock(&w->lock);
+			vt_errf(err, -ENOMEM, "camera %d: transport store full", cam);
+			return NULL;
+		}
+		e->state = E_COMPUTING;
+		e->cam = cam;
+		e->key = key;
+		e->refs = 1;
+		pthread_mutex_unlock(&w->lock);
+
+		struct tr_opts to = { .spp = w->o.spp, .spp_edge = w->o.spp_edge,
+				      .seed = w->o.trace_seed, .threads = w->o.threads,
+				      .n_arc = (int)w->o.n_arc, .arc_deg = w->o.arc_deg,
+				      .object_present = true };
+		struct vt_err e2 = { "" };
+		struct transport tr = { 0 };
+		double deg = (double)key * w->quantum;
+		uint64_t t0 = now_ns();
+		int rc = tr_cached(w->o.cache_dir, w->o.world_id, &w->rig, w->o.scene, cam, deg, &to,
+				   &tr, &e2);
+		double secs = (double)(now_ns() - t0) * 1e-9;
+		if (!rc && (tr.width != w->rig.cam[cam].width || tr.height != w->rig.cam[cam].height ||
+			    tr.n_arc != w->o.n_arc || tr.n_lights != w->rig.n_lights))
+			rc = vt_errf(&e2, -VT_ECORRUPT, "transport of camera %d at %g deg: %ux%u, %u arcs,"
+				     " %u lights, expected %zux%zu, %zu, %zu", cam, deg, tr.width,
+				     tr.height, tr.n_arc, tr.n_lights, w->rig.cam[cam].width,
+				     w->rig.cam[cam].height, w->o.n_arc, w->rig.n_lights);
+		pthread_mutex_lock(&w->lock);
+		if (rc) {
+			tr_free(&tr);
+			e->state = E_FAILED;
+			e->rc = rc;
+			snprintf(e->err, sizeof(e->err), "%s", vt_err_msg(&e2, rc));
+			e->refs--;
+			pthread_cond_broadcast(&w->cond);
+			pthread_mutex_unlock(&w->lock);
+			vt_errf(err, rc, "%s", e->err);
+			return NULL;
+		}
+		/* a cache hit takes milliseconds; a trace takes far longer */
+		if (w->o.cache_dir && secs < 0.05 * (1 + tr.width * (double)tr.height / 1e5))
+			w->loaded++;
+		else
+			w->traced++;
+		e->tr = tr;
+		e->state = E_READY;
+		e->last_use = ++w->use_clock;
+		pthread_cond_broadcast(&w->cond);
+		pthread_mutex_unlock(&w->lock);
+		vt_debug("sim_camera", "transport camera %d at %g deg ready (%.2f s)", cam, deg, secs);
+		return e;
+	}
+}
+
+static void store_put(struct simcam_world *w, struct entry *e)
+{
+	pthread_mutex_lock(&w->lock);
+	e->refs--;
+	pthread_mutex_unlock(&w->lock);
+}
+
+/* ---- the background thread: prefetch jobs and camera revivals ---- */
+
+static int revive(struct simcam *c, struct vt_err *err);
+
+static void *world_thread(void *arg)
+{
+	struct simcam_world *w = arg;
+
+	pthread_mutex_lock(&w->lock);
+	while (!w->quit) {
+		if (w->n_jobs) {
+			struct job j = w->jobs[0];
+			memmove(w->jobs, w->jobs + 1, (w->n_jobs - 1) * sizeof(w->jobs[0]));
+			w->n_jobs--;
+			pthread_mutex_unlock(&w->lock);
+			struct vt_err err = { "" };
+			struct entry *e = store_get(w, j.cam, j.key, &err);
+			if (e)
+				store_put(w, e);
+			else
+				vt_warn("sim_camera", "prefetch: %s", err.msg);
+			pthread_mutex_lock(&w->lock);
+			continue;
+		}
+		uint64_t now = now_ns(), next = 0;
+		struct simcam *due = NULL;
+		for (int i = 0; i < MAX_CAMS_TRACKED; i++) {
+			struct simcam *c = w->cams[i];
+			if (!c)
+				continue;
+			pthread_mutex_lock(&c->lock);
+			uint64_t at = c->revive_at_ns;
+			pthread_mutex_unlock(&c->lock);
+			if (at && at <= now && !due)
+				due = c;
+			else if (at && (!next || at < next))
+				next = at;
+		}
+		if (due) {
+			/* revive under revive_lock so simcam_stop cannot free it meanwhile */
+			pthread_mutex_unlock(&w->lock);
+			pthread_mutex_lock(&w->revive_lock);
+			pthread_mutex_lock(&w->lock);
+			bool still = false;
+			for (int i = 0; i < MAX_CAMS_TRACKED; i++)
+				still |= w->cams[i] == due;
+			pthread_mutex_unlock(&w->lock);
+			struct vt_err err = { "" };
+			if (still && revive(due, &err))
+				vt_error("sim_camera", "%s", err.msg);
+			pthread_mutex_unlock(&w->revive_lock);
+			pthread_mutex_lock(&w->lock);
+			continue;
+		}
+		if (w->n_jobs || w->quit)
+			continue;
+		if (next) {
+			struct timespec ts;
+			clock_gettime(CLOCK_REALTIME, &ts);
+			uint64_t d = next > now ? next - now : 0;
+			ts.tv_sec += (time_t)(d / 1000000000ull);
+			ts.tv_nsec += (long)(d % 1000000000ull);
+			if (ts.tv_nsec >= 1000000000L) {
+				ts.tv_sec++;
+				ts.tv_nsec -= 1000000000L;
+			}
+			pthread_cond_timedwait(&w->cond, &w->lock, &ts);
+		} else {
+			pthread_cond_wait(&w->cond, &w->lock);
+		}
+	}
+	pthread_mutex_unlock(&w->lock);
+	return NULL;
+}
+
+int simcam_world_new(const struct simcam_world_opts *o, struct simcam_world **out,
+		     struct vt_err *err)
+{
+	struct simcam_world *w;
+
+	*out = NULL;
+	if (!o->rig || !o->scene || o->n_arc < 1 || o->n_arc > SIMCAM_MAX_ARC ||
+	    !(o->time_scale > 0) || o->angle_quantum_deg < 0 || o->angle_quantum_deg > 10)
+		return vt_errf(err, -VT_ECONFIG,
+			       "cameras: bad options (rig, scene, %zu arc angles, time scale %g, "
+			       "quantum %g)", o->n_arc, o->time_scale, o->angle_quantum_deg);
+	if (o->rig->n_cameras > MAX_CAMS_TRACKED)
+		return vt_errf(err, -VT_ECONFIG, "cameras: %zu cameras, at most %d",
+			       o->rig->n_cameras, MAX_CAMS_TRACKED);
+	w = calloc(1, sizeof(*w));
+	if (!w)
+		return vt_errf(err, -ENOMEM, "cameras: out of memory");
+	w->o = *o;
+	w->rig = *o->rig;
+	w->o.rig = &w->rig;
+	if (!w->o.keep)
+		w->o.keep = 2;
+	w->quantum = o->angle_quantum_deg > 0 ? o->angle_quantum_deg : 0.1;
+	w->n_keys = llround(360.0 / w->quantum);
+	if (w->n_keys < 1)
+		w->n_keys = 1;
+	pthread_mutex_init(&w->lock, NULL);
+	pthread_mutex_init(&w->revive_lock, NULL);
+	pthread_cond_init(&w->cond, NULL);
+	int rc = pthread_create(&w->thread, NULL, world_thread, w);
+	if (rc) {
+		simcam_world_free(w);
+		return vt_errf(err, -rc, "cameras: pthread_create failed");
+	}
+	w->thread_started = true;
+	*out = w;
+	return 0;
+}
+
+void simcam_world_free(struct simcam_world *w)
+{
+	if (!w)
+		return;
+	if (w->thread_started) {
+		pthread_mutex_lock(&w->lock);
+		w->quit = true;
+		pthread_cond_broadcast(&w->cond);
+		pthread_mutex_unlock(&w->lock);
+		pthread_join(w->thread, NULL);
+	}
+	for (int i = 0; i < MAX_ENTRIES; i++)
+		tr_free(&w->e[i].tr);
+	pthread_cond_destroy(&w->cond);
+	pthread_mutex_destroy(&w->lock);
+	pthread_mutex_destroy(&w->revive_lock);
+	free(w);
+}
+
+void simcam_prefetch(struct simcam_world *w, double angle_deg)
+{
+	int64_t key = angle_key(w, angle_deg);
+	pthread_mutex_lock(&w->lock);
+	for (size_t c = 0; c < w->rig.n_cameras; c++) {
+		bool queued = find_entry(w, (int)c, key) != NULL;
+		for (size_t j = 0; j < w->n_jobs && !queued; j++)
+			queued = w->jobs[j].cam == (int)c && w->jobs[j].key == key;
+		if (!queued && w->n_jobs < MAX_JOBS)
+			w->jobs[w->n_jobs++] = (struct job){ (int)c, key };
+	}
+	pthread_cond_broadcast(&w->cond);
+	pthread_mutex_unlock(&w->lock);
+}
+
+int simcam_world_precompute(struct simcam_world *w, const double *angle_deg, size_t n,
+			    struct vt_err *err)
+{
+	for (size_t i = 0; i < n; i++)
+		for (size_t c = 0; c < w->rig.n_cameras; c++) {
+			struct entry *e = store_get(w, (int)c, angle_key(w, angle_deg[i]), err);
+			if (!e)
+				return -VT_EDEVICE;
+			store_put(w, e);
+		}
+	return 0;
+}
+
+void simcam_world_set_noise(struct simcam_world *w, bool on)
+{
+	__atomic_store_n(&w->o.noise, on, __ATOMIC_RELAXED);
+}
+
+void simcam_world_stats(struct simcam_world *w, uint64_t *traced, uint64_t *loaded)
+{
+	pthread_mutex_lock(&w->lock);
+	if (traced)
+		*traced = w->traced;
+	if (loaded)
+		*loaded = w->loaded;
+	pthread_mutex_unlock(&w->lock);
+}
+
+/* ---- frames ---- */
+
+static size_t nearest_arc(const struct simcam_world *w, double deg)
+{
+	size_t best = 0;
+	double bd = 1e9;
+	for (size_t i = 0; i < w->o.n_arc; i++) {
+		double d = fabs(fmod(deg - w->o.arc_deg[i] + 540.0, 360.0) - 180.0);
+		if (d < bd) {
+			bd = d;
+			best = i;
+		}
+	}
+	return best;
+}
+
+int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposure_ms,
+		  double gain, struct vt_image *dn, struct simcam_capture *cap, struct vt_err *err)
+{
+	struct simcam_capture local;
+	struct simbd_snapshot *snap[RIG_MAX_MONITORS] = { NULL };
+	struct vt_image rad = { 0 };
+	float *levels = NULL;
+	int rc;
+
+	if (!cap)
+		cap = &local;
+	memset(cap, 0, sizeof(*cap));
+	memset(dn, 0, sizeof(*dn));
+	if (cam < 0 || (size_t)cam >= w->rig.n_cameras)
+		return vt_errf(err, -VT_ERANGE, "camera %d: the rig has %zu", cam, w->rig.n_cameras);
+	double tt = 0, arc = 0;
+	struct simtt_state st;
+	if (w->o.object_tt) {
+		simtt_get_state(w->o.object_tt, &st);
+		tt = st.angle_deg;
+	}
+	if (w->o.light_tt) {
+		simtt_get_state(w->o.light_tt, &st);
+		arc = st.angle_deg;
+	}
+	int64_t key = angle_key(w, tt);
+	cap->turntable_deg = (double)key * w->quantum;
+	cap->arc_index = nearest_arc(w, arc);
+	cap->arc_deg = w->o.arc_deg[cap->arc_index];
+
+	struct entry *e = store_get(w, cam, key, err);
+	if (!e)
+		return -VT_EDEVICE;
+	const struct transport *tr = &e->tr;
+	const struct vt_image *mon[2] = { NULL, NULL };
+	for (size_t m = 0; m < w->rig.n_monitors && m < 2; m++) {
+		if (!w->o.backdrop[m])
+			continue;
+		snap[m] = simbd_acquire(w->o.backdrop[m], t_ns);
+		if (!snap[m]) {
+			rc = vt_errf(err, -ENOMEM, "camera %d: out of memory for a backdrop", cam);
+			goto out;
+		}
+		cap->backdrop_frame[m] = snap[m]->frame;
+		cap->backdrop_hash[m] = snap[m]->frame ? snap[m]->hash : 0;
+		if (snap[m]->frame)
+			mon[m] = &snap[m]->img;
+	}
+	size_t nl = w->rig.n_lights;
+	if (w->o.lights && nl)
+		simlight_levels(w->o.lights, t_ns, cap->light_level, nl);
+	levels = calloc(w->o.n_arc * (nl ? nl : 1) * 3, sizeof(float));
+	if (!levels) {
+		rc = vt_errf(err, -ENOMEM, "camera %d: out of memory", cam);
+		goto out;
+	}
+	bool any_light = false;
+	for (size_t i = 0; i < nl; i++)
+		for (int c = 0; c < 3; c++) {
+			levels[(cap->arc_index * nl + i) * 3 + (size_t)c] = (float)cap->light_level[i];
+			any_light |= cap->light_level[i] > 0;
+		}
+	if ((rc = img_alloc(&rad, tr->width, tr->height, 3, err)) ||
+	    (rc = tr_synthesize(tr, mon, any_light ? levels : NULL, &rad, 1, err)))
+		goto out;
+	char spec[256];
+	int n = snprintf(spec, sizeof(spec), "backdrops:%016llx:%016llx;gain:%a;lights",
+			 (unsigned long long)cap->backdrop_hash[0],
+			 (unsigned long long)cap->backdrop_hash[1], gain);
+	for (size_t i = 0; i < nl && n > 0 && (size_t)n < sizeof(spec); i++)
+		n += snprintf(spec + n, sizeof(spec) - (size_t)n, ":%a", cap->light_level[i]);
+	cap->seed = sensor_capture_seed(w->o.noise_seed, cam, cap->turntable_deg, spec, -1,
+					cap->arc_deg, exposure_ms);
+	struct sensor_shot shot = { .exposure_ms = exposure_ms, .gain = gain, .noise = __atomic_load_n(&w->o.noise, __ATOMIC_RELAXED),
+				    .seed = cap->seed };
+	struct rig_camera c = w->rig.cam[cam];
+	c.bayer = false; /* RGB DNs; the mosaic is taken when packing */
+	rc = sensor_expose(&c, &rad, &shot, dn, err);
+out:
+	free(levels);
+	img_free(&rad);
+	for (int m = 0; m < RIG_MAX_MONITORS; m++)
+		if (snap[m])
+			simbd_release(w->o.backdrop[m], snap[m]);
+	store_put(w, e);
+	return rc;
+}
+
+static inline unsigned to8(float v, int bits)
+{
+	unsigned d = v > 0 ? (unsigned)v : 0;
+	return bits >= 8 ? d >> (bits - 8) : d << (8 - bits);
+}
+
+static inline unsigned luma(const float *p)
+{
+	double y = 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
+	return y > 0 ? (unsigned)(y + 0.5) : 0;
+}
+
+long simcam_pack(const struct vt_image *dn, int bits, uint32_t pf, size_t x0, size_t y0,
+		 size_t width, size_t height, void *out, size_t out_size)
+{
+	size_t bpp = pf == SIMCAM_PF_RGB8 ? 3 : pf == SIMCAM_PF_MONO16 ? 2 :
+		     (pf == SIMCAM_PF_MONO8 || pf == SIMCAM_PF_BAYERRG8) ? 1 : 0;
+	uint8_t *o = out;
+
+	if (!bpp)
+		return -ENOTSUP;
+	if (dn->channels != 3 || bits < 1 || bits > 16 || x0 + width > dn->width ||
+	    y0 + height > dn->height || width * height * bpp > out_size)
+		return -VT_ERANGE;
+	unsigned max = (1u << bits) - 1;
+	for (size_t y = 0; y < height; y++)
+		for (size_t x = 0; x < width; x++) {
+			const float *p = img_px(dn, x0 + x, y0 + y);
+			size_t i = y * width + x;
+			switch (pf) {
+			case SIMCAM_PF_RGB8:
+				for (int c = 0; c < 3; c++)
+					o[i * 3 + (size_t)c] = (uint8_t)to8(p[c], bits);
+				break;
+			case SIMCAM_PF_BAYERRG8:
+				o[i] = (uint8_t)to8(p[sensor_bayer_channel(x0 + x, y0 + y)], bits);
+				break;
+			case SIMCAM_PF_MONO8: {
+				unsigned yv = luma(p);
+				o[i] = (uint8_t)to8((float)(yv > max ? max : yv), bits);
+				break;
+			}
+			default: { /* Mono16, little-endian, left-aligned */
+				unsigned yv = luma(p);
+				yv = (yv > max ? max : yv) << (16 - bits);
+				o[i * 2] = (uint8_t)yv;
+				o[i * 2 + 1] = (uint8_t)(yv >> 8);
+			}
+			}
+		}
+	return (long)(width * height * bpp);
+}
+
+/* ---- fake cameras ---- */
+
+static void fill(ArvBuffer *buffer, void *data, guint32 exposure_us, guint32 gain_raw,
+		 ArvPixelFormat pf)
+{
+	struct simcam *c = data;
+	struct simcam_world *w = c->w;
+	uint64_t t0 = now_ns();
+	size_t size = 0;
+	void *p = (void *)arv_buffer_get_data(buffer, &size);
+	guint32 x0 = 0, y0 = 0, width = 0, height = 0;
+	struct vt_image dn = { 0 };
+	struct vt_err err = { "" };
+
+	pthread_mutex_lock(&c->lock);
+	ArvFakeCamera *f = c->gv ? arv_gv_fake_camera_get_fake_camera(c->gv) : NULL;
+	pthread_mutex_unlock(&c->lock);
+	if (!p || !f)
+		return;
+	/* the buffer was allocated with the payload at acquisition start (it cannot
+	 * change while streaming); arv_buffer_get_data() reports the received size */
+	size = arv_fake_camera_get_payload(f);
+	arv_fake_camera_read_register(f, ARV_FAKE_CAMERA_REGISTER_X_OFFSET, &x0);
+	arv_fake_camera_read_register(f, ARV_FAKE_CAMERA_REGISTER_Y_OFFSET, &y0);
+	arv_fake_camera_read_register(f, ARV_FAKE_CAMERA_REGISTER_WIDTH, &width);
+	arv_fake_camera_read_register(f, ARV_FAKE_CAMERA_REGISTER_HEIGHT, &height);
+	double exposure_ms = exposure_us / 1000.0;
+	double gain = pow(10.0, (double)gain_raw / 20.0);
+	int rc = simcam_render(w, c->cam, t0, exposure_ms, gain, &dn, NULL, &err);
+	long n = rc ? rc : simcam_pack(&dn, w->rig.cam[c->cam].bits, (uint32_t)pf, x0, y0, width,
+					height, p, size);
+	if (n < 0) {
+		memset(p, 0, size);
+		if (!c->warned)
+			vt_error("sim_camera", "camera %s: frame: %s (format 0x%08x, %ux%u at %u,%u, "
+				 "buffer %zu bytes)", c->serial,
+				 rc ? err.msg : n == -ENOTSUP ? "pixel format not served" :
+							      "region outside the sensor",
+				 (unsigned)pf, width, height, x0, y0, size);
+		c->warned = true;
+	}
+	img_free(&dn);
+	/* the frame leaves the camera when its exposure has ended */
+	uint64_t wait = (uint64_t)(exposure_us * 1000.0 * w->o.time_scale), spent = now_ns() - t0;
+	if (wait > spent) {
+		uint64_t d = wait - spent;
+		struct timespec ts = { (time_t)(d / 1000000000ull), (long)(d % 1000000000ull) };
+		nanosleep(&ts, NULL);
+	}
+	__atomic_add_fetch(&c->frames, 1, __ATOMIC_RELAXED);
+}
+
+static int create_fake(struct simcam *c, struct vt_err *err)
+{
+	const struct rig_camera *rc = &c->w->rig.cam[c->cam];
+	ArvGvFakeCamera *gv = arv_gv_fake_camera_new(c->address, c->serial);
+
+	if (!gv || !arv_gv_fake_camera_is_running(gv)) {
+		if (gv)
+			g_object_unref(gv);
+		return vt_errf(err, -EADDRNOTAVAIL,
+			       "camera %s: cannot listen on %s:3956 (the address must be on an "
+			       "interface: run inside tests/sim/netns.sh)", c->serial, c->address);
+	}
+	ArvFakeCamera *f = arv_gv_fake_camera_get_fake_camera(gv);
+	arv_fake_camera_write_register(f, ARV_FAKE_CAMERA_REGISTER_SENSOR_WIDTH, (guint32)rc->width);
+	arv_fake_camera_write_register(f, ARV_FAKE_CAMERA_REGISTER_SENSOR_HEIGHT, (guint32)rc->height);
+	arv_fake_camera_write_register(f, ARV_FAKE_CAMERA_REGISTER_WIDTH, (guint32)rc->width);
+	arv_fake_camera_write_register(f, ARV_FAKE_CAMERA_REGISTER_HEIGHT, (guint32)rc->height);
+	arv_fake_camera_write_register(f, ARV_FAKE_CAMERA_REGISTER_PIXEL_FORMAT, SIMCAM_PF_RGB8);
+	arv_fake_camera_set_trigger_frequency(f, TRIGGER_POLL_HZ);
+	arv_fake_camera_set_fill_pattern(f, fill, c);
+	g_object_set(gv, "gvsp-lost-ratio", c->loss, NULL);
+	pthread_mutex_lock(&c->lock);
+	c->gv = gv;
+	pthread_mutex_unlock(&c->lock);
+	return 0;
+}
+
+static int revive(struct simcam *c, struct vt_err *err)
+{
+	pthread_mutex_lock(&c->lock);
+	c->revive_at_ns = 0;
+	bool present = c->gv != NULL;
+	pthread_mutex_unlock(&c->lock);
+	if (present)
+		return 0;
+	int rc = create_fake(c, err);
+	if (!rc)
+		vt_info("sim_camera", "camera %s is back on %s", c->serial, c->address);
+	return rc;
+}
+
+int simcam_start(struct simcam_world *w, int cam, struct simcam **out, struct vt_err *err)
+{
+	struct simcam *c;
+	int rc;
+
+	*out = NULL;
+	if (cam < 0 || (size_t)cam >= w->rig.n_cameras)
+		return vt_errf(err, -VT_ERANGE, "camera %d: the rig has %zu", cam, w->rig.n_cameras);
+	c = calloc(1, sizeof(*c));
+	if (!c)
+		return vt_errf(err, -ENOMEM, "camera: out of memory");
+	c->w = w;
+	c->cam = cam;
+	snprintf(c->serial, sizeof(c->serial), "%s", w->rig.cam[cam].serial);
+	snprintf(c->address, sizeof(c->address), "%s", w->rig.cam[cam].address);
+	pthread_mutex_init(&c->lock, NULL);
+	if ((rc = create_fake(c, err))) {
+		pthread_mutex_destroy(&c->lock);
+		free(c);
+		return rc;
+	}
+	pthread_mutex_lock(&w->lock);
+	for (int i = 0; i < MAX_CAMS_TRACKED; i++)
+		if (!w->cams[i]) {
+			w->cams[i] = c;
+			break;
+		}
+	pthread_mutex_unlock(&w->lock);
+	*out = c;
+	return 0;
+}
+
+void simcam_stop(struct simcam *c)
+{
+	if (!c)
+		return;
+	struct simcam_world *w = c->w;
+	pthread_mutex_lock(&w->revive_lock);
+	pthread_mutex_lock(&w->lock);
+	for (int i = 0; i < MAX_CAMS_TRACKED; i++)
+		if (w->cams[i] == c)
+			w->cams[i] = NULL;
+	pthread_mutex_unlock(&w->lock);
+	pthread_mutex_unlock(&w->revive_lock);
+	pthread_mutex_lock(&c->lock);
+	ArvGvFakeCamera *gv = c->gv;
+	c->gv = NULL;
+	pthread_mutex_unlock(&c->lock);
+	if (gv)
+		g_object_unref(gv); /* joins its thread, closes its sockets */
+	pthread_mutex_destroy(&c->lock);
+	free(c);
+}
+
+const char *simcam_serial(const struct simcam *c) { return c->serial; }
+const char *simcam_address(const struct simcam *c) { return c->address; }
+uint64_t simcam_frames(struct simcam *c) { return __atomic_load_n(&c->frames, __ATOMIC_RELAXED); }
+
+bool simcam_present(struct simcam *c)
+{
+	pthread_mutex_lock(&c->lock);
+	bool p = c->gv != NULL;
+	pthread_mutex_unlock(&c->lock);
+	return p;
+}
+
+void simcam_fault_loss(struct simcam *c, double ratio)
+{
+	if (!(ratio >= 0))
+		ratio = 0;
+	if (ratio > 1)
+		ratio = 1;
+	pthread_mutex_lock(&c->lock);
+	c->loss = ratio;
+	if (c->gv)
+		g_object_set(c->gv, "gvsp-lost-ratio", ratio, NULL);
+	pthread_mutex_unlock(&c->lock);
+}
+
+int simcam_fault_vanish(struct simcam *c, double seconds)
+{
+	pthread_mutex_lock(&c->lock);
+	ArvGvFakeCamera *gv = c->gv;
+	c->gv = NULL;
+	pthread_mutex_unlock(&c->lock);
+	if (gv) {
+		g_object_unref(gv);
+		vt_info("sim_camera", "camera %s vanished for %g s", c->serial, seconds);
+	}
+	if (seconds <= 0)
+		return revive(c, NULL);
+	pthread_mutex_lock(&c->lock);
+	c->revive_at_ns = now_ns() + (uint64_t)(seconds * 1e9);
+	pthread_mutex_unlock(&c->lock);
+	pthread_mutex_lock(&c->w->lock);
+	pthread_cond_broadcast(&c->w->cond);
+	pthread_mutex_unlock(&c->w->lock);
+	return 0;
+}

@@ -1,0 +1,188 @@
+/*
+ * The backdrop drivers: the shm backend against scansim's panel side
+ * (tests/sim/sim_backdrop.c) — pattern shown, latency honoured, header
+ * mismatches named — and the DRM backend's hardware-independent parts
+ * (XRGB8888 conversion, mode choice, a missing device named).
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+#include <unistd.h>
+
+#include "drivers/backdrop.h"
+#include "tests/sim/sim_backdrop.h"
+#include "tests/unit/check.h"
+
+static void make_rig(struct rig *rig)
+{
+	memset(rig, 0, sizeof(*rig));
+	rig->n_monitors = 2;
+	for (int m = 0; m < 2; m++) {
+		struct rig_monitor *mon = &rig->mon[m];
+		snprintf(mon->name, sizeof(mon->name), "%s", m ? "bottom" : "back");
+		mon->width_px = m ? 64 : 96;
+		mon->height_px = m ? 64 : 54;
+		mon->pitch_mm = 1;
+		mon->max_radiance = 1;
+		mon->refresh_hz = 60;
+		mon->latency_frames = 2;
+	}
+}
+
+static void test_shm_show(void)
+{
+	struct rig rig;
+	struct simbd *panel[2] = {NULL, NULL};
+	struct backdrop *bd = NULL;
+	struct vt_err err = {{0}};
+	char prefix[64], name[96];
+	struct pattern sweep, sin;
+	struct vt_image want = {0};
+	int rc;
+
+	make_rig(&rig);
+	snprintf(prefix, sizeof(prefix), "/vt-test-bd-%d", (int)getpid());
+	for (int m = 0; m < 2; m++) {
+		snprintf(name, sizeof(name), "%s-%s", prefix, rig.mon[m].name);
+		rc = simbd_create(name, &rig.mon[m], 0.5, &panel[m], &err);
+		CHECK(rc == 0);
+		if (rc) {
+			printf("  %s\n", err.msg);
+			goto out;
+		}
+	}
+	snprintf(name, sizeof(name), "shm:%s", prefix);
+	rc = bd_open(name, &rig, &bd, &err);
+	CHECK(rc == 0);
+	if (rc) {
+		printf("  %s\n", err.msg);
+		goto out;
+	}
+	/* latency from the header: 2 frames at 60 Hz, time-scaled by 0.5 */
+	CHECK_NEAR((double)bd->latency_ns[0], 2 / 60.0 * 0.5 * 1e9, 1e5);
+	CHECK_OK(pat_parse("sweep:dir=1,0:offset=40:sigma=5", &sweep, &err));
+	CHECK_OK(pat_parse("sinusoid:wavelength=17:dir=0.6,0.8:phase=1:c0=0,0,0:c1=1,0.5,0.25",
+			   &sin, &err));
+	CHECK_OK(bd_show(bd, RIG_BACK, &sweep, &err));
+	CHECK_OK(bd_show(bd, RIG_BOTTOM, &sin, &err));
+	{
+		/* within the latency the panel still shows black */
+		uint64_t t_pub = bd->visible_at_ns[RIG_BACK] - bd->latency_ns[RIG_BACK] - 200000;
+		struct simbd_snapshot *s = simbd_acquire(panel[RIG_BACK], t_pub + 1000);
+		CHECK(s && s->frame == 0);
+		simbd_release(panel[RIG_BACK], s);
+	}
+	uint64_t waited = bd_wait_visible(bd);
+	CHECK(waited > 0);
+	for (int m = 0; m < 2; m++) {
+		struct simbd_snapshot *s = simbd_acquire(panel[m], simbd_now_ns());
+		double maxd = 0;
+		CHECK(s && s->frame == 1);
+		if (!s)
+			continue;
+		CHECK_OK(pat_render(m ? &sin : &sweep, rig.mon[m].width_px, rig.mon[m].height_px,
+				    &want, &err));
+		for (size_t i = 0; i < img_count(&want); i++)
+			maxd = fmax(maxd, fabs(want.data[i] - s->img.data[i]));
+		CHECK(maxd < 1e-6);
+		img_free(&want);
+		simbd_release(panel[m], s);
+	}
+	/* the same pattern again is not republished */
+	CHECK_OK(bd_show(bd, RIG_BACK, &sweep, &err));
+	CHECK(bd->frames == 2);
+	/* a new one is, and the panel follows after the latency */
+	sweep.offset_px = 60;
+	CHECK_OK(bd_show(bd, RIG_BACK, &sweep, &err));
+	bd_wait_visible(bd);
+	{
+		struct simbd_snapshot *s = simbd_acquire(panel[RIG_BACK], simbd_now_ns());
+		CHECK(s && s->frame == 2);
+		/* stripe centre at u = 60: pixel 59 centre 59.5 is brightest */
+		if (s)
+			CHECK(s->img.data[(10 * 96 + 59) * 3] > s->img.data[(10 * 96 + 40) * 3]);
+		simbd_release(panel[RIG_BACK], s);
+	}
+out:
+	bd_close(bd);
+	for (int m = 0; m < 2; m++)
+		simbd_destroy(panel[m]);
+}
+
+static void test_shm_mismatch(void)
+{
+	struct rig rig, other;
+	struct simbd *panel[2] = {NULL, NULL};
+	struct backdrop *bd = NULL;
+	struct vt_err err = {{0}};
+	char prefix[64], name[96];
+
+	make_rig(&rig);
+	snprintf(prefix, sizeof(prefix), "/vt-test-bdm-%d", (int)getpid());
+	for (int m = 0; m < 2; m++) {
+		snprintf(name, sizeof(name), "%s-%s", prefix, rig.mon[m].name);
+		CHECK_OK(simbd_create(name, &rig.mon[m], 1, &panel[m], &err));
+	}
+	other = rig;
+	other.mon[RIG_BOTTOM].width_px = 65;
+	snprintf(name, sizeof(name), "shm:%s", prefix);
+	CHECK(bd_open(name, &other, &bd, &err) == -VT_ECONFIG && !bd);
+	CHECK(strstr(err.msg, "bottom") && strstr(err.msg, "65"));
+	CHECK(bd_open("shm:/vt-test-no-such-segment", &rig, &bd, &err) == -VT_EMISSING);
+	CHECK(strstr(err.msg, "/vt-test-no-such-segment-back") != NULL);
+	CHECK(bd_open("hdmi:0", &rig, &bd, &err) == -VT_ECONFIG);
+	for (int m = 0; m < 2; m++)
+		simbd_destroy(panel[m]);
+}
+
+static void test_xrgb(void)
+{
+	float px[] = {0, 0, 0, 1, 1, 1, 2, -1, NAN, 0.5f, 0.0031308f, 0.2159f};
+	uint32_t out[4];
+
+	bd_rgb_to_xrgb8888(px, 4, out);
+	CHECK(out[0] == 0x000000);
+	CHECK(out[1] == 0xffffff);
+	CHECK(out[2] == 0xff0000); /* clamped; negative and NaN are black */
+	/* sRGB: 0.5 -> 188, 0.0031308 -> 10 (12.92 x 0.0031308 x 255), 0.2159 -> 128 */
+	CHECK(out[3] >> 16 == 188);
+	CHECK(((out[3] >> 8) & 0xff) == 10);
+	CHECK((out[3] & 0xff) == 128);
+}
+
+static void test_mode_choice(void)
+{
+	struct bd_mode modes[] = {
+		{1920, 1080, 60000, true}, {1280, 720, 60000, false},
+		{1280, 720, 50000, false}, {1280, 720, 75000, false}, {800, 600, 60000, false},
+	};
+	CHECK(bd_choose_mode(modes, 5, 1280, 720) == 3);
+	CHECK(bd_choose_mode(modes, 5, 1024, 768) == 0);
+	CHECK(bd_choose_mode(modes + 1, 4, 1024, 768) == 0);
+	CHECK(bd_choose_mode(modes, 0, 1280, 720) == -1);
+}
+
+static void test_drm_missing(void)
+{
+	struct rig rig;
+	struct backdrop *bd = NULL;
+	struct vt_err err = {{0}};
+
+	make_rig(&rig);
+	CHECK(bd_open("drm:/dev/dri/card-none", &rig, &bd, &err) < 0 && !bd);
+	CHECK(strstr(err.msg, "/dev/dri/card-none") != NULL);
+	/* not a KMS device */
+	CHECK(bd_open("drm:/dev/null", &rig, &bd, &err) < 0 && !bd);
+	CHECK(strstr(err.msg, "not a KMS device") != NULL);
+}
+
+int main(int argc, char **argv)
+{
+	check_init(argc, argv);
+	RUN(test_shm_show);
+	RUN(test_shm_mismatch);
+	RUN(test_xrgb);
+	RUN(test_mode_choice);
+	RUN(test_drm_missing);
+	return check_done();
+}

@@ -1,0 +1,255 @@
+/*
+ * Unit tests of workers/pca: rank selection against the RMS bound (per block
+ * and global), constant and single-light blocks, relighting in coefficient
+ * space (eq. 6) against reconstruct-then-relight, pca.bin round trip and
+ * corruption detection.
+ */
+#include "tests/unit/check.h"
+
+#include <math.h>
+
+#include "lib/rng.h"
+#include "workers/pca.h"
+
+#define W 61 /* not a multiple of 8: partial blocks */
+#define H 48
+#define N 44
+
+static struct vt_image img[N];
+
+/*
+ * Light images: smooth diffuse shading of 3 light-dependent factors, plus a
+ * specular highlight that moves with the light (full rank, small), plus noise.
+ * Block (2, 2) is constant over the lights; block (5, 1) is lit by image 7 only.
+ */
+static void make_images(double noise)
+{
+	struct rng r;
+	rng_seed(&r, 9);
+	for (size_t j = 0; j < N; j++) {
+		img_alloc(&img[j], W, H, 3, NULL);
+		double f[3] = { 0.5 + 0.4 * cos(0.3 * j), 0.3 + 0.2 * sin(0.7 * j), 0.1 * (j % 4) };
+		double hx = 10 + (double)(j % 11) * 4, hy = 10 + (double)(j / 11) * 8;
+		for (size_t y = 0; y < H; y++)
+			for (size_t x = 0; x < W; x++)
+				for (int c = 0; c < 3; c++) {
+					double v = f[0] * (0.6 + 0.3 * sin(0.1 * x + c)) +
+						   f[1] * (0.4 + 0.2 * cos(0.13 * y)) +
+						   f[2] * (0.5 + 0.5 * ((x + y) % 7) / 7.0);
+					double d2 = (x - hx) * (x - hx) + (y - hy) * (y - hy);
+					v += 0.05 * exp(-d2 / 8);
+					v += noise * rng_normal(&r);
+					size_t bx = x / 8, by = y / 8;
+					if (bx == 2 && by == 2)
+						v = 0.42 + 0.01 * c;
+					if (bx == 5 && by == 1)
+						v = j == 7 ? 0.3 + 0.01 * (x + y) : 0;
+					img[j].data[(y * W + x) * 3 + c] = (float)v;
+				}
+	}
+}
+
+static void free_images(void)
+{
+	for (size_t j = 0; j < N; j++)
+		img_free(&img[j]);
+}
+
+static struct pca_block *find(struct pca_model *m, uint32_t bx, uint32_t by)
+{
+	for (size_t b = 0; b < m->n_blocks; b++)
+		if (m->block[b].bx == bx && m->block[b].by == by)
+			return &m->block[b];
+	return NULL;
+}
+
+/* RMS error of the reconstruction over the stored blocks, from the images. */
+static double true_rms(struct pca_model *m, double *worst_block)
+{
+	double se = 0;
+	size_t cnt = 0;
+	*worst_block = 0;
+	struct vt_image rec[N];
+	for (size_t j = 0; j < N; j++)
+		pca_reconstruct(m, j, &rec[j], NULL);
+	for (size_t b = 0; b < m->n_blocks; b++) {
+		double bse = 0;
+		size_t bc = 0;
+		for (size_t j = 0; j < N; j++)
+			for (size_t y = m->block[b].by * 8; y < m->block[b].by * 8 + 8 && y < H; y++)
+				for (size_t x = m->block[b].bx * 8; x < m->block[b].bx * 8 + 8 && x < W;
+				     x++)
+					for (int c = 0; c < 3; c++) {
+						double d = rec[j].data[(y * W + x) * 3 + c] -
+							   img[j].data[(y * W + x) * 3 + c];
+						bse += d * d;
+						bc++;
+					}
+		se += bse;
+		cnt += bc;
+		*worst_block = fmax(*worst_block, sqrt(bse / bc));
+	}
+	for (size_t j = 0; j < N; j++)
+		img_free(&rec[j]);
+	return sqrt(se / cnt);
+}
+
+static void test_bound_per_block(void)
+{
+	struct pca_model m;
+	struct vt_err err = { "" };
+	make_images(0.002);
+	CHECK_OK(pca_fit(img, N, NULL, NULL, NULL, NULL, &m, &err));
+	double worst, rms = true_rms(&m, &worst);
+	printf("  per block: %zu blocks, mean k %.2f, RMS %.5f (bound %.5f, worst block %.5f), "
+	       "compression %.1fx\n",
+	       m.n_blocks, pca_mean_k(&m), rms, m.rms_bound, worst, pca_compression_ratio(&m));
+	CHECK(m.n_blocks == 8 * 6);
+	CHECK(worst <= m.rms_bound * 1.0001);
+	CHECK(rms <= m.rms_bound);
+	CHECK_NEAR(rms, m.rms_error, 1e-3 * m.rms_bound);
+	CHECK(pca_mean_k(&m) <= 6);
+	CHECK(pca_compression_ratio(&m) > 4);
+	/* constant block: k = 0 and exact */
+	struct pca_block *c = find(&m, 2, 2);
+	CHECK(c && c->k == 0 && c->rms_error < 1e-6);
+	/* a block lit by one light only: rank 1, exact */
+	struct pca_block *one = find(&m, 5, 1);
+	CHECK(one && one->k == 1 && one->rms_error < 1e-6);
+	pca_free(&m);
+	free_images();
+}
+
+static void test_bound_global(void)
+{
+	struct pca_model m, mb;
+	struct pca_opts o;
+	pca_opts_default(&o);
+	make_images(0.002);
+	CHECK_OK(pca_fit(img, N, NULL, NULL, NULL, &o, &mb, NULL));
+	o.global_budget = true;
+	CHECK_OK(pca_fit(img, N, NULL, NULL, NULL, &o, &m, NULL));
+	double worst, rms = true_rms(&m, &worst);
+	printf("  global: mean k %.2f (per block %.2f), RMS %.5f (bound %.5f)\n", pca_mean_k(&m),
+	       pca_mean_k(&mb), rms, m.rms_bound);
+	CHECK(rms <= m.rms_bound);
+	CHECK(pca_mean_k(&m) <= pca_mean_k(&mb));
+	pca_free(&m);
+	pca_free(&mb);
+	free_images();
+}
+
+/* eq. 6 in coefficient space equals reconstruct-then-relight to 1e-6 relative. */
+static void test_relight(void)
+{
+	struct pca_model m;
+	struct vt_image out, rec;
+	double w[3 * N];
+	struct rng r;
+	rng_seed(&r, 4);
+	for (size_t j = 0; j < 3 * N; j++)
+		w[j] = rng_uniform(&r);
+	make_images(0.002);
+	CHECK_OK(pca_fit(img, N, NULL, NULL, NULL, NULL, &m, NULL));
+	CHECK_OK(pca_relight(&m, w, &out, NULL));
+	static double ref[W * H * 3];
+	memset(ref, 0, sizeof(ref));
+	for (size_t j = 0; j < N; j++) {
+		CHECK_OK(pca_reconstruct(&m, j, &rec, NULL));
+		for (size_t i = 0; i < W * H * 3; i++)
+			ref[i] += w[3 * j + i % 3] * rec.data[i];
+		img_free(&rec);
+	}
+	double worst = 0, scale = 0;
+	for (size_t i = 0; i < W * H * 3; i++)
+		scale = fmax(scale, fabs(ref[i]));
+	for (size_t i = 0; i < W * H * 3; i++)
+		worst = fmax(worst, fabs(out.data[i] - ref[i]) / scale);
+	printf("  relight: max relative difference %.2g\n", worst);
+	CHECK(worst < 1e-6);
+	img_free(&out);
+	pca_free(&m);
+	free_images();
+}
+
+static void test_mask_and_file(void)
+{
+	struct pca_model m, m2;
+	struct vt_image mask;
+	struct vt_err err = { "" };
+	char path[512];
+	make_images(0.002);
+	img_alloc(&mask, W, H, 1, NULL);
+	mask.data[20 * W + 20] = 1; /* block (2, 2) */
+	mask.data[47 * W + 60] = 1; /* the partial corner block (7, 5) */
+	int light[N];
+	double rot[N];
+	for (int j = 0; j < N; j++)
+		light[j] = j % 4, rot[j] = 24.0 * (j / 4);
+	CHECK_OK(pca_fit(img, N, light, rot, &mask, NULL, &m, &err));
+	CHECK(m.n_blocks == 2);
+	snprintf(path, sizeof(path), "%s/pca.bin", check_tmpdir());
+	CHECK_OK(pca_write(path, &m, &err));
+	CHECK_OK(pca_read(path, &m2, &err));
+	CHECK(m2.n_blocks == 2 && m2.n_images == N && m2.width == W && m2.height == H);
+	CHECK(m2.light[5] == 1 && m2.rotation_deg[9] == 48.0f);
+	bool same = true;
+	for (size_t b = 0; b < m.n_blocks; b++) {
+		same &= m.block[b].k == m2.block[b].k && m.block[b].bx == m2.block[b].bx;
+		same &= !memcmp(m.block[b].mean, m2.block[b].mean, PCA_DIM * sizeof(float));
+		same &= !memcmp(m.block[b].coef, m2.block[b].coef,
+				m.block[b].k * N * sizeof(float));
+	}
+	CHECK(same);
+	pca_free(&m2);
+	/* corrupt one byte of the last block's payload */
+	FILE *f = fopen(path, "r+b");
+	fseek(f, -5, SEEK_END);
+	int ch = fgetc(f);
+	fseek(f, -5, SEEK_END);
+	fputc(ch ^ 0x40, f);
+	fclose(f);
+	CHECK(pca_read(path, &m2, &err) == -VT_ECORRUPT);
+	CHECK(strstr(err.msg, "CRC mismatch") && strstr(err.msg, "(7, 5)"));
+	/* truncated and foreign files */
+	CHECK_OK(pca_write(path, &m, &err));
+	CHECK(truncate(path, 100) == 0);
+	CHECK(pca_read(path, &m2, &err) < 0);
+	f = fopen(path, "wb");
+	fputs("not a pca file, just some text of enough length to pass the size check....", f);
+	fclose(f);
+	CHECK(pca_read(path, &m2, &err) == -VT_EFORMAT);
+	CHECK(strstr(err.msg, "magic") != NULL);
+	pca_free(&m);
+	img_free(&mask);
+	free_images();
+}
+
+static void test_errors(void)
+{
+	struct pca_model m;
+	struct vt_err err = { "" };
+	make_images(0);
+	CHECK(pca_fit(img, 0, NULL, NULL, NULL, NULL, &m, &err) == -VT_EMISSING);
+	img[3].data[100] = NAN;
+	CHECK(pca_fit(img, N, NULL, NULL, NULL, NULL, &m, &err) == -VT_ERANGE);
+	CHECK(strstr(err.msg, "image 3") != NULL);
+	img[3].data[100] = 0.1f;
+	struct vt_image keep = img[5];
+	img_alloc(&img[5], W, H - 1, 3, NULL);
+	CHECK(pca_fit(img, N, NULL, NULL, NULL, NULL, &m, &err) == -VT_EFORMAT);
+	img_free(&img[5]);
+	img[5] = keep;
+	free_images();
+}
+
+int main(int argc, char **argv)
+{
+	check_init(argc, argv);
+	RUN(test_bound_per_block);
+	RUN(test_bound_global);
+	RUN(test_relight);
+	RUN(test_mask_and_file);
+	RUN(test_errors);
+	return check_done();
+}

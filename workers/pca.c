@@ -1,0 +1,727 @@
+#include "workers/pca.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+#include <lapacke.h>
+
+#include "lib/atomic_file.h"
+#include "lib/crc32.h"
+#include "lib/parallel.h"
+
+void pca_opts_default(struct pca_opts *o)
+{
+	o->rms_rel = 0.01;
+	o->global_budget = false;
+	o->threads = 0;
+}
+
+void pca_free(struct pca_model *m)
+{
+	if (!m)
+		return;
+	for (size_t b = 0; b < m->n_blocks && m->block; b++) {
+		free(m->block[b].mean);
+		free(m->block[b].pc);
+		free(m->block[b].coef);
+	}
+	free(m->block);
+	free(m->light);
+	free(m->rotation_deg);
+	memset(m, 0, sizeof(*m));
+}
+
+/* ---- per-thread SVD workspace ------------------------------------------- */
+
+struct svd_ws {
+	size_t n, r;
+	double *a, *copy, *s, *u, *vt, *work;
+	lapack_int *iwork;
+	lapack_int lwork, lwork_n;
+};
+
+static void ws_free(struct svd_ws *w)
+{
+	free(w->a);
+	free(w->copy);
+	free(w->s);
+	free(w->u);
+	free(w->vt);
+	free(w->work);
+	free(w->iwork);
+	memset(w, 0, sizeof(*w));
+}
+
+static int ws_init(struct svd_ws *w, size_t n)
+{
+	lapack_int m = PCA_DIM, nn = (lapack_int)n, r = (lapack_int)(n < PCA_DIM ? n : PCA_DIM);
+	double q1 = 0, q2 = 0, q3 = 0;
+	memset(w, 0, sizeof(*w));
+	w->n = n;
+	w->r = (size_t)r;
+	w->a = malloc(PCA_DIM * n * sizeof(double));
+	w->copy = malloc(PCA_DIM * n * sizeof(double));
+	w->s = malloc((size_t)r * sizeof(double));
+	w->u = malloc(PCA_DIM * (size_t)r * sizeof(double));
+	w->vt = malloc((size_t)r * n * sizeof(double));
+	w->iwork = malloc(8 * (size_t)r * sizeof(lapack_int));
+	if (!w->a || !w->copy || !w->s || !w->u || !w->vt || !w->iwork)
+		goto fail;
+	/* workspace queries (lwork = -1) for every job this worker runs */
+	if (LAPACKE_dgesdd_work(LAPACK_COL_MAJOR, 'S', m, nn, w->a, m, w->s, w->u, m, w->vt, r, &q1,
+				-1, w->iwork) ||
+	    LAPACKE_dgesdd_work(LAPACK_COL_MAJOR, 'N', m, nn, w->a, m, w->s, w->u, m, w->vt, r, &q2,
+				-1, w->iwork) ||
+	    LAPACKE_dgesvd_work(LAPACK_COL_MAJOR, 'S', 'S', m, nn, w->a, m, w->s, w->u, m, w->vt, r,
+				&q3, -1))
+		goto fail;
+	w->lwork = (lapack_int)fmax(fmax(q1, q2), q3) + 1;
+	w->work = malloc((size_t)w->lwork * sizeof(double));
+	if (!w->work)
+		goto fail;
+	return 0;
+fail:
+	ws_free(w);
+	return -ENOMEM;
+}
+
+/*
+ * SVD of the block in w->a (192 x n, column-major); vectors if `vec`. dgesdd
+ * first; if it does not converge (info > 0), dgesvd on a saved copy.
+ */
+static int svd(struct svd_ws *w, double *copy, bool vec)
+{
+	lapack_int m = PCA_DIM, n = (lapack_int)w->n, r = (lapack_int)w->r, info;
+	memcpy(copy, w->a, PCA_DIM * w->n * sizeof(double));
+	info = LAPACKE_dgesdd_work(LAPACK_COL_MAJOR, vec ? 'S' : 'N', m, n, w->a, m, w->s, w->u, m,
+				   w->vt, r, w->work, w->lwork, w->iwork);
+	if (info < 0)
+		return -VT_ELIBRARY; /* our bug: a bad argument */
+	if (info == 0)
+		return 0;
+	memcpy(w->a, copy, PCA_DIM * w->n * sizeof(double));
+	info = LAPACKE_dgesvd_work(LAPACK_COL_MAJOR, vec ? 'S' : 'N', vec ? 'S' : 'N', m, n, w->a,
+				   m, w->s, w->u, m, w->vt, r, w->work, w->lwork);
+	if (info < 0)
+		return -VT_ELIBRARY;
+	return info ? -VT_ENUMERIC : 0;
+}
+
+/* ---- fitting --------------------------------------------------------------- */
+
+struct fit_ctx {
+	const struct vt_image *img;
+	size_t n;
+	struct pca_model *m;
+	struct svd_ws *ws;      /* per thread */
+	double **sv2;           /* per block: squared singular values (r) */
+	size_t *count;          /* per block: values inside the image (per image) */
+	size_t *kk;             /* per block: k to keep (pass 2) */
+	bool vectors;           /* pass 2: compute and store components */
+	int rc;                 /* first failure */
+	size_t bad_block;
+};
+
+/* Fill ws->a with block b's centred matrix; mean into mean (192). */
+static void load_block(const struct fit_ctx *c, size_t b, struct svd_ws *w, double *mean)
+{
+	const struct pca_block *bl = &c->m->block[b];
+	size_t W = c->m->width, H = c->m->height;
+	for (size_t r = 0; r < PCA_DIM; r++)
+		mean[r] = 0;
+	for (size_t j = 0; j < c->n; j++) {
+		double *col = w->a + j * PCA_DIM;
+		for (size_t y = 0; y < PCA_BLOCK; y++)
+			for (size_t x = 0; x < PCA_BLOCK; x++) {
+				size_t px = bl->bx * PCA_BLOCK + x, py = bl->by * PCA_BLOCK + y;
+				for (int ch = 0; ch < 3; ch++) {
+					size_t r = (y * PCA_BLOCK + x) * 3 + ch;
+					col[r] = px < W && py < H ? c->img[j].data[(py * W + px) * 3 + ch]
+								  : 0.0;
+					mean[r] += col[r];
+				}
+			}
+	}
+	for (size_t r = 0; r < PCA_DIM; r++)
+		mean[r] /= (double)c->n;
+	for (size_t j = 0; j < c->n; j++)
+		for (size_t r = 0; r < PCA_DIM; r++)
+			w->a[j * PCA_DIM + r] -= mean[r];
+}
+
+static void fit_blocks(void *ctx, size_t begin, size_t end, int thread)
+{
+	struct fit_ctx *c = ctx;
+	struct svd_ws *w = &c->ws[thread];
+	double mean[PCA_DIM];
+	for (size_t b = begin; b < end; b++) {
+		struct pca_block *bl = &c->m->block[b];
+		load_block(c, b, w, mean);
+		int rc = svd(w, w->copy, c->vectors);
+		if (rc) {
+			if (!c->rc)
+				c->rc = rc, c->bad_block = b;
+			continue;
+		}
+		if (!c->vectors) {
+			for (size_t i = 0; i < w->r; i++)
+				c->sv2[b][i] = w->s[i] * w->s[i];
+			continue;
+		}
+		size_t k = c->kk[b];
+		/* numerically zero components carry nothing: a constant block has k = 0 */
+		while (k > 0 && !(w->s[k - 1] > 1e-12 * (w->s[0] + 1e-300)))
+			k--;
+		bl->k = (uint32_t)k;
+		bl->mean = malloc(PCA_DIM * sizeof(float));
+		bl->pc = malloc((k ? k : 1) * PCA_DIM * sizeof(float));
+		bl->coef = malloc((k ? k : 1) * c->n * sizeof(float));
+		if (!bl->mean || !bl->pc || !bl->coef) {
+			if (!c->rc)
+				c->rc = -ENOMEM, c->bad_block = b;
+			continue;
+		}
+		for (size_t r = 0; r < PCA_DIM; r++)
+			bl->mean[r] = (float)mean[r];
+		for (size_t i = 0; i < k; i++)
+			for (size_t r = 0; r < PCA_DIM; r++)
+				bl->pc[i * PCA_DIM + r] = (float)w->u[i * PCA_DIM + r];
+		for (size_t j = 0; j < c->n; j++)
+			for (size_t i = 0; i < k; i++)
+				bl->coef[j * k + i] = (float)(w->s[i] * w->vt[j * w->r + i]);
+		double sse = 0;
+		for (size_t i = k; i < w->r; i++)
+			sse += w->s[i] * w->s[i];
+		bl->rms_error = sqrt(sse / (double)(c->count[b] * c->n));
+		c->sv2[b][0] = sse; /* reuse: discarded energy */
+	}
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return x < y ? -1 : x > y;
+}
+
+int pca_fit(const struct vt_image *img, size_t n, const int *light, const double *rotation_deg,
+	    const struct vt_image *mask, const struct pca_opts *o, struct pca_model *m,
+	    struct vt_err *err)
+{
+	struct pca_opts def;
+	struct fit_ctx c = { 0 };
+	int nt, rc = 0;
+
+	memset(m, 0, sizeof(*m));
+	if (!o) {
+		pca_opts_default(&def);
+		o = &def;
+	}
+	if (n == 0 || n > PCA_MAX_IMAGES)
+		return vt_errf(err, -VT_EMISSING, "pca: %zu light images (1..%d needed)", n,
+			       PCA_MAX_IMAGES);
+	if (!(o->rms_rel > 0) || !isfinite(o->rms_rel))
+		return vt_errf(err, -VT_ERANGE, "pca: RMS bound %g must be > 0", o->rms_rel);
+	size_t W = img[0].width, H = img[0].height;
+	for (size_t j = 0; j < n; j++) {
+		if (img[j].width != W || img[j].height != H || img[j].channels != 3)
+			return vt_errf(err, -VT_EFORMAT, "pca: light image %zu is %zux%zux%zu, not %zux%zux3",
+				       j, img[j].width, img[j].height, img[j].channels, W, H);
+		for (size_t i = 0; i < img_count(&img[j]); i++)
+			if (!isfinite(img[j].data[i]))
+				return vt_errf(err, -VT_ERANGE,
+					       "pca: light image %zu pixel %zu is not finite (saturated?)",
+					       j, i / 3);
+	}
+	if (mask && (mask->width != W || mask->height != H))
+		return vt_errf(err, -VT_EFORMAT, "pca: mask is %zux%zu, images %zux%zu", mask->width,
+			       mask->height, W, H);
+	m->width = (uint32_t)W;
+	m->height = (uint32_t)H;
+	m->n_images = (uint32_t)n;
+	m->global_budget = o->global_budget;
+	m->light = calloc(n, sizeof(int32_t));
+	m->rotation_deg = calloc(n, sizeof(float));
+	size_t bw = (W + PCA_BLOCK - 1) / PCA_BLOCK, bh = (H + PCA_BLOCK - 1) / PCA_BLOCK;
+	m->block = calloc(bw * bh, sizeof(*m->block));
+	c.sv2 = calloc(bw * bh, sizeof(double *));
+	c.count = calloc(bw * bh, sizeof(size_t));
+	c.kk = calloc(bw * bh, sizeof(size_t));
+	nt = o->threads > 0 ? o->threads : par_threads();
+	c.ws = calloc((size_t)nt, sizeof(*c.ws));
+	if (!m->light || !m->rotation_deg || !m->block || !c.sv2 || !c.count || !c.kk || !c.ws) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	for (size_t j = 0; j < n; j++) {
+		m->light[j] = light ? light[j] : (int32_t)j;
+		m->rotation_deg[j] = rotation_deg ? (float)rotation_deg[j] : 0.0f;
+	}
+	/* the stored blocks, and the mean radiance over their values */
+	double sum = 0;
+	size_t nvals = 0;
+	for (size_t by = 0; by < bh; by++)
+		for (size_t bx = 0; bx < bw; bx++) {
+			size_t inside = 0;
+			bool obj = !mask;
+			for (size_t y = by * PCA_BLOCK; y < (by + 1) * PCA_BLOCK && y < H; y++)
+				for (size_t x = bx * PCA_BLOCK; x < (bx + 1) * PCA_BLOCK && x < W; x++) {
+					inside++;
+					if (mask && mask->data[(y * W + x) * mask->channels] > 0.5f)
+						obj = true;
+				}
+			if (!obj)
+				continue;
+			struct pca_block *bl = &m->block[m->n_blocks];
+			bl->bx = (uint32_t)bx;
+			bl->by = (uint32_t)by;
+			c.count[m->n_blocks] = inside * 3;
+			for (size_t j = 0; j < n; j++)
+				for (size_t y = by * PCA_BLOCK; y < (by + 1) * PCA_BLOCK && y < H; y++)
+					for (size_t x = bx * PCA_BLOCK; x < (bx + 1) * PCA_BLOCK && x < W;
+					     x++)
+						for (int ch = 0; ch < 3; ch++)
+							sum += img[j].data[(y * W + x) * 3 + ch];
+			nvals += inside * 3 * n;
+			m->n_blocks++;
+		}
+	m->mean_radiance = nvals ? sum / (double)nvals : 0;
+	m->rms_bound = o->rms_rel * fabs(m->mean_radiance);
+	size_t r = n < PCA_DIM ? n : PCA_DIM;
+	for (size_t b = 0; b < m->n_blocks; b++)
+		if (!(c.sv2[b] = malloc(r * sizeof(double)))) {
+			rc = -ENOMEM;
+			goto out;
+		}
+	for (int t = 0; t < nt; t++)
+		if ((rc = ws_init(&c.ws[t], n)))
+			goto out;
+	c.img = img;
+	c.n = n;
+	c.m = m;
+	/* pass 1: singular values */
+	par_for(m->n_blocks, 16, nt, fit_blocks, &c);
+	if (c.rc)
+		goto fail_block;
+	double B2 = m->rms_bound * m->rms_bound;
+	if (!o->global_budget) {
+		for (size_t b = 0; b < m->n_blocks; b++) {
+			double budget = B2 * (double)(c.count[b] * n), tail = 0;
+			size_t k = r;
+			while (k > 0 && tail + c.sv2[b][k - 1] <= budget)
+				tail += c.sv2[b][--k];
+			c.kk[b] = k;
+		}
+	} else {
+		/* drop the globally smallest trailing energies while the view stays within B */
+		size_t total = m->n_blocks * r;
+		double *all = malloc((total ? total : 1) * sizeof(double));
+		if (!all) {
+			rc = -ENOMEM;
+			goto out;
+		}
+		for (size_t b = 0; b < m->n_blocks; b++)
+			memcpy(all + b * r, c.sv2[b], r * sizeof(double));
+		qsort(all, total, sizeof(double), cmp_double);
+		double budget = B2 * (double)nvals, cum = 0, thr = -1;
+		for (size_t i = 0; i < total && cum + all[i] <= budget; i++)
+			cum += all[i], thr = all[i];
+		free(all);
+		/* drop values < thr, and values == thr as long as the budget allows */
+		double used = 0;
+		for (size_t b = 0; b < m->n_blocks; b++) {
+			size_t k = r;
+			while (k > 0 && c.sv2[b][k - 1] < thr)
+				used += c.sv2[b][--k];
+			c.kk[b] = k;
+		}
+		for (size_t b = 0; b < m->n_blocks; b++)
+			while (c.kk[b] > 0 && c.sv2[b][c.kk[b] - 1] == thr &&
+			       used + thr <= budget)
+				used += c.sv2[b][--c.kk[b]];
+	}
+	/* pass 2: components */
+	c.vectors = true;
+	par_for(m->n_blocks, 16, nt, fit_blocks, &c);
+	if (c.rc)
+		goto fail_block;
+	double sse = 0;
+	for (size_t b = 0; b < m->n_blocks; b++)
+		sse += c.sv2[b][0];
+	m->rms_error = nvals ? sqrt(sse / (double)nvals) : 0;
+	goto out;
+fail_block:
+	rc = c.rc == -ENOMEM ? -ENOMEM
+			     : vt_errf(err, c.rc, "pca: SVD of block (%u, %u) failed (%s)",
+				       m->block[c.bad_block].bx, m->block[c.bad_block].by,
+				       c.rc == -VT_ENUMERIC ? "no convergence" : "bad argument");
+out:
+	for (int t = 0; c.ws && t < nt; t++)
+		ws_free(&c.ws[t]);
+	free(c.ws);
+	for (size_t b = 0; c.sv2 && b < m->n_blocks; b++)
+		free(c.sv2[b]);
+	free(c.sv2);
+	free(c.count);
+	free(c.kk);
+	if (rc)
+		pca_free(m);
+	return rc;
+}
+
+int pca_run(const struct capture_set *cs, const struct vt_image *mask, const struct pca_opts *o,
+	    struct pca_model *m, struct vt_err *err)
+{
+	size_t *idx = NULL, n = cs_select(cs, CS_LIGHT, &idx);
+	struct vt_image *img = NULL;
+	int *light = NULL;
+	double *rot = NULL;
+	int rc = 0;
+
+	memset(m, 0, sizeof(*m));
+	if (n == 0) {
+		free(idx);
+		return vt_errf(err, -VT_EMISSING, "pca: capture set %s has no light images", cs->dir);
+	}
+	img = calloc(n, sizeof(*img));
+	light = calloc(n, sizeof(int));
+	rot = calloc(n, sizeof(double));
+	if (!img || !light || !rot) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	for (size_t j = 0; j < n; j++) {
+		const struct cs_image *im = &cs->image[idx[j]];
+		light[j] = im->light;
+		rot[j] = im->rotation_deg;
+		if ((rc = cs_read_image(cs, im, &img[j], err)))
+			goto out;
+	}
+	rc = pca_fit(img, n, light, rot, mask, o, m, err);
+out:
+	for (size_t j = 0; img && j < n; j++)
+		img_free(&img[j]);
+	free(img);
+	free(light);
+	free(rot);
+	free(idx);
+	return rc;
+}
+
+/* ---- use ----------------------------------------------------------------- */
+
+int pca_reconstruct(const struct pca_model *m, size_t j, struct vt_image *out,
+		    struct vt_err *err)
+{
+	int rc;
+	if (j >= m->n_images)
+		return vt_errf(err, -VT_ERANGE, "pca: image %zu of %u", j, m->n_images);
+	if ((rc = img_alloc(out, m->width, m->height, 3, err)))
+		return rc;
+	for (size_t b = 0; b < m->n_blocks; b++) {
+		const struct pca_block *bl = &m->block[b];
+		for (size_t y = 0; y < PCA_BLOCK; y++)
+			for (size_t x = 0; x < PCA_BLOCK; x++) {
+				size_t px = bl->bx * PCA_BLOCK + x, py = bl->by * PCA_BLOCK + y;
+				if (px >= m->width || py >= m->height)
+					continue;
+				for (int ch = 0; ch < 3; ch++) {
+					size_t r = (y * PCA_BLOCK + x) * 3 + ch;
+					double v = bl->mean[r];
+					for (size_t i = 0; i < bl->k; i++)
+						v += (double)bl->coef[j * bl->k + i] * bl->pc[i * PCA_DIM + r];
+					out->data[(py * m->width + px) * 3 + ch] = (float)v;
+				}
+			}
+	}
+	return 0;
+}
+
+/* eq. 6: relight in PCA coefficient space */
+int pca_relight(const struct pca_model *m, const double *w, struct vt_image *out,
+		struct vt_err *err)
+{
+	int rc;
+	if ((rc = img_alloc(out, m->width, m->height, 3, err)))
+		return rc;
+	double wsum[3] = { 0 };
+	for (size_t j = 0; j < m->n_images; j++)
+		for (int ch = 0; ch < 3; ch++)
+			wsum[ch] += w[3 * j + ch];
+	double t[PCA_DIM * 3];
+	for (size_t b = 0; b < m->n_blocks; b++) {
+		const struct pca_block *bl = &m->block[b];
+		/* t[i][c] = sum_j w_jc coef_ji */
+		for (size_t i = 0; i < bl->k; i++)
+			for (int ch = 0; ch < 3; ch++) {
+				double s = 0;
+				for (size_t j = 0; j < m->n_images; j++)
+					s += w[3 * j + ch] * bl->coef[j * bl->k + i];
+				t[i * 3 + ch] = s;
+			}
+		for (size_t y = 0; y < PCA_BLOCK; y++)
+			for (size_t x = 0; x < PCA_BLOCK; x++) {
+				size_t px = bl->bx * PCA_BLOCK + x, py = bl->by * PCA_BLOCK + y;
+				if (px >= m->width || py >= m->height)
+					continue;
+				for (int ch = 0; ch < 3; ch++) {
+					size_t r = (y * PCA_BLOCK + x) * 3 + ch;
+					double v = bl->mean[r] * wsum[ch];
+					for (size_t i = 0; i < bl->k; i++)
+						v += t[i * 3 + ch] * bl->pc[i * PCA_DIM + r];
+					out->data[(py * m->width + px) * 3 + ch] = (float)v;
+				}
+			}
+	}
+	return 0;
+}
+
+double pca_compression_ratio(const struct pca_model *m)
+{
+	double raw = 0, stored = 0;
+	for (size_t b = 0; b < m->n_blocks; b++) {
+		raw += (double)PCA_DIM * m->n_images;
+		stored += PCA_DIM + (double)m->block[b].k * (PCA_DIM + m->n_images);
+	}
+	return stored > 0 ? raw / stored : 0;
+}
+
+double pca_mean_k(const struct pca_model *m)
+{
+	double s = 0;
+	for (size_t b = 0; b < m->n_blocks; b++)
+		s += m->block[b].k;
+	return m->n_blocks ? s / (double)m->n_blocks : 0;
+}
+
+/* ---- pca.bin (workers/pca-format.md) -------------------------------------- */
+
+#define PCA_MAGIC "VTPCABLK"
+#define PCA_VERSION 1
+#define HDR_BYTES 64
+#define IDX_BYTES 24
+
+static void put32(unsigned char *p, uint32_t v)
+{
+	for (int i = 0; i < 4; i++)
+		p[i] = (unsigned char)(v >> (8 * i));
+}
+static void put64(unsigned char *p, uint64_t v)
+{
+	for (int i = 0; i < 8; i++)
+		p[i] = (unsigned char)(v >> (8 * i));
+}
+static uint32_t get32(const unsigned char *p)
+{
+	return (uint32_t)p[0] | (uint32_t)p[1] << 8 | (uint32_t)p[2] << 16 | (uint32_t)p[3] << 24;
+}
+static uint64_t get64(const unsigned char *p)
+{
+	return (uint64_t)get32(p) | (uint64_t)get32(p + 4) << 32;
+}
+static void putf(unsigned char *p, float f)
+{
+	uint32_t u;
+	memcpy(&u, &f, 4);
+	put32(p, u);
+}
+static float getf(const unsigned char *p)
+{
+	uint32_t u = get32(p);
+	float f;
+	memcpy(&f, &u, 4);
+	return f;
+}
+
+static size_t block_bytes(uint32_t k, uint32_t n)
+{
+	return 4 * ((size_t)PCA_DIM + (size_t)k * PCA_DIM + (size_t)n * k);
+}
+
+int pca_write(const char *path, const struct pca_model *m, struct vt_err *err)
+{
+	size_t n = m->n_images, meta = 8 * n, idx = IDX_BYTES * m->n_blocks + 4;
+	size_t size = HDR_BYTES + meta + idx;
+	for (size_t b = 0; b < m->n_blocks; b++)
+		size += block_bytes(m->block[b].k, m->n_images);
+	unsigned char *buf = calloc(1, size);
+	if (!buf)
+		return -ENOMEM;
+	memcpy(buf, PCA_MAGIC, 8);
+	put32(buf + 8, PCA_VERSION);
+	put32(buf + 12, HDR_BYTES);
+	put32(buf + 16, m->width);
+	put32(buf + 20, m->height);
+	put32(buf + 24, m->n_images);
+	put32(buf + 28, PCA_BLOCK);
+	put32(buf + 32, 3);
+	put32(buf + 36, (uint32_t)m->n_blocks);
+	putf(buf + 40, (float)m->mean_radiance);
+	putf(buf + 44, (float)m->rms_bound);
+	putf(buf + 48, (float)m->rms_error);
+	put32(buf + 52, m->global_budget ? 1 : 0);
+	put32(buf + 56, 0);
+	put32(buf + 60, vt_crc32(0, buf, 60));
+	unsigned char *p = buf + HDR_BYTES;
+	for (size_t j = 0; j < n; j++) {
+		put32(p + 8 * j, (uint32_t)m->light[j]);
+		putf(p + 8 * j + 4, m->rotation_deg[j]);
+	}
+	p += meta;
+	unsigned char *ix = p;
+	uint64_t off = HDR_BYTES + meta + idx;
+	for (size_t b = 0; b < m->n_blocks; b++) {
+		const struct pca_block *bl = &m->block[b];
+		unsigned char *d = buf + off, *q = d;
+		for (size_t r = 0; r < PCA_DIM; r++, q += 4)
+			putf(q, bl->mean[r]);
+		for (size_t i = 0; i < (size_t)bl->k * PCA_DIM; i++, q += 4)
+			putf(q, bl->pc[i]);
+		for (size_t i = 0; i < (size_t)bl->k * n; i++, q += 4)
+			putf(q, bl->coef[i]);
+		size_t len = block_bytes(bl->k, m->n_images);
+		put32(ix + IDX_BYTES * b, bl->bx);
+		put32(ix + IDX_BYTES * b + 4, bl->by);
+		put32(ix + IDX_BYTES * b + 8, bl->k);
+		put32(ix + IDX_BYTES * b + 12, vt_crc32(0, d, len));
+		put64(ix + IDX_BYTES * b + 16, off);
+		off += len;
+	}
+	/* one CRC over the image metadata and the index */
+	put32(ix + IDX_BYTES * m->n_blocks, vt_crc32(0, buf + HDR_BYTES, meta + IDX_BYTES * m->n_blocks));
+	int rc = af_write(path, buf, size, err);
+	free(buf);
+	return rc;
+}
+
+int pca_read(const char *path, struct pca_model *m, struct vt_err *err)
+{
+	FILE *f = NULL;
+	unsigned char *buf = NULL;
+	struct stat st;
+	int rc = 0;
+
+	memset(m, 0, sizeof(*m));
+	if (!(f = fopen(path, "rb")))
+		return vt_errf(err, -errno, "pca.bin %s: cannot open", path);
+	if (fstat(fileno(f), &st) || st.st_size < HDR_BYTES) {
+		rc = vt_errf(err, -VT_EFORMAT, "pca.bin %s: truncated (%lld bytes)", path,
+			     (long long)st.st_size);
+		goto out;
+	}
+	size_t size = (size_t)st.st_size;
+	if (!(buf = malloc(size))) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	if (fread(buf, 1, size, f) != size) {
+		rc = vt_errf(err, -EIO, "pca.bin %s: read error", path);
+		goto out;
+	}
+	if (memcmp(buf, PCA_MAGIC, 8)) {
+		rc = vt_errf(err, -VT_EFORMAT, "pca.bin %s: not a vitrine PCA file (bad magic)", path);
+		goto out;
+	}
+	if (get32(buf + 60) != vt_crc32(0, buf, 60)) {
+		rc = vt_errf(err, -VT_ECORRUPT, "pca.bin %s: header CRC mismatch", path);
+		goto out;
+	}
+	if (get32(buf + 8) != PCA_VERSION || get32(buf + 12) != HDR_BYTES ||
+	    get32(buf + 28) != PCA_BLOCK || get32(buf + 32) != 3) {
+		rc = vt_errf(err, -VT_EFORMAT, "pca.bin %s: unsupported version %u or layout", path,
+			     get32(buf + 8));
+		goto out;
+	}
+	m->width = get32(buf + 16);
+	m->height = get32(buf + 20);
+	m->n_images = get32(buf + 24);
+	size_t nb = get32(buf + 36), n = m->n_images;
+	size_t bw = ((size_t)m->width + 7) / 8, bh = ((size_t)m->height + 7) / 8;
+	if (!m->width || !m->height || m->width > 65536 || m->height > 65536 || !n ||
+	    n > PCA_MAX_IMAGES || nb > bw * bh) {
+		rc = vt_errf(err, -VT_EFORMAT, "pca.bin %s: absurd sizes (%ux%u, %zu images, %zu blocks)",
+			     path, m->width, m->height, n, nb);
+		goto out;
+	}
+	size_t meta = 8 * n, idx = IDX_BYTES * nb + 4;
+	if (size < HDR_BYTES + meta + idx) {
+		rc = vt_errf(err, -VT_EFORMAT, "pca.bin %s: truncated block index", path);
+		goto out;
+	}
+	const unsigned char *ix = buf + HDR_BYTES + meta;
+	if (get32(ix + IDX_BYTES * nb) != vt_crc32(0, buf + HDR_BYTES, meta + IDX_BYTES * nb)) {
+		rc = vt_errf(err, -VT_ECORRUPT, "pca.bin %s: block index CRC mismatch", path);
+		goto out;
+	}
+	m->mean_radiance = getf(buf + 40);
+	m->rms_bound = getf(buf + 44);
+	m->rms_error = getf(buf + 48);
+	m->global_budget = get32(buf + 52) & 1;
+	m->light = calloc(n, sizeof(int32_t));
+	m->rotation_deg = calloc(n, sizeof(float));
+	m->block = calloc(nb ? nb : 1, sizeof(*m->block));
+	if (!m->light || !m->rotation_deg || !m->block) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	for (size_t j = 0; j < n; j++) {
+		m->light[j] = (int32_t)get32(buf + HDR_BYTES + 8 * j);
+		m->rotation_deg[j] = getf(buf + HDR_BYTES + 8 * j + 4);
+	}
+	size_t rmax = n < PCA_DIM ? n : PCA_DIM;
+	for (size_t b = 0; b < nb; b++) {
+		const unsigned char *e = ix + IDX_BYTES * b;
+		struct pca_block *bl = &m->block[b];
+		uint64_t off = get64(e + 16);
+		bl->bx = get32(e);
+		bl->by = get32(e + 4);
+		bl->k = get32(e + 8);
+		m->n_blocks = b + 1;
+		if (bl->bx >= bw || bl->by >= bh || bl->k > rmax) {
+			rc = vt_errf(err, -VT_EFORMAT, "pca.bin %s: block %zu: bad position or k %u", path,
+				     b, bl->k);
+			goto out;
+		}
+		size_t len = block_bytes(bl->k, m->n_images);
+		if (off > size || len > size - off) {
+			rc = vt_errf(err, -VT_EFORMAT, "pca.bin %s: block %zu (%u, %u) lies past the end",
+				     path, b, bl->bx, bl->by);
+			goto out;
+		}
+		const unsigned char *d = buf + off;
+		if (vt_crc32(0, d, len) != get32(e + 12)) {
+			rc = vt_errf(err, -VT_ECORRUPT, "pca.bin %s: block %zu (%u, %u): CRC mismatch",
+				     path, b, bl->bx, bl->by);
+			goto out;
+		}
+		bl->mean = malloc(PCA_DIM * sizeof(float));
+		bl->pc = malloc((bl->k ? bl->k : 1) * PCA_DIM * sizeof(float));
+		bl->coef = malloc((bl->k ? bl->k : 1) * n * sizeof(float));
+		if (!bl->mean || !bl->pc || !bl->coef) {
+			rc = -ENOMEM;
+			goto out;
+		}
+		for (size_t r = 0; r < PCA_DIM; r++, d += 4)
+			bl->mean[r] = getf(d);
+		for (size_t i = 0; i < (size_t)bl->k * PCA_DIM; i++, d += 4)
+			bl->pc[i] = getf(d);
+		for (size_t i = 0; i < (size_t)bl->k * n; i++, d += 4)
+			bl->coef[i] = getf(d);
+		for (size_t r = 0; r < PCA_DIM; r++)
+			if (!isfinite(bl->mean[r])) {
+				rc = vt_errf(err, -VT_ECORRUPT, "pca.bin %s: block %zu: non-finite mean",
+					     path, b);
+				goto out;
+			}
+	}
+out:
+	if (f)
+		fclose(f);
+	free(buf);
+	if (rc)
+		pca_free(m);
+	return rc;
+}

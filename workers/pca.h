@@ -1,0 +1,112 @@
+/*
+ * pca — the reflectance-image PCA stage (paper §5.4, §6.1).
+ *
+ * The n light images of a viewpoint (4 lights x 11 arc rotations = 44) are cut
+ * into 8x8 RGB blocks; each block is a 192 x n matrix X (column j = image j,
+ * rows (y * 8 + x) * 3 + c, zero beyond the image). Per block: the mean over
+ * the images, then the SVD of the centred matrix (LAPACK dgesdd, column-major,
+ * falling back to dgesvd; workspace allocated once per worker thread):
+ *   X = mean 1^T + sum_i s_i u_i v_i^T,   PC_i = u_i,   coef[j][i] = s_i v_i[j]
+ * (paper eq. 5: gamma = coefficients, V = components).
+ *
+ * Rank per block from the RMS bound B = rms_rel * mean radiance of all values
+ * in the stored blocks (default 1 %). Two schemes (`global_budget`):
+ *  - per block (default): each block keeps the smallest k with its own RMS
+ *    error sqrt(sum_{i>k} s_i^2 / (192 n)) <= B, so every block, and hence the
+ *    whole view, is within the bound;
+ *  - global: the discarded energy of the whole view may reach B^2 * N (N all
+ *    stored values): the globally smallest trailing s_i^2 are dropped first
+ *    (a prefix per block, since s is sorted), which is the fewest components
+ *    for the bound; blocks may then individually exceed it.
+ * A block constant over the images has k = 0; rank-deficient blocks (one
+ * light only) get their true rank. Blocks with no object pixel (mask) are not
+ * stored.
+ *
+ * Relighting in coefficient space (eq. 6): with weights w[j][c] per image and
+ * channel, a block relit is mean * sum_j w_j + sum_i (sum_j w_j coef[j][i]) PC_i,
+ * never reconstructing the n images.
+ *
+ * Workload: a 1-megapixel view of 44 images (16k blocks) in <= 5 s on 2 cores.
+ */
+#ifndef VT_PCA_H
+#define VT_PCA_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "lib/capture_set.h"
+#include "lib/error.h"
+#include "lib/image.h"
+
+#define PCA_BLOCK 8
+#define PCA_DIM (PCA_BLOCK * PCA_BLOCK * 3) /* 192 */
+#define PCA_MAX_IMAGES 1024
+
+struct pca_opts {
+	double rms_rel;         /* bound relative to the mean radiance (default 0.01) */
+	bool global_budget;     /* allocate the error budget over the view (default false) */
+	int threads;            /* 0: par_threads() */
+};
+
+void pca_opts_default(struct pca_opts *o);
+
+struct pca_block {
+	uint32_t bx, by;        /* block column and row (pixels bx*8, by*8) */
+	uint32_t k;             /* components kept, 0..min(192, n) */
+	float *mean;            /* 192 */
+	float *pc;              /* k x 192 (component i at pc + i*192) */
+	float *coef;            /* n x k (image j at coef + j*k) */
+	double rms_error;       /* this block's RMS reconstruction error, radiance */
+};
+
+struct pca_model {
+	uint32_t width, height; /* image size, pixels */
+	uint32_t n_images;
+	int32_t *light;         /* n: light index of image j */
+	float *rotation_deg;    /* n: arc rotation of image j */
+	size_t n_blocks;
+	struct pca_block *block; /* n_blocks, by row then column; owned */
+	double mean_radiance;   /* over all stored values */
+	double rms_bound;       /* the bound B, radiance */
+	double rms_error;       /* achieved global RMS error, radiance */
+	bool global_budget;
+};
+
+/*
+ * Fit n images (all W x H x 3). mask (W x H x 1, > 0.5 = object) selects the
+ * blocks to store; NULL stores every block. light/rotation (may be NULL) are
+ * recorded per image. Free with pca_free. Errors: no images, size mismatch,
+ * non-finite values, LAPACK failure (named block).
+ */
+int pca_fit(const struct vt_image *img, size_t n, const int *light, const double *rotation_deg,
+	    const struct vt_image *mask, const struct pca_opts *o, struct pca_model *m,
+	    struct vt_err *err);
+
+/* The stage over a capture set's "light" images, blocks from an optional mask. */
+int pca_run(const struct capture_set *cs, const struct vt_image *mask, const struct pca_opts *o,
+	    struct pca_model *m, struct vt_err *err);
+
+void pca_free(struct pca_model *m);
+
+/* Image j reconstructed (W x H x 3, allocated here; blocks not stored are 0). */
+int pca_reconstruct(const struct pca_model *m, size_t j, struct vt_image *out,
+		    struct vt_err *err);
+
+/*
+ * Relight in coefficient space (eq. 6): out = sum_j w[3j + c] * image_j in
+ * channel c, computed from the means, coefficients and components only.
+ * out: W x H x 3, allocated here.
+ */
+int pca_relight(const struct pca_model *m, const double *w, struct vt_image *out,
+		struct vt_err *err);
+
+/* Stored floats (means + components + coefficients) vs the raw blocks' floats. */
+double pca_compression_ratio(const struct pca_model *m);
+double pca_mean_k(const struct pca_model *m);
+
+/* pca.bin (workers/pca-format.md): atomic write; read validates and names the fault. */
+int pca_write(const char *path, const struct pca_model *m, struct vt_err *err);
+int pca_read(const char *path, struct pca_model *m, struct vt_err *err);
+
+#endif
