@@ -440,13 +440,14 @@ static void client_read(struct ctrl_server *srv, struct conn *c)
 		}
 		if (r == -E2BIG) {
 			char msg[128];
-			size_t n;
+			size_t n = 0;
 			snprintf(msg, sizeof(msg), "request line longer than %zu bytes",
 				 srv->cfg.max_line_bytes);
 			srv->stats.dropped_bad++;
 			vt_warn("control", "client %lu (pid %d): %s; closing", c->peer.serial,
 				(int)c->peer.pid, msg);
-			client_send(srv, c, rpc_error_line(NULL, RPC_INVALID_REQUEST, msg, NULL, &n), n);
+			char *eline = rpc_error_line(NULL, RPC_INVALID_REQUEST, msg, NULL, &n);
+			client_send(srv, c, eline, n);
 			c->closing = true;
 			return;
 		}

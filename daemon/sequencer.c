@@ -337,7 +337,13 @@ static int device_call(struct sequencer *s, struct dev_call *c)
 			err.msg[0] = 0;
 			rc = c->probe ? c->probe(s, c, &err) : 0;
 			snapshot(s);
-			if (rc == 0 && (s->cfg.auto_resume || by_op)) {
+			/*
+			 * back by itself: resume when allowed; the operator's resume
+			 * retries even a device that reports a latched fault (a stall
+			 * only the operator can know is cleared)
+			 */
+			if ((rc == 0 && s->cfg.auto_resume) || (by_op && rc != -ENODEV &&
+								 rc != -VT_ETIMEOUT && rc != -EIO)) {
 				clear_fault(s, c, by_op);
 				break;
 			}
@@ -360,10 +366,17 @@ static int op_move(struct sequencer *s, struct dev_call *c, struct vt_err *err)
 	return tt_move(c->tt, c->target, MOVE_TIMEOUT_MS, err);
 }
 
+/* Answering, and no latched drive fault (a stall waits for the operator). */
 static int probe_tt(struct sequencer *s, struct dev_call *c, struct vt_err *err)
 {
+	int rc = tt_poll(c->tt, err);
+
 	(void)s;
-	return tt_poll(c->tt, err);
+	if (rc == 0 && c->tt->st.fault)
+		return vt_errf(err, -VT_EDEVICE,
+			       "turntable %s: drive fault %d latched; clear the cause, then "
+			       "scanctl resume", c->tt->name, c->tt->st.fault_code);
+	return rc;
 }
 
 static int op_lights(struct sequencer *s, struct dev_call *c, struct vt_err *err)
@@ -490,7 +503,7 @@ static int move_tt(struct sequencer *s, int which, double target)
 
 	snprintf(dev, sizeof(dev), "turntable %s", which ? "lights" : "object");
 	c.device = dev;
-	c.hint = "check the drive's power, cable and that nothing blocks the table";
+	c.hint = "check the drive's power and cable; after a stall clear the table, then scanctl resume";
 	c.op = op_move;
 	c.probe = probe_tt;
 	c.tt = s->tt[which];

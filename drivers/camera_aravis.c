@@ -11,6 +11,7 @@
 #include "drivers/camera.h"
 
 #include <errno.h>
+#include <math.h>
 #include <stdatomic.h>
 #include <stdint.h>
 #include <stdlib.h>
@@ -114,7 +115,6 @@ static int av_open(struct camera *c, struct vt_err *err)
 	struct arvcam *a = c->priv;
 	GError *ge = NULL;
 	const char *id;
-	ArvPixelFormat want;
 
 	if (!a) {
 		a = calloc(1, sizeof(*a));
@@ -134,16 +134,28 @@ static int av_open(struct camera *c, struct vt_err *err)
 	a->cam = arv_camera_new(id, &ge);
 	if (!a->cam)
 		return gerr(c, ge, -ENODEV, "open", err);
-	if (c->rig.bayer)
-		want = c->rig.bits > 8 ? ARV_PIXEL_FORMAT_BAYER_RG_16 : ARV_PIXEL_FORMAT_BAYER_RG_8;
-	else
-		want = c->rig.bits > 8 ? ARV_PIXEL_FORMAT_MONO_16 : ARV_PIXEL_FORMAT_MONO_8;
-	arv_camera_set_pixel_format(a->cam, want, &ge);
-	if (ge) {
-		/* the camera may control privilege still held by a dead session */
-		int rc = gerr(c, ge, -VT_EDEVICE, "setting the pixel format", err);
-		release(c);
-		return rc;
+	{
+		/* colour first: Bayer sensors as BayerRG, others as RGB8, then mono */
+		static const ArvPixelFormat bayer[] = {ARV_PIXEL_FORMAT_BAYER_RG_16,
+						       ARV_PIXEL_FORMAT_BAYER_RG_8, 0};
+		static const ArvPixelFormat colour[] = {ARV_PIXEL_FORMAT_RGB_8_PACKED,
+							ARV_PIXEL_FORMAT_MONO_16,
+							ARV_PIXEL_FORMAT_MONO_8, 0};
+		const ArvPixelFormat *f = c->rig.bayer ? bayer : colour;
+		for (; *f; f++) {
+			arv_camera_set_pixel_format(a->cam, *f, &ge);
+			if (!ge)
+				break;
+			g_clear_error(&ge);
+		}
+		if (!*f) {
+			int rc = vt_errf(err, -VT_EDEVICE,
+					 "camera %s (%d): no usable pixel format (or another "
+					 "controller still holds the camera)",
+					 c->rig.serial, c->index);
+			release(c);
+			return rc;
+		}
 	}
 	a->format = arv_camera_get_pixel_format(a->cam, &ge);
 	if (ge) {
@@ -264,38 +276,53 @@ static int av_trigger(struct camera *c, struct vt_err *err)
 	return 0;
 }
 
+/*
+ * Frames carry `container` bits per sample; the sensor has rig.bits. Samples
+ * go back to the sensor's DN scale: shifted up (with half the dropped step
+ * added back, the unbiased value) when the format has fewer bits, shifted
+ * down when the sensor's bits are left-aligned in a wider container.
+ */
 static int convert(struct camera *c, ArvBuffer *b, struct vt_image *dn, struct vt_err *err)
 {
 	struct arvcam *a = c->priv;
 	size_t size = 0, n = c->rig.width * c->rig.height;
-	const void *data = arv_buffer_get_data(b, &size);
+	const unsigned char *data = arv_buffer_get_data(b, &size);
 	ArvPixelFormat f = arv_buffer_get_image_pixel_format(b);
-	bool sixteen = ARV_PIXEL_FORMAT_BIT_PER_PIXEL(f) == 16;
+	bool rgb = f == ARV_PIXEL_FORMAT_RGB_8_PACKED;
 	bool bayer = f == ARV_PIXEL_FORMAT_BAYER_RG_8 || f == ARV_PIXEL_FORMAT_BAYER_RG_16;
+	bool mono = f == ARV_PIXEL_FORMAT_MONO_8 || f == ARV_PIXEL_FORMAT_MONO_16;
+	int container = (f == ARV_PIXEL_FORMAT_MONO_16 || f == ARV_PIXEL_FORMAT_BAYER_RG_16) ? 16 : 8;
+	size_t bytes = n * (rgb ? 3 : container / 8);
+	double scale = ldexp(1.0, c->rig.bits - container);
+	double offset = c->rig.bits > container ? (scale - 1) / 2 : 0;
 
+	if (!rgb && !bayer && !mono)
+		return vt_errf(err, -VT_ECONFIG, "camera %s: pixel format 0x%08x not supported",
+			       c->rig.serial, (unsigned)f);
 	if ((size_t)arv_buffer_get_image_width(b) != c->rig.width ||
-	    (size_t)arv_buffer_get_image_height(b) != c->rig.height ||
-	    size < n * (sixteen ? 2 : 1))
+	    (size_t)arv_buffer_get_image_height(b) != c->rig.height || !data || size < bytes)
 		return vt_errf(err, -VT_EDEVICE, "camera %s: frame %dx%d (%zu bytes), expected %zux%zu",
 			       c->rig.serial, arv_buffer_get_image_width(b),
 			       arv_buffer_get_image_height(b), size, c->rig.width, c->rig.height);
-	if (f != ARV_PIXEL_FORMAT_MONO_8 && f != ARV_PIXEL_FORMAT_MONO_16 && !bayer)
-		return vt_errf(err, -VT_ECONFIG, "camera %s: pixel format 0x%08x not supported",
-			       c->rig.serial, (unsigned)f);
 	if (bayer && !a->raw)
 		return vt_errf(err, -VT_ECONFIG, "camera %s: Bayer frames but the rig says mono",
 			       c->rig.serial);
 	for (size_t i = 0; i < n; i++) {
-		float v = sixteen ? (float)((const uint16_t *)data)[i]
-				  : (float)((const uint8_t *)data)[i];
+		if (rgb) {
+			for (int k = 0; k < 3; k++)
+				dn->data[3 * i + k] = (float)(data[3 * i + k] * scale + offset);
+			continue;
+		}
+		double v = container == 16 ? (double)(data[2 * i] | data[2 * i + 1] << 8)
+					   : (double)data[i];
+		float d = (float)(v * scale + offset);
 		if (bayer)
-			a->raw[i] = v;
+			a->raw[i] = d;
 		else
-			dn->data[3 * i] = dn->data[3 * i + 1] = dn->data[3 * i + 2] = v;
+			dn->data[3 * i] = dn->data[3 * i + 1] = dn->data[3 * i + 2] = d;
 	}
-	if (bayer) {
+	if (bayer)
 		cam_demosaic_rggb(a->raw, c->rig.width, c->rig.height, dn->data);
-	}
 	return 0;
 }
 

@@ -25,7 +25,7 @@ int rpc_parse_request(const char *line, size_t len, struct rpc_request *req, cha
 		set_msg(msg, msg_size, "NUL byte in request");
 		return RPC_PARSE_ERROR;
 	}
-	req->doc = json_loadb(line, len, JSON_REJECT_DUPLICATES, &je);
+	req->doc = json_loadb(line, len, JSON_REJECT_DUPLICATES | JSON_DECODE_ANY, &je);
 	if (!req->doc) {
 		if (msg)
 			snprintf(msg, msg_size, "parse error at column %d: %s", je.column, je.text);

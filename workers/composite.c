@@ -149,7 +149,7 @@ static void acc_fn(void *ctx, long i, long j, double mass)
 static void wide_sum(const struct comp_backdrop *bd, const struct em_lobe *l, double out[3])
 {
 	size_t L = 0;
-	while (L + 1 < bd->n_levels && l->sigma_minor / (double)(1u << (L + 1)) >= 2.0)
+	while (L + 1 < bd->n_levels && l->sigma_minor / (double)(1u << (L + 1)) >= 4.0)
 		L++;
 	double s = (double)(1u << L);
 	struct cov k = lobe_cov(l);
@@ -165,8 +165,10 @@ static void wide_sum(const struct comp_backdrop *bd, const struct em_lobe *l, do
 		i0 = 0;
 	if (i1 > W - 1)
 		i1 = W - 1;
+	double FW = (double)bd->w[0], FH = (double)bd->h[0];
 	for (long i = i0; i <= i1; i++) {
-		double cu = (i + 0.5) * s, du = cu - l->u;
+		/* centre of the part of the coarse pixel on the monitor */
+		double cu = 0.5 * (i * s + fmin((i + 1) * s, FW)), du = cu - l->u;
 		double mv = l->v + beta * du;
 		long j0 = (long)floor((mv - REACH * cv) / s), j1 = (long)floor((mv + REACH * cv) / s);
 		if (j0 < 0)
@@ -174,7 +176,7 @@ static void wide_sum(const struct comp_backdrop *bd, const struct em_lobe *l, do
 		if (j1 > H - 1)
 			j1 = H - 1;
 		for (long j = j0; j <= j1; j++) {
-			double dv = (j + 0.5) * s - l->v;
+			double dv = 0.5 * (j * s + fmin((j + 1) * s, FH)) - l->v;
 			double d = norm * exp(-0.5 * (iu * du * du + 2 * iuv * du * dv + iv * dv * dv));
 			const double *p = img + (j * W + i) * 3;
 			out[0] += d * p[0];
@@ -325,7 +327,6 @@ double comp_psnr(const struct vt_image *a, const struct vt_image *truth,
 	}
 	if (!n || !(mx > 0))
 		return 0;
-	if (se == 0)
-		return INFINITY;
-	return 10 * log10(mx * mx / (se / (double)n));
+	double psnr = se > 0 ? 10 * log10(mx * mx / (se / (double)n)) : 300;
+	return psnr > 300 ? 300 : psnr; /* identical images: capped, never Inf */
 }

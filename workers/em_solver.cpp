@@ -15,14 +15,71 @@
 
 namespace {
 
+struct Mom {
+	double E, V;            // mean and variance of the pixel centres under the marginal
+	double dE_dm, dE_dl, dV_dm, dV_dl;
+};
+
 struct LobeGeom {
 	double A, mu, mv;
 	double suu, svv, suv;         // Sigma (without the pixel box)
 	double dsuu_dlu, dsvv_dlv;    // d Sigma_uu / d lu, d Sigma_vv / d lv
 	double dsuv_dlu, dsuv_dlv, dsuv_drc;
+	Mom mu_, mv_;                 // discrete moments along u and v
 };
 
-LobeGeom geom(const double *x)
+double npdf(double z) { return 0.3989422804014327 * std::exp(-0.5 * z * z); }
+double ncdf(double z) { return 0.5 * std::erfc(-z * M_SQRT1_2); }
+
+// Moments of the pixel centres (i + 0.5) weighted by the mass of N(m, s^2) in
+// each pixel [i, i+1) of [0, L). For s >= 1 these are m and s^2 + 1/12 to 1e-8
+// (Sheppard); below, the exact sums, which is what a sweep of pixel-constant
+// stripes sees of a lobe narrower than a pixel.
+Mom moments(double m, double s, bool clamped, double L)
+{
+	Mom r;
+	if (s >= 1.0) {
+		r.E = m;
+		r.V = s * s + EMS_BOX_VAR;
+		r.dE_dm = 1;
+		r.dE_dl = 0;
+		r.dV_dm = 0;
+		r.dV_dl = clamped ? 0 : 2 * s * s;
+		return r;
+	}
+	long i0 = (long)std::floor(m - 6 * s), i1 = (long)std::floor(m + 6 * s);
+	i0 = std::max(i0, 0L);
+	i1 = std::min(i1, (long)L - 1);
+	double M = 0, S1 = 0, S2 = 0, dM = 0, dS1 = 0, dS2 = 0, lM = 0, lS1 = 0, lS2 = 0;
+	for (long i = i0; i <= i1; i++) {
+		double a = (i - m) / s, b = (i + 1 - m) / s, pa = npdf(a), pb = npdf(b);
+		double mi = a > 0 ? ncdf(-a) - ncdf(-b) : ncdf(b) - ncdf(a);
+		double dm = (pa - pb) / s, dl = a * pa - b * pb, c = i + 0.5;
+		M += mi, S1 += mi * c, S2 += mi * c * c;
+		dM += dm, dS1 += dm * c, dS2 += dm * c * c;
+		lM += dl, lS1 += dl * c, lS2 += dl * c * c;
+	}
+	if (!(M > 1e-9)) { // off the monitor: the continuous moments
+		r.E = m;
+		r.V = s * s + EMS_BOX_VAR;
+		r.dE_dm = 1;
+		r.dE_dl = r.dV_dm = 0;
+		r.dV_dl = clamped ? 0 : 2 * s * s;
+		return r;
+	}
+	r.E = S1 / M;
+	double Q = S2 / M;
+	r.V = std::max(Q - r.E * r.E, 0.0);
+	r.dE_dm = (dS1 - r.E * dM) / M;
+	r.dE_dl = (lS1 - r.E * lM) / M;
+	r.dV_dm = (dS2 - Q * dM) / M - 2 * r.E * r.dE_dm;
+	r.dV_dl = (lS2 - Q * lM) / M - 2 * r.E * r.dE_dl;
+	if (clamped)
+		r.dE_dl = r.dV_dl = 0;
+	return r;
+}
+
+LobeGeom geom(const double *x, double W, double H)
 {
 	LobeGeom g;
 	double lu = std::min(std::max(x[3], EMS_LOG_SIGMA_MIN), EMS_LOG_SIGMA_MAX);
@@ -41,10 +98,12 @@ LobeGeom geom(const double *x)
 	g.dsuv_dlu = clu ? 0 : g.suv;
 	g.dsuv_dlv = clv ? 0 : g.suv;
 	g.dsuv_drc = crc ? 0 : (1 - t * t) * eu * ev;
+	g.mu_ = moments(g.mu, eu, clu, W);
+	g.mv_ = moments(g.mv, ev, clv, H);
 	return g;
 }
 
-double phi(double z) { return 0.5 * std::erfc(-z * M_SQRT1_2); }
+double phi(double z) { return ncdf(z); }
 
 // Interval [w0, w1] of w with p + w e inside [0, W] x [0, H]; false if empty.
 bool clip_line(double pu, double pv, double eu, double ev, double W, double H, double *w0,
@@ -120,15 +179,15 @@ void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, d
 	if (jac)
 		std::fill(jac, jac + n * (size_t)(EMS_LOBE_PARAMS * n_lobes), 0.0);
 	for (int l = 0; l < n_lobes; l++) {
-		LobeGeom g = geom(x + EMS_LOBE_PARAMS * l);
+		LobeGeom g = geom(x + EMS_LOBE_PARAMS * l, p->mon_w, p->mon_h);
 		double *J = jac ? jac + (size_t)EMS_LOBE_PARAMS * l * n : nullptr;
+		const Mom &U = g.mu_, &V = g.mv_;
 		for (size_t k = 0; k < n; k++) {
 			const ems_sweep &sw = p->sweep[k];
 			double c = sw.du, s = sw.dv;
-			double v = c * c * (g.suu + EMS_BOX_VAR) + 2 * c * s * g.suv +
-				   s * s * (g.svv + EMS_BOX_VAR);
+			double v = c * c * U.V + 2 * c * s * g.suv + s * s * V.V;
 			double T2 = sw.sigma2 + v;
-			double r = g.mu * c + g.mv * s - sw.offset_px;
+			double r = U.E * c + V.E * s - sw.offset_px;
 			double q = r * r / (2 * T2);
 			if (q > 50 && !edge)
 				continue;
@@ -139,17 +198,16 @@ void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, d
 			pred[k] += g.A * f;
 			if (J) {
 				double gA = g.A * base;
-				double dr = -r / T2;                      // d ln R / d (mu.d)
+				double dr = -r / T2;                      // d ln R / d (E.d)
 				double dv = -0.5 / T2 + r * r / (2 * T2 * T2); // d ln R / d v
-				double dv_dlu = c * c * g.dsuu_dlu + 2 * c * s * g.dsuv_dlu;
-				double dv_dlv = s * s * g.dsvv_dlv + 2 * c * s * g.dsuv_dlv;
-				double dv_drc = 2 * c * s * g.dsuv_drc;
 				J[0 * n + k] = base;
-				J[1 * n + k] = gA * dr * c;
-				J[2 * n + k] = gA * dr * s;
-				J[3 * n + k] = gA * dv * dv_dlu;
-				J[4 * n + k] = gA * dv * dv_dlv;
-				J[5 * n + k] = gA * dv * dv_drc;
+				J[1 * n + k] = gA * (dr * c * U.dE_dm + dv * c * c * U.dV_dm);
+				J[2 * n + k] = gA * (dr * s * V.dE_dm + dv * s * s * V.dV_dm);
+				J[3 * n + k] = gA * (dr * c * U.dE_dl +
+						     dv * (c * c * U.dV_dl + 2 * c * s * g.dsuv_dlu));
+				J[4 * n + k] = gA * (dr * s * V.dE_dl +
+						     dv * (s * s * V.dV_dl + 2 * c * s * g.dsuv_dlv));
+				J[5 * n + k] = gA * dv * 2 * c * s * g.dsuv_drc;
 			}
 		}
 	}
@@ -232,6 +290,13 @@ extern "C" void ems_predict(const struct ems_problem *p, int n_lobes, const doub
 			    double *pred, double *jac)
 {
 	predict(p, n_lobes, x, pred, p->edge ? nullptr : jac, p->edge);
+}
+
+extern "C" void ems_moments(double m, double s, double L, double *E, double *V)
+{
+	Mom r = moments(m, s, false, L);
+	*E = r.E;
+	*V = r.V;
 }
 
 extern "C" double ems_rss(struct ems_solver *s, const struct ems_problem *p, int n_lobes,

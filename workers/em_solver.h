@@ -13,7 +13,11 @@
  * 1D convolution along d of the stripe with G conv box:
  *   R = gain * A * s_p / sqrt(s_p^2 + v) * exp(-(mu.d - s)^2 / (2 (s_p^2 + v)))
  *   v = d^T (Sigma + I/12) d
- * (the pixel box has covariance I/12). This is also what compositing uses
+ * (the pixel box has covariance I/12). For lobes narrower than a pixel the
+ * sum is a mixture over the few pixels the lobe touches; it is modelled by its
+ * moments: the mean and variance of the pixel centres under the lobe's
+ * per-axis pixel masses (ems_moments) replace mu and Sigma + I/12 on the
+ * diagonal (Sheppard: identical to 1e-8 for sigma >= 1 px). This is also what compositing uses
  * (workers/composite.h integrates G over monitor pixels), so a lobe narrower
  * than a pixel keeps its whole weight in both places.
  *
@@ -82,6 +86,13 @@ void ems_predict(const struct ems_problem *p, int n_lobes, const double *x, doub
  */
 int ems_refine(struct ems_solver *s, const struct ems_problem *p, int n_lobes, double *x,
 	       int max_iter, double *rss);
+
+/*
+ * The moments of pixel centres (i + 0.5) under the mass of N(m, s^2) in the
+ * pixels of [0, L): what a sweep sees of a lobe along one monitor axis
+ * (m and s^2 + 1/12 for s >= 1; the exact sums below).
+ */
+void ems_moments(double m, double s, double L, double *E, double *V);
 
 /* Weighted RSS of x without refining. */
 double ems_rss(struct ems_solver *s, const struct ems_problem *p, int n_lobes, const double *x);

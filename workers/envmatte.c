@@ -1,14 +1,18 @@
 #include "workers/envmatte.h"
 
 #include <errno.h>
+#include <limits.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "lib/exrio.h"
 #include "lib/log.h"
 #include "lib/parallel.h"
+#include "lib/rig.h"
 #ifdef EM_TRACE
 #include <stdio.h>
 #endif
@@ -430,6 +434,33 @@ static bool solve_centre(const struct em_sweepset *ss, const struct gpeaks *gp,
 	return true;
 }
 
+/*
+ * (mu, log s) whose pixel-centre moments (ems_moments) best match E and V:
+ * a grid over s and mu around E (the map is flat inside a pixel for small s,
+ * which is why the solver alone does not find it).
+ */
+static void invert_moments(double E, double V, double L, double *mu, double *ls)
+{
+	static const double sg[] = { 0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0 };
+	double best = INFINITY, bm = E, bs = 0.3;
+	for (int pass = 0; pass < 2; pass++) {
+		double c = bm, step = pass ? 0.02 : 0.1;
+		for (size_t i = 0; i < sizeof(sg) / sizeof(sg[0]); i++) {
+			if (pass && sg[i] != bs)
+				continue;
+			for (int j = -6; j <= 6; j++) {
+				double m = (pass ? c : E) + step * j, e, v;
+				ems_moments(m, sg[i], L, &e, &v);
+				double d = (e - E) * (e - E) + (v - V) * (v - V);
+				if (d < best)
+					best = d, bm = m, bs = sg[i];
+			}
+		}
+	}
+	*mu = bm;
+	*ls = log(bs);
+}
+
 /* Lobe parameters from one peak choice per group; false if not determined. */
 static bool lobe_from_peaks(const struct em_sweepset *ss, const struct gpeaks *gp,
 			    const int *choice, double *x, double *incons)
@@ -463,6 +494,15 @@ static bool lobe_from_peaks(const struct em_sweepset *ss, const struct gpeaks *g
 	x[1] = mu[0];
 	x[2] = mu[1];
 	params_from_cov(c[0], c[2], c[1], x);
+	/* narrow along an axis: the estimates are pixel-centre moments; invert them */
+	for (int ax = 0; ax < 2; ax++) {
+		double Vd = c[ax == 0 ? 0 : 2] + EMS_BOX_VAR;
+		if (Vd < 1.0) {
+			invert_moments(mu[ax], Vd, ax == 0 ? ss->mon_w : ss->mon_h, &x[1 + ax],
+				       &x[3 + ax]);
+			x[5] = 0;
+		}
+	}
 	return isfinite(x[0]) && x[0] > 0;
 }
 
@@ -914,4 +954,543 @@ void em_unpack(const float *px, struct em_fit *f)
 		lo->sigma_minor = q[6];
 		lo->theta = q[7];
 	}
+}
+
+/* ---- the stage over a capture set ----------------------------------------- */
+
+#define CHUNK_W 256
+
+static double now_s(void)
+{
+	struct timespec t;
+	clock_gettime(CLOCK_MONOTONIC, &t);
+	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+struct run_ctx {
+	const struct capture_set *cs;
+	const struct em_sweepset *ss;
+	const struct em_opts *o;
+	struct em_opts obg;             /* background pixels: one lobe */
+	const size_t *img_idx;          /* sweep k -> capture-set image */
+	size_t W, H;
+	size_t cx, cy, cw, ch;          /* the chunk */
+	size_t n_slots;
+	size_t *slot_px;                /* slot -> chunk pixel (y * cw + x) */
+	size_t *px_slot;                /* chunk pixel -> slot or SIZE_MAX */
+	signed char *role;              /* chunk pixel: -1 skip, 0 background, 1 object */
+	float *buf;                     /* n_slots x n x 3 */
+	const struct vt_image *alpha;
+	const float *black;             /* W x H x 3 or NULL */
+	struct vt_image *res;
+	struct em_work *work[64];
+	int fit_role;
+	pthread_mutex_t lock;
+	int rc;
+	struct vt_err err;
+};
+
+static void set_fail(struct run_ctx *c, int rc, const struct vt_err *e)
+{
+	pthread_mutex_lock(&c->lock);
+	if (!c->rc) {
+		c->rc = rc;
+		if (e)
+			c->err = *e;
+	}
+	pthread_mutex_unlock(&c->lock);
+}
+
+/* Read the chunk of sweep image k and scatter it into the slots. */
+static void read_sweeps(void *ctx, size_t begin, size_t end, int thread)
+{
+	struct run_ctx *c = ctx;
+	static const char *const rgb[3] = { "R", "G", "B" };
+	size_t n = c->ss->n;
+	for (size_t k = begin; k < end && !c->rc; k++) {
+		const struct cs_image *im = &c->cs->image[c->img_idx[k]];
+		struct vt_image reg = { 0 }, whole = { 0 };
+		struct vt_err e = { "" };
+		char path[PATH_MAX + 200];
+		int rc;
+		cs_path(c->cs, im->file, path, sizeof(path));
+		const float *src;
+		size_t stride;
+		if (im->linear_png) {
+			if ((rc = cs_read_image(c->cs, im, &whole, &e))) {
+				set_fail(c, rc, &e);
+				return;
+			}
+			src = whole.data + (c->cy * c->W + c->cx) * 3;
+			stride = c->W;
+		} else {
+			rc = exrio_read_region(path, rgb, 3, c->cx, c->cy, c->cw, c->ch, &reg, NULL, &e);
+			if (rc) {
+				set_fail(c, rc, &e);
+				return;
+			}
+			if (reg.width != c->cw || reg.height != c->ch) {
+				vt_errf(&e, -VT_EFORMAT, "envmatte: %s: region read returned %zux%zu", path,
+					reg.width, reg.height);
+				img_free(&reg);
+				set_fail(c, -VT_EFORMAT, &e);
+				return;
+			}
+			src = reg.data;
+			stride = c->cw;
+		}
+		for (size_t s = 0; s < c->n_slots; s++) {
+			size_t p = c->slot_px[s], x = p % c->cw, y = p / c->cw;
+			const float *v = src + (y * stride + x) * 3;
+			float *d = c->buf + (s * n + k) * 3;
+			d[0] = v[0];
+			d[1] = v[1];
+			d[2] = v[2];
+		}
+		img_free(&reg);
+		img_free(&whole);
+	}
+}
+
+static double alpha_at(const struct run_ctx *c, size_t gp)
+{
+	if (!c->alpha)
+		return 1;
+	double a = c->alpha->data[gp * c->alpha->channels];
+	return isfinite(a) ? fmin(fmax(a, 0), 1) : 1;
+}
+
+/*
+ * Straight-through position of chunk pixel (x, y) from the background fits
+ * within 3 px (local affine map; nearest when fewer than 3), with the mean
+ * background lobe size and amplitude. false if no background neighbour.
+ */
+static bool local_direct(const struct run_ctx *c, size_t x, size_t y, double D[2],
+			 double *sigma, double amp[3])
+{
+	double sx = 0, sy = 0, su = 0, sv = 0, sxx = 0, sxy = 0, syy = 0, sxu = 0, syu = 0,
+	       sxv = 0, syv = 0, ss = 0, sa[3] = { 0 }, best = INFINITY;
+	size_t m = 0;
+	for (long dy = -3; dy <= 3; dy++)
+		for (long dx = -3; dx <= 3; dx++) {
+			long xx = (long)x + dx, yy = (long)y + dy;
+			if (xx < 0 || yy < 0 || xx >= (long)c->cw || yy >= (long)c->ch)
+				continue;
+			size_t q = (size_t)yy * c->cw + (size_t)xx;
+			if (c->role[q] != 0)
+				continue;
+			const float *r = img_px(c->res, c->cx + (size_t)xx, c->cy + (size_t)yy);
+			if (r[17] < 1 || !(r[5] < 3))
+				continue;
+			double u = r[3], v = r[4], fx = (double)dx, fy = (double)dy;
+			sx += fx, sy += fy, su += u, sv += v;
+			sxx += fx * fx, sxy += fx * fy, syy += fy * fy;
+			sxu += fx * u, syu += fy * u, sxv += fx * v, syv += fy * v;
+			ss += r[5];
+			for (int ch = 0; ch < 3; ch++)
+				sa[ch] += r[ch];
+			double d2 = fx * fx + fy * fy;
+			if (d2 < best)
+				best = d2, D[0] = u, D[1] = v;
+			m++;
+		}
+	if (!m)
+		return false;
+	*sigma = ss / (double)m;
+	for (int ch = 0; ch < 3; ch++)
+		amp[ch] = sa[ch] / (double)m;
+	if (m >= 3) { /* [m sx sy; sx sxx sxy; sy sxy syy] [a0 a1 a2] = [su sxu syu] */
+		double A[3][3] = { { (double)m, sx, sy }, { sx, sxx, sxy }, { sy, sxy, syy } };
+		double B[3][3];
+		double bu[3] = { su, sxu, syu }, bv[3] = { sv, sxv, syv }, ku[3], kv[3];
+		memcpy(B, A, sizeof(A));
+		if (solve3(A, bu, ku) && solve3(B, bv, kv)) {
+			D[0] = ku[0];
+			D[1] = kv[0];
+		}
+	}
+	return true;
+}
+
+static void fit_slots(void *ctx, size_t begin, size_t end, int thread)
+{
+	struct run_ctx *c = ctx;
+	size_t n = c->ss->n;
+	struct em_work *w = c->work[thread];
+	float *y = malloc(n * 3 * sizeof(float));
+	double *pred = malloc(n * sizeof(double));
+	if (!y || !pred) {
+		set_fail(c, -ENOMEM, NULL);
+		goto out;
+	}
+	for (size_t s = begin; s < end; s++) {
+		size_t p = c->slot_px[s], x = p % c->cw, yy = p / c->cw;
+		if (c->role[p] != c->fit_role)
+			continue;
+		size_t gx = c->cx + x, gy = c->cy + yy, gp = gy * c->W + gx;
+		const float *src = c->buf + s * n * 3;
+		for (size_t i = 0; i < 3 * n; i++)
+			y[i] = src[i] - (c->black ? c->black[gp * 3 + i % 3] : 0.0f);
+		float *out = img_px(c->res, gx, gy);
+		double D[2] = { -1, -1 }, sig = 0.3, amp[3];
+		bool haveD = false;
+		double a = alpha_at(c, gp);
+		if (c->fit_role == 1 && c->alpha)
+			haveD = local_direct(c, x, yy, D, &sig, amp);
+		if (haveD && a < 1) { /* remove (1 - alpha) x the straight-through response */
+			struct em_lobe l = { { 1, 1, 1 }, D[0], D[1], fmax(sig, 0.05), fmax(sig, 0.05), 0 };
+			double xl[EMS_LOBE_PARAMS];
+			struct ems_problem pb = { n, c->ss->sweep, NULL, NULL, c->ss->mon_w,
+						  c->ss->mon_h, false };
+			em_params_from_lobe(&l, 1, xl);
+			pb.edge = near_edge(xl, 1, c->ss->mon_w, c->ss->mon_h);
+			ems_predict(&pb, 1, xl, pred, NULL);
+			for (size_t k = 0; k < n; k++)
+				for (int ch = 0; ch < 3; ch++)
+					y[3 * k + ch] -= (float)((1 - a) * amp[ch] * pred[k]);
+		}
+		struct em_fit f;
+		int rc = em_fit_pixel(c->ss, c->fit_role ? c->o : &c->obg, w, y, &f);
+		if (rc) {
+			set_fail(c, rc, NULL);
+			break;
+		}
+		if (c->fit_role == 0) { /* background: only where it looks through */
+			em_pack(&f, out);
+			if (f.count) {
+				out[18] = (float)f.lobe[0].u;
+				out[19] = (float)f.lobe[0].v;
+			}
+			/* keep the lobe in the channels for the neighbours, flagged by count */
+		} else {
+			em_pack(&f, out);
+			if (haveD) {
+				out[18] = (float)D[0];
+				out[19] = (float)D[1];
+			}
+		}
+		if (c->black)
+			for (int ch = 0; ch < 3; ch++)
+				out[20 + ch] = c->black[gp * 3 + ch];
+	}
+out:
+	free(y);
+	free(pred);
+}
+
+/* Cubic polynomial map (x, y) -> D fitted to the background pixels; fills unknown D. */
+static void global_direct(struct vt_image *res, const struct vt_image *alpha,
+			  const unsigned char *is_bg)
+{
+	size_t W = res->width, H = res->height;
+	enum { NT = 10 };
+	double sx = 2.0 / (double)W, sy = 2.0 / (double)H;
+	double coef[2][NT] = { { 0 } };
+	for (int pass = 0; pass < 2; pass++) {
+		static double M[NT][NT + 2];
+		memset(M, 0, sizeof(M));
+		size_t m = 0;
+		for (size_t p = 0; p < W * H; p++) {
+			const float *r = res->data + p * EM_CHANNELS;
+			if (!is_bg[p] || r[17] < 1 || !(r[18] >= 0))
+				continue;
+			double x = (double)(p % W) * sx - 1, y = (double)(p / W) * sy - 1;
+			double t[NT] = { 1, x, y, x * x, x * y, y * y, x * x * x, x * x * y, x * y * y,
+					 y * y * y };
+			if (pass) {
+				double eu = r[18], ev = r[19];
+				for (int i = 0; i < NT; i++)
+					eu -= coef[0][i] * t[i], ev -= coef[1][i] * t[i];
+				if (eu * eu + ev * ev > 9)
+					continue; /* outlier (another monitor, a reflection) */
+			}
+			for (int i = 0; i < NT; i++) {
+				for (int j = 0; j < NT; j++)
+					M[i][j] += t[i] * t[j];
+				M[i][NT] += t[i] * r[18];
+				M[i][NT + 1] += t[i] * r[19];
+			}
+			m++;
+		}
+		if (m < 3 * NT)
+			return;
+		for (int i = 0; i < NT; i++)
+			M[i][i] += 1e-9 * (M[0][0] + 1);
+		/* Gauss–Jordan on the normal equations, two right-hand sides */
+		for (int col = 0; col < NT; col++) {
+			int piv = col;
+			for (int r = col + 1; r < NT; r++)
+				if (fabs(M[r][col]) > fabs(M[piv][col]))
+					piv = r;
+			if (!(fabs(M[piv][col]) > 1e-300))
+				return;
+			for (int k = 0; k < NT + 2; k++) {
+				double t = M[col][k];
+				M[col][k] = M[piv][k];
+				M[piv][k] = t;
+			}
+			for (int r = 0; r < NT; r++) {
+				if (r == col)
+					continue;
+				double f = M[r][col] / M[col][col];
+				for (int k = col; k < NT + 2; k++)
+					M[r][k] -= f * M[col][k];
+			}
+		}
+		for (int i = 0; i < NT; i++) {
+			coef[0][i] = M[i][NT] / M[i][i];
+			coef[1][i] = M[i][NT + 1] / M[i][i];
+		}
+	}
+	for (size_t p = 0; p < W * H; p++) {
+		float *r = res->data + p * EM_CHANNELS;
+		if (is_bg[p] || r[18] >= 0 || is_bg[p] == 2)
+			continue;
+		if (alpha && alpha->data[p * alpha->channels] >= 1.0f)
+			continue;
+		double x = (double)(p % W) * sx - 1, y = (double)(p / W) * sy - 1;
+		double t[NT] = { 1, x, y, x * x, x * y, y * y, x * x * x, x * x * y, x * y * y,
+				 y * y * y };
+		double u = 0, v = 0;
+		for (int i = 0; i < NT; i++)
+			u += coef[0][i] * t[i], v += coef[1][i] * t[i];
+		if (isfinite(u) && isfinite(v) && u >= 0 && v >= 0) {
+			r[18] = (float)u;
+			r[19] = (float)v;
+		}
+	}
+}
+
+int em_run(const struct capture_set *cs, const struct vt_image *alpha, const struct em_opts *o,
+	   struct vt_image *result, struct vt_image *block_used, struct em_stats *stats,
+	   struct vt_err *err)
+{
+	struct em_opts def;
+	struct em_sweepset all = { 0 }, ss = { 0 };
+	struct ems_sweep *sw = NULL;
+	size_t *idx = NULL, *img_idx = NULL, *keep = NULL, nsel;
+	struct vt_image black = { 0 };
+	struct run_ctx c;
+	unsigned char *is_bg = NULL;
+	struct em_stats st = { 0 };
+	int rc = 0, nt;
+
+	memset(result, 0, sizeof(*result));
+	memset(block_used, 0, sizeof(*block_used));
+	memset(&c, 0, sizeof(c));
+	pthread_mutex_init(&c.lock, NULL);
+	if (!o) {
+		em_opts_default(&def);
+		o = &def;
+	}
+	size_t W = cs->width, H = cs->height;
+	if (alpha && (alpha->width != W || alpha->height != H))
+		return vt_errf(err, -VT_EFORMAT, "envmatte: alpha is %zux%zu, the capture set %zux%zu",
+			       alpha->width, alpha->height, W, H);
+	nsel = cs_select(cs, CS_SWEEP, &idx);
+	sw = calloc(nsel + 1, sizeof(*sw));
+	img_idx = calloc(nsel + 1, sizeof(size_t));
+	keep = calloc(nsel + 1, sizeof(size_t));
+	if (!idx || !sw || !img_idx || !keep) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	size_t n = 0;
+	for (size_t i = 0; i < nsel; i++) {
+		const struct cs_image *im = &cs->image[idx[i]];
+		if (im->monitor == RIG_BOTTOM)
+			continue;
+		sw[n].du = im->pat.dir[0];
+		sw[n].dv = im->pat.dir[1];
+		sw[n].offset_px = im->pat.offset_px;
+		sw[n].sigma2 = im->pat.sigma_px * im->pat.sigma_px;
+		sw[n].gain = (im->pat.c1[0] + im->pat.c1[1] + im->pat.c1[2]) / 3;
+		img_idx[n++] = idx[i];
+	}
+	double mw = (double)cs->monitor[RIG_BACK].width_px, mh = (double)cs->monitor[RIG_BACK].height_px;
+	if ((rc = em_sweepset_init(&all, sw, n, mw, mh, err)))
+		goto out;
+	/* speed/error settings: every sweep_step-th sweep of the chosen direction groups */
+	size_t nk = 0, step = o->sweep_step ? o->sweep_step : 1;
+	for (size_t g = 0; g < all.n_groups; g++) {
+		if (o->dir_mask && !(o->dir_mask & (1u << g)))
+			continue;
+		for (size_t i = all.group_start[g]; i < all.group_start[g + 1]; i++)
+			if ((i - all.group_start[g]) % step == 0)
+				keep[nk++] = all.order[i];
+	}
+	for (size_t i = 0; i < nk; i++) {
+		sw[i] = all.sweep[keep[i]];
+		keep[i] = img_idx[keep[i]];
+	}
+	memcpy(img_idx, keep, nk * sizeof(size_t));
+	if ((rc = em_sweepset_init(&ss, sw, nk, mw, mh, err)))
+		goto out;
+	st.n_sweeps = nk;
+	/* the black frame: black level and F */
+	size_t *bidx = NULL, nb = cs_select(cs, CS_BLACK, &bidx);
+	if (nb) {
+		rc = cs_read_image(cs, &cs->image[bidx[0]], &black, err);
+		free(bidx);
+		if (rc)
+			goto out;
+	} else {
+		free(bidx);
+	}
+	if ((rc = img_alloc(result, W, H, EM_CHANNELS, err)) ||
+	    (rc = img_alloc(block_used, (W + 7) / 8, (H + 7) / 8, 1, err)))
+		goto out;
+	for (size_t p = 0; p < W * H; p++) {
+		struct em_fit f = { 0 };
+		em_pack(&f, result->data + p * EM_CHANNELS);
+	}
+	/* roles: object (S > 0.5) and background pixels of blocks with an object pixel */
+	is_bg = calloc(W * H, 1);
+	if (!is_bg) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	for (size_t by = 0; by < block_used->height; by++)
+		for (size_t bx = 0; bx < block_used->width; bx++) {
+			bool obj = false;
+			for (size_t y = by * 8; y < by * 8 + 8 && y < H; y++)
+				for (size_t x = bx * 8; x < bx * 8 + 8 && x < W; x++) {
+					size_t p = y * W + x;
+					if (!alpha || (alpha->channels > 1
+							       ? alpha->data[p * alpha->channels + 1] > 0.5f
+							       : alpha->data[p] > 0.05f))
+						obj = true;
+				}
+			block_used->data[by * block_used->width + bx] = obj ? 1.0f : 0.0f;
+			st.n_blocks += obj;
+		}
+	nt = o->threads > 0 ? o->threads : par_threads();
+	if (nt > 64)
+		nt = 64;
+	c.cs = cs;
+	c.ss = &ss;
+	c.o = o;
+	c.obg = *o;
+	c.obg.max_lobes = 1;
+	c.img_idx = img_idx;
+	c.W = W;
+	c.H = H;
+	c.alpha = alpha;
+	c.black = black.data;
+	c.res = result;
+	for (int t = 0; t < nt; t++)
+		if (!(c.work[t] = em_work_new(&ss))) {
+			rc = -ENOMEM;
+			goto out;
+		}
+	/* chunk geometry: tile rows of the first sweep's file */
+	size_t th = 64;
+	{
+		char path[PATH_MAX + 200];
+		struct exrio_info info;
+		cs_path(cs, cs->image[img_idx[0]].file, path, sizeof(path));
+		if (!cs->image[img_idx[0]].linear_png && exrio_info(path, &info, NULL) == 0 &&
+		    info.tiled && info.tile_h)
+			th = info.tile_h;
+	}
+	size_t cwmax = CHUNK_W, chmax = th;
+	c.px_slot = malloc(cwmax * chmax * sizeof(size_t));
+	c.slot_px = malloc(cwmax * chmax * sizeof(size_t));
+	c.role = malloc(cwmax * chmax);
+	size_t bufn;
+	if (!img_mul_ok(cwmax * chmax, nk * 3, sizeof(float), &bufn) ||
+	    !(c.buf = malloc(bufn)) || !c.px_slot || !c.slot_px || !c.role) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	for (size_t cy = 0; cy < H; cy += chmax)
+		for (size_t cx = 0; cx < W; cx += cwmax) {
+			c.cx = cx;
+			c.cy = cy;
+			c.cw = cx + cwmax <= W ? cwmax : W - cx;
+			c.ch = cy + chmax <= H ? chmax : H - cy;
+			c.n_slots = 0;
+			for (size_t y = 0; y < c.ch; y++)
+				for (size_t x = 0; x < c.cw; x++) {
+					size_t gx = cx + x, gy = cy + y, gp = gy * W + gx, q = y * c.cw + x;
+					c.role[q] = -1;
+					if (block_used->data[(gy / 8) * block_used->width + gx / 8] < 0.5f)
+						continue;
+					bool obj = !alpha || (alpha->channels > 1
+								      ? alpha->data[gp * alpha->channels + 1] > 0.5f
+								      : alpha->data[gp] > 0.05f);
+					c.role[q] = obj ? 1 : 0;
+					is_bg[gp] = obj ? 0 : 1;
+					c.slot_px[c.n_slots++] = q;
+				}
+			if (!c.n_slots)
+				continue;
+			double t0 = now_s();
+			par_for(nk, 4, nt, read_sweeps, &c);
+			double t1 = now_s();
+			st.seconds_read += t1 - t0;
+			if (c.rc)
+				break;
+			c.fit_role = 0;
+			par_for(c.n_slots, 16, nt, fit_slots, &c);
+			c.fit_role = 1;
+			par_for(c.n_slots, 8, nt, fit_slots, &c);
+			st.seconds_fit += now_s() - t1;
+			if (c.rc)
+				break;
+			for (size_t s = 0; s < c.n_slots; s++) {
+				size_t q = c.slot_px[s];
+				const float *r = img_px(result, cx + q % c.cw, cy + q / c.cw);
+				if (c.role[q] == 0) {
+					st.n_background++;
+				} else {
+					st.n_object++;
+					st.lobes[(int)r[17] > 2 ? 2 : (int)r[17]]++;
+					st.n_saturated += r[16] == (float)EM_RESIDUAL_SATURATED;
+				}
+			}
+		}
+	if (c.rc) {
+		rc = c.rc;
+		if (err && c.err.msg[0])
+			*err = c.err;
+		else
+			vt_errf(err, rc, "envmatte: %s", vt_strerror(rc));
+		goto out;
+	}
+	/* background pixels carry no lobe in the result (their C is (1 - 0) B(D)) */
+	if (alpha) {
+		global_direct(result, alpha, is_bg);
+		for (size_t p = 0; p < W * H; p++)
+			if (is_bg[p]) {
+				float *r = result->data + p * EM_CHANNELS;
+				float du = r[18], dv = r[19], f0 = r[20], f1 = r[21], f2 = r[22];
+				struct em_fit f = { 0 };
+				em_pack(&f, r);
+				r[18] = du, r[19] = dv, r[20] = f0, r[21] = f1, r[22] = f2;
+			}
+	}
+out:
+	for (int t = 0; t < 64; t++)
+		em_work_free(c.work[t]);
+	free(c.buf);
+	free(c.px_slot);
+	free(c.slot_px);
+	free(c.role);
+	free(is_bg);
+	img_free(&black);
+	em_sweepset_free(&all);
+	em_sweepset_free(&ss);
+	free(sw);
+	free(idx);
+	free(img_idx);
+	free(keep);
+	pthread_mutex_destroy(&c.lock);
+	if (rc) {
+		img_free(result);
+		img_free(block_used);
+	}
+	if (stats)
+		*stats = st;
+	return rc;
 }

@@ -116,22 +116,39 @@ void em_lobe_from_params(const double *x, struct em_lobe *l);
 void em_params_from_lobe(const struct em_lobe *l, double A, double *x);
 
 /*
- * The stage over a capture set: fits every pixel with mask != 0 (mask:
- * width x height x 1, e.g. the silhouette from alpha.exr; NULL = every pixel
- * with a response), 8x8 blocks with no such pixel skipped, reading the sweeps
- * tile by tile. result: per pixel EM_CHANNELS floats (allocated here; free with
- * img_free), block_used: (W/8 x H/8) x 1 with 1 for the fitted blocks.
- * n_fitted (may be NULL) receives the number of fitted pixels.
+ * The stage over a capture set. alpha (W x H x 2: "A", "S" as from the alpha
+ * stage; NULL = fit every pixel with a response) selects the object pixels
+ * (S > 0.5); 8x8 blocks with none are skipped. In the stored blocks the
+ * background pixels (S = 0) are fitted with one lobe only to find where they
+ * look straight through (D); edge-band pixels (alpha < 1) have (1 - alpha) x
+ * the straight-through response (a lobe at D, D from the neighbouring
+ * background fits by a local affine map) subtracted before fitting, so that
+ * compositing's (1 - alpha) B term is not counted twice. Sweeps are read tile
+ * by tile (chunks of 256 x tile-height pixels), never whole stacks.
+ * result: W x H x EM_CHANNELS (allocated here; free with img_free);
+ * block_used: ceil(W/8) x ceil(H/8) x 1, 1 for the stored blocks. stats (may be
+ * NULL) receives counts.
  * Channels: per lobe i (0, 1) "g<i>.aR/aG/aB/u/v/smaj/smin/theta", then
  * "residual", "count", "Du", "Dv": where the pixel looks on the monitor
- * straight through (a smooth map fitted to the unoccluded pixels; -1 where
- * unknown), used by compositing for the (1 - alpha) B term, and "FR", "FG",
- * "FB": the pixel with the monitor black (the foreground F of compositing).
+ * straight through (-1 where unknown), used by compositing for the
+ * (1 - alpha) B term, and "FR", "FG", "FB": the pixel with the monitor black
+ * (the black image; 0 if the set has none), the foreground F of compositing.
  */
 #define EM_CHANNELS 23
 extern const char *const em_channel_names[EM_CHANNELS];
-int em_run(const struct capture_set *cs, const struct vt_image *mask, const struct em_opts *o,
-	   struct vt_image *result, struct vt_image *block_used, size_t *n_fitted,
+
+struct em_stats {
+	size_t n_sweeps;        /* sweeps used */
+	size_t n_object;        /* object pixels fitted */
+	size_t n_background;    /* background pixels fitted for D */
+	size_t n_blocks;        /* stored 8x8 blocks */
+	size_t lobes[3];        /* object pixels with 0, 1, 2 lobes */
+	size_t n_saturated;     /* object pixels unfittable (saturated) */
+	double seconds_read, seconds_fit;
+};
+
+int em_run(const struct capture_set *cs, const struct vt_image *alpha, const struct em_opts *o,
+	   struct vt_image *result, struct vt_image *block_used, struct em_stats *stats,
 	   struct vt_err *err);
 
 /* Pack/unpack one pixel of an EM_CHANNELS result. */

@@ -32,7 +32,7 @@
 #include "lib/rng.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/sensor.h"
-/* serve: tests/sim/serve.h (added when it lands) */
+#include "tests/sim/serve.h"
 #include "tests/sim/trace.h"
 #include "tests/sim/transport.h"
 #include "tests/sim/truth.h"
@@ -707,7 +707,7 @@ int main(int argc, char **argv)
 	}
 	cmd = argv[1];
 	if (!strcmp(cmd, "serve"))
-		return fprintf(stderr, "scansim serve: not built yet\n"), 2;
+		return serve_main(argc - 1, argv + 1);
 	if (!strcmp(cmd, "compare")) {
 		rc = cmd_compare(argc - 1, argv + 1, &err);
 		if (!rc)

@@ -321,21 +321,21 @@ int simbd_writer_open(const char *shm_name, size_t width, size_t height,
 	if (memcmp(hd->magic, SIMBD_MAGIC, 8) || hd->version != SIMBD_VERSION)
 		rc = vt_errf(err, -VT_EFORMAT, "backdrop writer: %s: not a vitrine backdrop v1",
 			     shm_name);
-	else if (hd->width != width || hd->height != height || hd->channels != 3 ||
-		 hd->format != SIMBD_FORMAT_F32)
+	else if ((width && hd->width != width) || (height && hd->height != height) ||
+		 hd->channels != 3 || hd->format != SIMBD_FORMAT_F32)
 		rc = vt_errf(err, -VT_ECONFIG, "backdrop writer: %s: is %ux%u, expected %zux%zu",
 			     shm_name, hd->width, hd->height, width, height);
 	else if ((size_t)hd->header_bytes + (size_t)hd->n_slots * hd->slot_bytes > w->map_bytes ||
 		 hd->n_slots != SIMBD_N_SLOTS || hd->header_bytes != SIMBD_HEADER_BYTES ||
-		 hd->slot_bytes < SIMBD_SLOT_HEADER + width * height * 12)
+		 hd->slot_bytes < SIMBD_SLOT_HEADER + (size_t)hd->width * hd->height * 12)
 		rc = vt_errf(err, -VT_EFORMAT, "backdrop writer: %s: bad slot layout", shm_name);
 	if (rc) {
 		munmap(w->map, w->map_bytes);
 		free(w);
 		return rc;
 	}
-	w->width = width;
-	w->height = height;
+	w->width = hd->width;
+	w->height = hd->height;
 	w->slot_bytes = hd->slot_bytes;
 	*out = w;
 	return 0;
@@ -361,6 +361,12 @@ int simbd_writer_publish(struct simbd_writer *w, const struct vt_image *img, uin
 	if (frame)
 		*frame = f;
 	return 0;
+}
+
+void simbd_writer_size(const struct simbd_writer *w, size_t *width, size_t *height)
+{
+	*width = w->width;
+	*height = w->height;
 }
 
 void simbd_writer_close(struct simbd_writer *w)

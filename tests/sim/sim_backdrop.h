@@ -78,13 +78,14 @@ void simbd_release(struct simbd *bd, struct simbd_snapshot *s);
 /* Fault: the panel keeps what it shows now until the fault ends. */
 void simbd_fault_frozen(struct simbd *bd, bool on);
 
-/* Writer side: open an existing segment, check it is width x height, publish frames. */
+/* Writer side: open an existing segment, check it is width x height (0, 0: any), publish frames. */
 struct simbd_writer;
 int simbd_writer_open(const char *shm_name, size_t width, size_t height,
 		      struct simbd_writer **out, struct vt_err *err);
 /* Publish img (width x height x 3); returns the new frame number via *frame (may be NULL). */
 int simbd_writer_publish(struct simbd_writer *w, const struct vt_image *img, uint64_t *frame,
 			 struct vt_err *err);
+void simbd_writer_size(const struct simbd_writer *w, size_t *width, size_t *height);
 void simbd_writer_close(struct simbd_writer *w);
 
 /* CLOCK_MONOTONIC now, ns. */

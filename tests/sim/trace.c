@@ -24,7 +24,9 @@
  *   microfacet, so the weight is G1(wi) <= 1. The coat is a rough dielectric
  *   interface over a Lambertian base; light is reflected by the coat with
  *   probability F, else scattered by the base (albedo), inter-reflection
- *   inside the coat ignored.
+ *   inside the coat ignored. Single scattering on the microsurface: light
+ *   that would scatter between microfacets is lost (about 7 % leaving glass
+ *   at normal incidence for alpha 0.25), never created.
  * - Diffuse vertices use next-event estimation to every light sphere
  *   (uniform cone sampling of the sphere, shadow rays blocked by any object
  *   surface, transparent or not, and by the monitors) and continue with a

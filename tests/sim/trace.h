@@ -73,6 +73,8 @@ bool trace_hits_object(const struct trace_world *w, struct vec3 org, struct vec3
 /*
  * Lat-long convention for environment maps: direction (x, y, z) lab frame,
  * z up; column u = (atan2(y, x) + pi) / (2 pi) * W, row v = acos(z) / pi * H.
+ * trace_envmap_uv() returns the fractions u / W and v / H, both in [0, 1]
+ * (it does not know the map's size): multiply by W and H for pixels.
  */
 void trace_envmap_uv(struct vec3 dir, double *u, double *v);
 

@@ -15,7 +15,7 @@
 #define TR_MAGIC "VTTRANS1"
 #define TR_VERSION 1
 
-/* On-disk header: 256 bytes, little-endian, CRC of the first 252 bytes last. */
+/* On-disk header: 256 bytes, little-endian; header_crc (offset 248) covers bytes 0-247. */
 struct tr_header {
 	char magic[8];
 	uint32_t version, header_bytes;

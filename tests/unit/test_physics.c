@@ -737,9 +737,120 @@ static void test_hits_object(void)
 	rng_seed(&rng, 1);
 	trace_ray(w, v3(0, -650, 45), v3(0, 1, 0), (double[]){ 1, 1, 1 }, &rng, collect, hs);
 	CHECK(hs->n == 1 && hs->h[0].kind == TRACE_BACK && fabs(hs->h[0].w[0] - 1) < 1e-15);
+	trace_world_free(w);
+	/*
+	 * The bottom monitor turns with the turntable: at 90 degrees the lab point
+	 * (10, 20, 0) is the turntable point Rz(-90) (10, 20) = (20, -10), which at
+	 * angle 0 is pixel ((20 + 240) / 0.75, (135 + 10) / 0.75).
+	 */
+	st.turntable_deg = 90;
+	CHECK_OK(trace_world_new(&st, &w, NULL));
+	hs->n = 0;
+	trace_ray(w, v3(10, 20, 100), v3(0, 0, -1), (double[]){ 1, 1, 1 }, &rng, collect, hs);
+	CHECK(hs->n == 1 && hs->h[0].kind == TRACE_BOTTOM);
+	CHECK_NEAR(hs->h[0].u, 260 / 0.75, 1e-9);
+	CHECK_NEAR(hs->h[0].v, 145 / 0.75, 1e-9);
+	/* from below, the back of the panel is felt */
+	hs->n = 0;
+	trace_ray(w, v3(10, 20, -100), v3(0, 0, 1), (double[]){ 1, 1, 1 }, &rng, collect, hs);
+	CHECK(hs->n == 0);
 	free(hs);
 	trace_world_free(w);
 	scene_free(s);
+}
+
+/*
+ * Rough glass (GGX alpha 0.25, the frosted scene) scatters a lobe around the
+ * smooth refraction direction: wide (degrees to tens of degrees) but centred,
+ * and never creates energy. It loses some: the single-scattering microfacet
+ * model (Walter et al. 2007) drops light that would scatter more than once
+ * on the microsurface, about 1 % entering and 7 % leaving glass at normal
+ * incidence for alpha 0.25, so about 9 % through the sphere.
+ */
+static void test_rough_glass_lobe(void)
+{
+	struct scene *s = load("tests/sim/scenes/frosted.json");
+	struct vt_image env = { 4, 2, 3, NULL };
+	static const double one[3] = { 1, 1, 1 };
+	struct rng rng;
+	rng_seed(&rng, 31);
+	if (!s)
+		return;
+	struct trace_world *w = world(s, NULL, 0, &env, 0, 64);
+	/* through the centre: the smooth sphere would send it straight on */
+	double energy = 0, mean_cos = 0, wsum = 0;
+	int n = 4000;
+	struct hits *hs = calloc(1, sizeof(*hs));
+	for (int i = 0; i < n; i++) {
+		hs->n = 0;
+		trace_ray(w, v3(0, -650, 45), v3(0, 1, 0), one, &rng, collect, hs);
+		for (int j = 0; j < hs->n; j++) {
+			energy += hs->h[j].w[0] / n;
+			if (hs->h[j].dir.y > 0) {
+				mean_cos += hs->h[j].w[0] * hs->h[j].dir.y;
+				wsum += hs->h[j].w[0];
+			}
+		}
+	}
+	mean_cos /= wsum;
+	double spread = acos(mean_cos) / DEGR;
+	printf("  frosted: energy %.4f, forward lobe mean angle %.1f deg\n", energy, spread);
+	CHECK(energy > 0.87 && energy < 0.95);
+	CHECK(spread > 5 && spread < 45);
+	free(hs);
+	trace_world_free(w);
+	scene_free(s);
+}
+
+/* A glossy coat over a black base reflects exactly the dielectric Fresnel fraction. */
+static void test_glossy_coat_fresnel(void)
+{
+	struct scene *s = box_scene(-300, 300, -300, 300, -2, 0,
+				    "{\"type\": \"diffuse\", \"albedo\": [0, 0, 0], \"coat_ior\": 1.5, "
+				    "\"coat_roughness\": 0.02}");
+	struct vt_image env = { 4, 2, 3, NULL };
+	static const double one[3] = { 1, 1, 1 };
+	struct rng rng;
+	rng_seed(&rng, 41);
+	if (!s)
+		return;
+	struct trace_world *w = world(s, NULL, 0, &env, 0, 16);
+	for (int deg = 0; deg <= 60; deg += 30) {
+		double ti = deg * DEGR, e = 0;
+		int n = 20000;
+		struct hits *hs = calloc(1, sizeof(*hs));
+		for (int i = 0; i < n; i++) {
+			hs->n = 0;
+			trace_ray(w, v3(0, -100 * sin(ti), 100 * cos(ti)), v3(0, sin(ti), -cos(ti)), one, &rng,
+				  collect, hs);
+			for (int j = 0; j < hs->n; j++)
+				e += hs->h[j].w[0] / n;
+		}
+		/* nearly smooth coat: a Bernoulli(F) estimate, 4 sigma */
+		double F = fresnel_trig(ti, 1, 1.5), sig = sqrt(F * (1 - F) / n);
+		CHECK_NEAR(e, F, 4 * sig + 2e-3 * F);
+		free(hs);
+	}
+	trace_world_free(w);
+	scene_free(s);
+}
+
+/* The lat-long convention of trace.h: u = (atan2(y, x) + pi) / 2 pi, v = acos(z) / pi. */
+static void test_envmap_convention(void)
+{
+	double u, v;
+	trace_envmap_uv(v3(1, 0, 0), &u, &v);
+	CHECK_NEAR(u, 0.5, 1e-15);
+	CHECK_NEAR(v, 0.5, 1e-15);
+	trace_envmap_uv(v3(0, -1, 0), &u, &v);
+	CHECK_NEAR(u, 0.25, 1e-15);
+	trace_envmap_uv(v3(0, 0, 1), &u, &v);
+	CHECK_NEAR(v, 0, 1e-15);
+	trace_envmap_uv(v3(0, 0, -2), &u, &v); /* not unit: normalised */
+	CHECK_NEAR(v, 1, 1e-15);
+	trace_envmap_uv(v3(1, 1, sqrt(2.0)), &u, &v);
+	CHECK_NEAR(u, 0.625, 1e-15);
+	CHECK_NEAR(v, 0.25, 1e-15);
 }
 
 int main(int argc, char **argv)
@@ -754,8 +865,11 @@ int main(int argc, char **argv)
 	RUN(test_lambert_cos_over_r2);
 	RUN(test_nested_media_beer);
 	RUN(test_thin_walls_no_acne);
+	RUN(test_rough_glass_lobe);
+	RUN(test_glossy_coat_fresnel);
 	RUN(test_energy_per_ray);
 	RUN(test_determinism);
 	RUN(test_hits_object);
+	RUN(test_envmap_convention);
 	return check_done();
 }

@@ -1,0 +1,62 @@
+/*
+ * envmap — lat-long HDR environment maps and their prefiltered pyramid, so
+ * that convolving a Gaussian lobe of any width with the map costs O(1)
+ * (paper eq. 7).
+ *
+ * Convention (tests/sim/trace.h trace_envmap_uv): direction (x, y, z) in the
+ * lab frame, z up; column u = (atan2(y, x) + pi) / (2 pi) * W, row
+ * v = acos(z) / pi * H; pixel centres at half-integers; longitude wraps,
+ * latitude clamps. Level 0 looked up bilinearly is exactly the simulator's
+ * truth_envmap_lookup.
+ *
+ * Pyramid: level l+1 is level l blurred by the separable binomial [1 3 3 1] / 8
+ * and halved (wrapping in u, clamped in v) down to 1 x 1 (a side already 1
+ * stays 1), so level l approximates the map convolved with a Gaussian of
+ * about 2^l / 2 texels of level 0. A lobe of angular standard deviation s
+ * (radians) is read at the fractional level log2(2 s / texel), texel = pi / H,
+ * trilinearly; an anisotropic lobe takes up to ENV_MAX_TAPS taps along its major
+ * axis at the level of its minor axis. The lat-long stretch towards the poles
+ * is not compensated (lobes there come out a little wider in longitude).
+ *
+ * Any size from 1 x 1 up is accepted; non-finite or negative texels are
+ * clamped to 0 when loading, so an odd map gives an odd picture, never NaN.
+ */
+#ifndef VT_ENVMAP_H
+#define VT_ENVMAP_H
+
+#include <stddef.h>
+
+#include "lib/error.h"
+#include "lib/image.h"
+#include "lib/vecmath.h"
+
+#define ENV_MAX_LEVELS 24
+#define ENV_MAX_TAPS 7
+
+struct env_map {
+	size_t n_levels;
+	struct vt_image level[ENV_MAX_LEVELS]; /* RGB; owned */
+};
+
+/* An oriented Gaussian lobe on the sphere. */
+struct env_lobe {
+	struct vec3 centre;     /* unit direction, lab frame */
+	struct vec3 major;      /* unit, perpendicular to centre */
+	double sigma_major;     /* radians, >= sigma_minor */
+	double sigma_minor;     /* radians, >= 0 (0: a single direction) */
+};
+
+/* Build the pyramid from an image (1 or >= 3 channels; the first 3 are RGB). */
+int env_init(struct env_map *m, const struct vt_image *img, struct vt_err *err);
+/* Load a lat-long EXR (any channels named R, G, B) and build the pyramid. */
+int env_load(const char *path, struct env_map *m, struct vt_err *err);
+void env_free(struct env_map *m);
+
+/* Bilinear lookup at level 0 (the map itself) in direction d. */
+void env_lookup(const struct env_map *m, struct vec3 d, double rgb[3]);
+/* Trilinear lookup at fractional level (clamped to the pyramid). */
+void env_lookup_level(const struct env_map *m, struct vec3 d, double level, double rgb[3]);
+/* The lobe convolved with the map, normalised (a unit-integral lobe): O(1). */
+void env_gauss(const struct env_map *m, const struct env_lobe *g, double rgb[3]);
+
+#endif

@@ -1,0 +1,64 @@
+#!/bin/sh
+# The demo plan end to end: scansim serve + scannerd in a private network
+# namespace; `scanctl watch` follows the scan to its end; the spool holds
+# every capture the plan names, each a readable tiled half EXR whose radiance
+# matches scansim's truth for that rig state within the noise model, plus a
+# captures.json per viewpoint.
+T_NAME=daemon_demo
+. tests/integration/daemon_lib.inc
+vt_enter_netns "$@"
+vt_setup
+vt_sim_start etc/plans/demo.json
+vt_conf
+vt_daemon_start
+
+out=$(ctl start demo) && ok start || fail start "$out"
+timeout 600 "$BIN/scanctl" --socket "$W/ctl.sock" watch > "$W/watch.out" 2>&1
+rc=$?
+[ $rc -eq 0 ] && grep -q "done" "$W/watch.out" && ok watch_exits_done || { fail watch_exits_done "rc $rc"; tail -5 "$W/watch.out"; }
+grep -q "ETA" "$W/watch.out" && ok watch_shows_eta || fail watch_shows_eta
+
+S=$(ls -d "$W"/spool/*-demo | head -n1)
+n_exr=$(find "$S/captures" -name '*.exr' | wc -l)
+want=$(ctl status --json | jq -r .images_expected)
+[ "$n_exr" -eq "$want" ] && [ "$want" -eq 672 ] && ok all_captures || fail all_captures "$n_exr of $want"
+n_cs=$(find "$S/captures" -name captures.json | wc -l)
+[ "$n_cs" -eq 24 ] && ok captures_json_per_viewpoint || fail captures_json_per_viewpoint "$n_cs"
+[ -z "$(find "$S" -name '*.tmp')" ] && ok no_temp_files || fail no_temp_files
+# every file the captures.json files name exists
+missing=0
+for cs in $(find "$S/captures" -name captures.json); do
+    d=$(dirname "$cs")
+    for f in $(jq -r '.images[].file' "$cs"); do [ -f "$d/$f" ] || missing=$((missing + 1)); done
+done
+[ $missing -eq 0 ] && ok captures_json_files_exist || fail captures_json_files_exist "$missing missing"
+# tiled half RGB, readable by OpenEXR's own tool
+h=$(exrheader "$S/captures/p002/c4/sweep-v-002.exr" 2>&1)
+echo "$h" | grep -q "16-bit floating-point" && echo "$h" | grep -q "tiledimage" &&
+    ok exr_tiled_half || fail exr_tiled_half
+[ "$(status_field state)" = done ] && ok state_done || fail state_done
+
+# radiance against the simulator's truth for that rig state (HDR sweep, single-exposure backdrop)
+"$BIN/scansim" render --scene beer --size "$SIZE" --spp 4 --spp-edge 4 --cache "$W/cache" \
+    --camera 0 --turntable-deg 90 --pattern "sweep:dir=1,0:offset=420:sigma=24" \
+    --out "$W/truth-sweep.exr" >/dev/null 2>&1
+p=$("$BIN/scansim" compare "$S/captures/p001/c0/sweep-h-003.exr" "$W/truth-sweep.exr" | sed -n 's/.*psnr_db \([0-9.]*\).*/\1/p')
+echo "    HDR sweep capture vs truth: PSNR $p dB"
+[ -n "$p" ] && [ "$(echo "$p > 35" | bc)" = 1 ] && ok hdr_radiance_matches_truth || fail hdr_radiance_matches_truth "psnr $p"
+bd="sinusoid:wavelength=61:dir=0.6,0.8:phase=1.0472:c0=0,0,0:c1=1,1,1"
+"$BIN/scansim" render --scene beer --size "$SIZE" --spp 4 --spp-edge 4 --cache "$W/cache" \
+    --camera 0 --turntable-deg 90 --pattern "$bd" --pattern-bottom "$bd" \
+    --out "$W/truth-bd.exr" >/dev/null 2>&1
+p=$("$BIN/scansim" compare "$S/captures/p001/c0/backdrop-1.exr" "$W/truth-bd.exr" | sed -n 's/.*psnr_db \([0-9.]*\).*/\1/p')
+echo "    single-exposure backdrop capture vs truth: PSNR $p dB"
+[ -n "$p" ] && [ "$(echo "$p > 30" | bc)" = 1 ] && ok backdrop_radiance_matches_truth || fail backdrop_radiance_matches_truth "psnr $p"
+
+# the journal replays: a restarted daemon sees the scan as done and starts nothing
+vt_daemon_stop
+vt_daemon_start
+st=$(ctl list | grep -- "-demo" | awk '{print $3}')
+[ "$st" = done ] && ok journal_says_done || fail journal_says_done "$st"
+[ "$(status_field state)" = idle ] && ok no_resume_of_done_scan || fail no_resume_of_done_scan
+vt_daemon_stop
+vt_sim_stop
+[ "$failures" -eq 0 ]

@@ -1,0 +1,463 @@
+#include "tests/sim/serve.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <getopt.h>
+#include <pthread.h>
+#include <math.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <jansson.h>
+
+#include "daemon/plan.h"
+#include "lib/atomic_file.h"
+#include "lib/log.h"
+#include "lib/rng.h"
+#include "lib/rig.h"
+#include "tests/sim/scene.h"
+#include "tests/sim/sim_backdrop.h"
+#include "tests/sim/sim_camera.h"
+#include "tests/sim/sim_faults.h"
+#include "tests/sim/sim_lights.h"
+#include "tests/sim/sim_turntable.h"
+#include "tests/sim/transport.h"
+
+struct serve_args {
+	const char *rig_path, *scene_arg, *faults, *ready, *cache, *plan, *shm_prefix, *control;
+	const char *arcs, *rtu;
+	char scene_path[1024];
+	double time_scale, quantum;
+	size_t width, height;
+	int spp, spp_edge, threads;
+	uint64_t seed;
+	bool noise, precompute, no_usb;
+};
+
+struct serve {
+	struct serve_args a;
+	struct rig rig;
+	struct scene *scene;
+	struct simtt *tt[2];            /* object, lights */
+	struct simbd *bd[RIG_MAX_MONITORS];
+	struct simlight *lights;
+	struct simcam_world *world;
+	struct simcam *cam[RIG_MAX_CAMERAS];
+	struct simfault *faults;
+	char shm_prefix[96], control[108];
+	bool ready_written;
+};
+
+static void usage(FILE *f)
+{
+	fputs("usage: scansim serve --scene NAME|FILE [options]\n"
+	      "  --rig FILE          rig (etc/rig-sim.json)\n"
+	      "  --time-scale F      motion, settle, warm-up, latency and exposure times x F (1)\n"
+	      "  --faults FILE       fault schedule (tests/sim/sim_faults.h)\n"
+	      "  --ready-file PATH   endpoints as JSON once everything listens\n"
+	      "  --size WxH          resample every camera (tests: 64x48)\n"
+	      "  --spp N --spp-edge N --seed N --threads N   tracing (as scansim render)\n"
+	      "  --cache DIR         transport cache (.cache/transport)\n"
+	      "  --plan FILE         light arc angles from the plan; with --precompute, trace\n"
+	      "                      every position of the plan before becoming ready\n"
+	      "  --arcs A,B,...      light arc angles traced (default: the plan's, else 0)\n"
+	      "  --angle-quantum D   turntable angles are rendered rounded to D degrees (0.1)\n"
+	      "  --no-noise          sensor noise off\n"
+	      "  --shm-prefix P      backdrop segments P-back, P-bottom (/vitrine-sim<pid>)\n"
+	      "  --control PATH      control socket ($TMPDIR/scansim-<pid>.sock)\n"
+	      "  --rtu object|lights serve that turntable as Modbus RTU on a pseudo-terminal\n"
+	      "  --no-usb            no light array (and no umockdev preload)\n",
+	      f);
+}
+
+enum {
+	O_RIG = 1000, O_SCENE, O_SCALE, O_FAULTS, O_READY, O_SIZE, O_SPP, O_SPP_EDGE, O_SEED,
+	O_THREADS, O_CACHE, O_PLAN, O_ARCS, O_QUANTUM, O_NO_NOISE, O_NOISE, O_SHM, O_CONTROL,
+	O_RTU, O_NO_USB, O_PRECOMPUTE, O_HELP
+};
+
+static int parse_args(int argc, char **argv, struct serve_args *a, struct vt_err *err)
+{
+	static const struct option opts[] = {
+		{ "rig", required_argument, 0, O_RIG },
+		{ "scene", required_argument, 0, O_SCENE },
+		{ "time-scale", required_argument, 0, O_SCALE },
+		{ "faults", required_argument, 0, O_FAULTS },
+		{ "ready-file", required_argument, 0, O_READY },
+		{ "size", required_argument, 0, O_SIZE },
+		{ "spp", required_argument, 0, O_SPP },
+		{ "spp-edge", required_argument, 0, O_SPP_EDGE },
+		{ "seed", required_argument, 0, O_SEED },
+		{ "threads", required_argument, 0, O_THREADS },
+		{ "cache", required_argument, 0, O_CACHE },
+		{ "plan", required_argument, 0, O_PLAN },
+		{ "arcs", required_argument, 0, O_ARCS },
+		{ "angle-quantum", required_argument, 0, O_QUANTUM },
+		{ "no-noise", no_argument, 0, O_NO_NOISE },
+		{ "noise", no_argument, 0, O_NOISE },
+		{ "shm-prefix", required_argument, 0, O_SHM },
+		{ "control", required_argument, 0, O_CONTROL },
+		{ "rtu", required_argument, 0, O_RTU },
+		{ "no-usb", no_argument, 0, O_NO_USB },
+		{ "precompute", no_argument, 0, O_PRECOMPUTE },
+		{ "help", no_argument, 0, O_HELP },
+		{ 0, 0, 0, 0 },
+	};
+	int c;
+	char *end;
+
+	memset(a, 0, sizeof(*a));
+	a->rig_path = "etc/rig-sim.json";
+	a->cache = ".cache/transport";
+	a->time_scale = 1;
+	a->seed = 1;
+	a->noise = true;
+	a->quantum = 0.1;
+	optind = 1;
+	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+		errno = 0;
+		end = NULL;
+		switch (c) {
+		case O_RIG: a->rig_path = optarg; break;
+		case O_SCENE: a->scene_arg = optarg; break;
+		case O_SCALE: a->time_scale = strtod(optarg, &end); break;
+		case O_FAULTS: a->faults = optarg; break;
+		case O_READY: a->ready = optarg; break;
+		case O_SIZE:
+			if (sscanf(optarg, "%zux%zu", &a->width, &a->height) != 2 || !a->width ||
+			    !a->height)
+				return vt_errf(err, -VT_EUSAGE, "--size %s: expected WxH", optarg);
+			break;
+		case O_SPP: a->spp = (int)strtol(optarg, &end, 10); break;
+		case O_SPP_EDGE: a->spp_edge = (int)strtol(optarg, &end, 10); break;
+		case O_SEED: a->seed = strtoull(optarg, &end, 10); break;
+		case O_THREADS: a->threads = (int)strtol(optarg, &end, 10); break;
+		case O_CACHE: a->cache = optarg; break;
+		case O_PLAN: a->plan = optarg; break;
+		case O_ARCS: a->arcs = optarg; break;
+		case O_QUANTUM: a->quantum = strtod(optarg, &end); break;
+		case O_NO_NOISE: a->noise = false; break;
+		case O_NOISE: a->noise = true; break;
+		case O_SHM: a->shm_prefix = optarg; break;
+		case O_CONTROL: a->control = optarg; break;
+		case O_RTU:
+			if (strcmp(optarg, "object") && strcmp(optarg, "lights"))
+				return vt_errf(err, -VT_EUSAGE, "--rtu %s: object or lights", optarg);
+			a->rtu = optarg;
+			break;
+		case O_NO_USB: a->no_usb = true; break;
+		case O_PRECOMPUTE: a->precompute = true; break;
+		case O_HELP: usage(stdout); exit(0);
+		default: usage(stderr); return -VT_EUSAGE;
+		}
+		if (end && (*end || errno))
+			return vt_errf(err, -VT_EUSAGE, "--%s %s: not a number", opts[c - O_RIG].name,
+				       optarg);
+	}
+	if (optind < argc)
+		return vt_errf(err, -VT_EUSAGE, "unexpected argument \"%s\"", argv[optind]);
+	if (!a->scene_arg)
+		return vt_errf(err, -VT_EUSAGE, "serve needs --scene");
+	if (!(a->time_scale > 0 && a->time_scale <= 1e3))
+		return vt_errf(err, -VT_EUSAGE, "--time-scale %g: must be in (0, 1000]", a->time_scale);
+	if (!(a->quantum > 0 && a->quantum <= 10))
+		return vt_errf(err, -VT_EUSAGE, "--angle-quantum %g: must be in (0, 10]", a->quantum);
+	if (a->spp < 0 || a->spp_edge < 0 || a->threads < 0)
+		return vt_errf(err, -VT_EUSAGE, "--spp, --spp-edge, --threads: must be >= 0");
+	if (strchr(a->scene_arg, '/') || strstr(a->scene_arg, ".json"))
+		snprintf(a->scene_path, sizeof(a->scene_path), "%s", a->scene_arg);
+	else
+		snprintf(a->scene_path, sizeof(a->scene_path), "tests/sim/scenes/%s.json",
+			 a->scene_arg);
+	return 0;
+}
+
+/* The full command line of this process, for re-executing it under the preload. */
+static char **own_argv(void)
+{
+	static char buf[16384];
+	static char *argv[256];
+	int fd = open("/proc/self/cmdline", O_RDONLY | O_CLOEXEC);
+	ssize_t n = fd >= 0 ? read(fd, buf, sizeof(buf) - 1) : -1;
+	if (fd >= 0)
+		close(fd);
+	if (n <= 0)
+		return NULL;
+	buf[n] = 0;
+	int k = 0;
+	for (ssize_t i = 0; i < n && k < 255; i += (ssize_t)strlen(buf + i) + 1)
+		argv[k++] = buf + i;
+	argv[k] = NULL;
+	return argv;
+}
+
+static void hook_prefetch(void *ctx, double angle_deg)
+{
+	simcam_prefetch(ctx, angle_deg);
+}
+
+static int parse_arcs(const char *s, double *arc, size_t *n, struct vt_err *err)
+{
+	char *end;
+	*n = 0;
+	while (*s) {
+		if (*n >= SIMCAM_MAX_ARC)
+			return vt_errf(err, -VT_EUSAGE, "--arcs: at most %d angles", SIMCAM_MAX_ARC);
+		errno = 0;
+		arc[(*n)++] = strtod(s, &end);
+		if (end == s || errno || (*end && *end != ','))
+			return vt_errf(err, -VT_EUSAGE, "--arcs %s: expected A,B,...", s);
+		s = *end ? end + 1 : end;
+	}
+	return *n ? 0 : vt_errf(err, -VT_EUSAGE, "--arcs: empty");
+}
+
+static json_t *ready_json(struct serve *sv)
+{
+	json_t *o = json_pack("{s:i,s:f}", "pid", (int)getpid(), "time_scale", sv->a.time_scale);
+	json_t *cams = json_array();
+	for (size_t i = 0; i < sv->rig.n_cameras; i++)
+		json_array_append_new(cams, json_pack("{s:s,s:s,s:i,s:i}", "serial",
+			sv->rig.cam[i].serial, "address", sv->rig.cam[i].address, "width",
+			(int)sv->rig.cam[i].width, "height", (int)sv->rig.cam[i].height));
+	json_object_set_new(o, "cameras", cams);
+	json_t *tts = json_object();
+	for (int i = 0; i < 2; i++)
+		if (sv->tt[i])
+			json_object_set_new(tts, i ? "lights" : "object",
+					    json_string(simtt_endpoint(sv->tt[i])));
+	json_object_set_new(o, "turntables", tts);
+	if (sv->lights) {
+		char node[64], env[1024], id[8];
+		const char *dir = simlight_testbed_dir(sv->lights);
+		snprintf(env, sizeof(env), "LD_PRELOAD=libumockdev-preload.so.0 UMOCKDEV_DIR=%s", dir);
+		json_t *la = json_pack("{s:s,s:s,s:s}", "umockdev_dir", dir, "devnode",
+				       simlight_devnode(sv->lights, node, sizeof(node)), "env", env);
+		snprintf(id, sizeof(id), "%04x", sv->rig.light_vid ? sv->rig.light_vid : 0x16c0);
+		json_object_set_new(la, "vid", json_string(id));
+		snprintf(id, sizeof(id), "%04x", sv->rig.light_pid ? sv->rig.light_pid : 0x05dc);
+		json_object_set_new(la, "pid", json_string(id));
+		json_object_set_new(o, "light_array", la);
+	}
+	json_t *bds = json_array();
+	for (size_t m = 0; m < sv->rig.n_monitors; m++)
+		if (sv->bd[m])
+			json_array_append_new(bds, json_pack("{s:s,s:s,s:i,s:i,s:I}", "monitor",
+				sv->rig.mon[m].name, "shm", simbd_name(sv->bd[m]), "width",
+				(int)sv->rig.mon[m].width_px, "height", (int)sv->rig.mon[m].height_px,
+				"latency_ns", (json_int_t)simbd_latency_ns(sv->bd[m])));
+	json_object_set_new(o, "backdrops", bds);
+	if (sv->control[0])
+		json_object_set_new(o, "control", json_string(sv->control));
+	return o;
+}
+
+static void stop_all(struct serve *sv)
+{
+	simfault_stop(sv->faults);
+	sv->faults = NULL;
+	for (size_t i = 0; i < RIG_MAX_CAMERAS; i++) {
+		simcam_stop(sv->cam[i]);
+		sv->cam[i] = NULL;
+	}
+	for (int i = 0; i < 2; i++)
+		if (sv->tt[i])
+			simtt_set_move_hook(sv->tt[i], NULL, NULL);
+	simcam_world_free(sv->world);
+	sv->world = NULL;
+	simlight_stop(sv->lights);
+	sv->lights = NULL;
+	for (int m = 0; m < RIG_MAX_MONITORS; m++) {
+		simbd_destroy(sv->bd[m]);
+		sv->bd[m] = NULL;
+	}
+	for (int i = 0; i < 2; i++) {
+		simtt_stop(sv->tt[i]);
+		sv->tt[i] = NULL;
+	}
+	scene_free(sv->scene);
+	sv->scene = NULL;
+	if (sv->ready_written)
+		unlink(sv->a.ready);
+}
+
+static int start_all(struct serve *sv, struct vt_err *err)
+{
+	struct serve_args *a = &sv->a;
+	struct plan plan;
+	bool have_plan = false;
+	int rc;
+
+	if ((rc = rig_load(a->rig_path, &sv->rig, err)))
+		return rc;
+	for (size_t i = 0; a->width && i < sv->rig.n_cameras; i++)
+		if ((rc = rig_camera_resize(&sv->rig.cam[i], a->width, a->height, err)))
+			return rc;
+	if ((rc = scene_load(a->scene_path, &sv->scene, err)))
+		return rc;
+	if (a->plan) {
+		if ((rc = plan_load(a->plan, &plan, err)))
+			return rc;
+		have_plan = true;
+	}
+
+	/* turntables */
+	const struct rig_turntable *rt[2] = { &sv->rig.object_tt, &sv->rig.light_tt };
+	static const char *const names[2] = { "object", "lights" };
+	for (int i = 0; i < 2; i++) {
+		struct simtt_opts o = { .name = names[i], .rig = *rt[i], .time_scale = a->time_scale,
+					.seed = rng_hash(a->seed, (uint64_t)i), .powerup_deg = -1 };
+		o.rtu_pty = (a->rtu && !strcmp(a->rtu, names[i])) ||
+			    !strcmp(rt[i]->protocol, "modbus-rtu");
+		if ((rc = simtt_start(&o, &sv->tt[i], err)))
+			return rc;
+	}
+
+	/* backdrops */
+	if (a->shm_prefix)
+		snprintf(sv->shm_prefix, sizeof(sv->shm_prefix), "%s", a->shm_prefix);
+	else
+		snprintf(sv->shm_prefix, sizeof(sv->shm_prefix), "/vitrine-sim%d", (int)getpid());
+	for (size_t m = 0; m < sv->rig.n_monitors; m++) {
+		char name[128];
+		snprintf(name, sizeof(name), "%s-%s", sv->shm_prefix, sv->rig.mon[m].name);
+		if ((rc = simbd_create(name, &sv->rig.mon[m], a->time_scale, &sv->bd[m], err)))
+			return rc;
+	}
+
+	/* light array */
+	if (!a->no_usb && (rc = simlight_start(&sv->rig, a->time_scale, &sv->lights, err)))
+		return rc;
+
+	/* cameras */
+	struct simcam_world_opts wo = { .rig = &sv->rig, .scene = sv->scene, .cache_dir = a->cache,
+					.spp = a->spp, .spp_edge = a->spp_edge,
+					.trace_seed = a->seed, .threads = a->threads,
+					.angle_quantum_deg = a->quantum, .noise = a->noise,
+					.noise_seed = a->seed, .time_scale = a->time_scale,
+					.object_tt = sv->tt[0], .light_tt = sv->tt[1],
+					.lights = sv->lights };
+	for (size_t m = 0; m < RIG_MAX_MONITORS; m++)
+		wo.backdrop[m] = sv->bd[m];
+	uint64_t h = 0x76697472696e65ull; /* the world id, as scansim render computes it */
+	if ((rc = tr_hash_file(a->rig_path, &h, err)) || (rc = tr_hash_file(a->scene_path, &h, err)))
+		return rc;
+	wo.world_id = h;
+	if (a->arcs) {
+		if ((rc = parse_arcs(a->arcs, wo.arc_deg, &wo.n_arc, err)))
+			return rc;
+	} else if (have_plan && plan.rotations > 0) {
+		wo.n_arc = plan.rotations < SIMCAM_MAX_ARC ? plan.rotations : SIMCAM_MAX_ARC;
+		for (size_t r = 0; r < wo.n_arc; r++)
+			wo.arc_deg[r] = (double)r * plan.rotation_step_deg;
+	} else {
+		wo.n_arc = 1;
+		wo.arc_deg[0] = 0;
+	}
+	if ((rc = simcam_world_new(&wo, &sv->world, err)))
+		return rc;
+	simtt_set_move_hook(sv->tt[0], hook_prefetch, sv->world);
+	if (a->precompute && have_plan) {
+		double *ang = calloc(plan.positions, sizeof(double));
+		if (!ang)
+			return vt_errf(err, -ENOMEM, "serve: out of memory");
+		for (size_t p = 0; p < plan.positions; p++)
+			ang[p] = plan.start_deg + (double)p * plan.step_deg;
+		vt_info("serve", "precomputing %zu positions x %zu cameras", plan.positions,
+			sv->rig.n_cameras);
+		rc = simcam_world_precompute(sv->world, ang, plan.positions, err);
+		free(ang);
+		if (rc)
+			return rc;
+	}
+	for (size_t i = 0; i < sv->rig.n_cameras; i++)
+		if ((rc = simcam_start(sv->world, (int)i, &sv->cam[i], err)))
+			return rc;
+
+	/* faults and the control socket */
+	struct simfault_targets t = { .n_cams = sv->rig.n_cameras, .object_tt = sv->tt[0],
+				      .light_tt = sv->tt[1], .lights = sv->lights };
+	for (size_t i = 0; i < sv->rig.n_cameras; i++)
+		t.cam[i] = sv->cam[i];
+	for (size_t m = 0; m < RIG_MAX_MONITORS; m++)
+		t.backdrop[m] = sv->bd[m];
+	if (a->control) {
+		snprintf(sv->control, sizeof(sv->control), "%s", a->control);
+	} else {
+		const char *tmp = getenv("TMPDIR");
+		snprintf(sv->control, sizeof(sv->control), "%s/scansim-%d.sock", tmp ? tmp : "/tmp",
+			 (int)getpid());
+	}
+	return simfault_start(&t, a->faults, sv->control, &sv->faults, err);
+}
+
+int serve_main(int argc, char **argv)
+{
+	struct serve sv;
+	struct vt_err err = { "" };
+	sigset_t set;
+	int rc;
+
+	memset(&sv, 0, sizeof(sv));
+	if ((rc = parse_args(argc, argv, &sv.a, &err))) {
+		fprintf(stderr, "scansim serve: %s\n", vt_err_msg(&err, rc));
+		return 2;
+	}
+	if (!sv.a.no_usb && !simlight_preloaded()) {
+		char **full = own_argv();
+		rc = full ? simlight_preload_reexec(full) : -ENOENT;
+		fprintf(stderr, "scansim serve: cannot re-execute under libumockdev-preload.so.0: %s "
+			"(use --no-usb to run without the light array)\n", vt_strerror(rc));
+		return 1;
+	}
+	/* every thread inherits this mask; the main thread takes the signals with sigwait */
+	sigemptyset(&set);
+	sigaddset(&set, SIGTERM);
+	sigaddset(&set, SIGINT);
+	sigaddset(&set, SIGHUP);
+	pthread_sigmask(SIG_BLOCK, &set, NULL);
+	signal(SIGPIPE, SIG_IGN);
+
+	if ((rc = start_all(&sv, &err))) {
+		fprintf(stderr, "scansim serve: %s\n", vt_err_msg(&err, rc));
+		stop_all(&sv);
+		return 1;
+	}
+	json_t *ready = ready_json(&sv);
+	char *line = json_dumps(ready, JSON_COMPACT);
+	json_decref(ready);
+	if (!line) {
+		stop_all(&sv);
+		return 1;
+	}
+	if (sv.a.ready) {
+		size_t n = strlen(line);
+		line[n] = '\n';
+		rc = af_write(sv.a.ready, line, n + 1, &err);
+		line[n] = 0;
+		if (rc) {
+			fprintf(stderr, "scansim serve: ready file: %s\n", vt_err_msg(&err, rc));
+			free(line);
+			stop_all(&sv);
+			return 1;
+		}
+		sv.ready_written = true;
+	}
+	printf("%s\n", line);
+	fflush(stdout);
+	free(line);
+	vt_info("serve", "ready: %zu cameras, 2 turntables, %s, %zu backdrops (time scale %g)",
+		sv.rig.n_cameras, sv.lights ? "light array" : "no light array", sv.rig.n_monitors,
+		sv.a.time_scale);
+
+	int sig = 0;
+	while (sigwait(&set, &sig) != 0 || (sig != SIGTERM && sig != SIGINT && sig != SIGHUP))
+		;
+	vt_info("serve", "signal %d: stopping", sig);
+	stop_all(&sv);
+	return 0;
+}
