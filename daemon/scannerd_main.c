@@ -40,6 +40,7 @@
 
 #include "daemon/config.h"
 #include "daemon/control.h"
+#include "daemon/pool.h"
 #include "daemon/sequencer.h"
 #include "daemon/spool.h"
 #include "lib/log.h"
@@ -67,6 +68,7 @@ struct daemon_ctx {
 	struct scannerd_config cfg;
 	struct sequencer *seq;
 	struct ctrl_server *ctrl;
+	struct pool *pool;
 };
 
 /* ---- control methods (proto/schema.md) ---- */
@@ -143,6 +145,8 @@ static int m_status(void *user, const struct ctrl_peer *peer, json_t *params, js
 	if ((rc = only_keys(params, keys, e)))
 		return rc;
 	*result = seq_status_json(d->seq);
+	if (json_is_object(*result))
+		json_object_set_new(*result, "jobs", pool_counts_json(d->pool));
 	return 0;
 }
 
@@ -275,10 +279,48 @@ static const struct ctrl_method methods[] = {
 	{"rig.status", false, m_rig},
 };
 
+/*
+ * A viewpoint's capture set is complete: queue its fits (alpha, then
+ * envmatte and pca, which read its alpha.exr) into <scan>/fit/pPPP/cC (as
+ * captures/pPPP/cC), results journaled in <scan>/jobs.journal (the main
+ * loop's own journal: the scan journal has one writer, the sequencer thread).
+ * When a scan (re)starts running, the viewpoints finished before a restart
+ * whose jobs have no result yet are queued again.
+ */
+static void queue_fit_jobs(struct daemon_ctx *d, const char *method, json_t *params)
+{
+	const char *id = json_string_value(json_object_get(params, "scan_id"));
+	const char *in = json_string_value(json_object_get(params, "dir"));
+	json_t *pos = json_object_get(params, "position"), *cam = json_object_get(params, "camera");
+	char scan[PATH_MAX], out[PATH_MAX], journal[PATH_MAX];
+	struct vt_err err = {{0}};
+
+	if (!d->pool || !id || !*id || !spool_id_ok(id))
+		return;
+	spool_dir(d->cfg.spool_dir, id, scan, sizeof(scan));
+	if (!strcmp(method, "scan.state_changed")) {
+		const char *to = json_string_value(json_object_get(params, "to"));
+		if (to && !strcmp(to, "running") && pool_resume_scan(d->pool, scan, &err) < 0)
+			vt_error("scannerd", "re-queueing the fits of %s: %s", id, err.msg);
+		return;
+	}
+	if (!in || !json_is_integer(pos) || !json_is_integer(cam))
+		return;
+	if ((size_t)snprintf(out, sizeof(out), "%s/fit/p%03lld/c%lld", scan,
+			     (long long)json_integer_value(pos),
+			     (long long)json_integer_value(cam)) >= sizeof(out) ||
+	    (size_t)snprintf(journal, sizeof(journal), "%s/jobs.journal", scan) >= sizeof(journal))
+		return;
+	if (pool_submit_viewpoint(d->pool, in, out, journal, &err) < 0)
+		vt_error("scannerd", "queueing the fits of %s: %s", in, err.msg);
+}
+
 static void broadcast(void *user, unsigned topic, const char *method, json_t *params)
 {
 	struct daemon_ctx *d = user;
 
+	if (!strcmp(method, "scan.viewpoint_done") || !strcmp(method, "scan.state_changed"))
+		queue_fit_jobs(d, method, params);
 	ctrl_broadcast(d->ctrl, topic, method, params);
 }
 
@@ -353,7 +395,17 @@ int main(int argc, char **argv)
 	if (no_resume)
 		d.cfg.resume_on_start = false;
 
-	/* 2. the worker pool forks here (workers/, next issue), before any thread exists */
+	/* 2. the worker pool forks here, before any thread exists */
+	{
+		struct pool_config pc;
+		pool_config_default(&pc);
+		pc.workers = d.cfg.workers > POOL_MAX_WORKERS ? POOL_MAX_WORKERS
+							      : (size_t)d.cfg.workers;
+		if ((rc = pool_create(&pc, &d.pool, &err))) {
+			vt_error("scannerd", "%s", err.msg);
+			return 1;
+		}
+	}
 
 	/* 3. signals and the wake fd */
 	if (pipe2(sig_pipe, O_CLOEXEC | O_NONBLOCK) < 0) {
@@ -410,7 +462,7 @@ int main(int argc, char **argv)
 		if (rc < 0)
 			vt_error("scannerd", "resuming the unfinished scan: %s", err.msg);
 	}
-	fds = calloc(ctrl_max_fds(d.ctrl) + 2, sizeof(*fds));
+	fds = calloc(ctrl_max_fds(d.ctrl) + 2 + pool_max_fds(d.pool), sizeof(*fds));
 	if (!fds)
 		goto out;
 	/* 6. ready */
@@ -432,11 +484,13 @@ int main(int argc, char **argv)
 		fds[n + 1].revents = 0;
 		if (timeout > 1000)
 			timeout = 1000;
-		if (poll(fds, n + 2, timeout) < 0 && errno != EINTR) {
+		size_t np = pool_fill(d.pool, fds + n + 2, pool_max_fds(d.pool));
+		if (poll(fds, n + 2 + np, timeout) < 0 && errno != EINTR) {
 			vt_error("scannerd", "poll: %s", strerror(errno));
 			break;
 		}
 		ctrl_handle(d.ctrl, fds, n);
+		pool_handle(d.pool, fds + n + 2, np);
 		if (fds[n].revents & POLLIN) {
 			uint64_t v;
 			if (read(wake_fd, &v, sizeof(v)) < 0) {
@@ -444,6 +498,7 @@ int main(int argc, char **argv)
 			}
 		}
 		seq_drain_events(d.seq, broadcast, &d);
+		pool_handle(d.pool, NULL, 0); /* hand out the jobs just queued */
 		if (fds[n + 1].revents & POLLIN) {
 			char buf[64];
 			while (read(sig_pipe[0], buf, sizeof(buf)) > 0)
@@ -473,6 +528,7 @@ int main(int argc, char **argv)
 	status = 0;
 out:
 	seq_destroy(d.seq);
+	pool_destroy(d.pool);
 	ctrl_close(d.ctrl);
 	free(fds);
 	if (wake_fd >= 0)

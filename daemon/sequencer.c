@@ -1211,7 +1211,8 @@ int seq_pause(struct sequencer *s, const char *why, struct vt_err *err)
 	int rc = 0;
 
 	pthread_mutex_lock(&s->mu);
-	if (s->state != SEQ_RUNNING && s->state != SEQ_HOMING)
+	/* in a fault pause the request waits: the scan pauses again once the device is back */
+	if (!active_state(s->state))
 		rc = vt_errf(err, -VT_ERANGE, "no scan is running (state %s)",
 			     seq_state_name(s->state));
 	else {

@@ -152,6 +152,9 @@ static int shm_bd_publish(struct backdrop *bd, int m, const struct vt_image *img
 	int64_t now;
 
 	(void)err;
+	/* a writer killed mid-frame left seq odd: start from the next even value */
+	if (q & 1)
+		q++;
 	/* seq odd while the slot is written (drivers/backdrop-shm.md) */
 	atomic_store_explicit(seq, q + 1, memory_order_relaxed);
 	atomic_thread_fence(memory_order_release);

@@ -105,9 +105,14 @@ int cam_capture_all(struct camera *const *cams, size_t n, double exposure_us,
 				c->st.bad_buffers++;
 			else
 				return rc;
-			if (attempt >= max_retries)
-				return vt_err_prefix(err, rc, "camera %s (%d): gave up after %d retries",
+			if (attempt >= max_retries) {
+				/* frames that never come: the stream may be lost; reconnect later */
+				c->ops->close(c);
+				c->st.connected = false;
+				return vt_err_prefix(err, rc == -VT_ETIMEOUT ? -ENODEV : rc,
+						     "camera %s (%d): gave up after %d retries",
 						     c->rig.serial, c->index, attempt);
+			}
 			c->st.retries++;
 			vt_debug("camera", "%s: %s; re-triggering", c->rig.serial, err ? err->msg : "");
 			if ((rc = c->ops->trigger(c, err)))

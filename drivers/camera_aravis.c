@@ -134,6 +134,21 @@ static int av_open(struct camera *c, struct vt_err *err)
 	a->cam = arv_camera_new(id, &ge);
 	if (!a->cam)
 		return gerr(c, ge, -ENODEV, "open", err);
+	/*
+	 * A GigE camera keeps the control session of a controller that died
+	 * (e.g. scannerd killed) until its heartbeat timeout expires; until then
+	 * we could only watch, and frames would go to the dead session's port.
+	 */
+	if (arv_camera_is_gv_device(a->cam)) {
+		ArvGvDevice *gv = ARV_GV_DEVICE(arv_camera_get_device(a->cam));
+		if (!arv_gv_device_is_controller(gv) && !arv_gv_device_take_control(gv, &ge)) {
+			int rc = gerr(c, ge, -ENODEV,
+				      "control is held by another session (its heartbeat has not "
+				      "expired yet; retrying)", err);
+			release(c);
+			return rc;
+		}
+	}
 	{
 		/* colour first: Bayer sensors as BayerRG, others as RGB8, then mono */
 		static const ArvPixelFormat bayer[] = {ARV_PIXEL_FORMAT_BAYER_RG_16,

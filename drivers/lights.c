@@ -67,23 +67,27 @@ int lights_set_many(struct lights *l, const int *channels, const uint8_t *values
 	}
 	if (!n)
 		return 0;
-	if (!l->st.connected) {
-		bool was = l->st.reopens || l->st.transfers;
-		if ((rc = l->ops->open(l, err)))
+	if (!l->st.connected && (rc = l->ops->open(l, err)))
+		return rc;
+	/* a replugged interface powers up dark: restore what we had set first */
+	if (l->lost && l->max_channel > 0) {
+		if ((rc = l->ops->set_range(l, 1, l->level + 1, (size_t)l->max_channel, err))) {
+			if (!l->st.connected)
+				l->lost = true;
 			return rc;
-		/* a replugged interface powers up dark: restore what we had set first */
-		if (was && l->max_channel > 0) {
-			if ((rc = l->ops->set_range(l, 1, l->level + 1, (size_t)l->max_channel, err)))
-				return rc;
-			l->st.reopens++;
-			vt_info("lights", "device %04x:%04x back; %d channels restored", l->vid,
-				l->pid, l->max_channel);
 		}
+		l->st.reopens++;
+		vt_info("lights", "device %04x:%04x back; %d channels restored", l->vid, l->pid,
+			l->max_channel);
 	}
+	l->lost = false;
 	/* one range transfer from the lowest to the highest changed channel */
 	rc = l->ops->set_range(l, lo, want + lo, (size_t)(hi - lo + 1), err);
-	if (rc)
+	if (rc) {
+		if (!l->st.connected)
+			l->lost = true;
 		return rc;
+	}
 	memcpy(l->level, want, sizeof(want));
 	if (hi > l->max_channel)
 		l->max_channel = hi;

@@ -47,6 +47,7 @@ struct lights {
 	int timeout_ms;
 	uint8_t level[LIGHTS_CHANNELS + 1]; /* last value set, by DMX channel (1-based) */
 	int max_channel;          /* highest channel ever set */
+	bool lost;                /* the device went away: restore every channel when back */
 	struct lights_status st;
 	void *priv;
 };

@@ -72,6 +72,9 @@ int client_connect(const char *path, struct client **out, struct vt_err *err)
 			    getgrgid_r(st.st_gid, &gr, buf, sizeof(buf), &res) == 0 && res)
 				return vt_errf(err, -e, "permission denied on %s: you must be in "
 					       "group %s to talk to scannerd", path, res->gr_name);
+			if (stat(path, &st) == 0)
+				return vt_errf(err, -e, "permission denied on %s: you must be in "
+					       "group %u to talk to scannerd", path, (unsigned)st.st_gid);
 			return vt_errf(err, -e, "permission denied on %s", path);
 		}
 		return vt_errf(err, -e, "cannot connect to scannerd at %s: %s", path, strerror(e));

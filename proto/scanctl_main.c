@@ -6,8 +6,8 @@
  *     status [--json]    state, position, step, images, ETA, last fault
  *     watch              live progress bar with ETA; exits when the scan ends
  *     pause [REASON] | resume [SCAN_ID] | abort
- *     list               scans in the spool and plans available
- *     rig                every device: connected, position, counters
+ *     list [--json]      scans in the spool and plans available
+ *     rig [--json]       every device: connected, position, counters
  *
  * The socket defaults to $SCANNERD_SOCKET or /run/scannerd/control.sock.
  * Exit status: 0 done, 1 the daemon refused or failed (message printed),
@@ -32,7 +32,7 @@ static void usage(FILE *f)
 {
 	fprintf(f, "usage: scanctl [--socket PATH] [--timeout MS] COMMAND\n"
 		   "  start PLAN | status [--json] | watch | pause [REASON] |\n"
-		   "  resume [SCAN_ID] | abort | list | rig\n");
+		   "  resume [SCAN_ID] | abort | list [--json] | rig [--json]\n");
 }
 
 static const char *str(json_t *o, const char *k)
@@ -76,6 +76,12 @@ static void print_status(json_t *st)
 	printf("images:    %.0f of %.0f, %.1f MB written\n", num(st, "images_captured"),
 	       num(st, "images_expected"), num(st, "bytes_written") / 1e6);
 	printf("time:      %s elapsed, ETA %s\n", el, eta);
+	{
+		json_t *j = json_object_get(st, "jobs");
+		if (json_is_object(j))
+			printf("jobs:      %.0f queued, %.0f running, %.0f done, %.0f failed\n",
+			       num(j, "queued"), num(j, "running"), num(j, "done"), num(j, "failed"));
+	}
 	if (json_is_string(json_object_get(st, "pause_reason")))
 		printf("paused:    %s\n", str(st, "pause_reason"));
 	if (json_is_object(f))
@@ -260,7 +266,7 @@ int main(int argc, char **argv)
 		rc = call(c, "scan.abort", NULL, &res);
 		if (!rc)
 			printf("aborting\n");
-	} else if (!strcmp(cmd, "list")) {
+	} else if (!strcmp(cmd, "list") && !(i < argc && !strcmp(argv[i], "--json"))) {
 		rc = call(c, "scan.list", NULL, &res);
 		if (!rc) {
 			size_t k;
@@ -273,6 +279,13 @@ int main(int argc, char **argv)
 				printf("  %-40s %-10s %-10s %.0f/%.0f steps\n", str(v, "scan_id"),
 				       str(v, "plan"), str(v, "state"), num(v, "steps_done"),
 				       num(v, "steps_total"));
+		}
+	} else if (i < argc && !strcmp(argv[i], "--json")) {
+		rc = call(c, !strcmp(cmd, "rig") ? "rig.status" : "scan.list", NULL, &res);
+		if (!rc) {
+			char *s = json_dumps(res, JSON_INDENT(2) | JSON_SORT_KEYS);
+			printf("%s\n", s ? s : "{}");
+			free(s);
 		}
 	} else {
 		rc = call(c, "rig.status", NULL, &res);

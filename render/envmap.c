@@ -55,6 +55,8 @@ int env_init(struct env_map *m, const struct vt_image *img, struct vt_err *err)
 		return vt_errf(err, -VT_ERANGE, "environment map: empty image");
 	if ((rc = img_alloc(&m->level[0], img->width, img->height, 3, err)))
 		return rc;
+	static _Atomic unsigned long long next_id = 1;
+	m->id = next_id++;
 	m->n_levels = 1;
 	for (size_t y = 0; y < img->height; y++)
 		for (size_t x = 0; x < img->width; x++) {

@@ -34,6 +34,7 @@
 #define ENV_MAX_TAPS 7
 
 struct env_map {
+	unsigned long long id;  /* unique per env_init in this process (caches key on it) */
 	size_t n_levels;
 	struct vt_image level[ENV_MAX_LEVELS]; /* RGB; owned */
 };

@@ -331,6 +331,90 @@ static void vis_rows(void *ctx, size_t begin, size_t end, int thread)
 	}
 }
 
+/*
+ * Bounding rectangle of the silhouette's significant 8-connected components
+ * (at least 5 % of the largest), so that isolated false-positive pixels of a
+ * noisy matte do not blow up the search box. They cannot survive the
+ * intersection over all views anyway.
+ */
+static int sil_rect(const struct vt_image *s, size_t ch, double thr, double r[4])
+{
+	size_t W = s->width, H = s->height, n = W * H, n_comp = 0;
+	int32_t *lab = malloc(n * sizeof(int32_t));
+	size_t *stack = malloc(n * sizeof(size_t));
+	size_t *area = NULL;
+	double (*box)[4] = NULL;
+	if (!lab || !stack) {
+		free(lab);
+		free(stack);
+		return -ENOMEM;
+	}
+	for (size_t i = 0; i < n; i++)
+		lab[i] = s->data[i * s->channels + ch] > thr ? 0 : -1;
+	for (size_t i = 0; i < n; i++) {
+		if (lab[i] != 0)
+			continue;
+		if (n_comp % 64 == 0) {
+			size_t *na = realloc(area, (n_comp + 64) * sizeof(size_t));
+			double (*nb)[4] = realloc(box, (n_comp + 64) * sizeof(*box));
+			if (na)
+				area = na;
+			if (nb)
+				box = nb;
+			if (!na || !nb) {
+				free(lab);
+				free(stack);
+				free(area);
+				free(box);
+				return -ENOMEM;
+			}
+		}
+		size_t top = 0, c = n_comp++;
+		area[c] = 0;
+		box[c][0] = box[c][1] = 1e30;
+		box[c][2] = box[c][3] = -1e30;
+		lab[i] = (int32_t)(c + 1);
+		stack[top++] = i;
+		while (top) {
+			size_t q = stack[--top], x = q % W, y = q / W;
+			area[c]++;
+			box[c][0] = fmin(box[c][0], (double)x);
+			box[c][1] = fmin(box[c][1], (double)y);
+			box[c][2] = fmax(box[c][2], (double)x + 1);
+			box[c][3] = fmax(box[c][3], (double)y + 1);
+			for (int dy = -1; dy <= 1; dy++)
+				for (int dx = -1; dx <= 1; dx++) {
+					long xx = (long)x + dx, yy = (long)y + dy;
+					if (xx < 0 || yy < 0 || xx >= (long)W || yy >= (long)H)
+						continue;
+					size_t k = (size_t)yy * W + (size_t)xx;
+					if (lab[k] == 0) {
+						lab[k] = (int32_t)(c + 1);
+						stack[top++] = k;
+					}
+				}
+		}
+	}
+	size_t big = 0;
+	for (size_t c = 0; c < n_comp; c++)
+		big = area[c] > big ? area[c] : big;
+	r[0] = r[1] = 1e30;
+	r[2] = r[3] = -1e30;
+	for (size_t c = 0; c < n_comp; c++) {
+		if ((double)area[c] < 0.05 * (double)big)
+			continue;
+		r[0] = fmin(r[0], box[c][0] - 2);
+		r[1] = fmin(r[1], box[c][1] - 2);
+		r[2] = fmax(r[2], box[c][2] + 2);
+		r[3] = fmax(r[3], box[c][3] + 2);
+	}
+	free(lab);
+	free(stack);
+	free(area);
+	free(box);
+	return 0;
+}
+
 /* The conservative box: coarse cells overlapping every silhouette's bounding rectangle. */
 static int coarse_box(const struct hull_view *views, size_t n, const bool *use, double thr,
 		      double *bmin, double *bmax, struct vt_err *err)
@@ -345,16 +429,11 @@ static int coarse_box(const struct hull_view *views, size_t n, const bool *use, 
 	for (size_t v = 0; v < n; v++) {
 		if (!use[v])
 			continue;
-		const struct vt_image *s = views[v].sil;
-		double r[4] = { 1e30, 1e30, -1e30, -1e30 };
-		for (size_t y = 0; y < s->height; y++)
-			for (size_t x = 0; x < s->width; x++)
-				if (img_px(s, x, y)[views[v].sil_channel] > thr) {
-					r[0] = fmin(r[0], (double)x);
-					r[1] = fmin(r[1], (double)y);
-					r[2] = fmax(r[2], (double)x + 1);
-					r[3] = fmax(r[3], (double)y + 1);
-				}
+		double r[4];
+		if (sil_rect(views[v].sil, views[v].sil_channel, thr, r)) {
+			free(rect);
+			return -ENOMEM;
+		}
 		memcpy(rect[v], r, sizeof(r));
 		c0 = v3_add(c0, views[v].cam.center);
 		nu++;
@@ -567,7 +646,9 @@ int hull_build(const struct hull_view *views, size_t n, const struct hull_opts *
 					struct hull_point *pt = &h->pt[h->n_points++];
 					pt->p[0] = (float)p.x, pt->p[1] = (float)p.y, pt->p[2] = (float)p.z;
 					pt->n[0] = (float)nn.x, pt->n[1] = (float)nn.y, pt->n[2] = (float)nn.z;
-					pt->radius = (float)(0.75 * b.h / sqrt(fabs(na[a])));
+					/* cover the LDI cell lifted onto the tangent plane: its far corner */
+					double sl = (fabs(na[(a + 1) % 3]) + fabs(na[(a + 2) % 3])) / fabs(na[a]);
+					pt->radius = (float)(1.1 * 0.5 * b.h * sqrt(2 + sl * sl));
 					pt->axis = (uint32_t)a;
 				}
 			}

@@ -24,7 +24,8 @@
  *  4. normals: the gradient of the smoothed occupancy; every LDI interval
  *     endpoint becomes a point, kept only from the axis it is well sampled
  *     along (|n · axis| >= 0.55: the layered depth cube's merge, no holes, little
- *     redundancy), splat radius 0.75 h / sqrt(|n · axis|);
+ *     redundancy); the splat radius covers the LDI cell lifted onto the
+ *     tangent plane (its far corner, +10 %), so the disks leave no holes;
  *  5. visibility per viewpoint by marching the occupancy grid from the point
  *     to the camera centre (occluded where occupancy > 0.5 beyond 1.5 h), the
  *     point also projecting inside the view's image and not facing away.

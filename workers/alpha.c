@@ -13,6 +13,7 @@ void alpha_opts_default(struct alpha_opts *o)
 	o->n_e = 50;
 	o->diff_thr = 0.02;
 	o->resid_thr = 0.1;
+	o->n_speck = 10;
 }
 
 void alpha_result_free(struct alpha_result *res)
@@ -83,15 +84,19 @@ static void fit_pixel(const struct vt_image *obs, const struct vt_image *ref, si
 		F[c] = (float)fmax(mc[c] - beta * mb[c], 0);
 }
 
-/* Fill 4-connected empty regions smaller than n_e that do not touch the border. */
-static int fill_holes(float *S, size_t W, size_t H, size_t n_e, size_t *filled)
+/*
+ * Flip 4-connected regions of pixels equal to `val` (0 = empty, 1 = silhouette)
+ * with fewer than `limit` pixels to the other value; empty regions touching the
+ * image border are never filled (they are the background).
+ */
+static int flip_small(float *S, size_t W, size_t H, float val, size_t limit, size_t *flipped)
 {
 	size_t n = W * H, *stack = NULL, *comp = NULL;
 	unsigned char *seen = NULL;
 	int rc = 0;
 
-	*filled = 0;
-	if (!n_e)
+	*flipped = 0;
+	if (!limit)
 		return 0;
 	stack = malloc(n * sizeof(size_t));
 	comp = malloc(n * sizeof(size_t));
@@ -101,7 +106,7 @@ static int fill_holes(float *S, size_t W, size_t H, size_t n_e, size_t *filled)
 		goto out;
 	}
 	for (size_t s = 0; s < n; s++) {
-		if (seen[s] || S[s] > 0.5f)
+		if (seen[s] || S[s] != val)
 			continue;
 		size_t sp = 0, nc = 0;
 		bool border = false;
@@ -123,15 +128,15 @@ static int fill_holes(float *S, size_t W, size_t H, size_t n_e, size_t *filled)
 			if (y + 1 < H)
 				nb[m++] = q + W;
 			for (int i = 0; i < m; i++)
-				if (!seen[nb[i]] && S[nb[i]] <= 0.5f) {
+				if (!seen[nb[i]] && S[nb[i]] == val) {
 					seen[nb[i]] = 1;
 					stack[sp++] = nb[i];
 				}
 		}
-		if (!border && nc < n_e) {
+		if (!(val == 0 && border) && nc < limit) {
 			for (size_t i = 0; i < nc; i++)
-				S[comp[i]] = 1;
-			*filled += nc;
+				S[comp[i]] = 1 - val;
+			*flipped += nc;
 		}
 	}
 out:
@@ -178,7 +183,8 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 		res->raw.data[p] = a;
 		S[p] = a > o->alpha_t || unexplained ? 1.0f : 0.0f;
 	}
-	if ((rc = fill_holes(S, W, H, o->n_e, &res->n_filled)))
+	if ((rc = flip_small(S, W, H, 1.0f, o->n_speck, &res->n_removed)) ||
+	    (rc = flip_small(S, W, H, 0.0f, o->n_e, &res->n_filled)))
 		goto fail;
 	for (size_t p = 0; p < n; p++) {
 		size_t x = p % W, y = p / W;

@@ -21,7 +21,11 @@
  * explain the pixel: the least-squares residual exceeds resid_thr (default 0.1)
  * of the pixel's variation across backdrops (refracted or reflected backdrop
  * light that happens to correlate with the backdrop behind, which with three
- * grey backdrops it often does by chance). Holes: 4-connected regions of
+ * grey backdrops it often does by chance). Specks: 4-connected islands of
+ * silhouette pixels with fewer than n_speck pixels (default 10) are dropped
+ * first: alpha noise of a few hundredths (the capture's noise, or a reference
+ * traced with other samples) puts single background pixels over alpha_t.
+ * Holes: 4-connected regions of
  * empty pixels (S = 0) with fewer than n_e pixels (default 50) that do not touch
  * the image border are filled (thin glass that maps straight through). Final
  * matte: alpha = 1 inside (S = 1 and all 4 neighbours S = 1), the measured
@@ -45,6 +49,7 @@ struct alpha_opts {
 	size_t n_e;             /* fill holes of fewer pixels (default 50; 0 = no filling) */
 	double diff_thr;        /* no-monitor pixels: object if mean |C - B| > this (default 0.02) */
 	double resid_thr;       /* object if the residual is above this fraction (default 0.1) */
+	size_t n_speck;         /* drop silhouette islands of fewer pixels (default 10; 0 = keep) */
 };
 
 void alpha_opts_default(struct alpha_opts *o);
@@ -55,6 +60,7 @@ struct alpha_result {
 	struct vt_image raw;    /* W x H x 1: the measured alpha before the silhouette rules */
 	size_t n_object;        /* silhouette pixels */
 	size_t n_filled;        /* pixels filled as holes */
+	size_t n_removed;       /* pixels dropped as specks */
 };
 
 /*

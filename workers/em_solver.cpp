@@ -51,10 +51,19 @@ Mom moments(double m, double s, bool clamped, double L)
 	i0 = std::max(i0, 0L);
 	i1 = std::min(i1, (long)L - 1);
 	double M = 0, S1 = 0, S2 = 0, dM = 0, dS1 = 0, dS2 = 0, lM = 0, lS1 = 0, lS2 = 0;
+	/* each pixel boundary's CDF and density once; upper tails where z > 0 */
+	double a = (i0 - m) / s, pa = npdf(a), qa = a > 0 ? ncdf(-a) : ncdf(a);
 	for (long i = i0; i <= i1; i++) {
-		double a = (i - m) / s, b = (i + 1 - m) / s, pa = npdf(a), pb = npdf(b);
-		double mi = a > 0 ? ncdf(-a) - ncdf(-b) : ncdf(b) - ncdf(a);
+		double b = (i + 1 - m) / s, pb = npdf(b), qb = b > 0 ? ncdf(-b) : ncdf(b);
+		double mi;
+		if (a > 0)
+			mi = qa - qb; /* both upper tails */
+		else if (b <= 0)
+			mi = qb - qa; /* both lower tails */
+		else
+			mi = 1 - qa - qb;
 		double dm = (pa - pb) / s, dl = a * pa - b * pb, c = i + 0.5;
+		a = b, pa = pb, qa = qb;
 		M += mi, S1 += mi * c, S2 += mi * c * c;
 		dM += dm, dS1 += dm * c, dS2 += dm * c * c;
 		lM += dl, lS1 += dl * c, lS2 += dl * c * c;
@@ -182,6 +191,12 @@ void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, d
 		LobeGeom g = geom(x + EMS_LOBE_PARAMS * l, p->mon_w, p->mon_h);
 		double *J = jac ? jac + (size_t)EMS_LOBE_PARAMS * l * n : nullptr;
 		const Mom &U = g.mu_, &V = g.mv_;
+		/* lobe near an edge: 5 sigma of Sigma + box reach outside the monitor */
+		double su_ = std::sqrt(g.suu + EMS_BOX_VAR), sv_ = std::sqrt(g.svv + EMS_BOX_VAR);
+		bool edge_l = edge && (g.mu - 5 * su_ < 0 || g.mu + 5 * su_ > p->mon_w ||
+				       g.mv - 5 * sv_ < 0 || g.mv + 5 * sv_ > p->mon_h);
+		double reach_u = 5 * su_, reach_v = 5 * sv_;
+		double ku_c = g.suu + EMS_BOX_VAR, ku_s = g.suv, kv_c = g.suv, kv_s = g.svv + EMS_BOX_VAR;
 		for (size_t k = 0; k < n; k++) {
 			const ems_sweep &sw = p->sweep[k];
 			double c = sw.du, s = sw.dv;
@@ -189,14 +204,18 @@ void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, d
 			double T2 = sw.sigma2 + v;
 			double r = U.E * c + V.E * s - sw.offset_px;
 			double q = r * r / (2 * T2);
-			if (q > 50 && !edge)
+			if (q > 50)
 				continue;
 			double base = sw.gain * std::sqrt(sw.sigma2 / T2) * std::exp(-q);
-			double f = base;
-			if (edge)
-				f *= inside(g, sw, T2, r, p->mon_w, p->mon_h);
-			pred[k] += g.A * f;
-			if (J) {
+			if (edge_l) { /* the product lobe x stripe, if it reaches an edge */
+				double pu = g.mu - (ku_c * c + ku_s * s) * r / T2;
+				double pv = g.mv - (kv_c * c + kv_s * s) * r / T2;
+				if (pu < reach_u || pv < reach_v || p->mon_w - pu < reach_u ||
+				    p->mon_h - pv < reach_v)
+					base *= inside(g, sw, T2, r, p->mon_w, p->mon_h);
+			}
+			pred[k] += g.A * base;
+			if (J) { /* with truncation: its own derivative is left out (LM tolerates it) */
 				double gA = g.A * base;
 				double dr = -r / T2;                      // d ln R / d (E.d)
 				double dv = -0.5 / T2 + r * r / (2 * T2 * T2); // d ln R / d v
@@ -225,21 +244,7 @@ struct SweepCost {
 	{
 		size_t n = p->n;
 		int nl = P / EMS_LOBE_PARAMS;
-		if (p->edge && jac) {
-			predict(p, nl, x, pred, nullptr, true);
-			double xh[P];
-			std::copy(x, x + P, xh);
-			for (int j = 0; j < P; j++) {
-				double h = 1e-6 * (1 + std::fabs(x[j]));
-				xh[j] = x[j] + h;
-				predict(p, nl, xh, pred2, nullptr, true);
-				xh[j] = x[j];
-				for (size_t k = 0; k < n; k++)
-					jac[(size_t)j * n + k] = (pred2[k] - pred[k]) / h;
-			}
-		} else {
-			predict(p, nl, x, pred, jac, p->edge);
-		}
+		predict(p, nl, x, pred, jac, p->edge);
 		bool ok = true;
 		for (size_t k = 0; k < n; k++) {
 			double w = p->w ? p->w[k] : 1.0;
@@ -289,7 +294,7 @@ extern "C" void ems_free(struct ems_solver *s) { delete s; }
 extern "C" void ems_predict(const struct ems_problem *p, int n_lobes, const double *x,
 			    double *pred, double *jac)
 {
-	predict(p, n_lobes, x, pred, p->edge ? nullptr : jac, p->edge);
+	predict(p, n_lobes, x, pred, jac, p->edge);
 }
 
 extern "C" void ems_moments(double m, double s, double L, double *E, double *V)

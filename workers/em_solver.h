@@ -17,15 +17,19 @@
  * sum is a mixture over the few pixels the lobe touches; it is modelled by its
  * moments: the mean and variance of the pixel centres under the lobe's
  * per-axis pixel masses (ems_moments) replace mu and Sigma + I/12 on the
- * diagonal (Sheppard: identical to 1e-8 for sigma >= 1 px). This is also what compositing uses
+ * diagonal (Sheppard: identical to 1e-8 for sigma >= 1 px). This is also what
+ * compositing uses
  * (workers/composite.h integrates G over monitor pixels), so a lobe narrower
  * than a pixel keeps its whole weight in both places.
  *
  * Lobes near the monitor edge (`edge`): only the part of the product G * P
  * over the monitor [0, W] x [0, H] emits, so R is multiplied by the product
- * Gaussian's mass inside the monitor (separable erf approximation on the
- * product's marginals; exact for axis-aligned products). The Jacobian is then
- * by forward differences; otherwise it is analytic.
+ * Gaussian's mass inside the monitor (stripes along an axis: erf product of
+ * the marginals; oblique stripes: 5-point Gauss–Hermite across the stripe and
+ * an exact clip of each line along it), evaluated only for the sweeps whose
+ * product reaches an edge. The Jacobian is analytic; with truncation the
+ * factor's own derivative is left out (LM converges on the exact residuals
+ * all the same, a little slower).
  *
  * Lobe parameters (EMS_LOBE_PARAMS doubles per lobe):
  *   [A, mu_u, mu_v, lu, lv, rc]   Sigma_uu = e^{2 lu}, Sigma_vv = e^{2 lv},

@@ -20,6 +20,7 @@
 #define VAR_FLOOR 0.0025        /* px^2: sigma 0.05, the solver's lower clamp */
 #define MIN_VALID 8             /* usable sweeps below which a pixel is unfittable */
 #define MAX_GROUPS 16
+#define EM_AMP_MAX 1e3        /* amplitudes above are a failed fit (light is at most focused) */
 #define EDGE_MODEL_REL 2e-3    /* relative accuracy of the monitor-edge truncation model */
 
 const char *const em_channel_names[EM_CHANNELS] = {
@@ -42,6 +43,7 @@ void em_opts_default(struct em_opts *o)
 	o->threads = 0;
 	o->sweep_step = 1;
 	o->dir_mask = 0;
+	o->split_direct = false;
 }
 
 /* ---- sweep sets ---------------------------------------------------------- */
@@ -435,28 +437,48 @@ static bool solve_centre(const struct em_sweepset *ss, const struct gpeaks *gp,
 }
 
 /*
- * (mu, log s) whose pixel-centre moments (ems_moments) best match E and V:
- * a grid over s and mu around E (the map is flat inside a pixel for small s,
- * which is why the solver alone does not find it).
+ * (mu, log s) whose pixel-centre moments (ems_moments) best match E and V,
+ * from a table over the position of mu inside its pixel (64 steps) and s
+ * (32 steps, 0.05..1 px, log-spaced), built once: the map is flat inside a
+ * pixel for small s, which is why the solver alone does not find it.
  */
+#define INV_NF 64
+#define INV_NS 32
+static double inv_E[INV_NS][INV_NF], inv_V[INV_NS][INV_NF];
+static pthread_once_t inv_once = PTHREAD_ONCE_INIT;
+
+static double inv_sigma(int i)
+{
+	return 0.05 * pow(20.0, (double)i / (INV_NS - 1));
+}
+
+static void inv_build(void)
+{
+	for (int i = 0; i < INV_NS; i++)
+		for (int j = 0; j < INV_NF; j++) {
+			double m = 100 + (j + 0.5) / INV_NF, e, v;
+			ems_moments(m, inv_sigma(i), 1e9, &e, &v);
+			inv_E[i][j] = e - 100;
+			inv_V[i][j] = v;
+		}
+}
+
 static void invert_moments(double E, double V, double L, double *mu, double *ls)
 {
-	static const double sg[] = { 0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0 };
-	double best = INFINITY, bm = E, bs = 0.3;
-	for (int pass = 0; pass < 2; pass++) {
-		double c = bm, step = pass ? 0.02 : 0.1;
-		for (size_t i = 0; i < sizeof(sg) / sizeof(sg[0]); i++) {
-			if (pass && sg[i] != bs)
-				continue;
-			for (int j = -6; j <= 6; j++) {
-				double m = (pass ? c : E) + step * j, e, v;
-				ems_moments(m, sg[i], L, &e, &v);
-				double d = (e - E) * (e - E) + (v - V) * (v - V);
-				if (d < best)
-					best = d, bm = m, bs = sg[i];
+	pthread_once(&inv_once, inv_build);
+	double n = floor(E), best = INFINITY, bm = E, bs = 0.3;
+	for (int k = -1; k <= 1; k++)
+		for (int i = 0; i < INV_NS; i++)
+			for (int j = 0; j < INV_NF; j++) {
+				double de = n + k + inv_E[i][j] - E, dv = inv_V[i][j] - V;
+				double d = de * de + dv * dv;
+				if (d < best) {
+					best = d;
+					bm = n + k + (j + 0.5) / INV_NF;
+					bs = inv_sigma(i);
+				}
 			}
-		}
-	}
+	(void)L;
 	*mu = bm;
 	*ls = log(bs);
 }
@@ -504,6 +526,32 @@ static bool lobe_from_peaks(const struct em_sweepset *ss, const struct gpeaks *g
 		}
 	}
 	return isfinite(x[0]) && x[0] > 0;
+}
+
+/* One lobe from the mean and variance of each group's whole response. */
+static bool moments_init(const struct em_sweepset *ss, const struct em_work *w, double *x)
+{
+	struct gpeaks gp[MAX_GROUPS];
+	int choice[MAX_GROUPS] = { 0 };
+	for (size_t g = 0; g < ss->n_groups; g++) {
+		double s0 = 0, s1 = 0, s2 = 0, mx = 0;
+		for (size_t i = ss->group_start[g]; i < ss->group_start[g + 1]; i++) {
+			size_t k = ss->order[i];
+			double y = w->w[k] > 0 && w->ysum[k] > 0 ? w->ysum[k] : 0, t = ss->sweep[k].offset_px;
+			s0 += y, s1 += y * t, s2 += y * t * t, mx = fmax(mx, y);
+		}
+		gp[g].n = 0;
+		if (!(s0 > 0))
+			continue;
+		double m = s1 / s0, V = fmax(s2 / s0 - m * m, 0);
+		double sig2 = ss->sweep[ss->order[ss->group_start[g]]].sigma2;
+		gp[g].n = 1;
+		gp[g].p[0].m = m;
+		gp[g].p[0].V = fmax(V, sig2 + EMS_BOX_VAR + VAR_FLOOR);
+		gp[g].p[0].h = mx;
+	}
+	double inc;
+	return lobe_from_peaks(ss, gp, choice, x, &inc);
 }
 
 /* Best-agreeing peak choice (lobe A) and its complement (lobe B, if different). */
@@ -554,6 +602,16 @@ static bool near_edge(const double *x, int nl, double W, double H)
 			return true;
 	}
 	return false;
+}
+
+/* A plausible lobe: finite, centred within half a monitor of it, not absurdly wide. */
+static bool lobe_ok(const double *x, double W, double H)
+{
+	for (int i = 0; i < EMS_LOBE_PARAMS; i++)
+		if (!isfinite(x[i]))
+			return false;
+	return x[0] > 0 && x[1] > -0.5 * W && x[1] < 1.5 * W && x[2] > -0.5 * H &&
+	       x[2] < 1.5 * H && x[3] < log(2 * (W + H)) && x[4] < log(2 * (W + H));
 }
 
 /* The sweeps that the lobes x (or the data) reach, dilated by two along each group. */
@@ -808,11 +866,19 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 	for (size_t g = 0; g < ss->n_groups; g++)
 		group_peaks(ss, g, w->ysum, w->w, noise, w->tmp, w->tmp + n, &gp[g]);
 	int ninit = init_lobes(ss, gp, x1, xb);
-	if (!ninit)
-		return 0;
-	double rss1 = refine(ss, o, w, x1, 1, noise);
-	if (!isfinite(rss1) || !(x1[0] > 0))
-		return 0;
+	double rss1 = INFINITY;
+	if (ninit)
+		rss1 = o->max_iter > 0 ? refine(ss, o, w, x1, 1, noise) : 0;
+	if (!isfinite(rss1) || !lobe_ok(x1, ss->mon_w, ss->mon_h)) {
+		/* many peaks or a lobe beyond the edge: one broad lobe from each
+		 * group's whole-response moments, then refine */
+		ninit = 0;
+		if (!moments_init(ss, w, x1))
+			return 0;
+		rss1 = o->max_iter > 0 ? refine(ss, o, w, x1, 1, noise) : 0;
+		if (!isfinite(rss1) || !lobe_ok(x1, ss->mon_w, ss->mon_h))
+			return 0;
+	}
 	int nl = 1;
 	double p1 = EMS_LOBE_PARAMS, p2 = 2 * EMS_LOBE_PARAMS, ln_n = log((double)valid);
 	double floor2 = noise * noise;
@@ -828,7 +894,9 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 	if (o->max_lobes >= 2 && rss1 > o->try2_rel * yy &&
 	    rss1 > ((double)valid - p1 + (p2 - p1) * ln_n) * s2_far && valid > (size_t)p2 + 2) {
 		double best = INFINITY, cand[2 * EMS_LOBE_PARAMS];
-		for (int start = 0; start < 3; start++) {
+		static const int order[3] = { 1, 0, 2 };
+		for (int si = 0; si < 3; si++) {
+			int start = order[si];
 			memcpy(cand, x1, sizeof(x1));
 			if (start == 0) {
 				if (ninit < 2)
@@ -868,10 +936,15 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 				em_params_from_lobe(&lb, 0.5 * x1[0], cand + EMS_LOBE_PARAMS);
 			}
 			double rss2 = refine(ss, o, w, cand, 2, noise);
-			if (rss2 < best && cand[0] > 0 && cand[EMS_LOBE_PARAMS] > 0) {
+			if (rss2 < best && lobe_ok(cand, ss->mon_w, ss->mon_h) &&
+			    lobe_ok(cand + EMS_LOBE_PARAMS, ss->mon_w, ss->mon_h)) {
 				best = rss2;
 				memcpy(x2, cand, sizeof(x2));
 			}
+			/* a start that clearly earns its keep ends the search */
+			double s2e = fmax(best / (double)(valid - (size_t)p2), s2_far);
+			if (isfinite(best) && (rss1 - best) / s2e > 4 * (p2 - p1) * ln_n)
+				break;
 		}
 #ifdef EM_TRACE
 		fprintf(stderr, "rss1 %g yy %g best2 %g s2far %g floor2 %g valid %zu\n", rss1, yy, best,
@@ -898,7 +971,8 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 	double res = amplitudes(ss, w, x, nl, y, a);
 	int kept = 0;
 	for (int l = 0; l < nl; l++) {
-		if (a[l][0] + a[l][1] + a[l][2] <= 0)
+		if (!(a[l][0] + a[l][1] + a[l][2] > 0) ||
+		    !(a[l][0] <= EM_AMP_MAX && a[l][1] <= EM_AMP_MAX && a[l][2] <= EM_AMP_MAX))
 			continue;
 		struct em_lobe *lo = &out->lobe[kept];
 		em_lobe_from_params(x + EMS_LOBE_PARAMS * l, lo);
@@ -929,7 +1003,15 @@ void em_pack(const struct em_fit *f, float *px)
 		q[6] = (float)lo->sigma_minor;
 		q[7] = (float)lo->theta;
 	}
-	px[16] = (float)f->residual;
+	for (int i = 0; i < 16; i++)
+		if (!isfinite(px[i]) || fabsf(px[i]) > 1e30f) { /* never write a non-finite matte */
+			memset(px, 0, 16 * sizeof(float));
+			px[16] = isfinite(f->residual) ? (float)f->residual : EM_RESIDUAL_SATURATED;
+			px[17] = 0;
+			px[18] = px[19] = -1;
+			return;
+		}
+	px[16] = isfinite(f->residual) ? (float)f->residual : (float)EM_RESIDUAL_SATURATED;
 	px[17] = (float)f->count;
 	px[18] = -1;
 	px[19] = -1;
@@ -1135,7 +1217,7 @@ static void fit_slots(void *ctx, size_t begin, size_t end, int thread)
 		double D[2] = { -1, -1 }, sig = 0.3, amp[3];
 		bool haveD = false;
 		double a = alpha_at(c, gp);
-		if (c->fit_role == 1 && c->alpha)
+		if (c->fit_role == 1 && c->alpha && c->o->split_direct)
 			haveD = local_direct(c, x, yy, D, &sig, amp);
 		if (haveD && a < 1) { /* remove (1 - alpha) x the straight-through response */
 			struct em_lobe l = { { 1, 1, 1 }, D[0], D[1], fmax(sig, 0.05), fmax(sig, 0.05), 0 };
@@ -1167,6 +1249,8 @@ static void fit_slots(void *ctx, size_t begin, size_t end, int thread)
 			if (haveD) {
 				out[18] = (float)D[0];
 				out[19] = (float)D[1];
+			} else if (!f.count) {
+				out[18] = out[19] = -2; /* no response: not looking at this monitor */
 			}
 		}
 		if (c->black)
@@ -1244,8 +1328,8 @@ static void global_direct(struct vt_image *res, const struct vt_image *alpha,
 	}
 	for (size_t p = 0; p < W * H; p++) {
 		float *r = res->data + p * EM_CHANNELS;
-		if (is_bg[p] || r[18] >= 0 || is_bg[p] == 2)
-			continue;
+		if (is_bg[p] || r[18] != -1)
+			continue; /* known, or -2: the pixel sees no sweep */
 		if (alpha && alpha->data[p * alpha->channels] >= 1.0f)
 			continue;
 		double x = (double)(p % W) * sx - 1, y = (double)(p / W) * sy - 1;
@@ -1372,6 +1456,7 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 	c.o = o;
 	c.obg = *o;
 	c.obg.max_lobes = 1;
+	c.obg.max_iter = 0; /* background: the closed form is enough for D */
 	c.img_idx = img_idx;
 	c.W = W;
 	c.H = H;
@@ -1383,6 +1468,23 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 			rc = -ENOMEM;
 			goto out;
 		}
+	/* every sweep image must be there and of the camera's size (region reads
+	 * would not notice a bigger one) */
+	for (size_t k = 0; k < nk; k++) {
+		const struct cs_image *im = &cs->image[img_idx[k]];
+		char path[PATH_MAX + 200];
+		struct exrio_info info;
+		if (im->linear_png)
+			continue; /* whole-image reads check the size */
+		cs_path(cs, im->file, path, sizeof(path));
+		if ((rc = exrio_info(path, &info, err)))
+			goto out;
+		if (info.width != W || info.height != H) {
+			rc = vt_errf(err, -VT_EFORMAT, "envmatte: %s is %zux%zu, the capture set %zux%zu",
+				     path, info.width, info.height, W, H);
+			goto out;
+		}
+	}
 	/* chunk geometry: tile rows of the first sweep's file */
 	size_t th = 64;
 	{
@@ -1460,7 +1562,8 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 	}
 	/* background pixels carry no lobe in the result (their C is (1 - 0) B(D)) */
 	if (alpha) {
-		global_direct(result, alpha, is_bg);
+		if (o->split_direct)
+			global_direct(result, alpha, is_bg);
 		for (size_t p = 0; p < W * H; p++)
 			if (is_bg[p]) {
 				float *r = result->data + p * EM_CHANNELS;

@@ -61,6 +61,8 @@ struct em_opts {
 	int threads;            /* 0: par_threads() */
 	size_t sweep_step;      /* use every sweep_step-th sweep of each group (default 1) */
 	unsigned dir_mask;      /* bit g: use direction group g (default all: 0 means all) */
+	bool split_direct;      /* edge band: subtract (1 - alpha) x the straight-through
+				 * response and store D (default false: see em_run) */
 };
 
 void em_opts_default(struct em_opts *o);
@@ -119,11 +121,15 @@ void em_params_from_lobe(const struct em_lobe *l, double A, double *x);
  * The stage over a capture set. alpha (W x H x 2: "A", "S" as from the alpha
  * stage; NULL = fit every pixel with a response) selects the object pixels
  * (S > 0.5); 8x8 blocks with none are skipped. In the stored blocks the
- * background pixels (S = 0) are fitted with one lobe only to find where they
- * look straight through (D); edge-band pixels (alpha < 1) have (1 - alpha) x
- * the straight-through response (a lobe at D, D from the neighbouring
- * background fits by a local affine map) subtracted before fitting, so that
- * compositing's (1 - alpha) B term is not counted twice. Sweeps are read tile
+ * background pixels (S = 0) get the closed-form lobe only, to find where they
+ * look straight through (D; their composite is B(D)). Object pixels of the
+ * edge band (alpha < 1) are fitted on their whole response by default: their
+ * straight-through light becomes one of the lobes and D is not stored, so
+ * compositing's (1 - alpha) B term is 0 for them and nothing is counted twice
+ * (on glass edges the measured alpha is too noisy to split the light by it).
+ * With split_direct, (1 - alpha) x the straight-through response (a lobe at D,
+ * D from the neighbouring background pixels by a local affine map, else a
+ * cubic map over the view) is subtracted before fitting instead. Sweeps are read tile
  * by tile (chunks of 256 x tile-height pixels), never whole stacks.
  * result: W x H x EM_CHANNELS (allocated here; free with img_free);
  * block_used: ceil(W/8) x ceil(H/8) x 1, 1 for the stored blocks. stats (may be

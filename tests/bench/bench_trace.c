@@ -5,8 +5,9 @@
  * standard light-arc angles, spp jittered camera rays per pixel over the
  * whole 640x480 view (so misses count too), and again over only the pixels
  * inside the projected bounding box of the object (the rays that matter);
- * one thread; prints camera rays per second for both, sink() calls per ray
- * and the fraction of pixels whose first ray meets the object. With
+ * one thread; prints camera rays per CPU-second (thread CPU time, so other
+ * load on the machine does not count) for both, sink() calls per ray and
+ * the fraction of pixels whose first ray meets the object. With
  * --ppm DIR also writes DIR/NAME.ppm, the scene against a checkerboard on
  * both monitors plus the lights (a visual check).
  * Usage: bench_trace [--quick] [--spp N] [--scenes a,b] [--ppm DIR]
@@ -42,10 +43,11 @@ static void sink(void *ctx, const struct trace_hit *h)
 	a->calls++;
 }
 
+/* CPU time of this thread: rays per CPU-second hold up on a shared, loaded machine. */
 static double now_s(void)
 {
 	struct timespec t;
-	clock_gettime(CLOCK_MONOTONIC, &t);
+	clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
 	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
@@ -82,7 +84,7 @@ int main(int argc, char **argv)
 		arc[i] = 24.0 * i;
 	const struct rig_camera *cam = &rig.cam[0];
 	size_t W = cam->width, H = cam->height;
-	printf("| scene | view | rays/pixel | rays/s, whole view (1 core) | rays/s, object box (1 core) | "
+	printf("| scene | view | rays/pixel | rays per CPU-s, whole view | rays per CPU-s, object box | "
 	       "sink calls/ray | object hit %% |\n");
 	printf("| --- | --- | --- | --- | --- | --- | --- |\n");
 	snprintf(list, sizeof(list), "%s", scenes);

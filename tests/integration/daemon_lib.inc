@@ -132,12 +132,14 @@ vt_daemon_kill9() {
 ctl() { "$BIN/scanctl" --socket "$W/ctl.sock" "$@"; }
 status_field() { ctl status --json | jq -r ".$1"; }
 
-# Wait (bounded, on the daemon's own events) until the state is one of $1 (regex).
+# Wait (bounded, on the daemon's own events) until the state is one of $1
+# (regex) and, if $3 is given, its reason matches $3 (regex, searched).
 vt_wait_state() {
-    want=$1 limit=${2:-120}
-    python3 - "$W/ctl.sock" "$want" "$limit" <<'PY'
+    want=$1 limit=${2:-120} why=${3:-}
+    python3 - "$W/ctl.sock" "$want" "$limit" "$why" <<'PY'
 import json, re, socket, sys, time
 path, want, limit = sys.argv[1], re.compile(sys.argv[2]), float(sys.argv[3])
+why = re.compile(sys.argv[4]) if sys.argv[4] else None
 s = socket.socket(socket.AF_UNIX); s.settimeout(limit); s.connect(path)
 f = s.makefile("rw")
 f.write('{"jsonrpc":"2.0","method":"events.subscribe","params":{"events":["state"]},"id":1}\n')
@@ -145,9 +147,13 @@ f.write('{"jsonrpc":"2.0","method":"scan.status","id":2}\n'); f.flush()
 end = time.time() + limit
 while time.time() < end:
     m = json.loads(f.readline())
-    st = m.get("result", {}).get("state") if m.get("id") == 2 else \
-         m.get("params", {}).get("to") if m.get("method") == "scan.state_changed" else None
-    if st and want.fullmatch(st):
+    if m.get("id") == 2:
+        st, r = m["result"].get("state"), m["result"].get("pause_reason") or ""
+    elif m.get("method") == "scan.state_changed":
+        st, r = m["params"].get("to"), m["params"].get("reason") or ""
+    else:
+        continue
+    if st and want.fullmatch(st) and (not why or why.search(r)):
         print(st); sys.exit(0)
 sys.exit(1)
 PY

@@ -1,5 +1,6 @@
 #include "tests/sim/serve.h"
 
+#include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
 #include <getopt.h>
@@ -9,6 +10,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -195,6 +197,31 @@ static char **own_argv(void)
 	return argv;
 }
 
+/*
+ * Segments of an earlier simulator that was killed (SIGKILL leaves them):
+ * /dev/shm/vitrine-sim<pid>-* whose pid is gone are removed.
+ */
+static void remove_stale_segments(void)
+{
+	DIR *d = opendir("/dev/shm");
+	struct dirent *e;
+
+	if (!d)
+		return;
+	while ((e = readdir(d))) {
+		int pid, n = 0;
+		if (sscanf(e->d_name, "vitrine-sim%d-%n", &pid, &n) != 1 || n == 0 || pid <= 0)
+			continue;
+		if (kill(pid, 0) == 0 || errno != ESRCH)
+			continue;
+		char name[300];
+		snprintf(name, sizeof(name), "/%s", e->d_name);
+		if (shm_unlink(name) == 0)
+			vt_info("serve", "removed %s, left by a simulator that is gone", name);
+	}
+	closedir(d);
+}
+
 static void hook_prefetch(void *ctx, double angle_deg)
 {
 	simcam_prefetch(ctx, angle_deg);
@@ -318,6 +345,8 @@ static int start_all(struct serve *sv, struct vt_err *err)
 	}
 
 	/* backdrops */
+	if (!a->shm_prefix)
+		remove_stale_segments();
 	if (a->shm_prefix)
 		snprintf(sv->shm_prefix, sizeof(sv->shm_prefix), "%s", a->shm_prefix);
 	else

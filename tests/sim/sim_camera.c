@@ -63,6 +63,8 @@ struct simcam {
 	char serial[32], address[64];
 	ArvGvFakeCamera *gv;            /* NULL while vanished */
 	double loss;
+	int drop_frames;                /* whole frames still to lose */
+	bool dropping;                  /* the last frame was sent with every packet lost */
 	uint64_t revive_at_ns;          /* 0: not scheduled */
 	uint64_t frames;                /* atomic */
 	bool warned;
@@ -556,6 +558,15 @@ static void fill(ArvBuffer *buffer, void *data, guint32 exposure_us, guint32 gai
 
 	pthread_mutex_lock(&c->lock);
 	ArvFakeCamera *f = c->gv ? arv_gv_fake_camera_get_fake_camera(c->gv) : NULL;
+	/* the packets of this frame are sent after we return, with the ratio set now */
+	if (c->gv && c->drop_frames > 0) {
+		c->drop_frames--;
+		c->dropping = true;
+		g_object_set(c->gv, "gvsp-lost-ratio", 1.0, NULL);
+	} else if (c->gv && c->dropping) {
+		c->dropping = false;
+		g_object_set(c->gv, "gvsp-lost-ratio", c->loss, NULL);
+	}
 	pthread_mutex_unlock(&c->lock);
 	if (!p || !f)
 		return;
@@ -709,6 +720,13 @@ void simcam_fault_loss(struct simcam *c, double ratio)
 	c->loss = ratio;
 	if (c->gv)
 		g_object_set(c->gv, "gvsp-lost-ratio", ratio, NULL);
+	pthread_mutex_unlock(&c->lock);
+}
+
+void simcam_fault_drop_frames(struct simcam *c, int n)
+{
+	pthread_mutex_lock(&c->lock);
+	c->drop_frames = n > 0 ? n : 0;
 	pthread_mutex_unlock(&c->lock);
 }
 

@@ -121,8 +121,10 @@ const char *simcam_serial(const struct simcam *c);
 const char *simcam_address(const struct simcam *c);
 uint64_t simcam_frames(struct simcam *c);
 
-/* Faults. GVSP packet loss ratio in [0, 1]. */
+/* Faults. GVSP packet loss ratio in [0, 1] (each packet, at random: Aravis's own dropping). */
 void simcam_fault_loss(struct simcam *c, double ratio);
+/* Lose every packet of the next n frames (deterministic; 0 cancels). */
+void simcam_fault_drop_frames(struct simcam *c, int n);
 /*
  * The camera vanishes (its sockets close, as on a power or cable loss) for
  * `seconds` of real time, then comes back in its power-up state (a client

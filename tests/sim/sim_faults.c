@@ -108,12 +108,12 @@ static int resolve(const struct simfault_targets *t, const char *dev, struct tar
 }
 
 static const char *const fault_keys[] = { "device", "fault", "ratio", "for_s", "code", "count",
-					  "end", "at_s", NULL };
+					  "frames", "end", "at_s", NULL };
 
 /* Validate; on success *tg, fault name and parameters are set. */
 static int parse(const struct simfault_targets *t, const json_t *o, const char *where,
 		 struct target *tg, const char **fault, double *ratio, double *for_s, long *code,
-		 long *count, bool *end, struct vt_err *err)
+		 long *count, long *frames, bool *end, struct vt_err *err)
 {
 	const char *dev;
 	int rc;
@@ -127,6 +127,7 @@ static int parse(const struct simfault_targets *t, const json_t *o, const char *
 	    (rc = vtj_num_opt(o, "for_s", 0, 1e7, 0, for_s, where, err)) ||
 	    (rc = vtj_int_opt(o, "code", 1, 11, 4, code, where, err)) ||
 	    (rc = vtj_int_opt(o, "count", 1, 1000000, 1, count, where, err)) ||
+	    (rc = vtj_int_opt(o, "frames", 0, 1000000, 0, frames, where, err)) ||
 	    (rc = vtj_bool_opt(o, "end", false, end, where, err)) ||
 	    (rc = resolve(t, dev, tg, where, err)))
 		return rc;
@@ -148,9 +149,9 @@ int simfault_check(const struct simfault_targets *t, const json_t *fault, const 
 	struct target tg;
 	const char *f;
 	double ratio, for_s;
-	long code, count;
+	long code, count, frames;
 	bool end;
-	return parse(t, fault, where, &tg, &f, &ratio, &for_s, &code, &count, &end, err);
+	return parse(t, fault, where, &tg, &f, &ratio, &for_s, &code, &count, &frames, &end, err);
 }
 
 /* Queue an event (lock held). */
@@ -174,17 +175,22 @@ static int apply(struct simfault *f, const json_t *o, bool force_end, struct vt_
 	struct target tg;
 	const char *fault;
 	double ratio, for_s;
-	long code, count;
+	long code, count, frames;
 	bool end;
-	int rc = parse(&f->t, o, "fault", &tg, &fault, &ratio, &for_s, &code, &count, &end, err);
+	int rc = parse(&f->t, o, "fault", &tg, &fault, &ratio, &for_s, &code, &count, &frames, &end,
+		       err);
 	if (rc)
 		return rc;
 	end |= force_end;
 	const char *dev = json_string_value(json_object_get(o, "device"));
 	vt_info("sim_faults", "%s %s%s", dev, fault, end ? " ends" : "");
 	bool timed_end = false; /* schedule an end after for_s */
-	if (!strcmp(fault, "packet_loss")) {
+	if (!strcmp(fault, "packet_loss") && frames && !end) {
+		simcam_fault_drop_frames(tg.cam, (int)frames);
+	} else if (!strcmp(fault, "packet_loss")) {
 		simcam_fault_loss(tg.cam, end ? 0 : ratio);
+		if (end)
+			simcam_fault_drop_frames(tg.cam, 0);
 		timed_end = !end && for_s > 0;
 	} else if (!strcmp(fault, "vanish")) {
 		rc = simcam_fault_vanish(tg.cam, end ? 0 : for_s > 0 ? for_s : 1e7);

@@ -5,7 +5,8 @@
  * A fault is a JSON object (the same in the schedule and on the socket):
  *   {"device": D, "fault": F, ...parameters..., "for_s": S, "end": false}
  * devices and faults:
- *   "camera:SERIAL" or "camera:N"  "packet_loss" {"ratio": 0..1}   GVSP packets dropped
+ *   "camera:SERIAL" or "camera:N"  "packet_loss" {"ratio": 0..1}   each GVSP packet dropped at random
+ *                                  "packet_loss" {"frames": N}      every packet of the next N frames lost
  *                                  "vanish"      {"for_s": S}       no answer for S s, then back (power-up state)
  *   "turntable:object" | "turntable:lights"
  *                                  "stall"                          moves stop halfway, FAULT + STALL

@@ -4,7 +4,7 @@
  *
  *   simclient cameras                       Aravis discovery: "SERIAL ADDRESS" per camera
  *   simclient grab SERIAL|ADDRESS [--format RGB8|BayerRG8|Mono16] [--exposure-us N]
- *                  [--gain-db N] [--count N] [--out FILE.ppm|.pgm]
+ *                  [--gain-db N] [--count N] [--timeout-ms N] [--out FILE.ppm|.pgm]
  *                                           software-triggered frames: "frame I status S bytes B sum X hash H"
  *   simclient bench [--seconds S] [--format F] [--exposure-us N] [--sim-pid PID]
  *                                           all cameras, triggered as fast as they deliver:
@@ -183,6 +183,7 @@ static int cmd_grab(int argc, char **argv)
 	double gain = atof(opt(argc, argv, "--gain-db", "0"));
 	int count = atoi(opt(argc, argv, "--count", "1"));
 	const char *out = opt(argc, argv, "--out", NULL);
+	long timeout_us = 1000 * atol(opt(argc, argv, "--timeout-ms", "5000"));
 	struct cam c;
 	int bad = 0;
 	if (!pf)
@@ -198,7 +199,7 @@ static int cmd_grab(int argc, char **argv)
 			bad++;
 			continue;
 		}
-		ArvBuffer *b = arv_stream_timeout_pop_buffer(c.stream, 5000000);
+		ArvBuffer *b = arv_stream_timeout_pop_buffer(c.stream, (guint64)timeout_us);
 		if (!b) {
 			printf("frame %d status timeout\n", i);
 			bad++;

@@ -174,7 +174,8 @@ static void compute_rows(void *ctx, size_t begin, size_t end, int thread)
 			struct sink_ctx sc = { buf, cc };
 			buf->n = 0;
 			trace_pixel_refined(cc, x, y, sink, &sc, reset_hits);
-			qsort(buf->h, buf->n, sizeof(struct hit), cmp_hit);
+			if (buf->n > 1)
+				qsort(buf->h, buf->n, sizeof(struct hit), cmp_hit);
 			for (size_t i = 0; i < buf->n;) {
 				double acc[3] = { 0, 0, 0 };
 				size_t j = i;
@@ -245,6 +246,7 @@ static int prepare(const struct rig *rig, const struct scene *scene, int camera,
 	setup.turntable_deg = turntable_deg;
 	setup.arc_deg = opts->arc_deg;
 	setup.n_arc = opts->n_arc;
+	setup.min_weight = TR_MIN_WEIGHT;
 	if ((rc = trace_world_new(&setup, world, err)))
 		return rc;
 	memcpy(&tt_bits, &turntable_deg, sizeof(tt_bits));

@@ -31,6 +31,12 @@
 #include "lib/rig.h"
 #include "tests/sim/scene.h"
 
+/*
+ * Paths whose throughput falls below this are dropped: ~1e-4 of the light of
+ * a thin-walled glass, under half a 12-bit step, for 1.7-2x the speed of 1e-5.
+ */
+#define TR_MIN_WEIGHT 1e-4
+
 #define TR_KIND_SHIFT 30
 #define TR_TEXEL_MASK ((1u << TR_KIND_SHIFT) - 1)
 enum tr_kind { TR_BACK = 0, TR_BOTTOM = 1, TR_LIGHT = 2 };

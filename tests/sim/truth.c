@@ -6,6 +6,7 @@
 #include "lib/parallel.h"
 #include "lib/rng.h"
 #include "tests/sim/trace.h"
+#include "tests/sim/transport.h"
 
 struct alpha_ctx {
 	const struct rig_camera *cam;
@@ -97,8 +98,8 @@ void truth_envmap_lookup(const struct vt_image *env, struct vec3 d, double rgb[3
 {
 	double u, v;
 
-	trace_envmap_uv(d, &u, &v);
-	double fx = u - 0.5, fy = v - 0.5;
+	trace_envmap_uv(d, &u, &v); /* fractions of the map */
+	double fx = u * (double)env->width - 0.5, fy = v * (double)env->height - 0.5;
 	long x0 = (long)floor(fx), y0 = (long)floor(fy);
 	double ax = fx - (double)x0, ay = fy - (double)y0;
 	long W = (long)env->width, H = (long)env->height;
@@ -175,7 +176,7 @@ int truth_render(const struct rig_camera *cam, const struct scene *scene, double
 		 struct vt_image *out, struct vt_image *alpha, struct vt_err *err)
 {
 	struct trace_setup setup = { .scene = scene, .turntable_deg = turntable_deg,
-				     .envmap = envmap };
+				     .envmap = envmap, .min_weight = TR_MIN_WEIGHT };
 	struct trace_world *world = NULL;
 	struct render_ctx r;
 	int rc;

@@ -4,7 +4,10 @@
  * mismatches named — and the DRM backend's hardware-independent parts
  * (XRGB8888 conversion, mode choice, a missing device named).
  */
+#include <fcntl.h>
 #include <math.h>
+#include <sys/mman.h>
+#include <sys/stat.h>
 #include <stdio.h>
 #include <string.h>
 #include <unistd.h>
@@ -101,6 +104,41 @@ static void test_shm_show(void)
 		/* stripe centre at u = 60: pixel 59 centre 59.5 is brightest */
 		if (s)
 			CHECK(s->img.data[(10 * 96 + 59) * 3] > s->img.data[(10 * 96 + 40) * 3]);
+		simbd_release(panel[RIG_BACK], s);
+	}
+	/* a writer killed mid-frame leaves the next slot's sequence lock odd: still shown */
+	{
+		char seg[96];
+		int fd;
+		snprintf(seg, sizeof(seg), "%s-back", prefix);
+		fd = shm_open(seg, O_RDWR, 0);
+		CHECK(fd >= 0);
+		if (fd >= 0) {
+			struct stat st;
+			fstat(fd, &st);
+			unsigned char *base = mmap(NULL, (size_t)st.st_size, PROT_READ | PROT_WRITE,
+						   MAP_SHARED, fd, 0);
+			close(fd);
+			CHECK(base != MAP_FAILED);
+			if (base != MAP_FAILED) {
+				struct simbd_header h;
+				uint64_t seq;
+				memcpy(&h, base, sizeof(h));
+				unsigned char *slot = base + h.header_bytes +
+						      (size_t)((h.frame_counter + 1) % h.n_slots) * h.slot_bytes;
+				memcpy(&seq, slot, 8);
+				seq |= 1;
+				memcpy(slot, &seq, 8);
+				munmap(base, (size_t)st.st_size);
+			}
+		}
+		sweep.offset_px = 20;
+		CHECK_OK(bd_show(bd, RIG_BACK, &sweep, &err));
+		bd_wait_visible(bd);
+		struct simbd_snapshot *s = simbd_acquire(panel[RIG_BACK], simbd_now_ns());
+		CHECK(s && s->frame == 3);
+		if (s)
+			CHECK(s->img.data[(10 * 96 + 19) * 3] > s->img.data[(10 * 96 + 59) * 3]);
 		simbd_release(panel[RIG_BACK], s);
 	}
 out:

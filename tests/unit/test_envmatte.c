@@ -398,7 +398,9 @@ static void test_speed(void)
 	double us = ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / 1e3 / (4 * N);
 	printf("  envmatte: %.1f us per pixel (300 sweeps, 1 lobe, noise 1e-3), %d/%d single\n", us,
 	       ones, 4 * N);
-	CHECK(us < 1000);
+#if !defined(__SANITIZE_ADDRESS__)
+	CHECK(us < 1000); /* speed is measured in tests/bench; this only catches a collapse */
+#endif
 	CHECK(ones >= 4 * N - 8);
 	em_work_free(w);
 }

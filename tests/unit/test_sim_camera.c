@@ -48,6 +48,7 @@ static struct {
 	char id[RIG_MAX_CAMERAS][128];
 	uint64_t latency_ns;
 	uint64_t pub_ns;
+	uint64_t pop_timeout_us;        /* 0: 4 s */
 	bool up;
 } S;
 
@@ -222,7 +223,8 @@ static int grab(struct client *c, uint8_t *out, size_t size, uint64_t *t_trigger
 		g_clear_error(&e);
 		return -1;
 	}
-	ArvBuffer *b = arv_stream_timeout_pop_buffer(c->stream, 4000000);
+	ArvBuffer *b = arv_stream_timeout_pop_buffer(c->stream, S.pop_timeout_us ? S.pop_timeout_us :
+								    4000000);
 	if (!b)
 		return -2;
 	int st = arv_buffer_get_status(b);
@@ -476,6 +478,13 @@ static void test_packet_loss(void)
 	for (int i = 0; i < 5 && !ok; i++)
 		ok = grab(&c, got, sizeof(got), NULL) == ARV_BUFFER_STATUS_SUCCESS;
 	CHECK(ok);
+	/* whole frames lost, deterministically: the next two never arrive, the third does */
+	simcam_fault_drop_frames(S.cam[3], 2);
+	S.pop_timeout_us = 500000;
+	CHECK(grab(&c, got, sizeof(got), NULL) == -2);
+	CHECK(grab(&c, got, sizeof(got), NULL) == -2);
+	S.pop_timeout_us = 0;
+	CHECK(grab(&c, got, sizeof(got), NULL) == ARV_BUFFER_STATUS_SUCCESS);
 	client_close(&c);
 }
 

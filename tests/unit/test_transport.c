@@ -335,6 +335,27 @@ static void test_hdr_merge(void)
 	img_free(&L);
 }
 
+static void test_envmap_lookup(void)
+{
+	struct vt_image env;
+	double rgb[3];
+
+	CHECK_OK(img_alloc(&env, 8, 4, 3, NULL));
+	for (size_t y = 0; y < 4; y++)
+		for (size_t x = 0; x < 8; x++)
+			for (int c = 0; c < 3; c++)
+				img_px(&env, x, y)[c] = (float)(x + 10 * y);
+	/* the centre of column 5, row 1: u = (atan2 + pi) / 2pi = 5.5 / 8, v = acos(z) / pi = 1.5 / 4 */
+	double phi = 5.5 / 8 * 2 * VT_PI - VT_PI, th = 1.5 / 4 * VT_PI;
+	truth_envmap_lookup(&env, v3(sin(th) * cos(phi), sin(th) * sin(phi), cos(th)), rgb);
+	CHECK_NEAR(rgb[0], 15, 1e-9);
+	/* half-way between columns 7 and 0 wraps around */
+	phi = 8.0 / 8 * 2 * VT_PI - VT_PI;
+	truth_envmap_lookup(&env, v3(sin(th) * cos(phi), sin(th) * sin(phi), cos(th)), rgb);
+	CHECK_NEAR(rgb[1], (17 + 10) / 2.0, 1e-9);
+	img_free(&env);
+}
+
 int main(int argc, char **argv)
 {
 	struct vt_err err = { "" };
@@ -350,5 +371,6 @@ int main(int argc, char **argv)
 	RUN(test_file_roundtrip_and_damage);
 	RUN(test_sensor_model);
 	RUN(test_hdr_merge);
+	RUN(test_envmap_lookup);
 	return check_done();
 }

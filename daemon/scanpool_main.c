@@ -1,0 +1,108 @@
+/*
+ * scanpool — fit capture sets through scannerd's worker pool (daemon/pool.h)
+ * outside the daemon: re-fitting a spool's viewpoints in parallel, and the
+ * pool's integration test (tests/integration/pool_fit.sh).
+ *
+ *   scanpool [--workers N] [--job-timeout-ms T] [--threads N] [--journal FILE]
+ *            [--stages alpha,envmatte,pca] CAPTURE_SET --out FIT_DIR [CAPTURE_SET --out FIT_DIR ...]
+ *
+ * Per capture set the stages are queued as scannerd queues them: alpha, then
+ * envmatte and pca after it (they read FIT_DIR/alpha.exr). One line per
+ * finished job on stdout ("done ID STAGE INPUT SECONDS" / "failed ID ...:
+ * MESSAGE"); exit status 0 if every job succeeded, 1 otherwise, 2 on usage.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "daemon/pool.h"
+#include "lib/log.h"
+
+static int usage(void)
+{
+	fprintf(stderr, "usage: scanpool [--workers N] [--job-timeout-ms T] [--threads N] "
+			"[--journal FILE] [--stages LIST] CAPTURE_SET --out FIT_DIR ...\n");
+	return 2;
+}
+
+static void on_result(void *user, const struct pool_result *r)
+{
+	int *failed = user;
+
+	if (r->ok)
+		printf("done %llu %s %s %.3f\n", (unsigned long long)r->id, r->stage, r->input,
+		       r->elapsed_s);
+	else {
+		printf("failed %llu %s %s: %s\n", (unsigned long long)r->id, r->stage, r->input,
+		       r->message);
+		(*failed)++;
+	}
+	fflush(stdout);
+}
+
+int main(int argc, char **argv)
+{
+	struct pool_config cfg;
+	struct pool *p = NULL;
+	struct vt_err err = {{0}};
+	const char *stages = "alpha,envmatte,pca", *journal = NULL;
+	const char *in[256], *out[256];
+	size_t n = 0;
+	int failed = 0, rc;
+
+	pool_config_default(&cfg);
+	for (int i = 1; i < argc; i++) {
+		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
+		if (!strcmp(a, "--workers") && v) {
+			cfg.workers = (size_t)strtoul(v, NULL, 10);
+			i++;
+		} else if (!strcmp(a, "--job-timeout-ms") && v) {
+			cfg.job_timeout_ms = strtol(v, NULL, 10);
+			i++;
+		} else if (!strcmp(a, "--threads") && v) {
+			cfg.threads_per_job = atoi(v);
+			i++;
+		} else if (!strcmp(a, "--journal") && v) {
+			journal = v;
+			i++;
+		} else if (!strcmp(a, "--stages") && v) {
+			stages = v;
+			i++;
+		} else if (!strcmp(a, "--out") && v && n > 0 && !out[n - 1]) {
+			out[n - 1] = v;
+			i++;
+		} else if (a[0] != '-' && n < 256 && (n == 0 || out[n - 1])) {
+			in[n] = a;
+			out[n++] = NULL;
+		} else {
+			return usage();
+		}
+	}
+	if (!n || !out[n - 1])
+		return usage();
+	/* fork before anything else exists, as scannerd does */
+	if ((rc = pool_create(&cfg, &p, &err))) {
+		fprintf(stderr, "scanpool: %s\n", err.msg);
+		return 1;
+	}
+	pool_set_result_fn(p, on_result, &failed);
+	for (size_t k = 0; k < n && !rc; k++) {
+		uint64_t alpha = 0;
+		char list[128];
+		snprintf(list, sizeof(list), "%s", stages);
+		for (char *save = NULL, *s = strtok_r(list, ",", &save); s && !rc;
+		     s = strtok_r(NULL, ",", &save)) {
+			struct pool_job_spec sp = {s, in[k], out[k], strcmp(s, "alpha") ? alpha : 0,
+						   journal};
+			uint64_t id;
+			if ((rc = pool_submit(p, &sp, &id, &err)))
+				fprintf(stderr, "scanpool: %s\n", err.msg);
+			else if (!strcmp(s, "alpha"))
+				alpha = id;
+		}
+	}
+	if (!rc && (rc = pool_run_until_idle(p, 24L * 3600 * 1000, &err)))
+		fprintf(stderr, "scanpool: %s\n", err.msg);
+	pool_destroy(p);
+	return rc || failed ? 1 : 0;
+}

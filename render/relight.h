@@ -1,0 +1,43 @@
+/*
+ * relight — the reflectance term C' (paper §6.1, eq. 6): a viewpoint's light
+ * images, kept as PCA blocks (workers/pca.h), relit by a new environment map
+ * reduced to the light positions, in coefficient space.
+ *
+ * Light image j of a viewpoint was lit by rig light L_j at arc rotation r_j:
+ * a small sphere (radius r, distance d, solid angle Omega_j = 2 pi (1 -
+ * sqrt(1 - (r/d)^2))) of radiance Lrad_j in direction l_j from the arc centre.
+ * In the object frame that direction is R_z(-theta_view) l_j; rendered at
+ * turntable angle theta, the environment is looked up at R_z(theta) of it.
+ * The map is reduced to the lights: every texel of a coarse level (height
+ * <= 32) within `cap` of its nearest light direction adds E dOmega to that
+ * light's cell (cap = the median angle between neighbouring light directions,
+ * at least 10 degrees: the cells tile the part of the sphere the arc
+ * sampled, Omega_l). The weight of image j in channel c is then
+ *   w_jc = E_cell_jc / (Lrad_jc Omega_j),
+ * i.e. the image is rescaled from "lit by the lamp" to "lit by that patch of
+ * the environment", and C' = sum_j w_j R_j = pca_relight(w) (eq. 6).
+ *
+ * Workload: once per viewpoint per environment map (and turntable angle): a
+ * few thousand texels x 44 lights, then one pca_relight.
+ */
+#ifndef VT_RELIGHT_H
+#define VT_RELIGHT_H
+
+#include <stddef.h>
+
+#include "lib/error.h"
+#include "lib/image.h"
+#include "lib/rig.h"
+#include "render/envmap.h"
+#include "workers/pca.h"
+
+/* w (3 x pca->n_images, allocated by the caller): per image and channel. */
+int relight_weights(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+		    const struct env_map *env, double render_tt_deg, double *w, struct vt_err *err);
+
+/* C' of a viewpoint: W x H x 3 into out (allocated here). */
+int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+		 const struct env_map *env, double render_tt_deg, struct vt_image *out,
+		 struct vt_err *err);
+
+#endif

@@ -1,0 +1,913 @@
+#include "render/render.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+#include "daemon/plan.h"
+#include "lib/exrio.h"
+#include "lib/log.h"
+#include "lib/parallel.h"
+#include "render/hullio.h"
+#include "render/relight.h"
+#include "render/ulr.h"
+#include "workers/envmatte.h"
+
+#define DEG (VT_PI / 180.0)
+#define MAX_HITS 16
+
+void rnd_opts_default(struct rnd_opts *o)
+{
+	o->terms = RND_TERM_ALL;
+	o->k = 4;
+	o->threads = 0;
+}
+
+static double now_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* ---- the ray-casting grid ------------------------------------------------- */
+
+struct rnd_grid {
+	double bmin[3], cell;
+	size_t dim[3];
+	size_t *start;          /* cells + 1 */
+	uint32_t *idx;          /* point indices */
+};
+
+static void grid_free(struct rnd_grid *g)
+{
+	if (!g)
+		return;
+	free(g->start);
+	free(g->idx);
+	free(g);
+}
+
+static int grid_build(const struct hull *h, struct rnd_grid **out)
+{
+	struct rnd_grid *g = calloc(1, sizeof(*g));
+	if (!g)
+		return -ENOMEM;
+	g->cell = 2 * h->spacing;
+	size_t n_cells = 1;
+	for (int k = 0; k < 3; k++) {
+		g->bmin[k] = h->bmin[k] - h->spacing;
+		g->dim[k] = (size_t)ceil((h->bmax[k] - h->bmin[k] + 2 * h->spacing) / g->cell) + 1;
+		n_cells *= g->dim[k];
+	}
+	g->start = calloc(n_cells + 1, sizeof(size_t));
+	if (!g->start) {
+		grid_free(g);
+		return -ENOMEM;
+	}
+	for (int pass = 0; pass < 2; pass++) {
+		for (size_t i = 0; i < h->n_points; i++) {
+			const struct hull_point *p = &h->pt[i];
+			size_t lo[3], hi[3];
+			for (int k = 0; k < 3; k++) {
+				double a = (p->p[k] - p->radius - g->bmin[k]) / g->cell;
+				double b = (p->p[k] + p->radius - g->bmin[k]) / g->cell;
+				lo[k] = (size_t)fmax(0, floor(a));
+				hi[k] = (size_t)fmin((double)g->dim[k] - 1, floor(b));
+			}
+			for (size_t z = lo[2]; z <= hi[2]; z++)
+				for (size_t y = lo[1]; y <= hi[1]; y++)
+					for (size_t x = lo[0]; x <= hi[0]; x++) {
+						size_t c = (z * g->dim[1] + y) * g->dim[0] + x;
+						if (pass == 0)
+							g->start[c + 1]++;
+						else
+							g->idx[g->start[c]++] = (uint32_t)i;
+					}
+		}
+		if (pass == 0) {
+			for (size_t c = 0; c < n_cells; c++)
+				g->start[c + 1] += g->start[c];
+			g->idx = malloc((g->start[n_cells] ? g->start[n_cells] : 1) * sizeof(uint32_t));
+			if (!g->idx) {
+				grid_free(g);
+				return -ENOMEM;
+			}
+		} else {
+			/* start[c] advanced to the end of cell c: shift back */
+			for (size_t c = n_cells; c > 0; c--)
+				g->start[c] = g->start[c - 1];
+			g->start[0] = 0;
+		}
+	}
+	*out = g;
+	return 0;
+}
+
+struct hit {
+	double t;
+	size_t point;           /* nearest disk */
+	struct vec3 p, n;
+};
+
+/* Nearest front-facing splat disk along o + t d, t > 0; false if none. */
+static bool cast(const struct hull *h, const struct rnd_grid *g, struct vec3 o, struct vec3 d,
+		 struct hit *out)
+{
+	double oo[3] = { o.x, o.y, o.z }, dd[3] = { d.x, d.y, d.z }, t0 = 0, t1 = 1e30;
+	for (int k = 0; k < 3; k++) {
+		double lo = g->bmin[k], hi = g->bmin[k] + (double)g->dim[k] * g->cell;
+		if (fabs(dd[k]) < 1e-12) {
+			if (oo[k] < lo || oo[k] > hi)
+				return false;
+			continue;
+		}
+		double a = (lo - oo[k]) / dd[k], b = (hi - oo[k]) / dd[k];
+		if (a > b) {
+			double s = a;
+			a = b;
+			b = s;
+		}
+		t0 = fmax(t0, a);
+		t1 = fmin(t1, b);
+	}
+	if (t0 >= t1)
+		return false;
+	long c[3], step[3];
+	double tnext[3], tdelta[3];
+	for (int k = 0; k < 3; k++) {
+		double x = (oo[k] + (t0 + 1e-9) * dd[k] - g->bmin[k]) / g->cell;
+		c[k] = (long)floor(x);
+		if (c[k] < 0)
+			c[k] = 0;
+		if (c[k] >= (long)g->dim[k])
+			c[k] = (long)g->dim[k] - 1;
+		if (dd[k] > 0) {
+			step[k] = 1;
+			tnext[k] = (g->bmin[k] + (double)(c[k] + 1) * g->cell - oo[k]) / dd[k];
+			tdelta[k] = g->cell / dd[k];
+		} else if (dd[k] < 0) {
+			step[k] = -1;
+			tnext[k] = (g->bmin[k] + (double)c[k] * g->cell - oo[k]) / dd[k];
+			tdelta[k] = -g->cell / dd[k];
+		} else {
+			step[k] = 0;
+			tnext[k] = 1e30;
+			tdelta[k] = 1e30;
+		}
+	}
+	double best = 1e30;
+	size_t best_i = 0;
+	double ht[MAX_HITS];
+	size_t hi_[MAX_HITS], nh = 0;
+	for (;;) {
+		size_t ci = ((size_t)c[2] * g->dim[1] + (size_t)c[1]) * g->dim[0] + (size_t)c[0];
+		for (size_t s = g->start[ci]; s < g->start[ci + 1]; s++) {
+			const struct hull_point *p = &h->pt[g->idx[s]];
+			struct vec3 pp = v3(p->p[0], p->p[1], p->p[2]), nn = v3(p->n[0], p->n[1], p->n[2]);
+			double den = v3_dot(d, nn);
+			if (den > -1e-3)
+				continue;
+			double t = v3_dot(v3_sub(pp, o), nn) / den;
+			if (t <= 0)
+				continue;
+			struct vec3 q = v3_sub(v3_madd(o, d, t), pp);
+			if (v3_dot(q, q) > (double)p->radius * p->radius)
+				continue;
+			if (t < best) {
+				best = t;
+				best_i = g->idx[s];
+			}
+			if (nh < MAX_HITS) {
+				ht[nh] = t;
+				hi_[nh++] = g->idx[s];
+			}
+		}
+		int k = tnext[0] < tnext[1] ? (tnext[0] < tnext[2] ? 0 : 2) : (tnext[1] < tnext[2] ? 1 : 2);
+		double texit = tnext[k];
+		if (best <= texit || texit > t1)
+			break;
+		c[k] += step[k];
+		if (c[k] < 0 || c[k] >= (long)g->dim[k])
+			break;
+		tnext[k] += tdelta[k];
+	}
+	if (best >= 1e30)
+		return false;
+	struct vec3 n = v3(0, 0, 0);
+	for (size_t j = 0; j < nh; j++) {
+		if (ht[j] > best + h->spacing)
+			continue;
+		const struct hull_point *p = &h->pt[hi_[j]];
+		double w = 1.0 / (1.0 + (ht[j] - best) / h->spacing);
+		n = v3_madd(n, v3(p->n[0], p->n[1], p->n[2]), w);
+	}
+	const struct hull_point *bp = &h->pt[best_i];
+	if (v3_len(n) < 1e-9)
+		n = v3(bp->n[0], bp->n[1], bp->n[2]);
+	out->t = best;
+	out->point = best_i;
+	out->p = v3_madd(o, d, best);
+	out->n = v3_norm(n);
+	return true;
+}
+
+/* ---- loading -------------------------------------------------------------- */
+
+static void view_free(struct rnd_view *v)
+{
+	img_free(&v->alpha);
+	img_free(&v->em);
+	img_free(&v->relit);
+	if (v->has_pca)
+		pca_free(&v->pca);
+	v->has_pca = false;
+}
+
+void rnd_model_free(struct rnd_model *m)
+{
+	if (!m)
+		return;
+	for (size_t i = 0; i < m->n_views; i++)
+		view_free(&m->view[i]);
+	free(m->view);
+	free(m->hull_to_view);
+	hull_free(&m->hull);
+	grid_free(m->grid);
+	memset(m, 0, sizeof(*m));
+}
+
+const char *rnd_hull_path(const char *spool, char *buf, size_t size)
+{
+	snprintf(buf, size, "%s/model/hull.bin", spool);
+	return buf;
+}
+
+static bool exists(const char *path)
+{
+	struct stat st;
+	return stat(path, &st) == 0;
+}
+
+/* Read alpha.exr as A, S (S = A > 0.05 when the file has no S). */
+static int read_alpha(const char *path, struct vt_image *out, struct vt_err *err)
+{
+	static const char *const as[] = { "A", "S" };
+	static const char *const a1[] = { "A" };
+	struct vt_image a = { 0 };
+	int rc = exrio_read(path, as, 2, out, err);
+	if (rc != -VT_EMISSING)
+		return rc;
+	if ((rc = exrio_read(path, a1, 1, &a, err)))
+		return rc;
+	if ((rc = img_alloc(out, a.width, a.height, 2, err)) == 0)
+		for (size_t i = 0; i < a.width * a.height; i++) {
+			out->data[2 * i] = a.data[i];
+			out->data[2 * i + 1] = a.data[i] > 0.05f ? 1.0f : 0.0f;
+		}
+	img_free(&a);
+	return rc;
+}
+
+static void set_monitor(const struct rig *rig, struct rnd_view *v)
+{
+	struct vec3 o, u, w;
+	const struct rig_monitor *mon = &rig->mon[RIG_BACK];
+	struct mat3 to_obj = m3_rot_z(-v->turntable_deg * DEG);
+	rig_monitor_frame(mon, v->turntable_deg, &o, &u, &w);
+	v->mon_origin = m3_apply(&to_obj, o);
+	v->mon_u = m3_apply(&to_obj, u);
+	v->mon_v = m3_apply(&to_obj, w);
+	v->mon_pitch_mm = mon->pitch_mm;
+	v->mon_w_px = (double)mon->width_px;
+	v->mon_h_px = (double)mon->height_px;
+}
+
+static int load_view(const char *spool, const struct rig *rig, size_t pos, int cam, double tt,
+		     struct rnd_view *v, bool *present, struct vt_err *err)
+{
+	char dir[4096], path[4200];
+	int rc;
+
+	memset(v, 0, sizeof(*v));
+	*present = false;
+	snprintf(dir, sizeof(dir), "%s/fit/p%03zu/c%d", spool, pos, cam);
+	snprintf(path, sizeof(path), "%s/alpha.exr", dir);
+	if (!exists(path))
+		return 0;
+	v->pos = (int32_t)pos;
+	v->camera = cam;
+	v->turntable_deg = tt;
+	if ((rc = read_alpha(path, &v->alpha, err)))
+		goto fail;
+	struct rig_camera c = rig->cam[cam];
+	if ((rc = rig_camera_resize(&c, v->alpha.width, v->alpha.height, err)))
+		goto fail;
+	hull_camera_to_object(&c, tt, &v->cam);
+	set_monitor(rig, v);
+	snprintf(path, sizeof(path), "%s/envmatte.exr", dir);
+	if (exists(path)) {
+		if ((rc = exrio_read(path, em_channel_names, EM_CHANNELS, &v->em, err)))
+			goto fail;
+		if (v->em.width != v->alpha.width || v->em.height != v->alpha.height) {
+			rc = vt_errf(err, -VT_ERANGE, "%s: %zux%zu, alpha.exr is %zux%zu", path,
+				     v->em.width, v->em.height, v->alpha.width, v->alpha.height);
+			goto fail;
+		}
+	}
+	snprintf(path, sizeof(path), "%s/pca.bin", dir);
+	if (exists(path)) {
+		if ((rc = pca_read(path, &v->pca, err)))
+			goto fail;
+		v->has_pca = true;
+		if (v->pca.width != v->alpha.width || v->pca.height != v->alpha.height) {
+			rc = vt_errf(err, -VT_ERANGE, "%s: %ux%u, alpha.exr is %zux%zu", path,
+				     v->pca.width, v->pca.height, v->alpha.width, v->alpha.height);
+			goto fail;
+		}
+	}
+	*present = true;
+	return 0;
+fail:
+	view_free(v);
+	return vt_err_prefix(err, rc, "viewpoint p%03zu c%d", pos, cam);
+}
+
+int rnd_model_load_views(const char *spool, struct rnd_model *m, struct vt_err *err)
+{
+	char path[4200];
+	struct plan plan;
+	int rc;
+
+	memset(m, 0, sizeof(*m));
+	snprintf(path, sizeof(path), "%s/rig.json", spool);
+	if ((rc = rig_load(path, &m->rig, err)))
+		return vt_err_prefix(err, rc, "spool %s", spool);
+	if (m->rig.n_monitors < 1)
+		return vt_errf(err, -VT_ECONFIG, "spool %s: the rig has no back monitor", spool);
+	snprintf(path, sizeof(path), "%s/plan.json", spool);
+	if ((rc = plan_load(path, &plan, err)))
+		return vt_err_prefix(err, rc, "spool %s", spool);
+	size_t total = plan.positions * m->rig.n_cameras;
+	m->view = calloc(total ? total : 1, sizeof(*m->view));
+	if (!m->view)
+		return -ENOMEM;
+	size_t missing = 0;
+	for (size_t p = 0; p < plan.positions; p++)
+		for (size_t c = 0; c < m->rig.n_cameras; c++) {
+			bool present;
+			double tt = plan.start_deg + (double)p * plan.step_deg;
+			if ((rc = load_view(spool, &m->rig, p, (int)c, tt, &m->view[m->n_views], &present,
+					    err))) {
+				rnd_model_free(m);
+				return rc;
+			}
+			if (present)
+				m->n_views++;
+			else
+				missing++;
+		}
+	if (!m->n_views) {
+		rnd_model_free(m);
+		return vt_errf(err, -VT_EMISSING,
+			       "spool %s: no viewpoint has fit results (fit/p<pos>/c<cam>/alpha.exr)",
+			       spool);
+	}
+	if (missing)
+		vt_warn("render", "spool %s: %zu of %zu viewpoints have no fit results; rendering without them",
+			spool, missing, total);
+	m->relit_tt_deg = NAN;
+	return 0;
+}
+
+int rnd_model_set_hull(struct rnd_model *m, struct hull *h, struct vt_err *err)
+{
+	free(m->hull_to_view);
+	grid_free(m->grid);
+	m->grid = NULL;
+	hull_free(&m->hull);
+	m->hull = *h;
+	memset(h, 0, sizeof(*h));
+	m->hull_to_view = malloc((m->hull.n_views ? m->hull.n_views : 1) * sizeof(long));
+	if (!m->hull_to_view)
+		return -ENOMEM;
+	m->n_missing = 0;
+	for (size_t i = 0; i < m->hull.n_views; i++) {
+		m->hull_to_view[i] = -1;
+		for (size_t v = 0; v < m->n_views; v++)
+			if (m->view[v].pos == m->hull.view[i].pos &&
+			    m->view[v].camera == m->hull.view[i].camera) {
+				m->hull_to_view[i] = (long)v;
+				break;
+			}
+		m->n_missing += m->hull_to_view[i] < 0;
+	}
+	if (m->n_missing == m->hull.n_views)
+		return vt_errf(err, -VT_EMISSING,
+			       "render: none of the hull's %zu viewpoints has fit results", m->hull.n_views);
+	if (m->n_missing)
+		vt_warn("render", "%zu of the hull's %zu viewpoints have no fit results", m->n_missing,
+			m->hull.n_views);
+	return grid_build(&m->hull, &m->grid);
+}
+
+int rnd_model_build_hull(struct rnd_model *m, const struct hull_opts *o, struct vt_err *err)
+{
+	struct hull_view *hv = calloc(m->n_views, sizeof(*hv));
+	struct hull h;
+	int rc;
+	if (!hv)
+		return -ENOMEM;
+	for (size_t v = 0; v < m->n_views; v++) {
+		hv[v].cam = m->view[v].cam;
+		hv[v].sil = &m->view[v].alpha;
+		hv[v].sil_channel = 1;
+		hv[v].pos = m->view[v].pos;
+		hv[v].camera = m->view[v].camera;
+		hv[v].turntable_deg = m->view[v].turntable_deg;
+	}
+	rc = hull_build(hv, m->n_views, o, &h, err);
+	free(hv);
+	if (!rc)
+		rc = rnd_model_set_hull(m, &h, err);
+	return rc;
+}
+
+int rnd_model_load(const char *spool, struct rnd_model *m, struct vt_err *err)
+{
+	char path[4200];
+	struct hull h;
+	int rc = rnd_model_load_views(spool, m, err);
+	if (rc)
+		return rc;
+	if ((rc = hullio_read(rnd_hull_path(spool, path, sizeof(path)), &h, err)) ||
+	    (rc = rnd_model_set_hull(m, &h, err)))
+		rnd_model_free(m);
+	return rc;
+}
+
+/* ---- per-viewpoint lookups ------------------------------------------------ */
+
+static void bilerp(const struct vt_image *im, double px, double py, size_t c0, size_t nc,
+		   double *out)
+{
+	double x = px - 0.5, y = py - 0.5;
+	long x0 = (long)floor(x), y0 = (long)floor(y);
+	double fx = x - (double)x0, fy = y - (double)y0;
+	for (size_t c = 0; c < nc; c++)
+		out[c] = 0;
+	for (int j = 0; j < 2; j++)
+		for (int i = 0; i < 2; i++) {
+			long xi = x0 + i, yj = y0 + j;
+			xi = xi < 0 ? 0 : xi >= (long)im->width ? (long)im->width - 1 : xi;
+			yj = yj < 0 ? 0 : yj >= (long)im->height ? (long)im->height - 1 : yj;
+			double w = (i ? fx : 1 - fx) * (j ? fy : 1 - fy);
+			if (w == 0)
+				continue;
+			const float *p = img_px(im, (size_t)xi, (size_t)yj);
+			for (size_t c = 0; c < nc; c++)
+				out[c] += w * p[c0 + c];
+		}
+}
+
+static bool project_in(const struct rnd_view *v, struct vec3 p, double *px, double *py)
+{
+	return rig_camera_project(&v->cam, p, px, py) && *px >= 0 && *py >= 0 &&
+	       *px < (double)v->cam.width && *py < (double)v->cam.height;
+}
+
+/* A lobe reprojected into directions from the surface point (object frame). */
+struct rlobe {
+	double a[3];
+	struct vec3 c, major;
+	double s_major, s_minor;
+};
+
+static double ang(struct vec3 a, struct vec3 b)
+{
+	return acos(fmax(-1.0, fmin(1.0, v3_dot(a, b))));
+}
+
+/* paper §6.2: the monitor Gaussian G seen from P as a centre direction and opening angles */
+static void reproject(const struct rnd_view *v, const struct em_lobe *l, struct vec3 p,
+		      struct rlobe *r)
+{
+	double pitch = v->mon_pitch_mm, ct = cos(l->theta), st = sin(l->theta);
+	struct vec3 m0 = v3_add(v->mon_origin, v3_add(v3_scale(v->mon_u, l->u * pitch),
+						      v3_scale(v->mon_v, l->v * pitch)));
+	struct vec3 e1 = v3_add(v3_scale(v->mon_u, ct), v3_scale(v->mon_v, st));
+	struct vec3 e2 = v3_add(v3_scale(v->mon_u, -st), v3_scale(v->mon_v, ct));
+	struct vec3 c = v3_norm(v3_sub(m0, p));
+	struct vec3 d1 = v3_norm(v3_sub(v3_madd(m0, e1, l->sigma_major * pitch), p));
+	struct vec3 d2 = v3_norm(v3_sub(v3_madd(m0, e2, l->sigma_minor * pitch), p));
+	for (int k = 0; k < 3; k++)
+		r->a[k] = isfinite(l->a[k]) ? fmax(0, l->a[k]) : 0;
+	r->c = c;
+	r->s_major = ang(c, d1);
+	r->s_minor = ang(c, d2);
+	struct vec3 mj = v3_sub(d1, v3_scale(c, v3_dot(d1, c)));
+	if (v3_len(mj) < 1e-12)
+		v3_basis(c, &mj, &d2);
+	mj = v3_norm(mj);
+	if (r->s_minor > r->s_major) {
+		double s = r->s_minor;
+		r->s_minor = r->s_major;
+		r->s_major = s;
+		mj = v3_norm(v3_cross(c, mj));
+	}
+	/* a fixed sign for the (unsigned) major axis, so frames of like lobes agree */
+	struct vec3 ref = fabs(c.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0);
+	if (v3_dot(mj, ref) < 0)
+		mj = v3_neg(mj);
+	r->major = mj;
+}
+
+static struct quat frame_quat(struct vec3 c, struct vec3 mj)
+{
+	struct vec3 y = v3_cross(c, mj);
+	struct mat3 m = { { { mj.x, y.x, c.x }, { mj.y, y.y, c.y }, { mj.z, y.z, c.z } } };
+	return q_from_m3(&m);
+}
+
+/* A fitted lobe that can be physical (render.h: failed fits are dropped). */
+static bool lobe_ok(const struct rnd_view *v, const struct em_lobe *l)
+{
+	double mw = v->mon_w_px, mh = v->mon_h_px, diag = hypot(mw, mh);
+	for (int c = 0; c < 3; c++)
+		if (!(l->a[c] >= 0 && l->a[c] <= RND_MAX_AMPLITUDE))
+			return false;
+	if (!isfinite(l->u) || !isfinite(l->v) || !isfinite(l->theta))
+		return false;
+	if (l->u < -0.25 * mw || l->u > 1.25 * mw || l->v < -0.25 * mh || l->v > 1.25 * mh)
+		return false;
+	return l->sigma_minor >= 0 && l->sigma_major >= 0 && l->sigma_major <= diag;
+}
+
+/* The lobes of pixel (x, y) classified against n: out[0] reflective, out[1] transmissive. */
+static void classify(const struct rnd_view *v, size_t x, size_t y, struct vec3 p, struct vec3 n,
+		     struct rlobe out[2], bool have[2])
+{
+	struct em_fit f;
+	em_unpack(img_px(&v->em, x, y), &f);
+	have[0] = have[1] = false;
+	for (int i = 0; i < f.count; i++) {
+		const struct em_lobe *l = &f.lobe[i];
+		if (!lobe_ok(v, l))
+			continue;
+		struct rlobe r;
+		reproject(v, l, p, &r);
+		int cls = v3_dot(r.c, n) >= 0 ? 0 : 1; /* phi <= 90 deg: reflective */
+		double sum = r.a[0] + r.a[1] + r.a[2];
+		if (have[cls] && out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum)
+			continue;
+		out[cls] = r;
+		have[cls] = true;
+	}
+}
+
+/* ---- shading -------------------------------------------------------------- */
+
+struct shade_ctx {
+	struct rnd_model *m;
+	const struct env_map *env;
+	const struct rig_camera *cam;
+	double tt_deg;
+	struct mat3 to_obj, to_lab;
+	struct vec3 eye;        /* object frame */
+	struct rnd_opts o;
+	struct vt_image *out, *alpha;
+	size_t *obj_rows, *unseen_rows;
+	long only_view;         /* rnd_composite_view: that view alone, pixel-exact */
+};
+
+#define MAX_TAPS (4 * ULR_MAX_K)
+
+/*
+ * C'' from blended reflective and transmissive lobes (eq. 7). Each viewpoint
+ * contributes the lobes of the 4 pixels around P's projection with bilinear
+ * weights (times its ULR weight), so the matte is interpolated across pixels
+ * as well as across viewpoints; at a pixel centre that is the pixel alone.
+ */
+static void env_term(const struct shade_ctx *s, struct vec3 p, struct vec3 n, const size_t *vi,
+		     const double *w, size_t nv, const double (*pxy)[2], double rgb[3])
+{
+	struct rlobe lob[MAX_TAPS][2];
+	bool have[MAX_TAPS][2];
+	double tw[MAX_TAPS];
+	size_t nt = 0;
+
+	rgb[0] = rgb[1] = rgb[2] = 0;
+	for (size_t j = 0; j < nv; j++) {
+		const struct rnd_view *v = &s->m->view[vi[j]];
+		double fx = pxy[j][0] - 0.5, fy = pxy[j][1] - 0.5;
+		long x0 = (long)floor(fx), y0 = (long)floor(fy);
+		double ax = fx - (double)x0, ay = fy - (double)y0;
+		for (int k = 0; k < 4; k++) {
+			double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
+			long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
+			if (bw <= 1e-9)
+				continue;
+			x = x < 0 ? 0 : x >= (long)v->em.width ? (long)v->em.width - 1 : x;
+			y = y < 0 ? 0 : y >= (long)v->em.height ? (long)v->em.height - 1 : y;
+			classify(v, (size_t)x, (size_t)y, p, n, lob[nt], have[nt]);
+			tw[nt++] = w[j] * bw;
+		}
+	}
+	for (int cls = 0; cls < 2; cls++) {
+		double a[3] = { 0, 0, 0 }, wsum = 0, smaj = 0, smin = 0;
+		struct vec3 c = v3(0, 0, 0);
+		struct quat q[MAX_TAPS];
+		double qw[MAX_TAPS];
+		int nq = 0;
+		for (size_t j = 0; j < nt; j++) {
+			if (!have[j][cls])
+				continue;
+			const struct rlobe *l = &lob[j][cls];
+			double lum = l->a[0] + l->a[1] + l->a[2];
+			for (int k = 0; k < 3; k++)
+				a[k] += tw[j] * l->a[k];
+			c = v3_madd(c, l->c, tw[j] * fmax(lum, 1e-12));
+			smaj += tw[j] * l->s_major;
+			smin += tw[j] * l->s_minor;
+			wsum += tw[j];
+			q[nq] = frame_quat(l->c, l->major);
+			qw[nq++] = tw[j];
+		}
+		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
+			continue;
+		c = v3_norm(c);
+		struct quat qm = nq == 1 ? q[0] : q_weighted_mean(q, qw, nq);
+		struct mat3 fm = q_to_m3(qm);
+		struct vec3 mj = v3(fm.m[0][0], fm.m[1][0], fm.m[2][0]);
+		mj = v3_sub(mj, v3_scale(c, v3_dot(mj, c)));
+		if (v3_len(mj) < 1e-9) {
+			struct vec3 b2;
+			v3_basis(c, &mj, &b2);
+		}
+		struct env_lobe g = { .centre = m3_apply(&s->to_lab, c),
+				      .major = m3_apply(&s->to_lab, v3_norm(mj)),
+				      .sigma_major = smaj / wsum,
+				      .sigma_minor = smin / wsum };
+		double e[3];
+		env_gauss(s->env, &g, e);
+		for (int k = 0; k < 3; k++)
+			rgb[k] += a[k] * e[k];
+	}
+}
+
+static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
+{
+	struct shade_ctx *s = ctx;
+	struct rnd_model *m = s->m;
+	const struct hull *h = &m->hull;
+	size_t nvw = h->n_views;
+	struct vec3 *cen = malloc(nvw * sizeof(*cen) * 2);
+	size_t *cand = malloc(nvw * sizeof(size_t) * 2);
+	if (!cen || !cand) {
+		free(cen);
+		free(cand);
+		return; /* rows stay background; counted as no object */
+	}
+	struct vec3 *cen_em = cen + nvw;
+	size_t *cand_em = cand + nvw;
+
+	for (size_t y = begin; y < end; y++) {
+		size_t n_obj = 0, n_unseen = 0;
+		for (size_t x = 0; x < s->out->width; x++) {
+			struct vec3 o, d, bgd;
+			double bg[3], rgb[3] = { 0, 0, 0 }, al = 0;
+			rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+			bgd = d;
+			env_lookup(s->env, bgd, bg);
+			struct vec3 oo = m3_apply(&s->to_obj, o), dd = m3_apply(&s->to_obj, d);
+			struct hit hit;
+			float *px = img_px(s->out, x, y);
+			if (!cast(h, m->grid, oo, dd, &hit)) {
+				for (int c = 0; c < 3; c++)
+					px[c] = (float)bg[c];
+				if (s->alpha)
+					img_px(s->alpha, x, y)[0] = 0;
+				continue;
+			}
+			n_obj++;
+			size_t nc = 0, nce = 0, vi[ULR_MAX_K], vie[ULR_MAX_K];
+			double w[ULR_MAX_K], we[ULR_MAX_K], pxy[ULR_MAX_K][2], pxye[ULR_MAX_K][2];
+			size_t nsel = 0, nsel_e = 0;
+			if (s->only_view >= 0) {
+				vi[0] = vie[0] = (size_t)s->only_view;
+				w[0] = we[0] = 1;
+				pxy[0][0] = pxye[0][0] = (double)x + 0.5;
+				pxy[0][1] = pxye[0][1] = (double)y + 0.5;
+				nsel = 1;
+				nsel_e = m->view[vi[0]].em.data ? 1 : 0;
+			} else {
+				for (int pass = 0; pass < 2 && !nc; pass++) {
+					for (size_t hv = 0; hv < nvw; hv++) {
+						long v = m->hull_to_view[hv];
+						double qx, qy;
+						if (v < 0)
+							continue;
+						/* a viewpoint the eye sits on sees this point (it is the first hit) */
+						if (pass == 0 && !hull_visible(h, hit.point, hv) &&
+						    v3_len(v3_sub(m->view[v].cam.center, s->eye)) > 1e-6)
+							continue;
+						if (!project_in(&m->view[v], hit.p, &qx, &qy))
+							continue;
+						cen[nc] = m->view[v].cam.center;
+						cand[nc++] = (size_t)v;
+						if (m->view[v].em.data) {
+							cen_em[nce] = m->view[v].cam.center;
+							cand_em[nce++] = (size_t)v;
+						}
+					}
+					if (pass == 0 && !nc)
+						n_unseen++;
+				}
+				size_t id[ULR_MAX_K];
+				nsel = ulr_weights(hit.p, s->eye, cen, nc, s->o.k, id, w);
+				for (size_t j = 0; j < nsel; j++) {
+					vi[j] = cand[id[j]];
+					project_in(&m->view[vi[j]], hit.p, &pxy[j][0], &pxy[j][1]);
+				}
+				nsel_e = ulr_weights(hit.p, s->eye, cen_em, nce, s->o.k, id, we);
+				for (size_t j = 0; j < nsel_e; j++) {
+					vie[j] = cand_em[id[j]];
+					project_in(&m->view[vie[j]], hit.p, &pxye[j][0], &pxye[j][1]);
+				}
+			}
+			for (size_t j = 0; j < nsel; j++) {
+				const struct rnd_view *v = &m->view[vi[j]];
+				double a, c3[3];
+				if (s->only_view >= 0)
+					a = img_px(&v->alpha, x, y)[0];
+				else
+					bilerp(&v->alpha, pxy[j][0], pxy[j][1], 0, 1, &a);
+				al += w[j] * a;
+				if ((s->o.terms & RND_TERM_REFLECT) && v->relit.data) {
+					if (s->only_view >= 0)
+						for (int c = 0; c < 3; c++)
+							c3[c] = img_px(&v->relit, x, y)[c];
+					else
+						bilerp(&v->relit, pxy[j][0], pxy[j][1], 0, 3, c3);
+					for (int c = 0; c < 3; c++)
+						rgb[c] += w[j] * c3[c];
+				}
+			}
+			if ((s->o.terms & RND_TERM_ENVMATTE) && nsel_e) {
+				double e[3];
+				env_term(s, hit.p, hit.n, vie, we, nsel_e, (const double(*)[2])pxye, e);
+				for (int c = 0; c < 3; c++)
+					rgb[c] += e[c];
+			}
+			al = fmin(1, fmax(0, al));
+			for (int c = 0; c < 3; c++) {
+				double v = rgb[c] + (1 - al) * bg[c];
+				px[c] = isfinite(v) ? (float)v : 0.0f;
+			}
+			if (s->alpha)
+				img_px(s->alpha, x, y)[0] = (float)al;
+		}
+		s->obj_rows[y] = n_obj;
+		s->unseen_rows[y] = n_unseen;
+	}
+	free(cen);
+	free(cand);
+}
+
+/* C' of every viewpoint for env at turntable angle tt_deg (cached). */
+static int prepare_relit(struct rnd_model *m, const struct env_map *env, double tt_deg,
+			 struct vt_err *err)
+{
+	if (m->relit_env == env->id && m->relit_tt_deg == tt_deg)
+		return 0;
+	for (size_t v = 0; v < m->n_views; v++) {
+		struct rnd_view *vw = &m->view[v];
+		img_free(&vw->relit);
+		if (!vw->has_pca)
+			continue;
+		int rc = relight_view(&m->rig, &vw->pca, vw->turntable_deg, env, tt_deg, &vw->relit, err);
+		if (rc)
+			return vt_err_prefix(err, rc, "viewpoint p%03d c%d", vw->pos, vw->camera);
+	}
+	m->relit_env = env->id;
+	m->relit_tt_deg = tt_deg;
+	return 0;
+}
+
+static int run(struct rnd_model *m, const struct env_map *env, const struct rig_camera *cam,
+	       double tt_deg, const struct rnd_opts *opts, long only_view, struct vt_image *out,
+	       struct vt_image *alpha, struct rnd_stats *stats, struct vt_err *err)
+{
+	struct shade_ctx s;
+	double t0 = now_s();
+	int rc;
+
+	memset(&s, 0, sizeof(s));
+	memset(out, 0, sizeof(*out));
+	if (alpha)
+		memset(alpha, 0, sizeof(*alpha));
+	if (stats)
+		memset(stats, 0, sizeof(*stats));
+	if (!m || !m->grid || !m->hull.n_points)
+		return vt_errf(err, -VT_EMISSING, "render: no hull loaded");
+	if (!env || !env->n_levels)
+		return vt_errf(err, -VT_EMISSING, "render: no environment map");
+	if (!isfinite(tt_deg) || !cam->width || !cam->height || !(cam->fx > 0) || !(cam->fy > 0))
+		return vt_errf(err, -VT_ERANGE, "render: bad camera or turntable angle");
+	if (opts)
+		s.o = *opts;
+	else
+		rnd_opts_default(&s.o);
+	if (!s.o.k)
+		s.o.k = 4;
+	s.m = m;
+	s.env = env;
+	s.cam = cam;
+	s.tt_deg = tt_deg;
+	s.to_obj = m3_rot_z(-tt_deg * DEG);
+	s.to_lab = m3_rot_z(tt_deg * DEG);
+	s.eye = m3_apply(&s.to_obj, cam->center);
+	s.only_view = only_view;
+	double e[3] = { s.eye.x, s.eye.y, s.eye.z };
+	if (hull_occupancy(&m->hull, e) > 0.5)
+		return vt_errf(err, -VT_ERANGE,
+			       "render: the camera at (%.1f, %.1f, %.1f) mm is inside the object's hull",
+			       cam->center.x, cam->center.y, cam->center.z);
+	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, err)))
+		return rc;
+	if ((rc = img_alloc(out, cam->width, cam->height, 3, err)))
+		return rc;
+	if (alpha && (rc = img_alloc(alpha, cam->width, cam->height, 1, err)))
+		goto fail;
+	s.out = out;
+	s.alpha = alpha;
+	s.obj_rows = calloc(cam->height, sizeof(size_t));
+	s.unseen_rows = calloc(cam->height, sizeof(size_t));
+	if (!s.obj_rows || !s.unseen_rows) {
+		rc = -ENOMEM;
+		goto fail;
+	}
+	par_for(cam->height, 1, s.o.threads, shade_rows, &s);
+	if (stats) {
+		for (size_t y = 0; y < cam->height; y++) {
+			stats->object_pixels += s.obj_rows[y];
+			stats->unseen += s.unseen_rows[y];
+		}
+		stats->seconds = now_s() - t0;
+	}
+	free(s.obj_rows);
+	free(s.unseen_rows);
+	return 0;
+fail:
+	free(s.obj_rows);
+	free(s.unseen_rows);
+	img_free(out);
+	if (alpha)
+		img_free(alpha);
+	return rc;
+}
+
+int rnd_render(struct rnd_model *m, const struct env_map *env, const struct rig_camera *cam,
+	       double tt_deg, const struct rnd_opts *o, struct vt_image *out,
+	       struct vt_image *alpha, struct rnd_stats *stats, struct vt_err *err)
+{
+	return run(m, env, cam, tt_deg, o, -1, out, alpha, stats, err);
+}
+
+int rnd_composite_view(struct rnd_model *m, const struct env_map *env, size_t v, double tt_deg,
+		       int terms, struct vt_image *out, struct vt_image *alpha, struct vt_err *err)
+{
+	struct rnd_opts o;
+	struct rig_camera lab;
+	if (!m || v >= m->n_views)
+		return vt_errf(err, -VT_ERANGE, "composite: no viewpoint %zu", v);
+	rnd_opts_default(&o);
+	o.terms = terms;
+	/* the view's camera back in the lab frame with the object at tt_deg */
+	hull_camera_to_object(&m->view[v].cam, -tt_deg, &lab);
+	return run(m, env, &lab, tt_deg, &o, (long)v, out, alpha, NULL, err);
+}
+
+void rnd_orbit_camera(double az_deg, double el_deg, double dist_mm, size_t w, size_t h,
+		      double fov_deg, struct rig_camera *cam)
+{
+	double az = az_deg * DEG, el = el_deg * DEG;
+	struct vec3 target = v3(0, 0, 70);
+	memset(cam, 0, sizeof(*cam));
+	snprintf(cam->serial, sizeof(cam->serial), "orbit");
+	cam->center = v3_add(target, v3(dist_mm * cos(el) * cos(az), dist_mm * cos(el) * sin(az),
+					dist_mm * sin(el)));
+	struct vec3 f = v3_norm(v3_sub(target, cam->center));
+	struct vec3 r = v3_norm(v3_cross(f, fabs(f.z) > 0.999 ? v3(0, 1, 0) : v3(0, 0, 1)));
+	struct vec3 dn = v3_cross(f, r);
+	cam->R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+	cam->width = w;
+	cam->height = h;
+	cam->fy = cam->fx = 0.5 * (double)h / tan(0.5 * fov_deg * DEG);
+	cam->cx = 0.5 * (double)w;
+	cam->cy = 0.5 * (double)h;
+}

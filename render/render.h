@@ -1,0 +1,171 @@
+/*
+ * render — the scanned object from any viewpoint in any environment map
+ * (paper §6): opacity hull + per-viewpoint alpha mattes, environment mattes
+ * and PCA reflectance blocks, interpolated by unstructured lumigraph weights.
+ *
+ * Reconstruction: the hull's surface points are RAY-CAST, not forward-
+ * splatted. Every pixel's ray (one per pixel, through its centre) is
+ * intersected with the points' splat disks (front-facing, radius from the
+ * hull; a uniform grid of cells walked front to back), the nearest disk gives
+ * the surface point and its visibility bits, and the normals of the disks
+ * within one spacing behind it are averaged. Why not the paper's EWA splatting
+ * with an A-buffer: (1) epipole consistency is exact: from a captured
+ * viewpoint the surface point lies on the pixel's own ray, so it projects back
+ * to that pixel's centre and the render reproduces the captured matte
+ * exactly, where a splat footprint would blur it; (2) no hole filling or
+ * footprint tuning as the eye moves in or out, any image size; (3) the per-
+ * pixel work is what dominates anyway (paper §6: "most of the rendering time
+ * is spent on computing the color for each point"), and a cell walk over ~30k
+ * disks is cheap next to it; (4) edge anti-aliasing, the A-buffer's other
+ * job, comes from the interpolated alpha mattes themselves. The cost: pixels
+ * whose centre misses the hull get alpha 0 even if partly covered.
+ *
+ * Per surface point P with normal N (object frame), seen from eye E:
+ *  - the k = 4 nearest visible viewpoints (visibility bit set, P inside their
+ *    image) with ULR weights (render/ulr.h); P projected into each;
+ *  - alpha: bilinear in each alpha matte, blended;
+ *  - C' (reflectance, eq. 6): bilinear in each viewpoint's relit image
+ *    (render/relight.h), blended;
+ *  - C'' (environment matte, eq. 7): the k nearest visible viewpoints that
+ *    have an environment matte, again with ULR weights; each lobe of the
+ *    pixel P falls in is reprojected from the back monitor into a direction
+ *    from P (its centre) and two angular widths (its axes), classified
+ *    reflective (angle to N <= 90 deg) or transmissive, the stronger kept when
+ *    both fall in one class; like is blended with like: RGB amplitudes with
+ *    the weights (a view without that class adds 0), centre directions
+ *    linearly (weighted by amplitude), widths linearly, the frame (centre,
+ *    major axis) by a weighted quaternion mean; the blended lobe is convolved
+ *    with the prefiltered map in O(1) (render/envmap.h);
+ *  - C = alpha (C' + C'') + (1 - alpha) background, where the background is
+ *    the map seen along the pixel's ray. The mattes are measured on partly
+ *    covered pixels, so the fitted amplitudes and the light images already
+ *    carry alpha: the renderer blends alpha C' and alpha C'' directly
+ *    (premultiplied), which is the same formula without dividing by alpha.
+ * Lobes that cannot be physical are dropped as failed fits: an amplitude not
+ * finite or above RND_MAX_AMPLITUDE in a channel (a lobe is the fraction of
+ * the backdrop's light reaching the pixel: radiance is conserved, so about 1 at
+ * most), a centre more than a quarter of the monitor off it, a width beyond
+ * the monitor's diagonal.
+ * A point no viewpoint sees (underneath the object) falls back to the k
+ * nearest viewpoints it projects into, ignoring visibility (counted in
+ * rnd_stats.unseen).
+ *
+ * Frames: the model is in the object frame; a render camera is given in the
+ * lab frame with the turntable angle of the object, so a captured viewpoint is
+ * (camera c, turntable_deg of its position) and the environment map stays in
+ * the lab frame.
+ *
+ * Workload: a 512x512 frame with the object covering a third of it in about a
+ * second on 2 cores.
+ */
+#ifndef VT_RENDER_H
+#define VT_RENDER_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include "lib/error.h"
+#include "lib/image.h"
+#include "lib/rig.h"
+#include "render/envmap.h"
+#include "render/hull.h"
+#include "workers/pca.h"
+
+#define RND_MAX_AMPLITUDE 2.0
+
+enum { RND_TERM_ENVMATTE = 1, RND_TERM_REFLECT = 2, RND_TERM_ALL = 3 };
+
+/* One captured viewpoint's fit results. */
+struct rnd_view {
+	int32_t pos, camera;
+	double turntable_deg;
+	struct rig_camera cam;          /* object frame, the fit images' size */
+	struct vt_image alpha;          /* W x H x 2: "A" alpha, "S" silhouette */
+	struct vt_image em;             /* W x H x EM_CHANNELS, or empty (no matte) */
+	bool has_pca;
+	struct pca_model pca;
+	struct vt_image relit;          /* C' for the current map, or empty */
+	struct vec3 mon_origin, mon_u, mon_v; /* back monitor, object frame, mm */
+	double mon_pitch_mm;
+	double mon_w_px, mon_h_px;      /* back monitor size, monitor pixels */
+};
+
+struct rnd_grid;
+
+struct rnd_model {
+	struct rig rig;
+	size_t n_views;
+	struct rnd_view *view;          /* owned */
+	struct hull hull;               /* owned (may be empty until loaded) */
+	long *hull_to_view;             /* hull view index -> view index, -1 missing */
+	size_t n_missing;               /* hull viewpoints without fit results */
+	struct rnd_grid *grid;          /* ray-casting cells */
+	double relit_tt_deg;            /* turntable angle the relit images are for */
+	unsigned long long relit_env;   /* env_map id they are for (0: none) */
+};
+
+struct rnd_opts {
+	int terms;                      /* RND_TERM_* mask (default all) */
+	size_t k;                       /* nearest viewpoints (default 4) */
+	int threads;                    /* 0: par_threads() */
+};
+
+void rnd_opts_default(struct rnd_opts *o);
+
+struct rnd_stats {
+	size_t object_pixels;           /* pixels whose ray met the hull */
+	size_t unseen;                  /* of those, seen by no viewpoint (fallback) */
+	double seconds;
+};
+
+/*
+ * Load the fit results of every viewpoint of the spool's plan (DESIGN §3:
+ * SPOOL/rig.json, SPOOL/plan.json, SPOOL/fit/p<pos>/c<cam>/alpha.exr, and when
+ * present envmatte.exr and pca.bin). Viewpoints without alpha.exr are missing
+ * (counted, skipped); none at all is an error. Does not load the hull.
+ */
+int rnd_model_load_views(const char *spool, struct rnd_model *m, struct vt_err *err);
+
+/* Build the hull from the loaded views' silhouettes (hull_opts may be NULL). */
+int rnd_model_build_hull(struct rnd_model *m, const struct hull_opts *o, struct vt_err *err);
+
+/*
+ * Attach a hull (moved into m; h is zeroed) and index it: hull viewpoints are
+ * matched to loaded views by (position, camera); unmatched ones are missing.
+ */
+int rnd_model_set_hull(struct rnd_model *m, struct hull *h, struct vt_err *err);
+
+/* Load views and SPOOL/model/hull.bin together. */
+int rnd_model_load(const char *spool, struct rnd_model *m, struct vt_err *err);
+
+void rnd_model_free(struct rnd_model *m);
+
+/* Path of SPOOL/model/hull.bin into buf. */
+const char *rnd_hull_path(const char *spool, char *buf, size_t size);
+
+/*
+ * Render camera `cam` (lab frame, any size and intrinsics) with the object at
+ * turntable angle tt_deg inside env. out (W x H x 3) and alpha (W x H x 1, may
+ * be NULL) are allocated here. A camera inside the hull is -VT_ERANGE; a
+ * camera that does not see the object renders the map alone (stats say 0
+ * object pixels).
+ */
+int rnd_render(struct rnd_model *m, const struct env_map *env, const struct rig_camera *cam,
+	       double tt_deg, const struct rnd_opts *o, struct vt_image *out,
+	       struct vt_image *alpha, struct rnd_stats *stats, struct vt_err *err);
+
+/*
+ * The reference the renderer must reproduce at captured viewpoint v: per pixel
+ * of that view whose ray meets the hull, alpha C' + alpha C'' + (1 - alpha) bg
+ * from that view's own matte, relit image and lobes alone (no interpolation;
+ * C'' needs the view to have an environment matte, else the term is left
+ * out); other pixels the background. Same sizes as rnd_render's outputs.
+ */
+int rnd_composite_view(struct rnd_model *m, const struct env_map *env, size_t v, double tt_deg,
+		       int terms, struct vt_image *out, struct vt_image *alpha, struct vt_err *err);
+
+/* A pinhole on a sphere around the turntable target (0, 0, 70): scansim's --orbit. */
+void rnd_orbit_camera(double az_deg, double el_deg, double dist_mm, size_t w, size_t h,
+		      double fov_deg, struct rig_camera *cam);
+
+#endif

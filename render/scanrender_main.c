@@ -1,0 +1,348 @@
+/*
+ * scanrender — the opacity hull and the renderer from the command line.
+ *
+ *   scanrender hull SPOOL [--resolution N]
+ *   scanrender image SPOOL --envmap E.exr (--pose FILE | --orbit AZ,EL,DIST)
+ *              [--size WxH] [--fov DEG] [--turntable-deg T] [--terms all|envmatte|reflect]
+ *              [--alpha-out FILE] --out FILE.exr|FILE.png
+ *   scanrender orbit SPOOL --envmap E.exr --frames N --out DIR
+ *              [--elevation DEG] [--distance MM] [--size WxH]
+ *
+ * --pose FILE is JSON: {"camera": C, "turntable_deg": T} (a rig camera, e.g. a
+ * captured viewpoint), or a camera model as scansim's truth.json writes it
+ * ({"turntable_deg": T, "camera_model": {width, height, fx, fy, cx, cy,
+ * distortion[5], center_mm[3], rotation[9] (lab -> camera, row-major)}}).
+ * --orbit is scansim truth-render's: a pinhole at azimuth/elevation (degrees)
+ * and distance (mm) from (0, 0, 70) looking at it, 30 degree vertical field of
+ * view, 512x512 unless --size.
+ */
+#include <errno.h>
+#include <getopt.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include <jansson.h>
+
+#include "lib/atomic_file.h"
+#include "lib/exrio.h"
+#include "lib/json_util.h"
+#include "lib/log.h"
+#include "lib/pngio.h"
+#include "render/hullio.h"
+#include "render/render.h"
+
+struct args {
+	const char *spool, *envmap, *pose, *out, *alpha_out;
+	bool have_orbit;
+	double orbit[3], fov_deg, tt_deg, elevation, distance;
+	size_t width, height, frames, resolution;
+	int terms, threads;
+};
+
+static double now_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static void usage(FILE *f)
+{
+	fprintf(f,
+		"usage: scanrender COMMAND SPOOL [options]\n"
+		"  hull   SPOOL [--resolution N (128)]          build SPOOL/model/hull.bin\n"
+		"  image  SPOOL --envmap E.exr (--pose FILE | --orbit AZ,EL,DIST) [--size WxH]\n"
+		"         [--fov DEG (30)] [--turntable-deg T] [--terms all|envmatte|reflect]\n"
+		"         [--alpha-out FILE] --out FILE.exr|FILE.png\n"
+		"  orbit  SPOOL --envmap E.exr --frames N --out DIR [--elevation DEG (15)]\n"
+		"         [--distance MM (650)] [--size WxH (512x512)]\n"
+		"  common: --threads N\n");
+}
+
+enum { O_ENV = 1, O_POSE, O_ORBIT, O_SIZE, O_FOV, O_TT, O_TERMS, O_OUT, O_AOUT, O_FRAMES,
+       O_EL, O_DIST, O_RES, O_THREADS };
+
+static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
+{
+	static const struct option opts[] = {
+		{ "envmap", required_argument, 0, O_ENV },   { "pose", required_argument, 0, O_POSE },
+		{ "orbit", required_argument, 0, O_ORBIT },  { "size", required_argument, 0, O_SIZE },
+		{ "fov", required_argument, 0, O_FOV },      { "turntable-deg", required_argument, 0, O_TT },
+		{ "terms", required_argument, 0, O_TERMS },  { "out", required_argument, 0, O_OUT },
+		{ "alpha-out", required_argument, 0, O_AOUT }, { "frames", required_argument, 0, O_FRAMES },
+		{ "elevation", required_argument, 0, O_EL }, { "distance", required_argument, 0, O_DIST },
+		{ "resolution", required_argument, 0, O_RES }, { "threads", required_argument, 0, O_THREADS },
+		{ 0, 0, 0, 0 }
+	};
+	memset(a, 0, sizeof(*a));
+	a->fov_deg = 30;
+	a->elevation = 15;
+	a->distance = 650;
+	a->terms = RND_TERM_ALL;
+	a->resolution = 128;
+	optind = 1;
+	opterr = 0;
+	int c;
+	char *end;
+	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
+		switch (c) {
+		case O_ENV: a->envmap = optarg; break;
+		case O_POSE: a->pose = optarg; break;
+		case O_ORBIT:
+			if (sscanf(optarg, "%lf,%lf,%lf", &a->orbit[0], &a->orbit[1], &a->orbit[2]) != 3)
+				return vt_errf(err, -VT_EUSAGE, "--orbit %s: expected AZ,EL,DIST", optarg);
+			a->have_orbit = true;
+			break;
+		case O_SIZE:
+			if (sscanf(optarg, "%zux%zu", &a->width, &a->height) != 2 || !a->width ||
+			    !a->height || a->width > 16384 || a->height > 16384)
+				return vt_errf(err, -VT_EUSAGE, "--size %s: expected WxH (1..16384)", optarg);
+			break;
+		case O_FOV:
+			a->fov_deg = strtod(optarg, &end);
+			if (*end || !(a->fov_deg > 0.1 && a->fov_deg < 170))
+				return vt_errf(err, -VT_EUSAGE, "--fov %s: expected degrees in (0.1, 170)", optarg);
+			break;
+		case O_TT:
+			a->tt_deg = strtod(optarg, &end);
+			if (*end)
+				return vt_errf(err, -VT_EUSAGE, "--turntable-deg %s: not a number", optarg);
+			break;
+		case O_TERMS:
+			if (!strcmp(optarg, "all"))
+				a->terms = RND_TERM_ALL;
+			else if (!strcmp(optarg, "envmatte"))
+				a->terms = RND_TERM_ENVMATTE;
+			else if (!strcmp(optarg, "reflect") || !strcmp(optarg, "reflectance"))
+				a->terms = RND_TERM_REFLECT;
+			else if (!strcmp(optarg, "alpha"))
+				a->terms = 0;
+			else
+				return vt_errf(err, -VT_EUSAGE, "--terms %s: all, envmatte, reflect or alpha",
+					       optarg);
+			break;
+		case O_OUT: a->out = optarg; break;
+		case O_AOUT: a->alpha_out = optarg; break;
+		case O_FRAMES:
+			a->frames = strtoul(optarg, &end, 10);
+			if (*end || !a->frames || a->frames > 100000)
+				return vt_errf(err, -VT_EUSAGE, "--frames %s: expected 1..100000", optarg);
+			break;
+		case O_EL: a->elevation = strtod(optarg, &end); break;
+		case O_DIST: a->distance = strtod(optarg, &end); break;
+		case O_RES:
+			a->resolution = strtoul(optarg, &end, 10);
+			if (*end)
+				return vt_errf(err, -VT_EUSAGE, "--resolution %s: not a number", optarg);
+			break;
+		case O_THREADS: a->threads = atoi(optarg); break;
+		default:
+			return vt_errf(err, -VT_EUSAGE, "unknown or incomplete option %s (see --help)",
+				       argv[optind - 1]);
+		}
+	}
+	if (optind != argc - 1)
+		return vt_errf(err, -VT_EUSAGE, "expected one SPOOL folder (see --help)");
+	a->spool = argv[optind];
+	return 0;
+}
+
+static int write_image(const char *path, const struct vt_image *img, struct vt_err *err)
+{
+	size_t n = strlen(path);
+	if (n > 4 && !strcmp(path + n - 4, ".png"))
+		return pngio_write_preview(path, img, 0, err);
+	if (img->channels == 1) {
+		static const char *const y[] = { "Y" };
+		return exrio_write(path, img, y, NULL, err);
+	}
+	return exrio_write_rgb(path, img, NULL, err);
+}
+
+static int load_pose(const struct args *a, const struct rig *rig, struct rig_camera *cam,
+		     double *tt, struct vt_err *err)
+{
+	json_t *doc = NULL, *cm;
+	int rc;
+	long ci;
+	if ((rc = vtj_load(a->pose, &doc, err)))
+		return rc;
+	if ((rc = vtj_num_opt(doc, "turntable_deg", -1e6, 1e6, 0, tt, a->pose, err)))
+		goto out;
+	cm = json_object_get(doc, "camera_model");
+	if (cm) {
+		double v[9], w, h;
+		*cam = rig->cam[0];
+		if ((rc = vtj_num(cm, "width", 1, 16384, &w, a->pose, err)) ||
+		    (rc = vtj_num(cm, "height", 1, 16384, &h, a->pose, err)) ||
+		    (rc = vtj_num(cm, "fx", 1e-6, 1e9, &cam->fx, a->pose, err)) ||
+		    (rc = vtj_num(cm, "fy", 1e-6, 1e9, &cam->fy, a->pose, err)) ||
+		    (rc = vtj_num(cm, "cx", -1e9, 1e9, &cam->cx, a->pose, err)) ||
+		    (rc = vtj_num(cm, "cy", -1e9, 1e9, &cam->cy, a->pose, err)) ||
+		    (rc = vtj_vec(cm, "distortion", 5, -1e3, 1e3, cam->dist, a->pose, err)) ||
+		    (rc = vtj_vec(cm, "center_mm", 3, -1e7, 1e7, v, a->pose, err)))
+			goto out;
+		cam->width = (size_t)w;
+		cam->height = (size_t)h;
+		cam->center = v3(v[0], v[1], v[2]);
+		if ((rc = vtj_vec(cm, "rotation", 9, -1.001, 1.001, v, a->pose, err)))
+			goto out;
+		for (int i = 0; i < 9; i++)
+			cam->R.m[i / 3][i % 3] = v[i];
+	} else {
+		if ((rc = vtj_int(doc, "camera", 0, (long)rig->n_cameras - 1, &ci, a->pose, err)))
+			goto out;
+		*cam = rig->cam[ci];
+	}
+	if (a->width && (rc = rig_camera_resize(cam, a->width, a->height, err)))
+		goto out;
+out:
+	json_decref(doc);
+	return rc;
+}
+
+static int cmd_hull(const struct args *a, struct vt_err *err)
+{
+	struct rnd_model m;
+	struct hull_opts o;
+	char path[4200];
+	double t0 = now_s();
+	int rc;
+
+	hull_opts_default(&o);
+	o.resolution = a->resolution;
+	o.threads = a->threads;
+	if ((rc = rnd_model_load_views(a->spool, &m, err)))
+		return rc;
+	double t1 = now_s();
+	if ((rc = rnd_model_build_hull(&m, &o, err)))
+		goto out;
+	double t2 = now_s();
+	snprintf(path, sizeof(path), "%s/model", a->spool);
+	if ((rc = af_mkdirs(path, err)))
+		goto out;
+	if ((rc = hullio_write(rnd_hull_path(a->spool, path, sizeof(path)), &m.hull, err)))
+		goto out;
+	printf("hull %s: %zu points from %zu viewpoints, spacing %.2f mm, built in %.2f s "
+	       "(loading %.2f s)\n",
+	       path, m.hull.n_points, m.n_views, m.hull.spacing, t2 - t1, t1 - t0);
+out:
+	rnd_model_free(&m);
+	return rc;
+}
+
+static int render_one(struct rnd_model *m, const struct env_map *env, const struct rig_camera *cam,
+		      double tt, const struct args *a, const char *out_path, struct vt_err *err)
+{
+	struct vt_image img = { 0 }, al = { 0 };
+	struct rnd_opts o;
+	struct rnd_stats st;
+	int rc;
+
+	rnd_opts_default(&o);
+	o.terms = a->terms;
+	o.threads = a->threads;
+	if ((rc = rnd_render(m, env, cam, tt, &o, &img, a->alpha_out ? &al : NULL, &st, err)))
+		return rc;
+	if (!st.object_pixels)
+		vt_warn("scanrender", "the object is not in view: the image shows the environment alone");
+	rc = write_image(out_path, &img, err);
+	if (!rc && a->alpha_out)
+		rc = write_image(a->alpha_out, &al, err);
+	if (!rc)
+		printf("image %s: %zux%zu, %zu object pixels (%zu seen by no viewpoint), %.3f s\n",
+		       out_path, img.width, img.height, st.object_pixels, st.unseen, st.seconds);
+	img_free(&img);
+	img_free(&al);
+	return rc;
+}
+
+static int cmd_image(const struct args *a, struct vt_err *err)
+{
+	struct rnd_model m;
+	struct env_map env;
+	struct rig_camera cam;
+	double tt = a->tt_deg;
+	int rc;
+
+	if (!a->envmap || !a->out || (!a->pose == !a->have_orbit))
+		return vt_errf(err, -VT_EUSAGE,
+			       "image needs --envmap, --out and one of --pose or --orbit");
+	if ((rc = rnd_model_load(a->spool, &m, err)))
+		return rc;
+	if ((rc = env_load(a->envmap, &env, err)))
+		goto out_model;
+	if (a->have_orbit)
+		rnd_orbit_camera(a->orbit[0], a->orbit[1], a->orbit[2], a->width ? a->width : 512,
+				 a->height ? a->height : 512, a->fov_deg, &cam);
+	else if ((rc = load_pose(a, &m.rig, &cam, &tt, err)))
+		goto out_env;
+	if (a->pose && a->tt_deg != 0)
+		tt = a->tt_deg;
+	rc = render_one(&m, &env, &cam, tt, a, a->out, err);
+out_env:
+	env_free(&env);
+out_model:
+	rnd_model_free(&m);
+	return rc;
+}
+
+static int cmd_orbit(const struct args *a, struct vt_err *err)
+{
+	struct rnd_model m;
+	struct env_map env;
+	char path[4200];
+	int rc;
+
+	if (!a->envmap || !a->out || !a->frames)
+		return vt_errf(err, -VT_EUSAGE, "orbit needs --envmap, --frames and --out");
+	if ((rc = af_mkdirs(a->out, err)))
+		return rc;
+	if ((rc = rnd_model_load(a->spool, &m, err)))
+		return rc;
+	if ((rc = env_load(a->envmap, &env, err)))
+		goto out_model;
+	for (size_t f = 0; f < a->frames && !rc; f++) {
+		struct rig_camera cam;
+		double az = -90 + 360.0 * (double)f / (double)a->frames;
+		rnd_orbit_camera(az, a->elevation, a->distance, a->width ? a->width : 512,
+				 a->height ? a->height : 512, a->fov_deg, &cam);
+		snprintf(path, sizeof(path), "%s/frame-%04zu.png", a->out, f);
+		rc = render_one(&m, &env, &cam, a->tt_deg, a, path, err);
+	}
+	env_free(&env);
+out_model:
+	rnd_model_free(&m);
+	return rc;
+}
+
+int main(int argc, char **argv)
+{
+	struct args a;
+	struct vt_err err = { "" };
+	const char *cmd;
+	int rc;
+
+	if (argc < 2 || !strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")) {
+		usage(argc < 2 ? stderr : stdout);
+		return argc < 2 ? 2 : 0;
+	}
+	cmd = argv[1];
+	if ((rc = parse(argc - 1, argv + 1, &a, &err)))
+		goto fail;
+	if (!strcmp(cmd, "hull"))
+		rc = cmd_hull(&a, &err);
+	else if (!strcmp(cmd, "image"))
+		rc = cmd_image(&a, &err);
+	else if (!strcmp(cmd, "orbit"))
+		rc = cmd_orbit(&a, &err);
+	else
+		rc = vt_errf(&err, -VT_EUSAGE, "unknown command \"%s\" (see scanrender --help)", cmd);
+	if (!rc)
+		return 0;
+fail:
+	fprintf(stderr, "scanrender %s: %s\n", cmd, vt_err_msg(&err, rc));
+	return rc == -VT_EUSAGE ? 2 : 1;
+}

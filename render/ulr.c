@@ -1,0 +1,60 @@
+#include "render/ulr.h"
+
+#include <math.h>
+
+/* atan2 of |a x b| and a . b: accurate down to tiny angles (acos is not, near 1). */
+static double angle(struct vec3 a, struct vec3 b)
+{
+	double la = v3_len(a), lb = v3_len(b);
+	if (!(la > 0) || !(lb > 0))
+		return VT_PI;
+	return atan2(v3_len(v3_cross(a, b)), v3_dot(a, b));
+}
+
+size_t ulr_weights(struct vec3 p, struct vec3 eye, const struct vec3 *centre, size_t n, size_t k,
+		   size_t *idx, double *w)
+{
+	double pen[ULR_MAX_K + 1];
+	size_t sel[ULR_MAX_K + 1], m = 0;
+	struct vec3 ve = v3_sub(eye, p);
+
+	if (k < 1)
+		k = 1;
+	if (k > ULR_MAX_K)
+		k = ULR_MAX_K;
+	for (size_t i = 0; i < n; i++) {
+		double a = angle(v3_sub(centre[i], p), ve);
+		if (m < k || a < pen[m - 1]) {
+			size_t j = m < k ? m++ : m - 1;
+			while (j > 0 && pen[j - 1] > a) {
+				pen[j] = pen[j - 1];
+				sel[j] = sel[j - 1];
+				j--;
+			}
+			pen[j] = a;
+			sel[j] = i;
+		}
+	}
+	if (!m)
+		return 0;
+	if (pen[0] < 1e-9) {
+		idx[0] = sel[0];
+		w[0] = 1;
+		return 1;
+	}
+	double t = m < k ? 2 * pen[m - 1] : pen[m - 1], sum = 0;
+	for (size_t j = 0; j < m; j++) {
+		w[j] = pen[j] < t ? (1 - pen[j] / t) / pen[j] : 0;
+		sum += w[j];
+	}
+	size_t out = 0;
+	for (size_t j = 0; j < m; j++) {
+		double wj = sum > 0 ? w[j] / sum : 1.0 / (double)m;
+		if (sum > 0 && wj <= 0)
+			continue;
+		idx[out] = sel[j];
+		w[out] = wj;
+		out++;
+	}
+	return out;
+}

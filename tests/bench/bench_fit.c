@@ -1,0 +1,187 @@
+/*
+ * bench_fit — helpers for tests/bench/bench_fit.sh (the fitting stages'
+ * speed-against-error table, DESIGN §9):
+ *   bench_fit backdrops OUTDIR W H PROBE.exr...   held-out monitor images: each
+ *       probe's central crop (aspect W:H) box-resampled to W x H and scaled to a
+ *       mean of 0.4, plus "texture.exr" (a 3-px checker times seeded noise:
+ *       the high-frequency backdrop)
+ *   bench_fit alpha FIT/alpha.exr TRUTH/alpha.exr   IoU (silhouette vs true
+ *       coverage > 0.05) and RMS alpha error over pixels where either is > 0
+ *   bench_fit psnr RESULT.exr TRUTH.exr MASK.exr [CH]   PSNR (DESIGN §9) over
+ *       MASK channel CH (default "S") > 0.5
+ * Output: one "key value" per line. Without arguments (as run-bench.sh runs
+ * every bench_* binary) it only says so: the tables come from bench_fit.sh.
+ */
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "lib/exrio.h"
+#include "lib/rng.h"
+#include "workers/alpha.h"
+#include "workers/composite.h"
+
+static int fail(const char *what, int rc, const struct vt_err *e)
+{
+	fprintf(stderr, "bench_fit: %s: %s\n", what, vt_err_msg(e, rc));
+	return 1;
+}
+
+static int backdrops(int argc, char **argv)
+{
+	struct vt_err err = { "" };
+	const char *dir = argv[2];
+	size_t W = (size_t)atol(argv[3]), H = (size_t)atol(argv[4]);
+	char path[4096];
+	struct vt_image out;
+	int rc;
+	for (int i = 5; i < argc; i++) {
+		struct vt_image p;
+		if ((rc = exrio_read_rgb(argv[i], &p, &err)))
+			return fail(argv[i], rc, &err);
+		/* central crop with the monitor's aspect, half the probe's width */
+		double cw = p.width * 0.5, ch = cw * (double)H / (double)W;
+		if (ch > p.height * 0.8)
+			ch = p.height * 0.8, cw = ch * (double)W / (double)H;
+		double x0 = (p.width - cw) / 2, y0 = (p.height - ch) / 2;
+		img_alloc(&out, W, H, 3, NULL);
+		double sum = 0;
+		for (size_t y = 0; y < H; y++)
+			for (size_t x = 0; x < W; x++) {
+				double a0 = x0 + cw * x / W, a1 = x0 + cw * (x + 1) / W;
+				double b0 = y0 + ch * y / H, b1 = y0 + ch * (y + 1) / H;
+				double acc[3] = { 0 }, n = 0;
+				for (size_t yy = (size_t)b0; yy < (size_t)ceil(b1) && yy < p.height; yy++)
+					for (size_t xx = (size_t)a0; xx < (size_t)ceil(a1) && xx < p.width;
+					     xx++) {
+						const float *v = img_px(&p, xx, yy);
+						for (int c = 0; c < 3; c++)
+							acc[c] += isfinite(v[c]) && v[c] > 0 ? v[c] : 0;
+						n++;
+					}
+				for (int c = 0; c < 3; c++) {
+					img_px(&out, x, y)[c] = (float)(n ? acc[c] / n : 0);
+					sum += n ? acc[c] / n : 0;
+				}
+			}
+		double scale = sum > 0 ? 0.4 / (sum / (3.0 * W * H)) : 1;
+		for (size_t k = 0; k < img_count(&out); k++)
+			out.data[k] = (float)fmin(out.data[k] * scale, 4.0);
+		const char *base = strrchr(argv[i], '/');
+		snprintf(path, sizeof(path), "%s/%s", dir, base ? base + 1 : argv[i]);
+		if ((rc = exrio_write_rgb(path, &out, NULL, &err)))
+			return fail(path, rc, &err);
+		img_free(&out);
+		img_free(&p);
+	}
+	/* texture: random grey level per 4x4 check (sharp edges every 4 px);
+	 * noise: an independent random level per pixel (the extreme case: it
+	 * resolves the simulator's 16-ray sampling of each pixel's transport) */
+	img_alloc(&out, W, H, 3, NULL);
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++)
+			for (int c = 0; c < 3; c++)
+				img_px(&out, x, y)[c] = (float)(0.5 + 0.3 * sin(0.013 * x + c) *
+							       cos(0.021 * y) + 0.1 * sin(0.05 * (x + y)));
+	snprintf(path, sizeof(path), "%s/smooth.exr", dir);
+	if ((rc = exrio_write_rgb(path, &out, NULL, &err)))
+		return fail(path, rc, &err);
+	img_free(&out);
+	for (int kind = 0; kind < 2; kind++) {
+		struct rng r;
+		rng_seed(&r, 2002 + (uint64_t)kind);
+		img_alloc(&out, W, H, 3, NULL);
+		size_t cell = kind ? 1 : 4, cw = (W + cell - 1) / cell;
+		float *lv = malloc(cw * ((H + cell - 1) / cell) * 3 * sizeof(float));
+		for (size_t i = 0; i < cw * ((H + cell - 1) / cell) * 3; i++)
+			lv[i] = (float)(0.05 + 0.95 * rng_uniform(&r));
+		for (size_t y = 0; y < H; y++)
+			for (size_t x = 0; x < W; x++)
+				for (int c = 0; c < 3; c++)
+					img_px(&out, x, y)[c] = lv[((y / cell) * cw + x / cell) * 3 + c];
+		free(lv);
+		snprintf(path, sizeof(path), "%s/%s.exr", dir, kind ? "noise" : "texture");
+		if ((rc = exrio_write_rgb(path, &out, NULL, &err)))
+			return fail(path, rc, &err);
+		img_free(&out);
+	}
+	return 0;
+}
+
+static int alpha_eval(char **argv)
+{
+	static const char *const A[1] = { "A" }, *const AS[2] = { "A", "S" };
+	struct vt_image fit, truth;
+	struct vt_err err = { "" };
+	int rc;
+	if ((rc = exrio_read(argv[2], AS, 2, &fit, &err)))
+		return fail(argv[2], rc, &err);
+	if ((rc = exrio_read(argv[3], A, 1, &truth, &err)))
+		return fail(argv[3], rc, &err);
+	double iou = alpha_iou(&fit, 1, &truth, 0, 0.05);
+	double se = 0;
+	size_t n = 0, np = truth.width * truth.height;
+	for (size_t p = 0; p < np; p++) {
+		double a = fit.data[2 * p], t = truth.data[p];
+		if (a > 0 || t > 0) {
+			se += (a - t) * (a - t);
+			n++;
+		}
+	}
+	printf("iou %.5f\nrms %.5f\npixels %zu\n", iou, n ? sqrt(se / n) : 0, n);
+	return 0;
+}
+
+static int psnr(int argc, char **argv)
+{
+	struct vt_image a, t, m;
+	struct vt_err err = { "" };
+	const char *ch[1] = { argc > 5 ? argv[5] : "S" };
+	int rc;
+	if ((rc = exrio_read_rgb(argv[2], &a, &err)))
+		return fail(argv[2], rc, &err);
+	if ((rc = exrio_read_rgb(argv[3], &t, &err)))
+		return fail(argv[3], rc, &err);
+	if ((rc = exrio_read(argv[4], ch, 1, &m, &err)))
+		return fail(argv[4], rc, &err);
+	if (a.width != t.width || a.height != t.height || m.width != t.width)
+		return fail("psnr", -VT_EFORMAT, NULL);
+	printf("psnr %.2f\n", comp_psnr(&a, &t, &m));
+	return 0;
+}
+
+int main(int argc, char **argv)
+{
+	if (argc >= 5 && !strcmp(argv[1], "backdrops"))
+		return backdrops(argc, argv);
+	if (argc == 4 && !strcmp(argv[1], "alpha"))
+		return alpha_eval(argv);
+	if (argc >= 5 && !strcmp(argv[1], "psnr"))
+		return psnr(argc, argv);
+	if (argc >= 3 && !strcmp(argv[1], "finite")) { /* every channel of every file finite */
+		for (int i = 2; i < argc; i++) {
+			struct vt_image im;
+			struct vt_err err = { "" };
+			int rc = exrio_read(argv[i], NULL, 0, &im, &err);
+			if (rc)
+				return fail(argv[i], rc, &err);
+			size_t bad = 0;
+			for (size_t k = 0; k < img_count(&im); k++)
+				bad += !isfinite(im.data[k]);
+			printf("%s nonfinite %zu of %zu\n", argv[i], bad, img_count(&im));
+			img_free(&im);
+			if (bad)
+				return 1;
+		}
+		return 0;
+	}
+	if (argc == 1 || (argc == 2 && !strcmp(argv[1], "--quick"))) {
+		/* run by tests/bench/run-bench.sh: the table comes from bench_fit.sh */
+		printf("bench_fit: helper of tests/bench/bench_fit.sh (which prints the fitting tables)\n");
+		return 0;
+	}
+	fprintf(stderr, "usage: bench_fit backdrops DIR W H PROBE...|alpha FIT TRUTH|psnr R T M [CH]\n");
+	return 2;
+}

@@ -1,0 +1,136 @@
+#!/bin/sh
+# Fitting stages against scansim truth (issue 5, DESIGN §9): per stage and scene
+# the work size, seconds per viewpoint (median of RUNS), throughput and error;
+# then the envmatte speed-error trade-off. Run from the repo root:
+#   BUILD=build sh tests/bench/bench_fit.sh [--quick] [SCENE...]
+# Capture sets, truth and truth composites are cached in $BENCH_FIT_CACHE
+# (default $BUILD/bench/fit-cache); delete it to regenerate. Plan: etc/plans/paper.json
+# envmatte sweeps (100 h + 75 v + 125 diagonal, sigma 6 px), camera 0, turntable 0,
+# noiseless radiance. Held-out backdrops: three CC0 light probes cropped to the
+# monitor (make probes) and a high-frequency texture (random level per 4x4
+# check); the mean and min are over those; "noise" (a random level per pixel)
+# is reported apart. PSNR over the fitted silhouette (alpha.exr S), all
+# channels (DESIGN §9).
+set -u
+BUILD=${BUILD:-build}
+B=$BUILD/bin
+H=$BUILD/bench/bench_fit
+CACHE=${BENCH_FIT_CACHE:-$BUILD/bench/fit-cache}
+RUNS=3
+quick=0
+scenes=""
+for a in "$@"; do
+    case $a in
+    --quick) quick=1; RUNS=1 ;;
+    *) scenes="$scenes $a" ;;
+    esac
+done
+if [ -z "$scenes" ]; then
+    if [ $quick = 1 ]; then scenes="glass-sphere mirror-ball"
+    else scenes="glass-sphere mirror-ball beer wine-glass frosted mug"; fi
+fi
+for t in "$B/scansim" "$B/scanfit" "$H"; do
+    [ -x "$t" ] || { echo "bench_fit: $t missing (make first)"; exit 1; }
+done
+mkdir -p "$CACHE/backdrops"
+probes=$(ls .cache/probes/*.exr 2>/dev/null | grep -v transport | head -3)
+if [ ! -f "$CACHE/backdrops/texture.exr" ]; then
+    [ -n "$probes" ] || echo "bench_fit: no probes in .cache/probes (make probes); texture only"
+    "$H" backdrops "$CACHE/backdrops" 960 540 $probes || exit 1
+fi
+backdrops=$(ls "$CACHE/backdrops"/*.exr)
+
+median() { sort -n | awk '{a[NR]=$1} END {print (NR % 2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
+secs() { # command... -> elapsed seconds
+    s=$(date +%s.%N); "$@" >/dev/null 2>&1 || return 1; e=$(date +%s.%N)
+    echo "$s $e" | awk '{printf "%.3f\n", $2 - $1}'
+}
+# PSNR of a fit folder's composites against the truth composites:
+# "mean-of-natural-and-texture min texture noise" (noise is reported, not averaged)
+psnr_of() { # fitdir truthdir
+    for bd in $backdrops; do
+        n=$(basename "$bd" .exr)
+        "$B/scanfit" composite "$1" --backdrop "$bd" --out "$1/comp-$n.exr" >/dev/null || return 1
+        "$H" psnr "$1/comp-$n.exr" "$2/comp-$n.exr" "$1/alpha.exr" | awk -v n="$n" '{print n, $2}'
+    done | awk '$1 == "noise" {z = $2; next}
+               {s += $2; k++; if (min == "" || $2 < min) min = $2; if ($1 == "texture") t = $2}
+               END {printf "%.1f %.1f %.1f %.1f\n", s / k, min, t, z}'
+}
+
+prep() { # scene -> cached capture set, truth, truth composites
+    cs=$CACHE/$1/cs; tr=$CACHE/$1/truth
+    if [ ! -f "$cs/captures.json" ]; then
+        "$B/scansim" capture-set --scene "$1" --camera 0 --turntable-deg 0 \
+            --plan etc/plans/paper.json --out "$cs" --noiseless --cache "$CACHE/transport" \
+            >/dev/null 2>"$CACHE/$1.log" || { echo "bench_fit: capture-set $1 failed"; return 1; }
+    fi
+    if [ ! -f "$tr/alpha.exr" ]; then
+        "$B/scansim" truth --scene "$1" --camera 0 --turntable-deg 0 --plan etc/plans/paper.json \
+            --out "$tr" --cache "$CACHE/transport" >/dev/null 2>>"$CACHE/$1.log" ||
+            { echo "bench_fit: truth $1 failed"; return 1; }
+    fi
+    for bd in $backdrops; do
+        n=$(basename "$bd" .exr)
+        [ -f "$tr/comp-$n.exr" ] && continue
+        "$B/scansim" render --scene "$1" --camera 0 --turntable-deg 0 --pattern "image:$bd" \
+            --out "$tr/comp-$n.exr" --cache "$CACHE/transport" >/dev/null 2>>"$CACHE/$1.log" ||
+            { echo "bench_fit: truth composite $1 $n failed"; return 1; }
+    done
+}
+
+echo "Fitting stages vs scansim truth: camera 0, 640x480, paper-plan sweeps (300), $RUNS run(s), $(nproc) cores"
+echo "backdrops: $(for b in $backdrops; do basename "$b" .exr; done | tr '\n' ' ')"
+echo
+echo "| scene | stage | object px | s/viewpoint | px/s | error |"
+echo "| --- | --- | ---: | ---: | ---: | --- |"
+tradeoff=""
+for sc in $scenes; do
+    prep "$sc" || continue
+    cs=$CACHE/$sc/cs; tr=$CACHE/$sc/truth; fit=$CACHE/$sc/fit
+    rm -rf "$fit"; mkdir -p "$fit"
+    # alpha
+    t=$(for i in $(seq $RUNS); do secs "$B/scanfit" alpha "$cs" --out "$fit"; done | median)
+    line=$("$B/scanfit" alpha "$cs" --out "$fit")
+    npx=$(echo "$line" | awk '{print $2}')
+    ev=$("$H" alpha "$fit/alpha.exr" "$tr/alpha.exr" | awk '{v[$1]=$2} END {printf "IoU %.4f, RMS alpha %.4f", v["iou"], v["rms"]}')
+    echo "| $sc | alpha | $npx | $t | $(awk -v n="$npx" -v t="$t" 'BEGIN {printf "%.0f", n / t}') | $ev |"
+    # envmatte
+    t=$(for i in $(seq $RUNS); do secs "$B/scanfit" envmatte "$cs" --out "$fit"; done | median)
+    line=$("$B/scanfit" envmatte "$cs" --out "$fit")
+    npx=$(echo "$line" | awk '{print $2}')
+    lobes=$(echo "$line" | sed -n 's/.*lobes: \([0-9/]*\).*/\1/p')
+    ps=$(psnr_of "$fit" "$tr")
+    echo "| $sc | envmatte | $npx | $t | $(awk -v n="$npx" -v t="$t" 'BEGIN {printf "%.0f", n / t}') | composite PSNR mean $(echo $ps | cut -d' ' -f1) dB, min $(echo $ps | cut -d' ' -f2), texture $(echo $ps | cut -d' ' -f3), noise $(echo $ps | cut -d' ' -f4); lobes 0/1/2 $lobes |"
+    # pca
+    t=$(for i in $(seq $RUNS); do secs "$B/scanfit" pca "$cs" --out "$fit"; done | median)
+    line=$("$B/scanfit" pca "$cs" --out "$fit")
+    echo "| $sc | pca | $(echo "$line" | awk '{print $2 * 64}') | $t | $(echo "$line" | awk -v t="$t" '{printf "%.0f", $2 * 64 / t}') | $(echo "$line" | sed -n 's/.*mean k \([0-9.]*\), RMS \([^ ]*\) (bound \([^ ]*\) .*, \([0-9]*\) blocks over.*compression \([0-9.]*x\).*/mean k \1, RMS \2 vs bound \3, \4 blocks over, compression \5/p') |"
+    if [ -z "$tradeoff" ]; then tradeoff=$sc; fi
+done
+
+# speed-error trade-off on the first scene
+sc=$tradeoff
+[ -n "$sc" ] || exit 1
+cs=$CACHE/$sc/cs; tr=$CACHE/$sc/truth; fit=$CACHE/$sc/fit
+echo
+echo "Envmatte speed-error trade-off ($sc, median of $RUNS):"
+echo
+echo "| setting | options | sweeps | s/viewpoint | object px/s | PSNR mean / min / texture / noise (dB) |"
+echo "| --- | --- | ---: | ---: | ---: | --- |"
+while read -r name opts; do
+    d=$CACHE/$sc/trade-$name
+    rm -rf "$d"; mkdir -p "$d"; cp "$fit/alpha.exr" "$d/"
+    t=$(for i in $(seq $RUNS); do secs "$B/scanfit" envmatte "$cs" --out "$d" $opts; done | median)
+    line=$("$B/scanfit" envmatte "$cs" --out "$d" $opts)
+    npx=$(echo "$line" | awk '{print $2}')
+    nsw=$(echo "$line" | sed -n 's/.* \([0-9]*\) sweeps.*/\1/p')
+    ps=$(psnr_of "$d" "$tr" | tr ' ' '/')
+    echo "| $name | ${opts:-(defaults)} | $nsw | $t | $(awk -v n="$npx" -v t="$t" 'BEGIN {printf "%.0f", n / t}') | $ps |"
+done <<EOF
+default
+iter3 --max-iter 3
+one-lobe --lobes 1
+sweeps/2 --sweep-step 2
+sweeps/4 --sweep-step 4 --max-iter 5
+h+v --directions 3
+EOF

@@ -1,0 +1,87 @@
+#!/bin/sh
+# The daemon's own overhead (issue 4): wall time of a scan against the sum of
+# the rig's unavoidable waits as simulated (turntable and light-arc motion
+# with settling, display latency at every pattern change, every exposure of
+# every bracket, lamp warm-up), both from "homing -> running" to "done".
+#   sh tests/bench/bench_scan.sh [--quick]
+#   VT_BENCH_PLAN=etc/plans/demo.json VT_BENCH_SCALE=1 VT_BENCH_SIZE=64x48
+# --quick: time scale 0.1. Prints one table row: plan, size, scale, steps,
+# waits, wall, ratio (target <= 1.05).
+T_NAME=bench_scan
+PLAN=${VT_BENCH_PLAN:-etc/plans/demo.json}
+VT_TEST_TIME_SCALE=${VT_BENCH_SCALE:-1}
+[ "${1:-}" = --quick ] && VT_TEST_TIME_SCALE=${VT_BENCH_SCALE:-0.1}
+VT_TEST_SIZE=${VT_BENCH_SIZE:-64x48}
+export VT_TEST_TIME_SCALE VT_TEST_SIZE VT_BENCH_PLAN
+. tests/integration/daemon_lib.inc
+vt_enter_netns "$@"
+vt_setup
+name=$(jq -r .name "$PLAN")
+cp "$PLAN" "$W/plans/$name.json"
+vt_sim_start "$PLAN" --no-noise
+vt_conf
+vt_daemon_start
+python3 - "$W/ctl.sock" "$W/plans/$name.json" "$W/rig.json" "$SCALE" "$SIZE" <<'PY'
+import json, math, socket, sys, time
+sock, plan_path, rig_path, scale, size = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4]), sys.argv[5]
+plan, rig = json.load(open(plan_path)), json.load(open(rig_path))
+
+def move_s(d, v, a):
+    d = abs(d)
+    if d == 0: return 0.0
+    return 2 * math.sqrt(d / a) if d < v * v / a else d / v + v / a
+
+tt = rig["turntables"]; ot, lt = tt["object"], tt["lights"]
+mons = rig["monitors"]
+lat = max(m.get("latency_frames", 2) / m.get("refresh_hz", 60) for m in mons)
+warm = [l.get("warmup_ms", 0) / 1000 for l in rig["lights"]]
+ex = plan["exposure"]; br = ex["bracket_us"]; single = ex.get("single_us", br[len(br) // 2])
+hdr_all = ex.get("hdr", True)
+def shots(stage, dflt):
+    h = plan[stage].get("hdr", dflt) and hdr_all
+    return sum(br) / 1e6 if h else single / 1e6
+waits = 0.0; steps = 0
+pos = plan["turntable"]["positions"]; step_deg = plan["turntable"]["step_deg"]
+for p in range(pos):
+    if p: waits += move_s(step_deg, ot["max_speed_dps"], ot["accel_dps2"]) + ot["settle_ms"] / 1000
+    last = None
+    if "alpha" in plan:
+        for b in plan["alpha"]["backdrops"]:
+            waits += lat + shots("alpha", False); steps += 1
+    if "envmatte" in plan:
+        e = plan["envmatte"]
+        n = int(e.get("black", False)) + int(e.get("white", False)) + sum(s["count"] for s in e["sweeps"])
+        waits += n * (lat + shots("envmatte", True)); steps += n
+    if "reflectance" in plan:
+        r = plan["reflectance"]
+        # monitors go black once (one latency); each rotation moves the arc (lamps off), each light warms up
+        waits += lat
+        for k in range(r["rotations"]):
+            if k: waits += move_s(r["rotation_step_deg"], lt["max_speed_dps"], lt["accel_dps2"]) + lt["settle_ms"] / 1000
+            for l in r["lights"]:
+                waits += warm[l] + shots("reflectance", True); steps += 1
+waits *= scale
+s = socket.socket(socket.AF_UNIX); s.settimeout(7200); s.connect(sock)
+f = s.makefile("rw")
+f.write('{"jsonrpc":"2.0","method":"events.subscribe","params":{"events":["state"]},"id":1}\n')
+f.write('{"jsonrpc":"2.0","method":"scan.start","params":{"plan":"%s"},"id":2}\n' % plan["name"]); f.flush()
+t_run = t_done = None
+while t_done is None:
+    m = json.loads(f.readline())
+    if m.get("method") == "scan.state_changed":
+        to = m["params"]["to"]
+        if to == "running" and t_run is None: t_run = time.monotonic()
+        if to in ("done", "aborted", "faulted"):
+            t_done = time.monotonic()
+            if to != "done": print("scan ended", to, m["params"]); sys.exit(1)
+    if m.get("id") == 2 and "error" in m: print(m); sys.exit(1)
+wall = t_done - t_run
+print("| plan | size | time scale | steps | unavoidable waits s | wall s | ratio |")
+print("| --- | --- | --- | --- | --- | --- | --- |")
+print("| %s | %s | %g | %d | %.2f | %.2f | %.3f |" % (plan["name"], size, scale, steps, waits, wall, wall / waits))
+PY
+rc=$?
+vt_daemon_stop
+vt_sim_stop
+[ $rc -eq 0 ] || failures=1
+[ "$failures" -eq 0 ]

@@ -1,0 +1,95 @@
+#!/bin/sh
+# scannerd's worker pool in a real scan: each viewpoint's alpha, envmatte and
+# pca jobs are queued when its captures.json is written, run in the forked
+# workers, and their results land in <scan>/fit/p<pos>/c<cam> and in
+# <scan>/jobs.journal; `scanctl status` shows the job counts. Camera 1 takes
+# no sweeps in this plan, so its envmatte job fails (naming its folder) while
+# the scan and the other jobs go on. Every job result equals `scanfit` on
+# the same capture set (same files byte for byte, or the same failure).
+T_NAME=daemon_pool
+. tests/integration/daemon_lib.inc
+vt_enter_netns "$@"
+vt_setup
+cat > "$W/plans/pool.json" <<'EOP'
+{"format": "vitrine-scan-plan", "version": 1, "name": "pool",
+ "turntable": {"positions": 1, "start_deg": 0, "step_deg": 90},
+ "exposure": {"bracket_us": [4000, 32000], "single_us": 8000, "hdr": true},
+ "alpha": {"cameras": [0, 1], "monitor": "all", "hdr": false,
+           "backdrops": [{"wavelength_px": 37, "direction": [1, 0], "phase": 0},
+                         {"wavelength_px": 61, "direction": [0.6, 0.8], "phase": 1.0472},
+                         {"wavelength_px": 97, "direction": [0, 1], "phase": 2.0944}]},
+ "envmatte": {"cameras": [0], "black": true, "white": true,
+              "sweeps": [{"name": "h", "direction": [1, 0], "count": 6, "sigma_px": 24},
+                         {"name": "v", "direction": [0, 1], "count": 5, "sigma_px": 24}]},
+ "reflectance": {"cameras": [0, 1], "rotations": 1, "rotation_step_deg": 24,
+                 "lights": [0, 2]}}
+EOP
+vt_sim_start "$W/plans/pool.json"
+vt_conf "workers = 2"
+vt_daemon_start
+
+out=$(ctl start pool) && ok start || fail start "$out"
+vt_wait_state done 300 >/dev/null && ok scan_done || fail scan_done "$(status_field state)"
+
+# the jobs finish after the last capture: wait on the counts (bounded)
+i=0
+while [ $i -lt 600 ]; do
+    j=$(ctl status --json | jq -c .jobs)
+    [ "$(echo "$j" | jq '.queued + .running')" = 0 ] && break
+    sleep 0.1; i=$((i + 1))
+done
+total=$(echo "$j" | jq '.done + .failed')
+[ "$total" = 6 ] && [ "$(echo "$j" | jq .failed)" -ge 1 ] && ok job_counts || fail job_counts "$j"
+d=$(echo "$j" | jq .done) f=$(echo "$j" | jq .failed)
+ctl status | grep -q "^jobs: *0 queued, 0 running, $d done, $f failed" && ok scanctl_status_jobs ||
+    fail scanctl_status_jobs "$(ctl status | grep jobs)"
+echo "    jobs: $j"
+
+# Every job result in <scan>/jobs.journal against scanfit on the same folder:
+# a job that succeeded left the files scanfit writes, byte for byte; one that
+# failed failed in scanfit too (same message), or was not run because its
+# viewpoint's alpha failed; camera 1 (no sweeps) fails envmatte either way.
+S=$(ls -d "$W"/spool/*-pool | head -n1)
+if python3 - "$S" "$BIN/scanfit" "$W/ref" > "$W/compare.out" 2>&1 <<'PY'
+import filecmp, json, os, struct, subprocess, sys
+scan, scanfit, refroot = sys.argv[1:4]
+data, off, recs = open(os.path.join(scan, 'jobs.journal'), 'rb').read(), 0, []
+while off + 24 <= len(data):
+    magic, ln, seq, typ = struct.unpack_from('<4sIQH', data, off)
+    assert magic == b'VTJR' and typ == 5, 'bad journal record at %d' % off
+    recs.append(json.loads(data[off + 20:off + 20 + ln]))
+    off += 24 + ln
+assert off == len(data) and len(recs) == 6, '%d records, %d of %d bytes' % (len(recs), off, len(data))
+outs = {'alpha': ['alpha.exr', 'fg.exr'], 'envmatte': ['envmatte.exr'], 'pca': ['pca.bin']}
+alpha_ok = {r['input']: r['ok'] for r in recs if r['stage'] == 'alpha'}
+bad = 0
+for r in sorted(recs, key=lambda r: r['job']):
+    inp, st = r['input'], r['stage']
+    assert r['output'] == inp.replace('/captures/', '/fit/'), r['output']
+    ref = os.path.join(refroot, os.path.basename(inp))
+    if st != 'alpha' and not alpha_ok[inp]:
+        if r['ok'] or 'not run' not in r['message']:
+            print('job %d %s: should not have run: %s' % (r['job'], st, r['message'])); bad += 1
+        print('job %d %s %s: not run (alpha failed)' % (r['job'], st, os.path.basename(inp)))
+        continue
+    p = subprocess.run([scanfit, st, inp, '--out', ref], capture_output=True, text=True)
+    if r['ok'] != (p.returncode == 0):
+        print('job %d %s %s: pool ok=%s, scanfit rc %d: %s / %s' % (r['job'], st, inp, r['ok'],
+              p.returncode, r['message'], p.stderr.strip())); bad += 1
+    elif r['ok']:
+        for f in outs[st]:
+            if not filecmp.cmp(os.path.join(ref, f), os.path.join(r['output'], f), shallow=False):
+                print('job %d: %s differs from scanfit' % (r['job'], f)); bad += 1
+    else:
+        tail = r['message'].split(': ', 1)[1] if ': ' in r['message'] else r['message']
+        if inp not in r['message'] or tail not in p.stderr:
+            print('job %d: pool "%s" vs scanfit "%s"' % (r['job'], r['message'], p.stderr.strip())); bad += 1
+    print('job %d %s %s: %s' % (r['job'], st, os.path.basename(inp), 'ok, same files as scanfit' if r['ok'] else 'failed as in scanfit: ' + r['message'][-80:]))
+ev = [r for r in recs if r['stage'] == 'envmatte' and r['input'].endswith('/c1')]
+assert len(ev) == 1 and not ev[0]['ok'], 'camera 1 envmatte should fail'
+sys.exit(1 if bad else 0)
+PY
+then ok journal_results_match_scanfit; else fail journal_results_match_scanfit "$(tail -n 4 "$W/compare.out")"; fi
+sed 's/^/    /' "$W/compare.out"
+
+exit $failures

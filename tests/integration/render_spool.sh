@@ -1,0 +1,94 @@
+#!/bin/sh
+# Lay out a scan spool (DESIGN §3) from the simulator, for the renderer's tests
+# and bench, until scannerd fills spools itself:
+#   SPOOL/rig.json, SPOOL/plan.json, SPOOL/captures/pPPP/cC/ (scansim capture-set),
+#   SPOOL/fit/pPPP/cC/ (scanfit all: alpha.exr, fg.exr, envmatte.exr, pca.bin).
+#
+#   sh tests/integration/render_spool.sh --out SPOOL [--scene glass-sphere] [--size 80x60]
+#        [--positions 4] [--step 90] [--cameras "0 1 2 3 4 5"] [--cache DIR] [--skip "p:c ..."]
+#
+# --skip leaves viewpoints out (a spool with missing viewpoints). Run with no
+# arguments (as tests/run-tests.sh does) it builds a tiny spool in a temporary
+# folder and checks its layout.
+set -u
+BUILD=${BUILD:-build}
+scene=glass-sphere size=80x60 positions=4 step=90 cameras="0 1 2 3 4 5" out="" cache="" skip=""
+selftest=0
+[ $# -eq 0 ] && selftest=1
+while [ $# -gt 0 ]; do
+    case $1 in
+    --out) out=$2; shift 2 ;;
+    --scene) scene=$2; shift 2 ;;
+    --size) size=$2; shift 2 ;;
+    --positions) positions=$2; shift 2 ;;
+    --step) step=$2; shift 2 ;;
+    --cameras) cameras=$2; shift 2 ;;
+    --cache) cache=$2; shift 2 ;;
+    --skip) skip=$2; shift 2 ;;
+    *) echo "render_spool: unknown option $1" >&2; exit 2 ;;
+    esac
+done
+if [ $selftest = 1 ]; then
+    tmp=$(mktemp -d "${TMPDIR:-/tmp}/vt-render-spool-XXXXXX")
+    trap 'rm -rf "$tmp"' EXIT
+    out=$tmp/spool positions=1 cameras="0 1" size=40x30 cache=$tmp/cache
+fi
+[ -n "$out" ] || { echo "render_spool: --out SPOOL is required" >&2; exit 2; }
+[ -n "$cache" ] || cache=$out/.cache
+for b in scansim scanfit; do
+    i=0
+    while [ ! -x "$BUILD/bin/$b" ] && [ $i -lt 60 ]; do sleep 1; i=$((i + 1)); done # being relinked
+    [ -x "$BUILD/bin/$b" ] || { echo "render_spool: $BUILD/bin/$b is not built" >&2; exit 1; }
+done
+# A tool being relinked by a parallel `make` cannot be executed for a moment
+# (exit 126/127): try such a call again, for at most a minute.
+tool() {
+    i=0
+    while :; do
+        "$@"
+        rc=$?
+        if [ $rc -ne 126 ] && [ $rc -ne 127 ] || [ $i -ge 60 ]; then return $rc; fi
+        i=$((i + 1))
+        sleep 1
+    done
+}
+mkdir -p "$out/model" "$cache" || exit 1
+cp etc/rig-sim.json "$out/rig.json" || exit 1
+sed "s/\"turntable\": {[^}]*}/\"turntable\": {\"positions\": $positions, \"start_deg\": 0, \"step_deg\": $step}/" \
+    etc/plans/demo.json >"$out/plan.json" || exit 1
+grep -q "\"positions\": $positions," "$out/plan.json" || { echo "render_spool: cannot set the plan's turntable" >&2; exit 1; }
+p=0
+while [ $p -lt "$positions" ]; do
+    tt=$(awk -v p=$p -v s="$step" 'BEGIN { printf "%.6g", p * s }')
+    pp=$(printf 'p%03d' $p)
+    for c in $cameras; do
+        case " $skip " in *" $p:$c "*) continue ;; esac
+        cap=$out/captures/$pp/c$c fit=$out/fit/$pp/c$c
+        if [ ! -f "$fit/pca.bin" ]; then
+            tool "$BUILD/bin/scansim" capture-set --scene "$scene" --plan "$out/plan.json" --camera "$c" \
+                --turntable-deg "$tt" --size "$size" --out "$cap" --cache "$cache" >"$out/.log" 2>&1 ||
+                { cat "$out/.log" >&2; echo "render_spool: capture-set $pp c$c failed" >&2; exit 1; }
+            if grep -q '"sweep"' "$cap/captures.json"; then
+                tool "$BUILD/bin/scanfit" all "$cap" --out "$fit" >"$out/.log" 2>&1
+            else # no environment matte on this camera (plan: envmatte cameras only)
+                tool "$BUILD/bin/scanfit" alpha "$cap" --out "$fit" >"$out/.log" 2>&1 &&
+                    tool "$BUILD/bin/scanfit" pca "$cap" --out "$fit" --mask "$fit/alpha.exr" >>"$out/.log" 2>&1
+            fi || { cat "$out/.log" >&2; echo "render_spool: scanfit $pp c$c failed" >&2; exit 1; }
+        fi
+    done
+    p=$((p + 1))
+done
+if [ $selftest = 1 ]; then
+    fail=0
+    for f in rig.json plan.json captures/p000/c0/captures.json fit/p000/c0/alpha.exr \
+             fit/p000/c0/envmatte.exr fit/p000/c0/pca.bin fit/p000/c1/alpha.exr; do
+        if [ -f "$out/$f" ]; then echo "ok render_spool/$f"; else echo "FAIL render_spool/$f"; fail=1; fi
+    done
+    if [ ! -f "$out/fit/p000/c1/envmatte.exr" ]; then
+        echo "ok render_spool/no-envmatte-on-camera-1"
+    else
+        echo "FAIL render_spool/no-envmatte-on-camera-1"; fail=1
+    fi
+    exit $fail
+fi
+exit 0

@@ -1,0 +1,646 @@
+/*
+ * Renderer: ULR weights, the environment pyramid, and renders of an analytic
+ * sphere model (true coverage mattes, synthetic environment mattes and PCA
+ * light images on the simulated rig) at captured and novel viewpoints.
+ */
+#include <errno.h>
+#include <stdio.h>
+#include <sys/stat.h>
+
+#include "check.h"
+#include "lib/atomic_file.h"
+#include "lib/exrio.h"
+#include "lib/pngio.h"
+#include "lib/rig.h"
+#include "render/envmap.h"
+#include "render/hullio.h"
+#include "render/relight.h"
+#include "render/render.h"
+#include "render/ulr.h"
+#include "workers/envmatte.h"
+#include "workers/pca.h"
+
+#define NPOS 8
+#define W 96
+#define H 72
+#define DEG (VT_PI / 180)
+
+static const struct vec3 C0 = { 0, 0, 45 };
+static const double R0 = 40;
+
+static struct rnd_model model;
+static struct env_map env;
+
+static double hit_sphere(struct vec3 o, struct vec3 d, struct vec3 c, double r)
+{
+	struct vec3 oc = v3_sub(o, c);
+	double b = v3_dot(oc, d), q = v3_dot(oc, oc) - r * r, disc = b * b - q;
+	if (disc < 0)
+		return -1;
+	double t = -b - sqrt(disc);
+	return t > 0 ? t : -1;
+}
+
+/* True coverage of every pixel (6x6 samples). */
+static void coverage(const struct rig_camera *cam, struct vec3 c, double r, struct vt_image *a)
+{
+	img_alloc(a, cam->width, cam->height, 1, NULL);
+	for (size_t y = 0; y < cam->height; y++)
+		for (size_t x = 0; x < cam->width; x++) {
+			int hits = 0;
+			for (int k = 0; k < 36; k++) {
+				struct vec3 o, d;
+				rig_camera_ray(cam, (double)x + (k % 6 + 0.5) / 6, (double)y + (k / 6 + 0.5) / 6,
+					       &o, &d);
+				hits += hit_sphere(o, d, c, r) > 0;
+			}
+			img_px(a, x, y)[0] = (float)hits / 36.0f;
+		}
+}
+
+/* A smooth, colourful lat-long map: every direction distinguishable. */
+static void make_env(size_t w, size_t h, struct vt_image *img)
+{
+	img_alloc(img, w, h, 3, NULL);
+	for (size_t y = 0; y < h; y++)
+		for (size_t x = 0; x < w; x++) {
+			double u = ((double)x + 0.5) / (double)w, v = ((double)y + 0.5) / (double)h;
+			float *p = img_px(img, x, y);
+			p[0] = (float)(0.5 + 0.4 * sin(2 * VT_PI * u));
+			p[1] = (float)(0.2 + 0.7 * v);
+			p[2] = (float)(0.5 + 0.3 * cos(6 * VT_PI * u) * sin(VT_PI * v));
+		}
+}
+
+/* Where the straight-through ray of pixel (x, y) meets the back monitor, in monitor pixels. */
+static bool monitor_hit(const struct rnd_view *v, size_t x, size_t y, double *u, double *w)
+{
+	struct vec3 o, d;
+	rig_camera_ray(&v->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+	struct vec3 n = v3_cross(v->mon_u, v->mon_v);
+	double den = v3_dot(d, n);
+	if (fabs(den) < 1e-9)
+		return false;
+	double t = v3_dot(v3_sub(v->mon_origin, o), n) / den;
+	if (t <= 0)
+		return false;
+	struct vec3 q = v3_sub(v3_madd(o, d, t), v->mon_origin);
+	*u = v3_dot(q, v->mon_u) / v->mon_pitch_mm;
+	*w = v3_dot(q, v->mon_v) / v->mon_pitch_mm;
+	return true;
+}
+
+static int setup(void)
+{
+	struct vt_err err = { "" };
+	if (rig_load("etc/rig-sim.json", &model.rig, &err))
+		return -1;
+	model.view = calloc(NPOS * model.rig.n_cameras, sizeof(struct rnd_view));
+	for (int p = 0; p < NPOS; p++)
+		for (size_t c = 0; c < model.rig.n_cameras; c++) {
+			struct rnd_view *v = &model.view[model.n_views++];
+			struct rig_camera cam = model.rig.cam[c];
+			struct vt_image cov;
+			rig_camera_resize(&cam, W, H, NULL);
+			v->pos = p;
+			v->camera = (int)c;
+			v->turntable_deg = 45.0 * p;
+			hull_camera_to_object(&cam, v->turntable_deg, &v->cam);
+			struct vec3 o, u, w;
+			struct mat3 to_obj = m3_rot_z(-v->turntable_deg * DEG);
+			rig_monitor_frame(&model.rig.mon[RIG_BACK], v->turntable_deg, &o, &u, &w);
+			v->mon_origin = m3_apply(&to_obj, o);
+			v->mon_u = m3_apply(&to_obj, u);
+			v->mon_v = m3_apply(&to_obj, w);
+			v->mon_pitch_mm = model.rig.mon[RIG_BACK].pitch_mm;
+			v->mon_w_px = (double)model.rig.mon[RIG_BACK].width_px;
+			v->mon_h_px = (double)model.rig.mon[RIG_BACK].height_px;
+			coverage(&v->cam, C0, R0, &cov);
+			img_alloc(&v->alpha, W, H, 2, NULL);
+			for (size_t i = 0; i < W * H; i++) {
+				v->alpha.data[2 * i] = cov.data[i];
+				v->alpha.data[2 * i + 1] = cov.data[i] > 0.05f;
+			}
+			/* environment mattes on the rig's envmatte cameras: a lobe straight through */
+			if (model.rig.cam[c].envmatte) {
+				img_alloc(&v->em, W, H, EM_CHANNELS, NULL);
+				for (size_t y = 0; y < H; y++)
+					for (size_t x = 0; x < W; x++) {
+						struct em_fit f = { 0 };
+						double mu, mv;
+						double a = img_px(&cov, x, y)[0];
+						if (a > 0.05 && monitor_hit(v, x, y, &mu, &mv)) {
+							f.count = 1;
+							f.lobe[0] = (struct em_lobe){ { 0.8 * a, 0.7 * a, 0.5 * a },
+										      mu, mv, 6, 3, 0.3 };
+						}
+						em_pack(&f, img_px(&v->em, x, y));
+					}
+			}
+			/* 4 light images: the coverage times a colour per light */
+			struct vt_image li[4];
+			int light[4] = { 0, 1, 2, 3 };
+			double rot[4] = { 0, 0, 0, 0 };
+			for (int j = 0; j < 4; j++) {
+				img_alloc(&li[j], W, H, 3, NULL);
+				for (size_t i = 0; i < W * H; i++)
+					for (int ch = 0; ch < 3; ch++)
+						li[j].data[3 * i + ch] =
+							cov.data[i] * (float)(0.01 * (j + 1) * (ch + 1));
+			}
+			struct pca_opts po;
+			pca_opts_default(&po);
+			if (pca_fit(li, 4, light, rot, NULL, &po, &v->pca, &err) == 0)
+				v->has_pca = true;
+			for (int j = 0; j < 4; j++)
+				img_free(&li[j]);
+			img_free(&cov);
+		}
+	model.relit_tt_deg = NAN;
+	struct hull_opts ho;
+	hull_opts_default(&ho);
+	ho.resolution = 96;
+	if (rnd_model_build_hull(&model, &ho, &err)) {
+		printf("  setup: %s\n", err.msg);
+		return -1;
+	}
+	struct vt_image e;
+	make_env(128, 64, &e);
+	int rc = env_init(&env, &e, &err);
+	img_free(&e);
+	return rc;
+}
+
+static void test_ulr(void)
+{
+	struct vec3 c[6] = { { 100, 0, 0 }, { 0, 100, 0 }, { -100, 0, 0 },
+			     { 0, -100, 0 }, { 70, 70, 0 }, { 0, 0, 100 } };
+	size_t idx[ULR_MAX_K];
+	double w[ULR_MAX_K];
+	/* on a viewpoint: all the weight there */
+	size_t n = ulr_weights(v3(0, 0, 0), v3(200, 0, 0), c, 6, 4, idx, w);
+	CHECK(n == 1 && idx[0] == 0 && w[0] == 1);
+	/* in between: the k-th is the threshold, weights sum to 1, nearer is heavier */
+	n = ulr_weights(v3(0, 0, 0), v3(100, 30, 0), c, 6, 4, idx, w);
+	double sum = 0;
+	for (size_t j = 0; j < n; j++)
+		sum += w[j];
+	CHECK(n == 3);
+	CHECK_NEAR(sum, 1, 1e-12);
+	CHECK(idx[0] == 0 && w[0] > w[1]);
+	/* fewer candidates than k: all of them count */
+	n = ulr_weights(v3(0, 0, 0), v3(100, 30, 0), c, 2, 4, idx, w);
+	CHECK(n == 2 && w[0] > 0 && w[1] > 0);
+	CHECK(ulr_weights(v3(0, 0, 0), v3(1, 0, 0), c, 0, 4, idx, w) == 0);
+	/* continuity: moving the eye a little changes the weights a little */
+	double w2[ULR_MAX_K];
+	size_t idx2[ULR_MAX_K];
+	size_t n2 = ulr_weights(v3(0, 0, 0), v3(100, 30.01, 0), c, 6, 4, idx2, w2);
+	n = ulr_weights(v3(0, 0, 0), v3(100, 30, 0), c, 6, 4, idx, w);
+	CHECK(n == n2 && fabs(w[0] - w2[0]) < 1e-3);
+}
+
+static void test_envmap_sizes(void)
+{
+	static const size_t sz[][2] = { { 1, 1 }, { 1, 7 }, { 7, 1 }, { 3, 2 }, { 513, 255 } };
+	for (size_t i = 0; i < sizeof(sz) / sizeof(sz[0]); i++) {
+		struct vt_image img;
+		struct env_map m;
+		make_env(sz[i][0], sz[i][1], &img);
+		CHECK_OK(env_init(&m, &img, NULL));
+		CHECK(m.n_levels >= 1);
+		CHECK(m.level[m.n_levels - 1].width == 1 && m.level[m.n_levels - 1].height == 1);
+		double rgb[3];
+		struct env_lobe g = { v3(0.3, -0.5, 0.8), v3(0, 0, 0), 0.3, 0.1 };
+		g.major = v3_norm(v3_cross(g.centre, v3(0, 0, 1)));
+		env_gauss(&m, &g, rgb);
+		CHECK(isfinite(rgb[0]) && isfinite(rgb[1]) && isfinite(rgb[2]));
+		env_lookup(&m, v3(0, 0, -1), rgb);
+		CHECK(isfinite(rgb[0]) && rgb[1] >= 0);
+		env_free(&m);
+		img_free(&img);
+	}
+	struct vt_image empty = { 0 };
+	struct env_map m;
+	CHECK(env_init(&m, &empty, NULL) == -VT_ERANGE);
+	/* non-finite texels are clamped, not propagated */
+	struct vt_image bad;
+	make_env(8, 4, &bad);
+	bad.data[5] = NAN;
+	bad.data[7] = -INFINITY;
+	CHECK_OK(env_init(&m, &bad, NULL));
+	double rgb[3];
+	struct env_lobe g = { v3(0, 0, 1), v3(1, 0, 0), 2.0, 1.0 };
+	env_gauss(&m, &g, rgb);
+	CHECK(isfinite(rgb[0] + rgb[1] + rgb[2]));
+	env_free(&m);
+	img_free(&bad);
+}
+
+static void test_envmap_values(void)
+{
+	/* level 0: a texel centre's direction reads that texel */
+	struct vt_image img;
+	struct env_map m;
+	img_alloc(&img, 16, 8, 3, NULL);
+	for (size_t i = 0; i < 16 * 8; i++)
+		img.data[3 * i] = (float)i;
+	CHECK_OK(env_init(&m, &img, NULL));
+	double u = (5 + 0.5) / 16, v = (3 + 0.5) / 8, az = u * 2 * VT_PI - VT_PI, pol = v * VT_PI;
+	double rgb[3];
+	env_lookup(&m, v3(sin(pol) * cos(az), sin(pol) * sin(az), cos(pol)), rgb);
+	CHECK_NEAR(rgb[0], 3 * 16 + 5, 1e-6);
+	env_free(&m);
+	img_free(&img);
+	/* a constant map convolves to the constant at any lobe width: unit integral */
+	img_alloc(&img, 64, 32, 3, NULL);
+	for (size_t i = 0; i < img_count(&img); i++)
+		img.data[i] = 2.5f;
+	CHECK_OK(env_init(&m, &img, NULL));
+	double widths[] = { 0, 1e-4, 0.01, 0.1, 0.5, 3 };
+	for (size_t i = 0; i < 6; i++) {
+		struct env_lobe g = { v3(0.6, 0, 0.8), v3(0.8, 0, -0.6), 3 * widths[i], widths[i] };
+		env_gauss(&m, &g, rgb);
+		CHECK_NEAR(rgb[1], 2.5, 1e-4);
+	}
+	env_free(&m);
+	img_free(&img);
+	/* wider lobes blur: a single bright texel spreads with the width, energy kept */
+	img_alloc(&img, 128, 64, 3, NULL);
+	img_px(&img, 64, 32)[0] = 1000;
+	CHECK_OK(env_init(&m, &img, NULL));
+	double pol0 = (32 + 0.5) / 64 * VT_PI, az0 = (64 + 0.5) / 128 * 2 * VT_PI - VT_PI;
+	struct vec3 c = v3(sin(pol0) * cos(az0), sin(pol0) * sin(az0), cos(pol0));
+	struct env_lobe g1 = { c, v3(0, 0, 1), 0.0, 0.0 }, g2 = { c, v3(0, 0, 1), 0.1, 0.1 };
+	double a1[3], a2[3];
+	env_gauss(&m, &g1, a1);
+	env_gauss(&m, &g2, a2);
+	CHECK_NEAR(a1[0], 1000, 1e-3);
+	CHECK(a2[0] < 0.3 * a1[0] && a2[0] > 0);
+	env_free(&m);
+	img_free(&img);
+}
+
+static void test_relight(void)
+{
+	/* 4 lights x 3 arc rotations, as the demo plan */
+	struct pca_model pm = { 0 };
+	int32_t light[12];
+	float rot[12];
+	for (int j = 0; j < 12; j++) {
+		light[j] = j % 4;
+		rot[j] = (float)(24 * (j / 4));
+	}
+	pm.n_images = 12;
+	pm.light = light;
+	pm.rotation_deg = rot;
+	double w[36];
+	struct vt_image img;
+	struct env_map m;
+	struct vt_err err = { "" };
+	/* a constant map: every cell gets its solid angle, all of them inside the sphere */
+	img_alloc(&img, 64, 32, 3, NULL);
+	for (size_t i = 0; i < img_count(&img); i++)
+		img.data[i] = 1;
+	CHECK_OK(env_init(&m, &img, NULL));
+	CHECK_OK(relight_weights(&model.rig, &pm, 0, &m, 0, w, &err));
+	double total = 0, wmin = 1e30;
+	for (int j = 0; j < 12; j++) {
+		const struct rig_light *lt = &model.rig.light[light[j]];
+		double s = lt->radius_mm / lt->distance_mm, om = 2 * VT_PI * (1 - sqrt(1 - s * s));
+		total += w[3 * j + 1] * lt->radiance[1] * om;
+		wmin = fmin(wmin, w[3 * j + 1]);
+	}
+	CHECK(wmin > 0);
+	CHECK(total > 0.1 && total < 4 * VT_PI);
+	env_free(&m);
+	/* a map lit only around light 2 at rotation 24: that image takes the weight */
+	memset(img.data, 0, img_count(&img) * sizeof(float));
+	struct vec3 d = v3_norm(v3_sub(rig_light_position(&model.rig, 2, 24),
+				       v3(0, 0, model.rig.light_arc_z0_mm)));
+	for (size_t y = 0; y < 32; y++)
+		for (size_t x = 0; x < 64; x++) {
+			double pol = (y + 0.5) / 32 * VT_PI, az = (x + 0.5) / 64 * 2 * VT_PI - VT_PI;
+			struct vec3 t = v3(sin(pol) * cos(az), sin(pol) * sin(az), cos(pol));
+			if (v3_dot(t, d) > cos(8 * DEG))
+				img_px(&img, x, y)[0] = img_px(&img, x, y)[1] = img_px(&img, x, y)[2] = 5;
+		}
+	CHECK_OK(env_init(&m, &img, NULL));
+	CHECK_OK(relight_weights(&model.rig, &pm, 0, &m, 0, w, &err));
+	int best = 0;
+	for (int j = 0; j < 12; j++)
+		if (w[3 * j] > w[3 * best])
+			best = j;
+	CHECK(best == 4 + 2);
+	/* the object turned by 24 deg more for the render than for the capture: the next rotation */
+	CHECK_OK(relight_weights(&model.rig, &pm, 24, &m, 0, w, &err));
+	best = 0;
+	for (int j = 0; j < 12; j++)
+		if (w[3 * j] > w[3 * best])
+			best = j;
+	CHECK(best == 8 + 2);
+	/* a light index the rig does not have */
+	light[3] = 17;
+	CHECK(relight_weights(&model.rig, &pm, 0, &m, 0, w, &err) == -VT_ERANGE);
+	env_free(&m);
+	img_free(&img);
+}
+
+/* Lab camera of view v with the object at its turntable angle. */
+static struct rig_camera lab_cam(size_t v)
+{
+	struct rig_camera c;
+	hull_camera_to_object(&model.view[v].cam, -model.view[v].turntable_deg, &c);
+	return c;
+}
+
+static void test_captured_reproduces(void)
+{
+	/* (position, camera): with an environment matte, and without (camera 2) */
+	static const int cases[][2] = { { 0, 0 }, { 1, 4 }, { 2, 2 }, { 3, 5 } };
+	for (size_t k = 0; k < 4; k++) {
+		size_t v = (size_t)cases[k][0] * model.rig.n_cameras + (size_t)cases[k][1];
+		bool em = model.view[v].em.data != NULL;
+		int terms = em ? RND_TERM_ALL : RND_TERM_REFLECT;
+		struct vt_image out = { 0 }, al = { 0 }, ref = { 0 }, ral = { 0 };
+		struct rnd_opts o;
+		struct rnd_stats st;
+		struct vt_err err = { "" };
+		struct rig_camera cam = lab_cam(v);
+		rnd_opts_default(&o);
+		o.terms = terms;
+		CHECK_OK(rnd_render(&model, &env, &cam, model.view[v].turntable_deg, &o, &out, &al, &st,
+				    &err));
+		CHECK_OK(rnd_composite_view(&model, &env, v, model.view[v].turntable_deg, terms, &ref,
+					    &ral, &err));
+		if (!out.data || !ref.data)
+			continue;
+		double max_a = 0, max_c = 0, max_am = 0;
+		size_t n_obj = 0;
+		for (size_t y = 0; y < H; y++)
+			for (size_t x = 0; x < W; x++) {
+				double a = img_px(&al, x, y)[0], ra = img_px(&ral, x, y)[0];
+				max_a = fmax(max_a, fabs(a - ra));
+				if (a > 0) {
+					n_obj++;
+					/* and the matte itself where the ray meets the hull */
+					max_am = fmax(max_am, fabs(a - img_px(&model.view[v].alpha, x, y)[0]));
+				}
+				for (int c = 0; c < 3; c++) {
+					double r = img_px(&ref, x, y)[c];
+					max_c = fmax(max_c, fabs(img_px(&out, x, y)[c] - r) / fmax(1e-3, fabs(r)));
+				}
+			}
+		/* tolerance: float rounding of the back-projection, 1e-4 alpha, 1e-3 relative colour */
+		CHECK(max_a < 1e-4);
+		CHECK(max_am < 1e-4);
+		CHECK(max_c < 1e-3);
+		CHECK(n_obj > 100 && st.object_pixels >= n_obj);
+		printf("  view p%d c%d (%s): %zu object px, max |alpha diff| %.2g, max rel colour diff %.2g\n",
+		       cases[k][0], cases[k][1], em ? "all terms" : "reflectance", n_obj, max_a, max_c);
+		img_free(&out);
+		img_free(&al);
+		img_free(&ref);
+		img_free(&ral);
+	}
+}
+
+static void test_novel_alpha(void)
+{
+	/* half-way between cameras 0 and 1 and between turntable positions 0 and 1 */
+	struct rig_camera cam = model.rig.cam[0];
+	rig_camera_resize(&cam, 128, 96, NULL);
+	struct vec3 mid = v3_scale(v3_add(model.rig.cam[0].center, model.rig.cam[1].center), 0.5);
+	struct vec3 target = v3(0, 0, 70);
+	struct mat3 rz = m3_rot_z(22.5 * DEG);
+	mid = m3_apply(&rz, mid);
+	struct vec3 f = v3_norm(v3_sub(target, mid)), r = v3_norm(v3_cross(f, v3(0, 0, 1))),
+		    dn = v3_cross(f, r);
+	cam.center = mid;
+	cam.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+	struct vt_image out = { 0 }, al = { 0 }, truth = { 0 };
+	struct rnd_opts o;
+	struct rnd_stats st;
+	struct vt_err err = { "" };
+	rnd_opts_default(&o);
+	CHECK_OK(rnd_render(&model, &env, &cam, 0, &o, &out, &al, &st, &err));
+	coverage(&cam, C0, R0, &truth);
+	double sum = 0, inter = 0, uni = 0, sum_a = 0, sum_t = 0;
+	size_t n = 0;
+	for (size_t i = 0; i < 128 * 96; i++) {
+		double a = al.data[i], t = truth.data[i];
+		sum_a += a;
+		sum_t += t;
+		if (a <= 0 && t <= 0)
+			continue;
+		sum += fabs(a - t);
+		n++;
+		inter += a > 0.5 && t > 0.5;
+		uni += a > 0.5 || t > 0.5;
+	}
+	double mae = n ? sum / (double)n : 1, iou = uni ? inter / uni : 0;
+	if (getenv("VT_RENDER_DEBUG")) {
+		pngio_write_preview("/tmp/novel_alpha.png", &al, 0, NULL);
+		pngio_write_preview("/tmp/novel_truth.png", &truth, 0, NULL);
+	}
+	printf("  novel view: alpha vs true coverage over %zu px: mean |diff| %.3f, IoU %.3f, "
+	       "area ratio %.3f\n", n, mae, iou, sum_a / sum_t);
+	/*
+	 * Tolerance: the matte edges are interpolated from views of the same
+	 * resolution, so the rim is about a pixel softer than true coverage; the
+	 * silhouette (alpha > 0.5) and the covered area must still agree.
+	 */
+	CHECK(iou > 0.85);
+	CHECK(mae < 0.15);
+	CHECK(fabs(sum_a / sum_t - 1) < 0.1);
+	for (size_t i = 0; i < img_count(&out); i++)
+		CHECK(isfinite(out.data[i]));
+	img_free(&out);
+	img_free(&al);
+	img_free(&truth);
+}
+
+static void test_clear_results(void)
+{
+	struct vt_image out = { 0 }, al = { 0 };
+	struct rnd_opts o;
+	struct rnd_stats st;
+	struct vt_err err = { "" };
+	rnd_opts_default(&o);
+	/* a camera inside the hull */
+	struct rig_camera cam = lab_cam(0);
+	cam.center = C0;
+	CHECK(rnd_render(&model, &env, &cam, 0, &o, &out, &al, &st, &err) == -VT_ERANGE);
+	CHECK(strstr(err.msg, "inside the object's hull") != NULL);
+	CHECK(out.data == NULL);
+	/* looking away: the map alone, alpha 0, zero object pixels */
+	cam = lab_cam(0);
+	struct mat3 flip = m3_rot_z(VT_PI);
+	cam.R = m3_mul(&cam.R, &flip);
+	CHECK_OK(rnd_render(&model, &env, &cam, 0, &o, &out, &al, &st, &err));
+	CHECK(st.object_pixels == 0);
+	if (out.data) {
+		struct vec3 org, d;
+		double bg[3];
+		rig_camera_ray(&cam, 10.5, 20.5, &org, &d);
+		env_lookup(&env, d, bg);
+		CHECK_NEAR(img_px(&out, 10, 20)[1], bg[1], 1e-6);
+		double amax = 0;
+		for (size_t i = 0; i < img_count(&al); i++)
+			amax = fmax(amax, al.data[i]);
+		CHECK(amax == 0);
+	}
+	img_free(&out);
+	img_free(&al);
+	/* any map size, including 1x1 */
+	struct vt_image one;
+	struct env_map m1;
+	make_env(1, 1, &one);
+	CHECK_OK(env_init(&m1, &one, NULL));
+	cam = lab_cam(0);
+	CHECK_OK(rnd_render(&model, &m1, &cam, 0, &o, &out, &al, &st, &err));
+	bool finite = out.data != NULL;
+	for (size_t i = 0; out.data && i < img_count(&out); i++)
+		finite = finite && isfinite(out.data[i]);
+	CHECK(finite && st.object_pixels > 100);
+	img_free(&out);
+	img_free(&al);
+	env_free(&m1);
+	img_free(&one);
+	/* a bad camera */
+	cam.width = 0;
+	CHECK(rnd_render(&model, &env, &cam, 0, &o, &out, &al, &st, &err) == -VT_ERANGE);
+}
+
+static void test_missing_viewpoints(void)
+{
+	/* drop half of the viewpoints' fit results: the hull keeps its bits, the renderer the rest */
+	struct rnd_model m2 = model;
+	struct hull h2;
+	struct vt_err err = { "" };
+	size_t keep = 0;
+	long *map = NULL;
+	m2.view = calloc(model.n_views, sizeof(struct rnd_view));
+	for (size_t v = 0; v < model.n_views; v++)
+		if (v % 2 == 0) {
+			m2.view[keep] = model.view[v]; /* shallow: borrowed images */
+			memset(&m2.view[keep++].relit, 0, sizeof(struct vt_image));
+		}
+	m2.n_views = keep;
+	m2.hull_to_view = NULL;
+	m2.grid = NULL;
+	memset(&m2.hull, 0, sizeof(m2.hull));
+	m2.relit_env = 0;
+	/* a copy of the hull through hull.bin */
+	char path[300];
+	snprintf(path, sizeof(path), "%s/hull.bin", check_tmpdir());
+	CHECK_OK(hullio_write(path, &model.hull, &err));
+	CHECK_OK(hullio_read(path, &h2, &err));
+	CHECK_OK(rnd_model_set_hull(&m2, &h2, &err));
+	CHECK(m2.n_missing == model.n_views - keep);
+	struct rig_camera cam = lab_cam(0);
+	struct vt_image out = { 0 }, al = { 0 };
+	struct rnd_stats st;
+	struct rnd_opts o;
+	rnd_opts_default(&o);
+	o.terms = RND_TERM_ENVMATTE; /* the borrowed views' relit images stay the model's */
+	CHECK_OK(rnd_render(&m2, &env, &cam, 0, &o, &out, &al, &st, &err));
+	CHECK(st.object_pixels > 100);
+	double diff = 0;
+	for (size_t i = 0; al.data && i < W * H; i++)
+		diff += fabs(al.data[i] - model.view[0].alpha.data[2 * i]);
+	CHECK(al.data && diff / (W * H) < 0.02); /* view 0 kept: still reproduced */
+	img_free(&out);
+	img_free(&al);
+	/* every viewpoint missing: a clear error */
+	struct hull h3;
+	CHECK_OK(hullio_read(path, &h3, &err));
+	struct rnd_model m3 = m2;
+	m3.n_views = 1;
+	m3.view = calloc(1, sizeof(struct rnd_view));
+	m3.view[0] = model.view[1];
+	m3.view[0].pos = 99;
+	m3.hull_to_view = NULL;
+	m3.grid = NULL;
+	memset(&m3.hull, 0, sizeof(m3.hull));
+	CHECK(rnd_model_set_hull(&m3, &h3, &err) == -VT_EMISSING);
+	CHECK(strstr(err.msg, "none of the hull") != NULL);
+	(void)map;
+	/* free only what m2/m3 own: hull, index, grid, view arrays */
+	hull_free(&m2.hull);
+	free(m2.hull_to_view);
+	hull_free(&m3.hull);
+	free(m3.hull_to_view);
+	free(m3.view);
+	free(m2.view);
+	/* the grids are private; release through a model holding nothing else */
+	struct rnd_model g2 = { 0 };
+	g2.grid = m2.grid;
+	rnd_model_free(&g2);
+	struct rnd_model g3 = { 0 };
+	g3.grid = m3.grid;
+	rnd_model_free(&g3);
+}
+
+static void test_spool_errors(void)
+{
+	/* a spool on disk: rig, plan, one viewpoint's alpha; then a missing and a corrupt hull */
+	char dir[300], path[400], cmd[1000];
+	struct vt_err err = { "" };
+	struct rnd_model m;
+	snprintf(dir, sizeof(dir), "%s", check_tmpdir());
+	CHECK(rnd_model_load(dir, &m, &err) != 0); /* no rig.json */
+	snprintf(cmd, sizeof(cmd), "cp etc/rig-sim.json %s/rig.json && cp etc/plans/demo.json %s/plan.json",
+		 dir, dir);
+	CHECK(system(cmd) == 0);
+	CHECK(rnd_model_load_views(dir, &m, &err) == -VT_EMISSING);
+	CHECK(strstr(err.msg, "no viewpoint has fit results") != NULL);
+	snprintf(path, sizeof(path), "%s/fit/p000/c0", dir);
+	CHECK_OK(af_mkdirs(path, &err));
+	snprintf(path, sizeof(path), "%s/fit/p000/c0/alpha.exr", dir);
+	static const char *const as[] = { "A", "S" };
+	CHECK_OK(exrio_write(path, &model.view[0].alpha, as, NULL, &err));
+	CHECK(rnd_model_load(dir, &m, &err) == -VT_EMISSING);
+	CHECK(strstr(err.msg, "scanrender hull") != NULL);
+	snprintf(path, sizeof(path), "%s/model", dir);
+	CHECK_OK(af_mkdirs(path, &err));
+	rnd_hull_path(dir, path, sizeof(path));
+	CHECK_OK(hullio_write(path, &model.hull, &err));
+	CHECK_OK(rnd_model_load(dir, &m, &err));
+	CHECK(m.n_views == 1 && m.n_missing == model.n_views - 1);
+	rnd_model_free(&m);
+	FILE *f = fopen(path, "r+b");
+	CHECK(f != NULL);
+	if (f) {
+		fseek(f, 1000, SEEK_SET);
+		int byte = fgetc(f);
+		fseek(f, 1000, SEEK_SET);
+		fputc(0x42 ^ byte, f);
+		fclose(f);
+	}
+	int rc = rnd_model_load(dir, &m, &err);
+	CHECK(rc == -VT_ECORRUPT);
+	CHECK(strstr(err.msg, "hull.bin") != NULL && strstr(err.msg, "CRC") != NULL);
+	printf("  corrupt hull: %s\n", err.msg);
+}
+
+int main(int argc, char **argv)
+{
+	check_init(argc, argv);
+	if (setup()) {
+		printf("FAIL test_render/setup\n");
+		return 1;
+	}
+	RUN(test_ulr);
+	RUN(test_envmap_sizes);
+	RUN(test_envmap_values);
+	RUN(test_relight);
+	RUN(test_captured_reproduces);
+	RUN(test_novel_alpha);
+	RUN(test_clear_results);
+	RUN(test_missing_viewpoints);
+	RUN(test_spool_errors);
+	rnd_model_free(&model);
+	env_free(&env);
+	return check_done();
+}

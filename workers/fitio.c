@@ -1,0 +1,120 @@
+#include "workers/fitio.h"
+
+#include <errno.h>
+#include <limits.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+#include <jansson.h>
+
+#include "lib/atomic_file.h"
+#include "lib/exrio.h"
+#include "lib/json_util.h"
+
+static const struct exrio_write_opts tiled = { true, 64, 64, false, EXRIO_ZIP };
+
+int fitio_write_alpha(const char *dir, const struct alpha_result *res, struct vt_err *err)
+{
+	static const char *const as[2] = { "A", "S" }, *const rgb[3] = { "R", "G", "B" };
+	char path[PATH_MAX];
+	int rc;
+	if ((rc = af_mkdirs(dir, err)))
+		return rc;
+	snprintf(path, sizeof(path), "%s/alpha.exr", dir);
+	if ((rc = exrio_write(path, &res->alpha, as, &tiled, err)))
+		return rc;
+	snprintf(path, sizeof(path), "%s/fg.exr", dir);
+	return exrio_write(path, &res->fg, rgb, &tiled, err);
+}
+
+int fitio_read_alpha(const char *path, struct vt_image *alpha, struct vt_err *err)
+{
+	static const char *const as[2] = { "A", "S" };
+	return exrio_read(path, as, 2, alpha, err);
+}
+
+int fitio_write_envmatte(const char *dir, const struct vt_image *em,
+			 const struct vt_image *block_used, const struct fitio_em_meta *meta,
+			 struct vt_err *err)
+{
+	const char *names[EM_CHANNELS + 1];
+	struct vt_image out = { 0 };
+	char path[PATH_MAX];
+	int rc;
+
+	if ((rc = af_mkdirs(dir, err)))
+		return rc;
+	if ((rc = img_alloc(&out, em->width, em->height, EM_CHANNELS + 1, err)))
+		return rc;
+	for (size_t i = 0; i < EM_CHANNELS; i++)
+		names[i] = em_channel_names[i];
+	names[EM_CHANNELS] = "block";
+	for (size_t y = 0; y < em->height; y++)
+		for (size_t x = 0; x < em->width; x++) {
+			float *o = img_px(&out, x, y);
+			float b = block_used->data[(y / 8) * block_used->width + x / 8];
+			if (b > 0.5f)
+				memcpy(o, img_px(em, x, y), EM_CHANNELS * sizeof(float));
+			o[EM_CHANNELS] = b;
+		}
+	snprintf(path, sizeof(path), "%s/envmatte.exr", dir);
+	rc = exrio_write(path, &out, names, &tiled, err);
+	img_free(&out);
+	if (rc || !meta)
+		return rc;
+	const struct em_stats *s = &meta->stats;
+	json_t *j = json_pack(
+		"{s:s, s:i, s:{s:I, s:I}, s:{s:i, s:i, s:I, s:i, s:b}, s:{s:I, s:I, s:I, s:I, s:[I,I,I], s:I},"
+		" s:{s:f, s:f, s:f}}",
+		"format", "vitrine-envmatte", "version", 1, "monitor", "width_px",
+		(json_int_t)meta->mon_w, "height_px", (json_int_t)meta->mon_h, "options", "max_iter",
+		meta->opts.max_iter, "max_lobes", meta->opts.max_lobes, "sweep_step",
+		(json_int_t)meta->opts.sweep_step, "dir_mask", (int)meta->opts.dir_mask, "active_set",
+		meta->opts.active_set, "counts", "sweeps", (json_int_t)s->n_sweeps, "object_pixels",
+		(json_int_t)s->n_object, "background_pixels", (json_int_t)s->n_background, "blocks",
+		(json_int_t)s->n_blocks, "lobes", (json_int_t)s->lobes[0], (json_int_t)s->lobes[1],
+		(json_int_t)s->lobes[2], "saturated", (json_int_t)s->n_saturated, "seconds", "total",
+		meta->seconds, "read", s->seconds_read, "fit", s->seconds_fit);
+	char *text = j ? json_dumps(j, JSON_INDENT(1)) : NULL;
+	json_decref(j);
+	if (!text)
+		return vt_errf(err, -ENOMEM, "envmatte.json: cannot format");
+	snprintf(path, sizeof(path), "%s/envmatte.json", dir);
+	rc = af_write(path, text, strlen(text), err);
+	free(text);
+	return rc;
+}
+
+int fitio_read_envmatte(const char *dir, struct vt_image *em, struct fitio_em_meta *meta,
+			struct vt_err *err)
+{
+	char path[PATH_MAX];
+	json_t *doc = NULL, *mon = NULL;
+	int rc;
+
+	if (meta)
+		memset(meta, 0, sizeof(*meta));
+	snprintf(path, sizeof(path), "%s/envmatte.exr", dir);
+	if ((rc = exrio_read(path, em_channel_names, EM_CHANNELS, em, err)))
+		return rc;
+	snprintf(path, sizeof(path), "%s/envmatte.json", dir);
+	if (!meta || access(path, R_OK))
+		return 0;
+	if ((rc = vtj_load(path, &doc, err)))
+		goto fail;
+	double w, h;
+	if ((rc = vtj_obj(doc, "monitor", &mon, path, err)) ||
+	    (rc = vtj_num(mon, "width_px", 1, 65536, &w, path, err)) ||
+	    (rc = vtj_num(mon, "height_px", 1, 65536, &h, path, err)))
+		goto fail;
+	meta->mon_w = (size_t)w;
+	meta->mon_h = (size_t)h;
+	json_decref(doc);
+	return 0;
+fail:
+	json_decref(doc);
+	img_free(em);
+	return rc;
+}

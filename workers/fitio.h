@@ -1,0 +1,42 @@
+/*
+ * fitio — the fitting stages' result files in a fit folder (DESIGN §3):
+ *   alpha.exr     channels "A" (final alpha, float) and "S" (silhouette 0/1)
+ *   fg.exr        "R", "G", "B": premultiplied foreground of the alpha stage
+ *   envmatte.exr  the EM_CHANNELS of workers/envmatte.h plus "block" (1 in the
+ *                 8x8 blocks that hold object pixels, the block index; the
+ *                 other blocks are all zero and compress to a few bytes)
+ *   envmatte.json the monitor size, the sweeps and options used, the counts
+ *   pca.bin       workers/pca.h, format in workers/pca-format.md
+ * EXR files are tiled (64 x 64), float, ZIP, written atomically, and open in
+ * exrheader / OpenImageIO. Readers check the channels and sizes they need and
+ * name the file and what is wrong.
+ */
+#ifndef VT_FITIO_H
+#define VT_FITIO_H
+
+#include <stddef.h>
+
+#include "lib/error.h"
+#include "lib/image.h"
+#include "workers/alpha.h"
+#include "workers/envmatte.h"
+
+int fitio_write_alpha(const char *dir, const struct alpha_result *res, struct vt_err *err);
+/* alpha.exr as W x H x 2 (A, S). */
+int fitio_read_alpha(const char *path, struct vt_image *alpha, struct vt_err *err);
+
+struct fitio_em_meta {
+	size_t mon_w, mon_h;            /* back monitor, px */
+	struct em_opts opts;
+	struct em_stats stats;
+	double seconds;
+};
+
+int fitio_write_envmatte(const char *dir, const struct vt_image *em,
+			 const struct vt_image *block_used, const struct fitio_em_meta *meta,
+			 struct vt_err *err);
+/* envmatte.exr as W x H x EM_CHANNELS; meta from envmatte.json if present (else zeros). */
+int fitio_read_envmatte(const char *dir, struct vt_image *em, struct fitio_em_meta *meta,
+			struct vt_err *err);
+
+#endif

@@ -1,0 +1,295 @@
+/* job — the worker's job loop and stage table (workers/job.h). */
+#include "workers/job.h"
+
+#include <errno.h>
+#include <limits.h>
+#include <signal.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/socket.h>
+#include <time.h>
+#include <unistd.h>
+
+#include "lib/atomic_file.h"
+#include "lib/capture_set.h"
+#include "proto/jobmsg.h"
+#include "workers/alpha.h"
+#include "workers/envmatte.h"
+#include "workers/fitio.h"
+#include "workers/pca.h"
+
+typedef int (*stage_fn)(const char *input, const char *output, int threads, struct vt_err *err);
+
+static int load_set(const char *input, struct capture_set *cs, struct vt_err *err)
+{
+	return cs_load(input, cs, err);
+}
+
+static int stage_alpha(const char *input, const char *output, int threads, struct vt_err *err)
+{
+	struct capture_set cs;
+	struct alpha_opts o;
+	struct alpha_result res;
+	int rc;
+
+	(void)threads;
+	alpha_opts_default(&o);
+	if ((rc = load_set(input, &cs, err)))
+		return rc;
+	if (!(rc = alpha_run(&cs, &o, &res, err))) {
+		rc = fitio_write_alpha(output, &res, err);
+		alpha_result_free(&res);
+	}
+	cs_free(&cs);
+	return rc;
+}
+
+/* OUT/alpha.exr if it exists: *have tells. */
+static int load_alpha(const char *output, struct vt_image *alpha, bool *have, struct vt_err *err)
+{
+	char path[PATH_MAX];
+	int rc;
+
+	*have = false;
+	if ((size_t)snprintf(path, sizeof(path), "%s/alpha.exr", output) >= sizeof(path))
+		return vt_errf(err, -ENAMETOOLONG, "fit folder path too long: %.100s", output);
+	if (access(path, R_OK))
+		return 0;
+	if (!(rc = fitio_read_alpha(path, alpha, err)))
+		*have = true;
+	return rc;
+}
+
+static double now_s(void)
+{
+	struct timespec t;
+	clock_gettime(CLOCK_MONOTONIC, &t);
+	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+static int stage_envmatte(const char *input, const char *output, int threads, struct vt_err *err)
+{
+	struct capture_set cs;
+	struct vt_image alpha = {0}, em = {0}, blocks = {0};
+	struct fitio_em_meta meta;
+	bool have;
+	int rc;
+
+	memset(&meta, 0, sizeof(meta));
+	em_opts_default(&meta.opts);
+	meta.opts.threads = threads;
+	if ((rc = load_alpha(output, &alpha, &have, err)))
+		return rc;
+	if ((rc = load_set(input, &cs, err)))
+		goto out_free_alpha;
+	double t0 = now_s();
+	if ((rc = em_run(&cs, have ? &alpha : NULL, &meta.opts, &em, &blocks, &meta.stats, err)))
+		goto out_free_set;
+	meta.seconds = now_s() - t0;
+	meta.mon_w = cs.monitor[0].width_px;
+	meta.mon_h = cs.monitor[0].height_px;
+	rc = fitio_write_envmatte(output, &em, &blocks, &meta, err);
+out_free_set:
+	cs_free(&cs);
+	img_free(&em);
+	img_free(&blocks);
+out_free_alpha:
+	img_free(&alpha);
+	return rc;
+}
+
+static int stage_pca(const char *input, const char *output, int threads, struct vt_err *err)
+{
+	struct capture_set cs;
+	struct vt_image alpha = {0}, mask = {0};
+	struct pca_opts o;
+	struct pca_model m;
+	char path[PATH_MAX];
+	bool have;
+	int rc;
+
+	pca_opts_default(&o);
+	o.threads = threads;
+	if ((size_t)snprintf(path, sizeof(path), "%s/pca.bin", output) >= sizeof(path))
+		return vt_errf(err, -ENAMETOOLONG, "fit folder path too long: %.100s", output);
+	if ((rc = load_alpha(output, &alpha, &have, err)))
+		return rc;
+	if (have) { /* the silhouette channel */
+		if ((rc = img_alloc(&mask, alpha.width, alpha.height, 1, err)))
+			goto out_free_alpha;
+		for (size_t p = 0; p < alpha.width * alpha.height; p++)
+			mask.data[p] = alpha.data[p * alpha.channels + (alpha.channels > 1)];
+	}
+	if ((rc = load_set(input, &cs, err)))
+		goto out_free_alpha;
+	if (!(rc = pca_run(&cs, have ? &mask : NULL, &o, &m, err))) {
+		rc = pca_write(path, &m, err);
+		pca_free(&m);
+	}
+	cs_free(&cs);
+out_free_alpha:
+	img_free(&alpha);
+	img_free(&mask);
+	return rc;
+}
+
+/* Test-only faults (VT_POOL_TEST_STAGES=1): the input names the fault. */
+static int stage_crash_test(const char *input, const char *output, int threads,
+			    struct vt_err *err)
+{
+	const char *name = strrchr(input, '/');
+	struct timespec ts;
+
+	(void)output;
+	(void)threads;
+	name = name ? name + 1 : input;
+	if (!strcmp(name, "segv") || !strcmp(name, "abort") || !strcmp(name, "kill")) {
+		int sig = name[0] == 's' ? SIGSEGV : name[0] == 'a' ? SIGABRT : SIGKILL;
+		signal(sig, SIG_DFL); /* past any sanitizer's handler */
+		raise(sig);
+		_exit(99);
+	}
+	if (!strcmp(name, "exit"))
+		_exit(3);
+	if (!strcmp(name, "hang"))
+		for (;;)
+			pause();
+	if (!strcmp(name, "fail"))
+		return vt_errf(err, -VT_EDEVICE, "crash-test: asked to fail on %s", input);
+	if (!strncmp(name, "spin-", 5)) { /* CPU-bound for MS ms (priority benchmarks) */
+		long ms = strtol(name + 5, NULL, 10);
+		double end = now_s() + (ms > 0 && ms <= 60000 ? (double)ms : 0) * 1e-3;
+		volatile double x = 1;
+		while (now_s() < end)
+			for (int i = 0; i < 10000; i++)
+				x = x * 1.0000001 + 1e-9;
+		return 0;
+	}
+	if (!strncmp(name, "sleep-", 6)) {
+		long ms = strtol(name + 6, NULL, 10);
+		if (ms < 0 || ms > 60000)
+			ms = 0;
+		ts.tv_sec = ms / 1000;
+		ts.tv_nsec = (ms % 1000) * 1000000L;
+		while (nanosleep(&ts, &ts) && errno == EINTR)
+			;
+	}
+	return 0;
+}
+
+struct stage {
+	const char *name;
+	stage_fn fn;
+	bool test_only;
+};
+
+static const struct stage stages[] = {
+	{"alpha", stage_alpha, false},
+	{"envmatte", stage_envmatte, false},
+	{"pca", stage_pca, false},
+	{"crash-test", stage_crash_test, true},
+};
+
+static bool test_stages_enabled(void)
+{
+	const char *e = getenv("VT_POOL_TEST_STAGES");
+	return e && !strcmp(e, "1");
+}
+
+static const struct stage *find_stage(const char *name)
+{
+	for (size_t i = 0; i < sizeof(stages) / sizeof(stages[0]); i++)
+		if (!strcmp(stages[i].name, name))
+			return stages[i].test_only && !test_stages_enabled() ? NULL : &stages[i];
+	return NULL;
+}
+
+bool job_stage_known(const char *name)
+{
+	return name && find_stage(name) != NULL;
+}
+
+int job_run(const char *name, const char *input, const char *output, int threads,
+	    struct vt_err *err)
+{
+	const struct stage *st = find_stage(name);
+	int rc;
+
+	if (!st)
+		return vt_errf(err, -VT_EMISSING, "unknown stage \"%.40s\" (alpha, envmatte, pca)",
+			       name);
+	if ((rc = af_mkdirs(output, err)))
+		return vt_err_prefix(err, rc, "%s on %s", name, input);
+	if ((rc = st->fn(input, output, threads, err)))
+		return vt_err_prefix(err, rc, "%s on %s", name, input);
+	return 0;
+}
+
+static int send_msg(int fd, const struct jm_msg *m)
+{
+	unsigned char buf[JM_MAX_BYTES];
+	size_t len;
+	ssize_t n;
+
+	if (jm_encode(m, buf, sizeof(buf), &len, NULL))
+		return -VT_ERANGE;
+	do
+		n = send(fd, buf, len, MSG_NOSIGNAL);
+	while (n < 0 && errno == EINTR);
+	return n == (ssize_t)len ? 0 : -(n < 0 ? errno : EIO);
+}
+
+int job_serve(int fd)
+{
+	unsigned char buf[JM_MAX_BYTES + 1];
+	struct jm_msg in, out;
+	int rc = 0;
+
+	memset(&out, 0, sizeof(out));
+	out.type = JM_HELLO;
+	out.pid = (uint32_t)getpid();
+	if ((rc = send_msg(fd, &out)))
+		goto out_close;
+	for (;;) {
+		struct vt_err err = {{0}};
+		ssize_t n;
+		double t0;
+		do /* MSG_TRUNC: the real length, so an oversized message is seen as such */
+			n = recv(fd, buf, sizeof(buf), MSG_TRUNC);
+		while (n < 0 && errno == EINTR);
+		if (n == 0)
+			break;
+		if (n < 0) {
+			rc = -errno;
+			break;
+		}
+		memset(&out, 0, sizeof(out));
+		out.type = JM_RESULT;
+		t0 = now_s();
+		if ((size_t)n > JM_MAX_BYTES) {
+			out.status = -VT_EFORMAT;
+			snprintf(out.message, sizeof(out.message),
+				 "job message: %zd bytes, more than %u", n, JM_MAX_BYTES);
+		} else if ((out.status = jm_decode(buf, (size_t)n, &in, &err))) {
+			snprintf(out.message, sizeof(out.message), "%s", err.msg);
+		} else if (in.type != JM_JOB) {
+			out.status = -VT_EFORMAT;
+			snprintf(out.message, sizeof(out.message),
+				 "job message: a worker takes only job messages, got %s",
+				 jm_type_name(in.type));
+		} else {
+			out.status = job_run(in.stage, in.input, in.output, (int)in.threads, &err);
+			if (out.status)
+				snprintf(out.message, sizeof(out.message), "%s",
+					 vt_err_msg(&err, out.status));
+		}
+		out.job_id = in.job_id ? in.job_id : UINT64_MAX; /* unknown job: all ones */
+		out.elapsed_us = (uint64_t)((now_s() - t0) * 1e6);
+		if ((rc = send_msg(fd, &out)))
+			break;
+	}
+out_close:
+	close(fd);
+	return rc;
+}

@@ -1,0 +1,53 @@
+/*
+ * job — the worker side of scannerd's fitting pool (DESIGN §2, §7): the job
+ * loop a forked worker runs, and the table of stages it can run by name.
+ *
+ * A worker talks to the daemon only over its own SOCK_SEQPACKET socket
+ * (proto/jobmsg.h), never stdout: it sends HELLO once, then for every JOB
+ * runs the stage on the capture-set folder into the fit folder and answers
+ * RESULT (status, elapsed time, the error message). A malformed message is
+ * answered with a RESULT of -VT_EFORMAT naming the fault, and the loop goes
+ * on. EOF (the daemon went away) ends the loop; so does any send error.
+ *
+ * Stages, each a pure function of a capture-set folder to result files in a
+ * fit folder (workers/fitio.h), the same code `scanfit` runs:
+ *   alpha      alpha.exr, fg.exr
+ *   envmatte   envmatte.exr, envmatte.json (object pixels from OUT/alpha.exr
+ *              when present, else every pixel with a response)
+ *   pca        pca.bin (blocks from OUT/alpha.exr's silhouette when present)
+ * and, only when VT_POOL_TEST_STAGES=1 is in the worker's environment, the
+ * test stage "crash-test", whose input names what it does: "segv", "abort",
+ * "kill" (raise that signal), "exit" (_exit(3) mid-job), "hang" (never
+ * returns), "fail" (returns -VT_EDEVICE), "sleep-MS" (sleeps MS ms, then
+ * succeeds), "spin-MS" (keeps a core busy MS ms, then succeeds), anything
+ * else: succeeds at once. Memory stays bounded because
+ * the stages read sweeps tile by tile (workers/envmatte.h).
+ *
+ * Workload: one job at a time per worker, seconds to minutes each.
+ */
+#ifndef VT_JOB_H
+#define VT_JOB_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include "lib/error.h"
+
+/* Whether name is a stage this process would run (test stages per the environment). */
+bool job_stage_known(const char *name);
+
+/*
+ * Run stage name on the capture set in input, results into output (created
+ * if absent), with at most threads threads (0: par_threads()). Returns 0 or a
+ * negative code with err naming the stage and input.
+ */
+int job_run(const char *name, const char *input, const char *output, int threads,
+	    struct vt_err *err);
+
+/*
+ * The worker loop on fd (a connected SOCK_SEQPACKET socket, owned: closed on
+ * return). Returns 0 on EOF, a negative code if the socket failed.
+ */
+int job_serve(int fd);
+
+#endif
