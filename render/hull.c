@@ -40,36 +40,36 @@ void hull_free(struct hull *h)
 	memset(h, 0, sizeof(*h));
 }
 
+/* A view as the LDI sees it: its camera and its cleaned silhouette mask (0/1). */
+struct sview {
+	const struct rig_camera *cam;
+	const uint8_t *m;
+	size_t w, h;
+};
+
 /* Bilinear silhouette value at continuous pixel coordinates; 0 outside the image. */
-static double sil_at(const struct hull_view *v, double px, double py)
+static double sil_at(const struct sview *v, double px, double py)
 {
-	const struct vt_image *s = v->sil;
 	double x = px - 0.5, y = py - 0.5;
-	if (!(px >= 0 && py >= 0 && px <= (double)s->width && py <= (double)s->height))
+	if (!(px >= 0 && py >= 0 && px <= (double)v->w && py <= (double)v->h))
 		return 0;
 	long x0 = (long)floor(x), y0 = (long)floor(y);
 	double fx = x - (double)x0, fy = y - (double)y0, acc = 0;
 	for (int j = 0; j < 2; j++)
 		for (int i = 0; i < 2; i++) {
 			long xi = x0 + i, yj = y0 + j;
-			if (xi < 0)
-				xi = 0;
-			if (yj < 0)
-				yj = 0;
-			if (xi >= (long)s->width)
-				xi = (long)s->width - 1;
-			if (yj >= (long)s->height)
-				yj = (long)s->height - 1;
-			double w = (i ? fx : 1 - fx) * (j ? fy : 1 - fy);
-			acc += w * img_px(s, (size_t)xi, (size_t)yj)[v->sil_channel];
+			xi = xi < 0 ? 0 : xi >= (long)v->w ? (long)v->w - 1 : xi;
+			yj = yj < 0 ? 0 : yj >= (long)v->h ? (long)v->h - 1 : yj;
+			if (v->m[(size_t)yj * v->w + (size_t)xi])
+				acc += (i ? fx : 1 - fx) * (j ? fy : 1 - fy);
 		}
 	return acc;
 }
 
-static bool inside_view(const struct hull_view *v, double thr, struct vec3 p)
+static bool inside_view(const struct sview *v, double thr, struct vec3 p)
 {
 	double px, py;
-	if (!rig_camera_project(&v->cam, p, &px, &py))
+	if (!rig_camera_project(v->cam, p, &px, &py))
 		return false;
 	return sil_at(v, px, py) > thr;
 }
@@ -79,13 +79,13 @@ struct ivl {
 };
 
 /* Append to out the parts of [ta, tb] of ray o + t d that lie in view v's silhouette cone. */
-static size_t view_intervals(const struct hull_view *v, double thr, struct vec3 o, struct vec3 d,
+static size_t view_intervals(const struct sview *v, double thr, struct vec3 o, struct vec3 d,
 			     double ta, double tb, struct ivl *out, size_t n_out, size_t cap)
 {
 	double x0, y0, x1, y1;
 	size_t n = 512;
-	if (rig_camera_project(&v->cam, v3_madd(o, d, ta), &x0, &y0) &&
-	    rig_camera_project(&v->cam, v3_madd(o, d, tb), &x1, &y1)) {
+	if (rig_camera_project(v->cam, v3_madd(o, d, ta), &x0, &y0) &&
+	    rig_camera_project(v->cam, v3_madd(o, d, tb), &x1, &y1)) {
 		double len = hypot(x1 - x0, y1 - y0);
 		n = (size_t)fmin(8192, ceil(2 * len) + 2);
 	}
@@ -127,6 +127,7 @@ struct build {
 	const struct hull_view *views;
 	size_t n_views;
 	const bool *use;
+	const struct sview *sv;
 	double thr;
 	double bmin[3], h;
 	uint32_t dim[3];
@@ -168,7 +169,7 @@ static void ldi_rows(void *ctx, size_t begin, size_t end, int thread)
 				continue;
 			size_t nn = 0;
 			for (size_t k = 0; k < nc; k++)
-				nn = view_intervals(&b->views[v], b->thr, o, d, cur[k].a, cur[k].b, nxt,
+				nn = view_intervals(&b->sv[v], b->thr, o, d, cur[k].a, cur[k].b, nxt,
 						    nn, MAX_IVL);
 			nc = 0;
 			for (size_t k = 0; k < nn; k++)
@@ -318,7 +319,7 @@ static void vis_rows(void *ctx, size_t begin, size_t end, int thread)
 					tmax = fmin(tmax, (b->bmin[k] - pp[k]) / dd[k]);
 			}
 			bool occluded = false;
-			for (double s = exit_pad; s < tmax; s += 0.5 * b->h) {
+			for (double s = exit_pad; s < tmax; s += 0.75 * b->h) {
 				double q[3] = { pp[0] + s * dd[0], pp[1] + s * dd[1], pp[2] + s * dd[2] };
 				if (grid_at(b->occ, NULL, b->dim, b->bmin, b->h, q) > 0.5) {
 					occluded = true;
@@ -332,12 +333,19 @@ static void vis_rows(void *ctx, size_t begin, size_t end, int thread)
 }
 
 /*
- * Bounding rectangle of the silhouette's significant 8-connected components
- * (at least 5 % of the largest), so that isolated false-positive pixels of a
- * noisy matte do not blow up the search box. They cannot survive the
- * intersection over all views anyway.
+ * The silhouette cleaned for the hull: 8-connected components smaller than
+ * 5 % of the largest (and than 4 pixels) are dropped as the matte's false
+ * positives, which would otherwise blow up the search box and fragment every
+ * LDI interval (they cannot survive the intersection over all views anyway).
+ * mask (W x H, allocated by the caller) receives 0/1; r the bounding
+ * rectangle of what is kept, padded by 2 px.
  */
-static int sil_rect(const struct vt_image *s, size_t ch, double thr, double r[4])
+static bool keep(size_t area, size_t big)
+{
+	return area == big || (area >= 4 && (double)area >= 0.05 * (double)big);
+}
+
+static int sil_clean(const struct vt_image *s, size_t ch, double thr, uint8_t *mask, double r[4])
 {
 	size_t W = s->width, H = s->height, n = W * H, n_comp = 0;
 	int32_t *lab = malloc(n * sizeof(int32_t));
@@ -400,8 +408,10 @@ static int sil_rect(const struct vt_image *s, size_t ch, double thr, double r[4]
 		big = area[c] > big ? area[c] : big;
 	r[0] = r[1] = 1e30;
 	r[2] = r[3] = -1e30;
+	for (size_t i = 0; i < n; i++)
+		mask[i] = lab[i] > 0 && keep(area[lab[i] - 1], big);
 	for (size_t c = 0; c < n_comp; c++) {
-		if ((double)area[c] < 0.05 * (double)big)
+		if (!keep(area[c], big))
 			continue;
 		r[0] = fmin(r[0], box[c][0] - 2);
 		r[1] = fmin(r[1], box[c][1] - 2);
@@ -416,25 +426,16 @@ static int sil_rect(const struct vt_image *s, size_t ch, double thr, double r[4]
 }
 
 /* The conservative box: coarse cells overlapping every silhouette's bounding rectangle. */
-static int coarse_box(const struct hull_view *views, size_t n, const bool *use, double thr,
-		      double *bmin, double *bmax, struct vt_err *err)
+static int coarse_box(const struct hull_view *views, size_t n, const bool *use,
+		      double (*rect)[4], double *bmin, double *bmax, struct vt_err *err)
 {
-	double (*rect)[4] = calloc(n, sizeof(*rect));
 	struct vec3 c0 = v3(0, 0, 0);
 	double dist = 0;
 	size_t nu = 0;
 
-	if (!rect)
-		return -ENOMEM;
 	for (size_t v = 0; v < n; v++) {
 		if (!use[v])
 			continue;
-		double r[4];
-		if (sil_rect(views[v].sil, views[v].sil_channel, thr, r)) {
-			free(rect);
-			return -ENOMEM;
-		}
-		memcpy(rect[v], r, sizeof(r));
 		c0 = v3_add(c0, views[v].cam.center);
 		nu++;
 	}
@@ -514,7 +515,6 @@ static int coarse_box(const struct hull_view *views, size_t n, const bool *use, 
 					bmax[k] = fmax(bmax[k], q[k] + cell);
 				}
 			}
-	free(rect);
 	if (!any)
 		return vt_errf(err, -VT_ERANGE,
 			       "hull: no region is inside every silhouette (inconsistent silhouettes or poses)");
@@ -527,6 +527,8 @@ int hull_build(const struct hull_view *views, size_t n, const struct hull_opts *
 	struct hull_opts o;
 	struct build b;
 	bool *use = NULL;
+	struct sview *sv = NULL;
+	double (*rect)[4] = NULL;
 	size_t n_use = 0;
 	int rc = 0;
 
@@ -572,8 +574,29 @@ int hull_build(const struct hull_view *views, size_t n, const struct hull_opts *
 		rc = vt_errf(err, -VT_EMISSING, "hull: every silhouette is empty");
 		goto out;
 	}
+	sv = calloc(n, sizeof(*sv));
+	rect = calloc(n, sizeof(*rect));
+	if (!sv || !rect) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	for (size_t v = 0; v < n; v++) {
+		const struct vt_image *s = views[v].sil;
+		sv[v].cam = &views[v].cam;
+		sv[v].w = s->width;
+		sv[v].h = s->height;
+		if (!use[v])
+			continue;
+		uint8_t *m = malloc(s->width * s->height);
+		if (!m || sil_clean(s, views[v].sil_channel, o.threshold, m, rect[v])) {
+			free(m);
+			rc = -ENOMEM;
+			goto out;
+		}
+		sv[v].m = m;
+	}
 	double bmin[3], bmax[3];
-	if ((rc = coarse_box(views, n, use, o.threshold, bmin, bmax, err)))
+	if ((rc = coarse_box(views, n, use, rect, bmin, bmax, err)))
 		goto out;
 	double ext = fmax(bmax[0] - bmin[0], fmax(bmax[1] - bmin[1], bmax[2] - bmin[2]));
 	b.h = ext / (double)o.resolution;
@@ -584,6 +607,7 @@ int hull_build(const struct hull_view *views, size_t n, const struct hull_opts *
 	b.views = views;
 	b.n_views = n;
 	b.use = use;
+	b.sv = sv;
 	b.thr = o.threshold;
 	size_t nvox = (size_t)b.dim[0] * b.dim[1] * b.dim[2];
 	for (int a = 0; a < 3; a++) {
@@ -684,6 +708,10 @@ out:
 	}
 	free(b.occ);
 	free(b.occs);
+	for (size_t v = 0; sv && v < n; v++)
+		free((void *)sv[v].m);
+	free(sv);
+	free(rect);
 	free(use);
 	if (rc)
 		hull_free(h);

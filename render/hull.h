@@ -26,7 +26,7 @@
  *     along (|n · axis| >= 0.55: the layered depth cube's merge, no holes, little
  *     redundancy); the splat radius covers the LDI cell lifted onto the
  *     tangent plane (its far corner, +10 %), so the disks leave no holes;
- *  5. visibility per viewpoint by marching the occupancy grid from the point
+ *  5. visibility per viewpoint by marching the occupancy grid (steps of 0.75 h) from the point
  *     to the camera centre (occluded where occupancy > 0.5 beyond 1.5 h), the
  *     point also projecting inside the view's image and not facing away.
  *

@@ -27,8 +27,9 @@
  *  - C' (reflectance, eq. 6): bilinear in each viewpoint's relit image
  *    (render/relight.h), blended;
  *  - C'' (environment matte, eq. 7): the k nearest visible viewpoints that
- *    have an environment matte, again with ULR weights; each lobe of the
- *    pixel P falls in is reprojected from the back monitor into a direction
+ *    have an environment matte, again with ULR weights; the lobes of the 4
+ *    pixels around P's projection (bilinear weights, times the view's) are
+ *    each reprojected from the back monitor into a direction
  *    from P (its centre) and two angular widths (its axes), classified
  *    reflective (angle to N <= 90 deg) or transmissive, the stronger kept when
  *    both fall in one class; like is blended with like: RGB amplitudes with

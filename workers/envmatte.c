@@ -13,6 +13,7 @@
 #include "lib/log.h"
 #include "lib/parallel.h"
 #include "lib/rig.h"
+#include "workers/hdr.h"
 #ifdef EM_TRACE
 #include <stdio.h>
 #endif
@@ -1067,6 +1068,7 @@ struct run_ctx {
 	struct vt_image *res;
 	struct em_work *work[64];
 	int fit_role;
+	bool has_flags;                 /* sweeps carry the HDR merge's "flags" channel */
 	pthread_mutex_t lock;
 	int rc;
 	struct vt_err err;
@@ -1087,7 +1089,7 @@ static void set_fail(struct run_ctx *c, int rc, const struct vt_err *e)
 static void read_sweeps(void *ctx, size_t begin, size_t end, int thread)
 {
 	struct run_ctx *c = ctx;
-	static const char *const rgb[3] = { "R", "G", "B" };
+	static const char *const rgb[4] = { "R", "G", "B", "flags" };
 	size_t n = c->ss->n;
 	for (size_t k = begin; k < end && !c->rc; k++) {
 		const struct cs_image *im = &c->cs->image[c->img_idx[k]];
@@ -1106,7 +1108,11 @@ static void read_sweeps(void *ctx, size_t begin, size_t end, int thread)
 			src = whole.data + (c->cy * c->W + c->cx) * 3;
 			stride = c->W;
 		} else {
-			rc = exrio_read_region(path, rgb, 3, c->cx, c->cy, c->cw, c->ch, &reg, NULL, &e);
+			rc = exrio_read_region(path, rgb, c->has_flags ? 4 : 3, c->cx, c->cy, c->cw,
+					       c->ch, &reg, NULL, &e);
+			if (rc == -VT_EMISSING && c->has_flags) /* this file has no flags */
+				rc = exrio_read_region(path, rgb, 3, c->cx, c->cy, c->cw, c->ch, &reg,
+						       NULL, &e);
 			if (rc) {
 				set_fail(c, rc, &e);
 				return;
@@ -1121,13 +1127,15 @@ static void read_sweeps(void *ctx, size_t begin, size_t end, int thread)
 			src = reg.data;
 			stride = c->cw;
 		}
+		size_t nc = im->linear_png ? 3 : reg.channels;
 		for (size_t s = 0; s < c->n_slots; s++) {
 			size_t p = c->slot_px[s], x = p % c->cw, y = p / c->cw;
-			const float *v = src + (y * stride + x) * 3;
+			const float *v = src + (y * stride + x) * nc;
 			float *d = c->buf + (s * n + k) * 3;
-			d[0] = v[0];
-			d[1] = v[1];
-			d[2] = v[2];
+			bool sat = nc == 4 && ((int)v[3] & HDR_SATURATED);
+			d[0] = sat ? NAN : v[0]; /* flagged saturated: left out of the fit */
+			d[1] = sat ? NAN : v[1];
+			d[2] = sat ? NAN : v[2];
 		}
 		img_free(&reg);
 		img_free(&whole);
@@ -1491,9 +1499,12 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 		char path[PATH_MAX + 200];
 		struct exrio_info info;
 		cs_path(cs, cs->image[img_idx[0]].file, path, sizeof(path));
-		if (!cs->image[img_idx[0]].linear_png && exrio_info(path, &info, NULL) == 0 &&
-		    info.tiled && info.tile_h)
-			th = info.tile_h;
+		if (!cs->image[img_idx[0]].linear_png && exrio_info(path, &info, NULL) == 0) {
+			if (info.tiled && info.tile_h)
+				th = info.tile_h;
+			for (size_t i = 0; i < info.n_channels; i++)
+				c.has_flags |= !strcmp(info.channel[i], "flags");
+		}
 	}
 	size_t cwmax = CHUNK_W, chmax = th;
 	c.px_slot = malloc(cwmax * chmax * sizeof(size_t));

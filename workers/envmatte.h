@@ -27,8 +27,9 @@
  *     s_far^2), i.e. keep iff (RSS1 - RSS2) / s2 > 6 ln n, and each lobe carries
  *     >= min_amp_frac of the total amplitude.
  *  4. RGB amplitudes by non-negative linear least squares with the geometry fixed.
- * Samples that are not finite (saturated in every exposure, flagged by the HDR
- * merge) are left out of the fit; a pixel with fewer than 8 usable sweeps gets
+ * Samples that are not finite, or flagged HDR_SATURATED in the sweep files'
+ * optional "flags" channel (workers/hdr.h: saturated in every exposure), are
+ * left out of the fit; a pixel with fewer than 8 usable sweeps gets
  * count 0 and residual -1 (EM_RESIDUAL_SATURATED). A pixel whose peak response is
  * below `dark` gets count 0 and residual = its RMS response.
  *

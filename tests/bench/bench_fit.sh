@@ -32,6 +32,12 @@ fi
 for t in "$B/scansim" "$B/scanfit" "$H"; do
     [ -x "$t" ] || { echo "bench_fit: $t missing (make first)"; exit 1; }
 done
+# run private copies: a rebuild in the shared tree must not pull them away mid-run
+snap=$(mktemp -d "${TMPDIR:-/tmp}/vt-bench-fit-XXXXXX")
+trap 'rm -rf "$snap"' EXIT INT TERM
+cp "$B/scansim" "$B/scanfit" "$H" "$snap/" || exit 1
+B=$snap
+H=$snap/bench_fit
 mkdir -p "$CACHE/backdrops"
 probes=$(ls .cache/probes/*.exr 2>/dev/null | grep -v transport | head -3)
 if [ ! -f "$CACHE/backdrops/texture.exr" ]; then

@@ -11,8 +11,8 @@
  * Spools are built once by tests/integration/render_spool.sh (scansim
  * capture-set + scanfit) under $BUILD/bench/render-spools/ and reused.
  * Truth is tests/sim truth_render() (what `scansim truth-render` runs) of the
- * same camera. The mask: the bounding box of the pixels where the truth
- * differs from the bare environment (the object's footprint), padded by 2 px.
+ * same camera. The mask: the bounding box of the object's true coverage
+ * (truth_render's alpha > 0), padded by 2 px.
  * PSNR = 10 log10(max_M(truth)^2 / mean_M((result - truth)^2)) over RGB;
  * SSIM on luminance, 7x7 windows inside the box, C1 = (0.01 L)^2, C2 = (0.03 L)^2,
  * L = max luminance of the truth in the box.
@@ -41,6 +41,14 @@ static double now_s(void)
 	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+/* Process CPU seconds (all threads): the machine is shared, so wall time alone misleads. */
+static double cpu_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
 static bool exists(const char *p)
 {
 	struct stat st;
@@ -57,35 +65,24 @@ static double lum(const float *p)
 	return 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
 }
 
-/* The mask box: where truth differs from the bare map (the object's footprint), padded. */
-static bool object_box(const struct vt_image *truth, const struct rig_camera *cam,
-		       const struct env_map *env, size_t box[4])
+/* The mask box: the bounding box of the true coverage (truth_render's alpha > 0), padded. */
+static bool object_box(const struct vt_image *alpha, size_t box[4])
 {
-	double mx = 0;
-	for (size_t i = 0; i < img_count(truth); i++)
-		mx = fmax(mx, truth->data[i]);
-	long x0 = (long)truth->width, y0 = (long)truth->height, x1 = -1, y1 = -1;
-	for (size_t y = 0; y < truth->height; y++)
-		for (size_t x = 0; x < truth->width; x++) {
-			struct vec3 o, d;
-			double bg[3];
-			rig_camera_ray(cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
-			env_lookup(env, d, bg);
-			const float *p = img_px(truth, x, y);
-			double diff = fabs(p[0] - bg[0]) + fabs(p[1] - bg[1]) + fabs(p[2] - bg[2]);
-			if (diff > 3e-3 * mx) {
+	long x0 = (long)alpha->width, y0 = (long)alpha->height, x1 = -1, y1 = -1;
+	for (size_t y = 0; y < alpha->height; y++)
+		for (size_t x = 0; x < alpha->width; x++)
+			if (alpha->data[y * alpha->width + x] > 0) {
 				x0 = (long)x < x0 ? (long)x : x0;
 				y0 = (long)y < y0 ? (long)y : y0;
 				x1 = (long)x > x1 ? (long)x : x1;
 				y1 = (long)y > y1 ? (long)y : y1;
 			}
-		}
 	if (x1 < 0)
 		return false;
 	box[0] = (size_t)(x0 > 2 ? x0 - 2 : 0);
 	box[1] = (size_t)(y0 > 2 ? y0 - 2 : 0);
-	box[2] = (size_t)(x1 + 3 < (long)truth->width ? x1 + 3 : (long)truth->width);
-	box[3] = (size_t)(y1 + 3 < (long)truth->height ? y1 + 3 : (long)truth->height);
+	box[2] = (size_t)(x1 + 3 < (long)alpha->width ? x1 + 3 : (long)alpha->width);
+	box[3] = (size_t)(y1 + 3 < (long)alpha->height ? y1 + 3 : (long)alpha->height);
 	return true;
 }
 
@@ -193,15 +190,15 @@ static void hull72(const struct rig *rig0, const struct scene *scene, size_t w, 
 			hv[i].camera = (int32_t)c;
 			hv[i].turntable_deg = 5.0 * (double)p;
 		}
-	double t1 = now_s();
+	double t1 = now_s(), c1 = cpu_s();
 	struct hull hull;
 	struct hull_opts o;
 	hull_opts_default(&o);
 	if (!hull_build(hv, n, &o, &hull, NULL)) {
-		double t2 = now_s();
+		double t2 = now_s(), c2 = cpu_s();
 		printf("| hull, 72-position plan (true silhouettes %zux%zu) | %zu viewpoints | %zu points, "
-		       "h %.2f mm | %.2f s (silhouettes %.1f s) |\n",
-		       w, h, n, hull.n_points, hull.spacing, t2 - t1, t1 - t0);
+		       "h %.2f mm | %.2f s wall, %.2f s CPU (silhouettes %.1f s) |\n",
+		       w, h, n, hull.n_points, hull.spacing, t2 - t1, c2 - c1, t1 - t0);
 		hull_free(&hull);
 	}
 out:
@@ -246,7 +243,7 @@ int main(int argc, char **argv)
 	       H, positions);
 	printf("| scene | viewpoint | environment | terms | PSNR dB | SSIM | box px | render s |\n");
 	printf("| --- | --- | --- | --- | --- | --- | --- | --- |\n");
-	double frame_s[3] = { 0, 0, 0 };
+	double frame_s[3] = { 0, 0, 0 }, frame_cpu[3] = { 0, 0, 0 };
 	char hull_lines[3][256];
 	size_t n_hull_lines = 0;
 	double sum_all[3][2] = { { 0 } };
@@ -275,18 +272,20 @@ int main(int argc, char **argv)
 			return 1;
 		}
 		t0 = now_s();
+		double c0 = cpu_s();
 		if (rnd_model_build_hull(&m, NULL, &err)) {
 			printf("FAIL bench_render: %s\n", err.msg);
 			return 1;
 		}
-		double t_hull = now_s() - t0;
+		double t_hull = now_s() - t0, c_hull = cpu_s() - c0;
 		snprintf(path, sizeof(path), "%s/model", spool);
 		mkdir(path, 0755);
 		hullio_write(rnd_hull_path(spool, path, sizeof(path)), &m.hull, NULL);
 		snprintf(hull_lines[n_hull_lines++], 256,
 			 "| hull, %s (%zu positions, fitted silhouettes %zux%zu) | %zu viewpoints | %zu "
-			 "points, h %.2f mm | %.2f s (spool %.0f s) |",
-			 sc, positions, W, H, m.n_views, m.hull.n_points, m.hull.spacing, t_hull, t_spool);
+			 "points, h %.2f mm | %.2f s wall, %.2f s CPU (spool %.0f s) |",
+			 sc, positions, W, H, m.n_views, m.hull.n_points, m.hull.spacing, t_hull, c_hull,
+			 t_spool);
 		struct scene *scene = NULL;
 		snprintf(path, sizeof(path), "tests/sim/scenes/%s.json", sc);
 		if (scene_load(path, &scene, &err)) {
@@ -321,15 +320,16 @@ int main(int argc, char **argv)
 				return 1;
 			}
 			for (size_t k = 0; k < nvc; k++) {
-				struct vt_image truth = { 0 };
+				struct vt_image truth = { 0 }, talpha = { 0 };
 				struct truth_render_opts to = { .spp = 64, .seed = 1, .threads = 0 };
 				size_t box[4];
-				if (truth_render(&vc[k].cam, scene, vc[k].tt, &env.level[0], &to, &truth, NULL,
-						 &err) ||
-				    !object_box(&truth, &vc[k].cam, &env, box)) {
+				if (truth_render(&vc[k].cam, scene, vc[k].tt, &env.level[0], &to, &truth,
+						 &talpha, &err) ||
+				    !object_box(&talpha, box)) {
 					printf("| %s | %s %s | %s | - | truth failed: %s |\n", sc, vc[k].kind,
 					       vc[k].name, envs[ei], err.msg);
 					img_free(&truth);
+					img_free(&talpha);
 					continue;
 				}
 				static const int terms[3] = { RND_TERM_ENVMATTE, RND_TERM_REFLECT, RND_TERM_ALL };
@@ -366,6 +366,7 @@ int main(int argc, char **argv)
 					img_free(&out);
 				}
 				img_free(&truth);
+				img_free(&talpha);
 			}
 			/* speed: a 512x512 frame, median of 3, first scene and map */
 			if (si == 0 && ei == 0) {
@@ -375,9 +376,10 @@ int main(int argc, char **argv)
 					struct rnd_stats st;
 					rnd_orbit_camera(-90 + 40.0 * r, 15, 650, 512, 512, 30, &oc);
 					m.relit_env = 0; /* count the relighting too */
-					double t1 = now_s();
+					double t1 = now_s(), c1 = cpu_s();
 					rnd_render(&m, &env, &oc, 0, NULL, &out, NULL, &st, NULL);
 					frame_s[r] = now_s() - t1;
+					frame_cpu[r] = cpu_s() - c1;
 					img_free(&out);
 				}
 			}
@@ -397,10 +399,11 @@ int main(int argc, char **argv)
 		       cnt_all[si][0] ? sum_all[si][0] / cnt_all[si][0] : 0,
 		       cnt_all[si][1] ? sum_all[si][1] / cnt_all[si][1] : 0);
 	qsort(frame_s, 3, sizeof(double), cmp_double);
+	qsort(frame_cpu, 3, sizeof(double), cmp_double);
 	printf("\n| speed | work | size | time |\n| --- | --- | --- | --- |\n");
 	printf("| render 512x512, glass-sphere, %s, both terms | 262144 rays | median of 3 | %.3f s "
-	       "(min %.3f, max %.3f) |\n",
-	       envs[0], frame_s[1], frame_s[0], frame_s[2]);
+	       "wall (min %.3f, max %.3f), %.3f s CPU |\n",
+	       envs[0], frame_s[1], frame_s[0], frame_s[2], frame_cpu[1]);
 	for (size_t i = 0; i < n_hull_lines; i++)
 		printf("%s\n", hull_lines[i]);
 	if (!quick && first_scene)

@@ -46,6 +46,7 @@ struct args {
 	size_t width, height;
 	double turntable_deg, arc_deg, exposure_ms, gain, orbit[3], fov_deg;
 	bool have_orbit, noise, noiseless, direct, no_reference;
+	bool empty;             /* --scene none (render): the empty turntable */
 	uint64_t seed;
 };
 
@@ -68,10 +69,12 @@ static void usage(FILE *f)
 	      "  truth        --camera C --turntable-deg T --out DIR [--plan P]\n"
 	      "  truth-render --envmap E.exr (--camera C | --orbit AZ,EL,DIST) [--turntable-deg T]\n"
 	      "               --out FILE\n"
-	      "  compare      RESULT.exr TRUTH.exr [--mask M.exr]  (PSNR, RMSE, SSIM; DESIGN §9)\n"
+	      "  compare      RESULT.exr TRUTH.exr [--mask M.exr] [--diff D.png]  (PSNR, SSIM; DESIGN §9)\n"
+	      "  tonemap      IN.exr OUT.png [--stops S]  (an sRGB preview)\n"
 	      "  serve        --scene S [--time-scale F] [--faults FILE] [--ready-file PATH]\n"
 	      "common options:\n"
 	      "  --rig FILE (etc/rig-sim.json)   --scene NAME|FILE   --size WxH (resample the camera)\n"
+	      "  --scene none: the empty turntable (render, serve: object-free references)\n"
 	      "  --spp N (16)  --spp-edge N (64)  --seed N (1)  --threads N  --cache DIR\n"
 	      "patterns: black | white | sweep:dir=DX,DY:offset=PX:sigma=PX |\n"
 	      "          sinusoid:wavelength=PX:dir=DX,DY:phase=RAD:c0=R,G,B:c1=R,G,B | image:FILE\n",
@@ -174,6 +177,10 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 	}
 	if (optind < argc)
 		return vt_errf(err, -VT_EUSAGE, "unexpected argument \"%s\"", argv[optind]);
+	if (a->scene_arg && !strcmp(a->scene_arg, "none")) {
+		a->empty = true; /* the rig without an object: only `render` takes it */
+		a->scene_arg = NULL;
+	}
 	if (a->scene_arg) {
 		if (strchr(a->scene_arg, '/') || strstr(a->scene_arg, ".json"))
 			snprintf(a->scene_path, sizeof(a->scene_path), "%s", a->scene_arg);
@@ -302,7 +309,7 @@ static int cmd_render(struct args *a, struct vt_err *err)
 	if ((rc = pat_parse(a->pattern, &pb, err)) ||
 	    (a->pattern_bottom && (rc = pat_parse(a->pattern_bottom, &pbot, err))))
 		return rc;
-	if ((rc = load_world(a, &rig, &scene, !a->transport_path, err)))
+	if ((rc = load_world(a, &rig, &scene, !a->transport_path && !a->empty, err)))
 		return rc;
 	if (a->light >= (int)rig.n_lights) {
 		rc = vt_errf(err, -VT_EUSAGE, "--light %d: the rig has %zu lights", a->light, rig.n_lights);
@@ -320,7 +327,7 @@ static int cmd_render(struct args *a, struct vt_err *err)
 		for (int c = 0; c < 3; c++)
 			levels[a->light * 3 + c] = 1.0f;
 	}
-	struct tr_opts o = tr_opts_of(a, true, &a->arc_deg, 1);
+	struct tr_opts o = tr_opts_of(a, !a->empty, &a->arc_deg, 1);
 	if (a->direct) {
 		rc = tr_render_direct(&rig, scene, a->camera, a->turntable_deg, &o, monp, levels, &frame,
 				      err);
@@ -671,26 +678,62 @@ out:
 
 static int cmd_compare(int argc, char **argv, struct vt_err *err)
 {
-	struct vt_image a = { 0 }, b = { 0 }, mask = { 0 };
+	struct vt_image a = { 0 }, b = { 0 }, mask = { 0 }, diff = { 0 };
+	const char *mask_path = NULL, *diff_path = NULL;
 	struct metrics m;
 	int rc;
 
-	if (argc != 3 && !(argc == 5 && !strcmp(argv[3], "--mask")))
-		return vt_errf(err, -VT_EUSAGE, "usage: scansim compare RESULT.exr TRUTH.exr [--mask M.exr]");
+	for (int i = 3; i + 1 < argc; i += 2) {
+		if (!strcmp(argv[i], "--mask"))
+			mask_path = argv[i + 1];
+		else if (!strcmp(argv[i], "--diff"))
+			diff_path = argv[i + 1];
+		else
+			argc = -1;
+	}
+	if (argc < 3 || argc % 2 == 0)
+		return vt_errf(err, -VT_EUSAGE,
+			       "usage: scansim compare RESULT.exr TRUTH.exr [--mask M.exr] [--diff D.png]");
 	if ((rc = exrio_read_rgb(argv[1], &a, err)) || (rc = exrio_read_rgb(argv[2], &b, err)))
 		goto out;
-	if (argc == 5 && (rc = exrio_read(argv[4], NULL, 0, &mask, err)))
+	if (mask_path && (rc = exrio_read(mask_path, NULL, 0, &mask, err)))
 		goto out;
-	if ((rc = metrics_compare(&a, &b, argc == 5 ? &mask : NULL, &m))) {
+	if ((rc = metrics_compare(&a, &b, mask_path ? &mask : NULL, &m))) {
 		rc = vt_errf(err, rc, "%s and %s differ in size, or the mask is empty", argv[1], argv[2]);
 		goto out;
 	}
 	printf("pixels %zu  psnr_db %.3f  rmse %.6g  max_abs %.6g  peak %.6g  ssim %.5f\n", m.n,
 	       m.psnr_db, m.rmse, m.max_abs, m.peak, m.ssim);
+	if (diff_path) {
+		/* |result - truth| scaled so the truth's peak is white, ten times amplified */
+		if ((rc = img_copy(&diff, &a, err)))
+			goto out;
+		for (size_t i = 0; i < img_count(&diff); i++)
+			diff.data[i] = (float)(10.0 * fabs((double)a.data[i] - b.data[i]) /
+					       (m.peak > 0 ? m.peak : 1));
+		rc = pngio_write_preview(diff_path, &diff, 0, err);
+	}
 out:
 	img_free(&a);
 	img_free(&b);
 	img_free(&mask);
+	img_free(&diff);
+	return rc;
+}
+
+static int cmd_tonemap(int argc, char **argv, struct vt_err *err)
+{
+	struct vt_image img = { 0 };
+	double stops = 0;
+	int rc;
+
+	if (argc == 5 && !strcmp(argv[3], "--stops"))
+		stops = strtod(argv[4], NULL);
+	else if (argc != 3)
+		return vt_errf(err, -VT_EUSAGE, "usage: scansim tonemap IN.exr OUT.png [--stops S]");
+	if ((rc = exrio_read_rgb(argv[1], &img, err)) == 0)
+		rc = pngio_write_preview(argv[2], &img, stops, err);
+	img_free(&img);
 	return rc;
 }
 
@@ -708,8 +751,8 @@ int main(int argc, char **argv)
 	cmd = argv[1];
 	if (!strcmp(cmd, "serve"))
 		return serve_main(argc - 1, argv + 1);
-	if (!strcmp(cmd, "compare")) {
-		rc = cmd_compare(argc - 1, argv + 1, &err);
+	if (!strcmp(cmd, "compare") || !strcmp(cmd, "tonemap")) {
+		rc = (cmd[0] == 'c' ? cmd_compare : cmd_tonemap)(argc - 1, argv + 1, &err);
 		if (!rc)
 			return 0;
 		goto fail;

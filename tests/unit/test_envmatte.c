@@ -10,7 +10,10 @@
 #include <math.h>
 #include <time.h>
 
+#include "lib/capture_set.h"
+#include "lib/exrio.h"
 #include "lib/rng.h"
+#include "workers/hdr.h"
 #include "workers/em_solver.h"
 #include "workers/envmatte.h"
 
@@ -387,22 +390,102 @@ static void test_speed(void)
 	struct em_work *w = em_work_new(&ss);
 	struct em_fit f;
 	struct timespec t0, t1;
-	clock_gettime(CLOCK_MONOTONIC, &t0);
+	clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t0);
 	int ones = 0;
 	for (int rep = 0; rep < 4; rep++)
 		for (int i = 0; i < N; i++) {
 			em_fit_pixel(&ss, &o, w, ys[i], &f);
 			ones += f.count == 1;
 		}
-	clock_gettime(CLOCK_MONOTONIC, &t1);
+	clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t1);
 	double us = ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / 1e3 / (4 * N);
-	printf("  envmatte: %.1f us per pixel (300 sweeps, 1 lobe, noise 1e-3), %d/%d single\n", us,
+	printf("  envmatte: %.1f us CPU per pixel (300 sweeps, 1 lobe, noise 1e-3), %d/%d single\n", us,
 	       ones, 4 * N);
 #if !defined(__SANITIZE_ADDRESS__)
-	CHECK(us < 1000); /* speed is measured in tests/bench; this only catches a collapse */
+#ifndef __SANITIZE_ADDRESS__
+	CHECK(us < 1000); /* CPU time, so load does not matter; make bench has the figures */
+#endif /* speed is measured in tests/bench; this only catches a collapse */
 #endif
 	CHECK(ones >= 4 * N - 8);
 	em_work_free(w);
+}
+
+/*
+ * The stage over a capture set on disk: 8x8 camera pixels that all see one
+ * lobe, sweeps written as tiled EXR with the HDR merge's "flags" channel;
+ * pixel (3, 4) is flagged saturated in every sweep, pixel (6, 1) in a third.
+ */
+static void test_run_capture_set(void)
+{
+	struct vt_err err = { "" };
+	struct capture_set cs;
+	const char *dir = check_tmpdir();
+	static const char *const names[4] = { "R", "G", "B", "flags" };
+	memset(&cs, 0, sizeof(cs));
+	snprintf(cs.dir, sizeof(cs.dir), "%s", dir);
+	cs.width = cs.height = 8;
+	cs.n_monitors = 1;
+	snprintf(cs.monitor[0].name, sizeof(cs.monitor[0].name), "back");
+	cs.monitor[0].width_px = MW;
+	cs.monitor[0].height_px = MH;
+	make_sweeps(&plan, 50, 30, 60, 0, 6);
+	struct tlobe l = { { 0.6, 0.5, 0.4 }, 201.3, 90.6, 2.0, 1.2, 0.4 };
+	synth(&plan, &l, 1, ybuf, 0, 1);
+	struct exrio_write_opts wo = { true, 8, 8, true, EXRIO_ZIP };
+	for (size_t k = 0; k < plan.n; k++) {
+		struct cs_image im;
+		struct vt_image img;
+		memset(&im, 0, sizeof(im));
+		snprintf(im.file, sizeof(im.file), "sweep-%03zu.exr", k);
+		im.kind = CS_SWEEP;
+		im.monitor = 0;
+		im.pat.kind = PAT_SWEEP;
+		im.pat.dir[0] = plan.sw[k].du;
+		im.pat.dir[1] = plan.sw[k].dv;
+		im.pat.offset_px = plan.sw[k].offset_px;
+		im.pat.sigma_px = 6;
+		im.pat.c1[0] = im.pat.c1[1] = im.pat.c1[2] = 1;
+		CHECK_OK(cs_add(&cs, &im));
+		img_alloc(&img, 8, 8, 4, NULL);
+		for (size_t p = 0; p < 64; p++) {
+			for (int c = 0; c < 3; c++)
+				img.data[4 * p + c] = ybuf[3 * k + c];
+			img.data[4 * p + 3] = (p == 4 * 8 + 3 || (p == 1 * 8 + 6 && k % 3 == 0))
+						      ? (float)HDR_SATURATED : 0.0f;
+		}
+		char path[1024];
+		snprintf(path, sizeof(path), "%s/%s", dir, im.file);
+		CHECK_OK(exrio_write(path, &img, names, &wo, &err));
+		img_free(&img);
+	}
+	CHECK_OK(cs_save(&cs, &err));
+	struct capture_set cs2;
+	CHECK_OK(cs_load(dir, &cs2, &err));
+	struct vt_image res, blocks;
+	struct em_stats st;
+	struct em_opts o;
+	em_opts_default(&o);
+	CHECK_OK(em_run(&cs2, NULL, &o, &res, &blocks, &st, &err));
+	if (err.msg[0])
+		printf("  %s\n", err.msg);
+	CHECK(st.n_object == 64 && st.n_saturated == 1 && st.n_blocks == 1);
+	struct em_fit f;
+	em_unpack(img_px(&res, 3, 4), &f);
+	CHECK(f.count == 0 && f.residual == EM_RESIDUAL_SATURATED);
+	em_unpack(img_px(&res, 6, 1), &f);
+	CHECK(f.count == 1);
+	CHECK_NEAR(f.lobe[0].u, l.u, 0.05);
+	em_unpack(img_px(&res, 0, 0), &f);
+	CHECK(f.count == 1);
+	CHECK_NEAR(f.lobe[0].u, l.u, 0.05);
+	CHECK_NEAR(f.lobe[0].v, l.v, 0.05);
+	CHECK_NEAR(f.lobe[0].a[1], 0.5, 0.01);
+	for (size_t i = 0; i < img_count(&res); i++)
+		CHECK(isfinite(res.data[i]));
+	img_free(&res);
+	img_free(&blocks);
+	cs_free(&cs2);
+	cs_free(&cs);
 }
 
 int main(int argc, char **argv)
@@ -420,6 +503,7 @@ int main(int argc, char **argv)
 	RUN(test_saturated_and_dark);
 	RUN(test_sweepset_errors);
 	RUN(test_speed);
+	RUN(test_run_capture_set);
 	em_sweepset_free(&ss);
 	return check_done();
 }
