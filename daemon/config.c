@@ -63,6 +63,8 @@ static const struct cfg_field fields[] = {
 	DBL(time_scale, 1e-6, 1000, "1", "multiply the rig's waits (settle, warm-up) by this"),
 	BOOL(auto_resume, "yes", "resume by itself when a faulted device is back"),
 	BOOL(resume_on_start, "yes", "continue an unfinished scan found in the spool"),
+	BOOL(allow_no_references, "no", "scan a plan with an alpha stage without its calibration's "
+	     "reference images (the alpha fits are then skipped)"),
 };
 
 #define N_FIELDS (sizeof(fields) / sizeof(fields[0]))

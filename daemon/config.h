@@ -44,6 +44,7 @@ struct scannerd_config {
 	double time_scale;          /* rig waits (settle, warm-up) multiplied by this (simulator) */
 	bool auto_resume;           /* resume by itself when a faulted device is back */
 	bool resume_on_start;       /* continue an unfinished scan found in the spool */
+	bool allow_no_references;   /* scan without alpha reference images (alpha fits skipped) */
 };
 
 /* Defaults for every field. */

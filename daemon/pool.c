@@ -19,6 +19,8 @@
 #include <time.h>
 #include <unistd.h>
 
+#include <jansson.h>
+
 #include "daemon/journal.h"
 #include "lib/log.h"
 #include "proto/jobmsg.h"
@@ -211,7 +213,12 @@ static void server_main(int ctl, const struct pool_config *cfg)
 			sigaction(s, &sa, NULL);
 	sa.sa_handler = SIG_IGN;
 	sigaction(SIGPIPE, &sa, NULL);
-	sigaction(SIGINT, &sa, NULL); /* a terminal's ^C is the daemon's to handle */
+	/* ^C on a terminal and systemd's SIGTERM to the whole cgroup are the daemon's to
+	 * handle: it ends the workers (EOF, then SIGKILL from here); were they to die
+	 * first, their jobs would be journaled as failed and not redone on resume */
+	sigaction(SIGINT, &sa, NULL);
+	sigaction(SIGTERM, &sa, NULL);
+	sigaction(SIGHUP, &sa, NULL);
 	sigemptyset(&chld);
 	sigaddset(&chld, SIGCHLD);
 	sigprocmask(SIG_SETMASK, &chld, NULL);
@@ -452,6 +459,39 @@ static bool have_job(const struct pool *p, const char *stage, const char *input)
 	return false;
 }
 
+/*
+ * Whether input/captures.json lists images of `kind`: a scan without alpha
+ * references (scannerd's allow_no_references) has no "backdrop" images, and a
+ * camera outside the plan's envmatte stage no "sweep" images; then that fit
+ * is skipped, not failed. An unreadable file, or one without images, says
+ * yes (the job reports why).
+ */
+static bool lists_kind(const char *input, const char *kind)
+{
+	char path[PATH_MAX];
+	json_t *doc, *img;
+	size_t i;
+	bool any = false;
+
+	if ((size_t)snprintf(path, sizeof(path), "%s/captures.json", input) >= sizeof(path) ||
+	    !(doc = json_load_file(path, 0, NULL)))
+		return true;
+	if (!json_is_array(json_object_get(doc, "images")) ||
+	    !json_array_size(json_object_get(doc, "images")))
+		any = true; /* not a capture set: the job says why */
+	json_array_foreach(json_object_get(doc, "images"), i, img)
+	{
+		const char *k = json_string_value(json_object_get(img, "kind"));
+		if (k && !strcmp(k, kind))
+			any = true;
+	}
+	json_decref(doc);
+	if (!any)
+		vt_info("pool", "%s: no %s images: %s fit skipped", input, kind,
+			strcmp(kind, "sweep") ? "alpha" : "envmatte");
+	return any;
+}
+
 /* Queue the stages of want[] (alpha, envmatte, pca) not already in the pool. */
 static int submit_stages(struct pool *p, const char *input, const char *output,
 			 const char *journal, const bool want[3], struct vt_err *err)
@@ -464,6 +504,8 @@ static int submit_stages(struct pool *p, const char *input, const char *output,
 					   journal};
 		uint64_t id;
 		if (!want[i] || have_job(p, viewpoint_stages[i], input))
+			continue;
+		if ((i == 0 && !lists_kind(input, "backdrop")) || (i == 1 && !lists_kind(input, "sweep")))
 			continue;
 		if ((rc = pool_submit(p, &sp, &id, err)))
 			return rc;
@@ -832,10 +874,9 @@ static void handle_worker(struct pool *p, size_t s)
 		while (n < 0 && errno == EINTR);
 		if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK))
 			return;
-		if (n <= 0) { /* EOF: the server's exit report finishes the job */
+		if (n <= 0) { /* EOF: dying, or alive and deaf; the exit report finishes the job */
 			close_worker_fd(w);
-			if (w->state != W_EXITING && !w->killing)
-				snprintf(w->why, sizeof(w->why), "closed its socket");
+			kill_worker(p, s, "closed its socket");
 			w->state = W_EXITING;
 			return;
 		}

@@ -7,11 +7,11 @@
  *
  * Start-up order matters:
  *   1. read the config (nothing else is running yet);
- *   2. fork the worker pool HERE (next issue: workers/), while the process
- *      is still single-threaded and before libusb or Aravis are initialised
- *      (both start threads and hold fds and USB/GigE sessions a child must
- *      not inherit); children close the control socket and the devices they
- *      never open;
+ *   2. fork the worker pool HERE (daemon/pool.h: a fork server that forks
+ *      every worker, replacements included), while the process is still
+ *      single-threaded and before libusb or Aravis are initialised (both
+ *      start threads and hold fds and USB/GigE sessions a child must not
+ *      inherit); children close every fd but their own socket;
  *   3. signals (handlers only set flags), the wake eventfd;
  *   4. bind the control socket;
  *   5. create the sequencer; devices (libusb, Aravis, libmodbus) are opened
@@ -131,6 +131,29 @@ static int m_start(void *user, const struct ctrl_peer *peer, json_t *params, jso
 	vt_info("scannerd", "scan %s started by uid %d (pid %d)", id, (int)peer->uid,
 		(int)peer->pid);
 	*result = json_pack("{s:s}", "scan_id", id);
+	return 0;
+}
+
+static int m_calibrate(void *user, const struct ctrl_peer *peer, json_t *params,
+		       json_t **result, struct ctrl_error *e)
+{
+	static const char *const keys[] = {"plan", NULL};
+	struct daemon_ctx *d = user;
+	json_t *plan = json_object_get(params, "plan");
+	char id[128], dir[PATH_MAX];
+	struct vt_err err = {{0}};
+	int rc;
+
+	if ((rc = only_keys(params, keys, e)))
+		return rc;
+	if (!json_is_string(plan) || !json_string_length(plan))
+		return bad_params(e, "%s", "params.plan must be a plan name or path (string)");
+	rc = seq_calibrate(d->seq, json_string_value(plan), id, dir, sizeof(dir), &err);
+	if (rc)
+		return seq_failure(rc, &err, e);
+	vt_info("scannerd", "calibration %s started by uid %d (pid %d)", id, (int)peer->uid,
+		(int)peer->pid);
+	*result = json_pack("{s:s, s:s}", "scan_id", id, "references", dir);
 	return 0;
 }
 
@@ -273,7 +296,8 @@ static int m_rig(void *user, const struct ctrl_peer *peer, json_t *params, json_
 }
 
 static const struct ctrl_method methods[] = {
-	{"scan.start", true, m_start},   {"scan.status", false, m_status},
+	{"scan.start", true, m_start},   {"scan.calibrate", true, m_calibrate},
+	{"scan.status", false, m_status},
 	{"scan.pause", true, m_pause},   {"scan.resume", true, m_resume},
 	{"scan.abort", true, m_abort},   {"scan.list", false, m_list},
 	{"rig.status", false, m_rig},

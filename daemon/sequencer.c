@@ -74,10 +74,15 @@ struct sequencer {
 	uint64_t step_id, steps_total, steps_done, steps_done_here;
 	uint64_t images_captured, images_expected, bytes_written;
 	uint64_t t_start_ns, t_steps_ns;  /* wall start; time spent in timed steps */
+	uint64_t t_apply_ns, t_capture_ns, t_write_ns; /* where the step time goes */
 	char pause_reason[512];
 	json_t *last_fault;     /* owned */
 	bool fault_active;
 	struct rig_snapshot snap;
+	bool calib;             /* this run takes the alpha references (scan.calibrate) */
+	bool no_refs;           /* a scan without alpha references (allow_no_references) */
+	char ref_dir[PATH_MAX]; /* <spool>/references/<plan> */
+	char ref_hint[PATH_MAX + 64]; /* "scanctl calibrate PLAN" for messages */
 
 	struct event *ev;       /* queue (under mu) */
 	size_t n_ev;
@@ -92,7 +97,18 @@ struct sequencer {
 	struct lights *lights;
 	struct backdrop *bd;
 	struct camera *cam[RIG_MAX_CAMERAS];
-	struct vt_image dn[RIG_MAX_CAMERAS][PLAN_MAX_BRACKET];
+	/* two sets of frame buffers: the writer merges one while the cameras fill the other */
+	struct vt_image dn[2][RIG_MAX_CAMERAS][PLAN_MAX_BRACKET];
+	int cur_set;
+	/* the writer thread: HDR merge, EXR files, journal, captures.json (one job at a time) */
+	pthread_t writer;
+	bool writer_started, wq_busy, wq_stop, wq_capture;
+	pthread_cond_t wcv;
+	struct plan_step wq_step;
+	int wq_set;
+	int write_rc;
+	char write_msg[512];
+	uint64_t steps_timed;
 	bool table_known, arc_known;
 	double table_deg, arc_deg;
 	uint8_t level[RIG_MAX_LIGHTS];
@@ -236,6 +252,17 @@ static void snapshot(struct sequencer *s)
 	s->snap.arc_deg = s->arc_deg;
 	s->snap.table_deg = s->table_deg;
 	pthread_mutex_unlock(&s->mu);
+}
+
+/* A viewpoint's folder: captures/p<pos>/c<cam> of a scan, p<pos>/c<cam> of a calibration. */
+static const char *run_viewpoint_dir(const struct sequencer *s, size_t pos, int cam, char *buf,
+				     size_t size)
+{
+	if (s->calib) {
+		snprintf(buf, size, "%s/p%03zu/c%d", s->scan_dir, pos, cam);
+		return buf;
+	}
+	return spool_viewpoint_dir(s->scan_dir, pos, cam, buf, size);
 }
 
 /* ---- faults: retry with backoff, then pause until the device is back ---- */
@@ -489,7 +516,8 @@ static void close_devices(struct sequencer *s)
 		cam_close(s->cam[c]);
 		s->cam[c] = NULL;
 		for (size_t j = 0; j < PLAN_MAX_BRACKET; j++)
-			img_free(&s->dn[c][j]);
+			for (int k = 0; k < 2; k++)
+				img_free(&s->dn[k][c][j]);
 	}
 	s->table_known = s->arc_known = false;
 }
@@ -609,15 +637,15 @@ static int apply_step(struct sequencer *s, const struct plan_step *st)
 	return 0;
 }
 
-static int capture_step(struct sequencer *s, const struct plan_step *st, uint64_t *bytes,
-			uint64_t *images)
+/* Shoot the step's exposures on all its cameras into frame set `set`; then check the disk. */
+static int capture_step(struct sequencer *s, const struct plan_step *st, int set)
 {
 	const struct plan_stage_cfg *sc = &s->plan.stage[st->stage];
 	struct camera *cams[PLAN_MAX_CAMERAS];
 	struct vt_image dn[PLAN_MAX_CAMERAS];
 	size_t n_exp = st->hdr ? s->plan.n_bracket : 1;
 	char dev[64] = "cameras";
-	struct vt_err err;
+	uint64_t t0 = now_ns();
 	int rc;
 
 	for (size_t i = 0; i < sc->n_cameras; i++)
@@ -626,7 +654,7 @@ static int capture_step(struct sequencer *s, const struct plan_step *st, uint64_
 		struct dev_call c = {0};
 		double t_us = st->hdr ? s->plan.bracket_us[j] : s->plan.single_us;
 		for (size_t i = 0; i < sc->n_cameras; i++)
-			dn[i] = s->dn[sc->camera[i]][j];
+			dn[i] = s->dn[set][sc->camera[i]][j];
 		c.device = dev;
 		c.hint = "check the camera's power and network link";
 		c.op = op_capture;
@@ -637,11 +665,15 @@ static int capture_step(struct sequencer *s, const struct plan_step *st, uint64_
 		c.dn = dn;
 		rc = device_call(s, &c);
 		for (size_t i = 0; i < sc->n_cameras; i++)
-			s->dn[sc->camera[i]][j] = dn[i]; /* buffers allocated on first use */
+			s->dn[set][sc->camera[i]][j] = dn[i]; /* buffers allocated on first use */
 		if (rc)
 			return rc;
 	}
+	pthread_mutex_lock(&s->mu);
+	s->t_capture_ns += now_ns() - t0;
+	pthread_mutex_unlock(&s->mu);
 	{
+		/* pause before a write can fail */
 		struct dev_call c = {0};
 		c.device = "disk";
 		c.hint = "free space in the spool";
@@ -650,6 +682,18 @@ static int capture_step(struct sequencer *s, const struct plan_step *st, uint64_
 		if ((rc = device_call(s, &c)))
 			return rc;
 	}
+	return 0;
+}
+
+/* Merge and write the step's captures from frame set `set` (writer thread). */
+static int write_step(struct sequencer *s, const struct plan_step *st, int set, uint64_t *bytes,
+		      uint64_t *images, struct vt_err *err)
+{
+	const struct plan_stage_cfg *sc = &s->plan.stage[st->stage];
+	size_t n_exp = st->hdr ? s->plan.n_bracket : 1;
+	uint64_t t0 = now_ns();
+	int rc;
+
 	for (size_t i = 0; i < sc->n_cameras; i++) {
 		int cam = sc->camera[i];
 		struct hdr_exposure ex[PLAN_MAX_BRACKET];
@@ -658,44 +702,85 @@ static int capture_step(struct sequencer *s, const struct plan_step *st, uint64_
 		uint64_t b = 0;
 		double gain = pow(10.0, s->plan.gain_db / 20.0);
 		for (size_t j = 0; j < n_exp; j++) {
-			ex[j].dn = &s->dn[cam][j];
+			ex[j].dn = &s->dn[set][cam][j];
 			ex[j].exposure_ms = (st->hdr ? s->plan.bracket_us[j] : s->plan.single_us) / 1000;
 			ex[j].gain = gain;
 		}
-		spool_viewpoint_dir(s->scan_dir, st->pos, cam, dir, sizeof(dir));
-		if ((rc = af_mkdirs(dir, &err)))
-			goto fail;
-		if ((rc = hdr_merge(&s->rig.cam[cam], ex, n_exp, NULL, &rad, NULL, &err)))
-			goto fail;
-		snprintf(path, sizeof(path), "%s/%s", dir, st->image.file);
-		rc = spool_write_exr(path, &rad, s->plan.tile_px, &b, &err);
+		run_viewpoint_dir(s, st->pos, cam, dir, sizeof(dir));
+		if ((rc = af_mkdirs(dir, err)))
+			return rc;
+		if ((rc = hdr_merge(&s->rig.cam[cam], ex, n_exp, NULL, &rad, NULL, err)))
+			return rc;
+		/* a calibration writes the object-free reference of the same backdrop */
+		snprintf(path, sizeof(path), "%s/%s", dir,
+			 s->calib ? st->image.reference : st->image.file);
+		rc = spool_write_exr(path, &rad, s->plan.tile_px, &b, err);
 		img_free(&rad);
 		if (rc)
-			goto fail;
+			return rc;
 		*bytes += b;
 		(*images)++;
-		if (s->plan.keep_raw)
+		if (s->plan.keep_raw && !s->calib)
 			for (size_t j = 0; j < n_exp; j++) {
 				snprintf(path, sizeof(path), "%s/%s.e%zu.exr", dir, st->stem, j);
-				if ((rc = spool_write_exr(path, &s->dn[cam][j], s->plan.tile_px, &b, &err)))
-					goto fail;
+				if ((rc = spool_write_exr(path, &s->dn[set][cam][j], s->plan.tile_px, &b,
+							  err)))
+					return rc;
 				*bytes += b;
 			}
 	}
+	pthread_mutex_lock(&s->mu);
+	s->t_write_ns += now_ns() - t0;
+	pthread_mutex_unlock(&s->mu);
 	return 0;
-fail:
-	vt_error("sequencer", "writing step %s of position %zu: %s", st->stem, st->pos, err.msg);
-	return rc;
 }
 
-/* Write captures.json of every camera that took part at position pos. */
-static int finish_position(struct sequencer *s, size_t pos)
+static int copy_file(const char *from, const char *to, struct vt_err *err);
+
+/*
+ * Put the reference `name` of calibration viewpoint (pos, cam) into the
+ * scan's viewpoint folder vdir: a hard link made under a temp name and
+ * renamed over (atomic, and idempotent on resume); a copy where the spool
+ * cannot link (another file system).
+ */
+static int link_reference(struct sequencer *s, size_t pos, int cam, const char *vdir,
+			  const char *name, struct vt_err *err)
+{
+	char from[PATH_MAX + 192], to[PATH_MAX + 192], tmp[PATH_MAX + 200];
+	int rc;
+
+	snprintf(from, sizeof(from), "%s/p%03zu/c%d/%s", s->ref_dir, pos, cam, name);
+	snprintf(to, sizeof(to), "%s/%s", vdir, name);
+	if ((rc = af_tmp_path(to, tmp, sizeof(tmp))))
+		return vt_errf(err, rc, "%s: path too long", to);
+	unlink(tmp);
+	if (link(from, tmp) == 0) {
+		if (rename(tmp, to)) {
+			rc = -errno;
+			unlink(tmp);
+			return vt_errf(err, rc, "renaming %s to %s: %s", tmp, to, strerror(-rc));
+		}
+		return af_sync_dir(to, err);
+	}
+	if (errno == ENOENT && access(from, F_OK))
+		return vt_errf(err, -VT_EMISSING,
+			       "reference image %s is missing: run `%s` with the turntable empty",
+			       from, s->ref_hint);
+	return copy_file(from, to, err);
+}
+
+/*
+ * A viewpoint's captures.json for every camera that took part at position
+ * pos, after linking its alpha references in; a calibration only journals
+ * the position.
+ */
+static int finish_position(struct sequencer *s, size_t pos, struct vt_err *errp)
 {
 	unsigned char rec[8];
-	struct vt_err err;
+	struct vt_err err = {{0}};
 	int rc = 0;
 
-	for (size_t c = 0; c < s->rig.n_cameras; c++) {
+	for (size_t c = 0; c < s->rig.n_cameras && !s->calib; c++) {
 		struct capture_set cs;
 		bool any = false;
 		memset(&cs, 0, sizeof(cs));
@@ -708,7 +793,7 @@ static int finish_position(struct sequencer *s, size_t pos)
 			if (!plan_step_has_camera(&s->plan, &st, (int)c))
 				continue;
 			if (!any) {
-				spool_viewpoint_dir(s->scan_dir, pos, (int)c, cs.dir, sizeof(cs.dir));
+				run_viewpoint_dir(s, pos, (int)c, cs.dir, sizeof(cs.dir));
 				cs.camera = (int)c;
 				snprintf(cs.serial, sizeof(cs.serial), "%s", s->rig.cam[c].serial);
 				cs.width = s->rig.cam[c].width;
@@ -722,6 +807,16 @@ static int finish_position(struct sequencer *s, size_t pos)
 					cs.monitor[m].height_px = s->rig.mon[m].height_px;
 				}
 				any = true;
+			}
+			if (st.stage == PLAN_ALPHA) {
+				if (s->no_refs)
+					continue; /* no references: the alpha fit is skipped */
+				if ((rc = link_reference(s, pos, (int)c, cs.dir, st.image.reference,
+							 &err))) {
+					*errp = err;
+					cs_free(&cs);
+					return rc;
+				}
 			}
 			if (cs_add(&cs, &st.image)) {
 				cs_free(&cs);
@@ -763,6 +858,122 @@ static void progress(struct sequencer *s, bool force)
 	wake(s);
 }
 
+/*
+ * The writer thread: for each step the sequencer hands over (one in flight,
+ * so the rig and cameras already work on the next step), merge and write
+ * the captures, journal the step (fsynced: only now is it finished), and
+ * after a position's last step write its captures.json. The journal is
+ * appended only here while the scan runs.
+ */
+static void *writer_main(void *arg)
+{
+	struct sequencer *s = arg;
+
+	for (;;) {
+		struct plan_step st;
+		struct vt_err err = {{0}};
+		uint64_t bytes = 0, images = 0;
+		bool capture;
+		int set, rc = 0;
+
+		pthread_mutex_lock(&s->mu);
+		while (!s->wq_busy && !s->wq_stop)
+			pthread_cond_wait(&s->wcv, &s->mu);
+		if (!s->wq_busy) {
+			pthread_mutex_unlock(&s->mu);
+			return NULL;
+		}
+		st = s->wq_step;
+		capture = s->wq_capture;
+		set = s->wq_set;
+		pthread_mutex_unlock(&s->mu);
+
+		if (capture) {
+			unsigned char rec[20];
+			rc = write_step(s, &st, set, &bytes, &images, &err);
+			if (!rc) {
+				jr_put_u64(rec, st.id);
+				jr_put_u64(rec + 8, bytes);
+				rec[16] = (unsigned char)images;
+				rec[17] = (unsigned char)(images >> 8);
+				rec[18] = rec[19] = 0;
+				rc = jr_append(s->jr, JR_STEP_DONE, rec, sizeof(rec), true, &err);
+			}
+			if (!rc) {
+				s->done[st.id] = 1;
+				pthread_mutex_lock(&s->mu);
+				s->steps_done++;
+				s->steps_done_here++;
+				s->images_captured += images;
+				s->bytes_written += bytes;
+				pthread_mutex_unlock(&s->mu);
+			}
+		}
+		if (!rc && st.k + 1 == s->plan.steps_per_position && !s->pos_done[st.pos])
+			rc = finish_position(s, st.pos, &err);
+		if (rc)
+			vt_error("sequencer", "writing step %s of position %zu: %s", st.stem, st.pos,
+				 err.msg[0] ? err.msg : vt_strerror(rc));
+		else
+			progress(s, st.k + 1 == s->plan.steps_per_position);
+		pthread_mutex_lock(&s->mu);
+		s->wq_busy = false;
+		if (rc && !s->write_rc) {
+			s->write_rc = rc;
+			snprintf(s->write_msg, sizeof(s->write_msg), "%s",
+				 err.msg[0] ? err.msg : vt_strerror(rc));
+		}
+		pthread_cond_broadcast(&s->wcv);
+		pthread_mutex_unlock(&s->mu);
+	}
+}
+
+/* Hand a step to the writer (waiting for the previous one); its error, if any, first. */
+static int writer_submit(struct sequencer *s, const struct plan_step *st, bool capture, int set)
+{
+	int rc;
+
+	pthread_mutex_lock(&s->mu);
+	while (s->wq_busy)
+		pthread_cond_wait(&s->wcv, &s->mu);
+	rc = s->write_rc;
+	if (!rc) {
+		s->wq_step = *st;
+		s->wq_capture = capture;
+		s->wq_set = set;
+		s->wq_busy = true;
+		pthread_cond_broadcast(&s->wcv);
+	}
+	pthread_mutex_unlock(&s->mu);
+	return rc;
+}
+
+/* Wait until the writer is idle; returns its error. */
+static int writer_flush(struct sequencer *s)
+{
+	int rc;
+
+	pthread_mutex_lock(&s->mu);
+	while (s->wq_busy)
+		pthread_cond_wait(&s->wcv, &s->mu);
+	rc = s->write_rc;
+	pthread_mutex_unlock(&s->mu);
+	return rc;
+}
+
+static void writer_stop(struct sequencer *s)
+{
+	if (!s->writer_started)
+		return;
+	writer_flush(s);
+	pthread_mutex_lock(&s->mu);
+	s->wq_stop = true;
+	pthread_cond_broadcast(&s->wcv);
+	pthread_mutex_unlock(&s->mu);
+	pthread_join(s->writer, NULL);
+	s->writer_started = false;
+}
+
 /* Honour pause / abort requests at a step boundary. Returns -ECANCELED on abort. */
 static int checkpoint(struct sequencer *s)
 {
@@ -787,6 +998,151 @@ static int checkpoint(struct sequencer *s)
 	return a ? -ECANCELED : 0;
 }
 
+/* ---- alpha references (scan.calibrate) ---- */
+
+/*
+ * What a calibration's references depend on: the plan's positions, alpha
+ * cameras, monitor, exposure and backdrops, and the rig's camera and monitor
+ * sizes. references.json holds this (plus its own fields); a scan compares it
+ * member by member with its own plan and rig.
+ */
+static json_t *refs_expected(const struct plan *p, const struct rig *r)
+{
+	const struct plan_stage_cfg *a = &p->stage[PLAN_ALPHA];
+	bool hdr = p->hdr && a->hdr;
+	json_t *cams = json_array(), *bds = json_array(), *models = json_array(),
+	       *mons = json_array(), *exp = json_array();
+
+	for (size_t i = 0; i < a->n_cameras; i++) {
+		const struct rig_camera *c = &r->cam[a->camera[i]];
+		json_array_append_new(cams, json_integer(a->camera[i]));
+		json_array_append_new(models, json_pack("{s:i, s:s, s:I, s:I}", "index",
+							a->camera[i], "serial", c->serial, "width",
+							(json_int_t)c->width, "height",
+							(json_int_t)c->height));
+	}
+	for (size_t k = 0; k < p->n_backdrops; k++) {
+		const struct plan_backdrop *b = &p->backdrop[k];
+		json_array_append_new(
+			bds, json_pack("{s:f, s:[f,f], s:f, s:[[f,f,f],[f,f,f]]}", "wavelength_px",
+				       b->wavelength_px, "direction", b->dir[0], b->dir[1], "phase",
+				       b->phase, "colors", b->c0[0], b->c0[1], b->c0[2], b->c1[0],
+				       b->c1[1], b->c1[2]));
+	}
+	for (size_t m = 0; m < r->n_monitors; m++)
+		json_array_append_new(mons, json_pack("{s:s, s:I, s:I}", "name", r->mon[m].name,
+						      "width_px", (json_int_t)r->mon[m].width_px,
+						      "height_px", (json_int_t)r->mon[m].height_px));
+	if (hdr)
+		for (size_t j = 0; j < p->n_bracket; j++)
+			json_array_append_new(exp, json_real(p->bracket_us[j]));
+	else
+		json_array_append_new(exp, json_real(p->single_us));
+	return json_pack("{s:s, s:{s:I, s:f, s:f}, s:o, s:i, s:b, s:o, s:f, s:o, s:o, s:o}", "plan",
+			 p->name, "turntable", "positions", (json_int_t)p->positions, "start_deg",
+			 p->start_deg, "step_deg", p->step_deg, "cameras", cams, "monitor",
+			 p->alpha_monitor, "hdr", hdr, "exposure_us", exp, "gain_db", p->gain_db,
+			 "backdrops", bds, "camera_models", models, "monitors", mons);
+}
+
+/* <scan dir>/references.json of a finished calibration, atomically. */
+static int write_refs_index(struct sequencer *s, struct vt_err *err)
+{
+	char path[PATH_MAX + 32], *js;
+	json_t *o = refs_expected(&s->plan, &s->rig);
+	int rc;
+
+	if (!o)
+		return vt_errf(err, -ENOMEM, "references.json: out of memory");
+	json_object_set_new(o, "format", json_string("vitrine-references"));
+	json_object_set_new(o, "version", json_integer(1));
+	json_object_set_new(o, "calibration_id", json_string(s->scan_id));
+	json_object_set_new(o, "files",
+			    json_integer((json_int_t)(s->plan.positions * s->plan.n_backdrops *
+						      s->plan.stage[PLAN_ALPHA].n_cameras)));
+	js = json_dumps(o, JSON_INDENT(2) | JSON_SORT_KEYS);
+	json_decref(o);
+	if (!js)
+		return vt_errf(err, -ENOMEM, "references.json: out of memory");
+	snprintf(path, sizeof(path), "%s/references.json", s->scan_dir);
+	rc = af_write(path, js, strlen(js), err);
+	free(js);
+	if (!rc)
+		vt_info("sequencer", "calibration %s: references of plan %s in %s", s->scan_id,
+			s->plan.name, s->scan_dir);
+	return rc;
+}
+
+/*
+ * Whether the calibration in s->ref_dir is complete and matches s->plan and
+ * s->rig: 0 yes; -VT_EMISSING none (or a file missing), -VT_ECORRUPT the
+ * index is damaged, -VT_ECONFIG it belongs to other backdrops, positions,
+ * cameras or exposures. The message says what and what to run.
+ */
+static int check_refs(struct sequencer *s, struct vt_err *err)
+{
+	char path[PATH_MAX + 32];
+	json_error_t je;
+	json_t *got, *want, *v;
+	const char *key;
+	int rc = 0;
+
+	snprintf(path, sizeof(path), "%s/references.json", s->ref_dir);
+	if (access(path, F_OK))
+		return vt_errf(err, -VT_EMISSING,
+			       "no reference images for plan %s: run `%s` with the turntable empty",
+			       s->plan.name, s->ref_hint);
+	if (!(got = json_load_file(path, JSON_REJECT_DUPLICATES, &je)))
+		return vt_errf(err, -VT_ECORRUPT,
+			       "reference index %s is damaged (line %d: %s): run `%s` again with "
+			       "the turntable empty", path, je.line, je.text, s->ref_hint);
+	if (!json_is_object(got) ||
+	    !json_is_string(json_object_get(got, "format")) ||
+	    strcmp(json_string_value(json_object_get(got, "format")), "vitrine-references") ||
+	    json_integer_value(json_object_get(got, "version")) != 1) {
+		json_decref(got);
+		return vt_errf(err, -VT_ECORRUPT,
+			       "reference index %s is damaged (not a vitrine-references version 1 "
+			       "file): run `%s` again with the turntable empty", path, s->ref_hint);
+	}
+	want = refs_expected(&s->plan, &s->rig);
+	json_object_foreach(want, key, v)
+	{
+		json_t *g = json_object_get(got, key);
+		if (!g) {
+			rc = vt_errf(err, -VT_ECORRUPT,
+				     "reference index %s is damaged (no \"%s\"): run `%s` again with "
+				     "the turntable empty", path, key, s->ref_hint);
+			break;
+		}
+		if (!json_equal(g, v)) {
+			char *a = json_dumps(g, JSON_COMPACT), *b = json_dumps(v, JSON_COMPACT);
+			rc = vt_errf(err, -VT_ECONFIG,
+				     "reference images for plan %s do not match it (%s: calibrated "
+				     "%.120s, plan and rig %.120s): run `%s` again with the turntable "
+				     "empty", s->plan.name, key, a ? a : "?", b ? b : "?", s->ref_hint);
+			free(a);
+			free(b);
+			break;
+		}
+	}
+	json_decref(want);
+	json_decref(got);
+	if (rc)
+		return rc;
+	for (size_t p = 0; p < s->plan.positions; p++)
+		for (size_t i = 0; i < s->plan.stage[PLAN_ALPHA].n_cameras; i++)
+			for (size_t k = 0; k < s->plan.n_backdrops; k++) {
+				snprintf(path, sizeof(path), "%s/p%03zu/c%d/backdrop-%zu-ref.exr",
+					 s->ref_dir, p, s->plan.stage[PLAN_ALPHA].camera[i], k);
+				if (access(path, R_OK))
+					return vt_errf(err, -VT_EMISSING,
+						       "reference image %s is missing: run `%s` again "
+						       "with the turntable empty", path, s->ref_hint);
+			}
+	return 0;
+}
+
 static void end_scan(struct sequencer *s, enum seq_state st, const char *why)
 {
 	char *js;
@@ -794,6 +1150,7 @@ static void end_scan(struct sequencer *s, enum seq_state st, const char *why)
 
 	bool stopping;
 
+	writer_stop(s); /* every step handed over is written and journalled first */
 	pthread_mutex_lock(&s->mu);
 	stopping = s->shutdown;
 	pthread_mutex_unlock(&s->mu);
@@ -801,6 +1158,11 @@ static void end_scan(struct sequencer *s, enum seq_state st, const char *why)
 		/* the daemon is stopping, not the operator: the scan stays resumable */
 		set_state(s, SEQ_IDLE, "scannerd is stopping; the scan resumes on restart");
 		return;
+	}
+	if (st == SEQ_DONE && s->calib && write_refs_index(s, &err)) {
+		vt_error("sequencer", "%s", err.msg);
+		st = SEQ_FAULTED;
+		why = "cannot write references.json";
 	}
 	{
 		json_t *o = json_pack("{s:s, s:s}", "state", seq_state_name(st), "reason",
@@ -853,10 +1215,17 @@ static void *scan_thread(void *arg)
 		end_scan(s, SEQ_ABORTED, "aborted by the operator");
 		return NULL;
 	}
+	s->wq_stop = s->wq_busy = false;
+	s->write_rc = 0;
+	if (pthread_create(&s->writer, NULL, writer_main, s)) {
+		end_scan(s, SEQ_FAULTED, "cannot start the writer thread");
+		return NULL;
+	}
+	s->writer_started = true;
 	set_state(s, SEQ_RUNNING, NULL);
 	for (uint64_t id = 0; id < total; id++) {
 		struct plan_step st;
-		uint64_t bytes = 0, images = 0, t0;
+		uint64_t t0;
 		if (checkpoint(s)) {
 			end_scan(s, SEQ_ABORTED, "aborted by the operator");
 			return NULL;
@@ -870,44 +1239,36 @@ static void *scan_thread(void *arg)
 		snprintf(s->substep, sizeof(s->substep), "%s", st.stem);
 		pthread_mutex_unlock(&s->mu);
 		if (!s->done[id]) {
-			unsigned char rec[20];
 			t0 = now_ns();
-			if ((rc = apply_step(s, &st)) || (rc = capture_step(s, &st, &bytes, &images))) {
-				if (rc == -ECANCELED)
-					end_scan(s, SEQ_ABORTED, "aborted by the operator");
-				else
-					end_scan(s, SEQ_FAULTED, "writing the spool failed");
-				return NULL;
-			}
-			/* the step is finished only once journalled (fsynced) */
-			jr_put_u64(rec, id);
-			jr_put_u64(rec + 8, bytes);
-			rec[16] = (unsigned char)images;
-			rec[17] = (unsigned char)(images >> 8);
-			rec[18] = rec[19] = 0;
-			if ((rc = jr_append(s->jr, JR_STEP_DONE, rec, sizeof(rec), true, &err))) {
-				vt_error("sequencer", "%s", err.msg);
-				end_scan(s, SEQ_FAULTED, err.msg);
-				return NULL;
-			}
-			s->done[id] = 1;
+			rc = apply_step(s, &st);
 			pthread_mutex_lock(&s->mu);
-			s->steps_done++;
-			s->steps_done_here++;
-			s->images_captured += images;
-			s->bytes_written += bytes;
-			s->t_steps_ns += now_ns() - t0;
+			s->t_apply_ns += now_ns() - t0;
 			pthread_mutex_unlock(&s->mu);
-		}
-		if (st.k + 1 == s->plan.steps_per_position) {
-			if (!s->pos_done[st.pos] && (rc = finish_position(s, st.pos))) {
-				end_scan(s, SEQ_FAULTED, "writing captures.json failed");
+			if (rc || (rc = capture_step(s, &st, s->cur_set))) {
+				end_scan(s, rc == -ECANCELED ? SEQ_ABORTED : SEQ_FAULTED,
+					 rc == -ECANCELED ? "aborted by the operator" : "capture failed");
 				return NULL;
 			}
-			progress(s, true);
-		} else {
-			progress(s, false);
+			/* the writer merges this set while the cameras fill the other */
+			if ((rc = writer_submit(s, &st, true, s->cur_set))) {
+				end_scan(s, SEQ_FAULTED, s->write_msg);
+				return NULL;
+			}
+			s->cur_set ^= 1;
+			pthread_mutex_lock(&s->mu);
+			s->t_steps_ns += now_ns() - t0;
+			s->steps_timed++;
+			pthread_mutex_unlock(&s->mu);
+		} else if (st.k + 1 == s->plan.steps_per_position && !s->pos_done[st.pos]) {
+			if ((rc = writer_submit(s, &st, false, 0))) {
+				end_scan(s, SEQ_FAULTED, s->write_msg);
+				return NULL;
+			}
 		}
+	}
+	if ((rc = writer_flush(s))) {
+		end_scan(s, SEQ_FAULTED, s->write_msg);
+		return NULL;
 	}
 	set_lights(s, -1);
 	{
@@ -940,6 +1301,7 @@ int seq_create(const struct scannerd_config *cfg, int wake_fd, struct sequencer 
 	s->wake_fd = wake_fd;
 	pthread_mutex_init(&s->mu, NULL);
 	pthread_cond_init(&s->cv, NULL);
+	pthread_cond_init(&s->wcv, NULL);
 	s->state = SEQ_IDLE;
 	*out = s;
 	return 0;
@@ -975,6 +1337,7 @@ void seq_destroy(struct sequencer *s)
 	json_decref(s->last_fault);
 	pthread_mutex_destroy(&s->mu);
 	pthread_cond_destroy(&s->cv);
+	pthread_cond_destroy(&s->wcv);
 	free(s);
 }
 
@@ -1060,8 +1423,17 @@ static int check_plan_rig(const struct plan *p, const struct rig *r, const char 
 	return 0;
 }
 
-int seq_start(struct sequencer *s, const char *plan, const char *resume_id, char *id_out,
-	      struct vt_err *err)
+/* Remove path if it exists, and sync its folder (a calibration starts afresh). */
+static int remove_synced(const char *path, struct vt_err *err)
+{
+	if (unlink(path) && errno != ENOENT)
+		return vt_errf(err, -errno, "removing %s: %s", path, strerror(errno));
+	return af_sync_dir(path, err);
+}
+
+/* seq_start and seq_calibrate: a new scan, a resumed one, or a calibration run. */
+static int start_run(struct sequencer *s, const char *plan, const char *resume_id, bool calib,
+		     char *id_out, struct vt_err *err)
 {
 	char plan_path[PATH_MAX], rig_path[PATH_MAX], jpath[PATH_MAX + 16], tmp[PATH_MAX + 16];
 	struct replay_ctx rc_ctx;
@@ -1100,7 +1472,54 @@ int seq_start(struct sequencer *s, const char *plan, const char *resume_id, char
 		return rc;
 	if ((rc = check_plan_rig(&s->plan, &s->rig, plan_path, err)))
 		return rc;
-	if (!resume_id) {
+	if (!spool_id_ok(s->plan.name))
+		return vt_errf(err, -VT_ECONFIG, "plan %s: name \"%s\" is not a valid folder name",
+			       plan_path, s->plan.name);
+	s->calib = calib;
+	s->no_refs = false;
+	snprintf(s->ref_dir, sizeof(s->ref_dir), "%s/references/%s", s->cfg.spool_dir,
+		 s->plan.name);
+	snprintf(s->ref_hint, sizeof(s->ref_hint), "scanctl calibrate %s",
+		 plan ? plan : s->plan.name);
+	if (calib) {
+		if (!s->plan.stage[PLAN_ALPHA].enabled || !s->plan.n_backdrops)
+			return vt_errf(err, -VT_ECONFIG,
+				       "plan %s has no alpha stage: it needs no reference images",
+				       plan_path);
+		/* the alpha stage alone, exactly as the scan shoots it */
+		s->plan.stage[PLAN_ENVMATTE].enabled = false;
+		s->plan.stage[PLAN_REFLECTANCE].enabled = false;
+		s->plan.steps_per_position = s->plan.n_backdrops;
+	} else if (s->plan.stage[PLAN_ALPHA].enabled && (rc = check_refs(s, err))) {
+		if (!s->cfg.allow_no_references)
+			return rc;
+		vt_warn("sequencer", "%s; scanning without them (allow_no_references = yes): the "
+			"alpha fits are skipped", err->msg);
+		err->msg[0] = 0;
+		s->no_refs = true;
+	}
+	if (calib) {
+		char name[96];
+		snprintf(name, sizeof(name), "%s-calibration", s->plan.name);
+		spool_new_id(name, s->scan_id, sizeof(s->scan_id));
+		snprintf(s->scan_dir, sizeof(s->scan_dir), "%s", s->ref_dir);
+		if ((rc = af_mkdirs(s->scan_dir, err)))
+			return rc;
+		/* the old references are invalid from now on, until this run's index is written */
+		snprintf(tmp, sizeof(tmp), "%s/references.json", s->scan_dir);
+		if ((rc = remove_synced(tmp, err)))
+			return rc;
+		snprintf(tmp, sizeof(tmp), "%s/journal", s->scan_dir);
+		if ((rc = remove_synced(tmp, err)))
+			return rc;
+		spool_remove_tmp(s->scan_dir);
+		snprintf(tmp, sizeof(tmp), "%s/plan.json", s->scan_dir);
+		if ((rc = copy_file(plan_path, tmp, err)))
+			return rc;
+		snprintf(tmp, sizeof(tmp), "%s/rig.json", s->scan_dir);
+		if ((rc = copy_file(rig_path, tmp, err)))
+			return rc;
+	} else if (!resume_id) {
 		spool_new_id(s->plan.name, s->scan_id, sizeof(s->scan_id));
 		spool_dir(s->cfg.spool_dir, s->scan_id, s->scan_dir, sizeof(s->scan_dir));
 		for (int k = 2; access(s->scan_dir, F_OK) == 0 && k < 100; k++) {
@@ -1169,11 +1588,12 @@ int seq_start(struct sequencer *s, const char *plan, const char *resume_id, char
 	s->steps_total = total;
 	s->steps_done = rc_ctx.steps;
 	s->steps_done_here = 0;
+	s->steps_timed = 0;
 	s->images_expected = plan_total_images(&s->plan);
 	s->images_captured = rc_ctx.images;
 	s->bytes_written = rc_ctx.bytes;
 	s->t_start_ns = now_ns();
-	s->t_steps_ns = 0;
+	s->t_steps_ns = s->t_apply_ns = s->t_capture_ns = s->t_write_ns = 0;
 	s->step[0] = s->substep[0] = s->pause_reason[0] = 0;
 	s->fault_active = false;
 	json_decref(s->last_fault);
@@ -1191,6 +1611,22 @@ int seq_start(struct sequencer *s, const char *plan, const char *resume_id, char
 	}
 	s->thread_started = true;
 	return 0;
+}
+
+int seq_start(struct sequencer *s, const char *plan, const char *resume_id, char *id_out,
+	      struct vt_err *err)
+{
+	return start_run(s, plan, resume_id, false, id_out, err);
+}
+
+int seq_calibrate(struct sequencer *s, const char *plan, char *id_out, char *dir_out,
+		  size_t dir_size, struct vt_err *err)
+{
+	int rc = start_run(s, plan, NULL, true, id_out, err);
+
+	if (!rc && dir_out)
+		snprintf(dir_out, dir_size, "%s", s->ref_dir);
+	return rc;
 }
 
 int seq_resume_unfinished(struct sequencer *s, struct vt_err *err)
@@ -1275,9 +1711,9 @@ static double eta_s_locked(const struct sequencer *s)
 {
 	uint64_t left = s->steps_total - s->steps_done;
 
-	if (!s->steps_done_here)
+	if (!s->steps_timed)
 		return -1;
-	return (double)s->t_steps_ns / 1e9 / (double)s->steps_done_here * (double)left;
+	return (double)s->t_steps_ns / 1e9 / (double)s->steps_timed * (double)left;
 }
 
 static json_t *progress_params_locked(struct sequencer *s)
@@ -1299,6 +1735,11 @@ json_t *seq_status_json(struct sequencer *s)
 	pthread_mutex_lock(&s->mu);
 	o = progress_params_locked(s);
 	json_object_set_new(o, "plan", json_string(s->plan_name));
+	json_object_set_new(o, "kind", json_string(s->calib ? "calibration" : "scan"));
+	json_object_set_new(o, "alpha_references",
+			    json_string(s->calib ? "taking"
+				       : !s->plan.stage[PLAN_ALPHA].enabled ? "not needed"
+				       : s->no_refs ? "none" : "linked"));
 	json_object_set_new(o, "scan_dir", json_string(s->scan_dir));
 	json_object_set_new(o, "step_index", json_integer((json_int_t)s->step_id));
 	json_object_set_new(o, "bytes_written", json_integer((json_int_t)s->bytes_written));
@@ -1308,6 +1749,10 @@ json_t *seq_status_json(struct sequencer *s)
 						 0, "done", 0, "failed", 0));
 	json_object_set_new(o, "last_fault", s->last_fault ? json_deep_copy(s->last_fault)
 							   : json_null());
+	json_object_set_new(o, "time_s",
+			    json_pack("{s:f, s:f, s:f, s:f}", "steps", s->t_steps_ns / 1e9, "rig_state",
+				      s->t_apply_ns / 1e9, "capture", s->t_capture_ns / 1e9,
+				      "merge_write", s->t_write_ns / 1e9));
 	pthread_mutex_unlock(&s->mu);
 	return o;
 }
@@ -1366,8 +1811,8 @@ void seq_status_line(struct sequencer *s, char *buf, size_t size)
 	if (s->state == SEQ_IDLE)
 		snprintf(buf, size, "idle");
 	else
-		snprintf(buf, size, "%s %s: position %zu/%zu, %s %s, %llu/%llu images%s%s",
-			 seq_state_name(s->state), s->scan_id, s->position + 1, s->positions,
+		snprintf(buf, size, "%s%s %s: position %zu/%zu, %s %s, %llu/%llu images%s%s",
+			 s->calib ? "calibration " : "", seq_state_name(s->state), s->scan_id, s->position + 1, s->positions,
 			 s->step, s->substep, (unsigned long long)s->images_captured,
 			 (unsigned long long)s->images_expected, s->pause_reason[0] ? " — " : "",
 			 s->pause_reason);

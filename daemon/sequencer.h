@@ -16,6 +16,13 @@
  * journal says which steps are done, stale temp files are removed, the
  * turntables are re-homed, and only unfinished steps run.
  *
+ * Pipelining: a writer thread merges and writes step k (and journals it, and
+ * writes captures.json after a position's last step) while the sequencer
+ * already moves the rig and shoots step k+1; frames live in two buffer sets
+ * (2 x cameras x bracket frames of W x H x 3 floats). At most one step is in
+ * flight, and a step counts as finished only once journalled, so a crash
+ * loses at most the steps not yet journalled, which are shot again.
+ *
  * Thread model: the control side (main loop) calls seq_* from one thread;
  * the scan runs on the sequencer's own thread; status and rig counters are
  * shared under a mutex; events (progress, viewpoint done, faults, state
@@ -62,6 +69,25 @@ void seq_destroy(struct sequencer *s);
  */
 int seq_start(struct sequencer *s, const char *plan, const char *resume_id, char *scan_id_out,
 	      struct vt_err *err);
+/*
+ * A calibration run (scan.calibrate): the plan's alpha stage alone, on the
+ * empty turntable, every backdrop at every position on every alpha camera,
+ * shot exactly as a scan shoots it, written as
+ * <spool_dir>/references/<plan>/p<pos>/c<cam>/backdrop-<k>-ref.exr (atomic,
+ * journalled in that folder), closed by references.json (plan, positions,
+ * cameras, exposure, backdrops, camera and monitor sizes) once all are
+ * there; the old index is removed when the run starts. Status and events
+ * as for a scan (status "kind": "calibration"). dir_out gets the folder.
+ *
+ * seq_start() of a plan with an alpha stage checks that index against the
+ * plan and rig (missing: -VT_EMISSING; damaged: -VT_ECORRUPT; another
+ * plan's: -VT_ECONFIG; the message says to run `scanctl calibrate PLAN`)
+ * unless allow_no_references, and links each viewpoint's references into its
+ * folder before writing its captures.json (without references the backdrops
+ * are left out of captures.json, so the alpha fit is skipped).
+ */
+int seq_calibrate(struct sequencer *s, const char *plan, char *id_out, char *dir_out,
+		  size_t dir_size, struct vt_err *err);
 /* Resume the newest unfinished scan in the spool, if any: 1 started, 0 none, <0 error. */
 int seq_resume_unfinished(struct sequencer *s, struct vt_err *err);
 /* Pause at the next step boundary / resume / abort. -VT_ERANGE (wrong state) with a message. */

@@ -4,6 +4,9 @@
  * viewpoint's captures.json. Every file appears whole or not at all
  * (lib/atomic_file.h); stale "*.tmp" files of an interrupted write are
  * removed on resume. Also: finding an unfinished scan to resume, free space.
+ * The alpha references of calibration runs live beside the scans, in
+ * <root>/references/<plan>/ (daemon/sequencer.h, seq_calibrate); spool_list
+ * does not list them.
  */
 #ifndef VT_SPOOL_H
 #define VT_SPOOL_H

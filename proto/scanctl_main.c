@@ -3,6 +3,8 @@
  *
  *   scanctl [--socket PATH] [--timeout MS] COMMAND
  *     start PLAN         start a scan (plan name in plan_dir, or a path)
+ *     calibrate PLAN     take the plan's alpha reference images (turntable empty);
+ *                        follow it with `scanctl watch`
  *     status [--json]    state, position, step, images, ETA, last fault
  *     watch              live progress bar with ETA; exits when the scan ends
  *     pause [REASON] | resume [SCAN_ID] | abort
@@ -31,7 +33,7 @@ static int timeout_ms = 10000;
 static void usage(FILE *f)
 {
 	fprintf(f, "usage: scanctl [--socket PATH] [--timeout MS] COMMAND\n"
-		   "  start PLAN | status [--json] | watch | pause [REASON] |\n"
+		   "  start PLAN | calibrate PLAN | status [--json] | watch | pause [REASON] |\n"
 		   "  resume [SCAN_ID] | abort | list [--json] | rig [--json]\n");
 }
 
@@ -69,7 +71,11 @@ static void print_status(json_t *st)
 	printf("state:     %s\n", str(st, "state"));
 	if (!strcmp(str(st, "state"), "idle") && !str(st, "scan_id")[0])
 		return;
-	printf("scan:      %s (plan %s)\n", str(st, "scan_id"), str(st, "plan"));
+	if (!strcmp(str(st, "kind"), "calibration"))
+		printf("calibration: %s (plan %s, alpha references in %s)\n", str(st, "scan_id"),
+		       str(st, "plan"), str(st, "scan_dir"));
+	else
+		printf("scan:      %s (plan %s)\n", str(st, "scan_id"), str(st, "plan"));
 	printf("position:  %d of %d\n", (int)num(st, "position") + 1, (int)num(st, "positions"));
 	printf("step:      %s %s (%.0f of %.0f steps)\n", str(st, "step"), str(st, "substep"),
 	       num(st, "steps_done"), num(st, "steps_total"));
@@ -221,15 +227,15 @@ int main(int argc, char **argv)
 		return 2;
 	}
 	cmd = argv[i++];
-	if (strcmp(cmd, "start") && strcmp(cmd, "status") && strcmp(cmd, "watch") &&
+	if (strcmp(cmd, "start") && strcmp(cmd, "calibrate") && strcmp(cmd, "status") && strcmp(cmd, "watch") &&
 	    strcmp(cmd, "pause") && strcmp(cmd, "resume") && strcmp(cmd, "abort") &&
 	    strcmp(cmd, "list") && strcmp(cmd, "rig")) {
 		fprintf(stderr, "scanctl: unknown command \"%s\"\n", cmd);
 		usage(stderr);
 		return 2;
 	}
-	if (!strcmp(cmd, "start") && i >= argc) {
-		fprintf(stderr, "scanctl: start needs a PLAN (see scanctl list)\n");
+	if ((!strcmp(cmd, "start") || !strcmp(cmd, "calibrate")) && i >= argc) {
+		fprintf(stderr, "scanctl: %s needs a PLAN (see scanctl list)\n", cmd);
 		return 2;
 	}
 	if (client_connect(sock, &c, &err)) {
@@ -240,6 +246,11 @@ int main(int argc, char **argv)
 		rc = call(c, "scan.start", json_pack("{s:s}", "plan", argv[i]), &res);
 		if (!rc)
 			printf("started scan %s\n", str(res, "scan_id"));
+	} else if (!strcmp(cmd, "calibrate")) {
+		rc = call(c, "scan.calibrate", json_pack("{s:s}", "plan", argv[i]), &res);
+		if (!rc)
+			printf("started calibration %s: references in %s\n", str(res, "scan_id"),
+			       str(res, "references"));
 	} else if (!strcmp(cmd, "status")) {
 		bool js = i < argc && !strcmp(argv[i], "--json");
 		rc = call(c, "scan.status", NULL, &res);

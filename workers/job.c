@@ -134,6 +134,9 @@ out_free_alpha:
 	return rc;
 }
 
+/* The socket job_serve() answers on (test faults write garbage to it). */
+static int serve_fd = -1;
+
 /* Test-only faults (VT_POOL_TEST_STAGES=1): the input names the fault. */
 static int stage_crash_test(const char *input, const char *output, int threads,
 			    struct vt_err *err)
@@ -152,6 +155,19 @@ static int stage_crash_test(const char *input, const char *output, int threads,
 	}
 	if (!strcmp(name, "exit"))
 		_exit(3);
+	if ((!strcmp(name, "garbage") || !strcmp(name, "oversize")) && serve_fd >= 0) {
+		static char junk[JM_MAX_BYTES + 100];
+		size_t n = name[0] == 'g' ? 7 : sizeof(junk);
+		memset(junk, 'j', sizeof(junk));
+		if (send(serve_fd, junk, n, MSG_NOSIGNAL) < 0)
+			return vt_errf(err, -errno, "crash-test: send: %s", strerror(errno));
+		return 0;
+	}
+	if (!strcmp(name, "close") && serve_fd >= 0) { /* deaf but alive */
+		close(serve_fd);
+		for (;;)
+			pause();
+	}
 	if (!strcmp(name, "hang"))
 		for (;;)
 			pause();
@@ -246,6 +262,7 @@ int job_serve(int fd)
 	struct jm_msg in, out;
 	int rc = 0;
 
+	serve_fd = fd;
 	memset(&out, 0, sizeof(out));
 	out.type = JM_HELLO;
 	out.pid = (uint32_t)getpid();

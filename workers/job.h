@@ -19,8 +19,10 @@
  * test stage "crash-test", whose input names what it does: "segv", "abort",
  * "kill" (raise that signal), "exit" (_exit(3) mid-job), "hang" (never
  * returns), "fail" (returns -VT_EDEVICE), "sleep-MS" (sleeps MS ms, then
- * succeeds), "spin-MS" (keeps a core busy MS ms, then succeeds), anything
- * else: succeeds at once. Memory stays bounded because
+ * succeeds), "spin-MS" (keeps a core busy MS ms, then succeeds), "garbage"
+ * and "oversize" (send a malformed / too long message to the daemon first),
+ * "close" (close the socket, then hang),
+ * anything else: succeeds at once. Memory stays bounded because
  * the stages read sweeps tile by tile (workers/envmatte.h).
  *
  * Workload: one job at a time per worker, seconds to minutes each.

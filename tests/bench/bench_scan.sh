@@ -19,7 +19,8 @@ vt_setup
 name=$(jq -r .name "$PLAN")
 cp "$PLAN" "$W/plans/$name.json"
 vt_sim_start "$PLAN" --no-noise
-vt_conf
+# the sequencing overhead only: no calibration run first, the scan goes without references
+vt_conf "allow_no_references = yes"
 vt_daemon_start
 python3 - "$W/ctl.sock" "$W/plans/$name.json" "$W/rig.json" "$SCALE" "$SIZE" <<'PY'
 import json, math, socket, sys, time
@@ -76,9 +77,15 @@ while t_done is None:
             if to != "done": print("scan ended", to, m["params"]); sys.exit(1)
     if m.get("id") == 2 and "error" in m: print(m); sys.exit(1)
 wall = t_done - t_run
+f.write('{"jsonrpc":"2.0","method":"scan.status","id":3}\n'); f.flush()
+while True:
+    m = json.loads(f.readline())
+    if m.get("id") == 3: ts = m["result"].get("time_s", {}); break
 print("| plan | size | time scale | steps | unavoidable waits s | wall s | ratio |")
 print("| --- | --- | --- | --- | --- | --- | --- |")
 print("| %s | %s | %g | %d | %.2f | %.2f | %.3f |" % (plan["name"], size, scale, steps, waits, wall, wall / waits))
+print("step time split (s): rig state %.2f, capture %.2f, merge+write %.2f, of %.2f in steps" %
+      (ts.get("rig_state", 0), ts.get("capture", 0), ts.get("merge_write", 0), ts.get("steps", 0)))
 PY
 rc=$?
 vt_daemon_stop

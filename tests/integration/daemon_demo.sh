@@ -3,11 +3,13 @@
 # namespace; `scanctl watch` follows the scan to its end; the spool holds
 # every capture the plan names, each a readable tiled half EXR whose radiance
 # matches scansim's truth for that rig state within the noise model, plus a
-# captures.json per viewpoint.
+# captures.json per viewpoint, with the alpha references of a calibration run
+# on the empty rig linked in, so that every viewpoint loads (cs_load).
 T_NAME=daemon_demo
 . tests/integration/daemon_lib.inc
 vt_enter_netns "$@"
 vt_setup
+vt_calibrate etc/plans/demo.json demo
 vt_sim_start etc/plans/demo.json
 vt_conf
 vt_daemon_start
@@ -19,11 +21,34 @@ rc=$?
 grep -q "ETA" "$W/watch.out" && ok watch_shows_eta || fail watch_shows_eta
 
 S=$(ls -d "$W"/spool/*-demo | head -n1)
-n_exr=$(find "$S/captures" -name '*.exr' | wc -l)
+n_exr=$(find "$S/captures" -name '*.exr' ! -name '*-ref.exr' | wc -l)
 want=$(ctl status --json | jq -r .images_expected)
 [ "$n_exr" -eq "$want" ] && [ "$want" -eq 672 ] && ok all_captures || fail all_captures "$n_exr of $want"
 n_cs=$(find "$S/captures" -name captures.json | wc -l)
 [ "$n_cs" -eq 24 ] && ok captures_json_per_viewpoint || fail captures_json_per_viewpoint "$n_cs"
+# the fitting jobs of every viewpoint run after its capture set: all alpha fits
+# succeed now that the references are there (bounded wait on the counts)
+i=0
+while [ $i -lt 1200 ]; do
+    j=$(ctl status --json | jq -c .jobs)
+    [ "$(echo "$j" | jq '.queued + .running')" = 0 ] && break
+    sleep 0.1; i=$((i + 1))
+done
+echo "    jobs: $j"
+# 4 positions x (6 alpha + 6 pca + 3 envmatte: only the plan's envmatte cameras have sweeps)
+[ "$(echo "$j" | jq '.done')" = 60 ] && [ "$(echo "$j" | jq '.failed')" = 0 ] && ok fit_jobs_ran || fail fit_jobs_ran "$j"
+a=$(python3 - "$S/jobs.journal" <<'PY'
+import json, struct, sys
+data, off, n, good = open(sys.argv[1], 'rb').read(), 0, 0, 0
+while off + 24 <= len(data):
+    magic, ln, seq, typ = struct.unpack_from('<4sIQH', data, off)
+    r = json.loads(data[off + 20:off + 20 + ln]); off += 24 + ln
+    if r['stage'] == 'alpha':
+        n += 1; good += bool(r['ok'])
+print(n, good)
+PY
+)
+[ "$a" = "24 24" ] && ok every_alpha_fit_succeeds || fail every_alpha_fit_succeeds "alpha jobs, succeeded: $a"
 [ -z "$(find "$S" -name '*.tmp')" ] && ok no_temp_files || fail no_temp_files
 # every file the captures.json files name exists
 missing=0
@@ -32,6 +57,20 @@ for cs in $(find "$S/captures" -name captures.json); do
     for f in $(jq -r '.images[].file' "$cs"); do [ -f "$d/$f" ] || missing=$((missing + 1)); done
 done
 [ $missing -eq 0 ] && ok captures_json_files_exist || fail captures_json_files_exist "$missing missing"
+# and the references they name: 3 backdrops x 24 viewpoints, hard links to the calibration's
+n_ref=0 missing=0
+for cs in $(find "$S/captures" -name captures.json); do
+    d=$(dirname "$cs")
+    for f in $(jq -r '.images[] | .reference // empty' "$cs"); do
+        n_ref=$((n_ref + 1))
+        [ -f "$d/$f" ] && [ "$(stat -c %h "$d/$f")" -ge 2 ] || missing=$((missing + 1))
+    done
+done
+[ $n_ref -eq 72 ] && [ $missing -eq 0 ] && ok references_linked || fail references_linked "$n_ref named, $missing missing"
+# every viewpoint loads and fits its alpha matte (scanfit: the pool's code)
+[ -x "$BIN/scanfit" ] || cp "$PWD/$BUILD/bin/scanfit" "$BIN/scanfit"
+"$BIN/scanfit" alpha "$S/captures/p002/c3" --out "$W/fit-p002-c3" > "$W/fit.out" 2>&1 &&
+    [ -f "$W/fit-p002-c3/alpha.exr" ] && ok viewpoint_alpha_fits || fail viewpoint_alpha_fits "$(tail -2 "$W/fit.out")"
 # tiled half RGB, readable by OpenEXR's own tool
 h=$(exrheader "$S/captures/p002/c4/sweep-v-002.exr" 2>&1)
 echo "$h" | grep -q "16-bit floating-point" && echo "$h" | grep -q "tiledimage" &&

@@ -38,8 +38,11 @@ vt_setup() {
     jq --argjson w "$w" --argjson h "$h" \
        '.cameras |= map((($w / .width)) as $s | .fx *= $s | .fy *= $s | .cx *= $s | .cy *= $s | .width = $w | .height = $h)' \
        etc/rig-sim.json > "$W/rig.json"
-    mkdir -p "$W/spool" "$W/plans"
+    mkdir -p "$W/spool" "$W/plans" "$W/bin"
     cp etc/plans/*.json "$W/plans/"
+    # private copies: a rebuild of the tree while the test runs cannot pull them away
+    for b in scannerd scanctl simserve scansim; do cp "$BIN/$b" "$W/bin/$b" || exit 1; done
+    BIN=$W/bin
 }
 
 vt_cleanup() {
@@ -177,6 +180,30 @@ while time.time() < end:
         sys.exit(0)
 sys.exit(1)
 PY
+}
+
+# vt_calibrate PLAN_FILE [PLAN_ARG [SPOOL]]: the alpha references of a plan
+# (paper §5: once after calibration, with the turntable empty): `scansim
+# serve --scene none`, a daemon on SPOOL (default $W/spool), `scanctl
+# calibrate PLAN_ARG` (default PLAN_FILE), followed to its end; both stopped
+# after, so the caller starts the simulator with the object and its own
+# daemon. Copy the result to other spools with vt_refs_copy.
+vt_calibrate() {
+    c_plan=$1 c_arg=${2:-$1} c_spool=${3:-$W/spool}
+    vt_sim_start "$c_plan" --scene none
+    vt_conf "spool_dir = $c_spool"
+    vt_daemon_start
+    out=$(ctl calibrate "$c_arg" 2>&1) || { fail calibrate "$out"; exit 1; }
+    vt_wait_state 'done|aborted|faulted' 300 > "$W/calib.state"
+    grep -qx done "$W/calib.state" ||
+        { fail calibrate_done "$(cat "$W/calib.state") $(status_field pause_reason)"; tail -5 "$W/daemon.log"; exit 1; }
+    vt_daemon_stop
+    vt_sim_stop
+}
+
+# vt_refs_copy FROM_SPOOL TO_SPOOL: the same references in another spool.
+vt_refs_copy() {
+    mkdir -p "$2" && cp -a "$1/references" "$2/" || { fail refs_copy; exit 1; }
 }
 
 # A small plan for fault and restart tests: 2 positions, 11 steps each.

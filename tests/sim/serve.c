@@ -56,7 +56,8 @@ struct serve {
 
 static void usage(FILE *f)
 {
-	fputs("usage: scansim serve --scene NAME|FILE [options]\n"
+	fputs("usage: scansim serve --scene NAME|FILE|none [options]\n"
+	      "  --scene none        an empty turntable (object-free transports: calibration)\n"
 	      "  --rig FILE          rig (etc/rig-sim.json)\n"
 	      "  --time-scale F      motion, settle, warm-up, latency and exposure times x F (1)\n"
 	      "  --faults FILE       fault schedule (tests/sim/sim_faults.h)\n"
@@ -170,7 +171,9 @@ static int parse_args(int argc, char **argv, struct serve_args *a, struct vt_err
 		return vt_errf(err, -VT_EUSAGE, "--angle-quantum %g: must be in (0, 10]", a->quantum);
 	if (a->spp < 0 || a->spp_edge < 0 || a->threads < 0)
 		return vt_errf(err, -VT_EUSAGE, "--spp, --spp-edge, --threads: must be >= 0");
-	if (strchr(a->scene_arg, '/') || strstr(a->scene_arg, ".json"))
+	if (!strcmp(a->scene_arg, "none"))
+		a->scene_path[0] = 0; /* the empty turntable */
+	else if (strchr(a->scene_arg, '/') || strstr(a->scene_arg, ".json"))
 		snprintf(a->scene_path, sizeof(a->scene_path), "%s", a->scene_arg);
 	else
 		snprintf(a->scene_path, sizeof(a->scene_path), "tests/sim/scenes/%s.json",
@@ -324,7 +327,7 @@ static int start_all(struct serve *sv, struct vt_err *err)
 	for (size_t i = 0; a->width && i < sv->rig.n_cameras; i++)
 		if ((rc = rig_camera_resize(&sv->rig.cam[i], a->width, a->height, err)))
 			return rc;
-	if ((rc = scene_load(a->scene_path, &sv->scene, err)))
+	if (a->scene_path[0] && (rc = scene_load(a->scene_path, &sv->scene, err)))
 		return rc;
 	if (a->plan) {
 		if ((rc = plan_load(a->plan, &plan, err)))
@@ -363,7 +366,8 @@ static int start_all(struct serve *sv, struct vt_err *err)
 		return rc;
 
 	/* cameras */
-	struct simcam_world_opts wo = { .rig = &sv->rig, .scene = sv->scene, .cache_dir = a->cache,
+	struct simcam_world_opts wo = { .rig = &sv->rig, .scene = sv->scene,
+					.empty = !a->scene_path[0], .cache_dir = a->cache,
 					.spp = a->spp, .spp_edge = a->spp_edge,
 					.trace_seed = a->seed, .threads = a->threads,
 					.angle_quantum_deg = a->quantum, .noise = a->noise,
@@ -373,7 +377,8 @@ static int start_all(struct serve *sv, struct vt_err *err)
 	for (size_t m = 0; m < RIG_MAX_MONITORS; m++)
 		wo.backdrop[m] = sv->bd[m];
 	uint64_t h = 0x76697472696e65ull; /* the world id, as scansim render computes it */
-	if ((rc = tr_hash_file(a->rig_path, &h, err)) || (rc = tr_hash_file(a->scene_path, &h, err)))
+	if ((rc = tr_hash_file(a->rig_path, &h, err)) ||
+	    (a->scene_path[0] && (rc = tr_hash_file(a->scene_path, &h, err))))
 		return rc;
 	wo.world_id = h;
 	if (a->arcs) {

@@ -161,7 +161,7 @@ static struct entry *store_get(struct simcam_world *w, int cam, int64_t key, str
 		struct tr_opts to = { .spp = w->o.spp, .spp_edge = w->o.spp_edge,
 				      .seed = w->o.trace_seed, .threads = w->o.threads,
 				      .n_arc = (int)w->o.n_arc, .arc_deg = w->o.arc_deg,
-				      .object_present = true };
+				      .object_present = !w->o.empty };
 		struct vt_err e2 = { "" };
 		struct transport tr = { 0 };
 		double deg = (double)key * w->quantum;
@@ -290,7 +290,7 @@ int simcam_world_new(const struct simcam_world_opts *o, struct simcam_world **ou
 	struct simcam_world *w;
 
 	*out = NULL;
-	if (!o->rig || !o->scene || o->n_arc < 1 || o->n_arc > SIMCAM_MAX_ARC ||
+	if (!o->rig || (!o->scene && !o->empty) || o->n_arc < 1 || o->n_arc > SIMCAM_MAX_ARC ||
 	    !(o->time_scale > 0) || o->angle_quantum_deg < 0 || o->angle_quantum_deg > 10)
 		return vt_errf(err, -VT_ECONFIG,
 			       "cameras: bad options (rig, scene, %zu arc angles, time scale %g, "

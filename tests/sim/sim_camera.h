@@ -53,6 +53,7 @@
 struct simcam_world_opts {
 	const struct rig *rig;          /* copied (cameras already resized by the caller) */
 	const struct scene *scene;      /* borrowed for the world's lifetime */
+	bool empty;                     /* empty turntable: object-free transports (scene may be NULL) */
 	const char *cache_dir;          /* transport cache; NULL: trace every time */
 	uint64_t world_id;              /* hash of the rig and scene files (tr_cached) */
 	int spp, spp_edge;              /* tracing; 0: transport defaults */

@@ -164,6 +164,16 @@ static void test_two_together_and_loss(void)
 	}
 	CHECK_OK(cam_capture_all(c, 2, 4000, dn, 3, &err));
 	CHECK(c[0]->st.frames == 1 && c[1]->st.frames == 1);
+	{
+		/* what one exposure of two cameras costs beyond its (scaled) exposure time */
+		struct timespec a, b;
+		clock_gettime(CLOCK_MONOTONIC, &a);
+		for (int k = 0; k < 20; k++)
+			CHECK_OK(cam_capture_all(c, 2, k % 2 ? 1000 : 2000, dn, 3, &err));
+		clock_gettime(CLOCK_MONOTONIC, &b);
+		printf("  two cameras: %.2f ms per triggered exposure (exposure itself ~0.015 ms)\n",
+		       ((b.tv_sec - a.tv_sec) * 1e3 + (b.tv_nsec - a.tv_nsec) / 1e6) / 20);
+	}
 	/* lost packets: damaged frames are re-triggered and counted */
 	simcam_fault_loss(S.cam[1], 0.05);
 	for (int k = 0; k < 10; k++)
@@ -173,7 +183,7 @@ static void test_two_together_and_loss(void)
 	printf("  camera 1 under 5%% packet loss: %lu retries, %lu damaged, %lu timeouts\n",
 	       c[1]->st.retries, c[1]->st.bad_buffers, c[1]->st.timeouts);
 	CHECK(c[1]->st.retries > 0 && c[1]->st.retries == c[1]->st.bad_buffers + c[1]->st.timeouts);
-	CHECK(c[0]->st.retries == 0);
+	CHECK(c[0]->st.retries == 0 && c[0]->st.frames == 31);
 out:
 	for (int i = 0; i < 2; i++) {
 		img_free(&dn[i]);

@@ -468,10 +468,13 @@ static void test_pool_crash_retry(void)
 	dep = submit(p, "crash-test", "/in/p5/ok", failj, journal);
 	good[2] = submit(p, "crash-test", "/in/p6/ok", good[0], journal);
 	good[3] = submit(p, "crash-test", "/in/p7/sleep-5", 0, journal);
+	uint64_t garbage = submit(p, "crash-test", "/in/p8/garbage", 0, journal);
+	uint64_t oversize = submit(p, "crash-test", "/in/p8/oversize", 0, journal);
+	uint64_t closej = submit(p, "crash-test", "/in/p8/close", 0, journal);
 	CHECK_OK(pool_run_until_idle(p, T_TIMEOUT_MS, &err));
 	pool_get_counts(p, &c);
-	CHECK(c.done == 4 && c.failed == 5 && c.queued == 0 && c.running == 0);
-	CHECK(c.restarts == 9 && c.retries == 6); /* 3 crashing jobs x 3 runs; 2 retries each */
+	CHECK(c.done == 4 && c.failed == 8 && c.queued == 0 && c.running == 0);
+	CHECK(c.restarts == 18 && c.retries == 12); /* 6 crashing jobs x 3 runs; 2 retries each */
 	CHECK(c.workers <= 2); /* a replacement may still be starting */
 	for (int i = 0; i < 4; i++) {
 		m = result_msg(&rs, good[i], &ok, &att, &status);
@@ -485,17 +488,23 @@ static void test_pool_crash_retry(void)
 	m = result_msg(&rs, exitj, &ok, &att, &status);
 	CHECK(m && !ok && att == 3 && strstr(m, "exited with status 3") &&
 	      strstr(m, "/in/p4/exit"));
+	m = result_msg(&rs, garbage, &ok, &att, &status);
+	CHECK(m && !ok && att == 3 && strstr(m, "malformed message") && strstr(m, "/in/p8/garbage"));
+	m = result_msg(&rs, oversize, &ok, &att, &status);
+	CHECK(m && !ok && att == 3 && strstr(m, "-byte message (limit 4096)"));
+	m = result_msg(&rs, closej, &ok, &att, &status); /* no timeout needed: EOF is enough */
+	CHECK(m && !ok && att == 3 && strstr(m, "closed its socket") && strstr(m, "SIGKILL"));
 	m = result_msg(&rs, failj, &ok, &att, &status);
 	CHECK(m && !ok && att == 1 && status == -VT_EDEVICE && strstr(m, "asked to fail"));
 	m = result_msg(&rs, dep, &ok, &att, &status);
 	CHECK(m && !ok && att == 0 && strstr(m, "not run") && strstr(m, "failed"));
-	if (rs.n != 9 || c.failed != 5)
+	if (rs.n != 12 || c.failed != 8)
 		for (size_t i = 0; i < rs.n; i++)
 			printf("  job %llu: %s\n", (unsigned long long)rs.id[i], rs.message[i]);
 	pool_destroy(p);
 	journal_records = 0;
 	CHECK_OK(jr_scan(journal, count_record, NULL, NULL, &err));
-	CHECK(journal_records == 9);
+	CHECK(journal_records == 12);
 	CHECK(waitpid(-1, NULL, WNOHANG) == -1);
 }
 
