@@ -468,6 +468,28 @@ int rig_camera_resize(struct rig_camera *cam, size_t width, size_t height, struc
 	return 0;
 }
 
+void rig_orbit_camera(double az_deg, double el_deg, double dist_mm, size_t w, size_t h,
+		      double fov_deg, struct rig_camera *cam)
+{
+	double az = az_deg * DEG, el = el_deg * DEG;
+	struct vec3 target = v3(0, 0, 70);
+
+	memset(cam, 0, sizeof(*cam));
+	snprintf(cam->serial, sizeof(cam->serial), "orbit");
+	snprintf(cam->response.kind, sizeof(cam->response.kind), "linear");
+	cam->center = v3_add(target, v3(dist_mm * cos(el) * cos(az), dist_mm * cos(el) * sin(az),
+					dist_mm * sin(el)));
+	struct vec3 f = v3_norm(v3_sub(target, cam->center));
+	struct vec3 r = v3_norm(v3_cross(f, fabs(f.z) > 0.999 ? v3(0, 1, 0) : v3(0, 0, 1)));
+	struct vec3 dn = v3_cross(f, r);
+	cam->R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+	cam->width = w;
+	cam->height = h;
+	cam->fy = cam->fx = 0.5 * (double)h / tan(0.5 * fov_deg * DEG);
+	cam->cx = 0.5 * (double)w;
+	cam->cy = 0.5 * (double)h;
+}
+
 void rig_monitor_frame(const struct rig_monitor *m, double tt_deg, struct vec3 *origin,
 		       struct vec3 *u_axis, struct vec3 *v_axis)
 {

@@ -124,6 +124,16 @@ bool rig_camera_project(const struct rig_camera *cam, struct vec3 p, double *px,
  */
 int rig_camera_resize(struct rig_camera *cam, size_t width, size_t height, struct vt_err *err);
 
+/*
+ * A distortion-free pinhole of w x h pixels and vertical field fov_deg on a
+ * sphere of dist_mm around the turntable target (0, 0, 70), at azimuth az_deg
+ * and elevation el_deg (lab frame), looking at the target, image up towards
+ * +z. The one definition of an "orbit" pose: scanrender and scansim
+ * truth-render both use it, so a render and its truth share the camera.
+ */
+void rig_orbit_camera(double az_deg, double el_deg, double dist_mm, size_t w, size_t h,
+		      double fov_deg, struct rig_camera *cam);
+
 /* Monitor plane at turntable angle tt_deg: origin, axes (mm, lab frame). */
 void rig_monitor_frame(const struct rig_monitor *m, double tt_deg, struct vec3 *origin,
 		       struct vec3 *u_axis, struct vec3 *v_axis);

@@ -895,19 +895,5 @@ int rnd_composite_view(struct rnd_model *m, const struct env_map *env, size_t v,
 void rnd_orbit_camera(double az_deg, double el_deg, double dist_mm, size_t w, size_t h,
 		      double fov_deg, struct rig_camera *cam)
 {
-	double az = az_deg * DEG, el = el_deg * DEG;
-	struct vec3 target = v3(0, 0, 70);
-	memset(cam, 0, sizeof(*cam));
-	snprintf(cam->serial, sizeof(cam->serial), "orbit");
-	cam->center = v3_add(target, v3(dist_mm * cos(el) * cos(az), dist_mm * cos(el) * sin(az),
-					dist_mm * sin(el)));
-	struct vec3 f = v3_norm(v3_sub(target, cam->center));
-	struct vec3 r = v3_norm(v3_cross(f, fabs(f.z) > 0.999 ? v3(0, 1, 0) : v3(0, 0, 1)));
-	struct vec3 dn = v3_cross(f, r);
-	cam->R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
-	cam->width = w;
-	cam->height = h;
-	cam->fy = cam->fx = 0.5 * (double)h / tan(0.5 * fov_deg * DEG);
-	cam->cx = 0.5 * (double)w;
-	cam->cy = 0.5 * (double)h;
+	rig_orbit_camera(az_deg, el_deg, dist_mm, w, h, fov_deg, cam);
 }

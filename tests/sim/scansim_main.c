@@ -648,22 +648,8 @@ static int cmd_truth_render(struct args *a, struct vt_err *err)
 		goto out;
 	cam = rig.cam[a->camera];
 	if (a->have_orbit) {
-		/* a pinhole on a sphere around the turntable target, looking at it */
-		double az = a->orbit[0] * VT_PI / 180, el = a->orbit[1] * VT_PI / 180, d = a->orbit[2];
-		struct vec3 target = v3(0, 0, 70);
-		w = w ? w : 512;
-		h = h ? h : 512;
-		cam.center = v3_add(target, v3(d * cos(el) * cos(az), d * cos(el) * sin(az), d * sin(el)));
-		struct vec3 f = v3_norm(v3_sub(target, cam.center));
-		struct vec3 r = v3_norm(v3_cross(f, fabs(f.z) > 0.999 ? v3(0, 1, 0) : v3(0, 0, 1)));
-		struct vec3 dn = v3_cross(f, r);
-		cam.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
-		cam.width = w;
-		cam.height = h;
-		cam.fy = cam.fx = 0.5 * (double)h / tan(0.5 * a->fov_deg * VT_PI / 180);
-		cam.cx = 0.5 * (double)w;
-		cam.cy = 0.5 * (double)h;
-		memset(cam.dist, 0, sizeof(cam.dist));
+		rig_orbit_camera(a->orbit[0], a->orbit[1], a->orbit[2], w ? w : 512, h ? h : 512,
+				 a->fov_deg, &cam);
 	}
 	struct truth_render_opts o = { .spp = a->spp, .seed = a->seed, .threads = a->threads };
 	if ((rc = truth_render(&cam, scene, a->turntable_deg, &env, &o, &out, NULL, err)))
