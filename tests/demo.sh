@@ -37,7 +37,7 @@ if [ "${DEMO_SKIP_SCAN:-0}" != 1 ]; then
     say "1/4 the simulated scan (scansim serve + scannerd + scanctl watch)"
     t0=$(now)
     if VT_DEMO_OUT=$OUT/scan VT_TEST_SIZE=$SIZE sh tests/demo_scan.sh; then
-        n=$(find "$OUT/scan" -name '*.exr' -path '*captures*' | wc -l)
+        n=$(find "$OUT/scan" -name '*.exr' -path '*captures*' ! -name '*-ref.exr' | wc -l)
         scan_note="completed in $(( $(now) - t0 )) s: $n HDR captures in \`$OUT/scan\`"
     else
         scan_note="FAILED after $(( $(now) - t0 )) s (see the output above)"

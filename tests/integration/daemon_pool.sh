@@ -6,9 +6,9 @@
 # references come from a calibration run on the empty rig first, so every
 # viewpoint's capture set loads: both alpha fits, camera 0's envmatte and
 # both pca fits succeed; camera 1 takes no sweeps in this plan, so its
-# envmatte job fails (naming its folder) while the scan and the other jobs go
-# on. Every job result equals `scanfit` on the same capture set (same files
-# byte for byte, or the same failure).
+# envmatte fit is skipped (not queued, not failed). Every job result equals
+# `scanfit` on the same capture set (same files byte for byte, or the same
+# failure).
 T_NAME=daemon_pool
 . tests/integration/daemon_lib.inc
 vt_enter_netns "$@"
