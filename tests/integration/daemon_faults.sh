@@ -6,13 +6,6 @@
 # resumed on replug), the spool disk nearly full (paused before a write,
 # resumed when space is back). The scan completes with every capture.
 T_NAME=daemon_faults
-# Its low-disk and stall checks still race the scan on a heavily loaded machine
-# (the scan can finish before the fault meets a device call), so it runs only
-# when asked for, until they are synchronised on the sequencer's step events.
-if [ "${VT_SLOW_TESTS:-0}" != 1 ]; then
-    echo "skip daemon_faults/all: timing-sensitive under load; run with VT_SLOW_TESTS=1"
-    exit 0
-fi
 . tests/integration/daemon_lib.inc
 vt_enter_netns "$@"
 vt_setup
