@@ -10,6 +10,7 @@
 #ifndef VT_CHECK_H
 #define VT_CHECK_H
 
+#include <ftw.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -87,7 +88,26 @@ static inline void check_init(int argc, char **argv)
 	check_prog_ = s ? s + 1 : argv[0];
 }
 
-static inline int check_done(void) { return check_total_failed_ ? 1 : 0; }
+static char check_dirs_[64][256];
+static int check_n_dirs_;
+
+static inline int check_rm_(const char *path, const struct stat *st, int flag, struct FTW *f)
+{
+	(void)st;
+	(void)flag;
+	(void)f;
+	remove(path);
+	return 0;
+}
+
+/* The exit status; scratch folders are removed when every test passed (kept to debug a failure). */
+static inline int check_done(void)
+{
+	if (!check_total_failed_)
+		for (int i = 0; i < check_n_dirs_; i++)
+			nftw(check_dirs_[i], check_rm_, 16, FTW_DEPTH | FTW_PHYS);
+	return check_total_failed_ ? 1 : 0;
+}
 
 /* A fresh scratch folder under $TMPDIR (caller may leave files in it). */
 static inline const char *check_tmpdir(void)
@@ -99,6 +119,8 @@ static inline const char *check_tmpdir(void)
 		perror("mkdtemp");
 		exit(2);
 	}
+	if (check_n_dirs_ < 64)
+		snprintf(check_dirs_[check_n_dirs_++], sizeof(check_dirs_[0]), "%s", buf);
 	return buf;
 }
 
