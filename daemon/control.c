@@ -116,17 +116,10 @@ int ctrl_open(const struct ctrl_config *cfg, const struct ctrl_method *methods,
 	memset(&sa, 0, sizeof(sa));
 	sa.sun_family = AF_UNIX;
 	memcpy(sa.sun_path, srv->path, strlen(srv->path) + 1);
-	if (bind(fd, (struct sockaddr *)&sa, sizeof(sa)) < 0) {
-		int probe;
-		bool live;
-		if (errno != EADDRINUSE) {
-			rc = vt_errf(err, -errno, "control socket %s: bind: %s", srv->path,
-				     strerror(errno));
-			goto out_close;
-		}
+	{
 		/* a live daemon answers connect(); a stale socket file does not */
-		probe = socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
-		live = probe >= 0 && connect(probe, (struct sockaddr *)&sa, sizeof(sa)) == 0;
+		int probe = socket(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0);
+		bool live = probe >= 0 && connect(probe, (struct sockaddr *)&sa, sizeof(sa)) == 0;
 		if (probe >= 0)
 			close(probe);
 		if (live) {
@@ -135,16 +128,27 @@ int ctrl_open(const struct ctrl_config *cfg, const struct ctrl_method *methods,
 				     srv->path);
 			goto out_close;
 		}
-		unlink(srv->path);
-		if (bind(fd, (struct sockaddr *)&sa, sizeof(sa)) < 0) {
-			rc = vt_errf(err, -errno, "control socket %s: bind: %s", srv->path,
-				     strerror(errno));
-			goto out_close;
-		}
 	}
-	/* mode 0660 and the configured group: connecting needs group membership */
-	if (chmod(srv->path, 0660) < 0) {
-		rc = vt_errf(err, -errno, "control socket %s: chmod: %s", srv->path,
+	/*
+	 * Bound under a temporary name, given mode 0660 and the configured group
+	 * (connecting needs group membership), listening, and only then renamed
+	 * into place: a client never sees the socket with other permissions, and
+	 * a stale socket file is replaced in one step.
+	 */
+	if (strlen(srv->path) + 5 > sizeof(sa.sun_path)) {
+		rc = vt_errf(err, -ENAMETOOLONG, "control socket %s: path longer than %zu",
+			     srv->path, sizeof(sa.sun_path) - 5);
+		goto out_close;
+	}
+	snprintf(sa.sun_path, sizeof(sa.sun_path), "%s.new", srv->path);
+	unlink(sa.sun_path);
+	if (bind(fd, (struct sockaddr *)&sa, sizeof(sa)) < 0) {
+		rc = vt_errf(err, -errno, "control socket %s: bind: %s", sa.sun_path,
+			     strerror(errno));
+		goto out_close;
+	}
+	if (chmod(sa.sun_path, 0660) < 0) {
+		rc = vt_errf(err, -errno, "control socket %s: chmod: %s", sa.sun_path,
 			     strerror(errno));
 		goto out_unlink;
 	}
@@ -154,7 +158,7 @@ int ctrl_open(const struct ctrl_config *cfg, const struct ctrl_method *methods,
 				     srv->path, cfg->group);
 			goto out_unlink;
 		}
-		if (chown(srv->path, (uid_t)-1, gid) < 0) {
+		if (chown(sa.sun_path, (uid_t)-1, gid) < 0) {
 			rc = vt_errf(err, -errno, "control socket %s: chown to group %s: %s",
 				     srv->path, cfg->group, strerror(errno));
 			goto out_unlink;
@@ -165,10 +169,15 @@ int ctrl_open(const struct ctrl_config *cfg, const struct ctrl_method *methods,
 			     strerror(errno));
 		goto out_unlink;
 	}
+	if (rename(sa.sun_path, srv->path) < 0) {
+		rc = vt_errf(err, -errno, "control socket: renaming %s to %s: %s", sa.sun_path,
+			     srv->path, strerror(errno));
+		goto out_unlink;
+	}
 	*out = srv;
 	return 0;
 out_unlink:
-	unlink(srv->path);
+	unlink(sa.sun_path);
 out_close:
 	close(fd);
 out_free:
@@ -313,7 +322,7 @@ static unsigned parse_topics(json_t *params, char *msg, size_t size)
 		unsigned bit;
 	} names[] = {{"progress", CTRL_EV_PROGRESS}, {"viewpoint", CTRL_EV_VIEWPOINT},
 		     {"fault", CTRL_EV_FAULT},       {"state", CTRL_EV_STATE},
-		     {"all", CTRL_EV_ALL}};
+		     {"rig", CTRL_EV_RIG},           {"all", CTRL_EV_ALL}};
 	json_t *ev = json_object_get(params, "events"), *v;
 	unsigned mask = 0;
 	size_t i;
@@ -332,7 +341,7 @@ static unsigned parse_topics(json_t *params, char *msg, size_t size)
 				break;
 		if (k == sizeof(names) / sizeof(names[0])) {
 			snprintf(msg, size,
-				 "params.events[%zu]: not one of progress, viewpoint, fault, state, all",
+				 "params.events[%zu]: not one of progress, viewpoint, fault, state, rig, all",
 				 i);
 			return 0;
 		}

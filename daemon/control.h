@@ -75,7 +75,8 @@ enum ctrl_topic {
 	CTRL_EV_VIEWPOINT = 1u << 1,     /* "scan.viewpoint_done" */
 	CTRL_EV_FAULT = 1u << 2,         /* "scan.fault_raised", "scan.fault_cleared" */
 	CTRL_EV_STATE = 1u << 3,         /* "scan.state_changed" */
-	CTRL_EV_ALL = 0xfu,
+	CTRL_EV_RIG = 1u << 4,           /* "rig.move_done" (rig.move, rig.home) */
+	CTRL_EV_ALL = 0x1fu,
 };
 
 /*

@@ -1104,6 +1104,22 @@ json_t *pool_counts_json(const struct pool *p)
 			 (json_int_t)c.restarts);
 }
 
+size_t pool_pending(const struct pool *p, const char *stage, const char *input_prefix)
+{
+	size_t n = 0, lp = input_prefix ? strlen(input_prefix) : 0;
+
+	if (!p)
+		return 0;
+	for (size_t i = 0; i < p->n_jobs; i++) {
+		const struct job *j = &p->jobs[i];
+		if ((j->state == J_QUEUED || j->state == J_RUNNING) &&
+		    (!stage || !strcmp(j->stage, stage)) &&
+		    (!lp || !strncmp(j->input, input_prefix, lp)))
+			n++;
+	}
+	return n;
+}
+
 bool pool_idle(const struct pool *p)
 {
 	struct pool_counts c;

@@ -154,6 +154,9 @@ void pool_get_counts(const struct pool *p, struct pool_counts *c);
 /* {"queued", "running", "done", "failed", "workers", "restarts"}; zeros for NULL. Caller owns. */
 json_t *pool_counts_json(const struct pool *p);
 
+/* Jobs queued or running of stage (NULL: any) whose input starts with input_prefix (NULL: any). */
+size_t pool_pending(const struct pool *p, const char *stage, const char *input_prefix);
+
 /* True when no job is queued or running. */
 bool pool_idle(const struct pool *p);
 

@@ -24,6 +24,10 @@
  */
 #include <dirent.h>
 #include <errno.h>
+#include <pthread.h>
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <math.h>
 #include <fcntl.h>
 #include <signal.h>
 #include <stdarg.h>
@@ -43,8 +47,12 @@
 #include "daemon/pool.h"
 #include "daemon/sequencer.h"
 #include "daemon/spool.h"
+#include "lib/atomic_file.h"
 #include "lib/log.h"
 #include "proto/rpc.h"
+#include "render/hull.h"
+#include "render/hullio.h"
+#include "render/render.h"
 
 static volatile sig_atomic_t got_stop, got_child;
 static int sig_pipe[2] = {-1, -1};
@@ -64,11 +72,33 @@ static void on_signal(int sig)
 	errno = saved;
 }
 
+/*
+ * The opacity hull of a finished scan (issue 6): once the scan is done and
+ * the last of its alpha fits is in, the hull is built (render/hull.h, as
+ * `scanrender hull SPOOL`) into SCAN/model/hull.bin on a thread of its own,
+ * nice'd like the workers (the workers' stage table is workers/job.c's); its
+ * end is the notification "scan.hull_done" (topic state).
+ */
+struct hull_job {
+	char scan_id[128], scan_dir[PATH_MAX];          /* the running build's (thread reads) */
+	char want_id[128], want_dir[PATH_MAX], want_prefix[PATH_MAX + 16]; /* the next one */
+	bool wanted, running;
+	pthread_t thread;
+	int wake_fd;
+	int nice;
+	_Atomic int finished;   /* the thread is done: join it */
+	int rc;
+	size_t points, views;
+	double seconds;
+	char msg[512];
+};
+
 struct daemon_ctx {
 	struct scannerd_config cfg;
 	struct sequencer *seq;
 	struct ctrl_server *ctrl;
 	struct pool *pool;
+	struct hull_job hull;
 };
 
 /* ---- control methods (proto/schema.md) ---- */
@@ -246,7 +276,7 @@ static int m_list(void *user, const struct ctrl_peer *peer, json_t *params, json
 	static const char *const keys[] = {NULL};
 	struct daemon_ctx *d = user;
 	struct spool_scan *scans = calloc(256, sizeof(*scans));
-	json_t *arr = json_array(), *plans = json_array();
+	json_t *arr = json_array(), *plans = json_array(), *cals = json_array();
 	size_t n;
 	int rc;
 
@@ -255,6 +285,7 @@ static int m_list(void *user, const struct ctrl_peer *peer, json_t *params, json
 		free(scans);
 		json_decref(arr);
 		json_decref(plans);
+		json_decref(cals);
 		return rc;
 	}
 	n = scans ? spool_list(d->cfg.spool_dir, scans, 256) : 0;
@@ -264,6 +295,23 @@ static int m_list(void *user, const struct ctrl_peer *peer, json_t *params, json
 						     scans[i].state, "steps_done",
 						     (json_int_t)scans[i].steps_done, "steps_total",
 						     (json_int_t)scans[i].steps_total));
+	{
+		/* calibration runs (alpha references), <spool>/references/<plan> */
+		n = scans ? spool_list_calibrations(d->cfg.spool_dir, scans, 256) : 0;
+		for (size_t i = 0; i < n; i++) {
+			char dir[PATH_MAX + 160];
+			snprintf(dir, sizeof(dir), "%s/references/%s", d->cfg.spool_dir,
+				 scans[i].plan);
+			json_array_append_new(cals, json_pack("{s:s, s:s, s:s, s:I, s:I, s:s}",
+							     "scan_id", scans[i].id, "plan",
+							     scans[i].plan, "state", scans[i].state,
+							     "steps_done",
+							     (json_int_t)scans[i].steps_done,
+							     "steps_total",
+							     (json_int_t)scans[i].steps_total, "dir",
+							     dir));
+		}
+	}
 	free(scans);
 	{
 		/* plans: *.json in plan_dir */
@@ -277,7 +325,7 @@ static int m_list(void *user, const struct ctrl_peer *peer, json_t *params, json
 		if (dir)
 			closedir(dir);
 	}
-	*result = json_pack("{s:o, s:o}", "scans", arr, "plans", plans);
+	*result = json_pack("{s:o, s:o, s:o}", "scans", arr, "calibrations", cals, "plans", plans);
 	return 0;
 }
 
@@ -295,12 +343,77 @@ static int m_rig(void *user, const struct ctrl_peer *peer, json_t *params, json_
 	return 0;
 }
 
+/* params.turntable: "object" (0), "lights" (1); absent: dflt. -2 if invalid. */
+static int turntable_param(json_t *params, int dflt)
+{
+	json_t *t = json_object_get(params, "turntable");
+
+	if (!t)
+		return dflt;
+	if (!json_is_string(t))
+		return -2;
+	if (!strcmp(json_string_value(t), "object"))
+		return 0;
+	if (!strcmp(json_string_value(t), "lights"))
+		return 1;
+	if (dflt == -1 && !strcmp(json_string_value(t), "both"))
+		return -1;
+	return -2;
+}
+
+static int m_move(void *user, const struct ctrl_peer *peer, json_t *params, json_t **result,
+		  struct ctrl_error *e)
+{
+	static const char *const keys[] = {"deg", "turntable", NULL};
+	struct daemon_ctx *d = user;
+	json_t *deg = json_object_get(params, "deg");
+	struct vt_err err = {{0}};
+	int rc, which;
+
+	if ((rc = only_keys(params, keys, e)))
+		return rc;
+	if (!json_is_number(deg) || !isfinite(json_number_value(deg)))
+		return bad_params(e, "%s", "params.deg must be a number (degrees, unwrapped)");
+	if ((which = turntable_param(params, 0)) < 0)
+		return bad_params(e, "%s", "params.turntable must be \"object\" or \"lights\"");
+	if ((rc = seq_rig_move(d->seq, which, json_number_value(deg), &err)))
+		return seq_failure(rc, &err, e);
+	vt_info("scannerd", "move of the %s turntable to %g deg asked by uid %d (pid %d)",
+		which ? "lights" : "object", json_number_value(deg), (int)peer->uid,
+		(int)peer->pid);
+	*result = json_pack("{s:b, s:s, s:f}", "moving", 1, "turntable",
+			    which ? "lights" : "object", "target_deg", json_number_value(deg));
+	return 0;
+}
+
+static int m_home(void *user, const struct ctrl_peer *peer, json_t *params, json_t **result,
+		  struct ctrl_error *e)
+{
+	static const char *const keys[] = {"turntable", NULL};
+	struct daemon_ctx *d = user;
+	struct vt_err err = {{0}};
+	int rc, which;
+
+	if ((rc = only_keys(params, keys, e)))
+		return rc;
+	if ((which = turntable_param(params, -1)) < -1)
+		return bad_params(e, "%s",
+				  "params.turntable must be \"object\", \"lights\" or \"both\"");
+	if ((rc = seq_rig_home(d->seq, which, &err)))
+		return seq_failure(rc, &err, e);
+	vt_info("scannerd", "homing asked by uid %d (pid %d)", (int)peer->uid, (int)peer->pid);
+	*result = json_pack("{s:b, s:s}", "homing", 1, "turntable",
+			    which < 0 ? "both" : which ? "lights" : "object");
+	return 0;
+}
+
 static const struct ctrl_method methods[] = {
 	{"scan.start", true, m_start},   {"scan.calibrate", true, m_calibrate},
 	{"scan.status", false, m_status},
 	{"scan.pause", true, m_pause},   {"scan.resume", true, m_resume},
 	{"scan.abort", true, m_abort},   {"scan.list", false, m_list},
 	{"rig.status", false, m_rig},
+	{"rig.move", true, m_move},      {"rig.home", true, m_home},
 };
 
 /*
@@ -339,12 +452,108 @@ static void queue_fit_jobs(struct daemon_ctx *d, const char *method, json_t *par
 		vt_error("scannerd", "queueing the fits of %s: %s", in, err.msg);
 }
 
+static void *hull_main(void *arg)
+{
+	struct hull_job *h = arg;
+	struct rnd_model m;
+	struct hull_opts o;
+	struct vt_err err = {{0}};
+	char path[PATH_MAX + 64];
+	struct timespec t0, t1;
+	uint64_t one = 1;
+	int rc;
+
+	clock_gettime(CLOCK_MONOTONIC, &t0);
+	/* below the daemon, like the workers */
+	setpriority(PRIO_PROCESS, (id_t)syscall(SYS_gettid), h->nice);
+	memset(&m, 0, sizeof(m));
+	hull_opts_default(&o);
+	rc = rnd_model_load_views(h->scan_dir, &m, &err);
+	if (!rc)
+		rc = rnd_model_build_hull(&m, &o, &err);
+	snprintf(path, sizeof(path), "%s/model", h->scan_dir);
+	if (!rc)
+		rc = af_mkdirs(path, &err);
+	if (!rc)
+		rc = hullio_write(rnd_hull_path(h->scan_dir, path, sizeof(path)), &m.hull, &err);
+	h->rc = rc;
+	h->points = rc ? 0 : m.hull.n_points;
+	h->views = m.n_views;
+	snprintf(h->msg, sizeof(h->msg), "%s", rc ? err.msg : path);
+	rnd_model_free(&m);
+	clock_gettime(CLOCK_MONOTONIC, &t1);
+	h->seconds = (double)(t1.tv_sec - t0.tv_sec) + (t1.tv_nsec - t0.tv_nsec) / 1e9;
+	h->finished = 1;
+	if (write(h->wake_fd, &one, sizeof(one)) < 0) {
+		/* the main loop polls once a second anyway */
+	}
+	return NULL;
+}
+
+/* Start the hull of the done scan when its alpha fits are all in; reap a finished one. */
+static void hull_step(struct daemon_ctx *d)
+{
+	struct hull_job *h = &d->hull;
+
+	if (h->running && h->finished) {
+		pthread_join(h->thread, NULL);
+		h->running = false;
+		if (h->rc)
+			vt_warn("scannerd", "hull of scan %s: %s", h->scan_id, h->msg);
+		else
+			vt_info("scannerd", "hull of scan %s: %zu points from %zu viewpoints in %.2f s: %s",
+				h->scan_id, h->points, h->views, h->seconds, h->msg);
+		ctrl_broadcast(d->ctrl, CTRL_EV_STATE, "scan.hull_done",
+			       json_pack("{s:s, s:b, s:s, s:I, s:I, s:f}", "scan_id", h->scan_id, "ok",
+					 h->rc == 0, "message", h->rc ? h->msg : "", "points",
+					 (json_int_t)h->points, "views", (json_int_t)h->views,
+					 "seconds", h->seconds));
+	}
+	if (!h->wanted || h->running || pool_pending(d->pool, "alpha", h->want_prefix))
+		return;
+	h->wanted = false;
+	snprintf(h->scan_id, sizeof(h->scan_id), "%s", h->want_id);
+	snprintf(h->scan_dir, sizeof(h->scan_dir), "%s", h->want_dir);
+	h->finished = 0;
+	h->nice = 10; /* as the workers (pool_config_default) */
+	if (pthread_create(&h->thread, NULL, hull_main, h)) {
+		vt_error("scannerd", "hull of scan %s: cannot start its thread", h->scan_id);
+		return;
+	}
+	h->running = true;
+	vt_info("scannerd", "scan %s: the last silhouette is in; building the hull", h->scan_id);
+}
+
+/* A scan (not a calibration) is done: its hull is wanted once its alpha fits are in. */
+static void hull_want(struct daemon_ctx *d, json_t *params)
+{
+	const char *id = json_string_value(json_object_get(params, "scan_id"));
+	const char *to = json_string_value(json_object_get(params, "to"));
+	struct hull_job *h = &d->hull;
+	char caps[PATH_MAX + 16];
+	struct stat st;
+
+	if (!d->pool || !id || !to || strcmp(to, "done") || !spool_id_ok(id))
+		return;
+	if (h->running && !strcmp(h->scan_id, id))
+		return;
+	snprintf(h->want_id, sizeof(h->want_id), "%s", id);
+	spool_dir(d->cfg.spool_dir, id, h->want_dir, sizeof(h->want_dir));
+	snprintf(caps, sizeof(caps), "%s/captures", h->want_dir);
+	if (stat(caps, &st) || !S_ISDIR(st.st_mode))
+		return; /* a calibration: no viewpoints of its own */
+	snprintf(h->want_prefix, sizeof(h->want_prefix), "%s/", caps);
+	h->wanted = true;
+}
+
 static void broadcast(void *user, unsigned topic, const char *method, json_t *params)
 {
 	struct daemon_ctx *d = user;
 
 	if (!strcmp(method, "scan.viewpoint_done") || !strcmp(method, "scan.state_changed"))
 		queue_fit_jobs(d, method, params);
+	if (!strcmp(method, "scan.state_changed"))
+		hull_want(d, params);
 	ctrl_broadcast(d->ctrl, topic, method, params);
 }
 
@@ -476,6 +685,7 @@ int main(int argc, char **argv)
 		vt_error("scannerd", "%s", err.msg);
 		goto out;
 	}
+	d.hull.wake_fd = wake_fd;
 	/* 5. the sequencer (its thread and the devices come with the first scan) */
 	if ((rc = seq_create(&d.cfg, wake_fd, &d.seq, &err))) {
 		vt_error("scannerd", "%s", err.msg);
@@ -523,6 +733,7 @@ int main(int argc, char **argv)
 		}
 		seq_drain_events(d.seq, broadcast, &d);
 		pool_handle(d.pool, NULL, 0); /* hand out the jobs just queued */
+		hull_step(&d);
 		if (fds[n + 1].revents & POLLIN) {
 			char buf[64];
 			while (read(sig_pipe[0], buf, sizeof(buf)) > 0)
@@ -551,6 +762,8 @@ int main(int argc, char **argv)
 	vt_info("scannerd", "stopping");
 	status = 0;
 out:
+	if (d.hull.running)
+		pthread_join(d.hull.thread, NULL);
 	seq_destroy(d.seq);
 	pool_destroy(d.pool);
 	ctrl_close(d.ctrl);

@@ -23,6 +23,7 @@
 #include "lib/atomic_file.h"
 #include "lib/capture_set.h"
 #include "lib/log.h"
+#include "lib/parallel.h"
 #include "lib/rig.h"
 #include "workers/hdr.h"
 
@@ -75,6 +76,8 @@ struct sequencer {
 	uint64_t images_captured, images_expected, bytes_written;
 	uint64_t t_start_ns, t_steps_ns;  /* wall start; time spent in timed steps */
 	uint64_t t_apply_ns, t_capture_ns, t_write_ns; /* where the step time goes */
+	uint64_t t_move_ns, t_show_ns, t_lights_ns, t_settle_ns; /* parts of t_apply_ns */
+	uint64_t t_ahead_ns;    /* backdrops rendered ahead during captures (part of capture) */
 	char pause_reason[512];
 	json_t *last_fault;     /* owned */
 	bool fault_active;
@@ -84,6 +87,12 @@ struct sequencer {
 	char ref_dir[PATH_MAX]; /* <spool>/references/<plan> */
 	char ref_hint[PATH_MAX + 64]; /* "scanctl calibrate PLAN" for messages */
 
+	/* manual moves (rig.move / rig.home) on their own thread (flags under mu) */
+	pthread_t manual;
+	bool manual_started, manual_busy, manual_home, rig_moved;
+	int manual_which;       /* 0 object, 1 lights, -1 both (home) */
+	double manual_deg;
+
 	struct event *ev;       /* queue (under mu) */
 	size_t n_ev;
 
@@ -91,8 +100,8 @@ struct sequencer {
 	struct rig rig;
 	struct plan plan;
 	struct journal *jr;
-	uint8_t *done;          /* one byte per step */
-	uint8_t *pos_done;      /* one byte per position */
+	uint8_t *done;          /* one byte per step (is_marked / mark: atomic) */
+	uint8_t *pos_done;      /* one byte per position (the same) */
 	struct turntable *tt[2];/* 0 object, 1 light arc */
 	struct lights *lights;
 	struct backdrop *bd;
@@ -130,6 +139,21 @@ static uint64_t now_ns(void)
 
 	clock_gettime(CLOCK_MONOTONIC, &ts);
 	return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
+}
+
+/*
+ * done[] and pos_done[] are marked by the writer thread (and by the journal
+ * replay before the scan thread starts) and read by the scan thread: one
+ * byte each, accessed atomically (release / acquire).
+ */
+static bool is_marked(const uint8_t *flags, uint64_t i)
+{
+	return __atomic_load_n(&flags[i], __ATOMIC_ACQUIRE) != 0;
+}
+
+static void mark(uint8_t *flags, uint64_t i)
+{
+	__atomic_store_n(&flags[i], 1, __ATOMIC_RELEASE);
 }
 
 static void wake(struct sequencer *s)
@@ -286,6 +310,8 @@ struct dev_call {
 	size_t n_cams;
 	double exposure_us;
 	struct vt_image *dn;
+	void (*idle)(void *arg);    /* op_capture: work overlapping the exposure */
+	void *idle_arg;
 };
 
 static void raise_fault(struct sequencer *s, const struct dev_call *c, const char *msg)
@@ -432,19 +458,30 @@ static int op_open_bd(struct sequencer *s, struct dev_call *c, struct vt_err *er
 
 static int op_capture(struct sequencer *s, struct dev_call *c, struct vt_err *err)
 {
-	return cam_capture_all(c->cams, c->n_cams, c->exposure_us, c->dn,
-			       (int)s->cfg.retry_max, err);
+	int rc = cam_capture_all_idle(c->cams, c->n_cams, c->exposure_us, c->dn,
+				      (int)s->cfg.retry_max, c->idle, c->idle_arg, err);
+
+	c->idle = NULL; /* once per step, not again on a retry */
+	return rc;
 }
 
+/*
+ * The cameras are back only when frames come through again: each is found
+ * (reconnected if it vanished) and the step's cameras take one test shot at
+ * the step's exposure (into the step's buffers, shot again after the
+ * resume). A camera that answers its control channel but whose frames keep
+ * losing packets so stays paused with its reason until the loss ends,
+ * instead of resuming and pausing again at every probe.
+ */
 static int probe_cams(struct sequencer *s, struct dev_call *c, struct vt_err *err)
 {
 	int rc;
 
-	(void)s;
 	for (size_t i = 0; i < c->n_cams; i++)
 		if (!c->cams[i]->st.connected && (rc = cam_reconnect(c->cams[i], err)))
 			return rc;
-	return 0;
+	return cam_capture_all(c->cams, c->n_cams, c->exposure_us, c->dn, (int)s->cfg.retry_max,
+			       err);
 }
 
 static int op_disk(struct sequencer *s, struct dev_call *c, struct vt_err *err)
@@ -613,6 +650,7 @@ static int show(struct sequencer *s, int m, const struct pattern *pat)
 /* Put the rig in the step's state and wait until it is there (DESIGN §1). */
 static int apply_step(struct sequencer *s, const struct plan_step *st)
 {
+	uint64_t t0 = now_ns(), t1, t2, t3;
 	int rc;
 
 	if (!s->table_known || s->table_deg != st->turntable_deg) {
@@ -628,18 +666,60 @@ static int apply_step(struct sequencer *s, const struct plan_step *st)
 		s->arc_deg = st->arc_deg;
 		s->arc_known = true;
 	}
-	if ((rc = show(s, RIG_BACK, &st->back)) || (rc = show(s, RIG_BOTTOM, &st->bottom)) ||
-	    (rc = set_lights(s, st->light)))
+	t1 = now_ns();
+	if ((rc = show(s, RIG_BACK, &st->back)) || (rc = show(s, RIG_BOTTOM, &st->bottom)))
 		return rc;
+	t2 = now_ns();
+	if ((rc = set_lights(s, st->light)))
+		return rc;
+	t3 = now_ns();
 	bd_wait_visible(s->bd);
 	if (st->light >= 0)
 		sleep_until_ns(s->lamp_ready_ns);
+	pthread_mutex_lock(&s->mu);
+	s->t_move_ns += t1 - t0;
+	s->t_show_ns += t2 - t1;
+	s->t_lights_ns += t3 - t2;
+	s->t_settle_ns += now_ns() - t3;
+	pthread_mutex_unlock(&s->mu);
 	return 0;
+}
+
+/*
+ * While the cameras expose a step: render the next step's backdrops ahead
+ * (bd_prepare), so that showing them costs a publication, not a render.
+ */
+struct ahead {
+	struct sequencer *s;
+	uint64_t id;            /* the step after the one being shot */
+};
+
+static void render_ahead(void *arg)
+{
+	struct ahead *a = arg;
+	struct sequencer *s = a->s;
+	struct plan_step nx;
+	struct vt_err err;
+	uint64_t t0 = now_ns();
+
+	if (!s->bd || a->id >= plan_total_steps(&s->plan) || is_marked(s->done, a->id))
+		return;
+	plan_step(&s->plan, a->id, s->rig.mon[RIG_BACK].width_px, s->rig.mon[RIG_BACK].height_px,
+		  s->rig.mon[RIG_BOTTOM].width_px, s->rig.mon[RIG_BOTTOM].height_px, &nx);
+	/* a failure here only means bd_show() renders it itself (and reports) */
+	if ((size_t)RIG_BACK < s->rig.n_monitors)
+		bd_prepare(s->bd, RIG_BACK, &nx.back, &err);
+	if ((size_t)RIG_BOTTOM < s->rig.n_monitors)
+		bd_prepare(s->bd, RIG_BOTTOM, &nx.bottom, &err);
+	pthread_mutex_lock(&s->mu);
+	s->t_ahead_ns += now_ns() - t0;
+	pthread_mutex_unlock(&s->mu);
 }
 
 /* Shoot the step's exposures on all its cameras into frame set `set`; then check the disk. */
 static int capture_step(struct sequencer *s, const struct plan_step *st, int set)
 {
+	struct ahead ahead = {s, st->id + 1};
 	const struct plan_stage_cfg *sc = &s->plan.stage[st->stage];
 	struct camera *cams[PLAN_MAX_CAMERAS];
 	struct vt_image dn[PLAN_MAX_CAMERAS];
@@ -648,10 +728,20 @@ static int capture_step(struct sequencer *s, const struct plan_step *st, int set
 	uint64_t t0 = now_ns();
 	int rc;
 
+	bool down;
+
 	for (size_t i = 0; i < sc->n_cameras; i++)
 		cams[i] = s->cam[sc->camera[i]];
-	for (size_t j = 0; j < n_exp; j++) {
+	/*
+	 * The bracket is shot up or down, starting at the end the cameras are
+	 * already set to: one exposure change fewer per step. Frames stay
+	 * indexed by bracket entry, so the merge does not see the order.
+	 */
+	down = n_exp > 1 && sc->n_cameras && cams[0] &&
+	       cams[0]->exposure_us == s->plan.bracket_us[n_exp - 1];
+	for (size_t jj = 0; jj < n_exp; jj++) {
 		struct dev_call c = {0};
+		size_t j = down ? n_exp - 1 - jj : jj;
 		double t_us = st->hdr ? s->plan.bracket_us[j] : s->plan.single_us;
 		for (size_t i = 0; i < sc->n_cameras; i++)
 			dn[i] = s->dn[set][sc->camera[i]][j];
@@ -663,6 +753,10 @@ static int capture_step(struct sequencer *s, const struct plan_step *st, int set
 		c.n_cams = sc->n_cameras;
 		c.exposure_us = t_us;
 		c.dn = dn;
+		if (jj == 0) {
+			c.idle = render_ahead;
+			c.idle_arg = &ahead;
+		}
 		rc = device_call(s, &c);
 		for (size_t i = 0; i < sc->n_cameras; i++)
 			s->dn[set][sc->camera[i]][j] = dn[i]; /* buffers allocated on first use */
@@ -685,50 +779,107 @@ static int capture_step(struct sequencer *s, const struct plan_step *st, int set
 	return 0;
 }
 
-/* Merge and write the step's captures from frame set `set` (writer thread). */
+/* One camera's share of write_step (on a par_for thread). */
+struct write_job {
+	struct sequencer *s;
+	const struct plan_step *st;
+	int set;
+	size_t n_exp;
+	int rc[PLAN_MAX_CAMERAS];
+	struct vt_err err[PLAN_MAX_CAMERAS];
+	uint64_t bytes[PLAN_MAX_CAMERAS];
+};
+
+static int write_camera(struct write_job *w, size_t i)
+{
+	struct sequencer *s = w->s;
+	const struct plan_step *st = w->st;
+	int cam = s->plan.stage[st->stage].camera[i];
+	struct hdr_exposure ex[PLAN_MAX_BRACKET];
+	struct vt_image rad = {0}, flags = {0};
+	struct vt_err *err = &w->err[i];
+	char dir[PATH_MAX], path[PATH_MAX + 64];
+	uint64_t b = 0;
+	double gain = pow(10.0, s->plan.gain_db / 20.0);
+	int rc;
+
+	for (size_t j = 0; j < w->n_exp; j++) {
+		ex[j].dn = &s->dn[w->set][cam][j];
+		ex[j].exposure_ms = (st->hdr ? s->plan.bracket_us[j] : s->plan.single_us) / 1000;
+		ex[j].gain = gain;
+	}
+	run_viewpoint_dir(s, st->pos, cam, dir, sizeof(dir));
+	if ((rc = hdr_merge(&s->rig.cam[cam], ex, w->n_exp, NULL, &rad, &flags, err)))
+		return rc;
+	/* a calibration writes the object-free reference of the same backdrop */
+	snprintf(path, sizeof(path), "%s/%s", dir, s->calib ? st->image.reference : st->image.file);
+	/* R, G, B and the merge's saturation flags (daemon/spool.h) */
+	rc = spool_write_capture(path, &rad, &flags, s->plan.tile_px, &b, err);
+	img_free(&rad);
+	img_free(&flags);
+	if (rc)
+		return rc;
+	w->bytes[i] += b;
+	if (s->plan.keep_raw && !s->calib)
+		for (size_t j = 0; j < w->n_exp; j++) {
+			snprintf(path, sizeof(path), "%s/%s.e%zu.exr", dir, st->stem, j);
+			if ((rc = spool_write_exr(path, &s->dn[w->set][cam][j], s->plan.tile_px, &b,
+						  err)))
+				return rc;
+			w->bytes[i] += b;
+		}
+	return 0;
+}
+
+static void write_range(void *ctx, size_t begin, size_t end, int thread)
+{
+	struct write_job *w = ctx;
+
+	(void)thread;
+	for (size_t i = begin; i < end; i++)
+		w->rc[i] = write_camera(w, i);
+}
+
+/*
+ * Merge and write the step's captures from frame set `set` (writer thread):
+ * the step's cameras side by side (their files' fsyncs overlap), the first
+ * failure in camera order reported.
+ */
 static int write_step(struct sequencer *s, const struct plan_step *st, int set, uint64_t *bytes,
 		      uint64_t *images, struct vt_err *err)
 {
 	const struct plan_stage_cfg *sc = &s->plan.stage[st->stage];
-	size_t n_exp = st->hdr ? s->plan.n_bracket : 1;
+	struct write_job *w = calloc(1, sizeof(*w));
 	uint64_t t0 = now_ns();
-	int rc;
+	int rc = 0;
 
-	for (size_t i = 0; i < sc->n_cameras; i++) {
-		int cam = sc->camera[i];
-		struct hdr_exposure ex[PLAN_MAX_BRACKET];
-		struct vt_image rad = {0};
-		char dir[PATH_MAX], path[PATH_MAX + 64];
-		uint64_t b = 0;
-		double gain = pow(10.0, s->plan.gain_db / 20.0);
-		for (size_t j = 0; j < n_exp; j++) {
-			ex[j].dn = &s->dn[set][cam][j];
-			ex[j].exposure_ms = (st->hdr ? s->plan.bracket_us[j] : s->plan.single_us) / 1000;
-			ex[j].gain = gain;
-		}
-		run_viewpoint_dir(s, st->pos, cam, dir, sizeof(dir));
-		if ((rc = af_mkdirs(dir, err)))
-			return rc;
-		if ((rc = hdr_merge(&s->rig.cam[cam], ex, n_exp, NULL, &rad, NULL, err)))
-			return rc;
-		/* a calibration writes the object-free reference of the same backdrop */
-		snprintf(path, sizeof(path), "%s/%s", dir,
-			 s->calib ? st->image.reference : st->image.file);
-		rc = spool_write_exr(path, &rad, s->plan.tile_px, &b, err);
-		img_free(&rad);
-		if (rc)
-			return rc;
-		*bytes += b;
-		(*images)++;
-		if (s->plan.keep_raw && !s->calib)
-			for (size_t j = 0; j < n_exp; j++) {
-				snprintf(path, sizeof(path), "%s/%s.e%zu.exr", dir, st->stem, j);
-				if ((rc = spool_write_exr(path, &s->dn[set][cam][j], s->plan.tile_px, &b,
-							  err)))
-					return rc;
-				*bytes += b;
-			}
+	if (!w)
+		return vt_errf(err, -ENOMEM, "writing step %s: out of memory", st->stem);
+	w->s = s;
+	w->st = st;
+	w->set = set;
+	w->n_exp = st->hdr ? s->plan.n_bracket : 1;
+	for (size_t i = 0; i < sc->n_cameras && !rc; i++) { /* folders first, one at a time */
+		char dir[PATH_MAX];
+		run_viewpoint_dir(s, st->pos, sc->camera[i], dir, sizeof(dir));
+		rc = af_mkdirs(dir, err);
 	}
+	if (!rc) {
+		par_for(sc->n_cameras, 1, (int)sc->n_cameras, write_range, w);
+		for (size_t i = 0; i < sc->n_cameras; i++) {
+			if (w->rc[i] && !rc) {
+				rc = w->rc[i];
+				*err = w->err[i];
+			}
+			if (!w->rc[i]) {
+				*bytes += w->bytes[i];
+				(*images)++;
+			}
+		}
+	}
+	free(w);
+	if (rc)
+		return rc;
 	pthread_mutex_lock(&s->mu);
 	s->t_write_ns += now_ns() - t0;
 	pthread_mutex_unlock(&s->mu);
@@ -839,7 +990,7 @@ static int finish_position(struct sequencer *s, size_t pos, struct vt_err *errp)
 	jr_put_u64(rec, pos);
 	if ((rc = jr_append(s->jr, JR_POSITION_DONE, rec, sizeof(rec), true, &err)))
 		vt_error("sequencer", "%s", err.msg);
-	s->pos_done[pos] = 1;
+	mark(s->pos_done, pos);
 	return rc;
 }
 
@@ -900,7 +1051,7 @@ static void *writer_main(void *arg)
 				rc = jr_append(s->jr, JR_STEP_DONE, rec, sizeof(rec), true, &err);
 			}
 			if (!rc) {
-				s->done[st.id] = 1;
+				mark(s->done, st.id);
 				pthread_mutex_lock(&s->mu);
 				s->steps_done++;
 				s->steps_done_here++;
@@ -909,7 +1060,7 @@ static void *writer_main(void *arg)
 				pthread_mutex_unlock(&s->mu);
 			}
 		}
-		if (!rc && st.k + 1 == s->plan.steps_per_position && !s->pos_done[st.pos])
+		if (!rc && st.k + 1 == s->plan.steps_per_position && !is_marked(s->pos_done, st.pos))
 			rc = finish_position(s, st.pos, &err);
 		if (rc)
 			vt_error("sequencer", "writing step %s of position %zu: %s", st.stem, st.pos,
@@ -989,6 +1140,11 @@ static int checkpoint(struct sequencer *s)
 			pthread_cond_wait(&s->cv, &s->mu);
 		s->want_pause = s->want_resume = false;
 		s->pause_reason[0] = 0;
+		if (s->rig_moved) {
+			/* moved by hand while paused: every turntable goes back to its step's angle */
+			s->table_known = s->arc_known = false;
+			s->rig_moved = false;
+		}
 		if (!s->want_abort)
 			set_state_locked(s, SEQ_RUNNING, "resumed by the operator");
 	}
@@ -1238,7 +1394,7 @@ static void *scan_thread(void *arg)
 		snprintf(s->step, sizeof(s->step), "%s", plan_stage_name(st.stage));
 		snprintf(s->substep, sizeof(s->substep), "%s", st.stem);
 		pthread_mutex_unlock(&s->mu);
-		if (!s->done[id]) {
+		if (!is_marked(s->done, id)) {
 			t0 = now_ns();
 			rc = apply_step(s, &st);
 			pthread_mutex_lock(&s->mu);
@@ -1259,7 +1415,7 @@ static void *scan_thread(void *arg)
 			s->t_steps_ns += now_ns() - t0;
 			s->steps_timed++;
 			pthread_mutex_unlock(&s->mu);
-		} else if (st.k + 1 == s->plan.steps_per_position && !s->pos_done[st.pos]) {
+		} else if (st.k + 1 == s->plan.steps_per_position && !is_marked(s->pos_done, st.pos)) {
 			if ((rc = writer_submit(s, &st, false, 0))) {
 				end_scan(s, SEQ_FAULTED, s->write_msg);
 				return NULL;
@@ -1329,6 +1485,10 @@ void seq_destroy(struct sequencer *s)
 	s->shutdown = true;
 	pthread_cond_broadcast(&s->cv);
 	pthread_mutex_unlock(&s->mu);
+	if (s->manual_started) {
+		pthread_join(s->manual, NULL);
+		s->manual_started = false;
+	}
 	join_finished(s);
 	close_devices(s);
 	for (size_t i = 0; i < s->n_ev; i++)
@@ -1360,8 +1520,8 @@ static void replay_cb(void *user, uint64_t seq, enum jr_type type, const void *p
 	(void)seq;
 	if (type == JR_STEP_DONE && len >= 20) {
 		uint64_t id = jr_get_u64(b);
-		if (id < plan_total_steps(&r->s->plan) && !r->s->done[id]) {
-			r->s->done[id] = 1;
+		if (id < plan_total_steps(&r->s->plan) && !is_marked(r->s->done, id)) {
+			mark(r->s->done, id);
 			r->steps++;
 			r->bytes += jr_get_u64(b + 8);
 			r->images += (uint64_t)b[16] | (uint64_t)b[17] << 8;
@@ -1369,7 +1529,7 @@ static void replay_cb(void *user, uint64_t seq, enum jr_type type, const void *p
 	} else if (type == JR_POSITION_DONE && len >= 8) {
 		uint64_t pos = jr_get_u64(b);
 		if (pos < r->s->plan.positions)
-			r->s->pos_done[pos] = 1;
+			mark(r->s->pos_done, pos);
 	} else if (type == JR_SCAN_END) {
 		r->ended = true;
 	}
@@ -1431,6 +1591,44 @@ static int remove_synced(const char *path, struct vt_err *err)
 	return af_sync_dir(path, err);
 }
 
+/* Whether two JSON files hold the same document. */
+static bool same_json_file(const char *a, const char *b)
+{
+	json_t *x = json_load_file(a, 0, NULL), *y = json_load_file(b, 0, NULL);
+	bool same = x && y && json_equal(x, y);
+
+	json_decref(x);
+	json_decref(y);
+	return same;
+}
+
+/*
+ * An unfinished calibration in s->ref_dir (a journal that has not ended)
+ * of the same plan and rig files: resumable, like a scan, rather than
+ * taken again from scratch. Its id into id.
+ */
+static bool calib_resumable(struct sequencer *s, const char *plan_path, const char *rig_path,
+			    char *id, size_t id_size)
+{
+	struct spool_scan cal[16];
+	char p[PATH_MAX + 32];
+	size_t n = spool_list_calibrations(s->cfg.spool_dir, cal, 16);
+
+	for (size_t i = 0; i < n; i++) {
+		if (strcmp(cal[i].plan, s->plan.name) || strcmp(cal[i].state, "unfinished"))
+			continue;
+		snprintf(p, sizeof(p), "%s/plan.json", s->ref_dir);
+		if (!same_json_file(p, plan_path))
+			return false;
+		snprintf(p, sizeof(p), "%s/rig.json", s->ref_dir);
+		if (!same_json_file(p, rig_path))
+			return false;
+		snprintf(id, id_size, "%s", cal[i].id);
+		return true;
+	}
+	return false;
+}
+
 /* seq_start and seq_calibrate: a new scan, a resumed one, or a calibration run. */
 static int start_run(struct sequencer *s, const char *plan, const char *resume_id, bool calib,
 		     char *id_out, struct vt_err *err)
@@ -1439,6 +1637,7 @@ static int start_run(struct sequencer *s, const char *plan, const char *resume_i
 	struct replay_ctx rc_ctx;
 	struct jr_replay_info info;
 	uint64_t total;
+	bool resume_calib = false;
 	int rc;
 
 	pthread_mutex_lock(&s->mu);
@@ -1447,7 +1646,15 @@ static int start_run(struct sequencer *s, const char *plan, const char *resume_i
 		return vt_errf(err, -EBUSY, "scan %s is %s; abort it first", s->scan_id,
 			       seq_state_name(s->state));
 	}
+	if (s->manual_busy) {
+		pthread_mutex_unlock(&s->mu);
+		return vt_errf(err, -EBUSY, "a manual move (rig.move / rig.home) is in progress");
+	}
 	pthread_mutex_unlock(&s->mu);
+	if (s->manual_started) {
+		pthread_join(s->manual, NULL);
+		s->manual_started = false;
+	}
 	join_finished(s);
 
 	if (resume_id) {
@@ -1498,7 +1705,15 @@ static int start_run(struct sequencer *s, const char *plan, const char *resume_i
 		err->msg[0] = 0;
 		s->no_refs = true;
 	}
-	if (calib) {
+	if (calib && calib_resumable(s, plan_path, rig_path, s->scan_id, sizeof(s->scan_id))) {
+		/* an interrupted calibration of the same plan and rig: on from its journal */
+		size_t n;
+		snprintf(s->scan_dir, sizeof(s->scan_dir), "%s", s->ref_dir);
+		resume_calib = true;
+		n = spool_remove_tmp(s->scan_dir);
+		vt_info("sequencer", "calibration %s: resuming from its journal%s", s->scan_id,
+			n ? " (partial files removed)" : "");
+	} else if (calib) {
 		char name[96];
 		snprintf(name, sizeof(name), "%s-calibration", s->plan.name);
 		spool_new_id(name, s->scan_id, sizeof(s->scan_id));
@@ -1551,7 +1766,7 @@ static int start_run(struct sequencer *s, const char *plan, const char *resume_i
 	memset(&rc_ctx, 0, sizeof(rc_ctx));
 	rc_ctx.s = s;
 	snprintf(jpath, sizeof(jpath), "%s/journal", s->scan_dir);
-	if (resume_id && access(jpath, F_OK) != 0) {
+	if ((resume_id || resume_calib) && access(jpath, F_OK) != 0) {
 		join_finished(s);
 		return vt_errf(err, -VT_EMISSING, "scan %s: no journal at %s", resume_id, jpath);
 	}
@@ -1563,7 +1778,7 @@ static int start_run(struct sequencer *s, const char *plan, const char *resume_i
 		join_finished(s);
 		return vt_errf(err, -VT_ERANGE, "scan %s has already ended", s->scan_id);
 	}
-	if (!resume_id) {
+	if (!resume_id && !resume_calib) {
 		json_t *o = json_pack("{s:s, s:s, s:I, s:I}", "scan_id", s->scan_id, "plan",
 				      s->plan.name, "total_steps", (json_int_t)total, "images",
 				      (json_int_t)plan_total_images(&s->plan));
@@ -1582,6 +1797,7 @@ static int start_run(struct sequencer *s, const char *plan, const char *resume_i
 
 	pthread_mutex_lock(&s->mu);
 	s->want_abort = s->want_pause = s->want_resume = false;
+	s->rig_moved = false; /* the scan homes the turntables first */
 	snprintf(s->plan_name, sizeof(s->plan_name), "%s", s->plan.name);
 	s->positions = s->plan.positions;
 	s->position = 0;
@@ -1594,6 +1810,7 @@ static int start_run(struct sequencer *s, const char *plan, const char *resume_i
 	s->bytes_written = rc_ctx.bytes;
 	s->t_start_ns = now_ns();
 	s->t_steps_ns = s->t_apply_ns = s->t_capture_ns = s->t_write_ns = 0;
+	s->t_move_ns = s->t_show_ns = s->t_lights_ns = s->t_settle_ns = s->t_ahead_ns = 0;
 	s->step[0] = s->substep[0] = s->pause_reason[0] = 0;
 	s->fault_active = false;
 	json_decref(s->last_fault);
@@ -1611,6 +1828,128 @@ static int start_run(struct sequencer *s, const char *plan, const char *resume_i
 	}
 	s->thread_started = true;
 	return 0;
+}
+
+/* ---- manual moves (rig.move, rig.home) ---- */
+
+static void *manual_main(void *arg)
+{
+	struct sequencer *s = arg;
+	struct vt_err err = {{0}};
+	bool home;
+	int which, rc = 0;
+	double deg;
+
+	pthread_mutex_lock(&s->mu);
+	home = s->manual_home;
+	which = s->manual_which;
+	deg = s->manual_deg;
+	pthread_mutex_unlock(&s->mu);
+	for (int i = 0; i < 2 && !rc; i++) {
+		const struct rig_turntable *r = i ? &s->rig.light_tt : &s->rig.object_tt;
+		if (which >= 0 && i != which)
+			continue;
+		if (!s->tt[i]) {
+			struct turntable *t = NULL;
+			rc = tt_open(i ? "lights" : "object", r, (int)s->cfg.device_timeout_ms, &t,
+				     &err);
+			pthread_mutex_lock(&s->mu);
+			s->tt[i] = t;
+			pthread_mutex_unlock(&s->mu);
+			if (rc)
+				break;
+		} else if (!s->tt[i]->st.connected && (rc = tt_poll(s->tt[i], &err))) {
+			break;
+		}
+		rc = home ? tt_home(s->tt[i], HOME_TIMEOUT_MS, &err)
+			  : tt_move(s->tt[i], deg, MOVE_TIMEOUT_MS, &err);
+	}
+	snapshot(s);
+	vt_info("sequencer", "manual %s of %s: %s", home ? "homing" : "move",
+		which < 0 ? "both turntables" : which ? "the light arc" : "the object turntable",
+		rc ? err.msg : "done");
+	pthread_mutex_lock(&s->mu);
+	{
+		json_t *p = json_pack("{s:s, s:s, s:b, s:s}", "action", home ? "home" : "move",
+				      "turntable", which < 0 ? "both" : which ? "lights" : "object",
+				      "ok", rc == 0, "message", rc ? err.msg : "");
+		for (int i = 0; i < 2; i++)
+			if (s->tt[i] && (which < 0 || i == which))
+				json_object_set_new(p, i ? "lights_deg" : "object_deg",
+						    json_real(s->tt[i]->st.position_deg));
+		emit_locked(s, CTRL_EV_RIG, "rig.move_done", p);
+	}
+	s->rig_moved = true;
+	s->manual_busy = false;
+	pthread_mutex_unlock(&s->mu);
+	wake(s);
+	return NULL;
+}
+
+/* Whether the rig may be moved by hand now (under mu): no scan thread using it. */
+static int manual_allowed_locked(struct sequencer *s, struct vt_err *err)
+{
+	if (s->manual_busy)
+		return vt_errf(err, -EBUSY, "a manual move is still in progress");
+	if (s->state == SEQ_HOMING || s->state == SEQ_RUNNING)
+		return vt_errf(err, -EBUSY, "scan %s is %s: pause it first (scanctl pause)",
+			       s->scan_id, seq_state_name(s->state));
+	if (s->state == SEQ_PAUSED && s->fault_active)
+		return vt_errf(err, -EBUSY,
+			       "scan %s is paused by a fault (%s) and probes the devices; "
+			       "abort it or wait until the fault clears and pause it",
+			       s->scan_id, s->pause_reason);
+	return 0;
+}
+
+static int manual_start(struct sequencer *s, bool home, int which, double deg,
+			struct vt_err *err)
+{
+	int rc;
+
+	if (which < -1 || which > 1 || (!home && which < 0))
+		return vt_errf(err, -VT_ERANGE, "no such turntable");
+	if (!home && !(fabs(deg) <= 36000))
+		return vt_errf(err, -VT_ERANGE, "target %g deg is out of range (|deg| <= 36000)", deg);
+	pthread_mutex_lock(&s->mu);
+	rc = manual_allowed_locked(s, err);
+	pthread_mutex_unlock(&s->mu);
+	if (rc)
+		return rc;
+	if (s->manual_started) { /* the previous move has finished: reap it */
+		pthread_join(s->manual, NULL);
+		s->manual_started = false;
+	}
+	if (!s->thread_started && !active_state(s->state)) {
+		/* no scan: the turntables come from the daemon's rig file */
+		bool need = (which <= 0 && !s->tt[0]) || (which != 0 && !s->tt[1]);
+		if (need && (rc = rig_load(s->cfg.rig, &s->rig, err)))
+			return rc;
+	}
+	pthread_mutex_lock(&s->mu);
+	s->manual_home = home;
+	s->manual_which = which;
+	s->manual_deg = deg;
+	s->manual_busy = true;
+	pthread_mutex_unlock(&s->mu);
+	if (pthread_create(&s->manual, NULL, manual_main, s)) {
+		pthread_mutex_lock(&s->mu);
+		s->manual_busy = false;
+		pthread_mutex_unlock(&s->mu);
+		return vt_errf(err, -EAGAIN, "cannot start the move thread");
+	}
+	s->manual_started = true;
+	return 0;
+}
+
+int seq_rig_move(struct sequencer *s, int turntable, double deg, struct vt_err *err)
+{
+	return manual_start(s, false, turntable, deg, err);
+}
+
+int seq_rig_home(struct sequencer *s, int turntable, struct vt_err *err)
+{
+	return manual_start(s, true, turntable, 0, err);
 }
 
 int seq_start(struct sequencer *s, const char *plan, const char *resume_id, char *id_out,
@@ -1637,6 +1976,16 @@ int seq_resume_unfinished(struct sequencer *s, struct vt_err *err)
 	for (size_t i = 0; i < n; i++)
 		if (!strcmp(scans[i].state, "unfinished")) {
 			int rc = seq_start(s, NULL, scans[i].id, NULL, err);
+			return rc ? rc : 1;
+		}
+	/* an interrupted calibration: its own copy of the plan resumes it */
+	n = spool_list_calibrations(s->cfg.spool_dir, scans, 64);
+	for (size_t i = 0; i < n; i++)
+		if (!strcmp(scans[i].state, "unfinished")) {
+			char plan[PATH_MAX + 160];
+			snprintf(plan, sizeof(plan), "%s/references/%s/plan.json", s->cfg.spool_dir,
+				 scans[i].plan);
+			int rc = seq_calibrate(s, plan, NULL, NULL, 0, err);
 			return rc ? rc : 1;
 		}
 	return 0;
@@ -1667,6 +2016,8 @@ int seq_resume(struct sequencer *s, struct vt_err *err)
 	if (s->state != SEQ_PAUSED && !(s->want_pause && s->state == SEQ_RUNNING))
 		rc = vt_errf(err, -VT_ERANGE, "the scan is not paused (state %s)",
 			     seq_state_name(s->state));
+	else if (s->manual_busy)
+		rc = vt_errf(err, -EBUSY, "a manual move is in progress; resume when it is done");
 	else {
 		s->want_resume = true;
 		if (!s->fault_active)
@@ -1750,9 +2101,13 @@ json_t *seq_status_json(struct sequencer *s)
 	json_object_set_new(o, "last_fault", s->last_fault ? json_deep_copy(s->last_fault)
 							   : json_null());
 	json_object_set_new(o, "time_s",
-			    json_pack("{s:f, s:f, s:f, s:f}", "steps", s->t_steps_ns / 1e9, "rig_state",
-				      s->t_apply_ns / 1e9, "capture", s->t_capture_ns / 1e9,
-				      "merge_write", s->t_write_ns / 1e9));
+			    json_pack("{s:f, s:f, s:f, s:f, s:{s:f, s:f, s:f, s:f}, s:f}", "steps",
+				      s->t_steps_ns / 1e9, "rig_state", s->t_apply_ns / 1e9,
+				      "capture", s->t_capture_ns / 1e9, "merge_write",
+				      s->t_write_ns / 1e9, "rig_state_parts", "motion",
+				      s->t_move_ns / 1e9, "backdrop", s->t_show_ns / 1e9, "lights",
+				      s->t_lights_ns / 1e9, "display_and_warmup",
+				      s->t_settle_ns / 1e9, "backdrop_ahead", s->t_ahead_ns / 1e9));
 	pthread_mutex_unlock(&s->mu);
 	return o;
 }
@@ -1792,13 +2147,14 @@ json_t *seq_rig_json(struct sequencer *s)
 	for (size_t c = 0; c < s->snap.n_cams; c++) {
 		const struct cam_status *cs = &s->snap.cam[c];
 		json_array_append_new(
-			cams, json_pack("{s:i, s:s, s:b, s:I, s:I, s:I, s:I, s:I}", "index", (int)c,
-					"serial", s->snap.serial[c], "connected",
+			cams, json_pack("{s:i, s:s, s:b, s:I, s:I, s:I, s:I, s:I, s:{s:f, s:f, s:f}}",
+					"index", (int)c, "serial", s->snap.serial[c], "connected",
 					s->snap.have_cam[c] && cs->connected, "frames",
 					(json_int_t)cs->frames, "retries", (json_int_t)cs->retries,
 					"timeouts", (json_int_t)cs->timeouts, "bad_buffers",
 					(json_int_t)cs->bad_buffers, "reconnects",
-					(json_int_t)cs->reconnects));
+					(json_int_t)cs->reconnects, "time_s", "set_exposure",
+					cs->t_set_s, "trigger", cs->t_trigger_s, "wait", cs->t_wait_s));
 	}
 	json_object_set_new(o, "cameras", cams);
 	pthread_mutex_unlock(&s->mu);

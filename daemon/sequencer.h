@@ -95,6 +95,20 @@ int seq_pause(struct sequencer *s, const char *why, struct vt_err *err);
 int seq_resume(struct sequencer *s, struct vt_err *err);
 int seq_abort(struct sequencer *s, struct vt_err *err);
 
+/*
+ * Move a turntable by hand (rig.move; 0 object, 1 light arc) to deg
+ * (unwrapped), or home one (rig.home; -1 both). Allowed when no scan runs
+ * or while one is paused by the operator (not by a fault: the sequencer is
+ * probing the devices then); the scan's next step drives every turntable
+ * back to its own angle. Asynchronous: returns once the move has started on
+ * its own thread; its end is the event "rig.move_done" (CTRL_EV_RIG, params
+ * action, turntable, ok, message, object_deg / lights_deg). -EBUSY while a
+ * scan runs or another move is in progress, -VT_ERANGE for a bad argument.
+ * A scan cannot start, and a pause cannot be resumed, until the move is done.
+ */
+int seq_rig_move(struct sequencer *s, int turntable, double deg, struct vt_err *err);
+int seq_rig_home(struct sequencer *s, int turntable, struct vt_err *err);
+
 enum seq_state seq_get_state(struct sequencer *s);
 /* The scan's status (proto/schema.md "scan.status"); caller owns. */
 json_t *seq_status_json(struct sequencer *s);

@@ -104,14 +104,57 @@ int spool_write_exr(const char *path, const struct vt_image *img, size_t tile_px
 	return 0;
 }
 
+int spool_write_capture(const char *path, const struct vt_image *rad,
+			const struct vt_image *flags, size_t tile_px, uint64_t *bytes,
+			struct vt_err *err)
+{
+	static const char *const names[4] = {"R", "G", "B", "flags"};
+	struct exrio_write_opts o;
+	struct vt_image out = {0};
+	struct stat st;
+	size_t n;
+	int rc;
+
+	if (!flags || !flags->data)
+		return spool_write_exr(path, rad, tile_px, bytes, err);
+	if (rad->channels != 3 || flags->channels != 1 || flags->width != rad->width ||
+	    flags->height != rad->height)
+		return vt_errf(err, -VT_ERANGE, "%s: flags %zux%zux%zu do not match radiance %zux%zux%zu",
+			       path, flags->width, flags->height, flags->channels, rad->width,
+			       rad->height, rad->channels);
+	if ((rc = img_alloc(&out, rad->width, rad->height, 4, err)))
+		return rc;
+	n = rad->width * rad->height;
+	for (size_t i = 0; i < n; i++) {
+		out.data[4 * i] = rad->data[3 * i];
+		out.data[4 * i + 1] = rad->data[3 * i + 1];
+		out.data[4 * i + 2] = rad->data[3 * i + 2];
+		out.data[4 * i + 3] = flags->data[i];
+	}
+	memset(&o, 0, sizeof(o));
+	o.tiled = true;
+	o.tile_w = o.tile_h = tile_px;
+	o.half = true;
+	o.compression = EXRIO_ZIP;
+	rc = exrio_write(path, &out, names, &o, err);
+	img_free(&out);
+	if (rc)
+		return rc;
+	if (bytes)
+		*bytes = stat(path, &st) == 0 ? (uint64_t)st.st_size : 0;
+	return 0;
+}
+
 struct list_ctx {
 	struct spool_scan *s;
+	bool take_id;           /* the id from the journal (calibrations), not the folder */
 };
 
 static void list_cb(void *user, uint64_t seq, enum jr_type type, const void *payload,
 		    size_t len)
 {
 	struct spool_scan *s = ((struct list_ctx *)user)->s;
+	bool take_id = ((struct list_ctx *)user)->take_id;
 
 	(void)seq;
 	if (type == JR_STEP_DONE)
@@ -125,6 +168,9 @@ static void list_cb(void *user, uint64_t seq, enum jr_type type, const void *pay
 			v = json_object_get(doc, "total_steps");
 			if (json_is_integer(v))
 				s->steps_total = (uint64_t)json_integer_value(v);
+			v = json_object_get(doc, "scan_id");
+			if (take_id && json_is_string(v))
+				snprintf(s->id, sizeof(s->id), "%s", json_string_value(v));
 		}
 		if (doc && type == JR_SCAN_END) {
 			json_t *v = json_object_get(doc, "state");
@@ -160,8 +206,45 @@ size_t spool_list(const char *root, struct spool_scan *out, size_t max)
 		snprintf(out[n].id, sizeof(out[n].id), "%s", e->d_name);
 		snprintf(out[n].state, sizeof(out[n].state), "unfinished");
 		ctx.s = &out[n];
+		ctx.take_id = false;
 		if (jr_scan(path, list_cb, &ctx, NULL, NULL) == 0)
 			n++;
+	}
+	closedir(d);
+	qsort(out, n, sizeof(*out), cmp_desc);
+	return n;
+}
+
+size_t spool_list_calibrations(const char *root, struct spool_scan *out, size_t max)
+{
+	char dir[PATH_MAX];
+	DIR *d;
+	struct dirent *e;
+	size_t n = 0;
+
+	snprintf(dir, sizeof(dir), "%s/references", root);
+	if (!(d = opendir(dir)))
+		return 0;
+	while ((e = readdir(d)) != NULL && n < max) {
+		char path[PATH_MAX + 300];
+		struct list_ctx ctx;
+		if (!spool_id_ok(e->d_name))
+			continue;
+		snprintf(path, sizeof(path), "%s/%s/journal", dir, e->d_name);
+		if (access(path, R_OK) != 0)
+			continue;
+		memset(&out[n], 0, sizeof(out[n]));
+		snprintf(out[n].plan, sizeof(out[n].plan), "%s", e->d_name);
+		snprintf(out[n].state, sizeof(out[n].state), "unfinished");
+		ctx.s = &out[n];
+		ctx.take_id = true;
+		if (jr_scan(path, list_cb, &ctx, NULL, NULL) == 0) {
+			/* the folder is the plan's: its name wins over the journal's */
+			snprintf(out[n].plan, sizeof(out[n].plan), "%s", e->d_name);
+			if (!out[n].id[0])
+				snprintf(out[n].id, sizeof(out[n].id), "%s-calibration", e->d_name);
+			n++;
+		}
 	}
 	closedir(d);
 	qsort(out, n, sizeof(*out), cmp_desc);

@@ -35,6 +35,17 @@ long long spool_free_mb(const char *path);
 /* Write a radiance image as tiled half-float RGB EXR atomically; bytes written into *bytes. */
 int spool_write_exr(const char *path, const struct vt_image *img, size_t tile_px,
 		    uint64_t *bytes, struct vt_err *err);
+/*
+ * The same with the HDR merge's per-pixel flags (W x H x 1, workers/hdr.h)
+ * as a fourth half channel named "flags" beside R, G, B: the value is the
+ * OR of HDR_SATURATED (1: saturated in every exposure, radiance a lower
+ * bound) and HDR_DARK (2: dark in every exposure, from the longest alone),
+ * 0 for a good pixel; exact in half. Readers of R, G, B by name are
+ * unaffected (the capture format: lib/capture_set.h).
+ */
+int spool_write_capture(const char *path, const struct vt_image *rad,
+			const struct vt_image *flags, size_t tile_px, uint64_t *bytes,
+			struct vt_err *err);
 
 /* One scan found in the spool root. */
 struct spool_scan {
@@ -48,5 +59,12 @@ struct spool_scan {
  * count. Reads each journal (read-only replay).
  */
 size_t spool_list(const char *root, struct spool_scan *out, size_t max);
+/*
+ * The calibration runs under <root>/references/<plan>/ the same way: id is
+ * the calibration's id from its journal, plan the folder's name, state
+ * "done" (references.json written), "aborted" or "unfinished" (resumable:
+ * the next `scan.calibrate` of the same plan, or a restart, resumes it).
+ */
+size_t spool_list_calibrations(const char *root, struct spool_scan *out, size_t max);
 
 #endif

@@ -62,8 +62,10 @@ void bd_close(struct backdrop *bd)
 	if (!bd)
 		return;
 	bd->ops->close(bd);
-	for (size_t m = 0; m < RIG_MAX_MONITORS; m++)
+	for (size_t m = 0; m < RIG_MAX_MONITORS; m++) {
 		img_free(&bd->frame[m]);
+		img_free(&bd->next[m]);
+	}
 	free(bd);
 }
 
@@ -97,8 +99,14 @@ int bd_show(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err
 		return vt_errf(err, -VT_ERANGE, "backdrop: no monitor %d", m);
 	if (bd->have_shown[m] && bd_same_pattern(&bd->shown[m], pat))
 		return 0;
-	if ((rc = pat_render_into(pat, &bd->frame[m], err)))
+	if (bd->have_next[m] && bd_same_pattern(&bd->next_pat[m], pat)) {
+		struct vt_image t = bd->frame[m]; /* rendered ahead: swap it in */
+		bd->frame[m] = bd->next[m];
+		bd->next[m] = t;
+		bd->have_next[m] = false;
+	} else if ((rc = pat_render_into(pat, &bd->frame[m], err))) {
 		return vt_err_prefix(err, rc, "backdrop %s", bd->mon[m].name);
+	}
 	/* a failed publication leaves the panel in an unknown state */
 	bd->have_shown[m] = false;
 	if ((rc = bd->ops->publish(bd, m, &bd->frame[m], err)))
@@ -106,6 +114,26 @@ int bd_show(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err
 	bd->shown[m] = *pat;
 	bd->have_shown[m] = true;
 	bd->frames++;
+	return 0;
+}
+
+int bd_prepare(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err *err)
+{
+	int rc;
+
+	if (m < 0 || (size_t)m >= bd->n_monitors)
+		return vt_errf(err, -VT_ERANGE, "backdrop: no monitor %d", m);
+	if ((bd->have_shown[m] && bd_same_pattern(&bd->shown[m], pat)) ||
+	    (bd->have_next[m] && bd_same_pattern(&bd->next_pat[m], pat)))
+		return 0;
+	bd->have_next[m] = false;
+	if (!bd->next[m].data &&
+	    (rc = img_alloc(&bd->next[m], bd->mon[m].width_px, bd->mon[m].height_px, 3, err)))
+		return rc;
+	if ((rc = pat_render_into(pat, &bd->next[m], err)))
+		return vt_err_prefix(err, rc, "backdrop %s", bd->mon[m].name);
+	bd->next_pat[m] = *pat;
+	bd->have_next[m] = true;
 	return 0;
 }
 

@@ -45,6 +45,9 @@ struct backdrop {
 	struct vt_image frame[RIG_MAX_MONITORS];   /* render buffers, monitor size x 3 */
 	struct pattern shown[RIG_MAX_MONITORS];    /* last pattern published */
 	bool have_shown[RIG_MAX_MONITORS];
+	struct vt_image next[RIG_MAX_MONITORS];    /* rendered ahead (bd_prepare) */
+	struct pattern next_pat[RIG_MAX_MONITORS];
+	bool have_next[RIG_MAX_MONITORS];
 	uint64_t latency_ns[RIG_MAX_MONITORS];     /* publication to light */
 	uint64_t visible_at_ns[RIG_MAX_MONITORS];  /* when the last frame is on the glass */
 	unsigned long frames;                      /* frames published */
@@ -61,6 +64,13 @@ void bd_close(struct backdrop *bd);
 
 /* Show pat on monitor m (RIG_BACK, RIG_BOTTOM). Image patterns are not supported. */
 int bd_show(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err *err);
+/*
+ * Render pat for monitor m ahead of time (e.g. while the cameras expose the
+ * current step), so that a later bd_show() of the same pattern only
+ * publishes it. One pattern ahead per monitor; a pattern already shown or
+ * prepared costs nothing.
+ */
+int bd_prepare(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err *err);
 /* Sleep until every published frame is visible; returns the ns waited. */
 uint64_t bd_wait_visible(struct backdrop *bd);
 /* Whether two patterns show the same thing. */

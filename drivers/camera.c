@@ -1,11 +1,23 @@
 #include "drivers/camera.h"
 
 #include <errno.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #include "lib/log.h"
+
+static double mono_s(void)
+{
+	struct timespec ts;
+
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + ts.tv_nsec / 1e9;
+}
+
+static void worker_stop(struct camera *c);
 
 static const struct cam_ops *const backends[] = {&cam_aravis_ops};
 
@@ -39,6 +51,7 @@ void cam_close(struct camera *c)
 {
 	if (!c)
 		return;
+	worker_stop(c);
 	c->ops->close(c);
 	free(c);
 }
@@ -68,58 +81,193 @@ static int frame_timeout(const struct camera *c, double exposure_us)
 	return c->frame_timeout_ms + (int)(exposure_us / 1000.0) + 1;
 }
 
+/* One camera: exposure, trigger, frame (with re-triggers). Runs on the camera's thread. */
+static int capture_one(struct camera *c, double exposure_us, struct vt_image *dn,
+		       int max_retries, struct vt_err *err)
+{
+	double t0;
+	int rc;
+
+	if (!c->st.connected)
+		return vt_errf(err, -ENODEV, "camera %s (%d): not connected", c->rig.serial,
+			       c->index);
+	if (c->exposure_us != exposure_us) {
+		t0 = mono_s();
+		rc = c->ops->set_exposure(c, exposure_us, err);
+		c->st.t_set_s += mono_s() - t0;
+		if (rc)
+			return rc;
+		c->exposure_us = exposure_us;
+	}
+	if (!dn->data && (rc = img_alloc(dn, c->rig.width, c->rig.height, 3, err)))
+		return rc;
+	t0 = mono_s();
+	rc = c->ops->trigger(c, err);
+	c->st.t_trigger_s += mono_s() - t0;
+	if (rc)
+		return rc;
+	for (int attempt = 0;; attempt++) {
+		t0 = mono_s();
+		rc = c->ops->wait(c, frame_timeout(c, exposure_us), dn, err);
+		c->st.t_wait_s += mono_s() - t0;
+		if (rc == 0) {
+			c->st.frames++;
+			return 0;
+		}
+		if (rc == -VT_ETIMEOUT)
+			c->st.timeouts++;
+		else if (rc == -VT_EDEVICE)
+			c->st.bad_buffers++;
+		else
+			return rc;
+		if (attempt >= max_retries) {
+			/* frames that never come: the stream may be lost; reconnect later */
+			c->ops->close(c);
+			c->st.connected = false;
+			return vt_err_prefix(err, rc == -VT_ETIMEOUT ? -ENODEV : rc,
+					     "camera %s (%d): gave up after %d retries",
+					     c->rig.serial, c->index, attempt);
+		}
+		c->st.retries++;
+		vt_debug("camera", "%s: %s; re-triggering", c->rig.serial, err ? err->msg : "");
+		t0 = mono_s();
+		rc = c->ops->trigger(c, err);
+		c->st.t_trigger_s += mono_s() - t0;
+		if (rc)
+			return rc;
+	}
+}
+
+/* A camera's capture thread and its one job slot. */
+struct cam_worker {
+	pthread_t thread;
+	pthread_mutex_t mu;
+	pthread_cond_t cv;
+	bool busy, quit;
+	struct camera *c;
+	double exposure_us;
+	struct vt_image *dn;
+	int max_retries, rc;
+	struct vt_err err;
+};
+
+static void *worker_main(void *arg)
+{
+	struct cam_worker *w = arg;
+
+	pthread_mutex_lock(&w->mu);
+	for (;;) {
+		while (!w->busy && !w->quit)
+			pthread_cond_wait(&w->cv, &w->mu);
+		if (!w->busy)
+			break;
+		pthread_mutex_unlock(&w->mu);
+		w->err.msg[0] = 0;
+		int rc = capture_one(w->c, w->exposure_us, w->dn, w->max_retries, &w->err);
+		pthread_mutex_lock(&w->mu);
+		w->rc = rc;
+		w->busy = false;
+		pthread_cond_broadcast(&w->cv);
+	}
+	pthread_mutex_unlock(&w->mu);
+	return NULL;
+}
+
+static struct cam_worker *worker_get(struct camera *c)
+{
+	struct cam_worker *w = c->worker;
+
+	if (w)
+		return w;
+	w = calloc(1, sizeof(*w));
+	if (!w)
+		return NULL;
+	w->c = c;
+	pthread_mutex_init(&w->mu, NULL);
+	pthread_cond_init(&w->cv, NULL);
+	if (pthread_create(&w->thread, NULL, worker_main, w)) {
+		pthread_mutex_destroy(&w->mu);
+		pthread_cond_destroy(&w->cv);
+		free(w);
+		return NULL;
+	}
+	c->worker = w;
+	return w;
+}
+
+static void worker_stop(struct camera *c)
+{
+	struct cam_worker *w = c->worker;
+
+	if (!w)
+		return;
+	pthread_mutex_lock(&w->mu);
+	while (w->busy)
+		pthread_cond_wait(&w->cv, &w->mu);
+	w->quit = true;
+	pthread_cond_broadcast(&w->cv);
+	pthread_mutex_unlock(&w->mu);
+	pthread_join(w->thread, NULL);
+	pthread_mutex_destroy(&w->mu);
+	pthread_cond_destroy(&w->cv);
+	free(w);
+	c->worker = NULL;
+}
+
 int cam_capture_all(struct camera *const *cams, size_t n, double exposure_us,
 		    struct vt_image *dn, int max_retries, struct vt_err *err)
 {
-	int rc;
+	return cam_capture_all_idle(cams, n, exposure_us, dn, max_retries, NULL, NULL, err);
+}
 
-	for (size_t i = 0; i < n; i++) {
-		struct camera *c = cams[i];
-		if (!c->st.connected)
-			return vt_errf(err, -ENODEV, "camera %s (%d): not connected", c->rig.serial,
-				       c->index);
-		if (c->exposure_us != exposure_us) {
-			if ((rc = c->ops->set_exposure(c, exposure_us, err)))
-				return rc;
-			c->exposure_us = exposure_us;
-		}
-		if (!dn[i].data &&
-		    (rc = img_alloc(&dn[i], c->rig.width, c->rig.height, 3, err)))
-			return rc;
-	}
-	/* all cameras of a step are triggered together, then collected */
+int cam_capture_all_idle(struct camera *const *cams, size_t n, double exposure_us,
+			 struct vt_image *dn, int max_retries, void (*idle)(void *arg),
+			 void *arg, struct vt_err *err)
+{
+	struct cam_worker *w[RIG_MAX_CAMERAS] = {NULL};
+	int rc = 0;
+
+	if (n > RIG_MAX_CAMERAS)
+		return vt_errf(err, -VT_ERANGE, "cameras: %zu at once, at most %d", n,
+			       RIG_MAX_CAMERAS);
 	for (size_t i = 0; i < n; i++)
-		if ((rc = cams[i]->ops->trigger(cams[i], err)))
-			return rc;
-	for (size_t i = 0; i < n; i++) {
-		struct camera *c = cams[i];
-		for (int attempt = 0;; attempt++) {
-			rc = c->ops->wait(c, frame_timeout(c, exposure_us), &dn[i], err);
-			if (rc == 0) {
-				c->st.frames++;
-				break;
-			}
-			if (rc == -VT_ETIMEOUT)
-				c->st.timeouts++;
-			else if (rc == -VT_EDEVICE)
-				c->st.bad_buffers++;
-			else
-				return rc;
-			if (attempt >= max_retries) {
-				/* frames that never come: the stream may be lost; reconnect later */
-				c->ops->close(c);
-				c->st.connected = false;
-				return vt_err_prefix(err, rc == -VT_ETIMEOUT ? -ENODEV : rc,
-						     "camera %s (%d): gave up after %d retries",
-						     c->rig.serial, c->index, attempt);
-			}
-			c->st.retries++;
-			vt_debug("camera", "%s: %s; re-triggering", c->rig.serial, err ? err->msg : "");
-			if ((rc = c->ops->trigger(c, err)))
-				return rc;
-		}
+		if (!cams[i]->st.connected)
+			return vt_errf(err, -ENODEV, "camera %s (%d): not connected",
+				       cams[i]->rig.serial, cams[i]->index);
+	if (n == 1) {
+		if (idle)
+			idle(arg); /* before: capture_one blocks until the frame is in */
+		return capture_one(cams[0], exposure_us, &dn[0], max_retries, err);
 	}
-	return 0;
+	/* all cameras of a step are triggered together, each on its own thread */
+	for (size_t i = 0; i < n; i++) {
+		if (!(w[i] = worker_get(cams[i])))
+			return vt_errf(err, -EAGAIN, "camera %s (%d): cannot start its capture thread",
+				       cams[i]->rig.serial, cams[i]->index);
+	}
+	for (size_t i = 0; i < n; i++) {
+		pthread_mutex_lock(&w[i]->mu);
+		w[i]->exposure_us = exposure_us;
+		w[i]->dn = &dn[i];
+		w[i]->max_retries = max_retries;
+		w[i]->busy = true;
+		pthread_cond_broadcast(&w[i]->cv);
+		pthread_mutex_unlock(&w[i]->mu);
+	}
+	if (idle)
+		idle(arg);
+	for (size_t i = 0; i < n; i++) {
+		pthread_mutex_lock(&w[i]->mu);
+		while (w[i]->busy)
+			pthread_cond_wait(&w[i]->cv, &w[i]->mu);
+		if (w[i]->rc && !rc) {
+			rc = w[i]->rc;
+			if (err)
+				*err = w[i]->err;
+		}
+		pthread_mutex_unlock(&w[i]->mu);
+	}
+	return rc;
 }
 
 static inline float at(const float *raw, size_t w, size_t h, long x, long y)

@@ -13,8 +13,9 @@
  * reconnect can fail for a few seconds and is simply retried).
  *
  * Aravis starts threads: cameras are opened only after scannerd forked its
- * workers (scannerd_main.c). Not thread-safe per camera; different cameras
- * may be used from one thread together (cam_capture_all).
+ * workers (scannerd_main.c). Not thread-safe per camera: one caller thread
+ * at a time drives a set of cameras (cam_capture_all, which hands each
+ * camera to its own capture thread and waits for them).
  */
 #ifndef VT_CAMERA_H
 #define VT_CAMERA_H
@@ -33,6 +34,8 @@ struct cam_status {
 	unsigned long timeouts;     /* frames that never came */
 	unsigned long bad_buffers;  /* frames with missing packets or wrong size */
 	unsigned long reconnects;   /* found again after vanishing */
+	/* where capture time goes (seconds, summed): exposure writes, triggers, frame waits */
+	double t_set_s, t_trigger_s, t_wait_s;
 };
 
 struct camera;
@@ -56,6 +59,7 @@ struct camera {
 	int frame_timeout_ms;       /* beyond the exposure */
 	struct cam_status st;
 	void *priv;
+	void *worker;               /* capture thread of cam_capture_all (camera.c) */
 };
 
 /*
@@ -74,10 +78,22 @@ int cam_reconnect(struct camera *c, struct vt_err *err);
  * differs, trigger every camera, then collect every frame into dn[i]
  * (allocated here if empty, else reused; W x H x 3 DN). A timed-out or
  * damaged frame is re-triggered on its camera alone, up to max_retries
- * times. On failure err names the camera.
+ * times. On failure err names the camera (the first failing one in order).
+ * With n > 1 every camera runs set-exposure, trigger and frame wait on its
+ * own capture thread (started on first use, joined by cam_close), so the
+ * network round trips of the cameras overlap instead of adding up; the
+ * caller's thread only waits for all of them.
  */
 int cam_capture_all(struct camera *const *cams, size_t n, double exposure_us,
 		    struct vt_image *dn, int max_retries, struct vt_err *err);
+/*
+ * The same, calling idle(arg) (if not NULL) on the caller's thread once the
+ * cameras are at work (n > 1: after handing them their jobs), before waiting
+ * for the frames: work that overlaps the exposure.
+ */
+int cam_capture_all_idle(struct camera *const *cams, size_t n, double exposure_us,
+			 struct vt_image *dn, int max_retries, void (*idle)(void *arg),
+			 void *arg, struct vt_err *err);
 
 /* Bilinear demosaic of an RGGB mosaic (w x h values) into rgb (w x h x 3). */
 void cam_demosaic_rggb(const float *raw, size_t w, size_t h, float *rgb);

@@ -199,6 +199,15 @@ static int av_open(struct camera *c, struct vt_err *err)
 		}
 	}
 	a->payload = arv_camera_get_payload(a->cam, &ge);
+	/*
+	 * Aravis receives GigE streams on a TPACKET_V3 packet socket where it
+	 * can; that ring hands a block over when it is full or after its 5 ms
+	 * retire timeout, so every triggered frame (the last, partial block)
+	 * came up to 5 ms late. Triggered captures want the frame at once: a
+	 * plain UDP socket, woken per packet.
+	 */
+	if (!ge && arv_camera_is_gv_device(a->cam))
+		arv_camera_gv_set_stream_options(a->cam, ARV_GV_STREAM_OPTION_PACKET_SOCKET_DISABLED);
 	if (!ge)
 		a->stream = arv_camera_create_stream(a->cam, NULL, NULL, &ge);
 	if (!a->stream) {

@@ -23,6 +23,11 @@
  *
  * Images are linear radiance EXR (or 16-bit PNG with "linear": true), all of
  * the camera's size. "monitor" is "back", "bottom" or "all" (default "back").
+ * An EXR may carry, beside R, G, B, a channel "flags" (half; scannerd writes
+ * it into every merged capture, daemon/spool.h): per pixel the OR of the HDR
+ * merge's HDR_SATURATED = 1 (saturated in every exposure: the radiance is a
+ * lower bound) and HDR_DARK = 2 (dark in every exposure), 0 for a good
+ * pixel (workers/hdr.h). Readers that ask for R, G, B by name never see it.
  * cs_load() validates everything a stage relies on and names the image and
  * field at fault: missing files, a sweep without sigma, duplicate sweep
  * offsets, unknown kinds, a reference that is not there.

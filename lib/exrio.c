@@ -422,12 +422,13 @@ static int read_common(const char *path, const char *const *names, size_t n, boo
 	rc = map_channels(&io, &info, names, n, src, err);
 	if (rc)
 		goto out_close;
+	/*
+	 * Every file channel gets a slot, asked for or not: OpenEXRCore 3.1.5
+	 * decodes wrongly when a channel is skipped (decode_to_ptr NULL) -- an
+	 * R, G, B read of a B, G, R, flags file got flags as B.
+	 */
 	for (size_t i = 0; i < info.n_channels; i++)
-		slot[i] = -1;
-	for (size_t i = 0; i < info.n_channels; i++)
-		for (size_t k = 0; k < n; k++)
-			if (src[k] == (int)i && slot[i] < 0)
-				slot[i] = (int)nslot++;
+		slot[i] = (int)nslot++;
 	/*
 	 * One float of padding per pixel: OpenEXRCore 3.1.5 picks specialised
 	 * unpackers for exactly interleaved 3/4-channel output, and its

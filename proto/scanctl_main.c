@@ -10,6 +10,10 @@
  *     pause [REASON] | resume [SCAN_ID] | abort
  *     list [--json]      scans in the spool and plans available
  *     rig [--json]       every device: connected, position, counters
+ *     move DEG [--lights]  move the object turntable (or the light arc) to DEG,
+ *                        waiting until it is there (operators; not while a scan runs
+ *                        unless it is paused)
+ *     home [object|lights|both]  home the turntables (default both), waiting
  *
  * The socket defaults to $SCANNERD_SOCKET or /run/scannerd/control.sock.
  * Exit status: 0 done, 1 the daemon refused or failed (message printed),
@@ -34,7 +38,8 @@ static void usage(FILE *f)
 {
 	fprintf(f, "usage: scanctl [--socket PATH] [--timeout MS] COMMAND\n"
 		   "  start PLAN | calibrate PLAN | status [--json] | watch | pause [REASON] |\n"
-		   "  resume [SCAN_ID] | abort | list [--json] | rig [--json]\n");
+		   "  resume [SCAN_ID] | abort | list [--json] | rig [--json] |\n"
+		   "  move DEG [--lights] | home [object|lights|both]\n");
 }
 
 static const char *str(json_t *o, const char *k)
@@ -110,6 +115,58 @@ static int call(struct client *c, const char *method, json_t *params, json_t **r
 	else
 		fprintf(stderr, "scanctl: %s\n", err.msg);
 	return code ? 1 : 3;
+}
+
+/* rig.move / rig.home, then wait for its rig.move_done (moves can take minutes). */
+static int move_wait(struct client *c, const char *method, json_t *params)
+{
+	json_t *res = NULL;
+	int rc;
+
+	if ((rc = call(c, "events.subscribe", json_pack("{s:[s]}", "events", "rig"), &res))) {
+		json_decref(params);
+		return rc;
+	}
+	json_decref(res);
+	res = NULL;
+	if ((rc = call(c, method, params, &res)))
+		return rc;
+	json_decref(res);
+	for (int waited_s = 0; waited_s < 1800;) {
+		char *m = NULL;
+		json_t *p = NULL;
+		struct vt_err err = {{0}};
+		rc = client_next_event(c, 1000, &m, &p, &err);
+		if (rc < 0) {
+			fprintf(stderr, "scanctl: %s\n", err.msg);
+			return 3;
+		}
+		if (rc == 0) {
+			waited_s++;
+			continue;
+		}
+		if (!strcmp(m, "rig.move_done")) {
+			bool okay = json_is_true(json_object_get(p, "ok"));
+			if (okay) {
+				printf("%s done:", str(p, "action"));
+				if (json_is_number(json_object_get(p, "object_deg")))
+					printf(" object at %.3f deg", num(p, "object_deg"));
+				if (json_is_number(json_object_get(p, "lights_deg")))
+					printf(" light arc at %.3f deg", num(p, "lights_deg"));
+				printf("\n");
+			} else {
+				fprintf(stderr, "scanctl: %s failed: %s\n", str(p, "action"),
+					str(p, "message"));
+			}
+			free(m);
+			json_decref(p);
+			return okay ? 0 : 1;
+		}
+		free(m);
+		json_decref(p);
+	}
+	fprintf(stderr, "scanctl: no end of the move after 30 minutes (see scanctl rig)\n");
+	return 1;
 }
 
 static bool ended(const char *state)
@@ -229,13 +286,38 @@ int main(int argc, char **argv)
 	cmd = argv[i++];
 	if (strcmp(cmd, "start") && strcmp(cmd, "calibrate") && strcmp(cmd, "status") && strcmp(cmd, "watch") &&
 	    strcmp(cmd, "pause") && strcmp(cmd, "resume") && strcmp(cmd, "abort") &&
-	    strcmp(cmd, "list") && strcmp(cmd, "rig")) {
+	    strcmp(cmd, "list") && strcmp(cmd, "rig") && strcmp(cmd, "move") &&
+	    strcmp(cmd, "home")) {
 		fprintf(stderr, "scanctl: unknown command \"%s\"\n", cmd);
 		usage(stderr);
 		return 2;
 	}
 	if ((!strcmp(cmd, "start") || !strcmp(cmd, "calibrate")) && i >= argc) {
 		fprintf(stderr, "scanctl: %s needs a PLAN (see scanctl list)\n", cmd);
+		return 2;
+	}
+	double move_deg = 0;
+	bool move_lights = false;
+	if (!strcmp(cmd, "move")) {
+		char *end = NULL;
+		if (i >= argc) {
+			fprintf(stderr, "scanctl: move needs DEG\n");
+			return 2;
+		}
+		move_deg = strtod(argv[i], &end);
+		if (end == argv[i] || *end || !isfinite(move_deg)) {
+			fprintf(stderr, "scanctl: move: \"%s\" is not a number of degrees\n", argv[i]);
+			return 2;
+		}
+		move_lights = i + 1 < argc && !strcmp(argv[i + 1], "--lights");
+		if (i + 1 < argc && !move_lights) {
+			fprintf(stderr, "scanctl: move: unknown option \"%s\"\n", argv[i + 1]);
+			return 2;
+		}
+	}
+	if (!strcmp(cmd, "home") && i < argc && strcmp(argv[i], "object") &&
+	    strcmp(argv[i], "lights") && strcmp(argv[i], "both")) {
+		fprintf(stderr, "scanctl: home: \"%s\" is not object, lights or both\n", argv[i]);
 		return 2;
 	}
 	if (client_connect(sock, &c, &err)) {
@@ -261,6 +343,13 @@ int main(int argc, char **argv)
 		} else if (!rc) {
 			print_status(res);
 		}
+	} else if (!strcmp(cmd, "move")) {
+		rc = move_wait(c, "rig.move",
+			       json_pack("{s:f, s:s}", "deg", move_deg, "turntable",
+					 move_lights ? "lights" : "object"));
+	} else if (!strcmp(cmd, "home")) {
+		rc = move_wait(c, "rig.home",
+			       json_pack("{s:s}", "turntable", i < argc ? argv[i] : "both"));
 	} else if (!strcmp(cmd, "watch")) {
 		rc = watch(c);
 	} else if (!strcmp(cmd, "pause")) {
@@ -287,6 +376,11 @@ int main(int argc, char **argv)
 				printf(" %s", json_string_value(v));
 			printf("\nscans:\n");
 			json_array_foreach(json_object_get(res, "scans"), k, v)
+				printf("  %-40s %-10s %-10s %.0f/%.0f steps\n", str(v, "scan_id"),
+				       str(v, "plan"), str(v, "state"), num(v, "steps_done"),
+				       num(v, "steps_total"));
+			printf("calibrations:\n");
+			json_array_foreach(json_object_get(res, "calibrations"), k, v)
 				printf("  %-40s %-10s %-10s %.0f/%.0f steps\n", str(v, "scan_id"),
 				       str(v, "plan"), str(v, "state"), num(v, "steps_done"),
 				       num(v, "steps_total"));

@@ -66,7 +66,12 @@ t_model=$(( $(now) - t0 ))
 say "3/4 the opacity hull and renders"
 sh tests/fetch-probes.sh >/dev/null 2>&1 || true
 t0=$(now)
-"$ren" hull "$spool" >"$OUT/hull.log" 2>&1 || { cat "$OUT/hull.log"; exit 1; }
+if [ "$spool" != "$OUT/model" ] && [ -s "$spool/model/hull.bin" ]; then
+    # scannerd builds the hull itself once the last silhouette is in
+    echo "built by scannerd when the last silhouette was in" > "$OUT/hull.log"
+else
+    "$ren" hull "$spool" >"$OUT/hull.log" 2>&1 || { cat "$OUT/hull.log"; exit 1; }
+fi
 t_hull=$(( $(now) - t0 ))
 renders=""
 envs=""

@@ -5,6 +5,13 @@
 # every bracket, lamp warm-up), both from "homing -> running" to "done".
 #   sh tests/bench/bench_scan.sh [--quick]
 #   VT_BENCH_PLAN=etc/plans/demo.json VT_BENCH_SCALE=1 VT_BENCH_SIZE=64x48
+#   VT_BENCH_POSITIONS=N: only the plan's first N turntable positions (the
+#   paper plan's 72 x 347 steps take hours even time-scaled)
+# Also printed: where the step time went (rig state: motion, backdrop
+# rendering, lights, display latency and warm-up; capture; merge and write,
+# overlapped), each camera's exposure-change / trigger / frame-wait time, and
+# the CPU seconds of scannerd and of the simulator. Run it a few times on a
+# shared machine and quote the median.
 # --quick: time scale 0.1. Prints one table row: plan, size, scale, steps,
 # waits, wall, ratio (target <= 1.05).
 T_NAME=bench_scan
@@ -17,8 +24,12 @@ export VT_TEST_TIME_SCALE VT_TEST_SIZE VT_BENCH_PLAN
 vt_enter_netns "$@"
 vt_setup
 name=$(jq -r .name "$PLAN")
-cp "$PLAN" "$W/plans/$name.json"
-vt_sim_start "$PLAN" --no-noise
+if [ -n "${VT_BENCH_POSITIONS:-}" ]; then
+    jq --argjson n "$VT_BENCH_POSITIONS" '.turntable.positions = $n' "$PLAN" > "$W/plans/$name.json" || exit 1
+else
+    cp "$PLAN" "$W/plans/$name.json"
+fi
+vt_sim_start "$W/plans/$name.json" --no-noise
 # the sequencing overhead only: no calibration run first, the scan goes without references
 vt_conf "allow_no_references = yes"
 vt_daemon_start
@@ -86,8 +97,22 @@ print("| --- | --- | --- | --- | --- | --- | --- |")
 print("| %s | %s | %g | %d | %.2f | %.2f | %.3f |" % (plan["name"], size, scale, steps, waits, wall, wall / waits))
 print("step time split (s): rig state %.2f, capture %.2f, merge+write %.2f, of %.2f in steps" %
       (ts.get("rig_state", 0), ts.get("capture", 0), ts.get("merge_write", 0), ts.get("steps", 0)))
+rp = ts.get("rig_state_parts", {})
+print("rig state parts (s): motion %.2f, backdrop render+publish %.2f, lights %.2f, display latency+warm-up %.2f" %
+      (rp.get("motion", 0), rp.get("backdrop", 0), rp.get("lights", 0), rp.get("display_and_warmup", 0)))
+f.write('{"jsonrpc":"2.0","method":"rig.status","id":4}\n'); f.flush()
+while True:
+    m = json.loads(f.readline())
+    if m.get("id") == 4: cams = m["result"].get("cameras", []); break
+for c in cams:
+    t = c.get("time_s", {})
+    print("camera %d: %d frames, %d retries; set exposure %.2f s, trigger %.2f s, frame wait %.2f s" %
+          (c["index"], c["frames"], c["retries"], t.get("set_exposure", 0), t.get("trigger", 0), t.get("wait", 0)))
 PY
 rc=$?
+# CPU seconds (user + system, all threads) of scannerd and of the simulator over the run
+cpu_s() { awk -v hz="$(getconf CLK_TCK)" '{ sub(/.*\) /, ""); printf "%.1f", ($12 + $13) / hz }' "/proc/$1/stat" 2>/dev/null; }
+echo "cpu s: scannerd $(cpu_s "$DAEMON_PID") (its pool workers not included), scansim serve $(cpu_s "$SIM_PID")"
 vt_daemon_stop
 vt_sim_stop
 [ $rc -eq 0 ] || failures=1

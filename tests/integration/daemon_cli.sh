@@ -61,6 +61,12 @@ if [ "$(id -u)" = 0 ] && command -v setpriv >/dev/null; then
         ok observer_cannot_start || fail observer_cannot_start "$out"
     out=$(as 64400 "$BIN/scanctl" --socket "$W/ctl.sock" abort 2>&1); rc=$?
     [ $rc -eq 1 ] && echo "$out" | grep -q "permission denied" && ok observer_cannot_abort || fail observer_cannot_abort "$out"
+    out=$(as 64400 "$BIN/scanctl" --socket "$W/ctl.sock" move 10 2>&1); rc=$?
+    [ $rc -eq 1 ] && echo "$out" | grep -q "permission denied: rig.move needs an operator" &&
+        ok observer_cannot_move || fail observer_cannot_move "$out"
+    out=$(as 64400 "$BIN/scanctl" --socket "$W/ctl.sock" home 2>&1); rc=$?
+    [ $rc -eq 1 ] && echo "$out" | grep -q "permission denied: rig.home needs an operator" &&
+        ok observer_cannot_home || fail observer_cannot_home "$out"
     out=$(as 64400,64401 "$BIN/scanctl" --socket "$W/ctl.sock" abort 2>&1); rc=$?
     [ $rc -eq 1 ] && echo "$out" | grep -q "no scan to abort" && ok operator_group_may_abort || fail operator_group_may_abort "$out"
 else

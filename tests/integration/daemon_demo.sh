@@ -75,6 +75,9 @@ done
 h=$(exrheader "$S/captures/p002/c4/sweep-v-002.exr" 2>&1)
 echo "$h" | grep -q "16-bit floating-point" && echo "$h" | grep -q "tiledimage" &&
     ok exr_tiled_half || fail exr_tiled_half
+# the HDR merge's saturation flags ride along as a half channel "flags" (daemon/spool.h)
+echo "$h" | grep -q "flags, 16-bit floating-point" && ok capture_has_flags_channel ||
+    fail capture_has_flags_channel "$(echo "$h" | grep -A5 channels)"
 [ "$(status_field state)" = done ] && ok state_done || fail state_done
 
 # radiance against the simulator's truth for that rig state (HDR sweep, single-exposure backdrop)
@@ -95,7 +98,7 @@ echo "    single-exposure backdrop capture vs truth: PSNR $p dB"
 # the journal replays: a restarted daemon sees the scan as done and starts nothing
 vt_daemon_stop
 vt_daemon_start
-st=$(ctl list | grep -- "-demo" | awk '{print $3}')
+st=$(ctl list --json | jq -r '.scans[] | select(.plan == "demo") | .state')
 [ "$st" = done ] && ok journal_says_done || fail journal_says_done "$st"
 [ "$(status_field state)" = idle ] && ok no_resume_of_done_scan || fail no_resume_of_done_scan
 vt_daemon_stop

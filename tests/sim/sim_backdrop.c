@@ -28,6 +28,7 @@ struct simbd {
 	struct simbd_snapshot *cur;     /* what the panel showed last (one ref held here) */
 	struct simbd_snapshot *black;   /* frame 0 */
 	struct simbd_snapshot *frozen;  /* non-NULL while frozen (one ref held here) */
+	struct simbd_snapshot *spare;   /* a released snapshot kept for the next frame (under lock) */
 };
 
 struct simbd_writer {
@@ -71,6 +72,35 @@ static void snap_unref(struct simbd_snapshot *s)
 		img_free(&s->img);
 		free(s);
 	}
+}
+
+/*
+ * Snapshots of new frames (a panel-sized float image each, several MB)
+ * recycle the last one released: no allocation, zeroing and page faults per
+ * pattern change on the render path of the first camera that sees it.
+ * Both under bd->lock.
+ */
+static struct simbd_snapshot *snap_take(struct simbd *bd)
+{
+	struct simbd_snapshot *s = bd->spare;
+
+	if (!s)
+		return snap_new(bd->width, bd->height);
+	bd->spare = NULL;
+	s->refs_ = 1;
+	s->frame = 0;
+	s->hash = 0;
+	return s;
+}
+
+static void snap_drop(struct simbd *bd, struct simbd_snapshot *s)
+{
+	if (s && s->refs_ == 1 && s != bd->black && !bd->spare) {
+		s->refs_ = 0;
+		bd->spare = s;
+		return;
+	}
+	snap_unref(s);
 }
 
 int simbd_create(const char *shm_name, const struct rig_monitor *m, double time_scale,
@@ -160,6 +190,10 @@ void simbd_destroy(struct simbd *bd)
 	snap_unref(bd->cur);
 	snap_unref(bd->frozen);
 	snap_unref(bd->black);
+	if (bd->spare) {
+		bd->spare->refs_ = 1;
+		snap_unref(bd->spare);
+	}
 	pthread_mutex_destroy(&bd->lock);
 	free(bd);
 }
@@ -206,7 +240,7 @@ static struct simbd_snapshot *read_slot(struct simbd *bd, uint64_t f, uint64_t t
 			bd->cur->refs_++;
 			return bd->cur;
 		}
-		struct simbd_snapshot *snap = snap_new(bd->width, bd->height);
+		struct simbd_snapshot *snap = snap_take(bd);
 		if (!snap)
 			return NULL;
 		const float *src = (const float *)((uint8_t *)s + SIMBD_SLOT_HEADER);
@@ -220,7 +254,7 @@ static struct simbd_snapshot *read_slot(struct simbd *bd, uint64_t f, uint64_t t
 			snap->hash = pixels_hash(snap->img.data, n);
 			return snap;
 		}
-		snap_unref(snap);
+		snap_drop(bd, snap);
 	}
 	return NULL;
 }
@@ -245,7 +279,7 @@ struct simbd_snapshot *simbd_acquire(struct simbd *bd, uint64_t t_ns)
 	}
 	if (snap && snap != bd->cur) {
 		if (!bd->cur || snap->frame > bd->cur->frame) {
-			snap_unref(bd->cur);
+			snap_drop(bd, bd->cur);
 			bd->cur = snap;
 			snap->refs_++;
 		}
@@ -265,7 +299,7 @@ void simbd_release(struct simbd *bd, struct simbd_snapshot *s)
 	if (!s)
 		return;
 	pthread_mutex_lock(&bd->lock);
-	snap_unref(s);
+	snap_drop(bd, s);
 	pthread_mutex_unlock(&bd->lock);
 }
 

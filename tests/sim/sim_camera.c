@@ -2,10 +2,14 @@
 
 #include <errno.h>
 #include <math.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <poll.h>
 #include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/socket.h>
 #include <time.h>
 
 #include <arv.h>
@@ -16,7 +20,8 @@
 
 #define MAX_ENTRIES 96
 #define MAX_JOBS 256
-#define TRIGGER_POLL_HZ 500.0
+/* the fake camera looks for a software trigger every 1/TRIGGER_POLL_HZ s (see g_poll below) */
+#define TRIGGER_POLL_HZ 2000.0
 #define MAX_CAMS_TRACKED RIG_MAX_CAMERAS
 
 enum { E_FREE, E_COMPUTING, E_READY, E_FAILED };
@@ -67,6 +72,7 @@ struct simcam {
 	bool dropping;                  /* the last frame was sent with every packet lost */
 	uint64_t revive_at_ns;          /* 0: not scheduled */
 	uint64_t frames;                /* atomic */
+	uint64_t render_ns, late_ns;    /* fill thread only: time rendering, beyond the exposure */
 	bool warned;
 	pthread_mutex_t lock;           /* gv, loss, revive_at_ns */
 };
@@ -544,6 +550,55 @@ long simcam_pack(const struct vt_image *dn, int bits, uint32_t pf, size_t x0, si
 
 /* ---- fake cameras ---- */
 
+/*
+ * Aravis's GV fake camera thread (arvgvfakecamera.c) checks for a software
+ * trigger once per trigger period and, until the next period starts, polls
+ * its sockets with a timeout in whole milliseconds: through the last
+ * millisecond of every period it calls g_poll(fds, n, 0) in a loop. That was
+ * a busy spin of six threads, which starved the daemon and the renderer on a
+ * small machine, and with a 2 ms period a trigger waited 1 ms on average.
+ *
+ * The executable's g_poll takes the place of GLib's (the same as poll(2) on
+ * Unix: GPollFD is struct pollfd). On a fake camera's thread (told by its
+ * first descriptor, the GVCP socket on UDP port 3956), with the period below
+ * a millisecond every wait comes as a zero timeout, and becomes a sleep until
+ * a control packet arrives (at most IDLE_WAKE_MS, so the camera still stops
+ * promptly): a trigger that arrives after the period's start is taken at
+ * once (the thread finds its period over and looks at the trigger), one
+ * that arrives before it waits for that start, at most a period. No
+ * periodic wake-ups, no spin. Every other caller and every non-zero timeout
+ * is passed on as is.
+ */
+#define IDLE_WAKE_MS 50
+static __thread int on_fake_thread = -1;
+static __thread uint64_t awaited_tick_us; /* the period start a packet arrived before */
+
+gint g_poll(GPollFD *fds, guint nfds, gint timeout)
+{
+	if (timeout == 0 && on_fake_thread < 0 && nfds > 0) {
+		/* the fake camera's thread polls its GVCP socket (UDP port 3956) first */
+		struct sockaddr_in a;
+		socklen_t len = sizeof(a);
+		on_fake_thread = getsockname(fds[0].fd, (struct sockaddr *)&a, &len) == 0 &&
+				 a.sin_family == AF_INET && ntohs(a.sin_port) == 3956;
+	}
+	if (timeout == 0 && on_fake_thread > 0) {
+		/* the same period start as arv_fake_camera_get_sleep_time_for_next_frame */
+		uint64_t period_us = (uint64_t)(1e6 / TRIGGER_POLL_HZ);
+		uint64_t now_us = (uint64_t)g_get_real_time();
+		uint64_t tick_us = now_us - now_us % period_us + period_us;
+		struct timespec ts = {0, IDLE_WAKE_MS * 1000000L};
+		int n;
+		if (tick_us == awaited_tick_us) /* a packet came early: wake at the start */
+			ts.tv_nsec = (long)((tick_us - now_us) * 1000);
+		n = ppoll((struct pollfd *)fds, nfds, &ts, NULL);
+		if (n > 0)
+			awaited_tick_us = tick_us;
+		return n;
+	}
+	return poll((struct pollfd *)fds, nfds, timeout);
+}
+
 static void fill(ArvBuffer *buffer, void *data, guint32 exposure_us, guint32 gain_raw,
 		 ArvPixelFormat pf)
 {
@@ -595,6 +650,9 @@ static void fill(ArvBuffer *buffer, void *data, guint32 exposure_us, guint32 gai
 	img_free(&dn);
 	/* the frame leaves the camera when its exposure has ended */
 	uint64_t wait = (uint64_t)(exposure_us * 1000.0 * w->o.time_scale), spent = now_ns() - t0;
+	c->render_ns += spent;
+	if (spent > wait)
+		c->late_ns += spent - wait;
 	if (wait > spent) {
 		uint64_t d = wait - spent;
 		struct timespec ts = { (time_t)(d / 1000000000ull), (long)(d % 1000000000ull) };
@@ -694,6 +752,11 @@ void simcam_stop(struct simcam *c)
 	pthread_mutex_unlock(&c->lock);
 	if (gv)
 		g_object_unref(gv); /* joins its thread, closes its sockets */
+	uint64_t nf = __atomic_load_n(&c->frames, __ATOMIC_RELAXED);
+	if (nf)
+		vt_info("sim_camera", "camera %s: %llu frames, rendering %.2f ms each, %.3f s "
+			"beyond the exposures", c->serial, (unsigned long long)nf,
+			c->render_ns / 1e6 / (double)nf, c->late_ns / 1e9);
 	pthread_mutex_destroy(&c->lock);
 	free(c);
 }

@@ -174,16 +174,21 @@ static void test_two_together_and_loss(void)
 		printf("  two cameras: %.2f ms per triggered exposure (exposure itself ~0.015 ms)\n",
 		       ((b.tv_sec - a.tv_sec) * 1e3 + (b.tv_nsec - a.tv_nsec) / 1e6) / 20);
 	}
-	/* lost packets: damaged frames are re-triggered and counted */
-	simcam_fault_loss(S.cam[1], 0.05);
-	for (int k = 0; k < 10; k++)
-		ok += cam_capture_all(c, 2, 4000, dn, 20, &err) == 0;
+	/*
+	 * lost packets: damaged frames are re-triggered and counted. Aravis asks
+	 * for lost packets again and often mends a frame itself, so the captures
+	 * go on (a bounded number) until one needed a retry.
+	 */
+	int n = 0;
+	simcam_fault_loss(S.cam[1], 0.15);
+	for (; n < 40 && c[1]->st.retries == 0; n++)
+		ok += cam_capture_all(c, 2, 4000, dn, 40, &err) == 0;
 	simcam_fault_loss(S.cam[1], 0);
-	CHECK(ok == 10);
-	printf("  camera 1 under 5%% packet loss: %lu retries, %lu damaged, %lu timeouts\n",
-	       c[1]->st.retries, c[1]->st.bad_buffers, c[1]->st.timeouts);
+	CHECK(ok == n);
+	printf("  camera 1 under 15%% packet loss: %d captures, %lu retries, %lu damaged, "
+	       "%lu timeouts\n", n, c[1]->st.retries, c[1]->st.bad_buffers, c[1]->st.timeouts);
 	CHECK(c[1]->st.retries > 0 && c[1]->st.retries == c[1]->st.bad_buffers + c[1]->st.timeouts);
-	CHECK(c[0]->st.retries == 0 && c[0]->st.frames == 31);
+	CHECK(c[0]->st.retries == 0 && c[0]->st.frames == 21 + (unsigned long)n);
 out:
 	for (int i = 0; i < 2; i++) {
 		img_free(&dn[i]);
