@@ -1,19 +1,45 @@
 #include "workers/alpha.h"
 
 #include <errno.h>
+#include <limits.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
+#include "lib/exrio.h"
+#include "workers/hdr.h"
+
 void alpha_opts_default(struct alpha_opts *o)
 {
 	o->alpha_t = 0.05;
-	o->n_e = 50;
+	o->n_e = ALPHA_AUTO;
 	o->diff_thr = 0.02;
 	o->resid_thr = 0.1;
-	o->n_speck = 10;
+	o->n_speck = ALPHA_AUTO;
+	o->diff_k = 4;
+	o->diff_min = 0.005;
+	o->alpha_z = 3;
+	o->join_k = 10;
+	o->local_noise = true;
+}
+
+/* A pixel count given per 640x480 (ALPHA_REF_AREA) scaled to a W x H image, at least lo. */
+static size_t scaled_count(size_t per_ref, size_t W, size_t H, size_t lo)
+{
+	double v = ceil((double)per_ref * (double)W * (double)H / ALPHA_REF_AREA);
+	return v < (double)lo ? lo : (size_t)v;
+}
+
+size_t alpha_n_e(const struct alpha_opts *o, size_t W, size_t H)
+{
+	return o->n_e == ALPHA_AUTO ? scaled_count(ALPHA_N_E_REF, W, H, 1) : o->n_e;
+}
+
+size_t alpha_n_speck(const struct alpha_opts *o, size_t W, size_t H)
+{
+	return o->n_speck == ALPHA_AUTO ? scaled_count(ALPHA_N_SPECK_REF, W, H, ALPHA_N_SPECK_REF) : o->n_speck;
 }
 
 void alpha_result_free(struct alpha_result *res)
@@ -28,35 +54,44 @@ void alpha_result_free(struct alpha_result *res)
 /* Measured alpha and F of one pixel (K backdrops); see alpha.h. */
 static void fit_pixel(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 		      size_t p, const struct alpha_opts *o, float *alpha, float F[3],
-		      bool *unexplained)
+		      bool *unexplained, float *diff_out, float *den_out)
 {
 	double mc[3] = { 0 }, mb[3] = { 0 }, num = 0, den = 0, diff = 0;
-	size_t cnt[3] = { 0 };
-	bool sat = false;
+	size_t cnt[3] = { 0 }, n_use = 0;
+	bool sat = false, info = false;
 
+/* a sample pair is used if both are finite: saturated samples (non-finite, or
+ * flagged HDR_SATURATED and made NAN by alpha_run) are left out of the fit */
+#define USE(k, c) (isfinite(obs[k].data[3 * p + (c)]) && isfinite(ref[k].data[3 * p + (c)]))
 	for (size_t k = 0; k < K; k++)
 		for (int c = 0; c < 3; c++) {
-			double C = obs[k].data[3 * p + c], B = ref[k].data[3 * p + c];
-			if (!isfinite(C) || !isfinite(B)) {
+			if (!USE(k, c)) {
 				sat = true;
 				continue;
 			}
-			mc[c] += C;
-			mb[c] += B;
+			mc[c] += obs[k].data[3 * p + c];
+			mb[c] += ref[k].data[3 * p + c];
 			cnt[c]++;
 		}
-	for (int c = 0; c < 3; c++)
+	for (int c = 0; c < 3; c++) {
 		if (cnt[c])
 			mc[c] /= cnt[c], mb[c] /= cnt[c];
-	if (sat) {
-		*alpha = 1;
-		*unexplained = true;
+		info |= cnt[c] >= 2;
+		n_use += cnt[c];
+	}
+	if (!info) { /* nothing to fit: saturated (or all but one backdrop) */
+		*alpha = sat ? 1 : 0;
+		*unexplained = sat;
+		*diff_out = sat ? INFINITY : 0;
+		*den_out = sat ? INFINITY : 0;
 		for (int c = 0; c < 3; c++)
 			F[c] = (float)fmax(mc[c], 0);
 		return;
 	}
 	for (size_t k = 0; k < K; k++)
 		for (int c = 0; c < 3; c++) {
+			if (!USE(k, c))
+				continue;
 			double dC = obs[k].data[3 * p + c] - mc[c], dB = ref[k].data[3 * p + c] - mb[c];
 			num += dC * dB;
 			den += dB * dB;
@@ -64,24 +99,87 @@ static void fit_pixel(const struct vt_image *obs, const struct vt_image *ref, si
 		}
 	double beta;
 	*unexplained = false;
-	if (den > 1e-8 * (double)(3 * K)) {
-		beta = fmin(fmax(num / den, 0), 1);
+	*diff_out = (float)(diff / (double)n_use);
+	*den_out = (float)den;
+	if (den > 1e-8 * (double)n_use) {
+		beta = num / den;
+		/* F >= 0: a channel whose F would be negative has F = 0, and there
+		 * beta fits C = beta B itself (light cannot be taken away); at most 3 rounds */
+		bool zero[3] = { false, false, false };
+		for (int round = 0; round < 3; round++) {
+			bool changed = false;
+			for (int c = 0; c < 3; c++)
+				if (!zero[c] && mc[c] - beta * mb[c] < 0)
+					zero[c] = changed = true;
+			if (!changed)
+				break;
+			double nu = 0, de = 0;
+			for (size_t k = 0; k < K; k++)
+				for (int c = 0; c < 3; c++) {
+					if (!USE(k, c))
+						continue;
+					double C = obs[k].data[3 * p + c], B = ref[k].data[3 * p + c];
+					if (zero[c])
+						nu += C * B, de += B * B;
+					else
+						nu += (C - mc[c]) * (B - mb[c]), de += (B - mb[c]) * (B - mb[c]);
+				}
+			if (!(de > 0))
+				break;
+			beta = nu / de;
+		}
+		beta = fmin(fmax(beta, 0), 1);
 		/* residual of C = F + beta B: light the backdrop behind cannot explain */
 		double res = 0, var = 0;
 		for (size_t k = 0; k < K; k++)
 			for (int c = 0; c < 3; c++) {
+				if (!USE(k, c))
+					continue;
 				double dC = obs[k].data[3 * p + c] - mc[c];
 				double dB = ref[k].data[3 * p + c] - mb[c];
 				res += (dC - beta * dB) * (dC - beta * dB);
 				var += dC * dC;
 			}
-		*unexplained = den > 1e-3 * (double)(3 * K) && res > o->resid_thr * fmax(var, den);
+		*unexplained = den > 1e-3 * (double)n_use && res > o->resid_thr * fmax(var, den);
 	} else {
-		beta = diff / (double)(3 * K) > o->diff_thr ? 0 : 1;
+		beta = diff / (double)n_use > o->diff_thr ? 0 : 1;
 	}
+#undef USE
 	*alpha = (float)(1 - beta);
 	for (int c = 0; c < 3; c++)
 		F[c] = (float)fmax(mc[c] - beta * mb[c], 0);
+}
+
+/* Median of v[0..n-1] (n > 0; v is reordered): quickselect. */
+static double median(float *v, size_t n)
+{
+	size_t lo = 0, hi = n - 1, k = n / 2;
+	while (lo < hi) {
+		float piv = v[lo + (hi - lo) / 2];
+		size_t i = lo, j = hi;
+		while (i <= j) {
+			while (v[i] < piv)
+				i++;
+			while (v[j] > piv)
+				j--;
+			if (i <= j) {
+				float t = v[i];
+				v[i] = v[j];
+				v[j] = t;
+				i++;
+				if (j == 0)
+					break;
+				j--;
+			}
+		}
+		if (k <= j)
+			hi = j;
+		else if (k >= i)
+			lo = i;
+		else
+			break;
+	}
+	return v[k];
 }
 
 /*
@@ -89,14 +187,17 @@ static void fit_pixel(const struct vt_image *obs, const struct vt_image *ref, si
  * with fewer than `limit` pixels to the other value; empty regions touching the
  * image border are never filled (they are the background).
  */
-static int flip_small(float *S, size_t W, size_t H, float val, size_t limit, size_t *flipped)
+static int flip_regions(float *S, size_t W, size_t H, float val, size_t limit, const float *D,
+			const float *NL, double k, double lo, size_t *flipped, size_t *glass)
 {
 	size_t n = W * H, *stack = NULL, *comp = NULL;
 	unsigned char *seen = NULL;
 	int rc = 0;
 
 	*flipped = 0;
-	if (!limit)
+	if (glass)
+		*glass = 0;
+	if (!limit && !D)
 		return 0;
 	stack = malloc(n * sizeof(size_t));
 	comp = malloc(n * sizeof(size_t));
@@ -133,7 +234,19 @@ static int flip_small(float *S, size_t W, size_t H, float val, size_t limit, siz
 					stack[sp++] = nb[i];
 				}
 		}
-		if (!(val == 0 && border) && nc < limit) {
+		if (val == 0 && border)
+			continue;
+		bool flip = nc < limit;
+		if (!flip && D) { /* the backdrop seen through it is altered: glass */
+			double d = 0, t = 0;
+			for (size_t i = 0; i < nc; i++)
+				d += D[comp[i]], t += fmax(lo, k * NL[comp[i]]);
+			if (d > t) {
+				flip = true;
+				*glass += nc;
+			}
+		}
+		if (flip) {
 			for (size_t i = 0; i < nc; i++)
 				S[comp[i]] = 1 - val;
 			*flipped += nc;
@@ -146,11 +259,211 @@ out:
 	return rc;
 }
 
+/*
+ * Evidence regions: 4-connected regions of empty pixels whose backdrop is
+ * altered (D > thr) that touch the silhouette and not the image border join
+ * it (a glass rim refracting a dark, low-contrast part of the backdrop: its
+ * alpha is not significant there, but the pixel is plainly not background).
+ * Regions reaching the border are left alone (a monitor seam, a row of
+ * render noise across the image).
+ */
+static int join_evidence(float *S, size_t W, size_t H, const float *D, const float *NL, double k,
+			 double lo, size_t *joined)
+{
+	size_t n = W * H, *stack = NULL, *comp = NULL;
+	unsigned char *seen = NULL;
+	int rc = 0;
+
+	*joined = 0;
+	stack = malloc(n * sizeof(size_t));
+	comp = malloc(n * sizeof(size_t));
+	seen = calloc(n, 1);
+	if (!stack || !comp || !seen) {
+		rc = -ENOMEM;
+		goto out;
+	}
+#define EV(q) (S[q] == 0.0f && D[q] > fmax(lo, k * NL[q]))
+	for (size_t s = 0; s < n; s++) {
+		if (seen[s] || !EV(s))
+			continue;
+		size_t sp = 0, nc = 0;
+		bool border = false, touches = false;
+		stack[sp++] = s;
+		seen[s] = 1;
+		while (sp) {
+			size_t q = stack[--sp], x = q % W, y = q / W;
+			comp[nc++] = q;
+			if (x == 0 || y == 0 || x == W - 1 || y == H - 1)
+				border = true;
+			size_t nb[4];
+			int m = 0;
+			if (x > 0)
+				nb[m++] = q - 1;
+			if (x + 1 < W)
+				nb[m++] = q + 1;
+			if (y > 0)
+				nb[m++] = q - W;
+			if (y + 1 < H)
+				nb[m++] = q + W;
+			for (int i = 0; i < m; i++) {
+				touches |= S[nb[i]] == 1.0f;
+				if (!seen[nb[i]] && EV(nb[i])) {
+					seen[nb[i]] = 1;
+					stack[sp++] = nb[i];
+				}
+			}
+		}
+		if (border || !touches)
+			continue;
+		for (size_t i = 0; i < nc; i++)
+			S[comp[i]] = 1.0f;
+		*joined += nc;
+	}
+#undef EV
+out:
+	free(stack);
+	free(comp);
+	free(seen);
+	return rc;
+}
+
+static int flip_small(float *S, size_t W, size_t H, float val, size_t limit, size_t *flipped)
+{
+	return flip_regions(S, W, H, val, limit, NULL, NULL, 0, 0, flipped, NULL);
+}
+
+/* Holes: enclosed empty regions below limit pixels, or whose mean difference D
+ * exceeds their mean max(diff_min, diff_k NL) (the backdrop seen through them
+ * is altered: glass). */
+static int fill_holes(float *S, size_t W, size_t H, size_t limit, const float *D, const float *NL,
+		      const struct alpha_opts *o, size_t *filled, size_t *glass)
+{
+	*filled = *glass = 0;
+	if (!limit) /* no filling at all */
+		return 0;
+	return flip_regions(S, W, H, 0.0f, limit, o->diff_k > 0 ? D : NULL, NL, o->diff_k,
+			    o->diff_min, filled, glass);
+}
+
+/*
+ * The silhouette before specks and holes, from the measured alpha, the
+ * difference D, the backdrops' contrast DEN and the local noise NL (alpha.h).
+ * count: record the rule counts in res.
+ */
+static void silhouette(struct alpha_result *res, const struct alpha_opts *o, const float *D,
+		       const float *DEN, const float *NL, const bool *unexp, size_t n, float *S,
+		       bool count)
+{
+	for (size_t p = 0; p < n; p++) {
+		/* alpha counts where it is significant: its standard error from the
+		 * noise (sigma = sqrt(pi)/2 E|C - B| for Gaussian noise in C and B) and
+		 * the backdrops' contrast (den = sum dB^2) is sigma sqrt((1 + beta^2) / den);
+		 * where the backdrops hardly vary, the least-squares alpha is noise */
+		double a = res->raw.data[p], beta = 1 - a, den = DEN[p];
+		double se = 0.886226925 * NL[p] * sqrt((1 + beta * beta) / fmax(den, 1e-30));
+		if (o->alpha_z * se >= 0.5) { /* too flat to resolve alpha: the difference decides */
+			res->n_flat += count;
+			S[p] = unexp[p] || D[p] > fmax(o->diff_min, o->diff_k * NL[p]) ? 1.0f : 0.0f;
+			continue;
+		}
+		bool sig = a > o->alpha_z * se;
+		res->n_insignificant += count && !unexp[p] && a > o->alpha_t && !sig;
+		S[p] = unexp[p] || (a > o->alpha_t && sig) ? 1.0f : 0.0f;
+	}
+}
+
+/*
+ * The local noise NL (W x H): per tile of T = max(8, W / 20) pixels, the
+ * median of D over the background pixels in it (the empty region of S that
+ * reaches the image border), if they fill a quarter of the tile; other tiles
+ * take the mean of their valid 8-neighbours, repeatedly (bounded); never
+ * below the image's median (global): the local estimate only raises the
+ * thresholds where the view is noisier.
+ */
+static int noise_map(const float *S, const float *D, size_t W, size_t H, double global, float *NL)
+{
+	size_t n = W * H, T = W / 20 > 8 ? W / 20 : 8, tw = (W + T - 1) / T, th = (H + T - 1) / T;
+	unsigned char *bg = calloc(n, 1);
+	size_t *stack = malloc(n * sizeof(size_t));
+	float *buf = malloc(T * T * sizeof(float));
+	double *tile = malloc(tw * th * sizeof(double)), *next = malloc(tw * th * sizeof(double));
+	int rc = 0;
+	if (!bg || !stack || !buf || !tile || !next) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	/* the background: flood fill of empty pixels from the border */
+	size_t sp = 0;
+	for (size_t p = 0; p < n; p++) {
+		size_t x = p % W, y = p / W;
+		if ((x == 0 || y == 0 || x == W - 1 || y == H - 1) && S[p] == 0.0f && !bg[p])
+			bg[p] = 1, stack[sp++] = p;
+	}
+	while (sp) {
+		size_t q = stack[--sp], x = q % W, y = q / W, nb[4];
+		int m = 0;
+		if (x > 0)
+			nb[m++] = q - 1;
+		if (x + 1 < W)
+			nb[m++] = q + 1;
+		if (y > 0)
+			nb[m++] = q - W;
+		if (y + 1 < H)
+			nb[m++] = q + W;
+		for (int i = 0; i < m; i++)
+			if (!bg[nb[i]] && S[nb[i]] == 0.0f)
+				bg[nb[i]] = 1, stack[sp++] = nb[i];
+	}
+	size_t valid = 0;
+	for (size_t ty = 0; ty < th; ty++)
+		for (size_t tx = 0; tx < tw; tx++) {
+			size_t m = 0, tot = 0;
+			for (size_t y = ty * T; y < (ty + 1) * T && y < H; y++)
+				for (size_t x = tx * T; x < (tx + 1) * T && x < W; x++, tot++)
+					if (bg[y * W + x] && isfinite(D[y * W + x]))
+						buf[m++] = D[y * W + x];
+			tile[ty * tw + tx] = m && 4 * m >= tot ? median(buf, m) : -1;
+			valid += tile[ty * tw + tx] >= 0;
+		}
+	for (size_t it = 0; valid && valid < tw * th && it < tw + th; it++) {
+		memcpy(next, tile, tw * th * sizeof(double));
+		for (size_t ty = 0; ty < th; ty++)
+			for (size_t tx = 0; tx < tw; tx++) {
+				if (tile[ty * tw + tx] >= 0)
+					continue;
+				double sum = 0;
+				int k = 0;
+				for (long dy = -1; dy <= 1; dy++)
+					for (long dx = -1; dx <= 1; dx++) {
+						long yy = (long)ty + dy, xx = (long)tx + dx;
+						if (yy >= 0 && xx >= 0 && yy < (long)th && xx < (long)tw &&
+						    tile[yy * (long)tw + xx] >= 0)
+							sum += tile[yy * (long)tw + xx], k++;
+					}
+				if (k)
+					next[ty * tw + tx] = sum / k, valid++;
+			}
+		memcpy(tile, next, tw * th * sizeof(double));
+	}
+	for (size_t p = 0; p < n; p++) {
+		double v = tile[(p / W / T) * tw + (p % W) / T];
+		NL[p] = (float)fmax(global, v);
+	}
+out:
+	free(bg);
+	free(stack);
+	free(buf);
+	free(tile);
+	free(next);
+	return rc;
+}
+
 int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	      const struct alpha_opts *o, struct alpha_result *res, struct vt_err *err)
 {
 	struct alpha_opts def;
-	float *S = NULL;
+	float *S = NULL, *D = NULL, *N = NULL, *NL = NULL;
+	bool *sel = NULL;
 	int rc;
 
 	memset(res, 0, sizeof(*res));
@@ -172,19 +485,47 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 		goto fail;
 	size_t n = W * H;
 	S = malloc(n * sizeof(float));
-	if (!S) {
+	D = malloc(n * sizeof(float));
+	sel = malloc(n * sizeof(bool));
+	N = malloc(n * sizeof(float));
+	NL = malloc(n * sizeof(float));
+	if (!S || !D || !sel || !N || !NL) {
 		rc = -ENOMEM;
 		goto fail;
 	}
+	bool *unexp = sel;
 	for (size_t p = 0; p < n; p++) {
 		float a, F[3];
-		bool unexplained;
-		fit_pixel(obs, ref, K, p, o, &a, F, &unexplained);
+		fit_pixel(obs, ref, K, p, o, &a, F, &unexp[p], &D[p], &N[p]);
 		res->raw.data[p] = a;
-		S[p] = a > o->alpha_t || unexplained ? 1.0f : 0.0f;
 	}
-	if ((rc = flip_small(S, W, H, 1.0f, o->n_speck, &res->n_removed)) ||
-	    (rc = flip_small(S, W, H, 0.0f, o->n_e, &res->n_filled)))
+	/* the noise: the median difference over the preliminary background */
+	size_t nbg = 0;
+	for (size_t p = 0; p < n; p++)
+		if (!unexp[p] && res->raw.data[p] <= o->alpha_t && isfinite(D[p]))
+			S[nbg++] = D[p];
+	res->noise = nbg ? median(S, nbg) : 0;
+	res->glass_thr = fmax(o->diff_min, o->diff_k * res->noise);
+	res->join_thr = fmax(o->diff_min, o->join_k * res->noise);
+	/* a first silhouette with the image's noise gives the background (the
+	 * empty region reaching the border: no glass interior), whose local noise
+	 * then sets every threshold (the noise varies over the view: a monitor
+	 * seen at a grazing angle, a seam) */
+	for (size_t p = 0; p < n; p++)
+		NL[p] = (float)res->noise;
+	if (o->local_noise) {
+		silhouette(res, o, D, N, NL, unexp, n, S, false);
+		if ((rc = noise_map(S, D, W, H, res->noise, NL)))
+			goto fail;
+	}
+	silhouette(res, o, D, N, NL, unexp, n, S, true);
+	res->n_e = alpha_n_e(o, W, H);
+	res->n_speck = alpha_n_speck(o, W, H);
+	if ((rc = flip_small(S, W, H, 1.0f, res->n_speck, &res->n_removed)) ||
+	    (rc = fill_holes(S, W, H, res->n_e, D, NL, o, &res->n_filled, &res->n_glass)))
+		goto fail;
+	if (o->join_k > 0 && (rc = join_evidence(S, W, H, D, NL, o->join_k, o->diff_min,
+						 &res->n_joined)))
 		goto fail;
 	for (size_t p = 0; p < n; p++) {
 		size_t x = p % W, y = p / W;
@@ -211,17 +552,71 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 		}
 	}
 	free(S);
+	free(D);
+	free(sel);
+	free(N);
+	free(NL);
 	return 0;
 fail:
 	free(S);
+	free(D);
+	free(sel);
+	free(N);
+	free(NL);
 	alpha_result_free(res);
 	return rc;
+}
+
+/*
+ * A capture as RGB radiance; if the EXR carries the HDR merge's "flags"
+ * channel (lib/capture_set.h), samples flagged HDR_SATURATED become NAN: the
+ * fit leaves them out. *n_flagged counts them.
+ */
+static int read_flagged(const struct capture_set *cs, const struct cs_image *im,
+			struct vt_image *img, size_t *n_flagged, struct vt_err *err)
+{
+	static const char *const names[4] = { "R", "G", "B", "flags" };
+	struct exrio_info info;
+	struct vt_image four = { 0 };
+	char path[PATH_MAX + 200];
+	bool flags = false;
+	int rc;
+
+	if (im->linear_png)
+		return cs_read_image(cs, im, img, err);
+	cs_path(cs, im->file, path, sizeof(path));
+	if ((rc = exrio_info(path, &info, err)))
+		return rc;
+	for (size_t i = 0; i < info.n_channels; i++)
+		flags |= !strcmp(info.channel[i], "flags");
+	if (!flags)
+		return cs_read_image(cs, im, img, err);
+	if ((rc = exrio_read(path, names, 4, &four, err)))
+		return rc;
+	if (four.width != cs->width || four.height != cs->height) {
+		rc = vt_errf(err, -VT_EFORMAT, "%s: %zux%zu, but the capture set is %zux%zu", path,
+			     four.width, four.height, cs->width, cs->height);
+		img_free(&four);
+		return rc;
+	}
+	if ((rc = img_alloc(img, four.width, four.height, 3, err))) {
+		img_free(&four);
+		return rc;
+	}
+	for (size_t p = 0; p < four.width * four.height; p++) {
+		bool sat = ((int)four.data[4 * p + 3] & HDR_SATURATED) != 0;
+		for (int c = 0; c < 3; c++)
+			img->data[3 * p + c] = sat ? NAN : four.data[4 * p + c];
+		*n_flagged += sat;
+	}
+	img_free(&four);
+	return 0;
 }
 
 int alpha_run(const struct capture_set *cs, const struct alpha_opts *o,
 	      struct alpha_result *res, struct vt_err *err)
 {
-	size_t *idx = NULL, K = cs_select(cs, CS_BACKDROP, &idx);
+	size_t *idx = NULL, K = cs_select(cs, CS_BACKDROP, &idx), n_flagged = 0;
 	struct vt_image *obs = NULL, *ref = NULL;
 	int rc = 0;
 
@@ -247,11 +642,12 @@ int alpha_run(const struct capture_set *cs, const struct alpha_opts *o,
 			goto out;
 		}
 		snprintf(r.file, sizeof(r.file), "%s", im->reference);
-		if ((rc = cs_read_image(cs, im, &obs[k], err)) ||
-		    (rc = cs_read_image(cs, &r, &ref[k], err)))
+		if ((rc = read_flagged(cs, im, &obs[k], &n_flagged, err)) ||
+		    (rc = read_flagged(cs, &r, &ref[k], &n_flagged, err)))
 			goto out;
 	}
-	rc = alpha_fit(obs, ref, K, o, res, err);
+	if (!(rc = alpha_fit(obs, ref, K, o, res, err)))
+		res->n_flagged = n_flagged;
 out:
 	for (size_t k = 0; obs && ref && k < K; k++) {
 		img_free(&obs[k]);

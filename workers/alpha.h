@@ -8,29 +8,58 @@
  * premultiplied foreground. Least squares over the 3K equations in the 4
  * unknowns has the closed form
  *   beta = 1 - alpha = sum_kc dC_kc dB_kc / sum_kc dB_kc^2,  F_c = mean_k(C_kc - beta B_kc)
- * (d = deviation from the mean over k); beta is clamped to [0, 1] and F to
- * >= 0 with the clamped beta. Light refracted or reflected from elsewhere on
- * the backdrop decorrelates from B_k across wavelengths, so it lands in F and
- * not in 1 - alpha (the point of three wavelengths: less spill).
+ * (d = deviation from the mean over k). F >= 0 is a constraint, not a clamp: a
+ * channel whose F would be negative gets F = 0 and there beta fits C = beta B
+ * (light cannot be taken away: a dark rim refracting a darker part of the
+ * backdrop has alpha > 0); beta is then clamped to [0, 1]. Light refracted or
+ * reflected from elsewhere on the backdrop decorrelates from B_k across
+ * wavelengths, so it lands in F and not in 1 - alpha (the point of three
+ * wavelengths: less spill).
  * Where the references do not vary (sum dB^2 below 1e-8 per equation: no
  * monitor behind the pixel) alpha is 1 if the pixel differs from its reference
- * by more than `diff_thr` (mean |C - B|), else 0. A non-finite input sample
- * (saturated) makes the pixel opaque (alpha 1) with F from its finite samples.
+ * by more than `diff_thr` (mean |C - B|), else 0. Saturated samples are left
+ * out of the fit: non-finite ones, and (alpha_run) those the HDR merge flagged
+ * HDR_SATURATED in the capture's "flags" channel (lib/capture_set.h; its
+ * radiance is only a lower bound); HDR_DARK samples are measurements (the dark
+ * half of every sinusoid) and stay. A pixel left without two samples in any
+ * channel is opaque (alpha 1) if a sample was saturated, with F from its
+ * finite samples.
  *
- * Silhouette S = alpha > alpha_t (default 0.05), or the backdrop behind does not
- * explain the pixel: the least-squares residual exceeds resid_thr (default 0.1)
- * of the pixel's variation across backdrops (refracted or reflected backdrop
- * light that happens to correlate with the backdrop behind, which with three
- * grey backdrops it often does by chance). Specks: 4-connected islands of
- * silhouette pixels with fewer than n_speck pixels (default 10) are dropped
- * first: alpha noise of a few hundredths (the capture's noise, or a reference
- * traced with other samples) puts single background pixels over alpha_t.
- * Holes: 4-connected regions of
- * empty pixels (S = 0) with fewer than n_e pixels (default 50) that do not touch
- * the image border are filled (thin glass that maps straight through). Final
- * matte: alpha = 1 inside (S = 1 and all 4 neighbours S = 1), the measured
- * alpha on the edge band (S = 1 with an empty 4-neighbour, at least alpha_t),
- * 0 outside. F is recomputed with the final alpha.
+ * Noise: the median of mean |C - B| over the preliminary background (alpha
+ * <= alpha_t): the capture's and the reference's noise, sigma = sqrt(pi)/2 x
+ * that for Gaussian noise. The noise varies over a view (a monitor seen at a
+ * grazing angle, the seam between monitors), so with local_noise a first
+ * silhouette at that noise gives the background (the empty region reaching
+ * the border: no glass interior), and a noise map, per tile of max(8, W/20)
+ * pixels the median over its background (at least a quarter of the tile;
+ * other tiles from their neighbours), never below the image's, sets every
+ * threshold below pixel by pixel.
+ * Silhouette S: alpha > alpha_t where alpha is significant, alpha > alpha_z
+ * standard errors, se = sigma sqrt((1 + beta^2) / sum dB^2) (where the three
+ * backdrops happen to be nearly equal, the least-squares alpha is noise), or
+ * the backdrop behind does not explain the pixel: the least-squares residual
+ * exceeds resid_thr (default 0.1) of the pixel's variation across backdrops.
+ * Where the backdrops are too flat to resolve alpha at all (alpha_z se >= 0.5:
+ * no monitor behind, or all three near the same level) the difference decides:
+ * S if mean |C - B| > glass_thr (below).
+ * Specks: 4-connected islands of silhouette pixels with fewer than n_speck
+ * pixels are dropped first (default: 10 per 640x480 of image area, at least
+ * 10). Holes: 4-connected empty regions (S = 0) that do not touch the image
+ * border are filled if they have fewer than n_e pixels (default 50 per
+ * 640x480 of area: the size rule alone would fill a mug's handle at small
+ * sizes) or if the backdrop seen through them is altered: their mean
+ * |C - B| exceeds glass_thr = max(diff_min, diff_k x the median difference)
+ * (thin glass refracts and reflects even where alpha ~ 0; through a real hole
+ * the backdrop is seen unchanged, at the noise). n_e = 0 fills nothing.
+ * Evidence regions: 4-connected regions of empty pixels each differing from
+ * its reference by more than join_thr = max(diff_min, join_k x the median
+ * difference) join the silhouette if they touch it and not the image border
+ * (a glass rim refracting a dark, low-contrast stretch of the backdrop, where
+ * alpha is not significant but the pixel is plainly not background; a row
+ * of noise along a monitor seam reaches the border and stays out).
+ * Final matte: alpha = 1 inside (S = 1 and all 4 neighbours S = 1), the
+ * measured alpha on the edge band (S = 1 with an empty 4-neighbour, at least
+ * alpha_t), 0 outside. F is recomputed with the final alpha.
  *
  * Workload: 6 images per viewpoint, up to 1360x1036: a few ms per megapixel;
  * one flood fill, no recursion.
@@ -38,21 +67,36 @@
 #ifndef VT_ALPHA_H
 #define VT_ALPHA_H
 
+#include <stdbool.h>
 #include <stddef.h>
 
 #include "lib/capture_set.h"
 #include "lib/error.h"
 #include "lib/image.h"
 
+/* n_e / n_speck: scale the per-640x480 default with the image area */
+#define ALPHA_AUTO ((size_t)-1)
+#define ALPHA_REF_AREA (640.0 * 480.0)
+#define ALPHA_N_E_REF 50        /* holes filled by size, per 640x480 */
+#define ALPHA_N_SPECK_REF 10    /* specks dropped, per 640x480 (and at least this) */
+
 struct alpha_opts {
 	double alpha_t;         /* silhouette threshold (default 0.05) */
-	size_t n_e;             /* fill holes of fewer pixels (default 50; 0 = no filling) */
+	size_t n_e;             /* fill holes of fewer pixels (ALPHA_AUTO default; 0 = no filling) */
 	double diff_thr;        /* no-monitor pixels: object if mean |C - B| > this (default 0.02) */
 	double resid_thr;       /* object if the residual is above this fraction (default 0.1) */
-	size_t n_speck;         /* drop silhouette islands of fewer pixels (default 10; 0 = keep) */
+	size_t n_speck;         /* drop silhouette islands of fewer pixels (ALPHA_AUTO; 0 = keep) */
+	double diff_k;          /* object if mean |C - B| > diff_k x the noise (default 4) */
+	double diff_min;        /* ... and > this, radiance (default 0.005) */
+	double alpha_z;         /* alpha counts if > alpha_z standard errors (default 3) */
+	double join_k;          /* evidence pixels: |C - B| > join_k x noise (default 10; 0 = off) */
+	bool local_noise;       /* thresholds from the local noise map (default true) */
 };
 
 void alpha_opts_default(struct alpha_opts *o);
+/* The hole and speck sizes used for a W x H image. */
+size_t alpha_n_e(const struct alpha_opts *o, size_t W, size_t H);
+size_t alpha_n_speck(const struct alpha_opts *o, size_t W, size_t H);
 
 struct alpha_result {
 	struct vt_image alpha;  /* W x H x 2: final alpha ("A"), silhouette 0/1 ("S") */
@@ -61,6 +105,15 @@ struct alpha_result {
 	size_t n_object;        /* silhouette pixels */
 	size_t n_filled;        /* pixels filled as holes */
 	size_t n_removed;       /* pixels dropped as specks */
+	size_t n_insignificant; /* alpha > alpha_t dropped: not significant */
+	size_t n_flat;          /* pixels whose backdrops cannot resolve alpha: decided by |C - B| */
+	size_t n_glass;         /* of n_filled: in holes filled for their evidence */
+	size_t n_joined;        /* empty pixels with evidence joined to the silhouette */
+	size_t n_flagged;       /* alpha_run: samples flagged HDR_SATURATED, left out */
+	size_t n_e, n_speck;    /* the hole and speck sizes used */
+	double noise;           /* median mean |C - B| over the preliminary background */
+	double glass_thr;       /* holes with a mean |C - B| above this are glass: max(diff_min, diff_k noise) */
+	double join_thr;        /* evidence pixels: |C - B| above max(diff_min, join_k noise) */
 };
 
 /*
@@ -70,7 +123,8 @@ struct alpha_result {
 int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	      const struct alpha_opts *o, struct alpha_result *res, struct vt_err *err);
 
-/* The stage over a capture set's "backdrop" images and their references. */
+/* The stage over a capture set's "backdrop" images and their references
+ * (flagged saturated samples left out, see above). */
 int alpha_run(const struct capture_set *cs, const struct alpha_opts *o,
 	      struct alpha_result *res, struct vt_err *err);
 

@@ -4,6 +4,7 @@
 #include <errno.h>
 #include <limits.h>
 #include <signal.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -19,46 +20,15 @@
 #include "workers/fitio.h"
 #include "workers/pca.h"
 
-typedef int (*stage_fn)(const char *input, const char *output, int threads, struct vt_err *err);
+typedef int (*stage_fn)(const char *input, const char *output, const struct job_opts *o,
+			char *summary, size_t summary_size, struct vt_err *err);
 
-static int load_set(const char *input, struct capture_set *cs, struct vt_err *err)
+void job_opts_default(struct job_opts *o)
 {
-	return cs_load(input, cs, err);
-}
-
-static int stage_alpha(const char *input, const char *output, int threads, struct vt_err *err)
-{
-	struct capture_set cs;
-	struct alpha_opts o;
-	struct alpha_result res;
-	int rc;
-
-	(void)threads;
-	alpha_opts_default(&o);
-	if ((rc = load_set(input, &cs, err)))
-		return rc;
-	if (!(rc = alpha_run(&cs, &o, &res, err))) {
-		rc = fitio_write_alpha(output, &res, err);
-		alpha_result_free(&res);
-	}
-	cs_free(&cs);
-	return rc;
-}
-
-/* OUT/alpha.exr if it exists: *have tells. */
-static int load_alpha(const char *output, struct vt_image *alpha, bool *have, struct vt_err *err)
-{
-	char path[PATH_MAX];
-	int rc;
-
-	*have = false;
-	if ((size_t)snprintf(path, sizeof(path), "%s/alpha.exr", output) >= sizeof(path))
-		return vt_errf(err, -ENAMETOOLONG, "fit folder path too long: %.100s", output);
-	if (access(path, R_OK))
-		return 0;
-	if (!(rc = fitio_read_alpha(path, alpha, err)))
-		*have = true;
-	return rc;
+	memset(o, 0, sizeof(*o));
+	alpha_opts_default(&o->alpha);
+	em_opts_default(&o->em);
+	pca_opts_default(&o->pca);
 }
 
 static double now_s(void)
@@ -68,7 +38,62 @@ static double now_s(void)
 	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
-static int stage_envmatte(const char *input, const char *output, int threads, struct vt_err *err)
+static void put_summary(char *summary, size_t size, const char *fmt, ...)
+	__attribute__((format(printf, 3, 4)));
+static void put_summary(char *summary, size_t size, const char *fmt, ...)
+{
+	va_list ap;
+	if (!summary || !size)
+		return;
+	va_start(ap, fmt);
+	vsnprintf(summary, size, fmt, ap);
+	va_end(ap);
+}
+
+static int stage_alpha(const char *input, const char *output, const struct job_opts *o,
+		       char *summary, size_t summary_size, struct vt_err *err)
+{
+	struct capture_set cs;
+	struct alpha_result res;
+	int rc;
+
+	if ((rc = cs_load(input, &cs, err)))
+		return rc;
+	double t0 = now_s();
+	if (!(rc = alpha_run(&cs, &o->alpha, &res, err))) {
+		double t1 = now_s();
+		if (!(rc = fitio_write_alpha(output, &res, err)))
+			put_summary(summary, summary_size,
+				    "alpha: %zu object pixels (%zu filled as holes) of %zux%zu in %.3f s",
+				    res.n_object, res.n_filled, cs.width, cs.height, t1 - t0);
+		alpha_result_free(&res);
+	}
+	cs_free(&cs);
+	return rc;
+}
+
+/* The silhouette: FILE if given, else OUT/alpha.exr if it exists; *have tells. */
+static int load_alpha(const char *file, const char *output, struct vt_image *alpha, bool *have,
+		      struct vt_err *err)
+{
+	char path[PATH_MAX];
+	int rc;
+
+	*have = false;
+	if (!file) {
+		if ((size_t)snprintf(path, sizeof(path), "%s/alpha.exr", output) >= sizeof(path))
+			return vt_errf(err, -ENAMETOOLONG, "fit folder path too long: %.100s", output);
+		if (access(path, R_OK))
+			return 0;
+		file = path;
+	}
+	if (!(rc = fitio_read_alpha(file, alpha, err)))
+		*have = true;
+	return rc;
+}
+
+static int stage_envmatte(const char *input, const char *output, const struct job_opts *o,
+			  char *summary, size_t summary_size, struct vt_err *err)
 {
 	struct capture_set cs;
 	struct vt_image alpha = {0}, em = {0}, blocks = {0};
@@ -77,11 +102,12 @@ static int stage_envmatte(const char *input, const char *output, int threads, st
 	int rc;
 
 	memset(&meta, 0, sizeof(meta));
-	em_opts_default(&meta.opts);
-	meta.opts.threads = threads;
-	if ((rc = load_alpha(output, &alpha, &have, err)))
+	meta.opts = o->em;
+	if (o->threads > 0)
+		meta.opts.threads = o->threads;
+	if ((rc = load_alpha(o->alpha_file, output, &alpha, &have, err)))
 		return rc;
-	if ((rc = load_set(input, &cs, err)))
+	if ((rc = cs_load(input, &cs, err)))
 		goto out_free_alpha;
 	double t0 = now_s();
 	if ((rc = em_run(&cs, have ? &alpha : NULL, &meta.opts, &em, &blocks, &meta.stats, err)))
@@ -89,7 +115,17 @@ static int stage_envmatte(const char *input, const char *output, int threads, st
 	meta.seconds = now_s() - t0;
 	meta.mon_w = cs.monitor[0].width_px;
 	meta.mon_h = cs.monitor[0].height_px;
-	rc = fitio_write_envmatte(output, &em, &blocks, &meta, err);
+	if (!(rc = fitio_write_envmatte(output, &em, &blocks, &meta, err))) {
+		const struct em_stats *st = &meta.stats;
+		put_summary(summary, summary_size,
+			    "envmatte: %zu object pixels (0/1/2 lobes: %zu/%zu/%zu, %zu saturated), "
+			    "%zu background, %zu blocks, %zu sweeps, %.3f s (read %.3f, fit %.3f), "
+			    "%.0f object px/s",
+			    st->n_object, st->lobes[0], st->lobes[1], st->lobes[2], st->n_saturated,
+			    st->n_background, st->n_blocks, st->n_sweeps, meta.seconds,
+			    st->seconds_read, st->seconds_fit,
+			    st->n_object / (meta.seconds > 0 ? meta.seconds : 1e-9));
+	}
 out_free_set:
 	cs_free(&cs);
 	img_free(&em);
@@ -99,21 +135,22 @@ out_free_alpha:
 	return rc;
 }
 
-static int stage_pca(const char *input, const char *output, int threads, struct vt_err *err)
+static int stage_pca(const char *input, const char *output, const struct job_opts *o,
+		     char *summary, size_t summary_size, struct vt_err *err)
 {
 	struct capture_set cs;
 	struct vt_image alpha = {0}, mask = {0};
-	struct pca_opts o;
+	struct pca_opts po = o->pca;
 	struct pca_model m;
 	char path[PATH_MAX];
 	bool have;
 	int rc;
 
-	pca_opts_default(&o);
-	o.threads = threads;
+	if (o->threads > 0)
+		po.threads = o->threads;
 	if ((size_t)snprintf(path, sizeof(path), "%s/pca.bin", output) >= sizeof(path))
 		return vt_errf(err, -ENAMETOOLONG, "fit folder path too long: %.100s", output);
-	if ((rc = load_alpha(output, &alpha, &have, err)))
+	if ((rc = load_alpha(o->mask_file, output, &alpha, &have, err)))
 		return rc;
 	if (have) { /* the silhouette channel */
 		if ((rc = img_alloc(&mask, alpha.width, alpha.height, 1, err)))
@@ -121,10 +158,22 @@ static int stage_pca(const char *input, const char *output, int threads, struct 
 		for (size_t p = 0; p < alpha.width * alpha.height; p++)
 			mask.data[p] = alpha.data[p * alpha.channels + (alpha.channels > 1)];
 	}
-	if ((rc = load_set(input, &cs, err)))
+	if ((rc = cs_load(input, &cs, err)))
 		goto out_free_alpha;
-	if (!(rc = pca_run(&cs, have ? &mask : NULL, &o, &m, err))) {
-		rc = pca_write(path, &m, err);
+	double t0 = now_s();
+	if (!(rc = pca_run(&cs, have ? &mask : NULL, &po, &m, err))) {
+		double t1 = now_s();
+		if (!(rc = pca_write(path, &m, err))) {
+			size_t over = 0;
+			for (size_t b = 0; b < m.n_blocks; b++)
+				over += m.block[b].rms_error > m.rms_bound * (1 + 1e-6);
+			put_summary(summary, summary_size,
+				    "pca: %zu blocks of %u images, mean k %.2f, RMS %.4g (bound %.4g = "
+				    "%.3g of mean radiance %.4g), %zu blocks over the bound, "
+				    "compression %.1fx, %.3f s",
+				    m.n_blocks, m.n_images, pca_mean_k(&m), m.rms_error, m.rms_bound,
+				    po.rms_rel, m.mean_radiance, over, pca_compression_ratio(&m), t1 - t0);
+		}
 		pca_free(&m);
 	}
 	cs_free(&cs);
@@ -138,14 +187,16 @@ out_free_alpha:
 static int serve_fd = -1;
 
 /* Test-only faults (VT_POOL_TEST_STAGES=1): the input names the fault. */
-static int stage_crash_test(const char *input, const char *output, int threads,
-			    struct vt_err *err)
+static int stage_crash_test(const char *input, const char *output, const struct job_opts *o,
+			    char *summary, size_t summary_size, struct vt_err *err)
 {
 	const char *name = strrchr(input, '/');
 	struct timespec ts;
 
 	(void)output;
-	(void)threads;
+	(void)o;
+	(void)summary;
+	(void)summary_size;
 	name = name ? name + 1 : input;
 	if (!strcmp(name, "segv") || !strcmp(name, "abort") || !strcmp(name, "kill")) {
 		int sig = name[0] == 's' ? SIGSEGV : name[0] == 'a' ? SIGABRT : SIGKILL;
@@ -229,15 +280,26 @@ bool job_stage_known(const char *name)
 int job_run(const char *name, const char *input, const char *output, int threads,
 	    struct vt_err *err)
 {
+	struct job_opts o;
+	job_opts_default(&o);
+	o.threads = threads;
+	return job_run_opts(name, input, output, &o, NULL, 0, err);
+}
+
+int job_run_opts(const char *name, const char *input, const char *output,
+		 const struct job_opts *o, char *summary, size_t summary_size, struct vt_err *err)
+{
 	const struct stage *st = find_stage(name);
 	int rc;
 
+	if (summary && summary_size)
+		summary[0] = 0;
 	if (!st)
 		return vt_errf(err, -VT_EMISSING, "unknown stage \"%.40s\" (alpha, envmatte, pca)",
 			       name);
 	if ((rc = af_mkdirs(output, err)))
 		return vt_err_prefix(err, rc, "%s on %s", name, input);
-	if ((rc = st->fn(input, output, threads, err)))
+	if ((rc = st->fn(input, output, o, summary, summary_size, err)))
 		return vt_err_prefix(err, rc, "%s on %s", name, input);
 	return 0;
 }

@@ -10,7 +10,8 @@
  * on. EOF (the daemon went away) ends the loop; so does any send error.
  *
  * Stages, each a pure function of a capture-set folder to result files in a
- * fit folder (workers/fitio.h), the same code `scanfit` runs:
+ * fit folder (workers/fitio.h); this table is the only one: `scanfit` runs
+ * its stages through job_run_opts() too:
  *   alpha      alpha.exr, fg.exr
  *   envmatte   envmatte.exr, envmatte.json (object pixels from OUT/alpha.exr
  *              when present, else every pixel with a response)
@@ -23,7 +24,8 @@
  * and "oversize" (send a malformed / too long message to the daemon first),
  * "close" (close the socket, then hang),
  * anything else: succeeds at once. Memory stays bounded because
- * the stages read sweeps tile by tile (workers/envmatte.h).
+ * envmatte reads sweeps tile by tile (workers/envmatte.h) and pca reads the
+ * light images by bands of rows (workers/pca.h).
  *
  * Workload: one job at a time per worker, seconds to minutes each.
  */
@@ -34,6 +36,21 @@
 #include <stddef.h>
 
 #include "lib/error.h"
+#include "workers/alpha.h"
+#include "workers/envmatte.h"
+#include "workers/pca.h"
+
+/* The stages' options: the pool runs the defaults; scanfit sets them from its CLI. */
+struct job_opts {
+	struct alpha_opts alpha;
+	struct em_opts em;
+	struct pca_opts pca;
+	const char *alpha_file; /* envmatte: the silhouette from this file, not OUT/alpha.exr */
+	const char *mask_file;  /* pca: likewise */
+	int threads;            /* > 0: overrides em.threads and pca.threads */
+};
+
+void job_opts_default(struct job_opts *o);
 
 /* Whether name is a stage this process would run (test stages per the environment). */
 bool job_stage_known(const char *name);
@@ -45,6 +62,14 @@ bool job_stage_known(const char *name);
  */
 int job_run(const char *name, const char *input, const char *output, int threads,
 	    struct vt_err *err);
+
+/*
+ * The same with options: the one table of stages scanfit and the pool share.
+ * summary (may be NULL) receives the stage's one-line summary (no newline),
+ * "" on failure.
+ */
+int job_run_opts(const char *name, const char *input, const char *output,
+		 const struct job_opts *o, char *summary, size_t summary_size, struct vt_err *err);
 
 /*
  * The worker loop on fd (a connected SOCK_SEQPACKET socket, owned: closed on

@@ -1,16 +1,20 @@
 #include "workers/pca.h"
 
 #include <errno.h>
+#include <limits.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include <sys/stat.h>
 
+#include <cblas.h>
 #include <lapacke.h>
 
 #include "lib/atomic_file.h"
 #include "lib/crc32.h"
+#include "lib/exrio.h"
 #include "lib/parallel.h"
 
 void pca_opts_default(struct pca_opts *o)
@@ -42,6 +46,11 @@ struct svd_ws {
 	double *a, *copy, *s, *u, *vt, *work;
 	lapack_int *iwork;
 	lapack_int lwork, lwork_n;
+	/* the Gram path (n <= 192): G = A^T A (n x n), its eigenvalues ev */
+	double *g, *ev, *gwork;
+	lapack_int *giwork;
+	lapack_int glwork, gliwork;
+	bool gram_failed;       /* this block fell back to the SVD */
 };
 
 static void ws_free(struct svd_ws *w)
@@ -53,6 +62,10 @@ static void ws_free(struct svd_ws *w)
 	free(w->vt);
 	free(w->work);
 	free(w->iwork);
+	free(w->g);
+	free(w->ev);
+	free(w->gwork);
+	free(w->giwork);
 	memset(w, 0, sizeof(*w));
 }
 
@@ -83,6 +96,22 @@ static int ws_init(struct svd_ws *w, size_t n)
 	w->work = malloc((size_t)w->lwork * sizeof(double));
 	if (!w->work)
 		goto fail;
+	if (n <= PCA_DIM) { /* eigen-decomposition of the n x n Gram matrix: dsyevd queries */
+		double gq = 0;
+		lapack_int giq = 0;
+		w->g = malloc(n * n * sizeof(double));
+		w->ev = malloc(n * sizeof(double));
+		if (!w->g || !w->ev ||
+		    LAPACKE_dsyevd_work(LAPACK_COL_MAJOR, 'V', 'L', nn, w->g, nn, w->ev, &gq, -1, &giq,
+					-1))
+			goto fail;
+		w->glwork = (lapack_int)gq + 1;
+		w->gliwork = giq + 1;
+		w->gwork = malloc((size_t)w->glwork * sizeof(double));
+		w->giwork = malloc((size_t)w->gliwork * sizeof(lapack_int));
+		if (!w->gwork || !w->giwork)
+			goto fail;
+	}
 	return 0;
 fail:
 	ws_free(w);
@@ -111,46 +140,172 @@ static int svd(struct svd_ws *w, double *copy, bool vec)
 	return info ? -VT_ENUMERIC : 0;
 }
 
+/*
+ * The decomposition of the centred block in w->a (192 x n): singular values
+ * into w->s (descending), and with vec the first k left vectors into w->u
+ * (192 x k, column-major) and right vectors into w->vt (vt[j * r + i] = v_i[j]).
+ * n <= 192: from the Gram matrix G = A^T A (dsyrk, ~10x fewer flops than the
+ * SVD): G = V diag(s^2) V^T (dsyevd), u_i = A v_i / s_i. The eigenvalues are
+ * accurate to eps ||A||^2, far below any RMS budget, and the components kept
+ * have s_i^2 above the budget, so they are orthonormal to ~eps s_0^2 / s_i^2.
+ * Otherwise, or if dsyevd fails, the SVD (dgesdd, then dgesvd).
+ */
+static int decompose(struct svd_ws *w, bool vec)
+{
+	size_t n = w->n, r = w->r;
+	if (!w->g)
+		return svd(w, w->copy, vec);
+	lapack_int nn = (lapack_int)n;
+	cblas_dsyrk(CblasColMajor, CblasLower, CblasTrans, nn, PCA_DIM, 1.0, w->a, PCA_DIM, 0.0, w->g,
+		    nn);
+	lapack_int info = LAPACKE_dsyevd_work(LAPACK_COL_MAJOR, vec ? 'V' : 'N', 'L', nn, w->g, nn,
+					      w->ev, w->gwork, w->glwork, w->giwork, w->gliwork);
+	if (info) {
+		if (info < 0)
+			return -VT_ELIBRARY;
+		w->gram_failed = true;
+		return svd(w, w->copy, vec);
+	}
+	w->gram_failed = false;
+	for (size_t i = 0; i < r; i++) /* ascending eigenvalues: s_i from the top */
+		w->s[i] = sqrt(fmax(w->ev[n - 1 - i], 0));
+	if (vec)
+		for (size_t i = 0; i < r; i++) {
+			const double *v = w->g + (n - 1 - i) * n; /* eigenvector, column n-1-i */
+			for (size_t j = 0; j < n; j++)
+				w->vt[j * r + i] = v[j];
+		}
+	return 0;
+}
+
+/* After decompose(w, true): the first k left vectors u_i = A v_i / s_i into w->u. */
+static void left_vectors(struct svd_ws *w, size_t k)
+{
+	size_t n = w->n, r = w->r;
+	if (!w->g || w->gram_failed) /* the SVD computed them */
+		return;
+	if (k > r)
+		k = r;
+	for (size_t i = 0; i < k; i++) { /* column by column: u_i does not depend on k */
+		double inv = w->s[i] > 0 ? 1.0 / w->s[i] : 0;
+		cblas_dgemv(CblasColMajor, CblasNoTrans, PCA_DIM, (blasint)n, inv, w->a, PCA_DIM,
+			    w->vt + i, (blasint)r, 0.0, w->u + i * PCA_DIM, 1);
+	}
+}
+
 /* ---- fitting --------------------------------------------------------------- */
 
+/*
+ * Where the light images come from: read(ctx, y0, rows, out) fills out with
+ * rows [y0, y0 + rows) of every image (image j at out + j * rows * W * 3,
+ * row-major RGB). band_rows is a multiple of PCA_BLOCK: the fit holds one band
+ * of all n images at a time, never the whole images.
+ */
+struct source {
+	size_t W, H, n, band_rows;
+	int (*read)(void *ctx, size_t y0, size_t rows, float *out, struct vt_err *err);
+	void *ctx;
+};
+
 struct fit_ctx {
-	const struct vt_image *img;
-	size_t n;
+	const struct source *src;
+	size_t n, y0, rows;     /* the band in buf */
+	const float *buf;
 	struct pca_model *m;
 	struct svd_ws *ws;      /* per thread */
 	double **sv2;           /* per block: squared singular values (r) */
+	double *bsum;           /* per block: sum of its values (pass 1) */
 	size_t *count;          /* per block: values inside the image (per image) */
 	size_t *kk;             /* per block: k to keep (pass 2) */
-	bool vectors;           /* pass 2: compute and store components */
+	size_t b0;              /* first block of the band */
+	enum { M_VALUES, M_PROV, M_FINAL } mode;
+	/* M_VALUES: singular values and sums; M_PROV: also the components for a
+	 * provisional k (budget prov_b2 per value); M_FINAL: components for kk
+	 * (only the blocks with redo[b] if redo) */
+	double prov_b2, run_sum;
+	size_t run_vals;
+	const bool *redo;
 	int rc;                 /* first failure */
 	size_t bad_block;
+	size_t passes_read;     /* bands read */
+	size_t bad_image;       /* with rc -VT_ERANGE: the image with a non-finite value */
 };
 
-/* Fill ws->a with block b's centred matrix; mean into mean (192). */
-static void load_block(const struct fit_ctx *c, size_t b, struct svd_ws *w, double *mean)
+/*
+ * Fill ws->a with block b's centred matrix from the band; mean into mean
+ * (192); returns the values' sum, NAN if one is not finite (*bad_image: which).
+ */
+static double load_block(const struct fit_ctx *c, size_t b, struct svd_ws *w, double *mean,
+			 size_t *bad_image)
 {
 	const struct pca_block *bl = &c->m->block[b];
 	size_t W = c->m->width, H = c->m->height;
+	double sum = 0;
 	for (size_t r = 0; r < PCA_DIM; r++)
 		mean[r] = 0;
 	for (size_t j = 0; j < c->n; j++) {
 		double *col = w->a + j * PCA_DIM;
+		const float *im = c->buf + j * c->rows * W * 3;
 		for (size_t y = 0; y < PCA_BLOCK; y++)
 			for (size_t x = 0; x < PCA_BLOCK; x++) {
 				size_t px = bl->bx * PCA_BLOCK + x, py = bl->by * PCA_BLOCK + y;
+				bool in = px < W && py < H;
 				for (int ch = 0; ch < 3; ch++) {
 					size_t r = (y * PCA_BLOCK + x) * 3 + ch;
-					col[r] = px < W && py < H ? c->img[j].data[(py * W + px) * 3 + ch]
-								  : 0.0;
+					col[r] = in ? im[((py - c->y0) * W + px) * 3 + ch] : 0.0;
 					mean[r] += col[r];
+					sum += col[r];
 				}
 			}
+	}
+	if (!isfinite(sum)) {
+		for (size_t j = 0; j < c->n; j++)
+			for (size_t r = 0; r < PCA_DIM; r++)
+				if (!isfinite(w->a[j * PCA_DIM + r])) {
+					*bad_image = j;
+					return NAN;
+				}
 	}
 	for (size_t r = 0; r < PCA_DIM; r++)
 		mean[r] /= (double)c->n;
 	for (size_t j = 0; j < c->n; j++)
 		for (size_t r = 0; r < PCA_DIM; r++)
 			w->a[j * PCA_DIM + r] -= mean[r];
+	return sum;
+}
+
+/* Store the first k components of the decomposition in w as block bl's (replacing any). */
+static int store_block(const struct fit_ctx *c, struct pca_block *bl, const struct svd_ws *w,
+		       const double *mean, size_t k)
+{
+	free(bl->mean);
+	free(bl->pc);
+	free(bl->coef);
+	bl->k = (uint32_t)k;
+	bl->mean = malloc(PCA_DIM * sizeof(float));
+	bl->pc = malloc((k ? k : 1) * PCA_DIM * sizeof(float));
+	bl->coef = malloc((k ? k : 1) * c->n * sizeof(float));
+	if (!bl->mean || !bl->pc || !bl->coef)
+		return -ENOMEM;
+	for (size_t r = 0; r < PCA_DIM; r++)
+		bl->mean[r] = (float)mean[r];
+	for (size_t i = 0; i < k; i++)
+		for (size_t r = 0; r < PCA_DIM; r++)
+			bl->pc[i * PCA_DIM + r] = (float)w->u[i * PCA_DIM + r];
+	for (size_t j = 0; j < c->n; j++)
+		for (size_t i = 0; i < k; i++)
+			bl->coef[j * k + i] = (float)(w->s[i] * w->vt[j * w->r + i]);
+	return 0;
+}
+
+/* Smallest k whose discarded energy (sv2 sorted descending, r values) is within budget. */
+static size_t rank_for(const double *sv2, size_t r, double budget)
+{
+	double tail = 0;
+	size_t k = r;
+	while (k > 0 && tail + sv2[k - 1] <= budget)
+		tail += sv2[--k];
+	return k;
 }
 
 static void fit_blocks(void *ctx, size_t begin, size_t end, int thread)
@@ -158,46 +313,41 @@ static void fit_blocks(void *ctx, size_t begin, size_t end, int thread)
 	struct fit_ctx *c = ctx;
 	struct svd_ws *w = &c->ws[thread];
 	double mean[PCA_DIM];
-	for (size_t b = begin; b < end; b++) {
+	for (size_t b = c->b0 + begin; b < c->b0 + end; b++) {
 		struct pca_block *bl = &c->m->block[b];
-		load_block(c, b, w, mean);
-		int rc = svd(w, w->copy, c->vectors);
+		if (c->mode == M_FINAL && c->redo && !c->redo[b])
+			continue;
+		size_t bad = 0;
+		double sum = load_block(c, b, w, mean, &bad);
+		if (!isfinite(sum)) {
+			if (!c->rc)
+				c->rc = -VT_ERANGE, c->bad_block = b, c->bad_image = bad;
+			continue;
+		}
+		bool vec = c->mode != M_VALUES;
+		size_t k = 0;
+		if (c->mode == M_FINAL)
+			k = c->kk[b];
+		int rc = decompose(w, vec);
+		if (!rc && c->mode == M_PROV) { /* k from the provisional budget */
+			for (size_t i = 0; i < w->r; i++)
+				c->sv2[b][i] = w->s[i] * w->s[i];
+			k = rank_for(c->sv2[b], w->r, c->prov_b2 * (double)(c->count[b] * c->n));
+		}
+		if (!rc && vec) {
+			left_vectors(w, k);
+			rc = store_block(c, bl, w, mean, k);
+		}
 		if (rc) {
 			if (!c->rc)
 				c->rc = rc, c->bad_block = b;
 			continue;
 		}
-		if (!c->vectors) {
+		if (c->mode != M_FINAL) {
+			c->bsum[b] = sum;
 			for (size_t i = 0; i < w->r; i++)
 				c->sv2[b][i] = w->s[i] * w->s[i];
-			continue;
 		}
-		size_t k = c->kk[b];
-		/* numerically zero components carry nothing: a constant block has k = 0 */
-		while (k > 0 && !(w->s[k - 1] > 1e-12 * (w->s[0] + 1e-300)))
-			k--;
-		bl->k = (uint32_t)k;
-		bl->mean = malloc(PCA_DIM * sizeof(float));
-		bl->pc = malloc((k ? k : 1) * PCA_DIM * sizeof(float));
-		bl->coef = malloc((k ? k : 1) * c->n * sizeof(float));
-		if (!bl->mean || !bl->pc || !bl->coef) {
-			if (!c->rc)
-				c->rc = -ENOMEM, c->bad_block = b;
-			continue;
-		}
-		for (size_t r = 0; r < PCA_DIM; r++)
-			bl->mean[r] = (float)mean[r];
-		for (size_t i = 0; i < k; i++)
-			for (size_t r = 0; r < PCA_DIM; r++)
-				bl->pc[i * PCA_DIM + r] = (float)w->u[i * PCA_DIM + r];
-		for (size_t j = 0; j < c->n; j++)
-			for (size_t i = 0; i < k; i++)
-				bl->coef[j * k + i] = (float)(w->s[i] * w->vt[j * w->r + i]);
-		double sse = 0;
-		for (size_t i = k; i < w->r; i++)
-			sse += w->s[i] * w->s[i];
-		bl->rms_error = sqrt(sse / (double)(c->count[b] * c->n));
-		c->sv2[b][0] = sse; /* reuse: discarded energy */
 	}
 }
 
@@ -207,35 +357,83 @@ static int cmp_double(const void *a, const void *b)
 	return x < y ? -1 : x > y;
 }
 
-int pca_fit(const struct vt_image *img, size_t n, const int *light, const double *rotation_deg,
-	    const struct vt_image *mask, const struct pca_opts *o, struct pca_model *m,
-	    struct vt_err *err)
+/*
+ * One pass over the bands: read each, check it, run fit_blocks over its blocks.
+ * row_block[by] is the first block of block row by (row_block[bh] = n_blocks).
+ * Bands without a block to work on are not read.
+ */
+static int pass(struct fit_ctx *c, float *buf, const size_t *row_block, int nt, double rms_rel,
+		struct vt_err *err)
+{
+	const struct source *s = c->src;
+	size_t bh = (s->H + PCA_BLOCK - 1) / PCA_BLOCK, rows_b = s->band_rows / PCA_BLOCK;
+	int rc;
+	for (size_t by0 = 0; by0 < bh; by0 += rows_b) {
+		size_t by1 = by0 + rows_b < bh ? by0 + rows_b : bh;
+		bool any = row_block[by0] < row_block[by1];
+		if (any && c->mode == M_FINAL && c->redo) {
+			any = false;
+			for (size_t b = row_block[by0]; b < row_block[by1] && !any; b++)
+				any = c->redo[b];
+		}
+		if (!any)
+			continue;
+		size_t y0 = by0 * PCA_BLOCK, rows = s->H - y0 < s->band_rows ? s->H - y0 : s->band_rows;
+		if ((rc = s->read(s->ctx, y0, rows, buf, err)))
+			return rc;
+		c->passes_read++;
+		c->buf = buf;
+		c->y0 = y0;
+		c->rows = rows;
+		c->b0 = row_block[by0];
+		size_t nb = row_block[by1] - row_block[by0];
+		if (c->mode == M_PROV) {
+			/* the provisional bound: half the mean radiance of the bands before
+			 * (none yet: keep every component of this band's blocks) */
+			double mp = c->run_vals ? 0.5 * fabs(c->run_sum) / (double)c->run_vals : 0;
+			c->prov_b2 = rms_rel * mp * rms_rel * mp;
+		}
+		par_for(nb, 4, nt, fit_blocks, c);
+		if (c->rc == -VT_ERANGE) {
+			const struct pca_block *bl = &c->m->block[c->bad_block];
+			return vt_errf(err, -VT_ERANGE,
+				       "pca: light image %zu has a value that is not finite (saturated?) "
+				       "in block (%u, %u), pixels (%u, %u) + 8x8",
+				       c->bad_image, bl->bx, bl->by, bl->bx * PCA_BLOCK, bl->by * PCA_BLOCK);
+		}
+		if (c->rc)
+			return c->rc;
+		if (c->mode == M_PROV)
+			for (size_t b = row_block[by0]; b < row_block[by1]; b++)
+				c->run_sum += c->bsum[b], c->run_vals += c->count[b] * s->n;
+	}
+	return 0;
+}
+
+static int fit_source(const struct source *src, const int *light, const double *rotation_deg,
+		      const struct vt_image *mask, const struct pca_opts *o, struct pca_model *m,
+		      struct vt_err *err)
 {
 	struct pca_opts def;
 	struct fit_ctx c = { 0 };
-	int nt, rc = 0;
+	size_t *row_block = NULL;
+	float *buf = NULL;
+	bool *redo = NULL;
+	int nt = 0, rc = 0, blas_threads = 0;
 
 	memset(m, 0, sizeof(*m));
 	if (!o) {
 		pca_opts_default(&def);
 		o = &def;
 	}
+	size_t n = src->n, W = src->W, H = src->H;
 	if (n == 0 || n > PCA_MAX_IMAGES)
 		return vt_errf(err, -VT_EMISSING, "pca: %zu light images (1..%d needed)", n,
 			       PCA_MAX_IMAGES);
 	if (!(o->rms_rel > 0) || !isfinite(o->rms_rel))
 		return vt_errf(err, -VT_ERANGE, "pca: RMS bound %g must be > 0", o->rms_rel);
-	size_t W = img[0].width, H = img[0].height;
-	for (size_t j = 0; j < n; j++) {
-		if (img[j].width != W || img[j].height != H || img[j].channels != 3)
-			return vt_errf(err, -VT_EFORMAT, "pca: light image %zu is %zux%zux%zu, not %zux%zux3",
-				       j, img[j].width, img[j].height, img[j].channels, W, H);
-		for (size_t i = 0; i < img_count(&img[j]); i++)
-			if (!isfinite(img[j].data[i]))
-				return vt_errf(err, -VT_ERANGE,
-					       "pca: light image %zu pixel %zu is not finite (saturated?)",
-					       j, i / 3);
-	}
+	if (!W || !H || W > 65536 || H > 65536)
+		return vt_errf(err, -VT_EFORMAT, "pca: light images are %zux%zu", W, H);
 	if (mask && (mask->width != W || mask->height != H))
 		return vt_errf(err, -VT_EFORMAT, "pca: mask is %zux%zu, images %zux%zu", mask->width,
 			       mask->height, W, H);
@@ -248,22 +446,34 @@ int pca_fit(const struct vt_image *img, size_t n, const int *light, const double
 	size_t bw = (W + PCA_BLOCK - 1) / PCA_BLOCK, bh = (H + PCA_BLOCK - 1) / PCA_BLOCK;
 	m->block = calloc(bw * bh, sizeof(*m->block));
 	c.sv2 = calloc(bw * bh, sizeof(double *));
+	c.bsum = calloc(bw * bh, sizeof(double));
 	c.count = calloc(bw * bh, sizeof(size_t));
 	c.kk = calloc(bw * bh, sizeof(size_t));
+	row_block = calloc(bh + 1, sizeof(size_t));
+	size_t band = n * src->band_rows * W * 3; /* <= 1024 x 256 x 65536 x 3: no overflow */
+	if (band > ((size_t)1 << 30)) {
+		rc = vt_errf(err, -ENOMEM, "pca: a band of %zu images x %zu rows x %zu px is too large",
+			     n, src->band_rows, W);
+		goto out;
+	}
+	buf = malloc(band * sizeof(float));
 	nt = o->threads > 0 ? o->threads : par_threads();
 	c.ws = calloc((size_t)nt, sizeof(*c.ws));
-	if (!m->light || !m->rotation_deg || !m->block || !c.sv2 || !c.count || !c.kk || !c.ws) {
+	if (!m->light || !m->rotation_deg || !m->block || !c.sv2 || !c.bsum || !c.count || !c.kk ||
+	    !row_block || !buf || !c.ws) {
 		rc = -ENOMEM;
 		goto out;
 	}
+	m->band_rows = src->band_rows;
+	m->band_bytes = band * sizeof(float);
 	for (size_t j = 0; j < n; j++) {
 		m->light[j] = light ? light[j] : (int32_t)j;
 		m->rotation_deg[j] = rotation_deg ? (float)rotation_deg[j] : 0.0f;
 	}
-	/* the stored blocks, and the mean radiance over their values */
-	double sum = 0;
+	/* the stored blocks: those with an object pixel */
 	size_t nvals = 0;
-	for (size_t by = 0; by < bh; by++)
+	for (size_t by = 0; by < bh; by++) {
+		row_block[by] = m->n_blocks;
 		for (size_t bx = 0; bx < bw; bx++) {
 			size_t inside = 0;
 			bool obj = !mask;
@@ -279,17 +489,11 @@ int pca_fit(const struct vt_image *img, size_t n, const int *light, const double
 			bl->bx = (uint32_t)bx;
 			bl->by = (uint32_t)by;
 			c.count[m->n_blocks] = inside * 3;
-			for (size_t j = 0; j < n; j++)
-				for (size_t y = by * PCA_BLOCK; y < (by + 1) * PCA_BLOCK && y < H; y++)
-					for (size_t x = bx * PCA_BLOCK; x < (bx + 1) * PCA_BLOCK && x < W;
-					     x++)
-						for (int ch = 0; ch < 3; ch++)
-							sum += img[j].data[(y * W + x) * 3 + ch];
 			nvals += inside * 3 * n;
 			m->n_blocks++;
 		}
-	m->mean_radiance = nvals ? sum / (double)nvals : 0;
-	m->rms_bound = o->rms_rel * fabs(m->mean_radiance);
+	}
+	row_block[bh] = m->n_blocks;
 	size_t r = n < PCA_DIM ? n : PCA_DIM;
 	for (size_t b = 0; b < m->n_blocks; b++)
 		if (!(c.sv2[b] = malloc(r * sizeof(double)))) {
@@ -299,22 +503,33 @@ int pca_fit(const struct vt_image *img, size_t n, const int *light, const double
 	for (int t = 0; t < nt; t++)
 		if ((rc = ws_init(&c.ws[t], n)))
 			goto out;
-	c.img = img;
+	c.src = src;
 	c.n = n;
 	c.m = m;
-	/* pass 1: singular values */
-	par_for(m->n_blocks, 16, nt, fit_blocks, &c);
-	if (c.rc)
-		goto fail_block;
+	/* our threads parallelise over blocks: OpenBLAS's own threads on 192 x n
+	 * matrices only contend (10x slower here) and make the sums' order vary */
+	blas_threads = openblas_get_num_threads();
+	openblas_set_num_threads(1);
+	/*
+	 * Per-block budget (default): one read of the bands computes the singular
+	 * values and keeps the components for a provisional k (from half the mean
+	 * radiance seen so far); the final k is never more for nearly every block,
+	 * whose components are then truncated; the few others are redone in a
+	 * second pass over their bands only. Global budget: values first, then a
+	 * second pass for the components.
+	 */
+	c.mode = o->global_budget ? M_VALUES : M_PROV;
+	if ((rc = pass(&c, buf, row_block, nt, o->rms_rel, err)))
+		goto fail_pass;
+	double sum = 0;
+	for (size_t b = 0; b < m->n_blocks; b++)
+		sum += c.bsum[b];
+	m->mean_radiance = nvals ? sum / (double)nvals : 0;
+	m->rms_bound = o->rms_rel * fabs(m->mean_radiance);
 	double B2 = m->rms_bound * m->rms_bound;
 	if (!o->global_budget) {
-		for (size_t b = 0; b < m->n_blocks; b++) {
-			double budget = B2 * (double)(c.count[b] * n), tail = 0;
-			size_t k = r;
-			while (k > 0 && tail + c.sv2[b][k - 1] <= budget)
-				tail += c.sv2[b][--k];
-			c.kk[b] = k;
-		}
+		for (size_t b = 0; b < m->n_blocks; b++)
+			c.kk[b] = rank_for(c.sv2[b], r, B2 * (double)(c.count[b] * n));
 	} else {
 		/* drop the globally smallest trailing energies while the view stays within B */
 		size_t total = m->n_blocks * r;
@@ -343,21 +558,54 @@ int pca_fit(const struct vt_image *img, size_t n, const int *light, const double
 			       used + thr <= budget)
 				used += c.sv2[b][--c.kk[b]];
 	}
-	/* pass 2: components */
-	c.vectors = true;
-	par_for(m->n_blocks, 16, nt, fit_blocks, &c);
-	if (c.rc)
-		goto fail_block;
-	double sse = 0;
+	/* numerically zero components carry nothing: a constant block has k = 0 */
 	for (size_t b = 0; b < m->n_blocks; b++)
-		sse += c.sv2[b][0];
+		while (c.kk[b] > 0 && !(c.sv2[b][c.kk[b] - 1] > 1e-14 * c.sv2[b][0]))
+			c.kk[b]--;
+	/* truncate the provisional components, or mark the block to be redone */
+	redo = calloc(m->n_blocks ? m->n_blocks : 1, sizeof(bool));
+	if (!redo) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	size_t n_redo = 0;
+	for (size_t b = 0; b < m->n_blocks; b++) {
+		struct pca_block *bl = &m->block[b];
+		size_t k = c.kk[b], kp = bl->k;
+		if (bl->mean && k <= kp) {
+			for (size_t j = 0; j < n; j++) /* coef n x kp -> n x k, in place */
+				for (size_t i = 0; i < k; i++)
+					bl->coef[j * k + i] = bl->coef[j * kp + i];
+			bl->k = (uint32_t)k;
+		} else {
+			redo[b] = true;
+			n_redo++;
+		}
+	}
+	m->n_redone = n_redo;
+	if (n_redo) {
+		c.mode = M_FINAL;
+		c.redo = o->global_budget ? NULL : redo;
+		if ((rc = pass(&c, buf, row_block, nt, o->rms_rel, err)))
+			goto fail_pass;
+	}
+	m->band_reads = c.passes_read;
+	double sse = 0;
+	for (size_t b = 0; b < m->n_blocks; b++) {
+		double e = 0;
+		for (size_t i = m->block[b].k; i < r; i++)
+			e += c.sv2[b][i];
+		m->block[b].rms_error = sqrt(e / (double)(c.count[b] * n));
+		sse += e;
+	}
 	m->rms_error = nvals ? sqrt(sse / (double)nvals) : 0;
 	goto out;
-fail_block:
-	rc = c.rc == -ENOMEM ? -ENOMEM
-			     : vt_errf(err, c.rc, "pca: SVD of block (%u, %u) failed (%s)",
-				       m->block[c.bad_block].bx, m->block[c.bad_block].by,
-				       c.rc == -VT_ENUMERIC ? "no convergence" : "bad argument");
+fail_pass:
+	if (c.rc && rc == c.rc && rc != -VT_ERANGE)
+		rc = c.rc == -ENOMEM ? -ENOMEM
+				     : vt_errf(err, c.rc, "pca: SVD of block (%u, %u) failed (%s)",
+					       m->block[c.bad_block].bx, m->block[c.bad_block].by,
+					       c.rc == -VT_ENUMERIC ? "no convergence" : "bad argument");
 out:
 	for (int t = 0; c.ws && t < nt; t++)
 		ws_free(&c.ws[t]);
@@ -365,18 +613,119 @@ out:
 	for (size_t b = 0; c.sv2 && b < m->n_blocks; b++)
 		free(c.sv2[b]);
 	free(c.sv2);
+	free(c.bsum);
 	free(c.count);
 	free(c.kk);
+	free(row_block);
+	free(buf);
+	free(redo);
+	if (blas_threads > 0)
+		openblas_set_num_threads(blas_threads);
 	if (rc)
 		pca_free(m);
 	return rc;
+}
+
+/* ---- sources ---------------------------------------------------------------- */
+
+struct mem_src {
+	const struct vt_image *img;
+	size_t n;
+};
+
+static int mem_read(void *ctx, size_t y0, size_t rows, float *out, struct vt_err *err)
+{
+	const struct mem_src *s = ctx;
+	size_t W = s->img[0].width;
+	(void)err;
+	for (size_t j = 0; j < s->n; j++)
+		memcpy(out + j * rows * W * 3, s->img[j].data + y0 * W * 3, rows * W * 3 * sizeof(float));
+	return 0;
+}
+
+int pca_fit(const struct vt_image *img, size_t n, const int *light, const double *rotation_deg,
+	    const struct vt_image *mask, const struct pca_opts *o, struct pca_model *m,
+	    struct vt_err *err)
+{
+	memset(m, 0, sizeof(*m));
+	if (n == 0 || n > PCA_MAX_IMAGES)
+		return vt_errf(err, -VT_EMISSING, "pca: %zu light images (1..%d needed)", n,
+			       PCA_MAX_IMAGES);
+	size_t W = img[0].width, H = img[0].height;
+	for (size_t j = 0; j < n; j++)
+		if (img[j].width != W || img[j].height != H || img[j].channels != 3)
+			return vt_errf(err, -VT_EFORMAT, "pca: light image %zu is %zux%zux%zu, not %zux%zux3",
+				       j, img[j].width, img[j].height, img[j].channels, W, H);
+	struct mem_src ms = { img, n };
+	struct source src = { W, H, n, PCA_BLOCK, mem_read, &ms };
+	return fit_source(&src, light, rotation_deg, mask, o, m, err);
+}
+
+/* Capture-set light images, read band by band (EXR regions: only the chunks of the band). */
+struct cs_src {
+	const struct capture_set *cs;
+	const size_t *idx;
+	size_t n, W;
+	size_t y0, rows;
+	float *out;
+	int threads;
+	int rc;
+	struct vt_err err;
+	pthread_mutex_t lock;
+};
+
+static void cs_read_some(void *ctx, size_t begin, size_t end, int thread)
+{
+	static const char *const rgb[3] = { "R", "G", "B" };
+	struct cs_src *s = ctx;
+	(void)thread;
+	for (size_t j = begin; j < end; j++) {
+		const struct cs_image *im = &s->cs->image[s->idx[j]];
+		struct vt_image reg = { 0 };
+		struct vt_err e = { "" };
+		char path[PATH_MAX + 200];
+		int rc;
+		cs_path(s->cs, im->file, path, sizeof(path));
+		if (im->linear_png) { /* PNG: no regions; the whole image, this band kept */
+			if (!(rc = cs_read_image(s->cs, im, &reg, &e)))
+				memcpy(s->out + j * s->rows * s->W * 3, reg.data + s->y0 * s->W * 3,
+				       s->rows * s->W * 3 * sizeof(float));
+		} else if (!(rc = exrio_read_region(path, rgb, 3, 0, s->y0, s->W, s->rows, &reg, NULL,
+						    &e))) {
+			if (reg.width != s->W || reg.height != s->rows)
+				rc = vt_errf(&e, -VT_EFORMAT, "pca: %s: rows %zu..%zu read as %zux%zu", path,
+					     s->y0, s->y0 + s->rows, reg.width, reg.height);
+			else
+				memcpy(s->out + j * s->rows * s->W * 3, reg.data,
+				       s->rows * s->W * 3 * sizeof(float));
+		}
+		img_free(&reg);
+		if (rc) {
+			pthread_mutex_lock(&s->lock);
+			if (!s->rc)
+				s->rc = rc, s->err = e;
+			pthread_mutex_unlock(&s->lock);
+			return;
+		}
+	}
+}
+
+static int cs_read_band(void *ctx, size_t y0, size_t rows, float *out, struct vt_err *err)
+{
+	struct cs_src *s = ctx;
+	s->y0 = y0;
+	s->rows = rows;
+	s->out = out;
+	par_for(s->n, 1, s->threads, cs_read_some, s);
+	if (s->rc && err)
+		*err = s->err;
+	return s->rc;
 }
 
 int pca_run(const struct capture_set *cs, const struct vt_image *mask, const struct pca_opts *o,
 	    struct pca_model *m, struct vt_err *err)
 {
 	size_t *idx = NULL, n = cs_select(cs, CS_LIGHT, &idx);
-	struct vt_image *img = NULL;
 	int *light = NULL;
 	double *rot = NULL;
 	int rc = 0;
@@ -386,25 +735,43 @@ int pca_run(const struct capture_set *cs, const struct vt_image *mask, const str
 		free(idx);
 		return vt_errf(err, -VT_EMISSING, "pca: capture set %s has no light images", cs->dir);
 	}
-	img = calloc(n, sizeof(*img));
 	light = calloc(n, sizeof(int));
 	rot = calloc(n, sizeof(double));
-	if (!img || !light || !rot) {
+	if (!light || !rot) {
 		rc = -ENOMEM;
 		goto out;
 	}
+	/* every light image must be there and of the set's size before any work */
+	size_t band_rows = PCA_BLOCK;
 	for (size_t j = 0; j < n; j++) {
 		const struct cs_image *im = &cs->image[idx[j]];
+		struct exrio_info info;
+		char path[PATH_MAX + 200];
 		light[j] = im->light;
 		rot[j] = im->rotation_deg;
-		if ((rc = cs_read_image(cs, im, &img[j], err)))
+		if (im->linear_png)
+			continue;
+		cs_path(cs, im->file, path, sizeof(path));
+		if ((rc = exrio_info(path, &info, err)))
 			goto out;
+		if (info.width != cs->width || info.height != cs->height) {
+			rc = vt_errf(err, -VT_EFORMAT, "%s: %zux%zu, but the capture set is %zux%zu", path,
+				     info.width, info.height, cs->width, cs->height);
+			goto out;
+		}
+		/* bands of whole chunks (tile rows), so no chunk is decoded twice per pass */
+		size_t chunk = info.tiled ? info.tile_h : 32;
+		size_t rows = (chunk + PCA_BLOCK - 1) / PCA_BLOCK * PCA_BLOCK;
+		if (rows > band_rows && rows <= PCA_MAX_BAND)
+			band_rows = rows;
 	}
-	rc = pca_fit(img, n, light, rot, mask, o, m, err);
+	struct cs_src s = { .cs = cs, .idx = idx, .n = n, .W = cs->width,
+			    .threads = o && o->threads > 0 ? o->threads : par_threads() };
+	pthread_mutex_init(&s.lock, NULL);
+	struct source src = { cs->width, cs->height, n, band_rows, cs_read_band, &s };
+	rc = fit_source(&src, light, rot, mask, o, m, err);
+	pthread_mutex_destroy(&s.lock);
 out:
-	for (size_t j = 0; img && j < n; j++)
-		img_free(&img[j]);
-	free(img);
 	free(light);
 	free(rot);
 	free(idx);

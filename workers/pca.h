@@ -4,10 +4,17 @@
  * The n light images of a viewpoint (4 lights x 11 arc rotations = 44) are cut
  * into 8x8 RGB blocks; each block is a 192 x n matrix X (column j = image j,
  * rows (y * 8 + x) * 3 + c, zero beyond the image). Per block: the mean over
- * the images, then the SVD of the centred matrix (LAPACK dgesdd, column-major,
- * falling back to dgesvd; workspace allocated once per worker thread):
+ * the images, then the SVD of the centred matrix A (column-major; workspace
+ * allocated once per worker thread):
  *   X = mean 1^T + sum_i s_i u_i v_i^T,   PC_i = u_i,   coef[j][i] = s_i v_i[j]
- * (paper eq. 5: gamma = coefficients, V = components).
+ * (paper eq. 5: gamma = coefficients, V = components). For n <= 192 it comes
+ * from the n x n Gram matrix A^T A = V diag(s^2) V^T (BLAS dsyrk, LAPACK
+ * dsyevd; u_i = A v_i / s_i, column by column so u_i does not depend on k):
+ * ~10x fewer flops than dgesdd, the eigenvalues accurate to eps ||A||^2 (far
+ * below any RMS budget), the kept components orthonormal to ~eps s_0^2/s_k^2;
+ * otherwise, or if dsyevd fails, LAPACK dgesdd, then dgesvd. OpenBLAS runs
+ * single-threaded inside the fit (our threads split the blocks; its own
+ * threads on such small matrices only contend and make sums' order vary).
  *
  * Rank per block from the RMS bound B = rms_rel * mean radiance of all values
  * in the stored blocks (default 1 %). Two schemes (`global_budget`):
@@ -26,7 +33,11 @@
  * channel, a block relit is mean * sum_j w_j + sum_i (sum_j w_j coef[j][i]) PC_i,
  * never reconstructing the n images.
  *
- * Workload: a 1-megapixel view of 44 images (16k blocks) in <= 5 s on 2 cores.
+ * Memory: images are read by bands (pca_run below), never whole; per block
+ * the r singular values are kept until the ranks are known.
+ *
+ * Workload: a 1-megapixel view of 44 images (16k blocks) in <= 5 s on 2 cores
+ * (tests/bench/bench_pca.sh).
  */
 #ifndef VT_PCA_H
 #define VT_PCA_H
@@ -42,6 +53,7 @@
 #define PCA_BLOCK 8
 #define PCA_DIM (PCA_BLOCK * PCA_BLOCK * 3) /* 192 */
 #define PCA_MAX_IMAGES 1024
+#define PCA_MAX_BAND 256        /* band rows at most (a file's tile height, rounded up to 8) */
 
 struct pca_opts {
 	double rms_rel;         /* bound relative to the mean radiance (default 0.01) */
@@ -71,6 +83,10 @@ struct pca_model {
 	double rms_bound;       /* the bound B, radiance */
 	double rms_error;       /* achieved global RMS error, radiance */
 	bool global_budget;
+	size_t band_rows;       /* fit only: rows of all n images held at a time */
+	size_t band_bytes;      /* fit only: the band buffer, bytes (the memory bound) */
+	size_t band_reads;      /* fit only: bands read (all passes) */
+	size_t n_redone;        /* fit only: blocks whose provisional k was too small */
 };
 
 /*
@@ -83,7 +99,20 @@ int pca_fit(const struct vt_image *img, size_t n, const int *light, const double
 	    const struct vt_image *mask, const struct pca_opts *o, struct pca_model *m,
 	    struct vt_err *err);
 
-/* The stage over a capture set's "light" images, blocks from an optional mask. */
+/*
+ * The stage over a capture set's "light" images, blocks from an optional mask.
+ * Reads bands of rows (one tile row of the EXR files, rounded up to a multiple
+ * of 8, so no chunk is decoded twice in a pass; 8 rows for pca_fit's
+ * in-memory images) of all n images at a time: the memory is n x band x W x 3
+ * floats (38 MiB for 44 images 1184 wide in 64-row bands, against 529 MiB of
+ * whole images), and bands with no stored block are not read. Per-block
+ * budget (default): one pass computes the singular values and keeps the
+ * components for a provisional k from half the mean radiance of the bands
+ * before (every component in the first band); once the bound is known the
+ * components are truncated, and the rare block whose k grew is redone in a
+ * second pass over its bands only. Global budget: a values pass, then a
+ * components pass. Either way the result equals the two-pass fit exactly.
+ */
 int pca_run(const struct capture_set *cs, const struct vt_image *mask, const struct pca_opts *o,
 	    struct pca_model *m, struct vt_err *err);
 

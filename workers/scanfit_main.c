@@ -11,7 +11,9 @@
  *   scanfit composite FIT_DIR --backdrop IMAGE --out FILE
  *
  * envmatte uses DIR/alpha.exr (or --alpha) for its object pixels when present;
- * pca uses the silhouette likewise for its blocks. One summary line per stage
+ * pca uses the silhouette likewise for its blocks. The stages are the worker
+ * pool's table (workers/job.h, job_run_opts): one implementation, so pool and
+ * scanfit write the same files byte for byte. One summary line per stage
  * on stdout; errors on stderr as "scanfit: what failed: where"; exit status 0,
  * 1 (failure) or 2 (usage).
  */
@@ -34,6 +36,7 @@
 #include "workers/composite.h"
 #include "workers/envmatte.h"
 #include "workers/fitio.h"
+#include "workers/job.h"
 #include "workers/pca.h"
 
 static double now_s(void)
@@ -50,7 +53,7 @@ static int usage(const char *why)
 	fprintf(stderr,
 		"usage: scanfit alpha|envmatte|pca|all CAPTURE_SET_DIR --out DIR [options]\n"
 		"       scanfit composite FIT_DIR --backdrop IMAGE --out FILE\n"
-		"alpha:    --alpha-t A (0.05)  --n-e N (50)\n"
+		"alpha:    --alpha-t A (0.05)  --n-e N (50 per 640x480 of image area)\n"
 		"envmatte: --alpha FILE  --max-iter N (10)  --lobes 1|2 (2)  --sweep-step K (1)\n"
 		"          --directions MASK (all; bit g = direction group g)  --no-active-set\n"
 		"          --split-direct  --threads N\n"
@@ -59,10 +62,8 @@ static int usage(const char *why)
 }
 
 struct args {
-	const char *stage, *in, *out, *alpha, *mask, *backdrop;
-	struct alpha_opts ao;
-	struct em_opts eo;
-	struct pca_opts po;
+	const char *stage, *in, *out, *backdrop;
+	struct job_opts jo;     /* the stages' options (workers/job.h) */
 };
 
 static int parse_num(const char *s, double lo, double hi, double *v)
@@ -77,9 +78,7 @@ static int parse(int argc, char **argv, struct args *a)
 {
 	double v;
 	memset(a, 0, sizeof(*a));
-	alpha_opts_default(&a->ao);
-	em_opts_default(&a->eo);
-	pca_opts_default(&a->po);
+	job_opts_default(&a->jo);
 	if (argc < 3)
 		return -1;
 	a->stage = argv[1];
@@ -97,166 +96,63 @@ static int parse(int argc, char **argv, struct args *a)
 			a->out = val;
 		} else if (!strcmp(k, "--alpha")) {
 			NEED();
-			a->alpha = val;
+			a->jo.alpha_file = val;
 		} else if (!strcmp(k, "--mask")) {
 			NEED();
-			a->mask = val;
+			a->jo.mask_file = val;
 		} else if (!strcmp(k, "--backdrop")) {
 			NEED();
 			a->backdrop = val;
 		} else if (!strcmp(k, "--alpha-t")) {
 			NEED();
-			if (parse_num(val, 0, 1, &a->ao.alpha_t))
+			if (parse_num(val, 0, 1, &a->jo.alpha.alpha_t))
 				return -1;
 		} else if (!strcmp(k, "--n-e")) {
 			NEED();
 			if (parse_num(val, 0, 1e9, &v))
 				return -1;
-			a->ao.n_e = (size_t)v;
+			a->jo.alpha.n_e = (size_t)v;
 		} else if (!strcmp(k, "--max-iter")) {
 			NEED();
 			if (parse_num(val, 1, 1000, &v))
 				return -1;
-			a->eo.max_iter = (int)v;
+			a->jo.em.max_iter = (int)v;
 		} else if (!strcmp(k, "--lobes")) {
 			NEED();
 			if (parse_num(val, 1, 2, &v))
 				return -1;
-			a->eo.max_lobes = (int)v;
+			a->jo.em.max_lobes = (int)v;
 		} else if (!strcmp(k, "--sweep-step")) {
 			NEED();
 			if (parse_num(val, 1, 1000, &v))
 				return -1;
-			a->eo.sweep_step = (size_t)v;
+			a->jo.em.sweep_step = (size_t)v;
 		} else if (!strcmp(k, "--directions")) {
 			NEED();
 			if (parse_num(val, 1, 65535, &v))
 				return -1;
-			a->eo.dir_mask = (unsigned)v;
+			a->jo.em.dir_mask = (unsigned)v;
 		} else if (!strcmp(k, "--no-active-set")) {
-			a->eo.active_set = false;
+			a->jo.em.active_set = false;
 		} else if (!strcmp(k, "--split-direct")) {
-			a->eo.split_direct = true;
+			a->jo.em.split_direct = true;
 		} else if (!strcmp(k, "--threads")) {
 			NEED();
 			if (parse_num(val, 1, 64, &v))
 				return -1;
-			a->eo.threads = a->po.threads = (int)v;
+			a->jo.threads = (int)v;
 		} else if (!strcmp(k, "--rms")) {
 			NEED();
-			if (parse_num(val, 1e-9, 1, &a->po.rms_rel))
+			if (parse_num(val, 1e-9, 1, &a->jo.pca.rms_rel))
 				return -1;
 		} else if (!strcmp(k, "--global")) {
-			a->po.global_budget = true;
+			a->jo.pca.global_budget = true;
 		} else {
 			fprintf(stderr, "scanfit: unknown option %s\n", k);
 			return -1;
 		}
 	}
 	return a->out ? 0 : -1;
-}
-
-static int run_alpha(const struct capture_set *cs, struct args *a, struct vt_err *err)
-{
-	struct alpha_result res;
-	double t0 = now_s();
-	int rc = alpha_run(cs, &a->ao, &res, err);
-	if (rc)
-		return rc;
-	double t1 = now_s();
-	rc = fitio_write_alpha(a->out, &res, err);
-	if (!rc)
-		printf("alpha: %zu object pixels (%zu filled as holes) of %zux%zu in %.3f s\n",
-		       res.n_object, res.n_filled, cs->width, cs->height, t1 - t0);
-	alpha_result_free(&res);
-	return rc;
-}
-
-/* The silhouette to use: --alpha/--mask FILE, else OUT/alpha.exr if it exists. */
-static int load_alpha(const char *file, const char *out, struct vt_image *alpha, bool *have,
-		      struct vt_err *err)
-{
-	char path[PATH_MAX];
-	*have = false;
-	if (!file) {
-		snprintf(path, sizeof(path), "%s/alpha.exr", out);
-		if (access(path, R_OK))
-			return 0;
-		file = path;
-	}
-	int rc = fitio_read_alpha(file, alpha, err);
-	if (!rc)
-		*have = true;
-	return rc;
-}
-
-static int run_envmatte(const struct capture_set *cs, struct args *a, struct vt_err *err)
-{
-	struct vt_image alpha = { 0 }, em = { 0 }, blocks = { 0 };
-	struct fitio_em_meta meta = { 0 };
-	bool have;
-	int rc = load_alpha(a->alpha, a->out, &alpha, &have, err);
-	if (rc)
-		return rc;
-	double t0 = now_s();
-	rc = em_run(cs, have ? &alpha : NULL, &a->eo, &em, &blocks, &meta.stats, err);
-	if (rc)
-		goto out;
-	meta.seconds = now_s() - t0;
-	meta.mon_w = cs->monitor[0].width_px;
-	meta.mon_h = cs->monitor[0].height_px;
-	meta.opts = a->eo;
-	rc = fitio_write_envmatte(a->out, &em, &blocks, &meta, err);
-	if (!rc) {
-		const struct em_stats *s = &meta.stats;
-		printf("envmatte: %zu object pixels (0/1/2 lobes: %zu/%zu/%zu, %zu saturated), "
-		       "%zu background, %zu blocks, %zu sweeps, %.3f s (read %.3f, fit %.3f), "
-		       "%.0f object px/s\n",
-		       s->n_object, s->lobes[0], s->lobes[1], s->lobes[2], s->n_saturated,
-		       s->n_background, s->n_blocks, s->n_sweeps, meta.seconds, s->seconds_read,
-		       s->seconds_fit, s->n_object / (meta.seconds > 0 ? meta.seconds : 1e-9));
-	}
-out:
-	img_free(&alpha);
-	img_free(&em);
-	img_free(&blocks);
-	return rc;
-}
-
-static int run_pca(const struct capture_set *cs, struct args *a, struct vt_err *err)
-{
-	struct vt_image alpha = { 0 }, mask = { 0 };
-	struct pca_model m;
-	char path[PATH_MAX];
-	bool have;
-	int rc = load_alpha(a->mask, a->out, &alpha, &have, err);
-	if (rc)
-		return rc;
-	if (have) { /* the silhouette channel */
-		if ((rc = img_alloc(&mask, alpha.width, alpha.height, 1, err)))
-			goto out;
-		for (size_t p = 0; p < alpha.width * alpha.height; p++)
-			mask.data[p] = alpha.data[p * alpha.channels + (alpha.channels > 1)];
-	}
-	double t0 = now_s();
-	if ((rc = pca_run(cs, have ? &mask : NULL, &a->po, &m, err)))
-		goto out;
-	double t1 = now_s();
-	snprintf(path, sizeof(path), "%s/pca.bin", a->out);
-	if (!(rc = af_mkdirs(a->out, err)) && !(rc = pca_write(path, &m, err))) {
-		size_t over = 0;
-		for (size_t b = 0; b < m.n_blocks; b++)
-			over += m.block[b].rms_error > m.rms_bound * (1 + 1e-6);
-		printf("pca: %zu blocks of %u images, mean k %.2f, RMS %.4g (bound %.4g = %.3g of "
-		       "mean radiance %.4g), %zu blocks over the bound, compression %.1fx, %.3f s\n",
-		       m.n_blocks, m.n_images, pca_mean_k(&m), m.rms_error, m.rms_bound,
-		       a->po.rms_rel, m.mean_radiance, over, pca_compression_ratio(&m), t1 - t0);
-	}
-	pca_free(&m);
-out:
-	img_free(&alpha);
-	img_free(&mask);
-	return rc;
 }
 
 static int run_composite(struct args *a, struct vt_err *err)
@@ -310,7 +206,6 @@ out:
 int main(int argc, char **argv)
 {
 	struct args a;
-	struct capture_set cs;
 	struct vt_err err = { "" };
 	int rc;
 
@@ -325,17 +220,17 @@ int main(int argc, char **argv)
 	if (strcmp(a.stage, "alpha") && strcmp(a.stage, "envmatte") && strcmp(a.stage, "pca") &&
 	    strcmp(a.stage, "all"))
 		return usage("unknown stage");
-	if ((rc = cs_load(a.in, &cs, &err)))
-		goto done;
-	bool all = !strcmp(a.stage, "all");
+	/* the pool's stage table (workers/job.h): the same code, the same files */
+	static const char *const all[] = { "alpha", "envmatte", "pca" };
+	bool every = !strcmp(a.stage, "all");
 	rc = 0;
-	if (!rc && (all || !strcmp(a.stage, "alpha")))
-		rc = run_alpha(&cs, &a, &err);
-	if (!rc && (all || !strcmp(a.stage, "envmatte")))
-		rc = run_envmatte(&cs, &a, &err);
-	if (!rc && (all || !strcmp(a.stage, "pca")))
-		rc = run_pca(&cs, &a, &err);
-	cs_free(&cs);
+	for (size_t i = 0; i < 3 && !rc; i++) {
+		char line[1024];
+		if (!every && strcmp(a.stage, all[i]))
+			continue;
+		if (!(rc = job_run_opts(all[i], a.in, a.out, &a.jo, line, sizeof(line), &err)))
+			printf("%s\n", line);
+	}
 done:
 	if (rc) {
 		fprintf(stderr, "scanfit: %s\n", vt_err_msg(&err, rc));

@@ -7,6 +7,10 @@
 
 #include <math.h>
 
+#include <sys/stat.h>
+
+#include "lib/capture_set.h"
+#include "lib/exrio.h"
 #include "lib/rng.h"
 #include "workers/alpha.h"
 
@@ -38,7 +42,22 @@ static struct vt_image obs[3], ref[3], truth;
  * inverted and magnified 1.7x about the centre, scaled 0.8) and reflects a
  * little (0.03); a 3x3 patch at (30, 40) is thin glass that maps straight through.
  */
-static void make_scene_(double noise, bool saturate, bool glass)
+/*
+ * Opaque-disc extras: a 6x6 "handle" hole at (56..61, 37..42) through which
+ * the backdrop is seen unchanged (truth 0: a real hole, like a mug's handle),
+ * and an 8x8 patch of thin glass at (36..43, 36..43) that maps almost
+ * straight through (the backdrop shifted 1.5 px: refraction by a thin wall).
+ */
+static bool handle_px(size_t x, size_t y)
+{
+	return x >= 56 && x < 62 && y >= 37 && y < 43;
+}
+static bool thin_px(size_t x, size_t y)
+{
+	return x >= 36 && x < 44 && y >= 36 && y < 44;
+}
+
+static void make_scene_x(double noise, bool saturate, bool glass, bool extras)
 {
 	struct rng r;
 	rng_seed(&r, 5);
@@ -51,6 +70,8 @@ static void make_scene_(double noise, bool saturate, bool glass)
 		for (size_t x = 0; x < W; x++) {
 			double a = coverage(x, y, 48, 40, 25);
 			bool thin = x >= 30 && x < 33 && y >= 39 && y < 42;
+			if (extras && handle_px(x, y))
+				a = 0;
 			truth.data[y * W + x] = (float)a;
 			for (int k = 0; k < 3; k++)
 				for (int c = 0; c < 3; c++) {
@@ -58,6 +79,8 @@ static void make_scene_(double noise, bool saturate, bool glass)
 					double Bs = sinus(48 - 1.7 * (x + 0.5 - 48), 40 - 1.7 * (y + 0.5 - 40), k) *
 						    (0.8 + 0.1 * c);
 					double inner = glass ? 0.8 * Bs + 0.03 : 0.2 + 0.05 * c;
+					if (extras && thin_px(x, y))
+						inner = sinus(x + 2.0, y + 0.5, k) * (0.8 + 0.1 * c);
 					double C = thin && glass ? B : (1 - a) * B + a * inner;
 					ref[k].data[3 * (y * W + x) + c] = (float)(B + noise * rng_normal(&r));
 					obs[k].data[3 * (y * W + x) + c] = (float)(C + noise * rng_normal(&r));
@@ -66,6 +89,11 @@ static void make_scene_(double noise, bool saturate, bool glass)
 	if (saturate)
 		for (int k = 0; k < 3; k++)
 			obs[k].data[3 * (40 * W + 50)] = INFINITY;
+}
+
+static void make_scene_(double noise, bool saturate, bool glass)
+{
+	make_scene_x(noise, saturate, glass, false);
 }
 
 static void make_scene(double noise, bool saturate)
@@ -152,14 +180,325 @@ static void test_glass_ball_holes(void)
 	free_scene();
 }
 
-static void test_saturated(void)
+/*
+ * A real hole (the handle) stays open and thin glass is filled, by the
+ * evidence of the backdrop seen through them, whatever their size: the
+ * handle (36 px) and the glass (64 px) are both above the size rule here.
+ */
+static void test_handle_and_thin_glass(void)
 {
 	struct alpha_result res;
-	make_scene(0, true);
+	struct alpha_opts o;
+	struct vt_err err = { "" };
+	alpha_opts_default(&o);
+	make_scene_x(0.002, false, false, true);
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, &err));
+	double iou = alpha_iou(&res.alpha, 1, &truth, 0, 0.05);
+	size_t open = 0, glass = 0;
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++) {
+			open += handle_px(x, y) && res.alpha.data[2 * (y * W + x) + 1] == 0.0f;
+			glass += thin_px(x, y) && res.alpha.data[2 * (y * W + x) + 1] == 1.0f;
+		}
+	printf("  handle + thin glass: IoU %.4f, handle open %zu/36, glass filled %zu/64 "
+	       "(n_e %zu, noise %.4f, %zu filled for evidence)\n",
+	       iou, open, glass, res.n_e, res.noise, res.n_glass);
+	CHECK(res.n_e < 36);
+	CHECK(open == 36);  /* the handle stays a hole */
+	CHECK(glass == 64); /* the thin glass does not */
+	CHECK(res.n_glass > 0);
+	CHECK(iou >= 0.99);
+	CHECK(all_finite(&res.alpha) && all_finite(&res.fg));
+	alpha_result_free(&res);
+	/* the size rule alone fills the handle too (why it cannot be the whole rule) */
+	o.n_e = 100;
+	o.diff_k = 0;
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, &err));
+	CHECK(res.alpha.data[2 * (40 * W + 58) + 1] == 1.0f);
+	alpha_result_free(&res);
+	free_scene();
+}
+
+/*
+ * Specks: isolated islands of background alpha noise are dropped below a
+ * size that scales with the image (at least ALPHA_N_SPECK_REF pixels); the
+ * object (far larger) stays.
+ */
+static void test_specks(void)
+{
+	struct alpha_result res;
+	struct alpha_opts o;
+	alpha_opts_default(&o);
+	CHECK(alpha_n_speck(&o, 160, 120) == ALPHA_N_SPECK_REF);
+	CHECK(alpha_n_speck(&o, 640, 480) == ALPHA_N_SPECK_REF);
+	CHECK(alpha_n_speck(&o, 1280, 960) == 4 * ALPHA_N_SPECK_REF);
+	CHECK(alpha_n_e(&o, 640, 480) == ALPHA_N_E_REF);
+	CHECK(alpha_n_e(&o, 160, 120) == (ALPHA_N_E_REF + 15) / 16);
+	o.n_e = 7;
+	CHECK(alpha_n_e(&o, 1280, 960) == 7);
+	alpha_opts_default(&o);
+	make_scene_(0.002, false, false);
+	/* islands of 1, 2 and 6 pixels of an opaque dark speck outside the disc */
+	static const size_t isl[][2] = { { 5, 5 }, { 90, 8 }, { 91, 8 }, { 8, 70 }, { 9, 70 },
+					 { 10, 70 }, { 8, 71 }, { 9, 71 }, { 10, 71 } };
+	for (size_t i = 0; i < sizeof(isl) / sizeof(isl[0]); i++)
+		for (int k = 0; k < 3; k++)
+			for (int c = 0; c < 3; c++)
+				obs[k].data[3 * (isl[i][1] * W + isl[i][0]) + c] = 0.1f;
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+	for (size_t i = 0; i < sizeof(isl) / sizeof(isl[0]); i++)
+		CHECK(res.alpha.data[2 * (isl[i][1] * W + isl[i][0]) + 1] == 0.0f);
+	CHECK(res.n_removed >= 9);
+	CHECK(res.alpha.data[2 * (40 * W + 48) + 1] == 1.0f);
+	alpha_result_free(&res);
+	o.n_speck = 0; /* kept when asked */
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+	CHECK(res.alpha.data[2 * (5 * W + 5) + 1] == 1.0f);
+	CHECK(res.alpha.data[2 * (70 * W + 9) + 1] == 1.0f);
+	alpha_result_free(&res);
+	free_scene();
+}
+
+/* Low-contrast backdrops: where all three sinusoids are nearly equal, the
+ * least-squares alpha is noise; it must not enter the silhouette. */
+static void test_low_contrast(void)
+{
+	struct alpha_result res;
+	make_scene_(0.002, false, false);
+	/* a 4x4 patch outside the disc where the backdrops hardly vary, with
+	 * reference noise that makes its least-squares alpha large */
+	struct rng r;
+	rng_seed(&r, 9);
+	for (size_t y = 4; y < 8; y++)
+		for (size_t x = 80; x < 84; x++)
+			for (int k = 0; k < 3; k++)
+				for (int c = 0; c < 3; c++) {
+					float v = 0.97f - 0.004f * (float)k;
+					obs[k].data[3 * (y * W + x) + c] = v + 0.002f * (float)rng_normal(&r);
+					ref[k].data[3 * (y * W + x) + c] = v + 0.002f * (float)rng_normal(&r);
+				}
+	struct alpha_opts o;
+	alpha_opts_default(&o);
+	o.n_speck = 0; /* the significance rule alone */
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+	size_t in = 0, big = 0;
+	for (size_t y = 4; y < 8; y++)
+		for (size_t x = 80; x < 84; x++) {
+			in += res.alpha.data[2 * (y * W + x) + 1] > 0.5f;
+			big += res.raw.data[y * W + x] > 0.05f;
+		}
+	printf("  low contrast: %zu of 16 with raw alpha > 0.05, %zu in the silhouette\n", big,
+	       in);
+	CHECK(in == 0);
+	CHECK(res.n_insignificant + res.n_flat >= big);
+	alpha_result_free(&res);
+	free_scene();
+
+	/* the disc's rim at x = 23..25, y = 38..41 in front of a dark, flat
+	 * stretch of the backdrop (x = 20..25) shows bright refracted light: the
+	 * backdrops cannot resolve alpha there, and the difference decides: the rim
+	 * is object, the background beside it (x = 20, 21) is not */
+	make_scene_(0.002, false, false);
+	for (size_t y = 38; y < 42; y++)
+		for (size_t x = 20; x < 26; x++)
+			for (int k = 0; k < 3; k++)
+				for (int c = 0; c < 3; c++) {
+					float B = 0.02f + 0.004f * (float)k;
+					ref[k].data[3 * (y * W + x) + c] = B;
+					obs[k].data[3 * (y * W + x) + c] = x < 23 ? B : B + 0.4f;
+				}
+	alpha_opts_default(&o);
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+	bool rim = true, outside = true;
+	for (size_t y = 38; y < 42; y++) {
+		rim &= res.alpha.data[2 * (y * W + 24) + 1] == 1.0f &&
+		       res.alpha.data[2 * (y * W + 25) + 1] == 1.0f;
+		outside &= res.alpha.data[2 * (y * W + 20) + 1] == 0.0f &&
+			   res.alpha.data[2 * (y * W + 21) + 1] == 0.0f;
+	}
+	printf("  dark flat rim: %zu flat pixels decided by the difference\n", res.n_flat);
+	CHECK(rim && outside);
+	CHECK(res.n_flat >= 24);
+	alpha_result_free(&res);
+	free_scene();
+
+	/* the same rim in front of the ordinary backdrops, the refracted light
+	 * following them (C = B + 0.4): alpha 0 and resolvable, but the pixels
+	 * differ plainly and touch the object: they join on evidence */
+	make_scene_(0.002, false, false);
+	for (size_t y = 38; y < 42; y++)
+		for (size_t x = 23; x < 26; x++)
+			for (int k = 0; k < 3; k++)
+				for (int c = 0; c < 3; c++)
+					obs[k].data[3 * (y * W + x) + c] = ref[k].data[3 * (y * W + x) + c] + 0.4f;
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+	bool joined = true;
+	for (size_t y = 38; y < 42; y++)
+		joined &= res.alpha.data[2 * (y * W + 24) + 1] == 1.0f &&
+			  res.alpha.data[2 * (y * W + 23) + 1] == 1.0f &&
+			  res.alpha.data[2 * (y * W + 21) + 1] == 0.0f;
+	printf("  bright rim: %zu pixels joined on evidence (raw alpha %.3f)\n", res.n_joined,
+	       res.raw.data[40 * W + 24]);
+	CHECK(res.raw.data[40 * W + 24] < 0.05f);
+	CHECK(joined);
+	CHECK(res.n_joined >= 8);
+	alpha_result_free(&res);
+	o.join_k = 0; /* without the rule the rim is lost */
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+	CHECK(res.alpha.data[2 * (40 * W + 24) + 1] == 0.0f);
+	alpha_result_free(&res);
+	free_scene();
+}
+
+/*
+ * Saturated samples are left out of the least squares: one channel saturated
+ * in every backdrop leaves the other two to fit; a pixel saturated in every
+ * sample is opaque; nothing non-finite comes out.
+ */
+/*
+ * A band of 12 rows where the references are 10x noisier (a monitor seen at a
+ * grazing angle) crosses the bottom of the disc: with the image's noise the
+ * band's random alphas are significant and stick to the object; the local
+ * noise map raises the thresholds there only.
+ */
+static void test_noisy_band(void)
+{
+	struct alpha_result res;
+	struct alpha_opts o;
+	struct rng r;
+	size_t fp[2];
+	double iou[2];
+	alpha_opts_default(&o);
+	for (int local = 0; local < 2; local++) {
+		make_scene_(0.002, false, false);
+		rng_seed(&r, 21);
+		for (size_t y = 58; y < 70; y++)
+			for (size_t x = 0; x < W; x++)
+				for (int k = 0; k < 3; k++) {
+					float e = (float)(0.02 * rng_normal(&r));
+					for (int c = 0; c < 3; c++)
+						ref[k].data[3 * (y * W + x) + c] += e;
+				}
+		o.local_noise = local;
+		CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+		fp[local] = 0;
+		for (size_t y = 58; y < 70; y++)
+			for (size_t x = 0; x < W; x++)
+				fp[local] += truth.data[y * W + x] == 0 &&
+					     res.alpha.data[2 * (y * W + x) + 1] == 1.0f;
+		iou[local] = alpha_iou(&res.alpha, 1, &truth, 0, 0.05);
+		alpha_result_free(&res);
+		free_scene();
+	}
+	printf("  noisy band: %zu false object pixels (IoU %.4f) with the image's noise, %zu (IoU "
+	       "%.4f) with the local\n", fp[0], iou[0], fp[1], iou[1]);
+	CHECK(3 * fp[1] <= fp[0]);
+	CHECK(iou[1] > iou[0] && iou[1] >= 0.98);
+}
+
+static void test_saturated(void)
+{
+	struct alpha_result res, clean;
+	make_scene(0, false);
+	CHECK_OK(alpha_fit(obs, ref, 3, NULL, &clean, NULL));
+	for (int k = 0; k < 3; k++) {
+		obs[k].data[3 * (40 * W + 50)] = INFINITY; /* channel 0 of one pixel */
+		for (int c = 0; c < 3; c++)
+			obs[k].data[3 * (40 * W + 52) + c] = NAN; /* every sample of another */
+	}
 	CHECK_OK(alpha_fit(obs, ref, 3, NULL, &res, NULL));
-	CHECK(res.raw.data[40 * W + 50] == 1.0f);
+	printf("  one channel saturated: alpha %.4f (clean %.4f)\n", res.raw.data[40 * W + 50],
+	       clean.raw.data[40 * W + 50]);
+	CHECK_NEAR(res.raw.data[40 * W + 50], clean.raw.data[40 * W + 50], 0.02);
+	CHECK(res.raw.data[40 * W + 52] == 1.0f);
 	CHECK(all_finite(&res.alpha) && all_finite(&res.fg) && all_finite(&res.raw));
 	alpha_result_free(&res);
+	alpha_result_free(&clean);
+	free_scene();
+}
+
+static int write_set(const char *dir, bool with_flags)
+{
+	static const char *const rgbf[4] = { "R", "G", "B", "flags" };
+	struct vt_err err = { "" };
+	char path[512];
+	int rc = 0;
+	FILE *f;
+	snprintf(path, sizeof(path), "%s/captures.json", dir);
+	if (!(f = fopen(path, "w")))
+		return -1;
+	fprintf(f, "{\"format\": \"vitrine-capture-set\", \"version\": 1, \"camera\": {\"index\": 0, "
+		   "\"width\": %d, \"height\": %d}, \"monitors\": [{\"name\": \"back\", "
+		   "\"width_px\": 96, \"height_px\": 80}], \"images\": [",
+		W, H);
+	for (int k = 0; k < 3; k++)
+		fprintf(f, "%s{\"file\": \"b%d.exr\", \"kind\": \"backdrop\", \"monitor\": \"all\", "
+			   "\"wavelength_px\": 37, \"direction\": [1, 0], \"colors\": [[0, 0, 0], "
+			   "[1, 1, 1]], \"reference\": \"r%d.exr\"}",
+			k ? ", " : "", k, k);
+	fprintf(f, "]}\n");
+	fclose(f);
+	for (int k = 0; k < 3 && !rc; k++) {
+		struct vt_image four;
+		img_alloc(&four, W, H, 4, NULL);
+		for (size_t p = 0; p < W * H; p++) {
+			for (int c = 0; c < 3; c++)
+				four.data[4 * p + c] = obs[k].data[3 * p + c];
+			/* backdrop 0 at (5, 5): saturated, its (clipped) value a garbage 4 */
+			four.data[4 * p + 3] = k == 0 && p == 5 * W + 5 ? 1.0f : 0.0f;
+		}
+		for (int c = 0; c < 3; c++)
+			four.data[4 * (5 * W + 5) + c] = k == 0 ? 4.0f : four.data[4 * (5 * W + 5) + c];
+		snprintf(path, sizeof(path), "%s/b%d.exr", dir, k);
+		rc = exrio_write(path, &four, rgbf, NULL, &err);
+		if (!rc && !with_flags) { /* the same radiance without the flags channel */
+			struct vt_image rgb;
+			img_alloc(&rgb, W, H, 3, NULL);
+			for (size_t p = 0; p < W * H; p++)
+				for (int c = 0; c < 3; c++)
+					rgb.data[3 * p + c] = four.data[4 * p + c];
+			rc = exrio_write_rgb(path, &rgb, NULL, &err);
+			img_free(&rgb);
+		}
+		img_free(&four);
+		snprintf(path, sizeof(path), "%s/r%d.exr", dir, k);
+		if (!rc)
+			rc = exrio_write_rgb(path, &ref[k], NULL, &err);
+	}
+	return rc;
+}
+
+/* alpha_run leaves out the samples the HDR merge flagged saturated ("flags"). */
+static void test_flags_channel(void)
+{
+	struct capture_set cs;
+	struct alpha_result res;
+	struct vt_err err = { "" };
+	char d1[400], d2[400];
+	make_scene(0.002, false);
+	snprintf(d1, sizeof(d1), "%s/flags", check_tmpdir());
+	snprintf(d2, sizeof(d2), "%s/noflags", check_tmpdir());
+	CHECK(!mkdir(d1, 0755) && !mkdir(d2, 0755));
+	CHECK_OK(write_set(d1, true));
+	CHECK_OK(write_set(d2, false));
+	CHECK_OK(cs_load(d1, &cs, &err));
+	CHECK_OK(alpha_run(&cs, NULL, &res, &err));
+	printf("  flagged sample left out: alpha %.4f, %zu flagged\n", res.raw.data[5 * W + 5],
+	       res.n_flagged);
+	CHECK(res.n_flagged == 1);
+	CHECK(res.raw.data[5 * W + 5] < 0.05f);
+	CHECK(res.alpha.data[2 * (5 * W + 5) + 1] == 0.0f);
+	CHECK(res.fg.data[3 * (5 * W + 5)] < 0.05f);
+	alpha_result_free(&res);
+	cs_free(&cs);
+	/* without the flags the garbage sample is fitted: the pixel goes wrong */
+	CHECK_OK(cs_load(d2, &cs, &err));
+	CHECK_OK(alpha_run(&cs, NULL, &res, &err));
+	printf("  unflagged: alpha %.4f, F %.3f\n", res.raw.data[5 * W + 5], res.fg.data[3 * (5 * W + 5)]);
+	CHECK(res.n_flagged == 0);
+	CHECK(res.fg.data[3 * (5 * W + 5)] > 0.5f); /* the garbage lands in F */
+	alpha_result_free(&res);
+	cs_free(&cs);
 	free_scene();
 }
 
@@ -183,7 +522,12 @@ int main(int argc, char **argv)
 	check_init(argc, argv);
 	RUN(test_opaque_disc);
 	RUN(test_glass_ball_holes);
+	RUN(test_handle_and_thin_glass);
+	RUN(test_specks);
+	RUN(test_low_contrast);
+	RUN(test_noisy_band);
 	RUN(test_saturated);
+	RUN(test_flags_channel);
 	RUN(test_errors);
 	return check_done();
 }

@@ -8,6 +8,10 @@
 
 #include <math.h>
 
+#include <sys/stat.h>
+
+#include "lib/capture_set.h"
+#include "lib/exrio.h"
 #include "lib/rng.h"
 #include "workers/pca.h"
 
@@ -225,6 +229,97 @@ static void test_mask_and_file(void)
 	free_images();
 }
 
+static bool same_model(const struct pca_model *a, const struct pca_model *b)
+{
+	if (a->n_blocks != b->n_blocks || a->mean_radiance != b->mean_radiance)
+		return false;
+	for (size_t i = 0; i < a->n_blocks; i++) {
+		const struct pca_block *x = &a->block[i], *y = &b->block[i];
+		if (x->bx != y->bx || x->by != y->by || x->k != y->k ||
+		    memcmp(x->mean, y->mean, PCA_DIM * sizeof(float)) ||
+		    memcmp(x->pc, y->pc, x->k * PCA_DIM * sizeof(float)) ||
+		    memcmp(x->coef, y->coef, x->k * N * sizeof(float)))
+			return false;
+	}
+	return true;
+}
+
+/*
+ * The stage over a capture set reads bands of rows (here the 16-row tiles of
+ * float EXRs), never whole images, and gives the in-memory fit's model bit
+ * for bit. The top rows are 20x brighter than the rest, so the provisional
+ * bound of the second band (half the first band's mean radiance) is laxer
+ * than the final one, and that band's noise (RMS between the two) needs more
+ * components than provisionally kept: its blocks are redone in a second read
+ * of that band alone, and every block is still within the bound.
+ */
+static void test_bands_and_redo(void)
+{
+	static const char *const rgb[3] = { "R", "G", "B" };
+	struct exrio_write_opts wo = { true, 16, 16, false, EXRIO_ZIP };
+	struct pca_model mem, band, g1, g2;
+	struct pca_opts o;
+	struct capture_set cs;
+	struct vt_err err = { "" };
+	char dir[400], path[512];
+	make_images(0.002);
+	struct rng r;
+	rng_seed(&r, 12);
+	for (size_t j = 0; j < N; j++) {
+		for (size_t p = 0; p < 16 * W * 3; p++) /* rows 0..15 */
+			img[j].data[p] *= 20;
+		for (size_t p = 16 * W * 3; p < 32 * W * 3; p++) /* rows 16..31: noise near the bound */
+			img[j].data[p] += (float)(0.045 * rng_normal(&r));
+	}
+	snprintf(dir, sizeof(dir), "%s/bands", check_tmpdir());
+	CHECK(!mkdir(dir, 0755));
+	snprintf(path, sizeof(path), "%s/captures.json", dir);
+	FILE *f = fopen(path, "w");
+	CHECK(f != NULL);
+	fprintf(f, "{\"format\": \"vitrine-capture-set\", \"version\": 1, \"camera\": "
+		   "{\"width\": %d, \"height\": %d}, \"monitors\": [{\"name\": \"back\", "
+		   "\"width_px\": 96, \"height_px\": 80}], \"images\": [", W, H);
+	for (size_t j = 0; j < N; j++) {
+		fprintf(f, "%s{\"file\": \"l%02zu.exr\", \"kind\": \"light\", \"light\": %zu, "
+			   "\"rotation_deg\": %zu}", j ? ", " : "", j, j % 4, 24 * (j / 4));
+		snprintf(path, sizeof(path), "%s/l%02zu.exr", dir, j);
+		CHECK_OK(exrio_write(path, &img[j], rgb, &wo, &err));
+	}
+	fprintf(f, "]}\n");
+	fclose(f);
+	CHECK_OK(cs_load(dir, &cs, &err));
+	int light[N];
+	double rot[N];
+	for (size_t j = 0; j < N; j++)
+		light[j] = (int)(j % 4), rot[j] = 24.0 * (double)(j / 4);
+	CHECK_OK(pca_fit(img, N, light, rot, NULL, NULL, &mem, &err));
+	CHECK_OK(pca_run(&cs, NULL, NULL, &band, &err));
+	double worst, rms = true_rms(&band, &worst);
+	printf("  bands: %zu rows (%zu bytes), %zu band reads, %zu blocks redone, mean k %.2f, "
+	       "worst block %.5f (bound %.5f)\n",
+	       band.band_rows, band.band_bytes, band.band_reads, band.n_redone, pca_mean_k(&band),
+	       worst, band.rms_bound);
+	CHECK(band.band_rows == 16);
+	CHECK(band.band_bytes == (size_t)N * 16 * W * 3 * sizeof(float));
+	CHECK(band.n_redone > 0);             /* the first band's provisional k was too small */
+	CHECK(band.band_reads > (H + 15) / 16); /* ... so its band was read again */
+	CHECK(same_model(&mem, &band));
+	CHECK(worst <= band.rms_bound * (1 + 1e-6) && rms <= band.rms_bound);
+	/* the global budget (values pass, components pass) through bands too */
+	pca_opts_default(&o);
+	o.global_budget = true;
+	CHECK_OK(pca_fit(img, N, light, rot, NULL, &o, &g1, &err));
+	CHECK_OK(pca_run(&cs, NULL, &o, &g2, &err));
+	CHECK(same_model(&g1, &g2));
+	CHECK(g2.band_reads == 2 * ((H + 15) / 16));
+	pca_free(&mem);
+	pca_free(&band);
+	pca_free(&g1);
+	pca_free(&g2);
+	cs_free(&cs);
+	free_images();
+}
+
 static void test_errors(void)
 {
 	struct pca_model m;
@@ -250,6 +345,7 @@ int main(int argc, char **argv)
 	RUN(test_bound_global);
 	RUN(test_relight);
 	RUN(test_mask_and_file);
+	RUN(test_bands_and_redo);
 	RUN(test_errors);
 	return check_done();
 }
