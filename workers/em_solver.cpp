@@ -112,7 +112,26 @@ LobeGeom geom(const double *x, double W, double H)
 	return g;
 }
 
-double phi(double z) { return ncdf(z); }
+// Normal CDF for the edge truncation factor: erfc by the Chebyshev fit of
+// Numerical Recipes (fractional error < 1.2e-7, one exp), several times faster
+// than libm's and far below the truncation model's own error (~1e-3).
+double phi(double z)
+{
+	double x = -z * M_SQRT1_2, ax = std::fabs(x);
+	if (ax > 27)
+		return x > 0 ? 0.0 : 1.0;
+	double t = 1 / (1 + 0.5 * ax);
+	double e = t * std::exp(-ax * ax - 1.26551223 +
+				t * (1.00002368 +
+				     t * (0.37409196 +
+					  t * (0.09678418 +
+					       t * (-0.18628806 +
+						    t * (0.27886807 +
+							 t * (-1.13520398 +
+							      t * (1.48851587 +
+								   t * (-0.82215223 + t * 0.17087277)))))))));
+	return 0.5 * (x >= 0 ? e : 2 - e);
+}
 
 // Interval [w0, w1] of w with p + w e inside [0, W] x [0, H]; false if empty.
 bool clip_line(double pu, double pv, double eu, double ev, double W, double H, double *w0,
@@ -208,10 +227,14 @@ void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, d
 				continue;
 			double base = sw.gain * std::sqrt(sw.sigma2 / T2) * std::exp(-q);
 			if (edge_l) { /* the product lobe x stripe, if it reaches an edge */
-				double pu = g.mu - (ku_c * c + ku_s * s) * r / T2;
-				double pv = g.mv - (kv_c * c + kv_s * s) * r / T2;
-				if (pu < reach_u || pv < reach_v || p->mon_w - pu < reach_u ||
-				    p->mon_h - pv < reach_v)
+				/* the product's centre and 5 sigma of its marginals (narrow
+				 * across the stripe, so most sweeps of a lobe near one edge
+				 * never reach it) */
+				double ku = ku_c * c + ku_s * s, kv = kv_c * c + kv_s * s;
+				double pu = g.mu - ku * r / T2, pv = g.mv - kv * r / T2;
+				double ru = std::min(reach_u, 5 * std::sqrt(std::max(ku_c - ku * ku / T2, 0.0)));
+				double rv = std::min(reach_v, 5 * std::sqrt(std::max(kv_s - kv * kv / T2, 0.0)));
+				if (pu < ru || pv < rv || p->mon_w - pu < ru || p->mon_h - pv < rv)
 					base *= inside(g, sw, T2, r, p->mon_w, p->mon_h);
 			}
 			pred[k] += g.A * base;
@@ -239,11 +262,15 @@ struct SweepCost {
 	const ems_problem *p = nullptr;
 	double *pred = nullptr;  // n scratch
 	double *pred2 = nullptr; // n scratch (numeric Jacobian)
+	size_t *evals = nullptr, *jevals = nullptr;
 	int NumResiduals() const { return (int)p->n; }
 	bool operator()(const double *x, double *res, double *jac) const
 	{
 		size_t n = p->n;
 		int nl = P / EMS_LOBE_PARAMS;
+		++*evals;
+		if (jac)
+			++*jevals;
 		predict(p, nl, x, pred, jac, p->edge);
 		bool ok = true;
 		for (size_t k = 0; k < n; k++) {
@@ -270,6 +297,7 @@ struct SweepCost {
 
 struct ems_solver {
 	std::vector<double> pred, pred2;
+	size_t evals = 0, jevals = 0, solves = 0;
 	ceres::TinySolver<SweepCost<EMS_LOBE_PARAMS>> s1;
 	ceres::TinySolver<SweepCost<2 * EMS_LOBE_PARAMS>> s2;
 };
@@ -290,6 +318,14 @@ extern "C" struct ems_solver *ems_new(size_t max_n)
 }
 
 extern "C" void ems_free(struct ems_solver *s) { delete s; }
+
+extern "C" void ems_counts(const struct ems_solver *s, size_t *solves, size_t *evals,
+			   size_t *jac_evals)
+{
+	*solves = s->solves;
+	*evals = s->evals;
+	*jac_evals = s->jevals;
+}
 
 extern "C" void ems_predict(const struct ems_problem *p, int n_lobes, const double *x,
 			    double *pred, double *jac)
@@ -326,11 +362,14 @@ static int refine(Solver &solver, ems_solver *s, const ems_problem *p, double *x
 	cost.p = p;
 	cost.pred = s->pred.data();
 	cost.pred2 = s->pred2.data();
+	cost.evals = &s->evals;
+	cost.jevals = &s->jevals;
+	s->solves++;
 	typename Solver::Parameters xv;
 	for (int j = 0; j < P; j++)
 		xv[j] = x[j];
 	solver.options.max_num_iterations = std::max(1, max_iter);
-	solver.options.function_tolerance = 1e-10;
+	solver.options.function_tolerance = p->rss_tol > 0 ? 0.5 * p->rss_tol : 1e-10; // cost = RSS / 2
 	solver.options.parameter_tolerance = 1e-9;
 	solver.options.gradient_tolerance = 1e-14;
 	solver.options.cost_threshold = 0;

@@ -67,6 +67,8 @@ struct ems_problem {
 	const double *w;                /* n weights (0 = masked sample) or NULL = all 1 */
 	double mon_w, mon_h;            /* monitor size, px */
 	bool edge;                      /* model truncation by the monitor edges */
+	double rss_tol;                 /* ems_refine stops when a step changes the RSS by
+					 * less than this (0: 2e-10) */
 };
 
 struct ems_solver;
@@ -97,6 +99,9 @@ int ems_refine(struct ems_solver *s, const struct ems_problem *p, int n_lobes, d
  * (m and s^2 + 1/12 for s >= 1; the exact sums below).
  */
 void ems_moments(double m, double s, double L, double *E, double *V);
+
+/* Work done by s so far: solves, model evaluations, of which with the Jacobian. */
+void ems_counts(const struct ems_solver *s, size_t *solves, size_t *evals, size_t *jac_evals);
 
 /* Weighted RSS of x without refining. */
 double ems_rss(struct ems_solver *s, const struct ems_problem *p, int n_lobes, const double *x);

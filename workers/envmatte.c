@@ -7,6 +7,7 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/mman.h>
 #include <time.h>
 
 #include "lib/exrio.h"
@@ -14,15 +15,19 @@
 #include "lib/parallel.h"
 #include "lib/rig.h"
 #include "workers/hdr.h"
-#ifdef EM_TRACE
 #include <stdio.h>
-#endif
 
 #define VAR_FLOOR 0.0025        /* px^2: sigma 0.05, the solver's lower clamp */
 #define MIN_VALID 8             /* usable sweeps below which a pixel is unfittable */
 #define MAX_GROUPS 16
-#define EM_AMP_MAX 1e3        /* amplitudes above are a failed fit (light is at most focused) */
 #define EDGE_MODEL_REL 2e-3    /* relative accuracy of the monitor-edge truncation model */
+/* active sweeps: the lobe's centre within sqrt(ACTIVE_K2) response sigmas (the
+ * lobe's variance inflated 4x, plus 2 px) of the stripe, then 2 more sweeps each
+ * side along each group: 4+ sigmas of the response, relative weight < 1e-4 */
+#define ACTIVE_K2 16
+/* one peak lobe leaving more than this of the energy unexplained is compared
+ * with the broad lobe of the responses' moments */
+#define MESSY_REL 0.05
 
 const char *const em_channel_names[EM_CHANNELS] = {
 	"g0.aR", "g0.aG", "g0.aB", "g0.u", "g0.v", "g0.smaj", "g0.smin", "g0.theta",
@@ -34,11 +39,12 @@ void em_opts_default(struct em_opts *o)
 {
 	memset(o, 0, sizeof(*o));
 	o->max_iter = 10;
+	o->rss_tol = 0.05;
 	o->max_lobes = 2;
 	o->noise_rel = 1.5e-4;
 	o->noise_abs = 1e-5;
 	o->dark = 1e-4;
-	o->try2_rel = 1e-7;
+	o->try2_rel = 1e-4;
 	o->min_amp_frac = 0.02;
 	o->active_set = true;
 	o->threads = 0;
@@ -238,6 +244,7 @@ struct em_work {
 	double *yact, *wact;
 	struct ems_sweep *sact;
 	unsigned char *mark;
+	size_t n_try2;          /* pixels where a second lobe was tried */
 };
 
 void em_work_free(struct em_work *w)
@@ -468,17 +475,32 @@ static void invert_moments(double E, double V, double L, double *mu, double *ls)
 {
 	pthread_once(&inv_once, inv_build);
 	double n = floor(E), best = INFINITY, bm = E, bs = 0.3;
-	for (int k = -1; k <= 1; k++)
-		for (int i = 0; i < INV_NS; i++)
-			for (int j = 0; j < INV_NF; j++) {
-				double de = n + k + inv_E[i][j] - E, dv = inv_V[i][j] - V;
-				double d = de * de + dv * dv;
-				if (d < best) {
-					best = d;
-					bm = n + k + (j + 0.5) / INV_NF;
-					bs = inv_sigma(i);
-				}
+	int bk = 0, bi = 0, bj = 0;
+	/* coarse (every 2nd sigma, every 4th position), then the neighbourhood */
+	for (int pass = 0; pass < 2; pass++)
+		for (int k = -1; k <= 1; k++) {
+			int i0 = 0, i1 = INV_NS - 1, j0 = 0, j1 = INV_NF - 1, si = 2, sj = 4;
+			if (pass) {
+				if (k != bk)
+					continue;
+				i0 = bi - 2, i1 = bi + 2, j0 = bj - 4, j1 = bj + 4, si = sj = 1;
+				i0 = i0 < 0 ? 0 : i0, i1 = i1 >= INV_NS ? INV_NS - 1 : i1;
 			}
+			for (int i = i0; i <= i1; i += si)
+				for (int jj = j0; jj <= j1; jj += sj) {
+					int j = pass ? (jj + INV_NF) % INV_NF : jj;
+					int kk = pass ? k + (jj < 0 ? -1 : jj >= INV_NF ? 1 : 0) : k;
+					double de = n + kk + inv_E[i][j] - E, dv = inv_V[i][j] - V;
+					double d = de * de + dv * dv;
+					if (d < best) {
+						best = d;
+						bm = n + kk + (j + 0.5) / INV_NF;
+						bs = inv_sigma(i);
+						if (!pass)
+							bk = k, bi = i, bj = j;
+					}
+				}
+		}
 	(void)L;
 	*mu = bm;
 	*ls = log(bs);
@@ -605,14 +627,16 @@ static bool near_edge(const double *x, int nl, double W, double H)
 	return false;
 }
 
-/* A plausible lobe: finite, centred within half a monitor of it, not absurdly wide. */
+/* A plausible lobe during the search: finite, within the bounds of em_lobe_valid. */
 static bool lobe_ok(const double *x, double W, double H)
 {
 	for (int i = 0; i < EMS_LOBE_PARAMS; i++)
 		if (!isfinite(x[i]))
 			return false;
-	return x[0] > 0 && x[1] > -0.5 * W && x[1] < 1.5 * W && x[2] > -0.5 * H &&
-	       x[2] < 1.5 * H && x[3] < log(2 * (W + H)) && x[4] < log(2 * (W + H));
+	struct em_lobe l;
+	em_lobe_from_params(x, &l);
+	l.a[0] = l.a[1] = l.a[2] = fmin(x[0], EM_AMP_MAX) / 3;
+	return x[0] > 0 && em_lobe_valid(&l, W, H);
 }
 
 /* The sweeps that the lobes x (or the data) reach, dilated by two along each group. */
@@ -620,6 +644,9 @@ static void active_problem(const struct em_sweepset *ss, struct em_work *w, cons
 			   int nl, double noise, struct ems_problem *p)
 {
 	size_t n = ss->n, na = 0;
+	double cov[EMS_MAX_LOBES][3];
+	for (int l = 0; l < nl; l++)
+		sigma_of(x + EMS_LOBE_PARAMS * l, &cov[l][0], &cov[l][1], &cov[l][2]);
 	memset(w->mark, 0, n);
 	for (size_t k = 0; k < n; k++) {
 		const struct ems_sweep *s = &ss->sweep[k];
@@ -629,13 +656,14 @@ static void active_problem(const struct em_sweepset *ss, struct em_work *w, cons
 		}
 		for (int l = 0; l < nl; l++) {
 			const double *q = x + EMS_LOBE_PARAMS * l;
-			double suu, svv, suv;
-			sigma_of(q, &suu, &svv, &suv);
-			double v = s->du * s->du * suu + 2 * s->du * s->dv * suv + s->dv * s->dv * svv;
+			double v = s->du * s->du * cov[l][0] + 2 * s->du * s->dv * cov[l][2] +
+				   s->dv * s->dv * cov[l][1];
 			double T2 = s->sigma2 + 4 * v + 4 + EMS_BOX_VAR;
 			double r = q[1] * s->du + q[2] * s->dv - s->offset_px;
-			if (r * r / (2 * T2) < 40)
+			if (r * r < ACTIVE_K2 * T2) {
 				w->mark[k] = 1;
+				break;
+			}
 		}
 	}
 	for (size_t g = 0; g < ss->n_groups; g++) {
@@ -666,13 +694,15 @@ static void active_problem(const struct em_sweepset *ss, struct em_work *w, cons
 	p->w = w->wact;
 	p->mon_w = ss->mon_w;
 	p->mon_h = ss->mon_h;
+	p->edge = false;
+	p->rss_tol = 0;
 }
 
 /* Refine nl lobes x; returns the RSS over every sweep (INFINITY on failure). */
 static double refine(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
 		     double *x, int nl, double noise)
 {
-	struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w, ss->mon_h, false };
+	struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w, ss->mon_h, false, 0 };
 	struct ems_problem act;
 	double rss;
 	for (int round = 0; round < 2; round++) {
@@ -684,6 +714,7 @@ static double refine(const struct em_sweepset *ss, const struct em_opts *o, stru
 		act.edge = edge;
 		if (act.n < (size_t)(EMS_LOBE_PARAMS * nl + 2))
 			act = full, act.edge = edge;
+		act.rss_tol = o->rss_tol * noise * noise;
 		if (ems_refine(w->solver, &act, nl, x, o->max_iter, &rss))
 			return INFINITY;
 		if (near_edge(x, nl, ss->mon_w, ss->mon_h) == edge)
@@ -708,7 +739,7 @@ static double rms_rgb(const struct em_sweepset *ss, const struct em_work *w, con
 static double amplitudes(const struct em_sweepset *ss, struct em_work *w, const double *x,
 			 int nl, const float *y, double a[2][3])
 {
-	struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w, ss->mon_h, false };
+	struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w, ss->mon_h, false, 0 };
 	full.edge = near_edge(x, nl, ss->mon_w, ss->mon_h);
 	for (int l = 0; l < nl; l++) {
 		double xl[EMS_LOBE_PARAMS];
@@ -808,7 +839,7 @@ static double median_inplace(double *a, size_t m)
 static double far_noise2(const struct em_sweepset *ss, struct em_work *w, const double *x,
 			 double peak)
 {
-	struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w, ss->mon_h, false };
+	struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w, ss->mon_h, false, 0 };
 	ems_predict(&full, 1, x, w->pred, NULL);
 	size_t m = 0;
 	for (size_t k = 0; k < ss->n; k++)
@@ -820,6 +851,8 @@ static double far_noise2(const struct em_sweepset *ss, struct em_work *w, const 
 	double s = 1.4826 * med;
 	return s * s;
 }
+
+static bool project_lobe(double *x, double W, double H);
 
 int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
 		 const float *y, struct em_fit *out)
@@ -870,14 +903,32 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 	double rss1 = INFINITY;
 	if (ninit)
 		rss1 = o->max_iter > 0 ? refine(ss, o, w, x1, 1, noise) : 0;
-	if (!isfinite(rss1) || !lobe_ok(x1, ss->mon_w, ss->mon_h)) {
-		/* many peaks or a lobe beyond the edge: one broad lobe from each
-		 * group's whole-response moments, then refine */
-		ninit = 0;
-		if (!moments_init(ss, w, x1))
-			return 0;
-		rss1 = o->max_iter > 0 ? refine(ss, o, w, x1, 1, noise) : 0;
-		if (!isfinite(rss1) || !lobe_ok(x1, ss->mon_w, ss->mon_h))
+	bool bad1 = !ninit || !isfinite(rss1) || !lobe_ok(x1, ss->mon_w, ss->mon_h);
+	if (bad1 || (o->max_iter > 0 && rss1 > MESSY_REL * yy)) {
+		/* no peak lobe, a lobe beyond the bounds, or a response that one peak
+		 * lobe explains badly (many narrow peaks: a rough surface seen
+		 * through a few rays of the light spread over a wide area): one broad
+		 * lobe from each group's whole-response moments, refined (or as it
+		 * is if refining leaves the bounds); the better of the two */
+		double xm[EMS_LOBE_PARAMS], xr[EMS_LOBE_PARAMS];
+		if (moments_init(ss, w, xm)) {
+			memcpy(xr, xm, sizeof(xm));
+			double rm = o->max_iter > 0 ? refine(ss, o, w, xr, 1, noise) : 0;
+			if (!isfinite(rm) || !lobe_ok(xr, ss->mon_w, ss->mon_h)) {
+				struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w,
+							    ss->mon_h, false, 0 };
+				full.edge = near_edge(xm, 1, ss->mon_w, ss->mon_h);
+				memcpy(xr, xm, sizeof(xm));
+				rm = o->max_iter > 0 ? ems_rss(w->solver, &full, 1, xr) : 0;
+			}
+			if (lobe_ok(xr, ss->mon_w, ss->mon_h) && isfinite(rm) && (bad1 || rm < rss1)) {
+				memcpy(x1, xr, sizeof(xr));
+				rss1 = rm;
+				ninit = 0;
+				bad1 = false;
+			}
+		}
+		if (bad1)
 			return 0;
 	}
 	int nl = 1;
@@ -894,6 +945,7 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 #endif
 	if (o->max_lobes >= 2 && rss1 > o->try2_rel * yy &&
 	    rss1 > ((double)valid - p1 + (p2 - p1) * ln_n) * s2_far && valid > (size_t)p2 + 2) {
+		w->n_try2++;
 		double best = INFINITY, cand[2 * EMS_LOBE_PARAMS];
 		static const int order[3] = { 1, 0, 2 };
 		for (int si = 0; si < 3; si++) {
@@ -905,7 +957,7 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 				memcpy(cand + EMS_LOBE_PARAMS, xb, sizeof(xb));
 			} else if (start == 1) { /* the residual's peaks */
 				struct ems_problem full = { n, ss->sweep, w->ysum, w->w, ss->mon_w,
-							    ss->mon_h, false };
+							    ss->mon_h, false, 0 };
 				full.edge = near_edge(x1, 1, ss->mon_w, ss->mon_h);
 				ems_predict(&full, 1, x1, w->pred, NULL);
 				for (size_t k = 0; k < n; k++)
@@ -968,25 +1020,101 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 		memcpy(x2, x2 + EMS_LOBE_PARAMS, sizeof(t));
 		memcpy(x2 + EMS_LOBE_PARAMS, t, sizeof(t));
 	}
-	double a[2][3];
-	double res = amplitudes(ss, w, x, nl, y, a);
-	int kept = 0;
-	for (int l = 0; l < nl; l++) {
-		if (!(a[l][0] + a[l][1] + a[l][2] > 0) ||
-		    !(a[l][0] <= EM_AMP_MAX && a[l][1] <= EM_AMP_MAX && a[l][2] <= EM_AMP_MAX))
-			continue;
-		struct em_lobe *lo = &out->lobe[kept];
-		em_lobe_from_params(x + EMS_LOBE_PARAMS * l, lo);
-		memcpy(lo->a, a[l], sizeof(lo->a));
-		if (!isfinite(lo->u) || !isfinite(lo->v) || !isfinite(lo->sigma_major) ||
-		    !isfinite(lo->theta))
-			continue;
-		kept++;
+	/* RGB amplitudes; a lobe outside the bounds (em_lobe_valid) sends a two-lobe
+	 * fit back to the one-lobe one, that to one lobe from the moments of the
+	 * whole responses (the part of the light that reaches the monitor: a lobe
+	 * cut by the edge stays on it), refined if that stays in bounds, and that
+	 * to no lobe */
+	double xm[EMS_LOBE_PARAMS], xp[EMS_LOBE_PARAMS];
+	bool moments_tried = false, projected = false, clamp_amp = false;
+	memcpy(xp, x1, sizeof(xp));
+	for (;;) {
+		double a[2][3];
+		double res = amplitudes(ss, w, x, nl, y, a);
+		if (clamp_amp)
+			for (int c = 0; c < 3; c++)
+				a[0][c] = fmin(a[0][c], EM_AMP_MAX);
+		int kept = 0;
+		bool bad = false;
+		for (int l = 0; l < nl; l++) {
+			if (!(a[l][0] + a[l][1] + a[l][2] > 0))
+				continue; /* NNLS gave it nothing: the other lobe alone */
+			struct em_lobe *lo = &out->lobe[kept];
+			em_lobe_from_params(x + EMS_LOBE_PARAMS * l, lo);
+			memcpy(lo->a, a[l], sizeof(lo->a));
+			if (!em_lobe_valid(lo, ss->mon_w, ss->mon_h))
+				bad = true;
+			kept++;
+		}
+		if (bad || !isfinite(res)) {
+			memset(out->lobe, 0, sizeof(out->lobe));
+			if (nl == 2) {
+				nl = 1;
+				x = x1;
+				continue;
+			}
+			if (!moments_tried) {
+				moments_tried = true;
+				memcpy(xp, x1, sizeof(xp));
+				if (moments_init(ss, w, xm)) {
+					memcpy(x1, xm, sizeof(xm));
+					double r1 = o->max_iter > 0 ? refine(ss, o, w, x1, 1, noise) : 0;
+					x = isfinite(r1) && lobe_ok(x1, ss->mon_w, ss->mon_h) ? x1 : xm;
+					continue;
+				}
+			}
+			if (!projected && project_lobe(xp, ss->mon_w, ss->mon_h)) {
+				/* last: the one-lobe geometry clamped into the bounds, its
+				 * amplitudes clamped to EM_AMP_MAX (a lobe beyond the edge
+				 * trades amplitude for distance; compositing sees the rest) */
+				projected = true;
+				x = xp;
+				clamp_amp = true;
+				continue;
+			}
+			kept = 0;
+		}
+		out->count = kept;
+		if (kept)
+			out->residual = res;
+		return 0;
 	}
-	out->count = kept;
-	if (kept && isfinite(res))
-		out->residual = res;
-	return 0;
+}
+
+/* Clamp lobe parameters x into em_lobe_valid's geometric bounds; false if not finite. */
+static bool project_lobe(double *x, double W, double H)
+{
+	for (int i = 1; i < EMS_LOBE_PARAMS; i++)
+		if (!isfinite(x[i]))
+			return false;
+	struct em_lobe l;
+	em_lobe_from_params(x, &l);
+	double mu = EM_CENTRE_MARGIN * W, mv = EM_CENTRE_MARGIN * H;
+	double smax = EM_SIGMA_MAX_FRAC * fmax(W, H) * (1 - 1e-9);
+	l.u = fmin(fmax(l.u, -mu), W + mu);
+	l.v = fmin(fmax(l.v, -mv), H + mv);
+	l.sigma_major = fmin(fmax(l.sigma_major, EM_SIGMA_MIN * 1.001), smax);
+	l.sigma_minor = fmin(fmax(l.sigma_minor, EM_SIGMA_MIN * 1.001), l.sigma_major);
+	em_params_from_lobe(&l, 1, x);
+	return true;
+}
+
+bool em_lobe_valid(const struct em_lobe *l, double mon_w, double mon_h)
+{
+	double v[8] = { l->a[0], l->a[1], l->a[2], l->u, l->v, l->sigma_major, l->sigma_minor,
+			l->theta };
+	for (int i = 0; i < 8; i++)
+		if (!isfinite(v[i]))
+			return false;
+	for (int c = 0; c < 3; c++)
+		if (!(l->a[c] >= 0 && l->a[c] <= EM_AMP_MAX))
+			return false;
+	double mu = EM_CENTRE_MARGIN * mon_w, mv = EM_CENTRE_MARGIN * mon_h;
+	return l->a[0] + l->a[1] + l->a[2] > 0 && l->u >= -mu && l->u <= mon_w + mu &&
+	       l->v >= -mv && l->v <= mon_h + mv && l->sigma_minor >= EM_SIGMA_MIN * (1 - 1e-9) &&
+	       l->sigma_major >= l->sigma_minor &&
+	       l->sigma_major <= EM_SIGMA_MAX_FRAC * fmax(mon_w, mon_h) &&
+	       l->theta >= -M_PI / 2 - 1e-6 && l->theta <= M_PI / 2 + 1e-6; /* float storage */
 }
 
 void em_pack(const struct em_fit *f, float *px)
@@ -1231,7 +1359,7 @@ static void fit_slots(void *ctx, size_t begin, size_t end, int thread)
 			struct em_lobe l = { { 1, 1, 1 }, D[0], D[1], fmax(sig, 0.05), fmax(sig, 0.05), 0 };
 			double xl[EMS_LOBE_PARAMS];
 			struct ems_problem pb = { n, c->ss->sweep, NULL, NULL, c->ss->mon_w,
-						  c->ss->mon_h, false };
+						  c->ss->mon_h, false, 0 };
 			em_params_from_lobe(&l, 1, xl);
 			pb.edge = near_edge(xl, 1, c->ss->mon_w, c->ss->mon_h);
 			ems_predict(&pb, 1, xl, pred, NULL);
@@ -1432,9 +1560,12 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 	if ((rc = img_alloc(result, W, H, EM_CHANNELS, err)) ||
 	    (rc = img_alloc(block_used, (W + 7) / 8, (H + 7) / 8, 1, err)))
 		goto out;
-	for (size_t p = 0; p < W * H; p++) {
+	{
 		struct em_fit f = { 0 };
-		em_pack(&f, result->data + p * EM_CHANNELS);
+		float empty[EM_CHANNELS];
+		em_pack(&f, empty);
+		for (size_t p = 0; p < W * H; p++)
+			memcpy(result->data + p * EM_CHANNELS, empty, sizeof(empty));
 	}
 	/* roles: object (S > 0.5) and background pixels of blocks with an object pixel */
 	is_bg = calloc(W * H, 1);
@@ -1494,38 +1625,62 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 		}
 	}
 	/* chunk geometry: tile rows of the first sweep's file */
-	size_t th = 64;
+	size_t th = 64, tw = 64;
 	{
 		char path[PATH_MAX + 200];
 		struct exrio_info info;
 		cs_path(cs, cs->image[img_idx[0]].file, path, sizeof(path));
 		if (!cs->image[img_idx[0]].linear_png && exrio_info(path, &info, NULL) == 0) {
-			if (info.tiled && info.tile_h)
-				th = info.tile_h;
+			if (info.tiled && info.tile_h && info.tile_w)
+				th = info.tile_h, tw = info.tile_w;
 			for (size_t i = 0; i < info.n_channels; i++)
 				c.has_flags |= !strcmp(info.channel[i], "flags");
 		}
 	}
-	size_t cwmax = CHUNK_W, chmax = th;
+	size_t chmax = th, cwmax = tw >= CHUNK_W ? tw : CHUNK_W / tw * tw;
 	c.px_slot = malloc(cwmax * chmax * sizeof(size_t));
 	c.slot_px = malloc(cwmax * chmax * sizeof(size_t));
 	c.role = malloc(cwmax * chmax);
 	size_t bufn;
+	void *bufp = NULL;
 	if (!img_mul_ok(cwmax * chmax, nk * 3, sizeof(float), &bufn) ||
-	    !(c.buf = malloc(bufn)) || !c.px_slot || !c.slot_px || !c.role) {
+	    posix_memalign(&bufp, (size_t)2 << 20, bufn) || !c.px_slot || !c.slot_px || !c.role) {
+		free(bufp);
 		rc = -ENOMEM;
 		goto out;
 	}
+	c.buf = bufp;
+	/* the scatter of each sweep into the slots strides by 3 n floats: huge
+	 * pages spare a TLB miss per sample (advice only) */
+	(void)madvise(bufp, bufn, MADV_HUGEPAGE);
+	/* chunks: runs of consecutive tiles of a tile row that hold stored blocks,
+	 * at most cwmax wide, so that only those tiles are decoded */
 	for (size_t cy = 0; cy < H; cy += chmax)
-		for (size_t cx = 0; cx < W; cx += cwmax) {
-			c.cx = cx;
+		for (size_t cx = 0; cx < W;) {
+			size_t chh = cy + chmax <= H ? chmax : H - cy, x0 = W, x1 = cx;
+			for (size_t tx = cx; tx < W && tx - (x0 < W ? x0 : tx) < cwmax; tx += tw) {
+				bool need = false;
+				size_t bx1 = (tx + tw < W ? tx + tw : W) - 1;
+				for (size_t by = cy / 8; by <= (cy + chh - 1) / 8 && !need; by++)
+					for (size_t bx = tx / 8; bx <= bx1 / 8 && !need; bx++)
+						need = block_used->data[by * block_used->width + bx] >= 0.5f;
+				if (!need && x0 < W)
+					break;
+				if (need && x0 == W)
+					x0 = tx;
+				x1 = tx + tw < W ? tx + tw : W;
+			}
+			if (x0 == W) /* nothing in the rest of the row */
+				break;
+			cx = x1;
+			c.cx = x0;
 			c.cy = cy;
-			c.cw = cx + cwmax <= W ? cwmax : W - cx;
-			c.ch = cy + chmax <= H ? chmax : H - cy;
+			c.cw = x1 - x0;
+			c.ch = chh;
 			c.n_slots = 0;
 			for (size_t y = 0; y < c.ch; y++)
 				for (size_t x = 0; x < c.cw; x++) {
-					size_t gx = cx + x, gy = cy + y, gp = gy * W + gx, q = y * c.cw + x;
+					size_t gx = c.cx + x, gy = cy + y, gp = gy * W + gx, q = y * c.cw + x;
 					c.role[q] = -1;
 					if (block_used->data[(gy / 8) * block_used->width + gx / 8] < 0.5f)
 						continue;
@@ -1553,7 +1708,7 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 				break;
 			for (size_t s = 0; s < c.n_slots; s++) {
 				size_t q = c.slot_px[s];
-				const float *r = img_px(result, cx + q % c.cw, cy + q / c.cw);
+				const float *r = img_px(result, c.cx + q % c.cw, cy + q / c.cw);
 				if (c.role[q] == 0) {
 					st.n_background++;
 				} else {
@@ -1585,8 +1740,17 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 			}
 	}
 out:
-	for (int t = 0; t < 64; t++)
+	for (int t = 0; t < 64; t++) {
+		if (!c.work[t])
+			continue;
+		size_t a, b, d;
+		ems_counts(c.work[t]->solver, &a, &b, &d);
+		st.n_solves += a;
+		st.n_evals += b;
+		st.n_jac += d;
+		st.n_try2 += c.work[t]->n_try2;
 		em_work_free(c.work[t]);
+	}
 	free(c.buf);
 	free(c.px_slot);
 	free(c.slot_px);

@@ -16,8 +16,8 @@
  *  2. Refinement by Levenberg–Marquardt (em_solver, Ceres TinySolver) of the
  *     geometry and a grey amplitude on the channel sum, over the active sweeps
  *     (those the start lobe or the data reach; the others are 0 to 1e-20).
- *  3. A second lobe is tried when one lobe leaves more than `try2_rel` of the
- *     signal energy unexplained, from three starts (the other peaks, the
+ *  3. A second lobe is tried when one lobe leaves more than `try2_rel` (1e-4)
+ *     of the signal energy unexplained, from three starts (the other peaks, the
  *     residual's peaks, the first lobe split along its major axis), and only if
  *     RSS1 exceeds what noise explains ((n - 6 + 6 ln n) s_far^2, s_far from
  *     the median |y| of the sweeps the lobe does not reach, at least the floor
@@ -26,7 +26,16 @@
  *     Bayesian information criterion with noise variance s2 = max(RSS2 / (n - 12),
  *     s_far^2), i.e. keep iff (RSS1 - RSS2) / s2 > 6 ln n, and each lobe carries
  *     >= min_amp_frac of the total amplitude.
- *  4. RGB amplitudes by non-negative linear least squares with the geometry fixed.
+ *     Where one peak lobe leaves > 5 % of the energy (many narrow peaks: rough
+ *     glass seen through a few rays), the broad lobe of the responses' moments
+ *     is refined too and the better one kept.
+ *  4. RGB amplitudes by non-negative linear least squares with the geometry
+ *     fixed. A lobe outside the bounds (em_lobe_valid) sends a two-lobe fit
+ *     back to one lobe, then to the moments lobe, then to the one-lobe
+ *     geometry clamped into the bounds with its amplitudes clamped; never an
+ *     out-of-bounds lobe.
+ * LM stops when a step changes the RSS by < rss_tol noise^2, and solves over
+ * the active sweeps only (~40 of 300 for a sharp lobe).
  * Samples that are not finite, or flagged HDR_SATURATED in the sweep files'
  * optional "flags" channel (workers/hdr.h: saturated in every exposure), are
  * left out of the fit; a pixel with fewer than 8 usable sweeps gets
@@ -35,7 +44,9 @@
  *
  * Workload: a 1-megapixel view at 30 % coverage and 300 sweeps in <= 15 s on
  * 2 cores, so ~100 us per pixel: the closed form is already close and the
- * solver runs a few iterations over ~30 active sweeps.
+ * solver runs a few iterations over ~40 active sweeps (measured: ~60 us CPU
+ * per object pixel on the 1-megapixel glass sphere, tests/bench/bench_fit.sh).
+ * Sweeps are read as runs of the tiles that hold stored blocks only.
  */
 #ifndef VT_ENVMATTE_H
 #define VT_ENVMATTE_H
@@ -52,11 +63,18 @@
 
 struct em_opts {
 	int max_iter;           /* LM iterations per solve (default 10) */
+	double rss_tol;         /* a solve stops when a step changes the RSS by less than
+				 * rss_tol x noise^2 (default 0.05) */
 	int max_lobes;          /* 1 or 2 (default 2) */
 	double noise_rel;       /* noise floor relative to the peak response (default 1.5e-4: half-float rounding) */
 	double noise_abs;       /* absolute noise floor, radiance (default 1e-5) */
 	double dark;            /* peak channel-sum response below this: no lobe (default 1e-4) */
-	double try2_rel;        /* try a 2nd lobe when RSS1 > try2_rel * sum y^2 (default 1e-7) */
+	double try2_rel;        /* try a 2nd lobe only when RSS1 > try2_rel * sum y^2 (default
+				 * 1e-4: one lobe reproduces the sweeps to 1 % RMS; a second
+				 * lobe apart from the first with min_amp_frac = 2 % of the
+				 * amplitude leaves ~(0.02)^2 = 4e-4 unexplained, so it is
+				 * still tried; 0 tries wherever noise allows, e.g. to resolve
+				 * two lobes a sigma apart, which one lobe fits to 0.2 % RMS) */
 	double min_amp_frac;    /* each kept lobe >= this fraction of the amplitude (default 0.02) */
 	bool active_set;        /* solve over the active sweeps only (default true) */
 	int threads;            /* 0: par_threads() */
@@ -114,6 +132,23 @@ void em_work_free(struct em_work *w);
 int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
 		 const float *y, struct em_fit *out);
 
+/*
+ * The bounds every output lobe meets (em_fit_pixel drops a two-lobe fit to one
+ * lobe, and a one-lobe fit to none, rather than store a lobe outside them):
+ * finite; amplitudes in [0, EM_AMP_MAX] per channel, not all 0 (radiance is
+ * conserved through passive optics, so at most the monitor's light reaches a
+ * pixel: a <= 1, with room for noise and the HDR merge); centre within
+ * EM_CENTRE_MARGIN of the monitor's size outside it (a lobe beyond that sends
+ * too little of its light onto the monitor to be measured); sigma_minor >=
+ * EM_SIGMA_MIN px, sigma_major <= EM_SIGMA_MAX_FRAC x the monitor's larger
+ * side; theta in (-pi/2, pi/2] (1e-6 allowed for float storage).
+ */
+#define EM_AMP_MAX 2.0
+#define EM_CENTRE_MARGIN 0.25
+#define EM_SIGMA_MIN 0.05
+#define EM_SIGMA_MAX_FRAC 1.0
+bool em_lobe_valid(const struct em_lobe *l, double mon_w, double mon_h);
+
 /* Lobe parameters (em_solver layout, A ignored) <-> sigma major/minor/theta. */
 void em_lobe_from_params(const double *x, struct em_lobe *l);
 void em_params_from_lobe(const struct em_lobe *l, double A, double *x);
@@ -151,6 +186,10 @@ struct em_stats {
 	size_t n_blocks;        /* stored 8x8 blocks */
 	size_t lobes[3];        /* object pixels with 0, 1, 2 lobes */
 	size_t n_saturated;     /* object pixels unfittable (saturated) */
+	size_t n_try2;          /* pixels where a second lobe was tried */
+	size_t n_solves;        /* LM solves, over all pixels */
+	size_t n_evals;         /* model evaluations in them (with the Jacobian: n_jac) */
+	size_t n_jac;
 	double seconds_read, seconds_fit;
 };
 

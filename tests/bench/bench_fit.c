@@ -9,6 +9,7 @@
  *       coverage > 0.05) and RMS alpha error over pixels where either is > 0
  *   bench_fit psnr RESULT.exr TRUTH.exr MASK.exr [CH]   PSNR (DESIGN §9) over
  *       MASK channel CH (default "S") > 0.5
+ *   bench_fit lobes FIT_DIR   envmatte lobes outside em_lobe_valid's bounds
  * Output: one "key value" per line. Without arguments (as run-bench.sh runs
  * every bench_* binary) it only says so: the tables come from bench_fit.sh.
  */
@@ -22,6 +23,8 @@
 #include "lib/rng.h"
 #include "workers/alpha.h"
 #include "workers/composite.h"
+#include "workers/envmatte.h"
+#include "workers/fitio.h"
 
 static int fail(const char *what, int rc, const struct vt_err *e)
 {
@@ -152,6 +155,45 @@ static int psnr(int argc, char **argv)
 	return 0;
 }
 
+/*
+ * envmatte: the stored lobes of FIT/envmatte.exr against em_lobe_valid's
+ * bounds; prints lobes, out-of-bounds lobes, the largest amplitude and the
+ * widest lobe, and the first few offenders.
+ */
+static int lobes(const char *dir)
+{
+	struct vt_image em;
+	struct fitio_em_meta meta;
+	struct vt_err err = { "" };
+	int rc;
+	if ((rc = fitio_read_envmatte(dir, &em, &meta, &err)))
+		return fail(dir, rc, &err);
+	double W = meta.mon_w ? (double)meta.mon_w : 960, H = meta.mon_h ? (double)meta.mon_h : 540;
+	size_t n = 0, bad = 0, shown = 0;
+	double amax = 0, smax = 0;
+	for (size_t y = 0; y < em.height; y++)
+		for (size_t x = 0; x < em.width; x++) {
+			struct em_fit f;
+			em_unpack(img_px(&em, x, y), &f);
+			for (int l = 0; l < f.count; l++) {
+				const struct em_lobe *lo = &f.lobe[l];
+				n++;
+				amax = fmax(amax, fmax(lo->a[0], fmax(lo->a[1], lo->a[2])));
+				smax = fmax(smax, lo->sigma_major);
+				if (em_lobe_valid(lo, W, H))
+					continue;
+				bad++;
+				if (shown++ < 5)
+					fprintf(stderr, "bench_fit: (%zu, %zu) lobe %d: a %g %g %g at (%g, %g) sigma %g/%g\n",
+						x, y, l, lo->a[0], lo->a[1], lo->a[2], lo->u, lo->v,
+						lo->sigma_major, lo->sigma_minor);
+			}
+		}
+	printf("lobes %zu\nout_of_bounds %zu\namp_max %.4g\nsigma_max %.4g\n", n, bad, amax, smax);
+	img_free(&em);
+	return 0;
+}
+
 int main(int argc, char **argv)
 {
 	if (argc >= 5 && !strcmp(argv[1], "backdrops"))
@@ -160,6 +202,8 @@ int main(int argc, char **argv)
 		return alpha_eval(argv);
 	if (argc >= 5 && !strcmp(argv[1], "psnr"))
 		return psnr(argc, argv);
+	if (argc == 3 && !strcmp(argv[1], "lobes")) /* envmatte: lobes outside the bounds */
+		return lobes(argv[2]);
 	if (argc >= 3 && !strcmp(argv[1], "finite")) { /* every channel of every file finite */
 		for (int i = 2; i < argc; i++) {
 			struct vt_image im;

@@ -11,6 +11,14 @@
 # check); the mean and min are over those; "noise" (a random level per pixel)
 # is reported apart. PSNR over the fitted silhouette (alpha.exr S), all
 # channels (DESIGN §9).
+# frosted is simulated at 256 samples per pixel (captures and truth alike):
+# at the default 16 the truth transport of rough glass is itself ~21 dB from
+# the 256-spp one, which no fit can be measured against.
+# Envmatte timings: wall and CPU seconds (user + sys) of the same runs,
+# medians; "CPU px/s" is object pixels per CPU second (2 cores at most double it).
+# Unless --quick (or BENCH_QUICK=1): the 1-megapixel view, glass-sphere at
+# 1152x864 with the camera zoomed (fx 5420) to ~31 % coverage, 300 sweeps,
+# against the 15 s target; its capture set is cached too (~4 min to make).
 set -u
 BUILD=${BUILD:-build}
 B=$BUILD/bin
@@ -19,9 +27,11 @@ CACHE=${BENCH_FIT_CACHE:-$BUILD/bench/fit-cache}
 RUNS=3
 quick=0
 scenes=""
+[ "${BENCH_QUICK:-0}" = 1 ] && quick=1 && RUNS=1
 for a in "$@"; do
     case $a in
     --quick) quick=1; RUNS=1 ;;
+    --runs=*) RUNS=${a#--runs=} ;;
     *) scenes="$scenes $a" ;;
     esac
 done
@@ -34,7 +44,8 @@ for t in "$B/scansim" "$B/scanfit" "$H"; do
 done
 # run private copies: a rebuild in the shared tree must not pull them away mid-run
 snap=$(mktemp -d "${TMPDIR:-/tmp}/vt-bench-fit-XXXXXX")
-trap 'rm -rf "$snap"' EXIT INT TERM
+trap 'rm -rf "$snap"' EXIT
+trap 'exit 1' INT TERM
 cp "$B/scansim" "$B/scanfit" "$H" "$snap/" || exit 1
 B=$snap
 H=$snap/bench_fit
@@ -51,6 +62,16 @@ secs() { # command... -> elapsed seconds
     s=$(date +%s.%N); "$@" >/dev/null 2>&1 || return 1; e=$(date +%s.%N)
     echo "$s $e" | awk '{printf "%.3f\n", $2 - $1}'
 }
+tsecs() { # command... -> "wall cpu" seconds of one run (cpu = user + sys)
+    /usr/bin/time -f "%e %U %S" -o "$snap/time" "$@" >/dev/null 2>&1 || return 1
+    awk '{printf "%.3f %.3f\n", $1, $2 + $3}' "$snap/time"
+}
+# envmatte timing over RUNS runs: "wall cpu" medians (each of the same runs)
+em_times() { # capture-set outdir options...
+    for i in $(seq $RUNS); do tsecs "$B/scanfit" envmatte "$@" || return 1; done > "$snap/runs"
+    echo "$(awk '{print $1}' "$snap/runs" | median) $(awk '{print $2}' "$snap/runs" | median)"
+}
+rate() { awk -v n="$1" -v t="$2" 'BEGIN {printf "%.0f", (t > 0) ? n / t : 0}'; }
 # PSNR of a fit folder's composites against the truth composites:
 # "mean-of-natural-and-texture min texture noise" (noise is reported, not averaged)
 psnr_of() { # fitdir truthdir
@@ -63,22 +84,25 @@ psnr_of() { # fitdir truthdir
                END {printf "%.1f %.1f %.1f %.1f\n", s / k, min, t, z}'
 }
 
+# the cache folder and sampling of a scene (frosted: 256 spp, see above)
+sdir() { if [ "$1" = frosted ]; then echo "$CACHE/frosted-hi"; else echo "$CACHE/$1"; fi; }
+sspp() { if [ "$1" = frosted ]; then echo "--spp 256 --spp-edge 256"; fi; }
 prep() { # scene -> cached capture set, truth, truth composites
-    cs=$CACHE/$1/cs; tr=$CACHE/$1/truth
+    cs=$(sdir "$1")/cs; tr=$(sdir "$1")/truth; spp=$(sspp "$1")
     if [ ! -f "$cs/captures.json" ]; then
-        "$B/scansim" capture-set --scene "$1" --camera 0 --turntable-deg 0 \
+        "$B/scansim" capture-set --scene "$1" --camera 0 --turntable-deg 0 $spp \
             --plan etc/plans/paper.json --out "$cs" --noiseless --cache "$CACHE/transport" \
             >/dev/null 2>"$CACHE/$1.log" || { echo "bench_fit: capture-set $1 failed"; return 1; }
     fi
     if [ ! -f "$tr/alpha.exr" ]; then
         "$B/scansim" truth --scene "$1" --camera 0 --turntable-deg 0 --plan etc/plans/paper.json \
-            --out "$tr" --cache "$CACHE/transport" >/dev/null 2>>"$CACHE/$1.log" ||
+            $spp --out "$tr" --cache "$CACHE/transport" >/dev/null 2>>"$CACHE/$1.log" ||
             { echo "bench_fit: truth $1 failed"; return 1; }
     fi
     for bd in $backdrops; do
         n=$(basename "$bd" .exr)
         [ -f "$tr/comp-$n.exr" ] && continue
-        "$B/scansim" render --scene "$1" --camera 0 --turntable-deg 0 --pattern "image:$bd" \
+        "$B/scansim" render --scene "$1" --camera 0 --turntable-deg 0 --pattern "image:$bd" $spp \
             --out "$tr/comp-$n.exr" --cache "$CACHE/transport" >/dev/null 2>>"$CACHE/$1.log" ||
             { echo "bench_fit: truth composite $1 $n failed"; return 1; }
     done
@@ -92,7 +116,7 @@ echo "| --- | --- | ---: | ---: | ---: | --- |"
 tradeoff=""
 for sc in $scenes; do
     prep "$sc" || continue
-    cs=$CACHE/$sc/cs; tr=$CACHE/$sc/truth; fit=$CACHE/$sc/fit
+    cs=$(sdir "$sc")/cs; tr=$(sdir "$sc")/truth; fit=$(sdir "$sc")/fit
     rm -rf "$fit"; mkdir -p "$fit"
     # alpha
     t=$(for i in $(seq $RUNS); do secs "$B/scanfit" alpha "$cs" --out "$fit"; done | median)
@@ -100,13 +124,15 @@ for sc in $scenes; do
     npx=$(echo "$line" | awk '{print $2}')
     ev=$("$H" alpha "$fit/alpha.exr" "$tr/alpha.exr" | awk '{v[$1]=$2} END {printf "IoU %.4f, RMS alpha %.4f", v["iou"], v["rms"]}')
     echo "| $sc | alpha | $npx | $t | $(awk -v n="$npx" -v t="$t" 'BEGIN {printf "%.0f", n / t}') | $ev |"
-    # envmatte
-    t=$(for i in $(seq $RUNS); do secs "$B/scanfit" envmatte "$cs" --out "$fit"; done | median)
+    # envmatte: wall and CPU medians of the same runs
+    wc=$(em_times "$cs" --out "$fit") || { echo "| $sc | envmatte | FAILED | | | |"; continue; }
+    t=${wc% *}; cpu=${wc#* }
     line=$("$B/scanfit" envmatte "$cs" --out "$fit")
     npx=$(echo "$line" | awk '{print $2}')
     lobes=$(echo "$line" | sed -n 's/.*lobes: \([0-9/]*\).*/\1/p')
     ps=$(psnr_of "$fit" "$tr")
-    echo "| $sc | envmatte | $npx | $t | $(awk -v n="$npx" -v t="$t" 'BEGIN {printf "%.0f", n / t}') | composite PSNR mean $(echo $ps | cut -d' ' -f1) dB, min $(echo $ps | cut -d' ' -f2), texture $(echo $ps | cut -d' ' -f3), noise $(echo $ps | cut -d' ' -f4); lobes 0/1/2 $lobes |"
+    oob=$("$H" lobes "$fit" 2>/dev/null | awk '$1 == "out_of_bounds" {print $2}')
+    echo "| $sc | envmatte | $npx | $t | $(rate "$npx" "$t") | composite PSNR mean $(echo $ps | cut -d' ' -f1) dB, min $(echo $ps | cut -d' ' -f2), texture $(echo $ps | cut -d' ' -f3), noise $(echo $ps | cut -d' ' -f4); lobes 0/1/2 $lobes, ${oob:-?} out of bounds; CPU $cpu s, $(rate "$npx" "$cpu") CPU px/s |"
     # pca
     t=$(for i in $(seq $RUNS); do secs "$B/scanfit" pca "$cs" --out "$fit"; done | median)
     line=$("$B/scanfit" pca "$cs" --out "$fit")
@@ -117,26 +143,63 @@ done
 # speed-error trade-off on the first scene
 sc=$tradeoff
 [ -n "$sc" ] || exit 1
-cs=$CACHE/$sc/cs; tr=$CACHE/$sc/truth; fit=$CACHE/$sc/fit
+cs=$(sdir "$sc")/cs; tr=$(sdir "$sc")/truth; fit=$(sdir "$sc")/fit
 echo
-echo "Envmatte speed-error trade-off ($sc, median of $RUNS):"
+echo "Envmatte speed-error trade-off ($sc, 640x480, median of $RUNS):"
 echo
-echo "| setting | options | sweeps | s/viewpoint | object px/s | PSNR mean / min / texture / noise (dB) |"
-echo "| --- | --- | ---: | ---: | ---: | --- |"
+echo "| setting | options | sweeps | s/viewpoint | CPU s | object px/s | CPU px/s | PSNR mean / min / texture / noise (dB) |"
+echo "| --- | --- | ---: | ---: | ---: | ---: | ---: | --- |"
 while read -r name opts; do
-    d=$CACHE/$sc/trade-$name
+    d=$(sdir "$sc")/trade-$name
     rm -rf "$d"; mkdir -p "$d"; cp "$fit/alpha.exr" "$d/"
-    t=$(for i in $(seq $RUNS); do secs "$B/scanfit" envmatte "$cs" --out "$d" $opts; done | median)
+    wc=$(em_times "$cs" --out "$d" $opts) || { echo "| $name | $opts | FAILED | | | | | |"; continue; }
+    t=${wc% *}; cpu=${wc#* }
     line=$("$B/scanfit" envmatte "$cs" --out "$d" $opts)
     npx=$(echo "$line" | awk '{print $2}')
     nsw=$(echo "$line" | sed -n 's/.* \([0-9]*\) sweeps.*/\1/p')
     ps=$(psnr_of "$d" "$tr" | tr ' ' '/')
-    echo "| $name | ${opts:-(defaults)} | $nsw | $t | $(awk -v n="$npx" -v t="$t" 'BEGIN {printf "%.0f", n / t}') | $ps |"
+    echo "| $name | ${opts:-(defaults)} | $nsw | $t | $cpu | $(rate "$npx" "$t") | $(rate "$npx" "$cpu") | $ps |"
 done <<EOF
 default
 iter3 --max-iter 3
 one-lobe --lobes 1
+fastest --lobes 1 --max-iter 3
 sweeps/2 --sweep-step 2
 sweeps/4 --sweep-step 4 --max-iter 5
 h+v --directions 3
 EOF
+
+# the 1-megapixel view (issue 5: <= 15 s at ~30 % coverage, 300 sweeps)
+[ $quick = 1 ] && exit 0
+mp=$CACHE/mp-glass-sphere
+mkdir -p "$mp"
+if [ ! -f "$mp/cs/captures.json" ]; then
+    echo
+    echo "bench_fit: making the 1-megapixel capture set (cached in $mp; a few minutes)"
+    # camera 0 at 1152x864, zoomed so that the sphere covers ~31 % of the view
+    awk '/"width": 640/ && !w {sub(/640/, "1152"); w = 1}
+         /"height": 480/ && !h {sub(/480/, "864"); h = 1}
+         /"fx": 1100.0/ && !fx {sub(/1100.0/, "5420.0"); fx = 1}
+         /"fy": 1100.0/ && !fy {sub(/1100.0/, "5420.0"); fy = 1}
+         /"cx": 320.0/ && !cx {sub(/320.0/, "576.0"); cx = 1}
+         /"cy": 240.0/ && !cy {sub(/240.0/, "432.0"); cy = 1} {print}' etc/rig-sim.json > "$mp/rig.json"
+    "$B/scansim" capture-set --rig "$mp/rig.json" --scene glass-sphere --camera 0 --turntable-deg 0 \
+        --plan etc/plans/paper.json --out "$mp/cs" --noiseless --cache "$mp/transport" \
+        >/dev/null 2>"$mp/gen.log" || { echo "bench_fit: 1-megapixel capture set failed"; exit 1; }
+fi
+mkdir -p "$mp/fit"
+[ -f "$mp/fit/alpha.exr" ] || "$B/scanfit" alpha "$mp/cs" --out "$mp/fit" >/dev/null || exit 1
+wc=$(em_times "$mp/cs" --out "$mp/fit") || { echo "bench_fit: 1-megapixel envmatte failed"; exit 1; }
+t=${wc% *}; cpu=${wc#* }
+line=$("$B/scanfit" envmatte "$mp/cs" --out "$mp/fit")
+npx=$(echo "$line" | awk '{print $2}')
+lobes=$(echo "$line" | sed -n 's/.*lobes: \([0-9/]*\).*/\1/p')
+oob=$("$H" lobes "$mp/fit" 2>/dev/null | awk '$1 == "out_of_bounds" {print $2}')
+verdict=$(awk -v t="$t" 'BEGIN {print t <= 15 ? "ok" : "over"}')
+cverdict=$(awk -v c="$cpu" 'BEGIN {print c / 2 <= 15 ? "ok" : "over"}')
+echo
+echo "Envmatte, 1-megapixel view (glass-sphere 1152x864, 300 sweeps, median of $RUNS, load $(cut -d' ' -f1 /proc/loadavg)):"
+echo
+echo "| object px | coverage | s/viewpoint | CPU s | object px/s | CPU px/s | lobes 0/1/2 | out of bounds | <= 15 s wall | CPU / 2 cores <= 15 s |"
+echo "| ---: | ---: | ---: | ---: | ---: | ---: | --- | ---: | --- | --- |"
+echo "| $npx | $(awk -v n="$npx" 'BEGIN {printf "%.1f %%", 100 * n / (1152 * 864)}') | $t | $cpu | $(rate "$npx" "$t") | $(rate "$npx" "$cpu") | $lobes | ${oob:-?} | $verdict | $cverdict |"

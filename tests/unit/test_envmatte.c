@@ -8,7 +8,6 @@
 #include "tests/unit/check.h"
 
 #include <math.h>
-#include <time.h>
 
 #include "lib/capture_set.h"
 #include "lib/exrio.h"
@@ -134,10 +133,14 @@ static void setup(int nh, int nv, int nd, int nad, double sigma)
 		printf("  sweepset: %s\n", err.msg);
 }
 
+static double try2_rel_ = -1; /* >= 0: override the default */
+
 static int fit(const struct tlobe *l, int nl, double noise, struct em_fit *f)
 {
 	struct em_opts o;
 	em_opts_default(&o);
+	if (try2_rel_ >= 0)
+		o.try2_rel = try2_rel_;
 	synth(&plan, l, nl, ybuf, noise, 7);
 	struct em_work *w = em_work_new(&ss);
 	int rc = em_fit_pixel(&ss, &o, w, ybuf, f);
@@ -177,7 +180,7 @@ static void test_model_exact(void)
 		struct em_lobe l = { { 0 }, cases[c].u, cases[c].v, cases[c].smaj, cases[c].smin,
 				     cases[c].th };
 		em_params_from_lobe(&l, 3, x);
-		struct ems_problem p = { plan.n, plan.sw, NULL, NULL, MW, MH, c == 1 || c == 2 };
+		struct ems_problem p = { plan.n, plan.sw, NULL, NULL, MW, MH, c == 1 || c == 2, 0 };
 		ems_predict(&p, 1, x, pred, NULL);
 		for (size_t k = 0; k < plan.n; k++) {
 			double yk = ybuf[3 * k] + ybuf[3 * k + 1] + ybuf[3 * k + 2];
@@ -251,7 +254,11 @@ static void test_edge_lobe(void)
 	CHECK(fit_finite(&f));
 }
 
-/* Two lobes one sigma apart. */
+/*
+ * Two lobes one sigma apart. One lobe reproduces their sweeps to 0.2 % RMS,
+ * below the default try2_rel (1 % RMS), so by default one elongated lobe with
+ * the whole amplitude is the answer; with try2_rel = 0 both are resolved.
+ */
 static void test_two_close_lobes(void)
 {
 	setup(100, 75, 125, 0, 6);
@@ -259,6 +266,17 @@ static void test_two_close_lobes(void)
 			      { { 0.35, 0.35, 0.35 }, 204, 120, 4, 4, 0 } };
 	struct em_fit f;
 	CHECK_OK(fit(l, 2, 0, &f));
+	CHECK(f.count >= 1);
+	CHECK(fit_finite(&f));
+	if (f.count == 1) {
+		CHECK_NEAR(f.lobe[0].u, (0.5 * 200 + 0.35 * 204) / 0.85, 0.3);
+		CHECK_NEAR(f.lobe[0].a[0], 0.85, 0.03);
+		CHECK(f.lobe[0].sigma_major > 4.2 && f.lobe[0].sigma_minor < 4.2);
+		CHECK(fabs(f.lobe[0].theta) < 0.1);
+	}
+	try2_rel_ = 0;
+	CHECK_OK(fit(l, 2, 0, &f));
+	try2_rel_ = -1;
 	CHECK(f.count == 2);
 	double ua = f.lobe[0].u, ub = f.lobe[1].u;
 	CHECK_NEAR(fmin(ua, ub), 200, 0.7);
@@ -371,8 +389,12 @@ static void test_sweepset_errors(void)
 	CHECK(em_sweepset_init(&s2, plan.sw, plan.n, MW, MH, &err) == -VT_ERANGE);
 }
 
-/* Per-pixel speed: the budget is ~100 us per pixel per core (issue 5). */
-static void test_speed(void)
+/*
+ * Many random single lobes (sub-pixel to 5 px, oriented) with noise 1e-3: one
+ * lobe each, never two. Speed is measured in tests/bench/bench_fit.sh (CPU
+ * and wall px/s, the 1-megapixel view), not here.
+ */
+static void test_random_single(void)
 {
 	setup(100, 75, 125, 0, 6);
 	enum { N = 64 };
@@ -389,24 +411,130 @@ static void test_speed(void)
 	em_opts_default(&o);
 	struct em_work *w = em_work_new(&ss);
 	struct em_fit f;
-	struct timespec t0, t1;
-	clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t0);
 	int ones = 0;
-	for (int rep = 0; rep < 4; rep++)
-		for (int i = 0; i < N; i++) {
-			em_fit_pixel(&ss, &o, w, ys[i], &f);
-			ones += f.count == 1;
+	for (int i = 0; i < N; i++) {
+		CHECK_OK(em_fit_pixel(&ss, &o, w, ys[i], &f));
+		ones += f.count == 1;
+	}
+	CHECK(ones >= N - 2);
+	em_work_free(w);
+}
+
+/* Every lobe of f within the bounds (em_lobe_valid, spelled out). */
+static bool lobes_bounded(const struct em_fit *f)
+{
+	if (f->count < 0 || f->count > 2 || !isfinite(f->residual))
+		return false;
+	for (int l = 0; l < f->count; l++) {
+		const struct em_lobe *lo = &f->lobe[l];
+		if (!em_lobe_valid(lo, MW, MH))
+			return false;
+		for (int c = 0; c < 3; c++)
+			if (!(lo->a[c] >= 0 && lo->a[c] <= EM_AMP_MAX))
+				return false;
+		if (!(lo->u >= -0.25 * MW && lo->u <= 1.25 * MW && lo->v >= -0.25 * MH &&
+		      lo->v <= 1.25 * MH))
+			return false;
+		if (!(lo->sigma_minor >= 0.05 * (1 - 1e-9) && lo->sigma_major >= lo->sigma_minor &&
+		      lo->sigma_major <= MW))
+			return false;
+	}
+	return true;
+}
+
+/*
+ * Impossible data never gives an impossible lobe: pure noise, a spike, a flat
+ * response, huge and negative values, lobes centred beyond the monitor edge,
+ * wider than the monitor, brighter than the monitor, random lobes near the
+ * edges, one sweep group dark. Every output lobe is finite, centred within a
+ * quarter monitor of it, sigma in [0.05 px, monitor width], amplitude in
+ * [0, EM_AMP_MAX].
+ */
+static void test_bounds(void)
+{
+	setup(100, 75, 125, 0, 6);
+	struct em_opts o;
+	em_opts_default(&o);
+	struct em_work *w = em_work_new(&ss);
+	struct em_fit f;
+	struct rng r;
+	rng_seed(&r, 5);
+	int bad = 0, cases = 0, lobes = 0;
+	for (int kind = 0; kind < 12; kind++)
+		for (int rep = 0; rep < 6; rep++) {
+			size_t n = plan.n;
+			struct tlobe l = { { 0.5, 0.4, 0.3 }, 240, 135, 3, 2, 0.2 };
+			switch (kind) {
+			case 0: /* noise only */
+				for (size_t k = 0; k < 3 * n; k++)
+					ybuf[k] = (float)(1e-2 * rng_normal(&r));
+				break;
+			case 1: /* one spike */
+				memset(ybuf, 0, sizeof(ybuf));
+				ybuf[3 * (rng_next(&r) % n) + 1] = 5;
+				break;
+			case 2: /* flat: the same response to every sweep */
+				for (size_t k = 0; k < 3 * n; k++)
+					ybuf[k] = 0.3f;
+				break;
+			case 3: /* huge */
+				for (size_t k = 0; k < 3 * n; k++)
+					ybuf[k] = (float)(1e6 * rng_uniform(&r));
+				break;
+			case 4: /* negative */
+				for (size_t k = 0; k < 3 * n; k++)
+					ybuf[k] = (float)(-0.5 * rng_uniform(&r));
+				break;
+			case 5: /* centred beyond the left / top edge, its tail on the monitor */
+				l.u = -5 - 10 * rep;
+				l.v = rep & 1 ? -8 : 100;
+				l.smaj = l.smin = 6;
+				synth(&plan, &l, 1, ybuf, 1e-4, (uint64_t)rep);
+				break;
+			case 6: /* wider than the monitor */
+				l.smaj = 300 + 200 * rep;
+				l.smin = 200;
+				synth(&plan, &l, 1, ybuf, 1e-4, (uint64_t)rep);
+				break;
+			case 7: /* brighter than the monitor (a saturated or mis-scaled merge) */
+				l.a[0] = l.a[1] = l.a[2] = 50;
+				synth(&plan, &l, 1, ybuf, 1e-3, (uint64_t)rep);
+				break;
+			case 8: /* random lobes near the edges */
+			case 9:
+				l.u = rng_uniform(&r) < 0.5 ? 3 * rng_uniform(&r) : MW - 3 * rng_uniform(&r);
+				l.v = MH * rng_uniform(&r);
+				l.smaj = 0.2 + 10 * rng_uniform(&r);
+				l.smin = l.smaj * (0.2 + 0.8 * rng_uniform(&r));
+				l.th = rng_uniform(&r) * 3;
+				synth(&plan, &l, 1, ybuf, 1e-3, (uint64_t)rep + 100);
+				break;
+			case 10: /* one direction group dark (a blocked sweep set) */
+				synth(&plan, &l, 1, ybuf, 1e-3, (uint64_t)rep);
+				for (size_t k = 0; k < 100; k++)
+					ybuf[3 * k] = ybuf[3 * k + 1] = ybuf[3 * k + 2] = 0;
+				break;
+			default: { /* two lobes, one beyond the bottom-right corner */
+				struct tlobe two[2] = { l, l };
+				two[1].u = MW + 20 + 10 * rep;
+				two[1].v = MH + 10;
+				two[1].smaj = two[1].smin = 8;
+				synth(&plan, two, 2, ybuf, 1e-4, (uint64_t)rep);
+			}
+			}
+			CHECK_OK(em_fit_pixel(&ss, &o, w, ybuf, &f));
+			cases++;
+			lobes += f.count;
+			if (!lobes_bounded(&f)) {
+				bad++;
+				printf("  kind %d rep %d: count %d u %g v %g smaj %g smin %g a %g\n", kind,
+				       rep, f.count, f.lobe[0].u, f.lobe[0].v, f.lobe[0].sigma_major,
+				       f.lobe[0].sigma_minor, f.lobe[0].a[0]);
+			}
 		}
-	clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t1);
-	double us = ((t1.tv_sec - t0.tv_sec) * 1e9 + (t1.tv_nsec - t0.tv_nsec)) / 1e3 / (4 * N);
-	printf("  envmatte: %.1f us CPU per pixel (300 sweeps, 1 lobe, noise 1e-3), %d/%d single\n", us,
-	       ones, 4 * N);
-#if !defined(__SANITIZE_ADDRESS__)
-#ifndef __SANITIZE_ADDRESS__
-	CHECK(us < 1000); /* CPU time, so load does not matter; make bench has the figures */
-#endif /* speed is measured in tests/bench; this only catches a collapse */
-#endif
-	CHECK(ones >= 4 * N - 8);
+	printf("  bounds: %d cases, %d lobes, %d out of bounds\n", cases, lobes, bad);
+	CHECK(bad == 0);
+	CHECK(lobes > 0); /* the in-bounds cases still give lobes */
 	em_work_free(w);
 }
 
@@ -502,7 +630,8 @@ int main(int argc, char **argv)
 	RUN(test_four_directions);
 	RUN(test_saturated_and_dark);
 	RUN(test_sweepset_errors);
-	RUN(test_speed);
+	RUN(test_random_single);
+	RUN(test_bounds);
 	RUN(test_run_capture_set);
 	em_sweepset_free(&ss);
 	return check_done();
