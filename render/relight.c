@@ -13,8 +13,26 @@ static int cmp_double(const void *a, const void *b)
 	return (x > y) - (x < y);
 }
 
+/* Whether direction d from c meets the monitor's rectangle (lab frame at turntable tt). */
+static bool sees_monitor(const struct rig_monitor *m, double tt, struct vec3 c, struct vec3 d)
+{
+	struct vec3 o, u, v;
+	rig_monitor_frame(m, tt, &o, &u, &v);
+	struct vec3 n = v3_cross(u, v);
+	double den = v3_dot(d, n);
+	if (fabs(den) < 1e-12)
+		return false;
+	double t = v3_dot(v3_sub(o, c), n) / den;
+	if (t <= 0)
+		return false;
+	struct vec3 q = v3_sub(v3_madd(c, d, t), o);
+	double a = v3_dot(q, u) / m->pitch_mm, b = v3_dot(q, v) / m->pitch_mm;
+	return a >= 0 && a <= (double)m->width_px && b >= 0 && b <= (double)m->height_px;
+}
+
 int relight_weights(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
-		    const struct env_map *env, double render_tt_deg, double *w, struct vt_err *err)
+		    const struct env_map *env, double render_tt_deg, unsigned flags, double *w,
+		    struct vt_err *err)
 {
 	size_t n = pca->n_images;
 	struct vec3 *dir = NULL;
@@ -34,6 +52,8 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 		goto out;
 	}
 	struct mat3 rot = m3_rot_z((render_tt_deg - view_tt_deg) * DEG);
+	struct mat3 back_rot = m3_rot_z((view_tt_deg - render_tt_deg) * DEG);
+	bool skip_back = (flags & RELIGHT_SKIP_BACK) && rig->n_monitors > RIG_BACK;
 	struct vec3 centre = v3(0, 0, rig->light_arc_z0_mm);
 	for (size_t j = 0; j < n; j++) {
 		int L = pca->light[j];
@@ -81,6 +101,9 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 			}
 			if (bd < cos_cap)
 				continue;
+			if (skip_back &&
+			    sees_monitor(&rig->mon[RIG_BACK], view_tt_deg, centre, m3_apply(&back_rot, d)))
+				continue;
 			const float *p = img_px(im, x, y);
 			double dom = du * dv * sp;
 			for (int c = 0; c < 3; c++)
@@ -103,7 +126,7 @@ out:
 }
 
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
-		 const struct env_map *env, double render_tt_deg, struct vt_image *out,
+		 const struct env_map *env, double render_tt_deg, unsigned flags, struct vt_image *out,
 		 struct vt_err *err)
 {
 	double *w;
@@ -115,7 +138,7 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 	w = calloc(3 * (size_t)pca->n_images, sizeof(double));
 	if (!w)
 		return -ENOMEM;
-	rc = relight_weights(rig, pca, view_tt_deg, env, render_tt_deg, w, err);
+	rc = relight_weights(rig, pca, view_tt_deg, env, render_tt_deg, flags, w, err);
 	if (!rc)
 		rc = pca_relight(pca, w, out, err);
 	free(w);

@@ -16,6 +16,12 @@
  *   w_jc = E_cell_jc / (Lrad_jc Omega_j),
  * i.e. the image is rescaled from "lit by the lamp" to "lit by that patch of
  * the environment", and C' = sum_j w_j R_j = pca_relight(w) (eq. 6).
+ * With RELIGHT_SKIP_BACK, texels whose direction from the arc centre meets
+ * the back monitor (as it stood for the capture) are left out of every
+ * cell: those directions belong to the environment-matte term, and a cell
+ * reaching over the monitor counted them twice (measured on the glass
+ * sphere, camera 1, studio probe, 11 arc rotations: C' added 47 % of the
+ * truth's light where the light cells hold 6 % of it).
  *
  * Workload: once per viewpoint per environment map (and turntable angle): a
  * few thousand texels x 44 lights, then one pca_relight.
@@ -31,13 +37,16 @@
 #include "render/envmap.h"
 #include "workers/pca.h"
 
+#define RELIGHT_SKIP_BACK 1u /* flags: leave the back monitor's directions to the matte term */
+
 /* w (3 x pca->n_images, allocated by the caller): per image and channel. */
 int relight_weights(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
-		    const struct env_map *env, double render_tt_deg, double *w, struct vt_err *err);
+		    const struct env_map *env, double render_tt_deg, unsigned flags, double *w,
+		    struct vt_err *err);
 
 /* C' of a viewpoint: W x H x 3 into out (allocated here). */
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
-		 const struct env_map *env, double render_tt_deg, struct vt_image *out,
+		 const struct env_map *env, double render_tt_deg, unsigned flags, struct vt_image *out,
 		 struct vt_err *err);
 
 #endif

@@ -571,6 +571,13 @@ static void classify(const struct rnd_view *v, size_t x, size_t y, struct vec3 p
 
 /* ---- shading -------------------------------------------------------------- */
 
+/* A pixel's centre ray against the hull: depth, nearest disk, blended normal. */
+struct pix_hit {
+	float t;                /* < 0: the ray missed */
+	uint32_t point;
+	float n[3];
+};
+
 struct shade_ctx {
 	struct rnd_model *m;
 	const struct env_map *env;
@@ -580,6 +587,7 @@ struct shade_ctx {
 	struct vec3 eye;        /* object frame */
 	struct rnd_opts o;
 	struct vt_image *out, *alpha;
+	struct pix_hit *hits;   /* W x H: the centre ray's first hull hit */
 	size_t *obj_rows, *unseen_rows;
 	long only_view;         /* rnd_composite_view: that view alone, pixel-exact */
 };
@@ -659,6 +667,69 @@ static void env_term(const struct shade_ctx *s, struct vec3 p, struct vec3 n, co
 	}
 }
 
+/* First pass: every pixel's centre ray cast against the hull. */
+static void cast_rows(void *ctx, size_t begin, size_t end, int thread)
+{
+	struct shade_ctx *s = ctx;
+	(void)thread;
+	for (size_t y = begin; y < end; y++)
+		for (size_t x = 0; x < s->out->width; x++) {
+			struct vec3 o, d;
+			struct hit hit;
+			struct pix_hit *ph = &s->hits[y * s->out->width + x];
+			rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+			if (!cast(&s->m->hull, s->m->grid, m3_apply(&s->to_obj, o), m3_apply(&s->to_obj, d),
+				  &hit)) {
+				ph->t = -1;
+				continue;
+			}
+			ph->t = (float)hit.t;
+			ph->point = (uint32_t)hit.point;
+			ph->n[0] = (float)hit.n.x;
+			ph->n[1] = (float)hit.n.y;
+			ph->n[2] = (float)hit.n.z;
+		}
+}
+
+/*
+ * The surface point to shade pixel (x, y) at: its own centre ray's hit, or,
+ * for a pixel whose centre just misses the hull (*own false: a rim pixel),
+ * its centre ray at the depth of the nearest hit among its 8 neighbours (that
+ * neighbour's disk, normal and visibility). The mattes say how much of such a
+ * pixel is covered: without this every partly covered pixel outside the
+ * hull's outline got alpha 0 (novel views lost ~5 % of their coverage, half
+ * the rim deficit; the rest is the hull of sparse positions standing outside
+ * the object). From a captured viewpoint the point still projects to the
+ * pixel's own centre, so the matte is reproduced. False if neither the pixel
+ * nor a neighbour meets the hull.
+ */
+static bool pixel_hit(const struct shade_ctx *s, size_t x, size_t y, struct vec3 oo, struct vec3 dd,
+		      struct hit *hit, bool *own)
+{
+	size_t w = s->out->width, h = s->out->height;
+	const struct pix_hit *ph = &s->hits[y * w + x];
+	*own = ph->t >= 0;
+	if (!*own) {
+		ph = NULL;
+		for (int j = -1; j <= 1; j++)
+			for (int i = -1; i <= 1; i++) {
+				long xi = (long)x + i, yj = (long)y + j;
+				if (xi < 0 || yj < 0 || xi >= (long)w || yj >= (long)h)
+					continue;
+				const struct pix_hit *q = &s->hits[(size_t)yj * w + (size_t)xi];
+				if (q->t >= 0 && (!ph || q->t < ph->t))
+					ph = q;
+			}
+		if (!ph)
+			return false;
+	}
+	hit->t = ph->t;
+	hit->point = ph->point;
+	hit->p = v3_madd(oo, dd, ph->t);
+	hit->n = v3(ph->n[0], ph->n[1], ph->n[2]);
+	return true;
+}
+
 static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 {
 	struct shade_ctx *s = ctx;
@@ -685,8 +756,9 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 			env_lookup(s->env, bgd, bg);
 			struct vec3 oo = m3_apply(&s->to_obj, o), dd = m3_apply(&s->to_obj, d);
 			struct hit hit;
+			bool own;
 			float *px = img_px(s->out, x, y);
-			if (!cast(h, m->grid, oo, dd, &hit)) {
+			if (!pixel_hit(s, x, y, oo, dd, &hit, &own)) {
 				for (int c = 0; c < 3; c++)
 					px[c] = (float)bg[c];
 				if (s->alpha)
@@ -724,7 +796,7 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 							cand_em[nce++] = (size_t)v;
 						}
 					}
-					if (pass == 0 && !nc)
+					if (pass == 0 && !nc && own)
 						n_unseen++;
 				}
 				size_t id[ULR_MAX_K];
@@ -757,7 +829,8 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 						rgb[c] += w[j] * c3[c];
 				}
 			}
-			if ((s->o.terms & RND_TERM_ENVMATTE) && nsel_e) {
+			/* a rim point is not on the surface: no lobe can be reprojected from it */
+			if ((s->o.terms & RND_TERM_ENVMATTE) && nsel_e && own) {
 				double e[3];
 				env_term(s, hit.p, hit.n, vie, we, nsel_e, (const double(*)[2])pxye, e);
 				for (int c = 0; c < 3; c++)
@@ -784,12 +857,18 @@ static int prepare_relit(struct rnd_model *m, const struct env_map *env, double 
 {
 	if (m->relit_env == env->id && m->relit_tt_deg == tt_deg)
 		return 0;
+	/* with environment mattes the back monitor's directions are theirs (render/relight.h) */
+	unsigned flags = 0;
+	for (size_t v = 0; v < m->n_views; v++)
+		if (m->view[v].em.data)
+			flags = RELIGHT_SKIP_BACK;
 	for (size_t v = 0; v < m->n_views; v++) {
 		struct rnd_view *vw = &m->view[v];
 		img_free(&vw->relit);
 		if (!vw->has_pca)
 			continue;
-		int rc = relight_view(&m->rig, &vw->pca, vw->turntable_deg, env, tt_deg, &vw->relit, err);
+		int rc = relight_view(&m->rig, &vw->pca, vw->turntable_deg, env, tt_deg, flags, &vw->relit,
+				      err);
 		if (rc)
 			return vt_err_prefix(err, rc, "viewpoint p%03d c%d", vw->pos, vw->camera);
 	}
@@ -847,10 +926,12 @@ static int run(struct rnd_model *m, const struct env_map *env, const struct rig_
 	s.alpha = alpha;
 	s.obj_rows = calloc(cam->height, sizeof(size_t));
 	s.unseen_rows = calloc(cam->height, sizeof(size_t));
-	if (!s.obj_rows || !s.unseen_rows) {
+	s.hits = calloc(cam->width * cam->height, sizeof(*s.hits));
+	if (!s.obj_rows || !s.unseen_rows || !s.hits) {
 		rc = -ENOMEM;
 		goto fail;
 	}
+	par_for(cam->height, 1, s.o.threads, cast_rows, &s);
 	par_for(cam->height, 1, s.o.threads, shade_rows, &s);
 	if (stats) {
 		for (size_t y = 0; y < cam->height; y++) {
@@ -861,10 +942,12 @@ static int run(struct rnd_model *m, const struct env_map *env, const struct rig_
 	}
 	free(s.obj_rows);
 	free(s.unseen_rows);
+	free(s.hits);
 	return 0;
 fail:
 	free(s.obj_rows);
 	free(s.unseen_rows);
+	free(s.hits);
 	img_free(out);
 	if (alpha)
 		img_free(alpha);

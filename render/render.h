@@ -17,8 +17,12 @@
  * pixel work is what dominates anyway (paper §6: "most of the rendering time
  * is spent on computing the color for each point"), and a cell walk over ~30k
  * disks is cheap next to it; (4) edge anti-aliasing, the A-buffer's other
- * job, comes from the interpolated alpha mattes themselves. The cost: pixels
- * whose centre misses the hull get alpha 0 even if partly covered.
+ * job, comes from the interpolated alpha mattes themselves. A pixel whose
+ * centre just misses the hull but a neighbour's does not (a rim pixel) is
+ * shaded at its centre ray's point at that neighbour's depth: alpha and C'
+ * from the mattes and relit images there (they measure partial coverage), no
+ * C'' (the point is not on a surface, so no lobe can be reprojected from it;
+ * measured: with C'' the novel views lost up to 10 dB under a sun probe).
  *
  * Per surface point P with normal N (object frame), seen from eye E:
  *  - the k = 4 nearest visible viewpoints (visibility bit set, P inside their
@@ -114,8 +118,9 @@ struct rnd_opts {
 void rnd_opts_default(struct rnd_opts *o);
 
 struct rnd_stats {
-	size_t object_pixels;           /* pixels whose ray met the hull */
-	size_t unseen;                  /* of those, seen by no viewpoint (fallback) */
+	size_t object_pixels;           /* pixels shaded as the object: the ray met the
+					 * hull, or a neighbour's did (rim pixels) */
+	size_t unseen;                  /* of those hit, seen by no viewpoint (fallback) */
 	double seconds;
 };
 
@@ -160,7 +165,7 @@ int rnd_render(struct rnd_model *m, const struct env_map *env, const struct rig_
  * of that view whose ray meets the hull, alpha C' + alpha C'' + (1 - alpha) bg
  * from that view's own matte, relit image and lobes alone (no interpolation;
  * C'' needs the view to have an environment matte, else the term is left
- * out); other pixels the background. Same sizes as rnd_render's outputs.
+ * out; rim pixels as in rnd_render, without C''); other pixels the background. Same sizes as rnd_render's outputs.
  */
 int rnd_composite_view(struct rnd_model *m, const struct env_map *env, size_t v, double tt_deg,
 		       int terms, struct vt_image *out, struct vt_image *alpha, struct vt_err *err);

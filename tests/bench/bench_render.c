@@ -2,22 +2,33 @@
  * bench_render — the renderer against the simulator's ray-traced truth
  * (DESIGN §9, issue 6): PSNR and SSIM over the object's bounding box at
  * captured and novel viewpoints, under several real light probes, with the
- * environment-matte term only, the reflectance term only, and both; seconds
- * per 512x512 frame (median of 3) and hull build times, including a
- * 72-position hull from true silhouettes.
+ * environment-matte term only, the reflectance term only, and both (paper
+ * Fig. 8); the rendered alpha against the truth's coverage; seconds per
+ * 512x512 frame (median of 3) and hull build times: each bench spool, the
+ * last `make demo` scan, and a 72-position plan from true silhouettes.
  *
- *   build/bench/bench_render [--quick] [--size WxH] [--positions N]
+ *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
+ *                            [--scene NAME] [--diag]
  *
  * Spools are built once by tests/integration/render_spool.sh (scansim
- * capture-set + scanfit) under $BUILD/bench/render-spools/ and reused.
+ * capture-set + scanfit; the demo plan with the paper's 11 light-arc
+ * rotations unless --rotations says otherwise; 160x120 captures unless
+ * --size: at 80x60 the object box is 22x22 px and the upper cameras' rims
+ * dominate) under $BUILD/bench/render-spools/ and reused: the first run
+ * builds them (~12 min per scene on a loaded 2-core machine), later runs
+ * take a few minutes. --quick: 80x60, 4 positions, one scene and map.
  * Truth is tests/sim truth_render() (what `scansim truth-render` runs) of the
  * same camera. The mask: the bounding box of the object's true coverage
- * (truth_render's alpha > 0), padded by 2 px.
- * PSNR = 10 log10(max_M(truth)^2 / mean_M((result - truth)^2)) over RGB;
- * SSIM on luminance, 7x7 windows inside the box, C1 = (0.01 L)^2, C2 = (0.03 L)^2,
- * L = max luminance of the truth in the box.
+ * (truth_render's alpha > 0), padded by 2 px; PSNR and SSIM are lib/metrics.h
+ * (DESIGN §9), as scansim compare and the demo use.
+ * --diag adds, per view, where the truth's light comes from (the map split
+ * by the direction from the object's centre: onto the back monitor, the
+ * bottom monitor, within 10 deg of a light the plan lit, elsewhere; truth
+ * rendered under each part) and the rendered terms' share of the truth, over
+ * fully covered pixels.
  */
 #include <errno.h>
+#include <glob.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -26,9 +37,11 @@
 #include <time.h>
 
 #include "lib/exrio.h"
+#include "lib/metrics.h"
 #include "lib/pngio.h"
 #include "render/hullio.h"
 #include "render/render.h"
+#include "daemon/plan.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/truth.h"
 
@@ -54,11 +67,6 @@ static bool exists(const char *p)
 	struct stat st;
 	return stat(p, &st) == 0;
 }
-
-struct score {
-	double psnr, ssim;
-	size_t n;
-};
 
 static double lum(const float *p)
 {
@@ -86,53 +94,80 @@ static bool object_box(const struct vt_image *alpha, size_t box[4])
 	return true;
 }
 
-static struct score compare(const struct vt_image *res, const struct vt_image *truth,
-			    const size_t box[4])
+/* The box as a metrics mask (W x H x 1, 1 inside). */
+static int box_mask(size_t w, size_t h, const size_t box[4], struct vt_image *mask)
 {
-	struct score s = { 0, 0, 0 };
-	double mx = 0, se = 0, L = 0;
+	int rc = img_alloc(mask, w, h, 1, NULL);
+	if (rc)
+		return rc;
 	for (size_t y = box[1]; y < box[3]; y++)
-		for (size_t x = box[0]; x < box[2]; x++) {
-			const float *t = img_px(truth, x, y), *r = img_px(res, x, y);
-			for (int c = 0; c < 3; c++) {
-				mx = fmax(mx, t[c]);
-				se += (r[c] - t[c]) * (r[c] - t[c]);
-			}
-			L = fmax(L, lum(t));
-			s.n++;
+		for (size_t x = box[0]; x < box[2]; x++)
+			mask->data[y * w + x] = 1;
+	return 0;
+}
+
+/* ---- diagnosis: where the truth's light comes from --------------------- */
+
+enum { REG_BACK, REG_BOTTOM, REG_LIGHTS, REG_OTHER, N_REG };
+
+/* Distance along c + t d to the rectangle o + [0, w] u + [0, h] v, or 1e30. */
+static double hits_rect(struct vec3 c, struct vec3 d, struct vec3 o, struct vec3 u, struct vec3 v,
+			double w_mm, double h_mm)
+{
+	struct vec3 n = v3_cross(u, v);
+	double den = v3_dot(d, n);
+	if (fabs(den) < 1e-12)
+		return 1e30;
+	double t = v3_dot(v3_sub(o, c), n) / den;
+	if (t <= 0)
+		return 1e30;
+	struct vec3 q = v3_sub(v3_madd(c, d, t), o);
+	double a = v3_dot(q, u), b = v3_dot(q, v);
+	return a >= 0 && a <= w_mm && b >= 0 && b <= h_mm ? t : 1e30;
+}
+
+/*
+ * Region of each lat-long texel's direction seen from the object centre c (lab
+ * frame) at turntable angle tt: the back monitor, the bottom monitor, within
+ * 10 deg of a light the plan lit (from the arc centre), or elsewhere.
+ */
+static void region_maps(const struct rig *rig, const struct plan *plan, struct vec3 c, double tt,
+			const struct vt_image *env, struct vt_image out[N_REG])
+{
+	for (int r = 0; r < N_REG; r++)
+		img_alloc(&out[r], env->width, env->height, 3, NULL);
+	struct vec3 bo, bu, bv, mo, mu, mv;
+	rig_monitor_frame(&rig->mon[RIG_BACK], tt, &bo, &bu, &bv);
+	rig_monitor_frame(&rig->mon[RIG_BOTTOM], tt, &mo, &mu, &mv);
+	const struct rig_monitor *B = &rig->mon[RIG_BACK], *M = &rig->mon[RIG_BOTTOM];
+	struct vec3 ld[PLAN_MAX_LIGHTS * PLAN_MAX_ROTATIONS];
+	size_t nl = 0;
+	for (size_t r = 0; r < plan->rotations; r++)
+		for (size_t l = 0; l < plan->n_lights; l++)
+			ld[nl++] = v3_norm(v3_sub(rig_light_position(rig, (size_t)plan->light[l],
+								    (double)r * plan->rotation_step_deg),
+						  v3(0, 0, rig->light_arc_z0_mm)));
+	for (size_t y = 0; y < env->height; y++)
+		for (size_t x = 0; x < env->width; x++) {
+			double az = ((double)x + 0.5) / (double)env->width * 2 * VT_PI - VT_PI;
+			double po = ((double)y + 0.5) / (double)env->height * VT_PI;
+			struct vec3 d = v3(sin(po) * cos(az), sin(po) * sin(az), cos(po));
+			int reg = REG_OTHER;
+			double tb = hits_rect(c, d, bo, bu, bv, (double)B->width_px * B->pitch_mm,
+					      (double)B->height_px * B->pitch_mm);
+			double tm = hits_rect(c, d, mo, mu, mv, (double)M->width_px * M->pitch_mm,
+					      (double)M->height_px * M->pitch_mm);
+			if (tb < 1e30 || tm < 1e30)
+				reg = tb < tm ? REG_BACK : REG_BOTTOM;
+			else
+				for (size_t j = 0; j < nl; j++)
+					if (v3_dot(d, ld[j]) > cos(10 * DEG)) {
+						reg = REG_LIGHTS;
+						break;
+					}
+			for (int k = 0; k < 3; k++)
+				img_px(&out[reg], x, y)[k] = img_px(env, x, y)[k];
 		}
-	double mse = se / (3.0 * (double)s.n);
-	s.psnr = mse > 0 ? 10 * log10(mx * mx / mse) : 99;
-	double c1 = (0.01 * L) * (0.01 * L), c2 = (0.03 * L) * (0.03 * L), acc = 0;
-	size_t nw = 0;
-	for (size_t y = box[1]; y + 7 <= box[3]; y++)
-		for (size_t x = box[0]; x + 7 <= box[2]; x++) {
-			double ma = 0, mb = 0, va = 0, vb = 0, cab = 0;
-			for (size_t j = 0; j < 7; j++)
-				for (size_t i = 0; i < 7; i++) {
-					double a = lum(img_px(truth, x + i, y + j)), b = lum(img_px(res, x + i, y + j));
-					ma += a;
-					mb += b;
-				}
-			ma /= 49;
-			mb /= 49;
-			for (size_t j = 0; j < 7; j++)
-				for (size_t i = 0; i < 7; i++) {
-					double a = lum(img_px(truth, x + i, y + j)) - ma,
-					       b = lum(img_px(res, x + i, y + j)) - mb;
-					va += a * a;
-					vb += b * b;
-					cab += a * b;
-				}
-			va /= 48;
-			vb /= 48;
-			cab /= 48;
-			acc += ((2 * ma * mb + c1) * (2 * cab + c2)) /
-			       ((ma * ma + mb * mb + c1) * (va + vb + c2));
-			nw++;
-		}
-	s.ssim = nw ? acc / (double)nw : 0;
-	return s;
 }
 
 struct vcase {
@@ -164,7 +199,10 @@ static int cmp_double(const void *a, const void *b)
 	return (x > y) - (x < y);
 }
 
-/* Hull build time for a 72-position scan from true silhouettes (truth_alpha > 0.05). */
+/*
+ * Hull build time for a 72-position scan from true silhouettes (truth_alpha >
+ * 0.05), called with 80x60, the size of the first measurement.
+ */
 static void hull72(const struct rig *rig0, const struct scene *scene, size_t w, size_t h)
 {
 	size_t n = 72 * rig0->n_cameras;
@@ -208,20 +246,59 @@ out:
 	free(hv);
 }
 
+/* Hull build time on the last `make demo` scan (out/demo/scan/<id>/), if there is one; not written. */
+static void hull_demo(void)
+{
+	glob_t g;
+	if (glob("out/demo/scan/2*/plan.json", 0, NULL, &g) || !g.gl_pathc) {
+		printf("| hull, demo scan | - | no out/demo/scan/<id> (run `make demo`) | - |\n");
+		return;
+	}
+	char spool[4096];
+	snprintf(spool, sizeof(spool), "%s", g.gl_pathv[g.gl_pathc - 1]);
+	globfree(&g);
+	*strrchr(spool, '/') = 0;
+	struct rnd_model m;
+	struct vt_err err = { "" };
+	if (rnd_model_load_views(spool, &m, &err)) {
+		printf("| hull, demo scan %s | - | %s | - |\n", spool, err.msg);
+		return;
+	}
+	double t0 = now_s(), c0 = cpu_s();
+	if (!rnd_model_build_hull(&m, NULL, &err))
+		printf("| hull, demo scan (%s) | %zu viewpoints, fitted silhouettes %zux%zu | %zu points, "
+		       "h %.2f mm | %.2f s wall, %.2f s CPU |\n",
+		       spool, m.n_views, m.view[0].alpha.width, m.view[0].alpha.height, m.hull.n_points,
+		       m.hull.spacing, now_s() - t0, cpu_s() - c0);
+	else
+		printf("| hull, demo scan %s | - | %s | - |\n", spool, err.msg);
+	rnd_model_free(&m);
+}
+
 int main(int argc, char **argv)
 {
-	bool quick = false;
-	size_t W = 80, H = 60, positions = 8;
+	bool quick = false, diag = false;
+	const char *only_scene = NULL;
+	size_t W = 160, H = 120, positions = 8, rotations = 11;
 	for (int i = 1; i < argc; i++) {
 		if (!strcmp(argv[i], "--quick"))
 			quick = true;
 		else if (!strcmp(argv[i], "--size") && i + 1 < argc)
 			sscanf(argv[++i], "%zux%zu", &W, &H);
+		else if (!strcmp(argv[i], "--scene") && i + 1 < argc)
+			only_scene = argv[++i];
+		else if (!strcmp(argv[i], "--diag"))
+			diag = true;
+		else if (!strcmp(argv[i], "--rotations") && i + 1 < argc)
+			rotations = strtoul(argv[++i], NULL, 10);
 		else if (!strcmp(argv[i], "--positions") && i + 1 < argc)
 			positions = strtoul(argv[++i], NULL, 10);
 	}
-	if (quick)
+	if (quick) {
 		positions = 4;
+		W = 80;
+		H = 60;
+	}
 	const char *build = getenv("BUILD") ? getenv("BUILD") : "build";
 	static const char *const scenes_all[] = { "glass-sphere", "beer", "mug" };
 	static const char *const envs_all[] = { "park", "studio", "sunset", "venice" };
@@ -241,8 +318,9 @@ int main(int argc, char **argv)
 	double step = 360.0 / (double)positions;
 	printf("renderer vs truth-render: %zux%zu captures, %zu turntable positions x 6 cameras\n\n", W,
 	       H, positions);
-	printf("| scene | viewpoint | environment | terms | PSNR dB | SSIM | box px | render s |\n");
-	printf("| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+	printf("| scene | viewpoint | environment | envmatte term only: PSNR dB / SSIM | reflectance "
+	       "term only | both terms | alpha: area / true, mean abs err | box px | render s |\n");
+	printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
 	double frame_s[3] = { 0, 0, 0 }, frame_cpu[3] = { 0, 0, 0 };
 	char hull_lines[3][256];
 	size_t n_hull_lines = 0;
@@ -252,13 +330,15 @@ int main(int argc, char **argv)
 	struct rig first_rig;
 	for (size_t si = 0; si < n_scenes; si++) {
 		const char *sc = scenes_all[si];
+		if (only_scene && strcmp(sc, only_scene))
+			continue;
 		char spool[512], cmd[2048], path[1024];
-		snprintf(spool, sizeof(spool), "%s/bench/render-spools/%s-%zux%zu-%zu", build, sc, W, H,
-			 positions);
+		snprintf(spool, sizeof(spool), "%s/bench/render-spools/%s-%zux%zu-%zu-r%zu", build, sc, W,
+			 H, positions, rotations);
 		snprintf(cmd, sizeof(cmd),
 			 "sh tests/integration/render_spool.sh --out %s --scene %s --size %zux%zu "
-			 "--positions %zu --step %g --cache %s/bench/render-spools/cache",
-			 spool, sc, W, H, positions, step, build);
+			 "--positions %zu --step %g --rotations %zu --cache %s/bench/render-spools/cache",
+			 spool, sc, W, H, positions, step, rotations, build);
 		double t0 = now_s();
 		if (system(cmd) != 0) {
 			printf("FAIL bench_render: cannot build the %s spool\n", sc);
@@ -292,10 +372,10 @@ int main(int argc, char **argv)
 			printf("FAIL bench_render: %s\n", err.msg);
 			return 1;
 		}
-		struct vcase vc[6];
+		struct vcase vc[12];
 		size_t nvc = 0;
-		static const int capt[][2] = { { 0, 0 }, { 1, 2 }, { 2, 4 } };
-		for (size_t k = 0; k < 3; k++) {
+		static const int capt[][2] = { { 0, 0 }, { 1, 2 }, { 2, 4 }, { 0, 1 }, { 0, 3 }, { 0, 5 } };
+		for (size_t k = 0; k < (diag ? 6u : 3u); k++) {
 			size_t p = (size_t)capt[k][0] % positions;
 			struct vcase *c = &vc[nvc++];
 			c->kind = "captured";
@@ -309,7 +389,7 @@ int main(int argc, char **argv)
 			struct vcase *c = &vc[nvc++];
 			c->kind = "novel";
 			c->tt = ((double)nov[k][2] + 0.5) * step;
-			snprintf(c->name, sizeof(c->name), "c%d|c%d at %.1f deg", nov[k][0], nov[k][1], c->tt);
+			snprintf(c->name, sizeof(c->name), "c%d/c%d at %.1f deg", nov[k][0], nov[k][1], c->tt);
 			c->cam = between(&m.rig, nov[k][0], nov[k][1], W, H);
 		}
 		for (size_t ei = 0; ei < ne; ei++) {
@@ -332,26 +412,77 @@ int main(int argc, char **argv)
 					img_free(&talpha);
 					continue;
 				}
+				struct vt_image mask = { 0 };
+				if (box_mask(truth.width, truth.height, box, &mask)) {
+					img_free(&truth);
+					img_free(&talpha);
+					continue;
+				}
+				double tsum = 0, rsum[3] = { 0, 0, 0 }, regsum[N_REG] = { 0 };
+				if (diag) {
+					struct vt_image rm[N_REG];
+					struct plan plan;
+					snprintf(path, sizeof(path), "%s/plan.json", spool);
+					plan_load(path, &plan, NULL);
+					struct vec3 cen = v3(0, 0, 0.5 * (m.hull.bmin[2] + m.hull.bmax[2]));
+					region_maps(&m.rig, &plan, cen, vc[k].tt, &env.level[0], rm);
+					for (int r = 0; r < N_REG; r++) {
+						struct vt_image tr = { 0 };
+						struct truth_render_opts to2 = { .spp = 16, .seed = 1, .threads = 0 };
+						truth_render(&vc[k].cam, scene, vc[k].tt, &rm[r], &to2, &tr, NULL, NULL);
+						for (size_t y = box[1]; y < box[3]; y++)
+							for (size_t x = box[0]; x < box[2]; x++)
+								if (img_px(&talpha, x, y)[0] >= 0.999f)
+									regsum[r] += lum(img_px(&tr, x, y));
+						img_free(&tr);
+						img_free(&rm[r]);
+					}
+					for (size_t y = box[1]; y < box[3]; y++)
+						for (size_t x = box[0]; x < box[2]; x++)
+							if (img_px(&talpha, x, y)[0] >= 0.999f)
+								tsum += lum(img_px(&truth, x, y));
+				}
 				static const int terms[3] = { RND_TERM_ENVMATTE, RND_TERM_REFLECT, RND_TERM_ALL };
 				static const char *const tn[3] = { "envmatte", "reflectance", "both" };
+				struct metrics sc3[3];
+				double area = 0, a_mae = 0, secs = 0;
+				bool ok3[3] = { false, false, false };
 				for (int t = 0; t < 3; t++) {
-					struct vt_image out = { 0 };
+					struct vt_image out = { 0 }, ral = { 0 };
 					struct rnd_opts o;
 					struct rnd_stats st;
 					rnd_opts_default(&o);
 					o.terms = terms[t];
-					if (rnd_render(&m, &env, &vc[k].cam, vc[k].tt, &o, &out, NULL, &st, &err)) {
+					if (rnd_render(&m, &env, &vc[k].cam, vc[k].tt, &o, &out, &ral, &st, &err)) {
 						printf("| %s | %s %s | %s | %s | render failed: %s |\n", sc, vc[k].kind,
 						       vc[k].name, envs[ei], tn[t], err.msg);
 						continue;
 					}
-					struct score s = compare(&out, &truth, box);
-					printf("| %s | %s %s | %s | %s | %.2f | %.3f | %zu | %.3f |\n", sc,
-					       vc[k].kind, vc[k].name, envs[ei], tn[t], s.psnr, s.ssim, s.n,
-					       st.seconds);
+					struct metrics s;
+					ok3[t] = metrics_compare(&out, &truth, &mask, &s) == 0;
+					sc3[t] = s;
+					double sa = 0, sta = 0, ae = 0;
+					for (size_t y = box[1]; y < box[3]; y++)
+						for (size_t x = box[0]; x < box[2]; x++) {
+							double a = img_px(&ral, x, y)[0], ta = img_px(&talpha, x, y)[0];
+							sa += a;
+							sta += ta;
+							ae += fabs(a - ta);
+						}
 					if (t == 2) {
+						area = sta > 0 ? sa / sta : 0;
+						a_mae = ae / (double)((box[2] - box[0]) * (box[3] - box[1]));
+						secs = st.seconds;
+					}
+					img_free(&ral);
+					if (diag)
+						for (size_t y = box[1]; y < box[3]; y++)
+							for (size_t x = box[0]; x < box[2]; x++)
+								if (img_px(&talpha, x, y)[0] >= 0.999f)
+									rsum[t] += lum(img_px(&out, x, y));
+					if (t == 2 && ok3[t]) {
 						int kind = !strcmp(vc[k].kind, "novel");
-						sum_all[si][kind] += s.psnr;
+						sum_all[si][kind] += s.psnr_db;
 						cnt_all[si][kind]++;
 					}
 					if (getenv("BENCH_RENDER_DUMP")) {
@@ -365,6 +496,20 @@ int main(int argc, char **argv)
 					}
 					img_free(&out);
 				}
+				printf("| %s | %s %s | %s |", sc, vc[k].kind, vc[k].name, envs[ei]);
+				for (int t = 0; t < 3; t++)
+					if (ok3[t])
+						printf(" %.2f / %.3f |", sc3[t].psnr_db, sc3[t].ssim);
+					else
+						printf(" - |");
+				printf(" %.3f / %.3f | %zu | %.3f |\n", area, a_mae, ok3[2] ? sc3[2].n : 0, secs);
+				if (diag && tsum > 0)
+					printf("| diag %s | %s %s | %s | truth: back %.0f%%, bottom %.0f%%, "
+					       "lights %.0f%%, else %.0f%% | render/truth: em %.2f, refl %.2f, both %.2f |\n",
+					       sc, vc[k].kind, vc[k].name, envs[ei], 100 * regsum[0] / tsum,
+					       100 * regsum[1] / tsum, 100 * regsum[2] / tsum, 100 * regsum[3] / tsum,
+					       rsum[0] / tsum, rsum[1] / tsum, rsum[2] / tsum);
+				img_free(&mask);
 				img_free(&truth);
 				img_free(&talpha);
 			}
@@ -406,8 +551,9 @@ int main(int argc, char **argv)
 	       envs[0], frame_s[1], frame_s[0], frame_s[2], frame_cpu[1]);
 	for (size_t i = 0; i < n_hull_lines; i++)
 		printf("%s\n", hull_lines[i]);
+	hull_demo();
 	if (!quick && first_scene)
-		hull72(&first_rig, first_scene, W, H);
+		hull72(&first_rig, first_scene, 80, 60);
 	scene_free(first_scene);
 	return 0;
 }

@@ -6,13 +6,18 @@
 #
 #   sh tests/integration/render_spool.sh --out SPOOL [--scene glass-sphere] [--size 80x60]
 #        [--positions 4] [--step 90] [--cameras "0 1 2 3 4 5"] [--cache DIR] [--skip "p:c ..."]
+#        [--rotations N]
 #
+# The plan is etc/plans/demo.json with the turntable set; --rotations sets the
+# light arc's rotations (the demo plan's 3 sample only 72 degrees of azimuth;
+# the paper's 11 x 24 degrees cover the upper hemisphere but for the back).
 # --skip leaves viewpoints out (a spool with missing viewpoints). Run with no
 # arguments (as tests/run-tests.sh does) it builds a tiny spool in a temporary
 # folder and checks its layout.
 set -u
 BUILD=${BUILD:-build}
 scene=glass-sphere size=80x60 positions=4 step=90 cameras="0 1 2 3 4 5" out="" cache="" skip=""
+rotations=""
 selftest=0
 [ $# -eq 0 ] && selftest=1
 while [ $# -gt 0 ]; do
@@ -25,6 +30,7 @@ while [ $# -gt 0 ]; do
     --cameras) cameras=$2; shift 2 ;;
     --cache) cache=$2; shift 2 ;;
     --skip) skip=$2; shift 2 ;;
+    --rotations) rotations=$2; shift 2 ;;
     *) echo "render_spool: unknown option $1" >&2; exit 2 ;;
     esac
 done
@@ -57,6 +63,11 @@ cp etc/rig-sim.json "$out/rig.json" || exit 1
 sed "s/\"turntable\": {[^}]*}/\"turntable\": {\"positions\": $positions, \"start_deg\": 0, \"step_deg\": $step}/" \
     etc/plans/demo.json >"$out/plan.json" || exit 1
 grep -q "\"positions\": $positions," "$out/plan.json" || { echo "render_spool: cannot set the plan's turntable" >&2; exit 1; }
+if [ -n "$rotations" ]; then
+    sed -i "s/\"rotations\": [0-9]*,/\"rotations\": $rotations,/" "$out/plan.json" &&
+        grep -q "\"rotations\": $rotations," "$out/plan.json" ||
+        { echo "render_spool: cannot set the plan's light arc rotations" >&2; exit 1; }
+fi
 p=0
 while [ $p -lt "$positions" ]; do
     tt=$(awk -v p=$p -v s="$step" 'BEGIN { printf "%.6g", p * s }')

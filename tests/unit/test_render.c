@@ -303,7 +303,7 @@ static void test_relight(void)
 	for (size_t i = 0; i < img_count(&img); i++)
 		img.data[i] = 1;
 	CHECK_OK(env_init(&m, &img, NULL));
-	CHECK_OK(relight_weights(&model.rig, &pm, 0, &m, 0, w, &err));
+	CHECK_OK(relight_weights(&model.rig, &pm, 0, &m, 0, 0, w, &err));
 	double total = 0, wmin = 1e30;
 	for (int j = 0; j < 12; j++) {
 		const struct rig_light *lt = &model.rig.light[light[j]];
@@ -326,22 +326,53 @@ static void test_relight(void)
 				img_px(&img, x, y)[0] = img_px(&img, x, y)[1] = img_px(&img, x, y)[2] = 5;
 		}
 	CHECK_OK(env_init(&m, &img, NULL));
-	CHECK_OK(relight_weights(&model.rig, &pm, 0, &m, 0, w, &err));
+	CHECK_OK(relight_weights(&model.rig, &pm, 0, &m, 0, 0, w, &err));
 	int best = 0;
 	for (int j = 0; j < 12; j++)
 		if (w[3 * j] > w[3 * best])
 			best = j;
 	CHECK(best == 4 + 2);
 	/* the object turned by 24 deg more for the render than for the capture: the next rotation */
-	CHECK_OK(relight_weights(&model.rig, &pm, 24, &m, 0, w, &err));
+	CHECK_OK(relight_weights(&model.rig, &pm, 24, &m, 0, 0, w, &err));
 	best = 0;
 	for (int j = 0; j < 12; j++)
 		if (w[3 * j] > w[3 * best])
 			best = j;
 	CHECK(best == 8 + 2);
+	/* a map lit only towards the back monitor: no cell keeps it with RELIGHT_SKIP_BACK */
+	env_free(&m);
+	memset(img.data, 0, img_count(&img) * sizeof(float));
+	const struct rig_monitor *bm = &model.rig.mon[RIG_BACK];
+	struct vec3 mc = v3_add(bm->origin,
+				v3_add(v3_scale(bm->u_axis, 0.5 * bm->pitch_mm * (double)bm->width_px),
+				       v3_scale(bm->v_axis, 0.5 * bm->pitch_mm * (double)bm->height_px)));
+	struct vec3 md = v3_norm(v3_sub(mc, v3(0, 0, model.rig.light_arc_z0_mm)));
+	for (size_t y = 0; y < 32; y++)
+		for (size_t x = 0; x < 64; x++) {
+			double pol = (y + 0.5) / 32 * VT_PI, az = (x + 0.5) / 64 * 2 * VT_PI - VT_PI;
+			struct vec3 t = v3(sin(pol) * cos(az), sin(pol) * sin(az), cos(pol));
+			if (v3_dot(t, md) > cos(25 * DEG))
+				img_px(&img, x, y)[0] = img_px(&img, x, y)[1] = img_px(&img, x, y)[2] = 5;
+		}
+	CHECK_OK(env_init(&m, &img, NULL));
+	for (int j = 0; j < 12; j++)
+		rot[j] = (float)(24 * (j / 4) + 288); /* the arc towards the back: 288, 312, 336 deg */
+	double wsum0 = 0, wsum1 = 0;
+	CHECK_OK(relight_weights(&model.rig, &pm, 0, &m, 0, 0, w, &err));
+	for (int j = 0; j < 36; j++)
+		wsum0 += w[j];
+	CHECK_OK(relight_weights(&model.rig, &pm, 0, &m, 0, RELIGHT_SKIP_BACK, w, &err));
+	for (int j = 0; j < 36; j++)
+		wsum1 += w[j];
+	CHECK(wsum0 > 0);
+	CHECK(wsum1 < 0.05 * wsum0);
+	printf("  map towards the back monitor: weights %.3g, %.3g without its directions\n", wsum0,
+	       wsum1);
+	for (int j = 0; j < 12; j++)
+		rot[j] = (float)(24 * (j / 4));
 	/* a light index the rig does not have */
 	light[3] = 17;
-	CHECK(relight_weights(&model.rig, &pm, 0, &m, 0, w, &err) == -VT_ERANGE);
+	CHECK(relight_weights(&model.rig, &pm, 0, &m, 0, 0, w, &err) == -VT_ERANGE);
 	env_free(&m);
 	img_free(&img);
 }
@@ -446,13 +477,17 @@ static void test_novel_alpha(void)
 	printf("  novel view: alpha vs true coverage over %zu px: mean |diff| %.3f, IoU %.3f, "
 	       "area ratio %.3f\n", n, mae, iou, sum_a / sum_t);
 	/*
-	 * Tolerance: the matte edges are interpolated from views of the same
-	 * resolution, so the rim is about a pixel softer than true coverage; the
-	 * silhouette (alpha > 0.5) and the covered area must still agree.
+	 * Tolerance: the covered area within 3 % of the true coverage (measured
+	 * 0.987; before rim pixels were shaded it was 0.918). Per pixel the rim
+	 * is about a pixel off: the hull of 8 positions 45 degrees apart stands
+	 * up to R (1 / cos 22.5 deg - 1) = 3.3 mm (~1 px) outside the sphere, and
+	 * the nearest views see such hull points near their own soft rims; hence
+	 * IoU > 0.8 and mean |diff| < 0.2 over pixels either side covers (with 24
+	 * positions 15 degrees apart: IoU 0.96, mean |diff| 0.06, area 0.977).
 	 */
-	CHECK(iou > 0.85);
-	CHECK(mae < 0.15);
-	CHECK(fabs(sum_a / sum_t - 1) < 0.1);
+	CHECK(iou > 0.8);
+	CHECK(mae < 0.2);
+	CHECK(fabs(sum_a / sum_t - 1) < 0.03);
 	for (size_t i = 0; i < img_count(&out); i++)
 		CHECK(isfinite(out.data[i]));
 	img_free(&out);
