@@ -82,7 +82,7 @@ echo "$h" | grep -q "flags, 16-bit floating-point" && ok capture_has_flags_chann
 
 # radiance against the simulator's truth for that rig state (HDR sweep, single-exposure backdrop)
 "$BIN/scansim" render --scene beer --size "$SIZE" --spp 4 --spp-edge 4 --cache "$W/cache" \
-    --camera 0 --turntable-deg 90 --pattern "sweep:dir=1,0:offset=420:sigma=24" \
+    --camera 0 --turntable-deg 90 --pattern "sweep:dir=1,0:offset=420:sigma=48" \
     --out "$W/truth-sweep.exr" >/dev/null 2>&1
 p=$("$BIN/scansim" compare "$S/captures/p001/c0/sweep-h-003.exr" "$W/truth-sweep.exr" | sed -n 's/.*psnr_db \([0-9.]*\).*/\1/p')
 echo "    HDR sweep capture vs truth: PSNR $p dB"
