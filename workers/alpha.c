@@ -182,6 +182,60 @@ static double median(float *v, size_t n)
 	return v[k];
 }
 
+/* Which pixels a region is made of (flip_regions, join_evidence). */
+struct region_rule {
+	const float *S, *D, *NL;
+	float val;                      /* by value: S == val */
+	bool evidence;                  /* by evidence: S empty and D > max(lo, k NL) */
+	double k, lo;
+};
+
+static bool region_member(const struct region_rule *r, size_t q)
+{
+	if (r->evidence)
+		return r->S[q] == 0.0f && r->D[q] > fmax(r->lo, r->k * r->NL[q]);
+	return r->S[q] == r->val;
+}
+
+/*
+ * Grow the 4-connected region of seed s (a member, not yet seen) into comp;
+ * returns its size. border: it reaches the image border; touches: one of its
+ * neighbours is silhouette (S == 1). stack and comp hold W x H entries.
+ */
+static size_t grow_region(const struct region_rule *r, size_t W, size_t H, size_t s,
+			  unsigned char *seen, size_t *stack, size_t *comp, bool *border,
+			  bool *touches)
+{
+	size_t sp = 0, nc = 0;
+
+	*border = *touches = false;
+	stack[sp++] = s;
+	seen[s] = 1;
+	while (sp) {
+		size_t q = stack[--sp], x = q % W, y = q / W, nb[4];
+		int m = 0;
+		comp[nc++] = q;
+		if (x == 0 || y == 0 || x == W - 1 || y == H - 1)
+			*border = true;
+		if (x > 0)
+			nb[m++] = q - 1;
+		if (x + 1 < W)
+			nb[m++] = q + 1;
+		if (y > 0)
+			nb[m++] = q - W;
+		if (y + 1 < H)
+			nb[m++] = q + W;
+		for (int i = 0; i < m; i++) {
+			*touches |= r->S[nb[i]] == 1.0f;
+			if (!seen[nb[i]] && region_member(r, nb[i])) {
+				seen[nb[i]] = 1;
+				stack[sp++] = nb[i];
+			}
+		}
+	}
+	return nc;
+}
+
 /*
  * Flip 4-connected regions of pixels equal to `val` (0 = empty, 1 = silhouette)
  * with fewer than `limit` pixels to the other value; empty regions touching the
@@ -206,34 +260,12 @@ static int flip_regions(float *S, size_t W, size_t H, float val, size_t limit, c
 		rc = -ENOMEM;
 		goto out;
 	}
+	const struct region_rule rule = { .S = S, .val = val };
 	for (size_t s = 0; s < n; s++) {
 		if (seen[s] || S[s] != val)
 			continue;
-		size_t sp = 0, nc = 0;
-		bool border = false;
-		stack[sp++] = s;
-		seen[s] = 1;
-		while (sp) {
-			size_t q = stack[--sp], x = q % W, y = q / W;
-			comp[nc++] = q;
-			if (x == 0 || y == 0 || x == W - 1 || y == H - 1)
-				border = true;
-			size_t nb[4];
-			int m = 0;
-			if (x > 0)
-				nb[m++] = q - 1;
-			if (x + 1 < W)
-				nb[m++] = q + 1;
-			if (y > 0)
-				nb[m++] = q - W;
-			if (y + 1 < H)
-				nb[m++] = q + W;
-			for (int i = 0; i < m; i++)
-				if (!seen[nb[i]] && S[nb[i]] == val) {
-					seen[nb[i]] = 1;
-					stack[sp++] = nb[i];
-				}
-		}
+		bool border, touches;
+		size_t nc = grow_region(&rule, W, H, s, seen, stack, comp, &border, &touches);
 		if (val == 0 && border)
 			continue;
 		bool flip = nc < limit;
@@ -282,44 +314,19 @@ static int join_evidence(float *S, size_t W, size_t H, const float *D, const flo
 		rc = -ENOMEM;
 		goto out;
 	}
-#define EV(q) (S[q] == 0.0f && D[q] > fmax(lo, k * NL[q]))
+	const struct region_rule rule = { .S = S, .D = D, .NL = NL, .evidence = true, .k = k,
+					  .lo = lo };
 	for (size_t s = 0; s < n; s++) {
-		if (seen[s] || !EV(s))
+		if (seen[s] || !region_member(&rule, s))
 			continue;
-		size_t sp = 0, nc = 0;
-		bool border = false, touches = false;
-		stack[sp++] = s;
-		seen[s] = 1;
-		while (sp) {
-			size_t q = stack[--sp], x = q % W, y = q / W;
-			comp[nc++] = q;
-			if (x == 0 || y == 0 || x == W - 1 || y == H - 1)
-				border = true;
-			size_t nb[4];
-			int m = 0;
-			if (x > 0)
-				nb[m++] = q - 1;
-			if (x + 1 < W)
-				nb[m++] = q + 1;
-			if (y > 0)
-				nb[m++] = q - W;
-			if (y + 1 < H)
-				nb[m++] = q + W;
-			for (int i = 0; i < m; i++) {
-				touches |= S[nb[i]] == 1.0f;
-				if (!seen[nb[i]] && EV(nb[i])) {
-					seen[nb[i]] = 1;
-					stack[sp++] = nb[i];
-				}
-			}
-		}
+		bool border, touches;
+		size_t nc = grow_region(&rule, W, H, s, seen, stack, comp, &border, &touches);
 		if (border || !touches)
 			continue;
 		for (size_t i = 0; i < nc; i++)
 			S[comp[i]] = 1.0f;
 		*joined += nc;
 	}
-#undef EV
 out:
 	free(stack);
 	free(comp);
