@@ -182,6 +182,23 @@ static double median(float *v, size_t n)
 	return v[k];
 }
 
+/* The 4-neighbours of pixel q in a W x H image into nb; returns their number. */
+static int neighbours4(size_t q, size_t W, size_t H, size_t nb[4])
+{
+	size_t x = q % W, y = q / W;
+	int m = 0;
+
+	if (x > 0)
+		nb[m++] = q - 1;
+	if (x + 1 < W)
+		nb[m++] = q + 1;
+	if (y > 0)
+		nb[m++] = q - W;
+	if (y + 1 < H)
+		nb[m++] = q + W;
+	return m;
+}
+
 /* Which pixels a region is made of (flip_regions, join_evidence). */
 struct region_rule {
 	const float *S, *D, *NL;
@@ -213,18 +230,10 @@ static size_t grow_region(const struct region_rule *r, size_t W, size_t H, size_
 	seen[s] = 1;
 	while (sp) {
 		size_t q = stack[--sp], x = q % W, y = q / W, nb[4];
-		int m = 0;
+		int m = neighbours4(q, W, H, nb);
 		comp[nc++] = q;
 		if (x == 0 || y == 0 || x == W - 1 || y == H - 1)
 			*border = true;
-		if (x > 0)
-			nb[m++] = q - 1;
-		if (x + 1 < W)
-			nb[m++] = q + 1;
-		if (y > 0)
-			nb[m++] = q - W;
-		if (y + 1 < H)
-			nb[m++] = q + W;
 		for (int i = 0; i < m; i++) {
 			*touches |= r->S[nb[i]] == 1.0f;
 			if (!seen[nb[i]] && region_member(r, nb[i])) {
@@ -407,16 +416,8 @@ static int noise_map(const float *S, const float *D, size_t W, size_t H, double 
 			bg[p] = 1, stack[sp++] = p;
 	}
 	while (sp) {
-		size_t q = stack[--sp], x = q % W, y = q / W, nb[4];
-		int m = 0;
-		if (x > 0)
-			nb[m++] = q - 1;
-		if (x + 1 < W)
-			nb[m++] = q + 1;
-		if (y > 0)
-			nb[m++] = q - W;
-		if (y + 1 < H)
-			nb[m++] = q + W;
+		size_t q = stack[--sp], nb[4];
+		int m = neighbours4(q, W, H, nb);
 		for (int i = 0; i < m; i++)
 			if (!bg[nb[i]] && S[nb[i]] == 0.0f)
 				bg[nb[i]] = 1, stack[sp++] = nb[i];
