@@ -20,10 +20,7 @@ rc=$?
 [ $rc -eq 0 ] && grep -q "done" "$W/watch.out" && ok watch_exits_done || { fail watch_exits_done "rc $rc"; tail -5 "$W/watch.out"; }
 grep -q "ETA" "$W/watch.out" && ok watch_shows_eta || fail watch_shows_eta
 
-S=$(ls -d "$W"/spool/*-demo | head -n1)
-n_exr=$(find "$S/captures" -name '*.exr' ! -name '*-ref.exr' | wc -l)
-want=$(ctl status --json | jq -r .images_expected)
-[ "$n_exr" -eq "$want" ] && [ "$want" -eq 672 ] && ok all_captures || fail all_captures "$n_exr of $want"
+vt_check_all_captures all_captures demo 672
 n_cs=$(find "$S/captures" -name captures.json | wc -l)
 [ "$n_cs" -eq 24 ] && ok captures_json_per_viewpoint || fail captures_json_per_viewpoint "$n_cs"
 # the fitting jobs of every viewpoint run after its capture set: all alpha fits

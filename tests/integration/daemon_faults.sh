@@ -72,10 +72,7 @@ vt_wait_state paused 60 disk >/dev/null && ok low_disk_pauses || fail low_disk_p
 rm -f "$W/spool/filler"
 
 vt_wait_state done 120 >/dev/null && ok scan_completes || fail scan_completes "$(status_field state)"
-S=$(ls -d "$W"/spool/*-small | head -n1)
-n=$(find "$S/captures" -name '*.exr' ! -name '*-ref.exr' | wc -l)
-want=$(status_field images_expected)
-[ "$n" -eq "$want" ] && ok all_captures_after_faults || fail all_captures_after_faults "$n of $want"
+vt_check_all_captures all_captures_after_faults small
 # (the captures: the fitting jobs may still be writing under fit/)
 [ -z "$(find "$S/captures" "$W/spool/references" -name '*.tmp')" ] && ok nothing_partial || fail nothing_partial
 vt_daemon_stop

@@ -221,3 +221,14 @@ vt_small_plan() {
                  "lights": [0, 2]}}
 EOP
 }
+
+# vt_check_all_captures CHECK_NAME SPOOL_SUFFIX [EXPECTED]: the finished
+# spool ($W/spool/*-SUFFIX) holds exactly the captures the daemon expected
+# (reference images excluded), and EXPECTED of them when that is given.
+vt_check_all_captures() {
+    S=$(ls -d "$W"/spool/*-"$2" | head -n1)
+    n=$(find "$S/captures" -name '*.exr' ! -name '*-ref.exr' | wc -l)
+    want=$(status_field images_expected)
+    if [ "$n" -eq "$want" ] && [ "$n" -eq "${3:-$want}" ]; then ok "$1"
+    else fail "$1" "$n of $want${3:+ (plan: $3)}"; fi
+}

@@ -53,10 +53,7 @@ set -- $out
 vt_fault '{"device": "camera:0", "fault": "packet_loss", "end": true}' || fail end_loss
 vt_wait_state running 60 >/dev/null && ok resumes_when_loss_ends || fail resumes_when_loss_ends "$(status_field state)"
 vt_wait_state done 120 >/dev/null && ok scan_completes || fail scan_completes "$(status_field state)"
-S=$(ls -d "$W"/spool/*-small | head -n1)
-n=$(find "$S/captures" -name '*.exr' | wc -l)
-want=$(status_field images_expected)
-[ "$n" -eq "$want" ] && ok all_captures || fail all_captures "$n of $want"
+vt_check_all_captures all_captures small
 vt_daemon_stop
 vt_sim_stop
 [ "$failures" -eq 0 ]

@@ -50,10 +50,7 @@ ctl resume >/dev/null && ok resume_after_move || fail resume_after_move
 vt_wait_state done 120 >/dev/null && ok scan_completes || fail scan_completes "$(status_field state)"
 # the table went back to the plan's angles: the last position is at 45 deg
 near "$(pos 0)" 45 && ok table_back_on_plan || fail table_back_on_plan "object at $(pos 0)"
-S=$(ls -d "$W"/spool/*-small | head -n1)
-n=$(find "$S/captures" -name '*.exr' | wc -l)
-want=$(status_field images_expected)
-[ "$n" -eq "$want" ] && ok all_captures || fail all_captures "$n of $want"
+vt_check_all_captures all_captures small
 vt_daemon_stop
 vt_sim_stop
 [ "$failures" -eq 0 ]
