@@ -164,10 +164,70 @@ static int parse_alpha(const json_t *doc, struct plan *p, const char *file,
 	return 0;
 }
 
+/*
+ * envmatte.monitors: {"back": [cams], "bottom": [cams]} (plan.h), or every
+ * envmatte camera on the back monitor when absent.
+ */
+static int parse_env_monitors(const json_t *st, struct plan *p, const char *where,
+			      struct vt_err *err)
+{
+	static const char *const mkeys[] = {"back", "bottom", NULL};
+	static const char *const names[2] = {"back", "bottom"};
+	const struct plan_stage_cfg *cfg = &p->stage[PLAN_ENVMATTE];
+	json_t *mons = json_object_get(st, "monitors");
+	char w2[256];
+	int rc;
+
+	if (!mons) {
+		p->n_env_cameras[RIG_BACK] = cfg->n_cameras;
+		memcpy(p->env_camera[RIG_BACK], cfg->camera, sizeof(cfg->camera));
+		p->n_env_cameras[RIG_BOTTOM] = 0;
+		return 0;
+	}
+	vtj_where_key(w2, sizeof(w2), where, "monitors");
+	if (json_object_get(st, "monitor"))
+		return vt_errf(err, -VT_ECONFIG,
+			       "%s: give either \"monitor\" or \"monitors\", not both", where);
+	if (!json_is_object(mons))
+		return vt_errf(err, -VT_ECONFIG,
+			       "%s: must be an object {\"back\": [cameras], \"bottom\": [cameras]}",
+			       w2);
+	if ((rc = vtj_known_keys(mons, mkeys, w2, err)))
+		return rc;
+	for (int m = 0; m < 2; m++) {
+		p->n_env_cameras[m] = 0;
+		if (!json_object_get(mons, names[m]))
+			continue;
+		if ((rc = parse_index_list(mons, names[m], p->env_camera[m], PLAN_MAX_CAMERAS,
+					   RIG_MAX_CAMERAS - 1, &p->n_env_cameras[m], w2, err)))
+			return rc;
+		for (size_t i = 0; i < p->n_env_cameras[m]; i++) {
+			bool in = false;
+			for (size_t j = 0; j < cfg->n_cameras; j++)
+				in |= cfg->camera[j] == p->env_camera[m][i];
+			if (!in)
+				return vt_errf(err, -VT_ECONFIG,
+					       "%s.%s[%zu]: camera %d is not one of envmatte.cameras",
+					       w2, names[m], i, p->env_camera[m][i]);
+		}
+	}
+	for (size_t j = 0; j < cfg->n_cameras; j++) {
+		bool in = false;
+		for (int m = 0; m < 2; m++)
+			for (size_t i = 0; i < p->n_env_cameras[m]; i++)
+				in |= p->env_camera[m][i] == cfg->camera[j];
+		if (!in)
+			return vt_errf(err, -VT_ECONFIG,
+				       "%s: envmatte camera %d sweeps no monitor (list it under "
+				       "\"back\" or \"bottom\")", w2, cfg->camera[j]);
+	}
+	return 0;
+}
+
 static int parse_envmatte(const json_t *doc, struct plan *p, const char *file,
 			  struct vt_err *err)
 {
-	static const char *const keys[] = {"cameras", "monitor", "hdr",  "black",
+	static const char *const keys[] = {"cameras", "monitor", "monitors", "hdr",  "black",
 					   "white",   "sweeps",  NULL};
 	static const char *const skeys[] = {"name", "direction", "count", "sigma_px", NULL};
 	char where[256], w2[256];
@@ -189,7 +249,10 @@ static int parse_envmatte(const json_t *doc, struct plan *p, const char *file,
 		return rc;
 	if (mon != RIG_BACK)
 		return vt_errf(err, -VT_ECONFIG,
-			       "%s.monitor: sweeps are shown on the back monitor only", where);
+			       "%s.monitor: must be \"back\" (per-camera monitors: \"monitors\")",
+			       where);
+	if ((rc = parse_env_monitors(st, p, where, err)))
+		return rc;
 	if (json_array_size(arr) == 0 || json_array_size(arr) > PLAN_MAX_SWEEPS)
 		return vt_errf(err, -VT_ECONFIG, "%s.sweeps: needs 1 to %d entries", where,
 			       PLAN_MAX_SWEEPS);
@@ -253,6 +316,8 @@ static int parse_reflectance(const json_t *doc, struct plan *p, const char *file
 			       p->rotations, p->rotation_step_deg);
 	return 0;
 }
+
+static uint64_t stage_steps(const struct plan *p, enum plan_stage st);
 
 int plan_parse(json_t *doc, const char *file, struct plan *p, struct vt_err *err)
 {
@@ -351,15 +416,8 @@ int plan_parse(json_t *doc, const char *file, struct plan *p, struct vt_err *err
 	}
 
 	p->steps_per_position = 0;
-	if (p->stage[PLAN_ALPHA].enabled)
-		p->steps_per_position += p->n_backdrops;
-	if (p->stage[PLAN_ENVMATTE].enabled) {
-		p->steps_per_position += (size_t)p->env_black + (size_t)p->env_white;
-		for (size_t i = 0; i < p->n_sweeps; i++)
-			p->steps_per_position += p->sweep[i].count;
-	}
-	if (p->stage[PLAN_REFLECTANCE].enabled)
-		p->steps_per_position += p->rotations * p->n_lights;
+	for (int st = 0; st < PLAN_N_STAGES; st++)
+		p->steps_per_position += (size_t)stage_steps(p, (enum plan_stage)st);
 	if (p->steps_per_position == 0)
 		return vt_errf(err, -VT_ECONFIG, "%s: the plan has no stage (alpha, envmatte, "
 			       "reflectance)", file);
@@ -383,43 +441,73 @@ uint64_t plan_total_steps(const struct plan *p)
 	return (uint64_t)p->positions * p->steps_per_position;
 }
 
-static uint64_t stage_steps(const struct plan *p, enum plan_stage st)
+/* Stripe positions of one monitor's sweeps (all sweeps, each `count`). */
+static uint64_t sweep_steps(const struct plan *p)
 {
 	uint64_t n = 0;
 
-	if (!p->stage[st].enabled)
-		return 0;
-	switch (st) {
-	case PLAN_ALPHA:
-		return p->n_backdrops;
-	case PLAN_ENVMATTE:
-		n = (uint64_t)p->env_black + p->env_white;
-		for (size_t i = 0; i < p->n_sweeps; i++)
-			n += p->sweep[i].count;
-		return n;
-	case PLAN_REFLECTANCE:
-		return (uint64_t)p->rotations * p->n_lights;
-	default:
-		return 0;
+	for (size_t i = 0; i < p->n_sweeps; i++)
+		n += p->sweep[i].count;
+	return n;
+}
+
+/* Steps of a stage per position; with images, the camera images they take. */
+static uint64_t stage_steps_images(const struct plan *p, enum plan_stage st, uint64_t *images)
+{
+	uint64_t n = 0, im = 0;
+
+	if (p->stage[st].enabled) {
+		switch (st) {
+		case PLAN_ALPHA:
+			n = p->n_backdrops;
+			im = n * p->stage[st].n_cameras;
+			break;
+		case PLAN_ENVMATTE:
+			n = (uint64_t)p->env_black + p->env_white;
+			im = n * p->stage[st].n_cameras;
+			for (int m = 0; m < 2; m++)
+				if (p->n_env_cameras[m]) {
+					n += sweep_steps(p);
+					im += sweep_steps(p) * p->n_env_cameras[m];
+				}
+			break;
+		case PLAN_REFLECTANCE:
+			n = (uint64_t)p->rotations * p->n_lights;
+			im = n * p->stage[st].n_cameras;
+			break;
+		default:
+			break;
+		}
 	}
+	if (images)
+		*images = im;
+	return n;
+}
+
+static uint64_t stage_steps(const struct plan *p, enum plan_stage st)
+{
+	return stage_steps_images(p, st, NULL);
 }
 
 uint64_t plan_total_images(const struct plan *p)
 {
-	uint64_t n = 0;
+	uint64_t n = 0, im;
 
-	for (int st = 0; st < PLAN_N_STAGES; st++)
-		n += stage_steps(p, (enum plan_stage)st) * p->stage[st].n_cameras;
+	for (int st = 0; st < PLAN_N_STAGES; st++) {
+		stage_steps_images(p, (enum plan_stage)st, &im);
+		n += im;
+	}
 	return n * p->positions;
 }
 
 uint64_t plan_total_exposures(const struct plan *p)
 {
-	uint64_t n = 0;
+	uint64_t n = 0, im;
 
-	for (int st = 0; st < PLAN_N_STAGES; st++)
-		n += stage_steps(p, (enum plan_stage)st) * p->stage[st].n_cameras *
-		     (p->stage[st].hdr ? p->n_bracket : 1);
+	for (int st = 0; st < PLAN_N_STAGES; st++) {
+		stage_steps_images(p, (enum plan_stage)st, &im);
+		n += im * (p->stage[st].hdr ? p->n_bracket : 1);
+	}
 	return n * p->positions;
 }
 
@@ -437,10 +525,9 @@ double plan_sweep_offset(const struct plan_sweep *s, size_t i, double w, double 
 
 bool plan_step_has_camera(const struct plan *p, const struct plan_step *step, int cam)
 {
-	const struct plan_stage_cfg *c = &p->stage[step->stage];
-
-	for (size_t i = 0; i < c->n_cameras; i++)
-		if (c->camera[i] == cam)
+	(void)p;
+	for (size_t i = 0; i < step->n_cameras; i++)
+		if (step->camera[i] == cam)
 			return true;
 	return false;
 }
@@ -457,8 +544,6 @@ int plan_step(const struct plan *p, uint64_t id, size_t back_w, size_t back_h,
 	uint64_t k;
 	size_t n;
 
-	(void)bottom_w;
-	(void)bottom_h;
 	if (p->steps_per_position == 0 || id >= plan_total_steps(p))
 		return -VT_ERANGE;
 	memset(s, 0, sizeof(*s));
@@ -524,24 +609,37 @@ int plan_step(const struct plan *p, uint64_t id, size_t back_w, size_t back_h,
 			}
 			k--;
 		}
-		for (size_t i = 0; i < p->n_sweeps; i++) {
-			const struct plan_sweep *sw = &p->sweep[i];
-			if (k < sw->count) {
-				s->back.kind = PAT_SWEEP;
-				s->back.dir[0] = sw->dir[0];
-				s->back.dir[1] = sw->dir[1];
-				s->back.sigma_px = sw->sigma_px;
-				s->back.offset_px = plan_sweep_offset(sw, (size_t)k, (double)back_w,
-								      (double)back_h);
+		/* the sweeps on the back monitor, then on the bottom one (plan.h) */
+		for (int m = 0; m < 2; m++) {
+			if (!p->n_env_cameras[m])
+				continue;
+			for (size_t i = 0; i < p->n_sweeps; i++) {
+				const struct plan_sweep *sw = &p->sweep[i];
+				struct pattern *pat = m == RIG_BACK ? &s->back : &s->bottom;
+				if (k >= sw->count) {
+					k -= sw->count;
+					continue;
+				}
+				pat->kind = PAT_SWEEP;
+				pat->dir[0] = sw->dir[0];
+				pat->dir[1] = sw->dir[1];
+				pat->sigma_px = sw->sigma_px;
+				pat->offset_px = m == RIG_BACK
+							 ? plan_sweep_offset(sw, (size_t)k, (double)back_w,
+									     (double)back_h)
+							 : plan_sweep_offset(sw, (size_t)k, (double)bottom_w,
+									     (double)bottom_h);
 				for (int c = 0; c < 3; c++)
-					s->back.c1[c] = 1;
-				snprintf(s->stem, sizeof(s->stem), "sweep-%s-%03u", sw->name,
-					 (unsigned)k);
+					pat->c1[c] = 1;
+				snprintf(s->stem, sizeof(s->stem), "%ssweep-%s-%03u",
+					 m == RIG_BACK ? "" : "bottom-", sw->name, (unsigned)k);
 				s->image.kind = CS_SWEEP;
-				s->image.pat = s->back;
+				s->image.monitor = m;
+				s->image.pat = *pat;
+				s->n_cameras = p->n_env_cameras[m];
+				memcpy(s->camera, p->env_camera[m], sizeof(s->camera));
 				goto out_name;
 			}
-			k -= sw->count;
 		}
 		return -VT_ERANGE; /* unreachable: n counts the sweeps */
 	}
@@ -564,6 +662,10 @@ int plan_step(const struct plan *p, uint64_t id, size_t back_w, size_t back_h,
 		s->image.rotation_deg = s->arc_deg;
 	}
 out_name:
+	if (!s->n_cameras) {
+		s->n_cameras = p->stage[s->stage].n_cameras;
+		memcpy(s->camera, p->stage[s->stage].camera, sizeof(s->camera));
+	}
 	s->hdr = p->stage[s->stage].hdr;
 	snprintf(s->image.file, sizeof(s->image.file), "%s.exr", s->stem);
 	return 0;

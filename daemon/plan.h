@@ -12,7 +12,8 @@
  *     "alpha": {"cameras": [0, 1, 2, 3, 4, 5], "monitor": "all", "hdr": false,
  *               "backdrops": [{"wavelength_px": 37, "direction": [1, 0], "phase": 0,
  *                              "colors": [[0, 0, 0], [1, 1, 1]]}, ...]},
- *     "envmatte": {"cameras": [0, 4, 5], "monitor": "back", "hdr": true,
+ *     "envmatte": {"cameras": [0, 4, 5], "hdr": true,
+ *                  "monitors": {"back": [0, 4, 5], "bottom": [4, 5]},
  *                  "black": true, "white": true,
  *                  "sweeps": [{"name": "h", "direction": [1, 0], "count": 100,
  *                              "sigma_px": 6}, ...]},
@@ -22,11 +23,30 @@
  *     "output": {"tile_px": 64} }
  *
  * A stage may be absent (skipped). "cameras" index the rig's cameras.
+ *
+ * Which monitor each envmatte camera sweeps: without "monitors", every
+ * envmatte camera sweeps the "monitor" ("back", the default and the only
+ * value allowed). "monitors" (then "monitor" must be absent) maps a monitor
+ * name ("back", "bottom") to the envmatte cameras that sweep it; every
+ * camera listed must be one of "cameras", every envmatte camera must be in
+ * at least one list, a camera may be in both. The same sweeps (names,
+ * directions, counts, sigma) are shown on each monitor, their offsets over
+ * that monitor's size; while one monitor shows a stripe the other is black,
+ * and only that monitor's cameras are triggered. The paper (§5.3) takes the
+ * lower camera against the back monitor and the two upper ones against the
+ * bottom monitor; in our rig the upper cameras still get about a third of
+ * their light through the object from the back monitor (bench_render
+ * --diag), so the shipped plans sweep both for them:
+ * {"back": [0, 4, 5], "bottom": [4, 5]}. The black (and white) image is
+ * shot on every envmatte camera; white is shown on the back monitor only
+ * (the fit does not use it).
+ *
  * Per turntable position the steps run in the order of DESIGN §1:
  *   move (rotate, settle) → alpha: one step per backdrop, the sinusoid on the
  *   stage's monitor(s), every alpha camera triggered together →
  *   envmatte: black, white (if asked), then each sweep's `count` stripe
- *   positions, on the back monitor → reflectance: monitors black, for each arc
+ *   positions on the back monitor (its cameras), then the same on the bottom
+ *   monitor (its cameras) → reflectance: monitors black, for each arc
  *   rotation (ascending at even positions, descending at odd ones, so the arc
  *   never rewinds) each light in turn.
  *
@@ -39,12 +59,14 @@
  *
  * File names per viewpoint folder captures/p<pos>/c<cam>/ (DESIGN §3):
  *   backdrop-<k>.exr (reference backdrop-<k>-ref.exr), black.exr, white.exr,
- *   sweep-<name>-<iii>.exr, light-<rr>-<l>.exr, and raw exposures (if kept)
+ *   sweep-<name>-<iii>.exr (back monitor), bottom-sweep-<name>-<iii>.exr
+ *   (bottom monitor; captures.json "monitor": "bottom"), light-<rr>-<l>.exr,
+ *   and raw exposures (if kept)
  *   as <stem>.e<j>.exr. Stage "hdr": false shoots only single_us; true shoots
  *   the whole bracket and merges it (HDR is only off globally when
  *   exposure.hdr is false).
  *
- * Workload: the paper's plan is 72 positions × (3 + 2 + 300 + 44) steps; the
+ * Workload: the paper's plan is 72 positions × (3 + 300 + 300 + 44) steps; the
  * enumeration is O(1) per step and allocation-free after plan_load().
  */
 #ifndef VT_PLAN_H
@@ -107,6 +129,9 @@ struct plan {
 	size_t n_backdrops;
 	struct plan_backdrop backdrop[PLAN_MAX_BACKDROPS];
 	bool env_black, env_white;
+	/* envmatte cameras per monitor (subsets of stage[PLAN_ENVMATTE]), index RIG_BACK, RIG_BOTTOM */
+	size_t n_env_cameras[2];
+	int env_camera[2][PLAN_MAX_CAMERAS];
 	size_t n_sweeps;
 	struct plan_sweep sweep[PLAN_MAX_SWEEPS];
 	size_t rotations;       /* light arc rotations */
@@ -133,6 +158,8 @@ struct plan_step {
 	bool hdr;               /* whole bracket, else single_us */
 	char stem[48];          /* file name without ".exr": "sweep-h-007" */
 	struct cs_image image;  /* the captures.json entry (file, kind, pattern, ...) */
+	size_t n_cameras;       /* the cameras triggered at this step: the stage's, or */
+	int camera[PLAN_MAX_CAMERAS]; /* for a sweep, those of its monitor (rig indices) */
 };
 
 /* Load and validate a plan file; errors name the file and field. */
@@ -157,7 +184,7 @@ int plan_step(const struct plan *plan, uint64_t id, size_t back_w, size_t back_h
 /* Offset of stripe i of sweep s on a W × H monitor (formula above). */
 double plan_sweep_offset(const struct plan_sweep *s, size_t i, double width, double height);
 
-/* Whether rig camera `cam` takes part in the step's stage. */
+/* Whether rig camera `cam` is triggered at the step (step->camera). */
 bool plan_step_has_camera(const struct plan *plan, const struct plan_step *step, int cam);
 
 /* Stage name: "alpha", "envmatte", "reflectance". */

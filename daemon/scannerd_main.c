@@ -546,6 +546,38 @@ static void hull_want(struct daemon_ctx *d, json_t *params)
 	h->wanted = true;
 }
 
+/*
+ * After a restart: the newest scan, done but without its hull (scannerd was
+ * stopped or killed after the last viewpoint, before model/hull.bin), gets
+ * its unfinished fits queued again and its hull wanted, as if it had just
+ * ended. Returns whether it did.
+ */
+static bool hull_resume(struct daemon_ctx *d)
+{
+	struct spool_scan scans[1];
+	char dir[PATH_MAX], hull[PATH_MAX + 64];
+	struct vt_err err = {{0}};
+	json_t *params;
+	int n;
+
+	if (!d->pool || spool_list(d->cfg.spool_dir, scans, 1) < 1 ||
+	    strcmp(scans[0].state, "done"))
+		return false;
+	spool_dir(d->cfg.spool_dir, scans[0].id, dir, sizeof(dir));
+	if (access(rnd_hull_path(dir, hull, sizeof(hull)), F_OK) == 0)
+		return false;
+	params = json_pack("{s:s, s:s}", "scan_id", scans[0].id, "to", "done");
+	hull_want(d, params);
+	json_decref(params);
+	if (!d->hull.wanted)
+		return false; /* a calibration, or no captures */
+	if ((n = pool_resume_scan(d->pool, dir, &err)) < 0)
+		vt_error("scannerd", "re-queueing the fits of %s: %s", scans[0].id, err.msg);
+	vt_info("scannerd", "scan %s is done but has no hull: %d fit jobs queued again, the "
+		"hull follows its silhouettes", scans[0].id, n < 0 ? 0 : n);
+	return true;
+}
+
 static void broadcast(void *user, unsigned topic, const char *method, json_t *params)
 {
 	struct daemon_ctx *d = user;
@@ -695,6 +727,8 @@ int main(int argc, char **argv)
 		rc = seq_resume_unfinished(d.seq, &err);
 		if (rc < 0)
 			vt_error("scannerd", "resuming the unfinished scan: %s", err.msg);
+		if (rc == 0)
+			hull_resume(&d);
 	}
 	fds = calloc(ctrl_max_fds(d.ctrl) + 2 + pool_max_fds(d.pool), sizeof(*fds));
 	if (!fds)

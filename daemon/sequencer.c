@@ -8,7 +8,10 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/prctl.h>
+#include <sys/resource.h>
 #include <sys/stat.h>
+#include <sys/syscall.h>
 #include <time.h>
 #include <unistd.h>
 
@@ -117,6 +120,12 @@ struct sequencer {
 	int wq_set;
 	int write_rc;
 	char write_msg[512];
+	/* the backdrop renderer: the next step's patterns, rendered during this step's capture */
+	pthread_t ahead;
+	bool ahead_started, ahead_busy, ahead_stop;
+	uint64_t ahead_id;      /* the step to render (under amu) */
+	pthread_mutex_t amu;
+	pthread_cond_t acv;
 	uint64_t steps_timed;
 	bool table_known, arc_known;
 	double table_deg, arc_deg;
@@ -146,6 +155,25 @@ static uint64_t now_ns(void)
  * replay before the scan thread starts) and read by the scan thread: one
  * byte each, accessed atomically (release / acquire).
  */
+/*
+ * The scan's background threads (merge and write, rendering ahead) yield the
+ * CPU to the threads that wait on the rig: a frame collected late is wall
+ * time, a file written a little later is not. Raising one's own nice value
+ * needs no privilege; par_for threads inherit it.
+ */
+#define BACKGROUND_NICE 5
+static void background_thread(void)
+{
+	id_t tid = (id_t)syscall(SYS_gettid);
+	int cur;
+
+	errno = 0;
+	cur = getpriority(PRIO_PROCESS, tid);
+	if (errno == 0 && setpriority(PRIO_PROCESS, tid, cur + BACKGROUND_NICE) != 0)
+		vt_debug("sequencer", "cannot lower a background thread's priority: %s",
+			 strerror(errno));
+}
+
 static bool is_marked(const uint8_t *flags, uint64_t i)
 {
 	return __atomic_load_n(&flags[i], __ATOMIC_ACQUIRE) != 0;
@@ -308,10 +336,11 @@ struct dev_call {
 	const struct pattern *pat;
 	struct camera *const *cams;
 	size_t n_cams;
-	double exposure_us;
-	struct vt_image *dn;
-	void (*idle)(void *arg);    /* op_capture: work overlapping the exposure */
-	void *idle_arg;
+	const double *exposure_us;  /* op_capture: the bracket, n_exp exposures */
+	size_t n_exp;
+	struct vt_image *dn;        /* n_cams x n_exp frames, camera-major */
+	void (*on_trigger)(void *arg, size_t j); /* op_capture: work overlapping exposure j */
+	void *trigger_arg;
 };
 
 static void raise_fault(struct sequencer *s, const struct dev_call *c, const char *msg)
@@ -458,10 +487,10 @@ static int op_open_bd(struct sequencer *s, struct dev_call *c, struct vt_err *er
 
 static int op_capture(struct sequencer *s, struct dev_call *c, struct vt_err *err)
 {
-	int rc = cam_capture_all_idle(c->cams, c->n_cams, c->exposure_us, c->dn,
-				      (int)s->cfg.retry_max, c->idle, c->idle_arg, err);
+	int rc = cam_capture_bracket(c->cams, c->n_cams, c->exposure_us, c->n_exp, c->dn,
+				     (int)s->cfg.retry_max, c->on_trigger, c->trigger_arg, err);
 
-	c->idle = NULL; /* once per step, not again on a retry */
+	c->on_trigger = NULL; /* once per step, not again on a retry */
 	return rc;
 }
 
@@ -475,13 +504,19 @@ static int op_capture(struct sequencer *s, struct dev_call *c, struct vt_err *er
  */
 static int probe_cams(struct sequencer *s, struct dev_call *c, struct vt_err *err)
 {
+	struct vt_image dn[PLAN_MAX_CAMERAS];
 	int rc;
 
 	for (size_t i = 0; i < c->n_cams; i++)
 		if (!c->cams[i]->st.connected && (rc = cam_reconnect(c->cams[i], err)))
 			return rc;
-	return cam_capture_all(c->cams, c->n_cams, c->exposure_us, c->dn, (int)s->cfg.retry_max,
-			       err);
+	for (size_t i = 0; i < c->n_cams; i++)
+		dn[i] = c->dn[i * c->n_exp]; /* each camera's own first frame buffer */
+	rc = cam_capture_all(c->cams, c->n_cams, c->exposure_us[0], dn, (int)s->cfg.retry_max,
+			     err);
+	for (size_t i = 0; i < c->n_cams; i++)
+		c->dn[i * c->n_exp] = dn[i];
+	return rc;
 }
 
 static int op_disk(struct sequencer *s, struct dev_call *c, struct vt_err *err)
@@ -633,10 +668,13 @@ static int set_lights(struct sequencer *s, int lit)
 	return 0;
 }
 
+static void ahead_wait(struct sequencer *s);
+
 static int show(struct sequencer *s, int m, const struct pattern *pat)
 {
 	struct dev_call c = {0};
 
+	ahead_wait(s); /* the backdrop has one owner at a time */
 	if ((size_t)m >= s->rig.n_monitors)
 		return 0;
 	c.device = "backdrop";
@@ -687,24 +725,25 @@ static int apply_step(struct sequencer *s, const struct plan_step *st)
 
 /*
  * While the cameras expose a step: render the next step's backdrops ahead
- * (bd_prepare), so that showing them costs a publication, not a render.
+ * (bd_prepare) on the renderer thread, so that showing them costs a
+ * publication, not a render. The renderer and the scan thread take turns
+ * with the backdrop: show() waits for the renderer first.
  */
-struct ahead {
+struct ahead_job {
 	struct sequencer *s;
 	uint64_t id;            /* the step after the one being shot */
+	size_t at;              /* kick_at: the exposure (in shooting order) it starts at */
 };
 
-static void render_ahead(void *arg)
+static void render_ahead(struct sequencer *s, uint64_t id)
 {
-	struct ahead *a = arg;
-	struct sequencer *s = a->s;
 	struct plan_step nx;
 	struct vt_err err;
 	uint64_t t0 = now_ns();
 
-	if (!s->bd || a->id >= plan_total_steps(&s->plan) || is_marked(s->done, a->id))
+	if (!s->bd || id >= plan_total_steps(&s->plan) || is_marked(s->done, id))
 		return;
-	plan_step(&s->plan, a->id, s->rig.mon[RIG_BACK].width_px, s->rig.mon[RIG_BACK].height_px,
+	plan_step(&s->plan, id, s->rig.mon[RIG_BACK].width_px, s->rig.mon[RIG_BACK].height_px,
 		  s->rig.mon[RIG_BOTTOM].width_px, s->rig.mon[RIG_BOTTOM].height_px, &nx);
 	/* a failure here only means bd_show() renders it itself (and reports) */
 	if ((size_t)RIG_BACK < s->rig.n_monitors)
@@ -716,18 +755,100 @@ static void render_ahead(void *arg)
 	pthread_mutex_unlock(&s->mu);
 }
 
+static void *ahead_main(void *arg)
+{
+	struct sequencer *s = arg;
+
+	background_thread();
+
+	pthread_mutex_lock(&s->amu);
+	for (;;) {
+		while (!s->ahead_busy && !s->ahead_stop)
+			pthread_cond_wait(&s->acv, &s->amu);
+		if (!s->ahead_busy)
+			break;
+		uint64_t id = s->ahead_id;
+		pthread_mutex_unlock(&s->amu);
+		render_ahead(s, id);
+		pthread_mutex_lock(&s->amu);
+		s->ahead_busy = false;
+		pthread_cond_broadcast(&s->acv);
+	}
+	pthread_mutex_unlock(&s->amu);
+	return NULL;
+}
+
+/* Wait until the renderer is idle (it has the backdrop while busy). */
+static void ahead_wait(struct sequencer *s)
+{
+	if (!s->ahead_started)
+		return;
+	pthread_mutex_lock(&s->amu);
+	while (s->ahead_busy)
+		pthread_cond_wait(&s->acv, &s->amu);
+	pthread_mutex_unlock(&s->amu);
+}
+
+/* Hand step a->id to the renderer; returns at once (any thread). */
+static void ahead_kick(const struct ahead_job *a)
+{
+	struct sequencer *s = a->s;
+	uint64_t id = a->id;
+
+	if (!s->ahead_started) {
+		render_ahead(s, id);
+		return;
+	}
+	pthread_mutex_lock(&s->amu);
+	while (s->ahead_busy)
+		pthread_cond_wait(&s->acv, &s->amu);
+	s->ahead_id = id;
+	s->ahead_busy = true;
+	pthread_cond_broadcast(&s->acv);
+	pthread_mutex_unlock(&s->amu);
+}
+
+static void ahead_start(struct sequencer *s)
+{
+	s->ahead_busy = s->ahead_stop = false;
+	s->ahead_started = pthread_create(&s->ahead, NULL, ahead_main, s) == 0;
+	if (!s->ahead_started) /* then the captures render ahead themselves */
+		vt_warn("sequencer", "cannot start the backdrop renderer thread");
+}
+
+static void ahead_stop(struct sequencer *s)
+{
+	if (!s->ahead_started)
+		return;
+	pthread_mutex_lock(&s->amu);
+	s->ahead_stop = true;
+	pthread_cond_broadcast(&s->acv);
+	pthread_mutex_unlock(&s->amu);
+	pthread_join(s->ahead, NULL);
+	s->ahead_started = false;
+}
+
 /* Shoot the step's exposures on all its cameras into frame set `set`; then check the disk. */
+static void kick_at(void *arg, size_t j)
+{
+	struct ahead_job *a = arg;
+
+	if (j == a->at)
+		ahead_kick(a);
+}
+
 static int capture_step(struct sequencer *s, const struct plan_step *st, int set)
 {
-	struct ahead ahead = {s, st->id + 1};
-	const struct plan_stage_cfg *sc = &s->plan.stage[st->stage];
+	struct ahead_job ahead = {s, st->id + 1, 0};
+	const struct plan_step *sc = st; /* the step's cameras (a sweep: its monitor's) */
 	struct camera *cams[PLAN_MAX_CAMERAS];
-	struct vt_image dn[PLAN_MAX_CAMERAS];
+	struct vt_image dn[PLAN_MAX_CAMERAS * PLAN_MAX_BRACKET];
+	double t_us[PLAN_MAX_BRACKET];
+	size_t idx[PLAN_MAX_BRACKET];   /* bracket entry of the k-th exposure shot */
 	size_t n_exp = st->hdr ? s->plan.n_bracket : 1;
-	char dev[64] = "cameras";
+	struct dev_call c = {0};
 	uint64_t t0 = now_ns();
 	int rc;
-
 	bool down;
 
 	for (size_t i = 0; i < sc->n_cameras; i++)
@@ -739,41 +860,49 @@ static int capture_step(struct sequencer *s, const struct plan_step *st, int set
 	 */
 	down = n_exp > 1 && sc->n_cameras && cams[0] &&
 	       cams[0]->exposure_us == s->plan.bracket_us[n_exp - 1];
-	for (size_t jj = 0; jj < n_exp; jj++) {
-		struct dev_call c = {0};
-		size_t j = down ? n_exp - 1 - jj : jj;
-		double t_us = st->hdr ? s->plan.bracket_us[j] : s->plan.single_us;
-		for (size_t i = 0; i < sc->n_cameras; i++)
-			dn[i] = s->dn[set][sc->camera[i]][j];
-		c.device = dev;
-		c.hint = "check the camera's power and network link";
-		c.op = op_capture;
-		c.probe = probe_cams;
-		c.cams = cams;
-		c.n_cams = sc->n_cameras;
-		c.exposure_us = t_us;
-		c.dn = dn;
-		if (jj == 0) {
-			c.idle = render_ahead;
-			c.idle_arg = &ahead;
-		}
-		rc = device_call(s, &c);
-		for (size_t i = 0; i < sc->n_cameras; i++)
-			s->dn[set][sc->camera[i]][j] = dn[i]; /* buffers allocated on first use */
-		if (rc)
-			return rc;
+	for (size_t k = 0; k < n_exp; k++) {
+		idx[k] = down ? n_exp - 1 - k : k;
+		t_us[k] = st->hdr ? s->plan.bracket_us[idx[k]] : s->plan.single_us;
 	}
+	/*
+	 * The next step's backdrops are rendered from the first trigger on
+	 * (after the exposure and trigger round trips, which it would only
+	 * slow down), on the renderer thread below the cameras' priority: it
+	 * has the whole bracket and the write of this step to finish in.
+	 */
+	ahead.at = 0;
+	for (size_t i = 0; i < sc->n_cameras; i++)
+		for (size_t k = 0; k < n_exp; k++)
+			dn[i * n_exp + k] = s->dn[set][sc->camera[i]][idx[k]];
+	/* one bracket for every camera of the step: the rig holds still throughout */
+	c.device = "cameras";
+	c.hint = "check the camera's power and network link";
+	c.op = op_capture;
+	c.probe = probe_cams;
+	c.cams = cams;
+	c.n_cams = sc->n_cameras;
+	c.exposure_us = t_us;
+	c.n_exp = n_exp;
+	c.dn = dn;
+	c.on_trigger = kick_at;
+	c.trigger_arg = &ahead;
+	rc = device_call(s, &c);
+	for (size_t i = 0; i < sc->n_cameras; i++)
+		for (size_t k = 0; k < n_exp; k++) /* buffers allocated on first use */
+			s->dn[set][sc->camera[i]][idx[k]] = dn[i * n_exp + k];
+	if (rc)
+		return rc;
 	pthread_mutex_lock(&s->mu);
 	s->t_capture_ns += now_ns() - t0;
 	pthread_mutex_unlock(&s->mu);
 	{
 		/* pause before a write can fail */
-		struct dev_call c = {0};
-		c.device = "disk";
-		c.hint = "free space in the spool";
-		c.op = op_disk;
-		c.probe = op_disk;
-		if ((rc = device_call(s, &c)))
+		struct dev_call d = {0};
+		d.device = "disk";
+		d.hint = "free space in the spool";
+		d.op = op_disk;
+		d.probe = op_disk;
+		if ((rc = device_call(s, &d)))
 			return rc;
 	}
 	return 0;
@@ -794,7 +923,7 @@ static int write_camera(struct write_job *w, size_t i)
 {
 	struct sequencer *s = w->s;
 	const struct plan_step *st = w->st;
-	int cam = s->plan.stage[st->stage].camera[i];
+	int cam = st->camera[i];
 	struct hdr_exposure ex[PLAN_MAX_BRACKET];
 	struct vt_image rad = {0}, flags = {0};
 	struct vt_err *err = &w->err[i];
@@ -848,7 +977,7 @@ static void write_range(void *ctx, size_t begin, size_t end, int thread)
 static int write_step(struct sequencer *s, const struct plan_step *st, int set, uint64_t *bytes,
 		      uint64_t *images, struct vt_err *err)
 {
-	const struct plan_stage_cfg *sc = &s->plan.stage[st->stage];
+	const struct plan_step *sc = st; /* the step's cameras */
 	struct write_job *w = calloc(1, sizeof(*w));
 	uint64_t t0 = now_ns();
 	int rc = 0;
@@ -1019,6 +1148,8 @@ static void progress(struct sequencer *s, bool force)
 static void *writer_main(void *arg)
 {
 	struct sequencer *s = arg;
+
+	background_thread();
 
 	for (;;) {
 		struct plan_step st;
@@ -1307,6 +1438,7 @@ static void end_scan(struct sequencer *s, enum seq_state st, const char *why)
 	bool stopping;
 
 	writer_stop(s); /* every step handed over is written and journalled first */
+	ahead_stop(s);
 	pthread_mutex_lock(&s->mu);
 	stopping = s->shutdown;
 	pthread_mutex_unlock(&s->mu);
@@ -1341,6 +1473,8 @@ static void *scan_thread(void *arg)
 	uint64_t total = plan_total_steps(&s->plan);
 	int rc;
 
+	/* the waits for display latency and lamp warm-up end when due, not up to 50 us later */
+	prctl(PR_SET_TIMERSLACK, 1UL, 0UL, 0UL, 0UL);
 	set_state(s, SEQ_HOMING, "opening devices and homing");
 	if ((rc = open_devices(s, &err)) == -ECANCELED) {
 		end_scan(s, SEQ_ABORTED, "aborted by the operator");
@@ -1378,6 +1512,7 @@ static void *scan_thread(void *arg)
 		return NULL;
 	}
 	s->writer_started = true;
+	ahead_start(s);
 	set_state(s, SEQ_RUNNING, NULL);
 	for (uint64_t id = 0; id < total; id++) {
 		struct plan_step st;
@@ -1458,6 +1593,8 @@ int seq_create(const struct scannerd_config *cfg, int wake_fd, struct sequencer 
 	pthread_mutex_init(&s->mu, NULL);
 	pthread_cond_init(&s->cv, NULL);
 	pthread_cond_init(&s->wcv, NULL);
+	pthread_mutex_init(&s->amu, NULL);
+	pthread_cond_init(&s->acv, NULL);
 	s->state = SEQ_IDLE;
 	*out = s;
 	return 0;
@@ -1498,6 +1635,8 @@ void seq_destroy(struct sequencer *s)
 	pthread_mutex_destroy(&s->mu);
 	pthread_cond_destroy(&s->cv);
 	pthread_cond_destroy(&s->wcv);
+	pthread_mutex_destroy(&s->amu);
+	pthread_cond_destroy(&s->acv);
 	free(s);
 }
 

@@ -81,9 +81,13 @@ static int frame_timeout(const struct camera *c, double exposure_us)
 	return c->frame_timeout_ms + (int)(exposure_us / 1000.0) + 1;
 }
 
-/* One camera: exposure, trigger, frame (with re-triggers). Runs on the camera's thread. */
+/*
+ * One camera: exposure, trigger, frame (with re-triggers). Runs on the
+ * camera's thread; on_trigger(arg, j) after the first trigger, if not NULL.
+ */
 static int capture_one(struct camera *c, double exposure_us, struct vt_image *dn,
-		       int max_retries, struct vt_err *err)
+		       int max_retries, void (*on_trigger)(void *arg, size_t j), void *arg,
+		       size_t j, struct vt_err *err)
 {
 	double t0;
 	int rc;
@@ -106,6 +110,8 @@ static int capture_one(struct camera *c, double exposure_us, struct vt_image *dn
 	c->st.t_trigger_s += mono_s() - t0;
 	if (rc)
 		return rc;
+	if (on_trigger)
+		on_trigger(arg, j);
 	for (int attempt = 0;; attempt++) {
 		t0 = mono_s();
 		rc = c->ops->wait(c, frame_timeout(c, exposure_us), dn, err);
@@ -138,15 +144,33 @@ static int capture_one(struct camera *c, double exposure_us, struct vt_image *dn
 	}
 }
 
-/* A camera's capture thread and its one job slot. */
+/* One camera's share of a bracket: exposure_us[j] into dn[j], j < n_exp. */
+static int capture_bracket_one(struct camera *c, const double *exposure_us, size_t n_exp,
+			       struct vt_image *dn, int max_retries,
+			       void (*on_trigger)(void *arg, size_t j), void *arg,
+			       struct vt_err *err)
+{
+	for (size_t j = 0; j < n_exp; j++) {
+		int rc = capture_one(c, exposure_us[j], &dn[j], max_retries, on_trigger, arg, j,
+				     err);
+		if (rc)
+			return rc;
+	}
+	return 0;
+}
+
+/* A camera's capture thread and its one job slot (a bracket). */
 struct cam_worker {
 	pthread_t thread;
 	pthread_mutex_t mu;
 	pthread_cond_t cv;
 	bool busy, quit;
 	struct camera *c;
-	double exposure_us;
+	const double *exposure_us;
+	size_t n_exp;
 	struct vt_image *dn;
+	void (*on_trigger)(void *arg, size_t j);
+	void *arg;
 	int max_retries, rc;
 	struct vt_err err;
 };
@@ -163,7 +187,8 @@ static void *worker_main(void *arg)
 			break;
 		pthread_mutex_unlock(&w->mu);
 		w->err.msg[0] = 0;
-		int rc = capture_one(w->c, w->exposure_us, w->dn, w->max_retries, &w->err);
+		int rc = capture_bracket_one(w->c, w->exposure_us, w->n_exp, w->dn, w->max_retries,
+					     w->on_trigger, w->arg, &w->err);
 		pthread_mutex_lock(&w->mu);
 		w->rc = rc;
 		w->busy = false;
@@ -217,29 +242,27 @@ static void worker_stop(struct camera *c)
 int cam_capture_all(struct camera *const *cams, size_t n, double exposure_us,
 		    struct vt_image *dn, int max_retries, struct vt_err *err)
 {
-	return cam_capture_all_idle(cams, n, exposure_us, dn, max_retries, NULL, NULL, err);
+	return cam_capture_bracket(cams, n, &exposure_us, 1, dn, max_retries, NULL, NULL, err);
 }
 
-int cam_capture_all_idle(struct camera *const *cams, size_t n, double exposure_us,
-			 struct vt_image *dn, int max_retries, void (*idle)(void *arg),
-			 void *arg, struct vt_err *err)
+int cam_capture_bracket(struct camera *const *cams, size_t n, const double *exposure_us,
+			size_t n_exp, struct vt_image *dn, int max_retries,
+			void (*on_trigger)(void *arg, size_t j), void *arg, struct vt_err *err)
 {
 	struct cam_worker *w[RIG_MAX_CAMERAS] = {NULL};
 	int rc = 0;
 
-	if (n > RIG_MAX_CAMERAS)
-		return vt_errf(err, -VT_ERANGE, "cameras: %zu at once, at most %d", n,
-			       RIG_MAX_CAMERAS);
+	if (n > RIG_MAX_CAMERAS || n_exp < 1)
+		return vt_errf(err, -VT_ERANGE, "cameras: %zu at once (at most %d), %zu exposures",
+			       n, RIG_MAX_CAMERAS, n_exp);
 	for (size_t i = 0; i < n; i++)
 		if (!cams[i]->st.connected)
 			return vt_errf(err, -ENODEV, "camera %s (%d): not connected",
 				       cams[i]->rig.serial, cams[i]->index);
-	if (n == 1) {
-		if (idle)
-			idle(arg); /* before: capture_one blocks until the frame is in */
-		return capture_one(cams[0], exposure_us, &dn[0], max_retries, err);
-	}
-	/* all cameras of a step are triggered together, each on its own thread */
+	if (n == 1)
+		return capture_bracket_one(cams[0], exposure_us, n_exp, dn, max_retries, on_trigger,
+					   arg, err);
+	/* all cameras of a step start together, each on its own thread */
 	for (size_t i = 0; i < n; i++) {
 		if (!(w[i] = worker_get(cams[i])))
 			return vt_errf(err, -EAGAIN, "camera %s (%d): cannot start its capture thread",
@@ -248,14 +271,15 @@ int cam_capture_all_idle(struct camera *const *cams, size_t n, double exposure_u
 	for (size_t i = 0; i < n; i++) {
 		pthread_mutex_lock(&w[i]->mu);
 		w[i]->exposure_us = exposure_us;
-		w[i]->dn = &dn[i];
+		w[i]->n_exp = n_exp;
+		w[i]->dn = &dn[i * n_exp];
+		w[i]->on_trigger = i == 0 ? on_trigger : NULL;
+		w[i]->arg = arg;
 		w[i]->max_retries = max_retries;
 		w[i]->busy = true;
 		pthread_cond_broadcast(&w[i]->cv);
 		pthread_mutex_unlock(&w[i]->mu);
 	}
-	if (idle)
-		idle(arg);
 	for (size_t i = 0; i < n; i++) {
 		pthread_mutex_lock(&w[i]->mu);
 		while (w[i]->busy)

@@ -14,8 +14,8 @@
  *
  * Aravis starts threads: cameras are opened only after scannerd forked its
  * workers (scannerd_main.c). Not thread-safe per camera: one caller thread
- * at a time drives a set of cameras (cam_capture_all, which hands each
- * camera to its own capture thread and waits for them).
+ * at a time drives a set of cameras (cam_capture_all, cam_capture_bracket,
+ * which hand each camera to its own capture thread and wait for them).
  */
 #ifndef VT_CAMERA_H
 #define VT_CAMERA_H
@@ -87,13 +87,21 @@ int cam_reconnect(struct camera *c, struct vt_err *err);
 int cam_capture_all(struct camera *const *cams, size_t n, double exposure_us,
 		    struct vt_image *dn, int max_retries, struct vt_err *err);
 /*
- * The same, calling idle(arg) (if not NULL) on the caller's thread once the
- * cameras are at work (n > 1: after handing them their jobs), before waiting
- * for the frames: work that overlaps the exposure.
+ * Shoot an exposure bracket on all n cameras: each camera, on its own
+ * capture thread, takes exposure_us[0 .. n_exp) back to back (exposure,
+ * trigger, frame, as cam_capture_all) into dn[i * n_exp + j]. The cameras
+ * start together; within the bracket each goes at its own pace (the rig
+ * holds still for the whole bracket), so no camera waits at every exposure
+ * for the slowest one, and the caller's thread hands the cameras one job
+ * per bracket, not one per exposure. on_trigger(arg, j), if not NULL, is
+ * called on camera 0's thread right after it triggered exposure j (once per
+ * exposure, not again on a re-trigger): work meant to overlap a given
+ * exposure starts there. A camera stops at its first failure; the others
+ * finish their brackets; err names the first failing camera in order.
  */
-int cam_capture_all_idle(struct camera *const *cams, size_t n, double exposure_us,
-			 struct vt_image *dn, int max_retries, void (*idle)(void *arg),
-			 void *arg, struct vt_err *err);
+int cam_capture_bracket(struct camera *const *cams, size_t n, const double *exposure_us,
+			size_t n_exp, struct vt_image *dn, int max_retries,
+			void (*on_trigger)(void *arg, size_t j), void *arg, struct vt_err *err);
 
 /* Bilinear demosaic of an RGGB mosaic (w x h values) into rgb (w x h x 3). */
 void cam_demosaic_rggb(const float *raw, size_t w, size_t h, float *rgb);

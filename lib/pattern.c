@@ -140,7 +140,9 @@ int pat_render_into(const struct pattern *p, struct vt_image *img, struct vt_err
 				break;
 			case PAT_SWEEP:
 				t = (s - p->offset_px) / p->sigma_px;
-				t = exp(-0.5 * t * t);
+				/* far from the stripe exp() underflows: below e^-120 any colour
+				 * under 1e7 rounds to float 0, and glibc's slow path is skipped */
+				t = t * t > 240 ? 0 : exp(-0.5 * t * t);
 				for (int c = 0; c < 3; c++)
 					px[c] = (float)(p->c1[c] * t);
 				break;

@@ -54,6 +54,7 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 	struct mat3 rot = m3_rot_z((render_tt_deg - view_tt_deg) * DEG);
 	struct mat3 back_rot = m3_rot_z((view_tt_deg - render_tt_deg) * DEG);
 	bool skip_back = (flags & RELIGHT_SKIP_BACK) && rig->n_monitors > RIG_BACK;
+	bool skip_bottom = (flags & RELIGHT_SKIP_BOTTOM) && rig->n_monitors > RIG_BOTTOM;
 	struct vec3 centre = v3(0, 0, rig->light_arc_z0_mm);
 	for (size_t j = 0; j < n; j++) {
 		int L = pca->light[j];
@@ -103,6 +104,9 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 				continue;
 			if (skip_back &&
 			    sees_monitor(&rig->mon[RIG_BACK], view_tt_deg, centre, m3_apply(&back_rot, d)))
+				continue;
+			if (skip_bottom &&
+			    sees_monitor(&rig->mon[RIG_BOTTOM], view_tt_deg, centre, m3_apply(&back_rot, d)))
 				continue;
 			const float *p = img_px(im, x, y);
 			double dom = du * dv * sp;

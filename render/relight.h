@@ -22,6 +22,8 @@
  * reaching over the monitor counted them twice (measured on the glass
  * sphere, camera 1, studio probe, 11 arc rotations: C' added 47 % of the
  * truth's light where the light cells hold 6 % of it).
+ * RELIGHT_SKIP_BOTTOM does the same for the bottom monitor (where it stood
+ * at the viewpoint's turntable angle), for models with bottom-monitor mattes.
  *
  * Workload: once per viewpoint per environment map (and turntable angle): a
  * few thousand texels x 44 lights, then one pca_relight.
@@ -38,6 +40,7 @@
 #include "workers/pca.h"
 
 #define RELIGHT_SKIP_BACK 1u /* flags: leave the back monitor's directions to the matte term */
+#define RELIGHT_SKIP_BOTTOM 2u /* the same for the bottom monitor (as it stood for the capture) */
 
 /* w (3 x pca->n_images, allocated by the caller): per image and channel. */
 int relight_weights(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,

@@ -23,6 +23,7 @@
 void rnd_opts_default(struct rnd_opts *o)
 {
 	o->terms = RND_TERM_ALL;
+	o->em_monitors = (1u << RIG_BACK) | (1u << RIG_BOTTOM);
 	o->k = 4;
 	o->threads = 0;
 }
@@ -222,6 +223,7 @@ static void view_free(struct rnd_view *v)
 {
 	img_free(&v->alpha);
 	img_free(&v->em);
+	img_free(&v->em_bottom);
 	img_free(&v->relit);
 	if (v->has_pca)
 		pca_free(&v->pca);
@@ -273,7 +275,8 @@ static int read_alpha(const char *path, struct vt_image *out, struct vt_err *err
 	return rc;
 }
 
-static void set_monitor(const struct rig *rig, struct rnd_view *v)
+/* The monitors as they stood for the viewpoint, in the object frame (the bottom one turns with it). */
+void rnd_view_set_monitors(const struct rig *rig, struct rnd_view *v)
 {
 	struct vec3 o, u, w;
 	const struct rig_monitor *mon = &rig->mon[RIG_BACK];
@@ -285,6 +288,58 @@ static void set_monitor(const struct rig *rig, struct rnd_view *v)
 	v->mon_pitch_mm = mon->pitch_mm;
 	v->mon_w_px = (double)mon->width_px;
 	v->mon_h_px = (double)mon->height_px;
+	if (rig->n_monitors <= RIG_BOTTOM) {
+		v->bot_origin = v->bot_u = v->bot_v = v3(0, 0, 0);
+		v->bot_pitch_mm = v->bot_w_px = v->bot_h_px = 0;
+		return;
+	}
+	mon = &rig->mon[RIG_BOTTOM];
+	rig_monitor_frame(mon, v->turntable_deg, &o, &u, &w);
+	v->bot_origin = m3_apply(&to_obj, o);
+	v->bot_u = m3_apply(&to_obj, u);
+	v->bot_v = m3_apply(&to_obj, w);
+	v->bot_pitch_mm = mon->pitch_mm;
+	v->bot_w_px = (double)mon->width_px;
+	v->bot_h_px = (double)mon->height_px;
+}
+
+/* A monitor of a viewpoint: pixel (a, b) is at o + pitch (a u + b v), object frame. */
+struct mon_frame {
+	struct vec3 o, u, v;
+	double pitch, w_px, h_px;
+};
+
+static void view_frame(const struct rnd_view *v, int monitor, struct mon_frame *f)
+{
+	if (monitor == RIG_BOTTOM)
+		*f = (struct mon_frame){ v->bot_origin, v->bot_u, v->bot_v, v->bot_pitch_mm, v->bot_w_px,
+					 v->bot_h_px };
+	else
+		*f = (struct mon_frame){ v->mon_origin, v->mon_u, v->mon_v, v->mon_pitch_mm, v->mon_w_px,
+					 v->mon_h_px };
+}
+
+/* The view's matte of a monitor (may be empty). */
+static const struct vt_image *view_em(const struct rnd_view *v, int monitor)
+{
+	return monitor == RIG_BOTTOM ? &v->em_bottom : &v->em;
+}
+
+/* Read FILE (an envmatte of the view's size) into em if it exists. */
+static int read_em(const char *path, const struct rnd_view *v, struct vt_image *em,
+		   struct vt_err *err)
+{
+	int rc;
+	if (!exists(path))
+		return 0;
+	if ((rc = exrio_read(path, em_channel_names, EM_CHANNELS, em, err)))
+		return rc;
+	if (em->width != v->alpha.width || em->height != v->alpha.height) {
+		rc = vt_errf(err, -VT_ERANGE, "%s: %zux%zu, alpha.exr is %zux%zu", path, em->width,
+			     em->height, v->alpha.width, v->alpha.height);
+		img_free(em);
+	}
+	return rc;
 }
 
 static int load_view(const char *spool, const struct rig *rig, size_t pos, int cam, double tt,
@@ -308,17 +363,13 @@ static int load_view(const char *spool, const struct rig *rig, size_t pos, int c
 	if ((rc = rig_camera_resize(&c, v->alpha.width, v->alpha.height, err)))
 		goto fail;
 	hull_camera_to_object(&c, tt, &v->cam);
-	set_monitor(rig, v);
+	rnd_view_set_monitors(rig, v);
 	snprintf(path, sizeof(path), "%s/envmatte.exr", dir);
-	if (exists(path)) {
-		if ((rc = exrio_read(path, em_channel_names, EM_CHANNELS, &v->em, err)))
-			goto fail;
-		if (v->em.width != v->alpha.width || v->em.height != v->alpha.height) {
-			rc = vt_errf(err, -VT_ERANGE, "%s: %zux%zu, alpha.exr is %zux%zu", path,
-				     v->em.width, v->em.height, v->alpha.width, v->alpha.height);
-			goto fail;
-		}
-	}
+	if ((rc = read_em(path, v, &v->em, err)))
+		goto fail;
+	snprintf(path, sizeof(path), "%s/envmatte-bottom.exr", dir);
+	if (rig->n_monitors > RIG_BOTTOM && (rc = read_em(path, v, &v->em_bottom, err)))
+		goto fail;
 	snprintf(path, sizeof(path), "%s/pca.bin", dir);
 	if (exists(path)) {
 		if ((rc = pca_read(path, &v->pca, err)))
@@ -493,14 +544,13 @@ static double ang(struct vec3 a, struct vec3 b)
 }
 
 /* paper §6.2: the monitor Gaussian G seen from P as a centre direction and opening angles */
-static void reproject(const struct rnd_view *v, const struct em_lobe *l, struct vec3 p,
+static void reproject(const struct mon_frame *f, const struct em_lobe *l, struct vec3 p,
 		      struct rlobe *r)
 {
-	double pitch = v->mon_pitch_mm, ct = cos(l->theta), st = sin(l->theta);
-	struct vec3 m0 = v3_add(v->mon_origin, v3_add(v3_scale(v->mon_u, l->u * pitch),
-						      v3_scale(v->mon_v, l->v * pitch)));
-	struct vec3 e1 = v3_add(v3_scale(v->mon_u, ct), v3_scale(v->mon_v, st));
-	struct vec3 e2 = v3_add(v3_scale(v->mon_u, -st), v3_scale(v->mon_v, ct));
+	double pitch = f->pitch, ct = cos(l->theta), st = sin(l->theta);
+	struct vec3 m0 = v3_add(f->o, v3_add(v3_scale(f->u, l->u * pitch), v3_scale(f->v, l->v * pitch)));
+	struct vec3 e1 = v3_add(v3_scale(f->u, ct), v3_scale(f->v, st));
+	struct vec3 e2 = v3_add(v3_scale(f->u, -st), v3_scale(f->v, ct));
 	struct vec3 c = v3_norm(v3_sub(m0, p));
 	struct vec3 d1 = v3_norm(v3_sub(v3_madd(m0, e1, l->sigma_major * pitch), p));
 	struct vec3 d2 = v3_norm(v3_sub(v3_madd(m0, e2, l->sigma_minor * pitch), p));
@@ -534,9 +584,9 @@ static struct quat frame_quat(struct vec3 c, struct vec3 mj)
 }
 
 /* A fitted lobe that can be physical (render.h: failed fits are dropped). */
-static bool lobe_ok(const struct rnd_view *v, const struct em_lobe *l)
+static bool lobe_ok(const struct mon_frame *f, const struct em_lobe *l)
 {
-	double mw = v->mon_w_px, mh = v->mon_h_px, diag = hypot(mw, mh);
+	double mw = f->w_px, mh = f->h_px, diag = hypot(mw, mh);
 	for (int c = 0; c < 3; c++)
 		if (!(l->a[c] >= 0 && l->a[c] <= RND_MAX_AMPLITUDE))
 			return false;
@@ -547,19 +597,41 @@ static bool lobe_ok(const struct rnd_view *v, const struct em_lobe *l)
 	return l->sigma_minor >= 0 && l->sigma_major >= 0 && l->sigma_major <= diag;
 }
 
-/* The lobes of pixel (x, y) classified against n: out[0] reflective, out[1] transmissive. */
-static void classify(const struct rnd_view *v, size_t x, size_t y, struct vec3 p, struct vec3 n,
-		     struct rlobe out[2], bool have[2])
+int rnd_lobe_direction(const struct rnd_view *v, int monitor, const struct em_lobe *l,
+		       struct vec3 p, struct vec3 *dir, double *s_major, double *s_minor)
+{
+	struct mon_frame f;
+	struct rlobe r;
+	if (monitor != RIG_BACK && monitor != RIG_BOTTOM)
+		return -VT_EMISSING;
+	view_frame(v, monitor, &f);
+	if (!(f.pitch > 0) || !(f.w_px > 0) || !(f.h_px > 0))
+		return -VT_EMISSING;
+	reproject(&f, l, p, &r);
+	*dir = r.c;
+	*s_major = r.s_major;
+	*s_minor = r.s_minor;
+	return 0;
+}
+
+/*
+ * The lobes of pixel (x, y) of the view's matte on `monitor` classified
+ * against n: out[0] reflective, out[1] transmissive.
+ */
+static void classify(const struct rnd_view *v, int monitor, size_t x, size_t y, struct vec3 p,
+		     struct vec3 n, struct rlobe out[2], bool have[2])
 {
 	struct em_fit f;
-	em_unpack(img_px(&v->em, x, y), &f);
+	struct mon_frame fr;
+	view_frame(v, monitor, &fr);
+	em_unpack(img_px(view_em(v, monitor), x, y), &f);
 	have[0] = have[1] = false;
 	for (int i = 0; i < f.count; i++) {
 		const struct em_lobe *l = &f.lobe[i];
-		if (!lobe_ok(v, l))
+		if (!lobe_ok(&fr, l))
 			continue;
 		struct rlobe r;
-		reproject(v, l, p, &r);
+		reproject(&fr, l, p, &r);
 		int cls = v3_dot(r.c, n) >= 0 ? 0 : 1; /* phi <= 90 deg: reflective */
 		double sum = r.a[0] + r.a[1] + r.a[2];
 		if (have[cls] && out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum)
@@ -600,8 +672,9 @@ struct shade_ctx {
  * weights (times its ULR weight), so the matte is interpolated across pixels
  * as well as across viewpoints; at a pixel centre that is the pixel alone.
  */
-static void env_term(const struct shade_ctx *s, struct vec3 p, struct vec3 n, const size_t *vi,
-		     const double *w, size_t nv, const double (*pxy)[2], double rgb[3])
+static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n,
+		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
+		     double rgb[3])
 {
 	struct rlobe lob[MAX_TAPS][2];
 	bool have[MAX_TAPS][2];
@@ -611,6 +684,7 @@ static void env_term(const struct shade_ctx *s, struct vec3 p, struct vec3 n, co
 	rgb[0] = rgb[1] = rgb[2] = 0;
 	for (size_t j = 0; j < nv; j++) {
 		const struct rnd_view *v = &s->m->view[vi[j]];
+		const struct vt_image *em = view_em(v, monitor);
 		double fx = pxy[j][0] - 0.5, fy = pxy[j][1] - 0.5;
 		long x0 = (long)floor(fx), y0 = (long)floor(fy);
 		double ax = fx - (double)x0, ay = fy - (double)y0;
@@ -619,9 +693,9 @@ static void env_term(const struct shade_ctx *s, struct vec3 p, struct vec3 n, co
 			long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
 			if (bw <= 1e-9)
 				continue;
-			x = x < 0 ? 0 : x >= (long)v->em.width ? (long)v->em.width - 1 : x;
-			y = y < 0 ? 0 : y >= (long)v->em.height ? (long)v->em.height - 1 : y;
-			classify(v, (size_t)x, (size_t)y, p, n, lob[nt], have[nt]);
+			x = x < 0 ? 0 : x >= (long)em->width ? (long)em->width - 1 : x;
+			y = y < 0 ? 0 : y >= (long)em->height ? (long)em->height - 1 : y;
+			classify(v, monitor, (size_t)x, (size_t)y, p, n, lob[nt], have[nt]);
 			tw[nt++] = w[j] * bw;
 		}
 	}
@@ -736,15 +810,17 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 	struct rnd_model *m = s->m;
 	const struct hull *h = &m->hull;
 	size_t nvw = h->n_views;
-	struct vec3 *cen = malloc(nvw * sizeof(*cen) * 2);
-	size_t *cand = malloc(nvw * sizeof(size_t) * 2);
+	struct vec3 *cen = malloc(nvw * sizeof(*cen) * 3);
+	size_t *cand = malloc(nvw * sizeof(size_t) * 3);
 	if (!cen || !cand) {
 		free(cen);
 		free(cand);
 		return; /* rows stay background; counted as no object */
 	}
-	struct vec3 *cen_em = cen + nvw;
-	size_t *cand_em = cand + nvw;
+	/* per monitor: the candidates that have its matte */
+	struct vec3 *cen_em[2] = { cen + nvw, cen + 2 * nvw };
+	size_t *cand_em[2] = { cand + nvw, cand + 2 * nvw };
+	unsigned mons = s->o.em_monitors ? s->o.em_monitors : (1u << RIG_BACK) | (1u << RIG_BOTTOM);
 
 	for (size_t y = begin; y < end; y++) {
 		size_t n_obj = 0, n_unseen = 0;
@@ -766,16 +842,22 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 				continue;
 			}
 			n_obj++;
-			size_t nc = 0, nce = 0, vi[ULR_MAX_K], vie[ULR_MAX_K];
-			double w[ULR_MAX_K], we[ULR_MAX_K], pxy[ULR_MAX_K][2], pxye[ULR_MAX_K][2];
-			size_t nsel = 0, nsel_e = 0;
+			size_t nc = 0, nce[2] = { 0, 0 }, vi[ULR_MAX_K], vie[2][ULR_MAX_K];
+			double w[ULR_MAX_K], we[2][ULR_MAX_K], pxy[ULR_MAX_K][2], pxye[2][ULR_MAX_K][2];
+			size_t nsel = 0, nsel_e[2] = { 0, 0 };
 			if (s->only_view >= 0) {
-				vi[0] = vie[0] = (size_t)s->only_view;
-				w[0] = we[0] = 1;
-				pxy[0][0] = pxye[0][0] = (double)x + 0.5;
-				pxy[0][1] = pxye[0][1] = (double)y + 0.5;
+				vi[0] = (size_t)s->only_view;
+				w[0] = 1;
+				pxy[0][0] = (double)x + 0.5;
+				pxy[0][1] = (double)y + 0.5;
 				nsel = 1;
-				nsel_e = m->view[vi[0]].em.data ? 1 : 0;
+				for (int mo = 0; mo < 2; mo++) {
+					vie[mo][0] = vi[0];
+					we[mo][0] = 1;
+					pxye[mo][0][0] = pxy[0][0];
+					pxye[mo][0][1] = pxy[0][1];
+					nsel_e[mo] = view_em(&m->view[vi[0]], mo)->data ? 1 : 0;
+				}
 			} else {
 				for (int pass = 0; pass < 2 && !nc; pass++) {
 					for (size_t hv = 0; hv < nvw; hv++) {
@@ -791,10 +873,11 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 							continue;
 						cen[nc] = m->view[v].cam.center;
 						cand[nc++] = (size_t)v;
-						if (m->view[v].em.data) {
-							cen_em[nce] = m->view[v].cam.center;
-							cand_em[nce++] = (size_t)v;
-						}
+						for (int mo = 0; mo < 2; mo++)
+							if (view_em(&m->view[v], mo)->data) {
+								cen_em[mo][nce[mo]] = m->view[v].cam.center;
+								cand_em[mo][nce[mo]++] = (size_t)v;
+							}
 					}
 					if (pass == 0 && !nc && own)
 						n_unseen++;
@@ -805,10 +888,14 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 					vi[j] = cand[id[j]];
 					project_in(&m->view[vi[j]], hit.p, &pxy[j][0], &pxy[j][1]);
 				}
-				nsel_e = ulr_weights(hit.p, s->eye, cen_em, nce, s->o.k, id, we);
-				for (size_t j = 0; j < nsel_e; j++) {
-					vie[j] = cand_em[id[j]];
-					project_in(&m->view[vie[j]], hit.p, &pxye[j][0], &pxye[j][1]);
+				for (int mo = 0; mo < 2; mo++) {
+					nsel_e[mo] = ulr_weights(hit.p, s->eye, cen_em[mo], nce[mo], s->o.k, id,
+								 we[mo]);
+					for (size_t j = 0; j < nsel_e[mo]; j++) {
+						vie[mo][j] = cand_em[mo][id[j]];
+						project_in(&m->view[vie[mo][j]], hit.p, &pxye[mo][j][0],
+							   &pxye[mo][j][1]);
+					}
 				}
 			}
 			for (size_t j = 0; j < nsel; j++) {
@@ -830,12 +917,15 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 				}
 			}
 			/* a rim point is not on the surface: no lobe can be reprojected from it */
-			if ((s->o.terms & RND_TERM_ENVMATTE) && nsel_e && own) {
-				double e[3];
-				env_term(s, hit.p, hit.n, vie, we, nsel_e, (const double(*)[2])pxye, e);
-				for (int c = 0; c < 3; c++)
-					rgb[c] += e[c];
-			}
+			for (int mo = 0; mo < 2; mo++)
+				if ((s->o.terms & RND_TERM_ENVMATTE) && (mons & (1u << mo)) && nsel_e[mo] &&
+				    own) {
+					double e[3];
+					env_term(s, mo, hit.p, hit.n, vie[mo], we[mo], nsel_e[mo],
+						 (const double(*)[2])pxye[mo], e);
+					for (int c = 0; c < 3; c++)
+						rgb[c] += e[c];
+				}
 			al = fmin(1, fmax(0, al));
 			for (int c = 0; c < 3; c++) {
 				double v = rgb[c] + (1 - al) * bg[c];
@@ -857,11 +947,14 @@ static int prepare_relit(struct rnd_model *m, const struct env_map *env, double 
 {
 	if (m->relit_env == env->id && m->relit_tt_deg == tt_deg)
 		return 0;
-	/* with environment mattes the back monitor's directions are theirs (render/relight.h) */
+	/* with a monitor's environment mattes its directions are theirs (render/relight.h) */
 	unsigned flags = 0;
-	for (size_t v = 0; v < m->n_views; v++)
+	for (size_t v = 0; v < m->n_views; v++) {
 		if (m->view[v].em.data)
-			flags = RELIGHT_SKIP_BACK;
+			flags |= RELIGHT_SKIP_BACK;
+		if (m->view[v].em_bottom.data)
+			flags |= RELIGHT_SKIP_BOTTOM;
+	}
 	for (size_t v = 0; v < m->n_views; v++) {
 		struct rnd_view *vw = &m->view[v];
 		img_free(&vw->relit);

@@ -30,10 +30,15 @@
  *  - alpha: bilinear in each alpha matte, blended;
  *  - C' (reflectance, eq. 6): bilinear in each viewpoint's relit image
  *    (render/relight.h), blended;
- *  - C'' (environment matte, eq. 7): the k nearest visible viewpoints that
- *    have an environment matte, again with ULR weights; the lobes of the 4
+ *  - C'' (environment matte, eq. 7), per monitor (back: envmatte.exr,
+ *    bottom: envmatte-bottom.exr) and summed over the two: the k nearest
+ *    visible viewpoints that have that monitor's matte, again with ULR
+ *    weights (a viewpoint that never swept the bottom monitor says nothing
+ *    about its light, so it is not a zero in the blend); the lobes of the 4
  *    pixels around P's projection (bilinear weights, times the view's) are
- *    each reprojected from the back monitor into a direction
+ *    each reprojected from the monitor plane — the back monitor fixed in the
+ *    lab, the bottom monitor where it stood at that viewpoint's turntable
+ *    angle — into a direction
  *    from P (its centre) and two angular widths (its axes), classified
  *    reflective (angle to N <= 90 deg) or transmissive, the stronger kept when
  *    both fall in one class; like is blended with like: RGB amplitudes with
@@ -41,6 +46,8 @@
  *    linearly (weighted by amplitude), widths linearly, the frame (centre,
  *    major axis) by a weighted quaternion mean; the blended lobe is convolved
  *    with the prefiltered map in O(1) (render/envmap.h);
+ *    C' leaves the directions of a monitor whose mattes the model has to C''
+ *    (RELIGHT_SKIP_BACK, RELIGHT_SKIP_BOTTOM), so no light is counted twice;
  *  - C = alpha (C' + C'') + (1 - alpha) background, where the background is
  *    the map seen along the pixel's ray. The mattes are measured on partly
  *    covered pixels, so the fitted amplitudes and the light images already
@@ -74,6 +81,7 @@
 #include "lib/rig.h"
 #include "render/envmap.h"
 #include "render/hull.h"
+#include "workers/envmatte.h"
 #include "workers/pca.h"
 
 #define RND_MAX_AMPLITUDE 2.0
@@ -93,6 +101,12 @@ struct rnd_view {
 	struct vec3 mon_origin, mon_u, mon_v; /* back monitor, object frame, mm */
 	double mon_pitch_mm;
 	double mon_w_px, mon_h_px;      /* back monitor size, monitor pixels */
+	struct vt_image em_bottom;      /* W x H x EM_CHANNELS: the bottom monitor's matte
+					 * (envmatte-bottom.exr), or empty */
+	struct vec3 bot_origin, bot_u, bot_v; /* bottom monitor as it stood for this
+					 * viewpoint (it turns with the table), object frame, mm */
+	double bot_pitch_mm;
+	double bot_w_px, bot_h_px;      /* bottom monitor size, monitor pixels (0: none) */
 };
 
 struct rnd_grid;
@@ -111,6 +125,8 @@ struct rnd_model {
 
 struct rnd_opts {
 	int terms;                      /* RND_TERM_* mask (default all) */
+	unsigned em_monitors;           /* C'': the mattes of these monitors, bit 1 << RIG_BACK,
+					 * 1 << RIG_BOTTOM (default, and 0: both) */
 	size_t k;                       /* nearest viewpoints (default 4) */
 	int threads;                    /* 0: par_threads() */
 };
@@ -169,6 +185,23 @@ int rnd_render(struct rnd_model *m, const struct env_map *env, const struct rig_
  */
 int rnd_composite_view(struct rnd_model *m, const struct env_map *env, size_t v, double tt_deg,
 		       int terms, struct vt_image *out, struct vt_image *alpha, struct vt_err *err);
+
+/*
+ * The monitor frames of v (mon_*, bot_*: object frame) from the rig at
+ * v->turntable_deg: the back monitor fixed in the lab, the bottom one turning
+ * with the table (rig.h on_turntable). Loading a spool sets them.
+ */
+void rnd_view_set_monitors(const struct rig *rig, struct rnd_view *v);
+
+/*
+ * Lobe l of viewpoint v's matte on `monitor` (RIG_BACK, RIG_BOTTOM: the
+ * monitor as it stood for v) seen from point p (object frame): the unit
+ * direction to its centre (object frame) and its angular standard deviations
+ * along its axes (radians, major >= minor). -VT_EMISSING if v has no such
+ * monitor.
+ */
+int rnd_lobe_direction(const struct rnd_view *v, int monitor, const struct em_lobe *l,
+		       struct vec3 p, struct vec3 *dir, double *s_major, double *s_minor);
 
 /* A pinhole on a sphere around the turntable target (0, 0, 70): scansim's --orbit. */
 void rnd_orbit_camera(double az_deg, double el_deg, double dist_mm, size_t w, size_t h,

@@ -23,6 +23,10 @@ void alpha_opts_default(struct alpha_opts *o)
 	o->alpha_z = 3;
 	o->join_k = 10;
 	o->local_noise = true;
+	o->grad_noise = true;
+	o->spur_alpha = 0.5;
+	o->spur_z = 15;
+	o->rim_z = 0;
 }
 
 /* A pixel count given per 640x480 (ALPHA_REF_AREA) scaled to a W x H image, at least lo. */
@@ -150,10 +154,10 @@ static void fit_pixel(const struct vt_image *obs, const struct vt_image *ref, si
 		F[c] = (float)fmax(mc[c] - beta * mb[c], 0);
 }
 
-/* Median of v[0..n-1] (n > 0; v is reordered): quickselect. */
-static double median(float *v, size_t n)
+/* The k-th smallest of v[0..n-1] (k < n; v is reordered): quickselect. */
+static double select_k(float *v, size_t n, size_t k)
 {
-	size_t lo = 0, hi = n - 1, k = n / 2;
+	size_t lo = 0, hi = n - 1;
 	while (lo < hi) {
 		float piv = v[lo + (hi - lo) / 2];
 		size_t i = lo, j = hi;
@@ -180,6 +184,12 @@ static double median(float *v, size_t n)
 			break;
 	}
 	return v[k];
+}
+
+/* Median of v[0..n-1] (n > 0; v is reordered). */
+static double median(float *v, size_t n)
+{
+	return select_k(v, n, n / 2);
 }
 
 /* The 4-neighbours of pixel q in a W x H image into nb; returns their number. */
@@ -361,6 +371,15 @@ static int fill_holes(float *S, size_t W, size_t H, size_t limit, const float *D
 			    o->diff_min, filled, glass);
 }
 
+/* The standard error of a measured alpha a at noise nl (mean |C - B|) and
+ * backdrop contrast den (sum dB^2): sigma sqrt((1 + beta^2) / den), sigma =
+ * sqrt(pi)/2 nl for Gaussian noise in C and B. */
+static double alpha_se(double a, double nl, double den)
+{
+	double beta = 1 - a;
+	return 0.886226925 * nl * sqrt((1 + beta * beta) / fmax(den, 1e-30));
+}
+
 /*
  * The silhouette before specks and holes, from the measured alpha, the
  * difference D, the backdrops' contrast DEN and the local noise NL (alpha.h).
@@ -375,8 +394,7 @@ static void silhouette(struct alpha_result *res, const struct alpha_opts *o, con
 		 * noise (sigma = sqrt(pi)/2 E|C - B| for Gaussian noise in C and B) and
 		 * the backdrops' contrast (den = sum dB^2) is sigma sqrt((1 + beta^2) / den);
 		 * where the backdrops hardly vary, the least-squares alpha is noise */
-		double a = res->raw.data[p], beta = 1 - a, den = DEN[p];
-		double se = 0.886226925 * NL[p] * sqrt((1 + beta * beta) / fmax(den, 1e-30));
+		double a = res->raw.data[p], se = alpha_se(a, NL[p], DEN[p]);
 		if (o->alpha_z * se >= 0.5) { /* too flat to resolve alpha: the difference decides */
 			res->n_flat += count;
 			S[p] = unexp[p] || D[p] > fmax(o->diff_min, o->diff_k * NL[p]) ? 1.0f : 0.0f;
@@ -466,11 +484,214 @@ out:
 	return rc;
 }
 
+/*
+ * The local gradient of backdrops k0..k1-1 at (x, y): the RMS over them, the
+ * channels and the four one-sided differences to the 4-neighbours of the
+ * references (non-finite samples left out): how much the backdrop changes
+ * across one camera pixel. One-sided, not central: where one pixel spans
+ * about a stripe of the backdrop (a monitor seen at a grazing angle) the
+ * central difference can vanish on a steep backdrop.
+ */
+static double grad_px(const struct vt_image *ref, size_t k0, size_t k1, size_t W, size_t H,
+		      size_t x, size_t y)
+{
+	size_t p = y * W + x, nb[4];
+	int kn = neighbours4(p, W, H, nb);
+	size_t m = 0;
+	double g2 = 0;
+
+	for (size_t k = k0; k < k1; k++)
+		for (int c = 0; c < 3; c++)
+			for (int i = 0; i < kn; i++) {
+				double d = ref[k].data[3 * nb[i] + c] - ref[k].data[3 * p + c];
+				if (isfinite(d))
+					g2 += d * d, m++;
+			}
+	/* the mean of the squared one-sided differences is |grad|^2 / 2 for a
+	 * smooth backdrop */
+	return m ? sqrt(2 * g2 / (double)m) : 0;
+}
+
+/* G (W x H): grad_px over all K backdrops. */
+static void ref_gradient(const struct vt_image *ref, size_t K, size_t W, size_t H, float *G)
+{
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++)
+			G[y * W + x] = (float)grad_px(ref, 0, K, W, H, x, y);
+}
+
+/*
+ * The misregistration term of the noise, c in NG = max(NL, c G): over the
+ * background pixels bg[0..n-1] (D their differences, G their gradients), the
+ * median difference of the steepest quarter against that of the flattest
+ * quarter; c = sqrt(Dhi^2 - Dlo^2) / Ghi (Ghi the steep quarter's median
+ * gradient) if the steep quarter differs by more than 1.5x, else 0 (the noise
+ * does not follow the gradient). work holds n floats.
+ */
+static double grad_coeff(const float *D, const float *G, const size_t *bg, size_t n, float *work)
+{
+	if (n < 16)
+		return 0;
+	for (size_t i = 0; i < n; i++)
+		work[i] = G[bg[i]];
+	float g_lo = (float)select_k(work, n, n / 4), g_hi = (float)select_k(work, n, n - n / 4);
+	size_t m = 0;
+	for (size_t i = 0; i < n; i++)
+		if (G[bg[i]] <= g_lo)
+			work[m++] = D[bg[i]];
+	double d_lo = m ? median(work, m) : 0;
+	m = 0;
+	for (size_t i = 0; i < n; i++)
+		if (G[bg[i]] >= g_hi)
+			work[m++] = D[bg[i]];
+	double d_hi = m ? median(work, m) : 0;
+	m = 0;
+	for (size_t i = 0; i < n; i++)
+		if (G[bg[i]] >= g_hi)
+			work[m++] = G[bg[i]];
+	double gm = m ? median(work, m) : 0;
+	if (!(gm > 0) || !(d_hi > 1.5 * d_lo))
+		return 0;
+	return sqrt(d_hi * d_hi - d_lo * d_lo) / gm;
+}
+
+/*
+ * Raise the noise NL to c G where the backdrops are steep (grad_coeff over the
+ * preliminary background: not unexplained, raw alpha <= alpha_t); res->grad_c = c.
+ */
+static int grad_noise(const struct vt_image *ref, size_t K, size_t W, size_t H, const float *D,
+		      const bool *unexp, struct alpha_result *res, const struct alpha_opts *o,
+		      float *NL)
+{
+	size_t n = W * H, nbg = 0, *bg = malloc(n * sizeof(size_t));
+	float *G = malloc(n * sizeof(float)), *work = malloc(n * sizeof(float));
+	int rc = 0;
+
+	if (!bg || !G || !work) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	ref_gradient(ref, K, W, H, G);
+	for (size_t p = 0; p < n; p++)
+		if (!unexp[p] && res->raw.data[p] <= o->alpha_t && isfinite(D[p]))
+			bg[nbg++] = p;
+	res->grad_c = grad_coeff(D, G, bg, nbg, work);
+	for (size_t p = 0; p < n; p++)
+		NL[p] = fmaxf(NL[p], (float)(res->grad_c * G[p]));
+out:
+	free(bg);
+	free(G);
+	free(work);
+	return rc;
+}
+
+/*
+ * Spurs: silhouette pixels with at most one 4-neighbour in the silhouette
+ * whose measured alpha is below `below` and under z_keep standard errors
+ * (DEN, NL as in silhouette()), decided on S as it stands (one pass, so a
+ * thin line loses at most its end pixels) and dropped. The silhouette of a
+ * smooth outline has none; they are stray alphas stuck to its edge.
+ */
+static int drop_spurs(float *S, size_t W, size_t H, const float *raw, const float *DEN,
+		      const float *NL, double below, double z_keep, size_t *dropped)
+{
+	size_t n = W * H, m = 0, *list = malloc(n * sizeof(size_t));
+
+	*dropped = 0;
+	if (!list)
+		return -ENOMEM;
+	for (size_t p = 0; p < n; p++) {
+		size_t nb[4];
+		int k = neighbours4(p, W, H, nb), in = 0;
+		if (S[p] != 1.0f || !(raw[p] < below) ||
+		    (z_keep > 0 && raw[p] >= z_keep * alpha_se(raw[p], NL[p], DEN[p])))
+			continue;
+		for (int i = 0; i < k; i++)
+			in += S[nb[i]] == 1.0f;
+		if (in <= 1)
+			list[m++] = p;
+	}
+	for (size_t i = 0; i < m; i++)
+		S[list[i]] = 0.0f;
+	*dropped = m;
+	free(list);
+	return 0;
+}
+
+/*
+ * Rim pixels: an empty pixel with at least two 4-neighbours in the silhouette
+ * (a notch in the outline) joins it if one backdrop alone shows it altered:
+ * that backdrop's mean |C - B| exceeds z times its noise, max(NL0, c G_k)
+ * (NL0 the local noise, G_k that backdrop's gradient). A glass or mirror rim
+ * that maps almost straight through alters the backdrop little, and often in
+ * one backdrop only (the one whose stripes run across the displacement), so
+ * the mean over backdrops misses it. The alteration must also exceed alpha_t
+ * x the backdrop's brightest level, what more than alpha_t of coverage can
+ * at least do. Decided on S as it stands (one pass).
+ */
+static int join_rim(float *S, size_t W, size_t H, const struct vt_image *obs,
+		    const struct vt_image *ref, size_t K, const float *NL0, double c, double z,
+		    double alpha_t, size_t *joined)
+{
+	size_t n = W * H, m = 0, *list = malloc(n * sizeof(size_t));
+	double *floor_k = calloc(K, sizeof(double));
+
+	*joined = 0;
+	if (!list || !floor_k) {
+		free(list);
+		free(floor_k);
+		return -ENOMEM;
+	}
+	/* coverage a changes a channel by at most a x the brightest the backdrop
+	 * gets (C = (1 - a) B + a X, 0 <= X <= max B): below alpha_t x that, the
+	 * pixel cannot be covered by more than alpha_t */
+	for (size_t k = 0; k < K; k++)
+		for (int ch = 0; ch < 3; ch++) {
+			float mx = 0;
+			for (size_t p = 0; p < n; p++)
+				if (isfinite(ref[k].data[3 * p + ch]))
+					mx = fmaxf(mx, ref[k].data[3 * p + ch]);
+			floor_k[k] += alpha_t * mx / 3;
+		}
+	for (size_t p = 0; p < n; p++) {
+		size_t nb[4], x = p % W, y = p / W;
+		int kn = neighbours4(p, W, H, nb), in = 0;
+		if (S[p] != 0.0f)
+			continue;
+		for (int i = 0; i < kn; i++)
+			in += S[nb[i]] == 1.0f;
+		if (in < 2)
+			continue;
+		bool alt = false;
+		for (size_t k = 0; k < K && !alt; k++) {
+			double d = 0;
+			int cnt = 0;
+			for (int ch = 0; ch < 3; ch++) {
+				double v = fabs(obs[k].data[3 * p + ch] - ref[k].data[3 * p + ch]);
+				if (isfinite(v))
+					d += v, cnt++;
+			}
+			if (!cnt)
+				continue;
+			double nk = fmax(NL0[p], c * grad_px(ref, k, k + 1, W, H, x, y));
+			alt = d / cnt > fmax(z * nk, floor_k[k]);
+		}
+		if (alt)
+			list[m++] = p;
+	}
+	for (size_t i = 0; i < m; i++)
+		S[list[i]] = 1.0f;
+	*joined = m;
+	free(list);
+	free(floor_k);
+	return 0;
+}
+
 int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	      const struct alpha_opts *o, struct alpha_result *res, struct vt_err *err)
 {
 	struct alpha_opts def;
-	float *S = NULL, *D = NULL, *N = NULL, *NL = NULL;
+	float *S = NULL, *D = NULL, *N = NULL, *NL = NULL, *NL0 = NULL;
 	bool *sel = NULL;
 	int rc;
 
@@ -497,7 +718,8 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	sel = malloc(n * sizeof(bool));
 	N = malloc(n * sizeof(float));
 	NL = malloc(n * sizeof(float));
-	if (!S || !D || !sel || !N || !NL) {
+	NL0 = malloc(n * sizeof(float));
+	if (!S || !D || !sel || !N || !NL || !NL0) {
 		rc = -ENOMEM;
 		goto fail;
 	}
@@ -526,6 +748,9 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 		if ((rc = noise_map(S, D, W, H, res->noise, NL)))
 			goto fail;
 	}
+	memcpy(NL0, NL, n * sizeof(float));
+	if (o->grad_noise && (rc = grad_noise(ref, K, W, H, D, unexp, res, o, NL)))
+		goto fail;
 	silhouette(res, o, D, N, NL, unexp, n, S, true);
 	res->n_e = alpha_n_e(o, W, H);
 	res->n_speck = alpha_n_speck(o, W, H);
@@ -534,6 +759,12 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 		goto fail;
 	if (o->join_k > 0 && (rc = join_evidence(S, W, H, D, NL, o->join_k, o->diff_min,
 						 &res->n_joined)))
+		goto fail;
+	if (o->rim_z > 0 && (rc = join_rim(S, W, H, obs, ref, K, NL0, res->grad_c, o->rim_z,
+					   o->alpha_t, &res->n_rim)))
+		goto fail;
+	if (o->spur_alpha > 0 && (rc = drop_spurs(S, W, H, res->raw.data, N, NL, o->spur_alpha,
+						  o->spur_z, &res->n_spurs)))
 		goto fail;
 	for (size_t p = 0; p < n; p++) {
 		size_t x = p % W, y = p / W;
@@ -564,6 +795,7 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	free(sel);
 	free(N);
 	free(NL);
+	free(NL0);
 	return 0;
 fail:
 	free(S);
@@ -571,6 +803,7 @@ fail:
 	free(sel);
 	free(N);
 	free(NL);
+	free(NL0);
 	alpha_result_free(res);
 	return rc;
 }

@@ -33,7 +33,16 @@
  * the border: no glass interior), and a noise map, per tile of max(8, W/20)
  * pixels the median over its background (at least a quarter of the tile;
  * other tiles from their neighbours), never below the image's, sets every
- * threshold below pixel by pixel.
+ * threshold below pixel by pixel. Misregistration (grad_noise): where the
+ * backdrop is steep across a pixel, any sub-pixel shift between capture and
+ * reference (rig vibration; in scansim, the reference traced with other
+ * sub-pixel rays, the dominant "noise" at 160x120, and worst on a monitor
+ * seen at a grazing angle, where one pixel spans a stripe) shows as a
+ * difference proportional to the backdrops' local gradient G (RMS of the
+ * references' one-sided differences to the 4-neighbours). The noise becomes
+ * max(local, c G), c fitted over the preliminary background from its steepest
+ * against its flattest quarter (c = 0 unless the steep quarter differs by
+ * more than 1.5x: white noise leaves everything as it was).
  * Silhouette S: alpha > alpha_t where alpha is significant, alpha > alpha_z
  * standard errors, se = sigma sqrt((1 + beta^2) / sum dB^2) (where the three
  * backdrops happen to be nearly equal, the least-squares alpha is noise), or
@@ -57,12 +66,28 @@
  * (a glass rim refracting a dark, low-contrast stretch of the backdrop, where
  * alpha is not significant but the pixel is plainly not background; a row
  * of noise along a monitor seam reaches the border and stays out).
+ * Rim pixels (opt-in, rim_z > 0; 5 is the tested value): an empty pixel with
+ * at least two 4-neighbours in the silhouette (a notch in the outline) joins
+ * it if a single backdrop shows it altered, its mean |C - B| above rim_z x
+ * max(local noise, c G_k), G_k that backdrop's gradient, and above alpha_t x
+ * the backdrop's brightest level (what more than alpha_t of coverage can at
+ * least do): a glass or mirror rim that maps almost straight through
+ * (grazing reflection, C ~ B) alters mostly the backdrop whose stripes run
+ * across the small displacement, and the mean hides it. Off by default: in
+ * scansim at 160x120 it gains on the bench view (camera 0 at 0 degrees) but
+ * loses on a held-out one (0 at 45) to the sampling noise of pixels that see
+ * the bottom monitor at a grazing angle, which no gradient shows.
+ * Spurs: then silhouette pixels with at most one 4-neighbour in the
+ * silhouette whose measured alpha is below spur_alpha (0.5) and under spur_z
+ * (15) standard errors are dropped (a smooth outline has none: they are
+ * stray alphas stuck to its edge; an opaque wire's tip has alpha 1 and
+ * stays). Both rules are one pass over the silhouette as it stands.
  * Final matte: alpha = 1 inside (S = 1 and all 4 neighbours S = 1), the
  * measured alpha on the edge band (S = 1 with an empty 4-neighbour, at least
  * alpha_t), 0 outside. F is recomputed with the final alpha.
  *
  * Workload: 6 images per viewpoint, up to 1360x1036: a few ms per megapixel;
- * one flood fill, no recursion.
+ * flood fills with explicit stacks, no recursion.
  */
 #ifndef VT_ALPHA_H
 #define VT_ALPHA_H
@@ -91,6 +116,10 @@ struct alpha_opts {
 	double alpha_z;         /* alpha counts if > alpha_z standard errors (default 3) */
 	double join_k;          /* evidence pixels: |C - B| > join_k x noise (default 10; 0 = off) */
 	bool local_noise;       /* thresholds from the local noise map (default true) */
+	bool grad_noise;        /* noise raised where the backdrops are steep (default true) */
+	double rim_z;           /* rim pixels: one backdrop's |C - B| > rim_z x its noise (default 0 = off; 5) */
+	double spur_alpha;      /* drop spurs with measured alpha below this (default 0.5; 0 = keep) */
+	double spur_z;          /* ... and below this many standard errors (default 15; 0 = any) */
 };
 
 void alpha_opts_default(struct alpha_opts *o);
@@ -109,11 +138,14 @@ struct alpha_result {
 	size_t n_flat;          /* pixels whose backdrops cannot resolve alpha: decided by |C - B| */
 	size_t n_glass;         /* of n_filled: in holes filled for their evidence */
 	size_t n_joined;        /* empty pixels with evidence joined to the silhouette */
+	size_t n_rim;           /* empty rim pixels joined (one backdrop altered) */
+	size_t n_spurs;         /* silhouette pixels dropped as spurs */
 	size_t n_flagged;       /* alpha_run: samples flagged HDR_SATURATED, left out */
 	size_t n_e, n_speck;    /* the hole and speck sizes used */
 	double noise;           /* median mean |C - B| over the preliminary background */
 	double glass_thr;       /* holes with a mean |C - B| above this are glass: max(diff_min, diff_k noise) */
 	double join_thr;        /* evidence pixels: |C - B| above max(diff_min, join_k noise) */
+	double grad_c;          /* grad_noise: noise per unit backdrop gradient (0: none found) */
 };
 
 /*

@@ -28,6 +28,9 @@
 /* one peak lobe leaving more than this of the energy unexplained is compared
  * with the broad lobe of the responses' moments */
 #define MESSY_REL 0.05
+/* one lobe leaving more than this of the energy unexplained: a hard pixel,
+ * given the two-lobe starts with a broad remainder and 3 x max_iter */
+#define BROAD_REL 1e-3
 
 const char *const em_channel_names[EM_CHANNELS] = {
 	"g0.aR", "g0.aG", "g0.aB", "g0.u", "g0.v", "g0.smaj", "g0.smin", "g0.theta",
@@ -551,8 +554,9 @@ static bool lobe_from_peaks(const struct em_sweepset *ss, const struct gpeaks *g
 	return isfinite(x[0]) && x[0] > 0;
 }
 
-/* One lobe from the mean and variance of each group's whole response. */
-static bool moments_init(const struct em_sweepset *ss, const struct em_work *w, double *x)
+/* One lobe from the mean and variance of each group's positive responses yv (weights wt). */
+static bool moments_lobe(const struct em_sweepset *ss, const double *yv, const double *wt,
+			 double *x)
 {
 	struct gpeaks gp[MAX_GROUPS];
 	int choice[MAX_GROUPS] = { 0 };
@@ -560,7 +564,7 @@ static bool moments_init(const struct em_sweepset *ss, const struct em_work *w, 
 		double s0 = 0, s1 = 0, s2 = 0, mx = 0;
 		for (size_t i = ss->group_start[g]; i < ss->group_start[g + 1]; i++) {
 			size_t k = ss->order[i];
-			double y = w->w[k] > 0 && w->ysum[k] > 0 ? w->ysum[k] : 0, t = ss->sweep[k].offset_px;
+			double y = wt[k] > 0 && yv[k] > 0 ? yv[k] : 0, t = ss->sweep[k].offset_px;
 			s0 += y, s1 += y * t, s2 += y * t * t, mx = fmax(mx, y);
 		}
 		gp[g].n = 0;
@@ -575,6 +579,12 @@ static bool moments_init(const struct em_sweepset *ss, const struct em_work *w, 
 	}
 	double inc;
 	return lobe_from_peaks(ss, gp, choice, x, &inc);
+}
+
+/* One lobe from the mean and variance of each group's whole response. */
+static bool moments_init(const struct em_sweepset *ss, const struct em_work *w, double *x)
+{
+	return moments_lobe(ss, w->ysum, w->w, x);
 }
 
 /* Best-agreeing peak choice (lobe A) and its complement (lobe B, if different). */
@@ -861,6 +871,7 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 	double peak = 0, yy = 0;
 	struct gpeaks gp[MAX_GROUPS];
 	double x1[EMS_LOBE_PARAMS], xb[EMS_LOBE_PARAMS], x2[2 * EMS_LOBE_PARAMS];
+	double x0[EMS_LOBE_PARAMS]; /* the closed-form peak lobe, before refinement */
 
 	memset(out, 0, sizeof(*out));
 	if (!w || w->n < n)
@@ -900,6 +911,9 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 	for (size_t g = 0; g < ss->n_groups; g++)
 		group_peaks(ss, g, w->ysum, w->w, noise, w->tmp, w->tmp + n, &gp[g]);
 	int ninit = init_lobes(ss, gp, x1, xb);
+	bool have_x0 = ninit > 0;
+	if (have_x0)
+		memcpy(x0, x1, sizeof(x0));
 	double rss1 = INFINITY;
 	if (ninit)
 		rss1 = o->max_iter > 0 ? refine(ss, o, w, x1, 1, noise) : 0;
@@ -947,9 +961,19 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 	    rss1 > ((double)valid - p1 + (p2 - p1) * ln_n) * s2_far && valid > (size_t)p2 + 2) {
 		w->n_try2++;
 		double best = INFINITY, cand[2 * EMS_LOBE_PARAMS];
-		static const int order[3] = { 1, 0, 2 };
-		for (int si = 0; si < 3; si++) {
+		static const int order[5] = { 1, 3, 4, 0, 2 };
+		/* a response one lobe explains badly (thin glass, rough surfaces at
+		 * low resolution: a sharp lobe beside a broad remainder) gets the
+		 * starts with a broad remainder and more steps (12 parameters from
+		 * rough starts); the others the three classic starts as they were */
+		bool hard = rss1 >= BROAD_REL * yy;
+		struct em_opts o2 = *o;
+		if (hard)
+			o2.max_iter = 3 * o->max_iter;
+		for (int si = 0; si < 5; si++) {
 			int start = order[si];
+			if (start >= 3 && !hard)
+				continue;
 			memcpy(cand, x1, sizeof(x1));
 			if (start == 0) {
 				if (ninit < 2)
@@ -971,6 +995,23 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 				double dummy[EMS_LOBE_PARAMS];
 				if (!init_lobes(ss, rp, cand + EMS_LOBE_PARAMS, dummy))
 					continue;
+			} else if (start == 3 || start == 4) {
+				/* a sharp lobe (the refined one, or the peak lobe before
+				 * refinement smeared it) and the moments of what it leaves:
+				 * a broad remainder beside it (thin glass at low resolution) */
+				if (start == 4) {
+					if (!have_x0)
+						continue;
+					memcpy(cand, x0, sizeof(x0));
+				}
+				struct ems_problem full = { n, ss->sweep, w->ysum, w->w, ss->mon_w,
+							    ss->mon_h, false, 0 };
+				full.edge = near_edge(cand, 1, ss->mon_w, ss->mon_h);
+				ems_predict(&full, 1, cand, w->pred, NULL);
+				for (size_t k = 0; k < n; k++)
+					w->pred[k] = w->ysum[k] - w->pred[k];
+				if (!moments_lobe(ss, w->pred, w->w, cand + EMS_LOBE_PARAMS))
+					continue;
 			} else { /* split along the major axis */
 				struct em_lobe l;
 				em_lobe_from_params(x1, &l);
@@ -988,7 +1029,7 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
 				em_params_from_lobe(&la, 0.5 * x1[0], cand);
 				em_params_from_lobe(&lb, 0.5 * x1[0], cand + EMS_LOBE_PARAMS);
 			}
-			double rss2 = refine(ss, o, w, cand, 2, noise);
+			double rss2 = refine(ss, &o2, w, cand, 2, noise);
 			if (rss2 < best && lobe_ok(cand, ss->mon_w, ss->mon_h) &&
 			    lobe_ok(cand + EMS_LOBE_PARAMS, ss->mon_w, ss->mon_h)) {
 				best = rss2;
@@ -1481,9 +1522,31 @@ static void global_direct(struct vt_image *res, const struct vt_image *alpha,
 	}
 }
 
+/* Whether sweep image im was shown on `monitor` ("all" counts as the back monitor, as before). */
+static bool on_monitor(const struct cs_image *im, int monitor)
+{
+	return monitor == RIG_BOTTOM ? im->monitor == RIG_BOTTOM : im->monitor != RIG_BOTTOM;
+}
+
+size_t em_count_sweeps(const struct capture_set *cs, int monitor)
+{
+	size_t n = 0;
+
+	for (size_t i = 0; i < cs->n_images; i++)
+		n += cs->image[i].kind == CS_SWEEP && on_monitor(&cs->image[i], monitor);
+	return n;
+}
+
 int em_run(const struct capture_set *cs, const struct vt_image *alpha, const struct em_opts *o,
 	   struct vt_image *result, struct vt_image *block_used, struct em_stats *stats,
 	   struct vt_err *err)
+{
+	return em_run_monitor(cs, RIG_BACK, alpha, o, result, block_used, stats, err);
+}
+
+int em_run_monitor(const struct capture_set *cs, int monitor, const struct vt_image *alpha,
+		   const struct em_opts *o, struct vt_image *result, struct vt_image *block_used,
+		   struct em_stats *stats, struct vt_err *err)
 {
 	struct em_opts def;
 	struct em_sweepset all = { 0 }, ss = { 0 };
@@ -1504,6 +1567,15 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 		o = &def;
 	}
 	size_t W = cs->width, H = cs->height;
+	if (monitor != RIG_BACK && monitor != RIG_BOTTOM)
+		return vt_errf(err, -VT_ERANGE, "envmatte: monitor %d is not back (0) or bottom (1)",
+			       monitor);
+	if (monitor == RIG_BOTTOM && (cs->n_monitors <= RIG_BOTTOM ||
+				      !cs->monitor[RIG_BOTTOM].width_px ||
+				      !cs->monitor[RIG_BOTTOM].height_px))
+		return vt_errf(err, -VT_EFORMAT,
+			       "envmatte: %s/captures.json has bottom-monitor sweeps but no bottom "
+			       "monitor size", cs->dir);
 	if (alpha && (alpha->width != W || alpha->height != H))
 		return vt_errf(err, -VT_EFORMAT, "envmatte: alpha is %zux%zu, the capture set %zux%zu",
 			       alpha->width, alpha->height, W, H);
@@ -1518,7 +1590,7 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 	size_t n = 0;
 	for (size_t i = 0; i < nsel; i++) {
 		const struct cs_image *im = &cs->image[idx[i]];
-		if (im->monitor == RIG_BOTTOM)
+		if (!on_monitor(im, monitor))
 			continue;
 		sw[n].du = im->pat.dir[0];
 		sw[n].dv = im->pat.dir[1];
@@ -1527,7 +1599,12 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 		sw[n].gain = (im->pat.c1[0] + im->pat.c1[1] + im->pat.c1[2]) / 3;
 		img_idx[n++] = idx[i];
 	}
-	double mw = (double)cs->monitor[RIG_BACK].width_px, mh = (double)cs->monitor[RIG_BACK].height_px;
+	double mw = (double)cs->monitor[monitor].width_px, mh = (double)cs->monitor[monitor].height_px;
+	if (!n) {
+		rc = vt_errf(err, -VT_EMISSING, "envmatte: %s/captures.json has no sweep on the %s monitor",
+			     cs->dir, monitor == RIG_BACK ? "back" : "bottom");
+		goto out;
+	}
 	if ((rc = em_sweepset_init(&all, sw, n, mw, mh, err)))
 		goto out;
 	/* speed/error settings: every sweep_step-th sweep of the chosen direction groups */

@@ -1,7 +1,8 @@
 /*
  * envmatte — the environment-matte stage (paper §3 eq. 3, §5.3; Chuang et al.
  * 2000): per object pixel 0, 1 or 2 oriented elliptical Gaussians on the back
- * monitor, with RGB amplitudes, from stripe sweeps in any set of directions.
+ * monitor, with RGB amplitudes, from stripe sweeps in any set of directions;
+ * the same, apart, for the sweeps shown on the bottom monitor (em_run_monitor).
  *
  * Per pixel:
  *  1. Closed-form start. Sweeps are grouped by (direction, sigma); in each group
@@ -17,8 +18,11 @@
  *     geometry and a grey amplitude on the channel sum, over the active sweeps
  *     (those the start lobe or the data reach; the others are 0 to 1e-20).
  *  3. A second lobe is tried when one lobe leaves more than `try2_rel` (1e-4)
- *     of the signal energy unexplained, from three starts (the other peaks, the
- *     residual's peaks, the first lobe split along its major axis), and only if
+ *     of the signal energy unexplained, from five starts (the other peaks, the
+ *     residual's peaks, the refined or the closed-form first lobe with the
+ *     moments lobe of what it leaves, the first lobe split along its major
+ *     axis; the two with the moments lobe, and 3 x max_iter, only where one
+ *     lobe leaves more than 1e-3 of the energy unexplained), and only if
  *     RSS1 exceeds what noise explains ((n - 6 + 6 ln n) s_far^2, s_far from
  *     the median |y| of the sweeps the lobe does not reach, at least the floor
  *     noise_abs^2 + noise_rel^2 mean(y^2), plus (2e-3)^2 mean(y^2) for lobes cut by
@@ -196,6 +200,25 @@ struct em_stats {
 int em_run(const struct capture_set *cs, const struct vt_image *alpha, const struct em_opts *o,
 	   struct vt_image *result, struct vt_image *block_used, struct em_stats *stats,
 	   struct vt_err *err);
+
+/*
+ * em_run over the sweeps shown on one monitor: RIG_BACK (sweeps with
+ * "monitor" "back" or "all"; em_run is this with RIG_BACK) or RIG_BOTTOM
+ * (the bottom monitor, daemon/plan.h "monitors"), with lobe centres, bounds
+ * and D in that monitor's pixels; the same black frame (both monitors off)
+ * and the same object pixels. The two monitors are fitted apart, each
+ * against the other monitor black, so a pixel's transport is the sum of its
+ * back and its bottom lobes (the fit folder's envmatte.exr and
+ * envmatte-bottom.exr, workers/fitio.h). No sweep on the monitor:
+ * -VT_EMISSING; a set with bottom sweeps but no bottom monitor size:
+ * -VT_EFORMAT.
+ */
+int em_run_monitor(const struct capture_set *cs, int monitor, const struct vt_image *alpha,
+		   const struct em_opts *o, struct vt_image *result, struct vt_image *block_used,
+		   struct em_stats *stats, struct vt_err *err);
+
+/* Sweep images of the capture set shown on monitor (RIG_BACK counts "all" too). */
+size_t em_count_sweeps(const struct capture_set *cs, int monitor);
 
 /* Pack/unpack one pixel of an EM_CHANNELS result. */
 void em_pack(const struct em_fit *f, float *px);

@@ -39,6 +39,13 @@ int fitio_write_envmatte(const char *dir, const struct vt_image *em,
 			 const struct vt_image *block_used, const struct fitio_em_meta *meta,
 			 struct vt_err *err)
 {
+	return fitio_write_envmatte_as(dir, "envmatte", em, block_used, meta, err);
+}
+
+int fitio_write_envmatte_as(const char *dir, const char *name, const struct vt_image *em,
+			    const struct vt_image *block_used, const struct fitio_em_meta *meta,
+			    struct vt_err *err)
+{
 	const char *names[EM_CHANNELS + 1];
 	struct vt_image out = { 0 };
 	char path[PATH_MAX];
@@ -59,7 +66,7 @@ int fitio_write_envmatte(const char *dir, const struct vt_image *em,
 				memcpy(o, img_px(em, x, y), EM_CHANNELS * sizeof(float));
 			o[EM_CHANNELS] = b;
 		}
-	snprintf(path, sizeof(path), "%s/envmatte.exr", dir);
+	snprintf(path, sizeof(path), "%s/%s.exr", dir, name);
 	rc = exrio_write(path, &out, names, &tiled, err);
 	img_free(&out);
 	if (rc || !meta)
@@ -80,8 +87,8 @@ int fitio_write_envmatte(const char *dir, const struct vt_image *em,
 	char *text = j ? json_dumps(j, JSON_INDENT(1)) : NULL;
 	json_decref(j);
 	if (!text)
-		return vt_errf(err, -ENOMEM, "envmatte.json: cannot format");
-	snprintf(path, sizeof(path), "%s/envmatte.json", dir);
+		return vt_errf(err, -ENOMEM, "%s.json: cannot format", name);
+	snprintf(path, sizeof(path), "%s/%s.json", dir, name);
 	rc = af_write(path, text, strlen(text), err);
 	free(text);
 	return rc;
@@ -90,16 +97,22 @@ int fitio_write_envmatte(const char *dir, const struct vt_image *em,
 int fitio_read_envmatte(const char *dir, struct vt_image *em, struct fitio_em_meta *meta,
 			struct vt_err *err)
 {
+	return fitio_read_envmatte_as(dir, "envmatte", em, meta, err);
+}
+
+int fitio_read_envmatte_as(const char *dir, const char *name, struct vt_image *em,
+			   struct fitio_em_meta *meta, struct vt_err *err)
+{
 	char path[PATH_MAX];
 	json_t *doc = NULL, *mon = NULL;
 	int rc;
 
 	if (meta)
 		memset(meta, 0, sizeof(*meta));
-	snprintf(path, sizeof(path), "%s/envmatte.exr", dir);
+	snprintf(path, sizeof(path), "%s/%s.exr", dir, name);
 	if ((rc = exrio_read(path, em_channel_names, EM_CHANNELS, em, err)))
 		return rc;
-	snprintf(path, sizeof(path), "%s/envmatte.json", dir);
+	snprintf(path, sizeof(path), "%s/%s.json", dir, name);
 	if (!meta || access(path, R_OK))
 		return 0;
 	if ((rc = vtj_load(path, &doc, err)))

@@ -6,6 +6,11 @@
  *                 8x8 blocks that hold object pixels, the block index; the
  *                 other blocks are all zero and compress to a few bytes)
  *   envmatte.json the monitor size, the sweeps and options used, the counts
+ *   envmatte-bottom.exr, envmatte-bottom.json  the same for the sweeps shown
+ *                 on the bottom monitor (workers/envmatte.h em_run_monitor;
+ *                 lobe centres in bottom-monitor pixels, as that monitor
+ *                 stood at the viewpoint's turntable angle), present when the
+ *                 capture set has such sweeps (daemon/plan.h "monitors")
  *   pca.bin       workers/pca.h, format in workers/pca-format.md
  * EXR files are tiled (64 x 64), float, ZIP, written atomically, and open in
  * exrheader / OpenImageIO. Readers check the channels and sizes they need and
@@ -26,7 +31,7 @@ int fitio_write_alpha(const char *dir, const struct alpha_result *res, struct vt
 int fitio_read_alpha(const char *path, struct vt_image *alpha, struct vt_err *err);
 
 struct fitio_em_meta {
-	size_t mon_w, mon_h;            /* back monitor, px */
+	size_t mon_w, mon_h;            /* the fitted monitor, px */
 	struct em_opts opts;
 	struct em_stats stats;
 	double seconds;
@@ -38,5 +43,11 @@ int fitio_write_envmatte(const char *dir, const struct vt_image *em,
 /* envmatte.exr as W x H x EM_CHANNELS; meta from envmatte.json if present (else zeros). */
 int fitio_read_envmatte(const char *dir, struct vt_image *em, struct fitio_em_meta *meta,
 			struct vt_err *err);
+/* The same under another file stem: name "envmatte-bottom" is the bottom monitor's matte. */
+int fitio_write_envmatte_as(const char *dir, const char *name, const struct vt_image *em,
+			    const struct vt_image *block_used, const struct fitio_em_meta *meta,
+			    struct vt_err *err);
+int fitio_read_envmatte_as(const char *dir, const char *name, struct vt_image *em,
+			   struct fitio_em_meta *meta, struct vt_err *err);
 
 #endif

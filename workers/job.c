@@ -14,6 +14,7 @@
 
 #include "lib/atomic_file.h"
 #include "lib/capture_set.h"
+#include "lib/rig.h"
 #include "proto/jobmsg.h"
 #include "workers/alpha.h"
 #include "workers/envmatte.h"
@@ -92,44 +93,69 @@ static int load_alpha(const char *file, const char *output, struct vt_image *alp
 	return rc;
 }
 
-static int stage_envmatte(const char *input, const char *output, const struct job_opts *o,
-			  char *summary, size_t summary_size, struct vt_err *err)
+/* One monitor's matte: em_run_monitor into OUT/<name>.exr/.json; its summary appended. */
+static int envmatte_monitor(const struct capture_set *cs, int monitor, const char *name,
+			    const struct vt_image *alpha, const struct job_opts *o,
+			    const char *output, char *summary, size_t summary_size,
+			    struct vt_err *err)
 {
-	struct capture_set cs;
-	struct vt_image alpha = {0}, em = {0}, blocks = {0};
+	struct vt_image em = {0}, blocks = {0};
 	struct fitio_em_meta meta;
-	bool have;
 	int rc;
 
 	memset(&meta, 0, sizeof(meta));
 	meta.opts = o->em;
 	if (o->threads > 0)
 		meta.opts.threads = o->threads;
+	double t0 = now_s();
+	if ((rc = em_run_monitor(cs, monitor, alpha, &meta.opts, &em, &blocks, &meta.stats, err)))
+		return rc;
+	meta.seconds = now_s() - t0;
+	meta.mon_w = cs->monitor[monitor].width_px;
+	meta.mon_h = cs->monitor[monitor].height_px;
+	if (!(rc = fitio_write_envmatte_as(output, name, &em, &blocks, &meta, err)) && summary) {
+		const struct em_stats *st = &meta.stats;
+		size_t used = strnlen(summary, summary_size);
+		put_summary(summary + used, summary_size - used,
+			    "%s%s: %zu object pixels (0/1/2 lobes: %zu/%zu/%zu, %zu saturated), "
+			    "%zu background, %zu blocks, %zu sweeps, %.3f s (read %.3f, fit %.3f), "
+			    "%.0f object px/s",
+			    used ? "; " : "", name, st->n_object, st->lobes[0], st->lobes[1],
+			    st->lobes[2], st->n_saturated, st->n_background, st->n_blocks,
+			    st->n_sweeps, meta.seconds, st->seconds_read, st->seconds_fit,
+			    st->n_object / (meta.seconds > 0 ? meta.seconds : 1e-9));
+	}
+	img_free(&em);
+	img_free(&blocks);
+	return rc;
+}
+
+/*
+ * The back monitor's matte (envmatte.exr), and the bottom monitor's
+ * (envmatte-bottom.exr) when the set has bottom-monitor sweeps (job.h).
+ */
+static int stage_envmatte(const char *input, const char *output, const struct job_opts *o,
+			  char *summary, size_t summary_size, struct vt_err *err)
+{
+	struct capture_set cs;
+	struct vt_image alpha = {0};
+	bool have;
+	int rc;
+
+	if (summary && summary_size)
+		summary[0] = 0;
 	if ((rc = load_alpha(o->alpha_file, output, &alpha, &have, err)))
 		return rc;
 	if ((rc = cs_load(input, &cs, err)))
 		goto out_free_alpha;
-	double t0 = now_s();
-	if ((rc = em_run(&cs, have ? &alpha : NULL, &meta.opts, &em, &blocks, &meta.stats, err)))
-		goto out_free_set;
-	meta.seconds = now_s() - t0;
-	meta.mon_w = cs.monitor[0].width_px;
-	meta.mon_h = cs.monitor[0].height_px;
-	if (!(rc = fitio_write_envmatte(output, &em, &blocks, &meta, err))) {
-		const struct em_stats *st = &meta.stats;
-		put_summary(summary, summary_size,
-			    "envmatte: %zu object pixels (0/1/2 lobes: %zu/%zu/%zu, %zu saturated), "
-			    "%zu background, %zu blocks, %zu sweeps, %.3f s (read %.3f, fit %.3f), "
-			    "%.0f object px/s",
-			    st->n_object, st->lobes[0], st->lobes[1], st->lobes[2], st->n_saturated,
-			    st->n_background, st->n_blocks, st->n_sweeps, meta.seconds,
-			    st->seconds_read, st->seconds_fit,
-			    st->n_object / (meta.seconds > 0 ? meta.seconds : 1e-9));
-	}
-out_free_set:
+	size_t n_bottom = em_count_sweeps(&cs, RIG_BOTTOM);
+	if (em_count_sweeps(&cs, RIG_BACK) || !n_bottom)
+		rc = envmatte_monitor(&cs, RIG_BACK, "envmatte", have ? &alpha : NULL, o, output,
+				      summary, summary_size, err);
+	if (!rc && n_bottom)
+		rc = envmatte_monitor(&cs, RIG_BOTTOM, "envmatte-bottom", have ? &alpha : NULL, o,
+				      output, summary, summary_size, err);
 	cs_free(&cs);
-	img_free(&em);
-	img_free(&blocks);
 out_free_alpha:
 	img_free(&alpha);
 	return rc;

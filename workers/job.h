@@ -14,7 +14,9 @@
  * its stages through job_run_opts() too:
  *   alpha      alpha.exr, fg.exr
  *   envmatte   envmatte.exr, envmatte.json (object pixels from OUT/alpha.exr
- *              when present, else every pixel with a response)
+ *              when present, else every pixel with a response); and when
+ *              the set has bottom-monitor sweeps, envmatte-bottom.exr/.json
+ *              from them (a set with only those writes only that)
  *   pca        pca.bin (blocks from OUT/alpha.exr's silhouette when present)
  * and, only when VT_POOL_TEST_STAGES=1 is in the worker's environment, the
  * test stage "crash-test", whose input names what it does: "segv", "abort",

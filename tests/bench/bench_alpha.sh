@@ -8,9 +8,16 @@
 #   BUILD=build sh tests/bench/bench_alpha.sh [--quick] [SCENE...]
 # --quick (or BENCH_QUICK=1): 160x120 only. Capture sets and truth are cached
 # in $BENCH_ALPHA_CACHE (default $BUILD/bench/alpha-cache); delete to regenerate.
+# BENCH_ALPHA_SIMOPTS: extra scansim options for the capture sets (e.g.
+# "--spp 64 --spp-edge 64"; use a cache of its own). BENCH_ALPHA_PLAN: a plan
+# file instead of the demo plan's backdrops (a cache of its own, too).
+# BENCH_ALPHA_CAMERA / BENCH_ALPHA_TT: another viewpoint (default camera 0 at
+# 0 degrees; a cache of its own) for held-out checks.
 set -u
 BUILD=${BUILD:-build}
 B=$BUILD/bin
+cam=${BENCH_ALPHA_CAMERA:-0}
+tt=${BENCH_ALPHA_TT:-0}
 H=$BUILD/bench/bench_fit
 CACHE=${BENCH_ALPHA_CACHE:-$BUILD/bench/alpha-cache}
 sizes="160x120 640x480"
@@ -43,8 +50,10 @@ cat >"$plan" <<'EOF'
    {"wavelength_px": 97, "direction": [0, 1], "phase": 2.0944, "colors": [[0, 0, 0], [1, 1, 1]]}]},
  "keep": {"raw_exposures": false}, "output": {"tile_px": 64}}
 EOF
+[ -n "${BENCH_ALPHA_PLAN:-}" ] && { cp "$BENCH_ALPHA_PLAN" "$plan" || exit 1; }
+sed -i "s/\"cameras\": \[0\]/\"cameras\": [$cam]/" "$plan"
 
-echo "Alpha vs scansim truth: camera 0, demo-plan backdrops, $(nproc) cores"
+echo "Alpha vs scansim truth: camera $cam at $tt deg, backdrops of $(basename "${BENCH_ALPHA_PLAN:-the demo plan}"), $(nproc) cores"
 echo
 echo "| scene | size | capture | object px | filled | IoU | RMS alpha | s |"
 echo "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: |"
@@ -52,7 +61,7 @@ worst=1
 for size in $sizes; do
     for sc in $scenes; do
         d=$CACHE/$size/$sc
-        common="--scene $sc --camera 0 --turntable-deg 0 --size $size --cache $CACHE/transport"
+        common="--scene $sc --camera $cam --turntable-deg $tt --size $size --cache $CACHE/transport"
         if [ ! -f "$d/truth/alpha.exr" ]; then
             mkdir -p "$d"
             "$B/scansim" truth $common --out "$d/truth" >"$d/log" 2>&1 &&
@@ -63,7 +72,7 @@ for size in $sizes; do
             cs=$d/cs-$cap
             if [ ! -f "$cs/captures.json" ]; then
                 flag=""; [ $cap = noiseless ] && flag=--noiseless
-                "$B/scansim" capture-set $common --plan "$plan" --out "$cs" $flag \
+                "$B/scansim" capture-set $common ${BENCH_ALPHA_SIMOPTS:-} --plan "$plan" --out "$cs" $flag \
                     >>"$d/log" 2>&1 || { echo "bench_alpha: capture-set $sc $size failed"; continue; }
             fi
             s0=$(date +%s.%N)

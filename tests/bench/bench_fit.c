@@ -10,6 +10,11 @@
  *   bench_fit psnr RESULT.exr TRUTH.exr MASK.exr [CH]   PSNR (DESIGN §9) over
  *       MASK channel CH (default "S") > 0.5
  *   bench_fit lobes FIT_DIR   envmatte lobes outside em_lobe_valid's bounds
+ *   bench_fit oracle FIT_DIR TRANSPORT.bin OUT_DIR   the one-Gaussian matte a
+ *       fit could at best measure from sweeps: each object pixel's lobe from
+ *       the moments of its true back-monitor transport (amplitude the RGB sum,
+ *       centre and covariance of the grey weights less the pixel box), the
+ *       other channels (F, D) and alpha.exr copied from FIT_DIR
  * Output: one "key value" per line. Without arguments (as run-bench.sh runs
  * every bench_* binary) it only says so: the tables come from bench_fit.sh.
  */
@@ -21,6 +26,7 @@
 
 #include "lib/exrio.h"
 #include "lib/rng.h"
+#include "tests/sim/transport.h"
 #include "workers/alpha.h"
 #include "workers/composite.h"
 #include "workers/envmatte.h"
@@ -194,6 +200,84 @@ static int lobes(const char *dir)
 	return 0;
 }
 
+/*
+ * envmatte: the moments lobe of the true transport per object pixel (see the
+ * file comment); what sweeps of any width measure of a lobe is at most its
+ * centre and covariance, so this separates the fit's error from the model's.
+ */
+static int oracle(const char *fitdir, const char *tpath, const char *outdir)
+{
+	struct vt_image em = { 0 }, alpha = { 0 }, used = { 0 };
+	struct fitio_em_meta meta;
+	struct transport tr;
+	struct vt_err err = { "" };
+	char path[4096], cmd[8400];
+	int rc;
+	if ((rc = fitio_read_envmatte(fitdir, &em, &meta, &err)))
+		return fail(fitdir, rc, &err);
+	snprintf(path, sizeof(path), "%s/alpha.exr", fitdir);
+	if ((rc = fitio_read_alpha(path, &alpha, &err)))
+		return fail(path, rc, &err);
+	if ((rc = tr_load(tpath, &tr, &err)))
+		return fail(tpath, rc, &err);
+	size_t W = em.width, H = em.height, mw = tr.mon_w[RIG_BACK];
+	if (tr.width != W || tr.height != H || alpha.width != W || alpha.height != H)
+		return fail("oracle: sizes differ", -VT_EFORMAT, NULL);
+	if ((rc = img_alloc(&used, (W + 7) / 8, (H + 7) / 8, 1, &err)))
+		return fail("oracle", rc, &err);
+	double smax = EM_SIGMA_MAX_FRAC * fmax(tr.mon_w[RIG_BACK], tr.mon_h[RIG_BACK]);
+	for (size_t p = 0; p < W * H; p++) {
+		if (!(alpha.data[2 * p + 1] > 0.5f))
+			continue;
+		used.data[(p / W / 8) * used.width + (p % W) / 8] = 1;
+		double a[3] = { 0 }, s0 = 0, su = 0, sv = 0, suu = 0, svv = 0, suv = 0;
+		for (uint64_t k = tr.offset[p]; k < tr.offset[p + 1]; k++) {
+			const struct tr_sample *t = &tr.sample[k];
+			if ((t->target >> TR_KIND_SHIFT) != TR_BACK)
+				continue;
+			double u = (double)((t->target & TR_TEXEL_MASK) % mw) + 0.5;
+			double v = (double)((t->target & TR_TEXEL_MASK) / mw) + 0.5;
+			double g = (double)t->w[0] + t->w[1] + t->w[2];
+			for (int c = 0; c < 3; c++)
+				a[c] += t->w[c];
+			s0 += g, su += g * u, sv += g * v, suu += g * u * u, svv += g * v * v;
+			suv += g * u * v;
+		}
+		float *px = img_px(&em, p % W, p / W);
+		float keep[7];
+		memcpy(keep, px + 16, sizeof(keep));
+		struct em_fit f = { 0 };
+		if (s0 > 0) {
+			double mu = su / s0, mv = sv / s0;
+			double cuu = fmax(suu / s0 - mu * mu - EMS_BOX_VAR, 0);
+			double cvv = fmax(svv / s0 - mv * mv - EMS_BOX_VAR, 0), cuv = suv / s0 - mu * mv;
+			double tr2 = 0.5 * (cuu + cvv), df = 0.5 * (cuu - cvv);
+			double rad = sqrt(df * df + cuv * cuv);
+			struct em_lobe *l = &f.lobe[0];
+			memcpy(l->a, a, sizeof(a));
+			l->u = mu, l->v = mv;
+			l->sigma_major = fmin(sqrt(fmax(tr2 + rad, 0)), smax);
+			l->sigma_minor = sqrt(fmax(tr2 - rad, 0));
+			l->sigma_major = fmax(l->sigma_major, EM_SIGMA_MIN * 1.01);
+			l->sigma_minor = fmin(fmax(l->sigma_minor, EM_SIGMA_MIN * 1.01), l->sigma_major);
+			l->theta = 0.5 * atan2(2 * cuv, cuu - cvv);
+			f.count = 1;
+		}
+		em_pack(&f, px);
+		memcpy(px + 16, keep, sizeof(keep));
+		px[17] = (float)f.count;
+	}
+	if ((rc = fitio_write_envmatte(outdir, &em, &used, &meta, &err)))
+		return fail(outdir, rc, &err);
+	snprintf(cmd, sizeof(cmd), "cp '%s/alpha.exr' '%s/'", fitdir, outdir);
+	rc = system(cmd);
+	tr_free(&tr);
+	img_free(&em);
+	img_free(&alpha);
+	img_free(&used);
+	return rc ? 1 : 0;
+}
+
 int main(int argc, char **argv)
 {
 	if (argc >= 5 && !strcmp(argv[1], "backdrops"))
@@ -204,6 +288,8 @@ int main(int argc, char **argv)
 		return psnr(argc, argv);
 	if (argc == 3 && !strcmp(argv[1], "lobes")) /* envmatte: lobes outside the bounds */
 		return lobes(argv[2]);
+	if (argc == 5 && !strcmp(argv[1], "oracle"))
+		return oracle(argv[2], argv[3], argv[4]);
 	if (argc >= 3 && !strcmp(argv[1], "finite")) { /* every channel of every file finite */
 		for (int i = 2; i < argc; i++) {
 			struct vt_image im;

@@ -2,23 +2,36 @@
 # Fitting stages against scansim truth (issue 5, DESIGN §9): per stage and scene
 # the work size, seconds per viewpoint (median of RUNS), throughput and error;
 # then the envmatte speed-error trade-off. Run from the repo root:
-#   BUILD=build sh tests/bench/bench_fit.sh [--quick] [SCENE...]
+#   BUILD=build sh tests/bench/bench_fit.sh [--quick] [--runs=N] [--size WxH]
+#       [--plan FILE] [--spp N] [--truth-check N] [SCENE...]
+# Defaults: 640x480 (the rig's camera), etc/plans/paper.json envmatte sweeps
+# (100 h + 75 v + 125 diagonal, sigma 6 px); --size resamples camera 0 (the
+# demo resolution: --size 160x120 --plan etc/plans/demo.json); camera 0,
+# turntable 0, noiseless radiance.
 # Capture sets, truth and truth composites are cached in $BENCH_FIT_CACHE
-# (default $BUILD/bench/fit-cache); delete it to regenerate. Plan: etc/plans/paper.json
-# envmatte sweeps (100 h + 75 v + 125 diagonal, sigma 6 px), camera 0, turntable 0,
-# noiseless radiance. Held-out backdrops: three CC0 light probes cropped to the
-# monitor (make probes) and a high-frequency texture (random level per 4x4
-# check); the mean and min are over those; "noise" (a random level per pixel)
-# is reported apart. PSNR over the fitted silhouette (alpha.exr S), all
-# channels (DESIGN §9).
-# frosted is simulated at 256 samples per pixel (captures and truth alike):
-# at the default 16 the truth transport of rough glass is itself ~21 dB from
-# the 256-spp one, which no fit can be measured against.
+# (default $BUILD/bench/fit-cache), one folder per size, plan and sampling;
+# delete it to regenerate. Held-out backdrops: three CC0 light probes cropped to
+# the monitor (make probes), a smooth field and a high-frequency texture (random
+# level per 4x4 check); the mean and min are over those; "noise" (a random
+# level per pixel) is reported apart. PSNR over the fitted silhouette
+# (alpha.exr S), all channels (DESIGN §9).
+# Sampling (--spp, captures and truth alike): by default 16 rays per pixel at
+# 640x480 and the same rays per unit of image area at smaller sizes
+# (16 x 640 x 480 / (W x H): 256 at 160x120), frosted 16 times that (at
+# least 256). A truth must be converged, or it is the limit, not the fit: at
+# 640x480 the 16-spp truth of rough glass is ~21 dB from the 256-spp one; at
+# 160x120 a pixel's footprint on the monitor spans many 4x4 checks: the 16-spp
+# truths are 25-48 dB from the 1024-spp ones (glass-sphere texture 26.7, beer
+# city 28.4, mug apartment 25.5), the 256-spp ones 36-63 dB, except frosted:
+# 256 spp 27.8-35.4 dB from 4096, 1024 spp 33.2-40.7. --truth-check N prints
+# that table (truth at the bench's spp against truth at N spp, per scene and
+# backdrop) and stops.
 # Envmatte timings: wall and CPU seconds (user + sys) of the same runs,
 # medians; "CPU px/s" is object pixels per CPU second (2 cores at most double it).
-# Unless --quick (or BENCH_QUICK=1): the 1-megapixel view, glass-sphere at
-# 1152x864 with the camera zoomed (fx 5420) to ~31 % coverage, 300 sweeps,
-# against the 15 s target; its capture set is cached too (~4 min to make).
+# Unless --quick (or BENCH_QUICK=1), at the default size and plan only: the
+# 1-megapixel view, glass-sphere at 1152x864 with the camera zoomed (fx 5420)
+# to ~31 % coverage, 300 sweeps, against the 15 s target; its capture set is
+# cached too (~4 min to make).
 set -u
 BUILD=${BUILD:-build}
 B=$BUILD/bin
@@ -27,14 +40,40 @@ CACHE=${BENCH_FIT_CACHE:-$BUILD/bench/fit-cache}
 RUNS=3
 quick=0
 scenes=""
+SIZE=640x480
+PLAN=etc/plans/paper.json
+SPP=""
+TCHECK=""
 [ "${BENCH_QUICK:-0}" = 1 ] && quick=1 && RUNS=1
-for a in "$@"; do
-    case $a in
+usage() { echo "usage: bench_fit.sh [--quick] [--runs=N] [--size WxH] [--plan FILE] [--spp N] [--truth-check N] [SCENE...]"; exit 2; }
+while [ $# -gt 0 ]; do
+    case $1 in
     --quick) quick=1; RUNS=1 ;;
-    --runs=*) RUNS=${a#--runs=} ;;
-    *) scenes="$scenes $a" ;;
+    --runs=*) RUNS=${1#--runs=} ;;
+    --size|--plan|--spp|--truth-check)
+        [ $# -ge 2 ] || usage
+        case $1 in
+        --size) SIZE=$2 ;; --plan) PLAN=$2 ;; --spp) SPP=$2 ;; --truth-check) TCHECK=$2 ;;
+        esac
+        shift ;;
+    --size=*) SIZE=${1#--size=} ;;
+    --plan=*) PLAN=${1#--plan=} ;;
+    --spp=*) SPP=${1#--spp=} ;;
+    --truth-check=*) TCHECK=${1#--truth-check=} ;;
+    -*) usage ;;
+    *) scenes="$scenes $1" ;;
     esac
+    shift
 done
+SW=${SIZE%x*}; SH=${SIZE#*x}
+case "$SW$SH" in *[!0-9]*|"") echo "bench_fit: --size $SIZE: expected WxH"; exit 2 ;; esac
+case "${SPP:-1}${TCHECK:-1}" in *[!0-9]*) echo "bench_fit: --spp/--truth-check: expected a number"; exit 2 ;; esac
+[ -f "$PLAN" ] || { echo "bench_fit: plan $PLAN not found"; exit 2; }
+# the default sampling: 16 rays per 640x480 pixel's worth of image area
+[ -n "$SPP" ] || SPP=$(awk -v w="$SW" -v h="$SH" 'BEGIN {s = int(16 * 640 * 480 / (w * h) + 0.5); print s < 16 ? 16 : s}')
+default_run=0
+[ "$SIZE" = 640x480 ] && [ "$PLAN" = etc/plans/paper.json ] && [ "$SPP" = 16 ] && default_run=1
+PLAN_NAME=$(basename "$PLAN" .json)
 if [ -z "$scenes" ]; then
     if [ $quick = 1 ]; then scenes="glass-sphere mirror-ball"
     else scenes="glass-sphere mirror-ball beer wine-glass frosted mug"; fi
@@ -79,41 +118,89 @@ psnr_of() { # fitdir truthdir
         n=$(basename "$bd" .exr)
         "$B/scanfit" composite "$1" --backdrop "$bd" --out "$1/comp-$n.exr" >/dev/null || return 1
         "$H" psnr "$1/comp-$n.exr" "$2/comp-$n.exr" "$1/alpha.exr" | awk -v n="$n" '{print n, $2}'
-    done | awk '$1 == "noise" {z = $2; next}
+    done | tee "$1/psnr.txt" | awk '$1 == "noise" {z = $2; next}
                {s += $2; k++; if (min == "" || $2 < min) min = $2; if ($1 == "texture") t = $2}
                END {printf "%.1f %.1f %.1f %.1f\n", s / k, min, t, z}'
 }
 
-# the cache folder and sampling of a scene (frosted: 256 spp, see above)
-sdir() { if [ "$1" = frosted ]; then echo "$CACHE/frosted-hi"; else echo "$CACHE/$1"; fi; }
-sspp() { if [ "$1" = frosted ]; then echo "--spp 256 --spp-edge 256"; fi; }
+# the sampling of a scene (frosted 16 x, at least 256 spp, see above) and its
+# cache folder, named by size, plan file name and spp (the default run keeps
+# the folders of earlier versions of this script; a changed plan under the
+# same name needs its folder deleted)
+spp_of() { if [ "$1" = frosted ]; then echo $((16 * SPP < 256 ? 256 : 16 * SPP)); else echo "$SPP"; fi; }
+sdir() {
+    if [ $default_run = 1 ]; then
+        if [ "$1" = frosted ]; then echo "$CACHE/frosted-hi"; else echo "$CACHE/$1"; fi
+    else
+        echo "$CACHE/$SIZE-$PLAN_NAME-s$(spp_of "$1")/$1"
+    fi
+}
+sspp() { # scansim options: the size and the sampling (spp-edge as many: no finer edge)
+    [ "$SIZE" != 640x480 ] && printf -- "--size %s " "$SIZE"
+    p=$(spp_of "$1")
+    [ "$p" != 16 ] && printf -- "--spp %s --spp-edge %s" "$p" "$p"
+    echo
+}
 prep() { # scene -> cached capture set, truth, truth composites
     cs=$(sdir "$1")/cs; tr=$(sdir "$1")/truth; spp=$(sspp "$1")
+    mkdir -p "$(sdir "$1")"
     if [ ! -f "$cs/captures.json" ]; then
         "$B/scansim" capture-set --scene "$1" --camera 0 --turntable-deg 0 $spp \
-            --plan etc/plans/paper.json --out "$cs" --noiseless --cache "$CACHE/transport" \
-            >/dev/null 2>"$CACHE/$1.log" || { echo "bench_fit: capture-set $1 failed"; return 1; }
+            --plan "$PLAN" --out "$cs" --noiseless --cache "$CACHE/transport" \
+            >/dev/null 2>"$(sdir "$1").log" || { echo "bench_fit: capture-set $1 failed"; return 1; }
     fi
     if [ ! -f "$tr/alpha.exr" ]; then
-        "$B/scansim" truth --scene "$1" --camera 0 --turntable-deg 0 --plan etc/plans/paper.json \
-            $spp --out "$tr" --cache "$CACHE/transport" >/dev/null 2>>"$CACHE/$1.log" ||
+        "$B/scansim" truth --scene "$1" --camera 0 --turntable-deg 0 --plan "$PLAN" \
+            $spp --out "$tr" --cache "$CACHE/transport" >/dev/null 2>>"$(sdir "$1").log" ||
             { echo "bench_fit: truth $1 failed"; return 1; }
     fi
     for bd in $backdrops; do
         n=$(basename "$bd" .exr)
         [ -f "$tr/comp-$n.exr" ] && continue
         "$B/scansim" render --scene "$1" --camera 0 --turntable-deg 0 --pattern "image:$bd" $spp \
-            --out "$tr/comp-$n.exr" --cache "$CACHE/transport" >/dev/null 2>>"$CACHE/$1.log" ||
+            --out "$tr/comp-$n.exr" --cache "$CACHE/transport" >/dev/null 2>>"$(sdir "$1").log" ||
             { echo "bench_fit: truth composite $1 $n failed"; return 1; }
     done
 }
 
-echo "Fitting stages vs scansim truth: camera 0, 640x480, paper-plan sweeps (300), $RUNS run(s), $(nproc) cores"
+nsweeps=$(awk '/"sweeps"/ {on = 1} on && /"count"/ {sub(/.*"count": */, ""); s += $0 + 0} END {print s + 0}' "$PLAN")
+
+# --truth-check N: the truth at the bench's sampling against the truth at N spp
+if [ -n "$TCHECK" ]; then
+    echo "Truth vs truth: camera 0, $SIZE, $SPP spp (frosted $(spp_of frosted)) against $TCHECK spp, PSNR over the fitted silhouette (dB)"
+    echo "backdrops: $(for b in $backdrops; do basename "$b" .exr; done | tr '\n' ' ')"
+    echo
+    echo "| scene | spp | $(for b in $backdrops; do printf '%s | ' "$(basename "$b" .exr)"; done)"
+    echo "| --- | ---: |$(for b in $backdrops; do printf ' ---: |'; done)"
+    for sc in $scenes; do
+        prep "$sc" || continue
+        d=$(sdir "$sc"); tr=$d/truth; hi=$d/truth-s$TCHECK
+        mkdir -p "$hi" "$d/fit"
+        [ -f "$d/fit/alpha.exr" ] || "$B/scanfit" alpha "$d/cs" --out "$d/fit" >/dev/null || continue
+        hopt=""
+        [ "$SIZE" != 640x480 ] && hopt="--size $SIZE"
+        row=""
+        for bd in $backdrops; do
+            n=$(basename "$bd" .exr)
+            [ -f "$hi/comp-$n.exr" ] ||
+                "$B/scansim" render --scene "$sc" --camera 0 --turntable-deg 0 --pattern "image:$bd" \
+                    $hopt --spp "$TCHECK" --spp-edge "$TCHECK" --out "$hi/comp-$n.exr" \
+                    --cache "$CACHE/transport" >/dev/null 2>>"$(sdir "$sc").log" ||
+                { row="$row FAILED |"; continue; }
+            row="$row $("$H" psnr "$tr/comp-$n.exr" "$hi/comp-$n.exr" "$d/fit/alpha.exr" | awk '{print $2}') |"
+        done
+        echo "| $sc | $(spp_of "$sc") |$row"
+    done
+    exit 0
+fi
+
+echo "Fitting stages vs scansim truth: camera 0, $SIZE, $PLAN_NAME-plan sweeps ($nsweeps), $SPP spp (frosted $(spp_of frosted)), $RUNS run(s), $(nproc) cores"
 echo "backdrops: $(for b in $backdrops; do basename "$b" .exr; done | tr '\n' ' ')"
 echo
 echo "| scene | stage | object px | s/viewpoint | px/s | error |"
 echo "| --- | --- | ---: | ---: | ---: | --- |"
 tradeoff=""
+pertable=""
 for sc in $scenes; do
     prep "$sc" || continue
     cs=$(sdir "$sc")/cs; tr=$(sdir "$sc")/truth; fit=$(sdir "$sc")/fit
@@ -138,14 +225,26 @@ for sc in $scenes; do
     line=$("$B/scanfit" pca "$cs" --out "$fit")
     echo "| $sc | pca | $(echo "$line" | awk '{print $2 * 64}') | $t | $(echo "$line" | awk -v t="$t" '{printf "%.0f", $2 * 64 / t}') | $(echo "$line" | sed -n 's/.*mean k \([0-9.]*\), RMS \([^ ]*\) (bound \([^ ]*\) .*, \([0-9]*\) blocks over.*compression \([0-9.]*x\).*/mean k \1, RMS \2 vs bound \3, \4 blocks over, compression \5/p') |"
     if [ -z "$tradeoff" ]; then tradeoff=$sc; fi
+    pertable="$pertable| $sc | $(awk '{printf "%s | ", $2}' "$fit/psnr.txt")$(echo $ps | cut -d' ' -f1) |
+"
 done
+
+# the envmatte composites per backdrop (the table's mean is over all but noise)
+if [ -n "$pertable" ]; then
+    echo
+    echo "Envmatte composite PSNR per held-out backdrop ($SIZE, $PLAN_NAME plan, dB):"
+    echo
+    echo "| scene | $(for b in $backdrops; do printf '%s | ' "$(basename "$b" .exr)"; done)mean |"
+    echo "| --- |$(for b in $backdrops; do printf ' ---: |'; done) ---: |"
+    printf "%s" "$pertable"
+fi
 
 # speed-error trade-off on the first scene
 sc=$tradeoff
 [ -n "$sc" ] || exit 1
 cs=$(sdir "$sc")/cs; tr=$(sdir "$sc")/truth; fit=$(sdir "$sc")/fit
 echo
-echo "Envmatte speed-error trade-off ($sc, 640x480, median of $RUNS):"
+echo "Envmatte speed-error trade-off ($sc, $SIZE, $PLAN_NAME plan, median of $RUNS):"
 echo
 echo "| setting | options | sweeps | s/viewpoint | CPU s | object px/s | CPU px/s | PSNR mean / min / texture / noise (dB) |"
 echo "| --- | --- | ---: | ---: | ---: | ---: | ---: | --- |"
@@ -170,7 +269,7 @@ h+v --directions 3
 EOF
 
 # the 1-megapixel view (issue 5: <= 15 s at ~30 % coverage, 300 sweeps)
-[ $quick = 1 ] && exit 0
+[ $quick = 1 ] || [ $default_run = 0 ] && exit 0
 mp=$CACHE/mp-glass-sphere
 mkdir -p "$mp"
 if [ ! -f "$mp/cs/captures.json" ]; then

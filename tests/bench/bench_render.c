@@ -8,7 +8,7 @@
  * last `make demo` scan, and a 72-position plan from true silhouettes.
  *
  *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
- *                            [--scene NAME] [--diag]
+ *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
  *
  * Spools are built once by tests/integration/render_spool.sh (scansim
  * capture-set + scanfit; the demo plan with the paper's 11 light-arc
@@ -17,6 +17,14 @@
  * dominate) under $BUILD/bench/render-spools/ and reused: the first run
  * builds them (~12 min per scene on a loaded 2-core machine), later runs
  * take a few minutes. --quick: 80x60, 4 positions, one scene and map.
+ * The plan's envmatte cameras 4 and 5 sweep the bottom monitor as well as
+ * the back one (daemon/plan.h "monitors": {"back": [0, 4, 5], "bottom":
+ * [4, 5]}; spools named ...-bottom); --no-bottom-sweeps builds and uses
+ * spools of the plan as it is. The column "both, back mattes only" renders
+ * the same model without the bottom monitor's mattes (rnd_opts.em_monitors).
+ * --paper-envmatte emulates the paper's §5.3 plan on those spools (the lower
+ * camera against the back monitor, the two upper ones against the bottom
+ * monitor only): the back mattes of cameras 4 and 5 are dropped after loading.
  * Truth is tests/sim truth_render() (what `scansim truth-render` runs) of the
  * same camera. The mask: the bounding box of the object's true coverage
  * (truth_render's alpha > 0), padded by 2 px; PSNR and SSIM are lib/metrics.h
@@ -277,7 +285,7 @@ static void hull_demo(void)
 
 int main(int argc, char **argv)
 {
-	bool quick = false, diag = false;
+	bool quick = false, diag = false, bottom = true, paper_em = false;
 	const char *only_scene = NULL;
 	size_t W = 160, H = 120, positions = 8, rotations = 11;
 	for (int i = 1; i < argc; i++) {
@@ -289,6 +297,10 @@ int main(int argc, char **argv)
 			only_scene = argv[++i];
 		else if (!strcmp(argv[i], "--diag"))
 			diag = true;
+		else if (!strcmp(argv[i], "--no-bottom-sweeps"))
+			bottom = false;
+		else if (!strcmp(argv[i], "--paper-envmatte"))
+			paper_em = true;
 		else if (!strcmp(argv[i], "--rotations") && i + 1 < argc)
 			rotations = strtoul(argv[++i], NULL, 10);
 		else if (!strcmp(argv[i], "--positions") && i + 1 < argc)
@@ -319,13 +331,14 @@ int main(int argc, char **argv)
 	printf("renderer vs truth-render: %zux%zu captures, %zu turntable positions x 6 cameras\n\n", W,
 	       H, positions);
 	printf("| scene | viewpoint | environment | envmatte term only: PSNR dB / SSIM | reflectance "
-	       "term only | both terms | alpha: area / true, mean abs err | box px | render s |\n");
-	printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+	       "term only | both terms | both, back mattes only | alpha: area / true, mean abs err | "
+	       "box px | render s |\n");
+	printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
 	double frame_s[3] = { 0, 0, 0 }, frame_cpu[3] = { 0, 0, 0 };
 	char hull_lines[3][256];
 	size_t n_hull_lines = 0;
-	double sum_all[3][2] = { { 0 } };
-	int cnt_all[3][2] = { { 0 } };
+	double sum_all[3][2] = { { 0 } }, sum_back[3][2] = { { 0 } };
+	int cnt_all[3][2] = { { 0 } }, cnt_back[3][2] = { { 0 } };
 	struct scene *first_scene = NULL;
 	struct rig first_rig;
 	for (size_t si = 0; si < n_scenes; si++) {
@@ -333,12 +346,13 @@ int main(int argc, char **argv)
 		if (only_scene && strcmp(sc, only_scene))
 			continue;
 		char spool[512], cmd[2048], path[1024];
-		snprintf(spool, sizeof(spool), "%s/bench/render-spools/%s-%zux%zu-%zu-r%zu", build, sc, W,
-			 H, positions, rotations);
+		snprintf(spool, sizeof(spool), "%s/bench/render-spools/%s-%zux%zu-%zu-r%zu%s", build, sc, W,
+			 H, positions, rotations, bottom ? "-bottom" : "");
 		snprintf(cmd, sizeof(cmd),
 			 "sh tests/integration/render_spool.sh --out %s --scene %s --size %zux%zu "
-			 "--positions %zu --step %g --rotations %zu --cache %s/bench/render-spools/cache",
-			 spool, sc, W, H, positions, step, rotations, build);
+			 "--positions %zu --step %g --rotations %zu --cache %s/bench/render-spools/cache%s",
+			 spool, sc, W, H, positions, step, rotations, build,
+			 bottom ? " --env-monitors '{\"back\": [0, 4, 5], \"bottom\": [4, 5]}'" : "");
 		double t0 = now_s();
 		if (system(cmd) != 0) {
 			printf("FAIL bench_render: cannot build the %s spool\n", sc);
@@ -351,6 +365,10 @@ int main(int argc, char **argv)
 			printf("FAIL bench_render: %s\n", err.msg);
 			return 1;
 		}
+		if (paper_em)
+			for (size_t v = 0; v < m.n_views; v++)
+				if (m.view[v].camera == 4 || m.view[v].camera == 5)
+					img_free(&m.view[v].em);
 		t0 = now_s();
 		double c0 = cpu_s();
 		if (rnd_model_build_hull(&m, NULL, &err)) {
@@ -418,7 +436,7 @@ int main(int argc, char **argv)
 					img_free(&talpha);
 					continue;
 				}
-				double tsum = 0, rsum[3] = { 0, 0, 0 }, regsum[N_REG] = { 0 };
+				double tsum = 0, rsum[4] = { 0, 0, 0, 0 }, regsum[N_REG] = { 0 };
 				if (diag) {
 					struct vt_image rm[N_REG];
 					struct plan plan;
@@ -442,17 +460,20 @@ int main(int argc, char **argv)
 							if (img_px(&talpha, x, y)[0] >= 0.999f)
 								tsum += lum(img_px(&truth, x, y));
 				}
-				static const int terms[3] = { RND_TERM_ENVMATTE, RND_TERM_REFLECT, RND_TERM_ALL };
-				static const char *const tn[3] = { "envmatte", "reflectance", "both" };
-				struct metrics sc3[3];
+				static const int terms[4] = { RND_TERM_ENVMATTE, RND_TERM_REFLECT, RND_TERM_ALL,
+							      RND_TERM_ALL };
+				static const char *const tn[4] = { "envmatte", "reflectance", "both", "both-back" };
+				struct metrics sc3[4];
 				double area = 0, a_mae = 0, secs = 0;
-				bool ok3[3] = { false, false, false };
-				for (int t = 0; t < 3; t++) {
+				bool ok3[4] = { false, false, false, false };
+				for (int t = 0; t < 4; t++) {
 					struct vt_image out = { 0 }, ral = { 0 };
 					struct rnd_opts o;
 					struct rnd_stats st;
 					rnd_opts_default(&o);
 					o.terms = terms[t];
+					if (t == 3)
+						o.em_monitors = 1u << RIG_BACK;
 					if (rnd_render(&m, &env, &vc[k].cam, vc[k].tt, &o, &out, &ral, &st, &err)) {
 						printf("| %s | %s %s | %s | %s | render failed: %s |\n", sc, vc[k].kind,
 						       vc[k].name, envs[ei], tn[t], err.msg);
@@ -480,10 +501,10 @@ int main(int argc, char **argv)
 							for (size_t x = box[0]; x < box[2]; x++)
 								if (img_px(&talpha, x, y)[0] >= 0.999f)
 									rsum[t] += lum(img_px(&out, x, y));
-					if (t == 2 && ok3[t]) {
+					if (t >= 2 && ok3[t]) {
 						int kind = !strcmp(vc[k].kind, "novel");
-						sum_all[si][kind] += s.psnr_db;
-						cnt_all[si][kind]++;
+						(t == 2 ? sum_all : sum_back)[si][kind] += s.psnr_db;
+						(t == 2 ? cnt_all : cnt_back)[si][kind]++;
 					}
 					if (getenv("BENCH_RENDER_DUMP")) {
 						char f[1024];
@@ -497,7 +518,7 @@ int main(int argc, char **argv)
 					img_free(&out);
 				}
 				printf("| %s | %s %s | %s |", sc, vc[k].kind, vc[k].name, envs[ei]);
-				for (int t = 0; t < 3; t++)
+				for (int t = 0; t < 4; t++)
 					if (ok3[t])
 						printf(" %.2f / %.3f |", sc3[t].psnr_db, sc3[t].ssim);
 					else
@@ -505,10 +526,11 @@ int main(int argc, char **argv)
 				printf(" %.3f / %.3f | %zu | %.3f |\n", area, a_mae, ok3[2] ? sc3[2].n : 0, secs);
 				if (diag && tsum > 0)
 					printf("| diag %s | %s %s | %s | truth: back %.0f%%, bottom %.0f%%, "
-					       "lights %.0f%%, else %.0f%% | render/truth: em %.2f, refl %.2f, both %.2f |\n",
+					       "lights %.0f%%, else %.0f%% | render/truth: em %.2f, refl %.2f, both %.2f, "
+					       "both without bottom mattes %.2f |\n",
 					       sc, vc[k].kind, vc[k].name, envs[ei], 100 * regsum[0] / tsum,
 					       100 * regsum[1] / tsum, 100 * regsum[2] / tsum, 100 * regsum[3] / tsum,
-					       rsum[0] / tsum, rsum[1] / tsum, rsum[2] / tsum);
+					       rsum[0] / tsum, rsum[1] / tsum, rsum[2] / tsum, rsum[3] / tsum);
 				img_free(&mask);
 				img_free(&truth);
 				img_free(&talpha);
@@ -538,11 +560,14 @@ int main(int argc, char **argv)
 		}
 		rnd_model_free(&m);
 	}
-	printf("\n| summary | mean PSNR, both terms, captured | novel |\n| --- | --- | --- |\n");
+	printf("\n| summary | mean PSNR, both terms, captured | novel | back mattes only: captured | "
+	       "novel |\n| --- | --- | --- | --- | --- |\n");
 	for (size_t si = 0; si < n_scenes; si++)
-		printf("| %s | %.2f dB | %.2f dB |\n", scenes_all[si],
+		printf("| %s | %.2f dB | %.2f dB | %.2f dB | %.2f dB |\n", scenes_all[si],
 		       cnt_all[si][0] ? sum_all[si][0] / cnt_all[si][0] : 0,
-		       cnt_all[si][1] ? sum_all[si][1] / cnt_all[si][1] : 0);
+		       cnt_all[si][1] ? sum_all[si][1] / cnt_all[si][1] : 0,
+		       cnt_back[si][0] ? sum_back[si][0] / cnt_back[si][0] : 0,
+		       cnt_back[si][1] ? sum_back[si][1] / cnt_back[si][1] : 0);
 	qsort(frame_s, 3, sizeof(double), cmp_double);
 	qsort(frame_cpu, 3, sizeof(double), cmp_double);
 	printf("\n| speed | work | size | time |\n| --- | --- | --- | --- |\n");

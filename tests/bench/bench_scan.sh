@@ -9,8 +9,9 @@
 #   paper plan's 72 x 347 steps take hours even time-scaled)
 # Also printed: where the step time went (rig state: motion, backdrop
 # rendering, lights, display latency and warm-up; capture; merge and write,
-# overlapped), each camera's exposure-change / trigger / frame-wait time, and
-# the CPU seconds of scannerd and of the simulator. Run it a few times on a
+# overlapped), the capture time beyond the exposures (in all and per frame of
+# the busiest camera), each camera's exposure-change / trigger / frame-wait
+# time, and the CPU seconds of scannerd and of the simulator. Run it a few times on a
 # shared machine and quote the median.
 # --quick: time scale 0.1. Prints one table row: plan, size, scale, steps,
 # waits, wall, ratio (target <= 1.05).
@@ -52,18 +53,20 @@ hdr_all = ex.get("hdr", True)
 def shots(stage, dflt):
     h = plan[stage].get("hdr", dflt) and hdr_all
     return sum(br) / 1e6 if h else single / 1e6
-waits = 0.0; steps = 0
+waits = 0.0; steps = 0; expo = 0.0
 pos = plan["turntable"]["positions"]; step_deg = plan["turntable"]["step_deg"]
 for p in range(pos):
     if p: waits += move_s(step_deg, ot["max_speed_dps"], ot["accel_dps2"]) + ot["settle_ms"] / 1000
     last = None
     if "alpha" in plan:
         for b in plan["alpha"]["backdrops"]:
-            waits += lat + shots("alpha", False); steps += 1
+            waits += lat + shots("alpha", False); steps += 1; expo += shots("alpha", False)
     if "envmatte" in plan:
         e = plan["envmatte"]
-        n = int(e.get("black", False)) + int(e.get("white", False)) + sum(s["count"] for s in e["sweeps"])
-        waits += n * (lat + shots("envmatte", True)); steps += n
+        # with "monitors" every sweep is shown on each listed monitor in turn
+        n_mon = len(e["monitors"]) if "monitors" in e else 1
+        n = int(e.get("black", False)) + int(e.get("white", False)) + n_mon * sum(s["count"] for s in e["sweeps"])
+        waits += n * (lat + shots("envmatte", True)); steps += n; expo += n * shots("envmatte", True)
     if "reflectance" in plan:
         r = plan["reflectance"]
         # monitors go black once (one latency); each rotation moves the arc (lamps off), each light warms up
@@ -71,8 +74,8 @@ for p in range(pos):
         for k in range(r["rotations"]):
             if k: waits += move_s(r["rotation_step_deg"], lt["max_speed_dps"], lt["accel_dps2"]) + lt["settle_ms"] / 1000
             for l in r["lights"]:
-                waits += warm[l] + shots("reflectance", True); steps += 1
-waits *= scale
+                waits += warm[l] + shots("reflectance", True); steps += 1; expo += shots("reflectance", True)
+waits *= scale; expo *= scale
 s = socket.socket(socket.AF_UNIX); s.settimeout(7200); s.connect(sock)
 f = s.makefile("rw")
 f.write('{"jsonrpc":"2.0","method":"events.subscribe","params":{"events":["state"]},"id":1}\n')
@@ -104,6 +107,10 @@ f.write('{"jsonrpc":"2.0","method":"rig.status","id":4}\n'); f.flush()
 while True:
     m = json.loads(f.readline())
     if m.get("id") == 4: cams = m["result"].get("cameras", []); break
+nf = max([c["frames"] for c in cams] or [0])
+if nf:
+    print("capture beyond the exposures: %.2f s, %.2f ms per frame of the busiest camera (%d frames)" %
+          (ts.get("capture", 0) - expo, (ts.get("capture", 0) - expo) * 1e3 / nf, nf))
 for c in cams:
     t = c.get("time_s", {})
     print("camera %d: %d frames, %d retries; set exposure %.2f s, trigger %.2f s, frame wait %.2f s" %

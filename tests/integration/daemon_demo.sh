@@ -20,7 +20,7 @@ rc=$?
 [ $rc -eq 0 ] && grep -q "done" "$W/watch.out" && ok watch_exits_done || { fail watch_exits_done "rc $rc"; tail -5 "$W/watch.out"; }
 grep -q "ETA" "$W/watch.out" && ok watch_shows_eta || fail watch_shows_eta
 
-vt_check_all_captures all_captures demo 672
+vt_check_all_captures all_captures demo 1320
 n_cs=$(find "$S/captures" -name captures.json | wc -l)
 [ "$n_cs" -eq 24 ] && ok captures_json_per_viewpoint || fail captures_json_per_viewpoint "$n_cs"
 # the fitting jobs of every viewpoint run after its capture set: all alpha fits
@@ -63,7 +63,7 @@ for cs in $(find "$S/captures" -name captures.json); do
         [ -f "$d/$f" ] && [ "$(stat -c %h "$d/$f")" -ge 2 ] || missing=$((missing + 1))
     done
 done
-[ $n_ref -eq 72 ] && [ $missing -eq 0 ] && ok references_linked || fail references_linked "$n_ref named, $missing missing"
+[ $n_ref -eq 144 ] && [ $missing -eq 0 ] && ok references_linked || fail references_linked "$n_ref named, $missing missing"
 # every viewpoint loads and fits its alpha matte (scanfit: the pool's code)
 [ -x "$BIN/scanfit" ] || cp "$PWD/$BUILD/bin/scanfit" "$BIN/scanfit"
 "$BIN/scanfit" alpha "$S/captures/p002/c3" --out "$W/fit-p002-c3" > "$W/fit.out" 2>&1 &&
@@ -79,9 +79,9 @@ echo "$h" | grep -q "flags, 16-bit floating-point" && ok capture_has_flags_chann
 
 # radiance against the simulator's truth for that rig state (HDR sweep, single-exposure backdrop)
 "$BIN/scansim" render --scene beer --size "$SIZE" --spp 4 --spp-edge 4 --cache "$W/cache" \
-    --camera 0 --turntable-deg 90 --pattern "sweep:dir=1,0:offset=420:sigma=48" \
+    --camera 0 --turntable-deg 90 --pattern "sweep:dir=1,0:offset=420:sigma=16" \
     --out "$W/truth-sweep.exr" >/dev/null 2>&1
-p=$("$BIN/scansim" compare "$S/captures/p001/c0/sweep-h-003.exr" "$W/truth-sweep.exr" | sed -n 's/.*psnr_db \([0-9.]*\).*/\1/p')
+p=$("$BIN/scansim" compare "$S/captures/p001/c0/sweep-h-010.exr" "$W/truth-sweep.exr" | sed -n 's/.*psnr_db \([0-9.]*\).*/\1/p')
 echo "    HDR sweep capture vs truth: PSNR $p dB"
 [ -n "$p" ] && [ "$(echo "$p > 35" | bc)" = 1 ] && ok hdr_radiance_matches_truth || fail hdr_radiance_matches_truth "psnr $p"
 bd="sinusoid:wavelength=61:dir=0.6,0.8:phase=1.0472:c0=0,0,0:c1=1,1,1"

@@ -6,9 +6,12 @@
 #
 #   sh tests/integration/render_spool.sh --out SPOOL [--scene glass-sphere] [--size 80x60]
 #        [--positions 4] [--step 90] [--cameras "0 1 2 3 4 5"] [--cache DIR] [--skip "p:c ..."]
-#        [--rotations N]
+#        [--rotations N] [--plan FILE] [--env-monitors JSON]
 #
-# The plan is etc/plans/demo.json with the turntable set; --rotations sets the
+# The plan is etc/plans/demo.json (or --plan FILE) with the turntable set; --env-monitors
+# sets the envmatte cameras per monitor (daemon/plan.h "monitors", e.g.
+# '{"back": [0, 4, 5], "bottom": [4, 5]}': cameras 4 and 5 also sweep the bottom
+# monitor, fitted into envmatte-bottom.exr); --rotations sets the
 # light arc's rotations (the demo plan's 3 sample only 72 degrees of azimuth;
 # the paper's 11 x 24 degrees cover the upper hemisphere but for the back).
 # --skip leaves viewpoints out (a spool with missing viewpoints). Run with no
@@ -17,7 +20,7 @@
 set -u
 BUILD=${BUILD:-build}
 scene=glass-sphere size=80x60 positions=4 step=90 cameras="0 1 2 3 4 5" out="" cache="" skip=""
-rotations=""
+rotations="" plan=etc/plans/demo.json envmon=""
 selftest=0
 [ $# -eq 0 ] && selftest=1
 while [ $# -gt 0 ]; do
@@ -31,13 +34,16 @@ while [ $# -gt 0 ]; do
     --cache) cache=$2; shift 2 ;;
     --skip) skip=$2; shift 2 ;;
     --rotations) rotations=$2; shift 2 ;;
+    --plan) plan=$2; shift 2 ;;
+    --env-monitors) envmon=$2; shift 2 ;;
     *) echo "render_spool: unknown option $1" >&2; exit 2 ;;
     esac
 done
 if [ $selftest = 1 ]; then
     tmp=$(mktemp -d "${TMPDIR:-/tmp}/vt-render-spool-XXXXXX")
     trap 'rm -rf "$tmp"' EXIT
-    out=$tmp/spool positions=1 cameras="0 1" size=40x30 cache=$tmp/cache
+    out=$tmp/spool positions=1 cameras="0 1 4" size=40x30 cache=$tmp/cache
+    envmon='{"back": [0, 4, 5], "bottom": [4, 5]}'
 fi
 [ -n "$out" ] || { echo "render_spool: --out SPOOL is required" >&2; exit 2; }
 [ -n "$cache" ] || cache=$out/.cache
@@ -61,8 +67,16 @@ tool() {
 mkdir -p "$out/model" "$cache" || exit 1
 cp etc/rig-sim.json "$out/rig.json" || exit 1
 sed "s/\"turntable\": {[^}]*}/\"turntable\": {\"positions\": $positions, \"start_deg\": 0, \"step_deg\": $step}/" \
-    etc/plans/demo.json >"$out/plan.json" || exit 1
+    "$plan" >"$out/plan.json" || exit 1
 grep -q "\"positions\": $positions," "$out/plan.json" || { echo "render_spool: cannot set the plan's turntable" >&2; exit 1; }
+if [ -n "$envmon" ]; then
+    # the envmatte stage's "monitor": "back" or an existing "monitors" object (one line)
+    printf '%s' "$envmon" | grep -q '^{[^{}]*}$' || { echo "render_spool: --env-monitors: one JSON object" >&2; exit 1; }
+    esc=$(printf '%s' "$envmon" | sed 's/[&|\\]/\\&/g')
+    sed -i -e "s|\"monitor\": \"back\",|\"monitors\": $esc,|" -e "s|\"monitors\": {[^}]*},|\"monitors\": $esc,|" \
+        "$out/plan.json" && grep -qF "\"monitors\": $envmon," "$out/plan.json" ||
+        { echo "render_spool: cannot set the plan's envmatte monitors" >&2; exit 1; }
+fi
 if [ -n "$rotations" ]; then
     sed -i "s/\"rotations\": [0-9]*,/\"rotations\": $rotations,/" "$out/plan.json" &&
         grep -q "\"rotations\": $rotations," "$out/plan.json" ||
@@ -99,6 +113,15 @@ if [ $selftest = 1 ]; then
         echo "ok render_spool/no-envmatte-on-camera-1"
     else
         echo "FAIL render_spool/no-envmatte-on-camera-1"; fail=1
+    fi
+    # camera 4 sweeps both monitors, camera 0 the back one only
+    if [ -f "$out/fit/p000/c4/envmatte.exr" ] && [ -f "$out/fit/p000/c4/envmatte-bottom.exr" ] &&
+       [ ! -f "$out/fit/p000/c0/envmatte-bottom.exr" ] &&
+       grep -q '"file": "bottom-sweep-h-000.exr"' "$out/captures/p000/c4/captures.json" &&
+       ! grep -q 'bottom-sweep' "$out/captures/p000/c0/captures.json"; then
+        echo "ok render_spool/bottom-monitor-mattes"
+    else
+        echo "FAIL render_spool/bottom-monitor-mattes"; fail=1
     fi
     exit $fail
 fi

@@ -42,8 +42,8 @@ $sim capture-set --scene glass-sphere --camera 0 --turntable-deg 30 --plan etc/p
     --out "$tmp/cs" >"$tmp/cs.log" 2>&1
 n_kinds=$(grep -c '"kind"' "$tmp/cs/captures.json" 2>/dev/null || echo 0)
 n_exr=$(ls "$tmp/cs"/*.exr 2>/dev/null | wc -l)
-check capture_set_entries test "$n_kinds" -eq 41   # 3 backdrops, black, white, 8+6+10 sweeps, 3x4 lights
-check capture_set_files test "$n_exr" -eq 44       # plus 3 object-free references
+check capture_set_entries test "$n_kinds" -eq 92   # 6 backdrops, black, white, 24+18+30 sweeps, 3x4 lights
+check capture_set_files test "$n_exr" -eq 98       # plus 6 object-free references
 check capture_set_exr_opens sh -c "exrheader '$tmp/cs/sweep-d-004.exr' | grep -q tiledimage"
 
 $sim truth --scene glass-sphere --camera 0 --turntable-deg 30 $common --out "$tmp/truth" >/dev/null 2>&1

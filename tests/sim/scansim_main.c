@@ -493,7 +493,8 @@ static int cmd_capture_set(struct args *a, struct vt_err *err)
 			goto out;
 		const struct vt_image *const monp[2] = { &mon[0], mon[1].data ? &mon[1] : NULL };
 		light_levels(levels, n_slots, &st, rig.n_lights);
-		pat_format(&st.back, spec, sizeof(spec));
+		/* the noise seed names what was shown: a bottom-monitor sweep by its own pattern */
+		pat_format(st.image.monitor == RIG_BOTTOM ? &st.bottom : &st.back, spec, sizeof(spec));
 		size_t n_exp = st.hdr ? plan.n_bracket : 1;
 		for (size_t i = 0; i < n_exp; i++)
 			exposures[i] = (st.hdr ? plan.bracket_us[i] : plan.single_us) / 1000.0;

@@ -9,6 +9,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/prctl.h>
 #include <sys/socket.h>
 #include <time.h>
 
@@ -21,7 +22,7 @@
 #define MAX_ENTRIES 96
 #define MAX_JOBS 256
 /* the fake camera looks for a software trigger every 1/TRIGGER_POLL_HZ s (see g_poll below) */
-#define TRIGGER_POLL_HZ 2000.0
+#define TRIGGER_POLL_HZ 1e6
 #define MAX_CAMS_TRACKED RIG_MAX_CAMERAS
 
 enum { E_FREE, E_COMPUTING, E_READY, E_FAILED };
@@ -42,6 +43,22 @@ struct job {
 	int64_t key;
 };
 
+/*
+ * The radiance frame a camera synthesised last, and what it was made of: the
+ * frames of an exposure bracket see the same rig state, so all but the
+ * first expose the same radiance (synthesis is deterministic: the frames are
+ * the same as synthesised anew).
+ */
+struct radiance_cache {
+	pthread_mutex_t lock;
+	bool valid;
+	int64_t key;                    /* transport (angle key) */
+	uint64_t backdrop_hash[RIG_MAX_MONITORS];
+	size_t arc_index;
+	double light_level[RIG_MAX_LIGHTS];
+	struct vt_image rad;
+};
+
 struct simcam_world {
 	struct simcam_world_opts o;
 	struct rig rig;
@@ -60,6 +77,7 @@ struct simcam_world {
 	bool thread_started;
 	struct simcam *cams[MAX_CAMS_TRACKED];
 	uint64_t traced, loaded;
+	struct radiance_cache rc[MAX_CAMS_TRACKED];
 };
 
 struct simcam {
@@ -319,6 +337,8 @@ int simcam_world_new(const struct simcam_world_opts *o, struct simcam_world **ou
 	pthread_mutex_init(&w->lock, NULL);
 	pthread_mutex_init(&w->revive_lock, NULL);
 	pthread_cond_init(&w->cond, NULL);
+	for (int i = 0; i < MAX_CAMS_TRACKED; i++)
+		pthread_mutex_init(&w->rc[i].lock, NULL);
 	int rc = pthread_create(&w->thread, NULL, world_thread, w);
 	if (rc) {
 		simcam_world_free(w);
@@ -342,6 +362,10 @@ void simcam_world_free(struct simcam_world *w)
 	}
 	for (int i = 0; i < MAX_ENTRIES; i++)
 		tr_free(&w->e[i].tr);
+	for (int i = 0; i < MAX_CAMS_TRACKED; i++) {
+		img_free(&w->rc[i].rad);
+		pthread_mutex_destroy(&w->rc[i].lock);
+	}
 	pthread_cond_destroy(&w->cond);
 	pthread_mutex_destroy(&w->lock);
 	pthread_mutex_destroy(&w->revive_lock);
@@ -407,6 +431,47 @@ static size_t nearest_arc(const struct simcam_world *w, double deg)
 	return best;
 }
 
+/* tr_synthesize into rad (allocated), or the camera's last radiance if made of the same */
+static int synthesize(struct simcam_world *w, int cam, int64_t key,
+		      const struct simcam_capture *cap, const struct transport *tr,
+		      const struct vt_image *const mon[2], const float *levels, struct vt_image *rad,
+		      struct vt_err *err)
+{
+	struct radiance_cache *c = &w->rc[cam];
+	size_t nl = w->rig.n_lights, bytes = img_count(rad) * sizeof(float);
+	int rc;
+
+	pthread_mutex_lock(&c->lock);
+	if (c->valid && c->key == key && c->arc_index == cap->arc_index &&
+	    !memcmp(c->backdrop_hash, cap->backdrop_hash, sizeof(c->backdrop_hash)) &&
+	    !memcmp(c->light_level, cap->light_level, nl * sizeof(double)) &&
+	    c->rad.width == rad->width && c->rad.height == rad->height) {
+		memcpy(rad->data, c->rad.data, bytes);
+		pthread_mutex_unlock(&c->lock);
+		return 0;
+	}
+	c->valid = false;
+	pthread_mutex_unlock(&c->lock);
+	if ((rc = tr_synthesize(tr, mon, levels, rad, 1, err)))
+		return rc;
+	pthread_mutex_lock(&c->lock);
+	if (c->rad.width != rad->width || c->rad.height != rad->height) {
+		img_free(&c->rad);
+		if (img_alloc(&c->rad, rad->width, rad->height, 3, NULL)) {
+			pthread_mutex_unlock(&c->lock);
+			return 0; /* no cache, no harm */
+		}
+	}
+	memcpy(c->rad.data, rad->data, bytes);
+	c->key = key;
+	c->arc_index = cap->arc_index;
+	memcpy(c->backdrop_hash, cap->backdrop_hash, sizeof(c->backdrop_hash));
+	memcpy(c->light_level, cap->light_level, nl * sizeof(double));
+	c->valid = true;
+	pthread_mutex_unlock(&c->lock);
+	return 0;
+}
+
 int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposure_ms,
 		  double gain, struct vt_image *dn, struct simcam_capture *cap, struct vt_err *err)
 {
@@ -470,7 +535,7 @@ int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposur
 			any_light |= cap->light_level[i] > 0;
 		}
 	if ((rc = img_alloc(&rad, tr->width, tr->height, 3, err)) ||
-	    (rc = tr_synthesize(tr, mon, any_light ? levels : NULL, &rad, 1, err)))
+	    (rc = synthesize(w, cam, key, cap, tr, mon, any_light ? levels : NULL, &rad, err)))
 		goto out;
 	char spec[256];
 	int n = snprintf(spec, sizeof(spec), "backdrops:%016llx:%016llx;gain:%a;lights",
@@ -556,18 +621,22 @@ long simcam_pack(const struct vt_image *dn, int bits, uint32_t pf, size_t x0, si
  * its sockets with a timeout in whole milliseconds: through the last
  * millisecond of every period it calls g_poll(fds, n, 0) in a loop. That was
  * a busy spin of six threads, which starved the daemon and the renderer on a
- * small machine, and with a 2 ms period a trigger waited 1 ms on average.
+ * small machine.
  *
  * The executable's g_poll takes the place of GLib's (the same as poll(2) on
  * Unix: GPollFD is struct pollfd). On a fake camera's thread (told by its
  * first descriptor, the GVCP socket on UDP port 3956), with the period below
  * a millisecond every wait comes as a zero timeout, and becomes a sleep until
  * a control packet arrives (at most IDLE_WAKE_MS, so the camera still stops
- * promptly): a trigger that arrives after the period's start is taken at
- * once (the thread finds its period over and looks at the trigger), one
- * that arrives before it waits for that start, at most a period. No
- * periodic wake-ups, no spin. Every other caller and every non-zero timeout
- * is passed on as is.
+ * promptly). No periodic wake-ups, no spin. Every other caller and every
+ * non-zero timeout is passed on as is.
+ *
+ * The period is 1 us (TRIGGER_POLL_HZ): the thread leaves its polling loop
+ * only once the period that began before a packet has ended, and a software
+ * trigger that follows an exposure change within one period (every frame of
+ * a bracket) used to wait for that period's end: 250 us on average at 2 kHz.
+ * A packet that arrives early still waits for its period's start, now at
+ * most a microsecond.
  */
 #define IDLE_WAKE_MS 50
 static __thread int on_fake_thread = -1;
@@ -581,6 +650,9 @@ gint g_poll(GPollFD *fds, guint nfds, gint timeout)
 		socklen_t len = sizeof(a);
 		on_fake_thread = getsockname(fds[0].fd, (struct sockaddr *)&a, &len) == 0 &&
 				 a.sin_family == AF_INET && ntohs(a.sin_port) == 3956;
+		/* the exposure's sleep in fill() ends when the exposure does, not 50 us later */
+		if (on_fake_thread > 0)
+			prctl(PR_SET_TIMERSLACK, 1UL, 0UL, 0UL, 0UL);
 	}
 	if (timeout == 0 && on_fake_thread > 0) {
 		/* the same period start as arv_fake_camera_get_sleep_time_for_next_frame */

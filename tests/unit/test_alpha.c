@@ -396,6 +396,211 @@ static void test_noisy_band(void)
 	CHECK(iou[1] > iou[0] && iou[1] >= 0.98);
 }
 
+/*
+ * Misregistration: below the disc (rows 68..79) each capture sees its backdrop
+ * shifted by a random sub-pixel amount (sigma 0.1 px per pixel and backdrop:
+ * rig vibration; in scansim, the reference traced with other sub-pixel rays),
+ * so |C - B| follows the backdrop's gradient. There the backdrops are steep
+ * (wavelength 7 px) and the stray differences give significant-looking
+ * alphas; the gradient term of the noise raises the thresholds where the
+ * backdrop is steep. With white noise only (the other tests) it finds no
+ * gradient term and changes nothing.
+ */
+static double steep(double x, double y, int k)
+{
+	static const double dx[3] = { 1, 0.6, -0.8 }, dy[3] = { 0, 0.8, 0.6 }, ph[3] = { 0, 2, 4 };
+	return 0.5 + 0.5 * sin(2 * M_PI * (x * dx[k] + y * dy[k]) / 7 + ph[k]);
+}
+
+static void test_misregistration(void)
+{
+	struct alpha_result res;
+	struct alpha_opts o;
+	struct rng r;
+	size_t fp[2];
+	double iou[2], c_white;
+	alpha_opts_default(&o);
+	o.local_noise = false; /* the gradient term alone */
+	for (int grad = 0; grad < 2; grad++) {
+		make_scene_(0.002, false, false);
+		rng_seed(&r, 33);
+		for (size_t y = 68; y < H; y++)
+			for (size_t x = 0; x < W; x++)
+				for (int k = 0; k < 3; k++) {
+					double sx = 0.1 * rng_normal(&r), sy = 0.1 * rng_normal(&r);
+					for (int c = 0; c < 3; c++) {
+						double s = 0.8 + 0.1 * c;
+						ref[k].data[3 * (y * W + x) + c] = (float)(steep(x + 0.5, y + 0.5, k) * s);
+						obs[k].data[3 * (y * W + x) + c] =
+							(float)(steep(x + 0.5 + sx, y + 0.5 + sy, k) * s);
+					}
+				}
+		o.grad_noise = grad;
+		CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+		fp[grad] = 0;
+		for (size_t y = 68; y < H; y++)
+			for (size_t x = 0; x < W; x++)
+				fp[grad] += res.alpha.data[2 * (y * W + x) + 1] == 1.0f;
+		iou[grad] = alpha_iou(&res.alpha, 1, &truth, 0, 0.05);
+		if (grad)
+			CHECK(res.grad_c > 0);
+		alpha_result_free(&res);
+		free_scene();
+	}
+	/* white noise: no gradient term, the same silhouette as without the rule */
+	make_scene_(0.002, false, false);
+	alpha_opts_default(&o);
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+	c_white = res.grad_c;
+	struct alpha_result off;
+	o.grad_noise = false;
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &off, NULL));
+	size_t same = 0;
+	for (size_t p = 0; p < W * H; p++)
+		same += res.alpha.data[2 * p + 1] == off.alpha.data[2 * p + 1];
+	alpha_result_free(&res);
+	alpha_result_free(&off);
+	free_scene();
+	printf("  misregistration: %zu false object pixels (IoU %.4f) without the gradient term, "
+	       "%zu (IoU %.4f) with it; white noise: c = %.4f, %zu/%d pixels unchanged\n",
+	       fp[0], iou[0], fp[1], iou[1], c_white, same, W * H);
+	CHECK(3 * fp[1] <= fp[0] && fp[0] >= 10);
+	CHECK(iou[1] > iou[0] && iou[1] >= 0.98);
+	CHECK(c_white == 0);
+	CHECK(same == W * H);
+}
+
+/* The silhouette of a clean fit (default options) of the current scene, W x H. */
+static void clean_silhouette(float *S)
+{
+	struct alpha_result res;
+	CHECK_OK(alpha_fit(obs, ref, 3, NULL, &res, NULL));
+	for (size_t p = 0; p < W * H; p++)
+		S[p] = res.alpha.data[2 * p + 1];
+	alpha_result_free(&res);
+}
+
+/* Pixels with value v in S whose 4-neighbours hold at least lo and at most hi
+ * silhouette pixels, none within 3 pixels of another chosen (at most max). */
+static size_t pick(const float *S, float v, int lo, int hi, size_t *out, size_t max)
+{
+	size_t n = 0;
+	for (size_t y = 1; y + 1 < H && n < max; y++)
+		for (size_t x = 1; x + 1 < W && n < max; x++) {
+			size_t p = y * W + x;
+			int in = (S[p - 1] == 1.0f) + (S[p + 1] == 1.0f) + (S[p - W] == 1.0f) +
+				 (S[p + W] == 1.0f);
+			bool near = false;
+			for (size_t j = 0; j < n; j++)
+				near |= labs((long)(out[j] % W) - (long)x) < 3 &&
+					labs((long)(out[j] / W) - (long)y) < 3;
+			if (S[p] == v && in >= lo && in <= hi && !near)
+				out[n++] = p;
+		}
+	return n;
+}
+
+/*
+ * Spurs: stray alphas (0.08 under noise 0.01, under 15 standard errors) on
+ * background pixels that touch the disc's silhouette at one 4-neighbour are
+ * dropped; a 1-pixel opaque wire sticking out of the disc (its tip also has
+ * one neighbour) keeps every pixel: its alpha is 1.
+ */
+static void test_spurs(void)
+{
+	struct alpha_result res;
+	struct alpha_opts o;
+	static float S[W * H];
+	size_t spur[16], ns;
+	make_scene_(0.01, false, false);
+	clean_silhouette(S);
+	ns = pick(S, 0.0f, 1, 1, spur, 16);
+	size_t m = 0;
+	for (size_t i = 0; i < ns; i++) /* none beside the wire */
+		if (!(spur[i] % W >= 46 && spur[i] % W <= 50 && spur[i] / W < 16))
+			spur[m++] = spur[i];
+	ns = m;
+	/* the wire: x = 48, y = 2..14, above the disc (its top at y = 15) */
+	for (size_t y = 2; y < 15; y++)
+		for (int k = 0; k < 3; k++)
+			for (int c = 0; c < 3; c++)
+				obs[k].data[3 * (y * W + 48) + c] = 0.2f + 0.05f * (float)c;
+	for (size_t i = 0; i < ns; i++)
+		for (int k = 0; k < 3; k++)
+			for (int c = 0; c < 3; c++)
+				obs[k].data[3 * spur[i] + c] = 0.92f * obs[k].data[3 * spur[i] + c] + 0.016f;
+	alpha_opts_default(&o);
+	o.n_speck = 0;
+	size_t kept[2], wire[2];
+	for (int rule = 0; rule < 2; rule++) {
+		o.spur_alpha = rule ? 0.5 : 0;
+		CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+		kept[rule] = wire[rule] = 0;
+		for (size_t i = 0; i < ns; i++)
+			kept[rule] += res.alpha.data[2 * spur[i] + 1] == 1.0f;
+		for (size_t y = 2; y < 15; y++)
+			wire[rule] += res.alpha.data[2 * (y * W + 48) + 1] == 1.0f;
+		if (rule)
+			CHECK(res.n_spurs >= kept[0] - kept[1]);
+		alpha_result_free(&res);
+	}
+	free_scene();
+	printf("  spurs: %zu of %zu stray pixels in the silhouette without the rule, %zu with it; "
+	       "wire %zu/13 and %zu/13\n", kept[0], ns, kept[1], wire[0], wire[1]);
+	CHECK(ns >= 8 && kept[0] >= ns / 2);
+	CHECK(kept[1] == 0);
+	CHECK(wire[0] == 13 && wire[1] == 13);
+}
+
+/*
+ * Rim pixels: edge pixels of the disc with two or three solid 4-neighbours
+ * that map straight through except in one backdrop, altered there by 0.05
+ * (25x the noise, above alpha_t x the backdrop's brightest level, 0.045; the
+ * mean over backdrops, under 0.02, is below the evidence threshold) join the
+ * silhouette; the same alteration on background pixels away from the outline
+ * does not, nor an alteration of 0.03 on the rim (15x the noise, but less
+ * than 0.05 of coverage can do).
+ */
+static void test_rim(void)
+{
+	struct alpha_result res;
+	struct alpha_opts o;
+	static float S[W * H];
+	size_t rim[64], nr = 0, far[] = { 5 * W + 5, 8 * W + 88, 74 * W + 10, 70 * W + 86 };
+	size_t in[3], out[3];
+	alpha_opts_default(&o);
+	for (int run = 0; run < 3; run++) {
+		float alt = run < 2 ? 0.05f : 0.03f;
+		make_scene_(0.002, false, false);
+		clean_silhouette(S);
+		nr = pick(S, 1.0f, 2, 3, rim, 64);
+		for (size_t i = 0; i < nr + 4; i++) {
+			size_t p = i < nr ? rim[i] : far[i - nr];
+			for (int k = 0; k < 3; k++)
+				for (int c = 0; c < 3; c++)
+					obs[k].data[3 * p + c] = ref[k].data[3 * p + c] + (k == 1 ? alt : 0.0f);
+		}
+		o.rim_z = run ? 5 : 0;
+		CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+		in[run] = out[run] = 0;
+		for (size_t i = 0; i < nr; i++)
+			in[run] += res.alpha.data[2 * rim[i] + 1] == 1.0f;
+		for (size_t i = 0; i < 4; i++)
+			out[run] += res.alpha.data[2 * far[i] + 1] == 1.0f;
+		if (run == 1)
+			CHECK(res.n_rim >= in[1] - in[0]);
+		alpha_result_free(&res);
+		free_scene();
+	}
+	printf("  rim: %zu of %zu straight-through edge pixels in the silhouette without the rule, "
+	       "%zu with it, %zu if altered by 0.03 only; background %zu/4, %zu/4\n", in[0], nr,
+	       in[1], in[2], out[0], out[1]);
+	CHECK(nr >= 8 && 2 * in[0] <= nr);
+	CHECK(in[1] == nr);
+	CHECK(2 * in[2] <= nr);
+	CHECK(out[0] == 0 && out[1] == 0 && out[2] == 0);
+}
+
 static void test_saturated(void)
 {
 	struct alpha_result res, clean;
@@ -526,6 +731,9 @@ int main(int argc, char **argv)
 	RUN(test_specks);
 	RUN(test_low_contrast);
 	RUN(test_noisy_band);
+	RUN(test_misregistration);
+	RUN(test_spurs);
+	RUN(test_rim);
 	RUN(test_saturated);
 	RUN(test_flags_channel);
 	RUN(test_errors);

@@ -5,8 +5,11 @@
  * configured (RGB8, ROI, gain, software trigger), frames converted back to
  * the sensor's DN scale and equal to the simulator's render within the
  * 8-bit quantisation, two cameras triggered together, lost packets retried
- * and counted, a vanished camera reported (-ENODEV) and reconnected; and the
- * Bayer demosaic on synthetic mosaics.
+ * and counted, a vanished camera reported (-ENODEV) and reconnected, an
+ * exposure bracket shot per camera (every frame equal to the render at its
+ * exposure, also after the backdrop changed: the simulator's radiance reuse
+ * within a bracket must not outlive the rig state); and the Bayer demosaic
+ * on synthetic mosaics.
  */
 #include <errno.h>
 #include <limits.h>
@@ -231,6 +234,122 @@ static void test_vanish_reconnect(void)
 	cam_close(c);
 }
 
+struct trigger_log {
+	int calls[4];
+	size_t order[8];
+	int n;
+};
+
+static void on_trigger(void *arg, size_t j)
+{
+	struct trigger_log *t = arg;
+
+	if (j < 4)
+		t->calls[j]++;
+	if (t->n < 8)
+		t->order[t->n++] = j;
+}
+
+/* Largest DN difference of camera i's bracket frames (dn[i * n + j]) to the renders. */
+static double bracket_error(const struct vt_image *dn, int cams, const double *exp_us, size_t n)
+{
+	struct vt_err err = {{0}};
+	double maxd = 0;
+
+	for (int i = 0; i < cams; i++)
+		for (size_t j = 0; j < n; j++) {
+			struct vt_image want = {0};
+			const struct vt_image *got = &dn[(size_t)i * n + j];
+			if (simcam_render(S.world, i, simbd_now_ns(), exp_us[j] / 1000, 1, &want, NULL,
+					  &err) || !got->data || img_count(got) != img_count(&want)) {
+				img_free(&want);
+				return INFINITY;
+			}
+			for (size_t k = 0; k < img_count(&want); k++)
+				maxd = fmax(maxd, fabs(got->data[k] - want.data[k]));
+			img_free(&want);
+		}
+	return maxd;
+}
+
+static void test_bracket(void)
+{
+	static const double exp_us[3] = {2000, 8000, 500};
+	struct camera *c[2] = {NULL, NULL};
+	struct vt_image dn[6] = {{0}}, first[6] = {{0}};
+	struct trigger_log log;
+	struct vt_err err = {{0}};
+	struct pattern p;
+	struct vt_image img = {0};
+	struct simcam_capture cap;
+	double e1, e2, moved = 0;
+
+	memset(&log, 0, sizeof(log));
+	if (!S.up) {
+		CHECK(0);
+		return;
+	}
+	for (int i = 0; i < 2; i++)
+		CHECK_OK(cam_open("aravis", &S.rig.cam[i], i, 0, 2000, &c[i], &err));
+	if (!c[0] || !c[1] || !c[0]->st.connected || !c[1]->st.connected) {
+		CHECK(0);
+		goto out;
+	}
+	CHECK_OK(cam_capture_bracket(c, 2, exp_us, 3, dn, 3, on_trigger, &log, &err));
+	/* the hook runs once per exposure of camera 0, in shooting order */
+	CHECK(log.n == 3 && log.calls[0] == 1 && log.calls[1] == 1 && log.calls[2] == 1);
+	CHECK(log.order[0] == 0 && log.order[1] == 1 && log.order[2] == 2);
+	CHECK(c[0]->st.frames == 3 && c[1]->st.frames == 3 && c[1]->exposure_us == 500);
+	e1 = bracket_error(dn, 2, exp_us, 3);
+	printf("  bracket of 3 on 2 cameras: largest DN difference to the renders %.2f\n", e1);
+	CHECK(e1 <= 8.01);
+	for (int k = 0; k < 6; k++) {
+		CHECK_OK(img_alloc(&first[k], dn[k].width, dn[k].height, 3, &err));
+		if (first[k].data && dn[k].data)
+			memcpy(first[k].data, dn[k].data, img_count(&dn[k]) * sizeof(float));
+	}
+	/* another backdrop: the next bracket must see it, on every frame */
+	CHECK_OK(pat_parse("sinusoid:wavelength=31:dir=0,1:phase=1:c0=0,0,0:c1=1,1,1", &p, &err));
+	CHECK_OK(pat_render(&p, S.rig.mon[0].width_px, S.rig.mon[0].height_px, &img, &err));
+	uint64_t before = 0;
+	{
+		struct vt_image tmp = {0};
+		simcam_render(S.world, 0, simbd_now_ns(), 1, 1, &tmp, &cap, &err);
+		img_free(&tmp);
+	}
+	before = cap.backdrop_frame[0];
+	CHECK_OK(simbd_writer_publish(S.wr[0], &img, NULL, &err));
+	img_free(&img);
+	/* bounded wait for the new frame to light up (its latency is a fraction of a ms) */
+	for (int k = 0; k < 500; k++) {
+		struct vt_image tmp = {0};
+		simcam_render(S.world, 0, simbd_now_ns(), 1, 1, &tmp, &cap, &err);
+		img_free(&tmp);
+		if (cap.backdrop_frame[0] != before)
+			break;
+		struct timespec ts = {0, 1000000};
+		nanosleep(&ts, NULL);
+	}
+	CHECK(cap.backdrop_frame[0] != before);
+	CHECK_OK(cam_capture_bracket(c, 2, exp_us, 3, dn, 3, NULL, NULL, &err));
+	e2 = bracket_error(dn, 2, exp_us, 3);
+	for (int k = 0; k < 6; k++)
+		for (size_t q = 0; first[k].data && dn[k].data && q < img_count(&dn[k]); q++)
+			moved = fmax(moved, fabs(dn[k].data[q] - first[k].data[q]));
+	printf("  after a backdrop change: largest DN difference to the renders %.2f, to the "
+	       "frames before %.1f\n", e2, moved);
+	CHECK(e2 <= 8.01);
+	CHECK(moved > 100);
+	CHECK(log.n == 3); /* no hook given: none called */
+out:
+	for (int k = 0; k < 6; k++) {
+		img_free(&dn[k]);
+		img_free(&first[k]);
+	}
+	for (int i = 0; i < 2; i++)
+		cam_close(c[i]);
+}
+
 static void test_demosaic(void)
 {
 	enum { w = 8, h = 6 };
@@ -292,6 +411,7 @@ int main(int argc, char **argv)
 	RUN(test_frame_matches_render);
 	RUN(test_two_together_and_loss);
 	RUN(test_vanish_reconnect);
+	RUN(test_bracket);
 	teardown();
 	return rc ? 1 : check_done();
 }

@@ -301,6 +301,41 @@ static void test_two_far_lobes(void)
 	CHECK_NEAR(f.lobe[1].a[0], 0.1, 0.01);
 }
 
+/*
+ * A sharp lobe on a broad, weaker plateau (thin glass at low resolution: a
+ * pixel sees one refraction sharply and a caustic-like spread beside it),
+ * under sparse wide sweeps (2.5 sigma apart, as a demo-resolution plan): the
+ * sweeps show one peak with a shoulder, whose residual after the first lobe
+ * is broad; the second lobe must be found (from the residual's moments) with
+ * each lobe's light where it is.
+ */
+static void test_peak_on_plateau(void)
+{
+	setup(16, 12, 20, 0, 12);
+	struct tlobe l[2] = { { { 0.6, 0.6, 0.6 }, 200, 120, 3, 2, 0.2 },
+			      { { 0.4, 0.4, 0.4 }, 250, 110, 22, 5, -0.3 } };
+	struct em_fit f;
+	CHECK_OK(fit(l, 2, 0, &f));
+	CHECK(fit_finite(&f));
+	CHECK(f.count == 2);
+	if (f.count != 2) {
+		for (int i = 0; i < f.count; i++)
+			printf("  lobe %d: a %.3f at (%.2f, %.2f) sigma %.2f/%.2f theta %.2f\n", i,
+			       f.lobe[i].a[0], f.lobe[i].u, f.lobe[i].v, f.lobe[i].sigma_major,
+			       f.lobe[i].sigma_minor, f.lobe[i].theta);
+		return;
+	}
+	int s = f.lobe[0].sigma_major < f.lobe[1].sigma_major ? 0 : 1; /* the sharp one */
+	const struct em_lobe *a = &f.lobe[s], *b = &f.lobe[1 - s];
+	CHECK_NEAR(a->u, 200, 1.0);
+	CHECK_NEAR(a->v, 120, 1.0);
+	CHECK_NEAR(a->a[0], 0.6, 0.05);
+	CHECK_NEAR(b->u, 250, 3.0);
+	CHECK_NEAR(b->v, 110, 3.0);
+	CHECK_NEAR(b->a[0], 0.4, 0.05);
+	CHECK(b->sigma_major > 15 && b->sigma_major < 30);
+}
+
 /* With noise a single lobe stays single (the second must earn its keep). */
 static void test_no_overfit(void)
 {
@@ -626,6 +661,7 @@ int main(int argc, char **argv)
 	RUN(test_edge_lobe);
 	RUN(test_two_close_lobes);
 	RUN(test_two_far_lobes);
+	RUN(test_peak_on_plateau);
 	RUN(test_no_overfit);
 	RUN(test_four_directions);
 	RUN(test_saturated_and_dark);

@@ -2,6 +2,7 @@
 #include "tests/unit/check.h"
 
 #include <errno.h>
+#include <math.h>
 #include <stdint.h>
 #include <sys/stat.h>
 
@@ -10,6 +11,7 @@
 #include "lib/image.h"
 #include "lib/json_util.h"
 #include "lib/parallel.h"
+#include "lib/pattern.h"
 #include "lib/rng.h"
 #include "lib/vecmath.h"
 
@@ -187,6 +189,33 @@ static void test_atomic_write(void)
 	CHECK(strstr(err.msg, "/nonexistent-dir/x.tmp") != NULL);
 }
 
+/* a sweep stripe is exp(-t^2 / 2) in float everywhere, the far field (where exp is skipped) included */
+static void test_sweep_pattern(void)
+{
+	struct vt_image im;
+	struct vt_err err = { 0 };
+	struct pattern p = { 0 };
+	size_t bad = 0, zero = 0;
+
+	CHECK_OK(img_alloc(&im, 300, 200, 3, &err));
+	p.kind = PAT_SWEEP;
+	p.dir[0] = 0.6, p.dir[1] = 0.8;
+	p.sigma_px = 2.5, p.offset_px = 97.3;
+	p.c1[0] = 1, p.c1[1] = 0.5, p.c1[2] = 1e3;
+	CHECK_OK(pat_render_into(&p, &im, &err));
+	for (size_t y = 0; y < im.height; y++)
+		for (size_t x = 0; x < im.width; x++) {
+			double t = ((x + 0.5) * 0.6 + (y + 0.5) * 0.8 - 97.3) / 2.5;
+			const float *px = img_px(&im, x, y);
+			for (int c = 0; c < 3; c++)
+				bad += px[c] != (float)(p.c1[c] * exp(-0.5 * t * t));
+			zero += px[2] == 0;
+		}
+	CHECK(bad == 0);
+	CHECK(zero > im.width * im.height / 2); /* most of the monitor is dark */
+	img_free(&im);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -199,5 +228,6 @@ int main(int argc, char **argv)
 	RUN(test_crc32);
 	RUN(test_parallel);
 	RUN(test_atomic_write);
+	RUN(test_sweep_pattern);
 	return check_done();
 }

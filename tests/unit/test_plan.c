@@ -17,12 +17,14 @@ static void test_paper_counts(void)
 		printf("  %s\n", err.msg);
 		return;
 	}
-	/* DESIGN §1: 3 backdrops + 300 sweeps + 11 x 4 lights per position */
-	CHECK(p.steps_per_position == 3 + 300 + 44);
+	/* DESIGN §1: 3 backdrops + 300 sweeps + 11 x 4 lights per position, and the
+	 * same 300 sweeps on the bottom monitor for cameras 4 and 5 (plan.h "monitors") */
+	CHECK(p.steps_per_position == 3 + 300 + 300 + 44);
 	CHECK(p.positions == 72);
-	CHECK(plan_total_images(&p) == 72u * (3 * 6 + 300 * 3 + 44 * 6));
-	/* the paper's 337,824 counts the 3 object-free references per alpha viewpoint */
-	CHECK(plan_total_exposures(&p) + 72u * 3 * 6 == 337824);
+	CHECK(plan_total_images(&p) == 72u * (3 * 6 + 300 * 3 + 300 * 2 + 44 * 6));
+	/* the paper's 337,824 counts the 3 object-free references per alpha viewpoint;
+	 * the bottom sweeps add 300 x 2 cameras x 4 exposures per position */
+	CHECK(plan_total_exposures(&p) + 72u * 3 * 6 == 337824 + 72u * 300 * 2 * 4);
 }
 
 static void test_demo_enumeration(void)
@@ -57,12 +59,14 @@ static void test_demo_enumeration(void)
 		      !strcmp(s.image.file + strlen(s.image.file) - 4, ".exr"));
 		prev = s;
 	}
-	CHECK(alpha == 3 && env == 2 + 8 + 6 + 10 && refl == 12);
+	/* black, white, 72 sweeps per swept monitor (the bottom one if "monitors" names it) */
+	size_t n_mon = 1 + (p.n_env_cameras[RIG_BOTTOM] > 0);
+	CHECK(alpha == 6 && env == 2 + (24 + 18 + 30) * n_mon && refl == 12);
 	CHECK(plan_step(&p, plan_total_steps(&p), 960, 540, 640, 640, &s) == -VT_ERANGE);
 
 	/* last reflectance step of position 0 and first of position 1 share a rotation */
 	{
-		uint64_t last0 = p.steps_per_position - 1, first1 = p.steps_per_position + 3 + 26;
+		uint64_t last0 = p.steps_per_position - 1, first1 = p.steps_per_position + 6 + env;
 		struct plan_step a, b;
 		CHECK_OK(plan_step(&p, last0, 960, 540, 640, 640, &a));
 		CHECK_OK(plan_step(&p, first1, 960, 540, 640, 640, &b));
@@ -73,11 +77,11 @@ static void test_demo_enumeration(void)
 	CHECK_OK(plan_step(&p, 0, 960, 540, 640, 640, &s));
 	CHECK(!strcmp(s.image.file, "backdrop-0.exr") && s.back.kind == PAT_SINUSOID &&
 	      s.bottom.kind == PAT_SINUSOID && !strcmp(s.image.reference, "backdrop-0-ref.exr"));
-	CHECK_OK(plan_step(&p, 3, 960, 540, 640, 640, &s));
+	CHECK_OK(plan_step(&p, 6, 960, 540, 640, 640, &s));
 	CHECK(!strcmp(s.stem, "black") && s.back.kind == PAT_BLACK && s.hdr);
-	CHECK_OK(plan_step(&p, 5, 960, 540, 640, 640, &s));
+	CHECK_OK(plan_step(&p, 8, 960, 540, 640, 640, &s));
 	CHECK(!strcmp(s.stem, "sweep-h-000") && s.back.kind == PAT_SWEEP);
-	CHECK_NEAR(s.back.offset_px, 960.0 / 16, 1e-9);
+	CHECK_NEAR(s.back.offset_px, 960.0 / 48, 1e-9);
 	CHECK(plan_step_has_camera(&p, &s, 4) && !plan_step_has_camera(&p, &s, 1));
 }
 

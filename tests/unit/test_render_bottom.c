@@ -1,0 +1,284 @@
+/*
+ * Renderer and the bottom monitor's environment mattes: the reprojection of a
+ * bottom-monitor lobe into a direction (the monitor turns with the table),
+ * the C'' term of a model whose only mattes are bottom-monitor ones (an
+ * analytic sphere on the simulated rig), and the reflectance term leaving the
+ * bottom monitor's directions to C'' (RELIGHT_SKIP_BOTTOM).
+ */
+#include <math.h>
+#include <stdio.h>
+
+#include "check.h"
+#include "lib/rig.h"
+#include "render/envmap.h"
+#include "render/relight.h"
+#include "render/render.h"
+#include "workers/envmatte.h"
+#include "workers/pca.h"
+
+#define NPOS 4
+#define W 64
+#define H 48
+#define DEG (VT_PI / 180)
+
+static const struct vec3 C0 = { 0, 0, 45 };
+static const double R0 = 40;
+
+static double hit_sphere(struct vec3 o, struct vec3 d, struct vec3 c, double r)
+{
+	struct vec3 oc = v3_sub(o, c);
+	double b = v3_dot(oc, d), q = v3_dot(oc, oc) - r * r, disc = b * b - q;
+	if (disc < 0)
+		return -1;
+	double t = -b - sqrt(disc);
+	return t > 0 ? t : -1;
+}
+
+/* rig-sim's bottom monitor: 640 x 360 px of 0.75 mm, pixel (320, 180) under the table's centre */
+static void bottom_px(double x_mm, double y_mm, double *u, double *v)
+{
+	*u = (x_mm + 240.0) / 0.75;
+	*v = (135.0 - y_mm) / 0.75;
+}
+
+/* A known lobe on either monitor gives the direction to where that monitor pixel stood. */
+static void test_reproject_geometry(void)
+{
+	struct rig rig;
+	struct vt_err err = { "" };
+	struct rnd_view v;
+	struct vec3 d;
+	double smaj, smin;
+	CHECK_OK(rig_load("etc/rig-sim.json", &rig, &err));
+	for (int k = 0; k < 3; k++) {
+		double tt = k * 90.0 + (k == 2 ? 47.0 : 0.0);
+		memset(&v, 0, sizeof(v));
+		v.turntable_deg = tt;
+		rnd_view_set_monitors(&rig, &v);
+		/* bottom pixel under object point (60, 0, 0): it turns with the object, so
+		 * in the object frame the direction from (0, 0, 60) is the same at any angle */
+		struct em_lobe l = { { 1, 1, 1 }, 0, 0, 20, 10, 0 };
+		bottom_px(60, 0, &l.u, &l.v);
+		CHECK_OK(rnd_lobe_direction(&v, RIG_BOTTOM, &l, v3(0, 0, 60), &d, &smaj, &smin));
+		CHECK_NEAR(d.x, M_SQRT1_2, 1e-9);
+		CHECK_NEAR(d.y, 0, 1e-9);
+		CHECK_NEAR(d.z, -M_SQRT1_2, 1e-9);
+		/* widths: under the point, 20 and 10 px of 0.75 mm seen from 60 mm */
+		bottom_px(0, 0, &l.u, &l.v);
+		CHECK_OK(rnd_lobe_direction(&v, RIG_BOTTOM, &l, v3(0, 0, 60), &d, &smaj, &smin));
+		CHECK_NEAR(d.z, -1, 1e-12);
+		CHECK_NEAR(smaj, atan(15.0 / 60), 1e-9);
+		CHECK_NEAR(smin, atan(7.5 / 60), 1e-9);
+		/* the back monitor stays in the lab: its pixel (480, 320) is at lab (0, 320, 70),
+		 * in the object frame R_z(-tt) of that */
+		struct em_lobe b = { { 1, 1, 1 }, 480, 320, 2, 1, 0 };
+		CHECK_OK(rnd_lobe_direction(&v, RIG_BACK, &b, v3(0, 0, 70), &d, &smaj, &smin));
+		CHECK_NEAR(d.x, sin(tt * DEG), 1e-9);
+		CHECK_NEAR(d.y, cos(tt * DEG), 1e-9);
+		CHECK_NEAR(d.z, 0, 1e-9);
+	}
+	/* a rig without a bottom monitor has no bottom lobe */
+	rig.n_monitors = 1;
+	rnd_view_set_monitors(&rig, &v);
+	struct em_lobe l = { { 1, 1, 1 }, 320, 180, 2, 1, 0 };
+	CHECK(rnd_lobe_direction(&v, RIG_BOTTOM, &l, v3(0, 0, 60), &d, &smaj, &smin) == -VT_EMISSING);
+	CHECK(rnd_lobe_direction(&v, 5, &l, v3(0, 0, 60), &d, &smaj, &smin) == -VT_EMISSING);
+}
+
+/*
+ * A sphere model whose envmatte cameras carry a bottom matte only: every object
+ * pixel sees bottom pixel `lobe_px` (object point (200, 0, 0)) with amplitude 0.5 alpha.
+ */
+static struct rnd_model model;
+
+static int setup(void)
+{
+	struct vt_err err = { "" };
+	double lu, lv;
+	bottom_px(200, 0, &lu, &lv);
+	if (rig_load("etc/rig-sim.json", &model.rig, &err))
+		return -1;
+	model.view = calloc(NPOS * model.rig.n_cameras, sizeof(struct rnd_view));
+	if (!model.view)
+		return -1;
+	for (int p = 0; p < NPOS; p++)
+		for (size_t c = 0; c < model.rig.n_cameras; c++) {
+			struct rnd_view *v = &model.view[model.n_views++];
+			struct rig_camera cam = model.rig.cam[c];
+			rig_camera_resize(&cam, W, H, NULL);
+			v->pos = p;
+			v->camera = (int)c;
+			v->turntable_deg = 90.0 * p;
+			hull_camera_to_object(&cam, v->turntable_deg, &v->cam);
+			rnd_view_set_monitors(&model.rig, v);
+			img_alloc(&v->alpha, W, H, 2, NULL);
+			bool em = model.rig.cam[c].envmatte && c > 0;
+			if (em)
+				img_alloc(&v->em_bottom, W, H, EM_CHANNELS, NULL);
+			for (size_t y = 0; y < H; y++)
+				for (size_t x = 0; x < W; x++) {
+					int hits = 0;
+					for (int k = 0; k < 16; k++) {
+						struct vec3 o, d;
+						rig_camera_ray(&v->cam, (double)x + (k % 4 + 0.5) / 4,
+							       (double)y + (k / 4 + 0.5) / 4, &o, &d);
+						hits += hit_sphere(o, d, C0, R0) > 0;
+					}
+					float a = (float)hits / 16.0f;
+					img_px(&v->alpha, x, y)[0] = a;
+					img_px(&v->alpha, x, y)[1] = a > 0.05f;
+					if (!em)
+						continue;
+					struct em_fit f = { 0 };
+					if (a > 0.05f) {
+						f.count = 1;
+						f.lobe[0] = (struct em_lobe){ { 0.5 * a, 0.5 * a, 0.5 * a },
+									      lu, lv, 3, 2, 0.2 };
+					}
+					em_pack(&f, img_px(&v->em_bottom, x, y));
+				}
+		}
+	model.relit_tt_deg = NAN;
+	struct hull_opts ho;
+	hull_opts_default(&ho);
+	ho.resolution = 64;
+	if (rnd_model_build_hull(&model, &ho, &err)) {
+		printf("  setup: %s\n", err.msg);
+		return -1;
+	}
+	return 0;
+}
+
+/* A map lit (1, 1, 1) only where x > 0.3 and z < 0 (lab frame). */
+static int quadrant_env(struct env_map *env)
+{
+	struct vt_image img;
+	if (img_alloc(&img, 256, 128, 3, NULL))
+		return -1;
+	for (size_t y = 0; y < 128; y++)
+		for (size_t x = 0; x < 256; x++) {
+			double az = ((double)x + 0.5) / 256 * 2 * VT_PI - VT_PI;
+			double po = ((double)y + 0.5) / 128 * VT_PI;
+			bool lit = sin(po) * cos(az) > 0.3 && cos(po) < 0;
+			for (int c = 0; c < 3; c++)
+				img_px(&img, x, y)[c] = lit ? 1.0f : 0.0f;
+		}
+	int rc = env_init(env, &img, NULL);
+	img_free(&img);
+	return rc;
+}
+
+/* Mean C'' over the fully covered pixels of captured view (camera cam, position p). */
+static double mean_cpp(const struct env_map *env, int cam, int p, unsigned monitors, size_t *n)
+{
+	struct rig_camera lab = model.rig.cam[cam];
+	struct rnd_opts o;
+	struct vt_image out = { 0 }, al = { 0 };
+	struct vt_err err = { "" };
+	double sum = 0;
+	rig_camera_resize(&lab, W, H, NULL);
+	rnd_opts_default(&o);
+	o.terms = RND_TERM_ENVMATTE;
+	o.em_monitors = monitors;
+	*n = 0;
+	if (rnd_render(&model, env, &lab, 90.0 * p, &o, &out, &al, NULL, &err)) {
+		printf("  render: %s\n", err.msg);
+		return NAN;
+	}
+	const struct vt_image *ta = &model.view[(size_t)p * model.rig.n_cameras + (size_t)cam].alpha;
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++)
+			if (img_px(ta, x, y)[0] >= 1.0f && img_px(&al, x, y)[0] >= 0.999f) {
+				sum += img_px(&out, x, y)[1];
+				(*n)++;
+			}
+	img_free(&out);
+	img_free(&al);
+	return *n ? sum / (double)*n : NAN;
+}
+
+/*
+ * At position 0 the lobe's monitor pixel is at lab (200, 0, 0), in the lit
+ * quadrant: C'' = 0.5. At position 2 (180 deg) the monitor has turned with the
+ * table and that pixel is at lab (-200, 0, 0), unlit: C'' = 0 (a renderer that
+ * kept the bottom monitor fixed in the lab would light it). Without the bottom
+ * mattes (em_monitors = back) this model has no C''.
+ */
+static void test_bottom_term(void)
+{
+	struct env_map env;
+	size_t n;
+	if (quadrant_env(&env)) {
+		CHECK(0);
+		return;
+	}
+	double c0 = mean_cpp(&env, 4, 0, 0, &n);
+	CHECK(n > 50);
+	CHECK_NEAR(c0, 0.5, 0.03);
+	double c2 = mean_cpp(&env, 4, 2, 0, &n);
+	CHECK(n > 50);
+	CHECK_NEAR(c2, 0, 0.02);
+	/* camera 0 has no bottom matte: its bottom light comes from cameras 4 and 5 */
+	double c0cam0 = mean_cpp(&env, 0, 0, 0, &n);
+	CHECK(n > 50 && c0cam0 > 0.25);
+	double off = mean_cpp(&env, 4, 0, 1u << RIG_BACK, &n);
+	CHECK_NEAR(off, 0, 1e-9);
+	env_free(&env);
+}
+
+/*
+ * A lamp below the horizon (elevation -60 deg): its light cell lies over the
+ * bottom monitor. A map lit only below reaches it without the flag, and
+ * (nearly) not with RELIGHT_SKIP_BOTTOM.
+ */
+static void test_relight_skip_bottom(void)
+{
+	struct rig rig = model.rig;
+	struct vt_image li[4], img;
+	struct pca_model pca;
+	struct pca_opts po;
+	struct env_map env;
+	struct vt_err err = { "" };
+	int light[4] = { 0, 1, 2, 3 };
+	double rot[4] = { 0, 0, 0, 0 }, w0[12], w1[12];
+	rig.light[0].elevation_deg = -60;
+	for (int j = 0; j < 4; j++) {
+		img_alloc(&li[j], 8, 8, 3, NULL);
+		for (size_t i = 0; i < 8 * 8 * 3; i++)
+			li[j].data[i] = 0.01f * (float)(j + 1);
+	}
+	pca_opts_default(&po);
+	CHECK_OK(pca_fit(li, 4, light, rot, NULL, &po, &pca, &err));
+	img_alloc(&img, 128, 64, 3, NULL);
+	for (size_t y = 0; y < 64; y++)
+		for (size_t x = 0; x < 128; x++)
+			for (int c = 0; c < 3; c++)
+				img_px(&img, x, y)[c] = y >= 44 ? 1.0f : 0.0f; /* polar > 123 deg */
+	CHECK_OK(env_init(&env, &img, &err));
+	CHECK_OK(relight_weights(&rig, &pca, 30, &env, 30, 0, w0, &err));
+	CHECK_OK(relight_weights(&rig, &pca, 30, &env, 30, RELIGHT_SKIP_BOTTOM, w1, &err));
+	CHECK(w0[0] > 0);
+	CHECK(w1[0] < 0.2 * w0[0]);
+	/* the back flag alone does not touch the bottom directions */
+	CHECK_OK(relight_weights(&rig, &pca, 30, &env, 30, RELIGHT_SKIP_BACK, w1, &err));
+	CHECK_NEAR(w1[0], w0[0], 1e-12 + 1e-9 * w0[0]);
+	env_free(&env);
+	img_free(&img);
+	pca_free(&pca);
+	for (int j = 0; j < 4; j++)
+		img_free(&li[j]);
+}
+
+int main(int argc, char **argv)
+{
+	check_init(argc, argv);
+	RUN(test_reproject_geometry);
+	if (setup()) {
+		printf("FAIL test_render_bottom/setup\n");
+		return 1;
+	}
+	RUN(test_bottom_term);
+	RUN(test_relight_skip_bottom);
+	rnd_model_free(&model);
+	return check_done();
+}
