@@ -22,6 +22,7 @@ void alpha_opts_default(struct alpha_opts *o)
 	o->diff_min = 0.005;
 	o->alpha_z = 3;
 	o->join_k = 10;
+	o->join_cov = true;
 	o->local_noise = true;
 	o->grad_noise = true;
 	o->spur_alpha = 0.5;
@@ -213,14 +214,17 @@ static int neighbours4(size_t q, size_t W, size_t H, size_t nb[4])
 struct region_rule {
 	const float *S, *D, *NL;
 	float val;                      /* by value: S == val */
-	bool evidence;                  /* by evidence: S empty and D > max(lo, k NL) */
+	bool evidence;                  /* by evidence: S empty and D > max(lo, k NL, cov_t Dcov) */
 	double k, lo;
+	const float *Dcov;              /* evidence: the most D that full coverage can give (or NULL) */
+	double cov_t;
 };
 
 static bool region_member(const struct region_rule *r, size_t q)
 {
 	if (r->evidence)
-		return r->S[q] == 0.0f && r->D[q] > fmax(r->lo, r->k * r->NL[q]);
+		return r->S[q] == 0.0f && r->D[q] > fmax(r->lo, r->k * r->NL[q]) &&
+		       (!r->Dcov || r->D[q] > r->cov_t * r->Dcov[q]);
 	return r->S[q] == r->val;
 }
 
@@ -311,6 +315,35 @@ out:
 }
 
 /*
+ * The most mean |C - B| that full coverage can give at each pixel, into out:
+ * C = (1 - a) B + a X with 0 <= X <= M, M the brightest level the pixel's
+ * backdrops reach, so |C - B| <= a max(B, M - B); mean over backdrops and
+ * channels as D. Evidence below alpha_t x this cannot show coverage above
+ * alpha_t (a frosted rim pixel covered 2 %: noiseless, its scattered light
+ * is plainly significant, yet the pixel is outside the silhouette).
+ */
+static void cover_bound(const struct vt_image *ref, size_t K, size_t n, float *out)
+{
+	for (size_t p = 0; p < n; p++) {
+		double m[3] = { 0, 0, 0 }, sum = 0;
+		size_t cnt = 0;
+		for (size_t k = 0; k < K; k++)
+			for (int c = 0; c < 3; c++) {
+				double B = ref[k].data[3 * p + c];
+				if (isfinite(B))
+					m[c] = fmax(m[c], B);
+			}
+		for (size_t k = 0; k < K; k++)
+			for (int c = 0; c < 3; c++) {
+				double B = ref[k].data[3 * p + c];
+				if (isfinite(B))
+					sum += fmax(B, m[c] - B), cnt++;
+			}
+		out[p] = cnt ? (float)(sum / (double)cnt) : INFINITY;
+	}
+}
+
+/*
  * Evidence regions: 4-connected regions of empty pixels whose backdrop is
  * altered (D > thr) that touch the silhouette and not the image border join
  * it (a glass rim refracting a dark, low-contrast part of the backdrop: its
@@ -319,7 +352,7 @@ out:
  * render noise across the image).
  */
 static int join_evidence(float *S, size_t W, size_t H, const float *D, const float *NL, double k,
-			 double lo, size_t *joined)
+			 double lo, const float *Dcov, double cov_t, size_t *joined)
 {
 	size_t n = W * H, *stack = NULL, *comp = NULL;
 	unsigned char *seen = NULL;
@@ -334,7 +367,7 @@ static int join_evidence(float *S, size_t W, size_t H, const float *D, const flo
 		goto out;
 	}
 	const struct region_rule rule = { .S = S, .D = D, .NL = NL, .evidence = true, .k = k,
-					  .lo = lo };
+					  .lo = lo, .Dcov = Dcov, .cov_t = cov_t };
 	for (size_t s = 0; s < n; s++) {
 		if (seen[s] || !region_member(&rule, s))
 			continue;
@@ -757,9 +790,20 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	if ((rc = flip_small(S, W, H, 1.0f, res->n_speck, &res->n_removed)) ||
 	    (rc = fill_holes(S, W, H, res->n_e, D, NL, o, &res->n_filled, &res->n_glass)))
 		goto fail;
-	if (o->join_k > 0 && (rc = join_evidence(S, W, H, D, NL, o->join_k, o->diff_min,
-						 &res->n_joined)))
-		goto fail;
+	if (o->join_k > 0) {
+		float *Dc = o->join_cov ? malloc(n * sizeof(float)) : NULL;
+		if (o->join_cov && !Dc) {
+			rc = -ENOMEM;
+			goto fail;
+		}
+		if (Dc)
+			cover_bound(ref, K, n, Dc);
+		rc = join_evidence(S, W, H, D, NL, o->join_k, o->diff_min, Dc, o->alpha_t,
+				   &res->n_joined);
+		free(Dc);
+		if (rc)
+			goto fail;
+	}
 	if (o->rim_z > 0 && (rc = join_rim(S, W, H, obs, ref, K, NL0, res->grad_c, o->rim_z,
 					   o->alpha_t, &res->n_rim)))
 		goto fail;

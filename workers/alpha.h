@@ -65,7 +65,12 @@
  * difference) join the silhouette if they touch it and not the image border
  * (a glass rim refracting a dark, low-contrast stretch of the backdrop, where
  * alpha is not significant but the pixel is plainly not background; a row
- * of noise along a monitor seam reaches the border and stays out).
+ * of noise along a monitor seam reaches the border and stays out). With
+ * join_cov, a pixel must also differ by more than alpha_t x the most that full
+ * coverage could alter it (C = (1 - a) B + a X, 0 <= X <= the brightest level
+ * M of its backdrops: |C - B| <= a max(B, M - B)): a rim covered 2 % by
+ * frosted glass scatters plainly significant light yet lies outside the
+ * silhouette.
  * Rim pixels (opt-in, rim_z > 0; 5 is the tested value): an empty pixel with
  * at least two 4-neighbours in the silhouette (a notch in the outline) joins
  * it if a single backdrop shows it altered, its mean |C - B| above rim_z x
@@ -115,6 +120,7 @@ struct alpha_opts {
 	double diff_min;        /* ... and > this, radiance (default 0.005) */
 	double alpha_z;         /* alpha counts if > alpha_z standard errors (default 3) */
 	double join_k;          /* evidence pixels: |C - B| > join_k x noise (default 10; 0 = off) */
+	bool join_cov;          /* ... and > alpha_t x what full coverage could alter (default true) */
 	bool local_noise;       /* thresholds from the local noise map (default true) */
 	bool grad_noise;        /* noise raised where the backdrops are steep (default true) */
 	double rim_z;           /* rim pixels: one backdrop's |C - B| > rim_z x its noise (default 0 = off; 5) */

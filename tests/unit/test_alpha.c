@@ -348,6 +348,43 @@ static void test_low_contrast(void)
 	CHECK(res.alpha.data[2 * (40 * W + 24) + 1] == 0.0f);
 	alpha_result_free(&res);
 	free_scene();
+
+	/* the same pixels covered 2 % by a diffuser (frosted glass) that sends the
+	 * inverse of the backdrop, noiseless: C = 0.98 B + 0.02 (M - B). The
+	 * alteration is plainly above the noise, but less than 2 % coverage of
+	 * anything can cause, so the pixels stay outside the silhouette (true
+	 * coverage 0.02 < alpha_t); without the bound those altered enough join it */
+	make_scene_(0, false, false);
+	for (size_t y = 38; y < 42; y++)
+		for (size_t x = 23; x < 26; x++)
+			for (int c = 0; c < 3; c++) {
+				float M = 0;
+				for (int k = 0; k < 3; k++)
+					M = fmaxf(M, ref[k].data[3 * (y * W + x) + c]);
+				for (int k = 0; k < 3; k++) {
+					float B = ref[k].data[3 * (y * W + x) + c];
+					obs[k].data[3 * (y * W + x) + c] = 0.98f * B + 0.02f * (M - B);
+				}
+			}
+	alpha_opts_default(&o);
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+	size_t in_cov = 0;
+	for (size_t y = 38; y < 42; y++)
+		for (size_t x = 23; x < 26; x++)
+			in_cov += res.alpha.data[2 * (y * W + x) + 1] > 0.5f;
+	alpha_result_free(&res);
+	o.join_cov = false;
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, NULL));
+	size_t in_nocov = 0;
+	for (size_t y = 38; y < 42; y++)
+		for (size_t x = 23; x < 26; x++)
+			in_nocov += res.alpha.data[2 * (y * W + x) + 1] > 0.5f;
+	printf("  2 %% diffuser rim: %zu of 12 in the silhouette with the coverage bound, %zu without\n",
+	       in_cov, in_nocov);
+	CHECK(in_cov == 0);
+	CHECK(in_nocov > 0); /* those whose alteration clears the join threshold */
+	alpha_result_free(&res);
+	free_scene();
 }
 
 /*
