@@ -8,20 +8,7 @@ T_NAME=daemon_hull_resume
 . tests/integration/daemon_lib.inc
 vt_enter_netns "$@"
 vt_setup
-cat > "$W/plans/pool.json" <<'EOP'
-{"format": "vitrine-scan-plan", "version": 1, "name": "pool",
- "turntable": {"positions": 1, "start_deg": 0, "step_deg": 90},
- "exposure": {"bracket_us": [4000, 32000], "single_us": 8000, "hdr": true},
- "alpha": {"cameras": [0, 1], "monitor": "all", "hdr": false,
-           "backdrops": [{"wavelength_px": 37, "direction": [1, 0], "phase": 0},
-                         {"wavelength_px": 61, "direction": [0.6, 0.8], "phase": 1.0472},
-                         {"wavelength_px": 97, "direction": [0, 1], "phase": 2.0944}]},
- "envmatte": {"cameras": [0], "black": true, "white": true,
-              "sweeps": [{"name": "h", "direction": [1, 0], "count": 6, "sigma_px": 24},
-                         {"name": "v", "direction": [0, 1], "count": 5, "sigma_px": 24}]},
- "reflectance": {"cameras": [0, 1], "rotations": 1, "rotation_step_deg": 24,
-                 "lights": [0, 2]}}
-EOP
+vt_pool_plan
 vt_calibrate "$W/plans/pool.json" pool
 vt_sim_start "$W/plans/pool.json"
 vt_conf "workers = 2"
