@@ -2,12 +2,14 @@
 # make checksymbols: every exported symbol of a module carries one prefix
 # (STYLE.md). Lists, per object file of the library, the prefixes its global
 # symbols use when there is more than one; exits 1 if any module mixes them.
+# g_poll is exempt: tests/sim/sim_camera.c interposes GLib's own function by
+# name for the fake cameras' threads (it must keep GLib's name).
 set -u
 lib=${1:-build/libvitrine.a}
 status=0
 nm -g --defined-only "$lib" | awk '
     /:$/ { obj = $1; sub(":$", "", obj); next }
-    NF == 3 && $2 ~ /[TDBR]/ && $3 !~ /^_Z/ {
+    NF == 3 && $2 ~ /[TDBR]/ && $3 !~ /^_Z/ && $3 != "g_poll" {
         p = $3; i = index(p, "_"); if (i > 0) p = substr(p, 1, i); prefixes[obj] = prefixes[obj] " " p
     }
     END {
