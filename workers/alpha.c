@@ -264,17 +264,24 @@ static size_t grow_region(const struct region_rule *r, size_t W, size_t H, size_
  * with fewer than `limit` pixels to the other value; empty regions touching the
  * image border are never filled (they are the background).
  */
-static int flip_regions(float *S, size_t W, size_t H, float val, size_t limit, const float *D,
-			const float *NL, double k, double lo, size_t *flipped, size_t *glass)
+/* The evidence that fills a hole whatever its size (fill_holes). */
+struct hole_evidence {
+	const float *D, *NL;            /* altered: sum D > sum max(lo, k NL) */
+	double k, lo;
+	const unsigned char *flat;      /* pixels alpha cannot be resolved at */
+	size_t blind_limit;             /* holes all flat and below this are filled */
+	size_t *glass, *blind;          /* pixels filled for each reason */
+};
+
+static int flip_regions(float *S, size_t W, size_t H, float val, size_t limit,
+			const struct hole_evidence *ev, size_t *flipped)
 {
 	size_t n = W * H, *stack = NULL, *comp = NULL;
 	unsigned char *seen = NULL;
 	int rc = 0;
 
 	*flipped = 0;
-	if (glass)
-		*glass = 0;
-	if (!limit && !D)
+	if (!limit && !ev)
 		return 0;
 	stack = malloc(n * sizeof(size_t));
 	comp = malloc(n * sizeof(size_t));
@@ -292,13 +299,23 @@ static int flip_regions(float *S, size_t W, size_t H, float val, size_t limit, c
 		if (val == 0 && border)
 			continue;
 		bool flip = nc < limit;
-		if (!flip && D) { /* the backdrop seen through it is altered: glass */
+		if (!flip && ev && ev->D) { /* the backdrop seen through it is altered: glass */
 			double d = 0, t = 0;
 			for (size_t i = 0; i < nc; i++)
-				d += D[comp[i]], t += fmax(lo, k * NL[comp[i]]);
+				d += ev->D[comp[i]], t += fmax(ev->lo, ev->k * ev->NL[comp[i]]);
 			if (d > t) {
 				flip = true;
-				*glass += nc;
+				*ev->glass += nc;
+			}
+		}
+		if (!flip && ev && ev->flat && nc < ev->blind_limit) {
+			/* nothing is seen through it: no backdrop behind any pixel */
+			size_t i = 0;
+			while (i < nc && ev->flat[comp[i]])
+				i++;
+			if (i == nc) {
+				flip = true;
+				*ev->blind += nc;
 			}
 		}
 		if (flip) {
@@ -388,20 +405,23 @@ out:
 
 static int flip_small(float *S, size_t W, size_t H, float val, size_t limit, size_t *flipped)
 {
-	return flip_regions(S, W, H, val, limit, NULL, NULL, 0, 0, flipped, NULL);
+	return flip_regions(S, W, H, val, limit, NULL, flipped);
 }
 
 /* Holes: enclosed empty regions below limit pixels, or whose mean difference D
  * exceeds their mean max(diff_min, diff_k NL) (the backdrop seen through them
- * is altered: glass). */
-static int fill_holes(float *S, size_t W, size_t H, size_t limit, const float *D, const float *NL,
-		      const struct alpha_opts *o, size_t *filled, size_t *glass)
+ * is altered: glass), or below blind_limit pixels and flat at every pixel
+ * (no backdrop behind: nothing shows them to be holes). */
+static int fill_holes(float *S, size_t W, size_t H, size_t limit, size_t blind_limit,
+		      const float *D, const float *NL, const unsigned char *flat,
+		      const struct alpha_opts *o, struct alpha_result *res)
 {
-	*filled = *glass = 0;
+	struct hole_evidence ev = { o->diff_k > 0 ? D : NULL, NL, o->diff_k, o->diff_min, flat,
+				    blind_limit, &res->n_glass, &res->n_blind };
+	res->n_filled = res->n_glass = res->n_blind = 0;
 	if (!limit) /* no filling at all */
 		return 0;
-	return flip_regions(S, W, H, 0.0f, limit, o->diff_k > 0 ? D : NULL, NL, o->diff_k,
-			    o->diff_min, filled, glass);
+	return flip_regions(S, W, H, 0.0f, limit, &ev, &res->n_filled);
 }
 
 /* The standard error of a measured alpha a at noise nl (mean |C - B|) and
@@ -420,7 +440,7 @@ static double alpha_se(double a, double nl, double den)
  */
 static void silhouette(struct alpha_result *res, const struct alpha_opts *o, const float *D,
 		       const float *DEN, const float *NL, const bool *unexp, size_t n, float *S,
-		       bool count)
+		       unsigned char *flat, bool count)
 {
 	for (size_t p = 0; p < n; p++) {
 		/* alpha counts where it is significant: its standard error from the
@@ -428,6 +448,8 @@ static void silhouette(struct alpha_result *res, const struct alpha_opts *o, con
 		 * the backdrops' contrast (den = sum dB^2) is sigma sqrt((1 + beta^2) / den);
 		 * where the backdrops hardly vary, the least-squares alpha is noise */
 		double a = res->raw.data[p], se = alpha_se(a, NL[p], DEN[p]);
+		if (flat)
+			flat[p] = o->alpha_z * se >= 0.5;
 		if (o->alpha_z * se >= 0.5) { /* too flat to resolve alpha: the difference decides */
 			res->n_flat += count;
 			S[p] = unexp[p] || D[p] > fmax(o->diff_min, o->diff_k * NL[p]) ? 1.0f : 0.0f;
@@ -777,18 +799,28 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	for (size_t p = 0; p < n; p++)
 		NL[p] = (float)res->noise;
 	if (o->local_noise) {
-		silhouette(res, o, D, N, NL, unexp, n, S, false);
+		silhouette(res, o, D, N, NL, unexp, n, S, NULL, false);
 		if ((rc = noise_map(S, D, W, H, res->noise, NL)))
 			goto fail;
 	}
 	memcpy(NL0, NL, n * sizeof(float));
 	if (o->grad_noise && (rc = grad_noise(ref, K, W, H, D, unexp, res, o, NL)))
 		goto fail;
-	silhouette(res, o, D, N, NL, unexp, n, S, true);
+	unsigned char *flat = malloc(n);
+	if (!flat) {
+		rc = -ENOMEM;
+		goto fail;
+	}
+	silhouette(res, o, D, N, NL, unexp, n, S, flat, true);
 	res->n_e = alpha_n_e(o, W, H);
 	res->n_speck = alpha_n_speck(o, W, H);
-	if ((rc = flip_small(S, W, H, 1.0f, res->n_speck, &res->n_removed)) ||
-	    (rc = fill_holes(S, W, H, res->n_e, D, NL, o, &res->n_filled, &res->n_glass)))
+	/* the area scaling of n_e keeps holes one sees through open (a mug's
+	 * handle at small sizes); a hole with no backdrop behind it shows nothing */
+	size_t blind = o->n_e == ALPHA_AUTO ? ALPHA_N_E_REF : o->n_e;
+	if ((rc = flip_small(S, W, H, 1.0f, res->n_speck, &res->n_removed)) == 0)
+		rc = fill_holes(S, W, H, res->n_e, blind, D, NL, flat, o, res);
+	free(flat);
+	if (rc)
 		goto fail;
 	if (o->join_k > 0) {
 		float *Dc = o->join_cov ? malloc(n * sizeof(float)) : NULL;

@@ -59,7 +59,12 @@
  * sizes) or if the backdrop seen through them is altered: their mean
  * |C - B| exceeds glass_thr = max(diff_min, diff_k x the median difference)
  * (thin glass refracts and reflects even where alpha ~ 0; through a real hole
- * the backdrop is seen unchanged, at the noise). n_e = 0 fills nothing.
+ * the backdrop is seen unchanged, at the noise), or if no backdrop is behind
+ * any of their pixels (alpha unresolvable, as above: an upper camera looking
+ * past both monitors' edges into a glass's bowl) and they have fewer than
+ * n_e pixels at the 640x480 scale — nothing is seen through such a hole, and
+ * the area scaling exists only to keep holes one sees through open. n_e = 0
+ * fills nothing.
  * Evidence regions: 4-connected regions of empty pixels each differing from
  * its reference by more than join_thr = max(diff_min, join_k x the median
  * difference) join the silhouette if they touch it and not the image border
@@ -143,6 +148,7 @@ struct alpha_result {
 	size_t n_insignificant; /* alpha > alpha_t dropped: not significant */
 	size_t n_flat;          /* pixels whose backdrops cannot resolve alpha: decided by |C - B| */
 	size_t n_glass;         /* of n_filled: in holes filled for their evidence */
+	size_t n_blind;         /* of n_filled: in holes with no backdrop behind any pixel */
 	size_t n_joined;        /* empty pixels with evidence joined to the silhouette */
 	size_t n_rim;           /* empty rim pixels joined (one backdrop altered) */
 	size_t n_spurs;         /* silhouette pixels dropped as spurs */

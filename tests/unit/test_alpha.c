@@ -219,6 +219,65 @@ static void test_handle_and_thin_glass(void)
 	free_scene();
 }
 
+/* Blank a rectangle inside the disc in every image: nothing behind it (no
+ * monitor), the object seen there dark (it refracts the monitors away). */
+static void blank_rect(size_t x0, size_t y0, size_t w, size_t h, double noise)
+{
+	struct rng r;
+	rng_seed(&r, 9);
+	for (size_t y = y0; y < y0 + h; y++)
+		for (size_t x = x0; x < x0 + w; x++)
+			for (int k = 0; k < 3; k++)
+				for (int c = 0; c < 3; c++) {
+					ref[k].data[3 * (y * W + x) + c] = (float)(noise * rng_normal(&r));
+					obs[k].data[3 * (y * W + x) + c] = (float)(noise * rng_normal(&r));
+				}
+}
+
+static size_t count_s(const struct alpha_result *res, size_t x0, size_t y0, size_t w, size_t h)
+{
+	size_t n = 0;
+	for (size_t y = y0; y < y0 + h; y++)
+		for (size_t x = x0; x < x0 + w; x++)
+			n += res->alpha.data[2 * (y * W + x) + 1] == 1.0f;
+	return n;
+}
+
+/*
+ * A hole with no backdrop behind any pixel (an upper camera looking past both
+ * monitors into a glass's bowl): nothing is seen through it, so it is filled
+ * below n_e at the 640x480 scale, although above the area-scaled n_e; the
+ * handle, seen through, stays open; a blind region of n_e or more stays too.
+ */
+static void test_blind_hole(void)
+{
+	struct alpha_result res;
+	struct alpha_opts o;
+	struct vt_err err = { "" };
+	alpha_opts_default(&o);
+	make_scene_x(0.002, false, false, true);
+	blank_rect(44, 20, 6, 4, 0.002);
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, &err));
+	size_t filled = count_s(&res, 44, 20, 6, 4), open = 36 - count_s(&res, 56, 37, 6, 6);
+	printf("  blind hole: %zu/24 filled (n_e %zu, %zu blind), handle open %zu/36\n", filled,
+	       res.n_e, res.n_blind, open);
+	CHECK(res.n_e < 24);
+	CHECK(filled == 24);
+	CHECK(res.n_blind == 24);
+	CHECK(open == 36);
+	CHECK(all_finite(&res.alpha) && all_finite(&res.fg));
+	alpha_result_free(&res);
+	free_scene();
+	/* 8 x 8 = 64 blind pixels, not below ALPHA_N_E_REF: left open */
+	make_scene_x(0.002, false, false, true);
+	blank_rect(44, 17, 8, 8, 0.002);
+	CHECK_OK(alpha_fit(obs, ref, 3, &o, &res, &err));
+	CHECK(count_s(&res, 45, 18, 6, 6) == 0);
+	CHECK(res.n_blind == 0);
+	alpha_result_free(&res);
+	free_scene();
+}
+
 /*
  * Specks: isolated islands of background alpha noise are dropped below a
  * size that scales with the image (at least ALPHA_N_SPECK_REF pixels); the
@@ -765,6 +824,7 @@ int main(int argc, char **argv)
 	RUN(test_opaque_disc);
 	RUN(test_glass_ball_holes);
 	RUN(test_handle_and_thin_glass);
+	RUN(test_blind_hole);
 	RUN(test_specks);
 	RUN(test_low_contrast);
 	RUN(test_noisy_band);
