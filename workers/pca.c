@@ -20,6 +20,8 @@
 void pca_opts_default(struct pca_opts *o)
 {
 	o->rms_rel = 0.01;
+	o->noise_rms = 0;
+	o->noise_var = NULL;
 	o->global_budget = false;
 	o->threads = 0;
 }
@@ -419,6 +421,7 @@ static int fit_source(const struct source *src, const int *light, const double *
 	size_t *row_block = NULL;
 	float *buf = NULL;
 	bool *redo = NULL;
+	double *t2 = NULL;
 	int nt = 0, rc = 0, blas_threads = 0;
 
 	memset(m, 0, sizeof(*m));
@@ -432,6 +435,13 @@ static int fit_source(const struct source *src, const int *light, const double *
 			       PCA_MAX_IMAGES);
 	if (!(o->rms_rel > 0) || !isfinite(o->rms_rel))
 		return vt_errf(err, -VT_ERANGE, "pca: RMS bound %g must be > 0", o->rms_rel);
+	if (!(o->noise_rms >= 0) || !isfinite(o->noise_rms))
+		return vt_errf(err, -VT_ERANGE, "pca: noise floor %g must be >= 0 and finite",
+			       o->noise_rms);
+	if (o->noise_var && (o->noise_var->width != W || o->noise_var->height != H ||
+			     (o->noise_var->channels != 1 && o->noise_var->channels != 3)))
+		return vt_errf(err, -VT_EFORMAT, "pca: noise variance is %zux%zux%zu, images %zux%zux3",
+			       o->noise_var->width, o->noise_var->height, o->noise_var->channels, W, H);
 	if (!W || !H || W > 65536 || H > 65536)
 		return vt_errf(err, -VT_EFORMAT, "pca: light images are %zux%zu", W, H);
 	if (mask && (mask->width != W || mask->height != H))
@@ -526,12 +536,44 @@ static int fit_source(const struct source *src, const int *light, const double *
 		sum += c.bsum[b];
 	m->mean_radiance = nvals ? sum / (double)nvals : 0;
 	m->rms_bound = o->rms_rel * fabs(m->mean_radiance);
-	double B2 = m->rms_bound * m->rms_bound;
+	/* per block the squared error per value the rank aims at: the bound B,
+	 * or the noise floor where that is higher */
+	double B2 = m->rms_bound * m->rms_bound, floor_sum = 0, budget_all = 0;
+	if (!(t2 = malloc((m->n_blocks ? m->n_blocks : 1) * sizeof(double)))) {
+		rc = -ENOMEM;
+		goto out;
+	}
+	for (size_t b = 0; b < m->n_blocks; b++) {
+		double f2 = o->noise_rms * o->noise_rms;
+		if (o->noise_var) {
+			const struct vt_image *nv = o->noise_var;
+			const struct pca_block *bl = &m->block[b];
+			double vs = 0;
+			size_t vc = 0;
+			for (size_t y = bl->by * PCA_BLOCK; y < (bl->by + 1) * PCA_BLOCK && y < H; y++)
+				for (size_t x = bl->bx * PCA_BLOCK; x < (bl->bx + 1) * PCA_BLOCK && x < W;
+				     x++)
+					for (size_t ch = 0; ch < nv->channels; ch++)
+						vs += nv->data[(y * W + x) * nv->channels + ch], vc++;
+			if (!(vs >= 0) || !isfinite(vs)) {
+				rc = vt_errf(err, -VT_ERANGE,
+					     "pca: noise variance negative or not finite in block (%u, %u)",
+					     bl->bx, bl->by);
+				goto out;
+			}
+			f2 = fmax(f2, vc ? vs / (double)vc : 0);
+		}
+		floor_sum += f2 * (double)(c.count[b] * n);
+		t2[b] = fmax(B2, f2);
+		budget_all += t2[b] * (double)(c.count[b] * n);
+	}
+	m->noise_rms = nvals ? sqrt(floor_sum / (double)nvals) : 0;
 	if (!o->global_budget) {
 		for (size_t b = 0; b < m->n_blocks; b++)
-			c.kk[b] = rank_for(c.sv2[b], r, B2 * (double)(c.count[b] * n));
+			c.kk[b] = rank_for(c.sv2[b], r, t2[b] * (double)(c.count[b] * n));
 	} else {
-		/* drop the globally smallest trailing energies while the view stays within B */
+		/* drop the globally smallest trailing energies while the view stays within
+		 * B (with a floor: the sum of the blocks' max(B, floor)^2) */
 		size_t total = m->n_blocks * r;
 		double *all = malloc((total ? total : 1) * sizeof(double));
 		if (!all) {
@@ -541,7 +583,8 @@ static int fit_source(const struct source *src, const int *light, const double *
 		for (size_t b = 0; b < m->n_blocks; b++)
 			memcpy(all + b * r, c.sv2[b], r * sizeof(double));
 		qsort(all, total, sizeof(double), cmp_double);
-		double budget = B2 * (double)nvals, cum = 0, thr = -1;
+		bool floor = o->noise_rms > 0 || o->noise_var;
+		double budget = floor ? budget_all : B2 * (double)nvals, cum = 0, thr = -1;
 		for (size_t i = 0; i < total && cum + all[i] <= budget; i++)
 			cum += all[i], thr = all[i];
 		free(all);
@@ -619,6 +662,7 @@ out:
 	free(row_block);
 	free(buf);
 	free(redo);
+	free(t2);
 	if (blas_threads > 0)
 		openblas_set_num_threads(blas_threads);
 	if (rc)

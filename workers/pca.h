@@ -29,6 +29,25 @@
  * light only) get their true rank. Blocks with no object pixel (mask) are not
  * stored.
  *
+ * Noise floor (default off: the rank rule is the bound alone). If the caller
+ * knows the captures' noise, as one level `noise_rms` (radiance RMS per
+ * value) and/or a per-pixel variance image `noise_var` (W x H x 1 or 3, the
+ * same for every image; a block's floor is its mean), each block's rank aims
+ * at max(B, its floor) instead of B (global budget: the sum of those): the
+ * components below the noise only model the noise, so a low-rank signal plus
+ * noise gets the signal's rank instead of min(192, n), and the reconstruction
+ * is nearer the noise-free radiance than the data is. Blocks whose floor is
+ * above B are over the bound against the data by design; rms_bound stays B,
+ * so they are counted as over it. pca.bin does not record the floor (format
+ * unchanged). The noise is not estimated from the data: where it is sparse
+ * and uneven (the simulator's Monte Carlo fireflies through rough glass) a
+ * block's trailing spectrum does not measure it (pure noise, (seed 1 - seed
+ * 2) / sqrt 2, spreads 83x in energy per block where Marchenko-Pastur puts
+ * white noise within 2.7x, and a median-singular-value threshold keeps 2.8
+ * of its 11 components at 160x120, 18 of 43 at 640x480); and one level for
+ * a view of uneven noise truncates the quiet blocks' signal. Measured in
+ * tests/bench/bench_pca_noise.sh.
+ *
  * Relighting in coefficient space (eq. 6): with weights w[j][c] per image and
  * channel, a block relit is mean * sum_j w_j + sum_i (sum_j w_j coef[j][i]) PC_i,
  * never reconstructing the n images.
@@ -57,6 +76,8 @@
 
 struct pca_opts {
 	double rms_rel;         /* bound relative to the mean radiance (default 0.01) */
+	double noise_rms;       /* noise floor, radiance RMS per value (default 0: none) */
+	const struct vt_image *noise_var; /* per-pixel noise variance, W x H x 1 or 3 (NULL: none) */
 	bool global_budget;     /* allocate the error budget over the view (default false) */
 	int threads;            /* 0: par_threads() */
 };
@@ -81,6 +102,8 @@ struct pca_model {
 	struct pca_block *block; /* n_blocks, by row then column; owned */
 	double mean_radiance;   /* over all stored values */
 	double rms_bound;       /* the bound B, radiance */
+	double noise_rms;       /* fit only: RMS of the noise floor over the stored values
+				 * (0: none; not in pca.bin) */
 	double rms_error;       /* achieved global RMS error, radiance */
 	bool global_budget;
 	size_t band_rows;       /* fit only: rows of all n images held at a time */

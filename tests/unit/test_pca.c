@@ -2,7 +2,8 @@
  * Unit tests of workers/pca: rank selection against the RMS bound (per block
  * and global), constant and single-light blocks, relighting in coefficient
  * space (eq. 6) against reconstruct-then-relight, pca.bin round trip and
- * corruption detection.
+ * corruption detection, the noise floor (a low-rank signal plus known noise
+ * gets the signal's rank).
  */
 #include "tests/unit/check.h"
 
@@ -320,6 +321,152 @@ static void test_bands_and_redo(void)
 	free_images();
 }
 
+/*
+ * Noise floor: a rank-3 signal (mean radiance ~1, bound B = 0.01) plus
+ * white noise, sigma = 3 B in the left half (blocks 0-3), 0.2 B in the right
+ * half, where the signal has a weak 4th component (RMS 1.8 B). By the bound
+ * alone the left half's noise is incompressible and most of it is kept (k
+ * near n); with the per-pixel noise variance every left block gets the
+ * signal's rank, 3, nearer the noise-free signal than the data is, and every
+ * right block keeps its 4th component (k = 4, within B). One floor for the
+ * view (noise_rms = 3 B) gets the left half right but drops the right half's
+ * 4th component (k = 3, over B there). A floor below B changes nothing.
+ */
+static void test_noise_floor(void)
+{
+	static struct vt_image truth[N];
+	struct vt_image var;
+	struct pca_model m;
+	struct pca_opts o;
+	struct vt_err err = { "" };
+	struct rng r;
+	const double sl = 0.03, sr = 0.002;
+	rng_seed(&r, 17);
+	img_alloc(&var, W, H, 1, NULL);
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++)
+			var.data[y * W + x] = (float)(x < 32 ? sl * sl : sr * sr);
+	for (size_t j = 0; j < N; j++) {
+		double a[4];
+		for (int i = 0; i < 4; i++)
+			a[i] = rng_uniform(&r) - 0.5;
+		img_alloc(&img[j], W, H, 3, NULL);
+		img_alloc(&truth[j], W, H, 3, NULL);
+		for (size_t y = 0; y < H; y++)
+			for (size_t x = 0; x < W; x++)
+				for (int c = 0; c < 3; c++) {
+					double v = 1 + a[0] * 0.3 * sin(0.4 * x + c) +
+						   a[1] * 0.3 * cos(0.35 * y - c) +
+						   a[2] * 0.3 * sin(0.3 * (x + 2.0 * y) + 0.5 * c);
+					if (x >= 32)
+						v += a[3] * 0.09 * cos(0.5 * (2.0 * x - y) + c);
+					truth[j].data[(y * W + x) * 3 + c] = (float)v;
+					v += (x < 32 ? sl : sr) * rng_normal(&r);
+					img[j].data[(y * W + x) * 3 + c] = (float)v;
+				}
+	}
+	/* runs: no floor, one floor sl, the variance image, the variance image + global budget */
+	for (int run = 0; run < 4; run++) {
+		static const char *const name[4] = { "off", "noise_rms = 3 B", "variance image",
+						      "variance image, global" };
+		pca_opts_default(&o);
+		o.noise_rms = run == 1 ? sl : 0;
+		o.noise_var = run >= 2 ? &var : NULL;
+		o.global_budget = run == 3;
+		CHECK_OK(pca_fit(img, N, NULL, NULL, NULL, &o, &m, &err));
+		double se[2] = { 0 }, cnt[2] = { 0 }, kl = 0, kr = 0, worst[2] = { 0 };
+		size_t nl = 0, nr = 0, left3 = 0, right4 = 0;
+		for (size_t j = 0; j < N; j++) {
+			struct vt_image rec;
+			CHECK_OK(pca_reconstruct(&m, j, &rec, NULL));
+			for (size_t i = 0; i < W * H * 3; i++) {
+				double d = rec.data[i] - truth[j].data[i];
+				int right = (i / 3) % W >= 32;
+				se[right] += d * d;
+				cnt[right]++;
+			}
+			img_free(&rec);
+		}
+		for (size_t b = 0; b < m.n_blocks; b++) {
+			const struct pca_block *bl = &m.block[b];
+			int right = bl->bx >= 4;
+			worst[right] = fmax(worst[right], bl->rms_error);
+			if (right)
+				kr += bl->k, nr++, right4 += bl->k == 4;
+			else
+				kl += bl->k, nl++, left3 += bl->k == 3;
+		}
+		double tl = sqrt(se[0] / cnt[0]), tr = sqrt(se[1] / cnt[1]);
+		printf("  noise floor %s: mean k left %.2f (%zu of %zu at 3), right %.2f (%zu of %zu at 4); "
+		       "worst block RMS vs data left %.4f, right %.4f (B %.4f); vs truth left %.4f, "
+		       "right %.4f; floor RMS %.4f\n",
+		       name[run], kl / nl, left3, nl, kr / nr, right4, nr, worst[0], worst[1],
+		       m.rms_bound, tl, tr, m.noise_rms);
+		CHECK(m.rms_bound > 0.009 && m.rms_bound < 0.011); /* B = 1 % of ~1 */
+		double B = m.rms_bound;
+		switch (run) {
+		case 0: /* the bound, by fitting the noise */
+			CHECK(fmax(worst[0], worst[1]) <= B * (1 + 1e-6));
+			CHECK(kl / nl > 20);
+			CHECK(tl > 0.8 * sl);
+			CHECK(m.noise_rms == 0);
+			break;
+		case 1:
+			CHECK(left3 == nl);
+			CHECK(worst[0] <= sl * (1 + 1e-6) && worst[1] <= sl * (1 + 1e-6));
+			CHECK(tl < 0.5 * sl);
+			CHECK(kr / nr < 3.5 && worst[1] > B); /* the weak component lost */
+			CHECK_NEAR(m.noise_rms, sl, 1e-9);
+			break;
+		case 2:
+			CHECK(left3 == nl && right4 == nr); /* the signal's rank, every block */
+			CHECK(worst[0] <= sl * (1 + 1e-6) && worst[1] <= B * (1 + 1e-6));
+			CHECK(tl < 0.5 * sl && tr < B);
+			CHECK(m.noise_rms > 0.6 * sl && m.noise_rms < 0.8 * sl); /* 4 of 8 block columns */
+			break;
+		default: { /* the view's budget: the mean of max(B^2, sigma^2) */
+			double t2 = 0;
+			for (size_t p = 0; p < W * H; p++)
+				t2 += fmax(B * B, var.data[p]);
+			CHECK(m.rms_error <= sqrt(t2 / (W * H)) * (1 + 1e-6));
+			CHECK(m.rms_error > sqrt(t2 / (W * H)) * 0.8);
+			CHECK(tl < 0.5 * sl);
+			break;
+		}
+		}
+		pca_free(&m);
+	}
+	/* a floor below the bound: the default rule, the same ranks */
+	struct pca_model m0;
+	pca_opts_default(&o);
+	CHECK_OK(pca_fit(img, N, NULL, NULL, NULL, &o, &m0, NULL));
+	o.noise_rms = 0.5 * m0.rms_bound;
+	CHECK_OK(pca_fit(img, N, NULL, NULL, NULL, &o, &m, NULL));
+	size_t same = 0;
+	for (size_t b = 0; b < m.n_blocks; b++)
+		same += m.block[b].k == m0.block[b].k;
+	CHECK(same == m0.n_blocks);
+	pca_free(&m);
+	pca_free(&m0);
+	/* bad floors */
+	o.noise_rms = -1;
+	CHECK(pca_fit(img, N, NULL, NULL, NULL, &o, &m, &err) == -VT_ERANGE);
+	o.noise_rms = NAN;
+	CHECK(pca_fit(img, N, NULL, NULL, NULL, &o, &m, &err) == -VT_ERANGE);
+	o.noise_rms = 0;
+	o.noise_var = &var;
+	var.data[5] = -1;
+	CHECK(pca_fit(img, N, NULL, NULL, NULL, &o, &m, &err) == -VT_ERANGE);
+	CHECK(strstr(err.msg, "noise variance") != NULL);
+	img_free(&var);
+	img_alloc(&var, W - 1, H, 1, NULL);
+	CHECK(pca_fit(img, N, NULL, NULL, NULL, &o, &m, &err) == -VT_EFORMAT);
+	img_free(&var);
+	for (size_t j = 0; j < N; j++)
+		img_free(&truth[j]);
+	free_images();
+}
+
 static void test_errors(void)
 {
 	struct pca_model m;
@@ -346,6 +493,7 @@ int main(int argc, char **argv)
 	RUN(test_relight);
 	RUN(test_mask_and_file);
 	RUN(test_bands_and_redo);
+	RUN(test_noise_floor);
 	RUN(test_errors);
 	return check_done();
 }
