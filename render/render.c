@@ -597,6 +597,125 @@ static bool lobe_ok(const struct mon_frame *f, const struct em_lobe *l)
 	return l->sigma_minor >= 0 && l->sigma_major >= 0 && l->sigma_major <= diag;
 }
 
+/* The valid lobe centre of pixel (x, y) of matte em nearest to (u, v); false if none. */
+static bool nearest_centre(const struct vt_image *em, const struct mon_frame *fr, long x, long y,
+			   double u, double v, double *cu, double *cv)
+{
+	struct em_fit f;
+	double best = INFINITY;
+	if (x < 0 || y < 0 || x >= (long)em->width || y >= (long)em->height)
+		return false;
+	em_unpack(img_px(em, (size_t)x, (size_t)y), &f);
+	for (int i = 0; i < f.count; i++) {
+		const struct em_lobe *l = &f.lobe[i];
+		double d = hypot(l->u - u, l->v - v);
+		if (lobe_ok(fr, l) && d < best) {
+			best = d;
+			*cu = l->u;
+			*cv = l->v;
+		}
+	}
+	return isfinite(best);
+}
+
+/*
+ * Raise lobe l of pixel (x, y) to at least its pixel's footprint on the
+ * monitor (render.h): F = J J^T / 12, J the change of the lobe centre per
+ * image pixel (central differences to the nearest lobe centres of the
+ * neighbours, one-sided where a neighbour has none), and Sigma' = Sigma +
+ * (F - Sigma)_+, the positive part of the difference: the least change that
+ * makes Sigma' >= Sigma and Sigma' >= F. Centres and amplitudes are kept.
+ */
+static void floor_lobe(const struct vt_image *em, const struct mon_frame *fr, size_t x, size_t y,
+		       struct em_lobe *l)
+{
+	double J[2][2]; /* J[k][axis]: d(u, v)_k / d(x, y)_axis */
+	for (int ax = 0; ax < 2; ax++) {
+		long dx = ax == 0, dy = ax == 1;
+		double up = 0, vp = 0, um = 0, vm = 0;
+		bool p = nearest_centre(em, fr, (long)x + dx, (long)y + dy, l->u, l->v, &up, &vp);
+		bool m = nearest_centre(em, fr, (long)x - dx, (long)y - dy, l->u, l->v, &um, &vm);
+		double h = p && m ? 0.5 : 1;
+		if (!p) {
+			up = l->u;
+			vp = l->v;
+		}
+		if (!m) {
+			um = l->u;
+			vm = l->v;
+		}
+		J[0][ax] = h * (up - um);
+		J[1][ax] = h * (vp - vm);
+	}
+	double f00 = (J[0][0] * J[0][0] + J[0][1] * J[0][1]) / 12;
+	double f11 = (J[1][0] * J[1][0] + J[1][1] * J[1][1]) / 12;
+	double f01 = (J[0][0] * J[1][0] + J[0][1] * J[1][1]) / 12;
+	double ct = cos(l->theta), st = sin(l->theta);
+	double a = l->sigma_major * l->sigma_major, b = l->sigma_minor * l->sigma_minor;
+	double s00 = a * ct * ct + b * st * st, s11 = a * st * st + b * ct * ct, s01 = (a - b) * ct * st;
+	/* D = F - Sigma = l1 e1 e1^T + l2 e2 e2^T; keep the positive eigenvalues */
+	double d00 = f00 - s00, d11 = f11 - s11, d01 = f01 - s01;
+	double tr = 0.5 * (d00 + d11), disc = hypot(0.5 * (d00 - d11), d01);
+	double l1 = tr + disc, l2 = tr - disc;
+	if (!(l1 > 0))
+		return;
+	double phi = 0.5 * atan2(2 * d01, d00 - d11), ex = cos(phi), ey = sin(phi);
+	s00 += l1 * ex * ex + fmax(0, l2) * ey * ey;
+	s11 += l1 * ey * ey + fmax(0, l2) * ex * ex;
+	s01 += (l1 - fmax(0, l2)) * ex * ey;
+	tr = 0.5 * (s00 + s11);
+	disc = hypot(0.5 * (s00 - s11), s01);
+	l->sigma_major = sqrt(tr + disc);
+	l->sigma_minor = sqrt(fmax(tr - disc, l->sigma_minor * l->sigma_minor));
+	l->theta = 0.5 * atan2(2 * s01, s00 - s11);
+	if (l->theta <= -VT_PI / 2)
+		l->theta += VT_PI;
+}
+
+struct floor_ctx {
+	struct rnd_model *m;
+	int monitor;
+};
+
+static void floor_views(void *ctx, size_t begin, size_t end, int thread)
+{
+	const struct floor_ctx *c = ctx;
+	(void)thread;
+	for (size_t i = begin; i < end; i++) {
+		struct rnd_view *v = &c->m->view[i];
+		struct vt_image *em = c->monitor == RIG_BOTTOM ? &v->em_bottom : &v->em;
+		struct mon_frame fr;
+		if (!em->data || v->em_footprint[c->monitor])
+			continue;
+		view_frame(v, c->monitor, &fr);
+		/* in place: the floor moves no centre, so neighbours read the same either way */
+		for (size_t y = 0; y < em->height; y++)
+			for (size_t x = 0; x < em->width; x++) {
+				struct em_fit f;
+				float *px = img_px(em, x, y);
+				em_unpack(px, &f);
+				bool changed = false;
+				for (int k = 0; k < f.count; k++)
+					if (lobe_ok(&fr, &f.lobe[k])) {
+						struct em_lobe before = f.lobe[k];
+						floor_lobe(em, &fr, x, y, &f.lobe[k]);
+						changed |= memcmp(&before, &f.lobe[k], sizeof(before)) != 0;
+					}
+				if (changed)
+					em_pack(&f, px);
+			}
+		v->em_footprint[c->monitor] = true;
+	}
+}
+
+void rnd_model_floor_lobes(struct rnd_model *m, int threads)
+{
+	for (int mo = 0; mo < 2; mo++) {
+		struct floor_ctx c = { m, mo };
+		par_for(m->n_views, 1, threads, floor_views, &c);
+	}
+}
+
 int rnd_lobe_direction(const struct rnd_view *v, int monitor, const struct em_lobe *l,
 		       struct vec3 p, struct vec3 *dir, double *s_major, double *s_minor)
 {
@@ -614,15 +733,80 @@ int rnd_lobe_direction(const struct rnd_view *v, int monitor, const struct em_lo
 	return 0;
 }
 
+/* x turned by the least rotation that takes unit a to unit b (x itself when they are opposite). */
+static struct vec3 turn(struct vec3 a, struct vec3 b, struct vec3 x)
+{
+	struct vec3 w = v3_cross(a, b);
+	double c = v3_dot(a, b);
+	if (c <= -1 + 1e-9)
+		return x;
+	return v3_add(v3_add(v3_scale(x, c), v3_cross(w, x)), v3_scale(w, v3_dot(w, x) / (1 + c)));
+}
+
+/*
+ * A reflective lobe measured along view ray vj carried to the eye's ray ve
+ * (render.h): turned with the mirror ray. False when the carried centre no
+ * longer falls on the monitor (within the margin lobe_ok allows), seen from p.
+ */
+static bool carry_reflected(const struct mon_frame *f, struct vec3 p, struct vec3 n, struct vec3 vj,
+			    struct vec3 ve, struct rlobe *r)
+{
+	struct vec3 a = v3_reflect(vj, n), b = v3_reflect(ve, n);
+	if (v3_dot(a, b) >= 1 - 1e-15)
+		return true; /* the eye is on the view's ray: the lobe as measured */
+	r->c = v3_norm(turn(a, b, r->c));
+	struct vec3 mj = turn(a, b, r->major);
+	mj = v3_sub(mj, v3_scale(r->c, v3_dot(mj, r->c)));
+	if (v3_len(mj) < 1e-12) {
+		struct vec3 b2;
+		v3_basis(r->c, &mj, &b2);
+	}
+	mj = v3_norm(mj);
+	struct vec3 ref = fabs(r->c.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0);
+	r->major = v3_dot(mj, ref) < 0 ? v3_neg(mj) : mj;
+	struct vec3 nm = v3_cross(f->u, f->v);
+	double den = v3_dot(r->c, nm);
+	if (fabs(den) < 1e-12)
+		return false;
+	double t = v3_dot(v3_sub(f->o, p), nm) / den;
+	if (!(t > 0))
+		return false;
+	struct vec3 q = v3_sub(v3_madd(p, r->c, t), f->o);
+	double u = v3_dot(q, f->u) / f->pitch, w = v3_dot(q, f->v) / f->pitch;
+	return u >= -0.25 * f->w_px && u <= 1.25 * f->w_px && w >= -0.25 * f->h_px &&
+	       w <= 1.25 * f->h_px;
+}
+
+int rnd_lobe_carried(const struct rnd_view *v, int monitor, const struct em_lobe *l, struct vec3 p,
+		     struct vec3 n, struct vec3 eye, struct vec3 *dir, bool *reflective)
+{
+	struct mon_frame f;
+	struct rlobe r;
+	if (monitor != RIG_BACK && monitor != RIG_BOTTOM)
+		return -VT_EMISSING;
+	view_frame(v, monitor, &f);
+	if (!(f.pitch > 0) || !(f.w_px > 0) || !(f.h_px > 0))
+		return -VT_EMISSING;
+	reproject(&f, l, p, &r);
+	*reflective = v3_dot(r.c, n) >= 0;
+	if (*reflective &&
+	    !carry_reflected(&f, p, n, v3_norm(v3_sub(p, v->cam.center)), v3_norm(v3_sub(p, eye)), &r))
+		return -VT_ERANGE;
+	*dir = r.c;
+	return 0;
+}
+
 /*
  * The lobes of pixel (x, y) of the view's matte on `monitor` classified
- * against n: out[0] reflective, out[1] transmissive.
+ * against n: out[0] reflective (carried to the eye's mirror ray), out[1]
+ * transmissive.
  */
 static void classify(const struct rnd_view *v, int monitor, size_t x, size_t y, struct vec3 p,
-		     struct vec3 n, struct rlobe out[2], bool have[2])
+		     struct vec3 n, struct vec3 eye, struct rlobe out[2], bool have[2])
 {
 	struct em_fit f;
 	struct mon_frame fr;
+	struct vec3 vj = v3_norm(v3_sub(p, v->cam.center)), ve = v3_norm(v3_sub(p, eye));
 	view_frame(v, monitor, &fr);
 	em_unpack(img_px(view_em(v, monitor), x, y), &f);
 	have[0] = have[1] = false;
@@ -633,6 +817,8 @@ static void classify(const struct rnd_view *v, int monitor, size_t x, size_t y, 
 		struct rlobe r;
 		reproject(&fr, l, p, &r);
 		int cls = v3_dot(r.c, n) >= 0 ? 0 : 1; /* phi <= 90 deg: reflective */
+		if (cls == 0 && !carry_reflected(&fr, p, n, vj, ve, &r))
+			continue; /* its light is C''s now */
 		double sum = r.a[0] + r.a[1] + r.a[2];
 		if (have[cls] && out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum)
 			continue;
@@ -695,7 +881,7 @@ static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, stru
 				continue;
 			x = x < 0 ? 0 : x >= (long)em->width ? (long)em->width - 1 : x;
 			y = y < 0 ? 0 : y >= (long)em->height ? (long)em->height - 1 : y;
-			classify(v, monitor, (size_t)x, (size_t)y, p, n, lob[nt], have[nt]);
+			classify(v, monitor, (size_t)x, (size_t)y, p, n, s->eye, lob[nt], have[nt]);
 			tw[nt++] = w[j] * bw;
 		}
 	}
@@ -1009,6 +1195,8 @@ static int run(struct rnd_model *m, const struct env_map *env, const struct rig_
 		return vt_errf(err, -VT_ERANGE,
 			       "render: the camera at (%.1f, %.1f, %.1f) mm is inside the object's hull",
 			       cam->center.x, cam->center.y, cam->center.z);
+	if (s.o.terms & RND_TERM_ENVMATTE)
+		rnd_model_floor_lobes(m, s.o.threads);
 	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, err)))
 		return rc;
 	if ((rc = img_alloc(out, cam->width, cam->height, 3, err)))

@@ -41,7 +41,20 @@
  *    angle — into a direction
  *    from P (its centre) and two angular widths (its axes), classified
  *    reflective (angle to N <= 90 deg) or transmissive, the stronger kept when
- *    both fall in one class; like is blended with like: RGB amplitudes with
+ *    both fall in one class; a reflective lobe is carried from its viewpoint's
+ *    ray to the eye's with the mirror ray: turned by the least rotation that
+ *    takes the viewpoint's ray to P, reflected about N, to the eye's ray
+ *    reflected, so it keeps its offset from the mirror direction (exact for a
+ *    mirror whose normal the hull has; the identity from the viewpoint itself),
+ *    and dropped when its centre then leaves its monitor (within the margin
+ *    of the failed-fit test below), as those directions are C''s: no light
+ *    counted twice. Transmissive lobes stay fixed in the object frame, as in
+ *    the paper: through a thick refractor the exit direction turns by only a
+ *    part of the view's turn (a ball lens of n = 1.5 near its axis: a third),
+ *    and carrying them too cost the glass sphere's novel views 0.7 dB (beer:
+ *    +0.6). Measured (tests/bench/bench_render, with the footprint floor):
+ *    beer novel 26.6 -> 27.5 dB, the mug 30.05 / 31.18 -> 30.27 / 31.29 dB;
+ *    like is blended with like: RGB amplitudes with
  *    the weights (a view without that class adds 0), centre directions
  *    linearly (weighted by amplitude), widths linearly, the frame (centre,
  *    major axis) by a weighted quaternion mean; the blended lobe is convolved
@@ -53,6 +66,22 @@
  *    covered pixels, so the fitted amplitudes and the light images already
  *    carry alpha: the renderer blends alpha C' and alpha C'' directly
  *    (premultiplied), which is the same formula without dividing by alpha.
+ * Footprint floor: a camera pixel integrates over its footprint, so its lobe
+ * on a monitor is at least as wide as the spread of the lobe centres over the
+ * pixel. Before rendering, every valid lobe's covariance Sigma (monitor px)
+ * is raised to at least F = J J^T / 12, J the change of the lobe centre per
+ * image pixel (central differences to the nearest valid lobe centre of each
+ * of the 4 neighbours in the same matte, one-sided where a neighbour has
+ * none: a uniform box over the pixel), by Sigma' = Sigma + (F - Sigma)_+
+ * (the positive part of the difference: the least widening that is >= both);
+ * centres and amplitudes are kept. Where the fit resolved the lobe, Sigma
+ * already holds the footprint and nothing changes; where it could not
+ * (diffuse foam: the sweeps' responses are flat and the fit returns needles
+ * of 0.05 px scattered over the monitor from pixel to pixel; a sharp lobe the
+ * sweeps of sigma 16 px cannot narrow down), a needle sampled a few texels of
+ * the map (sparkles, and the sun caught or missed) where the pixel averages
+ * a region. Measured on the beer glass at 160x120 (tests/bench/bench_render):
+ * captured p2 c4 park 31.7 -> 35.8 dB, novel c0/c1 park 29.7 -> 35.3 dB.
  * Lobes that cannot be physical are dropped as failed fits: an amplitude not
  * finite or above RND_MAX_AMPLITUDE in a channel (a lobe is the fraction of
  * the backdrop's light reaching the pixel: radiance is conserved, so about 1 at
@@ -107,6 +136,8 @@ struct rnd_view {
 					 * viewpoint (it turns with the table), object frame, mm */
 	double bot_pitch_mm;
 	double bot_w_px, bot_h_px;      /* bottom monitor size, monitor pixels (0: none) */
+	bool em_footprint[2];           /* em (RIG_BACK), em_bottom (RIG_BOTTOM): lobes already
+					 * raised to their pixels' footprints (rnd_model_floor_lobes) */
 };
 
 struct rnd_grid;
@@ -202,6 +233,24 @@ void rnd_view_set_monitors(const struct rig *rig, struct rnd_view *v);
  */
 int rnd_lobe_direction(const struct rnd_view *v, int monitor, const struct em_lobe *l,
 		       struct vec3 p, struct vec3 *dir, double *s_major, double *s_minor);
+
+/*
+ * Raise every valid lobe of every view's mattes to at least its pixel's
+ * footprint on the monitor (see the top of this header), in place, once per
+ * matte (rnd_view.em_footprint; clear it after replacing a matte).
+ * rnd_render and rnd_composite_view call it; idempotent.
+ */
+void rnd_model_floor_lobes(struct rnd_model *m, int threads);
+
+/*
+ * The direction (object frame) from which lobe l of viewpoint v's matte on
+ * `monitor` lights point p (normal n) for an eye at `eye` (object frame), as
+ * the renderer uses it: reflective lobes carried with the mirror ray, transmissive
+ * ones as measured (*reflective says which). -VT_ERANGE when the carried lobe
+ * leaves its monitor (the renderer drops it), -VT_EMISSING without that monitor.
+ */
+int rnd_lobe_carried(const struct rnd_view *v, int monitor, const struct em_lobe *l, struct vec3 p,
+		     struct vec3 n, struct vec3 eye, struct vec3 *dir, bool *reflective);
 
 /* A pinhole on a sphere around the turntable target (0, 0, 70): scansim's --orbit. */
 void rnd_orbit_camera(double az_deg, double el_deg, double dist_mm, size_t w, size_t h,

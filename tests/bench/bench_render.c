@@ -9,6 +9,7 @@
  *
  *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
  *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
+ *                            [--no-footprint-floor]
  *
  * Spools are built once by tests/integration/render_spool.sh (scansim
  * capture-set + scanfit; the demo plan with the paper's 11 light-arc
@@ -33,7 +34,9 @@
  * by the direction from the object's centre: onto the back monitor, the
  * bottom monitor, within 10 deg of a light the plan lit, elsewhere; truth
  * rendered under each part) and the rendered terms' share of the truth, over
- * fully covered pixels.
+ * fully covered pixels. --no-footprint-floor renders the lobes as fitted,
+ * without raising them to their pixels' footprints (render.h), for
+ * before/after comparisons.
  */
 #include <errno.h>
 #include <glob.h>
@@ -285,7 +288,7 @@ static void hull_demo(void)
 
 int main(int argc, char **argv)
 {
-	bool quick = false, diag = false, bottom = true, paper_em = false;
+	bool quick = false, diag = false, bottom = true, paper_em = false, floor = true;
 	const char *only_scene = NULL;
 	size_t W = 160, H = 120, positions = 8, rotations = 11;
 	for (int i = 1; i < argc; i++) {
@@ -301,6 +304,8 @@ int main(int argc, char **argv)
 			bottom = false;
 		else if (!strcmp(argv[i], "--paper-envmatte"))
 			paper_em = true;
+		else if (!strcmp(argv[i], "--no-footprint-floor"))
+			floor = false;
 		else if (!strcmp(argv[i], "--rotations") && i + 1 < argc)
 			rotations = strtoul(argv[++i], NULL, 10);
 		else if (!strcmp(argv[i], "--positions") && i + 1 < argc)
@@ -365,6 +370,9 @@ int main(int argc, char **argv)
 			printf("FAIL bench_render: %s\n", err.msg);
 			return 1;
 		}
+		if (!floor) /* marked as done: rnd_render leaves the fitted lobes as they are */
+			for (size_t v = 0; v < m.n_views; v++)
+				m.view[v].em_footprint[0] = m.view[v].em_footprint[1] = true;
 		if (paper_em)
 			for (size_t v = 0; v < m.n_views; v++)
 				if (m.view[v].camera == 4 || m.view[v].camera == 5)

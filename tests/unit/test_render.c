@@ -659,6 +659,180 @@ static void test_spool_errors(void)
 	printf("  corrupt hull: %s\n", err.msg);
 }
 
+/* A view with the frames of the model's view v and an em of w x h whose pixel (x, y) holds fn's lobes. */
+static void needle_view(size_t v, size_t w, size_t h, struct rnd_view *out)
+{
+	*out = model.view[v];
+	out->em = (struct vt_image){ 0 };
+	out->em_bottom = (struct vt_image){ 0 };
+	out->em_footprint[0] = out->em_footprint[1] = false;
+	img_alloc(&out->em, w, h, EM_CHANNELS, NULL);
+}
+
+static struct em_lobe lobe_at(const struct rnd_view *v, size_t x, size_t y)
+{
+	struct em_fit f;
+	em_unpack(img_px(&v->em, x, y), &f);
+	return f.lobe[0];
+}
+
+/*
+ * The footprint floor (render.h): needles whose centres move 12 monitor px per
+ * image column (and none per row) widen to sigma 12 / sqrt(12) along u and
+ * stay as they were along v; a lobe already wider than its footprint is
+ * untouched; a second pass changes nothing.
+ */
+static void test_footprint_floor(void)
+{
+	struct rnd_view v;
+	struct rnd_model m = { 0 };
+	needle_view(0, 8, 4, &v);
+	for (size_t y = 0; y < 4; y++)
+		for (size_t x = 0; x < 8; x++) {
+			struct em_fit f = { 0 };
+			f.count = 1;
+			if (y >= 2) /* resolved: 20 x 10 px, rotated, over a 12 px footprint */
+				f.lobe[0] = (struct em_lobe){ { 0.5, 0.5, 0.5 }, 300 + 12.0 * x, 100, 20, 10, 0.4 };
+			else
+				f.lobe[0] = (struct em_lobe){ { 0.5, 0.5, 0.5 }, 300 + 12.0 * x, 100, 0.05, 0.05, 1.2 };
+			em_pack(&f, img_px(&v.em, x, y));
+		}
+	m.view = &v;
+	m.n_views = 1;
+	rnd_model_floor_lobes(&m, 1);
+	CHECK(v.em_footprint[RIG_BACK]);
+	for (size_t x = 0; x < 8; x++) {
+		struct em_lobe l = lobe_at(&v, x, 0), r = lobe_at(&v, x, 3);
+		CHECK_NEAR(l.sigma_major, 12 / sqrt(12.0), 1e-3);
+		CHECK_NEAR(l.sigma_minor, 0.05, 1e-4);
+		CHECK_NEAR(sin(l.theta), 0, 1e-4); /* along u */
+		CHECK_NEAR(l.u, 300 + 12.0 * x, 1e-3);
+		CHECK_NEAR(l.a[0], 0.5, 1e-6);
+		CHECK_NEAR(r.sigma_major, 20, 1e-4);
+		CHECK_NEAR(r.sigma_minor, 10, 1e-4);
+		CHECK_NEAR(r.theta, 0.4, 1e-5);
+	}
+	struct em_lobe before = lobe_at(&v, 4, 0);
+	v.em_footprint[RIG_BACK] = false;
+	rnd_model_floor_lobes(&m, 1);
+	struct em_lobe after = lobe_at(&v, 4, 0);
+	CHECK_NEAR(after.sigma_major, before.sigma_major, 1e-5);
+	CHECK_NEAR(after.theta, before.theta, 1e-5);
+	img_free(&v.em);
+}
+
+/*
+ * A diffuse patch the fit could not resolve (foam): needles of 0.05 px at
+ * scattered monitor points, neighbour to neighbour. Rendered from its own
+ * viewpoint in a map of fine stripes, the needles without the floor sample
+ * single texels (sparkles: the pixels' relative spread is 0.69); with it each
+ * pixel averages over the footprint the scatter implies, as the real pixel
+ * does (measured 0.15: where the neighbours' scatter happens to be nearly
+ * parallel the floored lobe stays thin across it), below 0.3.
+ */
+static void test_footprint_render(void)
+{
+	size_t v = 0;
+	struct rnd_view *vw = &model.view[v];
+	struct vt_image keep = vw->em, stripes = { 0 }, out = { 0 }, al = { 0 };
+	struct env_map sm;
+	struct vt_err err = { "" };
+	bool kept_flag = vw->em_footprint[RIG_BACK];
+	img_alloc(&stripes, 256, 128, 3, NULL);
+	for (size_t y = 0; y < 128; y++)
+		for (size_t x = 0; x < 256; x++)
+			for (int c = 0; c < 3; c++)
+				img_px(&stripes, x, y)[c] = (x / 2 + y / 2) % 2 ? 2.0f : 0.0f;
+	CHECK_OK(env_init(&sm, &stripes, &err));
+	vw->em = (struct vt_image){ 0 };
+	img_alloc(&vw->em, W, H, EM_CHANNELS, NULL);
+	uint32_t hsh = 12345;
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++) {
+			struct em_fit f = { 0 };
+			double a = img_px(&vw->alpha, x, y)[0];
+			hsh = hsh * 1664525u + 1013904223u;
+			double ru = (double)(hsh >> 8) / 16777216.0;
+			hsh = hsh * 1664525u + 1013904223u;
+			double rv = (double)(hsh >> 8) / 16777216.0;
+			if (a > 0.05) {
+				f.count = 1;
+				f.lobe[0] = (struct em_lobe){ { 0.5 * a, 0.5 * a, 0.5 * a },
+							      vw->mon_w_px * (0.2 + 0.6 * ru),
+							      vw->mon_h_px * (0.2 + 0.6 * rv), 0.05, 0.05, 0 };
+			}
+			em_pack(&f, img_px(&vw->em, x, y));
+		}
+	vw->em_footprint[RIG_BACK] = false;
+	CHECK_OK(rnd_composite_view(&model, &sm, v, vw->turntable_deg, RND_TERM_ENVMATTE, &out, &al,
+				    &err));
+	double s = 0, s2 = 0;
+	size_t n = 0;
+	for (size_t y = 0; out.data && y < H; y++)
+		for (size_t x = 0; x < W; x++)
+			if (img_px(&al, x, y)[0] >= 0.999f) {
+				double l = img_px(&out, x, y)[1];
+				s += l;
+				s2 += l * l;
+				n++;
+			}
+	double mean = n ? s / (double)n : 0, sd = n ? sqrt(fmax(0, s2 / (double)n - mean * mean)) : 0;
+	printf("  foam-like needles: %zu px, mean %.3f, relative spread %.3f\n", n, mean,
+	       mean > 0 ? sd / mean : -1);
+	CHECK(n > 100);
+	CHECK(mean > 0.2 && mean < 0.8); /* about 0.5 x the map's mean 1 */
+	CHECK(sd < 0.3 * mean);
+	img_free(&out);
+	img_free(&al);
+	img_free(&vw->em);
+	vw->em = keep;
+	vw->em_footprint[RIG_BACK] = kept_flag;
+	env_free(&sm);
+	img_free(&stripes);
+}
+
+/*
+ * Reflective lobes follow the mirror ray (render.h): P a mirror with its
+ * normal, a lobe on the viewpoint's mirror ray; from the viewpoint itself the
+ * lobe is where it was measured, from an eye turned 6 deg about P it lies on
+ * the eye's mirror ray (as the fixed direction would not: 6 deg off), and an
+ * eye whose mirror ray leaves the monitor drops it. A transmissive lobe is not
+ * moved.
+ */
+static void test_reflective_carried(void)
+{
+	const struct rnd_view *v = &model.view[0]; /* p0 c0 */
+	struct vec3 p = v3(5, 10, 60), dir, eye;
+	bool refl;
+	struct em_lobe l = { { 0.5, 0.5, 0.5 }, 0.2 * v->mon_w_px, 0.4 * v->mon_h_px, 4, 2, 0 };
+	struct vec3 m0 = v3_add(v->mon_origin, v3_add(v3_scale(v->mon_u, l.u * v->mon_pitch_mm),
+						      v3_scale(v->mon_v, l.v * v->mon_pitch_mm)));
+	struct vec3 d = v3_norm(v3_sub(m0, p)), vj = v3_norm(v3_sub(p, v->cam.center));
+	struct vec3 n = v3_norm(v3_sub(d, vj)); /* reflects vj into d */
+	CHECK(v3_len(v3_sub(v3_reflect(vj, n), d)) < 1e-12);
+	CHECK_OK(rnd_lobe_carried(v, RIG_BACK, &l, p, n, v->cam.center, &dir, &refl));
+	CHECK(refl);
+	CHECK(v3_len(v3_sub(dir, d)) < 1e-9);
+	/* the eye turned about the vertical through p */
+	struct mat3 rz = m3_rot_z(6 * DEG);
+	eye = v3_add(p, m3_apply(&rz, v3_sub(v->cam.center, p)));
+	struct vec3 want = v3_reflect(v3_norm(v3_sub(p, eye)), n);
+	CHECK_OK(rnd_lobe_carried(v, RIG_BACK, &l, p, n, eye, &dir, &refl));
+	double off = acos(fmin(1, v3_dot(dir, want))) / DEG, fixed = acos(fmin(1, v3_dot(d, want))) / DEG;
+	printf("  mirror lobe from an eye 6 deg away: %.2g deg off the mirror ray (as measured: %.1f deg)\n",
+	       off, fixed);
+	CHECK(off < 1e-6);
+	CHECK(fixed > 3);
+	/* an eye whose mirror ray points away from the monitor */
+	struct mat3 rz2 = m3_rot_z(120 * DEG);
+	eye = v3_add(p, m3_apply(&rz2, v3_sub(v->cam.center, p)));
+	CHECK(rnd_lobe_carried(v, RIG_BACK, &l, p, n, eye, &dir, &refl) == -VT_ERANGE);
+	/* transmissive: as measured, whatever the eye */
+	CHECK_OK(rnd_lobe_carried(v, RIG_BACK, &l, p, v3_neg(n), eye, &dir, &refl));
+	CHECK(!refl);
+	CHECK(v3_len(v3_sub(dir, d)) < 1e-9);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -675,6 +849,9 @@ int main(int argc, char **argv)
 	RUN(test_clear_results);
 	RUN(test_missing_viewpoints);
 	RUN(test_spool_errors);
+	RUN(test_footprint_floor);
+	RUN(test_footprint_render);
+	RUN(test_reflective_carried);
 	rnd_model_free(&model);
 	env_free(&env);
 	return check_done();
