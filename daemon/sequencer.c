@@ -1040,6 +1040,9 @@ static int link_reference(struct sequencer *s, size_t pos, int cam, const char *
 			unlink(tmp);
 			return vt_errf(err, rc, "renaming %s to %s: %s", tmp, to, strerror(-rc));
 		}
+		/* a position finished again after a restart: `to` was already this
+		 * link, and rename() of two links to one file does nothing */
+		unlink(tmp);
 		return af_sync_dir(to, err);
 	}
 	if (errno == ENOENT && access(from, F_OK))
