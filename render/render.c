@@ -716,16 +716,25 @@ void rnd_model_floor_lobes(struct rnd_model *m, int threads)
 	}
 }
 
+/* The frame of viewpoint v's monitor; -VT_EMISSING without that monitor. */
+static int lobe_frame(const struct rnd_view *v, int monitor, struct mon_frame *f)
+{
+	if (monitor != RIG_BACK && monitor != RIG_BOTTOM)
+		return -VT_EMISSING;
+	view_frame(v, monitor, f);
+	if (!(f->pitch > 0) || !(f->w_px > 0) || !(f->h_px > 0))
+		return -VT_EMISSING;
+	return 0;
+}
+
 int rnd_lobe_direction(const struct rnd_view *v, int monitor, const struct em_lobe *l,
 		       struct vec3 p, struct vec3 *dir, double *s_major, double *s_minor)
 {
 	struct mon_frame f;
 	struct rlobe r;
-	if (monitor != RIG_BACK && monitor != RIG_BOTTOM)
-		return -VT_EMISSING;
-	view_frame(v, monitor, &f);
-	if (!(f.pitch > 0) || !(f.w_px > 0) || !(f.h_px > 0))
-		return -VT_EMISSING;
+	int rc = lobe_frame(v, monitor, &f);
+	if (rc)
+		return rc;
 	reproject(&f, l, p, &r);
 	*dir = r.c;
 	*s_major = r.s_major;
@@ -782,11 +791,9 @@ int rnd_lobe_carried(const struct rnd_view *v, int monitor, const struct em_lobe
 {
 	struct mon_frame f;
 	struct rlobe r;
-	if (monitor != RIG_BACK && monitor != RIG_BOTTOM)
-		return -VT_EMISSING;
-	view_frame(v, monitor, &f);
-	if (!(f.pitch > 0) || !(f.w_px > 0) || !(f.h_px > 0))
-		return -VT_EMISSING;
+	int rc = lobe_frame(v, monitor, &f);
+	if (rc)
+		return rc;
 	reproject(&f, l, p, &r);
 	*reflective = v3_dot(r.c, n) >= 0;
 	if (*reflective &&

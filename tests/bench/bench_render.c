@@ -9,7 +9,7 @@
  *
  *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
  *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
- *                            [--no-footprint-floor]
+ *                            [--no-footprint-floor] [--all-scenes]
  *
  * Spools are built once by tests/integration/render_spool.sh (scansim
  * capture-set + scanfit; the demo plan with the paper's 11 light-arc
@@ -18,6 +18,8 @@
  * dominate) under $BUILD/bench/render-spools/ and reused: the first run
  * builds them (~12 min per scene on a loaded 2-core machine), later runs
  * take a few minutes. --quick: 80x60, 4 positions, one scene and map.
+ * Scenes: glass-sphere, beer (the issue's targets) and mug; --all-scenes
+ * adds mirror-ball, wine-glass and frosted (--scene NAME: any one of six).
  * The plan's envmatte cameras 4 and 5 sweep the bottom monitor as well as
  * the back one (daemon/plan.h "monitors": {"back": [0, 4, 5], "bottom":
  * [4, 5]}; spools named ...-bottom); --no-bottom-sweeps builds and uses
@@ -288,7 +290,8 @@ static void hull_demo(void)
 
 int main(int argc, char **argv)
 {
-	bool quick = false, diag = false, bottom = true, paper_em = false, floor = true;
+	bool quick = false, diag = false, bottom = true, paper_em = false, floor = true,
+	     all_scenes = false;
 	const char *only_scene = NULL;
 	size_t W = 160, H = 120, positions = 8, rotations = 11;
 	for (int i = 1; i < argc; i++) {
@@ -306,6 +309,8 @@ int main(int argc, char **argv)
 			paper_em = true;
 		else if (!strcmp(argv[i], "--no-footprint-floor"))
 			floor = false;
+		else if (!strcmp(argv[i], "--all-scenes"))
+			all_scenes = true;
 		else if (!strcmp(argv[i], "--rotations") && i + 1 < argc)
 			rotations = strtoul(argv[++i], NULL, 10);
 		else if (!strcmp(argv[i], "--positions") && i + 1 < argc)
@@ -317,9 +322,11 @@ int main(int argc, char **argv)
 		H = 60;
 	}
 	const char *build = getenv("BUILD") ? getenv("BUILD") : "build";
-	static const char *const scenes_all[] = { "glass-sphere", "beer", "mug" };
+	/* the target scenes and the mug by default; --all-scenes or --scene: any of six */
+	static const char *const scenes_all[] = { "glass-sphere", "beer",	"mug",
+						  "mirror-ball",  "wine-glass", "frosted" };
 	static const char *const envs_all[] = { "park", "studio", "sunset", "venice" };
-	size_t n_scenes = quick ? 1 : 3, n_envs = quick ? 1 : 3;
+	size_t n_scenes = quick ? 1 : all_scenes || only_scene ? 6 : 3, n_envs = quick ? 1 : 3;
 	const char *envs[4];
 	size_t ne = 0;
 	for (size_t i = 0; i < 4 && ne < n_envs; i++) {
@@ -340,10 +347,10 @@ int main(int argc, char **argv)
 	       "box px | render s |\n");
 	printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
 	double frame_s[3] = { 0, 0, 0 }, frame_cpu[3] = { 0, 0, 0 };
-	char hull_lines[3][256];
+	char hull_lines[6][256];
 	size_t n_hull_lines = 0;
-	double sum_all[3][2] = { { 0 } }, sum_back[3][2] = { { 0 } };
-	int cnt_all[3][2] = { { 0 } }, cnt_back[3][2] = { { 0 } };
+	double sum_all[6][2] = { { 0 } }, sum_back[6][2] = { { 0 } };
+	int cnt_all[6][2] = { { 0 } }, cnt_back[6][2] = { { 0 } };
 	struct scene *first_scene = NULL;
 	struct rig first_rig;
 	for (size_t si = 0; si < n_scenes; si++) {
@@ -571,17 +578,19 @@ int main(int argc, char **argv)
 	printf("\n| summary | mean PSNR, both terms, captured | novel | back mattes only: captured | "
 	       "novel |\n| --- | --- | --- | --- | --- |\n");
 	for (size_t si = 0; si < n_scenes; si++)
-		printf("| %s | %.2f dB | %.2f dB | %.2f dB | %.2f dB |\n", scenes_all[si],
-		       cnt_all[si][0] ? sum_all[si][0] / cnt_all[si][0] : 0,
-		       cnt_all[si][1] ? sum_all[si][1] / cnt_all[si][1] : 0,
-		       cnt_back[si][0] ? sum_back[si][0] / cnt_back[si][0] : 0,
-		       cnt_back[si][1] ? sum_back[si][1] / cnt_back[si][1] : 0);
+		if (cnt_all[si][0] || cnt_all[si][1]) /* scenes not run (--scene) are left out */
+			printf("| %s | %.2f dB | %.2f dB | %.2f dB | %.2f dB |\n", scenes_all[si],
+			       cnt_all[si][0] ? sum_all[si][0] / cnt_all[si][0] : 0,
+			       cnt_all[si][1] ? sum_all[si][1] / cnt_all[si][1] : 0,
+			       cnt_back[si][0] ? sum_back[si][0] / cnt_back[si][0] : 0,
+			       cnt_back[si][1] ? sum_back[si][1] / cnt_back[si][1] : 0);
 	qsort(frame_s, 3, sizeof(double), cmp_double);
 	qsort(frame_cpu, 3, sizeof(double), cmp_double);
 	printf("\n| speed | work | size | time |\n| --- | --- | --- | --- |\n");
-	printf("| render 512x512, glass-sphere, %s, both terms | 262144 rays | median of 3 | %.3f s "
-	       "wall (min %.3f, max %.3f), %.3f s CPU |\n",
-	       envs[0], frame_s[1], frame_s[0], frame_s[2], frame_cpu[1]);
+	if (frame_s[2] > 0) /* measured on the first scene: not with --scene another */
+		printf("| render 512x512, glass-sphere, %s, both terms | 262144 rays | median of 3 | "
+		       "%.3f s wall (min %.3f, max %.3f), %.3f s CPU |\n",
+		       envs[0], frame_s[1], frame_s[0], frame_s[2], frame_cpu[1]);
 	for (size_t i = 0; i < n_hull_lines; i++)
 		printf("%s\n", hull_lines[i]);
 	hull_demo();
