@@ -2,9 +2,9 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <malloc.h>
 #include <math.h>
 #include <pthread.h>
-#include <stdatomic.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -19,6 +19,7 @@
 #include "daemon/journal.h"
 #include "daemon/plan.h"
 #include "daemon/spool.h"
+#include "daemon/syncpool.h"
 #include "drivers/backdrop.h"
 #include "drivers/camera.h"
 #include "drivers/lights.h"
@@ -57,6 +58,20 @@ struct rig_snapshot {
 	double arc_deg, table_deg;
 };
 
+/*
+ * A step merged and written but not yet durable: its files whole at
+ * "<path>.tmp" (closed, not synced), waiting for the committer, which makes
+ * a batch of them durable together and only then journals each step.
+ */
+struct commit_entry {
+	struct plan_step st;
+	bool capture;           /* false: only finish the position (a resumed scan) */
+	size_t n_files;
+	char **files;           /* final paths, malloc'd; each written at "<path>.tmp" */
+	uint64_t bytes, images;
+};
+
+
 struct sequencer {
 	struct scannerd_config cfg;
 	int wake_fd;
@@ -81,6 +96,7 @@ struct sequencer {
 	uint64_t t_apply_ns, t_capture_ns, t_write_ns; /* where the step time goes */
 	uint64_t t_move_ns, t_show_ns, t_lights_ns, t_settle_ns; /* parts of t_apply_ns */
 	uint64_t t_ahead_ns;    /* backdrops rendered ahead during captures (part of capture) */
+	uint64_t t_commit_ns, commit_batches; /* syncs and journal, overlapped; batches of steps */
 	char pause_reason[512];
 	json_t *last_fault;     /* owned */
 	bool fault_active;
@@ -120,6 +136,14 @@ struct sequencer {
 	int wq_set;
 	int write_rc;
 	char write_msg[512];
+	/* the committer thread: queued steps made durable and journalled in batches (under mu) */
+	pthread_t committer;
+	struct commit_entry *cq, *cq_batch; /* ring of COMMIT_QUEUE; the batch in hand */
+	size_t cq_head, cq_n;
+	uint64_t cq_bytes;
+	bool cq_busy, cq_stop, cq_failed;
+	struct syncpool *syncers; /* the committer's */
+	size_t made_pos[RIG_MAX_CAMERAS]; /* 1 + the position whose folder each camera has */
 	/* the backdrop renderer: the next step's patterns, rendered during this step's capture */
 	pthread_t ahead;
 	bool ahead_started, ahead_busy, ahead_stop;
@@ -908,7 +932,22 @@ static int capture_step(struct sequencer *s, const struct plan_step *st, int set
 	return 0;
 }
 
-/* One camera's share of write_step (on a par_for thread). */
+static void entry_free(struct commit_entry *e, bool abort_tmp)
+{
+	for (size_t i = 0; i < e->n_files; i++) {
+		if (abort_tmp) {
+			char tmp[PATH_MAX + 8];
+			if (!af_tmp_path(e->files[i], tmp, sizeof(tmp)))
+				af_abort(tmp);
+		}
+		free(e->files[i]);
+	}
+	free(e->files);
+	e->files = NULL;
+	e->n_files = 0;
+}
+
+/* One camera's share of write_step (on a par_for thread, or the writer itself). */
 struct write_job {
 	struct sequencer *s;
 	const struct plan_step *st;
@@ -917,7 +956,23 @@ struct write_job {
 	int rc[PLAN_MAX_CAMERAS];
 	struct vt_err err[PLAN_MAX_CAMERAS];
 	uint64_t bytes[PLAN_MAX_CAMERAS];
+	size_t n_files[PLAN_MAX_CAMERAS];
+	char *files[PLAN_MAX_CAMERAS][1 + PLAN_MAX_BRACKET];
 };
+
+/* Remember a file written uncommitted (or, out of memory, remove it). */
+static int job_file(struct write_job *w, size_t i, const char *path, struct vt_err *err)
+{
+	char *p = strdup(path), tmp[PATH_MAX + 72];
+
+	if (!p) {
+		if (!af_tmp_path(path, tmp, sizeof(tmp)))
+			af_abort(tmp);
+		return vt_errf(err, -ENOMEM, "writing %s: out of memory", path);
+	}
+	w->files[i][w->n_files[i]++] = p;
+	return 0;
+}
 
 static int write_camera(struct write_job *w, size_t i)
 {
@@ -942,18 +997,19 @@ static int write_camera(struct write_job *w, size_t i)
 		return rc;
 	/* a calibration writes the object-free reference of the same backdrop */
 	snprintf(path, sizeof(path), "%s/%s", dir, s->calib ? st->image.reference : st->image.file);
-	/* R, G, B and the merge's saturation flags (daemon/spool.h) */
-	rc = spool_write_capture(path, &rad, &flags, s->plan.tile_px, &b, err);
+	/* R, G, B and the merge's saturation flags (daemon/spool.h), committed with the batch */
+	rc = spool_write_capture_uncommitted(path, &rad, &flags, s->plan.tile_px, &b, err);
 	img_free(&rad);
 	img_free(&flags);
-	if (rc)
+	if (rc || (rc = job_file(w, i, path, err)))
 		return rc;
 	w->bytes[i] += b;
 	if (s->plan.keep_raw && !s->calib)
 		for (size_t j = 0; j < w->n_exp; j++) {
 			snprintf(path, sizeof(path), "%s/%s.e%zu.exr", dir, st->stem, j);
-			if ((rc = spool_write_exr(path, &s->dn[w->set][cam][j], s->plan.tile_px, &b,
-						  err)))
+			if ((rc = spool_write_exr_uncommitted(path, &s->dn[w->set][cam][j],
+							      s->plan.tile_px, &b, err)) ||
+			    (rc = job_file(w, i, path, err)))
 				return rc;
 			w->bytes[i] += b;
 		}
@@ -969,17 +1025,21 @@ static void write_range(void *ctx, size_t begin, size_t end, int thread)
 		w->rc[i] = write_camera(w, i);
 }
 
+/* Below this many pixels a step's cameras are merged one after another: a thread costs more. */
+#define WRITE_PAR_MIN_PX ((size_t)256 * 256)
+
 /*
- * Merge and write the step's captures from frame set `set` (writer thread):
- * the step's cameras side by side (their files' fsyncs overlap), the first
- * failure in camera order reported.
+ * Merge the step's captures from frame set `set` and write their files
+ * uncommitted into e (writer thread): the step's cameras side by side when
+ * the images are large enough to be worth a thread each, the first failure
+ * in camera order reported. On failure no file of the step is left.
  */
-static int write_step(struct sequencer *s, const struct plan_step *st, int set, uint64_t *bytes,
-		      uint64_t *images, struct vt_err *err)
+static int write_step(struct sequencer *s, const struct plan_step *st, int set,
+		      struct commit_entry *e, struct vt_err *err)
 {
 	const struct plan_step *sc = st; /* the step's cameras */
 	struct write_job *w = calloc(1, sizeof(*w));
-	uint64_t t0 = now_ns();
+	size_t px = 0, n_files = 0;
 	int rc = 0;
 
 	if (!w)
@@ -990,29 +1050,49 @@ static int write_step(struct sequencer *s, const struct plan_step *st, int set, 
 	w->n_exp = st->hdr ? s->plan.n_bracket : 1;
 	for (size_t i = 0; i < sc->n_cameras && !rc; i++) { /* folders first, one at a time */
 		char dir[PATH_MAX];
-		run_viewpoint_dir(s, st->pos, sc->camera[i], dir, sizeof(dir));
-		rc = af_mkdirs(dir, err);
+		int cam = sc->camera[i];
+		if (s->made_pos[cam] == st->pos + 1)
+			continue; /* made for an earlier step of this position */
+		run_viewpoint_dir(s, st->pos, cam, dir, sizeof(dir));
+		if (!(rc = af_mkdirs(dir, err)))
+			s->made_pos[cam] = st->pos + 1;
 	}
+	for (size_t i = 0; i < sc->n_cameras; i++)
+		px += s->rig.cam[sc->camera[i]].width * s->rig.cam[sc->camera[i]].height;
 	if (!rc) {
-		par_for(sc->n_cameras, 1, (int)sc->n_cameras, write_range, w);
+		if (sc->n_cameras > 1 && px / sc->n_cameras >= WRITE_PAR_MIN_PX)
+			par_for(sc->n_cameras, 1, (int)sc->n_cameras, write_range, w);
+		else
+			write_range(w, 0, sc->n_cameras, 0);
 		for (size_t i = 0; i < sc->n_cameras; i++) {
 			if (w->rc[i] && !rc) {
 				rc = w->rc[i];
 				*err = w->err[i];
 			}
-			if (!w->rc[i]) {
-				*bytes += w->bytes[i];
-				(*images)++;
+			n_files += w->n_files[i];
+		}
+	}
+	e->files = rc ? NULL : calloc(n_files ? n_files : 1, sizeof(*e->files));
+	if (!rc && !e->files)
+		rc = vt_errf(err, -ENOMEM, "writing step %s: out of memory", st->stem);
+	for (size_t i = 0; i < sc->n_cameras; i++) {
+		for (size_t k = 0; k < w->n_files[i]; k++) {
+			if (!rc) {
+				e->files[e->n_files++] = w->files[i][k];
+				continue;
 			}
+			char tmp[PATH_MAX + 8];
+			if (!af_tmp_path(w->files[i][k], tmp, sizeof(tmp)))
+				af_abort(tmp);
+			free(w->files[i][k]);
+		}
+		if (!rc && !w->rc[i]) {
+			e->bytes += w->bytes[i];
+			e->images++;
 		}
 	}
 	free(w);
-	if (rc)
-		return rc;
-	pthread_mutex_lock(&s->mu);
-	s->t_write_ns += now_ns() - t0;
-	pthread_mutex_unlock(&s->mu);
-	return 0;
+	return rc;
 }
 
 static int copy_file(const char *from, const char *to, struct vt_err *err);
@@ -1143,11 +1223,188 @@ static void progress(struct sequencer *s, bool force)
 
 /*
  * The writer thread: for each step the sequencer hands over (one in flight,
- * so the rig and cameras already work on the next step), merge and write
- * the captures, journal the step (fsynced: only now is it finished), and
- * after a position's last step write its captures.json. The journal is
- * appended only here while the scan runs.
+ * so the rig and cameras already work on the next step), merge the
+ * captures and write their files (uncommitted), give the frame set back,
+ * and queue the step for the committer. The committer thread makes what is
+ * queued durable as one batch, the protocol of lib/atomic_file.h for all
+ * its files together: fsync every temp file (side by side, so the file
+ * system commits them at once), rename each, fsync each folder once; then
+ * it journals each step of the batch (one fsync for all the records: a
+ * step's record is durable only after its files are, DESIGN §7) and, after
+ * a position's last step, writes its captures.json. When writing keeps up
+ * a batch is one step; when the disk's syncs are slower than the steps,
+ * batches grow and a sync costs the steps of a batch once, not each.
+ * The journal is appended only by the committer while the scan runs.
  */
+#define COMMIT_QUEUE 64         /* steps written and waiting to be committed, at most */
+#define COMMIT_BYTES ((uint64_t)256 << 20) /* and their bytes, at most (one step may exceed) */
+#define COMMIT_SYNC_THREADS 8   /* fsyncs issued side by side, at most (daemon/syncpool.h) */
+
+static void queue_push_locked(struct sequencer *s, struct commit_entry *e)
+{
+	s->cq[(s->cq_head + s->cq_n) % COMMIT_QUEUE] = *e;
+	s->cq_n++;
+	s->cq_bytes += e->bytes;
+	memset(e, 0, sizeof(*e));
+}
+
+/* Make the batch's files durable under their names, then journal its steps. */
+static int commit_batch(struct sequencer *s, struct commit_entry *b, size_t n,
+			struct vt_err *err)
+{
+	size_t n_files = 0, n_dirs = 0, renamed = 0, last = n;
+	char **tmp = NULL, **dirs = NULL;
+	int rc = 0;
+
+	for (size_t i = 0; i < n; i++) {
+		n_files += b[i].n_files;
+		if (b[i].capture)
+			last = i;
+	}
+	if (n_files) {
+		tmp = calloc(n_files, sizeof(*tmp));
+		dirs = calloc(n_files, sizeof(*dirs));
+		if (!tmp || !dirs) {
+			rc = vt_errf(err, -ENOMEM, "committing %zu files: out of memory", n_files);
+			goto out;
+		}
+	}
+	for (size_t i = 0, k = 0; i < n; i++)
+		for (size_t f = 0; f < b[i].n_files; f++, k++) {
+			size_t len = strlen(b[i].files[f]) + 5;
+			if (!(tmp[k] = malloc(len))) {
+				rc = vt_errf(err, -ENOMEM, "committing %zu files: out of memory", n_files);
+				goto out;
+			}
+			af_tmp_path(b[i].files[f], tmp[k], len);
+		}
+	if ((rc = syncpool_sync(s->syncers, tmp, n_files, false, err)))
+		goto out;
+	for (size_t i = 0; i < n; i++)
+		for (size_t f = 0; f < b[i].n_files; f++, renamed++) {
+			const char *path = b[i].files[f];
+			if (rename(tmp[renamed], path) < 0) {
+				rc = vt_errf(err, -errno, "rename %s to %s: %s", tmp[renamed], path,
+					     strerror(errno));
+				goto out;
+			}
+			/* one fsync per folder (a step's files share theirs, so do a position's) */
+			const char *slash = strrchr(path, '/');
+			size_t dl = slash ? (size_t)(slash - path) : 0;
+			bool seen = false;
+			for (size_t d = 0; d < n_dirs && !seen; d++) {
+				const char *ds = strrchr(dirs[d], '/');
+				seen = (size_t)(ds ? ds - dirs[d] : 0) == dl && !strncmp(dirs[d], path, dl);
+			}
+			if (!seen)
+				dirs[n_dirs++] = (char *)path; /* af_sync_dir syncs the file's folder */
+		}
+	if ((rc = syncpool_sync(s->syncers, dirs, n_dirs, true, err)))
+		goto out;
+	for (size_t i = 0; i < n; i++) {
+		unsigned char rec[20];
+		if (!b[i].capture)
+			continue;
+		jr_put_u64(rec, b[i].st.id);
+		jr_put_u64(rec + 8, b[i].bytes);
+		rec[16] = (unsigned char)b[i].images;
+		rec[17] = (unsigned char)(b[i].images >> 8);
+		rec[18] = rec[19] = 0;
+		/* the batch's last record syncs the journal, and with it every record before */
+		if ((rc = jr_append(s->jr, JR_STEP_DONE, rec, sizeof(rec), i == last, err)))
+			goto out;
+	}
+	for (size_t i = 0; i < n; i++) {
+		if (!b[i].capture)
+			continue;
+		mark(s->done, b[i].st.id);
+		pthread_mutex_lock(&s->mu);
+		s->steps_done++;
+		s->steps_done_here++;
+		s->images_captured += b[i].images;
+		s->bytes_written += b[i].bytes;
+		pthread_mutex_unlock(&s->mu);
+	}
+	for (size_t i = 0; i < n && !rc; i++) {
+		const struct plan_step *st = &b[i].st;
+		bool end = st->k + 1 == s->plan.steps_per_position;
+		if (end && !is_marked(s->pos_done, st->pos))
+			rc = finish_position(s, st->pos, err);
+		if (!rc)
+			progress(s, end);
+	}
+out:
+	if (rc) /* not committed: no temp file stays (a resume redoes the steps) */
+		for (size_t k = renamed; k < n_files; k++)
+			if (tmp && tmp[k])
+				af_abort(tmp[k]);
+	for (size_t k = 0; tmp && k < n_files; k++)
+		free(tmp[k]);
+	free(tmp);
+	free(dirs);
+	return rc;
+}
+
+static void *committer_main(void *arg)
+{
+	struct sequencer *s = arg;
+
+	background_thread();
+	s->syncers = syncpool_start(COMMIT_SYNC_THREADS - 1, background_thread);
+
+	for (;;) {
+		struct commit_entry *b = s->cq_batch;
+		struct vt_err err = {{0}};
+		size_t n;
+		int rc = 0;
+		bool failed;
+
+		pthread_mutex_lock(&s->mu);
+		while (!s->cq_n && !s->cq_stop)
+			pthread_cond_wait(&s->wcv, &s->mu);
+		if (!s->cq_n) {
+			pthread_mutex_unlock(&s->mu);
+			syncpool_stop(s->syncers);
+			s->syncers = NULL;
+			return NULL;
+		}
+		/* take everything queued: the queue is free for the writer at once */
+		n = s->cq_n;
+		for (size_t i = 0; i < n; i++)
+			b[i] = s->cq[(s->cq_head + i) % COMMIT_QUEUE];
+		s->cq_head = (s->cq_head + n) % COMMIT_QUEUE;
+		s->cq_n = 0;
+		s->cq_bytes = 0;
+		s->cq_busy = true;
+		failed = s->cq_failed;
+		pthread_cond_broadcast(&s->wcv);
+		pthread_mutex_unlock(&s->mu);
+
+		uint64_t t0 = now_ns();
+		if (!failed) /* after a failed commit nothing more is journalled */
+			rc = commit_batch(s, b, n, &err);
+		for (size_t i = 0; i < n; i++)
+			entry_free(&b[i], failed || rc);
+		if (rc)
+			vt_error("sequencer", "committing %zu step(s) from %s of position %zu: %s", n,
+				 b[0].st.stem, b[0].st.pos, err.msg[0] ? err.msg : vt_strerror(rc));
+		pthread_mutex_lock(&s->mu);
+		s->t_commit_ns += now_ns() - t0;
+		s->commit_batches++;
+		s->cq_busy = false;
+		if (rc) {
+			s->cq_failed = true;
+			if (!s->write_rc) {
+				s->write_rc = rc;
+				snprintf(s->write_msg, sizeof(s->write_msg), "%s",
+					 err.msg[0] ? err.msg : vt_strerror(rc));
+			}
+		}
+		pthread_cond_broadcast(&s->wcv);
+		pthread_mutex_unlock(&s->mu);
+	}
+}
+
 static void *writer_main(void *arg)
 {
 	struct sequencer *s = arg;
@@ -1157,9 +1414,10 @@ static void *writer_main(void *arg)
 	for (;;) {
 		struct plan_step st;
 		struct vt_err err = {{0}};
-		uint64_t bytes = 0, images = 0;
+		struct commit_entry e;
 		bool capture;
 		int set, rc = 0;
+		uint64_t t0;
 
 		pthread_mutex_lock(&s->mu);
 		while (!s->wq_busy && !s->wq_stop)
@@ -1173,35 +1431,22 @@ static void *writer_main(void *arg)
 		set = s->wq_set;
 		pthread_mutex_unlock(&s->mu);
 
-		if (capture) {
-			unsigned char rec[20];
-			rc = write_step(s, &st, set, &bytes, &images, &err);
-			if (!rc) {
-				jr_put_u64(rec, st.id);
-				jr_put_u64(rec + 8, bytes);
-				rec[16] = (unsigned char)images;
-				rec[17] = (unsigned char)(images >> 8);
-				rec[18] = rec[19] = 0;
-				rc = jr_append(s->jr, JR_STEP_DONE, rec, sizeof(rec), true, &err);
-			}
-			if (!rc) {
-				mark(s->done, st.id);
-				pthread_mutex_lock(&s->mu);
-				s->steps_done++;
-				s->steps_done_here++;
-				s->images_captured += images;
-				s->bytes_written += bytes;
-				pthread_mutex_unlock(&s->mu);
-			}
-		}
-		if (!rc && st.k + 1 == s->plan.steps_per_position && !is_marked(s->pos_done, st.pos))
-			rc = finish_position(s, st.pos, &err);
-		if (rc)
+		t0 = now_ns();
+		memset(&e, 0, sizeof(e));
+		e.st = st;
+		e.capture = capture;
+		if (capture && (rc = write_step(s, &st, set, &e, &err)))
 			vt_error("sequencer", "writing step %s of position %zu: %s", st.stem, st.pos,
 				 err.msg[0] ? err.msg : vt_strerror(rc));
-		else
-			progress(s, st.k + 1 == s->plan.steps_per_position);
 		pthread_mutex_lock(&s->mu);
+		if (capture)
+			s->t_write_ns += now_ns() - t0;
+		/* bounded: so many steps, so many bytes not yet durable (in the page cache) */
+		while (!rc && !s->cq_failed &&
+		       (s->cq_n == COMMIT_QUEUE || (s->cq_n && s->cq_bytes + e.bytes > COMMIT_BYTES)))
+			pthread_cond_wait(&s->wcv, &s->mu);
+		if (!rc && !s->cq_failed)
+			queue_push_locked(s, &e);
 		s->wq_busy = false;
 		if (rc && !s->write_rc) {
 			s->write_rc = rc;
@@ -1210,6 +1455,7 @@ static void *writer_main(void *arg)
 		}
 		pthread_cond_broadcast(&s->wcv);
 		pthread_mutex_unlock(&s->mu);
+		entry_free(&e, true); /* not queued (a failure): its files go */
 	}
 }
 
@@ -1233,17 +1479,42 @@ static int writer_submit(struct sequencer *s, const struct plan_step *st, bool c
 	return rc;
 }
 
-/* Wait until the writer is idle; returns its error. */
+/* Wait until every step handed over is written, committed and journalled; returns the error. */
 static int writer_flush(struct sequencer *s)
 {
 	int rc;
 
 	pthread_mutex_lock(&s->mu);
-	while (s->wq_busy)
+	while (s->wq_busy || s->cq_n || s->cq_busy)
 		pthread_cond_wait(&s->wcv, &s->mu);
 	rc = s->write_rc;
 	pthread_mutex_unlock(&s->mu);
 	return rc;
+}
+
+static int writer_start(struct sequencer *s)
+{
+	if (!s->cq && !(s->cq = calloc(COMMIT_QUEUE, sizeof(*s->cq))))
+		return -ENOMEM;
+	if (!s->cq_batch && !(s->cq_batch = calloc(COMMIT_QUEUE, sizeof(*s->cq_batch))))
+		return -ENOMEM;
+	s->wq_stop = s->wq_busy = s->cq_stop = s->cq_busy = s->cq_failed = false;
+	s->cq_head = s->cq_n = 0;
+	s->cq_bytes = 0;
+	s->write_rc = 0;
+	memset(s->made_pos, 0, sizeof(s->made_pos));
+	if (pthread_create(&s->committer, NULL, committer_main, s))
+		return -EAGAIN;
+	if (pthread_create(&s->writer, NULL, writer_main, s)) {
+		pthread_mutex_lock(&s->mu);
+		s->cq_stop = true;
+		pthread_cond_broadcast(&s->wcv);
+		pthread_mutex_unlock(&s->mu);
+		pthread_join(s->committer, NULL);
+		return -EAGAIN;
+	}
+	s->writer_started = true;
+	return 0;
 }
 
 static void writer_stop(struct sequencer *s)
@@ -1256,6 +1527,11 @@ static void writer_stop(struct sequencer *s)
 	pthread_cond_broadcast(&s->wcv);
 	pthread_mutex_unlock(&s->mu);
 	pthread_join(s->writer, NULL);
+	pthread_mutex_lock(&s->mu);
+	s->cq_stop = true;
+	pthread_cond_broadcast(&s->wcv);
+	pthread_mutex_unlock(&s->mu);
+	pthread_join(s->committer, NULL);
 	s->writer_started = false;
 }
 
@@ -1508,13 +1784,10 @@ static void *scan_thread(void *arg)
 		end_scan(s, SEQ_ABORTED, "aborted by the operator");
 		return NULL;
 	}
-	s->wq_stop = s->wq_busy = false;
-	s->write_rc = 0;
-	if (pthread_create(&s->writer, NULL, writer_main, s)) {
-		end_scan(s, SEQ_FAULTED, "cannot start the writer thread");
+	if (writer_start(s)) {
+		end_scan(s, SEQ_FAULTED, "cannot start the writer threads");
 		return NULL;
 	}
-	s->writer_started = true;
 	ahead_start(s);
 	set_state(s, SEQ_RUNNING, NULL);
 	for (uint64_t id = 0; id < total; id++) {
@@ -1593,6 +1866,16 @@ int seq_create(const struct scannerd_config *cfg, int wake_fd, struct sequencer 
 	}
 	s->cfg = *cfg;
 	s->wake_fd = wake_fd;
+	/*
+	 * Every step allocates and frees the same buffers (the merge's images,
+	 * zlib's ~270 KB state per EXR tile) on the writer thread. glibc's
+	 * defaults hand the freed top of that thread's arena back at once
+	 * (madvise, and with it a TLB shootdown across CPUs: a tenth of the
+	 * daemon's CPU time at small images). Keep up to 64 MB; blocks above
+	 * 32 MB (the dynamic threshold's own ceiling) are still mapped apart.
+	 */
+	mallopt(M_MMAP_THRESHOLD, 32 << 20);
+	mallopt(M_TRIM_THRESHOLD, 64 << 20);
 	pthread_mutex_init(&s->mu, NULL);
 	pthread_cond_init(&s->cv, NULL);
 	pthread_cond_init(&s->wcv, NULL);
@@ -1635,6 +1918,8 @@ void seq_destroy(struct sequencer *s)
 		json_decref(s->ev[i].params);
 	free(s->ev);
 	json_decref(s->last_fault);
+	free(s->cq);
+	free(s->cq_batch);
 	pthread_mutex_destroy(&s->mu);
 	pthread_cond_destroy(&s->cv);
 	pthread_cond_destroy(&s->wcv);
@@ -1953,6 +2238,7 @@ static int start_run(struct sequencer *s, const char *plan, const char *resume_i
 	s->t_start_ns = now_ns();
 	s->t_steps_ns = s->t_apply_ns = s->t_capture_ns = s->t_write_ns = 0;
 	s->t_move_ns = s->t_show_ns = s->t_lights_ns = s->t_settle_ns = s->t_ahead_ns = 0;
+	s->t_commit_ns = s->commit_batches = 0;
 	s->step[0] = s->substep[0] = s->pause_reason[0] = 0;
 	s->fault_active = false;
 	json_decref(s->last_fault);
@@ -2243,13 +2529,15 @@ json_t *seq_status_json(struct sequencer *s)
 	json_object_set_new(o, "last_fault", s->last_fault ? json_deep_copy(s->last_fault)
 							   : json_null());
 	json_object_set_new(o, "time_s",
-			    json_pack("{s:f, s:f, s:f, s:f, s:{s:f, s:f, s:f, s:f}, s:f}", "steps",
-				      s->t_steps_ns / 1e9, "rig_state", s->t_apply_ns / 1e9,
+			    json_pack("{s:f, s:f, s:f, s:f, s:{s:f, s:f, s:f, s:f}, s:f, s:f, s:I}",
+				      "steps", s->t_steps_ns / 1e9, "rig_state", s->t_apply_ns / 1e9,
 				      "capture", s->t_capture_ns / 1e9, "merge_write",
 				      s->t_write_ns / 1e9, "rig_state_parts", "motion",
 				      s->t_move_ns / 1e9, "backdrop", s->t_show_ns / 1e9, "lights",
 				      s->t_lights_ns / 1e9, "display_and_warmup",
-				      s->t_settle_ns / 1e9, "backdrop_ahead", s->t_ahead_ns / 1e9));
+				      s->t_settle_ns / 1e9, "backdrop_ahead", s->t_ahead_ns / 1e9,
+				      "commit", s->t_commit_ns / 1e9, "commit_batches",
+				      (json_int_t)s->commit_batches));
 	pthread_mutex_unlock(&s->mu);
 	return o;
 }

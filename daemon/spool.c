@@ -13,6 +13,7 @@
 #include <jansson.h>
 
 #include "daemon/journal.h"
+#include "lib/atomic_file.h"
 #include "lib/exrio.h"
 #include "lib/log.h"
 
@@ -84,39 +85,52 @@ long long spool_free_mb(const char *path)
 	return (long long)((unsigned long long)st.f_bavail * st.f_frsize >> 20);
 }
 
-int spool_write_exr(const char *path, const struct vt_image *img, size_t tile_px,
-		    uint64_t *bytes, struct vt_err *err)
+/* The size of the file written: path, or its temp file if not committed. */
+static uint64_t written_bytes(const char *path, bool commit)
 {
-	struct exrio_write_opts o;
+	char tmp[PATH_MAX];
 	struct stat st;
+
+	if (!commit && af_tmp_path(path, tmp, sizeof(tmp)))
+		return 0;
+	return stat(commit ? path : tmp, &st) == 0 ? (uint64_t)st.st_size : 0;
+}
+
+static int write_exr(const char *path, const struct vt_image *img, size_t tile_px, bool commit,
+		     uint64_t *bytes, struct vt_err *err)
+{
+	static const char *const rgb[3] = {"R", "G", "B"};
+	struct exrio_write_opts o;
 	int rc;
 
+	if (!img || img->channels != 3)
+		return vt_errf(err, -EINVAL, "exr %s: RGB write needs a 3-channel image", path);
 	memset(&o, 0, sizeof(o));
 	o.tiled = true;
 	o.tile_w = o.tile_h = tile_px;
 	o.half = true;
 	o.compression = EXRIO_ZIP;
-	rc = exrio_write_rgb(path, img, &o, err);
+	rc = commit ? exrio_write(path, img, rgb, &o, err)
+		    : exrio_write_uncommitted(path, img, rgb, &o, err);
 	if (rc)
 		return rc;
 	if (bytes)
-		*bytes = stat(path, &st) == 0 ? (uint64_t)st.st_size : 0;
+		*bytes = written_bytes(path, commit);
 	return 0;
 }
 
-int spool_write_capture(const char *path, const struct vt_image *rad,
-			const struct vt_image *flags, size_t tile_px, uint64_t *bytes,
-			struct vt_err *err)
+static int write_capture(const char *path, const struct vt_image *rad,
+			 const struct vt_image *flags, size_t tile_px, bool commit,
+			 uint64_t *bytes, struct vt_err *err)
 {
 	static const char *const names[4] = {"R", "G", "B", "flags"};
 	struct exrio_write_opts o;
 	struct vt_image out = {0};
-	struct stat st;
 	size_t n;
 	int rc;
 
 	if (!flags || !flags->data)
-		return spool_write_exr(path, rad, tile_px, bytes, err);
+		return write_exr(path, rad, tile_px, commit, bytes, err);
 	if (rad->channels != 3 || flags->channels != 1 || flags->width != rad->width ||
 	    flags->height != rad->height)
 		return vt_errf(err, -VT_ERANGE, "%s: flags %zux%zux%zu do not match radiance %zux%zux%zu",
@@ -136,13 +150,40 @@ int spool_write_capture(const char *path, const struct vt_image *rad,
 	o.tile_w = o.tile_h = tile_px;
 	o.half = true;
 	o.compression = EXRIO_ZIP;
-	rc = exrio_write(path, &out, names, &o, err);
+	rc = commit ? exrio_write(path, &out, names, &o, err)
+		    : exrio_write_uncommitted(path, &out, names, &o, err);
 	img_free(&out);
 	if (rc)
 		return rc;
 	if (bytes)
-		*bytes = stat(path, &st) == 0 ? (uint64_t)st.st_size : 0;
+		*bytes = written_bytes(path, commit);
 	return 0;
+}
+
+int spool_write_exr(const char *path, const struct vt_image *img, size_t tile_px,
+		    uint64_t *bytes, struct vt_err *err)
+{
+	return write_exr(path, img, tile_px, true, bytes, err);
+}
+
+int spool_write_exr_uncommitted(const char *path, const struct vt_image *img, size_t tile_px,
+				uint64_t *bytes, struct vt_err *err)
+{
+	return write_exr(path, img, tile_px, false, bytes, err);
+}
+
+int spool_write_capture(const char *path, const struct vt_image *rad,
+			const struct vt_image *flags, size_t tile_px, uint64_t *bytes,
+			struct vt_err *err)
+{
+	return write_capture(path, rad, flags, tile_px, true, bytes, err);
+}
+
+int spool_write_capture_uncommitted(const char *path, const struct vt_image *rad,
+				    const struct vt_image *flags, size_t tile_px,
+				    uint64_t *bytes, struct vt_err *err)
+{
+	return write_capture(path, rad, flags, tile_px, false, bytes, err);
 }
 
 struct list_ctx {

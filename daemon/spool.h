@@ -46,6 +46,17 @@ int spool_write_exr(const char *path, const struct vt_image *img, size_t tile_px
 int spool_write_capture(const char *path, const struct vt_image *rad,
 			const struct vt_image *flags, size_t tile_px, uint64_t *bytes,
 			struct vt_err *err);
+/*
+ * Both, leaving the file whole at "<path>.tmp" (closed, not synced, not
+ * renamed; *bytes its size) for the caller to commit, alone (af_commit) or
+ * with the other files of a batch of steps (lib/atomic_file.h); until then
+ * a crash leaves at most a stale .tmp, which resume removes.
+ */
+int spool_write_exr_uncommitted(const char *path, const struct vt_image *img, size_t tile_px,
+				uint64_t *bytes, struct vt_err *err);
+int spool_write_capture_uncommitted(const char *path, const struct vt_image *rad,
+				    const struct vt_image *flags, size_t tile_px,
+				    uint64_t *bytes, struct vt_err *err);
 
 /* One scan found in the spool root. */
 struct spool_scan {

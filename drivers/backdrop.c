@@ -99,6 +99,16 @@ int bd_show(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err
 		return vt_errf(err, -VT_ERANGE, "backdrop: no monitor %d", m);
 	if (bd->have_shown[m] && bd_same_pattern(&bd->shown[m], pat))
 		return 0;
+	if (bd->have_next[m] && bd->next_in_place[m] && bd_same_pattern(&bd->next_pat[m], pat)) {
+		/* rendered ahead in the backend's own buffer: only publish it */
+		bd->have_next[m] = bd->next_in_place[m] = false;
+		bd->have_shown[m] = false;
+		if ((rc = bd->ops->publish_begun(bd, m, err)))
+			return rc;
+		goto shown;
+	}
+	if (bd->have_next[m] && bd->next_in_place[m]) /* the publish below overwrites it */
+		bd->have_next[m] = bd->next_in_place[m] = false;
 	if (bd->have_next[m] && bd_same_pattern(&bd->next_pat[m], pat)) {
 		struct vt_image t = bd->frame[m]; /* rendered ahead: swap it in */
 		bd->frame[m] = bd->next[m];
@@ -111,6 +121,7 @@ int bd_show(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err
 	bd->have_shown[m] = false;
 	if ((rc = bd->ops->publish(bd, m, &bd->frame[m], err)))
 		return rc;
+shown:
 	bd->shown[m] = *pat;
 	bd->have_shown[m] = true;
 	bd->frames++;
@@ -126,12 +137,23 @@ int bd_prepare(struct backdrop *bd, int m, const struct pattern *pat, struct vt_
 	if ((bd->have_shown[m] && bd_same_pattern(&bd->shown[m], pat)) ||
 	    (bd->have_next[m] && bd_same_pattern(&bd->next_pat[m], pat)))
 		return 0;
-	bd->have_next[m] = false;
-	if (!bd->next[m].data &&
-	    (rc = img_alloc(&bd->next[m], bd->mon[m].width_px, bd->mon[m].height_px, 3, err)))
-		return rc;
-	if ((rc = pat_render_into(pat, &bd->next[m], err)))
-		return vt_err_prefix(err, rc, "backdrop %s", bd->mon[m].name);
+	bd->have_next[m] = bd->next_in_place[m] = false;
+	float *px = bd->ops->begin_frame && bd->ops->publish_begun ? bd->ops->begin_frame(bd, m)
+								 : NULL;
+	if (px) { /* a view of the backend's buffer, never freed here */
+		struct vt_image view = bd->frame[m];
+		view.data = px;
+		if ((rc = pat_render_into(pat, &view, err)))
+			return vt_err_prefix(err, rc, "backdrop %s", bd->mon[m].name);
+		bd->next_in_place[m] = true;
+	} else {
+		if (!bd->next[m].data &&
+		    (rc = img_alloc(&bd->next[m], bd->mon[m].width_px, bd->mon[m].height_px, 3,
+				    err)))
+			return rc;
+		if ((rc = pat_render_into(pat, &bd->next[m], err)))
+			return vt_err_prefix(err, rc, "backdrop %s", bd->mon[m].name);
+	}
 	bd->next_pat[m] = *pat;
 	bd->have_next[m] = true;
 	return 0;

@@ -36,6 +36,15 @@ struct bd_ops {
 	void (*close)(struct backdrop *bd);
 	/* Publish img on monitor m; set bd->visible_at_ns[m] (CLOCK_MONOTONIC). */
 	int (*publish)(struct backdrop *bd, int m, const struct vt_image *img, struct vt_err *err);
+	/*
+	 * Optional (NULL: not offered): the pixels (monitor size x 3) of monitor
+	 * m's next frame, to render in place ahead of time, not visible until
+	 * publish_begun(); NULL if there is none now. A publish() in between
+	 * overwrites them. publish_begun() then publishes the frame as
+	 * publish() would, without a copy.
+	 */
+	float *(*begin_frame)(struct backdrop *bd, int m);
+	int (*publish_begun)(struct backdrop *bd, int m, struct vt_err *err);
 };
 
 struct backdrop {
@@ -48,6 +57,7 @@ struct backdrop {
 	struct vt_image next[RIG_MAX_MONITORS];    /* rendered ahead (bd_prepare) */
 	struct pattern next_pat[RIG_MAX_MONITORS];
 	bool have_next[RIG_MAX_MONITORS];
+	bool next_in_place[RIG_MAX_MONITORS];      /* rendered into the backend's next frame */
 	uint64_t latency_ns[RIG_MAX_MONITORS];     /* publication to light */
 	uint64_t visible_at_ns[RIG_MAX_MONITORS];  /* when the last frame is on the glass */
 	unsigned long frames;                      /* frames published */
@@ -68,7 +78,9 @@ int bd_show(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err
  * Render pat for monitor m ahead of time (e.g. while the cameras expose the
  * current step), so that a later bd_show() of the same pattern only
  * publishes it. One pattern ahead per monitor; a pattern already shown or
- * prepared costs nothing.
+ * prepared costs nothing. Where the backend offers it (shm), the pattern is
+ * rendered straight into the next frame's buffer, and showing it costs no
+ * copy either.
  */
 int bd_prepare(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err *err);
 /* Sleep until every published frame is visible; returns the ns waited. */

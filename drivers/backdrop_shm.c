@@ -2,13 +2,16 @@
  * backdrop_shm — the backdrop backend for the simulator's shared-memory
  * framebuffers (drivers/backdrop-shm.md): segment "<prefix>-<monitor>",
  * opened (never created), header checked against the rig, frames published
- * into a ring of slots under a sequence lock.
+ * into a ring of slots under a sequence lock; a frame rendered ahead is
+ * rendered into its slot (seq odd until it is published, so the simulator
+ * never reads it half-drawn) and published without a copy.
  */
 #include "drivers/backdrop.h"
 
 #include <errno.h>
 #include <fcntl.h>
 #include <stdatomic.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -26,8 +29,15 @@ struct seg {
 	uint32_t header_bytes, n_slots, slot_bytes;
 };
 
+/* A frame being written in place (begin_frame): its number and the odd seq it holds. */
+struct pending {
+	bool on;
+	uint64_t f, q;
+};
+
 struct shm {
 	struct seg seg[RIG_MAX_MONITORS];
+	struct pending pend[RIG_MAX_MONITORS];
 };
 
 static uint32_t rd32(const unsigned char *p)
@@ -139,30 +149,52 @@ static int shm_bd_open(struct backdrop *bd, const char *prefix, struct vt_err *e
 	return 0;
 }
 
-static int shm_bd_publish(struct backdrop *bd, int m, const struct vt_image *img,
-			  struct vt_err *err)
+/* Open the next frame's slot for writing (seq odd); returns its pixels. */
+static float *shm_bd_begin(struct backdrop *bd, int m)
 {
 	struct shm *p = bd->priv;
 	struct seg *s = &p->seg[m];
+	struct pending *pd = &p->pend[m];
 	_Atomic uint64_t *counter = (_Atomic uint64_t *)(void *)(s->base + 40);
 	uint64_t f = atomic_load_explicit(counter, memory_order_acquire) + 1;
 	unsigned char *slot = s->base + s->header_bytes + (size_t)(f % s->n_slots) * s->slot_bytes;
 	_Atomic uint64_t *seq = (_Atomic uint64_t *)(void *)slot;
-	uint64_t q = atomic_load_explicit(seq, memory_order_relaxed);
+
+	if (!pd->on || pd->f != f) {
+		uint64_t q = atomic_load_explicit(seq, memory_order_relaxed);
+		/* a writer killed mid-frame left seq odd: start from the next even value */
+		if (q & 1)
+			q++;
+		/* seq odd while the slot is written (drivers/backdrop-shm.md) */
+		atomic_store_explicit(seq, q + 1, memory_order_relaxed);
+		atomic_thread_fence(memory_order_release);
+		pd->on = true;
+		pd->f = f;
+		pd->q = q;
+	}
+	return (float *)(void *)(slot + SLOT_HEADER);
+}
+
+/* Publish the frame begun: number, time, seq even again, then the counter. */
+static int shm_bd_publish_begun(struct backdrop *bd, int m, struct vt_err *err)
+{
+	struct shm *p = bd->priv;
+	struct seg *s = &p->seg[m];
+	struct pending *pd = &p->pend[m];
+	_Atomic uint64_t *counter = (_Atomic uint64_t *)(void *)(s->base + 40);
+	uint64_t f = pd->f;
+	unsigned char *slot = s->base + s->header_bytes + (size_t)(f % s->n_slots) * s->slot_bytes;
+	_Atomic uint64_t *seq = (_Atomic uint64_t *)(void *)slot;
 	int64_t now;
 
-	(void)err;
-	/* a writer killed mid-frame left seq odd: start from the next even value */
-	if (q & 1)
-		q++;
-	/* seq odd while the slot is written (drivers/backdrop-shm.md) */
-	atomic_store_explicit(seq, q + 1, memory_order_relaxed);
-	atomic_thread_fence(memory_order_release);
-	memcpy(slot + SLOT_HEADER, img->data, img->width * img->height * 3 * sizeof(float));
+	if (!pd->on || atomic_load_explicit(counter, memory_order_acquire) + 1 != f)
+		return vt_errf(err, -VT_EDEVICE, "backdrop %s: %s: no frame begun to publish",
+			       bd->mon[m].name, s->name);
+	pd->on = false;
 	memcpy(slot + 8, &f, 8);
 	now = (int64_t)bd_now_ns();
 	memcpy(slot + 16, &now, 8);
-	atomic_store_explicit(seq, q + 2, memory_order_release);
+	atomic_store_explicit(seq, pd->q + 2, memory_order_release);
 	atomic_store_explicit(counter, f, memory_order_release);
 	/* the latency may be re-read: the simulator may change its time scale */
 	bd->latency_ns[m] = rd64(s->base + 56);
@@ -170,9 +202,20 @@ static int shm_bd_publish(struct backdrop *bd, int m, const struct vt_image *img
 	return 0;
 }
 
+static int shm_bd_publish(struct backdrop *bd, int m, const struct vt_image *img,
+			  struct vt_err *err)
+{
+	float *px = shm_bd_begin(bd, m);
+
+	memcpy(px, img->data, img->width * img->height * 3 * sizeof(float));
+	return shm_bd_publish_begun(bd, m, err);
+}
+
 const struct bd_ops bd_shm_ops = {
 	.name = "shm",
 	.open = shm_bd_open,
 	.close = close_segs,
 	.publish = shm_bd_publish,
+	.begin_frame = shm_bd_begin,
+	.publish_begun = shm_bd_publish_begun,
 };

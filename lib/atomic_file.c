@@ -33,18 +33,27 @@ int af_sync_dir(const char *path, struct vt_err *err)
 	return rc;
 }
 
-int af_commit(const char *tmp, const char *path, struct vt_err *err)
+int af_sync_file(const char *path, struct vt_err *err)
 {
-	int fd = open(tmp, O_RDONLY | O_CLOEXEC);
+	int fd = open(path, O_RDONLY | O_CLOEXEC);
 
 	if (fd < 0)
-		return vt_errf(err, -errno, "open %s: %s", tmp, strerror(errno));
+		return vt_errf(err, -errno, "open %s: %s", path, strerror(errno));
 	if (fsync(fd) < 0) {
 		int e = errno;
 		close(fd);
-		return vt_errf(err, -e, "fsync %s: %s", tmp, strerror(e));
+		return vt_errf(err, -e, "fsync %s: %s", path, strerror(e));
 	}
 	close(fd);
+	return 0;
+}
+
+int af_commit(const char *tmp, const char *path, struct vt_err *err)
+{
+	int rc = af_sync_file(tmp, err);
+
+	if (rc)
+		return rc;
 	if (rename(tmp, path) < 0)
 		return vt_errf(err, -errno, "rename %s to %s: %s", tmp, path, strerror(errno));
 	return af_sync_dir(path, err);

@@ -656,8 +656,8 @@ static int encode_all(exr_context_t ctx, struct exr_io *io, const struct vt_imag
 	return rc;
 }
 
-int exrio_write(const char *path, const struct vt_image *img, const char *const *names,
-		const struct exrio_write_opts *opts, struct vt_err *err)
+static int write_file(const char *path, const struct vt_image *img, const char *const *names,
+		      const struct exrio_write_opts *opts, bool commit, struct vt_err *err)
 {
 	static const struct exrio_write_opts defaults = { false, 64, 64, false, EXRIO_ZIP };
 	exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
@@ -780,6 +780,8 @@ out_finish:
 		goto out_abort;
 	}
 	io.fd = -1;
+	if (!commit)
+		return 0;
 	rc = af_commit(tmp, path, err);
 	if (rc) {
 		vt_err_prefix(err, rc, "exr %s", path);
@@ -791,6 +793,19 @@ out_abort:
 		close(io.fd);
 	af_abort(tmp);
 	return rc;
+}
+
+int exrio_write(const char *path, const struct vt_image *img, const char *const *names,
+		const struct exrio_write_opts *opts, struct vt_err *err)
+{
+	return write_file(path, img, names, opts, true, err);
+}
+
+int exrio_write_uncommitted(const char *path, const struct vt_image *img,
+			    const char *const *names, const struct exrio_write_opts *opts,
+			    struct vt_err *err)
+{
+	return write_file(path, img, names, opts, false, err);
 }
 
 int exrio_write_rgb(const char *path, const struct vt_image *img,

@@ -69,6 +69,14 @@ int exrio_read_region(const char *path, const char *const *names, size_t n, size
  */
 int exrio_write(const char *path, const struct vt_image *img, const char *const *names,
 		const struct exrio_write_opts *opts, struct vt_err *err);
+/*
+ * The same, but the file is left whole at "<path>.tmp", closed, neither
+ * synced nor renamed: the caller commits it (af_commit(), or a group of
+ * files together as lib/atomic_file.h says).
+ */
+int exrio_write_uncommitted(const char *path, const struct vt_image *img,
+			    const char *const *names, const struct exrio_write_opts *opts,
+			    struct vt_err *err);
 
 /* Name of an OpenEXRCore compression value ("zip", "dwab", ...; "unknown" if out of range). */
 const char *exrio_compression_name(int compression);

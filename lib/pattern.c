@@ -1,6 +1,7 @@
 #include "lib/pattern.h"
 
 #include <math.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -121,39 +122,78 @@ void pat_format(const struct pattern *p, char *buf, size_t size)
 	}
 }
 
+/* The pattern's value at pixel (x, y), into px[0..2]. */
+static void render_px(const struct pattern *p, size_t x, size_t y, float *px)
+{
+	double s = (x + 0.5) * p->dir[0] + (y + 0.5) * p->dir[1], t;
+
+	switch (p->kind) {
+	case PAT_BLACK:
+		px[0] = px[1] = px[2] = 0;
+		break;
+	case PAT_WHITE:
+		px[0] = px[1] = px[2] = 1;
+		break;
+	case PAT_SWEEP:
+		t = (s - p->offset_px) / p->sigma_px;
+		/* far from the stripe exp() underflows: below e^-120 any colour
+		 * under 1e7 rounds to float 0, and glibc's slow path is skipped */
+		t = t * t > 240 ? 0 : exp(-0.5 * t * t);
+		for (int c = 0; c < 3; c++)
+			px[c] = (float)(p->c1[c] * t);
+		break;
+	case PAT_SINUSOID:
+		t = 0.5 + 0.5 * sin(2 * VT_PI * s / p->wavelength_px + p->phase);
+		for (int c = 0; c < 3; c++)
+			px[c] = (float)(p->c0[c] + (p->c1[c] - p->c0[c]) * t);
+		break;
+	case PAT_IMAGE:
+		break;
+	}
+}
+
+/*
+ * Every pixel is render_px() of it, bit for bit, but a pattern that does not
+ * vary along a monitor axis is computed once per row or column and copied:
+ * with dir = (+-1, 0) the term (y + 0.5) * dir[1] is a signed zero, so
+ * s, and the value, is the same in every row; with dir = (0, +-1) the same
+ * holds within a row. Black and white are the same everywhere. (A 960x540
+ * sweep was 0.5 M exp() calls; now 960, and the copies run at memory speed.)
+ */
 int pat_render_into(const struct pattern *p, struct vt_image *img, struct vt_err *err)
 {
-	size_t w = img->width, h = img->height;
+	size_t w = img->width, h = img->height, row = w * 3;
 
 	if (img->channels != 3)
 		return vt_errf(err, -VT_ERANGE, "pattern target must have 3 channels");
+	if (p->kind == PAT_IMAGE)
+		return vt_errf(err, -VT_EUSAGE, "image patterns need pat_render()");
+	if (!w || !h)
+		return 0;
+	bool uniform = p->kind == PAT_BLACK || p->kind == PAT_WHITE;
+	if (uniform || p->dir[1] == 0) { /* every row the same: row 0, copied */
+		float *r0 = img->data;
+		if (uniform) {
+			render_px(p, 0, 0, r0);
+			for (size_t x = 1; x < w; x++)
+				memcpy(r0 + 3 * x, r0, 3 * sizeof(float));
+		} else {
+			for (size_t x = 0; x < w; x++)
+				render_px(p, x, 0, r0 + 3 * x);
+		}
+		for (size_t y = 1; y < h; y++)
+			memcpy(img->data + y * row, r0, row * sizeof(float));
+		return 0;
+	}
 	for (size_t y = 0; y < h; y++) {
-		for (size_t x = 0; x < w; x++) {
-			float *px = img_px(img, x, y);
-			double s = (x + 0.5) * p->dir[0] + (y + 0.5) * p->dir[1], t;
-			switch (p->kind) {
-			case PAT_BLACK:
-				px[0] = px[1] = px[2] = 0;
-				break;
-			case PAT_WHITE:
-				px[0] = px[1] = px[2] = 1;
-				break;
-			case PAT_SWEEP:
-				t = (s - p->offset_px) / p->sigma_px;
-				/* far from the stripe exp() underflows: below e^-120 any colour
-				 * under 1e7 rounds to float 0, and glibc's slow path is skipped */
-				t = t * t > 240 ? 0 : exp(-0.5 * t * t);
-				for (int c = 0; c < 3; c++)
-					px[c] = (float)(p->c1[c] * t);
-				break;
-			case PAT_SINUSOID:
-				t = 0.5 + 0.5 * sin(2 * VT_PI * s / p->wavelength_px + p->phase);
-				for (int c = 0; c < 3; c++)
-					px[c] = (float)(p->c0[c] + (p->c1[c] - p->c0[c]) * t);
-				break;
-			case PAT_IMAGE:
-				return vt_errf(err, -VT_EUSAGE, "image patterns need pat_render()");
-			}
+		float *r = img->data + y * row;
+		if (p->dir[0] == 0) { /* constant along the row */
+			render_px(p, 0, y, r);
+			for (size_t x = 1; x < w; x++)
+				memcpy(r + 3 * x, r, 3 * sizeof(float));
+		} else {
+			for (size_t x = 0; x < w; x++)
+				render_px(p, x, y, r + 3 * x);
 		}
 	}
 	return 0;

@@ -13,6 +13,11 @@
 # the busiest camera), each camera's exposure-change / trigger / frame-wait
 # time, and the CPU seconds of scannerd and of the simulator. Run it a few times on a
 # shared machine and quote the median.
+# VT_BENCH_PERF=DIR: also `perf record -g` scannerd and the simulator over the
+# scan into DIR/scannerd.data and DIR/sim.data (perf report -i ...).
+# VT_BENCH_STRACE=PREFIX: `strace -c -f` scannerd and the simulator over the
+# scan (syscall counts and times into PREFIX.scannerd, PREFIX.sim; slows
+# them, so the ratio of such a run is not one to quote).
 # --quick: time scale 0.1. Prints one table row: plan, size, scale, steps,
 # waits, wall, ratio (target <= 1.05).
 T_NAME=bench_scan
@@ -34,6 +39,20 @@ vt_sim_start "$W/plans/$name.json" --no-noise
 # the sequencing overhead only: no calibration run first, the scan goes without references
 vt_conf "allow_no_references = yes"
 vt_daemon_start
+PERF_PIDS=
+if [ -n "${VT_BENCH_PERF:-}" ]; then
+    mkdir -p "$VT_BENCH_PERF"
+    perf record -q ${VT_BENCH_PERF_CG:--g} -F 999 -p "$DAEMON_PID" -o "$VT_BENCH_PERF/scannerd.data" >/dev/null 2>&1 &
+    PERF_PIDS="$!"
+    perf record -q ${VT_BENCH_PERF_CG:--g} -F 999 -p "$SIM_PID" -o "$VT_BENCH_PERF/sim.data" >/dev/null 2>&1 &
+    PERF_PIDS="$PERF_PIDS $!"
+fi
+if [ -n "${VT_BENCH_STRACE:-}" ]; then
+    strace -c -f -w -o "$VT_BENCH_STRACE.scannerd" -p "$DAEMON_PID" 2>/dev/null &
+    PERF_PIDS="$PERF_PIDS $!"
+    strace -c -f -w -o "$VT_BENCH_STRACE.sim" -p "$SIM_PID" 2>/dev/null &
+    PERF_PIDS="$PERF_PIDS $!"
+fi
 python3 - "$W/ctl.sock" "$W/plans/$name.json" "$W/rig.json" "$SCALE" "$SIZE" <<'PY'
 import json, math, socket, sys, time
 sock, plan_path, rig_path, scale, size = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4]), sys.argv[5]
@@ -100,6 +119,9 @@ print("| --- | --- | --- | --- | --- | --- | --- |")
 print("| %s | %s | %g | %d | %.2f | %.2f | %.3f |" % (plan["name"], size, scale, steps, waits, wall, wall / waits))
 print("step time split (s): rig state %.2f, capture %.2f, merge+write %.2f, of %.2f in steps" %
       (ts.get("rig_state", 0), ts.get("capture", 0), ts.get("merge_write", 0), ts.get("steps", 0)))
+if "commit" in ts:
+    print("overlapped: commit (fsyncs, renames, journal) %.2f s in %d batches (%.1f steps each)" %
+          (ts["commit"], ts.get("commit_batches", 0), steps / max(ts.get("commit_batches", 0), 1)))
 rp = ts.get("rig_state_parts", {})
 print("rig state parts (s): motion %.2f, backdrop render+publish %.2f, lights %.2f, display latency+warm-up %.2f" %
       (rp.get("motion", 0), rp.get("backdrop", 0), rp.get("lights", 0), rp.get("display_and_warmup", 0)))
@@ -119,7 +141,19 @@ PY
 rc=$?
 # CPU seconds (user + system, all threads) of scannerd and of the simulator over the run
 cpu_s() { awk -v hz="$(getconf CLK_TCK)" '{ sub(/.*\) /, ""); printf "%.1f", ($12 + $13) / hz }' "/proc/$1/stat" 2>/dev/null; }
+for p in $PERF_PIDS; do kill -INT "$p" 2>/dev/null; done
+for p in $PERF_PIDS; do wait "$p" 2>/dev/null; done
 echo "cpu s: scannerd $(cpu_s "$DAEMON_PID") (its pool workers not included), scansim serve $(cpu_s "$SIM_PID")"
+# user / system split, and by thread name (threads still alive at the end)
+cpu_us() { awk -v hz="$(getconf CLK_TCK)" '{ sub(/.*\) /, ""); printf "user %.2f sys %.2f", $12 / hz, $13 / hz }' "/proc/$1/stat" 2>/dev/null; }
+cpu_threads() {
+    for t in /proc/$1/task/*; do
+        awk -v hz="$(getconf CLK_TCK)" -v n="$(cat "$t/comm" 2>/dev/null)" '{ sub(/.*\) /, ""); print n, ($12 + $13) / hz }' "$t/stat" 2>/dev/null
+    done | awk '{ c[$1] += $2 } END { for (k in c) if (c[k] >= 0.05) printf " %s %.2f", k, c[k] }'
+}
+echo "pids: scannerd $DAEMON_PID, scansim serve $SIM_PID"
+echo "cpu s: scannerd $(cpu_us "$DAEMON_PID"); threads:$(cpu_threads "$DAEMON_PID")"
+echo "cpu s: scansim serve $(cpu_us "$SIM_PID"); threads:$(cpu_threads "$SIM_PID")"
 vt_daemon_stop
 vt_sim_stop
 [ $rc -eq 0 ] || failures=1

@@ -147,6 +147,96 @@ out:
 		simbd_destroy(panel[m]);
 }
 
+/* The panel's frame and how far it is from pattern p rendered at the monitor's size. */
+static double shown_diff_at(struct simbd *panel, const struct rig_monitor *mon,
+			    const struct pattern *p, uint64_t t_ns, uint64_t *frame)
+{
+	struct simbd_snapshot *s = simbd_acquire(panel, t_ns);
+	struct vt_image want = {0};
+	struct vt_err err = {{0}};
+	double maxd = 0;
+
+	*frame = s ? s->frame : (uint64_t)-1;
+	if (!s || pat_render(p, mon->width_px, mon->height_px, &want, &err)) {
+		simbd_release(panel, s);
+		return INFINITY;
+	}
+	for (size_t i = 0; i < img_count(&want); i++)
+		maxd = fmax(maxd, fabs(want.data[i] - s->img.data[i]));
+	img_free(&want);
+	simbd_release(panel, s);
+	return maxd;
+}
+
+static double shown_diff(struct simbd *panel, const struct rig_monitor *mon,
+			 const struct pattern *p, uint64_t *frame)
+{
+	return shown_diff_at(panel, mon, p, simbd_now_ns(), frame);
+}
+
+/*
+ * bd_prepare renders into the shm slot of the next frame: the panel keeps
+ * showing the current frame meanwhile (the slot's lock is odd, the counter
+ * unchanged), bd_show of that pattern publishes it exactly, and bd_show of
+ * another pattern overwrites it instead.
+ */
+static void test_shm_prepare_in_place(void)
+{
+	struct rig rig;
+	struct simbd *panel[2] = {NULL, NULL};
+	struct backdrop *bd = NULL;
+	struct vt_err err = {{0}};
+	char prefix[64], name[96];
+	struct pattern a, b, c;
+	uint64_t f;
+
+	make_rig(&rig);
+	snprintf(prefix, sizeof(prefix), "/vt-test-bdp-%d", (int)getpid());
+	for (int m = 0; m < 2; m++) {
+		snprintf(name, sizeof(name), "%s-%s", prefix, rig.mon[m].name);
+		CHECK_OK(simbd_create(name, &rig.mon[m], 0.1, &panel[m], &err));
+	}
+	snprintf(name, sizeof(name), "shm:%s", prefix);
+	if (!panel[0] || !panel[1] || bd_open(name, &rig, &bd, &err)) {
+		CHECK(!"backdrop opened");
+		printf("  %s\n", err.msg);
+		goto out;
+	}
+	CHECK_OK(pat_parse("sweep:dir=1,0:offset=30:sigma=4", &a, &err));
+	CHECK_OK(pat_parse("sweep:dir=0,1:offset=20:sigma=3:c1=1,0.5,0.25", &b, &err));
+	CHECK_OK(pat_parse("sinusoid:wavelength=11:dir=0.6,0.8:phase=0.3", &c, &err));
+	CHECK_OK(bd_show(bd, RIG_BACK, &a, &err));
+	bd_wait_visible(bd);
+	CHECK(shown_diff(panel[RIG_BACK], &rig.mon[RIG_BACK], &a, &f) < 1e-6 && f == 1);
+	/* prepared in place: nothing new on the panel, even a second later */
+	CHECK_OK(bd_prepare(bd, RIG_BACK, &b, &err));
+	CHECK(bd->next_in_place[RIG_BACK]);
+	CHECK(bd->frames == 1);
+	CHECK(shown_diff_at(panel[RIG_BACK], &rig.mon[RIG_BACK], &a, simbd_now_ns() + 1000000000ull,
+			    &f) < 1e-6 && f == 1);
+	/* shown: published as rendered */
+	CHECK_OK(bd_show(bd, RIG_BACK, &b, &err));
+	bd_wait_visible(bd);
+	CHECK(bd->frames == 2 && !bd->have_next[RIG_BACK]);
+	CHECK(shown_diff(panel[RIG_BACK], &rig.mon[RIG_BACK], &b, &f) < 1e-6 && f == 2);
+	/* prepared, then another pattern shown: that one, whole */
+	CHECK_OK(bd_prepare(bd, RIG_BACK, &a, &err));
+	CHECK_OK(bd_show(bd, RIG_BACK, &c, &err));
+	bd_wait_visible(bd);
+	CHECK(!bd->have_next[RIG_BACK]);
+	CHECK(shown_diff(panel[RIG_BACK], &rig.mon[RIG_BACK], &c, &f) < 1e-6 && f == 3);
+	/* and the prepared one is rendered again when it comes */
+	CHECK_OK(bd_show(bd, RIG_BACK, &a, &err));
+	bd_wait_visible(bd);
+	CHECK(shown_diff(panel[RIG_BACK], &rig.mon[RIG_BACK], &a, &f) < 1e-6 && f == 4);
+	/* the other monitor never moved */
+	CHECK(shown_diff(panel[RIG_BOTTOM], &rig.mon[RIG_BOTTOM], &a, &f) > 0 && f == 0);
+out:
+	bd_close(bd);
+	for (int m = 0; m < 2; m++)
+		simbd_destroy(panel[m]);
+}
+
 static void test_shm_mismatch(void)
 {
 	struct rig rig, other;
@@ -218,6 +308,7 @@ int main(int argc, char **argv)
 {
 	check_init(argc, argv);
 	RUN(test_shm_show);
+	RUN(test_shm_prepare_in_place);
 	RUN(test_shm_mismatch);
 	RUN(test_xrgb);
 	RUN(test_mode_choice);

@@ -216,6 +216,64 @@ static void test_sweep_pattern(void)
 	img_free(&im);
 }
 
+/*
+ * Axis-aligned sweeps and sinusoids (rendered once per row or column and
+ * copied) and black / white are, bit for bit, the formula of lib/pattern.h
+ * at every pixel centre, in both signs of each axis; a direction just off
+ * the axis takes the per-pixel path and differs between rows.
+ */
+static void test_pattern_axes(void)
+{
+	static const double dirs[][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}, {1, 1e-9}};
+	struct vt_image im;
+	struct vt_err err = { 0 };
+	size_t bad = 0;
+
+	CHECK_OK(img_alloc(&im, 97, 61, 3, &err));
+	for (size_t d = 0; d < sizeof(dirs) / sizeof(dirs[0]); d++)
+		for (int kind = 0; kind < 4; kind++) {
+			struct pattern p = { 0 };
+			p.kind = kind == 0 ? PAT_SWEEP : kind == 1 ? PAT_SINUSOID :
+				 kind == 2 ? PAT_BLACK : PAT_WHITE;
+			p.dir[0] = dirs[d][0], p.dir[1] = dirs[d][1];
+			p.sigma_px = 3.5, p.offset_px = dirs[d][0] + dirs[d][1] > 0 ? 40.2 : -30.7;
+			p.wavelength_px = 17.3, p.phase = 0.4;
+			p.c0[0] = 0.1, p.c0[1] = 0.2, p.c0[2] = 0;
+			p.c1[0] = 1, p.c1[1] = 0.5, p.c1[2] = 0.25;
+			for (size_t i = 0; i < img_count(&im); i++)
+				im.data[i] = NAN; /* every pixel must be written */
+			CHECK_OK(pat_render_into(&p, &im, &err));
+			for (size_t y = 0; y < im.height; y++)
+				for (size_t x = 0; x < im.width; x++) {
+					double s = (x + 0.5) * p.dir[0] + (y + 0.5) * p.dir[1], t;
+					const float *px = img_px(&im, x, y);
+					for (int c = 0; c < 3; c++) {
+						float want;
+						if (p.kind == PAT_SWEEP) {
+							t = (s - p.offset_px) / p.sigma_px;
+							want = (float)(p.c1[c] * exp(-0.5 * t * t));
+						} else if (p.kind == PAT_SINUSOID) {
+							t = 0.5 + 0.5 * sin(2 * VT_PI * s / p.wavelength_px + p.phase);
+							want = (float)(p.c0[c] + (p.c1[c] - p.c0[c]) * t);
+						} else {
+							want = p.kind == PAT_WHITE;
+						}
+						bad += !(px[c] == want);
+					}
+				}
+		}
+	CHECK(bad == 0);
+	/* the off-axis sweep is not constant down a column (the per-pixel path ran) */
+	struct pattern q = { 0 };
+	q.kind = PAT_SINUSOID, q.dir[0] = 1, q.dir[1] = 1e-3, q.wavelength_px = 5;
+	q.c1[0] = q.c1[1] = q.c1[2] = 1;
+	CHECK_OK(pat_render_into(&q, &im, &err));
+	CHECK(img_px(&im, 3, 0)[0] != img_px(&im, 3, 60)[0]);
+	q.kind = PAT_IMAGE;
+	CHECK(pat_render_into(&q, &im, &err) == -VT_EUSAGE);
+	img_free(&im);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -229,5 +287,6 @@ int main(int argc, char **argv)
 	RUN(test_parallel);
 	RUN(test_atomic_write);
 	RUN(test_sweep_pattern);
+	RUN(test_pattern_axes);
 	return check_done();
 }

@@ -7,6 +7,7 @@
 
 #include <errno.h>
 #include <fcntl.h>
+#include <math.h>
 #include <stdint.h>
 #include <sys/mman.h>
 #include <sys/stat.h>
@@ -210,11 +211,66 @@ static void test_bad_names(void)
 	simbd_destroy(NULL);
 }
 
+/*
+ * Every value of a frame is clamped as the panel shows it (NaN, negatives
+ * and -0 as 0, above 1 and +inf as 1), on a panel whose size is not a
+ * multiple of the copy's and the hash's blocks; the content hash ignores
+ * the frame number and changes with any one value, the last included.
+ */
+static void test_clamp_and_hash(void)
+{
+	static const float in[8] = {NAN, -1.0f, -0.0f, 0.5f, 7.0f, INFINITY, -INFINITY, 1.0f};
+	static const float out[8] = {0, 0, 0, 0.5f, 1, 1, 0, 1};
+	char name[64];
+	struct rig_monitor m = mon();
+	struct simbd *bd = NULL;
+	struct simbd_writer *w = NULL;
+	struct vt_err err = { "" };
+	struct vt_image img = { 0 };
+	uint64_t h[4] = {0};
+	size_t bad = 0;
+
+	shm_name(name, sizeof(name), "clamp");
+	m.width_px = 5, m.height_px = 3, m.latency_frames = 0; /* 45 values */
+	CHECK_OK(simbd_create(name, &m, 1.0, &bd, &err));
+	CHECK_OK(simbd_writer_open(name, 5, 3, &w, &err));
+	CHECK_OK(img_alloc(&img, 5, 3, 3, &err));
+	if (!bd || !w || !img.data)
+		goto out;
+	for (int k = 0; k < 4; k++) {
+		for (size_t i = 0; i < img_count(&img); i++)
+			img.data[i] = in[i % 8];
+		if (k == 2)
+			img.data[44] = 0.25f;   /* the last value (the hash's tail) */
+		if (k == 3)
+			img.data[3] = 0.5001f;  /* one value in the first block */
+		CHECK_OK(simbd_writer_publish(w, &img, NULL, &err));
+		struct simbd_snapshot *s = simbd_acquire(bd, simbd_now_ns());
+		CHECK(s && s->frame == (uint64_t)k + 1);
+		if (!s)
+			continue;
+		for (size_t i = 0; i < img_count(&img); i++) {
+			float want = k == 2 && i == 44 ? 0.25f : k == 3 && i == 3 ? 0.5001f : out[i % 8];
+			bad += !(s->img.data[i] == want) || signbit(s->img.data[i]);
+		}
+		h[k] = s->hash;
+		simbd_release(bd, s);
+	}
+	CHECK(bad == 0);
+	CHECK(h[0] && h[0] == h[1]); /* same pixels, another frame: the same identity */
+	CHECK(h[2] != h[0] && h[3] != h[0] && h[3] != h[2]);
+out:
+	img_free(&img);
+	simbd_writer_close(w);
+	simbd_destroy(bd);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
 	RUN(test_layout_and_latency);
 	RUN(test_writer_ring_frozen);
 	RUN(test_bad_names);
+	RUN(test_clamp_and_hash);
 	return check_done();
 }
