@@ -514,16 +514,27 @@ struct vec3 rig_light_position(const struct rig *rig, size_t light, double arc_d
 		  rig->light_arc_z0_mm + l->distance_mm * sin(el));
 }
 
-double rig_response(const struct rig_response *r, double x)
+void rig_curve_prepare(const struct rig_response *r, struct rig_curve *c)
 {
+	c->r = r;
+	c->g = c->a = c->b = 0;
+	if (r->kind[0] == 'g') {
+		c->g = 1.0 / r->gamma;
+		c->b = pow(r->toe, c->g);
+		c->a = pow(1 + r->toe, c->g);
+	}
+}
+
+double rig_curve_response(const struct rig_curve *c, double x)
+{
+	const struct rig_response *r = c->r;
+
 	if (x <= 0)
 		return 0;
 	if (x >= 1)
 		return 1;
-	if (r->kind[0] == 'g') {
-		double g = 1.0 / r->gamma, t = r->toe, b = pow(t, g), a = pow(1 + t, g);
-		return (pow(x + t, g) - b) / (a - b);
-	}
+	if (r->kind[0] == 'g')
+		return (pow(x + r->toe, c->g) - c->b) / (c->a - c->b);
 	if (r->kind[0] == 't') {
 		double f = x * (double)(r->n - 1);
 		size_t i = (size_t)f;
@@ -534,15 +545,16 @@ double rig_response(const struct rig_response *r, double x)
 	return x;
 }
 
-double rig_response_inverse(const struct rig_response *r, double y)
+double rig_curve_inverse(const struct rig_curve *c, double y)
 {
+	const struct rig_response *r = c->r;
+
 	if (y <= 0)
 		return 0;
 	if (y >= 1)
 		return 1;
 	if (r->kind[0] == 'g') {
-		double g = 1.0 / r->gamma, t = r->toe, b = pow(t, g), a = pow(1 + t, g);
-		double x = pow(y * (a - b) + b, r->gamma) - t;
+		double x = pow(y * (c->a - c->b) + c->b, r->gamma) - r->toe;
 		return x < 0 ? 0 : x;
 	}
 	if (r->kind[0] == 't') {
@@ -558,4 +570,20 @@ double rig_response_inverse(const struct rig_response *r, double y)
 		return ((double)lo + f) / (double)(r->n - 1);
 	}
 	return y;
+}
+
+double rig_response(const struct rig_response *r, double x)
+{
+	struct rig_curve c;
+
+	rig_curve_prepare(r, &c);
+	return rig_curve_response(&c, x);
+}
+
+double rig_response_inverse(const struct rig_response *r, double y)
+{
+	struct rig_curve c;
+
+	rig_curve_prepare(r, &c);
+	return rig_curve_inverse(&c, y);
 }

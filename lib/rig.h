@@ -143,5 +143,15 @@ struct vec3 rig_light_position(const struct rig *rig, size_t light, double arc_d
 /* Response curve and its inverse, both on [0, 1], monotone. */
 double rig_response(const struct rig_response *r, double x);
 double rig_response_inverse(const struct rig_response *r, double y);
+/* The response prepared once for many samples (the HDR merge, the
+ * simulated sensor): the same values as rig_response / rig_response_inverse,
+ * without their per-call pow()s of constants. */
+struct rig_curve {
+	const struct rig_response *r;
+	double g, a, b;         /* "gamma": 1/gamma, (1 + toe)^(1/g), toe^(1/g) */
+};
+void rig_curve_prepare(const struct rig_response *r, struct rig_curve *c);
+double rig_curve_response(const struct rig_curve *c, double x);
+double rig_curve_inverse(const struct rig_curve *c, double y);
 
 #endif

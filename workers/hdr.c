@@ -33,6 +33,8 @@ int hdr_merge(const struct rig_camera *cam, const struct hdr_exposure *ex, size_
 		if (inv[i] < inv[longest])
 			longest = i;
 	}
+	struct rig_curve resp;
+	rig_curve_prepare(&cam->response, &resp);
 	if ((rc = img_alloc(radiance, w, h, 3, err)))
 		return rc;
 	if (flags && (rc = img_alloc(flags, w, h, 1, err))) {
@@ -54,7 +56,7 @@ int hdr_merge(const struct rig_camera *cam, const struct hdr_exposure *ex, size_
 				double wt = fmin(z - zlo, zhi - z);
 				if (wt <= 0)
 					continue;
-				num += wt * rig_response_inverse(&cam->response, z) * inv[i];
+				num += wt * rig_curve_inverse(&resp, z) * inv[i];
 				den += wt;
 			}
 			double L;
@@ -66,7 +68,7 @@ int hdr_merge(const struct rig_camera *cam, const struct hdr_exposure *ex, size_
 			} else {
 				/* dark everywhere (or between limits nowhere): the longest exposure */
 				double z = ex[longest].dn->data[p * 3 + c] / maxdn;
-				L = rig_response_inverse(&cam->response, isfinite(z) ? z : 0) * inv[longest];
+				L = rig_curve_inverse(&resp, isfinite(z) ? z : 0) * inv[longest];
 				if (all_dark)
 					f |= HDR_DARK;
 			}

@@ -12,7 +12,10 @@ struct expose_ctx {
 	struct vt_image *out;
 	const struct sensor_shot *shot;
 	double k, gain, maxdn;
+	struct rig_curve curve; /* the camera's response, prepared once per frame */
 };
+
+#define SENSOR_PAR_MIN_PX ((size_t)256 * 256)
 
 static double electrons(struct rng *r, double mean, const struct rig_camera *cam, bool noise)
 {
@@ -55,7 +58,7 @@ static void expose_rows(void *ctx, size_t begin, size_t end, int thread)
 				double rad = L[ch] > 0 && isfinite(L[ch]) ? L[ch] : 0;
 				double e = electrons(&r, rad * c->k, cam, c->shot->noise);
 				double xn = e * c->gain / cam->full_well_e;
-				double yv = rig_response(&cam->response, xn < 0 ? 0 : xn > 1 ? 1 : xn);
+				double yv = rig_curve_response(&c->curve, xn < 0 ? 0 : xn > 1 ? 1 : xn);
 				o[oc] = (float)nearbyint(yv * c->maxdn);
 			}
 		}
@@ -83,7 +86,10 @@ int sensor_expose(const struct rig_camera *cam, const struct vt_image *radiance,
 	c.k = cam->e_per_radiance_ms * shot->exposure_ms;
 	c.gain = shot->gain > 0 ? shot->gain : 1;
 	c.maxdn = (double)((1u << cam->bits) - 1);
-	par_for(radiance->height, 8, 0, expose_rows, &c);
+	rig_curve_prepare(&cam->response, &c.curve);
+	/* a thread per frame costs more than a small frame (each pixel seeds its own noise) */
+	par_for(radiance->height, 8, radiance->width * radiance->height < SENSOR_PAR_MIN_PX ? 1 : 0,
+		expose_rows, &c);
 	return 0;
 }
 

@@ -77,6 +77,20 @@ static void test_response(void)
 	struct rig_response t = { .kind = "table", .n = 3, .table = { 0, 0.7, 1 } };
 	CHECK_NEAR(rig_response(&t, 0.25), 0.35, 1e-12);
 	CHECK_NEAR(rig_response_inverse(&t, 0.35), 0.25, 1e-12);
+	/* prepared once (the HDR merge, the sensor): exactly the same values */
+	struct rig_response lin = { .kind = "linear" };
+	const struct rig_response *all[3] = { r, &t, &lin };
+	for (int k = 0; k < 3; k++) {
+		struct rig_curve c;
+		rig_curve_prepare(all[k], &c);
+		int same = 0;
+		for (int i = -10; i <= 4105; i++) {
+			double y = i / 4095.0;
+			same += rig_curve_inverse(&c, y) == rig_response_inverse(all[k], y);
+			same += rig_curve_response(&c, y) == rig_response(all[k], y);
+		}
+		CHECK(same == 2 * 4116);
+	}
 }
 
 static void write_file(const char *path, const char *text)
