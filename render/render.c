@@ -275,32 +275,33 @@ static int read_alpha(const char *path, struct vt_image *out, struct vt_err *err
 	return rc;
 }
 
+/* Monitor mon as it stood at turntable_deg, into the object frame. */
+static void monitor_in_object(const struct rig_monitor *mon, double turntable_deg,
+			      struct vec3 *o, struct vec3 *u, struct vec3 *v, double *pitch,
+			      double *w_px, double *h_px)
+{
+	struct mat3 to_obj = m3_rot_z(-turntable_deg * DEG);
+	rig_monitor_frame(mon, turntable_deg, o, u, v);
+	*o = m3_apply(&to_obj, *o);
+	*u = m3_apply(&to_obj, *u);
+	*v = m3_apply(&to_obj, *v);
+	*pitch = mon->pitch_mm;
+	*w_px = (double)mon->width_px;
+	*h_px = (double)mon->height_px;
+}
+
 /* The monitors as they stood for the viewpoint, in the object frame (the bottom one turns with it). */
 void rnd_view_set_monitors(const struct rig *rig, struct rnd_view *v)
 {
-	struct vec3 o, u, w;
-	const struct rig_monitor *mon = &rig->mon[RIG_BACK];
-	struct mat3 to_obj = m3_rot_z(-v->turntable_deg * DEG);
-	rig_monitor_frame(mon, v->turntable_deg, &o, &u, &w);
-	v->mon_origin = m3_apply(&to_obj, o);
-	v->mon_u = m3_apply(&to_obj, u);
-	v->mon_v = m3_apply(&to_obj, w);
-	v->mon_pitch_mm = mon->pitch_mm;
-	v->mon_w_px = (double)mon->width_px;
-	v->mon_h_px = (double)mon->height_px;
+	monitor_in_object(&rig->mon[RIG_BACK], v->turntable_deg, &v->mon_origin, &v->mon_u,
+			  &v->mon_v, &v->mon_pitch_mm, &v->mon_w_px, &v->mon_h_px);
 	if (rig->n_monitors <= RIG_BOTTOM) {
 		v->bot_origin = v->bot_u = v->bot_v = v3(0, 0, 0);
 		v->bot_pitch_mm = v->bot_w_px = v->bot_h_px = 0;
 		return;
 	}
-	mon = &rig->mon[RIG_BOTTOM];
-	rig_monitor_frame(mon, v->turntable_deg, &o, &u, &w);
-	v->bot_origin = m3_apply(&to_obj, o);
-	v->bot_u = m3_apply(&to_obj, u);
-	v->bot_v = m3_apply(&to_obj, w);
-	v->bot_pitch_mm = mon->pitch_mm;
-	v->bot_w_px = (double)mon->width_px;
-	v->bot_h_px = (double)mon->height_px;
+	monitor_in_object(&rig->mon[RIG_BOTTOM], v->turntable_deg, &v->bot_origin, &v->bot_u,
+			  &v->bot_v, &v->bot_pitch_mm, &v->bot_w_px, &v->bot_h_px);
 }
 
 /* A monitor of a viewpoint: pixel (a, b) is at o + pitch (a u + b v), object frame. */

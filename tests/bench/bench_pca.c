@@ -213,12 +213,15 @@ static void sse_blocks(const struct pca_model *m, const struct lightset *a, cons
 		}
 }
 
-/* singular values^2 / (192 n) of block (bx, by) of s (centred over the images), descending */
-static void block_spectrum(const struct lightset *s, const struct lightset *s2, double scale2,
-			   size_t bx, size_t by, double *out)
+/*
+ * Block (bx, by) of s as a 192 x n column-major matrix (column j = image j,
+ * zero beyond the image), minus s2 scaled by sqrt(scale2) if s2, each row
+ * centred over the images.
+ */
+static void centred_block(const struct lightset *s, const struct lightset *s2, double scale2,
+			  size_t bx, size_t by, double *a)
 {
 	size_t n = s->n, W = s->img[0].width, H = s->img[0].height;
-	double *a = calloc(PCA_DIM * n, sizeof(double)), sv[PCA_DIM], superb[PCA_DIM];
 	for (size_t j = 0; j < n; j++)
 		for (size_t y = 0; y < 8; y++)
 			for (size_t x = 0; x < 8; x++)
@@ -240,6 +243,19 @@ static void block_spectrum(const struct lightset *s, const struct lightset *s2, 
 		for (size_t j = 0; j < n; j++)
 			a[j * PCA_DIM + r] -= mu;
 	}
+}
+
+/* singular values^2 / (192 n) of block (bx, by) of s (centred over the images), descending */
+static void block_spectrum(const struct lightset *s, const struct lightset *s2, double scale2,
+			   size_t bx, size_t by, double *out)
+{
+	size_t n = s->n;
+	double *a = calloc(PCA_DIM * n, sizeof(double)), sv[PCA_DIM], superb[PCA_DIM];
+	if (!a) {
+		fprintf(stderr, "bench_pca: out of memory\n");
+		exit(1);
+	}
+	centred_block(s, s2, scale2, bx, by, a);
 	size_t r = n < PCA_DIM ? n : PCA_DIM;
 	LAPACKE_dgesvd(LAPACK_COL_MAJOR, 'N', 'N', PCA_DIM, (lapack_int)n, a, PCA_DIM, sv, NULL, 1,
 		       NULL, 1, superb);
@@ -259,29 +275,15 @@ static void block_spectrum(const struct lightset *s, const struct lightset *s2, 
 static void cross_spectrum(const struct lightset *a, const struct lightset *b, size_t bx, size_t by,
 			   double *out)
 {
-	size_t n = a->n, W = a->img[0].width, H = a->img[0].height;
+	size_t n = a->n;
 	double *xa = calloc(PCA_DIM * n, sizeof(double)), *xb = calloc(PCA_DIM * n, sizeof(double));
 	double *g = calloc(n * n, sizeof(double)), *ev = calloc(n, sizeof(double));
-	for (int s = 0; s < 2; s++) {
-		const struct lightset *ls = s ? b : a;
-		double *x = s ? xb : xa;
-		for (size_t j = 0; j < n; j++)
-			for (size_t y = 0; y < 8; y++)
-				for (size_t xx = 0; xx < 8; xx++)
-					for (int c = 0; c < 3; c++) {
-						size_t px = bx * 8 + xx, py = by * 8 + y;
-						x[j * PCA_DIM + (y * 8 + xx) * 3 + c] =
-							px < W && py < H ? img_px(&ls->img[j], px, py)[c] : 0;
-					}
-		for (size_t r = 0; r < PCA_DIM; r++) {
-			double mu = 0;
-			for (size_t j = 0; j < n; j++)
-				mu += x[j * PCA_DIM + r];
-			mu /= (double)n;
-			for (size_t j = 0; j < n; j++)
-				x[j * PCA_DIM + r] -= mu;
-		}
+	if (!xa || !xb || !g || !ev) {
+		fprintf(stderr, "bench_pca: out of memory\n");
+		exit(1);
 	}
+	centred_block(a, NULL, 0, bx, by, xa);
+	centred_block(b, NULL, 0, bx, by, xb);
 	for (size_t i = 0; i < n; i++)
 		for (size_t j = 0; j < n; j++) {
 			double s = 0;

@@ -17,6 +17,7 @@
 #include "render/relight.h"
 #include "render/render.h"
 #include "render/ulr.h"
+#include "tests/sim/geom.h"
 #include "workers/envmatte.h"
 #include "workers/pca.h"
 
@@ -31,14 +32,13 @@ static const double R0 = 40;
 static struct rnd_model model;
 static struct env_map env;
 
-static double hit_sphere(struct vec3 o, struct vec3 d, struct vec3 c, double r)
+/* Does the ray o + t d (unit d), t > 0, meet the sphere (c, r)? (the simulator's geometry) */
+static bool hits_sphere(struct vec3 o, struct vec3 d, struct vec3 c, double r)
 {
-	struct vec3 oc = v3_sub(o, c);
-	double b = v3_dot(oc, d), q = v3_dot(oc, oc) - r * r, disc = b * b - q;
-	if (disc < 0)
-		return -1;
-	double t = -b - sqrt(disc);
-	return t > 0 ? t : -1;
+	struct geom_shape s;
+	struct geom_hit h;
+	geom_sphere(&s, c, r);
+	return geom_intersect(&s, o, d, 0, INFINITY, true, &h);
 }
 
 /* True coverage of every pixel (6x6 samples). */
@@ -52,7 +52,7 @@ static void coverage(const struct rig_camera *cam, struct vec3 c, double r, stru
 				struct vec3 o, d;
 				rig_camera_ray(cam, (double)x + (k % 6 + 0.5) / 6, (double)y + (k / 6 + 0.5) / 6,
 					       &o, &d);
-				hits += hit_sphere(o, d, c, r) > 0;
+				hits += hits_sphere(o, d, c, r);
 			}
 			img_px(a, x, y)[0] = (float)hits / 36.0f;
 		}

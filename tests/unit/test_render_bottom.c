@@ -13,6 +13,7 @@
 #include "render/envmap.h"
 #include "render/relight.h"
 #include "render/render.h"
+#include "tests/sim/geom.h"
 #include "workers/envmatte.h"
 #include "workers/pca.h"
 
@@ -24,14 +25,13 @@
 static const struct vec3 C0 = { 0, 0, 45 };
 static const double R0 = 40;
 
-static double hit_sphere(struct vec3 o, struct vec3 d, struct vec3 c, double r)
+/* Does the ray o + t d (unit d), t > 0, meet the sphere (c, r)? (the simulator's geometry) */
+static bool hits_sphere(struct vec3 o, struct vec3 d, struct vec3 c, double r)
 {
-	struct vec3 oc = v3_sub(o, c);
-	double b = v3_dot(oc, d), q = v3_dot(oc, oc) - r * r, disc = b * b - q;
-	if (disc < 0)
-		return -1;
-	double t = -b - sqrt(disc);
-	return t > 0 ? t : -1;
+	struct geom_shape s;
+	struct geom_hit h;
+	geom_sphere(&s, c, r);
+	return geom_intersect(&s, o, d, 0, INFINITY, true, &h);
 }
 
 /* rig-sim's bottom monitor: 640 x 360 px of 0.75 mm, pixel (320, 180) under the table's centre */
@@ -122,7 +122,7 @@ static int setup(void)
 						struct vec3 o, d;
 						rig_camera_ray(&v->cam, (double)x + (k % 4 + 0.5) / 4,
 							       (double)y + (k / 4 + 0.5) / 4, &o, &d);
-						hits += hit_sphere(o, d, C0, R0) > 0;
+						hits += hits_sphere(o, d, C0, R0);
 					}
 					float a = (float)hits / 16.0f;
 					img_px(&v->alpha, x, y)[0] = a;
