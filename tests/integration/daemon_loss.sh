@@ -51,7 +51,10 @@ set -- $out
 [ "$(status_field pause_reason)" = "$reason" ] && ok reason_kept || fail reason_kept "$(status_field pause_reason)"
 
 vt_fault '{"device": "camera:0", "fault": "packet_loss", "end": true}' || fail end_loss
-vt_wait_state running 60 >/dev/null && ok resumes_when_loss_ends || fail resumes_when_loss_ends "$(status_field state)"
+# resumed by itself: running, or already done when the rest of the scan is
+# shorter than the wait's connection (nothing else resumes a paused scan here)
+vt_wait_state 'running|done' 60 >/dev/null && ok resumes_when_loss_ends ||
+    fail resumes_when_loss_ends "$(status_field state)"
 vt_wait_state done 120 >/dev/null && ok scan_completes || fail scan_completes "$(status_field state)"
 vt_check_all_captures all_captures small
 vt_daemon_stop
