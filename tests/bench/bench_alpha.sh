@@ -39,6 +39,8 @@ trap 'rm -rf "$snap"' EXIT INT TERM
 cp "$B/scansim" "$B/scanfit" "$H" "$snap/" || exit 1
 B=$snap
 H=$snap/bench_fit
+# caches hold the simulator's output: one folder per simulator version
+CACHE=$CACHE/sim$("$B/scansim" version | awk '{print $NF}')
 src=${BENCH_ALPHA_PLAN:-etc/plans/demo.json}
 alpha_plan=$(jq -c --argjson cam "$cam" '{format, version, name: "alpha-bench",
     turntable: {positions: 1, start_deg: 0, step_deg: 90}, exposure,

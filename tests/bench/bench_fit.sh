@@ -17,8 +17,10 @@
 # (alpha.exr S), all channels (DESIGN §9).
 # Sampling (--spp, captures and truth alike): by default 16 rays per pixel at
 # 640x480 and the same rays per unit of image area at smaller sizes
-# (16 x 640 x 480 / (W x H): 256 at 160x120), frosted 16 times that (at
-# least 256). A truth must be converged, or it is the limit, not the fit: at
+# (16 x 640 x 480 / (W x H): 256 at 160x120), frosted and mug 16 times that
+# (at least 256): rough glass and a glossy coat converge slowest (their light
+# images: the rough and coat vertices sample every light, so the images hold
+# the whole lobe, not rare specks, and PCA's bound counts their noise). A truth must be converged, or it is the limit, not the fit: at
 # 640x480 the 16-spp truth of rough glass is ~21 dB from the 256-spp one; at
 # 160x120 a pixel's footprint on the monitor spans many 4x4 checks: the 16-spp
 # truths are 25-48 dB from the 1024-spp ones (glass-sphere texture 26.7, beer
@@ -88,6 +90,8 @@ trap 'exit 1' INT TERM
 cp "$B/scansim" "$B/scanfit" "$H" "$snap/" || exit 1
 B=$snap
 H=$snap/bench_fit
+# caches hold the simulator's output: one folder per simulator version
+CACHE=$CACHE/sim$("$B/scansim" version | awk '{print $NF}')
 mkdir -p "$CACHE/backdrops"
 probes=$(ls .cache/probes/*.exr 2>/dev/null | grep -v transport | head -3)
 if [ ! -f "$CACHE/backdrops/texture.exr" ]; then
@@ -123,14 +127,15 @@ psnr_of() { # fitdir truthdir
                END {printf "%.1f %.1f %.1f %.1f\n", s / k, min, t, z}'
 }
 
-# the sampling of a scene (frosted 16 x, at least 256 spp, see above) and its
-# cache folder, named by size, plan file name and spp (the default run keeps
-# the folders of earlier versions of this script; a changed plan under the
-# same name needs its folder deleted)
-spp_of() { if [ "$1" = frosted ]; then echo $((16 * SPP < 256 ? 256 : 16 * SPP)); else echo "$SPP"; fi; }
+# the sampling of a scene (frosted and mug 16 x, at least 256 spp, see above)
+# and its cache folder, named by size, plan file name and spp (a changed plan
+# under the same name needs its folder deleted)
+spp_of() {
+    case $1 in frosted|mug) echo $((16 * SPP < 256 ? 256 : 16 * SPP)) ;; *) echo "$SPP" ;; esac
+}
 sdir() {
     if [ $default_run = 1 ]; then
-        if [ "$1" = frosted ]; then echo "$CACHE/frosted-hi"; else echo "$CACHE/$1"; fi
+        echo "$CACHE/$1-s$(spp_of "$1")"
     else
         echo "$CACHE/$SIZE-$PLAN_NAME-s$(spp_of "$1")/$1"
     fi
@@ -167,7 +172,7 @@ nsweeps=$(awk '/"sweeps"/ {on = 1} on && /"count"/ {sub(/.*"count": */, ""); s +
 
 # --truth-check N: the truth at the bench's sampling against the truth at N spp
 if [ -n "$TCHECK" ]; then
-    echo "Truth vs truth: camera 0, $SIZE, $SPP spp (frosted $(spp_of frosted)) against $TCHECK spp, PSNR over the fitted silhouette (dB)"
+    echo "Truth vs truth: camera 0, $SIZE, $SPP spp (frosted, mug $(spp_of frosted)) against $TCHECK spp, PSNR over the fitted silhouette (dB)"
     echo "backdrops: $(for b in $backdrops; do basename "$b" .exr; done | tr '\n' ' ')"
     echo
     echo "| scene | spp | $(for b in $backdrops; do printf '%s | ' "$(basename "$b" .exr)"; done)"
@@ -194,7 +199,7 @@ if [ -n "$TCHECK" ]; then
     exit 0
 fi
 
-echo "Fitting stages vs scansim truth: camera 0, $SIZE, $PLAN_NAME-plan sweeps ($nsweeps), $SPP spp (frosted $(spp_of frosted)), $RUNS run(s), $(nproc) cores"
+echo "Fitting stages vs scansim truth: camera 0, $SIZE, $PLAN_NAME-plan sweeps ($nsweeps), $SPP spp (frosted, mug $(spp_of frosted)), $RUNS run(s), $(nproc) cores"
 echo "backdrops: $(for b in $backdrops; do basename "$b" .exr; done | tr '\n' ' ')"
 echo
 echo "| scene | stage | object px | s/viewpoint | px/s | error |"

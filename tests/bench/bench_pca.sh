@@ -35,6 +35,8 @@ trap 'rm -rf "$snap"' EXIT INT TERM
 cp "$B/scansim" "$B/scanfit" "$H" "$snap/" || exit 1
 B=$snap
 H=$snap/bench_pca
+# caches hold the simulator's output: one folder per simulator version
+CACHE=$CACHE/sim$("$B/scansim" version | awk '{print $NF}')
 mkdir -p "$CACHE"
 plan=$CACHE/plan-pca.json
 cat >"$plan" <<'EOF'

@@ -24,7 +24,7 @@
 # glass-sphere (--quick or BENCH_QUICK=1: frosted only); 640x480 takes
 # etc/plans/paper.json (44). Sampling as
 # bench_fit.sh: 16 x 640 x 480 / (W x H) rays per pixel (at least 16), frosted
-# 16 times that (at least 256, at most 4096). Capture sets are cached in
+# and mug 16 times that (at least 256, at most 4096). Capture sets are cached in
 # $BENCH_PCA_NOISE_CACHE (default $BUILD/bench/pca-noise-cache), in folders
 # named by size, plan file name, the plan's checksum and spp (a changed plan
 # gets a new folder); ~1 min per frosted capture set on 2 cores (4 per scene).
@@ -70,9 +70,11 @@ trap 'exit 1' INT TERM
 cp "$B/scansim" "$B/scanfit" "$H" "$snap/" || exit 1
 B=$snap
 H=$snap/bench_pca
+# caches hold the simulator's output: one folder per simulator version
+CACHE=$CACHE/sim$("$B/scansim" version | awk '{print $NF}')
 SPP=$(awk -v w="$SW" -v h="$SH" 'BEGIN {s = int(16 * 640 * 480 / (w * h) + 0.5); print s < 16 ? 16 : s}')
 spp_of() {
-    if [ "$1" = frosted ]; then
+    if [ "$1" = frosted ] || [ "$1" = mug ]; then
         awk -v s="$SPP" 'BEGIN {f = 16 * s; if (f < 256) f = 256; if (f > 4096) f = 4096; print f}'
     else echo "$SPP"; fi
 }

@@ -56,6 +56,7 @@
 #include "render/render.h"
 #include "daemon/plan.h"
 #include "tests/sim/scene.h"
+#include "tests/sim/transport.h"
 #include "tests/sim/truth.h"
 
 #define DEG (VT_PI / 180)
@@ -358,8 +359,9 @@ int main(int argc, char **argv)
 		if (only_scene && strcmp(sc, only_scene))
 			continue;
 		char spool[512], cmd[2048], path[1024];
-		snprintf(spool, sizeof(spool), "%s/bench/render-spools/%s-%zux%zu-%zu-r%zu%s", build, sc, W,
-			 H, positions, rotations, bottom ? "-bottom" : "");
+		/* the simulator's version in the name: its captures change with it */
+		snprintf(spool, sizeof(spool), "%s/bench/render-spools/%s-%zux%zu-%zu-r%zu%s-sim%d", build,
+			 sc, W, H, positions, rotations, bottom ? "-bottom" : "", TR_VERSION);
 		snprintf(cmd, sizeof(cmd),
 			 "sh tests/integration/render_spool.sh --out %s --scene %s --size %zux%zu "
 			 "--positions %zu --step %g --rotations %zu --cache %s/bench/render-spools/cache%s",

@@ -72,6 +72,7 @@ static void usage(FILE *f)
 	      "  compare      RESULT.exr TRUTH.exr [--mask M.exr] [--diff D.png]  (PSNR, SSIM; DESIGN §9)\n"
 	      "  tonemap      IN.exr OUT.png [--stops S]  (an sRGB preview)\n"
 	      "  serve        --scene S [--time-scale F] [--faults FILE] [--ready-file PATH]\n"
+	      "  version      the simulator's version (transport N): caches of another are stale\n"
 	      "common options:\n"
 	      "  --rig FILE (etc/rig-sim.json)   --scene NAME|FILE   --size WxH (resample the camera)\n"
 	      "  --scene none: the empty turntable (render, serve: object-free references)\n"
@@ -736,6 +737,10 @@ int main(int argc, char **argv)
 		return argc < 2 ? 2 : 0;
 	}
 	cmd = argv[1];
+	if (!strcmp(cmd, "version")) {
+		printf("scansim transport %d\n", TR_VERSION);
+		return 0;
+	}
 	if (!strcmp(cmd, "serve"))
 		return serve_main(argc - 1, argv + 1);
 	if (!strcmp(cmd, "compare") || !strcmp(cmd, "tonemap")) {

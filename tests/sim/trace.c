@@ -33,6 +33,14 @@
  *   cosine-sampled ray that may reach a monitor but does not count lights (the
  *   lights were counted by NEE). Caustics from the lights onto diffuse
  *   surfaces (light -> glass -> diffuse) are therefore not simulated.
+ * - Rough dielectric and coat vertices also sample every light sphere
+ *   (reflection if the light is on the incoming side and that side is air,
+ *   transmission if the far side is air); the light samples and the GGX
+ *   sample that happens to reach a light share the work by the power
+ *   heuristic (Veach 1995), so a small light seen through frosted glass is no
+ *   longer a rare speck. The light samples use c->nee_rng, derived from the
+ *   path's stream without drawing from it: monitor and environment hits are
+ *   bit-identical with and without lights.
  * - Light spheres do not occlude: a ray reports every light sphere it passes
  *   (at the arc angles traced) and goes on, since the lights at other arc
  *   angles are not physically there when one slot is lit.
@@ -87,6 +95,7 @@ struct trace_world {
 	int max_depth;
 	double min_weight;
 	int light_samples;
+	bool rough_nee;         /* light samples at rough and coat vertices */
 };
 
 struct media {
@@ -99,6 +108,7 @@ struct pstate {
 	double w[3];
 	int depth, falses;
 	bool after_diffuse;
+	double nee_pdf;         /* > 0: the last vertex was rough with NEE; pdf of d there */
 	struct media m;
 };
 
@@ -140,6 +150,7 @@ int trace_world_new(const struct trace_setup *setup, struct trace_world **out,
 	w->max_depth = setup->max_depth ? setup->max_depth : 16;
 	w->min_weight = setup->min_weight > 0 ? setup->min_weight : 1e-5;
 	w->light_samples = setup->light_samples ? setup->light_samples : 1;
+	w->rough_nee = !setup->lights_by_bsdf_only;
 	if (!w->envmap) {
 		const struct rig *rig = setup->rig;
 		for (size_t i = 0; i < rig->n_monitors && i < RIG_MAX_MONITORS; i++) {
@@ -383,6 +394,7 @@ static inline struct vec3 spawn(struct vec3 p, struct vec3 ng, double sign)
 struct ctx {
 	const struct trace_world *w;
 	struct rng *rng;
+	struct rng nee_rng;     /* rough-vertex NEE: its own stream, so c->rng's draws stay put */
 	trace_sink_fn sink;
 	void *sink_ctx;
 	double cut;             /* absolute throughput cut-off */
@@ -431,6 +443,52 @@ static void emit(struct ctx *c, enum trace_kind kind, int slot, double u, double
 		c->sink(c->sink_ctx, &h);
 }
 
+/* The cone of directions from o that meet light sphere l (uniform sampling). */
+struct cone {
+	struct vec3 pc, axis, t, b;
+	double d2, sin2, one_m, omega;
+};
+
+static bool light_cone(const struct tw_light *l, struct vec3 o, struct cone *k)
+{
+	k->pc = v3_sub(l->c, o);
+	k->d2 = v3_dot(k->pc, k->pc);
+	if (k->d2 <= l->r2)
+		return false;
+	double dist = sqrt(k->d2), cos_max;
+	k->sin2 = l->r2 / k->d2;
+	cos_max = sqrt(1.0 - k->sin2);
+	k->axis = v3_scale(k->pc, 1.0 / dist);
+	/* 1 - cos_max without cancellation for tiny cones */
+	k->one_m = k->sin2 / (1.0 + cos_max);
+	k->omega = 2.0 * VT_PI * k->one_m;
+	v3_basis(k->axis, &k->t, &k->b);
+	return true;
+}
+
+/* A direction in the cone; *tl: where the ray meets the near side of the sphere. */
+static struct vec3 cone_sample(const struct cone *k, const struct tw_light *l, struct rng *rng,
+			       double *tl)
+{
+	double u1 = rng_uniform(rng), u2 = rng_uniform(rng);
+	double ct = 1.0 - u1 * k->one_m, st = sqrt(fmax(0.0, 1.0 - ct * ct));
+	double ph = 2.0 * VT_PI * u2;
+	struct vec3 dir = v3_add(v3_add(v3_scale(k->t, st * cos(ph)), v3_scale(k->b, st * sin(ph))),
+				 v3_scale(k->axis, ct));
+	double tb = v3_dot(k->pc, dir);
+	*tl = tb - sqrt(fmax(0.0, l->r2 - (k->d2 - tb * tb)));
+	return dir;
+}
+
+/* Is the shadow ray o + t dir, t < tl, blocked (any object surface, either monitor face)? */
+static bool shadowed(const struct trace_world *W, struct vec3 o, struct vec3 dir, double tl)
+{
+	double tm, um, vm;
+	bool fr;
+	return scene_occluded(W->scene, o, dir, tl) ||
+	       monitor_hit(W, o, dir, tl, &tm, &um, &vm, &fr) >= 0;
+}
+
 /* Next-event estimation at a diffuse point p (facing normal n, geometric ng_f). */
 static void nee(struct ctx *c, struct vec3 p, struct vec3 n, struct vec3 ng_f, const double w[3],
 		const double albedo[3])
@@ -441,44 +499,153 @@ static void nee(struct ctx *c, struct vec3 p, struct vec3 n, struct vec3 ng_f, c
 
 	for (int i = 0; i < W->n_light; i++) {
 		const struct tw_light *l = &W->light[i];
-		struct vec3 pc = v3_sub(l->c, o);
-		double d2 = v3_dot(pc, pc);
-		if (d2 <= l->r2)
+		struct cone k0;
+		if (!light_cone(l, o, &k0))
 			continue;
-		double dist = sqrt(d2), sin2 = l->r2 / d2, cos_max = sqrt(1.0 - sin2);
-		struct vec3 axis = v3_scale(pc, 1.0 / dist), t, b;
 		/* the whole cap below the horizon: nothing to sample */
-		if (v3_dot(axis, n) < -sqrt(sin2))
+		if (v3_dot(k0.axis, n) < -sqrt(k0.sin2))
 			continue;
-		v3_basis(axis, &t, &b);
-		/* 1 - cos_max without cancellation for tiny cones */
-		double one_m = sin2 / (1.0 + cos_max), omega = 2.0 * VT_PI * one_m, sum = 0;
+		double sum = 0;
 		for (int k = 0; k < ns; k++) {
-			double u1 = rng_uniform(c->rng), u2 = rng_uniform(c->rng);
-			double ct = 1.0 - u1 * one_m, st = sqrt(fmax(0.0, 1.0 - ct * ct));
-			double ph = 2.0 * VT_PI * u2;
-			struct vec3 dir = v3_add(v3_add(v3_scale(t, st * cos(ph)), v3_scale(b, st * sin(ph))),
-						 v3_scale(axis, ct));
+			double tl;
+			struct vec3 dir = cone_sample(&k0, l, c->rng, &tl);
 			double cn = v3_dot(dir, n);
 			if (cn <= 0 || v3_dot(dir, ng_f) <= 0)
 				continue;
-			/* the shadow ray ends at the near side of the sphere */
-			double tb = v3_dot(pc, dir), tl = tb - sqrt(fmax(0.0, l->r2 - (d2 - tb * tb)));
-			if (scene_occluded(W->scene, o, dir, tl))
-				continue;
-			double tm, um, vm;
-			bool fr;
-			if (monitor_hit(W, o, dir, tl, &tm, &um, &vm, &fr) >= 0)
+			if (shadowed(W, o, dir, tl))
 				continue;
 			sum += cn;
 		}
 		if (sum <= 0)
 			continue;
-		double f = sum * omega / (VT_PI * ns), ww[3];
+		double f = sum * k0.omega / (VT_PI * ns), ww[3];
 		for (int k = 0; k < 3; k++)
 			ww[k] = w[k] * albedo[k] * f;
 		emit(c, TRACE_LIGHT, l->slot, 0, 0, v3(0, 0, 0), ww, l->radiance);
 	}
+}
+
+/*
+ * The solid-angle pdf with which ggx_vertex() picks wi (local, unit) from wo:
+ * the visible-normal pdf G1(wo) (wo.h) D(h) / wo.z of the half vector times
+ * the branch probability (F to reflect, 1 - F to refract) times the Jacobian
+ * dh / dwi (1 / (4 wo.h) for reflection, |wi.h| / (eta wo.h + wi.h)^2 for
+ * refraction, eta = n1 / n2 with wo on the n1 side). *g1i gets G1(wi): the
+ * sampler's weight, so f cos = G1(wi) pdf. 0 where the sampler cannot go.
+ */
+static double ggx_pdf(struct vec3 wo, struct vec3 wi, double alpha, double eta, double *g1i)
+{
+	struct vec3 h;
+	bool refl = wi.z > 0;
+
+	*g1i = 0;
+	if (wo.z <= 1e-12 || wi.z == 0)
+		return 0;
+	h = refl ? v3_add(wo, wi) : v3_add(v3_scale(wo, eta), wi);
+	double hl = v3_len(h);
+	if (!(hl > 1e-12))
+		return 0;
+	h = v3_scale(h, (h.z < 0 ? -1.0 : 1.0) / hl);
+	double coh = v3_dot(wo, h), cih = v3_dot(wi, h), ct;
+	if (coh <= 0 || (refl ? cih <= 0 : cih >= 0))
+		return 0;
+	double F = bsdf_fresnel(coh, eta, &ct), D = bsdf_ggx_d(h, alpha);
+	double vndf = bsdf_ggx_g1(wo, h, alpha) * coh * D / wo.z, pdf;
+	if (refl) {
+		pdf = vndf * F / (4.0 * coh);
+	} else {
+		double den = eta * coh + cih;
+		if (F >= 1.0 || !(fabs(den) > 1e-12))
+			return 0;
+		pdf = vndf * (1.0 - F) * -cih / (den * den);
+	}
+	*g1i = bsdf_ggx_g1(wi, h, alpha);
+	return pdf > 0 && isfinite(pdf) ? pdf : 0;
+}
+
+/* ggx_pdf() of arriving direction d leaving as nd at facing normal n (world frame). */
+static double ggx_pdf_world(struct vec3 d, struct vec3 nd, struct vec3 n, double alpha, double eta)
+{
+	struct vec3 t, b;
+	double g1i;
+
+	v3_basis(n, &t, &b);
+	return ggx_pdf(bsdf_to_local(v3_neg(d), t, b, n), bsdf_to_local(nd, t, b, n), alpha, eta, &g1i);
+}
+
+/* Power heuristic for one strategy of n_a samples at pdf a against one sample at pdf b. */
+static inline double mis_power(double n_a, double a, double b)
+{
+	double x = n_a * a;
+	return x * x / (x * x + b * b);
+}
+
+/*
+ * Next-event estimation at a rough (GGX) vertex x: facing normal n_f,
+ * geometric ng_f, d the arriving direction, eta = n1 / n2 across the
+ * interface. Reflection toward the lights is estimated if `refl` (the
+ * incoming side is air), transmission if `refr` (the far side is air). Light
+ * samples are weighted against ggx_vertex()'s own sampling by the power
+ * heuristic; emit_light_hit() applies the other weight to BSDF-sampled paths
+ * that reach a light, so together they count each light once.
+ */
+static void nee_ggx(struct ctx *c, struct vec3 x, struct vec3 n_f, struct vec3 ng_f, struct vec3 d,
+		    double alpha, double eta, bool refl, bool refr, const double w[3])
+{
+	const struct trace_world *W = c->w;
+	int ns = W->light_samples;
+	struct vec3 t, b;
+
+	v3_basis(n_f, &t, &b);
+	struct vec3 wo = bsdf_to_local(v3_neg(d), t, b, n_f);
+	if (wo.z <= 1e-12)
+		return;
+	for (int i = 0; i < W->n_light; i++) {
+		const struct tw_light *l = &W->light[i];
+		struct cone k0;
+		if (!light_cone(l, x, &k0))
+			continue;
+		/* no part of the cone on a side this vertex estimates: nothing to sample */
+		double ca = v3_dot(k0.axis, ng_f), sa = sqrt(k0.sin2);
+		if ((!refl || ca < -sa) && (!refr || ca > sa))
+			continue;
+		double pl = 1.0 / k0.omega, sum = 0;
+		for (int k = 0; k < ns; k++) {
+			double tl, g1i;
+			struct vec3 dir = cone_sample(&k0, l, &c->nee_rng, &tl);
+			double side = v3_dot(dir, ng_f);
+			struct vec3 wi = bsdf_to_local(dir, t, b, n_f);
+			if (side > 0 ? !refl || wi.z <= 0 : !refr || side == 0 || wi.z >= 0)
+				continue;
+			double pb = ggx_pdf(wo, wi, alpha, eta, &g1i);
+			if (!(pb > 0 && g1i > 0))
+				continue;
+			if (shadowed(W, spawn(x, ng_f, side > 0 ? 1 : -1), dir, tl))
+				continue;
+			sum += g1i * pb / pl * mis_power(ns, pl, pb);
+		}
+		if (!(sum > 0))
+			continue;
+		double ww[3];
+		for (int q = 0; q < 3; q++)
+			ww[q] = w[q] * sum / ns;
+		emit(c, TRACE_LIGHT, l->slot, 0, 0, v3(0, 0, 0), ww, l->radiance);
+	}
+}
+
+/* A path segment from p->o reaches light l: full weight, or the BSDF side of the MIS. */
+static void emit_light_hit(struct ctx *c, const struct tw_light *l, const struct pstate *p)
+{
+	double w[3];
+	struct cone k0;
+
+	memcpy(w, p->w, sizeof(w));
+	if (p->nee_pdf > 0 && light_cone(l, p->o, &k0)) {
+		double m = mis_power(1, p->nee_pdf, c->w->light_samples / k0.omega);
+		for (int q = 0; q < 3; q++)
+			w[q] *= m;
+	}
+	emit(c, TRACE_LIGHT, l->slot, 0, 0, p->d, w, l->radiance);
 }
 
 /*
@@ -557,8 +724,7 @@ static void run_path(struct ctx *c, struct pstate p)
 			if (!p.after_diffuse && !c->rec && lights_reachable(W, p.o, p.d, tend)) {
 				for (int i = 0; i < W->n_light; i++)
 					if (light_sphere_hit(&W->light[i], p.o, p.d, tend))
-						emit(c, TRACE_LIGHT, W->light[i].slot, 0, 0, p.d, p.w,
-						     W->light[i].radiance);
+						emit_light_hit(c, &W->light[i], &p);
 			}
 			if (mi >= 0) {
 				if (front) {
@@ -580,6 +746,7 @@ static void run_path(struct ctx *c, struct pstate p)
 
 		const struct scene_material *mat = &S->obj[k].mat;
 		struct vec3 x = v3_madd(p.o, p.d, h.t);
+		p.nee_pdf = 0; /* a new vertex: lights are reached from here on at full weight */
 		bool entering = v3_dot(p.d, h.ng) < 0;
 		struct vec3 ng_f = entering ? h.ng : v3_neg(h.ng); /* facing the incoming side */
 		struct vec3 n_f = entering ? h.ns : v3_neg(h.ns);
@@ -623,12 +790,18 @@ static void run_path(struct ctx *c, struct pstate p)
 				}
 				struct vec3 nd;
 				double g;
+				bool nee_r = W->rough_nee && W->n_light > 0 && med < 0;
+				bool nee_t = W->rough_nee && W->n_light > 0 && media_top(S, &after) < 0;
+				if (nee_r || nee_t)
+					nee_ggx(c, x, n_f, ng_f, p.d, mat->roughness, eta, nee_r, nee_t, p.w);
 				int r = ggx_vertex(c, p.d, n_f, mat->roughness, eta, true, &nd, &g);
 				if (r < 0)
 					return;
 				bool refl = r == 1;
 				if (v3_dot(nd, ng_f) * (refl ? 1 : -1) <= 0)
 					return;
+				if (refl ? nee_r : nee_t)
+					p.nee_pdf = ggx_pdf_world(p.d, nd, n_f, mat->roughness, eta);
 				for (int q = 0; q < 3; q++)
 					p.w[q] *= g;
 				if (!refl)
@@ -718,14 +891,19 @@ static void run_path(struct ctx *c, struct pstate p)
 		}
 		if (mat->coat_ior > 0) {
 			struct vec3 nd;
-			double g;
-			int r = ggx_vertex(c, p.d, n_f, mat->coat_roughness, media_ior(S, med) / mat->coat_ior,
-					   false, &nd, &g);
+			double g, eta_c = media_ior(S, med) / mat->coat_ior;
+			/* a smooth coat is a delta lobe: lights only by the reflected ray */
+			bool nee_c = W->rough_nee && W->n_light > 0 && med < 0 && mat->coat_roughness > 0;
+			if (nee_c)
+				nee_ggx(c, x, n_f, ng_f, p.d, mat->coat_roughness, eta_c, true, false, p.w);
+			int r = ggx_vertex(c, p.d, n_f, mat->coat_roughness, eta_c, false, &nd, &g);
 			if (r < 0)
 				return;
 			if (r == 1) {
 				if (v3_dot(nd, ng_f) <= 0)
 					return;
+				if (nee_c)
+					p.nee_pdf = ggx_pdf_world(p.d, nd, n_f, mat->coat_roughness, eta_c);
 				for (int q = 0; q < 3; q++)
 					p.w[q] *= g;
 				p.o = spawn(x, ng_f, 1);
@@ -761,6 +939,9 @@ static void trace_start(struct ctx *c, struct vec3 org, struct vec3 dir, const d
 		p.w[k] = w0[k];
 	c->cut = c->w->min_weight * wmax(w0);
 	c->sp = 0;
+	/* derived from the path's stream without drawing from it */
+	rng_seed(&c->nee_rng, rng_hash(rng_hash(rng_hash(c->rng->s[0], c->rng->s[1]), c->rng->s[2]),
+				       c->rng->s[3] ^ 0x6e6565ull));
 	run_path(c, p);
 	while (c->sp > 0) {
 		c->sp--;

@@ -12,7 +12,10 @@
  * into reflected and refracted branches on smooth interfaces, total internal
  * reflection, Beer–Lambert absorption in media (nested media by priority),
  * Monte Carlo sampling of rough (GGX) and diffuse lobes, next-event estimation
- * of the lights at diffuse/glossy vertices, bounded depth and a throughput
+ * of the lights at diffuse vertices and, combined with the GGX sampling by
+ * multiple importance sampling, at rough dielectric and glossy-coat vertices
+ * (light samples drawn from a stream of their own, so that a ray's monitor
+ * and environment hits do not depend on the lights), bounded depth and a throughput
  * cut-off. For every emitter the path reaches it calls sink() once with the
  * RGB throughput: monitor hits with the hit point in monitor pixels, light
  * hits with the light slot (arc index * n_lights + light) and the radiance
@@ -43,6 +46,8 @@ struct trace_setup {
 	int max_depth;                  /* path vertices; 0: default 16 */
 	double min_weight;              /* throughput cut-off; 0: default 1e-5 */
 	int light_samples;              /* NEE samples per light per diffuse vertex; 0: 1 */
+	bool lights_by_bsdf_only;       /* rough and coat vertices reach lights by their own
+					   sampling alone (the estimator before MIS): tests */
 };
 
 enum trace_kind { TRACE_BACK = 0, TRACE_BOTTOM = 1, TRACE_LIGHT = 2, TRACE_ENV = 3 };

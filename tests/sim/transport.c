@@ -13,7 +13,6 @@
 #include "tests/sim/trace.h"
 
 #define TR_MAGIC "VTTRANS1"
-#define TR_VERSION 1
 
 /* On-disk header: 256 bytes, little-endian; header_crc (offset 248) covers bytes 0-247. */
 struct tr_header {

@@ -37,6 +37,14 @@
  */
 #define TR_MIN_WEIGHT 1e-4
 
+/*
+ * The simulator's version: the transport file format and what the tracer
+ * computes. A cached transport of another version is recomputed; benches put
+ * it in their cache folder names (`scansim version`), since every capture
+ * moves when it changes. 2: light samples at rough and coat vertices (MIS).
+ */
+#define TR_VERSION 2
+
 #define TR_KIND_SHIFT 30
 #define TR_TEXEL_MASK ((1u << TR_KIND_SHIFT) - 1)
 enum tr_kind { TR_BACK = 0, TR_BOTTOM = 1, TR_LIGHT = 2 };

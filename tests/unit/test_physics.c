@@ -99,7 +99,7 @@ static struct trace_world *world(const struct scene *s, const struct rig *rig, d
 {
 	static const double arc0 = 0;
 	struct trace_setup st = { s, rig, tt, &arc0, rig && rig->n_lights ? 1 : 0, env, depth,
-				  min_w, 0 };
+				  min_w, 0, false };
 	struct trace_world *w = NULL;
 	struct vt_err err = { "" };
 	if (trace_world_new(&st, &w, &err))
@@ -418,7 +418,7 @@ static void test_mirror_reflection_law(void)
 	add_light(&rig, 0, -90, 800, 5, 500);
 	rig.light_arc_z0_mm = 45;
 	double arc = 0;
-	struct trace_setup st = { s, &rig, 0, &arc, 1, NULL, 0, 0, 0 };
+	struct trace_setup st = { s, &rig, 0, &arc, 1, NULL, 0, 0, 0, false };
 	CHECK_OK(trace_world_new(&st, &w, NULL));
 	struct hits *hs = calloc(1, sizeof(*hs));
 	trace_ray(w, v3(0, -650, 45), v3(0, 1, 0), one, &rng, collect, hs);
@@ -451,7 +451,7 @@ static void test_lambert_cos_over_r2(void)
 		struct rig rig;
 		make_rig(&rig, 1);
 		add_light(&rig, 90 - th, 0, r, rl, L);
-		struct trace_setup st = { s, &rig, 0, (double[]){ 0 }, 1, NULL, 8, 0, 8 };
+		struct trace_setup st = { s, &rig, 0, (double[]){ 0 }, 1, NULL, 8, 0, 8, false };
 		struct trace_world *w = NULL;
 		CHECK_OK(trace_world_new(&st, &w, NULL));
 		struct rng rng;
@@ -729,7 +729,7 @@ static void test_hits_object(void)
 	CHECK(!trace_hits_object(w, v3(0, -650, 45), v3(0, -1, 0)));
 	trace_world_free(w);
 	/* an object-free world hits nothing */
-	struct trace_setup st = { NULL, &rig, 0, NULL, 0, NULL, 0, 0, 0 };
+	struct trace_setup st = { NULL, &rig, 0, NULL, 0, NULL, 0, 0, 0, false };
 	CHECK_OK(trace_world_new(&st, &w, NULL));
 	CHECK(!trace_hits_object(w, v3(0, -650, 45), v3(0, 1, 0)));
 	struct hits *hs = calloc(1, sizeof(*hs));
@@ -835,6 +835,129 @@ static void test_glossy_coat_fresnel(void)
 	scene_free(s);
 }
 
+/* Per ray: the light weight reaching the camera, and a hash of every other hit. */
+struct lsum {
+	double light;
+	uint64_t other;
+};
+
+static void lsum_sink(void *ctx, const struct trace_hit *h)
+{
+	struct lsum *a = ctx;
+	if (h->kind == TRACE_LIGHT) {
+		a->light += h->w[0];
+		return;
+	}
+	uint64_t b[5];
+	memcpy(&b[0], &h->u, 8);
+	memcpy(&b[1], &h->v, 8);
+	memcpy(&b[2], &h->w[0], 8);
+	memcpy(&b[3], &h->w[2], 8);
+	b[4] = (uint64_t)h->kind;
+	for (int i = 0; i < 5; i++)
+		a->other = rng_hash(a->other, b[i]);
+}
+
+/* Mean and variance of the per-ray light weight, rays from cam through a disc around target. */
+static void light_stats(const struct scene *s, const struct rig *rig, bool bsdf_only, struct vec3 cam,
+			struct vec3 target, double radius, int n, double *mean, double *var,
+			uint64_t *other)
+{
+	static const double one[3] = { 1, 1, 1 }, arc0 = 0;
+	struct trace_setup st = { s, rig, 0, &arc0, 1, NULL, 0, 0, 0, bsdf_only };
+	struct trace_world *w = NULL;
+	struct vec3 t, b, ax = v3_norm(v3_sub(target, cam));
+	struct lsum a = { 0, 0 };
+	struct rng rng;
+	double s1 = 0, s2 = 0;
+
+	*mean = *var = 0;
+	if (trace_world_new(&st, &w, NULL))
+		return;
+	v3_basis(ax, &t, &b);
+	rng_seed(&rng, 77);
+	for (int i = 0; i < n; i++) {
+		double r = radius * sqrt(rng_uniform(&rng)), ph = 2 * VT_PI * rng_uniform(&rng);
+		struct vec3 p = v3_add(target, v3_add(v3_scale(t, r * cos(ph)), v3_scale(b, r * sin(ph))));
+		a.light = 0;
+		trace_ray(w, cam, v3_norm(v3_sub(p, cam)), one, &rng, lsum_sink, &a);
+		s1 += a.light;
+		s2 += a.light * a.light;
+	}
+	*mean = s1 / n;
+	*var = s2 / n - *mean * *mean;
+	*other = a.other;
+	trace_world_free(w);
+}
+
+/*
+ * Light through and off frosted glass, and off a rough coat: the light
+ * samples at rough vertices (combined with the GGX sampling by MIS) give the
+ * same mean as GGX sampling alone, with far less variance; and the other hits
+ * of every ray (monitors) stay bit-identical, since the light samples draw
+ * from a stream of their own.
+ */
+static void test_rough_lights_mis(void)
+{
+	struct scene *frosted = load("tests/sim/scenes/frosted.json");
+	struct scene *coat = box_scene(-300, 300, -300, 300, -2, 0,
+				       "{\"type\": \"diffuse\", \"albedo\": [0, 0, 0], \"coat_ior\": 1.5, "
+				       "\"coat_roughness\": 0.2}");
+	struct rig rig, rig_mon;
+	const int n = 50000;
+	if (!frosted || !coat)
+		return;
+	make_rig(&rig, 0);
+	add_light(&rig, 15, 150, 700, 15, 1);
+	rig.light_arc_z0_mm = 45;
+	struct vec3 c0 = v3(0, 0, 45), L = rig_light_position(&rig, 0, 0);
+	struct vec3 u = v3_norm(v3_sub(L, c0));
+	/* a view at 90 degrees to the light, aimed at the highlight (normal halfway) */
+	struct vec3 vc = v3_norm(v3_cross(u, v3(0, 0, 1))), nh = v3_norm(v3_add(u, vc));
+	struct {
+		const char *name;
+		const struct scene *s;
+		struct vec3 cam, target;
+		double radius;
+	} cases[3] = {
+		{ "frosted, light behind", frosted, v3_madd(c0, u, -650), c0, 40 },
+		{ "frosted, highlight", frosted, v3_madd(c0, vc, 650), v3_madd(c0, nh, 40), 10 },
+		{ "rough coat, mirror view", coat, v3(0, 0, 0), v3(0, 0, 0), 20 },
+	};
+	/* the coat plane z = 0: the camera at the light's mirror image */
+	struct rig rig_c = rig;
+	rig_c.light_arc_z0_mm = 0;
+	struct vec3 Lc = rig_light_position(&rig_c, 0, 0);
+	cases[2].cam = v3_scale(v3(-Lc.x, -Lc.y, Lc.z), 650.0 / v3_len(Lc));
+	for (int k = 0; k < 3; k++) {
+		const struct rig *rg = k == 2 ? &rig_c : &rig;
+		double m1, v1, m2, v2;
+		uint64_t o1, o2;
+		light_stats(cases[k].s, rg, false, cases[k].cam, cases[k].target, cases[k].radius, n, &m1,
+			    &v1, &o1);
+		light_stats(cases[k].s, rg, true, cases[k].cam, cases[k].target, cases[k].radius, n, &m2,
+			    &v2, &o2);
+		double sig = sqrt(v1 / n + v2 / n);
+		printf("  %s: light weight per ray %.4g (MIS) / %.4g (GGX only), %.1f sigma; "
+		       "variance %.3g / %.3g (x%.0f)\n",
+		       cases[k].name, m1, m2, fabs(m1 - m2) / sig, v1, v2, v2 / v1);
+		CHECK(m2 > 0 && fabs(m1 - m2) < 4 * sig);
+		CHECK(v1 > 0 && v2 / v1 > 10);
+	}
+	/* monitors too: their hits do not move when the light sampling changes */
+	make_rig(&rig_mon, 2);
+	add_light(&rig_mon, 15, 150, 700, 15, 1);
+	rig_mon.light_arc_z0_mm = 45;
+	double m1, v1, m2, v2;
+	uint64_t o1, o2;
+	light_stats(frosted, &rig_mon, false, v3(0, -650, 45), c0, 40, 2000, &m1, &v1, &o1);
+	light_stats(frosted, &rig_mon, true, v3(0, -650, 45), c0, 40, 2000, &m2, &v2, &o2);
+	CHECK(o1 == o2 && o1 != 0);
+	CHECK(m1 != m2);
+	scene_free(frosted);
+	scene_free(coat);
+}
+
 /* The lat-long convention of trace.h: u = (atan2(y, x) + pi) / 2 pi, v = acos(z) / pi. */
 static void test_envmap_convention(void)
 {
@@ -867,6 +990,7 @@ int main(int argc, char **argv)
 	RUN(test_thin_walls_no_acne);
 	RUN(test_rough_glass_lobe);
 	RUN(test_glossy_coat_fresnel);
+	RUN(test_rough_lights_mis);
 	RUN(test_energy_per_ray);
 	RUN(test_determinism);
 	RUN(test_hits_object);
