@@ -235,8 +235,8 @@ static int prepare(const struct rig *rig, const struct scene *scene, int camera,
 		opts->spp_edge = 64;
 	if (!opts->seed)
 		opts->seed = 1;
-	if (opts->spp > 4096 || opts->spp_edge > 16384)
-		return vt_errf(err, -VT_ERANGE, "spp %d / spp_edge %d: at most 4096 / 16384",
+	if (opts->spp > 65536 || opts->spp_edge > 65536)
+		return vt_errf(err, -VT_ERANGE, "spp %d / spp_edge %d: at most 65536",
 			       opts->spp, opts->spp_edge);
 	if (opts->n_arc < 0 || opts->n_arc > 4096 || (opts->n_arc && !opts->arc_deg))
 		return vt_errf(err, -VT_ERANGE, "%d light arc angles", opts->n_arc);
