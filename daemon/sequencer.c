@@ -15,11 +15,11 @@
 #include <time.h>
 #include <unistd.h>
 
+#include "daemon/commit.h"
 #include "daemon/control.h"
 #include "daemon/journal.h"
 #include "daemon/plan.h"
 #include "daemon/spool.h"
-#include "daemon/syncpool.h"
 #include "drivers/backdrop.h"
 #include "drivers/camera.h"
 #include "drivers/lights.h"
@@ -57,20 +57,6 @@ struct rig_snapshot {
 	char serial[RIG_MAX_CAMERAS][32];
 	double arc_deg, table_deg;
 };
-
-/*
- * A step merged and written but not yet durable: its files whole at
- * "<path>.tmp" (closed, not synced), waiting for the committer, which makes
- * a batch of them durable together and only then journals each step.
- */
-struct commit_entry {
-	struct plan_step st;
-	bool capture;           /* false: only finish the position (a resumed scan) */
-	size_t n_files;
-	char **files;           /* final paths, malloc'd; each written at "<path>.tmp" */
-	uint64_t bytes, images;
-};
-
 
 struct sequencer {
 	struct scannerd_config cfg;
@@ -136,13 +122,8 @@ struct sequencer {
 	int wq_set;
 	int write_rc;
 	char write_msg[512];
-	/* the committer thread: queued steps made durable and journalled in batches (under mu) */
-	pthread_t committer;
-	struct commit_entry *cq, *cq_batch; /* ring of COMMIT_QUEUE; the batch in hand */
-	size_t cq_head, cq_n;
-	uint64_t cq_bytes;
-	bool cq_busy, cq_stop, cq_failed;
-	struct syncpool *syncers; /* the committer's */
+	/* the committer (daemon/commit.h): written steps made durable and journalled in batches */
+	struct committer *commit;
 	size_t made_pos[RIG_MAX_CAMERAS]; /* 1 + the position whose folder each camera has */
 	/* the backdrop renderer: the next step's patterns, rendered during this step's capture */
 	pthread_t ahead;
@@ -889,12 +870,17 @@ static int capture_step(struct sequencer *s, const struct plan_step *st, int set
 		t_us[k] = st->hdr ? s->plan.bracket_us[idx[k]] : s->plan.single_us;
 	}
 	/*
-	 * The next step's backdrops are rendered from the first trigger on
-	 * (after the exposure and trigger round trips, which it would only
-	 * slow down), on the renderer thread below the cameras' priority: it
-	 * has the whole bracket and the write of this step to finish in.
+	 * The next step's backdrops are rendered from the trigger of the
+	 * bracket's longest exposure on (the first one, shot down; the last,
+	 * shot up), on the renderer thread below the cameras' priority: the
+	 * cameras only wait then, where a render kicked at the first of
+	 * several short exposures competes with every camera's round trips
+	 * and the simulator's frames for the CPUs.
 	 */
 	ahead.at = 0;
+	for (size_t k = 1; k < n_exp; k++)
+		if (t_us[k] > t_us[ahead.at])
+			ahead.at = k;
 	for (size_t i = 0; i < sc->n_cameras; i++)
 		for (size_t k = 0; k < n_exp; k++)
 			dn[i * n_exp + k] = s->dn[set][sc->camera[i]][idx[k]];
@@ -930,21 +916,6 @@ static int capture_step(struct sequencer *s, const struct plan_step *st, int set
 			return rc;
 	}
 	return 0;
-}
-
-static void entry_free(struct commit_entry *e, bool abort_tmp)
-{
-	for (size_t i = 0; i < e->n_files; i++) {
-		if (abort_tmp) {
-			char tmp[PATH_MAX + 8];
-			if (!af_tmp_path(e->files[i], tmp, sizeof(tmp)))
-				af_abort(tmp);
-		}
-		free(e->files[i]);
-	}
-	free(e->files);
-	e->files = NULL;
-	e->n_files = 0;
 }
 
 /* One camera's share of write_step (on a par_for thread, or the writer itself). */
@@ -1225,184 +1196,54 @@ static void progress(struct sequencer *s, bool force)
  * The writer thread: for each step the sequencer hands over (one in flight,
  * so the rig and cameras already work on the next step), merge the
  * captures and write their files (uncommitted), give the frame set back,
- * and queue the step for the committer. The committer thread makes what is
- * queued durable as one batch, the protocol of lib/atomic_file.h for all
- * its files together: fsync every temp file (side by side, so the file
- * system commits them at once), rename each, fsync each folder once; then
- * it journals each step of the batch (one fsync for all the records: a
- * step's record is durable only after its files are, DESIGN §7) and, after
- * a position's last step, writes its captures.json. When writing keeps up
- * a batch is one step; when the disk's syncs are slower than the steps,
- * batches grow and a sync costs the steps of a batch once, not each.
- * The journal is appended only by the committer while the scan runs.
+ * and queue the step for the committer (daemon/commit.h), which makes it
+ * durable, journals it and, after a position's last step, calls back for
+ * its captures.json (after_committed_step). The journal is appended only by
+ * the committer while the scan runs.
  */
-#define COMMIT_QUEUE 64         /* steps written and waiting to be committed, at most */
-#define COMMIT_BYTES ((uint64_t)256 << 20) /* and their bytes, at most (one step may exceed) */
-#define COMMIT_SYNC_THREADS 8   /* fsyncs issued side by side, at most (daemon/syncpool.h) */
 
-static void queue_push_locked(struct sequencer *s, struct commit_entry *e)
+/* A committed step counts as done (committer thread). */
+static void step_committed(void *user, const struct commit_entry *e)
 {
-	s->cq[(s->cq_head + s->cq_n) % COMMIT_QUEUE] = *e;
-	s->cq_n++;
-	s->cq_bytes += e->bytes;
-	memset(e, 0, sizeof(*e));
+	struct sequencer *s = user;
+
+	mark(s->done, e->st.id);
+	pthread_mutex_lock(&s->mu);
+	s->steps_done++;
+	s->steps_done_here++;
+	s->images_captured += e->images;
+	s->bytes_written += e->bytes;
+	pthread_mutex_unlock(&s->mu);
 }
 
-/* Make the batch's files durable under their names, then journal its steps. */
-static int commit_batch(struct sequencer *s, struct commit_entry *b, size_t n,
-			struct vt_err *err)
+/* After a position's last step: its captures.json; progress (committer thread). */
+static int after_committed_step(void *user, const struct commit_entry *e, struct vt_err *err)
 {
-	size_t n_files = 0, n_dirs = 0, renamed = 0, last = n;
-	char **tmp = NULL, **dirs = NULL;
+	struct sequencer *s = user;
+	const struct plan_step *st = &e->st;
+	bool end = st->k + 1 == s->plan.steps_per_position;
 	int rc = 0;
 
-	for (size_t i = 0; i < n; i++) {
-		n_files += b[i].n_files;
-		if (b[i].capture)
-			last = i;
-	}
-	if (n_files) {
-		tmp = calloc(n_files, sizeof(*tmp));
-		dirs = calloc(n_files, sizeof(*dirs));
-		if (!tmp || !dirs) {
-			rc = vt_errf(err, -ENOMEM, "committing %zu files: out of memory", n_files);
-			goto out;
-		}
-	}
-	for (size_t i = 0, k = 0; i < n; i++)
-		for (size_t f = 0; f < b[i].n_files; f++, k++) {
-			size_t len = strlen(b[i].files[f]) + 5;
-			if (!(tmp[k] = malloc(len))) {
-				rc = vt_errf(err, -ENOMEM, "committing %zu files: out of memory", n_files);
-				goto out;
-			}
-			af_tmp_path(b[i].files[f], tmp[k], len);
-		}
-	if ((rc = syncpool_sync(s->syncers, tmp, n_files, false, err)))
-		goto out;
-	for (size_t i = 0; i < n; i++)
-		for (size_t f = 0; f < b[i].n_files; f++, renamed++) {
-			const char *path = b[i].files[f];
-			if (rename(tmp[renamed], path) < 0) {
-				rc = vt_errf(err, -errno, "rename %s to %s: %s", tmp[renamed], path,
-					     strerror(errno));
-				goto out;
-			}
-			/* one fsync per folder (a step's files share theirs, so do a position's) */
-			const char *slash = strrchr(path, '/');
-			size_t dl = slash ? (size_t)(slash - path) : 0;
-			bool seen = false;
-			for (size_t d = 0; d < n_dirs && !seen; d++) {
-				const char *ds = strrchr(dirs[d], '/');
-				seen = (size_t)(ds ? ds - dirs[d] : 0) == dl && !strncmp(dirs[d], path, dl);
-			}
-			if (!seen)
-				dirs[n_dirs++] = (char *)path; /* af_sync_dir syncs the file's folder */
-		}
-	if ((rc = syncpool_sync(s->syncers, dirs, n_dirs, true, err)))
-		goto out;
-	for (size_t i = 0; i < n; i++) {
-		unsigned char rec[20];
-		if (!b[i].capture)
-			continue;
-		jr_put_u64(rec, b[i].st.id);
-		jr_put_u64(rec + 8, b[i].bytes);
-		rec[16] = (unsigned char)b[i].images;
-		rec[17] = (unsigned char)(b[i].images >> 8);
-		rec[18] = rec[19] = 0;
-		/* the batch's last record syncs the journal, and with it every record before */
-		if ((rc = jr_append(s->jr, JR_STEP_DONE, rec, sizeof(rec), i == last, err)))
-			goto out;
-	}
-	for (size_t i = 0; i < n; i++) {
-		if (!b[i].capture)
-			continue;
-		mark(s->done, b[i].st.id);
-		pthread_mutex_lock(&s->mu);
-		s->steps_done++;
-		s->steps_done_here++;
-		s->images_captured += b[i].images;
-		s->bytes_written += b[i].bytes;
-		pthread_mutex_unlock(&s->mu);
-	}
-	for (size_t i = 0; i < n && !rc; i++) {
-		const struct plan_step *st = &b[i].st;
-		bool end = st->k + 1 == s->plan.steps_per_position;
-		if (end && !is_marked(s->pos_done, st->pos))
-			rc = finish_position(s, st->pos, err);
-		if (!rc)
-			progress(s, end);
-	}
-out:
-	if (rc) /* not committed: no temp file stays (a resume redoes the steps) */
-		for (size_t k = renamed; k < n_files; k++)
-			if (tmp && tmp[k])
-				af_abort(tmp[k]);
-	for (size_t k = 0; tmp && k < n_files; k++)
-		free(tmp[k]);
-	free(tmp);
-	free(dirs);
+	if (end && !is_marked(s->pos_done, st->pos))
+		rc = finish_position(s, st->pos, err);
+	if (!rc)
+		progress(s, end);
 	return rc;
 }
 
-static void *committer_main(void *arg)
+static void batch_committed(void *user, size_t n, uint64_t ns, int rc, const char *msg)
 {
-	struct sequencer *s = arg;
+	struct sequencer *s = user;
 
-	background_thread();
-	s->syncers = syncpool_start(COMMIT_SYNC_THREADS - 1, background_thread);
-
-	for (;;) {
-		struct commit_entry *b = s->cq_batch;
-		struct vt_err err = {{0}};
-		size_t n;
-		int rc = 0;
-		bool failed;
-
-		pthread_mutex_lock(&s->mu);
-		while (!s->cq_n && !s->cq_stop)
-			pthread_cond_wait(&s->wcv, &s->mu);
-		if (!s->cq_n) {
-			pthread_mutex_unlock(&s->mu);
-			syncpool_stop(s->syncers);
-			s->syncers = NULL;
-			return NULL;
-		}
-		/* take everything queued: the queue is free for the writer at once */
-		n = s->cq_n;
-		for (size_t i = 0; i < n; i++)
-			b[i] = s->cq[(s->cq_head + i) % COMMIT_QUEUE];
-		s->cq_head = (s->cq_head + n) % COMMIT_QUEUE;
-		s->cq_n = 0;
-		s->cq_bytes = 0;
-		s->cq_busy = true;
-		failed = s->cq_failed;
-		pthread_cond_broadcast(&s->wcv);
-		pthread_mutex_unlock(&s->mu);
-
-		uint64_t t0 = now_ns();
-		if (!failed) /* after a failed commit nothing more is journalled */
-			rc = commit_batch(s, b, n, &err);
-		for (size_t i = 0; i < n; i++)
-			entry_free(&b[i], failed || rc);
-		if (rc)
-			vt_error("sequencer", "committing %zu step(s) from %s of position %zu: %s", n,
-				 b[0].st.stem, b[0].st.pos, err.msg[0] ? err.msg : vt_strerror(rc));
-		pthread_mutex_lock(&s->mu);
-		s->t_commit_ns += now_ns() - t0;
-		s->commit_batches++;
-		s->cq_busy = false;
-		if (rc) {
-			s->cq_failed = true;
-			if (!s->write_rc) {
-				s->write_rc = rc;
-				snprintf(s->write_msg, sizeof(s->write_msg), "%s",
-					 err.msg[0] ? err.msg : vt_strerror(rc));
-			}
-		}
-		pthread_cond_broadcast(&s->wcv);
-		pthread_mutex_unlock(&s->mu);
+	(void)n;
+	pthread_mutex_lock(&s->mu);
+	s->t_commit_ns += ns;
+	s->commit_batches++;
+	if (rc && !s->write_rc) {
+		s->write_rc = rc;
+		snprintf(s->write_msg, sizeof(s->write_msg), "%s", msg);
 	}
+	pthread_mutex_unlock(&s->mu);
 }
 
 static void *writer_main(void *arg)
@@ -1438,15 +1279,15 @@ static void *writer_main(void *arg)
 		if (capture && (rc = write_step(s, &st, set, &e, &err)))
 			vt_error("sequencer", "writing step %s of position %zu: %s", st.stem, st.pos,
 				 err.msg[0] ? err.msg : vt_strerror(rc));
-		pthread_mutex_lock(&s->mu);
-		if (capture)
+		if (capture) {
+			pthread_mutex_lock(&s->mu);
 			s->t_write_ns += now_ns() - t0;
-		/* bounded: so many steps, so many bytes not yet durable (in the page cache) */
-		while (!rc && !s->cq_failed &&
-		       (s->cq_n == COMMIT_QUEUE || (s->cq_n && s->cq_bytes + e.bytes > COMMIT_BYTES)))
-			pthread_cond_wait(&s->wcv, &s->mu);
-		if (!rc && !s->cq_failed)
-			queue_push_locked(s, &e);
+			pthread_mutex_unlock(&s->mu);
+		}
+		/* waits while the queue is full; refused after a failed commit (reported there) */
+		if (!rc)
+			commit_push(s->commit, &e);
+		pthread_mutex_lock(&s->mu);
 		s->wq_busy = false;
 		if (rc && !s->write_rc) {
 			s->write_rc = rc;
@@ -1455,7 +1296,7 @@ static void *writer_main(void *arg)
 		}
 		pthread_cond_broadcast(&s->wcv);
 		pthread_mutex_unlock(&s->mu);
-		entry_free(&e, true); /* not queued (a failure): its files go */
+		commit_entry_free(&e, true); /* not queued (a failure): its files go */
 	}
 }
 
@@ -1485,8 +1326,11 @@ static int writer_flush(struct sequencer *s)
 	int rc;
 
 	pthread_mutex_lock(&s->mu);
-	while (s->wq_busy || s->cq_n || s->cq_busy)
+	while (s->wq_busy)
 		pthread_cond_wait(&s->wcv, &s->mu);
+	pthread_mutex_unlock(&s->mu);
+	commit_flush(s->commit);
+	pthread_mutex_lock(&s->mu);
 	rc = s->write_rc;
 	pthread_mutex_unlock(&s->mu);
 	return rc;
@@ -1494,23 +1338,23 @@ static int writer_flush(struct sequencer *s)
 
 static int writer_start(struct sequencer *s)
 {
-	if (!s->cq && !(s->cq = calloc(COMMIT_QUEUE, sizeof(*s->cq))))
-		return -ENOMEM;
-	if (!s->cq_batch && !(s->cq_batch = calloc(COMMIT_QUEUE, sizeof(*s->cq_batch))))
-		return -ENOMEM;
-	s->wq_stop = s->wq_busy = s->cq_stop = s->cq_busy = s->cq_failed = false;
-	s->cq_head = s->cq_n = 0;
-	s->cq_bytes = 0;
+	struct commit_hooks h = {
+		.user = s,
+		.thread_init = background_thread,
+		.step_done = step_committed,
+		.after_step = after_committed_step,
+		.batch_done = batch_committed,
+	};
+	int rc;
+
+	s->wq_stop = s->wq_busy = false;
 	s->write_rc = 0;
 	memset(s->made_pos, 0, sizeof(s->made_pos));
-	if (pthread_create(&s->committer, NULL, committer_main, s))
-		return -EAGAIN;
+	if ((rc = commit_start(s->jr, &h, &s->commit)))
+		return rc;
 	if (pthread_create(&s->writer, NULL, writer_main, s)) {
-		pthread_mutex_lock(&s->mu);
-		s->cq_stop = true;
-		pthread_cond_broadcast(&s->wcv);
-		pthread_mutex_unlock(&s->mu);
-		pthread_join(s->committer, NULL);
+		commit_stop(s->commit);
+		s->commit = NULL;
 		return -EAGAIN;
 	}
 	s->writer_started = true;
@@ -1527,11 +1371,8 @@ static void writer_stop(struct sequencer *s)
 	pthread_cond_broadcast(&s->wcv);
 	pthread_mutex_unlock(&s->mu);
 	pthread_join(s->writer, NULL);
-	pthread_mutex_lock(&s->mu);
-	s->cq_stop = true;
-	pthread_cond_broadcast(&s->wcv);
-	pthread_mutex_unlock(&s->mu);
-	pthread_join(s->committer, NULL);
+	commit_stop(s->commit);
+	s->commit = NULL;
 	s->writer_started = false;
 }
 
@@ -1918,8 +1759,6 @@ void seq_destroy(struct sequencer *s)
 		json_decref(s->ev[i].params);
 	free(s->ev);
 	json_decref(s->last_fault);
-	free(s->cq);
-	free(s->cq_batch);
 	pthread_mutex_destroy(&s->mu);
 	pthread_cond_destroy(&s->cv);
 	pthread_cond_destroy(&s->wcv);

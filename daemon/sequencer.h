@@ -16,12 +16,13 @@
  * journal says which steps are done, stale temp files are removed, the
  * turntables are re-homed, and only unfinished steps run.
  *
- * Pipelining: a writer thread merges and writes step k (and journals it, and
- * writes captures.json after a position's last step) while the sequencer
+ * Pipelining: a writer thread merges and writes step k while the sequencer
  * already moves the rig and shoots step k+1; frames live in two buffer sets
- * (2 x cameras x bracket frames of W x H x 3 floats). At most one step is in
- * flight, and a step counts as finished only once journalled, so a crash
- * loses at most the steps not yet journalled, which are shot again.
+ * (2 x cameras x bracket frames of W x H x 3 floats). The committer
+ * (daemon/commit.h) then makes written steps durable in batches, journals
+ * them and writes captures.json after a position's last step. A step counts
+ * as finished only once journalled, so a crash loses at most the steps not
+ * yet journalled (up to COMMIT_QUEUE), which are shot again.
  *
  * Thread model: the control side (main loop) calls seq_* from one thread;
  * the scan runs on the sequencer's own thread; status and rig counters are

@@ -23,9 +23,9 @@ struct syncpool {
 	void (*thread_init)(void);
 	pthread_mutex_t mu;
 	pthread_cond_t cv, done_cv;
-	uint64_t gen;           /* job generation: a new job wakes the threads */
 	struct sync_job *job;
-	int active;             /* threads still on the current job */
+	int tickets;            /* helpers the current job still wants (each woken by a signal) */
+	int active;             /* helpers still on the current job */
 	bool stop;
 };
 
@@ -52,17 +52,16 @@ static void sync_some(pthread_mutex_t *mu, struct sync_job *j)
 static void *sync_main(void *arg)
 {
 	struct syncpool *p = arg;
-	uint64_t seen = 0;
 
 	if (p->thread_init)
 		p->thread_init();
 	pthread_mutex_lock(&p->mu);
 	for (;;) {
-		while (p->gen == seen && !p->stop)
+		while (!p->tickets && !p->stop)
 			pthread_cond_wait(&p->cv, &p->mu);
 		if (p->stop)
 			break;
-		seen = p->gen;
+		p->tickets--;
 		struct sync_job *j = p->job;
 		pthread_mutex_unlock(&p->mu);
 		sync_some(&p->mu, j);
@@ -116,11 +115,14 @@ int syncpool_sync(struct syncpool *p, char **paths, size_t n, bool dirs, struct 
 		return 0;
 	atomic_init(&j.next, 0);
 	if (wide) {
+		/* only as many helpers as there are paths beyond the caller's own: a
+		 * batch of three files wakes two threads, not the whole pool */
+		int k = n - 1 < (size_t)p->n ? (int)(n - 1) : p->n;
 		pthread_mutex_lock(&p->mu);
 		p->job = &j;
-		p->active = p->n;
-		p->gen++;
-		pthread_cond_broadcast(&p->cv);
+		p->tickets = p->active = k;
+		for (int i = 0; i < k; i++)
+			pthread_cond_signal(&p->cv);
 		pthread_mutex_unlock(&p->mu);
 	}
 	sync_some(p ? &p->mu : NULL, &j);

@@ -1,7 +1,7 @@
 /*
  * syncpool — fsync many files, or the folders holding them, side by side.
  *
- * The sequencer's committer (daemon/sequencer.c) makes a batch of scan steps
+ * The sequencer's committer (daemon/commit.c) makes a batch of scan steps
  * durable at once: issuing the fsyncs from a few threads together lets the
  * file system commit them in one go, where one after another each waits for
  * its own journal commit. The threads live as long as the pool (a thread per

@@ -41,7 +41,20 @@ struct exr_io {
 	const char *path;   /* the user's path (messages name it) */
 	int64_t size;       /* file size, reads only */
 	char msg[512];      /* first message the library reported */
+	/* writes only: consecutive writes gathered here (NULL: each written at once) */
+	uint8_t *wbuf;
+	size_t wlen;        /* bytes gathered */
+	uint64_t woff;      /* file offset of wbuf[0] */
 };
+
+/*
+ * The library writes a file in many small pieces (header attributes, the
+ * chunk table, each chunk: about 60 writes for a small capture). They are
+ * gathered into one buffer while they follow each other and written with one
+ * pwrite when one does not (the chunk table, rewritten at the end) or the
+ * buffer is full, so the file's bytes are the same, in far fewer calls.
+ */
+#define WBUF_BYTES ((size_t)256 << 10)
 
 static void io_error_cb(exr_const_context_t ctxt, exr_result_t code, const char *msg)
 {
@@ -86,17 +99,10 @@ static int64_t io_size(exr_const_context_t ctxt, void *userdata)
 	return ((struct exr_io *)userdata)->size;
 }
 
-static int64_t io_write(exr_const_context_t ctxt, void *userdata, const void *buffer, uint64_t sz,
-			uint64_t offset, exr_stream_error_func_ptr_t error_cb)
+static int pwrite_all(struct exr_io *io, const uint8_t *p, uint64_t sz, uint64_t offset)
 {
-	struct exr_io *io = userdata;
-	const uint8_t *p = buffer;
 	uint64_t done = 0;
 
-	(void)ctxt;
-	(void)error_cb;
-	if (offset > (uint64_t)INT64_MAX || sz > (uint64_t)INT64_MAX - offset)
-		return -1;
 	while (done < sz) {
 		ssize_t w = pwrite(io->fd, p + done, (size_t)(sz - done), (off_t)(offset + done));
 		if (w < 0 && errno == EINTR)
@@ -109,7 +115,37 @@ static int64_t io_write(exr_const_context_t ctxt, void *userdata, const void *bu
 		}
 		done += (uint64_t)w;
 	}
-	return (int64_t)done;
+	return 0;
+}
+
+/* Write what is gathered: 0, or -1 with io->msg set. */
+static int io_flush(struct exr_io *io)
+{
+	int rc = io->wlen ? pwrite_all(io, io->wbuf, io->wlen, io->woff) : 0;
+
+	io->wlen = 0;
+	return rc;
+}
+
+static int64_t io_write(exr_const_context_t ctxt, void *userdata, const void *buffer, uint64_t sz,
+			uint64_t offset, exr_stream_error_func_ptr_t error_cb)
+{
+	struct exr_io *io = userdata;
+
+	(void)ctxt;
+	(void)error_cb;
+	if (offset > (uint64_t)INT64_MAX || sz > (uint64_t)INT64_MAX - offset)
+		return -1;
+	if (io->wbuf && io->wlen && (offset != io->woff + io->wlen || io->wlen + sz > WBUF_BYTES) &&
+	    io_flush(io))
+		return -1;
+	if (!io->wbuf || sz > WBUF_BYTES)
+		return pwrite_all(io, buffer, sz, offset) ? -1 : (int64_t)sz;
+	if (!io->wlen)
+		io->woff = offset;
+	memcpy(io->wbuf + io->wlen, buffer, (size_t)sz);
+	io->wlen += (size_t)sz;
+	return (int64_t)sz;
 }
 
 /* "exr PATH: WHAT: <library message>" with code; says "truncated" when the library ran out of file. */
@@ -715,6 +751,7 @@ static int write_file(const char *path, const struct vt_image *img, const char *
 	io.fd = open(tmp, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
 	if (io.fd < 0)
 		return vt_errf(err, -errno, "exr %s: create %s: %s", path, tmp, strerror(errno));
+	io.wbuf = malloc(WBUF_BYTES); /* without it every piece is written at once */
 	init.error_handler_fn = io_error_cb;
 	init.user_data = &io;
 	init.write_fn = io_write;
@@ -772,6 +809,10 @@ out_finish:
 	xr = exr_finish(&ctx);
 	if (!rc && xr != EXR_ERR_SUCCESS)
 		rc = lib_fail(err, &io, xr, -VT_ELIBRARY, "finish");
+	if (!rc && io_flush(&io))
+		rc = vt_errf(err, -EIO, "exr %s: %s", path, io.msg);
+	free(io.wbuf);
+	io.wbuf = NULL;
 	if (rc)
 		goto out_abort;
 	if (close(io.fd) < 0) {
@@ -789,6 +830,7 @@ out_finish:
 	}
 	return 0;
 out_abort:
+	free(io.wbuf);
 	if (io.fd >= 0)
 		close(io.fd);
 	af_abort(tmp);

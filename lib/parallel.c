@@ -14,6 +14,8 @@ struct job {
 	void *ctx;
 };
 
+static atomic_long online_cpus; /* sysconf(_SC_NPROCESSORS_ONLN), once; 0 not yet read */
+
 struct worker {
 	struct job *job;
 	int index;
@@ -26,9 +28,14 @@ int par_threads(void)
 
 	if (e && (n = strtol(e, NULL, 10)) > 0)
 		return n > PAR_MAX_THREADS ? PAR_MAX_THREADS : (int)n;
-	n = sysconf(_SC_NPROCESSORS_ONLN);
-	if (n < 1)
-		n = 1;
+	/* sysconf reads /sys on every call (an open, a read and a close): once is enough */
+	n = atomic_load_explicit(&online_cpus, memory_order_relaxed);
+	if (n < 1) {
+		n = sysconf(_SC_NPROCESSORS_ONLN);
+		if (n < 1)
+			n = 1;
+		atomic_store_explicit(&online_cpus, n, memory_order_relaxed);
+	}
 	return n > PAR_MAX_THREADS ? PAR_MAX_THREADS : (int)n;
 }
 

@@ -4,7 +4,8 @@
  * Work is handed out in chunks of `grain` indices from an atomic counter, so
  * results never depend on which thread ran what as long as fn(i) depends only
  * on i. Threads are created per call (calls are coarse: a frame, a trace).
- * par_threads() is VT_THREADS from the environment, else the online CPU count.
+ * par_threads() is VT_THREADS from the environment, else the online CPU count
+ * (read once per process: a CPU brought online later is not used).
  */
 #ifndef VT_PARALLEL_H
 #define VT_PARALLEL_H

@@ -720,15 +720,17 @@ static void fill(ArvBuffer *buffer, void *data, guint32 exposure_us, guint32 gai
 		c->warned = true;
 	}
 	img_free(&dn);
-	/* the frame leaves the camera when its exposure has ended */
+	/* the frame leaves the camera when its exposure has ended: an absolute
+	 * deadline, so neither the render nor a wake-up in between moves it */
 	uint64_t wait = (uint64_t)(exposure_us * 1000.0 * w->o.time_scale), spent = now_ns() - t0;
 	c->render_ns += spent;
 	if (spent > wait)
 		c->late_ns += spent - wait;
 	if (wait > spent) {
-		uint64_t d = wait - spent;
-		struct timespec ts = { (time_t)(d / 1000000000ull), (long)(d % 1000000000ull) };
-		nanosleep(&ts, NULL);
+		uint64_t end = t0 + wait;
+		struct timespec ts = { (time_t)(end / 1000000000ull), (long)(end % 1000000000ull) };
+		while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR)
+			;
 	}
 	__atomic_add_fetch(&c->frames, 1, __ATOMIC_RELAXED);
 }
