@@ -1,7 +1,21 @@
 #include "workers/hdr.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
+
+/*
+ * The inverse response at sample dn: from lut (the curve at every whole DN,
+ * which is what a camera delivers) when dn is whole, else computed. The same
+ * value either way, so the table changes the speed only.
+ */
+static inline double inverse_at(const struct rig_curve *c, const double *lut, size_t n_lut,
+				double dn, double z)
+{
+	if (dn >= 0 && dn < (double)n_lut && dn == floor(dn))
+		return lut[(size_t)dn];
+	return rig_curve_inverse(c, z);
+}
 
 int hdr_merge(const struct rig_camera *cam, const struct hdr_exposure *ex, size_t n,
 	      const struct hdr_opts *opts, struct vt_image *radiance, struct vt_image *flags,
@@ -35,10 +49,22 @@ int hdr_merge(const struct rig_camera *cam, const struct hdr_exposure *ex, size_
 	}
 	struct rig_curve resp;
 	rig_curve_prepare(&cam->response, &resp);
-	if ((rc = img_alloc(radiance, w, h, 3, err)))
+	/* worth its maxdn + 1 evaluations when the image has more samples than that */
+	size_t n_lut = 0;
+	double *lut = NULL;
+	if (cam->bits <= 16 && w * h * 3 * n > 4 * ((size_t)maxdn + 1) &&
+	    (lut = malloc(((size_t)maxdn + 1) * sizeof(*lut)))) {
+		n_lut = (size_t)maxdn + 1;
+		for (size_t i = 0; i < n_lut; i++)
+			lut[i] = rig_curve_inverse(&resp, (double)i / maxdn);
+	}
+	if ((rc = img_alloc(radiance, w, h, 3, err))) {
+		free(lut);
 		return rc;
+	}
 	if (flags && (rc = img_alloc(flags, w, h, 1, err))) {
 		img_free(radiance);
+		free(lut);
 		return rc;
 	}
 	for (size_t p = 0; p < w * h; p++) {
@@ -56,7 +82,7 @@ int hdr_merge(const struct rig_camera *cam, const struct hdr_exposure *ex, size_
 				double wt = fmin(z - zlo, zhi - z);
 				if (wt <= 0)
 					continue;
-				num += wt * rig_curve_inverse(&resp, z) * inv[i];
+				num += wt * inverse_at(&resp, lut, n_lut, dn, z) * inv[i];
 				den += wt;
 			}
 			double L;
@@ -67,8 +93,8 @@ int hdr_merge(const struct rig_camera *cam, const struct hdr_exposure *ex, size_
 				f |= HDR_SATURATED;
 			} else {
 				/* dark everywhere (or between limits nowhere): the longest exposure */
-				double z = ex[longest].dn->data[p * 3 + c] / maxdn;
-				L = rig_curve_inverse(&resp, isfinite(z) ? z : 0) * inv[longest];
+				double dn = ex[longest].dn->data[p * 3 + c], z = dn / maxdn;
+				L = inverse_at(&resp, lut, n_lut, dn, isfinite(z) ? z : 0) * inv[longest];
 				if (all_dark)
 					f |= HDR_DARK;
 			}
@@ -77,5 +103,6 @@ int hdr_merge(const struct rig_camera *cam, const struct hdr_exposure *ex, size_
 		if (flags)
 			flags->data[p] = (float)f;
 	}
+	free(lut);
 	return 0;
 }

@@ -10,6 +10,7 @@
 
 #include "lib/pattern.h"
 #include "lib/rig.h"
+#include "lib/rng.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/sensor.h"
 #include "tests/sim/transport.h"
@@ -335,6 +336,58 @@ static void test_hdr_merge(void)
 	img_free(&L);
 }
 
+/*
+ * A merge large enough for hdr_merge's table of the inverse response gives
+ * exactly what single-pixel merges (computed without it) give: whole DN,
+ * demosaiced halves and quarters, 0, the top level and beyond it, NaN.
+ */
+static void test_hdr_merge_table(void)
+{
+	const struct rig_camera *cam = &rig.cam[0];
+	struct vt_image dn[4], px[4], out, flags, o1, f1;
+	struct hdr_exposure ex[4], e1[4];
+	double t[4] = { 0.5, 2, 8, 32 }, max = ldexp(1.0, cam->bits) - 1;
+	struct vt_err err = { "" };
+	size_t w = 64, h = 48, bad = 0;
+	struct rng r;
+
+	rng_seed(&r, 9);
+	for (int e = 0; e < 4; e++) {
+		CHECK_OK(img_alloc(&dn[e], w, h, 3, &err));
+		CHECK_OK(img_alloc(&px[e], 1, 1, 3, &err));
+		for (size_t i = 0; i < w * h * 3; i++) {
+			double v = floor(rng_uniform(&r) * (max + 1));
+			int k = (int)(i % 7);
+			dn[e].data[i] = (float)(k == 0 ? v + 0.5 : k == 1 ? v + 0.25 : k == 2 ? 0 :
+						k == 3 ? max : v);
+		}
+		dn[e].data[5] = (float)(max + 3);
+		dn[e].data[7] = NAN;
+		ex[e] = (struct hdr_exposure){ &dn[e], t[e], 1 };
+		e1[e] = (struct hdr_exposure){ &px[e], t[e], 1 };
+	}
+	CHECK_OK(hdr_merge(cam, ex, 4, NULL, &out, &flags, &err));
+	for (size_t p = 0; p < w * h; p++) {
+		for (int e = 0; e < 4; e++)
+			memcpy(px[e].data, &dn[e].data[p * 3], 3 * sizeof(float));
+		if (hdr_merge(cam, e1, 4, NULL, &o1, &f1, &err)) {
+			bad++;
+			continue;
+		}
+		if (memcmp(o1.data, &out.data[p * 3], 3 * sizeof(float)) || f1.data[0] != flags.data[p])
+			bad++;
+		img_free(&o1);
+		img_free(&f1);
+	}
+	CHECK(bad == 0);
+	for (int e = 0; e < 4; e++) {
+		img_free(&dn[e]);
+		img_free(&px[e]);
+	}
+	img_free(&out);
+	img_free(&flags);
+}
+
 static void test_envmap_lookup(void)
 {
 	struct vt_image env;
@@ -371,6 +424,7 @@ int main(int argc, char **argv)
 	RUN(test_file_roundtrip_and_damage);
 	RUN(test_sensor_model);
 	RUN(test_hdr_merge);
+	RUN(test_hdr_merge_table);
 	RUN(test_envmap_lookup);
 	return check_done();
 }
