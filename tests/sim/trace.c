@@ -443,7 +443,11 @@ static void emit(struct ctx *c, enum trace_kind kind, int slot, double u, double
 		c->sink(c->sink_ctx, &h);
 }
 
-/* The cone of directions from o that meet light sphere l (uniform sampling). */
+/*
+ * The cone of directions from o that meet light sphere l (uniform sampling).
+ * t, b: the frame cone_sample() needs, set by cone_frame() once a caller
+ * knows it will sample (most lights are skipped before that).
+ */
 struct cone {
 	struct vec3 pc, axis, t, b;
 	double d2, sin2, one_m, omega;
@@ -462,8 +466,12 @@ static bool light_cone(const struct tw_light *l, struct vec3 o, struct cone *k)
 	/* 1 - cos_max without cancellation for tiny cones */
 	k->one_m = k->sin2 / (1.0 + cos_max);
 	k->omega = 2.0 * VT_PI * k->one_m;
-	v3_basis(k->axis, &k->t, &k->b);
 	return true;
+}
+
+static inline void cone_frame(struct cone *k)
+{
+	v3_basis(k->axis, &k->t, &k->b);
 }
 
 /* A direction in the cone; *tl: where the ray meets the near side of the sphere. */
@@ -505,6 +513,7 @@ static void nee(struct ctx *c, struct vec3 p, struct vec3 n, struct vec3 ng_f, c
 		/* the whole cap below the horizon: nothing to sample */
 		if (v3_dot(k0.axis, n) < -sqrt(k0.sin2))
 			continue;
+		cone_frame(&k0);
 		double sum = 0;
 		for (int k = 0; k < ns; k++) {
 			double tl;
@@ -609,6 +618,7 @@ static void nee_ggx(struct ctx *c, struct vec3 x, struct vec3 n_f, struct vec3 n
 		double ca = v3_dot(k0.axis, ng_f), sa = sqrt(k0.sin2);
 		if ((!refl || ca < -sa) && (!refr || ca > sa))
 			continue;
+		cone_frame(&k0);
 		double pl = 1.0 / k0.omega, sum = 0;
 		for (int k = 0; k < ns; k++) {
 			double tl, g1i;
