@@ -47,12 +47,8 @@ PY
 )
 [ "$a" = "24 24" ] && ok every_alpha_fit_succeeds || fail every_alpha_fit_succeeds "alpha jobs, succeeded: $a"
 # the last alpha fit starts the scan's opacity hull (model/hull.bin, written
-# through a .tmp): wait for its log line before looking for temp files
-i=0
-while ! grep -q "hull of scan .*-demo: " "$W/daemon.log" && [ $i -lt 1200 ]; do
-    sleep 0.1; i=$((i + 1))
-done
-l=$(grep "hull of scan .*-demo: " "$W/daemon.log" | tail -n1)
+# through a .tmp): wait for its end before looking for temp files
+l=$(vt_wait_hull demo)
 [ -s "$S/model/hull.bin" ] && echo "$l" | grep -q "points from 24 viewpoints" && ok hull_built ||
     fail hull_built "$l"
 [ -z "$(find "$S" -name '*.tmp')" ] && ok no_temp_files || fail no_temp_files

@@ -25,13 +25,9 @@ rm -f "$S/model/hull.bin"
 
 mv "$W/daemon.log" "$W/daemon.log.1"
 vt_daemon_start
-i=0
-while ! grep -q "hull of scan .*-pool: " "$W/daemon.log" && [ $i -lt 1200 ]; do
-    sleep 0.1; i=$((i + 1))
-done
+l=$(vt_wait_hull pool)
 grep -q "is done but has no hull" "$W/daemon.log" && ok hull_requeued_on_restart ||
     fail hull_requeued_on_restart "$(tail -n 3 "$W/daemon.log")"
-l=$(grep "hull of scan .*-pool: " "$W/daemon.log" | tail -n1)
 [ -s "$S/model/hull.bin" ] && echo "$l" | grep -q "points from 2 viewpoints" && ok hull_built_after_restart ||
     fail hull_built_after_restart "$l"
 echo "    $l" | sed 's/^ *info scannerd: /    /'

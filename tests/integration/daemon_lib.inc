@@ -162,6 +162,17 @@ sys.exit(1)
 PY
 }
 
+# vt_wait_hull SPOOL_SUFFIX: wait (bounded) until scannerd has logged the end
+# of the opacity hull of the scan *-SUFFIX (built, or failed: "hull of scan
+# ID: ..."; it writes model/hull.bin through a .tmp until then); prints that line.
+vt_wait_hull() {
+    i=0
+    while ! grep -q "hull of scan .*-$1: " "$W/daemon.log" && [ $i -lt 1200 ]; do
+        sleep 0.1; i=$((i + 1))
+    done
+    grep "hull of scan .*-$1: " "$W/daemon.log" | tail -n1
+}
+
 # Wait until at least N steps are done (bounded, on progress events).
 vt_wait_steps() {
     n=$1 limit=${2:-120}

@@ -91,12 +91,8 @@ sed 's/^/    /' "$W/compare.out"
 
 # the last silhouette is in: scannerd builds the opacity hull itself (issue 6),
 # <scan>/model/hull.bin, as `scanrender hull` would (bounded wait on its log line)
-i=0
-while ! grep -q "hull of scan .*-pool: " "$W/daemon.log" && [ $i -lt 1200 ]; do
-    sleep 0.1; i=$((i + 1))
-done
+l=$(vt_wait_hull pool)
 grep -q "the last silhouette is in; building the hull" "$W/daemon.log" && ok hull_queued || fail hull_queued
-l=$(grep "hull of scan .*-pool: " "$W/daemon.log" | tail -n1)
 [ -s "$S/model/hull.bin" ] && echo "$l" | grep -q "points from 2 viewpoints" && ok hull_built ||
     fail hull_built "$l"
 echo "    $l" | sed 's/^ *info scannerd: /    /'
