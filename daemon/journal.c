@@ -1,6 +1,7 @@
 #include "daemon/journal.h"
 
 #include <errno.h>
+#include <stdbool.h>
 #include <fcntl.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -81,6 +82,74 @@ static int write_full(int fd, const void *buf, size_t n)
 	return 0;
 }
 
+/* Whether buf[0, n) starts with one whole record whose CRC checks; its size into *size. */
+static bool record_at(const unsigned char *buf, size_t n, size_t *size)
+{
+	uint32_t len;
+
+	if (n < JR_HEADER_BYTES + JR_TRAILER_BYTES || get_u32(buf) != JR_MAGIC)
+		return false;
+	len = get_u32(buf + 4);
+	if (len > JR_MAX_PAYLOAD || n - JR_HEADER_BYTES - JR_TRAILER_BYTES < len)
+		return false;
+	if (vt_crc32(0, buf, JR_HEADER_BYTES + len) != get_u32(buf + JR_HEADER_BYTES + len))
+		return false;
+	*size = JR_HEADER_BYTES + len + JR_TRAILER_BYTES;
+	return true;
+}
+
+/*
+ * After the first bad record at off: is there a whole record anywhere in the
+ * rest of the file? A crash or a failed append can only leave a torn *tail*
+ * (one write, cut short); a whole record after the damage means the damage
+ * is in the middle, and cutting there would lose finished work. Returns 1
+ * with the first such record's offset and how many whole records follow it
+ * back to back, 0 if there is none, or -errno. The record seq itself, whole
+ * now at off, was still being appended while a reader (jr_scan) read it:
+ * that is the live tail, not damage.
+ */
+static int find_record_after(int fd, uint64_t off, uint64_t seq, uint64_t *at, uint64_t *count)
+{
+	const uint64_t cap = (uint64_t)256 << 20; /* journals are a few MB; look this far */
+	unsigned char *buf;
+	struct stat st;
+	size_t n, got = 0;
+	int found = 0;
+
+	if (fstat(fd, &st) < 0)
+		return -errno;
+	if ((uint64_t)st.st_size <= off)
+		return 0;
+	n = (size_t)((uint64_t)st.st_size - off > cap ? cap : (uint64_t)st.st_size - off);
+	buf = malloc(n);
+	if (!buf)
+		return -ENOMEM;
+	while (got < n) {
+		ssize_t r = pread(fd, buf + got, n - got, (off_t)(off + got));
+		if (r < 0 && errno == EINTR)
+			continue;
+		if (r <= 0)
+			break;
+		got += (size_t)r;
+	}
+	for (size_t p = 0; p < got && !found; p++) {
+		size_t size;
+		if (buf[p] != 'V' || !record_at(buf + p, got - p, &size))
+			continue;
+		if (p == 0 && jr_get_u64(buf + 8) == seq)
+			break;
+		found = 1;
+		*at = off + p;
+		*count = 0;
+		while (p < got && record_at(buf + p, got - p, &size)) {
+			++*count;
+			p += size;
+		}
+	}
+	free(buf);
+	return found;
+}
+
 /* Replay records from offset 0; returns 0 and the valid size, or a read error. */
 static int replay(struct journal *j, jr_replay_fn fn, void *user, struct jr_replay_info *info,
 		  const char **why)
@@ -91,6 +160,7 @@ static int replay(struct journal *j, jr_replay_fn fn, void *user, struct jr_repl
 	int rc = 0;
 
 	*why = NULL;
+	info->damaged_at = info->next_valid_at = info->records_after = 0;
 	if (lseek(j->fd, 0, SEEK_SET) < 0)
 		return -errno;
 	j->next_seq = 1;
@@ -160,7 +230,33 @@ static int replay(struct journal *j, jr_replay_fn fn, void *user, struct jr_repl
 	free(payload);
 	j->size = off;
 	info->valid_bytes = off;
+	if (!rc && *why) {
+		uint64_t at = 0, count = 0;
+		int found = find_record_after(j->fd, off, j->next_seq, &at, &count);
+		if (found < 0)
+			return found;
+		if (found) {
+			info->damaged_at = off;
+			info->next_valid_at = at;
+			info->records_after = count;
+		}
+	}
 	return rc;
+}
+
+/* The refusal for a journal damaged in the middle: offset, reason, what follows. */
+static int damaged(const char *path, const struct journal *j, const struct jr_replay_info *info,
+		   const char *why, struct vt_err *err)
+{
+	return vt_errf(err, -VT_ECORRUPT,
+		       "journal %s: record %llu at offset %llu is damaged (%s), but %llu whole "
+		       "record%s follow%s from offset %llu: the damage is not a torn tail; "
+		       "nothing was changed (restore the journal from a copy, or move the scan "
+		       "aside)",
+		       path, (unsigned long long)j->next_seq, (unsigned long long)info->damaged_at,
+		       why ? why : "unreadable", (unsigned long long)info->records_after,
+		       info->records_after == 1 ? "" : "s", info->records_after == 1 ? "s" : "",
+		       (unsigned long long)info->next_valid_at);
 }
 
 int jr_open(const char *path, jr_replay_fn fn, void *user, struct journal **out,
@@ -194,6 +290,10 @@ int jr_open(const char *path, jr_replay_fn fn, void *user, struct journal **out,
 	rc = replay(j, fn, user, info, &why);
 	if (rc) {
 		rc = vt_errf(err, rc, "journal %s: read failed: %s", path, vt_strerror(rc));
+		goto out_close;
+	}
+	if (info->records_after) {
+		rc = damaged(path, j, info, why, err);
 		goto out_close;
 	}
 	if ((uint64_t)st.st_size > j->size) {
@@ -240,6 +340,8 @@ int jr_scan(const char *path, jr_replay_fn fn, void *user, struct jr_replay_info
 	close(j.fd);
 	if (rc)
 		return vt_errf(err, rc, "journal %s: read failed: %s", path, vt_strerror(rc));
+	if (info->records_after)
+		return damaged(path, &j, info, why, err);
 	return 0;
 }
 

@@ -10,9 +10,13 @@
  *   u32 magic "VTJR" | u32 payload bytes | u64 sequence number |
  *   u16 type | u16 0 | payload | u32 CRC-32 of everything before it.
  * Sequence numbers start at 1 and grow by one. Replay stops at the first
- * record that is short, has a bad magic, length, sequence number or CRC; that
- * tail (a write cut by a crash, or corruption) is discarded from the file,
- * logged with its offset and size, and never crashes the daemon.
+ * record that is short, has a bad magic, length, sequence number or CRC.
+ * If no whole record (magic, length and CRC good) follows anywhere after it,
+ * that is a torn tail (a write cut by a crash): it is discarded from the
+ * file and logged with its offset and size. If whole records do follow, the
+ * damage is in the middle (a flipped bit, a bad sector): cutting there would
+ * lose finished work, so the journal is refused with -VT_ECORRUPT naming the
+ * offset, and not one byte of it is changed. Never crashes the daemon.
  *
  * Workload: one record per step (56,000 per paper-density scan), each fsynced;
  * payloads are small JSON or binary blobs, at most JR_MAX_PAYLOAD bytes.
@@ -49,21 +53,26 @@ typedef void (*jr_replay_fn)(void *user, uint64_t seq, enum jr_type type,
 struct jr_replay_info {
 	uint64_t records;       /* valid records replayed */
 	uint64_t valid_bytes;   /* file size kept */
-	uint64_t discarded_bytes; /* torn or corrupt tail removed */
+	uint64_t discarded_bytes; /* torn tail removed */
+	/* damage in the middle (the replay is refused): where, and the whole records after it */
+	uint64_t damaged_at, next_valid_at, records_after;
 };
 
 /*
  * Open (creating if absent, mode 0644) and replay the journal at path,
- * calling fn (may be NULL) per valid record; an invalid tail is truncated
+ * calling fn (may be NULL) per valid record; a torn tail is truncated
  * away and logged. On success *out is the open journal (free with
- * jr_close) positioned after the last valid record.
+ * jr_close) positioned after the last valid record. Damage with whole
+ * records after it: -VT_ECORRUPT, err names the offset, the file is
+ * untouched and *out NULL (fn has seen the records before the damage).
  */
 int jr_open(const char *path, jr_replay_fn fn, void *user, struct journal **out,
 	    struct jr_replay_info *info, struct vt_err *err);
 
 /*
  * Replay path read-only (nothing is truncated or created): for listing scans
- * while another thread may be appending. A torn tail just ends the replay.
+ * while another thread may be appending. A torn tail just ends the replay;
+ * damage in the middle is -VT_ECORRUPT as in jr_open.
  */
 int jr_scan(const char *path, jr_replay_fn fn, void *user, struct jr_replay_info *info,
 	    struct vt_err *err);

@@ -289,12 +289,15 @@ static int m_list(void *user, const struct ctrl_peer *peer, json_t *params, json
 		return rc;
 	}
 	n = scans ? spool_list(d->cfg.spool_dir, scans, 256) : 0;
-	for (size_t i = 0; i < n; i++)
-		json_array_append_new(arr, json_pack("{s:s, s:s, s:s, s:I, s:I}", "scan_id",
-						     scans[i].id, "plan", scans[i].plan, "state",
-						     scans[i].state, "steps_done",
-						     (json_int_t)scans[i].steps_done, "steps_total",
-						     (json_int_t)scans[i].steps_total));
+	for (size_t i = 0; i < n; i++) {
+		json_t *o = json_pack("{s:s, s:s, s:s, s:I, s:I}", "scan_id", scans[i].id, "plan",
+				      scans[i].plan, "state", scans[i].state, "steps_done",
+				      (json_int_t)scans[i].steps_done, "steps_total",
+				      (json_int_t)scans[i].steps_total);
+		if (o && scans[i].problem[0])
+			json_object_set_new(o, "problem", json_string(scans[i].problem));
+		json_array_append_new(arr, o);
+	}
 	{
 		/* calibration runs (alpha references), <spool>/references/<plan> */
 		n = scans ? spool_list_calibrations(d->cfg.spool_dir, scans, 256) : 0;

@@ -2,6 +2,8 @@
 
 #include <dirent.h>
 #include <errno.h>
+#include <stdarg.h>
+#include <stdbool.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -222,6 +224,31 @@ static void list_cb(void *user, uint64_t seq, enum jr_type type, const void *pay
 	}
 }
 
+static void mark_damaged(struct spool_scan *s, const char *fmt, ...)
+	__attribute__((format(printf, 2, 3)));
+static void mark_damaged(struct spool_scan *s, const char *fmt, ...)
+{
+	va_list ap;
+
+	snprintf(s->state, sizeof(s->state), "damaged");
+	va_start(ap, fmt);
+	vsnprintf(s->problem, sizeof(s->problem), fmt, ap);
+	va_end(ap);
+}
+
+/* Replay one journal into ctx->s; false if it cannot be read at all (skip it). */
+static bool list_journal(const char *path, struct list_ctx *ctx)
+{
+	struct vt_err err = {{0}};
+	int rc = jr_scan(path, list_cb, ctx, NULL, &err);
+
+	if (rc == -VT_ECORRUPT) {
+		mark_damaged(ctx->s, "%s", err.msg);
+		return true;
+	}
+	return rc == 0;
+}
+
 static int cmp_desc(const void *a, const void *b)
 {
 	return strcmp(((const struct spool_scan *)b)->id, ((const struct spool_scan *)a)->id);
@@ -241,14 +268,22 @@ size_t spool_list(const char *root, struct spool_scan *out, size_t max)
 		if (!spool_id_ok(e->d_name))
 			continue;
 		snprintf(path, sizeof(path), "%s/%s/journal", root, e->d_name);
-		if (access(path, R_OK) != 0)
-			continue;
 		memset(&out[n], 0, sizeof(out[n]));
 		snprintf(out[n].id, sizeof(out[n].id), "%s", e->d_name);
 		snprintf(out[n].state, sizeof(out[n].state), "unfinished");
+		if (access(path, F_OK) != 0) {
+			char plan[PATH_MAX + 16];
+			snprintf(plan, sizeof(plan), "%s/%s/plan.json", root, e->d_name);
+			if (access(plan, F_OK) != 0)
+				continue; /* not a scan folder */
+			mark_damaged(&out[n], "scan %s: no journal at %s (deleted or lost?): its "
+				     "progress is unknown, so it is not resumed", e->d_name, path);
+			n++;
+			continue;
+		}
 		ctx.s = &out[n];
 		ctx.take_id = false;
-		if (jr_scan(path, list_cb, &ctx, NULL, NULL) == 0)
+		if (list_journal(path, &ctx))
 			n++;
 	}
 	closedir(d);
@@ -279,7 +314,7 @@ size_t spool_list_calibrations(const char *root, struct spool_scan *out, size_t 
 		snprintf(out[n].state, sizeof(out[n].state), "unfinished");
 		ctx.s = &out[n];
 		ctx.take_id = true;
-		if (jr_scan(path, list_cb, &ctx, NULL, NULL) == 0) {
+		if (list_journal(path, &ctx)) {
 			/* the folder is the plan's: its name wins over the journal's */
 			snprintf(out[n].plan, sizeof(out[n].plan), "%s", e->d_name);
 			if (!out[n].id[0])

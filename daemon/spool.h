@@ -62,12 +62,16 @@ int spool_write_capture_uncommitted(const char *path, const struct vt_image *rad
 struct spool_scan {
 	char id[128];
 	char plan[64];
-	char state[16];         /* "done", "aborted" or "unfinished" */
+	char state[16];         /* "done", "aborted", "unfinished" or "damaged" */
 	uint64_t steps_done, steps_total;
+	char problem[768];      /* state "damaged": why (journal missing, or damaged where) */
 };
 /*
  * List scans under root (newest first by id), at most max; returns the
- * count. Reads each journal (read-only replay).
+ * count. Reads each journal (read-only replay). A scan folder (one with a
+ * plan.json) whose journal is missing or damaged in the middle is listed as
+ * "damaged" with the reason in problem: it is never resumed on its own,
+ * and nothing of it is changed, until the operator acts.
  */
 size_t spool_list(const char *root, struct spool_scan *out, size_t max);
 /*

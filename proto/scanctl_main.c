@@ -375,10 +375,13 @@ int main(int argc, char **argv)
 			json_array_foreach(json_object_get(res, "plans"), k, v)
 				printf(" %s", json_string_value(v));
 			printf("\nscans:\n");
-			json_array_foreach(json_object_get(res, "scans"), k, v)
+			json_array_foreach(json_object_get(res, "scans"), k, v) {
 				printf("  %-40s %-10s %-10s %.0f/%.0f steps\n", str(v, "scan_id"),
 				       str(v, "plan"), str(v, "state"), num(v, "steps_done"),
 				       num(v, "steps_total"));
+				if (str(v, "problem")[0])
+					printf("    problem: %s\n", str(v, "problem"));
+			}
 			printf("calibrations:\n");
 			json_array_foreach(json_object_get(res, "calibrations"), k, v)
 				printf("  %-40s %-10s %-10s %.0f/%.0f steps\n", str(v, "scan_id"),

@@ -156,13 +156,18 @@ static void test_cut_every_offset(void)
 	CHECK(failures == 0);
 }
 
-/* A flipped byte anywhere loses its record and everything after it, never more. */
+/*
+ * A flipped byte in the last record is a torn tail: that record goes, never
+ * more. A flipped byte in any other record is damage in the middle: the
+ * journal is refused (jr_open and jr_scan), the offset is named, and the
+ * file keeps every byte (issue 17 E: a flip used to cut every record after it).
+ */
 static void test_corrupt_every_byte(void)
 {
 	char path[512], bad[600];
 	size_t ends[N_REC], total;
-	unsigned char buf[8192];
-	int failures = 0;
+	unsigned char buf[8192], after[8192];
+	int failures = 0, refused = 0, cut = 0;
 
 	snprintf(path, sizeof(path), "%s/journal", check_tmpdir());
 	snprintf(bad, sizeof(bad), "%s.bad", path);
@@ -176,21 +181,43 @@ static void test_corrupt_every_byte(void)
 			struct vt_err err;
 			uint64_t rec = 0;
 			unsigned char save = buf[off];
+			size_t start;
+			char where[64];
+			int rc;
 			while (ends[rec] <= off)
 				rec++;
+			start = rec ? ends[rec - 1] : 0;
 			buf[off] = pass ? (unsigned char)~save : (unsigned char)(save ^ 0x01);
 			write_bytes(bad, buf, total);
+			rc = jr_open(bad, count_cb, &s, &j, &info, &err);
+			if (rec == N_REC - 1) {
+				/* the last record: a torn tail, cut; the records before it survive */
+				if (rc != 0 || s.n != rec || s.bad || info.valid_bytes != start)
+					failures++;
+				cut++;
+			} else {
+				snprintf(where, sizeof(where), "at offset %zu", start);
+				if (rc != -VT_ECORRUPT || j || info.damaged_at != start ||
+				    info.next_valid_at != ends[rec] ||
+				    info.records_after != N_REC - 1 - rec || !strstr(err.msg, where) ||
+				    read_file(bad, after, sizeof(after)) != total ||
+				    memcmp(after, buf, total))
+					failures++;
+				s = (struct seen){0, 0, 0};
+				if (jr_scan(bad, count_cb, &s, &info, &err) != -VT_ECORRUPT ||
+				    s.n != rec || !strstr(err.msg, where))
+					failures++;
+				refused++;
+			}
 			buf[off] = save;
-			/* records before the damaged one survive, the rest is discarded */
-			if (jr_open(bad, count_cb, &s, &j, &info, &err) != 0 || s.n != rec ||
-			    s.bad || info.valid_bytes != (rec ? ends[rec - 1] : 0))
-				failures++;
 			jr_close(j);
 		}
 	}
 	if (failures)
 		printf("  %d failures over %zu corrupted bytes\n", failures, total);
-	CHECK(failures == 0);
+	printf("  %d flips refused with the file unchanged, %d cut as a torn tail\n", refused,
+	       cut);
+	CHECK(failures == 0 && refused > 0 && cut > 0);
 }
 
 static void test_garbage_file(void)
