@@ -1,18 +1,85 @@
 #include "lib/json_util.h"
 
+#include <errno.h>
+#include <fcntl.h>
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
-int vtj_load(const char *file, json_t **out, struct vt_err *err)
+int vtj_read_file(const char *file, size_t max, char **buf, size_t *len, struct vt_err *err)
+{
+	struct stat st;
+	size_t got = 0;
+	char *b;
+	int fd, rc = 0;
+
+	*buf = NULL;
+	*len = 0;
+	fd = open(file, O_RDONLY | O_NONBLOCK | O_CLOEXEC | O_NOCTTY);
+	if (fd < 0)
+		return vt_errf(err, -errno, "%s: %s", file, strerror(errno));
+	if (fstat(fd, &st) < 0) {
+		rc = vt_errf(err, -errno, "%s: %s", file, strerror(errno));
+		goto out_close;
+	}
+	if (!S_ISREG(st.st_mode)) {
+		rc = vt_errf(err, -VT_EFORMAT, "%s: not a regular file (%s)", file,
+			     S_ISDIR(st.st_mode)    ? "a folder"
+			     : S_ISFIFO(st.st_mode) ? "a FIFO"
+			     : S_ISSOCK(st.st_mode) ? "a socket"
+						    : "a device");
+		goto out_close;
+	}
+	if ((uint64_t)st.st_size > max) {
+		rc = vt_errf(err, -VT_ERANGE, "%s: %lld bytes, more than the %zu accepted", file,
+			     (long long)st.st_size, max);
+		goto out_close;
+	}
+	b = malloc((size_t)st.st_size + 1);
+	if (!b) {
+		rc = vt_errf(err, -ENOMEM, "%s: out of memory", file);
+		goto out_close;
+	}
+	while (got < (size_t)st.st_size) {
+		ssize_t r = read(fd, b + got, (size_t)st.st_size - got);
+		if (r < 0 && errno == EINTR)
+			continue;
+		if (r < 0) {
+			rc = vt_errf(err, -errno, "%s: read: %s", file, strerror(errno));
+			free(b);
+			goto out_close;
+		}
+		if (r == 0)
+			break; /* shrank while read: what is there */
+		got += (size_t)r;
+	}
+	b[got] = 0;
+	*buf = b;
+	*len = got;
+out_close:
+	close(fd);
+	return rc;
+}
+
+int vtj_load_bytes(const char *file, const char *buf, size_t len, json_t **out,
+		   struct vt_err *err)
 {
 	json_error_t je;
 
-	*out = json_load_file(file, JSON_REJECT_DUPLICATES, &je);
+	*out = json_loadb(buf, len, JSON_REJECT_DUPLICATES, &je);
 	if (!*out) {
+		/* jansson quotes the offending token ("... near 'root:x:0:0'"): never echo it */
+		char *near = strstr(je.text, " near ");
+		if (near)
+			*near = 0;
 		if (je.line < 0)
-			return vt_errf(err, -VT_EFORMAT, "%s: %s", file, je.text);
-		return vt_errf(err, -VT_EFORMAT, "%s:%d:%d: %s", file, je.line, je.column, je.text);
+			return vt_errf(err, -VT_EFORMAT, "%s: not JSON: %s", file, je.text);
+		return vt_errf(err, -VT_EFORMAT, "%s:%d:%d: not JSON: %s", file, je.line,
+			       je.column, je.text);
 	}
 	if (!json_is_object(*out)) {
 		json_decref(*out);
@@ -20,6 +87,20 @@ int vtj_load(const char *file, json_t **out, struct vt_err *err)
 		return vt_errf(err, -VT_EFORMAT, "%s: the document must be a JSON object", file);
 	}
 	return 0;
+}
+
+int vtj_load(const char *file, json_t **out, struct vt_err *err)
+{
+	char *buf;
+	size_t len;
+	int rc;
+
+	*out = NULL;
+	if ((rc = vtj_read_file(file, VTJ_MAX_FILE_BYTES, &buf, &len, err)))
+		return rc > -VT_EBASE ? -VT_EFORMAT : rc; /* as ever: an unreadable document */
+	rc = vtj_load_bytes(file, buf, len, out, err);
+	free(buf);
+	return rc;
 }
 
 static const char *type_name(const json_t *v)

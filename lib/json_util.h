@@ -18,8 +18,27 @@
 
 #include "lib/error.h"
 
-/* Parse a file; syntax errors name file, line and column. Caller owns *out (json_decref). */
+/* Largest JSON document vtj_load reads (plans, rigs, capture sets are a few kB to MB). */
+#define VTJ_MAX_FILE_BYTES ((size_t)64 << 20)
+
+/*
+ * Read a whole file that a user or a client named, without ever blocking:
+ * opened non-blocking, and only a regular file (a FIFO, a device or a
+ * folder is refused at once, naming the path), at most max bytes. Caller
+ * owns *buf (free(); NUL-terminated, *len without the NUL).
+ */
+int vtj_read_file(const char *file, size_t max, char **buf, size_t *len, struct vt_err *err);
+
+/*
+ * Parse a file (read as vtj_read_file, VTJ_MAX_FILE_BYTES); syntax errors
+ * name file, line and column and never quote the file's content (it may be
+ * anything a client named, /etc/shadow included). Caller owns *out
+ * (json_decref).
+ */
 int vtj_load(const char *file, json_t **out, struct vt_err *err);
+/* The same for bytes already read; file only names them in errors. */
+int vtj_load_bytes(const char *file, const char *buf, size_t len, json_t **out,
+		   struct vt_err *err);
 
 /* Required / optional numbers in [lo, hi]. */
 int vtj_num(const json_t *obj, const char *key, double lo, double hi, double *out,

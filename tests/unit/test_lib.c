@@ -92,6 +92,33 @@ static void test_json_file_errors(void)
 	CHECK(strstr(err.msg, ":3:") != NULL); /* the line is named */
 	CHECK(vtj_load("/nonexistent/x.json", &o, &err) == -VT_EFORMAT);
 	CHECK(strstr(err.msg, "/nonexistent/x.json") != NULL);
+
+	/* a file that is not JSON: named, its content never quoted (scan.start /etc/shadow) */
+	f = fopen(path, "w");
+	fputs("root:$6$secrethash:19000:0:99999:7:::\n", f);
+	fclose(f);
+	CHECK(vtj_load(path, &o, &err) == -VT_EFORMAT && !o);
+	CHECK(strstr(err.msg, path) != NULL);
+	CHECK(strstr(err.msg, "root") == NULL && strstr(err.msg, "secret") == NULL);
+
+	/* a FIFO is refused at once, never opened for a blocking read (no writer here) */
+	snprintf(path, sizeof(path), "%s/plan.fifo", dir);
+	CHECK(mkfifo(path, 0600) == 0);
+	CHECK(vtj_load(path, &o, &err) == -VT_EFORMAT && !o);
+	CHECK(strstr(err.msg, "not a regular file") != NULL && strstr(err.msg, path) != NULL);
+	/* a folder, and a file over the size cap */
+	CHECK(vtj_load(dir, &o, &err) == -VT_EFORMAT && strstr(err.msg, "a folder") != NULL);
+	{
+		char *buf = NULL;
+		size_t len = 0;
+		snprintf(path, sizeof(path), "%s/big.json", dir);
+		f = fopen(path, "w");
+		fputs("{\"a\": \"0123456789\"}", f);
+		fclose(f);
+		CHECK(vtj_read_file(path, 8, &buf, &len, &err) == -VT_ERANGE && !buf);
+		CHECK(vtj_read_file(path, 64, &buf, &len, &err) == 0 && buf && len == 19);
+		free(buf);
+	}
 }
 
 static void test_vecmath(void)
