@@ -28,7 +28,9 @@
 #include "lib/capture_set.h"
 #include "lib/log.h"
 #include "lib/parallel.h"
+#include "lib/json_util.h"
 #include "lib/rig.h"
+#include "lib/sha256.h"
 #include "workers/hdr.h"
 
 #define PROGRESS_MIN_NS 200000000ull /* at most 5 progress events per second */
@@ -79,6 +81,7 @@ struct sequencer {
 	uint64_t step_id, steps_total, steps_done, steps_done_here;
 	uint64_t images_captured, images_expected, bytes_written;
 	uint64_t t_start_ns, t_steps_ns;  /* wall start; time spent in timed steps */
+	uint64_t t_end_ns;                /* when the run left its active states; 0 while active */
 	uint64_t t_apply_ns, t_capture_ns, t_write_ns; /* where the step time goes */
 	uint64_t t_move_ns, t_show_ns, t_lights_ns, t_settle_ns; /* parts of t_apply_ns */
 	uint64_t t_ahead_ns;    /* backdrops rendered ahead during captures (part of capture) */
@@ -220,10 +223,17 @@ static void emit(struct sequencer *s, unsigned topic, const char *method, json_t
 	wake(s);
 }
 
+static bool active_state(enum seq_state st);
+
 static void set_state_locked(struct sequencer *s, enum seq_state st, const char *why)
 {
 	if (s->state == st)
 		return;
+	/* elapsed_s stops when the run ends (done, aborted, faulted, stopped) */
+	if (active_state(st))
+		s->t_end_ns = 0;
+	else if (active_state(s->state))
+		s->t_end_ns = now_ns();
 	vt_info("sequencer", "%s%s%s: %s -> %s%s%s", s->scan_id[0] ? "scan " : "", s->scan_id,
 		s->scan_id[0] ? "" : "idle", seq_state_name(s->state), seq_state_name(st),
 		why && *why ? ": " : "", why ? why : "");
@@ -1776,6 +1786,7 @@ struct replay_ctx {
 	struct sequencer *s;
 	bool ended;
 	uint64_t steps, images, bytes;
+	char plan_sha256[SHA256_HEX_BYTES], rig_sha256[SHA256_HEX_BYTES]; /* "" if not recorded */
 };
 
 static void replay_cb(void *user, uint64_t seq, enum jr_type type, const void *p, size_t len)
@@ -1798,33 +1809,74 @@ static void replay_cb(void *user, uint64_t seq, enum jr_type type, const void *p
 			mark(r->s->pos_done, pos);
 	} else if (type == JR_SCAN_END) {
 		r->ended = true;
+	} else if (type == JR_SCAN_BEGIN) {
+		json_t *doc = json_loadb(p, len, 0, NULL);
+		const char *ps = json_string_value(json_object_get(doc, "plan_sha256"));
+		const char *rs = json_string_value(json_object_get(doc, "rig_sha256"));
+		snprintf(r->plan_sha256, sizeof(r->plan_sha256), "%s", ps ? ps : "");
+		snprintf(r->rig_sha256, sizeof(r->rig_sha256), "%s", rs ? rs : "");
+		json_decref(doc);
 	}
 }
 
 static int copy_file(const char *from, const char *to, struct vt_err *err)
 {
-	FILE *f = fopen(from, "rb");
-	char *buf = NULL;
-	long n;
+	char *buf;
+	size_t n;
 	int rc;
 
-	if (!f)
-		return vt_errf(err, -errno, "%s: %s", from, strerror(errno));
-	if (fseek(f, 0, SEEK_END) || (n = ftell(f)) < 0 || n > (64L << 20) ||
-	    fseek(f, 0, SEEK_SET)) {
-		fclose(f);
-		return vt_errf(err, -EIO, "%s: cannot read", from);
-	}
-	buf = malloc((size_t)n + 1);
-	if (!buf || fread(buf, 1, (size_t)n, f) != (size_t)n) {
-		free(buf);
-		fclose(f);
-		return vt_errf(err, -EIO, "%s: cannot read", from);
-	}
-	fclose(f);
-	rc = af_write(to, buf, (size_t)n, err);
+	/* a regular file only, read without blocking (a client may name a FIFO) */
+	if ((rc = vtj_read_file(from, VTJ_MAX_FILE_BYTES, &buf, &n, err)))
+		return rc;
+	rc = af_write(to, buf, n, err);
 	free(buf);
 	return rc;
+}
+
+/* SHA-256 of a file of the scan's folder (plan.json, rig.json) into hex. */
+static int file_sha256(const char *path, char hex[SHA256_HEX_BYTES], struct vt_err *err)
+{
+	char *buf;
+	size_t n;
+	int rc;
+
+	if ((rc = vtj_read_file(path, VTJ_MAX_FILE_BYTES, &buf, &n, err)))
+		return rc;
+	sha256_hex(buf, n, hex);
+	free(buf);
+	return 0;
+}
+
+/*
+ * On resume: the plan.json and rig.json in the scan's folder must be the
+ * files the scan began with (their digests in its JR_SCAN_BEGIN record).
+ * A swapped file would resume under another plan and mark the scan done
+ * half-way; refuse it. Journals from before the digests are accepted.
+ */
+static int check_bound_files(const struct sequencer *s, const struct replay_ctx *r,
+			     struct vt_err *err)
+{
+	static const char *const names[2] = {"plan.json", "rig.json"};
+	const char *want[2] = {r->plan_sha256, r->rig_sha256};
+
+	for (int k = 0; k < 2; k++) {
+		char path[PATH_MAX + 16], got[SHA256_HEX_BYTES];
+		int rc;
+		if (!want[k][0]) {
+			vt_warn("sequencer", "scan %s: its journal predates file digests; %s is not "
+				"checked", s->scan_id, names[k]);
+			continue;
+		}
+		snprintf(path, sizeof(path), "%s/%s", s->scan_dir, names[k]);
+		if ((rc = file_sha256(path, got, err)))
+			return rc;
+		if (strcmp(got, want[k]))
+			return vt_errf(err, -VT_ECORRUPT,
+				       "scan %s: %s is not the file the scan began with (sha256 %.12s..., "
+				       "journal says %.12s...): restore it; the scan is not resumed",
+				       s->scan_id, path, got, want[k]);
+	}
+	return 0;
 }
 
 static int check_plan_rig(const struct plan *p, const struct rig *r, const char *plan_path,
@@ -1896,8 +1948,8 @@ static bool calib_resumable(struct sequencer *s, const char *plan_path, const ch
 }
 
 /* seq_start and seq_calibrate: a new scan, a resumed one, or a calibration run. */
-static int start_run(struct sequencer *s, const char *plan, const char *resume_id, bool calib,
-		     char *id_out, struct vt_err *err)
+static int start_run_unguarded(struct sequencer *s, const char *plan, const char *resume_id,
+			       bool calib, char *id_out, struct vt_err *err)
 {
 	char plan_path[PATH_MAX], rig_path[PATH_MAX], jpath[PATH_MAX + 16], tmp[PATH_MAX + 16];
 	struct replay_ctx rc_ctx;
@@ -2044,11 +2096,29 @@ static int start_run(struct sequencer *s, const char *plan, const char *resume_i
 		join_finished(s);
 		return vt_errf(err, -VT_ERANGE, "scan %s has already ended", s->scan_id);
 	}
+	if ((resume_id || resume_calib) && (rc = check_bound_files(s, &rc_ctx, err))) {
+		join_finished(s);
+		return rc;
+	}
 	if (!resume_id && !resume_calib) {
-		json_t *o = json_pack("{s:s, s:s, s:I, s:I}", "scan_id", s->scan_id, "plan",
-				      s->plan.name, "total_steps", (json_int_t)total, "images",
-				      (json_int_t)plan_total_images(&s->plan));
-		char *js = o ? json_dumps(o, JSON_COMPACT) : NULL;
+		char plan_sha[SHA256_HEX_BYTES], rig_sha[SHA256_HEX_BYTES];
+		json_t *o;
+		char *js;
+		snprintf(tmp, sizeof(tmp), "%s/plan.json", s->scan_dir);
+		if (!(rc = file_sha256(tmp, plan_sha, err))) {
+			snprintf(tmp, sizeof(tmp), "%s/rig.json", s->scan_dir);
+			rc = file_sha256(tmp, rig_sha, err);
+		}
+		if (rc) {
+			join_finished(s);
+			return rc;
+		}
+		/* the plan and rig bound to the journal: a resume under other files is refused */
+		o = json_pack("{s:s, s:s, s:I, s:I, s:s, s:s}", "scan_id", s->scan_id, "plan",
+			      s->plan.name, "total_steps", (json_int_t)total, "images",
+			      (json_int_t)plan_total_images(&s->plan), "plan_sha256", plan_sha,
+			      "rig_sha256", rig_sha);
+		js = o ? json_dumps(o, JSON_COMPACT) : NULL;
 		json_decref(o);
 		rc = js ? jr_append(s->jr, JR_SCAN_BEGIN, js, strlen(js), true, err) : -ENOMEM;
 		free(js);
@@ -2075,6 +2145,7 @@ static int start_run(struct sequencer *s, const char *plan, const char *resume_i
 	s->images_captured = rc_ctx.images;
 	s->bytes_written = rc_ctx.bytes;
 	s->t_start_ns = now_ns();
+	s->t_end_ns = 0;
 	s->t_steps_ns = s->t_apply_ns = s->t_capture_ns = s->t_write_ns = 0;
 	s->t_move_ns = s->t_show_ns = s->t_lights_ns = s->t_settle_ns = s->t_ahead_ns = 0;
 	s->t_commit_ns = s->commit_batches = 0;
@@ -2219,6 +2290,50 @@ int seq_rig_home(struct sequencer *s, int turntable, struct vt_err *err)
 	return manual_start(s, true, turntable, 0, err);
 }
 
+/*
+ * A start that fails leaves the sequencer as it was: the status keeps the
+ * previous scan's id, plan and rig (a failed scan.resume of an unknown id
+ * used to show that id as done).
+ */
+static int start_run(struct sequencer *s, const char *plan, const char *resume_id, bool calib,
+		     char *id_out, struct vt_err *err)
+{
+	struct start_backup {
+		char scan_id[sizeof(s->scan_id)], scan_dir[sizeof(s->scan_dir)];
+		char ref_dir[sizeof(s->ref_dir)], ref_hint[sizeof(s->ref_hint)];
+		bool calib, no_refs;
+		struct plan plan;
+		struct rig rig;
+	} *b = malloc(sizeof(*b));
+	int rc;
+
+	if (!b)
+		return vt_errf(err, -ENOMEM, "out of memory");
+	memcpy(b->scan_id, s->scan_id, sizeof(b->scan_id));
+	memcpy(b->scan_dir, s->scan_dir, sizeof(b->scan_dir));
+	memcpy(b->ref_dir, s->ref_dir, sizeof(b->ref_dir));
+	memcpy(b->ref_hint, s->ref_hint, sizeof(b->ref_hint));
+	b->calib = s->calib;
+	b->no_refs = s->no_refs;
+	b->plan = s->plan;
+	b->rig = s->rig;
+	rc = start_run_unguarded(s, plan, resume_id, calib, id_out, err);
+	if (rc && !s->thread_started) {
+		pthread_mutex_lock(&s->mu);
+		memcpy(s->scan_id, b->scan_id, sizeof(b->scan_id));
+		memcpy(s->scan_dir, b->scan_dir, sizeof(b->scan_dir));
+		memcpy(s->ref_dir, b->ref_dir, sizeof(b->ref_dir));
+		memcpy(s->ref_hint, b->ref_hint, sizeof(b->ref_hint));
+		s->calib = b->calib;
+		s->no_refs = b->no_refs;
+		s->plan = b->plan;
+		s->rig = b->rig;
+		pthread_mutex_unlock(&s->mu);
+	}
+	free(b);
+	return rc;
+}
+
 int seq_start(struct sequencer *s, const char *plan, const char *resume_id, char *id_out,
 	      struct vt_err *err)
 {
@@ -2241,12 +2356,20 @@ int seq_resume_unfinished(struct sequencer *s, struct vt_err *err)
 	size_t n = spool_list(s->cfg.spool_dir, scans, 64);
 
 	for (size_t i = 0; i < n; i++)
+		if (!strcmp(scans[i].state, "damaged"))
+			vt_error("sequencer", "%s; not resumed: the operator decides (scanctl list)",
+				 scans[i].problem);
+	for (size_t i = 0; i < n; i++)
 		if (!strcmp(scans[i].state, "unfinished")) {
 			int rc = seq_start(s, NULL, scans[i].id, NULL, err);
 			return rc ? rc : 1;
 		}
 	/* an interrupted calibration: its own copy of the plan resumes it */
 	n = spool_list_calibrations(s->cfg.spool_dir, scans, 64);
+	for (size_t i = 0; i < n; i++)
+		if (!strcmp(scans[i].state, "damaged"))
+			vt_error("sequencer", "calibration of plan %s: %s; not resumed", scans[i].plan,
+				 scans[i].problem);
 	for (size_t i = 0; i < n; i++)
 		if (!strcmp(scans[i].state, "unfinished")) {
 			char plan[PATH_MAX + 160];
@@ -2322,7 +2445,9 @@ enum seq_state seq_get_state(struct sequencer *s)
 
 static double elapsed_s_locked(const struct sequencer *s)
 {
-	return s->t_start_ns ? (double)(now_ns() - s->t_start_ns) / 1e9 : 0;
+	uint64_t end = s->t_end_ns ? s->t_end_ns : now_ns();
+
+	return s->t_start_ns ? (double)(end - s->t_start_ns) / 1e9 : 0;
 }
 
 static double eta_s_locked(const struct sequencer *s)
