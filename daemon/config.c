@@ -25,6 +25,7 @@ struct cfg_field {
 static const char *const log_levels[] = {"error", "warn", "info", "debug", NULL};
 static const char *const camera_drivers[] = {"aravis", NULL};
 static const char *const lights_drivers[] = {"udmx", NULL};
+static const char *const spool_accesses[] = {"private", "group", "world", NULL};
 
 #define OFF(f) offsetof(struct scannerd_config, f)
 #define SZ(f) sizeof(((struct scannerd_config *)0)->f)
@@ -65,6 +66,11 @@ static const struct cfg_field fields[] = {
 	BOOL(resume_on_start, "yes", "continue an unfinished scan found in the spool"),
 	BOOL(allow_no_references, "no", "scan a plan with an alpha stage without its calibration's "
 	     "reference images (the alpha fits are then skipped)"),
+	ENUM(spool_access, spool_accesses, "group",
+	     "who may read scans: private (folders 0700, files 0600), group (0750, 0640: "
+	     "spool_group), world (0755, 0644)"),
+	STR(spool_group, "", "group of the spool root, inherited by every scan folder (empty: "
+	    "the daemon's group)"),
 };
 
 #define N_FIELDS (sizeof(fields) / sizeof(fields[0]))

@@ -45,6 +45,8 @@ struct scannerd_config {
 	bool auto_resume;           /* resume by itself when a faulted device is back */
 	bool resume_on_start;       /* continue an unfinished scan found in the spool */
 	bool allow_no_references;   /* scan without alpha reference images (alpha fits skipped) */
+	char spool_access[16];      /* who may read the spool: private, group, world */
+	char spool_group[64];       /* group of the spool root, inherited ("" = the daemon's) */
 };
 
 /* Defaults for every field. */

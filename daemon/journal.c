@@ -278,7 +278,7 @@ int jr_open(const char *path, jr_replay_fn fn, void *user, struct journal **out,
 	if (!j)
 		return vt_errf(err, -ENOMEM, "journal %s: out of memory", path);
 	snprintf(j->path, sizeof(j->path), "%s", path);
-	j->fd = open(path, O_RDWR | O_CREAT | O_CLOEXEC, 0644);
+	j->fd = open(path, O_RDWR | O_CREAT | O_CLOEXEC, 0644); /* less the umask: spool_access */
 	if (j->fd < 0) {
 		rc = vt_errf(err, -errno, "journal %s: %s", path, strerror(errno));
 		goto out_free;

@@ -662,6 +662,11 @@ int main(int argc, char **argv)
 	}
 	if (no_resume)
 		d.cfg.resume_on_start = false;
+	/* who may read the scans: before the pool forks, before any file is written */
+	if (spool_prepare_root(d.cfg.spool_dir, d.cfg.spool_access, d.cfg.spool_group, &err)) {
+		vt_error("scannerd", "%s", err.msg);
+		return 1;
+	}
 
 	/* 2. the worker pool forks here, before any thread exists */
 	{
@@ -705,7 +710,9 @@ int main(int argc, char **argv)
 		slash = strrchr(dir, '/');
 		if (slash && slash != dir) {
 			*slash = 0;
-			mkdir(dir, 0755);
+			/* observers of control_group must reach the socket, whatever spool_access */
+			if (mkdir(dir, 0755) == 0)
+				chmod(dir, 0755);
 		}
 	}
 	memset(&cc, 0, sizeof(cc));

@@ -1,6 +1,7 @@
 #include "daemon/spool.h"
 
 #include <dirent.h>
+#include <grp.h>
 #include <errno.h>
 #include <stdarg.h>
 #include <stdbool.h>
@@ -252,6 +253,49 @@ static bool list_journal(const char *path, struct list_ctx *ctx)
 static int cmp_desc(const void *a, const void *b)
 {
 	return strcmp(((const struct spool_scan *)b)->id, ((const struct spool_scan *)a)->id);
+}
+
+int spool_prepare_root(const char *root, const char *access, const char *group,
+		       struct vt_err *err)
+{
+	mode_t mask, mode;
+	int rc;
+
+	if (!strcmp(access, "private"))
+		mask = 077;
+	else if (!strcmp(access, "group"))
+		mask = 027;
+	else if (!strcmp(access, "world"))
+		mask = 022;
+	else
+		return vt_errf(err, -VT_ECONFIG, "spool_access: \"%s\" is not one of private, "
+			       "group, world", access);
+	umask(mask);
+	if ((rc = af_mkdirs(root, err)))
+		return rc;
+	if (group && *group) {
+		char buf[16384], *end;
+		struct group gr, *res = NULL;
+		long v;
+		gid_t gid;
+		errno = 0;
+		v = strtol(group, &end, 10);
+		if (!*end && !errno && v >= 0)
+			gid = (gid_t)v;
+		else if (getgrnam_r(group, &gr, buf, sizeof(buf), &res) == 0 && res)
+			gid = res->gr_gid;
+		else
+			return vt_errf(err, -VT_ECONFIG, "spool_group: group \"%s\" is unknown",
+				       group);
+		if (chown(root, (uid_t)-1, gid) < 0)
+			return vt_errf(err, -errno, "spool %s: chown to group %s: %s", root, group,
+				       strerror(errno));
+	}
+	mode = (0777 & ~mask) | (mask == 077 ? 0 : S_ISGID);
+	if (chmod(root, mode) < 0)
+		return vt_errf(err, -errno, "spool %s: chmod %04o: %s", root, (unsigned)mode,
+			       strerror(errno));
+	return 0;
 }
 
 size_t spool_list(const char *root, struct spool_scan *out, size_t max)

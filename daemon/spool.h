@@ -30,6 +30,18 @@ const char *spool_viewpoint_dir(const char *scan_dir, size_t pos, int cam, char 
 				size_t size);
 /* Remove every "*.tmp" under dir (recursively); returns how many. */
 size_t spool_remove_tmp(const char *dir);
+/*
+ * Before anything writes the spool: who may read it. access is "private",
+ * "group" or "world": the process umask becomes 077, 027 or 022, so every
+ * folder and file the daemon and its workers create is 0700/0600,
+ * 0750/0640 or 0755/0644. The root is created if needed; with group (a
+ * name or gid; "" keeps the root's group) it is given that group, and
+ * group/world access set the setgid bit on it, so scan folders inherit
+ * the group. Existing folders below keep their modes. Errors name the
+ * root and the group.
+ */
+int spool_prepare_root(const char *root, const char *access, const char *group,
+		       struct vt_err *err);
 /* Free space for unprivileged writers at path, MiB (-1 on error). */
 long long spool_free_mb(const char *path);
 /* Write a radiance image as tiled half-float RGB EXR atomically; bytes written into *bytes. */

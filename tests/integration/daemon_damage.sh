@@ -9,7 +9,8 @@
 # - a failed scan.resume of an unknown id leaves the status alone;
 # - a FIFO as the plan path is refused at once (the daemon never blocks);
 # - a non-JSON plan's content is never echoed;
-# - elapsed_s stops when the scan is done.
+# - elapsed_s stops when the scan is done;
+# - scans are not world-readable (spool_access = group).
 T_NAME=daemon_damage
 . tests/integration/daemon_lib.inc
 vt_enter_netns "$@"
@@ -23,6 +24,11 @@ ctl start small >/dev/null || fail start
 vt_wait_state done 300 >/dev/null && ok scan_done || fail scan_done "$(status_field state)"
 S=$(ls -d "$W"/spool/*-small | head -n1)
 ID=$(basename "$S")
+
+# spool_access = group (the default): nothing of a scan is readable by others
+f=$(find "$S/captures" -name '*.exr' | head -n1)
+case $(stat -c %a "$S") in *750) true ;; *) false ;; esac && [ "$(stat -c %a "$f")" = 640 ] && [ "$(stat -c %a "$S/journal")" = 640 ] &&
+    ok spool_not_world_readable || fail spool_not_world_readable "$(stat -c '%a %n' "$S" "$f" "$S/journal")"
 
 # elapsed_s is frozen once the scan is done
 e1=$(status_field elapsed_s); sleep 1.2; e2=$(status_field elapsed_s)

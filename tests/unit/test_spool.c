@@ -6,8 +6,11 @@
 #include <math.h>
 #include <stdio.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include "daemon/spool.h"
+#include "lib/atomic_file.h"
 #include "lib/exrio.h"
 #include "lib/rig.h"
 #include "tests/unit/check.h"
@@ -94,9 +97,50 @@ static void test_capture_flags_channel(void)
 	img_free(&f);
 }
 
+/*
+ * spool_access: the modes of what is created under the root (issue 17: every
+ * local user could read every scan), and the root's group inherited.
+ */
+static void test_prepare_root_modes(void)
+{
+	static const struct {
+		const char *access;
+		mode_t dir, file;
+	} cases[] = {{"private", 0700, 0600}, {"group", 0750, 0640}, {"world", 0755, 0644}};
+	mode_t saved = umask(022);
+	struct vt_err err;
+
+	for (size_t i = 0; i < sizeof(cases) / sizeof(cases[0]); i++) {
+		char root[512], sub[600], file[700];
+		struct stat st;
+		snprintf(root, sizeof(root), "%s/spool-%s", check_tmpdir(), cases[i].access);
+		CHECK_OK(spool_prepare_root(root, cases[i].access, "", &err));
+		snprintf(sub, sizeof(sub), "%s/scan/captures", root);
+		CHECK_OK(af_mkdirs(sub, &err));
+		snprintf(file, sizeof(file), "%s/plan.json", sub);
+		CHECK_OK(af_write(file, "{}", 2, &err));
+		CHECK(stat(sub, &st) == 0 && (st.st_mode & 0777) == cases[i].dir);
+		CHECK(stat(file, &st) == 0 && (st.st_mode & 0777) == cases[i].file);
+		CHECK(stat(root, &st) == 0 &&
+		      !!(st.st_mode & S_ISGID) == (strcmp(cases[i].access, "private") != 0));
+	}
+	{
+		char root[512];
+		snprintf(root, sizeof(root), "%s/spool-bad", check_tmpdir());
+		CHECK(spool_prepare_root(root, "everyone", "", &err) == -VT_ECONFIG);
+		CHECK(spool_prepare_root(root, "group", "no-such-group-vt", &err) == -VT_ECONFIG);
+		CHECK(strstr(err.msg, "no-such-group-vt") != NULL);
+		char gid[32];
+		snprintf(gid, sizeof(gid), "%d", (int)getgid()); /* a gid, which we may always give */
+		CHECK_OK(spool_prepare_root(root, "group", gid, &err));
+	}
+	umask(saved);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
 	RUN(test_capture_flags_channel);
+	RUN(test_prepare_root_modes);
 	return check_done();
 }
