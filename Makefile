@@ -7,6 +7,8 @@
 #   make demo       the main job (README)
 #   make deps       install missing Debian packages (root) or print the command
 #   make probes     fetch the CC0 light probes from npm into .cache/ (not in git)
+#   make install    programs, config, plans, systemd unit, sysusers.d/tmpfiles.d
+#                   entries and docs under DESTDIR + PREFIX (default /usr/local)
 #
 # Knobs: SAN=address,undefined (sanitizer build in build-san/), WERROR=1 (CI),
 # V=1 (echo commands).
@@ -82,7 +84,7 @@ BENCH_BIN := $(patsubst tests/bench/%.c,$(BUILD)/bench/%,$(BENCH_C))
 LIBA     := $(BUILD)/libvitrine.a
 
 .SECONDARY:
-.PHONY: all test unit integration bench demo deps probes clean checksymbols
+.PHONY: all test unit integration bench demo deps probes clean checksymbols install
 all: $(PROGRAMS) $(UNIT_BIN) $(BENCH_BIN)
 
 $(LIBA): $(LIB_OBJS)
@@ -141,6 +143,33 @@ probes:
 # Every exported symbol carries its module's prefix (STYLE.md); list offenders.
 checksymbols: $(LIBA)
 	$(Q)sh tests/checksymbols.sh $(LIBA)
+
+# What a lab installs: the daemon and its tools (never the simulator), the
+# example config and plans, the confined unit (etc/scannerd.service) with
+# this install's paths, and the vitrine user and spool (sysusers.d, tmpfiles.d).
+PREFIX      ?= /usr/local
+BINDIR      ?= $(PREFIX)/bin
+SYSCONFDIR  ?= /etc
+UNITDIR     ?= $(PREFIX)/lib/systemd/system
+SYSUSERSDIR ?= $(PREFIX)/lib/sysusers.d
+TMPFILESDIR ?= $(PREFIX)/lib/tmpfiles.d
+DOCDIR      ?= $(PREFIX)/share/doc/vitrine
+INSTALL_PROGRAMS := scannerd scanctl scanfit scanrender scanpool
+
+install: $(addprefix $(BUILD)/bin/,$(INSTALL_PROGRAMS))
+	install -d $(DESTDIR)$(BINDIR) $(DESTDIR)$(SYSCONFDIR)/vitrine/plans $(DESTDIR)$(UNITDIR) \
+	    $(DESTDIR)$(SYSUSERSDIR) $(DESTDIR)$(TMPFILESDIR) $(DESTDIR)$(DOCDIR)/examples
+	install -m 0755 $^ $(DESTDIR)$(BINDIR)/
+	install -m 0644 etc/scannerd.conf $(DESTDIR)$(SYSCONFDIR)/vitrine/scannerd.conf
+	install -m 0644 etc/plans/*.json $(DESTDIR)$(SYSCONFDIR)/vitrine/plans/
+	sed -e 's|/usr/bin/|$(BINDIR)/|g' -e 's|/etc/vitrine/|$(SYSCONFDIR)/vitrine/|g' \
+	    -e 's|/usr/share/doc/vitrine/|$(DOCDIR)/|g' etc/scannerd.service \
+	    > $(DESTDIR)$(UNITDIR)/scannerd.service
+	chmod 0644 $(DESTDIR)$(UNITDIR)/scannerd.service
+	install -m 0644 etc/vitrine.sysusers $(DESTDIR)$(SYSUSERSDIR)/vitrine.conf
+	install -m 0644 etc/vitrine.tmpfiles $(DESTDIR)$(TMPFILESDIR)/vitrine.conf
+	install -m 0644 README.md proto/schema.md $(DESTDIR)$(DOCDIR)/
+	install -m 0644 etc/rig-sim.json $(DESTDIR)$(DOCDIR)/examples/
 
 clean:
 	rm -rf build build-san
