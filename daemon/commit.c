@@ -9,6 +9,7 @@
 
 #include "daemon/syncpool.h"
 #include "lib/atomic_file.h"
+#include "lib/crashpoint.h"
 #include "lib/log.h"
 
 #define COMMIT_SYNC_THREADS 8   /* fsyncs issued side by side, at most (daemon/syncpool.h) */
@@ -84,6 +85,7 @@ static int commit_batch(struct committer *c, struct commit_entry *b, size_t n,
 		}
 	if ((rc = syncpool_sync(c->syncers, tmp, n_files, false, err)))
 		goto out;
+	crash_point("commit.files_synced");
 	for (size_t i = 0; i < n; i++)
 		for (size_t f = 0; f < b[i].n_files; f++, renamed++) {
 			const char *path = b[i].files[f];
@@ -92,6 +94,7 @@ static int commit_batch(struct committer *c, struct commit_entry *b, size_t n,
 					     strerror(errno));
 				goto out;
 			}
+			crash_point("commit.renamed");
 			/* one fsync per folder (a step's files share theirs, so do a position's) */
 			const char *slash = strrchr(path, '/');
 			size_t dl = slash ? (size_t)(slash - path) : 0;
@@ -105,6 +108,7 @@ static int commit_batch(struct committer *c, struct commit_entry *b, size_t n,
 		}
 	if ((rc = syncpool_sync(c->syncers, dirs, n_dirs, true, err)))
 		goto out;
+	crash_point("commit.dirs_synced");
 	for (size_t i = 0; i < n; i++) {
 		unsigned char rec[20];
 		if (!b[i].capture)
@@ -117,6 +121,7 @@ static int commit_batch(struct committer *c, struct commit_entry *b, size_t n,
 		/* the batch's last record syncs the journal, and with it every record before */
 		if ((rc = jr_append(c->jr, JR_STEP_DONE, rec, sizeof(rec), i == last, err)))
 			goto out;
+		crash_point("commit.journalled");
 	}
 	for (size_t i = 0; i < n; i++)
 		if (b[i].capture && c->h.step_done)

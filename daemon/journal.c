@@ -9,6 +9,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "lib/crashpoint.h"
 #include "lib/crc32.h"
 #include "lib/log.h"
 
@@ -382,6 +383,7 @@ int jr_append(struct journal *j, enum jr_type type, const void *payload, size_t 
 	}
 	j->size += total;
 	j->next_seq++;
+	crash_point("journal.appended"); /* written, not yet synced */
 	if (sync && fdatasync(j->fd) < 0) {
 		rc = -errno;
 		return vt_errf(err, rc, "journal %s: fsync failed: %s", j->path, strerror(-rc));

@@ -34,6 +34,7 @@
 #include "drivers/turntable.h"
 #include "lib/atomic_file.h"
 #include "lib/capture_set.h"
+#include "lib/crashpoint.h"
 #include "lib/log.h"
 #include "lib/parallel.h"
 #include "lib/json_util.h"

@@ -89,6 +89,7 @@ int seq_write_refs_index(struct sequencer *s, struct vt_err *err)
 	if (!js)
 		return vt_errf(err, -ENOMEM, "references.json: out of memory");
 	snprintf(path, sizeof(path), "%s/references.json", s->scan_dir);
+	crash_point("refs.index"); /* a calibration's captures all durable, no index yet */
 	rc = af_write(path, js, strlen(js), err);
 	free(js);
 	if (!rc)

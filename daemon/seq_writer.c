@@ -283,6 +283,7 @@ static int finish_position(struct sequencer *s, size_t pos, struct vt_err *errp)
 		if (rc)
 			return rc;
 	}
+	crash_point("position.captures_json"); /* every viewpoint's index, the position unjournalled */
 	jr_put_u64(rec, pos);
 	if ((rc = jr_append(s->jr, JR_POSITION_DONE, rec, sizeof(rec), true, &err)))
 		vt_error("sequencer", "%s", err.msg);
@@ -383,8 +384,10 @@ static void *writer_main(void *arg)
 			pthread_mutex_unlock(&s->mu);
 		}
 		/* waits while the queue is full; refused after a failed commit (reported there) */
-		if (!rc)
+		if (!rc) {
+			crash_point("writer.written"); /* the step's files whole, uncommitted */
 			commit_push(s->commit, &e);
+		}
 		pthread_mutex_lock(&s->mu);
 		s->wq_busy = false;
 		if (rc && !s->write_rc) {

@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "lib/atomic_file.h"
+#include "lib/crashpoint.h"
 
 struct sync_job {
 	char **paths;           /* files (as temp names) or folders to fsync */
@@ -36,6 +37,7 @@ static void sync_some(pthread_mutex_t *mu, struct sync_job *j)
 	while ((i = atomic_fetch_add(&j->next, 1)) < j->n) {
 		struct vt_err e = {{0}};
 		int rc = j->dirs ? af_sync_dir(j->paths[i], &e) : af_sync_file(j->paths[i], &e);
+		crash_point(j->dirs ? "syncpool.dir" : "syncpool.file");
 		if (rc) {
 			if (mu)
 				pthread_mutex_lock(mu);
