@@ -14,7 +14,13 @@
 #include "lib/log.h"
 #include "proto/rpc.h"
 
-#define MAX_LINES_PER_WAKEUP 64
+/*
+ * One client's turn in a ctrl_handle(): at most this many requests, blank
+ * lines and reads; what is left waits for the next turn (ctrl_has_work()).
+ */
+#define MAX_REQUESTS_PER_TURN 64
+#define MAX_BLANK_PER_TURN 65536
+#define MAX_READS_PER_TURN 4
 #define MAX_PEER_GROUPS 256
 
 struct conn {
@@ -261,7 +267,8 @@ static void client_send(struct ctrl_server *srv, struct conn *c, char *line, siz
 	}
 }
 
-static void accept_one(struct ctrl_server *srv)
+/* Take one connection from the backlog; false when there was none. */
+static bool accept_one(struct ctrl_server *srv)
 {
 	struct ucred cr;
 	socklen_t len = sizeof(cr);
@@ -274,7 +281,7 @@ static void accept_one(struct ctrl_server *srv)
 		if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR &&
 		    errno != ECONNABORTED)
 			vt_warn("control", "accept: %s", strerror(errno));
-		return;
+		return false;
 	}
 	if (srv->n_clients >= srv->cfg.max_clients) {
 		size_t n;
@@ -286,17 +293,17 @@ static void accept_one(struct ctrl_server *srv)
 		free(line);
 		close(fd);
 		srv->stats.refused_full++;
-		return;
+		return true;
 	}
 	if (getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cr, &len) < 0) {
 		vt_warn("control", "SO_PEERCRED: %s; connection refused", strerror(errno));
 		close(fd);
-		return;
+		return true;
 	}
 	c = calloc(1, sizeof(*c));
 	if (!c) {
 		close(fd);
-		return;
+		return true;
 	}
 	c->fd = fd;
 	c->peer.pid = cr.pid;
@@ -313,6 +320,7 @@ static void accept_one(struct ctrl_server *srv)
 	srv->stats.accepted++;
 	vt_debug("control", "client %lu connected: pid %d uid %d gid %d (%s)", c->peer.serial,
 		 (int)cr.pid, (int)cr.uid, (int)cr.gid, c->peer.operator ? "operator" : "observer");
+	return true;
 }
 
 static unsigned parse_topics(json_t *params, char *msg, size_t size)
@@ -350,6 +358,36 @@ static unsigned parse_topics(json_t *params, char *msg, size_t size)
 	return mask;
 }
 
+/* The server's own methods; NULL if req is not one of them. */
+static char *serve_builtin(struct ctrl_server *srv, struct conn *c,
+			   const struct rpc_request *req, size_t *n)
+{
+	char msg[512];
+
+	if (!strcmp(req->method, "events.subscribe")) {
+		unsigned mask = parse_topics(req->params, msg, sizeof(msg));
+		if (!mask) {
+			srv->stats.errors++;
+			return rpc_error_line(req->id, RPC_INVALID_PARAMS, msg, NULL, n);
+		}
+		c->topics = mask;
+		return rpc_result_line(req->id, json_pack("{s:b}", "subscribed", 1), n);
+	}
+	if (!strcmp(req->method, "rpc.methods")) {
+		json_t *arr = json_array();
+		for (size_t i = 0; i < srv->n_methods; i++)
+			json_array_append_new(arr, json_pack("{s:s, s:b}", "name",
+							     srv->methods[i].name, "operator",
+							     srv->methods[i].operator_only));
+		json_array_append_new(arr, json_pack("{s:s, s:b}", "name", "events.subscribe",
+						     "operator", 0));
+		return rpc_result_line(req->id, json_pack("{s:o, s:b}", "methods", arr,
+							  "you_are_operator", c->peer.operator),
+				       n);
+	}
+	return NULL;
+}
+
 static void serve_request(struct ctrl_server *srv, struct conn *c, char *line, size_t len)
 {
 	struct rpc_request req;
@@ -366,30 +404,9 @@ static void serve_request(struct ctrl_server *srv, struct conn *c, char *line, s
 		out = rpc_error_line(req.id, code, msg, NULL, &n);
 		goto reply;
 	}
-	if (!strcmp(req.method, "events.subscribe")) {
-		unsigned mask = parse_topics(req.params, msg, sizeof(msg));
-		if (!mask) {
-			srv->stats.errors++;
-			out = rpc_error_line(req.id, RPC_INVALID_PARAMS, msg, NULL, &n);
-		} else {
-			c->topics = mask;
-			out = rpc_result_line(req.id, json_pack("{s:b}", "subscribed", 1), &n);
-		}
+	out = serve_builtin(srv, c, &req, &n);
+	if (out)
 		goto reply;
-	}
-	if (!strcmp(req.method, "rpc.methods")) {
-		json_t *arr = json_array();
-		for (size_t i = 0; i < srv->n_methods; i++)
-			json_array_append_new(arr, json_pack("{s:s, s:b}", "name",
-							     srv->methods[i].name, "operator",
-							     srv->methods[i].operator_only));
-		json_array_append_new(arr, json_pack("{s:s, s:b}", "name", "events.subscribe",
-						     "operator", 0));
-		out = rpc_result_line(req.id, json_pack("{s:o, s:b}", "methods", arr,
-							"you_are_operator", c->peer.operator),
-				      &n);
-		goto reply;
-	}
 	for (size_t i = 0; i < srv->n_methods; i++) {
 		const struct ctrl_method *m = &srv->methods[i];
 		struct ctrl_error e;
@@ -432,45 +449,65 @@ reply:
 	rpc_request_free(&req);
 }
 
-static void client_read(struct ctrl_server *srv, struct conn *c)
+/* A line past max_message_bytes: say so, then close (the stream cannot go on). */
+static void client_too_long(struct ctrl_server *srv, struct conn *c)
 {
+	char msg[128], *eline;
+	size_t n = 0;
+
+	snprintf(msg, sizeof(msg), "request line longer than %zu bytes", srv->cfg.max_line_bytes);
+	srv->stats.dropped_bad++;
+	vt_warn("control", "client %lu (pid %d): %s; closing", c->peer.serial, (int)c->peer.pid,
+		msg);
+	eline = rpc_error_line(NULL, RPC_INVALID_REQUEST, msg, NULL, &n);
+	client_send(srv, c, eline, n);
+	c->closing = true;
+}
+
+/*
+ * One turn of c: serve the lines it has buffered, reading (when readable,
+ * and only once no complete line is left: the input budget of rpc.h) up to
+ * MAX_READS_PER_TURN times, within the turn's request and blank-line
+ * budgets. Lines left over wait in c->in for the next turn, which
+ * ctrl_has_work() announces; so pipelined requests never need another write
+ * to be answered, and a client that floods gets one turn like the others.
+ */
+static void client_turn(struct ctrl_server *srv, struct conn *c, bool readable)
+{
+	int requests = 0, blank = 0, reads = 0;
 	char *line;
 	size_t len;
-	int lines = 0;
-	long r;
 
-	for (;;) {
-		r = rpc_lb_read(&c->in, c->fd);
-		while (!c->dead && !c->closing && lines < MAX_LINES_PER_WAKEUP &&
-		       rpc_lb_next(&c->in, &line, &len)) {
-			lines++;
-			if (len)
-				serve_request(srv, c, line, len);
-		}
-		if (r == -E2BIG) {
-			char msg[128];
-			size_t n = 0;
-			snprintf(msg, sizeof(msg), "request line longer than %zu bytes",
-				 srv->cfg.max_line_bytes);
-			srv->stats.dropped_bad++;
-			vt_warn("control", "client %lu (pid %d): %s; closing", c->peer.serial,
-				(int)c->peer.pid, msg);
-			char *eline = rpc_error_line(NULL, RPC_INVALID_REQUEST, msg, NULL, &n);
-			client_send(srv, c, eline, n);
-			c->closing = true;
+	while (!c->dead && !c->closing && requests < MAX_REQUESTS_PER_TURN &&
+	       blank < MAX_BLANK_PER_TURN) {
+		int got = rpc_lb_next(&c->in, &line, &len);
+		long r;
+		if (got < 0) {
+			client_too_long(srv, c);
 			return;
 		}
+		if (got > 0) {
+			if (len) {
+				requests++;
+				serve_request(srv, c, line, len);
+			} else {
+				blank++;
+			}
+			continue;
+		}
+		if (!readable || reads == MAX_READS_PER_TURN)
+			return;
+		reads++;
+		r = rpc_lb_read(&c->in, c->fd);
+		if (r == -E2BIG || r > 0)
+			continue; /* the next rpc_lb_next() reports an overlong line */
 		if (r == 0) {
 			c->closing = true; /* peer shut down its side: answer what was asked */
 			return;
 		}
-		if (r < 0) {
-			if (r != -EAGAIN)
-				c->dead = true;
-			return;
-		}
-		if (lines >= MAX_LINES_PER_WAKEUP || c->dead)
-			return; /* fairness: the rest waits for the next poll */
+		if (r != -EAGAIN)
+			c->dead = true;
+		return;
 	}
 }
 
@@ -491,6 +528,20 @@ static void reap(struct ctrl_server *srv)
 	}
 }
 
+/* Complete lines wait in c's buffer: its next turn needs no poll event. */
+static bool client_has_work(struct conn *c)
+{
+	return !c->dead && !c->closing && rpc_lb_ready(&c->in);
+}
+
+bool ctrl_has_work(struct ctrl_server *srv)
+{
+	for (size_t i = 0; i < srv->cfg.max_clients; i++)
+		if (srv->client[i] && client_has_work(srv->client[i]))
+			return true;
+	return false;
+}
+
 size_t ctrl_fill(struct ctrl_server *srv, struct pollfd *fds, size_t cap)
 {
 	size_t n = 0;
@@ -507,8 +558,9 @@ size_t ctrl_fill(struct ctrl_server *srv, struct pollfd *fds, size_t cap)
 		struct conn *c = srv->client[i];
 		if (!c)
 			continue;
+		/* no POLLIN while lines wait: nothing more is read until they are served */
 		fds[n].fd = c->fd;
-		fds[n].events = (short)((c->closing ? 0 : POLLIN) |
+		fds[n].events = (short)((c->closing || client_has_work(c) ? 0 : POLLIN) |
 					(rpc_ob_pending(&c->out) ? POLLOUT : 0));
 		fds[n].revents = 0;
 		srv->fill_map[srv->n_filled++] = c;
@@ -520,25 +572,23 @@ size_t ctrl_fill(struct ctrl_server *srv, struct pollfd *fds, size_t cap)
 void ctrl_handle(struct ctrl_server *srv, const struct pollfd *fds, size_t n)
 {
 	if (n && (fds[0].revents & POLLIN))
-		for (int k = 0; k < 32; k++) {
-			unsigned long before = srv->stats.accepted + srv->stats.refused_full;
-			accept_one(srv);
-			if (srv->stats.accepted + srv->stats.refused_full == before)
-				break;
-		}
+		for (int k = 0; k < 32 && accept_one(srv); k++)
+			;
 	for (size_t i = 1; i < n && i - 1 < srv->n_filled; i++) {
 		struct conn *c = srv->fill_map[i - 1];
 		short re = fds[i].revents;
-		if (!re || c->dead)
+		bool readable = re & (POLLIN | POLLHUP | POLLERR);
+		if (c->dead)
 			continue;
 		if (re & POLLOUT) {
 			int rc = rpc_ob_flush(&c->out, c->fd);
 			if (rc)
 				c->dead = true;
 		}
-		if (re & (POLLIN | POLLHUP | POLLERR))
-			client_read(srv, c);
-		if ((re & (POLLHUP | POLLERR)) && !(re & POLLIN))
+		if (readable || client_has_work(c))
+			client_turn(srv, c, readable);
+		/* hung up with nothing left to read or serve */
+		if ((re & (POLLHUP | POLLERR)) && !(re & POLLIN) && !client_has_work(c))
 			c->dead = true;
 	}
 	srv->n_filled = 0;

@@ -7,16 +7,28 @@
  * the operator group are operators (may start, pause, abort, move hardware);
  * everyone else who can connect is an observer (read-only methods only).
  *
- * Everything is non-blocking and bounded: the line length, the client count
- * (one past the limit gets a -32003 error and is closed), and the unsent
- * output per client. A client whose output passes its limit (it stopped
- * reading) is dropped, never waited for, so slow clients cannot stall the
- * main loop or the sequencer. Methods come from a caller's table; the server
- * itself implements "events.subscribe" and "rpc.methods".
+ * Everything is non-blocking and bounded:
+ *   - connections: at most max_clients; one more gets a -32003 error line
+ *     and is closed.
+ *   - input: one line of at most max_line_bytes; a longer one gets -32600
+ *     and the connection is closed. A client's socket is read only once its
+ *     buffered lines are served (proto/rpc.h's budget: at most one line plus
+ *     one 64 KiB read held per client), so a client that sends faster than
+ *     it is served waits in its own socket.
+ *   - output: a client whose unsent output passes max_output_bytes (it
+ *     stopped reading) is dropped, never waited for, so slow clients cannot
+ *     stall the main loop or the sequencer.
+ *   - time: each client gets one turn per ctrl_handle() of at most 64
+ *     requests (and 65536 blank lines, 4 reads); pipelined requests left
+ *     over are served in the next turns without the client writing again.
+ * Methods come from a caller's table; the server itself implements
+ * "events.subscribe" and "rpc.methods".
  *
  * Driven from the daemon's main loop: ctrl_fill() adds the server's fds to a
- * pollfd array, ctrl_handle() serves what poll() reported. Single-threaded:
- * call every function from that one thread (ctrl_broadcast included).
+ * pollfd array, poll() waits (with timeout 0 while ctrl_has_work()), and
+ * ctrl_handle() serves what poll() reported and the requests left buffered.
+ * Single-threaded: call every function from that one thread (ctrl_broadcast
+ * included).
  */
 #ifndef VT_CONTROL_H
 #define VT_CONTROL_H
@@ -64,9 +76,9 @@ struct ctrl_config {
 	const char *path;           /* socket path; an existing stale socket is replaced */
 	const char *group;          /* group owning the socket, NULL/"" = unchanged */
 	const char *operator_group; /* NULL/"" = only root and the daemon's user */
-	size_t max_clients;
-	size_t max_line_bytes;
-	size_t max_output_bytes;    /* per client */
+	size_t max_clients;         /* connections, 0 = 64 */
+	size_t max_line_bytes;      /* longest request line, 0 = RPC_MAX_LINE_DEFAULT */
+	size_t max_output_bytes;    /* unsent bytes per client, 0 = 4 MiB */
 };
 
 /* Event topics for events.subscribe (bit mask). */
@@ -93,7 +105,15 @@ void ctrl_close(struct ctrl_server *srv);
 size_t ctrl_max_fds(const struct ctrl_server *srv);
 /* Add the listening socket and every client to fds; returns how many were added. */
 size_t ctrl_fill(struct ctrl_server *srv, struct pollfd *fds, size_t cap);
-/* Serve the events poll() reported on the fds ctrl_fill() added (fds[0..n)). */
+/*
+ * True while requests that were read wait in some client's buffer: poll with
+ * timeout 0, the next ctrl_handle() serves them (no fd becomes ready for them).
+ */
+bool ctrl_has_work(struct ctrl_server *srv);
+/*
+ * Serve the events poll() reported on the fds ctrl_fill() added (fds[0..n)),
+ * and give every client with buffered requests its turn.
+ */
 void ctrl_handle(struct ctrl_server *srv, const struct pollfd *fds, size_t n);
 
 /* Send a notification to every client subscribed to topic (params stolen). */

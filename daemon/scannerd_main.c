@@ -752,6 +752,8 @@ int main(int argc, char **argv)
 		fds[n + 1].revents = 0;
 		if (timeout > 1000)
 			timeout = 1000;
+		if (ctrl_has_work(d.ctrl))
+			timeout = 0; /* pipelined requests wait in a client's buffer */
 		size_t np = pool_fill(d.pool, fds + n + 2, pool_max_fds(d.pool));
 		if (poll(fds, n + 2 + np, timeout) < 0 && errno != EINTR) {
 			vt_error("scannerd", "poll: %s", strerror(errno));

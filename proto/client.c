@@ -159,9 +159,14 @@ static int pump(struct client *c, json_int_t want, long long deadline, struct rp
 	for (;;) {
 		char *line;
 		size_t len;
-		while (rpc_lb_next(&c->in, &line, &len)) {
+		int got;
+		while ((got = rpc_lb_next(&c->in, &line, &len)) != 0) {
 			struct rpc_response r;
 			int rc;
+			if (got < 0)
+				return vt_errf(err, -EPROTO,
+					       "scannerd sent a line longer than %zu bytes",
+					       c->in.max);
 			if (!len)
 				continue;
 			rc = rpc_parse_response(line, len, &r, err);

@@ -205,6 +205,12 @@ char *rpc_request_line(json_int_t id, const char *method, json_t *params, size_t
 			 len);
 }
 
+/* First allocation; a buffer that empties past LB_KEEP_BYTES is given back. */
+#define LB_INITIAL_BYTES ((size_t)16384)
+#define LB_KEEP_BYTES ((size_t)65536)
+/* Least room behind the held bytes for a read (fewer: move them, then grow). */
+#define LB_MIN_ROOM ((size_t)4096)
+
 void rpc_lb_init(struct rpc_linebuf *lb, size_t max_line)
 {
 	memset(lb, 0, sizeof(*lb));
@@ -217,23 +223,70 @@ void rpc_lb_free(struct rpc_linebuf *lb)
 	memset(lb, 0, sizeof(*lb));
 }
 
-/* Drop returned lines and make room for `want` more bytes (bounded by max + 1). */
+/*
+ * Look for the '\n' ending the line at start, from the first byte not yet
+ * examined (so no byte is examined twice), and check the line against max.
+ */
+static void lb_scan(struct rpc_linebuf *lb)
+{
+	const char *nl = NULL;
+
+	if (lb->have_line || lb->err)
+		return;
+	if (lb->scan < lb->len)
+		nl = memchr(lb->buf + lb->scan, '\n', lb->len - lb->scan);
+	if (!nl) {
+		lb->scan = lb->len;
+		if (lb->len - lb->start > lb->max)
+			lb->err = -E2BIG;
+		return;
+	}
+	lb->eol = (size_t)(nl - lb->buf);
+	lb->scan = lb->eol + 1;
+	if (lb->eol - lb->start > lb->max)
+		lb->err = -E2BIG;
+	else
+		lb->have_line = true;
+}
+
+/*
+ * Room for want more bytes behind the held ones: returned lines are dropped
+ * first (moving the rest to the front only when the room behind is short),
+ * then the buffer grows. Growth for reads stops at max + RPC_LB_READ_BYTES.
+ */
 static int lb_reserve(struct rpc_linebuf *lb, size_t want)
 {
-	size_t need, cap;
+	size_t need, cap, limit;
 	char *nb;
 
+	if (lb->start == lb->len) {
+		lb->start = lb->len = lb->scan = 0;
+		if (lb->cap > LB_KEEP_BYTES && want <= LB_INITIAL_BYTES) {
+			free(lb->buf);
+			lb->buf = NULL;
+			lb->cap = 0;
+		}
+	}
+	if (lb->cap - lb->len >= want)
+		return 0;
 	if (lb->start) {
 		memmove(lb->buf, lb->buf + lb->start, lb->len - lb->start);
 		lb->len -= lb->start;
+		lb->scan -= lb->start;
+		lb->eol -= lb->have_line ? lb->start : 0;
 		lb->start = 0;
+		if (lb->cap - lb->len >= want)
+			return 0;
 	}
-	need = lb->len + want + 1;
-	if (need <= lb->cap)
-		return 0;
-	cap = lb->cap ? lb->cap : 4096;
+	if (want > SIZE_MAX / 4 - lb->len)
+		return -ENOMEM;
+	need = lb->len + want;
+	limit = lb->max + RPC_LB_READ_BYTES;
+	cap = lb->cap ? lb->cap : LB_INITIAL_BYTES;
 	while (cap < need)
 		cap *= 2;
+	if (cap > limit && need <= limit)
+		cap = limit;
 	nb = realloc(lb->buf, cap);
 	if (!nb)
 		return -ENOMEM;
@@ -242,41 +295,36 @@ static int lb_reserve(struct rpc_linebuf *lb, size_t want)
 	return 0;
 }
 
-/* -E2BIG if the unfinished line at the end is past the limit. */
-static int lb_check(const struct rpc_linebuf *lb)
-{
-	const char *nl;
-	size_t from = lb->start;
-
-	while ((nl = memchr(lb->buf + from, '\n', lb->len - from)) != NULL) {
-		if ((size_t)(nl - (lb->buf + from)) > lb->max)
-			return -E2BIG;
-		from = (size_t)(nl - lb->buf) + 1;
-	}
-	return lb->len - from > lb->max ? -E2BIG : 0;
-}
-
 int rpc_lb_feed(struct rpc_linebuf *lb, const void *data, size_t len)
 {
 	int rc = lb_reserve(lb, len);
 
 	if (rc)
 		return rc;
-	memcpy(lb->buf + lb->len, data, len);
+	if (len)
+		memcpy(lb->buf + lb->len, data, len);
 	lb->len += len;
-	return lb_check(lb);
+	lb_scan(lb);
+	return lb->err;
 }
 
 long rpc_lb_read(struct rpc_linebuf *lb, int fd)
 {
-	size_t room = 65536;
+	size_t room;
 	ssize_t n;
 	int rc;
 
-	/* never hold more than one line's limit (+ a read) of unfinished bytes */
-	rc = lb_reserve(lb, room);
+	lb_scan(lb);
+	if (lb->err)
+		return lb->err;
+	if (lb->have_line)
+		return -EBUSY; /* the budget: lines waiting are taken before more is read */
+	rc = lb_reserve(lb, LB_MIN_ROOM);
 	if (rc)
 		return rc;
+	room = lb->cap - lb->len;
+	if (room > RPC_LB_READ_BYTES)
+		room = RPC_LB_READ_BYTES;
 	do
 		n = read(fd, lb->buf + lb->len, room);
 	while (n < 0 && errno == EINTR);
@@ -285,26 +333,33 @@ long rpc_lb_read(struct rpc_linebuf *lb, int fd)
 	if (n == 0)
 		return 0;
 	lb->len += (size_t)n;
-	rc = lb_check(lb);
-	return rc ? rc : (long)n;
+	lb_scan(lb);
+	return lb->err ? lb->err : (long)n;
+}
+
+bool rpc_lb_ready(struct rpc_linebuf *lb)
+{
+	lb_scan(lb);
+	return lb->have_line || lb->err;
 }
 
 int rpc_lb_next(struct rpc_linebuf *lb, char **line, size_t *len)
 {
-	char *s, *nl;
+	char *s;
 
-	if (lb->start >= lb->len)
+	lb_scan(lb);
+	if (lb->err)
+		return lb->err;
+	if (!lb->have_line)
 		return 0;
 	s = lb->buf + lb->start;
-	nl = memchr(s, '\n', lb->len - lb->start);
-	if (!nl)
-		return 0;
-	*nl = 0;
+	lb->buf[lb->eol] = 0;
 	*line = s;
-	*len = (size_t)(nl - s);
+	*len = lb->eol - lb->start;
 	if (*len && s[*len - 1] == '\r')
 		s[--*len] = 0;
-	lb->start = (size_t)(nl - lb->buf) + 1;
+	lb->start = lb->eol + 1;
+	lb->have_line = false;
 	return 1;
 }
 

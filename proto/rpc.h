@@ -87,23 +87,44 @@ char *rpc_error_line(const json_t *id, int code, const char *message, json_t *da
 char *rpc_notify_line(const char *method, json_t *params, size_t *len);
 char *rpc_request_line(json_int_t id, const char *method, json_t *params, size_t *len);
 
-/* Bounded input: lines from a non-blocking fd. */
+/*
+ * Bounded input: lines from a non-blocking fd, with a budget. rpc_lb_read()
+ * reads only when no complete line is waiting, and at most RPC_LB_READ_BYTES
+ * at a time, so a buffer never holds more than one unfinished line of up to
+ * max bytes plus one read: a peer that sends faster than its lines are taken
+ * waits in its socket, not in our memory. Every byte is examined for '\n'
+ * once (the scan resumes where it stopped), and bytes are moved to the front
+ * only when the room behind them runs out.
+ */
+#define RPC_LB_READ_BYTES ((size_t)65536)
 struct rpc_linebuf {
 	char *buf;              /* owned */
 	size_t len, cap;        /* bytes held, allocated */
 	size_t max;             /* longest line accepted, bytes (without '\n') */
 	size_t start;           /* first byte not yet returned as a line */
+	size_t scan;            /* first byte not yet examined for '\n' (>= start) */
+	size_t eol;             /* the '\n' ending the line at start, when have_line */
+	bool have_line;         /* a complete line starts at start */
+	int err;                /* -E2BIG once a line passed max (sticky), else 0 */
 };
 void rpc_lb_init(struct rpc_linebuf *lb, size_t max_line);
 void rpc_lb_free(struct rpc_linebuf *lb);
 /*
- * Read what the fd has: > 0 bytes read, 0 at end of file, -EAGAIN when
- * nothing is there, -E2BIG if a line grew past the limit, else -errno.
+ * Read what the fd has (one read of at most RPC_LB_READ_BYTES): > 0 bytes
+ * read, 0 at end of file, -EAGAIN when nothing is there, -E2BIG if a line
+ * grew past the limit, -EBUSY (nothing read) while a complete line is still
+ * waiting for rpc_lb_next(), else -errno.
  */
 long rpc_lb_read(struct rpc_linebuf *lb, int fd);
-/* Next complete line (NUL-terminated, '\n' stripped, borrowed until the next call): 1, or 0. */
+/*
+ * Next complete line (NUL-terminated, '\n' and a trailing '\r' stripped,
+ * borrowed until the next call on lb): 1, 0 if no complete line is held, or
+ * -E2BIG if the next line is longer than max (the stream cannot go on).
+ */
 int rpc_lb_next(struct rpc_linebuf *lb, char **line, size_t *len);
-/* Feed bytes directly (for tests and in-memory use); -E2BIG as rpc_lb_read. */
+/* True when rpc_lb_next() would return a line or an error without more input. */
+bool rpc_lb_ready(struct rpc_linebuf *lb);
+/* Feed bytes directly (for tests and in-memory use; no budget); -E2BIG as rpc_lb_read. */
 int rpc_lb_feed(struct rpc_linebuf *lb, const void *data, size_t len);
 
 /* Bounded output. */

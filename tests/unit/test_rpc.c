@@ -28,6 +28,13 @@
 
 /* ---- codec ---- */
 
+static double mono_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_MONOTONIC, &ts);
+	return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
+}
+
 static void test_parse_requests(void)
 {
 	struct rpc_request r;
@@ -136,6 +143,146 @@ static void test_linebuf(void)
 	rpc_ob_free(&ob);
 }
 
+/* A stream of numbered lines "k\n" written as fast as a non-blocking socket takes them. */
+struct line_writer {
+	char buf[4096];
+	size_t off, len;        /* unsent bytes are buf[off, len) */
+	long next;              /* number of the next line to generate */
+};
+
+static void fill_lines(int fd, struct line_writer *w)
+{
+	for (int k = 0; k < 1000; k++) {
+		if (w->off == w->len) {
+			w->off = w->len = 0;
+			while (w->len + 24 < sizeof(w->buf))
+				w->len += (size_t)snprintf(w->buf + w->len, sizeof(w->buf) - w->len,
+							   "%ld\n", w->next++);
+		}
+		ssize_t n = send(fd, w->buf + w->off, w->len - w->off, MSG_NOSIGNAL | MSG_DONTWAIT);
+		if (n <= 0)
+			return;
+		w->off += (size_t)n;
+	}
+}
+
+/*
+ * Issue 17 B: a peer that streams tiny lines faster than they are taken (64
+ * per wakeup, as the server does) must not grow the buffer: nothing more is
+ * read while complete lines wait, so at most one read is held. Every line
+ * still arrives, in order.
+ */
+static void test_linebuf_budget(void)
+{
+	struct rpc_linebuf lb;
+	int sv[2];
+	struct line_writer w = {.off = 0};
+	long want = 0;
+	size_t most = 0;
+	bool in_order = true;
+
+	CHECK(socketpair(AF_UNIX, SOCK_STREAM | SOCK_NONBLOCK | SOCK_CLOEXEC, 0, sv) == 0);
+	rpc_lb_init(&lb, 1u << 20);
+	for (int wake = 0; wake < 400; wake++) {
+		char *line;
+		size_t len;
+		fill_lines(sv[1], &w);
+		long r = rpc_lb_read(&lb, sv[0]);
+		CHECK(r > 0 || r == -EBUSY || r == -EAGAIN);
+		for (int k = 0; k < 64 && rpc_lb_next(&lb, &line, &len) == 1; k++)
+			if (strtol(line, NULL, 10) != want++)
+				in_order = false;
+		if (lb.cap > most)
+			most = lb.cap;
+	}
+	CHECK(in_order);
+	CHECK(want > 100 * 64); /* the reader kept up: most wakeups took 64 lines */
+	/* one read of RPC_LB_READ_BYTES, never one per wakeup */
+	CHECK(most <= RPC_LB_READ_BYTES);
+	if (most > RPC_LB_READ_BYTES)
+		printf("  buffer grew to %zu bytes\n", most);
+	rpc_lb_free(&lb);
+	close(sv[0]);
+	close(sv[1]);
+}
+
+/*
+ * Issue 17 B: bytes are examined for '\n' once. An 8 MiB line arriving in
+ * 256-byte pieces costs 8 MiB of scanning (the old rescan from the line's
+ * start on every piece was 128 GiB, seconds); then 1,000,000 blank lines.
+ */
+static void test_linebuf_no_rescan(void)
+{
+	struct rpc_linebuf lb;
+	char piece[256], *line;
+	size_t len, total = 8u << 20;
+	double t0;
+	long blank = 0;
+	int rc = 0;
+
+	memset(piece, 'x', sizeof(piece));
+	rpc_lb_init(&lb, 16u << 20);
+	t0 = mono_s();
+	for (size_t n = 0; n < total && !rc; n += sizeof(piece))
+		rc = rpc_lb_feed(&lb, piece, sizeof(piece));
+	CHECK_OK(rc);
+	CHECK(rpc_lb_next(&lb, &line, &len) == 0);
+	CHECK_OK(rpc_lb_feed(&lb, "\n", 1));
+	CHECK(rpc_lb_next(&lb, &line, &len) == 1 && len == total);
+	{
+		char *nl = malloc(1000000);
+		memset(nl, '\n', 1000000);
+		CHECK_OK(rpc_lb_feed(&lb, nl, 1000000));
+		free(nl);
+	}
+	while (rpc_lb_next(&lb, &line, &len) == 1 && len == 0 && blank < 2000000)
+		blank++;
+	CHECK(blank == 1000000);
+	double dt = mono_s() - t0;
+	CHECK(dt < 0.5);
+	if (dt >= 0.5 || getenv("VT_VERBOSE"))
+		printf("  %.2f s to take the lines\n", dt);
+	rpc_lb_free(&lb);
+}
+
+/* 100 requests in one write: every line comes out of one read, none needs another. */
+static void test_linebuf_pipelined(void)
+{
+	struct rpc_linebuf lb;
+	char buf[8192], *line;
+	size_t n = 0, len;
+	int sv[2], got = 0;
+	bool in_order = true;
+
+	for (int i = 0; i < 100; i++)
+		n += (size_t)snprintf(buf + n, sizeof(buf) - n,
+				      "{\"jsonrpc\":\"2.0\",\"method\":\"a\",\"id\":%d}\n", i);
+	CHECK(socketpair(AF_UNIX, SOCK_STREAM | SOCK_CLOEXEC, 0, sv) == 0);
+	CHECK(send(sv[1], buf, n, MSG_NOSIGNAL) == (ssize_t)n);
+	rpc_lb_init(&lb, 1024);
+	CHECK(rpc_lb_read(&lb, sv[0]) == (long)n);
+	while (rpc_lb_next(&lb, &line, &len) == 1 && got < 200) {
+		char want[64];
+		snprintf(want, sizeof(want), "\"id\":%d}", got++);
+		if (!strstr(line, want))
+			in_order = false;
+	}
+	CHECK(got == 100 && in_order);
+	CHECK(!rpc_lb_ready(&lb));
+	/* an overlong line after good ones: the good ones first, then -E2BIG, sticky */
+	rpc_lb_free(&lb);
+	rpc_lb_init(&lb, 10);
+	CHECK_OK(rpc_lb_feed(&lb, "ok\n0123456789abc\nnext\n", 23));
+	CHECK(rpc_lb_next(&lb, &line, &len) == 1 && !strcmp(line, "ok"));
+	CHECK(rpc_lb_ready(&lb));
+	CHECK(rpc_lb_next(&lb, &line, &len) == -E2BIG);
+	CHECK(rpc_lb_next(&lb, &line, &len) == -E2BIG);
+	CHECK(rpc_lb_read(&lb, sv[0]) == -E2BIG);
+	rpc_lb_free(&lb);
+	close(sv[0]);
+	close(sv[1]);
+}
+
 /* ---- the server, in a thread of this process ---- */
 
 struct server {
@@ -191,7 +338,10 @@ static void *serve(void *arg)
 		fds[n].fd = s->stop_fd;
 		fds[n].events = POLLIN;
 		fds[n].revents = 0;
-		if (poll(fds, n + 1, 1000) < 0 && errno != EINTR)
+		pthread_mutex_lock(&s->mu);
+		int timeout = ctrl_has_work(s->srv) ? 0 : 1000;
+		pthread_mutex_unlock(&s->mu);
+		if (poll(fds, n + 1, timeout) < 0 && errno != EINTR)
 			break;
 		if (fds[n].revents)
 			break;
@@ -388,13 +538,6 @@ static void test_many_clients(void)
 	stop_server(&s);
 }
 
-static double mono_s(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
-}
-
 static void test_slow_client_dropped(void)
 {
 	struct server s;
@@ -523,6 +666,9 @@ int main(int argc, char **argv)
 	RUN(test_parse_requests);
 	RUN(test_encode);
 	RUN(test_linebuf);
+	RUN(test_linebuf_budget);
+	RUN(test_linebuf_no_rescan);
+	RUN(test_linebuf_pipelined);
 	RUN(test_bad_input);
 	RUN(test_many_clients);
 	RUN(test_slow_client_dropped);
