@@ -41,6 +41,10 @@ static const struct cfg_field fields[] = {
 	    "group whose members may start, pause, abort and move hardware (root and the "
 	    "daemon's own user always may)"),
 	LNG(max_clients, 1, 4096, "64", "concurrent control connections"),
+	LNG(operator_slots, 0, 4095, "4",
+	    "of max_clients, connections observers never get (kept for operators; below "
+	    "max_clients)"),
+	LNG(max_observers_per_uid, 1, 4096, "16", "control connections one observer uid may hold"),
 	LNG(max_message_bytes, 1024, 16 << 20, "1048576", "longest request line, bytes"),
 	LNG(client_buffer_bytes, 65536, 64 << 20, "4194304",
 	    "unsent output per client before it is dropped, bytes"),
@@ -229,6 +233,11 @@ int cfg_parse(const char *text, const char *name, struct scannerd_config *cfg,
 		if (rc)
 			return vt_errf(err, rc, "%s:%u: %s", name, line, e2.msg);
 	}
+	if (cfg->operator_slots >= cfg->max_clients)
+		return vt_errf(err, -VT_ECONFIG,
+			       "%s: operator_slots (%ld) must be below max_clients (%ld): observers "
+			       "would have no slot",
+			       name, cfg->operator_slots, cfg->max_clients);
 	if (cfg->retry_backoff_max_ms < cfg->retry_backoff_ms)
 		return vt_errf(err, -VT_ECONFIG,
 			       "%s: retry_backoff_max_ms (%ld) is below retry_backoff_ms (%ld)",

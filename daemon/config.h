@@ -24,6 +24,8 @@ struct scannerd_config {
 	char control_group[64];     /* group owning the socket ("" = daemon's group) */
 	char operator_group[64];    /* peers in this group may change scans ("" = none) */
 	long max_clients;           /* concurrent control connections, 1..4096 */
+	long operator_slots;        /* of max_clients, never given to observers, < max_clients */
+	long max_observers_per_uid; /* observer connections per uid, 1..4096 */
 	long max_message_bytes;     /* longest request line, bytes, 1 KiB..16 MiB */
 	long client_buffer_bytes;   /* unsent output per client before it is dropped */
 	char spool_dir[PATH_MAX];   /* spool root: one folder per scan */

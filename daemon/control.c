@@ -70,6 +70,23 @@ bool ctrl_parse_group(const char *name, gid_t *gid)
 	return true;
 }
 
+/* Defaults for the zero fields of cfg; -VT_ECONFIG if its limits leave observers no slot. */
+static int config_check(struct ctrl_config *cfg, struct vt_err *err)
+{
+	if (cfg->max_clients == 0)
+		cfg->max_clients = 64;
+	if (cfg->max_line_bytes == 0)
+		cfg->max_line_bytes = RPC_MAX_LINE_DEFAULT;
+	if (cfg->max_output_bytes == 0)
+		cfg->max_output_bytes = 4u << 20;
+	if (cfg->operator_slots >= cfg->max_clients)
+		return vt_errf(err, -VT_ECONFIG,
+			       "control socket %s: operator_slots (%zu) must be below max_clients "
+			       "(%zu): observers would have no slot",
+			       cfg->path, cfg->operator_slots, cfg->max_clients);
+	return 0;
+}
+
 int ctrl_open(const struct ctrl_config *cfg, const struct ctrl_method *methods,
 	      size_t n_methods, void *user, struct ctrl_server **out, struct vt_err *err)
 {
@@ -86,12 +103,8 @@ int ctrl_open(const struct ctrl_config *cfg, const struct ctrl_method *methods,
 	if (!srv)
 		return vt_errf(err, -ENOMEM, "control socket: out of memory");
 	srv->cfg = *cfg;
-	if (srv->cfg.max_clients == 0)
-		srv->cfg.max_clients = 64;
-	if (srv->cfg.max_line_bytes == 0)
-		srv->cfg.max_line_bytes = RPC_MAX_LINE_DEFAULT;
-	if (srv->cfg.max_output_bytes == 0)
-		srv->cfg.max_output_bytes = 4u << 20;
+	if ((rc = config_check(&srv->cfg, err)))
+		goto out_free;
 	snprintf(srv->path, sizeof(srv->path), "%s", cfg->path);
 	srv->methods = methods;
 	srv->n_methods = n_methods;
@@ -267,12 +280,78 @@ static void client_send(struct ctrl_server *srv, struct conn *c, char *line, siz
 	}
 }
 
+/* Observer connections of uid now. */
+static size_t observers_of(const struct ctrl_server *srv, uid_t uid)
+{
+	size_t n = 0;
+
+	for (size_t i = 0; i < srv->cfg.max_clients; i++) {
+		const struct conn *c = srv->client[i];
+		if (c && !c->dead && !c->peer.operator && c->peer.uid == uid)
+			n++;
+	}
+	return n;
+}
+
+/*
+ * Whether a new peer gets a slot: operators get any of max_clients;
+ * observers none of the last operator_slots, and at most
+ * max_observers_per_uid per uid. On refusal, msg and *data say why (data
+ * names the setting) and the refusal is counted.
+ */
+static bool admit(struct ctrl_server *srv, const struct ctrl_peer *p, char *msg, size_t size,
+		  json_t **data)
+{
+	const struct ctrl_config *cfg = &srv->cfg;
+	unsigned long *count;
+	const char *setting;
+	size_t limit;
+
+	if (srv->n_clients >= cfg->max_clients) {
+		snprintf(msg, size, "too many clients connected (%zu, the max_clients limit)",
+			 cfg->max_clients);
+		setting = "max_clients";
+		limit = cfg->max_clients;
+		count = &srv->stats.refused_full;
+	} else if (p->operator) {
+		return true;
+	} else if (cfg->max_observers_per_uid &&
+		   observers_of(srv, p->uid) >= cfg->max_observers_per_uid) {
+		snprintf(msg, size,
+			 "too many clients from uid %d: it holds %zu observer connections, the "
+			 "max_observers_per_uid limit",
+			 (int)p->uid, cfg->max_observers_per_uid);
+		setting = "max_observers_per_uid";
+		limit = cfg->max_observers_per_uid;
+		count = &srv->stats.refused_per_uid;
+	} else if (srv->n_clients >= cfg->max_clients - cfg->operator_slots) {
+		snprintf(msg, size,
+			 "too many clients connected: the last %zu of %zu connections are kept "
+			 "for operators (operator_slots)",
+			 cfg->operator_slots, cfg->max_clients);
+		setting = "operator_slots";
+		limit = cfg->operator_slots;
+		count = &srv->stats.refused_reserved;
+	} else {
+		return true;
+	}
+	/* a recurring refusal is logged once, then counted (ctrl_get_stats) */
+	if ((*count)++ == 0)
+		vt_warn("control", "pid %d uid %d refused: %s (further refusals are counted)",
+			(int)p->pid, (int)p->uid, msg);
+	*data = json_pack("{s:s, s:I}", "setting", setting, "limit", (json_int_t)limit);
+	return false;
+}
+
 /* Take one connection from the backlog; false when there was none. */
 static bool accept_one(struct ctrl_server *srv)
 {
 	struct ucred cr;
 	socklen_t len = sizeof(cr);
+	struct ctrl_peer peer;
 	struct conn *c;
+	char msg[256];
+	json_t *data = NULL;
 	size_t slot;
 	int fd;
 
@@ -283,20 +362,23 @@ static bool accept_one(struct ctrl_server *srv)
 			vt_warn("control", "accept: %s", strerror(errno));
 		return false;
 	}
-	if (srv->n_clients >= srv->cfg.max_clients) {
+	if (getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cr, &len) < 0) {
+		vt_warn("control", "SO_PEERCRED: %s; connection refused", strerror(errno));
+		close(fd);
+		return true;
+	}
+	memset(&peer, 0, sizeof(peer));
+	peer.pid = cr.pid;
+	peer.uid = cr.uid;
+	peer.gid = cr.gid;
+	peer.operator = peer_is_operator(srv, fd, &cr);
+	if (!admit(srv, &peer, msg, sizeof(msg), &data)) {
 		size_t n;
-		char *line = rpc_error_line(NULL, RPC_TOO_MANY_CLIENTS,
-					    "too many clients connected", NULL, &n);
+		char *line = rpc_error_line(NULL, RPC_TOO_MANY_CLIENTS, msg, data, &n);
 		if (line && send(fd, line, n, MSG_NOSIGNAL | MSG_DONTWAIT) < 0) {
 			/* best effort: the peer is closed either way */
 		}
 		free(line);
-		close(fd);
-		srv->stats.refused_full++;
-		return true;
-	}
-	if (getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cr, &len) < 0) {
-		vt_warn("control", "SO_PEERCRED: %s; connection refused", strerror(errno));
 		close(fd);
 		return true;
 	}
@@ -306,10 +388,7 @@ static bool accept_one(struct ctrl_server *srv)
 		return true;
 	}
 	c->fd = fd;
-	c->peer.pid = cr.pid;
-	c->peer.uid = cr.uid;
-	c->peer.gid = cr.gid;
-	c->peer.operator = peer_is_operator(srv, fd, &cr);
+	c->peer = peer;
 	c->peer.serial = ++srv->serial;
 	rpc_lb_init(&c->in, srv->cfg.max_line_bytes);
 	rpc_ob_init(&c->out, srv->cfg.max_output_bytes);
@@ -358,14 +437,37 @@ static unsigned parse_topics(json_t *params, char *msg, size_t size)
 	return mask;
 }
 
+/* -32602 naming the first member of params not in allowed (NULL-terminated). */
+static bool unknown_param(json_t *params, const char *const *allowed, char *msg, size_t size)
+{
+	const char *key;
+	json_t *v;
+
+	json_object_foreach(params, key, v)
+	{
+		const char *const *a;
+		for (a = allowed; *a && strcmp(*a, key); a++)
+			;
+		if (!*a) {
+			snprintf(msg, size, "unknown parameter \"%.100s\"", key);
+			return true;
+		}
+	}
+	return false;
+}
+
 /* The server's own methods; NULL if req is not one of them. */
 static char *serve_builtin(struct ctrl_server *srv, struct conn *c,
 			   const struct rpc_request *req, size_t *n)
 {
+	static const char *const subscribe_params[] = {"events", NULL};
+	static const char *const no_params[] = {NULL};
 	char msg[512];
 
 	if (!strcmp(req->method, "events.subscribe")) {
-		unsigned mask = parse_topics(req->params, msg, sizeof(msg));
+		unsigned mask = 0;
+		if (!unknown_param(req->params, subscribe_params, msg, sizeof(msg)))
+			mask = parse_topics(req->params, msg, sizeof(msg));
 		if (!mask) {
 			srv->stats.errors++;
 			return rpc_error_line(req->id, RPC_INVALID_PARAMS, msg, NULL, n);
@@ -374,7 +476,12 @@ static char *serve_builtin(struct ctrl_server *srv, struct conn *c,
 		return rpc_result_line(req->id, json_pack("{s:b}", "subscribed", 1), n);
 	}
 	if (!strcmp(req->method, "rpc.methods")) {
-		json_t *arr = json_array();
+		json_t *arr;
+		if (unknown_param(req->params, no_params, msg, sizeof(msg))) {
+			srv->stats.errors++;
+			return rpc_error_line(req->id, RPC_INVALID_PARAMS, msg, NULL, n);
+		}
+		arr = json_array();
 		for (size_t i = 0; i < srv->n_methods; i++)
 			json_array_append_new(arr, json_pack("{s:s, s:b}", "name",
 							     srv->methods[i].name, "operator",

@@ -8,8 +8,11 @@
  * everyone else who can connect is an observer (read-only methods only).
  *
  * Everything is non-blocking and bounded:
- *   - connections: at most max_clients; one more gets a -32003 error line
- *     and is closed.
+ *   - connections: at most max_clients; observers never get the last
+ *     operator_slots of them (so an observer cannot lock the operators out)
+ *     and at most max_observers_per_uid each uid. A peer refused gets one
+ *     -32003 error line saying which limit (data.setting names it) and is
+ *     closed; refusals are counted in ctrl_stats, the first logged.
  *   - input: one line of at most max_line_bytes; a longer one gets -32600
  *     and the connection is closed. A client's socket is read only once its
  *     buffered lines are served (proto/rpc.h's budget: at most one line plus
@@ -77,6 +80,8 @@ struct ctrl_config {
 	const char *group;          /* group owning the socket, NULL/"" = unchanged */
 	const char *operator_group; /* NULL/"" = only root and the daemon's user */
 	size_t max_clients;         /* connections, 0 = 64 */
+	size_t operator_slots;      /* of max_clients, never given to observers; < max_clients */
+	size_t max_observers_per_uid; /* observer connections per uid, 0 = no cap */
 	size_t max_line_bytes;      /* longest request line, 0 = RPC_MAX_LINE_DEFAULT */
 	size_t max_output_bytes;    /* unsent bytes per client, 0 = 4 MiB */
 };
@@ -94,7 +99,8 @@ enum ctrl_topic {
 /*
  * Bind and listen. The method table is borrowed for the server's lifetime;
  * user is passed to every handler. Errors name the socket path and why
- * (another scannerd already listening, unknown group, permissions).
+ * (another scannerd already listening, unknown group, permissions,
+ * operator_slots not below max_clients).
  */
 int ctrl_open(const struct ctrl_config *cfg, const struct ctrl_method *methods,
 	      size_t n_methods, void *user, struct ctrl_server **out, struct vt_err *err);
@@ -122,7 +128,11 @@ void ctrl_broadcast(struct ctrl_server *srv, unsigned topic, const char *method,
 
 struct ctrl_stats {
 	size_t clients;         /* connected now */
-	unsigned long accepted, refused_full, dropped_slow, dropped_bad, requests, errors;
+	unsigned long accepted;
+	unsigned long refused_full;     /* all max_clients slots taken */
+	unsigned long refused_reserved; /* an observer, only operator_slots left */
+	unsigned long refused_per_uid;  /* an observer uid at max_observers_per_uid */
+	unsigned long dropped_slow, dropped_bad, requests, errors;
 };
 void ctrl_get_stats(const struct ctrl_server *srv, struct ctrl_stats *st);
 

@@ -710,6 +710,8 @@ int main(int argc, char **argv)
 	cc.group = d.cfg.control_group;
 	cc.operator_group = d.cfg.operator_group;
 	cc.max_clients = (size_t)d.cfg.max_clients;
+	cc.operator_slots = (size_t)d.cfg.operator_slots;
+	cc.max_observers_per_uid = (size_t)d.cfg.max_observers_per_uid;
 	cc.max_line_bytes = (size_t)d.cfg.max_message_bytes;
 	cc.max_output_bytes = (size_t)d.cfg.client_buffer_bytes;
 	if ((rc = ctrl_open(&cc, methods, sizeof(methods) / sizeof(methods[0]), &d, &d.ctrl,

@@ -231,8 +231,13 @@ int client_call(struct client *c, const char *method, json_t *params, int timeou
 		return vt_errf(err, -ENOMEM, "out of memory");
 	rc = send_all(c, line, n, err);
 	free(line);
-	if (rc)
-		return rc;
+	if (rc) {
+		/* a refusal (-32003) may have closed the socket first: report its reason */
+		int why = pump(c, id, now_ms() + 1000, &r, err);
+		if (why == 1)
+			rpc_response_free(&r);
+		return why < 0 ? why : rc;
+	}
 	rc = pump(c, id, now_ms() + timeout_ms, &r, err);
 	if (rc == 0)
 		return vt_errf(err, -VT_ETIMEOUT, "scannerd did not answer %s within %d ms",

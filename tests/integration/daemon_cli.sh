@@ -3,7 +3,9 @@
 # clients, no simulator needed: a bad config line is named with file:line;
 # clear messages when the daemon is not running or the caller may not
 # connect; an observer (uid 65534 in the socket's group) reads but cannot
-# start or abort; bad requests get JSON-RPC errors and the daemon goes on.
+# start or abort; bad requests get JSON-RPC errors and the daemon goes on;
+# 100 pipelined requests are all answered; an observer holding every slot it
+# may does not lock operators out (issue 17 A, C).
 T_NAME=daemon_cli
 BUILD=${BUILD:-build}
 BIN=$PWD/$BUILD/bin
@@ -12,8 +14,9 @@ ok() { echo "ok $T_NAME/$1"; }
 fail() { echo "FAIL $T_NAME/$1${2:+: $2}"; failures=$((failures + 1)); }
 W=$(mktemp -d "${TMPDIR:-/tmp}/vt-$T_NAME-XXXXXX")
 chmod 0755 "$W"
-DAEMON_PID=
+DAEMON_PID= HOLDER_PID=
 cleanup() {
+    [ -n "$HOLDER_PID" ] && kill "$HOLDER_PID" 2>/dev/null
     [ -n "$DAEMON_PID" ] && kill "$DAEMON_PID" 2>/dev/null && wait "$DAEMON_PID" 2>/dev/null
     [ "$failures" -eq 0 ] && rm -rf "$W" || echo "    (work folder kept: $W)"
 }
@@ -69,6 +72,40 @@ if [ "$(id -u)" = 0 ] && command -v setpriv >/dev/null; then
         ok observer_cannot_home || fail observer_cannot_home "$out"
     out=$(as 64400,64401 "$BIN/scanctl" --socket "$W/ctl.sock" abort 2>&1); rc=$?
     [ $rc -eq 1 ] && echo "$out" | grep -q "no scan to abort" && ok operator_group_may_abort || fail operator_group_may_abort "$out"
+
+    # issue 17 C: an observer opening 70 connections gets the 4 that are not
+    # kept for operators (max_clients 8, operator_slots 4); operators still get in
+    as 64400 /usr/bin/python3 - "$W/ctl.sock" 70 >"$W/holder.out" 2>&1 <<'PY' &
+import json, socket, sys, time
+held, refused, why = [], 0, ""
+for i in range(int(sys.argv[2])):
+    s = socket.socket(socket.AF_UNIX); s.settimeout(10); s.connect(sys.argv[1])
+    try:
+        s.sendall(b'{"jsonrpc":"2.0","method":"rpc.methods","id":1}\n')
+    except OSError:
+        pass
+    r = json.loads(s.makefile("rb").readline())
+    if "result" in r:
+        held.append(s)
+    else:
+        refused += 1; why = why or r["error"]["message"]; s.close()
+print(len(held), refused, why, flush=True)
+time.sleep(60)
+PY
+    HOLDER_PID=$!
+    i=0; while [ ! -s "$W/holder.out" ] && [ $i -lt 200 ]; do sleep 0.05; i=$((i + 1)); done
+    out=$(cat "$W/holder.out")
+    echo "$out" | grep -q "^4 66 too many clients connected: the last 4 of 8 connections are kept for operators" &&
+        ok observer_capped || fail observer_capped "$out"
+    out=$(ctl status 2>&1)
+    echo "$out" | grep -q "state:     idle" && ok operator_status_beside_observers || fail operator_status_beside_observers "$out"
+    out=$(as 64400,64401 "$BIN/scanctl" --socket "$W/ctl.sock" pause 2>&1); rc=$?
+    [ $rc -eq 1 ] && echo "$out" | grep -q "no scan is running" && ok operator_pause_beside_observers ||
+        fail operator_pause_beside_observers "$out"
+    out=$(as 64400 "$BIN/scanctl" --socket "$W/ctl.sock" status 2>&1); rc=$?
+    [ $rc -ne 0 ] && echo "$out" | grep -q "kept for operators (operator_slots)" && ok observer_told_why ||
+        fail observer_told_why "rc $rc: $out"
+    kill "$HOLDER_PID"; wait "$HOLDER_PID" 2>/dev/null
 else
     echo "skip $T_NAME/observer: needs root and setpriv"
 fi
@@ -87,6 +124,21 @@ for line in ['{"jsonrpc":"2.0","method":"scan.status"', '{"jsonrpc":"2.0","metho
 PY
 )
 [ "$(echo $out)" = "-32700 -32601 -32602 -32602 -32004 -32002" ] && ok rpc_errors || fail rpc_errors "$(echo $out)"
+# issue 17 A: 100 requests in one write, 100 answers without writing again
+out=$(python3 - "$W/ctl.sock" <<'PY'
+import socket, sys
+s = socket.socket(socket.AF_UNIX); s.settimeout(10); s.connect(sys.argv[1])
+s.sendall(b"".join(b'{"jsonrpc":"2.0","method":"scan.status","id":%d}\n' % i for i in range(100)))
+f = s.makefile("rb"); n = 0
+try:
+    while n < 100 and f.readline():
+        n += 1
+except socket.timeout:
+    pass
+print(n)
+PY
+)
+[ "$out" = 100 ] && ok pipelined_100 || fail pipelined_100 "$out of 100 answered"
 out=$(ctl start no-such-plan 2>&1)
 echo "$out" | grep -q "no-such-plan.json" && ok bad_plan_named || fail bad_plan_named "$out"
 [ "$(ctl status --json | jq -r .state)" = idle ] && ok daemon_unaffected || fail daemon_unaffected

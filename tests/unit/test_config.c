@@ -18,6 +18,7 @@ static void test_shipped(void)
 		printf("  %s\n", err.msg);
 	CHECK(!strcmp(c.operator_group, "vitrine-ops"));
 	CHECK(c.max_message_bytes == 1048576);
+	CHECK(c.operator_slots == 4 && c.max_observers_per_uid == 16);
 	CHECK(c.auto_resume);
 }
 
@@ -27,6 +28,7 @@ static void test_defaults(void)
 
 	cfg_defaults(&c);
 	CHECK(c.max_clients == 64 && c.retry_max == 5 && c.time_scale == 1.0);
+	CHECK(c.operator_slots == 4 && c.max_observers_per_uid == 16);
 	CHECK(!strcmp(c.log_level, "info") && !strcmp(c.camera_driver, "aravis"));
 	CHECK(cfg_field_count() >= 20);
 	/* every field accepts its own default back through cfg_set */
@@ -68,6 +70,9 @@ static void test_parse_bad(void)
 		{"spool_dir = \"/x\n", "unterminated quote"},
 		{"retry_backoff_ms = 10\nretry_backoff_max_ms = 5\n", "retry_backoff_max_ms"},
 		{"max_clients = 99999999999999999999999\n", "not an integer"},
+		{"max_clients = 4\n", "t.conf: operator_slots (4) must be below max_clients (4)"},
+		{"operator_slots = 9\nmax_clients = 9\n", "operator_slots (9) must be below"},
+		{"max_observers_per_uid = 0\n", "max_observers_per_uid: 0 is outside [1, 4096]"},
 	};
 	for (size_t i = 0; i < sizeof(cases) / sizeof(cases[0]); i++) {
 		struct scannerd_config c;
