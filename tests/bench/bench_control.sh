@@ -86,7 +86,11 @@ for s in socks:
 print(f"flood: {n} clients x {wall:.0f} s of notifications ({sent / 1e6:.0f} MB taken by the "
       f"sockets): scannerd RSS {rss0:.1f} MB before, {rss1:.1f} MB at the end, peak {peak:.1f} MB; "
       f"CPU {100 * cpu / wall:.0f} %")
-time.sleep(1)
+# the closed connections' requests still in their sockets are served first
+for _ in range(120):
+    c1 = cpu_s(); time.sleep(0.5)
+    if cpu_s() - c1 < 0.05:
+        break
 
 def status_latency(secs):
     c = conn(); f = c.makefile("rb"); lat = []; k = 0; t0 = time.monotonic()
