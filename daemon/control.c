@@ -14,7 +14,13 @@
 #include "lib/log.h"
 #include "proto/rpc.h"
 
-#define MAX_LINES_PER_WAKEUP 64
+/*
+ * One client's turn in a ctrl_handle(): at most this many requests, blank
+ * lines and reads; what is left waits for the next turn (ctrl_has_work()).
+ */
+#define MAX_REQUESTS_PER_TURN 64
+#define MAX_BLANK_PER_TURN 65536
+#define MAX_READS_PER_TURN 4
 #define MAX_PEER_GROUPS 256
 
 struct conn {
@@ -64,6 +70,23 @@ bool ctrl_parse_group(const char *name, gid_t *gid)
 	return true;
 }
 
+/* Defaults for the zero fields of cfg; -VT_ECONFIG if its limits leave observers no slot. */
+static int config_check(struct ctrl_config *cfg, struct vt_err *err)
+{
+	if (cfg->max_clients == 0)
+		cfg->max_clients = 64;
+	if (cfg->max_line_bytes == 0)
+		cfg->max_line_bytes = RPC_MAX_LINE_DEFAULT;
+	if (cfg->max_output_bytes == 0)
+		cfg->max_output_bytes = 4u << 20;
+	if (cfg->operator_slots >= cfg->max_clients)
+		return vt_errf(err, -VT_ECONFIG,
+			       "control socket %s: operator_slots (%zu) must be below max_clients "
+			       "(%zu): observers would have no slot",
+			       cfg->path, cfg->operator_slots, cfg->max_clients);
+	return 0;
+}
+
 int ctrl_open(const struct ctrl_config *cfg, const struct ctrl_method *methods,
 	      size_t n_methods, void *user, struct ctrl_server **out, struct vt_err *err)
 {
@@ -80,12 +103,8 @@ int ctrl_open(const struct ctrl_config *cfg, const struct ctrl_method *methods,
 	if (!srv)
 		return vt_errf(err, -ENOMEM, "control socket: out of memory");
 	srv->cfg = *cfg;
-	if (srv->cfg.max_clients == 0)
-		srv->cfg.max_clients = 64;
-	if (srv->cfg.max_line_bytes == 0)
-		srv->cfg.max_line_bytes = RPC_MAX_LINE_DEFAULT;
-	if (srv->cfg.max_output_bytes == 0)
-		srv->cfg.max_output_bytes = 4u << 20;
+	if ((rc = config_check(&srv->cfg, err)))
+		goto out_free;
 	snprintf(srv->path, sizeof(srv->path), "%s", cfg->path);
 	srv->methods = methods;
 	srv->n_methods = n_methods;
@@ -261,11 +280,78 @@ static void client_send(struct ctrl_server *srv, struct conn *c, char *line, siz
 	}
 }
 
-static void accept_one(struct ctrl_server *srv)
+/* Observer connections of uid now. */
+static size_t observers_of(const struct ctrl_server *srv, uid_t uid)
+{
+	size_t n = 0;
+
+	for (size_t i = 0; i < srv->cfg.max_clients; i++) {
+		const struct conn *c = srv->client[i];
+		if (c && !c->dead && !c->peer.operator && c->peer.uid == uid)
+			n++;
+	}
+	return n;
+}
+
+/*
+ * Whether a new peer gets a slot: operators get any of max_clients;
+ * observers none of the last operator_slots, and at most
+ * max_observers_per_uid per uid. On refusal, msg and *data say why (data
+ * names the setting) and the refusal is counted.
+ */
+static bool admit(struct ctrl_server *srv, const struct ctrl_peer *p, char *msg, size_t size,
+		  json_t **data)
+{
+	const struct ctrl_config *cfg = &srv->cfg;
+	unsigned long *count;
+	const char *setting;
+	size_t limit;
+
+	if (srv->n_clients >= cfg->max_clients) {
+		snprintf(msg, size, "too many clients connected (%zu, the max_clients limit)",
+			 cfg->max_clients);
+		setting = "max_clients";
+		limit = cfg->max_clients;
+		count = &srv->stats.refused_full;
+	} else if (p->operator) {
+		return true;
+	} else if (cfg->max_observers_per_uid &&
+		   observers_of(srv, p->uid) >= cfg->max_observers_per_uid) {
+		snprintf(msg, size,
+			 "too many clients from uid %d: it holds %zu observer connections, the "
+			 "max_observers_per_uid limit",
+			 (int)p->uid, cfg->max_observers_per_uid);
+		setting = "max_observers_per_uid";
+		limit = cfg->max_observers_per_uid;
+		count = &srv->stats.refused_per_uid;
+	} else if (srv->n_clients >= cfg->max_clients - cfg->operator_slots) {
+		snprintf(msg, size,
+			 "too many clients connected: the last %zu of %zu connections are kept "
+			 "for operators (operator_slots)",
+			 cfg->operator_slots, cfg->max_clients);
+		setting = "operator_slots";
+		limit = cfg->operator_slots;
+		count = &srv->stats.refused_reserved;
+	} else {
+		return true;
+	}
+	/* a recurring refusal is logged once, then counted (ctrl_get_stats) */
+	if ((*count)++ == 0)
+		vt_warn("control", "pid %d uid %d refused: %s (further refusals are counted)",
+			(int)p->pid, (int)p->uid, msg);
+	*data = json_pack("{s:s, s:I}", "setting", setting, "limit", (json_int_t)limit);
+	return false;
+}
+
+/* Take one connection from the backlog; false when there was none. */
+static bool accept_one(struct ctrl_server *srv)
 {
 	struct ucred cr;
 	socklen_t len = sizeof(cr);
+	struct ctrl_peer peer;
 	struct conn *c;
+	char msg[256];
+	json_t *data = NULL;
 	size_t slot;
 	int fd;
 
@@ -274,35 +360,35 @@ static void accept_one(struct ctrl_server *srv)
 		if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR &&
 		    errno != ECONNABORTED)
 			vt_warn("control", "accept: %s", strerror(errno));
-		return;
+		return false;
 	}
-	if (srv->n_clients >= srv->cfg.max_clients) {
+	if (getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cr, &len) < 0) {
+		vt_warn("control", "SO_PEERCRED: %s; connection refused", strerror(errno));
+		close(fd);
+		return true;
+	}
+	memset(&peer, 0, sizeof(peer));
+	peer.pid = cr.pid;
+	peer.uid = cr.uid;
+	peer.gid = cr.gid;
+	peer.operator = peer_is_operator(srv, fd, &cr);
+	if (!admit(srv, &peer, msg, sizeof(msg), &data)) {
 		size_t n;
-		char *line = rpc_error_line(NULL, RPC_TOO_MANY_CLIENTS,
-					    "too many clients connected", NULL, &n);
+		char *line = rpc_error_line(NULL, RPC_TOO_MANY_CLIENTS, msg, data, &n);
 		if (line && send(fd, line, n, MSG_NOSIGNAL | MSG_DONTWAIT) < 0) {
 			/* best effort: the peer is closed either way */
 		}
 		free(line);
 		close(fd);
-		srv->stats.refused_full++;
-		return;
-	}
-	if (getsockopt(fd, SOL_SOCKET, SO_PEERCRED, &cr, &len) < 0) {
-		vt_warn("control", "SO_PEERCRED: %s; connection refused", strerror(errno));
-		close(fd);
-		return;
+		return true;
 	}
 	c = calloc(1, sizeof(*c));
 	if (!c) {
 		close(fd);
-		return;
+		return true;
 	}
 	c->fd = fd;
-	c->peer.pid = cr.pid;
-	c->peer.uid = cr.uid;
-	c->peer.gid = cr.gid;
-	c->peer.operator = peer_is_operator(srv, fd, &cr);
+	c->peer = peer;
 	c->peer.serial = ++srv->serial;
 	rpc_lb_init(&c->in, srv->cfg.max_line_bytes);
 	rpc_ob_init(&c->out, srv->cfg.max_output_bytes);
@@ -313,6 +399,7 @@ static void accept_one(struct ctrl_server *srv)
 	srv->stats.accepted++;
 	vt_debug("control", "client %lu connected: pid %d uid %d gid %d (%s)", c->peer.serial,
 		 (int)cr.pid, (int)cr.uid, (int)cr.gid, c->peer.operator ? "operator" : "observer");
+	return true;
 }
 
 static unsigned parse_topics(json_t *params, char *msg, size_t size)
@@ -350,6 +437,64 @@ static unsigned parse_topics(json_t *params, char *msg, size_t size)
 	return mask;
 }
 
+/* -32602 naming the first member of params not in allowed (NULL-terminated). */
+static bool unknown_param(json_t *params, const char *const *allowed, char *msg, size_t size)
+{
+	const char *key;
+	json_t *v;
+
+	json_object_foreach(params, key, v)
+	{
+		const char *const *a;
+		for (a = allowed; *a && strcmp(*a, key); a++)
+			;
+		if (!*a) {
+			snprintf(msg, size, "unknown parameter \"%.100s\"", key);
+			return true;
+		}
+	}
+	return false;
+}
+
+/* The server's own methods; NULL if req is not one of them. */
+static char *serve_builtin(struct ctrl_server *srv, struct conn *c,
+			   const struct rpc_request *req, size_t *n)
+{
+	static const char *const subscribe_params[] = {"events", NULL};
+	static const char *const no_params[] = {NULL};
+	char msg[512];
+
+	if (!strcmp(req->method, "events.subscribe")) {
+		unsigned mask = 0;
+		if (!unknown_param(req->params, subscribe_params, msg, sizeof(msg)))
+			mask = parse_topics(req->params, msg, sizeof(msg));
+		if (!mask) {
+			srv->stats.errors++;
+			return rpc_error_line(req->id, RPC_INVALID_PARAMS, msg, NULL, n);
+		}
+		c->topics = mask;
+		return rpc_result_line(req->id, json_pack("{s:b}", "subscribed", 1), n);
+	}
+	if (!strcmp(req->method, "rpc.methods")) {
+		json_t *arr;
+		if (unknown_param(req->params, no_params, msg, sizeof(msg))) {
+			srv->stats.errors++;
+			return rpc_error_line(req->id, RPC_INVALID_PARAMS, msg, NULL, n);
+		}
+		arr = json_array();
+		for (size_t i = 0; i < srv->n_methods; i++)
+			json_array_append_new(arr, json_pack("{s:s, s:b}", "name",
+							     srv->methods[i].name, "operator",
+							     srv->methods[i].operator_only));
+		json_array_append_new(arr, json_pack("{s:s, s:b}", "name", "events.subscribe",
+						     "operator", 0));
+		return rpc_result_line(req->id, json_pack("{s:o, s:b}", "methods", arr,
+							  "you_are_operator", c->peer.operator),
+				       n);
+	}
+	return NULL;
+}
+
 static void serve_request(struct ctrl_server *srv, struct conn *c, char *line, size_t len)
 {
 	struct rpc_request req;
@@ -366,30 +511,9 @@ static void serve_request(struct ctrl_server *srv, struct conn *c, char *line, s
 		out = rpc_error_line(req.id, code, msg, NULL, &n);
 		goto reply;
 	}
-	if (!strcmp(req.method, "events.subscribe")) {
-		unsigned mask = parse_topics(req.params, msg, sizeof(msg));
-		if (!mask) {
-			srv->stats.errors++;
-			out = rpc_error_line(req.id, RPC_INVALID_PARAMS, msg, NULL, &n);
-		} else {
-			c->topics = mask;
-			out = rpc_result_line(req.id, json_pack("{s:b}", "subscribed", 1), &n);
-		}
+	out = serve_builtin(srv, c, &req, &n);
+	if (out)
 		goto reply;
-	}
-	if (!strcmp(req.method, "rpc.methods")) {
-		json_t *arr = json_array();
-		for (size_t i = 0; i < srv->n_methods; i++)
-			json_array_append_new(arr, json_pack("{s:s, s:b}", "name",
-							     srv->methods[i].name, "operator",
-							     srv->methods[i].operator_only));
-		json_array_append_new(arr, json_pack("{s:s, s:b}", "name", "events.subscribe",
-						     "operator", 0));
-		out = rpc_result_line(req.id, json_pack("{s:o, s:b}", "methods", arr,
-							"you_are_operator", c->peer.operator),
-				      &n);
-		goto reply;
-	}
 	for (size_t i = 0; i < srv->n_methods; i++) {
 		const struct ctrl_method *m = &srv->methods[i];
 		struct ctrl_error e;
@@ -432,45 +556,65 @@ reply:
 	rpc_request_free(&req);
 }
 
-static void client_read(struct ctrl_server *srv, struct conn *c)
+/* A line past max_message_bytes: say so, then close (the stream cannot go on). */
+static void client_too_long(struct ctrl_server *srv, struct conn *c)
 {
+	char msg[128], *eline;
+	size_t n = 0;
+
+	snprintf(msg, sizeof(msg), "request line longer than %zu bytes", srv->cfg.max_line_bytes);
+	srv->stats.dropped_bad++;
+	vt_warn("control", "client %lu (pid %d): %s; closing", c->peer.serial, (int)c->peer.pid,
+		msg);
+	eline = rpc_error_line(NULL, RPC_INVALID_REQUEST, msg, NULL, &n);
+	client_send(srv, c, eline, n);
+	c->closing = true;
+}
+
+/*
+ * One turn of c: serve the lines it has buffered, reading (when readable,
+ * and only once no complete line is left: the input budget of rpc.h) up to
+ * MAX_READS_PER_TURN times, within the turn's request and blank-line
+ * budgets. Lines left over wait in c->in for the next turn, which
+ * ctrl_has_work() announces; so pipelined requests never need another write
+ * to be answered, and a client that floods gets one turn like the others.
+ */
+static void client_turn(struct ctrl_server *srv, struct conn *c, bool readable)
+{
+	int requests = 0, blank = 0, reads = 0;
 	char *line;
 	size_t len;
-	int lines = 0;
-	long r;
 
-	for (;;) {
-		r = rpc_lb_read(&c->in, c->fd);
-		while (!c->dead && !c->closing && lines < MAX_LINES_PER_WAKEUP &&
-		       rpc_lb_next(&c->in, &line, &len)) {
-			lines++;
-			if (len)
-				serve_request(srv, c, line, len);
-		}
-		if (r == -E2BIG) {
-			char msg[128];
-			size_t n = 0;
-			snprintf(msg, sizeof(msg), "request line longer than %zu bytes",
-				 srv->cfg.max_line_bytes);
-			srv->stats.dropped_bad++;
-			vt_warn("control", "client %lu (pid %d): %s; closing", c->peer.serial,
-				(int)c->peer.pid, msg);
-			char *eline = rpc_error_line(NULL, RPC_INVALID_REQUEST, msg, NULL, &n);
-			client_send(srv, c, eline, n);
-			c->closing = true;
+	while (!c->dead && !c->closing && requests < MAX_REQUESTS_PER_TURN &&
+	       blank < MAX_BLANK_PER_TURN) {
+		int got = rpc_lb_next(&c->in, &line, &len);
+		long r;
+		if (got < 0) {
+			client_too_long(srv, c);
 			return;
 		}
+		if (got > 0) {
+			if (len) {
+				requests++;
+				serve_request(srv, c, line, len);
+			} else {
+				blank++;
+			}
+			continue;
+		}
+		if (!readable || reads == MAX_READS_PER_TURN)
+			return;
+		reads++;
+		r = rpc_lb_read(&c->in, c->fd);
+		if (r == -E2BIG || r > 0)
+			continue; /* the next rpc_lb_next() reports an overlong line */
 		if (r == 0) {
 			c->closing = true; /* peer shut down its side: answer what was asked */
 			return;
 		}
-		if (r < 0) {
-			if (r != -EAGAIN)
-				c->dead = true;
-			return;
-		}
-		if (lines >= MAX_LINES_PER_WAKEUP || c->dead)
-			return; /* fairness: the rest waits for the next poll */
+		if (r != -EAGAIN)
+			c->dead = true;
+		return;
 	}
 }
 
@@ -491,6 +635,20 @@ static void reap(struct ctrl_server *srv)
 	}
 }
 
+/* Complete lines wait in c's buffer: its next turn needs no poll event. */
+static bool client_has_work(struct conn *c)
+{
+	return !c->dead && !c->closing && rpc_lb_ready(&c->in);
+}
+
+bool ctrl_has_work(struct ctrl_server *srv)
+{
+	for (size_t i = 0; i < srv->cfg.max_clients; i++)
+		if (srv->client[i] && client_has_work(srv->client[i]))
+			return true;
+	return false;
+}
+
 size_t ctrl_fill(struct ctrl_server *srv, struct pollfd *fds, size_t cap)
 {
 	size_t n = 0;
@@ -507,8 +665,9 @@ size_t ctrl_fill(struct ctrl_server *srv, struct pollfd *fds, size_t cap)
 		struct conn *c = srv->client[i];
 		if (!c)
 			continue;
+		/* no POLLIN while lines wait: nothing more is read until they are served */
 		fds[n].fd = c->fd;
-		fds[n].events = (short)((c->closing ? 0 : POLLIN) |
+		fds[n].events = (short)((c->closing || client_has_work(c) ? 0 : POLLIN) |
 					(rpc_ob_pending(&c->out) ? POLLOUT : 0));
 		fds[n].revents = 0;
 		srv->fill_map[srv->n_filled++] = c;
@@ -520,25 +679,23 @@ size_t ctrl_fill(struct ctrl_server *srv, struct pollfd *fds, size_t cap)
 void ctrl_handle(struct ctrl_server *srv, const struct pollfd *fds, size_t n)
 {
 	if (n && (fds[0].revents & POLLIN))
-		for (int k = 0; k < 32; k++) {
-			unsigned long before = srv->stats.accepted + srv->stats.refused_full;
-			accept_one(srv);
-			if (srv->stats.accepted + srv->stats.refused_full == before)
-				break;
-		}
+		for (int k = 0; k < 32 && accept_one(srv); k++)
+			;
 	for (size_t i = 1; i < n && i - 1 < srv->n_filled; i++) {
 		struct conn *c = srv->fill_map[i - 1];
 		short re = fds[i].revents;
-		if (!re || c->dead)
+		bool readable = re & (POLLIN | POLLHUP | POLLERR);
+		if (c->dead)
 			continue;
 		if (re & POLLOUT) {
 			int rc = rpc_ob_flush(&c->out, c->fd);
 			if (rc)
 				c->dead = true;
 		}
-		if (re & (POLLIN | POLLHUP | POLLERR))
-			client_read(srv, c);
-		if ((re & (POLLHUP | POLLERR)) && !(re & POLLIN))
+		if (readable || client_has_work(c))
+			client_turn(srv, c, readable);
+		/* hung up with nothing left to read or serve */
+		if ((re & (POLLHUP | POLLERR)) && !(re & POLLIN) && !client_has_work(c))
 			c->dead = true;
 	}
 	srv->n_filled = 0;

@@ -720,6 +720,8 @@ int main(int argc, char **argv)
 	cc.group = d.cfg.control_group;
 	cc.operator_group = d.cfg.operator_group;
 	cc.max_clients = (size_t)d.cfg.max_clients;
+	cc.operator_slots = (size_t)d.cfg.operator_slots;
+	cc.max_observers_per_uid = (size_t)d.cfg.max_observers_per_uid;
 	cc.max_line_bytes = (size_t)d.cfg.max_message_bytes;
 	cc.max_output_bytes = (size_t)d.cfg.client_buffer_bytes;
 	if ((rc = ctrl_open(&cc, methods, sizeof(methods) / sizeof(methods[0]), &d, &d.ctrl,
@@ -762,6 +764,8 @@ int main(int argc, char **argv)
 		fds[n + 1].revents = 0;
 		if (timeout > 1000)
 			timeout = 1000;
+		if (ctrl_has_work(d.ctrl))
+			timeout = 0; /* pipelined requests wait in a client's buffer */
 		size_t np = pool_fill(d.pool, fds + n + 2, pool_max_fds(d.pool));
 		if (poll(fds, n + 2 + np, timeout) < 0 && errno != EINTR) {
 			vt_error("scannerd", "poll: %s", strerror(errno));

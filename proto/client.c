@@ -159,9 +159,14 @@ static int pump(struct client *c, json_int_t want, long long deadline, struct rp
 	for (;;) {
 		char *line;
 		size_t len;
-		while (rpc_lb_next(&c->in, &line, &len)) {
+		int got;
+		while ((got = rpc_lb_next(&c->in, &line, &len)) != 0) {
 			struct rpc_response r;
 			int rc;
+			if (got < 0)
+				return vt_errf(err, -EPROTO,
+					       "scannerd sent a line longer than %zu bytes",
+					       c->in.max);
 			if (!len)
 				continue;
 			rc = rpc_parse_response(line, len, &r, err);
@@ -226,8 +231,13 @@ int client_call(struct client *c, const char *method, json_t *params, int timeou
 		return vt_errf(err, -ENOMEM, "out of memory");
 	rc = send_all(c, line, n, err);
 	free(line);
-	if (rc)
-		return rc;
+	if (rc) {
+		/* a refusal (-32003) may have closed the socket first: report its reason */
+		int why = pump(c, id, now_ms() + 1000, &r, err);
+		if (why == 1)
+			rpc_response_free(&r);
+		return why < 0 ? why : rc;
+	}
 	rc = pump(c, id, now_ms() + timeout_ms, &r, err);
 	if (rc == 0)
 		return vt_errf(err, -VT_ETIMEOUT, "scannerd did not answer %s within %d ms",
