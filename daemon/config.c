@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "daemon/pool.h"
 #include "lib/log.h"
 
 enum cfg_type { CFG_STRING, CFG_LONG, CFG_DOUBLE, CFG_BOOL, CFG_ENUM };
@@ -64,7 +65,12 @@ static const struct cfg_field fields[] = {
 	LNG(retry_backoff_ms, 0, 600000, "100", "first retry delay (doubles each retry), ms"),
 	LNG(retry_backoff_max_ms, 0, 3600000, "5000", "longest retry delay, ms"),
 	LNG(reconnect_poll_ms, 10, 600000, "1000", "while paused on a fault: reconnect period, ms"),
-	LNG(workers, 0, 1024, "0", "fitting workers (0: one per core)"),
+	LNG(workers, 0, POOL_MAX_WORKERS, "0", "fitting workers (0: one per core)"),
+	LNG(worker_nice, 0, 19, "10", "added to the daemon's nice value for the workers and the hull"),
+	LNG(job_timeout_s, 0, 7 * 24 * 3600, "1800",
+	    "a fitting job running longer is killed and retried, s (0: never)"),
+	LNG(job_attempts, 1, 10, "3", "runs of a fitting job whose worker dies before it fails"),
+	LNG(threads_per_job, 0, 256, "0", "threads a fitting job may use (0: cores / workers)"),
 	DBL(time_scale, 1e-6, 1000, "1", "multiply the rig's waits (settle, warm-up) by this"),
 	BOOL(auto_resume, "yes", "resume by itself when a faulted device is back"),
 	BOOL(resume_on_start, "yes", "continue an unfinished scan found in the spool"),

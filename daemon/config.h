@@ -42,7 +42,11 @@ struct scannerd_config {
 	long retry_backoff_ms;      /* first retry delay, doubles up to the max, ms */
 	long retry_backoff_max_ms;  /* ms */
 	long reconnect_poll_ms;     /* while paused on a fault: how often to retry, ms */
-	long workers;               /* fitting workers (0 = one per core) */
+	long workers;               /* fitting workers (0 = one per core), 0..POOL_MAX_WORKERS */
+	long worker_nice;           /* workers' (and the hull's) nice increment, 0..19 */
+	long job_timeout_s;         /* a job running longer is killed and retried, s; 0 = never */
+	long job_attempts;          /* runs of a job whose worker dies before it fails, 1..10 */
+	long threads_per_job;       /* threads a stage may use, 0 = cores / workers */
 	double time_scale;          /* rig waits (settle, warm-up) multiplied by this (simulator) */
 	bool auto_resume;           /* resume by itself when a faulted device is back */
 	bool resume_on_start;       /* continue an unfinished scan found in the spool */

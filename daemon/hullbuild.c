@@ -14,10 +14,11 @@
 #include "render/hullio.h"
 #include "render/render.h"
 
-void hb_init(struct hull_builder *h, int wake_fd)
+void hb_init(struct hull_builder *h, int wake_fd, int nice)
 {
 	memset(h, 0, sizeof(*h));
 	h->wake_fd = wake_fd;
+	h->nice = nice;
 }
 
 static void *hull_main(void *arg)
@@ -81,7 +82,6 @@ void hb_step(struct hull_builder *h, struct pool *pool, struct ctrl_server *ctrl
 	snprintf(h->scan_id, sizeof(h->scan_id), "%s", h->want_id);
 	snprintf(h->scan_dir, sizeof(h->scan_dir), "%s", h->want_dir);
 	h->finished = 0;
-	h->nice = 10; /* as the workers (pool_config_default) */
 	if (pthread_create(&h->thread, NULL, hull_main, h)) {
 		vt_error("scannerd", "hull of scan %s: cannot start its thread", h->scan_id);
 		return;

@@ -34,8 +34,8 @@ struct hull_builder {
 	char msg[512];
 };
 
-/* A zeroed builder that wakes the main loop through wake_fd. */
-void hb_init(struct hull_builder *h, int wake_fd);
+/* A zeroed builder that wakes the main loop through wake_fd; builds at nice +nice. */
+void hb_init(struct hull_builder *h, int wake_fd, int nice);
 /*
  * On "scan.state_changed" (params borrowed): a scan (not a calibration)
  * that went "done" has its hull wanted once its alpha fits are in.

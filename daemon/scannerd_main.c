@@ -198,8 +198,11 @@ static int start_config_and_pool(struct scannerd *d, const struct args *a)
 	{
 		struct pool_config pc;
 		pool_config_default(&pc);
-		pc.workers = d->cfg.workers > POOL_MAX_WORKERS ? POOL_MAX_WORKERS
-							      : (size_t)d->cfg.workers;
+		pc.workers = (size_t)d->cfg.workers; /* bounded by the config table */
+		pc.nice = (int)d->cfg.worker_nice;
+		pc.job_timeout_ms = d->cfg.job_timeout_s * 1000;
+		pc.max_attempts = (unsigned)d->cfg.job_attempts;
+		pc.threads_per_job = (int)d->cfg.threads_per_job;
 		if ((rc = pool_create(&pc, &d->pool, &err))) {
 			vt_error("scannerd", "%s", err.msg);
 			return 2;
@@ -273,7 +276,7 @@ static int start_control_and_sequencer(struct scannerd *d, int wake_fd)
 		vt_error("scannerd", "%s", err.msg);
 		return rc;
 	}
-	hb_init(&d->hull, wake_fd);
+	hb_init(&d->hull, wake_fd, (int)d->cfg.worker_nice);
 	/* 5. the sequencer (its thread and the devices come with the first scan) */
 	if ((rc = seq_create(&d->cfg, wake_fd, &d->seq, &err))) {
 		vt_error("scannerd", "%s", err.msg);
@@ -369,7 +372,7 @@ int main(int argc, char **argv)
 	int wake_fd = -1, rc, status = 1;
 
 	memset(&d, 0, sizeof(d));
-	hb_init(&d.hull, -1);
+	hb_init(&d.hull, -1, 0);
 	if ((rc = parse_args(argc, argv, &a)))
 		return rc - 1;
 	if ((rc = start_config_and_pool(&d, &a)))
