@@ -50,7 +50,7 @@ static void *manual_main(void *arg)
 			pthread_mutex_unlock(&s->mu);
 			if (rc)
 				break;
-		} else if (!s->tt[i]->st.connected && (rc = tt_poll(s->tt[i], &err))) {
+		} else if (!tt_get_status(s->tt[i])->connected && (rc = tt_poll(s->tt[i], &err))) {
 			break;
 		}
 		rc = home ? tt_home(s->tt[i], HOME_TIMEOUT_MS, &err)
@@ -68,7 +68,7 @@ static void *manual_main(void *arg)
 		for (int i = 0; i < 2; i++)
 			if (s->tt[i] && (which < 0 || i == which))
 				json_object_set_new(p, i ? "lights_deg" : "object_deg",
-						    json_real(s->tt[i]->st.position_deg));
+						    json_real(tt_get_status(s->tt[i])->position_deg));
 		seq_emit_locked(s, CTRL_EV_RIG, "rig.move_done", p);
 	}
 	s->rig_moved = true;

@@ -135,10 +135,10 @@ static int probe_tt(struct sequencer *s, struct dev_call *c, struct vt_err *err)
 	int rc = tt_poll(c->tt, err);
 
 	(void)s;
-	if (rc == 0 && c->tt->st.fault)
+	if (rc == 0 && tt_get_status(c->tt)->fault)
 		return vt_errf(err, -VT_EDEVICE,
 			       "turntable %s: drive fault %d latched; clear the cause, then "
-			       "scanctl resume", c->tt->name, c->tt->st.fault_code);
+			       "scanctl resume", tt_name(c->tt), tt_get_status(c->tt)->fault_code);
 	return rc;
 }
 
@@ -189,7 +189,7 @@ static int probe_cams(struct sequencer *s, struct dev_call *c, struct vt_err *er
 	int rc;
 
 	for (size_t i = 0; i < c->n_cams; i++)
-		if (!c->cams[i]->st.connected && (rc = cam_reconnect(c->cams[i], err)))
+		if (!cam_get_status(c->cams[i])->connected && (rc = cam_reconnect(c->cams[i], err)))
 			return rc;
 	for (size_t i = 0; i < c->n_cams; i++)
 		dn[i] = c->dn[i * c->n_exp]; /* each camera's own first frame buffer */
@@ -328,7 +328,7 @@ int seq_set_lights(struct sequencer *s, int lit)
 		ch[n] = s->rig.light[l].channel;
 		v[n++] = want;
 	}
-	if (!changed && !s->levels_unknown && s->lights->st.connected)
+	if (!changed && !s->levels_unknown && lights_get_status(s->lights)->connected)
 		return 0;
 	c.device = "lights";
 	c.hint = "check the USB cable of the light array";
@@ -423,7 +423,7 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 	 * indexed by bracket entry, so the merge does not see the order.
 	 */
 	down = n_exp > 1 && sc->n_cameras && cams[0] &&
-	       cams[0]->exposure_us == s->plan.bracket_us[n_exp - 1];
+	       cam_exposure_us(cams[0]) == s->plan.bracket_us[n_exp - 1];
 	for (size_t k = 0; k < n_exp; k++) {
 		idx[k] = down ? n_exp - 1 - k : k;
 		t_us[k] = st->hdr ? s->plan.bracket_us[idx[k]] : s->plan.single_us;

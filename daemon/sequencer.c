@@ -155,19 +155,19 @@ void seq_snapshot(struct sequencer *s)
 	for (int i = 0; i < 2; i++) {
 		s->snap.have_tt[i] = s->tt[i] != NULL;
 		if (s->tt[i])
-			s->snap.tt[i] = s->tt[i]->st;
+			s->snap.tt[i] = *tt_get_status(s->tt[i]);
 	}
 	s->snap.have_lights = s->lights != NULL;
 	if (s->lights)
-		s->snap.lights = s->lights->st;
+		s->snap.lights = *lights_get_status(s->lights);
 	memcpy(s->snap.level, s->level, sizeof(s->level));
 	s->snap.have_bd = s->bd != NULL;
-	s->snap.bd_frames = s->bd ? s->bd->frames : 0;
+	s->snap.bd_frames = s->bd ? bd_frames(s->bd) : 0;
 	s->snap.n_cams = s->rig.n_cameras;
 	for (size_t c = 0; c < s->rig.n_cameras; c++) {
 		s->snap.have_cam[c] = s->cam[c] != NULL;
 		if (s->cam[c])
-			s->snap.cam[c] = s->cam[c]->st;
+			s->snap.cam[c] = *cam_get_status(s->cam[c]);
 		snprintf(s->snap.serial[c], sizeof(s->snap.serial[c]), "%s", s->rig.cam[c].serial);
 	}
 	s->snap.arc_deg = s->arc_deg;

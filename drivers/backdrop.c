@@ -1,4 +1,4 @@
-#include "drivers/backdrop.h"
+#include "drivers/backdrop_backend.h"
 
 #include <errno.h>
 #include <math.h>
@@ -211,3 +211,5 @@ int bd_choose_mode(const struct bd_mode *modes, size_t n, unsigned want_w, unsig
 			return (int)i;
 	return n ? 0 : -1;
 }
+
+unsigned long bd_frames(const struct backdrop *bd) { return bd->frames; }

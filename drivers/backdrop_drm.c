@@ -11,7 +11,7 @@
  * event (CLOCK_MONOTONIC) plus latency_frames refreshes is when it is on
  * the glass. Needs DRM master (no compositor on those outputs).
  */
-#include "drivers/backdrop.h"
+#include "drivers/backdrop_backend.h"
 
 #include <errno.h>
 #include <fcntl.h>

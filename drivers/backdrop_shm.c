@@ -6,7 +6,7 @@
  * rendered into its slot (seq odd until it is published, so the simulator
  * never reads it half-drawn) and published without a copy.
  */
-#include "drivers/backdrop.h"
+#include "drivers/backdrop_backend.h"
 
 #include <errno.h>
 #include <fcntl.h>

@@ -1,4 +1,4 @@
-#include "drivers/camera.h"
+#include "drivers/camera_backend.h"
 
 #include <errno.h>
 #include <pthread.h>
@@ -336,3 +336,7 @@ void cam_demosaic_rggb(const float *raw, size_t w, size_t h, float *rgb)
 			}
 		}
 }
+
+const struct cam_status *cam_get_status(const struct camera *c) { return &c->st; }
+
+double cam_exposure_us(const struct camera *c) { return c->exposure_us; }

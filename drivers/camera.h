@@ -38,29 +38,15 @@ struct cam_status {
 	double t_set_s, t_trigger_s, t_wait_s;
 };
 
+/* An open camera: opaque (its fields are the backends', drivers/camera_backend.h). */
 struct camera;
 
-struct cam_ops {
-	const char *name;
-	int (*open)(struct camera *c, struct vt_err *err);  /* find by serial, configure */
-	void (*close)(struct camera *c);
-	int (*set_exposure)(struct camera *c, double exposure_us, struct vt_err *err);
-	int (*trigger)(struct camera *c, struct vt_err *err);
-	/* Wait for the triggered frame: 0, -VT_ETIMEOUT, -VT_EDEVICE (damaged), -ENODEV. */
-	int (*wait)(struct camera *c, int timeout_ms, struct vt_image *dn, struct vt_err *err);
-};
+/* The counters as of the last call (borrowed while c is open). */
+const struct cam_status *cam_get_status(const struct camera *c);
+/* The exposure last set, µs (< 0 unknown). */
+double cam_exposure_us(const struct camera *c);
 
-struct camera {
-	const struct cam_ops *ops;
-	struct rig_camera rig;      /* serial, size, bits, bayer */
-	int index;                  /* rig camera index, for messages */
-	double gain_db;
-	double exposure_us;         /* as set; < 0 unknown */
-	int frame_timeout_ms;       /* beyond the exposure */
-	struct cam_status st;
-	void *priv;
-	void *worker;               /* capture thread of cam_capture_all (camera.c) */
-};
+
 
 /*
  * Open camera rig->serial with backend `driver`. A camera that is not there
@@ -106,6 +92,5 @@ int cam_capture_bracket(struct camera *const *cams, size_t n, const double *expo
 /* Bilinear demosaic of an RGGB mosaic (w x h values) into rgb (w x h x 3). */
 void cam_demosaic_rggb(const float *raw, size_t w, size_t h, float *rgb);
 
-extern const struct cam_ops cam_aravis_ops;
 
 #endif

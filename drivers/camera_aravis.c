@@ -8,7 +8,7 @@
  * earlier trigger) are drained before each trigger. The device's
  * "control-lost" signal (heartbeat failed) marks the camera as vanished.
  */
-#include "drivers/camera.h"
+#include "drivers/camera_backend.h"
 
 #include <errno.h>
 #include <math.h>

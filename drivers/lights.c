@@ -1,4 +1,4 @@
-#include "drivers/lights.h"
+#include "drivers/lights_backend.h"
 
 #include <errno.h>
 #include <stdio.h>
@@ -111,3 +111,5 @@ int lights_all_off(struct lights *l, struct vt_err *err)
 	}
 	return lights_set_many(l, ch, v, n, err);
 }
+
+const struct lights_status *lights_get_status(const struct lights *l) { return &l->st; }

@@ -30,27 +30,13 @@ struct lights_status {
 	unsigned long reopens;    /* the device was found again after a loss */
 };
 
+/* An open light array: opaque (its fields are the backends', drivers/lights_backend.h). */
 struct lights;
 
-struct lights_ops {
-	const char *name;
-	int (*open)(struct lights *l, struct vt_err *err);   /* find and open the device */
-	void (*close)(struct lights *l);
-	/* Set channels first..first+n-1 (1-based DMX) to values. */
-	int (*set_range)(struct lights *l, int first, const uint8_t *values, size_t n,
-			 struct vt_err *err);
-};
+/* The counters as of the last call (borrowed while l is open). */
+const struct lights_status *lights_get_status(const struct lights *l);
 
-struct lights {
-	const struct lights_ops *ops;
-	unsigned vid, pid;
-	int timeout_ms;
-	uint8_t level[LIGHTS_CHANNELS + 1]; /* last value set, by DMX channel (1-based) */
-	int max_channel;          /* highest channel ever set */
-	bool lost;                /* the device went away: restore every channel when back */
-	struct lights_status st;
-	void *priv;
-};
+
 
 /*
  * Open backend `driver` for the device vid:pid. A device that is not there
@@ -71,6 +57,5 @@ int lights_all_off(struct lights *l, struct vt_err *err);
 /* Try to (re)connect now: 0 if the device is there. */
 int lights_probe(struct lights *l, struct vt_err *err);
 
-extern const struct lights_ops lights_udmx_ops;
 
 #endif

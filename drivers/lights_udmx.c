@@ -5,7 +5,7 @@
  * in wIndex, values as data); wIndex 0 is DMX channel 1. LIBUSB_ERROR_*
  * codes are converted here; the device is found by vendor and product id.
  */
-#include "drivers/lights.h"
+#include "drivers/lights_backend.h"
 
 #include <errno.h>
 #include <stdlib.h>

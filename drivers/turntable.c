@@ -1,4 +1,4 @@
-#include "drivers/turntable.h"
+#include "drivers/turntable_backend.h"
 
 #include <errno.h>
 #include <fcntl.h>
@@ -217,3 +217,7 @@ int tt_move(struct turntable *tt, double target_deg, int timeout_ms, struct vt_e
 		sleep_us(TT_POLL_US);
 	}
 }
+
+const struct tt_status *tt_get_status(const struct turntable *tt) { return &tt->st; }
+
+const char *tt_name(const struct turntable *tt) { return tt->name; }

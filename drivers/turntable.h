@@ -35,30 +35,15 @@ struct tt_status {
 	unsigned long errors;     /* other failed calls */
 };
 
+/* An open turntable: opaque (its fields are the backends', drivers/turntable_backend.h). */
 struct turntable;
 
-struct tt_ops {
-	const char *name;
-	int (*open)(struct turntable *tt, struct vt_err *err);
-	void (*close)(struct turntable *tt);
-	/* Read the drive's state into tt->st. */
-	int (*poll)(struct turntable *tt, struct vt_err *err);
-	/* Start a homing run / an absolute move / a stop; return once the drive took it. */
-	int (*start_home)(struct turntable *tt, struct vt_err *err);
-	int (*start_move)(struct turntable *tt, double target_deg, double speed_dps,
-			  double accel_dps2, struct vt_err *err);
-	int (*stop)(struct turntable *tt, struct vt_err *err);
-	int (*clear_fault)(struct turntable *tt, struct vt_err *err);
-};
+/* The counters and state as of the last call (borrowed while tt is open). */
+const struct tt_status *tt_get_status(const struct turntable *tt);
+/* "object" or "lights", as named in every message. */
+const char *tt_name(const struct turntable *tt);
 
-struct turntable {
-	const struct tt_ops *ops;
-	char name[32];            /* "object", "lights": named in every message */
-	struct rig_turntable rig;
-	int timeout_ms;           /* per request */
-	struct tt_status st;
-	void *priv;               /* backend state */
-};
+
 
 /*
  * Open the turntable described by rig (backend by rig->protocol), named
@@ -86,8 +71,6 @@ int tt_poll(struct turntable *tt, struct vt_err *err);
 /* Backend names known (for config errors), NULL-terminated. */
 const char *const *tt_backends(void);
 
-/* The Modbus backend (turntable_modbus.c). */
-extern const struct tt_ops tt_modbus_ops;
 
 /*
  * libmodbus 3.1.6 waits with select() (in connect and in every receive),

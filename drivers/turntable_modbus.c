@@ -8,7 +8,7 @@
  * late answer with the next request). Every fd libmodbus gets is checked to
  * be below FD_SETSIZE before libmodbus select()s on it (turntable.h).
  */
-#include "drivers/turntable.h"
+#include "drivers/turntable_backend.h"
 
 #include <errno.h>
 #include <stdint.h>

@@ -12,7 +12,7 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "drivers/backdrop.h"
+#include "drivers/backdrop_backend.h"
 #include "tests/sim/sim_backdrop.h"
 #include "tests/unit/check.h"
 

@@ -21,7 +21,7 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "drivers/camera.h"
+#include "drivers/camera_backend.h"
 #include "lib/log.h"
 #include "lib/pattern.h"
 #include "lib/rig.h"

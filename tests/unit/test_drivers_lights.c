@@ -15,7 +15,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "drivers/lights.h"
+#include "drivers/lights_backend.h"
 #include "lib/rig.h"
 #include "tests/sim/sim_lights.h"
 #include "tests/unit/check.h"

@@ -13,7 +13,7 @@
 #include <sys/select.h>
 #include <unistd.h>
 
-#include "drivers/turntable.h"
+#include "drivers/turntable_backend.h"
 #include "tests/sim/sim_turntable.h"
 #include "tests/unit/check.h"
 
