@@ -36,8 +36,8 @@
 #include <stdint.h>
 
 #include "daemon/journal.h"
-#include "daemon/plan.h"
 #include "lib/error.h"
+#include "lib/plan.h"
 
 #define COMMIT_QUEUE 64         /* steps written and waiting to be committed, at most */
 #define COMMIT_BYTES ((uint64_t)256 << 20) /* and their bytes, at most (one step may exceed) */

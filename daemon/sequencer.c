@@ -18,7 +18,7 @@
 #include "daemon/commit.h"
 #include "daemon/control.h"
 #include "daemon/journal.h"
-#include "daemon/plan.h"
+#include "lib/plan.h"
 #include "daemon/spool.h"
 #include "drivers/backdrop.h"
 #include "drivers/camera.h"

@@ -8,10 +8,10 @@
 #include <sys/stat.h>
 #include <time.h>
 
-#include "daemon/plan.h"
 #include "lib/exrio.h"
 #include "lib/log.h"
 #include "lib/parallel.h"
+#include "lib/plan.h"
 #include "render/hullio.h"
 #include "render/relight.h"
 #include "render/ulr.h"

@@ -204,7 +204,7 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 /*
  * em_run over the sweeps shown on one monitor: RIG_BACK (sweeps with
  * "monitor" "back" or "all"; em_run is this with RIG_BACK) or RIG_BOTTOM
- * (the bottom monitor, daemon/plan.h "monitors"), with lobe centres, bounds
+ * (the bottom monitor, lib/plan.h "monitors"), with lobe centres, bounds
  * and D in that monitor's pixels; the same black frame (both monitors off)
  * and the same object pixels. The two monitors are fitted apart, each
  * against the other monitor black, so a pixel's transport is the sum of its

@@ -10,7 +10,7 @@
  *                 on the bottom monitor (workers/envmatte.h em_run_monitor;
  *                 lobe centres in bottom-monitor pixels, as that monitor
  *                 stood at the viewpoint's turntable angle), present when the
- *                 capture set has such sweeps (daemon/plan.h "monitors")
+ *                 capture set has such sweeps (lib/plan.h "monitors")
  *   pca.bin       workers/pca.h, format in workers/pca-format.md
  * EXR files are tiled (64 x 64), float, ZIP, written atomically, and open in
  * exrheader / OpenImageIO. Readers check the channels and sizes they need and

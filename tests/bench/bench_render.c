@@ -21,7 +21,7 @@
  * Scenes: glass-sphere, beer (the issue's targets) and mug; --all-scenes
  * adds mirror-ball, wine-glass and frosted (--scene NAME: any one of six).
  * The plan's envmatte cameras 4 and 5 sweep the bottom monitor as well as
- * the back one (daemon/plan.h "monitors": {"back": [0, 4, 5], "bottom":
+ * the back one (lib/plan.h "monitors": {"back": [0, 4, 5], "bottom":
  * [4, 5]}; spools named ...-bottom); --no-bottom-sweeps builds and uses
  * spools of the plan as it is. The column "both, back mattes only" renders
  * the same model without the bottom monitor's mattes (rnd_opts.em_monitors).
@@ -51,10 +51,10 @@
 
 #include "lib/exrio.h"
 #include "lib/metrics.h"
+#include "lib/plan.h"
 #include "lib/pngio.h"
 #include "render/hullio.h"
 #include "render/render.h"
-#include "daemon/plan.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/transport.h"
 #include "tests/sim/truth.h"

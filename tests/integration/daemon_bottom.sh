@@ -1,6 +1,6 @@
 #!/bin/sh
 # Environment-matte sweeps on the bottom monitor through the real daemon
-# (daemon/plan.h "monitors"): scansim serve + scannerd in a private network
+# (lib/plan.h "monitors"): scansim serve + scannerd in a private network
 # namespace run a one-position plan whose envmatte cameras 0, 4, 5 sweep the
 # back monitor and 4, 5 also the bottom one. The spool holds exactly the
 # images the plan names (bottom sweeps on cameras 4 and 5 only, listed with

@@ -9,7 +9,7 @@
 #        [--rotations N] [--plan FILE] [--env-monitors JSON]
 #
 # The plan is etc/plans/demo.json (or --plan FILE) with the turntable set; --env-monitors
-# sets the envmatte cameras per monitor (daemon/plan.h "monitors", e.g.
+# sets the envmatte cameras per monitor (lib/plan.h "monitors", e.g.
 # '{"back": [0, 4, 5], "bottom": [4, 5]}': cameras 4 and 5 also sweep the bottom
 # monitor, fitted into envmatte-bottom.exr); --rotations sets the
 # light arc's rotations (the demo plan's 3 sample only 72 degrees of azimuth;

@@ -20,13 +20,13 @@
 #include <sys/stat.h>
 #include <time.h>
 
-#include "daemon/plan.h"
 #include "lib/atomic_file.h"
 #include "lib/capture_set.h"
 #include "lib/exrio.h"
 #include "lib/log.h"
 #include "lib/metrics.h"
 #include "lib/pattern.h"
+#include "lib/plan.h"
 #include "lib/pngio.h"
 #include "lib/rig.h"
 #include "lib/rng.h"

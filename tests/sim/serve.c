@@ -16,11 +16,11 @@
 
 #include <jansson.h>
 
-#include "daemon/plan.h"
 #include "lib/atomic_file.h"
 #include "lib/log.h"
-#include "lib/rng.h"
+#include "lib/plan.h"
 #include "lib/rig.h"
+#include "lib/rng.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/sim_backdrop.h"
 #include "tests/sim/sim_camera.h"

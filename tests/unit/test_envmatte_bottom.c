@@ -1,6 +1,6 @@
 /*
  * Unit tests of the bottom monitor's environment mattes, end to end below the
- * renderer: a plan with "monitors" (daemon/plan.h) enumerates sweeps on both
+ * renderer: a plan with "monitors" (lib/plan.h) enumerates sweeps on both
  * monitors; a synthetic capture set of those steps, whose pixels see one
  * known Gaussian on the back monitor and another on the bottom monitor (each
  * sweep image is the shown stripe, rendered by lib/pattern as the rig shows
@@ -13,10 +13,10 @@
 #include <math.h>
 #include <sys/stat.h>
 
-#include "daemon/plan.h"
 #include "lib/capture_set.h"
 #include "lib/exrio.h"
 #include "lib/pattern.h"
+#include "lib/plan.h"
 #include "lib/rig.h"
 #include "workers/envmatte.h"
 #include "workers/fitio.h"

@@ -6,7 +6,7 @@
 #include <stdio.h>
 #include <string.h>
 
-#include "daemon/plan.h"
+#include "lib/plan.h"
 #include "lib/rig.h"
 #include "tests/unit/check.h"
 

@@ -1,4 +1,4 @@
-#include "daemon/plan.h"
+#include "lib/plan.h"
 
 #include <math.h>
 #include <stdio.h>
