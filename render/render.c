@@ -15,7 +15,7 @@
 #include "render/hullio.h"
 #include "render/relight.h"
 #include "render/ulr.h"
-#include "workers/envmatte.h"
+#include "workers/em_format.h"
 
 #define DEG (VT_PI / 180.0)
 #define MAX_HITS 16

@@ -110,7 +110,7 @@
 #include "lib/rig.h"
 #include "render/envmap.h"
 #include "render/hull.h"
-#include "workers/envmatte.h"
+#include "workers/em_format.h"
 #include "workers/pca.h"
 
 #define RND_MAX_AMPLITUDE 2.0

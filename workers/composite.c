@@ -189,7 +189,7 @@ static void wide_sum(const struct comp_backdrop *bd, const struct em_lobe *l, do
 void comp_lobes(const struct comp_backdrop *bd, const struct em_fit *f, double out[3])
 {
 	out[0] = out[1] = out[2] = 0;
-	for (int n = 0; n < f->count && n < EMS_MAX_LOBES; n++) {
+	for (int n = 0; n < f->count && n < EM_MAX_LOBES; n++) {
 		const struct em_lobe *l = &f->lobe[n];
 		double s[3] = { 0, 0, 0 };
 		if (!(l->sigma_minor > 0) || !isfinite(l->u) || !isfinite(l->v))

@@ -26,7 +26,7 @@
 
 #include "lib/error.h"
 #include "lib/image.h"
-#include "workers/envmatte.h"
+#include "workers/em_format.h"
 
 #define COMP_MAX_LEVELS 16
 

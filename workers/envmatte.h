@@ -1,14 +1,16 @@
 /*
- * envmatte — the environment-matte stage (paper §3 eq. 3, §5.3; Chuang et al.
- * 2000): per object pixel 0, 1 or 2 oriented elliptical Gaussians on the back
- * monitor, with RGB amplitudes, from stripe sweeps in any set of directions;
- * the same, apart, for the sweeps shown on the bottom monitor (em_run_monitor).
+ * envmatte — the environment-matte fit of one pixel (paper §3 eq. 3, §5.3;
+ * Chuang et al. 2000): 0, 1 or 2 oriented elliptical Gaussians on a monitor
+ * (workers/em_format.h), with RGB amplitudes, from its responses to stripe
+ * sweeps in any set of directions. The stage over a capture set (sweep I/O,
+ * threads, the straight-through direction D) is workers/em_run.h; the file
+ * format is workers/em_format.h; the closed-form start workers/em_start.h.
  *
  * Per pixel:
  *  1. Closed-form start. Sweeps are grouped by (direction, sigma); in each group
  *     the response to a lobe is a 1D Gaussian in the offset s whose mean is the
  *     lobe centre projected on d and whose variance is sigma^2 + d^T (Sigma +
- *     I/12) d (workers/em_solver.h). Up to two peaks per group are fitted by a
+ *     I/12) d (workers/em_solver.h, workers/em_start.h). Up to two peaks per group are fitted by a
  *     weighted log-parabola (Guo's estimator, exact for a noiseless Gaussian at
  *     any spacing). Centres come from least squares over the groups' means
  *     (choosing one peak per group so the projections agree best), covariances
@@ -58,12 +60,14 @@
 #include <stdbool.h>
 #include <stddef.h>
 
-#include "lib/capture_set.h"
 #include "lib/error.h"
-#include "lib/image.h"
+#include "workers/em_format.h"
 #include "workers/em_solver.h"
 
-#define EM_RESIDUAL_SATURATED (-1.0)
+_Static_assert(EM_MAX_LOBES == EMS_MAX_LOBES, "the format stores what the solver fits");
+
+#define EM_MAX_GROUPS 16        /* sweep groups (direction, sigma) at most */
+#define EM_VAR_FLOOR 0.0025     /* px^2: sigma 0.05, the solver's lower clamp */
 
 struct em_opts {
 	int max_iter;           /* LM iterations per solve (default 10) */
@@ -90,21 +94,6 @@ struct em_opts {
 
 void em_opts_default(struct em_opts *o);
 
-/* One Gaussian (DESIGN §3). */
-struct em_lobe {
-	double a[3];            /* RGB amplitude: fraction of the backdrop's light, >= 0 */
-	double u, v;            /* centre on the monitor, px (u right, v down) */
-	double sigma_major;     /* px, >= sigma_minor */
-	double sigma_minor;     /* px, > 0 */
-	double theta;           /* major axis angle from +u towards +v, radians, (-pi/2, pi/2] */
-};
-
-struct em_fit {
-	int count;              /* lobes kept: 0, 1, 2 (lobe[0] the stronger) */
-	struct em_lobe lobe[EMS_MAX_LOBES];
-	double residual;        /* RMS RGB residual over the sweeps, radiance; -1 saturated */
-};
-
 /* The sweeps of a capture set, grouped by direction. */
 struct em_sweepset {
 	size_t n;
@@ -129,6 +118,13 @@ struct em_work *em_work_new(const struct em_sweepset *ss);
 void em_work_free(struct em_work *w);
 
 /*
+ * Per-thread solver statistics of w (solves, model evaluations, Jacobians,
+ * pixels where a second lobe was tried), summed over its life.
+ */
+void em_work_counts(const struct em_work *w, size_t *solves, size_t *evals, size_t *jac,
+		    size_t *try2);
+
+/*
  * Fit one pixel. y holds ss->n RGB responses (sweep k at y[3k..3k+2]), black
  * level already subtracted. Never fails on data: saturated/dark pixels give
  * count 0. Returns 0, or a negative code for a bad workspace.
@@ -136,92 +132,21 @@ void em_work_free(struct em_work *w);
 int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
 		 const float *y, struct em_fit *out);
 
-/*
- * The bounds every output lobe meets (em_fit_pixel drops a two-lobe fit to one
- * lobe, and a one-lobe fit to none, rather than store a lobe outside them):
- * finite; amplitudes in [0, EM_AMP_MAX] per channel, not all 0 (radiance is
- * conserved through passive optics, so at most the monitor's light reaches a
- * pixel: a <= 1, with room for noise and the HDR merge); centre within
- * EM_CENTRE_MARGIN of the monitor's size outside it (a lobe beyond that sends
- * too little of its light onto the monitor to be measured); sigma_minor >=
- * EM_SIGMA_MIN px, sigma_major <= EM_SIGMA_MAX_FRAC x the monitor's larger
- * side; theta in (-pi/2, pi/2] (1e-6 allowed for float storage).
- */
-#define EM_AMP_MAX 2.0
-#define EM_CENTRE_MARGIN 0.25
-#define EM_SIGMA_MIN 0.05
-#define EM_SIGMA_MAX_FRAC 1.0
-bool em_lobe_valid(const struct em_lobe *l, double mon_w, double mon_h);
-
 /* Lobe parameters (em_solver layout, A ignored) <-> sigma major/minor/theta. */
 void em_lobe_from_params(const double *x, struct em_lobe *l);
 void em_params_from_lobe(const struct em_lobe *l, double A, double *x);
 
 /*
- * The stage over a capture set. alpha (W x H x 2: "A", "S" as from the alpha
- * stage; NULL = fit every pixel with a response) selects the object pixels
- * (S > 0.5); 8x8 blocks with none are skipped. In the stored blocks the
- * background pixels (S = 0) get the closed-form lobe only, to find where they
- * look straight through (D; their composite is B(D)). Object pixels of the
- * edge band (alpha < 1) are fitted on their whole response by default: their
- * straight-through light becomes one of the lobes and D is not stored, so
- * compositing's (1 - alpha) B term is 0 for them and nothing is counted twice
- * (on glass edges the measured alpha is too noisy to split the light by it).
- * With split_direct, (1 - alpha) x the straight-through response (a lobe at D,
- * D from the neighbouring background pixels by a local affine map, else a
- * cubic map over the view) is subtracted before fitting instead. Sweeps are read tile
- * by tile (chunks of 256 x tile-height pixels), never whole stacks.
- * result: W x H x EM_CHANNELS (allocated here; free with img_free);
- * block_used: ceil(W/8) x ceil(H/8) x 1, 1 for the stored blocks. stats (may be
- * NULL) receives counts.
- * Channels: per lobe i (0, 1) "g<i>.aR/aG/aB/u/v/smaj/smin/theta", then
- * "residual", "count", "Du", "Dv": where the pixel looks on the monitor
- * straight through (-1 where unknown), used by compositing for the
- * (1 - alpha) B term, and "FR", "FG", "FB": the pixel with the monitor black
- * (the black image; 0 if the set has none), the foreground F of compositing.
+ * Lobe parameters x[3..5] from a covariance (px^2), projected to positive
+ * definite with eigenvalues >= EM_VAR_FLOOR.
  */
-#define EM_CHANNELS 23
-extern const char *const em_channel_names[EM_CHANNELS];
-
-struct em_stats {
-	size_t n_sweeps;        /* sweeps used */
-	size_t n_object;        /* object pixels fitted */
-	size_t n_background;    /* background pixels fitted for D */
-	size_t n_blocks;        /* stored 8x8 blocks */
-	size_t lobes[3];        /* object pixels with 0, 1, 2 lobes */
-	size_t n_saturated;     /* object pixels unfittable (saturated) */
-	size_t n_try2;          /* pixels where a second lobe was tried */
-	size_t n_solves;        /* LM solves, over all pixels */
-	size_t n_evals;         /* model evaluations in them (with the Jacobian: n_jac) */
-	size_t n_jac;
-	double seconds_read, seconds_fit;
-};
-
-int em_run(const struct capture_set *cs, const struct vt_image *alpha, const struct em_opts *o,
-	   struct vt_image *result, struct vt_image *block_used, struct em_stats *stats,
-	   struct vt_err *err);
+void em_params_from_cov(double suu, double svv, double suv, double *x);
 
 /*
- * em_run over the sweeps shown on one monitor: RIG_BACK (sweeps with
- * "monitor" "back" or "all"; em_run is this with RIG_BACK) or RIG_BOTTOM
- * (the bottom monitor, lib/plan.h "monitors"), with lobe centres, bounds
- * and D in that monitor's pixels; the same black frame (both monitors off)
- * and the same object pixels. The two monitors are fitted apart, each
- * against the other monitor black, so a pixel's transport is the sum of its
- * back and its bottom lobes (the fit folder's envmatte.exr and
- * envmatte-bottom.exr, workers/fitio.h). No sweep on the monitor:
- * -VT_EMISSING; a set with bottom sweeps but no bottom monitor size:
- * -VT_EFORMAT.
+ * Whether any of the nl lobes x (solver layout) reaches within 5 sigma of the
+ * edge of a W x H monitor: then the solver models the truncation (ems_problem
+ * "edge").
  */
-int em_run_monitor(const struct capture_set *cs, int monitor, const struct vt_image *alpha,
-		   const struct em_opts *o, struct vt_image *result, struct vt_image *block_used,
-		   struct em_stats *stats, struct vt_err *err);
-
-/* Sweep images of the capture set shown on monitor (RIG_BACK counts "all" too). */
-size_t em_count_sweeps(const struct capture_set *cs, int monitor);
-
-/* Pack/unpack one pixel of an EM_CHANNELS result. */
-void em_pack(const struct em_fit *f, float *px);
-void em_unpack(const float *px, struct em_fit *f);
+bool em_near_edge(const double *x, int nl, double W, double H);
 
 #endif

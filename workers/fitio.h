@@ -2,12 +2,12 @@
  * fitio — the fitting stages' result files in a fit folder (DESIGN §3):
  *   alpha.exr     channels "A" (final alpha, float) and "S" (silhouette 0/1)
  *   fg.exr        "R", "G", "B": premultiplied foreground of the alpha stage
- *   envmatte.exr  the EM_CHANNELS of workers/envmatte.h plus "block" (1 in the
+ *   envmatte.exr  the EM_CHANNELS of workers/em_format.h plus "block" (1 in the
  *                 8x8 blocks that hold object pixels, the block index; the
  *                 other blocks are all zero and compress to a few bytes)
  *   envmatte.json the monitor size, the sweeps and options used, the counts
  *   envmatte-bottom.exr, envmatte-bottom.json  the same for the sweeps shown
- *                 on the bottom monitor (workers/envmatte.h em_run_monitor;
+ *                 on the bottom monitor (workers/em_run.h em_run_monitor;
  *                 lobe centres in bottom-monitor pixels, as that monitor
  *                 stood at the viewpoint's turntable angle), present when the
  *                 capture set has such sweeps (lib/plan.h "monitors")
@@ -24,7 +24,7 @@
 #include "lib/error.h"
 #include "lib/image.h"
 #include "workers/alpha.h"
-#include "workers/envmatte.h"
+#include "workers/em_run.h"
 
 int fitio_write_alpha(const char *dir, const struct alpha_result *res, struct vt_err *err);
 /* alpha.exr as W x H x 2 (A, S). */

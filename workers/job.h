@@ -26,7 +26,7 @@
  * and "oversize" (send a malformed / too long message to the daemon first),
  * "close" (close the socket, then hang),
  * anything else: succeeds at once. Memory stays bounded because
- * envmatte reads sweeps tile by tile (workers/envmatte.h) and pca reads the
+ * envmatte reads sweeps tile by tile (workers/em_run.h) and pca reads the
  * light images by bands of rows (workers/pca.h).
  *
  * Workload: one job at a time per worker, seconds to minutes each.

@@ -29,7 +29,7 @@
 #include "tests/sim/transport.h"
 #include "workers/alpha.h"
 #include "workers/composite.h"
-#include "workers/envmatte.h"
+#include "workers/em_run.h"
 #include "workers/fitio.h"
 
 static int fail(const char *what, int rc, const struct vt_err *e)

@@ -14,7 +14,7 @@
 #include "lib/rng.h"
 #include "workers/hdr.h"
 #include "workers/em_solver.h"
-#include "workers/envmatte.h"
+#include "workers/em_run.h"
 
 #define MW 480
 #define MH 270

@@ -5,7 +5,7 @@
  * known Gaussian on the back monitor and another on the bottom monitor (each
  * sweep image is the shown stripe, rendered by lib/pattern as the rig shows
  * it, weighted by the lobe's exact mass per monitor pixel), is fitted per
- * monitor (workers/envmatte.h em_run_monitor) and by the envmatte job stage
+ * monitor (workers/em_run.h em_run_monitor) and by the envmatte job stage
  * into envmatte.exr and envmatte-bottom.exr (workers/fitio.h).
  */
 #include "tests/unit/check.h"
@@ -18,7 +18,7 @@
 #include "lib/pattern.h"
 #include "lib/plan.h"
 #include "lib/rig.h"
-#include "workers/envmatte.h"
+#include "workers/em_run.h"
 #include "workers/fitio.h"
 #include "workers/job.h"
 

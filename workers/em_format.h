@@ -1,0 +1,71 @@
+/*
+ * em_format — what an environment matte is on disk and in memory, for the
+ * stage that writes it (workers/envmatte.h, workers/em_run.h) and for
+ * everything that reads it (compositing, the renderer): per pixel 0, 1 or 2
+ * oriented elliptical Gaussians on one monitor (DESIGN §3 "Results"), the
+ * bounds every stored lobe meets, and the layout of the EM_CHANNELS floats of
+ * one pixel of envmatte.exr (the fit folder's files: workers/fitio.h).
+ * Nothing here depends on how the lobes were fitted.
+ *
+ * Channels, per pixel: per lobe i (0, 1) "g<i>.aR/aG/aB/u/v/smaj/smin/theta",
+ * then "residual", "count", "Du", "Dv": where the pixel looks on the monitor
+ * straight through (-1 where unknown, -2 where the pixel sees no sweep), used
+ * by compositing for the (1 - alpha) B term, and "FR", "FG", "FB": the pixel
+ * with the monitor black (the black image; 0 if the set has none), the
+ * foreground F of compositing.
+ *
+ * Workload: em_pack/em_unpack run once per pixel and lookup; no allocation.
+ */
+#ifndef VT_EM_FORMAT_H
+#define VT_EM_FORMAT_H
+
+#include <stdbool.h>
+
+#define EM_MAX_LOBES 2          /* Gaussians per pixel at most */
+#define EM_RESIDUAL_SATURATED (-1.0)
+
+/* One Gaussian (DESIGN §3). */
+struct em_lobe {
+	double a[3];            /* RGB amplitude: fraction of the backdrop's light, >= 0 */
+	double u, v;            /* centre on the monitor, px (u right, v down) */
+	double sigma_major;     /* px, >= sigma_minor */
+	double sigma_minor;     /* px, > 0 */
+	double theta;           /* major axis angle from +u towards +v, radians, (-pi/2, pi/2] */
+};
+
+struct em_fit {
+	int count;              /* lobes kept: 0, 1, 2 (lobe[0] the stronger) */
+	struct em_lobe lobe[EM_MAX_LOBES];
+	double residual;        /* RMS RGB residual over the sweeps, radiance; -1 saturated */
+};
+
+/*
+ * The bounds every output lobe meets (em_fit_pixel drops a two-lobe fit to one
+ * lobe, and a one-lobe fit to none, rather than store a lobe outside them):
+ * finite; amplitudes in [0, EM_AMP_MAX] per channel, not all 0 (radiance is
+ * conserved through passive optics, so at most the monitor's light reaches a
+ * pixel: a <= 1, with room for noise and the HDR merge); centre within
+ * EM_CENTRE_MARGIN of the monitor's size outside it (a lobe beyond that sends
+ * too little of its light onto the monitor to be measured); sigma_minor >=
+ * EM_SIGMA_MIN px, sigma_major <= EM_SIGMA_MAX_FRAC x the monitor's larger
+ * side; theta in (-pi/2, pi/2] (1e-6 allowed for float storage).
+ */
+#define EM_AMP_MAX 2.0
+#define EM_CENTRE_MARGIN 0.25
+#define EM_SIGMA_MIN 0.05
+#define EM_SIGMA_MAX_FRAC 1.0
+bool em_lobe_valid(const struct em_lobe *l, double mon_w, double mon_h);
+
+/* The channels of one pixel, in file order (see the top of this header). */
+#define EM_CHANNELS 23
+extern const char *const em_channel_names[EM_CHANNELS];
+
+/*
+ * Pack/unpack one pixel of an EM_CHANNELS image. em_pack writes the lobes,
+ * residual and count, Du = Dv = -1 and F = 0 (the caller sets those); a
+ * lobe that is not finite is never written (the pixel gets count 0).
+ */
+void em_pack(const struct em_fit *f, float *px);
+void em_unpack(const float *px, struct em_fit *f);
+
+#endif
