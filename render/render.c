@@ -15,7 +15,7 @@
 #include "render/hullio.h"
 #include "render/relight.h"
 #include "render/ulr.h"
-#include "workers/em_format.h"
+#include "workers/fitio.h"
 
 #define DEG (VT_PI / 180.0)
 #define MAX_HITS 16
@@ -255,26 +255,6 @@ static bool exists(const char *path)
 	return stat(path, &st) == 0;
 }
 
-/* Read alpha.exr as A, S (S = A > 0.05 when the file has no S). */
-static int read_alpha(const char *path, struct vt_image *out, struct vt_err *err)
-{
-	static const char *const as[] = { "A", "S" };
-	static const char *const a1[] = { "A" };
-	struct vt_image a = { 0 };
-	int rc = exrio_read(path, as, 2, out, err);
-	if (rc != -VT_EMISSING)
-		return rc;
-	if ((rc = exrio_read(path, a1, 1, &a, err)))
-		return rc;
-	if ((rc = img_alloc(out, a.width, a.height, 2, err)) == 0)
-		for (size_t i = 0; i < a.width * a.height; i++) {
-			out->data[2 * i] = a.data[i];
-			out->data[2 * i + 1] = a.data[i] > 0.05f ? 1.0f : 0.0f;
-		}
-	img_free(&a);
-	return rc;
-}
-
 /* Monitor mon as it stood at turntable_deg, into the object frame. */
 static void monitor_in_object(const struct rig_monitor *mon, double turntable_deg,
 			      struct vec3 *o, struct vec3 *u, struct vec3 *v, double *pitch,
@@ -326,14 +306,16 @@ static const struct vt_image *view_em(const struct rnd_view *v, int monitor)
 	return monitor == RIG_BOTTOM ? &v->em_bottom : &v->em;
 }
 
-/* Read FILE (an envmatte of the view's size) into em if it exists. */
-static int read_em(const char *path, const struct rnd_view *v, struct vt_image *em,
-		   struct vt_err *err)
+/* Read DIR/STEM.exr (an envmatte of the view's size) into em if it exists. */
+static int read_em(const char *dir, const char *stem, const struct rnd_view *v,
+		   struct vt_image *em, struct vt_err *err)
 {
+	char path[4200];
 	int rc;
+	snprintf(path, sizeof(path), "%s/%s.exr", dir, stem);
 	if (!exists(path))
 		return 0;
-	if ((rc = exrio_read(path, em_channel_names, EM_CHANNELS, em, err)))
+	if ((rc = fitio_read_envmatte_as(dir, stem, em, NULL, err)))
 		return rc;
 	if (em->width != v->alpha.width || em->height != v->alpha.height) {
 		rc = vt_errf(err, -VT_ERANGE, "%s: %zux%zu, alpha.exr is %zux%zu", path, em->width,
@@ -358,18 +340,17 @@ static int load_view(const char *spool, const struct rig *rig, size_t pos, int c
 	v->pos = (int32_t)pos;
 	v->camera = cam;
 	v->turntable_deg = tt;
-	if ((rc = read_alpha(path, &v->alpha, err)))
+	if ((rc = fitio_read_alpha_or_a(path, (float)ALPHA_T_DEFAULT, &v->alpha, err)))
 		goto fail;
 	struct rig_camera c = rig->cam[cam];
 	if ((rc = rig_camera_resize(&c, v->alpha.width, v->alpha.height, err)))
 		goto fail;
 	hull_camera_to_object(&c, tt, &v->cam);
 	rnd_view_set_monitors(rig, v);
-	snprintf(path, sizeof(path), "%s/envmatte.exr", dir);
-	if ((rc = read_em(path, v, &v->em, err)))
+	if ((rc = read_em(dir, "envmatte", v, &v->em, err)))
 		goto fail;
-	snprintf(path, sizeof(path), "%s/envmatte-bottom.exr", dir);
-	if (rig->n_monitors > RIG_BOTTOM && (rc = read_em(path, v, &v->em_bottom, err)))
+	if (rig->n_monitors > RIG_BOTTOM &&
+	    (rc = read_em(dir, "envmatte-bottom", v, &v->em_bottom, err)))
 		goto fail;
 	snprintf(path, sizeof(path), "%s/pca.bin", dir);
 	if (exists(path)) {

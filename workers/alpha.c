@@ -13,7 +13,7 @@
 
 void alpha_opts_default(struct alpha_opts *o)
 {
-	o->alpha_t = 0.05;
+	o->alpha_t = ALPHA_T_DEFAULT;
 	o->n_e = ALPHA_AUTO;
 	o->diff_thr = 0.02;
 	o->resid_thr = 0.1;

@@ -114,9 +114,10 @@
 #define ALPHA_REF_AREA (640.0 * 480.0)
 #define ALPHA_N_E_REF 50        /* holes filled by size, per 640x480 */
 #define ALPHA_N_SPECK_REF 10    /* specks dropped, per 640x480 (and at least this) */
+#define ALPHA_T_DEFAULT 0.05    /* silhouette threshold: S = A > this, for a matte without S too */
 
 struct alpha_opts {
-	double alpha_t;         /* silhouette threshold (default 0.05) */
+	double alpha_t;         /* silhouette threshold (default ALPHA_T_DEFAULT) */
 	size_t n_e;             /* fill holes of fewer pixels (ALPHA_AUTO default; 0 = no filling) */
 	double diff_thr;        /* no-monitor pixels: object if mean |C - B| > this (default 0.02) */
 	double resid_thr;       /* object if the residual is above this fraction (default 0.1) */

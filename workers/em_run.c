@@ -14,6 +14,7 @@
 #include "lib/log.h"
 #include "lib/parallel.h"
 #include "lib/rig.h"
+#include "workers/alpha.h"
 #include "workers/em_start.h"
 #include "workers/hdr.h"
 
@@ -351,11 +352,14 @@ int em_run(const struct capture_set *cs, const struct vt_image *alpha, const str
 	return em_run_monitor(cs, RIG_BACK, alpha, o, result, block_used, stats, err);
 }
 
-/* Whether pixel p is an object pixel of alpha (S > 0.5; A alone: A > 0.05; no alpha: every pixel). */
+/*
+ * Whether pixel p is an object pixel of alpha (S > 0.5; A alone: A >
+ * ALPHA_T_DEFAULT, as workers/fitio.h fitio_read_alpha_or_a; no alpha: every pixel).
+ */
 static bool is_object(const struct vt_image *alpha, size_t p)
 {
 	return !alpha || (alpha->channels > 1 ? alpha->data[p * alpha->channels + 1] > 0.5f
-					      : alpha->data[p] > 0.05f);
+					      : alpha->data[p] > (float)ALPHA_T_DEFAULT);
 }
 
 /*

@@ -12,6 +12,7 @@
 #include "lib/atomic_file.h"
 #include "lib/exrio.h"
 #include "lib/json_util.h"
+#include "workers/em_run.h"
 
 static const struct exrio_write_opts tiled = { true, 64, 64, false, EXRIO_ZIP };
 
@@ -33,6 +34,25 @@ int fitio_read_alpha(const char *path, struct vt_image *alpha, struct vt_err *er
 {
 	static const char *const as[2] = { "A", "S" };
 	return exrio_read(path, as, 2, alpha, err);
+}
+
+int fitio_read_alpha_or_a(const char *path, float s_from_a, struct vt_image *alpha,
+			  struct vt_err *err)
+{
+	static const char *const a1[] = { "A" };
+	struct vt_image a = { 0 };
+	int rc = fitio_read_alpha(path, alpha, err);
+	if (rc != -VT_EMISSING)
+		return rc;
+	if ((rc = exrio_read(path, a1, 1, &a, err)))
+		return rc;
+	if ((rc = img_alloc(alpha, a.width, a.height, 2, err)) == 0)
+		for (size_t i = 0; i < a.width * a.height; i++) {
+			alpha->data[2 * i] = a.data[i];
+			alpha->data[2 * i + 1] = a.data[i] > s_from_a ? 1.0f : 0.0f;
+		}
+	img_free(&a);
+	return rc;
 }
 
 int fitio_write_envmatte(const char *dir, const struct vt_image *em,
@@ -69,17 +89,17 @@ int fitio_write_envmatte_as(const char *dir, const char *name, const struct vt_i
 	snprintf(path, sizeof(path), "%s/%s.exr", dir, name);
 	rc = exrio_write(path, &out, names, &tiled, err);
 	img_free(&out);
-	if (rc || !meta)
+	if (rc || !meta || !meta->opts || !meta->stats)
 		return rc;
-	const struct em_stats *s = &meta->stats;
+	const struct em_stats *s = meta->stats;
 	json_t *j = json_pack(
 		"{s:s, s:i, s:{s:I, s:I}, s:{s:i, s:i, s:I, s:i, s:b}, s:{s:I, s:I, s:I, s:I, s:[I,I,I], s:I},"
 		" s:{s:f, s:f, s:f}}",
 		"format", "vitrine-envmatte", "version", 1, "monitor", "width_px",
 		(json_int_t)meta->mon_w, "height_px", (json_int_t)meta->mon_h, "options", "max_iter",
-		meta->opts.max_iter, "max_lobes", meta->opts.max_lobes, "sweep_step",
-		(json_int_t)meta->opts.sweep_step, "dir_mask", (int)meta->opts.dir_mask, "active_set",
-		meta->opts.active_set, "counts", "sweeps", (json_int_t)s->n_sweeps, "object_pixels",
+		meta->opts->max_iter, "max_lobes", meta->opts->max_lobes, "sweep_step",
+		(json_int_t)meta->opts->sweep_step, "dir_mask", (int)meta->opts->dir_mask, "active_set",
+		meta->opts->active_set, "counts", "sweeps", (json_int_t)s->n_sweeps, "object_pixels",
 		(json_int_t)s->n_object, "background_pixels", (json_int_t)s->n_background, "blocks",
 		(json_int_t)s->n_blocks, "lobes", (json_int_t)s->lobes[0], (json_int_t)s->lobes[1],
 		(json_int_t)s->lobes[2], "saturated", (json_int_t)s->n_saturated, "seconds", "total",

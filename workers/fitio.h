@@ -24,17 +24,32 @@
 #include "lib/error.h"
 #include "lib/image.h"
 #include "workers/alpha.h"
-#include "workers/em_run.h"
+#include "workers/em_format.h"
+
+struct em_opts;                 /* workers/envmatte.h */
+struct em_stats;                /* workers/em_run.h */
 
 int fitio_write_alpha(const char *dir, const struct alpha_result *res, struct vt_err *err);
 /* alpha.exr as W x H x 2 (A, S). */
 int fitio_read_alpha(const char *path, struct vt_image *alpha, struct vt_err *err);
+/*
+ * The same, also for a matte with "A" alone (written by another tool): then
+ * S = A > s_from_a (the renderer passes ALPHA_T_DEFAULT, the alpha stage's
+ * silhouette threshold).
+ */
+int fitio_read_alpha_or_a(const char *path, float s_from_a, struct vt_image *alpha,
+			  struct vt_err *err);
 
+/*
+ * What envmatte.json records. Writing: opts and stats are the run's (borrowed
+ * for the call; without both no envmatte.json is written). Reading fills
+ * mon_w and mon_h only (opts, stats NULL).
+ */
 struct fitio_em_meta {
 	size_t mon_w, mon_h;            /* the fitted monitor, px */
-	struct em_opts opts;
-	struct em_stats stats;
-	double seconds;
+	const struct em_opts *opts;     /* the fit's options */
+	const struct em_stats *stats;   /* what the run did */
+	double seconds;                 /* the whole run, s */
 };
 
 int fitio_write_envmatte(const char *dir, const struct vt_image *em,

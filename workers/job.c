@@ -101,20 +101,23 @@ static int envmatte_monitor(const struct capture_set *cs, int monitor, const cha
 {
 	struct vt_image em = {0}, blocks = {0};
 	struct fitio_em_meta meta;
+	struct em_opts opts = o->em;
+	struct em_stats stats;
 	int rc;
 
 	memset(&meta, 0, sizeof(meta));
-	meta.opts = o->em;
+	meta.opts = &opts;
+	meta.stats = &stats;
 	if (o->threads > 0)
-		meta.opts.threads = o->threads;
+		opts.threads = o->threads;
 	double t0 = now_s();
-	if ((rc = em_run_monitor(cs, monitor, alpha, &meta.opts, &em, &blocks, &meta.stats, err)))
+	if ((rc = em_run_monitor(cs, monitor, alpha, &opts, &em, &blocks, &stats, err)))
 		return rc;
 	meta.seconds = now_s() - t0;
 	meta.mon_w = cs->monitor[monitor].width_px;
 	meta.mon_h = cs->monitor[monitor].height_px;
 	if (!(rc = fitio_write_envmatte_as(output, name, &em, &blocks, &meta, err)) && summary) {
-		const struct em_stats *st = &meta.stats;
+		const struct em_stats *st = &stats;
 		size_t used = strnlen(summary, summary_size);
 		put_summary(summary + used, summary_size - used,
 			    "%s%s: %zu object pixels (0/1/2 lobes: %zu/%zu/%zu, %zu saturated), "
