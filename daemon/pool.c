@@ -23,6 +23,7 @@
 
 #include "daemon/journal.h"
 #include "lib/log.h"
+#include "lib/spool_layout.h"
 #include "proto/jobmsg.h"
 #include "workers/job.h"
 
@@ -581,23 +582,22 @@ static bool numbered(const char *name, char lead)
 int pool_resume_scan(struct pool *p, const char *scan_dir, struct vt_err *err)
 {
 	struct recorded rec = {NULL, 0, 0};
-	char path[PATH_MAX], in[PATH_MAX], out[PATH_MAX], journal[PATH_MAX];
+	char caps[PATH_MAX], path[PATH_MAX], in[PATH_MAX], out[PATH_MAX], journal[PATH_MAX];
 	DIR *pd, *cd;
 	struct dirent *pe, *ce;
 	int queued = 0, rc = 0;
 
-	if ((size_t)snprintf(journal, sizeof(journal), "%s/jobs.journal", scan_dir) >=
-	    sizeof(journal))
+	if (!sl_path(scan_dir, SL_JOBS_JOURNAL, journal, sizeof(journal)))
 		return vt_errf(err, -ENAMETOOLONG, "pool: scan folder path too long");
 	if (access(journal, F_OK) == 0 && (rc = jr_scan(journal, record_fn, &rec, NULL, err)))
 		goto out_free;
-	snprintf(path, sizeof(path), "%s/captures", scan_dir);
-	if (!(pd = opendir(path)))
+	sl_tree_dir(scan_dir, SL_CAPTURES, caps, sizeof(caps));
+	if (!(pd = opendir(caps)))
 		goto out_free; /* nothing captured yet */
 	while (rc >= 0 && (pe = readdir(pd)) != NULL) {
 		if (!numbered(pe->d_name, 'p'))
 			continue;
-		snprintf(path, sizeof(path), "%s/captures/%s", scan_dir, pe->d_name);
+		snprintf(path, sizeof(path), "%s/%s", caps, pe->d_name);
 		if (!(cd = opendir(path)))
 			continue;
 		while ((ce = readdir(cd)) != NULL) {
@@ -605,10 +605,10 @@ int pool_resume_scan(struct pool *p, const char *scan_dir, struct vt_err *err)
 			int n;
 			if (!numbered(ce->d_name, 'c'))
 				continue;
-			if ((size_t)snprintf(in, sizeof(in), "%s/captures/%s/%s", scan_dir, pe->d_name,
-					     ce->d_name) >= sizeof(in) ||
-			    (size_t)snprintf(out, sizeof(out), "%s/fit/%s/%s", scan_dir, pe->d_name,
-					     ce->d_name) >= sizeof(out) ||
+			if (!sl_viewpoint_named(scan_dir, SL_CAPTURES, pe->d_name, ce->d_name, in,
+						sizeof(in)) ||
+			    !sl_viewpoint_named(scan_dir, SL_FIT, pe->d_name, ce->d_name, out,
+						sizeof(out)) ||
 			    (size_t)snprintf(path, sizeof(path), "%s/captures.json", in) >=
 				    sizeof(path) ||
 			    access(path, F_OK))

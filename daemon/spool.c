@@ -16,6 +16,7 @@
 #include "lib/atomic_file.h"
 #include "lib/exrio.h"
 #include "lib/log.h"
+#include "lib/spool_layout.h"
 
 void spool_new_id(const char *plan_name, char *buf, size_t size)
 {
@@ -45,7 +46,7 @@ const char *spool_dir(const char *root, const char *id, char *buf, size_t size)
 const char *spool_viewpoint_dir(const char *scan_dir, size_t pos, int cam, char *buf,
 				size_t size)
 {
-	snprintf(buf, size, "%s/captures/p%03zu/c%d", scan_dir, pos, cam);
+	sl_viewpoint_dir(scan_dir, pos, cam, buf, size);
 	return buf;
 }
 
@@ -236,11 +237,11 @@ size_t spool_list(const char *root, struct spool_scan *out, size_t max)
 	if (!d)
 		return 0;
 	while ((e = readdir(d)) != NULL && n < max) {
-		char path[PATH_MAX];
+		char dir[PATH_MAX], path[PATH_MAX];
 		struct list_ctx ctx;
 		if (!spool_id_ok(e->d_name))
 			continue;
-		snprintf(path, sizeof(path), "%s/%s/journal", root, e->d_name);
+		sl_path(spool_dir(root, e->d_name, dir, sizeof(dir)), SL_JOURNAL, path, sizeof(path));
 		if (access(path, R_OK) != 0)
 			continue;
 		memset(&out[n], 0, sizeof(out[n]));
@@ -267,11 +268,11 @@ size_t spool_list_calibrations(const char *root, struct spool_scan *out, size_t 
 	if (!(d = opendir(dir)))
 		return 0;
 	while ((e = readdir(d)) != NULL && n < max) {
-		char path[PATH_MAX + 300];
+		char cal[PATH_MAX + 300], path[PATH_MAX + 300];
 		struct list_ctx ctx;
 		if (!spool_id_ok(e->d_name))
 			continue;
-		snprintf(path, sizeof(path), "%s/%s/journal", dir, e->d_name);
+		sl_path(spool_dir(dir, e->d_name, cal, sizeof(cal)), SL_JOURNAL, path, sizeof(path));
 		if (access(path, R_OK) != 0)
 			continue;
 		memset(&out[n], 0, sizeof(out[n]));

@@ -25,7 +25,10 @@ void spool_new_id(const char *plan_name, char *buf, size_t size);
 bool spool_id_ok(const char *id);
 /* "<root>/<id>" into buf. */
 const char *spool_dir(const char *root, const char *id, char *buf, size_t size);
-/* "<scan dir>/captures/p<pos>/c<cam>" into buf. */
+/*
+ * "<scan dir>/captures/p<pos>/c<cam>" into buf: lib/spool_layout.h
+ * sl_viewpoint_dir, returning buf even when cut short.
+ */
 const char *spool_viewpoint_dir(const char *scan_dir, size_t pos, int cam, char *buf,
 				size_t size);
 /* Remove every "*.tmp" under dir (recursively); returns how many. */

@@ -12,6 +12,7 @@
 #include "lib/log.h"
 #include "lib/parallel.h"
 #include "lib/plan.h"
+#include "lib/spool_layout.h"
 #include "render/hullio.h"
 #include "render/relight.h"
 #include "render/ulr.h"
@@ -245,7 +246,7 @@ void rnd_model_free(struct rnd_model *m)
 
 const char *rnd_hull_path(const char *spool, char *buf, size_t size)
 {
-	snprintf(buf, size, "%s/model/hull.bin", spool);
+	sl_path(spool, SL_HULL, buf, size);
 	return buf;
 }
 
@@ -333,7 +334,7 @@ static int load_view(const char *spool, const struct rig *rig, size_t pos, int c
 
 	memset(v, 0, sizeof(*v));
 	*present = false;
-	snprintf(dir, sizeof(dir), "%s/fit/p%03zu/c%d", spool, pos, cam);
+	sl_fit_dir(spool, pos, cam, dir, sizeof(dir));
 	snprintf(path, sizeof(path), "%s/alpha.exr", dir);
 	if (!exists(path))
 		return 0;
@@ -377,12 +378,12 @@ int rnd_model_load_views(const char *spool, struct rnd_model *m, struct vt_err *
 	int rc;
 
 	memset(m, 0, sizeof(*m));
-	snprintf(path, sizeof(path), "%s/rig.json", spool);
+	sl_path(spool, SL_RIG, path, sizeof(path));
 	if ((rc = rig_load(path, &m->rig, err)))
 		return vt_err_prefix(err, rc, "spool %s", spool);
 	if (m->rig.n_monitors < 1)
 		return vt_errf(err, -VT_ECONFIG, "spool %s: the rig has no back monitor", spool);
-	snprintf(path, sizeof(path), "%s/plan.json", spool);
+	sl_path(spool, SL_PLAN, path, sizeof(path));
 	if ((rc = plan_load(path, &plan, err)))
 		return vt_err_prefix(err, rc, "spool %s", spool);
 	size_t total = plan.positions * m->rig.n_cameras;

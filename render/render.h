@@ -193,7 +193,10 @@ int rnd_model_load(const char *spool, struct rnd_model *m, struct vt_err *err);
 
 void rnd_model_free(struct rnd_model *m);
 
-/* Path of SPOOL/model/hull.bin into buf. */
+/*
+ * Path of SPOOL/model/hull.bin into buf: lib/spool_layout.h sl_path SL_HULL,
+ * returning buf even when cut short.
+ */
 const char *rnd_hull_path(const char *spool, char *buf, size_t size);
 
 /*

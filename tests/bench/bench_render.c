@@ -52,6 +52,7 @@
 #include "lib/exrio.h"
 #include "lib/metrics.h"
 #include "lib/plan.h"
+#include "lib/spool_layout.h"
 #include "lib/pngio.h"
 #include "render/hullio.h"
 #include "render/render.h"
@@ -393,9 +394,8 @@ int main(int argc, char **argv)
 			return 1;
 		}
 		double t_hull = now_s() - t0, c_hull = cpu_s() - c0;
-		snprintf(path, sizeof(path), "%s/model", spool);
-		mkdir(path, 0755);
-		hullio_write(rnd_hull_path(spool, path, sizeof(path)), &m.hull, NULL);
+		mkdir(sl_path(spool, SL_MODEL, path, sizeof(path)), 0755);
+		hullio_write(sl_path(spool, SL_HULL, path, sizeof(path)), &m.hull, NULL);
 		snprintf(hull_lines[n_hull_lines++], 256,
 			 "| hull, %s (%zu positions, fitted silhouettes %zux%zu) | %zu viewpoints | %zu "
 			 "points, h %.2f mm | %.2f s wall, %.2f s CPU (spool %.0f s) |",
@@ -457,7 +457,7 @@ int main(int argc, char **argv)
 				if (diag) {
 					struct vt_image rm[N_REG];
 					struct plan plan;
-					snprintf(path, sizeof(path), "%s/plan.json", spool);
+					sl_path(spool, SL_PLAN, path, sizeof(path));
 					plan_load(path, &plan, NULL);
 					struct vec3 cen = v3(0, 0, 0.5 * (m.hull.bmin[2] + m.hull.bmax[2]));
 					region_maps(&m.rig, &plan, cen, vc[k].tt, &env.level[0], rm);
