@@ -12,11 +12,15 @@
 # V=1 (echo commands).
 #
 # Sources are found by convention so that a new module needs no Makefile edit:
-#   every */*.c and */*.cpp under the source folders goes into build/libvitrine.a,
+#   every */*.c and */*.cpp under the product folders goes into build/libvitrine.a,
 #   except NAME_main.c, which becomes build/bin/NAME;
+#   the simulator (tests/sim/*.c, with its g_poll interposer) goes into its own
+#   build/libvtsim.a, which only its programs (scansim, simclient, simserve), the
+#   unit tests and the benchmarks link: nothing shipped can link it;
 #   tests/unit/test_*.c becomes build/tests/test_*, tests/integration/*.sh are scripts.
 
-SRC_DIRS := lib drivers workers proto daemon render tests/sim
+SRC_DIRS := lib drivers workers proto daemon render
+SIM_DIR  := tests/sim
 
 ifneq ($(SAN),)
 BUILD ?= build-san
@@ -74,19 +78,27 @@ ALL_CXX  := $(foreach d,$(SRC_DIRS),$(wildcard $(d)/*.cpp))
 MAIN_C   := $(filter %_main.c,$(ALL_C))
 LIB_C    := $(filter-out %_main.c,$(ALL_C))
 LIB_OBJS := $(patsubst %.c,$(BUILD)/obj/%.o,$(LIB_C)) $(patsubst %.cpp,$(BUILD)/obj/%.o,$(ALL_CXX))
-PROGRAMS := $(foreach m,$(MAIN_C),$(BUILD)/bin/$(patsubst %_main,%,$(basename $(notdir $(m)))))
+SIM_ALL_C := $(wildcard $(SIM_DIR)/*.c)
+SIM_MAIN_C := $(filter %_main.c,$(SIM_ALL_C))
+SIM_OBJS := $(patsubst %.c,$(BUILD)/obj/%.o,$(filter-out %_main.c,$(SIM_ALL_C)))
+PROGRAMS := $(foreach m,$(MAIN_C) $(SIM_MAIN_C),$(BUILD)/bin/$(patsubst %_main,%,$(basename $(notdir $(m)))))
 UNIT_C   := $(wildcard tests/unit/test_*.c)
 UNIT_BIN := $(patsubst tests/unit/%.c,$(BUILD)/tests/%,$(UNIT_C))
 BENCH_C  := $(wildcard tests/bench/bench_*.c)
 BENCH_BIN := $(patsubst tests/bench/%.c,$(BUILD)/bench/%,$(BENCH_C))
 LIBA     := $(BUILD)/libvitrine.a
+LIBSIM   := $(BUILD)/libvtsim.a
 
 .SECONDARY:
 .PHONY: all test unit integration bench demo deps probes clean checksymbols
 all: $(PROGRAMS) $(UNIT_BIN) $(BENCH_BIN)
 
-$(LIBA): $(LIB_OBJS)
-	$(Q)rm -f $@ && ar rcs $@ $^
+# The archives also depend on this Makefile, which says what goes in each.
+$(LIBA): $(LIB_OBJS) Makefile
+	$(Q)rm -f $@ && ar rcs $@ $(filter %.o,$^)
+
+$(LIBSIM): $(SIM_OBJS) Makefile
+	$(Q)rm -f $@ && ar rcs $@ $(filter %.o,$^)
 
 $(BUILD)/obj/%.o: %.c
 	@mkdir -p $(dir $@)
@@ -99,20 +111,23 @@ $(BUILD)/obj/%.o: %.cpp
 	$(Q)$(CXX) $(CPPFLAGS) $(CXXFLAGS) -c $< -o $@
 
 # Linked with the C++ driver because the Ceres/OpenCV shims are C++.
+# program_rule(main source, libraries): the product's programs link $(LIBA)
+# alone, the simulator's $(LIBSIM) before it.
 define program_rule
-$(BUILD)/bin/$(patsubst %_main,%,$(basename $(notdir $(1)))): $(BUILD)/obj/$(1:.c=.o) $(LIBA)
+$(BUILD)/bin/$(patsubst %_main,%,$(basename $(notdir $(1)))): $(BUILD)/obj/$(1:.c=.o) $(2)
 	@mkdir -p $$(dir $$@)
 	@$$(if $$(Q),echo "  LINK $$@")
 	$$(Q)$$(CXX) $$(LDFLAGS) $$^ $$(PKG_LIBS) -o $$@
 endef
-$(foreach m,$(MAIN_C),$(eval $(call program_rule,$(m))))
+$(foreach m,$(MAIN_C),$(eval $(call program_rule,$(m),$(LIBA))))
+$(foreach m,$(SIM_MAIN_C),$(eval $(call program_rule,$(m),$(LIBSIM) $(LIBA))))
 
-$(BUILD)/tests/%: $(BUILD)/obj/tests/unit/%.o $(LIBA)
+$(BUILD)/tests/%: $(BUILD)/obj/tests/unit/%.o $(LIBSIM) $(LIBA)
 	@mkdir -p $(dir $@)
 	@$(if $(Q),echo "  LINK $@")
 	$(Q)$(CXX) $(LDFLAGS) $^ $(PKG_LIBS) -o $@
 
-$(BUILD)/bench/%: $(BUILD)/obj/tests/bench/%.o $(LIBA)
+$(BUILD)/bench/%: $(BUILD)/obj/tests/bench/%.o $(LIBSIM) $(LIBA)
 	@mkdir -p $(dir $@)
 	@$(if $(Q),echo "  LINK $@")
 	$(Q)$(CXX) $(LDFLAGS) $^ $(PKG_LIBS) -o $@
@@ -139,8 +154,8 @@ probes:
 	$(Q)sh tests/fetch-probes.sh
 
 # Every exported symbol carries its module's prefix (STYLE.md); list offenders.
-checksymbols: $(LIBA)
-	$(Q)sh tests/checksymbols.sh $(LIBA)
+checksymbols: $(LIBA) $(LIBSIM)
+	$(Q)sh tests/checksymbols.sh $(LIBA) && sh tests/checksymbols.sh $(LIBSIM)
 
 clean:
 	rm -rf build build-san
