@@ -450,8 +450,6 @@ int pool_submit(struct pool *p, const struct pool_job_spec *spec, uint64_t *id,
 	return 0;
 }
 
-static const char *const viewpoint_stages[3] = {"alpha", "envmatte", "pca"};
-
 static bool have_job(const struct pool *p, const char *stage, const char *input)
 {
 	for (size_t i = 0; i < p->n_jobs; i++)
@@ -461,13 +459,14 @@ static bool have_job(const struct pool *p, const char *stage, const char *input)
 }
 
 /*
- * Whether input/captures.json lists images of `kind`: a scan without alpha
- * references (scannerd's allow_no_references) has no "backdrop" images, and a
- * camera outside the plan's envmatte stage no "sweep" images; then that fit
- * is skipped, not failed. An unreadable file, or one without images, says
- * yes (the job reports why).
+ * Whether input/captures.json lists images of `kind`, the kind stage `stage`
+ * needs (workers/job.h needs_kind): a scan without alpha references
+ * (scannerd's allow_no_references) has no "backdrop" images, and a camera
+ * outside the plan's envmatte stage no "sweep" images; then that fit is
+ * skipped, not failed. An unreadable file, or one without images, says yes
+ * (the job reports why).
  */
-static bool lists_kind(const char *input, const char *kind)
+static bool lists_kind(const char *input, const char *kind, const char *stage)
 {
 	char path[PATH_MAX];
 	json_t *doc, *img;
@@ -488,30 +487,34 @@ static bool lists_kind(const char *input, const char *kind)
 	}
 	json_decref(doc);
 	if (!any)
-		vt_info("pool", "%s: no %s images: %s fit skipped", input, kind,
-			strcmp(kind, "sweep") ? "alpha" : "envmatte");
+		vt_info("pool", "%s: no %s images: %s fit skipped", input, kind, stage);
 	return any;
 }
 
-/* Queue the stages of want[] (alpha, envmatte, pca) not already in the pool. */
+/*
+ * Queue the viewpoint's stages (workers/job.h job_viewpoint_stage, in their
+ * order) of want[] that are not already in the pool, each after the job of
+ * the stage it waits for if that was queued here.
+ */
 static int submit_stages(struct pool *p, const char *input, const char *output,
-			 const char *journal, const bool want[3], struct vt_err *err)
+			 const char *journal, const bool want[JOB_VIEWPOINT_STAGES],
+			 struct vt_err *err)
 {
-	uint64_t alpha = 0;
+	uint64_t ids[JOB_VIEWPOINT_STAGES] = {0};
+	const struct job_stage *st;
 	int n = 0, rc;
 
-	for (size_t i = 0; i < 3; i++) {
-		struct pool_job_spec sp = {viewpoint_stages[i], input, output, i ? alpha : 0,
-					   journal};
+	for (size_t i = 0; (st = job_viewpoint_stage(i)) != NULL; i++) {
+		struct pool_job_spec sp = {st->name, input, output,
+					   st->after >= 0 ? ids[st->after] : 0, journal};
 		uint64_t id;
-		if (!want[i] || have_job(p, viewpoint_stages[i], input))
+		if (!want[i] || have_job(p, st->name, input))
 			continue;
-		if ((i == 0 && !lists_kind(input, "backdrop")) || (i == 1 && !lists_kind(input, "sweep")))
+		if (st->needs_kind && !lists_kind(input, st->needs_kind, st->name))
 			continue;
 		if ((rc = pool_submit(p, &sp, &id, err)))
 			return rc;
-		if (i == 0)
-			alpha = id;
+		ids[i] = id;
 		n++;
 	}
 	return n;
@@ -520,8 +523,10 @@ static int submit_stages(struct pool *p, const char *input, const char *output,
 int pool_submit_viewpoint(struct pool *p, const char *input, const char *output,
 			  const char *journal, struct vt_err *err)
 {
-	static const bool all[3] = {true, true, true};
+	bool all[JOB_VIEWPOINT_STAGES];
 
+	for (size_t i = 0; i < JOB_VIEWPOINT_STAGES; i++)
+		all[i] = true;
 	return submit_stages(p, input, output, journal, all, err);
 }
 
@@ -601,7 +606,7 @@ int pool_resume_scan(struct pool *p, const char *scan_dir, struct vt_err *err)
 		if (!(cd = opendir(path)))
 			continue;
 		while ((ce = readdir(cd)) != NULL) {
-			bool want[3];
+			bool want[JOB_VIEWPOINT_STAGES] = {false};
 			int n;
 			if (!numbered(ce->d_name, 'c'))
 				continue;
@@ -613,8 +618,8 @@ int pool_resume_scan(struct pool *p, const char *scan_dir, struct vt_err *err)
 				    sizeof(path) ||
 			    access(path, F_OK))
 				continue; /* the viewpoint is not complete */
-			for (size_t i = 0; i < 3; i++)
-				want[i] = !recorded_has(&rec, viewpoint_stages[i], in);
+			for (size_t i = 0; job_viewpoint_stage(i); i++)
+				want[i] = !recorded_has(&rec, job_viewpoint_stage(i)->name, in);
 			if ((n = submit_stages(p, in, out, journal, want, err)) < 0) {
 				rc = n;
 				break;

@@ -6,8 +6,9 @@
  *   scanpool [--workers N] [--job-timeout-ms T] [--threads N] [--journal FILE]
  *            [--stages alpha,envmatte,pca] CAPTURE_SET --out FIT_DIR [CAPTURE_SET --out FIT_DIR ...]
  *
- * Per capture set the stages are queued as scannerd queues them: alpha, then
- * envmatte and pca after it (they read FIT_DIR/alpha.exr). One line per
+ * Per capture set the stages are queued as scannerd queues them, in the
+ * order of workers/job.h's stage table (alpha, then envmatte and pca after
+ * it: they read FIT_DIR/alpha.exr; the default list is the table's). One line per
  * finished job on stdout ("done ID STAGE INPUT SECONDS" / "failed ID ...:
  * MESSAGE"); exit status 0 if every job succeeded, 1 otherwise, 2 on usage.
  */
@@ -17,6 +18,7 @@
 
 #include "daemon/pool.h"
 #include "lib/log.h"
+#include "workers/job.h"
 
 static int usage(void)
 {
@@ -45,7 +47,8 @@ int main(int argc, char **argv)
 	struct pool_config cfg;
 	struct pool *p = NULL;
 	struct vt_err err = {{0}};
-	const char *stages = "alpha,envmatte,pca", *journal = NULL;
+	const char *journal = NULL;
+	char stages[128] = "";
 	const char *in[256], *out[256];
 	size_t n = 0;
 	int failed = 0, rc;
@@ -66,7 +69,7 @@ int main(int argc, char **argv)
 			journal = v;
 			i++;
 		} else if (!strcmp(a, "--stages") && v) {
-			stages = v;
+			snprintf(stages, sizeof(stages), "%s", v);
 			i++;
 		} else if (!strcmp(a, "--out") && v && n > 0 && !out[n - 1]) {
 			out[n - 1] = v;
@@ -80,6 +83,10 @@ int main(int argc, char **argv)
 	}
 	if (!n || !out[n - 1])
 		return usage();
+	if (!stages[0]) /* every stage of a viewpoint */
+		for (size_t i = 0; i < JOB_VIEWPOINT_STAGES; i++)
+			snprintf(stages + strlen(stages), sizeof(stages) - strlen(stages), "%s%s",
+				 i ? "," : "", job_viewpoint_stage(i)->name);
 	/* fork before anything else exists, as scannerd does */
 	if ((rc = pool_create(&cfg, &p, &err))) {
 		fprintf(stderr, "scanpool: %s\n", err.msg);
@@ -87,18 +94,22 @@ int main(int argc, char **argv)
 	}
 	pool_set_result_fn(p, on_result, &failed);
 	for (size_t k = 0; k < n && !rc; k++) {
-		uint64_t alpha = 0;
+		uint64_t ids[JOB_VIEWPOINT_STAGES] = {0};
 		char list[128];
 		snprintf(list, sizeof(list), "%s", stages);
 		for (char *save = NULL, *s = strtok_r(list, ",", &save); s && !rc;
 		     s = strtok_r(NULL, ",", &save)) {
-			struct pool_job_spec sp = {s, in[k], out[k], strcmp(s, "alpha") ? alpha : 0,
+			/* each after the job of the stage it waits for, if queued */
+			int vi = job_viewpoint_stage_index(s);
+			/* a test stage waits for the first (alpha), as the fitting stages */
+			int after = vi >= 0 ? job_viewpoint_stage((size_t)vi)->after : 0;
+			struct pool_job_spec sp = {s, in[k], out[k], after >= 0 ? ids[after] : 0,
 						   journal};
 			uint64_t id;
 			if ((rc = pool_submit(p, &sp, &id, &err)))
 				fprintf(stderr, "scanpool: %s\n", err.msg);
-			else if (!strcmp(s, "alpha"))
-				alpha = id;
+			else if (vi >= 0)
+				ids[vi] = id;
 		}
 	}
 	if (!rc && (rc = pool_run_until_idle(p, 24L * 3600 * 1000, &err)))

@@ -275,17 +275,19 @@ static int stage_crash_test(const char *input, const char *output, const struct 
 }
 
 struct stage {
-	const char *name;
+	struct job_stage info;
 	stage_fn fn;
 	bool test_only;
 };
 
+/* The viewpoint's stages first, in their order (JOB_VIEWPOINT_STAGES), then the test stages. */
 static const struct stage stages[] = {
-	{"alpha", stage_alpha, false},
-	{"envmatte", stage_envmatte, false},
-	{"pca", stage_pca, false},
-	{"crash-test", stage_crash_test, true},
+	{{"alpha", "backdrop", -1}, stage_alpha, false},
+	{{"envmatte", "sweep", 0}, stage_envmatte, false},
+	{{"pca", NULL, 0}, stage_pca, false},
+	{{"crash-test", NULL, -1}, stage_crash_test, true},
 };
+_Static_assert(JOB_VIEWPOINT_STAGES <= sizeof(stages) / sizeof(stages[0]), "the viewpoint's stages");
 
 static bool test_stages_enabled(void)
 {
@@ -296,7 +298,7 @@ static bool test_stages_enabled(void)
 static const struct stage *find_stage(const char *name)
 {
 	for (size_t i = 0; i < sizeof(stages) / sizeof(stages[0]); i++)
-		if (!strcmp(stages[i].name, name))
+		if (!strcmp(stages[i].info.name, name))
 			return stages[i].test_only && !test_stages_enabled() ? NULL : &stages[i];
 	return NULL;
 }
@@ -304,6 +306,19 @@ static const struct stage *find_stage(const char *name)
 bool job_stage_known(const char *name)
 {
 	return name && find_stage(name) != NULL;
+}
+
+const struct job_stage *job_viewpoint_stage(size_t i)
+{
+	return i < JOB_VIEWPOINT_STAGES ? &stages[i].info : NULL;
+}
+
+int job_viewpoint_stage_index(const char *name)
+{
+	for (int i = 0; i < JOB_VIEWPOINT_STAGES; i++)
+		if (!strcmp(stages[i].info.name, name))
+			return i;
+	return -1;
 }
 
 int job_run(const char *name, const char *input, const char *output, int threads,
@@ -323,9 +338,13 @@ int job_run_opts(const char *name, const char *input, const char *output,
 
 	if (summary && summary_size)
 		summary[0] = 0;
-	if (!st)
-		return vt_errf(err, -VT_EMISSING, "unknown stage \"%.40s\" (alpha, envmatte, pca)",
-			       name);
+	if (!st) {
+		char names[64] = "";
+		for (size_t i = 0; i < JOB_VIEWPOINT_STAGES; i++)
+			snprintf(names + strlen(names), sizeof(names) - strlen(names), "%s%s",
+				 i ? ", " : "", stages[i].info.name);
+		return vt_errf(err, -VT_EMISSING, "unknown stage \"%.40s\" (%s)", name, names);
+	}
 	if ((rc = af_mkdirs(output, err)))
 		return vt_err_prefix(err, rc, "%s on %s", name, input);
 	if ((rc = st->fn(input, output, o, summary, summary_size, err)))

@@ -11,7 +11,8 @@
  *
  * Stages, each a pure function of a capture-set folder to result files in a
  * fit folder (workers/fitio.h); this table is the only one: `scanfit` runs
- * its stages through job_run_opts() too:
+ * its stages through job_run_opts() too, and the pool (daemon/pool.h) and
+ * `scanpool` queue a viewpoint's stages in its order (job_viewpoint_stage):
  *   alpha      alpha.exr, fg.exr
  *   envmatte   envmatte.exr, envmatte.json (object pixels from OUT/alpha.exr
  *              when present, else every pixel with a response); and when
@@ -56,6 +57,26 @@ void job_opts_default(struct job_opts *o);
 
 /* Whether name is a stage this process would run (test stages per the environment). */
 bool job_stage_known(const char *name);
+
+/* What the pool and the tools need to know of a viewpoint's stage. */
+struct job_stage {
+	const char *name;       /* "alpha", "envmatte", "pca" */
+	const char *needs_kind; /* capture-set image kind (lib/capture_set.h) without which
+				 * the stage is skipped, not failed: "backdrop" (a scan without
+				 * alpha references), "sweep" (a camera outside the plan's
+				 * envmatte stage); NULL: always run */
+	int after;              /* index of the stage whose job this one waits for (it
+				 * reads that stage's results: alpha.exr), -1: none */
+};
+
+/*
+ * Stage i (from 0) of a viewpoint's fit, in the order they are queued and
+ * run; NULL from JOB_VIEWPOINT_STAGES on (test stages are not among them).
+ */
+#define JOB_VIEWPOINT_STAGES 3
+const struct job_stage *job_viewpoint_stage(size_t i);
+/* The index of stage name among them, -1 if it is not one. */
+int job_viewpoint_stage_index(const char *name);
 
 /*
  * Run stage name on the capture set in input, results into output (created

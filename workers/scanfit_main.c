@@ -217,18 +217,17 @@ int main(int argc, char **argv)
 		rc = run_composite(&a, &err);
 		goto done;
 	}
-	if (strcmp(a.stage, "alpha") && strcmp(a.stage, "envmatte") && strcmp(a.stage, "pca") &&
-	    strcmp(a.stage, "all"))
-		return usage("unknown stage");
-	/* the pool's stage table (workers/job.h): the same code, the same files */
-	static const char *const all[] = { "alpha", "envmatte", "pca" };
 	bool every = !strcmp(a.stage, "all");
+	if (!every && job_viewpoint_stage_index(a.stage) < 0)
+		return usage("unknown stage");
+	/* the pool's stage table (workers/job.h): the same code, the same files, in its order */
 	rc = 0;
-	for (size_t i = 0; i < 3 && !rc; i++) {
+	for (size_t i = 0; i < JOB_VIEWPOINT_STAGES && !rc; i++) {
+		const char *name = job_viewpoint_stage(i)->name;
 		char line[1024];
-		if (!every && strcmp(a.stage, all[i]))
+		if (!every && strcmp(a.stage, name))
 			continue;
-		if (!(rc = job_run_opts(all[i], a.in, a.out, &a.jo, line, sizeof(line), &err)))
+		if (!(rc = job_run_opts(name, a.in, a.out, &a.jo, line, sizeof(line), &err)))
 			printf("%s\n", line);
 	}
 done:
