@@ -1,6 +1,6 @@
 /*
  * relight — the reflectance term C' (paper §6.1, eq. 6): a viewpoint's light
- * images, kept as PCA blocks (workers/pca.h), relit by a new environment map
+ * images, kept as PCA blocks (workers/pca_model.h), relit by a new environment map
  * reduced to the light positions, in coefficient space.
  *
  * Light image j of a viewpoint was lit by rig light L_j at arc rotation r_j:
@@ -37,7 +37,7 @@
 #include "lib/image.h"
 #include "lib/rig.h"
 #include "render/envmap.h"
-#include "workers/pca.h"
+#include "workers/pca_model.h"
 
 #define RELIGHT_SKIP_BACK 1u /* flags: leave the back monitor's directions to the matte term */
 #define RELIGHT_SKIP_BOTTOM 2u /* the same for the bottom monitor (as it stood for the capture) */

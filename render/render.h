@@ -111,7 +111,7 @@
 #include "render/envmap.h"
 #include "render/hull.h"
 #include "workers/em_format.h"
-#include "workers/pca.h"
+#include "workers/pca_model.h"
 
 #define RND_MAX_AMPLITUDE 2.0
 

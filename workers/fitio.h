@@ -11,7 +11,7 @@
  *                 lobe centres in bottom-monitor pixels, as that monitor
  *                 stood at the viewpoint's turntable angle), present when the
  *                 capture set has such sweeps (lib/plan.h "monitors")
- *   pca.bin       workers/pca.h, format in workers/pca-format.md
+ *   pca.bin       workers/pca_model.h, format in workers/pca-format.md
  * EXR files are tiled (64 x 64), float, ZIP, written atomically, and open in
  * exrheader / OpenImageIO. Readers check the channels and sizes they need and
  * name the file and what is wrong.

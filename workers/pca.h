@@ -1,5 +1,5 @@
 /*
- * pca — the reflectance-image PCA stage (paper §5.4, §6.1).
+ * pca — the reflectance-image PCA stage (paper §5.4, §6.1): the fit.
  *
  * The n light images of a viewpoint (4 lights x 11 arc rotations = 44) are cut
  * into 8x8 RGB blocks; each block is a 192 x n matrix X (column j = image j,
@@ -48,9 +48,8 @@
  * a view of uneven noise truncates the quiet blocks' signal. Measured in
  * tests/bench/bench_pca_noise.sh.
  *
- * Relighting in coefficient space (eq. 6): with weights w[j][c] per image and
- * channel, a block relit is mean * sum_j w_j + sum_i (sum_j w_j coef[j][i]) PC_i,
- * never reconstructing the n images.
+ * The model it makes, its file pca.bin and relighting in coefficient space
+ * are workers/pca_model.h.
  *
  * Memory: images are read by bands (pca_run below), never whole; per block
  * the r singular values are kept until the ranks are known.
@@ -68,10 +67,8 @@
 #include "lib/capture_set.h"
 #include "lib/error.h"
 #include "lib/image.h"
+#include "workers/pca_model.h"
 
-#define PCA_BLOCK 8
-#define PCA_DIM (PCA_BLOCK * PCA_BLOCK * 3) /* 192 */
-#define PCA_MAX_IMAGES 1024
 #define PCA_MAX_BAND 256        /* band rows at most (a file's tile height, rounded up to 8) */
 
 struct pca_opts {
@@ -84,33 +81,6 @@ struct pca_opts {
 
 void pca_opts_default(struct pca_opts *o);
 
-struct pca_block {
-	uint32_t bx, by;        /* block column and row (pixels bx*8, by*8) */
-	uint32_t k;             /* components kept, 0..min(192, n) */
-	float *mean;            /* 192 */
-	float *pc;              /* k x 192 (component i at pc + i*192) */
-	float *coef;            /* n x k (image j at coef + j*k) */
-	double rms_error;       /* this block's RMS reconstruction error, radiance */
-};
-
-struct pca_model {
-	uint32_t width, height; /* image size, pixels */
-	uint32_t n_images;
-	int32_t *light;         /* n: light index of image j */
-	float *rotation_deg;    /* n: arc rotation of image j */
-	size_t n_blocks;
-	struct pca_block *block; /* n_blocks, by row then column; owned */
-	double mean_radiance;   /* over all stored values */
-	double rms_bound;       /* the bound B, radiance */
-	double noise_rms;       /* fit only: RMS of the noise floor over the stored values
-				 * (0: none; not in pca.bin) */
-	double rms_error;       /* achieved global RMS error, radiance */
-	bool global_budget;
-	size_t band_rows;       /* fit only: rows of all n images held at a time */
-	size_t band_bytes;      /* fit only: the band buffer, bytes (the memory bound) */
-	size_t band_reads;      /* fit only: bands read (all passes) */
-	size_t n_redone;        /* fit only: blocks whose provisional k was too small */
-};
 
 /*
  * Fit n images (all W x H x 3). mask (W x H x 1, > 0.5 = object) selects the
@@ -139,26 +109,5 @@ int pca_fit(const struct vt_image *img, size_t n, const int *light, const double
 int pca_run(const struct capture_set *cs, const struct vt_image *mask, const struct pca_opts *o,
 	    struct pca_model *m, struct vt_err *err);
 
-void pca_free(struct pca_model *m);
-
-/* Image j reconstructed (W x H x 3, allocated here; blocks not stored are 0). */
-int pca_reconstruct(const struct pca_model *m, size_t j, struct vt_image *out,
-		    struct vt_err *err);
-
-/*
- * Relight in coefficient space (eq. 6): out = sum_j w[3j + c] * image_j in
- * channel c, computed from the means, coefficients and components only.
- * out: W x H x 3, allocated here.
- */
-int pca_relight(const struct pca_model *m, const double *w, struct vt_image *out,
-		struct vt_err *err);
-
-/* Stored floats (means + components + coefficients) vs the raw blocks' floats. */
-double pca_compression_ratio(const struct pca_model *m);
-double pca_mean_k(const struct pca_model *m);
-
-/* pca.bin (workers/pca-format.md): atomic write; read validates and names the fault. */
-int pca_write(const char *path, const struct pca_model *m, struct vt_err *err);
-int pca_read(const char *path, struct pca_model *m, struct vt_err *err);
 
 #endif
