@@ -46,6 +46,7 @@
 #include "daemon/sequencer.h"
 #include "daemon/spool.h"
 #include "lib/log.h"
+#include "lib/spool_layout.h"
 
 static volatile sig_atomic_t got_stop, got_child;
 static int sig_pipe[2] = {-1, -1};
@@ -92,11 +93,11 @@ static void queue_fit_jobs(struct scannerd *d, const char *method, json_t *param
 	}
 	if (!in || !json_is_integer(pos) || !json_is_integer(cam))
 		return;
-	if ((size_t)snprintf(out, sizeof(out), "%s/fit/p%03lld/c%lld", scan,
-			     (long long)json_integer_value(pos),
-			     (long long)json_integer_value(cam)) >= sizeof(out) ||
-	    (size_t)snprintf(journal, sizeof(journal), "%s/jobs.journal", scan) >= sizeof(journal))
+	if (json_integer_value(pos) < 0 || json_integer_value(cam) < 0)
 		return;
+	sl_fit_dir(scan, (size_t)json_integer_value(pos), (int)json_integer_value(cam), out,
+		   sizeof(out));
+	sl_path(scan, SL_JOBS_JOURNAL, journal, sizeof(journal));
 	if (pool_submit_viewpoint(d->pool, in, out, journal, &err) < 0)
 		vt_error("scannerd", "queueing the fits of %s: %s", in, err.msg);
 }

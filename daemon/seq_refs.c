@@ -193,10 +193,10 @@ bool seq_calib_resumable(struct sequencer *s, const char *plan_path, const char 
 	for (size_t i = 0; i < n; i++) {
 		if (strcmp(cal[i].plan, s->plan.name) || strcmp(cal[i].state, "unfinished"))
 			continue;
-		snprintf(p, sizeof(p), "%s/plan.json", s->ref_dir);
+		sl_path(s->ref_dir, SL_PLAN, p, sizeof(p));
 		if (!same_json_file(p, plan_path))
 			return false;
-		snprintf(p, sizeof(p), "%s/rig.json", s->ref_dir);
+		sl_path(s->ref_dir, SL_RIG, p, sizeof(p));
 		if (!same_json_file(p, rig_path))
 			return false;
 		snprintf(id, id_size, "%s", cal[i].id);

@@ -96,6 +96,7 @@ static int file_sha256(const char *path, char hex[SHA256_HEX_BYTES], struct vt_e
 static int check_bound_files(const struct sequencer *s, const struct replay_ctx *r,
 			     struct vt_err *err)
 {
+	static const enum sl_file files[2] = {SL_PLAN, SL_RIG};
 	static const char *const names[2] = {"plan.json", "rig.json"};
 	const char *want[2] = {r->plan_sha256, r->rig_sha256};
 
@@ -107,7 +108,7 @@ static int check_bound_files(const struct sequencer *s, const struct replay_ctx 
 				"checked", s->scan_id, names[k]);
 			continue;
 		}
-		snprintf(path, sizeof(path), "%s/%s", s->scan_dir, names[k]);
+		sl_path(s->scan_dir, files[k], path, sizeof(path));
 		if ((rc = file_sha256(path, got, err)))
 			return rc;
 		if (strcmp(got, want[k]))
@@ -186,8 +187,8 @@ static int start_load(struct sequencer *s, const char *plan, const char *resume_
 			return vt_errf(err, -VT_ECONFIG, "scan id \"%s\" is not a valid name", resume_id);
 		snprintf(s->scan_id, sizeof(s->scan_id), "%s", resume_id);
 		spool_dir(s->cfg.spool_dir, resume_id, s->scan_dir, sizeof(s->scan_dir));
-		snprintf(plan_path, PATH_MAX, "%s/plan.json", s->scan_dir);
-		snprintf(rig_path, PATH_MAX, "%s/rig.json", s->scan_dir);
+		sl_path(s->scan_dir, SL_PLAN, plan_path, PATH_MAX);
+		sl_path(s->scan_dir, SL_RIG, rig_path, PATH_MAX);
 	} else {
 		if (strchr(plan, '/'))
 			snprintf(plan_path, PATH_MAX, "%s", plan);
@@ -263,14 +264,14 @@ static int start_folder(struct sequencer *s, const char *resume_id, bool calib,
 		snprintf(tmp, sizeof(tmp), "%s/references.json", s->scan_dir);
 		if ((rc = remove_synced(tmp, err)))
 			return rc;
-		snprintf(tmp, sizeof(tmp), "%s/journal", s->scan_dir);
+		sl_path(s->scan_dir, SL_JOURNAL, tmp, sizeof(tmp));
 		if ((rc = remove_synced(tmp, err)))
 			return rc;
 		spool_remove_tmp(s->scan_dir);
-		snprintf(tmp, sizeof(tmp), "%s/plan.json", s->scan_dir);
+		sl_path(s->scan_dir, SL_PLAN, tmp, sizeof(tmp));
 		if ((rc = seq_copy_file(plan_path, tmp, err)))
 			return rc;
-		snprintf(tmp, sizeof(tmp), "%s/rig.json", s->scan_dir);
+		sl_path(s->scan_dir, SL_RIG, tmp, sizeof(tmp));
 		if ((rc = seq_copy_file(rig_path, tmp, err)))
 			return rc;
 	} else if (!resume_id) {
@@ -284,10 +285,10 @@ static int start_folder(struct sequencer *s, const char *resume_id, bool calib,
 		}
 		if ((rc = af_mkdirs(s->scan_dir, err)))
 			return rc;
-		snprintf(tmp, sizeof(tmp), "%s/plan.json", s->scan_dir);
+		sl_path(s->scan_dir, SL_PLAN, tmp, sizeof(tmp));
 		if ((rc = seq_copy_file(plan_path, tmp, err)))
 			return rc;
-		snprintf(tmp, sizeof(tmp), "%s/rig.json", s->scan_dir);
+		sl_path(s->scan_dir, SL_RIG, tmp, sizeof(tmp));
 		if ((rc = seq_copy_file(rig_path, tmp, err)))
 			return rc;
 	} else {
@@ -319,7 +320,7 @@ static int start_journal(struct sequencer *s, bool resuming, struct replay_ctx *
 	}
 	memset(rc_ctx, 0, sizeof(*rc_ctx));
 	rc_ctx->s = s;
-	snprintf(jpath, sizeof(jpath), "%s/journal", s->scan_dir);
+	sl_path(s->scan_dir, SL_JOURNAL, jpath, sizeof(jpath));
 	if (resuming && access(jpath, F_OK) != 0) {
 		seq_join_finished(s);
 		return vt_errf(err, -VT_EMISSING, "scan %s: no journal at %s", s->scan_id, jpath);
@@ -340,9 +341,9 @@ static int start_journal(struct sequencer *s, bool resuming, struct replay_ctx *
 		char plan_sha[SHA256_HEX_BYTES], rig_sha[SHA256_HEX_BYTES];
 		json_t *o;
 		char *js;
-		snprintf(tmp, sizeof(tmp), "%s/plan.json", s->scan_dir);
+		sl_path(s->scan_dir, SL_PLAN, tmp, sizeof(tmp));
 		if (!(rc = file_sha256(tmp, plan_sha, err))) {
-			snprintf(tmp, sizeof(tmp), "%s/rig.json", s->scan_dir);
+			sl_path(s->scan_dir, SL_RIG, tmp, sizeof(tmp));
 			rc = file_sha256(tmp, rig_sha, err);
 		}
 		if (rc) {

@@ -19,6 +19,7 @@
 #include "lib/atomic_file.h"
 #include "lib/exrio.h"
 #include "lib/log.h"
+#include "lib/spool_layout.h"
 
 void spool_new_id(const char *plan_name, char *buf, size_t size)
 {
@@ -48,7 +49,7 @@ const char *spool_dir(const char *root, const char *id, char *buf, size_t size)
 const char *spool_viewpoint_dir(const char *scan_dir, size_t pos, int cam, char *buf,
 				size_t size)
 {
-	snprintf(buf, size, "%s/captures/p%03zu/c%d", scan_dir, pos, cam);
+	sl_viewpoint_dir(scan_dir, pos, cam, buf, size);
 	return buf;
 }
 
@@ -307,17 +308,17 @@ size_t spool_list(const char *root, struct spool_scan *out, size_t max)
 	if (!d)
 		return 0;
 	while ((e = readdir(d)) != NULL && n < max) {
-		char path[PATH_MAX];
+		char dir[PATH_MAX], path[PATH_MAX];
 		struct list_ctx ctx;
 		if (!spool_id_ok(e->d_name))
 			continue;
-		snprintf(path, sizeof(path), "%s/%s/journal", root, e->d_name);
+		sl_path(spool_dir(root, e->d_name, dir, sizeof(dir)), SL_JOURNAL, path, sizeof(path));
 		memset(&out[n], 0, sizeof(out[n]));
 		snprintf(out[n].id, sizeof(out[n].id), "%s", e->d_name);
 		snprintf(out[n].state, sizeof(out[n].state), "unfinished");
 		if (access(path, F_OK) != 0) {
 			char plan[PATH_MAX + 16];
-			snprintf(plan, sizeof(plan), "%s/%s/plan.json", root, e->d_name);
+			sl_path(dir, SL_PLAN, plan, sizeof(plan));
 			if (access(plan, F_OK) != 0)
 				continue; /* not a scan folder */
 			mark_damaged(&out[n], "scan %s: no journal at %s (deleted or lost?): its "
@@ -346,11 +347,11 @@ size_t spool_list_calibrations(const char *root, struct spool_scan *out, size_t 
 	if (!(d = opendir(dir)))
 		return 0;
 	while ((e = readdir(d)) != NULL && n < max) {
-		char path[PATH_MAX + 300];
+		char cal[PATH_MAX + 300], path[PATH_MAX + 300];
 		struct list_ctx ctx;
 		if (!spool_id_ok(e->d_name))
 			continue;
-		snprintf(path, sizeof(path), "%s/%s/journal", dir, e->d_name);
+		sl_path(spool_dir(dir, e->d_name, cal, sizeof(cal)), SL_JOURNAL, path, sizeof(path));
 		if (access(path, R_OK) != 0)
 			continue;
 		memset(&out[n], 0, sizeof(out[n]));

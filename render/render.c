@@ -8,14 +8,15 @@
 #include <sys/stat.h>
 #include <time.h>
 
-#include "daemon/plan.h"
 #include "lib/exrio.h"
 #include "lib/log.h"
 #include "lib/parallel.h"
+#include "lib/plan.h"
+#include "lib/spool_layout.h"
 #include "render/hullio.h"
 #include "render/relight.h"
 #include "render/ulr.h"
-#include "workers/envmatte.h"
+#include "workers/fitio.h"
 
 #define DEG (VT_PI / 180.0)
 #define MAX_HITS 16
@@ -245,7 +246,7 @@ void rnd_model_free(struct rnd_model *m)
 
 const char *rnd_hull_path(const char *spool, char *buf, size_t size)
 {
-	snprintf(buf, size, "%s/model/hull.bin", spool);
+	sl_path(spool, SL_HULL, buf, size);
 	return buf;
 }
 
@@ -253,26 +254,6 @@ static bool exists(const char *path)
 {
 	struct stat st;
 	return stat(path, &st) == 0;
-}
-
-/* Read alpha.exr as A, S (S = A > 0.05 when the file has no S). */
-static int read_alpha(const char *path, struct vt_image *out, struct vt_err *err)
-{
-	static const char *const as[] = { "A", "S" };
-	static const char *const a1[] = { "A" };
-	struct vt_image a = { 0 };
-	int rc = exrio_read(path, as, 2, out, err);
-	if (rc != -VT_EMISSING)
-		return rc;
-	if ((rc = exrio_read(path, a1, 1, &a, err)))
-		return rc;
-	if ((rc = img_alloc(out, a.width, a.height, 2, err)) == 0)
-		for (size_t i = 0; i < a.width * a.height; i++) {
-			out->data[2 * i] = a.data[i];
-			out->data[2 * i + 1] = a.data[i] > 0.05f ? 1.0f : 0.0f;
-		}
-	img_free(&a);
-	return rc;
 }
 
 /* Monitor mon as it stood at turntable_deg, into the object frame. */
@@ -326,14 +307,16 @@ static const struct vt_image *view_em(const struct rnd_view *v, int monitor)
 	return monitor == RIG_BOTTOM ? &v->em_bottom : &v->em;
 }
 
-/* Read FILE (an envmatte of the view's size) into em if it exists. */
-static int read_em(const char *path, const struct rnd_view *v, struct vt_image *em,
-		   struct vt_err *err)
+/* Read DIR/STEM.exr (an envmatte of the view's size) into em if it exists. */
+static int read_em(const char *dir, const char *stem, const struct rnd_view *v,
+		   struct vt_image *em, struct vt_err *err)
 {
+	char path[4200];
 	int rc;
+	snprintf(path, sizeof(path), "%s/%s.exr", dir, stem);
 	if (!exists(path))
 		return 0;
-	if ((rc = exrio_read(path, em_channel_names, EM_CHANNELS, em, err)))
+	if ((rc = fitio_read_envmatte_as(dir, stem, em, NULL, err)))
 		return rc;
 	if (em->width != v->alpha.width || em->height != v->alpha.height) {
 		rc = vt_errf(err, -VT_ERANGE, "%s: %zux%zu, alpha.exr is %zux%zu", path, em->width,
@@ -351,25 +334,24 @@ static int load_view(const char *spool, const struct rig *rig, size_t pos, int c
 
 	memset(v, 0, sizeof(*v));
 	*present = false;
-	snprintf(dir, sizeof(dir), "%s/fit/p%03zu/c%d", spool, pos, cam);
+	sl_fit_dir(spool, pos, cam, dir, sizeof(dir));
 	snprintf(path, sizeof(path), "%s/alpha.exr", dir);
 	if (!exists(path))
 		return 0;
 	v->pos = (int32_t)pos;
 	v->camera = cam;
 	v->turntable_deg = tt;
-	if ((rc = read_alpha(path, &v->alpha, err)))
+	if ((rc = fitio_read_alpha_or_a(path, (float)ALPHA_T_DEFAULT, &v->alpha, err)))
 		goto fail;
 	struct rig_camera c = rig->cam[cam];
 	if ((rc = rig_camera_resize(&c, v->alpha.width, v->alpha.height, err)))
 		goto fail;
 	hull_camera_to_object(&c, tt, &v->cam);
 	rnd_view_set_monitors(rig, v);
-	snprintf(path, sizeof(path), "%s/envmatte.exr", dir);
-	if ((rc = read_em(path, v, &v->em, err)))
+	if ((rc = read_em(dir, "envmatte", v, &v->em, err)))
 		goto fail;
-	snprintf(path, sizeof(path), "%s/envmatte-bottom.exr", dir);
-	if (rig->n_monitors > RIG_BOTTOM && (rc = read_em(path, v, &v->em_bottom, err)))
+	if (rig->n_monitors > RIG_BOTTOM &&
+	    (rc = read_em(dir, "envmatte-bottom", v, &v->em_bottom, err)))
 		goto fail;
 	snprintf(path, sizeof(path), "%s/pca.bin", dir);
 	if (exists(path)) {
@@ -396,12 +378,12 @@ int rnd_model_load_views(const char *spool, struct rnd_model *m, struct vt_err *
 	int rc;
 
 	memset(m, 0, sizeof(*m));
-	snprintf(path, sizeof(path), "%s/rig.json", spool);
+	sl_path(spool, SL_RIG, path, sizeof(path));
 	if ((rc = rig_load(path, &m->rig, err)))
 		return vt_err_prefix(err, rc, "spool %s", spool);
 	if (m->rig.n_monitors < 1)
 		return vt_errf(err, -VT_ECONFIG, "spool %s: the rig has no back monitor", spool);
-	snprintf(path, sizeof(path), "%s/plan.json", spool);
+	sl_path(spool, SL_PLAN, path, sizeof(path));
 	if ((rc = plan_load(path, &plan, err)))
 		return vt_err_prefix(err, rc, "spool %s", spool);
 	size_t total = plan.positions * m->rig.n_cameras;
