@@ -9,6 +9,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include "lib/atomic_file.h"
 #include "lib/crashpoint.h"
 #include "lib/crc32.h"
 #include "lib/log.h"
@@ -279,7 +280,20 @@ int jr_open(const char *path, jr_replay_fn fn, void *user, struct journal **out,
 	if (!j)
 		return vt_errf(err, -ENOMEM, "journal %s: out of memory", path);
 	snprintf(j->path, sizeof(j->path), "%s", path);
-	j->fd = open(path, O_RDWR | O_CREAT | O_CLOEXEC, 0644); /* less the umask: spool_access */
+	j->fd = open(path, O_RDWR | O_CLOEXEC);
+	if (j->fd < 0 && errno == ENOENT) {
+		/*
+		 * A new journal's name is made durable before its first record
+		 * counts: a power cut must not lose the file whose records say
+		 * what is done (daemon_powercut caught this). Mode 0644 less the
+		 * umask (spool_access).
+		 */
+		j->fd = open(path, O_RDWR | O_CREAT | O_EXCL | O_CLOEXEC, 0644);
+		if (j->fd >= 0 && (rc = af_sync_dir(path, err))) {
+			close(j->fd);
+			goto out_free;
+		}
+	}
 	if (j->fd < 0) {
 		rc = vt_errf(err, -errno, "journal %s: %s", path, strerror(errno));
 		goto out_free;

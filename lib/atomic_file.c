@@ -113,8 +113,14 @@ int af_mkdirs(const char *path, struct vt_err *err)
 			continue;
 		char c = buf[i];
 		buf[i] = 0;
-		if (mkdir(buf, 0755) < 0 && errno != EEXIST)
+		if (mkdir(buf, 0755) == 0) {
+			/* a new folder's name is durable before anything is put in it */
+			int rc = af_sync_dir(buf, err);
+			if (rc)
+				return rc;
+		} else if (errno != EEXIST) {
 			return vt_errf(err, -errno, "mkdir %s: %s", buf, strerror(errno));
+		}
 		buf[i] = c;
 	}
 	return 0;

@@ -29,7 +29,10 @@ int af_write(const char *path, const void *buf, size_t len, struct vt_err *err);
 int af_sync_file(const char *path, struct vt_err *err);
 /* fsync the folder holding path (after a rename or unlink in it). */
 int af_sync_dir(const char *path, struct vt_err *err);
-/* mkdir -p with mode 0755; existing folders are fine. */
+/*
+ * mkdir -p with mode 0755 (less the umask); existing folders are fine. Each
+ * folder created is made durable in its parent (fsync) before the next.
+ */
 int af_mkdirs(const char *path, struct vt_err *err);
 
 #endif
