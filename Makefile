@@ -93,7 +93,10 @@ LIBSIM   := $(BUILD)/libvtsim.a
 
 .SECONDARY:
 .PHONY: all test unit integration bench demo deps probes clean checksymbols install
-all: $(PROGRAMS) $(UNIT_BIN) $(BENCH_BIN)
+# The power-cut tracer and its restore tool (tests/powercut/powercut.h): test tools only.
+POWERCUT := $(BUILD)/lib/libvtpowercut.so $(BUILD)/tests/powercut_restore
+
+all: $(PROGRAMS) $(UNIT_BIN) $(BENCH_BIN) $(POWERCUT)
 
 # The archives also depend on this Makefile, which says what goes in each.
 $(LIBA): $(LIB_OBJS) Makefile
@@ -128,6 +131,16 @@ $(BUILD)/tests/%: $(BUILD)/obj/tests/unit/%.o $(LIBSIM) $(LIBA)
 	@mkdir -p $(dir $@)
 	@$(if $(Q),echo "  LINK $@")
 	$(Q)$(CXX) $(LDFLAGS) $^ $(PKG_LIBS) -o $@
+
+$(BUILD)/lib/libvtpowercut.so: tests/powercut/powercut.c tests/powercut/powercut.h
+	@mkdir -p $(dir $@)
+	@$(if $(Q),echo "  LINK $@")
+	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) -fPIC -shared $< -o $@ -ldl -lpthread
+
+$(BUILD)/tests/powercut_restore: tests/powercut/powercut_restore.c
+	@mkdir -p $(dir $@)
+	@$(if $(Q),echo "  LINK $@")
+	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) $(LDFLAGS) $< -o $@
 
 $(BUILD)/bench/%: $(BUILD)/obj/tests/bench/%.o $(LIBSIM) $(LIBA)
 	@mkdir -p $(dir $@)

@@ -9,7 +9,12 @@
 # a power cut), and the final references and captures compared byte for
 # byte with an uninterrupted run's.
 #   VT_CRASH_POINTS (default 4; `make bench` runs 24), VT_CRASH_SEED (printed).
-T_NAME=daemon_crashpoints
+# With VT_POWERCUT=1 (tests/integration/daemon_powercut.sh) each kill is a
+# power cut: the tracer of tests/powercut/powercut.h runs in scannerd, and
+# before the restart everything not yet made durable by an fsync (a file's
+# data, a folder's names) is undone by powercut_restore.
+T_NAME=${T_NAME:-daemon_crashpoints}
+POWERCUT=${VT_POWERCUT:-0}
 . tests/integration/daemon_lib.inc
 vt_enter_netns "$@"
 vt_setup
@@ -20,10 +25,25 @@ echo "    $N crash points, seed $SEED (VT_CRASH_SEED=$SEED to repeat)"
 mkdir -p "$W/spoolA" "$W/spoolB"
 : > "$W/kills"
 
-# the daemon with a crash point armed (or counting: VT_CRASHPOINT=count)
+# the daemon with a crash point armed (or counting: VT_CRASHPOINT=count);
+# a power cut's tracer beside it ($2: the spool it traces)
+PC_BUILD=$(cd "$BUILD" && pwd)
+PC_LIB=$PC_BUILD/lib/libvtpowercut.so PC_RESTORE=$PC_BUILD/tests/powercut_restore
+PC_N=0
 cp_daemon_start() {
     export VT_CRASHPOINT=$1
-    vt_daemon_start
+    if [ "$POWERCUT" = 1 ] && [ -n "${2:-}" ]; then
+        PC_N=$((PC_N + 1)) PC_STATE=$W/powercut.$PC_N
+        saved_usb=$USB_ENV
+        USB_ENV=$(echo "$USB_ENV" | sed "s|LD_PRELOAD=\([^ ]*\)|LD_PRELOAD=\1:$PC_LIB|")
+        case $USB_ENV in *LD_PRELOAD=*) ;; *) USB_ENV="$USB_ENV LD_PRELOAD=$PC_LIB" ;; esac
+        export VT_POWERCUT_ROOT=$2 VT_POWERCUT_STATE=$PC_STATE
+        vt_daemon_start
+        USB_ENV=$saved_usb
+        unset VT_POWERCUT_ROOT VT_POWERCUT_STATE
+    else
+        vt_daemon_start
+    fi
     unset VT_CRASHPOINT
 }
 # wait (bounded) until the daemon died or the run is in a state of $1
@@ -51,15 +71,20 @@ cp_pick() {
 }
 # run a run of kind $1 (calib|scan) to its end through $2 kills; $3 starts it
 cp_killed_run() {
-    kind=$1 kills=$2 plan_file=$3; shift 3
+    kind=$1 kills=$2 plan_file=$3 spool=$4; shift 4
     k=1
     while [ $k -le "$kills" ]; do
         pt=$(cp_pick "$k$kind" "$kind" "$kills")
-        if [ $k -eq 1 ]; then cp_daemon_start "$pt"; "$@" >/dev/null || fail "start_$kind"
-        else cp_daemon_start "$pt"; fi
+        if [ $k -eq 1 ]; then cp_daemon_start "$pt" "$spool"; "$@" >/dev/null || fail "start_$kind"
+        else cp_daemon_start "$pt" "$spool"; fi
         cp_wait_end 'done|aborted|faulted' || { fail "${kind}_kill_$k" "neither killed nor ended"; return; }
         if [ -z "$DAEMON_PID" ]; then
             echo "$kind $pt" >> "$W/kills"
+            if [ "$POWERCUT" = 1 ]; then
+                "$PC_RESTORE" "$PC_STATE" > "$W/restore.$PC_N" 2>&1 ||
+                    fail "${kind}_powercut_$k" "$(tail -2 "$W/restore.$PC_N")"
+                tail -n1 "$W/restore.$PC_N" | sed "s/^/    $kind $pt: /"
+            fi
         else
             echo "    $kind: point $pt not reached before the end"
             vt_daemon_stop
@@ -89,7 +114,7 @@ APID=$DAEMON_PID
 vt_daemon_stop
 cp_counts "$APID" calib
 vt_conf "spool_dir = $W/spoolB" "resume_on_start = yes"
-cp_killed_run calib "$NC" "$W/plans/small.json" ctl calibrate small
+cp_killed_run calib "$NC" "$W/plans/small.json" "$W/spoolB" ctl calibrate small
 vt_sim_stop
 cmp -s "$W/spoolA/references/small/references.json" "$W/spoolB/references/small/references.json" 2>/dev/null
 (cd "$W/spoolA/references/small" && find . -name '*.exr' | sort) > "$W/refsA"
@@ -109,7 +134,7 @@ APID=$DAEMON_PID
 vt_daemon_stop
 cp_counts "$APID" scan
 vt_conf "spool_dir = $W/spoolB" "resume_on_start = yes"
-cp_killed_run scan "$NS" "$W/plans/small.json" ctl start small
+cp_killed_run scan "$NS" "$W/plans/small.json" "$W/spoolB" ctl start small
 vt_sim_stop
 
 hits=$(wc -l < "$W/kills")
