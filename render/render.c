@@ -5,21 +5,14 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
 #include <time.h>
 
-#include "lib/exrio.h"
-#include "lib/log.h"
 #include "lib/parallel.h"
-#include "lib/plan.h"
-#include "lib/spool_layout.h"
-#include "render/hullio.h"
+#include "render/raycast.h"
 #include "render/relight.h"
 #include "render/ulr.h"
-#include "workers/fitio.h"
 
 #define DEG (VT_PI / 180.0)
-#define MAX_HITS 16
 
 void rnd_opts_default(struct rnd_opts *o)
 {
@@ -34,255 +27,6 @@ static double now_s(void)
 	struct timespec ts;
 	clock_gettime(CLOCK_MONOTONIC, &ts);
 	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
-
-/* ---- the ray-casting grid ------------------------------------------------- */
-
-struct rnd_grid {
-	double bmin[3], cell;
-	size_t dim[3];
-	size_t *start;          /* cells + 1 */
-	uint32_t *idx;          /* point indices */
-};
-
-static void grid_free(struct rnd_grid *g)
-{
-	if (!g)
-		return;
-	free(g->start);
-	free(g->idx);
-	free(g);
-}
-
-static int grid_build(const struct hull *h, struct rnd_grid **out)
-{
-	struct rnd_grid *g = calloc(1, sizeof(*g));
-	if (!g)
-		return -ENOMEM;
-	g->cell = 2 * h->spacing;
-	size_t n_cells = 1;
-	for (int k = 0; k < 3; k++) {
-		g->bmin[k] = h->bmin[k] - h->spacing;
-		g->dim[k] = (size_t)ceil((h->bmax[k] - h->bmin[k] + 2 * h->spacing) / g->cell) + 1;
-		n_cells *= g->dim[k];
-	}
-	g->start = calloc(n_cells + 1, sizeof(size_t));
-	if (!g->start) {
-		grid_free(g);
-		return -ENOMEM;
-	}
-	for (int pass = 0; pass < 2; pass++) {
-		for (size_t i = 0; i < h->n_points; i++) {
-			const struct hull_point *p = &h->pt[i];
-			size_t lo[3], hi[3];
-			for (int k = 0; k < 3; k++) {
-				double a = (p->p[k] - p->radius - g->bmin[k]) / g->cell;
-				double b = (p->p[k] + p->radius - g->bmin[k]) / g->cell;
-				lo[k] = (size_t)fmax(0, floor(a));
-				hi[k] = (size_t)fmin((double)g->dim[k] - 1, floor(b));
-			}
-			for (size_t z = lo[2]; z <= hi[2]; z++)
-				for (size_t y = lo[1]; y <= hi[1]; y++)
-					for (size_t x = lo[0]; x <= hi[0]; x++) {
-						size_t c = (z * g->dim[1] + y) * g->dim[0] + x;
-						if (pass == 0)
-							g->start[c + 1]++;
-						else
-							g->idx[g->start[c]++] = (uint32_t)i;
-					}
-		}
-		if (pass == 0) {
-			for (size_t c = 0; c < n_cells; c++)
-				g->start[c + 1] += g->start[c];
-			g->idx = malloc((g->start[n_cells] ? g->start[n_cells] : 1) * sizeof(uint32_t));
-			if (!g->idx) {
-				grid_free(g);
-				return -ENOMEM;
-			}
-		} else {
-			/* start[c] advanced to the end of cell c: shift back */
-			for (size_t c = n_cells; c > 0; c--)
-				g->start[c] = g->start[c - 1];
-			g->start[0] = 0;
-		}
-	}
-	*out = g;
-	return 0;
-}
-
-struct hit {
-	double t;
-	size_t point;           /* nearest disk */
-	struct vec3 p, n;
-};
-
-/* Nearest front-facing splat disk along o + t d, t > 0; false if none. */
-static bool cast(const struct hull *h, const struct rnd_grid *g, struct vec3 o, struct vec3 d,
-		 struct hit *out)
-{
-	double oo[3] = { o.x, o.y, o.z }, dd[3] = { d.x, d.y, d.z }, t0 = 0, t1 = 1e30;
-	for (int k = 0; k < 3; k++) {
-		double lo = g->bmin[k], hi = g->bmin[k] + (double)g->dim[k] * g->cell;
-		if (fabs(dd[k]) < 1e-12) {
-			if (oo[k] < lo || oo[k] > hi)
-				return false;
-			continue;
-		}
-		double a = (lo - oo[k]) / dd[k], b = (hi - oo[k]) / dd[k];
-		if (a > b) {
-			double s = a;
-			a = b;
-			b = s;
-		}
-		t0 = fmax(t0, a);
-		t1 = fmin(t1, b);
-	}
-	if (t0 >= t1)
-		return false;
-	long c[3], step[3];
-	double tnext[3], tdelta[3];
-	for (int k = 0; k < 3; k++) {
-		double x = (oo[k] + (t0 + 1e-9) * dd[k] - g->bmin[k]) / g->cell;
-		c[k] = (long)floor(x);
-		if (c[k] < 0)
-			c[k] = 0;
-		if (c[k] >= (long)g->dim[k])
-			c[k] = (long)g->dim[k] - 1;
-		if (dd[k] > 0) {
-			step[k] = 1;
-			tnext[k] = (g->bmin[k] + (double)(c[k] + 1) * g->cell - oo[k]) / dd[k];
-			tdelta[k] = g->cell / dd[k];
-		} else if (dd[k] < 0) {
-			step[k] = -1;
-			tnext[k] = (g->bmin[k] + (double)c[k] * g->cell - oo[k]) / dd[k];
-			tdelta[k] = -g->cell / dd[k];
-		} else {
-			step[k] = 0;
-			tnext[k] = 1e30;
-			tdelta[k] = 1e30;
-		}
-	}
-	double best = 1e30;
-	size_t best_i = 0;
-	double ht[MAX_HITS];
-	size_t hi_[MAX_HITS], nh = 0;
-	for (;;) {
-		size_t ci = ((size_t)c[2] * g->dim[1] + (size_t)c[1]) * g->dim[0] + (size_t)c[0];
-		for (size_t s = g->start[ci]; s < g->start[ci + 1]; s++) {
-			const struct hull_point *p = &h->pt[g->idx[s]];
-			struct vec3 pp = v3(p->p[0], p->p[1], p->p[2]), nn = v3(p->n[0], p->n[1], p->n[2]);
-			double den = v3_dot(d, nn);
-			if (den > -1e-3)
-				continue;
-			double t = v3_dot(v3_sub(pp, o), nn) / den;
-			if (t <= 0)
-				continue;
-			struct vec3 q = v3_sub(v3_madd(o, d, t), pp);
-			if (v3_dot(q, q) > (double)p->radius * p->radius)
-				continue;
-			if (t < best) {
-				best = t;
-				best_i = g->idx[s];
-			}
-			if (nh < MAX_HITS) {
-				ht[nh] = t;
-				hi_[nh++] = g->idx[s];
-			}
-		}
-		int k = tnext[0] < tnext[1] ? (tnext[0] < tnext[2] ? 0 : 2) : (tnext[1] < tnext[2] ? 1 : 2);
-		double texit = tnext[k];
-		if (best <= texit || texit > t1)
-			break;
-		c[k] += step[k];
-		if (c[k] < 0 || c[k] >= (long)g->dim[k])
-			break;
-		tnext[k] += tdelta[k];
-	}
-	if (best >= 1e30)
-		return false;
-	struct vec3 n = v3(0, 0, 0);
-	for (size_t j = 0; j < nh; j++) {
-		if (ht[j] > best + h->spacing)
-			continue;
-		const struct hull_point *p = &h->pt[hi_[j]];
-		double w = 1.0 / (1.0 + (ht[j] - best) / h->spacing);
-		n = v3_madd(n, v3(p->n[0], p->n[1], p->n[2]), w);
-	}
-	const struct hull_point *bp = &h->pt[best_i];
-	if (v3_len(n) < 1e-9)
-		n = v3(bp->n[0], bp->n[1], bp->n[2]);
-	out->t = best;
-	out->point = best_i;
-	out->p = v3_madd(o, d, best);
-	out->n = v3_norm(n);
-	return true;
-}
-
-/* ---- loading -------------------------------------------------------------- */
-
-static void view_free(struct rnd_view *v)
-{
-	img_free(&v->alpha);
-	img_free(&v->em);
-	img_free(&v->em_bottom);
-	img_free(&v->relit);
-	if (v->has_pca)
-		pca_free(&v->pca);
-	v->has_pca = false;
-}
-
-void rnd_model_free(struct rnd_model *m)
-{
-	if (!m)
-		return;
-	for (size_t i = 0; i < m->n_views; i++)
-		view_free(&m->view[i]);
-	free(m->view);
-	free(m->hull_to_view);
-	hull_free(&m->hull);
-	grid_free(m->grid);
-	memset(m, 0, sizeof(*m));
-}
-
-const char *rnd_hull_path(const char *spool, char *buf, size_t size)
-{
-	sl_path(spool, SL_HULL, buf, size);
-	return buf;
-}
-
-static bool exists(const char *path)
-{
-	struct stat st;
-	return stat(path, &st) == 0;
-}
-
-/* Monitor mon as it stood at turntable_deg, into the object frame. */
-static void monitor_in_object(const struct rig_monitor *mon, double turntable_deg,
-			      struct vec3 *o, struct vec3 *u, struct vec3 *v, double *pitch,
-			      double *w_px, double *h_px)
-{
-	struct mat3 to_obj = m3_rot_z(-turntable_deg * DEG);
-	rig_monitor_frame(mon, turntable_deg, o, u, v);
-	*o = m3_apply(&to_obj, *o);
-	*u = m3_apply(&to_obj, *u);
-	*v = m3_apply(&to_obj, *v);
-	*pitch = mon->pitch_mm;
-	*w_px = (double)mon->width_px;
-	*h_px = (double)mon->height_px;
-}
-
-/* The monitors as they stood for the viewpoint, in the object frame (the bottom one turns with it). */
-void rnd_view_set_monitors(const struct rig *rig, struct rnd_view *v)
-{
-	monitor_in_object(&rig->mon[RIG_BACK], v->turntable_deg, &v->mon_origin, &v->mon_u,
-			  &v->mon_v, &v->mon_pitch_mm, &v->mon_w_px, &v->mon_h_px);
-	if (rig->n_monitors <= RIG_BOTTOM) {
-		v->bot_origin = v->bot_u = v->bot_v = v3(0, 0, 0);
-		v->bot_pitch_mm = v->bot_w_px = v->bot_h_px = 0;
-		return;
-	}
-	monitor_in_object(&rig->mon[RIG_BOTTOM], v->turntable_deg, &v->bot_origin, &v->bot_u,
-			  &v->bot_v, &v->bot_pitch_mm, &v->bot_w_px, &v->bot_h_px);
 }
 
 /* A monitor of a viewpoint: pixel (a, b) is at o + pitch (a u + b v), object frame. */
@@ -307,182 +51,6 @@ static const struct vt_image *view_em(const struct rnd_view *v, int monitor)
 	return monitor == RIG_BOTTOM ? &v->em_bottom : &v->em;
 }
 
-/* Read DIR/STEM.exr (an envmatte of the view's size) into em if it exists. */
-static int read_em(const char *dir, const char *stem, const struct rnd_view *v,
-		   struct vt_image *em, struct vt_err *err)
-{
-	char path[4200];
-	int rc;
-	snprintf(path, sizeof(path), "%s/%s.exr", dir, stem);
-	if (!exists(path))
-		return 0;
-	if ((rc = fitio_read_envmatte_as(dir, stem, em, NULL, err)))
-		return rc;
-	if (em->width != v->alpha.width || em->height != v->alpha.height) {
-		rc = vt_errf(err, -VT_ERANGE, "%s: %zux%zu, alpha.exr is %zux%zu", path, em->width,
-			     em->height, v->alpha.width, v->alpha.height);
-		img_free(em);
-	}
-	return rc;
-}
-
-static int load_view(const char *spool, const struct rig *rig, size_t pos, int cam, double tt,
-		     struct rnd_view *v, bool *present, struct vt_err *err)
-{
-	char dir[4096], path[4200];
-	int rc;
-
-	memset(v, 0, sizeof(*v));
-	*present = false;
-	sl_fit_dir(spool, pos, cam, dir, sizeof(dir));
-	snprintf(path, sizeof(path), "%s/alpha.exr", dir);
-	if (!exists(path))
-		return 0;
-	v->pos = (int32_t)pos;
-	v->camera = cam;
-	v->turntable_deg = tt;
-	if ((rc = fitio_read_alpha_or_a(path, (float)ALPHA_T_DEFAULT, &v->alpha, err)))
-		goto fail;
-	struct rig_camera c = rig->cam[cam];
-	if ((rc = rig_camera_resize(&c, v->alpha.width, v->alpha.height, err)))
-		goto fail;
-	hull_camera_to_object(&c, tt, &v->cam);
-	rnd_view_set_monitors(rig, v);
-	if ((rc = read_em(dir, "envmatte", v, &v->em, err)))
-		goto fail;
-	if (rig->n_monitors > RIG_BOTTOM &&
-	    (rc = read_em(dir, "envmatte-bottom", v, &v->em_bottom, err)))
-		goto fail;
-	snprintf(path, sizeof(path), "%s/pca.bin", dir);
-	if (exists(path)) {
-		if ((rc = pca_read(path, &v->pca, err)))
-			goto fail;
-		v->has_pca = true;
-		if (v->pca.width != v->alpha.width || v->pca.height != v->alpha.height) {
-			rc = vt_errf(err, -VT_ERANGE, "%s: %ux%u, alpha.exr is %zux%zu", path,
-				     v->pca.width, v->pca.height, v->alpha.width, v->alpha.height);
-			goto fail;
-		}
-	}
-	*present = true;
-	return 0;
-fail:
-	view_free(v);
-	return vt_err_prefix(err, rc, "viewpoint p%03zu c%d", pos, cam);
-}
-
-int rnd_model_load_views(const char *spool, struct rnd_model *m, struct vt_err *err)
-{
-	char path[4200];
-	struct plan plan;
-	int rc;
-
-	memset(m, 0, sizeof(*m));
-	sl_path(spool, SL_RIG, path, sizeof(path));
-	if ((rc = rig_load(path, &m->rig, err)))
-		return vt_err_prefix(err, rc, "spool %s", spool);
-	if (m->rig.n_monitors < 1)
-		return vt_errf(err, -VT_ECONFIG, "spool %s: the rig has no back monitor", spool);
-	sl_path(spool, SL_PLAN, path, sizeof(path));
-	if ((rc = plan_load(path, &plan, err)))
-		return vt_err_prefix(err, rc, "spool %s", spool);
-	size_t total = plan.positions * m->rig.n_cameras;
-	m->view = calloc(total ? total : 1, sizeof(*m->view));
-	if (!m->view)
-		return -ENOMEM;
-	size_t missing = 0;
-	for (size_t p = 0; p < plan.positions; p++)
-		for (size_t c = 0; c < m->rig.n_cameras; c++) {
-			bool present;
-			double tt = plan.start_deg + (double)p * plan.step_deg;
-			if ((rc = load_view(spool, &m->rig, p, (int)c, tt, &m->view[m->n_views], &present,
-					    err))) {
-				rnd_model_free(m);
-				return rc;
-			}
-			if (present)
-				m->n_views++;
-			else
-				missing++;
-		}
-	if (!m->n_views) {
-		rnd_model_free(m);
-		return vt_errf(err, -VT_EMISSING,
-			       "spool %s: no viewpoint has fit results (fit/p<pos>/c<cam>/alpha.exr)",
-			       spool);
-	}
-	if (missing)
-		vt_warn("render", "spool %s: %zu of %zu viewpoints have no fit results; rendering without them",
-			spool, missing, total);
-	m->relit_tt_deg = NAN;
-	return 0;
-}
-
-int rnd_model_set_hull(struct rnd_model *m, struct hull *h, struct vt_err *err)
-{
-	free(m->hull_to_view);
-	grid_free(m->grid);
-	m->grid = NULL;
-	hull_free(&m->hull);
-	m->hull = *h;
-	memset(h, 0, sizeof(*h));
-	m->hull_to_view = malloc((m->hull.n_views ? m->hull.n_views : 1) * sizeof(long));
-	if (!m->hull_to_view)
-		return -ENOMEM;
-	m->n_missing = 0;
-	for (size_t i = 0; i < m->hull.n_views; i++) {
-		m->hull_to_view[i] = -1;
-		for (size_t v = 0; v < m->n_views; v++)
-			if (m->view[v].pos == m->hull.view[i].pos &&
-			    m->view[v].camera == m->hull.view[i].camera) {
-				m->hull_to_view[i] = (long)v;
-				break;
-			}
-		m->n_missing += m->hull_to_view[i] < 0;
-	}
-	if (m->n_missing == m->hull.n_views)
-		return vt_errf(err, -VT_EMISSING,
-			       "render: none of the hull's %zu viewpoints has fit results", m->hull.n_views);
-	if (m->n_missing)
-		vt_warn("render", "%zu of the hull's %zu viewpoints have no fit results", m->n_missing,
-			m->hull.n_views);
-	return grid_build(&m->hull, &m->grid);
-}
-
-int rnd_model_build_hull(struct rnd_model *m, const struct hull_opts *o, struct vt_err *err)
-{
-	struct hull_view *hv = calloc(m->n_views, sizeof(*hv));
-	struct hull h;
-	int rc;
-	if (!hv)
-		return -ENOMEM;
-	for (size_t v = 0; v < m->n_views; v++) {
-		hv[v].cam = m->view[v].cam;
-		hv[v].sil = &m->view[v].alpha;
-		hv[v].sil_channel = 1;
-		hv[v].pos = m->view[v].pos;
-		hv[v].camera = m->view[v].camera;
-		hv[v].turntable_deg = m->view[v].turntable_deg;
-	}
-	rc = hull_build(hv, m->n_views, o, &h, err);
-	free(hv);
-	if (!rc)
-		rc = rnd_model_set_hull(m, &h, err);
-	return rc;
-}
-
-int rnd_model_load(const char *spool, struct rnd_model *m, struct vt_err *err)
-{
-	char path[4200];
-	struct hull h;
-	int rc = rnd_model_load_views(spool, m, err);
-	if (rc)
-		return rc;
-	if ((rc = hullio_read(rnd_hull_path(spool, path, sizeof(path)), &h, err)) ||
-	    (rc = rnd_model_set_hull(m, &h, err)))
-		rnd_model_free(m);
-	return rc;
-}
 
 /* ---- per-viewpoint lookups ------------------------------------------------ */
 
@@ -925,10 +493,10 @@ static void cast_rows(void *ctx, size_t begin, size_t end, int thread)
 	for (size_t y = begin; y < end; y++)
 		for (size_t x = 0; x < s->out->width; x++) {
 			struct vec3 o, d;
-			struct hit hit;
+			struct ray_hit hit;
 			struct pix_hit *ph = &s->hits[y * s->out->width + x];
 			rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
-			if (!cast(&s->m->hull, s->m->grid, m3_apply(&s->to_obj, o), m3_apply(&s->to_obj, d),
+			if (!ray_cast(&s->m->hull, s->m->grid, m3_apply(&s->to_obj, o), m3_apply(&s->to_obj, d),
 				  &hit)) {
 				ph->t = -1;
 				continue;
@@ -954,7 +522,7 @@ static void cast_rows(void *ctx, size_t begin, size_t end, int thread)
  * nor a neighbour meets the hull.
  */
 static bool pixel_hit(const struct shade_ctx *s, size_t x, size_t y, struct vec3 oo, struct vec3 dd,
-		      struct hit *hit, bool *own)
+		      struct ray_hit *hit, bool *own)
 {
 	size_t w = s->out->width, h = s->out->height;
 	const struct pix_hit *ph = &s->hits[y * w + x];
@@ -1007,7 +575,7 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 			bgd = d;
 			env_lookup(s->env, bgd, bg);
 			struct vec3 oo = m3_apply(&s->to_obj, o), dd = m3_apply(&s->to_obj, d);
-			struct hit hit;
+			struct ray_hit hit;
 			bool own;
 			float *px = img_px(s->out, x, y);
 			if (!pixel_hit(s, x, y, oo, dd, &hit, &own)) {
@@ -1251,3 +819,4 @@ void rnd_orbit_camera(double az_deg, double el_deg, double dist_mm, size_t w, si
 {
 	rig_orbit_camera(az_deg, el_deg, dist_mm, w, h, fov_deg, cam);
 }
+

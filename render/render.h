@@ -110,49 +110,13 @@
 #include "lib/rig.h"
 #include "render/envmap.h"
 #include "render/hull.h"
+#include "render/model.h"
 #include "workers/em_format.h"
 #include "workers/pca_model.h"
 
 #define RND_MAX_AMPLITUDE 2.0
 
 enum { RND_TERM_ENVMATTE = 1, RND_TERM_REFLECT = 2, RND_TERM_ALL = 3 };
-
-/* One captured viewpoint's fit results. */
-struct rnd_view {
-	int32_t pos, camera;
-	double turntable_deg;
-	struct rig_camera cam;          /* object frame, the fit images' size */
-	struct vt_image alpha;          /* W x H x 2: "A" alpha, "S" silhouette */
-	struct vt_image em;             /* W x H x EM_CHANNELS, or empty (no matte) */
-	bool has_pca;
-	struct pca_model pca;
-	struct vt_image relit;          /* C' for the current map, or empty */
-	struct vec3 mon_origin, mon_u, mon_v; /* back monitor, object frame, mm */
-	double mon_pitch_mm;
-	double mon_w_px, mon_h_px;      /* back monitor size, monitor pixels */
-	struct vt_image em_bottom;      /* W x H x EM_CHANNELS: the bottom monitor's matte
-					 * (envmatte-bottom.exr), or empty */
-	struct vec3 bot_origin, bot_u, bot_v; /* bottom monitor as it stood for this
-					 * viewpoint (it turns with the table), object frame, mm */
-	double bot_pitch_mm;
-	double bot_w_px, bot_h_px;      /* bottom monitor size, monitor pixels (0: none) */
-	bool em_footprint[2];           /* em (RIG_BACK), em_bottom (RIG_BOTTOM): lobes already
-					 * raised to their pixels' footprints (rnd_model_floor_lobes) */
-};
-
-struct rnd_grid;
-
-struct rnd_model {
-	struct rig rig;
-	size_t n_views;
-	struct rnd_view *view;          /* owned */
-	struct hull hull;               /* owned (may be empty until loaded) */
-	long *hull_to_view;             /* hull view index -> view index, -1 missing */
-	size_t n_missing;               /* hull viewpoints without fit results */
-	struct rnd_grid *grid;          /* ray-casting cells */
-	double relit_tt_deg;            /* turntable angle the relit images are for */
-	unsigned long long relit_env;   /* env_map id they are for (0: none) */
-};
 
 struct rnd_opts {
 	int terms;                      /* RND_TERM_* mask (default all) */
@@ -170,34 +134,6 @@ struct rnd_stats {
 	size_t unseen;                  /* of those hit, seen by no viewpoint (fallback) */
 	double seconds;
 };
-
-/*
- * Load the fit results of every viewpoint of the spool's plan (DESIGN §3:
- * SPOOL/rig.json, SPOOL/plan.json, SPOOL/fit/p<pos>/c<cam>/alpha.exr, and when
- * present envmatte.exr and pca.bin). Viewpoints without alpha.exr are missing
- * (counted, skipped); none at all is an error. Does not load the hull.
- */
-int rnd_model_load_views(const char *spool, struct rnd_model *m, struct vt_err *err);
-
-/* Build the hull from the loaded views' silhouettes (hull_opts may be NULL). */
-int rnd_model_build_hull(struct rnd_model *m, const struct hull_opts *o, struct vt_err *err);
-
-/*
- * Attach a hull (moved into m; h is zeroed) and index it: hull viewpoints are
- * matched to loaded views by (position, camera); unmatched ones are missing.
- */
-int rnd_model_set_hull(struct rnd_model *m, struct hull *h, struct vt_err *err);
-
-/* Load views and SPOOL/model/hull.bin together. */
-int rnd_model_load(const char *spool, struct rnd_model *m, struct vt_err *err);
-
-void rnd_model_free(struct rnd_model *m);
-
-/*
- * Path of SPOOL/model/hull.bin into buf: lib/spool_layout.h sl_path SL_HULL,
- * returning buf even when cut short.
- */
-const char *rnd_hull_path(const char *spool, char *buf, size_t size);
 
 /*
  * Render camera `cam` (lab frame, any size and intrinsics) with the object at
@@ -219,13 +155,6 @@ int rnd_render(struct rnd_model *m, const struct env_map *env, const struct rig_
  */
 int rnd_composite_view(struct rnd_model *m, const struct env_map *env, size_t v, double tt_deg,
 		       int terms, struct vt_image *out, struct vt_image *alpha, struct vt_err *err);
-
-/*
- * The monitor frames of v (mon_*, bot_*: object frame) from the rig at
- * v->turntable_deg: the back monitor fixed in the lab, the bottom one turning
- * with the table (rig.h on_turntable). Loading a spool sets them.
- */
-void rnd_view_set_monitors(const struct rig *rig, struct rnd_view *v);
 
 /*
  * Lobe l of viewpoint v's matte on `monitor` (RIG_BACK, RIG_BOTTOM: the

@@ -1,0 +1,98 @@
+/*
+ * model — a scanned object as the renderer holds it (paper §5, §6; DESIGN §3):
+ * every captured viewpoint's fit results (alpha matte, environment mattes of
+ * the back and bottom monitors, PCA reflectance blocks), its camera and
+ * monitors in the object frame, and the opacity hull with the ray-casting
+ * grid over it, loaded from a spool (lib/spool_layout.h) or built from the
+ * views' silhouettes. What is done with it: render/render.h.
+ *
+ * Workload: loaded once per spool (a few hundred viewpoints, seconds);
+ * read-only while rendering, but for the relit images and the lobes' footprint
+ * floor that render/render.h keeps current.
+ */
+#ifndef VT_RENDER_MODEL_H
+#define VT_RENDER_MODEL_H
+
+#include <stdbool.h>
+#include <stddef.h>
+#include <stdint.h>
+
+#include "lib/error.h"
+#include "lib/image.h"
+#include "lib/rig.h"
+#include "render/hull.h"
+#include "workers/pca_model.h"
+
+struct ray_grid;
+
+/* One captured viewpoint's fit results. */
+struct rnd_view {
+	int32_t pos, camera;
+	double turntable_deg;
+	struct rig_camera cam;          /* object frame, the fit images' size */
+	struct vt_image alpha;          /* W x H x 2: "A" alpha, "S" silhouette */
+	struct vt_image em;             /* W x H x EM_CHANNELS, or empty (no matte) */
+	bool has_pca;
+	struct pca_model pca;
+	struct vt_image relit;          /* C' for the current map, or empty */
+	struct vec3 mon_origin, mon_u, mon_v; /* back monitor, object frame, mm */
+	double mon_pitch_mm;
+	double mon_w_px, mon_h_px;      /* back monitor size, monitor pixels */
+	struct vt_image em_bottom;      /* W x H x EM_CHANNELS: the bottom monitor's matte
+					 * (envmatte-bottom.exr), or empty */
+	struct vec3 bot_origin, bot_u, bot_v; /* bottom monitor as it stood for this
+					 * viewpoint (it turns with the table), object frame, mm */
+	double bot_pitch_mm;
+	double bot_w_px, bot_h_px;      /* bottom monitor size, monitor pixels (0: none) */
+	bool em_footprint[2];           /* em (RIG_BACK), em_bottom (RIG_BOTTOM): lobes already
+					 * raised to their pixels' footprints (rnd_model_floor_lobes) */
+};
+
+struct rnd_model {
+	struct rig rig;
+	size_t n_views;
+	struct rnd_view *view;          /* owned */
+	struct hull hull;               /* owned (may be empty until loaded) */
+	long *hull_to_view;             /* hull view index -> view index, -1 missing */
+	size_t n_missing;               /* hull viewpoints without fit results */
+	struct ray_grid *grid;          /* ray-casting cells (render/raycast.h) */
+	double relit_tt_deg;            /* turntable angle the relit images are for */
+	unsigned long long relit_env;   /* env_map id they are for (0: none) */
+};
+
+/*
+ * Load the fit results of every viewpoint of the spool's plan (DESIGN §3:
+ * SPOOL/rig.json, SPOOL/plan.json, SPOOL/fit/p<pos>/c<cam>/alpha.exr, and when
+ * present envmatte.exr and pca.bin). Viewpoints without alpha.exr are missing
+ * (counted, skipped); none at all is an error. Does not load the hull.
+ */
+int rnd_model_load_views(const char *spool, struct rnd_model *m, struct vt_err *err);
+
+/* Build the hull from the loaded views' silhouettes (hull_opts may be NULL). */
+int rnd_model_build_hull(struct rnd_model *m, const struct hull_opts *o, struct vt_err *err);
+
+/*
+ * Attach a hull (moved into m; h is zeroed) and index it: hull viewpoints are
+ * matched to loaded views by (position, camera); unmatched ones are missing.
+ */
+int rnd_model_set_hull(struct rnd_model *m, struct hull *h, struct vt_err *err);
+
+/* Load views and SPOOL/model/hull.bin together. */
+int rnd_model_load(const char *spool, struct rnd_model *m, struct vt_err *err);
+
+void rnd_model_free(struct rnd_model *m);
+
+/*
+ * Path of SPOOL/model/hull.bin into buf: lib/spool_layout.h sl_path SL_HULL,
+ * returning buf even when cut short.
+ */
+const char *rnd_hull_path(const char *spool, char *buf, size_t size);
+
+/*
+ * The monitor frames of v (mon_*, bot_*: object frame) from the rig at
+ * v->turntable_deg: the back monitor fixed in the lab, the bottom one turning
+ * with the table (rig.h on_turntable). Loading a spool sets them.
+ */
+void rnd_view_set_monitors(const struct rig *rig, struct rnd_view *v);
+
+#endif

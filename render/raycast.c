@@ -1,0 +1,182 @@
+#include "render/raycast.h"
+
+#include <errno.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdlib.h>
+
+#define MAX_HITS 16
+
+struct ray_grid {
+	double bmin[3], cell;
+	size_t dim[3];
+	size_t *start;          /* cells + 1 */
+	uint32_t *idx;          /* point indices */
+};
+
+void ray_grid_free(struct ray_grid *g)
+{
+	if (!g)
+		return;
+	free(g->start);
+	free(g->idx);
+	free(g);
+}
+
+int ray_grid_build(const struct hull *h, struct ray_grid **out)
+{
+	struct ray_grid *g = calloc(1, sizeof(*g));
+	if (!g)
+		return -ENOMEM;
+	g->cell = 2 * h->spacing;
+	size_t n_cells = 1;
+	for (int k = 0; k < 3; k++) {
+		g->bmin[k] = h->bmin[k] - h->spacing;
+		g->dim[k] = (size_t)ceil((h->bmax[k] - h->bmin[k] + 2 * h->spacing) / g->cell) + 1;
+		n_cells *= g->dim[k];
+	}
+	g->start = calloc(n_cells + 1, sizeof(size_t));
+	if (!g->start) {
+		ray_grid_free(g);
+		return -ENOMEM;
+	}
+	for (int pass = 0; pass < 2; pass++) {
+		for (size_t i = 0; i < h->n_points; i++) {
+			const struct hull_point *p = &h->pt[i];
+			size_t lo[3], hi[3];
+			for (int k = 0; k < 3; k++) {
+				double a = (p->p[k] - p->radius - g->bmin[k]) / g->cell;
+				double b = (p->p[k] + p->radius - g->bmin[k]) / g->cell;
+				lo[k] = (size_t)fmax(0, floor(a));
+				hi[k] = (size_t)fmin((double)g->dim[k] - 1, floor(b));
+			}
+			for (size_t z = lo[2]; z <= hi[2]; z++)
+				for (size_t y = lo[1]; y <= hi[1]; y++)
+					for (size_t x = lo[0]; x <= hi[0]; x++) {
+						size_t c = (z * g->dim[1] + y) * g->dim[0] + x;
+						if (pass == 0)
+							g->start[c + 1]++;
+						else
+							g->idx[g->start[c]++] = (uint32_t)i;
+					}
+		}
+		if (pass == 0) {
+			for (size_t c = 0; c < n_cells; c++)
+				g->start[c + 1] += g->start[c];
+			g->idx = malloc((g->start[n_cells] ? g->start[n_cells] : 1) * sizeof(uint32_t));
+			if (!g->idx) {
+				ray_grid_free(g);
+				return -ENOMEM;
+			}
+		} else {
+			/* start[c] advanced to the end of cell c: shift back */
+			for (size_t c = n_cells; c > 0; c--)
+				g->start[c] = g->start[c - 1];
+			g->start[0] = 0;
+		}
+	}
+	*out = g;
+	return 0;
+}
+
+
+bool ray_cast(const struct hull *h, const struct ray_grid *g, struct vec3 o, struct vec3 d,
+	      struct ray_hit *out)
+{
+	double oo[3] = { o.x, o.y, o.z }, dd[3] = { d.x, d.y, d.z }, t0 = 0, t1 = 1e30;
+	for (int k = 0; k < 3; k++) {
+		double lo = g->bmin[k], hi = g->bmin[k] + (double)g->dim[k] * g->cell;
+		if (fabs(dd[k]) < 1e-12) {
+			if (oo[k] < lo || oo[k] > hi)
+				return false;
+			continue;
+		}
+		double a = (lo - oo[k]) / dd[k], b = (hi - oo[k]) / dd[k];
+		if (a > b) {
+			double s = a;
+			a = b;
+			b = s;
+		}
+		t0 = fmax(t0, a);
+		t1 = fmin(t1, b);
+	}
+	if (t0 >= t1)
+		return false;
+	long c[3], step[3];
+	double tnext[3], tdelta[3];
+	for (int k = 0; k < 3; k++) {
+		double x = (oo[k] + (t0 + 1e-9) * dd[k] - g->bmin[k]) / g->cell;
+		c[k] = (long)floor(x);
+		if (c[k] < 0)
+			c[k] = 0;
+		if (c[k] >= (long)g->dim[k])
+			c[k] = (long)g->dim[k] - 1;
+		if (dd[k] > 0) {
+			step[k] = 1;
+			tnext[k] = (g->bmin[k] + (double)(c[k] + 1) * g->cell - oo[k]) / dd[k];
+			tdelta[k] = g->cell / dd[k];
+		} else if (dd[k] < 0) {
+			step[k] = -1;
+			tnext[k] = (g->bmin[k] + (double)c[k] * g->cell - oo[k]) / dd[k];
+			tdelta[k] = -g->cell / dd[k];
+		} else {
+			step[k] = 0;
+			tnext[k] = 1e30;
+			tdelta[k] = 1e30;
+		}
+	}
+	double best = 1e30;
+	size_t best_i = 0;
+	double ht[MAX_HITS];
+	size_t hi_[MAX_HITS], nh = 0;
+	for (;;) {
+		size_t ci = ((size_t)c[2] * g->dim[1] + (size_t)c[1]) * g->dim[0] + (size_t)c[0];
+		for (size_t s = g->start[ci]; s < g->start[ci + 1]; s++) {
+			const struct hull_point *p = &h->pt[g->idx[s]];
+			struct vec3 pp = v3(p->p[0], p->p[1], p->p[2]), nn = v3(p->n[0], p->n[1], p->n[2]);
+			double den = v3_dot(d, nn);
+			if (den > -1e-3)
+				continue;
+			double t = v3_dot(v3_sub(pp, o), nn) / den;
+			if (t <= 0)
+				continue;
+			struct vec3 q = v3_sub(v3_madd(o, d, t), pp);
+			if (v3_dot(q, q) > (double)p->radius * p->radius)
+				continue;
+			if (t < best) {
+				best = t;
+				best_i = g->idx[s];
+			}
+			if (nh < MAX_HITS) {
+				ht[nh] = t;
+				hi_[nh++] = g->idx[s];
+			}
+		}
+		int k = tnext[0] < tnext[1] ? (tnext[0] < tnext[2] ? 0 : 2) : (tnext[1] < tnext[2] ? 1 : 2);
+		double texit = tnext[k];
+		if (best <= texit || texit > t1)
+			break;
+		c[k] += step[k];
+		if (c[k] < 0 || c[k] >= (long)g->dim[k])
+			break;
+		tnext[k] += tdelta[k];
+	}
+	if (best >= 1e30)
+		return false;
+	struct vec3 n = v3(0, 0, 0);
+	for (size_t j = 0; j < nh; j++) {
+		if (ht[j] > best + h->spacing)
+			continue;
+		const struct hull_point *p = &h->pt[hi_[j]];
+		double w = 1.0 / (1.0 + (ht[j] - best) / h->spacing);
+		n = v3_madd(n, v3(p->n[0], p->n[1], p->n[2]), w);
+	}
+	const struct hull_point *bp = &h->pt[best_i];
+	if (v3_len(n) < 1e-9)
+		n = v3(bp->n[0], bp->n[1], bp->n[2]);
+	out->t = best;
+	out->point = best_i;
+	out->p = v3_madd(o, d, best);
+	out->n = v3_norm(n);
+	return true;
+}
