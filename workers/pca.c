@@ -395,6 +395,199 @@ static int pass(struct fit_ctx *c, float *buf, const size_t *row_block, int nt, 
 	return 0;
 }
 
+/* The inputs fit_source refuses, with a message naming what is wrong. */
+static int check_inputs(const struct source *src, const struct vt_image *mask,
+			const struct pca_opts *o, struct vt_err *err)
+{
+	size_t n = src->n, W = src->W, H = src->H;
+
+	if (n == 0 || n > PCA_MAX_IMAGES)
+		return vt_errf(err, -VT_EMISSING, "pca: %zu light images (1..%d needed)", n,
+			       PCA_MAX_IMAGES);
+	if (!(o->rms_rel > 0) || !isfinite(o->rms_rel))
+		return vt_errf(err, -VT_ERANGE, "pca: RMS bound %g must be > 0", o->rms_rel);
+	if (!(o->noise_rms >= 0) || !isfinite(o->noise_rms))
+		return vt_errf(err, -VT_ERANGE, "pca: noise floor %g must be >= 0 and finite",
+			       o->noise_rms);
+	if (o->noise_var && (o->noise_var->width != W || o->noise_var->height != H ||
+			     (o->noise_var->channels != 1 && o->noise_var->channels != 3)))
+		return vt_errf(err, -VT_EFORMAT, "pca: noise variance is %zux%zux%zu, images %zux%zux3",
+			       o->noise_var->width, o->noise_var->height, o->noise_var->channels, W, H);
+	if (!W || !H || W > 65536 || H > 65536)
+		return vt_errf(err, -VT_EFORMAT, "pca: light images are %zux%zu", W, H);
+	if (mask && (mask->width != W || mask->height != H))
+		return vt_errf(err, -VT_EFORMAT, "pca: mask is %zux%zu, images %zux%zu", mask->width,
+			       mask->height, W, H);
+	return 0;
+}
+
+/*
+ * The stored blocks (those with an object pixel of mask; NULL: all) into
+ * m->block, by row: count[b] their values per image, row_block[by] the first
+ * block of block row by (bh + 1 entries). Returns the stored values of all
+ * m->n_images images.
+ */
+static size_t select_blocks(struct pca_model *m, size_t *count, const struct vt_image *mask,
+			    size_t *row_block)
+{
+	size_t W = m->width, H = m->height, n = m->n_images, nvals = 0;
+	size_t bw = (W + PCA_BLOCK - 1) / PCA_BLOCK, bh = (H + PCA_BLOCK - 1) / PCA_BLOCK;
+
+	for (size_t by = 0; by < bh; by++) {
+		row_block[by] = m->n_blocks;
+		for (size_t bx = 0; bx < bw; bx++) {
+			size_t inside = 0;
+			bool obj = !mask;
+			for (size_t y = by * PCA_BLOCK; y < (by + 1) * PCA_BLOCK && y < H; y++)
+				for (size_t x = bx * PCA_BLOCK; x < (bx + 1) * PCA_BLOCK && x < W; x++) {
+					inside++;
+					if (mask && mask->data[(y * W + x) * mask->channels] > 0.5f)
+						obj = true;
+				}
+			if (!obj)
+				continue;
+			struct pca_block *bl = &m->block[m->n_blocks];
+			bl->bx = (uint32_t)bx;
+			bl->by = (uint32_t)by;
+			count[m->n_blocks] = inside * 3;
+			nvals += inside * 3 * n;
+			m->n_blocks++;
+		}
+	}
+	row_block[bh] = m->n_blocks;
+	return nvals;
+}
+
+/*
+ * Per block the squared error per value the rank aims at (t2[b]): the bound
+ * B, or the noise floor where that is higher; *budget_all their sum over the
+ * stored values; m->noise_rms the floor's RMS. A noise variance that is
+ * negative or not finite is -VT_ERANGE, naming the block.
+ */
+static int block_targets(struct pca_model *m, const size_t *count, const struct pca_opts *o,
+			 size_t nvals, double *t2, double *budget_all, struct vt_err *err)
+{
+	size_t W = m->width, H = m->height, n = m->n_images;
+	double B2 = m->rms_bound * m->rms_bound, floor_sum = 0;
+
+	for (size_t b = 0; b < m->n_blocks; b++) {
+		double f2 = o->noise_rms * o->noise_rms;
+		if (o->noise_var) {
+			const struct vt_image *nv = o->noise_var;
+			const struct pca_block *bl = &m->block[b];
+			double vs = 0;
+			size_t vc = 0;
+			for (size_t y = bl->by * PCA_BLOCK; y < (bl->by + 1) * PCA_BLOCK && y < H; y++)
+				for (size_t x = bl->bx * PCA_BLOCK; x < (bl->bx + 1) * PCA_BLOCK && x < W;
+				     x++)
+					for (size_t ch = 0; ch < nv->channels; ch++)
+						vs += nv->data[(y * W + x) * nv->channels + ch], vc++;
+			if (!(vs >= 0) || !isfinite(vs))
+				return vt_errf(err, -VT_ERANGE,
+					       "pca: noise variance negative or not finite in block (%u, %u)",
+					       bl->bx, bl->by);
+			f2 = fmax(f2, vc ? vs / (double)vc : 0);
+		}
+		floor_sum += f2 * (double)(count[b] * n);
+		t2[b] = fmax(B2, f2);
+		*budget_all += t2[b] * (double)(count[b] * n);
+	}
+	m->noise_rms = nvals ? sqrt(floor_sum / (double)nvals) : 0;
+	return 0;
+}
+
+/*
+ * Global budget: c->kk from dropping the globally smallest trailing energies
+ * (r singular values squared per block) while the view's discarded energy
+ * stays within budget. -ENOMEM.
+ */
+static int global_ranks(struct fit_ctx *c, size_t r, double budget)
+{
+	const struct pca_model *m = c->m;
+	size_t total = m->n_blocks * r;
+	double *all = malloc((total ? total : 1) * sizeof(double));
+	if (!all)
+		return -ENOMEM;
+	for (size_t b = 0; b < m->n_blocks; b++)
+		memcpy(all + b * r, c->sv2[b], r * sizeof(double));
+	qsort(all, total, sizeof(double), cmp_double);
+	double cum = 0, thr = -1;
+	for (size_t i = 0; i < total && cum + all[i] <= budget; i++)
+		cum += all[i], thr = all[i];
+	free(all);
+	/* drop values < thr, and values == thr as long as the budget allows */
+	double used = 0;
+	for (size_t b = 0; b < m->n_blocks; b++) {
+		size_t k = r;
+		while (k > 0 && c->sv2[b][k - 1] < thr)
+			used += c->sv2[b][--k];
+		c->kk[b] = k;
+	}
+	for (size_t b = 0; b < m->n_blocks; b++)
+		while (c->kk[b] > 0 && c->sv2[b][c->kk[b] - 1] == thr && used + thr <= budget)
+			used += c->sv2[b][--c->kk[b]];
+	return 0;
+}
+
+/*
+ * Truncate each block's provisional components to its final rank kk[b], or
+ * mark it in redo where it has none or too few; returns how many are marked.
+ */
+static size_t truncate_or_redo(struct pca_model *m, const size_t *kk, bool *redo)
+{
+	size_t n = m->n_images, n_redo = 0;
+
+	for (size_t b = 0; b < m->n_blocks; b++) {
+		struct pca_block *bl = &m->block[b];
+		size_t k = kk[b], kp = bl->k;
+		if (bl->mean && k <= kp) {
+			for (size_t j = 0; j < n; j++) /* coef n x kp -> n x k, in place */
+				for (size_t i = 0; i < k; i++)
+					bl->coef[j * k + i] = bl->coef[j * kp + i];
+			bl->k = (uint32_t)k;
+		} else {
+			redo[b] = true;
+			n_redo++;
+		}
+	}
+	return n_redo;
+}
+
+/*
+ * The per-image and per-block arrays of m (W x H, n images set) and c, and
+ * row_block (block rows + 1), zeroed; the caller checks them all for NULL.
+ */
+static void alloc_blocks(struct pca_model *m, struct fit_ctx *c, size_t **row_block)
+{
+	size_t n = m->n_images, W = m->width, H = m->height;
+	size_t bw = (W + PCA_BLOCK - 1) / PCA_BLOCK, bh = (H + PCA_BLOCK - 1) / PCA_BLOCK;
+
+	m->light = calloc(n, sizeof(int32_t));
+	m->rotation_deg = calloc(n, sizeof(float));
+	m->block = calloc(bw * bh, sizeof(*m->block));
+	c->sv2 = calloc(bw * bh, sizeof(double *));
+	c->bsum = calloc(bw * bh, sizeof(double));
+	c->count = calloc(bw * bh, sizeof(size_t));
+	c->kk = calloc(bw * bh, sizeof(size_t));
+	*row_block = calloc(bh + 1, sizeof(size_t));
+}
+
+/* Each block's RMS error from its discarded singular values, and the view's. */
+static void final_errors(struct pca_model *m, const struct fit_ctx *c, size_t r, size_t nvals)
+{
+	size_t n = m->n_images;
+	double sse = 0;
+
+	for (size_t b = 0; b < m->n_blocks; b++) {
+		double e = 0;
+		for (size_t i = m->block[b].k; i < r; i++)
+			e += c->sv2[b][i];
+		m->block[b].rms_error = sqrt(e / (double)(c->count[b] * n));
+		sse += e;
+	}
+	m->rms_error = nvals ? sqrt(sse / (double)nvals) : 0;
+}
+
 static int fit_source(const struct source *src, const int *light, const double *rotation_deg,
 		      const struct vt_image *mask, const struct pca_opts *o, struct pca_model *m,
 		      struct vt_err *err)
@@ -413,36 +606,13 @@ static int fit_source(const struct source *src, const int *light, const double *
 		o = &def;
 	}
 	size_t n = src->n, W = src->W, H = src->H;
-	if (n == 0 || n > PCA_MAX_IMAGES)
-		return vt_errf(err, -VT_EMISSING, "pca: %zu light images (1..%d needed)", n,
-			       PCA_MAX_IMAGES);
-	if (!(o->rms_rel > 0) || !isfinite(o->rms_rel))
-		return vt_errf(err, -VT_ERANGE, "pca: RMS bound %g must be > 0", o->rms_rel);
-	if (!(o->noise_rms >= 0) || !isfinite(o->noise_rms))
-		return vt_errf(err, -VT_ERANGE, "pca: noise floor %g must be >= 0 and finite",
-			       o->noise_rms);
-	if (o->noise_var && (o->noise_var->width != W || o->noise_var->height != H ||
-			     (o->noise_var->channels != 1 && o->noise_var->channels != 3)))
-		return vt_errf(err, -VT_EFORMAT, "pca: noise variance is %zux%zux%zu, images %zux%zux3",
-			       o->noise_var->width, o->noise_var->height, o->noise_var->channels, W, H);
-	if (!W || !H || W > 65536 || H > 65536)
-		return vt_errf(err, -VT_EFORMAT, "pca: light images are %zux%zu", W, H);
-	if (mask && (mask->width != W || mask->height != H))
-		return vt_errf(err, -VT_EFORMAT, "pca: mask is %zux%zu, images %zux%zu", mask->width,
-			       mask->height, W, H);
+	if ((rc = check_inputs(src, mask, o, err)))
+		return rc;
 	m->width = (uint32_t)W;
 	m->height = (uint32_t)H;
 	m->n_images = (uint32_t)n;
 	m->global_budget = o->global_budget;
-	m->light = calloc(n, sizeof(int32_t));
-	m->rotation_deg = calloc(n, sizeof(float));
-	size_t bw = (W + PCA_BLOCK - 1) / PCA_BLOCK, bh = (H + PCA_BLOCK - 1) / PCA_BLOCK;
-	m->block = calloc(bw * bh, sizeof(*m->block));
-	c.sv2 = calloc(bw * bh, sizeof(double *));
-	c.bsum = calloc(bw * bh, sizeof(double));
-	c.count = calloc(bw * bh, sizeof(size_t));
-	c.kk = calloc(bw * bh, sizeof(size_t));
-	row_block = calloc(bh + 1, sizeof(size_t));
+	alloc_blocks(m, &c, &row_block);
 	size_t band = n * src->band_rows * W * 3; /* <= 1024 x 256 x 65536 x 3: no overflow */
 	if (band > ((size_t)1 << 30)) {
 		rc = vt_errf(err, -ENOMEM, "pca: a band of %zu images x %zu rows x %zu px is too large",
@@ -463,30 +633,7 @@ static int fit_source(const struct source *src, const int *light, const double *
 		m->light[j] = light ? light[j] : (int32_t)j;
 		m->rotation_deg[j] = rotation_deg ? (float)rotation_deg[j] : 0.0f;
 	}
-	/* the stored blocks: those with an object pixel */
-	size_t nvals = 0;
-	for (size_t by = 0; by < bh; by++) {
-		row_block[by] = m->n_blocks;
-		for (size_t bx = 0; bx < bw; bx++) {
-			size_t inside = 0;
-			bool obj = !mask;
-			for (size_t y = by * PCA_BLOCK; y < (by + 1) * PCA_BLOCK && y < H; y++)
-				for (size_t x = bx * PCA_BLOCK; x < (bx + 1) * PCA_BLOCK && x < W; x++) {
-					inside++;
-					if (mask && mask->data[(y * W + x) * mask->channels] > 0.5f)
-						obj = true;
-				}
-			if (!obj)
-				continue;
-			struct pca_block *bl = &m->block[m->n_blocks];
-			bl->bx = (uint32_t)bx;
-			bl->by = (uint32_t)by;
-			c.count[m->n_blocks] = inside * 3;
-			nvals += inside * 3 * n;
-			m->n_blocks++;
-		}
-	}
-	row_block[bh] = m->n_blocks;
+	size_t nvals = select_blocks(m, c.count, mask, row_block);
 	size_t r = n < PCA_DIM ? n : PCA_DIM;
 	for (size_t b = 0; b < m->n_blocks; b++)
 		if (!(c.sv2[b] = malloc(r * sizeof(double)))) {
@@ -521,68 +668,21 @@ static int fit_source(const struct source *src, const int *light, const double *
 	m->rms_bound = o->rms_rel * fabs(m->mean_radiance);
 	/* per block the squared error per value the rank aims at: the bound B,
 	 * or the noise floor where that is higher */
-	double B2 = m->rms_bound * m->rms_bound, floor_sum = 0, budget_all = 0;
+	double budget_all = 0;
 	if (!(t2 = malloc((m->n_blocks ? m->n_blocks : 1) * sizeof(double)))) {
 		rc = -ENOMEM;
 		goto out;
 	}
-	for (size_t b = 0; b < m->n_blocks; b++) {
-		double f2 = o->noise_rms * o->noise_rms;
-		if (o->noise_var) {
-			const struct vt_image *nv = o->noise_var;
-			const struct pca_block *bl = &m->block[b];
-			double vs = 0;
-			size_t vc = 0;
-			for (size_t y = bl->by * PCA_BLOCK; y < (bl->by + 1) * PCA_BLOCK && y < H; y++)
-				for (size_t x = bl->bx * PCA_BLOCK; x < (bl->bx + 1) * PCA_BLOCK && x < W;
-				     x++)
-					for (size_t ch = 0; ch < nv->channels; ch++)
-						vs += nv->data[(y * W + x) * nv->channels + ch], vc++;
-			if (!(vs >= 0) || !isfinite(vs)) {
-				rc = vt_errf(err, -VT_ERANGE,
-					     "pca: noise variance negative or not finite in block (%u, %u)",
-					     bl->bx, bl->by);
-				goto out;
-			}
-			f2 = fmax(f2, vc ? vs / (double)vc : 0);
-		}
-		floor_sum += f2 * (double)(c.count[b] * n);
-		t2[b] = fmax(B2, f2);
-		budget_all += t2[b] * (double)(c.count[b] * n);
-	}
-	m->noise_rms = nvals ? sqrt(floor_sum / (double)nvals) : 0;
+	if ((rc = block_targets(m, c.count, o, nvals, t2, &budget_all, err)))
+		goto out;
 	if (!o->global_budget) {
 		for (size_t b = 0; b < m->n_blocks; b++)
 			c.kk[b] = rank_for(c.sv2[b], r, t2[b] * (double)(c.count[b] * n));
 	} else {
-		/* drop the globally smallest trailing energies while the view stays within
-		 * B (with a floor: the sum of the blocks' max(B, floor)^2) */
-		size_t total = m->n_blocks * r;
-		double *all = malloc((total ? total : 1) * sizeof(double));
-		if (!all) {
-			rc = -ENOMEM;
-			goto out;
-		}
-		for (size_t b = 0; b < m->n_blocks; b++)
-			memcpy(all + b * r, c.sv2[b], r * sizeof(double));
-		qsort(all, total, sizeof(double), cmp_double);
 		bool floor = o->noise_rms > 0 || o->noise_var;
-		double budget = floor ? budget_all : B2 * (double)nvals, cum = 0, thr = -1;
-		for (size_t i = 0; i < total && cum + all[i] <= budget; i++)
-			cum += all[i], thr = all[i];
-		free(all);
-		/* drop values < thr, and values == thr as long as the budget allows */
-		double used = 0;
-		for (size_t b = 0; b < m->n_blocks; b++) {
-			size_t k = r;
-			while (k > 0 && c.sv2[b][k - 1] < thr)
-				used += c.sv2[b][--k];
-			c.kk[b] = k;
-		}
-		for (size_t b = 0; b < m->n_blocks; b++)
-			while (c.kk[b] > 0 && c.sv2[b][c.kk[b] - 1] == thr &&
-			       used + thr <= budget)
-				used += c.sv2[b][--c.kk[b]];
+		double B2 = m->rms_bound * m->rms_bound;
+		if ((rc = global_ranks(&c, r, floor ? budget_all : B2 * (double)nvals)))
+			goto out;
 	}
 	/* numerically zero components carry nothing: a constant block has k = 0 */
 	for (size_t b = 0; b < m->n_blocks; b++)
@@ -594,20 +694,7 @@ static int fit_source(const struct source *src, const int *light, const double *
 		rc = -ENOMEM;
 		goto out;
 	}
-	size_t n_redo = 0;
-	for (size_t b = 0; b < m->n_blocks; b++) {
-		struct pca_block *bl = &m->block[b];
-		size_t k = c.kk[b], kp = bl->k;
-		if (bl->mean && k <= kp) {
-			for (size_t j = 0; j < n; j++) /* coef n x kp -> n x k, in place */
-				for (size_t i = 0; i < k; i++)
-					bl->coef[j * k + i] = bl->coef[j * kp + i];
-			bl->k = (uint32_t)k;
-		} else {
-			redo[b] = true;
-			n_redo++;
-		}
-	}
+	size_t n_redo = truncate_or_redo(m, c.kk, redo);
 	m->n_redone = n_redo;
 	if (n_redo) {
 		c.mode = M_FINAL;
@@ -616,15 +703,7 @@ static int fit_source(const struct source *src, const int *light, const double *
 			goto fail_pass;
 	}
 	m->band_reads = c.passes_read;
-	double sse = 0;
-	for (size_t b = 0; b < m->n_blocks; b++) {
-		double e = 0;
-		for (size_t i = m->block[b].k; i < r; i++)
-			e += c.sv2[b][i];
-		m->block[b].rms_error = sqrt(e / (double)(c.count[b] * n));
-		sse += e;
-	}
-	m->rms_error = nvals ? sqrt(sse / (double)nvals) : 0;
+	final_errors(m, &c, r, nvals);
 	goto out;
 fail_pass:
 	if (c.rc && rc == c.rc && rc != -VT_ERANGE)
