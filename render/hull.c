@@ -521,6 +521,94 @@ static int coarse_box(const struct hull_view *views, size_t n, const bool *use,
 	return 0;
 }
 
+/*
+ * Which views have a silhouette pixel (S > threshold) into use[] and *n_use;
+ * a view with none is logged and ignored. A silhouette missing or not of
+ * its camera's size is -VT_ERANGE.
+ */
+static int usable_views(const struct hull_view *views, size_t n, double threshold, bool *use,
+			size_t *n_use, struct vt_err *err)
+{
+	for (size_t v = 0; v < n; v++) {
+		const struct vt_image *s = views[v].sil;
+		if (!s || !s->data || s->width != views[v].cam.width ||
+		    s->height != views[v].cam.height || views[v].sil_channel >= s->channels)
+			return vt_errf(err, -VT_ERANGE,
+				       "hull: viewpoint p%d c%d: silhouette missing or not the camera's size",
+				       views[v].pos, views[v].camera);
+		size_t cnt = 0;
+		for (size_t i = 0; i < s->width * s->height; i++)
+			cnt += s->data[i * s->channels + views[v].sil_channel] > threshold;
+		use[v] = cnt > 0;
+		if (!use[v])
+			vt_log(VT_LOG_WARN, "hull", "viewpoint p%d c%d: empty silhouette, ignored",
+			       views[v].pos, views[v].camera);
+		*n_use += use[v];
+	}
+	return 0;
+}
+
+/* Each used view's cleaned silhouette mask (owned by sv[v].m) and its bounding rectangle. */
+static int clean_silhouettes(const struct hull_view *views, size_t n, const bool *use,
+			     double threshold, struct sview *sv, double (*rect)[4])
+{
+	for (size_t v = 0; v < n; v++) {
+		const struct vt_image *s = views[v].sil;
+		sv[v].cam = &views[v].cam;
+		sv[v].w = s->width;
+		sv[v].h = s->height;
+		if (!use[v])
+			continue;
+		uint8_t *m = malloc(s->width * s->height);
+		if (!m || sil_clean(s, views[v].sil_channel, threshold, m, rect[v])) {
+			free(m);
+			return -ENOMEM;
+		}
+		sv[v].m = m;
+	}
+	return 0;
+}
+
+/*
+ * The surface points from the intervals' endpoints along the three axes
+ * (h->pt has room for all of them): the occupancy's normal, or the ray's
+ * where that points the wrong way; points seen too obliquely from their
+ * axis are left to the other axes.
+ */
+static void endpoint_points(const struct build *b, struct hull *h)
+{
+	for (int a = 0; a < 3; a++) {
+		size_t rays = (size_t)b->dim[(a + 1) % 3] * b->dim[(a + 2) % 3];
+		for (size_t r = 0; r < rays; r++) {
+			struct vec3 ro, rd;
+			ray_setup(b, a, r, &ro, &rd);
+			for (size_t k = 0; k < b->cnt[a][r]; k++) {
+				const struct ivl *iv = &b->ivl[a][r * MAX_IVL + k];
+				for (int end = 0; end < 2; end++) {
+					double t = end ? iv->b : iv->a, sgn = end ? 1 : -1;
+					struct vec3 p = v3_madd(ro, rd, t);
+					bool ok;
+					struct vec3 nn = occ_normal(b, p, &ok);
+					double na[3] = { nn.x, nn.y, nn.z };
+					if (!ok || na[a] * sgn <= 0) {
+						nn = v3_scale(rd, sgn);
+						na[0] = nn.x, na[1] = nn.y, na[2] = nn.z;
+					}
+					if (fabs(na[a]) < KEEP_DOT)
+						continue;
+					struct hull_point *pt = &h->pt[h->n_points++];
+					pt->p[0] = (float)p.x, pt->p[1] = (float)p.y, pt->p[2] = (float)p.z;
+					pt->n[0] = (float)nn.x, pt->n[1] = (float)nn.y, pt->n[2] = (float)nn.z;
+					/* cover the LDI cell lifted onto the tangent plane: its far corner */
+					double sl = (fabs(na[(a + 1) % 3]) + fabs(na[(a + 2) % 3])) / fabs(na[a]);
+					pt->radius = (float)(1.1 * 0.5 * b->h * sqrt(2 + sl * sl));
+					pt->axis = (uint32_t)a;
+				}
+			}
+		}
+	}
+}
+
 int hull_build(const struct hull_view *views, size_t n, const struct hull_opts *opts,
 	       struct hull *h, struct vt_err *err)
 {
@@ -552,24 +640,8 @@ int hull_build(const struct hull_view *views, size_t n, const struct hull_opts *
 	use = calloc(n, sizeof(bool));
 	if (!use)
 		return -ENOMEM;
-	for (size_t v = 0; v < n; v++) {
-		const struct vt_image *s = views[v].sil;
-		if (!s || !s->data || s->width != views[v].cam.width ||
-		    s->height != views[v].cam.height || views[v].sil_channel >= s->channels) {
-			rc = vt_errf(err, -VT_ERANGE,
-				     "hull: viewpoint p%d c%d: silhouette missing or not the camera's size",
-				     views[v].pos, views[v].camera);
-			goto out;
-		}
-		size_t cnt = 0;
-		for (size_t i = 0; i < s->width * s->height; i++)
-			cnt += s->data[i * s->channels + views[v].sil_channel] > o.threshold;
-		use[v] = cnt > 0;
-		if (!use[v])
-			vt_log(VT_LOG_WARN, "hull", "viewpoint p%d c%d: empty silhouette, ignored",
-			       views[v].pos, views[v].camera);
-		n_use += use[v];
-	}
+	if ((rc = usable_views(views, n, o.threshold, use, &n_use, err)))
+		goto out;
 	if (!n_use) {
 		rc = vt_errf(err, -VT_EMISSING, "hull: every silhouette is empty");
 		goto out;
@@ -580,21 +652,8 @@ int hull_build(const struct hull_view *views, size_t n, const struct hull_opts *
 		rc = -ENOMEM;
 		goto out;
 	}
-	for (size_t v = 0; v < n; v++) {
-		const struct vt_image *s = views[v].sil;
-		sv[v].cam = &views[v].cam;
-		sv[v].w = s->width;
-		sv[v].h = s->height;
-		if (!use[v])
-			continue;
-		uint8_t *m = malloc(s->width * s->height);
-		if (!m || sil_clean(s, views[v].sil_channel, o.threshold, m, rect[v])) {
-			free(m);
-			rc = -ENOMEM;
-			goto out;
-		}
-		sv[v].m = m;
-	}
+	if ((rc = clean_silhouettes(views, n, use, o.threshold, sv, rect)))
+		goto out;
 	double bmin[3], bmax[3];
 	if ((rc = coarse_box(views, n, use, rect, bmin, bmax, err)))
 		goto out;
@@ -648,36 +707,7 @@ int hull_build(const struct hull_view *views, size_t n, const struct hull_opts *
 		rc = -ENOMEM;
 		goto out;
 	}
-	for (int a = 0; a < 3; a++) {
-		size_t rays = (size_t)b.dim[(a + 1) % 3] * b.dim[(a + 2) % 3];
-		for (size_t r = 0; r < rays; r++) {
-			struct vec3 ro, rd;
-			ray_setup(&b, a, r, &ro, &rd);
-			for (size_t k = 0; k < b.cnt[a][r]; k++) {
-				const struct ivl *iv = &b.ivl[a][r * MAX_IVL + k];
-				for (int end = 0; end < 2; end++) {
-					double t = end ? iv->b : iv->a, sgn = end ? 1 : -1;
-					struct vec3 p = v3_madd(ro, rd, t);
-					bool ok;
-					struct vec3 nn = occ_normal(&b, p, &ok);
-					double na[3] = { nn.x, nn.y, nn.z };
-					if (!ok || na[a] * sgn <= 0) {
-						nn = v3_scale(rd, sgn);
-						na[0] = nn.x, na[1] = nn.y, na[2] = nn.z;
-					}
-					if (fabs(na[a]) < KEEP_DOT)
-						continue;
-					struct hull_point *pt = &h->pt[h->n_points++];
-					pt->p[0] = (float)p.x, pt->p[1] = (float)p.y, pt->p[2] = (float)p.z;
-					pt->n[0] = (float)nn.x, pt->n[1] = (float)nn.y, pt->n[2] = (float)nn.z;
-					/* cover the LDI cell lifted onto the tangent plane: its far corner */
-					double sl = (fabs(na[(a + 1) % 3]) + fabs(na[(a + 2) % 3])) / fabs(na[a]);
-					pt->radius = (float)(1.1 * 0.5 * b.h * sqrt(2 + sl * sl));
-					pt->axis = (uint32_t)a;
-				}
-			}
-		}
-	}
+	endpoint_points(&b, h);
 	h->n_views = n;
 	h->vis_words = (n + 63) / 64;
 	h->view = calloc(n, sizeof(struct hull_view_info));
