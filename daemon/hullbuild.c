@@ -10,9 +10,11 @@
 #include "daemon/spool.h"
 #include "lib/atomic_file.h"
 #include "lib/log.h"
+#include "lib/spool_layout.h"
 #include "render/hull.h"
 #include "render/hullio.h"
 #include "render/render.h"
+#include "workers/job.h"
 
 void hb_init(struct hull_builder *h, int wake_fd, int nice)
 {
@@ -40,7 +42,7 @@ static void *hull_main(void *arg)
 	rc = rnd_model_load_views(h->scan_dir, &m, &err);
 	if (!rc)
 		rc = rnd_model_build_hull(&m, &o, &err);
-	snprintf(path, sizeof(path), "%s/model", h->scan_dir);
+	sl_path(h->scan_dir, SL_MODEL, path, sizeof(path));
 	if (!rc)
 		rc = af_mkdirs(path, &err);
 	if (!rc)
@@ -76,7 +78,9 @@ void hb_step(struct hull_builder *h, struct pool *pool, struct ctrl_server *ctrl
 					 (json_int_t)h->points, "views", (json_int_t)h->views,
 					 "seconds", h->seconds));
 	}
-	if (!h->wanted || h->running || pool_pending(pool, "alpha", h->want_prefix))
+	/* the hull needs every silhouette: the first stage of the one stage table */
+	if (!h->wanted || h->running ||
+	    pool_pending(pool, job_viewpoint_stage(0)->name, h->want_prefix))
 		return;
 	h->wanted = false;
 	snprintf(h->scan_id, sizeof(h->scan_id), "%s", h->want_id);
@@ -104,7 +108,7 @@ void hb_want(struct hull_builder *h, struct pool *pool, const char *spool_root,
 		return;
 	snprintf(h->want_id, sizeof(h->want_id), "%s", id);
 	spool_dir(spool_root, id, h->want_dir, sizeof(h->want_dir));
-	snprintf(caps, sizeof(caps), "%s/captures", h->want_dir);
+	sl_tree_dir(h->want_dir, SL_CAPTURES, caps, sizeof(caps));
 	if (stat(caps, &st) || !S_ISDIR(st.st_mode))
 		return; /* a calibration: no viewpoints of its own */
 	snprintf(h->want_prefix, sizeof(h->want_prefix), "%s/", caps);

@@ -30,6 +30,7 @@
 #include "lib/json_util.h"
 #include "lib/log.h"
 #include "lib/pngio.h"
+#include "lib/spool_layout.h"
 #include "render/hullio.h"
 #include "render/render.h"
 
@@ -220,7 +221,7 @@ static int cmd_hull(const struct args *a, struct vt_err *err)
 	if ((rc = rnd_model_build_hull(&m, &o, err)))
 		goto out;
 	double t2 = now_s();
-	snprintf(path, sizeof(path), "%s/model", a->spool);
+	sl_path(a->spool, SL_MODEL, path, sizeof(path));
 	if ((rc = af_mkdirs(path, err)))
 		goto out;
 	if ((rc = hullio_write(rnd_hull_path(a->spool, path, sizeof(path)), &m.hull, err)))
