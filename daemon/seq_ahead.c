@@ -48,20 +48,20 @@ static void *ahead_main(void *arg)
 
 	seq_background_thread();
 
-	pthread_mutex_lock(&s->amu);
+	pthread_mutex_lock(&s->ahead_mu);
 	for (;;) {
 		while (!s->ahead_busy && !s->seq_ahead_stop)
-			pthread_cond_wait(&s->acv, &s->amu);
+			pthread_cond_wait(&s->ahead_cv, &s->ahead_mu);
 		if (!s->ahead_busy)
 			break;
 		uint64_t id = s->ahead_id;
-		pthread_mutex_unlock(&s->amu);
+		pthread_mutex_unlock(&s->ahead_mu);
 		render_ahead(s, id);
-		pthread_mutex_lock(&s->amu);
+		pthread_mutex_lock(&s->ahead_mu);
 		s->ahead_busy = false;
-		pthread_cond_broadcast(&s->acv);
+		pthread_cond_broadcast(&s->ahead_cv);
 	}
-	pthread_mutex_unlock(&s->amu);
+	pthread_mutex_unlock(&s->ahead_mu);
 	return NULL;
 }
 
@@ -70,10 +70,10 @@ void seq_ahead_wait(struct sequencer *s)
 {
 	if (!s->ahead_started)
 		return;
-	pthread_mutex_lock(&s->amu);
+	pthread_mutex_lock(&s->ahead_mu);
 	while (s->ahead_busy)
-		pthread_cond_wait(&s->acv, &s->amu);
-	pthread_mutex_unlock(&s->amu);
+		pthread_cond_wait(&s->ahead_cv, &s->ahead_mu);
+	pthread_mutex_unlock(&s->ahead_mu);
 }
 
 /* Hand step a->id to the renderer; returns at once (any thread). */
@@ -86,13 +86,13 @@ static void ahead_kick(const struct ahead_job *a)
 		render_ahead(s, id);
 		return;
 	}
-	pthread_mutex_lock(&s->amu);
+	pthread_mutex_lock(&s->ahead_mu);
 	while (s->ahead_busy)
-		pthread_cond_wait(&s->acv, &s->amu);
+		pthread_cond_wait(&s->ahead_cv, &s->ahead_mu);
 	s->ahead_id = id;
 	s->ahead_busy = true;
-	pthread_cond_broadcast(&s->acv);
-	pthread_mutex_unlock(&s->amu);
+	pthread_cond_broadcast(&s->ahead_cv);
+	pthread_mutex_unlock(&s->ahead_mu);
 }
 
 void seq_ahead_start(struct sequencer *s)
@@ -107,10 +107,10 @@ void seq_ahead_stop(struct sequencer *s)
 {
 	if (!s->ahead_started)
 		return;
-	pthread_mutex_lock(&s->amu);
+	pthread_mutex_lock(&s->ahead_mu);
 	s->seq_ahead_stop = true;
-	pthread_cond_broadcast(&s->acv);
-	pthread_mutex_unlock(&s->amu);
+	pthread_cond_broadcast(&s->ahead_cv);
+	pthread_mutex_unlock(&s->ahead_mu);
 	pthread_join(s->ahead, NULL);
 	s->ahead_started = false;
 }

@@ -126,12 +126,12 @@ struct sequencer {
 	struct backdrop *bd;
 	struct camera *cam[RIG_MAX_CAMERAS];
 	/* two sets of frame buffers: the writer merges one while the cameras fill the other */
-	struct vt_image dn[2][RIG_MAX_CAMERAS][PLAN_MAX_BRACKET];
+	struct vt_image frames[2][RIG_MAX_CAMERAS][PLAN_MAX_BRACKET];
 	int cur_set;
 	/* the writer thread: HDR merge, EXR files, journal, captures.json (one job at a time) */
 	pthread_t writer;
 	bool writer_started, wq_busy, wq_stop, wq_capture;
-	pthread_cond_t wcv;
+	pthread_cond_t writer_cv;
 	struct plan_step wq_step;
 	int wq_set;
 	int write_rc;
@@ -142,9 +142,9 @@ struct sequencer {
 	/* the backdrop renderer: the next step's patterns, rendered during this step's capture */
 	pthread_t ahead;
 	bool ahead_started, ahead_busy, seq_ahead_stop;
-	uint64_t ahead_id;      /* the step to render (under amu) */
-	pthread_mutex_t amu;
-	pthread_cond_t acv;
+	uint64_t ahead_id;      /* the step to render (under ahead_mu) */
+	pthread_mutex_t ahead_mu;
+	pthread_cond_t ahead_cv;
 	uint64_t steps_timed;
 	bool table_known, arc_known;
 	double table_deg, arc_deg;

@@ -168,7 +168,7 @@ int seq_op_open_bd(struct sequencer *s, struct dev_call *c, struct vt_err *err)
 
 static int op_capture(struct sequencer *s, struct dev_call *c, struct vt_err *err)
 {
-	int rc = cam_capture_bracket(c->cams, c->n_cams, c->exposure_us, c->n_exp, c->dn,
+	int rc = cam_capture_bracket(c->cams, c->n_cams, c->exposure_us, c->n_exp, c->frames,
 				     (int)s->cfg.retry_max, c->on_trigger, c->trigger_arg, err);
 
 	c->on_trigger = NULL; /* once per step, not again on a retry */
@@ -192,11 +192,11 @@ static int probe_cams(struct sequencer *s, struct dev_call *c, struct vt_err *er
 		if (!cam_get_status(c->cams[i])->connected && (rc = cam_reconnect(c->cams[i], err)))
 			return rc;
 	for (size_t i = 0; i < c->n_cams; i++)
-		dn[i] = c->dn[i * c->n_exp]; /* each camera's own first frame buffer */
+		dn[i] = c->frames[i * c->n_exp]; /* each camera's own first frame buffer */
 	rc = cam_capture_all(c->cams, c->n_cams, c->exposure_us[0], dn, (int)s->cfg.retry_max,
 			     err);
 	for (size_t i = 0; i < c->n_cams; i++)
-		c->dn[i * c->n_exp] = dn[i];
+		c->frames[i * c->n_exp] = dn[i];
 	return rc;
 }
 
@@ -270,7 +270,7 @@ void seq_close_devices(struct sequencer *s)
 		s->cam[c] = NULL;
 		for (size_t j = 0; j < PLAN_MAX_BRACKET; j++)
 			for (int k = 0; k < 2; k++)
-				img_free(&s->dn[k][c][j]);
+				img_free(&s->frames[k][c][j]);
 	}
 	s->table_known = s->arc_known = false;
 }
@@ -442,7 +442,7 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 			ahead.at = k;
 	for (size_t i = 0; i < sc->n_cameras; i++)
 		for (size_t k = 0; k < n_exp; k++)
-			dn[i * n_exp + k] = s->dn[set][sc->camera[i]][idx[k]];
+			dn[i * n_exp + k] = s->frames[set][sc->camera[i]][idx[k]];
 	/* one bracket for every camera of the step: the rig holds still throughout */
 	c.device = "cameras";
 	c.hint = "check the camera's power and network link";
@@ -452,13 +452,13 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 	c.n_cams = sc->n_cameras;
 	c.exposure_us = t_us;
 	c.n_exp = n_exp;
-	c.dn = dn;
+	c.frames = dn;
 	c.on_trigger = seq_ahead_kick_at;
 	c.trigger_arg = &ahead;
 	rc = seq_device_call(s, &c);
 	for (size_t i = 0; i < sc->n_cameras; i++)
 		for (size_t k = 0; k < n_exp; k++) /* buffers allocated on first use */
-			s->dn[set][sc->camera[i]][idx[k]] = dn[i * n_exp + k];
+			s->frames[set][sc->camera[i]][idx[k]] = dn[i * n_exp + k];
 	if (rc)
 		return rc;
 	pthread_mutex_lock(&s->mu);

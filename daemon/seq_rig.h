@@ -31,7 +31,7 @@ struct dev_call {
 	size_t n_cams;
 	const double *exposure_us;  /* op_capture: the bracket, n_exp exposures */
 	size_t n_exp;
-	struct vt_image *dn;        /* n_cams x n_exp frames, camera-major */
+	struct vt_image *frames;    /* n_cams x n_exp frames, camera-major */
 	void (*on_trigger)(void *arg, size_t j); /* op_capture: work overlapping exposure j */
 	void *trigger_arg;
 };

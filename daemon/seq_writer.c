@@ -74,7 +74,7 @@ static int write_camera(struct write_job *w, size_t i)
 	int rc;
 
 	for (size_t j = 0; j < w->n_exp; j++) {
-		ex[j].dn = &s->dn[w->set][cam][j];
+		ex[j].dn = &s->frames[w->set][cam][j];
 		ex[j].exposure_ms = (st->hdr ? s->plan.bracket_us[j] : s->plan.single_us) / 1000;
 		ex[j].gain = gain;
 	}
@@ -93,7 +93,7 @@ static int write_camera(struct write_job *w, size_t i)
 	if (s->plan.keep_raw && !s->calib)
 		for (size_t j = 0; j < w->n_exp; j++) {
 			snprintf(path, sizeof(path), "%s/%s.e%zu.exr", dir, st->stem, j);
-			if ((rc = spool_write_exr_uncommitted(path, &s->dn[w->set][cam][j],
+			if ((rc = spool_write_exr_uncommitted(path, &s->frames[w->set][cam][j],
 							      s->plan.tile_px, &b, err)) ||
 			    (rc = job_file(w, i, path, err)))
 				return rc;
@@ -361,7 +361,7 @@ static void *writer_main(void *arg)
 
 		pthread_mutex_lock(&s->mu);
 		while (!s->wq_busy && !s->wq_stop)
-			pthread_cond_wait(&s->wcv, &s->mu);
+			pthread_cond_wait(&s->writer_cv, &s->mu);
 		if (!s->wq_busy) {
 			pthread_mutex_unlock(&s->mu);
 			return NULL;
@@ -395,7 +395,7 @@ static void *writer_main(void *arg)
 			snprintf(s->write_msg, sizeof(s->write_msg), "%s",
 				 err.msg[0] ? err.msg : vt_strerror(rc));
 		}
-		pthread_cond_broadcast(&s->wcv);
+		pthread_cond_broadcast(&s->writer_cv);
 		pthread_mutex_unlock(&s->mu);
 		commit_entry_free(&e, true); /* not queued (a failure): its files go */
 	}
@@ -408,14 +408,14 @@ int seq_writer_submit(struct sequencer *s, const struct plan_step *st, bool capt
 
 	pthread_mutex_lock(&s->mu);
 	while (s->wq_busy)
-		pthread_cond_wait(&s->wcv, &s->mu);
+		pthread_cond_wait(&s->writer_cv, &s->mu);
 	rc = s->write_rc;
 	if (!rc) {
 		s->wq_step = *st;
 		s->wq_capture = capture;
 		s->wq_set = set;
 		s->wq_busy = true;
-		pthread_cond_broadcast(&s->wcv);
+		pthread_cond_broadcast(&s->writer_cv);
 	}
 	pthread_mutex_unlock(&s->mu);
 	return rc;
@@ -428,7 +428,7 @@ int seq_writer_flush(struct sequencer *s)
 
 	pthread_mutex_lock(&s->mu);
 	while (s->wq_busy)
-		pthread_cond_wait(&s->wcv, &s->mu);
+		pthread_cond_wait(&s->writer_cv, &s->mu);
 	pthread_mutex_unlock(&s->mu);
 	commit_flush(s->commit);
 	pthread_mutex_lock(&s->mu);
@@ -469,7 +469,7 @@ void seq_writer_stop(struct sequencer *s)
 	seq_writer_flush(s);
 	pthread_mutex_lock(&s->mu);
 	s->wq_stop = true;
-	pthread_cond_broadcast(&s->wcv);
+	pthread_cond_broadcast(&s->writer_cv);
 	pthread_mutex_unlock(&s->mu);
 	pthread_join(s->writer, NULL);
 	commit_stop(s->commit);

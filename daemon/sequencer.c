@@ -359,9 +359,9 @@ int seq_create(const struct scannerd_config *cfg, int wake_fd, struct sequencer 
 	mallopt(M_TRIM_THRESHOLD, 64 << 20);
 	pthread_mutex_init(&s->mu, NULL);
 	pthread_cond_init(&s->cv, NULL);
-	pthread_cond_init(&s->wcv, NULL);
-	pthread_mutex_init(&s->amu, NULL);
-	pthread_cond_init(&s->acv, NULL);
+	pthread_cond_init(&s->writer_cv, NULL);
+	pthread_mutex_init(&s->ahead_mu, NULL);
+	pthread_cond_init(&s->ahead_cv, NULL);
 	s->state = SEQ_IDLE;
 	*out = s;
 	return 0;
@@ -401,9 +401,9 @@ void seq_destroy(struct sequencer *s)
 	json_decref(s->last_fault);
 	pthread_mutex_destroy(&s->mu);
 	pthread_cond_destroy(&s->cv);
-	pthread_cond_destroy(&s->wcv);
-	pthread_mutex_destroy(&s->amu);
-	pthread_cond_destroy(&s->acv);
+	pthread_cond_destroy(&s->writer_cv);
+	pthread_mutex_destroy(&s->ahead_mu);
+	pthread_cond_destroy(&s->ahead_cv);
 	free(s);
 }
 
