@@ -619,12 +619,37 @@ int exrio_read_rgb(const char *path, struct vt_image *img, struct vt_err *err)
 	return exrio_read(path, rgb, 3, img, err);
 }
 
+/*
+ * OpenEXRCore 3.1.5 (Debian 12) keeps a ZIP/ZIPS chunk whose deflate output
+ * is exactly as long as its packed pixels as deflate bytes, but every reader
+ * takes a chunk stored at its uncompressed size as raw pixels: that chunk
+ * reads back as garbage, NaN and absurd values included (openexr issue 2306,
+ * fixed upstream by storing such a chunk raw). The compressor is wrapped so
+ * that a chunk which compression did not shrink is stored raw, whatever the
+ * method: what readers expect, and what Core already does when it grew.
+ */
+struct compress_guard {
+	exr_result_t (*fn)(exr_encode_pipeline_t *enc); /* the library's compressor */
+};
+
+static exr_result_t compress_guarded(exr_encode_pipeline_t *enc)
+{
+	const struct compress_guard *g = enc->encoding_user_data;
+	exr_result_t rc = g->fn(enc);
+
+	if (rc == EXR_ERR_SUCCESS && enc->compressed_buffer && enc->packed_buffer &&
+	    enc->compressed_buffer != enc->packed_buffer && enc->compressed_bytes == enc->packed_bytes)
+		memcpy(enc->compressed_buffer, enc->packed_buffer, enc->packed_bytes);
+	return rc;
+}
+
 /* Encode every chunk of img into an open write context (header written). */
 static int encode_all(exr_context_t ctx, struct exr_io *io, const struct vt_image *img,
 		      const int *src_of_file, bool tiled, size_t tw, size_t th,
 		      struct vt_err *err)
 {
 	exr_encode_pipeline_t enc = EXR_ENCODE_PIPELINE_INITIALIZER;
+	struct compress_guard guard = { NULL };
 	size_t n = img->channels, cw, chh, nx, ny;
 	int32_t spc = 1;
 	bool first = true;
@@ -683,6 +708,11 @@ static int encode_all(exr_context_t ctx, struct exr_io *io, const struct vt_imag
 				}
 				first = false;
 			}
+			if (enc.compress_fn && enc.compress_fn != compress_guarded) {
+				guard.fn = enc.compress_fn;
+				enc.compress_fn = compress_guarded;
+			}
+			enc.encoding_user_data = &guard;
 			xr = exr_encoding_run(ctx, 0, &enc);
 			if (xr != EXR_ERR_SUCCESS)
 				rc = lib_fail(err, io, xr, -VT_ELIBRARY, what);
