@@ -28,6 +28,9 @@
  * merge's HDR_SATURATED = 1 (saturated in every exposure: the radiance is a
  * lower bound) and HDR_DARK = 2 (dark in every exposure), 0 for a good
  * pixel (workers/hdr.h). Readers that ask for R, G, B by name never see it.
+ * Every sample must be finite: EXR reads (lib/exrio.h, the one read path of
+ * every stage, whole images and regions alike) refuse a NaN or an infinity
+ * naming the file, the pixel and the channel; PNG samples are finite anyway.
  * cs_load() validates everything a stage relies on and names the image and
  * field at fault: missing files, a sweep without sigma, duplicate sweep
  * offsets, unknown kinds, a reference that is not there.

@@ -24,6 +24,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <limits.h>
+#include <math.h>
 #include <openexr.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -419,6 +420,39 @@ static int decode_chunk(exr_context_t ctx, struct exr_io *io, const exr_chunk_in
 	return 0;
 }
 
+/*
+ * Every value exrio hands out is finite (exrio.h): the first NaN or infinity
+ * of img, in row-major order, is named by file, pixel (file coordinates, from
+ * the data window's origin) and channel. Bit test on the exponent, so the scan
+ * vectorises and costs little next to the decode; only a bad image pays for
+ * the second pass that finds the sample.
+ */
+static int check_finite(const char *path, const char *const *names, const struct region *r,
+			const struct vt_image *img, struct vt_err *err)
+{
+	size_t n = img_count(img);
+	uint32_t bad = 0;
+
+	for (size_t i = 0; i < n; i++) {
+		uint32_t u;
+		memcpy(&u, &img->data[i], sizeof(u));
+		bad |= (u & 0x7f800000u) == 0x7f800000u;
+	}
+	if (!bad)
+		return 0;
+	for (size_t i = 0; i < n; i++) {
+		float v = img->data[i];
+		if (isfinite(v))
+			continue;
+		size_t px = i / img->channels, c = i % img->channels;
+		return vt_errf(err, -VT_ERANGE,
+			       "exr %s: pixel (%zu, %zu) channel %s is %s (not a finite value)", path,
+			       r->x + px % img->width, r->y + px / img->width, names[c],
+			       isnan(v) ? "NaN" : v > 0 ? "+Inf" : "-Inf");
+	}
+	return 0;
+}
+
 static int read_common(const char *path, const char *const *names, size_t n, bool whole,
 		       struct region r, struct vt_image *img, size_t *chunks_decoded,
 		       struct vt_err *err)
@@ -585,6 +619,8 @@ static int read_common(const char *path, const char *const *names, size_t n, boo
 		rc = exrcpp_read_region(path, info.tiled, chunk_h, names, n, r.x, r.y, r.w, r.h,
 					img->data, &count, err);
 	}
+	if (!rc)
+		rc = check_finite(path, names, &r, img, err);
 	if (chunks_decoded)
 		*chunks_decoded = count;
 out_free_img:

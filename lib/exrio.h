@@ -11,6 +11,14 @@
  * images at a time, so region reads must not touch the rest of the file.
  * Errors name the file and what was wrong with it (truncated, corrupt,
  * absurd size, channel missing); never a crash.
+ *
+ * Every value a read returns is finite: a NaN or an infinity in any channel
+ * read (half or float; uint is always finite) fails the read with
+ * -VT_ERANGE naming the file, the pixel (x, y, from the data window's
+ * origin) and the channel, so no stage turns bad input into NaN output.
+ * Negative and large finite values are data and pass unchanged. (A float
+ * above 65504 written as half becomes +Inf in the file and is refused when
+ * read back.)
  */
 #ifndef VT_EXRIO_H
 #define VT_EXRIO_H

@@ -3,7 +3,11 @@
 # (issue 5): scanfit all on glass-sphere at 160x120 (128 sweeps, 12 light
 # images), alpha IoU against true coverage, composite PSNR against the true
 # transport on held-out backdrops, no non-finite value in any output, PCA
-# within its bound, and clear errors on damaged capture sets.
+# within its bound, and clear errors on damaged capture sets. Then (issue 17 G)
+# a demo-plan capture set of beer at 40x30 with one NaN or +Inf put into an
+# image of each kind in turn (test_exrio --poke): every stage that reads that
+# image fails, naming the file, the pixel and the channel; no stage reads the
+# white image, and with a NaN in it every output stays finite.
 set -u
 BUILD=${BUILD:-build}
 B=$BUILD/bin
@@ -102,4 +106,41 @@ damage wrong_size "sweep-v-002" \
 if "$B/scanfit" composite "$T/nowhere" --backdrop "$T/bd/smooth.exr" --out "$T/x.exr" >"$T/bad.log" 2>&1; then
     fail composite_missing_fit "succeeded"
 elif grep -q "nowhere" "$T/bad.log"; then ok composite_missing_fit; else fail composite_missing_fit "$(cat "$T/bad.log")"; fi
+
+# non-finite input: file kind, the stages that read it
+P=$BUILD/tests/test_exrio
+if ! "$B/scansim" capture-set --scene beer --camera 0 --turntable-deg 0 --plan etc/plans/demo.json \
+    --size 40x30 --out "$T/nf" --cache "$T/cache" >"$T/nf.log" 2>&1; then
+    fail nonfinite_capture_set "$(tail -n 2 "$T/nf.log")"
+else
+    for spec in black.exr:envmatte sweep-v-002.exr:envmatte backdrop-1.exr:alpha \
+        backdrop-2-ref.exr:alpha light-01-2.exr:pca; do
+        f=${spec%%:*} stage=${spec#*:}
+        for v in nan inf; do
+            case $v in nan) what=NaN ;; *) what=+Inf ;; esac
+            rm -rf "$T/bad" "$T/badfit"; cp -r "$T/nf" "$T/bad"
+            if ! "$P" --poke "$T/bad/$f" 20 15 G $v >"$T/bad.log" 2>&1; then
+                fail "nonfinite_${f%.exr}_$v" "poke: $(cat "$T/bad.log")"; continue
+            fi
+            want="$T/bad/$f: pixel (20, 15) channel G is $what"
+            for st in "$stage" all; do
+                if "$B/scanfit" "$st" "$T/bad" --out "$T/badfit" >"$T/bad.log" 2>&1; then
+                    fail "nonfinite_${f%.exr}_${v}_$st" "scanfit $st succeeded"
+                elif grep -qF "$want" "$T/bad.log"; then
+                    ok "nonfinite_${f%.exr}_${v}_$st"
+                else
+                    fail "nonfinite_${f%.exr}_${v}_$st" "message: $(cat "$T/bad.log")"
+                fi
+            done
+        done
+    done
+    rm -rf "$T/bad" "$T/badfit"; cp -r "$T/nf" "$T/bad"
+    if "$P" --poke "$T/bad/white.exr" 20 15 G nan >"$T/bad.log" 2>&1 &&
+        "$B/scanfit" all "$T/bad" --out "$T/badfit" >>"$T/bad.log" 2>&1 &&
+        "$H" finite "$T"/badfit/*.exr >>"$T/bad.log" 2>&1; then
+        ok nonfinite_white_unread
+    else
+        fail nonfinite_white_unread "$(tail -n 2 "$T/bad.log")"
+    fi
+fi
 [ $fails -eq 0 ]

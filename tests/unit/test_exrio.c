@@ -18,6 +18,10 @@
  * order listed) and a line "NAME W H C CH1,CH2,..." in DIR/manifest.txt.
  * `test_exrio --dump-rgb IN OUT` writes R,G,B of IN as raw float32 and prints
  * "W H 3" (the script compares a DWAB probe with OpenCV's decoding).
+ * `test_exrio --poke FILE X Y CHANNEL VALUE` rewrites FILE with one sample
+ * set to VALUE (strtof: "nan", "inf", "-inf", numbers), keeping its channels,
+ * tiling, pixel type and ZIP/PIZ/NONE compression (the integration tests put
+ * a NaN into a capture this way).
  */
 #include "tests/unit/check.h"
 
@@ -698,6 +702,66 @@ static void test_bad_input(void)
 	img_free(&src);
 }
 
+/*
+ * NaN and infinities are refused on read (half and float, whole-image and
+ * region reads, every layout), naming the file, the pixel in file
+ * coordinates and the channel; finite values, negative and huge ones
+ * included, pass bit for bit.
+ */
+static void test_non_finite_refused(void)
+{
+	static const struct {
+		float v;
+		const char *what;
+	} bad[] = { { NAN, "is NaN" }, { INFINITY, "is +Inf" }, { -INFINITY, "is -Inf" } };
+	static const char *const green[] = { "G" };
+	struct exrio_write_opts lay[] = { { true, 16, 16, true, EXRIO_ZIP },
+					  { false, 0, 0, false, EXRIO_PIZ },
+					  { true, 8, 8, false, EXRIO_NONE } };
+	struct vt_image src, back, reg;
+	struct vt_err err = { "" };
+	char want[600];
+
+	CHECK_OK(img_alloc(&src, 37, 21, 3, NULL));
+	fill_half_exact(&src); /* has negative values */
+	img_px(&src, 3, 4)[1] = 60000.0f; /* finite, near the top of half */
+	for (size_t l = 0; l < sizeof(lay) / sizeof(lay[0]); l++) {
+		const char *p = tpath("finite.exr");
+		CHECK_OK(exrio_write(p, &src, names3, &lay[l], &err));
+		CHECK_OK(exrio_read(p, names3, 3, &back, &err));
+		CHECK(same_bits(&src, &back));
+		img_free(&back);
+		for (size_t b = 0; b < sizeof(bad) / sizeof(bad[0]); b++) {
+			struct vt_image poked;
+			CHECK_OK(img_copy(&poked, &src, NULL));
+			img_px(&poked, 29, 17)[2] = bad[b].v;
+			img_px(&poked, 30, 18)[0] = bad[b].v; /* later: the first one is named */
+			p = tpath("nonfinite.exr");
+			CHECK_OK(exrio_write(p, &poked, names3, &lay[l], &err));
+			err.msg[0] = 0;
+			CHECK(exrio_read_rgb(p, &back, &err) == -VT_ERANGE);
+			CHECK(back.data == NULL);
+			snprintf(want, sizeof(want), "exr %s: pixel (29, 17) channel B %s", p,
+				 bad[b].what);
+			CHECK(strstr(err.msg, want) != NULL);
+			if (l == 0 && b == 0)
+				printf("  message: %s\n", err.msg);
+			/* a region holding it names the same pixel in file coordinates */
+			CHECK(exrio_read_region(p, names3, 3, 20, 10, 17, 11, &reg, NULL, &err) ==
+			      -VT_ERANGE);
+			CHECK(strstr(err.msg, want) != NULL);
+			/* channels not asked for are not checked; regions without it read */
+			CHECK_OK(exrio_read(p, green, 1, &back, &err));
+			img_free(&back);
+			CHECK_OK(exrio_read_region(p, names3, 3, 0, 0, 20, 10, &reg, NULL, &err));
+			CHECK(is_crop(&src, &reg, 0, 0));
+			img_free(&reg);
+			img_free(&poked);
+		}
+	}
+	img_free(&src);
+}
+
 static void test_write_is_atomic(void)
 {
 	struct vt_image a, b, back;
@@ -896,6 +960,51 @@ static int dump_rgb(const char *in, const char *out)
 	return rc;
 }
 
+/* `--poke FILE X Y CHANNEL VALUE`: one sample of FILE set to VALUE, the layout kept. */
+static int poke(char **argv)
+{
+	struct exrio_info info;
+	struct exrio_write_opts o = { 0 };
+	struct vt_image img = { 0 };
+	struct vt_err err = { "" };
+	const char *names[EXRIO_MAX_CHANNELS];
+	unsigned long x = strtoul(argv[3], NULL, 10), y = strtoul(argv[4], NULL, 10);
+	float v = strtof(argv[6], NULL);
+	size_t c;
+	int rc = exrio_info(argv[2], &info, &err);
+
+	if (!rc)
+		rc = exrio_read(argv[2], NULL, 0, &img, &err);
+	if (rc) {
+		fprintf(stderr, "%s\n", vt_err_msg(&err, rc));
+		return 1;
+	}
+	for (size_t k = 0; k < info.n_channels; k++)
+		names[k] = info.channel[k];
+	for (c = 0; c < info.n_channels; c++)
+		if (!strcmp(info.channel[c], argv[5]))
+			break;
+	if (c == info.n_channels || x >= img.width || y >= img.height) {
+		fprintf(stderr, "poke: no channel %s or pixel (%lu, %lu) in %s\n", argv[5], x, y,
+			argv[2]);
+		img_free(&img);
+		return 1;
+	}
+	img_px(&img, x, y)[c] = v;
+	o.tiled = info.tiled;
+	o.tile_w = info.tile_w;
+	o.tile_h = info.tile_h;
+	o.half = info.channel_type[c] == 1;
+	o.compression = info.compression == EXR_COMPRESSION_PIZ	   ? EXRIO_PIZ
+			: info.compression == EXR_COMPRESSION_NONE ? EXRIO_NONE
+								   : EXRIO_ZIP;
+	rc = exrio_write(argv[2], &img, names, &o, &err);
+	img_free(&img);
+	if (rc)
+		fprintf(stderr, "%s\n", vt_err_msg(&err, rc));
+	return rc ? 1 : 0;
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -903,6 +1012,8 @@ int main(int argc, char **argv)
 		return write_samples(argv[2]);
 	if (argc == 4 && strcmp(argv[1], "--dump-rgb") == 0)
 		return dump_rgb(argv[2], argv[3]);
+	if (argc == 7 && strcmp(argv[1], "--poke") == 0)
+		return poke(argv);
 	tmpdir_ = check_tmpdir();
 	RUN(test_roundtrip_matrix);
 	RUN(test_read_all_channels_in_file_order);
@@ -911,6 +1022,7 @@ int main(int argc, char **argv)
 	RUN(test_core_compressions);
 	RUN(test_region_reads);
 	RUN(test_bad_input);
+	RUN(test_non_finite_refused);
 	RUN(test_write_is_atomic);
 	RUN(test_dwab_probe);
 	return check_done();
