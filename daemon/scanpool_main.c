@@ -9,13 +9,16 @@
  * Per capture set the stages are queued as scannerd queues them: alpha, then
  * envmatte and pca after it (they read FIT_DIR/alpha.exr). One line per
  * finished job on stdout ("done ID STAGE INPUT SECONDS" / "failed ID ...:
- * MESSAGE"); exit status 0 if every job succeeded, 1 otherwise, 2 on usage.
+ * MESSAGE"); exit status 0 if every job succeeded, 1 otherwise, 2 on usage
+ * (numbers are parsed strictly, lib/cliarg.h: --workers 0..256,
+ * --job-timeout-ms 0..7 days, --threads 0..256; 0 is the pool's default).
  */
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
 #include "daemon/pool.h"
+#include "lib/cliarg.h"
 #include "lib/log.h"
 
 static int usage(void)
@@ -23,6 +26,17 @@ static int usage(void)
 	fprintf(stderr, "usage: scanpool [--workers N] [--job-timeout-ms T] [--threads N] "
 			"[--journal FILE] [--stages LIST] CAPTURE_SET --out FIT_DIR ...\n");
 	return 2;
+}
+
+/* An integer option value in [0, hi] (0: the pool's default); message printed if not. */
+static int num_opt(const char *opt, const char *v, long hi, long *out)
+{
+	struct vt_err err = { { 0 } };
+	int rc = cliarg_long(opt, v, 0, hi, out, &err);
+
+	if (rc)
+		fprintf(stderr, "scanpool: %s\n", err.msg);
+	return rc;
 }
 
 static void on_result(void *user, const struct pool_result *r)
@@ -53,14 +67,21 @@ int main(int argc, char **argv)
 	pool_config_default(&cfg);
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
-		if (!strcmp(a, "--workers") && v) {
-			cfg.workers = (size_t)strtoul(v, NULL, 10);
+		long l;
+		if (!strcmp(a, "--workers")) {
+			if (num_opt(a, v, POOL_MAX_WORKERS, &l))
+				return usage();
+			cfg.workers = (size_t)l;
 			i++;
-		} else if (!strcmp(a, "--job-timeout-ms") && v) {
-			cfg.job_timeout_ms = strtol(v, NULL, 10);
+		} else if (!strcmp(a, "--job-timeout-ms")) {
+			if (num_opt(a, v, 7L * 24 * 3600 * 1000, &l))
+				return usage();
+			cfg.job_timeout_ms = l;
 			i++;
-		} else if (!strcmp(a, "--threads") && v) {
-			cfg.threads_per_job = atoi(v);
+		} else if (!strcmp(a, "--threads")) {
+			if (num_opt(a, v, 256, &l))
+				return usage();
+			cfg.threads_per_job = (int)l;
 			i++;
 		} else if (!strcmp(a, "--journal") && v) {
 			journal = v;

@@ -17,7 +17,8 @@
  *
  * The socket defaults to $SCANNERD_SOCKET or /run/scannerd/control.sock.
  * Exit status: 0 done, 1 the daemon refused or failed (message printed),
- * 2 usage, 3 cannot talk to the daemon (not running, permission denied),
+ * 2 usage (numbers parsed strictly, lib/cliarg.h: --timeout 1..3600000 ms,
+ * DEG finite within the drives' int32 millidegree range), 3 cannot talk to the daemon (not running, permission denied),
  * 4 (watch) the scan ended aborted or faulted.
  */
 #include <errno.h>
@@ -29,6 +30,7 @@
 
 #include <jansson.h>
 
+#include "lib/cliarg.h"
 #include "proto/client.h"
 #include "proto/rpc.h"
 
@@ -269,8 +271,12 @@ int main(int argc, char **argv)
 	for (; i < argc && argv[i][0] == '-'; i++) {
 		if (!strcmp(argv[i], "--socket") && i + 1 < argc)
 			sock = argv[++i];
-		else if (!strcmp(argv[i], "--timeout") && i + 1 < argc)
-			timeout_ms = atoi(argv[++i]);
+		else if (!strcmp(argv[i], "--timeout") && i + 1 < argc) {
+			if (cliarg_int("--timeout", argv[++i], 1, 3600000, &timeout_ms, &err)) {
+				fprintf(stderr, "scanctl: %s\n", err.msg);
+				return 2;
+			}
+		}
 		else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
 			usage(stdout);
 			return 0;
@@ -299,14 +305,13 @@ int main(int argc, char **argv)
 	double move_deg = 0;
 	bool move_lights = false;
 	if (!strcmp(cmd, "move")) {
-		char *end = NULL;
 		if (i >= argc) {
 			fprintf(stderr, "scanctl: move needs DEG\n");
 			return 2;
 		}
-		move_deg = strtod(argv[i], &end);
-		if (end == argv[i] || *end || !isfinite(move_deg)) {
-			fprintf(stderr, "scanctl: move: \"%s\" is not a number of degrees\n", argv[i]);
+		/* the drives' target register: int32 millidegrees */
+		if (cliarg_double("move DEG", argv[i], -2147483, 2147483, &move_deg, &err)) {
+			fprintf(stderr, "scanctl: %s\n", err.msg);
 			return 2;
 		}
 		move_lights = i + 1 < argc && !strcmp(argv[i + 1], "--lights");

@@ -15,6 +15,12 @@
  * --orbit is scansim truth-render's: a pinhole at azimuth/elevation (degrees)
  * and distance (mm) from (0, 0, 70) looking at it, 30 degree vertical field of
  * view, 512x512 unless --size.
+ * Numeric options are parsed strictly (lib/cliarg.h) and range-checked: AZ
+ * and --turntable-deg in [-3600, 3600], EL and --elevation in [-90, 90], DIST
+ * and --distance in [1, 1e6] mm, --fov in [0.1, 170], --size 1..16384 a side,
+ * --frames 1..100000, --resolution 8..1024, --threads 1..256; anything else
+ * (NaN, "inf", trailing text, a sign on a size) is a usage error naming the
+ * option (exit 2).
  */
 #include <errno.h>
 #include <getopt.h>
@@ -26,6 +32,7 @@
 #include <jansson.h>
 
 #include "lib/atomic_file.h"
+#include "lib/cliarg.h"
 #include "lib/exrio.h"
 #include "lib/json_util.h"
 #include "lib/log.h"
@@ -76,6 +83,8 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "resolution", required_argument, 0, O_RES }, { "threads", required_argument, 0, O_THREADS },
 		{ 0, 0, 0, 0 }
 	};
+	/* --orbit AZ,EL,DIST: degrees, degrees, mm from the target */
+	static const double orbit_lo[3] = { -3600, -90, 1 }, orbit_hi[3] = { 3600, 90, 1e6 };
 	memset(a, 0, sizeof(*a));
 	a->fov_deg = 30;
 	a->elevation = 15;
@@ -84,31 +93,21 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 	a->resolution = 128;
 	optind = 1;
 	opterr = 0;
-	int c;
-	char *end;
+	int c, rc = 0;
+	long l;
 	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
 		switch (c) {
 		case O_ENV: a->envmap = optarg; break;
 		case O_POSE: a->pose = optarg; break;
 		case O_ORBIT:
-			if (sscanf(optarg, "%lf,%lf,%lf", &a->orbit[0], &a->orbit[1], &a->orbit[2]) != 3)
-				return vt_errf(err, -VT_EUSAGE, "--orbit %s: expected AZ,EL,DIST", optarg);
+			rc = cliarg_list("--orbit", optarg, 3, orbit_lo, orbit_hi, "AZ,EL,DIST", a->orbit,
+					 err);
 			a->have_orbit = true;
 			break;
-		case O_SIZE:
-			if (sscanf(optarg, "%zux%zu", &a->width, &a->height) != 2 || !a->width ||
-			    !a->height || a->width > 16384 || a->height > 16384)
-				return vt_errf(err, -VT_EUSAGE, "--size %s: expected WxH (1..16384)", optarg);
-			break;
-		case O_FOV:
-			a->fov_deg = strtod(optarg, &end);
-			if (*end || !(a->fov_deg > 0.1 && a->fov_deg < 170))
-				return vt_errf(err, -VT_EUSAGE, "--fov %s: expected degrees in (0.1, 170)", optarg);
-			break;
+		case O_SIZE: rc = cliarg_size("--size", optarg, 16384, &a->width, &a->height, err); break;
+		case O_FOV: rc = cliarg_double("--fov", optarg, 0.1, 170, &a->fov_deg, err); break;
 		case O_TT:
-			a->tt_deg = strtod(optarg, &end);
-			if (*end)
-				return vt_errf(err, -VT_EUSAGE, "--turntable-deg %s: not a number", optarg);
+			rc = cliarg_double("--turntable-deg", optarg, -3600, 3600, &a->tt_deg, err);
 			break;
 		case O_TERMS:
 			if (!strcmp(optarg, "all"))
@@ -126,22 +125,22 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 		case O_OUT: a->out = optarg; break;
 		case O_AOUT: a->alpha_out = optarg; break;
 		case O_FRAMES:
-			a->frames = strtoul(optarg, &end, 10);
-			if (*end || !a->frames || a->frames > 100000)
-				return vt_errf(err, -VT_EUSAGE, "--frames %s: expected 1..100000", optarg);
+			if (!(rc = cliarg_long("--frames", optarg, 1, 100000, &l, err)))
+				a->frames = (size_t)l;
 			break;
-		case O_EL: a->elevation = strtod(optarg, &end); break;
-		case O_DIST: a->distance = strtod(optarg, &end); break;
+		case O_EL: rc = cliarg_double("--elevation", optarg, -90, 90, &a->elevation, err); break;
+		case O_DIST: rc = cliarg_double("--distance", optarg, 1, 1e6, &a->distance, err); break;
 		case O_RES:
-			a->resolution = strtoul(optarg, &end, 10);
-			if (*end)
-				return vt_errf(err, -VT_EUSAGE, "--resolution %s: not a number", optarg);
+			if (!(rc = cliarg_long("--resolution", optarg, 8, HULL_MAX_RESOLUTION, &l, err)))
+				a->resolution = (size_t)l;
 			break;
-		case O_THREADS: a->threads = atoi(optarg); break;
+		case O_THREADS: rc = cliarg_int("--threads", optarg, 1, 256, &a->threads, err); break;
 		default:
 			return vt_errf(err, -VT_EUSAGE, "unknown or incomplete option %s (see --help)",
 				       argv[optind - 1]);
 		}
+		if (rc)
+			return rc;
 	}
 	if (optind != argc - 1)
 		return vt_errf(err, -VT_EUSAGE, "expected one SPOOL folder (see --help)");

@@ -15,7 +15,8 @@
  * pool's table (workers/job.h, job_run_opts): one implementation, so pool and
  * scanfit write the same files byte for byte. One summary line per stage
  * on stdout; errors on stderr as "scanfit: what failed: where"; exit status 0,
- * 1 (failure) or 2 (usage).
+ * 1 (failure) or 2 (usage: an unknown option, or a value that is not a
+ * finite number in the option's range, lib/cliarg.h, named in the message).
  */
 #include <errno.h>
 #include <limits.h>
@@ -28,6 +29,7 @@
 
 #include "lib/atomic_file.h"
 #include "lib/capture_set.h"
+#include "lib/cliarg.h"
 #include "lib/exrio.h"
 #include "lib/log.h"
 #include "lib/pattern.h"
@@ -66,93 +68,78 @@ struct args {
 	struct job_opts jo;     /* the stages' options (workers/job.h) */
 };
 
-static int parse_num(const char *s, double lo, double hi, double *v)
+/* Options of the stages; numbers are parsed strictly (lib/cliarg.h). */
+static int parse_opt(const char *k, const char *val, struct args *a, struct vt_err *err)
 {
-	char *end;
-	errno = 0;
-	*v = strtod(s, &end);
-	return (errno || *end || !(*v >= lo && *v <= hi)) ? -1 : 0;
+	struct job_opts *jo = &a->jo;
+	long l = 0;
+	int rc;
+
+	if (!strcmp(k, "--alpha-t"))
+		return cliarg_double(k, val, 0, 1, &jo->alpha.alpha_t, err);
+	if (!strcmp(k, "--rms"))
+		return cliarg_double(k, val, 1e-9, 1, &jo->pca.rms_rel, err);
+	if (!strcmp(k, "--threads"))
+		return cliarg_int(k, val, 1, 64, &jo->threads, err);
+	if (!strcmp(k, "--max-iter"))
+		return cliarg_int(k, val, 1, 1000, &jo->em.max_iter, err);
+	if (!strcmp(k, "--lobes"))
+		return cliarg_int(k, val, 1, 2, &jo->em.max_lobes, err);
+	if (!strcmp(k, "--n-e")) {
+		if (!(rc = cliarg_long(k, val, 0, 1000000000, &l, err)))
+			jo->alpha.n_e = (size_t)l;
+	} else if (!strcmp(k, "--sweep-step")) {
+		if (!(rc = cliarg_long(k, val, 1, 1000, &l, err)))
+			jo->em.sweep_step = (size_t)l;
+	} else if (!strcmp(k, "--directions")) {
+		if (!(rc = cliarg_long(k, val, 1, 65535, &l, err)))
+			jo->em.dir_mask = (unsigned)l;
+	} else {
+		rc = vt_errf(err, -VT_EUSAGE, "unknown option %s", k);
+	}
+	return rc;
 }
 
-static int parse(int argc, char **argv, struct args *a)
+/* The command line into a; -VT_EUSAGE with the option named in err. */
+static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 {
-	double v;
+	static const char *const flags[] = { "--no-active-set", "--split-direct", "--global" };
+	int rc;
+
 	memset(a, 0, sizeof(*a));
 	job_opts_default(&a->jo);
 	if (argc < 3)
-		return -1;
+		return vt_errf(err, -VT_EUSAGE, "expected a stage and a folder");
 	a->stage = argv[1];
 	a->in = argv[2];
 	for (int i = 3; i < argc; i++) {
 		const char *k = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
-#define NEED()                                                                               \
-	do {                                                                                 \
-		if (!val)                                                                    \
-			return -1;                                                           \
-		i++;                                                                         \
-	} while (0)
-		if (!strcmp(k, "--out")) {
-			NEED();
-			a->out = val;
-		} else if (!strcmp(k, "--alpha")) {
-			NEED();
-			a->jo.alpha_file = val;
-		} else if (!strcmp(k, "--mask")) {
-			NEED();
-			a->jo.mask_file = val;
-		} else if (!strcmp(k, "--backdrop")) {
-			NEED();
-			a->backdrop = val;
-		} else if (!strcmp(k, "--alpha-t")) {
-			NEED();
-			if (parse_num(val, 0, 1, &a->jo.alpha.alpha_t))
-				return -1;
-		} else if (!strcmp(k, "--n-e")) {
-			NEED();
-			if (parse_num(val, 0, 1e9, &v))
-				return -1;
-			a->jo.alpha.n_e = (size_t)v;
-		} else if (!strcmp(k, "--max-iter")) {
-			NEED();
-			if (parse_num(val, 1, 1000, &v))
-				return -1;
-			a->jo.em.max_iter = (int)v;
-		} else if (!strcmp(k, "--lobes")) {
-			NEED();
-			if (parse_num(val, 1, 2, &v))
-				return -1;
-			a->jo.em.max_lobes = (int)v;
-		} else if (!strcmp(k, "--sweep-step")) {
-			NEED();
-			if (parse_num(val, 1, 1000, &v))
-				return -1;
-			a->jo.em.sweep_step = (size_t)v;
-		} else if (!strcmp(k, "--directions")) {
-			NEED();
-			if (parse_num(val, 1, 65535, &v))
-				return -1;
-			a->jo.em.dir_mask = (unsigned)v;
-		} else if (!strcmp(k, "--no-active-set")) {
+		size_t f;
+		for (f = 0; f < 3 && strcmp(k, flags[f]); f++)
+			;
+		if (f == 0)
 			a->jo.em.active_set = false;
-		} else if (!strcmp(k, "--split-direct")) {
+		else if (f == 1)
 			a->jo.em.split_direct = true;
-		} else if (!strcmp(k, "--threads")) {
-			NEED();
-			if (parse_num(val, 1, 64, &v))
-				return -1;
-			a->jo.threads = (int)v;
-		} else if (!strcmp(k, "--rms")) {
-			NEED();
-			if (parse_num(val, 1e-9, 1, &a->jo.pca.rms_rel))
-				return -1;
-		} else if (!strcmp(k, "--global")) {
+		else if (f == 2)
 			a->jo.pca.global_budget = true;
-		} else {
-			fprintf(stderr, "scanfit: unknown option %s\n", k);
-			return -1;
-		}
+		if (f < 3)
+			continue;
+		if (!val)
+			return vt_errf(err, -VT_EUSAGE, "%s needs a value", k);
+		i++;
+		if (!strcmp(k, "--out"))
+			a->out = val;
+		else if (!strcmp(k, "--alpha"))
+			a->jo.alpha_file = val;
+		else if (!strcmp(k, "--mask"))
+			a->jo.mask_file = val;
+		else if (!strcmp(k, "--backdrop"))
+			a->backdrop = val;
+		else if ((rc = parse_opt(k, val, a, err)))
+			return rc;
 	}
-	return a->out ? 0 : -1;
+	return a->out ? 0 : vt_errf(err, -VT_EUSAGE, "--out is missing");
 }
 
 static int run_composite(struct args *a, struct vt_err *err)
@@ -211,8 +198,8 @@ int main(int argc, char **argv)
 
 	if (argc >= 2 && (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")))
 		return usage(NULL), 0;
-	if (parse(argc, argv, &a))
-		return usage("bad arguments");
+	if (parse(argc, argv, &a, &err))
+		return usage(err.msg);
 	if (!strcmp(a.stage, "composite")) {
 		rc = run_composite(&a, &err);
 		goto done;

@@ -49,6 +49,7 @@
 #include <sys/stat.h>
 #include <time.h>
 
+#include "lib/cliarg.h"
 #include "lib/exrio.h"
 #include "lib/metrics.h"
 #include "lib/pngio.h"
@@ -298,8 +299,13 @@ int main(int argc, char **argv)
 	for (int i = 1; i < argc; i++) {
 		if (!strcmp(argv[i], "--quick"))
 			quick = true;
-		else if (!strcmp(argv[i], "--size") && i + 1 < argc)
-			sscanf(argv[++i], "%zux%zu", &W, &H);
+		else if (!strcmp(argv[i], "--size") && i + 1 < argc) {
+			struct vt_err e = { "" };
+			if (cliarg_size("--size", argv[++i], 16384, &W, &H, &e)) {
+				fprintf(stderr, "bench_render: %s\n", e.msg);
+				return 2;
+			}
+		}
 		else if (!strcmp(argv[i], "--scene") && i + 1 < argc)
 			only_scene = argv[++i];
 		else if (!strcmp(argv[i], "--diag"))
@@ -312,10 +318,17 @@ int main(int argc, char **argv)
 			floor = false;
 		else if (!strcmp(argv[i], "--all-scenes"))
 			all_scenes = true;
-		else if (!strcmp(argv[i], "--rotations") && i + 1 < argc)
-			rotations = strtoul(argv[++i], NULL, 10);
-		else if (!strcmp(argv[i], "--positions") && i + 1 < argc)
-			positions = strtoul(argv[++i], NULL, 10);
+		else if ((!strcmp(argv[i], "--rotations") || !strcmp(argv[i], "--positions")) &&
+			 i + 1 < argc) {
+			struct vt_err e = { "" };
+			long l;
+			if (cliarg_long(argv[i], argv[i + 1], 1, 3600, &l, &e)) {
+				fprintf(stderr, "bench_render: %s\n", e.msg);
+				return 2;
+			}
+			*(argv[i][2] == 'r' ? &rotations : &positions) = (size_t)l;
+			i++;
+		}
 	}
 	if (quick) {
 		positions = 4;

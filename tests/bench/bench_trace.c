@@ -18,6 +18,7 @@
 #include <time.h>
 #include <math.h>
 
+#include "lib/cliarg.h"
 #include "lib/rig.h"
 #include "lib/rng.h"
 #include "tests/sim/scene.h"
@@ -63,8 +64,12 @@ int main(int argc, char **argv)
 	for (int i = 1; i < argc; i++) {
 		if (!strcmp(argv[i], "--quick"))
 			spp = 2;
-		else if (!strcmp(argv[i], "--spp") && i + 1 < argc)
-			spp = atoi(argv[++i]);
+		else if (!strcmp(argv[i], "--spp") && i + 1 < argc) {
+			if (cliarg_int("--spp", argv[++i], 1, 65536, &spp, &err)) {
+				fprintf(stderr, "bench_trace: %s\n", err.msg);
+				return 2;
+			}
+		}
 		else if (!strcmp(argv[i], "--scenes") && i + 1 < argc)
 			scenes = argv[++i];
 		else if (!strcmp(argv[i], "--ppm") && i + 1 < argc)

@@ -11,6 +11,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "lib/cliarg.h"
 #include "lib/image.h"
 #include "lib/pattern.h"
 #include "lib/rig.h"
@@ -48,7 +49,10 @@ int main(int argc, char **argv)
 		} else if (!strcmp(argv[i], "--sizes") && i + 1 < argc) {
 			sizes = argv[++i];
 		} else if (!strcmp(argv[i], "--spp") && i + 1 < argc) {
-			spp = atoi(argv[++i]);
+			if (cliarg_int("--spp", argv[++i], 1, 65536, &spp, &err)) {
+				fprintf(stderr, "bench_transport: %s\n", err.msg);
+				return 2;
+			}
 		} else {
 			fprintf(stderr, "usage: bench_transport [--quick] [--scenes a,b] [--sizes WxH,..] [--spp N]\n");
 			return 2;
@@ -78,7 +82,8 @@ int main(int argc, char **argv)
 			struct rig r = rig;
 			struct transport tr;
 			double arc = 0;
-			if (sscanf(sz, "%zux%zu", &w, &h) != 2 || rig_camera_resize(&r.cam[camera], w, h, &err)) {
+			if (cliarg_size("--sizes", sz, 16384, &w, &h, &err) ||
+			    rig_camera_resize(&r.cam[camera], w, h, &err)) {
 				fprintf(stderr, "bench_transport: bad size %s %s\n", sz, err.msg);
 				return 1;
 			}

@@ -31,6 +31,16 @@ out=$("$BIN/scannerd" --config "$W/bad.conf" 2>&1); rc=$?
 out=$(ctl status 2>&1); rc=$?
 [ $rc -eq 3 ] && echo "$out" | grep -q "scannerd is not running" && ok not_running_message || fail not_running_message "$out"
 
+# numbers on the command line (issue 17): strict and in range, usage (exit 2) naming the option
+for a in "move nan:move DEG nan" "move inf:move DEG inf" "move 0x10:move DEG 0x10" \
+    "move 1e7:move DEG 1e7" "--timeout abc status:--timeout abc" "--timeout -5 status:--timeout -5"; do
+    args=${a%%:*} want=${a#*:}
+    # shellcheck disable=SC2086
+    out=$(ctl $args 2>&1); rc=$?
+    name=usage_$(echo "$args" | tr -c 'a-z0-9\n' _)
+    [ $rc -eq 2 ] && echo "$out" | grep -qF -- "scanctl: $want:" && ok "$name" || fail "$name" "rc $rc: $out"
+done
+
 # a daemon whose socket belongs to group 64400; operators: group 64401
 mkdir -p "$W/spool"
 cat > "$W/s.conf" <<EOC

@@ -107,6 +107,18 @@ if "$B/scanfit" composite "$T/nowhere" --backdrop "$T/bd/smooth.exr" --out "$T/x
     fail composite_missing_fit "succeeded"
 elif grep -q "nowhere" "$T/bad.log"; then ok composite_missing_fit; else fail composite_missing_fit "$(cat "$T/bad.log")"; fi
 
+# numeric options: strict (lib/cliarg.h), usage errors (exit 2) naming the option
+for o in "--alpha-t nan" "--rms inf" "--rms -0.01" "--n-e -1" "--lobes 1.5" "--max-iter 1e9" \
+    "--threads 99999999999999999999" "--sweep-step 2x" "--directions 0x3"; do
+    "$B/scanfit" all "$T/cs" --out "$T/usage" $o >"$T/usage.log" 2>&1
+    st=$?
+    if [ $st -eq 2 ] && grep -qF "scanfit: $o:" "$T/usage.log"; then
+        ok "usage_${o%% *}_${o#* }"
+    else
+        fail "usage_${o%% *}_${o#* }" "exit $st: $(head -n 1 "$T/usage.log")"
+    fi
+done
+
 # non-finite input: file kind, the stages that read it
 P=$BUILD/tests/test_exrio
 if ! "$B/scansim" capture-set --scene beer --camera 0 --turntable-deg 0 --plan etc/plans/demo.json \

@@ -22,6 +22,17 @@ for b in scansim scanfit scanpool; do
     fi
 done
 
+# numbers on the command line (issue 17): strict and in range, usage (exit 2) naming the option
+for a in "--workers -1" "--workers 1e9" "--threads nan" "--job-timeout-ms 5s"; do
+    "$BUILD/bin/scanpool" $a "$dir/none" --out "$dir/none-fit" >"$dir/usage.log" 2>&1
+    st=$?
+    if [ $st -eq 2 ] && grep -qF -- "scanpool: $a:" "$dir/usage.log"; then
+        ok "usage_$(echo "$a" | tr -c 'a-z0-9\n' _)"
+    else
+        bad "usage_$(echo "$a" | tr -c 'a-z0-9\n' _)" "exit $st: $(head -n 1 "$dir/usage.log")"
+    fi
+done
+
 cs=$dir/cs
 if ! "$BUILD/bin/scansim" capture-set --scene glass-sphere --camera 0 \
         --plan etc/plans/demo.json --size 64x48 --out "$cs" >"$dir/sim.log" 2>&1; then

@@ -3,7 +3,9 @@
 # positions x 6 cameras at 64x48, one viewpoint left out): the hull, an image
 # at a captured viewpoint and at an orbit, an orbit animation, and the clear
 # errors (missing or corrupt hull.bin, camera inside the hull, camera looking
-# away, a file that is not an environment map).
+# away, a file that is not an environment map), and (issue 17) numeric options
+# that are not finite or not in range refused as usage errors (exit 2) naming
+# the option, before anything is loaded.
 set -u
 BUILD=${BUILD:-build}
 R=$BUILD/bin/scanrender
@@ -26,6 +28,32 @@ expect_fail() { # name, pattern the message must contain, command
         bad "$n"; sed 's/^/    | /' "$tmp/out"
     fi
 }
+
+expect_usage() { # name, option the message must name, command
+    n=$1 pat=$2; shift 2
+    "$@" >"$tmp/out" 2>&1
+    st=$?
+    if [ $st -eq 2 ] && grep -qF -- "$pat" "$tmp/out"; then
+        ok "$n"
+    else
+        bad "$n"; echo "    | exit $st, expected 2 and a message naming $pat"; sed 's/^/    | /' "$tmp/out"
+    fi
+}
+nowhere=$tmp/no-spool
+expect_usage orbit-nan "--orbit nan,0,600" "$R" image "$nowhere" --envmap x.exr --orbit nan,0,600 --out x.png
+expect_usage orbit-inf "--orbit 0,inf,600" "$R" image "$nowhere" --envmap x.exr --orbit 0,inf,600 --out x.png
+expect_usage orbit-dist0 "--orbit 0,0,0" "$R" image "$nowhere" --envmap x.exr --orbit 0,0,0 --out x.png
+expect_usage orbit-short "--orbit 30,20" "$R" image "$nowhere" --envmap x.exr --orbit 30,20 --out x.png
+expect_usage orbit-garbage "--orbit 30,20,600mm" "$R" image "$nowhere" --envmap x.exr --orbit 30,20,600mm --out x.png
+expect_usage size-negative "--size -1x5" "$R" image "$nowhere" --size -1x5
+expect_usage size-three "--size 40x30x2" "$R" image "$nowhere" --size 40x30x2
+expect_usage fov-nan "--fov nan" "$R" image "$nowhere" --fov nan
+expect_usage tt-inf "--turntable-deg inf" "$R" image "$nowhere" --turntable-deg inf
+expect_usage elevation-nan "--elevation nan" "$R" orbit "$nowhere" --elevation nan
+expect_usage distance-neg "--distance -5" "$R" orbit "$nowhere" --distance -5
+expect_usage frames-neg "--frames -1" "$R" orbit "$nowhere" --frames -1
+expect_usage resolution-big "--resolution 99999999999999999999" "$R" hull "$nowhere" --resolution 99999999999999999999
+expect_usage threads-text "--threads two" "$R" hull "$nowhere" --threads two
 
 probe=.cache/probes/park.exr
 if [ ! -f "$probe" ]; then

@@ -72,4 +72,29 @@ expect_error bad_camera '--camera 9' $sim render --scene beer --camera 9 --patte
 expect_error unknown_command 'unknown command' $sim frobnicate
 head -c 1000 "$tmp/truth/transport.bin" >"$tmp/trunc.bin"
 expect_error truncated_transport 'truncated' $sim render --transport "$tmp/trunc.bin" --pattern black --out "$tmp/x.exr"
+# numeric options (issue 17): strict, finite, in range; a usage error naming the option
+while IFS='|' read -r name pat args; do
+    # shellcheck disable=SC2086
+    expect_error "usage_$name" "$pat" $sim render --scene beer --pattern black --out "$tmp/x.exr" $args
+done <<'EOF'
+size_negative|--size -1x5:|--size -1x5
+size_three|--size 40x30x2:|--size 40x30x2
+tt_nan|--turntable-deg nan:|--turntable-deg nan
+tt_inf|--turntable-deg inf:|--turntable-deg inf
+camera_neg|--camera -1:|--camera -1
+camera_text|--camera 0x1:|--camera 0x1
+exposure_nan|--exposure-ms nan:|--exposure-ms nan
+gain_neg|--gain -2:|--gain -2
+arc_inf|--arc-deg -inf:|--arc-deg -inf
+spp_huge|--spp 99999999999:|--spp 99999999999
+seed_neg|--seed -1:|--seed -1
+threads_frac|--threads 1.5:|--threads 1.5
+orbit_nan|--orbit nan,0,600:|--orbit nan,0,600
+fov_zero|--fov-deg 0:|--fov-deg 0
+depth_big|--alpha-depth 99:|--alpha-depth 99
+EOF
+for a in "--time-scale nan" "--size 1x-1" "--arcs 0,nan" "--angle-quantum inf" "--seed 1e3"; do
+    expect_error "usage_serve_${a%% *}" "${a}:" $sim serve --scene beer $a
+done
+expect_error usage_stops '--stops nan:' $sim tonemap "$tmp/black.exr" "$tmp/x.png" --stops nan
 exit $((fails > 0))

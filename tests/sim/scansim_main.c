@@ -10,6 +10,9 @@
  *
  * Every command takes --rig (default etc/rig-sim.json) and --scene NAME|FILE
  * (NAME is tests/sim/scenes/NAME.json); `scansim CMD --help` lists the rest.
+ * Numeric options are parsed strictly and range-checked (lib/cliarg.h): a NaN,
+ * an infinity, trailing text or a value out of range is a usage error naming
+ * the option.
  */
 #include <errno.h>
 #include <getopt.h>
@@ -23,6 +26,7 @@
 #include "daemon/plan.h"
 #include "lib/atomic_file.h"
 #include "lib/capture_set.h"
+#include "lib/cliarg.h"
 #include "lib/exrio.h"
 #include "lib/log.h"
 #include "lib/metrics.h"
@@ -120,8 +124,9 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "help", no_argument, 0, O_HELP },
 		{ 0, 0, 0, 0 },
 	};
-	int c;
-	char *end;
+	/* --orbit AZ,EL,DIST: degrees, degrees, mm from the target */
+	static const double orbit_lo[3] = { -3600, -90, 1 }, orbit_hi[3] = { 3600, 90, 1e6 };
+	int c, rc = 0;
 
 	memset(a, 0, sizeof(*a));
 	a->rig_path = "etc/rig-sim.json";
@@ -130,51 +135,46 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 	a->fov_deg = 30;
 	optind = 1;
 	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
-		errno = 0;
-		end = NULL;
+		const char *o = c >= O_RIG && c < O_HELP ? opts[c - O_RIG].name : "";
+		char opt[40];
+		snprintf(opt, sizeof(opt), "--%s", o);
 		switch (c) {
 		case O_RIG: a->rig_path = optarg; break;
 		case O_SCENE: a->scene_arg = optarg; break;
-		case O_CAMERA: a->camera = (int)strtol(optarg, &end, 10); break;
-		case O_TT: a->turntable_deg = strtod(optarg, &end); break;
+		case O_CAMERA: rc = cliarg_int(opt, optarg, 0, RIG_MAX_CAMERAS - 1, &a->camera, err); break;
+		case O_TT: rc = cliarg_double(opt, optarg, -3600, 3600, &a->turntable_deg, err); break;
 		case O_PATTERN: a->pattern = optarg; break;
 		case O_PATTERN_BOTTOM: a->pattern_bottom = optarg; break;
-		case O_LIGHT: a->light = (int)strtol(optarg, &end, 10); break;
-		case O_ARC: a->arc_deg = strtod(optarg, &end); break;
-		case O_EXPOSURE: a->exposure_ms = strtod(optarg, &end); break;
-		case O_GAIN: a->gain = strtod(optarg, &end); break;
+		case O_LIGHT: rc = cliarg_int(opt, optarg, 0, 63, &a->light, err); break;
+		case O_ARC: rc = cliarg_double(opt, optarg, -3600, 3600, &a->arc_deg, err); break;
+		case O_EXPOSURE: rc = cliarg_double(opt, optarg, 0, 1e7, &a->exposure_ms, err); break;
+		case O_GAIN: rc = cliarg_double(opt, optarg, 0, 1e6, &a->gain, err); break;
 		case O_NOISE: a->noise = true; break;
 		case O_OUT: a->out = optarg; break;
 		case O_PLAN: a->plan_path = optarg; break;
 		case O_NOISELESS: a->noiseless = true; break;
-		case O_SIZE:
-			if (sscanf(optarg, "%zux%zu", &a->width, &a->height) != 2 || !a->width ||
-			    !a->height)
-				return vt_errf(err, -VT_EUSAGE, "--size %s: expected WxH", optarg);
-			break;
-		case O_SPP: a->spp = (int)strtol(optarg, &end, 10); break;
-		case O_SPP_EDGE: a->spp_edge = (int)strtol(optarg, &end, 10); break;
-		case O_SEED: a->seed = strtoull(optarg, &end, 10); break;
-		case O_THREADS: a->threads = (int)strtol(optarg, &end, 10); break;
+		case O_SIZE: rc = cliarg_size(opt, optarg, 16384, &a->width, &a->height, err); break;
+		case O_SPP: rc = cliarg_int(opt, optarg, 1, 65536, &a->spp, err); break;
+		case O_SPP_EDGE: rc = cliarg_int(opt, optarg, 1, 65536, &a->spp_edge, err); break;
+		case O_SEED: rc = cliarg_u64(opt, optarg, UINT64_MAX, &a->seed, err); break;
+		case O_THREADS: rc = cliarg_int(opt, optarg, 1, 256, &a->threads, err); break;
 		case O_CACHE: a->cache = optarg; break;
 		case O_TRANSPORT: a->transport_path = optarg; break;
 		case O_DIRECT: a->direct = true; break;
 		case O_ENVMAP: a->envmap = optarg; break;
 		case O_ORBIT:
-			if (sscanf(optarg, "%lf,%lf,%lf", &a->orbit[0], &a->orbit[1], &a->orbit[2]) != 3)
-				return vt_errf(err, -VT_EUSAGE, "--orbit %s: expected AZ,EL,DIST", optarg);
+			rc = cliarg_list(opt, optarg, 3, orbit_lo, orbit_hi, "AZ,EL,DIST", a->orbit, err);
 			a->have_orbit = true;
 			break;
-		case O_FOV: a->fov_deg = strtod(optarg, &end); break;
-		case O_DEPTH: a->depth = (int)strtol(optarg, &end, 10); break;
+		case O_FOV: rc = cliarg_double(opt, optarg, 0.1, 170, &a->fov_deg, err); break;
+		case O_DEPTH: rc = cliarg_int(opt, optarg, 1, 14, &a->depth, err); break;
 		case O_PREVIEW: a->preview = optarg; break;
 		case O_NO_REF: a->no_reference = true; break;
 		case O_HELP: usage(stdout); exit(0);
 		default: return vt_errf(err, -VT_EUSAGE, "unknown option (see scansim --help)");
 		}
-		if (end && (*end || errno))
-			return vt_errf(err, -VT_EUSAGE, "--%s %s: not a number", opts[c - O_RIG].name,
-				       optarg);
+		if (rc)
+			return rc;
 	}
 	if (optind < argc)
 		return vt_errf(err, -VT_EUSAGE, "unexpected argument \"%s\"", argv[optind]);
@@ -715,9 +715,10 @@ static int cmd_tonemap(int argc, char **argv, struct vt_err *err)
 	double stops = 0;
 	int rc;
 
-	if (argc == 5 && !strcmp(argv[3], "--stops"))
-		stops = strtod(argv[4], NULL);
-	else if (argc != 3)
+	if (argc == 5 && !strcmp(argv[3], "--stops")) {
+		if ((rc = cliarg_double("--stops", argv[4], -64, 64, &stops, err)))
+			return rc;
+	} else if (argc != 3)
 		return vt_errf(err, -VT_EUSAGE, "usage: scansim tonemap IN.exr OUT.png [--stops S]");
 	if ((rc = exrio_read_rgb(argv[1], &img, err)) == 0)
 		rc = pngio_write_preview(argv[2], &img, stops, err);

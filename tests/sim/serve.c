@@ -18,6 +18,7 @@
 
 #include "daemon/plan.h"
 #include "lib/atomic_file.h"
+#include "lib/cliarg.h"
 #include "lib/log.h"
 #include "lib/rng.h"
 #include "lib/rig.h"
@@ -83,6 +84,32 @@ enum {
 	O_RTU, O_NO_USB, O_PRECOMPUTE, O_HELP
 };
 
+/* --arcs A,B,...: up to SIMCAM_MAX_ARC angles, each a finite number of degrees. */
+static int parse_arcs(const char *s, double *arc, size_t *n, struct vt_err *err)
+{
+	const char *all = s;
+
+	*n = 0;
+	while (*s) {
+		const char *c = strchr(s, ',');
+		size_t len = c ? (size_t)(c - s) : strlen(s);
+		char one[64];
+		int rc;
+		if (*n >= SIMCAM_MAX_ARC)
+			return vt_errf(err, -VT_EUSAGE, "--arcs: at most %d angles", SIMCAM_MAX_ARC);
+		if (len >= sizeof(one))
+			return vt_errf(err, -VT_EUSAGE, "--arcs: angle %zu is too long", *n + 1);
+		snprintf(one, sizeof(one), "%.*s", (int)len, s);
+		if ((rc = cliarg_double("--arcs", one, -3600, 3600, &arc[(*n)++], NULL)))
+			return vt_errf(err, rc, "--arcs %s: angle %zu is not a number in [-3600, 3600]",
+				       all, *n);
+		s = c ? c + 1 : s + len;
+		if (c && !*s)
+			return vt_errf(err, -VT_EUSAGE, "--arcs: ends with ','");
+	}
+	return *n ? 0 : vt_errf(err, -VT_EUSAGE, "--arcs: empty");
+}
+
 static int parse_args(int argc, char **argv, struct serve_args *a, struct vt_err *err)
 {
 	static const struct option opts[] = {
@@ -110,8 +137,7 @@ static int parse_args(int argc, char **argv, struct serve_args *a, struct vt_err
 		{ "help", no_argument, 0, O_HELP },
 		{ 0, 0, 0, 0 },
 	};
-	int c;
-	char *end;
+	int c, rc = 0;
 
 	memset(a, 0, sizeof(*a));
 	a->rig_path = "etc/rig-sim.json";
@@ -122,27 +148,24 @@ static int parse_args(int argc, char **argv, struct serve_args *a, struct vt_err
 	a->quantum = 0.1;
 	optind = 1;
 	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
-		errno = 0;
-		end = NULL;
+		const char *o = c >= O_RIG && c < O_HELP ? opts[c - O_RIG].name : "";
+		char opt[40];
+		snprintf(opt, sizeof(opt), "--%s", o);
 		switch (c) {
 		case O_RIG: a->rig_path = optarg; break;
 		case O_SCENE: a->scene_arg = optarg; break;
-		case O_SCALE: a->time_scale = strtod(optarg, &end); break;
+		case O_SCALE: rc = cliarg_double(opt, optarg, 1e-6, 1e3, &a->time_scale, err); break;
 		case O_FAULTS: a->faults = optarg; break;
 		case O_READY: a->ready = optarg; break;
-		case O_SIZE:
-			if (sscanf(optarg, "%zux%zu", &a->width, &a->height) != 2 || !a->width ||
-			    !a->height)
-				return vt_errf(err, -VT_EUSAGE, "--size %s: expected WxH", optarg);
-			break;
-		case O_SPP: a->spp = (int)strtol(optarg, &end, 10); break;
-		case O_SPP_EDGE: a->spp_edge = (int)strtol(optarg, &end, 10); break;
-		case O_SEED: a->seed = strtoull(optarg, &end, 10); break;
-		case O_THREADS: a->threads = (int)strtol(optarg, &end, 10); break;
+		case O_SIZE: rc = cliarg_size(opt, optarg, 16384, &a->width, &a->height, err); break;
+		case O_SPP: rc = cliarg_int(opt, optarg, 1, 65536, &a->spp, err); break;
+		case O_SPP_EDGE: rc = cliarg_int(opt, optarg, 1, 65536, &a->spp_edge, err); break;
+		case O_SEED: rc = cliarg_u64(opt, optarg, UINT64_MAX, &a->seed, err); break;
+		case O_THREADS: rc = cliarg_int(opt, optarg, 1, 256, &a->threads, err); break;
 		case O_CACHE: a->cache = optarg; break;
 		case O_PLAN: a->plan = optarg; break;
 		case O_ARCS: a->arcs = optarg; break;
-		case O_QUANTUM: a->quantum = strtod(optarg, &end); break;
+		case O_QUANTUM: rc = cliarg_double(opt, optarg, 1e-6, 10, &a->quantum, err); break;
 		case O_NO_NOISE: a->noise = false; break;
 		case O_NOISE: a->noise = true; break;
 		case O_SHM: a->shm_prefix = optarg; break;
@@ -157,20 +180,19 @@ static int parse_args(int argc, char **argv, struct serve_args *a, struct vt_err
 		case O_HELP: usage(stdout); exit(0);
 		default: usage(stderr); return -VT_EUSAGE;
 		}
-		if (end && (*end || errno))
-			return vt_errf(err, -VT_EUSAGE, "--%s %s: not a number", opts[c - O_RIG].name,
-				       optarg);
+		if (rc)
+			return rc;
 	}
 	if (optind < argc)
 		return vt_errf(err, -VT_EUSAGE, "unexpected argument \"%s\"", argv[optind]);
 	if (!a->scene_arg)
 		return vt_errf(err, -VT_EUSAGE, "serve needs --scene");
-	if (!(a->time_scale > 0 && a->time_scale <= 1e3))
-		return vt_errf(err, -VT_EUSAGE, "--time-scale %g: must be in (0, 1000]", a->time_scale);
-	if (!(a->quantum > 0 && a->quantum <= 10))
-		return vt_errf(err, -VT_EUSAGE, "--angle-quantum %g: must be in (0, 10]", a->quantum);
-	if (a->spp < 0 || a->spp_edge < 0 || a->threads < 0)
-		return vt_errf(err, -VT_EUSAGE, "--spp, --spp-edge, --threads: must be >= 0");
+	if (a->arcs) {
+		double arc[SIMCAM_MAX_ARC];
+		size_t n;
+		if ((rc = parse_arcs(a->arcs, arc, &n, err)))
+			return rc;
+	}
 	if (!strcmp(a->scene_arg, "none"))
 		a->scene_path[0] = 0; /* the empty turntable */
 	else if (strchr(a->scene_arg, '/') || strstr(a->scene_arg, ".json"))
@@ -228,22 +250,6 @@ static void remove_stale_segments(void)
 static void hook_prefetch(void *ctx, double angle_deg)
 {
 	simcam_prefetch(ctx, angle_deg);
-}
-
-static int parse_arcs(const char *s, double *arc, size_t *n, struct vt_err *err)
-{
-	char *end;
-	*n = 0;
-	while (*s) {
-		if (*n >= SIMCAM_MAX_ARC)
-			return vt_errf(err, -VT_EUSAGE, "--arcs: at most %d angles", SIMCAM_MAX_ARC);
-		errno = 0;
-		arc[(*n)++] = strtod(s, &end);
-		if (end == s || errno || (*end && *end != ','))
-			return vt_errf(err, -VT_EUSAGE, "--arcs %s: expected A,B,...", s);
-		s = *end ? end + 1 : end;
-	}
-	return *n ? 0 : vt_errf(err, -VT_EUSAGE, "--arcs: empty");
 }
 
 static json_t *ready_json(struct serve *sv)
