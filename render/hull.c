@@ -546,9 +546,9 @@ int hull_build(const struct hull_view *views, size_t n, const struct hull_opts *
 		return vt_errf(err, -VT_EMISSING, "hull: no viewpoint");
 	if (n > HULL_MAX_VIEWS)
 		return vt_errf(err, -VT_ERANGE, "hull: %zu viewpoints (at most %d)", n, HULL_MAX_VIEWS);
-	if (o.resolution < 8 || o.resolution > HULL_MAX_RESOLUTION)
-		return vt_errf(err, -VT_ERANGE, "hull: resolution %zu outside [8, %d]", o.resolution,
-			       HULL_MAX_RESOLUTION);
+	if (o.resolution < HULL_MIN_RESOLUTION || o.resolution > HULL_MAX_RESOLUTION)
+		return vt_errf(err, -VT_ERANGE, "hull: resolution %zu outside [%d, %d]", o.resolution,
+			       HULL_MIN_RESOLUTION, HULL_MAX_RESOLUTION);
 	use = calloc(n, sizeof(bool));
 	if (!use)
 		return -ENOMEM;

@@ -46,6 +46,7 @@
 #include "lib/rig.h"
 
 #define HULL_MAX_VIEWS 4096
+#define HULL_MIN_RESOLUTION 8
 #define HULL_MAX_RESOLUTION 1024
 
 /* One viewpoint given to the builder. */

@@ -8,6 +8,7 @@
 
 #include "lib/atomic_file.h"
 #include "lib/crc32.h"
+#include "lib/rig.h"
 
 #if defined(__BYTE_ORDER__) && __BYTE_ORDER__ != __ORDER_LITTLE_ENDIAN__
 #error "hullio assumes a little-endian host (hull.bin is little-endian)"
@@ -17,12 +18,6 @@
 #define VIEW_BYTES 16
 #define POINT_BYTES 32
 static const char magic[8] = { 'V', 'T', 'H', 'U', 'L', 'L', '\r', '\n' };
-
-struct header {
-	uint64_t n_points;
-	uint32_t version, n_views, vis_words, dim[3], resolution;
-	double bmin[3], bmax[3], spacing;
-};
 
 static void put(uint8_t *buf, size_t *off, const void *src, size_t n)
 {
@@ -42,7 +37,7 @@ static bool sizes(uint64_t n_points, uint32_t n_views, uint32_t vis_words, const
 	size_t nvox;
 	if (!img_mul_ok(dim[0], dim[1], dim[2], &nvox))
 		return false;
-	if (n_points > ((size_t)1 << 32) || n_views > HULL_MAX_VIEWS)
+	if (n_points > HULLIO_MAX_POINTS || n_views > HULL_MAX_VIEWS)
 		return false;
 	sec[0] = (size_t)n_views * VIEW_BYTES;
 	sec[1] = (size_t)n_points * POINT_BYTES;
@@ -54,6 +49,118 @@ static bool sizes(uint64_t n_points, uint32_t n_views, uint32_t vis_words, const
 	return true;
 }
 
+/*
+ * The header's fields against their bounds (hull-format.md "Bounds"): what
+ * hull_build can write, with room for rounding. Fields are named as the
+ * format document names them.
+ */
+static int check_header(const struct hull *h, const char *path, struct vt_err *err)
+{
+	if (h->n_points < 1 || h->n_points > HULLIO_MAX_POINTS)
+		return vt_errf(err, -VT_ERANGE, "hull.bin %s: n_points %zu outside [1, %llu]", path,
+			       h->n_points, (unsigned long long)HULLIO_MAX_POINTS);
+	if (h->n_views < 1 || h->n_views > HULL_MAX_VIEWS)
+		return vt_errf(err, -VT_ERANGE, "hull.bin %s: n_views %zu outside [1, %d]", path,
+			       h->n_views, HULL_MAX_VIEWS);
+	if (h->vis_words != (h->n_views + 63) / 64)
+		return vt_errf(err, -VT_ERANGE, "hull.bin %s: vis_words %zu, but n_views %zu needs %zu",
+			       path, h->vis_words, h->n_views, (h->n_views + 63) / 64);
+	if (h->resolution < HULL_MIN_RESOLUTION || h->resolution > HULL_MAX_RESOLUTION)
+		return vt_errf(err, -VT_ERANGE, "hull.bin %s: resolution %u outside [%d, %d]", path,
+			       h->resolution, HULL_MIN_RESOLUTION, HULL_MAX_RESOLUTION);
+	if (!(h->spacing > 0) || !(h->spacing <= HULLIO_MAX_MM))
+		return vt_errf(err, -VT_ERANGE, "hull.bin %s: spacing %g mm outside (0, %g]", path,
+			       h->spacing, HULLIO_MAX_MM);
+	for (int k = 0; k < 3; k++) {
+		static const char axis[3] = { 'x', 'y', 'z' };
+		if (h->dim[k] < 2 || h->dim[k] > h->resolution + 1)
+			return vt_errf(err, -VT_ERANGE,
+				       "hull.bin %s: grid size d%c %u outside [2, resolution + 1 = %u]",
+				       path, axis[k], h->dim[k], h->resolution + 1);
+		if (!(fabs(h->bmin[k]) <= HULLIO_MAX_MM) || !(fabs(h->bmax[k]) <= HULLIO_MAX_MM))
+			return vt_errf(err, -VT_ERANGE,
+				       "hull.bin %s: box %c range [%g, %g] mm not finite within +-%g",
+				       path, axis[k], h->bmin[k], h->bmax[k], HULLIO_MAX_MM);
+		double want = h->bmin[k] + h->dim[k] * h->spacing;
+		if (!(fabs(h->bmax[k] - want) <= 1e-6 * h->spacing))
+			return vt_errf(err, -VT_ERANGE,
+				       "hull.bin %s: box maximum %c %.9g mm is not minimum + d%c x "
+				       "spacing = %.9g",
+				       path, axis[k], h->bmax[k], axis[k], want);
+	}
+	return 0;
+}
+
+/* Viewpoints: position and camera indices in range, angles finite, no repeats. */
+static int check_views(const struct hull *h, const char *path, struct vt_err *err)
+{
+	for (size_t v = 0; v < h->n_views; v++) {
+		const struct hull_view_info *w = &h->view[v];
+		if (w->pos < 0 || w->pos >= HULLIO_MAX_POSITIONS)
+			return vt_errf(err, -VT_ERANGE,
+				       "hull.bin %s: viewpoint %zu: position %d outside [0, %d]", path,
+				       v, (int)w->pos, HULLIO_MAX_POSITIONS - 1);
+		if (w->camera < 0 || w->camera >= RIG_MAX_CAMERAS)
+			return vt_errf(err, -VT_ERANGE,
+				       "hull.bin %s: viewpoint %zu: camera %d outside [0, %d]", path, v,
+				       (int)w->camera, RIG_MAX_CAMERAS - 1);
+		if (!(fabs(w->turntable_deg) <= HULLIO_MAX_TT_DEG))
+			return vt_errf(err, -VT_ERANGE,
+				       "hull.bin %s: viewpoint %zu: turntable angle %g deg outside "
+				       "[-%g, %g]",
+				       path, v, w->turntable_deg, HULLIO_MAX_TT_DEG, HULLIO_MAX_TT_DEG);
+		for (size_t u = 0; u < v; u++)
+			if (h->view[u].pos == w->pos && h->view[u].camera == w->camera)
+				return vt_errf(err, -VT_ERANGE,
+					       "hull.bin %s: viewpoint %zu repeats viewpoint %zu "
+					       "(position %d, camera %d)",
+					       path, v, u, (int)w->pos, (int)w->camera);
+	}
+	return 0;
+}
+
+/* Points: inside the box (one spacing of slack), unit normals, radii in (0, 2 h], axis 0..2. */
+static int check_points(const struct hull *h, const char *path, struct vt_err *err)
+{
+	double rmax = HULLIO_MAX_RADIUS_H * h->spacing;
+	for (size_t i = 0; i < h->n_points; i++) {
+		const struct hull_point *p = &h->pt[i];
+		for (int k = 0; k < 3; k++)
+			if (!(p->p[k] >= h->bmin[k] - h->spacing && p->p[k] <= h->bmax[k] + h->spacing))
+				return vt_errf(err, -VT_ERANGE,
+					       "hull.bin %s: point %zu: position (%g, %g, %g) mm not "
+					       "finite inside the box",
+					       path, i, (double)p->p[0], (double)p->p[1], (double)p->p[2]);
+		double nl = sqrt((double)p->n[0] * p->n[0] + (double)p->n[1] * p->n[1] +
+				 (double)p->n[2] * p->n[2]);
+		if (!(fabs(nl - 1) < 1e-3))
+			return vt_errf(err, -VT_ERANGE,
+				       "hull.bin %s: point %zu: normal (%g, %g, %g) is not a unit vector",
+				       path, i, (double)p->n[0], (double)p->n[1], (double)p->n[2]);
+		if (!(p->radius > 0 && p->radius <= rmax))
+			return vt_errf(err, -VT_ERANGE,
+				       "hull.bin %s: point %zu: radius %g mm outside (0, %g x spacing = %g mm]", path,
+				       i, (double)p->radius, HULLIO_MAX_RADIUS_H, rmax);
+		if (p->axis > 2)
+			return vt_errf(err, -VT_ERANGE, "hull.bin %s: point %zu: LDI axis %u outside [0, 2]",
+				       path, i, p->axis);
+	}
+	return 0;
+}
+
+/* Visibility: no bit set for a viewpoint past n_views. */
+static int check_vis(const struct hull *h, const char *path, struct vt_err *err)
+{
+	unsigned used = (unsigned)(h->n_views % 64);
+	uint64_t spare = used ? ~(uint64_t)0 << used : 0;
+	for (size_t i = 0; spare && i < h->n_points; i++)
+		if (h->vis[i * h->vis_words + h->vis_words - 1] & spare)
+			return vt_errf(err, -VT_ERANGE,
+				       "hull.bin %s: point %zu: visibility bit set past the %zu viewpoints",
+				       path, i, h->n_views);
+	return 0;
+}
+
 int hullio_write(const char *path, const struct hull *h, struct vt_err *err)
 {
 	size_t sec[4], total, off = 0;
@@ -62,6 +169,10 @@ int hullio_write(const char *path, const struct hull *h, struct vt_err *err)
 
 	if (!h || !h->pt || !h->vis || !h->occ || !h->view)
 		return vt_errf(err, -VT_EMISSING, "hull.bin %s: no hull to write", path);
+	/* never write a file the reader refuses */
+	if ((rc = check_header(h, path, err)) || (rc = check_views(h, path, err)) ||
+	    (rc = check_points(h, path, err)) || (rc = check_vis(h, path, err)))
+		return vt_err_prefix(err, rc, "not written");
 	if (!sizes(h->n_points, (uint32_t)h->n_views, (uint32_t)h->vis_words, h->dim, sec, &total))
 		return vt_errf(err, -VT_ERANGE, "hull.bin %s: hull too large", path);
 	buf = calloc(1, total);
@@ -126,13 +237,45 @@ static int check_crc(const uint8_t *buf, size_t start, size_t len, const char *p
 	return 0;
 }
 
+/* Header bytes (CRC checked) into the scalar fields of h; -VT_EFORMAT or -VT_ERANGE named. */
+static int read_header(const uint8_t *buf, const char *path, struct hull *h, struct vt_err *err)
+{
+	uint32_t version, hb, nv, vw;
+	uint64_t np;
+	size_t off = 8;
+
+	get(buf, &off, &version, 4);
+	get(buf, &off, &hb, 4);
+	get(buf, &off, &np, 8);
+	get(buf, &off, &nv, 4);
+	get(buf, &off, &vw, 4);
+	get(buf, &off, h->dim, 12);
+	get(buf, &off, &h->resolution, 4);
+	get(buf, &off, h->bmin, 24);
+	get(buf, &off, h->bmax, 24);
+	get(buf, &off, &h->spacing, 8);
+	if (version != HULLIO_VERSION || hb != HEADER_BYTES)
+		return vt_errf(err, -VT_EFORMAT, "hull.bin %s: unsupported version %u (this build reads %d)",
+			       path, version, HULLIO_VERSION);
+	for (; off < HEADER_BYTES - 4; off++)
+		if (buf[off])
+			return vt_errf(err, -VT_EFORMAT, "hull.bin %s: reserved header byte %zu is not zero",
+				       path, off);
+	if (np > HULLIO_MAX_POINTS)
+		return vt_errf(err, -VT_ERANGE, "hull.bin %s: n_points %llu outside [1, %llu]", path,
+			       (unsigned long long)np, (unsigned long long)HULLIO_MAX_POINTS);
+	h->n_points = (size_t)np;
+	h->n_views = nv;
+	h->vis_words = vw;
+	return check_header(h, path, err);
+}
+
 int hullio_read(const char *path, struct hull *h, struct vt_err *err)
 {
 	FILE *f;
 	uint8_t *buf = NULL;
 	long flen;
 	size_t off = 0, sec[4], total;
-	struct header hd;
 	int rc = 0;
 
 	memset(h, 0, sizeof(*h));
@@ -163,38 +306,14 @@ int hullio_read(const char *path, struct hull *h, struct vt_err *err)
 		rc = vt_errf(err, -VT_EFORMAT, "hull.bin %s: not a vitrine hull file (bad magic)", path);
 		goto out;
 	}
-	if ((rc = check_crc(buf, 0, HEADER_BYTES - 4, path, "header", err)))
+	if ((rc = check_crc(buf, 0, HEADER_BYTES - 4, path, "header", err)) ||
+	    (rc = read_header(buf, path, h, err)))
 		goto out;
-	off = 8;
-	uint32_t hb;
-	get(buf, &off, &hd.version, 4);
-	get(buf, &off, &hb, 4);
-	get(buf, &off, &hd.n_points, 8);
-	get(buf, &off, &hd.n_views, 4);
-	get(buf, &off, &hd.vis_words, 4);
-	get(buf, &off, hd.dim, 12);
-	get(buf, &off, &hd.resolution, 4);
-	get(buf, &off, hd.bmin, 24);
-	get(buf, &off, hd.bmax, 24);
-	get(buf, &off, &hd.spacing, 8);
-	if (hd.version != HULLIO_VERSION || hb != HEADER_BYTES) {
-		rc = vt_errf(err, -VT_EFORMAT, "hull.bin %s: unsupported version %u (this build reads %d)",
-			     path, hd.version, HULLIO_VERSION);
+	if (!sizes(h->n_points, (uint32_t)h->n_views, (uint32_t)h->vis_words, h->dim, sec, &total)) {
+		rc = vt_errf(err, -VT_EFORMAT, "hull.bin %s: absurd sizes (%zu points, %zu views, %ux%ux%u grid)",
+			     path, h->n_points, h->n_views, h->dim[0], h->dim[1], h->dim[2]);
 		goto out;
 	}
-	if (!hd.n_views || hd.vis_words != (hd.n_views + 63) / 64 || !hd.dim[0] || !hd.dim[1] ||
-	    !hd.dim[2] || !(hd.spacing > 0) || !isfinite(hd.spacing) ||
-	    !sizes(hd.n_points, hd.n_views, hd.vis_words, hd.dim, sec, &total)) {
-		rc = vt_errf(err, -VT_EFORMAT, "hull.bin %s: absurd sizes (%llu points, %u views, %ux%ux%u grid)",
-			     path, (unsigned long long)hd.n_points, hd.n_views, hd.dim[0], hd.dim[1],
-			     hd.dim[2]);
-		goto out;
-	}
-	for (int k = 0; k < 3; k++)
-		if (!isfinite(hd.bmin[k]) || !isfinite(hd.bmax[k]) || !(hd.bmax[k] > hd.bmin[k])) {
-			rc = vt_errf(err, -VT_EFORMAT, "hull.bin %s: bad bounding box", path);
-			goto out;
-		}
 	if ((size_t)flen != total) {
 		rc = vt_errf(err, -VT_EFORMAT, "hull.bin %s: %s (%ld bytes, header says %zu)", path,
 			     (size_t)flen < total ? "truncated" : "trailing bytes", flen, total);
@@ -209,16 +328,8 @@ int hullio_read(const char *path, struct hull *h, struct vt_err *err)
 			goto out;
 		off += sec[i] + 4;
 	}
-	h->n_points = hd.n_points;
-	h->n_views = hd.n_views;
-	h->vis_words = hd.vis_words;
-	memcpy(h->dim, hd.dim, sizeof(h->dim));
-	memcpy(h->bmin, hd.bmin, sizeof(h->bmin));
-	memcpy(h->bmax, hd.bmax, sizeof(h->bmax));
-	h->spacing = hd.spacing;
-	h->resolution = hd.resolution;
-	h->view = calloc(hd.n_views, sizeof(*h->view));
-	h->pt = malloc((hd.n_points ? hd.n_points : 1) * sizeof(*h->pt));
+	h->view = calloc(h->n_views, sizeof(*h->view));
+	h->pt = malloc(h->n_points * sizeof(*h->pt));
 	h->vis = malloc(sec[2] ? sec[2] : 8);
 	h->occ = malloc(sec[3]);
 	if (!h->view || !h->pt || !h->vis || !h->occ) {
@@ -226,34 +337,24 @@ int hullio_read(const char *path, struct hull *h, struct vt_err *err)
 		goto out;
 	}
 	off = start[0];
-	for (size_t v = 0; v < hd.n_views; v++) {
+	for (size_t v = 0; v < h->n_views; v++) {
 		get(buf, &off, &h->view[v].pos, 4);
 		get(buf, &off, &h->view[v].camera, 4);
 		get(buf, &off, &h->view[v].turntable_deg, 8);
-		if (!isfinite(h->view[v].turntable_deg)) {
-			rc = vt_errf(err, -VT_EFORMAT, "hull.bin %s: viewpoint %zu: bad turntable angle",
-				     path, v);
-			goto out;
-		}
 	}
 	off = start[1];
-	for (size_t i = 0; i < hd.n_points; i++) {
+	for (size_t i = 0; i < h->n_points; i++) {
 		struct hull_point *p = &h->pt[i];
 		get(buf, &off, p->p, 12);
 		get(buf, &off, p->n, 12);
 		get(buf, &off, &p->radius, 4);
 		get(buf, &off, &p->axis, 4);
-		double nl = sqrt((double)p->n[0] * p->n[0] + (double)p->n[1] * p->n[1] +
-				 (double)p->n[2] * p->n[2]);
-		if (!isfinite(p->p[0]) || !isfinite(p->p[1]) || !isfinite(p->p[2]) ||
-		    !(fabs(nl - 1) < 1e-3) || !(p->radius > 0) || !isfinite(p->radius) || p->axis > 2) {
-			rc = vt_errf(err, -VT_EFORMAT, "hull.bin %s: point %zu: bad position, normal or radius",
-				     path, i);
-			goto out;
-		}
 	}
 	memcpy(h->vis, buf + start[2], sec[2]);
 	memcpy(h->occ, buf + start[3], sec[3]);
+	if ((rc = check_views(h, path, err)) || (rc = check_points(h, path, err)) ||
+	    (rc = check_vis(h, path, err)))
+		goto out;
 out:
 	free(buf);
 	fclose(f);

@@ -1,9 +1,15 @@
-/* Opacity hull: the visual hull of an analytic sphere seen by the simulated rig, hull.bin. */
+/*
+ * Opacity hull: the visual hull of an analytic sphere seen by the simulated
+ * rig, hull.bin (round trip, corrupt and truncated files, and files with
+ * valid CRCs but a field outside its documented bounds).
+ */
 #include <errno.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <sys/stat.h>
 
 #include "check.h"
+#include "lib/crc32.h"
 #include "lib/rig.h"
 #include "render/hull.h"
 #include "render/hullio.h"
@@ -224,6 +230,130 @@ static void test_hullio_corrupt(void)
 	printf("  last message: %s\n", err.msg);
 }
 
+/*
+ * Put n bytes at offset off of the file and give the section holding them
+ * (header, viewpoints, points, visibility) a valid CRC again: only the bounds
+ * checks can catch what follows.
+ */
+static int patch(const char *path, const struct hull *h, long off, const void *bytes, size_t n)
+{
+	long start[4], len[4];
+	start[0] = 0, len[0] = 124;
+	start[1] = 128, len[1] = 16 * (long)h->n_views;
+	start[2] = start[1] + len[1] + 4, len[2] = 32 * (long)h->n_points;
+	start[3] = start[2] + len[2] + 4, len[3] = 8 * (long)(h->n_points * h->vis_words);
+	FILE *f = fopen(path, "r+b");
+	if (!f)
+		return -1;
+	int rc = fseek(f, off, SEEK_SET) || fwrite(bytes, 1, n, f) != n;
+	for (int s = 0; s < 4 && !rc; s++) {
+		if (off < start[s] || off >= start[s] + len[s])
+			continue;
+		uint8_t *buf = malloc((size_t)len[s]);
+		rc = !buf || fseek(f, start[s], SEEK_SET) || fread(buf, 1, (size_t)len[s], f) != (size_t)len[s];
+		uint32_t crc = rc ? 0 : vt_crc32(0, buf, (size_t)len[s]);
+		rc = rc || fseek(f, start[s] + len[s], SEEK_SET) || fwrite(&crc, 4, 1, f) != 1;
+		free(buf);
+	}
+	return fclose(f) || rc ? -1 : 0;
+}
+
+static void test_hullio_bounds(void)
+{
+	char path[300];
+	struct hull back;
+	struct vt_err err = { "" };
+	if (!hull.n_points)
+		{ SKIP("no hull"); return; }
+	snprintf(path, sizeof(path), "%s/hull.bin", check_tmpdir());
+	const long pts = 128 + 16 * (long)hull.n_views + 4, vis = pts + 32 * (long)hull.n_points + 4;
+	const double nan = NAN, huge = 1e30, bmax1 = hull.bmax[1] + 1;
+	const float fnan = NAN, fhuge = 1e30f, two = 2;
+	const int32_t i99 = 99, im1 = -1, i3600 = 3600;
+	const uint32_t u0 = 0, u1 = 1, u3 = 3, u5 = 5, u99999 = 99999;
+	const uint64_t u64_0 = 0, u64_big = (uint64_t)1 << 40, spare = (uint64_t)1 << 63;
+	const int32_t view0[2] = { hull.view[0].pos, hull.view[0].camera };
+	const uint8_t one = 1;
+	const struct {
+		const char *what;
+		long off;
+		const void *bytes;
+		size_t n;
+		const char *msg;
+	} t[] = {
+		{ "camera 99", 128 + 16 * 7 + 4, &i99, 4, "viewpoint 7: camera 99 outside [0, 15]" },
+		{ "camera -1", 128 + 4, &im1, 4, "viewpoint 0: camera -1 outside" },
+		{ "position -1", 128 + 16 * 3, &im1, 4, "viewpoint 3: position -1 outside" },
+		{ "position 3600", 128 + 16 * 3, &i3600, 4, "viewpoint 3: position 3600 outside" },
+		{ "turntable NaN", 128 + 16 * 2 + 8, &nan, 8, "viewpoint 2: turntable angle nan" },
+		{ "turntable 1e30", 128 + 16 * 2 + 8, &huge, 8, "viewpoint 2: turntable angle 1e+30" },
+		{ "viewpoint twice", 128 + 16 * 1, view0, 8, "viewpoint 1 repeats viewpoint 0" },
+		{ "radius 1e30", pts + 32 * 10 + 24, &fhuge, 4, "point 10: radius 1e+30 mm outside" },
+		{ "radius NaN", pts + 32 * 11 + 24, &fnan, 4, "point 11: radius nan mm" },
+		{ "radius 0", pts + 32 * 11 + 24, &u0, 4, "point 11: radius 0 mm" },
+		{ "position NaN", pts + 32 * 12, &fnan, 4, "point 12: position (nan" },
+		{ "position 1e30", pts + 32 * 13 + 8, &fhuge, 4, "point 13: position" },
+		{ "normal length 2", pts + 32 * 14 + 20, &two, 4, "point 14: normal" },
+		{ "axis 3", pts + 32 * 15 + 28, &u3, 4, "point 15: LDI axis 3" },
+		{ "n_points 0", 16, &u64_0, 8, "n_points 0 outside" },
+		{ "n_points 2^40", 16, &u64_big, 8, "n_points 1099511627776 outside" },
+		{ "n_views 0", 24, &u0, 4, "n_views 0 outside" },
+		{ "vis_words 5", 28, &u5, 4, "vis_words 5" },
+		{ "grid dx 1", 32, &u1, 4, "grid size dx 1 outside" },
+		{ "grid dz 99999", 40, &u99999, 4, "grid size dz 99999" },
+		{ "resolution 5", 44, &u5, 4, "resolution 5 outside [8, 1024]" },
+		{ "resolution 99999", 44, &u99999, 4, "resolution 99999 outside" },
+		{ "box min x NaN", 48, &nan, 8, "box x range [nan" },
+		{ "box max z 1e30", 72 + 16, &huge, 8, "box z range" },
+		{ "box max y off", 72 + 8, &bmax1, 8, "box maximum y" },
+		{ "spacing 1e30", 96, &huge, 8, "spacing 1e+30 mm outside" },
+		{ "spacing NaN", 96, &nan, 8, "spacing nan mm" },
+		{ "reserved byte", 110, &one, 1, "reserved header byte 110" },
+		{ "spare visibility bit", vis + 8 * (long)(hull.vis_words - 1), &spare, 8,
+		  "visibility bit set past" },
+	};
+	CHECK(hull.n_views % 64 != 0 && hull.n_views > 8 && hull.n_points > 16);
+	for (size_t i = 0; i < sizeof(t) / sizeof(t[0]); i++) {
+		CHECK_OK(hullio_write(path, &hull, &err));
+		CHECK(patch(path, &hull, t[i].off, t[i].bytes, t[i].n) == 0);
+		err.msg[0] = 0;
+		int rc = hullio_read(path, &back, &err);
+		bool good = (rc == -VT_ERANGE || rc == -VT_EFORMAT) && strstr(err.msg, path) &&
+			    strstr(err.msg, t[i].msg) && back.pt == NULL && back.n_points == 0;
+		CHECK(good);
+		if (!good)
+			printf("  %s: rc %d, message \"%s\", wanted \"%s\"\n", t[i].what, rc, err.msg,
+			       t[i].msg);
+		hull_free(&back);
+	}
+	/* the patch itself keeps a file readable: an in-bounds value is accepted */
+	CHECK_OK(hullio_write(path, &hull, &err));
+	const int32_t cam2 = 2;
+	CHECK(patch(path, &hull, 128 + 16 * 7 + 4, &cam2, 4) == 0);
+	struct hull_view_info v7 = hull.view[7];
+	bool clash = false;
+	for (size_t v = 0; v < hull.n_views; v++)
+		clash |= v != 7 && hull.view[v].pos == v7.pos && hull.view[v].camera == 2;
+	if (!clash) {
+		CHECK_OK(hullio_read(path, &back, &err));
+		CHECK(back.view[7].camera == 2);
+		hull_free(&back);
+	}
+	/* the writer refuses what the reader would */
+	struct hull bad = hull;
+	struct hull_point *pt = malloc(hull.n_points * sizeof(*pt));
+	memcpy(pt, hull.pt, hull.n_points * sizeof(*pt));
+	pt[3].radius = 1e30f;
+	bad.pt = pt;
+	snprintf(path, sizeof(path), "%s/refused.bin", check_tmpdir());
+	CHECK(hullio_write(path, &bad, &err) == -VT_ERANGE);
+	CHECK(strstr(err.msg, "point 3: radius") != NULL);
+	struct stat st;
+	CHECK(stat(path, &st) != 0);
+	free(pt);
+	printf("  e.g. %s\n", err.msg);
+}
+
 static void test_bad_inputs(void)
 {
 	struct hull h;
@@ -281,6 +411,7 @@ int main(int argc, char **argv)
 	RUN(test_visibility);
 	RUN(test_hullio_roundtrip);
 	RUN(test_hullio_corrupt);
+	RUN(test_hullio_bounds);
 	RUN(test_bad_inputs);
 	hull_free(&hull);
 	for (size_t i = 0; i < n_views; i++)
