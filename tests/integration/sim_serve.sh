@@ -38,6 +38,16 @@ for b in $CLIENT ${SERVE% serve}; do
     [ -x "$b" ] || { echo "FAIL sim_serve/build: $b missing"; exit 1; }
 done
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/vt-sim-serve-XXXXXX")
+# numbers on simclient's command line (issue 17): usage (exit 2) naming the option
+for a in "grab 127.0.0.2 --exposure-us nan|--exposure-us nan" "grab 127.0.0.2 --count -1|--count -1" \
+    "modbus tcp:127.0.0.1:1 1 move inf|DEG inf" "modbus tcp:127.0.0.1:1 x status|UNIT x"; do
+    args=${a%%|*} want=${a#*|}
+    # shellcheck disable=SC2086
+    $CLIENT $args >"$tmp/usage.out" 2>&1
+    st=$?
+    n=usage_$(echo "$want" | tr -c 'A-Za-z0-9\n' _)
+    if [ $st -eq 2 ] && grep -qF -- "simclient: $want:" "$tmp/usage.out"; then ok "$n"; else fail "$n" "exit $st: $(head -n 1 "$tmp/usage.out")"; fi
+done
 cat >"$tmp/faults.json" <<'EOF'
 {"faults": [{"at_s": 0, "device": "turntable:lights", "fault": "exception", "code": 6, "count": 1}]}
 EOF

@@ -16,7 +16,9 @@
  *   simclient show SHM PATTERN              publish a pattern (lib/pattern.h spec) on a backdrop
  *   simclient control SOCKET JSON           one request to the control socket, print the reply
  *
- * Every command exits 0 on success, 1 on a device error (printed), 2 on usage.
+ * Every command exits 0 on success, 1 on a device error (printed), 2 on usage;
+ * numbers are parsed strictly (lib/cliarg.h: finite, in range, no trailing
+ * text), a bad one is a usage error naming the option.
  */
 #include <errno.h>
 #include <math.h>
@@ -32,6 +34,7 @@
 #include <libusb.h>
 #include <modbus.h>
 
+#include "lib/cliarg.h"
 #include "lib/pattern.h"
 #include "tests/sim/sim_backdrop.h"
 #include "tests/sim/sim_turntable.h"
@@ -49,6 +52,30 @@ static const char *opt(int argc, char **argv, const char *name, const char *dflt
 		if (!strcmp(argv[i], name))
 			return argv[i + 1];
 	return dflt;
+}
+
+/* Option or argument `name` as a number in [lo, hi]; false (message printed) if it is not. */
+static bool num(const char *name, const char *s, double lo, double hi, double *v)
+{
+	struct vt_err err = { "" };
+
+	if (cliarg_double(name, s, lo, hi, v, &err)) {
+		fprintf(stderr, "simclient: %s\n", err.msg);
+		return false;
+	}
+	return true;
+}
+
+/* The same for integers. */
+static bool inum(const char *name, const char *s, long lo, long hi, long *v)
+{
+	struct vt_err err = { "" };
+
+	if (cliarg_long(name, s, lo, hi, v, &err)) {
+		fprintf(stderr, "simclient: %s\n", err.msg);
+		return false;
+	}
+	return true;
 }
 
 static ArvPixelFormat parse_format(const char *s)
@@ -179,11 +206,15 @@ static int cmd_grab(int argc, char **argv)
 	if (argc < 1)
 		return 2;
 	ArvPixelFormat pf = parse_format(opt(argc, argv, "--format", "RGB8"));
-	double exposure = atof(opt(argc, argv, "--exposure-us", "10000"));
-	double gain = atof(opt(argc, argv, "--gain-db", "0"));
-	int count = atoi(opt(argc, argv, "--count", "1"));
+	double exposure, gain;
+	long count, timeout_ms;
+	if (!num("--exposure-us", opt(argc, argv, "--exposure-us", "10000"), 1, 60e6, &exposure) ||
+	    !num("--gain-db", opt(argc, argv, "--gain-db", "0"), -100, 100, &gain) ||
+	    !inum("--count", opt(argc, argv, "--count", "1"), 0, 1000000, &count) ||
+	    !inum("--timeout-ms", opt(argc, argv, "--timeout-ms", "5000"), 1, 3600000, &timeout_ms))
+		return 2;
 	const char *out = opt(argc, argv, "--out", NULL);
-	long timeout_us = 1000 * atol(opt(argc, argv, "--timeout-ms", "5000"));
+	long timeout_us = 1000 * timeout_ms;
 	struct cam c;
 	int bad = 0;
 	if (!pf)
@@ -243,10 +274,13 @@ static double proc_cpu_s(int pid)
 
 static int cmd_bench(int argc, char **argv)
 {
-	double seconds = atof(opt(argc, argv, "--seconds", "5"));
+	double seconds, exposure;
+	long pid;
 	ArvPixelFormat pf = parse_format(opt(argc, argv, "--format", "RGB8"));
-	double exposure = atof(opt(argc, argv, "--exposure-us", "1000"));
-	int pid = atoi(opt(argc, argv, "--sim-pid", "0"));
+	if (!num("--seconds", opt(argc, argv, "--seconds", "5"), 0.001, 86400, &seconds) ||
+	    !num("--exposure-us", opt(argc, argv, "--exposure-us", "1000"), 1, 60e6, &exposure) ||
+	    !inum("--sim-pid", opt(argc, argv, "--sim-pid", "0"), 0, INT32_MAX, &pid))
+		return 2;
 	struct cam c[16];
 	char serial[16][64];
 	int n = 0;
@@ -265,7 +299,7 @@ static int cmd_bench(int argc, char **argv)
 		if (b)
 			arv_stream_push_buffer(c[i].stream, b);
 	}
-	double cpu0 = pid ? proc_cpu_s(pid) : NAN, t0 = now_s();
+	double cpu0 = pid ? proc_cpu_s((int)pid) : NAN, t0 = now_s();
 	long frames = 0, failed = 0;
 	size_t bytes = 0;
 	for (int i = 0; i < n; i++)
@@ -289,7 +323,7 @@ static int cmd_bench(int argc, char **argv)
 		struct timespec ts = { 0, 200000 };
 		nanosleep(&ts, NULL);
 	}
-	double dt = now_s() - t0, cpu1 = pid ? proc_cpu_s(pid) : NAN;
+	double dt = now_s() - t0, cpu1 = pid ? proc_cpu_s((int)pid) : NAN;
 	printf("bench: %d cameras, %dx%d %s, exposure %g us: %ld frames in %.2f s = %.1f frames/s "
 	       "(%.1f MB/s), %ld failed", n, c[0].w, c[0].h, opt(argc, argv, "--format", "RGB8"),
 	       exposure, frames, dt, frames / dt, bytes / dt / 1e6, failed);
@@ -311,7 +345,10 @@ static modbus_t *mb_open(const char *ep, int unit)
 		if (!colon)
 			return NULL;
 		*colon = 0;
-		m = modbus_new_tcp(host, atoi(colon + 1));
+		long port;
+		if (!inum("ENDPOINT port", colon + 1, 1, 65535, &port))
+			return NULL;
+		m = modbus_new_tcp(host, (int)port);
 	} else if (!strncmp(ep, "rtu:", 4)) {
 		m = modbus_new_rtu(ep + 4, 19200, 'N', 8, 1);
 	}
@@ -343,7 +380,15 @@ static int cmd_modbus(int argc, char **argv)
 {
 	if (argc < 3)
 		return 2;
-	modbus_t *m = mb_open(argv[0], atoi(argv[1]));
+	long unit;
+	double deg = 0, dps = 0, timeout = 30;
+	if (!inum("UNIT", argv[1], 0, 247, &unit) ||
+	    (!strcmp(argv[2], "move") && argc > 3 &&
+	     !num("DEG", argv[3], -2147483, 2147483, &deg)) ||
+	    (!strcmp(argv[2], "move") && argc > 4 && !num("SPEED_DPS", argv[4], 0, 4e6, &dps)) ||
+	    (!strcmp(argv[2], "wait") && argc > 3 && !num("TIMEOUT_S", argv[3], 0, 86400, &timeout)))
+		return 2;
+	modbus_t *m = mb_open(argv[0], (int)unit);
 	int rc = 0;
 	if (!m) {
 		printf("modbus error: cannot connect to %s: %s\n", argv[0], modbus_strerror(errno));
@@ -353,8 +398,8 @@ static int cmd_modbus(int argc, char **argv)
 	if (!strcmp(cmd, "status")) {
 		rc = mb_status(m, true) < 0;
 	} else if (!strcmp(cmd, "home") || !strcmp(cmd, "move")) {
-		int32_t t = argc > 3 ? (int32_t)lround(atof(argv[3]) * 1000) : 0;
-		uint32_t v = argc > 4 ? (uint32_t)lround(atof(argv[4]) * 1000) : 0;
+		int32_t t = (int32_t)lround(deg * 1000);
+		uint32_t v = (uint32_t)lround(dps * 1000);
 		uint16_t mx[2];
 		if (!v && modbus_read_registers(m, SIMTT_REG_MAX_SPEED, 2, mx) == 2)
 			v = (uint32_t)mx[0] << 16 | mx[1];
@@ -372,7 +417,7 @@ static int cmd_modbus(int argc, char **argv)
 			printf("ok\n");
 		}
 	} else if (!strcmp(cmd, "wait")) {
-		double timeout = argc > 3 ? atof(argv[3]) : 30, t0 = now_s();
+		double t0 = now_s();
 		int s = 0;
 		for (;;) {
 			s = mb_status(m, false);
@@ -424,16 +469,30 @@ static int cmd_udmx(int argc, char **argv)
 		goto out;
 	}
 	int r = -99;
+	long ch, val;
+	if (argc >= 3 && !inum("CH", argv[1], 1, 512, &ch)) {
+		rc = 2;
+		goto out;
+	}
 	if (!strcmp(argv[0], "set") && argc == 3) {
-		r = libusb_control_transfer(h, 0x40, 1, (uint16_t)atoi(argv[2]),
-					    (uint16_t)(atoi(argv[1]) - 1), NULL, 0, 1000);
+		if (!inum("VAL", argv[2], 0, 255, &val)) {
+			rc = 2;
+			goto out;
+		}
+		r = libusb_control_transfer(h, 0x40, 1, (uint16_t)val, (uint16_t)(ch - 1), NULL, 0,
+					    1000);
 	} else if (!strcmp(argv[0], "range") && argc >= 3 && argc < 64) {
 		unsigned char v[64];
 		int cnt = argc - 2;
-		for (int i = 0; i < cnt; i++)
-			v[i] = (unsigned char)atoi(argv[2 + i]);
-		r = libusb_control_transfer(h, 0x40, 2, (uint16_t)cnt, (uint16_t)(atoi(argv[1]) - 1),
-					    v, (uint16_t)cnt, 1000);
+		for (int i = 0; i < cnt; i++) {
+			if (!inum("V", argv[2 + i], 0, 255, &val)) {
+				rc = 2;
+				goto out;
+			}
+			v[i] = (unsigned char)val;
+		}
+		r = libusb_control_transfer(h, 0x40, 2, (uint16_t)cnt, (uint16_t)(ch - 1), v,
+					    (uint16_t)cnt, 1000);
 	} else {
 		rc = 2;
 		goto out;
