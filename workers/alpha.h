@@ -18,7 +18,8 @@
  * Where the references do not vary (sum dB^2 below 1e-8 per equation: no
  * monitor behind the pixel) alpha is 1 if the pixel differs from its reference
  * by more than `diff_thr` (mean |C - B|), else 0. Saturated samples are left
- * out of the fit: non-finite ones, and (alpha_run) those the HDR merge flagged
+ * out of the fit: non-finite ones (alpha_fit; a file never yields one, EXR
+ * reads refuse them, lib/exrio.h), and (alpha_run) those the HDR merge flagged
  * HDR_SATURATED in the capture's "flags" channel (lib/capture_set.h; its
  * radiance is only a lower bound); HDR_DARK samples are measurements (the dark
  * half of every sinusoid) and stay. A pixel left without two samples in any
