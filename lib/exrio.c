@@ -24,6 +24,7 @@
 #include <errno.h>
 #include <fcntl.h>
 #include <limits.h>
+#include <math.h>
 #include <openexr.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -419,6 +420,39 @@ static int decode_chunk(exr_context_t ctx, struct exr_io *io, const exr_chunk_in
 	return 0;
 }
 
+/*
+ * Every value exrio hands out is finite (exrio.h): the first NaN or infinity
+ * of img, in row-major order, is named by file, pixel (file coordinates, from
+ * the data window's origin) and channel. Bit test on the exponent, so the scan
+ * vectorises and costs little next to the decode; only a bad image pays for
+ * the second pass that finds the sample.
+ */
+static int check_finite(const char *path, const char *const *names, const struct region *r,
+			const struct vt_image *img, struct vt_err *err)
+{
+	size_t n = img_count(img);
+	uint32_t bad = 0;
+
+	for (size_t i = 0; i < n; i++) {
+		uint32_t u;
+		memcpy(&u, &img->data[i], sizeof(u));
+		bad |= (u & 0x7f800000u) == 0x7f800000u;
+	}
+	if (!bad)
+		return 0;
+	for (size_t i = 0; i < n; i++) {
+		float v = img->data[i];
+		if (isfinite(v))
+			continue;
+		size_t px = i / img->channels, c = i % img->channels;
+		return vt_errf(err, -VT_ERANGE,
+			       "exr %s: pixel (%zu, %zu) channel %s is %s (not a finite value)", path,
+			       r->x + px % img->width, r->y + px / img->width, names[c],
+			       isnan(v) ? "NaN" : v > 0 ? "+Inf" : "-Inf");
+	}
+	return 0;
+}
+
 static int read_common(const char *path, const char *const *names, size_t n, bool whole,
 		       struct region r, struct vt_image *img, size_t *chunks_decoded,
 		       struct vt_err *err)
@@ -585,6 +619,8 @@ static int read_common(const char *path, const char *const *names, size_t n, boo
 		rc = exrcpp_read_region(path, info.tiled, chunk_h, names, n, r.x, r.y, r.w, r.h,
 					img->data, &count, err);
 	}
+	if (!rc)
+		rc = check_finite(path, names, &r, img, err);
 	if (chunks_decoded)
 		*chunks_decoded = count;
 out_free_img:
@@ -619,12 +655,37 @@ int exrio_read_rgb(const char *path, struct vt_image *img, struct vt_err *err)
 	return exrio_read(path, rgb, 3, img, err);
 }
 
+/*
+ * OpenEXRCore 3.1.5 (Debian 12) keeps a ZIP/ZIPS chunk whose deflate output
+ * is exactly as long as its packed pixels as deflate bytes, but every reader
+ * takes a chunk stored at its uncompressed size as raw pixels: that chunk
+ * reads back as garbage, NaN and absurd values included (openexr issue 2306,
+ * fixed upstream by storing such a chunk raw). The compressor is wrapped so
+ * that a chunk which compression did not shrink is stored raw, whatever the
+ * method: what readers expect, and what Core already does when it grew.
+ */
+struct compress_guard {
+	exr_result_t (*fn)(exr_encode_pipeline_t *enc); /* the library's compressor */
+};
+
+static exr_result_t compress_guarded(exr_encode_pipeline_t *enc)
+{
+	const struct compress_guard *g = enc->encoding_user_data;
+	exr_result_t rc = g->fn(enc);
+
+	if (rc == EXR_ERR_SUCCESS && enc->compressed_buffer && enc->packed_buffer &&
+	    enc->compressed_buffer != enc->packed_buffer && enc->compressed_bytes == enc->packed_bytes)
+		memcpy(enc->compressed_buffer, enc->packed_buffer, enc->packed_bytes);
+	return rc;
+}
+
 /* Encode every chunk of img into an open write context (header written). */
 static int encode_all(exr_context_t ctx, struct exr_io *io, const struct vt_image *img,
 		      const int *src_of_file, bool tiled, size_t tw, size_t th,
 		      struct vt_err *err)
 {
 	exr_encode_pipeline_t enc = EXR_ENCODE_PIPELINE_INITIALIZER;
+	struct compress_guard guard = { NULL };
 	size_t n = img->channels, cw, chh, nx, ny;
 	int32_t spc = 1;
 	bool first = true;
@@ -683,6 +744,11 @@ static int encode_all(exr_context_t ctx, struct exr_io *io, const struct vt_imag
 				}
 				first = false;
 			}
+			if (enc.compress_fn && enc.compress_fn != compress_guarded) {
+				guard.fn = enc.compress_fn;
+				enc.compress_fn = compress_guarded;
+			}
+			enc.encoding_user_data = &guard;
 			xr = exr_encoding_run(ctx, 0, &enc);
 			if (xr != EXR_ERR_SUCCESS)
 				rc = lib_fail(err, io, xr, -VT_ELIBRARY, what);
