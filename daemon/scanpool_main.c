@@ -23,10 +23,15 @@
 #include "lib/log.h"
 #include "workers/job.h"
 
+static void print_usage(FILE *f)
+{
+	fprintf(f, "usage: scanpool [--workers N] [--job-timeout-ms T] [--threads N] "
+		   "[--journal FILE] [--stages LIST] CAPTURE_SET --out FIT_DIR ...\n");
+}
+
 static int usage(void)
 {
-	fprintf(stderr, "usage: scanpool [--workers N] [--job-timeout-ms T] [--threads N] "
-			"[--journal FILE] [--stages LIST] CAPTURE_SET --out FIT_DIR ...\n");
+	print_usage(stderr);
 	return 2;
 }
 
@@ -68,6 +73,10 @@ int main(int argc, char **argv)
 	int failed = 0, rc;
 
 	pool_config_default(&cfg);
+	if (argc == 2 && (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h"))) {
+		print_usage(stdout);
+		return 0;
+	}
 	for (int i = 1; i < argc; i++) {
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 		long l;

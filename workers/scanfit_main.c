@@ -48,11 +48,12 @@ static double now_s(void)
 	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
+/* The usage on stderr after why (a usage error, 2), or on stdout for --help (why NULL). */
 static int usage(const char *why)
 {
 	if (why)
 		fprintf(stderr, "scanfit: %s\n", why);
-	fprintf(stderr,
+	fprintf(why ? stderr : stdout,
 		"usage: scanfit alpha|envmatte|pca|all CAPTURE_SET_DIR --out DIR [options]\n"
 		"       scanfit composite FIT_DIR --backdrop IMAGE --out FILE\n"
 		"alpha:    --alpha-t A (0.05)  --n-e N (50 per 640x480 of image area)\n"

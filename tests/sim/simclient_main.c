@@ -573,9 +573,22 @@ static int cmd_control(int argc, char **argv)
 
 int main(int argc, char **argv)
 {
+	static const char usage[] =
+		"usage: simclient cameras\n"
+		"       simclient grab SERIAL|ADDRESS [--format RGB8|BayerRG8|Mono16] [--exposure-us N]\n"
+		"                      [--gain-db N] [--count N] [--timeout-ms N] [--out FILE.ppm|.pgm]\n"
+		"       simclient bench [--seconds S] [--format F] [--exposure-us N] [--sim-pid PID]\n"
+		"       simclient modbus ENDPOINT UNIT status | home | move DEG [SPEED_DPS] | wait [TIMEOUT_S]\n"
+		"       simclient udmx find | set CH VAL | range CH V1 V2 ...\n"
+		"       simclient show SHM PATTERN\n"
+		"       simclient control SOCKET JSON\n";
+
+	if (argc == 2 && (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h"))) {
+		fputs(usage, stdout);
+		return 0;
+	}
 	if (argc < 2) {
-		fputs("usage: simclient cameras|grab|bench|modbus|udmx|show|control ... (see the source)\n",
-		      stderr);
+		fputs(usage, stderr);
 		return 2;
 	}
 	const char *c = argv[1];
