@@ -11,6 +11,7 @@
 #include "lib/atomic_file.h"
 #include "lib/crashpoint.h"
 #include "lib/log.h"
+#include "lib/monoclock.h"
 
 #define COMMIT_SYNC_THREADS 8   /* fsyncs issued side by side, at most (daemon/syncpool.h) */
 
@@ -29,14 +30,6 @@ struct committer {
 	struct commit_entry *batch; /* COMMIT_QUEUE entries: the batch in hand */
 	struct syncpool *syncers;
 };
-
-static uint64_t now_ns(void)
-{
-	struct timespec ts;
-
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
-}
 
 void commit_entry_free(struct commit_entry *e, bool remove_tmp)
 {
@@ -176,7 +169,7 @@ static void *committer_main(void *arg)
 		pthread_cond_broadcast(&c->cv);
 		pthread_mutex_unlock(&c->mu);
 
-		uint64_t t0 = now_ns();
+		uint64_t t0 = mono_ns();
 		if (!failed) /* after a failed commit nothing more is journalled */
 			rc = commit_batch(c, b, n, &err);
 		for (size_t i = 0; i < n; i++)
@@ -185,7 +178,7 @@ static void *committer_main(void *arg)
 			vt_error("sequencer", "committing %zu step(s) from %s of position %zu: %s", n,
 				 b[0].st.stem, b[0].st.pos, err.msg[0] ? err.msg : vt_strerror(rc));
 		if (c->h.batch_done)
-			c->h.batch_done(c->h.user, n, now_ns() - t0, rc,
+			c->h.batch_done(c->h.user, n, mono_ns() - t0, rc,
 					err.msg[0] ? err.msg : vt_strerror(rc));
 		pthread_mutex_lock(&c->mu);
 		c->busy = false;

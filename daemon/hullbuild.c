@@ -10,6 +10,7 @@
 #include "daemon/spool.h"
 #include "lib/atomic_file.h"
 #include "lib/log.h"
+#include "lib/monoclock.h"
 #include "lib/spool_layout.h"
 #include "render/hull.h"
 #include "render/hullio.h"
@@ -30,11 +31,10 @@ static void *hull_main(void *arg)
 	struct hull_opts o;
 	struct vt_err err = {{0}};
 	char path[PATH_MAX + 64];
-	struct timespec t0, t1;
+	double t0 = mono_s();
 	uint64_t one = 1;
 	int rc;
 
-	clock_gettime(CLOCK_MONOTONIC, &t0);
 	/* below the daemon, like the workers */
 	setpriority(PRIO_PROCESS, (id_t)syscall(SYS_gettid), h->nice);
 	memset(&m, 0, sizeof(m));
@@ -52,8 +52,7 @@ static void *hull_main(void *arg)
 	h->views = m.n_views;
 	snprintf(h->msg, sizeof(h->msg), "%s", rc ? err.msg : path);
 	rnd_model_free(&m);
-	clock_gettime(CLOCK_MONOTONIC, &t1);
-	h->seconds = (double)(t1.tv_sec - t0.tv_sec) + (t1.tv_nsec - t0.tv_nsec) / 1e9;
+	h->seconds = mono_s() - t0;
 	h->finished = 1;
 	if (write(h->wake_fd, &one, sizeof(one)) < 0) {
 		/* the main loop polls once a second anyway */

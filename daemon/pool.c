@@ -23,6 +23,7 @@
 
 #include "daemon/journal.h"
 #include "lib/log.h"
+#include "lib/monoclock.h"
 #include "lib/spool_layout.h"
 #include "proto/jobmsg.h"
 #include "workers/job.h"
@@ -88,13 +89,6 @@ struct pool {
 	struct journal *jr;     /* the journal last appended to, kept open */
 	char *jr_path;
 };
-
-static long long mono_ms(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (long long)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
-}
 
 static int online_cores(void)
 {

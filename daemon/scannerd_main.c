@@ -46,6 +46,7 @@
 #include "daemon/sequencer.h"
 #include "daemon/spool.h"
 #include "lib/log.h"
+#include "lib/monoclock.h"
 #include "lib/spool_layout.h"
 
 static volatile sig_atomic_t got_stop, got_child;
@@ -118,14 +119,6 @@ static void usage(FILE *f)
 	fprintf(f, "usage: scannerd --config FILE [--log-level LEVEL] [--no-resume]\n"
 		   "       scannerd --check-config --config FILE\n"
 		   "       scannerd --describe-config\n");
-}
-
-static long long mono_ms(void)
-{
-	struct timespec ts;
-
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (long long)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
 }
 
 /* The command line: 0 to run, else 1 + the exit status (help, usage errors). */

@@ -26,7 +26,7 @@ static void render_ahead(struct sequencer *s, uint64_t id)
 {
 	struct plan_step nx;
 	struct vt_err err;
-	uint64_t t0 = now_ns();
+	uint64_t t0 = mono_ns();
 
 	if (!s->bd || id >= plan_total_steps(&s->plan) || is_marked(s->done, id))
 		return;
@@ -38,7 +38,7 @@ static void render_ahead(struct sequencer *s, uint64_t id)
 	if ((size_t)RIG_BOTTOM < s->rig.n_monitors)
 		bd_prepare(s->bd, RIG_BOTTOM, &nx.bottom, &err);
 	pthread_mutex_lock(&s->mu);
-	s->t_ahead_ns += now_ns() - t0;
+	s->t_ahead_ns += mono_ns() - t0;
 	pthread_mutex_unlock(&s->mu);
 }
 

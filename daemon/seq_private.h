@@ -26,7 +26,6 @@
 #include "daemon/commit.h"
 #include "daemon/control.h"
 #include "daemon/journal.h"
-#include "lib/plan.h"
 #include "daemon/spool.h"
 #include "drivers/backdrop.h"
 #include "drivers/camera.h"
@@ -35,12 +34,14 @@
 #include "lib/atomic_file.h"
 #include "lib/capture_set.h"
 #include "lib/crashpoint.h"
-#include "lib/log.h"
-#include "lib/parallel.h"
 #include "lib/json_util.h"
+#include "lib/log.h"
+#include "lib/monoclock.h"
+#include "lib/parallel.h"
+#include "lib/plan.h"
 #include "lib/rig.h"
-#include "lib/spool_layout.h"
 #include "lib/sha256.h"
+#include "lib/spool_layout.h"
 #include "workers/hdr.h"
 #include "daemon/sequencer.h"
 
@@ -153,14 +154,6 @@ struct sequencer {
 	uint64_t lamp_ready_ns;
 	uint64_t last_progress_ns;
 };
-
-static inline uint64_t now_ns(void)
-{
-	struct timespec ts;
-
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
-}
 
 /*
  * done[] and pos_done[] are marked by the writer thread (and by the journal

@@ -344,7 +344,7 @@ int seq_set_lights(struct sequencer *s, int lit)
 		s->level[l] = v[l];
 	if (turned_on) {
 		double ms = s->rig.light[lit].warmup_ms * s->cfg.time_scale;
-		s->lamp_ready_ns = now_ns() + (uint64_t)(ms * 1e6);
+		s->lamp_ready_ns = mono_ns() + (uint64_t)(ms * 1e6);
 	}
 	return 0;
 }
@@ -367,7 +367,7 @@ int seq_show(struct sequencer *s, int m, const struct pattern *pat)
 /* Put the rig in the step's state and wait until it is there (DESIGN §1). */
 int seq_apply_step(struct sequencer *s, const struct plan_step *st)
 {
-	uint64_t t0 = now_ns(), t1, t2, t3;
+	uint64_t t0 = mono_ns(), t1, t2, t3;
 	int rc;
 
 	if (!s->table_known || s->table_deg != st->turntable_deg) {
@@ -383,13 +383,13 @@ int seq_apply_step(struct sequencer *s, const struct plan_step *st)
 		s->arc_deg = st->arc_deg;
 		s->arc_known = true;
 	}
-	t1 = now_ns();
+	t1 = mono_ns();
 	if ((rc = seq_show(s, RIG_BACK, &st->back)) || (rc = seq_show(s, RIG_BOTTOM, &st->bottom)))
 		return rc;
-	t2 = now_ns();
+	t2 = mono_ns();
 	if ((rc = seq_set_lights(s, st->light)))
 		return rc;
-	t3 = now_ns();
+	t3 = mono_ns();
 	bd_wait_visible(s->bd);
 	if (st->light >= 0)
 		seq_sleep_until_ns(s->lamp_ready_ns);
@@ -397,7 +397,7 @@ int seq_apply_step(struct sequencer *s, const struct plan_step *st)
 	s->t_move_ns += t1 - t0;
 	s->t_show_ns += t2 - t1;
 	s->t_lights_ns += t3 - t2;
-	s->t_settle_ns += now_ns() - t3;
+	s->t_settle_ns += mono_ns() - t3;
 	pthread_mutex_unlock(&s->mu);
 	return 0;
 }
@@ -411,7 +411,7 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 	size_t idx[PLAN_MAX_BRACKET];   /* bracket entry of the k-th exposure shot */
 	size_t n_exp = st->hdr ? s->plan.n_bracket : 1;
 	struct dev_call c = {0};
-	uint64_t t0 = now_ns();
+	uint64_t t0 = mono_ns();
 	int rc;
 	bool down;
 
@@ -462,7 +462,7 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 	if (rc)
 		return rc;
 	pthread_mutex_lock(&s->mu);
-	s->t_capture_ns += now_ns() - t0;
+	s->t_capture_ns += mono_ns() - t0;
 	pthread_mutex_unlock(&s->mu);
 	{
 		/* pause before a write can fail */

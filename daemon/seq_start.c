@@ -387,7 +387,7 @@ static void start_reset_status(struct sequencer *s, const struct replay_ctx *rc_
 	s->images_expected = plan_total_images(&s->plan);
 	s->images_captured = rc_ctx->images;
 	s->bytes_written = rc_ctx->bytes;
-	s->t_start_ns = now_ns();
+	s->t_start_ns = mono_ns();
 	s->t_end_ns = 0;
 	s->t_steps_ns = s->t_apply_ns = s->t_capture_ns = s->t_write_ns = 0;
 	s->t_move_ns = s->t_show_ns = s->t_lights_ns = s->t_settle_ns = s->t_ahead_ns = 0;

@@ -371,7 +371,7 @@ static void *writer_main(void *arg)
 		set = s->wq_set;
 		pthread_mutex_unlock(&s->mu);
 
-		t0 = now_ns();
+		t0 = mono_ns();
 		memset(&e, 0, sizeof(e));
 		e.st = st;
 		e.capture = capture;
@@ -380,7 +380,7 @@ static void *writer_main(void *arg)
 				 err.msg[0] ? err.msg : vt_strerror(rc));
 		if (capture) {
 			pthread_mutex_lock(&s->mu);
-			s->t_write_ns += now_ns() - t0;
+			s->t_write_ns += mono_ns() - t0;
 			pthread_mutex_unlock(&s->mu);
 		}
 		/* waits while the queue is full; refused after a failed commit (reported there) */

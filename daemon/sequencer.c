@@ -87,7 +87,7 @@ void seq_set_state_locked(struct sequencer *s, enum seq_state st, const char *wh
 	if (active_state(st))
 		s->t_end_ns = 0;
 	else if (active_state(s->state))
-		s->t_end_ns = now_ns();
+		s->t_end_ns = mono_ns();
 	vt_info("sequencer", "%s%s%s: %s -> %s%s%s", s->scan_id[0] ? "scan " : "", s->scan_id,
 		s->scan_id[0] ? "" : "idle", seq_state_name(s->state), seq_state_name(st),
 		why && *why ? ": " : "", why ? why : "");
@@ -140,12 +140,12 @@ bool seq_nap_ms(struct sequencer *s, long ms)
 
 void seq_sleep_until_ns(uint64_t t)
 {
-	uint64_t n = now_ns();
+	uint64_t n = mono_ns();
 
 	while (n < t) {
 		struct timespec ts = {(time_t)((t - n) / 1000000000u), (long)((t - n) % 1000000000u)};
 		nanosleep(&ts, NULL);
-		n = now_ns();
+		n = mono_ns();
 	}
 }
 
@@ -179,7 +179,7 @@ static json_t *progress_params_locked(struct sequencer *s);
 
 void seq_progress(struct sequencer *s, bool force)
 {
-	uint64_t t = now_ns();
+	uint64_t t = mono_ns();
 
 	if (!force && t - s->last_progress_ns < PROGRESS_MIN_NS)
 		return;
@@ -287,10 +287,10 @@ void *seq_scan_thread(void *arg)
 		snprintf(s->substep, sizeof(s->substep), "%s", st.stem);
 		pthread_mutex_unlock(&s->mu);
 		if (!is_marked(s->done, id)) {
-			t0 = now_ns();
+			t0 = mono_ns();
 			rc = seq_apply_step(s, &st);
 			pthread_mutex_lock(&s->mu);
-			s->t_apply_ns += now_ns() - t0;
+			s->t_apply_ns += mono_ns() - t0;
 			pthread_mutex_unlock(&s->mu);
 			if (rc || (rc = seq_capture_step(s, &st, s->cur_set))) {
 				end_scan(s, rc == -ECANCELED ? SEQ_ABORTED : SEQ_FAULTED,
@@ -304,7 +304,7 @@ void *seq_scan_thread(void *arg)
 			}
 			s->cur_set ^= 1;
 			pthread_mutex_lock(&s->mu);
-			s->t_steps_ns += now_ns() - t0;
+			s->t_steps_ns += mono_ns() - t0;
 			s->steps_timed++;
 			pthread_mutex_unlock(&s->mu);
 		} else if (st.k + 1 == s->plan.steps_per_position && !is_marked(s->pos_done, st.pos)) {
@@ -471,7 +471,7 @@ enum seq_state seq_get_state(struct sequencer *s)
 
 static double elapsed_s_locked(const struct sequencer *s)
 {
-	uint64_t end = s->t_end_ns ? s->t_end_ns : now_ns();
+	uint64_t end = s->t_end_ns ? s->t_end_ns : mono_ns();
 
 	return s->t_start_ns ? (double)(end - s->t_start_ns) / 1e9 : 0;
 }

@@ -6,15 +6,11 @@
 #include <string.h>
 #include <time.h>
 
+#include "lib/monoclock.h"
+
 static const struct bd_ops *const backends[] = {&bd_shm_ops, &bd_drm_ops};
 
-uint64_t bd_now_ns(void)
-{
-	struct timespec ts;
-
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (uint64_t)ts.tv_sec * 1000000000u + (uint64_t)ts.tv_nsec;
-}
+uint64_t bd_now_ns(void) { return mono_ns(); }
 
 int bd_open(const char *spec, const struct rig *rig, struct backdrop **out, struct vt_err *err)
 {

@@ -8,14 +8,7 @@
 #include <time.h>
 
 #include "lib/log.h"
-
-static double mono_s(void)
-{
-	struct timespec ts;
-
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (double)ts.tv_sec + ts.tv_nsec / 1e9;
-}
+#include "lib/monoclock.h"
 
 static void worker_stop(struct camera *c);
 

@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include "lib/log.h"
+#include "lib/monoclock.h"
 
 /* Polling period while waiting for a move: short against settle times, cheap on loopback. */
 #define TT_POLL_US 2000
@@ -58,14 +59,6 @@ int tt_fd_below_setsize(int fd)
 	}
 	close(fd);
 	return low;
-}
-
-static long long now_us(void)
-{
-	struct timespec ts;
-
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (long long)ts.tv_sec * 1000000 + ts.tv_nsec / 1000;
 }
 
 static void sleep_us(long us)
@@ -151,7 +144,7 @@ static int clear_fault(struct turntable *tt, struct vt_err *err)
 
 int tt_home(struct turntable *tt, int timeout_ms, struct vt_err *err)
 {
-	long long deadline = now_us() + (long long)timeout_ms * 1000;
+	long long deadline = mono_us() + (long long)timeout_ms * 1000;
 	int rc;
 
 	if ((rc = tt->ops->poll(tt, err)))
@@ -168,7 +161,7 @@ int tt_home(struct turntable *tt, int timeout_ms, struct vt_err *err)
 				       tt->name, tt->st.fault_code, fault_name(tt->st.fault_code));
 		if (tt->st.homed && !tt->st.moving)
 			return 0;
-		if (now_us() > deadline) {
+		if (mono_us() > deadline) {
 			tt->st.timeouts++;
 			return vt_errf(err, -VT_ETIMEOUT,
 				       "turntable %s: not homed after %d ms (at %.3f deg)", tt->name,
@@ -180,7 +173,7 @@ int tt_home(struct turntable *tt, int timeout_ms, struct vt_err *err)
 
 int tt_move(struct turntable *tt, double target_deg, int timeout_ms, struct vt_err *err)
 {
-	long long deadline = now_us() + (long long)timeout_ms * 1000;
+	long long deadline = mono_us() + (long long)timeout_ms * 1000;
 	int rc;
 
 	if (!isfinite(target_deg) || fabs(target_deg) > 2e6)
@@ -208,7 +201,7 @@ int tt_move(struct turntable *tt, double target_deg, int timeout_ms, struct vt_e
 			tt->st.moves++;
 			return 0;
 		}
-		if (now_us() > deadline) {
+		if (mono_us() > deadline) {
 			tt->st.timeouts++;
 			return vt_errf(err, -VT_ETIMEOUT,
 				       "turntable %s: not in position at %.3f deg after %d ms (at %.3f)",

@@ -14,6 +14,8 @@
 
 #include "proto/rpc.h"
 
+#include "lib/monoclock.h"
+
 #define MAX_QUEUED_EVENTS 4096
 
 struct event {
@@ -29,14 +31,6 @@ struct client {
 	struct event *ev;       /* ring of queued notifications */
 	size_t ev_head, ev_count;
 };
-
-static long long now_ms(void)
-{
-	struct timespec ts;
-
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (long long)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
-}
 
 int client_connect(const char *path, struct client **out, struct vt_err *err)
 {
@@ -194,7 +188,7 @@ static int pump(struct client *c, json_int_t want, long long deadline, struct rp
 			}
 			rpc_response_free(&r);
 		}
-		long long left = deadline - now_ms();
+		long long left = deadline - mono_ms();
 		if (left <= 0)
 			return 0;
 		struct pollfd p = {c->fd, POLLIN, 0};
@@ -233,12 +227,12 @@ int client_call(struct client *c, const char *method, json_t *params, int timeou
 	free(line);
 	if (rc) {
 		/* a refusal (-32003) may have closed the socket first: report its reason */
-		int why = pump(c, id, now_ms() + 1000, &r, err);
+		int why = pump(c, id, mono_ms() + 1000, &r, err);
 		if (why == 1)
 			rpc_response_free(&r);
 		return why < 0 ? why : rc;
 	}
-	rc = pump(c, id, now_ms() + timeout_ms, &r, err);
+	rc = pump(c, id, mono_ms() + timeout_ms, &r, err);
 	if (rc == 0)
 		return vt_errf(err, -VT_ETIMEOUT, "scannerd did not answer %s within %d ms",
 			       method, timeout_ms);
@@ -261,7 +255,7 @@ int client_next_event(struct client *c, int timeout_ms, char **method, json_t **
 {
 	if (!c->ev_count) {
 		struct rpc_response dummy;
-		int rc = pump(c, -1, now_ms() + timeout_ms, &dummy, err);
+		int rc = pump(c, -1, mono_ms() + timeout_ms, &dummy, err);
 		if (rc <= 0)
 			return rc;
 	}

@@ -14,6 +14,7 @@
 
 #include "lib/atomic_file.h"
 #include "lib/capture_set.h"
+#include "lib/monoclock.h"
 #include "lib/rig.h"
 #include "proto/jobmsg.h"
 #include "workers/alpha.h"
@@ -30,13 +31,6 @@ void job_opts_default(struct job_opts *o)
 	alpha_opts_default(&o->alpha);
 	em_opts_default(&o->em);
 	pca_opts_default(&o->pca);
-}
-
-static double now_s(void)
-{
-	struct timespec t;
-	clock_gettime(CLOCK_MONOTONIC, &t);
-	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
 static void put_summary(char *summary, size_t size, const char *fmt, ...)
@@ -60,9 +54,9 @@ static int stage_alpha(const char *input, const char *output, const struct job_o
 
 	if ((rc = cs_load(input, &cs, err)))
 		return rc;
-	double t0 = now_s();
+	double t0 = mono_s();
 	if (!(rc = alpha_run(&cs, &o->alpha, &res, err))) {
-		double t1 = now_s();
+		double t1 = mono_s();
 		if (!(rc = fitio_write_alpha(output, &res, err)))
 			put_summary(summary, summary_size,
 				    "alpha: %zu object pixels (%zu filled as holes) of %zux%zu in %.3f s",
@@ -110,10 +104,10 @@ static int envmatte_monitor(const struct capture_set *cs, int monitor, const cha
 	meta.stats = &stats;
 	if (o->threads > 0)
 		opts.threads = o->threads;
-	double t0 = now_s();
+	double t0 = mono_s();
 	if ((rc = em_run_monitor(cs, monitor, alpha, &opts, &em, &blocks, &stats, err)))
 		return rc;
-	meta.seconds = now_s() - t0;
+	meta.seconds = mono_s() - t0;
 	meta.mon_w = cs->monitor[monitor].width_px;
 	meta.mon_h = cs->monitor[monitor].height_px;
 	if (!(rc = fitio_write_envmatte_as(output, name, &em, &blocks, &meta, err)) && summary) {
@@ -189,9 +183,9 @@ static int stage_pca(const char *input, const char *output, const struct job_opt
 	}
 	if ((rc = cs_load(input, &cs, err)))
 		goto out_free_alpha;
-	double t0 = now_s();
+	double t0 = mono_s();
 	if (!(rc = pca_run(&cs, have ? &mask : NULL, &po, &m, err))) {
-		double t1 = now_s();
+		double t1 = mono_s();
 		if (!(rc = pca_write(path, &m, err))) {
 			size_t over = 0;
 			for (size_t b = 0; b < m.n_blocks; b++)
@@ -255,9 +249,9 @@ static int stage_crash_test(const char *input, const char *output, const struct 
 		return vt_errf(err, -VT_EDEVICE, "crash-test: asked to fail on %s", input);
 	if (!strncmp(name, "spin-", 5)) { /* CPU-bound for MS ms (priority benchmarks) */
 		long ms = strtol(name + 5, NULL, 10);
-		double end = now_s() + (ms > 0 && ms <= 60000 ? (double)ms : 0) * 1e-3;
+		double end = mono_s() + (ms > 0 && ms <= 60000 ? (double)ms : 0) * 1e-3;
 		volatile double x = 1;
-		while (now_s() < end)
+		while (mono_s() < end)
 			for (int i = 0; i < 10000; i++)
 				x = x * 1.0000001 + 1e-9;
 		return 0;
@@ -393,7 +387,7 @@ int job_serve(int fd)
 		}
 		memset(&out, 0, sizeof(out));
 		out.type = JM_RESULT;
-		t0 = now_s();
+		t0 = mono_s();
 		if ((size_t)n > JM_MAX_BYTES) {
 			out.status = -VT_EFORMAT;
 			snprintf(out.message, sizeof(out.message),
@@ -412,7 +406,7 @@ int job_serve(int fd)
 					 vt_err_msg(&err, out.status));
 		}
 		out.job_id = in.job_id ? in.job_id : UINT64_MAX; /* unknown job: all ones */
-		out.elapsed_us = (uint64_t)((now_s() - t0) * 1e6);
+		out.elapsed_us = (uint64_t)((mono_s() - t0) * 1e6);
 		if ((rc = send_msg(fd, &out)))
 			break;
 	}

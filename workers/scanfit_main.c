@@ -32,6 +32,7 @@
 #include "lib/cliarg.h"
 #include "lib/exrio.h"
 #include "lib/log.h"
+#include "lib/monoclock.h"
 #include "lib/pattern.h"
 #include "lib/pngio.h"
 #include "workers/alpha.h"
@@ -40,13 +41,6 @@
 #include "workers/fitio.h"
 #include "workers/job.h"
 #include "workers/pca.h"
-
-static double now_s(void)
-{
-	struct timespec t;
-	clock_gettime(CLOCK_MONOTONIC, &t);
-	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
 
 /* The usage on stderr after why (a usage error, 2), or on stdout for --help (why NULL). */
 static int usage(const char *why)
@@ -175,10 +169,10 @@ static int run_composite(struct args *a, struct vt_err *err)
 		if (rc)
 			goto out;
 	}
-	double t0 = now_s();
+	double t0 = mono_s();
 	if ((rc = comp_view(&alpha, &em, &B, &out, err)))
 		goto out;
-	double t1 = now_s();
+	double t1 = mono_s();
 	rc = exrio_write_rgb(a->out, &out, NULL, err);
 	if (!rc)
 		printf("composite: %zux%zu in front of %s (%zux%zu) in %.3f s -> %s\n", out.width,

@@ -34,16 +34,10 @@
 
 #include "lib/capture_set.h"
 #include "lib/exrio.h"
+#include "lib/monoclock.h"
 #include "lib/rng.h"
 #include "workers/fitio.h"
 #include "workers/pca.h"
-
-static double now_s(void)
-{
-	struct timespec t;
-	clock_gettime(CLOCK_MONOTONIC, &t);
-	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
 
 static int fail(const char *what, int rc, const struct vt_err *e)
 {
@@ -109,10 +103,10 @@ static int cmd_fit(const char *dir, const char *alpha_path)
 		for (size_t p = 0; p < alpha.width * alpha.height; p++)
 			mask.data[p] = alpha.data[2 * p + 1];
 	}
-	double t0 = now_s();
+	double t0 = mono_s();
 	if ((rc = pca_run(&cs, alpha_path ? &mask : NULL, NULL, &m, &err)))
 		return fail("pca_run", rc, &err);
-	double t1 = now_s();
+	double t1 = mono_s();
 	size_t over = 0;
 	for (size_t b = 0; b < m.n_blocks; b++)
 		over += m.block[b].rms_error > m.rms_bound * (1 + 1e-6);

@@ -21,12 +21,7 @@
 
 #include "daemon/pool.h"
 
-static double now_s(void)
-{
-	struct timespec t;
-	clock_gettime(CLOCK_MONOTONIC, &t);
-	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
+#include "lib/monoclock.h"
 
 static int cmp_d(const void *a, const void *b)
 {
@@ -61,12 +56,12 @@ static void *probe_main(void *arg)
 			next.tv_sec++;
 		}
 		clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, NULL);
-		double t0 = now_s();
+		double t0 = mono_s();
 		pr->late_ms[k] = (t0 - ((double)next.tv_sec + 1e-9 * (double)next.tv_nsec)) * 1e3;
 		/* 1 ms of CPU work when alone: a fixed iteration count, calibrated below */
 		for (long i = 0; i < 200000; i++)
 			x = x * 1.0000001 + 1e-9;
-		pr->work_ms[k] = (now_s() - t0) * 1e3;
+		pr->work_ms[k] = (mono_s() - t0) * 1e3;
 	}
 	return NULL;
 }
@@ -142,9 +137,9 @@ int main(int argc, char **argv)
 					   NULL};
 		pool_submit(p, &sp, NULL, &err);
 	}
-	double t0 = now_s();
+	double t0 = mono_s();
 	rc |= pool_run_until_idle(p, 120000, &err) != 0;
-	double dt = now_s() - t0;
+	double dt = mono_s() - t0;
 	pool_destroy(p);
 	printf("dispatch: %zu trivial jobs on %ld workers in %.3f s: %.0f jobs/s, %.1f us per "
 	       "job round trip per worker\n\n", n_jobs, cores, dt, (double)n_jobs / dt,

@@ -52,9 +52,10 @@
 #include "lib/cliarg.h"
 #include "lib/exrio.h"
 #include "lib/metrics.h"
+#include "lib/monoclock.h"
 #include "lib/plan.h"
-#include "lib/spool_layout.h"
 #include "lib/pngio.h"
+#include "lib/spool_layout.h"
 #include "render/hullio.h"
 #include "render/render.h"
 #include "tests/sim/scene.h"
@@ -62,13 +63,6 @@
 #include "tests/sim/truth.h"
 
 #define DEG (VT_PI / 180)
-
-static double now_s(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 /* Process CPU seconds (all threads): the machine is shared, so wall time alone misleads. */
 static double cpu_s(void)
@@ -225,7 +219,7 @@ static void hull72(const struct rig *rig0, const struct scene *scene, size_t w, 
 	struct hull_view *hv = calloc(n, sizeof(*hv));
 	struct vt_image *sil = calloc(n, sizeof(*sil));
 	struct rig rig = *rig0;
-	double t0 = now_s();
+	double t0 = mono_s();
 	if (!hv || !sil)
 		goto out;
 	for (size_t c = 0; c < rig.n_cameras; c++)
@@ -244,12 +238,12 @@ static void hull72(const struct rig *rig0, const struct scene *scene, size_t w, 
 			hv[i].camera = (int32_t)c;
 			hv[i].turntable_deg = 5.0 * (double)p;
 		}
-	double t1 = now_s(), c1 = cpu_s();
+	double t1 = mono_s(), c1 = cpu_s();
 	struct hull hull;
 	struct hull_opts o;
 	hull_opts_default(&o);
 	if (!hull_build(hv, n, &o, &hull, NULL)) {
-		double t2 = now_s(), c2 = cpu_s();
+		double t2 = mono_s(), c2 = cpu_s();
 		printf("| hull, 72-position plan (true silhouettes %zux%zu) | %zu viewpoints | %zu points, "
 		       "h %.2f mm | %.2f s wall, %.2f s CPU (silhouettes %.1f s) |\n",
 		       w, h, n, hull.n_points, hull.spacing, t2 - t1, c2 - c1, t1 - t0);
@@ -280,12 +274,12 @@ static void hull_demo(void)
 		printf("| hull, demo scan %s | - | %s | - |\n", spool, err.msg);
 		return;
 	}
-	double t0 = now_s(), c0 = cpu_s();
+	double t0 = mono_s(), c0 = cpu_s();
 	if (!rnd_model_build_hull(&m, NULL, &err))
 		printf("| hull, demo scan (%s) | %zu viewpoints, fitted silhouettes %zux%zu | %zu points, "
 		       "h %.2f mm | %.2f s wall, %.2f s CPU |\n",
 		       spool, m.n_views, m.view[0].alpha.width, m.view[0].alpha.height, m.hull.n_points,
-		       m.hull.spacing, now_s() - t0, cpu_s() - c0);
+		       m.hull.spacing, mono_s() - t0, cpu_s() - c0);
 	else
 		printf("| hull, demo scan %s | - | %s | - |\n", spool, err.msg);
 	rnd_model_free(&m);
@@ -381,12 +375,12 @@ int main(int argc, char **argv)
 			 "--positions %zu --step %g --rotations %zu --cache %s/bench/render-spools/cache%s",
 			 spool, sc, W, H, positions, step, rotations, build,
 			 bottom ? " --env-monitors '{\"back\": [0, 4, 5], \"bottom\": [4, 5]}'" : "");
-		double t0 = now_s();
+		double t0 = mono_s();
 		if (system(cmd) != 0) {
 			printf("FAIL bench_render: cannot build the %s spool\n", sc);
 			return 1;
 		}
-		double t_spool = now_s() - t0;
+		double t_spool = mono_s() - t0;
 		struct rnd_model m;
 		struct vt_err err = { "" };
 		if (rnd_model_load_views(spool, &m, &err)) {
@@ -400,13 +394,13 @@ int main(int argc, char **argv)
 			for (size_t v = 0; v < m.n_views; v++)
 				if (m.view[v].camera == 4 || m.view[v].camera == 5)
 					img_free(&m.view[v].em);
-		t0 = now_s();
+		t0 = mono_s();
 		double c0 = cpu_s();
 		if (rnd_model_build_hull(&m, NULL, &err)) {
 			printf("FAIL bench_render: %s\n", err.msg);
 			return 1;
 		}
-		double t_hull = now_s() - t0, c_hull = cpu_s() - c0;
+		double t_hull = mono_s() - t0, c_hull = cpu_s() - c0;
 		mkdir(sl_path(spool, SL_MODEL, path, sizeof(path)), 0755);
 		hullio_write(sl_path(spool, SL_HULL, path, sizeof(path)), &m.hull, NULL);
 		snprintf(hull_lines[n_hull_lines++], 256,
@@ -573,9 +567,9 @@ int main(int argc, char **argv)
 					struct rnd_stats st;
 					rnd_orbit_camera(-90 + 40.0 * r, 15, 650, 512, 512, 30, &oc);
 					m.relit_env = 0; /* count the relighting too */
-					double t1 = now_s(), c1 = cpu_s();
+					double t1 = mono_s(), c1 = cpu_s();
 					rnd_render(&m, &env, &oc, 0, NULL, &out, NULL, &st, NULL);
-					frame_s[r] = now_s() - t1;
+					frame_s[r] = mono_s() - t1;
 					frame_cpu[r] = cpu_s() - c1;
 					img_free(&out);
 				}

@@ -13,17 +13,11 @@
 
 #include "lib/cliarg.h"
 #include "lib/image.h"
+#include "lib/monoclock.h"
 #include "lib/pattern.h"
 #include "lib/rig.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/transport.h"
-
-static double now_s(void)
-{
-	struct timespec t;
-	clock_gettime(CLOCK_MONOTONIC, &t);
-	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
 
 static int cmp_double(const void *a, const void *b)
 {
@@ -89,12 +83,12 @@ int main(int argc, char **argv)
 			}
 			struct tr_opts o = { .spp = spp, .spp_edge = spp_edge, .seed = 1, .n_arc = 1,
 					     .arc_deg = &arc, .object_present = true };
-			double t0 = now_s();
+			double t0 = mono_s();
 			if (tr_compute(&r, scene, camera, 0, &o, &tr, &err)) {
 				fprintf(stderr, "bench_transport: %s\n", err.msg);
 				return 1;
 			}
-			double tc = now_s() - t0;
+			double tc = mono_s() - t0;
 			struct pattern pb, pbot;
 			struct vt_image mb, mbot, frame;
 			pat_parse("sweep:dir=0.7071,0.7071:offset=500:sigma=6", &pb, NULL);
@@ -107,9 +101,9 @@ int main(int argc, char **argv)
 			const struct vt_image *const mon[2] = { &mb, &mbot };
 			double t[64];
 			for (int f = 0; f < frames && f < 64; f++) {
-				double s = now_s();
+				double s = mono_s();
 				tr_synthesize(&tr, mon, levels, &frame, 0, NULL);
-				t[f] = now_s() - s;
+				t[f] = mono_s() - s;
 			}
 			qsort(t, (size_t)frames, sizeof(double), cmp_double);
 			double med = t[frames / 2];

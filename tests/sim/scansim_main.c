@@ -29,6 +29,7 @@
 #include "lib/exrio.h"
 #include "lib/log.h"
 #include "lib/metrics.h"
+#include "lib/monoclock.h"
 #include "lib/pattern.h"
 #include "lib/plan.h"
 #include "lib/pngio.h"
@@ -53,13 +54,6 @@ struct args {
 	bool empty;             /* --scene none (render): the empty turntable */
 	uint64_t seed;
 };
-
-static double now_s(void)
-{
-	struct timespec t;
-	clock_gettime(CLOCK_MONOTONIC, &t);
-	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
 
 static void usage(FILE *f)
 {
@@ -302,7 +296,7 @@ static int cmd_render(struct args *a, struct vt_err *err)
 	struct vt_image mon[2], frame = { 0 }, out = { 0 };
 	struct transport tr = { 0 };
 	float *levels = NULL;
-	double t0 = now_s();
+	double t0 = mono_s();
 	int rc;
 
 	if (!a->out || !a->pattern)
@@ -374,7 +368,7 @@ static int cmd_render(struct args *a, struct vt_err *err)
 		rc = write_image(a->out, &frame, 0, err);
 	}
 	if (!rc)
-		vt_info("scansim", "render: wrote %s (%.3f s)", a->out, now_s() - t0);
+		vt_info("scansim", "render: wrote %s (%.3f s)", a->out, mono_s() - t0);
 out:
 	free(levels);
 	img_free(&mon[0]);
@@ -391,7 +385,7 @@ static int cmd_transport(struct args *a, struct vt_err *err)
 	struct rig rig;
 	struct scene *scene = NULL;
 	struct transport tr;
-	double t0 = now_s(), arc = a->arc_deg;
+	double t0 = mono_s(), arc = a->arc_deg;
 	int rc;
 
 	if (!a->out)
@@ -400,7 +394,7 @@ static int cmd_transport(struct args *a, struct vt_err *err)
 		return rc;
 	struct tr_opts o = tr_opts_of(a, true, &arc, 1);
 	if ((rc = tr_compute(&rig, scene, a->camera, a->turntable_deg, &o, &tr, err)) == 0) {
-		double t = now_s() - t0;
+		double t = mono_s() - t0;
 		rc = tr_save(&tr, a->out, err);
 		printf("transport %s camera %d at %g deg: %ux%u, %llu samples (%.2f per pixel), %.1f MiB, %.2f s\n",
 		       scene_name(scene), a->camera, a->turntable_deg, tr.width, tr.height,
@@ -431,7 +425,7 @@ static int cmd_capture_set(struct args *a, struct vt_err *err)
 	struct transport tr = { 0 }, ref = { 0 };
 	struct capture_set cs;
 	struct vt_image mon[2] = { { 0 } }, frame = { 0 }, merged = { 0 };
-	double *arcs = NULL, t0 = now_s(), exposures[PLAN_MAX_BRACKET];
+	double *arcs = NULL, t0 = mono_s(), exposures[PLAN_MAX_BRACKET];
 	float *levels = NULL;
 	size_t n_slots, written = 0;
 	int rc;
@@ -541,7 +535,7 @@ static int cmd_capture_set(struct args *a, struct vt_err *err)
 	if ((rc = cs_save(&cs, err)))
 		goto out;
 	printf("capture set %s: %zu images (%s) in %.1f s\n", a->out, written,
-	       a->noiseless ? "noiseless radiance" : "HDR-merged from the bracket", now_s() - t0);
+	       a->noiseless ? "noiseless radiance" : "HDR-merged from the bracket", mono_s() - t0);
 out:
 	img_free(&mon[0]);
 	img_free(&mon[1]);
@@ -563,7 +557,7 @@ static int cmd_truth(struct args *a, struct vt_err *err)
 	struct vt_image alpha = { 0 };
 	struct transport tr = { 0 };
 	struct plan plan;
-	double *arcs = NULL, t0 = now_s();
+	double *arcs = NULL, t0 = mono_s();
 	int n_arc = 0, rc;
 	char path[PATH_MAX + 64];
 
@@ -618,7 +612,7 @@ static int cmd_truth(struct args *a, struct vt_err *err)
 	}
 	if (!rc)
 		printf("truth %s: alpha.exr, transport.bin (%llu samples), truth.json in %.1f s\n", a->out,
-		       (unsigned long long)tr.n_samples, now_s() - t0);
+		       (unsigned long long)tr.n_samples, mono_s() - t0);
 out:
 	img_free(&alpha);
 	tr_free(&tr);

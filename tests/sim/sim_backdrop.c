@@ -14,6 +14,8 @@
 #include <unistd.h>
 #ifdef __SSE2__
 #include <xmmintrin.h>
+
+#include "lib/monoclock.h"
 #endif
 
 _Static_assert(offsetof(struct simbd_header, frame_counter) == 40, "layout");
@@ -39,12 +41,7 @@ struct simbd_writer {
 	uint8_t *map;
 };
 
-uint64_t simbd_now_ns(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
-}
+uint64_t simbd_now_ns(void) { return mono_ns(); }
 
 static int layout(size_t w, size_t h, size_t *slot_bytes, size_t *total)
 {

@@ -16,6 +16,7 @@
 #include <arv.h>
 
 #include "lib/log.h"
+#include "lib/monoclock.h"
 #include "lib/rng.h"
 #include "tests/sim/sensor.h"
 
@@ -94,13 +95,6 @@ struct simcam {
 	bool warned;
 	pthread_mutex_t lock;           /* gv, loss, revive_at_ns */
 };
-
-static uint64_t now_ns(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
-}
 
 static int64_t angle_key(const struct simcam_world *w, double deg)
 {
@@ -189,10 +183,10 @@ static struct entry *store_get(struct simcam_world *w, int cam, int64_t key, str
 		struct vt_err e2 = { "" };
 		struct transport tr = { 0 };
 		double deg = (double)key * w->quantum;
-		uint64_t t0 = now_ns();
+		uint64_t t0 = mono_ns();
 		int rc = tr_cached(w->o.cache_dir, w->o.world_id, &w->rig, w->o.scene, cam, deg, &to,
 				   &tr, &e2);
-		double secs = (double)(now_ns() - t0) * 1e-9;
+		double secs = (double)(mono_ns() - t0) * 1e-9;
 		if (!rc && (tr.width != w->rig.cam[cam].width || tr.height != w->rig.cam[cam].height ||
 			    tr.n_arc != w->o.n_arc || tr.n_lights != w->rig.n_lights))
 			rc = vt_errf(&e2, -VT_ECORRUPT, "transport of camera %d at %g deg: %ux%u, %u arcs,"
@@ -257,7 +251,7 @@ static void *world_thread(void *arg)
 			pthread_mutex_lock(&w->lock);
 			continue;
 		}
-		uint64_t now = now_ns(), next = 0;
+		uint64_t now = mono_ns(), next = 0;
 		struct simcam *due = NULL;
 		for (int i = 0; i < MAX_CAMS_TRACKED; i++) {
 			struct simcam *c = w->cams[i];
@@ -676,7 +670,7 @@ static void fill(ArvBuffer *buffer, void *data, guint32 exposure_us, guint32 gai
 {
 	struct simcam *c = data;
 	struct simcam_world *w = c->w;
-	uint64_t t0 = now_ns();
+	uint64_t t0 = mono_ns();
 	size_t size = 0;
 	void *p = (void *)arv_buffer_get_data(buffer, &size);
 	guint32 x0 = 0, y0 = 0, width = 0, height = 0;
@@ -722,7 +716,7 @@ static void fill(ArvBuffer *buffer, void *data, guint32 exposure_us, guint32 gai
 	img_free(&dn);
 	/* the frame leaves the camera when its exposure has ended: an absolute
 	 * deadline, so neither the render nor a wake-up in between moves it */
-	uint64_t wait = (uint64_t)(exposure_us * 1000.0 * w->o.time_scale), spent = now_ns() - t0;
+	uint64_t wait = (uint64_t)(exposure_us * 1000.0 * w->o.time_scale), spent = mono_ns() - t0;
 	c->render_ns += spent;
 	if (spent > wait)
 		c->late_ns += spent - wait;
@@ -880,7 +874,7 @@ int simcam_fault_vanish(struct simcam *c, double seconds)
 	if (seconds <= 0)
 		return revive(c, NULL);
 	pthread_mutex_lock(&c->lock);
-	c->revive_at_ns = now_ns() + (uint64_t)(seconds * 1e9);
+	c->revive_at_ns = mono_ns() + (uint64_t)(seconds * 1e9);
 	pthread_mutex_unlock(&c->lock);
 	pthread_mutex_lock(&c->w->lock);
 	pthread_cond_broadcast(&c->w->cond);

@@ -16,6 +16,7 @@
 
 #include "lib/json_util.h"
 #include "lib/log.h"
+#include "lib/monoclock.h"
 
 #define MAX_EVENTS 512
 #define MAX_CLIENTS 8
@@ -45,13 +46,6 @@ struct simfault {
 	size_t n_ev;
 	bool quit;
 };
-
-static uint64_t now_ns(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
-}
 
 enum dev_kind { D_CAMERA, D_TURNTABLE, D_LIGHTS, D_BACKDROP };
 
@@ -212,7 +206,7 @@ static int apply(struct simfault *f, const json_t *o, bool force_end, struct vt_
 		return vt_errf(err, rc, "%s %s: failed (%s)", dev, fault, vt_strerror(rc));
 	if (timed_end) {
 		pthread_mutex_lock(&f->lock);
-		rc = push_event(f, now_ns() + (uint64_t)(for_s * 1e9), o, true);
+		rc = push_event(f, mono_ns() + (uint64_t)(for_s * 1e9), o, true);
 		pthread_mutex_unlock(&f->lock);
 		wake(f);
 		if (rc)
@@ -337,7 +331,7 @@ static void *fault_thread(void *arg)
 			pthread_mutex_unlock(&f->lock);
 			break;
 		}
-		uint64_t now = now_ns(), next = UINT64_MAX;
+		uint64_t now = mono_ns(), next = UINT64_MAX;
 		struct event due = { 0 };
 		bool have = false;
 		for (size_t i = 0; i < f->n_ev; i++) {
@@ -413,7 +407,7 @@ static int load_schedule(struct simfault *f, const char *path, struct vt_err *er
 	snprintf(where, sizeof(where), "%s", path);
 	if ((rc = vtj_arr(doc, "faults", &arr, where, err)))
 		goto out;
-	uint64_t t0 = now_ns();
+	uint64_t t0 = mono_ns();
 	for (size_t i = 0; i < json_array_size(arr); i++) {
 		json_t *o = json_array_get(arr, i);
 		double at;

@@ -14,6 +14,7 @@
 #include <umockdev.h>
 
 #include "lib/log.h"
+#include "lib/monoclock.h"
 
 #define BUSNUM 1
 #define MAX_PENDING 64
@@ -72,13 +73,6 @@ int simlight_preload_reexec(char **argv)
 	setenv("ASAN_OPTIONS", buf, 1);
 	execv("/proc/self/exe", argv);
 	return -errno;
-}
-
-static uint64_t now_ns(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
 }
 
 /* uDMX (anyma.ch, V-USB firmware): low speed, control endpoint only. */
@@ -162,7 +156,7 @@ static int control(struct simlight *l, uint8_t *buf, int len, int *actual)
 	int wLength = buf[6] | buf[7] << 8;
 	uint8_t *data = buf + 8;
 	int room = len - 8;
-	uint64_t t = now_ns();
+	uint64_t t = mono_ns();
 
 	*actual = 0;
 	if (wLength > room)

@@ -19,6 +19,7 @@
 #include <modbus.h>
 
 #include "lib/log.h"
+#include "lib/monoclock.h"
 #include "lib/rng.h"
 
 #define FOLLOWING_ERROR_S 0.2   /* modelled: a stalled axis is declared faulty after this */
@@ -71,13 +72,6 @@ struct simtt {
 	void (*hook)(void *, double);
 	void *hook_ctx;
 };
-
-static uint64_t mono_ns(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
-}
 
 static double model_now(const struct simtt *tt)
 {

@@ -35,16 +35,10 @@
 #include <modbus.h>
 
 #include "lib/cliarg.h"
+#include "lib/monoclock.h"
 #include "lib/pattern.h"
 #include "tests/sim/sim_backdrop.h"
 #include "tests/sim/sim_turntable.h"
-
-static double now_s(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
-}
 
 static const char *opt(int argc, char **argv, const char *name, const char *dflt)
 {
@@ -299,12 +293,12 @@ static int cmd_bench(int argc, char **argv)
 		if (b)
 			arv_stream_push_buffer(c[i].stream, b);
 	}
-	double cpu0 = pid ? proc_cpu_s((int)pid) : NAN, t0 = now_s();
+	double cpu0 = pid ? proc_cpu_s((int)pid) : NAN, t0 = mono_s();
 	long frames = 0, failed = 0;
 	size_t bytes = 0;
 	for (int i = 0; i < n; i++)
 		arv_camera_software_trigger(c[i].cam, NULL);
-	while (now_s() - t0 < seconds) {
+	while (mono_s() - t0 < seconds) {
 		for (int i = 0; i < n; i++) {
 			ArvBuffer *b = arv_stream_try_pop_buffer(c[i].stream);
 			if (!b)
@@ -323,7 +317,7 @@ static int cmd_bench(int argc, char **argv)
 		struct timespec ts = { 0, 200000 };
 		nanosleep(&ts, NULL);
 	}
-	double dt = now_s() - t0, cpu1 = pid ? proc_cpu_s((int)pid) : NAN;
+	double dt = mono_s() - t0, cpu1 = pid ? proc_cpu_s((int)pid) : NAN;
 	printf("bench: %d cameras, %dx%d %s, exposure %g us: %ld frames in %.2f s = %.1f frames/s "
 	       "(%.1f MB/s), %ld failed", n, c[0].w, c[0].h, opt(argc, argv, "--format", "RGB8"),
 	       exposure, frames, dt, frames / dt, bytes / dt / 1e6, failed);
@@ -417,20 +411,20 @@ static int cmd_modbus(int argc, char **argv)
 			printf("ok\n");
 		}
 	} else if (!strcmp(cmd, "wait")) {
-		double t0 = now_s();
+		double t0 = mono_s();
 		int s = 0;
 		for (;;) {
 			s = mb_status(m, false);
 			if (s < 0 || (s & SIMTT_ST_FAULT) ||
 			    (!(s & (SIMTT_ST_MOVING | SIMTT_ST_SETTLING)) &&
 			     (s & (SIMTT_ST_IN_POSITION | SIMTT_ST_HOMED))) ||
-			    now_s() - t0 > timeout)
+			    mono_s() - t0 > timeout)
 				break;
 			struct timespec ts = { 0, 5000000 };
 			nanosleep(&ts, NULL);
 		}
 		mb_status(m, true);
-		rc = s < 0 || (s & SIMTT_ST_FAULT) || now_s() - t0 > timeout;
+		rc = s < 0 || (s & SIMTT_ST_FAULT) || mono_s() - t0 > timeout;
 	} else {
 		rc = 2;
 	}

@@ -27,14 +27,9 @@
 #include "proto/rpc.h"
 #include "tests/unit/check.h"
 
-#define SOCK_GID 64331
+#include "lib/monoclock.h"
 
-static long long now_ms(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (long long)ts.tv_sec * 1000 + ts.tv_nsec / 1000000;
-}
+#define SOCK_GID 64331
 
 static int m_echo(void *user, const struct ctrl_peer *peer, json_t *params, json_t **result,
 		  struct ctrl_error *e)
@@ -96,9 +91,9 @@ static short srv_step(struct srv *s, int extra)
 /* Serve until fd is readable (or hung up), at most timeout_ms. */
 static bool srv_until_readable(struct srv *s, int fd, int timeout_ms)
 {
-	long long end = now_ms() + timeout_ms;
+	long long end = mono_ms() + timeout_ms;
 
-	while (now_ms() < end)
+	while (mono_ms() < end)
 		if (srv_step(s, fd))
 			return true;
 	return false;
@@ -206,7 +201,7 @@ static void test_pipelined(void)
 	CHECK(req && send_all(fd, req, len));
 	free(req);
 	replies_init(&r, fd);
-	for (long long end = now_ms() + 5000; r.count < 100 && now_ms() < end;) {
+	for (long long end = mono_ms() + 5000; r.count < 100 && mono_ms() < end;) {
 		srv_step(&s, fd);
 		replies_take(&r);
 	}
@@ -252,7 +247,7 @@ static void test_pipelined_fair(void)
 	}
 	snprintf(one, sizeof(one), "{\"jsonrpc\":\"2.0\",\"method\":\"t.echo\",\"id\":0}\n");
 	CHECK(send_all(fb, one, strlen(one)));
-	for (long long end = now_ms() + 10000; (a.count < 2000 || b.count < 1) && now_ms() < end;) {
+	for (long long end = mono_ms() + 10000; (a.count < 2000 || b.count < 1) && mono_ms() < end;) {
 		ssize_t w = sent < len ? send(fa, req + sent, len - sent, MSG_NOSIGNAL | MSG_DONTWAIT) : 0;
 		if (w > 0)
 			sent += (size_t)w;
@@ -282,7 +277,7 @@ static bool call_line(struct srv *s, int fd, const char *req, char *buf, size_t 
 
 	/* a refused peer's send may fail: its error line is still there to read */
 	(void)send_all(fd, req, strlen(req));
-	for (long long end = now_ms() + 5000; now_ms() < end && n + 1 < size;) {
+	for (long long end = mono_ms() + 5000; mono_ms() < end && n + 1 < size;) {
 		if (s && !srv_until_readable(s, fd, 100))
 			continue;
 		struct pollfd p = {fd, POLLIN, 0};
@@ -430,7 +425,7 @@ static bool observer_wait_report(struct srv *s, struct observer *o)
 	char buf[1600];
 	size_t n = 0;
 
-	for (long long end = now_ms() + 10000; now_ms() < end && n + 1 < sizeof(buf);) {
+	for (long long end = mono_ms() + 10000; mono_ms() < end && n + 1 < sizeof(buf);) {
 		if (!srv_until_readable(s, o->report, 100))
 			continue;
 		ssize_t r = read(o->report, buf + n, sizeof(buf) - 1 - n);

@@ -26,14 +26,9 @@
 #include "proto/rpc.h"
 #include "tests/unit/check.h"
 
-/* ---- codec ---- */
+#include "lib/monoclock.h"
 
-static double mono_s(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
-}
+/* ---- codec ---- */
 
 static void test_parse_requests(void)
 {

@@ -23,6 +23,7 @@
 
 #include "lib/exrio.h"
 #include "lib/log.h"
+#include "lib/monoclock.h"
 #include "lib/pattern.h"
 #include "lib/rig.h"
 #include "tests/sim/sim_camera.h"
@@ -52,16 +53,9 @@ static struct {
 	bool up;
 } S;
 
-static uint64_t now_ns(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
-}
-
 static void sleep_until(uint64_t t)
 {
-	for (int i = 0; i < 10000 && now_ns() < t; i++) {
+	for (int i = 0; i < 10000 && mono_ns() < t; i++) {
 		struct timespec ts = { 0, 2000000 };
 		nanosleep(&ts, NULL);
 	}
@@ -81,7 +75,7 @@ static int publish(int m, const char *spec)
 		printf("  publish %s: %s\n", spec, vt_err_msg(&err, rc));
 	img_free(&img);
 	if (m == RIG_BACK)
-		S.pub_ns = now_ns();
+		S.pub_ns = mono_ns();
 	return rc;
 }
 
@@ -217,7 +211,7 @@ static int grab(struct client *c, uint8_t *out, size_t size, uint64_t *t_trigger
 {
 	GError *e = NULL;
 	if (t_trigger)
-		*t_trigger = now_ns();
+		*t_trigger = mono_ns();
 	arv_camera_software_trigger(c->cam, &e);
 	if (e) {
 		g_clear_error(&e);
@@ -290,7 +284,7 @@ static void test_frame_equals_render(void)
 	uint64_t t;
 	CHECK(grab(&c, got, sizeof(got), &t) == ARV_BUFFER_STATUS_SUCCESS);
 	struct vt_image dn = { 0 };
-	CHECK(expected(0, 20.0, SIMCAM_PF_RGB8, now_ns(), want, sizeof(want), &dn) == W * H * 3);
+	CHECK(expected(0, 20.0, SIMCAM_PF_RGB8, mono_ns(), want, sizeof(want), &dn) == W * H * 3);
 	CHECK(memcmp(got, want, sizeof(got)) == 0);
 	long sum = 0;
 	for (size_t i = 0; i < sizeof(got); i++)
@@ -340,7 +334,7 @@ static void test_frame_equals_render(void)
 	CHECK(e == NULL);
 	g_clear_error(&e);
 	CHECK(grab(&c, got2, sizeof(got2), NULL) == ARV_BUFFER_STATUS_SUCCESS);
-	CHECK(expected(0, 40.0, SIMCAM_PF_RGB8, now_ns(), want, sizeof(want), NULL) == W * H * 3);
+	CHECK(expected(0, 40.0, SIMCAM_PF_RGB8, mono_ns(), want, sizeof(want), NULL) == W * H * 3);
 	CHECK(memcmp(got2, want, sizeof(got2)) == 0);
 	long sum2 = 0;
 	for (size_t i = 0; i < sizeof(got2); i++)
@@ -364,7 +358,7 @@ static void test_noise(void)
 	CHECK(grab(&c, b, sizeof(b), NULL) == ARV_BUFFER_STATUS_SUCCESS);
 	simcam_world_set_noise(S.world, false);
 	CHECK(memcmp(a, b, sizeof(a)) == 0); /* the same capture: bit-identical */
-	CHECK(expected(1, 20.0, SIMCAM_PF_RGB8, now_ns(), clean, sizeof(clean), NULL) == W * H * 3);
+	CHECK(expected(1, 20.0, SIMCAM_PF_RGB8, mono_ns(), clean, sizeof(clean), NULL) == W * H * 3);
 	/* noise: mostly within a few 8-bit steps of the clean frame, not zero everywhere */
 	size_t differ = 0, far = 0;
 	double bias = 0;
@@ -399,7 +393,7 @@ static void test_pixel_formats(void)
 		CHECK(c.payload == W * H * f[k].bpp);
 		size_t n = W * H * f[k].bpp;
 		CHECK(grab(&c, got, n, NULL) == ARV_BUFFER_STATUS_SUCCESS);
-		CHECK(expected(2, 15.0, f[k].pf, now_ns(), want, sizeof(want), NULL) == (long)n);
+		CHECK(expected(2, 15.0, f[k].pf, mono_ns(), want, sizeof(want), NULL) == (long)n);
 		CHECK(memcmp(got, want, n) == 0);
 		client_close(&c);
 	}
@@ -420,7 +414,7 @@ static void test_all_six(void)
 		return;
 	for (int i = 0; i < 6; i++) {
 		CHECK(grab(&c[i], got, sizeof(got), NULL) == ARV_BUFFER_STATUS_SUCCESS);
-		CHECK(expected(i, 10.0, SIMCAM_PF_RGB8, now_ns(), want, sizeof(want), NULL) ==
+		CHECK(expected(i, 10.0, SIMCAM_PF_RGB8, mono_ns(), want, sizeof(want), NULL) ==
 		      W * H * 3);
 		CHECK(memcmp(got, want, sizeof(got)) == 0);
 	}
@@ -438,7 +432,7 @@ static void test_display_latency(void)
 		CHECK(0);
 		return;
 	}
-	uint64_t t_old = now_ns();
+	uint64_t t_old = mono_ns();
 	CHECK(expected(0, 20.0, SIMCAM_PF_RGB8, t_old, old_p, sizeof(old_p), NULL) == W * H * 3);
 	CHECK_OK(publish(RIG_BACK, PAT_BACK2));
 	uint64_t t_pub = S.pub_ns, t_trig;
@@ -450,7 +444,7 @@ static void test_display_latency(void)
 		       (double)(t_trig - t_pub) / 1e6);
 	sleep_until(t_pub + S.latency_ns + 2000000);
 	CHECK(grab(&c, got, sizeof(got), NULL) == ARV_BUFFER_STATUS_SUCCESS);
-	CHECK(expected(0, 20.0, SIMCAM_PF_RGB8, now_ns(), new_p, sizeof(new_p), NULL) == W * H * 3);
+	CHECK(expected(0, 20.0, SIMCAM_PF_RGB8, mono_ns(), new_p, sizeof(new_p), NULL) == W * H * 3);
 	CHECK(memcmp(got, new_p, sizeof(got)) == 0);
 	CHECK(memcmp(new_p, old_p, sizeof(got)) != 0);
 	client_close(&c);
@@ -505,7 +499,7 @@ static void test_vanish(void)
 	CHECK(!simcam_present(S.cam[4]));
 	/* the open client's requests time out, a trigger brings no frame */
 	guint32 v = 0;
-	uint64_t t0 = now_ns();
+	uint64_t t0 = mono_ns();
 	arv_device_read_register(arv_camera_get_device(c.cam), 0x1f0 /* test register */, &v, &e);
 	CHECK(e != NULL);
 	g_clear_error(&e);

@@ -16,12 +16,7 @@
 
 #include "tests/sim/sim_faults.h"
 
-static uint64_t now_ns(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
-}
+#include "lib/monoclock.h"
 
 static struct rig_monitor mon(void)
 {
@@ -83,7 +78,7 @@ static void world_down(struct world *x)
 
 static uint64_t shown(struct world *x)
 {
-	struct simbd_snapshot *s = simbd_acquire(x->bd, now_ns());
+	struct simbd_snapshot *s = simbd_acquire(x->bd, mono_ns());
 	uint64_t f = s ? s->frame : 0;
 	simbd_release(x->bd, s);
 	return f;
@@ -149,7 +144,7 @@ static void test_schedule_runs(void)
 	write_file(path, "{\"faults\": ["
 			 "{\"at_s\": 0, \"device\": \"backdrop:back\", \"fault\": \"frozen\", \"for_s\": 0.3},"
 			 "{\"at_s\": 0, \"device\": \"turntable:object\", \"fault\": \"exception\", \"code\": 2}]}");
-	uint64_t t0 = now_ns();
+	uint64_t t0 = mono_ns();
 	CHECK_OK(simfault_start(&x.t, path, NULL, &f, &err));
 	/* the freeze fires at once: wait (bounded) until a new frame stays unseen */
 	bool frozen = false;
@@ -167,11 +162,11 @@ static void test_schedule_runs(void)
 	uint64_t end = 0;
 	for (int i = 0; i < 400; i++) {
 		publish(&x);
-		struct simbd_snapshot *s = simbd_acquire(x.bd, now_ns());
+		struct simbd_snapshot *s = simbd_acquire(x.bd, mono_ns());
 		bool live = s && s->frame >= 3 && s->frame == shown(&x);
 		simbd_release(x.bd, s);
-		if (live && now_ns() - t0 > 250000000ull) {
-			end = now_ns();
+		if (live && mono_ns() - t0 > 250000000ull) {
+			end = mono_ns();
 			break;
 		}
 		struct timespec ts = { 0, 5000000 };

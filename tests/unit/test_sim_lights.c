@@ -18,6 +18,8 @@
 
 #include "tests/sim/sim_lights.h"
 
+#include "lib/monoclock.h"
+
 extern char **environ;
 
 /* ---- the client: plain libusb, driven by lines on stdin ---- */
@@ -172,13 +174,6 @@ static void finish(struct child *c)
 	CHECK(waitpid(c->pid, &st, 0) == c->pid && WIFEXITED(st) && WEXITSTATUS(st) == 0);
 }
 
-static uint64_t now_ns(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (uint64_t)ts.tv_sec * 1000000000ull + (uint64_t)ts.tv_nsec;
-}
-
 static struct rig test_rig(void)
 {
 	struct rig r;
@@ -214,9 +209,9 @@ static void test_second_process(void)
 	CHECK(strcmp(ask(&c, "open", buf, sizeof(buf)), "open 0") == 0);
 	CHECK(strcmp(ask(&c, "product", buf, sizeof(buf)), "product 4 uDMX") == 0);
 
-	uint64_t ta = now_ns();
+	uint64_t ta = mono_ns();
 	CHECK(strcmp(ask(&c, "set 2 255", buf, sizeof(buf)), "rc 0") == 0);
-	uint64_t tb = now_ns();
+	uint64_t tb = mono_ns();
 	CHECK(simlight_channel(l, 2) == 255);
 	/* warm-up: 100 ms real to full output, linear */
 	simlight_levels(l, tb, lv, 4);
@@ -230,21 +225,21 @@ static void test_second_process(void)
 	simlight_levels(l, tb + 100000000, lv, 4);
 	CHECK_NEAR(lv[1], 1.0, 1e-9);
 	/* wait (bounded) until the lamp is at full output, then dimming follows at once */
-	simlight_levels(l, now_ns(), lv, 4);
+	simlight_levels(l, mono_ns(), lv, 4);
 	for (int i = 0; i < 400 && lv[1] < 1.0; i++) {
 		struct timespec ts = { 0, 5000000 };
 		nanosleep(&ts, NULL);
-		simlight_levels(l, now_ns(), lv, 4);
+		simlight_levels(l, mono_ns(), lv, 4);
 	}
 	CHECK_NEAR(lv[1], 1.0, 1e-9);
 	CHECK(strcmp(ask(&c, "set 2 51", buf, sizeof(buf)), "rc 0") == 0);
-	simlight_levels(l, now_ns(), lv, 4);
+	simlight_levels(l, mono_ns(), lv, 4);
 	CHECK_NEAR(lv[1], 0.2, 1e-9);
 	/* a range: channels 8..10 (10 drives light 3) */
 	CHECK(strcmp(ask(&c, "range 8 3 7 8 255", buf, sizeof(buf)), "rc 3") == 0);
 	CHECK(simlight_channel(l, 8) == 7 && simlight_channel(l, 9) == 8 &&
 	      simlight_channel(l, 10) == 255);
-	simlight_levels(l, now_ns() + 200000000, lv, 4);
+	simlight_levels(l, mono_ns() + 200000000, lv, 4);
 	CHECK_NEAR(lv[3], 1.0, 1e-9);
 	/* a channel beyond 512 stalls: LIBUSB_ERROR_PIPE */
 	CHECK(strcmp(ask(&c, "set 600 1", buf, sizeof(buf)), "rc -9") == 0);
@@ -255,7 +250,7 @@ static void test_second_process(void)
 	CHECK(!simlight_plugged(l));
 	CHECK(strcmp(ask(&c, "set 1 255", buf, sizeof(buf)), "rc -4") == 0);
 	CHECK(strcmp(ask(&c, "find absent", buf, sizeof(buf)), "addr -1") == 0);
-	simlight_levels(l, now_ns(), lv, 4);
+	simlight_levels(l, mono_ns(), lv, 4);
 	CHECK(lv[3] == 0);
 	ask(&c, "close", buf, sizeof(buf));
 	/* replug: found again at a new address, channels from 0 */

@@ -14,14 +14,9 @@
 
 #include "tests/sim/sim_turntable.h"
 
-#define SCALE 0.05 /* real s per modelled s */
+#include "lib/monoclock.h"
 
-static double now_s(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (double)ts.tv_sec + ts.tv_nsec * 1e-9;
-}
+#define SCALE 0.05 /* real s per modelled s */
 
 static struct simtt_opts opts(bool rtu)
 {
@@ -87,9 +82,9 @@ static int command(modbus_t *c, int32_t target_mdeg, uint32_t speed, uint32_t ac
 /* Poll STATUS until (s & mask) == want, bounded; returns the status or 0xffff. */
 static uint16_t wait_status(modbus_t *c, uint16_t mask, uint16_t want, double timeout_s)
 {
-	double end = now_s() + timeout_s;
+	double end = mono_s() + timeout_s;
 	uint16_t s = 0xffff;
-	while (now_s() < end) {
+	while (mono_s() < end) {
 		s = rd(c, SIMTT_REG_STATUS);
 		if (s != 0xffff && (s & mask) == want)
 			return s;
@@ -156,12 +151,12 @@ static void test_homing_required(void)
 	CHECK(rd(c, SIMTT_REG_STATUS) == 0);
 	CHECK(rd(c, SIMTT_REG_FAULT_CODE) == 0);
 	/* homing: 10 degrees at half speed, then HOMED and position 0 */
-	double t0 = now_s();
+	double t0 = mono_s();
 	CHECK(command(c, 0, 30000, 60000, SIMTT_CMD_HOME) == 0);
 	uint16_t s = rd(c, SIMTT_REG_STATUS);
 	CHECK((s & (SIMTT_ST_MOVING | SIMTT_ST_HOMING)) == (SIMTT_ST_MOVING | SIMTT_ST_HOMING));
 	s = wait_status(c, SIMTT_ST_HOMED | SIMTT_ST_MOVING, SIMTT_ST_HOMED, 5);
-	double dt = now_s() - t0;
+	double dt = mono_s() - t0;
 	CHECK(s != 0xffff);
 	double model = simtt_move_time_s(10, 15, 60);
 	CHECK(dt >= model * SCALE * 0.95);
@@ -191,16 +186,16 @@ static void test_move_profile(void)
 	home(c);
 	/* 90 degrees at 30 deg/s, 60 deg/s^2: 3.5 s profile + 0.3 s settle (modelled) */
 	double D = 90, v = 30, a = 60;
-	double t0 = now_s();
+	double t0 = mono_s();
 	CHECK(command(c, 90000, 30000, 60000, SIMTT_CMD_MOVE) == 0);
-	double t_cmd = now_s();
+	double t_cmd = mono_s();
 	int reads = 0, bad = 0;
 	int32_t last = -1;
 	uint16_t s = 0;
-	while (now_s() - t0 < 5) {
-		double ta = now_s();
+	while (mono_s() - t0 < 5) {
+		double ta = mono_s();
 		int32_t p = rd32(c, SIMTT_REG_ACTUAL_POS);
-		double tb = now_s();
+		double tb = mono_s();
 		s = rd(c, SIMTT_REG_STATUS);
 		if (s & SIMTT_ST_IN_POSITION)
 			break;
@@ -214,7 +209,7 @@ static void test_move_profile(void)
 		last = p;
 		reads++;
 	}
-	double dt = now_s() - t0;
+	double dt = mono_s() - t0;
 	CHECK(s & SIMTT_ST_IN_POSITION);
 	CHECK(!(s & SIMTT_ST_MOVING));
 	CHECK(reads >= 3);
@@ -227,11 +222,11 @@ static void test_move_profile(void)
 	CHECK(abs(rd32(c, SIMTT_REG_ACTUAL_POS) - 90000) <= 30);
 	/* a short move is triangular: 2*sqrt(d/a) */
 	CHECK_NEAR(simtt_move_time_s(5, 30, 60), 2 * sqrt(5.0 / 60), 1e-12);
-	t0 = now_s();
+	t0 = mono_s();
 	CHECK(command(c, 95000, 30000, 60000, SIMTT_CMD_MOVE) == 0);
 	CHECK(!(rd(c, SIMTT_REG_STATUS) & SIMTT_ST_IN_POSITION));
 	s = wait_status(c, SIMTT_ST_IN_POSITION, SIMTT_ST_IN_POSITION, 5);
-	dt = now_s() - t0;
+	dt = mono_s() - t0;
 	CHECK(dt >= (2 * sqrt(5.0 / 60) + 0.3) * SCALE * 0.97);
 	struct simtt_state st;
 	simtt_get_state(tt, &st);
