@@ -46,13 +46,13 @@ cp_daemon_start() {
     fi
     unset VT_CRASHPOINT
 }
-# wait (bounded) until the daemon died or the run is in a state of $1
+# wait (bounded) until the daemon died or the run is in a state matching $1 (ERE)
 cp_wait_end() {
     i=0
     while [ $i -lt 1200 ]; do
         kill -0 "$DAEMON_PID" 2>/dev/null || { wait "$DAEMON_PID" 2>/dev/null; DAEMON_PID=; return 0; }
         st=$(status_field state 2>/dev/null)
-        case $st in $1) return 0 ;; esac
+        echo "$st" | grep -Eqx "$1" && return 0
         sleep 0.1; i=$((i + 1))
     done
     return 1
