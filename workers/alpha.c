@@ -9,6 +9,7 @@
 #include <string.h>
 
 #include "lib/exrio.h"
+#include "lib/kth.h"
 #include "workers/hdr.h"
 
 void alpha_opts_default(struct alpha_opts *o)
@@ -155,42 +156,10 @@ static void fit_pixel(const struct vt_image *obs, const struct vt_image *ref, si
 		F[c] = (float)fmax(mc[c] - beta * mb[c], 0);
 }
 
-/* The k-th smallest of v[0..n-1] (k < n; v is reordered): quickselect. */
-static double select_k(float *v, size_t n, size_t k)
-{
-	size_t lo = 0, hi = n - 1;
-	while (lo < hi) {
-		float piv = v[lo + (hi - lo) / 2];
-		size_t i = lo, j = hi;
-		while (i <= j) {
-			while (v[i] < piv)
-				i++;
-			while (v[j] > piv)
-				j--;
-			if (i <= j) {
-				float t = v[i];
-				v[i] = v[j];
-				v[j] = t;
-				i++;
-				if (j == 0)
-					break;
-				j--;
-			}
-		}
-		if (k <= j)
-			hi = j;
-		else if (k >= i)
-			lo = i;
-		else
-			break;
-	}
-	return v[k];
-}
-
 /* Median of v[0..n-1] (n > 0; v is reordered). */
 static double median(float *v, size_t n)
 {
-	return select_k(v, n, n / 2);
+	return kth_float(v, n, n / 2);
 }
 
 /* The 4-neighbours of pixel q in a W x H image into nb; returns their number. */
@@ -589,7 +558,7 @@ static double grad_coeff(const float *D, const float *G, const size_t *bg, size_
 		return 0;
 	for (size_t i = 0; i < n; i++)
 		work[i] = G[bg[i]];
-	float g_lo = (float)select_k(work, n, n / 4), g_hi = (float)select_k(work, n, n - n / 4);
+	float g_lo = (float)kth_float(work, n, n / 4), g_hi = (float)kth_float(work, n, n - n / 4);
 	size_t m = 0;
 	for (size_t i = 0; i < n; i++)
 		if (G[bg[i]] <= g_lo)

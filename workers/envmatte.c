@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "lib/kth.h"
 #include "workers/em_start.h"
 
 #define MIN_VALID 8             /* usable sweeps below which a pixel is unfittable */
@@ -460,36 +461,7 @@ static double amplitudes(const struct em_sweepset *ss, struct em_work *w, const 
 }
 
 /* Median of a[0..m) (reordered in place), m > 0. */
-static double median_inplace(double *a, size_t m)
-{
-	size_t h = m / 2, lo = 0, hi = m - 1;
-	while (lo < hi) {
-		double piv = a[(lo + hi) / 2];
-		size_t i = lo, j = hi;
-		while (i <= j) {
-			while (a[i] < piv)
-				i++;
-			while (a[j] > piv)
-				j--;
-			if (i <= j) {
-				double t = a[i];
-				a[i] = a[j];
-				a[j] = t;
-				i++;
-				if (j == 0)
-					break;
-				j--;
-			}
-		}
-		if (h <= j)
-			hi = j;
-		else if (h >= i)
-			lo = i;
-		else
-			break;
-	}
-	return a[h];
-}
+static double median_inplace(double *a, size_t m) { return kth_double(a, m, m / 2); }
 
 /*
  * Noise variance from the sweeps the lobe x does not reach (robust: 1.4826 *
