@@ -7,13 +7,13 @@
 #include <string.h>
 #include <time.h>
 
-#include "daemon/syncpool.h"
+#include "daemon/parsync.h"
 #include "lib/atomic_file.h"
 #include "lib/crashpoint.h"
 #include "lib/log.h"
 #include "lib/monoclock.h"
 
-#define COMMIT_SYNC_THREADS 8   /* fsyncs issued side by side, at most (daemon/syncpool.h) */
+#define COMMIT_SYNC_THREADS 8   /* fsyncs issued side by side, at most (daemon/parsync.h) */
 
 struct committer {
 	struct journal *jr;     /* borrowed; appended only here while running */
@@ -28,7 +28,7 @@ struct committer {
 	bool busy, stop, failed;
 	/* the committer thread's own */
 	struct commit_entry *batch; /* COMMIT_QUEUE entries: the batch in hand */
-	struct syncpool *syncers;
+	struct parsync *syncers;
 };
 
 void commit_entry_free(struct commit_entry *e, bool remove_tmp)
@@ -76,7 +76,7 @@ static int commit_batch(struct committer *c, struct commit_entry *b, size_t n,
 			}
 			af_tmp_path(b[i].files[f], tmp[k], len);
 		}
-	if ((rc = syncpool_sync(c->syncers, tmp, n_files, false, err)))
+	if ((rc = psync_sync(c->syncers, tmp, n_files, false, err)))
 		goto out;
 	crash_point("commit.files_synced");
 	for (size_t i = 0; i < n; i++)
@@ -99,7 +99,7 @@ static int commit_batch(struct committer *c, struct commit_entry *b, size_t n,
 			if (!seen)
 				dirs[n_dirs++] = (char *)path; /* af_sync_dir syncs the file's folder */
 		}
-	if ((rc = syncpool_sync(c->syncers, dirs, n_dirs, true, err)))
+	if ((rc = psync_sync(c->syncers, dirs, n_dirs, true, err)))
 		goto out;
 	crash_point("commit.dirs_synced");
 	for (size_t i = 0; i < n; i++) {
@@ -139,7 +139,7 @@ static void *committer_main(void *arg)
 
 	if (c->h.thread_init)
 		c->h.thread_init();
-	c->syncers = syncpool_start(COMMIT_SYNC_THREADS - 1, c->h.thread_init);
+	c->syncers = psync_start(COMMIT_SYNC_THREADS - 1, c->h.thread_init);
 
 	for (;;) {
 		struct commit_entry *b = c->batch;
@@ -153,7 +153,7 @@ static void *committer_main(void *arg)
 			pthread_cond_wait(&c->cv, &c->mu);
 		if (!c->n) {
 			pthread_mutex_unlock(&c->mu);
-			syncpool_stop(c->syncers);
+			psync_stop(c->syncers);
 			c->syncers = NULL;
 			return NULL;
 		}

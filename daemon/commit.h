@@ -6,7 +6,7 @@
  * under their temp names ("<path>.tmp", closed, not synced), then queues the
  * step here. The committer's thread takes everything queued as one batch and
  * runs the protocol of lib/atomic_file.h for all its files together: fsync
- * every temp file (side by side, daemon/syncpool.h, so the file system
+ * every temp file (side by side, daemon/parsync.h, so the file system
  * commits them at once), rename each, fsync each folder once; then it
  * appends a JR_STEP_DONE record per captured step of the batch with one
  * journal sync for all of them (a step's record is durable only after its

@@ -7,7 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "daemon/pool.h"
+#include "daemon/supervisor.h"
 #include "lib/log.h"
 
 enum cfg_type { CFG_STRING, CFG_LONG, CFG_DOUBLE, CFG_BOOL, CFG_ENUM };
@@ -65,7 +65,7 @@ static const struct cfg_field fields[] = {
 	LNG(retry_backoff_ms, 0, 600000, "100", "first retry delay (doubles each retry), ms"),
 	LNG(retry_backoff_max_ms, 0, 3600000, "5000", "longest retry delay, ms"),
 	LNG(reconnect_poll_ms, 10, 600000, "1000", "while paused on a fault: reconnect period, ms"),
-	LNG(workers, 0, POOL_MAX_WORKERS, "0", "fitting workers (0: one per core)"),
+	LNG(workers, 0, SUP_MAX_WORKERS, "0", "fitting workers (0: one per core)"),
 	LNG(worker_nice, 0, 19, "10", "added to the daemon's nice value for the workers and the hull"),
 	LNG(job_timeout_s, 0, 7 * 24 * 3600, "1800",
 	    "a fitting job running longer is killed and retried, s (0: never)"),

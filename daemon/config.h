@@ -42,7 +42,7 @@ struct scannerd_config {
 	long retry_backoff_ms;      /* first retry delay, doubles up to the max, ms */
 	long retry_backoff_max_ms;  /* ms */
 	long reconnect_poll_ms;     /* while paused on a fault: how often to retry, ms */
-	long workers;               /* fitting workers (0 = one per core), 0..POOL_MAX_WORKERS */
+	long workers;               /* fitting workers (0 = one per core), 0..SUP_MAX_WORKERS */
 	long worker_nice;           /* workers' (and the hull's) nice increment, 0..19 */
 	long job_timeout_s;         /* a job running longer is killed and retried, s; 0 = never */
 	long job_attempts;          /* runs of a job whose worker dies before it fails, 1..10 */

@@ -14,7 +14,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
-#include "daemon/pool.h"
+#include "daemon/supervisor.h"
 #include "workers/job.h"
 
 int fsrv_send(int fd, const struct fs_msg *m, int pass_fd)
@@ -84,7 +84,7 @@ static void worker_child(int fd, int nice_inc, pid_t server)
 
 void fsrv_main(int ctl, int worker_nice)
 {
-	pid_t pid[POOL_MAX_WORKERS] = {0};
+	pid_t pid[SUP_MAX_WORKERS] = {0};
 	pid_t self = getpid();
 	struct sigaction sa;
 	sigset_t chld;
@@ -132,7 +132,7 @@ void fsrv_main(int ctl, int worker_nice)
 				;
 		}
 		while ((r = waitpid(-1, &st, WNOHANG)) > 0) {
-			for (uint32_t s = 0; s < POOL_MAX_WORKERS; s++)
+			for (uint32_t s = 0; s < SUP_MAX_WORKERS; s++)
 				if (pid[s] == r) {
 					struct fs_msg e = {FS_EXITED, s, r, st};
 					pid[s] = 0;
@@ -147,7 +147,7 @@ void fsrv_main(int ctl, int worker_nice)
 		while (n < 0 && errno == EINTR);
 		if (n <= 0)
 			break; /* the daemon closed: shut down */
-		if (n != sizeof(m) || m.slot >= POOL_MAX_WORKERS)
+		if (n != sizeof(m) || m.slot >= SUP_MAX_WORKERS)
 			continue;
 		if (m.op == FS_KILL) {
 			if (pid[m.slot] > 0 && (int32_t)pid[m.slot] == m.pid)
@@ -188,10 +188,10 @@ void fsrv_main(int ctl, int worker_nice)
 		}
 	}
 out_kill_all:
-	for (size_t s = 0; s < POOL_MAX_WORKERS; s++)
+	for (size_t s = 0; s < SUP_MAX_WORKERS; s++)
 		if (pid[s] > 0)
 			kill(pid[s], SIGKILL);
-	for (size_t s = 0; s < POOL_MAX_WORKERS; s++)
+	for (size_t s = 0; s < SUP_MAX_WORKERS; s++)
 		if (pid[s] > 0)
 			while (waitpid(pid[s], NULL, 0) < 0 && errno == EINTR)
 				;

@@ -1,6 +1,6 @@
 /*
- * forkserver — the worker pool's fork server (daemon/pool.h): a child forked
- * by pool_create while scannerd is still single-threaded, which forks every
+ * forkserver — the worker pool's fork server (daemon/supervisor.h): a child forked
+ * by sup_create while scannerd is still single-threaded, which forks every
  * worker (replacements included) so that no worker inherits the daemon's
  * threads, libusb or Aravis sessions. The daemon and the server speak fixed
  * size messages on a SOCK_SEQPACKET socketpair; a new worker's socket comes

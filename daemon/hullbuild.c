@@ -60,7 +60,7 @@ static void *hull_main(void *arg)
 	return NULL;
 }
 
-void hb_step(struct hull_builder *h, struct pool *pool, struct ctrl_server *ctrl)
+void hb_step(struct hull_builder *h, struct supervisor *pool, struct ctrl_server *ctrl)
 {
 
 	if (h->running && h->finished) {
@@ -79,7 +79,7 @@ void hb_step(struct hull_builder *h, struct pool *pool, struct ctrl_server *ctrl
 	}
 	/* the hull needs every silhouette: the first stage of the one stage table */
 	if (!h->wanted || h->running ||
-	    pool_pending(pool, job_viewpoint_stage(0)->name, h->want_prefix))
+	    sup_pending(pool, job_viewpoint_stage(0)->name, h->want_prefix))
 		return;
 	h->wanted = false;
 	snprintf(h->scan_id, sizeof(h->scan_id), "%s", h->want_id);
@@ -93,7 +93,7 @@ void hb_step(struct hull_builder *h, struct pool *pool, struct ctrl_server *ctrl
 	vt_info("scannerd", "scan %s: the last silhouette is in; building the hull", h->scan_id);
 }
 
-void hb_want(struct hull_builder *h, struct pool *pool, const char *spool_root,
+void hb_want(struct hull_builder *h, struct supervisor *pool, const char *spool_root,
 	     json_t *params)
 {
 	const char *id = json_string_value(json_object_get(params, "scan_id"));
@@ -114,7 +114,7 @@ void hb_want(struct hull_builder *h, struct pool *pool, const char *spool_root,
 	h->wanted = true;
 }
 
-bool hb_resume(struct hull_builder *h, struct pool *pool, const char *spool_root)
+bool hb_resume(struct hull_builder *h, struct supervisor *pool, const char *spool_root)
 {
 	struct spool_scan scans[1];
 	char dir[PATH_MAX], hull[PATH_MAX + 64];
@@ -133,7 +133,7 @@ bool hb_resume(struct hull_builder *h, struct pool *pool, const char *spool_root
 	json_decref(params);
 	if (!h->wanted)
 		return false; /* a calibration, or no captures */
-	if ((n = pool_resume_scan(pool, dir, &err)) < 0)
+	if ((n = sup_resume_scan(pool, dir, &err)) < 0)
 		vt_error("scannerd", "re-queueing the fits of %s: %s", scans[0].id, err.msg);
 	vt_info("scannerd", "scan %s is done but has no hull: %d fit jobs queued again, the "
 		"hull follows its silhouettes", scans[0].id, n < 0 ? 0 : n);

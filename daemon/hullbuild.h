@@ -18,7 +18,7 @@
 #include <jansson.h>
 
 #include "daemon/control.h"
-#include "daemon/pool.h"
+#include "daemon/supervisor.h"
 
 struct hull_builder {
 	char scan_id[128], scan_dir[PATH_MAX];          /* the running build's (thread reads) */
@@ -40,17 +40,17 @@ void hb_init(struct hull_builder *h, int wake_fd, int nice);
  * On "scan.state_changed" (params borrowed): a scan (not a calibration)
  * that went "done" has its hull wanted once its alpha fits are in.
  */
-void hb_want(struct hull_builder *h, struct pool *pool, const char *spool_root,
+void hb_want(struct hull_builder *h, struct supervisor *pool, const char *spool_root,
 	     json_t *params);
 /* From every main loop pass: reap a finished build (and notify), start a wanted one. */
-void hb_step(struct hull_builder *h, struct pool *pool, struct ctrl_server *ctrl);
+void hb_step(struct hull_builder *h, struct supervisor *pool, struct ctrl_server *ctrl);
 /*
  * After a restart: the newest scan, done but without its hull (scannerd was
  * stopped or killed after the last viewpoint, before model/hull.bin), gets
  * its unfinished fits queued again and its hull wanted, as if it had just
  * ended. Returns whether it did.
  */
-bool hb_resume(struct hull_builder *h, struct pool *pool, const char *spool_root);
+bool hb_resume(struct hull_builder *h, struct supervisor *pool, const char *spool_root);
 /* Wait for a running build (shutdown). */
 void hb_join(struct hull_builder *h);
 

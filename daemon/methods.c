@@ -9,7 +9,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "daemon/pool.h"
+#include "daemon/supervisor.h"
 #include "daemon/sequencer.h"
 #include "daemon/spool.h"
 #include "lib/log.h"
@@ -111,7 +111,7 @@ static int m_status(void *user, const struct ctrl_peer *peer, json_t *params, js
 		return rc;
 	*result = seq_status_json(d->seq);
 	if (json_is_object(*result))
-		json_object_set_new(*result, "jobs", pool_counts_json(d->pool));
+		json_object_set_new(*result, "jobs", sup_counts_json(d->pool));
 	return 0;
 }
 

@@ -10,14 +10,14 @@
 #include "daemon/config.h"
 #include "daemon/control.h"
 #include "daemon/hullbuild.h"
-#include "daemon/pool.h"
+#include "daemon/supervisor.h"
 #include "daemon/sequencer.h"
 
 struct scannerd {
 	struct scannerd_config cfg;
 	struct sequencer *seq;
 	struct ctrl_server *ctrl;
-	struct pool *pool;
+	struct supervisor *pool;
 	struct hull_builder hull;
 };
 

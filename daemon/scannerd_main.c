@@ -7,7 +7,7 @@
  *
  * Start-up order matters:
  *   1. read the config (nothing else is running yet);
- *   2. fork the worker pool HERE (daemon/pool.h: a fork server that forks
+ *   2. fork the worker pool HERE (daemon/supervisor.h: a fork server that forks
  *      every worker, replacements included), while the process is still
  *      single-threaded and before libusb or Aravis are initialised (both
  *      start threads and hold fds and USB/GigE sessions a child must not
@@ -41,7 +41,7 @@
 #include "daemon/control.h"
 #include "daemon/hullbuild.h"
 #include "daemon/methods.h"
-#include "daemon/pool.h"
+#include "daemon/supervisor.h"
 #include "daemon/scannerd.h"
 #include "daemon/sequencer.h"
 #include "daemon/spool.h"
@@ -88,7 +88,7 @@ static void queue_fit_jobs(struct scannerd *d, const char *method, json_t *param
 	spool_dir(d->cfg.spool_dir, id, scan, sizeof(scan));
 	if (!strcmp(method, "scan.state_changed")) {
 		const char *to = json_string_value(json_object_get(params, "to"));
-		if (to && !strcmp(to, "running") && pool_resume_scan(d->pool, scan, &err) < 0)
+		if (to && !strcmp(to, "running") && sup_resume_scan(d->pool, scan, &err) < 0)
 			vt_error("scannerd", "re-queueing the fits of %s: %s", id, err.msg);
 		return;
 	}
@@ -99,7 +99,7 @@ static void queue_fit_jobs(struct scannerd *d, const char *method, json_t *param
 	sl_fit_dir(scan, (size_t)json_integer_value(pos), (int)json_integer_value(cam), out,
 		   sizeof(out));
 	sl_path(scan, SL_JOBS_JOURNAL, journal, sizeof(journal));
-	if (pool_submit_viewpoint(d->pool, in, out, journal, &err) < 0)
+	if (sup_submit_viewpoint(d->pool, in, out, journal, &err) < 0)
 		vt_error("scannerd", "queueing the fits of %s: %s", in, err.msg);
 }
 
@@ -190,14 +190,14 @@ static int start_config_and_pool(struct scannerd *d, const struct args *a)
 	}
 	/* 2. the worker pool forks here, before any thread exists */
 	{
-		struct pool_config pc;
-		pool_config_default(&pc);
+		struct sup_config pc;
+		sup_config_default(&pc);
 		pc.workers = (size_t)d->cfg.workers; /* bounded by the config table */
 		pc.nice = (int)d->cfg.worker_nice;
 		pc.job_timeout_ms = d->cfg.job_timeout_s * 1000;
 		pc.max_attempts = (unsigned)d->cfg.job_attempts;
 		pc.threads_per_job = (int)d->cfg.threads_per_job;
-		if ((rc = pool_create(&pc, &d->pool, &err))) {
+		if ((rc = sup_create(&pc, &d->pool, &err))) {
 			vt_error("scannerd", "%s", err.msg);
 			return 2;
 		}
@@ -316,13 +316,13 @@ static void main_loop(struct scannerd *d, int wake_fd, struct pollfd *fds)
 			timeout = 1000;
 		if (ctrl_has_work(d->ctrl))
 			timeout = 0; /* pipelined requests wait in a client's buffer */
-		size_t np = pool_fill(d->pool, fds + n + 2, pool_max_fds(d->pool));
+		size_t np = sup_fill(d->pool, fds + n + 2, sup_max_fds(d->pool));
 		if (poll(fds, n + 2 + np, timeout) < 0 && errno != EINTR) {
 			vt_error("scannerd", "poll: %s", strerror(errno));
 			return;
 		}
 		ctrl_handle(d->ctrl, fds, n);
-		pool_handle(d->pool, fds + n + 2, np);
+		sup_handle(d->pool, fds + n + 2, np);
 		if (fds[n].revents & POLLIN) {
 			uint64_t v;
 			if (read(wake_fd, &v, sizeof(v)) < 0) {
@@ -330,7 +330,7 @@ static void main_loop(struct scannerd *d, int wake_fd, struct pollfd *fds)
 			}
 		}
 		seq_drain_events(d->seq, broadcast, d);
-		pool_handle(d->pool, NULL, 0); /* hand out the jobs just queued */
+		sup_handle(d->pool, NULL, 0); /* hand out the jobs just queued */
 		hb_step(&d->hull, d->pool, d->ctrl);
 		if (fds[n + 1].revents & POLLIN) {
 			char buf[64];
@@ -375,7 +375,7 @@ int main(int argc, char **argv)
 		goto out;
 	if (start_control_and_sequencer(&d, wake_fd))
 		goto out;
-	fds = calloc(ctrl_max_fds(d.ctrl) + 2 + pool_max_fds(d.pool), sizeof(*fds));
+	fds = calloc(ctrl_max_fds(d.ctrl) + 2 + sup_max_fds(d.pool), sizeof(*fds));
 	if (!fds)
 		goto out;
 	main_loop(&d, wake_fd, fds);
@@ -385,7 +385,7 @@ int main(int argc, char **argv)
 out:
 	hb_join(&d.hull);
 	seq_destroy(d.seq);
-	pool_destroy(d.pool);
+	sup_destroy(d.pool);
 	ctrl_close(d.ctrl);
 	free(fds);
 	if (wake_fd >= 0)

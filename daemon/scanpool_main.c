@@ -1,7 +1,7 @@
 /*
- * scanpool — fit capture sets through scannerd's worker pool (daemon/pool.h)
+ * scanpool — fit capture sets through scannerd's worker pool (daemon/supervisor.h)
  * outside the daemon: re-fitting a spool's viewpoints in parallel, and the
- * pool's integration test (tests/integration/pool_fit.sh).
+ * pool's integration test (tests/integration/sup_fit.sh).
  *
  *   scanpool [--workers N] [--job-timeout-ms T] [--threads N] [--journal FILE]
  *            [--stages alpha,envmatte,pca] CAPTURE_SET --out FIT_DIR [CAPTURE_SET --out FIT_DIR ...]
@@ -18,7 +18,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#include "daemon/pool.h"
+#include "daemon/supervisor.h"
 #include "lib/cliarg.h"
 #include "lib/log.h"
 #include "workers/job.h"
@@ -46,7 +46,7 @@ static int num_opt(const char *opt, const char *v, long hi, long *out)
 	return rc;
 }
 
-static void on_result(void *user, const struct pool_result *r)
+static void on_result(void *user, const struct sup_result *r)
 {
 	int *failed = user;
 
@@ -63,8 +63,8 @@ static void on_result(void *user, const struct pool_result *r)
 
 int main(int argc, char **argv)
 {
-	struct pool_config cfg;
-	struct pool *p = NULL;
+	struct sup_config cfg;
+	struct supervisor *p = NULL;
 	struct vt_err err = {{0}};
 	const char *journal = NULL;
 	char stages[128] = "";
@@ -72,7 +72,7 @@ int main(int argc, char **argv)
 	size_t n = 0;
 	int failed = 0, rc;
 
-	pool_config_default(&cfg);
+	sup_config_default(&cfg);
 	if (argc == 2 && (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h"))) {
 		print_usage(stdout);
 		return 0;
@@ -81,7 +81,7 @@ int main(int argc, char **argv)
 		const char *a = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 		long l;
 		if (!strcmp(a, "--workers")) {
-			if (num_opt(a, v, POOL_MAX_WORKERS, &l))
+			if (num_opt(a, v, SUP_MAX_WORKERS, &l))
 				return usage();
 			cfg.workers = (size_t)l;
 			i++;
@@ -118,11 +118,11 @@ int main(int argc, char **argv)
 			snprintf(stages + strlen(stages), sizeof(stages) - strlen(stages), "%s%s",
 				 i ? "," : "", job_viewpoint_stage(i)->name);
 	/* fork before anything else exists, as scannerd does */
-	if ((rc = pool_create(&cfg, &p, &err))) {
+	if ((rc = sup_create(&cfg, &p, &err))) {
 		fprintf(stderr, "scanpool: %s\n", err.msg);
 		return 1;
 	}
-	pool_set_result_fn(p, on_result, &failed);
+	sup_set_result_fn(p, on_result, &failed);
 	for (size_t k = 0; k < n && !rc; k++) {
 		uint64_t ids[JOB_VIEWPOINT_STAGES] = {0};
 		char list[128];
@@ -133,17 +133,17 @@ int main(int argc, char **argv)
 			int vi = job_viewpoint_stage_index(s);
 			/* a test stage waits for the first (alpha), as the fitting stages */
 			int after = vi >= 0 ? job_viewpoint_stage((size_t)vi)->after : 0;
-			struct pool_job_spec sp = {s, in[k], out[k], after >= 0 ? ids[after] : 0,
+			struct sup_job_spec sp = {s, in[k], out[k], after >= 0 ? ids[after] : 0,
 						   journal};
 			uint64_t id;
-			if ((rc = pool_submit(p, &sp, &id, &err)))
+			if ((rc = sup_submit(p, &sp, &id, &err)))
 				fprintf(stderr, "scanpool: %s\n", err.msg);
 			else if (vi >= 0)
 				ids[vi] = id;
 		}
 	}
-	if (!rc && (rc = pool_run_until_idle(p, 24L * 3600 * 1000, &err)))
+	if (!rc && (rc = sup_run_until_idle(p, 24L * 3600 * 1000, &err)))
 		fprintf(stderr, "scanpool: %s\n", err.msg);
-	pool_destroy(p);
+	sup_destroy(p);
 	return rc || failed ? 1 : 0;
 }

@@ -1,5 +1,5 @@
 /*
- * jobmsg — the messages between scannerd's worker supervisor (daemon/pool.h)
+ * jobmsg — the messages between scannerd's worker supervisor (daemon/supervisor.h)
  * and a fitting worker (workers/job.h), one message per SOCK_SEQPACKET
  * datagram on the worker's own socketpair. Format: proto/jobmsg.md.
  *

@@ -11,7 +11,7 @@
  *
  * Stages, each a pure function of a capture-set folder to result files in a
  * fit folder (workers/fitio.h); this table is the only one: `scanfit` runs
- * its stages through job_run_opts() too, and the pool (daemon/pool.h) and
+ * its stages through job_run_opts() too, and the pool (daemon/supervisor.h) and
  * `scanpool` queue a viewpoint's stages in its order (job_viewpoint_stage):
  *   alpha      alpha.exr, fg.exr
  *   envmatte   envmatte.exr, envmatte.json (object pixels from OUT/alpha.exr

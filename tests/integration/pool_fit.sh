@@ -1,5 +1,5 @@
 #!/bin/sh
-# pool_fit — a capture set fitted through the worker pool (daemon/pool.h, via
+# sup_fit — a capture set fitted through the worker pool (daemon/supervisor.h, via
 # build/bin/scanpool: fork server, forked workers, socketpairs, job messages)
 # gives the same files as `scanfit <stage>` on the same folder, byte for byte
 # (EXR files and pca.bin; envmatte.json apart from its timings). Two
@@ -10,8 +10,8 @@ set -u
 BUILD=${BUILD:-build}
 PY=/usr/bin/python3
 failed=0
-ok() { echo "ok pool_fit/$1"; }
-bad() { echo "FAIL pool_fit/$1: $2"; failed=1; }
+ok() { echo "ok sup_fit/$1"; }
+bad() { echo "FAIL sup_fit/$1: $2"; failed=1; }
 
 dir=$(mktemp -d "${TMPDIR:-/tmp}/vt-pool-fit-XXXXXX") || exit 1
 trap 'rm -rf "$dir"' EXIT INT TERM
@@ -52,12 +52,12 @@ ok scanfit
 # two viewpoints (the same set into two fit folders) on two workers
 if "$BUILD/bin/scanpool" --workers 2 --journal "$dir/jobs.journal" \
         "$cs" --out "$dir/pool1" "$cs" --out "$dir/pool2" >"$dir/pool.log" 2>"$dir/pool.err"; then
-    ok pool_run
+    ok sup_run
 else
-    bad pool_run "scanpool failed: $(tail -n 3 "$dir/pool.log" "$dir/pool.err")"
+    bad sup_run "scanpool failed: $(tail -n 3 "$dir/pool.log" "$dir/pool.err")"
 fi
 n=$(grep -c '^done ' "$dir/pool.log")
-if [ "$n" = 6 ]; then ok pool_jobs_done; else bad pool_jobs_done "$n of 6 jobs done"; fi
+if [ "$n" = 6 ]; then ok sup_jobs_done; else bad sup_jobs_done "$n of 6 jobs done"; fi
 
 same=1
 for v in pool1 pool2; do

@@ -3,7 +3,7 @@
 #include <string.h>
 
 #include "daemon/config.h"
-#include "daemon/pool.h"
+#include "daemon/supervisor.h"
 #include "tests/unit/check.h"
 
 static void test_shipped(void)
@@ -34,13 +34,13 @@ static void test_defaults(void)
 	CHECK(cfg_field_count() >= 20);
 	/* the pool's knobs are settings, with the pool's own defaults and bounds */
 	{
-		struct pool_config pc;
+		struct sup_config pc;
 		struct vt_err err;
-		pool_config_default(&pc);
+		sup_config_default(&pc);
 		CHECK(c.worker_nice == pc.nice && c.job_timeout_s * 1000 == pc.job_timeout_ms);
 		CHECK(c.job_attempts == (long)pc.max_attempts && c.threads_per_job == pc.threads_per_job);
 		/* workers was accepted up to 1024 and clamped at 256 without a word */
-		CHECK(cfg_set(&c, "workers", "256", &err) == 0 && c.workers == POOL_MAX_WORKERS);
+		CHECK(cfg_set(&c, "workers", "256", &err) == 0 && c.workers == SUP_MAX_WORKERS);
 		CHECK(cfg_set(&c, "workers", "257", &err) == -VT_ECONFIG && strstr(err.msg, "workers"));
 		CHECK(cfg_set(&c, "worker_nice", "20", &err) == -VT_ECONFIG);
 		CHECK(cfg_set(&c, "job_attempts", "0", &err) == -VT_ECONFIG);

@@ -1,5 +1,5 @@
 /*
- * Unit tests of proto/jobmsg, workers/job and daemon/pool with real fork()
+ * Unit tests of proto/jobmsg, workers/job and daemon/supervisor with real fork()
  * and socketpairs: jobs complete; crashing workers (SIGSEGV, SIGKILL, exit)
  * are replaced and their jobs retried twice, then failed naming the signal
  * and the input; a hanging job times out; malformed messages get errors;
@@ -15,7 +15,7 @@
 #include <sys/wait.h>
 
 #include "daemon/journal.h"
-#include "daemon/pool.h"
+#include "daemon/supervisor.h"
 #include "lib/rng.h"
 #include "proto/jobmsg.h"
 #include "workers/job.h"
@@ -301,7 +301,7 @@ struct results {
 	char message[64][512];
 };
 
-static void on_result(void *user, const struct pool_result *r)
+static void on_result(void *user, const struct sup_result *r)
 {
 	struct results *rs = user;
 
@@ -329,14 +329,14 @@ static const char *result_msg(const struct results *rs, uint64_t id, bool *ok, u
 	return NULL;
 }
 
-static uint64_t submit(struct pool *p, const char *stage, const char *input, uint64_t after,
+static uint64_t submit(struct supervisor *p, const char *stage, const char *input, uint64_t after,
 		       const char *journal)
 {
-	struct pool_job_spec sp = {stage, input, "/tmp/vt-pool-unused-out", after, journal};
+	struct sup_job_spec sp = {stage, input, "/tmp/vt-pool-unused-out", after, journal};
 	struct vt_err err = {{0}};
 	uint64_t id = 0;
 
-	if (pool_submit(p, &sp, &id, &err))
+	if (sup_submit(p, &sp, &id, &err))
 		printf("  submit %s %s: %s\n", stage, input, err.msg);
 	return id;
 }
@@ -353,68 +353,68 @@ static void no_children_left(pid_t server, const pid_t *pids, size_t n)
 }
 
 /* Pump the pool until n workers are up (bounded); returns how many are. */
-static size_t wait_workers(struct pool *p, size_t n)
+static size_t wait_workers(struct supervisor *p, size_t n)
 {
 	struct pollfd fds[16];
-	struct pool_counts c;
+	struct sup_counts c;
 
 	for (int i = 0; i < 3000; i++) {
-		pool_get_counts(p, &c);
+		sup_get_counts(p, &c);
 		if (c.workers >= n)
 			break;
-		size_t k = pool_fill(p, fds, 16);
+		size_t k = sup_fill(p, fds, 16);
 		poll(fds, k, 10);
-		pool_handle(p, fds, k);
+		sup_handle(p, fds, k);
 	}
-	pool_get_counts(p, &c);
+	sup_get_counts(p, &c);
 	return c.workers;
 }
 
 static void test_pool_jobs_complete(void)
 {
-	struct pool_config cfg;
-	struct pool *p = NULL;
+	struct sup_config cfg;
+	struct supervisor *p = NULL;
 	struct results rs;
-	struct pool_counts c;
+	struct sup_counts c;
 	struct vt_err err = {{0}};
 	pid_t pids[8], server;
 	size_t np;
 	int own;
 
 	memset(&rs, 0, sizeof(rs));
-	pool_config_default(&cfg);
+	sup_config_default(&cfg);
 	cfg.workers = 3;
-	CHECK_OK(pool_create(&cfg, &p, &err));
+	CHECK_OK(sup_create(&cfg, &p, &err));
 	if (!p)
 		return;
-	pool_set_result_fn(p, on_result, &rs);
+	sup_set_result_fn(p, on_result, &rs);
 	{
-		struct pool_job_spec bad[3] = {{"no-such-stage", "/x", "/y", 0, NULL},
+		struct sup_job_spec bad[3] = {{"no-such-stage", "/x", "/y", 0, NULL},
 					       {"alpha", "", "/y", 0, NULL},
 					       {"alpha", "/x", "/y", 99, NULL}};
 		const char *why[3] = {"unknown stage", "1 to 1023 bytes", "does not exist"};
 		for (int i = 0; i < 3; i++) {
-			CHECK(pool_submit(p, &bad[i], NULL, &err) == -VT_ERANGE);
+			CHECK(sup_submit(p, &bad[i], NULL, &err) == -VT_ERANGE);
 			CHECK(strstr(err.msg, why[i]) != NULL);
 		}
 	}
 	for (int i = 0; i < 9; i++)
 		CHECK(submit(p, "crash-test", i % 2 ? "/in/sleep-30" : "/in/ok", 0, NULL) ==
 		      (uint64_t)i + 1);
-	pool_get_counts(p, &c);
+	sup_get_counts(p, &c);
 	CHECK(c.queued == 9 && c.running == 0 && c.done == 0);
-	CHECK_OK(pool_run_until_idle(p, T_TIMEOUT_MS, &err));
-	pool_get_counts(p, &c);
+	CHECK_OK(sup_run_until_idle(p, T_TIMEOUT_MS, &err));
+	sup_get_counts(p, &c);
 	CHECK(c.queued == 0 && c.running == 0 && c.done == 9 && c.failed == 0);
 	CHECK(c.restarts == 0 && c.retries == 0);
 	CHECK(wait_workers(p, 3) == 3);
 	CHECK(rs.n == 9 && rs.ok == 9);
-	json_t *j = pool_counts_json(p);
+	json_t *j = sup_counts_json(p);
 	CHECK(json_integer_value(json_object_get(j, "done")) == 9);
 	json_decref(j);
 
 	/* workers run nice'd below us */
-	np = pool_worker_pids(p, pids, 8);
+	np = sup_worker_pids(p, pids, 8);
 	CHECK(np == 3);
 	errno = 0;
 	own = getpriority(PRIO_PROCESS, 0);
@@ -422,8 +422,8 @@ static void test_pool_jobs_complete(void)
 		int w = getpriority(PRIO_PROCESS, (id_t)pids[i]);
 		CHECK(w == (own + 10 > 19 ? 19 : own + 10));
 	}
-	server = pool_server_pid(p);
-	pool_destroy(p);
+	server = sup_server_pid(p);
+	sup_destroy(p);
 	no_children_left(server, pids, np);
 }
 
@@ -439,10 +439,10 @@ static void count_record(void *user, uint64_t seq, enum jr_type type, const void
 
 static void test_pool_crash_retry(void)
 {
-	struct pool_config cfg;
-	struct pool *p = NULL;
+	struct sup_config cfg;
+	struct supervisor *p = NULL;
 	struct results rs;
-	struct pool_counts c;
+	struct sup_counts c;
 	struct vt_err err = {{0}};
 	char journal[300];
 	const char *m;
@@ -453,12 +453,12 @@ static void test_pool_crash_retry(void)
 
 	memset(&rs, 0, sizeof(rs));
 	snprintf(journal, sizeof(journal), "%s/jobs.journal", check_tmpdir());
-	pool_config_default(&cfg);
+	sup_config_default(&cfg);
 	cfg.workers = 2;
-	CHECK_OK(pool_create(&cfg, &p, &err));
+	CHECK_OK(sup_create(&cfg, &p, &err));
 	if (!p)
 		return;
-	pool_set_result_fn(p, on_result, &rs);
+	sup_set_result_fn(p, on_result, &rs);
 	good[0] = submit(p, "crash-test", "/in/p0/ok", 0, journal);
 	segv = submit(p, "crash-test", "/in/p1/segv", 0, journal);
 	good[1] = submit(p, "crash-test", "/in/p2/sleep-20", 0, journal);
@@ -471,8 +471,8 @@ static void test_pool_crash_retry(void)
 	uint64_t garbage = submit(p, "crash-test", "/in/p8/garbage", 0, journal);
 	uint64_t oversize = submit(p, "crash-test", "/in/p8/oversize", 0, journal);
 	uint64_t closej = submit(p, "crash-test", "/in/p8/close", 0, journal);
-	CHECK_OK(pool_run_until_idle(p, T_TIMEOUT_MS, &err));
-	pool_get_counts(p, &c);
+	CHECK_OK(sup_run_until_idle(p, T_TIMEOUT_MS, &err));
+	sup_get_counts(p, &c);
 	CHECK(c.done == 4 && c.failed == 8 && c.queued == 0 && c.running == 0);
 	CHECK(c.restarts == 18 && c.retries == 12); /* 6 crashing jobs x 3 runs; 2 retries each */
 	CHECK(c.workers <= 2); /* a replacement may still be starting */
@@ -501,7 +501,7 @@ static void test_pool_crash_retry(void)
 	if (rs.n != 12 || c.failed != 8)
 		for (size_t i = 0; i < rs.n; i++)
 			printf("  job %llu: %s\n", (unsigned long long)rs.id[i], rs.message[i]);
-	pool_destroy(p);
+	sup_destroy(p);
 	journal_records = 0;
 	CHECK_OK(jr_scan(journal, count_record, NULL, NULL, &err));
 	CHECK(journal_records == 12);
@@ -510,10 +510,10 @@ static void test_pool_crash_retry(void)
 
 static void test_pool_timeout(void)
 {
-	struct pool_config cfg;
-	struct pool *p = NULL;
+	struct sup_config cfg;
+	struct supervisor *p = NULL;
 	struct results rs;
-	struct pool_counts c;
+	struct sup_counts c;
 	struct vt_err err = {{0}};
 	const char *m;
 	bool ok;
@@ -522,59 +522,59 @@ static void test_pool_timeout(void)
 	uint64_t hang, good;
 
 	memset(&rs, 0, sizeof(rs));
-	pool_config_default(&cfg);
+	sup_config_default(&cfg);
 	cfg.workers = 2;
 	cfg.job_timeout_ms = 1000;
-	CHECK_OK(pool_create(&cfg, &p, &err));
+	CHECK_OK(sup_create(&cfg, &p, &err));
 	if (!p)
 		return;
-	pool_set_result_fn(p, on_result, &rs);
+	sup_set_result_fn(p, on_result, &rs);
 	hang = submit(p, "crash-test", "/in/p9/hang", 0, NULL);
 	good = submit(p, "crash-test", "/in/p9/sleep-50", 0, NULL);
-	CHECK_OK(pool_run_until_idle(p, T_TIMEOUT_MS, &err));
-	pool_get_counts(p, &c);
+	CHECK_OK(sup_run_until_idle(p, T_TIMEOUT_MS, &err));
+	sup_get_counts(p, &c);
 	CHECK(c.done == 1 && c.failed == 1 && c.restarts == 3);
 	m = result_msg(&rs, hang, &ok, &att, &status);
 	CHECK(m && !ok && att == 3 && status == -VT_ETIMEOUT);
 	CHECK(m && strstr(m, "timed out after 1000 ms") && strstr(m, "/in/p9/hang"));
 	m = result_msg(&rs, good, &ok, &att, &status);
 	CHECK(m && ok && att == 1);
-	pool_destroy(p);
+	sup_destroy(p);
 	CHECK(waitpid(-1, NULL, WNOHANG) == -1);
 }
 
 /* Destroying the pool with a job running kills and reaps everything. */
 static void test_pool_shutdown(void)
 {
-	struct pool_config cfg;
-	struct pool *p = NULL;
-	struct pool_counts c;
+	struct sup_config cfg;
+	struct supervisor *p = NULL;
+	struct sup_counts c;
 	struct vt_err err = {{0}};
 	struct pollfd fds[8];
 	pid_t pids[8], server;
 	size_t np = 0;
 
-	pool_config_default(&cfg);
+	sup_config_default(&cfg);
 	cfg.workers = 2;
-	CHECK_OK(pool_create(&cfg, &p, &err));
+	CHECK_OK(sup_create(&cfg, &p, &err));
 	if (!p)
 		return;
 	submit(p, "crash-test", "/in/hang", 0, NULL);
-	pool_handle(p, NULL, 0);
+	sup_handle(p, NULL, 0);
 	for (int i = 0; i < 3000; i++) { /* until both workers are up and one runs the job */
-		pool_get_counts(p, &c);
+		sup_get_counts(p, &c);
 		if (c.running == 1 && c.workers == 2)
 			break;
-		size_t n = pool_fill(p, fds, 8);
+		size_t n = sup_fill(p, fds, 8);
 		poll(fds, n, 10);
-		pool_handle(p, fds, n);
+		sup_handle(p, fds, n);
 	}
-	pool_get_counts(p, &c);
+	sup_get_counts(p, &c);
 	CHECK(c.running == 1 && c.workers == 2);
-	np = pool_worker_pids(p, pids, 8);
+	np = sup_worker_pids(p, pids, 8);
 	CHECK(np == 2);
-	server = pool_server_pid(p);
-	pool_destroy(p);
+	server = sup_server_pid(p);
+	sup_destroy(p);
 	no_children_left(server, pids, np);
 }
 
@@ -590,9 +590,9 @@ static void write_file(const char *path, const char *text)
 /* Viewpoints queued once each; after a "restart" only the unrecorded ones again. */
 static void test_pool_resume(void)
 {
-	struct pool_config cfg;
-	struct pool *p = NULL;
-	struct pool_counts c;
+	struct sup_config cfg;
+	struct supervisor *p = NULL;
+	struct sup_counts c;
 	struct vt_err err = {{0}};
 	char scan[256], path[400], in[400], out[400], journal[400];
 
@@ -606,57 +606,57 @@ static void test_pool_resume(void)
 	write_file(path, "not json");
 	snprintf(journal, sizeof(journal), "%s/jobs.journal", scan);
 
-	pool_config_default(&cfg);
+	sup_config_default(&cfg);
 	cfg.workers = 2;
-	CHECK_OK(pool_create(&cfg, &p, &err));
+	CHECK_OK(sup_create(&cfg, &p, &err));
 	if (!p)
 		return;
-	CHECK(pool_resume_scan(p, scan, &err) == 6); /* p000/c1 is not complete */
-	CHECK(pool_resume_scan(p, scan, &err) == 0); /* already queued */
+	CHECK(sup_resume_scan(p, scan, &err) == 6); /* p000/c1 is not complete */
+	CHECK(sup_resume_scan(p, scan, &err) == 0); /* already queued */
 	snprintf(in, sizeof(in), "%s/captures/p000/c0", scan);
 	snprintf(out, sizeof(out), "%s/fit/p000/c0", scan);
-	CHECK(pool_submit_viewpoint(p, in, out, journal, &err) == 0);
-	CHECK_OK(pool_run_until_idle(p, T_TIMEOUT_MS, &err));
-	pool_get_counts(p, &c);
+	CHECK(sup_submit_viewpoint(p, in, out, journal, &err) == 0);
+	CHECK_OK(sup_run_until_idle(p, T_TIMEOUT_MS, &err));
+	sup_get_counts(p, &c);
 	CHECK(c.failed == 6 && c.done == 0); /* alpha fails on the bad sets; the rest not run */
-	pool_destroy(p);
+	sup_destroy(p);
 
 	/* a restarted daemon: everything recorded, nothing queued; a new viewpoint is */
 	snprintf(path, sizeof(path), "%s/captures/p000/c1/captures.json", scan);
 	write_file(path, "{}");
 	p = NULL;
-	CHECK_OK(pool_create(&cfg, &p, &err));
+	CHECK_OK(sup_create(&cfg, &p, &err));
 	if (!p)
 		return;
-	CHECK(pool_resume_scan(p, scan, &err) == 3);
-	pool_destroy(p);
+	CHECK(sup_resume_scan(p, scan, &err) == 3);
+	sup_destroy(p);
 	snprintf(path, sizeof(path), "%s/nonexistent", scan);
 	p = NULL;
-	CHECK_OK(pool_create(&cfg, &p, &err));
-	CHECK(p && pool_resume_scan(p, path, &err) == 0);
-	pool_destroy(p);
+	CHECK_OK(sup_create(&cfg, &p, &err));
+	CHECK(p && sup_resume_scan(p, path, &err) == 0);
+	sup_destroy(p);
 	CHECK(waitpid(-1, NULL, WNOHANG) == -1);
 }
 
 static void test_pool_config(void)
 {
-	struct pool_config cfg;
-	struct pool *p = NULL;
+	struct sup_config cfg;
+	struct supervisor *p = NULL;
 	struct vt_err err = {{0}};
 
-	pool_config_default(&cfg);
+	sup_config_default(&cfg);
 	cfg.max_attempts = 0;
-	CHECK(pool_create(&cfg, &p, &err) == -VT_ERANGE && p == NULL);
+	CHECK(sup_create(&cfg, &p, &err) == -VT_ERANGE && p == NULL);
 	CHECK(strstr(err.msg, "max_attempts") != NULL);
-	pool_config_default(&cfg);
+	sup_config_default(&cfg);
 	cfg.workers = 1000;
-	CHECK(pool_create(&cfg, &p, &err) == -VT_ERANGE);
-	pool_config_default(&cfg);
+	CHECK(sup_create(&cfg, &p, &err) == -VT_ERANGE);
+	sup_config_default(&cfg);
 	cfg.nice = -5;
-	CHECK(pool_create(&cfg, &p, &err) == -VT_ERANGE);
-	pool_destroy(NULL);
-	CHECK(pool_max_fds(NULL) == 0 && pool_fill(NULL, NULL, 0) == 0);
-	json_t *j = pool_counts_json(NULL);
+	CHECK(sup_create(&cfg, &p, &err) == -VT_ERANGE);
+	sup_destroy(NULL);
+	CHECK(sup_max_fds(NULL) == 0 && sup_fill(NULL, NULL, 0) == 0);
+	json_t *j = sup_counts_json(NULL);
 	CHECK(json_integer_value(json_object_get(j, "queued")) == 0);
 	json_decref(j);
 }

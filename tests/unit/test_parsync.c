@@ -1,12 +1,12 @@
 /*
- * Unit tests of daemon/syncpool: many fsyncs side by side, the first failure
+ * Unit tests of daemon/parsync: many fsyncs side by side, the first failure
  * named, the same pool reused for batch after batch, and no pool at all.
  */
 #include "tests/unit/check.h"
 
 #include <stdio.h>
 
-#include "daemon/syncpool.h"
+#include "daemon/parsync.h"
 #include "lib/atomic_file.h"
 
 #define N_FILES 40
@@ -36,18 +36,18 @@ static void free_files(void)
 static void test_batches(void)
 {
 	struct vt_err err = {{0}};
-	struct syncpool *p = syncpool_start(4, NULL);
+	struct parsync *p = psync_start(4, NULL);
 	make_files();
 	CHECK(p != NULL);
 	for (int round = 0; round < 50; round++) {
 		size_t n = (size_t)(round % N_FILES) + 1;
-		CHECK_OK(syncpool_sync(p, paths, n, false, &err));
-		CHECK_OK(syncpool_sync(p, paths, n, true, &err));
+		CHECK_OK(psync_sync(p, paths, n, false, &err));
+		CHECK_OK(psync_sync(p, paths, n, true, &err));
 	}
-	CHECK_OK(syncpool_sync(p, paths, 0, false, &err));
-	syncpool_stop(p);
-	CHECK_OK(syncpool_sync(NULL, paths, N_FILES, false, &err));
-	syncpool_stop(NULL);
+	CHECK_OK(psync_sync(p, paths, 0, false, &err));
+	psync_stop(p);
+	CHECK_OK(psync_sync(NULL, paths, N_FILES, false, &err));
+	psync_stop(NULL);
 	free_files();
 }
 
@@ -55,17 +55,17 @@ static void test_batches(void)
 static void test_failure_named(void)
 {
 	struct vt_err err = {{0}};
-	struct syncpool *p = syncpool_start(3, NULL);
+	struct parsync *p = psync_start(3, NULL);
 	make_files();
 	char *keep = paths[17];
-	paths[17] = strdup("/nonexistent/vitrine-syncpool/f17");
-	CHECK(syncpool_sync(p, paths, N_FILES, false, &err) < 0);
-	CHECK(strstr(err.msg, "vitrine-syncpool/f17") != NULL);
+	paths[17] = strdup("/nonexistent/vitrine-parsync/f17");
+	CHECK(psync_sync(p, paths, N_FILES, false, &err) < 0);
+	CHECK(strstr(err.msg, "vitrine-parsync/f17") != NULL);
 	free(paths[17]);
 	paths[17] = keep;
 	/* the pool is fine afterwards */
-	CHECK_OK(syncpool_sync(p, paths, N_FILES, false, &err));
-	syncpool_stop(p);
+	CHECK_OK(psync_sync(p, paths, N_FILES, false, &err));
+	psync_stop(p);
 	free_files();
 }
 

@@ -1,6 +1,6 @@
 /*
- * bench_pool — the worker pool's overhead and what busy workers cost the
- * daemon (daemon/pool.h).
+ * bench_supervisor — the worker pool's overhead and what busy workers cost the
+ * daemon (daemon/supervisor.h).
  *
  *  1. Dispatch: trivial jobs (the test stage, VT_POOL_TEST_STAGES=1) through
  *     N workers: jobs per second and the round trip per job.
@@ -10,7 +10,7 @@
  *     the stretch of its 1 ms of work are measured
  *     with the pool idle, with one CPU-bound job per core at the pool's
  *     default (nice +10, SCHED_BATCH), and with the same jobs at nice 0.
- * Medians and tails in ms; `build/bench/bench_pool [--quick]`.
+ * Medians and tails in ms; `build/bench/bench_supervisor [--quick]`.
  */
 #include <pthread.h>
 #include <stdio.h>
@@ -19,7 +19,7 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "daemon/pool.h"
+#include "daemon/supervisor.h"
 
 #include "lib/monoclock.h"
 
@@ -68,42 +68,42 @@ static void *probe_main(void *arg)
 
 static int scenario(const char *name, int nice_inc, bool busy, size_t n_probe, long cores)
 {
-	struct pool_config cfg;
-	struct pool *p = NULL;
+	struct sup_config cfg;
+	struct supervisor *p = NULL;
 	struct vt_err err = {{0}};
 	struct probe pr = {n_probe, calloc(n_probe, sizeof(double)), calloc(n_probe, sizeof(double))};
 	pthread_t th;
 	char in[64];
 
-	pool_config_default(&cfg);
+	sup_config_default(&cfg);
 	cfg.workers = (size_t)cores;
 	cfg.nice = nice_inc;
-	if (pool_create(&cfg, &p, &err)) {
-		fprintf(stderr, "bench_pool: %s\n", err.msg);
+	if (sup_create(&cfg, &p, &err)) {
+		fprintf(stderr, "bench_supervisor: %s\n", err.msg);
 		return 1;
 	}
 	snprintf(in, sizeof(in), "/bench/spin-%zu", n_probe * 5 + 500);
 	for (long c = 0; busy && c < cores; c++) {
-		struct pool_job_spec sp = {"crash-test", in, "/tmp/vt-bench-pool-unused", 0, NULL};
-		pool_submit(p, &sp, NULL, &err);
+		struct sup_job_spec sp = {"crash-test", in, "/tmp/vt-bench-pool-unused", 0, NULL};
+		sup_submit(p, &sp, NULL, &err);
 	}
-	pool_handle(p, NULL, 0);
+	sup_handle(p, NULL, 0);
 	if (busy) { /* let the workers start spinning first */
-		struct pool_counts c;
-		struct pollfd fds[POOL_MAX_WORKERS + 1];
+		struct sup_counts c;
+		struct pollfd fds[SUP_MAX_WORKERS + 1];
 		for (int i = 0; i < 500; i++) {
-			pool_get_counts(p, &c);
+			sup_get_counts(p, &c);
 			if (c.running == (size_t)cores)
 				break;
-			size_t n = pool_fill(p, fds, POOL_MAX_WORKERS + 1);
+			size_t n = sup_fill(p, fds, SUP_MAX_WORKERS + 1);
 			poll(fds, n, 10);
-			pool_handle(p, fds, n);
+			sup_handle(p, fds, n);
 		}
 	}
 	pthread_create(&th, NULL, probe_main, &pr);
 	pthread_join(th, NULL);
-	pool_run_until_idle(p, 120000, &err);
-	pool_destroy(p);
+	sup_run_until_idle(p, 120000, &err);
+	sup_destroy(p);
 	printf("| %-34s | %6.3f | %6.3f | %6.3f | %6.3f | %6.3f |\n", name,
 	       pct(pr.late_ms, n_probe, 0.5), pct(pr.late_ms, n_probe, 0.99),
 	       pct(pr.late_ms, n_probe, 1.0), pct(pr.work_ms, n_probe, 0.5),
@@ -118,29 +118,29 @@ int main(int argc, char **argv)
 	bool quick = argc > 1 && !strcmp(argv[1], "--quick");
 	long cores = sysconf(_SC_NPROCESSORS_ONLN);
 	size_t n_jobs = quick ? 300 : 2000, n_probe = quick ? 100 : 400;
-	struct pool_config cfg;
-	struct pool *p = NULL;
+	struct sup_config cfg;
+	struct supervisor *p = NULL;
 	struct vt_err err = {{0}};
 	int rc = 0;
 
 	setenv("VT_POOL_TEST_STAGES", "1", 1);
 	if (cores < 1)
 		cores = 1;
-	pool_config_default(&cfg);
+	sup_config_default(&cfg);
 	cfg.workers = (size_t)cores;
-	if (pool_create(&cfg, &p, &err)) {
-		fprintf(stderr, "bench_pool: %s\n", err.msg);
+	if (sup_create(&cfg, &p, &err)) {
+		fprintf(stderr, "bench_supervisor: %s\n", err.msg);
 		return 1;
 	}
 	for (size_t i = 0; i < n_jobs; i++) {
-		struct pool_job_spec sp = {"crash-test", "/bench/ok", "/tmp/vt-bench-pool-unused", 0,
+		struct sup_job_spec sp = {"crash-test", "/bench/ok", "/tmp/vt-bench-pool-unused", 0,
 					   NULL};
-		pool_submit(p, &sp, NULL, &err);
+		sup_submit(p, &sp, NULL, &err);
 	}
 	double t0 = mono_s();
-	rc |= pool_run_until_idle(p, 120000, &err) != 0;
+	rc |= sup_run_until_idle(p, 120000, &err) != 0;
 	double dt = mono_s() - t0;
-	pool_destroy(p);
+	sup_destroy(p);
 	printf("dispatch: %zu trivial jobs on %ld workers in %.3f s: %.0f jobs/s, %.1f us per "
 	       "job round trip per worker\n\n", n_jobs, cores, dt, (double)n_jobs / dt,
 	       dt / (double)n_jobs * 1e6 * (double)cores);

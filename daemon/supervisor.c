@@ -1,5 +1,5 @@
-/* pool — the worker supervisor (daemon/pool.h). */
-#include "daemon/pool.h"
+/* supervisor — the worker supervisor (daemon/supervisor.h). */
+#include "daemon/supervisor.h"
 
 #include <dirent.h>
 #include <errno.h>
@@ -57,18 +57,18 @@ struct worker {
 	unsigned early_deaths;  /* consecutive deaths before HELLO */
 };
 
-struct pool {
-	struct pool_config cfg;
+struct supervisor {
+	struct sup_config cfg;
 	pid_t server_pid;
 	int ctl;                /* fork server socket, -1 when gone */
 	int threads;            /* per job */
 	size_t n_workers;
-	struct worker w[POOL_MAX_WORKERS];
+	struct worker w[SUP_MAX_WORKERS];
 	struct job *jobs;       /* jobs[id - 1] */
 	size_t n_jobs, cap_jobs;
 	size_t first_open;      /* jobs before this index are finished */
 	size_t restarts, retries;
-	pool_result_fn fn;
+	sup_result_fn fn;
 	void *user;
 	struct journal *jr;     /* the journal last appended to, kept open */
 	char *jr_path;
@@ -77,10 +77,10 @@ struct pool {
 static int online_cores(void)
 {
 	long n = sysconf(_SC_NPROCESSORS_ONLN);
-	return n < 1 ? 1 : n > POOL_MAX_WORKERS ? POOL_MAX_WORKERS : (int)n;
+	return n < 1 ? 1 : n > SUP_MAX_WORKERS ? SUP_MAX_WORKERS : (int)n;
 }
 
-void pool_config_default(struct pool_config *cfg)
+void sup_config_default(struct sup_config *cfg)
 {
 	memset(cfg, 0, sizeof(*cfg));
 	cfg->nice = 10;
@@ -90,7 +90,7 @@ void pool_config_default(struct pool_config *cfg)
 
 /* ---- daemon side ---- */
 
-static int ask_server(struct pool *p, enum fs_op op, size_t slot)
+static int ask_server(struct supervisor *p, enum fs_op op, size_t slot)
 {
 	struct fs_msg m = {op, (uint32_t)slot, p->w[slot].pid, 0};
 
@@ -99,7 +99,7 @@ static int ask_server(struct pool *p, enum fs_op op, size_t slot)
 	return fsrv_send(p->ctl, &m, -1);
 }
 
-static void spawn(struct pool *p, size_t s)
+static void spawn(struct supervisor *p, size_t s)
 {
 	struct worker *w = &p->w[s];
 
@@ -116,16 +116,16 @@ static void spawn(struct pool *p, size_t s)
 	}
 }
 
-int pool_create(const struct pool_config *cfg, struct pool **out, struct vt_err *err)
+int sup_create(const struct sup_config *cfg, struct supervisor **out, struct vt_err *err)
 {
-	struct pool *p;
+	struct supervisor *p;
 	int sv[2];
 	pid_t c;
 
 	*out = NULL;
-	if (cfg->workers > POOL_MAX_WORKERS)
+	if (cfg->workers > SUP_MAX_WORKERS)
 		return vt_errf(err, -VT_ERANGE, "pool: workers %zu outside [0, %d]", cfg->workers,
-			       POOL_MAX_WORKERS);
+			       SUP_MAX_WORKERS);
 	if (cfg->nice < 0 || cfg->nice > 19)
 		return vt_errf(err, -VT_ERANGE, "pool: nice %d outside [0, 19]", cfg->nice);
 	if (cfg->job_timeout_ms < 0)
@@ -175,18 +175,18 @@ int pool_create(const struct pool_config *cfg, struct pool **out, struct vt_err 
 	return 0;
 }
 
-void pool_set_result_fn(struct pool *p, pool_result_fn fn, void *user)
+void sup_set_result_fn(struct supervisor *p, sup_result_fn fn, void *user)
 {
 	p->fn = fn;
 	p->user = user;
 }
 
-static struct job *job_get(struct pool *p, uint64_t id)
+static struct job *job_get(struct supervisor *p, uint64_t id)
 {
 	return id >= 1 && id <= p->n_jobs ? &p->jobs[id - 1] : NULL;
 }
 
-int pool_submit(struct pool *p, const struct pool_job_spec *spec, uint64_t *id,
+int sup_submit(struct supervisor *p, const struct sup_job_spec *spec, uint64_t *id,
 		struct vt_err *err)
 {
 	struct job *j;
@@ -231,7 +231,7 @@ int pool_submit(struct pool *p, const struct pool_job_spec *spec, uint64_t *id,
 	return 0;
 }
 
-static bool have_job(const struct pool *p, const char *stage, const char *input)
+static bool have_job(const struct supervisor *p, const char *stage, const char *input)
 {
 	for (size_t i = 0; i < p->n_jobs; i++)
 		if (!strcmp(p->jobs[i].input, input) && !strcmp(p->jobs[i].stage, stage))
@@ -277,7 +277,7 @@ static bool lists_kind(const char *input, const char *kind, const char *stage)
  * order) of want[] that are not already in the pool, each after the job of
  * the stage it waits for if that was queued here.
  */
-static int submit_stages(struct pool *p, const char *input, const char *output,
+static int submit_stages(struct supervisor *p, const char *input, const char *output,
 			 const char *journal, const bool want[JOB_VIEWPOINT_STAGES],
 			 struct vt_err *err)
 {
@@ -286,14 +286,14 @@ static int submit_stages(struct pool *p, const char *input, const char *output,
 	int n = 0, rc;
 
 	for (size_t i = 0; (st = job_viewpoint_stage(i)) != NULL; i++) {
-		struct pool_job_spec sp = {st->name, input, output,
+		struct sup_job_spec sp = {st->name, input, output,
 					   st->after >= 0 ? ids[st->after] : 0, journal};
 		uint64_t id;
 		if (!want[i] || have_job(p, st->name, input))
 			continue;
 		if (st->needs_kind && !lists_kind(input, st->needs_kind, st->name))
 			continue;
-		if ((rc = pool_submit(p, &sp, &id, err)))
+		if ((rc = sup_submit(p, &sp, &id, err)))
 			return rc;
 		ids[i] = id;
 		n++;
@@ -301,7 +301,7 @@ static int submit_stages(struct pool *p, const char *input, const char *output,
 	return n;
 }
 
-int pool_submit_viewpoint(struct pool *p, const char *input, const char *output,
+int sup_submit_viewpoint(struct supervisor *p, const char *input, const char *output,
 			  const char *journal, struct vt_err *err)
 {
 	bool all[JOB_VIEWPOINT_STAGES];
@@ -365,7 +365,7 @@ static bool numbered(const char *name, char lead)
 	return true;
 }
 
-int pool_resume_scan(struct pool *p, const char *scan_dir, struct vt_err *err)
+int sup_resume_scan(struct supervisor *p, const char *scan_dir, struct vt_err *err)
 {
 	struct recorded rec = {NULL, 0, 0};
 	char caps[PATH_MAX], path[PATH_MAX], in[PATH_MAX], out[PATH_MAX], journal[PATH_MAX];
@@ -419,7 +419,7 @@ out_free:
 	return rc < 0 ? rc : queued;
 }
 
-static void journal_result(struct pool *p, uint64_t id, const struct job *j)
+static void journal_result(struct supervisor *p, uint64_t id, const struct job *j)
 {
 	struct vt_err err = {{0}};
 	json_t *o;
@@ -450,12 +450,12 @@ static void journal_result(struct pool *p, uint64_t id, const struct job *j)
 	json_decref(o);
 }
 
-static void finish(struct pool *p, uint64_t id, bool ok, int status, const char *fmt, ...)
+static void finish(struct supervisor *p, uint64_t id, bool ok, int status, const char *fmt, ...)
 	__attribute__((format(printf, 5, 6)));
-static void finish(struct pool *p, uint64_t id, bool ok, int status, const char *fmt, ...)
+static void finish(struct supervisor *p, uint64_t id, bool ok, int status, const char *fmt, ...)
 {
 	struct job *j = job_get(p, id);
-	struct pool_result r;
+	struct sup_result r;
 	va_list ap;
 
 	j->state = ok ? J_DONE : J_FAILED;
@@ -484,7 +484,7 @@ static void finish(struct pool *p, uint64_t id, bool ok, int status, const char 
 }
 
 /* A run of job id ended with its worker (why); retry or fail it. */
-static void run_lost(struct pool *p, uint64_t id, int status, const char *why)
+static void run_lost(struct supervisor *p, uint64_t id, int status, const char *why)
 {
 	struct job *j = job_get(p, id);
 
@@ -501,9 +501,9 @@ static void run_lost(struct pool *p, uint64_t id, int status, const char *why)
 }
 
 /* Kill slot s's worker through the server (the EXITED report finishes the job). */
-static void kill_worker(struct pool *p, size_t s, const char *fmt, ...)
+static void kill_worker(struct supervisor *p, size_t s, const char *fmt, ...)
 	__attribute__((format(printf, 3, 4)));
-static void kill_worker(struct pool *p, size_t s, const char *fmt, ...)
+static void kill_worker(struct supervisor *p, size_t s, const char *fmt, ...)
 {
 	struct worker *w = &p->w[s];
 	va_list ap;
@@ -527,7 +527,7 @@ static void close_worker_fd(struct worker *w)
 }
 
 /* The server reaped slot s's worker with wait status st. */
-static void worker_exited(struct pool *p, size_t s, int st)
+static void worker_exited(struct supervisor *p, size_t s, int st)
 {
 	struct worker *w = &p->w[s];
 	char how[128], why[400];
@@ -557,7 +557,7 @@ static void worker_exited(struct pool *p, size_t s, int st)
 	spawn(p, s);
 }
 
-static void server_gone(struct pool *p)
+static void server_gone(struct supervisor *p)
 {
 	vt_error("pool", "the fork server (pid %d) is gone: no more workers",
 		 (int)p->server_pid);
@@ -576,9 +576,9 @@ static void server_gone(struct pool *p)
 	}
 }
 
-static void handle_ctl(struct pool *p)
+static void handle_ctl(struct supervisor *p)
 {
-	for (int guard = 0; guard < 4 * POOL_MAX_WORKERS && p->ctl >= 0; guard++) {
+	for (int guard = 0; guard < 4 * SUP_MAX_WORKERS && p->ctl >= 0; guard++) {
 		struct fs_msg m;
 		struct iovec iov = {&m, sizeof(m)};
 		union {
@@ -646,7 +646,7 @@ static void handle_ctl(struct pool *p)
 }
 
 /* Read what worker s sent. */
-static void handle_worker(struct pool *p, size_t s)
+static void handle_worker(struct supervisor *p, size_t s)
 {
 	struct worker *w = &p->w[s];
 	unsigned char buf[JM_MAX_BYTES + 1];
@@ -705,7 +705,7 @@ static void handle_worker(struct pool *p, size_t s)
 	}
 }
 
-static bool job_runnable(struct pool *p, struct job *j, size_t idx)
+static bool job_runnable(struct supervisor *p, struct job *j, size_t idx)
 {
 	struct job *dep;
 
@@ -722,7 +722,7 @@ static bool job_runnable(struct pool *p, struct job *j, size_t idx)
 	return dep->state == J_DONE;
 }
 
-static int send_job(struct pool *p, size_t s, uint64_t id)
+static int send_job(struct supervisor *p, size_t s, uint64_t id)
 {
 	struct worker *w = &p->w[s];
 	struct job *j = job_get(p, id);
@@ -749,7 +749,7 @@ static int send_job(struct pool *p, size_t s, uint64_t id)
 	return n < 0 ? -errno : -EIO;
 }
 
-static void dispatch(struct pool *p)
+static void dispatch(struct supervisor *p)
 {
 	size_t alive = 0;
 
@@ -789,7 +789,7 @@ static void dispatch(struct pool *p)
 	}
 }
 
-static void check_timeouts(struct pool *p)
+static void check_timeouts(struct supervisor *p)
 {
 	long long t = mono_ms();
 
@@ -802,12 +802,12 @@ static void check_timeouts(struct pool *p)
 	}
 }
 
-size_t pool_max_fds(const struct pool *p)
+size_t sup_max_fds(const struct supervisor *p)
 {
 	return p ? p->n_workers + 1 : 0;
 }
 
-size_t pool_fill(struct pool *p, struct pollfd *fds, size_t cap)
+size_t sup_fill(struct supervisor *p, struct pollfd *fds, size_t cap)
 {
 	size_t n = 0;
 
@@ -821,7 +821,7 @@ size_t pool_fill(struct pool *p, struct pollfd *fds, size_t cap)
 	return n;
 }
 
-void pool_handle(struct pool *p, const struct pollfd *fds, size_t n)
+void sup_handle(struct supervisor *p, const struct pollfd *fds, size_t n)
 {
 	if (!p)
 		return;
@@ -842,7 +842,7 @@ void pool_handle(struct pool *p, const struct pollfd *fds, size_t n)
 	dispatch(p);
 }
 
-int pool_next_timeout_ms(const struct pool *p)
+int sup_next_timeout_ms(const struct supervisor *p)
 {
 	long long t = mono_ms(), best = -1;
 
@@ -861,7 +861,7 @@ int pool_next_timeout_ms(const struct pool *p)
 	return best > INT_MAX ? INT_MAX : (int)best;
 }
 
-void pool_get_counts(const struct pool *p, struct pool_counts *c)
+void sup_get_counts(const struct supervisor *p, struct sup_counts *c)
 {
 	memset(c, 0, sizeof(*c));
 	if (!p)
@@ -879,18 +879,18 @@ void pool_get_counts(const struct pool *p, struct pool_counts *c)
 	c->retries = p->retries;
 }
 
-json_t *pool_counts_json(const struct pool *p)
+json_t *sup_counts_json(const struct supervisor *p)
 {
-	struct pool_counts c;
+	struct sup_counts c;
 
-	pool_get_counts(p, &c);
+	sup_get_counts(p, &c);
 	return json_pack("{s:I, s:I, s:I, s:I, s:I, s:I}", "queued", (json_int_t)c.queued,
 			 "running", (json_int_t)c.running, "done", (json_int_t)c.done, "failed",
 			 (json_int_t)c.failed, "workers", (json_int_t)c.workers, "restarts",
 			 (json_int_t)c.restarts);
 }
 
-size_t pool_pending(const struct pool *p, const char *stage, const char *input_prefix)
+size_t sup_pending(const struct supervisor *p, const char *stage, const char *input_prefix)
 {
 	size_t n = 0, lp = input_prefix ? strlen(input_prefix) : 0;
 
@@ -906,41 +906,41 @@ size_t pool_pending(const struct pool *p, const char *stage, const char *input_p
 	return n;
 }
 
-bool pool_idle(const struct pool *p)
+bool sup_idle(const struct supervisor *p)
 {
-	struct pool_counts c;
+	struct sup_counts c;
 
-	pool_get_counts(p, &c);
+	sup_get_counts(p, &c);
 	return c.queued == 0 && c.running == 0;
 }
 
-int pool_run_until_idle(struct pool *p, long timeout_ms, struct vt_err *err)
+int sup_run_until_idle(struct supervisor *p, long timeout_ms, struct vt_err *err)
 {
-	struct pollfd fds[POOL_MAX_WORKERS + 1];
+	struct pollfd fds[SUP_MAX_WORKERS + 1];
 	long long end = mono_ms() + timeout_ms;
 
-	pool_handle(p, NULL, 0);
-	while (!pool_idle(p)) {
+	sup_handle(p, NULL, 0);
+	while (!sup_idle(p)) {
 		long long left = end - mono_ms();
-		int t = pool_next_timeout_ms(p);
+		int t = sup_next_timeout_ms(p);
 		size_t n;
 		if (left <= 0) {
-			struct pool_counts c;
-			pool_get_counts(p, &c);
+			struct sup_counts c;
+			sup_get_counts(p, &c);
 			return vt_errf(err, -VT_ETIMEOUT, "pool: %zu jobs queued and %zu running "
 					"after %ld ms", c.queued, c.running, timeout_ms);
 		}
 		if (t < 0 || t > left)
 			t = (int)left;
-		n = pool_fill(p, fds, POOL_MAX_WORKERS + 1);
+		n = sup_fill(p, fds, SUP_MAX_WORKERS + 1);
 		if (poll(fds, n, t) < 0 && errno != EINTR)
 			return vt_errf(err, -errno, "pool: poll: %s", strerror(errno));
-		pool_handle(p, fds, n);
+		sup_handle(p, fds, n);
 	}
 	return 0;
 }
 
-size_t pool_worker_pids(const struct pool *p, pid_t *pids, size_t cap)
+size_t sup_worker_pids(const struct supervisor *p, pid_t *pids, size_t cap)
 {
 	size_t n = 0;
 
@@ -950,12 +950,12 @@ size_t pool_worker_pids(const struct pool *p, pid_t *pids, size_t cap)
 	return n;
 }
 
-pid_t pool_server_pid(const struct pool *p)
+pid_t sup_server_pid(const struct supervisor *p)
 {
 	return p ? p->server_pid : -1;
 }
 
-void pool_destroy(struct pool *p)
+void sup_destroy(struct supervisor *p)
 {
 	if (!p)
 		return;

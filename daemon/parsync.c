@@ -1,4 +1,4 @@
-#include "daemon/syncpool.h"
+#include "daemon/parsync.h"
 
 #include <pthread.h>
 #include <stdatomic.h>
@@ -18,7 +18,7 @@ struct sync_job {
 	struct vt_err err;
 };
 
-struct syncpool {
+struct parsync {
 	pthread_t t[SYNCPOOL_MAX_THREADS];
 	int n;                  /* threads started */
 	void (*thread_init)(void);
@@ -37,7 +37,7 @@ static void sync_some(pthread_mutex_t *mu, struct sync_job *j)
 	while ((i = atomic_fetch_add(&j->next, 1)) < j->n) {
 		struct vt_err e = {{0}};
 		int rc = j->dirs ? af_sync_dir(j->paths[i], &e) : af_sync_file(j->paths[i], &e);
-		crash_point(j->dirs ? "syncpool.dir" : "syncpool.file");
+		crash_point(j->dirs ? "parsync.dir" : "parsync.file");
 		if (rc) {
 			if (mu)
 				pthread_mutex_lock(mu);
@@ -53,7 +53,7 @@ static void sync_some(pthread_mutex_t *mu, struct sync_job *j)
 
 static void *sync_main(void *arg)
 {
-	struct syncpool *p = arg;
+	struct parsync *p = arg;
 
 	if (p->thread_init)
 		p->thread_init();
@@ -75,9 +75,9 @@ static void *sync_main(void *arg)
 	return NULL;
 }
 
-struct syncpool *syncpool_start(int threads, void (*thread_init)(void))
+struct parsync *psync_start(int threads, void (*thread_init)(void))
 {
-	struct syncpool *p = calloc(1, sizeof(*p));
+	struct parsync *p = calloc(1, sizeof(*p));
 
 	if (!p)
 		return NULL;
@@ -92,7 +92,7 @@ struct syncpool *syncpool_start(int threads, void (*thread_init)(void))
 	return p;
 }
 
-void syncpool_stop(struct syncpool *p)
+void psync_stop(struct parsync *p)
 {
 	if (!p)
 		return;
@@ -108,7 +108,7 @@ void syncpool_stop(struct syncpool *p)
 	free(p);
 }
 
-int syncpool_sync(struct syncpool *p, char **paths, size_t n, bool dirs, struct vt_err *err)
+int psync_sync(struct parsync *p, char **paths, size_t n, bool dirs, struct vt_err *err)
 {
 	struct sync_job j = {.paths = paths, .n = n, .dirs = dirs};
 	bool wide = p && n > 1 && p->n;

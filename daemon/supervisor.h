@@ -1,8 +1,9 @@
 /*
- * pool — scannerd's worker supervisor (DESIGN §2, §7): N forked fitting
- * workers (workers/job.h), a job queue, retries, timeouts and job counts.
+ * supervisor — scannerd's worker supervisor, the "worker pool" of the docs
+ * (DESIGN §2, §7): N forked fitting workers (workers/job.h), a job queue,
+ * retries, timeouts and job counts.
  *
- * Process model. pool_create() forks one small fork server while the daemon
+ * Process model. sup_create() forks one small fork server while the daemon
  * is still single-threaded, before libusb and Aravis are initialised (libusb
  * is not fork-safe, and both hold fds and sessions a child must not inherit).
  * The fork server forks the N workers, and every replacement later, from
@@ -28,16 +29,16 @@
  * appended there as a JR_JOB_DONE record (daemon/journal.h), fsynced.
  *
  * Driving. Everything on the daemon side is non-blocking and runs in the
- * caller's loop: pool_fill() adds the pool's fds to a pollfd array,
- * pool_handle() serves what poll() reported, checks timeouts and hands out
+ * caller's loop: sup_fill() adds the pool's fds to a pollfd array,
+ * sup_handle() serves what poll() reported, checks timeouts and hands out
  * work. Single-threaded: call every function from one thread.
  *
  * Workload: a few workers, one job at a time each (seconds to minutes), a
  * few thousand jobs per scan; every job is kept (about 200 bytes + paths)
- * for the counts until pool_destroy().
+ * for the counts until sup_destroy().
  */
-#ifndef VT_POOL_H
-#define VT_POOL_H
+#ifndef VT_SUPERVISOR_H
+#define VT_SUPERVISOR_H
 
 #include <poll.h>
 #include <stdbool.h>
@@ -49,9 +50,9 @@
 
 #include "lib/error.h"
 
-#define POOL_MAX_WORKERS 256
+#define SUP_MAX_WORKERS 256
 
-struct pool_config {
+struct sup_config {
 	size_t workers;         /* worker processes, 0 = one per online core (1..256) */
 	int nice;               /* added to the daemon's nice value for workers, 0..19 (default 10) */
 	long job_timeout_ms;    /* a job running longer is killed and retried, ms; 0 = never (default 1800000) */
@@ -59,12 +60,12 @@ struct pool_config {
 	int threads_per_job;    /* threads a stage may use, 0 = max(1, cores / workers) (default 0) */
 };
 
-void pool_config_default(struct pool_config *cfg);
+void sup_config_default(struct sup_config *cfg);
 
-struct pool;
+struct supervisor;
 
 /* What one job is; every string is copied. */
-struct pool_job_spec {
+struct sup_job_spec {
 	const char *stage;      /* "alpha", "envmatte", "pca" (workers/job.h) */
 	const char *input;      /* capture-set folder, < JM_MAX_PATH bytes */
 	const char *output;     /* fit folder, < JM_MAX_PATH bytes */
@@ -73,7 +74,7 @@ struct pool_job_spec {
 };
 
 /* A finished job, as the result callback sees it (strings borrowed for the call). */
-struct pool_result {
+struct sup_result {
 	uint64_t id;
 	const char *stage, *input, *output;
 	bool ok;
@@ -83,7 +84,7 @@ struct pool_result {
 	const char *message;    /* "" when ok; else what failed, the input named */
 };
 
-typedef void (*pool_result_fn)(void *user, const struct pool_result *r);
+typedef void (*sup_result_fn)(void *user, const struct sup_result *r);
 
 /*
  * Fork the fork server and ask it for the workers (they come up in the
@@ -91,23 +92,23 @@ typedef void (*pool_result_fn)(void *user, const struct pool_result *r);
  * environment at this moment is the workers' (VT_POOL_TEST_STAGES). Errors:
  * bad config (-VT_ERANGE), socketpair/fork failures.
  */
-int pool_create(const struct pool_config *cfg, struct pool **out, struct vt_err *err);
+int sup_create(const struct sup_config *cfg, struct supervisor **out, struct vt_err *err);
 
 /*
  * Close every worker's socket and the fork server's (workers still running
  * a job are killed), wait for the fork server to reap them and exit
  * (bounded: after 5 s it is killed), free. NULL is fine.
  */
-void pool_destroy(struct pool *p);
+void sup_destroy(struct supervisor *p);
 
 /* Called for every finished job (done or failed); fn may be NULL. */
-void pool_set_result_fn(struct pool *p, pool_result_fn fn, void *user);
+void sup_set_result_fn(struct supervisor *p, sup_result_fn fn, void *user);
 
 /*
  * Queue a job; *id (may be NULL) gets its id (1, 2, ...). Errors: unknown
  * stage, paths too long or empty, `after` not an earlier job (-VT_ERANGE).
  */
-int pool_submit(struct pool *p, const struct pool_job_spec *spec, uint64_t *id,
+int sup_submit(struct supervisor *p, const struct sup_job_spec *spec, uint64_t *id,
 		struct vt_err *err);
 
 /*
@@ -117,7 +118,7 @@ int pool_submit(struct pool *p, const struct pool_job_spec *spec, uint64_t *id,
  * pool is not queued again (viewpoint events may repeat). Returns how many
  * jobs were queued, or a negative code (err says why).
  */
-int pool_submit_viewpoint(struct pool *p, const char *input, const char *output,
+int sup_submit_viewpoint(struct supervisor *p, const char *input, const char *output,
 			  const char *journal, struct vt_err *err);
 
 /*
@@ -126,22 +127,22 @@ int pool_submit_viewpoint(struct pool *p, const char *input, const char *output,
  * folder SCAN_DIR/fit/pPPP/cC, as scannerd uses). A missing journal means
  * nothing is done. Returns how many jobs were queued, or a negative code.
  */
-int pool_resume_scan(struct pool *p, const char *scan_dir, struct vt_err *err);
+int sup_resume_scan(struct supervisor *p, const char *scan_dir, struct vt_err *err);
 
-/* Upper bound on the fds pool_fill() adds. */
-size_t pool_max_fds(const struct pool *p);
+/* Upper bound on the fds sup_fill() adds. */
+size_t sup_max_fds(const struct supervisor *p);
 /* Add the pool's fds (POLLIN) to fds[0..cap); returns how many. */
-size_t pool_fill(struct pool *p, struct pollfd *fds, size_t cap);
+size_t sup_fill(struct supervisor *p, struct pollfd *fds, size_t cap);
 /*
  * Serve what poll() reported on fds[0..n) (fds not the pool's are ignored,
  * so the caller may pass its whole array), then check job timeouts and hand
  * queued jobs to idle workers. Never blocks.
  */
-void pool_handle(struct pool *p, const struct pollfd *fds, size_t n);
+void sup_handle(struct supervisor *p, const struct pollfd *fds, size_t n);
 /* Milliseconds until the next job timeout, -1 if none is running (a poll timeout). */
-int pool_next_timeout_ms(const struct pool *p);
+int sup_next_timeout_ms(const struct supervisor *p);
 
-struct pool_counts {
+struct sup_counts {
 	size_t queued;          /* waiting for a worker or for the job they run after */
 	size_t running;
 	size_t done;
@@ -150,25 +151,25 @@ struct pool_counts {
 	size_t restarts;        /* workers replaced after dying */
 	size_t retries;         /* job runs restarted after a worker died or timed out */
 };
-void pool_get_counts(const struct pool *p, struct pool_counts *c);
+void sup_get_counts(const struct supervisor *p, struct sup_counts *c);
 /* {"queued", "running", "done", "failed", "workers", "restarts"}; zeros for NULL. Caller owns. */
-json_t *pool_counts_json(const struct pool *p);
+json_t *sup_counts_json(const struct supervisor *p);
 
 /* Jobs queued or running of stage (NULL: any) whose input starts with input_prefix (NULL: any). */
-size_t pool_pending(const struct pool *p, const char *stage, const char *input_prefix);
+size_t sup_pending(const struct supervisor *p, const char *stage, const char *input_prefix);
 
 /* True when no job is queued or running. */
-bool pool_idle(const struct pool *p);
+bool sup_idle(const struct supervisor *p);
 
 /*
  * Drive the pool on its own (tools, tests): poll and handle until it is idle
  * or timeout_ms passed (-VT_ETIMEOUT). Not for scannerd's main loop.
  */
-int pool_run_until_idle(struct pool *p, long timeout_ms, struct vt_err *err);
+int sup_run_until_idle(struct supervisor *p, long timeout_ms, struct vt_err *err);
 
 /* The pids of the workers up now into pids (cap entries); returns how many (tests). */
-size_t pool_worker_pids(const struct pool *p, pid_t *pids, size_t cap);
+size_t sup_worker_pids(const struct supervisor *p, pid_t *pids, size_t cap);
 /* The fork server's pid (tests). */
-pid_t pool_server_pid(const struct pool *p);
+pid_t sup_server_pid(const struct supervisor *p);
 
 #endif
