@@ -14,6 +14,7 @@
 # "--spp 64 --spp-edge 64"). BENCH_ALPHA_PLAN: the alpha section of another
 # plan file. BENCH_ALPHA_CAMERA / BENCH_ALPHA_TT: another viewpoint (default
 # camera 0 at 0 degrees) for held-out checks.
+. tests/bench/lib.sh
 set -u
 BUILD=${BUILD:-build}
 B=$BUILD/bin
@@ -31,16 +32,10 @@ for a in "$@"; do
     esac
 done
 [ -n "$scenes" ] || scenes="glass-sphere mirror-ball wine-glass beer mug frosted"
-for t in "$B/scansim" "$B/scanfit" "$H"; do
-    [ -x "$t" ] || { echo "bench_alpha: $t missing (make first)"; exit 1; }
-done
-snap=$(mktemp -d "${TMPDIR:-/tmp}/vt-bench-alpha-XXXXXX")
-trap 'rm -rf "$snap"' EXIT INT TERM
-cp "$B/scansim" "$B/scanfit" "$H" "$snap/" || exit 1
+bench_snapshot bench_alpha "$B/scansim" "$B/scanfit" "$H"
 B=$snap
 H=$snap/bench_fit
-# caches hold the simulator's output: one folder per simulator version
-CACHE=$CACHE/sim$("$B/scansim" version | awk '{print $NF}')
+bench_sim_cache
 src=${BENCH_ALPHA_PLAN:-etc/plans/demo.json}
 alpha_plan=$(jq -c --argjson cam "$cam" '{format, version, name: "alpha-bench",
     turntable: {positions: 1, start_deg: 0, step_deg: 90}, exposure,

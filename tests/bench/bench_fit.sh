@@ -34,6 +34,7 @@
 # 1-megapixel view, glass-sphere at 1152x864 with the camera zoomed (fx 5420)
 # to ~31 % coverage, 300 sweeps, against the 15 s target; its capture set is
 # cached too (~4 min to make).
+. tests/bench/lib.sh
 set -u
 BUILD=${BUILD:-build}
 B=$BUILD/bin
@@ -80,18 +81,10 @@ if [ -z "$scenes" ]; then
     if [ $quick = 1 ]; then scenes="glass-sphere mirror-ball"
     else scenes="glass-sphere mirror-ball beer wine-glass frosted mug"; fi
 fi
-for t in "$B/scansim" "$B/scanfit" "$H"; do
-    [ -x "$t" ] || { echo "bench_fit: $t missing (make first)"; exit 1; }
-done
-# run private copies: a rebuild in the shared tree must not pull them away mid-run
-snap=$(mktemp -d "${TMPDIR:-/tmp}/vt-bench-fit-XXXXXX")
-trap 'rm -rf "$snap"' EXIT
-trap 'exit 1' INT TERM
-cp "$B/scansim" "$B/scanfit" "$H" "$snap/" || exit 1
+bench_snapshot bench_fit "$B/scansim" "$B/scanfit" "$H"
 B=$snap
 H=$snap/bench_fit
-# caches hold the simulator's output: one folder per simulator version
-CACHE=$CACHE/sim$("$B/scansim" version | awk '{print $NF}')
+bench_sim_cache
 mkdir -p "$CACHE/backdrops"
 probes=$(ls .cache/probes/*.exr 2>/dev/null | grep -v transport | head -3)
 if [ ! -f "$CACHE/backdrops/texture.exr" ]; then
@@ -100,7 +93,6 @@ if [ ! -f "$CACHE/backdrops/texture.exr" ]; then
 fi
 backdrops=$(ls "$CACHE/backdrops"/*.exr)
 
-median() { sort -n | awk '{a[NR]=$1} END {print (NR % 2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
 secs() { # command... -> elapsed seconds
     s=$(date +%s.%N); "$@" >/dev/null 2>&1 || return 1; e=$(date +%s.%N)
     echo "$s $e" | awk '{printf "%.3f\n", $2 - $1}'

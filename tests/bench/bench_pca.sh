@@ -10,6 +10,7 @@
 #   BUILD=build sh tests/bench/bench_pca.sh [--quick] [SCENE...]   (default: mug glass-sphere)
 # --quick (or BENCH_QUICK=1): 1 run, 640x480, one scene. The capture sets are
 # cached in $BENCH_PCA_CACHE (default $BUILD/bench/pca-cache).
+. tests/bench/lib.sh
 set -u
 BUILD=${BUILD:-build}
 B=$BUILD/bin
@@ -27,16 +28,10 @@ for a in "$@"; do
 done
 if [ "$quick" = 1 ]; then RUNS=1; SIZE=640x480; fi
 [ -n "$scenes" ] || scenes="mug glass-sphere"
-for t in "$B/scansim" "$B/scanfit" "$H"; do
-    [ -x "$t" ] || { echo "bench_pca: $t missing (make first)"; exit 1; }
-done
-snap=$(mktemp -d "${TMPDIR:-/tmp}/vt-bench-pca-XXXXXX")
-trap 'rm -rf "$snap"' EXIT INT TERM
-cp "$B/scansim" "$B/scanfit" "$H" "$snap/" || exit 1
+bench_snapshot bench_pca "$B/scansim" "$B/scanfit" "$H"
 B=$snap
 H=$snap/bench_pca
-# caches hold the simulator's output: one folder per simulator version
-CACHE=$CACHE/sim$("$B/scansim" version | awk '{print $NF}')
+bench_sim_cache
 mkdir -p "$CACHE"
 plan=$CACHE/plan-pca.json
 cat >"$plan" <<'EOF'
@@ -51,7 +46,6 @@ cat >"$plan" <<'EOF'
                  "lights": [0, 1, 2, 3]},
  "keep": {"raw_exposures": false}, "output": {"tile_px": 64}}
 EOF
-median() { sort -n | awk '{a[NR]=$1} END {print (NR % 2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}'; }
 
 echo "PCA: $SIZE, 44 light images, noiseless, bound 1 % of the mean radiance, $RUNS run(s), $(nproc) cores, load $(cut -d' ' -f1 /proc/loadavg)"
 echo

@@ -28,6 +28,7 @@
 # $BENCH_PCA_NOISE_CACHE (default $BUILD/bench/pca-noise-cache), in folders
 # named by size, plan file name, the plan's checksum and spp (a changed plan
 # gets a new folder); ~1 min per frosted capture set on 2 cores (4 per scene).
+. tests/bench/lib.sh
 set -u
 BUILD=${BUILD:-build}
 B=$BUILD/bin
@@ -61,17 +62,10 @@ fi
 if [ -z "$scenes" ]; then
     if [ "$quick" = 1 ]; then scenes=frosted; else scenes="frosted mug glass-sphere"; fi
 fi
-for t in "$B/scansim" "$B/scanfit" "$H"; do
-    [ -x "$t" ] || { echo "bench_pca_noise: $t missing (make first)"; exit 1; }
-done
-snap=$(mktemp -d "${TMPDIR:-/tmp}/vt-bench-pca-noise-XXXXXX")
-trap 'rm -rf "$snap"' EXIT
-trap 'exit 1' INT TERM
-cp "$B/scansim" "$B/scanfit" "$H" "$snap/" || exit 1
+bench_snapshot bench_pca_noise "$B/scansim" "$B/scanfit" "$H"
 B=$snap
 H=$snap/bench_pca
-# caches hold the simulator's output: one folder per simulator version
-CACHE=$CACHE/sim$("$B/scansim" version | awk '{print $NF}')
+bench_sim_cache
 SPP=$(awk -v w="$SW" -v h="$SH" 'BEGIN {s = int(16 * 640 * 480 / (w * h) + 0.5); print s < 16 ? 16 : s}')
 spp_of() {
     if [ "$1" = frosted ] || [ "$1" = mug ]; then

@@ -16,7 +16,7 @@ for b in "$BUILD"/bench/bench_*; do
     echo | tee -a "$out"
 done
 for s in tests/bench/*.sh; do
-    [ "$(basename "$s")" = run-bench.sh ] && continue
+    case $(basename "$s") in run-bench.sh|lib.sh) continue ;; esac
     [ -f "$s" ] || continue
     echo "== $(basename "$s" .sh)" | tee -a "$out"
     sh "$s" $q | tee -a "$out" || status=1
