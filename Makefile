@@ -17,7 +17,7 @@
 #   every */*.c and */*.cpp under the product folders goes into build/libvitrine.a,
 #   except NAME_main.c, which becomes build/bin/NAME;
 #   the simulator (tests/sim/*.c, with its g_poll interposer) goes into its own
-#   build/libvtsim.a, which only its programs (scansim, simclient, simserve), the
+#   build/libvtsim.a, which only its programs (scansim, simclient), the
 #   unit tests and the benchmarks link: nothing shipped can link it;
 #   tests/unit/test_*.c becomes build/tests/test_*, tests/integration/*.sh are scripts.
 

@@ -14,11 +14,7 @@ SIZE=${BENCH_SERVE_SIZE:-${DEMO_SIZE:-160x120}}
 SECS=${BENCH_SERVE_SECONDS:-10}
 [ "${1:-}" = --quick ] && SECS=3
 SCENE=${BENCH_SERVE_SCENE:-beer}
-if "$BUILD/bin/scansim" serve --help >/dev/null 2>&1; then
-    SERVE="$BUILD/bin/scansim serve"
-else
-    SERVE="$BUILD/bin/simserve"
-fi
+SERVE="$BUILD/bin/scansim serve"
 tmp=$(mktemp -d "${TMPDIR:-/tmp}/vt-bench-serve-XXXXXX")
 $SERVE --scene "$SCENE" --size "$SIZE" --plan etc/plans/demo.json --cache .cache/transport \
     --ready-file "$tmp/ready.json" --control "$tmp/ctl.sock" --time-scale 0.001 --no-usb \

@@ -41,7 +41,7 @@ vt_setup() {
     mkdir -p "$W/spool" "$W/plans" "$W/bin"
     cp etc/plans/*.json "$W/plans/"
     # private copies: a rebuild of the tree while the test runs cannot pull them away
-    for b in scannerd scanctl simserve scansim; do cp "$BIN/$b" "$W/bin/$b" || exit 1; done
+    for b in scannerd scanctl scansim; do cp "$BIN/$b" "$W/bin/$b" || exit 1; done
     BIN=$W/bin
 }
 
@@ -55,11 +55,11 @@ vt_cleanup() {
     fi
 }
 
-# vt_sim_start PLAN [extra simserve options]: waits for the ready line.
+# vt_sim_start PLAN [extra `scansim serve` options]: waits for the ready line.
 vt_sim_start() {
     plan=$1; shift
     rm -f "$W/ready.fifo"; mkfifo "$W/ready.fifo"
-    "$BIN/simserve" --scene beer --size "$SIZE" --time-scale "$SCALE" --plan "$plan" \
+    "$BIN/scansim" serve --scene beer --size "$SIZE" --time-scale "$SCALE" --plan "$plan" \
         --shm-prefix "/vt-$T_NAME-$$" --spp 4 --spp-edge 4 --cache "${VT_CACHE:-$W/cache}" \
         --control "$W/sim.sock" --ready-file "$W/ready.json" "$@" \
         > "$W/ready.fifo" 2>>"$W/sim.log" &

@@ -21,7 +21,7 @@ for f in usr/bin/scannerd usr/bin/scanctl usr/bin/scanfit usr/bin/scanrender usr
     [ -e "$D/$f" ] || missing="$missing $f"
 done
 [ -z "$missing" ] && ok files_installed || fail files_installed "missing:$missing"
-[ ! -e "$D/usr/bin/scansim" ] && [ ! -e "$D/usr/bin/simserve" ] && ok simulator_not_installed ||
+[ ! -e "$D/usr/bin/scansim" ] && [ ! -e "$D/usr/bin/simclient" ] && ok simulator_not_installed ||
     fail simulator_not_installed
 U=$D/usr/lib/systemd/system/scannerd.service
 grep -q '^ExecStart=/usr/bin/scannerd --config /etc/vitrine/scannerd.conf$' "$U" && ok unit_paths ||

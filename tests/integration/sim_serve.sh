@@ -28,11 +28,7 @@ field() { # key: the first "key":"value" of the ready file
     sed -n "s/.*\"$1\":\"\([^\"]*\)\".*/\1/p" "$tmp/ready.json" | head -n 1
 }
 
-if "$BUILD/bin/scansim" serve --help >/dev/null 2>&1; then
-    SERVE="$BUILD/bin/scansim serve"
-else
-    SERVE="$BUILD/bin/simserve"
-fi
+SERVE="$BUILD/bin/scansim serve"
 CLIENT=$BUILD/bin/simclient
 for b in $CLIENT ${SERVE% serve}; do
     [ -x "$b" ] || { echo "FAIL sim_serve/build: $b missing"; exit 1; }
