@@ -38,21 +38,20 @@
 #include "tests/sim/scene.h"
 #include "tests/sim/sensor.h"
 #include "tests/sim/serve.h"
+#include "tests/sim/simopts.h"
 #include "tests/sim/trace.h"
 #include "tests/sim/transport.h"
 #include "tests/sim/truth.h"
 #include "workers/hdr.h"
 
 struct args {
-	const char *rig_path, *scene_arg, *out, *plan_path, *cache, *transport_path;
+	struct sim_common w;    /* the world and how to trace it (tests/sim/simopts.h);
+				 * --scene none (render): w.empty, w.scene_arg NULL */
+	const char *out, *plan_path, *transport_path;
 	const char *pattern, *pattern_bottom, *envmap, *preview;
-	char scene_path[1024];
-	int camera, light, threads, spp, spp_edge, depth;
-	size_t width, height;
+	int camera, light, depth;
 	double turntable_deg, arc_deg, exposure_ms, gain, orbit[3], fov_deg;
 	bool have_orbit, noise, noiseless, direct, no_reference;
-	bool empty;             /* --scene none (render): the empty turntable */
-	uint64_t seed;
 };
 
 static void usage(FILE *f)
@@ -82,13 +81,10 @@ static void usage(FILE *f)
 
 static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 {
-	enum { O_RIG = 256, O_SCENE, O_CAMERA, O_TT, O_PATTERN, O_PATTERN_BOTTOM, O_LIGHT, O_ARC,
-	       O_EXPOSURE, O_GAIN, O_NOISE, O_OUT, O_PLAN, O_NOISELESS, O_SIZE, O_SPP, O_SPP_EDGE,
-	       O_SEED, O_THREADS, O_CACHE, O_TRANSPORT, O_DIRECT, O_ENVMAP, O_ORBIT, O_FOV,
-	       O_DEPTH, O_PREVIEW, O_NO_REF, O_HELP };
+	enum { O_CAMERA = 256, O_TT, O_PATTERN, O_PATTERN_BOTTOM, O_LIGHT, O_ARC, O_EXPOSURE,
+	       O_GAIN, O_NOISE, O_OUT, O_PLAN, O_NOISELESS, O_TRANSPORT, O_DIRECT, O_ENVMAP,
+	       O_ORBIT, O_FOV, O_DEPTH, O_PREVIEW, O_NO_REF, O_HELP };
 	static const struct option opts[] = {
-		{ "rig", required_argument, 0, O_RIG },
-		{ "scene", required_argument, 0, O_SCENE },
 		{ "camera", required_argument, 0, O_CAMERA },
 		{ "turntable-deg", required_argument, 0, O_TT },
 		{ "pattern", required_argument, 0, O_PATTERN },
@@ -101,12 +97,6 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "out", required_argument, 0, O_OUT },
 		{ "plan", required_argument, 0, O_PLAN },
 		{ "noiseless", no_argument, 0, O_NOISELESS },
-		{ "size", required_argument, 0, O_SIZE },
-		{ "spp", required_argument, 0, O_SPP },
-		{ "spp-edge", required_argument, 0, O_SPP_EDGE },
-		{ "seed", required_argument, 0, O_SEED },
-		{ "threads", required_argument, 0, O_THREADS },
-		{ "cache", required_argument, 0, O_CACHE },
 		{ "transport", required_argument, 0, O_TRANSPORT },
 		{ "direct", no_argument, 0, O_DIRECT },
 		{ "envmap", required_argument, 0, O_ENVMAP },
@@ -116,6 +106,7 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "preview", required_argument, 0, O_PREVIEW },
 		{ "no-reference", no_argument, 0, O_NO_REF },
 		{ "help", no_argument, 0, O_HELP },
+		SIMOPT_LONG_OPTIONS,
 		{ 0, 0, 0, 0 },
 	};
 	/* --orbit AZ,EL,DIST: degrees, degrees, mm from the target */
@@ -123,18 +114,20 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 	int c, rc = 0;
 
 	memset(a, 0, sizeof(*a));
-	a->rig_path = "etc/rig-sim.json";
+	simopt_defaults(&a->w, NULL);
 	a->light = -1;
-	a->seed = 1;
 	a->fov_deg = 30;
 	optind = 1;
 	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
-		const char *o = c >= O_RIG && c < O_HELP ? opts[c - O_RIG].name : "";
+		const char *o = c >= O_CAMERA && c < O_HELP ? opts[c - O_CAMERA].name : "";
 		char opt[40];
+		if (simopt_parse(c, optarg, &a->w, &rc, err)) {
+			if (rc)
+				return rc;
+			continue;
+		}
 		snprintf(opt, sizeof(opt), "--%s", o);
 		switch (c) {
-		case O_RIG: a->rig_path = optarg; break;
-		case O_SCENE: a->scene_arg = optarg; break;
 		case O_CAMERA: rc = cliarg_int(opt, optarg, 0, RIG_MAX_CAMERAS - 1, &a->camera, err); break;
 		case O_TT: rc = cliarg_double(opt, optarg, -3600, 3600, &a->turntable_deg, err); break;
 		case O_PATTERN: a->pattern = optarg; break;
@@ -147,12 +140,6 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 		case O_OUT: a->out = optarg; break;
 		case O_PLAN: a->plan_path = optarg; break;
 		case O_NOISELESS: a->noiseless = true; break;
-		case O_SIZE: rc = cliarg_size(opt, optarg, 16384, &a->width, &a->height, err); break;
-		case O_SPP: rc = cliarg_int(opt, optarg, 1, 65536, &a->spp, err); break;
-		case O_SPP_EDGE: rc = cliarg_int(opt, optarg, 1, 65536, &a->spp_edge, err); break;
-		case O_SEED: rc = cliarg_u64(opt, optarg, UINT64_MAX, &a->seed, err); break;
-		case O_THREADS: rc = cliarg_int(opt, optarg, 1, 256, &a->threads, err); break;
-		case O_CACHE: a->cache = optarg; break;
 		case O_TRANSPORT: a->transport_path = optarg; break;
 		case O_DIRECT: a->direct = true; break;
 		case O_ENVMAP: a->envmap = optarg; break;
@@ -172,55 +159,47 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 	}
 	if (optind < argc)
 		return vt_errf(err, -VT_EUSAGE, "unexpected argument \"%s\"", argv[optind]);
-	if (a->scene_arg && !strcmp(a->scene_arg, "none")) {
-		a->empty = true; /* the rig without an object: only `render` takes it */
-		a->scene_arg = NULL;
-	}
-	if (a->scene_arg) {
-		if (strchr(a->scene_arg, '/') || strstr(a->scene_arg, ".json"))
-			snprintf(a->scene_path, sizeof(a->scene_path), "%s", a->scene_arg);
-		else
-			snprintf(a->scene_path, sizeof(a->scene_path), "tests/sim/scenes/%s.json",
-				 a->scene_arg);
-	}
+	simopt_finish(&a->w);
+	if (a->w.empty)
+		a->w.scene_arg = NULL; /* the rig without an object: only `render` takes it */
 	return 0;
 }
 
 static int load_world(const struct args *a, struct rig *rig, struct scene **scene,
 		      bool need_scene, struct vt_err *err)
 {
-	int rc = rig_load(a->rig_path, rig, err);
+	int rc = rig_load(a->w.rig_path, rig, err);
 
 	if (rc)
 		return rc;
 	if (a->camera < 0 || (size_t)a->camera >= rig->n_cameras)
 		return vt_errf(err, -VT_EUSAGE, "--camera %d: the rig has cameras 0..%zu", a->camera,
 			       rig->n_cameras - 1);
-	if (a->width && (rc = rig_camera_resize(&rig->cam[a->camera], a->width, a->height, err)))
+	if (a->w.width && (rc = rig_camera_resize(&rig->cam[a->camera], a->w.width, a->w.height, err)))
 		return rc;
 	*scene = NULL;
-	if (!a->scene_arg) {
+	if (!a->w.scene_arg) {
 		if (need_scene)
 			return vt_errf(err, -VT_EUSAGE, "--scene is required");
 		return 0;
 	}
-	return scene_load(a->scene_path, scene, err);
+	return scene_load(a->w.scene_path, scene, err);
 }
 
 static uint64_t world_id(const struct args *a)
 {
 	uint64_t h = 0x76697472696e65ull;
 
-	tr_hash_file(a->rig_path, &h, NULL);
-	if (a->scene_arg)
-		tr_hash_file(a->scene_path, &h, NULL);
+	tr_hash_file(a->w.rig_path, &h, NULL);
+	if (a->w.scene_arg)
+		tr_hash_file(a->w.scene_path, &h, NULL);
 	return h;
 }
 
 static struct tr_opts tr_opts_of(const struct args *a, bool object, const double *arc, int n_arc)
 {
-	struct tr_opts o = { .spp = a->spp, .spp_edge = a->spp_edge, .seed = a->seed,
-			     .threads = a->threads, .n_arc = n_arc, .arc_deg = arc,
+	struct tr_opts o = { .spp = a->w.spp, .spp_edge = a->w.spp_edge, .seed = a->w.seed,
+			     .threads = a->w.threads, .n_arc = n_arc, .arc_deg = arc,
 			     .object_present = object };
 	return o;
 }
@@ -304,7 +283,7 @@ static int cmd_render(struct args *a, struct vt_err *err)
 	if ((rc = pat_parse(a->pattern, &pb, err)) ||
 	    (a->pattern_bottom && (rc = pat_parse(a->pattern_bottom, &pbot, err))))
 		return rc;
-	if ((rc = load_world(a, &rig, &scene, !a->transport_path && !a->empty, err)))
+	if ((rc = load_world(a, &rig, &scene, !a->transport_path && !a->w.empty, err)))
 		return rc;
 	if (a->light >= (int)rig.n_lights) {
 		rc = vt_errf(err, -VT_EUSAGE, "--light %d: the rig has %zu lights", a->light, rig.n_lights);
@@ -322,7 +301,7 @@ static int cmd_render(struct args *a, struct vt_err *err)
 		for (int c = 0; c < 3; c++)
 			levels[a->light * 3 + c] = 1.0f;
 	}
-	struct tr_opts o = tr_opts_of(a, !a->empty, &a->arc_deg, 1);
+	struct tr_opts o = tr_opts_of(a, !a->w.empty, &a->arc_deg, 1);
 	if (a->direct) {
 		rc = tr_render_direct(&rig, scene, a->camera, a->turntable_deg, &o, monp, levels, &frame,
 				      err);
@@ -330,21 +309,21 @@ static int cmd_render(struct args *a, struct vt_err *err)
 		if (a->transport_path)
 			rc = tr_load(a->transport_path, &tr, err);
 		else
-			rc = tr_cached(a->cache, world_id(a), &rig, scene, a->camera, a->turntable_deg, &o,
+			rc = tr_cached(a->w.cache, world_id(a), &rig, scene, a->camera, a->turntable_deg, &o,
 				       &tr, err);
 		if (!rc && a->light >= 0 && tr.n_arc != 1)
 			rc = vt_errf(err, -VT_EUSAGE, "--light with a transport of %u arc angles", tr.n_arc);
 		if (!rc)
 			rc = img_alloc(&frame, tr.width, tr.height, 3, err);
 		if (!rc)
-			rc = tr_synthesize(&tr, monp, levels, &frame, a->threads, err);
+			rc = tr_synthesize(&tr, monp, levels, &frame, a->w.threads, err);
 	}
 	if (rc)
 		goto out;
 	if (a->exposure_ms > 0) {
 		struct sensor_shot s = { .exposure_ms = a->exposure_ms, .gain = a->gain,
 					 .noise = a->noise };
-		s.seed = sensor_capture_seed(a->seed, a->camera, a->turntable_deg, a->pattern, a->light,
+		s.seed = sensor_capture_seed(a->w.seed, a->camera, a->turntable_deg, a->pattern, a->light,
 					     a->arc_deg, a->exposure_ms);
 		if ((rc = sensor_expose(&rig.cam[a->camera], &frame, &s, &out, err)))
 			goto out;
@@ -450,13 +429,13 @@ static int cmd_capture_set(struct args *a, struct vt_err *err)
 	struct tr_opts o = tr_opts_of(a, true, arcs, (int)plan.rotations);
 	vt_info("scansim", "capture-set: tracing %s camera %d at %g deg", scene_name(scene), a->camera,
 		a->turntable_deg);
-	if ((rc = tr_cached(a->cache, world_id(a), &rig, scene, a->camera, a->turntable_deg, &o, &tr,
+	if ((rc = tr_cached(a->w.cache, world_id(a), &rig, scene, a->camera, a->turntable_deg, &o, &tr,
 			    err)))
 		goto out;
 	bool want_alpha = plan.stage[PLAN_ALPHA].enabled;
 	if (want_alpha) {
 		struct tr_opts r = tr_opts_of(a, false, NULL, 0);
-		if ((rc = tr_cached(a->cache, world_id(a), &rig, NULL, a->camera, a->turntable_deg, &r,
+		if ((rc = tr_cached(a->w.cache, world_id(a), &rig, NULL, a->camera, a->turntable_deg, &r,
 				    &ref, err)))
 			goto out;
 	}
@@ -497,13 +476,13 @@ static int cmd_capture_set(struct args *a, struct vt_err *err)
 			/* pass 1: the object-free reference of an alpha backdrop */
 			const struct transport *t = pass ? &ref : &tr;
 			const char *file = pass ? st.image.reference : st.image.file;
-			if ((rc = tr_synthesize(t, monp, levels, &frame, a->threads, err)))
+			if ((rc = tr_synthesize(t, monp, levels, &frame, a->w.threads, err)))
 				goto out;
 			const struct vt_image *result = &frame;
 			if (!a->noiseless) {
 				img_free(&merged);
 				if ((rc = shoot(cam, &frame, exposures, n_exp, pow(10, plan.gain_db / 20),
-						a->seed, a->camera, a->turntable_deg, spec, st.light, st.arc_deg,
+						a->w.seed, a->camera, a->turntable_deg, spec, st.light, st.arc_deg,
 						&merged, err)))
 					goto out;
 				result = &merged;
@@ -577,7 +556,7 @@ static int cmd_truth(struct args *a, struct vt_err *err)
 			arcs[r] = (double)r * plan.rotation_step_deg;
 		n_arc = (int)plan.rotations;
 	}
-	struct truth_alpha_opts ao = { .depth = a->depth, .threads = a->threads };
+	struct truth_alpha_opts ao = { .depth = a->depth, .threads = a->w.threads };
 	if ((rc = truth_alpha(&rig, scene, a->camera, a->turntable_deg, &ao, &alpha, err)))
 		goto out;
 	static const char *const an[] = { "A" };
@@ -585,7 +564,7 @@ static int cmd_truth(struct args *a, struct vt_err *err)
 	if ((rc = exrio_write(path, &alpha, an, NULL, err)))
 		goto out;
 	struct tr_opts o = tr_opts_of(a, true, arcs, n_arc);
-	if ((rc = tr_cached(a->cache, world_id(a), &rig, scene, a->camera, a->turntable_deg, &o, &tr,
+	if ((rc = tr_cached(a->w.cache, world_id(a), &rig, scene, a->camera, a->turntable_deg, &o, &tr,
 			    err)))
 		goto out;
 	snprintf(path, sizeof(path), "%s/transport.bin", a->out);
@@ -595,7 +574,7 @@ static int cmd_truth(struct args *a, struct vt_err *err)
 		const struct rig_camera *c = &rig.cam[a->camera];
 		json_t *j = json_pack("{s:s,s:s,s:s,s:i,s:f,s:{s:I,s:I,s:f,s:f,s:f,s:f,s:[f,f,f,f,f],"
 				      "s:[f,f,f],s:[f,f,f,f,f,f,f,f,f]}}",
-				      "rig_file", a->rig_path, "scene", scene_name(scene), "alpha",
+				      "rig_file", a->w.rig_path, "scene", scene_name(scene), "alpha",
 				      "alpha.exr (A: area coverage)", "camera", a->camera, "turntable_deg",
 				      a->turntable_deg, "camera_model", "width", (json_int_t)c->width,
 				      "height", (json_int_t)c->height, "fx", c->fx, "fy", c->fy, "cx", c->cx,
@@ -629,15 +608,15 @@ static int cmd_truth_render(struct args *a, struct vt_err *err)
 	struct rig_camera cam;
 	int rc;
 
-	size_t w = a->width, h = a->height;
+	size_t w = a->w.width, h = a->w.height;
 
 	if (!a->out || !a->envmap)
 		return vt_errf(err, -VT_EUSAGE, "truth-render needs --envmap and --out");
 	if (a->have_orbit)
-		a->width = a->height = 0; /* --size is the orbit camera's, not a rig camera's */
+		a->w.width = a->w.height = 0; /* --size is the orbit camera's, not a rig camera's */
 	rc = load_world(a, &rig, &scene, true, err);
-	a->width = w;
-	a->height = h;
+	a->w.width = w;
+	a->w.height = h;
 	if (rc)
 		return rc;
 	if ((rc = exrio_read_rgb(a->envmap, &env, err)))
@@ -647,7 +626,7 @@ static int cmd_truth_render(struct args *a, struct vt_err *err)
 		rig_orbit_camera(a->orbit[0], a->orbit[1], a->orbit[2], w ? w : 512, h ? h : 512,
 				 a->fov_deg, &cam);
 	}
-	struct truth_render_opts o = { .spp = a->spp, .seed = a->seed, .threads = a->threads };
+	struct truth_render_opts o = { .spp = a->w.spp, .seed = a->w.seed, .threads = a->w.threads };
 	if ((rc = truth_render(&cam, scene, a->turntable_deg, &env, &o, &out, NULL, err)))
 		goto out;
 	rc = write_image(a->out, &out, 0, err);

@@ -29,15 +29,13 @@
 #include "tests/sim/sim_lights.h"
 #include "tests/sim/sim_turntable.h"
 #include "tests/sim/transport.h"
+#include "tests/sim/simopts.h"
 
 struct serve_args {
-	const char *rig_path, *scene_arg, *faults, *ready, *cache, *plan, *shm_prefix, *control;
+	struct sim_common w;    /* the world and how to trace it (tests/sim/simopts.h) */
+	const char *faults, *ready, *plan, *shm_prefix, *control;
 	const char *arcs, *rtu;
-	char scene_path[1024];
 	double time_scale, quantum;
-	size_t width, height;
-	int spp, spp_edge, threads;
-	uint64_t seed;
 	bool noise, precompute, no_usb;
 };
 
@@ -79,9 +77,8 @@ static void usage(FILE *f)
 }
 
 enum {
-	O_RIG = 1000, O_SCENE, O_SCALE, O_FAULTS, O_READY, O_SIZE, O_SPP, O_SPP_EDGE, O_SEED,
-	O_THREADS, O_CACHE, O_PLAN, O_ARCS, O_QUANTUM, O_NO_NOISE, O_NOISE, O_SHM, O_CONTROL,
-	O_RTU, O_NO_USB, O_PRECOMPUTE, O_HELP
+	O_SCALE = 1000, O_FAULTS, O_READY, O_PLAN, O_ARCS, O_QUANTUM, O_NO_NOISE, O_NOISE, O_SHM,
+	O_CONTROL, O_RTU, O_NO_USB, O_PRECOMPUTE, O_HELP
 };
 
 /* --arcs A,B,...: up to SIMCAM_MAX_ARC angles, each a finite number of degrees. */
@@ -113,17 +110,9 @@ static int parse_arcs(const char *s, double *arc, size_t *n, struct vt_err *err)
 static int parse_args(int argc, char **argv, struct serve_args *a, struct vt_err *err)
 {
 	static const struct option opts[] = {
-		{ "rig", required_argument, 0, O_RIG },
-		{ "scene", required_argument, 0, O_SCENE },
 		{ "time-scale", required_argument, 0, O_SCALE },
 		{ "faults", required_argument, 0, O_FAULTS },
 		{ "ready-file", required_argument, 0, O_READY },
-		{ "size", required_argument, 0, O_SIZE },
-		{ "spp", required_argument, 0, O_SPP },
-		{ "spp-edge", required_argument, 0, O_SPP_EDGE },
-		{ "seed", required_argument, 0, O_SEED },
-		{ "threads", required_argument, 0, O_THREADS },
-		{ "cache", required_argument, 0, O_CACHE },
 		{ "plan", required_argument, 0, O_PLAN },
 		{ "arcs", required_argument, 0, O_ARCS },
 		{ "angle-quantum", required_argument, 0, O_QUANTUM },
@@ -135,34 +124,30 @@ static int parse_args(int argc, char **argv, struct serve_args *a, struct vt_err
 		{ "no-usb", no_argument, 0, O_NO_USB },
 		{ "precompute", no_argument, 0, O_PRECOMPUTE },
 		{ "help", no_argument, 0, O_HELP },
+		SIMOPT_LONG_OPTIONS,
 		{ 0, 0, 0, 0 },
 	};
 	int c, rc = 0;
 
 	memset(a, 0, sizeof(*a));
-	a->rig_path = "etc/rig-sim.json";
-	a->cache = ".cache/transport";
+	simopt_defaults(&a->w, ".cache/transport");
 	a->time_scale = 1;
-	a->seed = 1;
 	a->noise = true;
 	a->quantum = 0.1;
 	optind = 1;
 	while ((c = getopt_long(argc, argv, "", opts, NULL)) != -1) {
-		const char *o = c >= O_RIG && c < O_HELP ? opts[c - O_RIG].name : "";
+		const char *o = c >= O_SCALE && c < O_HELP ? opts[c - O_SCALE].name : "";
 		char opt[40];
+		if (simopt_parse(c, optarg, &a->w, &rc, err)) {
+			if (rc)
+				return rc;
+			continue;
+		}
 		snprintf(opt, sizeof(opt), "--%s", o);
 		switch (c) {
-		case O_RIG: a->rig_path = optarg; break;
-		case O_SCENE: a->scene_arg = optarg; break;
 		case O_SCALE: rc = cliarg_double(opt, optarg, 1e-6, 1e3, &a->time_scale, err); break;
 		case O_FAULTS: a->faults = optarg; break;
 		case O_READY: a->ready = optarg; break;
-		case O_SIZE: rc = cliarg_size(opt, optarg, 16384, &a->width, &a->height, err); break;
-		case O_SPP: rc = cliarg_int(opt, optarg, 1, 65536, &a->spp, err); break;
-		case O_SPP_EDGE: rc = cliarg_int(opt, optarg, 1, 65536, &a->spp_edge, err); break;
-		case O_SEED: rc = cliarg_u64(opt, optarg, UINT64_MAX, &a->seed, err); break;
-		case O_THREADS: rc = cliarg_int(opt, optarg, 1, 256, &a->threads, err); break;
-		case O_CACHE: a->cache = optarg; break;
 		case O_PLAN: a->plan = optarg; break;
 		case O_ARCS: a->arcs = optarg; break;
 		case O_QUANTUM: rc = cliarg_double(opt, optarg, 1e-6, 10, &a->quantum, err); break;
@@ -185,7 +170,7 @@ static int parse_args(int argc, char **argv, struct serve_args *a, struct vt_err
 	}
 	if (optind < argc)
 		return vt_errf(err, -VT_EUSAGE, "unexpected argument \"%s\"", argv[optind]);
-	if (!a->scene_arg)
+	if (!a->w.scene_arg)
 		return vt_errf(err, -VT_EUSAGE, "serve needs --scene");
 	if (a->arcs) {
 		double arc[SIMCAM_MAX_ARC];
@@ -193,13 +178,7 @@ static int parse_args(int argc, char **argv, struct serve_args *a, struct vt_err
 		if ((rc = parse_arcs(a->arcs, arc, &n, err)))
 			return rc;
 	}
-	if (!strcmp(a->scene_arg, "none"))
-		a->scene_path[0] = 0; /* the empty turntable */
-	else if (strchr(a->scene_arg, '/') || strstr(a->scene_arg, ".json"))
-		snprintf(a->scene_path, sizeof(a->scene_path), "%s", a->scene_arg);
-	else
-		snprintf(a->scene_path, sizeof(a->scene_path), "tests/sim/scenes/%s.json",
-			 a->scene_arg);
+	simopt_finish(&a->w); /* --scene none: scene_path "", the empty turntable */
 	return 0;
 }
 
@@ -328,12 +307,12 @@ static int start_all(struct serve *sv, struct vt_err *err)
 	bool have_plan = false;
 	int rc;
 
-	if ((rc = rig_load(a->rig_path, &sv->rig, err)))
+	if ((rc = rig_load(a->w.rig_path, &sv->rig, err)))
 		return rc;
-	for (size_t i = 0; a->width && i < sv->rig.n_cameras; i++)
-		if ((rc = rig_camera_resize(&sv->rig.cam[i], a->width, a->height, err)))
+	for (size_t i = 0; a->w.width && i < sv->rig.n_cameras; i++)
+		if ((rc = rig_camera_resize(&sv->rig.cam[i], a->w.width, a->w.height, err)))
 			return rc;
-	if (a->scene_path[0] && (rc = scene_load(a->scene_path, &sv->scene, err)))
+	if (a->w.scene_path[0] && (rc = scene_load(a->w.scene_path, &sv->scene, err)))
 		return rc;
 	if (a->plan) {
 		if ((rc = plan_load(a->plan, &plan, err)))
@@ -346,7 +325,7 @@ static int start_all(struct serve *sv, struct vt_err *err)
 	static const char *const names[2] = { "object", "lights" };
 	for (int i = 0; i < 2; i++) {
 		struct simtt_opts o = { .name = names[i], .rig = *rt[i], .time_scale = a->time_scale,
-					.seed = rng_hash(a->seed, (uint64_t)i), .powerup_deg = -1 };
+					.seed = rng_hash(a->w.seed, (uint64_t)i), .powerup_deg = -1 };
 		o.rtu_pty = (a->rtu && !strcmp(a->rtu, names[i])) ||
 			    !strcmp(rt[i]->protocol, "modbus-rtu");
 		if ((rc = simtt_start(&o, &sv->tt[i], err)))
@@ -373,18 +352,18 @@ static int start_all(struct serve *sv, struct vt_err *err)
 
 	/* cameras */
 	struct simcam_world_opts wo = { .rig = &sv->rig, .scene = sv->scene,
-					.empty = !a->scene_path[0], .cache_dir = a->cache,
-					.spp = a->spp, .spp_edge = a->spp_edge,
-					.trace_seed = a->seed, .threads = a->threads,
+					.empty = !a->w.scene_path[0], .cache_dir = a->w.cache,
+					.spp = a->w.spp, .spp_edge = a->w.spp_edge,
+					.trace_seed = a->w.seed, .threads = a->w.threads,
 					.angle_quantum_deg = a->quantum, .noise = a->noise,
-					.noise_seed = a->seed, .time_scale = a->time_scale,
+					.noise_seed = a->w.seed, .time_scale = a->time_scale,
 					.object_tt = sv->tt[0], .light_tt = sv->tt[1],
 					.lights = sv->lights };
 	for (size_t m = 0; m < RIG_MAX_MONITORS; m++)
 		wo.backdrop[m] = sv->bd[m];
 	uint64_t h = 0x76697472696e65ull; /* the world id, as scansim render computes it */
-	if ((rc = tr_hash_file(a->rig_path, &h, err)) ||
-	    (a->scene_path[0] && (rc = tr_hash_file(a->scene_path, &h, err))))
+	if ((rc = tr_hash_file(a->w.rig_path, &h, err)) ||
+	    (a->w.scene_path[0] && (rc = tr_hash_file(a->w.scene_path, &h, err))))
 		return rc;
 	wo.world_id = h;
 	if (a->arcs) {
