@@ -26,6 +26,7 @@ void rnd_opts_default(struct rnd_opts *o)
 	o->em_monitors = (1u << RIG_BACK) | (1u << RIG_BOTTOM);
 	o->k = 4;
 	o->threads = 0;
+	o->term_out = NULL;
 }
 
 static double now_s(void)
@@ -1028,9 +1029,13 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 			struct hit hit;
 			bool own;
 			float *px = img_px(s->out, x, y);
+			float *tp = s->o.term_out ? img_px(s->o.term_out, x, y) : NULL;
 			if (!pixel_hit(s, x, y, oo, dd, &hit, &own)) {
 				for (int c = 0; c < 3; c++)
 					px[c] = (float)bg[c];
+				if (tp)
+					for (int c = 0; c < 3; c++)
+						tp[3 * RND_OUT_BACKGROUND + c] = (float)bg[c];
 				if (s->alpha)
 					img_px(s->alpha, x, y)[0] = 0;
 				continue;
@@ -1110,6 +1115,9 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 						rgb[c] += w[j] * c3[c];
 				}
 			}
+			if (tp)
+				for (int c = 0; c < 3; c++)
+					tp[3 * RND_OUT_REFLECT + c] = (float)rgb[c];
 			/* a rim point is not on the surface: no lobe can be reprojected from it */
 			for (int mo = 0; mo < 2; mo++)
 				if ((s->o.terms & RND_TERM_ENVMATTE) && (mons & (1u << mo)) && nsel_e[mo] &&
@@ -1119,8 +1127,14 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 						 (const double(*)[2])pxye[mo], e);
 					for (int c = 0; c < 3; c++)
 						rgb[c] += e[c];
+					if (tp) /* RND_OUT_EM_BACK + RIG_BACK, RND_OUT_EM_BOTTOM + RIG_BOTTOM */
+						for (int c = 0; c < 3; c++)
+							tp[3 * (RND_OUT_EM_BACK + mo) + c] = (float)e[c];
 				}
 			al = fmin(1, fmax(0, al));
+			if (tp)
+				for (int c = 0; c < 3; c++)
+					tp[3 * RND_OUT_BACKGROUND + c] = (float)((1 - al) * bg[c]);
 			for (int c = 0; c < 3; c++) {
 				double v = rgb[c] + (1 - al) * bg[c];
 				px[c] = isfinite(v) ? (float)v : 0.0f;
@@ -1188,6 +1202,8 @@ static int run(struct rnd_model *m, const struct env_map *env, const struct rig_
 		s.o = *opts;
 	else
 		rnd_opts_default(&s.o);
+	if (s.o.term_out)
+		memset(s.o.term_out, 0, sizeof(*s.o.term_out));
 	if (!s.o.k)
 		s.o.k = 4;
 	s.m = m;
@@ -1210,6 +1226,9 @@ static int run(struct rnd_model *m, const struct env_map *env, const struct rig_
 	if ((rc = img_alloc(out, cam->width, cam->height, 3, err)))
 		return rc;
 	if (alpha && (rc = img_alloc(alpha, cam->width, cam->height, 1, err)))
+		goto fail;
+	if (s.o.term_out &&
+	    (rc = img_alloc(s.o.term_out, cam->width, cam->height, 3 * RND_N_OUT, err)))
 		goto fail;
 	s.out = out;
 	s.alpha = alpha;
@@ -1240,6 +1259,8 @@ fail:
 	img_free(out);
 	if (alpha)
 		img_free(alpha);
+	if (s.o.term_out)
+		img_free(s.o.term_out);
 	return rc;
 }
 

@@ -117,6 +117,14 @@
 
 enum { RND_TERM_ENVMATTE = 1, RND_TERM_REFLECT = 2, RND_TERM_ALL = 3 };
 
+/*
+ * The terms of a rendered pixel, for light accounting (rnd_opts.term_out):
+ * alpha C'' from the back monitor's mattes, alpha C'' from the bottom
+ * monitor's, alpha C' (eq. 6), and (1 - alpha) times the map along the
+ * pixel's ray. They sum to the rendered pixel.
+ */
+enum { RND_OUT_EM_BACK, RND_OUT_EM_BOTTOM, RND_OUT_REFLECT, RND_OUT_BACKGROUND, RND_N_OUT };
+
 /* One captured viewpoint's fit results. */
 struct rnd_view {
 	int32_t pos, camera;
@@ -160,6 +168,9 @@ struct rnd_opts {
 					 * 1 << RIG_BOTTOM (default, and 0: both) */
 	size_t k;                       /* nearest viewpoints (default 4) */
 	int threads;                    /* 0: par_threads() */
+	struct vt_image *term_out;      /* NULL, or: allocated by rnd_render, W x H x 3 RND_N_OUT,
+					 * channels 3 t .. 3 t + 2 term t (RND_OUT_*), caller
+					 * frees (img_free); terms left out by `terms` are 0 */
 };
 
 void rnd_opts_default(struct rnd_opts *o);

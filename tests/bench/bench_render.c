@@ -9,7 +9,8 @@
  *
  *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
  *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
- *                            [--no-footprint-floor] [--all-scenes]
+ *                            [--no-footprint-floor] [--all-scenes] [--env a,b,...]
+ *                            [--views i,j,...]
  *
  * Spools are built once by tests/integration/render_spool.sh (scansim
  * capture-set + scanfit; the demo plan with the paper's 11 light-arc
@@ -32,11 +33,27 @@
  * same camera. The mask: the bounding box of the object's true coverage
  * (truth_render's alpha > 0), padded by 2 px; PSNR and SSIM are lib/metrics.h
  * (DESIGN §9), as scansim compare and the demo use.
- * --diag adds, per view, where the truth's light comes from (the map split
- * by the direction from the object's centre: onto the back monitor, the
- * bottom monitor, within 10 deg of a light the plan lit, elsewhere; truth
- * rendered under each part) and the rendered terms' share of the truth, over
- * fully covered pixels. --no-footprint-floor renders the lobes as fitted,
+ * --diag adds the light accounting (issue 14), per scene x environment x
+ * view: the map is cut into the parts the rig samples (render/coverage.h:
+ * the back monitor's solid angle, the bottom monitor's, the light arc's
+ * cells Omega_l, and "none", seen from the light arc's centre at the view's
+ * turntable angle); the truth is split by them in one trace
+ * (truth_render_parts: the same paths, so the parts sum to the truth), the
+ * model is rendered in the map masked to each part (exact: the renderer is
+ * linear in the map) with its terms kept apart (rnd_opts.term_out: alpha C''
+ * of the back and of the bottom mattes, alpha C', (1 - alpha) map). One row
+ * per part and for "covered" (the parts the model has) and "all": the
+ * truth's mean luminance over the box and its share, the render's and each
+ * term's, render / truth, the PSNR of the render's part against the truth's
+ * (the full truth's peak, so parts compare); on the beer's foam (pixels
+ * whose refracted centre ray ends on it) truth and render. Then the
+ * coverage ceiling: the truth limited to the covered parts against the
+ * truth, and the render against the ceiling and the truth. With --diag, 6
+ * captured views and 2 novel ones (indices 0-5, 6-7); --views i,j,... keeps
+ * those, --env a,b,... takes any probes of .cache/probes (default park,
+ * studio, sunset). The beer's table: bench_render --scene beer --diag --env
+ * park,night,studio --views 0,6.
+ * --no-footprint-floor renders the lobes as fitted,
  * without raising them to their pixels' footprints (render.h), for
  * before/after comparisons.
  */
@@ -52,10 +69,12 @@
 #include "lib/exrio.h"
 #include "lib/metrics.h"
 #include "lib/pngio.h"
+#include "render/coverage.h"
 #include "render/hullio.h"
 #include "render/render.h"
 #include "daemon/plan.h"
 #include "tests/sim/scene.h"
+#include "tests/sim/trace.h"
 #include "tests/sim/transport.h"
 #include "tests/sim/truth.h"
 
@@ -120,68 +139,228 @@ static int box_mask(size_t w, size_t h, const size_t box[4], struct vt_image *ma
 	return 0;
 }
 
-/* ---- diagnosis: where the truth's light comes from --------------------- */
+/* ---- light accounting (--diag) ------------------------------------------ */
 
-enum { REG_BACK, REG_BOTTOM, REG_LIGHTS, REG_OTHER, N_REG };
-
-/* Distance along c + t d to the rectangle o + [0, w] u + [0, h] v, or 1e30. */
-static double hits_rect(struct vec3 c, struct vec3 d, struct vec3 o, struct vec3 u, struct vec3 v,
-			double w_mm, double h_mm)
+/* Max of the truth's channels over the mask: the peak every part's PSNR uses. */
+static double box_peak(const struct vt_image *truth, const size_t box[4])
 {
-	struct vec3 n = v3_cross(u, v);
-	double den = v3_dot(d, n);
-	if (fabs(den) < 1e-12)
-		return 1e30;
-	double t = v3_dot(v3_sub(o, c), n) / den;
-	if (t <= 0)
-		return 1e30;
-	struct vec3 q = v3_sub(v3_madd(c, d, t), o);
-	double a = v3_dot(q, u), b = v3_dot(q, v);
-	return a >= 0 && a <= w_mm && b >= 0 && b <= h_mm ? t : 1e30;
+	double pk = 0;
+	for (size_t y = box[1]; y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++)
+			for (int c = 0; c < 3; c++)
+				pk = fmax(pk, img_px(truth, x, y)[c]);
+	return pk;
 }
 
 /*
- * Region of each lat-long texel's direction seen from the object centre c (lab
- * frame) at turntable angle tt: the back monitor, the bottom monitor, within
- * 10 deg of a light the plan lit (from the arc centre), or elsewhere.
+ * PSNR (DESIGN §9) of channels ra.. of a against tb.. of b over the box (and
+ * where sel is non-NULL, its pixels > 0.5), with a given peak.
  */
-static void region_maps(const struct rig *rig, const struct plan *plan, struct vec3 c, double tt,
-			const struct vt_image *env, struct vt_image out[N_REG])
+static double psnr_peak(const struct vt_image *a, size_t ra, const struct vt_image *b, size_t tb,
+			const size_t box[4], const struct vt_image *sel, double peak)
 {
-	for (int r = 0; r < N_REG; r++)
-		img_alloc(&out[r], env->width, env->height, 3, NULL);
-	struct vec3 bo, bu, bv, mo, mu, mv;
-	rig_monitor_frame(&rig->mon[RIG_BACK], tt, &bo, &bu, &bv);
-	rig_monitor_frame(&rig->mon[RIG_BOTTOM], tt, &mo, &mu, &mv);
-	const struct rig_monitor *B = &rig->mon[RIG_BACK], *M = &rig->mon[RIG_BOTTOM];
-	struct vec3 ld[PLAN_MAX_LIGHTS * PLAN_MAX_ROTATIONS];
-	size_t nl = 0;
-	for (size_t r = 0; r < plan->rotations; r++)
-		for (size_t l = 0; l < plan->n_lights; l++)
-			ld[nl++] = v3_norm(v3_sub(rig_light_position(rig, (size_t)plan->light[l],
-								    (double)r * plan->rotation_step_deg),
-						  v3(0, 0, rig->light_arc_z0_mm)));
-	for (size_t y = 0; y < env->height; y++)
-		for (size_t x = 0; x < env->width; x++) {
-			double az = ((double)x + 0.5) / (double)env->width * 2 * VT_PI - VT_PI;
-			double po = ((double)y + 0.5) / (double)env->height * VT_PI;
-			struct vec3 d = v3(sin(po) * cos(az), sin(po) * sin(az), cos(po));
-			int reg = REG_OTHER;
-			double tb = hits_rect(c, d, bo, bu, bv, (double)B->width_px * B->pitch_mm,
-					      (double)B->height_px * B->pitch_mm);
-			double tm = hits_rect(c, d, mo, mu, mv, (double)M->width_px * M->pitch_mm,
-					      (double)M->height_px * M->pitch_mm);
-			if (tb < 1e30 || tm < 1e30)
-				reg = tb < tm ? REG_BACK : REG_BOTTOM;
-			else
-				for (size_t j = 0; j < nl; j++)
-					if (v3_dot(d, ld[j]) > cos(10 * DEG)) {
-						reg = REG_LIGHTS;
-						break;
-					}
-			for (int k = 0; k < 3; k++)
-				img_px(&out[reg], x, y)[k] = img_px(env, x, y)[k];
+	double se = 0;
+	size_t n = 0;
+	for (size_t y = box[1]; y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++) {
+			if (sel && img_px(sel, x, y)[0] <= 0.5f)
+				continue;
+			for (int c = 0; c < 3; c++) {
+				double d = (double)img_px(a, x, y)[ra + c] - (double)img_px(b, x, y)[tb + c];
+				se += d * d;
+			}
+			n += 3;
 		}
+	if (!n || !(peak > 0))
+		return NAN;
+	return se > 0 ? 10 * log10(peak * peak / (se / (double)n)) : INFINITY;
+}
+
+/* Mean luminance of channels c0.. over the box (and sel's pixels > 0.5 if given). */
+static double mean_lum(const struct vt_image *im, size_t c0, const size_t box[4],
+		       const struct vt_image *sel)
+{
+	double s = 0;
+	size_t n = 0;
+	for (size_t y = box[1]; y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++) {
+			if (sel && img_px(sel, x, y)[0] <= 0.5f)
+				continue;
+			s += lum(img_px(im, x, y) + c0);
+			n++;
+		}
+	return n ? s / (double)n : NAN;
+}
+
+/*
+ * The foam's pixels (beer): fully covered (true alpha >= 0.999) and the
+ * pixel's centre ray, refracted at every smooth interface, ends on the scene
+ * object named "foam". False (no mask) when the scene has none.
+ */
+static bool foam_mask(const struct scene *scene, const struct rig_camera *cam, double tt,
+		      const struct vt_image *env, const struct vt_image *talpha,
+		      struct vt_image *mask)
+{
+	int foam = -1;
+	for (size_t i = 0; i < scene->n_objects; i++)
+		if (!strcmp(scene->obj[i].name, "foam"))
+			foam = (int)i;
+	if (foam < 0)
+		return false;
+	struct trace_setup ts = { .scene = scene, .turntable_deg = tt, .envmap = env };
+	struct trace_world *w = NULL;
+	if (trace_world_new(&ts, &w, NULL) || img_alloc(mask, cam->width, cam->height, 1, NULL)) {
+		trace_world_free(w);
+		return false;
+	}
+	size_t n = 0;
+	for (size_t y = 0; y < cam->height; y++)
+		for (size_t x = 0; x < cam->width; x++) {
+			struct vec3 o, d;
+			struct trace_vertex tv[16];
+			if (img_px(talpha, x, y)[0] < 0.999f)
+				continue;
+			rig_camera_ray(cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+			int nv = trace_path(w, o, d, 0, tv, 16);
+			for (int i = 0; i < nv; i++)
+				if (tv[i].object == foam) {
+					img_px(mask, x, y)[0] = 1;
+					n++;
+					break;
+				}
+		}
+	trace_world_free(w);
+	if (!n)
+		img_free(mask);
+	return n > 0;
+}
+
+/* The render split by part: RND_N_OUT terms x COV_N_PARTS parts, and their sums. */
+struct light_split {
+	struct vt_image term[COV_N_PARTS];      /* W x H x 3 RND_N_OUT: rnd_opts.term_out */
+	struct vt_image part;                   /* W x H x 3 COV_N_PARTS: the render per part */
+};
+
+static void light_split_free(struct light_split *ls)
+{
+	for (int p = 0; p < COV_N_PARTS; p++)
+		img_free(&ls->term[p]);
+	img_free(&ls->part);
+}
+
+/* Render the model in env masked to each part (exact: the renderer is linear in the map). */
+static int render_parts(struct rnd_model *m, const struct vt_image *env0, const uint8_t *label,
+			const struct rig_camera *cam, double tt, struct light_split *ls,
+			struct vt_err *err)
+{
+	int rc = img_alloc(&ls->part, cam->width, cam->height, 3 * COV_N_PARTS, err);
+	for (int p = 0; p < COV_N_PARTS && !rc; p++) {
+		struct vt_image masked = { 0 }, out = { 0 };
+		struct env_map em;
+		struct rnd_opts o;
+		rnd_opts_default(&o);
+		o.term_out = &ls->term[p];
+		if ((rc = cov_mask_map(env0, label, 1u << p, &masked, err)))
+			break;
+		rc = env_init(&em, &masked, err);
+		img_free(&masked);
+		if (rc)
+			break;
+		rc = rnd_render(m, &em, cam, tt, &o, &out, NULL, NULL, err);
+		env_free(&em);
+		if (rc)
+			break;
+		for (size_t i = 0; i < cam->width * cam->height; i++)
+			for (int c = 0; c < 3; c++)
+				ls->part.data[i * 3 * COV_N_PARTS + 3 * (size_t)p + c] =
+					out.data[3 * i + (size_t)c];
+		img_free(&out);
+	}
+	return rc;
+}
+
+/* Channels c0.. of im over the given parts summed into a W x H x 3 image. */
+static int sum_parts(const struct vt_image *im, unsigned parts, struct vt_image *out)
+{
+	int rc = img_alloc(out, im->width, im->height, 3, NULL);
+	if (rc)
+		return rc;
+	for (size_t i = 0; i < im->width * im->height; i++)
+		for (int p = 0; p < COV_N_PARTS; p++)
+			if (parts & (1u << p))
+				for (int c = 0; c < 3; c++)
+					out->data[3 * i + (size_t)c] += im->data[i * im->channels + 3 * (size_t)p + (size_t)c];
+	return 0;
+}
+
+/*
+ * The light-accounting table of one scene x environment x view (bench_render
+ * --diag, README): per part of the map (render/coverage.h) the truth's mean
+ * luminance over the box and its share, the render's in that part by term
+ * (alpha C'' of the back and the bottom mattes, alpha C', (1 - alpha) map),
+ * render / truth, and the PSNR of the render's part against the truth's
+ * part (the peak: the full truth's, so parts compare); on the foam (beer),
+ * the mean luminance of truth and render per part. Then the coverage ceiling:
+ * the truth limited to the parts the model samples against the full truth,
+ * and the render against that ceiling and against the truth.
+ */
+static void print_accounting(FILE *f, const char *sc, const char *view, const char *envn,
+			     const struct vt_image *tparts, const struct light_split *ls,
+			     const size_t box[4], const struct vt_image *foam, unsigned covered)
+{
+	struct vt_image tall = { 0 }, tcov = { 0 }, rall = { 0 };
+	if (sum_parts(tparts, 0xf, &tall) || sum_parts(tparts, covered, &tcov) ||
+	    sum_parts(&ls->part, 0xf, &rall)) {
+		img_free(&tall);
+		img_free(&tcov);
+		img_free(&rall);
+		return;
+	}
+	double peak = box_peak(&tall, box), tl = mean_lum(&tall, 0, box, NULL);
+	double ftl = foam ? mean_lum(&tall, 0, box, foam) : NAN;
+	for (int p = 0; p <= COV_N_PARTS + 1; p++) {
+		/* rows: the parts, then "covered" (the ceiling's parts) and "all" */
+		unsigned parts = p < COV_N_PARTS ? 1u << p : p == COV_N_PARTS ? covered : 0xfu;
+		const char *name = p < COV_N_PARTS ? cov_part_name[p] : p == COV_N_PARTS ? "covered" : "all";
+		struct vt_image t = { 0 }, r = { 0 }, rt[RND_N_OUT];
+		double term[RND_N_OUT] = { 0 };
+		memset(rt, 0, sizeof(rt));
+		if (sum_parts(tparts, parts, &t) || sum_parts(&ls->part, parts, &r)) {
+			img_free(&t);
+			img_free(&r);
+			break;
+		}
+		for (int k = 0; k < RND_N_OUT; k++)
+			for (int q = 0; q < COV_N_PARTS; q++)
+				if (parts & (1u << q))
+					term[k] += mean_lum(&ls->term[q], 3 * (size_t)k, box, NULL);
+		double T = mean_lum(&t, 0, box, NULL), R = mean_lum(&r, 0, box, NULL);
+		fprintf(f, "| %s | %s | %s | %s | %.4g (%.0f %%) | %.4g | %.4g | %.4g | %.4g | %.4g | %.2f | "
+		       "%.2f |",
+		       sc, view, envn, name, T, tl > 0 ? 100 * T / tl : 0, R, term[RND_OUT_EM_BACK],
+		       term[RND_OUT_EM_BOTTOM], term[RND_OUT_REFLECT], term[RND_OUT_BACKGROUND],
+		       T > 0 ? R / T : NAN, psnr_peak(&r, 0, &t, 0, box, NULL, peak));
+		if (foam)
+			fprintf(f, " %.4g (%.0f %%) | %.4g |", mean_lum(&t, 0, box, foam),
+			       ftl > 0 ? 100 * mean_lum(&t, 0, box, foam) / ftl : 0,
+			       mean_lum(&r, 0, box, foam));
+		else
+			fprintf(f, " - | - |");
+		fprintf(f, "\n");
+		img_free(&t);
+		img_free(&r);
+	}
+	fprintf(f, "| %s | %s | %s | ceiling | truth limited to the parts sampled vs truth: %.2f dB | "
+	       "render vs ceiling: %.2f dB | render vs truth: %.2f dB |",
+	       sc, view, envn, psnr_peak(&tcov, 0, &tall, 0, box, NULL, peak),
+	       psnr_peak(&rall, 0, &tcov, 0, box, NULL, box_peak(&tcov, box)),
+	       psnr_peak(&rall, 0, &tall, 0, box, NULL, peak));
+	if (foam)
+		fprintf(f, " foam render / truth: %.3f |", mean_lum(&rall, 0, box, foam) / ftl);
+	fprintf(f, "\n");
+	img_free(&tall);
+	img_free(&tcov);
+	img_free(&rall);
 }
 
 struct vcase {
@@ -293,7 +472,7 @@ int main(int argc, char **argv)
 {
 	bool quick = false, diag = false, bottom = true, paper_em = false, floor = true,
 	     all_scenes = false;
-	const char *only_scene = NULL;
+	const char *only_scene = NULL, *env_list = NULL, *view_list = NULL;
 	size_t W = 160, H = 120, positions = 8, rotations = 11;
 	for (int i = 1; i < argc; i++) {
 		if (!strcmp(argv[i], "--quick"))
@@ -304,6 +483,10 @@ int main(int argc, char **argv)
 			only_scene = argv[++i];
 		else if (!strcmp(argv[i], "--diag"))
 			diag = true;
+		else if (!strcmp(argv[i], "--env") && i + 1 < argc)
+			env_list = argv[++i];
+		else if (!strcmp(argv[i], "--views") && i + 1 < argc)
+			view_list = argv[++i];
 		else if (!strcmp(argv[i], "--no-bottom-sweeps"))
 			bottom = false;
 		else if (!strcmp(argv[i], "--paper-envmatte"))
@@ -326,15 +509,31 @@ int main(int argc, char **argv)
 	/* the issue's target scenes and the mug by default; --all-scenes or --scene: any of six */
 	static const char *const scenes_all[] = { "glass-sphere", "beer",	"mug",
 						  "mirror-ball",  "wine-glass", "frosted" };
-	static const char *const envs_all[] = { "park", "studio", "sunset", "venice" };
+	static const char *const envs_def[] = { "park", "studio", "sunset", "venice" };
 	size_t n_scenes = quick ? 1 : all_scenes || only_scene ? 6 : 3, n_envs = quick ? 1 : 3;
-	const char *envs[4];
+	/* --env a,b,c: any probes of .cache/probes, in that order */
+	const char *envs_all[32];
+	char env_buf[1024];
+	size_t n_all = 0;
+	if (env_list) {
+		snprintf(env_buf, sizeof(env_buf), "%s", env_list);
+		for (char *sv = NULL, *t = strtok_r(env_buf, ",", &sv); t && n_all < 32;
+		     t = strtok_r(NULL, ",", &sv))
+			envs_all[n_all++] = t;
+		n_envs = n_all;
+	} else {
+		for (size_t i = 0; i < 4; i++)
+			envs_all[n_all++] = envs_def[i];
+	}
+	const char *envs[32];
 	size_t ne = 0;
-	for (size_t i = 0; i < 4 && ne < n_envs; i++) {
+	for (size_t i = 0; i < n_all && ne < n_envs; i++) {
 		char p[256];
 		snprintf(p, sizeof(p), ".cache/probes/%s.exr", envs_all[i]);
 		if (exists(p))
 			envs[ne++] = envs_all[i];
+		else if (env_list)
+			printf("bench_render: no %s (skipped)\n", p);
 	}
 	if (!ne) {
 		printf("skip bench_render: no light probes in .cache/probes (run `make probes`)\n");
@@ -347,6 +546,13 @@ int main(int argc, char **argv)
 	       "term only | both terms | both, back mattes only | alpha: area / true, mean abs err | "
 	       "box px | render s |\n");
 	printf("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+	char *acc_buf = NULL;
+	size_t acc_len = 0;
+	FILE *acc = diag ? open_memstream(&acc_buf, &acc_len) : NULL;
+	if (diag && !acc) {
+		printf("FAIL bench_render: no memory for the light accounting\n");
+		return 1;
+	}
 	double frame_s[3] = { 0, 0, 0 }, frame_cpu[3] = { 0, 0, 0 };
 	char hull_lines[6][256];
 	size_t n_hull_lines = 0;
@@ -427,6 +633,41 @@ int main(int argc, char **argv)
 			snprintf(c->name, sizeof(c->name), "c%d/c%d at %.1f deg", nov[k][0], nov[k][1], c->tt);
 			c->cam = between(&m.rig, nov[k][0], nov[k][1], W, H);
 		}
+		if (view_list) { /* --views i,j: those of the list above only */
+			struct vcase keep[12];
+			size_t nk = 0;
+			char vb[256];
+			snprintf(vb, sizeof(vb), "%s", view_list);
+			for (char *sv = NULL, *t = strtok_r(vb, ",", &sv); t; t = strtok_r(NULL, ",", &sv)) {
+				size_t i = strtoul(t, NULL, 10);
+				if (i < nvc && nk < 12)
+					keep[nk++] = vc[i];
+			}
+			memcpy(vc, keep, nk * sizeof(*vc));
+			nvc = nk;
+		}
+		/* light accounting: the lights the plan lit, and the parts the model samples */
+		int cov_light[PLAN_MAX_LIGHTS * PLAN_MAX_ROTATIONS];
+		double cov_rot[PLAN_MAX_LIGHTS * PLAN_MAX_ROTATIONS];
+		size_t n_cov = 0;
+		unsigned covered = 0;
+		if (diag) {
+			struct plan plan;
+			snprintf(path, sizeof(path), "%s/plan.json", spool);
+			if (plan_load(path, &plan, &err)) {
+				printf("FAIL bench_render: %s\n", err.msg);
+				return 1;
+			}
+			for (size_t r = 0; r < plan.rotations; r++)
+				for (size_t l = 0; l < plan.n_lights; l++) {
+					cov_light[n_cov] = plan.light[l];
+					cov_rot[n_cov++] = (double)r * plan.rotation_step_deg;
+				}
+			for (size_t v = 0; v < m.n_views; v++)
+				covered |= (m.view[v].em.data ? 1u << COV_BACK : 0) |
+					   (m.view[v].em_bottom.data ? 1u << COV_BOTTOM : 0) |
+					   (m.view[v].has_pca ? 1u << COV_LIGHTS : 0);
+		}
 		for (size_t ei = 0; ei < ne; ei++) {
 			struct env_map env;
 			snprintf(path, sizeof(path), ".cache/probes/%s.exr", envs[ei]);
@@ -435,47 +676,48 @@ int main(int argc, char **argv)
 				return 1;
 			}
 			for (size_t k = 0; k < nvc; k++) {
-				struct vt_image truth = { 0 }, talpha = { 0 };
+				struct vt_image truth = { 0 }, talpha = { 0 }, tparts = { 0 };
 				struct truth_render_opts to = { .spp = 64, .seed = 1, .threads = 0 };
 				size_t box[4];
-				if (truth_render(&vc[k].cam, scene, vc[k].tt, &env.level[0], &to, &truth,
-						 &talpha, &err) ||
-				    !object_box(&talpha, box)) {
+				uint8_t *label = NULL;
+				int trc;
+				if (diag) {
+					/* the parts of the map at this turntable angle; the truth split by them
+					 * (the same paths: the parts sum to truth_render's image) */
+					struct cov cv;
+					label = malloc(env.level[0].width * env.level[0].height);
+					trc = !label ? -ENOMEM
+						     : cov_init(&m.rig, vc[k].tt, NULL, cov_light, cov_rot, n_cov,
+								&cv, &err);
+					if (!trc) {
+						cov_label_map(&cv, env.level[0].width, env.level[0].height, label);
+						cov_free(&cv);
+						trc = truth_render_parts(&vc[k].cam, scene, vc[k].tt, &env.level[0],
+									 label, COV_N_PARTS, &to, &tparts, &talpha,
+									 &err);
+					}
+					if (!trc)
+						trc = sum_parts(&tparts, 0xf, &truth);
+				} else {
+					trc = truth_render(&vc[k].cam, scene, vc[k].tt, &env.level[0], &to, &truth,
+							   &talpha, &err);
+				}
+				if (trc || !object_box(&talpha, box)) {
 					printf("| %s | %s %s | %s | - | truth failed: %s |\n", sc, vc[k].kind,
 					       vc[k].name, envs[ei], err.msg);
 					img_free(&truth);
 					img_free(&talpha);
+					img_free(&tparts);
+					free(label);
 					continue;
 				}
 				struct vt_image mask = { 0 };
 				if (box_mask(truth.width, truth.height, box, &mask)) {
 					img_free(&truth);
 					img_free(&talpha);
+					img_free(&tparts);
+					free(label);
 					continue;
-				}
-				double tsum = 0, rsum[4] = { 0, 0, 0, 0 }, regsum[N_REG] = { 0 };
-				if (diag) {
-					struct vt_image rm[N_REG];
-					struct plan plan;
-					snprintf(path, sizeof(path), "%s/plan.json", spool);
-					plan_load(path, &plan, NULL);
-					struct vec3 cen = v3(0, 0, 0.5 * (m.hull.bmin[2] + m.hull.bmax[2]));
-					region_maps(&m.rig, &plan, cen, vc[k].tt, &env.level[0], rm);
-					for (int r = 0; r < N_REG; r++) {
-						struct vt_image tr = { 0 };
-						struct truth_render_opts to2 = { .spp = 16, .seed = 1, .threads = 0 };
-						truth_render(&vc[k].cam, scene, vc[k].tt, &rm[r], &to2, &tr, NULL, NULL);
-						for (size_t y = box[1]; y < box[3]; y++)
-							for (size_t x = box[0]; x < box[2]; x++)
-								if (img_px(&talpha, x, y)[0] >= 0.999f)
-									regsum[r] += lum(img_px(&tr, x, y));
-						img_free(&tr);
-						img_free(&rm[r]);
-					}
-					for (size_t y = box[1]; y < box[3]; y++)
-						for (size_t x = box[0]; x < box[2]; x++)
-							if (img_px(&talpha, x, y)[0] >= 0.999f)
-								tsum += lum(img_px(&truth, x, y));
 				}
 				static const int terms[4] = { RND_TERM_ENVMATTE, RND_TERM_REFLECT, RND_TERM_ALL,
 							      RND_TERM_ALL };
@@ -513,11 +755,6 @@ int main(int argc, char **argv)
 						secs = st.seconds;
 					}
 					img_free(&ral);
-					if (diag)
-						for (size_t y = box[1]; y < box[3]; y++)
-							for (size_t x = box[0]; x < box[2]; x++)
-								if (img_px(&talpha, x, y)[0] >= 0.999f)
-									rsum[t] += lum(img_px(&out, x, y));
 					if (t >= 2 && ok3[t]) {
 						int kind = !strcmp(vc[k].kind, "novel");
 						(t == 2 ? sum_all : sum_back)[si][kind] += s.psnr_db;
@@ -541,16 +778,28 @@ int main(int argc, char **argv)
 					else
 						printf(" - |");
 				printf(" %.3f / %.3f | %zu | %.3f |\n", area, a_mae, ok3[2] ? sc3[2].n : 0, secs);
-				if (diag && tsum > 0)
-					printf("| diag %s | %s %s | %s | truth: back %.0f%%, bottom %.0f%%, "
-					       "lights %.0f%%, else %.0f%% | render/truth: em %.2f, refl %.2f, both %.2f, "
-					       "both without bottom mattes %.2f |\n",
-					       sc, vc[k].kind, vc[k].name, envs[ei], 100 * regsum[0] / tsum,
-					       100 * regsum[1] / tsum, 100 * regsum[2] / tsum, 100 * regsum[3] / tsum,
-					       rsum[0] / tsum, rsum[1] / tsum, rsum[2] / tsum, rsum[3] / tsum);
+				if (diag) {
+					struct light_split ls;
+					struct vt_image foam = { 0 };
+					char vn[96];
+					memset(&ls, 0, sizeof(ls));
+					snprintf(vn, sizeof(vn), "%s %s", vc[k].kind, vc[k].name);
+					bool has_foam = foam_mask(scene, &vc[k].cam, vc[k].tt, &env.level[0], &talpha,
+								  &foam);
+					if (render_parts(&m, &env.level[0], label, &vc[k].cam, vc[k].tt, &ls, &err))
+						fprintf(acc, "| %s | %s | %s | render failed: %s |\n", sc, vn, envs[ei],
+							err.msg);
+					else
+						print_accounting(acc, sc, vn, envs[ei], &tparts, &ls, box,
+								 has_foam ? &foam : NULL, covered);
+					light_split_free(&ls);
+					img_free(&foam);
+				}
 				img_free(&mask);
 				img_free(&truth);
 				img_free(&talpha);
+				img_free(&tparts);
+				free(label);
 			}
 			/* speed: a 512x512 frame, median of 3, first scene and map */
 			if (si == 0 && ei == 0) {
@@ -576,6 +825,17 @@ int main(int argc, char **argv)
 			scene_free(scene);
 		}
 		rnd_model_free(&m);
+	}
+	if (acc) {
+		fclose(acc);
+		printf("\nlight accounting (render/coverage.h parts of the map, as seen from the light arc's "
+		       "centre; means of luminance over the object box; PSNR with the full truth's peak)\n\n"
+		       "| scene | view | environment | part | truth (share) | render | alpha C'' back | "
+		       "alpha C'' bottom | alpha C' | (1 - alpha) map | render / truth | PSNR dB | "
+		       "foam: truth (share) | foam: render |\n"
+		       "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+		fwrite(acc_buf, 1, acc_len, stdout);
+		free(acc_buf);
 	}
 	printf("\n| summary | mean PSNR, both terms, captured | novel | back mattes only: captured | "
 	       "novel |\n| --- | --- | --- | --- | --- |\n");

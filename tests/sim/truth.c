@@ -94,7 +94,8 @@ int truth_alpha(const struct rig *rig, const struct scene *scene, int camera,
 	return 0;
 }
 
-void truth_envmap_lookup(const struct vt_image *env, struct vec3 d, double rgb[3])
+/* The 4 bilinear taps of direction d in the map: texel indices and weights. */
+static void env_taps(const struct vt_image *env, struct vec3 d, size_t idx[4], double wgt[4])
 {
 	double u, v;
 
@@ -104,16 +105,27 @@ void truth_envmap_lookup(const struct vt_image *env, struct vec3 d, double rgb[3
 	double ax = fx - (double)x0, ay = fy - (double)y0;
 	long W = (long)env->width, H = (long)env->height;
 
-	rgb[0] = rgb[1] = rgb[2] = 0;
 	for (int j = 0; j < 2; j++)
 		for (int i = 0; i < 2; i++) {
 			long x = ((x0 + i) % W + W) % W; /* longitude wraps */
 			long y = y0 + j < 0 ? 0 : y0 + j >= H ? H - 1 : y0 + j;
-			double wgt = (i ? ax : 1 - ax) * (j ? ay : 1 - ay);
-			const float *p = img_px(env, (size_t)x, (size_t)y);
-			for (int c = 0; c < 3; c++)
-				rgb[c] += wgt * p[c % env->channels];
+			idx[2 * j + i] = (size_t)y * env->width + (size_t)x;
+			wgt[2 * j + i] = (i ? ax : 1 - ax) * (j ? ay : 1 - ay);
 		}
+}
+
+void truth_envmap_lookup(const struct vt_image *env, struct vec3 d, double rgb[3])
+{
+	size_t idx[4];
+	double wgt[4];
+
+	env_taps(env, d, idx, wgt);
+	rgb[0] = rgb[1] = rgb[2] = 0;
+	for (int k = 0; k < 4; k++) {
+		const float *p = env->data + idx[k] * env->channels;
+		for (int c = 0; c < 3; c++)
+			rgb[c] += wgt[k] * p[c % env->channels];
+	}
 }
 
 struct render_ctx {
@@ -122,12 +134,18 @@ struct render_ctx {
 	const struct vt_image *env;
 	int spp;
 	uint64_t seed;
+	const uint8_t *label;   /* NULL: one part, truth_render() */
+	int n_parts;
 	struct vt_image *out, *alpha;
 };
+
+#define MAX_PARTS 16
 
 struct env_acc {
 	const struct vt_image *env;
 	double rgb[3];
+	const uint8_t *label;
+	double part[MAX_PARTS][3];
 };
 
 static void env_sink(void *ctx, const struct trace_hit *h)
@@ -142,6 +160,24 @@ static void env_sink(void *ctx, const struct trace_hit *h)
 		a->rgb[c] += h->w[c] * e[c];
 }
 
+/* truth_render_parts: each tap of the hit to its texel's part */
+static void parts_sink(void *ctx, const struct trace_hit *h)
+{
+	struct env_acc *a = ctx;
+	size_t idx[4];
+	double wgt[4];
+
+	if (h->kind != TRACE_ENV)
+		return;
+	env_taps(a->env, h->dir, idx, wgt);
+	for (int k = 0; k < 4; k++) {
+		const float *p = a->env->data + idx[k] * a->env->channels;
+		double *acc = a->part[a->label[idx[k]]];
+		for (int c = 0; c < 3; c++)
+			acc[c] += h->w[c] * wgt[k] * p[c % a->env->channels];
+	}
+}
+
 static void render_rows(void *ctx, size_t begin, size_t end, int thread)
 {
 	const struct render_ctx *r = ctx;
@@ -150,7 +186,7 @@ static void render_rows(void *ctx, size_t begin, size_t end, int thread)
 
 	for (size_t y = begin; y < end; y++)
 		for (size_t x = 0; x < r->cam->width; x++) {
-			struct env_acc a = { r->env, { 0, 0, 0 } };
+			struct env_acc a = { .env = r->env, .label = r->label };
 			struct rng rng;
 			double w0[3] = { 1.0 / r->spp, 1.0 / r->spp, 1.0 / r->spp };
 			int hits = 0;
@@ -162,18 +198,25 @@ static void render_rows(void *ctx, size_t begin, size_t end, int thread)
 				struct vec3 o, d;
 				rig_camera_ray(r->cam, (double)x + sx, (double)y + sy, &o, &d);
 				hits += trace_hits_object(r->world, o, d);
-				trace_ray(r->world, o, d, w0, &rng, env_sink, &a);
+				trace_ray(r->world, o, d, w0, &rng, r->label ? parts_sink : env_sink, &a);
 			}
-			for (int c = 0; c < 3; c++)
-				img_px(r->out, x, y)[c] = (float)a.rgb[c];
+			float *px = img_px(r->out, x, y);
+			if (r->label)
+				for (int p = 0; p < r->n_parts; p++)
+					for (int c = 0; c < 3; c++)
+						px[3 * p + c] = (float)a.part[p][c];
+			else
+				for (int c = 0; c < 3; c++)
+					px[c] = (float)a.rgb[c];
 			if (r->alpha)
 				r->alpha->data[y * r->cam->width + x] = (float)hits / (float)r->spp;
 		}
 }
 
-int truth_render(const struct rig_camera *cam, const struct scene *scene, double turntable_deg,
-		 const struct vt_image *envmap, const struct truth_render_opts *opts,
-		 struct vt_image *out, struct vt_image *alpha, struct vt_err *err)
+static int render(const struct rig_camera *cam, const struct scene *scene, double turntable_deg,
+		  const struct vt_image *envmap, const uint8_t *label, int n_parts,
+		  const struct truth_render_opts *opts, struct vt_image *out, struct vt_image *alpha,
+		  struct vt_err *err)
 {
 	struct trace_setup setup = { .scene = scene, .turntable_deg = turntable_deg,
 				     .envmap = envmap, .min_weight = TR_MIN_WEIGHT };
@@ -190,9 +233,11 @@ int truth_render(const struct rig_camera *cam, const struct scene *scene, double
 	r.env = envmap;
 	r.spp = opts && opts->spp > 0 ? opts->spp : 64;
 	r.seed = opts && opts->seed ? opts->seed : 1;
+	r.label = label;
+	r.n_parts = n_parts;
 	r.out = out;
 	r.alpha = alpha;
-	if ((rc = img_alloc(out, cam->width, cam->height, 3, err)))
+	if ((rc = img_alloc(out, cam->width, cam->height, 3 * (size_t)n_parts, err)))
 		goto out;
 	if (alpha && (rc = img_alloc(alpha, cam->width, cam->height, 1, err))) {
 		img_free(out);
@@ -202,4 +247,27 @@ int truth_render(const struct rig_camera *cam, const struct scene *scene, double
 out:
 	trace_world_free(world);
 	return rc;
+}
+
+int truth_render(const struct rig_camera *cam, const struct scene *scene, double turntable_deg,
+		 const struct vt_image *envmap, const struct truth_render_opts *opts,
+		 struct vt_image *out, struct vt_image *alpha, struct vt_err *err)
+{
+	return render(cam, scene, turntable_deg, envmap, NULL, 1, opts, out, alpha, err);
+}
+
+int truth_render_parts(const struct rig_camera *cam, const struct scene *scene,
+		       double turntable_deg, const struct vt_image *envmap, const uint8_t *label,
+		       int n_parts, const struct truth_render_opts *opts, struct vt_image *out,
+		       struct vt_image *alpha, struct vt_err *err)
+{
+	if (!label || n_parts < 1 || n_parts > MAX_PARTS)
+		return vt_errf(err, -VT_ERANGE, "truth-render: %d parts (1 to %d, with labels)",
+			       n_parts, MAX_PARTS);
+	if (envmap)
+		for (size_t i = 0; i < envmap->width * envmap->height; i++)
+			if (label[i] >= n_parts)
+				return vt_errf(err, -VT_ERANGE, "truth-render: texel %zu has part %d of %d",
+					       i, label[i], n_parts);
+	return render(cam, scene, turntable_deg, envmap, label, n_parts, opts, out, alpha, err);
 }

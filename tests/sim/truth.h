@@ -13,6 +13,8 @@
 #ifndef VT_TRUTH_H
 #define VT_TRUTH_H
 
+#include <stdint.h>
+
 #include "lib/error.h"
 #include "lib/image.h"
 #include "lib/rig.h"
@@ -42,6 +44,20 @@ struct truth_render_opts {
 int truth_render(const struct rig_camera *cam, const struct scene *scene, double turntable_deg,
 		 const struct vt_image *envmap, const struct truth_render_opts *opts,
 		 struct vt_image *out, struct vt_image *alpha, struct vt_err *err);
+
+/*
+ * truth_render() split by parts of the map: label (envmap->width x height
+ * bytes, values < n_parts) names each texel's part, and out (allocated here)
+ * is W x H x 3 n_parts, channels 3p..3p+2 the light that reached the pixel
+ * from texels of part p. The same paths as truth_render() with the same
+ * options (each environment hit's bilinear taps go to their texels' parts),
+ * so out is exactly truth_render() in the map masked to part p, and the parts
+ * sum to truth_render() up to float rounding. n_parts in [1, 16].
+ */
+int truth_render_parts(const struct rig_camera *cam, const struct scene *scene,
+		       double turntable_deg, const struct vt_image *envmap, const uint8_t *label,
+		       int n_parts, const struct truth_render_opts *opts, struct vt_image *out,
+		       struct vt_image *alpha, struct vt_err *err);
 
 /* Bilinear lookup of a lat-long map in direction d (lab frame). */
 void truth_envmap_lookup(const struct vt_image *envmap, struct vec3 d, double rgb[3]);

@@ -833,6 +833,51 @@ static void test_reflective_carried(void)
 	CHECK(v3_len(v3_sub(dir, d)) < 1e-9);
 }
 
+/*
+ * rnd_opts.term_out (light accounting): the terms sum to the rendered pixel,
+ * a term left out by `terms` is 0, and with the reflectance term alone the
+ * C' channel is the render less the background term.
+ */
+static void test_term_out(void)
+{
+	struct rig_camera cam;
+	rnd_orbit_camera(-70, 25, 600, W, H, 30, &cam);
+	for (int pass = 0; pass < 2; pass++) {
+		struct vt_image out = { 0 }, terms = { 0 };
+		struct rnd_opts o;
+		struct vt_err err = { "" };
+		rnd_opts_default(&o);
+		o.terms = pass ? RND_TERM_REFLECT : RND_TERM_ALL;
+		o.term_out = &terms;
+		CHECK_OK(rnd_render(&model, &env, &cam, 20, &o, &out, NULL, NULL, &err));
+		if (!out.data || !terms.data)
+			continue;
+		CHECK(terms.width == W && terms.height == H && terms.channels == 3 * RND_N_OUT);
+		double max_rel = 0, em_sum = 0, refl_sum = 0;
+		for (size_t i = 0; i < W * H; i++)
+			for (int c = 0; c < 3; c++) {
+				double s = 0;
+				for (int t = 0; t < RND_N_OUT; t++)
+					s += terms.data[i * 3 * RND_N_OUT + 3 * (size_t)t + (size_t)c];
+				double r = out.data[3 * i + (size_t)c];
+				max_rel = fmax(max_rel, fabs(s - r) / fmax(1e-3, fabs(r)));
+				em_sum += terms.data[i * 3 * RND_N_OUT + 3 * RND_OUT_EM_BACK + (size_t)c] +
+					  terms.data[i * 3 * RND_N_OUT + 3 * RND_OUT_EM_BOTTOM + (size_t)c];
+				refl_sum += terms.data[i * 3 * RND_N_OUT + 3 * RND_OUT_REFLECT + (size_t)c];
+			}
+		CHECK(max_rel < 1e-5);
+		CHECK(refl_sum > 0);
+		if (pass)
+			CHECK(em_sum == 0);
+		else
+			CHECK(em_sum > 0);
+		printf("  %s: terms sum to the render within %.2g (relative); C'' %.3g, C' %.3g\n",
+		       pass ? "reflectance only" : "both terms", max_rel, em_sum, refl_sum);
+		img_free(&out);
+		img_free(&terms);
+	}
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -852,6 +897,7 @@ int main(int argc, char **argv)
 	RUN(test_footprint_floor);
 	RUN(test_footprint_render);
 	RUN(test_reflective_carried);
+	RUN(test_term_out);
 	rnd_model_free(&model);
 	env_free(&env);
 	return check_done();
