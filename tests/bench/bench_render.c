@@ -306,7 +306,8 @@ static int sum_parts(const struct vt_image *im, unsigned parts, struct vt_image 
  */
 static void print_accounting(FILE *f, const char *sc, const char *view, const char *envn,
 			     const struct vt_image *tparts, const struct light_split *ls,
-			     const size_t box[4], const struct vt_image *foam, unsigned covered)
+			     const size_t box[4], const struct vt_image *foam, unsigned covered,
+			     double foam_lum[3])
 {
 	struct vt_image tall = { 0 }, tcov = { 0 }, rall = { 0 };
 	if (sum_parts(tparts, 0xf, &tall) || sum_parts(tparts, covered, &tcov) ||
@@ -355,8 +356,13 @@ static void print_accounting(FILE *f, const char *sc, const char *view, const ch
 	       sc, view, envn, psnr_peak(&tcov, 0, &tall, 0, box, NULL, peak),
 	       psnr_peak(&rall, 0, &tcov, 0, box, NULL, box_peak(&tcov, box)),
 	       psnr_peak(&rall, 0, &tall, 0, box, NULL, peak));
-	if (foam)
-		fprintf(f, " foam render / truth: %.3f |", mean_lum(&rall, 0, box, foam) / ftl);
+	if (foam) {
+		/* truth, ceiling, render */
+		foam_lum[0] = ftl;
+		foam_lum[1] = mean_lum(&tcov, 0, box, foam);
+		foam_lum[2] = mean_lum(&rall, 0, box, foam);
+		fprintf(f, " foam render / truth: %.3f |", foam_lum[2] / ftl);
+	}
 	fprintf(f, "\n");
 	img_free(&tall);
 	img_free(&tcov);
@@ -549,7 +555,10 @@ int main(int argc, char **argv)
 	char *acc_buf = NULL;
 	size_t acc_len = 0;
 	FILE *acc = diag ? open_memstream(&acc_buf, &acc_len) : NULL;
-	if (diag && !acc) {
+	char *facc_buf = NULL;
+	size_t facc_len = 0, n_foam = 0, n_foam_t = 0, n_foam_c = 0;
+	FILE *facc = diag ? open_memstream(&facc_buf, &facc_len) : NULL;
+	if (diag && (!acc || !facc)) {
 		printf("FAIL bench_render: no memory for the light accounting\n");
 		return 1;
 	}
@@ -789,9 +798,21 @@ int main(int argc, char **argv)
 					if (render_parts(&m, &env.level[0], label, &vc[k].cam, vc[k].tt, &ls, &err))
 						fprintf(acc, "| %s | %s | %s | render failed: %s |\n", sc, vn, envs[ei],
 							err.msg);
-					else
+					else {
+						double fl[3] = { NAN, NAN, NAN };
 						print_accounting(acc, sc, vn, envs[ei], &tparts, &ls, box,
-								 has_foam ? &foam : NULL, covered);
+								 has_foam ? &foam : NULL, covered, fl);
+						if (has_foam) {
+							bool ok_t = fabs(fl[2] / fl[0] - 1) <= 0.1;
+							bool ok_c = fabs(fl[2] / fl[1] - 1) <= 0.1;
+							fprintf(facc, "| %s | %s | %s | %.4g | %.4g | %.4g | %.3f | %.3f | %s |\n",
+								sc, vn, envs[ei], fl[0], fl[1], fl[2], fl[2] / fl[0],
+								fl[2] / fl[1], ok_c ? "ok" : "FAIL");
+							n_foam++;
+							n_foam_t += ok_t;
+							n_foam_c += ok_c;
+						}
+					}
 					light_split_free(&ls);
 					img_free(&foam);
 				}
@@ -836,6 +857,19 @@ int main(int argc, char **argv)
 		       "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
 		fwrite(acc_buf, 1, acc_len, stdout);
 		free(acc_buf);
+	}
+	if (facc) {
+		fclose(facc);
+		if (n_foam) {
+			printf("\nfoam (issue 14): mean luminance over the foam's pixels; ok: the render within 10 %% "
+			       "of the coverage ceiling (the truth limited to the parts the rig samples)\n\n"
+			       "| scene | view | environment | truth | ceiling | render | render / truth | "
+			       "render / ceiling | |\n| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+			fwrite(facc_buf, 1, facc_len, stdout);
+			printf("\nfoam within 10 %% of the ceiling in %zu of %zu, of the truth in %zu of %zu\n",
+			       n_foam_c, n_foam, n_foam_t, n_foam);
+		}
+		free(facc_buf);
 	}
 	printf("\n| summary | mean PSNR, both terms, captured | novel | back mattes only: captured | "
 	       "novel |\n| --- | --- | --- | --- | --- |\n");
