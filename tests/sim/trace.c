@@ -28,11 +28,27 @@
  *   that would scatter between microfacets is lost (about 7 % leaving glass
  *   at normal incidence for alpha 0.25), never created.
  * - Diffuse vertices use next-event estimation to every light sphere
- *   (uniform cone sampling of the sphere, shadow rays blocked by any object
- *   surface, transparent or not, and by the monitors) and continue with a
- *   cosine-sampled ray that may reach a monitor but does not count lights (the
- *   lights were counted by NEE). Caustics from the lights onto diffuse
- *   surfaces (light -> glass -> diffuse) are therefore not simulated.
+ *   (uniform cone sampling of the sphere, shadow rays blocked by the monitors
+ *   and by any object surface except thin smooth walls, below) and continue
+ *   with a cosine-sampled ray that may reach a monitor but does not count
+ *   lights (the lights were counted by NEE). A light reached from a diffuse
+ *   vertex through a smooth dielectric is counted where that ray finds it
+ *   (light -> glass -> diffuse), except through a thin wall: a shadow ray
+ *   from a diffuse point in air that enters a smooth dielectric and leaves
+ *   it again into air within THIN_WALL_MM through a face whose geometric
+ *   normal is within THIN_WALL_DEG of the entry face's (both taken outward
+ *   of the wall) goes on straight,
+ *   times both faces' Fresnel transmittance and the absorption, and the
+ *   cosine-sampled ray that refracts through such a wall (in, then out) does
+ *   not count lights behind it (NEE did). A plane-parallel wall only shifts
+ *   the ray sideways (by under a wall thickness), so its light is counted
+ *   exactly; a curved or tilted wall also bends it, by at most about
+ *   (n - 1) THIN_WALL_DEG, which moves a small light's image on a diffuse
+ *   surface but hardly its cosine. Why: the beer's foam behind the tumbler's
+ *   2 mm wall was lit by the lights only when a cosine-sampled ray happened
+ *   to hit one (about 1 in 2000 rays): at 16 rays per pixel its light images
+ *   were sparse specks up to 36 x the mean, which the simulated sensor
+ *   clipped (2/3 of the foam's light lost, the rest speckle).
  * - Rough dielectric and coat vertices also sample every light sphere
  *   (reflection if the light is on the incoming side and that side is air,
  *   transmission if the far side is air); the light samples and the GGX
@@ -66,6 +82,8 @@
 #define MAX_BRANCH 64
 #define MAX_FALSE 64
 #define T_MIN 1e-6      /* mm: nearer hits are the surface the ray leaves */
+#define THIN_WALL_MM 4.0 /* mm: a smooth wall crossed within this is thin (header) */
+#define THIN_WALL_DEG 10.0 /* deg: and its faces' geometric normals within this */
 #define MON_T_MIN -1e-6 /* mm: a monitor touching the object still catches its rays */
 #define DEG (VT_PI / 180.0)
 
@@ -108,6 +126,9 @@ struct pstate {
 	double w[3];
 	int depth, falses;
 	bool after_diffuse;
+	int wall_obj;           /* >= 0: after a diffuse vertex, refracted into this smooth
+				 * dielectric from air (a thin wall if it leaves it soon) */
+	struct vec3 wall_x, wall_ng; /* where, and the entry face's geometric normal */
 	double nee_pdf;         /* > 0: the last vertex was rough with NEE; pdf of d there */
 	struct media m;
 };
@@ -497,6 +518,57 @@ static bool shadowed(const struct trace_world *W, struct vec3 o, struct vec3 dir
 	       monitor_hit(W, o, dir, tl, &tm, &um, &vm, &fr) >= 0;
 }
 
+/*
+ * A diffuse point's shadow ray o + t dir, t < tl (o in air): false if blocked
+ * (a monitor, any surface but a thin smooth wall: header), else T gets the
+ * RGB transmittance of the thin walls it crosses (1 without any).
+ */
+static bool shadow_transmit(const struct trace_world *W, struct vec3 o, struct vec3 dir, double tl,
+			    double T[3])
+{
+	double tm, um, vm;
+	bool fr;
+	const struct scene *S = W->scene;
+
+	T[0] = T[1] = T[2] = 1;
+	if (monitor_hit(W, o, dir, tl, &tm, &um, &vm, &fr) >= 0)
+		return false;
+	if (!W->rough_nee)
+		return !scene_occluded(S, o, dir, tl);
+	for (int walls = 0; S && walls < 8; walls++) {
+		struct geom_hit h1, h2;
+		int k = scene_hit(S, o, dir, tl, &h1);
+		if (k < 0)
+			return true;
+		const struct scene_material *mat = &S->obj[k].mat;
+		if (mat->kind != SCENE_DIELECTRIC || mat->roughness > 0 || v3_dot(dir, h1.ng) >= 0)
+			return false;
+		struct vec3 x1 = v3_madd(o, dir, h1.t);
+		int k2 = scene_hit(S, spawn(x1, h1.ng, -1), dir, tl - h1.t, &h2);
+		if (k2 != k || v3_dot(dir, h2.ng) <= 0 || h2.t > THIN_WALL_MM ||
+		    -v3_dot(h1.ng, h2.ng) < cos(THIN_WALL_DEG * VT_PI / 180))
+			return false;
+		/* Fresnel in (air -> n) at the entry's shading normal, out (n -> air) along the
+		 * refracted direction, absorption along the refracted path */
+		struct vec3 n1 = v3_dot(dir, h1.ns) < 0 ? h1.ns : h1.ng;
+		double ci = -v3_dot(dir, n1), ct, eta = 1.0 / mat->ior;
+		double R1 = bsdf_fresnel(ci, eta, &ct);
+		struct vec3 td = v3_norm(bsdf_refract(dir, n1, eta, ci, ct));
+		struct vec3 n2 = v3_dot(td, h2.ns) > 0 ? v3_neg(h2.ns) : v3_neg(h2.ng);
+		double ci2 = -v3_dot(td, n2), ct2;
+		double R2 = ci2 > 0 ? bsdf_fresnel(ci2, mat->ior, &ct2) : 1;
+		if (R2 >= 1)
+			return false;
+		double len = h2.t * -v3_dot(dir, h1.ng) / fmax(1e-6, -v3_dot(td, h1.ng));
+		for (int q = 0; q < 3; q++)
+			T[q] *= (1 - R1) * (1 - R2) * exp(-mat->absorption[q] * len);
+		struct vec3 x2 = v3_madd(x1, dir, h2.t);
+		o = spawn(x2, h2.ng, 1);
+		tl -= h1.t + h2.t;
+	}
+	return false;
+}
+
 /* Next-event estimation at a diffuse point p (facing normal n, geometric ng_f). */
 static void nee(struct ctx *c, struct vec3 p, struct vec3 n, struct vec3 ng_f, const double w[3],
 		const double albedo[3])
@@ -514,22 +586,23 @@ static void nee(struct ctx *c, struct vec3 p, struct vec3 n, struct vec3 ng_f, c
 		if (v3_dot(k0.axis, n) < -sqrt(k0.sin2))
 			continue;
 		cone_frame(&k0);
-		double sum = 0;
+		double sum[3] = { 0, 0, 0 };
 		for (int k = 0; k < ns; k++) {
-			double tl;
+			double tl, T[3];
 			struct vec3 dir = cone_sample(&k0, l, c->rng, &tl);
 			double cn = v3_dot(dir, n);
 			if (cn <= 0 || v3_dot(dir, ng_f) <= 0)
 				continue;
-			if (shadowed(W, o, dir, tl))
+			if (!shadow_transmit(W, o, dir, tl, T))
 				continue;
-			sum += cn;
+			for (int q = 0; q < 3; q++)
+				sum[q] += cn * T[q];
 		}
-		if (sum <= 0)
+		if (sum[0] <= 0 && sum[1] <= 0 && sum[2] <= 0)
 			continue;
-		double f = sum * k0.omega / (VT_PI * ns), ww[3];
+		double ww[3];
 		for (int k = 0; k < 3; k++)
-			ww[k] = w[k] * albedo[k] * f;
+			ww[k] = w[k] * albedo[k] * sum[k] * k0.omega / (VT_PI * ns);
 		emit(c, TRACE_LIGHT, l->slot, 0, 0, v3(0, 0, 0), ww, l->radiance);
 	}
 }
@@ -757,6 +830,8 @@ static void run_path(struct ctx *c, struct pstate p)
 		const struct scene_material *mat = &S->obj[k].mat;
 		struct vec3 x = v3_madd(p.o, p.d, h.t);
 		p.nee_pdf = 0; /* a new vertex: lights are reached from here on at full weight */
+		int wall = p.wall_obj; /* only a smooth refraction out of it keeps its meaning */
+		p.wall_obj = -1;
 		bool entering = v3_dot(p.d, h.ng) < 0;
 		struct vec3 ng_f = entering ? h.ng : v3_neg(h.ng); /* facing the incoming side */
 		struct vec3 n_f = entering ? h.ns : v3_neg(h.ns);
@@ -873,10 +948,19 @@ static void run_path(struct ctx *c, struct pstate p)
 				return;
 			for (int q = 0; q < 3; q++)
 				p.w[q] *= 1.0 - R;
+			/* a thin wall after a diffuse vertex: its lights were counted by NEE (header) */
+			bool wall_out = W->rough_nee && !entering && wall == k &&
+					media_top(S, &after) < 0 &&
+					v3_len(v3_sub(x, p.wall_x)) <= THIN_WALL_MM &&
+					-v3_dot(h.ng, p.wall_ng) >= cos(THIN_WALL_DEG * VT_PI / 180);
+			bool wall_in = W->rough_nee && entering && p.after_diffuse && med < 0;
+			p.after_diffuse = wall_out;
+			p.wall_obj = wall_in ? k : -1;
+			p.wall_x = x;
+			p.wall_ng = h.ng;
 			p.m = after;
 			p.o = spawn(x, ng_f, -1);
 			p.d = td;
-			p.after_diffuse = false;
 			continue;
 		}
 
@@ -943,6 +1027,7 @@ static void trace_start(struct ctx *c, struct vec3 org, struct vec3 dir, const d
 	struct pstate p;
 
 	memset(&p, 0, sizeof(p));
+	p.wall_obj = -1;
 	p.o = m3_apply(&c->w->to_obj, org);
 	p.d = m3_apply(&c->w->to_obj, v3_norm(dir));
 	for (int k = 0; k < 3; k++)

@@ -42,8 +42,9 @@
  * computes. A cached transport of another version is recomputed; benches put
  * it in their cache folder names (`scansim version`), since every capture
  * moves when it changes. 2: light samples at rough and coat vertices (MIS).
+ * 3: diffuse vertices' light samples through thin smooth walls (trace.c).
  */
-#define TR_VERSION 2
+#define TR_VERSION 3
 
 #define TR_KIND_SHIFT 30
 #define TR_TEXEL_MASK ((1u << TR_KIND_SHIFT) - 1)

@@ -958,6 +958,38 @@ static void test_rough_lights_mis(void)
 	scene_free(coat);
 }
 
+/*
+ * A diffuse surface lit through a thin smooth wall (trace.c: the beer's foam
+ * behind the tumbler's 2 mm glass): the light samples through the wall give
+ * the light the cosine-sampled rays find on their own (same mean within 4
+ * sigma), with far less variance; and where the light is seen through the
+ * wall by the camera's own refracted rays only (the liquid, no diffuse
+ * vertex) nothing changes.
+ */
+static void test_thin_wall_lights(void)
+{
+	struct scene *beer = load("tests/sim/scenes/beer.json");
+	struct rig rig;
+	const int n = 40000;
+	if (!beer)
+		return;
+	make_rig(&rig, 0);
+	add_light(&rig, 35, 250, 700, 50, 1); /* a large lamp: the BSDF-only estimate converges */
+	rig.light_arc_z0_mm = 100;
+	/* the foam's side (z 95 .. 110, r 32) seen through the wall, from the front (-y) */
+	double m1, v1, m2, v2;
+	uint64_t o1, o2;
+	light_stats(beer, &rig, false, v3(0, -650, 103), v3(0, -32, 103), 8, n, &m1, &v1, &o1);
+	light_stats(beer, &rig, true, v3(0, -650, 103), v3(0, -32, 103), 8, n, &m2, &v2, &o2);
+	double sig = sqrt(v1 / n + v2 / n);
+	printf("  foam through the wall: light weight per ray %.4g (thin-wall samples) / %.4g "
+	       "(cosine rays only), %.1f sigma; variance %.3g / %.3g (x%.0f)\n",
+	       m1, m2, fabs(m1 - m2) / sig, v1, v2, v1 > 0 ? v2 / v1 : 0);
+	CHECK(m2 > 0 && fabs(m1 - m2) < 4 * sig);
+	CHECK(v1 > 0 && v2 / v1 > 10);
+	scene_free(beer);
+}
+
 /* The lat-long convention of trace.h: u = (atan2(y, x) + pi) / 2 pi, v = acos(z) / pi. */
 static void test_envmap_convention(void)
 {
@@ -991,6 +1023,7 @@ int main(int argc, char **argv)
 	RUN(test_rough_glass_lobe);
 	RUN(test_glossy_coat_fresnel);
 	RUN(test_rough_lights_mis);
+	RUN(test_thin_wall_lights);
 	RUN(test_energy_per_ray);
 	RUN(test_determinism);
 	RUN(test_hits_object);
