@@ -33,14 +33,17 @@
  *   with a cosine-sampled ray that may reach a monitor but does not count
  *   lights (the lights were counted by NEE). A light reached from a diffuse
  *   vertex through a smooth dielectric is counted where that ray finds it
- *   (light -> glass -> diffuse), except through a thin wall: a shadow ray
- *   from a diffuse point in air that enters a smooth dielectric and leaves
- *   it again into air within THIN_WALL_MM through a face whose geometric
- *   normal is within THIN_WALL_DEG of the entry face's (both taken outward
- *   of the wall) goes on straight,
- *   times both faces' Fresnel transmittance and the absorption, and the
- *   cosine-sampled ray that refracts through such a wall (in, then out) does
- *   not count lights behind it (NEE did). A plane-parallel wall only shifts
+ *   (light -> glass -> diffuse), except through a thin wall: where a shadow
+ *   ray from a diffuse point in air enters a smooth dielectric and, going
+ *   on straight, leaves it again into air no further than THIN_WALL_MM along
+ *   the entry face's inward normal, through a face whose normal is within
+ *   THIN_WALL_DEG of the entry face's, it goes on, times both faces' Fresnel
+ *   transmittance (the exit's along the refracted direction) and the
+ *   absorption; and the cosine-sampled ray that enters such a wall (the
+ *   same test on its entry point and direction) and refracts out again does
+ *   not count lights behind it (NEE did). The test is made at the entry
+ *   alone, so both
+ *   estimators class every path alike. A plane-parallel wall only shifts
  *   the ray sideways (by under a wall thickness), so its light is counted
  *   exactly; a curved or tilted wall also bends it, by at most about
  *   (n - 1) THIN_WALL_DEG, which moves a small light's image on a diffuse
@@ -82,8 +85,8 @@
 #define MAX_BRANCH 64
 #define MAX_FALSE 64
 #define T_MIN 1e-6      /* mm: nearer hits are the surface the ray leaves */
-#define THIN_WALL_MM 4.0 /* mm: a smooth wall crossed within this is thin (header) */
-#define THIN_WALL_DEG 10.0 /* deg: and its faces' geometric normals within this */
+#define THIN_WALL_MM 4.0 /* mm: a smooth wall no thicker than this is thin (header) */
+#define THIN_WALL_DEG 6.0 /* deg: with its faces' geometric normals within this */
 #define MON_T_MIN -1e-6 /* mm: a monitor touching the object still catches its rays */
 #define DEG (VT_PI / 180.0)
 
@@ -126,9 +129,8 @@ struct pstate {
 	double w[3];
 	int depth, falses;
 	bool after_diffuse;
-	int wall_obj;           /* >= 0: after a diffuse vertex, refracted into this smooth
-				 * dielectric from air (a thin wall if it leaves it soon) */
-	struct vec3 wall_x, wall_ng; /* where, and the entry face's geometric normal */
+	int wall_obj;           /* >= 0: after a diffuse vertex, refracted from air into this
+				 * smooth dielectric where it is a thin wall (header) */
 	double nee_pdf;         /* > 0: the last vertex was rough with NEE; pdf of d there */
 	struct media m;
 };
@@ -519,6 +521,27 @@ static bool shadowed(const struct trace_world *W, struct vec3 o, struct vec3 dir
 }
 
 /*
+ * Whether a ray arriving along dir at x on object k (outward geometric
+ * normal ng) crosses a thin wall (header): going on straight it next meets
+ * k again, leaving it, no further than THIN_WALL_MM along -ng, through a face
+ * whose normal is within THIN_WALL_DEG of ng's. A function of the entry
+ * alone, so the light samples and the cosine rays class a path alike. *out:
+ * that exit (may be NULL).
+ */
+static bool thin_wall_at(const struct scene *S, int k, struct vec3 x, struct vec3 ng, struct vec3 dir,
+			 struct geom_hit *out)
+{
+	struct geom_hit h;
+	double depth = -v3_dot(dir, ng); /* > 0: entering */
+	if (!(depth > 0) || scene_hit(S, spawn(x, ng, -1), dir, THIN_WALL_MM / depth, &h) != k ||
+	    v3_dot(dir, h.ng) <= 0 || -v3_dot(h.ng, ng) < cos(THIN_WALL_DEG * VT_PI / 180))
+		return false;
+	if (out)
+		*out = h;
+	return true;
+}
+
+/*
  * A diffuse point's shadow ray o + t dir, t < tl (o in air): false if blocked
  * (a monitor, any surface but a thin smooth wall: header), else T gets the
  * RGB transmittance of the thin walls it crosses (1 without any).
@@ -544,9 +567,7 @@ static bool shadow_transmit(const struct trace_world *W, struct vec3 o, struct v
 		if (mat->kind != SCENE_DIELECTRIC || mat->roughness > 0 || v3_dot(dir, h1.ng) >= 0)
 			return false;
 		struct vec3 x1 = v3_madd(o, dir, h1.t);
-		int k2 = scene_hit(S, spawn(x1, h1.ng, -1), dir, tl - h1.t, &h2);
-		if (k2 != k || v3_dot(dir, h2.ng) <= 0 || h2.t > THIN_WALL_MM ||
-		    -v3_dot(h1.ng, h2.ng) < cos(THIN_WALL_DEG * VT_PI / 180))
+		if (!thin_wall_at(S, k, x1, h1.ng, dir, &h2) || h1.t + h2.t >= tl)
 			return false;
 		/* Fresnel in (air -> n) at the entry's shading normal, out (n -> air) along the
 		 * refracted direction, absorption along the refracted path */
@@ -949,15 +970,11 @@ static void run_path(struct ctx *c, struct pstate p)
 			for (int q = 0; q < 3; q++)
 				p.w[q] *= 1.0 - R;
 			/* a thin wall after a diffuse vertex: its lights were counted by NEE (header) */
-			bool wall_out = W->rough_nee && !entering && wall == k &&
-					media_top(S, &after) < 0 &&
-					v3_len(v3_sub(x, p.wall_x)) <= THIN_WALL_MM &&
-					-v3_dot(h.ng, p.wall_ng) >= cos(THIN_WALL_DEG * VT_PI / 180);
-			bool wall_in = W->rough_nee && entering && p.after_diffuse && med < 0;
+			bool wall_out = W->rough_nee && !entering && wall == k && media_top(S, &after) < 0;
+			bool wall_in = W->rough_nee && entering && p.after_diffuse && med < 0 &&
+				       thin_wall_at(S, k, x, h.ng, p.d, NULL);
 			p.after_diffuse = wall_out;
 			p.wall_obj = wall_in ? k : -1;
-			p.wall_x = x;
-			p.wall_ng = h.ng;
 			p.m = after;
 			p.o = spawn(x, ng_f, -1);
 			p.d = td;

@@ -42,9 +42,10 @@
  * computes. A cached transport of another version is recomputed; benches put
  * it in their cache folder names (`scansim version`), since every capture
  * moves when it changes. 2: light samples at rough and coat vertices (MIS).
- * 3: diffuse vertices' light samples through thin smooth walls (trace.c).
+ * 3: diffuse vertices' light samples through thin smooth walls (trace.c);
+ * 4: a thin wall judged by the straight ray's exit face (unbiased at grazing).
  */
-#define TR_VERSION 3
+#define TR_VERSION 4
 
 #define TR_KIND_SHIFT 30
 #define TR_TEXEL_MASK ((1u << TR_KIND_SHIFT) - 1)

@@ -973,20 +973,29 @@ static void test_thin_wall_lights(void)
 	const int n = 40000;
 	if (!beer)
 		return;
-	make_rig(&rig, 0);
-	add_light(&rig, 35, 250, 700, 50, 1); /* a large lamp: the BSDF-only estimate converges */
-	rig.light_arc_z0_mm = 100;
-	/* the foam's side (z 95 .. 110, r 32) seen through the wall, from the front (-y) */
-	double m1, v1, m2, v2;
-	uint64_t o1, o2;
-	light_stats(beer, &rig, false, v3(0, -650, 103), v3(0, -32, 103), 8, n, &m1, &v1, &o1);
-	light_stats(beer, &rig, true, v3(0, -650, 103), v3(0, -32, 103), 8, n, &m2, &v2, &o2);
-	double sig = sqrt(v1 / n + v2 / n);
-	printf("  foam through the wall: light weight per ray %.4g (thin-wall samples) / %.4g "
-	       "(cosine rays only), %.1f sigma; variance %.3g / %.3g (x%.0f)\n",
-	       m1, m2, fabs(m1 - m2) / sig, v1, v2, v1 > 0 ? v2 / v1 : 0);
-	CHECK(m2 > 0 && fabs(m1 - m2) < 4 * sig);
-	CHECK(v1 > 0 && v2 / v1 > 10);
+	/* a large lamp, so the cosine rays alone converge: 20, 50 and 75 deg off the foam's
+	 * normal (facing the camera, -y); at 75 deg the wall (2 mm) is crossed along 6 mm of a
+	 * curved shell, no thin wall: the cosine rays alone, unbiased (a straight shadow ray
+	 * there gave twice the light) */
+	static const double az[3] = { 250, 210, 195 };
+	for (int k = 0; k < 3; k++) {
+		make_rig(&rig, 0);
+		add_light(&rig, 20, az[k], 700, 50, 1);
+		rig.light_arc_z0_mm = 100;
+		/* the foam's side (z 95 .. 110, r 32) seen through the wall, from the front (-y) */
+		double m1, v1, m2, v2;
+		uint64_t o1, o2;
+		light_stats(beer, &rig, false, v3(0, -650, 103), v3(0, -32, 103), 8, n, &m1, &v1, &o1);
+		light_stats(beer, &rig, true, v3(0, -650, 103), v3(0, -32, 103), 8, n, &m2, &v2, &o2);
+		double sig = sqrt(v1 / n + v2 / n);
+		printf("  foam through the wall, light at azimuth %.0f deg: light weight per ray %.4g "
+		       "(thin-wall samples) / %.4g (cosine rays only), %.1f sigma; variance %.3g / %.3g "
+		       "(x%.0f)\n",
+		       az[k], m1, m2, fabs(m1 - m2) / sig, v1, v2, v1 > 0 ? v2 / v1 : 0);
+		CHECK(m2 > 0 && fabs(m1 - m2) < 4 * sig);
+		if (k == 0)
+			CHECK(v1 > 0 && v2 / v1 > 100);
+	}
 	scene_free(beer);
 }
 
