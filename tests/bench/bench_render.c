@@ -46,7 +46,8 @@
  * truth's mean luminance over the box and its share, the render's and each
  * term's, render / truth, the PSNR of the render's part against the truth's
  * (the full truth's peak, so parts compare); on the beer's foam (pixels
- * whose refracted centre ray ends on it) truth and render. Then the
+ * whose refracted centre ray ends on it) truth and render, and at the end
+ * a foam table (truth, ceiling, render; ok within 10 % of the ceiling). Then the
  * coverage ceiling: the truth limited to the covered parts against the
  * truth, and the render against the ceiling and the truth. With --diag, 6
  * captured views and 2 novel ones (indices 0-5, 6-7); --views i,j,... keeps

@@ -970,7 +970,6 @@ static void test_thin_wall_lights(void)
 {
 	struct scene *beer = load("tests/sim/scenes/beer.json");
 	struct rig rig;
-	const int n = 40000;
 	if (!beer)
 		return;
 	/* a large lamp, so the cosine rays alone converge: 20, 50 and 75 deg off the foam's
@@ -978,7 +977,9 @@ static void test_thin_wall_lights(void)
 	 * curved shell, no thin wall: the cosine rays alone, unbiased (a straight shadow ray
 	 * there gave twice the light) */
 	static const double az[3] = { 250, 210, 195 };
+	static const int rays[3] = { 10000, 20000, 40000 }; /* the last: to see a 2x bias */
 	for (int k = 0; k < 3; k++) {
+		int n = rays[k];
 		make_rig(&rig, 0);
 		add_light(&rig, 20, az[k], 700, 50, 1);
 		rig.light_arc_z0_mm = 100;
