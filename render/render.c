@@ -7,6 +7,7 @@
 #include <string.h>
 #include <time.h>
 
+#include "lib/monoclock.h"
 #include "lib/parallel.h"
 #include "render/raycast.h"
 #include "render/relight.h"
@@ -20,13 +21,7 @@ void rnd_opts_default(struct rnd_opts *o)
 	o->em_monitors = (1u << RIG_BACK) | (1u << RIG_BOTTOM);
 	o->k = 4;
 	o->threads = 0;
-}
-
-static double now_s(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+	o->term_out = NULL;
 }
 
 /* A monitor of a viewpoint: pixel (a, b) is at o + pitch (a u + b v), object frame. */
@@ -578,9 +573,13 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 			struct ray_hit hit;
 			bool own;
 			float *px = img_px(s->out, x, y);
+			float *tp = s->o.term_out ? img_px(s->o.term_out, x, y) : NULL;
 			if (!pixel_hit(s, x, y, oo, dd, &hit, &own)) {
 				for (int c = 0; c < 3; c++)
 					px[c] = (float)bg[c];
+				if (tp)
+					for (int c = 0; c < 3; c++)
+						tp[3 * RND_OUT_BACKGROUND + c] = (float)bg[c];
 				if (s->alpha)
 					img_px(s->alpha, x, y)[0] = 0;
 				continue;
@@ -660,6 +659,9 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 						rgb[c] += w[j] * c3[c];
 				}
 			}
+			if (tp)
+				for (int c = 0; c < 3; c++)
+					tp[3 * RND_OUT_REFLECT + c] = (float)rgb[c];
 			/* a rim point is not on the surface: no lobe can be reprojected from it */
 			for (int mo = 0; mo < 2; mo++)
 				if ((s->o.terms & RND_TERM_ENVMATTE) && (mons & (1u << mo)) && nsel_e[mo] &&
@@ -669,8 +671,14 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 						 (const double(*)[2])pxye[mo], e);
 					for (int c = 0; c < 3; c++)
 						rgb[c] += e[c];
+					if (tp) /* RND_OUT_EM_BACK + RIG_BACK, RND_OUT_EM_BOTTOM + RIG_BOTTOM */
+						for (int c = 0; c < 3; c++)
+							tp[3 * (RND_OUT_EM_BACK + mo) + c] = (float)e[c];
 				}
 			al = fmin(1, fmax(0, al));
+			if (tp)
+				for (int c = 0; c < 3; c++)
+					tp[3 * RND_OUT_BACKGROUND + c] = (float)((1 - al) * bg[c]);
 			for (int c = 0; c < 3; c++) {
 				double v = rgb[c] + (1 - al) * bg[c];
 				px[c] = isfinite(v) ? (float)v : 0.0f;
@@ -719,7 +727,7 @@ static int run(struct rnd_model *m, const struct env_map *env, const struct rig_
 	       struct vt_image *alpha, struct rnd_stats *stats, struct vt_err *err)
 {
 	struct shade_ctx s;
-	double t0 = now_s();
+	double t0 = mono_s();
 	int rc;
 
 	memset(&s, 0, sizeof(s));
@@ -738,6 +746,8 @@ static int run(struct rnd_model *m, const struct env_map *env, const struct rig_
 		s.o = *opts;
 	else
 		rnd_opts_default(&s.o);
+	if (s.o.term_out)
+		memset(s.o.term_out, 0, sizeof(*s.o.term_out));
 	if (!s.o.k)
 		s.o.k = 4;
 	s.m = m;
@@ -761,6 +771,9 @@ static int run(struct rnd_model *m, const struct env_map *env, const struct rig_
 		return rc;
 	if (alpha && (rc = img_alloc(alpha, cam->width, cam->height, 1, err)))
 		goto fail;
+	if (s.o.term_out &&
+	    (rc = img_alloc(s.o.term_out, cam->width, cam->height, 3 * RND_N_OUT, err)))
+		goto fail;
 	s.out = out;
 	s.alpha = alpha;
 	s.obj_rows = calloc(cam->height, sizeof(size_t));
@@ -777,7 +790,7 @@ static int run(struct rnd_model *m, const struct env_map *env, const struct rig_
 			stats->object_pixels += s.obj_rows[y];
 			stats->unseen += s.unseen_rows[y];
 		}
-		stats->seconds = now_s() - t0;
+		stats->seconds = mono_s() - t0;
 	}
 	free(s.obj_rows);
 	free(s.unseen_rows);
@@ -790,6 +803,8 @@ fail:
 	img_free(out);
 	if (alpha)
 		img_free(alpha);
+	if (s.o.term_out)
+		img_free(s.o.term_out);
 	return rc;
 }
 

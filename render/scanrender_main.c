@@ -36,6 +36,7 @@
 #include "lib/exrio.h"
 #include "lib/json_util.h"
 #include "lib/log.h"
+#include "lib/monoclock.h"
 #include "lib/pngio.h"
 #include "lib/spool_layout.h"
 #include "render/hullio.h"
@@ -48,13 +49,6 @@ struct args {
 	size_t width, height, frames, resolution;
 	int terms, threads;
 };
-
-static double now_s(void)
-{
-	struct timespec ts;
-	clock_gettime(CLOCK_MONOTONIC, &ts);
-	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
-}
 
 static void usage(FILE *f)
 {
@@ -208,7 +202,7 @@ static int cmd_hull(const struct args *a, struct vt_err *err)
 	struct rnd_model m;
 	struct hull_opts o;
 	char path[4200];
-	double t0 = now_s();
+	double t0 = mono_s();
 	int rc;
 
 	hull_opts_default(&o);
@@ -216,10 +210,10 @@ static int cmd_hull(const struct args *a, struct vt_err *err)
 	o.threads = a->threads;
 	if ((rc = rnd_model_load_views(a->spool, &m, err)))
 		return rc;
-	double t1 = now_s();
+	double t1 = mono_s();
 	if ((rc = rnd_model_build_hull(&m, &o, err)))
 		goto out;
-	double t2 = now_s();
+	double t2 = mono_s();
 	sl_path(a->spool, SL_MODEL, path, sizeof(path));
 	if ((rc = af_mkdirs(path, err)))
 		goto out;

@@ -12,6 +12,7 @@
 
 #include "lib/exrio.h"
 #include "lib/log.h"
+#include "lib/monoclock.h"
 #include "lib/parallel.h"
 #include "lib/rig.h"
 #include "workers/alpha.h"
@@ -19,13 +20,6 @@
 #include "workers/hdr.h"
 
 #define CHUNK_W 256
-
-static double now_s(void)
-{
-	struct timespec t;
-	clock_gettime(CLOCK_MONOTONIC, &t);
-	return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
-}
 
 struct run_ctx {
 	const struct capture_set *cs;
@@ -618,9 +612,9 @@ static void run_chunks(struct run_ctx *c, const struct vt_image *block_used, uns
 			chunk_slots(c, block_used, is_bg);
 			if (!c->n_slots)
 				continue;
-			double t0 = now_s();
+			double t0 = mono_s();
 			par_for(nk, 4, nt, read_sweeps, c);
-			double t1 = now_s();
+			double t1 = mono_s();
 			st->seconds_read += t1 - t0;
 			if (c->rc)
 				break;
@@ -628,7 +622,7 @@ static void run_chunks(struct run_ctx *c, const struct vt_image *block_used, uns
 			par_for(c->n_slots, 16, nt, fit_slots, c);
 			c->fit_role = 1;
 			par_for(c->n_slots, 8, nt, fit_slots, c);
-			st->seconds_fit += now_s() - t1;
+			st->seconds_fit += mono_s() - t1;
 			if (c->rc)
 				break;
 			count_chunk(c, st);
