@@ -5,6 +5,7 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
 
 #include "lib/atomic_file.h"
 #include "lib/crc32.h"
@@ -462,6 +463,7 @@ int tr_save(const struct transport *tr, const char *path, struct vt_err *err)
 int tr_load(const char *path, struct transport *tr, struct vt_err *err)
 {
 	struct tr_header h;
+	struct stat st;
 	FILE *f;
 	uint32_t crc = 0, file_crc;
 	size_t npix, bytes;
@@ -496,6 +498,14 @@ int tr_load(const char *path, struct transport *tr, struct vt_err *err)
 		goto out;
 	}
 	npix = (size_t)h.width * h.height;
+	/* a forged header must not make us allocate what the file cannot hold */
+	if (fstat(fileno(f), &st) < 0 ||
+	    (uint64_t)st.st_size < sizeof(h) + (npix + 1) * sizeof(uint64_t) +
+					   h.n_samples * sizeof(struct tr_sample) +
+					   h.n_arc * sizeof(double) + sizeof(file_crc)) {
+		rc = vt_errf(err, -VT_EFORMAT, "%s: truncated", path);
+		goto out;
+	}
 	tr->width = h.width;
 	tr->height = h.height;
 	tr->camera = h.camera;
