@@ -7,6 +7,8 @@
 #   make demo       the main job (README)
 #   make deps       install missing Debian packages (root) or print the command
 #   make probes     fetch the CC0 light probes from npm into .cache/ (not in git)
+#   make fuzz       libFuzzer harnesses (clang) in build-fuzz/, FUZZ_SECONDS each
+#   make fuzz-ci    the same at 20 s each (CI); tests/fuzz/README.md
 #
 # Knobs: SAN=address,undefined (sanitizer build in build-san/), WERROR=1 (CI),
 # V=1 (echo commands).
@@ -82,7 +84,8 @@ BENCH_BIN := $(patsubst tests/bench/%.c,$(BUILD)/bench/%,$(BENCH_C))
 LIBA     := $(BUILD)/libvitrine.a
 
 .SECONDARY:
-.PHONY: all test unit integration bench demo deps probes clean checksymbols
+.PHONY: all test unit integration bench demo deps probes clean checksymbols fuzz fuzz-ci fuzz-build \
+        fuzz-check
 all: $(PROGRAMS) $(UNIT_BIN) $(BENCH_BIN)
 
 $(LIBA): $(LIB_OBJS)
@@ -142,7 +145,64 @@ probes:
 checksymbols: $(LIBA)
 	$(Q)sh tests/checksymbols.sh $(LIBA)
 
+# libFuzzer harnesses: tests/fuzz/fuzz_NAME.c -> build-fuzz/bin/fuzz_NAME, each run
+# for FUZZ_SECONDS from tests/fuzz/corpus/NAME/. The library is compiled again with
+# clang into build-fuzz/ (instrumented, fuzzer-no-link) so that coverage guides the
+# fuzzer through our parsers; the system libraries (jansson, OpenEXR) are not.
+FUZZ_BUILD := build-fuzz
+FUZZ_SECONDS ?= 60
+FUZZ_CC ?= clang
+FUZZ_CXX ?= clang++
+FUZZ_SAN := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
+FUZZ_WARN := $(filter-out -Wno-format-truncation,$(WARN)) -Wno-unknown-warning-option
+FUZZ_CFLAGS := -std=c11 -O1 -g $(FUZZ_WARN) $(FUZZ_SAN) -MMD -MP
+FUZZ_CXXFLAGS := -std=c++17 -O1 -g $(filter-out -Werror,$(CXXWARN)) $(FUZZ_SAN) -MMD -MP \
+                 -Wno-deprecated-declarations
+FUZZ_C := $(wildcard tests/fuzz/fuzz_*.c)
+FUZZ_BIN := $(patsubst tests/fuzz/%.c,$(FUZZ_BUILD)/bin/%,$(FUZZ_C))
+FUZZ_LIBA := $(FUZZ_BUILD)/libvitrine.a
+FUZZ_OBJS := $(patsubst %.c,$(FUZZ_BUILD)/obj/%.o,$(LIB_C)) \
+             $(patsubst %.cpp,$(FUZZ_BUILD)/obj/%.o,$(ALL_CXX))
+# clang without libclang-rt-14-dev compiles but cannot link -fsanitize=fuzzer: try both.
+fuzz-check:
+	@mkdir -p $(FUZZ_BUILD)
+	@if ! command -v $(FUZZ_CC) >/dev/null 2>&1 || \
+	    ! echo 'int LLVMFuzzerTestOneInput(const char *d, unsigned long n) { return 0; }' | \
+	      $(FUZZ_CC) -fsanitize=fuzzer,address,undefined -x c - -o $(FUZZ_BUILD)/.check 2>/dev/null; then \
+		echo "vitrine: make fuzz needs clang with libFuzzer: '$(FUZZ_CC) -fsanitize=fuzzer' does not work here" >&2; \
+		echo "vitrine: install the Debian packages clang and libclang-rt-14-dev (etc/debian-packages; make deps)" >&2; \
+		exit 1; \
+	fi
+
+fuzz-build: fuzz-check
+	$(Q)$(MAKE) --no-print-directory $(FUZZ_BIN)
+
+fuzz: fuzz-build
+	$(Q)FUZZ_BUILD=$(FUZZ_BUILD) sh tests/fuzz/run-fuzz.sh $(FUZZ_SECONDS) $(FUZZ)
+
+fuzz-ci: fuzz-build
+	$(Q)FUZZ_BUILD=$(FUZZ_BUILD) sh tests/fuzz/run-fuzz.sh 20 $(FUZZ)
+
+$(FUZZ_LIBA): $(FUZZ_OBJS)
+	$(Q)rm -f $@ && ar rcs $@ $^
+
+$(FUZZ_BUILD)/obj/%.o: %.c
+	@mkdir -p $(dir $@)
+	@$(if $(Q),echo "  CLANG $<")
+	$(Q)$(FUZZ_CC) $(CPPFLAGS) $(FUZZ_CFLAGS) -fsanitize=fuzzer-no-link -c $< -o $@
+
+$(FUZZ_BUILD)/obj/%.o: %.cpp
+	@mkdir -p $(dir $@)
+	@$(if $(Q),echo "  CLANG++ $<")
+	$(Q)$(FUZZ_CXX) $(CPPFLAGS) $(FUZZ_CXXFLAGS) -fsanitize=fuzzer-no-link -c $< -o $@
+
+$(FUZZ_BUILD)/bin/%: $(FUZZ_BUILD)/obj/tests/fuzz/%.o $(FUZZ_LIBA)
+	@mkdir -p $(dir $@)
+	@$(if $(Q),echo "  LINK $@")
+	$(Q)$(FUZZ_CXX) -fsanitize=fuzzer $(FUZZ_SAN) $^ $(PKG_LIBS) -o $@
+
 clean:
-	rm -rf build build-san
+	rm -rf build build-san build-fuzz
 
 -include $(shell find $(BUILD)/obj -name '*.d' 2>/dev/null)
+-include $(shell find $(FUZZ_BUILD)/obj -name '*.d' 2>/dev/null)
