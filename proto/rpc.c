@@ -75,8 +75,13 @@ int rpc_parse_request(const char *line, size_t len, struct rpc_request *req, cha
 		{
 			if (strcmp(key, "jsonrpc") && strcmp(key, "method") &&
 			    strcmp(key, "params") && strcmp(key, "id")) {
+				/* cut at 64 bytes, never inside a UTF-8 sequence: the
+				 * error line must stay valid JSON */
+				int n = (int)strnlen(key, 64);
+				while (n > 0 && key[n] && ((unsigned char)key[n] & 0xc0) == 0x80)
+					n--;
 				if (msg)
-					snprintf(msg, msg_size, "unknown member \"%.64s\"", key);
+					snprintf(msg, msg_size, "unknown member \"%.*s\"", n, key);
 				return RPC_INVALID_REQUEST;
 			}
 		}

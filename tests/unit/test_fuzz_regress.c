@@ -4,11 +4,13 @@
  * every test fails without the fix it names.
  */
 #include <stdint.h>
+#include <stdlib.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "lib/crc32.h"
 #include "lib/error.h"
+#include "proto/rpc.h"
 #include "tests/sim/transport.h"
 #include "tests/unit/check.h"
 
@@ -71,9 +73,36 @@ static void test_transport_sizes_past_the_file(void)
 	tr_free(&tr);
 }
 
+/*
+ * fuzz_rpc: an unknown member whose name is cut at 64 bytes inside a UTF-8
+ * character gave an error message that is not UTF-8, so rpc_error_line could
+ * not encode the answer (NULL): scannerd logged "out of memory encoding a
+ * reply" and dropped the client instead of answering -32600. Fix: the name
+ * is cut before the character.
+ */
+static void test_rpc_unknown_member_cut_in_utf8(void)
+{
+	char line[256], msg[512];
+	struct rpc_request req;
+	char *out;
+	size_t n = 0;
+
+	/* 63 x 'a' then U+00E9 (2 bytes): byte 64 is the second byte of the e */
+	snprintf(line, sizeof(line),
+		 "{\"jsonrpc\":\"2.0\",\"method\":\"x\",\"id\":7,\"%.63s\xc3\xa9\":1}",
+		 "aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa");
+	CHECK(rpc_parse_request(line, strlen(line), &req, msg, sizeof(msg)) == RPC_INVALID_REQUEST);
+	CHECK(strstr(msg, "unknown member") != NULL);
+	out = rpc_error_line(req.id, RPC_INVALID_REQUEST, msg, NULL, &n);
+	CHECK(out != NULL && n > 0 && out[n - 1] == '\n');
+	free(out);
+	rpc_request_free(&req);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
 	RUN(test_transport_sizes_past_the_file);
+	RUN(test_rpc_unknown_member_cut_in_utf8);
 	return check_done();
 }
