@@ -47,7 +47,13 @@ extern "C" int exrcpp_read_region(const char *path, bool tiled, size_t lines_per
 				  size_t h, float *out, size_t *chunks, struct vt_err *err)
 {
 	size_t count = 0;
+	// The C++ library allocates a tile's buffers as its header declares them
+	// (OpenEXRCore clips the tile to the image): without a cap a 500-byte
+	// DWA file with 4 x 16777220 tiles cost ~1 GB and seconds. Our writers
+	// use tiles of at most 1024 (plan tile_px); C++11 makes this once.
+	static const bool limited = (Imf::Header::setMaxTileSize(4096, 4096), true);
 
+	(void)limited;
 	if (chunks)
 		*chunks = 0;
 	try {
@@ -55,7 +61,11 @@ extern "C" int exrcpp_read_region(const char *path, bool tiled, size_t lines_per
 			Imf::TiledInputFile in(path);
 			const Imath::Box2i dw = in.header().dataWindow();
 			size_t tw = in.tileXSize(), th = in.tileYSize();
-			std::vector<float> buf(tw * th * n);
+			// a tile is clipped to the data window: a header's 4 x 16777220
+			// tiles on an 8 x 6 image must not cost a 800 MB buffer
+			size_t bw = std::min(tw, (size_t)((int64_t)dw.max.x - dw.min.x + 1));
+			size_t bh = std::min(th, (size_t)((int64_t)dw.max.y - dw.min.y + 1));
+			std::vector<float> buf(bw * bh * n);
 
 			for (size_t ty = y / th; ty <= (y + h - 1) / th; ty++) {
 				for (size_t tx = x / tw; tx <= (x + w - 1) / tw; tx++) {
