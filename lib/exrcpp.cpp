@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <cstdint>
+#include <cstdio>
 #include <exception>
 #include <new>
 #include <vector>
@@ -40,6 +42,62 @@ Imf::FrameBuffer frame(const char *const *names, size_t n, float *buf, int ox, i
 	return fb;
 }
 
+// Whether every attribute of every header declares a size the file can
+// hold. The C++ library (3.1) allocates an attribute's declared size before
+// reading it: a 493-byte file declaring a 1.9 GB "type" string took 2 GB
+// and 18 s. OpenEXRCore, which parsed the file first, had accepted it.
+bool header_sizes_fit(const char *path)
+{
+	FILE *f = std::fopen(path, "rb");
+	unsigned char magic[8];
+	long size, pos;
+	bool ok = false, multipart;
+
+	if (!f)
+		return true; // the C++ library reports the open error
+	if (std::fseek(f, 0, SEEK_END) || (size = std::ftell(f)) < 0 ||
+	    std::fseek(f, 0, SEEK_SET) || std::fread(magic, 1, 8, f) != 8)
+		goto out;
+	multipart = magic[5] & 0x10;
+	for (int part = 0; part < 65536; part++) {
+		for (;;) {
+			char name[2][256];
+			unsigned char sz[4];
+			int c = 0;
+			for (int k = 0; k < 2; k++) {
+				size_t i = 0;
+				while ((c = std::fgetc(f)) > 0 && i < sizeof(name[k]) - 1)
+					name[k][i++] = (char)c;
+				if (c != 0)
+					goto out; // EOF or a name past 255 bytes
+				name[k][i] = 0;
+				if (k == 0 && i == 0)
+					break; // end of this header
+			}
+			if (!name[0][0])
+				break;
+			if (std::fread(sz, 1, 4, f) != 4)
+				goto out;
+			int32_t len = (int32_t)((uint32_t)sz[0] | (uint32_t)sz[1] << 8 |
+						(uint32_t)sz[2] << 16 | (uint32_t)sz[3] << 24);
+			if (len < 0 || (pos = std::ftell(f)) < 0 || len > size - pos ||
+			    std::fseek(f, len, SEEK_CUR))
+				goto out;
+		}
+		if (!multipart)
+			break;
+		int c = std::fgetc(f); // multi-part: an empty header ends the list
+		if (c == 0)
+			break;
+		if (c == EOF || std::ungetc(c, f) == EOF)
+			goto out;
+	}
+	ok = true;
+out:
+	std::fclose(f);
+	return ok;
+}
+
 } // namespace
 
 extern "C" int exrcpp_read_region(const char *path, bool tiled, size_t lines_per_chunk,
@@ -56,6 +114,9 @@ extern "C" int exrcpp_read_region(const char *path, bool tiled, size_t lines_per
 	(void)limited;
 	if (chunks)
 		*chunks = 0;
+	if (!header_sizes_fit(path))
+		return vt_errf(err, -VT_ECORRUPT,
+			       "exr %s: a header attribute is larger than the file (corrupt)", path);
 	try {
 		if (tiled) {
 			Imf::TiledInputFile in(path);
