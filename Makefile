@@ -220,6 +220,9 @@ FUZZ_BIN := $(patsubst tests/fuzz/%.c,$(FUZZ_BUILD)/bin/%,$(FUZZ_C))
 FUZZ_LIBA := $(FUZZ_BUILD)/libvitrine.a
 FUZZ_OBJS := $(patsubst %.c,$(FUZZ_BUILD)/obj/%.o,$(LIB_C)) \
              $(patsubst %.cpp,$(FUZZ_BUILD)/obj/%.o,$(ALL_CXX))
+# the simulator's own library (transport.bin's reader lives there)
+FUZZ_LIBSIM := $(FUZZ_BUILD)/libvtsim.a
+FUZZ_SIM_OBJS := $(patsubst %.c,$(FUZZ_BUILD)/obj/%.o,$(filter-out %_main.c,$(SIM_ALL_C)))
 # clang without libclang-rt-14-dev compiles but cannot link -fsanitize=fuzzer: try both.
 fuzz-check:
 	@mkdir -p $(FUZZ_BUILD)
@@ -243,6 +246,9 @@ fuzz-ci: fuzz-build
 $(FUZZ_LIBA): $(FUZZ_OBJS)
 	$(Q)rm -f $@ && ar rcs $@ $^
 
+$(FUZZ_LIBSIM): $(FUZZ_SIM_OBJS)
+	$(Q)rm -f $@ && ar rcs $@ $^
+
 $(FUZZ_BUILD)/obj/%.o: %.c
 	@mkdir -p $(dir $@)
 	@$(if $(Q),echo "  CLANG $<")
@@ -253,7 +259,7 @@ $(FUZZ_BUILD)/obj/%.o: %.cpp
 	@$(if $(Q),echo "  CLANG++ $<")
 	$(Q)$(FUZZ_CXX) $(CPPFLAGS) $(FUZZ_CXXFLAGS) -fsanitize=fuzzer-no-link -c $< -o $@
 
-$(FUZZ_BUILD)/bin/%: $(FUZZ_BUILD)/obj/tests/fuzz/%.o $(FUZZ_LIBA)
+$(FUZZ_BUILD)/bin/%: $(FUZZ_BUILD)/obj/tests/fuzz/%.o $(FUZZ_LIBSIM) $(FUZZ_LIBA)
 	@mkdir -p $(dir $@)
 	@$(if $(Q),echo "  LINK $@")
 	$(Q)$(FUZZ_CXX) -fsanitize=fuzzer $(FUZZ_SAN) $^ $(PKG_LIBS) -o $@

@@ -6,11 +6,13 @@
  * rpc_lb_read, else rpc_lb_feed; bits 1-2: how many lines to take after it,
  * 3 = all), the chunk's bytes. A plain byte string models the buffer. Every
  * line handed out is the model's next line ('\n' and one trailing '\r'
- * stripped, NUL-terminated, no '\n' inside) and, while no -E2BIG was
- * reported, no longer than the limit; -E2BIG is reported exactly when some
- * line held (finished or not) is past the limit, and then the connection is
- * dropped as scannerd does. The allocation never grows beyond twice what
- * was ever held at once (+ a read's room).
+ * stripped, NUL-terminated, no '\n' inside) and no longer than the limit.
+ * The buffer is lazy and budgeted (issue 17 B): it looks for '\n' only up to
+ * the first complete line, so -E2BIG is reported, by feed, read or next,
+ * exactly when the *first* line held (finished or not) is past the limit,
+ * and then the connection is dropped as scannerd does; rpc_lb_read reads
+ * nothing (-EBUSY) while a complete line waits. The allocation never grows
+ * beyond twice what was ever held at once (+ a read's room).
  */
 #include "tests/fuzz/fuzz.h"
 
@@ -33,21 +35,12 @@ struct model {
 	size_t len;
 };
 
-/* Is any line of the model (the unfinished tail included) longer than max? */
+/* Is the model's first line (or its unfinished tail, if it has no '\n') longer than max? */
 static bool model_too_long(const struct model *m, size_t max)
 {
-	size_t run = 0;
+	const unsigned char *nl = memchr(m->buf, '\n', m->len);
 
-	for (size_t i = 0; i < m->len; i++) {
-		if (m->buf[i] == '\n') {
-			if (run > max)
-				return true;
-			run = 0;
-		} else {
-			run++;
-		}
-	}
-	return run > max;
+	return (nl ? (size_t)(nl - m->buf) : m->len) > max;
 }
 
 static void take_line(struct rpc_linebuf *lb, struct model *m, bool bounded)
@@ -56,6 +49,12 @@ static void take_line(struct rpc_linebuf *lb, struct model *m, bool bounded)
 	char *line = NULL;
 	size_t len = 0, want;
 	int got = rpc_lb_next(lb, &line, &len);
+
+	if (model_too_long(m, lb->max) && (nl || m->len > lb->max)) {
+		FUZZ_CHECK(got == -E2BIG, "rpc_lb_next %d with a line past %zu bytes next", got,
+			   lb->max);
+		return;
+	}
 
 	FUZZ_CHECK(got == (nl != NULL), "rpc_lb_next %d with%s a line held", got, nl ? "" : "out");
 	if (!got)
@@ -93,12 +92,28 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 		pos += n;
 		if (m.len + n > sizeof(m.buf))
 			break;
-		if (mode & 1) {
+		if ((mode & 1) && memchr(m.buf, '\n', m.len) && !model_too_long(&m, lb.max)) {
+			/* the budget: nothing is read while a complete line waits */
+			rc = rpc_lb_read(&lb, pipe_fd[0]);
+			FUZZ_CHECK(rc == -EBUSY, "rpc_lb_read %ld with a line waiting", rc);
+			n = 0;
+		} else if (mode & 1) {
 			if (n && write(pipe_fd[1], chunk, n) != (ssize_t)n)
 				abort();
 			rc = rpc_lb_read(&lb, pipe_fd[0]);
-			FUZZ_CHECK(n ? (rc == (long)n || rc == -E2BIG) : rc == -EAGAIN,
+			FUZZ_CHECK(n ? ((rc > 0 && rc <= (long)n) || rc == -E2BIG) : rc == -EAGAIN,
 				   "rpc_lb_read %ld for %zu bytes", rc, n);
+			while (read(pipe_fd[0], drain, sizeof(drain)) > 0)
+				; /* one read's worth at most: the rest of the chunk is dropped */
+			if (rc == -E2BIG) {
+				memcpy(m.buf + m.len, chunk, n);
+				m.len += n;
+				FUZZ_CHECK(model_too_long(&m, lb.max),
+					   "rpc_lb_read -E2BIG, but no line past %zu bytes", lb.max);
+				break;
+			}
+			if (rc > 0)
+				n = (size_t)rc;
 		} else {
 			rc = rpc_lb_feed(&lb, chunk, n);
 			FUZZ_CHECK(rc == 0 || rc == -E2BIG, "rpc_lb_feed %ld", rc);
@@ -114,18 +129,18 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 		FUZZ_CHECK((rc == -E2BIG) == model_too_long(&m, lb.max),
 			   "rc %ld, but a line past %zu bytes is%s held", rc, lb.max,
 			   rc == -E2BIG ? " not" : "");
-		if (rc == -E2BIG) {
-			/* scannerd answers the lines before the long one, then closes */
-			while (memchr(m.buf, '\n', m.len))
-				take_line(&lb, &m, false);
-			break;
-		}
+		if (rc == -E2BIG)
+			break; /* scannerd closes the connection */
 		for (size_t k = 0, take = (mode >> 1) & 3; take == 3 || k < take; k++) {
-			if (!memchr(m.buf, '\n', m.len)) {
-				take_line(&lb, &m, true); /* must say 0 */
+			bool last = !memchr(m.buf, '\n', m.len) || model_too_long(&m, lb.max);
+			take_line(&lb, &m, true); /* 0 without a line, -E2BIG at a long one */
+			if (last)
 				break;
-			}
-			take_line(&lb, &m, true);
+		}
+		if (model_too_long(&m, lb.max)) {
+			/* the next call says -E2BIG: the connection is closed */
+			FUZZ_CHECK(rpc_lb_read(&lb, pipe_fd[0]) == -E2BIG, "no -E2BIG at a long line");
+			break;
 		}
 	}
 	while (read(pipe_fd[0], drain, sizeof(drain)) > 0)
