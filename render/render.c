@@ -84,7 +84,7 @@ struct rlobe {
 	double s_major, s_minor;
 };
 
-static double ang(struct vec3 a, struct vec3 b)
+static double angle_between(struct vec3 a, struct vec3 b)
 {
 	return acos(fmax(-1.0, fmin(1.0, v3_dot(a, b))));
 }
@@ -103,8 +103,8 @@ static void reproject(const struct mon_frame *f, const struct em_lobe *l, struct
 	for (int k = 0; k < 3; k++)
 		r->a[k] = isfinite(l->a[k]) ? fmax(0, l->a[k]) : 0;
 	r->c = c;
-	r->s_major = ang(c, d1);
-	r->s_minor = ang(c, d2);
+	r->s_major = angle_between(c, d1);
+	r->s_minor = angle_between(c, d2);
 	struct vec3 mj = v3_sub(d1, v3_scale(c, v3_dot(d1, c)));
 	if (v3_len(mj) < 1e-12)
 		v3_basis(c, &mj, &d2);
@@ -289,7 +289,7 @@ int rnd_lobe_direction(const struct rnd_view *v, int monitor, const struct em_lo
 }
 
 /* x turned by the least rotation that takes unit a to unit b (x itself when they are opposite). */
-static struct vec3 turn(struct vec3 a, struct vec3 b, struct vec3 x)
+static struct vec3 rotate_a_to_b(struct vec3 a, struct vec3 b, struct vec3 x)
 {
 	struct vec3 w = v3_cross(a, b);
 	double c = v3_dot(a, b);
@@ -309,8 +309,8 @@ static bool carry_reflected(const struct mon_frame *f, struct vec3 p, struct vec
 	struct vec3 a = v3_reflect(vj, n), b = v3_reflect(ve, n);
 	if (v3_dot(a, b) >= 1 - 1e-15)
 		return true; /* the eye is on the view's ray: the lobe as measured */
-	r->c = v3_norm(turn(a, b, r->c));
-	struct vec3 mj = turn(a, b, r->major);
+	r->c = v3_norm(rotate_a_to_b(a, b, r->c));
+	struct vec3 mj = rotate_a_to_b(a, b, r->major);
 	mj = v3_sub(mj, v3_scale(r->c, v3_dot(mj, r->c)));
 	if (v3_len(mj) < 1e-12) {
 		struct vec3 b2;
@@ -722,9 +722,10 @@ static int prepare_relit(struct rnd_model *m, const struct env_map *env, double 
 	return 0;
 }
 
-static int run(struct rnd_model *m, const struct env_map *env, const struct rig_camera *cam,
-	       double tt_deg, const struct rnd_opts *opts, long only_view, struct vt_image *out,
-	       struct vt_image *alpha, struct rnd_stats *stats, struct vt_err *err)
+static int render_frame(struct rnd_model *m, const struct env_map *env,
+			const struct rig_camera *cam, double tt_deg, const struct rnd_opts *opts,
+			long only_view, struct vt_image *out, struct vt_image *alpha,
+			struct rnd_stats *stats, struct vt_err *err)
 {
 	struct shade_ctx s;
 	double t0 = mono_s();
@@ -812,7 +813,7 @@ int rnd_render(struct rnd_model *m, const struct env_map *env, const struct rig_
 	       double tt_deg, const struct rnd_opts *o, struct vt_image *out,
 	       struct vt_image *alpha, struct rnd_stats *stats, struct vt_err *err)
 {
-	return run(m, env, cam, tt_deg, o, -1, out, alpha, stats, err);
+	return render_frame(m, env, cam, tt_deg, o, -1, out, alpha, stats, err);
 }
 
 int rnd_composite_view(struct rnd_model *m, const struct env_map *env, size_t v, double tt_deg,
@@ -826,7 +827,7 @@ int rnd_composite_view(struct rnd_model *m, const struct env_map *env, size_t v,
 	o.terms = terms;
 	/* the view's camera back in the lab frame with the object at tt_deg */
 	hull_camera_to_object(&m->view[v].cam, -tt_deg, &lab);
-	return run(m, env, &lab, tt_deg, &o, (long)v, out, alpha, NULL, err);
+	return render_frame(m, env, &lab, tt_deg, &o, (long)v, out, alpha, NULL, err);
 }
 
 void rnd_orbit_camera(double az_deg, double el_deg, double dist_mm, size_t w, size_t h,
