@@ -5,6 +5,7 @@
 #include <cerrno>
 #include <cstdint>
 #include <cstdio>
+#include <cstring>
 #include <exception>
 #include <new>
 #include <vector>
@@ -42,10 +43,81 @@ Imf::FrameBuffer frame(const char *const *names, size_t n, float *buf, int ox, i
 	return fb;
 }
 
-// Whether every attribute of every header declares a size the file can
-// hold. The C++ library (3.1) allocates an attribute's declared size before
-// reading it: a 493-byte file declaring a 1.9 GB "type" string took 2 GB
-// and 18 s. OpenEXRCore, which parsed the file first, had accepted it.
+// The C++ library (3.1) allocates an attribute's declared size before
+// reading it (a 493-byte file declaring a 1.9 GB "type" string took 2 GB
+// and 18 s), and reads a chlist to its terminator and the fixed-size types
+// by their size, not by the declared one, so a file whose declared sizes lie
+// puts it out of step with the file. OpenEXRCore, which parsed the file
+// first, accepts both. So: every declared size fits in the file, and the
+// types the C++ reader does not read by declared size agree with it.
+long fixed_size(const char *type)
+{
+	static const struct {
+		const char *name;
+		long size;
+	} t[] = { { "box2i", 16 },	   { "box2f", 16 },	  { "int", 4 },
+		  { "float", 4 },	   { "double", 8 },	  { "v2i", 8 },
+		  { "v2f", 8 },		   { "v2d", 16 },	  { "v3i", 12 },
+		  { "v3f", 12 },	   { "v3d", 24 },	  { "compression", 1 },
+		  { "lineOrder", 1 },	   { "envmap", 1 },	  { "deepImageState", 1 },
+		  { "tiledesc", 9 },	   { "rational", 8 },	  { "timecode", 8 },
+		  { "keycode", 28 },	   { "chromaticities", 32 }, { "m33f", 36 },
+		  { "m44f", 64 },	   { "m33d", 72 },	  { "m44d", 128 } };
+
+	for (const auto &e : t)
+		if (!std::strcmp(type, e.name))
+			return e.size;
+	return -1;
+}
+
+bool read_le32(FILE *f, int32_t *v)
+{
+	unsigned char b[4];
+
+	if (std::fread(b, 1, 4, f) != 4)
+		return false;
+	*v = (int32_t)((uint32_t)b[0] | (uint32_t)b[1] << 8 | (uint32_t)b[2] << 16 |
+		       (uint32_t)b[3] << 24);
+	return true;
+}
+
+// Does the value of a chlist / preview / stringvector of len bytes at the
+// file position hold together (the C++ reader's own walk)? Leaves f after it.
+bool value_fits(FILE *f, const char *type, int32_t len)
+{
+	long start = std::ftell(f);
+	int32_t a, b;
+
+	if (!std::strcmp(type, "chlist")) {
+		for (;;) {
+			int c, n = 0;
+			while ((c = std::fgetc(f)) > 0)
+				n++;
+			if (c != 0)
+				return false;
+			if (n == 0)
+				break;
+			if (std::fseek(f, 16, SEEK_CUR))
+				return false;
+		}
+		return std::ftell(f) - start == len;
+	}
+	if (!std::strcmp(type, "preview"))
+		return len >= 8 && read_le32(f, &a) && read_le32(f, &b) && a >= 0 && b >= 0 &&
+		       (int64_t)a * b * 4 == (int64_t)len - 8 && !std::fseek(f, len - 8, SEEK_CUR);
+	if (!std::strcmp(type, "stringvector")) {
+		for (long used = 0; used < len;) {
+			if (len - used < 4 || !read_le32(f, &a) || a < 0 || a > len - used - 4 ||
+			    std::fseek(f, a, SEEK_CUR))
+				return false;
+			used += 4 + a;
+		}
+		return true;
+	}
+	long fixed = fixed_size(type);
+	return (fixed < 0 || fixed == len) && !std::fseek(f, len, SEEK_CUR);
+}
+
 bool header_sizes_fit(const char *path)
 {
 	FILE *f = std::fopen(path, "rb");
@@ -62,7 +134,7 @@ bool header_sizes_fit(const char *path)
 	for (int part = 0; part < 65536; part++) {
 		for (;;) {
 			char name[2][256];
-			unsigned char sz[4];
+			int32_t len;
 			int c = 0;
 			for (int k = 0; k < 2; k++) {
 				size_t i = 0;
@@ -76,12 +148,8 @@ bool header_sizes_fit(const char *path)
 			}
 			if (!name[0][0])
 				break;
-			if (std::fread(sz, 1, 4, f) != 4)
-				goto out;
-			int32_t len = (int32_t)((uint32_t)sz[0] | (uint32_t)sz[1] << 8 |
-						(uint32_t)sz[2] << 16 | (uint32_t)sz[3] << 24);
-			if (len < 0 || (pos = std::ftell(f)) < 0 || len > size - pos ||
-			    std::fseek(f, len, SEEK_CUR))
+			if (!read_le32(f, &len) || len < 0 || (pos = std::ftell(f)) < 0 ||
+			    len > size - pos || !value_fits(f, name[1], len))
 				goto out;
 		}
 		if (!multipart)
