@@ -63,4 +63,4 @@ if [ -n "$failed" ]; then
     echo "run-fuzz: failed:$failed (logs in $FUZZ_BUILD/logs/)"
     exit 1
 fi
-echo "run-fuzz: no crash in$(echo " $names" | wc -w) harnesses, ${secs} s each"
+echo "run-fuzz: no crash in $(echo $names | wc -w) harnesses, ${secs} s each"
