@@ -4,7 +4,8 @@
 # with a seeded random schedule of every fault kind of `scansim serve` (each
 # at least VT_SOAK_EACH times, default 5) and observers that connect,
 # subscribe, flood the socket and disconnect throughout. Every scan must end
-# done with every image (nothing lost). scannerd's RSS, open fds and threads
+# done with every image (nothing lost); a fault that waits for an operator (a
+# stalled drive) is resumed by the script as an operator would. scannerd's RSS, open fds and threads
 # are sampled every 10 s; their slopes per hour (least squares, after the
 # warm-up: the first 10 % or 2 min) are printed.
 #   sh tests/bench/bench_soak.sh [--quick]   VT_SOAK_SEED (printed), VT_SOAK_MIN,
@@ -69,7 +70,7 @@ print("observer bursts sent:", sent)
 PY
 OBS_PID=$!
 : > "$W/samples"
-scans=0 bad=0
+scans=0 bad=0 resumes=0 paused_at=
 while :; do
     ctl start paper >/dev/null 2>&1 || { sleep 1; continue; }
     scans=$((scans + 1))
@@ -84,6 +85,17 @@ while :; do
             [ -n "$rss" ] && echo "$((now - t0)) $rss $fds $thr" >> "$W/samples"
         fi
         case $st in done|aborted|faulted) break ;; esac
+        # the operator: a fault that waits for one (a stalled drive) is resumed
+        # once the simulator has ended it (every fault here lasts at most 5 s)
+        if [ "$st" = paused ] && [ "$(status_field last_fault 2>/dev/null)" != null ]; then
+            paused_at=${paused_at:-$now}
+            if [ $((now - paused_at)) -ge 8 ]; then
+                ctl resume >/dev/null 2>&1 && resumes=$((resumes + 1))
+                paused_at=
+            fi
+        else
+            paused_at=
+        fi
         [ $((now - t0)) -gt $((DUR + 1800)) ] && break
         sleep 1
     done
@@ -107,7 +119,7 @@ awk -v min="$(echo "scale=1; $elapsed / 60" | bc)" -v scans="$scans" -v bad="$ba
     END { d = n * xx - x * x
           for (k = 2; k <= 4; k++) s[k] = d > 0 ? (n * xy[k] - x * y[k]) / d * 3600 : 0
           printf "| seed %s | %s | %d | %d | %d | %.0f | %.1f | %.1f |\n", ENVIRON["VT_SOAK_SEED"], min, scans, bad, nf, s[2], s[3], s[4] }' "$W/samples"
-echo "    samples (s, RSS KiB, fds, threads): first $(head -n1 "$W/samples"), last $(tail -n1 "$W/samples"); $(cat "$W/observers.log")"
+echo "    samples (s, RSS KiB, fds, threads): first $(head -n1 "$W/samples"), last $(tail -n1 "$W/samples"); $(cat "$W/observers.log"); operator resumes after faults: $resumes"
 vt_daemon_stop
 vt_sim_stop
 [ $bad -eq 0 ] && ok soak_nothing_lost || fail soak_nothing_lost "$bad of $scans scans incomplete"
