@@ -119,7 +119,11 @@ awk -v min="$(echo "scale=1; $elapsed / 60" | bc)" -v scans="$scans" -v bad="$ba
     END { d = n * xx - x * x
           for (k = 2; k <= 4; k++) s[k] = d > 0 ? (n * xy[k] - x * y[k]) / d * 3600 : 0
           printf "| seed %s | %s | %d | %d | %d | %.0f | %.1f | %.1f |\n", ENVIRON["VT_SOAK_SEED"], min, scans, bad, nf, s[2], s[3], s[4] }' "$W/samples"
-echo "    samples (s, RSS KiB, fds, threads): first $(head -n1 "$W/samples"), last $(tail -n1 "$W/samples"); $(cat "$W/observers.log"); operator resumes after faults: $resumes"
+mkdir -p "$BUILD/bench" && cp "$W/samples" "$BUILD/bench/soak-samples.txt"
+n=$(wc -l < "$W/samples")
+echo "    samples (s, RSS KiB, fds, threads) at 0, 25, 50, 75, 100 %:" \
+    $(for q in 1 $((n / 4)) $((n / 2)) $((3 * n / 4)) "$n"; do sed -n "${q}p" "$W/samples" | tr ' ' '/'; done)
+echo "    all samples: $BUILD/bench/soak-samples.txt; $(cat "$W/observers.log"); operator resumes after faults: $resumes"
 vt_daemon_stop
 vt_sim_stop
 [ $bad -eq 0 ] && ok soak_nothing_lost || fail soak_nothing_lost "$bad of $scans scans incomplete"
