@@ -160,6 +160,31 @@ static inline void fuzz_fix_crc(unsigned char *buf, size_t n, size_t from, size_
 }
 
 /* Quiet the library's logging (a torn journal tail warns on every input). */
+/*
+ * The body of a harness over a CRC-protected binary format: check() the
+ * input as given and, if recomputing its CRCs (fix_crcs) changes it, once
+ * more, so that the checks behind the CRCs are fuzzed too. Inputs over max
+ * bytes are skipped.
+ */
+static inline void fuzz_with_fixed_crcs(const uint8_t *data, size_t size, size_t max,
+					void (*check)(const uint8_t *, size_t),
+					void (*fix_crcs)(unsigned char *, size_t))
+{
+	unsigned char *copy;
+
+	if (size > max)
+		return;
+	check(data, size);
+	copy = malloc(size ? size : 1);
+	if (!copy)
+		return;
+	memcpy(copy, data, size);
+	fix_crcs(copy, size);
+	if (memcmp(copy, data, size))
+		check(copy, size);
+	free(copy);
+}
+
 static inline void fuzz_quiet(void)
 {
 	vt_log_set_level(VT_LOG_ERROR);

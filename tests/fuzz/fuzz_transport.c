@@ -90,18 +90,6 @@ static void check(const unsigned char *data, size_t size)
 
 int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
 {
-	unsigned char *copy;
-
-	if (size > (4u << 20))
-		return 0;
-	check(data, size);
-	copy = malloc(size ? size : 1);
-	if (!copy)
-		return 0;
-	memcpy(copy, data, size);
-	fix_crcs(copy, size);
-	if (memcmp(copy, data, size))
-		check(copy, size);
-	free(copy);
+	fuzz_with_fixed_crcs(data, size, (4u << 20), check, fix_crcs);
 	return 0;
 }
