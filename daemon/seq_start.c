@@ -397,6 +397,11 @@ static void start_reset_status(struct sequencer *s, const struct replay_ctx *rc_
 	json_decref(s->last_fault);
 	s->last_fault = NULL;
 	s->state = SEQ_IDLE;
+	/*
+	 * homing from here, not from when the new thread first runs: a status
+	 * asked right after the start (or a restart's resume) sees the run
+	 */
+	seq_set_state_locked(s, SEQ_HOMING, "opening devices and homing");
 	pthread_mutex_unlock(&s->mu);
 	memset(s->level, 0, sizeof(s->level));
 	s->lamp_ready_ns = 0;
@@ -422,9 +427,13 @@ static int start_run_unguarded(struct sequencer *s, const char *plan, const char
 		snprintf(id_out, 128, "%s", s->scan_id);
 	if (pthread_create(&s->thread, NULL, seq_scan_thread, s)) {
 		seq_join_finished(s);
+		pthread_mutex_lock(&s->mu);
+		seq_set_state_locked(s, SEQ_IDLE, "cannot start the sequencer thread");
+		pthread_mutex_unlock(&s->mu);
 		return vt_errf(err, -EAGAIN, "cannot start the sequencer thread");
 	}
 	s->thread_started = true;
+	seq_wake(s);
 	return 0;
 }
 
