@@ -293,9 +293,10 @@ int spool_prepare_root(const char *root, const char *access, const char *group,
 				       strerror(errno));
 	}
 	mode = (0777 & ~mask) | (mask == 077 ? 0 : S_ISGID);
+	/* a root we do not own keeps its mode: what we create still gets the umask's */
 	if (chmod(root, mode) < 0)
-		return vt_errf(err, -errno, "spool %s: chmod %04o: %s", root, (unsigned)mode,
-			       strerror(errno));
+		vt_warn("spool", "%s: chmod %04o: %s (new scans still get spool_access)", root,
+			(unsigned)mode, strerror(errno));
 	return 0;
 }
 

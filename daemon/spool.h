@@ -40,7 +40,9 @@ size_t spool_remove_tmp(const char *dir);
  * 0750/0640 or 0755/0644. The root is created if needed; with group (a
  * name or gid; "" keeps the root's group) it is given that group, and
  * group/world access set the setgid bit on it, so scan folders inherit
- * the group. Existing folders below keep their modes. Errors name the
+ * the group (a root the daemon does not own keeps its mode, with a
+ * warning). Existing folders below keep their modes. Errors (the root
+ * cannot be created, the group is unknown or cannot be given) name the
  * root and the group.
  */
 int spool_prepare_root(const char *root, const char *access, const char *group,
