@@ -27,8 +27,14 @@ int rpc_parse_request(const char *line, size_t len, struct rpc_request *req, cha
 	}
 	req->doc = json_loadb(line, len, JSON_REJECT_DUPLICATES | JSON_DECODE_ANY, &je);
 	if (!req->doc) {
-		if (msg)
+		if (msg) {
+			/* jansson quotes the offending bytes ("near '...'"): they may not be
+			 * UTF-8, and the answer must be (fuzz_rpc) */
+			char *near = strstr(je.text, " near ");
+			if (near)
+				*near = 0;
 			snprintf(msg, msg_size, "parse error at column %d: %s", je.column, je.text);
+		}
 		return RPC_PARSE_ERROR;
 	}
 	if (json_is_array(req->doc)) {

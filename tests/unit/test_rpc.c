@@ -655,6 +655,22 @@ static void test_operator_observer(void)
 	stop_server(&s);
 }
 
+/* fuzz_rpc: a parse error's message quoted invalid UTF-8 from the request; its answer must encode. */
+static void test_parse_error_utf8(void)
+{
+	static const char line[] = "{\"i\\\xdd\x8f\xc5\xffy}\x8f";
+	struct rpc_request req;
+	char msg[512];
+	size_t n = 0;
+	char *out;
+
+	CHECK(rpc_parse_request(line, sizeof(line) - 1, &req, msg, sizeof(msg)) == RPC_PARSE_ERROR);
+	out = rpc_error_line(req.id, RPC_PARSE_ERROR, msg, NULL, &n);
+	CHECK(out != NULL && n > 0);
+	free(out);
+	rpc_request_free(&req);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -668,5 +684,6 @@ int main(int argc, char **argv)
 	RUN(test_many_clients);
 	RUN(test_slow_client_dropped);
 	RUN(test_operator_observer);
+	RUN(test_parse_error_utf8);
 	return check_done();
 }
