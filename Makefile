@@ -10,6 +10,7 @@
 #   make install    programs, config, plans, systemd unit, sysusers.d/tmpfiles.d
 #                   entries and docs under DESTDIR + PREFIX (default /usr/local)
 #   make fuzz       libFuzzer harnesses (clang) in build-fuzz/, FUZZ_SECONDS each
+#                   (FUZZ_CLOCK=cpu: FUZZ_SECONDS of CPU time each)
 #   make fuzz-ci    the same at 20 s each (CI); tests/fuzz/README.md
 #
 # Knobs: SAN=address,undefined (sanitizer build in build-san/), WERROR=1 (CI),
@@ -208,6 +209,7 @@ install: $(addprefix $(BUILD)/bin/,$(INSTALL_PROGRAMS))
 # fuzzer through our parsers; the system libraries (jansson, OpenEXR) are not.
 FUZZ_BUILD := build-fuzz
 FUZZ_SECONDS ?= 60
+FUZZ_CLOCK ?= wall
 FUZZ_CC ?= clang
 FUZZ_CXX ?= clang++
 FUZZ_SAN := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
@@ -238,7 +240,7 @@ fuzz-build: fuzz-check
 	$(Q)$(MAKE) --no-print-directory $(FUZZ_BIN)
 
 fuzz: fuzz-build
-	$(Q)FUZZ_BUILD=$(FUZZ_BUILD) sh tests/fuzz/run-fuzz.sh $(FUZZ_SECONDS) $(FUZZ)
+	$(Q)FUZZ_BUILD=$(FUZZ_BUILD) FUZZ_CLOCK=$(FUZZ_CLOCK) sh tests/fuzz/run-fuzz.sh $(FUZZ_SECONDS) $(FUZZ)
 
 fuzz-ci: fuzz-build
 	$(Q)FUZZ_BUILD=$(FUZZ_BUILD) sh tests/fuzz/run-fuzz.sh 20 $(FUZZ)

@@ -4,6 +4,9 @@
 #   harness, wall and CPU seconds, execs/s, coverage (cov, ft: libFuzzer's
 #   final counters), corpus units, crashes.
 #   tests/fuzz/run-fuzz.sh SECONDS [NAME...]      (make fuzz / make fuzz-ci)
+# With FUZZ_CLOCK=cpu, SECONDS is a CPU-time budget instead of wall time: on a
+# shared machine the figure that matters is CPU time (make fuzz FUZZ_CLOCK=cpu);
+# the harness is stopped with SIGINT when it has used that much (wall cap 20x).
 # Seeds are read from tests/fuzz/corpus/NAME/ (never written); new units go
 # to $FUZZ_BUILD/corpus/NAME/, kept between runs. A crash leaves its input
 # in $FUZZ_BUILD/artifacts/NAME/ and the log in $FUZZ_BUILD/logs/NAME.log;
@@ -19,6 +22,35 @@ if [ -z "$names" ]; then
     done
 fi
 mkdir -p "$FUZZ_BUILD/logs"
+
+# run_cpu_budget BIN CPU_SECONDS LOG ARTIFACTS WORK SEEDS: run BIN until it has
+# used CPU_SECONDS of CPU (user + system, polled every 5 s from /proc), then
+# interrupt it; libFuzzer prints its final stats on SIGINT.
+run_cpu_budget() {
+    tick=$(getconf CLK_TCK)
+    /usr/bin/time -f 'cpu_seconds %U %S' -o "$3.time" \
+        "$1" -max_total_time=$(( $2 * 20 )) -print_final_stats=1 -timeout=10 \
+        -rss_limit_mb=2048 -artifact_prefix="$4/" "$5" "$6" >"$3" 2>&1 &
+    tpid=$!
+    sleep 1
+    fpid=$(pgrep -P "$tpid" | head -n 1)
+    while [ -n "$fpid" ] && [ -r "/proc/$fpid/stat" ]; do
+        used=$(awk -v t="$tick" '{ sub(/.*\) /, ""); printf "%d", ($12 + $13) / t }' \
+            "/proc/$fpid/stat" 2>/dev/null)
+        if [ "${used:-0}" -ge "$2" ]; then
+            kill -INT "$fpid" 2>/dev/null
+            break
+        fi
+        sleep 5
+    done
+    wait "$tpid"
+    rc=$?
+    # our own SIGINT: libFuzzer exits non-zero after printing its stats
+    if [ "$rc" -ne 0 ] && grep -aq 'libFuzzer: run interrupted' "$3"; then
+        rc=0
+    fi
+    return "$rc"
+}
 failed=""
 printf '%-14s %6s %6s %9s %6s %7s %6s %7s\n' harness wall_s cpu_s execs/s cov ft corpus crashes
 for n in $names; do
@@ -36,10 +68,15 @@ for n in $names; do
     before=$(ls "$art" | wc -l)
     start=$(date +%s)
     # -timeout: one input taking 10 s is a hang; -rss_limit_mb: the machine is shared
-    /usr/bin/time -f 'cpu_seconds %U %S' -o "$log.time" \
-        "$bin" -max_total_time="$secs" -print_final_stats=1 -timeout=10 \
-        -rss_limit_mb=2048 -artifact_prefix="$art/" "$work" "$seeds" >"$log" 2>&1
-    rc=$?
+    if [ "${FUZZ_CLOCK:-wall}" = cpu ]; then
+        run_cpu_budget "$bin" "$secs" "$log" "$art" "$work" "$seeds"
+        rc=$?
+    else
+        /usr/bin/time -f 'cpu_seconds %U %S' -o "$log.time" \
+            "$bin" -max_total_time="$secs" -print_final_stats=1 -timeout=10 \
+            -rss_limit_mb=2048 -artifact_prefix="$art/" "$work" "$seeds" >"$log" 2>&1
+        rc=$?
+    fi
     wall=$(( $(date +%s) - start ))
     cpu=$(awk '/^cpu_seconds/ { printf "%.0f", $2 + $3 }' "$log.time")
     eps=$(awk '/^stat::average_exec_per_sec/ { print $2 }' "$log" | tail -n 1)
