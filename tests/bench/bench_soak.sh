@@ -72,7 +72,16 @@ OBS_PID=$!
 : > "$W/samples"
 scans=0 bad=0 resumes=0 paused_at=
 while :; do
-    ctl start paper >/dev/null 2>&1 || { sleep 1; continue; }
+    if ! ctl start paper >/dev/null 2>&1; then
+        # a start answered late (a slow daemon, e.g. under a heap profiler) may
+        # still have started the scan: follow it rather than retry for ever
+        case $(status_field state 2>/dev/null) in
+        homing|running|paused) ;;
+        *)
+            [ $(( $(date +%s) - t0 )) -gt $((DUR + 1800)) ] && break
+            sleep 1; continue ;;
+        esac
+    fi
     scans=$((scans + 1))
     while :; do
         st=$(status_field state 2>/dev/null)

@@ -113,7 +113,17 @@ EOC
 
 vt_daemon_start() {
     rm -f "$W/ctl.sock"
-    env $USB_ENV "$BIN/scannerd" --config "$W/scannerd.conf" "$@" 2>>"$W/daemon.log" &
+    # VT_DAEMON_ENV: extra environment for scannerd only; VT_DAEMON_PRELOAD: a
+    # library added to its LD_PRELOAD (e.g. a heap profiler), after the
+    # simulated USB bus's own
+    denv=$USB_ENV
+    if [ -n "${VT_DAEMON_PRELOAD:-}" ]; then
+        case " $denv" in
+        *" LD_PRELOAD="*) denv=$(echo "$denv" | sed "s|LD_PRELOAD=\([^ ]*\)|LD_PRELOAD=\1:$VT_DAEMON_PRELOAD|") ;;
+        *) denv="$denv LD_PRELOAD=$VT_DAEMON_PRELOAD" ;;
+        esac
+    fi
+    env $denv ${VT_DAEMON_ENV:-} "$BIN/scannerd" --config "$W/scannerd.conf" "$@" 2>>"$W/daemon.log" &
     DAEMON_PID=$!
     i=0
     while [ ! -S "$W/ctl.sock" ] && [ $i -lt 400 ] && kill -0 "$DAEMON_PID" 2>/dev/null; do
