@@ -453,6 +453,29 @@ static int check_finite(const char *path, const char *const *names, const struct
 	return 0;
 }
 
+/*
+ * A header is only a claim: a 100-byte file may say 30000x30000 pixels. No
+ * compression EXR has shrinks pixels by more than about 1:1000 (deflate's
+ * bound; RLE and PIZ's run codes less), so pixels that would need over 4096
+ * bytes of file per byte of raw data (at 4 bytes a channel) are refused before
+ * any image is allocated.
+ */
+#define EXR_MAX_RATIO 4096.0
+
+static int claims_fit_file(const struct exr_io *io, const struct exrio_info *info,
+			   struct vt_err *err)
+{
+	double raw = (double)info->width * (double)info->height * (double)info->n_channels * 4.0;
+
+	if (raw > (double)io->size * EXR_MAX_RATIO)
+		return vt_errf(err, -VT_EFORMAT,
+			       "exr %s: its header claims %zux%zu pixels x %zu channels, more than "
+			       "its %lld bytes can hold (truncated or corrupt)",
+			       io->path, info->width, info->height, info->n_channels,
+			       (long long)io->size);
+	return 0;
+}
+
 static int read_common(const char *path, const char *const *names, size_t n, bool whole,
 		       struct region r, struct vt_image *img, size_t *chunks_decoded,
 		       struct vt_err *err)
@@ -490,6 +513,9 @@ static int read_common(const char *path, const char *const *names, size_t n, boo
 		n = info.n_channels;
 	}
 	rc = map_channels(&io, &info, names, n, src, err);
+	if (rc)
+		goto out_close;
+	rc = claims_fit_file(&io, &info, err);
 	if (rc)
 		goto out_close;
 	/*

@@ -665,7 +665,7 @@ static void test_bad_input(void)
 	}
 	CHECK_OK(exrio_info(p, &info, &err));
 	CHECK(info.width == 1000000 && info.height == 1000000);
-	CHECK(expect_fail(p, names3, 3, "1000000x1000000") == -VT_ERANGE);
+	CHECK(expect_fail(p, names3, 3, "1000000x1000000") == -VT_EFORMAT);
 	{
 		struct vt_image reg;
 		size_t chunks;
@@ -1005,6 +1005,45 @@ static int poke(char **argv)
 	return rc ? 1 : 0;
 }
 
+/*
+ * A small file whose header claims a huge data window is refused before any
+ * image is allocated (before: a 200-byte file could ask for gigabytes).
+ */
+static void test_header_claims_too_much(void)
+{
+	struct exrio_write_opts zip = { false, 0, 0, false, EXRIO_ZIP };
+	struct vt_image src;
+	struct vt_err err = { "" };
+	char p[512];
+	unsigned char buf[4096];
+	ssize_t got;
+	int fd, at = -1;
+
+	snprintf(p, sizeof(p), "%s", tpath("claims.exr"));
+	CHECK_OK(img_alloc(&src, 4, 4, 3, NULL));
+	fill_half_exact(&src);
+	CHECK_OK(exrio_write(p, &src, names3, &zip, &err));
+	img_free(&src);
+	fd = open(p, O_RDWR);
+	CHECK(fd >= 0);
+	got = pread(fd, buf, sizeof(buf), 0);
+	CHECK(got > 64);
+	for (ssize_t i = 0; i + 32 < got; i++)
+		if (!memcmp(buf + i, "dataWindow\0box2i\0", 17)) {
+			at = (int)i + 17 + 4; /* after the name, type and size */
+			break;
+		}
+	CHECK(at > 0);
+	if (at > 0) {
+		int32_t big = 15999; /* 16000^2 x 3 floats: 3 GiB, under the image cap */
+		memcpy(buf + at + 8, &big, 4);  /* max.x */
+		memcpy(buf + at + 12, &big, 4); /* max.y */
+		CHECK(pwrite(fd, buf + at, 16, at) == 16);
+	}
+	close(fd);
+	CHECK(expect_fail(p, names3, 3, "claims") != 0);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -1022,6 +1061,7 @@ int main(int argc, char **argv)
 	RUN(test_core_compressions);
 	RUN(test_region_reads);
 	RUN(test_bad_input);
+	RUN(test_header_claims_too_much);
 	RUN(test_non_finite_refused);
 	RUN(test_write_is_atomic);
 	RUN(test_dwab_probe);
