@@ -25,11 +25,13 @@ mkdir -p "$FUZZ_BUILD/logs"
 
 # run_cpu_budget BIN CPU_SECONDS LOG ARTIFACTS WORK SEEDS: run BIN until it has
 # used CPU_SECONDS of CPU (user + system, polled every 5 s from /proc), then
-# interrupt it; libFuzzer prints its final stats on SIGINT.
+# interrupt it; libFuzzer prints its final stats on SIGINT. A nice-19 run on
+# a busy machine can wait seconds for a CPU, so the hang limit is 120 s of wall
+# time here (libFuzzer has no CPU-time limit per input).
 run_cpu_budget() {
     tick=$(getconf CLK_TCK)
     /usr/bin/time -f 'cpu_seconds %U %S' -o "$3.time" \
-        "$1" -max_total_time=$(( $2 * 20 )) -print_final_stats=1 -timeout=10 \
+        "$1" -max_total_time=$(( $2 * 20 )) -print_final_stats=1 -timeout=120 \
         -rss_limit_mb=2048 -artifact_prefix="$4/" "$5" "$6" >"$3" 2>&1 &
     tpid=$!
     sleep 1
