@@ -224,6 +224,13 @@ static void end_scan(struct sequencer *s, enum seq_state st, const char *why)
 	free(js);
 	set_state(s, st, why);
 	seq_progress(s, true);
+	/*
+	 * The writer and render-ahead threads are gone: hand what their arenas
+	 * keep (up to M_TRIM_THRESHOLD each, above) back to the system, so a
+	 * daemon running scan after scan returns to the same size between them
+	 * (the soak saw RSS creep ~15 MB/h while malloc's in-use bytes fell).
+	 */
+	malloc_trim(0);
 }
 
 void *seq_scan_thread(void *arg)
