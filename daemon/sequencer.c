@@ -228,7 +228,8 @@ static void end_scan(struct sequencer *s, enum seq_state st, const char *why)
 	 * The writer and render-ahead threads are gone: hand what their arenas
 	 * keep (up to M_TRIM_THRESHOLD each, above) back to the system, so a
 	 * daemon running scan after scan returns to the same size between them
-	 * (the soak saw RSS creep ~15 MB/h while malloc's in-use bytes fell).
+	 * (a 20-minute soak saw RSS creep about 2 MB per 6 minutes while
+	 * malloc_stats' in-use bytes did not grow).
 	 */
 	malloc_trim(0);
 }
