@@ -24,11 +24,34 @@ void hb_init(struct hull_builder *h, int wake_fd, int nice)
 	h->nice = nice;
 }
 
+int hb_build(const char *scan_dir, size_t *points, size_t *views, struct vt_err *err)
+{
+	struct rnd_model m;
+	struct hull_opts o;
+	char path[PATH_MAX + 64];
+	int rc;
+
+	memset(&m, 0, sizeof(m));
+	hull_opts_default(&o);
+	rc = rnd_model_load_views(scan_dir, &m, err);
+	if (!rc)
+		rc = rnd_model_build_hull(&m, &o, err);
+	sl_path(scan_dir, SL_MODEL, path, sizeof(path));
+	if (!rc)
+		rc = af_mkdirs(path, err);
+	if (!rc)
+		rc = hullio_write(rnd_hull_path(scan_dir, path, sizeof(path)), &m.hull, err);
+	if (points)
+		*points = rc ? 0 : m.hull.n_points;
+	if (views)
+		*views = m.n_views;
+	rnd_model_free(&m);
+	return rc;
+}
+
 static void *hull_main(void *arg)
 {
 	struct hull_builder *h = arg;
-	struct rnd_model m;
-	struct hull_opts o;
 	struct vt_err err = {{0}};
 	char path[PATH_MAX + 64];
 	double t0 = mono_s();
@@ -37,21 +60,10 @@ static void *hull_main(void *arg)
 
 	/* below the daemon, like the workers */
 	setpriority(PRIO_PROCESS, (id_t)syscall(SYS_gettid), h->nice);
-	memset(&m, 0, sizeof(m));
-	hull_opts_default(&o);
-	rc = rnd_model_load_views(h->scan_dir, &m, &err);
-	if (!rc)
-		rc = rnd_model_build_hull(&m, &o, &err);
-	sl_path(h->scan_dir, SL_MODEL, path, sizeof(path));
-	if (!rc)
-		rc = af_mkdirs(path, &err);
-	if (!rc)
-		rc = hullio_write(rnd_hull_path(h->scan_dir, path, sizeof(path)), &m.hull, &err);
+	rc = hb_build(h->scan_dir, &h->points, &h->views, &err);
 	h->rc = rc;
-	h->points = rc ? 0 : m.hull.n_points;
-	h->views = m.n_views;
-	snprintf(h->msg, sizeof(h->msg), "%s", rc ? err.msg : path);
-	rnd_model_free(&m);
+	snprintf(h->msg, sizeof(h->msg), "%s",
+		 rc ? err.msg : rnd_hull_path(h->scan_dir, path, sizeof(path)));
 	h->seconds = mono_s() - t0;
 	h->finished = 1;
 	if (write(h->wake_fd, &one, sizeof(one)) < 0) {

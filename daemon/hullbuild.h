@@ -34,6 +34,13 @@ struct hull_builder {
 	char msg[512];
 };
 
+/*
+ * Build scan_dir's hull into model/hull.bin with the default options, as the
+ * builder thread does (and `scanfit run SPOOL hull`, workers/joblist.h):
+ * the same code, the same file. points and views (may be NULL) get the counts.
+ */
+int hb_build(const char *scan_dir, size_t *points, size_t *views, struct vt_err *err);
+
 /* A zeroed builder that wakes the main loop through wake_fd; builds at nice +nice. */
 void hb_init(struct hull_builder *h, int wake_fd, int nice);
 /*

@@ -45,6 +45,8 @@ const char *sl_path(const char *spool, enum sl_file file, char *buf, size_t size
 		[SL_JOBS_JOURNAL] = "jobs.journal",
 		[SL_MODEL] = "model",
 		[SL_HULL] = "model/hull.bin",
+		[SL_COMPLETE] = "model/complete.json",
+		[SL_JOB_LOCKS] = "jobs.locks",
 	};
 	return put(buf, size, "%s/%s", spool, name[file]);
 }

@@ -8,6 +8,8 @@
  *   <spool>/captures/p<pos>/c<cam>/    a viewpoint's capture set (captures.json)
  *   <spool>/fit/p<pos>/c<cam>/         its fit results (workers/fitio.h)
  *   <spool>/model/hull.bin             the opacity hull (render/hullio.h)
+ *   <spool>/model/complete.json        the model marked complete (workers/joblist.h)
+ *   <spool>/jobs.locks/                one lock file per job run (workers/joblist.h)
  *
  * <pos> has at least three digits (p000), <cam> none extra (c0). The names of
  * the files in a fit folder are workers/fitio.h's; in a capture set, the
@@ -46,6 +48,8 @@ enum sl_file {
 	SL_JOBS_JOURNAL,        /* jobs.journal: the fitting jobs' */
 	SL_MODEL,               /* model (folder) */
 	SL_HULL,                /* model/hull.bin */
+	SL_COMPLETE,            /* model/complete.json */
+	SL_JOB_LOCKS,           /* jobs.locks (folder) */
 };
 /* <spool>/<the file's name> */
 const char *sl_path(const char *spool, enum sl_file file, char *buf, size_t size);

@@ -6,7 +6,11 @@
  *              [--size WxH] [--fov DEG] [--turntable-deg T] [--terms all|envmatte|reflect]
  *              [--alpha-out FILE] --out FILE.exr|FILE.png
  *   scanrender orbit SPOOL --envmap E.exr --frames N --out DIR
- *              [--elevation DEG] [--distance MM] [--size WxH]
+ *              [--elevation DEG] [--distance MM] [--size WxH] [--frame K]
+ *
+ * orbit --frame K renders frame K (0..N-1) alone, with the same camera and file
+ * name (DIR/frame-KKKK.png) as the whole orbit: one Slurm array task per frame
+ * (etc/slurm/orbit.sbatch).
  *
  * --pose FILE is JSON: {"camera": C, "turntable_deg": T} (a rig camera, e.g. a
  * captured viewpoint), or a camera model as scansim's truth.json writes it
@@ -47,6 +51,7 @@ struct args {
 	bool have_orbit;
 	double orbit[3], fov_deg, tt_deg, elevation, distance;
 	size_t width, height, frames, resolution;
+	long frame;             /* orbit: only this frame (0..frames-1), -1: all */
 	int terms, threads;
 };
 
@@ -59,12 +64,13 @@ static void usage(FILE *f)
 		"         [--fov DEG (30)] [--turntable-deg T] [--terms all|envmatte|reflect]\n"
 		"         [--alpha-out FILE] --out FILE.exr|FILE.png\n"
 		"  orbit  SPOOL --envmap E.exr --frames N --out DIR [--elevation DEG (15)]\n"
-		"         [--distance MM (650)] [--size WxH (512x512)]\n"
+		"         [--distance MM (650)] [--size WxH (512x512)] [--frame K (one frame:\n"
+		"         a cluster task, etc/slurm/orbit.sbatch)]\n"
 		"  common: --threads N\n");
 }
 
 enum { O_ENV = 1, O_POSE, O_ORBIT, O_SIZE, O_FOV, O_TT, O_TERMS, O_OUT, O_AOUT, O_FRAMES,
-       O_EL, O_DIST, O_RES, O_THREADS };
+       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME };
 
 static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 {
@@ -76,6 +82,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "alpha-out", required_argument, 0, O_AOUT }, { "frames", required_argument, 0, O_FRAMES },
 		{ "elevation", required_argument, 0, O_EL }, { "distance", required_argument, 0, O_DIST },
 		{ "resolution", required_argument, 0, O_RES }, { "threads", required_argument, 0, O_THREADS },
+		{ "frame", required_argument, 0, O_FRAME },
 		{ 0, 0, 0, 0 }
 	};
 	/* --orbit AZ,EL,DIST: degrees, degrees, mm from the target */
@@ -86,6 +93,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 	a->distance = 650;
 	a->terms = RND_TERM_ALL;
 	a->resolution = 128;
+	a->frame = -1;
 	optind = 1;
 	opterr = 0;
 	int c, rc = 0;
@@ -123,6 +131,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 			if (!(rc = cliarg_long("--frames", optarg, 1, 100000, &l, err)))
 				a->frames = (size_t)l;
 			break;
+		case O_FRAME: rc = cliarg_long("--frame", optarg, 0, 99999, &a->frame, err); break;
 		case O_EL: rc = cliarg_double("--elevation", optarg, -90, 90, &a->elevation, err); break;
 		case O_DIST: rc = cliarg_double("--distance", optarg, 1, 1e6, &a->distance, err); break;
 		case O_RES:
@@ -292,13 +301,19 @@ static int cmd_orbit(const struct args *a, struct vt_err *err)
 
 	if (!a->envmap || !a->out || !a->frames)
 		return vt_errf(err, -VT_EUSAGE, "orbit needs --envmap, --frames and --out");
+	if (a->frame >= (long)a->frames)
+		return vt_errf(err, -VT_EUSAGE, "--frame %ld: the orbit has frames 0 to %zu", a->frame,
+			       a->frames - 1);
 	if ((rc = af_mkdirs(a->out, err)))
 		return rc;
 	if ((rc = rnd_model_load(a->spool, &m, err)))
 		return rc;
 	if ((rc = env_load(a->envmap, &env, err)))
 		goto out_model;
-	for (size_t f = 0; f < a->frames && !rc; f++) {
+	/* --frame K: that frame alone, the same camera and file name as in the whole orbit */
+	size_t f0 = a->frame >= 0 ? (size_t)a->frame : 0;
+	size_t f1 = a->frame >= 0 ? f0 + 1 : a->frames;
+	for (size_t f = f0; f < f1 && !rc; f++) {
 		struct rig_camera cam;
 		double az = -90 + 360.0 * (double)f / (double)a->frames;
 		rnd_orbit_camera(az, a->elevation, a->distance, a->width ? a->width : 512,

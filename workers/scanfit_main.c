@@ -9,6 +9,19 @@
  *   scanfit pca       CAPTURE_SET_DIR --out DIR [--rms R] [--global] [--mask FILE]
  *   scanfit all       CAPTURE_SET_DIR --out DIR        (alpha, envmatte, pca)
  *   scanfit composite FIT_DIR --backdrop IMAGE --out FILE
+ *   scanfit jobs      SPOOL [--json] [--phase 0|1|2]
+ *   scanfit run       SPOOL JOB [--threads N] [--wait S]
+ *   scanfit complete  SPOOL
+ *
+ * jobs lists the fitting jobs a spool still needs (workers/joblist.h), one a
+ * line, "STAGE pPPP cC" or "hull", in phases: 0 the alpha jobs, 1 the stages
+ * that read their results, 2 the hull; --json one object per line. run runs
+ * one of them (JOB as listed, in one word or three), the pool's code, safe to
+ * run twice at once (the second waits on the job's lock, up to --wait S,
+ * default 3600, then finds it done); exit 0 also when it was done already or
+ * the set lacks the stage's images (a line says which). complete writes
+ * SPOOL/model/complete.json once no job is needed (exit 1 while some are).
+ * The Slurm job arrays (etc/slurm/fit.sbatch) are these three commands.
  *
  * envmatte uses DIR/alpha.exr (or --alpha) for its object pixels when present;
  * pca uses the silhouette likewise for its blocks. The stages are the worker
@@ -40,6 +53,7 @@
 #include "workers/envmatte.h"
 #include "workers/fitio.h"
 #include "workers/job.h"
+#include "workers/joblist.h"
 #include "workers/pca.h"
 
 /* The usage on stderr after why (a usage error, 2), or on stdout for --help (why NULL). */
@@ -50,6 +64,9 @@ static int usage(const char *why)
 	fprintf(why ? stderr : stdout,
 		"usage: scanfit alpha|envmatte|pca|all CAPTURE_SET_DIR --out DIR [options]\n"
 		"       scanfit composite FIT_DIR --backdrop IMAGE --out FILE\n"
+		"       scanfit jobs SPOOL [--json] [--phase 0|1|2]\n"
+		"       scanfit run SPOOL JOB [--threads N] [--wait S]   (JOB: \"alpha p000 c3\", \"hull\")\n"
+		"       scanfit complete SPOOL\n"
 		"alpha:    --alpha-t A (0.05)  --n-e N (50 per 640x480 of image area)\n"
 		"envmatte: --alpha FILE  --max-iter N (10)  --lobes 1|2 (2)  --sweep-step K (1)\n"
 		"          --directions MASK (all; bit g = direction group g)  --no-active-set\n"
@@ -185,6 +202,99 @@ out:
 	return rc;
 }
 
+/* scanfit jobs SPOOL [--json] [--phase P] */
+static int cmd_jobs(int argc, char **argv)
+{
+	struct vt_err err = { "" };
+	struct jl_list l;
+	bool json = false;
+	int phase = -1, rc;
+
+	for (int i = 3; i < argc; i++) {
+		if (!strcmp(argv[i], "--json"))
+			json = true;
+		else if (!strcmp(argv[i], "--phase") && i + 1 < argc) {
+			if (cliarg_int("--phase", argv[++i], 0, 2, &phase, &err))
+				return usage(err.msg);
+		} else {
+			snprintf(err.msg, sizeof(err.msg), "jobs: unknown option %s", argv[i]);
+			return usage(err.msg);
+		}
+	}
+	if ((rc = jl_needed(argv[2], &l, NULL, &err))) {
+		fprintf(stderr, "scanfit: jobs %s: %s\n", argv[2], vt_err_msg(&err, rc));
+		return 1;
+	}
+	for (size_t i = 0; i < l.n; i++) {
+		char line[128];
+		if (phase >= 0 && l.job[i].phase != phase)
+			continue;
+		if (json) {
+			json_t *o = jl_job_json(argv[2], &l.job[i]);
+			char *t = o ? json_dumps(o, JSON_COMPACT) : NULL;
+			printf("%s\n", t ? t : "{}");
+			free(t);
+			json_decref(o);
+		} else {
+			jl_format(&l.job[i], line, sizeof(line));
+			printf("%s\n", line);
+		}
+	}
+	jl_list_free(&l);
+	return 0;
+}
+
+/* scanfit run SPOOL JOB... [--threads N] [--wait S] */
+static int cmd_run(int argc, char **argv)
+{
+	struct vt_err err = { "" };
+	struct jl_run_opts o = { 0, 3600, "cli", NULL };
+	enum jl_outcome how;
+	struct jl_job job;
+	char words[160] = "", line[2048], id[64];
+	const char *aj = getenv("SLURM_ARRAY_JOB_ID"), *at = getenv("SLURM_ARRAY_TASK_ID");
+	const char *sj = getenv("SLURM_JOB_ID");
+	int rc;
+
+	for (int i = 3; i < argc; i++) {
+		if (!strcmp(argv[i], "--threads") && i + 1 < argc) {
+			if (cliarg_int("--threads", argv[++i], 1, 256, &o.threads, &err))
+				return usage(err.msg);
+		} else if (!strcmp(argv[i], "--wait") && i + 1 < argc) {
+			if (cliarg_long("--wait", argv[++i], 0, 604800, &o.wait_s, &err))
+				return usage(err.msg);
+		} else if (argv[i][0] == '-') {
+			snprintf(err.msg, sizeof(err.msg), "run: unknown option %s", argv[i]);
+			return usage(err.msg);
+		} else if (strlen(words) + strlen(argv[i]) + 2 < sizeof(words)) {
+			strcat(strcat(words, *words ? " " : ""), argv[i]);
+		}
+	}
+	if ((rc = jl_parse(words, &job, &err)))
+		return usage(err.msg);
+	if (sj) { /* inside Slurm: the task's id goes into the record */
+		o.backend = "slurm";
+		if (aj && at)
+			snprintf(id, sizeof(id), "%s_%s", aj, at);
+		else
+			snprintf(id, sizeof(id), "%s", sj);
+		o.backend_id = id;
+	}
+	jl_format(&job, words, sizeof(words));
+	rc = jl_run(argv[2], &job, &o, &how, line, sizeof(line), &err);
+	if (rc) {
+		fprintf(stderr, "scanfit: run %s: %s\n", words, vt_err_msg(&err, rc));
+		return 1;
+	}
+	if (how == JL_ALREADY)
+		printf("%s: done already\n", words);
+	else if (how == JL_SKIPPED)
+		printf("%s: skipped: the capture set has no images for it\n", words);
+	else
+		printf("%s\n", line);
+	return 0;
+}
+
 int main(int argc, char **argv)
 {
 	struct args a;
@@ -193,6 +303,18 @@ int main(int argc, char **argv)
 
 	if (argc >= 2 && (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")))
 		return usage(NULL), 0;
+	if (argc >= 3 && !strcmp(argv[1], "jobs"))
+		return cmd_jobs(argc, argv);
+	if (argc >= 4 && !strcmp(argv[1], "run"))
+		return cmd_run(argc, argv);
+	if (argc == 3 && !strcmp(argv[1], "complete")) {
+		if ((rc = jl_complete(argv[2], &err))) {
+			fprintf(stderr, "scanfit: complete: %s\n", vt_err_msg(&err, rc));
+			return 1;
+		}
+		printf("%s: model complete\n", argv[2]);
+		return 0;
+	}
 	if (parse(argc, argv, &a, &err))
 		return usage(err.msg);
 	if (!strcmp(a.stage, "composite")) {

@@ -6,8 +6,10 @@
 #
 #   sh tests/integration/render_spool.sh --out SPOOL [--scene glass-sphere] [--size 80x60]
 #        [--positions 4] [--step 90] [--cameras "0 1 2 3 4 5"] [--cache DIR] [--skip "p:c ..."]
-#        [--rotations N] [--plan FILE] [--env-monitors JSON]
+#        [--rotations N] [--plan FILE] [--env-monitors JSON] [--captures-only]
 #
+# --captures-only lays out the captures without fitting them (the spool the job
+# list and the Slurm arrays start from, workers/joblist.h).
 # The plan is etc/plans/demo.json (or --plan FILE) with the turntable set; --env-monitors
 # sets the envmatte cameras per monitor (lib/plan.h "monitors", e.g.
 # '{"back": [0, 4, 5], "bottom": [4, 5]}': cameras 4 and 5 also sweep the bottom
@@ -20,7 +22,7 @@
 set -u
 BUILD=${BUILD:-build}
 scene=glass-sphere size=80x60 positions=4 step=90 cameras="0 1 2 3 4 5" out="" cache="" skip=""
-rotations="" plan=etc/plans/demo.json envmon=""
+rotations="" plan=etc/plans/demo.json envmon="" do_fit=1
 selftest=0
 [ $# -eq 0 ] && selftest=1
 while [ $# -gt 0 ]; do
@@ -36,6 +38,7 @@ while [ $# -gt 0 ]; do
     --rotations) rotations=$2; shift 2 ;;
     --plan) plan=$2; shift 2 ;;
     --env-monitors) envmon=$2; shift 2 ;;
+    --captures-only) do_fit=0; shift ;;
     *) echo "render_spool: unknown option $1" >&2; exit 2 ;;
     esac
 done
@@ -89,7 +92,12 @@ while [ $p -lt "$positions" ]; do
     for c in $cameras; do
         case " $skip " in *" $p:$c "*) continue ;; esac
         cap=$out/captures/$pp/c$c fit=$out/fit/$pp/c$c
-        if [ ! -f "$fit/pca.bin" ]; then
+        if [ $do_fit = 0 ]; then
+            [ -f "$cap/captures.json" ] ||
+                tool "$BUILD/bin/scansim" capture-set --scene "$scene" --plan "$out/plan.json" --camera "$c" \
+                    --turntable-deg "$tt" --size "$size" --out "$cap" --cache "$cache" >"$out/.log" 2>&1 ||
+                { cat "$out/.log" >&2; echo "render_spool: capture-set $pp c$c failed" >&2; exit 1; }
+        elif [ ! -f "$fit/pca.bin" ]; then
             tool "$BUILD/bin/scansim" capture-set --scene "$scene" --plan "$out/plan.json" --camera "$c" \
                 --turntable-deg "$tt" --size "$size" --out "$cap" --cache "$cache" >"$out/.log" 2>&1 ||
                 { cat "$out/.log" >&2; echo "render_spool: capture-set $pp c$c failed" >&2; exit 1; }
