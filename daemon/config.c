@@ -27,6 +27,7 @@ static const char *const log_levels[] = {"error", "warn", "info", "debug", NULL}
 static const char *const camera_drivers[] = {"aravis", NULL};
 static const char *const lights_drivers[] = {"udmx", NULL};
 static const char *const spool_accesses[] = {"private", "group", "world", NULL};
+static const char *const pools[] = {"local", "slurm", NULL};
 
 #define OFF(f) offsetof(struct scannerd_config, f)
 #define SZ(f) sizeof(((struct scannerd_config *)0)->f)
@@ -81,6 +82,15 @@ static const struct cfg_field fields[] = {
 	     "spool_group), world (0755, 0644)"),
 	STR(spool_group, "", "group of the spool root, inherited by every scan folder (empty: "
 	    "the daemon's group)"),
+	ENUM(pool, pools, "local", "where fitting jobs run: local (forked workers) or slurm (each "
+	     "job submitted with sbatch; the spool on a filesystem the nodes share)"),
+	STR(slurm_partition, "", "pool = slurm: sbatch --partition (empty: the cluster's default)"),
+	STR(slurm_account, "", "pool = slurm: sbatch --account (empty: the user's default)"),
+	STR(slurm_time_limit, "30:00", "pool = slurm: sbatch --time of one job (MM:SS, HH:MM:SS, D-HH)"),
+	LNG(slurm_cpus_per_job, 1, 256, "1", "pool = slurm: sbatch --cpus-per-task, the threads of a job"),
+	LNG(slurm_poll_ms, 100, 600000, "2000", "pool = slurm: how often squeue is asked, ms"),
+	STR(slurm_scanfit, "", "pool = slurm: scanfit's path on the nodes (empty: beside scannerd)"),
+	STR(slurm_bin, "", "pool = slurm: folder of sbatch, squeue and sacct (empty: PATH)"),
 };
 
 #define N_FIELDS (sizeof(fields) / sizeof(fields[0]))

@@ -53,6 +53,14 @@ struct scannerd_config {
 	bool allow_no_references;   /* scan without alpha reference images (alpha fits skipped) */
 	char spool_access[16];      /* who may read the spool: private, group, world */
 	char spool_group[64];       /* group of the spool root, inherited ("" = the daemon's) */
+	char pool[16];              /* fitting backend: "local" (forked workers) or "slurm" (daemon/slurm.h) */
+	char slurm_partition[64];   /* sbatch --partition ("" = the cluster's default) */
+	char slurm_account[64];     /* sbatch --account ("" = the user's default) */
+	char slurm_time_limit[32];  /* sbatch --time of one job */
+	long slurm_cpus_per_job;    /* sbatch --cpus-per-task, and the stage's threads */
+	long slurm_poll_ms;         /* how often squeue is asked, ms */
+	char slurm_scanfit[PATH_MAX]; /* scanfit as the nodes see it ("" = beside scannerd) */
+	char slurm_bin[PATH_MAX];   /* folder of sbatch, squeue, sacct ("" = PATH) */
 };
 
 /* Defaults for every field. */

@@ -8,10 +8,12 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <unistd.h>
 
 #include "daemon/supervisor.h"
 #include "daemon/sequencer.h"
 #include "daemon/spool.h"
+#include "workers/joblist.h"
 #include "lib/log.h"
 #include "proto/rpc.h"
 
@@ -110,8 +112,12 @@ static int m_status(void *user, const struct ctrl_peer *peer, json_t *params, js
 	if ((rc = only_keys(params, keys, e)))
 		return rc;
 	*result = seq_status_json(d->seq);
-	if (json_is_object(*result))
-		json_object_set_new(*result, "jobs", sup_counts_json(d->pool));
+	if (json_is_object(*result)) { /* the counts of the backend in use, named */
+		json_t *j = d->slurm ? slurm_counts_json(d->slurm) : sup_counts_json(d->pool);
+		if (json_is_object(j) && !d->slurm)
+			json_object_set_new(j, "backend", json_string("local"));
+		json_object_set_new(*result, "jobs", j);
+	}
 	return 0;
 }
 
@@ -322,11 +328,46 @@ static int m_home(void *user, const struct ctrl_peer *peer, json_t *params, json
 	return 0;
 }
 
+/*
+ * scan.jobs {scan_id}: the scan's fitting jobs as its spool records them
+ * (workers/joblist.h: done and failed from jobs.journal, running = held job
+ * locks, queued = still needed), whichever backend runs them.
+ */
+static int m_jobs(void *user, const struct ctrl_peer *peer, json_t *params, json_t **result,
+		  struct ctrl_error *e)
+{
+	static const char *const keys[] = {"scan_id", NULL};
+	struct scannerd *d = user;
+	json_t *id = json_object_get(params, "scan_id");
+	char dir[PATH_MAX];
+	struct jl_list l;
+	struct jl_counts c;
+	struct vt_err err = {{0}};
+	int rc;
+
+	(void)peer;
+	if ((rc = only_keys(params, keys, e)))
+		return rc;
+	if (!json_is_string(id) || !spool_id_ok(json_string_value(id)))
+		return bad_params(e, "%s", "params.scan_id must be a scan id (string)");
+	spool_dir(d->cfg.spool_dir, json_string_value(id), dir, sizeof(dir));
+	if (access(dir, F_OK))
+		return bad_params(e, "no scan %s in the spool", json_string_value(id));
+	if (jl_needed(dir, &l, &c, &err))
+		return bad_params(e, "scan %s: %s", json_string_value(id), err.msg);
+	jl_list_free(&l);
+	json_t *j = jl_counts_json(&c);
+	json_object_set_new(j, "backend", json_string("spool"));
+	*result = json_pack("{s:s, s:o}", "scan_id", json_string_value(id), "jobs", j);
+	return 0;
+}
+
 static const struct ctrl_method table[] = {
 	{"scan.start", true, m_start},   {"scan.calibrate", true, m_calibrate},
 	{"scan.status", false, m_status},
 	{"scan.pause", true, m_pause},   {"scan.resume", true, m_resume},
 	{"scan.abort", true, m_abort},   {"scan.list", false, m_list},
+	{"scan.jobs", false, m_jobs},
 	{"rig.status", false, m_rig},
 	{"rig.move", true, m_move},      {"rig.home", true, m_home},
 };

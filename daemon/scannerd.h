@@ -12,12 +12,14 @@
 #include "daemon/hullbuild.h"
 #include "daemon/supervisor.h"
 #include "daemon/sequencer.h"
+#include "daemon/slurm.h"
 
 struct scannerd {
 	struct scannerd_config cfg;
 	struct sequencer *seq;
 	struct ctrl_server *ctrl;
-	struct supervisor *pool;
+	struct supervisor *pool;        /* pool = local; NULL with pool = slurm */
+	struct slurm_backend *slurm;    /* pool = slurm */
 	struct hull_builder hull;
 };
 

@@ -83,6 +83,10 @@ static void queue_fit_jobs(struct scannerd *d, const char *method, json_t *param
 	char scan[PATH_MAX], out[PATH_MAX], journal[PATH_MAX];
 	struct vt_err err = {{0}};
 
+	if (d->slurm) { /* pool = slurm: the same events, to the cluster (daemon/slurm.h) */
+		slurm_on_event(d->slurm, d->cfg.spool_dir, method, params);
+		return;
+	}
 	if (!d->pool || !id || !*id || !spool_id_ok(id))
 		return;
 	spool_dir(d->cfg.spool_dir, id, scan, sizeof(scan));
@@ -188,8 +192,13 @@ static int start_config_and_pool(struct scannerd *d, const struct args *a)
 		vt_error("scannerd", "%s", err.msg);
 		return 2;
 	}
-	/* 2. the worker pool forks here, before any thread exists */
-	{
+	/* 2. the worker pool forks here, before any thread exists (or: the Slurm backend's thread) */
+	if (!strcmp(d->cfg.pool, "slurm")) {
+		if ((rc = slurm_create(&d->cfg, &d->slurm, &err))) {
+			vt_error("scannerd", "%s", err.msg);
+			return 2;
+		}
+	} else {
 		struct sup_config pc;
 		sup_config_default(&pc);
 		pc.workers = (size_t)d->cfg.workers; /* bounded by the config table */
@@ -280,8 +289,8 @@ static int start_control_and_sequencer(struct scannerd *d, int wake_fd)
 		rc = seq_resume_unfinished(d->seq, &err);
 		if (rc < 0)
 			vt_error("scannerd", "resuming the unfinished scan: %s", err.msg);
-		if (rc == 0)
-			hb_resume(&d->hull, d->pool, d->cfg.spool_dir);
+		if (rc == 0 && !hb_resume(&d->hull, d->pool, d->cfg.spool_dir))
+			slurm_resume_done(d->slurm, d->cfg.spool_dir);
 	}
 	return 0;
 }
@@ -386,6 +395,7 @@ out:
 	hb_join(&d.hull);
 	seq_destroy(d.seq);
 	sup_destroy(d.pool);
+	slurm_destroy(d.slurm);
 	ctrl_close(d.ctrl);
 	free(fds);
 	if (wake_fd >= 0)

@@ -9,6 +9,10 @@
  *     watch              live progress bar with ETA; exits when the scan ends
  *     pause [REASON] | resume [SCAN_ID] | abort
  *     list [--json]      scans in the spool and plans available
+ *     jobs SCAN_ID [--json]  the scan's fitting jobs as its spool records them
+ *                        (whoever runs them: the local pool, scannerd's Slurm
+ *                        backend, Slurm arrays of etc/slurm/fit.sbatch), in
+ *                        status's "jobs:" format
  *     rig [--json]       every device: connected, position, counters
  *     move DEG [--lights]  move the object turntable (or the light arc) to DEG,
  *                        waiting until it is there (operators; not while a scan runs
@@ -40,7 +44,7 @@ static void usage(FILE *f)
 {
 	fprintf(f, "usage: scanctl [--socket PATH] [--timeout MS] COMMAND\n"
 		   "  start PLAN | calibrate PLAN | status [--json] | watch | pause [REASON] |\n"
-		   "  resume [SCAN_ID] | abort | list [--json] | rig [--json] |\n"
+		   "  resume [SCAN_ID] | abort | list [--json] | jobs SCAN_ID [--json] | rig [--json] |\n"
 		   "  move DEG [--lights] | home [object|lights|both]\n");
 }
 
@@ -68,6 +72,16 @@ static void fmt_duration(double s, char *buf, size_t size)
 		snprintf(buf, size, "%ldm%02lds", t / 60, t % 60);
 }
 
+/* One "jobs:" line, the local pool's and every backend's (with its name when given). */
+static void print_jobs(json_t *j)
+{
+	printf("jobs:      %.0f queued, %.0f running, %.0f done, %.0f failed", num(j, "queued"),
+	       num(j, "running"), num(j, "done"), num(j, "failed"));
+	if (str(j, "backend")[0])
+		printf(" (%s)", str(j, "backend"));
+	printf("\n");
+}
+
 static void print_status(json_t *st)
 {
 	char el[32], eta[32];
@@ -92,8 +106,7 @@ static void print_status(json_t *st)
 	{
 		json_t *j = json_object_get(st, "jobs");
 		if (json_is_object(j))
-			printf("jobs:      %.0f queued, %.0f running, %.0f done, %.0f failed\n",
-			       num(j, "queued"), num(j, "running"), num(j, "done"), num(j, "failed"));
+			print_jobs(j);
 	}
 	if (json_is_string(json_object_get(st, "pause_reason")))
 		printf("paused:    %s\n", str(st, "pause_reason"));
@@ -293,9 +306,13 @@ int main(int argc, char **argv)
 	if (strcmp(cmd, "start") && strcmp(cmd, "calibrate") && strcmp(cmd, "status") && strcmp(cmd, "watch") &&
 	    strcmp(cmd, "pause") && strcmp(cmd, "resume") && strcmp(cmd, "abort") &&
 	    strcmp(cmd, "list") && strcmp(cmd, "rig") && strcmp(cmd, "move") &&
-	    strcmp(cmd, "home")) {
+	    strcmp(cmd, "home") && strcmp(cmd, "jobs")) {
 		fprintf(stderr, "scanctl: unknown command \"%s\"\n", cmd);
 		usage(stderr);
+		return 2;
+	}
+	if (!strcmp(cmd, "jobs") && i >= argc) {
+		fprintf(stderr, "scanctl: jobs needs a SCAN_ID (see scanctl list)\n");
 		return 2;
 	}
 	if ((!strcmp(cmd, "start") || !strcmp(cmd, "calibrate")) && i >= argc) {
@@ -347,6 +364,17 @@ int main(int argc, char **argv)
 			free(s);
 		} else if (!rc) {
 			print_status(res);
+		}
+	} else if (!strcmp(cmd, "jobs")) {
+		bool js = i + 1 < argc && !strcmp(argv[i + 1], "--json");
+		rc = call(c, "scan.jobs", json_pack("{s:s}", "scan_id", argv[i]), &res);
+		if (!rc && js) {
+			char *s = json_dumps(res, JSON_INDENT(2) | JSON_SORT_KEYS);
+			printf("%s\n", s ? s : "{}");
+			free(s);
+		} else if (!rc) {
+			printf("scan:      %s\n", str(res, "scan_id"));
+			print_jobs(json_object_get(res, "jobs"));
 		}
 	} else if (!strcmp(cmd, "move")) {
 		rc = move_wait(c, "rig.move",

@@ -140,14 +140,19 @@ static int read_journals(const char *spool, struct journals *J, struct vt_err *e
 	if (!sl_path(spool, SL_JOBS_JOURNAL, path, sizeof(path)))
 		return vt_errf(err, -ENAMETOOLONG, "spool path too long: %.100s", spool);
 	if (access(path, F_OK) == 0 && (rc = jr_scan(path, jobs_fn, J, NULL, err)))
-		return rc;
+		goto fail;
 	sl_path(spool, SL_JOURNAL, path, sizeof(path));
 	if (access(path, F_OK) == 0) {
 		J->have_scan_journal = true;
 		if ((rc = jr_scan(path, scan_fn, J, NULL, err)))
-			return rc;
+			goto fail;
 	}
 	return 0;
+fail:
+	free(J->r);
+	J->r = NULL;
+	J->n = 0;
+	return rc;
 }
 
 static void key_of(const struct jl_job *j, char *key, size_t size)
@@ -621,6 +626,33 @@ out_free:
 out_unlock:
 	close(fd);
 	return rc;
+}
+
+int jl_result(const char *spool, const struct jl_job *job, int *result, char *message,
+	      size_t message_size, struct vt_err *err)
+{
+	struct journals J;
+	char key[96], path[PATH_MAX + 64];
+	struct rec *r;
+	int rc;
+
+	*result = -1;
+	if (message && message_size)
+		message[0] = 0;
+	if (job->phase == 2) {
+		*result = access(rnd_hull_path(spool, path, sizeof(path)), F_OK) == 0 ? 1 : -1;
+		return 0;
+	}
+	if ((rc = read_journals(spool, &J, err)))
+		return rc;
+	key_of(job, key, sizeof(key));
+	if ((r = rec_find(&J, key)) != NULL) {
+		*result = r->ok;
+		if (message && message_size)
+			snprintf(message, message_size, "%s", r->message);
+	}
+	free(J.r);
+	return 0;
 }
 
 int jl_complete(const char *spool, struct vt_err *err)

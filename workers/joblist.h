@@ -134,6 +134,13 @@ int jl_run(const char *spool, const struct jl_job *job, const struct jl_run_opts
 int jl_complete(const char *spool, struct vt_err *err);
 
 /*
+ * What jobs.journal says of job (the hull: whether model/hull.bin exists):
+ * *result 1 done, 0 failed (message gets why, may be NULL), -1 no result yet.
+ */
+int jl_result(const char *spool, const struct jl_job *job, int *result, char *message,
+	      size_t message_size, struct vt_err *err);
+
+/*
  * Append one record to SPOOL/jobs.journal under its exclusive lock (created
  * if absent): replay to the tail, append, fsync, close.
  */
