@@ -87,12 +87,15 @@ EOC
     SL_PIDS="$! $SL_PIDS"
     slurmd -D -N vtnode -f "$SL/slurm.conf" > "$SL/log/slurmd.out" 2>&1 &
     SL_PIDS="$! $SL_PIDS"
-    # ready: the node is idle in the partition (bounded)
-    i=0
-    while [ $i -lt 300 ]; do
-        st=$(sinfo -h -n vtnode -o %t 2>/dev/null)
-        case "$st" in idle*|mix*|alloc*) return 0 ;; esac
-        sleep 0.1; i=$((i + 1))
+    # ready: the node is idle in the partition (bounded: 60 s in all, 5 s a call)
+    end=$(($(date +%s) + 60)) st=""
+    while [ "$(date +%s)" -lt $end ]; do
+        for p in $SL_PIDS; do
+            kill -0 "$p" 2>/dev/null || { echo "a Slurm daemon (pid $p) exited: $(tail -n 3 "$SL"/log/*.out "$SL"/log/*.log 2>/dev/null)"; return 1; }
+        done
+        st=$(timeout 5 sinfo -h -n vtnode -o %t 2>/dev/null)
+        case "$st" in idle*|mix*|alloc*|drain*) return 0 ;; esac
+        sleep 0.2
     done
     echo "the Slurm node did not come up (state '$st'): $(tail -n 3 "$SL/log/slurmctld.log" "$SL/log/slurmd.log" 2>/dev/null)"
     return 1
@@ -113,10 +116,29 @@ sl_stop() {
 sl_wait_jobs() {
     limit=$1; shift
     ids=$(echo "$@" | tr ' ' ',')
-    i=0
-    while [ $i -lt $((limit * 10)) ]; do
-        [ -z "$(squeue -h -j "$ids" -o %i 2>/dev/null)" ] && return 0
-        sleep 0.1; i=$((i + 1))
+    end=$(($(date +%s) + limit))
+    while [ "$(date +%s)" -lt $end ]; do
+        q=$(timeout 10 squeue -h -j "$ids" -o %i 2>/dev/null) && [ -z "$q" ] && return 0
+        sleep 0.2
     done
     return 1
+}
+
+# Re-run the calling script as real root in a private network namespace (lo
+# up, 127.0.0.2-7 added as tests/sim/netns.sh does), without a user
+# namespace: slurmctld and slurmd drop supplementary groups, which a user
+# namespace forbids. Sets VT_NETNS=1 inside, so daemon_lib.inc stays there.
+sl_enter_netns() {
+    [ "${VT_NETNS:-}" = 1 ] && return 0
+    if ! unshare --net true 2>/dev/null; then
+        echo "skip $T_NAME/all: unshare --net is not permitted here"
+        exit 0
+    fi
+    exec unshare --net sh -c '
+        set -e
+        ip link set lo up
+        for a in 127.0.0.2 127.0.0.3 127.0.0.4 127.0.0.5 127.0.0.6 127.0.0.7; do
+            ip addr add "$a/8" dev lo
+        done
+        VT_NETNS=1 exec "$@"' netns sh "$0" "$@"
 }

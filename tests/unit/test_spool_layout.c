@@ -10,7 +10,7 @@
 
 static void test_paths(void)
 {
-	char b[13][256];
+	char b[15][256];
 	const struct {
 		const char *got, *want;
 	} t[] = {
@@ -26,15 +26,17 @@ static void test_paths(void)
 		{ sl_path("/s/x", SL_RIG, b[9], 256), "/s/x/rig.json" },
 		{ sl_path("/s/x", SL_JOURNAL, b[10], 256), "/s/x/journal" },
 		{ sl_path("/s/x", SL_JOBS_JOURNAL, b[11], 256), "/s/x/jobs.journal" },
+		{ sl_path("/s/x", SL_COMPLETE, b[12], 256), "/s/x/model/complete.json" },
+		{ sl_path("/s/x", SL_JOB_LOCKS, b[13], 256), "/s/x/jobs.locks" },
 	};
 	for (size_t i = 0; i < sizeof(t) / sizeof(t[0]); i++) {
 		CHECK(t[i].got == b[i]);
 		CHECK(t[i].got && !strcmp(t[i].got, t[i].want));
 	}
 	/* exactly fitting, then one byte short */
-	CHECK(sl_path("/s", SL_HULL, b[12], sizeof("/s/model/hull.bin")) == b[12]);
-	CHECK(sl_path("/s", SL_HULL, b[12], sizeof("/s/model/hull.bin") - 1) == NULL);
-	CHECK(!strcmp(b[12], "/s/model/hull.bi"));
+	CHECK(sl_path("/s", SL_HULL, b[14], sizeof("/s/model/hull.bin")) == b[14]);
+	CHECK(sl_path("/s", SL_HULL, b[14], sizeof("/s/model/hull.bin") - 1) == NULL);
+	CHECK(!strcmp(b[14], "/s/model/hull.bi"));
 }
 
 int main(int argc, char **argv)
