@@ -201,6 +201,7 @@ install: $(addprefix $(BUILD)/bin/,$(INSTALL_PROGRAMS))
 	install -m 0644 etc/vitrine.tmpfiles $(DESTDIR)$(TMPFILESDIR)/vitrine.conf
 	install -m 0644 README.md proto/schema.md $(DESTDIR)$(DOCDIR)/
 	install -m 0644 etc/rig-sim.json $(DESTDIR)$(DOCDIR)/examples/
+	install -m 0644 etc/slurm/fit.sbatch etc/slurm/orbit.sbatch $(DESTDIR)$(DOCDIR)/examples/
 
 # libFuzzer harnesses: tests/fuzz/fuzz_NAME.c -> build-fuzz/bin/fuzz_NAME, each run
 # for FUZZ_SECONDS from tests/fuzz/corpus/NAME/. The library is compiled again with

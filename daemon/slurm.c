@@ -484,7 +484,7 @@ static bool running_state(const char *s)
 static void follow(struct slurm_backend *b)
 {
 	static char out[1 << 20];
-	const char *argv[] = {"squeue", "-h", "-a", "-t", "all", "-o", "%i|%T", NULL};
+	const char *argv[] = {"squeue", "--me", "-h", "-a", "-t", "all", "-o", "%i|%T", NULL};
 	size_t *gone = NULL, n_gone = 0;
 	int code;
 	bool any = false;
@@ -498,6 +498,11 @@ static void follow(struct slurm_backend *b)
 	pthread_mutex_lock(&b->mu);
 	if (rc || code != 0) {
 		vt_warn("slurm", "squeue failed (exit %d): %.200s", code, out);
+		return;
+	}
+	if (strlen(out) >= sizeof(out) - 2) { /* cut short: a job missing from it is not gone */
+		vt_warn("slurm", "squeue listed more than %zu bytes: jobs not judged this round",
+			sizeof(out));
 		return;
 	}
 	gone = calloc(b->n ? b->n : 1, sizeof(*gone));

@@ -14,8 +14,8 @@
  * jobs.journal first-hand (a JR_NOTE {"event": "slurm.submitted", stage,
  * input, slurm_job, attempt}, under the journal's lock).
  *
- * Following. Every slurm_poll_ms, `squeue -h -a -t all -o %i|%T` gives the
- * state of every job the controller still knows (queued, running, and
+ * Following. Every slurm_poll_ms, `squeue --me -h -a -t all -o %i|%T` gives
+ * the state of every job of scannerd's user the controller still knows (queued, running, and
  * finished ones for MinJobAge). A job that left the queue is judged by
  * jobs.journal: a result there is the job's outcome (a stage error fails at
  * once, as in the pool); none means the task died (node failure, time limit,

@@ -17,9 +17,10 @@
 # 300 sweeps on the back monitor for cameras 0, 4, 5 and 300 more on the bottom
 # one for 4 and 5, 44 light images) at 640x480: per-job times measured with one
 # thread on capture sets of camera 0 (back sweeps), 1 (none) and 4 (back and
-# bottom) at two sizes, extrapolated to 640x480 with the exponent of time in
-# pixels measured between them (printed); cameras 2, 3 are timed as 1, and 5 as
-# 4. Fitting work in CPU-hours, and the cores at which fitting keeps pace with
+# bottom) at two sizes, extrapolated to 640x480 as a fixed cost plus a cost per
+# pixel, both solved from the two sizes (printed: s and us/pixel; a power law
+# fitted to small sizes, where the fixed cost dominates, would underestimate);
+# cameras 2, 3 are timed as 1, and 5 as 4. Fitting work in CPU-hours, and the cores at which fitting keeps pace with
 # capture: CPU-seconds per position (+ the measured Slurm overhead per job) over
 # the capture time of one position, the paper's 47.8 h / 72 (the simulated rig's
 # waits are time-scaled, so the real rig's pace is the paper's anchor).
@@ -99,7 +100,7 @@ echo
 echo "paper density (etc/plans/paper.json), per-job times with 1 thread, median of $runs"
 printf '%-10s %-9s' stage camera
 for s in $sizes; do printf ' %10s' "$s s"; done
-printf ' %8s %12s\n' exponent "640x480 s"
+printf ' %8s %10s %12s\n' "fixed s" "us/pixel" "640x480 s"
 : > "$snap/per_job"
 for cam in 0 1 4; do
     for s in $sizes; do
@@ -126,9 +127,12 @@ for cam in 0 1 4; do
         s1=${sizes% *} s2=${sizes#* }
         p1=$(echo "${s1%x*} * ${s1#*x}" | bc) p2=$(echo "${s2%x*} * ${s2#*x}" | bc)
         t1=$(cat "$snap/t-$st-$cam-$s1") t2=$(cat "$snap/t-$st-$cam-$s2")
-        k=$(echo "l($t2 / $t1) / l($p2 / $p1)" | bc -l)
-        t640=$(echo "$t2 * e($k * l(640 * 480 / $p2))" | bc -l)
-        printf '%-10s %-9s %10.3f %10.3f %8.2f %12.1f\n' $st "c$cam" "$t1" "$t2" "$k" "$t640"
+        b=$(echo "($t2 - $t1) / ($p2 - $p1)" | bc -l)
+        a=$(echo "$t1 - $b * $p1" | bc -l)
+        t640=$(echo "$a + $b * 640 * 480" | bc -l)
+        awk -v t="$t640" -v t2="$t2" 'BEGIN { exit !(t < t2) }' && t640=$t2 # never below the larger size's
+        printf '%-10s %-9s %10.3f %10.3f %8.3f %10.2f %12.1f\n' $st "c$cam" "$t1" "$t2" "$a" \
+            "$(echo "$b * 1000000" | bc -l)" "$t640"
         echo "$st $cam $t640" >> "$snap/per_job"
     done
 done
