@@ -203,7 +203,9 @@ static int lock_job(const char *spool, const struct jl_job *j, bool nb, long wai
 	/* bounded: try, then sleep 50 ms, until wait_s passed */
 	long long end = mono_ms() + (nb ? 0 : wait_s * 1000);
 	for (;;) {
-		if (flock(f, LOCK_EX | LOCK_NB) == 0)
+		/* a probe takes it shared: enough to see an exclusive holder, and allowed on a
+		 * read-only fd where NFS maps flock to POSIX locks */
+		if (flock(f, (nb ? LOCK_SH : LOCK_EX) | LOCK_NB) == 0)
 			break;
 		if (errno != EWOULDBLOCK && errno != EINTR) {
 			int e = errno;

@@ -10,6 +10,8 @@
 #include <errno.h>
 #include <stdio.h>
 #include <string.h>
+#include <fcntl.h>
+#include <sys/file.h>
 #include <sys/stat.h>
 #include <sys/wait.h>
 #include <unistd.h>
@@ -113,6 +115,19 @@ static void test_needed(void)
 		}
 	}
 	CHECK(c.queued == 6 && c.running == 0 && c.done == 0 && c.failed == 0);
+	jl_list_free(&l);
+	/* a run holding a job's lock (flock is per open file: this fd conflicts too) */
+	snprintf(path, sizeof(path), "%s/jobs.locks", spool);
+	mkdir(path, 0755);
+	snprintf(path, sizeof(path), "%s/jobs.locks/pca-p001-c2.lock", spool);
+	int lfd = open(path, O_RDWR | O_CREAT, 0644);
+	CHECK(lfd >= 0 && flock(lfd, LOCK_EX) == 0);
+	CHECK(jl_needed(spool, &l, &c, &err) == 0);
+	CHECK(c.queued == 5 && c.running == 1);
+	jl_list_free(&l);
+	close(lfd);
+	CHECK(jl_needed(spool, &l, &c, &err) == 0);
+	CHECK(c.queued == 6 && c.running == 0);
 	jl_list_free(&l);
 	/* results recorded under another mount of the same spool still count */
 	record(spool, "/mnt/elsewhere/scan/captures/p000/c0", "alpha", true);
