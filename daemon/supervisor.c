@@ -28,6 +28,7 @@
 #include "lib/spool_layout.h"
 #include "proto/jobmsg.h"
 #include "workers/job.h"
+#include "workers/joblist.h"
 
 /* ---- daemon-side state ---- */
 
@@ -249,24 +250,8 @@ static bool have_job(const struct supervisor *p, const char *stage, const char *
  */
 static bool lists_kind(const char *input, const char *kind, const char *stage)
 {
-	char path[PATH_MAX];
-	json_t *doc, *img;
-	size_t i;
-	bool any = false;
+	bool any = jl_lists_kind(input, kind); /* the job list's test (workers/joblist.h) */
 
-	if ((size_t)snprintf(path, sizeof(path), "%s/captures.json", input) >= sizeof(path) ||
-	    !(doc = json_load_file(path, 0, NULL)))
-		return true;
-	if (!json_is_array(json_object_get(doc, "images")) ||
-	    !json_array_size(json_object_get(doc, "images")))
-		any = true; /* not a capture set: the job says why */
-	json_array_foreach(json_object_get(doc, "images"), i, img)
-	{
-		const char *k = json_string_value(json_object_get(img, "kind"));
-		if (k && !strcmp(k, kind))
-			any = true;
-	}
-	json_decref(doc);
 	if (!any)
 		vt_info("pool", "%s: no %s images: %s fit skipped", input, kind, stage);
 	return any;
