@@ -679,6 +679,13 @@ int jl_complete(const char *spool, struct vt_err *err)
 	jl_list_free(&l);
 	if ((rc = read_journals(spool, &J, err)))
 		return rc;
+	if ((J.have_scan_journal && !J.ended_done) ||
+	    access(rnd_hull_path(spool, path, sizeof(path)), F_OK)) {
+		free(J.r);
+		return vt_errf(err, -EBUSY, "%s: %s: the model is not complete", spool,
+			       J.have_scan_journal && !J.ended_done ? "the scan has not ended done"
+								    : "no model/hull.bin");
+	}
 	failed = json_array();
 	for (size_t i = 0; i < J.n; i++)
 		if (!J.r[i].ok)

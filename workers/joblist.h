@@ -128,8 +128,8 @@ int jl_run(const char *spool, const struct jl_job *job, const struct jl_run_opts
 
 /*
  * Mark the model complete: model/complete.json (atomic) with the counts and
- * the failed jobs named, once no job is needed; -EBUSY (err counts them)
- * while some are.
+ * the failed jobs named, once no job is needed, the scan has ended done (or
+ * has no journal) and its hull is built; -EBUSY (err says which) before.
  */
 int jl_complete(const char *spool, struct vt_err *err);
 

@@ -202,10 +202,29 @@ static void test_append_concurrent(void)
 	CHECK(n_seen == 100 && in_order);
 }
 
+/* Nothing left to fit is not a complete model while the scan still runs, or without a hull. */
+static void test_complete_needs_end(void)
+{
+	const char *spool = check_tmpdir();
+	struct vt_err err = {{0}};
+	struct journal *jr;
+	char path[600];
+
+	CHECK(jl_complete(spool, &err) == -EBUSY && strstr(err.msg, "1 jobs still needed (hull"));
+	snprintf(path, sizeof(path), "%s/journal", spool);
+	CHECK(jr_open(path, NULL, NULL, &jr, NULL, &err) == 0);
+	CHECK(jr_append(jr, JR_SCAN_BEGIN, "{}", 2, true, &err) == 0);
+	jr_close(jr);
+	CHECK(jl_complete(spool, &err) == -EBUSY && strstr(err.msg, "the scan has not ended done"));
+	snprintf(path, sizeof(path), "%s/model/complete.json", spool);
+	CHECK(access(path, F_OK) != 0);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
 	RUN(test_parse);
+	RUN(test_complete_needs_end);
 	RUN(test_needed);
 	RUN(test_append_concurrent);
 	return check_done();
