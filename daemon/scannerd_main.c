@@ -341,6 +341,7 @@ static void main_loop(struct scannerd *d, int wake_fd, struct pollfd *fds)
 		seq_drain_events(d->seq, broadcast, d);
 		sup_handle(d->pool, NULL, 0); /* hand out the jobs just queued */
 		hb_step(&d->hull, d->pool, d->ctrl);
+		slurm_step(d->slurm, d->ctrl);
 		if (fds[n + 1].revents & POLLIN) {
 			char buf[64];
 			while (read(sig_pipe[0], buf, sizeof(buf)) > 0)

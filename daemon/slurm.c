@@ -22,6 +22,7 @@
 #include "lib/log.h"
 #include "lib/monoclock.h"
 #include "lib/spool_layout.h"
+#include "render/hullio.h"
 #include "render/model.h"
 #include "workers/joblist.h"
 
@@ -41,6 +42,13 @@ struct sjob {
 	unsigned attempts;      /* submissions */
 	long after;             /* index of the job it waits for, -1: none */
 	char slurm_state[32];   /* the last state squeue or sacct named */
+};
+
+struct hull_event {             /* a hull job's end, for the main loop's "scan.hull_done" */
+	char scan_id[128], message[400];
+	bool ok;
+	size_t points, views;
+	double seconds;
 };
 
 struct want {                   /* a done scan whose hull follows its alpha jobs */
@@ -63,7 +71,34 @@ struct slurm_backend {
 	struct want *wants;
 	size_t n_wants, cap_wants;
 	size_t resubmitted, submit_errors;
+	struct hull_event events[8];
+	size_t n_events;
 };
+
+/* Queue a hull's end for slurm_step (mu held); the oldest is dropped when full. */
+static void hull_ended(struct slurm_backend *b, const struct sjob *j, bool ok, const char *msg)
+{
+	struct hull_event *e;
+	char path[PATH_MAX + 64];
+	struct hull h;
+	struct vt_err err = {{0}};
+
+	if (b->n_events == sizeof(b->events) / sizeof(b->events[0])) {
+		memmove(b->events, b->events + 1, sizeof(b->events) - sizeof(b->events[0]));
+		b->n_events--;
+	}
+	e = &b->events[b->n_events++];
+	memset(e, 0, sizeof(*e));
+	snprintf(e->scan_id, sizeof(e->scan_id), "%s", j->scan_id);
+	snprintf(e->message, sizeof(e->message), "%s", msg);
+	e->ok = ok;
+	memset(&h, 0, sizeof(h));
+	if (ok && !hullio_read(rnd_hull_path(j->scan, path, sizeof(path)), &h, &err)) {
+		e->points = h.n_points;
+		e->views = h.n_views;
+	}
+	hull_free(&h);
+}
 
 /* ---- running a command ---- */
 
@@ -547,9 +582,11 @@ static void follow(struct slurm_backend *b)
 			snprintf(jj->slurm_state, sizeof(jj->slurm_state), "%s", st);
 		if (result == 1) {
 			jj->state = SJ_DONE;
-			if (jj->job.phase == 2)
+			if (jj->job.phase == 2) {
 				vt_info("scannerd", "hull of scan %s: built by Slurm job %s", jj->scan_id,
 					jj->id);
+				hull_ended(b, jj, true, "");
+			}
 			else
 				vt_info("slurm", "%s of scan %s done (Slurm job %s)", words, jj->scan_id,
 					jj->id);
@@ -582,6 +619,8 @@ static void follow(struct slurm_backend *b)
 			vt_warn("scannerd", "hull of scan %s: %s", copy.scan_id, msg);
 		record_failed(&copy, msg);
 		pthread_mutex_lock(&b->mu);
+		if (copy.job.phase == 2)
+			hull_ended(b, &copy, false, msg);
 	}
 	free(gone);
 }
@@ -820,6 +859,26 @@ json_t *slurm_counts_json(struct slurm_backend *b)
 			 (json_int_t)(c[SJ_WAIT] + c[SJ_QUEUED]), "running", (json_int_t)c[SJ_RUNNING],
 			 "done", (json_int_t)c[SJ_DONE], "failed", (json_int_t)c[SJ_FAILED],
 			 "resubmitted", (json_int_t)resub, "submit_errors", (json_int_t)errs);
+}
+
+void slurm_step(struct slurm_backend *b, struct ctrl_server *ctrl)
+{
+	struct hull_event ev[8];
+	size_t n;
+
+	if (!b)
+		return;
+	pthread_mutex_lock(&b->mu);
+	n = b->n_events;
+	memcpy(ev, b->events, n * sizeof(ev[0]));
+	b->n_events = 0;
+	pthread_mutex_unlock(&b->mu);
+	for (size_t i = 0; i < n; i++)
+		ctrl_broadcast(ctrl, CTRL_EV_STATE, "scan.hull_done",
+			       json_pack("{s:s, s:b, s:s, s:I, s:I, s:f, s:s}", "scan_id", ev[i].scan_id,
+					 "ok", ev[i].ok, "message", ev[i].message, "points",
+					 (json_int_t)ev[i].points, "views", (json_int_t)ev[i].views,
+					 "seconds", ev[i].seconds, "backend", "slurm"));
 }
 
 bool slurm_idle(struct slurm_backend *b)

@@ -49,6 +49,7 @@
 #include <jansson.h>
 
 #include "daemon/config.h"
+#include "daemon/control.h"
 #include "lib/error.h"
 
 struct slurm_backend;
@@ -78,6 +79,13 @@ bool slurm_resume_done(struct slurm_backend *b, const char *spool_root);
  * "submit_errors"}; caller owns.
  */
 json_t *slurm_counts_json(struct slurm_backend *b);
+
+/*
+ * From every main loop pass: the hulls whose Slurm job ended since, notified
+ * as "scan.hull_done" (as daemon/hullbuild.h's, plus "backend": "slurm";
+ * seconds 0: the build's time is in the job's log).
+ */
+void slurm_step(struct slurm_backend *b, struct ctrl_server *ctrl);
 
 /* True when no job is waiting, queued or running (tests, shutdown logs). */
 bool slurm_idle(struct slurm_backend *b);

@@ -60,6 +60,21 @@ done
 grep -q "Slurm job $victim ended .*resubmitting (attempt 2 of 3)" "$W/daemon.log" && ok cancelled_resubmitted ||
     fail cancelled_resubmitted "$(grep "$victim" "$W/daemon.log" | tail -n 2)"
 
+# the hull's end is notified as the local builder's (scan.hull_done), bounded
+python3 - "$W/ctl.sock" > "$W/hull_done.json" 2>&1 <<'PY' &
+import json, socket, sys, time
+s = socket.socket(socket.AF_UNIX); s.settimeout(240); s.connect(sys.argv[1])
+f = s.makefile("rw")
+f.write('{"jsonrpc":"2.0","method":"events.subscribe","params":{"events":["state"]},"id":1}\n'); f.flush()
+end = time.time() + 240
+while time.time() < end:
+    m = json.loads(f.readline())
+    if m.get("method") == "scan.hull_done":
+        print(json.dumps(m["params"])); sys.exit(0)
+sys.exit(1)
+PY
+LISTEN_PID=$!
+sleep 0.5
 scontrol update NodeName=vtnode State=RESUME || fail resume_node
 i=0
 while [ $i -lt 1200 ]; do
@@ -72,6 +87,9 @@ echo "    jobs: $j"
     [ "$(echo "$j" | jq '.resubmitted')" = 1 ] && ok every_job_done || fail every_job_done "$j"
 l=$(vt_wait_hull pool)
 [ -s "$S/model/hull.bin" ] && echo "$l" | grep -q "built by Slurm job" && ok hull_by_slurm || fail hull_by_slurm "$l"
+wait $LISTEN_PID
+jq -e '.ok and .points > 0 and .views == 2 and .backend == "slurm"' "$W/hull_done.json" > /dev/null &&
+    ok hull_done_notified || fail hull_done_notified "$(cat "$W/hull_done.json")"
 ctl jobs "$(basename "$S")" | grep -q "^jobs: .* 0 queued, 0 running, 5 done, 0 failed (spool)" && ok scanctl_jobs ||
     fail scanctl_jobs "$(ctl jobs "$(basename "$S")" 2>&1)"
 # submissions journaled: one for every job but the cancelled one, which has two
