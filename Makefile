@@ -40,7 +40,7 @@ PKGS := jansson OpenEXR libpng libmodbus libusb-1.0 aravis-0.8 libsystemd lapack
         openblas umockdev-1.0 eigen3 libglog gflags
 
 # Missing pkg-config modules trigger `make deps` once, before anything is built.
-PKG_OK := $(shell pkg-config --exists $(PKGS) 2>/dev/null && echo yes)
+PKG_OK := $(shell pkg-config --exists $(PKGS) opencv4 2>/dev/null && echo yes)
 ifneq ($(PKG_OK),yes)
 ifeq ($(filter deps clean,$(MAKECMDGOALS)),)
 $(info vitrine: some dependencies are missing; running etc/install-deps.sh)
@@ -51,8 +51,10 @@ endif
 endif
 endif
 
-PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
-PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null) -lceres -lz -lpthread -lm
+# OpenCV (calibration, workers/calib_*.cpp): only the modules we call, not all of opencv4.pc
+OPENCV_LIBS := -lopencv_aruco -lopencv_calib3d -lopencv_imgproc -lopencv_core
+PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS) 2>/dev/null) $(shell pkg-config --cflags opencv4 2>/dev/null)
+PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null) $(OPENCV_LIBS) -lceres -lz -lpthread -lm
 
 WARN := -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes -Wvla \
         -Wformat=2 -Wpointer-arith -Wundef -Wno-unused-parameter -Wno-format-truncation
