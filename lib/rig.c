@@ -77,7 +77,7 @@ static int load_camera(const json_t *o, struct rig_camera *c, const char *where,
 					    "cx", "cy", "distortion", "position_mm", "look_at_mm",
 					    "up", "rotation", "response", "bits", "full_well_e",
 					    "read_noise_e", "e_per_radiance_ms", "bayer", "envmatte",
-					    NULL };
+					    "uncertainty", NULL };
 	static const double zero5[5] = { 0 }, zup[3] = { 0, 0, 1 };
 	const char *s;
 	double p[3], up[3], rot[9];
@@ -157,7 +157,8 @@ static int load_monitor(const json_t *o, struct rig_monitor *m, const char *wher
 {
 	static const char *const keys[] = { "name", "width_px", "height_px", "pitch_mm",
 					    "origin_mm", "u_axis", "v_axis", "on_turntable",
-					    "max_radiance", "refresh_hz", "latency_frames", NULL };
+					    "max_radiance", "refresh_hz", "latency_frames",
+					    "uncertainty", NULL };
 	const char *name;
 	double a[3], u[3], v[3];
 	long w, h, lat;
@@ -198,7 +199,8 @@ static int load_light(const json_t *o, struct rig_light *l, const char *where,
 		      struct vt_err *err)
 {
 	static const char *const keys[] = { "elevation_deg", "azimuth_deg", "distance_mm",
-					    "radius_mm", "radiance", "warmup_ms", "channel", NULL };
+					    "radius_mm", "radiance", "warmup_ms", "channel",
+					    "uncertainty", NULL };
 	long ch;
 	int rc;
 
@@ -271,7 +273,7 @@ int rig_load(const char *path, struct rig *rig, struct vt_err *err)
 {
 	static const char *const keys[] = { "format", "version", "name", "cameras", "monitors",
 					    "lights", "light_arc_z0_mm", "turntables",
-					    "light_array", NULL };
+					    "light_array", "calibration", NULL };
 	char where[512], sub[600];
 	const char *fmt, *name;
 	json_t *doc, *arr, *o;

@@ -20,6 +20,12 @@
  * Lights sit on the overhead arc; light i at arc angle phi is at
  * (r cos(el) cos(az + phi), r cos(el) sin(az + phi), z0 + r sin(el)), a small
  * sphere of radius_mm emitting `radiance` (RGB, monitor-white = 1).
+ *
+ * A calibrated rig (workers/calib_rig.h writes it) may carry an "uncertainty"
+ * object in each camera, monitor and light (standard deviations of its
+ * estimates, same units) and a top-level "calibration" object (what was
+ * solved, residuals); rig_load accepts and ignores both: they inform, no stage
+ * reads them.
  */
 #ifndef VT_RIG_H
 #define VT_RIG_H
