@@ -148,6 +148,37 @@ extern "C" int calib_board_detect(const struct calib_board *b, const struct vt_i
 		std::vector<int> cid;
 		cv::aruco::interpolateCornersCharuco(mk, ids, g8, board, cc, cid, cv::noArray(),
 						     cv::noArray(), 2);
+		// Interpolation near the frame's edge can put several ids on one spot;
+		// keep only the corners a single board-to-image homography agrees with
+		// (a lens bends the board by a few pixels, a wrong id is a square off).
+		if (cc.size() >= 8) {
+			std::vector<cv::Point2f> bp;
+			std::vector<double> nd;
+			for (size_t i = 0; i < cc.size(); i++) {
+				double x, y;
+				calib_board_corner(b, cid[i], &x, &y);
+				bp.emplace_back((float)x, (float)y);
+				nd.push_back(nearest(cc, i));
+			}
+			std::nth_element(nd.begin(), nd.begin() + nd.size() / 2, nd.end());
+			double thr = std::max(3.0, 0.25 * nd[nd.size() / 2]);
+			std::vector<unsigned char> in;
+			cv::Mat Hm = cv::findHomography(bp, cc, cv::RANSAC, thr, in, 2000, 0.999);
+			if (Hm.empty()) {
+				cc.clear();
+			} else {
+				size_t k = 0;
+				for (size_t i = 0; i < cc.size(); i++)
+					if (in[i]) {
+						cc[k] = cc[i];
+						cid[k++] = cid[i];
+					}
+				cc.resize(k);
+				cid.resize(k);
+			}
+		} else {
+			cc.clear(); // too few to check: not used (CALIB_MIN_CORNERS is larger)
+		}
 		// Sub-pixel on the float image, one corner at a time so each gets a
 		// window fitted to its own square size (obliquity varies across a view).
 		cv::Mat fs;

@@ -73,7 +73,8 @@ int calib_board_draw(const struct calib_board *b, double px_per_unit, int margin
 /*
  * Detect the board's corners in a 1-channel image of values in [0, white]
  * (e.g. DN and 2^bits - 1): ArUco markers on an 8-bit copy, corners
- * interpolated from them, then each corner refined to sub-pixel on the float
+ * interpolated from them and checked against one board-to-image homography
+ * (RANSAC; a wrong id is a square off), then each corner refined to sub-pixel on the float
  * image smoothed by CALIB_BOARD_SMOOTH_PX (cv::cornerSubPix, half-window
  * win_px, 0 = automatic: 0.15 of the local square size, 3..6). A corner whose refinement wanders more than a quarter of its
  * window, or whose window leaves the image, is dropped. Finding nothing is not

@@ -13,11 +13,13 @@
 void calib_scene_default(struct calib_scene *s)
 {
 	memset(s, 0, sizeof(*s));
-	s->board = (struct calib_board){ .squares_x = 9, .squares_y = 7, .square = 24, .marker = 14,
-					 .dictionary = 0 /* cv::aruco::DICT_4X4_50 */ };
+	/* larger than the cameras' field: corners reach the frame's edges, where
+	 * the distortion is largest (ChArUco corners are found on partial views) */
+	s->board = (struct calib_board){ .squares_x = 15, .squares_y = 11, .square = 24,
+					 .marker = 14, .dictionary = 1 /* cv::aruco::DICT_4X4_100 */ };
 	s->wedge_deg = 60;
 	s->face_azimuth_deg = -90; /* towards the cameras at turntable angle 0 */
-	s->center_mm = v3(0, 0, 80);
+	s->center_mm = v3(0, 0, -1); /* < 0: calib_scene_setup rests the board on the wedge */
 	s->px_per_mm = 10;
 	s->margin_px = 60;
 	s->white = 0.85;
@@ -38,10 +40,8 @@ static int to_radiance(struct vt_image *pic, double black, double white)
 	return 0;
 }
 
-int calib_scene_setup(struct calib_scene *s, struct vt_err *err)
+int calib_scene_pose(struct calib_scene *s, struct vt_err *err)
 {
-	int rc;
-
 	if (!(s->wedge_deg > 0 && s->wedge_deg <= 90))
 		return vt_errf(err, -VT_ERANGE, "board scene: wedge %g deg: must be in (0, 90]",
 			       s->wedge_deg);
@@ -53,12 +53,23 @@ int calib_scene_setup(struct calib_scene *s, struct vt_err *err)
 	struct vec3 y = v3_cross(x, n), z = v3_neg(n); /* y down the face, z into it */
 	double W = s->board.squares_x * s->board.square, H = s->board.squares_y * s->board.square;
 	double m = s->margin_px / s->px_per_mm;
+	if (s->center_mm.z < 0) /* the print's lower edge 10 mm above the turntable, centred on the axis */
+		s->center_mm = v3(0, 0, 10 + (0.5 * H + m) * sin(s->wedge_deg * (VT_PI / 180)));
 
 	s->R = (struct mat3){ { { x.x, y.x, z.x }, { x.y, y.y, z.y }, { x.z, y.z, z.z } } };
 	s->t = v3_sub(s->center_mm, v3_add(v3_scale(x, W / 2), v3_scale(y, H / 2)));
 	s->o = v3_sub(s->t, v3_scale(v3_add(x, y), m));
 	s->e1 = v3_scale(x, 1 / s->px_per_mm);
 	s->e2 = v3_scale(y, 1 / s->px_per_mm);
+	return 0;
+}
+
+int calib_scene_setup(struct calib_scene *s, struct vt_err *err)
+{
+	int rc;
+
+	if ((rc = calib_scene_pose(s, err)))
+		return rc;
 	img_free(&s->pic);
 	if ((rc = calib_board_draw(&s->board, s->px_per_mm, s->margin_px, &s->pic, err)))
 		return vt_err_prefix(err, rc, "board scene");

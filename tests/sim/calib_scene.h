@@ -31,7 +31,8 @@ struct calib_scene {
 	struct calib_board board; /* the print, mm */
 	double wedge_deg;       /* the face's tilt from horizontal, (0, 90] */
 	double face_azimuth_deg; /* where the face's normal points (turntable frame at angle 0) */
-	struct vec3 center_mm;  /* the board centre at turntable angle 0 */
+	struct vec3 center_mm;  /* the board centre at turntable angle 0; z < 0: resting on
+				 * the wedge, its lower edge 10 mm above the turntable, on the axis */
 	double px_per_mm;       /* picture resolution (square * px_per_mm an integer) */
 	int margin_px;          /* white margin of the print */
 	double white, black;    /* radiance of the print's white and black (felt: `felt`) */
@@ -44,9 +45,11 @@ struct calib_scene {
 	int on_turntable;       /* 1: turns with the object */
 };
 
-/* The standard board: 9 x 7 squares of 24 mm, 14 mm markers, DICT_4X4_50. */
+/* The standard board: 15 x 11 squares of 24 mm, 14 mm markers, DICT_4X4_100. */
 void calib_scene_default(struct calib_scene *s);
-/* Derive the pose and draw the picture of the print (s->board etc. set). */
+/* Derive the pose of the print (s->board etc. set), without its picture. */
+int calib_scene_pose(struct calib_scene *s, struct vt_err *err);
+/* calib_scene_pose, and draw the picture. */
 int calib_scene_setup(struct calib_scene *s, struct vt_err *err);
 /*
  * The bottom monitor of `rig` showing the board b (square in monitor pixels),

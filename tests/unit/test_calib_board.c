@@ -75,6 +75,7 @@ static void test_rendered_corners(void)
 			double tx, ty;
 			CHECK(rig_camera_project(cam, m3_apply(&rz, p), &tx, &ty));
 			double e = hypot(c->px[i] - tx, c->py[i] - ty);
+			if (e > 0.5) printf("  bad: camera %zu id %d at %.1f,%.1f, truth %.1f,%.1f\n", k, c->id[i], c->px[i], c->py[i], tx, ty);
 			sum2 += e * e;
 			worst = fmax(worst, e);
 			n++;
