@@ -185,20 +185,36 @@ extern "C" int calib_board_detect(const struct calib_board *b, const struct vt_i
 		f.convertTo(fs, CV_32F, 1.0 / white);
 		// A box-filtered edge (a sharp print on square pixels) gives cornerSubPix
 		// errors of ~0.05 px that depend on the edge's sub-pixel phase; smoothing
-		// first spreads each edge's gradient over several pixels and removes them
-		// (test_calib_board: 0.08 -> 0.05 px RMS against the true projections).
-		cv::GaussianBlur(fs, fs, cv::Size(0, 0), CALIB_BOARD_SMOOTH_PX);
+		// first spreads each edge's gradient over several pixels and removes them.
+		// Measured (bench_calib, by obliquity): fixed sigma 2 px: 0.07 / 0.15 /
+		// 0.23 px RMS at 20-30 / 30-40 / 40-50 deg; sigma 0.05 of the local square:
+		// 0.067 / 0.061 / 0.074.
 		for (size_t i = 0; i < cc.size() && out->n < CALIB_BOARD_MAX_CORNERS; i++) {
 			int w = win_px;
+			double nd = nearest(cc, i);
 			if (w <= 0)
-				w = (int)std::clamp(std::floor(0.15 * nearest(cc, i)), 3.0, 6.0);
+				w = (int)std::clamp(std::floor(0.15 * nd), 3.0, 8.0);
 			cv::Point2f p0 = cc[i];
 			if (p0.x < w + 2 || p0.y < w + 2 || p0.x > W - w - 3 || p0.y > H - w - 3)
 				continue;
 			std::vector<cv::Point2f> one(1, p0);
-			cv::cornerSubPix(fs, one, cv::Size(w, w), cv::Size(-1, -1),
+			// smoothing scaled to the corner's own square: an oblique view's
+			// foreshortened squares need less of it, or the marker edges bleed in
+			double sg = std::clamp(CALIB_BOARD_SMOOTH_REL * nd, 0.7, 2.5);
+			int r = w + 2 + (int)std::ceil(3 * sg);
+			int x0 = std::max(0, (int)p0.x - r), y0 = std::max(0, (int)p0.y - r);
+			int x1 = std::min(W, (int)p0.x + r + 1), y1 = std::min(H, (int)p0.y + r + 1);
+			cv::Mat patch;
+			cv::GaussianBlur(fs(cv::Rect(x0, y0, x1 - x0, y1 - y0)), patch, cv::Size(0, 0), sg);
+			one[0] = cv::Point2f(p0.x - (float)x0, p0.y - (float)y0);
+			if (one[0].x < w + 1 || one[0].y < w + 1 || one[0].x > patch.cols - w - 2 ||
+			    one[0].y > patch.rows - w - 2)
+				continue;
+			cv::cornerSubPix(patch, one, cv::Size(w, w), cv::Size(-1, -1),
 					 cv::TermCriteria(cv::TermCriteria::EPS + cv::TermCriteria::COUNT,
 							  100, 1e-4));
+			one[0].x += (float)x0;
+			one[0].y += (float)y0;
 			double dx = one[0].x - p0.x, dy = one[0].y - p0.y;
 			if (!std::isfinite(one[0].x) || std::sqrt(dx * dx + dy * dy) > 0.5 * w)
 				continue;

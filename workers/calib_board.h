@@ -38,7 +38,7 @@ extern "C" {
 #endif
 
 #define CALIB_BOARD_MAX_CORNERS 1024
-#define CALIB_BOARD_SMOOTH_PX 2.0 /* Gaussian sigma before sub-pixel refinement */
+#define CALIB_BOARD_SMOOTH_REL 0.05 /* Gaussian sigma before sub-pixel refinement, of the local square size */
 
 struct calib_board {
 	int squares_x, squares_y; /* squares per row and per column; squares_y odd, 3..41 */
@@ -75,8 +75,9 @@ int calib_board_draw(const struct calib_board *b, double px_per_unit, int margin
  * (e.g. DN and 2^bits - 1): ArUco markers on an 8-bit copy, corners
  * interpolated from them and checked against one board-to-image homography
  * (RANSAC; a wrong id is a square off), then each corner refined to sub-pixel on the float
- * image smoothed by CALIB_BOARD_SMOOTH_PX (cv::cornerSubPix, half-window
- * win_px, 0 = automatic: 0.15 of the local square size, 3..6). A corner whose refinement wanders more than a quarter of its
+ * image smoothed by CALIB_BOARD_SMOOTH_REL of the local square size (the
+ * distance to the nearest other corner; sigma 0.7..2.5 px) (cv::cornerSubPix,
+ * half-window win_px, 0 = automatic: 0.15 of the local square size, 3..8). A corner whose refinement wanders more than a quarter of its
  * window, or whose window leaves the image, is dropped. Finding nothing is not
  * an error (out->n = 0). Errors: -VT_ERANGE for a bad image, -VT_ELIBRARY for
  * an OpenCV exception (its message in err).

@@ -174,7 +174,7 @@ int calib_cameras_solve(const struct rig *nominal, const struct calib_cameras_se
 	}
 
 	/* 1. intrinsics per camera, then again without its too oblique views */
-	double max_obl = setup->max_obliquity_deg > 0 ? setup->max_obliquity_deg : 40;
+	double max_obl = setup->max_obliquity_deg > 0 ? setup->max_obliquity_deg : 50;
 	for (size_t c = 0; c < nc; c++) {
 		struct rig_camera *cam = &res->rig.cam[c];
 		size_t n = 0, seen = 0;

@@ -18,9 +18,9 @@
  *     frame of DESIGN §1).
  *
  * Oblique views are left out: sub-pixel corners lose their accuracy beyond
- * ~40 deg between the board's normal and the line of sight (measured in the
- * simulator: 0.07 px RMS below 40 deg, 0.18 at 40-50, 0.44 at 50-60), so a
- * view whose initial pose is more oblique than max_obliquity_deg is dropped.
+ * ~50 deg between the board's normal and the line of sight (bench_calib:
+ * 0.06-0.07 px RMS below 50 deg, 0.11 at 50-60, 0.22 at 60-70), so a view
+ * whose initial pose is more oblique than max_obliquity_deg is dropped.
  *
  * A camera with fewer than 3 usable board views (>= 12 corners each) is an
  * error naming it: it is never left silently at its nominal values.
@@ -55,7 +55,7 @@ struct calib_cameras_setup {
 	size_t n_tilts;
 	bool free_k3;
 	double huber_px;          /* 0: 1 px */
-	double max_obliquity_deg; /* views of the board more oblique are not used; 0: 40 */
+	double max_obliquity_deg; /* views of the board more oblique are not used; 0: 50 */
 	double max_pin_obliquity_deg; /* the same for the pin's views; 0: 50 */
 };
 

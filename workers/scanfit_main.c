@@ -9,6 +9,9 @@
  *   scanfit pca       CAPTURE_SET_DIR --out DIR [--rms R] [--global] [--mask FILE]
  *   scanfit all       CAPTURE_SET_DIR --out DIR        (alpha, envmatte, pca)
  *   scanfit composite FIT_DIR --backdrop IMAGE --out FILE
+ *   scanfit calibrate SET --out DIR [--rig NOMINAL] [--threads N]
+ *                     the geometric camera calibration of a calibration set
+ *                     (workers/calib_set.h): DIR/rig.json, one line per camera
  *
  * envmatte uses DIR/alpha.exr (or --alpha) for its object pixels when present;
  * pca uses the silhouette likewise for its blocks. The stages are the worker
@@ -36,6 +39,7 @@
 #include "lib/pattern.h"
 #include "lib/pngio.h"
 #include "workers/alpha.h"
+#include "workers/calib_set.h"
 #include "workers/composite.h"
 #include "workers/envmatte.h"
 #include "workers/fitio.h"
@@ -50,6 +54,7 @@ static int usage(const char *why)
 	fprintf(why ? stderr : stdout,
 		"usage: scanfit alpha|envmatte|pca|all CAPTURE_SET_DIR --out DIR [options]\n"
 		"       scanfit composite FIT_DIR --backdrop IMAGE --out FILE\n"
+		"       scanfit calibrate SET --out DIR [--rig NOMINAL (etc/rig-nominal.json)] [--threads N]\n"
 		"alpha:    --alpha-t A (0.05)  --n-e N (50 per 640x480 of image area)\n"
 		"envmatte: --alpha FILE  --max-iter N (10)  --lobes 1|2 (2)  --sweep-step K (1)\n"
 		"          --directions MASK (all; bit g = direction group g)  --no-active-set\n"
@@ -185,6 +190,42 @@ out:
 	return rc;
 }
 
+/* scanfit calibrate SET --out DIR [--rig NOMINAL] [--threads N] */
+static int run_calibrate(int argc, char **argv)
+{
+	const char *set = NULL, *out = NULL, *rig = "etc/rig-nominal.json";
+	struct vt_err err = { "" };
+	double threads = 0;
+	int rc;
+
+	for (int i = 2; i < argc; i++) {
+		if (argv[i][0] != '-') {
+			if (set)
+				return usage("calibrate: one SET only");
+			set = argv[i];
+			continue;
+		}
+		if (i + 1 >= argc)
+			return usage("calibrate: an option needs a value");
+		if (!strcmp(argv[i], "--out"))
+			out = argv[++i];
+		else if (!strcmp(argv[i], "--rig"))
+			rig = argv[++i];
+		else if (!strcmp(argv[i], "--threads")) {
+			if (cliarg_double("--threads", argv[++i], 0, 256, &threads, &err))
+				return usage(err.msg);
+		} else
+			return usage("calibrate: unknown option");
+	}
+	if (!set || !out)
+		return usage("calibrate: SET and --out DIR are required");
+	if ((rc = calib_set_calibrate(set, rig, out, (int)threads, stdout, &err))) {
+		fprintf(stderr, "scanfit: calibrate: %s\n", vt_err_msg(&err, rc));
+		return 1;
+	}
+	return 0;
+}
+
 int main(int argc, char **argv)
 {
 	struct args a;
@@ -193,6 +234,8 @@ int main(int argc, char **argv)
 
 	if (argc >= 2 && (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")))
 		return usage(NULL), 0;
+	if (argc >= 2 && !strcmp(argv[1], "calibrate"))
+		return run_calibrate(argc, argv);
 	if (parse(argc, argv, &a, &err))
 		return usage(err.msg);
 	if (!strcmp(a.stage, "composite")) {

@@ -99,6 +99,8 @@ int calib_shoot(const struct rig *truth, const struct calib_shoot_opts *o, calib
 			for (size_t k = 0; k < n && !rc; k++) {
 				struct vt_image dn = { 0 };
 				double tt = 360.0 * (double)k / (double)n;
+				if (!pin && o->max_step_deg > 0 && fmin(tt, 360 - tt) > o->max_step_deg + 1e-9)
+					continue;
 				uint64_t seed = rng_hash(rng_hash(rng_hash(o->seed, c), t), k);
 				if ((rc = calib_scene_capture(s, &lens, tt, o->ss, t_ms, o->noise, seed,
 							      o->threads, &dn, err)))
@@ -113,4 +115,57 @@ out_free:
 	for (size_t i = 0; i < ns; i++)
 		calib_scene_free(&scenes[i]);
 	return rc;
+}
+
+const struct calib_targets calib_targets_issue15 = {
+	.corner_px = 0.08, .reproj_px = 0.15, .focal_rel = 0.001, .pp_px = 1, .dist_px = 0.2,
+	.center_mm = 0.5, .rot_deg = 0.03, .axis_deg = 0.02, .axis_mm = 0.2
+};
+
+static void judge(FILE *f, char *failed, size_t size, int *nfail, const char *what,
+		  const char *who, double value, double target, const char *unit, double scale)
+{
+	int ok = value <= target;
+	if (f)
+		fprintf(f, "  %-34s %-8s %10.4f %-3s (target <= %g %s)%s\n", what, who, value * scale,
+			unit, target * scale, unit, ok ? "" : "  OUT OF TARGET");
+	if (!ok) {
+		size_t l = strlen(failed);
+		snprintf(failed + l, size - l, "%s%s %s %.4g %s > %g %s", l ? "; " : "", what, who,
+			 value * scale, unit, target * scale, unit);
+		(*nfail)++;
+	}
+}
+
+int calib_shoot_judge(const struct rig *truth, const struct calib_cameras_result *res,
+		      double corner_rms_px, FILE *f, char *failed, size_t failed_size)
+{
+	const struct calib_targets *t = &calib_targets_issue15;
+	int nfail = 0;
+
+	failed[0] = 0;
+	if (corner_rms_px >= 0)
+		judge(f, failed, failed_size, &nfail, "corner error vs truth (RMS)", "all",
+		      corner_rms_px, t->corner_px, "px", 1);
+	for (size_t c = 0; c < res->n_cams && c < truth->n_cameras; c++) {
+		struct calib_cam_error e;
+		const char *who = truth->cam[c].serial;
+		calib_cam_compare(&res->rig.cam[c], &truth->cam[c], &e);
+		judge(f, failed, failed_size, &nfail, "reprojection RMS", who, res->cam[c].rms_px,
+		      t->reproj_px, "px", 1);
+		judge(f, failed, failed_size, &nfail, "focal length", who, e.focal_rel, t->focal_rel,
+		      "%", 100);
+		judge(f, failed, failed_size, &nfail, "principal point", who, e.pp_px, t->pp_px, "px", 1);
+		judge(f, failed, failed_size, &nfail, "distortion (max displacement)", who, e.dist_px,
+		      t->dist_px, "px", 1);
+		judge(f, failed, failed_size, &nfail, "camera centre (turntable frame)", who,
+		      e.center_mm, t->center_mm, "mm", 1);
+		judge(f, failed, failed_size, &nfail, "camera rotation", who, e.rot_deg, t->rot_deg,
+		      "deg", 1);
+	}
+	double ad, ap;
+	calib_axis_compare(&res->rig, truth, &ad, &ap);
+	judge(f, failed, failed_size, &nfail, "axis direction", "rig", ad, t->axis_deg, "deg", 1);
+	judge(f, failed, failed_size, &nfail, "axis position", "rig", ap, t->axis_mm, "mm", 1);
+	return nfail;
 }

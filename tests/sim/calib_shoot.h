@@ -13,6 +13,7 @@
 #define VT_CALIB_SHOOT_H
 
 #include <stdint.h>
+#include <stdio.h>
 
 #include "lib/error.h"
 #include "lib/image.h"
@@ -29,6 +30,8 @@ struct calib_shoot_opts {
 	uint64_t seed;
 	int threads;
 	unsigned camera_mask;   /* bit c: camera c takes part (0: all) */
+	double max_step_deg;    /* > 0: only the steps within this angle of 0 (the board
+				 * faces the cameras there; the others are too oblique to use) */
 };
 
 /* 3 tilts (40, 60, 80 deg) x 24 steps, 4 pin shots, ss 4, noise on, seed 1. */
@@ -48,5 +51,19 @@ int calib_shoot(const struct rig *truth, const struct calib_shoot_opts *o, calib
 /* The true board corners for a view (tests): lab position of corner id. */
 struct vec3 calib_shoot_true_corner(const struct rig *truth, const struct calib_shoot_opts *o,
 				    int tilt, double tt_deg, int id);
+
+/*
+ * Judge a calibration against the true rig (issue 15's targets): print the
+ * targets table to f (may be NULL) and return the number of quantities out of
+ * target, naming them in `failed` ("focal length VT-GV02 0.13 % > 0.1 %; ...").
+ * corner_rms_px < 0: not measured (not printed).
+ */
+struct calib_targets {
+	double corner_px, reproj_px, focal_rel, pp_px, dist_px, center_mm, rot_deg, axis_deg,
+		axis_mm;
+};
+extern const struct calib_targets calib_targets_issue15;
+int calib_shoot_judge(const struct rig *truth, const struct calib_cameras_result *res,
+		      double corner_rms_px, FILE *f, char *failed, size_t failed_size);
 
 #endif

@@ -7,6 +7,8 @@
  *   scansim truth        true alpha, true transport and the rig of a viewpoint
  *   scansim truth-render the object alone in an environment map from any pose
  *   scansim serve        the rig's devices on their real protocols (tests/sim/serve.c)
+ *   scansim nominal-rig  a seeded nominal rig: what a lab knows before calibrating
+ *   scansim calib-set    the geometric calibration session's images (workers/calib_set.h)
  *
  * Every command takes --rig (default etc/rig-sim.json) and --scene NAME|FILE
  * (NAME is tests/sim/scenes/NAME.json); `scansim CMD --help` lists the rest.
@@ -35,6 +37,8 @@
 #include "lib/pngio.h"
 #include "lib/rig.h"
 #include "lib/rng.h"
+#include "tests/sim/calib_shoot.h"
+#include "tests/sim/nominal_rig.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/sensor.h"
 #include "tests/sim/serve.h"
@@ -42,6 +46,8 @@
 #include "tests/sim/trace.h"
 #include "tests/sim/transport.h"
 #include "tests/sim/truth.h"
+#include "workers/calib_rig.h"
+#include "workers/calib_set.h"
 #include "workers/hdr.h"
 
 struct args {
@@ -70,6 +76,9 @@ static void usage(FILE *f)
 	      "  tonemap      IN.exr OUT.png [--stops S]  (an sRGB preview)\n"
 	      "  serve        --scene S [--time-scale F] [--faults FILE] [--ready-file PATH]\n"
 	      "  version      the simulator's version (transport N): caches of another are stale\n"
+	      "  nominal-rig  --seed N --out FILE [--rig TRUE]  (CAD-level errors; etc/rig-nominal.json is seed 1)\n"
+	      "  calib-set    --out DIR [--rig TRUE] [--tilts A,B,C] [--steps N] [--pin-shots N] [--max-step-deg D]\n"
+	      "               [--ss N] [--seed N] [--threads N] [--noiseless]  (board on the wedge + pin)\n"
 	      "common options:\n"
 	      "  --rig FILE (etc/rig-sim.json)   --scene NAME|FILE   --size WxH (resample the camera)\n"
 	      "  --scene none: the empty turntable (render, serve: object-free references)\n"
@@ -699,6 +708,131 @@ static int cmd_tonemap(int argc, char **argv, struct vt_err *err)
 	return rc;
 }
 
+/* scansim nominal-rig --seed N --out FILE [--rig TRUE] */
+static int cmd_nominal_rig(int argc, char **argv, struct vt_err *err)
+{
+	const char *rig_path = "etc/rig-sim.json", *out = NULL;
+	double seed = 1;
+	struct rig truth, nom;
+	int rc;
+
+	for (int i = 1; i < argc; i++) {
+		if (i + 1 >= argc)
+			return vt_errf(err, -VT_EUSAGE, "%s needs a value", argv[i]);
+		if (!strcmp(argv[i], "--seed")) {
+			if ((rc = cliarg_double("--seed", argv[++i], 0, 4294967295.0, &seed, err)))
+				return rc;
+		} else if (!strcmp(argv[i], "--out")) {
+			out = argv[++i];
+		} else if (!strcmp(argv[i], "--rig")) {
+			rig_path = argv[++i];
+		} else {
+			return vt_errf(err, -VT_EUSAGE, "unknown option %s", argv[i]);
+		}
+	}
+	if (!out)
+		return vt_errf(err, -VT_EUSAGE, "--out FILE is required");
+	if ((rc = rig_load(rig_path, &truth, err)))
+		return rc;
+	nominal_rig_make(&truth, (uint64_t)seed, &nom);
+	json_t *doc = calib_rig_json(&nom);
+	if (!doc)
+		return vt_errf(err, -ENOMEM, "nominal rig");
+	rc = calib_rig_write(doc, out, err);
+	json_decref(doc);
+	return rc;
+}
+
+struct set_sink {
+	json_t *doc;
+	const char *dir;
+	size_t n;
+};
+
+static int set_sink(void *ctx, int cam, int tilt, double tt, const struct vt_image *dn,
+		    double white, struct vt_err *err)
+{
+	struct set_sink *s = ctx;
+	char file[128];
+
+	if (tilt < 0)
+		snprintf(file, sizeof(file), "c%d-pin-%05.1f.png", cam, tt);
+	else
+		snprintf(file, sizeof(file), "c%d-t%d-%05.1f.png", cam, tilt, tt);
+	s->n++;
+	return calib_set_add(s->doc, s->dir, file, cam, tilt, tt, dn, white, err);
+}
+
+/* scansim calib-set --out DIR [...]: the geometric calibration session, as a set */
+static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
+{
+	const char *rig_path = "etc/rig-sim.json", *out = NULL;
+	struct calib_shoot_opts o;
+	struct calib_cameras_setup setup;
+	struct rig truth;
+	double v;
+	int rc;
+
+	calib_shoot_default(&o);
+	for (int i = 1; i < argc; i++) {
+		const char *k = argv[i];
+		if (!strcmp(k, "--noiseless")) {
+			o.noise = 0;
+			continue;
+		}
+		if (i + 1 >= argc)
+			return vt_errf(err, -VT_EUSAGE, "%s needs a value", k);
+		const char *val = argv[++i];
+		if (!strcmp(k, "--out")) {
+			out = val;
+		} else if (!strcmp(k, "--rig")) {
+			rig_path = val;
+		} else if (!strcmp(k, "--tilts")) {
+			char buf[256], *save = NULL;
+			snprintf(buf, sizeof(buf), "%s", val);
+			o.n_tilts = 0;
+			for (char *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
+				if (o.n_tilts >= CALIB_MAX_TILTS)
+					return vt_errf(err, -VT_EUSAGE, "--tilts: at most %d", CALIB_MAX_TILTS);
+				if ((rc = cliarg_double("--tilts", t, 1, 90, &o.tilt_deg[o.n_tilts++], err)))
+					return rc;
+			}
+		} else if (!strcmp(k, "--steps") || !strcmp(k, "--pin-shots") || !strcmp(k, "--ss") ||
+			   !strcmp(k, "--seed") || !strcmp(k, "--threads") || !strcmp(k, "--max-step-deg")) {
+			double hi = !strcmp(k, "--ss") ? 16 : !strcmp(k, "--seed") ? 4294967295.0 : 360;
+			if ((rc = cliarg_double(k, val, !strcmp(k, "--threads") ? 0 : 1, hi, &v, err)))
+				return rc;
+			if (!strcmp(k, "--steps"))
+				o.steps = (size_t)v;
+			else if (!strcmp(k, "--pin-shots"))
+				o.pin_shots = (size_t)v;
+			else if (!strcmp(k, "--ss"))
+				o.ss = (int)v;
+			else if (!strcmp(k, "--seed"))
+				o.seed = (uint64_t)v;
+			else if (!strcmp(k, "--max-step-deg"))
+				o.max_step_deg = v;
+			else
+				o.threads = (int)v;
+		} else {
+			return vt_errf(err, -VT_EUSAGE, "unknown option %s", k);
+		}
+	}
+	if (!out)
+		return vt_errf(err, -VT_EUSAGE, "--out DIR is required");
+	if ((rc = rig_load(rig_path, &truth, err)) || (rc = calib_shoot_setup(&truth, &o, &setup, err)) ||
+	    (rc = af_mkdirs(out, err)))
+		return rc;
+	struct set_sink s = { calib_set_new(&setup), out, 0 };
+	if (!(rc = calib_shoot(&truth, &o, set_sink, &s, err)))
+		rc = calib_set_finish(s.doc, out, err);
+	json_decref(s.doc);
+	if (!rc)
+		printf("calib-set %s: %zu images (%zu tilts x %zu steps + %zu pin shots per camera)\n", out,
+		       s.n, o.n_tilts, o.steps, o.pin_shots);
+	return rc;
+}
+
 int main(int argc, char **argv)
 {
 	struct args a;
@@ -717,6 +851,12 @@ int main(int argc, char **argv)
 	}
 	if (!strcmp(cmd, "serve"))
 		return serve_main(argc - 1, argv + 1);
+	if (!strcmp(cmd, "nominal-rig") || !strcmp(cmd, "calib-set")) {
+		rc = (cmd[0] == 'n' ? cmd_nominal_rig : cmd_calib_set)(argc - 1, argv + 1, &err);
+		if (!rc)
+			return 0;
+		goto fail;
+	}
 	if (!strcmp(cmd, "compare") || !strcmp(cmd, "tonemap")) {
 		rc = (cmd[0] == 'c' ? cmd_compare : cmd_tonemap)(argc - 1, argv + 1, &err);
 		if (!rc)
