@@ -70,6 +70,55 @@ static int look_at(struct rig_camera *c, struct vec3 target, struct vec3 up, con
 	return 0;
 }
 
+/* The camera's "noise" block, or its sensor fields when there is none (lib/rig.h). */
+static int load_noise(const json_t *cam_o, struct rig_camera *c, const char *where,
+		      struct vt_err *err)
+{
+	static const char *const keys[] = { "K_dn_per_e", "read_noise_e", "dark_dn",
+					    "saturation_dn", "source", NULL };
+	struct rig_noise *n = &c->noise;
+	double maxdn = (double)((1u << c->bits) - 1);
+	const char *src;
+	json_t *o;
+	char w[256];
+	int rc;
+
+	if (!json_object_get(cam_o, "noise")) {
+		n->K_dn_per_e = maxdn / c->full_well_e;
+		n->read_noise_e = c->read_noise_e;
+		n->dark_dn = 0;
+		n->saturation_dn = maxdn;
+		snprintf(n->source, sizeof(n->source), "sensor-fields");
+		return 0;
+	}
+	if ((rc = vtj_obj(cam_o, "noise", &o, where, err)))
+		return rc;
+	vtj_where_key(w, sizeof(w), where, "noise");
+	if ((rc = vtj_known_keys(o, keys, w, err)) ||
+	    (rc = vtj_num(o, "K_dn_per_e", 1e-6, 1e3, &n->K_dn_per_e, w, err)) ||
+	    (rc = vtj_num(o, "read_noise_e", 0, 1e4, &n->read_noise_e, w, err)) ||
+	    (rc = vtj_num_opt(o, "dark_dn", 0, maxdn, 0, &n->dark_dn, w, err)) ||
+	    (rc = vtj_num_opt(o, "saturation_dn", 1, maxdn, maxdn, &n->saturation_dn, w, err)) ||
+	    (rc = vtj_str_opt(o, "source", "rig", &src, w, err)))
+		return rc;
+	if (!(n->saturation_dn > n->dark_dn + 1))
+		return vt_errf(err, -VT_ECONFIG, "%s: saturation_dn %g must exceed dark_dn %g", w,
+			       n->saturation_dn, n->dark_dn);
+	snprintf(n->source, sizeof(n->source), "%s", src);
+	return 0;
+}
+
+double rig_noise_full_scale_e(const struct rig_camera *cam, double g)
+{
+	const struct rig_noise *n = &cam->noise;
+
+	if (!(g > 0))
+		g = 1;
+	if (!(n->K_dn_per_e > 0)) /* a camera made in code, not loaded: its sensor fields */
+		return cam->full_well_e / g;
+	return (n->saturation_dn - n->dark_dn) / (n->K_dn_per_e * g);
+}
+
 static int load_camera(const json_t *o, struct rig_camera *c, const char *where,
 		       struct vt_err *err)
 {
@@ -77,7 +126,7 @@ static int load_camera(const json_t *o, struct rig_camera *c, const char *where,
 					    "cx", "cy", "distortion", "position_mm", "look_at_mm",
 					    "up", "rotation", "response", "bits", "full_well_e",
 					    "read_noise_e", "e_per_radiance_ms", "bayer", "envmatte",
-					    NULL };
+					    "noise", NULL };
 	static const double zero5[5] = { 0 }, zup[3] = { 0, 0, 1 };
 	const char *s;
 	double p[3], up[3], rot[9];
@@ -147,7 +196,8 @@ static int load_camera(const json_t *o, struct rig_camera *c, const char *where,
 	    (rc = vtj_num_opt(o, "e_per_radiance_ms", 1e-6, 1e9, 1200, &c->e_per_radiance_ms,
 			      where, err)) ||
 	    (rc = vtj_bool_opt(o, "bayer", false, &c->bayer, where, err)) ||
-	    (rc = vtj_bool_opt(o, "envmatte", false, &c->envmatte, where, err)))
+	    (rc = vtj_bool_opt(o, "envmatte", false, &c->envmatte, where, err)) ||
+	    (rc = load_noise(o, c, where, err)))
 		return rc;
 	return 0;
 }

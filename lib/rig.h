@@ -46,6 +46,31 @@ struct rig_response {
 	double table[RIG_RESPONSE_SAMPLES];
 };
 
+/*
+ * The sensor's noise model (EMVA 1288 terms), what the HDR merge weights
+ * by and the exposure chooser plans with. A raw sample d (DN) is
+ *   y = (d - dark_dn) / (saturation_dn - dark_dn)      normalised value, [0, 1]
+ *   x = response^-1(y)                                 normalised irradiance
+ *   e = x (saturation_dn - dark_dn) / (K_dn_per_e g)   electrons (g: analog gain)
+ * and e ~ Poisson(mean) + N(0, read_noise_e^2), plus the DN quantisation
+ * (1/12 DN^2). So K_dn_per_e is the system gain at analog gain 1 in
+ * linearised DN per electron, and (saturation_dn - dark_dn) / K_dn_per_e the
+ * electrons at saturation. In rig JSON each camera may carry
+ *   "noise": {"K_dn_per_e": 0.20475, "read_noise_e": 4, "dark_dn": 0,
+ *             "saturation_dn": 4095, "source": "emva1288"}
+ * (calibration writes it from its photon-transfer measurement). Without the
+ * block the camera's own sensor fields stand in, the simulator's true values:
+ * K = (2^bits - 1) / full_well_e, read_noise_e, dark 0, saturation 2^bits - 1,
+ * source "sensor-fields".
+ */
+struct rig_noise {
+	double K_dn_per_e;      /* system gain at analog gain 1, DN per electron */
+	double read_noise_e;    /* temporal dark noise, electrons RMS */
+	double dark_dn;         /* black level (offset), DN */
+	double saturation_dn;   /* the DN where the output clips, > dark_dn, <= 2^bits - 1 */
+	char source[32];        /* where it came from: "emva1288", "sensor-fields", ... */
+};
+
 struct rig_camera {
 	char serial[32];
 	char address[64];       /* GigE address (simulator: 127.0.0.x) */
@@ -59,6 +84,8 @@ struct rig_camera {
 	double full_well_e;     /* electrons at saturation */
 	double read_noise_e;    /* electrons RMS */
 	double e_per_radiance_ms; /* electrons per ms per unit radiance at gain 1 */
+	struct rig_noise noise; /* what fits and capture assume (above); full_well_e and
+				 * read_noise_e are what scansim's sensor does */
 	bool bayer;             /* BayerRG mosaic sensor */
 	bool envmatte;          /* used for environment mattes (paper §5.3) */
 };
@@ -139,6 +166,9 @@ void rig_monitor_frame(const struct rig_monitor *m, double tt_deg, struct vec3 *
 		       struct vec3 *u_axis, struct vec3 *v_axis);
 /* Light position at arc angle arc_deg (lab frame, mm). */
 struct vec3 rig_light_position(const struct rig *rig, size_t light, double arc_deg);
+
+/* Electrons of a normalised irradiance x = 1 at analog gain g (0 means 1), under cam->noise. */
+double rig_noise_full_scale_e(const struct rig_camera *cam, double g);
 
 /* Response curve and its inverse, both on [0, 1], monotone. */
 double rig_response(const struct rig_response *r, double x);

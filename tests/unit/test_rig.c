@@ -31,6 +31,18 @@ static void test_standard_rig(void)
 	rig_monitor_frame(&rig.mon[RIG_BOTTOM], 90, &o, &u, &v);
 	CHECK_NEAR(v3_cross(v, u).z, 1, 1e-12);
 	CHECK_NEAR(u.y, 1, 1e-12);
+	/* the noise model the fits assume is, until calibration, the simulator's truth */
+	for (size_t i = 0; i < rig.n_cameras; i++) {
+		const struct rig_camera *c = &rig.cam[i];
+		double maxdn = (double)((1u << c->bits) - 1);
+		CHECK_NEAR(c->noise.K_dn_per_e, maxdn / c->full_well_e, 1e-12);
+		CHECK_NEAR(c->noise.read_noise_e, c->read_noise_e, 1e-12);
+		CHECK_NEAR(c->noise.saturation_dn, maxdn, 0);
+		CHECK_NEAR(c->noise.dark_dn, 0, 0);
+		CHECK_NEAR(rig_noise_full_scale_e(c, 1), c->full_well_e, 1e-9);
+		CHECK_NEAR(rig_noise_full_scale_e(c, 2), c->full_well_e / 2, 1e-9);
+		CHECK(!strcmp(c->noise.source, "simulator-truth"));
+	}
 }
 
 static void test_camera_roundtrip(void)
@@ -131,6 +143,9 @@ static void test_bad_rigs(void)
 	bad_rig("\"protocol\": \"modbus-tcp\"", "\"protocol\": \"can\"", "turntables.object.protocol");
 	bad_rig("\"u_axis\": \\[", "\"u_axis\": [0.5, ", "monitors[0].u_axis");
 	bad_rig("\"vid\": \"16c0\"", "\"vid\": \"xyz\"", "light_array.vid");
+	bad_rig("\"K_dn_per_e\": 0.20475", "\"K_dn_per_e\": 0", "cameras[0].noise.K_dn_per_e: 0 is outside");
+	bad_rig("\"dark_dn\": 0", "\"dark_dn\": 4094.5", "cameras[0].noise: saturation_dn 4095 must exceed dark_dn 4094.5");
+	bad_rig("\"source\": \"simulator-truth\"", "\"src\": 1", "cameras[0].noise.src: unknown field");
 	char dir[256], path[300];
 	snprintf(dir, sizeof(dir), "%s", check_tmpdir());
 	snprintf(path, sizeof(path), "%s/t.json", dir);
