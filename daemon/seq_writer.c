@@ -66,7 +66,7 @@ static int write_camera(struct write_job *w, size_t i)
 	const struct plan_step *st = w->st;
 	int cam = st->camera[i];
 	struct hdr_exposure ex[PLAN_MAX_BRACKET];
-	struct vt_image rad = {0}, flags = {0};
+	struct vt_image rad = {0}, var = {0}, flags = {0};
 	struct vt_err *err = &w->err[i];
 	char dir[PATH_MAX], path[PATH_MAX + 64];
 	uint64_t b = 0;
@@ -79,13 +79,15 @@ static int write_camera(struct write_job *w, size_t i)
 		ex[j].gain = gain;
 	}
 	run_viewpoint_dir(s, st->pos, cam, dir, sizeof(dir));
-	if ((rc = hdr_merge(&s->rig.cam[cam], ex, w->n_exp, NULL, &rad, &flags, err)))
+	if ((rc = hdr_merge_var(&s->rig.cam[cam], ex, w->n_exp, NULL, &rad, &var, &flags, err)))
 		return rc;
 	/* a calibration writes the object-free reference of the same backdrop */
 	snprintf(path, sizeof(path), "%s/%s", dir, s->calib ? st->image.reference : st->image.file);
-	/* R, G, B and the merge's saturation flags (daemon/spool.h), committed with the batch */
-	rc = spool_write_capture_uncommitted(path, &rad, &flags, s->plan.tile_px, &b, err);
+	/* R, G, B, the merge's saturation flags and its variance (daemon/spool.h),
+	 * committed with the batch */
+	rc = spool_write_capture_uncommitted(path, &rad, &var, &flags, s->plan.tile_px, &b, err);
 	img_free(&rad);
+	img_free(&var);
 	img_free(&flags);
 	if (rc || (rc = job_file(w, i, path, err)))
 		return rc;

@@ -124,38 +124,55 @@ static int write_exr(const char *path, const struct vt_image *img, size_t tile_p
 }
 
 static int write_capture(const char *path, const struct vt_image *rad,
-			 const struct vt_image *flags, size_t tile_px, bool commit,
-			 uint64_t *bytes, struct vt_err *err)
+			 const struct vt_image *var, const struct vt_image *flags, size_t tile_px,
+			 bool commit, uint64_t *bytes, struct vt_err *err)
 {
-	static const char *const names[4] = {"R", "G", "B", "flags"};
+	static const char *const names[7] = {"R", "G", "B", "flags", "variance.R", "variance.G",
+					     "variance.B"};
 	struct exrio_write_opts o;
 	struct vt_image out = {0};
-	size_t n;
+	size_t n, nc;
 	int rc;
 
-	if (!flags || !flags->data)
+	if (var && !var->data)
+		var = NULL;
+	if ((!flags || !flags->data) && !var)
 		return write_exr(path, rad, tile_px, commit, bytes, err);
+	if (!flags || !flags->data)
+		return vt_errf(err, -EINVAL, "%s: a variance without the merge's flags", path);
 	if (rad->channels != 3 || flags->channels != 1 || flags->width != rad->width ||
 	    flags->height != rad->height)
 		return vt_errf(err, -VT_ERANGE, "%s: flags %zux%zux%zu do not match radiance %zux%zux%zu",
 			       path, flags->width, flags->height, flags->channels, rad->width,
 			       rad->height, rad->channels);
-	if ((rc = img_alloc(&out, rad->width, rad->height, 4, err)))
+	if (var && (var->channels != 3 || var->width != rad->width || var->height != rad->height))
+		return vt_errf(err, -VT_ERANGE,
+			       "%s: variance %zux%zux%zu does not match radiance %zux%zux%zu", path,
+			       var->width, var->height, var->channels, rad->width, rad->height,
+			       rad->channels);
+	nc = var ? 7 : 4;
+	if ((rc = img_alloc(&out, rad->width, rad->height, nc, err)))
 		return rc;
 	n = rad->width * rad->height;
 	for (size_t i = 0; i < n; i++) {
-		out.data[4 * i] = rad->data[3 * i];
-		out.data[4 * i + 1] = rad->data[3 * i + 1];
-		out.data[4 * i + 2] = rad->data[3 * i + 2];
-		out.data[4 * i + 3] = flags->data[i];
+		float *d = out.data + nc * i;
+		d[0] = rad->data[3 * i];
+		d[1] = rad->data[3 * i + 1];
+		d[2] = rad->data[3 * i + 2];
+		d[3] = flags->data[i];
+		if (var) {
+			d[4] = var->data[3 * i];
+			d[5] = var->data[3 * i + 1];
+			d[6] = var->data[3 * i + 2];
+		}
 	}
 	memset(&o, 0, sizeof(o));
 	o.tiled = true;
 	o.tile_w = o.tile_h = tile_px;
 	o.half = true;
 	o.compression = EXRIO_ZIP;
-	rc = commit ? exrio_write(path, &out, names, &o, err)
-		    : exrio_write_uncommitted(path, &out, names, &o, err);
+	/* variances span more decades than half holds (a dim pixel's is ~1e-10) */
+	rc = exrio_write_mixed(path, &out, names, &o, var ? 0x70u : 0, commit, err);
 	img_free(&out);
 	if (rc)
 		return rc;
@@ -177,17 +194,17 @@ int spool_write_exr_uncommitted(const char *path, const struct vt_image *img, si
 }
 
 int spool_write_capture(const char *path, const struct vt_image *rad,
-			const struct vt_image *flags, size_t tile_px, uint64_t *bytes,
-			struct vt_err *err)
+			const struct vt_image *var, const struct vt_image *flags, size_t tile_px,
+			uint64_t *bytes, struct vt_err *err)
 {
-	return write_capture(path, rad, flags, tile_px, true, bytes, err);
+	return write_capture(path, rad, var, flags, tile_px, true, bytes, err);
 }
 
 int spool_write_capture_uncommitted(const char *path, const struct vt_image *rad,
-				    const struct vt_image *flags, size_t tile_px,
-				    uint64_t *bytes, struct vt_err *err)
+				    const struct vt_image *var, const struct vt_image *flags,
+				    size_t tile_px, uint64_t *bytes, struct vt_err *err)
 {
-	return write_capture(path, rad, flags, tile_px, false, bytes, err);
+	return write_capture(path, rad, var, flags, tile_px, false, bytes, err);
 }
 
 struct list_ctx {

@@ -57,12 +57,14 @@ int spool_write_exr(const char *path, const struct vt_image *img, size_t tile_px
  * as a fourth half channel named "flags" beside R, G, B: the value is the
  * OR of HDR_SATURATED (1: saturated in every exposure, radiance a lower
  * bound) and HDR_DARK (2: dark in every exposure, from the longest alone),
- * 0 for a good pixel; exact in half. Readers of R, G, B by name are
- * unaffected (the capture format: lib/capture_set.h).
+ * 0 for a good pixel; exact in half. With var (W x H x 3, may be NULL;
+ * hdr_merge_var) also three float channels "variance.R", "variance.G",
+ * "variance.B": each channel's radiance variance. Readers of R, G, B by name
+ * are unaffected (the capture format: lib/capture_set.h).
  */
 int spool_write_capture(const char *path, const struct vt_image *rad,
-			const struct vt_image *flags, size_t tile_px, uint64_t *bytes,
-			struct vt_err *err);
+			const struct vt_image *var, const struct vt_image *flags, size_t tile_px,
+			uint64_t *bytes, struct vt_err *err);
 /*
  * Both, leaving the file whole at "<path>.tmp" (closed, not synced, not
  * renamed; *bytes its size) for the caller to commit, alone (af_commit) or
@@ -72,8 +74,8 @@ int spool_write_capture(const char *path, const struct vt_image *rad,
 int spool_write_exr_uncommitted(const char *path, const struct vt_image *img, size_t tile_px,
 				uint64_t *bytes, struct vt_err *err);
 int spool_write_capture_uncommitted(const char *path, const struct vt_image *rad,
-				    const struct vt_image *flags, size_t tile_px,
-				    uint64_t *bytes, struct vt_err *err);
+				    const struct vt_image *var, const struct vt_image *flags,
+				    size_t tile_px, uint64_t *bytes, struct vt_err *err);
 
 /* One scan found in the spool root. */
 struct spool_scan {

@@ -27,7 +27,17 @@
  * it into every merged capture, daemon/spool.h): per pixel the OR of the HDR
  * merge's HDR_SATURATED = 1 (saturated in every exposure: the radiance is a
  * lower bound) and HDR_DARK = 2 (dark in every exposure), 0 for a good
- * pixel (workers/hdr.h). Readers that ask for R, G, B by name never see it.
+ * pixel (workers/hdr.h). Merged captures also carry, as 32-bit float
+ * channels "variance.R", "variance.G", "variance.B", each channel's
+ * radiance variance under the rig's noise model (the inverse-variance merge,
+ * workers/hdr.h hdr_merge_var; lib/rig.h struct rig_noise): per pixel
+ * sum_i w_i^2 v_i / (sum_i w_i)^2 over the exposures used, in radiance^2;
+ * for a pixel flagged HDR_SATURATED it is the square of its lower bound.
+ * It is optional: files without it (older spools, other renderers, PNG)
+ * are read as before, and a stage that wants it reads it by name and falls
+ * back to its noise-free behaviour when it is missing. The set's "version"
+ * stays 1: no field changed meaning. Readers that ask for R, G, B by name
+ * never see these channels.
  * Every sample must be finite: EXR reads (lib/exrio.h, the one read path of
  * every stage, whole images and regions alike) refuse a NaN or an infinity
  * naming the file, the pixel and the channel; PNG samples are finite anyway.

@@ -759,7 +759,8 @@ static int encode_all(exr_context_t ctx, struct exr_io *io, const struct vt_imag
 }
 
 static int write_file(const char *path, const struct vt_image *img, const char *const *names,
-		      const struct exrio_write_opts *opts, bool commit, struct vt_err *err)
+		      const struct exrio_write_opts *opts, uint32_t float_mask, bool commit,
+		      struct vt_err *err)
 {
 	static const struct exrio_write_opts defaults = { false, 64, 64, false, EXRIO_ZIP };
 	exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
@@ -840,7 +841,9 @@ static int write_file(const char *path, const struct vt_image *img, const char *
 			xr = exr_set_longname_support(ctx, 1);
 		if (xr == EXR_ERR_SUCCESS)
 			xr = exr_add_channel(ctx, part, names[k],
-					     opts->half ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT,
+					     opts->half && !(float_mask >> k & 1)
+						     ? EXR_PIXEL_HALF
+						     : EXR_PIXEL_FLOAT,
 					     EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
 	}
 	if (xr == EXR_ERR_SUCCESS)
@@ -906,14 +909,21 @@ out_abort:
 int exrio_write(const char *path, const struct vt_image *img, const char *const *names,
 		const struct exrio_write_opts *opts, struct vt_err *err)
 {
-	return write_file(path, img, names, opts, true, err);
+	return write_file(path, img, names, opts, 0, true, err);
 }
 
 int exrio_write_uncommitted(const char *path, const struct vt_image *img,
 			    const char *const *names, const struct exrio_write_opts *opts,
 			    struct vt_err *err)
 {
-	return write_file(path, img, names, opts, false, err);
+	return write_file(path, img, names, opts, 0, false, err);
+}
+
+int exrio_write_mixed(const char *path, const struct vt_image *img, const char *const *names,
+		      const struct exrio_write_opts *opts, uint32_t float_mask, bool commit,
+		      struct vt_err *err)
+{
+	return write_file(path, img, names, opts, float_mask, commit, err);
 }
 
 int exrio_write_rgb(const char *path, const struct vt_image *img,

@@ -25,6 +25,7 @@
 
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 
 #include "lib/error.h"
 #include "lib/image.h"
@@ -85,6 +86,14 @@ int exrio_write(const char *path, const struct vt_image *img, const char *const 
 int exrio_write_uncommitted(const char *path, const struct vt_image *img,
 			    const char *const *names, const struct exrio_write_opts *opts,
 			    struct vt_err *err);
+
+/*
+ * Either, with opts->half, keeping the channels k with bit k of float_mask
+ * set as 32-bit float (values that span more decades than half holds).
+ */
+int exrio_write_mixed(const char *path, const struct vt_image *img, const char *const *names,
+		      const struct exrio_write_opts *opts, uint32_t float_mask, bool commit,
+		      struct vt_err *err);
 
 /* Name of an OpenEXRCore compression value ("zip", "dwab", ...; "unknown" if out of range). */
 const char *exrio_compression_name(int compression);

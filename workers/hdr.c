@@ -4,31 +4,114 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* Rounds of "weights from the estimate, estimate from the weights" (three settle it). */
+#define HDR_VAR_ROUNDS 3
+/* An exposure whose mean at the estimate is within this many sd of saturation is left out. */
+#define HDR_SAT_MARGIN_SD 3
+
 /*
- * The inverse response at sample dn: from lut (the curve at every whole DN,
- * which is what a camera delivers) when dn is whole, else computed. The same
- * value either way, so the table changes the speed only.
+ * The camera's noise model: its "noise" block, or for a camera made in
+ * code (no block loaded) the sensor fields it carries (lib/rig.h).
  */
-static inline double inverse_at(const struct rig_curve *c, const double *lut, size_t n_lut,
-				double dn, double z)
+static void noise_of(const struct rig_camera *cam, struct rig_noise *n)
 {
-	if (dn >= 0 && dn < (double)n_lut && dn == floor(dn))
-		return lut[(size_t)dn];
-	return rig_curve_inverse(c, z);
+	double maxdn = (double)((1u << cam->bits) - 1);
+
+	*n = cam->noise;
+	if (n->K_dn_per_e > 0 && n->saturation_dn > n->dark_dn)
+		return;
+	n->K_dn_per_e = maxdn / cam->full_well_e;
+	n->read_noise_e = cam->read_noise_e;
+	n->dark_dn = 0;
+	n->saturation_dn = maxdn;
 }
 
-int hdr_merge(const struct rig_camera *cam, const struct hdr_exposure *ex, size_t n,
-	      const struct hdr_opts *opts, struct vt_image *radiance, struct vt_image *flags,
-	      struct vt_err *err)
+/*
+ * The inverse response at raw sample dn: from lut (the curve at every whole
+ * DN, which is what a camera delivers) when dn is whole, else computed;
+ * *dx the inverse response's slope there, per DN. The same values either
+ * way, so the table changes the speed only.
+ */
+struct inv_ctx {
+	struct rig_curve resp;
+	const double *lut, *slope;
+	size_t n_lut;
+	double dark, span;      /* y = (dn - dark) / span */
+};
+
+static double curve_slope(const struct inv_ctx *c, double y)
+{
+	double h = 0.5 / c->span, a = y - h < 0 ? 0 : y - h, b = y + h > 1 ? 1 : y + h;
+
+	return (rig_curve_inverse(&c->resp, b) - rig_curve_inverse(&c->resp, a)) / ((b - a) * c->span);
+}
+
+static inline double inverse_at(const struct inv_ctx *c, double dn, double y, double *dx)
+{
+	if (dn >= 0 && dn < (double)c->n_lut && dn == floor(dn)) {
+		*dx = c->slope[(size_t)dn];
+		return c->lut[(size_t)dn];
+	}
+	*dx = curve_slope(c, y < 0 ? 0 : y > 1 ? 1 : y);
+	return rig_curve_inverse(&c->resp, y < 0 ? 0 : y > 1 ? 1 : y);
+}
+
+/* One exposure's constants: radiance per unit of x, electrons per unit radiance. */
+struct exp_k {
+	double inv;             /* radiance of x = 1 */
+	double a;               /* electrons per unit radiance (e_per_radiance_ms * t) */
+	double fs;              /* electrons of x = 1 */
+};
+
+/* Variance of one sample's radiance at true radiance L under the noise model. */
+static inline double sample_var(const struct exp_k *k, double read2, double dx, double L)
+{
+	double q = k->fs * dx; /* electrons per DN step there */
+	double ve = (L > 0 ? L * k->a : 0) + read2 + q * q / 12;
+
+	return ve / (k->a * k->a);
+}
+
+/*
+ * The samples the variance merge averages at estimate L: those the sensor
+ * did not clip (use[]) from exposures whose distribution at L stays clear of
+ * saturation. Leaving out only the samples that happen to clip would keep
+ * the low half of an exposure near saturation and bias the mean low. The
+ * shortest usable exposure always stays.
+ */
+static void safe_mask(const struct exp_k *k, size_t n, const bool *use, double read2,
+		      double xhi, double L, size_t first, bool *ok)
+{
+	for (size_t i = 0; i < n; i++) {
+		ok[i] = use[i];
+		if (!use[i] || i == first)
+			continue;
+		double mu = L > 0 ? L * k[i].a : 0, x = mu / k[i].fs;
+		double sd = sqrt(mu + read2) / k[i].fs;
+		if (x + HDR_SAT_MARGIN_SD * sd >= xhi)
+			ok[i] = false;
+	}
+}
+
+int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, size_t n,
+		  const struct hdr_opts *opts, struct vt_image *radiance,
+		  struct vt_image *variance, struct vt_image *flags, struct vt_err *err)
 {
 	double zlo = opts && opts->z_hi > 0 ? opts->z_lo : 0.02;
 	double zhi = opts && opts->z_hi > 0 ? opts->z_hi : 0.98;
-	double maxdn = (double)((1u << cam->bits) - 1), inv[HDR_MAX_EXPOSURES];
+	bool hat = opts && opts->weighting == HDR_WEIGHT_HAT;
+	double maxdn = (double)((1u << cam->bits) - 1);
+	struct exp_k k[HDR_MAX_EXPOSURES];
+	struct rig_noise nm;
 	size_t shortest = 0, longest = 0, w, h;
 	int rc;
 
 	if (n < 1 || n > HDR_MAX_EXPOSURES)
 		return vt_errf(err, -VT_ERANGE, "hdr: %zu exposures (1..%d)", n, HDR_MAX_EXPOSURES);
+	if (!(zlo >= 0 && zlo < zhi && zhi <= 1))
+		return vt_errf(err, -VT_ERANGE, "hdr: limits z_lo %g, z_hi %g (0 <= z_lo < z_hi <= 1)",
+			       zlo, zhi);
+	noise_of(cam, &nm);
 	w = ex[0].dn->width;
 	h = ex[0].dn->height;
 	for (size_t i = 0; i < n; i++) {
@@ -36,73 +119,159 @@ int hdr_merge(const struct rig_camera *cam, const struct hdr_exposure *ex, size_
 		if (ex[i].dn->width != w || ex[i].dn->height != h || ex[i].dn->channels != 3)
 			return vt_errf(err, -VT_ERANGE, "hdr: exposure %zu is %zux%zux%zu, expected %zux%zux3",
 				       i, ex[i].dn->width, ex[i].dn->height, ex[i].dn->channels, w, h);
-		if (!(ex[i].exposure_ms > 0))
+		if (!(ex[i].exposure_ms > 0) || !isfinite(ex[i].exposure_ms))
 			return vt_errf(err, -VT_ERANGE, "hdr: exposure %zu has time %g ms", i,
 				       ex[i].exposure_ms);
-		/* radiance per unit of normalised irradiance x for this exposure */
-		inv[i] = cam->full_well_e / (g * cam->e_per_radiance_ms * ex[i].exposure_ms);
+		k[i].a = cam->e_per_radiance_ms * ex[i].exposure_ms;
+		k[i].fs = (nm.saturation_dn - nm.dark_dn) / (nm.K_dn_per_e * g);
+		k[i].inv = k[i].fs / k[i].a;
 		/* the shortest exposure has the most radiance per unit of x */
-		if (inv[i] > inv[shortest])
+		if (k[i].inv > k[shortest].inv)
 			shortest = i;
-		if (inv[i] < inv[longest])
+		if (k[i].inv < k[longest].inv)
 			longest = i;
 	}
-	struct rig_curve resp;
-	rig_curve_prepare(&cam->response, &resp);
+	struct inv_ctx ic = { .dark = nm.dark_dn, .span = nm.saturation_dn - nm.dark_dn };
+	rig_curve_prepare(&cam->response, &ic.resp);
 	/* worth its maxdn + 1 evaluations when the image has more samples than that */
-	size_t n_lut = 0;
 	double *lut = NULL;
 	if (cam->bits <= 16 && w * h * 3 * n > 4 * ((size_t)maxdn + 1) &&
-	    (lut = malloc(((size_t)maxdn + 1) * sizeof(*lut)))) {
-		n_lut = (size_t)maxdn + 1;
-		for (size_t i = 0; i < n_lut; i++)
-			lut[i] = rig_curve_inverse(&resp, (double)i / maxdn);
+	    (lut = malloc(2 * ((size_t)maxdn + 1) * sizeof(*lut)))) {
+		double *slope = lut + (size_t)maxdn + 1;
+		ic.n_lut = (size_t)maxdn + 1;
+		for (size_t i = 0; i < ic.n_lut; i++) {
+			double y = ((double)i - ic.dark) / ic.span;
+			y = y < 0 ? 0 : y > 1 ? 1 : y;
+			lut[i] = rig_curve_inverse(&ic.resp, y);
+			slope[i] = curve_slope(&ic, y);
+		}
+		ic.lut = lut;
+		ic.slope = slope;
 	}
 	if ((rc = img_alloc(radiance, w, h, 3, err))) {
 		free(lut);
 		return rc;
 	}
-	if (flags && (rc = img_alloc(flags, w, h, 1, err))) {
+	if (variance && (rc = img_alloc(variance, w, h, 3, err))) {
 		img_free(radiance);
 		free(lut);
 		return rc;
 	}
+	if (flags && (rc = img_alloc(flags, w, h, 1, err))) {
+		img_free(radiance);
+		if (variance)
+			img_free(variance);
+		free(lut);
+		return rc;
+	}
+	double read2 = nm.read_noise_e * nm.read_noise_e;
+	double xhi = rig_curve_inverse(&ic.resp, zhi); /* saturation limit in irradiance */
 	for (size_t p = 0; p < w * h; p++) {
 		int f = HDR_OK;
 		for (int c = 0; c < 3; c++) {
-			double num = 0, den = 0;
+			double Li[HDR_MAX_EXPOSURES], dxi[HDR_MAX_EXPOSURES], hw[HDR_MAX_EXPOSURES];
+			bool use[HDR_MAX_EXPOSURES], ok[HDR_MAX_EXPOSURES];
 			bool all_sat = true, all_dark = true;
+			size_t n_use = 0, first = n;
 			for (size_t i = 0; i < n; i++) {
 				double dn = ex[i].dn->data[p * 3 + c];
-				double z = isfinite(dn) ? dn / maxdn : 0;
-				if (z < zhi)
+				double y = isfinite(dn) ? (dn - ic.dark) / ic.span : 0;
+				if (y < zhi)
 					all_sat = false;
-				if (z > zlo)
+				if (y > zlo)
 					all_dark = false;
-				double wt = fmin(z - zlo, zhi - z);
-				if (wt <= 0)
-					continue;
-				num += wt * inverse_at(&resp, lut, n_lut, dn, z) * inv[i];
-				den += wt;
+				Li[i] = inverse_at(&ic, isfinite(dn) ? dn : 0, y, &dxi[i]) * k[i].inv;
+				hw[i] = fmin(y - zlo, zhi - y);
+				/* the variance merge takes every sample the sensor did not clip:
+				 * not saturated, and above the floor (a sample at the dark level
+				 * may stand for negative electrons) */
+				use[i] = hat ? hw[i] > 0 : y < zhi && y > 0;
+				if (use[i]) {
+					n_use++;
+					if (first == n || k[i].a < k[first].a)
+						first = i;
+				}
 			}
-			double L;
-			if (den > 0) {
-				L = num / den;
+			double L, V;
+			if (n_use) {
+				L = hat ? 0 : Li[first];
+				for (int r = 0; r < (hat ? 1 : HDR_VAR_ROUNDS); r++) {
+					double num = 0, den = 0;
+					if (!hat)
+						safe_mask(k, n, use, read2, xhi, L, first, ok);
+					for (size_t i = 0; i < n; i++) {
+						if (!(hat ? use[i] : ok[i]))
+							continue;
+						double wt = hat ? hw[i]
+								: 1 / sample_var(&k[i], read2, dxi[i], L);
+						num += wt * Li[i];
+						den += wt;
+					}
+					L = num / den;
+				}
+				if (!hat)
+					safe_mask(k, n, use, read2, xhi, L, first, ok);
+				/* the variance of the weighted mean at the estimate */
+				double sw = 0, sw2v = 0;
+				for (size_t i = 0; i < n; i++) {
+					if (!(hat ? use[i] : ok[i]))
+						continue;
+					double v = sample_var(&k[i], read2, dxi[i], L);
+					double wt = hat ? hw[i] : 1 / v;
+					sw += wt;
+					sw2v += wt * wt * v;
+				}
+				V = sw2v / (sw * sw);
 			} else if (all_sat) {
-				L = inv[shortest];
+				L = k[shortest].inv;
+				V = L * L; /* a lower bound: as uncertain as it is large */
 				f |= HDR_SATURATED;
 			} else {
-				/* dark everywhere (or between limits nowhere): the longest exposure */
-				double dn = ex[longest].dn->data[p * 3 + c], z = dn / maxdn;
-				L = inverse_at(&resp, lut, n_lut, dn, isfinite(z) ? z : 0) * inv[longest];
-				if (all_dark)
-					f |= HDR_DARK;
+				/* nothing usable (at the floor, or outside the hat's limits
+				 * everywhere): the longest exposure */
+				L = Li[longest];
+				V = sample_var(&k[longest], read2, dxi[longest], L);
 			}
-			radiance->data[p * 3 + c] = (float)(isfinite(L) ? L : 0);
+			if (all_dark && !all_sat)
+				f |= HDR_DARK;
+			if (!isfinite(L) || !isfinite(V)) { /* cannot happen with finite input */
+				L = 0;
+				V = 0;
+			}
+			radiance->data[p * 3 + c] = (float)L;
+			if (variance)
+				variance->data[p * 3 + c] = (float)V;
 		}
 		if (flags)
 			flags->data[p] = (float)f;
 	}
 	free(lut);
 	return 0;
+}
+
+int hdr_merge(const struct rig_camera *cam, const struct hdr_exposure *ex, size_t n,
+	      const struct hdr_opts *opts, struct vt_image *radiance, struct vt_image *flags,
+	      struct vt_err *err)
+{
+	return hdr_merge_var(cam, ex, n, opts, radiance, NULL, flags, err);
+}
+
+double hdr_sample_variance(const struct rig_camera *cam, double exposure_ms, double gain,
+			   double dn, double radiance)
+{
+	struct rig_noise nm;
+	struct inv_ctx ic;
+	struct exp_k k;
+	double dx;
+
+	noise_of(cam, &nm);
+	memset(&ic, 0, sizeof(ic));
+	ic.dark = nm.dark_dn;
+	ic.span = nm.saturation_dn - nm.dark_dn;
+	rig_curve_prepare(&cam->response, &ic.resp);
+	inverse_at(&ic, -1, (dn - ic.dark) / ic.span, &dx);
+	k.a = cam->e_per_radiance_ms * exposure_ms;
+	k.fs = ic.span / (nm.K_dn_per_e * (gain > 0 ? gain : 1));
+	k.inv = k.fs / k.a;
+	return sample_var(&k, nm.read_noise_e * nm.read_noise_e, dx, radiance);
 }

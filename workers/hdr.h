@@ -1,17 +1,35 @@
 /*
- * hdr — merge an exposure bracket into linear radiance (Debevec–Malik).
+ * hdr — merge an exposure bracket into linear radiance, with its variance.
  *
  * The one HDR merge of vitrine: scannerd's spool writer and scansim's
  * capture-set both call it. Each exposure's digital numbers go back through
- * the camera's inverse response (lib/rig.h) to electrons, then to radiance
- * per ms; exposures are averaged with the Debevec–Malik hat weight on the
- * normalised value z in [0, 1], w(z) = min(z - z_lo, z_hi - z), which is zero
- * for near-black (z <= z_lo) and saturated (z >= z_hi) samples.
+ * the camera's noise model and inverse response (lib/rig.h, struct
+ * rig_noise) to electrons, then to radiance; the samples are averaged
+ *  - by default (HDR_WEIGHT_VARIANCE) with inverse-variance weights
+ *    (Granados et al., CVPR 2010; Hasinoff et al., CVPR 2010): a sample of
+ *    exposure i at radiance L has, in electrons, the shot noise L a_i
+ *    (a_i = e_per_radiance_ms * t_i), the read noise and the DN step's
+ *    quantisation (through the response's slope), divided by a_i^2 in
+ *    radiance. The weights are evaluated at the merged estimate, not at each
+ *    sample (weights from the sample itself bias dim pixels low): start from
+ *    the longest usable exposure, then two rounds. Every sample the sensor
+ *    did not clip is used: below saturation (normalised value z < z_hi) and
+ *    above the dark level (z > 0);
+ *  - with HDR_WEIGHT_HAT, the Debevec–Malik hat on the normalised value z in
+ *    [0, 1], w(z) = min(z - z_lo, z_hi - z), zero for near-black (z <= z_lo)
+ *    and saturated (z >= z_hi) samples (the merge before noise-awareness,
+ *    kept for comparison).
+ * The variance (hdr_merge_var) is that of the weighted mean under the model,
+ * sum w_i^2 v_i / (sum w_i)^2, which for inverse-variance weights is
+ * 1 / sum(1 / v_i); it is honest when the rig's noise block is
+ * (tests/bench/bench_hdr prints the z-scores against the simulator's truth).
  *
  * A pixel (channel) saturated in every exposure is flagged HDR_SATURATED and
  * set to the smallest radiance that saturates the shortest exposure (a lower
- * bound, not a guess); one dark in every exposure is flagged HDR_DARK and
- * estimated from the longest exposure alone. Never NaN.
+ * bound, not a guess), with variance L^2; one dark in every exposure
+ * (z <= z_lo) is flagged HDR_DARK and estimated from what it has (the
+ * variance weights use every sample above the floor; a pixel at the floor
+ * everywhere takes the longest exposure's value, 0). Never NaN.
  */
 #ifndef VT_HDR_H
 #define VT_HDR_H
@@ -32,8 +50,13 @@ struct hdr_exposure {
 	double gain;               /* linear; 0 means 1 */
 };
 
+enum hdr_weighting { HDR_WEIGHT_VARIANCE = 0, HDR_WEIGHT_HAT = 1 };
+
 struct hdr_opts {
-	double z_lo, z_hi;         /* hat limits on the normalised value; default 0.02, 0.98 */
+	double z_lo, z_hi;         /* hat limits on the normalised value; default 0.02, 0.98
+				    * (z_hi is the saturation limit of either weighting,
+				    * z_lo the HDR_DARK limit) */
+	enum hdr_weighting weighting; /* default inverse variance */
 };
 
 /*
@@ -43,5 +66,14 @@ struct hdr_opts {
 int hdr_merge(const struct rig_camera *cam, const struct hdr_exposure *ex, size_t n,
 	      const struct hdr_opts *opts, struct vt_image *radiance, struct vt_image *flags,
 	      struct vt_err *err);
+/* The same, and (if variance is not NULL, allocated here) W x H x 3: each
+ * channel's radiance variance under the noise model. */
+int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, size_t n,
+		  const struct hdr_opts *opts, struct vt_image *radiance,
+		  struct vt_image *variance, struct vt_image *flags, struct vt_err *err);
+/* The variance of one sample of raw value dn at true radiance `radiance` (the
+ * model the merge weights by; the exposure chooser plans with it). */
+double hdr_sample_variance(const struct rig_camera *cam, double exposure_ms, double gain,
+			   double dn, double radiance);
 
 #endif

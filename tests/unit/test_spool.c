@@ -20,7 +20,7 @@ static void test_capture_flags_channel(void)
 {
 	struct rig rig;
 	struct vt_err err = {{0}};
-	struct vt_image dn[2] = {{0}}, rad = {0}, flags = {0}, back = {0}, f = {0};
+	struct vt_image dn[2] = {{0}}, rad = {0}, flags = {0}, var = {0}, back = {0}, f = {0};
 	struct hdr_exposure ex[2];
 	const char *dir = check_tmpdir();
 	static const char *const fl[1] = {"flags"};
@@ -44,20 +44,34 @@ static void test_capture_flags_channel(void)
 			dn[0].data[3 * i + c] = x == 0 ? (float)max : x == 1 ? 0.0f : (float)(max * 0.1);
 			dn[1].data[3 * i + c] = x == 0 ? (float)max : x == 1 ? 0.0f : (float)(max * 0.4);
 		}
-	CHECK_OK(hdr_merge(&cam, ex, 2, NULL, &rad, &flags, &err));
+	CHECK_OK(hdr_merge_var(&cam, ex, 2, NULL, &rad, &var, &flags, &err));
 	snprintf(path, sizeof(path), "%s/sweep-h-000.exr", dir);
-	CHECK_OK(spool_write_capture(path, &rad, &flags, 64, &bytes, &err));
+	CHECK_OK(spool_write_capture(path, &rad, &var, &flags, 64, &bytes, &err));
 	CHECK(bytes > 0);
 
 	struct exrio_info info;
 	CHECK_OK(exrio_info(path, &info, &err));
-	CHECK(info.tiled && info.n_channels == 4);
+	CHECK(info.tiled && info.n_channels == 7);
 	bool have_flags = false;
+	int n_var = 0;
 	for (size_t c = 0; c < info.n_channels; c++) {
-		CHECK(info.channel_type[c] == 1); /* half */
+		bool v = !strncmp(info.channel[c], "variance.", 9);
+		CHECK(info.channel_type[c] == (v ? 2 : 1)); /* variance float, the rest half */
 		have_flags |= !strcmp(info.channel[c], "flags");
+		n_var += v;
 	}
-	CHECK(have_flags);
+	CHECK(have_flags && n_var == 3);
+	/* the variance reads back exactly (float), small as it is */
+	static const char *const vn[3] = { "variance.R", "variance.G", "variance.B" };
+	struct vt_image vb = {0};
+	CHECK_OK(exrio_read(path, vn, 3, &vb, &err));
+	for (size_t i = 0; i < img_count(&var); i++)
+		if (vb.data[i] != var.data[i]) {
+			CHECK(vb.data[i] == var.data[i]);
+			break;
+		}
+	CHECK(var.data[3 * 2] > 0 && var.data[3 * 2] < 1e-3);
+	img_free(&vb);
 	/* RGB readers see the radiance, within half precision */
 	CHECK_OK(exrio_read_rgb(path, &back, &err));
 	CHECK(back.channels == 3 && back.width == 16 && back.height == 12);
@@ -86,12 +100,15 @@ static void test_capture_flags_channel(void)
 	/* mismatched flags are refused, naming the file */
 	struct vt_image bad = {0};
 	CHECK_OK(img_alloc(&bad, 4, 4, 1, &err));
-	CHECK(spool_write_capture(path, &rad, &bad, 64, NULL, &err) < 0);
+	CHECK(spool_write_capture(path, &rad, NULL, &bad, 64, NULL, &err) < 0);
+	CHECK(strstr(err.msg, "sweep-h-000.exr") != NULL);
+	CHECK(spool_write_capture(path, &rad, &bad, &flags, 64, NULL, &err) < 0);
 	CHECK(strstr(err.msg, "sweep-h-000.exr") != NULL);
 	img_free(&bad);
 	for (int k = 0; k < 2; k++)
 		img_free(&dn[k]);
 	img_free(&rad);
+	img_free(&var);
 	img_free(&flags);
 	img_free(&back);
 	img_free(&f);
