@@ -108,16 +108,19 @@ uint32_t expo_choose(const struct rig_camera *cam, double gain, const double *br
 	}
 	rig_curve_prepare(&cam->response, &rc);
 	double xhi = rig_curve_inverse(&rc, t->z_hi > 0 ? t->z_hi : 0.98);
-	double floor_L = t->floor_frac * m->L_rms, binL[EXPO_BINS];
+	double floor_L = t->floor_frac * m->L_rms, binL[EXPO_BINS][2];
 	double hi = m->L_hi * (t->headroom > 1 ? t->headroom : 1);
 	uint32_t all = (1u << n) - 1;
 	for (int b = 0; b < EXPO_BINS; b++) {
-		/* the bin's upper edge (the brightest in it), capped at the brightest pixel;
+		/* the bin's edges (the lower is the worst under the relative bound, the
+		 * upper under the absolute one), the upper capped at the brightest pixel;
 		 * 0: empty, or beyond what even the whole bracket measures */
-		double L = fmin(pow(10, m->lo + (b + 1) * m->step), m->L_hi);
-		binL[b] = m->count[b] && isfinite(merged_var(cam, gain, bracket_ms, n, all, L, xhi, &rc))
-				  ? L
-				  : 0;
+		double up = fmin(pow(10, m->lo + (b + 1) * m->step), m->L_hi);
+		double lo = fmin(pow(10, m->lo + b * m->step), up);
+		bool ok = m->count[b] &&
+			  isfinite(merged_var(cam, gain, bracket_ms, n, all, up, xhi, &rc));
+		binL[b][0] = ok ? lo : 0;
+		binL[b][1] = ok ? up : 0;
 	}
 	for (uint32_t mask = 1; mask < (1u << n); mask++) {
 		double time = 0, w = 0;
@@ -132,13 +135,15 @@ uint32_t expo_choose(const struct rig_camera *cam, double gain, const double *br
 		if (!clear && !m->sat)
 			continue;
 		for (int b = 0; b < EXPO_BINS; b++) {
-			double L = binL[b];
-			if (!(L > 0))
-				continue;
-			double sd = sqrt(merged_var(cam, gain, bracket_ms, n, mask, L, xhi, &rc));
-			double r = sd / (t->rel_sd * fmax(L, floor_L));
-			if (!(r < w))
-				w = isfinite(r) ? r : 1e30;
+			for (int e = 0; e < 2; e++) {
+				double L = binL[b][e];
+				if (!(L > 0))
+					continue;
+				double sd = sqrt(merged_var(cam, gain, bracket_ms, n, mask, L, xhi, &rc));
+				double r = sd / (t->rel_sd * fmax(L, floor_L));
+				if (!(r < w))
+					w = isfinite(r) ? r : 1e30;
+			}
 		}
 		if (w < near_worst) {
 			near_worst = w;
