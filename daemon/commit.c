@@ -110,7 +110,9 @@ static int commit_batch(struct committer *c, struct commit_entry *b, size_t n,
 		jr_put_u64(rec + 8, b[i].bytes);
 		rec[16] = (unsigned char)b[i].images;
 		rec[17] = (unsigned char)(b[i].images >> 8);
-		rec[18] = rec[19] = 0;
+		/* the bracket entries shot (adaptive exposure, lib/plan.h), 0: all of them */
+		rec[18] = (unsigned char)b[i].st.exp_mask;
+		rec[19] = 0;
 		/* the batch's last record syncs the journal, and with it every record before */
 		if ((rc = jr_append(c->jr, JR_STEP_DONE, rec, sizeof(rec), i == last, err)))
 			goto out;

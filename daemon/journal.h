@@ -37,7 +37,9 @@
 
 enum jr_type {
 	JR_SCAN_BEGIN = 1,   /* JSON: scan id, plan name, total steps */
-	JR_STEP_DONE = 2,    /* binary: u64 step id, u64 bytes written, u32 images */
+	JR_STEP_DONE = 2,    /* binary: u64 step id, u64 bytes written, u16 images, u8 the
+			      * bracket entries shot (bit i: bracket_us[i]; 0 = all: the
+			      * fixed mode and every record before adaptive exposure), u8 0 */
 	JR_POSITION_DONE = 3,/* binary: u64 position index */
 	JR_SCAN_END = 4,     /* JSON: final state ("done", "aborted") */
 	JR_JOB_DONE = 5,     /* JSON: a fitting job result (worker pool) */

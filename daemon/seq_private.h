@@ -7,6 +7,8 @@
  *                 rig actions (move, lights, backdrop, capture)
  *   seq_ahead.c   the render-ahead thread (next step's backdrops)
  *   seq_writer.c  the writer thread (HDR merge, files, captures.json)
+ *   seq_expo.c    adaptive exposure: each step's bracket subset, metered by
+ *                 the position before
  *   seq_refs.c    the alpha references of calibration runs
  *   seq_start.c   start, resume (journal replay) and calibration runs
  *   seq_manual.c  manual moves (rig.move, rig.home)
@@ -153,6 +155,10 @@ struct sequencer {
 	bool levels_unknown;    /* after a (re)start: send the levels even if unchanged */
 	uint64_t lamp_ready_ns;
 	uint64_t last_progress_ns;
+	/* adaptive exposure (daemon/seq_expo.h): per step of a position and camera, the
+	 * last capture's summary; written by the writer, read by the scan thread */
+	void *meter;            /* struct seq_meter[steps_per_position * RIG_MAX_CAMERAS] */
+	pthread_mutex_t meter_mu;
 };
 
 /*

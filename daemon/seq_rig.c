@@ -401,6 +401,13 @@ int seq_apply_step(struct sequencer *s, const struct plan_step *st)
 	pthread_mutex_unlock(&s->mu);
 	return 0;
 }
+/* Each exposure's trigger: a crash point (a kill mid-bracket), then the render-ahead's kick. */
+static void bracket_trigger(void *arg, size_t j)
+{
+	crash_point("capture.bracket");
+	seq_ahead_kick_at(arg, j);
+}
+
 int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 {
 	struct ahead_job ahead = {s, st->id + 1, 0};
@@ -409,7 +416,7 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 	struct vt_image dn[PLAN_MAX_CAMERAS * PLAN_MAX_BRACKET];
 	double t_us[PLAN_MAX_BRACKET];
 	size_t idx[PLAN_MAX_BRACKET];   /* bracket entry of the k-th exposure shot */
-	size_t n_exp = st->hdr ? s->plan.n_bracket : 1;
+	size_t n_exp = 0, ent[PLAN_MAX_BRACKET]; /* the bracket entries shot, ascending */
 	struct dev_call c = {0};
 	uint64_t t0 = mono_ns();
 	int rc;
@@ -417,15 +424,18 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 
 	for (size_t i = 0; i < sc->n_cameras; i++)
 		cams[i] = s->cam[sc->camera[i]];
+	for (size_t j = 0; j < (st->hdr ? s->plan.n_bracket : 1); j++)
+		if (!st->hdr || !st->exp_mask || (st->exp_mask >> j & 1))
+			ent[n_exp++] = j;
 	/*
 	 * The bracket is shot up or down, starting at the end the cameras are
 	 * already set to: one exposure change fewer per step. Frames stay
 	 * indexed by bracket entry, so the merge does not see the order.
 	 */
 	down = n_exp > 1 && sc->n_cameras && cams[0] &&
-	       cam_exposure_us(cams[0]) == s->plan.bracket_us[n_exp - 1];
+	       cam_exposure_us(cams[0]) == s->plan.bracket_us[ent[n_exp - 1]];
 	for (size_t k = 0; k < n_exp; k++) {
-		idx[k] = down ? n_exp - 1 - k : k;
+		idx[k] = ent[down ? n_exp - 1 - k : k];
 		t_us[k] = st->hdr ? s->plan.bracket_us[idx[k]] : s->plan.single_us;
 	}
 	/*
@@ -453,7 +463,7 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 	c.exposure_us = t_us;
 	c.n_exp = n_exp;
 	c.frames = dn;
-	c.on_trigger = seq_ahead_kick_at;
+	c.on_trigger = bracket_trigger;
 	c.trigger_arg = &ahead;
 	rc = seq_device_call(s, &c);
 	for (size_t i = 0; i < sc->n_cameras; i++)

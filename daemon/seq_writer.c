@@ -21,6 +21,7 @@
 #include "daemon/seq_refs.h"
 #include "daemon/seq_start.h"
 #include "daemon/seq_manual.h"
+#include "daemon/seq_expo.h"
 
 /* A viewpoint's folder: captures/p<pos>/c<cam> of a scan, p<pos>/c<cam> of a calibration. */
 static const char *run_viewpoint_dir(const struct sequencer *s, size_t pos, int cam, char *buf,
@@ -73,14 +74,19 @@ static int write_camera(struct write_job *w, size_t i)
 	double gain = pow(10.0, s->plan.gain_db / 20.0);
 	int rc;
 
+	size_t n_ex = 0, ent[PLAN_MAX_BRACKET];
 	for (size_t j = 0; j < w->n_exp; j++) {
-		ex[j].dn = &s->frames[w->set][cam][j];
-		ex[j].exposure_ms = (st->hdr ? s->plan.bracket_us[j] : s->plan.single_us) / 1000;
-		ex[j].gain = gain;
+		if (st->hdr && st->exp_mask && !(st->exp_mask >> j & 1))
+			continue; /* adaptive: not shot at this step */
+		ent[n_ex] = j;
+		ex[n_ex].dn = &s->frames[w->set][cam][j];
+		ex[n_ex].exposure_ms = (st->hdr ? s->plan.bracket_us[j] : s->plan.single_us) / 1000;
+		ex[n_ex++].gain = gain;
 	}
 	run_viewpoint_dir(s, st->pos, cam, dir, sizeof(dir));
-	if ((rc = hdr_merge_var(&s->rig.cam[cam], ex, w->n_exp, NULL, &rad, &var, &flags, err)))
+	if ((rc = hdr_merge_var(&s->rig.cam[cam], ex, n_ex, NULL, &rad, &var, &flags, err)))
 		return rc;
+	seq_expo_store(s, st, cam, &rad, &var, &flags); /* the next position's metering */
 	/* a calibration writes the object-free reference of the same backdrop */
 	snprintf(path, sizeof(path), "%s/%s", dir, s->calib ? st->image.reference : st->image.file);
 	/* R, G, B, the merge's saturation flags and its variance (daemon/spool.h),
@@ -93,7 +99,8 @@ static int write_camera(struct write_job *w, size_t i)
 		return rc;
 	w->bytes[i] += b;
 	if (s->plan.keep_raw && !s->calib)
-		for (size_t j = 0; j < w->n_exp; j++) {
+		for (size_t q = 0; q < n_ex; q++) {
+			size_t j = ent[q];
 			snprintf(path, sizeof(path), "%s/%s.e%zu.exr", dir, st->stem, j);
 			if ((rc = spool_write_exr_uncommitted(path, &s->frames[w->set][cam][j],
 							      s->plan.tile_px, &b, err)) ||

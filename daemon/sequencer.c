@@ -21,6 +21,7 @@
 #include "daemon/seq_refs.h"
 #include "daemon/seq_start.h"
 #include "daemon/seq_manual.h"
+#include "daemon/seq_expo.h"
 
 const char *seq_state_name(enum seq_state st)
 {
@@ -288,6 +289,7 @@ void *seq_scan_thread(void *arg)
 		pthread_mutex_unlock(&s->mu);
 		if (!is_marked(s->done, id)) {
 			t0 = mono_ns();
+			st.exp_mask = seq_expo_choose(s, &st); /* adaptive: the bracket entries to shoot */
 			rc = seq_apply_step(s, &st);
 			pthread_mutex_lock(&s->mu);
 			s->t_apply_ns += mono_ns() - t0;
@@ -361,6 +363,7 @@ int seq_create(const struct scannerd_config *cfg, int wake_fd, struct sequencer 
 	pthread_cond_init(&s->cv, NULL);
 	pthread_cond_init(&s->writer_cv, NULL);
 	pthread_mutex_init(&s->ahead_mu, NULL);
+	pthread_mutex_init(&s->meter_mu, NULL);
 	pthread_cond_init(&s->ahead_cv, NULL);
 	s->state = SEQ_IDLE;
 	*out = s;
@@ -378,6 +381,7 @@ void seq_join_finished(struct sequencer *s)
 	free(s->done);
 	free(s->pos_done);
 	s->done = s->pos_done = NULL;
+	seq_expo_free(s);
 }
 
 void seq_destroy(struct sequencer *s)
@@ -403,6 +407,7 @@ void seq_destroy(struct sequencer *s)
 	pthread_cond_destroy(&s->cv);
 	pthread_cond_destroy(&s->writer_cv);
 	pthread_mutex_destroy(&s->ahead_mu);
+	pthread_mutex_destroy(&s->meter_mu);
 	pthread_cond_destroy(&s->ahead_cv);
 	free(s);
 }

@@ -325,7 +325,9 @@ int plan_parse(json_t *doc, const char *file, struct plan *p, struct vt_err *err
 					   "exposure", "alpha",  "envmatte",    "reflectance",
 					   "keep",   "output",  "comment",     NULL};
 	static const char *const tkeys[] = {"positions", "start_deg", "step_deg", NULL};
-	static const char *const ekeys[] = {"bracket_us", "single_us", "hdr", "gain_db", NULL};
+	static const char *const ekeys[] = {"bracket_us", "single_us", "hdr", "gain_db", "mode",
+					    "target_rel_sd", "floor_frac", "headroom", NULL};
+	const char *mode;
 	char where[256];
 	const char *s;
 	json_t *o, *arr;
@@ -382,8 +384,16 @@ int plan_parse(json_t *doc, const char *file, struct plan *p, struct vt_err *err
 	if ((rc = vtj_num_opt(o, "single_us", 1, 60e6, p->bracket_us[p->n_bracket / 2],
 			      &p->single_us, where, err)) ||
 	    (rc = vtj_bool_opt(o, "hdr", true, &p->hdr, where, err)) ||
-	    (rc = vtj_num_opt(o, "gain_db", 0, 48, 0, &p->gain_db, where, err)))
+	    (rc = vtj_num_opt(o, "gain_db", 0, 48, 0, &p->gain_db, where, err)) ||
+	    (rc = vtj_str_opt(o, "mode", "fixed", &mode, where, err)) ||
+	    (rc = vtj_num_opt(o, "target_rel_sd", 1e-4, 1, 0.01, &p->target_rel_sd, where, err)) ||
+	    (rc = vtj_num_opt(o, "floor_frac", 0, 100, 1, &p->floor_frac, where, err)) ||
+	    (rc = vtj_num_opt(o, "headroom", 1, 100, 2, &p->headroom, where, err)))
 		return rc;
+	if (strcmp(mode, "fixed") && strcmp(mode, "adaptive"))
+		return vt_errf(err, -VT_ECONFIG, "%s.mode: \"%s\" is not fixed or adaptive", where,
+			       mode);
+	p->adaptive = !strcmp(mode, "adaptive");
 
 	if ((rc = parse_alpha(doc, p, file, err)) || (rc = parse_envmatte(doc, p, file, err)) ||
 	    (rc = parse_reflectance(doc, p, file, err)))

@@ -8,7 +8,7 @@
  *   { "format": "vitrine-scan-plan", "version": 1, "name": "demo",
  *     "turntable": {"positions": 4, "start_deg": 0, "step_deg": 90},
  *     "exposure": {"bracket_us": [2000, 8000, 32000, 128000], "single_us": 8000,
- *                  "hdr": true, "gain_db": 0},
+ *                  "hdr": true, "gain_db": 0, "mode": "fixed"},
  *     "alpha": {"cameras": [0, 1, 2, 3, 4, 5], "monitor": "all", "hdr": false,
  *               "backdrops": [{"wavelength_px": 37, "direction": [1, 0], "phase": 0,
  *                              "colors": [[0, 0, 0], [1, 1, 1]]}, ...]},
@@ -23,6 +23,15 @@
  *     "output": {"tile_px": 64} }
  *
  * A stage may be absent (skipped). "cameras" index the rig's cameras.
+ *
+ * Exposure "mode": "fixed" (the default) shoots the whole bracket at every
+ * HDR step. "adaptive" shoots, from the second turntable position on, the
+ * subset of the bracket that workers/exposure.h chooses from the same
+ * step's capture one position before (its radiance, variance and flags,
+ * per camera; the step shoots the union of its cameras' choices), with
+ * "target_rel_sd" (default 0.01), "floor_frac" (1) and "headroom" (2) as
+ * struct expo_target; the first position shoots the whole bracket (it is
+ * the metering). The journal records each step's subset (daemon/commit.h).
  *
  * Which monitor each envmatte camera sweeps: without "monitors", every
  * envmatte camera sweeps the "monitor" ("back", the default and the only
@@ -123,6 +132,8 @@ struct plan {
 	double single_us;       /* exposure when a stage is not HDR, µs */
 	bool hdr;               /* global switch */
 	double gain_db;
+	bool adaptive;          /* exposure.mode "adaptive" (workers/exposure.h) */
+	double target_rel_sd, floor_frac, headroom; /* its target */
 
 	struct plan_stage_cfg stage[PLAN_N_STAGES];
 	int alpha_monitor;      /* RIG_BACK, RIG_BOTTOM or CS_MONITOR_ALL */
@@ -156,6 +167,8 @@ struct plan_step {
 	double arc_deg;         /* light arc rotation */
 	size_t rotation;        /* arc rotation index (reflectance) */
 	bool hdr;               /* whole bracket, else single_us */
+	uint32_t exp_mask;      /* set by the sequencer: the bracket entries shot
+				 * (bit i: bracket_us[i]); 0 = all of them */
 	char stem[48];          /* file name without ".exr": "sweep-h-007" */
 	struct cs_image image;  /* the captures.json entry (file, kind, pattern, ...) */
 	size_t n_cameras;       /* the cameras triggered at this step: the stage's, or */

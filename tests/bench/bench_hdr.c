@@ -64,7 +64,6 @@ struct acc {
 /* Radiance beyond which the z-scores are not counted: where the shortest exposure's
  * samples come near saturation, the merge sees a clipped distribution. */
 static double z_limit, range_hi;
-static double zz[64], nn[64];
 
 static void add_err(struct acc *a, const struct vt_image *T, const struct vt_image *L,
 		    const struct vt_image *V, const struct vt_image *F)
@@ -90,13 +89,6 @@ static void add_err(struct acc *a, const struct vt_image *T, const struct vt_ima
 			a->t2 += t * t;
 			if (V && V->data[p * 3 + c] > 0 && t < z_limit && !flagged) {
 				a->z2 += (l - t) * (l - t) / V->data[p * 3 + c];
-				if (getenv("ZDBG")) {
-					int d = (int)floor(log10(t) * 2) + 20;
-					if (d >= 0 && d < 64) {
-						zz[d] += (l - t) * (l - t) / V->data[p * 3 + c];
-						nn[d]++;
-					}
-				}
 				a->nz++;
 			}
 		}
@@ -413,10 +405,6 @@ int main(int argc, char **argv)
 		}
 		scene_free(scene);
 	}
-	if (getenv("ZDBG"))
-		for (int q = 0; q < 64; q++)
-			if (nn[q])
-				fprintf(stderr, "zdbg L~1e%.1f n %.0f zvar %.3f\n", (q - 20) / 2.0, nn[q], zz[q] / nn[q]);
 	printf("\n### All scenes pooled\n\n");
 	printf("| kind | method | exposure ms/frame | rel RMS | nRMSE | z var | rel RMS / fixed hat |\n");
 	printf("|---|---|---:|---:|---:|---:|---:|\n");

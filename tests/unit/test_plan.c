@@ -122,6 +122,14 @@ static void test_bad_plans(void)
 		 "no stage"},
 		{"{\"format\":\"vitrine-scan-plan\",\"version\":1,\"name\":\"a\","
 		 "\"turntable\":{\"positions\":2,\"step_deg\":5},"
+		 "\"exposure\":{\"bracket_us\":[10],\"mode\":\"auto\"}}",
+		 "exposure.mode: \"auto\" is not fixed or adaptive"},
+		{"{\"format\":\"vitrine-scan-plan\",\"version\":1,\"name\":\"a\","
+		 "\"turntable\":{\"positions\":2,\"step_deg\":5},"
+		 "\"exposure\":{\"bracket_us\":[10],\"mode\":\"adaptive\",\"target_rel_sd\":0}}",
+		 "exposure.target_rel_sd"},
+		{"{\"format\":\"vitrine-scan-plan\",\"version\":1,\"name\":\"a\","
+		 "\"turntable\":{\"positions\":2,\"step_deg\":5},"
 		 "\"exposure\":{\"bracket_us\":[10]},"
 		 "\"envmatte\":{\"cameras\":[0],\"sweeps\":[{\"name\":\"h\",\"direction\":[1,1],"
 		 "\"count\":3,\"sigma_px\":2}]}}",
