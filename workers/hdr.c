@@ -4,8 +4,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Rounds of "weights from the estimate, estimate from the weights" (three settle it). */
-#define HDR_VAR_ROUNDS 3
+/* Rounds of "weights from the estimate, estimate from the weights" (two settle it). */
+#define HDR_VAR_ROUNDS 2
 /* An exposure whose mean at the estimate is within this many sd of saturation is left out. */
 #define HDR_SAT_MARGIN_SD 3
 
@@ -61,6 +61,8 @@ struct exp_k {
 	double inv;             /* radiance of x = 1 */
 	double a;               /* electrons per unit radiance (e_per_radiance_ms * t) */
 	double fs;              /* electrons of x = 1 */
+	double inv_a2;          /* 1 / a^2 */
+	double L_clear;         /* radiance below which the mean is clear of saturation */
 };
 
 /* Variance of one sample's radiance at true radiance L under the noise model. */
@@ -73,26 +75,13 @@ static inline double sample_var(const struct exp_k *k, double read2, double dx, 
 }
 
 /*
- * The samples the variance merge averages at estimate L: those the sensor
- * did not clip (use[]) from exposures whose distribution at L stays clear of
- * saturation. Leaving out only the samples that happen to clip would keep
- * the low half of an exposure near saturation and bias the mean low. The
- * shortest usable exposure always stays.
+ * The variance merge averages, at estimate L, the samples the sensor did not
+ * clip (use[]) from exposures whose distribution at L stays clear of
+ * saturation (L < L_clear: mean + 3 sd below z_hi). Leaving out only the
+ * samples that happen to clip would keep the low half of an exposure near
+ * saturation and bias the mean low. The shortest usable exposure always
+ * stays.
  */
-static void safe_mask(const struct exp_k *k, size_t n, const bool *use, double read2,
-		      double xhi, double L, size_t first, bool *ok)
-{
-	for (size_t i = 0; i < n; i++) {
-		ok[i] = use[i];
-		if (!use[i] || i == first)
-			continue;
-		double mu = L > 0 ? L * k[i].a : 0, x = mu / k[i].fs;
-		double sd = sqrt(mu + read2) / k[i].fs;
-		if (x + HDR_SAT_MARGIN_SD * sd >= xhi)
-			ok[i] = false;
-	}
-}
-
 int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, size_t n,
 		  const struct hdr_opts *opts, struct vt_image *radiance,
 		  struct vt_image *variance, struct vt_image *flags, struct vt_err *err)
@@ -166,11 +155,19 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 	}
 	double read2 = nm.read_noise_e * nm.read_noise_e;
 	double xhi = rig_curve_inverse(&ic.resp, zhi); /* saturation limit in irradiance */
+	for (size_t i = 0; i < n; i++) {
+		/* L a + 3 sqrt(L a + r^2) < xhi fs: with u = sqrt(L a + r^2), u^2 + 3u < xhi fs + r^2 */
+		double c = xhi * k[i].fs + read2;
+		double u = (-HDR_SAT_MARGIN_SD + sqrt(HDR_SAT_MARGIN_SD * HDR_SAT_MARGIN_SD + 4 * c)) / 2;
+		k[i].inv_a2 = 1 / (k[i].a * k[i].a);
+		k[i].L_clear = (u * u - read2) / k[i].a;
+	}
 	for (size_t p = 0; p < w * h; p++) {
 		int f = HDR_OK;
 		for (int c = 0; c < 3; c++) {
 			double Li[HDR_MAX_EXPOSURES], dxi[HDR_MAX_EXPOSURES], hw[HDR_MAX_EXPOSURES];
-			bool use[HDR_MAX_EXPOSURES], ok[HDR_MAX_EXPOSURES];
+			double e0[HDR_MAX_EXPOSURES]; /* electrons^2: read noise and the DN step */
+			bool use[HDR_MAX_EXPOSURES];
 			bool all_sat = true, all_dark = true;
 			size_t n_use = 0, first = n;
 			for (size_t i = 0; i < n; i++) {
@@ -181,6 +178,8 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 				if (y > zlo)
 					all_dark = false;
 				Li[i] = inverse_at(&ic, isfinite(dn) ? dn : 0, y, &dxi[i]) * k[i].inv;
+				double q = k[i].fs * dxi[i];
+				e0[i] = read2 + q * q / 12;
 				hw[i] = fmin(y - zlo, zhi - y);
 				/* the variance merge takes every sample the sensor did not clip:
 				 * not saturated, and above the floor (a sample at the dark level
@@ -193,35 +192,38 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 				}
 			}
 			double L, V;
-			if (n_use) {
-				L = hat ? 0 : Li[first];
-				for (int r = 0; r < (hat ? 1 : HDR_VAR_ROUNDS); r++) {
-					double num = 0, den = 0;
-					if (!hat)
-						safe_mask(k, n, use, read2, xhi, L, first, ok);
+			if (n_use && hat) {
+				double num = 0, den = 0, sw2v = 0;
+				for (size_t i = 0; i < n; i++)
+					if (use[i]) {
+						num += hw[i] * Li[i];
+						den += hw[i];
+					}
+				L = num / den;
+				for (size_t i = 0; i < n; i++)
+					if (use[i])
+						sw2v += hw[i] * hw[i] * (L * k[i].a + e0[i]) * k[i].inv_a2;
+				V = sw2v / (den * den);
+			} else if (n_use) {
+				/* weights a^2 / (L a + e0): the inverse of each sample's variance at
+				 * the estimate L; only exposures clear of saturation at L (the
+				 * shortest usable always) */
+				double den = 0;
+				L = Li[first];
+				for (int r = 0; r <= HDR_VAR_ROUNDS; r++) {
+					double num = 0;
+					den = 0;
 					for (size_t i = 0; i < n; i++) {
-						if (!(hat ? use[i] : ok[i]))
+						if (!use[i] || (i != first && !(L < k[i].L_clear)))
 							continue;
-						double wt = hat ? hw[i]
-								: 1 / sample_var(&k[i], read2, dxi[i], L);
+						double wt = k[i].a * k[i].a / ((L > 0 ? L * k[i].a : 0) + e0[i]);
 						num += wt * Li[i];
 						den += wt;
 					}
-					L = num / den;
+					if (r < HDR_VAR_ROUNDS)
+						L = num / den;
 				}
-				if (!hat)
-					safe_mask(k, n, use, read2, xhi, L, first, ok);
-				/* the variance of the weighted mean at the estimate */
-				double sw = 0, sw2v = 0;
-				for (size_t i = 0; i < n; i++) {
-					if (!(hat ? use[i] : ok[i]))
-						continue;
-					double v = sample_var(&k[i], read2, dxi[i], L);
-					double wt = hat ? hw[i] : 1 / v;
-					sw += wt;
-					sw2v += wt * wt * v;
-				}
-				V = sw2v / (sw * sw);
+				V = 1 / den; /* at the final estimate's weights */
 			} else if (all_sat) {
 				L = k[shortest].inv;
 				V = L * L; /* a lower bound: as uncertain as it is large */
@@ -230,7 +232,7 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 				/* nothing usable (at the floor, or outside the hat's limits
 				 * everywhere): the longest exposure */
 				L = Li[longest];
-				V = sample_var(&k[longest], read2, dxi[longest], L);
+				V = (L * k[longest].a + e0[longest]) * k[longest].inv_a2;
 			}
 			if (all_dark && !all_sat)
 				f |= HDR_DARK;

@@ -127,6 +127,12 @@ static void shots_free(struct shot_set *s)
 	s->n = 0;
 }
 
+static int cmp_double(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return x < y ? -1 : x > y;
+}
+
 static double move_s(double d, double v, double a)
 {
 	d = fabs(d);
@@ -418,6 +424,40 @@ int main(int argc, char **argv)
 			       sqrt(t->d2 / t->t2), t->nz ? t->z2 / t->nz : 0,
 			       sqrt(t->rel2 / t->n) / sqrt(h->rel2 / h->n));
 		}
+
+	/* the merge's own speed: one W x H capture of the plan's bracket, median of 7 */
+	{
+		struct rig_camera cam = rig0.cam[0];
+		struct vt_image T = { 0 };
+		struct shot_set ss;
+		double tm[2][7];
+		rig_camera_resize(&cam, W, H, NULL);
+		img_alloc(&T, W, H, 3, NULL);
+		for (size_t i = 0; i < img_count(&T); i++) /* log-uniform 1e-3 .. 10 */
+			T.data[i] = (float)pow(10, -3 + 4 * (double)((i * 2654435761u) % 1000) / 1000);
+		if (expose(&cam, &T, br, plan.n_bracket, (1u << plan.n_bracket) - 1, 5, &ss, &err)) {
+			fprintf(stderr, "bench_hdr: %s\n", err.msg);
+			return 1;
+		}
+		for (int r = 0; r < 7; r++)
+			for (int m = 0; m < 2; m++) {
+				struct vt_image L = { 0 }, V = { 0 }, F = { 0 };
+				struct hdr_opts o = { .weighting = m ? HDR_WEIGHT_VARIANCE : HDR_WEIGHT_HAT };
+				double t0 = mono_s();
+				hdr_merge_var(&cam, ss.ex, ss.n, &o, &L, m ? &V : NULL, &F, NULL);
+				tm[m][r] = mono_s() - t0;
+				img_free(&L);
+				img_free(&V);
+				img_free(&F);
+			}
+		for (int m = 0; m < 2; m++)
+			qsort(tm[m], 7, sizeof(double), cmp_double);
+		printf("\nmerge of one %zux%zu capture (%zu exposures), median of 7: hat %.1f ms, "
+		       "inverse variance with its variance %.1f ms (%.2fx)\n", W, H, ss.n,
+		       tm[0][3] * 1e3, tm[1][3] * 1e3, tm[1][3] / tm[0][3]);
+		shots_free(&ss);
+		img_free(&T);
+	}
 
 	/* the rig's waits per position, as bench_scan.sh counts them */
 	const struct rig_turntable *ot = &rig0.object_tt, *lt = &rig0.light_tt;

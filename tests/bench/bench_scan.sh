@@ -7,6 +7,8 @@
 #   VT_BENCH_PLAN=etc/plans/demo.json VT_BENCH_SCALE=1 VT_BENCH_SIZE=64x48
 #   VT_BENCH_POSITIONS=N: only the plan's first N turntable positions (the
 #   paper plan's 72 x 347 steps take hours even time-scaled)
+#   A plan with exposure.mode "adaptive" (lib/plan.h): the waits count only
+#   the exposures each step shot, as its journal record says.
 # Also printed: where the step time went (rig state: motion, backdrop
 # rendering, lights, display latency and warm-up; capture; merge and write,
 # overlapped), the capture time beyond the exposures (in all and per frame of
@@ -35,7 +37,9 @@ if [ -n "${VT_BENCH_POSITIONS:-}" ]; then
 else
     cp "$PLAN" "$W/plans/$name.json"
 fi
-vt_sim_start "$W/plans/$name.json" --no-noise
+# VT_BENCH_NOISE=1: the sensor's shot and read noise on (adaptive exposure meters real noise)
+if [ "${VT_BENCH_NOISE:-0}" = 1 ]; then vt_sim_start "$W/plans/$name.json"
+else vt_sim_start "$W/plans/$name.json" --no-noise; fi
 # the sequencing overhead only: no calibration run first, the scan goes without references
 vt_conf "allow_no_references = yes"
 vt_daemon_start
@@ -53,9 +57,10 @@ if [ -n "${VT_BENCH_STRACE:-}" ]; then
     strace -c -f -w -o "$VT_BENCH_STRACE.sim" -p "$SIM_PID" 2>/dev/null &
     PERF_PIDS="$PERF_PIDS $!"
 fi
-python3 - "$W/ctl.sock" "$W/plans/$name.json" "$W/rig.json" "$SCALE" "$SIZE" <<'PY'
-import json, math, socket, sys, time
+python3 - "$W/ctl.sock" "$W/plans/$name.json" "$W/rig.json" "$SCALE" "$SIZE" "$W/spool" <<'PY'
+import glob, json, math, socket, struct, sys, time
 sock, plan_path, rig_path, scale, size = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4]), sys.argv[5]
+spool = sys.argv[6]
 plan, rig = json.load(open(plan_path)), json.load(open(rig_path))
 
 def move_s(d, v, a):
@@ -72,7 +77,7 @@ hdr_all = ex.get("hdr", True)
 def shots(stage, dflt):
     h = plan[stage].get("hdr", dflt) and hdr_all
     return sum(br) / 1e6 if h else single / 1e6
-waits = 0.0; steps = 0; expo = 0.0
+waits = 0.0; steps = 0; expo = 0.0; steps_pp = None
 pos = plan["turntable"]["positions"]; step_deg = plan["turntable"]["step_deg"]
 for p in range(pos):
     if p: waits += move_s(step_deg, ot["max_speed_dps"], ot["accel_dps2"]) + ot["settle_ms"] / 1000
@@ -94,6 +99,7 @@ for p in range(pos):
             if k: waits += move_s(r["rotation_step_deg"], lt["max_speed_dps"], lt["accel_dps2"]) + lt["settle_ms"] / 1000
             for l in r["lights"]:
                 waits += warm[l] + shots("reflectance", True); steps += 1; expo += shots("reflectance", True)
+    if steps_pp is None: steps_pp = steps
 waits *= scale; expo *= scale
 s = socket.socket(socket.AF_UNIX); s.settimeout(7200); s.connect(sock)
 f = s.makefile("rw")
@@ -110,6 +116,30 @@ while t_done is None:
             if to != "done": print("scan ended", to, m["params"]); sys.exit(1)
     if m.get("id") == 2 and "error" in m: print(m); sys.exit(1)
 wall = t_done - t_run
+# adaptive exposure: each step record says which bracket entries it shot (byte 18 of
+# JR_STEP_DONE, 0 = all; daemon/journal.h); the exposures not shot are no wait
+saved = 0.0; adaptive_steps = 0; saved_pos = {}
+if ex.get("mode", "fixed") == "adaptive":
+    jp = sorted(glob.glob("%s/*-%s/journal" % (spool, plan["name"])))[-1]
+    d = open(jp, "rb").read(); o = 0
+    while o + 24 <= len(d):
+        magic, n, seq, typ = struct.unpack_from("<4sIQH", d, o)
+        if magic != b"VTJR": break
+        pl = d[o + 20:o + 20 + n]
+        if typ == 2 and n >= 20 and pl[18]:
+            adaptive_steps += 1
+            sv = sum(br[i] for i in range(len(br)) if not pl[18] >> i & 1) / 1e6
+            saved += sv
+            sid = struct.unpack_from("<Q", pl, 0)[0]
+            saved_pos[sid // steps_pp] = saved_pos.get(sid // steps_pp, 0) + sv
+        o += 24 + n
+    waits -= saved * scale; expo -= saved * scale
+    print("adaptive exposure: %d steps shot part of the bracket, %.2f s of exposure not shot (time scale %g)" %
+          (adaptive_steps, saved * scale, scale))
+    per_pos = (waits + saved * scale) / pos / scale
+    for p_, sv in sorted(saved_pos.items()):
+        print("  position %d: waits %.1f s of the fixed bracket's %.1f s (%.1f %% less; time scale 1)" %
+              (p_, per_pos - sv, per_pos, 100 * sv / per_pos))
 f.write('{"jsonrpc":"2.0","method":"scan.status","id":3}\n'); f.flush()
 while True:
     m = json.loads(f.readline())
