@@ -21,6 +21,7 @@
 #include "daemon/seq_refs.h"
 #include "daemon/seq_start.h"
 #include "daemon/seq_manual.h"
+#include "daemon/seq_expo.h"
 
 /* A viewpoint's folder: captures/p<pos>/c<cam> of a scan, p<pos>/c<cam> of a calibration. */
 static const char *run_viewpoint_dir(const struct sequencer *s, size_t pos, int cam, char *buf,
@@ -66,32 +67,40 @@ static int write_camera(struct write_job *w, size_t i)
 	const struct plan_step *st = w->st;
 	int cam = st->camera[i];
 	struct hdr_exposure ex[PLAN_MAX_BRACKET];
-	struct vt_image rad = {0}, flags = {0};
+	struct vt_image rad = {0}, var = {0}, flags = {0};
 	struct vt_err *err = &w->err[i];
 	char dir[PATH_MAX], path[PATH_MAX + 64];
 	uint64_t b = 0;
 	double gain = pow(10.0, s->plan.gain_db / 20.0);
 	int rc;
 
+	size_t n_ex = 0, ent[PLAN_MAX_BRACKET];
 	for (size_t j = 0; j < w->n_exp; j++) {
-		ex[j].dn = &s->frames[w->set][cam][j];
-		ex[j].exposure_ms = (st->hdr ? s->plan.bracket_us[j] : s->plan.single_us) / 1000;
-		ex[j].gain = gain;
+		if (st->hdr && st->exp_mask && !(st->exp_mask >> j & 1))
+			continue; /* adaptive: not shot at this step */
+		ent[n_ex] = j;
+		ex[n_ex].dn = &s->frames[w->set][cam][j];
+		ex[n_ex].exposure_ms = (st->hdr ? s->plan.bracket_us[j] : s->plan.single_us) / 1000;
+		ex[n_ex++].gain = gain;
 	}
 	run_viewpoint_dir(s, st->pos, cam, dir, sizeof(dir));
-	if ((rc = hdr_merge(&s->rig.cam[cam], ex, w->n_exp, NULL, &rad, &flags, err)))
+	if ((rc = hdr_merge_var(&s->rig.cam[cam], ex, n_ex, NULL, &rad, &var, &flags, err)))
 		return rc;
+	seq_expo_store(s, st, cam, &rad, &var, &flags); /* the next position's metering */
 	/* a calibration writes the object-free reference of the same backdrop */
 	snprintf(path, sizeof(path), "%s/%s", dir, s->calib ? st->image.reference : st->image.file);
-	/* R, G, B and the merge's saturation flags (daemon/spool.h), committed with the batch */
-	rc = spool_write_capture_uncommitted(path, &rad, &flags, s->plan.tile_px, &b, err);
+	/* R, G, B, the merge's saturation flags and its variance (daemon/spool.h),
+	 * committed with the batch */
+	rc = spool_write_capture_uncommitted(path, &rad, &var, &flags, s->plan.tile_px, &b, err);
 	img_free(&rad);
+	img_free(&var);
 	img_free(&flags);
 	if (rc || (rc = job_file(w, i, path, err)))
 		return rc;
 	w->bytes[i] += b;
 	if (s->plan.keep_raw && !s->calib)
-		for (size_t j = 0; j < w->n_exp; j++) {
+		for (size_t q = 0; q < n_ex; q++) {
+			size_t j = ent[q];
 			snprintf(path, sizeof(path), "%s/%s.e%zu.exr", dir, st->stem, j);
 			if ((rc = spool_write_exr_uncommitted(path, &s->frames[w->set][cam][j],
 							      s->plan.tile_px, &b, err)) ||
