@@ -2,6 +2,7 @@
 
 #include <errno.h>
 #include <math.h>
+#include <stdbool.h>
 #include <string.h>
 
 #include "lib/exrio.h"
@@ -95,58 +96,65 @@ int env_load(const char *path, struct env_map *m, struct vt_err *err)
 	return 0;
 }
 
-static void bilinear(const struct vt_image *im, struct vec3 d, double rgb[3])
+/* Direction d as fractions of the map's width and height (0 .. 1); false if d is not usable. */
+static bool dir_uv(struct vec3 d, double *fu, double *fv)
 {
-	double l = v3_len(d);
-	if (!(l > 0) || !isfinite(l)) {
-		rgb[0] = rgb[1] = rgb[2] = 0;
-		return;
-	}
-	d = v3_scale(d, 1 / l);
-	double u = (atan2(d.y, d.x) + VT_PI) / (2 * VT_PI) * (double)im->width;
-	double v = acos(fmax(-1.0, fmin(1.0, d.z))) / VT_PI * (double)im->height;
-	double fx = u - 0.5, fy = v - 0.5;
-	long x0 = (long)floor(fx), y0 = (long)floor(fy);
-	double ax = fx - (double)x0, ay = fy - (double)y0;
-	long W = (long)im->width, H = (long)im->height;
+	double l2 = v3_dot(d, d);
+	if (!(l2 > 0) || !isfinite(l2))
+		return false;
+	*fu = (atan2(d.y, d.x) + VT_PI) * (0.5 / VT_PI);
+	*fv = acos(fmax(-1.0, fmin(1.0, d.z / sqrt(l2)))) * (1 / VT_PI);
+	return true;
+}
 
-	rgb[0] = rgb[1] = rgb[2] = 0;
-	for (int j = 0; j < 2; j++)
-		for (int i = 0; i < 2; i++) {
-			long x = ((x0 + i) % W + W) % W;
-			long y = y0 + j < 0 ? 0 : y0 + j >= H ? H - 1 : y0 + j;
-			double w = (i ? ax : 1 - ax) * (j ? ay : 1 - ay);
-			const float *p = img_px(im, (size_t)x, (size_t)y);
-			for (int c = 0; c < 3; c++)
-				rgb[c] += w * p[c];
-		}
+/* Bilinear at fractions (fu, fv) of level im, added times wt into rgb (u wraps, v clamps). */
+static void bilinear_uv(const struct vt_image *im, double fu, double fv, double wt, double rgb[3])
+{
+	long W = (long)im->width, H = (long)im->height;
+	double fx = fu * (double)W - 0.5, fy = fv * (double)H - 0.5;
+	double flx = floor(fx), fly = floor(fy);
+	long x0 = (long)flx, y0 = (long)fly;
+	double ax = fx - flx, ay = fy - fly;
+	long xa = x0 < 0 ? x0 + W : x0 >= W ? x0 - W : x0;
+	long xb = xa + 1 >= W ? xa + 1 - W : xa + 1;
+	long ya = y0 < 0 ? 0 : y0 >= H ? H - 1 : y0;
+	long yb = y0 + 1 < 0 ? 0 : y0 + 1 >= H ? H - 1 : y0 + 1;
+	if (xa < 0 || xa >= W) /* far outside (not from dir_uv): wrap exactly */
+		xa = ((x0 % W) + W) % W, xb = (xa + 1) % W;
+	size_t c3 = im->channels;
+	const float *r0 = im->data + (size_t)ya * (size_t)W * c3, *r1 = im->data + (size_t)yb * (size_t)W * c3;
+	const float *p00 = r0 + (size_t)xa * c3, *p01 = r0 + (size_t)xb * c3;
+	const float *p10 = r1 + (size_t)xa * c3, *p11 = r1 + (size_t)xb * c3;
+	double w00 = (1 - ax) * (1 - ay) * wt, w01 = ax * (1 - ay) * wt, w10 = (1 - ax) * ay * wt,
+	       w11 = ax * ay * wt;
+	for (int c = 0; c < 3; c++)
+		rgb[c] += w00 * p00[c] + w01 * p01[c] + w10 * p10[c] + w11 * p11[c];
 }
 
 void env_lookup(const struct env_map *m, struct vec3 d, double rgb[3])
 {
-	if (!m || !m->n_levels) {
-		rgb[0] = rgb[1] = rgb[2] = 0;
+	double fu, fv;
+	rgb[0] = rgb[1] = rgb[2] = 0;
+	if (!m || !m->n_levels || !dir_uv(d, &fu, &fv))
 		return;
-	}
-	bilinear(&m->level[0], d, rgb);
+	bilinear_uv(&m->level[0], fu, fv, 1, rgb);
 }
 
 void env_lookup_level(const struct env_map *m, struct vec3 d, double level, double rgb[3])
 {
-	if (!m || !m->n_levels) {
-		rgb[0] = rgb[1] = rgb[2] = 0;
+	double fu, fv;
+	rgb[0] = rgb[1] = rgb[2] = 0;
+	if (!m || !m->n_levels || !dir_uv(d, &fu, &fv))
 		return;
-	}
 	double top = (double)(m->n_levels - 1);
 	level = isfinite(level) ? fmin(top, fmax(0, level)) : 0;
 	size_t l0 = (size_t)floor(level);
 	double f = level - (double)l0;
-	bilinear(&m->level[l0], d, rgb);
 	if (f > 1e-6 && l0 + 1 < m->n_levels) {
-		double b[3];
-		bilinear(&m->level[l0 + 1], d, b);
-		for (int c = 0; c < 3; c++)
-			rgb[c] = (1 - f) * rgb[c] + f * b[c];
+		bilinear_uv(&m->level[l0], fu, fv, 1 - f, rgb);
+		bilinear_uv(&m->level[l0 + 1], fu, fv, f, rgb);
+	} else {
+		bilinear_uv(&m->level[l0], fu, fv, 1, rgb);
 	}
 }
 

@@ -768,6 +768,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		rnd_model_floor_lobes(m, s.o.threads);
 	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, err)))
 		return rc;
+	double t_prep = mono_s();
 	if ((rc = img_alloc(out, cam->width, cam->height, 3, err)))
 		return rc;
 	if (alpha && (rc = img_alloc(alpha, cam->width, cam->height, 1, err)))
@@ -784,9 +785,14 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		rc = -ENOMEM;
 		goto fail;
 	}
+	double t_cast = mono_s();
 	par_for(cam->height, 1, s.o.threads, cast_rows, &s);
+	double t_shade = mono_s();
 	par_for(cam->height, 1, s.o.threads, shade_rows, &s);
 	if (stats) {
+		stats->s_prepare = t_prep - t0;
+		stats->s_cast = t_shade - t_cast;
+		stats->s_shade = mono_s() - t_shade;
 		for (size_t y = 0; y < cam->height; y++) {
 			stats->object_pixels += s.obj_rows[y];
 			stats->unseen += s.unseen_rows[y];

@@ -143,7 +143,10 @@ struct rnd_stats {
 	size_t object_pixels;           /* pixels shaded as the object: the ray met the
 					 * hull, or a neighbour's did (rim pixels) */
 	size_t unseen;                  /* of those hit, seen by no viewpoint (fallback) */
-	double seconds;
+	double seconds;                 /* wall, the whole call */
+	double s_prepare;               /* of which: relit images (eq. 6) and the lobes' floor */
+	double s_cast;                  /* the centre rays against the hull */
+	double s_shade;                 /* the per-pixel terms */
 };
 
 /*

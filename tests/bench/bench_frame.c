@@ -1,0 +1,148 @@
+/*
+ * bench_frame — seconds per rendered frame and where they go (issue 14,
+ * deliverable 5: <= 0.1 s per 512x512 frame, median): a spool's model
+ * rendered from an orbit of frames (rnd_orbit_camera, as bench_render's
+ * speed row), each frame timed in wall and process-CPU seconds and split
+ * into its phases (rnd_stats: the relit images and the lobes' floor, the
+ * centre rays against the hull, the per-pixel terms). Two rows: every
+ * frame with a new relighting (the map changed: bench_render's figure),
+ * and frames with the relit images cached (the map unchanged, an orbit).
+ *
+ *   build/bench/bench_frame [--spool DIR] [--env NAME] [--frames N] [--size N]
+ *                           [--threads T] [--repeat N]
+ *
+ * The spool defaults to bench_render's glass-sphere spool (built by a
+ * bench_render run; without it the bench says so and exits 0). --repeat N
+ * renders each frame N times (for perf record). Medians over the frames.
+ */
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+#include <time.h>
+
+#include "lib/cliarg.h"
+#include "lib/monoclock.h"
+#include "render/render.h"
+#include "tests/sim/transport.h"
+
+#define MAX_FRAMES 64
+
+static double cpu_s(void)
+{
+	struct timespec ts;
+	clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+	return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return (x > y) - (x < y);
+}
+
+static double median(double *v, size_t n)
+{
+	qsort(v, n, sizeof(double), cmp_double);
+	return n ? (n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2])) : 0;
+}
+
+int main(int argc, char **argv)
+{
+	const char *build = getenv("BUILD") ? getenv("BUILD") : "build";
+	char spool_def[512], envp[512];
+	const char *spool = NULL, *envn = "park";
+	long frames = 7, size = 512, threads = 0, repeat = 1;
+	for (int i = 1; i < argc; i++) {
+		struct vt_err e = { "" };
+		int rc = 0;
+		if (!strcmp(argv[i], "--quick"))
+			frames = 3;
+		else if (!strcmp(argv[i], "--spool") && i + 1 < argc)
+			spool = argv[++i];
+		else if (!strcmp(argv[i], "--env") && i + 1 < argc)
+			envn = argv[++i];
+		else if (!strcmp(argv[i], "--frames") && i + 1 < argc)
+			rc = cliarg_long("--frames", argv[++i], 1, MAX_FRAMES, &frames, &e);
+		else if (!strcmp(argv[i], "--size") && i + 1 < argc)
+			rc = cliarg_long("--size", argv[++i], 16, 4096, &size, &e);
+		else if (!strcmp(argv[i], "--threads") && i + 1 < argc)
+			rc = cliarg_long("--threads", argv[++i], 1, 256, &threads, &e);
+		else if (!strcmp(argv[i], "--repeat") && i + 1 < argc)
+			rc = cliarg_long("--repeat", argv[++i], 1, 1000, &repeat, &e);
+		else {
+			fprintf(stderr, "bench_frame: unknown option %s\n", argv[i]);
+			return 2;
+		}
+		if (rc) {
+			fprintf(stderr, "bench_frame: %s\n", e.msg);
+			return 2;
+		}
+	}
+	if (!spool) {
+		snprintf(spool_def, sizeof(spool_def),
+			 "%s/bench/render-spools/glass-sphere-160x120-8-r11-bottom-sim%d", build, TR_VERSION);
+		spool = spool_def;
+	}
+	struct stat st;
+	char hp[1024];
+	if (stat(rnd_hull_path(spool, hp, sizeof(hp)), &st)) {
+		printf("skip bench_frame: no model at %s (bench_render builds it)\n", spool);
+		return 0;
+	}
+	snprintf(envp, sizeof(envp), ".cache/probes/%s.exr", envn);
+	if (stat(envp, &st)) {
+		printf("skip bench_frame: no %s (run `make probes`)\n", envp);
+		return 0;
+	}
+	struct rnd_model m;
+	struct env_map env;
+	struct vt_err err = { "" };
+	if (rnd_model_load(spool, &m, &err) || env_load(envp, &env, &err)) {
+		printf("FAIL bench_frame: %s\n", err.msg);
+		return 1;
+	}
+	struct rnd_opts o;
+	rnd_opts_default(&o);
+	o.threads = (int)threads;
+	printf("render %ldx%ld frames of %s in %s, %ld frames of an orbit (elevation 15 deg, 650 mm), "
+	       "medians\n\n",
+	       size, size, spool, envn, frames);
+	printf("| relit images | wall s | CPU s | prepare s | cast s | shade s | object px | frames |\n"
+	       "| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+	for (int cached = 0; cached < 2; cached++) {
+		double wall[MAX_FRAMES], cpu[MAX_FRAMES], prep[MAX_FRAMES], cast[MAX_FRAMES],
+			shade[MAX_FRAMES];
+		size_t px = 0;
+		for (long f = 0; f < frames; f++) {
+			struct rig_camera cam;
+			rnd_orbit_camera(-90 + 360.0 * (double)f / (double)frames, 15, 650, (size_t)size,
+					 (size_t)size, 30, &cam);
+			for (long r = 0; r < repeat; r++) {
+				struct vt_image out = { 0 };
+				struct rnd_stats s;
+				if (!cached)
+					m.relit_env = 0;
+				double t0 = mono_s(), c0 = cpu_s();
+				if (rnd_render(&m, &env, &cam, 0, &o, &out, NULL, &s, &err)) {
+					printf("FAIL bench_frame: %s\n", err.msg);
+					return 1;
+				}
+				wall[f] = mono_s() - t0;
+				cpu[f] = cpu_s() - c0;
+				prep[f] = s.s_prepare;
+				cast[f] = s.s_cast;
+				shade[f] = s.s_shade;
+				px = s.object_pixels;
+				img_free(&out);
+			}
+		}
+		printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %zu | %ld |\n",
+		       cached ? "cached (same map)" : "relit every frame", median(wall, (size_t)frames),
+		       median(cpu, (size_t)frames), median(prep, (size_t)frames),
+		       median(cast, (size_t)frames), median(shade, (size_t)frames), px, frames);
+	}
+	env_free(&env);
+	rnd_model_free(&m);
+	return 0;
+}
