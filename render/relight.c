@@ -13,41 +13,82 @@ static int cmp_double(const void *a, const void *b)
 	return (x > y) - (x < y);
 }
 
-/* Whether direction d from c meets the monitor's rectangle (lab frame at turntable tt). */
-static bool sees_monitor(const struct rig_monitor *m, double tt, struct vec3 c, struct vec3 d)
+/* A monitor's rectangle in the lab frame at one turntable angle. */
+struct mon_rect {
+	struct vec3 o, u, v, n;
+	double w_px, h_px, pitch;
+};
+
+static void mon_rect(const struct rig_monitor *m, double tt, struct mon_rect *r)
 {
-	struct vec3 o, u, v;
-	rig_monitor_frame(m, tt, &o, &u, &v);
-	struct vec3 n = v3_cross(u, v);
-	double den = v3_dot(d, n);
-	if (fabs(den) < 1e-12)
-		return false;
-	double t = v3_dot(v3_sub(o, c), n) / den;
-	if (t <= 0)
-		return false;
-	struct vec3 q = v3_sub(v3_madd(c, d, t), o);
-	double a = v3_dot(q, u) / m->pitch_mm, b = v3_dot(q, v) / m->pitch_mm;
-	return a >= 0 && a <= (double)m->width_px && b >= 0 && b <= (double)m->height_px;
+	rig_monitor_frame(m, tt, &r->o, &r->u, &r->v);
+	r->n = v3_cross(r->u, r->v);
+	r->w_px = (double)m->width_px;
+	r->h_px = (double)m->height_px;
+	r->pitch = m->pitch_mm;
 }
 
-int relight_weights(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
-		    const struct env_map *env, double render_tt_deg, unsigned flags, double *w,
-		    struct vt_err *err)
+/* Whether direction d from c meets the rectangle. */
+static bool sees_monitor(const struct mon_rect *m, struct vec3 c, struct vec3 d)
+{
+	double den = v3_dot(d, m->n);
+	if (fabs(den) < 1e-12)
+		return false;
+	double t = v3_dot(v3_sub(m->o, c), m->n) / den;
+	if (t <= 0)
+		return false;
+	struct vec3 q = v3_sub(v3_madd(c, d, t), m->o);
+	double a = v3_dot(q, m->u) / m->pitch, b = v3_dot(q, m->v) / m->pitch;
+	return a >= 0 && a <= m->w_px && b >= 0 && b <= m->h_px;
+}
+
+/* The map level the lights are reduced at (RELIGHT_MAP_ROWS). */
+static const struct vt_image *cell_level(const struct env_map *env)
+{
+	size_t l = 0;
+	while (l + 1 < env->n_levels && env->level[l].height > RELIGHT_MAP_ROWS)
+		l++;
+	return &env->level[l];
+}
+
+void relight_cells_free(struct relight_cells *c)
+{
+	if (!c)
+		return;
+	free(c->cell);
+	free(c->omega);
+	free(c->light);
+	free(c->rotation);
+	memset(c, 0, sizeof(*c));
+}
+
+/* Whether c holds the cells for these lights, angles and map size. */
+static bool cells_match(const struct relight_cells *c, const struct pca_model *pca, double view_tt,
+			double render_tt, unsigned flags, size_t w, size_t h)
+{
+	if (!c->cell || c->n != pca->n_images || c->view_tt != view_tt || c->render_tt != render_tt ||
+	    c->flags != flags || c->w != w || c->h != h)
+		return false;
+	return !memcmp(c->light, pca->light, c->n * sizeof(int32_t)) &&
+	       !memcmp(c->rotation, pca->rotation_deg, c->n * sizeof(float));
+}
+
+/* Each texel's light cell (or -1) and the lights' solid angles, into c. */
+static int make_cells(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+		      double render_tt_deg, unsigned flags, size_t W, size_t H,
+		      struct relight_cells *c, struct vt_err *err)
 {
 	size_t n = pca->n_images;
-	struct vec3 *dir = NULL;
-	double *omega = NULL, *nn = NULL, *cell = NULL;
+	struct vec3 *dir = calloc(n, sizeof(*dir));
+	double *nn = calloc(n, sizeof(double));
 	int rc = 0;
 
-	if (!n || !pca->light || !pca->rotation_deg)
-		return vt_errf(err, -VT_EMISSING, "relight: the PCA model records no light images");
-	if (!env || !env->n_levels)
-		return vt_errf(err, -VT_EMISSING, "relight: no environment map");
-	dir = calloc(n, sizeof(*dir));
-	omega = calloc(n, sizeof(double));
-	nn = calloc(n, sizeof(double));
-	cell = calloc(3 * n, sizeof(double));
-	if (!dir || !omega || !nn || !cell) {
+	relight_cells_free(c);
+	c->cell = malloc(W * H * sizeof(int32_t));
+	c->light = malloc(n * sizeof(int32_t));
+	c->rotation = malloc(n * sizeof(float));
+	c->omega = calloc(n, sizeof(double));
+	if (!dir || !nn || !c->cell || !c->light || !c->rotation || !c->omega) {
 		rc = -ENOMEM;
 		goto out;
 	}
@@ -55,6 +96,11 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 	struct mat3 back_rot = m3_rot_z((view_tt_deg - render_tt_deg) * DEG);
 	bool skip_back = (flags & RELIGHT_SKIP_BACK) && rig->n_monitors > RIG_BACK;
 	bool skip_bottom = (flags & RELIGHT_SKIP_BOTTOM) && rig->n_monitors > RIG_BOTTOM;
+	struct mon_rect mb, mm;
+	if (skip_back)
+		mon_rect(&rig->mon[RIG_BACK], view_tt_deg, &mb);
+	if (skip_bottom)
+		mon_rect(&rig->mon[RIG_BOTTOM], view_tt_deg, &mm);
 	struct vec3 centre = v3(0, 0, rig->light_arc_z0_mm);
 	for (size_t j = 0; j < n; j++) {
 		int L = pca->light[j];
@@ -66,7 +112,7 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 		struct vec3 pos = rig_light_position(rig, (size_t)L, pca->rotation_deg[j]);
 		dir[j] = m3_apply(&rot, v3_norm(v3_sub(pos, centre)));
 		double s = lt->distance_mm > 0 ? fmin(1, lt->radius_mm / lt->distance_mm) : 0;
-		omega[j] = 2 * VT_PI * (1 - sqrt(1 - s * s));
+		c->omega[j] = 2 * VT_PI * (1 - sqrt(1 - s * s));
 	}
 	/* the cell radius: median nearest-neighbour angle between light directions */
 	for (size_t j = 0; j < n; j++) {
@@ -83,55 +129,99 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 	qsort(nn, n, sizeof(double), cmp_double);
 	double cap = fmax(10 * DEG, n > 1 ? nn[n / 2] : 30 * DEG);
 	double cos_cap = cos(cap);
-	size_t l = 0;
-	while (l + 1 < env->n_levels && env->level[l].height > 32)
-		l++;
-	const struct vt_image *im = &env->level[l];
-	double du = 2 * VT_PI / (double)im->width, dv = VT_PI / (double)im->height;
-	for (size_t y = 0; y < im->height; y++) {
+	double du = 2 * VT_PI / (double)W, dv = VT_PI / (double)H;
+	for (size_t y = 0; y < H; y++) {
 		double polar = ((double)y + 0.5) * dv, sp = sin(polar), cp = cos(polar);
-		for (size_t x = 0; x < im->width; x++) {
+		for (size_t x = 0; x < W; x++) {
 			double az = ((double)x + 0.5) * du - VT_PI;
 			struct vec3 d = v3(sp * cos(az), sp * sin(az), cp);
-			size_t best = 0;
+			int32_t best = -1;
 			double bd = -2;
 			for (size_t j = 0; j < n; j++) {
-				double c = v3_dot(d, dir[j]);
-				if (c > bd)
-					bd = c, best = j;
+				double cj = v3_dot(d, dir[j]);
+				if (cj > bd)
+					bd = cj, best = (int32_t)j;
 			}
 			if (bd < cos_cap)
-				continue;
-			if (skip_back &&
-			    sees_monitor(&rig->mon[RIG_BACK], view_tt_deg, centre, m3_apply(&back_rot, d)))
-				continue;
-			if (skip_bottom &&
-			    sees_monitor(&rig->mon[RIG_BOTTOM], view_tt_deg, centre, m3_apply(&back_rot, d)))
+				best = -1;
+			else if ((skip_back && sees_monitor(&mb, centre, m3_apply(&back_rot, d))) ||
+				 (skip_bottom && sees_monitor(&mm, centre, m3_apply(&back_rot, d))))
+				best = -1;
+			c->cell[y * W + x] = best;
+		}
+	}
+	memcpy(c->light, pca->light, n * sizeof(int32_t));
+	memcpy(c->rotation, pca->rotation_deg, n * sizeof(float));
+	c->n = n;
+	c->view_tt = view_tt_deg;
+	c->render_tt = render_tt_deg;
+	c->flags = flags;
+	c->w = W;
+	c->h = H;
+out:
+	free(dir);
+	free(nn);
+	if (rc)
+		relight_cells_free(c);
+	return rc;
+}
+
+int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+			   const struct env_map *env, double render_tt_deg, unsigned flags,
+			   struct relight_cells *cache, double *w, struct vt_err *err)
+{
+	size_t n = pca->n_images;
+	struct relight_cells local = { 0 };
+	struct relight_cells *c = cache ? cache : &local;
+	int rc = 0;
+
+	if (!n || !pca->light || !pca->rotation_deg)
+		return vt_errf(err, -VT_EMISSING, "relight: the PCA model records no light images");
+	if (!env || !env->n_levels)
+		return vt_errf(err, -VT_EMISSING, "relight: no environment map");
+	const struct vt_image *im = cell_level(env);
+	if (!cells_match(c, pca, view_tt_deg, render_tt_deg, flags, im->width, im->height) &&
+	    (rc = make_cells(rig, pca, view_tt_deg, render_tt_deg, flags, im->width, im->height, c, err)))
+		return rc;
+	double *cell = calloc(3 * n, sizeof(double));
+	if (!cell) {
+		relight_cells_free(&local);
+		return -ENOMEM;
+	}
+	double du = 2 * VT_PI / (double)im->width, dv = VT_PI / (double)im->height;
+	for (size_t y = 0; y < im->height; y++) {
+		double dom = du * dv * sin(((double)y + 0.5) * dv);
+		for (size_t x = 0; x < im->width; x++) {
+			int32_t j = c->cell[y * im->width + x];
+			if (j < 0)
 				continue;
 			const float *p = img_px(im, x, y);
-			double dom = du * dv * sp;
-			for (int c = 0; c < 3; c++)
-				cell[3 * best + c] += p[c] * dom;
+			for (int k = 0; k < 3; k++)
+				cell[3 * (size_t)j + (size_t)k] += p[k] * dom;
 		}
 	}
 	for (size_t j = 0; j < n; j++) {
 		const struct rig_light *lt = &rig->light[pca->light[j]];
-		for (int c = 0; c < 3; c++) {
-			double denom = lt->radiance[c] * omega[j];
-			w[3 * j + c] = denom > 0 ? cell[3 * j + c] / denom : 0;
+		for (int k = 0; k < 3; k++) {
+			double denom = lt->radiance[k] * c->omega[j];
+			w[3 * j + (size_t)k] = denom > 0 ? cell[3 * j + (size_t)k] / denom : 0;
 		}
 	}
-out:
-	free(dir);
-	free(omega);
-	free(nn);
 	free(cell);
-	return rc;
+	relight_cells_free(&local);
+	return 0;
+}
+
+int relight_weights(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+		    const struct env_map *env, double render_tt_deg, unsigned flags, double *w,
+		    struct vt_err *err)
+{
+	return relight_weights_cached(rig, pca, view_tt_deg, env, render_tt_deg, flags, NULL, w, err);
 }
 
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
-		 const struct env_map *env, double render_tt_deg, unsigned flags, struct vt_image *out,
-		 struct vt_err *err)
+		 const struct env_map *env, double render_tt_deg, unsigned flags,
+		 struct relight_cells *cache, struct vt_image *out, struct vt_err *err)
 {
 	double *w;
 	int rc;
@@ -142,7 +232,7 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 	w = calloc(3 * (size_t)pca->n_images, sizeof(double));
 	if (!w)
 		return -ENOMEM;
-	rc = relight_weights(rig, pca, view_tt_deg, env, render_tt_deg, flags, w, err);
+	rc = relight_weights_cached(rig, pca, view_tt_deg, env, render_tt_deg, flags, cache, w, err);
 	if (!rc)
 		rc = pca_relight(pca, w, out, err);
 	free(w);

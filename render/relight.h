@@ -9,7 +9,7 @@
  * In the object frame that direction is R_z(-theta_view) l_j; rendered at
  * turntable angle theta, the environment is looked up at R_z(theta) of it.
  * The map is reduced to the lights: every texel of a coarse level (height
- * <= 32) within `cap` of its nearest light direction adds E dOmega to that
+ * <= RELIGHT_MAP_ROWS) within `cap` of its nearest light direction adds E dOmega to that
  * light's cell (cap = the median angle between neighbouring light directions,
  * at least 10 degrees: the cells tile the part of the sphere the arc
  * sampled, Omega_l). The weight of image j in channel c is then
@@ -32,6 +32,7 @@
 #define VT_RELIGHT_H
 
 #include <stddef.h>
+#include <stdint.h>
 
 #include "lib/error.h"
 #include "lib/image.h"
@@ -39,17 +40,52 @@
 #include "render/envmap.h"
 #include "workers/pca_model.h"
 
+/*
+ * The map is reduced to the lights at its first pyramid level of at most this
+ * many rows (render/envmap.h): its texels are the cells' pieces, so they must
+ * be small next to a cell (~20 deg) or a cell's edge moves by half a texel.
+ * 32 rows (5.6 deg texels) gave the beer's foam 0.73 of the truth's light per
+ * 15-deg-row cell where the cells' own sampling accounts for 0.85
+ * (tests/bench/bench_lightcells); 128 rows: 1.4 deg.
+ */
+#define RELIGHT_MAP_ROWS 128
 #define RELIGHT_SKIP_BACK 1u /* flags: leave the back monitor's directions to the matte term */
 #define RELIGHT_SKIP_BOTTOM 2u /* the same for the bottom monitor (as it stood for the capture) */
+
+/*
+ * The cells of one set of light images at one pair of turntable angles: each
+ * texel of the reduced map (RELIGHT_MAP_ROWS) the image whose cell holds it,
+ * or -1. They do not depend on the map's values, so views of one turntable
+ * position share them (render/render.c keeps one). Zeroed is empty.
+ */
+struct relight_cells {
+	int32_t *cell;          /* w x h */
+	double *omega;          /* n: each image's lamp solid angle */
+	int32_t *light;         /* n: the key */
+	float *rotation;
+	size_t n, w, h;
+	double view_tt, render_tt;
+	unsigned flags;
+};
+
+void relight_cells_free(struct relight_cells *c);
+
+/*
+ * relight_weights with a cache of the cells (NULL: none): computed when the
+ * cache holds another key, reused otherwise.
+ */
+int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+			   const struct env_map *env, double render_tt_deg, unsigned flags,
+			   struct relight_cells *cache, double *w, struct vt_err *err);
 
 /* w (3 x pca->n_images, allocated by the caller): per image and channel. */
 int relight_weights(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		    const struct env_map *env, double render_tt_deg, unsigned flags, double *w,
 		    struct vt_err *err);
 
-/* C' of a viewpoint: W x H x 3 into out (allocated here). */
+/* C' of a viewpoint: W x H x 3 into out (allocated here); cache as relight_weights_cached. */
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
-		 const struct env_map *env, double render_tt_deg, unsigned flags, struct vt_image *out,
-		 struct vt_err *err);
+		 const struct env_map *env, double render_tt_deg, unsigned flags,
+		 struct relight_cells *cache, struct vt_image *out, struct vt_err *err);
 
 #endif

@@ -1,6 +1,7 @@
 #include "render/render.h"
 
 #include <errno.h>
+#include <stdatomic.h>
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -693,8 +694,35 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 	free(cand);
 }
 
+struct relit_ctx {
+	struct rnd_model *m;
+	const struct env_map *env;
+	double tt_deg;
+	unsigned flags;
+	struct relight_cells *cells; /* per thread */
+	_Atomic int rc;
+	char msg[256];               /* the first failure's message */
+};
+
+static void relit_views(void *ctx, size_t begin, size_t end, int thread)
+{
+	struct relit_ctx *c = ctx;
+	for (size_t v = begin; v < end; v++) {
+		struct rnd_view *vw = &c->m->view[v];
+		struct vt_err e = { "" };
+		img_free(&vw->relit);
+		if (!vw->has_pca)
+			continue;
+		int rc = relight_view(&c->m->rig, &vw->pca, vw->turntable_deg, c->env, c->tt_deg, c->flags,
+				      &c->cells[thread], &vw->relit, &e);
+		int zero = 0;
+		if (rc && atomic_compare_exchange_strong(&c->rc, &zero, rc))
+			snprintf(c->msg, sizeof(c->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);
+	}
+}
+
 /* C' of every viewpoint for env at turntable angle tt_deg (cached). */
-static int prepare_relit(struct rnd_model *m, const struct env_map *env, double tt_deg,
+static int prepare_relit(struct rnd_model *m, const struct env_map *env, double tt_deg, int threads,
 			 struct vt_err *err)
 {
 	if (m->relit_env == env->id && m->relit_tt_deg == tt_deg)
@@ -707,16 +735,18 @@ static int prepare_relit(struct rnd_model *m, const struct env_map *env, double 
 		if (m->view[v].em_bottom.data)
 			flags |= RELIGHT_SKIP_BOTTOM;
 	}
-	for (size_t v = 0; v < m->n_views; v++) {
-		struct rnd_view *vw = &m->view[v];
-		img_free(&vw->relit);
-		if (!vw->has_pca)
-			continue;
-		int rc = relight_view(&m->rig, &vw->pca, vw->turntable_deg, env, tt_deg, flags, &vw->relit,
-				      err);
-		if (rc)
-			return vt_err_prefix(err, rc, "viewpoint p%03d c%d", vw->pos, vw->camera);
-	}
+	/* the cells depend on the angles and lights only: views of one position share them */
+	struct relit_ctx c = { m, env, tt_deg, flags, NULL, 0, "" };
+	int nt = threads > 0 ? threads : par_threads();
+	c.cells = calloc((size_t)nt, sizeof(*c.cells));
+	if (!c.cells)
+		return -ENOMEM;
+	par_for(m->n_views, 6, nt, relit_views, &c);
+	for (int t = 0; t < nt; t++)
+		relight_cells_free(&c.cells[t]);
+	free(c.cells);
+	if (c.rc)
+		return vt_errf(err, c.rc, "%s", c.msg);
 	m->relit_env = env->id;
 	m->relit_tt_deg = tt_deg;
 	return 0;
@@ -766,7 +796,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 			       cam->center.x, cam->center.y, cam->center.z);
 	if (s.o.terms & RND_TERM_ENVMATTE)
 		rnd_model_floor_lobes(m, s.o.threads);
-	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, err)))
+	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, s.o.threads, err)))
 		return rc;
 	double t_prep = mono_s();
 	if ((rc = img_alloc(out, cam->width, cam->height, 3, err)))

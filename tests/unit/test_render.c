@@ -339,6 +339,21 @@ static void test_relight(void)
 		if (w[3 * j] > w[3 * best])
 			best = j;
 	CHECK(best == 8 + 2);
+	/* the cells cache: the same weights as without it, and a new key recomputes them */
+	{
+		struct relight_cells cc = { 0 };
+		double wc[36], wu[36];
+		for (int pass = 0; pass < 3; pass++) {
+			double vt = pass == 1 ? 24 : 0;
+			CHECK_OK(relight_weights_cached(&model.rig, &pm, vt, &m, 0, 0, &cc, wc, &err));
+			CHECK_OK(relight_weights(&model.rig, &pm, vt, &m, 0, 0, wu, &err));
+			double dmax = 0;
+			for (int j = 0; j < 36; j++)
+				dmax = fmax(dmax, fabs(wc[j] - wu[j]));
+			CHECK(dmax == 0);
+		}
+		relight_cells_free(&cc);
+	}
 	/* a map lit only towards the back monitor: no cell keeps it with RELIGHT_SKIP_BACK */
 	env_free(&m);
 	memset(img.data, 0, img_count(&img) * sizeof(float));
