@@ -42,13 +42,18 @@
 
 /*
  * The map is reduced to the lights at its first pyramid level of at most this
- * many rows (render/envmap.h): its texels are the cells' pieces, so they must
- * be small next to a cell (~20 deg) or a cell's edge moves by half a texel.
- * 32 rows (5.6 deg texels) gave the beer's foam 0.73 of the truth's light per
- * 15-deg-row cell where the cells' own sampling accounts for 0.85
- * (tests/bench/bench_lightcells); 128 rows: 1.4 deg.
+ * many rows (render/envmap.h). 32 rows (5.6 deg texels) move a cell's edge by
+ * up to half a texel against render/coverage's labels, but measured
+ * (bench_render --diag, 8 positions, park/night/studio, views 0 and 6), 128
+ * rows traded the beer's foam 0.686/0.958/0.897/0.837/0.850/1.131 ->
+ * 0.689/0.962/0.917/0.852/0.893/1.156 of the truth (beer mean PSNR 27.24 /
+ * 26.85 -> 27.28 / 26.83 dB) for the glass sphere's 28.90 / 26.88 -> 28.26 /
+ * 26.55 dB: a sharper cell hands a point source (night's lamps, studio's
+ * boxes) whole to its nearest lamp, whose highlight on glass is in the wrong
+ * place. The cells' own sampling is the limit (bench_lightcells: the foam's
+ * light varies 2x within a 15-deg-row cell), not their texels.
  */
-#define RELIGHT_MAP_ROWS 128
+#define RELIGHT_MAP_ROWS 32
 #define RELIGHT_SKIP_BACK 1u /* flags: leave the back monitor's directions to the matte term */
 #define RELIGHT_SKIP_BOTTOM 2u /* the same for the bottom monitor (as it stood for the capture) */
 
