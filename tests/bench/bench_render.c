@@ -366,6 +366,62 @@ static void print_accounting(FILE *f, const char *sc, const char *view, const ch
 	img_free(&rall);
 }
 
+/*
+ * Single-pixel outliers (issue 14, speckle): pixels of the box whose
+ * luminance differs from the median of their 3x3 neighbourhood by more than
+ * half of that median (and by more than 1 % of the box's peak luminance, so
+ * that noise on black does not count); and pixels not finite.
+ */
+static void speckle_count(const struct vt_image *im, const size_t box[4], size_t *outliers,
+			  size_t *nonfinite)
+{
+	double peak = 0;
+	*outliers = *nonfinite = 0;
+	for (size_t y = box[1]; y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++)
+			peak = fmax(peak, lum(img_px(im, x, y)));
+	for (size_t y = box[1]; y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++) {
+			const float *p = img_px(im, x, y);
+			if (!isfinite(p[0]) || !isfinite(p[1]) || !isfinite(p[2])) {
+				(*nonfinite)++;
+				continue;
+			}
+			if (x == 0 || y == 0 || x + 1 >= im->width || y + 1 >= im->height)
+				continue;
+			double v[9];
+			int k = 0;
+			for (int j = -1; j <= 1; j++)
+				for (int i = -1; i <= 1; i++)
+					v[k++] = lum(img_px(im, x + (size_t)i, y + (size_t)j));
+			for (int a = 1; a < 9; a++) /* insertion sort: the median of 9 */
+				for (int b = a; b > 0 && v[b - 1] > v[b]; b--) {
+					double t = v[b];
+					v[b] = v[b - 1];
+					v[b - 1] = t;
+				}
+			double med = v[4], l = lum(p);
+			if (fabs(l - med) > 0.5 * med && fabs(l - med) > 0.01 * peak)
+				(*outliers)++;
+		}
+}
+
+/* One speckle row (--diag): the render's outliers and the truth's, over the box. */
+static void print_speckle(FILE *f, const char *sc, const char *vn, const char *envn,
+			  struct rnd_model *m, const struct env_map *env, const struct rig_camera *cam,
+			  double tt, const struct vt_image *truth, const size_t box[4])
+{
+	struct vt_image out = { 0 };
+	size_t ro, rn, to, tn;
+	if (!f || rnd_render(m, env, cam, tt, NULL, &out, NULL, NULL, NULL))
+		return;
+	speckle_count(&out, box, &ro, &rn);
+	speckle_count(truth, box, &to, &tn);
+	fprintf(f, "| %s | %s | %s | %zu | %zu | %zu | %zu |\n", sc, vn, envn,
+		(box[2] - box[0]) * (box[3] - box[1]), ro, rn, to);
+	img_free(&out);
+}
+
 struct vcase {
 	const char *kind;       /* "captured" or "novel" */
 	char name[48];
@@ -567,6 +623,9 @@ int main(int argc, char **argv)
 	char *facc_buf = NULL;
 	size_t facc_len = 0, n_foam = 0, n_foam_t = 0, n_foam_c = 0;
 	FILE *facc = diag ? open_memstream(&facc_buf, &facc_len) : NULL;
+	char *sp_buf = NULL;
+	size_t sp_len = 0;
+	FILE *acc_speckle = diag ? open_memstream(&sp_buf, &sp_len) : NULL;
 	if (diag && (!acc || !facc)) {
 		printf("FAIL bench_render: no memory for the light accounting\n");
 		return 1;
@@ -823,6 +882,7 @@ int main(int argc, char **argv)
 					}
 					light_split_free(&ls);
 					img_free(&foam);
+					print_speckle(acc_speckle, sc, vn, envs[ei], &m, &env, &vc[k].cam, vc[k].tt, &truth, box);
 				}
 				img_free(&mask);
 				img_free(&truth);
@@ -878,6 +938,16 @@ int main(int argc, char **argv)
 			       n_foam_c, n_foam, n_foam_t, n_foam);
 		}
 		free(facc_buf);
+	}
+	if (acc_speckle) {
+		fclose(acc_speckle);
+		printf("\nspeckle (issue 14): pixels of the box more than 50 %% (and 1 %% of the box's peak) "
+		       "off the median luminance of their 3x3 neighbourhood, and pixels not finite\n\n"
+		       "| scene | view | environment | box px | render outliers | render not finite | "
+		       "truth outliers |\n| --- | --- | --- | --- | --- | --- | --- |\n");
+		if (sp_buf)
+			fwrite(sp_buf, 1, sp_len, stdout);
+		free(sp_buf);
 	}
 	printf("\n| summary | mean PSNR, both terms, captured | novel | back mattes only: captured | "
 	       "novel |\n| --- | --- | --- | --- | --- |\n");
