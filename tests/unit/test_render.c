@@ -505,6 +505,52 @@ static void test_novel_alpha(void)
 	CHECK(fabs(sum_a / sum_t - 1) < 0.03);
 	for (size_t i = 0; i < img_count(&out); i++)
 		CHECK(isfinite(out.data[i]));
+	/*
+	 * Speckle (issue 14): pixels more than 50 % (and 1 % of the peak) off the
+	 * median luminance of their 3x3 neighbourhood. The model is smooth (one
+	 * lobe straight through, light images proportional to coverage). Measured:
+	 * 24 of 728 object pixels (3.3 %), all rim pixels (centre ray off the
+	 * hull, alpha up to 0.99 from the mattes) that get alpha and C' but no
+	 * C'' (render.h). Lending them their surface neighbour's C'' per unit
+	 * alpha removes all 24 here but cost the bench's novel views 0.3 dB on the
+	 * beer and the glass sphere, so it is not done. Bound: 5 % of the object.
+	 */
+	size_t outl = 0, obj = 0;
+	double peak = 0;
+	for (size_t i = 0; i < 128 * 96; i++)
+		peak = fmax(peak, 0.2126 * out.data[3 * i] + 0.7152 * out.data[3 * i + 1] +
+					  0.0722 * out.data[3 * i + 2]);
+	for (size_t y = 1; y + 1 < 96; y++)
+		for (size_t x = 1; x + 1 < 128; x++) {
+			double v[9], l = 0;
+			int k = 0;
+			if (al.data[y * 128 + x] <= 0)
+				continue;
+			obj++;
+			for (int j = -1; j <= 1; j++)
+				for (int i = -1; i <= 1; i++) {
+					const float *q = img_px(&out, x + (size_t)i, y + (size_t)j);
+					v[k] = 0.2126 * q[0] + 0.7152 * q[1] + 0.0722 * q[2];
+					if (i == 0 && j == 0)
+						l = v[k];
+					k++;
+				}
+			for (int a = 1; a < 9; a++)
+				for (int b = a; b > 0 && v[b - 1] > v[b]; b--) {
+					double t = v[b];
+					v[b] = v[b - 1];
+					v[b - 1] = t;
+				}
+			if (fabs(l - v[4]) > 0.5 * v[4] && fabs(l - v[4]) > 0.01 * peak) {
+				outl++;
+				if (getenv("VT_RENDER_DEBUG"))
+					printf("  outlier (%zu, %zu): lum %.4g, median %.4g, alpha %.3f\n", x, y, l, v[4],
+					       al.data[y * 128 + x]);
+			}
+		}
+	printf("  novel view: %zu of %zu object pixels off their 3x3 median by > 50 %%\n", outl, obj);
+	CHECK(obj > 100);
+	CHECK(outl <= obj / 20);
 	img_free(&out);
 	img_free(&al);
 	img_free(&truth);
