@@ -21,6 +21,11 @@ static void view_free(struct rnd_view *v)
 	img_free(&v->em);
 	img_free(&v->em_bottom);
 	img_free(&v->relit);
+	for (int mo = 0; mo < 2; mo++) {
+		free(v->lobes[mo].first);
+		free(v->lobes[mo].lobe);
+		memset(&v->lobes[mo], 0, sizeof(v->lobes[mo]));
+	}
 	if (v->has_pca)
 		pca_free(&v->pca);
 	v->has_pca = false;

@@ -25,6 +25,24 @@
 
 struct ray_grid;
 
+/*
+ * A matte's valid lobes (render/render.h lobe_ok) ready for reprojection:
+ * centre and axes (scaled by their sigmas) on the monitor in the object
+ * frame, mm. Built from the floored matte before rendering (render.c), so the
+ * per-pixel work does not unpack and rebuild them for every tap.
+ */
+struct rnd_lobe {
+	float a[3];             /* RGB amplitude, >= 0 */
+	float m0[3], e1[3], e2[3];
+};
+
+struct rnd_lobe_table {
+	const float *src;       /* the matte's pixels it was built from (NULL: none) */
+	size_t w, h;
+	uint32_t *first;        /* w h + 1: pixel i's lobes are lobe[first[i] .. first[i + 1]) */
+	struct rnd_lobe *lobe;
+};
+
 /* One captured viewpoint's fit results. */
 struct rnd_view {
 	int32_t pos, camera;
@@ -46,6 +64,7 @@ struct rnd_view {
 	double bot_w_px, bot_h_px;      /* bottom monitor size, monitor pixels (0: none) */
 	bool em_footprint[2];           /* em (RIG_BACK), em_bottom (RIG_BOTTOM): lobes already
 					 * raised to their pixels' footprints (rnd_model_floor_lobes) */
+	struct rnd_lobe_table lobes[2]; /* em, em_bottom as rnd_lobe (render.c keeps it current) */
 };
 
 struct rnd_model {

@@ -123,6 +123,34 @@ static void reproject(const struct mon_frame *f, const struct em_lobe *l, struct
 	r->major = mj;
 }
 
+/* reproject() from a table lobe: the same geometry, already on the monitor in 3D */
+static void reproject_table(const struct rnd_lobe *l, struct vec3 p, struct rlobe *r)
+{
+	struct vec3 m0 = v3(l->m0[0], l->m0[1], l->m0[2]);
+	struct vec3 c = v3_norm(v3_sub(m0, p));
+	struct vec3 d1 = v3_norm(v3_sub(v3_add(m0, v3(l->e1[0], l->e1[1], l->e1[2])), p));
+	struct vec3 d2 = v3_norm(v3_sub(v3_add(m0, v3(l->e2[0], l->e2[1], l->e2[2])), p));
+	for (int k = 0; k < 3; k++)
+		r->a[k] = l->a[k];
+	r->c = c;
+	r->s_major = angle_between(c, d1);
+	r->s_minor = angle_between(c, d2);
+	struct vec3 mj = v3_sub(d1, v3_scale(c, v3_dot(d1, c)));
+	if (v3_len(mj) < 1e-12)
+		v3_basis(c, &mj, &d2);
+	mj = v3_norm(mj);
+	if (r->s_minor > r->s_major) {
+		double s = r->s_minor;
+		r->s_minor = r->s_major;
+		r->s_major = s;
+		mj = v3_norm(v3_cross(c, mj));
+	}
+	struct vec3 ref = fabs(c.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0);
+	if (v3_dot(mj, ref) < 0)
+		mj = v3_neg(mj);
+	r->major = mj;
+}
+
 static struct quat frame_quat(struct vec3 c, struct vec3 mj)
 {
 	struct vec3 y = v3_cross(c, mj);
@@ -219,6 +247,54 @@ static void floor_lobe(const struct vt_image *em, const struct mon_frame *fr, si
 		l->theta += VT_PI;
 }
 
+/* The view's lobe table for a monitor, rebuilt when its matte is not the one it was built from. */
+static void build_lobes(struct rnd_view *v, int monitor, const struct mon_frame *fr)
+{
+	const struct vt_image *em = view_em(v, monitor);
+	struct rnd_lobe_table *t = &v->lobes[monitor];
+	if (t->src == em->data && t->w == em->width && t->h == em->height && t->first)
+		return;
+	free(t->first);
+	free(t->lobe);
+	memset(t, 0, sizeof(*t));
+	size_t n = em->width * em->height, nl = 0;
+	t->first = malloc((n + 1) * sizeof(uint32_t));
+	t->lobe = malloc((2 * n + 1) * sizeof(struct rnd_lobe));
+	if (!t->first || !t->lobe) {
+		free(t->first);
+		free(t->lobe);
+		memset(t, 0, sizeof(*t));
+		return; /* classify reads the matte itself */
+	}
+	for (size_t i = 0; i < n; i++) {
+		struct em_fit f;
+		t->first[i] = (uint32_t)nl;
+		em_unpack(em->data + i * em->channels, &f);
+		for (int k = 0; k < f.count; k++) {
+			const struct em_lobe *l = &f.lobe[k];
+			if (!lobe_ok(fr, l))
+				continue;
+			double pitch = fr->pitch, ct = cos(l->theta), st = sin(l->theta);
+			struct vec3 m0 = v3_add(fr->o, v3_add(v3_scale(fr->u, l->u * pitch),
+							     v3_scale(fr->v, l->v * pitch)));
+			struct vec3 e1 = v3_scale(v3_add(v3_scale(fr->u, ct), v3_scale(fr->v, st)),
+						  l->sigma_major * pitch);
+			struct vec3 e2 = v3_scale(v3_add(v3_scale(fr->u, -st), v3_scale(fr->v, ct)),
+						  l->sigma_minor * pitch);
+			struct rnd_lobe *r = &t->lobe[nl++];
+			for (int c = 0; c < 3; c++)
+				r->a[c] = (float)(isfinite(l->a[c]) ? fmax(0, l->a[c]) : 0);
+			r->m0[0] = (float)m0.x, r->m0[1] = (float)m0.y, r->m0[2] = (float)m0.z;
+			r->e1[0] = (float)e1.x, r->e1[1] = (float)e1.y, r->e1[2] = (float)e1.z;
+			r->e2[0] = (float)e2.x, r->e2[1] = (float)e2.y, r->e2[2] = (float)e2.z;
+		}
+	}
+	t->first[n] = (uint32_t)nl;
+	t->w = em->width;
+	t->h = em->height;
+	t->src = em->data;
+}
+
 struct floor_ctx {
 	struct rnd_model *m;
 	int monitor;
@@ -232,9 +308,13 @@ static void floor_views(void *ctx, size_t begin, size_t end, int thread)
 		struct rnd_view *v = &c->m->view[i];
 		struct vt_image *em = c->monitor == RIG_BOTTOM ? &v->em_bottom : &v->em;
 		struct mon_frame fr;
-		if (!em->data || v->em_footprint[c->monitor])
+		if (!em->data)
 			continue;
 		view_frame(v, c->monitor, &fr);
+		if (v->em_footprint[c->monitor]) {
+			build_lobes(v, c->monitor, &fr);
+			continue;
+		}
 		/* in place: the floor moves no centre, so neighbours read the same either way */
 		for (size_t y = 0; y < em->height; y++)
 			for (size_t x = 0; x < em->width; x++) {
@@ -252,6 +332,7 @@ static void floor_views(void *ctx, size_t begin, size_t end, int thread)
 					em_pack(&f, px);
 			}
 		v->em_footprint[c->monitor] = true;
+		build_lobes(v, c->monitor, &fr);
 	}
 }
 
@@ -358,18 +439,32 @@ int rnd_lobe_carried(const struct rnd_view *v, int monitor, const struct em_lobe
 static void classify(const struct rnd_view *v, int monitor, size_t x, size_t y, struct vec3 p,
 		     struct vec3 n, struct vec3 eye, struct rlobe out[2], bool have[2])
 {
-	struct em_fit f;
 	struct mon_frame fr;
 	struct vec3 vj = v3_norm(v3_sub(p, v->cam.center)), ve = v3_norm(v3_sub(p, eye));
+	const struct vt_image *em = view_em(v, monitor);
+	const struct rnd_lobe_table *t = &v->lobes[monitor];
+	bool table = t->first && t->src == em->data && t->w == em->width && t->h == em->height;
+	struct em_fit f;
+	int count;
+	size_t i0 = 0;
 	view_frame(v, monitor, &fr);
-	em_unpack(img_px(view_em(v, monitor), x, y), &f);
+	if (table) {
+		i0 = t->first[y * t->w + x];
+		count = (int)(t->first[y * t->w + x + 1] - i0);
+	} else {
+		em_unpack(img_px(em, x, y), &f);
+		count = f.count;
+	}
 	have[0] = have[1] = false;
-	for (int i = 0; i < f.count; i++) {
-		const struct em_lobe *l = &f.lobe[i];
-		if (!lobe_ok(&fr, l))
-			continue;
+	for (int i = 0; i < count; i++) {
 		struct rlobe r;
-		reproject(&fr, l, p, &r);
+		if (table) {
+			reproject_table(&t->lobe[i0 + (size_t)i], p, &r);
+		} else {
+			if (!lobe_ok(&fr, &f.lobe[i]))
+				continue;
+			reproject(&fr, &f.lobe[i], p, &r);
+		}
 		int cls = v3_dot(r.c, n) >= 0 ? 0 : 1; /* phi <= 90 deg: reflective */
 		if (cls == 0 && !carry_reflected(&fr, p, n, vj, ve, &r))
 			continue; /* its light is C''s now */

@@ -727,6 +727,7 @@ static void needle_view(size_t v, size_t w, size_t h, struct rnd_view *out)
 	out->em = (struct vt_image){ 0 };
 	out->em_bottom = (struct vt_image){ 0 };
 	out->em_footprint[0] = out->em_footprint[1] = false;
+	memset(out->lobes, 0, sizeof(out->lobes)); /* the model's view keeps its own tables */
 	img_alloc(&out->em, w, h, EM_CHANNELS, NULL);
 }
 
@@ -779,7 +780,12 @@ static void test_footprint_floor(void)
 	struct em_lobe after = lobe_at(&v, 4, 0);
 	CHECK_NEAR(after.sigma_major, before.sigma_major, 1e-5);
 	CHECK_NEAR(after.theta, before.theta, 1e-5);
+	/* the lobe table follows the floored matte */
+	CHECK(v.lobes[RIG_BACK].src == v.em.data && v.lobes[RIG_BACK].first);
+	CHECK(v.lobes[RIG_BACK].first[8 * 4] == 8 * 4);
 	img_free(&v.em);
+	free(v.lobes[RIG_BACK].first);
+	free(v.lobes[RIG_BACK].lobe);
 }
 
 /*
