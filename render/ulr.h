@@ -13,7 +13,8 @@
  * count. Ties at the threshold (all weights 0) fall back to equal weights.
  *
  * Workload: once per visible surface point per frame; n candidates up to a
- * few hundred, k = 4.
+ * few hundred, k = 4: one square root per candidate (selection by cosine),
+ * an atan2 for the k selected only.
  */
 #ifndef VT_ULR_H
 #define VT_ULR_H
