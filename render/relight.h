@@ -9,7 +9,7 @@
  * In the object frame that direction is R_z(-theta_view) l_j; rendered at
  * turntable angle theta, the environment is looked up at R_z(theta) of it.
  * The map is reduced to the lights: every texel of a coarse level (height
- * <= 32) within `cap` of its nearest light direction adds E dOmega to that
+ * <= RELIGHT_MAP_ROWS) within `cap` of its nearest light direction adds E dOmega to that
  * light's cell (cap = the median angle between neighbouring light directions,
  * at least 10 degrees: the cells tile the part of the sphere the arc
  * sampled, Omega_l). The weight of image j in channel c is then
@@ -32,6 +32,7 @@
 #define VT_RELIGHT_H
 
 #include <stddef.h>
+#include <stdint.h>
 
 #include "lib/error.h"
 #include "lib/image.h"
@@ -39,17 +40,57 @@
 #include "render/envmap.h"
 #include "workers/pca_model.h"
 
+/*
+ * The map is reduced to the lights at its first pyramid level of at most this
+ * many rows (render/envmap.h). 32 rows (5.6 deg texels) move a cell's edge by
+ * up to half a texel against render/coverage's labels, but measured
+ * (bench_render --diag, 8 positions, park/night/studio, views 0 and 6), 128
+ * rows traded the beer's foam 0.686/0.958/0.897/0.837/0.850/1.131 ->
+ * 0.689/0.962/0.917/0.852/0.893/1.156 of the truth (beer mean PSNR 27.24 /
+ * 26.85 -> 27.28 / 26.83 dB) for the glass sphere's 28.90 / 26.88 -> 28.26 /
+ * 26.55 dB: a sharper cell hands a point source (night's lamps, studio's
+ * boxes) whole to its nearest lamp, whose highlight on glass is in the wrong
+ * place. The cells' own sampling is the limit (bench_lightcells: the foam's
+ * light varies 2x within a 15-deg-row cell), not their texels.
+ */
+#define RELIGHT_MAP_ROWS 32
 #define RELIGHT_SKIP_BACK 1u /* flags: leave the back monitor's directions to the matte term */
 #define RELIGHT_SKIP_BOTTOM 2u /* the same for the bottom monitor (as it stood for the capture) */
+
+/*
+ * The cells of one set of light images at one pair of turntable angles: each
+ * texel of the reduced map (RELIGHT_MAP_ROWS) the image whose cell holds it,
+ * or -1. They do not depend on the map's values, so views of one turntable
+ * position share them (render/render.c keeps one). Zeroed is empty.
+ */
+struct relight_cells {
+	int32_t *cell;          /* w x h */
+	double *omega;          /* n: each image's lamp solid angle */
+	int32_t *light;         /* n: the key */
+	float *rotation;
+	size_t n, w, h;
+	double view_tt, render_tt;
+	unsigned flags;
+};
+
+void relight_cells_free(struct relight_cells *c);
+
+/*
+ * relight_weights with a cache of the cells (NULL: none): computed when the
+ * cache holds another key, reused otherwise.
+ */
+int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+			   const struct env_map *env, double render_tt_deg, unsigned flags,
+			   struct relight_cells *cache, double *w, struct vt_err *err);
 
 /* w (3 x pca->n_images, allocated by the caller): per image and channel. */
 int relight_weights(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		    const struct env_map *env, double render_tt_deg, unsigned flags, double *w,
 		    struct vt_err *err);
 
-/* C' of a viewpoint: W x H x 3 into out (allocated here). */
+/* C' of a viewpoint: W x H x 3 into out (allocated here); cache as relight_weights_cached. */
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
-		 const struct env_map *env, double render_tt_deg, unsigned flags, struct vt_image *out,
-		 struct vt_err *err);
+		 const struct env_map *env, double render_tt_deg, unsigned flags,
+		 struct relight_cells *cache, struct vt_image *out, struct vt_err *err);
 
 #endif
