@@ -7,6 +7,7 @@
  *   scansim truth        true alpha, true transport and the rig of a viewpoint
  *   scansim truth-render the object alone in an environment map from any pose
  *   scansim serve        the rig's devices on their real protocols (tests/sim/serve.c)
+ *   scansim envmap       a lat-long map from a formula (tests/sim/envgen.h)
  *
  * Every command takes --rig (default etc/rig-sim.json) and --scene NAME|FILE
  * (NAME is tests/sim/scenes/NAME.json); `scansim CMD --help` lists the rest.
@@ -35,6 +36,7 @@
 #include "lib/pngio.h"
 #include "lib/rig.h"
 #include "lib/rng.h"
+#include "tests/sim/envgen.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/sensor.h"
 #include "tests/sim/serve.h"
@@ -68,6 +70,9 @@ static void usage(FILE *f)
 	      "               --out FILE\n"
 	      "  compare      RESULT.exr TRUTH.exr [--mask M.exr] [--diff D.png]  (PSNR, SSIM; DESIGN §9)\n"
 	      "  tonemap      IN.exr OUT.png [--stops S]  (an sRGB preview)\n"
+	      "  envmap       KIND OUT.exr [--size WxH (512x256)]  a lat-long map from a formula\n"
+	      "               (tests/sim/envgen.h): sun-sky (a small bright sun), bands (colour bands\n"
+	      "               round the horizon)\n"
 	      "  serve        --scene S [--time-scale F] [--faults FILE] [--ready-file PATH]\n"
 	      "  version      the simulator's version (transport N): caches of another are stale\n"
 	      "common options:\n"
@@ -699,6 +704,25 @@ static int cmd_tonemap(int argc, char **argv, struct vt_err *err)
 	return rc;
 }
 
+/* scansim envmap KIND OUT.exr [--size WxH]: a formula map (envgen.h). */
+static int cmd_envmap(int argc, char **argv, struct vt_err *err)
+{
+	struct vt_image img = { 0 };
+	size_t w = 512, h = 256;
+	int rc, kind;
+
+	if (argc != 3 && !(argc == 5 && !strcmp(argv[3], "--size")))
+		return vt_errf(err, -VT_EUSAGE, "usage: scansim envmap sun-sky|bands OUT.exr [--size WxH]");
+	if ((kind = envgen_kind_of(argv[1])) < 0)
+		return vt_errf(err, -VT_EUSAGE, "envmap: unknown kind \"%s\" (sun-sky or bands)", argv[1]);
+	if (argc == 5 && (rc = cliarg_size("--size", argv[4], 16384, &w, &h, err)))
+		return rc;
+	if ((rc = envgen_make((enum envgen_kind)kind, w, h, &img, err)) == 0)
+		rc = exrio_write_rgb(argv[2], &img, NULL, err);
+	img_free(&img);
+	return rc;
+}
+
 int main(int argc, char **argv)
 {
 	struct args a;
@@ -717,6 +741,11 @@ int main(int argc, char **argv)
 	}
 	if (!strcmp(cmd, "serve"))
 		return serve_main(argc - 1, argv + 1);
+	if (!strcmp(cmd, "envmap")) {
+		if (!(rc = cmd_envmap(argc - 1, argv + 1, &err)))
+			return 0;
+		goto fail;
+	}
 	if (!strcmp(cmd, "compare") || !strcmp(cmd, "tonemap")) {
 		rc = (cmd[0] == 'c' ? cmd_compare : cmd_tonemap)(argc - 1, argv + 1, &err);
 		if (!rc)
