@@ -50,7 +50,7 @@ struct args {
 	struct sim_common w;    /* the world and how to trace it (tests/sim/simopts.h);
 				 * --scene none (render): w.empty, w.scene_arg NULL */
 	const char *out, *plan_path, *transport_path;
-	const char *pattern, *pattern_bottom, *envmap, *preview;
+	const char *pattern, *pattern_bottom, *envmap, *preview, *alpha_out;
 	int camera, light, depth;
 	double turntable_deg, arc_deg, exposure_ms, gain, orbit[3], fov_deg;
 	bool have_orbit, noise, noiseless, direct, no_reference;
@@ -67,8 +67,10 @@ static void usage(FILE *f)
 	      "  capture-set  --camera C --turntable-deg T --plan P --out DIR [--noiseless]\n"
 	      "  truth        --camera C --turntable-deg T --out DIR [--plan P]\n"
 	      "  truth-render --envmap E.exr (--camera C | --orbit AZ,EL,DIST) [--turntable-deg T]\n"
-	      "               --out FILE\n"
-	      "  compare      RESULT.exr TRUTH.exr [--mask M.exr] [--diff D.png]  (PSNR, SSIM; DESIGN §9)\n"
+	      "               --out FILE [--alpha-out A.exr (coverage from the same rays)]\n"
+	      "  compare      RESULT.exr TRUTH.exr [--mask M.exr | --box A.exr] [--diff D.png]\n"
+	      "               (PSNR, SSIM; DESIGN §9; --box: over the bounding box of A > 0, padded\n"
+	      "               by 2 px, the object box of bench_render)\n"
 	      "  tonemap      IN.exr OUT.png [--stops S]  (an sRGB preview)\n"
 	      "  envmap       KIND OUT.exr [--size WxH (512x256)]  a lat-long map from a formula\n"
 	      "               (tests/sim/envgen.h): sun-sky (a small bright sun), bands (colour bands\n"
@@ -88,7 +90,7 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 {
 	enum { O_CAMERA = 256, O_TT, O_PATTERN, O_PATTERN_BOTTOM, O_LIGHT, O_ARC, O_EXPOSURE,
 	       O_GAIN, O_NOISE, O_OUT, O_PLAN, O_NOISELESS, O_TRANSPORT, O_DIRECT, O_ENVMAP,
-	       O_ORBIT, O_FOV, O_DEPTH, O_PREVIEW, O_NO_REF, O_HELP };
+	       O_ORBIT, O_FOV, O_DEPTH, O_PREVIEW, O_NO_REF, O_ALPHA_OUT, O_HELP };
 	static const struct option opts[] = {
 		{ "camera", required_argument, 0, O_CAMERA },
 		{ "turntable-deg", required_argument, 0, O_TT },
@@ -110,6 +112,7 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "alpha-depth", required_argument, 0, O_DEPTH },
 		{ "preview", required_argument, 0, O_PREVIEW },
 		{ "no-reference", no_argument, 0, O_NO_REF },
+		{ "alpha-out", required_argument, 0, O_ALPHA_OUT },
 		{ "help", no_argument, 0, O_HELP },
 		SIMOPT_LONG_OPTIONS,
 		{ 0, 0, 0, 0 },
@@ -156,6 +159,7 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 		case O_DEPTH: rc = cliarg_int(opt, optarg, 1, 14, &a->depth, err); break;
 		case O_PREVIEW: a->preview = optarg; break;
 		case O_NO_REF: a->no_reference = true; break;
+		case O_ALPHA_OUT: a->alpha_out = optarg; break;
 		case O_HELP: usage(stdout); exit(0);
 		default: return vt_errf(err, -VT_EUSAGE, "unknown option (see scansim --help)");
 		}
@@ -609,7 +613,7 @@ static int cmd_truth_render(struct args *a, struct vt_err *err)
 {
 	struct rig rig;
 	struct scene *scene = NULL;
-	struct vt_image env = { 0 }, out = { 0 };
+	struct vt_image env = { 0 }, out = { 0 }, alpha = { 0 };
 	struct rig_camera cam;
 	int rc;
 
@@ -632,26 +636,65 @@ static int cmd_truth_render(struct args *a, struct vt_err *err)
 				 a->fov_deg, &cam);
 	}
 	struct truth_render_opts o = { .spp = a->w.spp, .seed = a->w.seed, .threads = a->w.threads };
-	if ((rc = truth_render(&cam, scene, a->turntable_deg, &env, &o, &out, NULL, err)))
+	if ((rc = truth_render(&cam, scene, a->turntable_deg, &env, &o, &out,
+			       a->alpha_out ? &alpha : NULL, err)))
 		goto out;
 	rc = write_image(a->out, &out, 0, err);
+	if (!rc && a->alpha_out) {
+		static const char *const an[] = { "A" };
+		rc = exrio_write(a->alpha_out, &alpha, an, NULL, err);
+	}
 out:
 	img_free(&env);
 	img_free(&out);
+	img_free(&alpha);
 	scene_free(scene);
+	return rc;
+}
+
+/*
+ * The object box of an alpha image (first channel): 1 over the bounding box of
+ * its pixels > 0 padded by 2 px, 0 elsewhere (as bench_render's object_box).
+ */
+static int box_mask_of(const char *path, struct vt_image *mask, struct vt_err *err)
+{
+	struct vt_image al = { 0 };
+	int rc = exrio_read(path, NULL, 0, &al, err);
+	if (rc)
+		return rc;
+	long x0 = (long)al.width, y0 = (long)al.height, x1 = -1, y1 = -1;
+	for (size_t y = 0; y < al.height; y++)
+		for (size_t x = 0; x < al.width; x++)
+			if (img_px(&al, x, y)[0] > 0) {
+				x0 = (long)x < x0 ? (long)x : x0;
+				y0 = (long)y < y0 ? (long)y : y0;
+				x1 = (long)x > x1 ? (long)x : x1;
+				y1 = (long)y > y1 ? (long)y : y1;
+			}
+	if (x1 < 0) {
+		img_free(&al);
+		return vt_errf(err, -VT_ERANGE, "%s: no pixel of the object (alpha > 0): no box", path);
+	}
+	if (!(rc = img_alloc(mask, al.width, al.height, 1, err)))
+		for (long y = y0 - 2 < 0 ? 0 : y0 - 2; y <= y1 + 2 && y < (long)al.height; y++)
+			for (long x = x0 - 2 < 0 ? 0 : x0 - 2; x <= x1 + 2 && x < (long)al.width; x++)
+				mask->data[(size_t)y * al.width + (size_t)x] = 1;
+	img_free(&al);
 	return rc;
 }
 
 static int cmd_compare(int argc, char **argv, struct vt_err *err)
 {
 	struct vt_image a = { 0 }, b = { 0 }, mask = { 0 }, diff = { 0 };
-	const char *mask_path = NULL, *diff_path = NULL;
+	const char *mask_path = NULL, *diff_path = NULL, *box_path = NULL;
 	struct metrics m;
 	int rc;
 
 	for (int i = 3; i + 1 < argc; i += 2) {
-		if (!strcmp(argv[i], "--mask"))
+		if (!strcmp(argv[i], "--mask") && !box_path)
 			mask_path = argv[i + 1];
+		else if (!strcmp(argv[i], "--box") && !mask_path)
+			box_path = argv[i + 1];
 		else if (!strcmp(argv[i], "--diff"))
 			diff_path = argv[i + 1];
 		else
@@ -659,12 +702,15 @@ static int cmd_compare(int argc, char **argv, struct vt_err *err)
 	}
 	if (argc < 3 || argc % 2 == 0)
 		return vt_errf(err, -VT_EUSAGE,
-			       "usage: scansim compare RESULT.exr TRUTH.exr [--mask M.exr] [--diff D.png]");
+			       "usage: scansim compare RESULT.exr TRUTH.exr [--mask M.exr | --box A.exr] "
+			       "[--diff D.png]");
 	if ((rc = exrio_read_rgb(argv[1], &a, err)) || (rc = exrio_read_rgb(argv[2], &b, err)))
 		goto out;
 	if (mask_path && (rc = exrio_read(mask_path, NULL, 0, &mask, err)))
 		goto out;
-	if ((rc = metrics_compare(&a, &b, mask_path ? &mask : NULL, &m))) {
+	if (box_path && (rc = box_mask_of(box_path, &mask, err)))
+		goto out;
+	if ((rc = metrics_compare(&a, &b, mask_path || box_path ? &mask : NULL, &m))) {
 		rc = vt_errf(err, rc, "%s and %s differ in size, or the mask is empty", argv[1], argv[2]);
 		goto out;
 	}
