@@ -6,7 +6,7 @@
  *              [--size WxH] [--fov DEG] [--turntable-deg T] [--terms all|envmatte|reflect]
  *              [--alpha-out FILE] --out FILE.exr|FILE.png
  *   scanrender orbit SPOOL --envmap E.exr --frames N --out DIR
- *              [--elevation DEG] [--distance MM] [--size WxH]
+ *              [--elevation DEG] [--distance MM] [--size WxH] [--exr]
  *
  * --pose FILE is JSON: {"camera": C, "turntable_deg": T} (a rig camera, e.g. a
  * captured viewpoint), or a camera model as scansim's truth.json writes it
@@ -45,6 +45,7 @@
 struct args {
 	const char *spool, *envmap, *pose, *out, *alpha_out;
 	bool have_orbit;
+	bool exr;               /* orbit: frames as EXR (radiance), not PNG */
 	double orbit[3], fov_deg, tt_deg, elevation, distance;
 	size_t width, height, frames, resolution;
 	int terms, threads;
@@ -59,12 +60,12 @@ static void usage(FILE *f)
 		"         [--fov DEG (30)] [--turntable-deg T] [--terms all|envmatte|reflect]\n"
 		"         [--alpha-out FILE] --out FILE.exr|FILE.png\n"
 		"  orbit  SPOOL --envmap E.exr --frames N --out DIR [--elevation DEG (15)]\n"
-		"         [--distance MM (650)] [--size WxH (512x512)]\n"
+		"         [--distance MM (650)] [--size WxH (512x512)] [--exr (frames as EXR)]\n"
 		"  common: --threads N\n");
 }
 
 enum { O_ENV = 1, O_POSE, O_ORBIT, O_SIZE, O_FOV, O_TT, O_TERMS, O_OUT, O_AOUT, O_FRAMES,
-       O_EL, O_DIST, O_RES, O_THREADS };
+       O_EL, O_DIST, O_RES, O_THREADS, O_EXR };
 
 static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 {
@@ -76,6 +77,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "alpha-out", required_argument, 0, O_AOUT }, { "frames", required_argument, 0, O_FRAMES },
 		{ "elevation", required_argument, 0, O_EL }, { "distance", required_argument, 0, O_DIST },
 		{ "resolution", required_argument, 0, O_RES }, { "threads", required_argument, 0, O_THREADS },
+		{ "exr", no_argument, 0, O_EXR },
 		{ 0, 0, 0, 0 }
 	};
 	/* --orbit AZ,EL,DIST: degrees, degrees, mm from the target */
@@ -130,6 +132,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 				a->resolution = (size_t)l;
 			break;
 		case O_THREADS: rc = cliarg_int("--threads", optarg, 1, 256, &a->threads, err); break;
+		case O_EXR: a->exr = true; break;
 		default:
 			return vt_errf(err, -VT_EUSAGE, "unknown or incomplete option %s (see --help)",
 				       argv[optind - 1]);
@@ -303,7 +306,7 @@ static int cmd_orbit(const struct args *a, struct vt_err *err)
 		double az = -90 + 360.0 * (double)f / (double)a->frames;
 		rnd_orbit_camera(az, a->elevation, a->distance, a->width ? a->width : 512,
 				 a->height ? a->height : 512, a->fov_deg, &cam);
-		snprintf(path, sizeof(path), "%s/frame-%04zu.png", a->out, f);
+		snprintf(path, sizeof(path), "%s/frame-%04zu.%s", a->out, f, a->exr ? "exr" : "png");
 		rc = render_one(&m, &env, &cam, a->tt_deg, a, path, err);
 	}
 	env_free(&env);
