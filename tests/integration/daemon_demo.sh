@@ -1,5 +1,7 @@
 #!/bin/sh
-# The demo plan end to end: scansim serve + scannerd in a private network
+# A demo-sized plan end to end (tests/plans/demo4.json: the demo plan before
+# issue 14, 4 positions x 6 cameras, whose counts this test checks; `make
+# demo` runs etc/plans/demo.json itself): scansim serve + scannerd in a private network
 # namespace; `scanctl watch` follows the scan to its end; the spool holds
 # every capture the plan names, each a readable tiled half EXR whose radiance
 # matches scansim's truth for that rig state within the noise model, plus a
@@ -9,18 +11,19 @@ T_NAME=daemon_demo
 . tests/integration/daemon_lib.inc
 vt_enter_netns "$@"
 vt_setup
-vt_calibrate etc/plans/demo.json demo
-vt_sim_start etc/plans/demo.json
+cp tests/plans/demo4.json "$W/plans/"
+vt_calibrate tests/plans/demo4.json demo4
+vt_sim_start tests/plans/demo4.json
 vt_conf
 vt_daemon_start
 
-out=$(ctl start demo) && ok start || fail start "$out"
+out=$(ctl start demo4) && ok start || fail start "$out"
 timeout 600 "$BIN/scanctl" --socket "$W/ctl.sock" watch > "$W/watch.out" 2>&1
 rc=$?
 [ $rc -eq 0 ] && grep -q "done" "$W/watch.out" && ok watch_exits_done || { fail watch_exits_done "rc $rc"; tail -5 "$W/watch.out"; }
 grep -q "ETA" "$W/watch.out" && ok watch_shows_eta || fail watch_shows_eta
 
-vt_check_all_captures all_captures demo 1320
+vt_check_all_captures all_captures demo4 1320
 n_cs=$(find "$S/captures" -name captures.json | wc -l)
 [ "$n_cs" -eq 24 ] && ok captures_json_per_viewpoint || fail captures_json_per_viewpoint "$n_cs"
 # the fitting jobs of every viewpoint run after its capture set: all alpha fits
@@ -48,7 +51,7 @@ PY
 [ "$a" = "24 24" ] && ok every_alpha_fit_succeeds || fail every_alpha_fit_succeeds "alpha jobs, succeeded: $a"
 # the last alpha fit starts the scan's opacity hull (model/hull.bin, written
 # through a .tmp): wait for its end before looking for temp files
-l=$(vt_wait_hull demo)
+l=$(vt_wait_hull demo4)
 [ -s "$S/model/hull.bin" ] && echo "$l" | grep -q "points from 24 viewpoints" && ok hull_built ||
     fail hull_built "$l"
 [ -z "$(find "$S" -name '*.tmp')" ] && ok no_temp_files || fail no_temp_files
@@ -100,7 +103,7 @@ echo "    single-exposure backdrop capture vs truth: PSNR $p dB"
 # the journal replays: a restarted daemon sees the scan as done and starts nothing
 vt_daemon_stop
 vt_daemon_start
-st=$(ctl list --json | jq -r '.scans[] | select(.plan == "demo") | .state')
+st=$(ctl list --json | jq -r '.scans[] | select(.plan == "demo4") | .state')
 [ "$st" = done ] && ok journal_says_done || fail journal_says_done "$st"
 [ "$(status_field state)" = idle ] && ok no_resume_of_done_scan || fail no_resume_of_done_scan
 vt_daemon_stop

@@ -64,7 +64,7 @@ if [ -z "$probe" ]; then
     exit 0
 fi
 spool=$tmp/spool
-check spool sh tests/integration/render_spool.sh --out "$spool" --positions 2 --step 180 \
+check spool sh tests/integration/render_spool.sh --out "$spool" --positions 2 --step 180 --plan tests/plans/demo4.json \
     --size 64x48 --skip "1:3" --cache "$tmp/cache"
 [ $fail = 0 ] || exit 1
 

@@ -37,8 +37,8 @@ $sim render --scene beer --camera 1 $common --pattern white --exposure-ms 6 --no
 check noise_seeded_by_identity cmp -s "$tmp/n1.exr" "$tmp/n2.exr"
 check noise_differs_by_exposure sh -c "! cmp -s '$tmp/n1.exr' '$tmp/n3.exr'"
 
-# a whole capture set for the demo plan, in the DESIGN §3 format
-$sim capture-set --scene glass-sphere --camera 0 --turntable-deg 30 --plan etc/plans/demo.json $common \
+# a whole capture set for a demo-sized plan (the demo plan before issue 14), in the DESIGN §3 format
+$sim capture-set --scene glass-sphere --camera 0 --turntable-deg 30 --plan tests/plans/demo4.json $common \
     --out "$tmp/cs" >"$tmp/cs.log" 2>&1
 n_kinds=$(grep -c '"kind"' "$tmp/cs/captures.json" 2>/dev/null || echo 0)
 n_exr=$(ls "$tmp/cs"/*.exr 2>/dev/null | wc -l)

@@ -1,4 +1,5 @@
 /* Unit tests of daemon/plan: the shipped plans, the step enumeration, bad fields. */
+#include <math.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -59,9 +60,18 @@ static void test_demo_enumeration(void)
 		      !strcmp(s.image.file + strlen(s.image.file) - 4, ".exr"));
 		prev = s;
 	}
-	/* black, white, 72 sweeps per swept monitor (the bottom one if "monitors" names it) */
+	/* black, 30 sweeps per swept monitor (the bottom one if "monitors" names it) */
 	size_t n_mon = 1 + (p.n_env_cameras[RIG_BOTTOM] > 0);
-	CHECK(alpha == 6 && env == 2 + (24 + 18 + 30) * n_mon && refl == 12);
+	CHECK(alpha == 6 && env == 1 + (10 + 8 + 12) * n_mon && refl == 44);
+	/* the paper's angular coverage (issue 14): >= 12 positions all round, 11 arc
+	 * rotations of 24 degrees, the back monitor for cameras 0, 4, 5 and the bottom
+	 * one for the upper cameras 4, 5 */
+	CHECK(p.positions >= 12 && fabs(p.step_deg * (double)p.positions - 360) < 1e-9);
+	CHECK(p.rotations == 11 && fabs(p.rotation_step_deg - 24) < 1e-12 && p.n_lights == 4);
+	CHECK(p.n_env_cameras[RIG_BACK] == 3 && p.env_camera[RIG_BACK][0] == 0 &&
+	      p.env_camera[RIG_BACK][1] == 4 && p.env_camera[RIG_BACK][2] == 5);
+	CHECK(p.n_env_cameras[RIG_BOTTOM] == 2 && p.env_camera[RIG_BOTTOM][0] == 4 &&
+	      p.env_camera[RIG_BOTTOM][1] == 5);
 	CHECK(plan_step(&p, plan_total_steps(&p), 960, 540, 640, 640, &s) == -VT_ERANGE);
 
 	/* last reflectance step of position 0 and first of position 1 share a rotation */
@@ -71,7 +81,7 @@ static void test_demo_enumeration(void)
 		CHECK_OK(plan_step(&p, last0, 960, 540, 640, 640, &a));
 		CHECK_OK(plan_step(&p, first1, 960, 540, 640, 640, &b));
 		CHECK(a.stage == PLAN_REFLECTANCE && b.stage == PLAN_REFLECTANCE);
-		CHECK(a.rotation == 2 && b.rotation == 2);
+		CHECK(a.rotation == 10 && b.rotation == 10);
 	}
 	/* names and patterns */
 	CHECK_OK(plan_step(&p, 0, 960, 540, 640, 640, &s));
@@ -79,9 +89,9 @@ static void test_demo_enumeration(void)
 	      s.bottom.kind == PAT_SINUSOID && !strcmp(s.image.reference, "backdrop-0-ref.exr"));
 	CHECK_OK(plan_step(&p, 6, 960, 540, 640, 640, &s));
 	CHECK(!strcmp(s.stem, "black") && s.back.kind == PAT_BLACK && s.hdr);
-	CHECK_OK(plan_step(&p, 8, 960, 540, 640, 640, &s));
+	CHECK_OK(plan_step(&p, 7, 960, 540, 640, 640, &s));
 	CHECK(!strcmp(s.stem, "sweep-h-000") && s.back.kind == PAT_SWEEP);
-	CHECK_NEAR(s.back.offset_px, 960.0 / 48, 1e-9);
+	CHECK_NEAR(s.back.offset_px, 960.0 / 20, 1e-9);
 	CHECK(plan_step_has_camera(&p, &s, 4) && !plan_step_has_camera(&p, &s, 1));
 }
 
