@@ -10,11 +10,23 @@
  *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
  *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
  *                            [--no-footprint-floor] [--all-scenes] [--env a,b,...]
- *                            [--views i,j,...]
+ *                            [--views i,j,...] [--judge | --no-judge] [--plan FILE]
+ *   build/bench/bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]
+ *
+ * The default run ends with the judge (issue 14; judge_all() below; --judge
+ * alone runs only it, --no-judge leaves it out, a diagnostic run with --diag,
+ * --env or --views never runs it): scenes beer, glass-sphere, wine-glass and
+ * mug in every probe of .cache/probes and the formula maps of tests/sim/envgen.h,
+ * at 6 captured and 8 novel views (judge_views()), against the full truth and
+ * the coverage ceiling; --quick: beer only at 80x60, 4 positions, 16 spp.
+ * --plan FILE: the spools' plan (default etc/plans/demo.json; the turntable,
+ * rotations and monitors are set as above).
+ * --account-spool: the light-accounting table of one view (judge_views() index)
+ * of an existing spool with its hull, such as the demo's scan (tests/demo.sh).
  *
  * Spools are built once by tests/integration/render_spool.sh (scansim
- * capture-set + scanfit; the demo plan with the paper's 11 light-arc
- * rotations unless --rotations says otherwise; 160x120 captures unless
+ * capture-set + scanfit; the demo plan, 12 positions unless --positions, with
+ * the paper's 11 light-arc rotations unless --rotations says otherwise; 160x120 captures unless
  * --size: at 80x60 the object box is 22x22 px and the upper cameras' rims
  * dominate) under $BUILD/bench/render-spools/ and reused: the first run
  * builds them (~12 min per scene on a loaded 2-core machine), later runs
@@ -77,6 +89,7 @@
 #include "render/coverage.h"
 #include "render/hullio.h"
 #include "render/render.h"
+#include "tests/sim/envgen.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/trace.h"
 #include "tests/sim/transport.h"
@@ -471,12 +484,534 @@ static void hull_demo(void)
 	rnd_model_free(&m);
 }
 
+/* ---- judge on every environment (issue 14): every probe and formula maps, four scenes ---- */
+
+/*
+ * The bench spool of a scene (tests/integration/render_spool.sh builds it once
+ * and later runs reuse it): its name carries what its captures depend on, the
+ * size, positions, rotations, bottom sweeps, the simulator's version and a hash
+ * of its plan (etc/plans/demo.json or --plan FILE: the sweeps, exposures and
+ * backdrops a spool was taken with), so that a changed plan never reuses
+ * another plan's spool.
+ */
+static const char *bench_plan = "etc/plans/demo.json"; /* --plan FILE */
+
+static void bench_spool(const char *build, const char *sc, size_t w, size_t h, size_t positions,
+			size_t rotations, bool bottom, char *spool, size_t ns, char *cmd, size_t nc)
+{
+	uint32_t hash = 2166136261u; /* FNV-1a of the plan's bytes */
+	FILE *f = fopen(bench_plan, "rb");
+	for (int c; f && (c = fgetc(f)) != EOF;)
+		hash = (hash ^ (uint32_t)c) * 16777619u;
+	if (f)
+		fclose(f);
+	snprintf(spool, ns, "%s/bench/render-spools/%s-%zux%zu-%zu-r%zu%s-sim%d-plan%08x", build, sc, w, h,
+		 positions, rotations, bottom ? "-bottom" : "", TR_VERSION, (unsigned)hash);
+	snprintf(cmd, nc,
+		 "sh tests/integration/render_spool.sh --out %s --scene %s --size %zux%zu "
+		 "--positions %zu --step %g --rotations %zu --cache %s/bench/render-spools/cache --plan '%s'%s",
+		 spool, sc, w, h, positions, 360.0 / (double)positions, rotations, build, bench_plan,
+		 bottom ? " --env-monitors '{\"back\": [0, 4, 5], \"bottom\": [4, 5]}'" : "");
+}
+
+/*
+ * A camera at t along the way from rig camera a to b (t = 0.5: half-way; 1.5,
+ * 2: past b, extrapolated): centre interpolated, aimed at the point of a's
+ * axis nearest to b's (where both look), intrinsics of a at w x h.
+ */
+static struct rig_camera pose_lerp(const struct rig *rig, int a, int b, double t, size_t w, size_t h)
+{
+	const struct rig_camera *ca = &rig->cam[a], *cb = &rig->cam[b];
+	struct rig_camera c = *ca;
+	rig_camera_resize(&c, w, h, NULL);
+	struct vec3 fa = v3(ca->R.m[2][0], ca->R.m[2][1], ca->R.m[2][2]);
+	struct vec3 fb = v3(cb->R.m[2][0], cb->R.m[2][1], cb->R.m[2][2]);
+	struct vec3 ctr = v3_add(ca->center, v3_scale(v3_sub(cb->center, ca->center), t));
+	/* nearest point of a's axis to b's: s minimising |ca + s fa - (cb + r fb)| */
+	struct vec3 d0 = v3_sub(ca->center, cb->center);
+	double A = v3_dot(fa, fb), D = v3_dot(fa, d0), E = v3_dot(fb, d0), den = 1 - A * A;
+	struct vec3 f;
+	if (den > 1e-9) {
+		double s = (A * E - D) / den;
+		f = v3_norm(v3_sub(v3_add(ca->center, v3_scale(fa, s)), ctr));
+	} else {
+		f = v3_norm(v3_add(fa, v3_scale(v3_sub(fb, fa), t)));
+	}
+	struct vec3 r = v3_norm(v3_cross(f, v3(0, 0, 1)));
+	struct vec3 dn = v3_cross(f, r);
+	c.center = ctr;
+	c.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+	return c;
+}
+
+#define JUDGE_CAPTURED 6
+#define JUDGE_NOVEL 8
+#define JUDGE_VIEWS (JUDGE_CAPTURED + JUDGE_NOVEL)
+
+/*
+ * The judged views of a scan of `positions` turntable positions (step deg
+ * apart): 6 at the exact poses of captured viewpoints (one per camera, spread
+ * over the positions), 4 novel ones between cameras in elevation at captured
+ * turntable angles (c0/c1, c2/c3, c4/c5, and half a camera step above the top
+ * camera c5) and 4 between turntable positions (c1, c3, c5, and a full camera
+ * step above c5, each half a step past a position). Lab frame, w x h.
+ */
+static size_t judge_views(const struct rig *rig, size_t positions, double step, size_t w, size_t h,
+			  struct vcase *vc)
+{
+	size_t n = 0, P = positions;
+	for (int k = 0; k < JUDGE_CAPTURED; k++) {
+		size_t p = (size_t)k * P / JUDGE_CAPTURED;
+		int cam = k % (int)rig->n_cameras;
+		vc[n].kind = "captured";
+		snprintf(vc[n].name, sizeof(vc[n].name), "p%zu c%d", p, cam);
+		vc[n].cam = rig->cam[cam];
+		rig_camera_resize(&vc[n].cam, w, h, NULL);
+		vc[n++].tt = (double)p * step;
+	}
+	/* elevation: (a, b, t) from camera a towards b; the last is above the top camera */
+	static const struct { int a, b; double t; const char *what; } el[4] = {
+		{ 0, 1, 0.5, "c0/c1" }, { 2, 3, 0.5, "c2/c3" }, { 4, 5, 0.5, "c4/c5" },
+		{ 4, 5, 1.5, "c5 + half a step" } };
+	static const struct { int a, b; double t; const char *what; } tt[4] = {
+		{ 0, 1, 1.0, "c1" }, { 2, 3, 1.0, "c3" }, { 4, 5, 1.0, "c5" },
+		{ 4, 5, 2.0, "c5 + a step" } };
+	for (int k = 0; k < 4; k++) {
+		size_t p = (size_t)k * P / 4;
+		vc[n].kind = "novel";
+		snprintf(vc[n].name, sizeof(vc[n].name), "%s at p%zu", el[k].what, p);
+		vc[n].cam = pose_lerp(rig, el[k].a, el[k].b, el[k].t, w, h);
+		vc[n++].tt = (double)p * step;
+	}
+	for (int k = 0; k < 4; k++) {
+		double t = ((double)((size_t)k * P / 4) + 0.5) * step;
+		vc[n].kind = "novel";
+		snprintf(vc[n].name, sizeof(vc[n].name), "%s at %.1f deg", tt[k].what, t);
+		vc[n].cam = pose_lerp(rig, tt[k].a, tt[k].b, tt[k].t, w, h);
+		vc[n++].tt = t;
+	}
+	return n;
+}
+
+#define JUDGE_MAX_ENVS 40
+
+struct judge_env {
+	char name[64];
+	struct env_map env;
+};
+
+/*
+ * A map by name: a formula map of tests/sim/envgen.h ("sun-sky", "bands",
+ * 512 x 256 like the probes) or .cache/probes/NAME.exr.
+ */
+static int judge_env_load(const char *name, struct env_map *env, struct vt_err *err)
+{
+	int kind = envgen_kind_of(name);
+	if (kind >= 0) {
+		struct vt_image img = { 0 };
+		int rc = envgen_make((enum envgen_kind)kind, 512, 256, &img, err);
+		if (!rc)
+			rc = env_init(env, &img, err);
+		img_free(&img);
+		return rc;
+	}
+	char path[512];
+	snprintf(path, sizeof(path), ".cache/probes/%s.exr", name);
+	return env_load(path, env, err);
+}
+
+static int cmp_str(const void *a, const void *b)
+{
+	return strcmp(*(const char *const *)a, *(const char *const *)b);
+}
+
+/* Every probe of .cache/probes (sorted by name), then the formula maps; the count loaded. */
+static size_t judge_envs(struct judge_env *je, size_t max)
+{
+	glob_t g;
+	size_t n = 0;
+	const char *names[JUDGE_MAX_ENVS];
+	size_t nn = 0;
+	char buf[JUDGE_MAX_ENVS][64];
+	if (!glob(".cache/probes/*.exr", 0, NULL, &g)) {
+		for (size_t i = 0; i < g.gl_pathc && nn + ENVGEN_N_KINDS < JUDGE_MAX_ENVS; i++) {
+			const char *b = strrchr(g.gl_pathv[i], '/') + 1;
+			snprintf(buf[nn], sizeof(buf[nn]), "%.*s", (int)(strlen(b) - 4), b);
+			names[nn] = buf[nn];
+			nn++;
+		}
+		globfree(&g);
+	}
+	qsort(names, nn, sizeof(names[0]), cmp_str);
+	for (int k = 0; k < ENVGEN_N_KINDS; k++)
+		names[nn++] = envgen_name[k];
+	for (size_t i = 0; i < nn && n < max; i++) {
+		struct vt_err err = { "" };
+		if (judge_env_load(names[i], &je[n].env, &err)) {
+			printf("bench_render: map %s: %s (skipped)\n", names[i], err.msg);
+			continue;
+		}
+		snprintf(je[n].name, sizeof(je[n].name), "%s", names[i]);
+		n++;
+	}
+	return n;
+}
+
+/* The parts of the map the model samples (render/coverage.h), and the lights its plan lit. */
+struct judge_cov {
+	unsigned covered;
+	size_t n;
+	int light[PLAN_MAX_LIGHTS * PLAN_MAX_ROTATIONS];
+	double rot[PLAN_MAX_LIGHTS * PLAN_MAX_ROTATIONS];
+};
+
+static int judge_cov_of(const char *spool, const struct rnd_model *m, struct judge_cov *jc,
+			struct vt_err *err)
+{
+	struct plan plan;
+	char path[1024];
+	int rc = plan_load(sl_path(spool, SL_PLAN, path, sizeof(path)), &plan, err);
+	if (rc)
+		return rc;
+	jc->n = 0;
+	for (size_t r = 0; r < plan.rotations; r++)
+		for (size_t l = 0; l < plan.n_lights; l++) {
+			jc->light[jc->n] = plan.light[l];
+			jc->rot[jc->n++] = (double)r * plan.rotation_step_deg;
+		}
+	jc->covered = 0;
+	for (size_t v = 0; v < m->n_views; v++)
+		jc->covered |= (m->view[v].em.data ? 1u << COV_BACK : 0) |
+			       (m->view[v].em_bottom.data ? 1u << COV_BOTTOM : 0) |
+			       (m->view[v].has_pca ? 1u << COV_LIGHTS : 0);
+	return 0;
+}
+
+/*
+ * The truth of one view split by the map's parts (truth_render_parts), with
+ * its coverage; tparts and talpha allocated here. label: the env's texels'
+ * parts at the view's turntable angle, returned too (caller frees).
+ */
+static int judge_truth(const struct rnd_model *m, const struct judge_cov *jc, const struct scene *scene,
+		       const struct vcase *v, const struct env_map *env, int spp, struct vt_image *tparts,
+		       struct vt_image *talpha, uint8_t **label, struct vt_err *err)
+{
+	struct cov cv;
+	struct truth_render_opts to = { .spp = spp, .seed = 1, .threads = 0 };
+	*label = malloc(env->level[0].width * env->level[0].height);
+	if (!*label)
+		return vt_errf(err, -ENOMEM, "no memory for the map's labels");
+	int rc = cov_init(&m->rig, v->tt, NULL, jc->light, jc->rot, jc->n, &cv, err);
+	if (rc)
+		return rc;
+	cov_label_map(&cv, env->level[0].width, env->level[0].height, *label);
+	cov_free(&cv);
+	return truth_render_parts(&v->cam, scene, v->tt, &env->level[0], *label, COV_N_PARTS, &to, tparts,
+				  talpha, err);
+}
+
+/* Sums per scene x environment x kind (captured 0, novel 1). */
+struct judge_acc {
+	double ceil_truth, r_ceil, r_truth; /* PSNR dB sums */
+	int n;
+};
+
+/* PSNR for a mean: identical images (+inf) count as 100 dB; NaN (an empty box) drops the view. */
+static double psnr_cap(double db)
+{
+	return db > 100 ? 100 : db;
+}
+
+static void judge_add(struct judge_acc *a, double ct, double rc, double rt)
+{
+	if (isnan(ct) || isnan(rc) || isnan(rt))
+		return;
+	ct = psnr_cap(ct);
+	rc = psnr_cap(rc);
+	rt = psnr_cap(rt);
+	a->ceil_truth += ct;
+	a->r_ceil += rc;
+	a->r_truth += rt;
+	a->n++;
+}
+
+static double jmean(double s, int n)
+{
+	return n ? s / n : NAN;
+}
+
+#define JUDGE_LOW_DB 30.0 /* the issue's floor for a scene x environment mean */
+
+/*
+ * One scene in every map at every judged view: the truth and its coverage
+ * ceiling (the truth limited to the parts the model samples), the render
+ * (both terms), PSNR over the object box (DESIGN §9) of ceiling vs truth,
+ * render vs ceiling and render vs truth. acc[e][kind] gets the sums; secs the
+ * render and truth seconds. 0, or the first error (the scene is skipped).
+ */
+static int judge_scene(const char *build, const char *sc, size_t w, size_t h, size_t positions,
+		       size_t rotations, int spp, struct judge_env *je, size_t ne,
+		       struct judge_acc acc[][2], double *render_s, double *truth_s, size_t *n_frames)
+{
+	char spool[512], cmd[2048], path[1024];
+	struct vt_err err = { "" };
+	struct rnd_model m;
+	struct scene *scene = NULL;
+	struct judge_cov jc;
+	bench_spool(build, sc, w, h, positions, rotations, true, spool, sizeof(spool), cmd, sizeof(cmd));
+	if (system(cmd) != 0) {
+		printf("FAIL bench_render judge: cannot build the %s spool\n", sc);
+		return -1;
+	}
+	if (rnd_model_load_views(spool, &m, &err) || rnd_model_build_hull(&m, NULL, &err)) {
+		printf("FAIL bench_render judge: %s: %s\n", sc, err.msg);
+		return -1;
+	}
+	snprintf(path, sizeof(path), "tests/sim/scenes/%s.json", sc);
+	if (scene_load(path, &scene, &err) || judge_cov_of(spool, &m, &jc, &err)) {
+		printf("FAIL bench_render judge: %s: %s\n", sc, err.msg);
+		rnd_model_free(&m);
+		scene_free(scene);
+		return -1;
+	}
+	struct vcase vc[JUDGE_VIEWS];
+	size_t nv = judge_views(&m.rig, positions, 360.0 / (double)positions, w, h, vc);
+	for (size_t e = 0; e < ne; e++)
+		for (size_t k = 0; k < nv; k++) {
+			struct vt_image tparts = { 0 }, talpha = { 0 }, truth = { 0 }, ceil = { 0 }, out = { 0 },
+					mask = { 0 };
+			uint8_t *label = NULL;
+			size_t box[4];
+			double t0 = mono_s();
+			int rc = judge_truth(&m, &jc, scene, &vc[k], &je[e].env, spp, &tparts, &talpha, &label, &err);
+			*truth_s += mono_s() - t0;
+			if (!rc && object_box(&talpha, box) && !sum_parts(&tparts, 0xf, &truth) &&
+			    !sum_parts(&tparts, jc.covered, &ceil) && !box_mask(w, h, box, &mask)) {
+				struct rnd_opts o;
+				struct rnd_stats st;
+				rnd_opts_default(&o);
+				if (!rnd_render(&m, &je[e].env, &vc[k].cam, vc[k].tt, &o, &out, NULL, &st, &err)) {
+					struct metrics ct, rcm, rt;
+					if (!metrics_compare(&ceil, &truth, &mask, &ct) &&
+					    !metrics_compare(&out, &ceil, &mask, &rcm) &&
+					    !metrics_compare(&out, &truth, &mask, &rt))
+						judge_add(&acc[e][!strcmp(vc[k].kind, "novel")], ct.psnr_db, rcm.psnr_db,
+							  rt.psnr_db);
+					*render_s += st.seconds;
+					(*n_frames)++;
+				} else {
+					printf("| %s | %s | %s %s | render failed: %s |\n", sc, je[e].name, vc[k].kind,
+					       vc[k].name, err.msg);
+				}
+			} else {
+				printf("| %s | %s | %s %s | truth failed: %s |\n", sc, je[e].name, vc[k].kind,
+				       vc[k].name, err.msg);
+			}
+			img_free(&tparts);
+			img_free(&talpha);
+			img_free(&truth);
+			img_free(&ceil);
+			img_free(&out);
+			img_free(&mask);
+			free(label);
+		}
+	rnd_model_free(&m);
+	scene_free(scene);
+	return 0;
+}
+
+/*
+ * The judge (bench_render's default run; --judge alone; BENCH_QUICK: --quick):
+ * scenes beer, glass-sphere, wine-glass and mug (quick: beer) in every probe of
+ * .cache/probes and the formula maps of tests/sim/envgen.h, at the views of
+ * judge_views(); tables per scene x environment (captured and novel means of
+ * ceiling vs truth, render vs ceiling, render vs truth; "rig" where the
+ * ceiling itself is below 30 dB), per environment over the scenes, per scene,
+ * and the overall means.
+ */
+static int judge_all(const char *build, bool quick, size_t w, size_t h, size_t positions,
+		     size_t rotations, const char *only_scene)
+{
+	static const char *const scenes[] = { "beer", "glass-sphere", "wine-glass", "mug" };
+	size_t n_sc = quick ? 1 : 4;
+	int spp = quick ? 16 : 64;
+	static struct judge_env je[JUDGE_MAX_ENVS];
+	size_t ne = judge_envs(je, JUDGE_MAX_ENVS);
+	if (ne <= ENVGEN_N_KINDS)
+		printf("bench_render judge: no light probes in .cache/probes (run `make probes`): formula maps only\n");
+	struct judge_acc (*acc)[JUDGE_MAX_ENVS][2] = calloc(4, sizeof(*acc));
+	double render_s[4] = { 0 }, truth_s[4] = { 0 };
+	size_t n_frames[4] = { 0 };
+	bool ran[4] = { false };
+	int status = 0;
+	if (!acc)
+		return 1;
+	printf("\njudge: every environment (%zu: the probes of .cache/probes and the formula maps sun-sky, bands), "
+	       "%zux%zu captures, %zu turntable positions, %zu light-arc rotations, bottom sweeps; %d captured and "
+	       "%d novel views (judge_views), truth %d spp; PSNR dB over the object box (DESIGN §9); the ceiling is the "
+	       "truth limited to the parts of the map the rig samples (render/coverage.h)\n\n",
+	       ne, w, h, positions, rotations, JUDGE_CAPTURED, JUDGE_NOVEL, spp);
+	for (size_t s = 0; s < n_sc; s++) {
+		const char *sc = only_scene ? only_scene : scenes[s];
+		if (only_scene && s)
+			break;
+		double t0 = mono_s();
+		if (judge_scene(build, sc, w, h, positions, rotations, spp, je, ne, acc[s], &render_s[s],
+				&truth_s[s], &n_frames[s])) {
+			status = 1;
+			continue;
+		}
+		ran[s] = true;
+		printf("judge: %s: %zu frames in %.0f s\n", sc, n_frames[s], mono_s() - t0);
+	}
+	printf("\n| scene | environment | ceiling vs truth: captured / novel | render vs ceiling: captured / "
+	       "novel | render vs truth: captured / novel | |\n| --- | --- | --- | --- | --- | --- |\n");
+	for (size_t s = 0; s < n_sc; s++)
+		for (size_t e = 0; ran[s] && e < ne; e++) {
+			struct judge_acc *a = acc[s][e];
+			double c0 = jmean(a[0].ceil_truth, a[0].n), c1 = jmean(a[1].ceil_truth, a[1].n);
+			printf("| %s | %s | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f | %s |\n",
+			       only_scene ? only_scene : scenes[s], je[e].name, c0, c1, jmean(a[0].r_ceil, a[0].n),
+			       jmean(a[1].r_ceil, a[1].n), jmean(a[0].r_truth, a[0].n), jmean(a[1].r_truth, a[1].n),
+			       fmin(c0, c1) < JUDGE_LOW_DB ? "rig: the ceiling is low" : "");
+		}
+	/* per environment over the scenes, per scene over the environments, and all */
+	struct judge_acc tot[2] = { { 0 } }, sce[4][2];
+	memset(sce, 0, sizeof(sce));
+	int low = 0, n_se = 0;
+	printf("\n| environment (mean over the scenes) | ceiling vs truth: captured / novel | render vs "
+	       "ceiling | render vs truth |\n| --- | --- | --- | --- |\n");
+	for (size_t e = 0; e < ne; e++) {
+		struct judge_acc en[2] = { { 0 } };
+		for (size_t s = 0; s < n_sc; s++)
+			for (int k = 0; ran[s] && k < 2; k++) {
+				struct judge_acc *a = &acc[s][e][k];
+				en[k].ceil_truth += a->ceil_truth, en[k].r_ceil += a->r_ceil;
+				en[k].r_truth += a->r_truth, en[k].n += a->n;
+				sce[s][k].ceil_truth += a->ceil_truth, sce[s][k].r_ceil += a->r_ceil;
+				sce[s][k].r_truth += a->r_truth, sce[s][k].n += a->n;
+				tot[k].ceil_truth += a->ceil_truth, tot[k].r_ceil += a->r_ceil;
+				tot[k].r_truth += a->r_truth, tot[k].n += a->n;
+			}
+		for (size_t s = 0; s < n_sc; s++)
+			if (ran[s] && acc[s][e][0].n + acc[s][e][1].n) {
+				struct judge_acc *a = acc[s][e];
+				double all = (a[0].r_ceil + a[1].r_ceil) / (a[0].n + a[1].n);
+				low += all < JUDGE_LOW_DB;
+				n_se++;
+			}
+		printf("| %s | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f |\n", je[e].name,
+		       jmean(en[0].ceil_truth, en[0].n), jmean(en[1].ceil_truth, en[1].n), jmean(en[0].r_ceil, en[0].n),
+		       jmean(en[1].r_ceil, en[1].n), jmean(en[0].r_truth, en[0].n), jmean(en[1].r_truth, en[1].n));
+	}
+	printf("\n| scene (mean over the environments) | ceiling vs truth: captured / novel | render vs ceiling "
+	       "| render vs truth | render s per frame (mean) | truth s per frame |\n| --- | --- | --- | --- | --- "
+	       "| --- |\n");
+	for (size_t s = 0; s < n_sc; s++)
+		if (ran[s])
+			printf("| %s | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f | %.3f | %.3f |\n",
+			       only_scene ? only_scene : scenes[s], jmean(sce[s][0].ceil_truth, sce[s][0].n),
+			       jmean(sce[s][1].ceil_truth, sce[s][1].n), jmean(sce[s][0].r_ceil, sce[s][0].n),
+			       jmean(sce[s][1].r_ceil, sce[s][1].n), jmean(sce[s][0].r_truth, sce[s][0].n),
+			       jmean(sce[s][1].r_truth, sce[s][1].n),
+			       n_frames[s] ? render_s[s] / (double)n_frames[s] : NAN,
+			       n_frames[s] ? truth_s[s] / (double)n_frames[s] : NAN);
+	printf("| **all** | %.2f / %.2f | **%.2f / %.2f** (target 35 / 32) | **%.2f / %.2f** (target 30 / 28) | | |\n",
+	       jmean(tot[0].ceil_truth, tot[0].n), jmean(tot[1].ceil_truth, tot[1].n), jmean(tot[0].r_ceil, tot[0].n),
+	       jmean(tot[1].r_ceil, tot[1].n), jmean(tot[0].r_truth, tot[0].n), jmean(tot[1].r_truth, tot[1].n));
+	printf("\njudge: %d of %d scene x environment means (captured and novel) below %.0f dB against the "
+	       "ceiling\n", low, n_se, JUDGE_LOW_DB);
+	free(acc);
+	for (size_t e = 0; e < ne; e++)
+		env_free(&je[e].env);
+	return status;
+}
+
+/*
+ * The light-accounting table (print_accounting) of one view of an existing
+ * spool with its hull, e.g. the demo's scan (tests/demo.sh): bench_render
+ * --account-spool SPOOL [--scene beer] [--env NAME] [--views i] (i of
+ * judge_views(), default 0: the captured p0 c0). NAME: a probe or a formula map.
+ */
+static int account_spool(const char *spool, const char *sc, const char *env_name, const char *view_list,
+			 int spp)
+{
+	struct vt_err err = { "" };
+	struct rnd_model m;
+	struct scene *scene = NULL;
+	struct judge_cov jc;
+	struct env_map env;
+	struct plan plan;
+	char path[1024];
+	if (rnd_model_load(spool, &m, &err)) {
+		printf("FAIL bench_render: %s\n", err.msg);
+		return 1;
+	}
+	snprintf(path, sizeof(path), "tests/sim/scenes/%s.json", sc);
+	int rc = scene_load(path, &scene, &err);
+	if (!rc)
+		rc = judge_cov_of(spool, &m, &jc, &err);
+	if (!rc)
+		rc = plan_load(sl_path(spool, SL_PLAN, path, sizeof(path)), &plan, &err);
+	if (!rc)
+		rc = judge_env_load(env_name, &env, &err);
+	if (rc) {
+		printf("FAIL bench_render: %s\n", err.msg);
+		rnd_model_free(&m);
+		scene_free(scene);
+		return 1;
+	}
+	struct vcase vc[JUDGE_VIEWS];
+	size_t w = m.view[0].alpha.width, h = m.view[0].alpha.height;
+	size_t nv = judge_views(&m.rig, plan.positions, plan.step_deg, w, h, vc);
+	size_t k = view_list ? strtoul(view_list, NULL, 10) : 0;
+	if (k >= nv)
+		k = 0;
+	struct vt_image tparts = { 0 }, talpha = { 0 }, foam = { 0 };
+	struct light_split ls;
+	uint8_t *label = NULL;
+	size_t box[4];
+	memset(&ls, 0, sizeof(ls));
+	rc = judge_truth(&m, &jc, scene, &vc[k], &env, spp, &tparts, &talpha, &label, &err);
+	if (!rc && !object_box(&talpha, box))
+		rc = vt_errf(&err, -VT_ERANGE, "the object is outside view %s", vc[k].name);
+	if (!rc)
+		rc = render_parts(&m, &env.level[0], label, &vc[k].cam, vc[k].tt, &ls, &err);
+	if (!rc) {
+		char vn[96];
+		double fl[3];
+		bool has_foam = foam_mask(scene, &vc[k].cam, vc[k].tt, &env.level[0], &talpha, &foam);
+		snprintf(vn, sizeof(vn), "%s %s", vc[k].kind, vc[k].name);
+		printf("light accounting of %s (%zu viewpoints, %zux%zu) in %s, %s view %s (render/coverage.h "
+		       "parts of the map, as seen from the light arc's centre; means of luminance over the object "
+		       "box; PSNR with the full truth's peak)\n\n",
+		       spool, m.n_views, w, h, env_name, vc[k].kind, vc[k].name);
+		printf("| scene | view | environment | part | truth (share) | render | alpha C'' back | "
+		       "alpha C'' bottom | alpha C' | (1 - alpha) map | render / truth | PSNR dB | "
+		       "foam: truth (share) | foam: render |\n"
+		       "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+		print_accounting(stdout, sc, vn, env_name, &tparts, &ls, box, has_foam ? &foam : NULL, jc.covered, fl);
+	} else {
+		printf("FAIL bench_render: %s\n", err.msg);
+	}
+	light_split_free(&ls);
+	img_free(&tparts);
+	img_free(&talpha);
+	img_free(&foam);
+	free(label);
+	env_free(&env);
+	rnd_model_free(&m);
+	scene_free(scene);
+	return rc ? 1 : 0;
+}
+
 int main(int argc, char **argv)
 {
 	bool quick = false, diag = false, bottom = true, paper_em = false, floor = true,
 	     all_scenes = false;
-	const char *only_scene = NULL, *env_list = NULL, *view_list = NULL;
-	size_t W = 160, H = 120, positions = 8, rotations = 11;
+	const char *only_scene = NULL, *env_list = NULL, *view_list = NULL, *account = NULL;
+	bool judge_only = false, no_judge = false;
+	size_t W = 160, H = 120, positions = 12, rotations = 11;
 	for (int i = 1; i < argc; i++) {
 		if (!strcmp(argv[i], "--quick"))
 			quick = true;
@@ -491,6 +1026,14 @@ int main(int argc, char **argv)
 			only_scene = argv[++i];
 		else if (!strcmp(argv[i], "--diag"))
 			diag = true;
+		else if (!strcmp(argv[i], "--judge"))
+			judge_only = true;
+		else if (!strcmp(argv[i], "--no-judge"))
+			no_judge = true;
+		else if (!strcmp(argv[i], "--account-spool") && i + 1 < argc)
+			account = argv[++i];
+		else if (!strcmp(argv[i], "--plan") && i + 1 < argc)
+			bench_plan = argv[++i];
 		else if (!strcmp(argv[i], "--env") && i + 1 < argc)
 			env_list = argv[++i];
 		else if (!strcmp(argv[i], "--views") && i + 1 < argc)
@@ -521,6 +1064,11 @@ int main(int argc, char **argv)
 		H = 60;
 	}
 	const char *build = getenv("BUILD") ? getenv("BUILD") : "build";
+	if (account)
+		return account_spool(account, only_scene ? only_scene : "beer", env_list ? env_list : "city",
+				     view_list, 64);
+	if (judge_only)
+		return judge_all(build, quick, W, H, positions, rotations, only_scene);
 	/* the issue's target scenes and the mug by default; --all-scenes or --scene: any of six */
 	static const char *const scenes_all[] = { "glass-sphere", "beer",	"mug",
 						  "mirror-ball",  "wine-glass", "frosted" };
@@ -584,13 +1132,7 @@ int main(int argc, char **argv)
 			continue;
 		char spool[512], cmd[2048], path[1024];
 		/* the simulator's version in the name: its captures change with it */
-		snprintf(spool, sizeof(spool), "%s/bench/render-spools/%s-%zux%zu-%zu-r%zu%s-sim%d", build,
-			 sc, W, H, positions, rotations, bottom ? "-bottom" : "", TR_VERSION);
-		snprintf(cmd, sizeof(cmd),
-			 "sh tests/integration/render_spool.sh --out %s --scene %s --size %zux%zu "
-			 "--positions %zu --step %g --rotations %zu --cache %s/bench/render-spools/cache%s",
-			 spool, sc, W, H, positions, step, rotations, build,
-			 bottom ? " --env-monitors '{\"back\": [0, 4, 5], \"bottom\": [4, 5]}'" : "");
+		bench_spool(build, sc, W, H, positions, rotations, bottom, spool, sizeof(spool), cmd, sizeof(cmd));
 		double t0 = mono_s();
 		if (system(cmd) != 0) {
 			printf("FAIL bench_render: cannot build the %s spool\n", sc);
@@ -901,5 +1443,8 @@ int main(int argc, char **argv)
 	if (!quick && first_scene)
 		hull72(&first_rig, first_scene, 80, 60);
 	scene_free(first_scene);
+	/* the judge: on the default run (not on a diagnostic one: --diag, --env, --views) */
+	if (!no_judge && !diag && !env_list && !view_list)
+		return judge_all(build, quick, W, H, positions, rotations, only_scene);
 	return 0;
 }
