@@ -20,7 +20,7 @@
 # Then per scene the error of fixed-k truncations against data and truth.
 # Run from the repo root:
 #   BUILD=build sh tests/bench/bench_pca_noise.sh [--quick] [--size WxH] [--plan FILE] [SCENE...]
-# Defaults: 160x120, etc/plans/demo.json (12 light images), scenes frosted mug
+# Defaults: 160x120, etc/plans/demo.json (44 light images), scenes frosted mug
 # glass-sphere (--quick or BENCH_QUICK=1: frosted only); 640x480 takes
 # etc/plans/paper.json (44). Sampling as
 # bench_fit.sh: 16 x 640 x 480 / (W x H) rays per pixel (at least 16), frosted
