@@ -18,12 +18,12 @@
 #      orbits beside the truth as one animated PNG (ffmpeg), the light-accounting
 #      table of one view (bench_render --account-spool), and out/demo/report.html
 #      + report.md with the figures.
-# DEMO_SIZE (120x90), DEMO_FRAME (128x128), DEMO_FRAMES (24), DEMO_SCENE_SIZE (80x60) and
+# DEMO_SIZE (96x72), DEMO_FRAME (128x128), DEMO_FRAMES (24), DEMO_SCENE_SIZE (80x60) and
 # DEMO_SKIP_SCAN=1 adjust it.
 set -eu
 BUILD=${BUILD:-build}
 OUT=${DEMO_OUT:-out/demo}
-SIZE=${DEMO_SIZE:-120x90}
+SIZE=${DEMO_SIZE:-96x72}
 FRAME=${DEMO_FRAME:-128x128}
 FRAMES=${DEMO_FRAMES:-24}
 PLAN=etc/plans/demo.json
