@@ -4,7 +4,8 @@
 # images), alpha IoU against true coverage, composite PSNR against the true
 # transport on held-out backdrops, no non-finite value in any output, PCA
 # within its bound, and clear errors on damaged capture sets. Then (issue 17 G)
-# a demo-plan capture set of beer at 40x30 with one NaN or +Inf put into an
+# a capture set of beer at 40x30 (tests/plans/demo4.json: it shoots a white
+# image, which the demo plan leaves out) with one NaN or +Inf put into an
 # image of each kind in turn (test_exrio --poke): every stage that reads that
 # image fails, naming the file, the pixel and the channel; no stage reads the
 # white image, and with a NaN in it every output stays finite.
@@ -121,7 +122,7 @@ done
 
 # non-finite input: file kind, the stages that read it
 P=$BUILD/tests/test_exrio
-if ! "$B/scansim" capture-set --scene beer --camera 0 --turntable-deg 0 --plan etc/plans/demo.json \
+if ! "$B/scansim" capture-set --scene beer --camera 0 --turntable-deg 0 --plan tests/plans/demo4.json \
     --size 40x30 --out "$T/nf" --cache "$T/cache" >"$T/nf.log" 2>&1; then
     fail nonfinite_capture_set "$(tail -n 2 "$T/nf.log")"
 else
