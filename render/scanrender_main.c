@@ -6,7 +6,7 @@
  *              [--size WxH] [--fov DEG] [--turntable-deg T] [--terms all|envmatte|reflect]
  *              [--alpha-out FILE] --out FILE.exr|FILE.png
  *   scanrender orbit SPOOL --envmap E.exr --frames N --out DIR
- *              [--elevation DEG] [--distance MM] [--size WxH] [--frame K]
+ *              [--elevation DEG] [--distance MM] [--size WxH] [--frame K] [--exr]
  *
  * orbit --frame K renders frame K (0..N-1) alone, with the same camera and file
  * name (DIR/frame-KKKK.png) as the whole orbit: one Slurm array task per frame
@@ -49,6 +49,7 @@
 struct args {
 	const char *spool, *envmap, *pose, *out, *alpha_out;
 	bool have_orbit;
+	bool exr;               /* orbit: frames as EXR (radiance), not PNG */
 	double orbit[3], fov_deg, tt_deg, elevation, distance;
 	size_t width, height, frames, resolution;
 	long frame;             /* orbit: only this frame (0..frames-1), -1: all */
@@ -66,11 +67,12 @@ static void usage(FILE *f)
 		"  orbit  SPOOL --envmap E.exr --frames N --out DIR [--elevation DEG (15)]\n"
 		"         [--distance MM (650)] [--size WxH (512x512)] [--frame K (one frame:\n"
 		"         a cluster task, etc/slurm/orbit.sbatch)]\n"
+		"         [--exr (frames as EXR)]\n"
 		"  common: --threads N\n");
 }
 
 enum { O_ENV = 1, O_POSE, O_ORBIT, O_SIZE, O_FOV, O_TT, O_TERMS, O_OUT, O_AOUT, O_FRAMES,
-       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME };
+       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME, O_EXR };
 
 static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 {
@@ -83,6 +85,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "elevation", required_argument, 0, O_EL }, { "distance", required_argument, 0, O_DIST },
 		{ "resolution", required_argument, 0, O_RES }, { "threads", required_argument, 0, O_THREADS },
 		{ "frame", required_argument, 0, O_FRAME },
+		{ "exr", no_argument, 0, O_EXR },
 		{ 0, 0, 0, 0 }
 	};
 	/* --orbit AZ,EL,DIST: degrees, degrees, mm from the target */
@@ -139,6 +142,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 				a->resolution = (size_t)l;
 			break;
 		case O_THREADS: rc = cliarg_int("--threads", optarg, 1, 256, &a->threads, err); break;
+		case O_EXR: a->exr = true; break;
 		default:
 			return vt_errf(err, -VT_EUSAGE, "unknown or incomplete option %s (see --help)",
 				       argv[optind - 1]);
@@ -318,7 +322,7 @@ static int cmd_orbit(const struct args *a, struct vt_err *err)
 		double az = -90 + 360.0 * (double)f / (double)a->frames;
 		rnd_orbit_camera(az, a->elevation, a->distance, a->width ? a->width : 512,
 				 a->height ? a->height : 512, a->fov_deg, &cam);
-		snprintf(path, sizeof(path), "%s/frame-%04zu.png", a->out, f);
+		snprintf(path, sizeof(path), "%s/frame-%04zu.%s", a->out, f, a->exr ? "exr" : "png");
 		rc = render_one(&m, &env, &cam, a->tt_deg, a, path, err);
 	}
 	env_free(&env);
