@@ -71,14 +71,16 @@ r2=$(find "$A/captures/p002" -name '*.e[0-9].exr' | wc -l)
 echo "    raw exposures shot: position 0: $r0, position 2: $r2"
 [ "$r0" -eq $(( (5 * 3 + 2 * 6) * 4 + 6 )) ] && ok first_position_whole_brackets || fail first_position_whole_brackets "$r0"
 [ "$r2" -lt "$r0" ] && ok later_positions_fewer_exposures || fail later_positions_fewer_exposures "$r2 of $r0"
-# every merged capture carries its variance
+# every merged capture carries its variance, as float channels other tools read
 f=$(find "$A/captures/p001" -name 'sweep-h-000.exr' | head -n1)
-"$BIN/scanfit" --help >/dev/null 2>&1
-python3 - "$f" <<'PY' && ok variance_channel || fail variance_channel
-import sys
-d = open(sys.argv[1], "rb").read(4096)
-sys.exit(0 if b"variance.R" in d and b"flags" in d else 1)
-PY
+if command -v exrheader >/dev/null 2>&1; then
+    exrheader "$f" > "$W/exrheader.txt" 2>&1
+    grep -Eq 'variance\.R, *32-bit floating-point' "$W/exrheader.txt" &&
+        grep -Eq 'flags, *16-bit floating-point' "$W/exrheader.txt" &&
+        ok variance_channel || { fail variance_channel; head -30 "$W/exrheader.txt"; }
+else
+    fail variance_channel "exrheader not installed (package openexr)"
+fi
 vt_daemon_stop
 vt_sim_stop
 [ "$failures" -eq 0 ]
