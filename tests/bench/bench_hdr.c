@@ -25,8 +25,8 @@
  *   z var    = mean((L - T)^2 / V)           1 when the reported variance is honest
  * and the rig's waits per position as the scan bench's denominator counts
  * them (tests/bench/bench_scan.sh: motion and settling, display latency,
- * lamp warm-up, every exposure), a step's exposure time being the longest
- * of its cameras' brackets.
+ * lamp warm-up, every exposure), a step's exposure time being that of the
+ * union of its (simulated) cameras' choices, which scannerd shoots.
  *
  * Usage: bench_hdr [--quick] [--scenes a,b] [--size WxH] [--cameras 0,4]
  *                  [--plan P] [--every N] [--rel-sd R] [--floor F] [--headroom H] [--seeds S]
@@ -305,6 +305,7 @@ int main(int argc, char **argv)
 			}
 			const struct vt_image *const monp[2] = { &mon[0], &mon[1] };
 			double step_ms[N_METHODS] = { 0 };
+			uint32_t step_mask = 0; /* adaptive: scannerd shoots the union of the cameras' choices */
 			bool any = false;
 			for (size_t c = 0; c < n_cams; c++) {
 				int cam = cam_list[c];
@@ -342,6 +343,8 @@ int main(int argc, char **argv)
 					if (have_meter[c][mkey])
 						mask = expo_choose(rc, 1, br, plan.n_bracket,
 								   &meter[c][mkey], &tgt, NULL);
+					if (s == 0)
+						step_mask |= mask;
 					for (int m = 0; m < N_METHODS; m++) {
 						uint32_t mk = m == M_AD ? mask : all;
 						struct vt_image L = { 0 }, V = { 0 }, F = { 0 };
@@ -375,6 +378,10 @@ int main(int argc, char **argv)
 				img_free(&T);
 			}
 			if (any) {
+				step_ms[M_AD] = 0;
+				for (size_t i = 0; i < plan.n_bracket; i++)
+					if (step_mask >> i & 1)
+						step_ms[M_AD] += br[i];
 				for (int m = 0; m < N_METHODS; m++)
 					kind_step_ms[m][kind] += step_ms[m];
 				kind_steps[kind]++;
@@ -464,8 +471,8 @@ int main(int argc, char **argv)
 	double lat = 0, warm = 0;
 	for (size_t m = 0; m < rig0.n_monitors; m++)
 		lat = fmax(lat, rig0.mon[m].latency_frames / rig0.mon[m].refresh_hz);
-	printf("\n### Rig waits per position (%s; exposure per step: the longest of the step's cameras "
-	       "%s, mean over the steps measured)\n\n", plan.name, cams);
+	printf("\n### Rig waits per position (%s; exposure per step: the union of the choices of "
+	       "cameras %s, mean over the steps measured)\n\n", plan.name, cams);
 	printf("| part | steps | fixed s | adaptive s |\n|---|---:|---:|---:|\n");
 	double fixed_tot = 0, ad_tot = 0;
 	double other = ot->settle_ms / 1000 + move_s(plan.step_deg, ot->max_speed_dps, ot->accel_dps2);
