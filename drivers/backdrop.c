@@ -82,6 +82,15 @@ bool bd_same_pattern(const struct pattern *a, const struct pattern *b)
 		return a->dir[0] == b->dir[0] && a->dir[1] == b->dir[1] &&
 		       a->wavelength_px == b->wavelength_px && a->phase == b->phase &&
 		       !memcmp(a->c0, b->c0, sizeof(a->c0)) && !memcmp(a->c1, b->c1, sizeof(a->c1));
+	case PAT_GRAY:
+		return a->dir[0] == b->dir[0] && a->bit == b->bit && a->invert == b->invert &&
+		       !memcmp(a->c1, b->c1, sizeof(a->c1));
+	case PAT_RAMP:
+		return a->dir[0] == b->dir[0] && a->dir[1] == b->dir[1] &&
+		       a->offset_px == b->offset_px && a->length_px == b->length_px &&
+		       !memcmp(a->c0, b->c0, sizeof(a->c0)) && !memcmp(a->c1, b->c1, sizeof(a->c1));
+	case PAT_FLAT:
+		return !memcmp(a->c1, b->c1, sizeof(a->c1));
 	default:
 		return false;
 	}

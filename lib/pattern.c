@@ -58,9 +58,16 @@ int pat_parse(const char *spec, struct pattern *p, struct vt_err *err)
 		p->kind = PAT_SWEEP;
 	} else if (!strcmp(tok, "sinusoid")) {
 		p->kind = PAT_SINUSOID;
+	} else if (!strcmp(tok, "gray")) {
+		p->kind = PAT_GRAY;
+	} else if (!strcmp(tok, "ramp")) {
+		p->kind = PAT_RAMP;
+	} else if (!strcmp(tok, "flat")) {
+		p->kind = PAT_FLAT;
 	} else {
 		return vt_errf(err, -VT_EUSAGE,
-			       "pattern \"%s\": kind \"%s\" is not black, white, sweep, sinusoid or image",
+			       "pattern \"%s\": kind \"%s\" is not black, white, sweep, sinusoid, "
+			       "gray, ramp, flat or image",
 			       spec, tok);
 	}
 	while ((tok = strtok_r(NULL, ":", &save))) {
@@ -84,7 +91,17 @@ int pat_parse(const char *spec, struct pattern *p, struct vt_err *err)
 			rc = parse_list(eq, p->c0, 3);
 		else if (!strcmp(tok, "c1"))
 			rc = parse_list(eq, p->c1, 3);
-		else
+		else if (!strcmp(tok, "length"))
+			rc = parse_list(eq, &p->length_px, 1);
+		else if (!strcmp(tok, "bit") || !strcmp(tok, "invert")) {
+			double v;
+			rc = parse_list(eq, &v, 1);
+			int lim = !strcmp(tok, "bit") ? 29 : 1;
+			if (!rc && (v != floor(v) || v < 0 || v > lim))
+				rc = -1;
+			if (!rc)
+				*(!strcmp(tok, "bit") ? &p->bit : &p->invert) = (int)v;
+		} else
 			return vt_errf(err, -VT_EUSAGE, "pattern \"%s\": unknown key \"%s\"", spec, tok);
 		if (rc)
 			return vt_errf(err, -VT_EUSAGE, "pattern \"%s\": bad value for %s", spec, tok);
@@ -98,6 +115,12 @@ int pat_parse(const char *spec, struct pattern *p, struct vt_err *err)
 		return vt_errf(err, -VT_EUSAGE, "pattern \"%s\": a sweep needs sigma > 0", spec);
 	if (p->kind == PAT_SINUSOID && !(p->wavelength_px > 0))
 		return vt_errf(err, -VT_EUSAGE, "pattern \"%s\": a sinusoid needs wavelength > 0",
+			       spec);
+	if (p->kind == PAT_RAMP && !(p->length_px > 0))
+		return vt_errf(err, -VT_EUSAGE, "pattern \"%s\": a ramp needs length > 0", spec);
+	if (p->kind == PAT_GRAY && !((p->dir[0] == 1 && p->dir[1] == 0) ||
+				     (p->dir[0] == 0 && p->dir[1] == 1)))
+		return vt_errf(err, -VT_EUSAGE, "pattern \"%s\": a Gray code runs along dir=1,0 or 0,1",
 			       spec);
 	return 0;
 }
@@ -119,6 +142,18 @@ void pat_format(const struct pattern *p, char *buf, size_t size)
 			 p->c0[2], p->c1[0], p->c1[1], p->c1[2]);
 		break;
 	case PAT_IMAGE: snprintf(buf, size, "image:%s", p->file); break;
+	case PAT_GRAY:
+		snprintf(buf, size, "gray:dir=%g,%g:bit=%d:invert=%d:c1=%g,%g,%g", p->dir[0],
+			 p->dir[1], p->bit, p->invert, p->c1[0], p->c1[1], p->c1[2]);
+		break;
+	case PAT_RAMP:
+		snprintf(buf, size, "ramp:dir=%.17g,%.17g:offset=%.17g:length=%.17g:c0=%g,%g,%g:c1=%g,%g,%g",
+			 p->dir[0], p->dir[1], p->offset_px, p->length_px, p->c0[0], p->c0[1],
+			 p->c0[2], p->c1[0], p->c1[1], p->c1[2]);
+		break;
+	case PAT_FLAT:
+		snprintf(buf, size, "flat:c1=%.9g,%.9g,%.9g", p->c1[0], p->c1[1], p->c1[2]);
+		break;
 	}
 }
 
@@ -147,6 +182,23 @@ static void render_px(const struct pattern *p, size_t x, size_t y, float *px)
 		for (int c = 0; c < 3; c++)
 			px[c] = (float)(p->c0[c] + (p->c1[c] - p->c0[c]) * t);
 		break;
+	case PAT_GRAY: {
+		unsigned i = (unsigned)(p->dir[0] == 1 ? x : y), g = i ^ (i >> 1);
+		t = (double)(((g >> p->bit) & 1u) ^ (unsigned)p->invert);
+		for (int c = 0; c < 3; c++)
+			px[c] = (float)(p->c1[c] * t);
+		break;
+	}
+	case PAT_RAMP:
+		t = (s - p->offset_px) / p->length_px;
+		t = t < 0 ? 0 : t > 1 ? 1 : t;
+		for (int c = 0; c < 3; c++)
+			px[c] = (float)(p->c0[c] + (p->c1[c] - p->c0[c]) * t);
+		break;
+	case PAT_FLAT:
+		for (int c = 0; c < 3; c++)
+			px[c] = (float)p->c1[c];
+		break;
 	case PAT_IMAGE:
 		break;
 	}
@@ -170,7 +222,7 @@ int pat_render_into(const struct pattern *p, struct vt_image *img, struct vt_err
 		return vt_errf(err, -VT_EUSAGE, "image patterns need pat_render()");
 	if (!w || !h)
 		return 0;
-	bool uniform = p->kind == PAT_BLACK || p->kind == PAT_WHITE;
+	bool uniform = p->kind == PAT_BLACK || p->kind == PAT_WHITE || p->kind == PAT_FLAT;
 	if (uniform || p->dir[1] == 0) { /* every row the same: row 0, copied */
 		float *r0 = img->data;
 		if (uniform) {

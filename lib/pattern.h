@@ -1,6 +1,7 @@
 /*
  * pattern — what a backdrop monitor shows: black, white, a 1D Gaussian sweep
- * stripe, a sinusoid, or an image file.
+ * stripe, a sinusoid, an image file, or a calibration pattern (a Gray-code
+ * bit plane, a linear ramp, a flat level).
  *
  * A monitor shows one value per pixel, the pattern at the pixel's centre
  * (u + 0.5, v + 0.5) in monitor pixels (DESIGN §3), so a rendered pattern is
@@ -9,10 +10,16 @@
  *   sweep:     c1 * exp(-(x.d - offset)^2 / (2 sigma^2))  (d unit, x in pixels)
  *   sinusoid:  c0 + (c1 - c0) * (0.5 + 0.5 sin(2 pi (x.d) / wavelength + phase))
  *   image:     the file resampled to the monitor by box filtering / nearest
+ *   gray:      c1 * (bit `bit` of gray(i) XOR invert), i = floor(x.d) the pixel
+ *              index along axis d = (1,0) or (0,1), gray(i) = i ^ (i >> 1)
+ *   ramp:      c0 + (c1 - c0) * clamp((x.d - offset) / length, 0, 1)
+ *   flat:      c1 everywhere (a flat field below full white)
  * Values are linear, 1 = the monitor's full white.
  *
  * Spec strings (command lines): "black", "white", "sweep:dir=1,0:offset=120:sigma=8",
- * "sinusoid:wavelength=64:dir=1,0:phase=0:c0=0,0,0:c1=1,1,1", "image:FILE".
+ * "sinusoid:wavelength=64:dir=1,0:phase=0:c0=0,0,0:c1=1,1,1", "image:FILE",
+ * "gray:dir=0,1:bit=3:invert=1", "ramp:dir=1,0:offset=0:length=960:c0=0,0,0:c1=1,1,1",
+ * "flat:c1=0.25,0.25,0.25".
  */
 #ifndef VT_PATTERN_H
 #define VT_PATTERN_H
@@ -20,12 +27,16 @@
 #include "lib/error.h"
 #include "lib/image.h"
 
-enum pat_kind { PAT_BLACK, PAT_WHITE, PAT_SWEEP, PAT_SINUSOID, PAT_IMAGE };
+enum pat_kind { PAT_BLACK, PAT_WHITE, PAT_SWEEP, PAT_SINUSOID, PAT_IMAGE, PAT_GRAY, PAT_RAMP,
+		PAT_FLAT };
 
 struct pattern {
 	enum pat_kind kind;
 	double dir[2];          /* unit direction in monitor pixels (sweep, sinusoid) */
-	double offset_px;       /* sweep */
+	double offset_px;       /* sweep, ramp */
+	double length_px;       /* ramp, > 0 */
+	int bit;                /* gray: bit plane, 0..29 */
+	int invert;             /* gray: 0 or 1 */
 	double sigma_px;        /* sweep, > 0 */
 	double wavelength_px;   /* sinusoid, > 0 */
 	double phase;           /* sinusoid, radians */
