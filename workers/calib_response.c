@@ -25,9 +25,10 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 		  int bits, const struct calresp_opts *o, struct calresp_result *r,
 		  struct vt_err *err)
 {
-	struct calresp_opts d = { 40, 0 };
+	struct calresp_opts d = { 20, 0 };
 	double maxdn, *A = NULL, *rhs = NULL, *bi = NULL;
 	int *ki = NULL;
+	unsigned char *mark = NULL;
 	size_t K, kn;
 	int rc = 0;
 
@@ -73,7 +74,8 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 	rhs = calloc(K, sizeof(double));
 	bi = calloc(K, sizeof(double));
 	ki = malloc(2 * n_exp * sizeof(int));
-	if (!A || !rhs || !bi || !ki) {
+	mark = calloc(K, 1);
+	if (!A || !rhs || !bi || !ki || !mark) {
 		rc = vt_errf(err, -ENOMEM, "response: out of memory for %zu knots", K);
 		goto out;
 	}
@@ -81,7 +83,7 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 	 * Normal equations of the data rows with ln E_i eliminated: for sample i,
 	 * rows w_j (a_j g_k + b_j g_k+1 - e_i - ln t_j). With D = sum w^2,
 	 * c = sum w^2 ln t, the e_i block adds (sum w^2 a a^T) - b b^T / D to A
-	 * (b = sum w^2 a) and (-sum w^2 ln t a) + b c / D to rhs.
+	 * (b = sum w^2 a) and (sum w^2 ln t a) - b c / D to rhs.
 	 */
 	double nrows = 0;
 	for (size_t i = 0; i < n_samples; i++) {
@@ -100,9 +102,11 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 			for (int s = 0; s < 2; s++) {
 				for (int t = 0; t < 2; t++)
 					A[kk[s] * K + kk[t]] += w2 * a[s] * a[t];
-				rhs[kk[s]] -= w2 * lt * a[s];
-				if (bi[kk[s]] == 0)
+				rhs[kk[s]] += w2 * lt * a[s];
+				if (!mark[kk[s]]) {
+					mark[kk[s]] = 1;
 					ki[nk++] = (int)kk[s];
+				}
 				bi[kk[s]] += w2 * a[s];
 			}
 			D += w2;
@@ -113,11 +117,11 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 			for (int s = 0; s < nk; s++) {
 				for (int t = 0; t < nk; t++)
 					A[(size_t)ki[s] * K + ki[t]] -= bi[ki[s]] * bi[ki[t]] / D;
-				rhs[ki[s]] += bi[ki[s]] * c / D;
+				rhs[ki[s]] -= bi[ki[s]] * c / D;
 			}
 		}
 		for (int s = 0; s < nk; s++)
-			bi[ki[s]] = 0;
+			bi[ki[s]] = 0, mark[ki[s]] = 0;
 	}
 	/* smoothness on the knots, scaled to the data density so lambda means the same at any
 	 * sample count; constant weight, so the ends are extrapolated smoothly */
@@ -157,7 +161,7 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 	}
 	double *g = rhs;
 	/* residuals: e_i from g, then the data rows */
-	double ss = 0, nn = 0;
+	double ss = 0, nn = 0, nrow = 0;
 	for (size_t i = 0; i < n_samples; i++) {
 		double D = 0, c = 0;
 		for (size_t j = 0; j < n_exp; j++) {
@@ -183,6 +187,7 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 			double res = gz - e - log(exposure_ms[j]);
 			ss += w * w * res * res;
 			nn += w * w;
+			nrow++;
 		}
 	}
 	r->rms_residual = nn > 0 ? sqrt(ss / nn) : 0;
@@ -197,7 +202,8 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 			double s = 0;
 			for (size_t k = k0; k <= k1; k++)
 				s += Acopy[k * K + k];
-			r->sigma_rel = sqrt(s / (double)(k1 - k0 + 1)) * r->rms_residual;
+			double dof = nrow - (double)K - (double)used;
+			r->sigma_rel = sqrt(s / (double)(k1 - k0 + 1) * ss / (dof > 1 ? dof : 1));
 		}
 	}
 	free(Acopy);
@@ -251,6 +257,7 @@ out:
 	free(rhs);
 	free(bi);
 	free(ki);
+	free(mark);
 	return rc;
 }
 

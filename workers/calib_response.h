@@ -31,14 +31,15 @@
 #include "lib/rig.h"
 
 struct calresp_opts {
-	double lambda;          /* smoothness weight; default 40 (per knot, in DN-knot units) */
+	double lambda;          /* smoothness weight; default 20, scaled by the data rows per knot */
 	int knot_dn;            /* default 2^(bits - 10), at least 1 */
 };
 
 struct calresp_result {
 	struct rig_response response; /* kind "table", RIG_RESPONSE_SAMPLES samples */
 	double rms_residual;    /* of the data rows, ln units */
-	double sigma_rel;       /* RMS relative uncertainty of f^-1 over 5-95 % of the range */
+	double sigma_rel;       /* RMS over 5-95 % of the range of each knot's own relative
+				 * uncertainty (neighbours' errors correlate: the curve's is lower) */
 	size_t n_samples, n_exposures, n_used;
 };
 

@@ -1,0 +1,170 @@
+/*
+ * test_calib_radiometry — the camera response (our Debevec–Malik solve) and
+ * the EMVA 1288 noise (photon transfer) from the simulator's empty rig, with
+ * sensor noise on, against the true camera: the response from a ramp's
+ * exposure stack, the noise from flat-field pairs, a saturated flat field
+ * (left out and counted; all saturated is a clear error) and a stack that
+ * does not cover the DN range (a clear error).
+ */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "lib/rig.h"
+#include "lib/rng.h"
+#include "tests/sim/sim_calib.h"
+#include "tests/unit/check.h"
+#include "workers/calib_noise.h"
+#include "workers/calib_response.h"
+
+static struct rig g_rig;
+static struct transport g_tr;
+static int g_ok;
+
+static void setup(void)
+{
+	struct vt_err err = { "" };
+
+	if (rig_load("etc/rig-sim.json", &g_rig, &err) ||
+	    rig_camera_resize(&g_rig.cam[0], 320, 240, &err) ||
+	    simcal_empty_transport(NULL, &g_rig, 0, 0, 4, &g_tr, &err)) {
+		printf("  %s\n", err.msg);
+		return;
+	}
+	g_ok = 1;
+}
+
+static int shoot(const char *spec, double t_ms, uint64_t seed, struct vt_image *dn)
+{
+	struct vt_err err = { "" };
+	struct pattern p;
+	struct simcal_shot s = { { NULL, NULL }, -1, t_ms, true, seed };
+	int rc;
+
+	if ((rc = pat_parse(spec, &p, &err)))
+		return rc;
+	s.pat[RIG_BACK] = &p;
+	if ((rc = simcal_frame(&g_rig, &g_tr, &s, dn, &err)))
+		printf("  %s\n", err.msg);
+	return rc;
+}
+
+#define NEXP 17
+
+static void test_response(void)
+{
+	struct vt_err err = { "" };
+	struct vt_image fr[NEXP];
+	double t[NEXP], *dn;
+	size_t idx[1200], n;
+	struct calresp_result r;
+	double rms, mx;
+
+	if (!g_ok) {
+		SKIP("no rig");
+		return;
+	}
+	for (int j = 0; j < NEXP; j++) {
+		t[j] = 0.5 * pow(2, j / 2.0);
+		memset(&fr[j], 0, sizeof(fr[j]));
+		CHECK_OK(shoot("ramp:dir=1,0:offset=0:length=960:c0=0.02,0.02,0.02:c1=1,1,1", t[j],
+			       1000 + (uint64_t)j, &fr[j]));
+	}
+	n = calresp_pick_samples(fr, NEXP, 1000, idx);
+	CHECK(n > 200);
+	dn = malloc(n * NEXP * sizeof(double));
+	for (size_t i = 0; i < n; i++)
+		for (int j = 0; j < NEXP; j++)
+			dn[i * NEXP + j] = fr[j].data[idx[i] * 3 + 1];
+	CHECK_OK(calresp_solve(dn, n, t, NEXP, g_rig.cam[0].bits, NULL, &r, &err));
+	calresp_compare(&r.response, &g_rig.cam[0].response, g_rig.cam[0].bits, 0.05, 0.95, &rms, &mx);
+	printf("  response: %zu samples x %d exposures: inverse response error RMS %.3f %%, max %.3f %% "
+	       "(sigma %.3f %%), residual %.4f\n", n, NEXP, 100 * rms, 100 * mx, 100 * r.sigma_rel,
+	       r.rms_residual);
+	CHECK(rms < 0.01);
+	CHECK(mx < 0.03);
+	/* too short a stack: DN 95 % never reached */
+	for (size_t i = 0; i < n; i++)
+		for (int j = 0; j < 4; j++)
+			dn[i * 4 + j] = dn[i * NEXP + j];
+	CHECK(calresp_solve(dn, n, t, 4, g_rig.cam[0].bits, NULL, &r, &err) == -VT_ERANGE);
+	printf("  short stack: %s\n", err.msg);
+	free(dn);
+	for (int j = 0; j < NEXP; j++)
+		img_free(&fr[j]);
+}
+
+#define NPAIR 18
+
+/* Flat-field pairs at exposures t0 * 1.5^k, linearised through the true response. */
+static int pairs(double t0, size_t np, struct vt_image *img, struct calnoise_pair *p)
+{
+	struct vt_err err = { "" };
+
+	for (size_t k = 0; k < np; k++) {
+		double t = t0 * pow(1.5, (double)k);
+		for (int f = 0; f < 2; f++) {
+			struct vt_image dn = { 0 };
+			if (shoot("white", t, rng_hash(5000 + k, (uint64_t)f), &dn))
+				return -1;
+			memset(&img[2 * k + f], 0, sizeof(img[0]));
+			if (calresp_linearize(&g_rig.cam[0].response, g_rig.cam[0].bits, &dn,
+					      &img[2 * k + f], &err))
+				return -1;
+			img_free(&dn);
+		}
+		p[k].exposure_ms = t;
+		p[k].a = &img[2 * k];
+		p[k].b = &img[2 * k + 1];
+	}
+	return 0;
+}
+
+static void test_noise(void)
+{
+	struct vt_err err = { "" };
+	struct vt_image img[2 * NPAIR];
+	struct calnoise_pair p[NPAIR];
+	struct calnoise_result r;
+	const struct rig_camera *c = &g_rig.cam[0];
+
+	if (!g_ok) {
+		SKIP("no rig");
+		return;
+	}
+	/* 0.02 ms .. 0.02 * 1.5^17 = 20 ms: the last pairs saturate */
+	CHECK_OK(pairs(0.02, NPAIR, img, p));
+	CHECK_OK(calnoise_solve(p, NPAIR, c->bits, NULL, &r, &err));
+	double K = (double)((1u << c->bits) - 1) / c->full_well_e;
+	printf("  noise: K %.5f DN/e (true %.5f, sigma %.5f), read noise %.3f e (true %.1f, sigma %.3f), "
+	       "saturation %.0f e (true %.0f), dark %.3f DN (sigma %.3f); %zu pairs, %zu saturated\n",
+	       r.gain_dn_per_e, K, r.sigma_gain, r.read_noise_e, c->read_noise_e, r.sigma_read_noise,
+	       r.saturation_e, c->full_well_e, r.dark_dn, r.sigma_dark, r.n_pairs, r.n_saturated);
+	CHECK(fabs(r.gain_dn_per_e / K - 1) < 0.03);
+	CHECK(fabs(r.read_noise_e / c->read_noise_e - 1) < 0.05);
+	CHECK(r.saturation_seen && fabs(r.saturation_e / c->full_well_e - 1) < 0.03);
+	CHECK(fabs(r.dark_dn) < 1);
+	CHECK(r.n_saturated >= 1 && r.n_saturated <= 3);
+	/* every pair saturated: refused, naming it */
+	struct vt_image sat[6];
+	struct calnoise_pair ps[3];
+	CHECK_OK(pairs(25, 3, sat, ps));
+	CHECK(calnoise_solve(ps, 3, c->bits, NULL, &r, &err) == -VT_ERANGE);
+	for (int i = 0; i < 6; i++)
+		img_free(&sat[i]);
+	CHECK(strstr(err.msg, "saturated") != NULL);
+	printf("  saturated flat fields: %s\n", err.msg);
+	for (int i = 0; i < 2 * NPAIR; i++)
+		img_free(&img[i]);
+}
+
+int main(int argc, char **argv)
+{
+	check_init(argc, argv);
+	setup();
+	RUN(test_response);
+	RUN(test_noise);
+	tr_free(&g_tr);
+	return check_total_failed_;
+}
