@@ -39,6 +39,37 @@ int simcal_empty_transport(const char *cache_dir, const struct rig *rig, int cam
 	return tr_cached(cache_dir, h, rig, NULL, camera, turntable_deg, &o, tr, err);
 }
 
+int simcal_scene_transport(const char *cache_dir, const struct rig *rig,
+			   const struct scene *scene, uint64_t scene_id, int camera,
+			   double turntable_deg, int spp, int n_arc, const double *arc_deg,
+			   struct transport *tr, struct vt_err *err)
+{
+	struct tr_opts o = { 0 };
+	uint64_t h = rng_hash(0xba11, scene_id);
+
+	o.spp = spp > 0 ? spp : 16;
+	o.spp_edge = o.spp;
+	o.seed = 1;
+	o.n_arc = n_arc;
+	o.arc_deg = arc_deg;
+	o.object_present = true;
+	for (int i = 0; i < n_arc; i++) {
+		uint64_t b;
+		memcpy(&b, &arc_deg[i], sizeof(b));
+		h = rng_hash(h, b);
+	}
+	for (size_t l = 0; l < rig->n_lights; l++) {
+		struct vec3 p = rig_light_position(rig, l, 0);
+		double v[4] = { p.x, p.y, p.z, rig->light[l].radius_mm };
+		for (int i = 0; i < 4; i++) {
+			uint64_t b;
+			memcpy(&b, &v[i], sizeof(b));
+			h = rng_hash(h, b);
+		}
+	}
+	return tr_cached(cache_dir, h, rig, scene, camera, turntable_deg, &o, tr, err);
+}
+
 int simcal_ball_scene(struct vec3 c, double radius_mm, double refl, struct scene **out,
 		      struct vt_err *err)
 {

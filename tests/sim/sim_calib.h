@@ -41,6 +41,15 @@ int simcal_empty_transport(const char *cache_dir, const struct rig *rig, int cam
 			   struct vt_err *err);
 
 /*
+ * The transport of `scene` (the mirror ball) for camera at turntable_deg with
+ * n_arc light-arc angles, through the cache folder when not NULL.
+ */
+int simcal_scene_transport(const char *cache_dir, const struct rig *rig,
+			   const struct scene *scene, uint64_t scene_id, int camera,
+			   double turntable_deg, int spp, int n_arc, const double *arc_deg,
+			   struct transport *tr, struct vt_err *err);
+
+/*
  * A mirror ball of radius_mm whose centre is at `center` in the turntable
  * frame (at angle 0; it turns with the turntable), reflectance refl, as a
  * scene (written to a temporary file and loaded; free with scene_free).
