@@ -77,7 +77,7 @@ static int load_camera(const json_t *o, struct rig_camera *c, const char *where,
 					    "cx", "cy", "distortion", "position_mm", "look_at_mm",
 					    "up", "rotation", "response", "bits", "full_well_e",
 					    "read_noise_e", "e_per_radiance_ms", "bayer", "envmatte",
-					    "gain_dn_per_e", "dark_dn", NULL };
+					    NULL };
 	static const double zero5[5] = { 0 }, zup[3] = { 0, 0, 1 };
 	const char *s;
 	double p[3], up[3], rot[9];
@@ -148,11 +148,6 @@ static int load_camera(const json_t *o, struct rig_camera *c, const char *where,
 			      where, err)) ||
 	    (rc = vtj_bool_opt(o, "bayer", false, &c->bayer, where, err)) ||
 	    (rc = vtj_bool_opt(o, "envmatte", false, &c->envmatte, where, err)))
-		return rc;
-	double maxdn = (double)((1u << c->bits) - 1);
-	if ((rc = vtj_num_opt(o, "gain_dn_per_e", 1e-6, 1e6, maxdn / c->full_well_e,
-			      &c->gain_dn_per_e, where, err)) ||
-	    (rc = vtj_num_opt(o, "dark_dn", 0, maxdn, 0, &c->dark_dn, where, err)))
 		return rc;
 	return 0;
 }

@@ -59,15 +59,6 @@ struct rig_camera {
 	double full_well_e;     /* electrons at saturation */
 	double read_noise_e;    /* electrons RMS */
 	double e_per_radiance_ms; /* electrons per ms per unit radiance at gain 1 */
-	/*
-	 * EMVA 1288 noise model (workers/calib_noise.h measures it). "Linear DN"
-	 * is a value through the inverse response, on the 0 .. 2^bits - 1 scale:
-	 * linear DN = dark_dn + gain_dn_per_e * electrons, at sensor gain 1.
-	 * Saturation capacity is full_well_e, read noise read_noise_e.
-	 * Defaults: (2^bits - 1) / full_well_e and 0 (the simulator's sensor).
-	 */
-	double gain_dn_per_e;   /* system gain K, linear DN per electron */
-	double dark_dn;         /* dark level, linear DN */
 	bool bayer;             /* BayerRG mosaic sensor */
 	bool envmatte;          /* used for environment mattes (paper §5.3) */
 };
