@@ -349,3 +349,34 @@ extern "C" int callight_fit(const struct rig *init, const struct callight_obs *o
 		return vt_errf(err, -VT_ELIBRARY, "lights: the solver failed");
 	}
 }
+
+extern "C" void callight_apply(const struct callight_result *r, struct rig *rig)
+{
+	for (size_t i = 0; i < rig->n_lights; i++) {
+		vec3 d = v3_sub(r->light[i], v3(0, 0, rig->light_arc_z0_mm));
+		rig_light &l = rig->light[i];
+		l.distance_mm = v3_len(d);
+		l.elevation_deg = std::asin(d.z / l.distance_mm) / kDeg;
+		l.azimuth_deg = std::atan2(d.y, d.x) / kDeg;
+	}
+}
+
+extern "C" json_t *callight_result_json(const struct callight_result *r, size_t n_lights,
+					 size_t n_pos)
+{
+	json_t *lights = json_array(), *balls = json_array();
+	for (size_t i = 0; i < n_lights; i++)
+		json_array_append_new(lights, json_pack("{s:[fff], s:[fff]}", "position_mm",
+							r->light[i].x, r->light[i].y, r->light[i].z,
+							"sigma_mm", r->sigma_light_mm[i][0],
+							r->sigma_light_mm[i][1], r->sigma_light_mm[i][2]));
+	for (size_t p = 0; p < n_pos; p++)
+		json_array_append_new(balls, json_pack("[fff]", r->ball[p].x, r->ball[p].y, r->ball[p].z));
+	return json_pack("{s:s, s:o, s:{s:[fff], s:[fff], s:f, s:f}, s:o, s:f, s:I, s:I}", "method",
+			 "mirror-ball highlights", "lights_at_arc_0", lights, "light_turntable_axis",
+			 "point_mm", r->axis_point.x, r->axis_point.y, r->axis_point.z, "direction",
+			 r->axis_dir.x, r->axis_dir.y, r->axis_dir.z, "sigma_direction_deg",
+			 r->sigma_axis_deg, "sigma_point_mm", r->sigma_axis_mm, "ball_centres_mm", balls,
+			 "rms_mrad", r->rms_mrad, "highlights_used", (json_int_t)r->n_used,
+			 "highlights_rejected", (json_int_t)r->n_rejected);
+}

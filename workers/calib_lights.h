@@ -31,6 +31,7 @@
 #ifndef VT_CALIB_LIGHTS_H
 #define VT_CALIB_LIGHTS_H
 
+#include <jansson.h>
 #include <stdbool.h>
 #include <stddef.h>
 
@@ -84,6 +85,16 @@ int callight_fit(const struct rig *init, const struct callight_obs *obs, size_t 
 
 /* Light i at arc angle arc_deg from a fit. */
 struct vec3 callight_position(const struct callight_result *r, int light, double arc_deg);
+
+/*
+ * Put the fitted lights into rig (distance, elevation, azimuth about
+ * (0, 0, light_arc_z0_mm) at arc angle 0). rig.h's model turns them about
+ * the lab z axis; the fitted axis is reported beside it (callight_result_json)
+ * and its tilt and offset against z say how far that model is off.
+ */
+void callight_apply(const struct callight_result *r, struct rig *rig);
+/* Lights, axis and ball places with their uncertainties. NULL on out of memory. */
+json_t *callight_result_json(const struct callight_result *r, size_t n_lights, size_t n_pos);
 
 #ifdef __cplusplus
 }

@@ -352,3 +352,24 @@ extern "C" void calmon_compare(const struct rig_monitor *fit, const struct rig_m
 	*normal_deg = std::atan2(v3_len(v3_cross(nf, nt)), c) / kDeg;
 	*pitch_rel = fit->pitch_mm / truth->pitch_mm - 1;
 }
+
+extern "C" json_t *calmon_result_json(const struct calmon_result *r)
+{
+	const rig_monitor &m = r->mon;
+	json_t *cams = json_array();
+	for (int c = 0; c < RIG_MAX_CAMERAS; c++)
+		if (r->cam_n[c])
+			json_array_append_new(cams, json_pack("{s:i, s:I, s:f}", "camera", c, "points",
+							      (json_int_t)r->cam_n[c], "rms_px",
+							      r->cam_rms_px[c]));
+	return json_pack("{s:s, s:[fff], s:[fff], s:[fff], s:[fff], s:f, s:f, s:f, s:f, s:b, s:f, "
+			 "s:I, s:I, s:o}",
+			 "monitor", m.name, "origin_mm", m.origin.x, m.origin.y, m.origin.z,
+			 "sigma_origin_mm", r->sigma_origin_mm[0], r->sigma_origin_mm[1],
+			 r->sigma_origin_mm[2], "u_axis", m.u_axis.x, m.u_axis.y, m.u_axis.z, "v_axis",
+			 m.v_axis.x, m.v_axis.y, m.v_axis.z, "sigma_normal_deg", r->sigma_normal_deg,
+			 "sigma_inplane_deg", r->sigma_inplane_deg, "pitch_mm", m.pitch_mm,
+			 "sigma_pitch_mm", r->sigma_pitch_mm, "pitch_fixed", r->pitch_fixed,
+			 "reprojection_rms_px", r->rms_px, "points", (json_int_t)r->n_used, "outliers",
+			 (json_int_t)r->n_outliers, "per_camera", cams);
+}

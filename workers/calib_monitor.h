@@ -29,6 +29,7 @@
 #ifndef VT_CALIB_MONITOR_H
 #define VT_CALIB_MONITOR_H
 
+#include <jansson.h>
 #include <stddef.h>
 
 #include "lib/error.h"
@@ -82,6 +83,14 @@ int calmon_view_from_map(const float *u, const float *v, size_t width, size_t he
 			 size_t stride, int camera, double turntable_deg, struct calmon_view *view,
 			 struct vt_err *err);
 void calmon_view_free(struct calmon_view *view);
+
+/*
+ * The estimate with its uncertainties as JSON, for the rig file's
+ * "calibration" section (workers/calib_rig.h): origin_mm, u_axis, v_axis,
+ * pitch_mm with sigma_*, the reprojection RMS overall and per camera.
+ * NULL on out of memory.
+ */
+json_t *calmon_result_json(const struct calmon_result *r);
 
 /* Errors of a fitted monitor against a reference (the true rig). */
 void calmon_compare(const struct rig_monitor *fit, const struct rig_monitor *truth,

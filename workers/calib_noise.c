@@ -172,3 +172,30 @@ int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
 	(void)maxdn;
 	return 0;
 }
+
+json_t *calnoise_rig_block(const struct calnoise_result *r, int bits)
+{
+	double sat = r->saturation_seen ? r->clip_dn : (double)((1u << bits) - 1);
+
+	return json_pack("{s:f, s:f, s:f, s:f, s:s}", "K_dn_per_e", r->gain_dn_per_e,
+			 "read_noise_e", r->read_noise_e, "dark_dn", r->dark_dn, "saturation_dn", sat,
+			 "source", "emva1288");
+}
+
+json_t *calnoise_result_json(const struct calnoise_result *r)
+{
+	json_t *pairs = json_array();
+
+	for (size_t k = 0; k < r->n_pairs; k++)
+		json_array_append_new(pairs, json_pack("{s:f, s:f, s:f}", "mean_dn", r->mu[k],
+						       "variance_dn2", r->s2[k], "saturated_fraction",
+						       r->sat_frac[k]));
+	return json_pack("{s:s, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:b, s:I, s:I, s:o}",
+			 "method", "emva1288-photon-transfer", "K_dn_per_e", r->gain_dn_per_e,
+			 "sigma_K_dn_per_e", r->sigma_gain, "read_noise_e", r->read_noise_e,
+			 "sigma_read_noise_e", r->sigma_read_noise, "dark_dn", r->dark_dn,
+			 "sigma_dark_dn", r->sigma_dark, "saturation_e", r->saturation_e,
+			 "sigma_saturation_e", r->sigma_saturation, "saturation_seen",
+			 r->saturation_seen, "pairs_saturated", (json_int_t)r->n_saturated,
+			 "pairs_in_ptc", (json_int_t)r->n_ptc, "pairs", pairs);
+}

@@ -28,6 +28,7 @@
 #ifndef VT_CALIB_NOISE_H
 #define VT_CALIB_NOISE_H
 
+#include <jansson.h>
 #include <stdbool.h>
 #include <stddef.h>
 
@@ -59,5 +60,15 @@ struct calnoise_result {
  */
 int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
 		   const unsigned char *mask, struct calnoise_result *r, struct vt_err *err);
+
+/*
+ * The camera's "noise" block of the rig file (lib/rig.h, struct rig_noise:
+ * K_dn_per_e, read_noise_e, dark_dn, saturation_dn, source "emva1288"), and
+ * the same estimates with their uncertainties and the per-pair figures for
+ * the "calibration" section. saturation_dn: the clip level measured, or
+ * 2^bits - 1 when no pair reached it. NULL on out of memory.
+ */
+json_t *calnoise_rig_block(const struct calnoise_result *r, int bits);
+json_t *calnoise_result_json(const struct calnoise_result *r);
 
 #endif

@@ -344,3 +344,11 @@ void calresp_compare(const struct rig_response *fit, const struct rig_response *
 	*rms = n ? sqrt(s / (double)n) : 0;
 	*max = m;
 }
+
+json_t *calresp_result_json(const struct calresp_result *r)
+{
+	return json_pack("{s:s, s:f, s:f, s:I, s:I, s:I}", "method", "debevec-malik",
+			 "rms_residual_ln", r->rms_residual, "sigma_rel_knot", r->sigma_rel, "samples",
+			 (json_int_t)r->n_samples, "exposures", (json_int_t)r->n_exposures,
+			 "samples_used", (json_int_t)r->n_used);
+}

@@ -24,6 +24,7 @@
 #ifndef VT_CALIB_RESPONSE_H
 #define VT_CALIB_RESPONSE_H
 
+#include <jansson.h>
 #include <stddef.h>
 
 #include "lib/error.h"
@@ -63,6 +64,9 @@ size_t calresp_pick_samples(const struct vt_image *frames, size_t n_exp, size_t 
 /* Linear values: lin = f^-1(dn / maxdn) * maxdn, channel by channel (allocated here). */
 int calresp_linearize(const struct rig_response *resp, int bits, const struct vt_image *dn,
 		      struct vt_image *lin, struct vt_err *err);
+
+/* The solve's figures as JSON (the table itself goes into the camera's "response"). */
+json_t *calresp_result_json(const struct calresp_result *r);
 
 /* Inverse-response error against a reference over DN lo..hi (fractions of the range):
  * RMS and max of |f^-1_fit / f^-1_ref - 1|. */

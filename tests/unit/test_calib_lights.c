@@ -151,6 +151,14 @@ static void test_lights(void)
 	       r.n_rejected);
 	CHECK(worst_deg < 0.25);
 	CHECK(worst_mm < 25);
+	/* into the rig's own light model (about z): the same positions at arc angle 0 */
+	struct rig applied = init;
+	callight_apply(&r, &applied);
+	for (size_t l = 0; l < g_rig.n_lights; l++)
+		CHECK(v3_len(v3_sub(rig_light_position(&applied, l, 0), r.light[l])) < 1e-6);
+	json_t *j = callight_result_json(&r, g_rig.n_lights, NPOS);
+	CHECK(j && json_array_size(json_object_get(j, "lights_at_arc_0")) == g_rig.n_lights);
+	json_decref(j);
 }
 
 static void test_too_few_places(void)

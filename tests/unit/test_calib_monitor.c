@@ -168,6 +168,10 @@ static void test_back_monitor(void)
 	CHECK(en < 0.05);
 	CHECK(fabs(ep) < 0.001);
 	CHECK(r.rms_px < 0.2);
+	json_t *j = calmon_result_json(&r);
+	CHECK(j && json_real_value(json_object_get(j, "sigma_pitch_mm")) == r.sigma_pitch_mm &&
+	      json_array_size(json_object_get(j, "per_camera")) == 3);
+	json_decref(j);
 }
 
 static void test_bottom_monitor_angles(void)

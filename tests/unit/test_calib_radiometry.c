@@ -146,6 +146,10 @@ static void test_noise(void)
 	CHECK(r.saturation_seen && fabs(r.saturation_e / c->full_well_e - 1) < 0.03);
 	CHECK(fabs(r.dark_dn) < 1);
 	CHECK(r.n_saturated >= 1 && r.n_saturated <= 3);
+	json_t *j = calnoise_rig_block(&r, c->bits);
+	CHECK(j && json_real_value(json_object_get(j, "K_dn_per_e")) == r.gain_dn_per_e &&
+	      json_real_value(json_object_get(j, "saturation_dn")) == r.clip_dn);
+	json_decref(j);
 	/* every pair saturated: refused, naming it */
 	struct vt_image sat[6];
 	struct calnoise_pair ps[3];
