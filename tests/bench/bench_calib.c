@@ -388,6 +388,7 @@ int main(int argc, char **argv)
 			return 2;
 		}
 	}
+	setvbuf(stdout, NULL, _IOLBF, 0);
 	if (rig_load("etc/rig-sim.json", &g_rig, &err))
 		die("rig", &err);
 	mkdir(".cache", 0755);
