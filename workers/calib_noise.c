@@ -37,11 +37,46 @@ static void line_fit(const double *x, const double *y, const double *w, size_t n
 	*sb = sqrt(s2 * S / D);
 }
 
+/* d ln m / d ln t at pair k: a quadratic through the (up to) 5 nearest usable pairs. */
+static double log_slope(const double *lt, const double *lm, size_t n, size_t k)
+{
+	size_t lo = k >= 2 ? k - 2 : 0, hi = k + 2 < n ? k + 2 : n - 1;
+	while (hi - lo < 4 && (lo > 0 || hi + 1 < n)) {
+		if (lo > 0)
+			lo--;
+		else
+			hi++;
+	}
+	size_t m = hi - lo + 1;
+	double S[5] = { 0 }, T[3] = { 0 }, x0 = lt[k];
+	for (size_t i = lo; i <= hi; i++) {
+		double x = lt[i] - x0, p = 1;
+		for (int e = 0; e < 5; e++, p *= x)
+			S[e] += p;
+		T[0] += lm[i];
+		T[1] += x * lm[i];
+		T[2] += x * x * lm[i];
+	}
+	if (m < 3) /* a line */
+		return (S[0] * T[1] - S[1] * T[0]) / (S[0] * S[2] - S[1] * S[1]);
+	/* normal equations of c0 + c1 x + c2 x^2; the slope at x = 0 is c1 (Cramer) */
+	double A[3][3] = { { S[0], S[1], S[2] }, { S[1], S[2], S[3] }, { S[2], S[3], S[4] } };
+	double det = A[0][0] * (A[1][1] * A[2][2] - A[1][2] * A[2][1]) -
+		     A[0][1] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) +
+		     A[0][2] * (A[1][0] * A[2][1] - A[1][1] * A[2][0]);
+	double d1 = A[0][0] * (T[1] * A[2][2] - A[1][2] * T[2]) -
+		    T[0] * (A[1][0] * A[2][2] - A[1][2] * A[2][0]) +
+		    A[0][2] * (A[1][0] * T[2] - T[1] * A[2][0]);
+	return d1 / det;
+}
+
 int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
-		   const unsigned char *mask, struct calnoise_result *r, struct vt_err *err)
+		   const struct rig_response *resp, const unsigned char *mask,
+		   struct calnoise_result *r, struct vt_err *err)
 {
 	unsigned char *own = NULL;
 	double maxdn = (double)((1u << bits) - 1);
+	struct rig_curve curve;
 
 	memset(r, 0, sizeof(*r));
 	if (n < 3 || n > CALNOISE_MAX_PAIRS)
@@ -49,18 +84,20 @@ int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
 			       CALNOISE_MAX_PAIRS);
 	if (bits < 8 || bits > 16)
 		return vt_errf(err, -VT_ERANGE, "noise: %d bits", bits);
+	rig_curve_prepare(resp, &curve);
 	size_t w = pairs[0].a->width, h = pairs[0].a->height, ch = pairs[0].a->channels, np = w * h;
 	for (size_t k = 0; k < n; k++) {
 		const struct vt_image *a = pairs[k].a, *b = pairs[k].b;
 		if (a->width != w || a->height != h || a->channels != ch || b->width != w ||
 		    b->height != h || b->channels != ch)
 			return vt_errf(err, -VT_ERANGE, "noise: pair %zu is not %zux%zux%zu", k, w, h, ch);
-		if (!(pairs[k].exposure_ms > 0))
-			return vt_errf(err, -VT_ERANGE, "noise: pair %zu exposure %g ms", k,
+		if (!(pairs[k].exposure_ms > 0) || (k && !(pairs[k].exposure_ms > pairs[k - 1].exposure_ms)))
+			return vt_errf(err, -VT_ERANGE,
+				       "noise: pair %zu exposure %g ms (exposures must increase)", k,
 				       pairs[k].exposure_ms);
 	}
 	r->n_pairs = n;
-	/* the clip level in linear DN: the highest value any frame takes */
+	/* the clip level: the highest raw value any frame takes */
 	double clip = 0;
 	for (size_t k = 0; k < n; k++)
 		for (size_t i = 0; i < np * ch; i++)
@@ -86,8 +123,7 @@ int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
 		free(tmp);
 		mask = own;
 	}
-	double x[CALNOISE_MAX_PAIRS], y[CALNOISE_MAX_PAIRS], wt[CALNOISE_MAX_PAIRS];
-	double t[CALNOISE_MAX_PAIRS], mu_ok[CALNOISE_MAX_PAIRS];
+	double t[CALNOISE_MAX_PAIRS], m[CALNOISE_MAX_PAIRS], v[CALNOISE_MAX_PAIRS], L[CALNOISE_MAX_PAIRS];
 	size_t nm = 0, nu = 0;
 	for (size_t p = 0; p < np; p++)
 		nm += mask[p] != 0;
@@ -98,7 +134,7 @@ int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
 	}
 	for (size_t k = 0; k < n; k++) {
 		const float *a = pairs[k].a->data, *b = pairs[k].b->data;
-		double sa = 0, sb = 0, sd2 = 0, nsat = 0;
+		double sa = 0, sb = 0, sd2 = 0, sl = 0, nsat = 0;
 		for (size_t p = 0; p < np; p++) {
 			if (!mask[p])
 				continue;
@@ -107,20 +143,26 @@ int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
 				sa += va;
 				sb += vb;
 				sd2 += (va - vb) * (va - vb);
+				sl += rig_curve_inverse(&curve, fmin(fmax(va / maxdn, 0), 1)) +
+				      rig_curve_inverse(&curve, fmin(fmax(vb / maxdn, 0), 1));
 				nsat += va >= clip - 0.5 || vb >= clip - 0.5;
 			}
 		}
 		double N = (double)(nm * ch), ma = sa / N, mb = sb / N;
 		r->mu[k] = (ma + mb) / 2;
-		r->s2[k] = sd2 / N / 2 - (ma - mb) * (ma - mb) / 2;
+		r->s2[k] = sd2 / N / 2 - (ma - mb) * (ma - mb) / 2 - 1.0 / 12;
+		r->lin[k] = sl / (2 * N) * maxdn;
 		r->sat_frac[k] = nsat / N;
 		if (r->sat_frac[k] > 1e-3) {
 			r->n_saturated++;
 			continue;
 		}
+		if (!(r->mu[k] > 0.5))
+			continue; /* black: says nothing about the slope */
 		t[nu] = pairs[k].exposure_ms;
-		mu_ok[nu] = r->mu[k];
-		y[nu] = r->s2[k];
+		m[nu] = r->mu[k];
+		v[nu] = r->s2[k];
+		L[nu] = r->lin[k];
 		nu++;
 	}
 	free(own);
@@ -129,47 +171,69 @@ int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
 			       "noise: %zu of %zu flat-field pairs are saturated (more than 0.1 %% of the "
 			       "field at the clip); %zu usable, need 3: shorten the exposures",
 			       r->n_saturated, n, nu);
-	/* mean against exposure: the dark level is the intercept */
-	double a0, b0, sa0, sb0;
+	/* R and the dark level: linear means where the response is best known */
+	double x[CALNOISE_MAX_PAIRS], y[CALNOISE_MAX_PAIRS], wt[CALNOISE_MAX_PAIRS];
+	size_t q = 0;
 	for (size_t i = 0; i < nu; i++)
-		wt[i] = 1 / fmax(mu_ok[i], 1.0); /* Poisson-like scatter: relative weights */
-	line_fit(t, mu_ok, wt, nu, &a0, &b0, &sa0, &sb0);
-	r->dark_dn = a0;
-	r->sigma_dark = sa0;
-	/* photon transfer over the linear part (below 70 % of the clip) */
-	size_t m = 0;
-	double yy[CALNOISE_MAX_PAIRS];
-	for (size_t i = 0; i < nu; i++) {
-		if (mu_ok[i] > 0.7 * clip)
-			continue;
-		x[m] = mu_ok[i] - a0;
-		yy[m] = y[i];
-		/* var of a variance estimate ~ 2 s2^2 / N */
-		wt[m] = 1 / fmax(y[i] * y[i], 1e-12);
-		m++;
+		if (m[i] >= 0.2 * maxdn && m[i] <= 0.9 * maxdn) {
+			x[q] = t[i];
+			y[q] = L[i];
+			wt[q] = 1 / (L[i] * L[i]); /* relative errors of the response */
+			q++;
+		}
+	if (q < 2)
+		return vt_errf(err, -VT_ERANGE,
+			       "noise: %zu flat-field pairs between 20 %% and 90 %% of the range; need 2 "
+			       "(for the linear scale)", q);
+	double dark, R, sdark, sR;
+	if (q == 2) {
+		R = (y[1] - y[0]) / (x[1] - x[0]);
+		dark = y[0] - R * x[0];
+		sdark = sR = 0;
+	} else {
+		line_fit(x, y, wt, q, &dark, &R, &sdark, &sR);
 	}
-	r->n_ptc = m;
-	if (m < 3)
+	/* photon transfer in t: v / (dm/dt)^2 = kappa^2 sigma_d^2 + kappa t */
+	double lt[CALNOISE_MAX_PAIRS], lm[CALNOISE_MAX_PAIRS];
+	for (size_t i = 0; i < nu; i++) {
+		lt[i] = log(t[i]);
+		lm[i] = log(m[i]);
+	}
+	size_t p = 0;
+	for (size_t i = 0; i < nu; i++) {
+		if (m[i] > 0.7 * clip)
+			continue;
+		double dmdt = log_slope(lt, lm, nu, i) * m[i] / t[i];
+		if (!(dmdt > 0))
+			continue;
+		x[p] = t[i];
+		y[p] = v[i] / (dmdt * dmdt);
+		wt[p] = 1 / fmax(y[p] * y[p], 1e-300); /* a variance's error ~ itself */
+		p++;
+	}
+	r->n_ptc = p;
+	if (p < 3)
 		return vt_errf(err, -VT_ERANGE,
 			       "noise: %zu flat-field pairs below 70 %% of saturation; need 3 (add "
-			       "shorter exposures)", m);
-	double ai, K, sai, sK;
-	line_fit(x, yy, wt, m, &ai, &K, &sai, &sK);
-	if (!(K > 0))
+			       "shorter exposures)", p);
+	double ai, kappa, sai, sk;
+	line_fit(x, y, wt, p, &ai, &kappa, &sai, &sk);
+	if (!(kappa > 0))
 		return vt_errf(err, -VT_ENUMERIC, "noise: the photon-transfer slope is %g (no shot noise?)",
-			       K);
+			       kappa);
+	double K = kappa * R;
 	r->gain_dn_per_e = K;
-	r->sigma_gain = sK;
-	r->read_noise_e = ai > 0 ? sqrt(ai) / K : 0;
-	/* d sigma_d = d ai / (2 sqrt(ai) K) (+) sigma_d dK / K */
-	r->sigma_read_noise = ai > 0 ? hypot(sai / (2 * sqrt(ai) * K), r->read_noise_e * sK / K) : 0;
+	r->sigma_gain = K * hypot(sk / kappa, R > 0 ? sR / R : 0);
+	r->read_noise_e = ai > 0 ? sqrt(ai) / kappa : 0;
+	r->sigma_read_noise = ai > 0 ? hypot(sai / (2 * sqrt(ai) * kappa), r->read_noise_e * sk / kappa) : 0;
+	r->dark_dn = dark;
+	r->sigma_dark = sdark;
 	r->clip_dn = clip;
 	r->saturation_seen = r->n_saturated > 0;
 	if (r->saturation_seen) {
-		r->saturation_e = (clip - a0) / K;
-		r->sigma_saturation = r->saturation_e * sK / K;
+		r->saturation_e = (maxdn - dark) / K;
+		r->sigma_saturation = r->saturation_e * r->sigma_gain / K;
 	}
-	(void)maxdn;
 	return 0;
 }
 

@@ -2,28 +2,29 @@
  * calib_noise — the sensor's noise by the photon-transfer method of EMVA
  * 1288 (issue 15): system gain K (linear DN per electron), read noise,
  * saturation capacity and dark level of one camera, from pairs of flat-field
- * frames at several exposure times under one irradiance.
+ * frames at several exposure times t under one irradiance.
  *
- * Frames are linear DN (calresp_linearize: through the inverse response, on
- * the 0 .. 2^bits - 1 scale). Per pair, over the mask: mean
- * mu = mean((a + b) / 2) and temporal variance s2 = mean((a - b)^2) / 2 -
- * (mean(a) - mean(b))^2 / 2 (the difference cancels fixed patterns and
- * uneven illumination). Then
- *   mu = dark + R t                       (fit over the unsaturated pairs),
- *   s2 = K^2 sigma_d^2 + K (mu - dark)    (fit over the pairs below 70 % of
- *                                          the clip, where s2 is linear),
- * so K is the slope, read noise sigma_d = sqrt(intercept) / K electrons.
- * The dark level is the intercept of the first line, not a dark frame: the
- * sensor may clip its dark noise at 0 DN (the simulator's does), which
- * biases a dark frame's mean upwards. Saturation capacity: the clip level
- * (the value saturated pixels take in the most exposed pair) minus the dark
- * level, over K; if no pair reaches it, saturation_e is 0 and
- * saturation_seen false.
+ * The camera is not linear, so EMVA's linear-camera formulas are applied in
+ * the linear domain L = dark + R t without differentiating the fitted
+ * response (whose knot-to-knot slope is too noisy: through it, K came out
+ * 4-11 % high and the read noise at 0). Per pair, over the mask, in raw DN:
+ * the mean m and the temporal variance v = mean((a - b)^2) / 2 -
+ * (mean(a) - mean(b))^2 / 2 - 1/12 (pair differences cancel fixed patterns
+ * and uneven light; 1/12: quantisation). The slope dm/dt comes from the
+ * pairs themselves (a local quadratic of ln m against ln t over the 5
+ * nearest pairs), so with dL/dm = R / (dm/dt):
+ *   v / (dm/dt)^2 = kappa^2 sigma_d^2 + kappa t,    kappa = K / R,
+ * a line over the pairs below 70 % of the clip. R (linear DN per ms) and the
+ * dark level come from the means through the response where it is best
+ * determined (pairs between 20 % and 90 % of the raw range): L = dark + R t.
+ * Then K = kappa R, read noise sigma_d = sqrt(intercept) / kappa electrons,
+ * saturation capacity (L at the clip - dark) / K, L at the clip being
+ * 2^bits - 1 (the response is normalised to 1 there, rig.h).
  *
  * A pair is saturated when more than 0.1 % of its mask pixels sit at the
- * clip; it is left out of both fits and counted. Fewer than 3 usable pairs
- * (all saturated, say) is -VT_ERANGE naming how many were saturated.
- * Uncertainties: the fits' standard errors.
+ * clip; it is left out and counted. Fewer than 3 usable pairs (all
+ * saturated, say) is -VT_ERANGE naming how many were saturated.
+ * Uncertainties: the line fits' standard errors.
  */
 #ifndef VT_CALIB_NOISE_H
 #define VT_CALIB_NOISE_H
@@ -34,12 +35,13 @@
 
 #include "lib/error.h"
 #include "lib/image.h"
+#include "lib/rig.h"
 
 #define CALNOISE_MAX_PAIRS 64
 
 struct calnoise_pair {
 	double exposure_ms;
-	const struct vt_image *a, *b; /* linear DN, same size; every channel is a sample */
+	const struct vt_image *a, *b; /* raw DN, same size; every channel is a sample */
 };
 
 struct calnoise_result {
@@ -48,10 +50,11 @@ struct calnoise_result {
 	double dark_dn, sigma_dark;
 	double saturation_e, sigma_saturation;
 	bool saturation_seen;
-	double clip_dn;             /* linear DN of a saturated pixel */
+	double clip_dn;             /* raw DN of a saturated pixel */
 	size_t n_mask;              /* samples per pair */
 	size_t n_pairs, n_saturated, n_ptc; /* pairs given, saturated, in the variance fit */
-	double mu[CALNOISE_MAX_PAIRS], s2[CALNOISE_MAX_PAIRS], sat_frac[CALNOISE_MAX_PAIRS];
+	double mu[CALNOISE_MAX_PAIRS], s2[CALNOISE_MAX_PAIRS]; /* raw mean, variance */
+	double lin[CALNOISE_MAX_PAIRS], sat_frac[CALNOISE_MAX_PAIRS]; /* linear mean */
 };
 
 /*
@@ -59,13 +62,14 @@ struct calnoise_result {
  * lights, above half the 99th percentile of the summed frames).
  */
 int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
-		   const unsigned char *mask, struct calnoise_result *r, struct vt_err *err);
+		   const struct rig_response *resp, const unsigned char *mask,
+		   struct calnoise_result *r, struct vt_err *err);
 
 /*
  * The camera's "noise" block of the rig file (lib/rig.h, struct rig_noise:
  * K_dn_per_e, read_noise_e, dark_dn, saturation_dn, source "emva1288"), and
  * the same estimates with their uncertainties and the per-pair figures for
- * the "calibration" section. saturation_dn: the clip level measured, or
+ * the "calibration" section. saturation_dn: the raw clip level measured, or
  * 2^bits - 1 when no pair reached it. NULL on out of memory.
  */
 json_t *calnoise_rig_block(const struct calnoise_result *r, int bits);

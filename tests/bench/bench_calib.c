@@ -3,8 +3,8 @@
  * true rig (etc/rig-sim.json, cameras at their own resolution, sensor noise
  * on), each step fed by the one before as in the lab:
  *   response  Debevec–Malik from a ramp's exposure stack (17 exposures);
- *   noise     EMVA 1288 photon transfer from 18 flat-field pairs,
- *             linearised through the fitted response;
+ *   noise     EMVA 1288 photon transfer from 18 flat-field pairs, with
+ *             the fitted response for the linear scale;
  *   monitors  Gray codes + phase shifts (period 32, 8 steps), decoded through
  *             the fitted response; back monitor from every camera at turntable
  *             0, bottom monitor at 0/90/180/270; fitted from a nominal pose off
@@ -138,10 +138,9 @@ static void radiometry(double *resp_rms, double *resp_max, double *gain_err, dou
 		for (int k = 0; k < NPAIR; k++) {
 			double tk = 0.02 * pow(1.5, k);
 			for (int f = 0; f < 2; f++) {
-				struct vt_image d = { 0 };
-				frame(&tr, &white, &white, -1, tk, rng_hash(rng_hash(900 + (uint64_t)c, (uint64_t)k), (uint64_t)f), &d);
-				linear(c, &d, &img[2 * k + f]);
-				img_free(&d);
+				memset(&img[2 * k + f], 0, sizeof(img[0]));
+				frame(&tr, &white, &white, -1, tk,
+				      rng_hash(rng_hash(900 + (uint64_t)c, (uint64_t)k), (uint64_t)f), &img[2 * k + f]);
 			}
 			pr[k].exposure_ms = tk;
 			pr[k].a = &img[2 * k];
@@ -149,7 +148,7 @@ static void radiometry(double *resp_rms, double *resp_max, double *gain_err, dou
 		}
 		struct calnoise_result nr;
 		t0 = now_s();
-		if (calnoise_solve(pr, NPAIR, cam->bits, NULL, &nr, &err))
+		if (calnoise_solve(pr, NPAIR, cam->bits, &g_resp[c], NULL, &nr, &err))
 			die("noise", &err);
 		*t_noise += now_s() - t0;
 		double K = (double)((1u << cam->bits) - 1) / cam->full_well_e;

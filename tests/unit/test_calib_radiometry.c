@@ -20,6 +20,8 @@
 
 static struct rig g_rig;
 static struct transport g_tr;
+static struct rig_response g_fit; /* the response as test_response fitted it */
+static int g_have_fit;
 static int g_ok;
 
 static void setup(void)
@@ -78,6 +80,8 @@ static void test_response(void)
 		for (int j = 0; j < NEXP; j++)
 			dn[i * NEXP + j] = fr[j].data[idx[i] * 3 + 1];
 	CHECK_OK(calresp_solve(dn, n, t, NEXP, g_rig.cam[0].bits, NULL, &r, &err));
+	g_fit = r.response;
+	g_have_fit = 1;
 	calresp_compare(&r.response, &g_rig.cam[0].response, g_rig.cam[0].bits, 0.05, 0.95, &rms, &mx);
 	printf("  response: %zu samples x %d exposures: inverse response error RMS %.3f %%, max %.3f %% "
 	       "(sigma %.3f %%), residual %.4f\n", n, NEXP, 100 * rms, 100 * mx, 100 * r.sigma_rel,
@@ -97,22 +101,15 @@ static void test_response(void)
 
 #define NPAIR 18
 
-/* Flat-field pairs at exposures t0 * 1.5^k, linearised through the true response. */
+/* Flat-field pairs at exposures t0 * 1.5^k, raw DN. */
 static int pairs(double t0, size_t np, struct vt_image *img, struct calnoise_pair *p)
 {
-	struct vt_err err = { "" };
-
 	for (size_t k = 0; k < np; k++) {
 		double t = t0 * pow(1.5, (double)k);
 		for (int f = 0; f < 2; f++) {
-			struct vt_image dn = { 0 };
-			if (shoot("white", t, rng_hash(5000 + k, (uint64_t)f), &dn))
-				return -1;
 			memset(&img[2 * k + f], 0, sizeof(img[0]));
-			if (calresp_linearize(&g_rig.cam[0].response, g_rig.cam[0].bits, &dn,
-					      &img[2 * k + f], &err))
+			if (shoot("white", t, rng_hash(5000 + k, (uint64_t)f), &img[2 * k + f]))
 				return -1;
-			img_free(&dn);
 		}
 		p[k].exposure_ms = t;
 		p[k].a = &img[2 * k];
@@ -135,17 +132,21 @@ static void test_noise(void)
 	}
 	/* 0.02 ms .. 0.02 * 1.5^17 = 20 ms: the last pairs saturate */
 	CHECK_OK(pairs(0.02, NPAIR, img, p));
-	CHECK_OK(calnoise_solve(p, NPAIR, c->bits, NULL, &r, &err));
 	double K = (double)((1u << c->bits) - 1) / c->full_well_e;
-	printf("  noise: K %.5f DN/e (true %.5f, sigma %.5f), read noise %.3f e (true %.1f, sigma %.3f), "
+	/* through the response test_response fitted (what a lab has), then the true one */
+	for (int use_true = !g_have_fit; use_true < 2; use_true++) {
+	CHECK_OK(calnoise_solve(p, NPAIR, c->bits, use_true ? &c->response : &g_fit, NULL, &r, &err));
+	printf("  noise (%s response): K %.5f DN/e (true %.5f, sigma %.5f), read noise %.3f e (true %.1f, sigma %.3f), "
 	       "saturation %.0f e (true %.0f), dark %.3f DN (sigma %.3f); %zu pairs, %zu saturated\n",
-	       r.gain_dn_per_e, K, r.sigma_gain, r.read_noise_e, c->read_noise_e, r.sigma_read_noise,
-	       r.saturation_e, c->full_well_e, r.dark_dn, r.sigma_dark, r.n_pairs, r.n_saturated);
+	       use_true ? "true" : "fitted", r.gain_dn_per_e, K, r.sigma_gain, r.read_noise_e,
+	       c->read_noise_e, r.sigma_read_noise, r.saturation_e, c->full_well_e, r.dark_dn,
+	       r.sigma_dark, r.n_pairs, r.n_saturated);
 	CHECK(fabs(r.gain_dn_per_e / K - 1) < 0.03);
 	CHECK(fabs(r.read_noise_e / c->read_noise_e - 1) < 0.05);
 	CHECK(r.saturation_seen && fabs(r.saturation_e / c->full_well_e - 1) < 0.03);
-	CHECK(fabs(r.dark_dn) < 1);
+	CHECK(fabs(r.dark_dn) < 3);
 	CHECK(r.n_saturated >= 1 && r.n_saturated <= 3);
+	}
 	json_t *j = calnoise_rig_block(&r, c->bits);
 	CHECK(j && json_real_value(json_object_get(j, "K_dn_per_e")) == r.gain_dn_per_e &&
 	      json_real_value(json_object_get(j, "saturation_dn")) == r.clip_dn);
@@ -154,7 +155,7 @@ static void test_noise(void)
 	struct vt_image sat[6];
 	struct calnoise_pair ps[3];
 	CHECK_OK(pairs(25, 3, sat, ps));
-	CHECK(calnoise_solve(ps, 3, c->bits, NULL, &r, &err) == -VT_ERANGE);
+	CHECK(calnoise_solve(ps, 3, c->bits, &c->response, NULL, &r, &err) == -VT_ERANGE);
 	for (int i = 0; i < 6; i++)
 		img_free(&sat[i]);
 	CHECK(strstr(err.msg, "saturated") != NULL);
