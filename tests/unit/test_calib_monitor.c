@@ -73,6 +73,55 @@ static int decode_view(int cam, int m, double tt, struct graycode_map *map, stru
 	return rc;
 }
 
+/* The calibration patterns: values, spec round trip, bad specs refused. */
+static void test_patterns(void)
+{
+	struct vt_err err = { "" };
+	struct pattern p, q;
+	struct vt_image im = { 0 };
+	char spec[512];
+
+	CHECK_OK(pat_parse("gray:dir=0,1:bit=2:invert=1", &p, &err));
+	CHECK_OK(pat_render(&p, 5, 40, &im, &err));
+	for (unsigned y = 0; y < 40; y++) {
+		unsigned g = y ^ (y >> 1), want = ((g >> 2) & 1u) ^ 1u;
+		CHECK(img_px(&im, 3, y)[1] == (float)want);
+	}
+	img_free(&im);
+	pat_format(&p, spec, sizeof(spec));
+	CHECK_OK(pat_parse(spec, &q, &err));
+	CHECK(q.kind == PAT_GRAY && q.bit == 2 && q.invert == 1 && q.dir[1] == 1);
+	CHECK_OK(pat_parse("ramp:dir=1,0:offset=10:length=100:c0=0.1,0.1,0.1:c1=0.9,0.9,0.9", &p, &err));
+	CHECK_OK(pat_render(&p, 200, 2, &im, &err));
+	CHECK_NEAR(img_px(&im, 0, 1)[0], 0.1, 1e-6);            /* before the offset */
+	CHECK_NEAR(img_px(&im, 59, 1)[0], 0.1 + 0.8 * 0.495, 1e-6); /* centre 59.5 */
+	CHECK_NEAR(img_px(&im, 199, 0)[2], 0.9, 1e-6);
+	img_free(&im);
+	pat_format(&p, spec, sizeof(spec));
+	CHECK_OK(pat_parse(spec, &q, &err));
+	CHECK(q.kind == PAT_RAMP && q.length_px == 100 && q.offset_px == 10);
+	CHECK_OK(pat_parse("flat:c1=0.25,0.5,0.75", &p, &err));
+	CHECK_OK(pat_render(&p, 3, 3, &im, &err));
+	CHECK(img_px(&im, 2, 2)[0] == 0.25f && img_px(&im, 1, 0)[2] == 0.75f);
+	img_free(&im);
+	CHECK(pat_parse("gray:bit=30", &p, &err) == -VT_EUSAGE);
+	CHECK(pat_parse("gray:bit=1.5", &p, &err) == -VT_EUSAGE);
+	CHECK(pat_parse("gray:invert=2", &p, &err) == -VT_EUSAGE);
+	CHECK(pat_parse("gray:dir=0.6,0.8", &p, &err) == -VT_EUSAGE);
+	CHECK(pat_parse("ramp:dir=1,0", &p, &err) == -VT_EUSAGE);
+	/* the sequence: white, black, then Gray pairs and phases per axis */
+	struct graycode_seq seq;
+	CHECK_OK(graycode_plan(960, 540, 32, 8, &seq, &err));
+	CHECK(seq.lo_bit == 4 && seq.hi_bit[0] == 9 && seq.hi_bit[1] == 9);
+	CHECK(seq.n_frames == 2 + 2 * (12 + 8));
+	CHECK_OK(graycode_pattern(&seq, 2, &p, &err));
+	CHECK(p.kind == PAT_GRAY && p.bit == 4 && !p.invert && p.dir[0] == 1);
+	CHECK_OK(graycode_pattern(&seq, 2 + 12 + 8, &p, &err));
+	CHECK(p.kind == PAT_GRAY && p.dir[1] == 1);
+	CHECK(graycode_pattern(&seq, seq.n_frames, &p, &err) == -VT_ERANGE);
+	CHECK(graycode_plan(960, 540, 24, 8, &seq, &err) == -VT_ERANGE);
+}
+
 /* The decoded (u, v) against where each pixel's centre ray meets the true monitor. */
 static void test_decode_vs_truth(void)
 {
@@ -217,6 +266,7 @@ int main(int argc, char **argv)
 {
 	check_init(argc, argv);
 	setup();
+	RUN(test_patterns);
 	RUN(test_decode_vs_truth);
 	RUN(test_back_monitor);
 	RUN(test_bottom_monitor_angles);
