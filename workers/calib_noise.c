@@ -70,11 +70,22 @@ static double log_slope(const double *lt, const double *lm, size_t n, size_t k)
 	return d1 / det;
 }
 
+static int solve_pairs(const struct calnoise_pair *pairs, size_t n, int bits, double maxdn,
+		       const double *lut, const struct rig_curve *curvep,
+		       const unsigned char *mask, struct calnoise_result *r, struct vt_err *err);
+
+/* f^-1 of a raw value: the table for integral DN, the curve otherwise. */
+static double inv_dn(const double *lut, const struct rig_curve *c, double v, double maxdn)
+{
+	if (v >= 0 && v <= maxdn && v == floor(v))
+		return lut[(size_t)v];
+	return rig_curve_inverse(c, fmin(fmax(v / maxdn, 0), 1));
+}
+
 int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
 		   const struct rig_response *resp, const unsigned char *mask,
 		   struct calnoise_result *r, struct vt_err *err)
 {
-	unsigned char *own = NULL;
 	double maxdn = (double)((1u << bits) - 1);
 	struct rig_curve curve;
 
@@ -85,6 +96,23 @@ int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
 	if (bits < 8 || bits > 16)
 		return vt_errf(err, -VT_ERANGE, "noise: %d bits", bits);
 	rig_curve_prepare(resp, &curve);
+	/* raw values are integers: the inverse response once per DN */
+	double *lut = malloc(((size_t)maxdn + 1) * sizeof(double));
+	if (!lut)
+		return vt_errf(err, -ENOMEM, "noise: out of memory");
+	for (size_t z = 0; z <= (size_t)maxdn; z++)
+		lut[z] = rig_curve_inverse(&curve, (double)z / maxdn);
+	int rc = solve_pairs(pairs, n, bits, maxdn, lut, &curve, mask, r, err);
+	free(lut);
+	return rc;
+}
+
+static int solve_pairs(const struct calnoise_pair *pairs, size_t n, int bits, double maxdn,
+		       const double *lut, const struct rig_curve *curvep,
+		       const unsigned char *mask, struct calnoise_result *r, struct vt_err *err)
+{
+	unsigned char *own = NULL;
+	struct rig_curve curve = *curvep;
 	size_t w = pairs[0].a->width, h = pairs[0].a->height, ch = pairs[0].a->channels, np = w * h;
 	for (size_t k = 0; k < n; k++) {
 		const struct vt_image *a = pairs[k].a, *b = pairs[k].b;
@@ -143,8 +171,7 @@ int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
 				sa += va;
 				sb += vb;
 				sd2 += (va - vb) * (va - vb);
-				sl += rig_curve_inverse(&curve, fmin(fmax(va / maxdn, 0), 1)) +
-				      rig_curve_inverse(&curve, fmin(fmax(vb / maxdn, 0), 1));
+				sl += inv_dn(lut, &curve, va, maxdn) + inv_dn(lut, &curve, vb, maxdn);
 				nsat += va >= clip - 0.5 || vb >= clip - 0.5;
 			}
 		}
