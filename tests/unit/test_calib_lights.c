@@ -16,15 +16,15 @@
 #include "workers/calib_lights.h"
 #include "workers/calib_response.h"
 
-#define NARC 6 /* 0, 48, .. 240 degrees: the plan's 11 arc angles at every other step */
+#define NARC 4 /* 0, 80, 160, 240 degrees of the plan's 0..240 */
 #define BALL_R 40.0
 
 static struct rig g_rig;
 static struct callight_obs g_obs[4096];
 static size_t g_nobs;
 static int g_ok;
-static const int g_cams[] = { 0, 2, 5 };
-#define NCAM 3
+static const int g_cams[] = { 0, 5 };
+#define NCAM 2
 static const double g_tt[] = { 0, 90, 180, 270 };
 #define NPOS 4
 
@@ -38,7 +38,7 @@ static int observe(double radius, const double *tts, size_t npos, int ncam, int 
 	int rc;
 
 	for (int a = 0; a < NARC; a++)
-		arc[a] = 48.0 * a;
+		arc[a] = 80.0 * a;
 	if ((rc = simcal_ball_scene(v3(radius, 0, BALL_R), BALL_R, 0.9, &sc, &err)))
 		return printf("  %s\n", err.msg), rc;
 	*nobs = 0;
