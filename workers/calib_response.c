@@ -151,8 +151,9 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 		goto out;
 	}
 	memcpy(Acopy, A, K * K * sizeof(double));
-	lapack_int info = LAPACKE_dposv(LAPACK_ROW_MAJOR, 'U', (lapack_int)K, 1, A, (lapack_int)K,
-					rhs, 1);
+	/* A holds both triangles: column-major reads it as is (no transposed copy) */
+	lapack_int info = LAPACKE_dposv(LAPACK_COL_MAJOR, 'U', (lapack_int)K, 1, A, (lapack_int)K,
+					rhs, (lapack_int)K);
 	if (info) {
 		free(Acopy);
 		rc = vt_errf(err, -VT_ENUMERIC, "response: the knot system is singular (LAPACK %d)",
@@ -195,9 +196,9 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 	 * times the residual variance; RMS over 5..95 % of the range */
 	{
 		size_t k0 = (size_t)(0.05 * maxdn / (double)kn), k1 = (size_t)(0.95 * maxdn / (double)kn);
-		lapack_int inf2 = LAPACKE_dpotrf(LAPACK_ROW_MAJOR, 'U', (lapack_int)K, Acopy,
+		lapack_int inf2 = LAPACKE_dpotrf(LAPACK_COL_MAJOR, 'U', (lapack_int)K, Acopy,
 						 (lapack_int)K);
-		if (!inf2 && !LAPACKE_dpotri(LAPACK_ROW_MAJOR, 'U', (lapack_int)K, Acopy,
+		if (!inf2 && !LAPACKE_dpotri(LAPACK_COL_MAJOR, 'U', (lapack_int)K, Acopy,
 					     (lapack_int)K)) {
 			double s = 0;
 			for (size_t k = k0; k <= k1; k++)

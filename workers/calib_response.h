@@ -61,7 +61,8 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
  */
 size_t calresp_pick_samples(const struct vt_image *frames, size_t n_exp, size_t n, size_t *idx);
 
-/* Linear values: lin = f^-1(dn / maxdn) * maxdn, channel by channel (allocated here). */
+/* Linear values: lin = f^-1(dn / maxdn) * maxdn, channel by channel (lin allocated
+ * here; free with img_free). */
 int calresp_linearize(const struct rig_response *resp, int bits, const struct vt_image *dn,
 		      struct vt_image *lin, struct vt_err *err);
 
