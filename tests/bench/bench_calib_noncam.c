@@ -1,5 +1,5 @@
 /*
- * bench_calib — issue 15's non-camera calibration against the simulator's
+ * bench_calib_noncam — issue 15's non-camera calibration against the simulator's
  * true rig (etc/rig-sim.json, cameras at their own resolution, sensor noise
  * on), each step fed by the one before as in the lab:
  *   response  Debevec–Malik from a ramp's exposure stack (17 exposures);
@@ -15,7 +15,7 @@
  * (issue 15's board and bundle adjustment) is another module's; its output
  * is what a lab run feeds in here.
  *
- * Usage: bench_calib [--quick] [--seeds N]. --quick: cameras 0, 2, 4 only,
+ * Usage: bench_calib_noncam [--quick] [--seeds N]. --quick: cameras 0, 2, 4 only,
  * bottom monitor at 2 angles, 6 arc angles. Prints the targets table with
  * the worst value over cameras / monitors / lights and seeds.
  */
@@ -52,7 +52,7 @@ static double now_s(void)
 
 static void die(const char *what, const struct vt_err *err)
 {
-	fprintf(stderr, "bench_calib: %s: %s\n", what, err->msg);
+	fprintf(stderr, "bench_calib_noncam: %s: %s\n", what, err->msg);
 	exit(1);
 }
 
@@ -383,7 +383,7 @@ int main(int argc, char **argv)
 		else if (!strcmp(argv[i], "--seeds") && i + 1 < argc)
 			seeds = atoi(argv[++i]) > 0 ? atoi(argv[i]) : 1;
 		else {
-			fprintf(stderr, "usage: bench_calib [--quick] [--seeds N]\n");
+			fprintf(stderr, "usage: bench_calib_noncam [--quick] [--seeds N]\n");
 			return 2;
 		}
 	}
