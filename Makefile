@@ -10,6 +10,7 @@
 #   make install    programs, config, plans, systemd unit, sysusers.d/tmpfiles.d
 #                   entries and docs under DESTDIR + PREFIX (default /usr/local)
 #   make fuzz       libFuzzer harnesses (clang) in build-fuzz/, FUZZ_SECONDS each
+#                   (FUZZ_CLOCK=cpu: FUZZ_SECONDS of CPU time each)
 #   make fuzz-ci    the same at 20 s each (CI); tests/fuzz/README.md
 #
 # Knobs: SAN=address,undefined (sanitizer build in build-san/), WERROR=1 (CI),
@@ -40,7 +41,7 @@ PKGS := jansson OpenEXR libpng libmodbus libusb-1.0 aravis-0.8 libsystemd lapack
         openblas umockdev-1.0 eigen3 libglog gflags
 
 # Missing pkg-config modules trigger `make deps` once, before anything is built.
-PKG_OK := $(shell pkg-config --exists $(PKGS) 2>/dev/null && echo yes)
+PKG_OK := $(shell pkg-config --exists $(PKGS) opencv4 2>/dev/null && echo yes)
 ifneq ($(PKG_OK),yes)
 ifeq ($(filter deps clean,$(MAKECMDGOALS)),)
 $(info vitrine: some dependencies are missing; running etc/install-deps.sh)
@@ -51,8 +52,10 @@ endif
 endif
 endif
 
-PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS) 2>/dev/null)
-PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null) -lceres -lz -lpthread -lm
+# OpenCV (calibration, workers/calib_*.cpp): only the modules we call, not all of opencv4.pc
+OPENCV_LIBS := -lopencv_aruco -lopencv_calib3d -lopencv_imgproc -lopencv_core
+PKG_CFLAGS := $(shell pkg-config --cflags $(PKGS) 2>/dev/null) $(shell pkg-config --cflags opencv4 2>/dev/null)
+PKG_LIBS   := $(shell pkg-config --libs $(PKGS) 2>/dev/null) $(OPENCV_LIBS) -lceres -lz -lpthread -lm
 
 WARN := -Wall -Wextra -Wshadow -Wstrict-prototypes -Wmissing-prototypes -Wvla \
         -Wformat=2 -Wpointer-arith -Wundef -Wno-unused-parameter -Wno-format-truncation
@@ -201,6 +204,7 @@ install: $(addprefix $(BUILD)/bin/,$(INSTALL_PROGRAMS))
 	install -m 0644 etc/vitrine.tmpfiles $(DESTDIR)$(TMPFILESDIR)/vitrine.conf
 	install -m 0644 README.md proto/schema.md $(DESTDIR)$(DOCDIR)/
 	install -m 0644 etc/rig-sim.json $(DESTDIR)$(DOCDIR)/examples/
+	install -m 0644 etc/slurm/fit.sbatch etc/slurm/orbit.sbatch $(DESTDIR)$(DOCDIR)/examples/
 
 # libFuzzer harnesses: tests/fuzz/fuzz_NAME.c -> build-fuzz/bin/fuzz_NAME, each run
 # for FUZZ_SECONDS from tests/fuzz/corpus/NAME/. The library is compiled again with
@@ -208,6 +212,7 @@ install: $(addprefix $(BUILD)/bin/,$(INSTALL_PROGRAMS))
 # fuzzer through our parsers; the system libraries (jansson, OpenEXR) are not.
 FUZZ_BUILD := build-fuzz
 FUZZ_SECONDS ?= 60
+FUZZ_CLOCK ?= wall
 FUZZ_CC ?= clang
 FUZZ_CXX ?= clang++
 FUZZ_SAN := -fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer
@@ -238,7 +243,7 @@ fuzz-build: fuzz-check
 	$(Q)$(MAKE) --no-print-directory $(FUZZ_BIN)
 
 fuzz: fuzz-build
-	$(Q)FUZZ_BUILD=$(FUZZ_BUILD) sh tests/fuzz/run-fuzz.sh $(FUZZ_SECONDS) $(FUZZ)
+	$(Q)FUZZ_BUILD=$(FUZZ_BUILD) FUZZ_CLOCK=$(FUZZ_CLOCK) sh tests/fuzz/run-fuzz.sh $(FUZZ_SECONDS) $(FUZZ)
 
 fuzz-ci: fuzz-build
 	$(Q)FUZZ_BUILD=$(FUZZ_BUILD) sh tests/fuzz/run-fuzz.sh 20 $(FUZZ)

@@ -453,6 +453,29 @@ static int check_finite(const char *path, const char *const *names, const struct
 	return 0;
 }
 
+/*
+ * A header is only a claim: a 100-byte file may say 30000x30000 pixels. No
+ * compression EXR has shrinks pixels by more than about 1:1000 (deflate's
+ * bound; RLE and PIZ's run codes less), so pixels that would need over 4096
+ * bytes of file per byte of raw data (at 4 bytes a channel) are refused before
+ * any image is allocated.
+ */
+#define EXR_MAX_RATIO 4096.0
+
+static int claims_fit_file(const struct exr_io *io, const struct exrio_info *info,
+			   struct vt_err *err)
+{
+	double raw = (double)info->width * (double)info->height * (double)info->n_channels * 4.0;
+
+	if (raw > (double)io->size * EXR_MAX_RATIO)
+		return vt_errf(err, -VT_EFORMAT,
+			       "exr %s: its header claims %zux%zu pixels x %zu channels, more than "
+			       "its %lld bytes can hold (truncated or corrupt)",
+			       io->path, info->width, info->height, info->n_channels,
+			       (long long)io->size);
+	return 0;
+}
+
 static int read_common(const char *path, const char *const *names, size_t n, bool whole,
 		       struct region r, struct vt_image *img, size_t *chunks_decoded,
 		       struct vt_err *err)
@@ -490,6 +513,9 @@ static int read_common(const char *path, const char *const *names, size_t n, boo
 		n = info.n_channels;
 	}
 	rc = map_channels(&io, &info, names, n, src, err);
+	if (rc)
+		goto out_close;
+	rc = claims_fit_file(&io, &info, err);
 	if (rc)
 		goto out_close;
 	/*
@@ -759,7 +785,8 @@ static int encode_all(exr_context_t ctx, struct exr_io *io, const struct vt_imag
 }
 
 static int write_file(const char *path, const struct vt_image *img, const char *const *names,
-		      const struct exrio_write_opts *opts, bool commit, struct vt_err *err)
+		      const struct exrio_write_opts *opts, uint32_t float_mask, bool commit,
+		      struct vt_err *err)
 {
 	static const struct exrio_write_opts defaults = { false, 64, 64, false, EXRIO_ZIP };
 	exr_context_initializer_t init = EXR_DEFAULT_CONTEXT_INITIALIZER;
@@ -840,7 +867,9 @@ static int write_file(const char *path, const struct vt_image *img, const char *
 			xr = exr_set_longname_support(ctx, 1);
 		if (xr == EXR_ERR_SUCCESS)
 			xr = exr_add_channel(ctx, part, names[k],
-					     opts->half ? EXR_PIXEL_HALF : EXR_PIXEL_FLOAT,
+					     opts->half && !(float_mask >> k & 1)
+						     ? EXR_PIXEL_HALF
+						     : EXR_PIXEL_FLOAT,
 					     EXR_PERCEPTUALLY_LOGARITHMIC, 1, 1);
 	}
 	if (xr == EXR_ERR_SUCCESS)
@@ -906,14 +935,21 @@ out_abort:
 int exrio_write(const char *path, const struct vt_image *img, const char *const *names,
 		const struct exrio_write_opts *opts, struct vt_err *err)
 {
-	return write_file(path, img, names, opts, true, err);
+	return write_file(path, img, names, opts, 0, true, err);
 }
 
 int exrio_write_uncommitted(const char *path, const struct vt_image *img,
 			    const char *const *names, const struct exrio_write_opts *opts,
 			    struct vt_err *err)
 {
-	return write_file(path, img, names, opts, false, err);
+	return write_file(path, img, names, opts, 0, false, err);
+}
+
+int exrio_write_mixed(const char *path, const struct vt_image *img, const char *const *names,
+		      const struct exrio_write_opts *opts, uint32_t float_mask, bool commit,
+		      struct vt_err *err)
+{
+	return write_file(path, img, names, opts, float_mask, commit, err);
 }
 
 int exrio_write_rgb(const char *path, const struct vt_image *img,

@@ -7,6 +7,9 @@
  *   scansim truth        true alpha, true transport and the rig of a viewpoint
  *   scansim truth-render the object alone in an environment map from any pose
  *   scansim serve        the rig's devices on their real protocols (tests/sim/serve.c)
+ *   scansim nominal-rig  a seeded nominal rig: what a lab knows before calibrating
+ *   scansim calib-set    the geometric calibration session's images (workers/calib_set.h)
+ *   scansim envmap       a lat-long map from a formula (tests/sim/envgen.h)
  *
  * Every command takes --rig (default etc/rig-sim.json) and --scene NAME|FILE
  * (NAME is tests/sim/scenes/NAME.json); `scansim CMD --help` lists the rest.
@@ -35,6 +38,9 @@
 #include "lib/pngio.h"
 #include "lib/rig.h"
 #include "lib/rng.h"
+#include "tests/sim/calib_shoot.h"
+#include "tests/sim/nominal_rig.h"
+#include "tests/sim/envgen.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/sensor.h"
 #include "tests/sim/serve.h"
@@ -42,13 +48,15 @@
 #include "tests/sim/trace.h"
 #include "tests/sim/transport.h"
 #include "tests/sim/truth.h"
+#include "workers/calib_rig.h"
+#include "workers/calib_set.h"
 #include "workers/hdr.h"
 
 struct args {
 	struct sim_common w;    /* the world and how to trace it (tests/sim/simopts.h);
 				 * --scene none (render): w.empty, w.scene_arg NULL */
 	const char *out, *plan_path, *transport_path;
-	const char *pattern, *pattern_bottom, *envmap, *preview;
+	const char *pattern, *pattern_bottom, *envmap, *preview, *alpha_out;
 	int camera, light, depth;
 	double turntable_deg, arc_deg, exposure_ms, gain, orbit[3], fov_deg;
 	bool have_orbit, noise, noiseless, direct, no_reference;
@@ -65,11 +73,19 @@ static void usage(FILE *f)
 	      "  capture-set  --camera C --turntable-deg T --plan P --out DIR [--noiseless]\n"
 	      "  truth        --camera C --turntable-deg T --out DIR [--plan P]\n"
 	      "  truth-render --envmap E.exr (--camera C | --orbit AZ,EL,DIST) [--turntable-deg T]\n"
-	      "               --out FILE\n"
-	      "  compare      RESULT.exr TRUTH.exr [--mask M.exr] [--diff D.png]  (PSNR, SSIM; DESIGN §9)\n"
+	      "               --out FILE [--alpha-out A.exr (coverage from the same rays)]\n"
+	      "  compare      RESULT.exr TRUTH.exr [--mask M.exr | --box A.exr] [--diff D.png]\n"
+	      "               (PSNR, SSIM; DESIGN §9; --box: over the bounding box of A > 0, padded\n"
+	      "               by 2 px, the object box of bench_render)\n"
 	      "  tonemap      IN.exr OUT.png [--stops S]  (an sRGB preview)\n"
+	      "  envmap       KIND OUT.exr [--size WxH (512x256)]  a lat-long map from a formula\n"
+	      "               (tests/sim/envgen.h): sun-sky (a small bright sun), bands (colour bands\n"
+	      "               round the horizon)\n"
 	      "  serve        --scene S [--time-scale F] [--faults FILE] [--ready-file PATH]\n"
 	      "  version      the simulator's version (transport N): caches of another are stale\n"
+	      "  nominal-rig  --seed N --out FILE [--rig TRUE]  (CAD-level errors; etc/rig-nominal.json is seed 1)\n"
+	      "  calib-set    --out DIR [--rig TRUE] [--tilts A,B,C] [--steps N] [--pin-shots N] [--max-step-deg D]\n"
+	      "               [--ss N] [--seed N] [--threads N] [--noiseless]  (board on the wedge + pin)\n"
 	      "common options:\n"
 	      "  --rig FILE (etc/rig-sim.json)   --scene NAME|FILE   --size WxH (resample the camera)\n"
 	      "  --scene none: the empty turntable (render, serve: object-free references)\n"
@@ -83,7 +99,7 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 {
 	enum { O_CAMERA = 256, O_TT, O_PATTERN, O_PATTERN_BOTTOM, O_LIGHT, O_ARC, O_EXPOSURE,
 	       O_GAIN, O_NOISE, O_OUT, O_PLAN, O_NOISELESS, O_TRANSPORT, O_DIRECT, O_ENVMAP,
-	       O_ORBIT, O_FOV, O_DEPTH, O_PREVIEW, O_NO_REF, O_HELP };
+	       O_ORBIT, O_FOV, O_DEPTH, O_PREVIEW, O_NO_REF, O_ALPHA_OUT, O_HELP };
 	static const struct option opts[] = {
 		{ "camera", required_argument, 0, O_CAMERA },
 		{ "turntable-deg", required_argument, 0, O_TT },
@@ -105,6 +121,7 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "alpha-depth", required_argument, 0, O_DEPTH },
 		{ "preview", required_argument, 0, O_PREVIEW },
 		{ "no-reference", no_argument, 0, O_NO_REF },
+		{ "alpha-out", required_argument, 0, O_ALPHA_OUT },
 		{ "help", no_argument, 0, O_HELP },
 		SIMOPT_LONG_OPTIONS,
 		{ 0, 0, 0, 0 },
@@ -151,6 +168,7 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 		case O_DEPTH: rc = cliarg_int(opt, optarg, 1, 14, &a->depth, err); break;
 		case O_PREVIEW: a->preview = optarg; break;
 		case O_NO_REF: a->no_reference = true; break;
+		case O_ALPHA_OUT: a->alpha_out = optarg; break;
 		case O_HELP: usage(stdout); exit(0);
 		default: return vt_errf(err, -VT_EUSAGE, "unknown option (see scansim --help)");
 		}
@@ -604,7 +622,7 @@ static int cmd_truth_render(struct args *a, struct vt_err *err)
 {
 	struct rig rig;
 	struct scene *scene = NULL;
-	struct vt_image env = { 0 }, out = { 0 };
+	struct vt_image env = { 0 }, out = { 0 }, alpha = { 0 };
 	struct rig_camera cam;
 	int rc;
 
@@ -627,26 +645,65 @@ static int cmd_truth_render(struct args *a, struct vt_err *err)
 				 a->fov_deg, &cam);
 	}
 	struct truth_render_opts o = { .spp = a->w.spp, .seed = a->w.seed, .threads = a->w.threads };
-	if ((rc = truth_render(&cam, scene, a->turntable_deg, &env, &o, &out, NULL, err)))
+	if ((rc = truth_render(&cam, scene, a->turntable_deg, &env, &o, &out,
+			       a->alpha_out ? &alpha : NULL, err)))
 		goto out;
 	rc = write_image(a->out, &out, 0, err);
+	if (!rc && a->alpha_out) {
+		static const char *const an[] = { "A" };
+		rc = exrio_write(a->alpha_out, &alpha, an, NULL, err);
+	}
 out:
 	img_free(&env);
 	img_free(&out);
+	img_free(&alpha);
 	scene_free(scene);
+	return rc;
+}
+
+/*
+ * The object box of an alpha image (first channel): 1 over the bounding box of
+ * its pixels > 0 padded by 2 px, 0 elsewhere (as bench_render's object_box).
+ */
+static int box_mask_of(const char *path, struct vt_image *mask, struct vt_err *err)
+{
+	struct vt_image al = { 0 };
+	int rc = exrio_read(path, NULL, 0, &al, err);
+	if (rc)
+		return rc;
+	long x0 = (long)al.width, y0 = (long)al.height, x1 = -1, y1 = -1;
+	for (size_t y = 0; y < al.height; y++)
+		for (size_t x = 0; x < al.width; x++)
+			if (img_px(&al, x, y)[0] > 0) {
+				x0 = (long)x < x0 ? (long)x : x0;
+				y0 = (long)y < y0 ? (long)y : y0;
+				x1 = (long)x > x1 ? (long)x : x1;
+				y1 = (long)y > y1 ? (long)y : y1;
+			}
+	if (x1 < 0) {
+		img_free(&al);
+		return vt_errf(err, -VT_ERANGE, "%s: no pixel of the object (alpha > 0): no box", path);
+	}
+	if (!(rc = img_alloc(mask, al.width, al.height, 1, err)))
+		for (long y = y0 - 2 < 0 ? 0 : y0 - 2; y <= y1 + 2 && y < (long)al.height; y++)
+			for (long x = x0 - 2 < 0 ? 0 : x0 - 2; x <= x1 + 2 && x < (long)al.width; x++)
+				mask->data[(size_t)y * al.width + (size_t)x] = 1;
+	img_free(&al);
 	return rc;
 }
 
 static int cmd_compare(int argc, char **argv, struct vt_err *err)
 {
 	struct vt_image a = { 0 }, b = { 0 }, mask = { 0 }, diff = { 0 };
-	const char *mask_path = NULL, *diff_path = NULL;
+	const char *mask_path = NULL, *diff_path = NULL, *box_path = NULL;
 	struct metrics m;
 	int rc;
 
 	for (int i = 3; i + 1 < argc; i += 2) {
-		if (!strcmp(argv[i], "--mask"))
+		if (!strcmp(argv[i], "--mask") && !box_path)
 			mask_path = argv[i + 1];
+		else if (!strcmp(argv[i], "--box") && !mask_path)
+			box_path = argv[i + 1];
 		else if (!strcmp(argv[i], "--diff"))
 			diff_path = argv[i + 1];
 		else
@@ -654,12 +711,15 @@ static int cmd_compare(int argc, char **argv, struct vt_err *err)
 	}
 	if (argc < 3 || argc % 2 == 0)
 		return vt_errf(err, -VT_EUSAGE,
-			       "usage: scansim compare RESULT.exr TRUTH.exr [--mask M.exr] [--diff D.png]");
+			       "usage: scansim compare RESULT.exr TRUTH.exr [--mask M.exr | --box A.exr] "
+			       "[--diff D.png]");
 	if ((rc = exrio_read_rgb(argv[1], &a, err)) || (rc = exrio_read_rgb(argv[2], &b, err)))
 		goto out;
 	if (mask_path && (rc = exrio_read(mask_path, NULL, 0, &mask, err)))
 		goto out;
-	if ((rc = metrics_compare(&a, &b, mask_path ? &mask : NULL, &m))) {
+	if (box_path && (rc = box_mask_of(box_path, &mask, err)))
+		goto out;
+	if ((rc = metrics_compare(&a, &b, mask_path || box_path ? &mask : NULL, &m))) {
 		rc = vt_errf(err, rc, "%s and %s differ in size, or the mask is empty", argv[1], argv[2]);
 		goto out;
 	}
@@ -699,6 +759,150 @@ static int cmd_tonemap(int argc, char **argv, struct vt_err *err)
 	return rc;
 }
 
+/* scansim nominal-rig --seed N --out FILE [--rig TRUE] */
+static int cmd_nominal_rig(int argc, char **argv, struct vt_err *err)
+{
+	const char *rig_path = "etc/rig-sim.json", *out = NULL;
+	double seed = 1;
+	struct rig truth, nom;
+	int rc;
+
+	for (int i = 1; i < argc; i++) {
+		if (i + 1 >= argc)
+			return vt_errf(err, -VT_EUSAGE, "%s needs a value", argv[i]);
+		if (!strcmp(argv[i], "--seed")) {
+			if ((rc = cliarg_double("--seed", argv[++i], 0, 4294967295.0, &seed, err)))
+				return rc;
+		} else if (!strcmp(argv[i], "--out")) {
+			out = argv[++i];
+		} else if (!strcmp(argv[i], "--rig")) {
+			rig_path = argv[++i];
+		} else {
+			return vt_errf(err, -VT_EUSAGE, "unknown option %s", argv[i]);
+		}
+	}
+	if (!out)
+		return vt_errf(err, -VT_EUSAGE, "--out FILE is required");
+	if ((rc = rig_load(rig_path, &truth, err)))
+		return rc;
+	nominal_rig_make(&truth, (uint64_t)seed, &nom);
+	json_t *doc = calib_rig_json(&nom);
+	if (!doc)
+		return vt_errf(err, -ENOMEM, "nominal rig");
+	rc = calib_rig_write(doc, out, err);
+	json_decref(doc);
+	return rc;
+}
+
+struct set_sink {
+	json_t *doc;
+	const char *dir;
+	size_t n;
+};
+
+static int set_sink(void *ctx, int cam, int tilt, double tt, const struct vt_image *dn,
+		    double white, struct vt_err *err)
+{
+	struct set_sink *s = ctx;
+	char file[128];
+
+	if (tilt < 0)
+		snprintf(file, sizeof(file), "c%d-pin-%05.1f.png", cam, tt);
+	else
+		snprintf(file, sizeof(file), "c%d-t%d-%05.1f.png", cam, tilt, tt);
+	s->n++;
+	return calib_set_add(s->doc, s->dir, file, cam, tilt, tt, dn, white, err);
+}
+
+/* scansim calib-set --out DIR [...]: the geometric calibration session, as a set */
+static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
+{
+	const char *rig_path = "etc/rig-sim.json", *out = NULL;
+	struct calib_shoot_opts o;
+	struct calib_cameras_setup setup;
+	struct rig truth;
+	double v;
+	int rc;
+
+	calib_shoot_default(&o);
+	for (int i = 1; i < argc; i++) {
+		const char *k = argv[i];
+		if (!strcmp(k, "--noiseless")) {
+			o.noise = 0;
+			continue;
+		}
+		if (i + 1 >= argc)
+			return vt_errf(err, -VT_EUSAGE, "%s needs a value", k);
+		const char *val = argv[++i];
+		if (!strcmp(k, "--out")) {
+			out = val;
+		} else if (!strcmp(k, "--rig")) {
+			rig_path = val;
+		} else if (!strcmp(k, "--tilts")) {
+			char buf[256], *save = NULL;
+			snprintf(buf, sizeof(buf), "%s", val);
+			o.n_tilts = 0;
+			for (char *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
+				if (o.n_tilts >= CALIB_MAX_TILTS)
+					return vt_errf(err, -VT_EUSAGE, "--tilts: at most %d", CALIB_MAX_TILTS);
+				if ((rc = cliarg_double("--tilts", t, 1, 90, &o.tilt_deg[o.n_tilts++], err)))
+					return rc;
+			}
+		} else if (!strcmp(k, "--steps") || !strcmp(k, "--pin-shots") || !strcmp(k, "--ss") ||
+			   !strcmp(k, "--seed") || !strcmp(k, "--threads") || !strcmp(k, "--max-step-deg")) {
+			double hi = !strcmp(k, "--ss") ? 16 : !strcmp(k, "--seed") ? 4294967295.0 : 360;
+			if ((rc = cliarg_double(k, val, !strcmp(k, "--threads") ? 0 : 1, hi, &v, err)))
+				return rc;
+			if (!strcmp(k, "--steps"))
+				o.steps = (size_t)v;
+			else if (!strcmp(k, "--pin-shots"))
+				o.pin_shots = (size_t)v;
+			else if (!strcmp(k, "--ss"))
+				o.ss = (int)v;
+			else if (!strcmp(k, "--seed"))
+				o.seed = (uint64_t)v;
+			else if (!strcmp(k, "--max-step-deg"))
+				o.max_step_deg = v;
+			else
+				o.threads = (int)v;
+		} else {
+			return vt_errf(err, -VT_EUSAGE, "unknown option %s", k);
+		}
+	}
+	if (!out)
+		return vt_errf(err, -VT_EUSAGE, "--out DIR is required");
+	if ((rc = rig_load(rig_path, &truth, err)) || (rc = calib_shoot_setup(&truth, &o, &setup, err)) ||
+	    (rc = af_mkdirs(out, err)))
+		return rc;
+	struct set_sink s = { calib_set_new(&setup), out, 0 };
+	if (!(rc = calib_shoot(&truth, &o, set_sink, &s, err)))
+		rc = calib_set_finish(s.doc, out, err);
+	json_decref(s.doc);
+	if (!rc)
+		printf("calib-set %s: %zu images (%zu tilts x %zu steps + %zu pin shots per camera)\n", out,
+		       s.n, o.n_tilts, o.steps, o.pin_shots);
+	return rc;
+}
+
+/* scansim envmap KIND OUT.exr [--size WxH]: a formula map (envgen.h). */
+static int cmd_envmap(int argc, char **argv, struct vt_err *err)
+{
+	struct vt_image img = { 0 };
+	size_t w = 512, h = 256;
+	int rc, kind;
+
+	if (argc != 3 && !(argc == 5 && !strcmp(argv[3], "--size")))
+		return vt_errf(err, -VT_EUSAGE, "usage: scansim envmap sun-sky|bands OUT.exr [--size WxH]");
+	if ((kind = envgen_kind_of(argv[1])) < 0)
+		return vt_errf(err, -VT_EUSAGE, "envmap: unknown kind \"%s\" (sun-sky or bands)", argv[1]);
+	if (argc == 5 && (rc = cliarg_size("--size", argv[4], 16384, &w, &h, err)))
+		return rc;
+	if ((rc = envgen_make((enum envgen_kind)kind, w, h, &img, err)) == 0)
+		rc = exrio_write_rgb(argv[2], &img, NULL, err);
+	img_free(&img);
+	return rc;
+}
+
 int main(int argc, char **argv)
 {
 	struct args a;
@@ -717,6 +921,17 @@ int main(int argc, char **argv)
 	}
 	if (!strcmp(cmd, "serve"))
 		return serve_main(argc - 1, argv + 1);
+	if (!strcmp(cmd, "nominal-rig") || !strcmp(cmd, "calib-set")) {
+		rc = (cmd[0] == 'n' ? cmd_nominal_rig : cmd_calib_set)(argc - 1, argv + 1, &err);
+		if (!rc)
+			return 0;
+		goto fail;
+	}
+	if (!strcmp(cmd, "envmap")) {
+		if (!(rc = cmd_envmap(argc - 1, argv + 1, &err)))
+			return 0;
+		goto fail;
+	}
 	if (!strcmp(cmd, "compare") || !strcmp(cmd, "tonemap")) {
 		rc = (cmd[0] == 'c' ? cmd_compare : cmd_tonemap)(argc - 1, argv + 1, &err);
 		if (!rc)
