@@ -2,6 +2,7 @@
 
 #include <errno.h>
 #include <math.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -289,4 +290,14 @@ json_t *calnoise_result_json(const struct calnoise_result *r)
 			 "sigma_saturation_e", r->sigma_saturation, "saturation_seen",
 			 r->saturation_seen, "pairs_saturated", (json_int_t)r->n_saturated,
 			 "pairs_in_ptc", (json_int_t)r->n_ptc, "pairs", pairs);
+}
+
+void calnoise_to_rig_noise(const struct calnoise_result *r, int bits, struct rig_noise *out)
+{
+	memset(out, 0, sizeof(*out));
+	out->K_dn_per_e = r->gain_dn_per_e;
+	out->read_noise_e = r->read_noise_e;
+	out->dark_dn = r->dark_dn > 0 ? r->dark_dn : 0;
+	out->saturation_dn = r->saturation_seen ? r->clip_dn : (double)((1u << bits) - 1);
+	snprintf(out->source, sizeof(out->source), "emva1288");
 }

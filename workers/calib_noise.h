@@ -73,6 +73,14 @@ int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
  * 2^bits - 1 when no pair reached it. NULL on out of memory.
  */
 json_t *calnoise_rig_block(const struct calnoise_result *r, int bits);
+/*
+ * The same into the camera's struct rig_noise (lib/rig.h). The dark level
+ * measured here is the intercept of the linear mean against exposure; rig.h
+ * takes dark_dn as a raw offset, the same thing for a sensor whose response
+ * starts at its black level (the simulator's: 0); a slightly negative
+ * estimate is stored as 0.
+ */
+void calnoise_to_rig_noise(const struct calnoise_result *r, int bits, struct rig_noise *out);
 json_t *calnoise_result_json(const struct calnoise_result *r);
 
 #endif

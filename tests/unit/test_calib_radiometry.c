@@ -151,6 +151,10 @@ static void test_noise(void)
 	CHECK(j && json_real_value(json_object_get(j, "K_dn_per_e")) == r.gain_dn_per_e &&
 	      json_real_value(json_object_get(j, "saturation_dn")) == r.clip_dn);
 	json_decref(j);
+	struct rig_noise rn;
+	calnoise_to_rig_noise(&r, c->bits, &rn);
+	CHECK(rn.K_dn_per_e == r.gain_dn_per_e && rn.read_noise_e == r.read_noise_e &&
+	      rn.dark_dn >= 0 && rn.saturation_dn == r.clip_dn && !strcmp(rn.source, "emva1288"));
 	/* every pair saturated: refused, naming it */
 	struct vt_image sat[6];
 	struct calnoise_pair ps[3];
