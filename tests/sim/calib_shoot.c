@@ -13,9 +13,9 @@ void calib_shoot_default(struct calib_shoot_opts *o)
 {
 	memset(o, 0, sizeof(*o));
 	o->n_tilts = 3;
-	o->tilt_deg[0] = 40;
-	o->tilt_deg[1] = 60;
-	o->tilt_deg[2] = 80;
+	o->tilt_deg[0] = 45;
+	o->tilt_deg[1] = 65;
+	o->tilt_deg[2] = 85;
 	o->steps = 24;
 	o->pin_shots = 4;
 	o->ss = 4;

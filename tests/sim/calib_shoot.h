@@ -34,7 +34,8 @@ struct calib_shoot_opts {
 				 * faces the cameras there; the others are too oblique to use) */
 };
 
-/* 3 tilts (40, 60, 80 deg) x 24 steps, 4 pin shots, ss 4, noise on, seed 1. */
+/* 3 tilts (45, 65, 85 deg: board normals 45, 25, 5 deg above the horizon, across the
+ * cameras' 0..50 deg) x 24 steps, 4 pin shots, ss 4, noise on, seed 1. */
 void calib_shoot_default(struct calib_shoot_opts *o);
 
 /* The board and pin this session shows (for the solver's setup). */
