@@ -90,19 +90,12 @@ static double angle_between(struct vec3 a, struct vec3 b)
 	return acos(fmax(-1.0, fmin(1.0, v3_dot(a, b))));
 }
 
-/* paper §6.2: the monitor Gaussian G seen from P as a centre direction and opening angles */
-static void reproject(const struct mon_frame *f, const struct em_lobe *l, struct vec3 p,
-		      struct rlobe *r)
+/*
+ * A lobe seen from P: centre direction c and the directions d1, d2 to its
+ * major and minor 1-sigma points give its opening angles and major axis.
+ */
+static void lobe_angles(struct vec3 c, struct vec3 d1, struct vec3 d2, struct rlobe *r)
 {
-	double pitch = f->pitch, ct = cos(l->theta), st = sin(l->theta);
-	struct vec3 m0 = v3_add(f->o, v3_add(v3_scale(f->u, l->u * pitch), v3_scale(f->v, l->v * pitch)));
-	struct vec3 e1 = v3_add(v3_scale(f->u, ct), v3_scale(f->v, st));
-	struct vec3 e2 = v3_add(v3_scale(f->u, -st), v3_scale(f->v, ct));
-	struct vec3 c = v3_norm(v3_sub(m0, p));
-	struct vec3 d1 = v3_norm(v3_sub(v3_madd(m0, e1, l->sigma_major * pitch), p));
-	struct vec3 d2 = v3_norm(v3_sub(v3_madd(m0, e2, l->sigma_minor * pitch), p));
-	for (int k = 0; k < 3; k++)
-		r->a[k] = isfinite(l->a[k]) ? fmax(0, l->a[k]) : 0;
 	r->c = c;
 	r->s_major = angle_between(c, d1);
 	r->s_minor = angle_between(c, d2);
@@ -123,6 +116,22 @@ static void reproject(const struct mon_frame *f, const struct em_lobe *l, struct
 	r->major = mj;
 }
 
+/* paper §6.2: the monitor Gaussian G seen from P as a centre direction and opening angles */
+static void reproject(const struct mon_frame *f, const struct em_lobe *l, struct vec3 p,
+		      struct rlobe *r)
+{
+	double pitch = f->pitch, ct = cos(l->theta), st = sin(l->theta);
+	struct vec3 m0 = v3_add(f->o, v3_add(v3_scale(f->u, l->u * pitch), v3_scale(f->v, l->v * pitch)));
+	struct vec3 e1 = v3_add(v3_scale(f->u, ct), v3_scale(f->v, st));
+	struct vec3 e2 = v3_add(v3_scale(f->u, -st), v3_scale(f->v, ct));
+	struct vec3 c = v3_norm(v3_sub(m0, p));
+	struct vec3 d1 = v3_norm(v3_sub(v3_madd(m0, e1, l->sigma_major * pitch), p));
+	struct vec3 d2 = v3_norm(v3_sub(v3_madd(m0, e2, l->sigma_minor * pitch), p));
+	for (int k = 0; k < 3; k++)
+		r->a[k] = isfinite(l->a[k]) ? fmax(0, l->a[k]) : 0;
+	lobe_angles(c, d1, d2, r);
+}
+
 /* reproject() from a table lobe: the same geometry, already on the monitor in 3D */
 static void reproject_table(const struct rnd_lobe *l, struct vec3 p, struct rlobe *r)
 {
@@ -132,23 +141,7 @@ static void reproject_table(const struct rnd_lobe *l, struct vec3 p, struct rlob
 	struct vec3 d2 = v3_norm(v3_sub(v3_add(m0, v3(l->e2[0], l->e2[1], l->e2[2])), p));
 	for (int k = 0; k < 3; k++)
 		r->a[k] = l->a[k];
-	r->c = c;
-	r->s_major = angle_between(c, d1);
-	r->s_minor = angle_between(c, d2);
-	struct vec3 mj = v3_sub(d1, v3_scale(c, v3_dot(d1, c)));
-	if (v3_len(mj) < 1e-12)
-		v3_basis(c, &mj, &d2);
-	mj = v3_norm(mj);
-	if (r->s_minor > r->s_major) {
-		double s = r->s_minor;
-		r->s_minor = r->s_major;
-		r->s_major = s;
-		mj = v3_norm(v3_cross(c, mj));
-	}
-	struct vec3 ref = fabs(c.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0);
-	if (v3_dot(mj, ref) < 0)
-		mj = v3_neg(mj);
-	r->major = mj;
+	lobe_angles(c, d1, d2, r);
 }
 
 static struct quat frame_quat(struct vec3 c, struct vec3 mj)
