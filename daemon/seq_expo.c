@@ -7,6 +7,7 @@
 #include <unistd.h>
 
 #include "lib/exrio.h"
+#include "lib/half.h"
 #include "workers/exposure.h"
 
 struct seq_meter {
@@ -24,7 +25,7 @@ static int meter_of(const struct vt_image *rad, const struct vt_image *var,
 		if (img_alloc(&r, rad->width, rad->height, 3, NULL))
 			return -ENOMEM;
 		for (size_t i = 0; i < img_count(rad); i++)
-			r.data[i] = (float)(_Float16)rad->data[i];
+			r.data[i] = half_round(rad->data[i]);
 		rad = &r;
 	}
 	expo_meter_image(rad, var, flags, m);

@@ -8,6 +8,7 @@
 
 #include "lib/atomic_file.h"
 #include "lib/crc32.h"
+#include "lib/half.h"
 #include "lib/image.h"
 #include "lib/json_util.h"
 #include "lib/parallel.h"
@@ -301,6 +302,57 @@ static void test_pattern_axes(void)
 	img_free(&im);
 }
 
+/* half_round: binary16 as a half EXR channel stores it (daemon/seq_expo meters with it) */
+static void test_half_round(void)
+{
+	static const struct {
+		float in, out;
+	} cases[] = {
+		{ 1.0f, 1.0f },
+		{ 1.0f + 1.0f / 2048, 1.0f },                 /* tie: to the even 1.0 */
+		{ 1.0f + 3.0f / 2048, 1.0f + 2.0f / 1024 },   /* tie: to the even 1 + 2^-9 */
+		{ 1.0f + 1.0f / 2048 + 1.0f / 65536, 1.0f + 1.0f / 1024 }, /* above the tie */
+		{ 65504.0f, 65504.0f },                       /* the largest half */
+		{ 65519.0f, 65504.0f },
+		{ 5.9604645e-8f, 5.9604645e-8f },             /* 2^-24, the smallest subnormal */
+		{ 2.9802322e-8f, 0.0f },                      /* 2^-25: tie to the even 0 */
+		{ 8.940697e-8f, 1.1920929e-7f },              /* 1.5 x 2^-24: tie to the even 2^-23 */
+		{ -3.0f, -3.0f },
+		{ 0.1f, 0.099975586f },
+	};
+
+	for (size_t i = 0; i < sizeof(cases) / sizeof(cases[0]); i++) {
+		float r = half_round(cases[i].in);
+		if (r != cases[i].out)
+			printf("  half_round(%.9g) = %.9g, wanted %.9g\n", cases[i].in, r, cases[i].out);
+		CHECK(r == cases[i].out);
+	}
+	CHECK(isinf(half_round(65520.0f)) && half_round(65520.0f) > 0);
+	CHECK(isinf(half_round(-1e30f)) && half_round(-1e30f) < 0);
+	CHECK(isnan(half_round(NAN)));
+	CHECK(signbit(half_round(-1e-30f)) && half_round(-1e-30f) == 0.0f);
+#ifdef __FLT16_MAX__
+	/* the compiler's own conversion, where it has one, on a million floats of every kind */
+	{
+		uint64_t st = 12345;
+		size_t bad = 0;
+		for (int i = 0; i < 1000000; i++) {
+			uint32_t x;
+			float f;
+			st = st * 6364136223846793005ull + 1442695040888963407ull;
+			x = (uint32_t)(st >> 32);
+			memcpy(&f, &x, sizeof(f));
+			if (isnan(f))
+				continue;
+			float a = half_round(f), b = (float)(_Float16)f;
+			if (memcmp(&a, &b, sizeof(a)))
+				bad++;
+		}
+		CHECK(bad == 0);
+	}
+#endif
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -309,6 +361,7 @@ int main(int argc, char **argv)
 	RUN(test_json_fields);
 	RUN(test_json_file_errors);
 	RUN(test_vecmath);
+	RUN(test_half_round);
 	RUN(test_rng_determinism);
 	RUN(test_crc32);
 	RUN(test_parallel);
