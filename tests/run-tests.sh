@@ -13,13 +13,17 @@ logdir=$BUILD/test-logs
 mkdir -p "$logdir"
 pass=0 fail=0 skip=0 failed_names=""
 
-run_one() { # name, command...
+run_exec() { # name, command...: run one test into its log; its status and seconds beside it
     name=$1; shift
-    log=$logdir/$name.log
     start=$(date +%s)
-    timeout -k 10 "$TEST_TIMEOUT" "$@" >"$log" 2>&1
-    rc=$?
-    secs=$(( $(date +%s) - start ))
+    timeout -k 10 "$TEST_TIMEOUT" "$@" >"$logdir/$name.log" 2>&1
+    echo "$? $(( $(date +%s) - start ))" >"$logdir/$name.rc"
+}
+
+report_one() { # name: count and print what run_exec left
+    name=$1
+    log=$logdir/$name.log
+    read -r rc secs <"$logdir/$name.rc"
     p=$(grep -c '^ok ' "$log")
     f=$(grep -c '^FAIL ' "$log")
     s=$(grep -c '^skip ' "$log")
@@ -36,16 +40,36 @@ run_one() { # name, command...
     fi
 }
 
+# Unit tests run in TEST_JOBS lanes (default 2: CI's cores), each lane taking
+# every TEST_JOBS-th test in turn; they are reported in name order once all
+# are done. Integration tests (daemons, timing) run one at a time.
 if [ "$what" = all ] || [ "$what" = unit ]; then
+    jobs=${TEST_JOBS:-2}
+    units=""
     for t in "$BUILD"/tests/test_*; do
-        [ -x "$t" ] || continue
-        run_one "$(basename "$t")" "$t"
+        [ -x "$t" ] && units="$units $t"
+    done
+    lane=0
+    while [ "$lane" -lt "$jobs" ]; do
+        (
+            i=0
+            for t in $units; do
+                [ $((i % jobs)) -eq "$lane" ] && run_exec "$(basename "$t")" "$t"
+                i=$((i + 1))
+            done
+        ) &
+        lane=$((lane + 1))
+    done
+    wait
+    for t in $units; do
+        report_one "$(basename "$t")"
     done
 fi
 if [ "$what" = all ] || [ "$what" = integration ]; then
     for t in tests/integration/*.sh; do
         [ -f "$t" ] || continue
-        run_one "$(basename "$t" .sh)" sh "$t"
+        run_exec "$(basename "$t" .sh)" sh "$t"
+        report_one "$(basename "$t" .sh)"
     done
 fi
 [ -n "$failed_names" ] && echo "failed:$failed_names"
