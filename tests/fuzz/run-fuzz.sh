@@ -31,7 +31,7 @@ mkdir -p "$FUZZ_BUILD/logs"
 run_cpu_budget() {
     tick=$(getconf CLK_TCK)
     /usr/bin/time -f 'cpu_seconds %U %S' -o "$3.time" \
-        "$1" -max_total_time=$(( $2 * 20 )) -print_final_stats=1 -timeout=120 \
+        "$1" -max_total_time=$(( $2 * 20 )) -print_final_stats=1 -timeout=120 -report_slow_units=120 \
         -rss_limit_mb=2048 -artifact_prefix="$4/" "$5" "$6" >"$3" 2>&1 &
     tpid=$!
     sleep 1
