@@ -17,12 +17,10 @@ struct expose_ctx {
 
 #define SENSOR_PAR_MIN_PX ((size_t)256 * 256)
 
-static double electrons(struct rng *r, double mean, const struct rig_camera *cam, bool noise)
+double sensor_electrons(struct rng *r, double mean, double read_noise_e)
 {
-	double e = mean;
+	double e;
 
-	if (!noise)
-		return e;
 	if (mean < 30) { /* Poisson by inversion: exact for the dim pixels where it matters */
 		double l = exp(-mean), p = 1, k = 0;
 		do {
@@ -33,7 +31,12 @@ static double electrons(struct rng *r, double mean, const struct rig_camera *cam
 	} else {
 		e = mean + sqrt(mean) * rng_normal(r);
 	}
-	return e + cam->read_noise_e * rng_normal(r);
+	return e + read_noise_e * rng_normal(r);
+}
+
+static double electrons(struct rng *r, double mean, const struct rig_camera *cam, bool noise)
+{
+	return noise ? sensor_electrons(r, mean, cam->read_noise_e) : mean;
 }
 
 static void expose_rows(void *ctx, size_t begin, size_t end, int thread)

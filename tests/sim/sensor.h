@@ -33,6 +33,11 @@ struct sensor_shot {
  * Expose: radiance (W x H x 3) -> dn (allocated here): W x H x 3 for RGB
  * cameras, W x H x 1 for Bayer, values integral in [0, 2^bits - 1].
  */
+/* One pixel's electrons for a mean of MEAN: shot noise (Poisson, exact below 30)
+ * plus Gaussian read noise of READ_NOISE_E; what sensor_expose draws. */
+struct rng;
+double sensor_electrons(struct rng *r, double mean, double read_noise_e);
+
 int sensor_expose(const struct rig_camera *cam, const struct vt_image *radiance,
 		  const struct sensor_shot *shot, struct vt_image *dn, struct vt_err *err);
 

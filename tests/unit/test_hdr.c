@@ -112,21 +112,10 @@ static void test_honest_8bit(void)
 }
 
 /* Poisson(mean) + read noise, by inversion below 30 electrons. */
+/* the simulator's own draw (shot + read noise), so the merge is judged on the sensor's noise */
 static double draw_e(struct rng *r, double mean, double read)
 {
-	double e;
-
-	if (mean < 30) {
-		double l = exp(-mean), p = 1, k = 0;
-		do {
-			k++;
-			p *= rng_uniform(r);
-		} while (p > l && k < 200);
-		e = k - 1;
-	} else {
-		e = mean + sqrt(mean) * rng_normal(r);
-	}
-	return e + read * rng_normal(r);
+	return sensor_electrons(r, mean, read);
 }
 
 /*
