@@ -163,6 +163,7 @@ static int replay(struct journal *j, jr_replay_fn fn, void *user, struct jr_repl
 
 	*why = NULL;
 	info->damaged_at = info->next_valid_at = info->records_after = 0;
+	info->out_of_order_seq = 0;
 	if (lseek(j->fd, 0, SEEK_SET) < 0)
 		return -errno;
 	j->next_seq = 1;
@@ -192,6 +193,7 @@ static int replay(struct journal *j, jr_replay_fn fn, void *user, struct jr_repl
 		}
 		if (seq != j->next_seq) {
 			*why = "sequence number out of order";
+			info->out_of_order_seq = seq;
 			break;
 		}
 		free(payload);
@@ -237,6 +239,8 @@ static int replay(struct journal *j, jr_replay_fn fn, void *user, struct jr_repl
 		int found = find_record_after(j->fd, off, j->next_seq, &at, &count);
 		if (found < 0)
 			return found;
+		if (found && at != off)
+			info->out_of_order_seq = 0; /* the header only looked whole */
 		if (found) {
 			info->damaged_at = off;
 			info->next_valid_at = at;
@@ -250,6 +254,17 @@ static int replay(struct journal *j, jr_replay_fn fn, void *user, struct jr_repl
 static int damaged(const char *path, const struct journal *j, const struct jr_replay_info *info,
 		   const char *why, struct vt_err *err)
 {
+	if (info->out_of_order_seq && info->next_valid_at == info->damaged_at)
+		return vt_errf(err, -VT_ECORRUPT,
+			       "journal %s: record %llu was expected at offset %llu, but a whole "
+			       "record %llu is there, with %llu whole record%s from that offset: "
+			       "records are missing, repeated or spliced in; nothing was changed "
+			       "(restore the journal from a copy, or move the scan aside)",
+			       path, (unsigned long long)j->next_seq,
+			       (unsigned long long)info->damaged_at,
+			       (unsigned long long)info->out_of_order_seq,
+			       (unsigned long long)info->records_after,
+			       info->records_after == 1 ? "" : "s");
 	return vt_errf(err, -VT_ECORRUPT,
 		       "journal %s: record %llu at offset %llu is damaged (%s), but %llu whole "
 		       "record%s follow%s from offset %llu: the damage is not a torn tail; "

@@ -58,6 +58,9 @@ struct jr_replay_info {
 	uint64_t discarded_bytes; /* torn tail removed */
 	/* damage in the middle (the replay is refused): where, and the whole records after it */
 	uint64_t damaged_at, next_valid_at, records_after;
+	/* a whole record out of order at damaged_at (missing, repeated or spliced
+	 * records): its sequence number; 0 otherwise */
+	uint64_t out_of_order_seq;
 };
 
 /*

@@ -210,6 +210,15 @@ int pca_write(const char *path, const struct pca_model *m, struct vt_err *err)
 	return rc;
 }
 
+/* Is any of v[0..n) NaN or infinite? */
+static bool first_nonfinite(const float *v, size_t n)
+{
+	for (size_t i = 0; i < n; i++)
+		if (!isfinite(v[i]))
+			return true;
+	return false;
+}
+
 int pca_read(const char *path, struct pca_model *m, struct vt_err *err)
 {
 	FILE *f = NULL;
@@ -283,6 +292,11 @@ int pca_read(const char *path, struct pca_model *m, struct vt_err *err)
 	for (size_t j = 0; j < n; j++) {
 		m->light[j] = (int32_t)get32(buf + HDR_BYTES + 8 * j);
 		m->rotation_deg[j] = getf(buf + HDR_BYTES + 8 * j + 4);
+		if (!isfinite(m->rotation_deg[j])) {
+			rc = vt_errf(err, -VT_ECORRUPT, "pca.bin %s: image %zu: non-finite rotation",
+				     path, j);
+			goto out;
+		}
 	}
 	size_t rmax = n < PCA_DIM ? n : PCA_DIM;
 	for (size_t b = 0; b < nb; b++) {
@@ -323,12 +337,15 @@ int pca_read(const char *path, struct pca_model *m, struct vt_err *err)
 			bl->pc[i] = getf(d);
 		for (size_t i = 0; i < (size_t)bl->k * n; i++, d += 4)
 			bl->coef[i] = getf(d);
-		for (size_t r = 0; r < PCA_DIM; r++)
-			if (!isfinite(bl->mean[r])) {
-				rc = vt_errf(err, -VT_ECORRUPT, "pca.bin %s: block %zu: non-finite mean",
-					     path, b);
-				goto out;
-			}
+		/* a CRC only proves the bytes are the writer's: a NaN written is refused too */
+		const char *what = first_nonfinite(bl->mean, PCA_DIM) ? "mean" :
+				   first_nonfinite(bl->pc, (size_t)bl->k * PCA_DIM) ? "component" :
+				   first_nonfinite(bl->coef, (size_t)bl->k * n) ? "coefficient" : NULL;
+		if (what) {
+			rc = vt_errf(err, -VT_ECORRUPT, "pca.bin %s: block %zu (%u, %u): non-finite %s",
+				     path, b, bl->bx, bl->by, what);
+			goto out;
+		}
 	}
 out:
 	if (f)

@@ -220,6 +220,62 @@ static void test_corrupt_every_byte(void)
 	CHECK(failures == 0 && refused > 0 && cut > 0);
 }
 
+/*
+ * Whole records out of order (one deleted, one repeated): the journal is
+ * refused unchanged, and the message says what is wrong — a whole record with
+ * the wrong number where record N was expected — rather than calling the
+ * record damaged and naming its own offset as the next valid one.
+ */
+static void test_out_of_order_records(void)
+{
+	char path[512], bad[600];
+	size_t ends[N_REC], total, n;
+	unsigned char buf[8192], edited[8192], after[8192];
+
+	snprintf(path, sizeof(path), "%s/journal", check_tmpdir());
+	snprintf(bad, sizeof(bad), "%s.bad", path);
+	write_journal(path, ends);
+	total = read_file(path, buf, sizeof(buf));
+	for (int repeat = 0; repeat < 2; repeat++) {
+		struct journal *j = NULL;
+		struct jr_replay_info info;
+		struct seen s = {0, 0, 0};
+		struct vt_err err;
+		char want[96];
+		uint64_t found_seq;
+		/* delete record 4 (bytes ends[2]..ends[3]), or insert record 3 again after itself */
+		if (repeat) {
+			n = 0;
+			memcpy(edited, buf, ends[2]);
+			n += ends[2];
+			memcpy(edited + n, buf + ends[1], ends[2] - ends[1]);
+			n += ends[2] - ends[1];
+			memcpy(edited + n, buf + ends[2], total - ends[2]);
+			n += total - ends[2];
+			found_seq = 3;
+		} else {
+			memcpy(edited, buf, ends[2]);
+			memcpy(edited + ends[2], buf + ends[3], total - ends[3]);
+			n = total - (ends[3] - ends[2]);
+			found_seq = 5;
+		}
+		write_bytes(bad, edited, n);
+		CHECK(jr_open(bad, count_cb, &s, &j, &info, &err) == -VT_ECORRUPT && !j);
+		CHECK(s.n == 3 && !s.bad);
+		CHECK(info.damaged_at == ends[2] && info.next_valid_at == ends[2]);
+		CHECK(info.out_of_order_seq == found_seq);
+		CHECK(info.records_after == (repeat ? N_REC - 2 : N_REC - 4));
+		snprintf(want, sizeof(want), "record 4 was expected at offset %zu, but a whole record %llu",
+			 ends[2], (unsigned long long)found_seq);
+		CHECK(strstr(err.msg, want) != NULL);
+		if (!strstr(err.msg, want))
+			printf("  message: %s\n", err.msg);
+		CHECK(read_file(bad, after, sizeof(after)) == n && !memcmp(after, edited, n));
+		CHECK(jr_scan(bad, NULL, NULL, &info, &err) == -VT_ECORRUPT && strstr(err.msg, want));
+		jr_close(j);
+	}
+}
+
 static void test_garbage_file(void)
 {
 	char path[512];
@@ -248,6 +304,7 @@ int main(int argc, char **argv)
 	RUN(test_roundtrip);
 	RUN(test_cut_every_offset);
 	RUN(test_corrupt_every_byte);
+	RUN(test_out_of_order_records);
 	RUN(test_garbage_file);
 	return check_done();
 }

@@ -225,6 +225,20 @@ static void test_mask_and_file(void)
 	fclose(f);
 	CHECK(pca_read(path, &m2, &err) == -VT_EFORMAT);
 	CHECK(strstr(err.msg, "magic") != NULL);
+	/* valid CRCs around a written NaN or infinity: refused, naming block and part */
+	const char *part[3] = {"mean", "component", "coefficient"};
+	for (int p = 0; p < 3; p++) {
+		float *v = p == 0 ? m.block[1].mean : p == 1 ? m.block[1].pc : m.block[1].coef;
+		float save = v[3];
+		if (p && !m.block[1].k)
+			continue;
+		v[3] = p == 1 ? INFINITY : NAN;
+		CHECK_OK(pca_write(path, &m, &err));
+		v[3] = save;
+		CHECK(pca_read(path, &m2, &err) == -VT_ECORRUPT);
+		CHECK(strstr(err.msg, "non-finite") && strstr(err.msg, part[p]) &&
+		      strstr(err.msg, "(7, 5)"));
+	}
 	pca_free(&m);
 	img_free(&mask);
 	free_images();
