@@ -82,10 +82,13 @@ for n in $names; do
     wall=$(( $(date +%s) - start ))
     cpu=$(awk '/^cpu_seconds/ { printf "%.0f", $2 + $3 }' "$log.time")
     eps=$(awk '/^stat::average_exec_per_sec/ { print $2 }' "$log" | tail -n 1)
-    last=$(grep -aE '^#[0-9]+[[:space:]].*cov: [0-9]+ ft: [0-9]+' "$log" | tail -n 1)
-    cov=$(echo "$last" | sed -n 's/.* cov: \([0-9]*\).*/\1/p')
-    ft=$(echo "$last" | sed -n 's/.* ft: \([0-9]*\).*/\1/p')
-    corp=$(echo "$last" | sed -n 's/.* corp: \([0-9]*\).*/\1/p')
+    # the status line up to its mutation list: a dictionary entry after "DE:" is raw bytes,
+    # which a UTF-8 sed would not match with "."
+    last=$(grep -aE '^#[0-9]+[[:space:]].*cov: [0-9]+ ft: [0-9]+' "$log" | tail -n 1 |
+        LC_ALL=C sed 's/ MS: .*//')
+    cov=$(echo "$last" | LC_ALL=C sed -n 's/.* cov: \([0-9]*\).*/\1/p')
+    ft=$(echo "$last" | LC_ALL=C sed -n 's/.* ft: \([0-9]*\).*/\1/p')
+    corp=$(echo "$last" | LC_ALL=C sed -n 's/.* corp: \([0-9]*\).*/\1/p')
     crashes=$(( $(ls "$art" | wc -l) - before ))
     if [ "$rc" -ne 0 ] && [ "$crashes" -eq 0 ]; then
         crashes=1 # died without an artifact (e.g. the harness did not start)
