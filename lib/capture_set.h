@@ -27,7 +27,8 @@
  * it into every merged capture, daemon/spool.h): per pixel the OR of the HDR
  * merge's HDR_SATURATED = 1 (saturated in every exposure: the radiance is a
  * lower bound) and HDR_DARK = 2 (dark in every exposure), 0 for a good
- * pixel (workers/hdr.h). Merged captures also carry, as 32-bit float
+ * pixel (workers/hdr.h). Merged captures (scannerd's, and scansim
+ * capture-set's with noise on: the same merge and writer) also carry, as 32-bit float
  * channels "variance.R", "variance.G", "variance.B", each channel's
  * radiance variance under the rig's noise model (the inverse-variance merge,
  * workers/hdr.h hdr_merge_var; lib/rig.h struct rig_noise): per pixel

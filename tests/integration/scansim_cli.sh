@@ -45,6 +45,8 @@ n_exr=$(ls "$tmp/cs"/*.exr 2>/dev/null | wc -l)
 check capture_set_entries test "$n_kinds" -eq 92   # 6 backdrops, black, white, 24+18+30 sweeps, 3x4 lights
 check capture_set_files test "$n_exr" -eq 98       # plus 6 object-free references
 check capture_set_exr_opens sh -c "exrheader '$tmp/cs/sweep-d-004.exr' | grep -q tiledimage"
+# noise on: the merge's variance and flags beside the radiance, as in a spool (lib/capture_set.h)
+check capture_set_variance sh -c "exrheader '$tmp/cs/sweep-d-004.exr' | grep -q 'variance.R, 32-bit floating-point' && exrheader '$tmp/cs/backdrop-0-ref.exr' | grep -q 'variance.B, 32-bit floating-point' && exrheader '$tmp/cs/sweep-d-004.exr' | grep -q 'flags, 16-bit'"
 
 $sim truth --scene glass-sphere --camera 0 --turntable-deg 30 $common --out "$tmp/truth" >/dev/null 2>&1
 check truth_files test -s "$tmp/truth/alpha.exr" -a -s "$tmp/truth/transport.bin" -a -s "$tmp/truth/truth.json"

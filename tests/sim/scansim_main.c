@@ -26,6 +26,7 @@
 #include <sys/stat.h>
 #include <time.h>
 
+#include "daemon/spool.h"
 #include "lib/atomic_file.h"
 #include "lib/capture_set.h"
 #include "lib/cliarg.h"
@@ -255,11 +256,13 @@ static int write_image(const char *path, const struct vt_image *img, double prev
 	return exrio_write_rgb(path, img, NULL, err);
 }
 
-/* The sensor and the HDR merge of one capture: radiance in, merged radiance out. */
+/* The sensor and the HDR merge of one capture: radiance in, merged radiance out,
+ * with the merge's variance and flags (the same hdr_merge_var as scannerd's
+ * spool writer, so a capture set from here carries what a spool's does). */
 static int shoot(const struct rig_camera *cam, const struct vt_image *radiance,
 		 const double *exposures_ms, size_t n, double gain, uint64_t seed_base, int camera,
 		 double tt, const char *spec, int light, double arc, struct vt_image *merged,
-		 struct vt_err *err)
+		 struct vt_image *var, struct vt_image *flags, struct vt_err *err)
 {
 	struct vt_image dn[HDR_MAX_EXPOSURES], rgb[HDR_MAX_EXPOSURES];
 	struct hdr_exposure ex[HDR_MAX_EXPOSURES];
@@ -277,7 +280,7 @@ static int shoot(const struct rig_camera *cam, const struct vt_image *radiance,
 		ex[i] = (struct hdr_exposure){ &dn[i], exposures_ms[i], gain };
 	}
 	if (!rc)
-		rc = hdr_merge(cam, ex, n, NULL, merged, NULL, err);
+		rc = hdr_merge_var(cam, ex, n, NULL, merged, var, flags, err);
 	for (size_t i = 0; i < n; i++) {
 		img_free(&dn[i]);
 		img_free(&rgb[i]);
@@ -421,7 +424,7 @@ static int cmd_capture_set(struct args *a, struct vt_err *err)
 	struct plan plan;
 	struct transport tr = { 0 }, ref = { 0 };
 	struct capture_set cs;
-	struct vt_image mon[2] = { { 0 } }, frame = { 0 }, merged = { 0 };
+	struct vt_image mon[2] = { { 0 } }, frame = { 0 }, merged = { 0 }, var = { 0 }, flags = { 0 };
 	double *arcs = NULL, t0 = mono_s(), exposures[PLAN_MAX_BRACKET];
 	float *levels = NULL;
 	size_t n_slots, written = 0;
@@ -499,17 +502,24 @@ static int cmd_capture_set(struct args *a, struct vt_err *err)
 			const struct vt_image *result = &frame;
 			if (!a->noiseless) {
 				img_free(&merged);
+				img_free(&var);
+				img_free(&flags);
 				if ((rc = shoot(cam, &frame, exposures, n_exp, pow(10, plan.gain_db / 20),
 						a->w.seed, a->camera, a->turntable_deg, spec, st.light, st.arc_deg,
-						&merged, err)))
+						&merged, &var, &flags, err)))
 					goto out;
 				result = &merged;
 			}
-			struct exrio_write_opts wo = { .tiled = true, .tile_w = plan.tile_px,
-						       .tile_h = plan.tile_px, .half = true,
-						       .compression = EXRIO_ZIP };
 			cs_path(&cs, file, path, sizeof(path));
-			if ((rc = exrio_write_rgb(path, result, &wo, err)))
+			if (a->noiseless) {
+				struct exrio_write_opts wo = { .tiled = true, .tile_w = plan.tile_px,
+							       .tile_h = plan.tile_px, .half = true,
+							       .compression = EXRIO_ZIP };
+				rc = exrio_write_rgb(path, result, &wo, err);
+			} else { /* R, G, B, flags, variance.R/G/B: the spool's capture form */
+				rc = spool_write_capture(path, result, &var, &flags, plan.tile_px, NULL, err);
+			}
+			if (rc)
 				goto out;
 			written++;
 			if (a->preview && !pass && (st.stage == PLAN_ALPHA ||
@@ -538,6 +548,8 @@ out:
 	img_free(&mon[1]);
 	img_free(&frame);
 	img_free(&merged);
+	img_free(&var);
+	img_free(&flags);
 	tr_free(&tr);
 	tr_free(&ref);
 	cs_free(&cs);
