@@ -34,12 +34,16 @@ struct run_ctx {
 	size_t *px_slot;                /* chunk pixel -> slot or SIZE_MAX */
 	signed char *role;              /* chunk pixel: -1 skip, 0 background, 1 object */
 	float *buf;                     /* n_slots x n x 3 */
+	float *vbuf;                    /* the same, the samples' variances (has_var) */
+	const float *black_var;         /* W x H x 3, the black frame's (has_var) */
 	const struct vt_image *alpha;
 	const float *black;             /* W x H x 3 or NULL */
 	struct vt_image *res;
 	struct em_work *work[64];
 	int fit_role;
 	bool has_flags;                 /* sweeps carry the HDR merge's "flags" channel */
+	bool has_var;                   /* every sweep (and the black frame) carries the
+					 * merge's variance: the fit is weighted by it */
 	pthread_mutex_t lock;
 	int rc;
 	struct vt_err err;
@@ -60,7 +64,8 @@ static void set_fail(struct run_ctx *c, int rc, const struct vt_err *e)
 static void read_sweeps(void *ctx, size_t begin, size_t end, int thread)
 {
 	struct run_ctx *c = ctx;
-	static const char *const rgb[4] = { "R", "G", "B", "flags" };
+	static const char *const rgb[7] = { "R", "G", "B", "flags", "variance.R", "variance.G",
+					    "variance.B" };
 	size_t n = c->ss->n;
 	for (size_t k = begin; k < end && !c->rc; k++) {
 		const struct cs_image *im = &c->cs->image[c->img_idx[k]];
@@ -79,9 +84,9 @@ static void read_sweeps(void *ctx, size_t begin, size_t end, int thread)
 			src = whole.data + (c->cy * c->W + c->cx) * 3;
 			stride = c->W;
 		} else {
-			rc = exrio_read_region(path, rgb, c->has_flags ? 4 : 3, c->cx, c->cy, c->cw,
-					       c->ch, &reg, NULL, &e);
-			if (rc == -VT_EMISSING && c->has_flags) /* this file has no flags */
+			rc = exrio_read_region(path, rgb, c->has_var ? 7 : c->has_flags ? 4 : 3, c->cx,
+					       c->cy, c->cw, c->ch, &reg, NULL, &e);
+			if (rc == -VT_EMISSING && c->has_flags && !c->has_var) /* this file has no flags */
 				rc = exrio_read_region(path, rgb, 3, c->cx, c->cy, c->cw, c->ch, &reg,
 						       NULL, &e);
 			if (rc) {
@@ -107,6 +112,12 @@ static void read_sweeps(void *ctx, size_t begin, size_t end, int thread)
 			d[0] = sat ? NAN : v[0]; /* flagged saturated: left out of the fit */
 			d[1] = sat ? NAN : v[1];
 			d[2] = sat ? NAN : v[2];
+			if (c->has_var) {
+				float *dv = c->vbuf + (s * n + k) * 3;
+				dv[0] = v[4];
+				dv[1] = v[5];
+				dv[2] = v[6];
+			}
 		}
 		img_free(&reg);
 		img_free(&whole);
@@ -179,8 +190,9 @@ static void fit_slots(void *ctx, size_t begin, size_t end, int thread)
 	size_t n = c->ss->n;
 	struct em_work *w = c->work[thread];
 	float *y = malloc(n * 3 * sizeof(float));
+	float *var = c->has_var ? malloc(n * 3 * sizeof(float)) : NULL;
 	double *pred = malloc(n * sizeof(double));
-	if (!y || !pred) {
+	if (!y || !pred || (c->has_var && !var)) {
 		set_fail(c, -ENOMEM, NULL);
 		goto out;
 	}
@@ -192,6 +204,11 @@ static void fit_slots(void *ctx, size_t begin, size_t end, int thread)
 		const float *src = c->buf + s * n * 3;
 		for (size_t i = 0; i < 3 * n; i++)
 			y[i] = src[i] - (c->black ? c->black[gp * 3 + i % 3] : 0.0f);
+		if (var) { /* y = capture - black: their variances add */
+			const float *vs = c->vbuf + s * n * 3;
+			for (size_t i = 0; i < 3 * n; i++)
+				var[i] = vs[i] + (c->black_var ? c->black_var[gp * 3 + i % 3] : 0.0f);
+		}
 		float *out = img_px(c->res, gx, gy);
 		double D[2] = { -1, -1 }, sig = 0.3, amp[3];
 		bool haveD = false;
@@ -211,7 +228,7 @@ static void fit_slots(void *ctx, size_t begin, size_t end, int thread)
 					y[3 * k + ch] -= (float)((1 - a) * amp[ch] * pred[k]);
 		}
 		struct em_fit f;
-		int rc = em_fit_pixel(c->ss, c->fit_role ? c->o : &c->obg, w, y, &f);
+		int rc = em_fit_pixel_var(c->ss, c->fit_role ? c->o : &c->obg, w, y, var, &f);
 		if (rc) {
 			set_fail(c, rc, NULL);
 			break;
@@ -238,6 +255,7 @@ static void fit_slots(void *ctx, size_t begin, size_t end, int thread)
 	}
 out:
 	free(y);
+	free(var);
 	free(pred);
 }
 
@@ -425,14 +443,44 @@ out:
 	return rc;
 }
 
-/* The set's black frame (black level and F) into black; left empty if the set has none. */
-static int read_black(const struct capture_set *cs, struct vt_image *black, struct vt_err *err)
+/* Whether an EXR carries the HDR merge's flags and variance channels (lib/capture_set.h). */
+static bool info_has_var(const struct exrio_info *info)
 {
+	static const char *const want[4] = { "flags", "variance.R", "variance.G", "variance.B" };
+	int found = 0;
+	for (int j = 0; j < 4; j++)
+		for (size_t i = 0; i < info->n_channels; i++)
+			if (!strcmp(info->channel[i], want[j])) {
+				found++;
+				break;
+			}
+	return found == 4;
+}
+
+/*
+ * The set's black frame (black level and F) into black, and with want_var
+ * its variance into black_var (left empty when the file has none: *has_var
+ * then becomes false); left empty if the set has none.
+ */
+static int read_black(const struct capture_set *cs, struct vt_image *black,
+		      struct vt_image *black_var, bool *has_var, struct vt_err *err)
+{
+	static const char *const vnames[3] = { "variance.R", "variance.G", "variance.B" };
 	size_t *bidx = NULL, nb = cs_select(cs, CS_BLACK, &bidx);
 	int rc = 0;
 
 	if (nb)
 		rc = cs_read_image(cs, &cs->image[bidx[0]], black, err);
+	if (nb && !rc && *has_var) {
+		const struct cs_image *im = &cs->image[bidx[0]];
+		char path[PATH_MAX + 200];
+		struct exrio_info info;
+		cs_path(cs, im->file, path, sizeof(path));
+		if (im->linear_png || exrio_info(path, &info, NULL) || !info_has_var(&info))
+			*has_var = false;
+		else
+			rc = exrio_read(path, vnames, 3, black_var, err);
+	}
 	free(bidx);
 	return rc;
 }
@@ -472,18 +520,22 @@ static size_t mark_blocks(const struct vt_image *alpha, size_t W, size_t H,
  * would not notice a bigger one).
  */
 static int check_sweep_files(const struct capture_set *cs, const size_t *img_idx, size_t nk,
-			     size_t W, size_t H, struct vt_err *err)
+			     size_t W, size_t H, bool *has_var, struct vt_err *err)
 {
+	*has_var = nk > 0;
 	for (size_t k = 0; k < nk; k++) {
 		const struct cs_image *im = &cs->image[img_idx[k]];
 		char path[PATH_MAX + 200];
 		struct exrio_info info;
 		int rc;
-		if (im->linear_png)
+		if (im->linear_png) {
+			*has_var = false;
 			continue; /* whole-image reads check the size */
+		}
 		cs_path(cs, im->file, path, sizeof(path));
 		if ((rc = exrio_info(path, &info, err)))
 			return rc;
+		*has_var = *has_var && info_has_var(&info);
 		if (info.width != W || info.height != H)
 			return vt_errf(err, -VT_EFORMAT, "envmatte: %s is %zux%zu, the capture set %zux%zu",
 				       path, info.width, info.height, W, H);
@@ -523,6 +575,8 @@ static int alloc_chunk_buffers(struct run_ctx *c, size_t chunk_px, size_t nk)
 		return -ENOMEM;
 	}
 	c->buf = bufp;
+	if (c->has_var && !(c->vbuf = malloc(bufn)))
+		return -ENOMEM;
 	/* the scatter of each sweep into the slots strides by 3 n floats: huge
 	 * pages spare a TLB miss per sample (advice only) */
 	(void)madvise(bufp, bufn, MADV_HUGEPAGE);
@@ -658,7 +712,7 @@ int em_run_monitor(const struct capture_set *cs, int monitor, const struct vt_im
 	struct em_opts def;
 	struct em_sweepset ss = { 0 };
 	size_t *img_idx = NULL;
-	struct vt_image black = { 0 };
+	struct vt_image black = { 0 }, black_var = { 0 };
 	struct run_ctx c;
 	unsigned char *is_bg = NULL;
 	struct em_stats st = { 0 };
@@ -689,8 +743,12 @@ int em_run_monitor(const struct capture_set *cs, int monitor, const struct vt_im
 		goto out;
 	size_t nk = ss.n;
 	st.n_sweeps = nk;
-	if ((rc = read_black(cs, &black, err)))
+	if ((rc = check_sweep_files(cs, img_idx, nk, W, H, &c.has_var, err)))
 		goto out;
+	c.has_var = c.has_var && o->use_variance;
+	if ((rc = read_black(cs, &black, &black_var, &c.has_var, err)))
+		goto out;
+	st.weighted = c.has_var;
 	if ((rc = img_alloc(result, W, H, EM_CHANNELS, err)) ||
 	    (rc = img_alloc(block_used, (W + 7) / 8, (H + 7) / 8, 1, err)))
 		goto out;
@@ -716,14 +774,13 @@ int em_run_monitor(const struct capture_set *cs, int monitor, const struct vt_im
 	c.H = H;
 	c.alpha = alpha;
 	c.black = black.data;
+	c.black_var = black_var.data;
 	c.res = result;
 	for (int t = 0; t < nt; t++)
 		if (!(c.work[t] = em_work_new(&ss))) {
 			rc = -ENOMEM;
 			goto out;
 		}
-	if ((rc = check_sweep_files(cs, img_idx, nk, W, H, err)))
-		goto out;
 	/* chunk geometry: tile rows of the first sweep's file */
 	size_t th, tw;
 	tile_geometry(cs, &cs->image[img_idx[0]], &th, &tw, &c.has_flags);
@@ -754,11 +811,13 @@ out:
 		em_work_free(c.work[t]);
 	}
 	free(c.buf);
+	free(c.vbuf);
 	free(c.px_slot);
 	free(c.slot_px);
 	free(c.role);
 	free(is_bg);
 	img_free(&black);
+	img_free(&black_var);
 	em_sweepset_free(&ss);
 	free(img_idx);
 	pthread_mutex_destroy(&c.lock);

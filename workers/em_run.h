@@ -30,6 +30,7 @@ struct em_stats {
 	size_t lobes[3];        /* object pixels with 0, 1, 2 lobes */
 	size_t n_saturated;     /* object pixels unfittable (saturated) */
 	size_t n_try2;          /* pixels where a second lobe was tried */
+	bool weighted;          /* the fit was weighted by the captures' variance */
 	size_t n_solves;        /* LM solves, over all pixels */
 	size_t n_evals;         /* model evaluations in them (with the Jacobian: n_jac) */
 	size_t n_jac;
@@ -48,7 +49,11 @@ struct em_stats {
  * (on glass edges the measured alpha is too noisy to split the light by it).
  * With split_direct, (1 - alpha) x the straight-through response (a lobe at D,
  * D from the neighbouring background pixels by a local affine map, else a
- * cubic map over the view) is subtracted before fitting instead. Sweeps are read tile
+ * cubic map over the view) is subtracted before fitting instead. Where every
+ * sweep (and the black frame, if any) carries the HDR merge's "variance"
+ * channels (lib/capture_set.h) and o->use_variance, each pixel is fitted by
+ * weighted least squares against them (em_fit_pixel_var; stats->weighted);
+ * otherwise unweighted, as before. Sweeps are read tile
  * by tile (chunks of 256 x tile-height pixels), never whole stacks.
  * result: W x H x EM_CHANNELS (allocated here; free with img_free);
  * block_used: ceil(W/8) x ceil(H/8) x 1, 1 for the stored blocks. stats (may be

@@ -39,6 +39,7 @@ void em_opts_default(struct em_opts *o)
 	o->sweep_step = 1;
 	o->dir_mask = 0;
 	o->split_direct = false;
+	o->use_variance = true;
 }
 
 /* ---- sweep sets ---------------------------------------------------------- */
@@ -220,6 +221,9 @@ struct em_work {
 	struct ems_solver *solver;
 	size_t n;
 	double *ysum, *w, *pred, *basis, *tmp;
+	double *wc;             /* 3n per-channel weights 1 / variance (with a variance) */
+	bool weighted;          /* this pixel's fit is weighted by its variance */
+	double rss_unit;        /* one sample's noise variance in the units of the RSS */
 	double *yact, *wact;
 	struct ems_sweep *sact;
 	unsigned char *mark;
@@ -236,6 +240,7 @@ void em_work_free(struct em_work *w)
 	free(w->pred);
 	free(w->basis);
 	free(w->tmp);
+	free(w->wc);
 	free(w->yact);
 	free(w->wact);
 	free(w->sact);
@@ -256,11 +261,12 @@ struct em_work *em_work_new(const struct em_sweepset *ss)
 	w->pred = malloc(n * sizeof(double));
 	w->basis = malloc(2 * n * sizeof(double));
 	w->tmp = malloc(2 * n * sizeof(double));
+	w->wc = malloc(3 * n * sizeof(double));
 	w->yact = malloc(n * sizeof(double));
 	w->wact = malloc(n * sizeof(double));
 	w->sact = malloc(n * sizeof(struct ems_sweep));
 	w->mark = malloc(n);
-	if (!w->solver || !w->ysum || !w->w || !w->pred || !w->basis || !w->tmp || !w->yact ||
+	if (!w->solver || !w->ysum || !w->w || !w->pred || !w->basis || !w->tmp || !w->wc || !w->yact ||
 	    !w->wact || !w->sact || !w->mark) {
 		em_work_free(w);
 		return NULL;
@@ -374,7 +380,7 @@ static double refine(const struct em_sweepset *ss, const struct em_opts *o, stru
 		act.edge = edge;
 		if (act.n < (size_t)(EMS_LOBE_PARAMS * nl + 2))
 			act = full, act.edge = edge;
-		act.rss_tol = o->rss_tol * noise * noise;
+		act.rss_tol = o->rss_tol * (w->weighted ? w->rss_unit : noise * noise);
 		if (ems_refine(w->solver, &act, nl, x, o->max_iter, &rss))
 			return INFINITY;
 		if (em_near_edge(x, nl, ss->mon_w, ss->mon_h) == edge)
@@ -415,14 +421,15 @@ static double amplitudes(const struct em_sweepset *ss, struct em_work *w, const 
 		for (size_t k = 0; k < ss->n; k++) {
 			if (!(w->w[k] > 0))
 				continue;
-			double yk = y[3 * k + ch];
-			m00 += R0[k] * R0[k];
-			b0 += R0[k] * yk;
-			yy += yk * yk;
+			/* weighted: each channel's samples by 1 / their variance */
+			double yk = y[3 * k + ch], q = w->weighted ? w->wc[3 * k + ch] : 1.0;
+			m00 += q * R0[k] * R0[k];
+			b0 += q * R0[k] * yk;
+			yy += q * yk * yk;
 			if (nl == 2) {
-				m01 += R0[k] * R1[k];
-				m11 += R1[k] * R1[k];
-				b1 += R1[k] * yk;
+				m01 += q * R0[k] * R1[k];
+				m11 += q * R1[k] * R1[k];
+				b1 += q * R1[k] * yk;
 			}
 			cnt++;
 		}
@@ -507,6 +514,7 @@ struct pixel_fit {
 	const struct em_opts *o;
 	struct em_work *w;
 	const float *y;                 /* ss->n RGB responses */
+	const float *var;               /* their variances, or NULL */
 	size_t valid;                   /* usable sweeps */
 	double peak, yy, noise;         /* peak and energy of the channel sums; noise level */
 	int ninit;                      /* closed-form lobes found (x1, xb); 0 after the moments lobe */
@@ -527,24 +535,53 @@ static bool fit_prepare(struct pixel_fit *pf, struct em_fit *out)
 {
 	const struct em_sweepset *ss = pf->ss;
 	struct em_work *w = pf->w;
-	const float *y = pf->y;
+	const float *y = pf->y, *var = pf->var;
+	const struct em_opts *o = pf->o;
 	size_t n = ss->n, valid = 0;
-	double peak = 0, yy = 0;
+	double peak = 0, yy = 0, inv_sum = 0;
 
+	w->weighted = var != NULL;
+	w->rss_unit = 0;
 	for (size_t k = 0; k < n; k++) {
 		float r = y[3 * k], g = y[3 * k + 1], b = y[3 * k + 2];
-		if (isfinite(r) && isfinite(g) && isfinite(b) && fabsf(r) < 1e30f &&
-		    fabsf(g) < 1e30f && fabsf(b) < 1e30f) {
-			w->w[k] = 1;
+		bool ok = isfinite(r) && isfinite(g) && isfinite(b) && fabsf(r) < 1e30f &&
+			  fabsf(g) < 1e30f && fabsf(b) < 1e30f;
+		double vk = 0;
+		if (ok && var) {
+			/* each channel's variance, plus the floor the file adds (half
+			 * rounding of the sample, the absolute floor); the channel sum's
+			 * is their sum (independent channels) */
+			for (int c = 0; c < 3 && ok; c++) {
+				double v = var[3 * k + c], yc = y[3 * k + c];
+				ok = isfinite(v) && v >= 0 && v < 1e30;
+				v += o->noise_abs * o->noise_abs / 3 + o->noise_rel * o->noise_rel * yc * yc;
+				w->wc[3 * k + c] = 1 / v;
+				vk += v;
+			}
+		}
+		if (ok) {
+			w->w[k] = var ? 1 / vk : 1; /* weighted: 1 / variance here, scaled below */
+			inv_sum += w->w[k];
 			w->ysum[k] = (double)r + g + b;
 			peak = fmax(peak, w->ysum[k]);
-			yy += w->ysum[k] * w->ysum[k];
 			valid++;
 		} else {
 			w->w[k] = 0;
 			w->ysum[k] = 0;
 		}
 	}
+	if (var && valid) {
+		/* residual weights sqrt(vbar / v_k), vbar the harmonic mean of the
+		 * variances: the weighted RSS stays in radiance^2, and one sample's
+		 * noise in it is vbar (chi^2 = RSS / vbar) */
+		double vbar = (double)valid / inv_sum;
+		w->rss_unit = vbar;
+		for (size_t k = 0; k < n; k++)
+			if (w->w[k] > 0)
+				w->w[k] = sqrt(vbar * w->w[k]);
+	}
+	for (size_t k = 0; k < n; k++)
+		yy += w->w[k] * w->w[k] * w->ysum[k] * w->ysum[k];
 	pf->valid = valid;
 	pf->peak = peak;
 	pf->yy = yy;
@@ -710,9 +747,15 @@ static int fit_two_lobes(struct pixel_fit *pf)
 	double p1 = EMS_LOBE_PARAMS, p2 = 2 * EMS_LOBE_PARAMS, ln_n = log((double)valid);
 	/* floor: half-float rounding of each sample, plus the absolute floor */
 	double floor2 = o->noise_abs * o->noise_abs + o->noise_rel * o->noise_rel * yy / (double)valid;
+	if (w->weighted) /* the floor is in each sample's variance already */
+		floor2 = 0;
 	if (em_near_edge(pf->x1, 1, ss->mon_w, ss->mon_h)) /* the edge model's own error (~1e-3) */
 		floor2 += EDGE_MODEL_REL * EDGE_MODEL_REL * yy / (double)valid;
-	double s2_far = fmax(far_noise2(ss, w, pf->x1, pf->peak), floor2);
+	/* the noise a lobe must beat: with a variance, known (one weighted sample's
+	 * is rss_unit, wherever it is: shot noise is largest at the peak, which the
+	 * far sweeps do not see); without, the far sweeps' spread */
+	double s2_far = w->weighted ? w->rss_unit + floor2
+				    : fmax(far_noise2(ss, w, pf->x1, pf->peak), floor2);
 #ifdef EM_TRACE
 	fprintf(stderr, "gate: rss1 %g yy %g s2far %g floor2 %g valid %zu\n", rss1, yy, s2_far,
 		floor2, valid);
@@ -843,7 +886,13 @@ static void fit_amplitudes(struct pixel_fit *pf, int nl, struct em_fit *out)
 int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
 		 const float *y, struct em_fit *out)
 {
-	struct pixel_fit pf = { .ss = ss, .o = o, .w = w, .y = y };
+	return em_fit_pixel_var(ss, o, w, y, NULL, out);
+}
+
+int em_fit_pixel_var(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
+		     const float *y, const float *var, struct em_fit *out)
+{
+	struct pixel_fit pf = { .ss = ss, .o = o, .w = w, .y = y, .var = var };
 
 	memset(out, 0, sizeof(*out));
 	if (!w || w->n < ss->n)

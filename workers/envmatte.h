@@ -88,6 +88,9 @@ struct em_opts {
 	int threads;            /* 0: par_threads() */
 	size_t sweep_step;      /* use every sweep_step-th sweep of each group (default 1) */
 	unsigned dir_mask;      /* bit g: use direction group g (default all: 0 means all) */
+	bool use_variance;      /* em_run: weight by the captures' "variance" channels
+				 * where every sweep has them (default true; false, or a set
+				 * without them: unweighted, as before) */
 	bool split_direct;      /* edge band: subtract (1 - alpha) x the straight-through
 				 * response and store D (default false: see em_run) */
 };
@@ -131,6 +134,17 @@ void em_work_counts(const struct em_work *w, size_t *solves, size_t *evals, size
  */
 int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
 		 const float *y, struct em_fit *out);
+/*
+ * The same, weighted: var holds each response's variance (ss->n RGB, as y;
+ * the HDR merge's "variance" channels, the black frame's added). Weighted
+ * least squares: the geometry by the channel sum with weights 1 / (sum of the
+ * channels' variances + the floor), the RGB amplitudes by each channel's
+ * 1 / variance; the second lobe is tried and kept against that known noise
+ * (step 3 with s_far^2 replaced by one sample's weighted variance), so no
+ * lobe the noise explains. var NULL is em_fit_pixel.
+ */
+int em_fit_pixel_var(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
+		     const float *y, const float *var, struct em_fit *out);
 
 /* Lobe parameters (em_solver layout, A ignored) <-> sigma major/minor/theta. */
 void em_lobe_from_params(const double *x, struct em_lobe *l);

@@ -8,6 +8,7 @@
 #include "tests/unit/check.h"
 
 #include <math.h>
+#include <sys/stat.h>
 
 #include "lib/capture_set.h"
 #include "lib/exrio.h"
@@ -632,6 +633,7 @@ static void test_run_capture_set(void)
 	if (err.msg[0])
 		printf("  %s\n", err.msg);
 	CHECK(st.n_object == 64 && st.n_saturated == 1 && st.n_blocks == 1);
+	CHECK(!st.weighted); /* no variance channel: unweighted, as before */
 	struct em_fit f;
 	em_unpack(img_px(&res, 3, 4), &f);
 	CHECK(f.count == 0 && f.residual == EM_RESIDUAL_SATURATED);
@@ -651,6 +653,160 @@ static void test_run_capture_set(void)
 	cs_free(&cs);
 }
 
+/*
+ * em_run on sweeps that carry the merge's variance (lib/capture_set.h), 64
+ * pixels of one lobe under 3 % shot noise at the peak, each its own draw:
+ * weighted by the channel, at most 1 pixel gets a second lobe; with
+ * use_variance off (today's fit) the same files are read unweighted.
+ */
+static void test_run_variance(void)
+{
+	struct vt_err err = { "" };
+	struct capture_set cs;
+	char dir[1024];
+	static const char *const names[7] = { "R", "G", "B", "flags", "variance.R", "variance.G",
+					      "variance.B" };
+	snprintf(dir, sizeof(dir), "%s/var", check_tmpdir());
+	CHECK(mkdir(dir, 0755) == 0);
+	memset(&cs, 0, sizeof(cs));
+	snprintf(cs.dir, sizeof(cs.dir), "%s", dir);
+	cs.width = cs.height = 8;
+	cs.n_monitors = 1;
+	snprintf(cs.monitor[0].name, sizeof(cs.monitor[0].name), "back");
+	cs.monitor[0].width_px = MW;
+	cs.monitor[0].height_px = MH;
+	make_sweeps(&plan, 100, 75, 125, 0, 6);
+	struct tlobe l = { { 0.8, 0.7, 0.6 }, 250.3, 150.6, 3, 2, 0.4 };
+	synth(&plan, &l, 1, ybuf, 0, 1);
+	double peak = 0;
+	for (size_t i = 0; i < 3 * plan.n; i++)
+		peak = fmax(peak, ybuf[i]);
+	double K = 1e-3 * peak, r2 = 1e-8 * peak * peak;
+	struct exrio_write_opts wo = { true, 8, 8, true, EXRIO_ZIP };
+	struct rng r;
+	rng_seed(&r, 77);
+	for (size_t k = 0; k < plan.n; k++) {
+		struct cs_image im;
+		struct vt_image img;
+		memset(&im, 0, sizeof(im));
+		snprintf(im.file, sizeof(im.file), "sweep-%03zu.exr", k);
+		im.kind = CS_SWEEP;
+		im.monitor = 0;
+		im.pat.kind = PAT_SWEEP;
+		im.pat.dir[0] = plan.sw[k].du;
+		im.pat.dir[1] = plan.sw[k].dv;
+		im.pat.offset_px = plan.sw[k].offset_px;
+		im.pat.sigma_px = 6;
+		im.pat.c1[0] = im.pat.c1[1] = im.pat.c1[2] = 1;
+		CHECK_OK(cs_add(&cs, &im));
+		img_alloc(&img, 8, 8, 7, NULL);
+		for (size_t p = 0; p < 64; p++) {
+			for (int c = 0; c < 3; c++) {
+				double v = K * fmax(ybuf[3 * k + c], 0) + r2;
+				img.data[7 * p + c] = (float)(ybuf[3 * k + c] + sqrt(v) * rng_normal(&r));
+				img.data[7 * p + 4 + c] = (float)v;
+			}
+			img.data[7 * p + 3] = 0;
+		}
+		char path[1100];
+		snprintf(path, sizeof(path), "%s/%s", dir, im.file);
+		CHECK_OK(exrio_write_mixed(path, &img, names, &wo, 0x70u, true, &err));
+		img_free(&img);
+	}
+	CHECK_OK(cs_save(&cs, &err));
+	struct capture_set cs2;
+	CHECK_OK(cs_load(dir, &cs2, &err));
+	size_t two[2] = { 0, 0 };
+	for (int weighted = 0; weighted < 2; weighted++) {
+		struct vt_image res, blocks;
+		struct em_stats st;
+		struct em_opts o;
+		em_opts_default(&o);
+		o.use_variance = weighted;
+		CHECK_OK(em_run(&cs2, NULL, &o, &res, &blocks, &st, &err));
+		if (err.msg[0])
+			printf("  %s\n", err.msg);
+		CHECK(st.weighted == (bool)weighted);
+		CHECK(st.n_object == 64);
+		two[weighted] = st.lobes[2];
+		if (weighted) {
+			double du = 0;
+			for (size_t p = 0; p < 64; p++) {
+				struct em_fit f;
+				em_unpack(res.data + p * EM_CHANNELS, &f);
+				CHECK(f.count >= 1);
+				if (f.count == 1)
+					du = fmax(du, hypot(f.lobe[0].u - l.u, f.lobe[0].v - l.v));
+			}
+			CHECK(du < 0.4);
+		}
+		img_free(&res);
+		img_free(&blocks);
+	}
+	printf("  2-lobe pixels: %zu/64 unweighted, %zu/64 weighted\n", two[0], two[1]);
+	CHECK(two[1] <= 1);
+	cs_free(&cs2);
+	cs_free(&cs);
+}
+
+/*
+ * Shot noise (variance proportional to the response, as the HDR merge
+ * reports it) on one lobe: the far sweeps see only the small read noise, so
+ * the unweighted fit, which judges the second lobe against them, takes the
+ * peak's shot noise for structure. Weighted by the variance (the merge's
+ * channel) the second lobe must beat the known noise: at most 1 in 40
+ * noise draws gets one (the target is <= 2 % of one-lobe pixels), and the
+ * lobe is where it was (0.15 px at this noise). Without a variance it is today's fit.
+ */
+static void test_weighted_shot_noise(void)
+{
+	setup(100, 75, 125, 0, 6);
+	struct tlobe l = { { 0.8, 0.7, 0.6 }, 250.3, 150.6, 3, 2, 0.4 };
+	static float clean[3 * 400], y[3 * 400], var[3 * 400];
+	synth(&plan, &l, 1, clean, 0, 1);
+	double peak = 0;
+	for (size_t i = 0; i < 3 * ss.n; i++)
+		peak = fmax(peak, clean[i]);
+	/* 3 % shot noise at the peak (SNR 32: a 10^3-electron sample), read
+	 * noise 1e-4 of the peak (measured when written: 25/40 draws get 2
+	 * lobes unweighted, 0/40 weighted) */
+	double K = 1e-3 * peak, r2 = 1e-8 * peak * peak;
+	struct em_opts o;
+	em_opts_default(&o);
+	struct em_work *w = em_work_new(&ss);
+	CHECK(w != NULL);
+	if (!w)
+		return;
+	enum { DRAWS = 40 };
+	int two[2] = { 0, 0 }, one_w = 0;
+	double du = 0, dv = 0;
+	for (int d = 0; d < DRAWS; d++) {
+		struct rng r;
+		rng_seed(&r, 1000 + (uint64_t)d);
+		for (size_t i = 0; i < 3 * ss.n; i++) {
+			var[i] = (float)(K * fmax(clean[i], 0) + r2);
+			y[i] = (float)(clean[i] + sqrt(var[i]) * rng_normal(&r));
+		}
+		for (int weighted = 0; weighted < 2; weighted++) {
+			struct em_fit f;
+			CHECK_OK(em_fit_pixel_var(&ss, &o, w, y, weighted ? var : NULL, &f));
+			CHECK(f.count >= 1);
+			two[weighted] += f.count == 2;
+			if (weighted && f.count == 1) {
+				one_w++;
+				du = fmax(du, fabs(f.lobe[0].u - l.u));
+				dv = fmax(dv, fabs(f.lobe[0].v - l.v));
+			}
+		}
+	}
+	printf("  2 lobes in %d/%d draws unweighted, %d/%d weighted; one-lobe centre within %.3f, %.3f px\n",
+	       two[0], DRAWS, two[1], DRAWS, du, dv);
+	CHECK(two[1] <= 1);
+	CHECK(one_w >= DRAWS - 1);
+	CHECK(du < 0.3 && dv < 0.3);
+	em_work_free(w);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -663,12 +819,14 @@ int main(int argc, char **argv)
 	RUN(test_two_far_lobes);
 	RUN(test_peak_on_plateau);
 	RUN(test_no_overfit);
+	RUN(test_weighted_shot_noise);
 	RUN(test_four_directions);
 	RUN(test_saturated_and_dark);
 	RUN(test_sweepset_errors);
 	RUN(test_random_single);
 	RUN(test_bounds);
 	RUN(test_run_capture_set);
+	RUN(test_run_variance);
 	em_sweepset_free(&ss);
 	return check_done();
 }
