@@ -190,12 +190,17 @@ static int stage_pca(const char *input, const char *output, const struct job_opt
 			size_t over = 0;
 			for (size_t b = 0; b < m.n_blocks; b++)
 				over += m.block[b].rms_error > m.rms_bound * (1 + 1e-6);
+			char floor[96] = "";
+			if (m.noise_rms > 0)
+				snprintf(floor, sizeof(floor), ", noise floor RMS %.4g%s", m.noise_rms,
+					 m.noise_from_captures ? " (the captures' variance)" : "");
 			put_summary(summary, summary_size,
 				    "pca: %zu blocks of %u images, mean k %.2f, RMS %.4g (bound %.4g = "
-				    "%.3g of mean radiance %.4g), %zu blocks over the bound, "
+				    "%.3g of mean radiance %.4g%s), %zu blocks over the bound, "
 				    "compression %.1fx, %.3f s",
 				    m.n_blocks, m.n_images, pca_mean_k(&m), m.rms_error, m.rms_bound,
-				    po.rms_rel, m.mean_radiance, over, pca_compression_ratio(&m), t1 - t0);
+				    po.rms_rel, m.mean_radiance, floor, over, pca_compression_ratio(&m),
+				    t1 - t0);
 		}
 		pca_free(&m);
 	}

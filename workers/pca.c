@@ -20,6 +20,7 @@ void pca_opts_default(struct pca_opts *o)
 	o->rms_rel = 0.01;
 	o->noise_rms = 0;
 	o->noise_var = NULL;
+	o->noise_from_captures = true;
 	o->global_budget = false;
 	o->threads = 0;
 }
@@ -774,6 +775,9 @@ struct cs_src {
 	size_t n, W;
 	size_t y0, rows;
 	float *out;
+	struct vt_image *var;           /* W x H x 3: the mean over the images of their
+					 * variance channels (NULL: not read) */
+	unsigned char *var_seen;        /* per row: its variance is in var */
 	int threads;
 	int rc;
 	struct vt_err err;
@@ -782,8 +786,12 @@ struct cs_src {
 
 static void cs_read_some(void *ctx, size_t begin, size_t end, int thread)
 {
-	static const char *const rgb[3] = { "R", "G", "B" };
+	static const char *const rgb[6] = { "R", "G", "B", "variance.R", "variance.G",
+					    "variance.B" };
 	struct cs_src *s = ctx;
+	/* the variance is read with the band's first read only (the second
+	 * pass, where there is one, rereads the band) */
+	bool want_var = s->var && !s->var_seen[s->y0];
 	(void)thread;
 	for (size_t j = begin; j < end; j++) {
 		const struct cs_image *im = &s->cs->image[s->idx[j]];
@@ -796,14 +804,27 @@ static void cs_read_some(void *ctx, size_t begin, size_t end, int thread)
 			if (!(rc = cs_read_image(s->cs, im, &reg, &e)))
 				memcpy(s->out + j * s->rows * s->W * 3, reg.data + s->y0 * s->W * 3,
 				       s->rows * s->W * 3 * sizeof(float));
-		} else if (!(rc = exrio_read_region(path, rgb, 3, 0, s->y0, s->W, s->rows, &reg, NULL,
-						    &e))) {
-			if (reg.width != s->W || reg.height != s->rows)
+		} else if (!(rc = exrio_read_region(path, rgb, want_var ? 6 : 3, 0, s->y0, s->W,
+						    s->rows, &reg, NULL, &e))) {
+			size_t nc = want_var ? 6 : 3, m = s->rows * s->W;
+			if (reg.width != s->W || reg.height != s->rows || reg.channels != nc) {
 				rc = vt_errf(&e, -VT_EFORMAT, "pca: %s: rows %zu..%zu read as %zux%zu", path,
 					     s->y0, s->y0 + s->rows, reg.width, reg.height);
-			else
-				memcpy(s->out + j * s->rows * s->W * 3, reg.data,
-				       s->rows * s->W * 3 * sizeof(float));
+			} else if (!want_var) {
+				memcpy(s->out + j * m * 3, reg.data, m * 3 * sizeof(float));
+			} else {
+				float *o = s->out + j * m * 3;
+				for (size_t i = 0; i < m; i++)
+					for (int c = 0; c < 3; c++)
+						o[3 * i + c] = reg.data[6 * i + c];
+				float *v = s->var->data + s->y0 * s->W * 3;
+				float inv = 1.0f / (float)s->n;
+				pthread_mutex_lock(&s->lock);
+				for (size_t i = 0; i < m; i++)
+					for (int c = 0; c < 3; c++)
+						v[3 * i + c] += inv * reg.data[6 * i + 3 + c];
+				pthread_mutex_unlock(&s->lock);
+			}
 		}
 		img_free(&reg);
 		if (rc) {
@@ -823,6 +844,8 @@ static int cs_read_band(void *ctx, size_t y0, size_t rows, float *out, struct vt
 	s->rows = rows;
 	s->out = out;
 	par_for(s->n, 1, s->threads, cs_read_some, s);
+	if (s->var && !s->rc)
+		memset(s->var_seen + y0, 1, rows);
 	if (s->rc && err)
 		*err = s->err;
 	return s->rc;
@@ -832,6 +855,7 @@ int pca_run(const struct capture_set *cs, const struct vt_image *mask, const str
 	    struct pca_model *m, struct vt_err *err)
 {
 	size_t *idx = NULL, n = cs_select(cs, CS_LIGHT, &idx);
+	struct vt_image var = { 0 };
 	int *light = NULL;
 	double *rot = NULL;
 	int rc = 0;
@@ -849,17 +873,26 @@ int pca_run(const struct capture_set *cs, const struct vt_image *mask, const str
 	}
 	/* every light image must be there and of the set's size before any work */
 	size_t band_rows = PCA_BLOCK;
+	bool all_var = true; /* every light image carries the merge's variance */
 	for (size_t j = 0; j < n; j++) {
 		const struct cs_image *im = &cs->image[idx[j]];
 		struct exrio_info info;
 		char path[PATH_MAX + 200];
 		light[j] = im->light;
 		rot[j] = im->rotation_deg;
-		if (im->linear_png)
+		if (im->linear_png) {
+			all_var = false;
 			continue;
+		}
 		cs_path(cs, im->file, path, sizeof(path));
 		if ((rc = exrio_info(path, &info, err)))
 			goto out;
+		int nv = 0;
+		for (size_t i = 0; i < info.n_channels; i++)
+			nv += !strcmp(info.channel[i], "variance.R") ||
+			      !strcmp(info.channel[i], "variance.G") ||
+			      !strcmp(info.channel[i], "variance.B");
+		all_var = all_var && nv == 3;
 		if (info.width != cs->width || info.height != cs->height) {
 			rc = vt_errf(err, -VT_EFORMAT, "%s: %zux%zu, but the capture set is %zux%zu", path,
 				     info.width, info.height, cs->width, cs->height);
@@ -873,11 +906,33 @@ int pca_run(const struct capture_set *cs, const struct vt_image *mask, const str
 	}
 	struct cs_src s = { .cs = cs, .idx = idx, .n = n, .W = cs->width,
 			    .threads = o && o->threads > 0 ? o->threads : par_threads() };
+	struct pca_opts def, oo;
+	if (!o) {
+		pca_opts_default(&def);
+		o = &def;
+	}
+	oo = *o;
+	/* the noise floor from the captures' own variance (the merge's), read
+	 * with the bands, unless the caller gave one */
+	if (o->noise_from_captures && !o->noise_var && all_var) {
+		if ((rc = img_alloc(&var, cs->width, cs->height, 3, err)))
+			goto out;
+		memset(var.data, 0, img_count(&var) * sizeof(float));
+		if (!(s.var_seen = calloc(cs->height, 1))) {
+			rc = -ENOMEM;
+			goto out;
+		}
+		s.var = &var;
+		oo.noise_var = &var;
+	}
 	pthread_mutex_init(&s.lock, NULL);
 	struct source src = { cs->width, cs->height, n, band_rows, cs_read_band, &s };
-	rc = fit_source(&src, light, rot, mask, o, m, err);
+	rc = fit_source(&src, light, rot, mask, &oo, m, err);
 	pthread_mutex_destroy(&s.lock);
+	m->noise_from_captures = s.var != NULL;
+	free(s.var_seen);
 out:
+	img_free(&var);
 	free(light);
 	free(rot);
 	free(idx);

@@ -29,7 +29,10 @@
  * light only) get their true rank. Blocks with no object pixel (mask) are not
  * stored.
  *
- * Noise floor (default off: the rank rule is the bound alone). If the caller
+ * Noise floor (on wherever the captures carry the HDR merge's variance:
+ * pca_run reads their "variance" channels with the bands and uses the mean
+ * over the images as noise_var, `noise_from_captures`; elsewhere the rank
+ * rule is the bound alone). If the caller
  * knows the captures' noise, as one level `noise_rms` (radiance RMS per
  * value) and/or a per-pixel variance image `noise_var` (W x H x 1 or 3, the
  * same for every image; a block's floor is its mean), each block's rank aims
@@ -75,6 +78,9 @@ struct pca_opts {
 	double rms_rel;         /* bound relative to the mean radiance (default 0.01) */
 	double noise_rms;       /* noise floor, radiance RMS per value (default 0: none) */
 	const struct vt_image *noise_var; /* per-pixel noise variance, W x H x 1 or 3 (NULL: none) */
+	bool noise_from_captures; /* pca_run: noise_var from the light images' variance
+				   * channels where all carry them and noise_var is NULL
+				   * (default true) */
 	bool global_budget;     /* allocate the error budget over the view (default false) */
 	int threads;            /* 0: par_threads() */
 };

@@ -44,6 +44,7 @@ struct pca_model {
 	struct pca_block *block; /* n_blocks, by row then column; owned */
 	double mean_radiance;   /* over all stored values */
 	double rms_bound;       /* the bound B, radiance */
+	bool noise_from_captures; /* fit only: the floor came from the captures' variance */
 	double noise_rms;       /* fit only: RMS of the noise floor over the stored values
 				 * (0: none; not in pca.bin) */
 	double rms_error;       /* achieved global RMS error, radiance */

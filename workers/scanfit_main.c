@@ -8,6 +8,8 @@
  *                     [--no-active-set] [--split-direct] [--threads N]
  *   scanfit pca       CAPTURE_SET_DIR --out DIR [--rms R] [--global] [--mask FILE]
  *   scanfit all       CAPTURE_SET_DIR --out DIR        (alpha, envmatte, pca)
+ *   (any stage: --no-variance fits as if the captures had no "variance"
+ *    channels: envmatte unweighted, no PCA noise floor)
  *   scanfit composite FIT_DIR --backdrop IMAGE --out FILE
  *   scanfit jobs      SPOOL [--json] [--phase 0|1|2]
  *   scanfit run       SPOOL JOB [--threads N] [--wait S]
@@ -76,7 +78,9 @@ static int usage(const char *why)
 		"envmatte: --alpha FILE  --max-iter N (10)  --lobes 1|2 (2)  --sweep-step K (1)\n"
 		"          --directions MASK (all; bit g = direction group g)  --no-active-set\n"
 		"          --split-direct  --threads N\n"
-		"pca:      --rms R (0.01 of the mean radiance)  --global  --mask FILE\n");
+		"pca:      --rms R (0.01 of the mean radiance)  --global  --mask FILE\n"
+		"any:      --no-variance  (ignore the captures' variance channels: envmatte\n"
+		"          unweighted, no PCA noise floor)\n");
 	return 2;
 }
 
@@ -120,7 +124,8 @@ static int parse_opt(const char *k, const char *val, struct args *a, struct vt_e
 /* The command line into a; -VT_EUSAGE with the option named in err. */
 static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 {
-	static const char *const flags[] = { "--no-active-set", "--split-direct", "--global" };
+	static const char *const flags[] = { "--no-active-set", "--split-direct", "--global",
+					     "--no-variance" };
 	int rc;
 
 	memset(a, 0, sizeof(*a));
@@ -132,7 +137,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 	for (int i = 3; i < argc; i++) {
 		const char *k = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
 		size_t f;
-		for (f = 0; f < 3 && strcmp(k, flags[f]); f++)
+		for (f = 0; f < 4 && strcmp(k, flags[f]); f++)
 			;
 		if (f == 0)
 			a->jo.em.active_set = false;
@@ -140,7 +145,9 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 			a->jo.em.split_direct = true;
 		else if (f == 2)
 			a->jo.pca.global_budget = true;
-		if (f < 3)
+		else if (f == 3) /* the fits as before the merge's variance */
+			a->jo.em.use_variance = a->jo.pca.noise_from_captures = false;
+		if (f < 4)
 			continue;
 		if (!val)
 			return vt_errf(err, -VT_EUSAGE, "%s needs a value", k);

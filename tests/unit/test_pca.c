@@ -11,9 +11,13 @@
 
 #include <sys/stat.h>
 
+#include "daemon/spool.h"
 #include "lib/capture_set.h"
 #include "lib/exrio.h"
+#include "lib/rig.h"
 #include "lib/rng.h"
+#include "tests/sim/sensor.h"
+#include "workers/hdr.h"
 #include "workers/pca.h"
 
 #define W 61 /* not a multiple of 8: partial blocks */
@@ -485,6 +489,107 @@ static void test_errors(void)
 	free_images();
 }
 
+/*
+ * The noise floor fed by the merge (issue 16): a rank-3 signal (a mean and
+ * three light-dependent factors) through scansim's sensor, 4-exposure
+ * brackets, the inverse-variance HDR merge, written as a spool writes a
+ * capture (radiance, flags, variance); pca_run with the default options
+ * reads the variance channels and every block gets k = 3. With the floor off
+ * (noise_from_captures false) the same captures are fitted to the bound,
+ * and the noise (about 3x the bound) is kept as components.
+ */
+static void test_noise_from_merge(void)
+{
+	static const double bracket[4] = { 2, 8, 32, 128 };
+	struct rig rig;
+	struct vt_err err = { "" };
+	struct capture_set cs;
+	char dir[400], path[512];
+	CHECK_OK(rig_load("etc/rig-sim.json", &rig, &err));
+	if (err.msg[0])
+		printf("  %s\n", err.msg);
+	const struct rig_camera *cam = &rig.cam[0];
+	snprintf(dir, sizeof(dir), "%s/merged", check_tmpdir());
+	CHECK(!mkdir(dir, 0755));
+	snprintf(path, sizeof(path), "%s/captures.json", dir);
+	FILE *f = fopen(path, "w");
+	CHECK(f != NULL);
+	if (!f)
+		return;
+	fprintf(f, "{\"format\": \"vitrine-capture-set\", \"version\": 1, \"camera\": "
+		   "{\"width\": %d, \"height\": %d}, \"monitors\": [{\"name\": \"back\", "
+		   "\"width_px\": 96, \"height_px\": 80}], \"images\": [", W, H);
+	struct rng r;
+	rng_seed(&r, 23);
+	double e2 = 0, L0 = 0.01;
+	size_t ne = 0;
+	for (size_t j = 0; j < N; j++) {
+		struct vt_image rad, dn[4], merged, var, flags;
+		struct hdr_exposure ex[4];
+		double a[3];
+		for (int i = 0; i < 3; i++)
+			a[i] = rng_uniform(&r) - 0.5;
+		img_alloc(&rad, W, H, 3, NULL);
+		for (size_t y = 0; y < H; y++)
+			for (size_t x = 0; x < W; x++)
+				for (int c = 0; c < 3; c++)
+					rad.data[(y * W + x) * 3 + c] =
+						(float)(L0 * (1 + a[0] * 0.6 * sin(0.4 * x + c) +
+							      a[1] * 0.6 * cos(0.35 * y - c) +
+							      a[2] * 0.6 * sin(0.3 * (x + 2.0 * y) + 0.5 * c)));
+		for (int e = 0; e < 4; e++) {
+			struct sensor_shot sh = { .exposure_ms = bracket[e], .gain = 1, .noise = true,
+						  .seed = rng_hash(31, j * 4 + (uint64_t)e) };
+			CHECK_OK(sensor_expose(cam, &rad, &sh, &dn[e], &err));
+			ex[e] = (struct hdr_exposure){ &dn[e], bracket[e], 1 };
+		}
+		CHECK_OK(hdr_merge_var(cam, ex, 4, NULL, &merged, &var, &flags, &err));
+		for (size_t i = 0; i < img_count(&rad); i++) {
+			double d = merged.data[i] - rad.data[i];
+			e2 += d * d, ne++;
+		}
+		fprintf(f, "%s{\"file\": \"l%02zu.exr\", \"kind\": \"light\", \"light\": %zu, "
+			   "\"rotation_deg\": %zu}", j ? ", " : "", j, j % 4, 24 * (j / 4));
+		snprintf(path, sizeof(path), "%s/l%02zu.exr", dir, j);
+		CHECK_OK(spool_write_capture(path, &merged, &var, &flags, 16, NULL, &err));
+		for (int e = 0; e < 4; e++)
+			img_free(&dn[e]);
+		img_free(&rad);
+		img_free(&merged);
+		img_free(&var);
+		img_free(&flags);
+	}
+	fprintf(f, "]}\n");
+	fclose(f);
+	CHECK_OK(cs_load(dir, &cs, &err));
+	struct pca_opts o;
+	pca_opts_default(&o);
+	for (int floor = 1; floor >= 0; floor--) {
+		struct pca_model m;
+		o.noise_from_captures = floor;
+		CHECK_OK(pca_run(&cs, NULL, &o, &m, &err));
+		size_t at3 = 0;
+		for (size_t b = 0; b < m.n_blocks; b++)
+			at3 += m.block[b].k == 3;
+		printf("  merged captures, floor %s: mean k %.2f, %zu of %zu blocks at 3; noise RMS "
+		       "%.3g (merge against truth %.3g), bound %.3g\n", floor ? "on" : "off",
+		       pca_mean_k(&m), at3, m.n_blocks, m.noise_rms, sqrt(e2 / (double)ne),
+		       m.rms_bound);
+		CHECK(m.noise_from_captures == (bool)floor);
+		if (floor) {
+			CHECK(at3 == m.n_blocks);
+			/* the floor is the merge's variance, honest against the truth */
+			CHECK(m.noise_rms > 0.85 * sqrt(e2 / (double)ne) &&
+			      m.noise_rms < 1.15 * sqrt(e2 / (double)ne));
+		} else {
+			CHECK(m.noise_rms == 0);
+			CHECK(pca_mean_k(&m) > 6);
+		}
+		pca_free(&m);
+	}
+	cs_free(&cs);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -494,6 +599,7 @@ int main(int argc, char **argv)
 	RUN(test_mask_and_file);
 	RUN(test_bands_and_redo);
 	RUN(test_noise_floor);
+	RUN(test_noise_from_merge);
 	RUN(test_errors);
 	return check_done();
 }
