@@ -26,6 +26,7 @@ void alpha_opts_default(struct alpha_opts *o)
 	o->join_cov = true;
 	o->local_noise = true;
 	o->grad_noise = true;
+	o->use_variance = true;
 	o->spur_alpha = 0.5;
 	o->spur_z = 15;
 	o->rim_z = 0;
@@ -59,7 +60,7 @@ void alpha_result_free(struct alpha_result *res)
 
 /* Measured alpha and F of one pixel (K backdrops); see alpha.h. */
 static void fit_pixel(const struct vt_image *obs, const struct vt_image *ref, size_t K,
-		      size_t p, const struct alpha_opts *o, float *alpha, float F[3],
+		      size_t p, const struct alpha_opts *o, double diff_thr, float *alpha, float F[3],
 		      bool *unexplained, float *diff_out, float *den_out)
 {
 	double mc[3] = { 0 }, mb[3] = { 0 }, num = 0, den = 0, diff = 0;
@@ -148,7 +149,7 @@ static void fit_pixel(const struct vt_image *obs, const struct vt_image *ref, si
 			}
 		*unexplained = den > 1e-3 * (double)n_use && res > o->resid_thr * fmax(var, den);
 	} else {
-		beta = diff / (double)n_use > o->diff_thr ? 0 : 1;
+		beta = diff / (double)n_use > diff_thr ? 0 : 1;
 	}
 #undef USE
 	*alpha = (float)(1 - beta);
@@ -711,11 +712,42 @@ static int join_rim(float *S, size_t W, size_t H, const struct vt_image *obs,
 	return 0;
 }
 
+/*
+ * The sensor's noise per pixel in the units of the difference D (mean over
+ * the used samples of |C - B|): E|C - B| = sqrt(2 / pi) sqrt(var C + var B)
+ * for Gaussian noise, averaged like D.
+ */
+static void sensor_noise(const struct vt_image *obs, const struct vt_image *ref,
+			 const struct vt_image *vobs, const struct vt_image *vref, size_t K,
+			 size_t n, float *Ns)
+{
+	for (size_t p = 0; p < n; p++) {
+		double s = 0;
+		size_t m = 0;
+		for (size_t k = 0; k < K; k++)
+			for (int c = 0; c < 3; c++) {
+				size_t i = 3 * p + (size_t)c;
+				if (!isfinite(obs[k].data[i]) || !isfinite(ref[k].data[i]))
+					continue;
+				double v = (double)vobs[k].data[i] + vref[k].data[i];
+				s += sqrt(fmax(v, 0)), m++;
+			}
+		Ns[p] = m ? (float)(0.797884561 * s / (double)m) : 0.0f;
+	}
+}
+
 int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	      const struct alpha_opts *o, struct alpha_result *res, struct vt_err *err)
 {
-	struct alpha_opts def;
-	float *S = NULL, *D = NULL, *N = NULL, *NL = NULL, *NL0 = NULL;
+	return alpha_fit_var(obs, ref, NULL, NULL, K, o, res, err);
+}
+
+int alpha_fit_var(const struct vt_image *obs, const struct vt_image *ref,
+		  const struct vt_image *obs_var, const struct vt_image *ref_var, size_t K,
+		  const struct alpha_opts *o, struct alpha_result *res, struct vt_err *err)
+{
+	struct alpha_opts def, ov;
+	float *S = NULL, *D = NULL, *N = NULL, *NL = NULL, *NL0 = NULL, *Ns = NULL;
 	bool *sel = NULL;
 	int rc;
 
@@ -733,6 +765,13 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 		    ref[k].height != H || obs[k].channels != 3 || ref[k].channels != 3)
 			return vt_errf(err, -VT_EFORMAT,
 				       "alpha: backdrop %zu or its reference is not %zux%zu RGB", k, W, H);
+	bool have_var = obs_var && ref_var;
+	for (size_t k = 0; have_var && k < K; k++)
+		if (obs_var[k].width != W || obs_var[k].height != H || obs_var[k].channels != 3 ||
+		    ref_var[k].width != W || ref_var[k].height != H || ref_var[k].channels != 3)
+			return vt_errf(err, -VT_EFORMAT,
+				       "alpha: the variance of backdrop %zu or its reference is not %zux%zu RGB",
+				       k, W, H);
 	if ((rc = img_alloc(&res->alpha, W, H, 2, err)) || (rc = img_alloc(&res->fg, W, H, 3, err)) ||
 	    (rc = img_alloc(&res->raw, W, H, 1, err)))
 		goto fail;
@@ -743,14 +782,26 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	N = malloc(n * sizeof(float));
 	NL = malloc(n * sizeof(float));
 	NL0 = malloc(n * sizeof(float));
-	if (!S || !D || !sel || !N || !NL || !NL0) {
+	Ns = have_var ? malloc(n * sizeof(float)) : NULL;
+	if (!S || !D || !sel || !N || !NL || !NL0 || (have_var && !Ns)) {
 		rc = -ENOMEM;
 		goto fail;
 	}
+	if (have_var) {
+		/* thresholds from the noise: the sensor's, per pixel, is a floor
+		 * under the measured noise everywhere, and replaces the absolute
+		 * radiance floors (diff_min; diff_thr becomes diff_k x it) */
+		sensor_noise(obs, ref, obs_var, ref_var, K, n, Ns);
+		ov = *o;
+		ov.diff_min = 0;
+		o = &ov;
+	}
+	res->from_variance = have_var;
 	bool *unexp = sel;
 	for (size_t p = 0; p < n; p++) {
 		float a, F[3];
-		fit_pixel(obs, ref, K, p, o, &a, F, &unexp[p], &D[p], &N[p]);
+		double dthr = have_var ? o->diff_k * Ns[p] : o->diff_thr;
+		fit_pixel(obs, ref, K, p, o, dthr, &a, F, &unexp[p], &D[p], &N[p]);
 		res->raw.data[p] = a;
 	}
 	/* the noise: the median difference over the preliminary background */
@@ -766,11 +817,13 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	 * then sets every threshold (the noise varies over the view: a monitor
 	 * seen at a grazing angle, a seam) */
 	for (size_t p = 0; p < n; p++)
-		NL[p] = (float)res->noise;
+		NL[p] = Ns ? fmaxf((float)res->noise, Ns[p]) : (float)res->noise;
 	if (o->local_noise) {
 		silhouette(res, o, D, N, NL, unexp, n, S, NULL, false);
 		if ((rc = noise_map(S, D, W, H, res->noise, NL)))
 			goto fail;
+		for (size_t p = 0; Ns && p < n; p++)
+			NL[p] = fmaxf(NL[p], Ns[p]);
 	}
 	memcpy(NL0, NL, n * sizeof(float));
 	if (o->grad_noise && (rc = grad_noise(ref, K, W, H, D, unexp, res, o, NL)))
@@ -841,6 +894,7 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	free(N);
 	free(NL);
 	free(NL0);
+	free(Ns);
 	return 0;
 fail:
 	free(S);
@@ -849,6 +903,7 @@ fail:
 	free(N);
 	free(NL);
 	free(NL0);
+	free(Ns);
 	alpha_result_free(res);
 	return rc;
 }
@@ -859,25 +914,32 @@ fail:
  * fit leaves them out. *n_flagged counts them.
  */
 static int read_flagged(const struct capture_set *cs, const struct cs_image *im,
-			struct vt_image *img, size_t *n_flagged, struct vt_err *err)
+			struct vt_image *img, struct vt_image *var, size_t *n_flagged,
+			struct vt_err *err)
 {
-	static const char *const names[4] = { "R", "G", "B", "flags" };
+	static const char *const names[7] = { "R", "G", "B", "flags", "variance.R", "variance.G",
+					      "variance.B" };
 	struct exrio_info info;
 	struct vt_image four = { 0 };
 	char path[PATH_MAX + 200];
 	bool flags = false;
-	int rc;
+	int nv = 0, rc;
 
 	if (im->linear_png)
 		return cs_read_image(cs, im, img, err);
 	cs_path(cs, im->file, path, sizeof(path));
 	if ((rc = exrio_info(path, &info, err)))
 		return rc;
-	for (size_t i = 0; i < info.n_channels; i++)
+	for (size_t i = 0; i < info.n_channels; i++) {
 		flags |= !strcmp(info.channel[i], "flags");
+		for (int j = 4; j < 7; j++)
+			nv += !strcmp(info.channel[i], names[j]);
+	}
 	if (!flags)
 		return cs_read_image(cs, im, img, err);
-	if ((rc = exrio_read(path, names, 4, &four, err)))
+	bool want_var = var && nv == 3;
+	size_t nc = want_var ? 7 : 4;
+	if ((rc = exrio_read(path, names, nc, &four, err)))
 		return rc;
 	if (four.width != cs->width || four.height != cs->height) {
 		rc = vt_errf(err, -VT_EFORMAT, "%s: %zux%zu, but the capture set is %zux%zu", path,
@@ -885,14 +947,20 @@ static int read_flagged(const struct capture_set *cs, const struct cs_image *im,
 		img_free(&four);
 		return rc;
 	}
-	if ((rc = img_alloc(img, four.width, four.height, 3, err))) {
+	if ((rc = img_alloc(img, four.width, four.height, 3, err)) ||
+	    (want_var && (rc = img_alloc(var, four.width, four.height, 3, err)))) {
 		img_free(&four);
+		img_free(img);
 		return rc;
 	}
 	for (size_t p = 0; p < four.width * four.height; p++) {
-		bool sat = ((int)four.data[4 * p + 3] & HDR_SATURATED) != 0;
-		for (int c = 0; c < 3; c++)
-			img->data[3 * p + c] = sat ? NAN : four.data[4 * p + c];
+		const float *f = four.data + nc * p;
+		bool sat = ((int)f[3] & HDR_SATURATED) != 0;
+		for (int c = 0; c < 3; c++) {
+			img->data[3 * p + c] = sat ? NAN : f[c];
+			if (want_var)
+				var->data[3 * p + c] = f[4 + c];
+		}
 		*n_flagged += sat;
 	}
 	img_free(&four);
@@ -903,8 +971,14 @@ int alpha_run(const struct capture_set *cs, const struct alpha_opts *o,
 	      struct alpha_result *res, struct vt_err *err)
 {
 	size_t *idx = NULL, K = cs_select(cs, CS_BACKDROP, &idx), n_flagged = 0;
-	struct vt_image *obs = NULL, *ref = NULL;
+	struct vt_image *obs = NULL, *ref = NULL, *vobs = NULL, *vref = NULL;
+	struct alpha_opts def;
 	int rc = 0;
+
+	if (!o) {
+		alpha_opts_default(&def);
+		o = &def;
+	}
 
 	memset(res, 0, sizeof(*res));
 	if (K < 2) {
@@ -915,10 +989,13 @@ int alpha_run(const struct capture_set *cs, const struct alpha_opts *o,
 	}
 	obs = calloc(K, sizeof(*obs));
 	ref = calloc(K, sizeof(*ref));
-	if (!obs || !ref) {
+	vobs = calloc(K, sizeof(*vobs));
+	vref = calloc(K, sizeof(*vref));
+	if (!obs || !ref || !vobs || !vref) {
 		rc = -ENOMEM;
 		goto out;
 	}
+	bool all_var = o->use_variance;
 	for (size_t k = 0; k < K; k++) {
 		const struct cs_image *im = &cs->image[idx[k]];
 		struct cs_image r = *im;
@@ -928,19 +1005,25 @@ int alpha_run(const struct capture_set *cs, const struct alpha_opts *o,
 			goto out;
 		}
 		snprintf(r.file, sizeof(r.file), "%s", im->reference);
-		if ((rc = read_flagged(cs, im, &obs[k], &n_flagged, err)) ||
-		    (rc = read_flagged(cs, &r, &ref[k], &n_flagged, err)))
+		if ((rc = read_flagged(cs, im, &obs[k], &vobs[k], &n_flagged, err)) ||
+		    (rc = read_flagged(cs, &r, &ref[k], &vref[k], &n_flagged, err)))
 			goto out;
+		all_var = all_var && vobs[k].data && vref[k].data;
 	}
-	if (!(rc = alpha_fit(obs, ref, K, o, res, err)))
+	if (!(rc = all_var ? alpha_fit_var(obs, ref, vobs, vref, K, o, res, err)
+			   : alpha_fit(obs, ref, K, o, res, err)))
 		res->n_flagged = n_flagged;
 out:
-	for (size_t k = 0; obs && ref && k < K; k++) {
+	for (size_t k = 0; obs && ref && vobs && vref && k < K; k++) {
 		img_free(&obs[k]);
 		img_free(&ref[k]);
+		img_free(&vobs[k]);
+		img_free(&vref[k]);
 	}
 	free(obs);
 	free(ref);
+	free(vobs);
+	free(vref);
 	free(idx);
 	return rc;
 }

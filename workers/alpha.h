@@ -133,6 +133,7 @@ struct alpha_opts {
 	double rim_z;           /* rim pixels: one backdrop's |C - B| > rim_z x its noise (default 0 = off; 5) */
 	double spur_alpha;      /* drop spurs with measured alpha below this (default 0.5; 0 = keep) */
 	double spur_z;          /* ... and below this many standard errors (default 15; 0 = any) */
+	bool use_variance;      /* alpha_run: thresholds from the captures' variance (default true) */
 };
 
 void alpha_opts_default(struct alpha_opts *o);
@@ -160,6 +161,7 @@ struct alpha_result {
 	double glass_thr;       /* holes with a mean |C - B| above this are glass: max(diff_min, diff_k noise) */
 	double join_thr;        /* evidence pixels: |C - B| above max(diff_min, join_k noise) */
 	double grad_c;          /* grad_noise: noise per unit backdrop gradient (0: none found) */
+	bool from_variance;     /* the thresholds had the sensor's noise (alpha_fit_var) */
 };
 
 /*
@@ -169,8 +171,26 @@ struct alpha_result {
 int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	      const struct alpha_opts *o, struct alpha_result *res, struct vt_err *err);
 
+/*
+ * The same with each image's variance (the HDR merge's "variance" channels,
+ * lib/capture_set.h; obs_var[k], ref_var[k] W x H x 3, or both NULL: alpha_fit).
+ * Thresholds from the noise: the sensor's noise per pixel in the units of the
+ * difference, Ns = mean over the samples of sqrt(2 / pi) sqrt(var C + var B)
+ * (E|C - B| for Gaussian noise), is a floor under the local noise NL
+ * everywhere, and takes the place of the absolute radiance floors tuned on
+ * the simulator: diff_min is 0 (every max(diff_min, k NL) is k NL) and a pixel
+ * with no monitor behind is opaque if mean |C - B| > diff_k Ns, not diff_thr.
+ * The noise measured over the background (sampling, misregistration) still
+ * raises them where it is larger.
+ */
+int alpha_fit_var(const struct vt_image *obs, const struct vt_image *ref,
+		  const struct vt_image *obs_var, const struct vt_image *ref_var, size_t K,
+		  const struct alpha_opts *o, struct alpha_result *res, struct vt_err *err);
+
 /* The stage over a capture set's "backdrop" images and their references
- * (flagged saturated samples left out, see above). */
+ * (flagged saturated samples left out, see above); alpha_fit_var where every
+ * backdrop and reference carries the merge's variance and o->use_variance,
+ * else alpha_fit. */
 int alpha_run(const struct capture_set *cs, const struct alpha_opts *o,
 	      struct alpha_result *res, struct vt_err *err);
 

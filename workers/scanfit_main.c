@@ -9,7 +9,7 @@
  *   scanfit pca       CAPTURE_SET_DIR --out DIR [--rms R] [--global] [--mask FILE]
  *   scanfit all       CAPTURE_SET_DIR --out DIR        (alpha, envmatte, pca)
  *   (any stage: --no-variance fits as if the captures had no "variance"
- *    channels: envmatte unweighted, no PCA noise floor)
+ *    channels: envmatte unweighted, no PCA noise floor, alpha's constants)
  *   scanfit composite FIT_DIR --backdrop IMAGE --out FILE
  *   scanfit jobs      SPOOL [--json] [--phase 0|1|2]
  *   scanfit run       SPOOL JOB [--threads N] [--wait S]
@@ -80,7 +80,7 @@ static int usage(const char *why)
 		"          --split-direct  --threads N\n"
 		"pca:      --rms R (0.01 of the mean radiance)  --global  --mask FILE\n"
 		"any:      --no-variance  (ignore the captures' variance channels: envmatte\n"
-		"          unweighted, no PCA noise floor)\n");
+		"          unweighted, no PCA noise floor, alpha's constant floors)\n");
 	return 2;
 }
 
@@ -146,7 +146,8 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 		else if (f == 2)
 			a->jo.pca.global_budget = true;
 		else if (f == 3) /* the fits as before the merge's variance */
-			a->jo.em.use_variance = a->jo.pca.noise_from_captures = false;
+			a->jo.em.use_variance = a->jo.pca.noise_from_captures =
+				a->jo.alpha.use_variance = false;
 		if (f < 4)
 			continue;
 		if (!val)

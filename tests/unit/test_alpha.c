@@ -818,6 +818,71 @@ static void test_errors(void)
 	free_scene();
 }
 
+/*
+ * Thresholds from the noise (issue 16): a dim capture (backdrops at a tenth
+ * of full scale, sensor noise 1e-4) with, where no monitor is behind (the
+ * right half, black), a 10x10 object that sends 0.003 of light: 30 noise
+ * sigmas, yet below the absolute floors tuned on the simulator (diff_min
+ * 0.005, diff_thr 0.02), so without the variance it is missed; with each
+ * image's variance the sensor noise sets the thresholds and it is found,
+ * and the noise alone nowhere makes an object. A disc on the backdrop half
+ * is found either way.
+ */
+static void test_thresholds_from_noise(void)
+{
+	struct vt_image vo[3], vr[3];
+	struct rng r;
+	const double sigma = 1e-4;
+	rng_seed(&r, 41);
+	for (int k = 0; k < 3; k++) {
+		img_alloc(&obs[k], W, H, 3, NULL);
+		img_alloc(&ref[k], W, H, 3, NULL);
+		img_alloc(&vo[k], W, H, 3, NULL);
+		img_alloc(&vr[k], W, H, 3, NULL);
+	}
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++) {
+			bool blob = x >= 70 && x < 80 && y >= 30 && y < 40;
+			double a = coverage(x, y, 24, 40, 12);
+			for (int k = 0; k < 3; k++)
+				for (int c = 0; c < 3; c++) {
+					size_t i = (y * W + x) * 3 + (size_t)c;
+					double B = x < W / 2 ? 0.1 * sinus(x + 0.5, y + 0.5, k) : 0;
+					double C = (1 - a) * B + a * 0.02 + (blob ? 0.003 : 0);
+					ref[k].data[i] = (float)(B + sigma * rng_normal(&r));
+					obs[k].data[i] = (float)(C + sigma * rng_normal(&r));
+					vo[k].data[i] = vr[k].data[i] = (float)(sigma * sigma);
+				}
+		}
+	struct alpha_result res;
+	struct vt_err err = { "" };
+	for (int with = 0; with < 2; with++) {
+		CHECK_OK(with ? alpha_fit_var(obs, ref, vo, vr, 3, NULL, &res, &err)
+			      : alpha_fit(obs, ref, 3, NULL, &res, &err));
+		size_t blob = count_s(&res, 70, 30, 10, 10), disc = count_s(&res, 12, 28, 24, 24);
+		size_t other = res.n_object - blob - disc;
+		printf("  %s: object %zu (blob %zu of 100, disc box %zu, elsewhere %zu), noise %.3g\n",
+		       with ? "with the variance" : "without", res.n_object, blob, disc, other,
+		       res.noise);
+		CHECK(res.from_variance == (bool)with);
+		CHECK(disc > 420 && disc < 530); /* pi 12^2 = 452, pi 13^2 = 531 with the rim */
+		CHECK(other == 0);
+		if (with)
+			CHECK(blob == 100);
+		alpha_result_free(&res);
+	}
+	/* a variance image of the wrong size is a named error */
+	img_free(&vr[2]);
+	img_alloc(&vr[2], W, H - 1, 3, NULL);
+	CHECK(alpha_fit_var(obs, ref, vo, vr, 3, NULL, &res, &err) == -VT_EFORMAT);
+	CHECK(strstr(err.msg, "variance") != NULL);
+	for (int k = 0; k < 3; k++) {
+		img_free(&vo[k]);
+		img_free(&vr[k]);
+	}
+	free_scene();
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -833,6 +898,7 @@ int main(int argc, char **argv)
 	RUN(test_rim);
 	RUN(test_saturated);
 	RUN(test_flags_channel);
+	RUN(test_thresholds_from_noise);
 	RUN(test_errors);
 	return check_done();
 }
