@@ -504,9 +504,13 @@ static int cmd_capture_set(struct args *a, struct vt_err *err)
 				img_free(&merged);
 				img_free(&var);
 				img_free(&flags);
+				/* the reference is another capture (the object away): its own
+				 * noise, not the capture's draws again (C - B would cancel it) */
+				char rspec[600];
+				snprintf(rspec, sizeof(rspec), "%s%s", spec, pass ? " reference" : "");
 				if ((rc = shoot(cam, &frame, exposures, n_exp, pow(10, plan.gain_db / 20),
-						a->w.seed, a->camera, a->turntable_deg, spec, st.light, st.arc_deg,
-						&merged, &var, &flags, err)))
+						a->w.seed, a->camera, a->turntable_deg, rspec, st.light,
+						st.arc_deg, &merged, &var, &flags, err)))
 					goto out;
 				result = &merged;
 			}
