@@ -14,6 +14,7 @@
 
 #include "lib/exrio.h"
 #include "lib/parallel.h"
+#include "workers/hdr.h"
 
 void pca_opts_default(struct pca_opts *o)
 {
@@ -786,8 +787,8 @@ struct cs_src {
 
 static void cs_read_some(void *ctx, size_t begin, size_t end, int thread)
 {
-	static const char *const rgb[6] = { "R", "G", "B", "variance.R", "variance.G",
-					    "variance.B" };
+	static const char *const rgb[7] = { "R", "G", "B", "variance.R", "variance.G",
+					    "variance.B", "flags" };
 	struct cs_src *s = ctx;
 	/* the variance is read with the band's first read only (the second
 	 * pass, where there is one, rereads the band) */
@@ -804,9 +805,9 @@ static void cs_read_some(void *ctx, size_t begin, size_t end, int thread)
 			if (!(rc = cs_read_image(s->cs, im, &reg, &e)))
 				memcpy(s->out + j * s->rows * s->W * 3, reg.data + s->y0 * s->W * 3,
 				       s->rows * s->W * 3 * sizeof(float));
-		} else if (!(rc = exrio_read_region(path, rgb, want_var ? 6 : 3, 0, s->y0, s->W,
+		} else if (!(rc = exrio_read_region(path, rgb, want_var ? 7 : 3, 0, s->y0, s->W,
 						    s->rows, &reg, NULL, &e))) {
-			size_t nc = want_var ? 6 : 3, m = s->rows * s->W;
+			size_t nc = want_var ? 7 : 3, m = s->rows * s->W;
 			if (reg.width != s->W || reg.height != s->rows || reg.channels != nc) {
 				rc = vt_errf(&e, -VT_EFORMAT, "pca: %s: rows %zu..%zu read as %zux%zu", path,
 					     s->y0, s->y0 + s->rows, reg.width, reg.height);
@@ -816,13 +817,17 @@ static void cs_read_some(void *ctx, size_t begin, size_t end, int thread)
 				float *o = s->out + j * m * 3;
 				for (size_t i = 0; i < m; i++)
 					for (int c = 0; c < 3; c++)
-						o[3 * i + c] = reg.data[6 * i + c];
+						o[3 * i + c] = reg.data[7 * i + c];
 				float *v = s->var->data + s->y0 * s->W * 3;
 				float inv = 1.0f / (float)s->n;
 				pthread_mutex_lock(&s->lock);
+				/* a sample saturated in every exposure has the square of its
+				 * lower bound as variance: a bound, not noise the rank should
+				 * leave (a lamp's highlight would set its block's floor) */
 				for (size_t i = 0; i < m; i++)
-					for (int c = 0; c < 3; c++)
-						v[3 * i + c] += inv * reg.data[6 * i + 3 + c];
+					if (!((int)reg.data[7 * i + 6] & HDR_SATURATED))
+						for (int c = 0; c < 3; c++)
+							v[3 * i + c] += inv * reg.data[7 * i + 3 + c];
 				pthread_mutex_unlock(&s->lock);
 			}
 		}
@@ -891,8 +896,8 @@ int pca_run(const struct capture_set *cs, const struct vt_image *mask, const str
 		for (size_t i = 0; i < info.n_channels; i++)
 			nv += !strcmp(info.channel[i], "variance.R") ||
 			      !strcmp(info.channel[i], "variance.G") ||
-			      !strcmp(info.channel[i], "variance.B");
-		all_var = all_var && nv == 3;
+			      !strcmp(info.channel[i], "variance.B") || !strcmp(info.channel[i], "flags");
+		all_var = all_var && nv == 4; /* spool_write_capture writes flags with the variance */
 		if (info.width != cs->width || info.height != cs->height) {
 			rc = vt_errf(err, -VT_EFORMAT, "%s: %zux%zu, but the capture set is %zux%zu", path,
 				     info.width, info.height, cs->width, cs->height);

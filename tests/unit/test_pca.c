@@ -494,7 +494,10 @@ static void test_errors(void)
  * three light-dependent factors) through scansim's sensor, 4-exposure
  * brackets, the inverse-variance HDR merge, written as a spool writes a
  * capture (radiance, flags, variance); pca_run with the default options
- * reads the variance channels and every block gets k = 3. With the floor off
+ * reads the variance channels and every block gets k = 3, but the one where
+ * image 5 holds a lamp's highlight saturated in every exposure (radiance 50
+ * at (10, 10)): k = 4 there, the highlight is signal, and its variance (the
+ * square of its lower bound) is no noise floor. With the floor off
  * (noise_from_captures false) the same captures are fitted to the bound,
  * and the noise (about 3x the bound) is kept as components.
  */
@@ -537,6 +540,9 @@ static void test_noise_from_merge(void)
 						(float)(L0 * (1 + a[0] * 0.6 * sin(0.4 * x + c) +
 							      a[1] * 0.6 * cos(0.35 * y - c) +
 							      a[2] * 0.6 * sin(0.3 * (x + 2.0 * y) + 0.5 * c)));
+		if (j == 5)
+			for (int c = 0; c < 3; c++)
+				rad.data[(10 * W + 10) * 3 + c] = 50;
 		for (int e = 0; e < 4; e++) {
 			struct sensor_shot sh = { .exposure_ms = bracket[e], .gain = 1, .noise = true,
 						  .seed = rng_hash(31, j * 4 + (uint64_t)e) };
@@ -545,6 +551,8 @@ static void test_noise_from_merge(void)
 		}
 		CHECK_OK(hdr_merge_var(cam, ex, 4, NULL, &merged, &var, &flags, &err));
 		for (size_t i = 0; i < img_count(&rad); i++) {
+			if (rad.data[i] > 1)
+				continue; /* the highlight: a lower bound, not noise */
 			double d = merged.data[i] - rad.data[i];
 			e2 += d * d, ne++;
 		}
@@ -568,16 +576,21 @@ static void test_noise_from_merge(void)
 		struct pca_model m;
 		o.noise_from_captures = floor;
 		CHECK_OK(pca_run(&cs, NULL, &o, &m, &err));
-		size_t at3 = 0;
-		for (size_t b = 0; b < m.n_blocks; b++)
-			at3 += m.block[b].k == 3;
-		printf("  merged captures, floor %s: mean k %.2f, %zu of %zu blocks at 3; noise RMS "
-		       "%.3g (merge against truth %.3g), bound %.3g\n", floor ? "on" : "off",
-		       pca_mean_k(&m), at3, m.n_blocks, m.noise_rms, sqrt(e2 / (double)ne),
-		       m.rms_bound);
+		size_t at3 = 0, hl = 0;
+		for (size_t b = 0; b < m.n_blocks; b++) {
+			if (m.block[b].bx == 1 && m.block[b].by == 1)
+				hl = m.block[b].k; /* the highlight's block */
+			else
+				at3 += m.block[b].k == 3;
+		}
+		printf("  merged captures, floor %s: mean k %.2f, %zu of %zu other blocks at 3, the "
+		       "highlight's %zu; noise RMS %.3g (merge against truth %.3g), bound %.3g\n",
+		       floor ? "on" : "off", pca_mean_k(&m), at3, m.n_blocks - 1, hl, m.noise_rms,
+		       sqrt(e2 / (double)ne), m.rms_bound);
 		CHECK(m.noise_from_captures == (bool)floor);
 		if (floor) {
-			CHECK(at3 == m.n_blocks);
+			CHECK(at3 == m.n_blocks - 1);
+			CHECK(hl == 4);
 			/* the floor is the merge's variance, honest against the truth */
 			CHECK(m.noise_rms > 0.85 * sqrt(e2 / (double)ne) &&
 			      m.noise_rms < 1.15 * sqrt(e2 / (double)ne));
