@@ -222,8 +222,10 @@ struct em_work {
 	size_t n;
 	double *ysum, *w, *pred, *basis, *tmp;
 	double *wc;             /* 3n per-channel weights 1 / variance (with a variance) */
+	double *vk;             /* n: each channel sum's variance (with a variance) */
 	bool weighted;          /* this pixel's fit is weighted by its variance */
-	double rss_unit;        /* one sample's noise variance in the units of the RSS */
+	double rss_unit;        /* one sample's variance in the units of the RSS */
+	double noise_unit;      /* of which the noise (less than rss_unit with a model error) */
 	double *yact, *wact;
 	struct ems_sweep *sact;
 	unsigned char *mark;
@@ -241,6 +243,7 @@ void em_work_free(struct em_work *w)
 	free(w->basis);
 	free(w->tmp);
 	free(w->wc);
+	free(w->vk);
 	free(w->yact);
 	free(w->wact);
 	free(w->sact);
@@ -262,11 +265,12 @@ struct em_work *em_work_new(const struct em_sweepset *ss)
 	w->basis = malloc(2 * n * sizeof(double));
 	w->tmp = malloc(2 * n * sizeof(double));
 	w->wc = malloc(3 * n * sizeof(double));
+	w->vk = malloc(n * sizeof(double));
 	w->yact = malloc(n * sizeof(double));
 	w->wact = malloc(n * sizeof(double));
 	w->sact = malloc(n * sizeof(struct ems_sweep));
 	w->mark = malloc(n);
-	if (!w->solver || !w->ysum || !w->w || !w->pred || !w->basis || !w->tmp || !w->wc || !w->yact ||
+	if (!w->solver || !w->ysum || !w->w || !w->pred || !w->basis || !w->tmp || !w->wc || !w->vk || !w->yact ||
 	    !w->wact || !w->sact || !w->mark) {
 		em_work_free(w);
 		return NULL;
@@ -527,6 +531,79 @@ struct pixel_fit {
 };
 
 /*
+ * Residual weights sqrt(vbar / v_k) of the valid samples from their variances
+ * w->vk, vbar the harmonic mean: the weighted RSS stays in radiance^2 and one
+ * sample's noise in it is vbar (chi^2 = RSS / vbar, w->rss_unit). Returns the
+ * weighted energy sum w_k^2 y_k^2.
+ */
+static double set_weights(const struct em_sweepset *ss, struct em_work *w, size_t valid)
+{
+	double inv = 0, yy = 0;
+	for (size_t k = 0; k < ss->n; k++)
+		if (w->w[k] > 0)
+			inv += 1 / w->vk[k];
+	double vbar = (double)valid / inv;
+	w->rss_unit = w->noise_unit = vbar;
+	for (size_t k = 0; k < ss->n; k++)
+		if (w->w[k] > 0) {
+			w->w[k] = sqrt(vbar / w->vk[k]);
+			yy += w->w[k] * w->w[k] * w->ysum[k] * w->ysum[k];
+		}
+	return yy;
+}
+
+/*
+ * Weighted fits where one lobe leaves more than the noise (chi^2 per degree
+ * of freedom > 2, p < 0.002 at 24 of them): the residual is then mostly the
+ * model's (a transport no Gaussian matches, the simulator's sampling), and
+ * weights from the noise alone would let the quietest samples, the dim
+ * tails, decide. The model's error is taken as one variance m^2 per sample
+ * (the residual energy the noise does not explain over the degrees of
+ * freedom: the variance-component estimate), added to each sample's
+ * variance, and the one lobe refitted with those weights: where the model
+ * error dominates they tend to equal weights (the fit without a variance),
+ * where the noise does, to 1 / variance. The second lobe is still judged
+ * against the noise alone (w->noise_unit) and the residual it leaves, as
+ * without a variance. false if the refit fails.
+ */
+static bool fit_one_lobe(struct pixel_fit *pf);
+static void residual_of(const struct pixel_fit *pf, const double *x);
+
+static bool add_model_error(struct pixel_fit *pf)
+{
+	const struct em_sweepset *ss = pf->ss;
+	struct em_work *w = pf->w;
+	size_t n = ss->n;
+	double chi = pf->rss1 / w->rss_unit / (double)(pf->valid - EMS_LOBE_PARAMS);
+	if (!(chi > 2) || pf->valid <= EMS_LOBE_PARAMS + 2)
+		return true;
+	residual_of(pf, pf->x1);
+	double e = 0;
+	for (size_t k = 0; k < n; k++)
+		if (w->w[k] > 0)
+			e += w->pred[k] * w->pred[k] - w->vk[k];
+	double m2 = e / (double)(pf->valid - EMS_LOBE_PARAMS);
+	if (!(m2 > 0))
+		return true;
+	/* w->pred keeps each sample's noise variance while the weights change */
+	for (size_t k = 0; k < n; k++) {
+		w->pred[k] = w->vk[k];
+		if (!(w->w[k] > 0))
+			continue;
+		w->vk[k] += m2;
+		for (int c = 0; c < 3; c++)
+			w->wc[3 * k + c] = 1 / (1 / w->wc[3 * k + c] + m2 / 3);
+	}
+	pf->yy = set_weights(ss, w, pf->valid);
+	double frac = 0;
+	for (size_t k = 0; k < n; k++)
+		if (w->w[k] > 0)
+			frac += w->pred[k] / w->vk[k];
+	w->noise_unit = w->rss_unit * frac / (double)pf->valid;
+	return fit_one_lobe(pf);
+}
+
+/*
  * Channel sums and weights of the usable samples, the residual without a
  * lobe and the noise level; false when the pixel gets no lobe (saturated:
  * residual EM_RESIDUAL_SATURATED, or dark).
@@ -561,28 +638,23 @@ static bool fit_prepare(struct pixel_fit *pf, struct em_fit *out)
 		}
 		if (ok) {
 			w->w[k] = var ? 1 / vk : 1; /* weighted: 1 / variance here, scaled below */
+			w->vk[k] = vk;
 			inv_sum += w->w[k];
 			w->ysum[k] = (double)r + g + b;
 			peak = fmax(peak, w->ysum[k]);
 			valid++;
 		} else {
 			w->w[k] = 0;
+			w->vk[k] = 0;
 			w->ysum[k] = 0;
 		}
 	}
-	if (var && valid) {
-		/* residual weights sqrt(vbar / v_k), vbar the harmonic mean of the
-		 * variances: the weighted RSS stays in radiance^2, and one sample's
-		 * noise in it is vbar (chi^2 = RSS / vbar) */
-		double vbar = (double)valid / inv_sum;
-		w->rss_unit = vbar;
-		for (size_t k = 0; k < n; k++)
-			if (w->w[k] > 0)
-				w->w[k] = sqrt(vbar * w->w[k]);
-	}
-	for (size_t k = 0; k < n; k++)
-		yy += w->w[k] * w->w[k] * w->ysum[k] * w->ysum[k];
+	(void)inv_sum;
 	pf->valid = valid;
+	yy = var && valid ? set_weights(ss, w, valid) : 0;
+	if (!var)
+		for (size_t k = 0; k < n; k++)
+			yy += w->w[k] * w->w[k] * w->ysum[k] * w->ysum[k];
 	pf->peak = peak;
 	pf->yy = yy;
 	if (valid < MIN_VALID) {
@@ -754,7 +826,7 @@ static int fit_two_lobes(struct pixel_fit *pf)
 	/* the noise a lobe must beat: with a variance, known (one weighted sample's
 	 * is rss_unit, wherever it is: shot noise is largest at the peak, which the
 	 * far sweeps do not see); without, the far sweeps' spread */
-	double s2_far = w->weighted ? w->rss_unit + floor2
+	double s2_far = w->weighted ? w->noise_unit + floor2
 				    : fmax(far_noise2(ss, w, pf->x1, pf->peak), floor2);
 #ifdef EM_TRACE
 	fprintf(stderr, "gate: rss1 %g yy %g s2far %g floor2 %g valid %zu\n", rss1, yy, s2_far,
@@ -898,6 +970,8 @@ int em_fit_pixel_var(const struct em_sweepset *ss, const struct em_opts *o, stru
 	if (!w || w->n < ss->n)
 		return -VT_ERANGE;
 	if (!fit_prepare(&pf, out) || !fit_one_lobe(&pf))
+		return 0;
+	if (w->weighted && !add_model_error(&pf))
 		return 0;
 	fit_amplitudes(&pf, fit_two_lobes(&pf), out);
 	return 0;
