@@ -969,10 +969,23 @@ int em_fit_pixel_var(const struct em_sweepset *ss, const struct em_opts *o, stru
 	memset(out, 0, sizeof(*out));
 	if (!w || w->n < ss->n)
 		return -VT_ERANGE;
-	if (!fit_prepare(&pf, out) || !fit_one_lobe(&pf))
+	if (!fit_prepare(&pf, out))
 		return 0;
-	if (w->weighted && !add_model_error(&pf))
+	if (!fit_one_lobe(&pf) || (w->weighted && !add_model_error(&pf))) {
+		/* no weighted lobe (the weights can leave a start out of the bounds
+		 * or too few active samples): the fit without the variance */
+		if (w->weighted)
+			return em_fit_pixel_var(ss, o, w, y, NULL, out);
 		return 0;
+	}
+	if (w->weighted) {
+		/* the first lobe must earn its keep too: no lobe where the noise
+		 * explains the response (BIC, 6 parameters against none, noise
+		 * known): a pixel that sees no monitor is not fitted to its noise */
+		double s2 = fmax(pf.rss1 / (double)(pf.valid - EMS_LOBE_PARAMS), w->noise_unit);
+		if ((pf.yy - pf.rss1) / s2 <= EMS_LOBE_PARAMS * log((double)pf.valid))
+			return 0;
+	}
 	fit_amplitudes(&pf, fit_two_lobes(&pf), out);
 	return 0;
 }

@@ -140,8 +140,15 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
  * least squares: the geometry by the channel sum with weights 1 / (sum of the
  * channels' variances + the floor), the RGB amplitudes by each channel's
  * 1 / variance; the second lobe is tried and kept against that known noise
- * (step 3 with s_far^2 replaced by one sample's weighted variance), so no
- * lobe the noise explains. var NULL is em_fit_pixel.
+ * (step 3 with s_far^2 replaced by one sample's weighted variance), and so
+ * is the first (BIC, 6 parameters against none: a pixel seeing no monitor
+ * gets no lobe fitted to its noise), so no lobe the noise explains. Where
+ * one lobe leaves more than the noise (chi^2/dof > 2: the model's error, not
+ * the noise, dominates) one variance per sample for the model's error (the
+ * variance-component estimate) is added to the weights and the lobe
+ * refitted, so the quiet dim tails do not decide alone. A pixel the weighted
+ * fit gives no lobe for other reasons (the starts out of the bounds) is
+ * fitted without the variance. var NULL is em_fit_pixel.
  */
 int em_fit_pixel_var(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
 		     const float *y, const float *var, struct em_fit *out);

@@ -654,6 +654,40 @@ static void test_run_capture_set(void)
 }
 
 /*
+ * A pixel that sees no monitor, only the sensor's noise (sigma 1e-3, so its
+ * peak is well above the `dark` threshold): weighted, the first lobe must
+ * beat the known noise like the second, and no draw of 20 gets one.
+ */
+static void test_weighted_no_signal(void)
+{
+	setup(100, 75, 125, 0, 6);
+	static float y[3 * 400], var[3 * 400];
+	struct em_opts o;
+	em_opts_default(&o);
+	struct em_work *w = em_work_new(&ss);
+	CHECK(w != NULL);
+	if (!w)
+		return;
+	int lobes[2] = { 0, 0 };
+	for (int d = 0; d < 20; d++) {
+		struct rng r;
+		rng_seed(&r, 500 + (uint64_t)d);
+		for (size_t i = 0; i < 3 * ss.n; i++) {
+			var[i] = 1e-6f;
+			y[i] = (float)(1e-3 * rng_normal(&r));
+		}
+		for (int weighted = 0; weighted < 2; weighted++) {
+			struct em_fit f;
+			CHECK_OK(em_fit_pixel_var(&ss, &o, w, y, weighted ? var : NULL, &f));
+			lobes[weighted] += f.count > 0;
+		}
+	}
+	printf("  noise only: a lobe in %d/20 draws unweighted, %d/20 weighted\n", lobes[0], lobes[1]);
+	CHECK(lobes[1] == 0);
+	em_work_free(w);
+}
+
+/*
  * em_run on sweeps that carry the merge's variance (lib/capture_set.h), 64
  * pixels of one lobe under 3 % shot noise at the peak, each its own draw:
  * weighted by the channel, at most 1 pixel gets a second lobe; with
@@ -820,6 +854,7 @@ int main(int argc, char **argv)
 	RUN(test_peak_on_plateau);
 	RUN(test_no_overfit);
 	RUN(test_weighted_shot_noise);
+	RUN(test_weighted_no_signal);
 	RUN(test_four_directions);
 	RUN(test_saturated_and_dark);
 	RUN(test_sweepset_errors);
