@@ -15,9 +15,15 @@
  *       the moments of its true back-monitor transport (amplitude the RGB sum,
  *       centre and covariance of the grey weights less the pixel box), the
  *       other channels (F, D) and alpha.exr copied from FIT_DIR
+ *   bench_fit truelobes FIT_DIR TRANSPORT.bin LINK [REF_FIT_DIR]   the true
+ *       transport's lobes per silhouette pixel (back-monitor samples in LINK-px
+ *       cells, 8-connected groups with >= 2 % of the light) against the fit's:
+ *       the share of one-lobe pixels given 2 lobes, and of those the ones the
+ *       reference fit (the noiseless captures') gives fewer: what the noise added
  * Output: one "key value" per line. Without arguments (as run-bench.sh runs
  * every bench_* binary) it only says so: the tables come from bench_fit.sh.
  */
+#include <errno.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -278,6 +284,122 @@ static int oracle(const char *fitdir, const char *tpath, const char *outdir)
 	return rc ? 1 : 0;
 }
 
+/*
+ * The lobes of the true transport per object pixel of FIT_DIR's silhouette:
+ * its back-monitor samples binned in cells of LINK px, 8-connected groups of
+ * occupied cells, those with >= 2 % of the pixel's back-monitor light (the
+ * fit's min_amp_frac) counted: lobes apart by more than about LINK (the
+ * plan's sweep sigma: what sweeps resolve). Prints how many object pixels
+ * have 1 and 2+ true lobes, and of the one-lobe ones how many the fit gave
+ * 2 lobes ("share": the issue-16 target, <= 2 %).
+ */
+static int truelobes(const char *fitdir, const char *tpath, double link, const char *refdir)
+{
+	struct vt_image em = { 0 }, alpha = { 0 }, ref = { 0 };
+	struct fitio_em_meta meta;
+	struct transport tr;
+	struct vt_err err = { "" };
+	char path[4096];
+	int rc;
+	if (!(link >= 1 && link < 1000))
+		return fail("truelobes: LINK px in [1, 1000)", -VT_EUSAGE, NULL);
+	if ((rc = fitio_read_envmatte(fitdir, &em, &meta, &err)))
+		return fail(fitdir, rc, &err);
+	snprintf(path, sizeof(path), "%s/alpha.exr", fitdir);
+	if ((rc = fitio_read_alpha(path, &alpha, &err)))
+		return fail(path, rc, &err);
+	if (refdir && (rc = fitio_read_envmatte(refdir, &ref, &meta, &err)))
+		return fail(refdir, rc, &err);
+	if ((rc = tr_load(tpath, &tr, &err)))
+		return fail(tpath, rc, &err);
+	size_t W = em.width, H = em.height, mw = tr.mon_w[RIG_BACK], mh = tr.mon_h[RIG_BACK];
+	if (tr.width != W || tr.height != H || alpha.width != W || alpha.height != H ||
+	    (refdir && (ref.width != W || ref.height != H)))
+		return fail("truelobes: sizes differ", -VT_EFORMAT, NULL);
+	size_t gw = (size_t)(mw / link) + 2, gh = (size_t)(mh / link) + 2, ng = gw * gh;
+	double *cell = calloc(ng, sizeof(double));
+	size_t *stack = malloc(ng * sizeof(size_t)), *touched = malloc(ng * sizeof(size_t));
+	unsigned char *seen = calloc(ng, 1);
+	if (!cell || !stack || !touched || !seen)
+		return fail("truelobes", -ENOMEM, NULL);
+	size_t n1 = 0, n2 = 0, two_of_1 = 0, one_of_2 = 0, added = 0;
+	for (size_t p = 0; p < W * H; p++) {
+		if (!(alpha.data[2 * p + 1] > 0.5f))
+			continue;
+		size_t nt = 0;
+		double G = 0;
+		for (uint64_t k = tr.offset[p]; k < tr.offset[p + 1]; k++) {
+			const struct tr_sample *t = &tr.sample[k];
+			if ((t->target >> TR_KIND_SHIFT) != TR_BACK)
+				continue;
+			size_t tx = (t->target & TR_TEXEL_MASK) % mw, ty = (t->target & TR_TEXEL_MASK) / mw;
+			size_t c = (size_t)((double)ty / link) * gw + (size_t)((double)tx / link);
+			double g = (double)t->w[0] + t->w[1] + t->w[2];
+			if (!(g > 0) || c >= ng)
+				continue;
+			if (cell[c] == 0)
+				touched[nt++] = c;
+			cell[c] += g;
+			G += g;
+		}
+		int lobes = 0;
+		for (size_t i = 0; i < nt; i++) {
+			size_t c0 = touched[i];
+			if (seen[c0])
+				continue;
+			double cw = 0;
+			size_t sp = 0;
+			stack[sp++] = c0;
+			seen[c0] = 1;
+			while (sp) {
+				size_t c = stack[--sp], cx = c % gw, cy = c / gw;
+				cw += cell[c];
+				for (int dy = -1; dy <= 1; dy++)
+					for (int dx = -1; dx <= 1; dx++) {
+						long x = (long)cx + dx, y = (long)cy + dy;
+						if (x < 0 || y < 0 || x >= (long)gw || y >= (long)gh)
+							continue;
+						size_t q = (size_t)y * gw + (size_t)x;
+						if (cell[q] > 0 && !seen[q])
+							seen[q] = 1, stack[sp++] = q;
+					}
+			}
+			lobes += cw >= 0.02 * G;
+		}
+		for (size_t i = 0; i < nt; i++)
+			cell[touched[i]] = 0, seen[touched[i]] = 0;
+		if (!lobes)
+			continue;
+		struct em_fit f;
+		em_unpack(img_px(&em, p % W, p / W), &f);
+		if (lobes == 1) {
+			n1++;
+			two_of_1 += f.count == 2;
+			if (refdir && f.count == 2) { /* 2 lobes here, fewer in the reference fit */
+				struct em_fit g;
+				em_unpack(img_px(&ref, p % W, p / W), &g);
+				added += g.count < 2;
+			}
+		} else {
+			n2++;
+			one_of_2 += f.count == 1;
+		}
+	}
+	printf("truth1 %zu\ntruth2 %zu\ntwo_of_truth1 %zu\none_of_truth2 %zu\nshare %.4f\n", n1, n2,
+	       two_of_1, one_of_2, n1 ? (double)two_of_1 / (double)n1 : 0.0);
+	if (refdir)
+		printf("added_vs_ref %zu\nshare_added %.4f\n", added, n1 ? (double)added / (double)n1 : 0.0);
+	free(cell);
+	free(stack);
+	free(touched);
+	free(seen);
+	tr_free(&tr);
+	img_free(&em);
+	img_free(&alpha);
+	img_free(&ref);
+	return 0;
+}
+
 int main(int argc, char **argv)
 {
 	if (argc >= 5 && !strcmp(argv[1], "backdrops"))
@@ -288,6 +410,8 @@ int main(int argc, char **argv)
 		return psnr(argc, argv);
 	if (argc == 3 && !strcmp(argv[1], "lobes")) /* envmatte: lobes outside the bounds */
 		return lobes(argv[2]);
+	if ((argc == 5 || argc == 6) && !strcmp(argv[1], "truelobes"))
+		return truelobes(argv[2], argv[3], atof(argv[4]), argc == 6 ? argv[5] : NULL);
 	if (argc == 5 && !strcmp(argv[1], "oracle"))
 		return oracle(argv[2], argv[3], argv[4]);
 	if (argc >= 3 && !strcmp(argv[1], "finite")) { /* every channel of every file finite */

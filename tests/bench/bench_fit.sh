@@ -3,7 +3,7 @@
 # the work size, seconds per viewpoint (median of RUNS), throughput and error;
 # then the envmatte speed-error trade-off. Run from the repo root:
 #   BUILD=build sh tests/bench/bench_fit.sh [--quick] [--runs=N] [--size WxH]
-#       [--plan FILE] [--spp N] [--truth-check N] [SCENE...]
+#       [--plan FILE] [--spp N] [--truth-check N] [--noisy] [SCENE...]
 # Defaults: 640x480 (the rig's camera), etc/plans/paper.json envmatte sweeps
 # (100 h + 75 v + 125 diagonal, sigma 6 px); --size resamples camera 0 (the
 # demo resolution: --size 160x120 --plan etc/plans/demo.json); camera 0,
@@ -28,6 +28,15 @@
 # 256 spp 27.8-35.4 dB from 4096, 1024 spp 33.2-40.7. --truth-check N prints
 # that table (truth at the bench's spp against truth at N spp, per scene and
 # backdrop) and stops.
+# --noisy (issue 16): the same scenes also captured with the sensor's noise
+# (scansim capture-set noise on: the plan's brackets, the inverse-variance
+# merge, its variance channel; the same transport), fitted by the default
+# stages (which use the variance) and with --no-variance (as before), against
+# the noiseless fit, in the same run: PCA mean k, envmatte composite PSNR
+# (all over the noiseless fit's silhouette), the share of pixels given 2
+# lobes where the true transport has one (bench_fit truelobes, cells of the
+# plan's sweep sigma), and per stage the seconds per viewpoint (median of
+# RUNS) and their ratios; then stops.
 # Envmatte timings: wall and CPU seconds (user + sys) of the same runs,
 # medians; "CPU px/s" is object pixels per CPU second (2 cores at most double it).
 # Unless --quick (or BENCH_QUICK=1), at the default size and plan only: the
@@ -47,11 +56,13 @@ SIZE=640x480
 PLAN=etc/plans/paper.json
 SPP=""
 TCHECK=""
+NOISY=0
 [ "${BENCH_QUICK:-0}" = 1 ] && quick=1 && RUNS=1
-usage() { echo "usage: bench_fit.sh [--quick] [--runs=N] [--size WxH] [--plan FILE] [--spp N] [--truth-check N] [SCENE...]"; exit 2; }
+usage() { echo "usage: bench_fit.sh [--quick] [--runs=N] [--size WxH] [--plan FILE] [--spp N] [--truth-check N] [--noisy] [SCENE...]"; exit 2; }
 while [ $# -gt 0 ]; do
     case $1 in
     --quick) quick=1; RUNS=1 ;;
+    --noisy) NOISY=1 ;;
     --runs=*) RUNS=${1#--runs=} ;;
     --size|--plan|--spp|--truth-check)
         [ $# -ge 2 ] || usage
@@ -109,11 +120,11 @@ em_times() { # capture-set outdir options...
 rate() { awk -v n="$1" -v t="$2" 'BEGIN {printf "%.0f", (t > 0) ? n / t : 0}'; }
 # PSNR of a fit folder's composites against the truth composites:
 # "mean-of-natural-and-texture min texture noise" (noise is reported, not averaged)
-psnr_of() { # fitdir truthdir
+psnr_of() { # fitdir truthdir [mask.exr: default the fit's alpha.exr]
     for bd in $backdrops; do
         n=$(basename "$bd" .exr)
         "$B/scanfit" composite "$1" --backdrop "$bd" --out "$1/comp-$n.exr" >/dev/null || return 1
-        "$H" psnr "$1/comp-$n.exr" "$2/comp-$n.exr" "$1/alpha.exr" | awk -v n="$n" '{print n, $2}'
+        "$H" psnr "$1/comp-$n.exr" "$2/comp-$n.exr" "${3:-$1/alpha.exr}" | awk -v n="$n" '{print n, $2}'
     done | tee "$1/psnr.txt" | awk '$1 == "noise" {z = $2; next}
                {s += $2; k++; if (min == "" || $2 < min) min = $2; if ($1 == "texture") t = $2}
                END {printf "%.1f %.1f %.1f %.1f\n", s / k, min, t, z}'
@@ -188,6 +199,77 @@ if [ -n "$TCHECK" ]; then
         done
         echo "| $sc | $(spp_of "$sc") |$row"
     done
+    exit 0
+fi
+
+# --noisy: noisy sensor captures against the noiseless ones (issue 16)
+if [ $NOISY = 1 ]; then
+    sig=$(jq '[.. | objects | select(has("sigma_px")) | .sigma_px] | min' "$PLAN")
+    stage_t() { # stage cs out options... -> median CPU seconds (user + sys) of RUNS runs
+        st=$1; shift
+        for i in $(seq $RUNS); do tsecs "$B/scanfit" "$st" "$@" | awk '{print $2}'; done | median
+    }
+    echo "Noisy sensor captures vs noiseless: camera 0, $SIZE, $PLAN_NAME plan ($nsweeps sweeps, sigma $sig px), $SPP spp (frosted, mug $(spp_of frosted)), $RUNS run(s), $(nproc) cores, load $(cut -d' ' -f1 /proc/loadavg)"
+    echo "noisy: scansim capture-set noise on (the plan's brackets, inverse-variance merge, variance channel); fits: default (uses the variance) and --no-variance (as before);"
+    echo "k and PSNR over the noiseless fit's silhouette; 2-lobe share: of the silhouette pixels whose true transport has one lobe (cells of $sig px), those fitted with 2,"
+    echo "and of them those the noiseless fit gives 1 (added by the noise); seconds: CPU (user + sys) per viewpoint, median of $RUNS (the machine is shared)"
+    echo
+    echo "| scene | capture | fit | alpha CPU s | envmatte CPU s | pca CPU s | object px | PCA mean k | PSNR mean / min (dB) | lobes 0/1/2 | true 1-lobe px | 2 lobes of them | added by the noise |"
+    echo "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | --- | --- | ---: | ---: | ---: |"
+    summary=""
+    for sc in $scenes; do
+        prep "$sc" || continue
+        d=$(sdir "$sc"); tr=$d/truth
+        if [ ! -f "$d/cs-noisy/captures.json" ]; then
+            "$B/scansim" capture-set --scene "$sc" --camera 0 --turntable-deg 0 $(sspp "$sc") \
+                --plan "$PLAN" --out "$d/cs-noisy" --cache "$CACHE/transport" \
+                >/dev/null 2>>"$d.log" || { echo "bench_fit: noisy capture-set $sc failed"; continue; }
+        fi
+        mask=$d/n-clean/alpha.exr
+        for run in clean:cs: var:cs-noisy: novar:cs-noisy:--no-variance; do
+            name=${run%%:*}; rest=${run#*:}; csn=${rest%%:*}; opt=${rest#*:}
+            f=$d/n-$name; rm -rf "$f"; mkdir -p "$f"
+            ta=$(stage_t alpha "$d/$csn" --out "$f" $opt)
+            "$B/scanfit" alpha "$d/$csn" --out "$f" $opt >/dev/null
+            te=$(stage_t envmatte "$d/$csn" --out "$f" $opt)
+            line=$("$B/scanfit" envmatte "$d/$csn" --out "$f" $opt)
+            npx=$(echo "$line" | awk '{print $2}')
+            lobes=$(echo "$line" | sed -n 's/.*lobes: \([0-9/]*\).*/\1/p')
+            # PCA over the noiseless silhouette, so k is compared on the same blocks
+            tp=$(stage_t pca "$d/$csn" --out "$f" --mask "$mask" $opt)
+            k=$("$B/scanfit" pca "$d/$csn" --out "$f" --mask "$mask" $opt | sed -n 's/.*mean k \([0-9.]*\),.*/\1/p')
+            ps=$(psnr_of "$f" "$tr" "$mask")
+            if [ $name = clean ]; then tl=$("$H" truelobes "$f" "$tr/transport.bin" "$sig")
+            else tl=$("$H" truelobes "$f" "$tr/transport.bin" "$sig" "$d/n-clean"); fi
+            t1=$(echo "$tl" | awk '$1 == "truth1" {print $2}'); t21=$(echo "$tl" | awk '$1 == "two_of_truth1" {print $2}')
+            share=$(echo "$tl" | awk '$1 == "share" {printf "%.2f %%", 100 * $2}')
+            add=$(echo "$tl" | awk '$1 == "added_vs_ref" {n = $2} $1 == "share_added" {printf "%s (%.2f %%)", n, 100 * $2}')
+            cap=noisy; [ $name = clean ] && cap=noiseless
+            fitn=default; [ $name = novar ] && fitn=--no-variance
+            echo "| $sc | $cap | $fitn | $ta | $te | $tp | $npx | $k | $(echo $ps | cut -d' ' -f1) / $(echo $ps | cut -d' ' -f2) | $lobes | $t1 | $t21 ($share) | ${add:--} |"
+            eval "r_$name=\"$ta $te $tp $k $(echo $ps | cut -d' ' -f1) $(echo "$tl" | awk '$1 == "share" {print 100 * $2}') $(echo "$tl" | awk '$1 == "share_added" {v = 100 * $2} END {print v + 0}')\""
+        done
+        summary="$summary$sc $r_clean $r_var $r_novar
+"
+    done
+    echo
+    echo "Targets (noisy default fit against the noiseless fit, same run): |dk| <= 0.5, dPSNR >= -0.5 dB, 2-lobe share <= 2 %, each stage <= 1.10 x"
+    echo
+    echo "| scene | PCA k noiseless / noisy (dk); --no-variance | PSNR noiseless / noisy (dB); --no-variance | 2-lobe share noisy (noiseless; --no-variance) | added by the noise (--no-variance) | alpha CPU ratio vs --no-variance / vs noiseless | envmatte | pca |"
+    echo "| --- | --- | --- | --- | --- | --- | --- | --- |"
+    # fields: scene, then per fit (clean, var, novar): alpha envmatte pca k psnr share added
+    printf "%s" "$summary" | awk 'NF == 22 {
+        dk = $12 - $5; dp = $13 - $6
+        ok = (dk <= 0.5 && dk >= -0.5) ? "ok" : "MISS"; okp = (dp >= -0.5) ? "ok" : "MISS"; oks = ($14 <= 2) ? "ok" : "MISS"
+        r = ""
+        for (i = 0; i < 3; i++) {
+            a = ($(16 + i) > 0) ? $(9 + i) / $(16 + i) : 0; b = ($(2 + i) > 0) ? $(9 + i) / $(2 + i) : 0
+            r = r sprintf(" %.2f / %.2f %s |", a, b, (a <= 1.10) ? "ok" : "MISS")
+        }
+        printf "| %s | %.2f / %.2f (%+.2f %s); %.2f | %.1f / %.1f (%+.1f %s); %.1f | %.2f %% %s (%.2f %%; %.2f %%) | %.2f %% %s (%.2f %%) |%s\n",
+            $1, $5, $12, dk, ok, $19, $6, $13, dp, okp, $20, $14, oks, $7, $21, $15, ($15 <= 2) ? "ok" : "MISS", $22, r}'
+    echo
+    echo "ratios: the noisy default fit's CPU seconds over the --no-variance fit's on the same captures (the cost of using the variance) / over the noiseless fit's"
     exit 0
 fi
 

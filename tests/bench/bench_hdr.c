@@ -65,6 +65,34 @@ struct acc {
  * samples come near saturation, the merge sees a clipped distribution. */
 static double z_limit, range_hi;
 
+/*
+ * The noise model's prediction at the truth: the merge of the noise-free DNs
+ * reports, with hat weights, sum w_i^2 v_i / (sum w_i)^2 and, with inverse-
+ * variance weights, 1 / sum(1 / v_i), the least variance of any unbiased
+ * weighted mean of these exposures; v_i at the truth. Summed as (V / T^2)
+ * over add_err's mask: the expected rel RMS^2 of each, and so the best ratio
+ * the weights can reach at these exposures.
+ */
+struct pacc {
+	double v2, n;
+};
+static struct pacc pred[2][3]; /* hat, inverse variance x kind, pooled over scenes */
+
+static void add_pred(struct pacc *a, const struct vt_image *T, const struct vt_image *V)
+{
+	size_t np = T->width * T->height;
+	double peak = 0;
+	for (size_t i = 0; i < np * 3; i++)
+		peak = fmax(peak, T->data[i]);
+	for (size_t i = 0; i < np * 3; i++) {
+		double t = T->data[i];
+		if (!(t >= 0.01 * peak) || !(t >= 1e-3) || t >= range_hi)
+			continue;
+		a->v2 += V->data[i] / (t * t);
+		a->n++;
+	}
+}
+
 static void add_err(struct acc *a, const struct vt_image *T, const struct vt_image *L,
 		    const struct vt_image *V, const struct vt_image *F)
 {
@@ -101,6 +129,8 @@ struct shot_set {
 	size_t n;
 };
 
+static bool expose_noise = true; /* false: the noise-free DNs (the model's prediction) */
+
 static int expose(const struct rig_camera *cam, const struct vt_image *T, const double *br,
 		  size_t n, uint32_t mask, uint64_t seed, struct shot_set *s, struct vt_err *err)
 {
@@ -109,7 +139,7 @@ static int expose(const struct rig_camera *cam, const struct vt_image *T, const 
 		if (!(mask >> i & 1))
 			continue;
 		/* the same exposure of the same frame gives the same noise in every method */
-		struct sensor_shot sh = { .exposure_ms = br[i], .gain = 1, .noise = true,
+		struct sensor_shot sh = { .exposure_ms = br[i], .gain = 1, .noise = expose_noise,
 					  .seed = rng_hash(seed, (uint64_t)i) };
 		int rc = sensor_expose(cam, T, &sh, &s->dn[s->n], err);
 		if (rc)
@@ -345,6 +375,23 @@ int main(int argc, char **argv)
 								   &meter[c][mkey], &tgt, NULL);
 					if (s == 0)
 						step_mask |= mask;
+					for (int m = 0; m < 2 && s == 0; m++) { /* the prediction */
+						struct vt_image L = { 0 }, V = { 0 }, F = { 0 };
+						struct hdr_opts o = { .weighting = m ? HDR_WEIGHT_VARIANCE
+										     : HDR_WEIGHT_HAT };
+						expose_noise = false;
+						int erc = expose(rc, &T, br, plan.n_bracket, all, seed, &ss, &err);
+						expose_noise = true;
+						if (erc || hdr_merge_var(rc, ss.ex, ss.n, &o, &L, &V, &F, &err)) {
+							fprintf(stderr, "bench_hdr: %s\n", err.msg);
+							return 1;
+						}
+						add_pred(&pred[m][kind], &T, &V);
+						shots_free(&ss);
+						img_free(&L);
+						img_free(&V);
+						img_free(&F);
+					}
 					for (int m = 0; m < N_METHODS; m++) {
 						uint32_t mk = m == M_AD ? mask : all;
 						struct vt_image L = { 0 }, V = { 0 }, F = { 0 };
@@ -431,6 +478,22 @@ int main(int argc, char **argv)
 			       sqrt(t->d2 / t->t2), t->nz ? t->z2 / t->nz : 0,
 			       sqrt(t->rel2 / t->n) / sqrt(h->rel2 / h->n));
 		}
+
+	printf("\n### What the weights can reach at these exposures (the noise model at the truth)\n\n");
+	printf("Expected rel RMS from the merge's variance on the noise-free DNs (seed 0 frames): hat\n"
+	       "sum w^2 v / (sum w)^2, inverse variance 1 / sum(1 / v) (the least of any unbiased\n"
+	       "weighted mean of the same exposures); measured: the table above.\n\n");
+	printf("| kind | predicted hat | predicted inverse variance | predicted ratio | measured ratio |\n");
+	printf("|---|---:|---:|---:|---:|\n");
+	for (int kd = 0; kd < N_KINDS; kd++) {
+		struct pacc *h = &pred[0][kd], *v = &pred[1][kd];
+		struct acc *mh = &tot[M_HAT][kd], *mv = &tot[M_IV][kd];
+		if (!h->n || !v->n || !mh->n || !mv->n)
+			continue;
+		double ph = sqrt(h->v2 / h->n), pv = sqrt(v->v2 / v->n);
+		printf("| %s | %.4f | %.4f | %.3f | %.3f |\n", kind_name[kd], ph, pv, pv / ph,
+		       sqrt(mv->rel2 / mv->n) / sqrt(mh->rel2 / mh->n));
+	}
 
 	/* the merge's own speed: one W x H capture of the plan's bracket, median of 7 */
 	{
