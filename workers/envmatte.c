@@ -39,6 +39,7 @@ void em_opts_default(struct em_opts *o)
 	o->sweep_step = 1;
 	o->dir_mask = 0;
 	o->split_direct = false;
+	o->use_variance = true;
 }
 
 /* ---- sweep sets ---------------------------------------------------------- */
@@ -220,6 +221,11 @@ struct em_work {
 	struct ems_solver *solver;
 	size_t n;
 	double *ysum, *w, *pred, *basis, *tmp;
+	double *wc;             /* 3n per-channel weights 1 / variance (with a variance) */
+	double *vk;             /* n: each channel sum's variance (with a variance) */
+	bool weighted;          /* this pixel's fit is weighted by its variance */
+	double rss_unit;        /* one sample's variance in the units of the RSS */
+	double noise_unit;      /* of which the noise (less than rss_unit with a model error) */
 	double *yact, *wact;
 	struct ems_sweep *sact;
 	unsigned char *mark;
@@ -236,6 +242,8 @@ void em_work_free(struct em_work *w)
 	free(w->pred);
 	free(w->basis);
 	free(w->tmp);
+	free(w->wc);
+	free(w->vk);
 	free(w->yact);
 	free(w->wact);
 	free(w->sact);
@@ -256,11 +264,13 @@ struct em_work *em_work_new(const struct em_sweepset *ss)
 	w->pred = malloc(n * sizeof(double));
 	w->basis = malloc(2 * n * sizeof(double));
 	w->tmp = malloc(2 * n * sizeof(double));
+	w->wc = malloc(3 * n * sizeof(double));
+	w->vk = malloc(n * sizeof(double));
 	w->yact = malloc(n * sizeof(double));
 	w->wact = malloc(n * sizeof(double));
 	w->sact = malloc(n * sizeof(struct ems_sweep));
 	w->mark = malloc(n);
-	if (!w->solver || !w->ysum || !w->w || !w->pred || !w->basis || !w->tmp || !w->yact ||
+	if (!w->solver || !w->ysum || !w->w || !w->pred || !w->basis || !w->tmp || !w->wc || !w->vk || !w->yact ||
 	    !w->wact || !w->sact || !w->mark) {
 		em_work_free(w);
 		return NULL;
@@ -374,7 +384,7 @@ static double refine(const struct em_sweepset *ss, const struct em_opts *o, stru
 		act.edge = edge;
 		if (act.n < (size_t)(EMS_LOBE_PARAMS * nl + 2))
 			act = full, act.edge = edge;
-		act.rss_tol = o->rss_tol * noise * noise;
+		act.rss_tol = o->rss_tol * (w->weighted ? w->rss_unit : noise * noise);
 		if (ems_refine(w->solver, &act, nl, x, o->max_iter, &rss))
 			return INFINITY;
 		if (em_near_edge(x, nl, ss->mon_w, ss->mon_h) == edge)
@@ -415,14 +425,15 @@ static double amplitudes(const struct em_sweepset *ss, struct em_work *w, const 
 		for (size_t k = 0; k < ss->n; k++) {
 			if (!(w->w[k] > 0))
 				continue;
-			double yk = y[3 * k + ch];
-			m00 += R0[k] * R0[k];
-			b0 += R0[k] * yk;
-			yy += yk * yk;
+			/* weighted: each channel's samples by 1 / their variance */
+			double yk = y[3 * k + ch], q = w->weighted ? w->wc[3 * k + ch] : 1.0;
+			m00 += q * R0[k] * R0[k];
+			b0 += q * R0[k] * yk;
+			yy += q * yk * yk;
 			if (nl == 2) {
-				m01 += R0[k] * R1[k];
-				m11 += R1[k] * R1[k];
-				b1 += R1[k] * yk;
+				m01 += q * R0[k] * R1[k];
+				m11 += q * R1[k] * R1[k];
+				b1 += q * R1[k] * yk;
 			}
 			cnt++;
 		}
@@ -507,6 +518,7 @@ struct pixel_fit {
 	const struct em_opts *o;
 	struct em_work *w;
 	const float *y;                 /* ss->n RGB responses */
+	const float *var;               /* their variances, or NULL */
 	size_t valid;                   /* usable sweeps */
 	double peak, yy, noise;         /* peak and energy of the channel sums; noise level */
 	int ninit;                      /* closed-form lobes found (x1, xb); 0 after the moments lobe */
@@ -519,6 +531,79 @@ struct pixel_fit {
 };
 
 /*
+ * Residual weights sqrt(vbar / v_k) of the valid samples from their variances
+ * w->vk, vbar the harmonic mean: the weighted RSS stays in radiance^2 and one
+ * sample's noise in it is vbar (chi^2 = RSS / vbar, w->rss_unit). Returns the
+ * weighted energy sum w_k^2 y_k^2.
+ */
+static double set_weights(const struct em_sweepset *ss, struct em_work *w, size_t valid)
+{
+	double inv = 0, yy = 0;
+	for (size_t k = 0; k < ss->n; k++)
+		if (w->w[k] > 0)
+			inv += 1 / w->vk[k];
+	double vbar = (double)valid / inv;
+	w->rss_unit = w->noise_unit = vbar;
+	for (size_t k = 0; k < ss->n; k++)
+		if (w->w[k] > 0) {
+			w->w[k] = sqrt(vbar / w->vk[k]);
+			yy += w->w[k] * w->w[k] * w->ysum[k] * w->ysum[k];
+		}
+	return yy;
+}
+
+/*
+ * Weighted fits where one lobe leaves more than the noise (chi^2 per degree
+ * of freedom > 2, p < 0.002 at 24 of them): the residual is then mostly the
+ * model's (a transport no Gaussian matches, the simulator's sampling), and
+ * weights from the noise alone would let the quietest samples, the dim
+ * tails, decide. The model's error is taken as one variance m^2 per sample
+ * (the residual energy the noise does not explain over the degrees of
+ * freedom: the variance-component estimate), added to each sample's
+ * variance, and the one lobe refitted with those weights: where the model
+ * error dominates they tend to equal weights (the fit without a variance),
+ * where the noise does, to 1 / variance. The second lobe is still judged
+ * against the noise alone (w->noise_unit) and the residual it leaves, as
+ * without a variance. false if the refit fails.
+ */
+static bool fit_one_lobe(struct pixel_fit *pf);
+static void residual_of(const struct pixel_fit *pf, const double *x);
+
+static bool add_model_error(struct pixel_fit *pf)
+{
+	const struct em_sweepset *ss = pf->ss;
+	struct em_work *w = pf->w;
+	size_t n = ss->n;
+	double chi = pf->rss1 / w->rss_unit / (double)(pf->valid - EMS_LOBE_PARAMS);
+	if (!(chi > 2) || pf->valid <= EMS_LOBE_PARAMS + 2)
+		return true;
+	residual_of(pf, pf->x1);
+	double e = 0;
+	for (size_t k = 0; k < n; k++)
+		if (w->w[k] > 0)
+			e += w->pred[k] * w->pred[k] - w->vk[k];
+	double m2 = e / (double)(pf->valid - EMS_LOBE_PARAMS);
+	if (!(m2 > 0))
+		return true;
+	/* w->pred keeps each sample's noise variance while the weights change */
+	for (size_t k = 0; k < n; k++) {
+		w->pred[k] = w->vk[k];
+		if (!(w->w[k] > 0))
+			continue;
+		w->vk[k] += m2;
+		for (int c = 0; c < 3; c++)
+			w->wc[3 * k + c] = 1 / (1 / w->wc[3 * k + c] + m2 / 3);
+	}
+	pf->yy = set_weights(ss, w, pf->valid);
+	double frac = 0;
+	for (size_t k = 0; k < n; k++)
+		if (w->w[k] > 0)
+			frac += w->pred[k] / w->vk[k];
+	w->noise_unit = w->rss_unit * frac / (double)pf->valid;
+	return fit_one_lobe(pf);
+}
+
+/*
  * Channel sums and weights of the usable samples, the residual without a
  * lobe and the noise level; false when the pixel gets no lobe (saturated:
  * residual EM_RESIDUAL_SATURATED, or dark).
@@ -527,25 +612,49 @@ static bool fit_prepare(struct pixel_fit *pf, struct em_fit *out)
 {
 	const struct em_sweepset *ss = pf->ss;
 	struct em_work *w = pf->w;
-	const float *y = pf->y;
+	const float *y = pf->y, *var = pf->var;
+	const struct em_opts *o = pf->o;
 	size_t n = ss->n, valid = 0;
-	double peak = 0, yy = 0;
+	double peak = 0, yy = 0, inv_sum = 0;
 
+	w->weighted = var != NULL;
+	w->rss_unit = 0;
 	for (size_t k = 0; k < n; k++) {
 		float r = y[3 * k], g = y[3 * k + 1], b = y[3 * k + 2];
-		if (isfinite(r) && isfinite(g) && isfinite(b) && fabsf(r) < 1e30f &&
-		    fabsf(g) < 1e30f && fabsf(b) < 1e30f) {
-			w->w[k] = 1;
+		bool ok = isfinite(r) && isfinite(g) && isfinite(b) && fabsf(r) < 1e30f &&
+			  fabsf(g) < 1e30f && fabsf(b) < 1e30f;
+		double vk = 0;
+		if (ok && var) {
+			/* each channel's variance, plus the floor the file adds (half
+			 * rounding of the sample, the absolute floor); the channel sum's
+			 * is their sum (independent channels) */
+			for (int c = 0; c < 3 && ok; c++) {
+				double v = var[3 * k + c], yc = y[3 * k + c];
+				ok = isfinite(v) && v >= 0 && v < 1e30;
+				v += o->noise_abs * o->noise_abs / 3 + o->noise_rel * o->noise_rel * yc * yc;
+				w->wc[3 * k + c] = 1 / v;
+				vk += v;
+			}
+		}
+		if (ok) {
+			w->w[k] = var ? 1 / vk : 1; /* weighted: 1 / variance here, scaled below */
+			w->vk[k] = vk;
+			inv_sum += w->w[k];
 			w->ysum[k] = (double)r + g + b;
 			peak = fmax(peak, w->ysum[k]);
-			yy += w->ysum[k] * w->ysum[k];
 			valid++;
 		} else {
 			w->w[k] = 0;
+			w->vk[k] = 0;
 			w->ysum[k] = 0;
 		}
 	}
+	(void)inv_sum;
 	pf->valid = valid;
+	yy = var && valid ? set_weights(ss, w, valid) : 0;
+	if (!var)
+		for (size_t k = 0; k < n; k++)
+			yy += w->w[k] * w->w[k] * w->ysum[k] * w->ysum[k];
 	pf->peak = peak;
 	pf->yy = yy;
 	if (valid < MIN_VALID) {
@@ -710,9 +819,15 @@ static int fit_two_lobes(struct pixel_fit *pf)
 	double p1 = EMS_LOBE_PARAMS, p2 = 2 * EMS_LOBE_PARAMS, ln_n = log((double)valid);
 	/* floor: half-float rounding of each sample, plus the absolute floor */
 	double floor2 = o->noise_abs * o->noise_abs + o->noise_rel * o->noise_rel * yy / (double)valid;
+	if (w->weighted) /* the floor is in each sample's variance already */
+		floor2 = 0;
 	if (em_near_edge(pf->x1, 1, ss->mon_w, ss->mon_h)) /* the edge model's own error (~1e-3) */
 		floor2 += EDGE_MODEL_REL * EDGE_MODEL_REL * yy / (double)valid;
-	double s2_far = fmax(far_noise2(ss, w, pf->x1, pf->peak), floor2);
+	/* the noise a lobe must beat: with a variance, known (one weighted sample's
+	 * is rss_unit, wherever it is: shot noise is largest at the peak, which the
+	 * far sweeps do not see); without, the far sweeps' spread */
+	double s2_far = w->weighted ? w->noise_unit + floor2
+				    : fmax(far_noise2(ss, w, pf->x1, pf->peak), floor2);
 #ifdef EM_TRACE
 	fprintf(stderr, "gate: rss1 %g yy %g s2far %g floor2 %g valid %zu\n", rss1, yy, s2_far,
 		floor2, valid);
@@ -843,13 +958,34 @@ static void fit_amplitudes(struct pixel_fit *pf, int nl, struct em_fit *out)
 int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
 		 const float *y, struct em_fit *out)
 {
-	struct pixel_fit pf = { .ss = ss, .o = o, .w = w, .y = y };
+	return em_fit_pixel_var(ss, o, w, y, NULL, out);
+}
+
+int em_fit_pixel_var(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
+		     const float *y, const float *var, struct em_fit *out)
+{
+	struct pixel_fit pf = { .ss = ss, .o = o, .w = w, .y = y, .var = var };
 
 	memset(out, 0, sizeof(*out));
 	if (!w || w->n < ss->n)
 		return -VT_ERANGE;
-	if (!fit_prepare(&pf, out) || !fit_one_lobe(&pf))
+	if (!fit_prepare(&pf, out))
 		return 0;
+	if (!fit_one_lobe(&pf) || (w->weighted && !add_model_error(&pf))) {
+		/* no weighted lobe (the weights can leave a start out of the bounds
+		 * or too few active samples): the fit without the variance */
+		if (w->weighted)
+			return em_fit_pixel_var(ss, o, w, y, NULL, out);
+		return 0;
+	}
+	if (w->weighted) {
+		/* the first lobe must earn its keep too: no lobe where the noise
+		 * explains the response (BIC, 6 parameters against none, noise
+		 * known): a pixel that sees no monitor is not fitted to its noise */
+		double s2 = fmax(pf.rss1 / (double)(pf.valid - EMS_LOBE_PARAMS), w->noise_unit);
+		if ((pf.yy - pf.rss1) / s2 <= EMS_LOBE_PARAMS * log((double)pf.valid))
+			return 0;
+	}
 	fit_amplitudes(&pf, fit_two_lobes(&pf), out);
 	return 0;
 }
