@@ -21,6 +21,7 @@ static void view_free(struct rnd_view *v)
 	img_free(&v->em);
 	img_free(&v->em_bottom);
 	img_free(&v->relit);
+	img_free(&v->smooth);
 	for (int mo = 0; mo < 2; mo++) {
 		free(v->lobes[mo].first);
 		free(v->lobes[mo].lobe);

@@ -53,6 +53,8 @@ struct rnd_view {
 	bool has_pca;
 	struct pca_model pca;
 	struct vt_image relit;          /* C' for the current map, or empty */
+	struct vt_image smooth;         /* W x H x 1: relight_smoothness of pca (computed with the
+					 * first relit image), or empty */
 	struct vec3 mon_origin, mon_u, mon_v; /* back monitor, object frame, mm */
 	double mon_pitch_mm;
 	double mon_w_px, mon_h_px;      /* back monitor size, monitor pixels */
@@ -77,6 +79,9 @@ struct rnd_model {
 	struct ray_grid *grid;          /* ray-casting cells (render/raycast.h) */
 	double relit_tt_deg;            /* turntable angle the relit images are for */
 	unsigned long long relit_env;   /* env_map id they are for (0: none) */
+	bool no_extrapolation;          /* C' without the directions no light cell holds, even on
+					 * smooth pixels (render/relight.h relight_smoothness), for
+					 * before/after comparisons; clear relit_env after changing it */
 };
 
 /*

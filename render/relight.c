@@ -56,6 +56,7 @@ void relight_cells_free(struct relight_cells *c)
 	if (!c)
 		return;
 	free(c->cell);
+	free(c->cell_out);
 	free(c->omega);
 	free(c->light);
 	free(c->rotation);
@@ -85,10 +86,11 @@ static int make_cells(const struct rig *rig, const struct pca_model *pca, double
 
 	relight_cells_free(c);
 	c->cell = malloc(W * H * sizeof(int32_t));
+	c->cell_out = malloc(W * H * sizeof(int32_t));
 	c->light = malloc(n * sizeof(int32_t));
 	c->rotation = malloc(n * sizeof(float));
 	c->omega = calloc(n, sizeof(double));
-	if (!dir || !nn || !c->cell || !c->light || !c->rotation || !c->omega) {
+	if (!dir || !nn || !c->cell || !c->cell_out || !c->light || !c->rotation || !c->omega) {
 		rc = -ENOMEM;
 		goto out;
 	}
@@ -142,12 +144,14 @@ static int make_cells(const struct rig *rig, const struct pca_model *pca, double
 				if (cj > bd)
 					bd = cj, best = (int32_t)j;
 			}
-			if (bd < cos_cap)
+			int32_t out = -1;
+			if ((skip_back && sees_monitor(&mb, centre, m3_apply(&back_rot, d))) ||
+			    (skip_bottom && sees_monitor(&mm, centre, m3_apply(&back_rot, d))))
 				best = -1;
-			else if ((skip_back && sees_monitor(&mb, centre, m3_apply(&back_rot, d))) ||
-				 (skip_bottom && sees_monitor(&mm, centre, m3_apply(&back_rot, d))))
-				best = -1;
+			else if (bd < cos_cap)
+				out = best, best = -1;
 			c->cell[y * W + x] = best;
+			c->cell_out[y * W + x] = out;
 		}
 	}
 	memcpy(c->light, pca->light, n * sizeof(int32_t));
@@ -170,6 +174,13 @@ int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, d
 			   const struct env_map *env, double render_tt_deg, unsigned flags,
 			   struct relight_cells *cache, double *w, struct vt_err *err)
 {
+	return relight_weights_split(rig, pca, view_tt_deg, env, render_tt_deg, flags, cache, w, NULL, err);
+}
+
+int relight_weights_split(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+			  const struct env_map *env, double render_tt_deg, unsigned flags,
+			  struct relight_cells *cache, double *w, double *w_out, struct vt_err *err)
+{
 	size_t n = pca->n_images;
 	struct relight_cells local = { 0 };
 	struct relight_cells *c = cache ? cache : &local;
@@ -183,7 +194,7 @@ int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, d
 	if (!cells_match(c, pca, view_tt_deg, render_tt_deg, flags, im->width, im->height) &&
 	    (rc = make_cells(rig, pca, view_tt_deg, render_tt_deg, flags, im->width, im->height, c, err)))
 		return rc;
-	double *cell = calloc(3 * n, sizeof(double));
+	double *cell = calloc(6 * n, sizeof(double)), *cell_out = cell + 3 * n;
 	if (!cell) {
 		relight_cells_free(&local);
 		return -ENOMEM;
@@ -193,11 +204,14 @@ int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, d
 		double dom = du * dv * sin(((double)y + 0.5) * dv);
 		for (size_t x = 0; x < im->width; x++) {
 			int32_t j = c->cell[y * im->width + x];
+			double *acc = cell;
+			if (j < 0)
+				j = c->cell_out[y * im->width + x], acc = cell_out;
 			if (j < 0)
 				continue;
 			const float *p = img_px(im, x, y);
 			for (int k = 0; k < 3; k++)
-				cell[3 * (size_t)j + (size_t)k] += p[k] * dom;
+				acc[3 * (size_t)j + (size_t)k] += p[k] * dom;
 		}
 	}
 	for (size_t j = 0; j < n; j++) {
@@ -205,6 +219,8 @@ int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, d
 		for (int k = 0; k < 3; k++) {
 			double denom = lt->radiance[k] * c->omega[j];
 			w[3 * j + (size_t)k] = denom > 0 ? cell[3 * j + (size_t)k] / denom : 0;
+			if (w_out)
+				w_out[3 * j + (size_t)k] = denom > 0 ? cell_out[3 * j + (size_t)k] / denom : 0;
 		}
 	}
 	free(cell);
@@ -221,20 +237,100 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		 const struct env_map *env, double render_tt_deg, unsigned flags,
-		 struct relight_cells *cache, struct vt_image *out, struct vt_err *err)
+		 struct relight_cells *cache, const struct vt_image *smooth, struct vt_image *out,
+		 struct vt_err *err)
 {
 	double *w;
+	struct vt_image ext = { 0 };
 	int rc;
 
 	memset(out, 0, sizeof(*out));
 	if (!pca->n_images)
 		return vt_errf(err, -VT_EMISSING, "relight: the PCA model holds no image");
-	w = calloc(3 * (size_t)pca->n_images, sizeof(double));
+	if (smooth && (smooth->width != pca->width || smooth->height != pca->height || smooth->channels != 1))
+		return vt_errf(err, -VT_ERANGE, "relight: the smoothness image is %zux%zux%zu, the light images "
+			       "%ux%u", smooth->width, smooth->height, smooth->channels, pca->width, pca->height);
+	w = calloc(6 * (size_t)pca->n_images, sizeof(double));
 	if (!w)
 		return -ENOMEM;
-	rc = relight_weights_cached(rig, pca, view_tt_deg, env, render_tt_deg, flags, cache, w, err);
+	rc = relight_weights_split(rig, pca, view_tt_deg, env, render_tt_deg, flags, cache, w,
+				   smooth ? w + 3 * (size_t)pca->n_images : NULL, err);
 	if (!rc)
 		rc = pca_relight(pca, w, out, err);
+	if (!rc && smooth)
+		rc = pca_relight(pca, w + 3 * (size_t)pca->n_images, &ext, err);
+	if (!rc && smooth)
+		for (size_t i = 0; i < out->width * out->height; i++) {
+			double g = smooth->data[i];
+			for (size_t k = 0; k < 3; k++)
+				out->data[3 * i + k] += (float)(g * ext.data[3 * i + k]);
+		}
+	img_free(&ext);
+	if (rc)
+		img_free(out);
 	free(w);
+	return rc;
+}
+
+int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struct vt_image *out,
+		       struct vt_err *err)
+{
+	size_t n = pca->n_images, np = (size_t)pca->width * pca->height;
+	double *s1 = calloc(2 * np, sizeof(double)), *s2 = s1 ? s1 + np : NULL;
+	int rc = 0;
+
+	memset(out, 0, sizeof(*out));
+	if (!s1)
+		return -ENOMEM;
+	if (!n)
+		rc = vt_errf(err, -VT_EMISSING, "relight: the PCA model holds no image");
+	for (size_t j = 0; !rc && j < n; j++) {
+		struct vt_image r = { 0 };
+		if (pca->light[j] < 0 || (size_t)pca->light[j] >= rig->n_lights) {
+			rc = vt_errf(err, -VT_ERANGE, "relight: image %zu: light %d is not in the rig", j,
+				     pca->light[j]);
+			break;
+		}
+		const struct rig_light *lt = &rig->light[pca->light[j]];
+		double sr = lt->distance_mm > 0 ? fmin(1, lt->radius_mm / lt->distance_mm) : 0;
+		double power = (0.2126 * lt->radiance[0] + 0.7152 * lt->radiance[1] + 0.0722 * lt->radiance[2]) *
+			       2 * VT_PI * (1 - sqrt(1 - sr * sr));
+		if (!(power > 0))
+			continue;
+		if ((rc = pca_reconstruct(pca, j, &r, err)))
+			break;
+		for (size_t i = 0; i < np; i++) {
+			const float *p = r.data + 3 * i;
+			double l = fmax(0, 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2]) / power;
+			s1[i] += l;
+			s2[i] += l * l;
+		}
+		img_free(&r);
+	}
+	/* the ramp: from two lights alike (a highlight between two lamps) to a Lambertian pixel
+	 * facing the horizon where the arc sampled least (the least ratio over 72 azimuths) */
+	double lo = 2.0 / (double)n, hi = 1;
+	struct vec3 centre = v3(0, 0, rig->light_arc_z0_mm);
+	for (int a = 0; !rc && a < 72; a++) {
+		struct vec3 nrm = v3(cos(a * 5 * DEG), sin(a * 5 * DEG), 0);
+		double c1 = 0, c2 = 0;
+		for (size_t j = 0; j < n; j++) {
+			struct vec3 d = v3_norm(v3_sub(rig_light_position(rig, (size_t)pca->light[j], pca->rotation_deg[j]),
+						      centre));
+			double c = fmax(0, v3_dot(nrm, d));
+			c1 += c;
+			c2 += c * c;
+		}
+		if (c2 > 0)
+			hi = fmin(hi, c1 * c1 / ((double)n * c2));
+	}
+	hi = fmax(hi, lo + 0.05);
+	if (!rc)
+		rc = img_alloc(out, pca->width, pca->height, 1, err);
+	for (size_t i = 0; !rc && i < np; i++) {
+		double pr = s2[i] > 0 ? s1[i] * s1[i] / ((double)n * s2[i]) : 0;
+		out->data[i] = (float)fmin(1, fmax(0, (pr - lo) / (hi - lo)));
+	}
+	free(s1);
 	return rc;
 }

@@ -65,6 +65,8 @@
  */
 struct relight_cells {
 	int32_t *cell;          /* w x h */
+	int32_t *cell_out;      /* w x h: a texel in no cell (beyond the cap, not on a monitor
+				 * whose directions are left out): its nearest light, or -1 */
 	double *omega;          /* n: each image's lamp solid angle */
 	int32_t *light;         /* n: the key */
 	float *rotation;
@@ -83,14 +85,52 @@ int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, d
 			   const struct env_map *env, double render_tt_deg, unsigned flags,
 			   struct relight_cells *cache, double *w, struct vt_err *err);
 
+/*
+ * relight_weights_cached, and into w_out (NULL: not) the weights of the
+ * directions no cell holds (beyond the cap: the "none" part of
+ * render/coverage.h, the monitors' directions still left out when `flags`
+ * says so), each texel given to its nearest light: the extrapolation a
+ * smooth reflectance function allows (relight_smoothness).
+ */
+int relight_weights_split(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+			  const struct env_map *env, double render_tt_deg, unsigned flags,
+			  struct relight_cells *cache, double *w, double *w_out, struct vt_err *err);
+
 /* w (3 x pca->n_images, allocated by the caller): per image and channel. */
 int relight_weights(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		    const struct env_map *env, double render_tt_deg, unsigned flags, double *w,
 		    struct vt_err *err);
 
-/* C' of a viewpoint: W x H x 3 into out (allocated here); cache as relight_weights_cached. */
+/*
+ * C' of a viewpoint: W x H x 3 into out (allocated here); cache as
+ * relight_weights_cached. smooth (NULL: none; else W x H x 1 in [0, 1], from
+ * relight_smoothness): C' also gets smooth times the light of the directions
+ * no cell holds, relit by their nearest lights (relight_weights_split's w_out).
+ */
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		 const struct env_map *env, double render_tt_deg, unsigned flags,
-		 struct relight_cells *cache, struct vt_image *out, struct vt_err *err);
+		 struct relight_cells *cache, const struct vt_image *smooth, struct vt_image *out,
+		 struct vt_err *err);
+
+/*
+ * How smooth each pixel's reflectance is over the lights, as the weight of
+ * the extrapolated directions (W x H x 1 into out, allocated here): with l_j
+ * the pixel's luminance in light image j per unit lamp power (radiance x
+ * solid angle), the participation ratio p = (sum l_j)^2 / (n sum l_j^2) (1:
+ * every light alike; 1/n: one light), mapped linearly from 2/n (0: two lights
+ * alike, a highlight between two lamps) to the ratio of a Lambertian pixel
+ * facing the horizon where the arc sampled least (1; computed from these
+ * lights: 0.19 for the demo's 4 x 11, against 0.02 - 0.05 for a highlight;
+ * the beer's foam measured 0.19 - 0.39, bench_lightcells --smooth). Why: the cells cover only the directions the
+ * arc sampled (Omega_l); the rest of the sphere (below the lowest lamp, the
+ * back beside the monitor) is light the truth has and the model does not.
+ * A diffuse or translucent pixel (the foam) sees many lights alike and its
+ * reflectance varies slowly with direction, so its nearest lights stand for
+ * those directions; a refracting or mirror pixel sees one or two (a
+ * highlight), and what it would show from an unsampled direction is not
+ * known, so it keeps C' as sampled (the coverage ceiling).
+ */
+int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struct vt_image *out,
+		       struct vt_err *err);
 
 #endif

@@ -801,8 +801,13 @@ static void relit_views(void *ctx, size_t begin, size_t end, int thread)
 		img_free(&vw->relit);
 		if (!vw->has_pca)
 			continue;
-		int rc = relight_view(&c->m->rig, &vw->pca, vw->turntable_deg, c->env, c->tt_deg, c->flags,
-				      &c->cells[thread], &vw->relit, &e);
+		int rc = 0;
+		if (!c->m->no_extrapolation && !vw->smooth.data)
+			rc = relight_smoothness(&c->m->rig, &vw->pca, &vw->smooth, &e);
+		if (!rc)
+			rc = relight_view(&c->m->rig, &vw->pca, vw->turntable_deg, c->env, c->tt_deg, c->flags,
+					  &c->cells[thread], c->m->no_extrapolation ? NULL : &vw->smooth,
+					  &vw->relit, &e);
 		int zero = 0;
 		if (rc && atomic_compare_exchange_strong(&c->rc, &zero, rc))
 			snprintf(c->msg, sizeof(c->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);

@@ -15,7 +15,10 @@
  * the captures' HDR merge and the PCA together).
  *
  *   build/bench/bench_lightcells --spool DIR --scene NAME [--pos P] [--camera C]
- *                                [--env NAME|uniform] [--spp N] [--lamps]
+ *                                [--env NAME|uniform] [--spp N] [--lamps] [--smooth]
+ *
+ * --smooth: instead, render/relight.h relight_smoothness over the foam's
+ * pixels and the others (quantiles): which pixels get the extrapolated light.
  *
  * Without arguments (make bench) it says it needs them and exits 0.
  */
@@ -93,7 +96,7 @@ int main(int argc, char **argv)
 {
 	const char *spool = NULL, *scn = NULL, *envn = "uniform";
 	long pos = 0, camera = 0, spp = 16;
-	bool lamps = false, bands = false;
+	bool lamps = false, bands = false, smooth = false;
 	for (int i = 1; i < argc; i++) {
 		struct vt_err e = { "" };
 		int rc = 0;
@@ -113,6 +116,8 @@ int main(int argc, char **argv)
 			lamps = true;
 		else if (!strcmp(argv[i], "--bands"))
 			bands = true;
+		else if (!strcmp(argv[i], "--smooth"))
+			smooth = true;
 		else if (!strcmp(argv[i], "--quick"))
 			;
 		else {
@@ -207,6 +212,36 @@ int main(int argc, char **argv)
 	}
 	uint8_t *foam = malloc(cam.width * cam.height);
 	bool has_foam = foam && foam_pixels(scene, &cam, tt, &envimg, foam);
+	if (smooth) {
+		/* relight_smoothness (the weight of the extrapolated directions) on the foam and elsewhere */
+		struct vt_image sm = { 0 };
+		if (relight_smoothness(&m.rig, pca, &sm, &err)) {
+			printf("FAIL bench_lightcells: %s\n", err.msg);
+			return 1;
+		}
+		printf("relight_smoothness of p%ld c%ld: quantiles 10/25/50/75/90 %% over the foam's pixels and "
+		       "over the other pixels of alpha > 0.5\n\n| pixels | n | q10 | q25 | q50 | q75 | q90 |\n| --- | --- | --- | --- | --- | --- | --- |\n",
+		       pos, camera);
+		for (int f = 1; f >= 0; f--) {
+			size_t np = cam.width * cam.height, k = 0;
+			float *q = malloc(np * sizeof(float));
+			for (size_t i = 0; q && i < np; i++)
+				if ((has_foam && foam[i]) == f && img_px(&v->alpha, i % cam.width, i / cam.width)[0] > 0.5f)
+					q[k++] = sm.data[i];
+			for (size_t a = 1; q && a < k; a++) /* insertion sort: a few thousand values */
+				for (size_t b = a; b > 0 && q[b - 1] > q[b]; b--) {
+					float t = q[b];
+					q[b] = q[b - 1];
+					q[b - 1] = t;
+				}
+			if (q && k)
+				printf("| %s | %zu | %.3f | %.3f | %.3f | %.3f | %.3f |\n", f ? "foam" : "other", k,
+				       q[k / 10], q[k / 4], q[k / 2], q[3 * k / 4], q[9 * k / 10]);
+			free(q);
+		}
+		img_free(&sm);
+		return 0;
+	}
 	if (bands && has_foam) {
 		/* W of the foam by elevation: 5 deg bands, +-15 deg of azimuth around the camera's side */
 		uint8_t *lb = malloc(W * H);

@@ -770,7 +770,26 @@ static int judge_truth(const struct rnd_model *m, const struct judge_cov *jc, co
 struct judge_acc {
 	double ceil_truth, r_ceil, r_truth; /* PSNR dB sums */
 	int n;
+	/* the foam (scenes with one): sums of its mean luminance, and the worst views' ratios */
+	double foam_t, foam_c, foam_r, foam_lo, foam_hi;
+	int foam_n;
 };
+
+/* One view's foam: mean luminance of truth, ceiling and render over the foam's pixels. */
+static void judge_add_foam(struct judge_acc *a, double t, double c, double r)
+{
+	if (!(t > 0) || !isfinite(c) || !isfinite(r))
+		return;
+	double q = r / t;
+	if (!a->foam_n || q < a->foam_lo)
+		a->foam_lo = q;
+	if (!a->foam_n || q > a->foam_hi)
+		a->foam_hi = q;
+	a->foam_t += t;
+	a->foam_c += c;
+	a->foam_r += r;
+	a->foam_n++;
+}
 
 /* PSNR for a mean: identical images (+inf) count as 100 dB; NaN (an empty box) drops the view. */
 static double psnr_cap(double db)
@@ -848,11 +867,17 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 				rnd_opts_default(&o);
 				if (!rnd_render(&m, &je[e].env, &vc[k].cam, vc[k].tt, &o, &out, NULL, &st, &err)) {
 					struct metrics ct, rcm, rt;
+					struct judge_acc *ja = &acc[e][!strcmp(vc[k].kind, "novel")];
 					if (!metrics_compare(&ceil, &truth, &mask, &ct) &&
 					    !metrics_compare(&out, &ceil, &mask, &rcm) &&
 					    !metrics_compare(&out, &truth, &mask, &rt))
-						judge_add(&acc[e][!strcmp(vc[k].kind, "novel")], ct.psnr_db, rcm.psnr_db,
-							  rt.psnr_db);
+						judge_add(ja, ct.psnr_db, rcm.psnr_db, rt.psnr_db);
+					struct vt_image foam = { 0 };
+					if (foam_mask(scene, &vc[k].cam, vc[k].tt, &je[e].env.level[0], &talpha, &foam))
+						judge_add_foam(ja, mean_lum(&truth, 0, box, &foam),
+							       mean_lum(&ceil, 0, box, &foam),
+							       mean_lum(&out, 0, box, &foam));
+					img_free(&foam);
 					*render_s += st.seconds;
 					(*n_frames)++;
 				} else {
@@ -977,6 +1002,39 @@ static int judge_all(const char *build, bool quick, size_t w, size_t h, size_t p
 	       jmean(tot[1].r_ceil, tot[1].n), jmean(tot[0].r_truth, tot[0].n), jmean(tot[1].r_truth, tot[1].n));
 	printf("\njudge: %d of %d scene x environment means (captured and novel) below %.0f dB against the "
 	       "ceiling\n", low, n_se, JUDGE_LOW_DB);
+	/* the foam (issue 14's hard target: its mean luminance within 10 % of the truth's) */
+	int foam_envs = 0, foam_ok = 0;
+	for (size_t s = 0; s < n_sc; s++)
+		for (size_t e = 0; ran[s] && e < ne; e++) {
+			struct judge_acc *a = acc[s][e];
+			if (!a[0].foam_n && !a[1].foam_n)
+				continue;
+			if (!foam_envs)
+				printf("\nfoam (issue 14): mean luminance over the foam's pixels (truth alpha 1, centre ray "
+				       "ends on the foam), means over the views; ok: render / truth within 10 %% for the "
+				       "captured and for the novel views\n\n| scene | environment | truth: captured / "
+				       "novel | ceiling | render | render / truth: captured / novel | worst view | |\n"
+				       "| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+			foam_envs++;
+			double q[2], lo = 1e9, hi = -1e9;
+			bool ok = true;
+			for (int k = 0; k < 2; k++) {
+				q[k] = a[k].foam_t > 0 ? a[k].foam_r / a[k].foam_t : NAN;
+				if (a[k].foam_n) {
+					ok = ok && fabs(q[k] - 1) <= 0.1;
+					lo = fmin(lo, a[k].foam_lo);
+					hi = fmax(hi, a[k].foam_hi);
+				}
+			}
+			foam_ok += ok;
+			printf("| %s | %s | %.4g / %.4g | %.4g / %.4g | %.4g / %.4g | %.3f / %.3f | %.2f .. %.2f | %s |\n",
+			       only_scene ? only_scene : scenes[s], je[e].name, jmean(a[0].foam_t, a[0].foam_n),
+			       jmean(a[1].foam_t, a[1].foam_n), jmean(a[0].foam_c, a[0].foam_n),
+			       jmean(a[1].foam_c, a[1].foam_n), jmean(a[0].foam_r, a[0].foam_n),
+			       jmean(a[1].foam_r, a[1].foam_n), q[0], q[1], lo, hi, ok ? "ok" : "FAIL");
+		}
+	if (foam_envs)
+		printf("\njudge: foam within 10 %% of the truth in %d of %d environments\n", foam_ok, foam_envs);
 	free(acc);
 	for (size_t e = 0; e < ne; e++)
 		env_free(&je[e].env);
@@ -1129,7 +1187,7 @@ int main(int argc, char **argv)
 	static const char *const scenes_all[] = { "glass-sphere", "beer",	"mug",
 						  "mirror-ball",  "wine-glass", "frosted" };
 	static const char *const envs_def[] = { "park", "studio", "sunset", "venice" };
-	size_t n_scenes = quick ? 1 : all_scenes || only_scene ? 6 : 3, n_envs = quick ? 1 : 3;
+	size_t n_scenes = all_scenes || only_scene ? 6 : quick ? 1 : 3, n_envs = quick ? 1 : 3;
 	/* --env a,b,c: any probes of .cache/probes, in that order */
 	const char *envs_all[32];
 	char env_buf[1024];
