@@ -57,6 +57,7 @@ void relight_cells_free(struct relight_cells *c)
 		return;
 	free(c->cell);
 	free(c->cell_out);
+	free(c->none_g);
 	free(c->omega);
 	free(c->light);
 	free(c->rotation);
@@ -235,55 +236,154 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 	return relight_weights_cached(rig, pca, view_tt_deg, env, render_tt_deg, flags, NULL, w, err);
 }
 
+/* The Lambertian table's grid: unit directions on a lat-long grid of LT_W x LT_H. */
+#define LT_W 24
+#define LT_H 12
+
+static struct vec3 lt_dir(double u, double v)
+{
+	double pol = v * VT_PI, az = u * 2 * VT_PI - VT_PI;
+	return v3(sin(pol) * cos(az), sin(pol) * sin(az), cos(pol));
+}
+
+/*
+ * G_c(u) = sum over the texels no cell holds (and not a skipped monitor's) of
+ * max(0, u . d) E_c(d) dOmega, d in the capture's object frame, on the
+ * LT_W x LT_H grid of u: the light of those directions on a unit Lambertian
+ * normal u (times rho / pi by the caller's b).
+ */
+static void none_table(const struct relight_cells *c, const struct vt_image *im, double *g)
+{
+	struct mat3 back_rot = m3_rot_z((c->view_tt - c->render_tt) * DEG);
+	double du = 2 * VT_PI / (double)im->width, dv = VT_PI / (double)im->height;
+	memset(g, 0, 3 * LT_W * LT_H * sizeof(double));
+	for (size_t y = 0; y < im->height; y++) {
+		double polar = ((double)y + 0.5) * dv, dom = du * dv * sin(polar);
+		for (size_t x = 0; x < im->width; x++) {
+			if (c->cell_out[y * im->width + x] < 0)
+				continue;
+			double az = ((double)x + 0.5) * du - VT_PI;
+			struct vec3 d = m3_apply(&back_rot, v3(sin(polar) * cos(az), sin(polar) * sin(az), cos(polar)));
+			const float *p = img_px(im, x, y);
+			for (size_t t = 0; t < LT_W * LT_H; t++) {
+				double cs = v3_dot(lt_dir(((double)(t % LT_W) + 0.5) / LT_W,
+							  ((double)(t / LT_W) + 0.5) / LT_H), d);
+				if (cs > 0)
+					for (int k = 0; k < 3; k++)
+						g[3 * t + (size_t)k] += cs * p[k] * dom;
+			}
+		}
+	}
+}
+
+/* G_c at unit u, bilinear on the grid (wrapping in azimuth). */
+static double none_lookup(const double *g, struct vec3 u, int k)
+{
+	double pol = acos(fmax(-1, fmin(1, u.z))), az = atan2(u.y, u.x);
+	double fx = (az + VT_PI) / (2 * VT_PI) * LT_W - 0.5, fy = pol / VT_PI * LT_H - 0.5;
+	double x0 = floor(fx), y0 = floor(fy), ax = fx - x0, ay = fy - y0, v = 0;
+	for (int j = 0; j < 2; j++)
+		for (int i = 0; i < 2; i++) {
+			long xi = ((long)x0 + i + LT_W) % LT_W, yi = (long)y0 + j;
+			yi = yi < 0 ? 0 : yi >= LT_H ? LT_H - 1 : yi;
+			v += (i ? ax : 1 - ax) * (j ? ay : 1 - ay) * g[3 * ((size_t)yi * LT_W + (size_t)xi) + (size_t)k];
+		}
+	return v;
+}
+
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		 const struct env_map *env, double render_tt_deg, unsigned flags,
 		 struct relight_cells *cache, const struct vt_image *smooth, struct vt_image *out,
 		 struct vt_err *err)
 {
 	double *w;
-	struct vt_image ext = { 0 };
+	struct relight_cells local = { 0 };
+	struct relight_cells *c = cache ? cache : &local;
 	int rc;
 
 	memset(out, 0, sizeof(*out));
 	if (!pca->n_images)
 		return vt_errf(err, -VT_EMISSING, "relight: the PCA model holds no image");
-	if (smooth && (smooth->width != pca->width || smooth->height != pca->height || smooth->channels != 1))
+	if (smooth && (smooth->width != pca->width || smooth->height != pca->height ||
+		       smooth->channels != RELIGHT_SMOOTH_CHANNELS))
 		return vt_errf(err, -VT_ERANGE, "relight: the smoothness image is %zux%zux%zu, the light images "
-			       "%ux%u", smooth->width, smooth->height, smooth->channels, pca->width, pca->height);
-	w = calloc(6 * (size_t)pca->n_images, sizeof(double));
+			       "%ux%u (x %d)", smooth->width, smooth->height, smooth->channels, pca->width,
+			       pca->height, RELIGHT_SMOOTH_CHANNELS);
+	w = calloc(3 * (size_t)pca->n_images + 3 * LT_W * LT_H, sizeof(double));
 	if (!w)
 		return -ENOMEM;
-	rc = relight_weights_split(rig, pca, view_tt_deg, env, render_tt_deg, flags, cache, w,
-				   smooth ? w + 3 * (size_t)pca->n_images : NULL, err);
+	double *g = w + 3 * (size_t)pca->n_images;
+	rc = relight_weights_cached(rig, pca, view_tt_deg, env, render_tt_deg, flags, c, w, err);
 	if (!rc)
 		rc = pca_relight(pca, w, out, err);
-	if (!rc && smooth)
-		rc = pca_relight(pca, w + 3 * (size_t)pca->n_images, &ext, err);
-	if (!rc && smooth)
+	if (!rc && smooth && (!c->none_g || c->none_env != env->id || !env->id)) {
+		free(c->none_g);
+		c->none_g = malloc(3 * LT_W * LT_H * sizeof(double));
+		if (!c->none_g)
+			rc = -ENOMEM;
+		else
+			none_table(c, cell_level(env), c->none_g);
+		c->none_env = env->id;
+	}
+	if (!rc && smooth) {
+		memcpy(g, c->none_g, 3 * LT_W * LT_H * sizeof(double));
 		for (size_t i = 0; i < out->width * out->height; i++) {
-			double g = smooth->data[i];
-			for (size_t k = 0; k < 3; k++)
-				out->data[3 * i + k] += (float)(g * ext.data[3 * i + k]);
+			const float *sp = smooth->data + RELIGHT_SMOOTH_CHANNELS * i;
+			if (!(sp[0] > 0))
+				continue;
+			for (int k = 0; k < 3; k++) {
+				struct vec3 b = v3(sp[1 + 3 * k], sp[2 + 3 * k], sp[3 + 3 * k]);
+				double len = v3_len(b);
+				if (len > 0)
+					out->data[3 * i + (size_t)k] += (float)(sp[0] * len * none_lookup(g, v3_scale(b, 1 / len), k));
+			}
 		}
-	img_free(&ext);
+	}
 	if (rc)
 		img_free(out);
+	relight_cells_free(&local);
 	free(w);
 	return rc;
+}
+
+/*
+ * Solve the 3 x 3 symmetric system a x = r (a = sum of l l^T over unit l);
+ * false when the directions do not span space well: det(a) / (tr(a) / 3)^3
+ * (1 for directions spread alike in every direction) below 1e-3, e.g. lamps
+ * in one plane (one arc rotation), where the normal across it is unknown.
+ */
+static bool solve3(const double a[9], const double r[3], double x[3])
+{
+	double c0 = a[4] * a[8] - a[5] * a[7], c1 = a[5] * a[6] - a[3] * a[8], c2 = a[3] * a[7] - a[4] * a[6];
+	double det = a[0] * c0 + a[1] * c1 + a[2] * c2;
+	double t = (a[0] + a[4] + a[8]) / 3;
+	if (!(t > 0) || !(det > 1e-3 * t * t * t))
+		return false;
+	double inv[9] = { c0, a[2] * a[7] - a[1] * a[8], a[1] * a[5] - a[2] * a[4],
+			  c1, a[0] * a[8] - a[2] * a[6], a[2] * a[3] - a[0] * a[5],
+			  c2, a[1] * a[6] - a[0] * a[7], a[0] * a[4] - a[1] * a[3] };
+	for (int i = 0; i < 3; i++)
+		x[i] = (inv[3 * i] * r[0] + inv[3 * i + 1] * r[1] + inv[3 * i + 2] * r[2]) / det;
+	return true;
 }
 
 int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struct vt_image *out,
 		       struct vt_err *err)
 {
 	size_t n = pca->n_images, np = (size_t)pca->width * pca->height;
-	double *s1 = calloc(2 * np, sizeof(double)), *s2 = s1 ? s1 + np : NULL;
+	float *l = malloc(n * np * 3 * sizeof(float)); /* per image, pixel, channel: per unit power */
+	struct vec3 *dir = malloc(n * sizeof(*dir));
 	int rc = 0;
 
 	memset(out, 0, sizeof(*out));
-	if (!s1)
+	if (!l || !dir) {
+		free(l);
+		free(dir);
 		return -ENOMEM;
+	}
 	if (!n)
 		rc = vt_errf(err, -VT_EMISSING, "relight: the PCA model holds no image");
+	struct vec3 centre = v3(0, 0, rig->light_arc_z0_mm);
 	for (size_t j = 0; !rc && j < n; j++) {
 		struct vt_image r = { 0 };
 		if (pca->light[j] < 0 || (size_t)pca->light[j] >= rig->n_lights) {
@@ -293,31 +393,25 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 		}
 		const struct rig_light *lt = &rig->light[pca->light[j]];
 		double sr = lt->distance_mm > 0 ? fmin(1, lt->radius_mm / lt->distance_mm) : 0;
-		double power = (0.2126 * lt->radiance[0] + 0.7152 * lt->radiance[1] + 0.0722 * lt->radiance[2]) *
-			       2 * VT_PI * (1 - sqrt(1 - sr * sr));
-		if (!(power > 0))
-			continue;
+		double om = 2 * VT_PI * (1 - sqrt(1 - sr * sr));
+		dir[j] = v3_norm(v3_sub(rig_light_position(rig, (size_t)pca->light[j], pca->rotation_deg[j]), centre));
 		if ((rc = pca_reconstruct(pca, j, &r, err)))
 			break;
-		for (size_t i = 0; i < np; i++) {
-			const float *p = r.data + 3 * i;
-			double l = fmax(0, 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2]) / power;
-			s1[i] += l;
-			s2[i] += l * l;
-		}
+		for (size_t i = 0; i < np; i++)
+			for (int k = 0; k < 3; k++) {
+				double pw = lt->radiance[k] * om;
+				l[(j * np + i) * 3 + (size_t)k] = pw > 0 ? (float)fmax(0, r.data[3 * i + (size_t)k] / pw) : 0;
+			}
 		img_free(&r);
 	}
 	/* the ramp: from two lights alike (a highlight between two lamps) to a Lambertian pixel
 	 * facing the horizon where the arc sampled least (the least ratio over 72 azimuths) */
 	double lo = 2.0 / (double)n, hi = 1;
-	struct vec3 centre = v3(0, 0, rig->light_arc_z0_mm);
 	for (int a = 0; !rc && a < 72; a++) {
 		struct vec3 nrm = v3(cos(a * 5 * DEG), sin(a * 5 * DEG), 0);
 		double c1 = 0, c2 = 0;
 		for (size_t j = 0; j < n; j++) {
-			struct vec3 d = v3_norm(v3_sub(rig_light_position(rig, (size_t)pca->light[j], pca->rotation_deg[j]),
-						      centre));
-			double c = fmax(0, v3_dot(nrm, d));
+			double c = fmax(0, v3_dot(nrm, dir[j]));
 			c1 += c;
 			c2 += c * c;
 		}
@@ -326,11 +420,50 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 	}
 	hi = fmax(hi, lo + 0.05);
 	if (!rc)
-		rc = img_alloc(out, pca->width, pca->height, 1, err);
+		rc = img_alloc(out, pca->width, pca->height, RELIGHT_SMOOTH_CHANNELS, err);
 	for (size_t i = 0; !rc && i < np; i++) {
-		double pr = s2[i] > 0 ? s1[i] * s1[i] / ((double)n * s2[i]) : 0;
-		out->data[i] = (float)fmin(1, fmax(0, (pr - lo) / (hi - lo)));
+		float *o = out->data + RELIGHT_SMOOTH_CHANNELS * i;
+		double s1 = 0, s2 = 0;
+		for (size_t j = 0; j < n; j++) {
+			const float *p = l + (j * np + i) * 3;
+			double y = 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
+			s1 += y;
+			s2 += y * y;
+		}
+		double pr = s2 > 0 ? s1 * s1 / ((double)n * s2) : 0;
+		o[0] = (float)fmin(1, fmax(0, (pr - lo) / (hi - lo)));
+		if (!(o[0] > 0))
+			continue;
+		/* b_c = (rho_c / pi) n: least squares on the lights it faces (b . l_j > 0),
+		 * starting from all of them; a few rounds settle the set */
+		for (int k = 0; k < 3; k++) {
+			double b[3] = { 0, 0, 0 };
+			bool have = false;
+			for (int round = 0; round < 4; round++) {
+				double a[9] = { 0 }, r[3] = { 0 }, x[3];
+				size_t used = 0;
+				for (size_t j = 0; j < n; j++) {
+					struct vec3 d = dir[j];
+					if (have && b[0] * d.x + b[1] * d.y + b[2] * d.z <= 0)
+						continue;
+					double dv[3] = { d.x, d.y, d.z }, y = l[(j * np + i) * 3 + (size_t)k];
+					for (int u = 0; u < 3; u++) {
+						r[u] += dv[u] * y;
+						for (int v = 0; v < 3; v++)
+							a[3 * u + v] += dv[u] * dv[v];
+					}
+					used++;
+				}
+				if (used < 4 || !solve3(a, r, x))
+					break;
+				memcpy(b, x, sizeof(b));
+				have = true;
+			}
+			for (int u = 0; u < 3; u++)
+				o[1 + 3 * k + u] = have ? (float)b[u] : 0;
+		}
 	}
-	free(s1);
+	free(l);
+	free(dir);
 	return rc;
 }

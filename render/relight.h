@@ -73,6 +73,9 @@ struct relight_cells {
 	size_t n, w, h;
 	double view_tt, render_tt;
 	unsigned flags;
+	double *none_g;         /* relight_view's Lambertian table of the directions no cell
+				 * holds, for map none_env (0: none yet) */
+	unsigned long long none_env;
 };
 
 void relight_cells_free(struct relight_cells *c);
@@ -103,9 +106,11 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 
 /*
  * C' of a viewpoint: W x H x 3 into out (allocated here); cache as
- * relight_weights_cached. smooth (NULL: none; else W x H x 1 in [0, 1], from
- * relight_smoothness): C' also gets smooth times the light of the directions
- * no cell holds, relit by their nearest lights (relight_weights_split's w_out).
+ * relight_weights_cached. smooth (NULL: none; else from relight_smoothness):
+ * C' also gets, per pixel and channel, its weight times the light of the
+ * directions no cell holds on its fitted Lambertian response,
+ * sum max(0, b . d) E(d) dOmega (a table over the normal's direction, once
+ * per call).
  */
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		 const struct env_map *env, double render_tt_deg, unsigned flags,
@@ -114,7 +119,11 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 
 /*
  * How smooth each pixel's reflectance is over the lights, as the weight of
- * the extrapolated directions (W x H x 1 into out, allocated here): with l_j
+ * the extrapolated directions, and the Lambertian response that extrapolates
+ * it (W x H x RELIGHT_SMOOTH_CHANNELS into out, allocated here: channel 0 the
+ * weight, 1 + 3c .. 3 + 3c the vector b_c = (rho_c / pi) n of channel c,
+ * least squares on l_jc = b_c . l_j over the lights with b_c . l_j > 0; 0
+ * where the weight is 0 or the fit is ill-conditioned). With l_j
  * the pixel's luminance in light image j per unit lamp power (radiance x
  * solid angle), the participation ratio p = (sum l_j)^2 / (n sum l_j^2) (1:
  * every light alike; 1/n: one light), mapped linearly from 2/n (0: two lights
@@ -128,8 +137,13 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
  * reflectance varies slowly with direction, so its nearest lights stand for
  * those directions; a refracting or mirror pixel sees one or two (a
  * highlight), and what it would show from an unsampled direction is not
- * known, so it keeps C' as sampled (the coverage ceiling).
+ * known, so it keeps C' as sampled (the coverage ceiling). Why a fitted
+ * cosine and not the nearest light's value: across the horizon a plate
+ * facing up gets nothing from below, where its lowest lamps (15 deg up) still
+ * respond (the nearest light gave such a plate 15 % too much,
+ * test_render/test_relight_diffuse_plate).
  */
+#define RELIGHT_SMOOTH_CHANNELS 10
 int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struct vt_image *out,
 		       struct vt_err *err);
 

@@ -23,6 +23,7 @@ void rnd_opts_default(struct rnd_opts *o)
 	o->k = 4;
 	o->threads = 0;
 	o->term_out = NULL;
+	o->no_rim_lobes = false;
 }
 
 /* A monitor of a viewpoint: pixel (a, b) is at o + pitch (a u + b v), object frame. */
@@ -606,11 +607,13 @@ static void cast_rows(void *ctx, size_t begin, size_t end, int thread)
  * nor a neighbour meets the hull.
  */
 static bool pixel_hit(const struct shade_ctx *s, size_t x, size_t y, struct vec3 oo, struct vec3 dd,
-		      struct ray_hit *hit, bool *own)
+		      struct ray_hit *hit, bool *own, size_t *qx, size_t *qy)
 {
 	size_t w = s->out->width, h = s->out->height;
 	const struct pix_hit *ph = &s->hits[y * w + x];
 	*own = ph->t >= 0;
+	*qx = x;
+	*qy = y;
 	if (!*own) {
 		ph = NULL;
 		for (int j = -1; j <= 1; j++)
@@ -619,8 +622,11 @@ static bool pixel_hit(const struct shade_ctx *s, size_t x, size_t y, struct vec3
 				if (xi < 0 || yj < 0 || xi >= (long)w || yj >= (long)h)
 					continue;
 				const struct pix_hit *q = &s->hits[(size_t)yj * w + (size_t)xi];
-				if (q->t >= 0 && (!ph || q->t < ph->t))
+				if (q->t >= 0 && (!ph || q->t < ph->t)) {
 					ph = q;
+					*qx = (size_t)xi;
+					*qy = (size_t)yj;
+				}
 			}
 		if (!ph)
 			return false;
@@ -632,12 +638,148 @@ static bool pixel_hit(const struct shade_ctx *s, size_t x, size_t y, struct vec3
 	return true;
 }
 
-static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
+/* Per-thread candidate lists of shade_point (n_views each). */
+struct shade_scratch {
+	struct vec3 *cen, *cen_em[2];
+	size_t *cand, *cand_em[2];
+};
+
+/*
+ * The terms of the surface point `hit` seen through pixel (x, y): the blended
+ * alpha, alpha C' and, when `lobes`, alpha C'' per monitor (e[RIG_BACK],
+ * e[RIG_BOTTOM]; 0 for a monitor the options leave out). *unseen: no
+ * viewpoint's visibility bit holds the point (the fallback was used).
+ */
+static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, size_t x, size_t y,
+			const struct ray_hit *hit, bool lobes, double *al_out, double c1[3], double e[2][3],
+			bool *unseen)
 {
-	struct shade_ctx *s = ctx;
 	struct rnd_model *m = s->m;
 	const struct hull *h = &m->hull;
 	size_t nvw = h->n_views;
+	unsigned mons = s->o.em_monitors ? s->o.em_monitors : (1u << RIG_BACK) | (1u << RIG_BOTTOM);
+	size_t nc = 0, nce[2] = { 0, 0 }, vi[ULR_MAX_K], vie[2][ULR_MAX_K];
+	double w[ULR_MAX_K], we[2][ULR_MAX_K], pxy[ULR_MAX_K][2], pxye[2][ULR_MAX_K][2], al = 0;
+	size_t nsel = 0, nsel_e[2] = { 0, 0 };
+
+	*unseen = false;
+	c1[0] = c1[1] = c1[2] = 0;
+	for (int mo = 0; mo < 2; mo++)
+		e[mo][0] = e[mo][1] = e[mo][2] = 0;
+	if (s->only_view >= 0) {
+		vi[0] = (size_t)s->only_view;
+		w[0] = 1;
+		pxy[0][0] = (double)x + 0.5;
+		pxy[0][1] = (double)y + 0.5;
+		nsel = 1;
+		for (int mo = 0; mo < 2; mo++) {
+			vie[mo][0] = vi[0];
+			we[mo][0] = 1;
+			pxye[mo][0][0] = pxy[0][0];
+			pxye[mo][0][1] = pxy[0][1];
+			nsel_e[mo] = view_em(&m->view[vi[0]], mo)->data ? 1 : 0;
+		}
+	} else {
+		for (int pass = 0; pass < 2 && !nc; pass++) {
+			for (size_t hv = 0; hv < nvw; hv++) {
+				long v = m->hull_to_view[hv];
+				double qx, qy;
+				if (v < 0)
+					continue;
+				/* a viewpoint the eye sits on sees this point (it is the first hit) */
+				if (pass == 0 && !hull_visible(h, hit->point, hv) &&
+				    v3_len(v3_sub(m->view[v].cam.center, s->eye)) > 1e-6)
+					continue;
+				if (!project_in(&m->view[v], hit->p, &qx, &qy))
+					continue;
+				sc->cen[nc] = m->view[v].cam.center;
+				sc->cand[nc++] = (size_t)v;
+				for (int mo = 0; mo < 2; mo++)
+					if (view_em(&m->view[v], mo)->data) {
+						sc->cen_em[mo][nce[mo]] = m->view[v].cam.center;
+						sc->cand_em[mo][nce[mo]++] = (size_t)v;
+					}
+			}
+			if (pass == 0 && !nc)
+				*unseen = true;
+		}
+		size_t id[ULR_MAX_K];
+		nsel = ulr_weights(hit->p, s->eye, sc->cen, nc, s->o.k, id, w);
+		for (size_t j = 0; j < nsel; j++) {
+			vi[j] = sc->cand[id[j]];
+			project_in(&m->view[vi[j]], hit->p, &pxy[j][0], &pxy[j][1]);
+		}
+		for (int mo = 0; mo < 2; mo++) {
+			nsel_e[mo] = ulr_weights(hit->p, s->eye, sc->cen_em[mo], nce[mo], s->o.k, id, we[mo]);
+			for (size_t j = 0; j < nsel_e[mo]; j++) {
+				vie[mo][j] = sc->cand_em[mo][id[j]];
+				project_in(&m->view[vie[mo][j]], hit->p, &pxye[mo][j][0], &pxye[mo][j][1]);
+			}
+		}
+	}
+	for (size_t j = 0; j < nsel; j++) {
+		const struct rnd_view *v = &m->view[vi[j]];
+		double a, c3[3];
+		if (s->only_view >= 0)
+			a = img_px(&v->alpha, x, y)[0];
+		else
+			bilerp(&v->alpha, pxy[j][0], pxy[j][1], 0, 1, &a);
+		al += w[j] * a;
+		if ((s->o.terms & RND_TERM_REFLECT) && v->relit.data) {
+			if (s->only_view >= 0)
+				for (int c = 0; c < 3; c++)
+					c3[c] = img_px(&v->relit, x, y)[c];
+			else
+				bilerp(&v->relit, pxy[j][0], pxy[j][1], 0, 3, c3);
+			for (int c = 0; c < 3; c++)
+				c1[c] += w[j] * c3[c];
+		}
+	}
+	for (int mo = 0; lobes && mo < 2; mo++)
+		if ((s->o.terms & RND_TERM_ENVMATTE) && (mons & (1u << mo)) && nsel_e[mo])
+			env_term(s, mo, hit->p, hit->n, vie[mo], we[mo], nsel_e[mo],
+				 (const double(*)[2])pxye[mo], e[mo]);
+	*al_out = fmin(1, fmax(0, al));
+}
+
+/*
+ * A rim pixel's C'' (its centre ray misses the hull, a neighbour's does not;
+ * pixel_hit): its point is not on a surface, so no lobe can be reprojected
+ * from it, but the part of the pixel that is covered is the surface its
+ * neighbour sees. So it gets that neighbour's C'' per unit of the
+ * neighbour's alpha, times its own alpha: e[mo] = alpha e_q[mo] / alpha_q,
+ * nothing when alpha_q < RND_RIM_MIN_ALPHA (a neighbour hardly covered says
+ * little per unit alpha). Why: without it a rim pixel with alpha near 1 had
+ * C' only and showed as a dark speck (test_render/test_novel_alpha: 24 of
+ * 728 object pixels off their 3x3 median by > 50 %, all of them such rim
+ * pixels).
+ */
+#define RND_RIM_MIN_ALPHA 0.25
+
+static void rim_lobes(const struct shade_ctx *s, struct shade_scratch *sc, size_t qx, size_t qy,
+		      double al, double e[2][3])
+{
+	const struct pix_hit *ph = &s->hits[qy * s->out->width + qx];
+	struct vec3 o, d;
+	struct ray_hit hit;
+	double alq, c1[3];
+	bool unseen;
+	rig_camera_ray(s->cam, (double)qx + 0.5, (double)qy + 0.5, &o, &d);
+	hit.t = ph->t;
+	hit.point = ph->point;
+	hit.p = v3_madd(m3_apply(&s->to_obj, o), m3_apply(&s->to_obj, d), ph->t);
+	hit.n = v3(ph->n[0], ph->n[1], ph->n[2]);
+	shade_point(s, sc, qx, qy, &hit, true, &alq, c1, e, &unseen);
+	double f = alq >= RND_RIM_MIN_ALPHA ? al / alq : 0;
+	for (int mo = 0; mo < 2; mo++)
+		for (int c = 0; c < 3; c++)
+			e[mo][c] *= f;
+}
+
+static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
+{
+	struct shade_ctx *s = ctx;
+	size_t nvw = s->m->hull.n_views;
 	struct vec3 *cen = malloc(nvw * sizeof(*cen) * 3);
 	size_t *cand = malloc(nvw * sizeof(size_t) * 3);
 	if (!cen || !cand) {
@@ -646,24 +788,24 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 		return; /* rows stay background; counted as no object */
 	}
 	/* per monitor: the candidates that have its matte */
-	struct vec3 *cen_em[2] = { cen + nvw, cen + 2 * nvw };
-	size_t *cand_em[2] = { cand + nvw, cand + 2 * nvw };
-	unsigned mons = s->o.em_monitors ? s->o.em_monitors : (1u << RIG_BACK) | (1u << RIG_BOTTOM);
+	struct shade_scratch sc = { cen, { cen + nvw, cen + 2 * nvw }, cand, { cand + nvw, cand + 2 * nvw } };
+	(void)thread;
 
 	for (size_t y = begin; y < end; y++) {
 		size_t n_obj = 0, n_unseen = 0;
 		for (size_t x = 0; x < s->out->width; x++) {
 			struct vec3 o, d, bgd;
-			double bg[3], rgb[3] = { 0, 0, 0 }, al = 0;
+			double bg[3], rgb[3], al, e[2][3];
 			rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
 			bgd = d;
 			env_lookup(s->env, bgd, bg);
 			struct vec3 oo = m3_apply(&s->to_obj, o), dd = m3_apply(&s->to_obj, d);
 			struct ray_hit hit;
-			bool own;
+			bool own, unseen;
+			size_t qx, qy;
 			float *px = img_px(s->out, x, y);
 			float *tp = s->o.term_out ? img_px(s->o.term_out, x, y) : NULL;
-			if (!pixel_hit(s, x, y, oo, dd, &hit, &own)) {
+			if (!pixel_hit(s, x, y, oo, dd, &hit, &own, &qx, &qy)) {
 				for (int c = 0; c < 3; c++)
 					px[c] = (float)bg[c];
 				if (tp)
@@ -674,97 +816,19 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 				continue;
 			}
 			n_obj++;
-			size_t nc = 0, nce[2] = { 0, 0 }, vi[ULR_MAX_K], vie[2][ULR_MAX_K];
-			double w[ULR_MAX_K], we[2][ULR_MAX_K], pxy[ULR_MAX_K][2], pxye[2][ULR_MAX_K][2];
-			size_t nsel = 0, nsel_e[2] = { 0, 0 };
-			if (s->only_view >= 0) {
-				vi[0] = (size_t)s->only_view;
-				w[0] = 1;
-				pxy[0][0] = (double)x + 0.5;
-				pxy[0][1] = (double)y + 0.5;
-				nsel = 1;
-				for (int mo = 0; mo < 2; mo++) {
-					vie[mo][0] = vi[0];
-					we[mo][0] = 1;
-					pxye[mo][0][0] = pxy[0][0];
-					pxye[mo][0][1] = pxy[0][1];
-					nsel_e[mo] = view_em(&m->view[vi[0]], mo)->data ? 1 : 0;
-				}
-			} else {
-				for (int pass = 0; pass < 2 && !nc; pass++) {
-					for (size_t hv = 0; hv < nvw; hv++) {
-						long v = m->hull_to_view[hv];
-						double qx, qy;
-						if (v < 0)
-							continue;
-						/* a viewpoint the eye sits on sees this point (it is the first hit) */
-						if (pass == 0 && !hull_visible(h, hit.point, hv) &&
-						    v3_len(v3_sub(m->view[v].cam.center, s->eye)) > 1e-6)
-							continue;
-						if (!project_in(&m->view[v], hit.p, &qx, &qy))
-							continue;
-						cen[nc] = m->view[v].cam.center;
-						cand[nc++] = (size_t)v;
-						for (int mo = 0; mo < 2; mo++)
-							if (view_em(&m->view[v], mo)->data) {
-								cen_em[mo][nce[mo]] = m->view[v].cam.center;
-								cand_em[mo][nce[mo]++] = (size_t)v;
-							}
-					}
-					if (pass == 0 && !nc && own)
-						n_unseen++;
-				}
-				size_t id[ULR_MAX_K];
-				nsel = ulr_weights(hit.p, s->eye, cen, nc, s->o.k, id, w);
-				for (size_t j = 0; j < nsel; j++) {
-					vi[j] = cand[id[j]];
-					project_in(&m->view[vi[j]], hit.p, &pxy[j][0], &pxy[j][1]);
-				}
-				for (int mo = 0; mo < 2; mo++) {
-					nsel_e[mo] = ulr_weights(hit.p, s->eye, cen_em[mo], nce[mo], s->o.k, id,
-								 we[mo]);
-					for (size_t j = 0; j < nsel_e[mo]; j++) {
-						vie[mo][j] = cand_em[mo][id[j]];
-						project_in(&m->view[vie[mo][j]], hit.p, &pxye[mo][j][0],
-							   &pxye[mo][j][1]);
-					}
-				}
-			}
-			for (size_t j = 0; j < nsel; j++) {
-				const struct rnd_view *v = &m->view[vi[j]];
-				double a, c3[3];
-				if (s->only_view >= 0)
-					a = img_px(&v->alpha, x, y)[0];
-				else
-					bilerp(&v->alpha, pxy[j][0], pxy[j][1], 0, 1, &a);
-				al += w[j] * a;
-				if ((s->o.terms & RND_TERM_REFLECT) && v->relit.data) {
-					if (s->only_view >= 0)
-						for (int c = 0; c < 3; c++)
-							c3[c] = img_px(&v->relit, x, y)[c];
-					else
-						bilerp(&v->relit, pxy[j][0], pxy[j][1], 0, 3, c3);
-					for (int c = 0; c < 3; c++)
-						rgb[c] += w[j] * c3[c];
-				}
-			}
+			shade_point(s, &sc, x, y, &hit, own, &al, rgb, e, &unseen);
+			n_unseen += unseen && own;
+			if (!own && al > 0 && !s->o.no_rim_lobes)
+				rim_lobes(s, &sc, qx, qy, al, e);
 			if (tp)
 				for (int c = 0; c < 3; c++)
 					tp[3 * RND_OUT_REFLECT + c] = (float)rgb[c];
-			/* a rim point is not on the surface: no lobe can be reprojected from it */
 			for (int mo = 0; mo < 2; mo++)
-				if ((s->o.terms & RND_TERM_ENVMATTE) && (mons & (1u << mo)) && nsel_e[mo] &&
-				    own) {
-					double e[3];
-					env_term(s, mo, hit.p, hit.n, vie[mo], we[mo], nsel_e[mo],
-						 (const double(*)[2])pxye[mo], e);
-					for (int c = 0; c < 3; c++)
-						rgb[c] += e[c];
+				for (int c = 0; c < 3; c++) {
+					rgb[c] += e[mo][c];
 					if (tp) /* RND_OUT_EM_BACK + RIG_BACK, RND_OUT_EM_BOTTOM + RIG_BOTTOM */
-						for (int c = 0; c < 3; c++)
-							tp[3 * (RND_OUT_EM_BACK + mo) + c] = (float)e[c];
+						tp[3 * (RND_OUT_EM_BACK + mo) + c] = (float)e[mo][c];
 				}
-			al = fmin(1, fmax(0, al));
 			if (tp)
 				for (int c = 0; c < 3; c++)
 					tp[3 * RND_OUT_BACKGROUND + c] = (float)((1 - al) * bg[c]);

@@ -135,6 +135,8 @@ struct rnd_opts {
 	struct vt_image *term_out;      /* NULL, or: allocated by rnd_render, W x H x 3 RND_N_OUT,
 					 * channels 3 t .. 3 t + 2 term t (RND_OUT_*), caller
 					 * frees (img_free); terms left out by `terms` are 0 */
+	bool no_rim_lobes;              /* rim pixels without their neighbour's C'' (render.c
+					 * rim_lobes), for before/after comparisons */
 };
 
 void rnd_opts_default(struct rnd_opts *o);

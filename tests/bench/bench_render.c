@@ -9,7 +9,7 @@
  *
  *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
  *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
- *                            [--no-footprint-floor] [--all-scenes] [--env a,b,...]
+ *                            [--no-footprint-floor] [--no-extrapolation] [--no-rim-lobes] [--all-scenes] [--env a,b,...]
  *                            [--views i,j,...] [--judge | --no-judge] [--plan FILE]
  *   build/bench/bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]
  *
@@ -66,6 +66,10 @@
  * those, --env a,b,... takes any probes of .cache/probes (default park,
  * studio, sunset). The beer's table: bench_render --scene beer --diag --env
  * park,night,studio --views 0,6.
+ * --no-extrapolation renders C' without the Lambertian extrapolation of the
+ * directions no light cell holds (render/relight.h relight_smoothness);
+ * --no-rim-lobes without the rim pixels' C'' lent by their neighbours
+ * (rnd_opts.no_rim_lobes).
  * --no-footprint-floor renders the lobes as fitted,
  * without raising them to their pixels' footprints (render.h), for
  * before/after comparisons.
@@ -96,6 +100,11 @@
 #include "tests/sim/truth.h"
 
 #define DEG (VT_PI / 180)
+
+/* --no-extrapolation: C' without the Lambertian extrapolation (render/relight.h), for before/after */
+static bool no_extrapolation;
+/* --no-rim-lobes: rim pixels without their neighbour's C'' (rnd_opts.no_rim_lobes) */
+static bool no_rim_lobes;
 
 /* Process CPU seconds (all threads): the machine is shared, so wall time alone misleads. */
 static double cpu_s(void)
@@ -269,6 +278,7 @@ static int render_parts(struct rnd_model *m, const struct vt_image *env0, const 
 		struct env_map em;
 		struct rnd_opts o;
 		rnd_opts_default(&o);
+		o.no_rim_lobes = no_rim_lobes;
 		o.term_out = &ls->term[p];
 		if ((rc = cov_mask_map(env0, label, 1u << p, &masked, err)))
 			break;
@@ -651,6 +661,7 @@ static size_t judge_views(const struct rig *rig, size_t positions, double step, 
 
 #define JUDGE_MAX_ENVS 40
 
+
 struct judge_env {
 	char name[64];
 	struct env_map env;
@@ -842,6 +853,7 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 		printf("FAIL bench_render judge: %s: %s\n", sc, err.msg);
 		return -1;
 	}
+	m.no_extrapolation = no_extrapolation;
 	snprintf(path, sizeof(path), "tests/sim/scenes/%s.json", sc);
 	if (scene_load(path, &scene, &err) || judge_cov_of(spool, &m, &jc, &err)) {
 		printf("FAIL bench_render judge: %s: %s\n", sc, err.msg);
@@ -865,6 +877,7 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 				struct rnd_opts o;
 				struct rnd_stats st;
 				rnd_opts_default(&o);
+				o.no_rim_lobes = no_rim_lobes;
 				if (!rnd_render(&m, &je[e].env, &vc[k].cam, vc[k].tt, &o, &out, NULL, &st, &err)) {
 					struct metrics ct, rcm, rt;
 					struct judge_acc *ja = &acc[e][!strcmp(vc[k].kind, "novel")];
@@ -1158,6 +1171,10 @@ int main(int argc, char **argv)
 			paper_em = true;
 		else if (!strcmp(argv[i], "--no-footprint-floor"))
 			floor = false;
+		else if (!strcmp(argv[i], "--no-extrapolation"))
+			no_extrapolation = true;
+		else if (!strcmp(argv[i], "--no-rim-lobes"))
+			no_rim_lobes = true;
 		else if (!strcmp(argv[i], "--all-scenes"))
 			all_scenes = true;
 		else if ((!strcmp(argv[i], "--rotations") || !strcmp(argv[i], "--positions")) &&
@@ -1262,6 +1279,7 @@ int main(int argc, char **argv)
 			printf("FAIL bench_render: %s\n", err.msg);
 			return 1;
 		}
+		m.no_extrapolation = no_extrapolation;
 		if (!floor) /* marked as done: rnd_render leaves the fitted lobes as they are */
 			for (size_t v = 0; v < m.n_views; v++)
 				m.view[v].em_footprint[0] = m.view[v].em_footprint[1] = true;
@@ -1406,6 +1424,7 @@ int main(int argc, char **argv)
 					struct rnd_opts o;
 					struct rnd_stats st;
 					rnd_opts_default(&o);
+					o.no_rim_lobes = no_rim_lobes;
 					o.terms = terms[t];
 					if (t == 3)
 						o.em_monitors = 1u << RIG_BACK;

@@ -392,6 +392,135 @@ static void test_relight(void)
 	img_free(&img);
 }
 
+/*
+ * Light accounting of C' (eq. 6) on a diffuse plate (issue 14): one 8 x 8
+ * block of a Lambertian plate of albedo 0.8 at the arc's centre, its light
+ * images exact (R_j = rho/pi max(0, n.l_j) L_j Omega_j), relit in maps and
+ * compared with the truth, the plate's integral rho/pi max(0, n.w) E(w) dw
+ * over the same map. (1) A map lit only inside the light cells (Omega_l),
+ * brighter towards the zenith: C' is the truth to within the cells'
+ * piecewise-constant sampling of the cosine (measured +6 % facing up, -0.5 %
+ * towards the arc, -11 % towards the back; bound 12 %). (2) The whole sphere
+ * lit but the monitors' directions (the matte term's): the extrapolated
+ * Lambertian term adds the truth's part no cell holds to within 20 %
+ * (measured +8 / -0.5 / 0 %), and C' is within 10 % of the truth (the foam's
+ * target; measured +7 / -0.6 / -7 %). Normals: up, and horizontal both towards the arc and
+ * towards the back (the least-sampled side). This is the foam's model; the
+ * beer's foam itself is judged by bench_render --judge (its foam table).
+ */
+static void test_relight_diffuse_plate(void)
+{
+	enum { NJ = 44 };
+	const struct rig *rig = &model.rig;
+	int32_t light[NJ];
+	float rot[NJ];
+	for (int j = 0; j < NJ; j++) {
+		light[j] = j % 4;
+		rot[j] = (float)(24 * (j / 4));
+	}
+	struct vec3 centre = v3(0, 0, rig->light_arc_z0_mm), ldir[NJ];
+	double lpow[NJ];
+	for (int j = 0; j < NJ; j++) {
+		const struct rig_light *lt = &rig->light[light[j]];
+		double sr = lt->radius_mm / lt->distance_mm;
+		ldir[j] = v3_norm(v3_sub(rig_light_position(rig, (size_t)light[j], rot[j]), centre));
+		lpow[j] = lt->radiance[1] * 2 * VT_PI * (1 - sqrt(1 - sr * sr));
+	}
+	/* the arc's middle azimuth (the lights' mean direction, flattened) and its opposite */
+	struct vec3 mid = v3(0, 0, 0);
+	for (int j = 0; j < NJ; j++)
+		mid = v3_add(mid, ldir[j]);
+	mid.z = 0;
+	mid = v3_norm(mid);
+	const struct vec3 normals[3] = { v3(0, 0, 1), mid, v3_scale(mid, -1) };
+	const char *nname[3] = { "up", "towards the arc", "towards the back" };
+	const double rho = 0.8;
+	unsigned flags = RELIGHT_SKIP_BACK | RELIGHT_SKIP_BOTTOM;
+	struct vt_err err = { "" };
+	/* the cells of a 64 x 32 map (one level of at most RELIGHT_MAP_ROWS rows: the same texels) */
+	struct vt_image img = { 0 };
+	struct env_map m;
+	struct relight_cells cc = { 0 };
+	CHECK_OK(img_alloc(&img, 64, 32, 3, NULL));
+	for (size_t i = 0; i < img_count(&img); i++)
+		img.data[i] = 1;
+	CHECK_OK(env_init(&m, &img, NULL));
+	double wtmp[3 * NJ];
+	struct pca_model pm = { 0 };
+	pm.n_images = NJ;
+	pm.light = light;
+	pm.rotation_deg = rot;
+	CHECK_OK(relight_weights_cached(rig, &pm, 0, &m, 0, flags, &cc, wtmp, &err));
+	env_free(&m);
+	CHECK(cc.w == 64 && cc.h == 32);
+	for (int nn = 0; nn < 3; nn++) {
+		struct vec3 n = normals[nn];
+		/* the block: mean 0, one component of ones, coefficient R_j */
+		float mean[PCA_DIM], pc[PCA_DIM], coef[NJ];
+		for (int i = 0; i < PCA_DIM; i++)
+			mean[i] = 0, pc[i] = 1;
+		for (int j = 0; j < NJ; j++)
+			coef[j] = (float)(rho / VT_PI * fmax(0, v3_dot(n, ldir[j])) * lpow[j]);
+		struct pca_block blk = { .bx = 0, .by = 0, .k = 1, .mean = mean, .pc = pc, .coef = coef };
+		pm.width = pm.height = PCA_BLOCK;
+		pm.n_blocks = 1;
+		pm.block = &blk;
+		struct vt_image sm = { 0 };
+		CHECK_OK(relight_smoothness(rig, &pm, &sm, &err));
+		CHECK(sm.data && sm.data[0] > 0.99f);
+		for (int mapk = 0; mapk < 2; mapk++) {
+			double truth = 0, truth_cells = 0;
+			for (size_t y = 0; y < 32; y++)
+				for (size_t x = 0; x < 64; x++) {
+					double pol = (y + 0.5) / 32 * VT_PI, az = (x + 0.5) / 64 * 2 * VT_PI - VT_PI;
+					struct vec3 d = v3(sin(pol) * cos(az), sin(pol) * sin(az), cos(pol));
+					int32_t c = cc.cell[y * 64 + x], co = cc.cell_out[y * 64 + x];
+					/* map 0: the cells only, 1 + z; map 1: all but the monitors, 1 + z / 2 */
+					double e = mapk == 0 ? (c >= 0 ? 1 + d.z : 0) : (c >= 0 || co >= 0 ? 1 + 0.5 * d.z : 0);
+					for (int k = 0; k < 3; k++)
+						img_px(&img, x, y)[k] = (float)e;
+					double dom = (2 * VT_PI / 64) * (VT_PI / 32) * sin(pol);
+					double t = rho / VT_PI * fmax(0, v3_dot(n, d)) * e * dom;
+					truth += t;
+					if (c >= 0)
+						truth_cells += t;
+				}
+			CHECK_OK(env_init(&m, &img, NULL));
+			struct vt_image with = { 0 }, without = { 0 };
+			CHECK_OK(relight_view(rig, &pm, 0, &m, 0, flags, NULL, &sm, &with, &err));
+			CHECK_OK(relight_view(rig, &pm, 0, &m, 0, flags, NULL, NULL, &without, &err));
+			double cw = with.data[1], cn = without.data[1];
+			printf("  diffuse plate, normal %s, map %s: truth %.4g (cells %.4g), C' %.4g, without the "
+			       "extrapolation %.4g\n", nname[nn], mapk ? "all but the monitors" : "cells only",
+			       truth, truth_cells, cw, cn);
+			CHECK(isfinite(cw) && isfinite(cn));
+			if (mapk == 0) {
+				CHECK(truth > 0.05);
+				CHECK(fabs(cn / truth - 1) < 0.12);
+				CHECK(fabs(cw - cn) <= 1e-6 * truth); /* nothing outside the cells to add */
+			} else {
+				CHECK(fabs(cw / truth - 1) < 0.10);
+				CHECK(fabs(cn / truth_cells - 1) < 0.12);
+				/* what the extrapolation adds against the truth's part no cell holds */
+				CHECK(truth - truth_cells > 0.05 * truth);
+				CHECK(fabs((cw - cn) / (truth - truth_cells) - 1) < 0.2);
+			}
+			img_free(&with);
+			img_free(&without);
+			env_free(&m);
+		}
+		img_free(&sm);
+		/* a highlight (one lamp): no extrapolation */
+		for (int j = 0; j < NJ; j++)
+			coef[j] = j == 9 ? 1.0f : 0.0f;
+		CHECK_OK(relight_smoothness(rig, &pm, &sm, &err));
+		CHECK(sm.data[0] == 0);
+		img_free(&sm);
+	}
+	relight_cells_free(&cc);
+	img_free(&img);
+}
+
 /* Lab camera of view v with the object at its turntable angle. */
 static struct rig_camera lab_cam(size_t v)
 {
@@ -508,12 +637,11 @@ static void test_novel_alpha(void)
 	/*
 	 * Speckle (issue 14): pixels more than 50 % (and 1 % of the peak) off the
 	 * median luminance of their 3x3 neighbourhood. The model is smooth (one
-	 * lobe straight through, light images proportional to coverage). Measured:
+	 * lobe straight through, light images proportional to coverage). Measured
 	 * 24 of 728 object pixels (3.3 %), all rim pixels (centre ray off the
-	 * hull, alpha up to 0.99 from the mattes) that get alpha and C' but no
-	 * C'' (render.h). Lending them their surface neighbour's C'' per unit
-	 * alpha removes all 24 here but cost the bench's novel views 0.3 dB on the
-	 * beer and the glass sphere, so it is not done. Bound: 5 % of the object.
+	 * hull, alpha up to 0.99 from the mattes) that got alpha and C' but no
+	 * C'' (render.h); with their neighbour's C'' per unit alpha (render.c
+	 * rim_lobes) 0 of 728. Bound: 1 % of the object pixels (7 of 728).
 	 */
 	size_t outl = 0, obj = 0;
 	double peak = 0;
@@ -550,7 +678,7 @@ static void test_novel_alpha(void)
 		}
 	printf("  novel view: %zu of %zu object pixels off their 3x3 median by > 50 %%\n", outl, obj);
 	CHECK(obj > 100);
-	CHECK(outl <= obj / 20);
+	CHECK(outl <= obj / 100);
 	img_free(&out);
 	img_free(&al);
 	img_free(&truth);
@@ -956,6 +1084,7 @@ int main(int argc, char **argv)
 	RUN(test_envmap_sizes);
 	RUN(test_envmap_values);
 	RUN(test_relight);
+	RUN(test_relight_diffuse_plate);
 	RUN(test_captured_reproduces);
 	RUN(test_novel_alpha);
 	RUN(test_clear_results);
