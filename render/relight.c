@@ -85,7 +85,12 @@ static int make_cells(const struct rig *rig, const struct pca_model *pca, double
 	double *nn = calloc(n, sizeof(double));
 	int rc = 0;
 
+	double *keep_g = c->none_g;
+	unsigned long long keep_env = c->none_env;
+	c->none_g = NULL; /* the map's table does not depend on the cells: kept */
 	relight_cells_free(c);
+	c->none_g = keep_g;
+	c->none_env = keep_env;
 	c->cell = malloc(W * H * sizeof(int32_t));
 	c->cell_out = malloc(W * H * sizeof(int32_t));
 	c->light = malloc(n * sizeof(int32_t));
@@ -236,38 +241,38 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 	return relight_weights_cached(rig, pca, view_tt_deg, env, render_tt_deg, flags, NULL, w, err);
 }
 
-/* The Lambertian table's grid: unit directions on a lat-long grid of LT_W x LT_H. */
+/*
+ * The Lambertian table's nodes: LT_W azimuths (wrapping) x LT_H polar angles
+ * from 0 to pi inclusive (the poles are nodes: a normal straight up is looked
+ * up exactly), 15 degrees apart.
+ */
 #define LT_W 24
-#define LT_H 12
+#define LT_H 13
 
-static struct vec3 lt_dir(double u, double v)
+static struct vec3 lt_dir(size_t t)
 {
-	double pol = v * VT_PI, az = u * 2 * VT_PI - VT_PI;
+	double pol = (double)(t / LT_W) * VT_PI / (LT_H - 1), az = (double)(t % LT_W) * 2 * VT_PI / LT_W;
 	return v3(sin(pol) * cos(az), sin(pol) * sin(az), cos(pol));
 }
 
 /*
- * G_c(u) = sum over the texels no cell holds (and not a skipped monitor's) of
- * max(0, u . d) E_c(d) dOmega, d in the capture's object frame, on the
- * LT_W x LT_H grid of u: the light of those directions on a unit Lambertian
- * normal u (times rho / pi by the caller's b).
+ * G_c(u) = sum over every texel of max(0, u . d) E_c(d) dOmega, d in the
+ * map's (lab) frame, on the LT_W x LT_H grid of u: the map's light on a unit
+ * Lambertian normal u (times rho / pi by the caller's b). A normal in a
+ * capture's object frame is looked up turned by R_z(render - view angle).
  */
-static void none_table(const struct relight_cells *c, const struct vt_image *im, double *g)
+static void none_table(const struct vt_image *im, double *g)
 {
-	struct mat3 back_rot = m3_rot_z((c->view_tt - c->render_tt) * DEG);
 	double du = 2 * VT_PI / (double)im->width, dv = VT_PI / (double)im->height;
 	memset(g, 0, 3 * LT_W * LT_H * sizeof(double));
 	for (size_t y = 0; y < im->height; y++) {
 		double polar = ((double)y + 0.5) * dv, dom = du * dv * sin(polar);
 		for (size_t x = 0; x < im->width; x++) {
-			if (c->cell_out[y * im->width + x] < 0)
-				continue;
 			double az = ((double)x + 0.5) * du - VT_PI;
-			struct vec3 d = m3_apply(&back_rot, v3(sin(polar) * cos(az), sin(polar) * sin(az), cos(polar)));
+			struct vec3 d = v3(sin(polar) * cos(az), sin(polar) * sin(az), cos(polar));
 			const float *p = img_px(im, x, y);
 			for (size_t t = 0; t < LT_W * LT_H; t++) {
-				double cs = v3_dot(lt_dir(((double)(t % LT_W) + 0.5) / LT_W,
-							  ((double)(t / LT_W) + 0.5) / LT_H), d);
+				double cs = v3_dot(lt_dir(t), d);
 				if (cs > 0)
 					for (int k = 0; k < 3; k++)
 						g[3 * t + (size_t)k] += cs * p[k] * dom;
@@ -276,16 +281,18 @@ static void none_table(const struct relight_cells *c, const struct vt_image *im,
 	}
 }
 
-/* G_c at unit u, bilinear on the grid (wrapping in azimuth). */
+/* G_c at unit u, bilinear between the nodes (wrapping in azimuth). */
 static double none_lookup(const double *g, struct vec3 u, int k)
 {
 	double pol = acos(fmax(-1, fmin(1, u.z))), az = atan2(u.y, u.x);
-	double fx = (az + VT_PI) / (2 * VT_PI) * LT_W - 0.5, fy = pol / VT_PI * LT_H - 0.5;
+	if (az < 0)
+		az += 2 * VT_PI;
+	double fx = az / (2 * VT_PI) * LT_W, fy = pol / VT_PI * (LT_H - 1);
 	double x0 = floor(fx), y0 = floor(fy), ax = fx - x0, ay = fy - y0, v = 0;
 	for (int j = 0; j < 2; j++)
 		for (int i = 0; i < 2; i++) {
-			long xi = ((long)x0 + i + LT_W) % LT_W, yi = (long)y0 + j;
-			yi = yi < 0 ? 0 : yi >= LT_H ? LT_H - 1 : yi;
+			long xi = ((long)x0 + i) % LT_W, yi = (long)y0 + j;
+			yi = yi >= LT_H ? LT_H - 1 : yi;
 			v += (i ? ax : 1 - ax) * (j ? ay : 1 - ay) * g[3 * ((size_t)yi * LT_W + (size_t)xi) + (size_t)k];
 		}
 	return v;
@@ -322,10 +329,11 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 		if (!c->none_g)
 			rc = -ENOMEM;
 		else
-			none_table(c, cell_level(env), c->none_g);
+			none_table(cell_level(env), c->none_g);
 		c->none_env = env->id;
 	}
 	if (!rc && smooth) {
+		struct mat3 to_lab = m3_rot_z((render_tt_deg - view_tt_deg) * DEG);
 		memcpy(g, c->none_g, 3 * LT_W * LT_H * sizeof(double));
 		for (size_t i = 0; i < out->width * out->height; i++) {
 			const float *sp = smooth->data + RELIGHT_SMOOTH_CHANNELS * i;
@@ -334,8 +342,9 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 			for (int k = 0; k < 3; k++) {
 				struct vec3 b = v3(sp[1 + 3 * k], sp[2 + 3 * k], sp[3 + 3 * k]);
 				double len = v3_len(b);
-				if (len > 0)
-					out->data[3 * i + (size_t)k] += (float)(sp[0] * len * none_lookup(g, v3_scale(b, 1 / len), k));
+				double lam = len > 0 ? len * none_lookup(g, m3_apply(&to_lab, v3_scale(b, 1 / len)), k) : 0;
+				float *o = &out->data[3 * i + (size_t)k];
+				*o = (float)((1 - sp[0]) * *o + sp[0] * lam);
 			}
 		}
 	}
@@ -436,6 +445,8 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 			continue;
 		/* b_c = (rho_c / pi) n: least squares on the lights it faces (b . l_j > 0),
 		 * starting from all of them; a few rounds settle the set */
+		double res = 0, tot = 0;
+		bool all = true;
 		for (int k = 0; k < 3; k++) {
 			double b[3] = { 0, 0, 0 };
 			bool have = false;
@@ -461,7 +472,17 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 			}
 			for (int u = 0; u < 3; u++)
 				o[1 + 3 * k + u] = have ? (float)b[u] : 0;
+			all = all && have;
+			/* the part of the light images the clamped cosine does not explain */
+			for (size_t j = 0; have && j < n; j++) {
+				double y = l[(j * np + i) * 3 + (size_t)k];
+				double f = fmax(0, b[0] * dir[j].x + b[1] * dir[j].y + b[2] * dir[j].z);
+				res += (y - f) * (y - f);
+				tot += y * y;
+			}
 		}
+		double rel = all && tot > 0 ? res / tot : 1;
+		o[0] *= (float)fmin(1, fmax(0, (RELIGHT_FIT_BAD - rel) / (RELIGHT_FIT_BAD - RELIGHT_FIT_GOOD)));
 	}
 	free(l);
 	free(dir);

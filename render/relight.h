@@ -73,8 +73,8 @@ struct relight_cells {
 	size_t n, w, h;
 	double view_tt, render_tt;
 	unsigned flags;
-	double *none_g;         /* relight_view's Lambertian table of the directions no cell
-				 * holds, for map none_env (0: none yet) */
+	double *none_g;         /* relight_view's Lambertian table of map none_env (0: none
+				 * yet), lab frame; kept when the cells change */
 	unsigned long long none_env;
 };
 
@@ -144,6 +144,8 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
  * test_render/test_relight_diffuse_plate).
  */
 #define RELIGHT_SMOOTH_CHANNELS 10
+#define RELIGHT_FIT_GOOD 0.1 /* relight_smoothness: unexplained fraction with full weight */
+#define RELIGHT_FIT_BAD 0.5  /* ... with none */
 int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struct vt_image *out,
 		       struct vt_err *err);
 

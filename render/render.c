@@ -524,8 +524,13 @@ static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, stru
 				continue;
 			x = x < 0 ? 0 : x >= (long)em->width ? (long)em->width - 1 : x;
 			y = y < 0 ? 0 : y >= (long)em->height ? (long)em->height - 1 : y;
+			/* a diffuse pixel's monitor light is its Lambertian term in C' (relight.h) */
+			double gd = v->smooth.data && !s->m->no_extrapolation
+					    ? img_px(&v->smooth, (size_t)x, (size_t)y)[0] : 0;
+			if (gd >= 1)
+				continue;
 			classify(v, monitor, (size_t)x, (size_t)y, p, n, s->eye, lob[nt], have[nt]);
-			tw[nt++] = w[j] * bw;
+			tw[nt++] = w[j] * bw * (1 - gd);
 		}
 	}
 	for (int cls = 0; cls < 2; cls++) {

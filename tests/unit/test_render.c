@@ -398,13 +398,14 @@ static void test_relight(void)
  * images exact (R_j = rho/pi max(0, n.l_j) L_j Omega_j), relit in maps and
  * compared with the truth, the plate's integral rho/pi max(0, n.w) E(w) dw
  * over the same map. (1) A map lit only inside the light cells (Omega_l),
- * brighter towards the zenith: C' is the truth to within the cells'
- * piecewise-constant sampling of the cosine (measured +6 % facing up, -0.5 %
- * towards the arc, -11 % towards the back; bound 12 %). (2) The whole sphere
- * lit but the monitors' directions (the matte term's): the extrapolated
- * Lambertian term adds the truth's part no cell holds to within 20 %
- * (measured +8 / -0.5 / 0 %), and C' is within 10 % of the truth (the foam's
- * target; measured +7 / -0.6 / -7 %). Normals: up, and horizontal both towards the arc and
+ * brighter towards the zenith: eq. 6 alone (no smoothness image) is the
+ * truth to within the cells' piecewise-constant sampling of the cosine
+ * (measured +6 % facing up, -0.5 % towards the arc, -11 % towards the back;
+ * bound 12 %); with the fitted Lambertian term (relight_smoothness 1 on a
+ * plate) within 3 % (measured 0.0 %, the table's nodes: 15 degrees). (2) The
+ * whole sphere lit but the monitors' directions (the matte term's): eq. 6
+ * alone misses the part no cell holds (27 % of the truth towards the back),
+ * the Lambertian term has it (within 3 %). Normals: up, and horizontal both towards the arc and
  * towards the back (the least-sampled side). This is the foam's model; the
  * beer's foam itself is judged by bench_render --judge (its foam table).
  */
@@ -432,8 +433,9 @@ static void test_relight_diffuse_plate(void)
 		mid = v3_add(mid, ldir[j]);
 	mid.z = 0;
 	mid = v3_norm(mid);
-	const struct vec3 normals[3] = { v3(0, 0, 1), mid, v3_scale(mid, -1) };
-	const char *nname[3] = { "up", "towards the arc", "towards the back" };
+	const struct vec3 normals[4] = { v3(0, 0, 1), mid, v3_scale(mid, -1),
+					 v3_norm(v3(cos(1.1), sin(1.1), 0.75)) };
+	const char *nname[4] = { "up", "towards the arc", "towards the back", "37 deg up, azimuth 63 deg" };
 	const double rho = 0.8;
 	unsigned flags = RELIGHT_SKIP_BACK | RELIGHT_SKIP_BOTTOM;
 	struct vt_err err = { "" };
@@ -453,7 +455,7 @@ static void test_relight_diffuse_plate(void)
 	CHECK_OK(relight_weights_cached(rig, &pm, 0, &m, 0, flags, &cc, wtmp, &err));
 	env_free(&m);
 	CHECK(cc.w == 64 && cc.h == 32);
-	for (int nn = 0; nn < 3; nn++) {
+	for (int nn = 0; nn < 4; nn++) {
 		struct vec3 n = normals[nn];
 		/* the block: mean 0, one component of ones, coefficient R_j */
 		float mean[PCA_DIM], pc[PCA_DIM], coef[NJ];
@@ -494,16 +496,13 @@ static void test_relight_diffuse_plate(void)
 			       "extrapolation %.4g\n", nname[nn], mapk ? "all but the monitors" : "cells only",
 			       truth, truth_cells, cw, cn);
 			CHECK(isfinite(cw) && isfinite(cn));
+			CHECK(truth > 0.05);
+			CHECK(fabs(cw / truth - 1) < 0.03);
 			if (mapk == 0) {
-				CHECK(truth > 0.05);
 				CHECK(fabs(cn / truth - 1) < 0.12);
-				CHECK(fabs(cw - cn) <= 1e-6 * truth); /* nothing outside the cells to add */
 			} else {
-				CHECK(fabs(cw / truth - 1) < 0.10);
 				CHECK(fabs(cn / truth_cells - 1) < 0.12);
-				/* what the extrapolation adds against the truth's part no cell holds */
-				CHECK(truth - truth_cells > 0.05 * truth);
-				CHECK(fabs((cw - cn) / (truth - truth_cells) - 1) < 0.2);
+				CHECK(truth - truth_cells > 0.05 * truth); /* a part no cell holds */
 			}
 			img_free(&with);
 			img_free(&without);
