@@ -79,8 +79,8 @@ struct rnd_model {
 	struct ray_grid *grid;          /* ray-casting cells (render/raycast.h) */
 	double relit_tt_deg;            /* turntable angle the relit images are for */
 	unsigned long long relit_env;   /* env_map id they are for (0: none) */
-	bool no_extrapolation;          /* C' without the directions no light cell holds, even on
-					 * smooth pixels (render/relight.h relight_smoothness), for
+	bool no_extrapolation;          /* no Lambertian model for diffuse pixels (render/relight.h
+					 * relight_smoothness): eq. 6 and the lobes alone, for
 					 * before/after comparisons; clear relit_env after changing it */
 };
 

@@ -106,11 +106,12 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 
 /*
  * C' of a viewpoint: W x H x 3 into out (allocated here); cache as
- * relight_weights_cached. smooth (NULL: none; else from relight_smoothness):
- * C' also gets, per pixel and channel, its weight times the light of the
- * directions no cell holds on its fitted Lambertian response,
- * sum max(0, b . d) E(d) dOmega (a table over the normal's direction, once
- * per call).
+ * relight_weights_cached. smooth (NULL: none; else from relight_smoothness,
+ * weight g and Lambertian vectors b per pixel): per pixel and channel
+ * C' = (1 - g) (eq. 6) + g sum over the whole map of max(0, b . d) E(d) dOmega
+ * (a lab-frame table over the normal's direction, once per map in the
+ * cache). The renderer weights the pixel's lobes by 1 - g (render.c
+ * env_term): a diffuse pixel's monitor light is in that sum.
  */
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		 const struct env_map *env, double render_tt_deg, unsigned flags,
@@ -118,12 +119,14 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 		 struct vt_err *err);
 
 /*
- * How smooth each pixel's reflectance is over the lights, as the weight of
- * the extrapolated directions, and the Lambertian response that extrapolates
- * it (W x H x RELIGHT_SMOOTH_CHANNELS into out, allocated here: channel 0 the
- * weight, 1 + 3c .. 3 + 3c the vector b_c = (rho_c / pi) n of channel c,
- * least squares on l_jc = b_c . l_j over the lights with b_c . l_j > 0; 0
- * where the weight is 0 or the fit is ill-conditioned). With l_j
+ * Whether each pixel is diffuse, as the weight g of its Lambertian model
+ * (relight_view), and that model (W x H x RELIGHT_SMOOTH_CHANNELS into out,
+ * allocated here: channel 0 g, 1 + 3c .. 3 + 3c the vector b_c = (rho_c /
+ * pi) n of channel c, least squares on l_jc = b_c . l_j over the lights with
+ * b_c . l_j > 0; g = 0 where the fit is ill-conditioned). g is the product
+ * of a ramp on the fit's unexplained fraction sum (l - max(0, b.l))^2 /
+ * sum l^2 (1 at RELIGHT_FIT_GOOD, 0 at RELIGHT_FIT_BAD) and one on the
+ * participation ratio: with l_j
  * the pixel's luminance in light image j per unit lamp power (radiance x
  * solid angle), the participation ratio p = (sum l_j)^2 / (n sum l_j^2) (1:
  * every light alike; 1/n: one light), mapped linearly from 2/n (0: two lights
@@ -138,10 +141,14 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
  * those directions; a refracting or mirror pixel sees one or two (a
  * highlight), and what it would show from an unsampled direction is not
  * known, so it keeps C' as sampled (the coverage ceiling). Why a fitted
- * cosine and not the nearest light's value: across the horizon a plate
- * facing up gets nothing from below, where its lowest lamps (15 deg up) still
- * respond (the nearest light gave such a plate 15 % too much,
- * test_render/test_relight_diffuse_plate).
+ * cosine over the whole map and not eq. 6's cells: within one cell the
+ * cosine changes (a 20-degree cell: eq. 6 gave a plate -11 .. +6 %, and a sun
+ * near a cell's edge lights a pixel its lamp lights but the sun does not, near
+ * the terminator); and not the nearest light's value beyond the cells: across
+ * the horizon a plate facing up gets nothing from below, where its lowest
+ * lamps (15 deg up) still respond (+15 %). The fitted needle lobes of such a
+ * pixel (the sweeps see a flat response) sampled the monitor at one point.
+ * test_render/test_relight_diffuse_plate: within 3 % on a plate.
  */
 #define RELIGHT_SMOOTH_CHANNELS 10
 #define RELIGHT_FIT_GOOD 0.1 /* relight_smoothness: unexplained fraction with full weight */
