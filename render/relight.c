@@ -56,6 +56,8 @@ void relight_cells_free(struct relight_cells *c)
 	if (!c)
 		return;
 	free(c->cell);
+	free(c->cell_out);
+	free(c->none_g);
 	free(c->omega);
 	free(c->light);
 	free(c->rotation);
@@ -83,12 +85,18 @@ static int make_cells(const struct rig *rig, const struct pca_model *pca, double
 	double *nn = calloc(n, sizeof(double));
 	int rc = 0;
 
+	double *keep_g = c->none_g;
+	unsigned long long keep_env = c->none_env;
+	c->none_g = NULL; /* the map's table does not depend on the cells: kept */
 	relight_cells_free(c);
+	c->none_g = keep_g;
+	c->none_env = keep_env;
 	c->cell = malloc(W * H * sizeof(int32_t));
+	c->cell_out = malloc(W * H * sizeof(int32_t));
 	c->light = malloc(n * sizeof(int32_t));
 	c->rotation = malloc(n * sizeof(float));
 	c->omega = calloc(n, sizeof(double));
-	if (!dir || !nn || !c->cell || !c->light || !c->rotation || !c->omega) {
+	if (!dir || !nn || !c->cell || !c->cell_out || !c->light || !c->rotation || !c->omega) {
 		rc = -ENOMEM;
 		goto out;
 	}
@@ -142,12 +150,14 @@ static int make_cells(const struct rig *rig, const struct pca_model *pca, double
 				if (cj > bd)
 					bd = cj, best = (int32_t)j;
 			}
-			if (bd < cos_cap)
+			int32_t out = -1;
+			if ((skip_back && sees_monitor(&mb, centre, m3_apply(&back_rot, d))) ||
+			    (skip_bottom && sees_monitor(&mm, centre, m3_apply(&back_rot, d))))
 				best = -1;
-			else if ((skip_back && sees_monitor(&mb, centre, m3_apply(&back_rot, d))) ||
-				 (skip_bottom && sees_monitor(&mm, centre, m3_apply(&back_rot, d))))
-				best = -1;
+			else if (bd < cos_cap)
+				out = best, best = -1;
 			c->cell[y * W + x] = best;
+			c->cell_out[y * W + x] = out;
 		}
 	}
 	memcpy(c->light, pca->light, n * sizeof(int32_t));
@@ -170,6 +180,13 @@ int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, d
 			   const struct env_map *env, double render_tt_deg, unsigned flags,
 			   struct relight_cells *cache, double *w, struct vt_err *err)
 {
+	return relight_weights_split(rig, pca, view_tt_deg, env, render_tt_deg, flags, cache, w, NULL, err);
+}
+
+int relight_weights_split(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+			  const struct env_map *env, double render_tt_deg, unsigned flags,
+			  struct relight_cells *cache, double *w, double *w_out, struct vt_err *err)
+{
 	size_t n = pca->n_images;
 	struct relight_cells local = { 0 };
 	struct relight_cells *c = cache ? cache : &local;
@@ -183,7 +200,7 @@ int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, d
 	if (!cells_match(c, pca, view_tt_deg, render_tt_deg, flags, im->width, im->height) &&
 	    (rc = make_cells(rig, pca, view_tt_deg, render_tt_deg, flags, im->width, im->height, c, err)))
 		return rc;
-	double *cell = calloc(3 * n, sizeof(double));
+	double *cell = calloc(6 * n, sizeof(double)), *cell_out = cell + 3 * n;
 	if (!cell) {
 		relight_cells_free(&local);
 		return -ENOMEM;
@@ -193,11 +210,14 @@ int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, d
 		double dom = du * dv * sin(((double)y + 0.5) * dv);
 		for (size_t x = 0; x < im->width; x++) {
 			int32_t j = c->cell[y * im->width + x];
+			double *acc = cell;
+			if (j < 0)
+				j = c->cell_out[y * im->width + x], acc = cell_out;
 			if (j < 0)
 				continue;
 			const float *p = img_px(im, x, y);
 			for (int k = 0; k < 3; k++)
-				cell[3 * (size_t)j + (size_t)k] += p[k] * dom;
+				acc[3 * (size_t)j + (size_t)k] += p[k] * dom;
 		}
 	}
 	for (size_t j = 0; j < n; j++) {
@@ -205,6 +225,8 @@ int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, d
 		for (int k = 0; k < 3; k++) {
 			double denom = lt->radiance[k] * c->omega[j];
 			w[3 * j + (size_t)k] = denom > 0 ? cell[3 * j + (size_t)k] / denom : 0;
+			if (w_out)
+				w_out[3 * j + (size_t)k] = denom > 0 ? cell_out[3 * j + (size_t)k] / denom : 0;
 		}
 	}
 	free(cell);
@@ -219,22 +241,250 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
 	return relight_weights_cached(rig, pca, view_tt_deg, env, render_tt_deg, flags, NULL, w, err);
 }
 
+/*
+ * The Lambertian table's nodes: LT_W azimuths (wrapping) x LT_H polar angles
+ * from 0 to pi inclusive (the poles are nodes: a normal straight up is looked
+ * up exactly), 15 degrees apart.
+ */
+#define LT_W 24
+#define LT_H 13
+
+static struct vec3 lt_dir(size_t t)
+{
+	double pol = (double)(t / LT_W) * VT_PI / (LT_H - 1), az = (double)(t % LT_W) * 2 * VT_PI / LT_W;
+	return v3(sin(pol) * cos(az), sin(pol) * sin(az), cos(pol));
+}
+
+/*
+ * G_c(u) = sum over every texel of max(0, u . d) E_c(d) dOmega, d in the
+ * map's (lab) frame, on the LT_W x LT_H grid of u: the map's light on a unit
+ * Lambertian normal u (times rho / pi by the caller's b). A normal in a
+ * capture's object frame is looked up turned by R_z(render - view angle).
+ */
+static void none_table(const struct vt_image *im, double *g)
+{
+	double du = 2 * VT_PI / (double)im->width, dv = VT_PI / (double)im->height;
+	memset(g, 0, 3 * LT_W * LT_H * sizeof(double));
+	for (size_t y = 0; y < im->height; y++) {
+		double polar = ((double)y + 0.5) * dv, dom = du * dv * sin(polar);
+		for (size_t x = 0; x < im->width; x++) {
+			double az = ((double)x + 0.5) * du - VT_PI;
+			struct vec3 d = v3(sin(polar) * cos(az), sin(polar) * sin(az), cos(polar));
+			const float *p = img_px(im, x, y);
+			for (size_t t = 0; t < LT_W * LT_H; t++) {
+				double cs = v3_dot(lt_dir(t), d);
+				if (cs > 0)
+					for (int k = 0; k < 3; k++)
+						g[3 * t + (size_t)k] += cs * p[k] * dom;
+			}
+		}
+	}
+}
+
+/* G_c at unit u, bilinear between the nodes (wrapping in azimuth). */
+static double none_lookup(const double *g, struct vec3 u, int k)
+{
+	double pol = acos(fmax(-1, fmin(1, u.z))), az = atan2(u.y, u.x);
+	if (az < 0)
+		az += 2 * VT_PI;
+	double fx = az / (2 * VT_PI) * LT_W, fy = pol / VT_PI * (LT_H - 1);
+	double x0 = floor(fx), y0 = floor(fy), ax = fx - x0, ay = fy - y0, v = 0;
+	for (int j = 0; j < 2; j++)
+		for (int i = 0; i < 2; i++) {
+			long xi = ((long)x0 + i) % LT_W, yi = (long)y0 + j;
+			yi = yi >= LT_H ? LT_H - 1 : yi;
+			v += (i ? ax : 1 - ax) * (j ? ay : 1 - ay) * g[3 * ((size_t)yi * LT_W + (size_t)xi) + (size_t)k];
+		}
+	return v;
+}
+
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		 const struct env_map *env, double render_tt_deg, unsigned flags,
-		 struct relight_cells *cache, struct vt_image *out, struct vt_err *err)
+		 struct relight_cells *cache, const struct vt_image *smooth, struct vt_image *out,
+		 struct vt_err *err)
 {
 	double *w;
+	struct relight_cells local = { 0 };
+	struct relight_cells *c = cache ? cache : &local;
 	int rc;
 
 	memset(out, 0, sizeof(*out));
 	if (!pca->n_images)
 		return vt_errf(err, -VT_EMISSING, "relight: the PCA model holds no image");
-	w = calloc(3 * (size_t)pca->n_images, sizeof(double));
+	if (smooth && (smooth->width != pca->width || smooth->height != pca->height ||
+		       smooth->channels != RELIGHT_SMOOTH_CHANNELS))
+		return vt_errf(err, -VT_ERANGE, "relight: the smoothness image is %zux%zux%zu, the light images "
+			       "%ux%u (x %d)", smooth->width, smooth->height, smooth->channels, pca->width,
+			       pca->height, RELIGHT_SMOOTH_CHANNELS);
+	w = calloc(3 * (size_t)pca->n_images + 3 * LT_W * LT_H, sizeof(double));
 	if (!w)
 		return -ENOMEM;
-	rc = relight_weights_cached(rig, pca, view_tt_deg, env, render_tt_deg, flags, cache, w, err);
+	double *g = w + 3 * (size_t)pca->n_images;
+	rc = relight_weights_cached(rig, pca, view_tt_deg, env, render_tt_deg, flags, c, w, err);
 	if (!rc)
 		rc = pca_relight(pca, w, out, err);
+	if (!rc && smooth && (!c->none_g || c->none_env != env->id || !env->id)) {
+		free(c->none_g);
+		c->none_g = malloc(3 * LT_W * LT_H * sizeof(double));
+		if (!c->none_g)
+			rc = -ENOMEM;
+		else
+			none_table(cell_level(env), c->none_g);
+		c->none_env = env->id;
+	}
+	if (!rc && smooth) {
+		struct mat3 to_lab = m3_rot_z((render_tt_deg - view_tt_deg) * DEG);
+		memcpy(g, c->none_g, 3 * LT_W * LT_H * sizeof(double));
+		for (size_t i = 0; i < out->width * out->height; i++) {
+			const float *sp = smooth->data + RELIGHT_SMOOTH_CHANNELS * i;
+			if (!(sp[0] > 0))
+				continue;
+			for (int k = 0; k < 3; k++) {
+				struct vec3 b = v3(sp[1 + 3 * k], sp[2 + 3 * k], sp[3 + 3 * k]);
+				double len = v3_len(b);
+				double lam = len > 0 ? len * none_lookup(g, m3_apply(&to_lab, v3_scale(b, 1 / len)), k) : 0;
+				float *o = &out->data[3 * i + (size_t)k];
+				*o = (float)((1 - sp[0]) * *o + sp[0] * lam);
+			}
+		}
+	}
+	if (rc)
+		img_free(out);
+	relight_cells_free(&local);
 	free(w);
+	return rc;
+}
+
+/*
+ * Solve the 3 x 3 symmetric system a x = r (a = sum of l l^T over unit l);
+ * false when the directions do not span space well: det(a) / (tr(a) / 3)^3
+ * (1 for directions spread alike in every direction) below 1e-3, e.g. lamps
+ * in one plane (one arc rotation), where the normal across it is unknown.
+ */
+static bool solve3(const double a[9], const double r[3], double x[3])
+{
+	double c0 = a[4] * a[8] - a[5] * a[7], c1 = a[5] * a[6] - a[3] * a[8], c2 = a[3] * a[7] - a[4] * a[6];
+	double det = a[0] * c0 + a[1] * c1 + a[2] * c2;
+	double t = (a[0] + a[4] + a[8]) / 3;
+	if (!(t > 0) || !(det > 1e-3 * t * t * t))
+		return false;
+	double inv[9] = { c0, a[2] * a[7] - a[1] * a[8], a[1] * a[5] - a[2] * a[4],
+			  c1, a[0] * a[8] - a[2] * a[6], a[2] * a[3] - a[0] * a[5],
+			  c2, a[1] * a[6] - a[0] * a[7], a[0] * a[4] - a[1] * a[3] };
+	for (int i = 0; i < 3; i++)
+		x[i] = (inv[3 * i] * r[0] + inv[3 * i + 1] * r[1] + inv[3 * i + 2] * r[2]) / det;
+	return true;
+}
+
+int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struct vt_image *out,
+		       struct vt_err *err)
+{
+	size_t n = pca->n_images, np = (size_t)pca->width * pca->height;
+	float *l = malloc(n * np * 3 * sizeof(float)); /* per image, pixel, channel: per unit power */
+	struct vec3 *dir = malloc(n * sizeof(*dir));
+	int rc = 0;
+
+	memset(out, 0, sizeof(*out));
+	if (!l || !dir) {
+		free(l);
+		free(dir);
+		return -ENOMEM;
+	}
+	if (!n)
+		rc = vt_errf(err, -VT_EMISSING, "relight: the PCA model holds no image");
+	struct vec3 centre = v3(0, 0, rig->light_arc_z0_mm);
+	for (size_t j = 0; !rc && j < n; j++) {
+		struct vt_image r = { 0 };
+		if (pca->light[j] < 0 || (size_t)pca->light[j] >= rig->n_lights) {
+			rc = vt_errf(err, -VT_ERANGE, "relight: image %zu: light %d is not in the rig", j,
+				     pca->light[j]);
+			break;
+		}
+		const struct rig_light *lt = &rig->light[pca->light[j]];
+		double sr = lt->distance_mm > 0 ? fmin(1, lt->radius_mm / lt->distance_mm) : 0;
+		double om = 2 * VT_PI * (1 - sqrt(1 - sr * sr));
+		dir[j] = v3_norm(v3_sub(rig_light_position(rig, (size_t)pca->light[j], pca->rotation_deg[j]), centre));
+		if ((rc = pca_reconstruct(pca, j, &r, err)))
+			break;
+		for (size_t i = 0; i < np; i++)
+			for (int k = 0; k < 3; k++) {
+				double pw = lt->radiance[k] * om;
+				l[(j * np + i) * 3 + (size_t)k] = pw > 0 ? (float)fmax(0, r.data[3 * i + (size_t)k] / pw) : 0;
+			}
+		img_free(&r);
+	}
+	/* the ramp: from two lights alike (a highlight between two lamps) to a Lambertian pixel
+	 * facing the horizon where the arc sampled least (the least ratio over 72 azimuths) */
+	double lo = 2.0 / (double)n, hi = 1;
+	for (int a = 0; !rc && a < 72; a++) {
+		struct vec3 nrm = v3(cos(a * 5 * DEG), sin(a * 5 * DEG), 0);
+		double c1 = 0, c2 = 0;
+		for (size_t j = 0; j < n; j++) {
+			double c = fmax(0, v3_dot(nrm, dir[j]));
+			c1 += c;
+			c2 += c * c;
+		}
+		if (c2 > 0)
+			hi = fmin(hi, c1 * c1 / ((double)n * c2));
+	}
+	hi = fmax(hi, lo + 0.05);
+	if (!rc)
+		rc = img_alloc(out, pca->width, pca->height, RELIGHT_SMOOTH_CHANNELS, err);
+	for (size_t i = 0; !rc && i < np; i++) {
+		float *o = out->data + RELIGHT_SMOOTH_CHANNELS * i;
+		double s1 = 0, s2 = 0;
+		for (size_t j = 0; j < n; j++) {
+			const float *p = l + (j * np + i) * 3;
+			double y = 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
+			s1 += y;
+			s2 += y * y;
+		}
+		double pr = s2 > 0 ? s1 * s1 / ((double)n * s2) : 0;
+		o[0] = (float)fmin(1, fmax(0, (pr - lo) / (hi - lo)));
+		if (!(o[0] > 0))
+			continue;
+		/* b_c = (rho_c / pi) n: least squares on the lights it faces (b . l_j > 0),
+		 * starting from all of them; a few rounds settle the set */
+		double res = 0, tot = 0;
+		bool all = true;
+		for (int k = 0; k < 3; k++) {
+			double b[3] = { 0, 0, 0 };
+			bool have = false;
+			for (int round = 0; round < 4; round++) {
+				double a[9] = { 0 }, r[3] = { 0 }, x[3];
+				size_t used = 0;
+				for (size_t j = 0; j < n; j++) {
+					struct vec3 d = dir[j];
+					if (have && b[0] * d.x + b[1] * d.y + b[2] * d.z <= 0)
+						continue;
+					double dv[3] = { d.x, d.y, d.z }, y = l[(j * np + i) * 3 + (size_t)k];
+					for (int u = 0; u < 3; u++) {
+						r[u] += dv[u] * y;
+						for (int v = 0; v < 3; v++)
+							a[3 * u + v] += dv[u] * dv[v];
+					}
+					used++;
+				}
+				if (used < 4 || !solve3(a, r, x))
+					break;
+				memcpy(b, x, sizeof(b));
+				have = true;
+			}
+			for (int u = 0; u < 3; u++)
+				o[1 + 3 * k + u] = have ? (float)b[u] : 0;
+			all = all && have;
+			/* the part of the light images the clamped cosine does not explain */
+			for (size_t j = 0; have && j < n; j++) {
+				double y = l[(j * np + i) * 3 + (size_t)k];
+				double f = fmax(0, b[0] * dir[j].x + b[1] * dir[j].y + b[2] * dir[j].z);
+				res += (y - f) * (y - f);
+				tot += y * y;
+			}
+		}
+		double rel = all && tot > 0 ? res / tot : 1;
+		o[0] *= (float)fmin(1, fmax(0, (RELIGHT_FIT_BAD - rel) / (RELIGHT_FIT_BAD - RELIGHT_FIT_GOOD)));
+	}
+	free(l);
+	free(dir);
 	return rc;
 }

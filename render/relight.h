@@ -65,12 +65,17 @@
  */
 struct relight_cells {
 	int32_t *cell;          /* w x h */
+	int32_t *cell_out;      /* w x h: a texel in no cell (beyond the cap, not on a monitor
+				 * whose directions are left out): its nearest light, or -1 */
 	double *omega;          /* n: each image's lamp solid angle */
 	int32_t *light;         /* n: the key */
 	float *rotation;
 	size_t n, w, h;
 	double view_tt, render_tt;
 	unsigned flags;
+	double *none_g;         /* relight_view's Lambertian table of map none_env (0: none
+				 * yet), lab frame; kept when the cells change */
+	unsigned long long none_env;
 };
 
 void relight_cells_free(struct relight_cells *c);
@@ -83,14 +88,72 @@ int relight_weights_cached(const struct rig *rig, const struct pca_model *pca, d
 			   const struct env_map *env, double render_tt_deg, unsigned flags,
 			   struct relight_cells *cache, double *w, struct vt_err *err);
 
+/*
+ * relight_weights_cached, and into w_out (NULL: not) the weights of the
+ * directions no cell holds (beyond the cap: the "none" part of
+ * render/coverage.h, the monitors' directions still left out when `flags`
+ * says so), each texel given to its nearest light: the extrapolation a
+ * smooth reflectance function allows (relight_smoothness).
+ */
+int relight_weights_split(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+			  const struct env_map *env, double render_tt_deg, unsigned flags,
+			  struct relight_cells *cache, double *w, double *w_out, struct vt_err *err);
+
 /* w (3 x pca->n_images, allocated by the caller): per image and channel. */
 int relight_weights(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		    const struct env_map *env, double render_tt_deg, unsigned flags, double *w,
 		    struct vt_err *err);
 
-/* C' of a viewpoint: W x H x 3 into out (allocated here); cache as relight_weights_cached. */
+/*
+ * C' of a viewpoint: W x H x 3 into out (allocated here); cache as
+ * relight_weights_cached. smooth (NULL: none; else from relight_smoothness,
+ * weight g and Lambertian vectors b per pixel): per pixel and channel
+ * C' = (1 - g) (eq. 6) + g sum over the whole map of max(0, b . d) E(d) dOmega
+ * (a lab-frame table over the normal's direction, once per map in the
+ * cache). The renderer weights the pixel's lobes by 1 - g (render.c
+ * env_term): a diffuse pixel's monitor light is in that sum.
+ */
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		 const struct env_map *env, double render_tt_deg, unsigned flags,
-		 struct relight_cells *cache, struct vt_image *out, struct vt_err *err);
+		 struct relight_cells *cache, const struct vt_image *smooth, struct vt_image *out,
+		 struct vt_err *err);
+
+/*
+ * Whether each pixel is diffuse, as the weight g of its Lambertian model
+ * (relight_view), and that model (W x H x RELIGHT_SMOOTH_CHANNELS into out,
+ * allocated here: channel 0 g, 1 + 3c .. 3 + 3c the vector b_c = (rho_c /
+ * pi) n of channel c, least squares on l_jc = b_c . l_j over the lights with
+ * b_c . l_j > 0; g = 0 where the fit is ill-conditioned). g is the product
+ * of a ramp on the fit's unexplained fraction sum (l - max(0, b.l))^2 /
+ * sum l^2 (1 at RELIGHT_FIT_GOOD, 0 at RELIGHT_FIT_BAD) and one on the
+ * participation ratio: with l_j
+ * the pixel's luminance in light image j per unit lamp power (radiance x
+ * solid angle), the participation ratio p = (sum l_j)^2 / (n sum l_j^2) (1:
+ * every light alike; 1/n: one light), mapped linearly from 2/n (0: two lights
+ * alike, a highlight between two lamps) to the ratio of a Lambertian pixel
+ * facing the horizon where the arc sampled least (1; computed from these
+ * lights: 0.19 for the demo's 4 x 11, against 0.02 - 0.05 for a highlight;
+ * the beer's foam measured 0.19 - 0.39, bench_lightcells --smooth). Why: the cells cover only the directions the
+ * arc sampled (Omega_l); the rest of the sphere (below the lowest lamp, the
+ * back beside the monitor) is light the truth has and the model does not.
+ * A diffuse or translucent pixel (the foam) sees many lights alike and its
+ * reflectance varies slowly with direction, so its nearest lights stand for
+ * those directions; a refracting or mirror pixel sees one or two (a
+ * highlight), and what it would show from an unsampled direction is not
+ * known, so it keeps C' as sampled (the coverage ceiling). Why a fitted
+ * cosine over the whole map and not eq. 6's cells: within one cell the
+ * cosine changes (a 20-degree cell: eq. 6 gave a plate -11 .. +6 %, and a sun
+ * near a cell's edge lights a pixel its lamp lights but the sun does not, near
+ * the terminator); and not the nearest light's value beyond the cells: across
+ * the horizon a plate facing up gets nothing from below, where its lowest
+ * lamps (15 deg up) still respond (+15 %). The fitted needle lobes of such a
+ * pixel (the sweeps see a flat response) sampled the monitor at one point.
+ * test_render/test_relight_diffuse_plate: within 3 % on a plate.
+ */
+#define RELIGHT_SMOOTH_CHANNELS 10
+#define RELIGHT_FIT_GOOD 0.1 /* relight_smoothness: unexplained fraction with full weight */
+#define RELIGHT_FIT_BAD 0.5  /* ... with none */
+int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struct vt_image *out,
+		       struct vt_err *err);
 
 #endif
