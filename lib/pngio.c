@@ -140,6 +140,10 @@ static int write_png(struct png_job *job, size_t width, size_t height, int color
 		return vt_errf(err, -EIO, "png %s: write: %s", job->path, job->msg);
 	}
 	png_init_io(job->png, job->f);
+	/* 16-bit images are raw sensor data (noise does not compress): deflate's
+	 * fastest level is within a few % of its size at a third of the time */
+	if (bit_depth == 16)
+		png_set_compression_level(job->png, 1);
 	png_set_IHDR(job->png, job->info, (png_uint_32)width, (png_uint_32)height, bit_depth,
 		     color_type, PNG_INTERLACE_NONE, PNG_COMPRESSION_TYPE_DEFAULT,
 		     PNG_FILTER_TYPE_DEFAULT);

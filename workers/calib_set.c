@@ -18,7 +18,7 @@ json_t *calib_set_new(const struct calib_cameras_setup *s)
 	json_t *d = json_object(), *b = json_object(), *p = json_object();
 
 	json_object_set_new(d, "format", json_string("vitrine-calibration-set"));
-	json_object_set_new(d, "version", json_integer(1));
+	json_object_set_new(d, "version", json_integer(2));
 	json_object_set_new(b, "squares_x", json_integer(s->board.squares_x));
 	json_object_set_new(b, "squares_y", json_integer(s->board.squares_y));
 	json_object_set_new(b, "square_mm", json_real(s->board.square));
@@ -63,6 +63,85 @@ int calib_set_add(json_t *doc, const char *dir, const char *file, int cam, int t
 	json_object_set_new(o, "white", json_real(white));
 	json_object_set_new(o, "file", json_string(file));
 	json_array_append_new(json_object_get(doc, "images"), o);
+	return 0;
+}
+
+int calib_set_check_name(const char *file, const char *where, struct vt_err *err)
+{
+	if (!*file || strstr(file, "..") || strchr(file, '/'))
+		return vt_errf(err, -VT_ECONFIG, "%s: \"%s\" must be a plain name in the set", where,
+			       file);
+	return 0;
+}
+
+int calib_set_png(const char *dir, const char *file, const struct vt_image *dn, size_t channel,
+		  struct vt_err *err)
+{
+	struct vt_image g = { 0 };
+	char path[4096];
+	int rc;
+
+	if (channel >= dn->channels)
+		return vt_errf(err, -VT_ERANGE, "calibration set: %s: no channel %zu of %zu", file,
+			       channel, dn->channels);
+	if ((rc = calib_set_check_name(file, "calibration set", err)) ||
+	    (rc = img_alloc(&g, dn->width, dn->height, 1, err)))
+		return rc;
+	for (size_t i = 0; i < (size_t)dn->width * dn->height; i++)
+		g.data[i] = (float)(dn->data[i * dn->channels + channel] / 65535.0);
+	snprintf(path, sizeof(path), "%s/%s", dir, file);
+	rc = pngio_write16(path, &g, err);
+	img_free(&g);
+	return rc;
+}
+
+int calib_set_section(json_t *doc, const char *section, const json_t *params, struct vt_err *err)
+{
+	json_t *s = json_object_get(doc, section);
+
+	if (!s) {
+		s = json_object();
+		if (!s || json_object_set_new(doc, section, s) ||
+		    json_object_set_new(s, "shots", json_array()))
+			return vt_errf(err, -ENOMEM, "calibration set: section %s", section);
+	}
+	if (params && json_object_update(s, (json_t *)params))
+		return vt_errf(err, -ENOMEM, "calibration set: section %s", section);
+	return 0;
+}
+
+int calib_set_shot(json_t *doc, const char *section, json_t *shot, struct vt_err *err)
+{
+	int rc;
+	if ((rc = calib_set_section(doc, section, NULL, err))) {
+		json_decref(shot);
+		return rc;
+	}
+	if (!shot || json_array_append_new(json_object_get(json_object_get(doc, section), "shots"),
+					   shot))
+		return vt_errf(err, -ENOMEM, "calibration set: a shot of %s", section);
+	return 0;
+}
+
+int calib_set_read(const char *dir, const char *file, struct vt_image *dn, struct vt_err *err)
+{
+	struct vt_image img = { 0 };
+	char path[4096];
+	int rc;
+
+	memset(dn, 0, sizeof(*dn));
+	if ((rc = calib_set_check_name(file, dir, err)))
+		return rc;
+	snprintf(path, sizeof(path), "%s/%s", dir, file);
+	if ((rc = pngio_read(path, true, &img, err)))
+		return rc;
+	if ((rc = img_alloc(dn, img.width, img.height, 1, err))) {
+		img_free(&img);
+		return rc;
+	}
+	for (size_t p = 0; p < (size_t)img.width * img.height; p++)
+		dn->data[p] = (float)round(img.data[p * img.channels] * 65535.0);
+	img_free(&img);
 	return 0;
 }
 
@@ -164,7 +243,7 @@ int calib_set_load(const char *dir, size_t n_cameras, int threads,
 			     where, fmt);
 		goto out;
 	}
-	if ((rc = vtj_int(doc, "version", 1, 1, &version, where, err)) ||
+	if ((rc = vtj_int(doc, "version", 1, 2, &version, where, err)) ||
 	    (rc = vtj_obj(doc, "board", &o, where, err)) ||
 	    (rc = load_board(o, "mm", &setup->board, vtj_where_key(sub, sizeof(sub), where, "board"),
 			     err)) ||
@@ -205,11 +284,10 @@ int calib_set_load(const char *dir, size_t n_cameras, int threads,
 		    (rc = vtj_num(im, "white", 1, 65535, &white, sub, err)) ||
 		    (rc = vtj_str(im, "file", &file, sub, err)))
 			goto out;
-		if (!*file || strstr(file, "..") || file[0] == '/') {
-			rc = vt_errf(err, -VT_ECONFIG, "%s.file: \"%s\" must be a plain name in the set",
-				     sub, file);
+		char wf[4400];
+		snprintf(wf, sizeof(wf), "%s.file", sub);
+		if ((rc = calib_set_check_name(file, wf, err)))
 			goto out;
-		}
 		(*views)[i].cam = (int)cam;
 		(*views)[i].tilt = (int)tilt;
 		(*views)[i].tt_deg = tt;

@@ -27,7 +27,7 @@ $sim nominal-rig --seed 2 --out "$tmp/n2.json"
 if cmp -s "$tmp/n1.json" "$tmp/n2.json"; then bad nominal_seeds_differ; else ok nominal_seeds_differ; fi
 expect_error nominal_needs_out "out" $sim nominal-rig --seed 3
 
-check calib_set $sim calib-set --out "$tmp/set" --steps 8 --max-step-deg 50 --ss 1 --pin-shots 2
+check calib_set $sim calib-set --out "$tmp/set" --sections board --steps 8 --max-step-deg 50 --ss 1 --pin-shots 2
 n=$(ls "$tmp/set"/*.png 2>/dev/null | wc -l)
 check calib_set_images test "$n" -eq 66
 check calibrate $fit calibrate "$tmp/set" --rig etc/rig-nominal.json --out "$tmp/cal"

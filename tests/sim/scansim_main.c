@@ -38,6 +38,7 @@
 #include "lib/pngio.h"
 #include "lib/rig.h"
 #include "lib/rng.h"
+#include "tests/sim/calib_session.h"
 #include "tests/sim/calib_shoot.h"
 #include "tests/sim/nominal_rig.h"
 #include "tests/sim/envgen.h"
@@ -85,7 +86,9 @@ static void usage(FILE *f)
 	      "  version      the simulator's version (transport N): caches of another are stale\n"
 	      "  nominal-rig  --seed N --out FILE [--rig TRUE]  (CAD-level errors; etc/rig-nominal.json is seed 1)\n"
 	      "  calib-set    --out DIR [--rig TRUE] [--tilts A,B,C] [--steps N] [--pin-shots N] [--max-step-deg D]\n"
-	      "               [--ss N] [--seed N] [--threads N] [--noiseless]  (board on the wedge + pin)\n"
+	      "               [--ss N] [--seed N] [--threads N] [--noiseless] [--sections board,graycode,response,flat,ball|all]\n"
+	      "               [--bottom-angles N] [--ramp-exposures N] [--flat-pairs N] [--ball-positions N] [--arcs N]\n"
+	      "               [--spp N] [--cache DIR] [--cameras I,J] [--quiet]  (every calibration image, from the true rig)\n"
 	      "common options:\n"
 	      "  --rig FILE (etc/rig-sim.json)   --scene NAME|FILE   --size WxH (resample the camera)\n"
 	      "  --scene none: the empty turntable (render, serve: object-free references)\n"
@@ -814,21 +817,28 @@ static int set_sink(void *ctx, int cam, int tilt, double tt, const struct vt_ima
 	return calib_set_add(s->doc, s->dir, file, cam, tilt, tt, dn, white, err);
 }
 
-/* scansim calib-set --out DIR [...]: the geometric calibration session, as a set */
+/* scansim calib-set --out DIR [...]: every calibration image (calib_set.h), as a set */
 static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 {
 	const char *rig_path = "etc/rig-sim.json", *out = NULL;
 	struct calib_shoot_opts o;
+	struct calib_session_opts so;
 	struct calib_cameras_setup setup;
 	struct rig truth;
 	double v;
 	int rc;
 
 	calib_shoot_default(&o);
+	calib_session_default(&so);
+	so.progress = 1;
 	for (int i = 1; i < argc; i++) {
 		const char *k = argv[i];
 		if (!strcmp(k, "--noiseless")) {
-			o.noise = 0;
+			o.noise = so.noise = 0;
+			continue;
+		}
+		if (!strcmp(k, "--quiet")) {
+			so.progress = 0;
 			continue;
 		}
 		if (i + 1 >= argc)
@@ -838,6 +848,20 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 			out = val;
 		} else if (!strcmp(k, "--rig")) {
 			rig_path = val;
+		} else if (!strcmp(k, "--cache")) {
+			so.cache_dir = val;
+		} else if (!strcmp(k, "--cameras")) {
+			char buf[256], *save = NULL;
+			snprintf(buf, sizeof(buf), "%s", val);
+			for (char *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
+				if ((rc = cliarg_double("--cameras", t, 0, RIG_MAX_CAMERAS - 1, &v, err)))
+					return rc;
+				o.camera_mask |= 1u << (int)v;
+			}
+			so.camera_mask = o.camera_mask;
+		} else if (!strcmp(k, "--sections")) {
+			if ((rc = calib_session_parse_sections(val, &so.sections, err)))
+				return rc;
 		} else if (!strcmp(k, "--tilts")) {
 			char buf[256], *save = NULL;
 			snprintf(buf, sizeof(buf), "%s", val);
@@ -848,6 +872,23 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 				if ((rc = cliarg_double("--tilts", t, 1, 90, &o.tilt_deg[o.n_tilts++], err)))
 					return rc;
 			}
+		} else if (!strcmp(k, "--bottom-angles") || !strcmp(k, "--ramp-exposures") ||
+			   !strcmp(k, "--flat-pairs") || !strcmp(k, "--ball-positions") ||
+			   !strcmp(k, "--arcs") || !strcmp(k, "--spp")) {
+			if ((rc = cliarg_double(k, val, !strcmp(k, "--bottom-angles") ? 0 : 1, 64, &v, err)))
+				return rc;
+			if (!strcmp(k, "--bottom-angles"))
+				so.bottom_angles = (size_t)v;
+			else if (!strcmp(k, "--ramp-exposures"))
+				so.ramp_exposures = (size_t)v;
+			else if (!strcmp(k, "--flat-pairs"))
+				so.flat_pairs = (size_t)v;
+			else if (!strcmp(k, "--ball-positions"))
+				so.ball_positions = (size_t)v;
+			else if (!strcmp(k, "--arcs"))
+				so.n_arc = (size_t)v;
+			else
+				so.spp = (int)v;
 		} else if (!strcmp(k, "--steps") || !strcmp(k, "--pin-shots") || !strcmp(k, "--ss") ||
 			   !strcmp(k, "--seed") || !strcmp(k, "--threads") || !strcmp(k, "--max-step-deg")) {
 			double hi = !strcmp(k, "--ss") ? 16 : !strcmp(k, "--seed") ? 4294967295.0 : 360;
@@ -860,7 +901,7 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 			else if (!strcmp(k, "--ss"))
 				o.ss = (int)v;
 			else if (!strcmp(k, "--seed"))
-				o.seed = (uint64_t)v;
+				o.seed = so.seed = (uint64_t)v;
 			else if (!strcmp(k, "--max-step-deg"))
 				o.max_step_deg = v;
 			else
@@ -875,12 +916,22 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 	    (rc = af_mkdirs(out, err)))
 		return rc;
 	struct set_sink s = { calib_set_new(&setup), out, 0 };
-	if (!(rc = calib_shoot(&truth, &o, set_sink, &s, err)))
+	size_t n_more = 0;
+	if (so.sections & CALSESS_BOARD) {
+		if (so.progress)
+			fprintf(stderr, "calib-set: the board on the wedge (%zu tilts x %zu steps) and the pin\n",
+				o.n_tilts, o.steps);
+		rc = calib_shoot(&truth, &o, set_sink, &s, err);
+	}
+	if (!rc)
+		rc = calib_session_shoot(&truth, &so, s.doc, out, &n_more, err);
+	if (!rc)
 		rc = calib_set_finish(s.doc, out, err);
 	json_decref(s.doc);
 	if (!rc)
-		printf("calib-set %s: %zu images (%zu tilts x %zu steps + %zu pin shots per camera)\n", out,
-		       s.n, o.n_tilts, o.steps, o.pin_shots);
+		printf("calib-set %s: %zu images (%zu board: %zu tilts x %zu steps + %zu pin shots per camera; "
+		       "%zu Gray-code, ramp, flat-field and mirror-ball)\n",
+		       out, s.n + n_more, s.n, o.n_tilts, o.steps, o.pin_shots, n_more);
 	return rc;
 }
 
