@@ -58,6 +58,14 @@ static json_t *camera_json(const struct rig_camera *c)
 	json_object_set_new(o, "full_well_e", json_real(c->full_well_e));
 	json_object_set_new(o, "read_noise_e", json_real(c->read_noise_e));
 	json_object_set_new(o, "e_per_radiance_ms", json_real(c->e_per_radiance_ms));
+	/* a measured noise block (calib_noise.h) is written; one derived from the
+	 * sensor fields, or copied from a simulator's truth, is left to rig_load */
+	if (!strcmp(c->noise.source, "emva1288"))
+		json_object_set_new(o, "noise",
+				    json_pack("{s:f, s:f, s:f, s:f, s:s}", "K_dn_per_e", c->noise.K_dn_per_e,
+					      "read_noise_e", c->noise.read_noise_e, "dark_dn",
+					      c->noise.dark_dn, "saturation_dn", c->noise.saturation_dn,
+					      "source", c->noise.source));
 	json_object_set_new(o, "bayer", json_boolean(c->bayer));
 	json_object_set_new(o, "envmatte", json_boolean(c->envmatte));
 	return o;

@@ -11,7 +11,6 @@
 #include "lib/json_util.h"
 #include "lib/parallel.h"
 #include "lib/pngio.h"
-#include "workers/calib_rig.h"
 
 json_t *calib_set_new(const struct calib_cameras_setup *s)
 {
@@ -310,53 +309,5 @@ out:
 	free(rcs);
 	free(errs);
 	json_decref(doc);
-	return rc;
-}
-
-int calib_set_calibrate(const char *set_dir, const char *nominal_rig, const char *out_dir,
-			int threads, FILE *report, struct vt_err *err)
-{
-	struct rig nominal;
-	struct calib_cameras_setup setup;
-	struct calib_view *views = NULL;
-	struct calib_cameras_result *res = NULL;
-	char path[4096];
-	size_t n = 0;
-	int rc;
-
-	if ((rc = rig_load(nominal_rig, &nominal, err)) ||
-	    (rc = calib_set_load(set_dir, nominal.n_cameras, threads, &setup, &views, &n, err)))
-		return rc;
-	if (!(res = calloc(1, sizeof(*res)))) {
-		rc = vt_errf(err, -ENOMEM, "calibration");
-		goto out_free;
-	}
-	if ((rc = calib_cameras_solve(&nominal, &setup, views, n, res, err)))
-		goto out_free;
-	if ((rc = af_mkdirs(out_dir, err)))
-		goto out_free;
-	json_t *doc = calib_cameras_rig_json(res);
-	snprintf(path, sizeof(path), "%s/rig.json", out_dir);
-	rc = doc ? calib_rig_write(doc, path, err) : vt_errf(err, -ENOMEM, "rig.json");
-	json_decref(doc);
-	if (rc || !report)
-		goto out_free;
-	fprintf(report, "calibrate %s: %zu images, %d iterations, reprojection RMS %.4f px -> %s\n",
-		set_dir, n, res->iterations, res->rms_px, path);
-	fprintf(report, "%-8s %5s %5s %8s %16s %16s %16s %22s %10s\n", "camera", "views", "pin",
-		"rms_px", "fx +- sd", "cx +- sd", "cy +- sd", "centre sd mm (x,y,z)", "rot sd deg");
-	for (size_t c = 0; c < res->n_cams; c++) {
-		const struct calib_ba_camera *b = &res->cam[c];
-		fprintf(report, "%-8s %5zu %5zu %8.4f %9.3f +- %4.3f %9.3f +- %4.3f %9.3f +- %4.3f "
-				"%6.3f,%6.3f,%6.3f %10.4f\n",
-			res->rig.cam[c].serial, res->views_used[c], res->pin_views_used[c], b->rms_px,
-			b->intr[0], b->sd_intr[0], b->intr[2], b->sd_intr[2], b->intr[3], b->sd_intr[3],
-			b->sd_center[0], b->sd_center[1], b->sd_center[2],
-			sqrt(b->sd_rot_deg[0] * b->sd_rot_deg[0] + b->sd_rot_deg[1] * b->sd_rot_deg[1] +
-			     b->sd_rot_deg[2] * b->sd_rot_deg[2]));
-	}
-out_free:
-	free(views);
-	free(res);
 	return rc;
 }

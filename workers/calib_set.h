@@ -73,11 +73,6 @@ int calib_set_load(const char *dir, size_t n_cameras, int threads,
 		   struct calib_cameras_setup *setup, struct calib_view **views, size_t *n,
 		   struct vt_err *err);
 
-/*
- * `scanfit calibrate`: load SET, solve from the nominal rig (calib_cameras.h),
- * write OUT/rig.json and print one line per camera to report (may be NULL).
- */
-int calib_set_calibrate(const char *set_dir, const char *nominal_rig, const char *out_dir,
-			int threads, FILE *report, struct vt_err *err);
+/* `scanfit calibrate SET` is workers/calib_chain.h. */
 
 #endif

@@ -22,9 +22,10 @@
  * the set lacks the stage's images (a line says which). complete writes
  * SPOOL/model/complete.json once no job is needed (exit 1 while some are).
  * The Slurm job arrays (etc/slurm/fit.sbatch) are these three commands.
- *   scanfit calibrate SET --out DIR [--rig NOMINAL] [--threads N]
- *                     the geometric camera calibration of a calibration set
- *                     (workers/calib_set.h): DIR/rig.json, one line per camera
+ *   scanfit calibrate SET --out DIR [--rig NOMINAL] [--threads N] [--pitch-prior MM] [--quiet]
+ *                     the whole calibration of a calibration set from the nominal
+ *                     rig (workers/calib_chain.h): DIR/rig.json,
+ *                     DIR/calibration-report.json and .md; progress on stderr
  *
  * envmatte uses DIR/alpha.exr (or --alpha) for its object pixels when present;
  * pca uses the silhouette likewise for its blocks. The stages are the worker
@@ -52,7 +53,7 @@
 #include "lib/pattern.h"
 #include "lib/pngio.h"
 #include "workers/alpha.h"
-#include "workers/calib_set.h"
+#include "workers/calib_chain.h"
 #include "workers/composite.h"
 #include "workers/envmatte.h"
 #include "workers/fitio.h"
@@ -72,6 +73,7 @@ static int usage(const char *why)
 		"       scanfit run SPOOL JOB [--threads N] [--wait S]   (JOB: \"alpha p000 c3\", \"hull\")\n"
 		"       scanfit complete SPOOL\n"
 		"       scanfit calibrate SET --out DIR [--rig NOMINAL (etc/rig-nominal.json)] [--threads N]\n"
+		"                 [--pitch-prior MM (monitors' datasheet pitch, held)] [--quiet]\n"
 		"alpha:    --alpha-t A (0.05)  --n-e N (50 per 640x480 of image area)\n"
 		"envmatte: --alpha FILE  --max-iter N (10)  --lobes 1|2 (2)  --sweep-step K (1)\n"
 		"          --directions MASK (all; bit g = direction group g)  --no-active-set\n"
@@ -305,10 +307,14 @@ static int run_calibrate(int argc, char **argv)
 {
 	const char *set = NULL, *out = NULL, *rig = "etc/rig-nominal.json";
 	struct vt_err err = { "" };
-	double threads = 0;
-	int rc;
+	double threads = 0, prior = 0;
+	int rc, quiet = 0;
 
 	for (int i = 2; i < argc; i++) {
+		if (!strcmp(argv[i], "--quiet")) {
+			quiet = 1;
+			continue;
+		}
 		if (argv[i][0] != '-') {
 			if (set)
 				return usage("calibrate: one SET only");
@@ -324,12 +330,16 @@ static int run_calibrate(int argc, char **argv)
 		else if (!strcmp(argv[i], "--threads")) {
 			if (cliarg_double("--threads", argv[++i], 0, 256, &threads, &err))
 				return usage(err.msg);
+		} else if (!strcmp(argv[i], "--pitch-prior")) {
+			if (cliarg_double("--pitch-prior", argv[++i], 0.001, 100, &prior, &err))
+				return usage(err.msg);
 		} else
 			return usage("calibrate: unknown option");
 	}
 	if (!set || !out)
 		return usage("calibrate: SET and --out DIR are required");
-	if ((rc = calib_set_calibrate(set, rig, out, (int)threads, stdout, &err))) {
+	struct calib_chain_opts co = { (int)threads, prior, quiet, stdout };
+	if ((rc = calib_chain_run(set, rig, out, &co, &err))) {
 		fprintf(stderr, "scanfit: calibrate: %s\n", vt_err_msg(&err, rc));
 		return 1;
 	}

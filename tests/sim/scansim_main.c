@@ -38,6 +38,8 @@
 #include "lib/pngio.h"
 #include "lib/rig.h"
 #include "lib/rng.h"
+#include "lib/json_util.h"
+#include "tests/sim/calib_judge.h"
 #include "tests/sim/calib_session.h"
 #include "tests/sim/calib_shoot.h"
 #include "tests/sim/nominal_rig.h"
@@ -89,6 +91,8 @@ static void usage(FILE *f)
 	      "               [--ss N] [--seed N] [--threads N] [--noiseless] [--sections board,graycode,response,flat,ball|all]\n"
 	      "               [--bottom-angles N] [--ramp-exposures N] [--flat-pairs N] [--ball-positions N] [--arcs N]\n"
 	      "               [--spp N] [--cache DIR] [--cameras I,J] [--quiet]  (every calibration image, from the true rig)\n"
+	      "  calib-judge  --rig CALIBRATED [--truth TRUE] [--scale K]  issue 15's targets table; exit 1 naming\n"
+	      "               every quantity out of target (K > 1: targets loosened K times, reduced sets)\n"
 	      "common options:\n"
 	      "  --rig FILE (etc/rig-sim.json)   --scene NAME|FILE   --size WxH (resample the camera)\n"
 	      "  --scene none: the empty turntable (render, serve: object-free references)\n"
@@ -935,6 +939,51 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 	return rc;
 }
 
+/* scansim calib-judge --rig CAL [--truth TRUE] [--scale K] */
+static int cmd_calib_judge(int argc, char **argv, struct vt_err *err)
+{
+	const char *truth_path = "etc/rig-sim.json", *cal = NULL;
+	double scale = 1;
+	struct rig truth, est;
+	json_t *doc = NULL;
+	char failed[8192];
+	int rc;
+
+	for (int i = 1; i < argc; i++) {
+		if (i + 1 >= argc)
+			return vt_errf(err, -VT_EUSAGE, "%s needs a value", argv[i]);
+		if (!strcmp(argv[i], "--rig"))
+			cal = argv[++i];
+		else if (!strcmp(argv[i], "--truth"))
+			truth_path = argv[++i];
+		else if (!strcmp(argv[i], "--scale")) {
+			if ((rc = cliarg_double("--scale", argv[++i], 1, 1000, &scale, err)))
+				return rc;
+		} else
+			return vt_errf(err, -VT_EUSAGE, "unknown option %s", argv[i]);
+	}
+	if (!cal)
+		return vt_errf(err, -VT_EUSAGE, "--rig CALIBRATED is required");
+	if ((rc = rig_load(truth_path, &truth, err)) || (rc = rig_load(cal, &est, err)) ||
+	    (rc = vtj_load(cal, &doc, err)))
+		return rc;
+	if (est.n_cameras != truth.n_cameras || est.n_monitors != truth.n_monitors ||
+	    est.n_lights != truth.n_lights) {
+		json_decref(doc);
+		return vt_errf(err, -VT_ECONFIG, "%s: %zu cameras, %zu monitors, %zu lights; %s has %zu, %zu, %zu",
+			       cal, est.n_cameras, est.n_monitors, est.n_lights, truth_path, truth.n_cameras,
+			       truth.n_monitors, truth.n_lights);
+	}
+	printf("Calibrated rig %s against the true rig %s%s:\n\n", cal, truth_path,
+	       scale != 1 ? " (targets loosened for a reduced set)" : "");
+	int nf = calib_judge_rig(&truth, &est, doc, scale, stdout, failed, sizeof(failed));
+	printf("\n");
+	json_decref(doc);
+	if (nf)
+		return vt_errf(err, -VT_ERANGE, "%d quantities out of target: %s", nf, failed);
+	return 0;
+}
+
 /* scansim envmap KIND OUT.exr [--size WxH]: a formula map (envgen.h). */
 static int cmd_envmap(int argc, char **argv, struct vt_err *err)
 {
@@ -972,8 +1021,9 @@ int main(int argc, char **argv)
 	}
 	if (!strcmp(cmd, "serve"))
 		return serve_main(argc - 1, argv + 1);
-	if (!strcmp(cmd, "nominal-rig") || !strcmp(cmd, "calib-set")) {
-		rc = (cmd[0] == 'n' ? cmd_nominal_rig : cmd_calib_set)(argc - 1, argv + 1, &err);
+	if (!strcmp(cmd, "nominal-rig") || !strcmp(cmd, "calib-set") || !strcmp(cmd, "calib-judge")) {
+		rc = (cmd[0] == 'n' ? cmd_nominal_rig : !strcmp(cmd, "calib-set") ? cmd_calib_set
+										   : cmd_calib_judge)(argc - 1, argv + 1, &err);
 		if (!rc)
 			return 0;
 		goto fail;
