@@ -11,6 +11,7 @@
 #include "lib/atomic_file.h"
 #include "lib/json_util.h"
 #include "lib/monoclock.h"
+#include "lib/parallel.h"
 #include "lib/rig.h"
 #include "workers/calib_cameras.h"
 #include "workers/calib_graycode.h"
@@ -119,6 +120,52 @@ static int read_raw(const struct chain *ch, const json_t *name, int cam, const c
 	return rc;
 }
 
+/* Read n files of a shot side by side, linearised (lin) or raw. */
+struct read_ctx {
+	const struct chain *ch;
+	const json_t *files;
+	int cam, lin;
+	const char *where;
+	struct vt_image *out;
+	int *rc;
+	struct vt_err *errs;
+};
+
+static int read_lin(const struct chain *ch, const json_t *name, int cam, const char *where,
+		    struct vt_image *lin, struct vt_err *err);
+static int read_raw(const struct chain *ch, const json_t *name, int cam, const char *where,
+		    struct vt_image *dn, struct vt_err *err);
+
+static void read_range(void *ctx, size_t b, size_t e, int thread)
+{
+	struct read_ctx *c = ctx;
+	(void)thread;
+	for (size_t i = b; i < e; i++)
+		c->rc[i] = (c->lin ? read_lin : read_raw)(c->ch, json_array_get(c->files, i), c->cam,
+							   c->where, &c->out[i], &c->errs[i]);
+}
+
+static int read_all(const struct chain *ch, const json_t *files, int cam, int lin,
+		    const char *where, struct vt_image *out, struct vt_err *err)
+{
+	size_t n = json_array_size(files);
+	int *rcs = calloc(n ? n : 1, sizeof(int)), rc = 0;
+	struct vt_err *errs = calloc(n ? n : 1, sizeof(*errs));
+	if (!rcs || !errs) {
+		free(rcs);
+		free(errs);
+		return vt_errf(err, -ENOMEM, "%s", where);
+	}
+	struct read_ctx c = { ch, files, cam, lin, where, out, rcs, errs };
+	par_for(n, 1, ch->o->threads, read_range, &c);
+	for (size_t i = 0; i < n && !rc; i++)
+		if (rcs[i])
+			rc = vt_errf(err, rcs[i], "%s", errs[i].msg);
+	free(rcs);
+	free(errs);
+	return rc;
+}
+
 static json_t *section_shots(const struct chain *ch, const char *section)
 {
 	json_t *s = json_object_get(ch->set, section);
@@ -181,9 +228,9 @@ static int stage_response(struct chain *ch, struct vt_err *err)
 			t[j] = json_number_value(json_array_get(exp, j));
 			if (!(t[j] > 0 && t[j] < 1e6))
 				rc = vt_errf(err, -VT_ECONFIG, "%s.exposure_ms[%zu]: not a positive time", where, j);
-			else
-				rc = read_raw(ch, json_array_get(files, j), (int)cam, where, &fr[j], err);
 		}
+		if (!rc)
+			rc = read_all(ch, files, (int)cam, 0, where, fr, err);
 		if (!rc) {
 			size_t idx[1000], ns = calresp_pick_samples(fr, n, 1000, idx);
 			double *dn = malloc((ns ? ns : 1) * n * sizeof(double));
@@ -264,8 +311,7 @@ static int stage_monitors(struct chain *ch, struct vt_err *err)
 			rc = vt_errf(err, -ENOMEM, "%s", where);
 			break;
 		}
-		for (size_t j = 0; j < seq[mon].n_frames && !rc; j++)
-			rc = read_lin(ch, json_array_get(files, j), (int)cam, where, &fr[j], err);
+		rc = read_all(ch, files, (int)cam, 1, where, fr, err);
 		struct graycode_map map = { 0 };
 		if (!rc && !(rc = graycode_decode(&seq[mon], fr, NULL, &map, err))) {
 			/* a camera that hardly sees the monitor adds nothing but its noise */
@@ -316,6 +362,54 @@ static int stage_monitors(struct chain *ch, struct vt_err *err)
 	return 0;
 }
 
+struct ball_ctx {
+	const struct chain *ch;
+	const json_t *shots;
+	double radius, c0[3];
+	const double *place;
+	struct callight_obs *obs; /* per shot */
+	int *found, *rc;
+	struct vt_err *errs;
+};
+
+static void ball_range(void *ctx, size_t b, size_t e, int thread)
+{
+	struct ball_ctx *bc = ctx;
+	const struct chain *ch = bc->ch;
+	(void)thread;
+	for (size_t i = b; i < e; i++) {
+		json_t *shot = json_array_get(bc->shots, i);
+		struct vt_err *err = &bc->errs[i];
+		char where[256];
+		long cam, p, l;
+		double white, arc;
+		int rc;
+		snprintf(where, sizeof(where), "set.json ball.shots[%zu]", i);
+		if ((rc = shot_camera(ch, shot, where, &cam, &white, err)) ||
+		    (rc = vtj_int(shot, "position", 0, (long)ch->n_ball_pos - 1, &p, where, err)) ||
+		    (rc = vtj_int(shot, "light", 0, (long)ch->rig.n_lights - 1, &l, where, err)) ||
+		    (rc = vtj_num(shot, "arc_deg", -720, 720, &arc, where, err))) {
+			bc->rc[i] = rc;
+			continue;
+		}
+		struct vt_image lin = { 0 };
+		if ((bc->rc[i] = read_lin(ch, json_object_get(shot, "file"), (int)cam, where, &lin, err)))
+			continue;
+		/* where the ball is, as the calibrated camera sees its nominal place */
+		const struct rig_camera *c = &ch->rig.cam[cam];
+		double th = bc->place[p] * VT_PI / 180, circ[3], px, py, pk;
+		struct vec3 ball = v3(bc->c0[0] * cos(th) - bc->c0[1] * sin(th),
+				      bc->c0[0] * sin(th) + bc->c0[1] * cos(th), bc->c0[2]);
+		rig_camera_project(c, ball, &circ[0], &circ[1]);
+		circ[2] = 1.3 * bc->radius * c->fx / v3_len(v3_sub(ball, c->center));
+		if (callight_highlight(&lin, circ, 40, 2, &px, &py, &pk)) {
+			bc->obs[i] = (struct callight_obs){ (int)p, (int)cam, (int)l, arc, px, py };
+			bc->found[i] = 1;
+		}
+		img_free(&lin);
+	}
+}
+
 /* ---- 4. lights ---- */
 static int stage_lights(struct chain *ch, struct vt_err *err)
 {
@@ -323,7 +417,6 @@ static int stage_lights(struct chain *ch, struct vt_err *err)
 	const char *w = "set.json ball";
 	double radius, c0[3], place[CALLIGHT_MAX_POSITIONS];
 	struct callight_obs *obs = NULL;
-	char where[256];
 	int rc;
 
 	if (!shots) {
@@ -344,30 +437,24 @@ static int stage_lights(struct chain *ch, struct vt_err *err)
 	if (!(obs = calloc(ns, sizeof(*obs))))
 		return vt_errf(err, -ENOMEM, "lights");
 	progress(ch, "4/5 lights: finding the highlights of %zu mirror-ball shots", ns);
-	for (size_t i = 0; i < ns && !rc; i++) {
-		json_t *shot = json_array_get(shots, i);
-		long cam, p, l;
-		double white, arc;
-		snprintf(where, sizeof(where), "set.json ball.shots[%zu]", i);
-		if ((rc = shot_camera(ch, shot, where, &cam, &white, err)) ||
-		    (rc = vtj_int(shot, "position", 0, (long)ch->n_ball_pos - 1, &p, where, err)) ||
-		    (rc = vtj_int(shot, "light", 0, (long)ch->rig.n_lights - 1, &l, where, err)) ||
-		    (rc = vtj_num(shot, "arc_deg", -720, 720, &arc, where, err)))
-			break;
-		struct vt_image lin = { 0 };
-		if ((rc = read_lin(ch, json_object_get(shot, "file"), (int)cam, where, &lin, err)))
-			break;
-		/* where the ball is, as the calibrated camera sees its nominal place */
-		const struct rig_camera *c = &ch->rig.cam[cam];
-		double th = place[p] * VT_PI / 180, circ[3], px, py, pk;
-		struct vec3 bc = v3(c0[0] * cos(th) - c0[1] * sin(th), c0[0] * sin(th) + c0[1] * cos(th),
-				    c0[2]);
-		rig_camera_project(c, bc, &circ[0], &circ[1]);
-		circ[2] = 1.3 * radius * c->fx / v3_len(v3_sub(bc, c->center));
-		if (callight_highlight(&lin, circ, 40, 2, &px, &py, &pk))
-			obs[ch->n_highlights++] = (struct callight_obs){ (int)p, (int)cam, (int)l, arc, px, py };
-		img_free(&lin);
+	struct ball_ctx bc = { ch, shots, radius, { c0[0], c0[1], c0[2] }, place, obs,
+			       calloc(ns, sizeof(int)), calloc(ns, sizeof(int)),
+			       calloc(ns, sizeof(struct vt_err)) };
+	if (!bc.found || !bc.rc || !bc.errs) {
+		rc = vt_errf(err, -ENOMEM, "lights");
+	} else {
+		par_for(ns, 4, ch->o->threads, ball_range, &bc);
+		for (size_t i = 0; i < ns && !rc; i++)
+			if (bc.rc[i])
+				rc = vt_errf(err, bc.rc[i], "%s", bc.errs[i].msg);
+		/* compact, in shot order */
+		for (size_t i = 0; i < ns && !rc; i++)
+			if (bc.found[i])
+				obs[ch->n_highlights++] = obs[i];
 	}
+	free(bc.found);
+	free(bc.rc);
+	free(bc.errs);
 	ch->n_ball_shots = ns;
 	if (!rc) {
 		progress(ch, "4/5 lights: %zu highlights in %zu shots; fitting", ch->n_highlights, ns);

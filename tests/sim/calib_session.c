@@ -7,6 +7,7 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "lib/parallel.h"
 #include "lib/pattern.h"
 #include "lib/rng.h"
 #include "tests/sim/scene.h"
@@ -68,22 +69,53 @@ struct shoot {
 	size_t n;
 };
 
-/* Render one frame and write it as file; returns its name in the set. */
-static int frame(struct shoot *s, const struct transport *tr, const struct pattern *back,
-		 const struct pattern *bottom, int light_slot, double t_ms, uint64_t seed,
-		 const char *file, struct vt_err *err)
-{
-	struct simcal_shot sh = { { back, bottom }, light_slot, t_ms, s->o->noise != 0, seed };
-	struct vt_image dn = { 0 };
+/* One frame to render and write. */
+struct job {
+	struct pattern pat[2];
+	int has[2];
+	int light_slot;
+	double t_ms;
+	uint64_t seed;
+	char file[96];
 	int rc;
+	struct vt_err err;
+};
 
-	if ((rc = simcal_frame(s->rig, tr, &sh, &dn, err)))
-		return rc;
-	rc = calib_set_png(s->dir, file, &dn, dn.channels >= 3 ? 1 : 0, err);
-	img_free(&dn);
-	if (!rc)
-		s->n++;
-	return rc;
+struct run_ctx {
+	struct shoot *s;
+	const struct transport *tr;
+	struct job *jobs;
+};
+
+static void run_range(void *ctx, size_t b, size_t e, int thread)
+{
+	struct run_ctx *c = ctx;
+	(void)thread;
+	for (size_t i = b; i < e; i++) {
+		struct job *j = &c->jobs[i];
+		struct simcal_shot sh = { { j->has[0] ? &j->pat[0] : NULL, j->has[1] ? &j->pat[1] : NULL },
+					  j->light_slot, j->t_ms, c->s->o->noise != 0, j->seed };
+		struct vt_image dn = { 0 };
+		if ((j->rc = simcal_frame(c->s->rig, c->tr, &sh, &dn, &j->err)))
+			continue;
+		j->rc = calib_set_png(c->s->dir, j->file, &dn, dn.channels >= 3 ? 1 : 0, &j->err);
+		img_free(&dn);
+	}
+}
+
+/* Render and write n frames side by side (frames are independent: each has its seed). */
+static int run_frames(struct shoot *s, const struct transport *tr, struct job *jobs, size_t n,
+		      struct vt_err *err)
+{
+	struct run_ctx c = { s, tr, jobs };
+	par_for(n, 1, 0, run_range, &c);
+	for (size_t i = 0; i < n; i++)
+		if (jobs[i].rc) {
+			vt_errf(err, jobs[i].rc, "%s", jobs[i].err.msg);
+			return jobs[i].rc;
+		}
+	s->n += n;
+	return 0;
 }
 
 static double white_dn(const struct rig_camera *c)
@@ -94,25 +126,32 @@ static double white_dn(const struct rig_camera *c)
 static int shoot_graycode(struct shoot *s, const struct transport *tr, int cam, int mon,
 			  double tt, size_t ti, const struct graycode_seq *seq, struct vt_err *err)
 {
-	json_t *files = json_array();
+	struct job *jobs = calloc(seq->n_frames, sizeof(*jobs));
+	json_t *files;
 	int rc = 0;
 
+	if (!jobs)
+		return vt_errf(err, -ENOMEM, "calibration session");
 	for (size_t i = 0; i < seq->n_frames && !rc; i++) {
-		struct pattern p;
-		char file[96];
-		snprintf(file, sizeof(file), "c%d-gray-m%d-a%zu-%03zu.png", cam, mon, ti, i);
-		uint64_t seed = rng_hash(rng_hash(rng_hash(rng_hash(s->o->seed, 0x67a7), (uint64_t)cam),
-						  (uint64_t)mon * 64 + ti), i);
-		if (!(rc = graycode_pattern(seq, i, &p, err)))
-			rc = frame(s, tr, mon == RIG_BACK ? &p : NULL, mon == RIG_BOTTOM ? &p : NULL, -1,
-				   s->o->gray_ms, seed, file, err);
-		if (!rc)
-			json_array_append_new(files, json_string(file));
+		struct job *j = &jobs[i];
+		snprintf(j->file, sizeof(j->file), "c%d-gray-m%d-a%zu-%03zu.png", cam, mon, ti, i);
+		j->seed = rng_hash(rng_hash(rng_hash(rng_hash(s->o->seed, 0x67a7), (uint64_t)cam),
+					    (uint64_t)mon * 64 + ti), i);
+		j->has[mon] = 1;
+		j->light_slot = -1;
+		j->t_ms = s->o->gray_ms;
+		rc = graycode_pattern(seq, i, &j->pat[mon], err);
 	}
+	if (!rc)
+		rc = run_frames(s, tr, jobs, seq->n_frames, err);
 	if (rc) {
-		json_decref(files);
+		free(jobs);
 		return rc;
 	}
+	files = json_array();
+	for (size_t i = 0; i < seq->n_frames; i++)
+		json_array_append_new(files, json_string(jobs[i].file));
+	free(jobs);
 	return calib_set_shot(s->doc, "graycode",
 			      json_pack("{s:i, s:i, s:f, s:f, s:f, s:o}", "camera", cam, "monitor", mon,
 					"turntable_deg", tt, "exposure_ms", s->o->gray_ms, "white",
@@ -124,50 +163,49 @@ static int shoot_stack(struct shoot *s, const struct transport *tr, int cam,
 		       const struct pattern *pat, int flat, struct vt_err *err)
 {
 	const struct calib_session_opts *o = s->o;
-	size_t n = flat ? o->flat_pairs : o->ramp_exposures;
-	int rc = 0;
+	size_t n = flat ? o->flat_pairs : o->ramp_exposures, nf = flat ? 2 : 1;
+	struct job *jobs = calloc(n * nf, sizeof(*jobs));
+	double white = white_dn(&s->rig->cam[cam]);
+	int rc;
 
-	for (size_t k = 0; k < n && !rc; k++) {
-		double t = flat ? 0.02 * pow(1.5, (double)k) : 0.5 * pow(2, (double)k / 2.0);
-		json_t *files = json_array();
-		for (int f = 0; f < (flat ? 2 : 1) && !rc; f++) {
-			char file[96];
-			snprintf(file, sizeof(file), "c%d-%s-%02zu%s.png", cam, flat ? "flat" : "ramp", k,
+	if (!jobs)
+		return vt_errf(err, -ENOMEM, "calibration session");
+	for (size_t k = 0; k < n; k++)
+		for (size_t f = 0; f < nf; f++) {
+			struct job *j = &jobs[k * nf + f];
+			j->t_ms = flat ? 0.02 * pow(1.5, (double)k) : 0.5 * pow(2, (double)k / 2.0);
+			snprintf(j->file, sizeof(j->file), "c%d-%s-%02zu%s.png", cam, flat ? "flat" : "ramp", k,
 				 flat ? (f ? "b" : "a") : "");
-			uint64_t seed = rng_hash(rng_hash(rng_hash(rng_hash(o->seed, flat ? 0xf1a7 : 0x7a3b),
-								   (uint64_t)cam), k), (uint64_t)f);
-			if (!(rc = frame(s, tr, &pat[0], &pat[1], -1, t, seed, file, err)))
-				json_array_append_new(files, json_string(file));
+			j->seed = rng_hash(rng_hash(rng_hash(rng_hash(o->seed, flat ? 0xf1a7 : 0x7a3b),
+							     (uint64_t)cam), k), (uint64_t)f);
+			j->pat[0] = pat[0];
+			j->pat[1] = pat[1];
+			j->has[0] = j->has[1] = 1;
+			j->light_slot = -1;
 		}
-		if (rc) {
-			json_decref(files);
-			break;
-		}
-		if (flat) {
-			rc = calib_set_shot(s->doc, "flat",
-					    json_pack("{s:i, s:f, s:f, s:f, s:o}", "camera", cam,
-						      "turntable_deg", 0.0, "white", white_dn(&s->rig->cam[cam]),
-						      "exposure_ms", t, "files", files), err);
-		} else {
-			/* a ramp stack is one shot: append to the camera's shot (the last one) */
-			json_t *shots = json_object_get(json_object_get(s->doc, "response"), "shots");
-			json_t *last = shots ? json_array_get(shots, json_array_size(shots) - 1) : NULL;
-			if (k == 0 || !last) {
-				rc = calib_set_shot(s->doc, "response",
-						    json_pack("{s:i, s:f, s:f, s:[], s:[]}", "camera", cam,
-							      "turntable_deg", 0.0, "white",
-							      white_dn(&s->rig->cam[cam]), "exposure_ms", "files"),
-						    err);
-				shots = json_object_get(json_object_get(s->doc, "response"), "shots");
-				last = json_array_get(shots, json_array_size(shots) - 1);
-			}
-			if (!rc) {
-				json_array_append_new(json_object_get(last, "exposure_ms"), json_real(t));
-				json_array_extend(json_object_get(last, "files"), files);
-			}
-			json_decref(files);
-		}
+	if ((rc = run_frames(s, tr, jobs, n * nf, err))) {
+		free(jobs);
+		return rc;
 	}
+	if (flat) {
+		for (size_t k = 0; k < n && !rc; k++)
+			rc = calib_set_shot(s->doc, "flat",
+					    json_pack("{s:i, s:f, s:f, s:f, s:[s,s]}", "camera", cam,
+						      "turntable_deg", 0.0, "white", white, "exposure_ms",
+						      jobs[2 * k].t_ms, "files", jobs[2 * k].file,
+						      jobs[2 * k + 1].file), err);
+	} else {
+		json_t *t = json_array(), *files = json_array();
+		for (size_t k = 0; k < n; k++) {
+			json_array_append_new(t, json_real(jobs[k].t_ms));
+			json_array_append_new(files, json_string(jobs[k].file));
+		}
+		rc = calib_set_shot(s->doc, "response",
+				    json_pack("{s:i, s:f, s:f, s:o, s:o}", "camera", cam, "turntable_deg",
+					      0.0, "white", white, "exposure_ms", t, "files", files),
+				    err);
+	}
+	free(jobs);
 	return rc;
 }
 
@@ -289,23 +327,32 @@ static int shoot_ball(struct shoot *s, struct vt_err *err)
 			if ((rc = simcal_scene_transport(o->cache_dir, rig, sc, id, (int)c, tt, o->spp,
 							 (int)o->n_arc, arc, &tr, err)))
 				break;
-			for (size_t a = 0; a < o->n_arc && !rc; a++)
-				for (size_t l = 0; l < rig->n_lights && !rc; l++) {
-					char file[96];
-					snprintf(file, sizeof(file), "c%zu-ball-p%zu-a%02zu-l%zu.png", c, p, a, l);
-					uint64_t seed = rng_hash(rng_hash(rng_hash(rng_hash(o->seed, 0xba11), c),
-									  p * 4096 + a), l);
-					rc = frame(s, &tr, NULL, NULL, (int)(a * rig->n_lights + l), o->ball_ms, seed,
-						   file, err);
-					if (!rc)
-						rc = calib_set_shot(s->doc, "ball",
-								    json_pack("{s:i, s:i, s:i, s:f, s:f, s:f, s:s}",
-									      "camera", (int)c, "position", (int)p,
-									      "light", (int)l, "arc_deg", arc[a],
-									      "exposure_ms", o->ball_ms, "white",
-									      white_dn(&rig->cam[c]), "file", file),
-								    err);
+			size_t nj = o->n_arc * rig->n_lights;
+			struct job *jobs = calloc(nj, sizeof(*jobs));
+			if (!jobs) {
+				tr_free(&tr);
+				rc = vt_errf(err, -ENOMEM, "calibration session");
+				break;
+			}
+			for (size_t a = 0; a < o->n_arc; a++)
+				for (size_t l = 0; l < rig->n_lights; l++) {
+					struct job *j = &jobs[a * rig->n_lights + l];
+					snprintf(j->file, sizeof(j->file), "c%zu-ball-p%zu-a%02zu-l%zu.png", c, p, a, l);
+					j->seed = rng_hash(rng_hash(rng_hash(rng_hash(o->seed, 0xba11), c),
+								    p * 4096 + a), l);
+					j->light_slot = (int)(a * rig->n_lights + l);
+					j->t_ms = o->ball_ms;
 				}
+			rc = run_frames(s, &tr, jobs, nj, err);
+			for (size_t i = 0; i < nj && !rc; i++)
+				rc = calib_set_shot(s->doc, "ball",
+						    json_pack("{s:i, s:i, s:i, s:f, s:f, s:f, s:s}", "camera", (int)c,
+							      "position", (int)p, "light",
+							      (int)(i % rig->n_lights), "arc_deg",
+							      arc[i / rig->n_lights], "exposure_ms", o->ball_ms,
+							      "white", white_dn(&rig->cam[c]), "file", jobs[i].file),
+						    err);
+			free(jobs);
 			tr_free(&tr);
 		}
 	scene_free(sc);
