@@ -5,6 +5,9 @@
 #      environments — two real CC0 probes of npm @pmndrs/assets (`make probes`)
 #      and the formula map "bands" of tests/sim/envgen.h — and every standard
 #      scene through the virtual rig (capture set + truth + previews);
+#   1a. calibration from the nominal rig (issue 15): scansim calib-set (every
+#      calibration image through the true rig), scanfit calibrate (etc/rig-nominal.json
+#      -> out/demo/calibration/rig.json), scansim calib-judge against the true rig;
 #   1. the simulated scan: scansim serve + scannerd in a private network
 #      namespace, the demo plan (etc/plans/demo.json: 12 turntable positions,
 #      11 light-arc rotations, sweeps on the back and bottom monitors) on the
@@ -19,7 +22,7 @@
 #      table of one view (bench_render --account-spool), and out/demo/report.html
 #      + report.md with the figures.
 # DEMO_SIZE (96x72), DEMO_FRAME (128x128), DEMO_FRAMES (24), DEMO_SCENE_SIZE (80x60) and
-# DEMO_SKIP_SCAN=1 adjust it.
+# DEMO_SKIP_SCAN=1, DEMO_SKIP_CALIB=1, DEMO_CALIB_OPTS (scansim calib-set options) adjust it.
 set -eu
 BUILD=${BUILD:-build}
 OUT=${DEMO_OUT:-out/demo}
@@ -93,12 +96,50 @@ renice -n $((base_nice + 10)) -p "$bg_pid" >/dev/null 2>&1 || true
 # a demo that stops early takes its background job along (the frame in hand ends by itself)
 trap '[ -n "$bg_pid" ] && kill "$bg_pid" 2>/dev/null' EXIT
 
+# ---- 1a. calibration: the rig measured from its own images, from the nominal rig
+# (issue 15). scansim calib-set shoots every calibration image through the TRUE rig
+# (board on the wedge, bottom-monitor pin, Gray codes, ramps, flat fields, mirror
+# ball); scanfit calibrate solves the whole chain from etc/rig-nominal.json; the
+# scan below gives scannerd the calibrated rig (its copy in the scan's folder is
+# what the fits and scanrender read), while scansim serve renders with the true one.
+# The set is small (DEMO_CALIB_OPTS) to keep the demo short; bench_calib_chain.sh
+# judges the full-size session. DEMO_SKIP_CALIB=1 scans with the true rig.
+CAL=$OUT/calibration
+CALIB_OPTS=${DEMO_CALIB_OPTS:---steps 12 --max-step-deg 50 --ss 2 --pin-shots 2 --bottom-angles 1 --gray-steps 4 --ramp-exposures 13 --flat-pairs 14 --arcs 4}
+scan_rig=etc/rig-sim.json
+cal_note="skipped (DEMO_SKIP_CALIB=1): scanned with the true rig etc/rig-sim.json"
+t_cal=0
+if [ "${DEMO_SKIP_CALIB:-0}" != 1 ]; then
+    say "1/3 calibration from the nominal rig: scansim calib-set (true rig, noise on), scanfit calibrate"
+    t0=$(now)
+    rm -rf "$CAL"; mkdir -p "$CAL"
+    # the simulator's transports of the empty rig and the ball are cached with the benches'
+    mkdir -p .cache/transport-calib
+    if "$sim" calib-set --out "$CAL/set" $CALIB_OPTS --cache .cache/transport-calib --quiet >"$CAL/set.log" 2>&1 &&
+        "$fit" calibrate "$CAL/set" --rig etc/rig-nominal.json --out "$CAL" >"$CAL/calibrate.log" 2>"$CAL/progress.log"; then
+        scan_rig=$CAL/rig.json
+        n_cal=$(jq '[.images[]] + [.graycode.shots[]?.files[]] + [.response.shots[]?.files[]] + [.flat.shots[]?.files[]] + [.ball.shots[]?] | length' "$CAL/set/set.json")
+        # the images themselves are large; set.json stays (DEMO_KEEP_SET=1 keeps them)
+        [ "${DEMO_KEEP_SET:-0}" = 1 ] || rm -f "$CAL/set"/*.png
+        "$sim" calib-judge --rig "$CAL/rig.json" >"$CAL/judge.md" 2>"$CAL/judge.log" && judge_note="every quantity within target" ||
+            judge_note="$(sed 's/^scansim calib-judge: //' "$CAL/judge.log")"
+        t_cal=$(( $(now) - t0 ))
+        cal_note="$n_cal images shot and solved in $t_cal s; the scan uses \`$scan_rig\` (report: \`$CAL/calibration-report.md\`)"
+        say "calibration: $t_cal s, $(head -n 1 "$CAL/calibrate.log" | sed 's/.*reprojection/reprojection/')"
+    else
+        t_cal=$(( $(now) - t0 ))
+        cal_note="FAILED after $t_cal s ($(tail -n 1 "$CAL/set.log" "$CAL/progress.log" 2>/dev/null | grep -v '^==' | grep . | tail -n 1)); scanned with the true rig"
+        say "calibration failed; scanning with the true rig"
+        tail -n 3 "$CAL/set.log" "$CAL/progress.log" 2>/dev/null
+    fi
+fi
+
 # ---- 1. the scan --------------------------------------------------------------
 scan_note="skipped (DEMO_SKIP_SCAN=1)"
 if [ "${DEMO_SKIP_SCAN:-0}" != 1 ]; then
     say "1/3 the simulated scan (scansim serve + scannerd + scanctl watch)"
     t0=$(now)
-    if VT_DEMO_OUT=$OUT/scan VT_TEST_SIZE=$SIZE sh tests/demo_scan.sh; then
+    if VT_RIG=$scan_rig VT_DEMO_OUT=$OUT/scan VT_TEST_SIZE=$SIZE sh tests/demo_scan.sh; then
         n=$(find "$OUT/scan" -name '*.exr' -path '*captures*' ! -name '*-ref.exr' | wc -l)
         scan_note="completed in $(( $(now) - t0 )) s: $n HDR captures in \`$OUT/scan\`"
     else
@@ -229,6 +270,7 @@ psnr_rows=""
     echo "$(date -u '+%Y-%m-%d %H:%M UTC'), $t_total s in all; camera images $SIZE, renders $FRAME."
     echo
     echo "- plan: \`$PLAN\`: $(jq -r '"\(.turntable.positions) turntable positions \(.turntable.step_deg) deg apart, \(.reflectance.rotations) light-arc rotations x \(.reflectance.lights | length) lights, envmatte sweeps (\([.envmatte.sweeps[].count] | add) stripes) on the back monitor for cameras \(.envmatte.monitors.back) and the bottom monitor for cameras \(.envmatte.monitors.bottom)"' "$PLAN")"
+    echo "- calibration (issue 15): $cal_note"
     echo "- scan: $scan_note"
     echo "- model: $model_note ($t_model s)"
     echo "- opacity hull: \`$spool/model/hull.bin\` in $t_hull s ($(tail -n 1 "$OUT/hull.log"))"
@@ -251,6 +293,21 @@ psnr_rows=""
         echo "$psnr_rows"
         echo
         echo "Per frame: \`$OUT/render/psnr.dat\` (environment, frame, azimuth, PSNR dB, SSIM)."
+        echo
+    fi
+    if [ -s "$CAL/judge.md" ]; then
+        echo "## Calibration against the true rig (the demo's small set: $CALIB_OPTS)"
+        echo
+        echo "scanfit calibrate from \`etc/rig-nominal.json\`, judged by \`scansim calib-judge\` against issue 15's"
+        echo "targets (set for the full-size session; \`sh tests/bench/bench_calib_chain.sh\` prints that one): $judge_note."
+        echo
+        grep '^|' "$CAL/judge.md"
+        echo
+    fi
+    if [ -f "$BUILD/bench/calib-downstream.md" ]; then
+        echo "## Downstream: calibrated rig against the true rig (from the last \`sh tests/bench/bench_calib_downstream.sh\`)"
+        echo
+        cat "$BUILD/bench/calib-downstream.md"
         echo
     fi
     if [ "$acc_note" = ok ]; then

@@ -33,11 +33,13 @@ vt_setup() {
     W=$(mktemp -d "${TMPDIR:-/tmp}/vt-$T_NAME-XXXXXX")
     SIM_PID= DAEMON_PID=
     trap vt_cleanup EXIT INT TERM
-    # the rig at the test size (intrinsics scaled with the image)
+    # the rig scannerd is given (VT_RIG: a calibrated rig.json; by default the
+    # simulator's true rig), at the test size (intrinsics scaled with the image);
+    # scansim serve always renders with the true rig
     w=${SIZE%x*} h=${SIZE#*x}
     jq --argjson w "$w" --argjson h "$h" \
        '.cameras |= map((($w / .width)) as $s | .fx *= $s | .fy *= $s | .cx *= $s | .cy *= $s | .width = $w | .height = $h)' \
-       etc/rig-sim.json > "$W/rig.json"
+       "${VT_RIG:-etc/rig-sim.json}" > "$W/rig.json" || { echo "FAIL $T_NAME/rig: cannot read ${VT_RIG:-etc/rig-sim.json}"; exit 1; }
     mkdir -p "$W/spool" "$W/plans" "$W/bin"
     cp etc/plans/*.json "$W/plans/"
     # private copies: a rebuild of the tree while the test runs cannot pull them away

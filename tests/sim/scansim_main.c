@@ -90,6 +90,7 @@ static void usage(FILE *f)
 	      "  calib-set    --out DIR [--rig TRUE] [--tilts A,B,C] [--steps N] [--pin-shots N] [--max-step-deg D]\n"
 	      "               [--ss N] [--seed N] [--threads N] [--noiseless] [--sections board,graycode,response,flat,ball|all]\n"
 	      "               [--bottom-angles N] [--ramp-exposures N] [--flat-pairs N] [--ball-positions N] [--arcs N]\n"
+	      "               [--gray-steps N (phase steps, 8)]\n"
 	      "               [--spp N] [--cache DIR] [--cameras I,J] [--quiet]  (every calibration image, from the true rig)\n"
 	      "  calib-judge  --rig CALIBRATED [--truth TRUE] [--scale K]  issue 15's targets table; exit 1 naming\n"
 	      "               every quantity out of target (K > 1: targets loosened K times, reduced sets)\n"
@@ -878,7 +879,7 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 			}
 		} else if (!strcmp(k, "--bottom-angles") || !strcmp(k, "--ramp-exposures") ||
 			   !strcmp(k, "--flat-pairs") || !strcmp(k, "--ball-positions") ||
-			   !strcmp(k, "--arcs") || !strcmp(k, "--spp")) {
+			   !strcmp(k, "--arcs") || !strcmp(k, "--spp") || !strcmp(k, "--gray-steps")) {
 			if ((rc = cliarg_double(k, val, !strcmp(k, "--bottom-angles") ? 0 : 1, 64, &v, err)))
 				return rc;
 			if (!strcmp(k, "--bottom-angles"))
@@ -891,6 +892,8 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 				so.ball_positions = (size_t)v;
 			else if (!strcmp(k, "--arcs"))
 				so.n_arc = (size_t)v;
+			else if (!strcmp(k, "--gray-steps"))
+				so.steps = (int)v;
 			else
 				so.spp = (int)v;
 		} else if (!strcmp(k, "--steps") || !strcmp(k, "--pin-shots") || !strcmp(k, "--ss") ||
