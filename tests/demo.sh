@@ -109,6 +109,7 @@ CALIB_OPTS=${DEMO_CALIB_OPTS:---steps 12 --max-step-deg 50 --ss 2 --pin-shots 2 
 scan_rig=etc/rig-sim.json
 cal_note="skipped (DEMO_SKIP_CALIB=1): scanned with the true rig etc/rig-sim.json"
 t_cal=0
+judge_note=""
 if [ "${DEMO_SKIP_CALIB:-0}" != 1 ]; then
     say "1/3 calibration from the nominal rig: scansim calib-set (true rig, noise on), scanfit calibrate"
     t0=$(now)
@@ -295,7 +296,7 @@ psnr_rows=""
         echo "Per frame: \`$OUT/render/psnr.dat\` (environment, frame, azimuth, PSNR dB, SSIM)."
         echo
     fi
-    if [ -s "$CAL/judge.md" ]; then
+    if [ -n "$judge_note" ] && [ -s "$CAL/judge.md" ]; then
         echo "## Calibration against the true rig (the demo's small set: $CALIB_OPTS)"
         echo
         echo "scanfit calibrate from \`etc/rig-nominal.json\`, judged by \`scansim calib-judge\` against issue 15's"

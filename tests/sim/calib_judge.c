@@ -32,10 +32,13 @@ static void row(FILE *f, char *failed, size_t size, int *nfail, const char *what
 		return;
 	}
 	double t = target * scale;
+	char note[48] = "";
+	if (scale != 1)
+		snprintf(note, sizeof(note), " (x %g: %g)", scale, t * mul);
 	int ok = w->v <= t; /* NaN fails */
 	if (f)
-		fprintf(f, "| %s | <= %g %s%s | %.4g %s | %s | %s |\n", what, target * mul, unit,
-			scale != 1 ? " (x scale)" : "", w->v * mul, unit, w->who, ok ? "yes" : "**NO**");
+		fprintf(f, "| %s | <= %g %s%s | %.4g %s | %s | %s |\n", what, target * mul, unit, note,
+			w->v * mul, unit, w->who, ok ? "yes" : "**NO**");
 	if (!ok) {
 		size_t l = strlen(failed);
 		snprintf(failed + l, size - l, "%s%s (%s) %.4g %s > %g %s", l ? "; " : "", what, w->who,
@@ -45,7 +48,7 @@ static void row(FILE *f, char *failed, size_t size, int *nfail, const char *what
 }
 
 int calib_judge_rig(const struct rig *truth, const struct rig *est, const json_t *doc, double scale,
-		    FILE *f, char *failed, size_t size)
+		    double cam_scale, FILE *f, char *failed, size_t size)
 {
 	struct worst rms = { 0 }, foc = { 0 }, pp = { 0 }, dist = { 0 }, cen = { 0 }, rot = { 0 },
 		     axd = { 0 }, axp = { 0 }, mo = { 0 }, mn = { 0 }, mp = { 0 }, mr = { 0 }, rr = { 0 },
@@ -56,6 +59,7 @@ int calib_judge_rig(const struct rig *truth, const struct rig *est, const json_t
 	failed[0] = 0;
 	if (scale < 1)
 		scale = 1;
+	double cs = scale * (cam_scale > 1 ? cam_scale : 1);
 	for (size_t c = 0; c < est->n_cameras && c < truth->n_cameras; c++) {
 		const struct rig_camera *e = &est->cam[c], *t = &truth->cam[c];
 		struct calib_cam_error ce;
@@ -110,14 +114,14 @@ int calib_judge_rig(const struct rig *truth, const struct rig *est, const json_t
 		fprintf(f, "| quantity | target | measured (worst) | where | within |\n|---|---|---:|---|---|\n");
 		fprintf(f, "| corner error vs truth | <= 0.08 px | bench_calib (needs the board's truth) | | |\n");
 	}
-	row(f, failed, size, &nfail, "reprojection RMS per camera", &rms, 0.15, scale, "px", 1);
-	row(f, failed, size, &nfail, "focal length", &foc, 0.001, scale, "%", 100);
-	row(f, failed, size, &nfail, "principal point", &pp, 1, scale, "px", 1);
-	row(f, failed, size, &nfail, "distortion (max displacement)", &dist, 0.2, scale, "px", 1);
-	row(f, failed, size, &nfail, "camera centre (turntable frame)", &cen, 0.5, scale, "mm", 1);
-	row(f, failed, size, &nfail, "camera rotation", &rot, 0.03, scale, "deg", 1);
-	row(f, failed, size, &nfail, "axis direction", &axd, 0.02, scale, "deg", 1);
-	row(f, failed, size, &nfail, "axis position", &axp, 0.2, scale, "mm", 1);
+	row(f, failed, size, &nfail, "reprojection RMS per camera", &rms, 0.15, cs, "px", 1);
+	row(f, failed, size, &nfail, "focal length", &foc, 0.001, cs, "%", 100);
+	row(f, failed, size, &nfail, "principal point", &pp, 1, cs, "px", 1);
+	row(f, failed, size, &nfail, "distortion (max displacement)", &dist, 0.2, cs, "px", 1);
+	row(f, failed, size, &nfail, "camera centre (turntable frame)", &cen, 0.5, cs, "mm", 1);
+	row(f, failed, size, &nfail, "camera rotation", &rot, 0.03, cs, "deg", 1);
+	row(f, failed, size, &nfail, "axis direction", &axd, 0.02, cs, "deg", 1);
+	row(f, failed, size, &nfail, "axis position", &axp, 0.2, cs, "mm", 1);
 	row(f, failed, size, &nfail, "monitor origin", &mo, 1, scale, "mm", 1);
 	row(f, failed, size, &nfail, "monitor normal", &mn, 0.05, scale, "deg", 1);
 	row(f, failed, size, &nfail, "monitor pitch", &mp, 0.001, scale, "%", 100);

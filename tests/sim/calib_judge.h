@@ -12,7 +12,9 @@
  * Prints the table (markdown) with the worst value of each quantity and who
  * it belongs to, and names every quantity out of target in `failed`.
  * Returns the number out of target. scale > 1 loosens every target by that
- * factor (a test on a reduced set); the table says so.
+ * factor, cam_scale > 1 the camera ones (reprojection, intrinsics,
+ * distortion, pose, axis) on top: a test on a reduced board session; the
+ * table says so.
  */
 #ifndef VT_CALIB_JUDGE_H
 #define VT_CALIB_JUDGE_H
@@ -23,6 +25,6 @@
 #include "lib/rig.h"
 
 int calib_judge_rig(const struct rig *truth, const struct rig *est, const json_t *est_doc,
-		    double scale, FILE *f, char *failed, size_t failed_size);
+		    double scale, double cam_scale, FILE *f, char *failed, size_t failed_size);
 
 #endif

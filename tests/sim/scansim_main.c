@@ -92,8 +92,9 @@ static void usage(FILE *f)
 	      "               [--bottom-angles N] [--ramp-exposures N] [--flat-pairs N] [--ball-positions N] [--arcs N]\n"
 	      "               [--gray-steps N (phase steps, 8)]\n"
 	      "               [--spp N] [--cache DIR] [--cameras I,J] [--quiet]  (every calibration image, from the true rig)\n"
-	      "  calib-judge  --rig CALIBRATED [--truth TRUE] [--scale K]  issue 15's targets table; exit 1 naming\n"
-	      "               every quantity out of target (K > 1: targets loosened K times, reduced sets)\n"
+	      "  calib-judge  --rig CALIBRATED [--truth TRUE] [--scale K] [--camera-scale K]  issue 15's targets\n"
+	      "               table; exit 1 naming every quantity out of target (K > 1: targets loosened K times,\n"
+	      "               all or the cameras' and the axis': reduced sets)\n"
 	      "common options:\n"
 	      "  --rig FILE (etc/rig-sim.json)   --scene NAME|FILE   --size WxH (resample the camera)\n"
 	      "  --scene none: the empty turntable (render, serve: object-free references)\n"
@@ -946,7 +947,7 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 static int cmd_calib_judge(int argc, char **argv, struct vt_err *err)
 {
 	const char *truth_path = "etc/rig-sim.json", *cal = NULL;
-	double scale = 1;
+	double scale = 1, cam_scale = 1;
 	struct rig truth, est;
 	json_t *doc = NULL;
 	char failed[8192];
@@ -961,6 +962,9 @@ static int cmd_calib_judge(int argc, char **argv, struct vt_err *err)
 			truth_path = argv[++i];
 		else if (!strcmp(argv[i], "--scale")) {
 			if ((rc = cliarg_double("--scale", argv[++i], 1, 1000, &scale, err)))
+				return rc;
+		} else if (!strcmp(argv[i], "--camera-scale")) {
+			if ((rc = cliarg_double("--camera-scale", argv[++i], 1, 1000, &cam_scale, err)))
 				return rc;
 		} else
 			return vt_errf(err, -VT_EUSAGE, "unknown option %s", argv[i]);
@@ -978,8 +982,8 @@ static int cmd_calib_judge(int argc, char **argv, struct vt_err *err)
 			       truth.n_monitors, truth.n_lights);
 	}
 	printf("Calibrated rig %s against the true rig %s%s:\n\n", cal, truth_path,
-	       scale != 1 ? " (targets loosened for a reduced set)" : "");
-	int nf = calib_judge_rig(&truth, &est, doc, scale, stdout, failed, sizeof(failed));
+	       scale != 1 || cam_scale != 1 ? " (targets loosened for a reduced set)" : "");
+	int nf = calib_judge_rig(&truth, &est, doc, scale, cam_scale, stdout, failed, sizeof(failed));
 	printf("\n");
 	json_decref(doc);
 	if (nf)
