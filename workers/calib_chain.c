@@ -711,6 +711,9 @@ static int write_outputs(struct chain *ch, const char *set_dir, const char *nomi
 
 	if ((rc = af_mkdirs(out_dir, err)))
 		return rc;
+	char name[sizeof(ch->rig.name)];
+	snprintf(name, sizeof(name), "calibrated: %s", ch->rig.name);
+	memcpy(ch->rig.name, name, sizeof(name));
 	ch->cams->rig = ch->rig;
 	json_t *doc = calib_cameras_rig_json(ch->cams);
 	if (!doc)

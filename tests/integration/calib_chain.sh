@@ -26,7 +26,7 @@ check() { name=$1; shift; if "$@" >"$tmp/last.log" 2>&1; then ok "$name"; else b
 jq '.cameras |= [.[0], .[2], .[4]]' etc/rig-sim.json >"$tmp/true.json"
 check calib_set $sim calib-set --rig "$tmp/true.json" --out "$tmp/set" --cache "$tmp/cache" --quiet \
     --steps 8 --max-step-deg 50 --ss 1 --pin-shots 2 --bottom-angles 1 --gray-steps 4 \
-    --ramp-exposures 13 --flat-pairs 10 --ball-positions 4 --arcs 2
+    --ramp-exposures 9 --flat-pairs 10 --ball-positions 4 --arcs 2
 check set_sections jq -e '(.graycode.shots | length) == 6 and (.response.shots | length) == 3 and
     (.flat.shots | length) == 30 and (.ball.shots | length) == 96 and .version == 2' "$tmp/set/set.json"
 # the two frames of a flat-field pair are separate exposures (their noise differs)
@@ -50,4 +50,31 @@ for seed in 2 3; do
         sed 's/^/  | /' "$tmp/judge$seed.md"
     fi
 done
+
+# degenerate sets: clear errors naming the part, or the documented prior
+expect_error() {
+    name=$1 pat=$2; shift 2
+    "$@" >"$tmp/err.log" 2>&1; rc=$?
+    if [ "$rc" -ge 1 ] && [ "$rc" -le 2 ] && grep -q -- "$pat" "$tmp/err.log"; then ok "$name"
+    else bad "$name"; echo "  | exit $rc, wanted '$pat' in:"; sed 's/^/  | /' "$tmp/err.log"; fi
+}
+mkdir -p "$tmp/deg"
+for f in "$tmp/set"/*.png; do ln -s "$f" "$tmp/deg/"; done
+# the back monitor seen by one camera only: its pitch is unobservable
+jq '.graycode.shots |= map(select(.monitor == 1 or .camera == 0)) | del(.ball) | del(.flat)' \
+    "$tmp/set/set.json" >"$tmp/deg/set.json"
+expect_error monitor_one_camera "seen by camera VT-GV00 only" \
+    $fit calibrate "$tmp/deg" --rig "$tmp/n2.json" --out "$tmp/deg-out" --quiet
+check monitor_pitch_prior $fit calibrate "$tmp/deg" --rig "$tmp/n2.json" --out "$tmp/deg-out" --quiet --pitch-prior 1.0
+check monitor_prior_reported jq -e '.monitors[0].pitch_fixed == 1 or .monitors[0].pitch_fixed == true' \
+    "$tmp/deg-out/calibration-report.json"
+# three mirror-ball places: the lights' distances are unobservable
+jq '.ball.positions_deg |= .[0:3] | .ball.shots |= map(select(.position < 3)) | del(.flat) | del(.graycode)' \
+    "$tmp/set/set.json" >"$tmp/deg/set.json"
+expect_error ball_three_places "mirror-ball places" \
+    $fit calibrate "$tmp/deg" --rig "$tmp/n2.json" --out "$tmp/deg-out" --quiet
+# a flat-field pair of one frame
+jq '.flat.shots[0].files |= .[0:1] | del(.ball) | del(.graycode)' "$tmp/set/set.json" >"$tmp/deg/set.json"
+expect_error flat_pair_of_one "a pair is 2 frames" \
+    $fit calibrate "$tmp/deg" --rig "$tmp/n2.json" --out "$tmp/deg-out" --quiet
 exit $((fails > 0))

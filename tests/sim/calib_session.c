@@ -173,7 +173,11 @@ static int shoot_stack(struct shoot *s, const struct transport *tr, int cam,
 	for (size_t k = 0; k < n; k++)
 		for (size_t f = 0; f < nf; f++) {
 			struct job *j = &jobs[k * nf + f];
-			j->t_ms = flat ? 0.02 * pow(1.5, (double)k) : 0.5 * pow(2, (double)k / 2.0);
+			/* geometric series over the same span whatever the count: flats 0.02 ms to
+			 * 20 ms (past the clip of a white monitor: 16.7 ms), ramps 0.5 to 128 ms
+			 * (the ramp's dark end 2 % of white); the defaults step 1.5x and sqrt 2 x */
+			double u = n > 1 ? (double)k / (double)(n - 1) : 0;
+			j->t_ms = flat ? 0.02 * pow(1000.0, u) : 0.5 * pow(256.0, u);
 			snprintf(j->file, sizeof(j->file), "c%d-%s-%02zu%s.png", cam, flat ? "flat" : "ramp", k,
 				 flat ? (f ? "b" : "a") : "");
 			j->seed = rng_hash(rng_hash(rng_hash(rng_hash(o->seed, flat ? 0xf1a7 : 0x7a3b),
