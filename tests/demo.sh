@@ -105,7 +105,7 @@ trap '[ -n "$bg_pid" ] && kill "$bg_pid" 2>/dev/null' EXIT
 # The set is small (DEMO_CALIB_OPTS) to keep the demo short; bench_calib_chain.sh
 # judges the full-size session. DEMO_SKIP_CALIB=1 scans with the true rig.
 CAL=$OUT/calibration
-CALIB_OPTS=${DEMO_CALIB_OPTS:---steps 12 --max-step-deg 50 --ss 2 --pin-shots 2 --bottom-angles 1 --gray-steps 4 --ramp-exposures 13 --flat-pairs 14 --arcs 4}
+CALIB_OPTS=${DEMO_CALIB_OPTS:---steps 12 --max-step-deg 50 --ss 2 --pin-shots 2 --bottom-angles 1 --gray-steps 4 --ramp-exposures 9 --flat-pairs 10 --arcs 4}
 scan_rig=etc/rig-sim.json
 cal_note="skipped (DEMO_SKIP_CALIB=1): scanned with the true rig etc/rig-sim.json"
 t_cal=0
