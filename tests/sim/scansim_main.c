@@ -39,6 +39,9 @@
 #include "lib/pngio.h"
 #include "lib/rig.h"
 #include "lib/rng.h"
+#include "lib/json_util.h"
+#include "tests/sim/calib_judge.h"
+#include "tests/sim/calib_session.h"
 #include "tests/sim/calib_shoot.h"
 #include "tests/sim/nominal_rig.h"
 #include "tests/sim/envgen.h"
@@ -86,7 +89,13 @@ static void usage(FILE *f)
 	      "  version      the simulator's version (transport N): caches of another are stale\n"
 	      "  nominal-rig  --seed N --out FILE [--rig TRUE]  (CAD-level errors; etc/rig-nominal.json is seed 1)\n"
 	      "  calib-set    --out DIR [--rig TRUE] [--tilts A,B,C] [--steps N] [--pin-shots N] [--max-step-deg D]\n"
-	      "               [--ss N] [--seed N] [--threads N] [--noiseless]  (board on the wedge + pin)\n"
+	      "               [--ss N] [--seed N] [--threads N] [--noiseless] [--sections board,graycode,response,flat,ball|all]\n"
+	      "               [--bottom-angles N] [--ramp-exposures N] [--flat-pairs N] [--ball-positions N] [--arcs N]\n"
+	      "               [--gray-steps N (phase steps, 8)]\n"
+	      "               [--spp N] [--cache DIR] [--cameras I,J] [--quiet]  (every calibration image, from the true rig)\n"
+	      "  calib-judge  --rig CALIBRATED [--truth TRUE] [--scale K] [--camera-scale K]  issue 15's targets\n"
+	      "               table; exit 1 naming every quantity out of target (K > 1: targets loosened K times,\n"
+	      "               all or the cameras' and the axis': reduced sets)\n"
 	      "common options:\n"
 	      "  --rig FILE (etc/rig-sim.json)   --scene NAME|FILE   --size WxH (resample the camera)\n"
 	      "  --scene none: the empty turntable (render, serve: object-free references)\n"
@@ -830,21 +839,28 @@ static int set_sink(void *ctx, int cam, int tilt, double tt, const struct vt_ima
 	return calib_set_add(s->doc, s->dir, file, cam, tilt, tt, dn, white, err);
 }
 
-/* scansim calib-set --out DIR [...]: the geometric calibration session, as a set */
+/* scansim calib-set --out DIR [...]: every calibration image (calib_set.h), as a set */
 static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 {
 	const char *rig_path = "etc/rig-sim.json", *out = NULL;
 	struct calib_shoot_opts o;
+	struct calib_session_opts so;
 	struct calib_cameras_setup setup;
 	struct rig truth;
 	double v;
 	int rc;
 
 	calib_shoot_default(&o);
+	calib_session_default(&so);
+	so.progress = 1;
 	for (int i = 1; i < argc; i++) {
 		const char *k = argv[i];
 		if (!strcmp(k, "--noiseless")) {
-			o.noise = 0;
+			o.noise = so.noise = 0;
+			continue;
+		}
+		if (!strcmp(k, "--quiet")) {
+			so.progress = 0;
 			continue;
 		}
 		if (i + 1 >= argc)
@@ -854,6 +870,20 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 			out = val;
 		} else if (!strcmp(k, "--rig")) {
 			rig_path = val;
+		} else if (!strcmp(k, "--cache")) {
+			so.cache_dir = val;
+		} else if (!strcmp(k, "--cameras")) {
+			char buf[256], *save = NULL;
+			snprintf(buf, sizeof(buf), "%s", val);
+			for (char *t = strtok_r(buf, ",", &save); t; t = strtok_r(NULL, ",", &save)) {
+				if ((rc = cliarg_double("--cameras", t, 0, RIG_MAX_CAMERAS - 1, &v, err)))
+					return rc;
+				o.camera_mask |= 1u << (int)v;
+			}
+			so.camera_mask = o.camera_mask;
+		} else if (!strcmp(k, "--sections")) {
+			if ((rc = calib_session_parse_sections(val, &so.sections, err)))
+				return rc;
 		} else if (!strcmp(k, "--tilts")) {
 			char buf[256], *save = NULL;
 			snprintf(buf, sizeof(buf), "%s", val);
@@ -864,6 +894,25 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 				if ((rc = cliarg_double("--tilts", t, 1, 90, &o.tilt_deg[o.n_tilts++], err)))
 					return rc;
 			}
+		} else if (!strcmp(k, "--bottom-angles") || !strcmp(k, "--ramp-exposures") ||
+			   !strcmp(k, "--flat-pairs") || !strcmp(k, "--ball-positions") ||
+			   !strcmp(k, "--arcs") || !strcmp(k, "--spp") || !strcmp(k, "--gray-steps")) {
+			if ((rc = cliarg_double(k, val, !strcmp(k, "--bottom-angles") ? 0 : 1, 64, &v, err)))
+				return rc;
+			if (!strcmp(k, "--bottom-angles"))
+				so.bottom_angles = (size_t)v;
+			else if (!strcmp(k, "--ramp-exposures"))
+				so.ramp_exposures = (size_t)v;
+			else if (!strcmp(k, "--flat-pairs"))
+				so.flat_pairs = (size_t)v;
+			else if (!strcmp(k, "--ball-positions"))
+				so.ball_positions = (size_t)v;
+			else if (!strcmp(k, "--arcs"))
+				so.n_arc = (size_t)v;
+			else if (!strcmp(k, "--gray-steps"))
+				so.steps = (int)v;
+			else
+				so.spp = (int)v;
 		} else if (!strcmp(k, "--steps") || !strcmp(k, "--pin-shots") || !strcmp(k, "--ss") ||
 			   !strcmp(k, "--seed") || !strcmp(k, "--threads") || !strcmp(k, "--max-step-deg")) {
 			double hi = !strcmp(k, "--ss") ? 16 : !strcmp(k, "--seed") ? 4294967295.0 : 360;
@@ -876,7 +925,7 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 			else if (!strcmp(k, "--ss"))
 				o.ss = (int)v;
 			else if (!strcmp(k, "--seed"))
-				o.seed = (uint64_t)v;
+				o.seed = so.seed = (uint64_t)v;
 			else if (!strcmp(k, "--max-step-deg"))
 				o.max_step_deg = v;
 			else
@@ -891,13 +940,71 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 	    (rc = af_mkdirs(out, err)))
 		return rc;
 	struct set_sink s = { calib_set_new(&setup), out, 0 };
-	if (!(rc = calib_shoot(&truth, &o, set_sink, &s, err)))
+	size_t n_more = 0;
+	if (so.sections & CALSESS_BOARD) {
+		if (so.progress)
+			fprintf(stderr, "calib-set: the board on the wedge (%zu tilts x %zu steps) and the pin\n",
+				o.n_tilts, o.steps);
+		rc = calib_shoot(&truth, &o, set_sink, &s, err);
+	}
+	if (!rc)
+		rc = calib_session_shoot(&truth, &so, s.doc, out, &n_more, err);
+	if (!rc)
 		rc = calib_set_finish(s.doc, out, err);
 	json_decref(s.doc);
 	if (!rc)
-		printf("calib-set %s: %zu images (%zu tilts x %zu steps + %zu pin shots per camera)\n", out,
-		       s.n, o.n_tilts, o.steps, o.pin_shots);
+		printf("calib-set %s: %zu images (%zu board: %zu tilts x %zu steps + %zu pin shots per camera; "
+		       "%zu Gray-code, ramp, flat-field and mirror-ball)\n",
+		       out, s.n + n_more, s.n, o.n_tilts, o.steps, o.pin_shots, n_more);
 	return rc;
+}
+
+/* scansim calib-judge --rig CAL [--truth TRUE] [--scale K] */
+static int cmd_calib_judge(int argc, char **argv, struct vt_err *err)
+{
+	const char *truth_path = "etc/rig-sim.json", *cal = NULL;
+	double scale = 1, cam_scale = 1;
+	struct rig truth, est;
+	json_t *doc = NULL;
+	char failed[8192];
+	int rc;
+
+	for (int i = 1; i < argc; i++) {
+		if (i + 1 >= argc)
+			return vt_errf(err, -VT_EUSAGE, "%s needs a value", argv[i]);
+		if (!strcmp(argv[i], "--rig"))
+			cal = argv[++i];
+		else if (!strcmp(argv[i], "--truth"))
+			truth_path = argv[++i];
+		else if (!strcmp(argv[i], "--scale")) {
+			if ((rc = cliarg_double("--scale", argv[++i], 1, 1000, &scale, err)))
+				return rc;
+		} else if (!strcmp(argv[i], "--camera-scale")) {
+			if ((rc = cliarg_double("--camera-scale", argv[++i], 1, 1000, &cam_scale, err)))
+				return rc;
+		} else
+			return vt_errf(err, -VT_EUSAGE, "unknown option %s", argv[i]);
+	}
+	if (!cal)
+		return vt_errf(err, -VT_EUSAGE, "--rig CALIBRATED is required");
+	if ((rc = rig_load(truth_path, &truth, err)) || (rc = rig_load(cal, &est, err)) ||
+	    (rc = vtj_load(cal, &doc, err)))
+		return rc;
+	if (est.n_cameras != truth.n_cameras || est.n_monitors != truth.n_monitors ||
+	    est.n_lights != truth.n_lights) {
+		json_decref(doc);
+		return vt_errf(err, -VT_ECONFIG, "%s: %zu cameras, %zu monitors, %zu lights; %s has %zu, %zu, %zu",
+			       cal, est.n_cameras, est.n_monitors, est.n_lights, truth_path, truth.n_cameras,
+			       truth.n_monitors, truth.n_lights);
+	}
+	printf("Calibrated rig %s against the true rig %s%s:\n\n", cal, truth_path,
+	       scale != 1 || cam_scale != 1 ? " (targets loosened for a reduced set)" : "");
+	int nf = calib_judge_rig(&truth, &est, doc, scale, cam_scale, stdout, failed, sizeof(failed));
+	printf("\n");
+	json_decref(doc);
+	if (nf)
+		return vt_errf(err, -VT_ERANGE, "%d quantities out of target: %s", nf, failed);
+	return 0;
 }
 
 /* scansim envmap KIND OUT.exr [--size WxH]: a formula map (envgen.h). */
@@ -937,8 +1044,9 @@ int main(int argc, char **argv)
 	}
 	if (!strcmp(cmd, "serve"))
 		return serve_main(argc - 1, argv + 1);
-	if (!strcmp(cmd, "nominal-rig") || !strcmp(cmd, "calib-set")) {
-		rc = (cmd[0] == 'n' ? cmd_nominal_rig : cmd_calib_set)(argc - 1, argv + 1, &err);
+	if (!strcmp(cmd, "nominal-rig") || !strcmp(cmd, "calib-set") || !strcmp(cmd, "calib-judge")) {
+		rc = (cmd[0] == 'n' ? cmd_nominal_rig : !strcmp(cmd, "calib-set") ? cmd_calib_set
+										   : cmd_calib_judge)(argc - 1, argv + 1, &err);
 		if (!rc)
 			return 0;
 		goto fail;
