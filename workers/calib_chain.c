@@ -51,6 +51,9 @@ static double now_s(void)
 }
 
 static void progress(const struct chain *ch, const char *fmt, ...)
+	__attribute__((format(printf, 2, 3)));
+
+static void progress(const struct chain *ch, const char *fmt, ...)
 {
 	va_list ap;
 	if (ch->o->quiet)
