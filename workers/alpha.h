@@ -187,12 +187,7 @@ int alpha_fit_var(const struct vt_image *obs, const struct vt_image *ref,
 		  const struct vt_image *obs_var, const struct vt_image *ref_var, size_t K,
 		  const struct alpha_opts *o, struct alpha_result *res, struct vt_err *err);
 
-/* The stage over a capture set's "backdrop" images and their references
- * (flagged saturated samples left out, see above); alpha_fit_var where every
- * backdrop and reference carries the merge's variance and o->use_variance,
- * else alpha_fit. */
-int alpha_run(const struct capture_set *cs, const struct alpha_opts *o,
-	      struct alpha_result *res, struct vt_err *err);
+/* alpha_run, the stage over a capture set: workers/alpha_run.h */
 
 void alpha_result_free(struct alpha_result *res);
 

@@ -17,7 +17,7 @@
 #include "lib/monoclock.h"
 #include "lib/rig.h"
 #include "proto/jobmsg.h"
-#include "workers/alpha.h"
+#include "workers/alpha_run.h"
 #include "workers/em_run.h"
 #include "workers/fitio.h"
 #include "workers/pca.h"

@@ -12,7 +12,7 @@
 #include "lib/capture_set.h"
 #include "lib/exrio.h"
 #include "lib/rng.h"
-#include "workers/alpha.h"
+#include "workers/alpha_run.h"
 
 #define W 96
 #define H 80

@@ -1,0 +1,40 @@
+/*
+ * lobe_table — a viewpoint's environment-matte lobes made ready for the
+ * renderer (render.c's private helper): the monitors' frames, the check that
+ * a fitted lobe is physical, the footprint floor (rnd_model_floor_lobes,
+ * render.h) and the per-monitor lobe tables the shading reads.
+ */
+#ifndef VT_LOBE_TABLE_H
+#define VT_LOBE_TABLE_H
+
+#include <stdbool.h>
+
+#include "render/render.h"
+#include "workers/em_format.h"
+
+/* A monitor of a viewpoint: pixel (a, b) is at o + pitch (a u + b v), object frame. */
+struct mon_frame {
+	struct vec3 o, u, v;
+	double pitch, w_px, h_px;
+};
+
+static inline void view_frame(const struct rnd_view *v, int monitor, struct mon_frame *f)
+{
+	if (monitor == RIG_BOTTOM)
+		*f = (struct mon_frame){ v->bot_origin, v->bot_u, v->bot_v, v->bot_pitch_mm, v->bot_w_px,
+					 v->bot_h_px };
+	else
+		*f = (struct mon_frame){ v->mon_origin, v->mon_u, v->mon_v, v->mon_pitch_mm, v->mon_w_px,
+					 v->mon_h_px };
+}
+
+/* The view's matte of a monitor (may be empty). */
+static inline const struct vt_image *view_em(const struct rnd_view *v, int monitor)
+{
+	return monitor == RIG_BOTTOM ? &v->em_bottom : &v->em;
+}
+
+/* A fitted lobe that can be physical (render.h: failed fits are dropped). */
+bool rnd_lobe_ok(const struct mon_frame *f, const struct em_lobe *l);
+
+#endif
