@@ -531,12 +531,16 @@ int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposur
 	if ((rc = img_alloc(&rad, tr->width, tr->height, 3, err)) ||
 	    (rc = synthesize(w, cam, key, cap, tr, mon, any_light ? levels : NULL, &rad, err)))
 		goto out;
-	char spec[256];
+	char spec[64 + 32 * RIG_MAX_LIGHTS];
 	int n = snprintf(spec, sizeof(spec), "backdrops:%016llx:%016llx;gain:%a;lights",
 			 (unsigned long long)cap->backdrop_hash[0],
 			 (unsigned long long)cap->backdrop_hash[1], gain);
 	for (size_t i = 0; i < nl && n > 0 && (size_t)n < sizeof(spec); i++)
 		n += snprintf(spec + n, sizeof(spec) - (size_t)n, ":%a", cap->light_level[i]);
+	/* the empty turntable (the alpha references) is another capture, with its own
+	 * draws: the same seed as the object's capture would cancel the noise in C - B */
+	if (w->o.empty && n > 0 && (size_t)n < sizeof(spec))
+		snprintf(spec + n, sizeof(spec) - (size_t)n, ";empty");
 	cap->seed = sensor_capture_seed(w->o.noise_seed, cam, cap->turntable_deg, spec, -1,
 					cap->arc_deg, exposure_ms);
 	struct sensor_shot shot = { .exposure_ms = exposure_ms, .gain = gain, .noise = __atomic_load_n(&w->o.noise, __ATOMIC_RELAXED),

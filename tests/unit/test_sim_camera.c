@@ -375,6 +375,73 @@ static void test_noise(void)
 	client_close(&c);
 }
 
+/*
+ * The empty turntable (the world the alpha references are shot in) draws its
+ * own noise: where the object hides nothing, the reference and the capture see
+ * the same radiance, and the same draws would cancel in C - B. Each world stays
+ * deterministic (resume compares spools byte for byte).
+ */
+static void test_noise_empty_turntable(void)
+{
+	struct simcam_world *e = NULL;
+	struct vt_image obj0 = { 0 }, emp0 = { 0 }, obj = { 0 }, emp = { 0 }, emp2 = { 0 };
+	struct simcam_capture co, ce;
+	struct vt_err err = { "" };
+	if (!S.up)
+		{ SKIP("no world"); return; }
+	struct simcam_world_opts wo = { .rig = &S.rig, .scene = S.scene, .empty = true,
+					.cache_dir = S.cache, .world_id = world_id() ^ 0xe,
+					.spp = SPP, .spp_edge = SPP, .trace_seed = 1, .n_arc = 1,
+					.arc_deg = { 0 }, .time_scale = 0.01, .noise = false,
+					.noise_seed = 1, .object_tt = S.tt,
+					.backdrop = { S.bd[0], S.bd[1] } };
+	CHECK_OK(simcam_world_new(&wo, &e, &err));
+	if (!e)
+		return;
+	uint64_t t = mono_ns();
+	int cam = 0;
+	CHECK_OK(simcam_render(S.world, cam, t, 20.0, 1.0, &obj0, NULL, &err));
+	CHECK_OK(simcam_render(e, cam, t, 20.0, 1.0, &emp0, NULL, &err));
+	simcam_world_set_noise(S.world, true);
+	simcam_world_set_noise(e, true);
+	CHECK_OK(simcam_render(S.world, cam, t, 20.0, 1.0, &obj, &co, &err));
+	CHECK_OK(simcam_render(e, cam, t, 20.0, 1.0, &emp, &ce, &err));
+	CHECK_OK(simcam_render(e, cam, t, 20.0, 1.0, &emp2, NULL, &err));
+	simcam_world_set_noise(S.world, false);
+	if (obj.data && emp.data && emp2.data && obj0.data && emp0.data) {
+		/* noise residuals (noisy - noiseless) of the two worlds over the unsaturated
+		 * samples both see: the same draws correlate them almost fully */
+		size_t n = obj.width * obj.height * 3, used = 0;
+		float sat = (float)((1u << S.rig.cam[cam].bits) - 1);
+		double sa = 0, sb = 0, saa = 0, sbb = 0, sab = 0;
+		for (size_t i = 0; i < n; i++) {
+			if (!(obj0.data[i] > 16 && emp0.data[i] > 16 && obj0.data[i] < sat - 16 &&
+			      emp0.data[i] < sat - 16))
+				continue;
+			double a = obj.data[i] - obj0.data[i], b = emp.data[i] - emp0.data[i];
+			sa += a, sb += b, saa += a * a, sbb += b * b, sab += a * b;
+			used++;
+		}
+		CHECK(used > n / 10);
+		double m = used ? (double)used : 1, va = saa / m - sa * sa / (m * m),
+		       vb = sbb / m - sb * sb / (m * m), cab = sab / m - sa * sb / (m * m);
+		double corr = va > 0 && vb > 0 ? cab / sqrt(va * vb) : 1;
+		/* independent draws: |corr| ~ 1/sqrt(used), a few hundredths */
+		CHECK(fabs(corr) < 0.15);
+		if (!(fabs(corr) < 0.15))
+			printf("  noise of the capture and the reference correlate: %.3f over %zu samples\n",
+			       corr, used);
+		CHECK(co.seed != ce.seed);
+		CHECK(memcmp(emp.data, emp2.data, n * sizeof(float)) == 0); /* deterministic */
+	}
+	img_free(&obj0);
+	img_free(&emp0);
+	img_free(&obj);
+	img_free(&emp);
+	img_free(&emp2);
+	simcam_world_free(e);
+}
+
 static void test_pixel_formats(void)
 {
 	static uint8_t got[W * H * 2], want[W * H * 2];
@@ -563,6 +630,7 @@ int main(int argc, char **argv)
 	RUN(test_discovery);
 	RUN(test_frame_equals_render);
 	RUN(test_noise);
+	RUN(test_noise_empty_turntable);
 	RUN(test_pixel_formats);
 	RUN(test_all_six);
 	RUN(test_display_latency);
