@@ -170,7 +170,12 @@ static int write_capture(const char *path, const struct vt_image *rad,
 	o.tiled = true;
 	o.tile_w = o.tile_h = tile_px;
 	o.half = true;
-	o.compression = EXRIO_ZIP;
+	/* a capture with its variance is written uncompressed: a noisy capture's
+	 * low bits and a float variance barely compress (ZIP keeps ~2/3 of the
+	 * bytes), and inflating them was most of every stage's reading (PCA of a
+	 * 160x120 glass-sphere: 272 ms CPU with ZIP, 121 ms uncompressed, 162 ms
+	 * for ZIP captures without the variance) */
+	o.compression = var ? EXRIO_NONE : EXRIO_ZIP;
 	/* variances span more decades than half holds (a dim pixel's is ~1e-10) */
 	rc = exrio_write_mixed(path, &out, names, &o, var ? 0x70u : 0, commit, err);
 	img_free(&out);

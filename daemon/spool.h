@@ -59,8 +59,10 @@ int spool_write_exr(const char *path, const struct vt_image *img, size_t tile_px
  * bound) and HDR_DARK (2: dark in every exposure, from the longest alone),
  * 0 for a good pixel; exact in half. With var (W x H x 3, may be NULL;
  * hdr_merge_var) also three float channels "variance.R", "variance.G",
- * "variance.B": each channel's radiance variance. Readers of R, G, B by name
- * are unaffected (the capture format: lib/capture_set.h).
+ * "variance.B": each channel's radiance variance, and the file is then
+ * uncompressed (noisy samples and float variances barely compress; reading
+ * them uncompressed is cheaper than inflating the ZIP of the radiance alone).
+ * Readers of R, G, B by name are unaffected (the capture format: lib/capture_set.h).
  */
 int spool_write_capture(const char *path, const struct vt_image *rad,
 			const struct vt_image *var, const struct vt_image *flags, size_t tile_px,

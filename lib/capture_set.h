@@ -34,6 +34,9 @@
  * workers/hdr.h hdr_merge_var; lib/rig.h struct rig_noise): per pixel
  * sum_i w_i^2 v_i / (sum_i w_i)^2 over the exposures used, in radiance^2;
  * for a pixel flagged HDR_SATURATED it is the square of its lower bound.
+ * Such files are written uncompressed (a noisy capture and its variance
+ * barely compress; inflating them was most of a stage's reading); readers
+ * take any EXR compression.
  * It is optional: files without it (older spools, other renderers, PNG)
  * are read as before, and a stage that wants it reads it by name and falls
  * back to its noise-free behaviour when it is missing. The set's "version"

@@ -108,8 +108,9 @@ int alpha_run(const struct capture_set *cs, const struct alpha_opts *o,
 			goto out;
 		}
 		snprintf(r.file, sizeof(r.file), "%s", im->reference);
-		if ((rc = read_flagged(cs, im, &obs[k], &vobs[k], &n_flagged, err)) ||
-		    (rc = read_flagged(cs, &r, &ref[k], &vref[k], &n_flagged, err)))
+		/* without the variance (--no-variance) its channels are not read either */
+		if ((rc = read_flagged(cs, im, &obs[k], all_var ? &vobs[k] : NULL, &n_flagged, err)) ||
+		    (rc = read_flagged(cs, &r, &ref[k], all_var ? &vref[k] : NULL, &n_flagged, err)))
 			goto out;
 		all_var = all_var && vobs[k].data && vref[k].data;
 	}

@@ -20,6 +20,19 @@
  *       cells, 8-connected groups with >= 2 % of the light) against the fit's:
  *       the share of one-lobe pixels given 2 lobes, and of those the ones the
  *       reference fit (the noiseless captures') gives fewer: what the noise added
+ *   bench_fit cpu CMD ARG...   runs CMD (output discarded) and prints its CPU
+ *       seconds (user + sys, from wait4's rusage: microseconds, where
+ *       /usr/bin/time prints hundredths, too coarse for a 0.1 s stage)
+ *   bench_fit strip IN_SET OUT_SET   the capture set as the spool wrote it
+ *       before issue 16: every merged capture rewritten with R, G, B and
+ *       flags only (ZIP, its own tile size), the variance dropped; other
+ *       files copied byte for byte
+ *   bench_fit radiance TRUTH.exr REF.exr [OTHER.exr...]   merged captures
+ *       against the true radiance of the same step: per capture "rad I rel2
+ *       n d2 t2" (sums of the squared relative error, samples, squared error,
+ *       squared truth) over the channels whose truth is >= 1 % of the frame's
+ *       brightest and >= 1e-3 (tests/bench/bench_hdr's mask) at pixels REF
+ *       (the full bracket) does not flag saturated: beyond every bracket
  * Output: one "key value" per line. Without arguments (as run-bench.sh runs
  * every bench_* binary) it only says so: the tables come from bench_fit.sh.
  */
@@ -29,7 +42,14 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <dirent.h>
+#include <fcntl.h>
+#include <limits.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
+#include "daemon/spool.h"
 #include "lib/exrio.h"
 #include "lib/rng.h"
 #include "tests/sim/transport.h"
@@ -400,8 +420,148 @@ static int truelobes(const char *fitdir, const char *tpath, double link, const c
 	return 0;
 }
 
+static int copy_file(const char *from, const char *to)
+{
+	FILE *a = fopen(from, "rb"), *b = a ? fopen(to, "wb") : NULL;
+	char buf[65536];
+	size_t n;
+	int rc = a && b ? 0 : 1;
+	while (!rc && (n = fread(buf, 1, sizeof(buf), a)) > 0)
+		rc = fwrite(buf, 1, n, b) != n;
+	if (a)
+		fclose(a);
+	if (b && fclose(b))
+		rc = 1;
+	return rc;
+}
+
+/* bench_fit strip IN OUT: the pre-variance spool form of a capture set (see the top) */
+static int strip(const char *in, const char *out)
+{
+	static const char *const names[4] = { "R", "G", "B", "flags" };
+	DIR *d = opendir(in);
+	struct dirent *e;
+	int rc = 0;
+	if (!d)
+		return fail(in, -errno, NULL);
+	while (!rc && (e = readdir(d))) {
+		char a[PATH_MAX], b[PATH_MAX];
+		size_t len = strlen(e->d_name);
+		if (e->d_name[0] == '.')
+			continue;
+		snprintf(a, sizeof(a), "%s/%s", in, e->d_name);
+		snprintf(b, sizeof(b), "%s/%s", out, e->d_name);
+		struct exrio_info info;
+		struct vt_err err = { "" };
+		bool var = false;
+		if (len > 4 && !strcmp(e->d_name + len - 4, ".exr") && !exrio_info(a, &info, &err))
+			for (size_t i = 0; i < info.n_channels; i++)
+				var |= !strcmp(info.channel[i], "variance.R");
+		if (!var) {
+			if (copy_file(a, b))
+				rc = fail(a, -EIO, NULL);
+			continue;
+		}
+		struct vt_image four = { 0 }, rad = { 0 }, flags = { 0 };
+		if ((rc = exrio_read(a, names, 4, &four, &err)) ||
+		    (rc = img_alloc(&rad, four.width, four.height, 3, &err)) ||
+		    (rc = img_alloc(&flags, four.width, four.height, 1, &err))) {
+			rc = fail(a, rc, &err);
+		} else {
+			for (size_t p = 0; p < four.width * four.height; p++) {
+				memcpy(rad.data + 3 * p, four.data + 4 * p, 3 * sizeof(float));
+				flags.data[p] = four.data[4 * p + 3];
+			}
+			if (spool_write_capture(b, &rad, NULL, &flags, info.tiled ? info.tile_w : 64,
+						NULL, &err))
+				rc = fail(b, -EIO, &err);
+		}
+		img_free(&four);
+		img_free(&rad);
+		img_free(&flags);
+	}
+	closedir(d);
+	return rc;
+}
+
+/* bench_fit radiance TRUTH REF [OTHER...] (see the top) */
+static int radiance(int argc, char **argv)
+{
+	static const char *const rgb[3] = { "R", "G", "B" }, *const fl[1] = { "flags" };
+	struct vt_image t = { 0 }, f = { 0 };
+	struct vt_err err = { "" };
+	int rc;
+	if ((rc = exrio_read(argv[2], rgb, 3, &t, &err)))
+		return fail(argv[2], rc, &err);
+	if ((rc = exrio_read(argv[3], fl, 1, &f, &err)) || f.width != t.width || f.height != t.height) {
+		img_free(&t);
+		return fail(argv[3], rc ? rc : -VT_EFORMAT, &err);
+	}
+	double peak = 0;
+	for (size_t i = 0; i < img_count(&t); i++)
+		peak = fmax(peak, t.data[i]);
+	for (int a = 3; a < argc && !rc; a++) {
+		struct vt_image l = { 0 };
+		if ((rc = exrio_read(argv[a], rgb, 3, &l, &err)) || l.width != t.width ||
+		    l.height != t.height) {
+			rc = fail(argv[a], rc ? rc : -VT_EFORMAT, &err);
+			img_free(&l);
+			break;
+		}
+		double rel2 = 0, n = 0, d2 = 0, t2 = 0;
+		for (size_t p = 0; p < t.width * t.height; p++) {
+			if ((int)f.data[p] & 1) /* HDR_SATURATED in the full bracket */
+				continue;
+			for (int c = 0; c < 3; c++) {
+				double tv = t.data[3 * p + c], lv = l.data[3 * p + c];
+				if (!(tv >= 0.01 * peak) || !(tv >= 1e-3))
+					continue;
+				rel2 += (lv - tv) * (lv - tv) / (tv * tv);
+				n++;
+				d2 += (lv - tv) * (lv - tv);
+				t2 += tv * tv;
+			}
+		}
+		printf("rad %d %.9g %.0f %.9g %.9g\n", a - 3, rel2, n, d2, t2);
+		img_free(&l);
+	}
+	img_free(&t);
+	img_free(&f);
+	return rc;
+}
+
+/* bench_fit cpu CMD...: the child's user + sys CPU seconds, exit status passed on */
+static int cpu_of(char **cmd)
+{
+	pid_t pid = fork();
+	if (pid < 0)
+		return fail("fork", -errno, NULL);
+	if (pid == 0) {
+		int fd = open("/dev/null", O_WRONLY);
+		if (fd >= 0) {
+			dup2(fd, 1);
+			dup2(fd, 2);
+		}
+		execvp(cmd[0], cmd);
+		_exit(127);
+	}
+	int st = 0;
+	struct rusage ru;
+	if (wait4(pid, &st, 0, &ru) != pid)
+		return fail("wait4", -errno, NULL);
+	printf("cpu %.6f\n", (double)ru.ru_utime.tv_sec + 1e-6 * (double)ru.ru_utime.tv_usec +
+				     (double)ru.ru_stime.tv_sec + 1e-6 * (double)ru.ru_stime.tv_usec);
+	return WIFEXITED(st) ? WEXITSTATUS(st) : 1;
+}
+
 int main(int argc, char **argv)
 {
+	if (argc >= 4 && !strcmp(argv[1], "radiance"))
+		return radiance(argc, argv);
+	if (argc == 4 && !strcmp(argv[1], "strip"))
+		return strip(argv[2], argv[3]);
+	if (argc >= 3 && !strcmp(argv[1], "cpu"))
+		return cpu_of(argv + 2);
 	if (argc >= 5 && !strcmp(argv[1], "backdrops"))
 		return backdrops(argc, argv);
 	if (argc == 4 && !strcmp(argv[1], "alpha"))

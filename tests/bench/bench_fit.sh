@@ -35,8 +35,10 @@
 # the noiseless fit, in the same run: PCA mean k, envmatte composite PSNR
 # (all over the noiseless fit's silhouette), the share of pixels given 2
 # lobes where the true transport has one (bench_fit truelobes, cells of the
-# plan's sweep sigma), and per stage the seconds per viewpoint (median of
-# RUNS) and their ratios; then stops.
+# plan's sweep sigma), and per stage the CPU seconds per viewpoint (median of
+# RUNS, bench_fit cpu: microseconds) and their ratios, the target's against
+# the same captures as the spool wrote them before the variance (bench_fit
+# strip: R, G, B, flags, ZIP) fitted with --no-variance; then stops.
 # Envmatte timings: wall and CPU seconds (user + sys) of the same runs,
 # medians; "CPU px/s" is object pixels per CPU second (2 cores at most double it).
 # Unless --quick (or BENCH_QUICK=1), at the default size and plan only: the
@@ -205,9 +207,9 @@ fi
 # --noisy: noisy sensor captures against the noiseless ones (issue 16)
 if [ $NOISY = 1 ]; then
     sig=$(jq '[.. | objects | select(has("sigma_px")) | .sigma_px] | min' "$PLAN")
-    stage_t() { # stage cs out options... -> median CPU seconds (user + sys) of RUNS runs
+    stage_t() { # stage cs out options... -> median CPU seconds (user + sys, microseconds) of RUNS runs
         st=$1; shift
-        for i in $(seq $RUNS); do tsecs "$B/scanfit" "$st" "$@" | awk '{print $2}'; done | median
+        for i in $(seq $RUNS); do "$H" cpu "$B/scanfit" "$st" "$@" | awk '{printf "%.3f\n", $2}'; done | median
     }
     echo "Noisy sensor captures vs noiseless: camera 0, $SIZE, $PLAN_NAME plan ($nsweeps sweeps, sigma $sig px), $SPP spp (frosted, mug $(spp_of frosted)), $RUNS run(s), $(nproc) cores, load $(cut -d' ' -f1 /proc/loadavg)"
     echo "noisy: scansim capture-set noise on (the plan's brackets, inverse-variance merge, variance channel); fits: default (uses the variance) and --no-variance (as before);"
@@ -220,13 +222,20 @@ if [ $NOISY = 1 ]; then
     for sc in $scenes; do
         prep "$sc" || continue
         d=$(sdir "$sc"); tr=$d/truth
-        if [ ! -f "$d/cs-noisy/captures.json" ]; then
+        # cs-noisy2: the captures with their variance written uncompressed (a
+        # cs-noisy folder of an older cache holds the ZIP form: not reused)
+        if [ ! -f "$d/cs-noisy2/captures.json" ]; then
             "$B/scansim" capture-set --scene "$sc" --camera 0 --turntable-deg 0 $(sspp "$sc") \
-                --plan "$PLAN" --out "$d/cs-noisy" --cache "$CACHE/transport" \
+                --plan "$PLAN" --out "$d/cs-noisy2" --cache "$CACHE/transport" \
                 >/dev/null 2>>"$d.log" || { echo "bench_fit: noisy capture-set $sc failed"; continue; }
         fi
+        # the same captures as the spool wrote them before the variance (R, G, B, flags, ZIP)
+        if [ ! -f "$d/cs-novar/captures.json" ]; then
+            rm -rf "$d/cs-novar"; mkdir -p "$d/cs-novar"
+            "$H" strip "$d/cs-noisy2" "$d/cs-novar" || { echo "bench_fit: strip $sc failed"; continue; }
+        fi
         mask=$d/n-clean/alpha.exr
-        for run in clean:cs: var:cs-noisy: novar:cs-noisy:--no-variance; do
+        for run in clean:cs: var:cs-noisy2: novar:cs-noisy2:--no-variance before:cs-novar:--no-variance; do
             name=${run%%:*}; rest=${run#*:}; csn=${rest%%:*}; opt=${rest#*:}
             f=$d/n-$name; rm -rf "$f"; mkdir -p "$f"
             ta=$(stage_t alpha "$d/$csn" --out "$f" $opt)
@@ -244,32 +253,33 @@ if [ $NOISY = 1 ]; then
             t1=$(echo "$tl" | awk '$1 == "truth1" {print $2}'); t21=$(echo "$tl" | awk '$1 == "two_of_truth1" {print $2}')
             share=$(echo "$tl" | awk '$1 == "share" {printf "%.2f %%", 100 * $2}')
             add=$(echo "$tl" | awk '$1 == "added_vs_ref" {n = $2} $1 == "share_added" {printf "%s (%.2f %%)", n, 100 * $2}')
-            cap=noisy; [ $name = clean ] && cap=noiseless
-            fitn=default; [ $name = novar ] && fitn=--no-variance
+            cap=noisy; [ $name = clean ] && cap=noiseless; [ $name = before ] && cap="noisy, no variance channel"
+            fitn=default; [ $name = novar ] || [ $name = before ] && fitn=--no-variance
             echo "| $sc | $cap | $fitn | $ta | $te | $tp | $npx | $k | $(echo $ps | cut -d' ' -f1) / $(echo $ps | cut -d' ' -f2) | $lobes | $t1 | $t21 ($share) | ${add:--} |"
             eval "r_$name=\"$ta $te $tp $k $(echo $ps | cut -d' ' -f1) $(echo "$tl" | awk '$1 == "share" {print 100 * $2}') $(echo "$tl" | awk '$1 == "share_added" {v = 100 * $2} END {print v + 0}')\""
         done
-        summary="$summary$sc $r_clean $r_var $r_novar
+        summary="$summary$sc $r_clean $r_var $r_novar $r_before
 "
     done
     echo
     echo "Targets (noisy default fit against the noiseless fit, same run): |dk| <= 0.5, dPSNR >= -0.5 dB, 2-lobe share <= 2 %, each stage <= 1.10 x"
     echo
-    echo "| scene | PCA k noiseless / noisy (dk); --no-variance | PSNR noiseless / noisy (dB); --no-variance | 2-lobe share noisy (noiseless; --no-variance) | added by the noise (--no-variance) | alpha CPU ratio vs --no-variance / vs noiseless | envmatte | pca |"
+    echo "| scene | PCA k noiseless / noisy (dk); --no-variance | PSNR noiseless / noisy (dB); --no-variance | 2-lobe share noisy (noiseless; --no-variance) | added by the noise (--no-variance) | alpha CPU ratio vs before / vs --no-variance / vs noiseless | envmatte | pca |"
     echo "| --- | --- | --- | --- | --- | --- | --- | --- |"
     # fields: scene, then per fit (clean, var, novar): alpha envmatte pca k psnr share added
-    printf "%s" "$summary" | awk 'NF == 22 {
+    printf "%s" "$summary" | awk 'NF == 29 {
         dk = $12 - $5; dp = $13 - $6
         ok = (dk <= 0.5 && dk >= -0.5) ? "ok" : "MISS"; okp = (dp >= -0.5) ? "ok" : "MISS"; oks = ($14 <= 2) ? "ok" : "MISS"
         r = ""
         for (i = 0; i < 3; i++) {
+            c = ($(23 + i) > 0) ? $(9 + i) / $(23 + i) : 0
             a = ($(16 + i) > 0) ? $(9 + i) / $(16 + i) : 0; b = ($(2 + i) > 0) ? $(9 + i) / $(2 + i) : 0
-            r = r sprintf(" %.2f / %.2f %s |", a, b, (a <= 1.10) ? "ok" : "MISS")
+            r = r sprintf(" %.2f %s / %.2f / %.2f |", c, (c <= 1.10) ? "ok" : "MISS", a, b)
         }
         printf "| %s | %.2f / %.2f (%+.2f %s); %.2f | %.1f / %.1f (%+.1f %s); %.1f | %.2f %% %s (%.2f %%; %.2f %%) | %.2f %% %s (%.2f %%) |%s\n",
             $1, $5, $12, dk, ok, $19, $6, $13, dp, okp, $20, $14, oks, $7, $21, $15, ($15 <= 2) ? "ok" : "MISS", $22, r}'
     echo
-    echo "ratios: the noisy default fit's CPU seconds over the --no-variance fit's on the same captures (the cost of using the variance) / over the noiseless fit's"
+    echo "CPU ratios: the noisy default fit (captures with the variance, uncompressed) over the --no-variance fit of the same captures as the spool wrote them before the variance (R, G, B, flags, ZIP): the stage's cost of the variance, the target / over the --no-variance fit of the same files / over the noiseless fit's"
     exit 0
 fi
 

@@ -482,7 +482,10 @@ int main(int argc, char **argv)
 	printf("\n### What the weights can reach at these exposures (the noise model at the truth)\n\n");
 	printf("Expected rel RMS from the merge's variance on the noise-free DNs (seed 0 frames): hat\n"
 	       "sum w^2 v / (sum w)^2, inverse variance 1 / sum(1 / v) (the least of any unbiased\n"
-	       "weighted mean of the same exposures); measured: the table above.\n\n");
+	       "weighted mean of the same exposures); measured: the table above. It is also the\n"
+	       "Cramer-Rao bound of any unbiased estimator from these samples to within the information\n"
+	       "in the variance's own dependence on L, (dv/dL)^2 / 2v^2 against 1 / v: a relative\n"
+	       "1 / (2 N_e), under 0.4 %% of the Fisher information at the >= 150 electrons of the mask.\n\n");
 	printf("| kind | predicted hat | predicted inverse variance | predicted ratio | measured ratio |\n");
 	printf("|---|---:|---:|---:|---:|\n");
 	for (int kd = 0; kd < N_KINDS; kd++) {
