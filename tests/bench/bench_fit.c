@@ -20,6 +20,14 @@
  *       cells, 8-connected groups with >= 2 % of the light) against the fit's:
  *       the share of one-lobe pixels given 2 lobes, and of those the ones the
  *       reference fit (the noiseless captures') gives fewer: what the noise added
+ *   bench_fit gausslobes FIT_DIR TRANSPORT.bin CS_DIR TAU [REF_FIT_DIR]   the
+ *       same share with "the truth has one lobe" judged by what the sweeps
+ *       see: a silhouette pixel's true back-monitor transport is one lobe
+ *       when the single Gaussian of its moments (weights' mean and
+ *       covariance over the texel centres) predicts its true response to
+ *       every back sweep of CS_DIR to within TAU of the responses' sum of
+ *       squares, sum (R - R_G)^2 <= TAU sum R^2 (R = sum_k g_k P_j(c_k), R_G =
+ *       W sigma / sqrt(sigma^2 + d'Sd) exp(-(d'mu - s)^2 / 2(sigma^2 + d'Sd)))
  *   bench_fit cpu CMD ARG...   runs CMD (output discarded) and prints its CPU
  *       seconds (user + sys, from wait4's rusage: microseconds, where
  *       /usr/bin/time prints hundredths, too coarse for a 0.1 s stage)
@@ -313,29 +321,42 @@ static int oracle(const char *fitdir, const char *tpath, const char *outdir)
  * have 1 and 2+ true lobes, and of the one-lobe ones how many the fit gave
  * 2 lobes ("share": the issue-16 target, <= 2 %).
  */
-static int truelobes(const char *fitdir, const char *tpath, double link, const char *refdir)
+/* A fit's envmatte and alpha, the reference fit's envmatte (refdir may be NULL) and the
+ * true transport, all of one size; 1 (said) otherwise. */
+static int lobe_inputs(const char *fitdir, const char *tpath, const char *refdir,
+		       struct vt_image *em, struct vt_image *alpha, struct vt_image *ref,
+		       struct transport *tr)
 {
-	struct vt_image em = { 0 }, alpha = { 0 }, ref = { 0 };
 	struct fitio_em_meta meta;
-	struct transport tr;
 	struct vt_err err = { "" };
 	char path[4096];
 	int rc;
-	if (!(link >= 1 && link < 1000))
-		return fail("truelobes: LINK px in [1, 1000)", -VT_EUSAGE, NULL);
-	if ((rc = fitio_read_envmatte(fitdir, &em, &meta, &err)))
+	if ((rc = fitio_read_envmatte(fitdir, em, &meta, &err)))
 		return fail(fitdir, rc, &err);
 	snprintf(path, sizeof(path), "%s/alpha.exr", fitdir);
-	if ((rc = fitio_read_alpha(path, &alpha, &err)))
+	if ((rc = fitio_read_alpha(path, alpha, &err)))
 		return fail(path, rc, &err);
-	if (refdir && (rc = fitio_read_envmatte(refdir, &ref, &meta, &err)))
+	if (refdir && (rc = fitio_read_envmatte(refdir, ref, &meta, &err)))
 		return fail(refdir, rc, &err);
-	if ((rc = tr_load(tpath, &tr, &err)))
+	if ((rc = tr_load(tpath, tr, &err)))
 		return fail(tpath, rc, &err);
+	if (tr->width != em->width || tr->height != em->height || alpha->width != em->width ||
+	    alpha->height != em->height ||
+	    (refdir && (ref->width != em->width || ref->height != em->height)))
+		return fail("lobes: the fit, the reference fit and the transport differ in size",
+			    -VT_EFORMAT, NULL);
+	return 0;
+}
+
+static int truelobes(const char *fitdir, const char *tpath, double link, const char *refdir)
+{
+	struct vt_image em = { 0 }, alpha = { 0 }, ref = { 0 };
+	struct transport tr;
+	if (!(link >= 1 && link < 1000))
+		return fail("truelobes: LINK px in [1, 1000)", -VT_EUSAGE, NULL);
+	if (lobe_inputs(fitdir, tpath, refdir, &em, &alpha, &ref, &tr))
+		return 1;
 	size_t W = em.width, H = em.height, mw = tr.mon_w[RIG_BACK], mh = tr.mon_h[RIG_BACK];
-	if (tr.width != W || tr.height != H || alpha.width != W || alpha.height != H ||
-	    (refdir && (ref.width != W || ref.height != H)))
-		return fail("truelobes: sizes differ", -VT_EFORMAT, NULL);
 	size_t gw = (size_t)(mw / link) + 2, gh = (size_t)(mh / link) + 2, ng = gw * gh;
 	double *cell = calloc(ng, sizeof(double));
 	size_t *stack = malloc(ng * sizeof(size_t)), *touched = malloc(ng * sizeof(size_t));
@@ -413,6 +434,109 @@ static int truelobes(const char *fitdir, const char *tpath, double link, const c
 	free(stack);
 	free(touched);
 	free(seen);
+	tr_free(&tr);
+	img_free(&em);
+	img_free(&alpha);
+	img_free(&ref);
+	return 0;
+}
+
+/* A transport sample's grey weight and texel centre on the back monitor (mw texels
+ * wide); false if it lands elsewhere or carries nothing. */
+static bool back_texel(const struct tr_sample *t, size_t mw, double *g, double *x, double *y)
+{
+	*g = (double)t->w[0] + t->w[1] + t->w[2];
+	if ((t->target >> TR_KIND_SHIFT) != TR_BACK || !(*g > 0))
+		return false;
+	*x = (double)((t->target & TR_TEXEL_MASK) % mw) + 0.5;
+	*y = (double)((t->target & TR_TEXEL_MASK) / mw) + 0.5;
+	return true;
+}
+
+/* bench_fit gausslobes (see the top) */
+static int gausslobes(const char *fitdir, const char *tpath, const char *csdir, double tau,
+		      const char *refdir)
+{
+	struct vt_image em = { 0 }, alpha = { 0 }, ref = { 0 };
+	struct capture_set cs;
+	struct transport tr;
+	struct vt_err err = { "" };
+	size_t *idx = NULL;
+	int rc;
+	if (!(tau > 0 && tau < 1))
+		return fail("gausslobes: TAU in (0, 1)", -VT_EUSAGE, NULL);
+	if ((rc = cs_load(csdir, &cs, &err)))
+		return fail(csdir, rc, &err);
+	if (lobe_inputs(fitdir, tpath, refdir, &em, &alpha, &ref, &tr))
+		return 1;
+	size_t W = em.width, H = em.height, mw = tr.mon_w[RIG_BACK];
+	size_t ns = cs_select(&cs, CS_SWEEP, &idx), nb = 0;
+	for (size_t j = 0; j < ns; j++)
+		if (cs.image[idx[j]].monitor == RIG_BACK)
+			idx[nb++] = idx[j];
+	if (!nb)
+		return fail("gausslobes: no back-monitor sweeps", -VT_EMISSING, NULL);
+	size_t n1 = 0, nother = 0, two_of_1 = 0, added = 0;
+	for (size_t p = 0; p < W * H; p++) {
+		if (!(alpha.data[2 * p + 1] > 0.5f))
+			continue;
+		double G = 0, mx = 0, my = 0, sxx = 0, sxy = 0, syy = 0;
+		for (int pass = 0; pass < 2; pass++) {
+			if (pass && G > 0) /* the mean, then the covariance about it */
+				mx /= G, my /= G;
+			for (uint64_t k = tr.offset[p]; k < tr.offset[p + 1]; k++) {
+				double g, x, y;
+				if (!back_texel(&tr.sample[k], mw, &g, &x, &y))
+					continue;
+				if (!pass) {
+					G += g, mx += g * x, my += g * y;
+				} else {
+					double dx = x - mx, dy = y - my;
+					sxx += g * dx * dx, sxy += g * dx * dy, syy += g * dy * dy;
+				}
+			}
+		}
+		if (!(G > 0))
+			continue;
+		sxx /= G, sxy /= G, syy /= G;
+		double r2 = 0, e2 = 0;
+		for (size_t j = 0; j < nb; j++) {
+			const struct pattern *pt = &cs.image[idx[j]].pat;
+			double d0 = pt->dir[0], d1 = pt->dir[1], sg2 = pt->sigma_px * pt->sigma_px, R = 0;
+			for (uint64_t k = tr.offset[p]; k < tr.offset[p + 1]; k++) {
+				double g, x, y;
+				if (!back_texel(&tr.sample[k], mw, &g, &x, &y))
+					continue;
+				double u = x * d0 + y * d1 - pt->offset_px;
+				R += g * exp(-u * u / (2 * sg2));
+			}
+			double v = d0 * d0 * sxx + 2 * d0 * d1 * sxy + d1 * d1 * syy,
+			       u = mx * d0 + my * d1 - pt->offset_px;
+			double RG = G * sqrt(sg2 / (sg2 + v)) * exp(-u * u / (2 * (sg2 + v)));
+			r2 += R * R;
+			e2 += (R - RG) * (R - RG);
+		}
+		if (!(r2 > 0))
+			continue;
+		struct em_fit f;
+		em_unpack(img_px(&em, p % W, p / W), &f);
+		if (e2 <= tau * r2) {
+			n1++;
+			two_of_1 += f.count == 2;
+			if (refdir && f.count == 2) {
+				struct em_fit g;
+				em_unpack(img_px(&ref, p % W, p / W), &g);
+				added += g.count < 2;
+			}
+		} else {
+			nother++;
+		}
+	}
+	printf("gauss1 %zu\nnot_gauss1 %zu\ntwo_of_gauss1 %zu\nshare %.4f\n", n1, nother, two_of_1,
+	       n1 ? (double)two_of_1 / (double)n1 : 0.0);
+	if (refdir)
+		printf("added_vs_ref %zu\nshare_added %.4f\n", added, n1 ? (double)added / (double)n1 : 0.0);
+	free(idx);
 	tr_free(&tr);
 	img_free(&em);
 	img_free(&alpha);
@@ -556,6 +680,8 @@ static int cpu_of(char **cmd)
 
 int main(int argc, char **argv)
 {
+	if ((argc == 6 || argc == 7) && !strcmp(argv[1], "gausslobes"))
+		return gausslobes(argv[2], argv[3], argv[4], atof(argv[5]), argc == 7 ? argv[6] : NULL);
 	if (argc >= 4 && !strcmp(argv[1], "radiance"))
 		return radiance(argc, argv);
 	if (argc == 4 && !strcmp(argv[1], "strip"))

@@ -219,6 +219,7 @@ if [ $NOISY = 1 ]; then
     echo "| scene | capture | fit | alpha CPU s | envmatte CPU s | pca CPU s | object px | PCA mean k | PSNR mean / min (dB) | lobes 0/1/2 | true 1-lobe px | 2 lobes of them | added by the noise |"
     echo "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | --- | --- | ---: | ---: | ---: |"
     summary=""
+    gtable=""
     for sc in $scenes; do
         prep "$sc" || continue
         d=$(sdir "$sc"); tr=$d/truth
@@ -250,6 +251,15 @@ if [ $NOISY = 1 ]; then
             ps=$(psnr_of "$f" "$tr" "$mask")
             if [ $name = clean ]; then tl=$("$H" truelobes "$f" "$tr/transport.bin" "$sig")
             else tl=$("$H" truelobes "$f" "$tr/transport.bin" "$sig" "$d/n-clean"); fi
+            # "one lobe" as the sweeps see it: the true transport's moment Gaussian predicts
+            # its sweep responses within TAU of their sum of squares (bench_fit gausslobes)
+            for tau in 0.01 0.001; do
+                if [ $name = clean ]; then gl=$("$H" gausslobes "$f" "$tr/transport.bin" "$d/cs" $tau)
+                else gl=$("$H" gausslobes "$f" "$tr/transport.bin" "$d/cs" $tau "$d/n-clean"); fi
+                gtable="$gtable| $sc | $name | $tau | $(echo "$gl" | awk '$1 == "gauss1" {g = $2} $1 == "not_gauss1" {o = $2} $1 == "two_of_gauss1" {t = $2} $1 == "share" {s = 100 * $2} $1 == "added_vs_ref" {a = $2} $1 == "share_added" {sa = 100 * $2}
+                    END {printf "%d of %d | %d (%.2f %%) | %s", g, g + o, t, s, (a == "") ? "-" : sprintf("%d (%.2f %%)", a, sa)}') |
+"
+            done
             t1=$(echo "$tl" | awk '$1 == "truth1" {print $2}'); t21=$(echo "$tl" | awk '$1 == "two_of_truth1" {print $2}')
             share=$(echo "$tl" | awk '$1 == "share" {printf "%.2f %%", 100 * $2}')
             add=$(echo "$tl" | awk '$1 == "added_vs_ref" {n = $2} $1 == "share_added" {printf "%s (%.2f %%)", n, 100 * $2}')
@@ -278,6 +288,13 @@ if [ $NOISY = 1 ]; then
         }
         printf "| %s | %.2f / %.2f (%+.2f %s); %.2f | %.1f / %.1f (%+.1f %s); %.1f | %.2f %% %s (%.2f %%; %.2f %%) | %.2f %% %s (%.2f %%) |%s\n",
             $1, $5, $12, dk, ok, $19, $6, $13, dp, okp, $20, $14, oks, $7, $21, $15, ($15 <= 2) ? "ok" : "MISS", $22, r}'
+    echo
+    echo "2-lobe share where the truth is one Gaussian as the sweeps see it (the true transport's moment Gaussian predicts its"
+    echo "true responses to the back sweeps within TAU of their sum of squares; bench_fit gausslobes), target <= 2 %:"
+    echo
+    echo "| scene | fit | TAU | one-Gaussian truth px of silhouette px | given 2 lobes | added by the noise (vs noiseless) |"
+    echo "| --- | --- | ---: | ---: | ---: | ---: |"
+    printf "%s" "$gtable"
     echo
     echo "CPU ratios: the noisy default fit (captures with the variance, uncompressed) over the --no-variance fit of the same captures as the spool wrote them before the variance (R, G, B, flags, ZIP): the stage's cost of the variance, the target / over the --no-variance fit of the same files / over the noiseless fit's"
     exit 0

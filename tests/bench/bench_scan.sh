@@ -20,6 +20,7 @@
 # VT_BENCH_STRACE=PREFIX: `strace -c -f` scannerd and the simulator over the
 # scan (syscall counts and times into PREFIX.scannerd, PREFIX.sim; slows
 # them, so the ratio of such a run is not one to quote).
+# VT_BENCH_SPOOL_OUT=DIR: the scan's spool folder is moved there at the end.
 # --quick: time scale 0.1. Prints one table row: plan, size, scale, steps,
 # waits, wall, ratio (target <= 1.05).
 T_NAME=bench_scan
@@ -140,6 +141,51 @@ if ex.get("mode", "fixed") == "adaptive":
     for p_, sv in sorted(saved_pos.items()):
         print("  position %d: waits %.1f s of the fixed bracket's %.1f s (%.1f %% less; time scale 1)" %
               (p_, per_pos - sv, per_pos, 100 * sv / per_pos))
+# rig waits per step kind and position (time scale 1): the fixed bracket's, less what
+# adaptive exposure did not shoot (the step order of lib/plan.c plan_step)
+nb = len(plan["alpha"]["backdrops"]) if "alpha" in plan else 0
+e = plan.get("envmatte", {})
+n_bw = int(e.get("black", False)) + int(e.get("white", False))
+nsw = sum(s_["count"] for s_ in e.get("sweeps", []))
+em_mons = e.get("monitors", {"back": []})
+n_back = nsw if "back" in em_mons else 0
+n_bottom = nsw if "bottom" in em_mons else 0
+def kind_of(k):
+    for name, n in (("alpha", nb), ("black, white", n_bw), ("sweep back", n_back), ("sweep bottom", n_bottom)):
+        if k < n: return name
+        k -= n
+    return "light"
+kinds = ["alpha", "black, white", "sweep back", "sweep bottom", "light"]
+per_step = {"alpha": lat + shots("alpha", False), "black, white": lat + shots("envmatte", True),
+            "sweep back": lat + shots("envmatte", True), "sweep bottom": lat + shots("envmatte", True),
+            "light": shots("reflectance", True)}
+kn = {k: 0 for k in kinds}
+for k in range(steps_pp): kn[kind_of(k)] += 1
+fixed_kind = {k: kn[k] * per_step[k] for k in kinds}
+if "reflectance" in plan:
+    fixed_kind["light"] += sum(warm[l] for l in plan["reflectance"]["lights"]) * plan["reflectance"]["rotations"]
+fixed_pp = sum(fixed_kind.values())
+other = (waits + saved * scale) / pos / scale - fixed_pp  # motion, settling, the latency before the lights
+saved_kind = {}
+if ex.get("mode", "fixed") == "adaptive":
+    o = 0
+    while o + 24 <= len(d):
+        magic, n, seq, typ = struct.unpack_from("<4sIQH", d, o)
+        if magic != b"VTJR": break
+        pl = d[o + 20:o + 20 + n]
+        if typ == 2 and n >= 20 and pl[18]:
+            sid = struct.unpack_from("<Q", pl, 0)[0]
+            key = (sid // steps_pp, kind_of(sid % steps_pp))
+            saved_kind[key] = saved_kind.get(key, 0) + sum(br[i] for i in range(len(br)) if not pl[18] >> i & 1) / 1e6
+        o += 24 + n
+print("rig waits per position and step kind (s, time scale 1; %s exposure):" % ex.get("mode", "fixed"))
+print("| part | steps | " + " | ".join("position %d" % p_ for p_ in range(pos)) + " |")
+print("| --- | ---: |" + " ---: |" * pos)
+for k in kinds:
+    if kn[k]:
+        print("| %s | %d | " % (k, kn[k]) + " | ".join("%.1f" % (fixed_kind[k] - saved_kind.get((p_, k), 0)) for p_ in range(pos)) + " |")
+print("| motion, settling, latencies outside steps | | " + " | ".join("%.1f" % other for p_ in range(pos)) + " |")
+print("| **per position** | %d | " % steps_pp + " | ".join("**%.1f**" % (fixed_pp + other - sum(v for (q, _), v in saved_kind.items() if q == p_)) for p_ in range(pos)) + " |")
 f.write('{"jsonrpc":"2.0","method":"scan.status","id":3}\n'); f.flush()
 while True:
     m = json.loads(f.readline())
@@ -186,5 +232,9 @@ echo "cpu s: scannerd $(cpu_us "$DAEMON_PID"); threads:$(cpu_threads "$DAEMON_PI
 echo "cpu s: scansim serve $(cpu_us "$SIM_PID"); threads:$(cpu_threads "$SIM_PID")"
 vt_daemon_stop
 vt_sim_stop
+# VT_BENCH_SPOOL_OUT=DIR: keep the scan's spool folder there (bench_scan_noise.sh compares them)
+if [ -n "${VT_BENCH_SPOOL_OUT:-}" ]; then
+    rm -rf "$VT_BENCH_SPOOL_OUT" && mv "$(ls -d "$W"/spool/*-"$name" | tail -1)" "$VT_BENCH_SPOOL_OUT" || rc=1
+fi
 [ $rc -eq 0 ] || failures=1
 [ "$failures" -eq 0 ]
