@@ -712,39 +712,73 @@ static int join_rim(float *S, size_t W, size_t H, const struct vt_image *obs,
 	return 0;
 }
 
-/*
- * The sensor's noise per pixel in the units of the difference D (mean over
- * the used samples of |C - B|): E|C - B| = sqrt(2 / pi) sqrt(var C + var B)
- * for Gaussian noise, averaged like D.
- */
-static void sensor_noise(const struct vt_image *obs, const struct vt_image *ref,
-			 const struct vt_image *vobs, const struct vt_image *vref, size_t K,
-			 size_t n, float *Ns)
+/* The sensor's noise per pixel in the units of D (alpha.h, alpha_noise_add). */
+void alpha_noise_add(const struct vt_image *obs, const struct vt_image *ref, const float *vobs,
+		     size_t so, const float *vref, size_t sr, double *s, uint32_t *m)
 {
-	for (size_t p = 0; p < n; p++) {
-		double s = 0;
-		size_t m = 0;
-		for (size_t k = 0; k < K; k++)
-			for (int c = 0; c < 3; c++) {
-				size_t i = 3 * p + (size_t)c;
-				if (!isfinite(obs[k].data[i]) || !isfinite(ref[k].data[i]))
-					continue;
-				double v = (double)vobs[k].data[i] + vref[k].data[i];
-				s += sqrt(fmax(v, 0)), m++;
-			}
-		Ns[p] = m ? (float)(0.797884561 * s / (double)m) : 0.0f;
-	}
+	size_t n = obs->width * obs->height;
+	for (size_t p = 0; p < n; p++)
+		for (int c = 0; c < 3; c++) {
+			size_t i = 3 * p + (size_t)c;
+			if (!isfinite(obs->data[i]) || !isfinite(ref->data[i]))
+				continue;
+			double v = (double)vobs[so * p + (size_t)c] + vref[sr * p + (size_t)c];
+			s[p] += sqrt(fmax(v, 0)), m[p]++;
+		}
+}
+
+void alpha_noise_finish(const double *s, const uint32_t *m, size_t n, float *Ns)
+{
+	for (size_t p = 0; p < n; p++)
+		Ns[p] = m[p] ? (float)(0.797884561 * s[p] / (double)m[p]) : 0.0f;
 }
 
 int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 	      const struct alpha_opts *o, struct alpha_result *res, struct vt_err *err)
 {
-	return alpha_fit_var(obs, ref, NULL, NULL, K, o, res, err);
+	return alpha_fit_noise(obs, ref, K, NULL, o, res, err);
 }
 
 int alpha_fit_var(const struct vt_image *obs, const struct vt_image *ref,
 		  const struct vt_image *obs_var, const struct vt_image *ref_var, size_t K,
 		  const struct alpha_opts *o, struct alpha_result *res, struct vt_err *err)
+{
+	if (!obs_var || !ref_var)
+		return alpha_fit_noise(obs, ref, K, NULL, o, res, err);
+	if (K < 1)
+		return vt_errf(err, -VT_EMISSING,
+			       "alpha: %zu backdrop(s); at least 2 with references are needed", K);
+	size_t W = obs[0].width, H = obs[0].height, n = W * H;
+	for (size_t k = 0; k < K; k++)
+		if (obs[k].width != W || obs[k].height != H || ref[k].width != W ||
+		    ref[k].height != H || obs[k].channels != 3 || ref[k].channels != 3)
+			return vt_errf(err, -VT_EFORMAT,
+				       "alpha: backdrop %zu or its reference is not %zux%zu RGB", k, W, H);
+	for (size_t k = 0; k < K; k++)
+		if (obs_var[k].width != W || obs_var[k].height != H || obs_var[k].channels != 3 ||
+		    ref_var[k].width != W || ref_var[k].height != H || ref_var[k].channels != 3)
+			return vt_errf(err, -VT_EFORMAT,
+				       "alpha: the variance of backdrop %zu or its reference is not %zux%zu RGB",
+				       k, W, H);
+	double *s = calloc(n, sizeof(double));
+	uint32_t *m = calloc(n, sizeof(uint32_t));
+	float *Ns = malloc(n * sizeof(float));
+	int rc = -ENOMEM;
+	if (s && m && Ns) {
+		for (size_t k = 0; k < K; k++)
+			alpha_noise_add(&obs[k], &ref[k], obs_var[k].data, 3, ref_var[k].data, 3, s, m);
+		alpha_noise_finish(s, m, n, Ns);
+		rc = alpha_fit_noise(obs, ref, K, Ns, o, res, err);
+	}
+	free(s);
+	free(m);
+	free(Ns);
+	return rc;
+}
+
+int alpha_fit_noise(const struct vt_image *obs, const struct vt_image *ref, size_t K,
+		    const float *Ns_in, const struct alpha_opts *o, struct alpha_result *res,
+		    struct vt_err *err)
 {
 	struct alpha_opts def, ov;
 	float *S = NULL, *D = NULL, *N = NULL, *NL = NULL, *NL0 = NULL, *Ns = NULL;
@@ -765,13 +799,7 @@ int alpha_fit_var(const struct vt_image *obs, const struct vt_image *ref,
 		    ref[k].height != H || obs[k].channels != 3 || ref[k].channels != 3)
 			return vt_errf(err, -VT_EFORMAT,
 				       "alpha: backdrop %zu or its reference is not %zux%zu RGB", k, W, H);
-	bool have_var = obs_var && ref_var;
-	for (size_t k = 0; have_var && k < K; k++)
-		if (obs_var[k].width != W || obs_var[k].height != H || obs_var[k].channels != 3 ||
-		    ref_var[k].width != W || ref_var[k].height != H || ref_var[k].channels != 3)
-			return vt_errf(err, -VT_EFORMAT,
-				       "alpha: the variance of backdrop %zu or its reference is not %zux%zu RGB",
-				       k, W, H);
+	bool have_var = Ns_in != NULL;
 	if ((rc = img_alloc(&res->alpha, W, H, 2, err)) || (rc = img_alloc(&res->fg, W, H, 3, err)) ||
 	    (rc = img_alloc(&res->raw, W, H, 1, err)))
 		goto fail;
@@ -791,7 +819,7 @@ int alpha_fit_var(const struct vt_image *obs, const struct vt_image *ref,
 		/* thresholds from the noise: the sensor's, per pixel, is a floor
 		 * under the measured noise everywhere, and replaces the absolute
 		 * radiance floors (diff_min; diff_thr becomes diff_k x it) */
-		sensor_noise(obs, ref, obs_var, ref_var, K, n, Ns);
+		memcpy(Ns, Ns_in, n * sizeof(float));
 		ov = *o;
 		ov.diff_min = 0;
 		o = &ov;

@@ -105,6 +105,7 @@
 
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 
 #include "lib/capture_set.h"
 #include "lib/error.h"
@@ -186,6 +187,23 @@ int alpha_fit(const struct vt_image *obs, const struct vt_image *ref, size_t K,
 int alpha_fit_var(const struct vt_image *obs, const struct vt_image *ref,
 		  const struct vt_image *obs_var, const struct vt_image *ref_var, size_t K,
 		  const struct alpha_opts *o, struct alpha_result *res, struct vt_err *err);
+
+/*
+ * The same with the sensor's noise Ns (n = W x H floats, as alpha_fit_var
+ * computes it; NULL: alpha_fit). Ns is built backdrop by backdrop, so that a
+ * caller need not keep every variance image: alpha_noise_add adds one pair's
+ * samples, sqrt(var C + var B) over the channels where C and B are finite
+ * (vobs, vref: the variances, so and sr floats per pixel, the first three its
+ * R, G, B), into the sums s and counts m (n each, zeroed first);
+ * alpha_noise_finish gives Ns = sqrt(2 / pi) s / m, the mean E|C - B| for
+ * Gaussian noise, averaged like the difference D.
+ */
+int alpha_fit_noise(const struct vt_image *obs, const struct vt_image *ref, size_t K,
+		    const float *Ns, const struct alpha_opts *o, struct alpha_result *res,
+		    struct vt_err *err);
+void alpha_noise_add(const struct vt_image *obs, const struct vt_image *ref, const float *vobs,
+		     size_t so, const float *vref, size_t sr, double *s, uint32_t *m);
+void alpha_noise_finish(const double *s, const uint32_t *m, size_t n, float *Ns);
 
 /* alpha_run, the stage over a capture set: workers/alpha_run.h */
 

@@ -17,7 +17,7 @@
  * fit leaves them out. *n_flagged counts them.
  */
 static int read_flagged(const struct capture_set *cs, const struct cs_image *im,
-			struct vt_image *img, struct vt_image *var, size_t *n_flagged,
+			struct vt_image *img, struct vt_image *all, size_t *n_flagged,
 			struct vt_err *err)
 {
 	static const char *const names[7] = { "R", "G", "B", "flags", "variance.R", "variance.G",
@@ -40,7 +40,7 @@ static int read_flagged(const struct capture_set *cs, const struct cs_image *im,
 	}
 	if (!flags)
 		return cs_read_image(cs, im, img, err);
-	bool want_var = var && nv == 3;
+	bool want_var = all && nv == 3;
 	size_t nc = want_var ? 7 : 4;
 	if ((rc = exrio_read(path, names, nc, &four, err)))
 		return rc;
@@ -50,23 +50,21 @@ static int read_flagged(const struct capture_set *cs, const struct cs_image *im,
 		img_free(&four);
 		return rc;
 	}
-	if ((rc = img_alloc(img, four.width, four.height, 3, err)) ||
-	    (want_var && (rc = img_alloc(var, four.width, four.height, 3, err)))) {
+	if ((rc = img_alloc(img, four.width, four.height, 3, err))) {
 		img_free(&four);
-		img_free(img);
 		return rc;
 	}
 	for (size_t p = 0; p < four.width * four.height; p++) {
 		const float *f = four.data + nc * p;
 		bool sat = ((int)f[3] & HDR_SATURATED) != 0;
-		for (int c = 0; c < 3; c++) {
+		for (int c = 0; c < 3; c++)
 			img->data[3 * p + c] = sat ? NAN : f[c];
-			if (want_var)
-				var->data[3 * p + c] = f[4 + c];
-		}
 		*n_flagged += sat;
 	}
-	img_free(&four);
+	if (want_var)
+		*all = four; /* the caller reads the variance from it and frees it */
+	else
+		img_free(&four);
 	return 0;
 }
 
@@ -74,7 +72,11 @@ int alpha_run(const struct capture_set *cs, const struct alpha_opts *o,
 	      struct alpha_result *res, struct vt_err *err)
 {
 	size_t *idx = NULL, K = cs_select(cs, CS_BACKDROP, &idx), n_flagged = 0;
-	struct vt_image *obs = NULL, *ref = NULL, *vobs = NULL, *vref = NULL;
+	struct vt_image *obs = NULL, *ref = NULL;
+	size_t n = (size_t)cs->width * cs->height;
+	double *s = NULL;
+	uint32_t *m = NULL;
+	float *Ns = NULL;
 	struct alpha_opts def;
 	int rc = 0;
 
@@ -92,13 +94,16 @@ int alpha_run(const struct capture_set *cs, const struct alpha_opts *o,
 	}
 	obs = calloc(K, sizeof(*obs));
 	ref = calloc(K, sizeof(*ref));
-	vobs = calloc(K, sizeof(*vobs));
-	vref = calloc(K, sizeof(*vref));
-	if (!obs || !ref || !vobs || !vref) {
+	bool all_var = o->use_variance;
+	if (all_var) { /* the sensor's noise, summed pair by pair (no variance image kept) */
+		s = calloc(n, sizeof(double));
+		m = calloc(n, sizeof(uint32_t));
+		Ns = malloc(n * sizeof(float));
+	}
+	if (!obs || !ref || (all_var && (!s || !m || !Ns))) {
 		rc = -ENOMEM;
 		goto out;
 	}
-	bool all_var = o->use_variance;
 	for (size_t k = 0; k < K; k++) {
 		const struct cs_image *im = &cs->image[idx[k]];
 		struct cs_image r = *im;
@@ -109,25 +114,36 @@ int alpha_run(const struct capture_set *cs, const struct alpha_opts *o,
 		}
 		snprintf(r.file, sizeof(r.file), "%s", im->reference);
 		/* without the variance (--no-variance) its channels are not read either */
-		if ((rc = read_flagged(cs, im, &obs[k], all_var ? &vobs[k] : NULL, &n_flagged, err)) ||
-		    (rc = read_flagged(cs, &r, &ref[k], all_var ? &vref[k] : NULL, &n_flagged, err)))
+		struct vt_image ao = { 0 }, ar = { 0 };
+		if (!(rc = read_flagged(cs, im, &obs[k], all_var ? &ao : NULL, &n_flagged, err)) &&
+		    !(rc = read_flagged(cs, &r, &ref[k], all_var ? &ar : NULL, &n_flagged, err))) {
+			all_var = all_var && ao.data && ar.data;
+			if (all_var && (obs[k].width * obs[k].height != n ||
+					ref[k].width * ref[k].height != n))
+				rc = vt_errf(err, -VT_EFORMAT, "alpha: backdrop %s or its reference is not "
+					     "the capture set's size", im->file);
+			else if (all_var) /* variance.R/G/B: channels 4..6 of R, G, B, flags, variance */
+				alpha_noise_add(&obs[k], &ref[k], ao.data + 4, 7, ar.data + 4, 7, s, m);
+		}
+		img_free(&ao);
+		img_free(&ar);
+		if (rc)
 			goto out;
-		all_var = all_var && vobs[k].data && vref[k].data;
 	}
-	if (!(rc = all_var ? alpha_fit_var(obs, ref, vobs, vref, K, o, res, err)
-			   : alpha_fit(obs, ref, K, o, res, err)))
+	if (all_var)
+		alpha_noise_finish(s, m, n, Ns);
+	if (!(rc = alpha_fit_noise(obs, ref, K, all_var ? Ns : NULL, o, res, err)))
 		res->n_flagged = n_flagged;
 out:
-	for (size_t k = 0; obs && ref && vobs && vref && k < K; k++) {
+	for (size_t k = 0; obs && ref && k < K; k++) {
 		img_free(&obs[k]);
 		img_free(&ref[k]);
-		img_free(&vobs[k]);
-		img_free(&vref[k]);
 	}
 	free(obs);
 	free(ref);
-	free(vobs);
-	free(vref);
+	free(s);
+	free(m);
+	free(Ns);
 	free(idx);
 	return rc;
 }
