@@ -9,12 +9,18 @@
  * and frames with the relit images cached (the map unchanged, an orbit).
  *
  *   build/bench/bench_frame [--spool DIR] [--env NAME] [--frames N] [--size N]
- *                           [--threads T] [--repeat N]
+ *                           [--threads T] [--repeat N] [--save DIR] [--compare DIR]
  *
  * The spool defaults to bench_render's glass-sphere spool (built by a
  * bench_render run; without it the bench says so and exits 0). --repeat N
  * renders each frame N times (for perf record). Medians over the frames.
+ * --save DIR writes every frame of the first row (DIR/frame-NN.exr, float);
+ * --compare DIR reads such frames (of the same options, e.g. from the
+ * binary before a change) and prints the largest difference of any pixel
+ * and channel, absolute and relative to the frame's largest value: a speed
+ * change must leave the picture as it was but for float rounding.
  */
+#include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -22,6 +28,7 @@
 #include <time.h>
 
 #include "lib/cliarg.h"
+#include "lib/exrio.h"
 #include "lib/monoclock.h"
 #include "render/render.h"
 #include "tests/sim/transport.h"
@@ -47,11 +54,35 @@ static double median(double *v, size_t n)
 	return n ? (n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2])) : 0;
 }
 
+/* The largest difference between out and the frame saved at path, into *abs, *rel (kept if larger). */
+static int frame_diff(const char *path, const struct vt_image *out, double *abs, double *rel,
+		      struct vt_err *err)
+{
+	struct vt_image ref = { 0 };
+	int rc = exrio_read_rgb(path, &ref, err);
+	if (rc)
+		return rc;
+	if (ref.width != out->width || ref.height != out->height) {
+		img_free(&ref);
+		return vt_errf(err, -VT_ERANGE, "%s is %zux%zu, the frame %zux%zu", path, ref.width,
+			       ref.height, out->width, out->height);
+	}
+	double peak = 0, d = 0;
+	for (size_t i = 0; i < img_count(out); i++) {
+		peak = fmax(peak, fabs(ref.data[i]));
+		d = fmax(d, fabs((double)ref.data[i] - out->data[i]));
+	}
+	*abs = fmax(*abs, d);
+	*rel = fmax(*rel, peak > 0 ? d / peak : d);
+	img_free(&ref);
+	return 0;
+}
+
 int main(int argc, char **argv)
 {
 	const char *build = getenv("BUILD") ? getenv("BUILD") : "build";
 	char spool_def[512], envp[512];
-	const char *spool = NULL, *envn = "park";
+	const char *spool = NULL, *envn = "park", *save = NULL, *compare = NULL;
 	long frames = 7, size = 512, threads = 0, repeat = 1;
 	for (int i = 1; i < argc; i++) {
 		struct vt_err e = { "" };
@@ -68,6 +99,10 @@ int main(int argc, char **argv)
 			rc = cliarg_long("--size", argv[++i], 16, 4096, &size, &e);
 		else if (!strcmp(argv[i], "--threads") && i + 1 < argc)
 			rc = cliarg_long("--threads", argv[++i], 1, 256, &threads, &e);
+		else if (!strcmp(argv[i], "--save") && i + 1 < argc)
+			save = argv[++i];
+		else if (!strcmp(argv[i], "--compare") && i + 1 < argc)
+			compare = argv[++i];
 		else if (!strcmp(argv[i], "--repeat") && i + 1 < argc)
 			rc = cliarg_long("--repeat", argv[++i], 1, 1000, &repeat, &e);
 		else {
@@ -110,6 +145,8 @@ int main(int argc, char **argv)
 	       size, size, spool, envn, frames);
 	printf("| relit images | wall s | CPU s | prepare s | cast s | shade s | object px | frames |\n"
 	       "| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+	double max_abs = 0, max_rel = 0;
+	long compared = 0;
 	for (int cached = 0; cached < 2; cached++) {
 		double wall[MAX_FRAMES], cpu[MAX_FRAMES], prep[MAX_FRAMES], cast[MAX_FRAMES],
 			shade[MAX_FRAMES];
@@ -134,6 +171,22 @@ int main(int argc, char **argv)
 				cast[f] = s.s_cast;
 				shade[f] = s.s_shade;
 				px = s.object_pixels;
+				if (!cached && r == 0 && (save || compare)) {
+					char fp[1024];
+					snprintf(fp, sizeof(fp), "%s/frame-%02ld.exr", save ? save : compare, f);
+					if (save) {
+						mkdir(save, 0755);
+						if (exrio_write_rgb(fp, &out, NULL, &err)) {
+							printf("FAIL bench_frame: %s\n", err.msg);
+							return 1;
+						}
+					} else if (frame_diff(fp, &out, &max_abs, &max_rel, &err)) {
+						printf("FAIL bench_frame: %s\n", err.msg);
+						return 1;
+					} else {
+						compared++;
+					}
+				}
 				img_free(&out);
 			}
 		}
@@ -142,6 +195,9 @@ int main(int argc, char **argv)
 		       median(cpu, (size_t)frames), median(prep, (size_t)frames),
 		       median(cast, (size_t)frames), median(shade, (size_t)frames), px, frames);
 	}
+	if (compare)
+		printf("\nagainst %s: %ld frames, largest pixel difference %.3g (%.3g of the frame's "
+		       "largest value)\n", compare, compared, max_abs, max_rel);
 	env_free(&env);
 	rnd_model_free(&m);
 	return 0;
