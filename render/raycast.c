@@ -4,6 +4,7 @@
 #include <math.h>
 #include <stdint.h>
 #include <stdlib.h>
+#include <string.h>
 
 #define MAX_HITS 16
 
@@ -178,5 +179,40 @@ bool ray_cast(const struct hull *h, const struct ray_grid *g, struct vec3 o, str
 	out->point = best_i;
 	out->p = v3_madd(o, d, best);
 	out->n = v3_norm(n);
+	return true;
+}
+
+bool ray_pinhole_mask(const struct hull *h, const struct rig_camera *cam, const struct mat3 *to_lab,
+		      uint8_t *mask)
+{
+	const double *k = cam->dist;
+	long W = (long)cam->width, H = (long)cam->height;
+	if (k[0] || k[1] || k[2] || k[3] || k[4] || !(cam->fx > 0) || !(cam->fy > 0))
+		return false;
+	memset(mask, 0, (size_t)W * (size_t)H);
+	for (size_t i = 0; i < h->n_points; i++) {
+		const struct hull_point *pt = &h->pt[i];
+		struct vec3 c = m3_apply(&cam->R, v3_sub(m3_apply(to_lab, v3(pt->p[0], pt->p[1], pt->p[2])),
+							 cam->center));
+		/* a little over the radius: float rounding of the disk test must not matter */
+		double r = (double)pt->radius * (1 + 1e-6) + 1e-6;
+		if (!(c.z - r > 1e-9))
+			return false;
+		/* x / z over the box [c - r, c + r]: extreme at its corners */
+		double xa = (c.x - r) / (c.z - r), xb = (c.x - r) / (c.z + r);
+		double xc = (c.x + r) / (c.z - r), xd = (c.x + r) / (c.z + r);
+		double ya = (c.y - r) / (c.z - r), yb = (c.y - r) / (c.z + r);
+		double yc = (c.y + r) / (c.z - r), yd = (c.y + r) / (c.z + r);
+		double u0 = cam->fx * fmin(xa, xb) + cam->cx, u1 = cam->fx * fmax(xc, xd) + cam->cx;
+		double v0 = cam->fy * fmin(ya, yb) + cam->cy, v1 = cam->fy * fmax(yc, yd) + cam->cy;
+		/* pixel x's centre ray is at x + 0.5; one pixel more on each side */
+		double fx0 = floor(u0 - 1.5), fx1 = ceil(u1 + 0.5), fy0 = floor(v0 - 1.5), fy1 = ceil(v1 + 0.5);
+		if (!(fx1 >= 0 && fy1 >= 0 && fx0 < (double)W && fy0 < (double)H))
+			continue; /* off the image (or not finite) */
+		long x0 = fx0 < 0 ? 0 : (long)fx0, x1 = fx1 >= (double)W ? W - 1 : (long)fx1;
+		long y0 = fy0 < 0 ? 0 : (long)fy0, y1 = fy1 >= (double)H ? H - 1 : (long)fy1;
+		for (long y = y0; y <= y1; y++)
+			memset(mask + (size_t)y * (size_t)W + (size_t)x0, 1, (size_t)(x1 - x0 + 1));
+	}
 	return true;
 }

@@ -14,6 +14,9 @@
 #include <stdbool.h>
 #include <stddef.h>
 
+#include <stdint.h>
+
+#include "lib/rig.h"
 #include "lib/vecmath.h"
 #include "render/hull.h"
 
@@ -33,5 +36,18 @@ void ray_grid_free(struct ray_grid *g);
 /* Nearest front-facing splat disk of h (grid g) along o + t d, t > 0; false if none. */
 bool ray_cast(const struct hull *h, const struct ray_grid *g, struct vec3 o, struct vec3 d,
 	      struct ray_hit *out);
+
+/*
+ * Which pixels of a pinhole camera `cam` (lab frame; no lens distortion)
+ * can see a disk of h (object frame, turned into the lab by to_lab): mask
+ * (W x H, caller's) is 1 where the centre ray passes within a disk's
+ * bounding sphere's bounding box, widened by a pixel, else 0; a ray through
+ * a 0 pixel meets no disk, so ray_cast need not be called (the rays of a
+ * frame mostly miss the object, and walking the cells they cross was most of
+ * the cast). False, mask unset, when the camera has distortion or a disk
+ * reaches behind its image plane: cast every pixel then.
+ */
+bool ray_pinhole_mask(const struct hull *h, const struct rig_camera *cam, const struct mat3 *to_lab,
+		      uint8_t *mask);
 
 #endif

@@ -264,6 +264,9 @@ static struct vec3 lt_dir(size_t t)
 static void none_table(const struct vt_image *im, double *g)
 {
 	double du = 2 * VT_PI / (double)im->width, dv = VT_PI / (double)im->height;
+	struct vec3 node[LT_W * LT_H]; /* lt_dir once, not per texel */
+	for (size_t t = 0; t < LT_W * LT_H; t++)
+		node[t] = lt_dir(t);
 	memset(g, 0, 3 * LT_W * LT_H * sizeof(double));
 	for (size_t y = 0; y < im->height; y++) {
 		double polar = ((double)y + 0.5) * dv, dom = du * dv * sin(polar);
@@ -272,7 +275,7 @@ static void none_table(const struct vt_image *im, double *g)
 			struct vec3 d = v3(sin(polar) * cos(az), sin(polar) * sin(az), cos(polar));
 			const float *p = img_px(im, x, y);
 			for (size_t t = 0; t < LT_W * LT_H; t++) {
-				double cs = v3_dot(lt_dir(t), d);
+				double cs = v3_dot(node[t], d);
 				if (cs > 0)
 					for (int k = 0; k < 3; k++)
 						g[3 * t + (size_t)k] += cs * p[k] * dom;

@@ -1,6 +1,7 @@
 #include "render/render.h"
 
 #include <errno.h>
+#include <pthread.h>
 #include <stdatomic.h>
 #include <math.h>
 #include <stdio.h>
@@ -246,7 +247,15 @@ static void classify(const struct rnd_view *v, int monitor, size_t x, size_t y, 
 	for (int i = 0; i < count; i++) {
 		struct rlobe r;
 		if (table) {
-			reproject_table(&t->lobe[i0 + (size_t)i], p, &r);
+			/* the class and strength first: a weaker lobe of a class already held is
+			 * dropped whether or not it survives the carry, so it is not reprojected */
+			const struct rnd_lobe *tl = &t->lobe[i0 + (size_t)i];
+			struct vec3 c = v3_norm(v3_sub(v3(tl->m0[0], tl->m0[1], tl->m0[2]), p));
+			double sum = (double)tl->a[0] + (double)tl->a[1] + (double)tl->a[2];
+			int cls = v3_dot(c, n) >= 0 ? 0 : 1;
+			if (have[cls] && out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum)
+				continue;
+			reproject_table(tl, p, &r);
 		} else {
 			if (!rnd_lobe_ok(&fr, &f.lobe[i]))
 				continue;
@@ -261,6 +270,45 @@ static void classify(const struct rnd_view *v, int monitor, size_t x, size_t y, 
 		out[cls] = r;
 		have[cls] = true;
 	}
+}
+
+/*
+ * C' of a viewpoint is relit when a frame first needs it (lazy_relit), not
+ * for every viewpoint when the map changes: an orbit frame reads the relit
+ * images of the few viewpoints nearest its eye (beer, 72 viewpoints: a
+ * dozen), and relighting all of them was a fifth of a frame's time when the
+ * map changed. The same images, computed by the same call.
+ */
+struct relit_lazy {
+	struct rnd_model *m;
+	const struct env_map *env;
+	double tt_deg;
+	unsigned flags;
+	_Atomic unsigned char *ready;  /* n_views: the view's relit image is current */
+	pthread_mutex_t mu;            /* held while relighting (cells: one cache) */
+	struct relight_cells cells;    /* views of one position share them */
+	_Atomic int rc;
+	char msg[256];                 /* the first failure's message */
+};
+
+/* The relit image of view v for the frame's map (empty when v has no PCA or it failed). */
+static const struct vt_image *lazy_relit(struct relit_lazy *lz, size_t v)
+{
+	struct rnd_view *vw = &lz->m->view[v];
+	if (atomic_load_explicit(&lz->ready[v], memory_order_acquire))
+		return &vw->relit;
+	pthread_mutex_lock(&lz->mu);
+	if (!atomic_load_explicit(&lz->ready[v], memory_order_relaxed)) {
+		struct vt_err e = { "" };
+		int rc = relight_view(&lz->m->rig, &vw->pca, vw->turntable_deg, lz->env, lz->tt_deg, lz->flags,
+				      &lz->cells, lz->m->no_extrapolation ? NULL : &vw->smooth, &vw->relit, &e);
+		int zero = 0;
+		if (rc && atomic_compare_exchange_strong(&lz->rc, &zero, rc))
+			snprintf(lz->msg, sizeof(lz->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);
+		atomic_store_explicit(&lz->ready[v], 1, memory_order_release);
+	}
+	pthread_mutex_unlock(&lz->mu);
+	return &vw->relit;
 }
 
 /* ---- shading -------------------------------------------------------------- */
@@ -282,8 +330,11 @@ struct shade_ctx {
 	struct rnd_opts o;
 	struct vt_image *out, *alpha;
 	struct pix_hit *hits;   /* W x H: the centre ray's first hull hit */
+	uint8_t *cast_mask;     /* W x H: 0 where the centre ray cannot meet the hull
+				 * (ray_pinhole_mask), or NULL: cast every pixel */
 	size_t *obj_rows, *unseen_rows;
 	long only_view;         /* rnd_composite_view: that view alone, pixel-exact */
+	struct relit_lazy *relit; /* C' (NULL: the term is left out) */
 };
 
 #define MAX_TAPS (4 * ULR_MAX_K)
@@ -378,6 +429,10 @@ static void cast_rows(void *ctx, size_t begin, size_t end, int thread)
 			struct vec3 o, d;
 			struct ray_hit hit;
 			struct pix_hit *ph = &s->hits[y * s->out->width + x];
+			if (s->cast_mask && !s->cast_mask[y * s->out->width + x]) {
+				ph->t = -1;
+				continue;
+			}
 			rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
 			if (!ray_cast(&s->m->hull, s->m->grid, m3_apply(&s->to_obj, o), m3_apply(&s->to_obj, d),
 				  &hit)) {
@@ -523,12 +578,13 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		else
 			bilerp(&v->alpha, pxy[j][0], pxy[j][1], 0, 1, &a);
 		al += w[j] * a;
-		if ((s->o.terms & RND_TERM_REFLECT) && v->relit.data) {
+		const struct vt_image *rl = s->relit ? lazy_relit(s->relit, vi[j]) : NULL;
+		if (rl && rl->data) {
 			if (s->only_view >= 0)
 				for (int c = 0; c < 3; c++)
-					c3[c] = img_px(&v->relit, x, y)[c];
+					c3[c] = img_px(rl, x, y)[c];
 			else
-				bilerp(&v->relit, pxy[j][0], pxy[j][1], 0, 3, c3);
+				bilerp(rl, pxy[j][0], pxy[j][1], 0, 3, c3);
 			for (int c = 0; c < 3; c++)
 				c1[c] += w[j] * c3[c];
 		}
@@ -644,67 +700,77 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 	free(cand);
 }
 
-struct relit_ctx {
+struct smooth_ctx {
 	struct rnd_model *m;
-	const struct env_map *env;
-	double tt_deg;
-	unsigned flags;
-	struct relight_cells *cells; /* per thread */
 	_Atomic int rc;
-	char msg[256];               /* the first failure's message */
+	char msg[256];
 };
 
-static void relit_views(void *ctx, size_t begin, size_t end, int thread)
+static void smooth_views(void *ctx, size_t begin, size_t end, int thread)
 {
-	struct relit_ctx *c = ctx;
+	struct smooth_ctx *c = ctx;
+	(void)thread;
 	for (size_t v = begin; v < end; v++) {
 		struct rnd_view *vw = &c->m->view[v];
 		struct vt_err e = { "" };
-		img_free(&vw->relit);
-		if (!vw->has_pca)
+		if (!vw->has_pca || vw->smooth.data)
 			continue;
-		int rc = 0;
-		if (!c->m->no_extrapolation && !vw->smooth.data)
-			rc = relight_smoothness(&c->m->rig, &vw->pca, &vw->smooth, &e);
-		if (!rc)
-			rc = relight_view(&c->m->rig, &vw->pca, vw->turntable_deg, c->env, c->tt_deg, c->flags,
-					  &c->cells[thread], c->m->no_extrapolation ? NULL : &vw->smooth,
-					  &vw->relit, &e);
-		int zero = 0;
+		int rc = relight_smoothness(&c->m->rig, &vw->pca, &vw->smooth, &e), zero = 0;
 		if (rc && atomic_compare_exchange_strong(&c->rc, &zero, rc))
 			snprintf(c->msg, sizeof(c->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);
 	}
 }
 
-/* C' of every viewpoint for env at turntable angle tt_deg (cached). */
+/*
+ * Make the model's relit images those of env at turntable angle tt_deg:
+ * every view's Lambertian model once (relight_smoothness: env_term reads it
+ * too), the relit images of another map dropped; lz is set up for relighting
+ * the views as the frame needs them (lazy_relit; relit_lazy_free after).
+ */
 static int prepare_relit(struct rnd_model *m, const struct env_map *env, double tt_deg, int threads,
-			 struct vt_err *err)
+			 struct relit_lazy *lz, struct vt_err *err)
 {
-	if (m->relit_env == env->id && m->relit_tt_deg == tt_deg)
-		return 0;
+	memset(lz, 0, sizeof(*lz));
+	if (!m->no_extrapolation) {
+		struct smooth_ctx c = { m, 0, "" };
+		par_for(m->n_views, 1, threads > 0 ? threads : par_threads(), smooth_views, &c);
+		if (c.rc)
+			return vt_errf(err, c.rc, "%s", c.msg);
+	}
+	if (m->relit_env != env->id || m->relit_tt_deg != tt_deg) {
+		for (size_t v = 0; v < m->n_views; v++)
+			img_free(&m->view[v].relit);
+		m->relit_env = env->id;
+		m->relit_tt_deg = tt_deg;
+	}
 	/* with a monitor's environment mattes its directions are theirs (render/relight.h) */
-	unsigned flags = 0;
 	for (size_t v = 0; v < m->n_views; v++) {
 		if (m->view[v].em.data)
-			flags |= RELIGHT_SKIP_BACK;
+			lz->flags |= RELIGHT_SKIP_BACK;
 		if (m->view[v].em_bottom.data)
-			flags |= RELIGHT_SKIP_BOTTOM;
+			lz->flags |= RELIGHT_SKIP_BOTTOM;
 	}
-	/* the cells depend on the angles and lights only: views of one position share them */
-	struct relit_ctx c = { m, env, tt_deg, flags, NULL, 0, "" };
-	int nt = threads > 0 ? threads : par_threads();
-	c.cells = calloc((size_t)nt, sizeof(*c.cells));
-	if (!c.cells)
+	lz->ready = calloc(m->n_views ? m->n_views : 1, sizeof(*lz->ready));
+	if (!lz->ready)
 		return -ENOMEM;
-	par_for(m->n_views, 6, nt, relit_views, &c);
-	for (int t = 0; t < nt; t++)
-		relight_cells_free(&c.cells[t]);
-	free(c.cells);
-	if (c.rc)
-		return vt_errf(err, c.rc, "%s", c.msg);
-	m->relit_env = env->id;
-	m->relit_tt_deg = tt_deg;
+	for (size_t v = 0; v < m->n_views; v++)
+		atomic_init(&lz->ready[v], m->view[v].relit.data || !m->view[v].has_pca);
+	lz->m = m;
+	lz->env = env;
+	lz->tt_deg = tt_deg;
+	pthread_mutex_init(&lz->mu, NULL);
+	atomic_init(&lz->rc, 0);
 	return 0;
+}
+
+static void relit_lazy_free(struct relit_lazy *lz)
+{
+	if (!lz->ready)
+		return;
+	free((void *)lz->ready);
+	pthread_mutex_destroy(&lz->mu);
+	relight_cells_free(&lz->cells);
+	lz->ready = NULL;
 }
 
 static int render_frame(struct rnd_model *m, const struct env_map *env,
@@ -751,11 +817,17 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 			       cam->center.x, cam->center.y, cam->center.z);
 	if (s.o.terms & RND_TERM_ENVMATTE)
 		rnd_model_floor_lobes(m, s.o.threads);
-	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, s.o.threads, err)))
+	struct relit_lazy lz = { 0 };
+	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, s.o.threads, &lz, err))) {
+		relit_lazy_free(&lz);
 		return rc;
+	}
+	s.relit = lz.ready ? &lz : NULL;
 	double t_prep = mono_s();
-	if ((rc = img_alloc(out, cam->width, cam->height, 3, err)))
+	if ((rc = img_alloc(out, cam->width, cam->height, 3, err))) {
+		relit_lazy_free(&lz);
 		return rc;
+	}
 	if (alpha && (rc = img_alloc(alpha, cam->width, cam->height, 1, err)))
 		goto fail;
 	if (s.o.term_out &&
@@ -771,9 +843,21 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		goto fail;
 	}
 	double t_cast = mono_s();
+	s.cast_mask = malloc(cam->width * cam->height);
+	if (s.cast_mask && !ray_pinhole_mask(&m->hull, cam, &s.to_lab, s.cast_mask)) {
+		free(s.cast_mask);
+		s.cast_mask = NULL;
+	}
 	par_for(cam->height, 1, s.o.threads, cast_rows, &s);
+	free(s.cast_mask);
+	s.cast_mask = NULL;
 	double t_shade = mono_s();
 	par_for(cam->height, 1, s.o.threads, shade_rows, &s);
+	if (lz.ready && lz.rc) {
+		rc = vt_errf(err, lz.rc, "%s", lz.msg);
+		goto fail;
+	}
+	relit_lazy_free(&lz);
 	if (stats) {
 		stats->s_prepare = t_prep - t0;
 		stats->s_cast = t_shade - t_cast;
@@ -789,6 +873,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	free(s.hits);
 	return 0;
 fail:
+	relit_lazy_free(&lz);
 	free(s.obj_rows);
 	free(s.unseen_rows);
 	free(s.hits);

@@ -146,9 +146,11 @@ struct rnd_stats {
 					 * hull, or a neighbour's did (rim pixels) */
 	size_t unseen;                  /* of those hit, seen by no viewpoint (fallback) */
 	double seconds;                 /* wall, the whole call */
-	double s_prepare;               /* of which: relit images (eq. 6) and the lobes' floor */
+	double s_prepare;               /* of which: the lobes' floor and the views' Lambertian
+					 * models (once per model) */
 	double s_cast;                  /* the centre rays against the hull */
-	double s_shade;                 /* the per-pixel terms */
+	double s_shade;                 /* the per-pixel terms, with the relit images (eq. 6) of
+					 * the viewpoints the frame reads, relit as first needed */
 };
 
 /*
