@@ -334,6 +334,7 @@ struct shade_ctx {
 				 * (ray_pinhole_mask), or NULL: cast every pixel */
 	size_t *obj_rows, *unseen_rows;
 	long only_view;         /* rnd_composite_view: that view alone, pixel-exact */
+	bool *eye_on;           /* per hull view: the eye sits on its camera (within 1 um) */
 	struct relit_lazy *relit; /* C' (NULL: the term is left out) */
 };
 
@@ -491,10 +492,18 @@ static bool pixel_hit(const struct shade_ctx *s, size_t x, size_t y, struct vec3
 	return true;
 }
 
+/* Whether v has a matte of a monitor in `mons` (bits 1 << RIG_BACK, 1 << RIG_BOTTOM). */
+static bool view_has_em(const struct rnd_view *v, unsigned mons)
+{
+	return ((mons & (1u << RIG_BACK)) && v->em.data) || ((mons & (1u << RIG_BOTTOM)) && v->em_bottom.data);
+}
+
 /* Per-thread candidate lists of shade_point (n_views each). */
 struct shade_scratch {
 	struct vec3 *cen, *cen_em[2];
 	size_t *cand, *cand_em[2];
+	double *key;            /* the views that see the point, by cosine to the eye */
+	size_t *order;
 };
 
 /*
@@ -511,7 +520,7 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 	const struct hull *h = &m->hull;
 	size_t nvw = h->n_views;
 	unsigned mons = s->o.em_monitors ? s->o.em_monitors : (1u << RIG_BACK) | (1u << RIG_BOTTOM);
-	size_t nc = 0, nce[2] = { 0, 0 }, vi[ULR_MAX_K], vie[2][ULR_MAX_K];
+	size_t nc = 0, vi[ULR_MAX_K], vie[2][ULR_MAX_K];
 	double w[ULR_MAX_K], we[2][ULR_MAX_K], pxy[ULR_MAX_K][2], pxye[2][ULR_MAX_K][2], al = 0;
 	size_t nsel = 0, nsel_e[2] = { 0, 0 };
 
@@ -533,40 +542,137 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 			nsel_e[mo] = view_em(&m->view[vi[0]], mo)->data ? 1 : 0;
 		}
 	} else {
+		/*
+		 * ulr_weights keeps the k candidates of the largest cosine to the eye
+		 * (ties: the earlier one), of those that see P and have it inside
+		 * their image. The k of the largest cosine among the views that see P
+		 * are kept as the views are read (list 0; list 1: those with a
+		 * matte), and only they are projected: when all of them have P in
+		 * their image they are ulr_weights' k, and a projection (with the
+		 * lens) is made for a few views, not for all that see P. Else (P off
+		 * a kept view's image, rare) every view is taken in the cosines'
+		 * order until k are found. Either way the same k, handed to
+		 * ulr_weights in the views' order.
+		 */
+		size_t k = s->o.k > ULR_MAX_K ? ULR_MAX_K : s->o.k < 1 ? 1 : s->o.k;
+		struct vec3 ve = v3_sub(s->eye, hit->p);
+		double lve = v3_len(ve);
 		for (int pass = 0; pass < 2 && !nc; pass++) {
+			size_t ne = 0, n2[2] = { 0, 0 }, top[2][ULR_MAX_K];
+			double tkey[2][ULR_MAX_K];
 			for (size_t hv = 0; hv < nvw; hv++) {
 				long v = m->hull_to_view[hv];
-				double qx, qy;
 				if (v < 0)
 					continue;
 				/* a viewpoint the eye sits on sees this point (it is the first hit) */
-				if (pass == 0 && !hull_visible(h, hit->point, hv) &&
-				    v3_len(v3_sub(m->view[v].cam.center, s->eye)) > 1e-6)
+				if (pass == 0 && !hull_visible(h, hit->point, hv) && !s->eye_on[hv])
 					continue;
-				if (!project_in(&m->view[v], hit->p, &qx, &qy))
-					continue;
-				sc->cen[nc] = m->view[v].cam.center;
-				sc->cand[nc++] = (size_t)v;
-				for (int mo = 0; mo < 2; mo++)
-					if (view_em(&m->view[v], mo)->data) {
-						sc->cen_em[mo][nce[mo]] = m->view[v].cam.center;
-						sc->cand_em[mo][nce[mo]++] = (size_t)v;
+				/* the cosine as ulr_weights has it */
+				struct vec3 vc = v3_sub(m->view[v].cam.center, hit->p);
+				double l = v3_len(vc) * lve, cs = l > 0 ? v3_dot(vc, ve) / l : -2;
+				sc->key[ne] = cs;
+				sc->order[ne++] = hv;
+				for (int li = 0; li < 2; li++) {
+					if (li == 1 && !view_has_em(&m->view[v], mons))
+						continue;
+					if (n2[li] < k || cs > tkey[li][n2[li] - 1]) {
+						size_t j = n2[li] < k ? n2[li]++ : n2[li] - 1;
+						while (j > 0 && tkey[li][j - 1] < cs) {
+							tkey[li][j] = tkey[li][j - 1];
+							top[li][j] = top[li][j - 1];
+							j--;
+						}
+						tkey[li][j] = cs;
+						top[li][j] = hv;
 					}
+				}
 			}
-			if (pass == 0 && !nc)
-				*unseen = true;
-		}
-		size_t id[ULR_MAX_K];
-		nsel = ulr_weights(hit->p, s->eye, sc->cen, nc, s->o.k, id, w);
-		for (size_t j = 0; j < nsel; j++) {
-			vi[j] = sc->cand[id[j]];
-			project_in(&m->view[vi[j]], hit->p, &pxy[j][0], &pxy[j][1]);
-		}
-		for (int mo = 0; mo < 2; mo++) {
-			nsel_e[mo] = ulr_weights(hit->p, s->eye, sc->cen_em[mo], nce[mo], s->o.k, id, we[mo]);
-			for (size_t j = 0; j < nsel_e[mo]; j++) {
-				vie[mo][j] = sc->cand_em[mo][id[j]];
-				project_in(&m->view[vie[mo][j]], hit->p, &pxye[mo][j][0], &pxye[mo][j][1]);
+			/* the lists by hull view, with P's projection */
+			size_t lhv[2][ULR_MAX_K], n3[2] = { 0, 0 };
+			double pxc[2][ULR_MAX_K][2];
+			bool all_in = true;
+			for (int li = 0; li < 2 && all_in; li++)
+				for (size_t j = 0; j < n2[li] && all_in; j++) {
+					lhv[li][j] = top[li][j];
+					all_in = project_in(&m->view[m->hull_to_view[top[li][j]]], hit->p,
+							    &pxc[li][j][0], &pxc[li][j][1]);
+				}
+			if (all_in) {
+				n3[0] = n2[0];
+				n3[1] = n2[1];
+			} else {
+				/* every view in the cosines' order (stable), projected until k are found */
+				for (size_t r = 1; r < ne; r++) {
+					double cs = sc->key[r];
+					size_t hv = sc->order[r], j = r;
+					while (j > 0 && sc->key[j - 1] < cs) {
+						sc->key[j] = sc->key[j - 1];
+						sc->order[j] = sc->order[j - 1];
+						j--;
+					}
+					sc->key[j] = cs;
+					sc->order[j] = hv;
+				}
+				for (size_t r = 0; r < ne && (n3[0] < k || n3[1] < k); r++) {
+					size_t hv = sc->order[r], v = (size_t)m->hull_to_view[hv];
+					double qx, qy;
+					bool want[2] = { n3[0] < k, n3[1] < k && view_has_em(&m->view[v], mons) };
+					if (!(want[0] || want[1]) || !project_in(&m->view[v], hit->p, &qx, &qy))
+						continue;
+					for (int li = 0; li < 2; li++)
+						if (want[li]) {
+							lhv[li][n3[li]] = hv;
+							pxc[li][n3[li]][0] = qx;
+							pxc[li][n3[li]][1] = qy;
+							n3[li]++;
+						}
+				}
+			}
+			if (!n3[0]) {
+				if (pass == 0)
+					*unseen = true;
+				continue;
+			}
+			/* back to the views' order: each list sorted by hull view (slots into lhv / pxc) */
+			size_t slot[2][ULR_MAX_K];
+			for (int li = 0; li < 2; li++) {
+				struct vec3 *cen = li == 0 ? sc->cen : sc->cen_em[0];
+				for (size_t a2 = 0; a2 < n3[li]; a2++) {
+					size_t b2 = a2;
+					while (b2 > 0 && lhv[li][slot[li][b2 - 1]] > lhv[li][a2]) {
+						slot[li][b2] = slot[li][b2 - 1];
+						b2--;
+					}
+					slot[li][b2] = a2;
+				}
+				for (size_t a2 = 0; a2 < n3[li]; a2++)
+					cen[a2] = m->view[m->hull_to_view[lhv[li][slot[li][a2]]]].cam.center;
+			}
+			nc = n3[0];
+			size_t id[ULR_MAX_K];
+			nsel = ulr_weights(hit->p, s->eye, sc->cen, nc, s->o.k, id, w);
+			for (size_t j = 0; j < nsel; j++) {
+				size_t a2 = slot[0][id[j]];
+				vi[j] = (size_t)m->hull_to_view[lhv[0][a2]];
+				pxy[j][0] = pxc[0][a2][0];
+				pxy[j][1] = pxc[0][a2][1];
+			}
+			/* C'': one blend over the views with mattes, each monitor's lobes from
+			 * those of them that swept it (render.h) */
+			double wm[ULR_MAX_K];
+			size_t nm = ulr_weights(hit->p, s->eye, sc->cen_em[0], n3[1], s->o.k, id, wm);
+			for (size_t j = 0; j < nm; j++) {
+				size_t a2 = slot[1][id[j]];
+				size_t v = (size_t)m->hull_to_view[lhv[1][a2]];
+				for (int mo = 0; mo < 2; mo++) {
+					if (!view_em(&m->view[v], mo)->data)
+						continue;
+					size_t q = nsel_e[mo]++;
+					vie[mo][q] = v;
+					we[mo][q] = wm[j];
+					pxye[mo][q][0] = pxc[1][a2][0];
+					pxye[mo][q][1] = pxc[1][a2][1];
+				}
 			}
 		}
 	}
@@ -634,15 +740,18 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 {
 	struct shade_ctx *s = ctx;
 	size_t nvw = s->m->hull.n_views;
-	struct vec3 *cen = malloc(nvw * sizeof(*cen) * 3);
-	size_t *cand = malloc(nvw * sizeof(size_t) * 3);
-	if (!cen || !cand) {
+	struct vec3 *cen = malloc(ULR_MAX_K * sizeof(*cen) * 3);
+	size_t *cand = malloc((ULR_MAX_K * 3 + nvw) * sizeof(size_t));
+	double *key = malloc((nvw ? nvw : 1) * sizeof(double));
+	if (!cen || !cand || !key) {
 		free(cen);
 		free(cand);
+		free(key);
 		return; /* rows stay background; counted as no object */
 	}
 	/* per monitor: the candidates that have its matte */
-	struct shade_scratch sc = { cen, { cen + nvw, cen + 2 * nvw }, cand, { cand + nvw, cand + 2 * nvw } };
+	struct shade_scratch sc = { cen, { cen + ULR_MAX_K, cen + 2 * ULR_MAX_K }, cand,
+				    { cand + ULR_MAX_K, cand + 2 * ULR_MAX_K }, key, cand + 3 * ULR_MAX_K };
 	(void)thread;
 
 	for (size_t y = begin; y < end; y++) {
@@ -698,6 +807,7 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 	}
 	free(cen);
 	free(cand);
+	free(key);
 }
 
 struct smooth_ctx {
@@ -843,6 +953,15 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		goto fail;
 	}
 	double t_cast = mono_s();
+	s.eye_on = calloc(m->hull.n_views ? m->hull.n_views : 1, sizeof(bool));
+	if (!s.eye_on) {
+		rc = -ENOMEM;
+		goto fail;
+	}
+	for (size_t hv = 0; hv < m->hull.n_views; hv++) {
+		long v = m->hull_to_view[hv];
+		s.eye_on[hv] = v >= 0 && !(v3_len(v3_sub(m->view[v].cam.center, s.eye)) > 1e-6);
+	}
 	s.cast_mask = malloc(cam->width * cam->height);
 	if (s.cast_mask && !ray_pinhole_mask(&m->hull, cam, &s.to_lab, s.cast_mask)) {
 		free(s.cast_mask);
@@ -858,6 +977,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		goto fail;
 	}
 	relit_lazy_free(&lz);
+	free(s.eye_on);
 	if (stats) {
 		stats->s_prepare = t_prep - t0;
 		stats->s_cast = t_shade - t_cast;
@@ -874,6 +994,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	return 0;
 fail:
 	relit_lazy_free(&lz);
+	free(s.eye_on);
 	free(s.obj_rows);
 	free(s.unseen_rows);
 	free(s.hits);

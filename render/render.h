@@ -31,10 +31,21 @@
  *  - C' (reflectance, eq. 6): bilinear in each viewpoint's relit image
  *    (render/relight.h), blended;
  *  - C'' (environment matte, eq. 7), per monitor (back: envmatte.exr,
- *    bottom: envmatte-bottom.exr) and summed over the two: the k nearest
- *    visible viewpoints that have that monitor's matte, again with ULR
- *    weights (a viewpoint that never swept the bottom monitor says nothing
- *    about its light, so it is not a zero in the blend); the lobes of the 4
+ *    bottom: envmatte-bottom.exr) and summed over the two: ONE blend, the k
+ *    nearest visible viewpoints that have a matte (of either monitor), with
+ *    their ULR weights; each monitor's term takes the lobes of those of them
+ *    that swept it, with those same weights (not renormalised over them).
+ *    Why: the paper interpolates the mattes of the few cameras that have
+ *    them (§5.3, §6.4: one w_i for every term); a viewpoint's mattes are its
+ *    whole account of the monitors' light, so the back matte of a camera that
+ *    never swept the bottom monitor holds all it measured, and blending each
+ *    monitor over its own viewpoints gave every monitor full weight: from
+ *    camera 0 (back only) the bottom light of cameras 4 and 5, 40 deg above,
+ *    came in whole, and a render at camera 0 was no longer that view's
+ *    composite (epipole consistency, §6.3). Measured (bench_render
+ *    --account-spool, beer demo scan, apartment, bottom part against the
+ *    truth's): p0 c0 3.51x -> 0.91x, c0/c1 3.01x -> 0.81x;
+ *    test_render_bottom/test_bottom_blend. The lobes of the 4
  *    pixels around P's projection (bilinear weights, times the view's) are
  *    each reprojected from the monitor plane — the back monitor fixed in the
  *    lab, the bottom monitor where it stood at that viewpoint's turntable

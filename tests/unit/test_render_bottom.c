@@ -7,6 +7,7 @@
  */
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 
 #include "check.h"
 #include "lib/rig.h"
@@ -168,33 +169,43 @@ static int quadrant_env(struct env_map *env)
 	return rc;
 }
 
-/* Mean C'' over the fully covered pixels of captured view (camera cam, position p). */
-static double mean_cpp(const struct env_map *env, int cam, int p, unsigned monitors, size_t *n)
+/*
+ * Mean C'' over the pixels the render covers fully (and ta, when not NULL,
+ * too) of camera lab (lab frame) with the object at tt_deg.
+ */
+static double mean_cpp_cam(const struct env_map *env, const struct rig_camera *lab, double tt_deg,
+			   unsigned monitors, const struct vt_image *ta, size_t *n)
 {
-	struct rig_camera lab = model.rig.cam[cam];
 	struct rnd_opts o;
 	struct vt_image out = { 0 }, al = { 0 };
 	struct vt_err err = { "" };
 	double sum = 0;
-	rig_camera_resize(&lab, W, H, NULL);
 	rnd_opts_default(&o);
 	o.terms = RND_TERM_ENVMATTE;
 	o.em_monitors = monitors;
 	*n = 0;
-	if (rnd_render(&model, env, &lab, 90.0 * p, &o, &out, &al, NULL, &err)) {
+	if (rnd_render(&model, env, lab, tt_deg, &o, &out, &al, NULL, &err)) {
 		printf("  render: %s\n", err.msg);
 		return NAN;
 	}
-	const struct vt_image *ta = &model.view[(size_t)p * model.rig.n_cameras + (size_t)cam].alpha;
 	for (size_t y = 0; y < H; y++)
 		for (size_t x = 0; x < W; x++)
-			if (img_px(ta, x, y)[0] >= 1.0f && img_px(&al, x, y)[0] >= 0.999f) {
+			if ((!ta || img_px(ta, x, y)[0] >= 1.0f) && img_px(&al, x, y)[0] >= 0.999f) {
 				sum += img_px(&out, x, y)[1];
 				(*n)++;
 			}
 	img_free(&out);
 	img_free(&al);
 	return *n ? sum / (double)*n : NAN;
+}
+
+/* Mean C'' over the fully covered pixels of captured view (camera cam, position p). */
+static double mean_cpp(const struct env_map *env, int cam, int p, unsigned monitors, size_t *n)
+{
+	struct rig_camera lab = model.rig.cam[cam];
+	rig_camera_resize(&lab, W, H, NULL);
+	return mean_cpp_cam(env, &lab, 90.0 * p, monitors,
+			    &model.view[(size_t)p * model.rig.n_cameras + (size_t)cam].alpha, n);
 }
 
 /*
@@ -218,11 +229,60 @@ static void test_bottom_term(void)
 	double c2 = mean_cpp(&env, 4, 2, 0, &n);
 	CHECK(n > 50);
 	CHECK_NEAR(c2, 0, 0.02);
-	/* camera 0 has no bottom matte: its bottom light comes from cameras 4 and 5 */
+	/* camera 0 has no matte at all: its C'' is the mattes of cameras 4 and 5, interpolated */
 	double c0cam0 = mean_cpp(&env, 0, 0, 0, &n);
 	CHECK(n > 50 && c0cam0 > 0.25);
 	double off = mean_cpp(&env, 4, 0, 1u << RIG_BACK, &n);
 	CHECK_NEAR(off, 0, 1e-9);
+	env_free(&env);
+}
+
+/*
+ * C'' is one blend over the viewpoints that have mattes (render.h): give
+ * camera 0 a back-monitor matte that sees nothing of the lit quadrant (no
+ * lobes), and its bottom light is its own again at its own pose (0: the
+ * render reproduces that view), where before cameras 4 and 5 lent it theirs
+ * with the whole weight; halfway up to camera 4 it is a part of theirs.
+ */
+static void test_bottom_blend(void)
+{
+	struct env_map env;
+	size_t n;
+	if (quadrant_env(&env)) {
+		CHECK(0);
+		return;
+	}
+	struct rig_camera c0 = model.rig.cam[0], c4 = model.rig.cam[4], mid;
+	rig_camera_resize(&c0, W, H, NULL);
+	rig_camera_resize(&c4, W, H, NULL);
+	mid = c0;
+	mid.center = v3_scale(v3_add(c0.center, c4.center), 0.5);
+	/* the mid pose looks at the sphere as camera 0 does: its rotation, re-aimed */
+	struct vec3 f = v3_norm(v3_sub(C0, mid.center)), r = v3_norm(v3_cross(f, v3(0, 0, 1)));
+	struct vec3 dn = v3_cross(f, r);
+	mid.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+	memset(mid.dist, 0, sizeof(mid.dist));
+	double before0 = mean_cpp(&env, 0, 0, 0, &n);
+	double before_mid = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
+	CHECK(n > 50);
+	for (size_t v = 0; v < model.n_views; v++)
+		if (model.view[v].camera == 0) {
+			struct em_fit none = { 0 };
+			CHECK_OK(img_alloc(&model.view[v].em, W, H, EM_CHANNELS, NULL));
+			for (size_t i = 0; i < W * H; i++)
+				em_pack(&none, model.view[v].em.data + EM_CHANNELS * i);
+		}
+	double after0 = mean_cpp(&env, 0, 0, 0, &n);
+	CHECK(n > 50);
+	double after_mid = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
+	printf("  camera 0: C'' %.3f -> %.3f (its own matte); halfway to camera 4: %.3f -> %.3f\n",
+	       before0, after0, before_mid, after_mid);
+	CHECK(before0 > 0.25);
+	CHECK_NEAR(after0, 0, 1e-6);
+	CHECK(after_mid > 0.05 && after_mid < 0.8 * before_mid);
+	for (size_t v = 0; v < model.n_views; v++)
+		if (model.view[v].camera == 0)
+			img_free(&model.view[v].em);
 	env_free(&env);
 }
 
@@ -278,6 +338,7 @@ int main(int argc, char **argv)
 		return 1;
 	}
 	RUN(test_bottom_term);
+	RUN(test_bottom_blend);
 	RUN(test_relight_skip_bottom);
 	rnd_model_free(&model);
 	return check_done();
