@@ -348,7 +348,7 @@ struct shade_ctx {
  */
 static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n,
 		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
-		     double rgb[3])
+		     double rgb[3], double amp[3])
 {
 	struct rlobe lob[MAX_TAPS][2];
 	bool have[MAX_TAPS][2];
@@ -356,6 +356,8 @@ static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, stru
 	size_t nt = 0;
 
 	rgb[0] = rgb[1] = rgb[2] = 0;
+	if (amp)
+		amp[0] = amp[1] = amp[2] = 0;
 	for (size_t j = 0; j < nv; j++) {
 		const struct rnd_view *v = &s->m->view[vi[j]];
 		const struct vt_image *em = view_em(v, monitor);
@@ -415,8 +417,39 @@ static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, stru
 				      .sigma_minor = smin / wsum };
 		double e[3];
 		env_gauss(s->env, &g, e);
-		for (int k = 0; k < 3; k++)
+		for (int k = 0; k < 3; k++) {
 			rgb[k] += a[k] * e[k];
+			if (amp)
+				amp[k] += a[k];
+		}
+	}
+}
+
+/*
+ * The amplitudes of view v's lobes on `monitor` at its image point (px, py),
+ * every valid lobe of both classes, bilinear over the 4 pixels around it, per
+ * channel: the fraction of that monitor's light its mattes say reach the
+ * pixel (premultiplied by alpha, render.h).
+ */
+static void lobe_amplitude(const struct rnd_view *v, int monitor, double px, double py, double amp[3])
+{
+	const struct vt_image *em = view_em(v, monitor);
+	const struct rnd_lobe_table *t = &v->lobes[monitor];
+	amp[0] = amp[1] = amp[2] = 0;
+	if (!em->data || !t->first || t->src != em->data || t->w != em->width || t->h != em->height)
+		return;
+	double fx = px - 0.5, fy = py - 0.5;
+	long x0 = (long)floor(fx), y0 = (long)floor(fy);
+	double ax = fx - (double)x0, ay = fy - (double)y0;
+	for (int k = 0; k < 4; k++) {
+		double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
+		long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
+		x = x < 0 ? 0 : x >= (long)t->w ? (long)t->w - 1 : x;
+		y = y < 0 ? 0 : y >= (long)t->h ? (long)t->h - 1 : y;
+		size_t i = (size_t)y * t->w + (size_t)x;
+		for (uint32_t l = t->first[i]; l < t->first[i + 1]; l++)
+			for (int c = 0; c < 3; c++)
+				amp[c] += bw * t->lobe[l].a[c];
 	}
 }
 
@@ -498,13 +531,35 @@ static bool view_has_em(const struct rnd_view *v, unsigned mons)
 	return ((mons & (1u << RIG_BACK)) && v->em.data) || ((mons & (1u << RIG_BOTTOM)) && v->em_bottom.data);
 }
 
+/*
+ * The views shade_point blends, each list the k nearest (ULR) of its kind:
+ * every view (alpha, C'), the views with a matte (C''), and the views with
+ * the back, the bottom monitor's matte (a missing matte's imputation).
+ */
+enum { SEL_ALL, SEL_EM, SEL_BACK, SEL_BOTTOM, SEL_LISTS };
+
+/* Whether view v belongs in list li (SEL_*) of the views that see a point. */
+static bool sel_wants(const struct rnd_view *v, unsigned mons, int li)
+{
+	switch (li) {
+	case SEL_ALL:
+		return true;
+	case SEL_EM:
+		return view_has_em(v, mons);
+	case SEL_BACK:
+		return (mons & (1u << RIG_BACK)) && v->em.data;
+	default:
+		return (mons & (1u << RIG_BOTTOM)) && v->em_bottom.data;
+	}
+}
+
 /* Per-thread candidate lists of shade_point (n_views each). */
 struct shade_scratch {
-	struct vec3 *cen, *cen_em[2];
-	size_t *cand, *cand_em[2];
+	struct vec3 *cen;       /* SEL_LISTS x ULR_MAX_K: each list's camera centres */
 	double *key;            /* the views that see the point, by cosine to the eye */
 	size_t *order;
 };
+
 
 /*
  * The terms of the surface point `hit` seen through pixel (x, y): the blended
@@ -523,6 +578,9 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 	size_t nc = 0, vi[ULR_MAX_K], vie[2][ULR_MAX_K];
 	double w[ULR_MAX_K], we[2][ULR_MAX_K], pxy[ULR_MAX_K][2], pxye[2][ULR_MAX_K][2], al = 0;
 	size_t nsel = 0, nsel_e[2] = { 0, 0 };
+	/* the views with mattes and their weights; per monitor, the views with its matte */
+	size_t nN = 0, vN[ULR_MAX_K], nr[2] = { 0, 0 }, vr[2][ULR_MAX_K];
+	double wN[ULR_MAX_K], pN[ULR_MAX_K][2], wr[2][ULR_MAX_K], pr[2][ULR_MAX_K][2];
 
 	*unseen = false;
 	c1[0] = c1[1] = c1[2] = 0;
@@ -558,8 +616,8 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		struct vec3 ve = v3_sub(s->eye, hit->p);
 		double lve = v3_len(ve);
 		for (int pass = 0; pass < 2 && !nc; pass++) {
-			size_t ne = 0, n2[2] = { 0, 0 }, top[2][ULR_MAX_K];
-			double tkey[2][ULR_MAX_K];
+			size_t ne = 0, n2[SEL_LISTS] = { 0 }, top[SEL_LISTS][ULR_MAX_K];
+			double tkey[SEL_LISTS][ULR_MAX_K];
 			for (size_t hv = 0; hv < nvw; hv++) {
 				long v = m->hull_to_view[hv];
 				if (v < 0)
@@ -572,8 +630,8 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 				double l = v3_len(vc) * lve, cs = l > 0 ? v3_dot(vc, ve) / l : -2;
 				sc->key[ne] = cs;
 				sc->order[ne++] = hv;
-				for (int li = 0; li < 2; li++) {
-					if (li == 1 && !view_has_em(&m->view[v], mons))
+				for (int li = 0; li < SEL_LISTS; li++) {
+					if (!sel_wants(&m->view[v], mons, li))
 						continue;
 					if (n2[li] < k || cs > tkey[li][n2[li] - 1]) {
 						size_t j = n2[li] < k ? n2[li]++ : n2[li] - 1;
@@ -588,18 +646,17 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 				}
 			}
 			/* the lists by hull view, with P's projection */
-			size_t lhv[2][ULR_MAX_K], n3[2] = { 0, 0 };
-			double pxc[2][ULR_MAX_K][2];
+			size_t lhv[SEL_LISTS][ULR_MAX_K], n3[SEL_LISTS] = { 0 };
+			double pxc[SEL_LISTS][ULR_MAX_K][2];
 			bool all_in = true;
-			for (int li = 0; li < 2 && all_in; li++)
+			for (int li = 0; li < SEL_LISTS && all_in; li++)
 				for (size_t j = 0; j < n2[li] && all_in; j++) {
 					lhv[li][j] = top[li][j];
 					all_in = project_in(&m->view[m->hull_to_view[top[li][j]]], hit->p,
 							    &pxc[li][j][0], &pxc[li][j][1]);
 				}
 			if (all_in) {
-				n3[0] = n2[0];
-				n3[1] = n2[1];
+				memcpy(n3, n2, sizeof(n3));
 			} else {
 				/* every view in the cosines' order (stable), projected until k are found */
 				for (size_t r = 1; r < ne; r++) {
@@ -613,13 +670,16 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 					sc->key[j] = cs;
 					sc->order[j] = hv;
 				}
-				for (size_t r = 0; r < ne && (n3[0] < k || n3[1] < k); r++) {
+				memset(n3, 0, sizeof(n3));
+				for (size_t r = 0; r < ne; r++) {
 					size_t hv = sc->order[r], v = (size_t)m->hull_to_view[hv];
 					double qx, qy;
-					bool want[2] = { n3[0] < k, n3[1] < k && view_has_em(&m->view[v], mons) };
-					if (!(want[0] || want[1]) || !project_in(&m->view[v], hit->p, &qx, &qy))
+					bool want[SEL_LISTS], any = false;
+					for (int li = 0; li < SEL_LISTS; li++)
+						any |= want[li] = n3[li] < k && sel_wants(&m->view[v], mons, li);
+					if (!any || !project_in(&m->view[v], hit->p, &qx, &qy))
 						continue;
-					for (int li = 0; li < 2; li++)
+					for (int li = 0; li < SEL_LISTS; li++)
 						if (want[li]) {
 							lhv[li][n3[li]] = hv;
 							pxc[li][n3[li]][0] = qx;
@@ -628,51 +688,61 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 						}
 				}
 			}
-			if (!n3[0]) {
+			if (!n3[SEL_ALL]) {
 				if (pass == 0)
 					*unseen = true;
 				continue;
 			}
-			/* back to the views' order: each list sorted by hull view (slots into lhv / pxc) */
-			size_t slot[2][ULR_MAX_K];
-			for (int li = 0; li < 2; li++) {
-				struct vec3 *cen = li == 0 ? sc->cen : sc->cen_em[0];
+			/* each list back in the views' order, weighted (ulr_weights) */
+			size_t nw[SEL_LISTS], wv[SEL_LISTS][ULR_MAX_K];
+			double ww[SEL_LISTS][ULR_MAX_K], wp[SEL_LISTS][ULR_MAX_K][2];
+			for (int li = 0; li < SEL_LISTS; li++) {
+				struct vec3 *cen = sc->cen + li * ULR_MAX_K;
+				size_t slot[ULR_MAX_K], id[ULR_MAX_K];
 				for (size_t a2 = 0; a2 < n3[li]; a2++) {
 					size_t b2 = a2;
-					while (b2 > 0 && lhv[li][slot[li][b2 - 1]] > lhv[li][a2]) {
-						slot[li][b2] = slot[li][b2 - 1];
+					while (b2 > 0 && lhv[li][slot[b2 - 1]] > lhv[li][a2]) {
+						slot[b2] = slot[b2 - 1];
 						b2--;
 					}
-					slot[li][b2] = a2;
+					slot[b2] = a2;
 				}
 				for (size_t a2 = 0; a2 < n3[li]; a2++)
-					cen[a2] = m->view[m->hull_to_view[lhv[li][slot[li][a2]]]].cam.center;
+					cen[a2] = m->view[m->hull_to_view[lhv[li][slot[a2]]]].cam.center;
+				nw[li] = n3[li] ? ulr_weights(hit->p, s->eye, cen, n3[li], s->o.k, id, ww[li]) : 0;
+				for (size_t j = 0; j < nw[li]; j++) {
+					size_t a2 = slot[id[j]];
+					wv[li][j] = (size_t)m->hull_to_view[lhv[li][a2]];
+					wp[li][j][0] = pxc[li][a2][0];
+					wp[li][j][1] = pxc[li][a2][1];
+				}
 			}
-			nc = n3[0];
-			size_t id[ULR_MAX_K];
-			nsel = ulr_weights(hit->p, s->eye, sc->cen, nc, s->o.k, id, w);
-			for (size_t j = 0; j < nsel; j++) {
-				size_t a2 = slot[0][id[j]];
-				vi[j] = (size_t)m->hull_to_view[lhv[0][a2]];
-				pxy[j][0] = pxc[0][a2][0];
-				pxy[j][1] = pxc[0][a2][1];
-			}
+			nc = n3[SEL_ALL];
+			nsel = nw[SEL_ALL];
+			memcpy(vi, wv[SEL_ALL], sizeof(vi));
+			memcpy(w, ww[SEL_ALL], sizeof(w));
+			memcpy(pxy, wp[SEL_ALL], sizeof(pxy));
 			/* C'': one blend over the views with mattes, each monitor's lobes from
 			 * those of them that swept it (render.h) */
-			double wm[ULR_MAX_K];
-			size_t nm = ulr_weights(hit->p, s->eye, sc->cen_em[0], n3[1], s->o.k, id, wm);
-			for (size_t j = 0; j < nm; j++) {
-				size_t a2 = slot[1][id[j]];
-				size_t v = (size_t)m->hull_to_view[lhv[1][a2]];
+			nN = nw[SEL_EM];
+			memcpy(vN, wv[SEL_EM], sizeof(vN));
+			memcpy(wN, ww[SEL_EM], sizeof(wN));
+			memcpy(pN, wp[SEL_EM], sizeof(pN));
+			for (size_t j = 0; j < nN; j++)
 				for (int mo = 0; mo < 2; mo++) {
-					if (!view_em(&m->view[v], mo)->data)
+					if (!view_em(&m->view[vN[j]], mo)->data)
 						continue;
 					size_t q = nsel_e[mo]++;
-					vie[mo][q] = v;
-					we[mo][q] = wm[j];
-					pxye[mo][q][0] = pxc[1][a2][0];
-					pxye[mo][q][1] = pxc[1][a2][1];
+					vie[mo][q] = vN[j];
+					we[mo][q] = wN[j];
+					pxye[mo][q][0] = pN[j][0];
+					pxye[mo][q][1] = pN[j][1];
 				}
+			for (int mo = 0; mo < 2; mo++) {
+				nr[mo] = nw[SEL_BACK + mo];
+				memcpy(vr[mo], wv[SEL_BACK + mo], sizeof(vr[mo]));
+				memcpy(wr[mo], ww[SEL_BACK + mo], sizeof(wr[mo]));
+				memcpy(pr[mo], wp[SEL_BACK + mo], sizeof(pr[mo]));
 			}
 		}
 	}
@@ -695,10 +765,43 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 				c1[c] += w[j] * c3[c];
 		}
 	}
-	for (int mo = 0; lobes && mo < 2; mo++)
-		if ((s->o.terms & RND_TERM_ENVMATTE) && (mons & (1u << mo)) && nsel_e[mo])
+	for (int mo = 0; lobes && mo < 2; mo++) {
+		if (!(s->o.terms & RND_TERM_ENVMATTE) || !(mons & (1u << mo)))
+			continue;
+		if (nsel_e[mo])
 			env_term(s, mo, hit->p, hit->n, vie[mo], we[mo], nsel_e[mo],
-				 (const double(*)[2])pxye[mo], e[mo]);
+				 (const double(*)[2])pxye[mo], e[mo], NULL);
+		/*
+		 * A view of the blend without this monitor's matte: its share is the
+		 * monitor's term blended over the views that have it (ULR), but no more
+		 * than its own mattes leave of its pixel: alpha minus its lobes of the
+		 * other monitor (radiance is conserved, so a pixel's lobes hold at most
+		 * its alpha), times 1 - g of its pixel. render.h.
+		 */
+		double chat[3], ahat[3];
+		bool have_hat = false;
+		for (size_t j = 0; j < nN && nr[mo]; j++) {
+			const struct rnd_view *v = &m->view[vN[j]];
+			if (view_em(v, mo)->data)
+				continue;
+			if (!have_hat) {
+				env_term(s, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo],
+					 chat, ahat);
+				have_hat = true;
+			}
+			/* a diffuse pixel's monitor light is its Lambertian term in C', as in env_term */
+			double aj, other[3], gd = 0;
+			bilerp(&v->alpha, pN[j][0], pN[j][1], 0, 1, &aj);
+			if (v->smooth.data && !m->no_extrapolation)
+				bilerp(&v->smooth, pN[j][0], pN[j][1], 0, 1, &gd);
+			lobe_amplitude(v, 1 - mo, pN[j][0], pN[j][1], other);
+			for (int c = 0; c < 3; c++) {
+				double cap = fmax(0, aj - other[c]);
+				double f = ahat[c] > cap ? cap / ahat[c] : 1;
+				e[mo][c] += wN[j] * fmax(0, 1 - gd) * f * chat[c];
+			}
+		}
+	}
 	*al_out = fmin(1, fmax(0, al));
 }
 
@@ -740,18 +843,16 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 {
 	struct shade_ctx *s = ctx;
 	size_t nvw = s->m->hull.n_views;
-	struct vec3 *cen = malloc(ULR_MAX_K * sizeof(*cen) * 3);
-	size_t *cand = malloc((ULR_MAX_K * 3 + nvw) * sizeof(size_t));
+	struct vec3 *cen = malloc(SEL_LISTS * ULR_MAX_K * sizeof(*cen));
+	size_t *order = malloc((nvw ? nvw : 1) * sizeof(size_t));
 	double *key = malloc((nvw ? nvw : 1) * sizeof(double));
-	if (!cen || !cand || !key) {
+	if (!cen || !order || !key) {
 		free(cen);
-		free(cand);
+		free(order);
 		free(key);
 		return; /* rows stay background; counted as no object */
 	}
-	/* per monitor: the candidates that have its matte */
-	struct shade_scratch sc = { cen, { cen + ULR_MAX_K, cen + 2 * ULR_MAX_K }, cand,
-				    { cand + ULR_MAX_K, cand + 2 * ULR_MAX_K }, key, cand + 3 * ULR_MAX_K };
+	struct shade_scratch sc = { cen, key, order };
 	(void)thread;
 
 	for (size_t y = begin; y < end; y++) {
@@ -806,7 +907,7 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 		s->unseen_rows[y] = n_unseen;
 	}
 	free(cen);
-	free(cand);
+	free(order);
 	free(key);
 }
 

@@ -33,19 +33,32 @@
  *  - C'' (environment matte, eq. 7), per monitor (back: envmatte.exr,
  *    bottom: envmatte-bottom.exr) and summed over the two: ONE blend, the k
  *    nearest visible viewpoints that have a matte (of either monitor), with
- *    their ULR weights; each monitor's term takes the lobes of those of them
- *    that swept it, with those same weights (not renormalised over them).
- *    Why: the paper interpolates the mattes of the few cameras that have
- *    them (§5.3, §6.4: one w_i for every term); a viewpoint's mattes are its
- *    whole account of the monitors' light, so the back matte of a camera that
- *    never swept the bottom monitor holds all it measured, and blending each
- *    monitor over its own viewpoints gave every monitor full weight: from
- *    camera 0 (back only) the bottom light of cameras 4 and 5, 40 deg above,
- *    came in whole, and a render at camera 0 was no longer that view's
- *    composite (epipole consistency, §6.3). Measured (bench_render
- *    --account-spool, beer demo scan, apartment, bottom part against the
- *    truth's): p0 c0 3.51x -> 0.91x, c0/c1 3.01x -> 0.81x;
- *    test_render_bottom/test_bottom_blend. The lobes of the 4
+ *    their ULR weights (the paper interpolates the mattes of the few cameras
+ *    that have them, §5.3, §6.4, with one w_i for every term); each
+ *    monitor's term takes the lobes of those of them that swept it, with
+ *    those weights. A viewpoint of the blend that did not sweep a monitor
+ *    (camera 0 and the bottom one) has no measure of that monitor's light:
+ *    its share is imputed as the monitor's term blended over the k nearest
+ *    viewpoints that have its matte (ULR), but no more than its own mattes
+ *    leave of its pixel, alpha minus the amplitudes of its lobes on the other
+ *    monitor (radiance is conserved: a pixel's lobes hold at most its alpha),
+ *    the imputed lobes scaled down to fit, per channel, and times 1 - g of
+ *    its pixel as a measured lobe is (a diffuse pixel's monitor light is in
+ *    its Lambertian term, render/relight.h). Why: blending each monitor over
+ *    its own viewpoints handed the bottom light of cameras 4 and 5 (40 deg
+ *    above) to camera 0 at full weight on top of what camera 0's own model
+ *    already holds (beer demo scan, apartment, p0 c0: the bottom part 3.5x
+ *    the truth's); imputing nothing lost the light a ball lens does bring
+ *    from below to camera 0 (glass sphere, p0 c0, apartment: 0.003x).
+ *    Measured (bench_render --account-spool on the beer demo scan and an
+ *    8-position glass-sphere spool, apartment/park/night/sunset x views
+ *    0 1 2 4 6 7 8 10; per-monitor blend -> this): bottom part render /
+ *    truth worst 3.51 -> 1.75 (beer), 1.90 -> 2.08 (glass sphere), median
+ *    factor off 1.41 -> 1.32, 1.21 -> 1.42 (the glass sphere's g is > 0 on
+ *    much of the ball: it takes its lobes' share too); bottom-part PSNR 44.06
+ *    -> 45.65, 47.38 -> 48.07 dB; whole render 24.18 -> 24.13, 25.37 -> 25.24
+ *    dB. test_render_bottom/test_bottom_blend.
+ *    The lobes of the 4
  *    pixels around P's projection (bilinear weights, times the view's) are
  *    each reprojected from the monitor plane — the back monitor fixed in the
  *    lab, the bottom monitor where it stood at that viewpoint's turntable

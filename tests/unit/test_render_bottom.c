@@ -238,11 +238,44 @@ static void test_bottom_term(void)
 }
 
 /*
- * C'' is one blend over the viewpoints that have mattes (render.h): give
- * camera 0 a back-monitor matte that sees nothing of the lit quadrant (no
- * lobes), and its bottom light is its own again at its own pose (0: the
- * render reproduces that view), where before cameras 4 and 5 lent it theirs
- * with the whole weight; halfway up to camera 4 it is a part of theirs.
+ * Camera 0's back-monitor matte: none (frac < 0), else on every covered pixel
+ * one lobe of amplitude frac alpha at the monitor's centre (unlit in
+ * quadrant_env: it adds nothing to C'' but says where that much of the
+ * pixel's light comes from).
+ */
+static void set_cam0_back(double frac)
+{
+	for (size_t v = 0; v < model.n_views; v++) {
+		struct rnd_view *vw = &model.view[v];
+		if (vw->camera != 0)
+			continue;
+		img_free(&vw->em);
+		vw->em_footprint[RIG_BACK] = false;
+		vw->lobes[RIG_BACK].src = NULL; /* the lobe table is built again */
+		if (frac < 0 || img_alloc(&vw->em, W, H, EM_CHANNELS, NULL))
+			continue;
+		for (size_t i = 0; i < W * H; i++) {
+			float a = vw->alpha.data[2 * i];
+			struct em_fit f = { 0 };
+			if (a > 0.05f) {
+				f.count = 1;
+				f.lobe[0] = (struct em_lobe){ { frac * a, frac * a, frac * a }, 0.5 * vw->mon_w_px,
+							      0.5 * vw->mon_h_px, 3, 2, 0 };
+			}
+			em_pack(&f, vw->em.data + EM_CHANNELS * i);
+		}
+	}
+}
+
+/*
+ * C'' is one blend over the viewpoints that have mattes, and a view of it
+ * without the bottom monitor's matte takes the bottom term of the views that
+ * have one, but no more than its own lobes leave of its alpha (render.h).
+ * Camera 0 without any matte, or with a back matte whose lobes hold nothing:
+ * the bottom light of cameras 4 and 5 (0.5 alpha) whole. With back lobes of
+ * 0.75 alpha: a quarter of alpha is left, half of theirs. With back lobes of
+ * alpha: none at its own pose, where before the whole came in; halfway up to
+ * camera 4, a part.
  */
 static void test_bottom_blend(void)
 {
@@ -262,27 +295,26 @@ static void test_bottom_blend(void)
 	struct vec3 dn = v3_cross(f, r);
 	mid.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
 	memset(mid.dist, 0, sizeof(mid.dist));
-	double before0 = mean_cpp(&env, 0, 0, 0, &n);
-	double before_mid = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
+	double none0 = mean_cpp(&env, 0, 0, 0, &n);
+	double none_mid = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
 	CHECK(n > 50);
-	for (size_t v = 0; v < model.n_views; v++)
-		if (model.view[v].camera == 0) {
-			struct em_fit none = { 0 };
-			CHECK_OK(img_alloc(&model.view[v].em, W, H, EM_CHANNELS, NULL));
-			for (size_t i = 0; i < W * H; i++)
-				em_pack(&none, model.view[v].em.data + EM_CHANNELS * i);
-		}
-	double after0 = mean_cpp(&env, 0, 0, 0, &n);
+	set_cam0_back(0);
+	double empty0 = mean_cpp(&env, 0, 0, 0, &n);
+	set_cam0_back(0.75);
+	double part0 = mean_cpp(&env, 0, 0, 0, &n);
+	set_cam0_back(1);
+	double full0 = mean_cpp(&env, 0, 0, 0, &n);
 	CHECK(n > 50);
-	double after_mid = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
-	printf("  camera 0: C'' %.3f -> %.3f (its own matte); halfway to camera 4: %.3f -> %.3f\n",
-	       before0, after0, before_mid, after_mid);
-	CHECK(before0 > 0.25);
-	CHECK_NEAR(after0, 0, 1e-6);
-	CHECK(after_mid > 0.05 && after_mid < 0.8 * before_mid);
-	for (size_t v = 0; v < model.n_views; v++)
-		if (model.view[v].camera == 0)
-			img_free(&model.view[v].em);
+	double full_mid = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
+	printf("  camera 0's C'': no matte %.3f, empty back matte %.3f, back lobes 0.75 alpha %.3f, "
+	       "alpha %.3f; halfway to camera 4: %.3f -> %.3f\n",
+	       none0, empty0, part0, full0, none_mid, full_mid);
+	CHECK(none0 > 0.25);
+	CHECK_NEAR(empty0, none0, 1e-6);
+	CHECK_NEAR(part0, 0.5 * none0, 0.03);
+	CHECK_NEAR(full0, 0, 1e-6);
+	CHECK(full_mid > 0.05 && full_mid < 0.8 * none_mid);
+	set_cam0_back(-1);
 	env_free(&env);
 }
 
