@@ -778,29 +778,34 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		 * other monitor (radiance is conserved, so a pixel's lobes hold at most
 		 * its alpha), times 1 - g of its pixel. render.h.
 		 */
-		double chat[3], ahat[3];
-		bool have_hat = false;
+		double cap[ULR_MAX_K][3], fac[ULR_MAX_K];
+		bool need = false;
 		for (size_t j = 0; j < nN && nr[mo]; j++) {
 			const struct rnd_view *v = &m->view[vN[j]];
+			fac[j] = 0;
 			if (view_em(v, mo)->data)
 				continue;
-			if (!have_hat) {
-				env_term(s, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo],
-					 chat, ahat);
-				have_hat = true;
-			}
 			/* a diffuse pixel's monitor light is its Lambertian term in C', as in env_term */
 			double aj, other[3], gd = 0;
 			bilerp(&v->alpha, pN[j][0], pN[j][1], 0, 1, &aj);
 			if (v->smooth.data && !m->no_extrapolation)
 				bilerp(&v->smooth, pN[j][0], pN[j][1], 0, 1, &gd);
 			lobe_amplitude(v, 1 - mo, pN[j][0], pN[j][1], other);
+			fac[j] = wN[j] * fmax(0, 1 - gd);
 			for (int c = 0; c < 3; c++) {
-				double cap = fmax(0, aj - other[c]);
-				double f = ahat[c] > cap ? cap / ahat[c] : 1;
-				e[mo][c] += wN[j] * fmax(0, 1 - gd) * f * chat[c];
+				cap[j][c] = fmax(0, aj - other[c]);
+				need |= fac[j] > 0 && cap[j][c] > 0;
 			}
 		}
+		if (!need)
+			continue;
+		double chat[3], ahat[3];
+		env_term(s, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], chat, ahat);
+		for (size_t j = 0; j < nN; j++)
+			for (int c = 0; fac[j] > 0 && c < 3; c++) {
+				double f = ahat[c] > cap[j][c] ? cap[j][c] / ahat[c] : 1;
+				e[mo][c] += fac[j] * f * chat[c];
+			}
 	}
 	*al_out = fmin(1, fmax(0, al));
 }
