@@ -120,8 +120,11 @@
  * (camera c, turntable_deg of its position) and the environment map stays in
  * the lab frame.
  *
- * Workload: a 512x512 frame with the object covering a third of it in about a
- * second on 2 cores.
+ * Workload: a 512x512 orbit frame (build/bench/bench_frame, median CPU per
+ * frame, the map new each frame): beer demo scan (72 viewpoints, 20k object
+ * pixels) 0.19 s, glass sphere (48 viewpoints, 12k) 0.12 s, one thread or
+ * two alike; most of it the lobes' reprojection and convolution (env_term),
+ * then the centre rays of the pixels that can meet the hull.
  */
 #ifndef VT_RENDER_H
 #define VT_RENDER_H
