@@ -1,0 +1,256 @@
+/*
+ * Light accounting of the environment-matte term on a mirror sphere that
+ * sees only the back monitor (issue 14, tests: "a mirror sphere seeing only
+ * the back monitor"): an analytic model on the simulated rig, every
+ * viewpoint's back matte holding, per covered pixel, the one lobe where its
+ * centre ray's mirror reflection meets the monitor (amplitude alpha: a
+ * perfect mirror), no light images, no bottom mattes. Rendered in a smooth
+ * map, the back part of the render (alpha C'' of the back mattes) must match
+ * the truth's back part, alpha E(r) over the pixels whose eye ray's
+ * reflection r meets the back monitor and 0 elsewhere, at a captured view
+ * (the matte as measured) and at a novel one (reflective lobes carried with
+ * the mirror ray, render.h); the other terms are 0.
+ */
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+#include "check.h"
+#include "lib/rig.h"
+#include "render/envmap.h"
+#include "render/render.h"
+#include "tests/sim/geom.h"
+#include "workers/em_format.h"
+
+#define NPOS 8
+#define W 64
+#define H 48
+
+static const struct vec3 C0 = { 0, 0, 45 };
+static const double R0 = 40;
+
+/* The sphere's first hit along o + t d (unit d): point and outward normal. */
+static bool hit_sphere(struct vec3 o, struct vec3 d, struct vec3 *x, struct vec3 *n)
+{
+	struct geom_shape s;
+	struct geom_hit h;
+	geom_sphere(&s, C0, R0);
+	if (!geom_intersect(&s, o, d, 0, INFINITY, true, &h))
+		return false;
+	*x = v3_madd(o, d, h.t);
+	*n = v3_norm(v3_sub(*x, C0));
+	return true;
+}
+
+/* Where direction r from x meets monitor (o, u, v, pitch, w x h px): pixel (a, b); false if not. */
+static bool on_monitor(struct vec3 o, struct vec3 u, struct vec3 v, double pitch, double w, double h,
+		       struct vec3 x, struct vec3 r, double *a, double *b)
+{
+	struct vec3 nm = v3_cross(u, v);
+	double den = v3_dot(r, nm);
+	if (fabs(den) < 1e-12)
+		return false;
+	double t = v3_dot(v3_sub(o, x), nm) / den;
+	if (!(t > 0))
+		return false;
+	struct vec3 q = v3_sub(v3_madd(x, r, t), o);
+	*a = v3_dot(q, u) / pitch;
+	*b = v3_dot(q, v) / pitch;
+	return *a >= 0 && *a <= w && *b >= 0 && *b <= h;
+}
+
+static struct rnd_model model;
+
+static int setup(void)
+{
+	struct vt_err err = { "" };
+	if (rig_load("etc/rig-sim.json", &model.rig, &err))
+		return -1;
+	model.view = calloc(NPOS * model.rig.n_cameras, sizeof(struct rnd_view));
+	if (!model.view)
+		return -1;
+	for (int p = 0; p < NPOS; p++)
+		for (size_t c = 0; c < model.rig.n_cameras; c++) {
+			struct rnd_view *v = &model.view[model.n_views++];
+			struct rig_camera cam = model.rig.cam[c];
+			rig_camera_resize(&cam, W, H, NULL);
+			memset(cam.dist, 0, sizeof(cam.dist));
+			v->pos = p;
+			v->camera = (int)c;
+			v->turntable_deg = 360.0 / NPOS * p;
+			hull_camera_to_object(&cam, v->turntable_deg, &v->cam);
+			rnd_view_set_monitors(&model.rig, v);
+			if (img_alloc(&v->alpha, W, H, 2, NULL) || img_alloc(&v->em, W, H, EM_CHANNELS, NULL))
+				return -1;
+			for (size_t y = 0; y < H; y++)
+				for (size_t x = 0; x < W; x++) {
+					int hits = 0;
+					struct vec3 o, d, X, N;
+					for (int k = 0; k < 16; k++) {
+						rig_camera_ray(&v->cam, (double)x + (k % 4 + 0.5) / 4,
+							       (double)y + (k / 4 + 0.5) / 4, &o, &d);
+						hits += hit_sphere(o, d, &X, &N);
+					}
+					float a = (float)hits / 16.0f;
+					img_px(&v->alpha, x, y)[0] = a;
+					img_px(&v->alpha, x, y)[1] = a > 0.05f;
+					struct em_fit f = { 0 };
+					double mu, mv;
+					rig_camera_ray(&v->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+					if (a > 0.05f && hit_sphere(o, d, &X, &N) &&
+					    on_monitor(v->mon_origin, v->mon_u, v->mon_v, v->mon_pitch_mm, v->mon_w_px,
+						       v->mon_h_px, X, v3_reflect(d, N), &mu, &mv)) {
+						f.count = 1;
+						f.lobe[0] = (struct em_lobe){ { a, a, a }, mu, mv, 0.5, 0.5, 0 };
+					}
+					em_pack(&f, img_px(&v->em, x, y));
+				}
+		}
+	model.relit_tt_deg = NAN;
+	struct hull_opts ho;
+	hull_opts_default(&ho);
+	ho.resolution = 96;
+	if (rnd_model_build_hull(&model, &ho, &err)) {
+		printf("  setup: %s\n", err.msg);
+		return -1;
+	}
+	return 0;
+}
+
+/* A smooth map: E(d) = 0.2 + 0.8 (0.5 + 0.5 d.x) in R, ... d.y in G, ... d.z in B (lab frame). */
+static double env_value(struct vec3 d, int c)
+{
+	double s = c == 0 ? d.x : c == 1 ? d.y : d.z;
+	return 0.2 + 0.8 * (0.5 + 0.5 * s);
+}
+
+static int smooth_env(struct env_map *env)
+{
+	struct vt_image img;
+	if (img_alloc(&img, 256, 128, 3, NULL))
+		return -1;
+	for (size_t y = 0; y < 128; y++)
+		for (size_t x = 0; x < 256; x++) {
+			double az = ((double)x + 0.5) / 256 * 2 * VT_PI - VT_PI;
+			double po = ((double)y + 0.5) / 128 * VT_PI;
+			struct vec3 d = v3(sin(po) * cos(az), sin(po) * sin(az), cos(po));
+			for (int c = 0; c < 3; c++)
+				img_px(&img, x, y)[c] = (float)env_value(d, c);
+		}
+	int rc = env_init(env, &img, NULL);
+	img_free(&img);
+	return rc;
+}
+
+/*
+ * The render of camera lab (lab frame, object at tt_deg) against the truth's
+ * back part, over the pixels where either has light from the back monitor
+ * (*n): mean truth, mean render (its back term), mean |difference|, and the
+ * largest of the other terms.
+ */
+static void account(const struct env_map *env, const struct rig_camera *lab, double tt_deg, double *truth,
+		    double *rend, double *mad, double *other, size_t *n)
+{
+	struct rnd_opts o;
+	struct vt_image out = { 0 }, al = { 0 }, terms = { 0 };
+	struct vt_err err = { "" };
+	rnd_opts_default(&o);
+	o.term_out = &terms;
+	*truth = *rend = *mad = *other = 0;
+	*n = 0;
+	if (rnd_render(&model, env, lab, tt_deg, &o, &out, &al, NULL, &err)) {
+		printf("  render: %s\n", err.msg);
+		return;
+	}
+	struct mat3 to_obj = m3_rot_z(-tt_deg * VT_PI / 180), to_lab = m3_rot_z(tt_deg * VT_PI / 180);
+	const struct rnd_view *v0 = &model.view[0]; /* the back monitor is fixed in the lab */
+	struct mat3 v0_lab = m3_rot_z(v0->turntable_deg * VT_PI / 180);
+	struct vec3 mo = m3_apply(&v0_lab, v0->mon_origin), mu = m3_apply(&v0_lab, v0->mon_u),
+		    mv = m3_apply(&v0_lab, v0->mon_v);
+	for (size_t y = 0; y < lab->height; y++)
+		for (size_t x = 0; x < lab->width; x++) {
+			/* the truth's back part: 16 rays a pixel, those whose reflection meets the monitor */
+			double tv[3] = { 0, 0, 0 };
+			for (int k = 0; k < 16; k++) {
+				struct vec3 ok, dk, X, N, r;
+				double a, b;
+				rig_camera_ray(lab, (double)x + (k % 4 + 0.5) / 4, (double)y + (k / 4 + 0.5) / 4, &ok, &dk);
+				if (!hit_sphere(m3_apply(&to_obj, ok), m3_apply(&to_obj, dk), &X, &N))
+					continue;
+				r = m3_apply(&to_lab, v3_reflect(m3_apply(&to_obj, dk), N));
+				if (on_monitor(mo, mu, mv, v0->mon_pitch_mm, v0->mon_w_px, v0->mon_h_px,
+					       m3_apply(&to_lab, X), r, &a, &b))
+					for (int c = 0; c < 3; c++)
+						tv[c] += env_value(r, c) / 16;
+			}
+			const float *t = img_px(&terms, x, y);
+			bool any = false;
+			for (int c = 0; c < 3; c++) {
+				double rv = t[3 * RND_OUT_EM_BACK + c];
+				any = any || tv[c] > 0 || rv > 0;
+				*truth += tv[c];
+				*rend += rv;
+				*mad += fabs(rv - tv[c]);
+				*other = fmax(*other, fabs(t[3 * RND_OUT_EM_BOTTOM + c]) + fabs(t[3 * RND_OUT_REFLECT + c]));
+			}
+			*n += any;
+		}
+	if (*n) {
+		*truth /= 3.0 * (double)*n;
+		*rend /= 3.0 * (double)*n;
+		*mad /= 3.0 * (double)*n;
+	}
+	img_free(&out);
+	img_free(&al);
+	img_free(&terms);
+}
+
+static void test_mirror_back(void)
+{
+	struct env_map env;
+	if (smooth_env(&env)) {
+		CHECK(0);
+		return;
+	}
+	/*
+	 * Captured: camera 2 at position 1, at the mattes' size; novel: camera 2
+	 * with the object half-way between positions 1 and 2, at twice the size.
+	 * The back monitor is behind the sphere, so its reflection is a rim a
+	 * pixel or two wide, where the hull's outline and the sphere's differ by
+	 * about that: the part's energy is held to a bound, the pixels' error
+	 * more loosely.
+	 */
+	struct rig_camera cap = model.rig.cam[2], nov = model.rig.cam[2];
+	rig_camera_resize(&cap, W, H, NULL);
+	rig_camera_resize(&nov, 2 * W, 2 * H, NULL);
+	memset(cap.dist, 0, sizeof(cap.dist));
+	memset(nov.dist, 0, sizeof(nov.dist));
+	const struct { const char *name; const struct rig_camera *cam; double tt; } cs[2] = {
+		{ "captured c2 p1", &cap, 360.0 / NPOS }, { "novel c2 at 1.5 positions", &nov, 1.5 * 360.0 / NPOS } };
+	for (int k = 0; k < 2; k++) {
+		double truth, rend, mad, other;
+		size_t n;
+		account(&env, cs[k].cam, cs[k].tt, &truth, &rend, &mad, &other, &n);
+		printf("  %s: %zu px, back part truth %.4f, render %.4f (%.3f), mean |diff| %.4f; other terms <= %.2g\n",
+		       cs[k].name, n, truth, rend, truth > 0 ? rend / truth : 0, mad, other);
+		CHECK(n > 40);
+		CHECK(truth > 0.05);
+		CHECK_NEAR(rend / truth, 1, k == 0 ? 0.1 : 0.15);
+		if (k == 0) /* novel: the rims of hull and sphere apart by a pixel at twice the size */
+			CHECK(mad < 0.5 * truth);
+		CHECK(other < 1e-9);
+	}
+	env_free(&env);
+}
+
+int main(int argc, char **argv)
+{
+	check_init(argc, argv);
+	if (setup()) {
+		printf("FAIL test_render_mirror/setup\n");
+		return 1;
+	}
+	RUN(test_mirror_back);
+	rnd_model_free(&model);
+	return check_done();
+}
