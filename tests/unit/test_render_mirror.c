@@ -235,7 +235,7 @@ static void test_mirror_back(void)
 		       cs[k].name, n, truth, rend, truth > 0 ? rend / truth : 0, mad, other);
 		CHECK(n > 40);
 		CHECK(truth > 0.05);
-		CHECK_NEAR(rend / truth, 1, k == 0 ? 0.1 : 0.15);
+		CHECK_NEAR(rend / truth, 1, k == 0 ? 0.05 : 0.08); /* without the carry: novel 1.144 */
 		if (k == 0) /* novel: the rims of hull and sphere apart by a pixel at twice the size */
 			CHECK(mad < 0.5 * truth);
 		CHECK(other < 1e-9);
