@@ -346,9 +346,55 @@ struct shade_ctx {
  * weights (times its ULR weight), so the matte is interpolated across pixels
  * as well as across viewpoints; at a pixel centre that is the pixel alone.
  */
+/*
+ * One view's taps for env_term at a point: the lobes of the 4 matte pixels
+ * around P's projection, classified (they do not depend on the blend's
+ * weights, so the measured blend and a missing matte's imputation share
+ * them), with each pixel's bilinear weight and diffuse weight g.
+ */
+struct tap_set {
+	size_t view;
+	int nt;
+	struct rlobe lob[4][2];
+	bool have[4][2];
+	double bw[4], gd[4];
+};
+
+struct tap_cache {
+	int n;
+	struct tap_set set[2 * ULR_MAX_K];
+};
+
+static void view_taps(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n, size_t vi,
+		      const double pxy[2], struct tap_set *t)
+{
+	const struct rnd_view *v = &s->m->view[vi];
+	const struct vt_image *em = view_em(v, monitor);
+	double fx = pxy[0] - 0.5, fy = pxy[1] - 0.5;
+	long x0 = (long)floor(fx), y0 = (long)floor(fy);
+	double ax = fx - (double)x0, ay = fy - (double)y0;
+	t->view = vi;
+	t->nt = 0;
+	for (int k = 0; k < 4; k++) {
+		double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
+		long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
+		if (bw <= 1e-9)
+			continue;
+		x = x < 0 ? 0 : x >= (long)em->width ? (long)em->width - 1 : x;
+		y = y < 0 ? 0 : y >= (long)em->height ? (long)em->height - 1 : y;
+		/* a diffuse pixel's monitor light is its Lambertian term in C' (relight.h) */
+		double gd = v->smooth.data && !s->m->no_extrapolation ? img_px(&v->smooth, (size_t)x, (size_t)y)[0] : 0;
+		if (gd >= 1)
+			continue;
+		classify(v, monitor, (size_t)x, (size_t)y, p, n, s->eye, t->lob[t->nt], t->have[t->nt]);
+		t->bw[t->nt] = bw;
+		t->gd[t->nt++] = gd;
+	}
+}
+
 static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n,
 		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
-		     double rgb[3], double amp[3])
+		     struct tap_cache *tc, double rgb[3], double amp[3])
 {
 	struct rlobe lob[MAX_TAPS][2];
 	bool have[MAX_TAPS][2];
@@ -359,25 +405,18 @@ static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, stru
 	if (amp)
 		amp[0] = amp[1] = amp[2] = 0;
 	for (size_t j = 0; j < nv; j++) {
-		const struct rnd_view *v = &s->m->view[vi[j]];
-		const struct vt_image *em = view_em(v, monitor);
-		double fx = pxy[j][0] - 0.5, fy = pxy[j][1] - 0.5;
-		long x0 = (long)floor(fx), y0 = (long)floor(fy);
-		double ax = fx - (double)x0, ay = fy - (double)y0;
-		for (int k = 0; k < 4; k++) {
-			double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
-			long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
-			if (bw <= 1e-9)
-				continue;
-			x = x < 0 ? 0 : x >= (long)em->width ? (long)em->width - 1 : x;
-			y = y < 0 ? 0 : y >= (long)em->height ? (long)em->height - 1 : y;
-			/* a diffuse pixel's monitor light is its Lambertian term in C' (relight.h) */
-			double gd = v->smooth.data && !s->m->no_extrapolation
-					    ? img_px(&v->smooth, (size_t)x, (size_t)y)[0] : 0;
-			if (gd >= 1)
-				continue;
-			classify(v, monitor, (size_t)x, (size_t)y, p, n, s->eye, lob[nt], have[nt]);
-			tw[nt++] = w[j] * bw * (1 - gd);
+		struct tap_set local, *t = NULL;
+		for (int i = 0; i < tc->n && !t; i++)
+			if (tc->set[i].view == vi[j])
+				t = &tc->set[i];
+		if (!t) {
+			t = tc->n < 2 * ULR_MAX_K ? &tc->set[tc->n++] : &local;
+			view_taps(s, monitor, p, n, vi[j], pxy[j], t);
+		}
+		for (int k = 0; k < t->nt; k++) {
+			memcpy(lob[nt], t->lob[k], sizeof(lob[nt]));
+			memcpy(have[nt], t->have[k], sizeof(have[nt]));
+			tw[nt++] = w[j] * t->bw[k] * (1 - t->gd[k]);
 		}
 	}
 	for (int cls = 0; cls < 2; cls++) {
@@ -768,9 +807,11 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 	for (int mo = 0; lobes && mo < 2; mo++) {
 		if (!(s->o.terms & RND_TERM_ENVMATTE) || !(mons & (1u << mo)))
 			continue;
+		struct tap_cache tc;
+		tc.n = 0;
 		if (nsel_e[mo])
 			env_term(s, mo, hit->p, hit->n, vie[mo], we[mo], nsel_e[mo],
-				 (const double(*)[2])pxye[mo], e[mo], NULL);
+				 (const double(*)[2])pxye[mo], &tc, e[mo], NULL);
 		/*
 		 * A view of the blend without this monitor's matte: its share is the
 		 * monitor's term blended over the views that have it (ULR), but no more
@@ -800,7 +841,8 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		if (!need)
 			continue;
 		double chat[3], ahat[3];
-		env_term(s, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], chat, ahat);
+		env_term(s, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], &tc, chat,
+			 ahat);
 		for (size_t j = 0; j < nN; j++)
 			for (int c = 0; fac[j] > 0 && c < 3; c++) {
 				double f = ahat[c] > cap[j][c] ? cap[j][c] / ahat[c] : 1;
