@@ -1,6 +1,7 @@
 #include "render/render.h"
 
 #include <errno.h>
+#include <pthread.h>
 #include <stdatomic.h>
 #include <math.h>
 #include <stdio.h>
@@ -246,7 +247,15 @@ static void classify(const struct rnd_view *v, int monitor, size_t x, size_t y, 
 	for (int i = 0; i < count; i++) {
 		struct rlobe r;
 		if (table) {
-			reproject_table(&t->lobe[i0 + (size_t)i], p, &r);
+			/* the class and strength first: a weaker lobe of a class already held is
+			 * dropped whether or not it survives the carry, so it is not reprojected */
+			const struct rnd_lobe *tl = &t->lobe[i0 + (size_t)i];
+			struct vec3 c = v3_norm(v3_sub(v3(tl->m0[0], tl->m0[1], tl->m0[2]), p));
+			double sum = (double)tl->a[0] + (double)tl->a[1] + (double)tl->a[2];
+			int cls = v3_dot(c, n) >= 0 ? 0 : 1;
+			if (have[cls] && out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum)
+				continue;
+			reproject_table(tl, p, &r);
 		} else {
 			if (!rnd_lobe_ok(&fr, &f.lobe[i]))
 				continue;
@@ -261,6 +270,45 @@ static void classify(const struct rnd_view *v, int monitor, size_t x, size_t y, 
 		out[cls] = r;
 		have[cls] = true;
 	}
+}
+
+/*
+ * C' of a viewpoint is relit when a frame first needs it (lazy_relit), not
+ * for every viewpoint when the map changes: an orbit frame reads the relit
+ * images of the few viewpoints nearest its eye (beer, 72 viewpoints: a
+ * dozen), and relighting all of them was a fifth of a frame's time when the
+ * map changed. The same images, computed by the same call.
+ */
+struct relit_lazy {
+	struct rnd_model *m;
+	const struct env_map *env;
+	double tt_deg;
+	unsigned flags;
+	_Atomic unsigned char *ready;  /* n_views: the view's relit image is current */
+	pthread_mutex_t mu;            /* held while relighting (cells: one cache) */
+	struct relight_cells cells;    /* views of one position share them */
+	_Atomic int rc;
+	char msg[256];                 /* the first failure's message */
+};
+
+/* The relit image of view v for the frame's map (empty when v has no PCA or it failed). */
+static const struct vt_image *lazy_relit(struct relit_lazy *lz, size_t v)
+{
+	struct rnd_view *vw = &lz->m->view[v];
+	if (atomic_load_explicit(&lz->ready[v], memory_order_acquire))
+		return &vw->relit;
+	pthread_mutex_lock(&lz->mu);
+	if (!atomic_load_explicit(&lz->ready[v], memory_order_relaxed)) {
+		struct vt_err e = { "" };
+		int rc = relight_view(&lz->m->rig, &vw->pca, vw->turntable_deg, lz->env, lz->tt_deg, lz->flags,
+				      &lz->cells, lz->m->no_extrapolation ? NULL : &vw->smooth, &vw->relit, &e);
+		int zero = 0;
+		if (rc && atomic_compare_exchange_strong(&lz->rc, &zero, rc))
+			snprintf(lz->msg, sizeof(lz->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);
+		atomic_store_explicit(&lz->ready[v], 1, memory_order_release);
+	}
+	pthread_mutex_unlock(&lz->mu);
+	return &vw->relit;
 }
 
 /* ---- shading -------------------------------------------------------------- */
@@ -282,8 +330,12 @@ struct shade_ctx {
 	struct rnd_opts o;
 	struct vt_image *out, *alpha;
 	struct pix_hit *hits;   /* W x H: the centre ray's first hull hit */
+	uint8_t *cast_mask;     /* W x H: 0 where the centre ray cannot meet the hull
+				 * (ray_pinhole_mask), or NULL: cast every pixel */
 	size_t *obj_rows, *unseen_rows;
 	long only_view;         /* rnd_composite_view: that view alone, pixel-exact */
+	bool *eye_on;           /* per hull view: the eye sits on its camera (within 1 um) */
+	struct relit_lazy *relit; /* C' (NULL: the term is left out) */
 };
 
 #define MAX_TAPS (4 * ULR_MAX_K)
@@ -294,9 +346,55 @@ struct shade_ctx {
  * weights (times its ULR weight), so the matte is interpolated across pixels
  * as well as across viewpoints; at a pixel centre that is the pixel alone.
  */
+/*
+ * One view's taps for env_term at a point: the lobes of the 4 matte pixels
+ * around P's projection, classified (they do not depend on the blend's
+ * weights, so the measured blend and a missing matte's imputation share
+ * them), with each pixel's bilinear weight and diffuse weight g.
+ */
+struct tap_set {
+	size_t view;
+	int nt;
+	struct rlobe lob[4][2];
+	bool have[4][2];
+	double bw[4], gd[4];
+};
+
+struct tap_cache {
+	int n;
+	struct tap_set set[2 * ULR_MAX_K];
+};
+
+static void view_taps(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n, size_t vi,
+		      const double pxy[2], struct tap_set *t)
+{
+	const struct rnd_view *v = &s->m->view[vi];
+	const struct vt_image *em = view_em(v, monitor);
+	double fx = pxy[0] - 0.5, fy = pxy[1] - 0.5;
+	long x0 = (long)floor(fx), y0 = (long)floor(fy);
+	double ax = fx - (double)x0, ay = fy - (double)y0;
+	t->view = vi;
+	t->nt = 0;
+	for (int k = 0; k < 4; k++) {
+		double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
+		long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
+		if (bw <= 1e-9)
+			continue;
+		x = x < 0 ? 0 : x >= (long)em->width ? (long)em->width - 1 : x;
+		y = y < 0 ? 0 : y >= (long)em->height ? (long)em->height - 1 : y;
+		/* a diffuse pixel's monitor light is its Lambertian term in C' (relight.h) */
+		double gd = v->smooth.data && !s->m->no_extrapolation ? img_px(&v->smooth, (size_t)x, (size_t)y)[0] : 0;
+		if (gd >= 1)
+			continue;
+		classify(v, monitor, (size_t)x, (size_t)y, p, n, s->eye, t->lob[t->nt], t->have[t->nt]);
+		t->bw[t->nt] = bw;
+		t->gd[t->nt++] = gd;
+	}
+}
+
 static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n,
 		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
-		     double rgb[3])
+		     struct tap_cache *tc, double rgb[3], double amp[3])
 {
 	struct rlobe lob[MAX_TAPS][2];
 	bool have[MAX_TAPS][2];
@@ -304,26 +402,21 @@ static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, stru
 	size_t nt = 0;
 
 	rgb[0] = rgb[1] = rgb[2] = 0;
+	if (amp)
+		amp[0] = amp[1] = amp[2] = 0;
 	for (size_t j = 0; j < nv; j++) {
-		const struct rnd_view *v = &s->m->view[vi[j]];
-		const struct vt_image *em = view_em(v, monitor);
-		double fx = pxy[j][0] - 0.5, fy = pxy[j][1] - 0.5;
-		long x0 = (long)floor(fx), y0 = (long)floor(fy);
-		double ax = fx - (double)x0, ay = fy - (double)y0;
-		for (int k = 0; k < 4; k++) {
-			double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
-			long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
-			if (bw <= 1e-9)
-				continue;
-			x = x < 0 ? 0 : x >= (long)em->width ? (long)em->width - 1 : x;
-			y = y < 0 ? 0 : y >= (long)em->height ? (long)em->height - 1 : y;
-			/* a diffuse pixel's monitor light is its Lambertian term in C' (relight.h) */
-			double gd = v->smooth.data && !s->m->no_extrapolation
-					    ? img_px(&v->smooth, (size_t)x, (size_t)y)[0] : 0;
-			if (gd >= 1)
-				continue;
-			classify(v, monitor, (size_t)x, (size_t)y, p, n, s->eye, lob[nt], have[nt]);
-			tw[nt++] = w[j] * bw * (1 - gd);
+		struct tap_set local, *t = NULL;
+		for (int i = 0; i < tc->n && !t; i++)
+			if (tc->set[i].view == vi[j])
+				t = &tc->set[i];
+		if (!t) {
+			t = tc->n < 2 * ULR_MAX_K ? &tc->set[tc->n++] : &local;
+			view_taps(s, monitor, p, n, vi[j], pxy[j], t);
+		}
+		for (int k = 0; k < t->nt; k++) {
+			memcpy(lob[nt], t->lob[k], sizeof(lob[nt]));
+			memcpy(have[nt], t->have[k], sizeof(have[nt]));
+			tw[nt++] = w[j] * t->bw[k] * (1 - t->gd[k]);
 		}
 	}
 	for (int cls = 0; cls < 2; cls++) {
@@ -363,8 +456,39 @@ static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, stru
 				      .sigma_minor = smin / wsum };
 		double e[3];
 		env_gauss(s->env, &g, e);
-		for (int k = 0; k < 3; k++)
+		for (int k = 0; k < 3; k++) {
 			rgb[k] += a[k] * e[k];
+			if (amp)
+				amp[k] += a[k];
+		}
+	}
+}
+
+/*
+ * The amplitudes of view v's lobes on `monitor` at its image point (px, py),
+ * every valid lobe of both classes, bilinear over the 4 pixels around it, per
+ * channel: the fraction of that monitor's light its mattes say reach the
+ * pixel (premultiplied by alpha, render.h).
+ */
+static void lobe_amplitude(const struct rnd_view *v, int monitor, double px, double py, double amp[3])
+{
+	const struct vt_image *em = view_em(v, monitor);
+	const struct rnd_lobe_table *t = &v->lobes[monitor];
+	amp[0] = amp[1] = amp[2] = 0;
+	if (!em->data || !t->first || t->src != em->data || t->w != em->width || t->h != em->height)
+		return;
+	double fx = px - 0.5, fy = py - 0.5;
+	long x0 = (long)floor(fx), y0 = (long)floor(fy);
+	double ax = fx - (double)x0, ay = fy - (double)y0;
+	for (int k = 0; k < 4; k++) {
+		double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
+		long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
+		x = x < 0 ? 0 : x >= (long)t->w ? (long)t->w - 1 : x;
+		y = y < 0 ? 0 : y >= (long)t->h ? (long)t->h - 1 : y;
+		size_t i = (size_t)y * t->w + (size_t)x;
+		for (uint32_t l = t->first[i]; l < t->first[i + 1]; l++)
+			for (int c = 0; c < 3; c++)
+				amp[c] += bw * t->lobe[l].a[c];
 	}
 }
 
@@ -378,6 +502,10 @@ static void cast_rows(void *ctx, size_t begin, size_t end, int thread)
 			struct vec3 o, d;
 			struct ray_hit hit;
 			struct pix_hit *ph = &s->hits[y * s->out->width + x];
+			if (s->cast_mask && !s->cast_mask[y * s->out->width + x]) {
+				ph->t = -1;
+				continue;
+			}
 			rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
 			if (!ray_cast(&s->m->hull, s->m->grid, m3_apply(&s->to_obj, o), m3_apply(&s->to_obj, d),
 				  &hit)) {
@@ -436,11 +564,41 @@ static bool pixel_hit(const struct shade_ctx *s, size_t x, size_t y, struct vec3
 	return true;
 }
 
+/* Whether v has a matte of a monitor in `mons` (bits 1 << RIG_BACK, 1 << RIG_BOTTOM). */
+static bool view_has_em(const struct rnd_view *v, unsigned mons)
+{
+	return ((mons & (1u << RIG_BACK)) && v->em.data) || ((mons & (1u << RIG_BOTTOM)) && v->em_bottom.data);
+}
+
+/*
+ * The views shade_point blends, each list the k nearest (ULR) of its kind:
+ * every view (alpha, C'), the views with a matte (C''), and the views with
+ * the back, the bottom monitor's matte (a missing matte's imputation).
+ */
+enum { SEL_ALL, SEL_EM, SEL_BACK, SEL_BOTTOM, SEL_LISTS };
+
+/* Whether view v belongs in list li (SEL_*) of the views that see a point. */
+static bool sel_wants(const struct rnd_view *v, unsigned mons, int li)
+{
+	switch (li) {
+	case SEL_ALL:
+		return true;
+	case SEL_EM:
+		return view_has_em(v, mons);
+	case SEL_BACK:
+		return (mons & (1u << RIG_BACK)) && v->em.data;
+	default:
+		return (mons & (1u << RIG_BOTTOM)) && v->em_bottom.data;
+	}
+}
+
 /* Per-thread candidate lists of shade_point (n_views each). */
 struct shade_scratch {
-	struct vec3 *cen, *cen_em[2];
-	size_t *cand, *cand_em[2];
+	struct vec3 *cen;       /* SEL_LISTS x ULR_MAX_K: each list's camera centres */
+	double *key;            /* the views that see the point, by cosine to the eye */
+	size_t *order;
 };
+
 
 /*
  * The terms of the surface point `hit` seen through pixel (x, y): the blended
@@ -456,9 +614,12 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 	const struct hull *h = &m->hull;
 	size_t nvw = h->n_views;
 	unsigned mons = s->o.em_monitors ? s->o.em_monitors : (1u << RIG_BACK) | (1u << RIG_BOTTOM);
-	size_t nc = 0, nce[2] = { 0, 0 }, vi[ULR_MAX_K], vie[2][ULR_MAX_K];
+	size_t nc = 0, vi[ULR_MAX_K], vie[2][ULR_MAX_K];
 	double w[ULR_MAX_K], we[2][ULR_MAX_K], pxy[ULR_MAX_K][2], pxye[2][ULR_MAX_K][2], al = 0;
 	size_t nsel = 0, nsel_e[2] = { 0, 0 };
+	/* the views with mattes and their weights; per monitor, the views with its matte */
+	size_t nN = 0, vN[ULR_MAX_K], nr[2] = { 0, 0 }, vr[2][ULR_MAX_K];
+	double wN[ULR_MAX_K], pN[ULR_MAX_K][2], wr[2][ULR_MAX_K], pr[2][ULR_MAX_K][2];
 
 	*unseen = false;
 	c1[0] = c1[1] = c1[2] = 0;
@@ -478,40 +639,149 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 			nsel_e[mo] = view_em(&m->view[vi[0]], mo)->data ? 1 : 0;
 		}
 	} else {
+		/*
+		 * ulr_weights keeps the k candidates of the largest cosine to the eye
+		 * (ties: the earlier one), of those that see P and have it inside
+		 * their image. The k of the largest cosine among the views that see P
+		 * are kept as the views are read (list 0; list 1: those with a
+		 * matte), and only they are projected: when all of them have P in
+		 * their image they are ulr_weights' k, and a projection (with the
+		 * lens) is made for a few views, not for all that see P. Else (P off
+		 * a kept view's image, rare) every view is taken in the cosines'
+		 * order until k are found. Either way the same k, handed to
+		 * ulr_weights in the views' order.
+		 */
+		size_t k = s->o.k > ULR_MAX_K ? ULR_MAX_K : s->o.k < 1 ? 1 : s->o.k;
+		struct vec3 ve = v3_sub(s->eye, hit->p);
+		double lve = v3_len(ve);
 		for (int pass = 0; pass < 2 && !nc; pass++) {
+			size_t ne = 0, n2[SEL_LISTS] = { 0 }, top[SEL_LISTS][ULR_MAX_K];
+			double tkey[SEL_LISTS][ULR_MAX_K];
 			for (size_t hv = 0; hv < nvw; hv++) {
 				long v = m->hull_to_view[hv];
-				double qx, qy;
 				if (v < 0)
 					continue;
 				/* a viewpoint the eye sits on sees this point (it is the first hit) */
-				if (pass == 0 && !hull_visible(h, hit->point, hv) &&
-				    v3_len(v3_sub(m->view[v].cam.center, s->eye)) > 1e-6)
+				if (pass == 0 && !hull_visible(h, hit->point, hv) && !s->eye_on[hv])
 					continue;
-				if (!project_in(&m->view[v], hit->p, &qx, &qy))
-					continue;
-				sc->cen[nc] = m->view[v].cam.center;
-				sc->cand[nc++] = (size_t)v;
-				for (int mo = 0; mo < 2; mo++)
-					if (view_em(&m->view[v], mo)->data) {
-						sc->cen_em[mo][nce[mo]] = m->view[v].cam.center;
-						sc->cand_em[mo][nce[mo]++] = (size_t)v;
+				/* the cosine as ulr_weights has it */
+				struct vec3 vc = v3_sub(m->view[v].cam.center, hit->p);
+				double l = v3_len(vc) * lve, cs = l > 0 ? v3_dot(vc, ve) / l : -2;
+				sc->key[ne] = cs;
+				sc->order[ne++] = hv;
+				for (int li = 0; li < SEL_LISTS; li++) {
+					if (!sel_wants(&m->view[v], mons, li))
+						continue;
+					if (n2[li] < k || cs > tkey[li][n2[li] - 1]) {
+						size_t j = n2[li] < k ? n2[li]++ : n2[li] - 1;
+						while (j > 0 && tkey[li][j - 1] < cs) {
+							tkey[li][j] = tkey[li][j - 1];
+							top[li][j] = top[li][j - 1];
+							j--;
+						}
+						tkey[li][j] = cs;
+						top[li][j] = hv;
 					}
+				}
 			}
-			if (pass == 0 && !nc)
-				*unseen = true;
-		}
-		size_t id[ULR_MAX_K];
-		nsel = ulr_weights(hit->p, s->eye, sc->cen, nc, s->o.k, id, w);
-		for (size_t j = 0; j < nsel; j++) {
-			vi[j] = sc->cand[id[j]];
-			project_in(&m->view[vi[j]], hit->p, &pxy[j][0], &pxy[j][1]);
-		}
-		for (int mo = 0; mo < 2; mo++) {
-			nsel_e[mo] = ulr_weights(hit->p, s->eye, sc->cen_em[mo], nce[mo], s->o.k, id, we[mo]);
-			for (size_t j = 0; j < nsel_e[mo]; j++) {
-				vie[mo][j] = sc->cand_em[mo][id[j]];
-				project_in(&m->view[vie[mo][j]], hit->p, &pxye[mo][j][0], &pxye[mo][j][1]);
+			/* the lists by hull view, with P's projection */
+			size_t lhv[SEL_LISTS][ULR_MAX_K], n3[SEL_LISTS] = { 0 };
+			double pxc[SEL_LISTS][ULR_MAX_K][2];
+			bool all_in = true;
+			for (int li = 0; li < SEL_LISTS && all_in; li++)
+				for (size_t j = 0; j < n2[li] && all_in; j++) {
+					lhv[li][j] = top[li][j];
+					all_in = project_in(&m->view[m->hull_to_view[top[li][j]]], hit->p,
+							    &pxc[li][j][0], &pxc[li][j][1]);
+				}
+			if (all_in) {
+				memcpy(n3, n2, sizeof(n3));
+			} else {
+				/* every view in the cosines' order (stable), projected until k are found */
+				for (size_t r = 1; r < ne; r++) {
+					double cs = sc->key[r];
+					size_t hv = sc->order[r], j = r;
+					while (j > 0 && sc->key[j - 1] < cs) {
+						sc->key[j] = sc->key[j - 1];
+						sc->order[j] = sc->order[j - 1];
+						j--;
+					}
+					sc->key[j] = cs;
+					sc->order[j] = hv;
+				}
+				memset(n3, 0, sizeof(n3));
+				for (size_t r = 0; r < ne; r++) {
+					size_t hv = sc->order[r], v = (size_t)m->hull_to_view[hv];
+					double qx, qy;
+					bool want[SEL_LISTS], any = false;
+					for (int li = 0; li < SEL_LISTS; li++)
+						any |= want[li] = n3[li] < k && sel_wants(&m->view[v], mons, li);
+					if (!any || !project_in(&m->view[v], hit->p, &qx, &qy))
+						continue;
+					for (int li = 0; li < SEL_LISTS; li++)
+						if (want[li]) {
+							lhv[li][n3[li]] = hv;
+							pxc[li][n3[li]][0] = qx;
+							pxc[li][n3[li]][1] = qy;
+							n3[li]++;
+						}
+				}
+			}
+			if (!n3[SEL_ALL]) {
+				if (pass == 0)
+					*unseen = true;
+				continue;
+			}
+			/* each list back in the views' order, weighted (ulr_weights) */
+			size_t nw[SEL_LISTS], wv[SEL_LISTS][ULR_MAX_K];
+			double ww[SEL_LISTS][ULR_MAX_K], wp[SEL_LISTS][ULR_MAX_K][2];
+			for (int li = 0; li < SEL_LISTS; li++) {
+				struct vec3 *cen = sc->cen + li * ULR_MAX_K;
+				size_t slot[ULR_MAX_K], id[ULR_MAX_K];
+				for (size_t a2 = 0; a2 < n3[li]; a2++) {
+					size_t b2 = a2;
+					while (b2 > 0 && lhv[li][slot[b2 - 1]] > lhv[li][a2]) {
+						slot[b2] = slot[b2 - 1];
+						b2--;
+					}
+					slot[b2] = a2;
+				}
+				for (size_t a2 = 0; a2 < n3[li]; a2++)
+					cen[a2] = m->view[m->hull_to_view[lhv[li][slot[a2]]]].cam.center;
+				nw[li] = n3[li] ? ulr_weights(hit->p, s->eye, cen, n3[li], s->o.k, id, ww[li]) : 0;
+				for (size_t j = 0; j < nw[li]; j++) {
+					size_t a2 = slot[id[j]];
+					wv[li][j] = (size_t)m->hull_to_view[lhv[li][a2]];
+					wp[li][j][0] = pxc[li][a2][0];
+					wp[li][j][1] = pxc[li][a2][1];
+				}
+			}
+			nc = n3[SEL_ALL];
+			nsel = nw[SEL_ALL];
+			memcpy(vi, wv[SEL_ALL], sizeof(vi));
+			memcpy(w, ww[SEL_ALL], sizeof(w));
+			memcpy(pxy, wp[SEL_ALL], sizeof(pxy));
+			/* C'': one blend over the views with mattes, each monitor's lobes from
+			 * those of them that swept it (render.h) */
+			nN = nw[SEL_EM];
+			memcpy(vN, wv[SEL_EM], sizeof(vN));
+			memcpy(wN, ww[SEL_EM], sizeof(wN));
+			memcpy(pN, wp[SEL_EM], sizeof(pN));
+			for (size_t j = 0; j < nN; j++)
+				for (int mo = 0; mo < 2; mo++) {
+					if (!view_em(&m->view[vN[j]], mo)->data)
+						continue;
+					size_t q = nsel_e[mo]++;
+					vie[mo][q] = vN[j];
+					we[mo][q] = wN[j];
+					pxye[mo][q][0] = pN[j][0];
+					pxye[mo][q][1] = pN[j][1];
+				}
+			for (int mo = 0; mo < 2; mo++) {
+				nr[mo] = nw[SEL_BACK + mo];
+				memcpy(vr[mo], wv[SEL_BACK + mo], sizeof(vr[mo]));
+				memcpy(wr[mo], ww[SEL_BACK + mo], sizeof(wr[mo]));
+				memcpy(pr[mo], wp[SEL_BACK + mo], sizeof(pr[mo]));
 			}
 		}
 	}
@@ -523,20 +793,62 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		else
 			bilerp(&v->alpha, pxy[j][0], pxy[j][1], 0, 1, &a);
 		al += w[j] * a;
-		if ((s->o.terms & RND_TERM_REFLECT) && v->relit.data) {
+		const struct vt_image *rl = s->relit ? lazy_relit(s->relit, vi[j]) : NULL;
+		if (rl && rl->data) {
 			if (s->only_view >= 0)
 				for (int c = 0; c < 3; c++)
-					c3[c] = img_px(&v->relit, x, y)[c];
+					c3[c] = img_px(rl, x, y)[c];
 			else
-				bilerp(&v->relit, pxy[j][0], pxy[j][1], 0, 3, c3);
+				bilerp(rl, pxy[j][0], pxy[j][1], 0, 3, c3);
 			for (int c = 0; c < 3; c++)
 				c1[c] += w[j] * c3[c];
 		}
 	}
-	for (int mo = 0; lobes && mo < 2; mo++)
-		if ((s->o.terms & RND_TERM_ENVMATTE) && (mons & (1u << mo)) && nsel_e[mo])
+	for (int mo = 0; lobes && mo < 2; mo++) {
+		if (!(s->o.terms & RND_TERM_ENVMATTE) || !(mons & (1u << mo)))
+			continue;
+		struct tap_cache tc;
+		tc.n = 0;
+		if (nsel_e[mo])
 			env_term(s, mo, hit->p, hit->n, vie[mo], we[mo], nsel_e[mo],
-				 (const double(*)[2])pxye[mo], e[mo]);
+				 (const double(*)[2])pxye[mo], &tc, e[mo], NULL);
+		/*
+		 * A view of the blend without this monitor's matte: its share is the
+		 * monitor's term blended over the views that have it (ULR), but no more
+		 * than its own mattes leave of its pixel: alpha minus its lobes of the
+		 * other monitor (radiance is conserved, so a pixel's lobes hold at most
+		 * its alpha), times 1 - g of its pixel. render.h.
+		 */
+		double cap[ULR_MAX_K][3], fac[ULR_MAX_K];
+		bool need = false;
+		for (size_t j = 0; j < nN && nr[mo]; j++) {
+			const struct rnd_view *v = &m->view[vN[j]];
+			fac[j] = 0;
+			if (view_em(v, mo)->data)
+				continue;
+			/* a diffuse pixel's monitor light is its Lambertian term in C', as in env_term */
+			double aj, other[3], gd = 0;
+			bilerp(&v->alpha, pN[j][0], pN[j][1], 0, 1, &aj);
+			if (v->smooth.data && !m->no_extrapolation)
+				bilerp(&v->smooth, pN[j][0], pN[j][1], 0, 1, &gd);
+			lobe_amplitude(v, 1 - mo, pN[j][0], pN[j][1], other);
+			fac[j] = wN[j] * fmax(0, 1 - gd);
+			for (int c = 0; c < 3; c++) {
+				cap[j][c] = fmax(0, aj - other[c]);
+				need |= fac[j] > 0 && cap[j][c] > 0;
+			}
+		}
+		if (!need)
+			continue;
+		double chat[3], ahat[3];
+		env_term(s, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], &tc, chat,
+			 ahat);
+		for (size_t j = 0; j < nN; j++)
+			for (int c = 0; fac[j] > 0 && c < 3; c++) {
+				double f = ahat[c] > cap[j][c] ? cap[j][c] / ahat[c] : 1;
+				e[mo][c] += fac[j] * f * chat[c];
+			}
+	}
 	*al_out = fmin(1, fmax(0, al));
 }
 
@@ -578,15 +890,16 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 {
 	struct shade_ctx *s = ctx;
 	size_t nvw = s->m->hull.n_views;
-	struct vec3 *cen = malloc(nvw * sizeof(*cen) * 3);
-	size_t *cand = malloc(nvw * sizeof(size_t) * 3);
-	if (!cen || !cand) {
+	struct vec3 *cen = malloc(SEL_LISTS * ULR_MAX_K * sizeof(*cen));
+	size_t *order = malloc((nvw ? nvw : 1) * sizeof(size_t));
+	double *key = malloc((nvw ? nvw : 1) * sizeof(double));
+	if (!cen || !order || !key) {
 		free(cen);
-		free(cand);
+		free(order);
+		free(key);
 		return; /* rows stay background; counted as no object */
 	}
-	/* per monitor: the candidates that have its matte */
-	struct shade_scratch sc = { cen, { cen + nvw, cen + 2 * nvw }, cand, { cand + nvw, cand + 2 * nvw } };
+	struct shade_scratch sc = { cen, key, order };
 	(void)thread;
 
 	for (size_t y = begin; y < end; y++) {
@@ -641,70 +954,81 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 		s->unseen_rows[y] = n_unseen;
 	}
 	free(cen);
-	free(cand);
+	free(order);
+	free(key);
 }
 
-struct relit_ctx {
+struct smooth_ctx {
 	struct rnd_model *m;
-	const struct env_map *env;
-	double tt_deg;
-	unsigned flags;
-	struct relight_cells *cells; /* per thread */
 	_Atomic int rc;
-	char msg[256];               /* the first failure's message */
+	char msg[256];
 };
 
-static void relit_views(void *ctx, size_t begin, size_t end, int thread)
+static void smooth_views(void *ctx, size_t begin, size_t end, int thread)
 {
-	struct relit_ctx *c = ctx;
+	struct smooth_ctx *c = ctx;
+	(void)thread;
 	for (size_t v = begin; v < end; v++) {
 		struct rnd_view *vw = &c->m->view[v];
 		struct vt_err e = { "" };
-		img_free(&vw->relit);
-		if (!vw->has_pca)
+		if (!vw->has_pca || vw->smooth.data)
 			continue;
-		int rc = 0;
-		if (!c->m->no_extrapolation && !vw->smooth.data)
-			rc = relight_smoothness(&c->m->rig, &vw->pca, &vw->smooth, &e);
-		if (!rc)
-			rc = relight_view(&c->m->rig, &vw->pca, vw->turntable_deg, c->env, c->tt_deg, c->flags,
-					  &c->cells[thread], c->m->no_extrapolation ? NULL : &vw->smooth,
-					  &vw->relit, &e);
-		int zero = 0;
+		int rc = relight_smoothness(&c->m->rig, &vw->pca, &vw->smooth, &e), zero = 0;
 		if (rc && atomic_compare_exchange_strong(&c->rc, &zero, rc))
 			snprintf(c->msg, sizeof(c->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);
 	}
 }
 
-/* C' of every viewpoint for env at turntable angle tt_deg (cached). */
+/*
+ * Make the model's relit images those of env at turntable angle tt_deg:
+ * every view's Lambertian model once (relight_smoothness: env_term reads it
+ * too), the relit images of another map dropped; lz is set up for relighting
+ * the views as the frame needs them (lazy_relit; relit_lazy_free after).
+ */
 static int prepare_relit(struct rnd_model *m, const struct env_map *env, double tt_deg, int threads,
-			 struct vt_err *err)
+			 struct relit_lazy *lz, struct vt_err *err)
 {
-	if (m->relit_env == env->id && m->relit_tt_deg == tt_deg)
-		return 0;
+	memset(lz, 0, sizeof(*lz));
+	if (!m->no_extrapolation) {
+		struct smooth_ctx c = { m, 0, "" };
+		par_for(m->n_views, 1, threads > 0 ? threads : par_threads(), smooth_views, &c);
+		if (c.rc)
+			return vt_errf(err, c.rc, "%s", c.msg);
+	}
+	if (m->relit_env != env->id || m->relit_tt_deg != tt_deg) {
+		for (size_t v = 0; v < m->n_views; v++)
+			img_free(&m->view[v].relit);
+		m->relit_env = env->id;
+		m->relit_tt_deg = tt_deg;
+	}
 	/* with a monitor's environment mattes its directions are theirs (render/relight.h) */
-	unsigned flags = 0;
 	for (size_t v = 0; v < m->n_views; v++) {
 		if (m->view[v].em.data)
-			flags |= RELIGHT_SKIP_BACK;
+			lz->flags |= RELIGHT_SKIP_BACK;
 		if (m->view[v].em_bottom.data)
-			flags |= RELIGHT_SKIP_BOTTOM;
+			lz->flags |= RELIGHT_SKIP_BOTTOM;
 	}
-	/* the cells depend on the angles and lights only: views of one position share them */
-	struct relit_ctx c = { m, env, tt_deg, flags, NULL, 0, "" };
-	int nt = threads > 0 ? threads : par_threads();
-	c.cells = calloc((size_t)nt, sizeof(*c.cells));
-	if (!c.cells)
+	lz->ready = calloc(m->n_views ? m->n_views : 1, sizeof(*lz->ready));
+	if (!lz->ready)
 		return -ENOMEM;
-	par_for(m->n_views, 6, nt, relit_views, &c);
-	for (int t = 0; t < nt; t++)
-		relight_cells_free(&c.cells[t]);
-	free(c.cells);
-	if (c.rc)
-		return vt_errf(err, c.rc, "%s", c.msg);
-	m->relit_env = env->id;
-	m->relit_tt_deg = tt_deg;
+	for (size_t v = 0; v < m->n_views; v++)
+		atomic_init(&lz->ready[v], m->view[v].relit.data || !m->view[v].has_pca);
+	lz->m = m;
+	lz->env = env;
+	lz->tt_deg = tt_deg;
+	pthread_mutex_init(&lz->mu, NULL);
+	atomic_init(&lz->rc, 0);
 	return 0;
+}
+
+static void relit_lazy_free(struct relit_lazy *lz)
+{
+	if (!lz->ready)
+		return;
+	free((void *)lz->ready);
+	pthread_mutex_destroy(&lz->mu);
+	relight_cells_free(&lz->cells);
+	lz->ready = NULL;
 }
 
 static int render_frame(struct rnd_model *m, const struct env_map *env,
@@ -751,11 +1075,17 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 			       cam->center.x, cam->center.y, cam->center.z);
 	if (s.o.terms & RND_TERM_ENVMATTE)
 		rnd_model_floor_lobes(m, s.o.threads);
-	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, s.o.threads, err)))
+	struct relit_lazy lz = { 0 };
+	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, s.o.threads, &lz, err))) {
+		relit_lazy_free(&lz);
 		return rc;
+	}
+	s.relit = lz.ready ? &lz : NULL;
 	double t_prep = mono_s();
-	if ((rc = img_alloc(out, cam->width, cam->height, 3, err)))
+	if ((rc = img_alloc(out, cam->width, cam->height, 3, err))) {
+		relit_lazy_free(&lz);
 		return rc;
+	}
 	if (alpha && (rc = img_alloc(alpha, cam->width, cam->height, 1, err)))
 		goto fail;
 	if (s.o.term_out &&
@@ -771,9 +1101,31 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		goto fail;
 	}
 	double t_cast = mono_s();
+	s.eye_on = calloc(m->hull.n_views ? m->hull.n_views : 1, sizeof(bool));
+	if (!s.eye_on) {
+		rc = -ENOMEM;
+		goto fail;
+	}
+	for (size_t hv = 0; hv < m->hull.n_views; hv++) {
+		long v = m->hull_to_view[hv];
+		s.eye_on[hv] = v >= 0 && !(v3_len(v3_sub(m->view[v].cam.center, s.eye)) > 1e-6);
+	}
+	s.cast_mask = malloc(cam->width * cam->height);
+	if (s.cast_mask && !ray_pinhole_mask(&m->hull, cam, &s.to_lab, s.cast_mask)) {
+		free(s.cast_mask);
+		s.cast_mask = NULL;
+	}
 	par_for(cam->height, 1, s.o.threads, cast_rows, &s);
+	free(s.cast_mask);
+	s.cast_mask = NULL;
 	double t_shade = mono_s();
 	par_for(cam->height, 1, s.o.threads, shade_rows, &s);
+	if (lz.ready && lz.rc) {
+		rc = vt_errf(err, lz.rc, "%s", lz.msg);
+		goto fail;
+	}
+	relit_lazy_free(&lz);
+	free(s.eye_on);
 	if (stats) {
 		stats->s_prepare = t_prep - t0;
 		stats->s_cast = t_shade - t_cast;
@@ -789,6 +1141,8 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	free(s.hits);
 	return 0;
 fail:
+	relit_lazy_free(&lz);
+	free(s.eye_on);
 	free(s.obj_rows);
 	free(s.unseen_rows);
 	free(s.hits);

@@ -31,10 +31,34 @@
  *  - C' (reflectance, eq. 6): bilinear in each viewpoint's relit image
  *    (render/relight.h), blended;
  *  - C'' (environment matte, eq. 7), per monitor (back: envmatte.exr,
- *    bottom: envmatte-bottom.exr) and summed over the two: the k nearest
- *    visible viewpoints that have that monitor's matte, again with ULR
- *    weights (a viewpoint that never swept the bottom monitor says nothing
- *    about its light, so it is not a zero in the blend); the lobes of the 4
+ *    bottom: envmatte-bottom.exr) and summed over the two: ONE blend, the k
+ *    nearest visible viewpoints that have a matte (of either monitor), with
+ *    their ULR weights (the paper interpolates the mattes of the few cameras
+ *    that have them, §5.3, §6.4, with one w_i for every term); each
+ *    monitor's term takes the lobes of those of them that swept it, with
+ *    those weights. A viewpoint of the blend that did not sweep a monitor
+ *    (camera 0 and the bottom one) has no measure of that monitor's light:
+ *    its share is imputed as the monitor's term blended over the k nearest
+ *    viewpoints that have its matte (ULR), but no more than its own mattes
+ *    leave of its pixel, alpha minus the amplitudes of its lobes on the other
+ *    monitor (radiance is conserved: a pixel's lobes hold at most its alpha),
+ *    the imputed lobes scaled down to fit, per channel, and times 1 - g of
+ *    its pixel as a measured lobe is (a diffuse pixel's monitor light is in
+ *    its Lambertian term, render/relight.h). Why: blending each monitor over
+ *    its own viewpoints handed the bottom light of cameras 4 and 5 (40 deg
+ *    above) to camera 0 at full weight on top of what camera 0's own model
+ *    already holds (beer demo scan, apartment, p0 c0: the bottom part 3.5x
+ *    the truth's); imputing nothing lost the light a ball lens does bring
+ *    from below to camera 0 (glass sphere, p0 c0, apartment: 0.003x).
+ *    Measured (bench_render --account-spool on the beer demo scan and an
+ *    8-position glass-sphere spool, apartment/park/night/sunset x views
+ *    0 1 2 4 6 7 8 10; per-monitor blend -> this): bottom part render /
+ *    truth worst 3.51 -> 1.75 (beer), 1.90 -> 2.08 (glass sphere), median
+ *    factor off 1.41 -> 1.32, 1.21 -> 1.42 (the glass sphere's g is > 0 on
+ *    much of the ball: it takes its lobes' share too); bottom-part PSNR 44.06
+ *    -> 45.65, 47.38 -> 48.07 dB; whole render 24.18 -> 24.13, 25.37 -> 25.24
+ *    dB. test_render_bottom/test_bottom_blend.
+ *    The lobes of the 4
  *    pixels around P's projection (bilinear weights, times the view's) are
  *    each reprojected from the monitor plane — the back monitor fixed in the
  *    lab, the bottom monitor where it stood at that viewpoint's turntable
@@ -96,8 +120,11 @@
  * (camera c, turntable_deg of its position) and the environment map stays in
  * the lab frame.
  *
- * Workload: a 512x512 frame with the object covering a third of it in about a
- * second on 2 cores.
+ * Workload: a 512x512 orbit frame (build/bench/bench_frame, median CPU per
+ * frame, the map new each frame): beer demo scan (72 viewpoints, 20k object
+ * pixels) 0.19 s, glass sphere (48 viewpoints, 12k) 0.12 s, one thread or
+ * two alike; most of it the lobes' reprojection and convolution (env_term),
+ * then the centre rays of the pixels that can meet the hull.
  */
 #ifndef VT_RENDER_H
 #define VT_RENDER_H
@@ -146,9 +173,11 @@ struct rnd_stats {
 					 * hull, or a neighbour's did (rim pixels) */
 	size_t unseen;                  /* of those hit, seen by no viewpoint (fallback) */
 	double seconds;                 /* wall, the whole call */
-	double s_prepare;               /* of which: relit images (eq. 6) and the lobes' floor */
+	double s_prepare;               /* of which: the lobes' floor and the views' Lambertian
+					 * models (once per model) */
 	double s_cast;                  /* the centre rays against the hull */
-	double s_shade;                 /* the per-pixel terms */
+	double s_shade;                 /* the per-pixel terms, with the relit images (eq. 6) of
+					 * the viewpoints the frame reads, relit as first needed */
 };
 
 /*

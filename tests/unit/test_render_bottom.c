@@ -7,6 +7,7 @@
  */
 #include <math.h>
 #include <stdio.h>
+#include <string.h>
 
 #include "check.h"
 #include "lib/rig.h"
@@ -168,33 +169,43 @@ static int quadrant_env(struct env_map *env)
 	return rc;
 }
 
-/* Mean C'' over the fully covered pixels of captured view (camera cam, position p). */
-static double mean_cpp(const struct env_map *env, int cam, int p, unsigned monitors, size_t *n)
+/*
+ * Mean C'' over the pixels the render covers fully (and ta, when not NULL,
+ * too) of camera lab (lab frame) with the object at tt_deg.
+ */
+static double mean_cpp_cam(const struct env_map *env, const struct rig_camera *lab, double tt_deg,
+			   unsigned monitors, const struct vt_image *ta, size_t *n)
 {
-	struct rig_camera lab = model.rig.cam[cam];
 	struct rnd_opts o;
 	struct vt_image out = { 0 }, al = { 0 };
 	struct vt_err err = { "" };
 	double sum = 0;
-	rig_camera_resize(&lab, W, H, NULL);
 	rnd_opts_default(&o);
 	o.terms = RND_TERM_ENVMATTE;
 	o.em_monitors = monitors;
 	*n = 0;
-	if (rnd_render(&model, env, &lab, 90.0 * p, &o, &out, &al, NULL, &err)) {
+	if (rnd_render(&model, env, lab, tt_deg, &o, &out, &al, NULL, &err)) {
 		printf("  render: %s\n", err.msg);
 		return NAN;
 	}
-	const struct vt_image *ta = &model.view[(size_t)p * model.rig.n_cameras + (size_t)cam].alpha;
 	for (size_t y = 0; y < H; y++)
 		for (size_t x = 0; x < W; x++)
-			if (img_px(ta, x, y)[0] >= 1.0f && img_px(&al, x, y)[0] >= 0.999f) {
+			if ((!ta || img_px(ta, x, y)[0] >= 1.0f) && img_px(&al, x, y)[0] >= 0.999f) {
 				sum += img_px(&out, x, y)[1];
 				(*n)++;
 			}
 	img_free(&out);
 	img_free(&al);
 	return *n ? sum / (double)*n : NAN;
+}
+
+/* Mean C'' over the fully covered pixels of captured view (camera cam, position p). */
+static double mean_cpp(const struct env_map *env, int cam, int p, unsigned monitors, size_t *n)
+{
+	struct rig_camera lab = model.rig.cam[cam];
+	rig_camera_resize(&lab, W, H, NULL);
+	return mean_cpp_cam(env, &lab, 90.0 * p, monitors,
+			    &model.view[(size_t)p * model.rig.n_cameras + (size_t)cam].alpha, n);
 }
 
 /*
@@ -218,11 +229,92 @@ static void test_bottom_term(void)
 	double c2 = mean_cpp(&env, 4, 2, 0, &n);
 	CHECK(n > 50);
 	CHECK_NEAR(c2, 0, 0.02);
-	/* camera 0 has no bottom matte: its bottom light comes from cameras 4 and 5 */
+	/* camera 0 has no matte at all: its C'' is the mattes of cameras 4 and 5, interpolated */
 	double c0cam0 = mean_cpp(&env, 0, 0, 0, &n);
 	CHECK(n > 50 && c0cam0 > 0.25);
 	double off = mean_cpp(&env, 4, 0, 1u << RIG_BACK, &n);
 	CHECK_NEAR(off, 0, 1e-9);
+	env_free(&env);
+}
+
+/*
+ * Camera 0's back-monitor matte: none (frac < 0), else on every covered pixel
+ * one lobe of amplitude frac alpha at the monitor's centre (unlit in
+ * quadrant_env: it adds nothing to C'' but says where that much of the
+ * pixel's light comes from).
+ */
+static void set_cam0_back(double frac)
+{
+	for (size_t v = 0; v < model.n_views; v++) {
+		struct rnd_view *vw = &model.view[v];
+		if (vw->camera != 0)
+			continue;
+		img_free(&vw->em);
+		vw->em_footprint[RIG_BACK] = false;
+		vw->lobes[RIG_BACK].src = NULL; /* the lobe table is built again */
+		if (frac < 0 || img_alloc(&vw->em, W, H, EM_CHANNELS, NULL))
+			continue;
+		for (size_t i = 0; i < W * H; i++) {
+			float a = vw->alpha.data[2 * i];
+			struct em_fit f = { 0 };
+			if (a > 0.05f) {
+				f.count = 1;
+				f.lobe[0] = (struct em_lobe){ { frac * a, frac * a, frac * a }, 0.5 * vw->mon_w_px,
+							      0.5 * vw->mon_h_px, 3, 2, 0 };
+			}
+			em_pack(&f, vw->em.data + EM_CHANNELS * i);
+		}
+	}
+}
+
+/*
+ * C'' is one blend over the viewpoints that have mattes, and a view of it
+ * without the bottom monitor's matte takes the bottom term of the views that
+ * have one, but no more than its own lobes leave of its alpha (render.h).
+ * Camera 0 without any matte, or with a back matte whose lobes hold nothing:
+ * the bottom light of cameras 4 and 5 (0.5 alpha) whole. With back lobes of
+ * 0.75 alpha: a quarter of alpha is left, half of theirs. With back lobes of
+ * alpha: none at its own pose, where before the whole came in; halfway up to
+ * camera 4, a part.
+ */
+static void test_bottom_blend(void)
+{
+	struct env_map env;
+	size_t n;
+	if (quadrant_env(&env)) {
+		CHECK(0);
+		return;
+	}
+	struct rig_camera c0 = model.rig.cam[0], c4 = model.rig.cam[4], mid;
+	rig_camera_resize(&c0, W, H, NULL);
+	rig_camera_resize(&c4, W, H, NULL);
+	mid = c0;
+	mid.center = v3_scale(v3_add(c0.center, c4.center), 0.5);
+	/* the mid pose looks at the sphere as camera 0 does: its rotation, re-aimed */
+	struct vec3 f = v3_norm(v3_sub(C0, mid.center)), r = v3_norm(v3_cross(f, v3(0, 0, 1)));
+	struct vec3 dn = v3_cross(f, r);
+	mid.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+	memset(mid.dist, 0, sizeof(mid.dist));
+	double none0 = mean_cpp(&env, 0, 0, 0, &n);
+	double none_mid = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
+	CHECK(n > 50);
+	set_cam0_back(0);
+	double empty0 = mean_cpp(&env, 0, 0, 0, &n);
+	set_cam0_back(0.75);
+	double part0 = mean_cpp(&env, 0, 0, 0, &n);
+	set_cam0_back(1);
+	double full0 = mean_cpp(&env, 0, 0, 0, &n);
+	CHECK(n > 50);
+	double full_mid = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
+	printf("  camera 0's C'': no matte %.3f, empty back matte %.3f, back lobes 0.75 alpha %.3f, "
+	       "alpha %.3f; halfway to camera 4: %.3f -> %.3f\n",
+	       none0, empty0, part0, full0, none_mid, full_mid);
+	CHECK(none0 > 0.25);
+	CHECK_NEAR(empty0, none0, 1e-6);
+	CHECK_NEAR(part0, 0.5 * none0, 0.03);
+	CHECK_NEAR(full0, 0, 1e-6);
+	CHECK(full_mid > 0.05 && full_mid < 0.8 * none_mid);
+	set_cam0_back(-1);
 	env_free(&env);
 }
 
@@ -278,6 +370,7 @@ int main(int argc, char **argv)
 		return 1;
 	}
 	RUN(test_bottom_term);
+	RUN(test_bottom_blend);
 	RUN(test_relight_skip_bottom);
 	rnd_model_free(&model);
 	return check_done();
