@@ -10,6 +10,8 @@
  *   seq_expo.c    adaptive exposure: each step's bracket subset, metered by
  *                 the position before
  *   seq_refs.c    the alpha references of calibration runs
+ *   seq_calplan.c a calibration plan's operator steps, board and pin
+ *                 captures (the calibration set) and its solve
  *   seq_start.c   start, resume (journal replay) and calibration runs
  *   seq_manual.c  manual moves (rig.move, rig.home)
  * Locking: the fields marked "under mu" are shared with the control thread.
@@ -26,6 +28,7 @@
 #include <jansson.h>
 
 #include "daemon/commit.h"
+#include "daemon/seq_calplan.h"
 #include "daemon/control.h"
 #include "daemon/journal.h"
 #include "daemon/spool.h"
@@ -108,6 +111,13 @@ struct sequencer {
 	bool no_refs;           /* a scan without alpha references (allow_no_references) */
 	char ref_dir[PATH_MAX]; /* <spool>/references/<plan> */
 	char ref_hint[PATH_MAX + 64]; /* "scanctl calibrate PLAN" for messages */
+	/* a calibration plan's rig steps (daemon/seq_calplan.h) */
+	struct calplan cal;     /* loaded with the plan (calibration runs) */
+	uint8_t cal_done[CALPLAN_MAX_STEPS]; /* journalled steps (scan thread; replay before) */
+	bool cal_solved;
+	size_t cal_step, cal_steps_done; /* under mu */
+	char rig_source[16];    /* "calibrated", "configured" or "scan" (a resumed scan's own) */
+	json_t *operator_step;  /* the operator step waiting for `scanctl resume` (under mu) */
 
 	/* manual moves (rig.move / rig.home) on their own thread (flags under mu) */
 	pthread_t manual;

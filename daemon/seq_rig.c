@@ -486,3 +486,40 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 	}
 	return 0;
 }
+
+/* ---- calibration steps (daemon/seq_calplan.h) ---- */
+
+int seq_move_object(struct sequencer *s, double deg)
+{
+	int rc;
+
+	if (s->table_known && s->table_deg == deg)
+		return 0;
+	if ((rc = move_tt(s, 0, deg)))
+		return rc;
+	s->table_deg = deg;
+	s->table_known = true;
+	return 0;
+}
+
+int seq_capture_frames(struct sequencer *s, const int *cams, size_t n, double exposure_us,
+		       struct vt_image *frames)
+{
+	struct camera *cc[PLAN_MAX_CAMERAS];
+	struct dev_call c = {0};
+
+	if (n > PLAN_MAX_CAMERAS)
+		return -VT_ERANGE;
+	for (size_t i = 0; i < n; i++)
+		cc[i] = s->cam[cams[i]];
+	c.device = "cameras";
+	c.hint = "check the camera's power and network link";
+	c.op = op_capture;
+	c.probe = probe_cams;
+	c.cams = cc;
+	c.n_cams = n;
+	c.exposure_us = &exposure_us;
+	c.n_exp = 1;
+	c.frames = frames;
+	return seq_device_call(s, &c);
+}

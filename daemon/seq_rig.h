@@ -45,5 +45,11 @@ int seq_set_lights(struct sequencer *s, int lit);
 int seq_show(struct sequencer *s, int m, const struct pattern *pat);
 int seq_apply_step(struct sequencer *s, const struct plan_step *st);
 int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set);
+/* Calibration steps: the object turntable to deg (no move if it is there). */
+int seq_move_object(struct sequencer *s, double deg);
+/* One frame at exposure_us from each of n cameras (rig indices) into frames
+ * (DN, W x H x 3; buffers allocated on first use, the caller frees them). */
+int seq_capture_frames(struct sequencer *s, const int *cams, size_t n, double exposure_us,
+		       struct vt_image *frames);
 
 #endif

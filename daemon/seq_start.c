@@ -1,5 +1,6 @@
 #include "daemon/seq_start.h"
 
+#include <dirent.h>
 #include <errno.h>
 #include <fcntl.h>
 #include <malloc.h>
@@ -49,6 +50,11 @@ static void replay_cb(void *user, uint64_t seq, enum jr_type type, const void *p
 			mark(r->s->pos_done, pos);
 	} else if (type == JR_SCAN_END) {
 		r->ended = true;
+	} else if (type == JR_NOTE && r->s->calib) {
+		json_t *doc = json_loadb(p, len, 0, NULL);
+		if (json_is_object(doc))
+			seq_calplan_replay(r->s, doc);
+		json_decref(doc);
 	} else if (type == JR_SCAN_BEGIN) {
 		json_t *doc = json_loadb(p, len, 0, NULL);
 		const char *ps = json_string_value(json_object_get(doc, "plan_sha256"));
@@ -150,6 +156,36 @@ static int remove_synced(const char *path, struct vt_err *err)
 	return af_sync_dir(path, err);
 }
 
+/* Remove the regular files of dir/sub (if it exists), and sync it. */
+static int remove_files_in(const char *dir, const char *sub, struct vt_err *err)
+{
+	char d[PATH_MAX + 16], p[PATH_MAX + 300];
+	struct dirent *e;
+	DIR *dd;
+
+	snprintf(d, sizeof(d), "%s/%s", dir, sub);
+	if (!(dd = opendir(d)))
+		return errno == ENOENT ? 0 : vt_errf(err, -errno, "%s: %s", d, strerror(errno));
+	while ((e = readdir(dd))) {
+		if (e->d_type != DT_REG && e->d_type != DT_UNKNOWN)
+			continue;
+		snprintf(p, sizeof(p), "%s/%s", d, e->d_name);
+		if (e->d_type == DT_UNKNOWN) {
+			struct stat st;
+			if (lstat(p, &st) || !S_ISREG(st.st_mode))
+				continue;
+		}
+		if (unlink(p) && errno != ENOENT) {
+			int rc = vt_errf(err, -errno, "removing %s: %s", p, strerror(errno));
+			closedir(dd);
+			return rc;
+		}
+	}
+	closedir(dd);
+	snprintf(p, sizeof(p), "%s/.", d);
+	return af_sync_dir(p, err);
+}
+
 /* No run may start while one is active or a manual move holds the rig. */
 static int start_check_idle(struct sequencer *s, struct vt_err *err)
 {
@@ -173,6 +209,43 @@ static int start_check_idle(struct sequencer *s, struct vt_err *err)
 }
 
 /*
+ * The rig of the latest finished calibration (references.json written after
+ * its solve) that solved one: <spool>/references/<plan>/solved/rig.json with
+ * the newest modification time (ties: the last name). False if none.
+ */
+static bool latest_calibrated_rig(const char *spool, char *out, size_t size)
+{
+	char dir[PATH_MAX], p[PATH_MAX + 300], q[PATH_MAX + 300];
+	struct timespec best = {0, 0};
+	bool found = false;
+	struct dirent *e;
+	DIR *d;
+
+	snprintf(dir, sizeof(dir), "%s/references", spool);
+	if (!(d = opendir(dir)))
+		return false;
+	while ((e = readdir(d))) {
+		struct stat st;
+		if (e->d_name[0] == '.')
+			continue;
+		snprintf(p, sizeof(p), "%s/%s/solved/rig.json", dir, e->d_name);
+		snprintf(q, sizeof(q), "%s/%s/references.json", dir, e->d_name);
+		if (stat(p, &st) || !S_ISREG(st.st_mode) || access(q, F_OK))
+			continue;
+		if (!found || st.st_mtim.tv_sec > best.tv_sec ||
+		    (st.st_mtim.tv_sec == best.tv_sec && st.st_mtim.tv_nsec > best.tv_nsec) ||
+		    (st.st_mtim.tv_sec == best.tv_sec && st.st_mtim.tv_nsec == best.tv_nsec &&
+		     strcmp(p, out) > 0)) {
+			best = st.st_mtim;
+			snprintf(out, size, "%s", p);
+			found = true;
+		}
+	}
+	closedir(d);
+	return found;
+}
+
+/*
  * The plan and rig of the run into s: a resumed scan's own copies, else
  * the plan named (in plan_dir, or a path) and the configured rig; checked
  * against each other and, for a scan, against the alpha references.
@@ -189,6 +262,7 @@ static int start_load(struct sequencer *s, const char *plan, const char *resume_
 		spool_dir(s->cfg.spool_dir, resume_id, s->scan_dir, sizeof(s->scan_dir));
 		sl_path(s->scan_dir, SL_PLAN, plan_path, PATH_MAX);
 		sl_path(s->scan_dir, SL_RIG, rig_path, PATH_MAX);
+		snprintf(s->rig_source, sizeof(s->rig_source), "scan");
 	} else {
 		if (strchr(plan, '/'))
 			snprintf(plan_path, PATH_MAX, "%s", plan);
@@ -197,6 +271,17 @@ static int start_load(struct sequencer *s, const char *plan, const char *resume_
 		else
 			snprintf(plan_path, PATH_MAX, "%s/%s.json", s->cfg.plan_dir, plan);
 		snprintf(rig_path, PATH_MAX, "%s", s->cfg.rig);
+		if (!calib && latest_calibrated_rig(s->cfg.spool_dir, rig_path, PATH_MAX)) {
+			snprintf(s->rig_source, sizeof(s->rig_source), "calibrated");
+			vt_info("sequencer", "scan of plan %s: the calibrated rig %s", plan, rig_path);
+		} else if (!calib) {
+			snprintf(s->rig_source, sizeof(s->rig_source), "configured");
+			vt_warn("sequencer", "no finished calibration with a solved rig in %s/references: "
+				"scanning with the configured rig %s (run `scanctl calibrate` of a plan "
+				"with a \"calibration\" section)", s->cfg.spool_dir, rig_path);
+		} else {
+			snprintf(s->rig_source, sizeof(s->rig_source), "configured");
+		}
 	}
 	if ((rc = plan_load(plan_path, &s->plan, err)))
 		return rc;
@@ -209,6 +294,9 @@ static int start_load(struct sequencer *s, const char *plan, const char *resume_
 			       plan_path, s->plan.name);
 	s->calib = calib;
 	s->no_refs = false;
+	memset(&s->cal, 0, sizeof(s->cal));
+	memset(s->cal_done, 0, sizeof(s->cal_done));
+	s->cal_solved = false;
 	snprintf(s->ref_dir, sizeof(s->ref_dir), "%s/references/%s", s->cfg.spool_dir,
 		 s->plan.name);
 	snprintf(s->ref_hint, sizeof(s->ref_hint), "scanctl calibrate %s",
@@ -222,6 +310,8 @@ static int start_load(struct sequencer *s, const char *plan, const char *resume_
 		s->plan.stage[PLAN_ENVMATTE].enabled = false;
 		s->plan.stage[PLAN_REFLECTANCE].enabled = false;
 		s->plan.steps_per_position = s->plan.n_backdrops;
+		if ((rc = seq_calplan_load(plan_path, &s->rig, &s->cal, err)))
+			return rc;
 	} else if (s->plan.stage[PLAN_ALPHA].enabled && (rc = seq_check_refs(s, err))) {
 		if (!s->cfg.allow_no_references)
 			return rc;
@@ -268,6 +358,10 @@ static int start_folder(struct sequencer *s, const char *resume_id, bool calib,
 		if ((rc = remove_synced(tmp, err)))
 			return rc;
 		spool_remove_tmp(s->scan_dir);
+		/* a calibration plan's set and solve of an earlier run (seq_calplan.h) */
+		if ((rc = remove_files_in(s->scan_dir, "set", err)) ||
+		    (rc = remove_files_in(s->scan_dir, "solved", err)))
+			return rc;
 		sl_path(s->scan_dir, SL_PLAN, tmp, sizeof(tmp));
 		if ((rc = seq_copy_file(plan_path, tmp, err)))
 			return rc;
@@ -386,6 +480,16 @@ static void start_reset_status(struct sequencer *s, const struct replay_ctx *rc_
 	s->steps_timed = 0;
 	s->images_expected = plan_total_images(&s->plan);
 	s->images_captured = rc_ctx->images;
+	s->cal_step = s->cal_steps_done = 0;
+	for (size_t i = 0; i < s->cal.n; i++)
+		if (s->cal_done[i]) {
+			s->cal_steps_done++;
+			if (s->cal.step[i].kind == CALSTEP_BOARD || s->cal.step[i].kind == CALSTEP_PIN)
+				s->images_captured += s->cal.n_cameras;
+		}
+	for (size_t i = 0; i < s->cal.n; i++)
+		if (s->cal.step[i].kind == CALSTEP_BOARD || s->cal.step[i].kind == CALSTEP_PIN)
+			s->images_expected += s->cal.n_cameras;
 	s->bytes_written = rc_ctx->bytes;
 	s->t_start_ns = mono_ns();
 	s->t_end_ns = 0;

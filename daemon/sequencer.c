@@ -208,6 +208,24 @@ static void end_scan(struct sequencer *s, enum seq_state st, const char *why)
 		set_state(s, SEQ_IDLE, "scannerd is stopping; the scan resumes on restart");
 		return;
 	}
+	if (st == SEQ_DONE && s->calib) {
+		int src = seq_calplan_solve(s, &err);
+		if (src == -ECANCELED) {
+			pthread_mutex_lock(&s->mu);
+			stopping = s->shutdown;
+			pthread_mutex_unlock(&s->mu);
+			if (stopping) {
+				set_state(s, SEQ_IDLE, "scannerd is stopping; the calibration resumes on restart");
+				return;
+			}
+			st = SEQ_ABORTED;
+			why = "aborted by the operator";
+		} else if (src) {
+			vt_error("sequencer", "%s", err.msg);
+			st = SEQ_FAULTED;
+			why = "the calibration's solve failed (see solved/scanfit.log)";
+		}
+	}
 	if (st == SEQ_DONE && s->calib && seq_write_refs_index(s, &err)) {
 		vt_error("sequencer", "%s", err.msg);
 		st = SEQ_FAULTED;
@@ -280,6 +298,15 @@ void *seq_scan_thread(void *arg)
 	}
 	seq_ahead_start(s);
 	set_state(s, SEQ_RUNNING, NULL);
+	if (s->calib && s->cal.enabled) {
+		/* a calibration plan: the operator steps, board and pin first (seq_calplan.h) */
+		const char *why;
+		if ((rc = seq_calplan_run(s, &why))) {
+			end_scan(s, rc == -ECANCELED ? SEQ_ABORTED : SEQ_FAULTED,
+				 rc == -ECANCELED ? "aborted by the operator" : why);
+			return NULL;
+		}
+	}
 	for (uint64_t id = 0; id < total; id++) {
 		struct plan_step st;
 		uint64_t t0;
@@ -411,6 +438,7 @@ void seq_destroy(struct sequencer *s)
 		json_decref(s->ev[i].params);
 	free(s->ev);
 	json_decref(s->last_fault);
+	json_decref(s->operator_step);
 	pthread_mutex_destroy(&s->mu);
 	pthread_cond_destroy(&s->cv);
 	pthread_cond_destroy(&s->writer_cv);
@@ -523,6 +551,10 @@ json_t *seq_status_json(struct sequencer *s)
 				       : !s->plan.stage[PLAN_ALPHA].enabled ? "not needed"
 				       : s->no_refs ? "none" : "linked"));
 	json_object_set_new(o, "scan_dir", json_string(s->scan_dir));
+	json_object_set_new(o, "operator_step",
+			    s->operator_step ? json_deep_copy(s->operator_step) : json_null());
+	json_object_set_new(o, "calibration", seq_calplan_status_locked(s));
+	json_object_set_new(o, "rig_source", json_string(s->rig_source));
 	json_object_set_new(o, "step_index", json_integer((json_int_t)s->step_id));
 	json_object_set_new(o, "bytes_written", json_integer((json_int_t)s->bytes_written));
 	json_object_set_new(o, "pause_reason",

@@ -119,6 +119,18 @@ int bd_show(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err
 		bd->frame[m] = bd->next[m];
 		bd->next[m] = t;
 		bd->have_next[m] = false;
+	} else if (pat->kind == PAT_IMAGE) {
+		/* a picture file (a calibration plan's pin): read and resampled, then shown */
+		struct vt_image im = {0};
+		if ((rc = pat_render(pat, bd->mon[m].width_px, bd->mon[m].height_px, &im, err)))
+			return vt_err_prefix(err, rc, "backdrop %s", bd->mon[m].name);
+		if (img_count(&im) != img_count(&bd->frame[m])) {
+			img_free(&im);
+			return vt_errf(err, -VT_ERANGE, "backdrop %s: picture of the wrong size",
+				       bd->mon[m].name);
+		}
+		memcpy(bd->frame[m].data, im.data, img_count(&im) * sizeof(float));
+		img_free(&im);
 	} else if ((rc = pat_render_into(pat, &bd->frame[m], err))) {
 		return vt_err_prefix(err, rc, "backdrop %s", bd->mon[m].name);
 	}

@@ -323,7 +323,7 @@ int plan_parse(json_t *doc, const char *file, struct plan *p, struct vt_err *err
 {
 	static const char *const keys[] = {"format", "version",  "name",        "turntable",
 					   "exposure", "alpha",  "envmatte",    "reflectance",
-					   "keep",   "output",  "comment",     NULL};
+					   "keep",   "output",  "comment",     "calibration", NULL};
 	static const char *const tkeys[] = {"positions", "start_deg", "step_deg", NULL};
 	static const char *const ekeys[] = {"bracket_us", "single_us", "hdr", "gain_db", "mode",
 					    "target_rel_sd", "floor_frac", "headroom", NULL};

@@ -108,8 +108,18 @@ static void print_status(json_t *st)
 		if (json_is_object(j))
 			print_jobs(j);
 	}
+	{
+		json_t *cal = json_object_get(st, "calibration");
+		if (json_is_object(cal))
+			printf("rig steps: %.0f of %.0f (operator steps, board and pin; set in %s), "
+			       "solve %s\n", num(cal, "steps_done"), num(cal, "steps"), str(cal, "set"),
+			       json_is_true(json_object_get(cal, "solved")) ? "done" : "to do");
+	}
 	if (json_is_string(json_object_get(st, "pause_reason")))
 		printf("paused:    %s\n", str(st, "pause_reason"));
+	if (json_is_object(json_object_get(st, "operator_step")))
+		printf("operator:  waiting for you: %s\n",
+		       str(json_object_get(st, "operator_step"), "prompt"));
 	if (json_is_object(f))
 		printf("fault:     %s: %s (%s)%s\n", str(f, "device"), str(f, "message"),
 		       str(f, "hint"), json_is_true(json_object_get(f, "active")) ? "" : " [cleared]");
@@ -251,6 +261,11 @@ static int watch(struct client *c)
 			printf("%sfault cleared: %s\n", tty ? "\n" : "", str(p, "device"));
 		} else if (!strcmp(method, "scan.state_changed")) {
 			const char *to = str(p, "to");
+			if (!strcmp(to, "paused") && str(p, "reason")[0])
+				/* an operator step's prompt, or why the scan paused */
+				printf("%spaused: %s\n", tty ? "\n" : "", str(p, "reason"));
+			else if (!strcmp(to, "running") && !strcmp(str(p, "from"), "paused"))
+				printf("%sresumed\n", tty ? "\n" : "");
 			if (ended(to)) {
 				json_t *fin = NULL;
 				printf("%sscan %s %s%s%s\n", tty ? "\n" : "", str(p, "scan_id"), to,

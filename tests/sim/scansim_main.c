@@ -7,6 +7,7 @@
  *   scansim truth        true alpha, true transport and the rig of a viewpoint
  *   scansim truth-render the object alone in an environment map from any pose
  *   scansim serve        the rig's devices on their real protocols (tests/sim/serve.c)
+ *   scansim operator     the person at the rig in a calibration plan (tests/sim/sim_operator.h)
  *   scansim nominal-rig  a seeded nominal rig: what a lab knows before calibrating
  *   scansim calib-set    the geometric calibration session's images (workers/calib_set.h)
  *   scansim envmap       a lat-long map from a formula (tests/sim/envgen.h)
@@ -44,6 +45,7 @@
 #include "tests/sim/scene.h"
 #include "tests/sim/sensor.h"
 #include "tests/sim/serve.h"
+#include "tests/sim/sim_operator.h"
 #include "tests/sim/simopts.h"
 #include "tests/sim/trace.h"
 #include "tests/sim/transport.h"
@@ -82,6 +84,8 @@ static void usage(FILE *f)
 	      "               (tests/sim/envgen.h): sun-sky (a small bright sun), bands (colour bands\n"
 	      "               round the horizon)\n"
 	      "  serve        --scene S [--time-scale F] [--faults FILE] [--ready-file PATH]\n"
+	      "  operator     --daemon SOCKET --sim CONTROL [--ss N] [--delay-ms MS] [--timeout S]\n"
+	      "               (does a calibration plan's operator steps to the simulated rig)\n"
 	      "  version      the simulator's version (transport N): caches of another are stale\n"
 	      "  nominal-rig  --seed N --out FILE [--rig TRUE]  (CAD-level errors; etc/rig-nominal.json is seed 1)\n"
 	      "  calib-set    --out DIR [--rig TRUE] [--tilts A,B,C] [--steps N] [--pin-shots N] [--max-step-deg D]\n"
@@ -921,6 +925,8 @@ int main(int argc, char **argv)
 	}
 	if (!strcmp(cmd, "serve"))
 		return serve_main(argc - 1, argv + 1);
+	if (!strcmp(cmd, "operator"))
+		return simop_main(argc - 1, argv + 1);
 	if (!strcmp(cmd, "nominal-rig") || !strcmp(cmd, "calib-set")) {
 		rc = (cmd[0] == 'n' ? cmd_nominal_rig : cmd_calib_set)(argc - 1, argv + 1, &err);
 		if (!rc)

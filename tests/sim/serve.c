@@ -22,6 +22,7 @@
 #include "lib/plan.h"
 #include "lib/rig.h"
 #include "lib/rng.h"
+#include "tests/sim/calib_scene.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/sim_backdrop.h"
 #include "tests/sim/sim_camera.h"
@@ -300,6 +301,54 @@ static void stop_all(struct serve *sv)
 		unlink(sv->a.ready);
 }
 
+/*
+ * {"cmd": "scene", "scene": S, ...}: what the operator of a calibration plan
+ * just did (the simulated operator, `scansim operator`, sends it):
+ *   "board", "tilt_deg": T [, "ss": N]  the printed ChArUco board on the wedge
+ *        at tilt T (tests/sim/calib_scene.h, the standard board), rendered
+ *        through the true rig at N x N rays a pixel (4)
+ *   "empty"  board and wedge removed: the transports again (the scene serve
+ *        was started with; --scene none for a calibration)
+ */
+static int serve_scene(void *ctx, const json_t *req, struct vt_err *err)
+{
+	struct serve *sv = ctx;
+	const char *what = json_string_value(json_object_get(req, "scene"));
+	const json_t *jt = json_object_get(req, "tilt_deg"), *jss = json_object_get(req, "ss");
+	struct calib_scene *cs;
+	char name[64];
+	int ss = 4, rc;
+
+	if (!what)
+		return vt_errf(err, -VT_EUSAGE, "scene: no \"scene\" (\"board\" or \"empty\")");
+	if (!strcmp(what, "empty"))
+		return simcam_world_set_scene(sv->world, NULL, NULL, 0, err);
+	if (strcmp(what, "board"))
+		return vt_errf(err, -VT_EUSAGE, "scene \"%.40s\": not \"board\" or \"empty\"", what);
+	if (!json_is_number(jt) || !(json_number_value(jt) > 0) || json_number_value(jt) > 90)
+		return vt_errf(err, -VT_ERANGE, "scene board: \"tilt_deg\" must be a number in (0, 90]");
+	if (jss && (!json_is_integer(jss) || json_integer_value(jss) < 1 ||
+		    json_integer_value(jss) > 16))
+		return vt_errf(err, -VT_ERANGE, "scene board: \"ss\" must be an integer in 1..16");
+	if (jss)
+		ss = (int)json_integer_value(jss);
+	if (!(cs = calloc(1, sizeof(*cs))))
+		return vt_errf(err, -ENOMEM, "scene: out of memory");
+	calib_scene_default(cs);
+	cs->wedge_deg = json_number_value(jt);
+	if ((rc = calib_scene_setup(cs, err))) {
+		calib_scene_free(cs);
+		free(cs);
+		return rc;
+	}
+	snprintf(name, sizeof(name), "board-tilt-%.17g", cs->wedge_deg);
+	if ((rc = simcam_world_set_scene(sv->world, cs, name, ss, err))) {
+		calib_scene_free(cs);
+		free(cs);
+	}
+	return rc;
+}
+
 static int start_all(struct serve *sv, struct vt_err *err)
 {
 	struct serve_args *a = &sv->a;
@@ -399,7 +448,8 @@ static int start_all(struct serve *sv, struct vt_err *err)
 
 	/* faults and the control socket */
 	struct simfault_targets t = { .n_cams = sv->rig.n_cameras, .object_tt = sv->tt[0],
-				      .light_tt = sv->tt[1], .lights = sv->lights };
+				      .light_tt = sv->tt[1], .lights = sv->lights,
+				      .scene = serve_scene, .scene_ctx = sv };
 	for (size_t i = 0; i < sv->rig.n_cameras; i++)
 		t.cam[i] = sv->cam[i];
 	for (size_t m = 0; m < RIG_MAX_MONITORS; m++)

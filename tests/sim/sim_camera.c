@@ -18,6 +18,7 @@
 #include "lib/log.h"
 #include "lib/monoclock.h"
 #include "lib/rng.h"
+#include "tests/sim/calib_scene.h"
 #include "tests/sim/sensor.h"
 
 #define MAX_ENTRIES 96
@@ -79,6 +80,13 @@ struct simcam_world {
 	struct simcam *cams[MAX_CAMS_TRACKED];
 	uint64_t traced, loaded;
 	struct radiance_cache rc[MAX_CAMS_TRACKED];
+	/* a calibration scene in place of the transports (simcam_world_set_scene) */
+	pthread_rwlock_t scene_lock;    /* held shared by renders, exclusive by a switch */
+	struct calib_scene *cscene;     /* owned; NULL: the transports */
+	struct calib_lens lens[MAX_CAMS_TRACKED];
+	bool lens_ready;
+	int scene_ss;
+	char scene_name[64];
 };
 
 struct simcam {
@@ -329,6 +337,7 @@ int simcam_world_new(const struct simcam_world_opts *o, struct simcam_world **ou
 	if (w->n_keys < 1)
 		w->n_keys = 1;
 	pthread_mutex_init(&w->lock, NULL);
+	pthread_rwlock_init(&w->scene_lock, NULL);
 	pthread_mutex_init(&w->revive_lock, NULL);
 	pthread_cond_init(&w->cond, NULL);
 	for (int i = 0; i < MAX_CAMS_TRACKED; i++)
@@ -360,6 +369,13 @@ void simcam_world_free(struct simcam_world *w)
 		img_free(&w->rc[i].rad);
 		pthread_mutex_destroy(&w->rc[i].lock);
 	}
+	if (w->cscene) {
+		calib_scene_free(w->cscene);
+		free(w->cscene);
+	}
+	for (int i = 0; i < MAX_CAMS_TRACKED; i++)
+		calib_lens_free(&w->lens[i]);
+	pthread_rwlock_destroy(&w->scene_lock);
 	pthread_cond_destroy(&w->cond);
 	pthread_mutex_destroy(&w->lock);
 	pthread_mutex_destroy(&w->revive_lock);
@@ -466,6 +482,67 @@ static int synthesize(struct simcam_world *w, int cam, int64_t key,
 	return 0;
 }
 
+/*
+ * A frame of the calibration scene (under scene_lock, shared): the picture
+ * through the true camera at the quantised turntable angle, then the same
+ * sensor as the transports' frames; the noise seed names the scene, so a
+ * capture repeated (a resumed calibration) is bit-identical.
+ */
+static int render_calib_scene(struct simcam_world *w, int cam, double exposure_ms, double gain,
+			      struct vt_image *dn, struct simcam_capture *cap, struct vt_err *err)
+{
+	struct vt_image rad = { 0 };
+	char spec[128];
+	int rc;
+
+	if ((rc = calib_scene_render(w->cscene, &w->lens[cam], cap->turntable_deg, w->scene_ss, 1,
+				     &rad, err)))
+		return rc;
+	snprintf(spec, sizeof(spec), "scene:%s;gain:%a", w->scene_name, gain);
+	cap->seed = sensor_capture_seed(w->o.noise_seed, cam, cap->turntable_deg, spec, -1,
+					cap->arc_deg, exposure_ms);
+	struct sensor_shot shot = { .exposure_ms = exposure_ms, .gain = gain,
+				    .noise = __atomic_load_n(&w->o.noise, __ATOMIC_RELAXED),
+				    .seed = cap->seed };
+	struct rig_camera c = w->rig.cam[cam];
+	c.bayer = false;
+	rc = sensor_expose(&c, &rad, &shot, dn, err);
+	img_free(&rad);
+	return rc;
+}
+
+int simcam_world_set_scene(struct simcam_world *w, struct calib_scene *scene, const char *name,
+			   int ss, struct vt_err *err)
+{
+	struct calib_scene *old;
+	int rc;
+
+	if (scene && (ss < 1 || ss > 16 || !name || !*name || strlen(name) >= sizeof(w->scene_name)))
+		return vt_errf(err, -VT_ERANGE, "scene: bad name or %d rays a pixel side (1..16)", ss);
+	pthread_rwlock_wrlock(&w->scene_lock);
+	if (scene && !w->lens_ready) {
+		for (size_t c = 0; c < w->rig.n_cameras; c++)
+			if ((rc = calib_lens_prepare(&w->rig.cam[c], &w->lens[c], err))) {
+				for (size_t k = 0; k < c; k++)
+					calib_lens_free(&w->lens[k]);
+				pthread_rwlock_unlock(&w->scene_lock);
+				return rc;
+			}
+		w->lens_ready = true;
+	}
+	old = w->cscene;
+	w->cscene = scene;
+	w->scene_ss = ss;
+	snprintf(w->scene_name, sizeof(w->scene_name), "%s", scene ? name : "");
+	pthread_rwlock_unlock(&w->scene_lock);
+	if (old) {
+		calib_scene_free(old);
+		free(old);
+	}
+	vt_info("cameras", "scene: %s", scene ? name : "the transports (plan scene)");
+	return 0;
+}
+
 int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposure_ms,
 		  double gain, struct vt_image *dn, struct simcam_capture *cap, struct vt_err *err)
 {
@@ -495,6 +572,13 @@ int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposur
 	cap->turntable_deg = (double)key * w->quantum;
 	cap->arc_index = nearest_arc(w, arc);
 	cap->arc_deg = w->o.arc_deg[cap->arc_index];
+	pthread_rwlock_rdlock(&w->scene_lock);
+	if (w->cscene) {
+		rc = render_calib_scene(w, cam, exposure_ms, gain, dn, cap, err);
+		pthread_rwlock_unlock(&w->scene_lock);
+		return rc;
+	}
+	pthread_rwlock_unlock(&w->scene_lock);
 
 	struct entry *e = store_get(w, cam, key, err);
 	if (!e)

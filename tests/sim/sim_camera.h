@@ -84,6 +84,16 @@ int simcam_world_precompute(struct simcam_world *w, const double *angle_deg, siz
 			    struct vt_err *err);
 /* Switch sensor noise at run time (tests: the same frame with and without noise). */
 void simcam_world_set_noise(struct simcam_world *w, bool on);
+/*
+ * Show a calibration scene (issue 15: the board on the wedge at a tilt, the
+ * bottom monitor's pin picture) instead of the transports: frames render
+ * `scene` (ownership taken: heap-allocated, calib_scene_setup done) through
+ * the true cameras at ss x ss rays a pixel, named `name` in the noise seed.
+ * NULL goes back to the transports (the plan's scene or the empty rig).
+ */
+struct calib_scene;
+int simcam_world_set_scene(struct simcam_world *w, struct calib_scene *scene, const char *name,
+			   int ss, struct vt_err *err);
 /* Transports traced (not loaded) and loaded from the cache so far. */
 void simcam_world_stats(struct simcam_world *w, uint64_t *traced, uint64_t *loaded);
 

@@ -279,8 +279,13 @@ static void handle_line(struct simfault *f, int fd, const char *line)
 	const char *cmd = json_string_value(json_object_get(o, "cmd"));
 	if (cmd && !strcmp(cmd, "status")) {
 		reply(fd, status(f));
+	} else if (cmd && !strcmp(cmd, "scene") && f->t.scene) {
+		int rc = f->t.scene(f->t.scene_ctx, o, &err);
+		reply(fd, rc ? json_pack("{s:b,s:s}", "ok", 0, "error", vt_err_msg(&err, rc)) :
+			       json_pack("{s:b}", "ok", 1));
 	} else if (cmd) {
-		reply(fd, json_pack("{s:b,s:s}", "ok", 0, "error", "unknown cmd (only \"status\")"));
+		reply(fd, json_pack("{s:b,s:s}", "ok", 0, "error",
+				    "unknown cmd (\"status\", \"scene\")"));
 	} else {
 		int rc = apply(f, o, false, &err);
 		reply(fd, rc ? json_pack("{s:b,s:s}", "ok", 0, "error", vt_err_msg(&err, rc)) :

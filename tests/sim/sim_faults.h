@@ -25,7 +25,10 @@
  * Control socket: a Unix stream socket (mode 0600); each request is one JSON
  * object on one line, each reply one line: {"ok": true} or
  * {"ok": false, "error": "..."}. {"cmd": "status"} replies with the state of
- * every device. At most 8 clients, 4096 bytes per line.
+ * every device. {"cmd": "scene", ...} changes what the cameras see (the
+ * operator's actions of a calibration plan; serve.c says which scenes):
+ * handed to the targets' scene callback. At most 8 clients, 4096 bytes per
+ * line.
  */
 #ifndef VT_SIM_FAULTS_H
 #define VT_SIM_FAULTS_H
@@ -47,6 +50,9 @@ struct simfault_targets {
 	struct simtt *object_tt, *light_tt;
 	struct simlight *lights;
 	struct simbd *backdrop[RIG_MAX_MONITORS]; /* RIG_BACK, RIG_BOTTOM */
+	/* {"cmd": "scene"} requests (NULL: refused as an unknown cmd) */
+	int (*scene)(void *ctx, const json_t *request, struct vt_err *err);
+	void *scene_ctx;
 };
 
 struct simfault;

@@ -1,0 +1,544 @@
+/* seq_calplan — a calibration plan's rig steps and its solve (seq_calplan.h). */
+#include "daemon/seq_calplan.h"
+
+#include <errno.h>
+#include <fcntl.h>
+#include <math.h>
+#include <poll.h>
+#include <signal.h>
+#include <spawn.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include "daemon/seq_private.h"
+#include "daemon/seq_rig.h"
+#include "daemon/seq_writer.h"
+#include "lib/pngio.h"
+#include "workers/calib_set.h"
+
+extern char **environ;
+
+#define SOLVE_TIMEOUT_MS (3600 * 1000L)
+
+static int load_board(const json_t *o, const char *unit, struct calib_board *b, const char *where,
+		      struct vt_err *err)
+{
+	char ks[32], km[32];
+	long sx, sy, d;
+	int rc;
+
+	snprintf(ks, sizeof(ks), "square_%s", unit);
+	snprintf(km, sizeof(km), "marker_%s", unit);
+	if ((rc = vtj_int(o, "squares_x", 3, 41, &sx, where, err)) ||
+	    (rc = vtj_int(o, "squares_y", 3, 41, &sy, where, err)) ||
+	    (rc = vtj_num(o, ks, 1e-3, 1e5, &b->square, where, err)) ||
+	    (rc = vtj_num(o, km, 1e-3, 1e5, &b->marker, where, err)) ||
+	    (rc = vtj_int(o, "dictionary", 0, 20, &d, where, err)))
+		return rc;
+	b->squares_x = (int)sx;
+	b->squares_y = (int)sy;
+	b->dictionary = (int)d;
+	if ((rc = calib_board_check(b, err)))
+		return vt_err_prefix(err, rc, "%s", where);
+	return 0;
+}
+
+static int add_step(struct calplan *cp, enum calstep_kind kind, int tilt, int k, double tt,
+		    const char *where, struct vt_err *err)
+{
+	if (cp->n >= CALPLAN_MAX_STEPS)
+		return vt_errf(err, -VT_ERANGE, "%s: more than %d calibration steps", where,
+			       CALPLAN_MAX_STEPS);
+	cp->step[cp->n].kind = kind;
+	cp->step[cp->n].tilt = tilt;
+	cp->step[cp->n].k = k;
+	cp->step[cp->n].tt_deg = tt;
+	cp->n++;
+	return 0;
+}
+
+int seq_calplan_load(const char *plan_path, const struct rig *rig, struct calplan *cp,
+		     struct vt_err *err)
+{
+	static const char *const keys[] = {"cameras", "board", "pin", "solve", "comment", NULL};
+	static const char *const bkeys[] = {"squares_x", "squares_y", "square_mm", "marker_mm",
+					    "dictionary", "tilts_deg", "steps", "max_step_deg",
+					    "exposure_us", NULL};
+	static const char *const pkeys[] = {"squares_x", "squares_y", "square_px", "marker_px",
+					    "dictionary", "shots", "exposure_us", NULL};
+	char where[PATH_MAX + 64], w2[PATH_MAX + 96];
+	json_t *doc, *c, *b, *p, *a;
+	long v;
+	int rc;
+
+	memset(cp, 0, sizeof(*cp));
+	if ((rc = vtj_load(plan_path, &doc, err)))
+		return rc;
+	if (!(c = json_object_get(doc, "calibration"))) {
+		json_decref(doc);
+		return 0;
+	}
+	vtj_where_key(where, sizeof(where), plan_path, "calibration");
+	cp->enabled = true;
+	if (!json_is_object(c)) {
+		rc = vt_errf(err, -VT_ECONFIG, "%s: not an object", where);
+		goto out;
+	}
+	if ((rc = vtj_known_keys(c, keys, where, err)) ||
+	    (rc = vtj_bool_opt(c, "solve", true, &cp->solve, where, err)) ||
+	    (rc = vtj_arr(c, "cameras", &a, where, err)) ||
+	    (rc = vtj_obj(c, "board", &b, where, err)) || (rc = vtj_obj(c, "pin", &p, where, err)))
+		goto out;
+	if (!json_array_size(a) || json_array_size(a) > rig->n_cameras) {
+		rc = vt_errf(err, -VT_ECONFIG, "%s.cameras: 1 to %zu camera indices", where,
+			     rig->n_cameras);
+		goto out;
+	}
+	for (size_t i = 0; i < json_array_size(a); i++) {
+		json_t *e = json_array_get(a, i);
+		if (!json_is_integer(e) || json_integer_value(e) < 0 ||
+		    (size_t)json_integer_value(e) >= rig->n_cameras) {
+			rc = vt_errf(err, -VT_ECONFIG, "%s.cameras[%zu]: not a camera of the rig (0..%zu)",
+				     where, i, rig->n_cameras - 1);
+			goto out;
+		}
+		cp->camera[cp->n_cameras++] = (int)json_integer_value(e);
+	}
+	vtj_where_key(w2, sizeof(w2), where, "board");
+	if ((rc = vtj_known_keys(b, bkeys, w2, err)) || (rc = load_board(b, "mm", &cp->board, w2, err)) ||
+	    (rc = vtj_int(b, "steps", 1, 360, &v, w2, err)))
+		goto out;
+	cp->steps = (size_t)v;
+	if ((rc = vtj_num_opt(b, "max_step_deg", 0, 180, 0, &cp->max_step_deg, w2, err)) ||
+	    (rc = vtj_num(b, "exposure_us", 1, 1e8, &cp->board_us, w2, err)) ||
+	    (rc = vtj_arr(b, "tilts_deg", &a, w2, err)))
+		goto out;
+	if (!json_array_size(a) || json_array_size(a) > CALPLAN_MAX_TILTS) {
+		rc = vt_errf(err, -VT_ECONFIG, "%s.tilts_deg: 1 to %d tilts", w2, CALPLAN_MAX_TILTS);
+		goto out;
+	}
+	for (size_t i = 0; i < json_array_size(a); i++) {
+		json_t *e = json_array_get(a, i);
+		if (!json_is_number(e) || !(json_number_value(e) > 0) || json_number_value(e) > 90) {
+			rc = vt_errf(err, -VT_ECONFIG, "%s.tilts_deg[%zu]: a tilt in (0, 90] degrees", w2, i);
+			goto out;
+		}
+		cp->tilt_deg[cp->n_tilts++] = json_number_value(e);
+	}
+	vtj_where_key(w2, sizeof(w2), where, "pin");
+	if ((rc = vtj_known_keys(p, pkeys, w2, err)) || (rc = load_board(p, "px", &cp->pin, w2, err)) ||
+	    (rc = vtj_int(p, "shots", 1, 360, &v, w2, err)) ||
+	    (rc = vtj_num(p, "exposure_us", 1, 1e8, &cp->pin_us, w2, err)))
+		goto out;
+	cp->pin_shots = (size_t)v;
+	if (rig->n_monitors <= RIG_BOTTOM) {
+		rc = vt_errf(err, -VT_ECONFIG, "%s: the rig has no bottom monitor for the pin", where);
+		goto out;
+	}
+	/* the steps, in the order the operator meets them */
+	for (size_t t = 0; t < cp->n_tilts && !rc; t++) {
+		rc = add_step(cp, CALSTEP_WEDGE, (int)t, 0, 0, where, err);
+		for (size_t k = 0; k < cp->steps && !rc; k++) {
+			double tt = 360.0 * (double)k / (double)cp->steps;
+			if (cp->max_step_deg > 0 && fmin(tt, 360 - tt) > cp->max_step_deg + 1e-9)
+				continue;
+			rc = add_step(cp, CALSTEP_BOARD, (int)t, (int)k, tt, where, err);
+		}
+	}
+	if (!rc)
+		rc = add_step(cp, CALSTEP_CLEAR, -1, 0, 0, where, err);
+	for (size_t k = 0; k < cp->pin_shots && !rc; k++)
+		rc = add_step(cp, CALSTEP_PIN, -1, (int)k, 360.0 * (double)k / (double)cp->pin_shots,
+			      where, err);
+out:
+	json_decref(doc);
+	return rc;
+}
+
+void seq_calplan_replay(struct sequencer *s, const json_t *note)
+{
+	const char *what = json_string_value(json_object_get(note, "calib"));
+	json_t *st = json_object_get(note, "step");
+
+	if (!what)
+		return;
+	if (!strcmp(what, "solved")) {
+		s->cal_solved = true;
+		return;
+	}
+	if ((!strcmp(what, "confirmed") || !strcmp(what, "captured")) && json_is_integer(st) &&
+	    json_integer_value(st) >= 0 && (size_t)json_integer_value(st) < s->cal.n)
+		s->cal_done[json_integer_value(st)] = 1;
+}
+
+static int note(struct sequencer *s, json_t *o, struct vt_err *err)
+{
+	char *js = o ? json_dumps(o, JSON_COMPACT) : NULL;
+	int rc = js ? jr_append(s->jr, JR_NOTE, js, strlen(js), true, err)
+		    : vt_errf(err, -ENOMEM, "journal: out of memory");
+
+	free(js);
+	json_decref(o);
+	return rc;
+}
+
+static void set_dir(const struct sequencer *s, char *buf, size_t size)
+{
+	snprintf(buf, size, "%s/set", s->scan_dir);
+}
+
+static void image_name(const struct calstep *st, int cam, char *buf, size_t size)
+{
+	if (st->kind == CALSTEP_PIN)
+		snprintf(buf, size, "pin-s%03d-c%d.png", st->k, cam);
+	else
+		snprintf(buf, size, "board-t%d-s%03d-c%d.png", st->tilt, st->k, cam);
+}
+
+/* The pin picture the bottom monitor shows, and where its board origin sits. */
+static int pin_picture(struct sequencer *s, const char *path, double *u0, double *v0,
+		       struct vt_err *err)
+{
+	const struct rig_monitor *mon = &s->rig.mon[RIG_BOTTOM];
+	struct vt_image board = {0}, pic = {0};
+	int margin = (int)lround(s->cal.pin.square), rc;
+
+	if ((rc = calib_board_draw(&s->cal.pin, 1, margin, &board, err)))
+		return vt_err_prefix(err, rc, "pin picture");
+	if (board.width > mon->width_px || board.height > mon->height_px) {
+		rc = vt_errf(err, -VT_ECONFIG, "pin picture: %zux%zu does not fit the %zux%zu bottom "
+			     "monitor", board.width, board.height, mon->width_px, mon->height_px);
+		goto out;
+	}
+	size_t ou = (mon->width_px - board.width) / 2, ov = (mon->height_px - board.height) / 2;
+	*u0 = (double)ou + margin;
+	*v0 = (double)ov + margin;
+	if (!path)
+		goto out;
+	if ((rc = img_alloc(&pic, mon->width_px, mon->height_px, 1, err)))
+		goto out;
+	/* the monitor's black is not zero light: 1 % of full, as the simulator's felt */
+	for (size_t i = 0; i < img_count(&pic); i++)
+		pic.data[i] = 0.01f;
+	for (size_t y = 0; y < board.height; y++)
+		for (size_t x = 0; x < board.width; x++)
+			*img_px(&pic, ou + x, ov + y) = 0.01f + 0.99f * *img_px(&board, x, y);
+	rc = pngio_write16(path, &pic, err);
+out:
+	img_free(&board);
+	img_free(&pic);
+	return rc;
+}
+
+/* SET/set.json: every capture of the plan, in step order (the same bytes on a resume). */
+static int write_set_json(struct sequencer *s, struct vt_err *err)
+{
+	struct calib_cameras_setup setup;
+	char dir[PATH_MAX], file[64];
+	json_t *doc, *imgs;
+	int rc;
+
+	memset(&setup, 0, sizeof(setup));
+	setup.board = s->cal.board;
+	setup.pin = s->cal.pin;
+	setup.n_tilts = s->cal.n_tilts;
+	if ((rc = pin_picture(s, NULL, &setup.pin_u0, &setup.pin_v0, err)))
+		return rc;
+	if (!(doc = calib_set_new(&setup)))
+		return vt_errf(err, -ENOMEM, "set.json: out of memory");
+	imgs = json_object_get(doc, "images");
+	for (size_t i = 0; i < s->cal.n; i++) {
+		const struct calstep *st = &s->cal.step[i];
+		if (st->kind != CALSTEP_BOARD && st->kind != CALSTEP_PIN)
+			continue;
+		for (size_t c = 0; c < s->cal.n_cameras; c++) {
+			int cam = s->cal.camera[c];
+			image_name(st, cam, file, sizeof(file));
+			json_array_append_new(
+				imgs, json_pack("{s:i, s:i, s:f, s:f, s:s}", "camera", cam, "tilt",
+						st->kind == CALSTEP_PIN ? -1 : st->tilt, "turntable_deg",
+						st->tt_deg, "white",
+						(double)((1u << s->rig.cam[cam].bits) - 1), "file", file));
+		}
+	}
+	set_dir(s, dir, sizeof(dir));
+	rc = calib_set_finish(doc, dir, err);
+	json_decref(doc);
+	return rc;
+}
+
+/* An operator step: pause with its prompt until the operator resumes. */
+static int operator_step(struct sequencer *s, size_t i, struct vt_err *err)
+{
+	const struct calstep *st = &s->cal.step[i];
+	char prompt[256];
+	json_t *op;
+	int rc;
+
+	if (st->kind == CALSTEP_WEDGE)
+		snprintf(prompt, sizeof(prompt),
+			 "operator step: set the wedge to tilt %d of %zu (%.4g deg) with the ChArUco "
+			 "board on it, face towards the cameras; then `scanctl resume`",
+			 st->tilt + 1, s->cal.n_tilts, s->cal.tilt_deg[st->tilt]);
+	else
+		snprintf(prompt, sizeof(prompt),
+			 "operator step: remove the board and the wedge (the turntable must be empty "
+			 "for the bottom-monitor pin and the alpha references); then `scanctl resume`");
+	op = json_pack("{s:i, s:s, s:s}", "index", (int)i, "action",
+		       st->kind == CALSTEP_WEDGE ? "wedge" : "clear", "prompt", prompt);
+	if (st->kind == CALSTEP_WEDGE) {
+		json_object_set_new(op, "tilt", json_integer(st->tilt));
+		json_object_set_new(op, "tilt_deg", json_real(s->cal.tilt_deg[st->tilt]));
+	}
+	if ((rc = note(s, json_pack("{s:s, s:i, s:s}", "calib", "operator", "step", (int)i,
+				    "prompt", prompt), err)))
+		return rc;
+	pthread_mutex_lock(&s->mu);
+	json_decref(s->operator_step);
+	s->operator_step = op;
+	s->want_pause = true;
+	snprintf(s->pause_why, sizeof(s->pause_why), "%s", prompt);
+	pthread_mutex_unlock(&s->mu);
+	vt_info("sequencer", "calibration %s: %s", s->scan_id, prompt);
+	rc = seq_checkpoint(s);
+	pthread_mutex_lock(&s->mu);
+	json_decref(s->operator_step);
+	s->operator_step = NULL;
+	pthread_mutex_unlock(&s->mu);
+	if (rc)
+		return rc;
+	return note(s, json_pack("{s:s, s:i}", "calib", "confirmed", "step", (int)i), err);
+}
+
+/* A board or pin capture: every camera, one exposure, one 16-bit PNG each. */
+static int capture_step(struct sequencer *s, size_t i, struct vt_err *err)
+{
+	const struct calstep *st = &s->cal.step[i];
+	struct vt_image fr[RIG_MAX_CAMERAS];
+	char dir[PATH_MAX], path[PATH_MAX + 80], file[64];
+	int rc;
+
+	memset(fr, 0, sizeof(fr));
+	if ((rc = seq_move_object(s, st->tt_deg)))
+		return rc;
+	bd_wait_visible(s->bd);
+	rc = seq_capture_frames(s, s->cal.camera, s->cal.n_cameras,
+				st->kind == CALSTEP_PIN ? s->cal.pin_us : s->cal.board_us, fr);
+	if (rc)
+		goto out;
+	set_dir(s, dir, sizeof(dir));
+	for (size_t c = 0; c < s->cal.n_cameras && !rc; c++) {
+		struct vt_image g = {0};
+		int cam = s->cal.camera[c];
+		if ((rc = img_alloc(&g, fr[c].width, fr[c].height, 1, err)))
+			break;
+		/* the camera's DN (mono frames come replicated in 3 channels), over 65535 */
+		for (size_t p = 0; p < fr[c].width * fr[c].height; p++) {
+			const float *v = fr[c].data + p * fr[c].channels;
+			double m = fr[c].channels >= 3 ? ((double)v[0] + v[1] + v[2]) / 3 : v[0];
+			g.data[p] = (float)(round(m) / 65535.0);
+		}
+		image_name(st, cam, file, sizeof(file));
+		snprintf(path, sizeof(path), "%s/%s", dir, file);
+		rc = pngio_write16(path, &g, err);
+		img_free(&g);
+	}
+	if (!rc && !(rc = af_sync_dir(path, err))) {
+		crash_point("calib.capture"); /* a step's images durable, not yet journalled */
+		rc = note(s, json_pack("{s:s, s:i}", "calib", "captured", "step", (int)i), err);
+	}
+	if (!rc) {
+		pthread_mutex_lock(&s->mu);
+		s->images_captured += s->cal.n_cameras;
+		pthread_mutex_unlock(&s->mu);
+	}
+out:
+	for (size_t c = 0; c < RIG_MAX_CAMERAS; c++)
+		img_free(&fr[c]);
+	return rc;
+}
+
+int seq_calplan_run(struct sequencer *s, const char **why)
+{
+	struct vt_err err = {""};
+	char dir[PATH_MAX], pic[PATH_MAX + 32];
+	struct pattern black, pin;
+	double u0, v0;
+	int rc = 0;
+
+	*why = NULL;
+	if (!s->cal.enabled)
+		return 0;
+	set_dir(s, dir, sizeof(dir));
+	snprintf(pic, sizeof(pic), "%s/pin-picture.png", dir);
+	memset(&black, 0, sizeof(black));
+	black.kind = PAT_BLACK;
+	memset(&pin, 0, sizeof(pin));
+	pin.kind = PAT_IMAGE;
+	if (strlen(pic) >= sizeof(pin.file)) {
+		*why = "the calibration folder's path is too long for the pin picture";
+		return -ENAMETOOLONG;
+	}
+	snprintf(pin.file, sizeof(pin.file), "%s", pic);
+	if ((rc = af_mkdirs(dir, &err)) || (rc = pin_picture(s, pic, &u0, &v0, &err))) {
+		vt_error("sequencer", "calibration %s: %s", s->scan_id, err.msg);
+		*why = "cannot write the calibration set's folder";
+		return rc;
+	}
+	if ((rc = seq_set_lights(s, -1)) || (rc = seq_show(s, RIG_BACK, &black)))
+		return rc == -ECANCELED ? rc : (*why = "the rig did not answer", rc);
+	bool pin_shown = false, bottom_black = false;
+	for (size_t i = 0; i < s->cal.n; i++) {
+		const struct calstep *st = &s->cal.step[i];
+		if ((rc = seq_checkpoint(s)))
+			return rc;
+		pthread_mutex_lock(&s->mu);
+		s->cal_step = i;
+		snprintf(s->step, sizeof(s->step), "calibration");
+		snprintf(s->substep, sizeof(s->substep), "%s %zu/%zu",
+			 st->kind == CALSTEP_BOARD ? "board" : st->kind == CALSTEP_PIN ? "pin" : "operator",
+			 i + 1, s->cal.n);
+		pthread_mutex_unlock(&s->mu);
+		seq_progress(s, false);
+		if (s->cal_done[i])
+			continue;
+		if (st->kind == CALSTEP_PIN && !pin_shown) {
+			if ((rc = seq_show(s, RIG_BOTTOM, &pin)))
+				return rc == -ECANCELED ? rc : (*why = "the backdrop did not answer", rc);
+			pin_shown = true;
+		} else if (st->kind == CALSTEP_BOARD && !bottom_black) {
+			if ((rc = seq_show(s, RIG_BOTTOM, &black)))
+				return rc == -ECANCELED ? rc : (*why = "the backdrop did not answer", rc);
+			bottom_black = true;
+		}
+		if (st->kind == CALSTEP_WEDGE || st->kind == CALSTEP_CLEAR)
+			rc = operator_step(s, i, &err);
+		else
+			rc = capture_step(s, i, &err);
+		if (rc == -ECANCELED)
+			return rc;
+		if (rc) {
+			vt_error("sequencer", "calibration %s: step %zu: %s", s->scan_id, i, err.msg);
+			*why = st->kind == CALSTEP_BOARD || st->kind == CALSTEP_PIN
+				       ? "a calibration capture failed"
+				       : "cannot journal an operator step";
+			return rc;
+		}
+		s->cal_done[i] = 1;
+		pthread_mutex_lock(&s->mu);
+		s->cal_steps_done++;
+		pthread_mutex_unlock(&s->mu);
+	}
+	if ((rc = seq_show(s, RIG_BOTTOM, &black)))
+		return rc == -ECANCELED ? rc : (*why = "the backdrop did not answer", rc);
+	if ((rc = write_set_json(s, &err))) {
+		vt_error("sequencer", "calibration %s: %s", s->scan_id, err.msg);
+		*why = "cannot write the calibration set's set.json";
+	}
+	return rc;
+}
+
+/* Where scanfit is: next to this scannerd. */
+static void scanfit_path(char *buf, size_t size)
+{
+	char self[PATH_MAX];
+	ssize_t n = readlink("/proc/self/exe", self, sizeof(self) - 1);
+	char *slash;
+
+	if (n <= 0) {
+		snprintf(buf, size, "scanfit");
+		return;
+	}
+	self[n] = 0;
+	slash = strrchr(self, '/');
+	if (slash)
+		*slash = 0;
+	snprintf(buf, size, "%s/scanfit", self);
+}
+
+int seq_calplan_solve(struct sequencer *s, struct vt_err *err)
+{
+	char set[PATH_MAX], out[PATH_MAX + 16], rig[PATH_MAX + 16], exe[PATH_MAX + 16];
+	char log[PATH_MAX + 32], result[PATH_MAX + 32], threads[16];
+	posix_spawn_file_actions_t fa;
+	pid_t pid;
+	int fd, rc, status = -1;
+	bool exited = false;
+
+	if (!s->cal.enabled || !s->cal.solve || s->cal_solved)
+		return 0;
+	set_dir(s, set, sizeof(set));
+	snprintf(out, sizeof(out), "%s/solved", s->scan_dir);
+	sl_path(s->scan_dir, SL_RIG, rig, sizeof(rig));
+	snprintf(log, sizeof(log), "%s/scanfit.log", out);
+	snprintf(result, sizeof(result), "%s/rig.json", out);
+	scanfit_path(exe, sizeof(exe));
+	snprintf(threads, sizeof(threads), "%d", s->cfg.workers > 0 ? (int)s->cfg.workers : 0);
+	if ((rc = af_mkdirs(out, err)))
+		return rc;
+	unlink(result); /* success is a fresh rig.json (the daemon's loop may reap the child) */
+	pthread_mutex_lock(&s->mu);
+	snprintf(s->step, sizeof(s->step), "calibration");
+	snprintf(s->substep, sizeof(s->substep), "solve");
+	pthread_mutex_unlock(&s->mu);
+	seq_progress(s, true);
+	if ((fd = open(log, O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644)) < 0)
+		return vt_errf(err, -errno, "solve: %s: %s", log, strerror(errno));
+	char *argv[] = {exe, "calibrate", set, "--out", out, "--rig", rig, "--threads", threads, NULL};
+	posix_spawn_file_actions_init(&fa);
+	posix_spawn_file_actions_adddup2(&fa, fd, 1);
+	posix_spawn_file_actions_adddup2(&fa, fd, 2);
+	posix_spawn_file_actions_addopen(&fa, 0, "/dev/null", O_RDONLY, 0);
+	rc = posix_spawn(&pid, exe, &fa, NULL, argv, environ);
+	posix_spawn_file_actions_destroy(&fa);
+	close(fd);
+	if (rc)
+		return vt_errf(err, -rc, "solve: cannot start %s: %s", exe, strerror(rc));
+	vt_info("sequencer", "calibration %s: solving (%s calibrate %s)", s->scan_id, exe, set);
+	for (long waited = 0; waited < SOLVE_TIMEOUT_MS; waited += 100) {
+		pid_t r = waitpid(pid, &status, WNOHANG);
+		if (r == pid || (r < 0 && errno == ECHILD) || kill(pid, 0)) {
+			exited = r == pid;
+			break;
+		}
+		if (seq_nap_ms(s, 100)) {
+			kill(pid, SIGTERM);
+			waitpid(pid, NULL, 0);
+			return -ECANCELED;
+		}
+		pthread_mutex_lock(&s->mu);
+		s->want_resume = false; /* a resume asked while solving is not an abort */
+		pthread_mutex_unlock(&s->mu);
+	}
+	if (!exited && !kill(pid, 0)) {
+		kill(pid, SIGKILL);
+		waitpid(pid, NULL, 0);
+		return vt_errf(err, -ETIMEDOUT, "solve: %s ran over %ld s; see %s", exe,
+			       SOLVE_TIMEOUT_MS / 1000, log);
+	}
+	if ((exited && !(WIFEXITED(status) && WEXITSTATUS(status) == 0)) || access(result, R_OK))
+		return vt_errf(err, -VT_ENUMERIC, "solve: %s calibrate failed; see %s", exe, log);
+	if ((rc = af_sync_dir(result, err)))
+		return rc;
+	if ((rc = note(s, json_pack("{s:s}", "calib", "solved"), err)))
+		return rc;
+	s->cal_solved = true;
+	vt_info("sequencer", "calibration %s: rig in %s", s->scan_id, result);
+	return 0;
+}
+
+json_t *seq_calplan_status_locked(struct sequencer *s)
+{
+	char set[PATH_MAX], out[PATH_MAX + 16];
+
+	if (!s->calib || !s->cal.enabled)
+		return json_null();
+	set_dir(s, set, sizeof(set));
+	snprintf(out, sizeof(out), "%s/solved", s->scan_dir);
+	return json_pack("{s:I, s:I, s:I, s:b, s:s, s:s}", "steps", (json_int_t)s->cal.n,
+			 "steps_done", (json_int_t)s->cal_steps_done, "step", (json_int_t)s->cal_step,
+			 "solved", s->cal_solved, "set", set, "solved_dir", out);
+}

@@ -1,0 +1,88 @@
+/*
+ * seq_calplan — the rig steps of a calibration plan (issue 15), run by
+ * `scanctl calibrate PLAN` before the plan's alpha references.
+ *
+ * A plan's optional "calibration" section (README "Calibration plans"):
+ *   "calibration": {
+ *     "cameras": [0, 1, 2, 3, 4, 5],
+ *     "board": {"squares_x": 15, "squares_y": 11, "square_mm": 24, "marker_mm": 14,
+ *               "dictionary": 1, "tilts_deg": [45, 65, 85], "steps": 24,
+ *               "max_step_deg": 0, "exposure_us": 15686},
+ *     "pin":   {"squares_x": 13, "squares_y": 7, "square_px": 40, "marker_px": 30,
+ *               "dictionary": 0, "shots": 4, "exposure_us": 8000},
+ *     "solve": true}
+ * expands into steps, in this order:
+ *   per tilt: an operator step "wedge" (set the wedge to the tilt, the printed
+ *     board on it), then `steps` board captures (turntable at 360 k / steps,
+ *     only those within max_step_deg of 0 when it is > 0), every camera at
+ *     exposure_us, monitors black, lamps off;
+ *   an operator step "clear" (board and wedge off: the turntable empty);
+ *   `shots` pin captures: the bottom monitor shows the pin ChArUco picture
+ *     (centred; calib_board_draw), the turntable at 360 k / shots.
+ * Captures go to <calibration>/set/ as the calibration set of
+ * workers/calib_set.h (set.json written when the last capture is durable).
+ * After the alpha references, with "solve", a child `scanfit calibrate`
+ * writes <calibration>/solved/rig.json (and the report scanfit writes there)
+ * from the calibration's own copy of the configured (nominal) rig.
+ *
+ * At an operator step the run pauses (state "paused", the prompt as its
+ * reason, "operator_step" in the status) until `scanctl resume`. Journal
+ * (JR_NOTE, JSON): {"calib": "operator", "step": i, "prompt": P} when the
+ * pause begins, {"calib": "confirmed", "step": i} on resume,
+ * {"calib": "captured", "step": i} once a capture's files are durable,
+ * {"calib": "solved"} once the solve's files are. A resume redoes only the
+ * steps without their record (an unconfirmed operator step asks again).
+ */
+#ifndef VT_SEQ_CALPLAN_H
+#define VT_SEQ_CALPLAN_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include <jansson.h>
+
+#include "lib/error.h"
+#include "lib/rig.h"
+#include "workers/calib_board.h"
+
+#define CALPLAN_MAX_TILTS 8
+#define CALPLAN_MAX_STEPS 1024
+
+enum calstep_kind { CALSTEP_WEDGE, CALSTEP_CLEAR, CALSTEP_BOARD, CALSTEP_PIN };
+
+struct calstep {
+	enum calstep_kind kind;
+	int tilt;               /* board / wedge: 0 .. n_tilts-1; pin, clear: -1 */
+	int k;                  /* the turntable step (file names) */
+	double tt_deg;
+};
+
+struct calplan {
+	bool enabled;           /* the plan has a "calibration" section */
+	size_t n_cameras;
+	int camera[RIG_MAX_CAMERAS];
+	struct calib_board board, pin;
+	size_t n_tilts;
+	double tilt_deg[CALPLAN_MAX_TILTS];
+	size_t steps, pin_shots;
+	double max_step_deg, board_us, pin_us;
+	bool solve;
+	size_t n;
+	struct calstep step[CALPLAN_MAX_STEPS];
+};
+
+struct sequencer;
+
+/* The "calibration" section of plan_path into cp (cp->enabled false if none). */
+int seq_calplan_load(const char *plan_path, const struct rig *rig, struct calplan *cp,
+		     struct vt_err *err);
+/* A journal note of a calibration step (replay, before the run starts). */
+void seq_calplan_replay(struct sequencer *s, const json_t *note);
+/* The steps not yet journalled; 0, -ECANCELED (aborted), else a fault (*why set). */
+int seq_calplan_run(struct sequencer *s, const char **why);
+/* The solve (after the references); 0 or a fault with err set. */
+int seq_calplan_solve(struct sequencer *s, struct vt_err *err);
+/* Status: {"steps", "steps_done", "solved", "set", "solved_dir"} (under mu). */
+json_t *seq_calplan_status_locked(struct sequencer *s);
+
+#endif

@@ -1,0 +1,122 @@
+#!/bin/sh
+# A calibration plan through scannerd and the simulated rig (issue 15): the
+# plan's operator steps (wedge tilts, clearing the turntable) pause the run
+# with their prompt in `scanctl status` / the status JSON, and the simulated
+# operator (`scansim operator`) changes the simulator's scene and resumes, as
+# a person would. The board and pin captures form the calibration set in the
+# calibration's folder, the alpha references follow, and the solve (a child
+# `scanfit calibrate`) writes solved/rig.json. Run twice: once straight
+# through, once with kill -9 of scannerd mid-plan (during the board captures,
+# and again while paused at an operator step) and a resume: the set, the
+# references and the solved rig are byte-identical. Then a scan links the
+# calibrated rig (its rig.json is the solved one) and, with no calibration,
+# falls back to the configured rig with a warning.
+T_NAME=daemon_calplan
+VT_TEST_SIZE=${VT_CALPLAN_SIZE:-320x240}
+. tests/integration/daemon_lib.inc
+vt_enter_netns "$@"
+vt_setup
+SIZE=$VT_TEST_SIZE
+cp "$BUILD/bin/scanfit" "$W/bin/scanfit" || exit 1
+# the scannerd side starts from the nominal rig at the test size (the simulator renders the true one)
+w=${SIZE%x*} h=${SIZE#*x}
+jq --argjson w "$w" --argjson h "$h" \
+   '.cameras |= map((($w / .width)) as $s | .fx *= $s | .fy *= $s | .cx *= $s | .cy *= $s | .width = $w | .height = $h)' \
+   etc/rig-nominal.json > "$W/rig-nominal.json"
+# 2 tilts x the 7 steps within 45 deg of the cameras, 4 pin shots, one alpha backdrop at 1 position
+cat > "$W/plans/cal.json" <<'EOP'
+{"format": "vitrine-scan-plan", "version": 1, "name": "cal",
+ "turntable": {"positions": 1, "start_deg": 0, "step_deg": 30},
+ "exposure": {"bracket_us": [4000, 32000], "single_us": 8000, "hdr": false},
+ "alpha": {"cameras": [0, 1, 2, 3, 4, 5], "monitor": "all", "hdr": false,
+           "backdrops": [{"wavelength_px": 37, "direction": [1, 0], "phase": 0}]},
+ "calibration": {
+   "cameras": [0, 1, 2, 3, 4, 5],
+   "board": {"squares_x": 15, "squares_y": 11, "square_mm": 24, "marker_mm": 14,
+             "dictionary": 1, "tilts_deg": [45, 65], "steps": 24, "max_step_deg": 45,
+             "exposure_us": 15686},
+   "pin": {"squares_x": 13, "squares_y": 7, "square_px": 40, "marker_px": 30,
+           "dictionary": 0, "shots": 4, "exposure_us": 8000},
+   "solve": true}}
+EOP
+R=$W/spool/references/cal
+vt_sim_start "$W/plans/cal.json" --scene none
+# board frames at this size take the simulator longer than the small tests' frames
+vt_conf "rig = $W/rig-nominal.json" "frame_timeout_ms = 8000" "device_timeout_ms = 4000"
+operator() {
+    "$BIN/scansim" operator --daemon "$W/ctl.sock" --sim "$W/sim.sock" --ss 2 --timeout 300 \
+        >> "$W/operator.log" 2>&1 &
+    OP_PID=$!
+}
+OP_PID=
+trap 'kill $OP_PID 2>/dev/null; vt_cleanup' EXIT INT TERM
+
+# ---- run 1: straight through ----
+vt_daemon_start
+ctl calibrate cal >/dev/null && ok calibrate_started || fail calibrate_started
+vt_wait_state paused 60 "operator step: set the wedge to tilt 1" >/dev/null && ok paused_for_wedge ||
+    fail paused_for_wedge
+ctl status | grep -q "^operator:  waiting for you: operator step: set the wedge to tilt 1 of 2" &&
+    ok status_shows_prompt || fail status_shows_prompt "$(ctl status)"
+[ "$(ctl status --json | jq -r .operator_step.action)" = wedge ] && ok status_json_operator_step ||
+    fail status_json_operator_step
+operator
+vt_wait_state 'done|aborted|faulted' 240 > "$W/state1" || fail run1_end
+grep -qx done "$W/state1" && ok run1_done || fail run1_done "$(cat "$W/state1"; tail -3 "$W/daemon.log")"
+wait $OP_PID && ok operator_saw_done || fail operator_saw_done "$(tail -3 "$W/operator.log")"
+OP_PID=
+n=$(jq '.images | length' "$R/set/set.json")
+[ "$n" = 108 ] && ok set_lists_every_image || fail set_lists_every_image "$n of 108"
+[ -s "$R/solved/rig.json" ] && ok solved_rig || fail solved_rig "$(tail -3 "$R/solved/scanfit.log")"
+[ -s "$R/references.json" ] && ok references_index || fail references_index
+mkdir -p "$W/run1"
+(cd "$R" && find set solved/rig.json p000 references.json -type f | sort | xargs sha256sum) > "$W/run1.sums"
+vt_daemon_stop
+
+# ---- run 2: kill -9 during the board, and again at an operator step ----
+vt_fault '{"cmd": "scene", "scene": "empty"}' || fail scene_reset
+vt_daemon_start
+ctl calibrate cal >/dev/null && ok calibrate_again || fail calibrate_again
+operator
+python3 - "$W/ctl.sock" <<'PY' || fail reach_board_step_5
+import json, socket, sys, time
+s = socket.socket(socket.AF_UNIX); s.settimeout(120); s.connect(sys.argv[1])
+f = s.makefile("rw")
+end = time.time() + 120
+while time.time() < end:
+    f.write('{"jsonrpc":"2.0","method":"scan.status","id":1}\n'); f.flush()
+    m = json.loads(f.readline())
+    c = (m.get("result") or {}).get("calibration") or {}
+    if c.get("steps_done", 0) >= 5: sys.exit(0)
+    time.sleep(0.05)
+sys.exit(1)
+PY
+vt_daemon_kill9
+kill $OP_PID 2>/dev/null; wait $OP_PID 2>/dev/null; OP_PID=
+vt_daemon_start      # resume_on_start: the calibration goes on by itself, to the next operator step
+vt_wait_state paused 120 "operator step: set the wedge to tilt 2" >/dev/null && ok resumed_to_wedge_2 ||
+    fail resumed_to_wedge_2
+grep -q "resuming from its journal" "$W/daemon.log" && ok resume_logged || fail resume_logged
+vt_daemon_kill9      # killed while paused: the unconfirmed operator step asks again
+vt_daemon_start
+vt_wait_state paused 120 "operator step: set the wedge to tilt 2" >/dev/null && ok asks_again_after_kill ||
+    fail asks_again_after_kill
+operator
+vt_wait_state 'done|aborted|faulted' 240 > "$W/state2" || fail run2_end
+grep -qx done "$W/state2" && ok run2_done || fail run2_done "$(cat "$W/state2")"
+wait $OP_PID; OP_PID=
+(cd "$R" && find set solved/rig.json p000 references.json -type f | sort | xargs sha256sum) > "$W/run2.sums"
+cmp -s "$W/run1.sums" "$W/run2.sums" && ok byte_identical_after_kill9 ||
+    fail byte_identical_after_kill9 "$(diff "$W/run1.sums" "$W/run2.sums" | head -5)"
+[ -z "$(find "$R" -name '*.tmp')" ] && ok no_partial_files || fail no_partial_files
+
+# ---- a scan links the calibrated rig ----
+id=$(ctl start cal | sed -n 's/^started scan \([^ :]*\).*/\1/p')
+vt_wait_state 'done|aborted|faulted' 120 > "$W/state3" || fail scan_end
+cmp -s "$W/spool/$id/rig.json" "$R/solved/rig.json" && ok scan_uses_calibrated_rig ||
+    fail scan_uses_calibrated_rig "scan ${id:-?}"
+[ "$(ctl status --json | jq -r .rig_source)" = calibrated ] && ok status_rig_calibrated ||
+    fail status_rig_calibrated "$(ctl status --json | jq -c .rig_source)"
+vt_daemon_stop
+vt_sim_stop
+[ "$failures" -eq 0 ]
