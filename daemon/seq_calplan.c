@@ -204,7 +204,7 @@ static int pin_picture(struct sequencer *s, const char *path, double *u0, double
 {
 	const struct rig_monitor *mon = &s->rig.mon[RIG_BOTTOM];
 	struct vt_image board = {0}, pic = {0};
-	int margin = (int)lround(s->cal.pin.square), rc;
+	int margin = (int)lround(s->cal.pin.square / 2), rc; /* the quiet zone round the board */
 
 	if ((rc = calib_board_draw(&s->cal.pin, 1, margin, &board, err)))
 		return vt_err_prefix(err, rc, "pin picture");
@@ -292,6 +292,13 @@ static int operator_step(struct sequencer *s, size_t i, struct vt_err *err)
 	if (st->kind == CALSTEP_WEDGE) {
 		json_object_set_new(op, "tilt", json_integer(st->tilt));
 		json_object_set_new(op, "tilt_deg", json_real(s->cal.tilt_deg[st->tilt]));
+		/* which print goes on the wedge */
+		json_object_set_new(op, "board",
+				    json_pack("{s:i, s:i, s:f, s:f, s:i}", "squares_x",
+					      s->cal.board.squares_x, "squares_y",
+					      s->cal.board.squares_y, "square_mm", s->cal.board.square,
+					      "marker_mm", s->cal.board.marker, "dictionary",
+					      s->cal.board.dictionary));
 	}
 	if ((rc = note(s, json_pack("{s:s, s:i, s:s}", "calib", "operator", "step", (int)i,
 				    "prompt", prompt), err)))

@@ -12,7 +12,7 @@
 # calibrated rig (its rig.json is the solved one) and, with no calibration,
 # falls back to the configured rig with a warning.
 T_NAME=daemon_calplan
-VT_TEST_SIZE=${VT_CALPLAN_SIZE:-320x240}
+VT_TEST_SIZE=${VT_CALPLAN_SIZE:-160x120}
 . tests/integration/daemon_lib.inc
 vt_enter_netns "$@"
 vt_setup
@@ -23,7 +23,8 @@ w=${SIZE%x*} h=${SIZE#*x}
 jq --argjson w "$w" --argjson h "$h" \
    '.cameras |= map((($w / .width)) as $s | .fx *= $s | .fy *= $s | .cx *= $s | .cy *= $s | .width = $w | .height = $h)' \
    etc/rig-nominal.json > "$W/rig-nominal.json"
-# 2 tilts x the 7 steps within 45 deg of the cameras, 4 pin shots, one alpha backdrop at 1 position
+# 2 tilts x the 7 steps within 45 deg of the cameras, 4 pin shots, one alpha backdrop at 1
+# position; boards coarse enough for 160x120 cameras
 cat > "$W/plans/cal.json" <<'EOP'
 {"format": "vitrine-scan-plan", "version": 1, "name": "cal",
  "turntable": {"positions": 1, "start_deg": 0, "step_deg": 30},
@@ -32,19 +33,19 @@ cat > "$W/plans/cal.json" <<'EOP'
            "backdrops": [{"wavelength_px": 37, "direction": [1, 0], "phase": 0}]},
  "calibration": {
    "cameras": [0, 1, 2, 3, 4, 5],
-   "board": {"squares_x": 15, "squares_y": 11, "square_mm": 24, "marker_mm": 14,
+   "board": {"squares_x": 7, "squares_y": 5, "square_mm": 50, "marker_mm": 36,
              "dictionary": 1, "tilts_deg": [45, 65], "steps": 24, "max_step_deg": 45,
              "exposure_us": 15686},
-   "pin": {"squares_x": 13, "squares_y": 7, "square_px": 40, "marker_px": 30,
+   "pin": {"squares_x": 7, "squares_y": 5, "square_px": 60, "marker_px": 45,
            "dictionary": 0, "shots": 4, "exposure_us": 8000},
    "solve": true}}
 EOP
 R=$W/spool/references/cal
-vt_sim_start "$W/plans/cal.json" --scene none
+vt_sim_start "$W/plans/cal.json" --scene none --spp 16 --spp-edge 16
 # board frames at this size take the simulator longer than the small tests' frames
 vt_conf "rig = $W/rig-nominal.json" "frame_timeout_ms = 8000" "device_timeout_ms = 4000"
 operator() {
-    "$BIN/scansim" operator --daemon "$W/ctl.sock" --sim "$W/sim.sock" --ss 2 --timeout 300 \
+    "$BIN/scansim" operator --daemon "$W/ctl.sock" --sim "$W/sim.sock" --ss 1 --timeout 300 \
         >> "$W/operator.log" 2>&1 &
     OP_PID=$!
 }

@@ -18,6 +18,7 @@
 
 #include "lib/atomic_file.h"
 #include "lib/cliarg.h"
+#include "lib/json_util.h"
 #include "lib/log.h"
 #include "lib/plan.h"
 #include "lib/rig.h"
@@ -304,8 +305,9 @@ static void stop_all(struct serve *sv)
 /*
  * {"cmd": "scene", "scene": S, ...}: what the operator of a calibration plan
  * just did (the simulated operator, `scansim operator`, sends it):
- *   "board", "tilt_deg": T [, "ss": N]  the printed ChArUco board on the wedge
- *        at tilt T (tests/sim/calib_scene.h, the standard board), rendered
+ *   "board", "tilt_deg": T [, "ss": N] [, "board": {squares_x, squares_y,
+ *        square_mm, marker_mm, dictionary}]  the printed ChArUco board on the
+ *        wedge at tilt T (tests/sim/calib_scene.h; default its standard board), rendered
  *        through the true rig at N x N rays a pixel (4)
  *   "empty"  board and wedge removed: the transports again (the scene serve
  *        was started with; --scene none for a calibration)
@@ -336,6 +338,24 @@ static int serve_scene(void *ctx, const json_t *req, struct vt_err *err)
 		return vt_errf(err, -ENOMEM, "scene: out of memory");
 	calib_scene_default(cs);
 	cs->wedge_deg = json_number_value(jt);
+	const json_t *jb = json_object_get(req, "board");
+	if (jb) { /* the print the plan names (default: calib_scene_default's) */
+		double sq, mk;
+		long sx, sy, d;
+		if ((rc = vtj_int(jb, "squares_x", 3, 41, &sx, "scene board.board", err)) ||
+		    (rc = vtj_int(jb, "squares_y", 3, 41, &sy, "scene board.board", err)) ||
+		    (rc = vtj_num(jb, "square_mm", 1, 1000, &sq, "scene board.board", err)) ||
+		    (rc = vtj_num(jb, "marker_mm", 0.5, 1000, &mk, "scene board.board", err)) ||
+		    (rc = vtj_int(jb, "dictionary", 0, 20, &d, "scene board.board", err))) {
+			free(cs);
+			return rc;
+		}
+		cs->board = (struct calib_board){ (int)sx, (int)sy, sq, mk, (int)d };
+		if ((rc = calib_board_check(&cs->board, err))) {
+			free(cs);
+			return rc;
+		}
+	}
 	if ((rc = calib_scene_setup(cs, err))) {
 		calib_scene_free(cs);
 		free(cs);

@@ -87,6 +87,13 @@ struct simcam_world {
 	bool lens_ready;
 	int scene_ss;
 	char scene_name[64];
+	uint64_t scene_gen;             /* bumped by every switch */
+	/* each camera's last calibration-scene radiance: a retried or repeated
+	 * frame at the same angle is not rendered again */
+	pthread_mutex_t cal_mu[MAX_CAMS_TRACKED];
+	struct vt_image cal_rad[MAX_CAMS_TRACKED];
+	uint64_t cal_gen[MAX_CAMS_TRACKED];
+	double cal_deg[MAX_CAMS_TRACKED];
 };
 
 struct simcam {
@@ -338,6 +345,8 @@ int simcam_world_new(const struct simcam_world_opts *o, struct simcam_world **ou
 		w->n_keys = 1;
 	pthread_mutex_init(&w->lock, NULL);
 	pthread_rwlock_init(&w->scene_lock, NULL);
+	for (int i = 0; i < MAX_CAMS_TRACKED; i++)
+		pthread_mutex_init(&w->cal_mu[i], NULL);
 	pthread_mutex_init(&w->revive_lock, NULL);
 	pthread_cond_init(&w->cond, NULL);
 	for (int i = 0; i < MAX_CAMS_TRACKED; i++)
@@ -373,8 +382,11 @@ void simcam_world_free(struct simcam_world *w)
 		calib_scene_free(w->cscene);
 		free(w->cscene);
 	}
-	for (int i = 0; i < MAX_CAMS_TRACKED; i++)
+	for (int i = 0; i < MAX_CAMS_TRACKED; i++) {
 		calib_lens_free(&w->lens[i]);
+		img_free(&w->cal_rad[i]);
+		pthread_mutex_destroy(&w->cal_mu[i]);
+	}
 	pthread_rwlock_destroy(&w->scene_lock);
 	pthread_cond_destroy(&w->cond);
 	pthread_mutex_destroy(&w->lock);
@@ -491,13 +503,22 @@ static int synthesize(struct simcam_world *w, int cam, int64_t key,
 static int render_calib_scene(struct simcam_world *w, int cam, double exposure_ms, double gain,
 			      struct vt_image *dn, struct simcam_capture *cap, struct vt_err *err)
 {
-	struct vt_image rad = { 0 };
+	struct vt_image *rad = &w->cal_rad[cam];
 	char spec[128];
-	int rc;
+	int rc = 0;
 
-	if ((rc = calib_scene_render(w->cscene, &w->lens[cam], cap->turntable_deg, w->scene_ss, 1,
-				     &rad, err)))
-		return rc;
+	pthread_mutex_lock(&w->cal_mu[cam]);
+	if (!rad->data || w->cal_gen[cam] != w->scene_gen || w->cal_deg[cam] != cap->turntable_deg) {
+		img_free(rad);
+		w->cal_gen[cam] = 0;
+		if ((rc = calib_scene_render(w->cscene, &w->lens[cam], cap->turntable_deg,
+					     w->scene_ss, 1, rad, err))) {
+			pthread_mutex_unlock(&w->cal_mu[cam]);
+			return rc;
+		}
+		w->cal_gen[cam] = w->scene_gen;
+		w->cal_deg[cam] = cap->turntable_deg;
+	}
 	snprintf(spec, sizeof(spec), "scene:%s;gain:%a", w->scene_name, gain);
 	cap->seed = sensor_capture_seed(w->o.noise_seed, cam, cap->turntable_deg, spec, -1,
 					cap->arc_deg, exposure_ms);
@@ -506,8 +527,8 @@ static int render_calib_scene(struct simcam_world *w, int cam, double exposure_m
 				    .seed = cap->seed };
 	struct rig_camera c = w->rig.cam[cam];
 	c.bayer = false;
-	rc = sensor_expose(&c, &rad, &shot, dn, err);
-	img_free(&rad);
+	rc = sensor_expose(&c, rad, &shot, dn, err);
+	pthread_mutex_unlock(&w->cal_mu[cam]);
 	return rc;
 }
 
@@ -533,6 +554,7 @@ int simcam_world_set_scene(struct simcam_world *w, struct calib_scene *scene, co
 	old = w->cscene;
 	w->cscene = scene;
 	w->scene_ss = ss;
+	w->scene_gen++;
 	snprintf(w->scene_name, sizeof(w->scene_name), "%s", scene ? name : "");
 	pthread_rwlock_unlock(&w->scene_lock);
 	if (old) {

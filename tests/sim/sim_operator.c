@@ -157,13 +157,15 @@ int simop_main(int argc, char **argv)
 		}
 		if (state && !strcmp(state, "paused") && json_is_object(op)) {
 			const char *action = json_string_value(json_object_get(op, "action"));
-			json_t *req;
+			json_t *req = NULL;
 			int rc;
 			if (action && !strcmp(action, "wedge") &&
 			    json_is_number(json_object_get(op, "tilt_deg")))
 				req = json_pack("{s:s, s:s, s:f, s:i}", "cmd", "scene", "scene", "board",
 						"tilt_deg", json_number_value(json_object_get(op, "tilt_deg")),
 						"ss", ss);
+			if (req && json_is_object(json_object_get(op, "board")))
+				json_object_set(req, "board", json_object_get(op, "board"));
 			else if (action && !strcmp(action, "clear"))
 				req = json_pack("{s:s, s:s}", "cmd", "scene", "scene", "empty");
 			else {
