@@ -204,7 +204,11 @@ static int pin_picture(struct sequencer *s, const char *path, double *u0, double
 {
 	const struct rig_monitor *mon = &s->rig.mon[RIG_BOTTOM];
 	struct vt_image board = {0}, pic = {0};
-	int margin = (int)lround(s->cal.pin.square / 2), rc; /* the quiet zone round the board */
+	const struct rig_monitor *m0 = &s->rig.mon[RIG_BOTTOM];
+	/* the quiet zone round the board: half a square, less if the monitor is tight */
+	double fit = fmin(((double)m0->width_px - s->cal.pin.squares_x * s->cal.pin.square) / 2,
+			  ((double)m0->height_px - s->cal.pin.squares_y * s->cal.pin.square) / 2);
+	int margin = (int)fmax(0, fmin(floor(fit), lround(s->cal.pin.square / 2))), rc;
 
 	if ((rc = calib_board_draw(&s->cal.pin, 1, margin, &board, err)))
 		return vt_err_prefix(err, rc, "pin picture");

@@ -36,7 +36,7 @@ cat > "$W/plans/cal.json" <<'EOP'
    "board": {"squares_x": 7, "squares_y": 5, "square_mm": 50, "marker_mm": 36,
              "dictionary": 1, "tilts_deg": [45, 65], "steps": 24, "max_step_deg": 45,
              "exposure_us": 15686},
-   "pin": {"squares_x": 7, "squares_y": 5, "square_px": 60, "marker_px": 45,
+   "pin": {"squares_x": 7, "squares_y": 5, "square_px": 68, "marker_px": 52,
            "dictionary": 0, "shots": 4, "exposure_us": 8000},
    "solve": true}}
 EOP
