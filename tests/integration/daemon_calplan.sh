@@ -23,6 +23,21 @@ w=${SIZE%x*} h=${SIZE#*x}
 jq --argjson w "$w" --argjson h "$h" \
    '.cameras |= map((($w / .width)) as $s | .fx *= $s | .fy *= $s | .cx *= $s | .cy *= $s | .width = $w | .height = $h)' \
    etc/rig-nominal.json > "$W/rig-nominal.json"
+# at 160x120 the bottom monitor's pin is too small to detect: both rigs get a bottom
+# monitor of 1.5x the pitch, about the same centre (the simulator renders the bigger one)
+for f in "$W/rig.json" "$W/rig-nominal.json"; do
+    python3 - "$f" <<'PY'
+import json, sys
+r = json.load(open(sys.argv[1]))
+for m in r["monitors"]:
+    if m["name"] != "bottom": continue
+    p, k = m["pitch_mm"], 1.5
+    for i in range(3):
+        m["origin_mm"][i] -= (k - 1) / 2 * p * (m["width_px"] * m["u_axis"][i] + m["height_px"] * m["v_axis"][i])
+    m["pitch_mm"] = p * k
+json.dump(r, open(sys.argv[1], "w"), indent=1)
+PY
+done
 # 2 tilts x the 7 steps within 45 deg of the cameras, 4 pin shots, one alpha backdrop at 1
 # position; boards coarse enough for 160x120 cameras
 cat > "$W/plans/cal.json" <<'EOP'
@@ -41,7 +56,7 @@ cat > "$W/plans/cal.json" <<'EOP'
    "solve": true}}
 EOP
 R=$W/spool/references/cal
-vt_sim_start "$W/plans/cal.json" --scene none --spp 16 --spp-edge 16
+vt_sim_start "$W/plans/cal.json" --scene none --spp 16 --spp-edge 16 --rig "$W/rig.json"
 # board frames at this size take the simulator longer than the small tests' frames
 vt_conf "rig = $W/rig-nominal.json" "frame_timeout_ms = 8000" "device_timeout_ms = 4000"
 operator() {
