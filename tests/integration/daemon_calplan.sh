@@ -85,8 +85,10 @@ n=$(jq '.images | length' "$R/set/set.json")
 [ "$n" = 108 ] && ok set_lists_every_image || fail set_lists_every_image "$n of 108"
 [ -s "$R/solved/rig.json" ] && ok solved_rig || fail solved_rig "$(tail -3 "$R/solved/scanfit.log")"
 [ -s "$R/references.json" ] && ok references_index || fail references_index
-mkdir -p "$W/run1"
-(cd "$R" && find set solved/rig.json p000 references.json -type f | sort | xargs sha256sum) > "$W/run1.sums"
+# references.json names its calibration's id (another run, another id): compared without it
+sums() { (cd "$R" && find set solved/rig.json p000 -type f | sort | xargs sha256sum &&
+          jq -S 'del(.calibration_id)' references.json | sha256sum); }
+sums > "$W/run1.sums"
 vt_daemon_stop
 
 # ---- run 2: kill -9 during the board, and again at an operator step ----
@@ -121,7 +123,7 @@ operator
 vt_wait_state 'done|aborted|faulted' 240 > "$W/state2" || fail run2_end
 grep -qx done "$W/state2" && ok run2_done || fail run2_done "$(cat "$W/state2")"
 wait $OP_PID; OP_PID=
-(cd "$R" && find set solved/rig.json p000 references.json -type f | sort | xargs sha256sum) > "$W/run2.sums"
+sums > "$W/run2.sums"
 cmp -s "$W/run1.sums" "$W/run2.sums" && ok byte_identical_after_kill9 ||
     fail byte_identical_after_kill9 "$(diff "$W/run1.sums" "$W/run2.sums" | head -5)"
 [ -z "$(find "$R" -name '*.tmp')" ] && ok no_partial_files || fail no_partial_files
