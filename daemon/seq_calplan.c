@@ -487,7 +487,8 @@ int seq_calplan_solve(struct sequencer *s, struct vt_err *err)
 	snprintf(log, sizeof(log), "%s/scanfit.log", out);
 	snprintf(result, sizeof(result), "%s/rig.json", out);
 	scanfit_path(exe, sizeof(exe));
-	snprintf(threads, sizeof(threads), "%d", s->cfg.workers > 0 ? (int)s->cfg.workers : 0);
+	/* one thread: the solve's sums in one order, so a resumed calibration's rig is the same bytes */
+	snprintf(threads, sizeof(threads), "1");
 	if ((rc = af_mkdirs(out, err)))
 		return rc;
 	unlink(result); /* success is a fresh rig.json (the daemon's loop may reap the child) */
