@@ -10,6 +10,7 @@
 
 #include "lib/monoclock.h"
 #include "lib/parallel.h"
+#include "render/lobe_table.h"
 #include "render/raycast.h"
 #include "render/relight.h"
 #include "render/ulr.h"
@@ -23,30 +24,8 @@ void rnd_opts_default(struct rnd_opts *o)
 	o->k = 4;
 	o->threads = 0;
 	o->term_out = NULL;
+	o->no_rim_lobes = false;
 }
-
-/* A monitor of a viewpoint: pixel (a, b) is at o + pitch (a u + b v), object frame. */
-struct mon_frame {
-	struct vec3 o, u, v;
-	double pitch, w_px, h_px;
-};
-
-static void view_frame(const struct rnd_view *v, int monitor, struct mon_frame *f)
-{
-	if (monitor == RIG_BOTTOM)
-		*f = (struct mon_frame){ v->bot_origin, v->bot_u, v->bot_v, v->bot_pitch_mm, v->bot_w_px,
-					 v->bot_h_px };
-	else
-		*f = (struct mon_frame){ v->mon_origin, v->mon_u, v->mon_v, v->mon_pitch_mm, v->mon_w_px,
-					 v->mon_h_px };
-}
-
-/* The view's matte of a monitor (may be empty). */
-static const struct vt_image *view_em(const struct rnd_view *v, int monitor)
-{
-	return monitor == RIG_BOTTOM ? &v->em_bottom : &v->em;
-}
-
 
 /* ---- per-viewpoint lookups ------------------------------------------------ */
 
@@ -151,191 +130,6 @@ static struct quat frame_quat(struct vec3 c, struct vec3 mj)
 	return q_from_m3(&m);
 }
 
-/* A fitted lobe that can be physical (render.h: failed fits are dropped). */
-static bool lobe_ok(const struct mon_frame *f, const struct em_lobe *l)
-{
-	double mw = f->w_px, mh = f->h_px, diag = hypot(mw, mh);
-	for (int c = 0; c < 3; c++)
-		if (!(l->a[c] >= 0 && l->a[c] <= RND_MAX_AMPLITUDE))
-			return false;
-	if (!isfinite(l->u) || !isfinite(l->v) || !isfinite(l->theta))
-		return false;
-	if (l->u < -0.25 * mw || l->u > 1.25 * mw || l->v < -0.25 * mh || l->v > 1.25 * mh)
-		return false;
-	return l->sigma_minor >= 0 && l->sigma_major >= 0 && l->sigma_major <= diag;
-}
-
-/* The valid lobe centre of pixel (x, y) of matte em nearest to (u, v); false if none. */
-static bool nearest_centre(const struct vt_image *em, const struct mon_frame *fr, long x, long y,
-			   double u, double v, double *cu, double *cv)
-{
-	struct em_fit f;
-	double best = INFINITY;
-	if (x < 0 || y < 0 || x >= (long)em->width || y >= (long)em->height)
-		return false;
-	em_unpack(img_px(em, (size_t)x, (size_t)y), &f);
-	for (int i = 0; i < f.count; i++) {
-		const struct em_lobe *l = &f.lobe[i];
-		double d = hypot(l->u - u, l->v - v);
-		if (lobe_ok(fr, l) && d < best) {
-			best = d;
-			*cu = l->u;
-			*cv = l->v;
-		}
-	}
-	return isfinite(best);
-}
-
-/*
- * Raise lobe l of pixel (x, y) to at least its pixel's footprint on the
- * monitor (render.h): F = J J^T / 12, J the change of the lobe centre per
- * image pixel (central differences to the nearest lobe centres of the
- * neighbours, one-sided where a neighbour has none), and Sigma' = Sigma +
- * (F - Sigma)_+, the positive part of the difference: the least change that
- * makes Sigma' >= Sigma and Sigma' >= F. Centres and amplitudes are kept.
- */
-static void floor_lobe(const struct vt_image *em, const struct mon_frame *fr, size_t x, size_t y,
-		       struct em_lobe *l)
-{
-	double J[2][2]; /* J[k][axis]: d(u, v)_k / d(x, y)_axis */
-	for (int ax = 0; ax < 2; ax++) {
-		long dx = ax == 0, dy = ax == 1;
-		double up = 0, vp = 0, um = 0, vm = 0;
-		bool p = nearest_centre(em, fr, (long)x + dx, (long)y + dy, l->u, l->v, &up, &vp);
-		bool m = nearest_centre(em, fr, (long)x - dx, (long)y - dy, l->u, l->v, &um, &vm);
-		double h = p && m ? 0.5 : 1;
-		if (!p) {
-			up = l->u;
-			vp = l->v;
-		}
-		if (!m) {
-			um = l->u;
-			vm = l->v;
-		}
-		J[0][ax] = h * (up - um);
-		J[1][ax] = h * (vp - vm);
-	}
-	double f00 = (J[0][0] * J[0][0] + J[0][1] * J[0][1]) / 12;
-	double f11 = (J[1][0] * J[1][0] + J[1][1] * J[1][1]) / 12;
-	double f01 = (J[0][0] * J[1][0] + J[0][1] * J[1][1]) / 12;
-	double ct = cos(l->theta), st = sin(l->theta);
-	double a = l->sigma_major * l->sigma_major, b = l->sigma_minor * l->sigma_minor;
-	double s00 = a * ct * ct + b * st * st, s11 = a * st * st + b * ct * ct, s01 = (a - b) * ct * st;
-	/* D = F - Sigma = l1 e1 e1^T + l2 e2 e2^T; keep the positive eigenvalues */
-	double d00 = f00 - s00, d11 = f11 - s11, d01 = f01 - s01;
-	double tr = 0.5 * (d00 + d11), disc = hypot(0.5 * (d00 - d11), d01);
-	double l1 = tr + disc, l2 = tr - disc;
-	if (!(l1 > 0))
-		return;
-	double phi = 0.5 * atan2(2 * d01, d00 - d11), ex = cos(phi), ey = sin(phi);
-	s00 += l1 * ex * ex + fmax(0, l2) * ey * ey;
-	s11 += l1 * ey * ey + fmax(0, l2) * ex * ex;
-	s01 += (l1 - fmax(0, l2)) * ex * ey;
-	tr = 0.5 * (s00 + s11);
-	disc = hypot(0.5 * (s00 - s11), s01);
-	l->sigma_major = sqrt(tr + disc);
-	l->sigma_minor = sqrt(fmax(tr - disc, l->sigma_minor * l->sigma_minor));
-	l->theta = 0.5 * atan2(2 * s01, s00 - s11);
-	if (l->theta <= -VT_PI / 2)
-		l->theta += VT_PI;
-}
-
-/* The view's lobe table for a monitor, rebuilt when its matte is not the one it was built from. */
-static void build_lobes(struct rnd_view *v, int monitor, const struct mon_frame *fr)
-{
-	const struct vt_image *em = view_em(v, monitor);
-	struct rnd_lobe_table *t = &v->lobes[monitor];
-	if (t->src == em->data && t->w == em->width && t->h == em->height && t->first)
-		return;
-	free(t->first);
-	free(t->lobe);
-	memset(t, 0, sizeof(*t));
-	size_t n = em->width * em->height, nl = 0;
-	t->first = malloc((n + 1) * sizeof(uint32_t));
-	t->lobe = malloc((2 * n + 1) * sizeof(struct rnd_lobe));
-	if (!t->first || !t->lobe) {
-		free(t->first);
-		free(t->lobe);
-		memset(t, 0, sizeof(*t));
-		return; /* classify reads the matte itself */
-	}
-	for (size_t i = 0; i < n; i++) {
-		struct em_fit f;
-		t->first[i] = (uint32_t)nl;
-		em_unpack(em->data + i * em->channels, &f);
-		for (int k = 0; k < f.count; k++) {
-			const struct em_lobe *l = &f.lobe[k];
-			if (!lobe_ok(fr, l))
-				continue;
-			double pitch = fr->pitch, ct = cos(l->theta), st = sin(l->theta);
-			struct vec3 m0 = v3_add(fr->o, v3_add(v3_scale(fr->u, l->u * pitch),
-							     v3_scale(fr->v, l->v * pitch)));
-			struct vec3 e1 = v3_scale(v3_add(v3_scale(fr->u, ct), v3_scale(fr->v, st)),
-						  l->sigma_major * pitch);
-			struct vec3 e2 = v3_scale(v3_add(v3_scale(fr->u, -st), v3_scale(fr->v, ct)),
-						  l->sigma_minor * pitch);
-			struct rnd_lobe *r = &t->lobe[nl++];
-			for (int c = 0; c < 3; c++)
-				r->a[c] = (float)(isfinite(l->a[c]) ? fmax(0, l->a[c]) : 0);
-			r->m0[0] = (float)m0.x, r->m0[1] = (float)m0.y, r->m0[2] = (float)m0.z;
-			r->e1[0] = (float)e1.x, r->e1[1] = (float)e1.y, r->e1[2] = (float)e1.z;
-			r->e2[0] = (float)e2.x, r->e2[1] = (float)e2.y, r->e2[2] = (float)e2.z;
-		}
-	}
-	t->first[n] = (uint32_t)nl;
-	t->w = em->width;
-	t->h = em->height;
-	t->src = em->data;
-}
-
-struct floor_ctx {
-	struct rnd_model *m;
-	int monitor;
-};
-
-static void floor_views(void *ctx, size_t begin, size_t end, int thread)
-{
-	const struct floor_ctx *c = ctx;
-	(void)thread;
-	for (size_t i = begin; i < end; i++) {
-		struct rnd_view *v = &c->m->view[i];
-		struct vt_image *em = c->monitor == RIG_BOTTOM ? &v->em_bottom : &v->em;
-		struct mon_frame fr;
-		if (!em->data)
-			continue;
-		view_frame(v, c->monitor, &fr);
-		if (v->em_footprint[c->monitor]) {
-			build_lobes(v, c->monitor, &fr);
-			continue;
-		}
-		/* in place: the floor moves no centre, so neighbours read the same either way */
-		for (size_t y = 0; y < em->height; y++)
-			for (size_t x = 0; x < em->width; x++) {
-				struct em_fit f;
-				float *px = img_px(em, x, y);
-				em_unpack(px, &f);
-				bool changed = false;
-				for (int k = 0; k < f.count; k++)
-					if (lobe_ok(&fr, &f.lobe[k])) {
-						struct em_lobe before = f.lobe[k];
-						floor_lobe(em, &fr, x, y, &f.lobe[k]);
-						changed |= memcmp(&before, &f.lobe[k], sizeof(before)) != 0;
-					}
-				if (changed)
-					em_pack(&f, px);
-			}
-		v->em_footprint[c->monitor] = true;
-		build_lobes(v, c->monitor, &fr);
-	}
-}
-
-void rnd_model_floor_lobes(struct rnd_model *m, int threads)
-{
-	for (int mo = 0; mo < 2; mo++) {
-		struct floor_ctx c = { m, mo };
-		par_for(m->n_views, 1, threads, floor_views, &c);
-	}
-}
 
 /* The frame of viewpoint v's monitor; -VT_EMISSING without that monitor. */
 static int lobe_frame(const struct rnd_view *v, int monitor, struct mon_frame *f)
@@ -376,7 +170,7 @@ static struct vec3 rotate_a_to_b(struct vec3 a, struct vec3 b, struct vec3 x)
 /*
  * A reflective lobe measured along view ray vj carried to the eye's ray ve
  * (render.h): turned with the mirror ray. False when the carried centre no
- * longer falls on the monitor (within the margin lobe_ok allows), seen from p.
+ * longer falls on the monitor (within the margin rnd_lobe_ok allows), seen from p.
  */
 static bool carry_reflected(const struct mon_frame *f, struct vec3 p, struct vec3 n, struct vec3 vj,
 			    struct vec3 ve, struct rlobe *r)
@@ -454,7 +248,7 @@ static void classify(const struct rnd_view *v, int monitor, size_t x, size_t y, 
 		if (table) {
 			reproject_table(&t->lobe[i0 + (size_t)i], p, &r);
 		} else {
-			if (!lobe_ok(&fr, &f.lobe[i]))
+			if (!rnd_lobe_ok(&fr, &f.lobe[i]))
 				continue;
 			reproject(&fr, &f.lobe[i], p, &r);
 		}
@@ -523,8 +317,13 @@ static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, stru
 				continue;
 			x = x < 0 ? 0 : x >= (long)em->width ? (long)em->width - 1 : x;
 			y = y < 0 ? 0 : y >= (long)em->height ? (long)em->height - 1 : y;
+			/* a diffuse pixel's monitor light is its Lambertian term in C' (relight.h) */
+			double gd = v->smooth.data && !s->m->no_extrapolation
+					    ? img_px(&v->smooth, (size_t)x, (size_t)y)[0] : 0;
+			if (gd >= 1)
+				continue;
 			classify(v, monitor, (size_t)x, (size_t)y, p, n, s->eye, lob[nt], have[nt]);
-			tw[nt++] = w[j] * bw;
+			tw[nt++] = w[j] * bw * (1 - gd);
 		}
 	}
 	for (int cls = 0; cls < 2; cls++) {
@@ -606,11 +405,13 @@ static void cast_rows(void *ctx, size_t begin, size_t end, int thread)
  * nor a neighbour meets the hull.
  */
 static bool pixel_hit(const struct shade_ctx *s, size_t x, size_t y, struct vec3 oo, struct vec3 dd,
-		      struct ray_hit *hit, bool *own)
+		      struct ray_hit *hit, bool *own, size_t *qx, size_t *qy)
 {
 	size_t w = s->out->width, h = s->out->height;
 	const struct pix_hit *ph = &s->hits[y * w + x];
 	*own = ph->t >= 0;
+	*qx = x;
+	*qy = y;
 	if (!*own) {
 		ph = NULL;
 		for (int j = -1; j <= 1; j++)
@@ -619,8 +420,11 @@ static bool pixel_hit(const struct shade_ctx *s, size_t x, size_t y, struct vec3
 				if (xi < 0 || yj < 0 || xi >= (long)w || yj >= (long)h)
 					continue;
 				const struct pix_hit *q = &s->hits[(size_t)yj * w + (size_t)xi];
-				if (q->t >= 0 && (!ph || q->t < ph->t))
+				if (q->t >= 0 && (!ph || q->t < ph->t)) {
 					ph = q;
+					*qx = (size_t)xi;
+					*qy = (size_t)yj;
+				}
 			}
 		if (!ph)
 			return false;
@@ -632,12 +436,148 @@ static bool pixel_hit(const struct shade_ctx *s, size_t x, size_t y, struct vec3
 	return true;
 }
 
-static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
+/* Per-thread candidate lists of shade_point (n_views each). */
+struct shade_scratch {
+	struct vec3 *cen, *cen_em[2];
+	size_t *cand, *cand_em[2];
+};
+
+/*
+ * The terms of the surface point `hit` seen through pixel (x, y): the blended
+ * alpha, alpha C' and, when `lobes`, alpha C'' per monitor (e[RIG_BACK],
+ * e[RIG_BOTTOM]; 0 for a monitor the options leave out). *unseen: no
+ * viewpoint's visibility bit holds the point (the fallback was used).
+ */
+static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, size_t x, size_t y,
+			const struct ray_hit *hit, bool lobes, double *al_out, double c1[3], double e[2][3],
+			bool *unseen)
 {
-	struct shade_ctx *s = ctx;
 	struct rnd_model *m = s->m;
 	const struct hull *h = &m->hull;
 	size_t nvw = h->n_views;
+	unsigned mons = s->o.em_monitors ? s->o.em_monitors : (1u << RIG_BACK) | (1u << RIG_BOTTOM);
+	size_t nc = 0, nce[2] = { 0, 0 }, vi[ULR_MAX_K], vie[2][ULR_MAX_K];
+	double w[ULR_MAX_K], we[2][ULR_MAX_K], pxy[ULR_MAX_K][2], pxye[2][ULR_MAX_K][2], al = 0;
+	size_t nsel = 0, nsel_e[2] = { 0, 0 };
+
+	*unseen = false;
+	c1[0] = c1[1] = c1[2] = 0;
+	for (int mo = 0; mo < 2; mo++)
+		e[mo][0] = e[mo][1] = e[mo][2] = 0;
+	if (s->only_view >= 0) {
+		vi[0] = (size_t)s->only_view;
+		w[0] = 1;
+		pxy[0][0] = (double)x + 0.5;
+		pxy[0][1] = (double)y + 0.5;
+		nsel = 1;
+		for (int mo = 0; mo < 2; mo++) {
+			vie[mo][0] = vi[0];
+			we[mo][0] = 1;
+			pxye[mo][0][0] = pxy[0][0];
+			pxye[mo][0][1] = pxy[0][1];
+			nsel_e[mo] = view_em(&m->view[vi[0]], mo)->data ? 1 : 0;
+		}
+	} else {
+		for (int pass = 0; pass < 2 && !nc; pass++) {
+			for (size_t hv = 0; hv < nvw; hv++) {
+				long v = m->hull_to_view[hv];
+				double qx, qy;
+				if (v < 0)
+					continue;
+				/* a viewpoint the eye sits on sees this point (it is the first hit) */
+				if (pass == 0 && !hull_visible(h, hit->point, hv) &&
+				    v3_len(v3_sub(m->view[v].cam.center, s->eye)) > 1e-6)
+					continue;
+				if (!project_in(&m->view[v], hit->p, &qx, &qy))
+					continue;
+				sc->cen[nc] = m->view[v].cam.center;
+				sc->cand[nc++] = (size_t)v;
+				for (int mo = 0; mo < 2; mo++)
+					if (view_em(&m->view[v], mo)->data) {
+						sc->cen_em[mo][nce[mo]] = m->view[v].cam.center;
+						sc->cand_em[mo][nce[mo]++] = (size_t)v;
+					}
+			}
+			if (pass == 0 && !nc)
+				*unseen = true;
+		}
+		size_t id[ULR_MAX_K];
+		nsel = ulr_weights(hit->p, s->eye, sc->cen, nc, s->o.k, id, w);
+		for (size_t j = 0; j < nsel; j++) {
+			vi[j] = sc->cand[id[j]];
+			project_in(&m->view[vi[j]], hit->p, &pxy[j][0], &pxy[j][1]);
+		}
+		for (int mo = 0; mo < 2; mo++) {
+			nsel_e[mo] = ulr_weights(hit->p, s->eye, sc->cen_em[mo], nce[mo], s->o.k, id, we[mo]);
+			for (size_t j = 0; j < nsel_e[mo]; j++) {
+				vie[mo][j] = sc->cand_em[mo][id[j]];
+				project_in(&m->view[vie[mo][j]], hit->p, &pxye[mo][j][0], &pxye[mo][j][1]);
+			}
+		}
+	}
+	for (size_t j = 0; j < nsel; j++) {
+		const struct rnd_view *v = &m->view[vi[j]];
+		double a, c3[3];
+		if (s->only_view >= 0)
+			a = img_px(&v->alpha, x, y)[0];
+		else
+			bilerp(&v->alpha, pxy[j][0], pxy[j][1], 0, 1, &a);
+		al += w[j] * a;
+		if ((s->o.terms & RND_TERM_REFLECT) && v->relit.data) {
+			if (s->only_view >= 0)
+				for (int c = 0; c < 3; c++)
+					c3[c] = img_px(&v->relit, x, y)[c];
+			else
+				bilerp(&v->relit, pxy[j][0], pxy[j][1], 0, 3, c3);
+			for (int c = 0; c < 3; c++)
+				c1[c] += w[j] * c3[c];
+		}
+	}
+	for (int mo = 0; lobes && mo < 2; mo++)
+		if ((s->o.terms & RND_TERM_ENVMATTE) && (mons & (1u << mo)) && nsel_e[mo])
+			env_term(s, mo, hit->p, hit->n, vie[mo], we[mo], nsel_e[mo],
+				 (const double(*)[2])pxye[mo], e[mo]);
+	*al_out = fmin(1, fmax(0, al));
+}
+
+/*
+ * A rim pixel's C'' (its centre ray misses the hull, a neighbour's does not;
+ * pixel_hit): its point is not on a surface, so no lobe can be reprojected
+ * from it, but the part of the pixel that is covered is the surface its
+ * neighbour sees. So it gets that neighbour's C'' per unit of the
+ * neighbour's alpha, times its own alpha: e[mo] = alpha e_q[mo] / alpha_q,
+ * nothing when alpha_q < RND_RIM_MIN_ALPHA (a neighbour hardly covered says
+ * little per unit alpha). Why: without it a rim pixel with alpha near 1 had
+ * C' only and showed as a dark speck (test_render/test_novel_alpha: 24 of
+ * 728 object pixels off their 3x3 median by > 50 %, all of them such rim
+ * pixels).
+ */
+#define RND_RIM_MIN_ALPHA 0.25
+
+static void rim_lobes(const struct shade_ctx *s, struct shade_scratch *sc, size_t qx, size_t qy,
+		      double al, double e[2][3])
+{
+	const struct pix_hit *ph = &s->hits[qy * s->out->width + qx];
+	struct vec3 o, d;
+	struct ray_hit hit;
+	double alq, c1[3];
+	bool unseen;
+	rig_camera_ray(s->cam, (double)qx + 0.5, (double)qy + 0.5, &o, &d);
+	hit.t = ph->t;
+	hit.point = ph->point;
+	hit.p = v3_madd(m3_apply(&s->to_obj, o), m3_apply(&s->to_obj, d), ph->t);
+	hit.n = v3(ph->n[0], ph->n[1], ph->n[2]);
+	shade_point(s, sc, qx, qy, &hit, true, &alq, c1, e, &unseen);
+	double f = alq >= RND_RIM_MIN_ALPHA ? al / alq : 0;
+	for (int mo = 0; mo < 2; mo++)
+		for (int c = 0; c < 3; c++)
+			e[mo][c] *= f;
+}
+
+static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
+{
+	struct shade_ctx *s = ctx;
+	size_t nvw = s->m->hull.n_views;
 	struct vec3 *cen = malloc(nvw * sizeof(*cen) * 3);
 	size_t *cand = malloc(nvw * sizeof(size_t) * 3);
 	if (!cen || !cand) {
@@ -646,24 +586,24 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 		return; /* rows stay background; counted as no object */
 	}
 	/* per monitor: the candidates that have its matte */
-	struct vec3 *cen_em[2] = { cen + nvw, cen + 2 * nvw };
-	size_t *cand_em[2] = { cand + nvw, cand + 2 * nvw };
-	unsigned mons = s->o.em_monitors ? s->o.em_monitors : (1u << RIG_BACK) | (1u << RIG_BOTTOM);
+	struct shade_scratch sc = { cen, { cen + nvw, cen + 2 * nvw }, cand, { cand + nvw, cand + 2 * nvw } };
+	(void)thread;
 
 	for (size_t y = begin; y < end; y++) {
 		size_t n_obj = 0, n_unseen = 0;
 		for (size_t x = 0; x < s->out->width; x++) {
 			struct vec3 o, d, bgd;
-			double bg[3], rgb[3] = { 0, 0, 0 }, al = 0;
+			double bg[3], rgb[3], al, e[2][3];
 			rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
 			bgd = d;
 			env_lookup(s->env, bgd, bg);
 			struct vec3 oo = m3_apply(&s->to_obj, o), dd = m3_apply(&s->to_obj, d);
 			struct ray_hit hit;
-			bool own;
+			bool own, unseen;
+			size_t qx, qy;
 			float *px = img_px(s->out, x, y);
 			float *tp = s->o.term_out ? img_px(s->o.term_out, x, y) : NULL;
-			if (!pixel_hit(s, x, y, oo, dd, &hit, &own)) {
+			if (!pixel_hit(s, x, y, oo, dd, &hit, &own, &qx, &qy)) {
 				for (int c = 0; c < 3; c++)
 					px[c] = (float)bg[c];
 				if (tp)
@@ -674,97 +614,19 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 				continue;
 			}
 			n_obj++;
-			size_t nc = 0, nce[2] = { 0, 0 }, vi[ULR_MAX_K], vie[2][ULR_MAX_K];
-			double w[ULR_MAX_K], we[2][ULR_MAX_K], pxy[ULR_MAX_K][2], pxye[2][ULR_MAX_K][2];
-			size_t nsel = 0, nsel_e[2] = { 0, 0 };
-			if (s->only_view >= 0) {
-				vi[0] = (size_t)s->only_view;
-				w[0] = 1;
-				pxy[0][0] = (double)x + 0.5;
-				pxy[0][1] = (double)y + 0.5;
-				nsel = 1;
-				for (int mo = 0; mo < 2; mo++) {
-					vie[mo][0] = vi[0];
-					we[mo][0] = 1;
-					pxye[mo][0][0] = pxy[0][0];
-					pxye[mo][0][1] = pxy[0][1];
-					nsel_e[mo] = view_em(&m->view[vi[0]], mo)->data ? 1 : 0;
-				}
-			} else {
-				for (int pass = 0; pass < 2 && !nc; pass++) {
-					for (size_t hv = 0; hv < nvw; hv++) {
-						long v = m->hull_to_view[hv];
-						double qx, qy;
-						if (v < 0)
-							continue;
-						/* a viewpoint the eye sits on sees this point (it is the first hit) */
-						if (pass == 0 && !hull_visible(h, hit.point, hv) &&
-						    v3_len(v3_sub(m->view[v].cam.center, s->eye)) > 1e-6)
-							continue;
-						if (!project_in(&m->view[v], hit.p, &qx, &qy))
-							continue;
-						cen[nc] = m->view[v].cam.center;
-						cand[nc++] = (size_t)v;
-						for (int mo = 0; mo < 2; mo++)
-							if (view_em(&m->view[v], mo)->data) {
-								cen_em[mo][nce[mo]] = m->view[v].cam.center;
-								cand_em[mo][nce[mo]++] = (size_t)v;
-							}
-					}
-					if (pass == 0 && !nc && own)
-						n_unseen++;
-				}
-				size_t id[ULR_MAX_K];
-				nsel = ulr_weights(hit.p, s->eye, cen, nc, s->o.k, id, w);
-				for (size_t j = 0; j < nsel; j++) {
-					vi[j] = cand[id[j]];
-					project_in(&m->view[vi[j]], hit.p, &pxy[j][0], &pxy[j][1]);
-				}
-				for (int mo = 0; mo < 2; mo++) {
-					nsel_e[mo] = ulr_weights(hit.p, s->eye, cen_em[mo], nce[mo], s->o.k, id,
-								 we[mo]);
-					for (size_t j = 0; j < nsel_e[mo]; j++) {
-						vie[mo][j] = cand_em[mo][id[j]];
-						project_in(&m->view[vie[mo][j]], hit.p, &pxye[mo][j][0],
-							   &pxye[mo][j][1]);
-					}
-				}
-			}
-			for (size_t j = 0; j < nsel; j++) {
-				const struct rnd_view *v = &m->view[vi[j]];
-				double a, c3[3];
-				if (s->only_view >= 0)
-					a = img_px(&v->alpha, x, y)[0];
-				else
-					bilerp(&v->alpha, pxy[j][0], pxy[j][1], 0, 1, &a);
-				al += w[j] * a;
-				if ((s->o.terms & RND_TERM_REFLECT) && v->relit.data) {
-					if (s->only_view >= 0)
-						for (int c = 0; c < 3; c++)
-							c3[c] = img_px(&v->relit, x, y)[c];
-					else
-						bilerp(&v->relit, pxy[j][0], pxy[j][1], 0, 3, c3);
-					for (int c = 0; c < 3; c++)
-						rgb[c] += w[j] * c3[c];
-				}
-			}
+			shade_point(s, &sc, x, y, &hit, own, &al, rgb, e, &unseen);
+			n_unseen += unseen && own;
+			if (!own && al > 0 && !s->o.no_rim_lobes)
+				rim_lobes(s, &sc, qx, qy, al, e);
 			if (tp)
 				for (int c = 0; c < 3; c++)
 					tp[3 * RND_OUT_REFLECT + c] = (float)rgb[c];
-			/* a rim point is not on the surface: no lobe can be reprojected from it */
 			for (int mo = 0; mo < 2; mo++)
-				if ((s->o.terms & RND_TERM_ENVMATTE) && (mons & (1u << mo)) && nsel_e[mo] &&
-				    own) {
-					double e[3];
-					env_term(s, mo, hit.p, hit.n, vie[mo], we[mo], nsel_e[mo],
-						 (const double(*)[2])pxye[mo], e);
-					for (int c = 0; c < 3; c++)
-						rgb[c] += e[c];
+				for (int c = 0; c < 3; c++) {
+					rgb[c] += e[mo][c];
 					if (tp) /* RND_OUT_EM_BACK + RIG_BACK, RND_OUT_EM_BOTTOM + RIG_BOTTOM */
-						for (int c = 0; c < 3; c++)
-							tp[3 * (RND_OUT_EM_BACK + mo) + c] = (float)e[c];
+						tp[3 * (RND_OUT_EM_BACK + mo) + c] = (float)e[mo][c];
 				}
-			al = fmin(1, fmax(0, al));
 			if (tp)
 				for (int c = 0; c < 3; c++)
 					tp[3 * RND_OUT_BACKGROUND + c] = (float)((1 - al) * bg[c]);
@@ -801,8 +663,13 @@ static void relit_views(void *ctx, size_t begin, size_t end, int thread)
 		img_free(&vw->relit);
 		if (!vw->has_pca)
 			continue;
-		int rc = relight_view(&c->m->rig, &vw->pca, vw->turntable_deg, c->env, c->tt_deg, c->flags,
-				      &c->cells[thread], &vw->relit, &e);
+		int rc = 0;
+		if (!c->m->no_extrapolation && !vw->smooth.data)
+			rc = relight_smoothness(&c->m->rig, &vw->pca, &vw->smooth, &e);
+		if (!rc)
+			rc = relight_view(&c->m->rig, &vw->pca, vw->turntable_deg, c->env, c->tt_deg, c->flags,
+					  &c->cells[thread], c->m->no_extrapolation ? NULL : &vw->smooth,
+					  &vw->relit, &e);
 		int zero = 0;
 		if (rc && atomic_compare_exchange_strong(&c->rc, &zero, rc))
 			snprintf(c->msg, sizeof(c->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);

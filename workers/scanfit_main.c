@@ -8,6 +8,8 @@
  *                     [--no-active-set] [--split-direct] [--threads N]
  *   scanfit pca       CAPTURE_SET_DIR --out DIR [--rms R] [--global] [--mask FILE]
  *   scanfit all       CAPTURE_SET_DIR --out DIR        (alpha, envmatte, pca)
+ *   (any stage: --no-variance fits as if the captures had no "variance"
+ *    channels: envmatte unweighted, no PCA noise floor, alpha's constants)
  *   scanfit composite FIT_DIR --backdrop IMAGE --out FILE
  *   scanfit jobs      SPOOL [--json] [--phase 0|1|2]
  *   scanfit run       SPOOL JOB [--threads N] [--wait S]
@@ -22,9 +24,10 @@
  * the set lacks the stage's images (a line says which). complete writes
  * SPOOL/model/complete.json once no job is needed (exit 1 while some are).
  * The Slurm job arrays (etc/slurm/fit.sbatch) are these three commands.
- *   scanfit calibrate SET --out DIR [--rig NOMINAL] [--threads N]
- *                     the geometric camera calibration of a calibration set
- *                     (workers/calib_set.h): DIR/rig.json, one line per camera
+ *   scanfit calibrate SET --out DIR [--rig NOMINAL] [--threads N] [--pitch-prior MM] [--quiet]
+ *                     the whole calibration of a calibration set from the nominal
+ *                     rig (workers/calib_chain.h): DIR/rig.json,
+ *                     DIR/calibration-report.json and .md; progress on stderr
  *
  * envmatte uses DIR/alpha.exr (or --alpha) for its object pixels when present;
  * pca uses the silhouette likewise for its blocks. The stages are the worker
@@ -52,7 +55,7 @@
 #include "lib/pattern.h"
 #include "lib/pngio.h"
 #include "workers/alpha.h"
-#include "workers/calib_set.h"
+#include "workers/calib_chain.h"
 #include "workers/composite.h"
 #include "workers/envmatte.h"
 #include "workers/fitio.h"
@@ -72,11 +75,14 @@ static int usage(const char *why)
 		"       scanfit run SPOOL JOB [--threads N] [--wait S]   (JOB: \"alpha p000 c3\", \"hull\")\n"
 		"       scanfit complete SPOOL\n"
 		"       scanfit calibrate SET --out DIR [--rig NOMINAL (etc/rig-nominal.json)] [--threads N]\n"
+		"                 [--pitch-prior MM (monitors' datasheet pitch, held)] [--quiet]\n"
 		"alpha:    --alpha-t A (0.05)  --n-e N (50 per 640x480 of image area)\n"
 		"envmatte: --alpha FILE  --max-iter N (10)  --lobes 1|2 (2)  --sweep-step K (1)\n"
 		"          --directions MASK (all; bit g = direction group g)  --no-active-set\n"
 		"          --split-direct  --threads N\n"
-		"pca:      --rms R (0.01 of the mean radiance)  --global  --mask FILE\n");
+		"pca:      --rms R (0.01 of the mean radiance)  --global  --mask FILE\n"
+		"any:      --no-variance  (ignore the captures' variance channels: envmatte\n"
+		"          unweighted, no PCA noise floor, alpha's constant floors)\n");
 	return 2;
 }
 
@@ -120,7 +126,8 @@ static int parse_opt(const char *k, const char *val, struct args *a, struct vt_e
 /* The command line into a; -VT_EUSAGE with the option named in err. */
 static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 {
-	static const char *const flags[] = { "--no-active-set", "--split-direct", "--global" };
+	static const char *const flags[] = { "--no-active-set", "--split-direct", "--global",
+					     "--no-variance" };
 	int rc;
 
 	memset(a, 0, sizeof(*a));
@@ -132,7 +139,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 	for (int i = 3; i < argc; i++) {
 		const char *k = argv[i], *val = i + 1 < argc ? argv[i + 1] : NULL;
 		size_t f;
-		for (f = 0; f < 3 && strcmp(k, flags[f]); f++)
+		for (f = 0; f < 4 && strcmp(k, flags[f]); f++)
 			;
 		if (f == 0)
 			a->jo.em.active_set = false;
@@ -140,7 +147,10 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 			a->jo.em.split_direct = true;
 		else if (f == 2)
 			a->jo.pca.global_budget = true;
-		if (f < 3)
+		else if (f == 3) /* the fits as before the merge's variance */
+			a->jo.em.use_variance = a->jo.pca.noise_from_captures =
+				a->jo.alpha.use_variance = false;
+		if (f < 4)
 			continue;
 		if (!val)
 			return vt_errf(err, -VT_EUSAGE, "%s needs a value", k);
@@ -305,10 +315,14 @@ static int run_calibrate(int argc, char **argv)
 {
 	const char *set = NULL, *out = NULL, *rig = "etc/rig-nominal.json";
 	struct vt_err err = { "" };
-	double threads = 0;
-	int rc;
+	double threads = 0, prior = 0;
+	int rc, quiet = 0;
 
 	for (int i = 2; i < argc; i++) {
+		if (!strcmp(argv[i], "--quiet")) {
+			quiet = 1;
+			continue;
+		}
 		if (argv[i][0] != '-') {
 			if (set)
 				return usage("calibrate: one SET only");
@@ -324,12 +338,16 @@ static int run_calibrate(int argc, char **argv)
 		else if (!strcmp(argv[i], "--threads")) {
 			if (cliarg_double("--threads", argv[++i], 0, 256, &threads, &err))
 				return usage(err.msg);
+		} else if (!strcmp(argv[i], "--pitch-prior")) {
+			if (cliarg_double("--pitch-prior", argv[++i], 0.001, 100, &prior, &err))
+				return usage(err.msg);
 		} else
 			return usage("calibrate: unknown option");
 	}
 	if (!set || !out)
 		return usage("calibrate: SET and --out DIR are required");
-	if ((rc = calib_set_calibrate(set, rig, out, (int)threads, stdout, &err))) {
+	struct calib_chain_opts co = { (int)threads, prior, quiet, stdout };
+	if ((rc = calib_chain_run(set, rig, out, &co, &err))) {
 		fprintf(stderr, "scanfit: calibrate: %s\n", vt_err_msg(&err, rc));
 		return 1;
 	}
