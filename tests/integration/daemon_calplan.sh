@@ -1,16 +1,18 @@
 #!/bin/sh
 # A calibration plan through scannerd and the simulated rig (issue 15): the
 # plan's operator steps (wedge tilts, clearing the turntable) pause the run
-# with their prompt in `scanctl status` / the status JSON, and the simulated
-# operator (`scansim operator`) changes the simulator's scene and resumes, as
-# a person would. The board and pin captures form the calibration set in the
-# calibration's folder, the alpha references follow, and the solve (a child
-# `scanfit calibrate`) writes solved/rig.json. Run twice: once straight
-# through, once with kill -9 of scannerd mid-plan (during the board captures,
-# and again while paused at an operator step) and a resume: the set, the
-# references and the solved rig are byte-identical. Then a scan links the
-# calibrated rig (its rig.json is the solved one) and, with no calibration,
-# falls back to the configured rig with a warning.
+# with their prompt in `scanctl status`, `scanctl watch` and the status JSON,
+# and the simulated operator (`scansim operator`) changes the simulator's
+# scene and resumes, as a person would. The board and pin captures form the
+# calibration set in the calibration's folder, the alpha references follow,
+# and the solve (a child `scanfit calibrate`) writes solved/rig.json. Run
+# twice: once straight through, once with kill -9 of scannerd mid-plan (during
+# the board captures, and again while paused at an operator step) and a
+# resume: the set, the references and the solved rig are byte-identical. Then
+# a scan links the calibrated rig (its rig.json is the solved one).
+# make test's size: three cameras (1, 3, 5 of the rig: 5 sees the pin steeply enough), 2 tilts x the 7 board
+# steps within 45 deg of 0, 4 pin shots. VT_CALPLAN_FULL=1 (make bench:
+# tests/bench/bench_calplan.sh): all six cameras.
 T_NAME=daemon_calplan
 VT_TEST_SIZE=${VT_CALPLAN_SIZE:-160x120}
 . tests/integration/daemon_lib.inc
@@ -18,11 +20,21 @@ vt_enter_netns "$@"
 vt_setup
 SIZE=$VT_TEST_SIZE
 cp "$BUILD/bin/scanfit" "$W/bin/scanfit" || exit 1
+if [ "${VT_CALPLAN_FULL:-0}" = 1 ]; then
+    CAMS='[0, 1, 2, 3, 4, 5]' PICK='.' STEPS=24 MAXDEG=45 PINS=4 KILL_AT=5
+else
+    CAMS='[0, 1, 2]' PICK='[.[1], .[3], .[5]]' STEPS=24 MAXDEG=45 PINS=4 KILL_AT=5
+fi
+N_CAM=$(echo "$CAMS" | jq length)
+# board steps within MAXDEG of the cameras, per tilt
+N_STEP=$(python3 -c "import sys; n, m = int(sys.argv[1]), float(sys.argv[2]); print(sum(1 for k in range(n) if min(360 * k / n, 360 - 360 * k / n) <= m + 1e-9))" $STEPS $MAXDEG)
+N_IMG=$((N_CAM * (2 * N_STEP + PINS)))
+jq ".cameras |= $PICK" "$W/rig.json" > "$W/rig.json.new" && mv "$W/rig.json.new" "$W/rig.json"
 # the scannerd side starts from the nominal rig at the test size (the simulator renders the true one)
 w=${SIZE%x*} h=${SIZE#*x}
 jq --argjson w "$w" --argjson h "$h" \
    '.cameras |= map((($w / .width)) as $s | .fx *= $s | .fy *= $s | .cx *= $s | .cy *= $s | .width = $w | .height = $h)' \
-   etc/rig-nominal.json > "$W/rig-nominal.json"
+   etc/rig-nominal.json | jq ".cameras |= $PICK" > "$W/rig-nominal.json"
 # at 160x120 the bottom monitor's pin is too small to detect: both rigs get a bottom
 # monitor of 1.5x the pitch, about the same centre (the simulator renders the bigger one)
 for f in "$W/rig.json" "$W/rig-nominal.json"; do
@@ -38,21 +50,21 @@ for m in r["monitors"]:
 json.dump(r, open(sys.argv[1], "w"), indent=1)
 PY
 done
-# 2 tilts x the 7 steps within 45 deg of the cameras, 4 pin shots, one alpha backdrop at 1
-# position; boards coarse enough for 160x120 cameras
-cat > "$W/plans/cal.json" <<'EOP'
+# 2 tilts x the steps within MAXDEG of the cameras, the pin shots, one alpha backdrop at
+# 1 position; boards coarse enough for 160x120 cameras
+cat > "$W/plans/cal.json" <<EOP
 {"format": "vitrine-scan-plan", "version": 1, "name": "cal",
  "turntable": {"positions": 1, "start_deg": 0, "step_deg": 30},
  "exposure": {"bracket_us": [4000, 32000], "single_us": 8000, "hdr": false},
- "alpha": {"cameras": [0, 1, 2, 3, 4, 5], "monitor": "all", "hdr": false,
+ "alpha": {"cameras": $CAMS, "monitor": "all", "hdr": false,
            "backdrops": [{"wavelength_px": 37, "direction": [1, 0], "phase": 0}]},
  "calibration": {
-   "cameras": [0, 1, 2, 3, 4, 5],
+   "cameras": $CAMS,
    "board": {"squares_x": 7, "squares_y": 5, "square_mm": 50, "marker_mm": 36,
-             "dictionary": 1, "tilts_deg": [45, 65], "steps": 24, "max_step_deg": 45,
+             "dictionary": 1, "tilts_deg": [45, 65], "steps": $STEPS, "max_step_deg": $MAXDEG,
              "exposure_us": 15686},
    "pin": {"squares_x": 7, "squares_y": 5, "square_px": 68, "marker_px": 52,
-           "dictionary": 0, "shots": 4, "exposure_us": 8000},
+           "dictionary": 0, "shots": $PINS, "exposure_us": 8000},
    "solve": true}}
 EOP
 R=$W/spool/references/cal
@@ -64,11 +76,14 @@ operator() {
         >> "$W/operator.log" 2>&1 &
     OP_PID=$!
 }
-OP_PID=
-trap 'kill $OP_PID 2>/dev/null; vt_cleanup' EXIT INT TERM
+OP_PID= WATCH_PID=
+trap 'kill $OP_PID $WATCH_PID 2>/dev/null; vt_cleanup' EXIT INT TERM
 
 # ---- run 1: straight through ----
 vt_daemon_start
+# the operator's view: scanctl watch from the start (its events, bounded by timeout)
+timeout 600 "$BIN/scanctl" --socket "$W/ctl.sock" watch > "$W/watch1" 2>&1 &
+WATCH_PID=$!
 ctl calibrate cal >/dev/null && ok calibrate_started || fail calibrate_started
 vt_wait_state paused 60 "operator step: set the wedge to tilt 1" >/dev/null && ok paused_for_wedge ||
     fail paused_for_wedge
@@ -81,9 +96,15 @@ vt_wait_state 'done|aborted|faulted' 240 > "$W/state1" || fail run1_end
 grep -qx done "$W/state1" && ok run1_done || fail run1_done "$(cat "$W/state1"; tail -3 "$W/daemon.log")"
 wait $OP_PID && ok operator_saw_done || fail operator_saw_done "$(tail -3 "$W/operator.log")"
 OP_PID=
+kill $WATCH_PID 2>/dev/null; wait $WATCH_PID 2>/dev/null; WATCH_PID=
+grep -q "^paused: operator step: set the wedge to tilt 1 of 2" "$W/watch1" && ok watch_shows_prompt ||
+    fail watch_shows_prompt "$(head -5 "$W/watch1")"
+grep -q "^resumed" "$W/watch1" && ok watch_shows_resumed || fail watch_shows_resumed
 n=$(jq '.images | length' "$R/set/set.json")
-[ "$n" = 108 ] && ok set_lists_every_image || fail set_lists_every_image "$n of 108"
+[ "$n" = $N_IMG ] && ok set_lists_every_image || fail set_lists_every_image "$n of $N_IMG"
 [ -s "$R/solved/rig.json" ] && ok solved_rig || fail solved_rig "$(tail -3 "$R/solved/scanfit.log")"
+# without a done first run the rest only waits out its bounds
+[ "$failures" -eq 0 ] || exit 1
 [ -s "$R/references.json" ] && ok references_index || fail references_index
 # references.json names its calibration's id (another run, another id): compared without it
 sums() { (cd "$R" && find set solved/rig.json p000 -type f | sort | xargs sha256sum &&
@@ -96,7 +117,7 @@ vt_fault '{"cmd": "scene", "scene": "empty"}' || fail scene_reset
 vt_daemon_start
 ctl calibrate cal >/dev/null && ok calibrate_again || fail calibrate_again
 operator
-python3 - "$W/ctl.sock" <<'PY' || fail reach_board_step_5
+python3 - "$W/ctl.sock" $KILL_AT <<'PY' || fail reach_board_step
 import json, socket, sys, time
 s = socket.socket(socket.AF_UNIX); s.settimeout(120); s.connect(sys.argv[1])
 f = s.makefile("rw")
@@ -105,7 +126,7 @@ while time.time() < end:
     f.write('{"jsonrpc":"2.0","method":"scan.status","id":1}\n'); f.flush()
     m = json.loads(f.readline())
     c = (m.get("result") or {}).get("calibration") or {}
-    if c.get("steps_done", 0) >= 5: sys.exit(0)
+    if c.get("steps_done", 0) >= int(sys.argv[2]): sys.exit(0)
     time.sleep(0.05)
 sys.exit(1)
 PY
