@@ -487,8 +487,8 @@ int seq_calplan_solve(struct sequencer *s, struct vt_err *err)
 	snprintf(log, sizeof(log), "%s/scanfit.log", out);
 	snprintf(result, sizeof(result), "%s/rig.json", out);
 	scanfit_path(exe, sizeof(exe));
-	/* one thread: the solve's sums in one order, so a resumed calibration's rig is the same bytes */
-	snprintf(threads, sizeof(threads), "1");
+	/* every core: the solve is the same bytes at any thread count (calib_ba.cpp's covariance) */
+	snprintf(threads, sizeof(threads), "0");
 	if ((rc = af_mkdirs(out, err)))
 		return rc;
 	unlink(result); /* success is a fresh rig.json (the daemon's loop may reap the child) */

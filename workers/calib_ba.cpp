@@ -117,6 +117,98 @@ void apply_correction(const double w[3], double R[9])
 		R[k] = out[k];
 }
 
+
+// The diagonal of (J^T J)^-1 over the free parameters (their tangent spaces), J
+// robustified as Ceres's own covariance does, the blocks in the caller's order
+// (all: cameras, then targets; not Problem::GetParameterBlocks's), plain loops
+// in a fixed order: the same bytes for the same problem.
+struct Marginals {
+	std::vector<const double *> block;
+	std::vector<int> col;
+	std::vector<double> diag;
+	// variance of tangent coordinate i of a block (the intrinsics without k3 hold 8: i < 8)
+	double var(const double *b, int i) const
+	{
+		for (size_t k = 0; k < block.size(); k++)
+			if (block[k] == b)
+				return diag[(size_t)(col[k] + i)];
+		return 0;
+	}
+};
+
+bool marginals(ceres::Problem &prob, const std::vector<double *> &all, Marginals &mg)
+{
+	std::vector<double *> free_b;
+	int n = 0;
+	for (double *b : all) {
+		if (prob.IsParameterBlockConstant(b))
+			continue;
+		free_b.push_back(b);
+		mg.block.push_back(b);
+		mg.col.push_back(n);
+		n += prob.ParameterBlockTangentSize(b);
+	}
+	ceres::Problem::EvaluateOptions eo;
+	eo.parameter_blocks = free_b;
+	eo.num_threads = 1;
+	ceres::CRSMatrix J;
+	if (n <= 0 || !prob.Evaluate(eo, nullptr, nullptr, nullptr, &J) || J.num_cols != n)
+		return false;
+	const size_t N = (size_t)n;
+	std::vector<double> A(N * N, 0.0);
+	for (int r = 0; r < J.num_rows; r++)
+		for (int a = J.rows[(size_t)r]; a < J.rows[(size_t)r + 1]; a++)
+			for (int b = J.rows[(size_t)r]; b < J.rows[(size_t)r + 1]; b++) {
+				size_t i = (size_t)J.cols[(size_t)a], j = (size_t)J.cols[(size_t)b];
+				if (i >= j)
+					A[i * N + j] += J.values[(size_t)a] * J.values[(size_t)b];
+			}
+	// unit diagonal (Jacobi scaling), then Cholesky A = L L^T in the lower triangle
+	std::vector<double> d(N);
+	for (size_t i = 0; i < N; i++) {
+		if (!(A[i * N + i] > 0) || !std::isfinite(A[i * N + i]))
+			return false; /* a parameter no residual depends on */
+		d[i] = std::sqrt(A[i * N + i]);
+	}
+	for (size_t i = 0; i < N; i++)
+		for (size_t j = 0; j <= i; j++)
+			A[i * N + j] /= d[i] * d[j];
+	for (size_t j = 0; j < N; j++) {
+		double v = A[j * N + j];
+		for (size_t k = 0; k < j; k++)
+			v -= A[j * N + k] * A[j * N + k];
+		// a pivot this small: the scaled matrix's condition number is past 1e15
+		if (!(v > 1e-15))
+			return false;
+		double l = std::sqrt(v);
+		A[j * N + j] = l;
+		for (size_t i = j + 1; i < N; i++) {
+			double w = A[i * N + j];
+			for (size_t k = 0; k < j; k++)
+				w -= A[i * N + k] * A[j * N + k];
+			A[i * N + j] = w / l;
+		}
+	}
+	// (L L^T)^-1 diagonal: squared column norms of L^-1, column by column
+	mg.diag.assign(N, 0.0);
+	std::vector<double> y(N);
+	for (size_t c = 0; c < N; c++) {
+		for (size_t i = 0; i < c; i++)
+			y[i] = 0;
+		for (size_t i = c; i < N; i++) {
+			double w = i == c ? 1.0 : 0.0;
+			for (size_t k = c; k < i; k++)
+				w -= A[i * N + k] * y[k];
+			y[i] = w / A[i * N + i];
+		}
+		/* column c of L^-1 is y; (L^-T L^-1)_ii = sum_k (L^-1)_ki^2: accumulate per row k */
+		for (size_t k = c; k < N; k++)
+			mg.diag[c] += y[k] * y[k];
+	}
+	for (size_t i = 0; i < N; i++)
+		mg.diag[i] /= d[i] * d[i];
+	return true;
+}
 } // namespace
 
 extern "C" void calib_ba_target_point(const struct calib_ba_target *t, double X, double Y,
@@ -263,57 +355,53 @@ extern "C" int calib_ba_solve(struct calib_ba_problem *p, struct vt_err *err)
 			return vt_errf(err, -VT_ENUMERIC, "bundle adjustment: no convergence: %s",
 				       sum.message.c_str());
 
-		ceres::Covariance::Options co;
-		co.algorithm_type = ceres::DENSE_SVD;
-		co.null_space_rank = 0;
-		ceres::Covariance cov(co);
-		std::vector<std::pair<const double *, const double *>> blocks;
+		// The parameters' covariance, (J^T J)^-1 at the solution: our own Cholesky in plain
+		// loops, not ceres::Covariance, whose values (DENSE_SVD and SPARSE_QR alike) changed in
+		// the 11th digit with the process's memory layout (a longer environment gave another
+		// rig.json for the same set), so a resumed calibration's rig.json was not the same bytes.
+		Marginals mg;
+		std::vector<double *> order;
 		for (size_t c = 0; c < p->n_cams; c++) {
-			blocks.emplace_back(p->cam[c].intr, p->cam[c].intr);
-			blocks.emplace_back(wc[c].data(), wc[c].data());
-			blocks.emplace_back(p->cam[c].center, p->cam[c].center);
+			order.push_back(p->cam[c].intr);
+			order.push_back(wc[c].data());
+			order.push_back(p->cam[c].center);
 		}
 		for (size_t t = 0; t < p->n_targets; t++) {
 			if (p->target[t].kind == CALIB_BA_PIN) {
-				blocks.emplace_back(p->target[t].pin, p->target[t].pin);
+				order.push_back(p->target[t].pin);
 			} else {
-				blocks.emplace_back(wt[t].data(), wt[t].data());
-				blocks.emplace_back(p->target[t].t, p->target[t].t);
+				order.push_back(wt[t].data());
+				order.push_back(p->target[t].t);
 			}
 		}
-		p->covariance_ok = cov.Compute(blocks, &prob);
-		if (!p->covariance_ok)
+		if (!(p->covariance_ok = marginals(prob, order, mg)))
 			return vt_errf(err, -VT_ENUMERIC,
 				       "bundle adjustment: the covariance is rank deficient: some "
 				       "parameter is not observable from these views (all board poses "
 				       "coplanar? a camera seeing one pose only?)");
-		double s2 = p->sigma_px * p->sigma_px, C9[81], C3[9], C5[25];
+		double s2 = p->sigma_px * p->sigma_px;
 		for (size_t c = 0; c < p->n_cams; c++) {
 			calib_ba_camera &k = p->cam[c];
-			cov.GetCovarianceBlock(k.intr, k.intr, C9);
-			for (int i = 0; i < 9; i++)
-				k.sd_intr[i] = std::sqrt(std::fmax(0, C9[10 * i] * s2));
-			cov.GetCovarianceBlock(wc[c].data(), wc[c].data(), C3);
+			for (int i = 0; i < 9; i++) /* k3 held (not free_k3): no column, sd 0 */
+				k.sd_intr[i] = i == 8 && !k.free_k3
+						       ? 0
+						       : std::sqrt(std::fmax(0, mg.var(k.intr, i) * s2));
 			for (int i = 0; i < 3; i++)
-				k.sd_rot_deg[i] = std::sqrt(std::fmax(0, C3[4 * i] * s2)) * kDeg;
-			cov.GetCovarianceBlock(k.center, k.center, C3);
+				k.sd_rot_deg[i] = std::sqrt(std::fmax(0, mg.var(wc[c].data(), i) * s2)) * kDeg;
 			for (int i = 0; i < 3; i++)
-				k.sd_center[i] = std::sqrt(std::fmax(0, C3[4 * i] * s2));
+				k.sd_center[i] = std::sqrt(std::fmax(0, mg.var(k.center, i) * s2));
 		}
 		for (size_t t = 0; t < p->n_targets; t++) {
 			calib_ba_target &g = p->target[t];
 			if (g.kind == CALIB_BA_PIN) {
-				cov.GetCovarianceBlock(g.pin, g.pin, C5);
 				for (int i = 0; i < 5; i++)
-					g.sd[i] = std::sqrt(std::fmax(0, C5[6 * i] * s2)) * (i < 2 ? kDeg : 1);
+					g.sd[i] = std::sqrt(std::fmax(0, mg.var(g.pin, i) * s2)) * (i < 2 ? kDeg : 1);
 				g.sd[5] = 0;
 			} else {
-				cov.GetCovarianceBlock(wt[t].data(), wt[t].data(), C3);
 				for (int i = 0; i < 3; i++)
-					g.sd[i] = std::sqrt(std::fmax(0, C3[4 * i] * s2)) * kDeg;
-				cov.GetCovarianceBlock(g.t, g.t, C3);
+					g.sd[i] = std::sqrt(std::fmax(0, mg.var(wt[t].data(), i) * s2)) * kDeg;
 				for (int i = 0; i < 3; i++)
-					g.sd[3 + i] = std::sqrt(std::fmax(0, C3[4 * i] * s2));
+					g.sd[3 + i] = std::sqrt(std::fmax(0, mg.var(g.t, i) * s2));
 			}
 		}
 	} catch (const std::exception &e) {

@@ -1,28 +1,41 @@
 #!/bin/sh
-# The machine time of a calibration plan at real time (issue 15): the rig's
-# unavoidable waits as the simulator models them (object turntable motion
-# with its speed, acceleration and settle; exposures; display latency for
-# the alpha references), as bench_scan.sh's denominator counts them; the
-# operator steps are not machine time and are listed apart. Frame readout
-# and the solve's CPU time are not in it (the solve is printed by
-# `scanfit calibrate` and timed separately).
-#   sh tests/bench/calplan_time.sh [PLAN (etc/plans/demo-calibration.json)] [RIG (etc/rig-sim.json)]
+# The machine time of a calibration plan at real time (issue 15), per step
+# kind: the rig's unavoidable waits as the simulator models them (object and
+# light turntable motion with their speed, acceleration and settle; exposures;
+# the monitors' display latency wherever a new picture is shown), as
+# bench_scan.sh's denominator counts them; the operator steps are not machine
+# time and are listed apart. Frame readout, light switching and the solve's
+# CPU time are not in it (the solve is printed by `scanfit calibrate`).
+#   sh tests/bench/calplan_time.sh [--full] [PLAN (etc/plans/demo-calibration.json)] [RIG (etc/rig-sim.json)]
+# --full adds the calibration shots the plan does not run through scannerd yet,
+# as `scansim calib-set` shoots them at its defaults (tests/sim/calib_session.h):
+# Gray codes + inverses + phase shifts (period 32, 8 steps, 12 ms) on the back
+# monitor at turntable 0 and the bottom one at 4 angles, a ramp stack of 17
+# exposures 0.5 .. 128 ms, 18 flat-field pairs 0.02 .. 20 ms, the mirror ball at
+# 4 places x 11 arc angles over 240 deg x each light alone at 0.01 ms (one more
+# operator step: place the ball). Those rows are marked "(modelled)".
+full=0
+[ "${1:-}" = --full ] && { full=1; shift; }
+[ "${1:-}" = --quick ] && shift
 plan=${1:-etc/plans/demo-calibration.json} rig=${2:-etc/rig-sim.json}
-python3 - "$plan" "$rig" <<'PY'
+python3 - "$plan" "$rig" "$full" <<'PY'
 import json, math, sys
-plan, rig = json.load(open(sys.argv[1])), json.load(open(sys.argv[2]))
+plan, rig, full = json.load(open(sys.argv[1])), json.load(open(sys.argv[2])), sys.argv[3] == "1"
 def move_s(d, v, a):
     d = abs(d)
     if d == 0: return 0.0
     return 2 * math.sqrt(d / a) if d < v * v / a else d / v + v / a
-ot = rig["turntables"]["object"]
-def move(d): return move_s(d, ot["max_speed_dps"], ot["accel_dps2"]) + ot["settle_ms"] / 1000 if d else 0.0
+tts = rig["turntables"]
+def mover(t):
+    return lambda d: move_s(d, t["max_speed_dps"], t["accel_dps2"]) + t["settle_ms"] / 1000 if d else 0.0
+move, lmove = mover(tts["object"]), mover(tts["lights"])
+mons = rig["monitors"]
+lat = max(m.get("latency_frames", 2) / m.get("refresh_hz", 60) for m in mons)
 c = plan["calibration"]; b, p = c["board"], c["pin"]
-rows = []; at = 0.0
+rows = []; at = [0.0]
 def goto(deg):
-    global at
-    d = abs(deg - at)  # absolute targets, no wrap assumed (345 -> 0 turns 345 deg): an upper bound
-    at = deg
+    d = abs(deg - at[0])  # absolute targets, no wrap assumed (345 -> 0 turns 345 deg): an upper bound
+    at[0] = deg
     return move(d)
 def steps_of(n, maxd):
     out = []
@@ -31,18 +44,52 @@ def steps_of(n, maxd):
         if maxd and min(t, 360 - t) > maxd + 1e-9: continue
         out.append(t)
     return out
+def row(kind, n, s, modelled=False):
+    rows.append((kind + (" (modelled)" if modelled else ""), n, s))
 board = 0.0; nb = 0
 for t in b["tilts_deg"]:
     for tt in steps_of(b["steps"], b.get("max_step_deg", 0)):
         board += goto(tt) + b["exposure_us"] / 1e6; nb += 1
-rows.append(("board captures", nb, board))
+row("board captures", nb, board)
+n_op = len(b["tilts_deg"]) + 1
+if full:
+    # the ball before the turntable is cleared: 4 places x 11 arc angles x each light alone
+    npos, narc, span, ms = 4, 11, 240.0, 0.01
+    nl = len(rig.get("lights", [])) or 4
+    ball = 0.0; nball = 0
+    for k in range(npos):
+        ball += goto(360.0 * k / npos)
+        for a in range(narc):
+            ball += lmove(span / (narc - 1)) if a else 0.0
+            ball += nl * ms / 1000; nball += nl
+        ball += lmove(span)  # the arc back to 0 for the next place
+    row("mirror ball captures", nball, ball, True)
+    n_op += 1
 pin = 0.0
 for tt in steps_of(p["shots"], 0):
     pin += goto(tt) + p["exposure_us"] / 1e6
-mons = rig["monitors"]
-lat = max(m.get("latency_frames", 2) / m.get("refresh_hz", 60) for m in mons)
 pin += lat  # the pin picture appears once
-rows.append(("pin captures", p["shots"], pin))
+row("pin captures", p["shots"], pin)
+if full:
+    def ceil_log2(n): return max(0, math.ceil(math.log2(n)))
+    def gray_frames(w, h, period=32, steps=8):
+        lo = ceil_log2(period) - 1; n = 2
+        for s in (w, h):
+            hi = max(ceil_log2(s) - 1, lo); n += 2 * (hi - lo + 1) + steps
+        return n
+    back, bottom = mons[0], mons[1]
+    nback, nbot = gray_frames(back["width_px"], back["height_px"]), gray_frames(bottom["width_px"], bottom["height_px"])
+    gray = 0.0; ng = 0
+    for a in range(4):
+        gray += goto(360.0 * a / 4)
+        n = (nback if a == 0 else 0) + nbot
+        gray += n * (lat + 0.012); ng += n
+    row("Gray codes + phase shifts", ng, gray, True)
+    goto(0.0)
+    ramp = [0.5 * 256 ** (k / 16) for k in range(17)]
+    row("response ramp stack", len(ramp), goto(0.0) + lat + sum(ramp) / 1000, True)
+    flat = [0.02 * 1000 ** (k / 17) for k in range(18)]
+    row("flat-field pairs", 2 * len(flat), lat + 2 * sum(flat) / 1000, True)
 ex = plan["exposure"]; single = ex.get("single_us")
 hdr = ex.get("hdr", True) and plan["alpha"].get("hdr", False)
 shot = sum(ex["bracket_us"]) / 1e6 if hdr else single / 1e6
@@ -51,11 +98,11 @@ for k in range(plan["turntable"]["positions"]):
     refs += goto(plan["turntable"]["start_deg"] + k * plan["turntable"]["step_deg"])
     for _ in plan["alpha"]["backdrops"]:
         refs += lat + shot; nr += 1
-rows.append(("alpha references", nr, refs))
+row("alpha references", nr, refs)
 total = sum(r[2] for r in rows)
-print("| part | steps | rig waits s |")
+print("| step kind | captures | rig waits s |")
 print("| --- | ---: | ---: |")
 for r in rows: print("| %s | %d | %.1f |" % r)
 print("| **machine time** | %d | **%.1f s = %.1f min** |" % (sum(r[1] for r in rows), total, total / 60))
-print("| operator steps (not machine time) | %d | - |" % (len(b["tilts_deg"]) + 1))
+print("| operator steps (not machine time) | %d | - |" % n_op)
 PY

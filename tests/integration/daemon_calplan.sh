@@ -69,8 +69,9 @@ cat > "$W/plans/cal.json" <<EOP
 EOP
 R=$W/spool/references/cal
 vt_sim_start "$W/plans/cal.json" --scene none --spp 16 --spp-edge 16 --rig "$W/rig.json"
-# board frames at this size take the simulator longer than the small tests' frames
-vt_conf "rig = $W/rig-nominal.json" "frame_timeout_ms = 8000" "device_timeout_ms = 4000"
+# board frames at this size take the simulator longer than the small tests' frames (~0.1 s; the
+# first frame after a kill -9 times out, so no longer than needed)
+vt_conf "rig = $W/rig-nominal.json" "frame_timeout_ms = 3000" "device_timeout_ms = 4000"
 operator() {
     "$BIN/scansim" operator --daemon "$W/ctl.sock" --sim "$W/sim.sock" --ss 1 --timeout 300 \
         >> "$W/operator.log" 2>&1 &
