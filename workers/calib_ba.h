@@ -23,8 +23,12 @@
  *
  * Rotations are corrections to a reference (R = exp([w]x) R_ref, w starting at
  * 0), so the covariance of w is the rotation's covariance in radians.
- * Uncertainties: the covariance of all parameters (Ceres, dense SVD, so a
- * rank-deficient problem is reported, not guessed), scaled by the residual
+ * Uncertainties: the diagonal of the covariance of all parameters, (J^T J)^-1
+ * of the robustified Jacobian at the solution, by a Jacobi-scaled Cholesky in
+ * a fixed block order (cameras, then targets), so a rank-deficient problem
+ * (a pivot under 1e-15) is reported, not guessed, and the same problem gives
+ * the same bytes (ceres::Covariance's blocks follow their memory addresses:
+ * its values moved in the 11th digit from run to run), scaled by the residual
  * variance sigma^2 = SSR / (m - n). Residuals go through a Huber loss of
  * huber_px so a mis-detected corner cannot pull the fit.
  *
