@@ -214,16 +214,6 @@ static int av_open(struct camera *c, struct vt_err *err)
 		release(c);
 		return gerr(c, ge, -VT_EDEVICE, "creating the stream", err);
 	}
-	/*
-	 * Aravis gives up a frame whose packets stop arriving for its frame
-	 * retention (100 ms by default). On a loaded host a sender descheduled
-	 * mid-frame (frames of hundreds of packets) passes that; wait a quarter
-	 * of our own frame timeout instead, so a frame is still given up (and
-	 * re-triggered) well before the timeout.
-	 */
-	if (ARV_IS_GV_STREAM(a->stream) && c->frame_timeout_ms / 4 > 100)
-		g_object_set(a->stream, "frame-retention", (guint)(c->frame_timeout_ms / 4) * 1000u,
-			     NULL);
 	for (int i = 0; i < N_BUFFERS; i++)
 		arv_stream_push_buffer(a->stream, arv_buffer_new(a->payload, NULL));
 	if (arv_camera_is_gv_device(a->cam)) {
