@@ -18,33 +18,11 @@
 #include "daemon/seq_writer.h"
 #include "lib/pngio.h"
 #include "workers/calib_set.h"
+#include "workers/calib_shots.h"
 
 extern char **environ;
 
 #define SOLVE_TIMEOUT_MS (3600 * 1000L)
-
-static int load_board(const json_t *o, const char *unit, struct calib_board *b, const char *where,
-		      struct vt_err *err)
-{
-	char ks[32], km[32];
-	long sx, sy, d;
-	int rc;
-
-	snprintf(ks, sizeof(ks), "square_%s", unit);
-	snprintf(km, sizeof(km), "marker_%s", unit);
-	if ((rc = vtj_int(o, "squares_x", 3, 41, &sx, where, err)) ||
-	    (rc = vtj_int(o, "squares_y", 3, 41, &sy, where, err)) ||
-	    (rc = vtj_num(o, ks, 1e-3, 1e5, &b->square, where, err)) ||
-	    (rc = vtj_num(o, km, 1e-3, 1e5, &b->marker, where, err)) ||
-	    (rc = vtj_int(o, "dictionary", 0, 20, &d, where, err)))
-		return rc;
-	b->squares_x = (int)sx;
-	b->squares_y = (int)sy;
-	b->dictionary = (int)d;
-	if ((rc = calib_board_check(b, err)))
-		return vt_err_prefix(err, rc, "%s", where);
-	return 0;
-}
 
 static int add_step(struct calplan *cp, enum calstep_kind kind, int tilt, int k, double tt,
 		    const char *where, struct vt_err *err)
@@ -56,14 +34,92 @@ static int add_step(struct calplan *cp, enum calstep_kind kind, int tilt, int k,
 	cp->step[cp->n].tilt = tilt;
 	cp->step[cp->n].k = k;
 	cp->step[cp->n].tt_deg = tt;
+	cp->step[cp->n].mon = cp->step[cp->n].a = 0;
 	cp->n++;
 	return 0;
+}
+
+/*
+ * The optional empty-rig sections: "graycode", "response". Not yet "flat": the
+ * two frames of a flat-field pair must differ in their noise, and scansim serve
+ * gives a repeated capture the same noise (so that a resumed capture is the same
+ * bytes), which the photon-transfer fit rightly refuses.
+ */
+static int load_empty_rig(const json_t *c, const struct rig *rig, struct calplan *cp,
+			  const char *where, struct vt_err *err)
+{
+	static const char *const gkeys[] = {"period_px", "steps", "exposure_us", "bottom_angles", NULL};
+	static const char *const rkeys[] = {"exposures", NULL};
+	const json_t *g = json_object_get(c, "graycode"), *r = json_object_get(c, "response");
+	char w2[PATH_MAX + 96];
+	long v;
+	int rc;
+
+	if ((g || r) && rig->n_monitors < 2)
+		return vt_errf(err, -VT_ECONFIG, "%s: the empty-rig shots need both monitors", where);
+	if (g) {
+		vtj_where_key(w2, sizeof(w2), where, "graycode");
+		if (!json_is_object(g))
+			return vt_errf(err, -VT_ECONFIG, "%s: not an object", w2);
+		if ((rc = vtj_known_keys(g, gkeys, w2, err)) ||
+		    (rc = vtj_int(g, "period_px", 4, 1024, &v, w2, err)))
+			return rc;
+		cp->period_px = (int)v;
+		if ((rc = vtj_int(g, "steps", 3, 32, &v, w2, err)))
+			return rc;
+		cp->gray_steps = (int)v;
+		if ((rc = vtj_num(g, "exposure_us", 1, 1e8, &cp->gray_us, w2, err)) ||
+		    (rc = vtj_int(g, "bottom_angles", 0, 36, &v, w2, err)))
+			return rc;
+		cp->bottom_angles = (size_t)v;
+		for (int m = 0; m < 2; m++)
+			if ((rc = graycode_plan(rig->mon[m].width_px, rig->mon[m].height_px, cp->period_px,
+						cp->gray_steps, &cp->seq[m], err)))
+				return vt_err_prefix(err, rc, "%s", w2);
+		cp->gray = true;
+	}
+	if (r) {
+		vtj_where_key(w2, sizeof(w2), where, "response");
+		if (!json_is_object(r))
+			return vt_errf(err, -VT_ECONFIG, "%s: not an object", w2);
+		if ((rc = vtj_known_keys(r, rkeys, w2, err)) ||
+		    (rc = vtj_int(r, "exposures", 2, 64, &v, w2, err)))
+			return rc;
+		cp->ramp_n = (size_t)v;
+		cp->ramp = true;
+	}
+	return 0;
+}
+
+/* The empty-rig steps, after the pin: Gray codes per angle, then the ramp stack. */
+static int add_empty_rig_steps(struct calplan *cp, const char *where, struct vt_err *err)
+{
+	size_t na = cp->bottom_angles ? cp->bottom_angles : 1;
+	int rc = 0;
+
+	for (size_t a = 0; cp->gray && a < na && !rc; a++) {
+		double tt = 360.0 * (double)a / (double)na;
+		for (int m = 0; m < 2 && !rc; m++) {
+			if ((m == RIG_BACK && a) || (m == RIG_BOTTOM && !cp->bottom_angles))
+				continue;
+			for (size_t i = 0; i < cp->seq[m].n_frames && !rc; i++) {
+				if (!(rc = add_step(cp, CALSTEP_GRAY, -1, (int)i, tt, where, err))) {
+					cp->step[cp->n - 1].mon = m;
+					cp->step[cp->n - 1].a = (int)a;
+				}
+			}
+		}
+	}
+	for (size_t k = 0; cp->ramp && k < cp->ramp_n && !rc; k++)
+		rc = add_step(cp, CALSTEP_RAMP, -1, (int)k, 0, where, err);
+	return rc;
 }
 
 int seq_calplan_load(const char *plan_path, const struct rig *rig, struct calplan *cp,
 		     struct vt_err *err)
 {
-	static const char *const keys[] = {"cameras", "board", "pin", "solve", "comment", NULL};
+	static const char *const keys[] = {"cameras",  "board", "pin",     "graycode",
+					   "response", "solve", "comment", NULL};
 	static const char *const bkeys[] = {"squares_x", "squares_y", "square_mm", "marker_mm",
 					    "dictionary", "tilts_deg", "steps", "max_step_deg",
 					    "exposure_us", NULL};
@@ -108,7 +164,7 @@ int seq_calplan_load(const char *plan_path, const struct rig *rig, struct calpla
 		cp->camera[cp->n_cameras++] = (int)json_integer_value(e);
 	}
 	vtj_where_key(w2, sizeof(w2), where, "board");
-	if ((rc = vtj_known_keys(b, bkeys, w2, err)) || (rc = load_board(b, "mm", &cp->board, w2, err)) ||
+	if ((rc = vtj_known_keys(b, bkeys, w2, err)) || (rc = calib_set_board(b, "mm", &cp->board, w2, err)) ||
 	    (rc = vtj_int(b, "steps", 1, 360, &v, w2, err)))
 		goto out;
 	cp->steps = (size_t)v;
@@ -129,7 +185,7 @@ int seq_calplan_load(const char *plan_path, const struct rig *rig, struct calpla
 		cp->tilt_deg[cp->n_tilts++] = json_number_value(e);
 	}
 	vtj_where_key(w2, sizeof(w2), where, "pin");
-	if ((rc = vtj_known_keys(p, pkeys, w2, err)) || (rc = load_board(p, "px", &cp->pin, w2, err)) ||
+	if ((rc = vtj_known_keys(p, pkeys, w2, err)) || (rc = calib_set_board(p, "px", &cp->pin, w2, err)) ||
 	    (rc = vtj_int(p, "shots", 1, 360, &v, w2, err)) ||
 	    (rc = vtj_num(p, "exposure_us", 1, 1e8, &cp->pin_us, w2, err)))
 		goto out;
@@ -153,6 +209,8 @@ int seq_calplan_load(const char *plan_path, const struct rig *rig, struct calpla
 	for (size_t k = 0; k < cp->pin_shots && !rc; k++)
 		rc = add_step(cp, CALSTEP_PIN, -1, (int)k, 360.0 * (double)k / (double)cp->pin_shots,
 			      where, err);
+	if (!rc && !(rc = load_empty_rig(c, rig, cp, where, err)))
+		rc = add_empty_rig_steps(cp, where, err);
 out:
 	json_decref(doc);
 	return rc;
@@ -192,7 +250,11 @@ static void set_dir(const struct sequencer *s, char *buf, size_t size)
 
 static void image_name(const struct calstep *st, int cam, char *buf, size_t size)
 {
-	if (st->kind == CALSTEP_PIN)
+	if (st->kind == CALSTEP_GRAY)
+		calib_shots_gray_file(buf, size, cam, st->mon, (size_t)st->a, (size_t)st->k);
+	else if (st->kind == CALSTEP_RAMP)
+		calib_shots_stack_file(buf, size, cam, 0, (size_t)st->k, 0);
+	else if (st->kind == CALSTEP_PIN)
 		snprintf(buf, size, "pin-s%03d-c%d.png", st->k, cam);
 	else
 		snprintf(buf, size, "board-t%d-s%03d-c%d.png", st->tilt, st->k, cam);
@@ -237,6 +299,68 @@ out:
 	return rc;
 }
 
+/* set.json's graycode and response sections, as calib_session writes them. */
+static int add_empty_rig_sections(struct sequencer *s, json_t *doc, struct vt_err *err)
+{
+	const struct calplan *cp = &s->cal;
+	size_t na = cp->bottom_angles ? cp->bottom_angles : 1;
+	char file[64];
+	json_t *specs, *p;
+	int rc = 0;
+
+	if (cp->gray) {
+		p = json_pack("{s:i, s:i}", "period_px", cp->period_px, "steps", cp->gray_steps);
+		rc = calib_set_section(doc, "graycode", p, err);
+		json_decref(p);
+	}
+	for (size_t c = 0; cp->gray && c < cp->n_cameras && !rc; c++) {
+		int cam = cp->camera[c];
+		for (size_t a = 0; a < na && !rc; a++)
+			for (int m = 0; m < 2 && !rc; m++) {
+				if ((m == RIG_BACK && a) || (m == RIG_BOTTOM && !cp->bottom_angles))
+					continue;
+				json_t *files = json_array();
+				for (size_t i = 0; i < cp->seq[m].n_frames; i++) {
+					calib_shots_gray_file(file, sizeof(file), cam, m, a, i);
+					json_array_append_new(files, json_string(file));
+				}
+				rc = calib_set_shot(doc, "graycode",
+						    json_pack("{s:i, s:i, s:f, s:f, s:f, s:o}", "camera", cam,
+							      "monitor", m, "turntable_deg",
+							      360.0 * (double)a / (double)na, "exposure_ms",
+							      cp->gray_us / 1000, "white",
+							      (double)((1u << s->rig.cam[cam].bits) - 1), "files",
+							      files),
+						    err);
+			}
+	}
+	if (cp->ramp && !rc) {
+		struct pattern pat[2];
+		size_t n = cp->ramp_n;
+		if ((rc = calib_shots_patterns(&s->rig, 0, pat, &specs, err)))
+			return rc;
+		p = json_pack("{s:o}", "patterns", specs);
+		rc = calib_set_section(doc, "response", p, err);
+		json_decref(p);
+		for (size_t c = 0; c < cp->n_cameras && !rc; c++) {
+			int cam = cp->camera[c];
+			json_t *t = json_array(), *files = json_array();
+			for (size_t k = 0; k < n; k++) {
+				calib_shots_stack_file(file, sizeof(file), cam, 0, k, 0);
+				json_array_append_new(t, json_real(calib_shots_ramp_ms(k, n)));
+				json_array_append_new(files, json_string(file));
+			}
+			rc = calib_set_shot(doc, "response",
+					    json_pack("{s:i, s:f, s:f, s:o, s:o}", "camera", cam,
+						      "turntable_deg", 0.0, "white",
+						      (double)((1u << s->rig.cam[cam].bits) - 1),
+						      "exposure_ms", t, "files", files),
+					    err);
+		}
+	}
+	return rc;
+}
+
 /* SET/set.json: every capture of the plan, in step order (the same bytes on a resume). */
 static int write_set_json(struct sequencer *s, struct vt_err *err)
 {
@@ -269,7 +393,8 @@ static int write_set_json(struct sequencer *s, struct vt_err *err)
 		}
 	}
 	set_dir(s, dir, sizeof(dir));
-	rc = calib_set_finish(doc, dir, err);
+	if (!(rc = add_empty_rig_sections(s, doc, err)))
+		rc = calib_set_finish(doc, dir, err);
 	json_decref(doc);
 	return rc;
 }
@@ -324,7 +449,38 @@ static int operator_step(struct sequencer *s, size_t i, struct vt_err *err)
 	return note(s, json_pack("{s:s, s:i}", "calib", "confirmed", "step", (int)i), err);
 }
 
-/* A board or pin capture: every camera, one exposure, one 16-bit PNG each. */
+/* A capture step's exposure (us). */
+static double step_us(const struct calplan *cp, const struct calstep *st)
+{
+	switch (st->kind) {
+	case CALSTEP_PIN: return cp->pin_us;
+	case CALSTEP_GRAY: return cp->gray_us;
+	case CALSTEP_RAMP: return 1000 * calib_shots_ramp_ms((size_t)st->k, cp->ramp_n);
+	default: return cp->board_us;
+	}
+}
+
+/* What both monitors show for an empty-rig step (the other monitor black for a Gray frame). */
+static int show_empty_rig(struct sequencer *s, const struct calstep *st, struct vt_err *err)
+{
+	struct pattern pat[2];
+	json_t *specs = NULL;
+	int rc = 0;
+
+	memset(pat, 0, sizeof(pat));
+	if (st->kind == CALSTEP_GRAY) {
+		pat[!st->mon].kind = PAT_BLACK;
+		rc = graycode_pattern(&s->cal.seq[st->mon], (size_t)st->k, &pat[st->mon], err);
+	} else {
+		rc = calib_shots_patterns(&s->rig, 0, pat, &specs, err);
+		json_decref(specs);
+	}
+	for (int m = 0; m < 2 && !rc; m++)
+		rc = seq_show(s, m, &pat[m]);
+	return rc;
+}
+
+/* A capture step: every camera, one exposure, one 16-bit PNG each. */
 static int capture_step(struct sequencer *s, size_t i, struct vt_err *err)
 {
 	const struct calstep *st = &s->cal.step[i];
@@ -336,8 +492,7 @@ static int capture_step(struct sequencer *s, size_t i, struct vt_err *err)
 	if ((rc = seq_move_object(s, st->tt_deg)))
 		return rc;
 	bd_wait_visible(s->bd);
-	rc = seq_capture_frames(s, s->cal.camera, s->cal.n_cameras,
-				st->kind == CALSTEP_PIN ? s->cal.pin_us : s->cal.board_us, fr);
+	rc = seq_capture_frames(s, s->cal.camera, s->cal.n_cameras, step_us(&s->cal, st), fr);
 	if (rc)
 		goto out;
 	set_dir(s, dir, sizeof(dir));
@@ -410,7 +565,11 @@ int seq_calplan_run(struct sequencer *s, const char **why)
 		s->cal_step = i;
 		snprintf(s->step, sizeof(s->step), "calibration");
 		snprintf(s->substep, sizeof(s->substep), "%s %zu/%zu",
-			 st->kind == CALSTEP_BOARD ? "board" : st->kind == CALSTEP_PIN ? "pin" : "operator",
+			 st->kind == CALSTEP_BOARD  ? "board"
+			 : st->kind == CALSTEP_PIN  ? "pin"
+			 : st->kind == CALSTEP_GRAY ? "graycode"
+			 : st->kind == CALSTEP_RAMP ? "ramp"
+						    : "operator",
 			 i + 1, s->cal.n);
 		pthread_mutex_unlock(&s->mu);
 		seq_progress(s, false);
@@ -425,6 +584,13 @@ int seq_calplan_run(struct sequencer *s, const char **why)
 				return rc == -ECANCELED ? rc : (*why = "the backdrop did not answer", rc);
 			bottom_black = true;
 		}
+		if ((st->kind == CALSTEP_GRAY || st->kind == CALSTEP_RAMP) &&
+		    (rc = show_empty_rig(s, st, &err))) {
+			if (rc == -ECANCELED)
+				return rc;
+			vt_error("sequencer", "calibration %s: step %zu: %s", s->scan_id, i, err.msg);
+			return *why = "the backdrop did not answer", rc;
+		}
 		if (st->kind == CALSTEP_WEDGE || st->kind == CALSTEP_CLEAR)
 			rc = operator_step(s, i, &err);
 		else
@@ -433,9 +599,9 @@ int seq_calplan_run(struct sequencer *s, const char **why)
 			return rc;
 		if (rc) {
 			vt_error("sequencer", "calibration %s: step %zu: %s", s->scan_id, i, err.msg);
-			*why = st->kind == CALSTEP_BOARD || st->kind == CALSTEP_PIN
-				       ? "a calibration capture failed"
-				       : "cannot journal an operator step";
+			*why = st->kind == CALSTEP_WEDGE || st->kind == CALSTEP_CLEAR
+				       ? "cannot journal an operator step"
+				       : "a calibration capture failed";
 			return rc;
 		}
 		s->cal_done[i] = 1;
@@ -443,7 +609,7 @@ int seq_calplan_run(struct sequencer *s, const char **why)
 		s->cal_steps_done++;
 		pthread_mutex_unlock(&s->mu);
 	}
-	if ((rc = seq_show(s, RIG_BOTTOM, &black)))
+	if ((rc = seq_show(s, RIG_BOTTOM, &black)) || (rc = seq_show(s, RIG_BACK, &black)))
 		return rc == -ECANCELED ? rc : (*why = "the backdrop did not answer", rc);
 	if ((rc = write_set_json(s, &err))) {
 		vt_error("sequencer", "calibration %s: %s", s->scan_id, err.msg);

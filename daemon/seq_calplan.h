@@ -10,6 +10,9 @@
  *               "max_step_deg": 0, "exposure_us": 15686},
  *     "pin":   {"squares_x": 13, "squares_y": 7, "square_px": 40, "marker_px": 30,
  *               "dictionary": 0, "shots": 4, "exposure_us": 8000},
+ *     "graycode": {"period_px": 32, "steps": 8, "exposure_us": 12000,
+ *                  "bottom_angles": 4},          (optional)
+ *     "response": {"exposures": 17},             (optional)
  *     "solve": true}
  * expands into steps, in this order:
  *   per tilt: an operator step "wedge" (set the wedge to the tilt, the printed
@@ -18,9 +21,20 @@
  *     exposure_us, monitors black, lamps off;
  *   an operator step "clear" (board and wedge off: the turntable empty);
  *   `shots` pin captures: the bottom monitor shows the pin ChArUco picture
- *     (centred; calib_board_draw), the turntable at 360 k / shots.
+ *     (centred; calib_board_draw), the turntable at 360 k / shots;
+ *   with "graycode": the Gray codes + inverses + phase shifts of
+ *     calib_graycode.h on the back monitor at turntable 0 and on the bottom
+ *     one at bottom_angles angles 360 / n apart (the other monitor black),
+ *     one capture of every camera a frame at exposure_us;
+ *   with "response": the ramp stack (both monitors the ramps of
+ *     calib_shots_patterns), `exposures` captures over calib_shots_ramp_ms;
+ *   lamps off throughout. Not yet in a plan (README): the flat-field pairs
+ *   (scansim serve gives the two frames of a pair the same noise) and the
+ *   mirror ball (serve has no ball scene), so the solve keeps the nominal
+ *   noise and lights.
  * Captures go to <calibration>/set/ as the calibration set of
- * workers/calib_set.h (set.json written when the last capture is durable).
+ * workers/calib_set.h (set.json written when the last capture is durable;
+ * its graycode and response sections as `scansim calib-set` writes them).
  * After the alpha references, with "solve", a child `scanfit calibrate`
  * writes <calibration>/solved/rig.json (and the report scanfit writes there)
  * from the calibration's own copy of the configured (nominal) rig.
@@ -44,16 +58,20 @@
 #include "lib/error.h"
 #include "lib/rig.h"
 #include "workers/calib_board.h"
+#include "workers/calib_graycode.h"
 
 #define CALPLAN_MAX_TILTS 8
 #define CALPLAN_MAX_STEPS 1024
 
-enum calstep_kind { CALSTEP_WEDGE, CALSTEP_CLEAR, CALSTEP_BOARD, CALSTEP_PIN };
+enum calstep_kind { CALSTEP_WEDGE, CALSTEP_CLEAR, CALSTEP_BOARD, CALSTEP_PIN, CALSTEP_GRAY,
+		    CALSTEP_RAMP };
 
 struct calstep {
 	enum calstep_kind kind;
-	int tilt;               /* board / wedge: 0 .. n_tilts-1; pin, clear: -1 */
-	int k;                  /* the turntable step (file names) */
+	int tilt;               /* board / wedge: 0 .. n_tilts-1; others -1 */
+	int k;                  /* the turntable step (board, pin), the frame (gray) or the
+				 * exposure (ramp): file names */
+	int mon, a;             /* gray: the monitor and the angle index */
 	double tt_deg;
 };
 
@@ -66,6 +84,12 @@ struct calplan {
 	double tilt_deg[CALPLAN_MAX_TILTS];
 	size_t steps, pin_shots;
 	double max_step_deg, board_us, pin_us;
+	/* the optional empty-rig sections (workers/calib_shots.h: what calib-set shoots) */
+	bool gray, ramp;
+	int period_px, gray_steps;
+	double gray_us;
+	size_t bottom_angles, ramp_n;
+	struct graycode_seq seq[2];
 	bool solve;
 	size_t n;
 	struct calstep step[CALPLAN_MAX_STEPS];

@@ -408,6 +408,21 @@ static void bracket_trigger(void *arg, size_t j)
 	seq_ahead_kick_at(arg, j);
 }
 
+/* A capture by every camera of cams: n_exp exposures each into frames (camera-major). */
+static void capture_call(struct dev_call *c, struct camera *const *cams, size_t n,
+			 const double *t_us, size_t n_exp, struct vt_image *frames)
+{
+	c->device = "cameras";
+	c->hint = "check the camera's power and network link";
+	c->op = op_capture;
+	c->probe = probe_cams;
+	c->cams = cams;
+	c->n_cams = n;
+	c->exposure_us = t_us;
+	c->n_exp = n_exp;
+	c->frames = frames;
+}
+
 int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 {
 	struct ahead_job ahead = {s, st->id + 1, 0};
@@ -454,15 +469,7 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 		for (size_t k = 0; k < n_exp; k++)
 			dn[i * n_exp + k] = s->frames[set][sc->camera[i]][idx[k]];
 	/* one bracket for every camera of the step: the rig holds still throughout */
-	c.device = "cameras";
-	c.hint = "check the camera's power and network link";
-	c.op = op_capture;
-	c.probe = probe_cams;
-	c.cams = cams;
-	c.n_cams = sc->n_cameras;
-	c.exposure_us = t_us;
-	c.n_exp = n_exp;
-	c.frames = dn;
+	capture_call(&c, cams, sc->n_cameras, t_us, n_exp, dn);
 	c.on_trigger = bracket_trigger;
 	c.trigger_arg = &ahead;
 	rc = seq_device_call(s, &c);
@@ -512,14 +519,6 @@ int seq_capture_frames(struct sequencer *s, const int *cams, size_t n, double ex
 		return -VT_ERANGE;
 	for (size_t i = 0; i < n; i++)
 		cc[i] = s->cam[cams[i]];
-	c.device = "cameras";
-	c.hint = "check the camera's power and network link";
-	c.op = op_capture;
-	c.probe = probe_cams;
-	c.cams = cc;
-	c.n_cams = n;
-	c.exposure_us = &exposure_us;
-	c.n_exp = 1;
-	c.frames = frames;
+	capture_call(&c, cc, n, &exposure_us, 1, frames);
 	return seq_device_call(s, &c);
 }

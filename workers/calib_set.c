@@ -157,8 +157,8 @@ int calib_set_finish(const json_t *doc, const char *dir, struct vt_err *err)
 	return rc;
 }
 
-static int load_board(const json_t *o, const char *unit, struct calib_board *b, const char *where,
-		      struct vt_err *err)
+int calib_set_board(const json_t *o, const char *unit, struct calib_board *b, const char *where,
+		    struct vt_err *err)
 {
 	long sx, sy, dict;
 	char ks[32], km[32];
@@ -244,10 +244,10 @@ int calib_set_load(const char *dir, size_t n_cameras, int threads,
 	}
 	if ((rc = vtj_int(doc, "version", 1, 2, &version, where, err)) ||
 	    (rc = vtj_obj(doc, "board", &o, where, err)) ||
-	    (rc = load_board(o, "mm", &setup->board, vtj_where_key(sub, sizeof(sub), where, "board"),
+	    (rc = calib_set_board(o, "mm", &setup->board, vtj_where_key(sub, sizeof(sub), where, "board"),
 			     err)) ||
 	    (rc = vtj_obj(doc, "pin", &o, where, err)) ||
-	    (rc = load_board(o, "px", &setup->pin, vtj_where_key(sub, sizeof(sub), where, "pin"),
+	    (rc = calib_set_board(o, "px", &setup->pin, vtj_where_key(sub, sizeof(sub), where, "pin"),
 			     err)) ||
 	    (rc = vtj_num(o, "u0_px", -1e5, 1e5, &setup->pin_u0, sub, err)) ||
 	    (rc = vtj_num(o, "v0_px", -1e5, 1e5, &setup->pin_v0, sub, err)) ||

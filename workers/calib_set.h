@@ -58,6 +58,13 @@ int calib_set_section(json_t *doc, const char *section, const json_t *params, st
 int calib_set_shot(json_t *doc, const char *section, json_t *shot, struct vt_err *err);
 /* Read SET/file (a checked plain name) as DN, 1 channel (img allocated here). */
 int calib_set_read(const char *dir, const char *file, struct vt_image *dn, struct vt_err *err);
+/*
+ * A board of set.json or a calibration plan: {squares_x, squares_y,
+ * square_<unit>, marker_<unit>, dictionary} (unit "mm": the print, "px": the
+ * pin's picture), checked (calib_board_check); errors name where.
+ */
+int calib_set_board(const json_t *o, const char *unit, struct calib_board *b, const char *where,
+		    struct vt_err *err);
 /* A file name of the set is a plain name inside it (no "..", no "/"). */
 int calib_set_check_name(const char *file, const char *where, struct vt_err *err);
 

@@ -4,7 +4,8 @@
 # three), the same checks (operator pauses and prompts, kill -9 mid-plan and
 # resume, byte-identical set and solved rig, a scan on the calibrated rig),
 # and its wall time. Then the machine time of the demo's calibration plan at
-# real time (tests/bench/calplan_time.sh).
+# real time per step kind (tests/bench/calplan_time.sh), as it runs and with
+# the shots it does not run yet modelled (--full).
 #   sh tests/bench/bench_calplan.sh [--quick]   (--quick: the make test size)
 full=1
 [ "${1:-}" = --quick ] && full=0
@@ -21,4 +22,6 @@ echo "| --- | ---: | ---: | ---: | ---: |"
 echo "| daemon_calplan$([ $full = 1 ] && echo ' (VT_CALPLAN_FULL=1)') | $([ $full = 1 ] && echo 6 || echo 3) | $n_ok | $n_fail | $((t1 - t0)) |"
 echo
 sh tests/bench/calplan_time.sh || rc=1
+echo
+sh tests/bench/calplan_time.sh --full || rc=1
 exit $rc

@@ -65,6 +65,8 @@ cat > "$W/plans/cal.json" <<EOP
              "exposure_us": 15686},
    "pin": {"squares_x": 7, "squares_y": 5, "square_px": 68, "marker_px": 52,
            "dictionary": 0, "shots": $PINS, "exposure_us": 8000},
+   "graycode": {"period_px": 32, "steps": 4, "exposure_us": 12000, "bottom_angles": 1},
+   "response": {"exposures": 9},
    "solve": true}}
 EOP
 R=$W/spool/references/cal
@@ -103,7 +105,15 @@ grep -q "^paused: operator step: set the wedge to tilt 1 of 2" "$W/watch1" && ok
 grep -q "^resumed" "$W/watch1" && ok watch_shows_resumed || fail watch_shows_resumed
 n=$(jq '.images | length' "$R/set/set.json")
 [ "$n" = $N_IMG ] && ok set_lists_every_image || fail set_lists_every_image "$n of $N_IMG"
+jq -e --argjson n $N_CAM '.version == 2 and (.graycode.shots | length) == 2 * $n and
+    (.response.shots | length) == $n and (.response.shots[0].files | length) == 9' "$R/set/set.json" >/dev/null &&
+    ok set_empty_rig_sections || fail set_empty_rig_sections
 [ -s "$R/solved/rig.json" ] && ok solved_rig || fail solved_rig "$(tail -3 "$R/solved/scanfit.log")"
+# the solve used them: both monitors fitted, a response per camera
+jq -e --argjson n $N_CAM '(.monitors | length) == 2 and (.monitors[0].reprojection_rms_px > 0) and
+    (.monitors[1].reprojection_rms_px > 0) and ([.cameras[] | select(.response | type == "object")] | length) == $n' \
+    "$R/solved/calibration-report.json" >/dev/null &&
+    ok solve_monitors_response || fail solve_monitors_response "$(tail -4 "$R/solved/scanfit.log")"
 # without a done first run the rest only waits out its bounds
 [ "$failures" -eq 0 ] || exit 1
 [ -s "$R/references.json" ] && ok references_index || fail references_index

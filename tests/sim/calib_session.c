@@ -14,6 +14,7 @@
 #include "tests/sim/sim_calib.h"
 #include "tests/sim/transport.h"
 #include "workers/calib_graycode.h"
+#include "workers/calib_shots.h"
 #include "workers/calib_set.h"
 
 void calib_session_default(struct calib_session_opts *o)
@@ -134,7 +135,7 @@ static int shoot_graycode(struct shoot *s, const struct transport *tr, int cam, 
 		return vt_errf(err, -ENOMEM, "calibration session");
 	for (size_t i = 0; i < seq->n_frames && !rc; i++) {
 		struct job *j = &jobs[i];
-		snprintf(j->file, sizeof(j->file), "c%d-gray-m%d-a%zu-%03zu.png", cam, mon, ti, i);
+		calib_shots_gray_file(j->file, sizeof(j->file), cam, mon, ti, i);
 		j->seed = rng_hash(rng_hash(rng_hash(rng_hash(s->o->seed, 0x67a7), (uint64_t)cam),
 					    (uint64_t)mon * 64 + ti), i);
 		j->has[mon] = 1;
@@ -173,13 +174,8 @@ static int shoot_stack(struct shoot *s, const struct transport *tr, int cam,
 	for (size_t k = 0; k < n; k++)
 		for (size_t f = 0; f < nf; f++) {
 			struct job *j = &jobs[k * nf + f];
-			/* geometric series over the same span whatever the count: flats 0.02 ms to
-			 * 20 ms (past the clip of a white monitor: 16.7 ms), ramps 0.5 to 128 ms
-			 * (the ramp's dark end 2 % of white); the defaults step 1.5x and sqrt 2 x */
-			double u = n > 1 ? (double)k / (double)(n - 1) : 0;
-			j->t_ms = flat ? 0.02 * pow(1000.0, u) : 0.5 * pow(256.0, u);
-			snprintf(j->file, sizeof(j->file), "c%d-%s-%02zu%s.png", cam, flat ? "flat" : "ramp", k,
-				 flat ? (f ? "b" : "a") : "");
+			j->t_ms = flat ? calib_shots_flat_ms(k, n) : calib_shots_ramp_ms(k, n);
+			calib_shots_stack_file(j->file, sizeof(j->file), cam, flat, k, f);
 			j->seed = rng_hash(rng_hash(rng_hash(rng_hash(o->seed, flat ? 0xf1a7 : 0x7a3b),
 							     (uint64_t)cam), k), (uint64_t)f);
 			j->pat[0] = pat[0];
@@ -213,24 +209,6 @@ static int shoot_stack(struct shoot *s, const struct transport *tr, int cam,
 	return rc;
 }
 
-static int pattern_pair(const struct rig *rig, int flat, struct pattern pat[2], json_t **specs,
-			struct vt_err *err)
-{
-	int rc = 0;
-	*specs = json_array();
-	for (int m = 0; m < 2 && !rc; m++) {
-		char spec[256];
-		if (flat)
-			snprintf(spec, sizeof(spec), "white");
-		else
-			snprintf(spec, sizeof(spec), "ramp:dir=1,0:offset=0:length=%zu:c0=0.02,0.02,0.02:c1=1,1,1",
-				 (size_t)m < rig->n_monitors ? rig->mon[m].width_px : 640);
-		if (!(rc = pat_parse(spec, &pat[m], err)))
-			json_array_append_new(*specs, json_string(spec));
-	}
-	return rc;
-}
-
 static int shoot_empty(struct shoot *s, struct vt_err *err)
 {
 	const struct calib_session_opts *o = s->o;
@@ -247,9 +225,9 @@ static int shoot_empty(struct shoot *s, struct vt_err *err)
 		rc = graycode_plan(rig->mon[m].width_px, rig->mon[m].height_px, o->period_px, o->steps,
 				   &seq[m], err);
 	if (!rc)
-		rc = pattern_pair(rig, 0, ramp, &rs, err);
+		rc = calib_shots_patterns(rig, 0, ramp, &rs, err);
 	if (!rc)
-		rc = pattern_pair(rig, 1, white, &fs, err);
+		rc = calib_shots_patterns(rig, 1, white, &fs, err);
 	if (!rc && (o->sections & CALSESS_GRAYCODE)) {
 		json_t *p = json_pack("{s:i, s:i}", "period_px", o->period_px, "steps", o->steps);
 		rc = calib_set_section(s->doc, "graycode", p, err);

@@ -1,0 +1,46 @@
+/* calib_shots — the non-board calibration shots' definitions (calib_shots.h). */
+#include "workers/calib_shots.h"
+
+#include <math.h>
+#include <stdio.h>
+
+double calib_shots_flat_ms(size_t k, size_t n)
+{
+	double u = n > 1 ? (double)k / (double)(n - 1) : 0;
+	return 0.02 * pow(1000.0, u);
+}
+
+double calib_shots_ramp_ms(size_t k, size_t n)
+{
+	double u = n > 1 ? (double)k / (double)(n - 1) : 0;
+	return 0.5 * pow(256.0, u);
+}
+
+int calib_shots_patterns(const struct rig *rig, int flat, struct pattern pat[2], json_t **specs,
+			 struct vt_err *err)
+{
+	int rc = 0;
+	*specs = json_array();
+	for (int m = 0; m < 2 && !rc; m++) {
+		char spec[256];
+		if (flat)
+			snprintf(spec, sizeof(spec), "white");
+		else
+			snprintf(spec, sizeof(spec), "ramp:dir=1,0:offset=0:length=%zu:c0=0.02,0.02,0.02:c1=1,1,1",
+				 (size_t)m < rig->n_monitors ? rig->mon[m].width_px : 640);
+		if (!(rc = pat_parse(spec, &pat[m], err)))
+			json_array_append_new(*specs, json_string(spec));
+	}
+	return rc;
+}
+
+void calib_shots_gray_file(char *buf, size_t size, int cam, int mon, size_t a, size_t i)
+{
+	snprintf(buf, size, "c%d-gray-m%d-a%zu-%03zu.png", cam, mon, a, i);
+}
+
+void calib_shots_stack_file(char *buf, size_t size, int cam, int flat, size_t k, size_t f)
+{
+	snprintf(buf, size, "c%d-%s-%02zu%s.png", cam, flat ? "flat" : "ramp", k,
+		 flat ? (f ? "b" : "a") : "");
+}

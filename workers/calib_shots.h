@@ -1,0 +1,39 @@
+/*
+ * calib_shots — what the non-board calibration shots are (issue 15), shared by
+ * the simulator's offline session (tests/sim/calib_session) and scannerd's
+ * calibration plans (daemon/seq_calplan), so that both write the same
+ * calibration set (workers/calib_set.h, version 2) for `scanfit calibrate`:
+ * the exposure series of the ramp stacks and flat-field pairs, the pictures
+ * the monitors show for them, and the set's file names.
+ */
+#ifndef VT_CALIB_SHOTS_H
+#define VT_CALIB_SHOTS_H
+
+#include <jansson.h>
+#include <stddef.h>
+
+#include "lib/error.h"
+#include "lib/pattern.h"
+#include "lib/rig.h"
+
+/*
+ * Exposure k of n (ms), geometric over the same span whatever the count:
+ * flats 0.02 .. 20 ms (past the clip of a white monitor: 16.7 ms), ramps
+ * 0.5 .. 128 ms (the ramp's dark end 2 % of white); 18 flats step 1.5x,
+ * 17 ramps sqrt 2 x.
+ */
+double calib_shots_flat_ms(size_t k, size_t n);
+double calib_shots_ramp_ms(size_t k, size_t n);
+/*
+ * What the two monitors (back, bottom) show for the ramp stacks (flat 0) or
+ * the flat fields (flat 1): pat[2], and *specs their lib/pattern.h strings
+ * (set.json's "patterns"; caller owns).
+ */
+int calib_shots_patterns(const struct rig *rig, int flat, struct pattern pat[2], json_t **specs,
+			 struct vt_err *err);
+/* File names: Gray-code frame i of camera cam on monitor mon at angle index a;
+ * exposure k of a ramp stack or flat pair (frame f: 0 a, 1 b). */
+void calib_shots_gray_file(char *buf, size_t size, int cam, int mon, size_t a, size_t i);
+void calib_shots_stack_file(char *buf, size_t size, int cam, int flat, size_t k, size_t f);
+
+#endif
