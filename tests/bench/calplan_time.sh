@@ -7,13 +7,14 @@
 # time and are listed apart. Frame readout, light switching and the solve's
 # CPU time are not in it (the solve is printed by `scanfit calibrate`).
 #   sh tests/bench/calplan_time.sh [--full] [PLAN (etc/plans/demo-calibration.json)] [RIG (etc/rig-sim.json)]
-# --full adds the calibration shots the plan does not run through scannerd yet,
-# as `scansim calib-set` shoots them at its defaults (tests/sim/calib_session.h):
-# Gray codes + inverses + phase shifts (period 32, 8 steps, 12 ms) on the back
-# monitor at turntable 0 and the bottom one at 4 angles, a ramp stack of 17
-# exposures 0.5 .. 128 ms, 18 flat-field pairs 0.02 .. 20 ms, the mirror ball at
-# 4 places x 11 arc angles over 240 deg x each light alone at 0.01 ms (one more
-# operator step: place the ball). Those rows are marked "(modelled)".
+# The plan's own "graycode" and "response" sections are counted as it runs
+# them. --full adds what the plan does not run through scannerd yet, as
+# `scansim calib-set` shoots it at its defaults (tests/sim/calib_session.h):
+# 18 flat-field pairs 0.02 .. 20 ms, the mirror ball at 4 places x 11 arc angles
+# over 240 deg x each light alone at 0.01 ms (one more operator step: place the
+# ball), and the Gray codes (period 32, 8 steps, 12 ms; back at 0, bottom at 4
+# angles) and the 17-exposure ramp stack if the plan has none. Those rows are
+# marked "(modelled)".
 full=0
 [ "${1:-}" = --full ] && { full=1; shift; }
 [ "${1:-}" = --quick ] && shift
@@ -70,24 +71,32 @@ for tt in steps_of(p["shots"], 0):
     pin += goto(tt) + p["exposure_us"] / 1e6
 pin += lat  # the pin picture appears once
 row("pin captures", p["shots"], pin)
-if full:
-    def ceil_log2(n): return max(0, math.ceil(math.log2(n)))
-    def gray_frames(w, h, period=32, steps=8):
-        lo = ceil_log2(period) - 1; n = 2
-        for s in (w, h):
-            hi = max(ceil_log2(s) - 1, lo); n += 2 * (hi - lo + 1) + steps
-        return n
+def ceil_log2(n): return max(0, math.ceil(math.log2(n)))
+def gray_frames(w, h, period, steps):
+    lo = ceil_log2(period) - 1; n = 2
+    for s in (w, h):
+        hi = max(ceil_log2(s) - 1, lo); n += 2 * (hi - lo + 1) + steps
+    return n
+g = c.get("graycode")
+if g or full:
+    gm = not g
+    g = g or {"period_px": 32, "steps": 8, "exposure_us": 12000, "bottom_angles": 4}
     back, bottom = mons[0], mons[1]
-    nback, nbot = gray_frames(back["width_px"], back["height_px"]), gray_frames(bottom["width_px"], bottom["height_px"])
+    nback = gray_frames(back["width_px"], back["height_px"], g["period_px"], g["steps"])
+    nbot = gray_frames(bottom["width_px"], bottom["height_px"], g["period_px"], g["steps"])
+    na = max(1, g["bottom_angles"])
     gray = 0.0; ng = 0
-    for a in range(4):
-        gray += goto(360.0 * a / 4)
-        n = (nback if a == 0 else 0) + nbot
-        gray += n * (lat + 0.012); ng += n
-    row("Gray codes + phase shifts", ng, gray, True)
-    goto(0.0)
-    ramp = [0.5 * 256 ** (k / 16) for k in range(17)]
-    row("response ramp stack", len(ramp), goto(0.0) + lat + sum(ramp) / 1000, True)
+    for a in range(na):
+        gray += goto(360.0 * a / na)
+        n = (nback if a == 0 else 0) + (nbot if g["bottom_angles"] else 0)
+        gray += n * (lat + g["exposure_us"] / 1e6); ng += n
+    row("Gray codes + phase shifts", ng, gray, gm)
+r = c.get("response")
+if r or full:
+    n = r["exposures"] if r else 17
+    ramp = [0.5 * 256 ** (k / (n - 1)) for k in range(n)]
+    row("response ramp stack", len(ramp), goto(0.0) + lat + sum(ramp) / 1000, not r)
+if full:
     flat = [0.02 * 1000 ** (k / 17) for k in range(18)]
     row("flat-field pairs", 2 * len(flat), lat + 2 * sum(flat) / 1000, True)
 ex = plan["exposure"]; single = ex.get("single_us")
