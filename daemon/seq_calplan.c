@@ -143,6 +143,14 @@ int seq_calplan_load(const char *plan_path, const struct rig *rig, struct calpla
 		rc = vt_errf(err, -VT_ECONFIG, "%s: not an object", where);
 		goto out;
 	}
+	if (json_object_get(c, "flat") || json_object_get(c, "ball")) {
+		/* calib-set's sections that scannerd does not shoot yet (seq_calplan.h) */
+		rc = vt_errf(err, -VT_ECONFIG,
+			     "%s.%s: not a calibration plan step yet (the flat-field pairs and the "
+			     "mirror ball come from `scansim calib-set`)",
+			     where, json_object_get(c, "flat") ? "flat" : "ball");
+		goto out;
+	}
 	if ((rc = vtj_known_keys(c, keys, where, err)) ||
 	    (rc = vtj_bool_opt(c, "solve", true, &cp->solve, where, err)) ||
 	    (rc = vtj_arr(c, "cameras", &a, where, err)) ||
