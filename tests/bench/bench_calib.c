@@ -7,6 +7,8 @@
  * target.
  *
  *   build/bench/bench_calib [--set DIR] [--seeds 2,3] [--steps 24] [--ss 4]
+ *       [--tilts 45,65,85] [--max-step-deg D] [--pin-shots 4] [--rig TRUE.json]
+ *       [--max-obliquity DEG (the solver's, default 50)]
  *   --set DIR: detect the images of a calibration set (scansim calib-set)
  *   instead of rendering them.
  */
@@ -51,9 +53,10 @@ int main(int argc, char **argv)
 	struct vt_err err = { "" };
 	struct calib_shoot_opts o;
 	struct calib_cameras_setup setup;
-	const char *set = NULL;
+	const char *set = NULL, *rigfile = "etc/rig-sim.json";
 	char seeds[256] = "2,3";
 	int status = 0;
+	double max_obl = 0;
 
 	calib_shoot_default(&o);
 	o.threads = 0;
@@ -66,15 +69,32 @@ int main(int argc, char **argv)
 			o.steps = (size_t)atoi(argv[i + 1]);
 		else if (!strcmp(argv[i], "--ss"))
 			o.ss = atoi(argv[i + 1]);
+		else if (!strcmp(argv[i], "--max-step-deg"))
+			o.max_step_deg = atof(argv[i + 1]);
+		else if (!strcmp(argv[i], "--pin-shots"))
+			o.pin_shots = (size_t)atoi(argv[i + 1]);
+		else if (!strcmp(argv[i], "--max-obliquity"))
+			max_obl = atof(argv[i + 1]);
+		else if (!strcmp(argv[i], "--rig"))
+			rigfile = argv[i + 1];
+		else if (!strcmp(argv[i], "--tilts")) {
+			char tb[128], *sv = NULL;
+			snprintf(tb, sizeof(tb), "%s", argv[i + 1]);
+			o.n_tilts = 0;
+			for (char *t = strtok_r(tb, ",", &sv); t && o.n_tilts < CALIB_MAX_TILTS;
+			     t = strtok_r(NULL, ",", &sv))
+				o.tilt_deg[o.n_tilts++] = atof(t);
+		}
 		else {
 			fprintf(stderr, "bench_calib: unknown option %s\n", argv[i]);
 			return 2;
 		}
 	}
-	if (rig_load("etc/rig-sim.json", &truth, &err) || calib_shoot_setup(&truth, &o, &setup, &err)) {
+	if (rig_load(rigfile, &truth, &err) || calib_shoot_setup(&truth, &o, &setup, &err)) {
 		fprintf(stderr, "bench_calib: %s\n", err.msg);
 		return 1;
 	}
+	setup.max_obliquity_deg = max_obl;
 	struct sink s = { &setup, NULL, 0, 0 };
 	double t0 = mono_s();
 	if (set) {
@@ -90,9 +110,9 @@ int main(int argc, char **argv)
 			fprintf(stderr, "bench_calib: %s\n", err.msg);
 			return 1;
 		}
-		printf("session: %zu images (%zu tilts x %zu steps + %zu pin shots, 6 cameras, ss %d) "
+		printf("session: %zu images (%zu tilts x %zu steps + %zu pin shots, %zu cameras, ss %d) "
 		       "rendered and detected in %.1f s\n",
-		       s.n, o.n_tilts, o.steps, o.pin_shots, o.ss, mono_s() - t0);
+		       s.n, o.n_tilts, o.steps, o.pin_shots, truth.n_cameras, o.ss, mono_s() - t0);
 	}
 
 	/* corner error against the true projections, by obliquity */
@@ -155,17 +175,31 @@ int main(int argc, char **argv)
 		       "%.4f px, sigma %.4f px\n",
 		       (unsigned long long)seed, rc ? err.msg : "ok", dt, res->iterations, res->rms_px,
 		       res->sigma_px);
-		printf("  %-8s %5s %5s %5s %9s %9s %9s %9s %9s\n", "camera", "views", "obliq", "pin",
-		       "sd fx px", "sd cx px", "sd cy px", "sd C mm", "sd R deg");
+		printf("  %-8s %5s %5s %5s %9s %9s %9s %9s %9s | %8s %8s %8s %8s %8s\n", "camera",
+		       "views", "obliq", "pin", "sd fx px", "sd cx px", "sd cy px", "sd C mm", "sd R deg",
+		       "err f %", "err pp", "err dist", "err C mm", "err R deg");
 		for (size_t c = 0; c < truth.n_cameras; c++) {
 			const struct calib_ba_camera *b = &res->cam[c];
-			printf("  %-8s %5zu %5zu %5zu %9.3f %9.3f %9.3f %9.3f %9.4f\n", truth.cam[c].serial,
+			struct calib_cam_error ce;
+			calib_cam_compare(&res->rig.cam[c], &truth.cam[c], &ce);
+			printf("  %-8s %5zu %5zu %5zu %9.3f %9.3f %9.3f %9.3f %9.4f | %8.4f %8.3f %8.3f %8.3f %8.4f\n",
+			       truth.cam[c].serial,
 			       res->views_used[c], res->views_oblique[c], res->pin_views_used[c],
 			       b->sd_intr[0], b->sd_intr[2], b->sd_intr[3],
 			       sqrt(b->sd_center[0] * b->sd_center[0] + b->sd_center[1] * b->sd_center[1] +
 				    b->sd_center[2] * b->sd_center[2]),
 			       sqrt(b->sd_rot_deg[0] * b->sd_rot_deg[0] + b->sd_rot_deg[1] * b->sd_rot_deg[1] +
-				    b->sd_rot_deg[2] * b->sd_rot_deg[2]));
+				    b->sd_rot_deg[2] * b->sd_rot_deg[2]),
+			       100 * ce.focal_rel, ce.pp_px, ce.dist_px, ce.center_mm, ce.rot_deg);
+			/* the rotation error as a vector in the turntable frame (deg): a common
+			 * part about z is the frame pin's (turntable zero) */
+			struct mat3 Rt = truth.cam[c].R, Rtt = m3_transpose(&Rt), Re = res->rig.cam[c].R;
+			struct mat3 Ret = m3_transpose(&Re), D = m3_mul(&Ret, &Rt);
+			(void)Rtt;
+			printf("  %-8s rotation error (turntable frame, deg): %+.4f %+.4f %+.4f; cx %+.3f cy %+.3f\n",
+			       "", (D.m[2][1] - D.m[1][2]) / 2 * 180 / VT_PI, (D.m[0][2] - D.m[2][0]) / 2 * 180 / VT_PI,
+			       (D.m[1][0] - D.m[0][1]) / 2 * 180 / VT_PI, res->rig.cam[c].cx - truth.cam[c].cx,
+			       res->rig.cam[c].cy - truth.cam[c].cy);
 		}
 		printf("  targets (issue 15) against the true rig:\n");
 		int nf = rc ? 1 : calib_shoot_judge(&truth, res, corner_rms, stdout, failed, sizeof(failed));

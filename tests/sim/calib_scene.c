@@ -7,6 +7,7 @@
 #include <string.h>
 
 #include "lib/parallel.h"
+#include "lib/rng.h"
 #include "lib/vecmath.h"
 #include "tests/sim/sensor.h"
 
@@ -156,6 +157,7 @@ struct render_ctx {
 	struct vec3 o, e1, e2, n; /* the plane at this turntable angle; n = e1 x e2 */
 	double e1l2, e2l2;
 	int ss;
+	uint64_t seed;          /* of the rays' jitter (the frame's turntable angle) */
 	struct vt_image *out;
 };
 
@@ -189,9 +191,16 @@ static void render_rows(void *ctx, size_t begin, size_t end, int thread)
 			const float *p00 = img_px(L, x, y), *p10 = img_px(L, x + 1, y),
 				    *p01 = img_px(L, x, y + 1), *p11 = img_px(L, x + 1, y + 1);
 			double sum = 0;
+			struct rng r;
+			rng_seed(&r, rng_hash(c->seed, (uint64_t)y * cam->width + x));
 			for (int b = 0; b < ss; b++)
 				for (int a = 0; a < ss; a++) {
-					double fx = (a + 0.5) / ss, fy = (b + 0.5) / ss;
+					/* jittered strata: a regular grid would quantise an edge's
+					 * position to 1/ss px the same way in every pixel along it
+					 * (a corner bias of up to 1/(2 ss) px that no window averages
+					 * out); jitter turns it into noise, as a sensor's exact
+					 * integration over the pixel has none */
+					double fx = (a + rng_uniform(&r)) / ss, fy = (b + rng_uniform(&r)) / ss;
 					double w00 = (1 - fx) * (1 - fy), w10 = fx * (1 - fy),
 					       w01 = (1 - fx) * fy, w11 = fx * fy;
 					double ux = w00 * p00[0] + w10 * p10[0] + w01 * p01[0] + w11 * p11[0];
@@ -217,7 +226,8 @@ int calib_scene_render(const struct calib_scene *s, const struct calib_lens *len
 	if ((rc = img_alloc(out, cam->width, cam->height, 3, err)))
 		return rc;
 	struct mat3 rz = m3_rot_z(s->on_turntable ? tt_deg * (VT_PI / 180) : 0);
-	struct render_ctx c = { .s = s, .lens = lens, .ss = ss, .out = out };
+	struct render_ctx c = { .s = s, .lens = lens, .ss = ss, .out = out,
+				.seed = rng_hash(0xca1b5ce0ull, (uint64_t)llround(tt_deg * 1e3)) };
 	c.o = m3_apply(&rz, s->o);
 	c.e1 = m3_apply(&rz, s->e1);
 	c.e2 = m3_apply(&rz, s->e2);

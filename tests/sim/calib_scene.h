@@ -8,7 +8,11 @@
  * A scene is one textured plane: picture pixel (i, j) (continuous, pixel i
  * covering [i, i+1)) lies at o + i e1 + j e2 in the turntable frame at angle 0;
  * it emits towards e2 x e1 (the viewer of the picture), and its back is felt.
- * A frame is rendered by ss x ss stratified rays per camera pixel through the
+ * A frame is rendered by ss x ss jittered stratified rays per camera pixel
+ * (the jitter seeded by pixel and turntable angle: a regular grid shifts each
+ * edge by its sub-pixel phase alike all along it; bench_calib's corner error
+ * against truth, regular / jittered: 0.144 / 0.123 px RMS at ss 2, 0.074 /
+ * 0.059 at ss 4) through the
  * TRUE camera (its distortion included, undistorted per pixel corner and
  * interpolated, < 1e-5 px), nearest-texel lookup (a print's or a plasma pixel's
  * value is constant over its area), then lib sensor (tests/sim/sensor.h) with

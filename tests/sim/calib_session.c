@@ -159,6 +159,28 @@ static int shoot_graycode(struct shoot *s, const struct transport *tr, int cam, 
 			      err);
 }
 
+/*
+ * Where ramp exposure k of n sits in the span, 0..1 in log exposure. Not a
+ * plain geometric series: with every ratio the same (r), the Debevec-Malik
+ * data only say g(z') - g(z) = ln r for z' = f(r f^-1(z)), which any g plus a
+ * function periodic in log exposure with period ln r also satisfies; the
+ * smoothness term barely sees that period when r is large (2x at 9 exposures:
+ * 2 % RMS of inverse-response error at the 5 % end). Steps alternating 3:5 in
+ * log exposure make the only common period a quarter of a mean step, which
+ * the smoothness term does see, at the same count.
+ */
+static double ramp_position(size_t k, size_t n)
+{
+	double at = 0, total = 0;
+	for (size_t i = 0; i + 1 < n; i++) {
+		double d = i % 2 ? 1.25 : 0.75;
+		total += d;
+		if (i < k)
+			at += d;
+	}
+	return total > 0 ? at / total : 0;
+}
+
 static int shoot_stack(struct shoot *s, const struct transport *tr, int cam,
 		       const struct pattern *pat, int flat, struct vt_err *err)
 {
@@ -173,11 +195,12 @@ static int shoot_stack(struct shoot *s, const struct transport *tr, int cam,
 	for (size_t k = 0; k < n; k++)
 		for (size_t f = 0; f < nf; f++) {
 			struct job *j = &jobs[k * nf + f];
-			/* geometric series over the same span whatever the count: flats 0.02 ms to
-			 * 20 ms (past the clip of a white monitor: 16.7 ms), ramps 0.5 to 128 ms
-			 * (the ramp's dark end 2 % of white); the defaults step 1.5x and sqrt 2 x */
+			/* over the same span whatever the count: flats 0.02 ms to 20 ms (past
+			 * the clip of a white monitor: 16.7 ms) geometrically, ~1.5x apart at
+			 * the default count; ramps 0.5 to 128 ms (the ramp's dark end 2 % of
+			 * white) at ramp_position */
 			double u = n > 1 ? (double)k / (double)(n - 1) : 0;
-			j->t_ms = flat ? 0.02 * pow(1000.0, u) : 0.5 * pow(256.0, u);
+			j->t_ms = flat ? 0.02 * pow(1000.0, u) : 0.5 * pow(256.0, ramp_position(k, n));
 			snprintf(j->file, sizeof(j->file), "c%d-%s-%02zu%s.png", cam, flat ? "flat" : "ramp", k,
 				 flat ? (f ? "b" : "a") : "");
 			j->seed = rng_hash(rng_hash(rng_hash(rng_hash(o->seed, flat ? 0xf1a7 : 0x7a3b),

@@ -37,7 +37,7 @@ struct calib_session_opts {
 	size_t bottom_angles;   /* default 4 */
 	int period_px, steps;   /* Gray-code phase period and steps: 32, 8 */
 	double gray_ms;         /* 12 */
-	size_t ramp_exposures;  /* 17, 0.5 .. 128 ms geometrically (sqrt 2 apart) */
+	size_t ramp_exposures;  /* 17, 0.5 .. 128 ms, steps alternating 3:5 in log exposure */
 	size_t flat_pairs;      /* 18, 0.02 .. 20 ms geometrically (~1.5x apart) */
 	size_t ball_positions;  /* 4 */
 	double ball_radius_mm, ball_offset_mm; /* 40, 150 (from the axis) */

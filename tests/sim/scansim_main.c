@@ -88,7 +88,8 @@ static void usage(FILE *f)
 	      "  serve        --scene S [--time-scale F] [--faults FILE] [--ready-file PATH]\n"
 	      "  version      the simulator's version (transport N): caches of another are stale\n"
 	      "  nominal-rig  --seed N --out FILE [--rig TRUE]  (CAD-level errors; etc/rig-nominal.json is seed 1)\n"
-	      "  calib-set    --out DIR [--rig TRUE] [--tilts A,B,C] [--steps N] [--pin-shots N] [--max-step-deg D]\n"
+	      "  calib-set    --out DIR [--rig TRUE] [--preset full|demo (then the options it sets)]\n"
+	      "               [--tilts A,B,C] [--steps N] [--pin-shots N] [--max-step-deg D]\n"
 	      "               [--ss N] [--seed N] [--threads N] [--noiseless] [--sections board,graycode,response,flat,ball|all]\n"
 	      "               [--bottom-angles N] [--ramp-exposures N] [--flat-pairs N] [--ball-positions N] [--arcs N]\n"
 	      "               [--gray-steps N (phase steps, 8)]\n"
@@ -839,6 +840,45 @@ static int set_sink(void *ctx, int cam, int tilt, double tt, const struct vt_ima
 	return calib_set_add(s->doc, s->dir, file, cam, tilt, tt, dn, white, err);
 }
 
+/*
+ * --preset NAME: a named set of the options below (later options override it).
+ *   full  the defaults: the full session of bench_calib_chain.sh.
+ *   demo  make demo's set, every issue 15 target met at a third of the full
+ *         set's images: the board's 7 turntable steps that face the cameras
+ *         (24 steps, within 50 deg of 0: ~20 usable views a camera, which the
+ *         camera rotation needs), 4 rays a pixel side (fewer bias the corners),
+ *         2 pin shots; the bottom monitor at 1 angle, 4 phase steps; 9 ramp
+ *         exposures (their steps alternate, calib_session.c), 14 flat pairs
+ *         (at 10, 2.2x apart, the read noise came out 4 % low: the local slope
+ *         of the mean against the exposure is then too coarse),
+ *         the mirror ball at 4 places x 2 arc angles (the lights are ~10x
+ *         within target at 4).
+ */
+static int calib_preset(const char *name, struct calib_shoot_opts *o, struct calib_session_opts *so,
+			struct vt_err *err)
+{
+	if (!strcmp(name, "full")) {
+		int progress = so->progress;
+		calib_shoot_default(o);
+		calib_session_default(so);
+		so->progress = progress;
+		return 0;
+	}
+	if (!strcmp(name, "demo")) {
+		o->steps = 24;
+		o->max_step_deg = 50;
+		o->ss = 4;
+		o->pin_shots = 2;
+		so->bottom_angles = 1;
+		so->steps = 4;
+		so->ramp_exposures = 9;
+		so->flat_pairs = 14;
+		so->n_arc = 2;
+		return 0;
+	}
+	return vt_errf(err, -VT_EUSAGE, "--preset %s: unknown (full, demo)", name);
+}
+
 /* scansim calib-set --out DIR [...]: every calibration image (calib_set.h), as a set */
 static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 {
@@ -881,6 +921,9 @@ static int cmd_calib_set(int argc, char **argv, struct vt_err *err)
 				o.camera_mask |= 1u << (int)v;
 			}
 			so.camera_mask = o.camera_mask;
+		} else if (!strcmp(k, "--preset")) {
+			if ((rc = calib_preset(val, &o, &so, err)))
+				return rc;
 		} else if (!strcmp(k, "--sections")) {
 			if ((rc = calib_session_parse_sections(val, &so.sections, err)))
 				return rc;
