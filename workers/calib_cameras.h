@@ -24,6 +24,14 @@
  *
  * A camera with fewer than 3 usable board views (>= 12 corners each) is an
  * error naming it: it is never left silently at its nominal values.
+ *
+ * How many views: a camera's rotation and its principal point trade off (a
+ * shift of (cx, cy) by d px and a turn by d / f rad move the central rays
+ * alike; only the perspective across the field tells them apart), so the
+ * rotation target (0.03 deg = 0.58 px at f = 1100 px) needs ~20 board views a
+ * camera. bench_calib, 6 cameras, ss 4: 3 tilts x 3 steps (9 views) give a
+ * rotation sigma of 0.016-0.024 deg and errors up to 0.029 deg, 3 tilts x 7
+ * steps (19-21 views) 0.012-0.019 deg and at most 0.017 deg.
  */
 #ifndef VT_CALIB_CAMERAS_H
 #define VT_CALIB_CAMERAS_H
