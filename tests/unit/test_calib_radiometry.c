@@ -2,7 +2,8 @@
  * test_calib_radiometry — the camera response (our Debevec–Malik solve) and
  * the EMVA 1288 noise (photon transfer) from the simulator's empty rig, with
  * sensor noise on, against the true camera: the response from a ramp's
- * exposure stack, the noise from flat-field pairs, a saturated flat field
+ * exposure stack (and from 9 of its exposures: 2x apart, or in steps
+ * alternating 1:3, which the chain's sets use), the noise from flat-field pairs, a saturated flat field
  * (left out and counted; all saturated is a clear error) and a stack that
  * does not cover the DN range (a clear error).
  */
@@ -88,6 +89,31 @@ static void test_response(void)
 	       r.rms_residual);
 	CHECK(rms < 0.01);
 	CHECK(mx < 0.03);
+	/* 9 of the exposures over the same span: 2x apart (every ratio the same: g is
+	 * then free up to a function periodic in log exposure, which the smoothness
+	 * term barely sees), or steps alternating 1:3 (0.5 and 1.5 octaves: only a
+	 * half-octave period is left, as at 17 exposures) */
+	{
+		static const int equal[9] = { 0, 2, 4, 6, 8, 10, 12, 14, 16 };
+		static const int alt[9] = { 0, 1, 4, 5, 8, 9, 12, 13, 16 };
+		double *d9 = malloc(n * 9 * sizeof(double)), t9[9], e_rms[2], e_mx[2];
+		for (int w = 0; w < 2; w++) {
+			const int *sel = w ? alt : equal;
+			for (int j = 0; j < 9; j++)
+				t9[j] = t[sel[j]];
+			for (size_t i = 0; i < n; i++)
+				for (int j = 0; j < 9; j++)
+					d9[i * 9 + j] = dn[i * NEXP + sel[j]];
+			CHECK_OK(calresp_solve(d9, n, t9, 9, g_rig.cam[0].bits, NULL, &r, &err));
+			calresp_compare(&r.response, &g_rig.cam[0].response, g_rig.cam[0].bits, 0.05, 0.95,
+					&e_rms[w], &e_mx[w]);
+		}
+		printf("  9 exposures: 2x apart: RMS %.3f %%, max %.3f %%; steps alternating 1:3: RMS "
+		       "%.3f %%, max %.3f %%\n", 100 * e_rms[0], 100 * e_mx[0], 100 * e_rms[1], 100 * e_mx[1]);
+		CHECK(e_rms[1] < 0.01 && e_mx[1] < 0.03);
+		CHECK(e_rms[1] < e_rms[0]);
+		free(d9);
+	}
 	/* too short a stack: DN 95 % never reached */
 	for (size_t i = 0; i < n; i++)
 		for (int j = 0; j < 4; j++)
