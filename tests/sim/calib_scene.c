@@ -191,8 +191,7 @@ static void render_rows(void *ctx, size_t begin, size_t end, int thread)
 			const float *p00 = img_px(L, x, y), *p10 = img_px(L, x + 1, y),
 				    *p01 = img_px(L, x, y + 1), *p11 = img_px(L, x + 1, y + 1);
 			double sum = 0;
-			struct rng r;
-			rng_seed(&r, rng_hash(c->seed, (uint64_t)y * cam->width + x));
+			uint64_t h = rng_hash(c->seed, (uint64_t)y * cam->width + x);
 			for (int b = 0; b < ss; b++)
 				for (int a = 0; a < ss; a++) {
 					/* jittered strata: a regular grid would quantise an edge's
@@ -200,7 +199,9 @@ static void render_rows(void *ctx, size_t begin, size_t end, int thread)
 					 * (a corner bias of up to 1/(2 ss) px that no window averages
 					 * out); jitter turns it into noise, as a sensor's exact
 					 * integration over the pixel has none */
-					double fx = (a + rng_uniform(&r)) / ss, fy = (b + rng_uniform(&r)) / ss;
+					uint64_t u = rng_splitmix(&h); /* two 32-bit uniforms */
+					double fx = (a + (double)(u >> 32) * 0x1p-32) / ss,
+					       fy = (b + (double)(u & 0xffffffffu) * 0x1p-32) / ss;
 					double w00 = (1 - fx) * (1 - fy), w10 = fx * (1 - fy),
 					       w01 = (1 - fx) * fy, w11 = fx * fy;
 					double ux = w00 * p00[0] + w10 * p10[0] + w01 * p01[0] + w11 * p11[0];
