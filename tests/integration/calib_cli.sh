@@ -2,8 +2,9 @@
 # The geometric calibration's commands end to end: scansim nominal-rig (seeded,
 # deterministic), scansim calib-set (a small session: 8 steps, the steps facing
 # the cameras, 1 ray a pixel), scanfit calibrate on it (rig.json that the rig
-# loader reads, with uncertainties), and clear errors on bad sets. The accuracy
-# is judged by test_calib_cameras and bench_calib, not here.
+# loader reads, with uncertainties), the demo preset's ramp exposures (steps
+# alternating 3:5 in log exposure), and clear errors on bad sets and presets.
+# The accuracy is judged by test_calib_cameras, calib_chain.sh and bench_calib.
 set -u
 BUILD=${BUILD:-build}
 sim=$BUILD/bin/scansim
@@ -37,6 +38,14 @@ check calibrate_table grep -q "^VT-GV05 " "$tmp/calibrate.log"
 check calibrated_rig_loads $sim nominal-rig --rig "$tmp/cal/rig.json" --seed 1 --out "$tmp/again.json"
 check uncertainties jq -e '.cameras[3].uncertainty.center_mm | length == 3' "$tmp/cal/rig.json"
 check frame_note jq -e '.calibration.cameras.frame | test("bottom monitor")' "$tmp/cal/rig.json"
+
+# the demo preset: 9 ramp exposures over 0.5..128 ms whose steps alternate
+# (ratios 2^0.75 and 2^1.25: equal ratios leave the response a periodic null space)
+check preset_demo $sim calib-set --out "$tmp/pre" --preset demo --sections response --cameras 0 --quiet
+check ramp_steps_alternate jq -e '.response.shots[0].exposure_ms as $t | ($t | length) == 9 and $t[0] == 0.5 and
+    $t[8] == 128 and ([range(0; 8) | ($t[. + 1] / $t[.] | log / (2 | log)) - (if . % 2 == 0 then 0.75 else 1.25 end) | fabs] | max) < 1e-9' \
+    "$tmp/pre/set.json"
+expect_error preset_unknown "preset bogus: unknown" $sim calib-set --out "$tmp/pre2" --preset bogus
 
 # bad sets: named errors, never a crash
 expect_error missing_set "set.json" $fit calibrate "$tmp/nowhere" --out "$tmp/x"
