@@ -102,10 +102,11 @@ trap '[ -n "$bg_pid" ] && kill "$bg_pid" 2>/dev/null' EXIT
 # ball); scanfit calibrate solves the whole chain from etc/rig-nominal.json; the
 # scan below gives scannerd the calibrated rig (its copy in the scan's folder is
 # what the fits and scanrender read), while scansim serve renders with the true one.
-# The set is small (DEMO_CALIB_OPTS) to keep the demo short; bench_calib_chain.sh
-# judges the full-size session. DEMO_SKIP_CALIB=1 scans with the true rig.
+# The set is calib-set's demo preset (DEMO_CALIB_OPTS overrides it): small enough
+# for the demo, and within every issue 15 target; bench_calib_chain.sh judges the
+# full-size session. DEMO_SKIP_CALIB=1 scans with the true rig.
 CAL=$OUT/calibration
-CALIB_OPTS=${DEMO_CALIB_OPTS:---steps 12 --max-step-deg 50 --ss 2 --pin-shots 2 --bottom-angles 1 --gray-steps 4 --ramp-exposures 9 --flat-pairs 10 --arcs 4}
+CALIB_OPTS=${DEMO_CALIB_OPTS:---preset demo}
 scan_rig=etc/rig-sim.json
 cal_note="skipped (DEMO_SKIP_CALIB=1): scanned with the true rig etc/rig-sim.json"
 t_cal=0

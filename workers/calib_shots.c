@@ -10,10 +10,31 @@ double calib_shots_flat_ms(size_t k, size_t n)
 	return 0.02 * pow(1000.0, u);
 }
 
+/*
+ * Where ramp exposure k of n sits in the span, 0..1 in log exposure. Not a
+ * plain geometric series: with every ratio the same (r), the Debevec-Malik
+ * data only say g(z') - g(z) = ln r for z' = f(r f^-1(z)), which any g plus a
+ * function periodic in log exposure with period ln r also satisfies; the
+ * smoothness term barely sees that period when r is large (2x at 9 exposures:
+ * 2 % RMS of inverse-response error at the 5 % end). Steps alternating 3:5 in
+ * log exposure make the only common period a quarter of a mean step, which
+ * the smoothness term does see, at the same count.
+ */
+static double ramp_position(size_t k, size_t n)
+{
+	double at = 0, total = 0;
+	for (size_t i = 0; i + 1 < n; i++) {
+		double d = i % 2 ? 1.25 : 0.75;
+		total += d;
+		if (i < k)
+			at += d;
+	}
+	return total > 0 ? at / total : 0;
+}
+
 double calib_shots_ramp_ms(size_t k, size_t n)
 {
-	double u = n > 1 ? (double)k / (double)(n - 1) : 0;
-	return 0.5 * pow(256.0, u);
+	return 0.5 * pow(256.0, ramp_position(k, n));
 }
 
 int calib_shots_patterns(const struct rig *rig, int flat, struct pattern pat[2], json_t **specs,

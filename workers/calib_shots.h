@@ -17,10 +17,10 @@
 #include "lib/rig.h"
 
 /*
- * Exposure k of n (ms), geometric over the same span whatever the count:
- * flats 0.02 .. 20 ms (past the clip of a white monitor: 16.7 ms), ramps
- * 0.5 .. 128 ms (the ramp's dark end 2 % of white); 18 flats step 1.5x,
- * 17 ramps sqrt 2 x.
+ * Exposure k of n (ms) over the same span whatever the count: flats
+ * geometric over 0.02 .. 20 ms (past the clip of a white monitor: 16.7 ms;
+ * 18 flats step 1.5x), ramps over 0.5 .. 128 ms (the ramp's dark end 2 % of
+ * white) in steps alternating 3:5 in log exposure (see calib_shots.c).
  */
 double calib_shots_flat_ms(size_t k, size_t n);
 double calib_shots_ramp_ms(size_t k, size_t n);
