@@ -384,12 +384,14 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 {
 	size_t n = pca->n_images, np = (size_t)pca->width * pca->height;
 	float *l = malloc(n * np * 3 * sizeof(float)); /* per image, pixel, channel: per unit power */
+	double *var = malloc(3 * n * sizeof(double));  /* per image, channel: the noise variance of l */
 	struct vec3 *dir = malloc(n * sizeof(*dir));
 	int rc = 0;
 
 	memset(out, 0, sizeof(*out));
-	if (!l || !dir) {
+	if (!l || !dir || !var) {
 		free(l);
+		free(var);
 		free(dir);
 		return -ENOMEM;
 	}
@@ -409,6 +411,10 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 		dir[j] = v3_norm(v3_sub(rig_light_position(rig, (size_t)pca->light[j], pca->rotation_deg[j]), centre));
 		if ((rc = pca_reconstruct(pca, j, &r, err)))
 			break;
+		for (int k = 0; k < 3; k++) {
+			double pw = lt->radiance[k] * om, sd = pw > 0 ? pca->rms_bound / pw : 0;
+			var[3 * j + (size_t)k] = isfinite(sd) ? sd * sd : 0;
+		}
 		for (size_t i = 0; i < np; i++)
 			for (int k = 0; k < 3; k++) {
 				double pw = lt->radiance[k] * om;
@@ -448,7 +454,7 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 			continue;
 		/* b_c = (rho_c / pi) n: least squares on the lights it faces (b . l_j > 0),
 		 * starting from all of them; a few rounds settle the set */
-		double res = 0, tot = 0;
+		double res = 0, tot = 0, noise = 0;
 		bool all = true;
 		for (int k = 0; k < 3; k++) {
 			double b[3] = { 0, 0, 0 };
@@ -476,18 +482,28 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 			for (int u = 0; u < 3; u++)
 				o[1 + 3 * k + u] = have ? (float)b[u] : 0;
 			all = all && have;
-			/* the part of the light images the clamped cosine does not explain */
+			/* the variation over the lights the clamped cosine leaves, and all of it
+			 * about the channel's mean (the response of a pixel lit alike by every
+			 * light, which no cosine makes) */
+			double mean = 0;
+			for (size_t j = 0; have && j < n; j++)
+				mean += l[(j * np + i) * 3 + (size_t)k];
+			mean /= (double)n;
 			for (size_t j = 0; have && j < n; j++) {
 				double y = l[(j * np + i) * 3 + (size_t)k];
 				double f = fmax(0, b[0] * dir[j].x + b[1] * dir[j].y + b[2] * dir[j].z);
 				res += (y - f) * (y - f);
-				tot += y * y;
+				tot += (y - mean) * (y - mean);
+				noise += var[3 * j + (size_t)k];
 			}
 		}
-		double rel = all && tot > 0 ? res / tot : 1;
-		o[0] *= (float)fmin(1, fmax(0, (RELIGHT_FIT_BAD - rel) / (RELIGHT_FIT_BAD - RELIGHT_FIT_GOOD)));
+		/* R^2 of the cosine against the constant, both sums less what the noise
+		 * puts in them (n - 3 and n - 1 degrees of freedom) */
+		double dn = (double)n, vt = tot - noise * (dn - 1) / dn, vr = fmax(0, res - noise * (dn - 3) / dn);
+		o[0] *= all && vt > 0 ? (float)fmin(1, fmax(0, 1 - vr / vt)) : 0;
 	}
 	free(l);
+	free(var);
 	free(dir);
 	return rc;
 }

@@ -124,8 +124,11 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
  * allocated here: channel 0 g, 1 + 3c .. 3 + 3c the vector b_c = (rho_c /
  * pi) n of channel c, least squares on l_jc = b_c . l_j over the lights with
  * b_c . l_j > 0; g = 0 where the fit is ill-conditioned). g is the product
- * of a ramp on the fit's unexplained fraction sum (l - max(0, b.l))^2 /
- * sum l^2 (1 at RELIGHT_FIT_GOOD, 0 at RELIGHT_FIT_BAD) and one on the
+ * of the fit's R^2 against a constant response, with the noise taken out:
+ * 1 - (sum (l - max(0, b.l))^2 - (n - 3) s^2) / (sum (l - mean l)^2 - (n - 1) s^2)
+ * over every light and channel, clamped to [0, 1] and 0 where the light
+ * images vary no more than their noise (s: the PCA's RMS bound per unit
+ * lamp power, per image), and a ramp on the
  * participation ratio: with l_j
  * the pixel's luminance in light image j per unit lamp power (radiance x
  * solid angle), the participation ratio p = (sum l_j)^2 / (n sum l_j^2) (1:
@@ -148,11 +151,15 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
  * the horizon a plate facing up gets nothing from below, where its lowest
  * lamps (15 deg up) still respond (+15 %). The fitted needle lobes of such a
  * pixel (the sweeps see a flat response) sampled the monitor at one point.
- * test_render/test_relight_diffuse_plate: within 3 % on a plate.
+ * test_render/test_relight_diffuse_plate: within 3 % on a plate. Why R^2
+ * and no threshold on the unexplained fraction: a clear glass sphere's pixels
+ * see the lamps alike (light the rig scatters, seen through the glass) with
+ * 20 - 50 % left unexplained, which a ramp from 10 to 50 % weighted up to
+ * 0.9 and which took the imputed monitor light from them (1 - g); a cosine
+ * explains none of a constant response (R^2 <= 0.07 over 90 % of the
+ * sphere's pixels), and the beer's foam 0.9 - 0.95 (median, demo 80x60).
  */
 #define RELIGHT_SMOOTH_CHANNELS 10
-#define RELIGHT_FIT_GOOD 0.1 /* relight_smoothness: unexplained fraction with full weight */
-#define RELIGHT_FIT_BAD 0.5  /* ... with none */
 int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struct vt_image *out,
 		       struct vt_err *err);
 
