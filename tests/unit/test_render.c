@@ -515,6 +515,30 @@ static void test_relight_diffuse_plate(void)
 		CHECK_OK(relight_smoothness(rig, &pm, &sm, &err));
 		CHECK(sm.data[0] == 0);
 		img_free(&sm);
+		if (nn)
+			continue;
+		/* every lamp alike (a clear glass pixel seeing light the rig scatters): no cosine
+		 * makes it, g 0; also with a variation within the noise bound. The plate with
+		 * that bound keeps g 1. */
+		double pmax = 0;
+		for (int j = 0; j < NJ; j++)
+			pmax = fmax(pmax, lpow[j]);
+		for (int noisy = 0; noisy < 2; noisy++) {
+			for (int j = 0; j < NJ; j++)
+				coef[j] = (float)(0.05 * lpow[j] * (1 + (noisy ? 1e-3 * (j % 2 ? 1 : -1) : 0)));
+			pm.rms_bound = noisy ? 2 * 0.05 * 1e-3 * pmax : 0;
+			CHECK_OK(relight_smoothness(rig, &pm, &sm, &err));
+			printf("  every lamp alike%s: g %.3g\n", noisy ? ", within the noise" : "", sm.data[0]);
+			CHECK(sm.data[0] == 0);
+			img_free(&sm);
+		}
+		for (int j = 0; j < NJ; j++)
+			coef[j] = (float)(rho / VT_PI * fmax(0, v3_dot(n, ldir[j])) * lpow[j]);
+		CHECK_OK(relight_smoothness(rig, &pm, &sm, &err));
+		printf("  diffuse plate with that noise bound: g %.3g\n", sm.data[0]);
+		CHECK(sm.data[0] > 0.99f);
+		img_free(&sm);
+		pm.rms_bound = 0;
 	}
 	relight_cells_free(&cc);
 	img_free(&img);
