@@ -198,10 +198,15 @@ static void render_rows(void *ctx, size_t begin, size_t end, int thread)
 					 * position to 1/ss px the same way in every pixel along it
 					 * (a corner bias of up to 1/(2 ss) px that no window averages
 					 * out); jitter turns it into noise, as a sensor's exact
-					 * integration over the pixel has none */
-					uint64_t u = rng_splitmix(&h); /* two 32-bit uniforms */
-					double fx = (a + (double)(u >> 32) * 0x1p-32) / ss,
-					       fy = (b + (double)(u & 0xffffffffu) * 0x1p-32) / ss;
+					 * integration over the pixel has none. One ray a pixel stays at
+					 * the centre: a lone jittered sample is all noise (the board's
+					 * edges then break up at low resolution) */
+					double fx = 0.5, fy = 0.5;
+					if (ss > 1) {
+						uint64_t u = rng_splitmix(&h); /* two 32-bit uniforms */
+						fx = (a + (double)(u >> 32) * 0x1p-32) / ss;
+						fy = (b + (double)(u & 0xffffffffu) * 0x1p-32) / ss;
+					}
 					double w00 = (1 - fx) * (1 - fy), w10 = fx * (1 - fy),
 					       w01 = (1 - fx) * fy, w11 = fx * fy;
 					double ux = w00 * p00[0] + w10 * p10[0] + w01 * p01[0] + w11 * p11[0];
