@@ -39,23 +39,39 @@ static int add_step(struct calplan *cp, enum calstep_kind kind, int tilt, int k,
 	return 0;
 }
 
+/* A section of one count, {"KEY": lo .. 64}: "response", "flat". */
+static int count_section(const json_t *o, const char *where, const char *name, const char *key,
+			 long lo, size_t *n, struct vt_err *err)
+{
+	const char *keys[] = {key, NULL};
+	char w2[PATH_MAX + 96];
+	long v;
+	int rc;
+
+	vtj_where_key(w2, sizeof(w2), where, name);
+	if (!json_is_object(o))
+		return vt_errf(err, -VT_ECONFIG, "%s: not an object", w2);
+	if ((rc = vtj_known_keys(o, keys, w2, err)) || (rc = vtj_int(o, key, lo, 64, &v, w2, err)))
+		return rc;
+	*n = (size_t)v;
+	return 0;
+}
+
 /*
- * The optional empty-rig sections: "graycode", "response". Not yet "flat": the
- * two frames of a flat-field pair must differ in their noise, and scansim serve
- * gives a repeated capture the same noise (so that a resumed capture is the same
- * bytes), which the photon-transfer fit rightly refuses.
+ * The optional empty-rig sections: "graycode", "response", "flat" (the pairs'
+ * frames carry their own shot tags: seq_calplan.h).
  */
 static int load_empty_rig(const json_t *c, const struct rig *rig, struct calplan *cp,
 			  const char *where, struct vt_err *err)
 {
 	static const char *const gkeys[] = {"period_px", "steps", "exposure_us", "bottom_angles", NULL};
-	static const char *const rkeys[] = {"exposures", NULL};
-	const json_t *g = json_object_get(c, "graycode"), *r = json_object_get(c, "response");
+	const json_t *g = json_object_get(c, "graycode"), *r = json_object_get(c, "response"),
+		     *f = json_object_get(c, "flat");
 	char w2[PATH_MAX + 96];
 	long v;
 	int rc;
 
-	if ((g || r) && rig->n_monitors < 2)
+	if ((g || r || f) && rig->n_monitors < 2)
 		return vt_errf(err, -VT_ECONFIG, "%s: the empty-rig shots need both monitors", where);
 	if (g) {
 		vtj_where_key(w2, sizeof(w2), where, "graycode");
@@ -78,16 +94,12 @@ static int load_empty_rig(const json_t *c, const struct rig *rig, struct calplan
 				return vt_err_prefix(err, rc, "%s", w2);
 		cp->gray = true;
 	}
-	if (r) {
-		vtj_where_key(w2, sizeof(w2), where, "response");
-		if (!json_is_object(r))
-			return vt_errf(err, -VT_ECONFIG, "%s: not an object", w2);
-		if ((rc = vtj_known_keys(r, rkeys, w2, err)) ||
-		    (rc = vtj_int(r, "exposures", 2, 64, &v, w2, err)))
-			return rc;
-		cp->ramp_n = (size_t)v;
-		cp->ramp = true;
-	}
+	if (r && (rc = count_section(r, where, "response", "exposures", 2, &cp->ramp_n, err)))
+		return rc;
+	if (f && (rc = count_section(f, where, "flat", "pairs", 3, &cp->flat_pairs, err)))
+		return rc;
+	cp->ramp = r != NULL;
+	cp->flat = f != NULL;
 	return 0;
 }
 
@@ -112,14 +124,18 @@ static int add_empty_rig_steps(struct calplan *cp, const char *where, struct vt_
 	}
 	for (size_t k = 0; cp->ramp && k < cp->ramp_n && !rc; k++)
 		rc = add_step(cp, CALSTEP_RAMP, -1, (int)k, 0, where, err);
+	for (size_t k = 0; cp->flat && k < cp->flat_pairs && !rc; k++)
+		for (int f = 0; f < 2 && !rc; f++)
+			if (!(rc = add_step(cp, CALSTEP_FLAT, -1, (int)k, 0, where, err)))
+				cp->step[cp->n - 1].a = f;
 	return rc;
 }
 
 int seq_calplan_load(const char *plan_path, const struct rig *rig, struct calplan *cp,
 		     struct vt_err *err)
 {
-	static const char *const keys[] = {"cameras",  "board", "pin",     "graycode",
-					   "response", "solve", "comment", NULL};
+	static const char *const keys[] = {"cameras", "board", "pin",     "graycode", "response",
+					   "flat",    "solve", "comment", NULL};
 	static const char *const bkeys[] = {"squares_x", "squares_y", "square_mm", "marker_mm",
 					    "dictionary", "tilts_deg", "steps", "max_step_deg",
 					    "exposure_us", NULL};
@@ -143,12 +159,12 @@ int seq_calplan_load(const char *plan_path, const struct rig *rig, struct calpla
 		rc = vt_errf(err, -VT_ECONFIG, "%s: not an object", where);
 		goto out;
 	}
-	if (json_object_get(c, "flat") || json_object_get(c, "ball")) {
-		/* calib-set's sections that scannerd does not shoot yet (seq_calplan.h) */
+	if (json_object_get(c, "ball")) {
+		/* calib-set's section that scannerd does not shoot yet (seq_calplan.h) */
 		rc = vt_errf(err, -VT_ECONFIG,
-			     "%s.%s: not a calibration plan step yet (the flat-field pairs and the "
-			     "mirror ball come from `scansim calib-set`)",
-			     where, json_object_get(c, "flat") ? "flat" : "ball");
+			     "%s.ball: not a calibration plan step yet (the mirror ball comes from "
+			     "`scansim calib-set`)",
+			     where);
 		goto out;
 	}
 	if ((rc = vtj_known_keys(c, keys, where, err)) ||
@@ -262,6 +278,8 @@ static void image_name(const struct calstep *st, int cam, char *buf, size_t size
 		calib_shots_gray_file(buf, size, cam, st->mon, (size_t)st->a, (size_t)st->k);
 	else if (st->kind == CALSTEP_RAMP)
 		calib_shots_stack_file(buf, size, cam, 0, (size_t)st->k, 0);
+	else if (st->kind == CALSTEP_FLAT)
+		calib_shots_stack_file(buf, size, cam, 1, (size_t)st->k, (size_t)st->a);
 	else if (st->kind == CALSTEP_PIN)
 		snprintf(buf, size, "pin-s%03d-c%d.png", st->k, cam);
 	else
@@ -366,6 +384,18 @@ static int add_empty_rig_sections(struct sequencer *s, json_t *doc, struct vt_er
 					    err);
 		}
 	}
+	if (cp->flat && !rc) {
+		struct pattern pat[2];
+		if ((rc = calib_shots_patterns(&s->rig, 1, pat, &specs, err)))
+			return rc;
+		p = json_pack("{s:o}", "patterns", specs);
+		rc = calib_set_section(doc, "flat", p, err);
+		json_decref(p);
+		for (size_t c = 0; c < cp->n_cameras && !rc; c++)
+			rc = calib_shots_flat_entries(doc, cp->camera[c],
+						      (double)((1u << s->rig.cam[cp->camera[c]].bits) - 1),
+						      cp->flat_pairs, err);
+	}
 	return rc;
 }
 
@@ -464,6 +494,7 @@ static double step_us(const struct calplan *cp, const struct calstep *st)
 	case CALSTEP_PIN: return cp->pin_us;
 	case CALSTEP_GRAY: return cp->gray_us;
 	case CALSTEP_RAMP: return 1000 * calib_shots_ramp_ms((size_t)st->k, cp->ramp_n);
+	case CALSTEP_FLAT: return 1000 * calib_shots_flat_ms((size_t)st->k, cp->flat_pairs);
 	default: return cp->board_us;
 	}
 }
@@ -480,7 +511,7 @@ static int show_empty_rig(struct sequencer *s, const struct calstep *st, struct 
 		pat[!st->mon].kind = PAT_BLACK;
 		rc = graycode_pattern(&s->cal.seq[st->mon], (size_t)st->k, &pat[st->mon], err);
 	} else {
-		rc = calib_shots_patterns(&s->rig, 0, pat, &specs, err);
+		rc = calib_shots_patterns(&s->rig, st->kind == CALSTEP_FLAT, pat, &specs, err);
 		json_decref(specs);
 	}
 	for (int m = 0; m < 2 && !rc; m++)
@@ -509,10 +540,15 @@ static int capture_step(struct sequencer *s, size_t i, struct vt_err *err)
 		int cam = s->cal.camera[c];
 		if ((rc = img_alloc(&g, fr[c].width, fr[c].height, 1, err)))
 			break;
-		/* the camera's DN (mono frames come replicated in 3 channels), over 65535 */
+		/* the camera's DN (mono frames come replicated in 3 channels), over 65535; a
+		 * flat frame one channel, the green (as calib-set's): a mean of three would
+		 * divide the temporal variance the noise fit measures */
+		bool one = st->kind == CALSTEP_FLAT && fr[c].channels >= 3;
 		for (size_t p = 0; p < fr[c].width * fr[c].height; p++) {
 			const float *v = fr[c].data + p * fr[c].channels;
-			double m = fr[c].channels >= 3 ? ((double)v[0] + v[1] + v[2]) / 3 : v[0];
+			double m = one                  ? v[1]
+				   : fr[c].channels >= 3 ? ((double)v[0] + v[1] + v[2]) / 3
+							 : v[0];
 			g.data[p] = (float)(round(m) / 65535.0);
 		}
 		image_name(st, cam, file, sizeof(file));
@@ -577,6 +613,7 @@ int seq_calplan_run(struct sequencer *s, const char **why)
 			 : st->kind == CALSTEP_PIN  ? "pin"
 			 : st->kind == CALSTEP_GRAY ? "graycode"
 			 : st->kind == CALSTEP_RAMP ? "ramp"
+			 : st->kind == CALSTEP_FLAT ? "flat"
 						    : "operator",
 			 i + 1, s->cal.n);
 		pthread_mutex_unlock(&s->mu);
@@ -592,7 +629,11 @@ int seq_calplan_run(struct sequencer *s, const char **why)
 				return rc == -ECANCELED ? rc : (*why = "the backdrop did not answer", rc);
 			bottom_black = true;
 		}
-		if ((st->kind == CALSTEP_GRAY || st->kind == CALSTEP_RAMP) &&
+		/* a flat frame's own shot tag (seq_calplan.h); none for every other capture */
+		bd_set_shot(s->bd, st->kind == CALSTEP_FLAT
+					   ? ((uint64_t)(st->k + 1) << 1 | (uint64_t)st->a)
+					   : 0);
+		if ((st->kind == CALSTEP_GRAY || st->kind == CALSTEP_RAMP || st->kind == CALSTEP_FLAT) &&
 		    (rc = show_empty_rig(s, st, &err))) {
 			if (rc == -ECANCELED)
 				return rc;
@@ -617,6 +658,7 @@ int seq_calplan_run(struct sequencer *s, const char **why)
 		s->cal_steps_done++;
 		pthread_mutex_unlock(&s->mu);
 	}
+	bd_set_shot(s->bd, 0);
 	if ((rc = seq_show(s, RIG_BOTTOM, &black)) || (rc = seq_show(s, RIG_BACK, &black)))
 		return rc == -ECANCELED ? rc : (*why = "the backdrop did not answer", rc);
 	if ((rc = write_set_json(s, &err))) {

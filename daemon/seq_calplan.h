@@ -13,6 +13,7 @@
  *     "graycode": {"period_px": 32, "steps": 8, "exposure_us": 12000,
  *                  "bottom_angles": 4},          (optional)
  *     "response": {"exposures": 17},             (optional)
+ *     "flat": {"pairs": 18},                     (optional)
  *     "solve": true}
  * expands into steps, in this order:
  *   per tilt: an operator step "wedge" (set the wedge to the tilt, the printed
@@ -28,13 +29,16 @@
  *     one capture of every camera a frame at exposure_us;
  *   with "response": the ramp stack (both monitors the ramps of
  *     calib_shots_patterns), `exposures` captures over calib_shots_ramp_ms;
- *   lamps off throughout. Not yet in a plan (README): the flat-field pairs
- *   (scansim serve gives the two frames of a pair the same noise) and the
- *   mirror ball (serve has no ball scene), so the solve keeps the nominal
- *   noise and lights.
+ *   with "flat": the flat-field pairs (both monitors white), `pairs`
+ *     exposures over calib_shots_flat_ms, two captures each; the two frames
+ *     of a pair show the same pixels, so each carries its own shot tag
+ *     (bd_set_shot: named by the pair and the frame, the same on a re-shot
+ *     after a restart), which the simulator's noise keys on;
+ *   lamps off throughout. Not yet in a plan (README): the mirror ball (serve
+ *   has no ball scene), so the solve keeps the nominal lights.
  * Captures go to <calibration>/set/ as the calibration set of
  * workers/calib_set.h (set.json written when the last capture is durable;
- * its graycode and response sections as `scansim calib-set` writes them).
+ * its graycode, response and flat sections as `scansim calib-set` writes them).
  * After the alpha references, with "solve", a child `scanfit calibrate`
  * writes <calibration>/solved/rig.json (and the report scanfit writes there)
  * from the calibration's own copy of the configured (nominal) rig.
@@ -64,14 +68,15 @@
 #define CALPLAN_MAX_STEPS 1024
 
 enum calstep_kind { CALSTEP_WEDGE, CALSTEP_CLEAR, CALSTEP_BOARD, CALSTEP_PIN, CALSTEP_GRAY,
-		    CALSTEP_RAMP };
+		    CALSTEP_RAMP, CALSTEP_FLAT };
 
 struct calstep {
 	enum calstep_kind kind;
 	int tilt;               /* board / wedge: 0 .. n_tilts-1; others -1 */
 	int k;                  /* the turntable step (board, pin), the frame (gray) or the
-				 * exposure (ramp): file names */
-	int mon, a;             /* gray: the monitor and the angle index */
+				 * exposure (ramp, flat): file names */
+	int mon, a;             /* gray: the monitor and the angle index; flat: a the frame
+				 * of the pair (0, 1) */
 	double tt_deg;
 };
 
@@ -85,10 +90,10 @@ struct calplan {
 	size_t steps, pin_shots;
 	double max_step_deg, board_us, pin_us;
 	/* the optional empty-rig sections (workers/calib_shots.h: what calib-set shoots) */
-	bool gray, ramp;
+	bool gray, ramp, flat;
 	int period_px, gray_steps;
 	double gray_us;
-	size_t bottom_angles, ramp_n;
+	size_t bottom_angles, ramp_n, flat_pairs;
 	struct graycode_seq seq[2];
 	bool solve;
 	size_t n;

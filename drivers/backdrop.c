@@ -96,6 +96,15 @@ bool bd_same_pattern(const struct pattern *a, const struct pattern *b)
 	}
 }
 
+void bd_set_shot(struct backdrop *bd, uint64_t tag)
+{
+	if (bd->shot == tag)
+		return;
+	bd->shot = tag;
+	for (size_t m = 0; m < bd->n_monitors; m++)
+		bd->have_shown[m] = false; /* the next show publishes the tag */
+}
+
 int bd_show(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err *err)
 {
 	int rc;

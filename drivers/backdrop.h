@@ -54,6 +54,14 @@ int bd_show(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err
  * copy either.
  */
 int bd_prepare(struct backdrop *bd, int m, const struct pattern *pat, struct vt_err *err);
+/*
+ * The capture identity tag the frames published from now on carry (0: none):
+ * a change makes the next bd_show() of any pattern publish it again. The
+ * simulator's panel hands the tag to its cameras, whose noise it names (two
+ * frames of a flat-field pair show the same pixels but are two captures);
+ * a real panel (drm) ignores it.
+ */
+void bd_set_shot(struct backdrop *bd, uint64_t tag);
 /* Sleep until every published frame is visible; returns the ns waited. */
 uint64_t bd_wait_visible(struct backdrop *bd);
 /* Whether two patterns show the same thing. */

@@ -41,6 +41,7 @@ struct backdrop {
 	uint64_t latency_ns[RIG_MAX_MONITORS];     /* publication to light */
 	uint64_t visible_at_ns[RIG_MAX_MONITORS];  /* when the last frame is on the glass */
 	unsigned long frames;                      /* frames published */
+	uint64_t shot;                             /* capture identity tag (bd_set_shot) */
 	void *priv;
 };
 

@@ -194,6 +194,7 @@ static int shm_bd_publish_begun(struct backdrop *bd, int m, struct vt_err *err)
 	memcpy(slot + 8, &f, 8);
 	now = (int64_t)bd_now_ns();
 	memcpy(slot + 16, &now, 8);
+	memcpy(slot + 24, &bd->shot, 8);
 	atomic_store_explicit(seq, pd->q + 2, memory_order_release);
 	atomic_store_explicit(counter, f, memory_order_release);
 	/* the latency may be re-read: the simulator may change its time scale */

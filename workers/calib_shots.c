@@ -4,6 +4,8 @@
 #include <math.h>
 #include <stdio.h>
 
+#include "workers/calib_set.h"
+
 double calib_shots_flat_ms(size_t k, size_t n)
 {
 	double u = n > 1 ? (double)k / (double)(n - 1) : 0;
@@ -43,4 +45,21 @@ void calib_shots_stack_file(char *buf, size_t size, int cam, int flat, size_t k,
 {
 	snprintf(buf, size, "c%d-%s-%02zu%s.png", cam, flat ? "flat" : "ramp", k,
 		 flat ? (f ? "b" : "a") : "");
+}
+
+int calib_shots_flat_entries(json_t *doc, int cam, double white, size_t n, struct vt_err *err)
+{
+	char a[64], b[64];
+	int rc = 0;
+
+	for (size_t k = 0; k < n && !rc; k++) {
+		calib_shots_stack_file(a, sizeof(a), cam, 1, k, 0);
+		calib_shots_stack_file(b, sizeof(b), cam, 1, k, 1);
+		rc = calib_set_shot(doc, "flat",
+				    json_pack("{s:i, s:f, s:f, s:f, s:[s,s]}", "camera", cam,
+					      "turntable_deg", 0.0, "white", white, "exposure_ms",
+					      calib_shots_flat_ms(k, n), "files", a, b),
+				    err);
+	}
+	return rc;
 }

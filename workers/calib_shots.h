@@ -36,4 +36,11 @@ int calib_shots_patterns(const struct rig *rig, int flat, struct pattern pat[2],
 void calib_shots_gray_file(char *buf, size_t size, int cam, int mon, size_t a, size_t i);
 void calib_shots_stack_file(char *buf, size_t size, int cam, int flat, size_t k, size_t f);
 
+/*
+ * The flat section's shots of camera cam (white: its clip DN) into the
+ * calibration set doc: pairs k = 0 .. n-1 at calib_shots_flat_ms(k, n), the
+ * files of calib_shots_stack_file (what calib-set and scannerd both write).
+ */
+int calib_shots_flat_entries(json_t *doc, int cam, double white, size_t n, struct vt_err *err);
+
 #endif

@@ -7,10 +7,10 @@
 # time and are listed apart. Frame readout, light switching and the solve's
 # CPU time are not in it (the solve is printed by `scanfit calibrate`).
 #   sh tests/bench/calplan_time.sh [--full] [PLAN (etc/plans/demo-calibration.json)] [RIG (etc/rig-sim.json)]
-# The plan's own "graycode" and "response" sections are counted as it runs
-# them. --full adds what the plan does not run through scannerd yet, as
-# `scansim calib-set` shoots it at its defaults (tests/sim/calib_session.h):
-# 18 flat-field pairs 0.02 .. 20 ms, the mirror ball at 4 places x 11 arc angles
+# The plan's own "graycode", "response" and "flat" sections are counted as it
+# runs them. --full adds what the plan does not run, as `scansim calib-set`
+# shoots it at its defaults (tests/sim/calib_session.h): 18 flat-field pairs
+# 0.02 .. 20 ms if the plan has none, the mirror ball at 4 places x 11 arc angles
 # over 240 deg x each light alone at 0.01 ms (one more operator step: place the
 # ball), and the Gray codes (period 32, 8 steps, 12 ms; back at 0, bottom at 4
 # angles) and the 17-exposure ramp stack if the plan has none. Those rows are
@@ -96,9 +96,12 @@ if r or full:
     n = r["exposures"] if r else 17
     ramp = [0.5 * 256 ** (k / (n - 1)) for k in range(n)]
     row("response ramp stack", len(ramp), goto(0.0) + lat + sum(ramp) / 1000, not r)
-if full:
-    flat = [0.02 * 1000 ** (k / 17) for k in range(18)]
-    row("flat-field pairs", 2 * len(flat), lat + 2 * sum(flat) / 1000, True)
+f = c.get("flat")
+if f or full:
+    n = f["pairs"] if f else 18
+    flat = [0.02 * 1000 ** (k / (n - 1)) for k in range(n)]
+    # every frame its own shot tag: the white republished, one display latency a frame
+    row("flat-field pairs", 2 * len(flat), 2 * n * lat + 2 * sum(flat) / 1000, not f)
 ex = plan["exposure"]; single = ex.get("single_us")
 hdr = ex.get("hdr", True) and plan["alpha"].get("hdr", False)
 shot = sum(ex["bracket_us"]) / 1e6 if hdr else single / 1e6

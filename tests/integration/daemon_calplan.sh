@@ -7,8 +7,8 @@
 # calibration set in the calibration's folder, the alpha references follow,
 # and the solve (a child `scanfit calibrate`) writes solved/rig.json. Run
 # twice: once straight through, once with kill -9 of scannerd mid-plan (during
-# the board captures, and again while paused at an operator step) and a
-# resume: the set, the references and the solved rig are byte-identical. Then
+# the board captures, again while paused at an operator step, and amid the
+# flat-field pairs) and a resume: the set, the references and the solved rig are byte-identical. Then
 # a scan links the calibrated rig (its rig.json is the solved one).
 # make test's size: three cameras (1, 3, 5 of the rig: 5 sees the pin steeply enough), 2 tilts x the 7 board
 # steps within 45 deg of 0, 4 pin shots. VT_CALPLAN_FULL=1 (make bench:
@@ -26,6 +26,7 @@ else
     CAMS='[0, 1, 2]' PICK='[.[1], .[3], .[5]]' STEPS=24 MAXDEG=45 PINS=4 KILL_AT=5
 fi
 N_CAM=$(echo "$CAMS" | jq length)
+PAIRS=9   # flat-field pairs, 0.02 .. 20 ms (calib_shots_flat_ms)
 # board steps within MAXDEG of the cameras, per tilt
 N_STEP=$(python3 -c "import sys; n, m = int(sys.argv[1]), float(sys.argv[2]); print(sum(1 for k in range(n) if min(360 * k / n, 360 - 360 * k / n) <= m + 1e-9))" $STEPS $MAXDEG)
 N_IMG=$((N_CAM * (2 * N_STEP + PINS)))
@@ -67,6 +68,7 @@ cat > "$W/plans/cal.json" <<EOP
            "dictionary": 0, "shots": $PINS, "exposure_us": 8000},
    "graycode": {"period_px": 32, "steps": 4, "exposure_us": 12000, "bottom_angles": 1},
    "response": {"exposures": 9},
+   "flat": {"pairs": $PAIRS},
    "solve": true}}
 EOP
 R=$W/spool/references/cal
@@ -108,12 +110,28 @@ n=$(jq '.images | length' "$R/set/set.json")
 jq -e --argjson n $N_CAM '.version == 2 and (.graycode.shots | length) == 2 * $n and
     (.response.shots | length) == $n and (.response.shots[0].files | length) == 9' "$R/set/set.json" >/dev/null &&
     ok set_empty_rig_sections || fail set_empty_rig_sections
+# the flat-field pairs as calib-set writes them; the two frames of a pair are two captures
+jq -e --argjson n $N_CAM --argjson p $PAIRS '(.flat.shots | length) == $n * $p and
+    (.flat.patterns == ["white", "white"]) and ([.flat.shots[].files | length] | unique) == [2]' \
+    "$R/set/set.json" >/dev/null && ok set_flat_section || fail set_flat_section
+f=$(jq -r '.flat.shots[4].files | join(" ")' "$R/set/set.json")
+set -- $f
+[ -n "$2" ] && ! cmp -s "$R/set/$1" "$R/set/$2" && ok flat_pair_frames_differ ||
+    fail flat_pair_frames_differ "$f"
 [ -s "$R/solved/rig.json" ] && ok solved_rig || fail solved_rig "$(tail -3 "$R/solved/scanfit.log")"
 # the solve used them: both monitors fitted, a response per camera
 jq -e --argjson n $N_CAM '(.monitors | length) == 2 and (.monitors[0].reprojection_rms_px > 0) and
     (.monitors[1].reprojection_rms_px > 0) and ([.cameras[] | select(.response | type == "object")] | length) == $n' \
     "$R/solved/calibration-report.json" >/dev/null &&
     ok solve_monitors_response || fail solve_monitors_response "$(tail -4 "$R/solved/scanfit.log")"
+# the noise block measured from the pairs (not the nominal one kept): gain, read noise per camera
+jq -e --argjson n $N_CAM '[.cameras[] | select((.noise | type) == "object" and .noise.K_dn_per_e > 0
+    and .noise.read_noise_e > 0)] | length == $n' "$R/solved/calibration-report.json" >/dev/null &&
+    ok solve_noise_measured || fail solve_noise_measured "$(grep noise "$R/solved/scanfit.log" | tail -3)"
+# how far from the simulator's truth (printed, not judged: README "Calibration plans")
+jq -r --slurpfile t "$W/rig.json" '.cameras | to_entries[] | .key as $i | .value.noise as $n |
+    ($t[0].cameras[$i].noise // {}) as $r | "    noise camera \($i): K \($n.K_dn_per_e * 1e5 | round / 1e5) DN/e (truth \($r.K_dn_per_e)), read noise \($n.read_noise_e * 100 | round / 100) e (truth \($r.read_noise_e))"' \
+    "$R/solved/calibration-report.json" 2>/dev/null
 # without a done first run the rest only waits out its bounds
 [ "$failures" -eq 0 ] || exit 1
 [ -s "$R/references.json" ] && ok references_index || fail references_index
@@ -128,7 +146,9 @@ vt_fault '{"cmd": "scene", "scene": "empty"}' || fail scene_reset
 vt_daemon_start
 ctl calibrate cal >/dev/null && ok calibrate_again || fail calibrate_again
 operator
-python3 - "$W/ctl.sock" $KILL_AT <<'PY' || fail reach_board_step
+# until N steps are done (N < 0: all but -N of them)
+wait_steps() {
+    python3 - "$W/ctl.sock" "$1" <<'PY'
 import json, socket, sys, time
 s = socket.socket(socket.AF_UNIX); s.settimeout(120); s.connect(sys.argv[1])
 f = s.makefile("rw")
@@ -137,10 +157,14 @@ while time.time() < end:
     f.write('{"jsonrpc":"2.0","method":"scan.status","id":1}\n'); f.flush()
     m = json.loads(f.readline())
     c = (m.get("result") or {}).get("calibration") or {}
-    if c.get("steps_done", 0) >= int(sys.argv[2]): sys.exit(0)
+    n = int(sys.argv[2])
+    if n < 0: n += c.get("steps", 1 << 30)
+    if c.get("steps_done", 0) >= n: sys.exit(0)
     time.sleep(0.05)
 sys.exit(1)
 PY
+}
+wait_steps $KILL_AT || fail reach_board_step
 vt_daemon_kill9
 kill $OP_PID 2>/dev/null; wait $OP_PID 2>/dev/null; OP_PID=
 vt_daemon_start      # resume_on_start: the calibration goes on by itself, to the next operator step
@@ -152,9 +176,14 @@ vt_daemon_start
 vt_wait_state paused 120 "operator step: set the wedge to tilt 2" >/dev/null && ok asks_again_after_kill ||
     fail asks_again_after_kill
 operator
+# and once more amid the flat-field pairs (pair 1's frame a journalled, b not yet or
+# being shot): the re-shot frames get the same draws, their shot tags being the same
+wait_steps $((3 - 2 * PAIRS)) || fail reach_flat_step
+vt_daemon_kill9
+kill $OP_PID 2>/dev/null; wait $OP_PID 2>/dev/null; OP_PID=
+vt_daemon_start
 vt_wait_state 'done|aborted|faulted' 240 > "$W/state2" || fail run2_end
 grep -qx done "$W/state2" && ok run2_done || fail run2_done "$(cat "$W/state2")"
-wait $OP_PID; OP_PID=
 sums > "$W/run2.sums"
 cmp -s "$W/run1.sums" "$W/run2.sums" && ok byte_identical_after_kill9 ||
     fail byte_identical_after_kill9 "$(diff "$W/run1.sums" "$W/run2.sums" | head -5)"

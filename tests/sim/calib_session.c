@@ -188,12 +188,7 @@ static int shoot_stack(struct shoot *s, const struct transport *tr, int cam,
 		return rc;
 	}
 	if (flat) {
-		for (size_t k = 0; k < n && !rc; k++)
-			rc = calib_set_shot(s->doc, "flat",
-					    json_pack("{s:i, s:f, s:f, s:f, s:[s,s]}", "camera", cam,
-						      "turntable_deg", 0.0, "white", white, "exposure_ms",
-						      jobs[2 * k].t_ms, "files", jobs[2 * k].file,
-						      jobs[2 * k + 1].file), err);
+		rc = calib_shots_flat_entries(s->doc, cam, white, n, err);
 	} else {
 		json_t *t = json_array(), *files = json_array();
 		for (size_t k = 0; k < n; k++) {

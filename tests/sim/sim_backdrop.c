@@ -90,6 +90,7 @@ static struct simbd_snapshot *snap_take(struct simbd *bd)
 	s->refs_ = 1;
 	s->frame = 0;
 	s->hash = 0;
+	s->shot = 0;
 	return s;
 }
 
@@ -287,6 +288,7 @@ static struct simbd_snapshot *read_slot(struct simbd *bd, uint64_t f, uint64_t t
 			return NULL; /* being rewritten: f is gone */
 		uint64_t fr = __atomic_load_n(&s->frame, __ATOMIC_RELAXED);
 		int64_t pub = __atomic_load_n(&s->publish_ns, __ATOMIC_RELAXED);
+		uint64_t shot = __atomic_load_n(&s->shot, __ATOMIC_RELAXED);
 		if (fr != f)
 			return NULL;
 		if (pub < 0 || (uint64_t)pub + bd->latency_ns > t)
@@ -305,6 +307,7 @@ static struct simbd_snapshot *read_slot(struct simbd *bd, uint64_t f, uint64_t t
 		if (__atomic_load_n(&s->seq, __ATOMIC_RELAXED) == q1) {
 			snap->frame = f;
 			snap->hash = pixels_hash(snap->img.data, n);
+			snap->shot = shot;
 			return snap;
 		}
 		snap_drop(bd, snap);

@@ -45,6 +45,7 @@ struct simbd_slot {
 	uint64_t seq;                   /* atomic; odd while written */
 	uint64_t frame;
 	int64_t publish_ns;             /* CLOCK_MONOTONIC */
+	uint64_t shot;                  /* the driver's capture identity tag (0: none) */
 };
 
 struct simbd;
@@ -53,6 +54,7 @@ struct simbd;
 struct simbd_snapshot {
 	uint64_t frame;                 /* 0: nothing published yet (black) */
 	uint64_t hash;                  /* of the pixels as shown (0 for black): capture identity */
+	uint64_t shot;                  /* the frame's capture identity tag (drivers/backdrop-shm.md) */
 	struct vt_image img;            /* width x height x 3, linear, clamped to [0, 1] */
 	int refs_;                      /* private */
 };

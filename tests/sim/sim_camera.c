@@ -646,7 +646,12 @@ int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposur
 	/* the empty turntable (the alpha references) is another capture, with its own
 	 * draws: the same seed as the object's capture would cancel the noise in C - B */
 	if (w->o.empty && n > 0 && (size_t)n < sizeof(spec))
-		snprintf(spec + n, sizeof(spec) - (size_t)n, ";empty");
+		n += snprintf(spec + n, sizeof(spec) - (size_t)n, ";empty");
+	/* the driver's shot tag (a flat-field pair: the same pixels, two captures) */
+	for (int m = 0; m < RIG_MAX_MONITORS && n > 0 && (size_t)n < sizeof(spec); m++)
+		if (snap[m] && snap[m]->shot)
+			n += snprintf(spec + n, sizeof(spec) - (size_t)n, ";shot%d:%llx", m,
+				      (unsigned long long)snap[m]->shot);
 	cap->seed = sensor_capture_seed(w->o.noise_seed, cam, cap->turntable_deg, spec, -1,
 					cap->arc_deg, exposure_ms);
 	struct sensor_shot shot = { .exposure_ms = exposure_ms, .gain = gain, .noise = __atomic_load_n(&w->o.noise, __ATOMIC_RELAXED),

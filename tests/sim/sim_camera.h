@@ -9,8 +9,9 @@
  * lights), then sensor_expose() (tests/sim/sensor.h) with the exposure time
  * (ExposureTimeAbs, µs) and gain (GainRaw, integer dB: linear 10^(raw/20))
  * set through the camera's own features, noise seeded by the capture's
- * identity (camera, angle, the content hash of both panels, the lamp levels,
- * arc angle, exposure, gain), so the same capture twice is bit-identical.
+ * identity (camera, angle, the content hash of both panels and the shot tag
+ * their frames carry (drivers/backdrop-shm.md), the lamp levels, arc angle,
+ * exposure, gain), so the same capture twice is bit-identical.
  * Pixel formats: RGB8 (default), BayerRG8 (R at even row and column), Mono8,
  * Mono16 (Rec. 709 luma, left-aligned to 16 bits, little-endian). DNs of a
  * `bits`-bit sensor map to 8 bits by dropping the low bits (DN >> (bits-8)).

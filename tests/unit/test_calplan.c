@@ -2,7 +2,8 @@
  * test_calplan — a calibration plan's "calibration" section expanded into
  * steps (daemon/seq_calplan.h): the demo plan's counts per step kind against
  * what its sections say (the Gray-code frames from calib_graycode.h's plan for
- * the rig's monitors, the ramp stack, the board steps within max_step_deg),
+ * the rig's monitors, the ramp stack, the flat-field pairs, the board steps
+ * within max_step_deg),
  * and bad sections named by where they are.
  */
 #include <stdio.h>
@@ -15,9 +16,9 @@
 static struct rig g_rig;
 static struct calplan g_cp;
 
-static void count(const struct calplan *cp, size_t n[CALSTEP_RAMP + 1])
+static void count(const struct calplan *cp, size_t n[CALSTEP_FLAT + 1])
 {
-	memset(n, 0, sizeof(size_t) * (CALSTEP_RAMP + 1));
+	memset(n, 0, sizeof(size_t) * (CALSTEP_FLAT + 1));
 	for (size_t i = 0; i < cp->n; i++)
 		n[cp->step[i].kind]++;
 }
@@ -26,7 +27,7 @@ static void test_demo_plan(void)
 {
 	struct vt_err err = { "" };
 	struct graycode_seq back, bottom;
-	size_t n[CALSTEP_RAMP + 1];
+	size_t n[CALSTEP_FLAT + 1];
 
 	CHECK_OK(seq_calplan_load("etc/plans/demo-calibration.json", &g_rig, &g_cp, &err));
 	if (err.msg[0])
@@ -51,13 +52,14 @@ static void test_demo_plan(void)
 		if (g_cp.step[i].kind == CALSTEP_CLEAR)
 			clear = i;
 	for (size_t i = 0; i < clear; i++)
-		CHECK(g_cp.step[i].kind != CALSTEP_GRAY && g_cp.step[i].kind != CALSTEP_RAMP);
+		CHECK(g_cp.step[i].kind != CALSTEP_GRAY && g_cp.step[i].kind != CALSTEP_RAMP &&
+		      g_cp.step[i].kind != CALSTEP_FLAT);
 }
 
-static void expect_error(const char *name, const char *section, const char *want)
+/* A small plan with `section` added to its calibration section, loaded into g_cp. */
+static int load_small(const char *name, const char *section, struct vt_err *err)
 {
 	char dir[512], path[600];
-	struct vt_err err = { "" };
 	FILE *f;
 
 	snprintf(dir, sizeof(dir), "%s", check_tmpdir());
@@ -65,7 +67,7 @@ static void expect_error(const char *name, const char *section, const char *want
 	f = fopen(path, "w");
 	CHECK(f != NULL);
 	if (!f)
-		return;
+		return -1;
 	fprintf(f,
 		"{\"format\": \"vitrine-scan-plan\", \"version\": 1, \"name\": \"x\",\n"
 		" \"calibration\": {\"cameras\": [0],\n"
@@ -75,9 +77,38 @@ static void expect_error(const char *name, const char *section, const char *want
 		"          \"dictionary\": 0, \"shots\": 2, \"exposure_us\": 1000}%s}}\n",
 		section);
 	fclose(f);
-	CHECK(seq_calplan_load(path, &g_rig, &g_cp, &err) != 0);
+	return seq_calplan_load(path, &g_rig, &g_cp, err);
+}
+
+static void expect_error(const char *name, const char *section, const char *want)
+{
+	struct vt_err err = { "" };
+
+	CHECK(load_small(name, section, &err) != 0);
 	CHECK(strstr(err.msg, want) != NULL);
 	printf("  %s: %s\n", name, err.msg);
+}
+
+/* The flat-field pairs: frame a then b of each exposure, last, after the ramps. */
+static void test_flat_pairs(void)
+{
+	struct vt_err err = { "" };
+	size_t n[CALSTEP_FLAT + 1], j = 0, first = 0;
+
+	CHECK_OK(load_small("flat", ", \"response\": {\"exposures\": 5}, \"flat\": {\"pairs\": 7}", &err));
+	CHECK(g_cp.flat && g_cp.flat_pairs == 7);
+	count(&g_cp, n);
+	CHECK(n[CALSTEP_FLAT] == 2 * 7 && n[CALSTEP_RAMP] == 5);
+	for (size_t i = 0; i < g_cp.n; i++)
+		if (g_cp.step[i].kind == CALSTEP_FLAT) {
+			if (!j)
+				first = i;
+			CHECK(g_cp.step[i].k == (int)(j / 2) && g_cp.step[i].a == (int)(j % 2));
+			CHECK(g_cp.step[i].tt_deg == 0);
+			j++;
+		}
+	CHECK(first + 2 * 7 == g_cp.n && g_cp.step[first - 1].kind == CALSTEP_RAMP);
+	printf("  flat: %zu steps, the 14 flat frames last (from step %zu)\n", g_cp.n, first);
 }
 
 static void test_bad_sections(void)
@@ -87,8 +118,10 @@ static void test_bad_sections(void)
 	expect_error("gray_key", ", \"graycode\": {\"period_px\": 32, \"steps\": 8, \"exposure_us\": 1, "
 				 "\"bottom_angles\": 1, \"period\": 3}", "period");
 	expect_error("ramp_count", ", \"response\": {\"exposures\": 1}", "response");
-	/* the flat-field pairs are not a plan step yet (README): named, not ignored */
-	expect_error("flat_not_yet", ", \"flat\": {\"pairs\": 4}", "flat: not a calibration plan step yet");
+	expect_error("flat_pairs", ", \"flat\": {\"pairs\": 2}", "flat.pairs");
+	expect_error("flat_key", ", \"flat\": {\"pairs\": 9, \"exposure_us\": 3}", "exposure_us");
+	expect_error("flat_type", ", \"flat\": [9]", "flat: not an object");
+	/* the mirror ball is not a plan step yet (README): named, not ignored */
 	expect_error("ball_not_yet", ", \"ball\": {}", "ball: not a calibration plan step yet");
 }
 
@@ -102,6 +135,7 @@ int main(int argc, char **argv)
 		return 1;
 	}
 	RUN(test_demo_plan);
+	RUN(test_flat_pairs);
 	RUN(test_bad_sections);
 	return check_total_failed_;
 }

@@ -106,6 +106,32 @@ static void test_shm_show(void)
 			CHECK(s->img.data[(10 * 96 + 59) * 3] > s->img.data[(10 * 96 + 40) * 3]);
 		simbd_release(panel[RIG_BACK], s);
 	}
+	/* a shot tag: the same pixels published again carrying it, the panel hands it on;
+	 * the same tag again publishes nothing, tag 0 is a frame without one */
+	{
+		uint64_t h0 = 0;
+		struct simbd_snapshot *s = simbd_acquire(panel[RIG_BACK], simbd_now_ns());
+		CHECK(s && s->shot == 0);
+		if (s)
+			h0 = s->hash;
+		simbd_release(panel[RIG_BACK], s);
+		bd_set_shot(bd, 0x2a);
+		CHECK_OK(bd_show(bd, RIG_BACK, &sweep, &err));
+		bd_wait_visible(bd);
+		CHECK(bd->frames == 4);
+		s = simbd_acquire(panel[RIG_BACK], simbd_now_ns());
+		CHECK(s && s->frame == 3 && s->shot == 0x2a && s->hash == h0);
+		simbd_release(panel[RIG_BACK], s);
+		bd_set_shot(bd, 0x2a);
+		CHECK_OK(bd_show(bd, RIG_BACK, &sweep, &err));
+		CHECK(bd->frames == 4);
+		bd_set_shot(bd, 0);
+		CHECK_OK(bd_show(bd, RIG_BACK, &sweep, &err));
+		bd_wait_visible(bd);
+		s = simbd_acquire(panel[RIG_BACK], simbd_now_ns());
+		CHECK(s && s->frame == 4 && s->shot == 0);
+		simbd_release(panel[RIG_BACK], s);
+	}
 	/* a writer killed mid-frame leaves the next slot's sequence lock odd: still shown */
 	{
 		char seg[96];
@@ -136,7 +162,7 @@ static void test_shm_show(void)
 		CHECK_OK(bd_show(bd, RIG_BACK, &sweep, &err));
 		bd_wait_visible(bd);
 		struct simbd_snapshot *s = simbd_acquire(panel[RIG_BACK], simbd_now_ns());
-		CHECK(s && s->frame == 3);
+		CHECK(s && s->frame == 5); /* after the shot-tag frames 3 and 4 */
 		if (s)
 			CHECK(s->img.data[(10 * 96 + 19) * 3] > s->img.data[(10 * 96 + 59) * 3]);
 		simbd_release(panel[RIG_BACK], s);
