@@ -394,6 +394,7 @@ static int add_empty_rig_sections(struct sequencer *s, json_t *doc, struct vt_er
 		for (size_t c = 0; c < cp->n_cameras && !rc; c++)
 			rc = calib_shots_flat_entries(doc, cp->camera[c],
 						      (double)((1u << s->rig.cam[cp->camera[c]].bits) - 1),
+						      s->cam[cp->camera[c]] ? cam_dn_step(s->cam[cp->camera[c]]) : 1,
 						      cp->flat_pairs, err);
 	}
 	return rc;

@@ -333,3 +333,4 @@ void cam_demosaic_rggb(const float *raw, size_t w, size_t h, float *rgb)
 const struct cam_status *cam_get_status(const struct camera *c) { return &c->st; }
 
 double cam_exposure_us(const struct camera *c) { return c->exposure_us; }
+double cam_dn_step(const struct camera *c) { return c->dn_step > 0 ? c->dn_step : 1; }

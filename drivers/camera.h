@@ -45,6 +45,9 @@ struct camera;
 const struct cam_status *cam_get_status(const struct camera *c);
 /* The exposure last set, µs (< 0 unknown). */
 double cam_exposure_us(const struct camera *c);
+/* The DN between two codes of the frames as delivered: 2^(bits - format bits) when the
+ * pixel format is narrower than the sensor (12 bits through RGB8: 16), else 1. */
+double cam_dn_step(const struct camera *c);
 
 
 

@@ -177,6 +177,10 @@ static int av_open(struct camera *c, struct vt_err *err)
 		release(c);
 		return gerr(c, ge, -VT_EDEVICE, "reading the pixel format", err);
 	}
+	{
+		int fb = (a->format == ARV_PIXEL_FORMAT_MONO_16 || a->format == ARV_PIXEL_FORMAT_BAYER_RG_16) ? 16 : 8;
+		c->dn_step = c->rig.bits > fb ? ldexp(1.0, c->rig.bits - fb) : 1; /* convert()'s scale */
+	}
 	arv_camera_set_region(a->cam, 0, 0, (gint)c->rig.width, (gint)c->rig.height, &ge);
 	if (!ge && arv_camera_is_gain_available(a->cam, NULL))
 		arv_camera_set_gain(a->cam, c->gain_db, &ge);

@@ -25,6 +25,7 @@ struct camera {
 	int index;                  /* rig camera index, for messages */
 	double gain_db;
 	double exposure_us;         /* as set; < 0 unknown */
+	double dn_step;             /* DN between frame codes (cam_dn_step); 0 unknown */
 	int frame_timeout_ms;       /* beyond the exposure */
 	struct cam_status st;
 	void *priv;

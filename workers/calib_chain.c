@@ -488,6 +488,7 @@ static int stage_noise(struct chain *ch, struct vt_err *err)
 		struct calnoise_pair pr[CALNOISE_MAX_PAIRS];
 		struct vt_image *img = calloc(2 * CALNOISE_MAX_PAIRS, sizeof(*img));
 		size_t n = 0;
+		double step = 1;
 		if (!img)
 			return vt_errf(err, -ENOMEM, "noise");
 		for (size_t i = 0; i < json_array_size(shots) && !rc; i++) {
@@ -499,9 +500,17 @@ static int stage_noise(struct chain *ch, struct vt_err *err)
 				break;
 			if ((size_t)cam != c)
 				continue;
+			double st;
 			if ((rc = vtj_num(shot, "exposure_ms", 1e-6, 1e6, &t, where, err)) ||
+			    (rc = vtj_num_opt(shot, "dn_step", 1, 65536, 1, &st, where, err)) ||
 			    (rc = vtj_arr(shot, "files", &files, where, err)))
 				break;
+			if (n && st != step) {
+				rc = vt_errf(err, -VT_ECONFIG, "%s.dn_step: %g, camera %zu's other pairs %g",
+					     where, st, c, step);
+				break;
+			}
+			step = st;
 			if (json_array_size(files) != 2) {
 				rc = vt_errf(err, -VT_ECONFIG, "%s.files: a pair is 2 frames, not %zu", where,
 					     json_array_size(files));
@@ -522,7 +531,7 @@ static int stage_noise(struct chain *ch, struct vt_err *err)
 		}
 		if (!rc && n) {
 			const struct rig_camera *cm = &ch->rig.cam[c];
-			if ((rc = calnoise_solve(pr, n, cm->bits, &cm->response, NULL, &ch->noise[c], err)))
+			if ((rc = calnoise_solve(pr, n, cm->bits, step, &cm->response, NULL, &ch->noise[c], err)))
 				vt_err_prefix(err, rc, "noise of camera %s", cm->serial);
 			else {
 				ch->have_noise[c] = 1;

@@ -72,7 +72,7 @@ static double log_slope(const double *lt, const double *lm, size_t n, size_t k)
 }
 
 static int solve_pairs(const struct calnoise_pair *pairs, size_t n, int bits, double maxdn,
-		       const double *lut, const struct rig_curve *curvep,
+		       double dn_step, const double *lut, const struct rig_curve *curvep,
 		       const unsigned char *mask, struct calnoise_result *r, struct vt_err *err);
 
 /* f^-1 of a raw value: the table for integral DN, the curve otherwise. */
@@ -83,7 +83,7 @@ static double inv_dn(const double *lut, const struct rig_curve *c, double v, dou
 	return rig_curve_inverse(c, fmin(fmax(v / maxdn, 0), 1));
 }
 
-int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
+int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits, double dn_step,
 		   const struct rig_response *resp, const unsigned char *mask,
 		   struct calnoise_result *r, struct vt_err *err)
 {
@@ -103,13 +103,13 @@ int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
 		return vt_errf(err, -ENOMEM, "noise: out of memory");
 	for (size_t z = 0; z <= (size_t)maxdn; z++)
 		lut[z] = rig_curve_inverse(&curve, (double)z / maxdn);
-	int rc = solve_pairs(pairs, n, bits, maxdn, lut, &curve, mask, r, err);
+	int rc = solve_pairs(pairs, n, bits, maxdn, dn_step, lut, &curve, mask, r, err);
 	free(lut);
 	return rc;
 }
 
 static int solve_pairs(const struct calnoise_pair *pairs, size_t n, int bits, double maxdn,
-		       const double *lut, const struct rig_curve *curvep,
+		       double dn_step, const double *lut, const struct rig_curve *curvep,
 		       const unsigned char *mask, struct calnoise_result *r, struct vt_err *err)
 {
 	unsigned char *own = NULL;
@@ -178,7 +178,7 @@ static int solve_pairs(const struct calnoise_pair *pairs, size_t n, int bits, do
 		}
 		double N = (double)(nm * ch), ma = sa / N, mb = sb / N;
 		r->mu[k] = (ma + mb) / 2;
-		r->s2[k] = sd2 / N / 2 - (ma - mb) * (ma - mb) / 2 - 1.0 / 12;
+		r->s2[k] = sd2 / N / 2 - (ma - mb) * (ma - mb) / 2 - dn_step * dn_step / 12;
 		r->lin[k] = sl / (2 * N) * maxdn;
 		r->sat_frac[k] = nsat / N;
 		if (r->sat_frac[k] > 1e-3) {

@@ -59,9 +59,12 @@ struct calnoise_result {
 
 /*
  * mask: W x H, nonzero = use the pixel (NULL: the pixels the flat field
- * lights, above half the 99th percentile of the summed frames).
+ * lights, above half the 99th percentile of the summed frames). dn_step: the
+ * DN between two codes of the frames as delivered (1; 16 for a 12-bit sensor
+ * read through an 8-bit pixel format): the quantisation taken off the
+ * variance is dn_step^2 / 12.
  */
-int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits,
+int calnoise_solve(const struct calnoise_pair *pairs, size_t n, int bits, double dn_step,
 		   const struct rig_response *resp, const unsigned char *mask,
 		   struct calnoise_result *r, struct vt_err *err);
 

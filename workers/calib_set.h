@@ -22,8 +22,9 @@
  *               ramps shown), shots: [{camera, turntable_deg, white,
  *               exposure_ms: [n], files: [n]}]}   one exposure stack each
  *   "flat":     {patterns: [back, bottom], shots: [{camera, turntable_deg,
- *               white, exposure_ms, files: [a, b]}]}  one flat-field pair each,
- *               two separate frames (distinct noise)
+ *               white, exposure_ms, files: [a, b], dn_step (optional, 1: the DN
+ *               between two codes of the frames as delivered)}]}  one flat-field
+ *               pair each, two separate frames (distinct noise)
  *   "ball":     {radius_mm, center_mm: [x, y, z] (the ball's place on the
  *               turntable at angle 0, nominal), positions_deg: [turntable
  *               angles, one per place], shots: [{camera, position (index),

@@ -47,7 +47,8 @@ void calib_shots_stack_file(char *buf, size_t size, int cam, int flat, size_t k,
 		 flat ? (f ? "b" : "a") : "");
 }
 
-int calib_shots_flat_entries(json_t *doc, int cam, double white, size_t n, struct vt_err *err)
+int calib_shots_flat_entries(json_t *doc, int cam, double white, double dn_step, size_t n,
+			     struct vt_err *err)
 {
 	char a[64], b[64];
 	int rc = 0;
@@ -55,11 +56,12 @@ int calib_shots_flat_entries(json_t *doc, int cam, double white, size_t n, struc
 	for (size_t k = 0; k < n && !rc; k++) {
 		calib_shots_stack_file(a, sizeof(a), cam, 1, k, 0);
 		calib_shots_stack_file(b, sizeof(b), cam, 1, k, 1);
-		rc = calib_set_shot(doc, "flat",
-				    json_pack("{s:i, s:f, s:f, s:f, s:[s,s]}", "camera", cam,
-					      "turntable_deg", 0.0, "white", white, "exposure_ms",
-					      calib_shots_flat_ms(k, n), "files", a, b),
-				    err);
+		json_t *shot = json_pack("{s:i, s:f, s:f, s:f, s:[s,s]}", "camera", cam,
+					 "turntable_deg", 0.0, "white", white, "exposure_ms",
+					 calib_shots_flat_ms(k, n), "files", a, b);
+		if (shot && dn_step > 1)
+			json_object_set_new(shot, "dn_step", json_real(dn_step));
+		rc = calib_set_shot(doc, "flat", shot, err);
 	}
 	return rc;
 }

@@ -39,8 +39,10 @@ void calib_shots_stack_file(char *buf, size_t size, int cam, int flat, size_t k,
 /*
  * The flat section's shots of camera cam (white: its clip DN) into the
  * calibration set doc: pairs k = 0 .. n-1 at calib_shots_flat_ms(k, n), the
- * files of calib_shots_stack_file (what calib-set and scannerd both write).
+ * files of calib_shots_stack_file (what calib-set and scannerd both write);
+ * "dn_step" (calnoise_solve's) when the frames came with dn_step > 1.
  */
-int calib_shots_flat_entries(json_t *doc, int cam, double white, size_t n, struct vt_err *err);
+int calib_shots_flat_entries(json_t *doc, int cam, double white, double dn_step, size_t n,
+			     struct vt_err *err);
 
 #endif

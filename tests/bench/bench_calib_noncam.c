@@ -148,7 +148,7 @@ static void radiometry(double *resp_rms, double *resp_max, double *gain_err, dou
 		}
 		struct calnoise_result nr;
 		t0 = now_s();
-		if (calnoise_solve(pr, NPAIR, cam->bits, &g_resp[c], NULL, &nr, &err))
+		if (calnoise_solve(pr, NPAIR, cam->bits, 1, &g_resp[c], NULL, &nr, &err))
 			die("noise", &err);
 		*t_noise += now_s() - t0;
 		double K = (double)((1u << cam->bits) - 1) / cam->full_well_e;

@@ -26,7 +26,7 @@ else
     CAMS='[0, 1, 2]' PICK='[.[1], .[3], .[5]]' STEPS=24 MAXDEG=45 PINS=4 KILL_AT=5
 fi
 N_CAM=$(echo "$CAMS" | jq length)
-PAIRS=9   # flat-field pairs, 0.02 .. 20 ms (calib_shots_flat_ms)
+PAIRS=${VT_CALPLAN_PAIRS:-9}   # flat-field pairs, 0.02 .. 20 ms (calib_shots_flat_ms)
 # board steps within MAXDEG of the cameras, per tilt
 N_STEP=$(python3 -c "import sys; n, m = int(sys.argv[1]), float(sys.argv[2]); print(sum(1 for k in range(n) if min(360 * k / n, 360 - 360 * k / n) <= m + 1e-9))" $STEPS $MAXDEG)
 N_IMG=$((N_CAM * (2 * N_STEP + PINS)))
@@ -110,9 +110,11 @@ n=$(jq '.images | length' "$R/set/set.json")
 jq -e --argjson n $N_CAM '.version == 2 and (.graycode.shots | length) == 2 * $n and
     (.response.shots | length) == $n and (.response.shots[0].files | length) == 9' "$R/set/set.json" >/dev/null &&
     ok set_empty_rig_sections || fail set_empty_rig_sections
-# the flat-field pairs as calib-set writes them; the two frames of a pair are two captures
+# the flat-field pairs as calib-set writes them, with the frames' DN step (12-bit cameras
+# delivering RGB8: 16); the two frames of a pair are two captures
 jq -e --argjson n $N_CAM --argjson p $PAIRS '(.flat.shots | length) == $n * $p and
-    (.flat.patterns == ["white", "white"]) and ([.flat.shots[].files | length] | unique) == [2]' \
+    (.flat.patterns == ["white", "white"]) and ([.flat.shots[].files | length] | unique) == [2] and
+    ([.flat.shots[].dn_step] | unique) == [16]' \
     "$R/set/set.json" >/dev/null && ok set_flat_section || fail set_flat_section
 f=$(jq -r '.flat.shots[4].files | join(" ")' "$R/set/set.json")
 set -- $f

@@ -188,7 +188,7 @@ static int shoot_stack(struct shoot *s, const struct transport *tr, int cam,
 		return rc;
 	}
 	if (flat) {
-		rc = calib_shots_flat_entries(s->doc, cam, white, n, err);
+		rc = calib_shots_flat_entries(s->doc, cam, white, 1, n, err);
 	} else {
 		json_t *t = json_array(), *files = json_array();
 		for (size_t k = 0; k < n; k++) {

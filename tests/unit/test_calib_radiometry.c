@@ -135,7 +135,7 @@ static void test_noise(void)
 	double K = (double)((1u << c->bits) - 1) / c->full_well_e;
 	/* through the response test_response fitted (what a lab has), then the true one */
 	for (int use_true = !g_have_fit; use_true < 2; use_true++) {
-	CHECK_OK(calnoise_solve(p, NPAIR, c->bits, use_true ? &c->response : &g_fit, NULL, &r, &err));
+	CHECK_OK(calnoise_solve(p, NPAIR, c->bits, 1, use_true ? &c->response : &g_fit, NULL, &r, &err));
 	printf("  noise (%s response): K %.5f DN/e (true %.5f, sigma %.5f), read noise %.3f e (true %.1f, sigma %.3f), "
 	       "saturation %.0f e (true %.0f), dark %.3f DN (sigma %.3f); %zu pairs, %zu saturated\n",
 	       use_true ? "true" : "fitted", r.gain_dn_per_e, K, r.sigma_gain, r.read_noise_e,
@@ -146,6 +146,36 @@ static void test_noise(void)
 	CHECK(r.saturation_seen && fabs(r.saturation_e / c->full_well_e - 1) < 0.03);
 	CHECK(fabs(r.dark_dn) < 3);
 	CHECK(r.n_saturated >= 1 && r.n_saturated <= 3);
+	}
+	/* the same frames through an 8-bit pixel format, as drivers/camera_aravis.c hands
+	 * them on (16-DN codes, half a step added back): the variance carries 16^2 / 12
+	 * of quantisation, which dn_step 16 takes off again */
+	{
+		struct vt_image q[2 * NPAIR];
+		struct calnoise_pair pq[NPAIR];
+		struct calnoise_result r1, r16;
+		double step = ldexp(1.0, c->bits - 8);
+		for (size_t i = 0; i < 2 * NPAIR; i++) {
+			memset(&q[i], 0, sizeof(q[i]));
+			CHECK_OK(img_alloc(&q[i], img[i].width, img[i].height, img[i].channels, &err));
+			for (size_t k = 0; q[i].data && k < img_count(&img[i]); k++)
+				q[i].data[k] = (float)(floor(img[i].data[k] / step) * step + (step - 1) / 2);
+		}
+		for (size_t k = 0; k < NPAIR; k++) {
+			pq[k] = p[k];
+			pq[k].a = &q[2 * k];
+			pq[k].b = &q[2 * k + 1];
+		}
+		CHECK_OK(calnoise_solve(pq, NPAIR, c->bits, 1, &c->response, NULL, &r1, &err));
+		CHECK_OK(calnoise_solve(pq, NPAIR, c->bits, step, &c->response, NULL, &r16, &err));
+		printf("  8-bit frames (DN step %.0f): dn_step 1: K %.5f, read noise %.3f e; dn_step %.0f: "
+		       "K %.5f, read noise %.3f e (true %.5f, %.1f e)\n",
+		       step, r1.gain_dn_per_e, r1.read_noise_e, step, r16.gain_dn_per_e, r16.read_noise_e,
+		       K, c->read_noise_e);
+		CHECK(fabs(r16.read_noise_e - c->read_noise_e) < fabs(r1.read_noise_e - c->read_noise_e));
+		CHECK(fabs(r16.gain_dn_per_e / K - 1) < 0.03);
+		for (size_t i = 0; i < 2 * NPAIR; i++)
+			img_free(&q[i]);
 	}
 	json_t *j = calnoise_rig_block(&r, c->bits);
 	CHECK(j && json_real_value(json_object_get(j, "K_dn_per_e")) == r.gain_dn_per_e &&
@@ -159,7 +189,7 @@ static void test_noise(void)
 	struct vt_image sat[6];
 	struct calnoise_pair ps[3];
 	CHECK_OK(pairs(25, 3, sat, ps));
-	CHECK(calnoise_solve(ps, 3, c->bits, &c->response, NULL, &r, &err) == -VT_ERANGE);
+	CHECK(calnoise_solve(ps, 3, c->bits, 1, &c->response, NULL, &r, &err) == -VT_ERANGE);
 	for (int i = 0; i < 6; i++)
 		img_free(&sat[i]);
 	CHECK(strstr(err.msg, "saturated") != NULL);
