@@ -11,7 +11,9 @@
 # flat-field pairs) and a resume: the set, the references and the solved rig are byte-identical. Then
 # a scan links the calibrated rig (its rig.json is the solved one).
 # make test's size: three cameras (1, 3, 5 of the rig: 5 sees the pin steeply enough), 2 tilts x the 7 board
-# steps within 45 deg of 0, 4 pin shots. VT_CALPLAN_FULL=1 (make bench:
+# steps within 45 deg of 0, 4 pin shots, Gray codes, 9 ramp exposures, 9 flat-field pairs
+# (VT_CALPLAN_PAIRS; the solve fits the noise block from them and the test prints it
+# against the simulator's truth). VT_CALPLAN_FULL=1 (make bench:
 # tests/bench/bench_calplan.sh): all six cameras.
 T_NAME=daemon_calplan
 VT_TEST_SIZE=${VT_CALPLAN_SIZE:-160x120}
