@@ -93,7 +93,7 @@ int simop_main(int argc, char **argv)
 	struct client *c = NULL;
 	bool seen_calib = false;
 
-	for (int i = 1; i < argc; i++) {
+	for (int i = 1; i < argc; i += 2) { /* every option takes a value */
 		const char *o = argv[i], *v = i + 1 < argc ? argv[i + 1] : NULL;
 		int rc = 0;
 		if (!strcmp(o, "--help")) {
@@ -122,7 +122,6 @@ int simop_main(int argc, char **argv)
 			fprintf(stderr, "scansim operator: %s\n", err.msg);
 			return 2;
 		}
-		i++;
 	}
 	if (!daemon || !sim) {
 		usage(stderr);
