@@ -1,0 +1,212 @@
+#include "render/lobe_reproject.h"
+
+#include <math.h>
+
+#include "render/lobe_table.h"
+
+static double angle_between(struct vec3 a, struct vec3 b)
+{
+	return acos(fmax(-1.0, fmin(1.0, v3_dot(a, b))));
+}
+
+/*
+ * A lobe seen from P: centre direction c and the directions d1, d2 to its
+ * major and minor 1-sigma points give its opening angles and major axis.
+ */
+static void lobe_angles(struct vec3 c, struct vec3 d1, struct vec3 d2, struct rlobe *r)
+{
+	r->c = c;
+	r->s_major = angle_between(c, d1);
+	r->s_minor = angle_between(c, d2);
+	struct vec3 mj = v3_sub(d1, v3_scale(c, v3_dot(d1, c)));
+	if (v3_len(mj) < 1e-12)
+		v3_basis(c, &mj, &d2);
+	mj = v3_norm(mj);
+	if (r->s_minor > r->s_major) {
+		double s = r->s_minor;
+		r->s_minor = r->s_major;
+		r->s_major = s;
+		mj = v3_norm(v3_cross(c, mj));
+	}
+	/* a fixed sign for the (unsigned) major axis, so frames of like lobes agree */
+	struct vec3 ref = fabs(c.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0);
+	if (v3_dot(mj, ref) < 0)
+		mj = v3_neg(mj);
+	r->major = mj;
+}
+
+/* paper §6.2: the monitor Gaussian G seen from P as a centre direction and opening angles */
+static void reproject(const struct mon_frame *f, const struct em_lobe *l, struct vec3 p,
+		      struct rlobe *r)
+{
+	double pitch = f->pitch, ct = cos(l->theta), st = sin(l->theta);
+	struct vec3 m0 = v3_add(f->o, v3_add(v3_scale(f->u, l->u * pitch), v3_scale(f->v, l->v * pitch)));
+	struct vec3 e1 = v3_add(v3_scale(f->u, ct), v3_scale(f->v, st));
+	struct vec3 e2 = v3_add(v3_scale(f->u, -st), v3_scale(f->v, ct));
+	struct vec3 c = v3_norm(v3_sub(m0, p));
+	struct vec3 d1 = v3_norm(v3_sub(v3_madd(m0, e1, l->sigma_major * pitch), p));
+	struct vec3 d2 = v3_norm(v3_sub(v3_madd(m0, e2, l->sigma_minor * pitch), p));
+	for (int k = 0; k < 3; k++)
+		r->a[k] = isfinite(l->a[k]) ? fmax(0, l->a[k]) : 0;
+	lobe_angles(c, d1, d2, r);
+}
+
+/* reproject() from a table lobe: the same geometry, already on the monitor in 3D */
+static void reproject_table(const struct rnd_lobe *l, struct vec3 p, struct rlobe *r)
+{
+	struct vec3 m0 = v3(l->m0[0], l->m0[1], l->m0[2]);
+	struct vec3 c = v3_norm(v3_sub(m0, p));
+	struct vec3 d1 = v3_norm(v3_sub(v3_add(m0, v3(l->e1[0], l->e1[1], l->e1[2])), p));
+	struct vec3 d2 = v3_norm(v3_sub(v3_add(m0, v3(l->e2[0], l->e2[1], l->e2[2])), p));
+	for (int k = 0; k < 3; k++)
+		r->a[k] = l->a[k];
+	lobe_angles(c, d1, d2, r);
+}
+
+struct quat rnd_lobe_frame_quat(struct vec3 c, struct vec3 mj)
+{
+	struct vec3 y = v3_cross(c, mj);
+	struct mat3 m = { { { mj.x, y.x, c.x }, { mj.y, y.y, c.y }, { mj.z, y.z, c.z } } };
+	return q_from_m3(&m);
+}
+
+
+/* The frame of viewpoint v's monitor; -VT_EMISSING without that monitor. */
+static int lobe_frame(const struct rnd_view *v, int monitor, struct mon_frame *f)
+{
+	if (monitor != RIG_BACK && monitor != RIG_BOTTOM)
+		return -VT_EMISSING;
+	view_frame(v, monitor, f);
+	if (!(f->pitch > 0) || !(f->w_px > 0) || !(f->h_px > 0))
+		return -VT_EMISSING;
+	return 0;
+}
+
+int rnd_lobe_direction(const struct rnd_view *v, int monitor, const struct em_lobe *l,
+		       struct vec3 p, struct vec3 *dir, double *s_major, double *s_minor)
+{
+	struct mon_frame f;
+	struct rlobe r;
+	int rc = lobe_frame(v, monitor, &f);
+	if (rc)
+		return rc;
+	reproject(&f, l, p, &r);
+	*dir = r.c;
+	*s_major = r.s_major;
+	*s_minor = r.s_minor;
+	return 0;
+}
+
+/* x turned by the least rotation that takes unit a to unit b (x itself when they are opposite). */
+static struct vec3 rotate_a_to_b(struct vec3 a, struct vec3 b, struct vec3 x)
+{
+	struct vec3 w = v3_cross(a, b);
+	double c = v3_dot(a, b);
+	if (c <= -1 + 1e-9)
+		return x;
+	return v3_add(v3_add(v3_scale(x, c), v3_cross(w, x)), v3_scale(w, v3_dot(w, x) / (1 + c)));
+}
+
+/*
+ * A reflective lobe measured along view ray vj carried to the eye's ray ve
+ * (render.h): turned with the mirror ray. False when the carried centre no
+ * longer falls on the monitor (within the margin rnd_lobe_ok allows), seen from p.
+ */
+static bool carry_reflected(const struct mon_frame *f, struct vec3 p, struct vec3 n, struct vec3 vj,
+			    struct vec3 ve, struct rlobe *r)
+{
+	struct vec3 a = v3_reflect(vj, n), b = v3_reflect(ve, n);
+	if (v3_dot(a, b) >= 1 - 1e-15)
+		return true; /* the eye is on the view's ray: the lobe as measured */
+	r->c = v3_norm(rotate_a_to_b(a, b, r->c));
+	struct vec3 mj = rotate_a_to_b(a, b, r->major);
+	mj = v3_sub(mj, v3_scale(r->c, v3_dot(mj, r->c)));
+	if (v3_len(mj) < 1e-12) {
+		struct vec3 b2;
+		v3_basis(r->c, &mj, &b2);
+	}
+	mj = v3_norm(mj);
+	struct vec3 ref = fabs(r->c.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0);
+	r->major = v3_dot(mj, ref) < 0 ? v3_neg(mj) : mj;
+	struct vec3 nm = v3_cross(f->u, f->v);
+	double den = v3_dot(r->c, nm);
+	if (fabs(den) < 1e-12)
+		return false;
+	double t = v3_dot(v3_sub(f->o, p), nm) / den;
+	if (!(t > 0))
+		return false;
+	struct vec3 q = v3_sub(v3_madd(p, r->c, t), f->o);
+	double u = v3_dot(q, f->u) / f->pitch, w = v3_dot(q, f->v) / f->pitch;
+	return u >= -0.25 * f->w_px && u <= 1.25 * f->w_px && w >= -0.25 * f->h_px &&
+	       w <= 1.25 * f->h_px;
+}
+
+int rnd_lobe_carried(const struct rnd_view *v, int monitor, const struct em_lobe *l, struct vec3 p,
+		     struct vec3 n, struct vec3 eye, struct vec3 *dir, bool *reflective)
+{
+	struct mon_frame f;
+	struct rlobe r;
+	int rc = lobe_frame(v, monitor, &f);
+	if (rc)
+		return rc;
+	reproject(&f, l, p, &r);
+	*reflective = v3_dot(r.c, n) >= 0;
+	if (*reflective &&
+	    !carry_reflected(&f, p, n, v3_norm(v3_sub(p, v->cam.center)), v3_norm(v3_sub(p, eye)), &r))
+		return -VT_ERANGE;
+	*dir = r.c;
+	return 0;
+}
+
+/*
+ * The lobes of pixel (x, y) of the view's matte on `monitor` classified
+ * against n: out[0] reflective (carried to the eye's mirror ray), out[1]
+ * transmissive.
+ */
+void rnd_lobe_classify(const struct rnd_view *v, int monitor, size_t x, size_t y, struct vec3 p,
+		     struct vec3 n, struct vec3 eye, struct rlobe out[2], bool have[2])
+{
+	struct mon_frame fr;
+	struct vec3 vj = v3_norm(v3_sub(p, v->cam.center)), ve = v3_norm(v3_sub(p, eye));
+	const struct vt_image *em = view_em(v, monitor);
+	const struct rnd_lobe_table *t = &v->lobes[monitor];
+	bool table = t->first && t->src == em->data && t->w == em->width && t->h == em->height;
+	struct em_fit f;
+	int count;
+	size_t i0 = 0;
+	view_frame(v, monitor, &fr);
+	if (table) {
+		i0 = t->first[y * t->w + x];
+		count = (int)(t->first[y * t->w + x + 1] - i0);
+	} else {
+		em_unpack(img_px(em, x, y), &f);
+		count = f.count;
+	}
+	have[0] = have[1] = false;
+	for (int i = 0; i < count; i++) {
+		struct rlobe r;
+		if (table) {
+			/* the class and strength first: a weaker lobe of a class already held is
+			 * dropped whether or not it survives the carry, so it is not reprojected */
+			const struct rnd_lobe *tl = &t->lobe[i0 + (size_t)i];
+			struct vec3 c = v3_norm(v3_sub(v3(tl->m0[0], tl->m0[1], tl->m0[2]), p));
+			double sum = (double)tl->a[0] + (double)tl->a[1] + (double)tl->a[2];
+			int cls = v3_dot(c, n) >= 0 ? 0 : 1;
+			if (have[cls] && out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum)
+				continue;
+			reproject_table(tl, p, &r);
+		} else {
+			if (!rnd_lobe_ok(&fr, &f.lobe[i]))
+				continue;
+			reproject(&fr, &f.lobe[i], p, &r);
+		}
+		int cls = v3_dot(r.c, n) >= 0 ? 0 : 1; /* phi <= 90 deg: reflective */
+		if (cls == 0 && !carry_reflected(&fr, p, n, vj, ve, &r))
+			continue; /* its light is C''s now */
+		double sum = r.a[0] + r.a[1] + r.a[2];
+		if (have[cls] && out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum)
+			continue;
+		out[cls] = r;
+		have[cls] = true;
+	}
+}

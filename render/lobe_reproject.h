@@ -1,0 +1,36 @@
+/*
+ * render/lobe_reproject — an environment-matte lobe as seen from a surface
+ * point: a lobe on a monitor's plane (or its precomputed table entry)
+ * reprojected into directions from the point, reflective lobes carried to
+ * the eye's mirror ray (paper §6.4), and a matte pixel's lobes sorted into
+ * one reflective and one transmissive class. Used by the renderer's shading
+ * (render.c) and by the diagnostics rnd_lobe_direction / rnd_lobe_carried.
+ */
+#ifndef VT_RENDER_LOBE_REPROJECT_H
+#define VT_RENDER_LOBE_REPROJECT_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include "lib/vecmath.h"
+#include "render/render.h"
+
+/* A lobe reprojected into directions from the surface point (object frame). */
+struct rlobe {
+	double a[3];
+	struct vec3 c, major;
+	double s_major, s_minor;
+};
+
+/*
+ * The lobes of pixel (x, y) of the view's matte on `monitor` classified
+ * against n: out[0] reflective (carried to the eye's mirror ray), out[1]
+ * transmissive; have[c] says whether class c holds a lobe.
+ */
+void rnd_lobe_classify(const struct rnd_view *v, int monitor, size_t x, size_t y, struct vec3 p,
+		    struct vec3 n, struct vec3 eye, struct rlobe out[2], bool have[2]);
+
+/* The rotation taking the lobe frame's axes to (c, major). */
+struct quat rnd_lobe_frame_quat(struct vec3 c, struct vec3 mj);
+
+#endif
