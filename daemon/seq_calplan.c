@@ -376,12 +376,14 @@ static int add_empty_rig_sections(struct sequencer *s, json_t *doc, struct vt_er
 				json_array_append_new(t, json_real(calib_shots_ramp_ms(k, n)));
 				json_array_append_new(files, json_string(file));
 			}
-			rc = calib_set_shot(doc, "response",
-					    json_pack("{s:i, s:f, s:f, s:o, s:o}", "camera", cam,
-						      "turntable_deg", 0.0, "white",
-						      (double)((1u << s->rig.cam[cam].bits) - 1),
-						      "exposure_ms", t, "files", files),
-					    err);
+			json_t *shot = json_pack("{s:i, s:f, s:f, s:o, s:o}", "camera", cam,
+						 "turntable_deg", 0.0, "white",
+						 (double)((1u << s->rig.cam[cam].bits) - 1),
+						 "exposure_ms", t, "files", files);
+			double step = s->cam[cam] ? cam_dn_step(s->cam[cam]) : 1;
+			if (shot && step > 1) /* the response's hat weights end at the codes */
+				json_object_set_new(shot, "dn_step", json_real(step));
+			rc = calib_set_shot(doc, "response", shot, err);
 		}
 	}
 	if (cp->flat && !rc) {

@@ -216,7 +216,9 @@ static int stage_response(struct chain *ch, struct vt_err *err)
 		struct vt_image fr[MAX_STACK];
 		size_t n;
 		snprintf(where, sizeof(where), "set.json response.shots[%zu]", i);
+		struct calresp_opts ro = { 20, 0, 1 };
 		if ((rc = shot_camera(ch, shot, where, &cam, &white, err)) ||
+		    (rc = vtj_num_opt(shot, "dn_step", 1, 65536, 1, &ro.dn_step, where, err)) ||
 		    (rc = vtj_arr(shot, "exposure_ms", &exp, where, err)) ||
 		    (rc = vtj_arr(shot, "files", &files, where, err)))
 			break;
@@ -243,7 +245,7 @@ static int stage_response(struct chain *ch, struct vt_err *err)
 				for (size_t k = 0; k < ns; k++)
 					for (size_t j = 0; j < n; j++)
 						dn[k * n + j] = fr[j].data[idx[k]];
-				rc = calresp_solve(dn, ns, t, n, ch->rig.cam[cam].bits, NULL, &ch->resp[cam],
+				rc = calresp_solve(dn, ns, t, n, ch->rig.cam[cam].bits, &ro, &ch->resp[cam],
 						   err);
 				free(dn);
 			}

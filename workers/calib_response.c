@@ -8,11 +8,17 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Hat weight on [0, maxdn], zero at both ends. */
-static double hat(double z, double maxdn)
+/*
+ * Hat weight, zero at both ends of the codes: [lo, maxdn - lo], lo = half the
+ * DN step (0 at step 1). A frame read at a coarser step (12 bits through 8:
+ * codes 16 k + 8) has its lowest code for "black" and its highest for
+ * "clipped" inside 0..maxdn: at a weight above 0, the clipped samples pulled
+ * the unconstrained top knots and through the gauge scaled f^-1 by 0.81.
+ */
+static double hat(double z, double maxdn, double lo)
 {
-	double w = z < maxdn - z ? z : maxdn - z;
-	return w > 0 ? w / (maxdn / 2) : 0;
+	double hi = maxdn - lo, w = z - lo < hi - z ? z - lo : hi - z;
+	return w > 0 ? w / ((hi - lo) / 2) : 0;
 }
 
 static int cmp_dbl(const void *a, const void *b)
@@ -25,7 +31,7 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 		  int bits, const struct calresp_opts *o, struct calresp_result *r,
 		  struct vt_err *err)
 {
-	struct calresp_opts d = { 20, 0 };
+	struct calresp_opts d = { 20, 0, 1 };
 	double maxdn, *A = NULL, *rhs = NULL, *bi = NULL;
 	int *ki = NULL;
 	unsigned char *mark = NULL;
@@ -45,6 +51,12 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 			return vt_errf(err, -VT_ERANGE, "response: exposure %zu is %g ms", j,
 				       exposure_ms[j]);
 	maxdn = (double)((1u << bits) - 1);
+	if (d.dn_step == 0)
+		d.dn_step = 1;
+	if (!(d.dn_step >= 1) || d.dn_step > maxdn / 16)
+		return vt_errf(err, -VT_ERANGE, "response: DN step %g is not in 1..%g", d.dn_step,
+			       maxdn / 16);
+	double lo = d.dn_step > 1 ? d.dn_step / 2 : 0;
 	kn = d.knot_dn > 0 ? (size_t)d.knot_dn : bits > 10 ? (size_t)1 << (bits - 10) : 1;
 	K = (size_t)ceil(maxdn / (double)kn) + 1;
 	/* coverage: which DN the usable samples reach */
@@ -57,7 +69,7 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 			if (!isfinite(z) || z < 0 || z > maxdn)
 				return vt_errf(err, -VT_ERANGE, "response: sample %zu exposure %zu: DN %g "
 					       "outside 0..%g", i, j, z, maxdn);
-			if (hat(z, maxdn) > 0) {
+			if (hat(z, maxdn, lo) > 0) {
 				m++;
 				zlo = fmin(zlo, z);
 				zhi = fmax(zhi, z);
@@ -90,7 +102,7 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 		double D = 0, c = 0;
 		int nk = 0;
 		for (size_t j = 0; j < n_exp; j++) {
-			double z = dn[i * n_exp + j], w = hat(z, maxdn), lt = log(exposure_ms[j]);
+			double z = dn[i * n_exp + j], w = hat(z, maxdn, lo), lt = log(exposure_ms[j]);
 			if (!(w > 0))
 				continue;
 			double w2 = w * w, q = z / (double)kn;
@@ -166,7 +178,7 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 	for (size_t i = 0; i < n_samples; i++) {
 		double D = 0, c = 0;
 		for (size_t j = 0; j < n_exp; j++) {
-			double z = dn[i * n_exp + j], w = hat(z, maxdn);
+			double z = dn[i * n_exp + j], w = hat(z, maxdn, lo);
 			if (!(w > 0))
 				continue;
 			double q = z / (double)kn;
@@ -179,7 +191,7 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 			continue;
 		double e = c / D;
 		for (size_t j = 0; j < n_exp; j++) {
-			double z = dn[i * n_exp + j], w = hat(z, maxdn);
+			double z = dn[i * n_exp + j], w = hat(z, maxdn, lo);
 			if (!(w > 0))
 				continue;
 			double q = z / (double)kn;

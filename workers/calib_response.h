@@ -11,7 +11,8 @@
  * squares over the data rows w(z) (g(z) - ln E_i - ln t_j) and the
  * smoothness rows lambda w(k) (g_{k-1} - 2 g_k + g_{k+1}) on the knots,
  * with w the hat weight that is zero at both ends of the DN range (0 and
- * 2^bits - 1: a clipped or black value says nothing about f). The ln E_i
+ * 2^bits - 1, or the lowest and highest codes of frames read at a coarser
+ * DN step: a clipped or black value says nothing about f). The ln E_i
  * are eliminated (Schur complement), the knot system solved by Cholesky
  * (LAPACK). Gauge: g(z_max) = 0, reached through the smooth extrapolation
  * of the last knots, so f^-1 is normalised to 1 at saturation, as the rig
@@ -34,6 +35,8 @@
 struct calresp_opts {
 	double lambda;          /* smoothness weight; default 20, scaled by the data rows per knot */
 	int knot_dn;            /* default 2^(bits - 10), at least 1 */
+	double dn_step;         /* DN between the frames' codes (1; 16: 12 bits read as 8; 0 = 1):
+				 * the hat weight is zero at the lowest and the highest code */
 };
 
 struct calresp_result {

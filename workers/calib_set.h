@@ -20,7 +20,8 @@
  *               the other monitor black, the lights off
  *   "response": {patterns: [back, bottom] (lib/pattern.h strings: the smooth
  *               ramps shown), shots: [{camera, turntable_deg, white,
- *               exposure_ms: [n], files: [n]}]}   one exposure stack each
+ *               exposure_ms: [n], files: [n], dn_step (optional, as for
+ *               "flat")}]}   one exposure stack each
  *   "flat":     {patterns: [back, bottom], shots: [{camera, turntable_deg,
  *               white, exposure_ms, files: [a, b], dn_step (optional, 1: the DN
  *               between two codes of the frames as delivered)}]}  one flat-field

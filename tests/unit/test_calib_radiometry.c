@@ -114,6 +114,30 @@ static void test_response(void)
 		CHECK(e_rms[1] < e_rms[0]);
 		free(d9);
 	}
+	/* the same stack read as 8-bit codes (a 12-bit camera through RGB8, drivers'
+	 * convert(): 16 k + 7.5, stored rounded): clipped pixels sit at 4088, black ones
+	 * at 8. With the DN step the hat ends at those codes; without it the clipped
+	 * samples pull the top knots and the gauge scales f^-1 (0.81x through scannerd) */
+	{
+		double *dq = malloc(n * NEXP * sizeof(double)), q_rms[2], q_mx[2];
+		struct calresp_opts qo = { 20, 0, 16 };
+		for (size_t i = 0; i < n * NEXP; i++)
+			dq[i] = floor(dn[i] / 16) * 16 + 8;
+		CHECK_OK(calresp_solve(dq, n, t, NEXP, g_rig.cam[0].bits, NULL, &r, &err));
+		calresp_compare(&r.response, &g_rig.cam[0].response, g_rig.cam[0].bits, 0.05, 0.95,
+				&q_rms[0], &q_mx[0]);
+		CHECK_OK(calresp_solve(dq, n, t, NEXP, g_rig.cam[0].bits, &qo, &r, &err));
+		calresp_compare(&r.response, &g_rig.cam[0].response, g_rig.cam[0].bits, 0.05, 0.95,
+				&q_rms[1], &q_mx[1]);
+		printf("  8-bit codes: as 12-bit DN: RMS %.3f %%, max %.3f %%; with DN step 16: RMS "
+		       "%.3f %%, max %.3f %%\n", 100 * q_rms[0], 100 * q_mx[0], 100 * q_rms[1],
+		       100 * q_mx[1]);
+		CHECK(q_rms[1] < 0.01 && q_mx[1] < 0.03);
+		CHECK(q_rms[0] > 3 * q_rms[1]);
+		qo.dn_step = 1000; /* not a step of a 12-bit camera */
+		CHECK(calresp_solve(dq, n, t, NEXP, g_rig.cam[0].bits, &qo, &r, &err) == -VT_ERANGE);
+		free(dq);
+	}
 	/* too short a stack: DN 95 % never reached */
 	for (size_t i = 0; i < n; i++)
 		for (int j = 0; j < 4; j++)
