@@ -17,8 +17,11 @@
 #include "daemon/seq_rig.h"
 #include "daemon/seq_writer.h"
 #include "lib/pngio.h"
+#include "workers/calib_lights.h"
 #include "workers/calib_set.h"
 #include "workers/calib_shots.h"
+
+_Static_assert(CALPLAN_MAX_PLACES == CALLIGHT_MAX_POSITIONS, "the plan's places are the fit's");
 
 extern char **environ;
 
@@ -131,11 +134,100 @@ static int add_empty_rig_steps(struct calplan *cp, const char *where, struct vt_
 	return rc;
 }
 
+/*
+ * "ball": the mirror ball's places and the arc angles (seq_calplan.h). Too few
+ * places, or too short a path between them, is refused here, naming the
+ * numbers, not left to the solve after the captures.
+ */
+static int load_ball(const json_t *b, const struct rig *rig, struct calplan *cp,
+		     const char *where, struct vt_err *err)
+{
+	static const char *const keys[] = {"radius_mm", "places_mm", "arcs_deg", "exposure_us", NULL};
+	char w2[PATH_MAX + 96];
+	json_t *pl, *ar;
+	int rc;
+
+	vtj_where_key(w2, sizeof(w2), where, "ball");
+	if (!json_is_object(b))
+		return vt_errf(err, -VT_ECONFIG, "%s: not an object", w2);
+	if ((rc = vtj_known_keys(b, keys, w2, err)) ||
+	    (rc = vtj_num(b, "radius_mm", 5, 300, &cp->ball_r, w2, err)) ||
+	    (rc = vtj_num(b, "exposure_us", 1, 1e8, &cp->ball_us, w2, err)) ||
+	    (rc = vtj_arr(b, "places_mm", &pl, w2, err)) || (rc = vtj_arr(b, "arcs_deg", &ar, w2, err)))
+		return rc;
+	if (!rig->n_lights)
+		return vt_errf(err, -VT_ECONFIG, "%s: the rig has no lights to find", w2);
+	if (json_array_size(pl) < CALLIGHT_MIN_POSITIONS || json_array_size(pl) > CALPLAN_MAX_PLACES)
+		return vt_errf(err, -VT_ECONFIG,
+			       "%s.places_mm: %zu mirror-ball places; the light fit needs %d to %d "
+			       "(from one place the ball shows the lights' directions, not their "
+			       "distances)",
+			       w2, json_array_size(pl), CALLIGHT_MIN_POSITIONS, CALPLAN_MAX_PLACES);
+	double path = 0;
+	for (size_t i = 0; i < json_array_size(pl); i++) {
+		const json_t *e = json_array_get(pl, i);
+		const json_t *x = json_array_get(e, 0), *y = json_array_get(e, 1);
+		if (!json_is_array(e) || json_array_size(e) != 2 || !json_is_number(x) ||
+		    !json_is_number(y) || fabs(json_number_value(x)) > 1000 ||
+		    fabs(json_number_value(y)) > 1000)
+			return vt_errf(err, -VT_ECONFIG,
+				       "%s.places_mm[%zu]: not [x, y] mm on the turntable (|x|, |y| <= 1000)",
+				       w2, i);
+		cp->place[i][0] = json_number_value(x);
+		cp->place[i][1] = json_number_value(y);
+		if (i)
+			path += hypot(cp->place[i][0] - cp->place[i - 1][0],
+				      cp->place[i][1] - cp->place[i - 1][1]);
+	}
+	cp->n_places = json_array_size(pl);
+	if (path < CALLIGHT_MIN_PATH_MM)
+		return vt_errf(err, -VT_ECONFIG,
+			       "%s.places_mm: the %zu places are %.0f mm apart in total (each to the "
+			       "next); the light fit needs at least %.0f mm",
+			       w2, cp->n_places, path, CALLIGHT_MIN_PATH_MM);
+	if (!json_array_size(ar) || json_array_size(ar) > CALPLAN_MAX_ARCS)
+		return vt_errf(err, -VT_ECONFIG, "%s.arcs_deg: 1 to %d light-arc angles", w2,
+			       CALPLAN_MAX_ARCS);
+	for (size_t i = 0; i < json_array_size(ar); i++) {
+		const json_t *e = json_array_get(ar, i);
+		if (!json_is_number(e) || fabs(json_number_value(e)) > 360)
+			return vt_errf(err, -VT_ECONFIG, "%s.arcs_deg[%zu]: an angle in [-360, 360]", w2, i);
+		cp->arc_deg[i] = json_number_value(e);
+	}
+	cp->n_arcs = json_array_size(ar);
+	cp->ball = true;
+	return 0;
+}
+
+/*
+ * The ball's steps: per place its operator step, then per arc angle each light
+ * alone; the arc angles there and back on alternate places (no turn back over
+ * the whole arc between two places: 53 s at real time for the demo's 240 deg).
+ */
+static int add_ball_steps(struct calplan *cp, const struct rig *rig, const char *where,
+			  struct vt_err *err)
+{
+	int rc = 0;
+
+	for (size_t p = 0; cp->ball && p < cp->n_places && !rc; p++) {
+		rc = add_step(cp, CALSTEP_BALLPOS, -1, (int)p, 0, where, err);
+		for (size_t j = 0; j < cp->n_arcs && !rc; j++) {
+			size_t a = p % 2 ? cp->n_arcs - 1 - j : j;
+			for (size_t l = 0; l < rig->n_lights && !rc; l++)
+				if (!(rc = add_step(cp, CALSTEP_BALL, -1, (int)p, 0, where, err))) {
+					cp->step[cp->n - 1].a = (int)a;
+					cp->step[cp->n - 1].mon = (int)l;
+				}
+		}
+	}
+	return rc;
+}
+
 int seq_calplan_load(const char *plan_path, const struct rig *rig, struct calplan *cp,
 		     struct vt_err *err)
 {
 	static const char *const keys[] = {"cameras", "board", "pin",     "graycode", "response",
-					   "flat",    "solve", "comment", NULL};
+					   "flat",    "ball",  "solve",   "comment",  NULL};
 	static const char *const bkeys[] = {"squares_x", "squares_y", "square_mm", "marker_mm",
 					    "dictionary", "tilts_deg", "steps", "max_step_deg",
 					    "exposure_us", NULL};
@@ -157,14 +249,6 @@ int seq_calplan_load(const char *plan_path, const struct rig *rig, struct calpla
 	cp->enabled = true;
 	if (!json_is_object(c)) {
 		rc = vt_errf(err, -VT_ECONFIG, "%s: not an object", where);
-		goto out;
-	}
-	if (json_object_get(c, "ball")) {
-		/* calib-set's section that scannerd does not shoot yet (seq_calplan.h) */
-		rc = vt_errf(err, -VT_ECONFIG,
-			     "%s.ball: not a calibration plan step yet (the mirror ball comes from "
-			     "`scansim calib-set`)",
-			     where);
 		goto out;
 	}
 	if ((rc = vtj_known_keys(c, keys, where, err)) ||
@@ -228,6 +312,9 @@ int seq_calplan_load(const char *plan_path, const struct rig *rig, struct calpla
 			rc = add_step(cp, CALSTEP_BOARD, (int)t, (int)k, tt, where, err);
 		}
 	}
+	if (!rc && json_object_get(c, "ball") &&
+	    !(rc = load_ball(json_object_get(c, "ball"), rig, cp, where, err)))
+		rc = add_ball_steps(cp, rig, where, err);
 	if (!rc)
 		rc = add_step(cp, CALSTEP_CLEAR, -1, 0, 0, where, err);
 	for (size_t k = 0; k < cp->pin_shots && !rc; k++)
@@ -282,6 +369,8 @@ static void image_name(const struct calstep *st, int cam, char *buf, size_t size
 		calib_shots_stack_file(buf, size, cam, 1, (size_t)st->k, (size_t)st->a);
 	else if (st->kind == CALSTEP_PIN)
 		snprintf(buf, size, "pin-s%03d-c%d.png", st->k, cam);
+	else if (st->kind == CALSTEP_BALL) /* calib-set's names */
+		snprintf(buf, size, "c%d-ball-p%d-a%02d-l%d.png", cam, st->k, st->a, st->mon);
 	else
 		snprintf(buf, size, "board-t%d-s%03d-c%d.png", st->tilt, st->k, cam);
 }
@@ -402,6 +491,48 @@ static int add_empty_rig_sections(struct sequencer *s, json_t *doc, struct vt_er
 	return rc;
 }
 
+/* set.json's ball section, as calib_session writes it, with the places (seq_calplan.h). */
+static int add_ball_section(struct sequencer *s, json_t *doc, struct vt_err *err)
+{
+	const struct calplan *cp = &s->cal;
+	json_t *pos = json_array(), *places = json_array(), *p;
+	char file[64];
+	int rc;
+
+	if (!cp->ball) {
+		json_decref(pos);
+		json_decref(places);
+		return 0;
+	}
+	for (size_t k = 0; k < cp->n_places; k++) {
+		json_array_append_new(pos, json_real(0));
+		json_array_append_new(places, json_pack("[f, f, f]", cp->place[k][0], cp->place[k][1],
+							cp->ball_r));
+	}
+	p = json_pack("{s:f, s:[f, f, f], s:o, s:o}", "radius_mm", cp->ball_r, "center_mm",
+		      cp->place[0][0], cp->place[0][1], cp->ball_r, "positions_deg", pos, "places_mm",
+		      places);
+	rc = calib_set_section(doc, "ball", p, err);
+	json_decref(p);
+	for (size_t i = 0; i < cp->n && !rc; i++) {
+		const struct calstep *st = &cp->step[i];
+		if (st->kind != CALSTEP_BALL)
+			continue;
+		for (size_t c = 0; c < cp->n_cameras && !rc; c++) {
+			int cam = cp->camera[c];
+			image_name(st, cam, file, sizeof(file));
+			rc = calib_set_shot(doc, "ball",
+					    json_pack("{s:i, s:i, s:i, s:f, s:f, s:f, s:s}", "camera", cam,
+						      "position", st->k, "light", st->mon, "arc_deg",
+						      cp->arc_deg[st->a], "exposure_ms", cp->ball_us / 1000,
+						      "white", (double)((1u << s->rig.cam[cam].bits) - 1),
+						      "file", file),
+					    err);
+		}
+	}
+	return rc;
+}
+
 /* SET/set.json: every capture of the plan, in step order (the same bytes on a resume). */
 static int write_set_json(struct sequencer *s, struct vt_err *err)
 {
@@ -434,7 +565,7 @@ static int write_set_json(struct sequencer *s, struct vt_err *err)
 		}
 	}
 	set_dir(s, dir, sizeof(dir));
-	if (!(rc = add_empty_rig_sections(s, doc, err)))
+	if (!(rc = add_empty_rig_sections(s, doc, err)) && !(rc = add_ball_section(s, doc, err)))
 		rc = calib_set_finish(doc, dir, err);
 	json_decref(doc);
 	return rc;
@@ -453,12 +584,30 @@ static int operator_step(struct sequencer *s, size_t i, struct vt_err *err)
 			 "operator step: set the wedge to tilt %d of %zu (%.4g deg) with the ChArUco "
 			 "board on it, face towards the cameras; then `scanctl resume`",
 			 st->tilt + 1, s->cal.n_tilts, s->cal.tilt_deg[st->tilt]);
+	else if (st->kind == CALSTEP_BALLPOS)
+		snprintf(prompt, sizeof(prompt),
+			 "operator step: %splace the mirror ball (radius %.4g mm) at position %d of "
+			 "%zu (%.4g, %.4g mm on the turntable at 0 deg); then `scanctl resume`",
+			 st->k ? "" : "remove the board and the wedge; ", s->cal.ball_r, st->k + 1,
+			 s->cal.n_places, s->cal.place[st->k][0], s->cal.place[st->k][1]);
 	else
 		snprintf(prompt, sizeof(prompt),
-			 "operator step: remove the board and the wedge (the turntable must be empty "
-			 "for the bottom-monitor pin and the alpha references); then `scanctl resume`");
+			 "operator step: remove the %s (the turntable must be empty "
+			 "for the bottom-monitor pin and the alpha references); then `scanctl resume`",
+			 s->cal.ball ? "mirror ball" : "board and the wedge");
 	op = json_pack("{s:i, s:s, s:s}", "index", (int)i, "action",
-		       st->kind == CALSTEP_WEDGE ? "wedge" : "clear", "prompt", prompt);
+		       st->kind == CALSTEP_WEDGE     ? "wedge"
+		       : st->kind == CALSTEP_BALLPOS ? "ball"
+						     : "clear",
+		       "prompt", prompt);
+	if (st->kind == CALSTEP_BALLPOS) {
+		/* where the ball goes (the simulated operator tells the simulator) */
+		json_object_set_new(op, "position", json_integer(st->k));
+		json_object_set_new(op, "center_mm",
+				    json_pack("[f, f, f]", s->cal.place[st->k][0], s->cal.place[st->k][1],
+					      s->cal.ball_r));
+		json_object_set_new(op, "radius_mm", json_real(s->cal.ball_r));
+	}
 	if (st->kind == CALSTEP_WEDGE) {
 		json_object_set_new(op, "tilt", json_integer(st->tilt));
 		json_object_set_new(op, "tilt_deg", json_real(s->cal.tilt_deg[st->tilt]));
@@ -498,6 +647,7 @@ static double step_us(const struct calplan *cp, const struct calstep *st)
 	case CALSTEP_GRAY: return cp->gray_us;
 	case CALSTEP_RAMP: return 1000 * calib_shots_ramp_ms((size_t)st->k, cp->ramp_n);
 	case CALSTEP_FLAT: return 1000 * calib_shots_flat_ms((size_t)st->k, cp->flat_pairs);
+	case CALSTEP_BALL: return cp->ball_us;
 	default: return cp->board_us;
 	}
 }
@@ -533,7 +683,17 @@ static int capture_step(struct sequencer *s, size_t i, struct vt_err *err)
 	memset(fr, 0, sizeof(fr));
 	if ((rc = seq_move_object(s, st->tt_deg)))
 		return rc;
+	/* the mirror ball: one light alone at the step's arc angle; else the lamps off and
+	 * the arc parked at 0, where homing leaves it: a step re-shot after a restart sees
+	 * the rig as it was (the simulator's noise keys on the arc angle too) */
+	if (s->cal.ball &&
+	    (rc = seq_move_arc(s, st->kind == CALSTEP_BALL ? s->cal.arc_deg[st->a] : 0)))
+		return rc;
+	if ((rc = seq_set_lights(s, st->kind == CALSTEP_BALL ? st->mon : -1)))
+		return rc;
 	bd_wait_visible(s->bd);
+	if (st->kind == CALSTEP_BALL)
+		seq_sleep_until_ns(s->lamp_ready_ns);
 	rc = seq_capture_frames(s, s->cal.camera, s->cal.n_cameras, step_us(&s->cal, st), fr);
 	if (rc)
 		goto out;
@@ -617,6 +777,7 @@ int seq_calplan_run(struct sequencer *s, const char **why)
 			 : st->kind == CALSTEP_GRAY ? "graycode"
 			 : st->kind == CALSTEP_RAMP ? "ramp"
 			 : st->kind == CALSTEP_FLAT ? "flat"
+			 : st->kind == CALSTEP_BALL ? "ball"
 						    : "operator",
 			 i + 1, s->cal.n);
 		pthread_mutex_unlock(&s->mu);
@@ -627,7 +788,7 @@ int seq_calplan_run(struct sequencer *s, const char **why)
 			if ((rc = seq_show(s, RIG_BOTTOM, &pin)))
 				return rc == -ECANCELED ? rc : (*why = "the backdrop did not answer", rc);
 			pin_shown = true;
-		} else if (st->kind == CALSTEP_BOARD && !bottom_black) {
+		} else if ((st->kind == CALSTEP_BOARD || st->kind == CALSTEP_BALL) && !bottom_black) {
 			if ((rc = seq_show(s, RIG_BOTTOM, &black)))
 				return rc == -ECANCELED ? rc : (*why = "the backdrop did not answer", rc);
 			bottom_black = true;
@@ -643,7 +804,9 @@ int seq_calplan_run(struct sequencer *s, const char **why)
 			vt_error("sequencer", "calibration %s: step %zu: %s", s->scan_id, i, err.msg);
 			return *why = "the backdrop did not answer", rc;
 		}
-		if (st->kind == CALSTEP_WEDGE || st->kind == CALSTEP_CLEAR)
+		bool op = st->kind == CALSTEP_WEDGE || st->kind == CALSTEP_CLEAR ||
+			  st->kind == CALSTEP_BALLPOS;
+		if (op)
 			rc = operator_step(s, i, &err);
 		else
 			rc = capture_step(s, i, &err);
@@ -651,8 +814,7 @@ int seq_calplan_run(struct sequencer *s, const char **why)
 			return rc;
 		if (rc) {
 			vt_error("sequencer", "calibration %s: step %zu: %s", s->scan_id, i, err.msg);
-			*why = st->kind == CALSTEP_WEDGE || st->kind == CALSTEP_CLEAR
-				       ? "cannot journal an operator step"
+			*why = op ? "cannot journal an operator step"
 				       : "a calibration capture failed";
 			return rc;
 		}
@@ -662,7 +824,9 @@ int seq_calplan_run(struct sequencer *s, const char **why)
 		pthread_mutex_unlock(&s->mu);
 	}
 	bd_set_shot(s->bd, 0);
-	if ((rc = seq_show(s, RIG_BOTTOM, &black)) || (rc = seq_show(s, RIG_BACK, &black)))
+	if ((rc = seq_set_lights(s, -1)) || (s->cal.ball && (rc = seq_move_arc(s, 0))) ||
+	    (rc = seq_show(s, RIG_BOTTOM, &black)) ||
+	    (rc = seq_show(s, RIG_BACK, &black)))
 		return rc == -ECANCELED ? rc : (*why = "the backdrop did not answer", rc);
 	if ((rc = write_set_json(s, &err))) {
 		vt_error("sequencer", "calibration %s: %s", s->scan_id, err.msg);

@@ -14,6 +14,8 @@
  *                  "bottom_angles": 4},          (optional)
  *     "response": {"exposures": 17},             (optional)
  *     "flat": {"pairs": 18},                     (optional)
+ *     "ball": {"radius_mm": 40, "places_mm": [[150, 0], [0, 150], [-150, 0],
+ *              [0, -150]], "arcs_deg": [0, 24, ...], "exposure_us": 10},  (optional)
  *     "solve": true}
  * expands into steps, in this order:
  *   per tilt: an operator step "wedge" (set the wedge to the tilt, the printed
@@ -34,8 +36,20 @@
  *     of a pair show the same pixels, so each carries its own shot tag
  *     (bd_set_shot: named by the pair and the frame, the same on a re-shot
  *     after a restart), which the simulator's noise keys on;
- *   lamps off throughout. Not yet in a plan (README): the mirror ball (serve
- *   has no ball scene), so the solve keeps the nominal lights.
+ *   lamps off throughout but for the mirror ball.
+ * With "ball": {"radius_mm": R, "places_mm": [[x, y], ...], "arcs_deg": [...],
+ *               "exposure_us": T}, after the board tilts and before "clear":
+ *   per place k an operator step "ball" (board and wedge off, the mirror ball
+ *     of radius R at (x, y) mm on the turntable, turntable at 0), then per
+ *     light-arc angle (the arc turned with the lamps off; in the listed order at
+ *     even places, backwards at odd ones) each rig light on alone, every camera
+ *     at T, monitors black. At least
+ *     CALLIGHT_MIN_POSITIONS places whose path (each to the next) is at least
+ *     CALLIGHT_MIN_PATH_MM (workers/calib_lights.h: the lights' distances come
+ *     from the parallax between places), else a plan error naming them.
+ *   set.json's "ball" section as calib-set's, with "places_mm" (the nominal
+ *   centres; positions_deg all 0); the solve fits the lights (calib_lights)
+ *   into solved/rig.json.
  * Captures go to <calibration>/set/ as the calibration set of
  * workers/calib_set.h (set.json written when the last capture is durable;
  * its graycode, response and flat sections as `scansim calib-set` writes them).
@@ -66,17 +80,21 @@
 
 #define CALPLAN_MAX_TILTS 8
 #define CALPLAN_MAX_STEPS 1024
+#define CALPLAN_MAX_PLACES 32   /* = CALLIGHT_MAX_POSITIONS (workers/calib_lights.h) */
+#define CALPLAN_MAX_ARCS 64
 
 enum calstep_kind { CALSTEP_WEDGE, CALSTEP_CLEAR, CALSTEP_BOARD, CALSTEP_PIN, CALSTEP_GRAY,
-		    CALSTEP_RAMP, CALSTEP_FLAT };
+		    CALSTEP_RAMP, CALSTEP_FLAT, CALSTEP_BALLPOS, CALSTEP_BALL };
 
 struct calstep {
 	enum calstep_kind kind;
 	int tilt;               /* board / wedge: 0 .. n_tilts-1; others -1 */
-	int k;                  /* the turntable step (board, pin), the frame (gray) or the
-				 * exposure (ramp, flat): file names */
+	int k;                  /* the turntable step (board, pin), the frame (gray), the
+				 * exposure (ramp, flat) or the ball's place (ballpos, ball):
+				 * file names */
 	int mon, a;             /* gray: the monitor and the angle index; flat: a the frame
-				 * of the pair (0, 1) */
+				 * of the pair (0, 1); ball: a the arc angle's index, mon the
+				 * light on alone */
 	double tt_deg;
 };
 
@@ -95,6 +113,12 @@ struct calplan {
 	double gray_us;
 	size_t bottom_angles, ramp_n, flat_pairs;
 	struct graycode_seq seq[2];
+	/* the mirror ball: its places (x, y on the turntable at angle 0; the centre at
+	 * z = radius), the light-arc angles, each light alone at ball_us */
+	bool ball;
+	double ball_r, ball_us;
+	size_t n_places, n_arcs;
+	double place[CALPLAN_MAX_PLACES][2], arc_deg[CALPLAN_MAX_ARCS];
 	bool solve;
 	size_t n;
 	struct calstep step[CALPLAN_MAX_STEPS];

@@ -509,6 +509,20 @@ int seq_move_object(struct sequencer *s, double deg)
 	return 0;
 }
 
+int seq_move_arc(struct sequencer *s, double deg)
+{
+	int rc;
+
+	if (s->arc_known && s->arc_deg == deg)
+		return 0;
+	/* lamps off while the arc turns, as seq_apply_step */
+	if ((rc = seq_set_lights(s, -1)) || (rc = move_tt(s, 1, deg)))
+		return rc;
+	s->arc_deg = deg;
+	s->arc_known = true;
+	return 0;
+}
+
 int seq_capture_frames(struct sequencer *s, const int *cams, size_t n, double exposure_us,
 		       struct vt_image *frames)
 {

@@ -47,6 +47,8 @@ int seq_apply_step(struct sequencer *s, const struct plan_step *st);
 int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set);
 /* Calibration steps: the object turntable to deg (no move if it is there). */
 int seq_move_object(struct sequencer *s, double deg);
+/* The light arc to deg, the lamps off while it turns (no move if it is there). */
+int seq_move_arc(struct sequencer *s, double deg);
 /* One frame at exposure_us from each of n cameras (rig indices) into frames
  * (DN, W x H x 3; buffers allocated on first use, the caller frees them). */
 int seq_capture_frames(struct sequencer *s, const int *cams, size_t n, double exposure_us,

@@ -370,8 +370,8 @@ static int stage_monitors(struct chain *ch, struct vt_err *err)
 struct ball_ctx {
 	const struct chain *ch;
 	const json_t *shots;
-	double radius, c0[3];
-	const double *place;
+	double radius;
+	const struct vec3 *centre; /* each place's nominal centre, lab frame */
 	struct callight_obs *obs; /* per shot */
 	int *found, *rc;
 	struct vt_err *errs;
@@ -402,9 +402,8 @@ static void ball_range(void *ctx, size_t b, size_t e, int thread)
 			continue;
 		/* where the ball is, as the calibrated camera sees its nominal place */
 		const struct rig_camera *c = &ch->rig.cam[cam];
-		double th = bc->place[p] * VT_PI / 180, circ[3], px, py, pk;
-		struct vec3 ball = v3(bc->c0[0] * cos(th) - bc->c0[1] * sin(th),
-				      bc->c0[0] * sin(th) + bc->c0[1] * cos(th), bc->c0[2]);
+		double circ[3], px, py, pk;
+		struct vec3 ball = bc->centre[p];
 		rig_camera_project(c, ball, &circ[0], &circ[1]);
 		circ[2] = 1.3 * bc->radius * c->fx / v3_len(v3_sub(ball, c->center));
 		if (callight_highlight(&lin, circ, 40, 2, &px, &py, &pk)) {
@@ -420,7 +419,8 @@ static int stage_lights(struct chain *ch, struct vt_err *err)
 {
 	json_t *shots = section_shots(ch, "ball"), *sec = json_object_get(ch->set, "ball"), *pos;
 	const char *w = "set.json ball";
-	double radius, c0[3], place[CALLIGHT_MAX_POSITIONS];
+	double radius, c0[3];
+	struct vec3 centre[CALLIGHT_MAX_POSITIONS];
 	struct callight_obs *obs = NULL;
 	int rc;
 
@@ -436,13 +436,34 @@ static int stage_lights(struct chain *ch, struct vt_err *err)
 	if (ch->n_ball_pos < 1 || ch->n_ball_pos > CALLIGHT_MAX_POSITIONS)
 		return vt_errf(err, -VT_ECONFIG, "%s.positions_deg: %zu places (1..%d)", w,
 			       ch->n_ball_pos, CALLIGHT_MAX_POSITIONS);
-	for (size_t p = 0; p < ch->n_ball_pos; p++)
-		place[p] = json_number_value(json_array_get(pos, p));
+	/* place p: places_mm[p] (scannerd's plans: the ball set down at each place) or
+	 * center_mm (calib-set: one place turned), turned by positions_deg[p] */
+	json_t *pl = json_object_get(sec, "places_mm");
+	if (pl && json_array_size(pl) != ch->n_ball_pos)
+		return vt_errf(err, -VT_ECONFIG, "%s.places_mm: %zu places for %zu positions_deg", w,
+			       json_array_size(pl), ch->n_ball_pos);
+	for (size_t p = 0; p < ch->n_ball_pos; p++) {
+		double th = json_number_value(json_array_get(pos, p)) * VT_PI / 180, q[3];
+		char w2[64];
+		snprintf(w2, sizeof(w2), "%s.places_mm[%zu]", w, p);
+		if (!pl)
+			memcpy(q, c0, sizeof(q));
+		else if (!json_is_array(json_array_get(pl, p)) ||
+			 json_array_size(json_array_get(pl, p)) != 3)
+			return vt_errf(err, -VT_ECONFIG, "%s: not [x, y, z] mm", w2);
+		for (int k = 0; pl && k < 3; k++) {
+			const json_t *e = json_array_get(json_array_get(pl, p), (size_t)k);
+			if (!json_is_number(e) || fabs(json_number_value(e)) > 5000)
+				return vt_errf(err, -VT_ECONFIG, "%s: not [x, y, z] mm", w2);
+			q[k] = json_number_value(e);
+		}
+		centre[p] = v3(q[0] * cos(th) - q[1] * sin(th), q[0] * sin(th) + q[1] * cos(th), q[2]);
+	}
 	size_t ns = json_array_size(shots);
 	if (!(obs = calloc(ns, sizeof(*obs))))
 		return vt_errf(err, -ENOMEM, "lights");
 	progress(ch, "4/5 lights: finding the highlights of %zu mirror-ball shots", ns);
-	struct ball_ctx bc = { ch, shots, radius, { c0[0], c0[1], c0[2] }, place, obs,
+	struct ball_ctx bc = { ch, shots, radius, centre, obs,
 			       calloc(ns, sizeof(int)), calloc(ns, sizeof(int)),
 			       calloc(ns, sizeof(struct vt_err)) };
 	if (!bc.found || !bc.rc || !bc.errs) {

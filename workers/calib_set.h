@@ -28,8 +28,11 @@
  *               pair each, two separate frames (distinct noise)
  *   "ball":     {radius_mm, center_mm: [x, y, z] (the ball's place on the
  *               turntable at angle 0, nominal), positions_deg: [turntable
- *               angles, one per place], shots: [{camera, position (index),
- *               light, arc_deg, exposure_ms, white, file}]}  one light on alone
+ *               angles, one per place], places_mm (optional: [[x, y, z]] one
+ *               per place, the ball set down there, in place of center_mm;
+ *               scannerd's plans, positions_deg all 0), shots: [{camera,
+ *               position (index), light, arc_deg, exposure_ms, white, file}]}
+ *               one light on alone
  * Names are relative to SET; every field is checked and named on error.
  */
 #ifndef VT_CALIB_SET_H

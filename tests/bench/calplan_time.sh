@@ -7,11 +7,12 @@
 # time and are listed apart. Frame readout, light switching and the solve's
 # CPU time are not in it (the solve is printed by `scanfit calibrate`).
 #   sh tests/bench/calplan_time.sh [--full] [PLAN (etc/plans/demo-calibration.json)] [RIG (etc/rig-sim.json)]
-# The plan's own "graycode", "response" and "flat" sections are counted as it
-# runs them. --full adds what the plan does not run, as `scansim calib-set`
+# The plan's own "graycode", "response", "flat" and "ball" sections are counted as it
+# runs them (the ball: each light alone, so each capture waits out the lamp's
+# warm-up). --full adds what the plan does not run, as `scansim calib-set`
 # shoots it at its defaults (tests/sim/calib_session.h): 18 flat-field pairs
 # 0.02 .. 20 ms if the plan has none, the mirror ball at 4 places x 11 arc angles
-# over 240 deg x each light alone at 0.01 ms (one more operator step: place the
+# over 240 deg x each light alone at 0.01 ms if it has none (one more operator step: place the
 # ball), and the Gray codes (period 32, 8 steps, 12 ms; back at 0, bottom at 4
 # angles) and the 17-exposure ramp stack if the plan has none. Those rows are
 # marked "(modelled)".
@@ -53,16 +54,33 @@ for t in b["tilts_deg"]:
         board += goto(tt) + b["exposure_us"] / 1e6; nb += 1
 row("board captures", nb, board)
 n_op = len(b["tilts_deg"]) + 1
-if full:
-    # the ball before the turntable is cleared: 4 places x 11 arc angles x each light alone
+lights = rig.get("lights", [])
+warm = max([l.get("warmup_ms", 0) for l in lights] or [0]) / 1000
+bl = c.get("ball")
+if bl:
+    # as it runs (seq_calplan.h): per place an operator step (the ball set down, the
+    # turntable at 0), per arc angle (turned with the lamps off; backwards at odd
+    # places) each light alone:
+    # its warm-up, then the exposure
+    ball = 0.0; nball = 0; arc = [0.0]
+    for k in range(len(bl["places_mm"])):
+        ball += goto(0.0)
+        for a in (bl["arcs_deg"] if k % 2 == 0 else bl["arcs_deg"][::-1]):
+            ball += lmove(abs(a - arc[0])); arc[0] = a
+            ball += len(lights) * (warm + bl["exposure_us"] / 1e6); nball += len(lights)
+    row("mirror ball captures", nball, ball)
+    n_op += len(bl["places_mm"])
+elif full:
+    # the ball before the turntable is cleared: 4 places x 11 arc angles x each light
+    # alone (its warm-up, then 0.01 ms)
     npos, narc, span, ms = 4, 11, 240.0, 0.01
-    nl = len(rig.get("lights", [])) or 4
+    nl = len(lights) or 4
     ball = 0.0; nball = 0
     for k in range(npos):
         ball += goto(360.0 * k / npos)
         for a in range(narc):
             ball += lmove(span / (narc - 1)) if a else 0.0
-            ball += nl * ms / 1000; nball += nl
+            ball += nl * (warm + ms / 1000); nball += nl
         ball += lmove(span)  # the arc back to 0 for the next place
     row("mirror ball captures", nball, ball, True)
     n_op += 1

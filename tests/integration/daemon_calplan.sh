@@ -7,9 +7,13 @@
 # calibration set in the calibration's folder, the alpha references follow,
 # and the solve (a child `scanfit calibrate`) writes solved/rig.json. Run
 # twice: once straight through, once with kill -9 of scannerd mid-plan (during
-# the board captures, again while paused at an operator step, and amid the
-# flat-field pairs) and a resume: the set, the references and the solved rig are byte-identical. Then
+# the board captures, again while paused at an operator step, amid the mirror
+# ball's captures and amid the flat-field pairs) and a resume: the set, the references and the solved rig are byte-identical. Then
 # a scan links the calibrated rig (its rig.json is the solved one).
+# The mirror ball: an operator step per place (4 places 150 mm off the axis, the
+# simulator serves the ball there when the operator confirms), each of the rig's
+# lights alone at 3 light-arc angles; the solve fits the lights (printed against
+# the truth: directions and positions).
 # make test's size: three cameras (1, 3, 5 of the rig: 5 sees the pin steeply enough), 2 tilts x the 7 board
 # steps within 45 deg of 0, 4 pin shots, Gray codes, 9 ramp exposures, 9 flat-field pairs
 # (VT_CALPLAN_PAIRS; the solve fits the noise block from them and the test prints it
@@ -29,6 +33,8 @@ else
 fi
 N_CAM=$(echo "$CAMS" | jq length)
 PAIRS=${VT_CALPLAN_PAIRS:-9}   # flat-field pairs, 0.02 .. 20 ms (calib_shots_flat_ms)
+ARCS='0, 120, 240' N_PLACE=4 N_LIGHT=$(jq '.lights | length' etc/rig-sim.json)
+N_ARC=$(echo "[$ARCS]" | jq length)
 # board steps within MAXDEG of the cameras, per tilt
 N_STEP=$(python3 -c "import sys; n, m = int(sys.argv[1]), float(sys.argv[2]); print(sum(1 for k in range(n) if min(360 * k / n, 360 - 360 * k / n) <= m + 1e-9))" $STEPS $MAXDEG)
 N_IMG=$((N_CAM * (2 * N_STEP + PINS)))
@@ -71,10 +77,13 @@ cat > "$W/plans/cal.json" <<EOP
    "graycode": {"period_px": 32, "steps": 4, "exposure_us": 12000, "bottom_angles": 1},
    "response": {"exposures": 9},
    "flat": {"pairs": $PAIRS},
+   "ball": {"radius_mm": 40, "places_mm": [[150, 0], [0, 150], [-150, 0], [0, -150]],
+            "arcs_deg": [$ARCS], "exposure_us": 10},
    "solve": true}}
 EOP
 R=$W/spool/references/cal
-vt_sim_start "$W/plans/cal.json" --scene none --spp 16 --spp-edge 16 --rig "$W/rig.json"
+vt_sim_start "$W/plans/cal.json" --scene none --spp 16 --spp-edge 16 --rig "$W/rig.json" \
+    --arcs "$(echo "$ARCS" | tr -d ' ')"
 # board frames at this size take the simulator longer than the small tests' frames (~0.1 s; the
 # first frame after a kill -9 times out, so no longer than needed)
 vt_conf "rig = $W/rig-nominal.json" "frame_timeout_ms = 3000" "device_timeout_ms = 4000"
@@ -107,6 +116,13 @@ kill $WATCH_PID 2>/dev/null; wait $WATCH_PID 2>/dev/null; WATCH_PID=
 grep -q "^paused: operator step: set the wedge to tilt 1 of 2" "$W/watch1" && ok watch_shows_prompt ||
     fail watch_shows_prompt "$(head -5 "$W/watch1")"
 grep -q "^resumed" "$W/watch1" && ok watch_shows_resumed || fail watch_shows_resumed
+grep -q "^paused: operator step: place the mirror ball (radius 40 mm) at position 3 of 4 (-150, 0 mm" "$W/watch1" &&
+    ok watch_shows_ball_prompt || fail watch_shows_ball_prompt "$(grep -m2 ball "$W/watch1")"
+# the ball: every camera x place x arc angle x light alone, the places as planned
+jq -e --argjson n $((N_CAM * N_PLACE * N_ARC * N_LIGHT)) '(.ball.shots | length) == $n and
+    (.ball.places_mm | length) == 4 and .ball.radius_mm == 40 and
+    ([.ball.shots[].light] | unique | length) == '$N_LIGHT "$R/set/set.json" >/dev/null &&
+    ok set_ball_section || fail set_ball_section "$(jq -c '.ball | del(.shots)' "$R/set/set.json")"
 n=$(jq '.images | length' "$R/set/set.json")
 [ "$n" = $N_IMG ] && ok set_lists_every_image || fail set_lists_every_image "$n of $N_IMG"
 jq -e --argjson n $N_CAM '.version == 2 and (.graycode.shots | length) == 2 * $n and
@@ -132,6 +148,12 @@ jq -e --argjson n $N_CAM '(.monitors | length) == 2 and (.monitors[0].reprojecti
 jq -e --argjson n $N_CAM '[.cameras[] | select((.noise | type) == "object" and .noise.K_dn_per_e > 0
     and .noise.read_noise_e > 0)] | length == $n' "$R/solved/calibration-report.json" >/dev/null &&
     ok solve_noise_measured || fail solve_noise_measured "$(grep noise "$R/solved/scanfit.log" | tail -3)"
+# the lights fitted from the ball's highlights (not the nominal ones kept)
+jq -e --argjson n $N_LIGHT '(.lights | type) == "object" and .lights.highlights > 0' \
+    "$R/solved/calibration-report.json" >/dev/null && ok solve_lights_fitted ||
+    fail solve_lights_fitted "$(grep lights "$R/solved/scanfit.log" | tail -2)"
+"$BIN/scansim" calib-judge --rig "$R/solved/rig.json" --truth "$W/rig.json" 2>/dev/null |
+    grep -E '^\| light (direction|position)' | sed 's/^/    /'
 # how far from the simulator's truth (printed, not judged: README "Calibration plans")
 jq -r --slurpfile t "$W/rig.json" '.cameras | to_entries[] | .key as $i | .value.noise as $n |
     ($t[0].cameras[$i].noise // {}) as $r | "    noise camera \($i): K \($n.K_dn_per_e * 1e5 | round / 1e5) DN/e (truth \($r.K_dn_per_e)), read noise \($n.read_noise_e * 100 | round / 100) e (truth \($r.read_noise_e))"' \
@@ -179,6 +201,12 @@ vt_daemon_kill9      # killed while paused: the unconfirmed operator step asks a
 vt_daemon_start
 vt_wait_state paused 120 "operator step: set the wedge to tilt 2" >/dev/null && ok asks_again_after_kill ||
     fail asks_again_after_kill
+operator
+# amid the ball's captures at its second place (the simulator still shows it there)
+wait_steps $((2 + 2 * N_STEP + 1 + N_ARC * N_LIGHT + 1 + N_ARC * N_LIGHT / 2)) || fail reach_ball_step
+vt_daemon_kill9
+kill $OP_PID 2>/dev/null; wait $OP_PID 2>/dev/null; OP_PID=
+vt_daemon_start
 operator
 # and once more amid the flat-field pairs (pair 1's frame a journalled, b not yet or
 # being shot): the re-shot frames get the same draws, their shot tags being the same

@@ -26,6 +26,7 @@
 #include "tests/sim/calib_scene.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/sim_backdrop.h"
+#include "tests/sim/sim_calib.h"
 #include "tests/sim/sim_camera.h"
 #include "tests/sim/sim_faults.h"
 #include "tests/sim/sim_lights.h"
@@ -45,6 +46,7 @@ struct serve {
 	struct serve_args a;
 	struct rig rig;
 	struct scene *scene;
+	uint64_t world_id;              /* the cameras' world (the ball scenes' cache ids) */
 	struct simtt *tt[2];            /* object, lights */
 	struct simbd *bd[RIG_MAX_MONITORS];
 	struct simlight *lights;
@@ -309,9 +311,34 @@ static void stop_all(struct serve *sv)
  *        square_mm, marker_mm, dictionary}]  the printed ChArUco board on the
  *        wedge at tilt T (tests/sim/calib_scene.h; default its standard board), rendered
  *        through the true rig at N x N rays a pixel (4)
- *   "empty"  board and wedge removed: the transports again (the scene serve
- *        was started with; --scene none for a calibration)
+ *   "ball", "center_mm": [x, y, z], "radius_mm": R  the mirror ball (reflectance
+ *        0.9, as `scansim calib-set` shoots it) at that place, traced as transports
+ *        (the lights' highlights at every served arc angle; cached by place and rig)
+ *   "empty"  board and wedge (or the ball) removed: the transports again (the scene
+ *        serve was started with; --scene none for a calibration)
  */
+static int serve_ball(struct serve *sv, const json_t *req, struct vt_err *err)
+{
+	double c[3], r;
+	struct scene *sc = NULL;
+	char name[64];
+	int rc;
+
+	if ((rc = vtj_vec(req, "center_mm", 3, -2000, 2000, c, "scene ball", err)) ||
+	    (rc = vtj_num(req, "radius_mm", 1, 500, &r, "scene ball", err)) ||
+	    (rc = simcal_ball_scene(v3(c[0], c[1], c[2]), r, 0.9, &sc, err)))
+		return rc;
+	/* the cache's world: the rig's (serve's world id) and the ball's place and size */
+	uint64_t id = rng_hash(sv->world_id, 0xba11);
+	for (int i = 0; i < 3; i++)
+		id = rng_hash(id, (uint64_t)llround(c[i] * 1000));
+	id = rng_hash(id, (uint64_t)llround(r * 1000));
+	snprintf(name, sizeof(name), "ball:%.6g:%.6g:%.6g:%.6g", c[0], c[1], c[2], r);
+	if ((rc = simcam_world_set_scene(sv->world, NULL, NULL, 0, err)))
+		return rc;
+	return simcam_world_set_transport_scene(sv->world, sc, id, name, err);
+}
+
 static int serve_scene(void *ctx, const json_t *req, struct vt_err *err)
 {
 	struct serve *sv = ctx;
@@ -322,11 +349,15 @@ static int serve_scene(void *ctx, const json_t *req, struct vt_err *err)
 	int ss = 4, rc;
 
 	if (!what)
-		return vt_errf(err, -VT_EUSAGE, "scene: no \"scene\" (\"board\" or \"empty\")");
+		return vt_errf(err, -VT_EUSAGE, "scene: no \"scene\" (\"board\", \"ball\" or \"empty\")");
 	if (!strcmp(what, "empty"))
-		return simcam_world_set_scene(sv->world, NULL, NULL, 0, err);
+		return (rc = simcam_world_set_scene(sv->world, NULL, NULL, 0, err))
+			       ? rc
+			       : simcam_world_set_transport_scene(sv->world, NULL, 0, NULL, err);
+	if (!strcmp(what, "ball"))
+		return serve_ball(sv, req, err);
 	if (strcmp(what, "board"))
-		return vt_errf(err, -VT_EUSAGE, "scene \"%.40s\": not \"board\" or \"empty\"", what);
+		return vt_errf(err, -VT_EUSAGE, "scene \"%.40s\": not \"board\", \"ball\" or \"empty\"", what);
 	if (!json_is_number(jt) || !(json_number_value(jt) > 0) || json_number_value(jt) > 90)
 		return vt_errf(err, -VT_ERANGE, "scene board: \"tilt_deg\" must be a number in (0, 90]");
 	if (jss && (!json_is_integer(jss) || json_integer_value(jss) < 1 ||
@@ -435,6 +466,7 @@ static int start_all(struct serve *sv, struct vt_err *err)
 	    (a->w.scene_path[0] && (rc = tr_hash_file(a->w.scene_path, &h, err))))
 		return rc;
 	wo.world_id = h;
+	sv->world_id = h;
 	if (a->arcs) {
 		if ((rc = parse_arcs(a->arcs, wo.arc_deg, &wo.n_arc, err)))
 			return rc;

@@ -33,6 +33,7 @@ struct entry {
 	int state;
 	int cam;
 	int64_t key;                    /* angle / quantum */
+	uint64_t gen;                   /* the transport scene it was traced in (tgen) */
 	int refs;
 	uint64_t last_use;
 	struct transport tr;
@@ -55,6 +56,7 @@ struct radiance_cache {
 	pthread_mutex_t lock;
 	bool valid;
 	int64_t key;                    /* transport (angle key) */
+	uint64_t gen;                   /* and its transport scene */
 	uint64_t backdrop_hash[RIG_MAX_MONITORS];
 	size_t arc_index;
 	double light_level[RIG_MAX_LIGHTS];
@@ -94,6 +96,16 @@ struct simcam_world {
 	struct vt_image cal_rad[MAX_CAMS_TRACKED];
 	uint64_t cal_gen[MAX_CAMS_TRACKED];
 	double cal_deg[MAX_CAMS_TRACKED];
+	/* the scene the transports are traced in (simcam_world_set_transport_scene), under
+	 * lock: the plan's (o.scene, o.empty, o.world_id) at tgen 0; the scenes switched to
+	 * are kept until the world ends (a trace may still read one) */
+	uint64_t tgen;
+	const struct scene *tscene;
+	bool tempty;
+	uint64_t tworld;
+	char tname[64];
+	struct scene *towned[SIMCAM_MAX_TSCENES];
+	size_t n_towned;
 };
 
 struct simcam {
@@ -122,7 +134,8 @@ static int64_t angle_key(const struct simcam_world *w, double deg)
 static struct entry *find_entry(struct simcam_world *w, int cam, int64_t key)
 {
 	for (int i = 0; i < MAX_ENTRIES; i++)
-		if (w->e[i].state != E_FREE && w->e[i].cam == cam && w->e[i].key == key)
+		if (w->e[i].state != E_FREE && w->e[i].cam == cam && w->e[i].key == key &&
+		    w->e[i].gen == w->tgen)
 			return &w->e[i];
 	return NULL;
 }
@@ -188,19 +201,22 @@ static struct entry *store_get(struct simcam_world *w, int cam, int64_t key, str
 		e->state = E_COMPUTING;
 		e->cam = cam;
 		e->key = key;
+		e->gen = w->tgen;
 		e->refs = 1;
+		const struct scene *scene = w->tscene;
+		bool empty = w->tempty;
+		uint64_t world = w->tworld;
 		pthread_mutex_unlock(&w->lock);
 
 		struct tr_opts to = { .spp = w->o.spp, .spp_edge = w->o.spp_edge,
 				      .seed = w->o.trace_seed, .threads = w->o.threads,
 				      .n_arc = (int)w->o.n_arc, .arc_deg = w->o.arc_deg,
-				      .object_present = !w->o.empty };
+				      .object_present = !empty };
 		struct vt_err e2 = { "" };
 		struct transport tr = { 0 };
 		double deg = (double)key * w->quantum;
 		uint64_t t0 = mono_ns();
-		int rc = tr_cached(w->o.cache_dir, w->o.world_id, &w->rig, w->o.scene, cam, deg, &to,
-				   &tr, &e2);
+		int rc = tr_cached(w->o.cache_dir, world, &w->rig, scene, cam, deg, &to, &tr, &e2);
 		double secs = (double)(mono_ns() - t0) * 1e-9;
 		if (!rc && (tr.width != w->rig.cam[cam].width || tr.height != w->rig.cam[cam].height ||
 			    tr.n_arc != w->o.n_arc || tr.n_lights != w->rig.n_lights))
@@ -340,6 +356,9 @@ int simcam_world_new(const struct simcam_world_opts *o, struct simcam_world **ou
 	if (!w->o.keep)
 		w->o.keep = 2;
 	w->quantum = o->angle_quantum_deg > 0 ? o->angle_quantum_deg : 0.1;
+	w->tscene = o->scene;
+	w->tempty = o->empty;
+	w->tworld = o->world_id;
 	w->n_keys = llround(360.0 / w->quantum);
 	if (w->n_keys < 1)
 		w->n_keys = 1;
@@ -382,6 +401,8 @@ void simcam_world_free(struct simcam_world *w)
 		calib_scene_free(w->cscene);
 		free(w->cscene);
 	}
+	for (size_t i = 0; i < w->n_towned; i++)
+		scene_free(w->towned[i]);
 	for (int i = 0; i < MAX_CAMS_TRACKED; i++) {
 		calib_lens_free(&w->lens[i]);
 		img_free(&w->cal_rad[i]);
@@ -454,7 +475,7 @@ static size_t nearest_arc(const struct simcam_world *w, double deg)
 }
 
 /* tr_synthesize into rad (allocated), or the camera's last radiance if made of the same */
-static int synthesize(struct simcam_world *w, int cam, int64_t key,
+static int synthesize(struct simcam_world *w, int cam, int64_t key, uint64_t gen,
 		      const struct simcam_capture *cap, const struct transport *tr,
 		      const struct vt_image *const mon[2], const float *levels, struct vt_image *rad,
 		      struct vt_err *err)
@@ -464,7 +485,7 @@ static int synthesize(struct simcam_world *w, int cam, int64_t key,
 	int rc;
 
 	pthread_mutex_lock(&c->lock);
-	if (c->valid && c->key == key && c->arc_index == cap->arc_index &&
+	if (c->valid && c->key == key && c->gen == gen && c->arc_index == cap->arc_index &&
 	    !memcmp(c->backdrop_hash, cap->backdrop_hash, sizeof(c->backdrop_hash)) &&
 	    !memcmp(c->light_level, cap->light_level, nl * sizeof(double)) &&
 	    c->rad.width == rad->width && c->rad.height == rad->height) {
@@ -486,6 +507,7 @@ static int synthesize(struct simcam_world *w, int cam, int64_t key,
 	}
 	memcpy(c->rad.data, rad->data, bytes);
 	c->key = key;
+	c->gen = gen;
 	c->arc_index = cap->arc_index;
 	memcpy(c->backdrop_hash, cap->backdrop_hash, sizeof(c->backdrop_hash));
 	memcpy(c->light_level, cap->light_level, nl * sizeof(double));
@@ -565,6 +587,36 @@ int simcam_world_set_scene(struct simcam_world *w, struct calib_scene *scene, co
 	return 0;
 }
 
+int simcam_world_set_transport_scene(struct simcam_world *w, struct scene *scene, uint64_t id,
+				     const char *name, struct vt_err *err)
+{
+	pthread_mutex_lock(&w->lock);
+	if (scene && (!name || !*name || strlen(name) >= sizeof(w->tname))) {
+		pthread_mutex_unlock(&w->lock);
+		scene_free(scene);
+		return vt_errf(err, -VT_ERANGE, "transport scene: a name of 1..%zu characters",
+			       sizeof(w->tname) - 1);
+	}
+	if (scene && w->n_towned >= SIMCAM_MAX_TSCENES) {
+		pthread_mutex_unlock(&w->lock);
+		scene_free(scene);
+		return vt_errf(err, -VT_ERANGE, "transport scene: more than %d switches",
+			       SIMCAM_MAX_TSCENES);
+	}
+	if (scene)
+		w->towned[w->n_towned++] = scene;
+	w->tscene = scene ? scene : w->o.scene;
+	w->tempty = scene ? false : w->o.empty;
+	w->tworld = scene ? id : w->o.world_id;
+	snprintf(w->tname, sizeof(w->tname), "%s", scene ? name : "");
+	/* the plan's scene is generation 0 (its entries stay good); each switch to another
+	 * scene a new one, so no entry of an earlier ball place is taken for this one */
+	w->tgen = scene ? (uint64_t)w->n_towned : 0;
+	pthread_mutex_unlock(&w->lock);
+	vt_info("cameras", "transport scene: %s", scene ? name : "the plan's");
+	return 0;
+}
+
 int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposure_ms,
 		  double gain, struct vt_image *dn, struct simcam_capture *cap, struct vt_err *err)
 {
@@ -635,9 +687,9 @@ int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposur
 			any_light |= cap->light_level[i] > 0;
 		}
 	if ((rc = img_alloc(&rad, tr->width, tr->height, 3, err)) ||
-	    (rc = synthesize(w, cam, key, cap, tr, mon, any_light ? levels : NULL, &rad, err)))
+	    (rc = synthesize(w, cam, key, e->gen, cap, tr, mon, any_light ? levels : NULL, &rad, err)))
 		goto out;
-	char spec[64 + 32 * RIG_MAX_LIGHTS];
+	char spec[160 + 32 * RIG_MAX_LIGHTS];
 	int n = snprintf(spec, sizeof(spec), "backdrops:%016llx:%016llx;gain:%a;lights",
 			 (unsigned long long)cap->backdrop_hash[0],
 			 (unsigned long long)cap->backdrop_hash[1], gain);
@@ -647,6 +699,12 @@ int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposur
 	 * draws: the same seed as the object's capture would cancel the noise in C - B */
 	if (w->o.empty && n > 0 && (size_t)n < sizeof(spec))
 		n += snprintf(spec + n, sizeof(spec) - (size_t)n, ";empty");
+	/* a transport scene switched to (the mirror ball at a place): its own draws */
+	if (e->gen && n > 0 && (size_t)n < sizeof(spec)) {
+		pthread_mutex_lock(&w->lock);
+		n += snprintf(spec + n, sizeof(spec) - (size_t)n, ";tscene:%s", w->tname);
+		pthread_mutex_unlock(&w->lock);
+	}
 	/* the driver's shot tag (a flat-field pair: the same pixels, two captures) */
 	for (int m = 0; m < RIG_MAX_MONITORS && n > 0 && (size_t)n < sizeof(spec); m++)
 		if (snap[m] && snap[m]->shot)

@@ -95,6 +95,19 @@ void simcam_world_set_noise(struct simcam_world *w, bool on);
 struct calib_scene;
 int simcam_world_set_scene(struct simcam_world *w, struct calib_scene *scene, const char *name,
 			   int ss, struct vt_err *err);
+/*
+ * Trace the transports in another scene (issue 15: the mirror ball at a
+ * place on the turntable, tests/sim/sim_calib.h's simcal_ball_scene):
+ * ownership of `scene` taken (kept to the world's end: a trace under way may
+ * read it; at most SIMCAM_MAX_TSCENES switches), `id` its transport-cache
+ * world id, `name` in the frames' noise seeds (a frame repeated is the same
+ * bytes). NULL: the plan's scene (or the empty rig) again. A calibration
+ * scene (simcam_world_set_scene) shown takes precedence over either.
+ */
+#define SIMCAM_MAX_TSCENES 64
+struct scene;
+int simcam_world_set_transport_scene(struct simcam_world *w, struct scene *scene, uint64_t id,
+				     const char *name, struct vt_err *err);
 /* Transports traced (not loaded) and loaded from the cache so far. */
 void simcam_world_stats(struct simcam_world *w, uint64_t *traced, uint64_t *loaded);
 

@@ -22,6 +22,7 @@
 struct pending {
 	UMockdevIoctlData *urb;     /* the client's struct usbdevfs_urb (ref held) */
 	UMockdevIoctlData *buf;     /* its buffer (ref held) */
+	UMockdevIoctlClient *client; /* whose it is (ref held): only it reaps it */
 	int status, actual;
 	bool out_of_order_gone;
 };
@@ -207,6 +208,13 @@ static int control(struct simlight *l, uint8_t *buf, int len, int *actual)
 	return -EPIPE; /* the firmware stalls anything else */
 }
 
+static void pending_drop(struct pending *p)
+{
+	umockdev_ioctl_data_unref(p->buf);
+	umockdev_ioctl_data_unref(p->urb);
+	g_object_unref(p->client);
+}
+
 static bool node_is_current(struct simlight *l, const char *node)
 {
 	return l->plugged && node && !strcmp(node, l->devnode);
@@ -282,18 +290,37 @@ static gboolean handle_ioctl(UMockdevIoctlBase *handler, UMockdevIoctlClient *cl
 		struct pending *p = &l->pend[l->n_pend++];
 		p->urb = urb_d;
 		p->buf = buf_d;
+		p->client = g_object_ref(client);
 		p->status = control(l, buf_d->data, urb->buffer_length, &p->actual);
 		umockdev_ioctl_client_complete(client, 0, 0);
 		break;
 	}
 	case USBDEVFS_REAPURB:
 	case USBDEVFS_REAPURBNDELAY: {
-		if (l->n_pend == 0) {
+		/* a process killed between submit and reap (scannerd under kill -9) leaves
+		 * its URBs behind: handed to the next process, a pointer into the dead one's
+		 * memory, its libusb waited for its own URB for ever. Each client reaps its
+		 * own; a gone client's are dropped. */
+		int k = 0, mine = -1;
+		for (int i = 0; i < l->n_pend; i++) {
+			struct pending *q = &l->pend[i];
+			if (q->client != client && !umockdev_ioctl_client_get_connected(q->client)) {
+				pending_drop(q);
+				continue;
+			}
+			l->pend[k++] = *q;
+		}
+		l->n_pend = k;
+		for (int i = 0; i < l->n_pend && mine < 0; i++)
+			if (l->pend[i].client == client)
+				mine = i;
+		if (mine < 0) {
 			umockdev_ioctl_client_complete(client, -1, alive ? EAGAIN : ENODEV);
 			break;
 		}
-		struct pending p = l->pend[0];
-		memmove(l->pend, l->pend + 1, (size_t)(l->n_pend - 1) * sizeof(l->pend[0]));
+		struct pending p = l->pend[mine];
+		memmove(l->pend + mine, l->pend + mine + 1,
+			(size_t)(l->n_pend - mine - 1) * sizeof(l->pend[0]));
 		l->n_pend--;
 		struct usbdevfs_urb *urb = (struct usbdevfs_urb *)p.urb->data;
 		urb->status = p.status;
@@ -306,8 +333,7 @@ static gboolean handle_ioctl(UMockdevIoctlBase *handler, UMockdevIoctlClient *cl
 		} else {
 			umockdev_ioctl_client_complete(client, -1, EFAULT);
 		}
-		umockdev_ioctl_data_unref(p.buf);
-		umockdev_ioctl_data_unref(p.urb);
+		pending_drop(&p);
 		break;
 	}
 	case USBDEVFS_DISCARDURB:
@@ -436,10 +462,8 @@ void simlight_stop(struct simlight *l)
 			umockdev_testbed_detach_ioctl(l->tb, l->attached[i], NULL);
 		umockdev_testbed_clear(l->tb);
 	}
-	for (int i = 0; i < l->n_pend; i++) {
-		umockdev_ioctl_data_unref(l->pend[i].buf);
-		umockdev_ioctl_data_unref(l->pend[i].urb);
-	}
+	for (int i = 0; i < l->n_pend; i++)
+		pending_drop(&l->pend[i]);
 	if (l->handler)
 		g_object_unref(l->handler);
 	if (l->tb)

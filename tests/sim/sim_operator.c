@@ -165,6 +165,12 @@ int simop_main(int argc, char **argv)
 						"ss", ss);
 			if (req && json_is_object(json_object_get(op, "board")))
 				json_object_set(req, "board", json_object_get(op, "board"));
+			else if (action && !strcmp(action, "ball") &&
+				 json_is_array(json_object_get(op, "center_mm")) &&
+				 json_is_number(json_object_get(op, "radius_mm")))
+				req = json_pack("{s:s, s:s, s:O, s:O}", "cmd", "scene", "scene", "ball",
+						"center_mm", json_object_get(op, "center_mm"), "radius_mm",
+						json_object_get(op, "radius_mm"));
 			else if (action && !strcmp(action, "clear"))
 				req = json_pack("{s:s, s:s}", "cmd", "scene", "scene", "empty");
 			else {

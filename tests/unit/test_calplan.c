@@ -1,10 +1,11 @@
 /*
  * test_calplan — a calibration plan's "calibration" section expanded into
- * steps (daemon/seq_calplan.h): the demo plan's counts per step kind against
+ * steps (daemon/seq_calplan.h): the demo plan's counts per step kind (with its
+ * flat-field pairs and mirror ball) against
  * what its sections say (the Gray-code frames from calib_graycode.h's plan for
  * the rig's monitors, the ramp stack, the flat-field pairs, the board steps
- * within max_step_deg),
- * and bad sections named by where they are.
+ * within max_step_deg), the mirror ball's places and captures,
+ * and bad sections named by where they are (too few ball places, or too close).
  */
 #include <stdio.h>
 #include <string.h>
@@ -16,9 +17,9 @@
 static struct rig g_rig;
 static struct calplan g_cp;
 
-static void count(const struct calplan *cp, size_t n[CALSTEP_FLAT + 1])
+static void count(const struct calplan *cp, size_t n[CALSTEP_BALL + 1])
 {
-	memset(n, 0, sizeof(size_t) * (CALSTEP_FLAT + 1));
+	memset(n, 0, sizeof(size_t) * (CALSTEP_BALL + 1));
 	for (size_t i = 0; i < cp->n; i++)
 		n[cp->step[i].kind]++;
 }
@@ -27,7 +28,7 @@ static void test_demo_plan(void)
 {
 	struct vt_err err = { "" };
 	struct graycode_seq back, bottom;
-	size_t n[CALSTEP_FLAT + 1];
+	size_t n[CALSTEP_BALL + 1];
 
 	CHECK_OK(seq_calplan_load("etc/plans/demo-calibration.json", &g_rig, &g_cp, &err));
 	if (err.msg[0])
@@ -42,10 +43,15 @@ static void test_demo_plan(void)
 	/* the back monitor at turntable 0, the bottom one at each of the 4 angles */
 	CHECK(n[CALSTEP_GRAY] == back.n_frames + 4 * bottom.n_frames);
 	CHECK(n[CALSTEP_RAMP] == 17);
-	printf("  demo-calibration: %zu steps: %zu operator, %zu board, %zu pin, %zu Gray-code "
-	       "frames (%zu back + 4 x %zu bottom), %zu ramp exposures\n",
-	       g_cp.n, n[CALSTEP_WEDGE] + n[CALSTEP_CLEAR], n[CALSTEP_BOARD], n[CALSTEP_PIN],
-	       n[CALSTEP_GRAY], back.n_frames, bottom.n_frames, n[CALSTEP_RAMP]);
+	/* 18 flat-field pairs; the ball at 4 places x 11 arc angles x each light alone */
+	CHECK(g_cp.flat && n[CALSTEP_FLAT] == 2 * 18);
+	CHECK(g_cp.ball && n[CALSTEP_BALLPOS] == 4 && n[CALSTEP_BALL] == 4 * 11 * g_rig.n_lights);
+	printf("  demo-calibration: %zu steps: %zu operator, %zu board, %zu mirror ball, %zu pin, "
+	       "%zu Gray-code frames (%zu back + 4 x %zu bottom), %zu ramp exposures, %zu flat "
+	       "frames\n",
+	       g_cp.n, n[CALSTEP_WEDGE] + n[CALSTEP_CLEAR] + n[CALSTEP_BALLPOS], n[CALSTEP_BOARD],
+	       n[CALSTEP_BALL], n[CALSTEP_PIN], n[CALSTEP_GRAY], back.n_frames, bottom.n_frames,
+	       n[CALSTEP_RAMP], n[CALSTEP_FLAT]);
 	/* the order the operator meets them: the empty-rig shots after the clear step */
 	size_t clear = 0;
 	for (size_t i = 0; i < g_cp.n; i++)
@@ -93,7 +99,7 @@ static void expect_error(const char *name, const char *section, const char *want
 static void test_flat_pairs(void)
 {
 	struct vt_err err = { "" };
-	size_t n[CALSTEP_FLAT + 1], j = 0, first = 0;
+	size_t n[CALSTEP_BALL + 1], j = 0, first = 0;
 
 	CHECK_OK(load_small("flat", ", \"response\": {\"exposures\": 5}, \"flat\": {\"pairs\": 7}", &err));
 	CHECK(g_cp.flat && g_cp.flat_pairs == 7);
@@ -121,8 +127,62 @@ static void test_bad_sections(void)
 	expect_error("flat_pairs", ", \"flat\": {\"pairs\": 2}", "flat.pairs");
 	expect_error("flat_key", ", \"flat\": {\"pairs\": 9, \"exposure_us\": 3}", "exposure_us");
 	expect_error("flat_type", ", \"flat\": [9]", "flat: not an object");
-	/* the mirror ball is not a plan step yet (README): named, not ignored */
-	expect_error("ball_not_yet", ", \"ball\": {}", "ball: not a calibration plan step yet");
+	/* the mirror ball: too few places, or places too close together, are plan errors
+	 * naming the numbers (the light fit needs >= 4 places, >= 0.3 m apart in total) */
+	expect_error("ball_few", ", \"ball\": {\"radius_mm\": 40, \"places_mm\": [[150, 0], [0, 150], "
+				 "[-150, 0]], \"arcs_deg\": [0], \"exposure_us\": 10}",
+		     "ball.places_mm: 3 mirror-ball places; the light fit needs 4 to 32");
+	expect_error("ball_close", ", \"ball\": {\"radius_mm\": 40, \"places_mm\": [[50, 0], [0, 50], "
+				   "[-50, 0], [0, -50]], \"arcs_deg\": [0], \"exposure_us\": 10}",
+		     "are 212 mm apart in total (each to the next); the light fit needs at least 300 mm");
+	expect_error("ball_place", ", \"ball\": {\"radius_mm\": 40, \"places_mm\": [[150, 0], [0, 150], "
+				   "[-150], [0, -150]], \"arcs_deg\": [0], \"exposure_us\": 10}",
+		     "ball.places_mm[2]: not [x, y] mm");
+	expect_error("ball_arcs", ", \"ball\": {\"radius_mm\": 40, \"places_mm\": [[150, 0], [0, 150], "
+				  "[-150, 0], [0, -150]], \"arcs_deg\": [], \"exposure_us\": 10}",
+		     "ball.arcs_deg: 1 to 64");
+	expect_error("ball_key", ", \"ball\": {\"radius_mm\": 40, \"places_mm\": [[150, 0], [0, 150], "
+				 "[-150, 0], [0, -150]], \"arcs_deg\": [0], \"exposure_us\": 10, \"arcs\": 3}",
+		     "ball.arcs: unknown field");
+	expect_error("ball_radius", ", \"ball\": {\"places_mm\": [], \"arcs_deg\": [0], \"exposure_us\": 10}",
+		     "ball.radius_mm: missing");
+}
+
+/* The mirror ball: per place its operator step then arc x light captures (the arc
+ * backwards at odd places), before "clear". */
+static void test_ball(void)
+{
+	struct vt_err err = { "" };
+	size_t n[CALSTEP_BALL + 1], nl = g_rig.n_lights, clear = 0, pin = 0, last_ball = 0;
+
+	CHECK_OK(load_small("ball", ", \"ball\": {\"radius_mm\": 40, \"places_mm\": [[150, 0], [0, 150], "
+				    "[-150, 0], [0, -150]], \"arcs_deg\": [0, 120, 240], \"exposure_us\": 10}",
+			    &err));
+	if (err.msg[0])
+		printf("  %s\n", err.msg);
+	CHECK(g_cp.ball && g_cp.n_places == 4 && g_cp.n_arcs == 3 && g_cp.ball_r == 40);
+	count(&g_cp, n);
+	CHECK(n[CALSTEP_BALLPOS] == 4 && n[CALSTEP_BALL] == 4 * 3 * nl);
+	for (size_t i = 0, j = 0; i < g_cp.n; i++) {
+		const struct calstep *st = &g_cp.step[i];
+		if (st->kind == CALSTEP_CLEAR)
+			clear = i;
+		if (st->kind == CALSTEP_PIN && !pin)
+			pin = i;
+		if (st->kind == CALSTEP_BALLPOS) /* each place's step, then its captures */
+			CHECK(st->k == (int)(j / (3 * nl)) && g_cp.step[i + 1].kind == CALSTEP_BALL);
+		if (st->kind == CALSTEP_BALL) {
+			int arc = (int)(j / nl % 3), place = (int)(j / (3 * nl));
+			CHECK(st->k == place && st->a == (place % 2 ? 2 - arc : arc) &&
+			      st->mon == (int)(j % nl) && st->tt_deg == 0);
+			last_ball = i;
+			j++;
+		}
+	}
+	CHECK(g_cp.step[0].kind == CALSTEP_WEDGE && last_ball + 1 == clear && clear < pin);
+	CHECK(g_cp.place[2][0] == -150 && g_cp.place[2][1] == 0 && g_cp.arc_deg[1] == 120);
+	printf("  ball: %zu steps: 4 places x (1 operator + 3 arcs x %zu lights), then clear (step %zu)\n",
+	       g_cp.n, nl, clear);
 }
 
 int main(int argc, char **argv)
@@ -137,5 +197,6 @@ int main(int argc, char **argv)
 	RUN(test_demo_plan);
 	RUN(test_flat_pairs);
 	RUN(test_bad_sections);
+	RUN(test_ball);
 	return check_total_failed_;
 }

@@ -2,12 +2,14 @@
  * The uDMX light array through plain libusb in a second process (this binary
  * re-executed under LD_PRELOAD=libumockdev-preload.so.0 UMOCKDEV_DIR=<testbed>):
  * enumeration, descriptors, set-channel and set-range requests, lamp
- * warm-up, unplug (LIBUSB_ERROR_NO_DEVICE) and replug (found again).
+ * warm-up, unplug (LIBUSB_ERROR_NO_DEVICE) and replug (found again), and a
+ * process killed between a transfer's submit and reap (the next one's still work).
  */
 #include "tests/unit/check.h"
 
 #include <errno.h>
 #include <fcntl.h>
+#include <poll.h>
 #include <signal.h>
 #include <spawn.h>
 #include <stdint.h>
@@ -93,6 +95,14 @@ static int client_main(void)
 			int rc = h ? libusb_control_transfer(h, 0x40, 2, (uint16_t)b, (uint16_t)(a - 1),
 							     vals, (uint16_t)b, 1000) : -99;
 			printf("rc %d\n", rc);
+		} else if (sscanf(line, "submit %d %d", &a, &b) == 2) {
+			/* a set submitted and never reaped (the process is killed next, as
+			 * scannerd under kill -9 between libusb's submit and reap) */
+			static unsigned char setup[LIBUSB_CONTROL_SETUP_SIZE];
+			struct libusb_transfer *t = libusb_alloc_transfer(0);
+			libusb_fill_control_setup(setup, 0x40, 1, (uint16_t)b, (uint16_t)(a - 1), 0);
+			libusb_fill_control_transfer(t, h, setup, NULL, NULL, 1000);
+			printf("submitted %d\n", h && t ? libusb_submit_transfer(t) : -99);
 		} else if (!strncmp(line, "close", 5)) {
 			if (h) {
 				libusb_release_interface(h, 0);
@@ -159,8 +169,10 @@ static const char *ask(struct child *c, const char *cmd, char *buf, size_t size)
 {
 	fprintf(c->to, "%s\n", cmd);
 	fflush(c->to);
-	if (!fgets(buf, (int)size, c->from))
-		snprintf(buf, size, "(eof)");
+	/* bounded: a client stuck in libusb (a reply that never comes) fails, not hangs */
+	struct pollfd pf = { fileno(c->from), POLLIN, 0 };
+	if (poll(&pf, 1, 10000) != 1 || !fgets(buf, (int)size, c->from))
+		snprintf(buf, size, "(no answer)");
 	buf[strcspn(buf, "\n")] = 0;
 	return buf;
 }
@@ -260,6 +272,18 @@ static void test_second_process(void)
 	CHECK(simlight_channel(l, 10) == 0);
 	CHECK(strcmp(ask(&c, "set 1 128", buf, sizeof(buf)), "rc 0") == 0);
 	CHECK(simlight_channel(l, 1) == 128);
+	/* killed between submit and reap: the next process's transfers still complete
+	 * (its reap got the dead one's URB, and its libusb waited for ever) */
+	CHECK(strcmp(ask(&c, "submit 4 200", buf, sizeof(buf)), "submitted 0") == 0);
+	kill(c.pid, SIGKILL);
+	waitpid(c.pid, NULL, 0);
+	fclose(c.to);
+	fclose(c.from);
+	CHECK(spawn_client(&c, simlight_testbed_dir(l)) == 0);
+	CHECK(strcmp(ask(&c, "find present", buf, sizeof(buf)), "addr 2") == 0);
+	CHECK(strcmp(ask(&c, "open", buf, sizeof(buf)), "open 0") == 0);
+	CHECK(strcmp(ask(&c, "set 3 77", buf, sizeof(buf)), "rc 0") == 0);
+	CHECK(simlight_channel(l, 3) == 77);
 	finish(&c);
 
 	char root[512];
