@@ -18,7 +18,10 @@
 # steps within 45 deg of 0, 4 pin shots, Gray codes, 9 ramp exposures, 9 flat-field pairs
 # (VT_CALPLAN_PAIRS; the solve fits the noise block from them and the test prints it
 # against the simulator's truth). VT_CALPLAN_FULL=1 (make bench:
-# tests/bench/bench_calplan.sh): all six cameras.
+# tests/bench/bench_calplan.sh): all six cameras. For a measurement at another
+# size: VT_CALPLAN_SIZE (160x120), VT_CALPLAN_ARCS (the ball's arc angles, "0, 120,
+# 240"), VT_CALPLAN_ONCE=1 (run 1 and its checks only), VT_CALPLAN_WAIT (s, 240),
+# VT_CALPLAN_FRAME_MS (scannerd's frame timeout, 3000).
 T_NAME=daemon_calplan
 VT_TEST_SIZE=${VT_CALPLAN_SIZE:-160x120}
 . tests/integration/daemon_lib.inc
@@ -33,8 +36,13 @@ else
 fi
 N_CAM=$(echo "$CAMS" | jq length)
 PAIRS=${VT_CALPLAN_PAIRS:-9}   # flat-field pairs, 0.02 .. 20 ms (calib_shots_flat_ms)
-ARCS='0, 120, 240' N_PLACE=4 N_LIGHT=$(jq '.lights | length' etc/rig-sim.json)
+ARCS=${VT_CALPLAN_ARCS:-0, 120, 240} N_PLACE=4 WAIT=${VT_CALPLAN_WAIT:-240} N_LIGHT=$(jq '.lights | length' etc/rig-sim.json)
 N_ARC=$(echo "[$ARCS]" | jq length)
+BALL=${VT_CALPLAN_BALL:-1}   # 0: the plan without the ball (its share of this test's time)
+BALL_JSON= ARC_OPT=
+[ "$BALL" = 1 ] && BALL_JSON=',
+   "ball": {"radius_mm": 40, "places_mm": [[150, 0], [0, 150], [-150, 0], [0, -150]],
+            "arcs_deg": ['"$ARCS"'], "exposure_us": 10}' ARC_OPT="--arcs $(echo "$ARCS" | tr -d ' ')"
 # board steps within MAXDEG of the cameras, per tilt
 N_STEP=$(python3 -c "import sys; n, m = int(sys.argv[1]), float(sys.argv[2]); print(sum(1 for k in range(n) if min(360 * k / n, 360 - 360 * k / n) <= m + 1e-9))" $STEPS $MAXDEG)
 N_IMG=$((N_CAM * (2 * N_STEP + PINS)))
@@ -76,19 +84,16 @@ cat > "$W/plans/cal.json" <<EOP
            "dictionary": 0, "shots": $PINS, "exposure_us": 8000},
    "graycode": {"period_px": 32, "steps": 4, "exposure_us": 12000, "bottom_angles": 1},
    "response": {"exposures": 9},
-   "flat": {"pairs": $PAIRS},
-   "ball": {"radius_mm": 40, "places_mm": [[150, 0], [0, 150], [-150, 0], [0, -150]],
-            "arcs_deg": [$ARCS], "exposure_us": 10},
+   "flat": {"pairs": $PAIRS}$BALL_JSON,
    "solve": true}}
 EOP
 R=$W/spool/references/cal
-vt_sim_start "$W/plans/cal.json" --scene none --spp 16 --spp-edge 16 --rig "$W/rig.json" \
-    --arcs "$(echo "$ARCS" | tr -d ' ')"
+vt_sim_start "$W/plans/cal.json" --scene none --spp 16 --spp-edge 16 --rig "$W/rig.json" $ARC_OPT
 # board frames at this size take the simulator longer than the small tests' frames (~0.1 s; the
 # first frame after a kill -9 times out, so no longer than needed)
-vt_conf "rig = $W/rig-nominal.json" "frame_timeout_ms = 3000" "device_timeout_ms = 4000"
+vt_conf "rig = $W/rig-nominal.json" "frame_timeout_ms = ${VT_CALPLAN_FRAME_MS:-3000}" "device_timeout_ms = 4000"
 operator() {
-    "$BIN/scansim" operator --daemon "$W/ctl.sock" --sim "$W/sim.sock" --ss 1 --timeout 300 \
+    "$BIN/scansim" operator --daemon "$W/ctl.sock" --sim "$W/sim.sock" --ss 1 --timeout $((WAIT + 60)) \
         >> "$W/operator.log" 2>&1 &
     OP_PID=$!
 }
@@ -108,7 +113,7 @@ ctl status | grep -q "^operator:  waiting for you: operator step: set the wedge 
 [ "$(ctl status --json | jq -r .operator_step.action)" = wedge ] && ok status_json_operator_step ||
     fail status_json_operator_step
 operator
-vt_wait_state 'done|aborted|faulted' 240 > "$W/state1" || fail run1_end
+vt_wait_state 'done|aborted|faulted' $WAIT > "$W/state1" || fail run1_end
 grep -qx done "$W/state1" && ok run1_done || fail run1_done "$(cat "$W/state1"; tail -3 "$W/daemon.log")"
 wait $OP_PID && ok operator_saw_done || fail operator_saw_done "$(tail -3 "$W/operator.log")"
 OP_PID=
@@ -116,6 +121,7 @@ kill $WATCH_PID 2>/dev/null; wait $WATCH_PID 2>/dev/null; WATCH_PID=
 grep -q "^paused: operator step: set the wedge to tilt 1 of 2" "$W/watch1" && ok watch_shows_prompt ||
     fail watch_shows_prompt "$(head -5 "$W/watch1")"
 grep -q "^resumed" "$W/watch1" && ok watch_shows_resumed || fail watch_shows_resumed
+if [ "$BALL" = 1 ]; then
 grep -q "^paused: operator step: place the mirror ball (radius 40 mm) at position 3 of 4 (-150, 0 mm" "$W/watch1" &&
     ok watch_shows_ball_prompt || fail watch_shows_ball_prompt "$(grep -m2 ball "$W/watch1")"
 # the ball: every camera x place x arc angle x light alone, the places as planned
@@ -123,6 +129,7 @@ jq -e --argjson n $((N_CAM * N_PLACE * N_ARC * N_LIGHT)) '(.ball.shots | length)
     (.ball.places_mm | length) == 4 and .ball.radius_mm == 40 and
     ([.ball.shots[].light] | unique | length) == '$N_LIGHT "$R/set/set.json" >/dev/null &&
     ok set_ball_section || fail set_ball_section "$(jq -c '.ball | del(.shots)' "$R/set/set.json")"
+fi
 n=$(jq '.images | length' "$R/set/set.json")
 [ "$n" = $N_IMG ] && ok set_lists_every_image || fail set_lists_every_image "$n of $N_IMG"
 jq -e --argjson n $N_CAM '.version == 2 and (.graycode.shots | length) == 2 * $n and
@@ -149,11 +156,11 @@ jq -e --argjson n $N_CAM '[.cameras[] | select((.noise | type) == "object" and .
     and .noise.read_noise_e > 0)] | length == $n' "$R/solved/calibration-report.json" >/dev/null &&
     ok solve_noise_measured || fail solve_noise_measured "$(grep noise "$R/solved/scanfit.log" | tail -3)"
 # the lights fitted from the ball's highlights (not the nominal ones kept)
-jq -e --argjson n $N_LIGHT '(.lights | type) == "object" and .lights.highlights > 0' \
+[ "$BALL" = 1 ] && { jq -e --argjson n $N_LIGHT '(.lights | type) == "object" and .lights.highlights > 0' \
     "$R/solved/calibration-report.json" >/dev/null && ok solve_lights_fitted ||
     fail solve_lights_fitted "$(grep lights "$R/solved/scanfit.log" | tail -2)"
 "$BIN/scansim" calib-judge --rig "$R/solved/rig.json" --truth "$W/rig.json" 2>/dev/null |
-    grep -E '^\| light (direction|position)' | sed 's/^/    /'
+    grep -E '^\| light (direction|position)' | sed 's/^/    /'; }
 # how far from the simulator's truth (printed, not judged: README "Calibration plans")
 jq -r --slurpfile t "$W/rig.json" '.cameras | to_entries[] | .key as $i | .value.noise as $n |
     ($t[0].cameras[$i].noise // {}) as $r | "    noise camera \($i): K \($n.K_dn_per_e * 1e5 | round / 1e5) DN/e (truth \($r.K_dn_per_e)), read noise \($n.read_noise_e * 100 | round / 100) e (truth \($r.read_noise_e))"' \
@@ -166,6 +173,7 @@ sums() { (cd "$R" && find set solved/rig.json p000 -type f | sort | xargs sha256
           jq -S 'del(.calibration_id)' references.json | sha256sum); }
 sums > "$W/run1.sums"
 vt_daemon_stop
+[ "${VT_CALPLAN_ONCE:-0}" = 1 ] && { vt_sim_stop; exit $((failures != 0)); }
 
 # ---- run 2: kill -9 during the board, and again at an operator step ----
 vt_fault '{"cmd": "scene", "scene": "empty"}' || fail scene_reset
@@ -203,11 +211,13 @@ vt_wait_state paused 120 "operator step: set the wedge to tilt 2" >/dev/null && 
     fail asks_again_after_kill
 operator
 # amid the ball's captures at its second place (the simulator still shows it there)
+if [ "$BALL" = 1 ]; then
 wait_steps $((2 + 2 * N_STEP + 1 + N_ARC * N_LIGHT + 1 + N_ARC * N_LIGHT / 2)) || fail reach_ball_step
 vt_daemon_kill9
 kill $OP_PID 2>/dev/null; wait $OP_PID 2>/dev/null; OP_PID=
 vt_daemon_start
 operator
+fi
 # and once more amid the flat-field pairs (pair 1's frame a journalled, b not yet or
 # being shot): the re-shot frames get the same draws, their shot tags being the same
 wait_steps $((3 - 2 * PAIRS)) || fail reach_flat_step

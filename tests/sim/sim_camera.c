@@ -105,6 +105,7 @@ struct simcam_world {
 	uint64_t tworld;
 	char tname[64];
 	struct scene *towned[SIMCAM_MAX_TSCENES];
+	char towned_name[SIMCAM_MAX_TSCENES][64];
 	size_t n_towned;
 };
 
@@ -597,21 +598,29 @@ int simcam_world_set_transport_scene(struct simcam_world *w, struct scene *scene
 		return vt_errf(err, -VT_ERANGE, "transport scene: a name of 1..%zu characters",
 			       sizeof(w->tname) - 1);
 	}
-	if (scene && w->n_towned >= SIMCAM_MAX_TSCENES) {
+	/* a scene shown before (the same name: a place confirmed again) is that one again */
+	size_t k = 0;
+	while (scene && k < w->n_towned && strcmp(w->towned_name[k], name))
+		k++;
+	if (scene && k < w->n_towned) {
+		scene_free(scene);
+		scene = w->towned[k];
+	} else if (scene && w->n_towned >= SIMCAM_MAX_TSCENES) {
 		pthread_mutex_unlock(&w->lock);
 		scene_free(scene);
-		return vt_errf(err, -VT_ERANGE, "transport scene: more than %d switches",
+		return vt_errf(err, -VT_ERANGE, "transport scene: more than %d scenes",
 			       SIMCAM_MAX_TSCENES);
+	} else if (scene) {
+		w->towned[w->n_towned] = scene;
+		snprintf(w->towned_name[w->n_towned++], sizeof(w->towned_name[0]), "%s", name);
 	}
-	if (scene)
-		w->towned[w->n_towned++] = scene;
 	w->tscene = scene ? scene : w->o.scene;
 	w->tempty = scene ? false : w->o.empty;
 	w->tworld = scene ? id : w->o.world_id;
 	snprintf(w->tname, sizeof(w->tname), "%s", scene ? name : "");
-	/* the plan's scene is generation 0 (its entries stay good); each switch to another
-	 * scene a new one, so no entry of an earlier ball place is taken for this one */
-	w->tgen = scene ? (uint64_t)w->n_towned : 0;
+	/* the plan's scene is generation 0, scene k generation k + 1: no entry traced in
+	 * one scene is taken for another */
+	w->tgen = scene ? (uint64_t)k + 1 : 0;
 	pthread_mutex_unlock(&w->lock);
 	vt_info("cameras", "transport scene: %s", scene ? name : "the plan's");
 	return 0;

@@ -99,9 +99,10 @@ int simcam_world_set_scene(struct simcam_world *w, struct calib_scene *scene, co
  * Trace the transports in another scene (issue 15: the mirror ball at a
  * place on the turntable, tests/sim/sim_calib.h's simcal_ball_scene):
  * ownership of `scene` taken (kept to the world's end: a trace under way may
- * read it; at most SIMCAM_MAX_TSCENES switches), `id` its transport-cache
+ * read it; at most SIMCAM_MAX_TSCENES distinct ones), `id` its transport-cache
  * world id, `name` in the frames' noise seeds (a frame repeated is the same
- * bytes). NULL: the plan's scene (or the empty rig) again. A calibration
+ * bytes) and its identity (a scene named as one shown before is that one: its
+ * transports kept). NULL: the plan's scene (or the empty rig) again. A calibration
  * scene (simcam_world_set_scene) shown takes precedence over either.
  */
 #define SIMCAM_MAX_TSCENES 64

@@ -26,6 +26,7 @@
 #include "lib/monoclock.h"
 #include "lib/pattern.h"
 #include "lib/rig.h"
+#include "tests/sim/sim_calib.h"
 #include "tests/sim/sim_camera.h"
 
 #define W 64
@@ -442,6 +443,62 @@ static void test_noise_empty_turntable(void)
 	simcam_world_free(e);
 }
 
+/*
+ * The transports traced in another scene (the mirror ball of a calibration
+ * plan): its frames differ from the empty rig's, the empty rig's come back the
+ * same bytes, and the same ball shown again gives the same frames (its
+ * transports kept, its noise seeded by its name).
+ */
+static void test_transport_scene(void)
+{
+	struct simcam_world *e = NULL;
+	struct vt_image a = { 0 }, b = { 0 }, a2 = { 0 }, b2 = { 0 };
+	struct simcam_capture ca, cb, cb2;
+	struct scene *ball = NULL, *again = NULL;
+	struct vt_err err = { "" };
+	if (!S.up)
+		{ SKIP("no world"); return; }
+	struct simcam_world_opts wo = { .rig = &S.rig, .empty = true, .cache_dir = S.cache,
+					.world_id = world_id() ^ 0xba, .spp = SPP, .spp_edge = SPP,
+					.trace_seed = 1, .n_arc = 1, .arc_deg = { 0 },
+					.time_scale = 0.01, .noise = true, .noise_seed = 1,
+					.object_tt = S.tt, .backdrop = { S.bd[0], S.bd[1] } };
+	CHECK_OK(simcam_world_new(&wo, &e, &err));
+	CHECK_OK(simcal_ball_scene(v3(0, 0, 60), 60, 0.9, &ball, &err));
+	CHECK_OK(simcal_ball_scene(v3(0, 0, 60), 60, 0.9, &again, &err));
+	if (!e || !ball || !again) {
+		simcam_world_free(e);
+		scene_free(ball);
+		scene_free(again);
+		return;
+	}
+	uint64_t t = mono_ns();
+	CHECK_OK(simcam_render(e, 0, t, 20.0, 1.0, &a, &ca, &err));
+	CHECK_OK(simcam_world_set_transport_scene(e, ball, 77, "ball:0:0:60:60", &err));
+	CHECK_OK(simcam_render(e, 0, t, 20.0, 1.0, &b, &cb, &err));
+	CHECK_OK(simcam_world_set_transport_scene(e, NULL, 0, NULL, &err));
+	CHECK_OK(simcam_render(e, 0, t, 20.0, 1.0, &a2, NULL, &err));
+	CHECK_OK(simcam_world_set_transport_scene(e, again, 77, "ball:0:0:60:60", &err));
+	CHECK_OK(simcam_render(e, 0, t, 20.0, 1.0, &b2, &cb2, &err));
+	if (a.data && b.data && a2.data && b2.data) {
+		size_t n = a.width * a.height * 3, differ = 0;
+		for (size_t i = 0; i < n; i++)
+			differ += fabsf(a.data[i] - b.data[i]) > 64;
+		CHECK(differ > n / 50); /* the ball in view */
+		CHECK(memcmp(a.data, a2.data, n * sizeof(float)) == 0);
+		CHECK(memcmp(b.data, b2.data, n * sizeof(float)) == 0);
+		CHECK(ca.seed != cb.seed && cb.seed == cb2.seed);
+		printf("  the ball changes %zu of %zu samples; the empty rig and the ball again: same bytes\n",
+		       differ, n);
+	}
+	CHECK(simcam_world_set_transport_scene(e, NULL, 0, NULL, &err) == 0);
+	img_free(&a);
+	img_free(&b);
+	img_free(&a2);
+	img_free(&b2);
+	simcam_world_free(e);
+}
+
 static void test_pixel_formats(void)
 {
 	static uint8_t got[W * H * 2], want[W * H * 2];
@@ -631,6 +688,7 @@ int main(int argc, char **argv)
 	RUN(test_frame_equals_render);
 	RUN(test_noise);
 	RUN(test_noise_empty_turntable);
+	RUN(test_transport_scene);
 	RUN(test_pixel_formats);
 	RUN(test_all_six);
 	RUN(test_display_latency);
