@@ -4,8 +4,9 @@
 # three), the same checks (operator pauses and prompts, kill -9 mid-plan and
 # resume, byte-identical set and solved rig, a scan on the calibrated rig),
 # and its wall time. Then the machine time of the demo's calibration plan at
-# real time per step kind (tests/bench/calplan_time.sh), as it runs and with
-# the shots it does not run yet modelled (--full).
+# real time per step kind (tests/bench/calplan_time.sh), as it runs (board,
+# mirror ball, pin, Gray codes, ramps, flats, references) and with --full (which
+# models only sections a plan lacks: the demo's has them all).
 #   sh tests/bench/bench_calplan.sh [--quick]   (--quick: the make test size)
 full=1
 [ "${1:-}" = --quick ] && full=0

@@ -12,14 +12,14 @@
 # a scan links the calibrated rig (its rig.json is the solved one).
 # The mirror ball: an operator step per place (4 places 150 mm off the axis, the
 # simulator serves the ball there when the operator confirms), each of the rig's
-# lights alone at 3 light-arc angles; the solve fits the lights (printed against
-# the truth: directions and positions).
+# lights alone at 2 light-arc angles (the arc's ends, as calib-set's demo preset);
+# the solve fits the lights (printed against the truth: directions, positions).
 # make test's size: three cameras (1, 3, 5 of the rig: 5 sees the pin steeply enough), 2 tilts x the 7 board
 # steps within 45 deg of 0, 4 pin shots, Gray codes, 9 ramp exposures, 9 flat-field pairs
 # (VT_CALPLAN_PAIRS; the solve fits the noise block from them and the test prints it
 # against the simulator's truth). VT_CALPLAN_FULL=1 (make bench:
 # tests/bench/bench_calplan.sh): all six cameras. For a measurement at another
-# size: VT_CALPLAN_SIZE (160x120), VT_CALPLAN_ARCS (the ball's arc angles, "0, 120,
+# size: VT_CALPLAN_SIZE (160x120), VT_CALPLAN_ARCS (the ball's arc angles, "0,
 # 240"), VT_CALPLAN_ONCE=1 (run 1 and its checks only), VT_CALPLAN_WAIT (s, 240),
 # VT_CALPLAN_FRAME_MS (scannerd's frame timeout, 3000).
 T_NAME=daemon_calplan
@@ -36,7 +36,7 @@ else
 fi
 N_CAM=$(echo "$CAMS" | jq length)
 PAIRS=${VT_CALPLAN_PAIRS:-9}   # flat-field pairs, 0.02 .. 20 ms (calib_shots_flat_ms)
-ARCS=${VT_CALPLAN_ARCS:-0, 120, 240} N_PLACE=4 WAIT=${VT_CALPLAN_WAIT:-240} N_LIGHT=$(jq '.lights | length' etc/rig-sim.json)
+ARCS=${VT_CALPLAN_ARCS:-0, 240} N_PLACE=4 WAIT=${VT_CALPLAN_WAIT:-240} N_LIGHT=$(jq '.lights | length' etc/rig-sim.json)
 N_ARC=$(echo "[$ARCS]" | jq length)
 BALL=${VT_CALPLAN_BALL:-1}   # 0: the plan without the ball (its share of this test's time)
 BALL_JSON= ARC_OPT=
