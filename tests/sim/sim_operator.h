@@ -9,6 +9,8 @@
  * in the status), it does what the step asks to the simulated rig, through
  * `scansim serve`'s control socket ({"cmd": "scene"}, tests/sim/serve.c):
  *   "wedge", tilt_deg T  ->  {"scene": "board", "tilt_deg": T}
+ *   "ball", center_mm C, radius_mm R  ->  {"scene": "ball", "center_mm": C,
+ *                                          "radius_mm": R}
  *   "clear"              ->  {"scene": "empty"}
  * then calls scan.resume, as a person types `scanctl resume`. An unknown
  * action is an error (exit 1): the operator does not guess.
