@@ -18,7 +18,10 @@
  * --compare DIR reads such frames (of the same options, e.g. from the
  * binary before a change) and prints the largest difference of any pixel
  * and channel, absolute and relative to the frame's largest value: a speed
- * change must leave the picture as it was but for float rounding.
+ * change must leave the picture as it was but for float rounding; and the
+ * lowest PSNR of a frame against its saved one over the object's box (the
+ * bounding box of alpha > 0 padded by 2 px, lib/metrics.h as DESIGN §9),
+ * for a change that is allowed to approximate.
  */
 #include <math.h>
 #include <stdio.h>
@@ -29,6 +32,7 @@
 
 #include "lib/cliarg.h"
 #include "lib/exrio.h"
+#include "lib/metrics.h"
 #include "lib/monoclock.h"
 #include "render/render.h"
 #include "tests/sim/transport.h"
@@ -54,11 +58,34 @@ static double median(double *v, size_t n)
 	return n ? (n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2])) : 0;
 }
 
-/* The largest difference between out and the frame saved at path, into *abs, *rel (kept if larger). */
-static int frame_diff(const char *path, const struct vt_image *out, double *abs, double *rel,
-		      struct vt_err *err)
+/* The object's box: alpha > 0, padded by 2 px (a W x H x 1 mask; empty when alpha is 0 everywhere). */
+static int box_mask(const struct vt_image *alpha, struct vt_image *mask, struct vt_err *err)
 {
-	struct vt_image ref = { 0 };
+	long W = (long)alpha->width, H = (long)alpha->height, x0 = W, y0 = H, x1 = -1, y1 = -1;
+	int rc = img_alloc(mask, alpha->width, alpha->height, 1, err);
+	if (rc)
+		return rc;
+	for (long y = 0; y < H; y++)
+		for (long x = 0; x < W; x++)
+			if (img_px(alpha, (size_t)x, (size_t)y)[0] > 0) {
+				x0 = x < x0 ? x : x0, x1 = x > x1 ? x : x1;
+				y0 = y < y0 ? y : y0, y1 = y > y1 ? y : y1;
+			}
+	for (long y = y0 - 2; x1 >= 0 && y <= y1 + 2; y++)
+		for (long x = x0 - 2; x <= x1 + 2; x++)
+			if (x >= 0 && y >= 0 && x < W && y < H)
+				img_px(mask, (size_t)x, (size_t)y)[0] = 1;
+	return 0;
+}
+
+/*
+ * The largest difference between out and the frame saved at path, into *abs,
+ * *rel (kept if larger), and its PSNR over the object's box into *psnr (kept if lower).
+ */
+static int frame_diff(const char *path, const struct vt_image *out, const struct vt_image *alpha,
+		      double *abs, double *rel, double *psnr, struct vt_err *err)
+{
+	struct vt_image ref = { 0 }, mask = { 0 };
 	int rc = exrio_read_rgb(path, &ref, err);
 	if (rc)
 		return rc;
@@ -74,8 +101,12 @@ static int frame_diff(const char *path, const struct vt_image *out, double *abs,
 	}
 	*abs = fmax(*abs, d);
 	*rel = fmax(*rel, peak > 0 ? d / peak : d);
+	struct metrics mt;
+	if (!(rc = box_mask(alpha, &mask, err)) && !metrics_compare(out, &ref, &mask, &mt))
+		*psnr = fmin(*psnr, mt.psnr_db);
+	img_free(&mask);
 	img_free(&ref);
-	return 0;
+	return rc;
 }
 
 int main(int argc, char **argv)
@@ -145,7 +176,7 @@ int main(int argc, char **argv)
 	       size, size, spool, envn, frames);
 	printf("| relit images | wall s | CPU s | prepare s | cast s | shade s | object px | frames |\n"
 	       "| --- | --- | --- | --- | --- | --- | --- | --- |\n");
-	double max_abs = 0, max_rel = 0;
+	double max_abs = 0, max_rel = 0, min_psnr = INFINITY;
 	long compared = 0;
 	for (int cached = 0; cached < 2; cached++) {
 		double wall[MAX_FRAMES], cpu[MAX_FRAMES], prep[MAX_FRAMES], cast[MAX_FRAMES],
@@ -156,12 +187,12 @@ int main(int argc, char **argv)
 			rnd_orbit_camera(-90 + 360.0 * (double)f / (double)frames, 15, 650, (size_t)size,
 					 (size_t)size, 30, &cam);
 			for (long r = 0; r < repeat; r++) {
-				struct vt_image out = { 0 };
+				struct vt_image out = { 0 }, alpha = { 0 };
 				struct rnd_stats s;
 				if (!cached)
 					m.relit_env = 0;
 				double t0 = mono_s(), c0 = cpu_s();
-				if (rnd_render(&m, &env, &cam, 0, &o, &out, NULL, &s, &err)) {
+				if (rnd_render(&m, &env, &cam, 0, &o, &out, compare ? &alpha : NULL, &s, &err)) {
 					printf("FAIL bench_frame: %s\n", err.msg);
 					return 1;
 				}
@@ -180,7 +211,7 @@ int main(int argc, char **argv)
 							printf("FAIL bench_frame: %s\n", err.msg);
 							return 1;
 						}
-					} else if (frame_diff(fp, &out, &max_abs, &max_rel, &err)) {
+					} else if (frame_diff(fp, &out, &alpha, &max_abs, &max_rel, &min_psnr, &err)) {
 						printf("FAIL bench_frame: %s\n", err.msg);
 						return 1;
 					} else {
@@ -188,6 +219,7 @@ int main(int argc, char **argv)
 					}
 				}
 				img_free(&out);
+				img_free(&alpha);
 			}
 		}
 		printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %zu | %ld |\n",
@@ -197,7 +229,8 @@ int main(int argc, char **argv)
 	}
 	if (compare)
 		printf("\nagainst %s: %ld frames, largest pixel difference %.3g (%.3g of the frame's "
-		       "largest value)\n", compare, compared, max_abs, max_rel);
+		       "largest value); lowest PSNR over the object's box %.1f dB\n",
+		       compare, compared, max_abs, max_rel, min_psnr);
 	env_free(&env);
 	rnd_model_free(&m);
 	return 0;
