@@ -140,22 +140,41 @@ void env_lookup(const struct env_map *m, struct vec3 d, double rgb[3])
 	bilinear_uv(&m->level[0], fu, fv, 1, rgb);
 }
 
+/* Fractional level clamped to the pyramid: level l0 and the weight f of l0 + 1 (0: l0 alone). */
+static void level_split(const struct env_map *m, double level, size_t *l0, double *f)
+{
+	double top = (double)(m->n_levels - 1);
+	level = isfinite(level) ? fmin(top, fmax(0, level)) : 0;
+	*l0 = (size_t)floor(level);
+	*f = level - (double)*l0;
+	if (!(*f > 1e-6 && *l0 + 1 < m->n_levels))
+		*f = 0;
+}
+
+/* Trilinear at (fu, fv) between levels l0 and l0 + 1 (weight f of l0 + 1), added times wt. */
+static void trilinear_uv(const struct env_map *m, size_t l0, double f, double fu, double fv, double wt,
+			 double rgb[3])
+{
+	if (f > 0) {
+		double t[3] = { 0, 0, 0 };
+		bilinear_uv(&m->level[l0], fu, fv, 1 - f, t);
+		bilinear_uv(&m->level[l0 + 1], fu, fv, f, t);
+		for (int c = 0; c < 3; c++)
+			rgb[c] += wt * t[c];
+	} else {
+		bilinear_uv(&m->level[l0], fu, fv, wt, rgb);
+	}
+}
+
 void env_lookup_level(const struct env_map *m, struct vec3 d, double level, double rgb[3])
 {
-	double fu, fv;
+	double fu, fv, f;
+	size_t l0;
 	rgb[0] = rgb[1] = rgb[2] = 0;
 	if (!m || !m->n_levels || !dir_uv(d, &fu, &fv))
 		return;
-	double top = (double)(m->n_levels - 1);
-	level = isfinite(level) ? fmin(top, fmax(0, level)) : 0;
-	size_t l0 = (size_t)floor(level);
-	double f = level - (double)l0;
-	if (f > 1e-6 && l0 + 1 < m->n_levels) {
-		bilinear_uv(&m->level[l0], fu, fv, 1 - f, rgb);
-		bilinear_uv(&m->level[l0 + 1], fu, fv, f, rgb);
-	} else {
-		bilinear_uv(&m->level[l0], fu, fv, 1, rgb);
-	}
+	level_split(m, level, &l0, &f);
+	trilinear_uv(m, l0, f, fu, fv, 1, rgb);
 }
 
 void env_gauss(const struct env_map *m, const struct env_lobe *g, double rgb[3])
@@ -175,14 +194,24 @@ void env_gauss(const struct env_map *m, const struct env_lobe *g, double rgb[3])
 		env_lookup_level(m, g->centre, level, rgb);
 		return;
 	}
-	/* equal taps on [-a, a] whose spread makes up the major axis' extra variance */
-	double a = sqrt(3.0 * (n - 1) / (n + 1) * extra);
+	/*
+	 * Equal taps on [-a, a] whose spread makes up the major axis' extra
+	 * variance; n is odd, so the taps pair as +-o about the centre (one sine
+	 * and cosine per pair) and share the level's split.
+	 */
+	double a = sqrt(3.0 * (n - 1) / (n + 1) * extra), f, fu, fv;
+	size_t l0;
 	struct vec3 c = v3_norm(g->centre), mj = v3_norm(g->major);
-	for (int k = 0; k < n; k++) {
-		double o = a * (2.0 * k / (n - 1) - 1), t[3];
-		struct vec3 d = v3_add(v3_scale(c, cos(o)), v3_scale(mj, sin(o)));
-		env_lookup_level(m, d, level, t);
-		for (int ch = 0; ch < 3; ch++)
-			rgb[ch] += t[ch] / n;
+	level_split(m, level, &l0, &f);
+	for (int k = 0; 2 * k < n - 1; k++) {
+		double o = a * (1 - 2.0 * k / (n - 1)), so, co;
+		sincos(o, &so, &co);
+		struct vec3 cc = v3_scale(c, co), ms = v3_scale(mj, so);
+		if (dir_uv(v3_sub(cc, ms), &fu, &fv))
+			trilinear_uv(m, l0, f, fu, fv, 1.0 / n, rgb);
+		if (dir_uv(v3_add(cc, ms), &fu, &fv))
+			trilinear_uv(m, l0, f, fu, fv, 1.0 / n, rgb);
 	}
+	if (dir_uv(c, &fu, &fv))
+		trilinear_uv(m, l0, f, fu, fv, 1.0 / n, rgb);
 }

@@ -51,11 +51,10 @@ static void reproject(const struct mon_frame *f, const struct em_lobe *l, struct
 	lobe_angles(c, d1, d2, r);
 }
 
-/* reproject() from a table lobe: the same geometry, already on the monitor in 3D */
-static void reproject_table(const struct rnd_lobe *l, struct vec3 p, struct rlobe *r)
+/* reproject() from a table lobe: the same geometry, already on the monitor in 3D (c: the unit direction to m0) */
+static void reproject_table(const struct rnd_lobe *l, struct vec3 p, struct vec3 c, struct rlobe *r)
 {
 	struct vec3 m0 = v3(l->m0[0], l->m0[1], l->m0[2]);
-	struct vec3 c = v3_norm(v3_sub(m0, p));
 	struct vec3 d1 = v3_norm(v3_sub(v3_add(m0, v3(l->e1[0], l->e1[1], l->e1[2])), p));
 	struct vec3 d2 = v3_norm(v3_sub(v3_add(m0, v3(l->e2[0], l->e2[1], l->e2[2])), p));
 	for (int k = 0; k < 3; k++)
@@ -164,10 +163,9 @@ int rnd_lobe_carried(const struct rnd_view *v, int monitor, const struct em_lobe
  * transmissive.
  */
 void rnd_lobe_classify(const struct rnd_view *v, int monitor, size_t x, size_t y, struct vec3 p,
-		     struct vec3 n, struct vec3 eye, struct rlobe out[2], bool have[2])
+		       struct vec3 n, struct vec3 vj, struct vec3 ve, struct rlobe out[2], bool have[2])
 {
 	struct mon_frame fr;
-	struct vec3 vj = v3_norm(v3_sub(p, v->cam.center)), ve = v3_norm(v3_sub(p, eye));
 	const struct vt_image *em = view_em(v, monitor);
 	const struct rnd_lobe_table *t = &v->lobes[monitor];
 	bool table = t->first && t->src == em->data && t->w == em->width && t->h == em->height;
@@ -194,7 +192,7 @@ void rnd_lobe_classify(const struct rnd_view *v, int monitor, size_t x, size_t y
 			int cls = v3_dot(c, n) >= 0 ? 0 : 1;
 			if (have[cls] && out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum)
 				continue;
-			reproject_table(tl, p, &r);
+			reproject_table(tl, p, c, &r);
 		} else {
 			if (!rnd_lobe_ok(&fr, &f.lobe[i]))
 				continue;

@@ -160,6 +160,7 @@ static void view_taps(const struct shade_ctx *s, int monitor, struct vec3 p, str
 	double fx = pxy[0] - 0.5, fy = pxy[1] - 0.5;
 	long x0 = (long)floor(fx), y0 = (long)floor(fy);
 	double ax = fx - (double)x0, ay = fy - (double)y0;
+	struct vec3 vj = v3_norm(v3_sub(p, v->cam.center)), ve = v3_norm(v3_sub(p, s->eye));
 	t->view = vi;
 	t->nt = 0;
 	for (int k = 0; k < 4; k++) {
@@ -173,7 +174,7 @@ static void view_taps(const struct shade_ctx *s, int monitor, struct vec3 p, str
 		double gd = v->smooth.data && !s->m->no_extrapolation ? img_px(&v->smooth, (size_t)x, (size_t)y)[0] : 0;
 		if (gd >= 1)
 			continue;
-		rnd_lobe_classify(v, monitor, (size_t)x, (size_t)y, p, n, s->eye, t->lob[t->nt], t->have[t->nt]);
+		rnd_lobe_classify(v, monitor, (size_t)x, (size_t)y, p, n, vj, ve, t->lob[t->nt], t->have[t->nt]);
 		t->bw[t->nt] = bw;
 		t->gd[t->nt++] = gd;
 	}
@@ -696,7 +697,6 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 			double bg[3], rgb[3], al, e[2][3];
 			rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
 			bgd = d;
-			env_lookup(s->env, bgd, bg);
 			struct vec3 oo = m3_apply(&s->to_obj, o), dd = m3_apply(&s->to_obj, d);
 			struct ray_hit hit;
 			bool own, unseen;
@@ -704,6 +704,7 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 			float *px = img_px(s->out, x, y);
 			float *tp = s->o.term_out ? img_px(s->o.term_out, x, y) : NULL;
 			if (!pixel_hit(s, x, y, oo, dd, &hit, &own, &qx, &qy)) {
+				env_lookup(s->env, bgd, bg);
 				for (int c = 0; c < 3; c++)
 					px[c] = (float)bg[c];
 				if (tp)
@@ -716,6 +717,11 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 			n_obj++;
 			shade_point(s, &sc, x, y, &hit, own, &al, rgb, e, &unseen);
 			n_unseen += unseen && own;
+			/* the map seen past the object, unless it covers the pixel */
+			if (al < 1)
+				env_lookup(s->env, bgd, bg);
+			else
+				bg[0] = bg[1] = bg[2] = 0;
 			if (!own && al > 0 && !s->o.no_rim_lobes)
 				rim_lobes(s, &sc, qx, qy, al, e);
 			if (tp)
