@@ -96,14 +96,71 @@ int rnd_lobe_direction(const struct rnd_view *v, int monitor, const struct em_lo
 	return 0;
 }
 
-/* x turned by the least rotation that takes unit a to unit b (x itself when they are opposite). */
-static struct vec3 rotate_a_to_b(struct vec3 a, struct vec3 b, struct vec3 x)
+/*
+ * The least rotation that takes the view's mirror ray a to the eye's b
+ * (carry_reflected), set up once for the lobes classified at a point.
+ */
+struct carry {
+	struct vec3 a, b, w;    /* w = a x b */
+	double cab;             /* a . b */
+	bool same;              /* the eye is on the view's ray: lobes stay as measured */
+	struct vec3 nm;         /* the monitor's normal */
+};
+
+static void carry_init(struct carry *k, const struct mon_frame *f, struct vec3 n, struct vec3 vj,
+		       struct vec3 ve)
 {
-	struct vec3 w = v3_cross(a, b);
-	double c = v3_dot(a, b);
-	if (c <= -1 + 1e-9)
+	k->a = v3_reflect(vj, n);
+	k->b = v3_reflect(ve, n);
+	k->cab = v3_dot(k->a, k->b);
+	k->same = k->cab >= 1 - 1e-15;
+	k->w = v3_cross(k->a, k->b);
+	k->nm = v3_cross(f->u, f->v);
+}
+
+/* x turned by the least rotation that takes unit a to unit b (x itself when they are opposite). */
+static struct vec3 carry_rotate(const struct carry *k, struct vec3 x)
+{
+	if (k->cab <= -1 + 1e-9)
 		return x;
-	return v3_add(v3_add(v3_scale(x, c), v3_cross(w, x)), v3_scale(w, v3_dot(w, x) / (1 + c)));
+	return v3_add(v3_add(v3_scale(x, k->cab), v3_cross(k->w, x)), v3_scale(k->w, v3_dot(k->w, x) / (1 + k->cab)));
+}
+
+/*
+ * A reflective lobe's centre c carried to the eye's mirror ray, into *cc;
+ * false when it no longer falls on the monitor (within the margin
+ * rnd_lobe_ok allows), seen from p. The centre alone decides, so a lobe that
+ * fails is dropped before its widths are reprojected.
+ */
+static bool carry_centre(const struct carry *k, const struct mon_frame *f, struct vec3 p, struct vec3 c,
+			 struct vec3 *cc)
+{
+	*cc = v3_norm(carry_rotate(k, c));
+	double den = v3_dot(*cc, k->nm);
+	if (fabs(den) < 1e-12)
+		return false;
+	double t = v3_dot(v3_sub(f->o, p), k->nm) / den;
+	if (!(t > 0))
+		return false;
+	struct vec3 q = v3_sub(v3_madd(p, *cc, t), f->o);
+	double u = v3_dot(q, f->u) / f->pitch, w = v3_dot(q, f->v) / f->pitch;
+	return u >= -0.25 * f->w_px && u <= 1.25 * f->w_px && w >= -0.25 * f->h_px &&
+	       w <= 1.25 * f->h_px;
+}
+
+/* The lobe's major axis carried with its centre (now cc), kept perpendicular to it and signed. */
+static void carry_major(const struct carry *k, struct vec3 cc, struct rlobe *r)
+{
+	r->c = cc;
+	struct vec3 mj = carry_rotate(k, r->major);
+	mj = v3_sub(mj, v3_scale(r->c, v3_dot(mj, r->c)));
+	if (v3_len(mj) < 1e-12) {
+		struct vec3 b2;
+		v3_basis(r->c, &mj, &b2);
+	}
+	mj = v3_norm(mj);
+	struct vec3 ref = fabs(r->c.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0);
+	r->major = v3_dot(mj, ref) < 0 ? v3_neg(mj) : mj;
 }
 
 /*
@@ -114,30 +171,14 @@ static struct vec3 rotate_a_to_b(struct vec3 a, struct vec3 b, struct vec3 x)
 static bool carry_reflected(const struct mon_frame *f, struct vec3 p, struct vec3 n, struct vec3 vj,
 			    struct vec3 ve, struct rlobe *r)
 {
-	struct vec3 a = v3_reflect(vj, n), b = v3_reflect(ve, n);
-	if (v3_dot(a, b) >= 1 - 1e-15)
+	struct carry k;
+	struct vec3 cc;
+	carry_init(&k, f, n, vj, ve);
+	if (k.same)
 		return true; /* the eye is on the view's ray: the lobe as measured */
-	r->c = v3_norm(rotate_a_to_b(a, b, r->c));
-	struct vec3 mj = rotate_a_to_b(a, b, r->major);
-	mj = v3_sub(mj, v3_scale(r->c, v3_dot(mj, r->c)));
-	if (v3_len(mj) < 1e-12) {
-		struct vec3 b2;
-		v3_basis(r->c, &mj, &b2);
-	}
-	mj = v3_norm(mj);
-	struct vec3 ref = fabs(r->c.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0);
-	r->major = v3_dot(mj, ref) < 0 ? v3_neg(mj) : mj;
-	struct vec3 nm = v3_cross(f->u, f->v);
-	double den = v3_dot(r->c, nm);
-	if (fabs(den) < 1e-12)
-		return false;
-	double t = v3_dot(v3_sub(f->o, p), nm) / den;
-	if (!(t > 0))
-		return false;
-	struct vec3 q = v3_sub(v3_madd(p, r->c, t), f->o);
-	double u = v3_dot(q, f->u) / f->pitch, w = v3_dot(q, f->v) / f->pitch;
-	return u >= -0.25 * f->w_px && u <= 1.25 * f->w_px && w >= -0.25 * f->h_px &&
-	       w <= 1.25 * f->h_px;
+	bool on = carry_centre(&k, f, p, r->c, &cc);
+	carry_major(&k, cc, r);
+	return on;
 }
 
 int rnd_lobe_carried(const struct rnd_view *v, int monitor, const struct em_lobe *l, struct vec3 p,
@@ -181,23 +222,37 @@ void rnd_lobe_classify(const struct rnd_view *v, int monitor, size_t x, size_t y
 		count = f.count;
 	}
 	have[0] = have[1] = false;
+	struct carry k;
+	bool k_set = false;
 	for (int i = 0; i < count; i++) {
 		struct rlobe r;
 		if (table) {
 			/* the class and strength first: a weaker lobe of a class already held is
-			 * dropped whether or not it survives the carry, so it is not reprojected */
+			 * dropped whether or not it survives the carry, so it is not reprojected;
+			 * nor is a reflective one whose carried centre leaves the monitor */
 			const struct rnd_lobe *tl = &t->lobe[i0 + (size_t)i];
-			struct vec3 c = v3_norm(v3_sub(v3(tl->m0[0], tl->m0[1], tl->m0[2]), p));
+			struct vec3 c = v3_norm(v3_sub(v3(tl->m0[0], tl->m0[1], tl->m0[2]), p)), cc;
 			double sum = (double)tl->a[0] + (double)tl->a[1] + (double)tl->a[2];
 			int cls = v3_dot(c, n) >= 0 ? 0 : 1;
 			if (have[cls] && out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum)
 				continue;
+			if (cls == 0 && !k_set) {
+				carry_init(&k, &fr, n, vj, ve);
+				k_set = true;
+			}
+			bool carried = cls == 0 && !k.same;
+			if (carried && !carry_centre(&k, &fr, p, c, &cc))
+				continue; /* its light is C''s now */
 			reproject_table(tl, p, c, &r);
-		} else {
-			if (!rnd_lobe_ok(&fr, &f.lobe[i]))
-				continue;
-			reproject(&fr, &f.lobe[i], p, &r);
+			if (carried)
+				carry_major(&k, cc, &r);
+			out[cls] = r;
+			have[cls] = true;
+			continue;
 		}
+		if (!rnd_lobe_ok(&fr, &f.lobe[i]))
+			continue;
+		reproject(&fr, &f.lobe[i], p, &r);
 		int cls = v3_dot(r.c, n) >= 0 ? 0 : 1; /* phi <= 90 deg: reflective */
 		if (cls == 0 && !carry_reflected(&fr, p, n, vj, ve, &r))
 			continue; /* its light is C''s now */
