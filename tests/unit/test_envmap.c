@@ -1,0 +1,120 @@
+/*
+ * render/envmap: the lookups the renderer's speed work rewrote (issue 14,
+ * deliverable 5) against their definitions, on a map of random texels with
+ * one bright "sun" texel, in random directions and at the poles and the
+ * longitude seam: env_lookup against the simulator's truth_envmap_lookup
+ * (the same formula but for rounding: 1e-12 of the map's peak), env_gauss against the anisotropic tap sum of envmap.h written out
+ * here tap by tap with env_lookup_level (to 1e-12 of the map's peak).
+ */
+#include "tests/unit/check.h"
+
+#include "lib/rng.h"
+#include "render/envmap.h"
+#include "tests/sim/truth.h"
+
+static struct vt_image img;
+static struct env_map map;
+
+static int make_map(void)
+{
+	struct vt_err err = { "" };
+	if (img_alloc(&img, 64, 32, 3, &err))
+		return -1;
+	struct rng r;
+	rng_seed(&r, 14);
+	for (size_t i = 0; i < img_count(&img); i++)
+		img.data[i] = (float)rng_uniform(&r);
+	float *sun = img_px(&img, 40, 9);
+	sun[0] = sun[1] = sun[2] = 5000;
+	return env_init(&map, &img, &err);
+}
+
+/* envmap.h's lobe as a sum of taps, each a trilinear lookup (the definition env_gauss implements). */
+static void gauss_ref(const struct env_lobe *g, double rgb[3])
+{
+	double texel = VT_PI / (double)map.level[0].height;
+	double smin = fmax(0, g->sigma_minor), smaj = fmax(smin, g->sigma_major);
+	double level = smin > 0 ? log2(fmax(1e-12, 2 * smin / texel)) : 0;
+	double extra = smaj * smaj - smin * smin;
+	int n = 1;
+	if (extra > (0.25 * texel) * (0.25 * texel))
+		n = (int)fmin(ENV_MAX_TAPS, fmax(3, 2 * ceil(0.5 * smaj / fmax(smin, 0.5 * texel)) + 1));
+	double a = n > 1 ? sqrt(3.0 * (n - 1) / (n + 1) * extra) : 0;
+	struct vec3 c = v3_norm(g->centre), mj = v3_norm(g->major);
+	rgb[0] = rgb[1] = rgb[2] = 0;
+	for (int k = 0; k < n; k++) {
+		double o = n > 1 ? a * (2.0 * k / (n - 1) - 1) : 0, t[3];
+		env_lookup_level(&map, v3_add(v3_scale(c, cos(o)), v3_scale(mj, sin(o))), level, t);
+		for (int ch = 0; ch < 3; ch++)
+			rgb[ch] += t[ch] / n;
+	}
+}
+
+/* Directions: the poles, the seam (azimuth +-pi, y = +-0), then random ones. */
+static struct vec3 test_dir(struct rng *r, int i)
+{
+	static const double fixed[][3] = { { 0, 0, 1 },     { 0, 0, -1 },     { -1, 0, 0 },
+					   { -1, -0.0, 0 }, { -1, 1e-12, 0.3 }, { -1, -1e-12, -0.3 },
+					   { 1e-9, 0, 1 },  { 0, -1e-9, -1 } };
+	if (i < (int)(sizeof(fixed) / sizeof(fixed[0])))
+		return v3(fixed[i][0], fixed[i][1], fixed[i][2]);
+	double z = 2 * rng_uniform(r) - 1, ph = 2 * VT_PI * rng_uniform(r), s = sqrt(fmax(0, 1 - z * z));
+	return v3(s * cos(ph), s * sin(ph), z);
+}
+
+static void test_lookup_is_truth(void)
+{
+	struct rng r;
+	rng_seed(&r, 1);
+	double worst = 0;
+	for (int i = 0; i < 2000; i++) {
+		struct vec3 d = test_dir(&r, i);
+		double a[3], b[3];
+		env_lookup(&map, d, a);
+		truth_envmap_lookup(&img, d, b);
+		for (int c = 0; c < 3; c++)
+			worst = fmax(worst, fabs(a[c] - b[c]));
+	}
+	CHECK(worst <= 1e-12 * 5000);
+	printf("  env_lookup against truth_envmap_lookup: largest difference %.3g (map peak 5000)\n", worst);
+}
+
+static void test_gauss_is_tap_sum(void)
+{
+	struct rng r;
+	rng_seed(&r, 2);
+	double worst = 0;
+	int multi = 0;
+	for (int i = 0; i < 3000; i++) {
+		struct vec3 c = test_dir(&r, i % 500), b1, b2;
+		v3_basis(c, &b1, &b2);
+		double th = 2 * VT_PI * rng_uniform(&r);
+		struct env_lobe g = { .centre = c,
+				      .major = v3_add(v3_scale(b1, cos(th)), v3_scale(b2, sin(th))),
+				      .sigma_minor = 0.3 * pow(rng_uniform(&r), 2) };
+		g.sigma_major = g.sigma_minor * (1 + 8 * rng_uniform(&r)) + (i % 3 ? 0 : 0.05);
+		double a[3], e[3];
+		env_gauss(&map, &g, a);
+		gauss_ref(&g, e);
+		for (int k = 0; k < 3; k++)
+			worst = fmax(worst, fabs(a[k] - e[k]));
+		multi += g.sigma_major > 2 * g.sigma_minor;
+	}
+	CHECK(multi > 1000); /* most lobes take several taps */
+	CHECK(worst <= 1e-12 * 5000);
+	printf("  env_gauss against the tap sum: largest difference %.3g (map peak 5000)\n", worst);
+}
+
+int main(int argc, char **argv)
+{
+	check_init(argc, argv);
+	if (make_map()) {
+		printf("FAIL test_envmap: cannot build the map\n");
+		return 1;
+	}
+	RUN(test_lookup_is_truth);
+	RUN(test_gauss_is_tap_sum);
+	env_free(&map);
+	img_free(&img);
+	return check_done();
+}
