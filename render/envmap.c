@@ -102,8 +102,9 @@ static bool dir_uv(struct vec3 d, double *fu, double *fv)
 	double l2 = v3_dot(d, d);
 	if (!(l2 > 0) || !isfinite(l2))
 		return false;
+	double cz = d.z / sqrt(l2); /* finite: l2 > 0 is; clamped inline (fmin, fmax are calls) */
 	*fu = (atan2(d.y, d.x) + VT_PI) * (0.5 / VT_PI);
-	*fv = acos(fmax(-1.0, fmin(1.0, d.z / sqrt(l2)))) * (1 / VT_PI);
+	*fv = acos(cz < -1 ? -1 : cz > 1 ? 1 : cz) * (1 / VT_PI);
 	return true;
 }
 
@@ -112,8 +113,11 @@ static void bilinear_uv(const struct vt_image *im, double fu, double fv, double 
 {
 	long W = (long)im->width, H = (long)im->height;
 	double fx = fu * (double)W - 0.5, fy = fv * (double)H - 0.5;
-	double flx = floor(fx), fly = floor(fy);
-	long x0 = (long)flx, y0 = (long)fly;
+	/* floor without libm's range checks: |fx|, |fy| are far below 2^62 for any fu, fv from dir_uv */
+	long x0 = (long)fx, y0 = (long)fy;
+	x0 -= fx < (double)x0;
+	y0 -= fy < (double)y0;
+	double flx = (double)x0, fly = (double)y0;
 	double ax = fx - flx, ay = fy - fly;
 	long xa = x0 < 0 ? x0 + W : x0 >= W ? x0 - W : x0;
 	long xb = xa + 1 >= W ? xa + 1 - W : xa + 1;
