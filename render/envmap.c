@@ -102,9 +102,11 @@ static bool dir_uv(struct vec3 d, double *fu, double *fv)
 	double l2 = v3_dot(d, d);
 	if (!(l2 > 0) || !isfinite(l2))
 		return false;
-	double cz = d.z / sqrt(l2); /* finite: l2 > 0 is; clamped inline (fmin, fmax are calls) */
+	/* fmax(-1, fmin(1, cz)) inline (they are calls), NaN to 1 as fmin has it */
+	double cz = d.z / sqrt(l2);
+	cz = !(cz < 1) ? 1 : cz < -1 ? -1 : cz;
 	*fu = (atan2(d.y, d.x) + VT_PI) * (0.5 / VT_PI);
-	*fv = acos(cz < -1 ? -1 : cz > 1 ? 1 : cz) * (1 / VT_PI);
+	*fv = acos(cz) * (1 / VT_PI);
 	return true;
 }
 

@@ -6,7 +6,10 @@
 
 static double angle_between(struct vec3 a, struct vec3 b)
 {
-	return acos(fmax(-1.0, fmin(1.0, v3_dot(a, b))));
+	/* fmax(-1, fmin(1, c)) inline (they are calls), NaN to 1 as fmin has it */
+	double c = v3_dot(a, b);
+	c = !(c < 1) ? 1 : c < -1 ? -1 : c;
+	return acos(c);
 }
 
 /*
