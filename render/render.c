@@ -526,6 +526,19 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 			for (int li = 0; li < SEL_LISTS; li++) {
 				struct vec3 *cen = sc->cen + li * ULR_MAX_K;
 				size_t slot[ULR_MAX_K], id[ULR_MAX_K];
+				/* a list of the same views as an earlier one (often: every view with a
+				 * matte has the back one) has its weights */
+				int same = -1;
+				for (int lj = 0; lj < li && same < 0; lj++)
+					if (n3[lj] == n3[li] && !memcmp(lhv[lj], lhv[li], n3[li] * sizeof(size_t)))
+						same = lj;
+				if (same >= 0) {
+					nw[li] = nw[same];
+					memcpy(wv[li], wv[same], sizeof(wv[li]));
+					memcpy(ww[li], ww[same], sizeof(ww[li]));
+					memcpy(wp[li], wp[same], sizeof(wp[li]));
+					continue;
+				}
 				for (size_t a2 = 0; a2 < n3[li]; a2++) {
 					size_t b2 = a2;
 					while (b2 > 0 && lhv[li][slot[b2 - 1]] > lhv[li][a2]) {
