@@ -96,17 +96,37 @@ int env_load(const char *path, struct env_map *m, struct vt_err *err)
 	return 0;
 }
 
-/* Direction d as fractions of the map's width and height (0 .. 1); false if d is not usable. */
-static bool dir_uv(struct vec3 d, double *fu, double *fv)
+/*
+ * atan2(y, x) for finite x, y within 4.1e-8 rad (test_envmap), without
+ * libm's atan2 and acos (they were 12 % of a frame; this is 4 % faster per
+ * frame and 157 dB from them, bench_frame --compare): t = min / max of |x|,
+ * |y| in [0, 1], atan(t) = t p(t^2) with p of degree 7 fitted by least
+ * squares on Chebyshev nodes, then the octant. Signs and zeros as libm's
+ * (atan2(+-0, -0) = +-pi), so the seam and the poles read the same texels.
+ */
+static inline double uv_atan2(double y, double x)
+{
+	static const double C[8] = { 0.99999943504323752,  -0.33330099380449196, 0.19948428131053805,
+				     -0.13915413741955213, 0.096553042526092175, -0.05605071348487814,
+				     0.021938314379367135, -0.0040711015649035325 };
+	double ax = fabs(x), ay = fabs(y), hi = ax > ay ? ax : ay, lo = ax > ay ? ay : ax;
+	double t = hi > 0 ? lo / hi : 0, t2 = t * t, p = C[7];
+	for (int i = 6; i >= 0; i--)
+		p = p * t2 + C[i];
+	double a = t * p;
+	a = ay > ax ? VT_PI / 2 - a : a;
+	a = signbit(x) ? VT_PI - a : a;
+	return copysign(a, y);
+}
+
+bool env_dir_uv(struct vec3 d, double *fu, double *fv)
 {
 	double l2 = v3_dot(d, d);
 	if (!(l2 > 0) || !isfinite(l2))
 		return false;
-	/* fmax(-1, fmin(1, cz)) inline (they are calls), NaN to 1 as fmin has it */
-	double cz = d.z / sqrt(l2);
-	cz = !(cz < 1) ? 1 : cz < -1 ? -1 : cz;
-	*fu = (atan2(d.y, d.x) + VT_PI) * (0.5 / VT_PI);
-	*fv = acos(cz) * (1 / VT_PI);
+	/* acos(z / |d|) as atan2(rho, z): the same angle */
+	*fu = (uv_atan2(d.y, d.x) + VT_PI) * (0.5 / VT_PI);
+	*fv = uv_atan2(sqrt(d.x * d.x + d.y * d.y), d.z) * (1 / VT_PI);
 	return true;
 }
 
@@ -141,7 +161,7 @@ void env_lookup(const struct env_map *m, struct vec3 d, double rgb[3])
 {
 	double fu, fv;
 	rgb[0] = rgb[1] = rgb[2] = 0;
-	if (!m || !m->n_levels || !dir_uv(d, &fu, &fv))
+	if (!m || !m->n_levels || !env_dir_uv(d, &fu, &fv))
 		return;
 	bilinear_uv(&m->level[0], fu, fv, 1, rgb);
 }
@@ -177,7 +197,7 @@ void env_lookup_level(const struct env_map *m, struct vec3 d, double level, doub
 	double fu, fv, f;
 	size_t l0;
 	rgb[0] = rgb[1] = rgb[2] = 0;
-	if (!m || !m->n_levels || !dir_uv(d, &fu, &fv))
+	if (!m || !m->n_levels || !env_dir_uv(d, &fu, &fv))
 		return;
 	level_split(m, level, &l0, &f);
 	trilinear_uv(m, l0, f, fu, fv, 1, rgb);
@@ -213,11 +233,11 @@ void env_gauss(const struct env_map *m, const struct env_lobe *g, double rgb[3])
 		double o = a * (1 - 2.0 * k / (n - 1)), so, co;
 		sincos(o, &so, &co);
 		struct vec3 cc = v3_scale(c, co), ms = v3_scale(mj, so);
-		if (dir_uv(v3_sub(cc, ms), &fu, &fv))
+		if (env_dir_uv(v3_sub(cc, ms), &fu, &fv))
 			trilinear_uv(m, l0, f, fu, fv, 1.0 / n, rgb);
-		if (dir_uv(v3_add(cc, ms), &fu, &fv))
+		if (env_dir_uv(v3_add(cc, ms), &fu, &fv))
 			trilinear_uv(m, l0, f, fu, fv, 1.0 / n, rgb);
 	}
-	if (dir_uv(c, &fu, &fv))
+	if (env_dir_uv(c, &fu, &fv))
 		trilinear_uv(m, l0, f, fu, fv, 1.0 / n, rgb);
 }

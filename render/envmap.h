@@ -6,8 +6,9 @@
  * Convention (tests/sim/trace.h trace_envmap_uv): direction (x, y, z) in the
  * lab frame, z up; column u = (atan2(y, x) + pi) / (2 pi) * W, row
  * v = acos(z) / pi * H; pixel centres at half-integers; longitude wraps,
- * latitude clamps. Level 0 looked up bilinearly is exactly the simulator's
- * truth_envmap_lookup.
+ * latitude clamps. Level 0 looked up bilinearly is the simulator's
+ * truth_envmap_lookup but for the angles, taken within 4.1e-8 rad (a
+ * polynomial atan2, faster than libm's atan2 and acos; envmap.c).
  *
  * Pyramid: level l+1 is level l blurred by the separable binomial [1 3 3 1] / 8
  * and halved (wrapping in u, clamped in v) down to 1 x 1 (a side already 1
@@ -24,6 +25,7 @@
 #ifndef VT_ENVMAP_H
 #define VT_ENVMAP_H
 
+#include <stdbool.h>
 #include <stddef.h>
 
 #include "lib/error.h"
@@ -53,6 +55,8 @@ int env_init(struct env_map *m, const struct vt_image *img, struct vt_err *err);
 int env_load(const char *path, struct env_map *m, struct vt_err *err);
 void env_free(struct env_map *m);
 
+/* Direction d (any length) as fractions u / W, v / H of the map (within 4.1e-8 rad / 2 pi, / pi); false if d is 0 or not finite. */
+bool env_dir_uv(struct vec3 d, double *fu, double *fv);
 /* Bilinear lookup at level 0 (the map itself) in direction d. */
 void env_lookup(const struct env_map *m, struct vec3 d, double rgb[3]);
 /* Trilinear lookup at fractional level (clamped to the pyramid). */

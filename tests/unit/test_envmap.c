@@ -2,14 +2,16 @@
  * render/envmap: the lookups the renderer's speed work rewrote (issue 14,
  * deliverable 5) against their definitions, on a map of random texels with
  * one bright "sun" texel, in random directions and at the poles and the
- * longitude seam: env_lookup against the simulator's truth_envmap_lookup
- * (the same formula but for rounding: 1e-12 of the map's peak), env_gauss against the anisotropic tap sum of envmap.h written out
+ * longitude seam: env_dir_uv (a polynomial atan2) against the simulator's
+ * trace_envmap_uv (libm's atan2 and acos) within 4.1e-8 rad, env_lookup
+ * against truth_envmap_lookup within 1e-6 of the map's peak, env_gauss against the anisotropic tap sum of envmap.h written out
  * here tap by tap with env_lookup_level (to 1e-12 of the map's peak).
  */
 #include "tests/unit/check.h"
 
 #include "lib/rng.h"
 #include "render/envmap.h"
+#include "tests/sim/trace.h"
 #include "tests/sim/truth.h"
 
 static struct vt_image img;
@@ -62,6 +64,41 @@ static struct vec3 test_dir(struct rng *r, int i)
 	return v3(s * cos(ph), s * sin(ph), z);
 }
 
+static void test_uv_is_truth(void)
+{
+	struct rng r;
+	rng_seed(&r, 3);
+	double worst_u = 0, worst_v = 0;
+	for (int i = 0; i < 200000; i++) {
+		struct vec3 d = test_dir(&r, i);
+		double fu, fv, tu, tv;
+		if (i % 2)
+			d = v3_scale(d, 1e-3 + 1e3 * rng_uniform(&r)); /* any length */
+		CHECK(env_dir_uv(d, &fu, &fv));
+		trace_envmap_uv(d, &tu, &tv);
+		double du = fabs(fu - tu);
+		worst_u = fmax(worst_u, fmin(du, 1 - du)); /* the seam: 0 and 1 are one longitude */
+		worst_v = fmax(worst_v, fabs(fv - tv));
+		CHECK(fu >= 0 && fu <= 1 && fv >= 0 && fv <= 1);
+	}
+	/* the seam and the poles on the same side as libm's atan2 (its signed zeros) */
+	double fu, fv, tu, tv;
+	const double seam[][3] = { { -1, 0, 0 }, { -1, -0.0, 0 }, { -0.0, 0, 1 }, { -0.0, -0.0, -1 }, { 0, -0.0, 1 } };
+	for (int i = 0; i < 5; i++) {
+		struct vec3 d = v3(seam[i][0], seam[i][1], seam[i][2]);
+		env_dir_uv(d, &fu, &fv);
+		trace_envmap_uv(d, &tu, &tv);
+		CHECK(fu == tu && fv == tv);
+	}
+	CHECK(!env_dir_uv(v3(0, 0, 0), &fu, &fv));
+	CHECK(!env_dir_uv(v3(NAN, 0, 1), &fu, &fv));
+	CHECK(!env_dir_uv(v3(INFINITY, 0, 1), &fu, &fv));
+	CHECK(worst_u * 2 * VT_PI <= 4.1e-8);
+	CHECK(worst_v * VT_PI <= 4.1e-8);
+	printf("  env_dir_uv against trace_envmap_uv: largest angle difference %.3g rad (u), %.3g rad (v)\n",
+	       worst_u * 2 * VT_PI, worst_v * VT_PI);
+}
+
 static void test_lookup_is_truth(void)
 {
 	struct rng r;
@@ -75,7 +112,7 @@ static void test_lookup_is_truth(void)
 		for (int c = 0; c < 3; c++)
 			worst = fmax(worst, fabs(a[c] - b[c]));
 	}
-	CHECK(worst <= 1e-12 * 5000);
+	CHECK(worst <= 1e-6 * 5000);
 	printf("  env_lookup against truth_envmap_lookup: largest difference %.3g (map peak 5000)\n", worst);
 }
 
@@ -112,6 +149,7 @@ int main(int argc, char **argv)
 		printf("FAIL test_envmap: cannot build the map\n");
 		return 1;
 	}
+	RUN(test_uv_is_truth);
 	RUN(test_lookup_is_truth);
 	RUN(test_gauss_is_tap_sum);
 	env_free(&map);
