@@ -107,7 +107,8 @@ uint32_t seq_expo_choose(struct sequencer *s, const struct plan_step *st)
 {
 	const struct plan *p = &s->plan;
 	struct expo_target t = { .rel_sd = p->target_rel_sd, .floor_frac = p->floor_frac,
-				 .headroom = p->headroom };
+				 .headroom = p->headroom, .vs_fixed = p->vs_fixed,
+				 .mask_frac = p->mask_frac, .mask_min = p->mask_min };
 	double br[PLAN_MAX_BRACKET], gain = pow(10.0, p->gain_db / 20.0);
 	uint32_t all = (1u << p->n_bracket) - 1, mask = 0;
 

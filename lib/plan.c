@@ -326,7 +326,8 @@ int plan_parse(json_t *doc, const char *file, struct plan *p, struct vt_err *err
 					   "keep",   "output",  "comment",     "calibration", NULL};
 	static const char *const tkeys[] = {"positions", "start_deg", "step_deg", NULL};
 	static const char *const ekeys[] = {"bracket_us", "single_us", "hdr", "gain_db", "mode",
-					    "target_rel_sd", "floor_frac", "headroom", NULL};
+					    "target_rel_sd", "floor_frac", "headroom", "vs_fixed",
+					    "mask_frac", "mask_min", NULL};
 	const char *mode;
 	char where[256];
 	const char *s;
@@ -388,7 +389,10 @@ int plan_parse(json_t *doc, const char *file, struct plan *p, struct vt_err *err
 	    (rc = vtj_str_opt(o, "mode", "fixed", &mode, where, err)) ||
 	    (rc = vtj_num_opt(o, "target_rel_sd", 1e-4, 1, 0.01, &p->target_rel_sd, where, err)) ||
 	    (rc = vtj_num_opt(o, "floor_frac", 0, 100, 1, &p->floor_frac, where, err)) ||
-	    (rc = vtj_num_opt(o, "headroom", 1, 100, 2, &p->headroom, where, err)))
+	    (rc = vtj_num_opt(o, "headroom", 1, 100, 2, &p->headroom, where, err)) ||
+	    (rc = vtj_num_opt(o, "vs_fixed", 0, 100, 0, &p->vs_fixed, where, err)) ||
+	    (rc = vtj_num_opt(o, "mask_frac", 0, 1, 0, &p->mask_frac, where, err)) ||
+	    (rc = vtj_num_opt(o, "mask_min", 0, 1e6, 0, &p->mask_min, where, err)))
 		return rc;
 	if (strcmp(mode, "fixed") && strcmp(mode, "adaptive"))
 		return vt_errf(err, -VT_ECONFIG, "%s.mode: \"%s\" is not fixed or adaptive", where,

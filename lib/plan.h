@@ -30,8 +30,11 @@
  * step's capture one position before (its radiance, variance and flags,
  * per camera; the step shoots the union of its cameras' choices), with
  * "target_rel_sd" (default 0.01), "floor_frac" (1) and "headroom" (2) as
- * struct expo_target; the first position shoots the whole bracket (it is
- * the metering). The journal records each step's subset (daemon/commit.h).
+ * struct expo_target; or, with "vs_fixed" > 0 (default 0: off), no pixel
+ * that matters ("mask_frac" of the brightest and "mask_min" radiance,
+ * default 0, 0) noisier than vs_fixed times the whole bracket leaves it
+ * (1: equal error; workers/exposure.h). The first position shoots the whole
+ * bracket (it is the metering). The journal records each step's subset (daemon/commit.h).
  *
  * Which monitor each envmatte camera sweeps: without "monitors", every
  * envmatte camera sweeps the "monitor" ("back", the default and the only
@@ -134,6 +137,7 @@ struct plan {
 	double gain_db;
 	bool adaptive;          /* exposure.mode "adaptive" (workers/exposure.h) */
 	double target_rel_sd, floor_frac, headroom; /* its target */
+	double vs_fixed, mask_frac, mask_min; /* or: no pixel noisier than the fixed bracket's */
 
 	struct plan_stage_cfg stage[PLAN_N_STAGES];
 	int alpha_monitor;      /* RIG_BACK, RIG_BOTTOM or CS_MONITOR_ALL */

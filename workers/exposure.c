@@ -108,8 +108,9 @@ uint32_t expo_choose(const struct rig_camera *cam, double gain, const double *br
 	}
 	rig_curve_prepare(&cam->response, &rc);
 	double xhi = rig_curve_inverse(&rc, t->z_hi > 0 ? t->z_hi : 0.98);
-	double floor_L = t->floor_frac * m->L_rms, binL[EXPO_BINS][2];
+	double floor_L = t->floor_frac * m->L_rms, binL[EXPO_BINS][2], bound[EXPO_BINS][2];
 	double hi = m->L_hi * (t->headroom > 1 ? t->headroom : 1);
+	double L_min = fmax(t->mask_frac * m->L_hi, t->mask_min);
 	uint32_t all = (1u << n) - 1;
 	for (int b = 0; b < EXPO_BINS; b++) {
 		/* the bin's edges (the lower is the worst under the relative bound, the
@@ -117,10 +118,19 @@ uint32_t expo_choose(const struct rig_camera *cam, double gain, const double *br
 		 * 0: empty, or beyond what even the whole bracket measures */
 		double up = fmin(pow(10, m->lo + (b + 1) * m->step), m->L_hi);
 		double lo = fmin(pow(10, m->lo + b * m->step), up);
-		bool ok = m->count[b] &&
+		lo = fmax(lo, L_min);
+		bool ok = m->count[b] && up >= lo &&
 			  isfinite(merged_var(cam, gain, bracket_ms, n, all, up, xhi, &rc));
 		binL[b][0] = ok ? lo : 0;
 		binL[b][1] = ok ? up : 0;
+		for (int e = 0; e < 2; e++) {
+			double L = binL[b][e];
+			bound[b][e] = !(L > 0) ? 0
+				      : t->vs_fixed > 0
+					      ? t->vs_fixed * sqrt(merged_var(cam, gain, bracket_ms, n,
+									      all, L, xhi, &rc))
+					      : t->rel_sd * fmax(L, floor_L);
+		}
 	}
 	for (uint32_t mask = 1; mask < (1u << n); mask++) {
 		double time = 0, w = 0;
@@ -140,7 +150,7 @@ uint32_t expo_choose(const struct rig_camera *cam, double gain, const double *br
 				if (!(L > 0))
 					continue;
 				double sd = sqrt(merged_var(cam, gain, bracket_ms, n, mask, L, xhi, &rc));
-				double r = sd / (t->rel_sd * fmax(L, floor_L));
+				double r = sd / bound[b][e];
 				if (!(r < w))
 					w = isfinite(r) ? r : 1e30;
 			}

@@ -24,6 +24,13 @@
  *    mean radiance, PSNR to the peak); a 1 % target on a pixel 1000 times
  *    dimmer than the brightest would ask for more light than the sensor
  *    can take in the plan's time.
+ * With vs_fixed > 0 the bound at every bin is instead vs_fixed times the
+ * merged sd of the whole bracket at that radiance: at 1, no pixel that
+ * matters gets a noisier estimate than the fixed bracket gives it (equal
+ * error by construction, up to what the metering frame misses), so only
+ * exposures that saturate on (or add nothing to) every such pixel are left
+ * out. mask_frac, mask_min narrow the pixels that matter to those an error
+ * measure counts (bench_hdr's: >= 1 % of the frame's brightest, >= 1e-3).
  * Nothing that matters: the shortest exposure alone. No subset meets the
  * target: the one that comes nearest (the worst bin's ratio), in practice
  * the whole bracket.
@@ -47,6 +54,10 @@ struct expo_target {
 	double z_hi;            /* saturation limit on the normalised value (0 = 0.98, the merge's) */
 	double headroom;        /* the brightest kept clear of saturation at this many times
 				 * its metered radiance (the next frame may be brighter); 0 = 1 */
+	double vs_fixed;        /* > 0: the bound at each bin is this many times the whole
+				 * bracket's merged sd there, not rel_sd's (1: equal error) */
+	double mask_frac;       /* pixels that matter: metered L >= mask_frac * L_hi ... */
+	double mask_min;        /* ... and >= mask_min (radiance); 0, 0 = every one above its noise */
 };
 
 struct expo_meter {

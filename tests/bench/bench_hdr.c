@@ -30,6 +30,10 @@
  *
  * Usage: bench_hdr [--quick] [--scenes a,b] [--size WxH] [--cameras 0,4]
  *                  [--plan P] [--every N] [--rel-sd R] [--floor F] [--headroom H] [--seeds S]
+ *                  [--vs-fixed X] [--mask-frac F] [--mask-min L]
+ * --vs-fixed X: the chooser's bound is X times the whole bracket's merged sd at
+ * every metered radiance (1: equal error by construction); --mask-frac,
+ * --mask-min: the pixels that matter to it (0.01, 1e-3: the error's mask).
  */
 #include <math.h>
 #include <stdio.h>
@@ -75,13 +79,30 @@ static double z_limit, range_hi;
  */
 struct pacc {
 	double v2, n;
+	double rt, nf; /* sum over frames of sqrt(frame's sum V / T^2), frames */
+	double tlb;    /* sum over frames of the least exposure ms of any set matching V */
 };
 static struct pacc pred[2][3]; /* hat, inverse variance x kind, pooled over scenes */
 
-static void add_pred(struct pacc *a, const struct vt_image *T, const struct vt_image *V)
+/*
+ * The least total exposure (ms) of any set of exposures that gives radiance
+ * L a variance <= v: one exposure of that length does best (a sample's
+ * information (k t)^2 / (k L t + r^2) is convex in t), and its variance
+ * is at least shot + read noise (no quantisation, no saturation): a lower
+ * bound for every exposure strategy.
+ */
+static double least_ms(const struct rig_camera *cam, double L, double v)
+{
+	double k = cam->e_per_radiance_ms, r = cam->noise.K_dn_per_e > 0 ? cam->noise.read_noise_e
+									  : cam->read_noise_e;
+	return (k * L + sqrt(k * k * L * L + 4 * v * k * k * r * r)) / (2 * v * k * k);
+}
+
+static void add_pred(struct pacc *a, const struct rig_camera *cam, const struct vt_image *T,
+		     const struct vt_image *V)
 {
 	size_t np = T->width * T->height;
-	double peak = 0;
+	double peak = 0, f = 0, lb = 0;
 	for (size_t i = 0; i < np * 3; i++)
 		peak = fmax(peak, T->data[i]);
 	for (size_t i = 0; i < np * 3; i++) {
@@ -89,8 +110,14 @@ static void add_pred(struct pacc *a, const struct vt_image *T, const struct vt_i
 		if (!(t >= 0.01 * peak) || !(t >= 1e-3) || t >= range_hi)
 			continue;
 		a->v2 += V->data[i] / (t * t);
+		f += V->data[i] / (t * t);
+		if (V->data[i] > 0)
+			lb = fmax(lb, least_ms(cam, t, V->data[i]));
 		a->n++;
 	}
+	a->rt += sqrt(f);
+	a->tlb += lb;
+	a->nf++;
 }
 
 static void add_err(struct acc *a, const struct vt_image *T, const struct vt_image *L,
@@ -218,8 +245,14 @@ int main(int argc, char **argv)
 			rc = cliarg_double(a, v, 0, 1, &tgt.floor_frac, &err);
 		else if (!strcmp(a, "--headroom"))
 			rc = cliarg_double(a, v, 1, 100, &tgt.headroom, &err);
+		else if (!strcmp(a, "--vs-fixed"))
+			rc = cliarg_double(a, v, 0, 100, &tgt.vs_fixed, &err);
+		else if (!strcmp(a, "--mask-frac"))
+			rc = cliarg_double(a, v, 0, 1, &tgt.mask_frac, &err);
+		else if (!strcmp(a, "--mask-min"))
+			rc = cliarg_double(a, v, 0, 1e3, &tgt.mask_min, &err);
 		else {
-			fprintf(stderr, "usage: bench_hdr [--quick] [--scenes a,b] [--size WxH] [--cameras 0,4] [--plan P] [--every N] [--rel-sd R] [--floor F] [--headroom H] [--seeds S] [--meter position|step]\n");
+			fprintf(stderr, "usage: bench_hdr [--quick] [--scenes a,b] [--size WxH] [--cameras 0,4] [--plan P] [--every N] [--rel-sd R] [--floor F] [--headroom H] [--vs-fixed X] [--mask-frac F] [--mask-min L] [--seeds S] [--meter position|step]\n");
 			return 2;
 		}
 		if (rc) {
@@ -255,8 +288,13 @@ int main(int argc, char **argv)
 	       "bracket", plan.name, W, H, cams, every, seeds);
 	for (size_t i = 0; i < plan.n_bracket; i++)
 		printf(" %g", br[i]);
-	printf(" ms; adaptive target %g relative sd, floor %g of the RMS radiance, headroom %g\n\n",
-	       tgt.rel_sd, tgt.floor_frac, tgt.headroom);
+	if (tgt.vs_fixed > 0)
+		printf(" ms; adaptive target %g x the whole bracket's sd, pixels >= %g of the brightest "
+		       "and >= %g, headroom %g\n\n", tgt.vs_fixed, tgt.mask_frac, tgt.mask_min,
+		       tgt.headroom);
+	else
+		printf(" ms; adaptive target %g relative sd, floor %g of the RMS radiance, headroom %g\n\n",
+		       tgt.rel_sd, tgt.floor_frac, tgt.headroom);
 
 	/* per kind: the step's exposure time (max over its cameras), summed over steps */
 	double kind_step_ms[N_METHODS][N_KINDS] = { { 0 } }, kind_steps[N_KINDS] = { 0 };
@@ -386,7 +424,7 @@ int main(int argc, char **argv)
 							fprintf(stderr, "bench_hdr: %s\n", err.msg);
 							return 1;
 						}
-						add_pred(&pred[m][kind], &T, &V);
+						add_pred(&pred[m][kind], rc, &T, &V);
 						shots_free(&ss);
 						img_free(&L);
 						img_free(&V);
@@ -486,16 +524,17 @@ int main(int argc, char **argv)
 	       "Cramer-Rao bound of any unbiased estimator from these samples to within the information\n"
 	       "in the variance's own dependence on L, (dv/dL)^2 / 2v^2 against 1 / v: a relative\n"
 	       "1 / (2 N_e), under 0.4 %% of the Fisher information at the >= 150 electrons of the mask.\n\n");
-	printf("| kind | predicted hat | predicted inverse variance | predicted ratio | measured ratio |\n");
-	printf("|---|---:|---:|---:|---:|\n");
+	printf("| kind | predicted hat | predicted inverse variance | predicted ratio | measured ratio | time share at equal pooled error | least ms per frame, every pixel at fixed variance |\n");
+	printf("|---|---:|---:|---:|---:|---:|---:|\n");
 	for (int kd = 0; kd < N_KINDS; kd++) {
 		struct pacc *h = &pred[0][kd], *v = &pred[1][kd];
 		struct acc *mh = &tot[M_HAT][kd], *mv = &tot[M_IV][kd];
 		if (!h->n || !v->n || !mh->n || !mv->n)
 			continue;
 		double ph = sqrt(h->v2 / h->n), pv = sqrt(v->v2 / v->n);
-		printf("| %s | %.4f | %.4f | %.3f | %.3f |\n", kind_name[kd], ph, pv, pv / ph,
-		       sqrt(mv->rel2 / mv->n) / sqrt(mh->rel2 / mh->n));
+		printf("| %s | %.4f | %.4f | %.3f | %.3f | %.3f | %.1f |\n", kind_name[kd], ph, pv, pv / ph,
+		       sqrt(mv->rel2 / mv->n) / sqrt(mh->rel2 / mh->n),
+		       v->rt * v->rt / (v->nf * v->v2), v->tlb / v->nf);
 	}
 
 	/* the merge's own speed: one W x H capture of the plan's bracket, median of 7 */

@@ -2,8 +2,9 @@
  * workers/exposure: the exposure chooser on a flat black pattern (one short
  * exposure), a sweep whose stripe brightens (the bracket follows the
  * brightest pixel), a metering frame with saturated pixels (the shortest
- * stays), and a scene that needs all four exposures; each choice checked
- * against the merge's noise model.
+ * stays), a scene that needs all four exposures, and the equal-error
+ * target (vs_fixed: only exposures no pixel that matters uses are left out);
+ * each choice checked against the merge's noise model.
  */
 #include "tests/unit/check.h"
 
@@ -150,6 +151,43 @@ static void test_needs_all_four(void)
 	}
 }
 
+/*
+ * vs_fixed 1 (equal error): an exposure is left out only when it adds
+ * nothing to any pixel that matters, so each population's merged sd is the
+ * whole bracket's; mask_frac leaves out the pixels below that share of the
+ * brightest.
+ */
+static void test_vs_fixed(void)
+{
+	const struct rig_camera *cam = &rig.cam[0];
+	const double L[3] = { 3, 0.9, 0.0178 };
+	const size_t c[3] = { 5, 50, 500 };
+	struct expo_target t = { .rel_sd = 0.01, .floor_frac = 1, .headroom = 1, .vs_fixed = 1 };
+	struct expo_meter m;
+	double worst;
+
+	/* highlight and mid pixels only: 32 and 128 ms saturate on both */
+	meter_of(L, c, 2, &m, NULL);
+	uint32_t mask = expo_choose(cam, 1, br, 4, &m, &t, &worst);
+	printf("  bright only: mask 0x%x worst %.4f\n", mask, worst);
+	CHECK(mask == 0x3u);
+	CHECK(worst <= 1);
+	for (int k = 0; k < 2; k++)
+		CHECK(expo_merged_sd(cam, 1, br, 4, mask, L[k], 0) <=
+		      expo_merged_sd(cam, 1, br, 4, 0xF, L[k], 0));
+	/* the rel_sd target would drop exposures the dim pixels use; equal error keeps all */
+	meter_of(L, c, 3, &m, NULL);
+	mask = expo_choose(cam, 1, br, 4, &m, &t, &worst);
+	printf("  with dim pixels: mask 0x%x worst %.4f\n", mask, worst);
+	CHECK(mask == 0xFu);
+	t.vs_fixed = 0;
+	CHECK(expo_choose(cam, 1, br, 4, &m, &t, NULL) != 0xFu);
+	/* dim pixels under 1 % of the brightest do not matter to mask_frac 0.01 */
+	t.vs_fixed = 1;
+	t.mask_frac = 0.01;
+	CHECK(expo_choose(cam, 1, br, 4, &m, &t, NULL) == 0x3u);
+}
+
 int main(int argc, char **argv)
 {
 	struct vt_err err = { "" };
@@ -163,5 +201,6 @@ int main(int argc, char **argv)
 	RUN(test_sweep_follows_brightest);
 	RUN(test_saturated_meter_keeps_shortest);
 	RUN(test_needs_all_four);
+	RUN(test_vs_fixed);
 	return check_done();
 }

@@ -140,6 +140,10 @@ static void test_bad_plans(void)
 		 "exposure.target_rel_sd"},
 		{"{\"format\":\"vitrine-scan-plan\",\"version\":1,\"name\":\"a\","
 		 "\"turntable\":{\"positions\":2,\"step_deg\":5},"
+		 "\"exposure\":{\"bracket_us\":[10],\"mode\":\"adaptive\",\"mask_frac\":2}}",
+		 "exposure.mask_frac"},
+		{"{\"format\":\"vitrine-scan-plan\",\"version\":1,\"name\":\"a\","
+		 "\"turntable\":{\"positions\":2,\"step_deg\":5},"
 		 "\"exposure\":{\"bracket_us\":[10]},"
 		 "\"envmatte\":{\"cameras\":[0],\"sweeps\":[{\"name\":\"h\",\"direction\":[1,1],"
 		 "\"count\":3,\"sigma_px\":2}]}}",
