@@ -377,8 +377,15 @@ int seq_apply_step(struct sequencer *s, const struct plan_step *st)
 		s->table_known = true;
 	}
 	if (st->light >= 0 && (!s->arc_known || s->arc_deg != st->arc_deg)) {
-		/* lamps off while the arc turns, so no light image sees a moving lamp */
-		if ((rc = seq_set_lights(s, -1)) || (rc = move_tt(s, 1, st->arc_deg)))
+		/*
+		 * The step's lamp (only it) is switched on before the arc turns, so
+		 * its warm-up runs during the move and settling: no camera exposes
+		 * until the arc has settled and the lamp is at full output (the
+		 * wait on lamp_ready_ns below), so no light image sees a moving or
+		 * a warming lamp, and the frames are those of lamps switched on
+		 * after the move. The lamp's filament does not care that it moves.
+		 */
+		if ((rc = seq_set_lights(s, st->light)) || (rc = move_tt(s, 1, st->arc_deg)))
 			return rc;
 		s->arc_deg = st->arc_deg;
 		s->arc_known = true;

@@ -25,7 +25,8 @@
  *   z var    = mean((L - T)^2 / V)           1 when the reported variance is honest
  * and the rig's waits per position as the scan bench's denominator counts
  * them (tests/bench/bench_scan.sh: motion and settling, display latency,
- * lamp warm-up, every exposure), a step's exposure time being that of the
+ * lamp warm-up, every exposure; a rotation's first lamp warms up while the
+ * arc turns), a step's exposure time being that of the
  * union of its (simulated) cameras' choices, which scannerd shoots.
  *
  * Usage: bench_hdr [--quick] [--scenes a,b] [--size WxH] [--cameras 0,4]
@@ -591,9 +592,15 @@ int main(int argc, char **argv)
 	size_t n_light = plan.rotations * plan.n_lights;
 	for (size_t l = 0; l < plan.n_lights; l++)
 		warm += rig0.light[plan.light[l]].warmup_ms / 1000 / (double)plan.n_lights;
-	double arc_s = (plan.rotations ? (double)(plan.rotations - 1) : 0) *
-		       (move_s(plan.rotation_step_deg, lt->max_speed_dps, lt->accel_dps2) +
-			lt->settle_ms / 1000) + lat;
+	double arc_move = move_s(plan.rotation_step_deg, lt->max_speed_dps, lt->accel_dps2) +
+			  lt->settle_ms / 1000;
+	double arc_s = (plan.rotations ? (double)(plan.rotations - 1) : 0) * arc_move + lat;
+	/* the first lamp of each rotation after the first warms up while the arc turns
+	 * (daemon/seq_rig.c seq_apply_step) */
+	double hidden = plan.n_lights && plan.rotations
+				? (double)(plan.rotations - 1) *
+					  fmin(rig0.light[plan.light[0]].warmup_ms / 1000, arc_move)
+				: 0;
 	other += arc_s;
 	const size_t n_of[N_KINDS] = { n_sweep[0], n_sweep[1], n_light };
 	const double fixed_wait[N_KINDS] = { lat, lat, warm };
@@ -603,6 +610,10 @@ int main(int argc, char **argv)
 		double fx_ms = fixed_ms, ad_ms = kind_steps[kd] ? kind_step_ms[M_AD][kd] / kind_steps[kd] : fixed_ms;
 		double f = (double)n_of[kd] * (fixed_wait[kd] + fx_ms / 1000);
 		double d = (double)n_of[kd] * (fixed_wait[kd] + ad_ms / 1000);
+		if (kd == K_LIGHT) {
+			f -= hidden;
+			d -= hidden;
+		}
 		printf("| %s (%.1f vs %.1f ms exposure per step) | %zu | %.1f | %.1f |\n", kind_name[kd],
 		       fx_ms, ad_ms, n_of[kd], f, d);
 		fixed_tot += f;

@@ -2,7 +2,8 @@
 # The daemon's own overhead (issue 4): wall time of a scan against the sum of
 # the rig's unavoidable waits as simulated (turntable and light-arc motion
 # with settling, display latency at every pattern change, every exposure of
-# every bracket, lamp warm-up), both from "homing -> running" to "done".
+# every bracket, lamp warm-up less what of a rotation's first lamp's warm-up
+# runs while the arc turns), both from "homing -> running" to "done".
 #   sh tests/bench/bench_scan.sh [--quick]
 #   VT_BENCH_PLAN=etc/plans/demo.json VT_BENCH_SCALE=1 VT_BENCH_SIZE=64x48
 #   VT_BENCH_POSITIONS=N: only the plan's first N turntable positions (the
@@ -94,12 +95,16 @@ for p in range(pos):
         waits += n * (lat + shots("envmatte", True)); steps += n; expo += n * shots("envmatte", True)
     if "reflectance" in plan:
         r = plan["reflectance"]
-        # monitors go black once (one latency); each rotation moves the arc (lamps off), each light warms up
+        # monitors go black once (one latency); each rotation moves the arc, each light warms up;
+        # a rotation's first lamp is switched on before the arc turns and warms up during the move
+        # (daemon/seq_rig.c seq_apply_step)
         waits += lat
         for k in range(r["rotations"]):
-            if k: waits += move_s(r["rotation_step_deg"], lt["max_speed_dps"], lt["accel_dps2"]) + lt["settle_ms"] / 1000
-            for l in r["lights"]:
-                waits += warm[l] + shots("reflectance", True); steps += 1; expo += shots("reflectance", True)
+            mv = move_s(r["rotation_step_deg"], lt["max_speed_dps"], lt["accel_dps2"]) + lt["settle_ms"] / 1000 if k else 0
+            waits += mv
+            for i, l in enumerate(r["lights"]):
+                w = max(0.0, warm[l] - mv) if i == 0 else warm[l]
+                waits += w + shots("reflectance", True); steps += 1; expo += shots("reflectance", True)
     if steps_pp is None: steps_pp = steps
 waits *= scale; expo *= scale
 s = socket.socket(socket.AF_UNIX); s.settimeout(7200); s.connect(sock)
@@ -163,7 +168,11 @@ kn = {k: 0 for k in kinds}
 for k in range(steps_pp): kn[kind_of(k)] += 1
 fixed_kind = {k: kn[k] * per_step[k] for k in kinds}
 if "reflectance" in plan:
-    fixed_kind["light"] += sum(warm[l] for l in plan["reflectance"]["lights"]) * plan["reflectance"]["rotations"]
+    r = plan["reflectance"]
+    fixed_kind["light"] += sum(warm[l] for l in r["lights"]) * r["rotations"]
+    if r["lights"] and r["rotations"] > 1:  # the warm-ups hidden in the arc's moves
+        mv = move_s(r["rotation_step_deg"], lt["max_speed_dps"], lt["accel_dps2"]) + lt["settle_ms"] / 1000
+        fixed_kind["light"] -= (r["rotations"] - 1) * min(warm[r["lights"][0]], mv)
 fixed_pp = sum(fixed_kind.values())
 other = (waits + saved * scale) / pos / scale - fixed_pp  # motion, settling, the latency before the lights
 saved_kind = {}
