@@ -15,6 +15,9 @@
 #    full bracket does not flag saturated), camera 0 (back sweeps, lights)
 #    and camera 4 (bottom sweeps), every BENCH_EVERY-th step.
 #   sh tests/bench/bench_scan_noise.sh [PLAN]   (default etc/plans/paper.json)
+#   The plan's exposure target is kept: e.g. the equal-error chooser with
+#   jq '.exposure.vs_fixed = 1 | .exposure.mask_frac = 0.01 | .exposure.mask_min = 0.001'
+#   (no pixel that matters to the error below noisier than the whole bracket).
 #   VT_BENCH_SIZE (160x120), VT_BENCH_SCALE (0.1), VT_BENCH_POSITIONS (2),
 #   BENCH_EVERY (5); the scene is bench_scan's (beer, 4 rays a pixel).
 set -u
