@@ -522,7 +522,7 @@ int seq_move_arc(struct sequencer *s, double deg)
 
 	if (s->arc_known && s->arc_deg == deg)
 		return 0;
-	/* lamps off while the arc turns, as seq_apply_step */
+	/* lamps off while the arc turns (a light step switches its own lamp on first) */
 	if ((rc = seq_set_lights(s, -1)) || (rc = move_tt(s, 1, deg)))
 		return rc;
 	s->arc_deg = deg;
