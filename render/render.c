@@ -152,6 +152,64 @@ struct tap_cache {
 	struct tap_set set[2 * ULR_MAX_K];
 };
 
+/*
+ * The share of pixel (x, y)'s measured monitor light that its Lambertian term
+ * in C' holds (relight.h: g times the cosine-weighted light of the whole map,
+ * the monitor included), for g > 0: g L / A, at most g, with A the luminance
+ * of its lobes' amplitudes on that monitor (what the sweeps measured reach
+ * the pixel from it) and L what its Lambertian model b says reaches it from
+ * the monitor's rectangle at full white (radiance 1, seen from p; 4 x 4
+ * cells). Its lobes are weighted by 1 minus that, so the two together give
+ * the light the sweeps measured: a diffuse pixel (the foam: weak needles, L
+ * >= A) as before, 1 - g; a clear pixel that the light images took for
+ * diffuse (seen through the empty glass above the beer's foam: g 0.94, a
+ * transmissive lobe of 0.78, L 0.02) keeps its lobe. Why: weighting by 1 - g
+ * alone dropped that lobe and its light with it (the back part of the beer,
+ * captured p0 c0, 10 % dark).
+ */
+static double lambert_share(const struct shade_ctx *s, const struct rnd_view *v, int monitor, size_t x,
+			    size_t y, struct vec3 p, double g)
+{
+	const struct rnd_lobe_table *t = &v->lobes[monitor];
+	const struct vt_image *em = view_em(v, monitor);
+	if (!t->first || t->src != em->data || t->w != em->width || t->h != em->height)
+		return g;
+	double a[3] = { 0, 0, 0 };
+	size_t i = y * t->w + x;
+	for (uint32_t l = t->first[i]; l < t->first[i + 1]; l++)
+		for (int c = 0; c < 3; c++)
+			a[c] += t->lobe[l].a[c];
+	double A = 0.2126 * a[0] + 0.7152 * a[1] + 0.0722 * a[2];
+	if (!(A > 0))
+		return g;
+	struct mon_frame fr;
+	view_frame(v, monitor, &fr);
+	if (!(fr.pitch > 0) || !(fr.w_px > 0) || !(fr.h_px > 0))
+		return g;
+	/* b (relight.h) is in the lab frame of the capture: into the object frame */
+	struct mat3 to_obj = m3_rot_z(-v->turntable_deg * DEG);
+	const float *sp = img_px(&v->smooth, x, y);
+	struct vec3 b[3];
+	for (int c = 0; c < 3; c++)
+		b[c] = m3_apply(&to_obj, v3(sp[1 + 3 * c], sp[2 + 3 * c], sp[3 + 3 * c]));
+	struct vec3 nm = v3_norm(v3_cross(fr.u, fr.v));
+	double cw = fr.w_px * fr.pitch / 4, ch = fr.h_px * fr.pitch / 4, L[3] = { 0, 0, 0 };
+	for (int j = 0; j < 4; j++)
+		for (int k = 0; k < 4; k++) {
+			struct vec3 q = v3_add(fr.o, v3_add(v3_scale(fr.u, (k + 0.5) * cw), v3_scale(fr.v, (j + 0.5) * ch)));
+			struct vec3 d = v3_sub(q, p);
+			double r2 = v3_dot(d, d);
+			if (!(r2 > 0))
+				continue;
+			d = v3_scale(d, 1 / sqrt(r2));
+			double dom = cw * ch * fabs(v3_dot(nm, d)) / r2;
+			for (int c = 0; c < 3; c++)
+				L[c] += fmax(0, v3_dot(b[c], d)) * dom;
+		}
+	double Ll = 0.2126 * L[0] + 0.7152 * L[1] + 0.0722 * L[2];
+	return g * fmin(1, Ll / A);
+}
+
 static void view_taps(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n, size_t vi,
 		      const double pxy[2], struct tap_set *t)
 {
@@ -171,6 +229,8 @@ static void view_taps(const struct shade_ctx *s, int monitor, struct vec3 p, str
 		y = y < 0 ? 0 : y >= (long)em->height ? (long)em->height - 1 : y;
 		/* a diffuse pixel's monitor light is its Lambertian term in C' (relight.h) */
 		double gd = v->smooth.data && !s->m->no_extrapolation ? img_px(&v->smooth, (size_t)x, (size_t)y)[0] : 0;
+		if (gd > 0)
+			gd = lambert_share(s, v, monitor, (size_t)x, (size_t)y, p, gd);
 		if (gd >= 1)
 			continue;
 		rnd_lobe_classify(v, monitor, (size_t)x, (size_t)y, p, n, s->eye, t->lob[t->nt], t->have[t->nt]);
@@ -179,9 +239,14 @@ static void view_taps(const struct shade_ctx *s, int monitor, struct vec3 p, str
 	}
 }
 
+/*
+ * The blended lobes' C'' of `monitor` over views vi with weights w: the sum
+ * over both classes into rgb; with cls_rgb, cls_amp (may be NULL) each
+ * class's C'' and amplitudes apart (0 reflective, 1 transmissive).
+ */
 static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n,
 		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
-		     struct tap_cache *tc, double rgb[3], double amp[3])
+		     struct tap_cache *tc, double rgb[3], double cls_rgb[2][3], double cls_amp[2][3])
 {
 	struct rlobe lob[MAX_TAPS][2];
 	bool have[MAX_TAPS][2];
@@ -189,8 +254,13 @@ static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, stru
 	size_t nt = 0;
 
 	rgb[0] = rgb[1] = rgb[2] = 0;
-	if (amp)
-		amp[0] = amp[1] = amp[2] = 0;
+	for (int cls = 0; cls < 2; cls++)
+		for (int k = 0; k < 3; k++) {
+			if (cls_rgb)
+				cls_rgb[cls][k] = 0;
+			if (cls_amp)
+				cls_amp[cls][k] = 0;
+		}
 	for (size_t j = 0; j < nv; j++) {
 		struct tap_set local, *t = NULL;
 		for (int i = 0; i < tc->n && !t; i++)
@@ -245,8 +315,10 @@ static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, stru
 		env_gauss(s->env, &g, e);
 		for (int k = 0; k < 3; k++) {
 			rgb[k] += a[k] * e[k];
-			if (amp)
-				amp[k] += a[k];
+			if (cls_rgb)
+				cls_rgb[cls][k] = a[k] * e[k];
+			if (cls_amp)
+				cls_amp[cls][k] = a[k];
 		}
 	}
 }
@@ -386,6 +458,30 @@ struct shade_scratch {
 	size_t *order;
 };
 
+
+/*
+ * The amplitudes per lobe class (0 reflective, 1 transmissive) and channel
+ * of `monitor`'s lobes over views vi with weights w at their image points
+ * pxy: per view the 4 pixels around its point, bilinear, as env_term
+ * classifies them from p, unscaled by g (what the sweeps measured). Views
+ * without that monitor's matte add 0.
+ */
+static void class_amplitude(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n,
+			    const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
+			    double amp[2][3])
+{
+	memset(amp, 0, 2 * sizeof(amp[0]));
+	for (size_t j = 0; j < nv; j++) {
+		struct tap_set t;
+		if (!view_em(&s->m->view[vi[j]], monitor)->data)
+			continue;
+		view_taps(s, monitor, p, n, vi[j], pxy[j], &t);
+		for (int k = 0; k < t.nt; k++)
+			for (int cls = 0; cls < 2; cls++)
+				for (int c = 0; t.have[k][cls] && c < 3; c++)
+					amp[cls][c] += w[j] * t.bw[k] * t.lob[k][cls].a[c];
+	}
+}
 
 /*
  * The terms of the surface point `hit` seen through pixel (x, y): the blended
@@ -598,7 +694,7 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		tc.n = 0;
 		if (nsel_e[mo])
 			env_term(s, mo, hit->p, hit->n, vie[mo], we[mo], nsel_e[mo],
-				 (const double(*)[2])pxye[mo], &tc, e[mo], NULL);
+				 (const double(*)[2])pxye[mo], &tc, e[mo], NULL, NULL);
 		/*
 		 * A view of the blend without this monitor's matte: its share is the
 		 * monitor's term blended over the views that have it (ULR), but no more
@@ -606,7 +702,7 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		 * other monitor (radiance is conserved, so a pixel's lobes hold at most
 		 * its alpha), times 1 - g of its pixel. render.h.
 		 */
-		double cap[ULR_MAX_K][3], fac[ULR_MAX_K];
+		double cap[ULR_MAX_K][3], fac[ULR_MAX_K], own[ULR_MAX_K][2][3];
 		bool need = false;
 		for (size_t j = 0; j < nN && nr[mo]; j++) {
 			const struct rnd_view *v = &m->view[vN[j]];
@@ -619,6 +715,9 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 			if (v->smooth.data && !m->no_extrapolation)
 				bilerp(&v->smooth, pN[j][0], pN[j][1], 0, 1, &gd);
 			lobe_amplitude(v, 1 - mo, pN[j][0], pN[j][1], other);
+			/* its own bundles on the other monitor, by class */
+			class_amplitude(s, 1 - mo, hit->p, hit->n, &vN[j], (const double[]){ 1 }, 1,
+					(const double(*)[2])pN[j], own[j]);
 			fac[j] = wN[j] * fmax(0, 1 - gd);
 			for (int c = 0; c < 3; c++) {
 				cap[j][c] = fmax(0, aj - other[c]);
@@ -627,13 +726,28 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		}
 		if (!need)
 			continue;
-		double chat[3], ahat[3];
+		/*
+		 * Each class's bundle as the views that swept this monitor see it: its
+		 * amplitude here (camp) and on the other monitor (oamp). A view's own
+		 * lobes of that class on the other monitor hold that much of the bundle
+		 * already; it gets the rest, at most camp (render.h).
+		 */
+		double chat[3], crgb[2][3], camp[2][3], oamp[2][3];
 		env_term(s, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], &tc, chat,
-			 ahat);
+			 crgb, camp);
+		class_amplitude(s, 1 - mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], oamp);
 		for (size_t j = 0; j < nN; j++)
 			for (int c = 0; fac[j] > 0 && c < 3; c++) {
-				double f = ahat[c] > cap[j][c] ? cap[j][c] / ahat[c] : 1;
-				e[mo][c] += fac[j] * f * chat[c];
+				double ci = 0, ai = 0;
+				for (int cls = 0; cls < 2; cls++) {
+					if (!(camp[cls][c] > 0))
+						continue;
+					double give = fmin(camp[cls][c], fmax(0, camp[cls][c] + oamp[cls][c] - own[j][cls][c]));
+					ci += give / camp[cls][c] * crgb[cls][c];
+					ai += give;
+				}
+				double f = ai > cap[j][c] ? cap[j][c] / ai : 1;
+				e[mo][c] += fac[j] * f * ci;
 			}
 	}
 	*al_out = fmin(1, fmax(0, al));

@@ -38,26 +38,44 @@
  *    monitor's term takes the lobes of those of them that swept it, with
  *    those weights. A viewpoint of the blend that did not sweep a monitor
  *    (camera 0 and the bottom one) has no measure of that monitor's light:
- *    its share is imputed as the monitor's term blended over the k nearest
- *    viewpoints that have its matte (ULR), but no more than its own mattes
- *    leave of its pixel, alpha minus the amplitudes of its lobes on the other
- *    monitor (radiance is conserved: a pixel's lobes hold at most its alpha),
- *    the imputed lobes scaled down to fit, per channel, and times 1 - g of
- *    its pixel as a measured lobe is (a diffuse pixel's monitor light is in
- *    its Lambertian term, render/relight.h). Why: blending each monitor over
- *    its own viewpoints handed the bottom light of cameras 4 and 5 (40 deg
- *    above) to camera 0 at full weight on top of what camera 0's own model
- *    already holds (beer demo scan, apartment, p0 c0: the bottom part 3.5x
- *    the truth's); imputing nothing lost the light a ball lens does bring
- *    from below to camera 0 (glass sphere, p0 c0, apartment: 0.003x).
- *    Measured (bench_render --account-spool on the beer demo scan and an
- *    8-position glass-sphere spool, apartment/park/night/sunset x views
- *    0 1 2 4 6 7 8 10; per-monitor blend -> this): bottom part render /
- *    truth worst 3.51 -> 1.75 (beer), 1.90 -> 2.08 (glass sphere), median
- *    factor off 1.41 -> 1.32, 1.21 -> 1.42 (the glass sphere's g is > 0 on
- *    much of the ball: it takes its lobes' share too); bottom-part PSNR 44.06
- *    -> 45.65, 47.38 -> 48.07 dB; whole render 24.18 -> 24.13, 25.37 -> 25.24
- *    dB. test_render_bottom/test_bottom_blend.
+ *    its share is imputed from the monitor's term blended over the k nearest
+ *    viewpoints that have its matte (ULR), per lobe class (reflective,
+ *    transmissive): those views see each class's bundle with some amplitude
+ *    on this monitor and some on the other; the view's own lobes of that
+ *    class on the other monitor hold part of the bundle already, and it gets
+ *    the rest, at most what those views put on this monitor (a bundle's
+ *    strength, the light that passes the medium, changes slowly with the
+ *    view; where it goes is what the view's own lobes say). Then, as
+ *    before, no more than its own mattes leave of its pixel, alpha minus the
+ *    amplitudes of its lobes on the other monitor (radiance is conserved: a
+ *    pixel's lobes hold at most its alpha), the imputed lobes scaled down to
+ *    fit, per channel, and times 1 - g of its pixel as a measured lobe is (a
+ *    diffuse pixel's monitor light is in its Lambertian term,
+ *    render/relight.h). Why per class: the cap alone let the beer's liquid
+ *    at camera 0, whose transmissive back lobe of 0.27 holds all that passes
+ *    the beer (the rest of alpha is absorbed), take the bottom lobes of
+ *    cameras 4 and 5 on top (the bottom part 5-18x the truth's, demo scan and
+ *    bench spools, p0 c0); the glass sphere's rim pixels, whose back lobes
+ *    hold part of the bundle, keep the rest (with class presence alone, a
+ *    view's lobe of that class shutting its imputation, they fell to 0.55x).
+ *    Measured: tests/bench/bench_render --account-spool (README "Light
+ *    accounting"), figures in the commit.
+ *    Why imputed at all: blending each monitor over its own viewpoints handed
+ *    the bottom light of cameras 4 and 5 (40 deg above) to camera 0 at full
+ *    weight on top of what camera 0's own model already holds (beer demo
+ *    scan, apartment, p0 c0: the bottom part 3.5x the truth's); imputing
+ *    nothing lost the light a ball lens does bring from below to camera 0
+ *    (glass sphere, p0 c0, apartment: 0.003x). test_render_bottom/
+ *    test_bottom_blend.
+ *    A measured lobe of a pixel with g > 0 is weighted by 1 - g L / A
+ *    (at least 1 - g), not 1 - g: A its pixel's lobe amplitudes (luminance),
+ *    L the light its Lambertian model says reaches it from the monitor at
+ *    full white, so the lobes and the Lambertian term together give what the
+ *    sweeps measured. Why: the light images took clear pixels for diffuse
+ *    (seen through the empty glass above the beer's foam: g 0.94, a
+ *    transmissive lobe of 0.78, L 0.02) and 1 - g dropped their lobes (the
+ *    back part of the beer at p0 c0 10 % dark). test_render_bottom/
+ *    test_lobes_of_diffuse_pixels.
  *    The lobes of the 4
  *    pixels around P's projection (bilinear weights, times the view's) are
  *    each reprojected from the monitor plane — the back monitor fixed in the

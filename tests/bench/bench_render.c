@@ -23,6 +23,8 @@
  * rotations and monitors are set as above).
  * --account-spool: the light-accounting table of one view (judge_views() index)
  * of an existing spool with its hull, such as the demo's scan (tests/demo.sh).
+ * --env white (account-spool and --diag): a uniform map of 1, each part's
+ * energy apart from where the lobes point.
  *
  * Spools are built once by tests/integration/render_spool.sh (scansim
  * capture-set + scanfit; the demo plan, 12 positions unless --positions, with
@@ -674,6 +676,17 @@ struct judge_env {
 static int judge_env_load(const char *name, struct env_map *env, struct vt_err *err)
 {
 	int kind = envgen_kind_of(name);
+	if (!strcmp(name, "white")) {
+		/* a uniform map of 1: each part's energy without the lobes' directions (diagnostics) */
+		struct vt_image img = { 0 };
+		int rc = img_alloc(&img, 512, 256, 3, err);
+		for (size_t i = 0; !rc && i < 512 * 256 * 3; i++)
+			img.data[i] = 1;
+		if (!rc)
+			rc = env_init(env, &img, err);
+		img_free(&img);
+		return rc;
+	}
 	if (kind >= 0) {
 		struct vt_image img = { 0 };
 		int rc = envgen_make((enum envgen_kind)kind, 512, 256, &img, err);

@@ -270,12 +270,14 @@ static void set_cam0_back(double frac)
 /*
  * C'' is one blend over the viewpoints that have mattes, and a view of it
  * without the bottom monitor's matte takes the bottom term of the views that
- * have one, but no more than its own lobes leave of its alpha (render.h).
- * Camera 0 without any matte, or with a back matte whose lobes hold nothing:
- * the bottom light of cameras 4 and 5 (0.5 alpha) whole. With back lobes of
- * 0.75 alpha: a quarter of alpha is left, half of theirs. With back lobes of
- * alpha: none at its own pose, where before the whole came in; halfway up to
- * camera 4, a part.
+ * have one, but per lobe class only what its own lobes on the back monitor
+ * leave of the bundle those views see (render.h): cameras 4 and 5 see a
+ * transmissive bundle of 0.5 alpha, all of it on the bottom monitor. Camera
+ * 0 without any matte, or with a back matte whose lobes hold nothing: their
+ * 0.5 alpha whole. With transmissive back lobes of 0.25 alpha, the bundle's
+ * other 0.25: half (the cap alone, alpha minus its lobes, let all of it in).
+ * With 0.75 alpha or alpha: none (the cap let in half of it at 0.75). Halfway
+ * up to camera 4, a part.
  */
 static void test_bottom_blend(void)
 {
@@ -300,21 +302,73 @@ static void test_bottom_blend(void)
 	CHECK(n > 50);
 	set_cam0_back(0);
 	double empty0 = mean_cpp(&env, 0, 0, 0, &n);
+	set_cam0_back(0.25);
+	double quarter0 = mean_cpp(&env, 0, 0, 0, &n);
 	set_cam0_back(0.75);
 	double part0 = mean_cpp(&env, 0, 0, 0, &n);
 	set_cam0_back(1);
 	double full0 = mean_cpp(&env, 0, 0, 0, &n);
 	CHECK(n > 50);
 	double full_mid = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
-	printf("  camera 0's C'': no matte %.3f, empty back matte %.3f, back lobes 0.75 alpha %.3f, "
-	       "alpha %.3f; halfway to camera 4: %.3f -> %.3f\n",
-	       none0, empty0, part0, full0, none_mid, full_mid);
+	printf("  camera 0's C'': no matte %.3f, empty back matte %.3f, back lobes 0.25 alpha %.3f, "
+	       "0.75 alpha %.3f, alpha %.3f; halfway to camera 4: %.3f -> %.3f\n",
+	       none0, empty0, quarter0, part0, full0, none_mid, full_mid);
 	CHECK(none0 > 0.25);
 	CHECK_NEAR(empty0, none0, 1e-6);
-	CHECK_NEAR(part0, 0.5 * none0, 0.03);
+	CHECK_NEAR(quarter0, 0.5 * none0, 0.03);
+	CHECK(part0 < 0.01);
 	CHECK_NEAR(full0, 0, 1e-6);
 	CHECK(full_mid > 0.05 && full_mid < 0.8 * none_mid);
 	set_cam0_back(-1);
+	env_free(&env);
+}
+
+/*
+ * Cameras 4 and 5's pixels given a Lambertian model (relight.h: g, b) as if
+ * their light images had found them diffuse. With b = 0 (the model says no
+ * monitor light reaches them) their lobes keep their light: C'' as without
+ * it, 0.5 (1 - g alone left 0.05). With b facing the bottom monitor (its
+ * Lambertian light there more than the lobes hold) the lobes give way to it:
+ * (1 - g) 0.5.
+ */
+static void set_upper_smooth(double g, double bz)
+{
+	for (size_t v = 0; v < model.n_views; v++) {
+		struct rnd_view *vw = &model.view[v];
+		if (!vw->em_bottom.data)
+			continue;
+		img_free(&vw->smooth);
+		if (g < 0 || img_alloc(&vw->smooth, W, H, RELIGHT_SMOOTH_CHANNELS, NULL))
+			continue;
+		for (size_t i = 0; i < W * H; i++) {
+			float *sp = vw->smooth.data + RELIGHT_SMOOTH_CHANNELS * i;
+			sp[0] = (float)g;
+			for (int c = 0; c < 3; c++)
+				sp[3 + 3 * c] = (float)bz;
+		}
+	}
+}
+
+static void test_lobes_of_diffuse_pixels(void)
+{
+	struct env_map env;
+	size_t n;
+	if (quadrant_env(&env)) {
+		CHECK(0);
+		return;
+	}
+	double plain = mean_cpp(&env, 4, 0, 0, &n);
+	set_upper_smooth(0.9, 0);
+	double clear = mean_cpp(&env, 4, 0, 0, &n);
+	set_upper_smooth(0.9, -1);
+	double diffuse = mean_cpp(&env, 4, 0, 0, &n);
+	set_upper_smooth(-1, 0);
+	printf("  camera 4's C'': %.3f; g 0.9 and no Lambertian monitor light %.3f; g 0.9 facing the bottom "
+	       "monitor %.3f\n", plain, clear, diffuse);
+	CHECK(n > 50);
+	CHECK_NEAR(plain, 0.5, 0.03);
+	CHECK_NEAR(clear, plain, 1e-6);
+	CHECK_NEAR(diffuse, 0.1 * plain, 1e-3);
 	env_free(&env);
 }
 
@@ -371,6 +425,7 @@ int main(int argc, char **argv)
 	}
 	RUN(test_bottom_term);
 	RUN(test_bottom_blend);
+	RUN(test_lobes_of_diffuse_pixels);
 	RUN(test_relight_skip_bottom);
 	rnd_model_free(&model);
 	return check_done();
