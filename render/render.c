@@ -152,64 +152,6 @@ struct tap_cache {
 	struct tap_set set[2 * ULR_MAX_K];
 };
 
-/*
- * The share of pixel (x, y)'s measured monitor light that its Lambertian term
- * in C' holds (relight.h: g times the cosine-weighted light of the whole map,
- * the monitor included), for g > 0: g L / A, at most g, with A the luminance
- * of its lobes' amplitudes on that monitor (what the sweeps measured reach
- * the pixel from it) and L what its Lambertian model b says reaches it from
- * the monitor's rectangle at full white (radiance 1, seen from p; 4 x 4
- * cells). Its lobes are weighted by 1 minus that, so the two together give
- * the light the sweeps measured: a diffuse pixel (the foam: weak needles, L
- * >= A) as before, 1 - g; a clear pixel that the light images took for
- * diffuse (seen through the empty glass above the beer's foam: g 0.94, a
- * transmissive lobe of 0.78, L 0.02) keeps its lobe. Why: weighting by 1 - g
- * alone dropped that lobe and its light with it (the back part of the beer,
- * captured p0 c0, 10 % dark).
- */
-static double lambert_share(const struct shade_ctx *s, const struct rnd_view *v, int monitor, size_t x,
-			    size_t y, struct vec3 p, double g)
-{
-	const struct rnd_lobe_table *t = &v->lobes[monitor];
-	const struct vt_image *em = view_em(v, monitor);
-	if (!t->first || t->src != em->data || t->w != em->width || t->h != em->height)
-		return g;
-	double a[3] = { 0, 0, 0 };
-	size_t i = y * t->w + x;
-	for (uint32_t l = t->first[i]; l < t->first[i + 1]; l++)
-		for (int c = 0; c < 3; c++)
-			a[c] += t->lobe[l].a[c];
-	double A = 0.2126 * a[0] + 0.7152 * a[1] + 0.0722 * a[2];
-	if (!(A > 0))
-		return g;
-	struct mon_frame fr;
-	view_frame(v, monitor, &fr);
-	if (!(fr.pitch > 0) || !(fr.w_px > 0) || !(fr.h_px > 0))
-		return g;
-	/* b (relight.h) is in the lab frame of the capture: into the object frame */
-	struct mat3 to_obj = m3_rot_z(-v->turntable_deg * DEG);
-	const float *sp = img_px(&v->smooth, x, y);
-	struct vec3 b[3];
-	for (int c = 0; c < 3; c++)
-		b[c] = m3_apply(&to_obj, v3(sp[1 + 3 * c], sp[2 + 3 * c], sp[3 + 3 * c]));
-	struct vec3 nm = v3_norm(v3_cross(fr.u, fr.v));
-	double cw = fr.w_px * fr.pitch / 4, ch = fr.h_px * fr.pitch / 4, L[3] = { 0, 0, 0 };
-	for (int j = 0; j < 4; j++)
-		for (int k = 0; k < 4; k++) {
-			struct vec3 q = v3_add(fr.o, v3_add(v3_scale(fr.u, (k + 0.5) * cw), v3_scale(fr.v, (j + 0.5) * ch)));
-			struct vec3 d = v3_sub(q, p);
-			double r2 = v3_dot(d, d);
-			if (!(r2 > 0))
-				continue;
-			d = v3_scale(d, 1 / sqrt(r2));
-			double dom = cw * ch * fabs(v3_dot(nm, d)) / r2;
-			for (int c = 0; c < 3; c++)
-				L[c] += fmax(0, v3_dot(b[c], d)) * dom;
-		}
-	double Ll = 0.2126 * L[0] + 0.7152 * L[1] + 0.0722 * L[2];
-	return g * fmin(1, Ll / A);
-}
-
 static void view_taps(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n, size_t vi,
 		      const double pxy[2], struct tap_set *t)
 {
@@ -229,8 +171,6 @@ static void view_taps(const struct shade_ctx *s, int monitor, struct vec3 p, str
 		y = y < 0 ? 0 : y >= (long)em->height ? (long)em->height - 1 : y;
 		/* a diffuse pixel's monitor light is its Lambertian term in C' (relight.h) */
 		double gd = v->smooth.data && !s->m->no_extrapolation ? img_px(&v->smooth, (size_t)x, (size_t)y)[0] : 0;
-		if (gd > 0)
-			gd = lambert_share(s, v, monitor, (size_t)x, (size_t)y, p, gd);
 		if (gd >= 1)
 			continue;
 		rnd_lobe_classify(v, monitor, (size_t)x, (size_t)y, p, n, s->eye, t->lob[t->nt], t->have[t->nt]);

@@ -67,15 +67,6 @@
  *    nothing lost the light a ball lens does bring from below to camera 0
  *    (glass sphere, p0 c0, apartment: 0.003x). test_render_bottom/
  *    test_bottom_blend.
- *    A measured lobe of a pixel with g > 0 is weighted by 1 - g L / A
- *    (at least 1 - g), not 1 - g: A its pixel's lobe amplitudes (luminance),
- *    L the light its Lambertian model says reaches it from the monitor at
- *    full white, so the lobes and the Lambertian term together give what the
- *    sweeps measured. Why: the light images took clear pixels for diffuse
- *    (seen through the empty glass above the beer's foam: g 0.94, a
- *    transmissive lobe of 0.78, L 0.02) and 1 - g dropped their lobes (the
- *    back part of the beer at p0 c0 10 % dark). test_render_bottom/
- *    test_lobes_of_diffuse_pixels.
  *    The lobes of the 4
  *    pixels around P's projection (bilinear weights, times the view's) are
  *    each reprojected from the monitor plane — the back monitor fixed in the

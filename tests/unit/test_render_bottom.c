@@ -324,55 +324,6 @@ static void test_bottom_blend(void)
 }
 
 /*
- * Cameras 4 and 5's pixels given a Lambertian model (relight.h: g, b) as if
- * their light images had found them diffuse. With b = 0 (the model says no
- * monitor light reaches them) their lobes keep their light: C'' as without
- * it, 0.5 (1 - g alone left 0.05). With b facing the bottom monitor (its
- * Lambertian light there more than the lobes hold) the lobes give way to it:
- * (1 - g) 0.5.
- */
-static void set_upper_smooth(double g, double bz)
-{
-	for (size_t v = 0; v < model.n_views; v++) {
-		struct rnd_view *vw = &model.view[v];
-		if (!vw->em_bottom.data)
-			continue;
-		img_free(&vw->smooth);
-		if (g < 0 || img_alloc(&vw->smooth, W, H, RELIGHT_SMOOTH_CHANNELS, NULL))
-			continue;
-		for (size_t i = 0; i < W * H; i++) {
-			float *sp = vw->smooth.data + RELIGHT_SMOOTH_CHANNELS * i;
-			sp[0] = (float)g;
-			for (int c = 0; c < 3; c++)
-				sp[3 + 3 * c] = (float)bz;
-		}
-	}
-}
-
-static void test_lobes_of_diffuse_pixels(void)
-{
-	struct env_map env;
-	size_t n;
-	if (quadrant_env(&env)) {
-		CHECK(0);
-		return;
-	}
-	double plain = mean_cpp(&env, 4, 0, 0, &n);
-	set_upper_smooth(0.9, 0);
-	double clear = mean_cpp(&env, 4, 0, 0, &n);
-	set_upper_smooth(0.9, -1);
-	double diffuse = mean_cpp(&env, 4, 0, 0, &n);
-	set_upper_smooth(-1, 0);
-	printf("  camera 4's C'': %.3f; g 0.9 and no Lambertian monitor light %.3f; g 0.9 facing the bottom "
-	       "monitor %.3f\n", plain, clear, diffuse);
-	CHECK(n > 50);
-	CHECK_NEAR(plain, 0.5, 0.03);
-	CHECK_NEAR(clear, plain, 1e-6);
-	CHECK_NEAR(diffuse, 0.1 * plain, 1e-3);
-	env_free(&env);
-}
-
-/*
  * A lamp below the horizon (elevation -60 deg): its light cell lies over the
  * bottom monitor. A map lit only below reaches it without the flag, and
  * (nearly) not with RELIGHT_SKIP_BOTTOM.
@@ -425,7 +376,6 @@ int main(int argc, char **argv)
 	}
 	RUN(test_bottom_term);
 	RUN(test_bottom_blend);
-	RUN(test_lobes_of_diffuse_pixels);
 	RUN(test_relight_skip_bottom);
 	rnd_model_free(&model);
 	return check_done();
