@@ -58,8 +58,15 @@
  *    bench spools, p0 c0); the glass sphere's rim pixels, whose back lobes
  *    hold part of the bundle, keep the rest (with class presence alone, a
  *    view's lobe of that class shutting its imputation, they fell to 0.55x).
- *    Measured: tests/bench/bench_render --account-spool (README "Light
- *    accounting"), figures in the commit.
+ *    Measured (bench_render --account-spool, README "Light accounting";
+ *    cap alone -> this): beer demo scan p0 c0, bottom part / truth 7.1 ->
+ *    2.1 (city), 21 -> 3.2 (apartment), render vs ceiling 21.9 -> 22.7,
+ *    20.9 -> 23.3 dB; bench spools 80x60, 12 positions, beer, glass sphere,
+ *    wine glass, mug x park, night, studio, sunset, sky, apartment x views
+ *    0 2 6 7: bottom-part PSNR 52.0 -> 53.6 dB, render vs ceiling 25.49 ->
+ *    25.54 (captured), 24.92 -> 24.94 dB (novel), beer +0.16 / +0.13 dB,
+ *    the worst row -0.73 dB (wine glass, novel c0/c1, apartment: its bottom
+ *    part 2.5x -> 1.0x the truth's, which had hidden a deficit elsewhere).
  *    Why imputed at all: blending each monitor over its own viewpoints handed
  *    the bottom light of cameras 4 and 5 (40 deg above) to camera 0 at full
  *    weight on top of what camera 0's own model already holds (beer demo
