@@ -180,9 +180,14 @@ static void view_taps(const struct shade_ctx *s, int monitor, struct vec3 p, str
 	}
 }
 
+/*
+ * The blended lobes' C'' of `monitor` over views vi with weights w: the sum
+ * over both classes into rgb; with cls_rgb, cls_amp (may be NULL) each
+ * class's C'' and amplitudes apart (0 reflective, 1 transmissive).
+ */
 static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n,
 		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
-		     struct tap_cache *tc, double rgb[3], double amp[3])
+		     struct tap_cache *tc, double rgb[3], double cls_rgb[2][3], double cls_amp[2][3])
 {
 	struct rlobe lob[MAX_TAPS][2];
 	bool have[MAX_TAPS][2];
@@ -190,8 +195,13 @@ static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, stru
 	size_t nt = 0;
 
 	rgb[0] = rgb[1] = rgb[2] = 0;
-	if (amp)
-		amp[0] = amp[1] = amp[2] = 0;
+	for (int cls = 0; cls < 2; cls++)
+		for (int k = 0; k < 3; k++) {
+			if (cls_rgb)
+				cls_rgb[cls][k] = 0;
+			if (cls_amp)
+				cls_amp[cls][k] = 0;
+		}
 	for (size_t j = 0; j < nv; j++) {
 		struct tap_set local, *t = NULL;
 		for (int i = 0; i < tc->n && !t; i++)
@@ -246,8 +256,10 @@ static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, stru
 		env_gauss(s->env, &g, e);
 		for (int k = 0; k < 3; k++) {
 			rgb[k] += a[k] * e[k];
-			if (amp)
-				amp[k] += a[k];
+			if (cls_rgb)
+				cls_rgb[cls][k] = a[k] * e[k];
+			if (cls_amp)
+				cls_amp[cls][k] = a[k];
 		}
 	}
 }
@@ -387,6 +399,30 @@ struct shade_scratch {
 	size_t *order;
 };
 
+
+/*
+ * The amplitudes per lobe class (0 reflective, 1 transmissive) and channel
+ * of `monitor`'s lobes over views vi with weights w at their image points
+ * pxy: per view the 4 pixels around its point, bilinear, as env_term
+ * classifies them from p, unscaled by g (what the sweeps measured). Views
+ * without that monitor's matte add 0.
+ */
+static void class_amplitude(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n,
+			    const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
+			    double amp[2][3])
+{
+	memset(amp, 0, 2 * sizeof(amp[0]));
+	for (size_t j = 0; j < nv; j++) {
+		struct tap_set t;
+		if (!view_em(&s->m->view[vi[j]], monitor)->data)
+			continue;
+		view_taps(s, monitor, p, n, vi[j], pxy[j], &t);
+		for (int k = 0; k < t.nt; k++)
+			for (int cls = 0; cls < 2; cls++)
+				for (int c = 0; t.have[k][cls] && c < 3; c++)
+					amp[cls][c] += w[j] * t.bw[k] * t.lob[k][cls].a[c];
+	}
+}
 
 /*
  * The terms of the surface point `hit` seen through pixel (x, y): the blended
@@ -612,7 +648,7 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		tc.n = 0;
 		if (nsel_e[mo])
 			env_term(s, mo, hit->p, hit->n, vie[mo], we[mo], nsel_e[mo],
-				 (const double(*)[2])pxye[mo], &tc, e[mo], NULL);
+				 (const double(*)[2])pxye[mo], &tc, e[mo], NULL, NULL);
 		/*
 		 * A view of the blend without this monitor's matte: its share is the
 		 * monitor's term blended over the views that have it (ULR), but no more
@@ -620,7 +656,7 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		 * other monitor (radiance is conserved, so a pixel's lobes hold at most
 		 * its alpha), times 1 - g of its pixel. render.h.
 		 */
-		double cap[ULR_MAX_K][3], fac[ULR_MAX_K];
+		double cap[ULR_MAX_K][3], fac[ULR_MAX_K], own[ULR_MAX_K][2][3];
 		bool need = false;
 		for (size_t j = 0; j < nN && nr[mo]; j++) {
 			const struct rnd_view *v = &m->view[vN[j]];
@@ -633,6 +669,9 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 			if (v->smooth.data && !m->no_extrapolation)
 				bilerp(&v->smooth, pN[j][0], pN[j][1], 0, 1, &gd);
 			lobe_amplitude(v, 1 - mo, pN[j][0], pN[j][1], other);
+			/* its own bundles on the other monitor, by class */
+			class_amplitude(s, 1 - mo, hit->p, hit->n, &vN[j], (const double[]){ 1 }, 1,
+					(const double(*)[2])pN[j], own[j]);
 			fac[j] = wN[j] * fmax(0, 1 - gd);
 			for (int c = 0; c < 3; c++) {
 				cap[j][c] = fmax(0, aj - other[c]);
@@ -641,13 +680,28 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		}
 		if (!need)
 			continue;
-		double chat[3], ahat[3];
+		/*
+		 * Each class's bundle as the views that swept this monitor see it: its
+		 * amplitude here (camp) and on the other monitor (oamp). A view's own
+		 * lobes of that class on the other monitor hold that much of the bundle
+		 * already; it gets the rest, at most camp (render.h).
+		 */
+		double chat[3], crgb[2][3], camp[2][3], oamp[2][3];
 		env_term(s, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], &tc, chat,
-			 ahat);
+			 crgb, camp);
+		class_amplitude(s, 1 - mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], oamp);
 		for (size_t j = 0; j < nN; j++)
 			for (int c = 0; fac[j] > 0 && c < 3; c++) {
-				double f = ahat[c] > cap[j][c] ? cap[j][c] / ahat[c] : 1;
-				e[mo][c] += fac[j] * f * chat[c];
+				double ci = 0, ai = 0;
+				for (int cls = 0; cls < 2; cls++) {
+					if (!(camp[cls][c] > 0))
+						continue;
+					double give = fmin(camp[cls][c], fmax(0, camp[cls][c] + oamp[cls][c] - own[j][cls][c]));
+					ci += give / camp[cls][c] * crgb[cls][c];
+					ai += give;
+				}
+				double f = ai > cap[j][c] ? cap[j][c] / ai : 1;
+				e[mo][c] += fac[j] * f * ci;
 			}
 	}
 	*al_out = fmin(1, fmax(0, al));
