@@ -1,4 +1,5 @@
 #include "render/relight.h"
+#include "render/relight_lobe.h"
 
 #include <errno.h>
 #include <math.h>
@@ -11,6 +12,24 @@ static int cmp_double(const void *a, const void *b)
 {
 	double x = *(const double *)a, y = *(const double *)b;
 	return (x > y) - (x < y);
+}
+
+/* The cells' radius: the median nearest-neighbour angle between light directions, >= 10 deg. */
+static double cell_cap(const struct vec3 *dir, size_t n, double *nn)
+{
+	for (size_t j = 0; j < n; j++) {
+		double best = VT_PI;
+		for (size_t i = 0; i < n; i++) {
+			if (i == j)
+				continue;
+			double a = acos(fmax(-1, fmin(1, v3_dot(dir[i], dir[j]))));
+			if (a > 1e-6)
+				best = fmin(best, a);
+		}
+		nn[j] = best;
+	}
+	qsort(nn, n, sizeof(double), cmp_double);
+	return fmax(10 * DEG, n > 1 ? nn[n / 2] : 30 * DEG);
 }
 
 /* A monitor's rectangle in the lab frame at one turntable angle. */
@@ -122,20 +141,7 @@ static int make_cells(const struct rig *rig, const struct pca_model *pca, double
 		double s = lt->distance_mm > 0 ? fmin(1, lt->radius_mm / lt->distance_mm) : 0;
 		c->omega[j] = 2 * VT_PI * (1 - sqrt(1 - s * s));
 	}
-	/* the cell radius: median nearest-neighbour angle between light directions */
-	for (size_t j = 0; j < n; j++) {
-		double best = VT_PI;
-		for (size_t i = 0; i < n; i++) {
-			if (i == j)
-				continue;
-			double a = acos(fmax(-1, fmin(1, v3_dot(dir[i], dir[j]))));
-			if (a > 1e-6)
-				best = fmin(best, a);
-		}
-		nn[j] = best;
-	}
-	qsort(nn, n, sizeof(double), cmp_double);
-	double cap = fmax(10 * DEG, n > 1 ? nn[n / 2] : 30 * DEG);
+	double cap = cell_cap(dir, n, nn);
 	double cos_cap = cos(cap);
 	double du = 2 * VT_PI / (double)W, dv = VT_PI / (double)H;
 	for (size_t y = 0; y < H; y++) {
@@ -301,6 +307,35 @@ static double none_lookup(const double *g, struct vec3 u, int k)
 	return v;
 }
 
+/*
+ * Whether a lobe (relight_lobe.h, capture frame) lies inside the cells as they
+ * stand for this render: its centre and four points 2 sigma (at least one
+ * texel) out are in some light's cell; else its light is partly the
+ * monitors' (the matte term) or unsampled, and eq. 6 stays.
+ */
+static bool lobe_in_cells(const struct relight_cells *c, const struct vt_image *cl, const struct mat3 *to_lab,
+			  const float *lobe)
+{
+	if (!c->cell || c->w != cl->width || c->h != cl->height)
+		return false;
+	struct vec3 u = m3_apply(to_lab, v3(lobe[1], lobe[2], lobe[3]));
+	struct vec3 a = fabs(u.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0);
+	struct vec3 e1 = v3_norm(v3_cross(a, u)), e2 = v3_cross(u, e1);
+	double r = fmax(2 * lobe[4], VT_PI / (double)c->h);
+	for (int p = 0; p < 5; p++) {
+		double ang = p * VT_PI / 2, rr = p ? r : 0;
+		struct vec3 d = v3_norm(v3_add(v3_scale(u, cos(rr)),
+					       v3_scale(v3_add(v3_scale(e1, cos(ang)), v3_scale(e2, sin(ang))), sin(rr))));
+		double pol = acos(fmax(-1, fmin(1, d.z))), az = atan2(d.y, d.x);
+		long x = (long)floor((az + VT_PI) / (2 * VT_PI) * (double)c->w), y = (long)floor(pol / VT_PI * (double)c->h);
+		x = ((x % (long)c->w) + (long)c->w) % (long)c->w;
+		y = y < 0 ? 0 : y >= (long)c->h ? (long)c->h - 1 : y;
+		if (c->cell[(size_t)y * c->w + (size_t)x] < 0)
+			return false;
+	}
+	return true;
+}
+
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		 const struct env_map *env, double render_tt_deg, unsigned flags,
 		 struct relight_cells *cache, const struct vt_image *smooth, struct vt_image *out,
@@ -338,8 +373,18 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 	if (!rc && smooth) {
 		struct mat3 to_lab = m3_rot_z((render_tt_deg - view_tt_deg) * DEG);
 		memcpy(g, c->none_g, 3 * LT_W * LT_H * sizeof(double));
+		const struct vt_image *cl = cell_level(env);
 		for (size_t i = 0; i < out->width * out->height; i++) {
 			const float *sp = smooth->data + RELIGHT_SMOOTH_CHANNELS * i;
+			const float *lobe = sp + RELIGHT_LOBE_CHANNEL;
+			double lob[3];
+			bool use_lobe = lobe[0] > 0 && lobe_in_cells(c, cl, &to_lab, lobe);
+			if (use_lobe)
+				rlobe_eval(lobe, env, &to_lab, lob);
+			for (int k = 0; k < 3 && use_lobe; k++) {
+				float *o = &out->data[3 * i + (size_t)k];
+				*o = (float)((1 - lobe[0]) * *o + lobe[0] * lob[k]);
+			}
 			if (!(sp[0] > 0))
 				continue;
 			for (int k = 0; k < 3; k++) {
@@ -439,8 +484,26 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 	hi = fmax(hi, lo + 0.05);
 	if (!rc)
 		rc = img_alloc(out, pca->width, pca->height, RELIGHT_SMOOTH_CHANNELS, err);
+	/* the lobes' inputs: the cells' radius, the lamps' angular radius, the noise per lamp
+	 * (the PCA's achieved error where it is above its bound) */
+	double *nn = malloc(n * sizeof(double)), *sdl = malloc(n * sizeof(double)), r_lamp = 0;
+	float *lp = malloc(3 * n * sizeof(float));
+	if (!rc && (!nn || !sdl || !lp))
+		rc = -ENOMEM;
+	double cap = rc ? 0 : cell_cap(dir, n, nn);
+	for (size_t j = 0; !rc && j < n; j++) {
+		const struct rig_light *lt = &rig->light[pca->light[j]];
+		double sr = lt->distance_mm > 0 ? fmin(1, lt->radius_mm / lt->distance_mm) : 0;
+		double pw = lt->radiance[1] * 2 * VT_PI * (1 - sqrt(1 - sr * sr));
+		double e = fmax(pca->rms_bound, pca->rms_error);
+		sdl[j] = pw > 0 && isfinite(e / pw) ? e / pw : INFINITY;
+		r_lamp += asin(sr) / (double)n;
+	}
 	for (size_t i = 0; !rc && i < np; i++) {
 		float *o = out->data + RELIGHT_SMOOTH_CHANNELS * i;
+		for (size_t j = 0; j < n; j++)
+			memcpy(lp + 3 * j, l + (j * np + i) * 3, 3 * sizeof(float));
+		rlobe_fit(n, dir, lp, sdl, r_lamp, cap, o + RELIGHT_LOBE_CHANNEL);
 		double s1 = 0, s2 = 0;
 		for (size_t j = 0; j < n; j++) {
 			const float *p = l + (j * np + i) * 3;
@@ -505,5 +568,8 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 	free(l);
 	free(var);
 	free(dir);
+	free(nn);
+	free(sdl);
+	free(lp);
 	return rc;
 }

@@ -159,7 +159,8 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
  * explains none of a constant response (R^2 <= 0.07 over 90 % of the
  * sphere's pixels), and the beer's foam 0.9 - 0.95 (median, demo 80x60).
  */
-#define RELIGHT_SMOOTH_CHANNELS 10
+#define RELIGHT_LOBE_CHANNEL 10 /* channels 10 .. 17: the pixel's lobe, render/relight_lobe.h */
+#define RELIGHT_SMOOTH_CHANNELS (RELIGHT_LOBE_CHANNEL + 8)
 int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struct vt_image *out,
 		       struct vt_err *err);
 

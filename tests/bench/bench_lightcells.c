@@ -16,7 +16,11 @@
  *
  *   build/bench/bench_lightcells --spool DIR --scene NAME [--pos P] [--camera C]
  *                                [--env NAME|uniform] [--spp N] [--lamps] [--smooth]
+ *                                [--classes [--disc-deg D]]
  *
+ * --classes: also the light arc's part by pixel class (print_classes), with
+ * the lamps at infinity D degrees wide (default: the lamp's own radius; the
+ * foam needs ~6 for the truth's BSDF sampling to find them).
  * --smooth: instead, render/relight.h relight_smoothness over the foam's
  * pixels and the others (quantiles): which pixels get the extrapolated light.
  *
@@ -29,6 +33,8 @@
 #include <string.h>
 
 #include "lib/cliarg.h"
+#include "lib/capture_set.h"
+#include "lib/pngio.h"
 #include "render/coverage.h"
 #include "render/relight.h"
 #include "render/render.h"
@@ -92,11 +98,311 @@ static double mean_sel(const struct vt_image *im, size_t c0, const uint8_t *sel,
 	return n ? s / (double)n : NAN;
 }
 
+
+/*
+ * --classes: the light arc's part (the truth in every cell, summed) against
+ * C' by pixel class, to say where the part's error is: the model as eq. 6
+ * with the PCA's images (sum w_j R_j), with the captured light images
+ * themselves (PCA left out), and as the renderer's C' (relight_view in the
+ * map cut to the cells, with the Lambertian model of diffuse pixels), each
+ * times the view's alpha. Classes: the foam; diffuse (relight_smoothness
+ * g > 0.5); rim (0.05 < alpha < 0.95); the rest of alpha >= 0.95 (specular /
+ * refracting); background (alpha <= 0.05). Per class: pixels, truth and
+ * model means, and the class's share of the box's squared error.
+ */
+static const struct scene *g_scene;
+static double g_disc_deg; /* --disc-deg: the ideal lamps' radius (0: the lamp's own) */
+
+static void print_classes(struct rnd_model *m, struct rnd_view *v, const char *spool, long pos,
+			  long camera, const struct vt_image *envimg, const struct cov *cv, const double *w,
+			  const struct vt_image *tsum, const uint8_t *foam, const size_t box[4])
+{
+	struct vt_err err = { "" };
+	struct pca_model *pca = &v->pca;
+	size_t n = pca->n_images, np = tsum->width * tsum->height;
+	struct vt_image mod[4] = { { 0 }, { 0 }, { 0 }, { 0 } }, sm = { 0 };
+	const char *mname[4];
+	const char *mname0[4] = { "eq. 6, PCA", "eq. 6, captured images", "renderer's C'",
+				 "eq. 6, truth's lamps at infinity" };
+	memcpy(mname, mname0, sizeof(mname));
+	if (pca_relight(pca, w, &mod[0], &err) || img_alloc(&mod[1], tsum->width, tsum->height, 3, &err) ||
+	    relight_smoothness(&m->rig, pca, &sm, &err)) {
+		printf("FAIL bench_lightcells: %s\n", err.msg);
+		return;
+	}
+	bool raw_ok = true;
+	struct capture_set cs;
+	char dir[1024];
+	snprintf(dir, sizeof(dir), "%s/captures/p%03ld/c%ld", spool, pos, camera);
+	if (cs_load(dir, &cs, &err)) {
+		printf("(no captured light images compared: %s)\n", err.msg);
+		raw_ok = false;
+	}
+	for (size_t j = 0; j < n && raw_ok; j++) {
+		const struct cs_image *ci = NULL;
+		for (size_t q = 0; q < cs.n_images; q++)
+			if (cs.image[q].kind == CS_LIGHT && cs.image[q].light == pca->light[j] &&
+			    fabs(cs.image[q].rotation_deg - pca->rotation_deg[j]) < 1e-3)
+				ci = &cs.image[q];
+		struct vt_image raw = { 0 };
+		if (!ci || cs_read_image(&cs, ci, &raw, &err) || raw.width != tsum->width ||
+		    raw.height != tsum->height) {
+			printf("(no captured light images compared: image %zu: %s)\n", j, ci ? err.msg : "not in the set");
+			raw_ok = false;
+			img_free(&raw);
+			break;
+		}
+		for (size_t i = 0; i < 3 * np; i++)
+			mod[1].data[i] += (float)(w[3 * j + i % 3] * raw.data[i]);
+		img_free(&raw);
+	}
+	/* the set's black frame (monitors as in the light images, lamps off): every image holds it */
+	struct vt_image black = { 0 };
+	if (raw_ok) {
+		size_t *bi = NULL, nb = cs_select(&cs, CS_BLACK, &bi);
+		if (nb && !cs_read_image(&cs, &cs.image[bi[0]], &black, &err) && black.width == tsum->width &&
+		    black.height == tsum->height) {
+			double sw[3] = { 0 };
+			for (size_t j = 0; j < n; j++)
+				for (int c = 0; c < 3; c++)
+					sw[c] += w[3 * j + c];
+			for (size_t i = 0; i < 3 * np; i++)
+				mod[1].data[i] -= (float)(sw[i % 3] * black.data[i]);
+			mname[1] = "eq. 6, captured images less the black frame";
+		} else {
+			img_free(&black);
+		}
+		free(bi);
+		cs_free(&cs);
+	}
+	/* the renderer's C': the map cut to the light cells */
+	struct vt_image cut = { 0 };
+	struct env_map em;
+	if (img_alloc(&cut, envimg->width, envimg->height, 3, &err))
+		return;
+	for (size_t y = 0; y < envimg->height; y++) {
+		double po = ((double)y + 0.5) / (double)envimg->height * VT_PI;
+		for (size_t x = 0; x < envimg->width; x++) {
+			double az = ((double)x + 0.5) / (double)envimg->width * 2 * VT_PI - VT_PI;
+			struct vec3 d = v3(sin(po) * cos(az), sin(po) * sin(az), cos(po));
+			if (cov_classify(cv, d) == COV_LIGHTS)
+				memcpy(img_px(&cut, x, y), img_px(envimg, x, y), 3 * sizeof(float));
+		}
+	}
+	struct relight_cells cells = { 0 };
+	if (env_init(&em, &cut, &err) ||
+	    relight_view(&m->rig, pca, v->turntable_deg, &em, v->turntable_deg,
+			 RELIGHT_SKIP_BACK | RELIGHT_SKIP_BOTTOM, &cells, &sm, &mod[2], &err)) {
+		printf("FAIL bench_lightcells: %s\n", err.msg);
+		return;
+	}
+	relight_cells_free(&cells);
+	env_free(&em);
+	img_free(&cut);
+	/* eq. 6 with ideal light images: the truth lit by each lamp as a disc of its own
+	 * angular radius at infinity (the lamp's direction from the arc centre, its power) */
+	{
+		size_t LW = 2048, LH = 1024;
+		struct vt_image lm = { 0 };
+		struct truth_render_opts to = { .spp = 16, .seed = 1, .threads = 0 };
+		if (img_alloc(&lm, LW, LH, 3, &err) || img_alloc(&mod[3], tsum->width, tsum->height, 3, &err))
+			return;
+		for (size_t j = 0; j < n; j++) {
+			const struct rig_light *lt = &m->rig.light[pca->light[j]];
+			double sr = fmin(1, lt->radius_mm / lt->distance_mm), om_px = 0;
+			double cap = g_disc_deg > 0 ? g_disc_deg * DEG : asin(sr);
+			double om = 2 * VT_PI * (1 - sqrt(1 - sr * sr));
+			memset(lm.data, 0, LW * LH * 3 * sizeof(float));
+			for (size_t y = 0; y < LH; y++) {
+				double po = ((double)y + 0.5) / (double)LH * VT_PI, sp = sin(po), cp = cos(po);
+				for (size_t x = 0; x < LW; x++) {
+					double az = ((double)x + 0.5) / (double)LW * 2 * VT_PI - VT_PI;
+					struct vec3 d = v3(sp * cos(az), sp * sin(az), cp);
+					if (v3_dot(d, cv->light[j]) >= cos(cap)) {
+						om_px += (2 * VT_PI / (double)LW) * (VT_PI / (double)LH) * sp;
+						img_px(&lm, x, y)[0] = 1;
+					}
+				}
+			}
+			for (size_t i = 0; i < LW * LH; i++)
+				if (lm.data[3 * i] > 0)
+					for (int c = 0; c < 3; c++)
+						lm.data[3 * i + (size_t)c] = (float)(lt->radiance[c] * om / om_px);
+			struct vt_image tr = { 0 };
+			struct rig_camera cam = m->rig.cam[camera];
+			rig_camera_resize(&cam, tsum->width, tsum->height, NULL);
+			if (truth_render(&cam, g_scene, v->turntable_deg, &lm, &to, &tr, NULL, &err)) {
+				printf("FAIL bench_lightcells: %s\n", err.msg);
+				return;
+			}
+			for (size_t i = 0; i < 3 * np; i++)
+				mod[3].data[i] += (float)(w[3 * j + i % 3] * tr.data[i]);
+			img_free(&tr);
+		}
+		img_free(&lm);
+	}
+	for (int k = 0; k < 3; k++)
+		for (size_t i = 0; i < np; i++)
+			for (int c = 0; c < 3; c++)
+				mod[k].data[3 * i + c] *= v->alpha.data[i * v->alpha.channels];
+	enum { FOAM, DIFFUSE, RIM, SPECULAR, BACKGROUND, NCLASS };
+	const char *cname[NCLASS] = { "foam", "diffuse (g > 0.5)", "rim (0.05 < alpha < 0.95)",
+				      "specular / refracting", "background (alpha <= 0.05)" };
+	double cnt[NCLASS] = { 0 }, tl[NCLASS] = { 0 }, ml[4][NCLASS] = { { 0 } }, se[4][NCLASS] = { { 0 } };
+	double peak = 0, set[4] = { 0 }, nn = 0;
+	for (size_t y = box[1]; y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++)
+			for (int c = 0; c < 3; c++)
+				peak = fmax(peak, img_px(tsum, x, y)[c]);
+	for (size_t y = box[1]; y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++) {
+			size_t i = y * tsum->width + x;
+			double a = v->alpha.data[i * v->alpha.channels], g = sm.data[i * sm.channels];
+			int k = foam && foam[i] ? FOAM : a <= 0.05 ? BACKGROUND : a < 0.95 ? RIM : g > 0.5 ? DIFFUSE : SPECULAR;
+			cnt[k]++;
+			nn++;
+			tl[k] += lum3(img_px(tsum, x, y));
+			for (int q = 0; q < 4; q++) {
+				ml[q][k] += lum3(img_px(&mod[q], x, y));
+				for (int c = 0; c < 3; c++) {
+					double d = img_px(&mod[q], x, y)[c] - img_px(tsum, x, y)[c];
+					se[q][k] += d * d;
+					set[q] += d * d;
+				}
+			}
+		}
+	printf("\nthe light arc's part by pixel class, p%ld c%ld: truth (every cell) against alpha x C'; "
+	       "mean luminance per pixel of the class, and the class's share of the box's squared error\n\n"
+	       "| class | pixels | truth |", pos, camera);
+	for (int q = 0; q < 4; q++)
+		printf(" %s | share of error |", mname[q]);
+	printf("\n| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+	for (int k = 0; k < NCLASS; k++) {
+		printf("| %s | %.0f | %.4g |", cname[k], cnt[k], cnt[k] ? tl[k] / cnt[k] : 0);
+		for (int q = 0; q < 4; q++)
+			printf(" %.4g | %.0f %% |", cnt[k] ? ml[q][k] / cnt[k] : 0, set[q] > 0 ? 100 * se[q][k] / set[q] : 0);
+		printf("\n");
+	}
+	{
+		size_t nl = 0, nlb = 0;
+		for (size_t i = 0; i < np; i++)
+			if (sm.data[i * sm.channels + RELIGHT_LOBE_CHANNEL] > 0) {
+				nl++;
+				size_t x = i % tsum->width, y = i / tsum->width;
+				nlb += x >= box[0] && x < box[2] && y >= box[1] && y < box[3];
+			}
+		printf("(pixels with a lobe, render/relight_lobe.h: %zu, %zu in the box; PCA rms bound %.4g, "
+		       "achieved %.4g, noise floor %.4g)\n", nl, nlb, pca->rms_bound, pca->rms_error, pca->noise_rms);
+	}
+	printf("| PSNR over the box (truth's peak) | | |");
+	for (int q = 0; q < 4; q++)
+		printf(" %.2f dB | |", (q == 1 && !raw_ok) ? NAN : 10 * log10(peak * peak / (set[q] / (3 * nn))));
+	printf("\n");
+	if (getenv("BENCH_LIGHTCELLS_DUMP")) {
+		/* truth | eq. 6 | the renderer's C', side by side, 4x (sRGB previews at one exposure) */
+		size_t W = tsum->width, H = tsum->height, S = 4;
+		struct vt_image big = { 0 };
+		if (!img_alloc(&big, 3 * W * S, H * S, 3, &err)) {
+			const struct vt_image *src[3] = { tsum, &mod[0], &mod[2] };
+			for (int q = 0; q < 3; q++)
+				for (size_t y = 0; y < H * S; y++)
+					for (size_t x = 0; x < W * S; x++)
+						memcpy(img_px(&big, (size_t)q * W * S + x, y), img_px(src[q], x / S, y / S),
+						       3 * sizeof(float));
+			double ex = log2(0.5 / fmax(1e-9, peak));
+			if (pngio_write_preview(getenv("BENCH_LIGHTCELLS_DUMP"), &big, ex, &err))
+				printf("(dump: %s)\n", err.msg);
+			img_free(&big);
+		}
+	}
+	/* the specular / refracting and rim pixels by how many lights they respond to: the
+	 * participation ratio (sum l)^2 / sum l^2 of their luminance over the images */
+	double bt[6] = { 0 }, bm[6] = { 0 }, bn[6] = { 0 }, bse[6] = { 0 };
+	static const char *bname[6] = { "none (< 1e-4 of the peak)", "1 - 1.5", "1.5 - 3", "3 - 6",
+					"6 - 12", "> 12" };
+	double *lj = calloc(n, sizeof(double)), lmax = 0;
+	struct vt_image *rj = calloc(n, sizeof(*rj));
+	for (size_t j = 0; lj && rj && j < n; j++)
+		if (pca_reconstruct(pca, j, &rj[j], &err))
+			break;
+	for (size_t j = 0; rj && j < n; j++)
+		for (size_t i = 0; rj[j].data && i < np; i++)
+			lmax = fmax(lmax, lum3(rj[j].data + 3 * i));
+	for (size_t y = box[1]; lj && rj && rj[n - 1].data && y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++) {
+			size_t i = y * tsum->width + x;
+			double a = v->alpha.data[i * v->alpha.channels], g = sm.data[i * sm.channels];
+			if ((foam && foam[i]) || a <= 0.05 || g > 0.5)
+				continue;
+			double s1 = 0, s2 = 0, mx = 0;
+			for (size_t j = 0; j < n; j++) {
+				double l = fmax(0, lum3(rj[j].data + 3 * i));
+				s1 += l, s2 += l * l, mx = fmax(mx, l);
+			}
+			double pr = s2 > 0 ? s1 * s1 / s2 : 0;
+			int b = mx < 1e-4 * lmax ? 0 : pr < 1.5 ? 1 : pr < 3 ? 2 : pr < 6 ? 3 : pr < 12 ? 4 : 5;
+			bn[b]++;
+			bt[b] += lum3(img_px(tsum, x, y));
+			bm[b] += lum3(img_px(&mod[0], x, y));
+			for (int c = 0; c < 3; c++) {
+				double d = img_px(&mod[0], x, y)[c] - img_px(tsum, x, y)[c];
+				bse[b] += d * d;
+			}
+		}
+	/* the specular pixels' mean response per lamp, by lamp and arc rotation (PCA images, RGB) */
+	if (black.data) {
+		double bs[3] = { 0 }, bc = 0;
+		for (size_t y = box[1]; y < box[3]; y++)
+			for (size_t x = box[0]; x < box[2]; x++) {
+				size_t i = y * tsum->width + x;
+				if ((foam && foam[i]) || v->alpha.data[i * v->alpha.channels] < 0.95 ||
+				    sm.data[i * sm.channels] > 0.5)
+					continue;
+				for (int c = 0; c < 3; c++)
+					bs[c] += black.data[3 * i + c];
+				bc++;
+			}
+		printf("\nthe black frame over the specular / refracting pixels: %.3g %.3g %.3g", bs[0] / bc,
+		       bs[1] / bc, bs[2] / bc);
+	}
+	img_free(&black);
+	printf("\nspecular / refracting pixels' mean light image (radiance), by image: ");
+	for (size_t j = 0; rj && j < n; j++) {
+		double sr[3] = { 0 }, cn = 0;
+		for (size_t y = box[1]; y < box[3]; y++)
+			for (size_t x = box[0]; x < box[2]; x++) {
+				size_t i = y * tsum->width + x;
+				double a = v->alpha.data[i * v->alpha.channels], g = sm.data[i * sm.channels];
+				if ((foam && foam[i]) || a < 0.95 || g > 0.5)
+					continue;
+				for (int c = 0; c < 3; c++)
+					sr[c] += rj[j].data[3 * i + c];
+				cn++;
+			}
+		printf("%s[L%d r%.0f %.3g %.3g %.3g]", j % 4 ? " " : "\n", pca->light[j], pca->rotation_deg[j],
+		       sr[0] / cn, sr[1] / cn, sr[2] / cn);
+	}
+	printf("\n");
+	printf("\nrim and specular / refracting pixels by the number of lights they respond to "
+	       "(participation ratio of their light images): sums of luminance, eq. 6 with the PCA\n\n"
+	       "| lights | pixels | truth | eq. 6 | share of the box's squared error |\n| --- | --- | --- | --- | --- |\n");
+	for (int b = 0; b < 6; b++)
+		printf("| %s | %.0f | %.4g | %.4g | %.0f %% |\n", bname[b], bn[b], bt[b], bm[b],
+		       set[0] > 0 ? 100 * bse[b] / set[0] : 0);
+	for (size_t j = 0; rj && j < n; j++)
+		img_free(&rj[j]);
+	free(rj);
+	free(lj);
+	for (int k = 0; k < 4; k++)
+		img_free(&mod[k]);
+	img_free(&sm);
+}
+
 int main(int argc, char **argv)
 {
 	const char *spool = NULL, *scn = NULL, *envn = "uniform";
 	long pos = 0, camera = 0, spp = 16;
-	bool lamps = false, bands = false, smooth = false;
+	bool lamps = false, bands = false, smooth = false, classes = false;
 	for (int i = 1; i < argc; i++) {
 		struct vt_err e = { "" };
 		int rc = 0;
@@ -118,6 +424,10 @@ int main(int argc, char **argv)
 			bands = true;
 		else if (!strcmp(argv[i], "--smooth"))
 			smooth = true;
+		else if (!strcmp(argv[i], "--classes"))
+			classes = true;
+		else if (!strcmp(argv[i], "--disc-deg") && i + 1 < argc)
+			rc = cliarg_double("--disc-deg", argv[++i], 0, 30, &g_disc_deg, &e);
 		else if (!strcmp(argv[i], "--quick"))
 			;
 		else {
@@ -301,6 +611,9 @@ int main(int argc, char **argv)
 	double st = 0, sm = 0, sft = 0, sfm = 0;
 	struct truth_render_opts to = { .spp = (int)spp, .seed = 1, .threads = 0 };
 	uint8_t *label = malloc(W * H);
+	struct vt_image tsum = { 0 };
+	if (img_alloc(&tsum, cam.width, cam.height, 3, &err))
+		return 1;
 	for (size_t j0 = 0; j0 < n; j0 += 15) {
 		size_t nj = n - j0 < 15 ? n - j0 : 15;
 		for (size_t i = 0; i < W * H; i++)
@@ -313,6 +626,9 @@ int main(int argc, char **argv)
 		}
 		for (size_t k = 0; k < nj; k++) {
 			size_t j = j0 + k;
+			for (size_t i = 0; i < cam.width * cam.height; i++)
+				for (int c = 0; c < 3; c++)
+					tsum.data[3 * i + c] += parts.data[i * parts.channels + 3 * k + c];
 			memset(wj, 0, 3 * n * sizeof(double));
 			for (int c = 0; c < 3; c++)
 				wj[3 * j + c] = w[3 * j + c];
@@ -342,8 +658,23 @@ int main(int argc, char **argv)
 		}
 		img_free(&parts);
 	}
+	{
+		double so = 0, sw = 0;
+		for (size_t j = 0; j < n; j++) {
+			const struct rig_light *lt = &m.rig.light[pca->light[j]];
+			double s = fmin(1, lt->radius_mm / lt->distance_mm);
+			so += omega_cell[j];
+			sw += w[3 * j + 1] * lt->radiance[1] * 2 * VT_PI * (1 - sqrt(1 - s * s));
+		}
+		printf("(cells' solid angle: render/coverage.h %.4f sr; relight's weights hold %.4f sr x the map's G)\n",
+		       so, sw);
+	}
 	printf("| all | | | | | | %.4g | %.4g | %.3f | %.4g | %.4g | %.3f |\n", st, sm, sm / st, sft, sfm,
 	       sfm / sft);
+	g_scene = scene;
+	if (classes)
+		print_classes(&m, v, spool, pos, camera, &envimg, &cv, w, &tsum, has_foam ? foam : NULL, box);
+	img_free(&tsum);
 	if (lamps) {
 		/* the lamp check: a disc of 8 deg radius with the lamp's power in an empty map (the
 		 * lamp's own 1.2 deg are too small for the truth's BSDF sampling to find) */

@@ -92,6 +92,7 @@
 #include "lib/spool_layout.h"
 #include "render/coverage.h"
 #include "render/hullio.h"
+#include "render/relight.h"
 #include "render/render.h"
 #include "tests/sim/envgen.h"
 #include "tests/sim/scene.h"
@@ -1054,6 +1055,98 @@ static int judge_all(const char *build, bool quick, size_t w, size_t h, size_t p
 	return status;
 }
 
+
+/*
+ * Where the light arc's part errs, at a captured view (--account-spool): the
+ * part's squared error split by pixel class (the truth's foam; diffuse: the
+ * view's relight_smoothness g > 0.5; rim: 0.05 < the view's alpha < 0.95;
+ * specular / refracting: the other pixels of alpha >= 0.95; background), for
+ * the render and for the view's own alpha x C' (relight_view in the map cut
+ * to that part): what the renderer adds to the view's data, and what the
+ * data's model (eq. 6) leaves.
+ */
+static void print_lights_classes(struct rnd_model *m, const struct vcase *vc, const struct vt_image *env0,
+				 const uint8_t *label, const struct vt_image *tparts,
+				 const struct light_split *ls, const size_t box[4], const struct vt_image *foam)
+{
+	int pos = -1, camn = -1;
+	if (strcmp(vc->kind, "captured") || sscanf(vc->name, "p%d c%d", &pos, &camn) != 2)
+		return;
+	struct rnd_view *v = NULL;
+	for (size_t i = 0; i < m->n_views; i++)
+		if (m->view[i].pos == pos && m->view[i].camera == camn && m->view[i].has_pca)
+			v = &m->view[i];
+	if (!v || v->alpha.width != tparts->width || v->alpha.height != tparts->height)
+		return;
+	struct vt_err err = { "" };
+	struct vt_image cut = { 0 }, own = { 0 }, sm = { 0 };
+	struct env_map em;
+	struct relight_cells cells = { 0 };
+	if (cov_mask_map(env0, label, 1u << COV_LIGHTS, &cut, &err) || env_init(&em, &cut, &err)) {
+		img_free(&cut);
+		return;
+	}
+	img_free(&cut);
+	int rc = relight_smoothness(&m->rig, &v->pca, &sm, &err);
+	if (!rc)
+		rc = relight_view(&m->rig, &v->pca, v->turntable_deg, &em, vc->tt,
+				  RELIGHT_SKIP_BACK | (v->em_bottom.data ? RELIGHT_SKIP_BOTTOM : 0), &cells,
+				  m->no_extrapolation ? NULL : &sm, &own, &err);
+	relight_cells_free(&cells);
+	env_free(&em);
+	if (rc) {
+		printf("(no class split: %s)\n", err.msg);
+		img_free(&sm);
+		return;
+	}
+	enum { FOAM, DIFFUSE, RIM, SPECULAR, BACKGROUND, NCLASS };
+	static const char *cname[NCLASS] = { "foam", "diffuse (g > 0.5)", "rim (0.05 < alpha < 0.95)",
+					     "specular / refracting", "background (alpha <= 0.05)" };
+	double cnt[NCLASS] = { 0 }, tl[NCLASS] = { 0 }, ml[2][NCLASS] = { { 0 } }, se[2][NCLASS] = { { 0 } };
+	double set[2] = { 0 }, nn = 0, peak = 0;
+	size_t tc = 3 * COV_LIGHTS;
+	for (size_t y = box[1]; y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++)
+			for (int c = 0; c < COV_N_PARTS * 3; c++)
+				peak = fmax(peak, img_px(tparts, x, y)[c]);
+	for (size_t y = box[1]; y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++) {
+			double a = img_px(&v->alpha, x, y)[0], g = img_px(&sm, x, y)[0];
+			int k = foam && foam->data && img_px(foam, x, y)[0] > 0.5f ? FOAM
+				: a <= 0.05 ? BACKGROUND : a < 0.95 ? RIM : g > 0.5 ? DIFFUSE : SPECULAR;
+			const float *t = img_px(tparts, x, y) + tc, *r = img_px(&ls->part, x, y) + tc;
+			float o[3];
+			for (int c = 0; c < 3; c++)
+				o[c] = (float)(a * img_px(&own, x, y)[c]);
+			cnt[k]++;
+			nn++;
+			tl[k] += lum(t);
+			ml[0][k] += lum(r);
+			ml[1][k] += lum(o);
+			for (int c = 0; c < 3; c++) {
+				double d0 = r[c] - t[c], d1 = o[c] - t[c];
+				se[0][k] += d0 * d0;
+				se[1][k] += d1 * d1;
+			}
+		}
+	set[0] = set[1] = 0;
+	for (int k = 0; k < NCLASS; k++)
+		set[0] += se[0][k], set[1] += se[1][k];
+	printf("\nthe light arc's part by pixel class (view %s p%d c%d's alpha, relight_smoothness and C'): "
+	       "mean luminance per pixel and share of the part's squared error\n\n"
+	       "| class | pixels | truth | render | share | alpha C' of the view | share |\n"
+	       "| --- | --- | --- | --- | --- | --- | --- |\n", vc->name, pos, camn);
+	for (int k = 0; k < NCLASS; k++)
+		printf("| %s | %.0f | %.4g | %.4g | %.0f %% | %.4g | %.0f %% |\n", cname[k], cnt[k],
+		       cnt[k] ? tl[k] / cnt[k] : 0, cnt[k] ? ml[0][k] / cnt[k] : 0,
+		       set[0] > 0 ? 100 * se[0][k] / set[0] : 0, cnt[k] ? ml[1][k] / cnt[k] : 0,
+		       set[1] > 0 ? 100 * se[1][k] / set[1] : 0);
+	printf("| PSNR (the full truth's peak) | | | %.2f dB | | %.2f dB | |\n",
+	       10 * log10(peak * peak / (set[0] / (3 * nn))), 10 * log10(peak * peak / (set[1] / (3 * nn))));
+	img_free(&own);
+	img_free(&sm);
+}
+
 /*
  * The light-accounting table (print_accounting) of one view of an existing
  * spool with its hull, e.g. the demo's scan (tests/demo.sh): bench_render
@@ -1118,6 +1211,7 @@ static int account_spool(const char *spool, const char *sc, const char *env_name
 		       "foam: truth (share) | foam: render |\n"
 		       "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
 		print_accounting(stdout, sc, vn, env_name, &tparts, &ls, box, has_foam ? &foam : NULL, jc.covered, fl);
+		print_lights_classes(&m, &vc[k], &env.level[0], label, &tparts, &ls, box, has_foam ? &foam : NULL);
 	} else {
 		printf("FAIL bench_render: %s\n", err.msg);
 	}

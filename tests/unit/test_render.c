@@ -544,6 +544,113 @@ static void test_relight_diffuse_plate(void)
 	img_free(&img);
 }
 
+
+/*
+ * render/relight_lobe.h: a refracting pixel whose transport from the arc's
+ * directions is a Gaussian lobe (8 degrees) centred between four lamps, in a
+ * map with a bright patch inside one light's cell. Eq. 6 hands the patch's
+ * light to that cell's lamp and multiplies it by the lamp's response (a
+ * quarter of the lobe's peak); the lobe convolved with the map sees it where
+ * the lobe is. Also: two highlights far apart and the diffuse plate keep
+ * eq. 6 (no lobe).
+ */
+static void test_relight_lobe(void)
+{
+	enum { NJ = 44 };
+	const struct rig *rig = &model.rig;
+	int32_t light[NJ];
+	float rot[NJ];
+	struct vec3 centre = v3(0, 0, rig->light_arc_z0_mm), ldir[NJ];
+	double lpow[NJ];
+	for (int j = 0; j < NJ; j++) {
+		light[j] = j % 4;
+		rot[j] = (float)(24 * (j / 4));
+		const struct rig_light *lt = &rig->light[light[j]];
+		double sr = lt->radius_mm / lt->distance_mm;
+		ldir[j] = v3_norm(v3_sub(rig_light_position(rig, (size_t)light[j], rot[j]), centre));
+		lpow[j] = lt->radiance[1] * 2 * VT_PI * (1 - sqrt(1 - sr * sr));
+	}
+	const struct rig_light *lt0 = &rig->light[0];
+	double r_lamp = asin(lt0->radius_mm / lt0->distance_mm), s_eff = 8 * VT_PI / 180;
+	double s_lobe = sqrt(s_eff * s_eff - r_lamp * r_lamp / 2), amp = 0.5; /* T's peak, per sr */
+	/* between lamps 1 and 2 of rotations 4 and 5 (elevations 35 and 55, the arc's middle) */
+	struct vec3 c = v3_norm(v3_add(v3_add(ldir[17], ldir[18]), v3_add(ldir[21], ldir[22])));
+	float mean[PCA_DIM], pc[PCA_DIM], coef[NJ];
+	for (int i = 0; i < PCA_DIM; i++)
+		mean[i] = 0, pc[i] = 1;
+	for (int j = 0; j < NJ; j++) {
+		/* the response per unit power: the lobe seen through the lamp's disc */
+		double th = acos(fmin(1, v3_dot(c, ldir[j])));
+		coef[j] = (float)(amp * s_lobe * s_lobe / (s_eff * s_eff) * exp(-th * th / (2 * s_eff * s_eff)) * lpow[j]);
+	}
+	struct pca_block blk = { .bx = 0, .by = 0, .k = 1, .mean = mean, .pc = pc, .coef = coef };
+	struct pca_model pm = { 0 };
+	pm.n_images = NJ;
+	pm.light = light;
+	pm.rotation_deg = rot;
+	pm.width = pm.height = PCA_BLOCK;
+	pm.n_blocks = 1;
+	pm.block = &blk;
+	pm.rms_bound = pm.rms_error = 1e-3 * amp * lpow[0]; /* the noise: 1/500 of the peak response */
+	struct vt_err err = { "" };
+	struct vt_image sm = { 0 };
+	CHECK_OK(relight_smoothness(rig, &pm, &sm, &err));
+	const float *lobe = sm.data + RELIGHT_LOBE_CHANNEL;
+	struct vec3 fc = v3(lobe[1], lobe[2], lobe[3]);
+	printf("  lobe between four lamps: weight %.3g, centre off by %.2f deg, sigma %.2f deg (true %.2f), "
+	       "g %.3g\n", lobe[0], acos(fmin(1, v3_dot(fc, c))) * 180 / VT_PI, lobe[4] * 180 / VT_PI,
+	       s_lobe * 180 / VT_PI, sm.data[0]);
+	CHECK(lobe[0] == 1);
+	CHECK(sm.data[0] < 0.1f); /* hardly a cosine */
+	CHECK(acos(fmin(1, v3_dot(fc, c))) < 0.5 * VT_PI / 180);
+	CHECK(fabs(lobe[4] / s_lobe - 1) < 0.05);
+	/* the map: 0.2 everywhere, 40 in a disc of 4 deg 6 deg from the lobe's centre */
+	size_t MW = 512, MH = 256;
+	struct vt_image img = { 0 };
+	CHECK_OK(img_alloc(&img, MW, MH, 3, NULL));
+	struct vec3 t = v3_norm(v3_cross(c, v3(0, 0, 1)));
+	struct vec3 pc6 = v3_norm(v3_add(v3_scale(c, cos(6 * VT_PI / 180)), v3_scale(t, sin(6 * VT_PI / 180))));
+	double truth = 0;
+	for (size_t y = 0; y < MH; y++)
+		for (size_t x = 0; x < MW; x++) {
+			double pol = (y + 0.5) / (double)MH * VT_PI, az = (x + 0.5) / (double)MW * 2 * VT_PI - VT_PI;
+			struct vec3 d = v3(sin(pol) * cos(az), sin(pol) * sin(az), cos(pol));
+			double e = v3_dot(d, pc6) > cos(4 * VT_PI / 180) ? 40 : 0.2;
+			for (int k = 0; k < 3; k++)
+				img_px(&img, x, y)[k] = (float)e;
+			double th = acos(fmax(-1, fmin(1, v3_dot(d, c))));
+			truth += amp * exp(-th * th / (2 * s_lobe * s_lobe)) * e * (2 * VT_PI / MW) * (VT_PI / MH) * sin(pol);
+		}
+	struct env_map m;
+	CHECK_OK(env_init(&m, &img, NULL));
+	unsigned flags = RELIGHT_SKIP_BACK | RELIGHT_SKIP_BOTTOM;
+	struct vt_image with = { 0 }, eq6 = { 0 };
+	CHECK_OK(relight_view(rig, &pm, 0, &m, 0, flags, NULL, &sm, &with, &err));
+	CHECK_OK(relight_view(rig, &pm, 0, &m, 0, flags, NULL, NULL, &eq6, &err));
+	printf("  lobe between four lamps, a bright patch in one cell: truth %.4g, C' with the lobe %.4g, "
+	       "eq. 6 %.4g\n", truth, with.data[1], eq6.data[1]);
+	CHECK(isfinite(with.data[1]));
+	CHECK(fabs(with.data[1] / truth - 1) < 0.15);
+	CHECK(fabs(eq6.data[1] / truth - 1) > 0.3); /* what the lobe is for */
+	img_free(&with);
+	img_free(&eq6);
+	img_free(&sm);
+	/* two highlights 60 degrees apart: not one lobe, eq. 6 */
+	for (int j = 0; j < NJ; j++)
+		coef[j] = j == 5 || j == 29 ? (float)(0.3 * lpow[j]) : 0.0f;
+	CHECK_OK(relight_smoothness(rig, &pm, &sm, &err));
+	CHECK(sm.data[RELIGHT_LOBE_CHANNEL] == 0);
+	img_free(&sm);
+	/* a diffuse plate (every lamp it faces responds): no lobe */
+	for (int j = 0; j < NJ; j++)
+		coef[j] = (float)(0.8 / VT_PI * fmax(0, ldir[j].z) * lpow[j]);
+	CHECK_OK(relight_smoothness(rig, &pm, &sm, &err));
+	CHECK(sm.data[RELIGHT_LOBE_CHANNEL] == 0);
+	img_free(&sm);
+	env_free(&m);
+	img_free(&img);
+}
+
 /* Lab camera of view v with the object at its turntable angle. */
 static struct rig_camera lab_cam(size_t v)
 {
@@ -1108,6 +1215,7 @@ int main(int argc, char **argv)
 	RUN(test_envmap_values);
 	RUN(test_relight);
 	RUN(test_relight_diffuse_plate);
+	RUN(test_relight_lobe);
 	RUN(test_captured_reproduces);
 	RUN(test_novel_alpha);
 	RUN(test_clear_results);

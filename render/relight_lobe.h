@@ -1,0 +1,55 @@
+/*
+ * relight_lobe — the light arc's part of a pixel whose responses to the arc's
+ * lights are concentrated in a few of them (a highlight, a refraction), as a
+ * Gaussian lobe in direction space convolved with the map at its own width,
+ * instead of eq. 6's cells (render/relight.h).
+ *
+ * Why: eq. 6 gives light image j the map's integral over the lamp's cell (a
+ * 20-degree patch of the 4 x 11 arc). A pixel whose transport from the
+ * cell's directions is a lobe a few degrees wide then shows the cell's mean
+ * light, not the light where its lobe points, and the whole cell's energy
+ * when its lobe covers only part of it (measured, bench_lightcells
+ * --classes, beer p0 c0 of the demo, uniform map: the pixels lit by one lamp
+ * came out 3x the truth's light).
+ *
+ * Model: T(d) = a exp(-theta(d, c)^2 / (2 sigma^2)) per steradian. A lamp of
+ * angular radius r is a disc; a Gaussian of variance r^2 / 2 has its
+ * integral and peak, so the response to lamp j per unit lamp power is
+ * l_j = P exp(-theta_j^2 / (2 s^2)), s^2 = sigma^2 + r^2 / 2, and the lobe's
+ * integral is 2 pi P s^2 whatever the split of s between lobe and lamp.
+ * Fit (luminance, the lamps responding above 3 noise sigmas, J):
+ *  - 4 or more in J: ln l = alpha + beta . x + gamma |x|^2 in the tangent plane
+ *    at the strongest, weighted by l^2 (ln's error is noise / l); needs gamma < 0.
+ *  - 1 to 3: the centre at the responses' weighted mean direction, and s the
+ *    widest that keeps the lobe under 3 noise sigmas at every lamp outside J
+ *    within 3 s (the zeros bound it; the widest is the most light the data allow).
+ * P per channel by least squares of l_jc on the fitted exp(...) over J.
+ * Used (weight 1) only where s is under half the cells' radius (a lobe the
+ * cells would average) and the fit explains J (residual RMS of ln l < 0.5);
+ * everywhere else the pixel keeps eq. 6 (weight 0). The renderer weights it
+ * by 1 - g of the Lambertian model (relight_smoothness).
+ */
+#ifndef VT_RELIGHT_LOBE_H
+#define VT_RELIGHT_LOBE_H
+
+#include <stddef.h>
+
+#include "lib/vecmath.h"
+#include "render/envmap.h"
+
+/* channels of a pixel's lobe: weight q, centre xyz (capture frame), lobe sigma (rad), 2 pi P s^2 RGB */
+#define RLOBE_CHANNELS 8
+
+/*
+ * Fit one pixel: n lights at unit directions dir (capture frame), responses l
+ * (n x 3, per unit lamp power, per channel), noise sd (n, luminance, per
+ * unit power), lamp angular radius r_lamp (rad), cell radius cap (rad). out:
+ * RLOBE_CHANNELS; q = 0 when the pixel is left to eq. 6.
+ */
+void rlobe_fit(size_t n, const struct vec3 *dir, const float *l, const double *sd, double r_lamp,
+	       double cap, float *out);
+
+/* The lobe's light in the map (lab frame: centre turned by to_lab), RGB. */
+void rlobe_eval(const float *lobe, const struct env_map *env, const struct mat3 *to_lab, double rgb[3]);
+
+#endif
