@@ -122,6 +122,8 @@ void rlobe_fit(size_t n, const struct vec3 *dir, const float *l, const double *s
 	double s2_lamp = r_lamp * r_lamp / 2, s2 = 0, P[3];
 	struct vec3 c = dir[top];
 	bool ok = false;
+	if (nj == 2 || nj == 3)
+		return; /* a centre and a width from two or three responses: not determined */
 	if (nj >= 4) {
 		/* ln l = alpha + beta . x + gamma |x|^2, weights l^2 */
 		struct vec3 e1, e2;
@@ -146,11 +148,8 @@ void rlobe_fit(size_t n, const struct vec3 *dir, const float *l, const double *s
 			}
 		}
 	} else {
-		/* the centre at the responses' mean; s the widest the silent lamps allow */
-		struct vec3 m = v3(0, 0, 0);
-		for (size_t i = 0; i < nj; i++)
-			m = v3_add(m, v3_scale(dir[J[i]], lum(l + 3 * J[i])));
-		c = v3_norm(m);
+		/* one lamp: the lobe at it; s the widest the silent lamps allow */
+		c = dir[top];
 		double peak = lmax;
 		for (int round = 0; round < 3; round++) {
 			double bound = INFINITY;

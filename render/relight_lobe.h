@@ -20,9 +20,13 @@
  * Fit (luminance, the lamps responding above 3 noise sigmas, J):
  *  - 4 or more in J: ln l = alpha + beta . x + gamma |x|^2 in the tangent plane
  *    at the strongest, weighted by l^2 (ln's error is noise / l); needs gamma < 0.
- *  - 1 to 3: the centre at the responses' weighted mean direction, and s the
- *    widest that keeps the lobe under 3 noise sigmas at every lamp outside J
- *    within 3 s (the zeros bound it; the widest is the most light the data allow).
+ *  - exactly 1 (a highlight): the centre at that lamp, and s the widest that
+ *    keeps the lobe under 3 noise sigmas at every other lamp within 2 cell
+ *    radii (the silent lamps bound it; the widest is the most light the data
+ *    allow), at least the lamp's own.
+ *  - 2 or 3: centre and width are not determined (measured: the responses'
+ *    mean direction as centre took 2.9 dB from the glass sphere in studio,
+ *    p2 c4, bench_render --diag); eq. 6 stays.
  * P per channel by least squares of l_jc on the fitted exp(...) over J.
  * Used (weight 1) only where s is under half the cells' radius (a lobe the
  * cells would average) and the fit explains J (residual RMS of ln l < 0.5);

@@ -1105,10 +1105,14 @@ static void print_lights_classes(struct rnd_model *m, const struct vcase *vc, co
 	double cnt[NCLASS] = { 0 }, tl[NCLASS] = { 0 }, ml[2][NCLASS] = { { 0 } }, se[2][NCLASS] = { { 0 } };
 	double set[2] = { 0 }, nn = 0, peak = 0;
 	size_t tc = 3 * COV_LIGHTS;
-	for (size_t y = box[1]; y < box[3]; y++)
+	for (size_t y = box[1]; y < box[3]; y++) /* the full truth's peak, as print_accounting */
 		for (size_t x = box[0]; x < box[2]; x++)
-			for (int c = 0; c < COV_N_PARTS * 3; c++)
-				peak = fmax(peak, img_px(tparts, x, y)[c]);
+			for (int c = 0; c < 3; c++) {
+				double t = 0;
+				for (int p = 0; p < COV_N_PARTS; p++)
+					t += img_px(tparts, x, y)[3 * p + c];
+				peak = fmax(peak, t);
+			}
 	for (size_t y = box[1]; y < box[3]; y++)
 		for (size_t x = box[0]; x < box[2]; x++) {
 			double a = img_px(&v->alpha, x, y)[0], g = img_px(&sm, x, y)[0];
@@ -1132,10 +1136,10 @@ static void print_lights_classes(struct rnd_model *m, const struct vcase *vc, co
 	set[0] = set[1] = 0;
 	for (int k = 0; k < NCLASS; k++)
 		set[0] += se[0][k], set[1] += se[1][k];
-	printf("\nthe light arc's part by pixel class (view %s p%d c%d's alpha, relight_smoothness and C'): "
+	printf("\nthe light arc's part by pixel class (view %s: the viewpoint's alpha, relight_smoothness and C'): "
 	       "mean luminance per pixel and share of the part's squared error\n\n"
 	       "| class | pixels | truth | render | share | alpha C' of the view | share |\n"
-	       "| --- | --- | --- | --- | --- | --- | --- |\n", vc->name, pos, camn);
+	       "| --- | --- | --- | --- | --- | --- | --- |\n", vc->name);
 	for (int k = 0; k < NCLASS; k++)
 		printf("| %s | %.0f | %.4g | %.4g | %.0f %% | %.4g | %.0f %% |\n", cname[k], cnt[k],
 		       cnt[k] ? tl[k] / cnt[k] : 0, cnt[k] ? ml[0][k] / cnt[k] : 0,

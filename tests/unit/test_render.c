@@ -635,6 +635,47 @@ static void test_relight_lobe(void)
 	img_free(&with);
 	img_free(&eq6);
 	img_free(&sm);
+	/* a highlight: one lamp responds (a 3-degree lobe at lamp 17), a patch 18 degrees away
+	 * in its cell (beyond 3 sigma of the widest lobe the silent lamps allow): eq. 6 gives
+	 * the pixel the patch's light, the lobe less (measured 0.0084 against 0.0118, truth
+	 * 0.0017). The widest lobe is an upper bound: with the patch 14 degrees away it took
+	 * 13x the truth's light, eq. 6 8x */
+	{
+		double s3 = 3 * VT_PI / 180, s3e = sqrt(s3 * s3 + r_lamp * r_lamp / 2);
+		for (int j = 0; j < NJ; j++) {
+			double th = acos(fmin(1, v3_dot(ldir[17], ldir[j])));
+			double r = amp * s3 * s3 / (s3e * s3e) * exp(-th * th / (2 * s3e * s3e));
+			coef[j] = r * lpow[j] > 3 * pm.rms_bound ? (float)(r * lpow[j]) : 0.0f;
+		}
+		struct vec3 u = ldir[17], tu = v3_norm(v3_cross(u, v3(0, 0, 1)));
+		struct vec3 pp = v3_norm(v3_add(v3_scale(u, cos(18 * VT_PI / 180)), v3_scale(tu, sin(18 * VT_PI / 180))));
+		double tr = 0;
+		for (size_t y = 0; y < MH; y++)
+			for (size_t x = 0; x < MW; x++) {
+				double pol = (y + 0.5) / (double)MH * VT_PI, az = (x + 0.5) / (double)MW * 2 * VT_PI - VT_PI;
+				struct vec3 d = v3(sin(pol) * cos(az), sin(pol) * sin(az), cos(pol));
+				double e = v3_dot(d, pp) > cos(4 * VT_PI / 180) ? 40 : 0.2;
+				for (int k = 0; k < 3; k++)
+					img_px(&img, x, y)[k] = (float)e;
+				double th = acos(fmax(-1, fmin(1, v3_dot(d, u))));
+				tr += amp * exp(-th * th / (2 * s3 * s3)) * e * (2 * VT_PI / MW) * (VT_PI / MH) * sin(pol);
+			}
+		env_free(&m);
+		CHECK_OK(env_init(&m, &img, NULL));
+		CHECK_OK(relight_smoothness(rig, &pm, &sm, &err));
+		CHECK(sm.data[RELIGHT_LOBE_CHANNEL] == 1);
+		CHECK_OK(relight_view(rig, &pm, 0, &m, 0, flags, NULL, &sm, &with, &err));
+		CHECK_OK(relight_view(rig, &pm, 0, &m, 0, flags, NULL, NULL, &eq6, &err));
+		printf("  a highlight at one lamp, a patch 18 deg away in its cell: truth %.4g, C' with the lobe "
+		       "(sigma %.2f deg) %.4g, eq. 6 %.4g\n", tr, sm.data[RELIGHT_LOBE_CHANNEL + 4] * 180 / VT_PI,
+		       with.data[1], eq6.data[1]);
+		CHECK(isfinite(with.data[1]));
+		CHECK(with.data[1] >= tr);
+		CHECK(with.data[1] - tr < eq6.data[1] - tr);
+		img_free(&with);
+		img_free(&eq6);
+		img_free(&sm);
+	}
 	/* two highlights 60 degrees apart: not one lobe, eq. 6 */
 	for (int j = 0; j < NJ; j++)
 		coef[j] = j == 5 || j == 29 ? (float)(0.3 * lpow[j]) : 0.0f;
