@@ -111,7 +111,11 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
  * C' = (1 - g) (eq. 6) + g sum over the whole map of max(0, b . d) E(d) dOmega
  * (a lab-frame table over the normal's direction, once per map in the
  * cache). The renderer weights the pixel's lobes by 1 - g (render.c
- * env_term): a diffuse pixel's monitor light is in that sum.
+ * env_term): a diffuse pixel's monitor light is in that sum. Where smooth
+ * holds a lobe (channels RELIGHT_LOBE_CHANNEL.., render/relight_lobe.h: a
+ * pixel whose responses are concentrated) that lies in the cells as they
+ * stand for this render, it takes eq. 6's place: (1 - q) (eq. 6) + q (the
+ * lobe convolved with the map), before the Lambertian blend.
  */
 int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
 		 const struct env_map *env, double render_tt_deg, unsigned flags,
@@ -121,7 +125,9 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 /*
  * Whether each pixel is diffuse, as the weight g of its Lambertian model
  * (relight_view), and that model (W x H x RELIGHT_SMOOTH_CHANNELS into out,
- * allocated here: channel 0 g, 1 + 3c .. 3 + 3c the vector b_c = (rho_c /
+ * allocated here; channels RELIGHT_LOBE_CHANNEL.. the pixel's lobe,
+ * render/relight_lobe.h rlobe_fit, with the noise max(PCA bound, PCA
+ * achieved error) per unit lamp power: channel 0 g, 1 + 3c .. 3 + 3c the vector b_c = (rho_c /
  * pi) n of channel c, least squares on l_jc = b_c . l_j over the lights with
  * b_c . l_j > 0; g = 0 where the fit is ill-conditioned). g is the product
  * of the fit's R^2 against a constant response, with the noise taken out:
