@@ -229,7 +229,8 @@ static void lobe_convolve(const struct env_map *env, struct vec3 c, double sigma
 			double cd = v3_dot(d, c);
 			if (cd < cos_reach)
 				continue;
-			double th = acos(fmin(1, cd)), w = exp(-th * th / two_s2) * sp;
+			/* theta^2 as 2 (1 - cos): within 2 % of the exponent inside 3 sigma <= 30 deg */
+			double w = exp(-2 * (1 - cd) / two_s2) * sp;
 			const float *p = img_px(im, (size_t)x, (size_t)y);
 			for (int ch = 0; ch < 3; ch++)
 				rgb[ch] += w * p[ch];
