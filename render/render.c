@@ -405,22 +405,30 @@ struct shade_scratch {
  * of `monitor`'s lobes over views vi with weights w at their image points
  * pxy: per view the 4 pixels around its point, bilinear, as env_term
  * classifies them from p, unscaled by g (what the sweeps measured). Views
- * without that monitor's matte add 0.
+ * without that monitor's matte add 0. tc is `monitor`'s tap cache, shared
+ * with env_term (a view's taps of one monitor at p are the same whichever
+ * list asks).
  */
 static void class_amplitude(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n,
 			    const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
-			    double amp[2][3])
+			    struct tap_cache *tc, double amp[2][3])
 {
 	memset(amp, 0, 2 * sizeof(amp[0]));
 	for (size_t j = 0; j < nv; j++) {
-		struct tap_set t;
+		struct tap_set local, *t = NULL;
 		if (!view_em(&s->m->view[vi[j]], monitor)->data)
 			continue;
-		view_taps(s, monitor, p, n, vi[j], pxy[j], &t);
-		for (int k = 0; k < t.nt; k++)
+		for (int i = 0; i < tc->n && !t; i++)
+			if (tc->set[i].view == vi[j])
+				t = &tc->set[i];
+		if (!t) {
+			t = tc->n < 2 * ULR_MAX_K ? &tc->set[tc->n++] : &local;
+			view_taps(s, monitor, p, n, vi[j], pxy[j], t);
+		}
+		for (int k = 0; k < t->nt; k++)
 			for (int cls = 0; cls < 2; cls++)
-				for (int c = 0; t.have[k][cls] && c < 3; c++)
-					amp[cls][c] += w[j] * t.bw[k] * t.lob[k][cls].a[c];
+				for (int c = 0; t->have[k][cls] && c < 3; c++)
+					amp[cls][c] += w[j] * t->bw[k] * t->lob[k][cls].a[c];
 	}
 }
 
@@ -641,14 +649,15 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 				c1[c] += w[j] * c3[c];
 		}
 	}
+	/* per monitor: each view's taps at this point, computed once (tap_set) */
+	struct tap_cache tc[2];
+	tc[0].n = tc[1].n = 0;
 	for (int mo = 0; lobes && mo < 2; mo++) {
 		if (!(s->o.terms & RND_TERM_ENVMATTE) || !(mons & (1u << mo)))
 			continue;
-		struct tap_cache tc;
-		tc.n = 0;
 		if (nsel_e[mo])
 			env_term(s, mo, hit->p, hit->n, vie[mo], we[mo], nsel_e[mo],
-				 (const double(*)[2])pxye[mo], &tc, e[mo], NULL, NULL);
+				 (const double(*)[2])pxye[mo], &tc[mo], e[mo], NULL, NULL);
 		/*
 		 * A view of the blend without this monitor's matte: its share is the
 		 * monitor's term blended over the views that have it (ULR), but no more
@@ -671,7 +680,7 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 			lobe_amplitude(v, 1 - mo, pN[j][0], pN[j][1], other);
 			/* its own bundles on the other monitor, by class */
 			class_amplitude(s, 1 - mo, hit->p, hit->n, &vN[j], (const double[]){ 1 }, 1,
-					(const double(*)[2])pN[j], own[j]);
+					(const double(*)[2])pN[j], &tc[1 - mo], own[j]);
 			fac[j] = wN[j] * fmax(0, 1 - gd);
 			for (int c = 0; c < 3; c++) {
 				cap[j][c] = fmax(0, aj - other[c]);
@@ -687,9 +696,10 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		 * already; it gets the rest, at most camp (render.h).
 		 */
 		double chat[3], crgb[2][3], camp[2][3], oamp[2][3];
-		env_term(s, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], &tc, chat,
-			 crgb, camp);
-		class_amplitude(s, 1 - mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], oamp);
+		env_term(s, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], &tc[mo],
+			 chat, crgb, camp);
+		class_amplitude(s, 1 - mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo],
+				&tc[1 - mo], oamp);
 		for (size_t j = 0; j < nN; j++)
 			for (int c = 0; fac[j] > 0 && c < 3; c++) {
 				double ci = 0, ai = 0;
