@@ -19,10 +19,13 @@
 #   3. the opacity hull, the orbit rendered from the model, every frame against
 #      its truth (PSNR over the object box), a plot of them (gnuplot), the
 #      orbits beside the truth as one animated PNG (ffmpeg), the light-accounting
-#      table of one view (bench_render --account-spool), and out/demo/report.html
-#      + report.md with the figures.
+#      table of one view (bench_render --account-spool), the calibrated rig beside
+#      the true rig (tests/demo_rigcmp.sh: alpha IoU and envmatte composite PSNR at
+#      four viewpoints merged with each rig, the orbits again with the true rig's
+#      geometry), and out/demo/report.html + report.md with the figures.
 # DEMO_SIZE (96x72), DEMO_FRAME (128x128), DEMO_FRAMES (24), DEMO_SCENE_SIZE (80x60) and
-# DEMO_SKIP_SCAN=1, DEMO_SKIP_CALIB=1, DEMO_CALIB_OPTS (scansim calib-set options) adjust it.
+# DEMO_SKIP_SCAN=1, DEMO_SKIP_CALIB=1, DEMO_SKIP_RIGCMP=1 (the calibrated rig beside the true
+# rig, tests/demo_rigcmp.sh), DEMO_CALIB_OPTS (scansim calib-set options) adjust it.
 set -eu
 BUILD=${BUILD:-build}
 OUT=${DEMO_OUT:-out/demo}
@@ -210,6 +213,25 @@ for e in $envs; do
     done
 done
 t_cmp=$(( $(now) - t0 ))
+# the calibrated rig beside the true rig (issue 15; tests/demo_rigcmp.sh says what it covers):
+# four viewpoints re-shot and merged with each rig, fitted, and the orbits again with the
+# true rig's geometry; DEMO_SKIP_RIGCMP=1 leaves it out
+rigcmp_note=""
+t_rigcmp=0
+if [ "$scan_rig" != etc/rig-sim.json ] && [ "$spool" != "$OUT/model" ] && [ "${DEMO_SKIP_RIGCMP:-0}" != 1 ]; then
+    say "the calibrated rig beside the true rig (tests/demo_rigcmp.sh)"
+    t0=$(now)
+    bd_cmp=$OUT/env/bands.exr
+    [ -f "$OUT/env/city.exr" ] && bd_cmp=$OUT/env/city.exr
+    if sh tests/demo_rigcmp.sh --spool "$spool" --cal "$scan_rig" --out "$OUT/rigcmp" --size "$SIZE" \
+        --render "$OUT/render" --env-dir "$OUT/env" --frames "$FRAMES" --frame-size "$FRAME" --envs "$(echo $envs)" \
+        --plan "$PLAN" --backdrop "$bd_cmp" --cache "$cache" >"$OUT/rigcmp.log" 2>&1; then
+        rigcmp_note=ok
+    else
+        rigcmp_note="tests/demo_rigcmp.sh failed: $(tail -n 1 "$OUT/rigcmp.log")"
+    fi
+    t_rigcmp=$(( $(now) - t0 ))
+fi
 # the per-frame PSNR plot (gnuplot) and the orbits, render beside truth, as one animated PNG (ffmpeg)
 plot_note="no plot (gnuplot missing)"
 if command -v gnuplot >/dev/null 2>&1 && [ -s "$OUT/render/psnr.dat" ]; then
@@ -304,6 +326,24 @@ psnr_rows=""
         echo "targets (set for the full-size session; \`sh tests/bench/bench_calib_chain.sh\` prints that one): $judge_note."
         echo
         grep '^|' "$CAL/judge.md"
+        echo
+    fi
+    if [ "$rigcmp_note" = ok ]; then
+        echo "## Downstream: the calibrated rig beside the true rig ($t_rigcmp s)"
+        echo
+        echo "Alpha IoU and envmatte composite PSNR (backdrop $(basename "$bd_cmp" .exr)) at four viewpoints, each re-shot by"
+        echo "\`scansim capture-set\` and HDR-merged with the calibrated rig's response and noise and with the true"
+        echo "rig's (the same sensor draws; the fits read the rig through the merge only), fitted by scanfit."
+        echo "Render PSNR: the scan's spool rendered again with the true rig.json (hull rebuilt with the true"
+        echo "cameras; the renderer's monitors and lights) beside the orbits above: the rig's geometry in the render"
+        echo "(the fits are the calibrated merge's). Two whole scans: \`sh tests/bench/bench_calib_downstream.sh\`."
+        echo
+        grep -v '^Per viewpoint' "$OUT/rigcmp/table.md"
+        echo
+        grep '^Per viewpoint' "$OUT/rigcmp/table.md"
+        echo
+    elif [ -n "$rigcmp_note" ]; then
+        echo "Calibrated rig beside the true rig: $rigcmp_note"
         echo
     fi
     if [ -f "$BUILD/bench/calib-downstream.md" ]; then

@@ -47,6 +47,22 @@ check capture_set_files test "$n_exr" -eq 98       # plus 6 object-free referenc
 check capture_set_exr_opens sh -c "exrheader '$tmp/cs/sweep-d-004.exr' | grep -q tiledimage"
 # noise on: the merge's variance and flags beside the radiance, as in a spool (lib/capture_set.h)
 check capture_set_variance sh -c "exrheader '$tmp/cs/sweep-d-004.exr' | grep -q 'variance.R, 32-bit floating-point' && exrheader '$tmp/cs/backdrop-0-ref.exr' | grep -q 'variance.B, 32-bit floating-point' && exrheader '$tmp/cs/sweep-d-004.exr' | grep -q 'flags, 16-bit'"
+# --merge-rig: the true sensor, another rig's merge (scannerd given a calibrated rig);
+# the true rig again changes nothing, another response changes the radiance
+jq '{format, version, name: "alpha only", turntable, exposure, alpha: (.alpha | .backdrops |= .[0:2])}' \
+    tests/plans/demo4.json >"$tmp/a2.json"
+for r in same true gamma; do
+    mr=""
+    [ $r = true ] && mr="--merge-rig etc/rig-sim.json"
+    [ $r = gamma ] && { jq '.cameras[0].response = {"kind": "gamma", "gamma": 2.0}' etc/rig-sim.json >"$tmp/g.json"; mr="--merge-rig $tmp/g.json"; }
+    $sim capture-set --scene glass-sphere --camera 0 --turntable-deg 30 --plan "$tmp/a2.json" $common $mr \
+        --out "$tmp/cs-$r" >/dev/null 2>&1
+done
+check merge_rig_true_same cmp -s "$tmp/cs-same/backdrop-1.exr" "$tmp/cs-true/backdrop-1.exr"
+check merge_rig_other_differs sh -c "test -s '$tmp/cs-gamma/backdrop-1.exr' && ! cmp -s '$tmp/cs-same/backdrop-1.exr' '$tmp/cs-gamma/backdrop-1.exr'"
+jq '.cameras[0].bits = 16' etc/rig-sim.json >"$tmp/b8.json"
+expect_error merge_rig_mismatch "merge-rig" $sim capture-set --scene glass-sphere --camera 0 --plan "$tmp/a2.json" \
+    $common --merge-rig "$tmp/b8.json" --out "$tmp/cs-b8"
 
 $sim truth --scene glass-sphere --camera 0 --turntable-deg 30 $common --out "$tmp/truth" >/dev/null 2>&1
 check truth_files test -s "$tmp/truth/alpha.exr" -a -s "$tmp/truth/transport.bin" -a -s "$tmp/truth/truth.json"

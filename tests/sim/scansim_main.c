@@ -63,6 +63,7 @@ struct args {
 				 * --scene none (render): w.empty, w.scene_arg NULL */
 	const char *out, *plan_path, *transport_path;
 	const char *pattern, *pattern_bottom, *envmap, *preview, *alpha_out;
+	const char *merge_rig;  /* capture-set: the rig the HDR merge reads (scannerd's), else --rig */
 	int camera, light, depth;
 	double turntable_deg, arc_deg, exposure_ms, gain, orbit[3], fov_deg;
 	bool have_orbit, noise, noiseless, direct, no_reference;
@@ -77,6 +78,8 @@ static void usage(FILE *f)
 	      "               [--transport FILE] [--direct] --out FILE.exr|FILE.png\n"
 	      "  transport    --camera C --turntable-deg T --out transport.bin\n"
 	      "  capture-set  --camera C --turntable-deg T --plan P --out DIR [--noiseless]\n"
+	      "               [--merge-rig FILE (the rig the HDR merge reads: response, noise;\n"
+	      "               the one scannerd would be given; default --rig)]\n"
 	      "  truth        --camera C --turntable-deg T --out DIR [--plan P]\n"
 	      "  truth-render --envmap E.exr (--camera C | --orbit AZ,EL,DIST) [--turntable-deg T]\n"
 	      "               --out FILE [--alpha-out A.exr (coverage from the same rays)]\n"
@@ -114,7 +117,7 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 {
 	enum { O_CAMERA = 256, O_TT, O_PATTERN, O_PATTERN_BOTTOM, O_LIGHT, O_ARC, O_EXPOSURE,
 	       O_GAIN, O_NOISE, O_OUT, O_PLAN, O_NOISELESS, O_TRANSPORT, O_DIRECT, O_ENVMAP,
-	       O_ORBIT, O_FOV, O_DEPTH, O_PREVIEW, O_NO_REF, O_ALPHA_OUT, O_HELP };
+	       O_ORBIT, O_FOV, O_DEPTH, O_PREVIEW, O_NO_REF, O_ALPHA_OUT, O_MERGE_RIG, O_HELP };
 	static const struct option opts[] = {
 		{ "camera", required_argument, 0, O_CAMERA },
 		{ "turntable-deg", required_argument, 0, O_TT },
@@ -137,6 +140,7 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "preview", required_argument, 0, O_PREVIEW },
 		{ "no-reference", no_argument, 0, O_NO_REF },
 		{ "alpha-out", required_argument, 0, O_ALPHA_OUT },
+		{ "merge-rig", required_argument, 0, O_MERGE_RIG },
 		{ "help", no_argument, 0, O_HELP },
 		SIMOPT_LONG_OPTIONS,
 		{ 0, 0, 0, 0 },
@@ -184,6 +188,7 @@ static int parse_args(int argc, char **argv, struct args *a, struct vt_err *err)
 		case O_PREVIEW: a->preview = optarg; break;
 		case O_NO_REF: a->no_reference = true; break;
 		case O_ALPHA_OUT: a->alpha_out = optarg; break;
+		case O_MERGE_RIG: a->merge_rig = optarg; break;
 		case O_HELP: usage(stdout); exit(0);
 		default: return vt_errf(err, -VT_EUSAGE, "unknown option (see scansim --help)");
 		}
@@ -272,8 +277,11 @@ static int write_image(const char *path, const struct vt_image *img, double prev
 
 /* The sensor and the HDR merge of one capture: radiance in, merged radiance out,
  * with the merge's variance and flags (the same hdr_merge_var as scannerd's
- * spool writer, so a capture set from here carries what a spool's does). */
-static int shoot(const struct rig_camera *cam, const struct vt_image *radiance,
+ * spool writer, so a capture set from here carries what a spool's does). The
+ * sensor is cam (the truth); the merge reads mcam (response, noise: what
+ * scannerd was given). */
+static int shoot(const struct rig_camera *cam, const struct rig_camera *mcam,
+		 const struct vt_image *radiance,
 		 const double *exposures_ms, size_t n, double gain, uint64_t seed_base, int camera,
 		 double tt, const char *spec, int light, double arc, struct vt_image *merged,
 		 struct vt_image *var, struct vt_image *flags, struct vt_err *err)
@@ -294,7 +302,7 @@ static int shoot(const struct rig_camera *cam, const struct vt_image *radiance,
 		ex[i] = (struct hdr_exposure){ &dn[i], exposures_ms[i], gain };
 	}
 	if (!rc)
-		rc = hdr_merge_var(cam, ex, n, NULL, merged, var, flags, err);
+		rc = hdr_merge_var(mcam, ex, n, NULL, merged, var, flags, err);
 	for (size_t i = 0; i < n; i++) {
 		img_free(&dn[i]);
 		img_free(&rgb[i]);
@@ -438,6 +446,7 @@ static int cmd_capture_set(struct args *a, struct vt_err *err)
 	struct plan plan;
 	struct transport tr = { 0 }, ref = { 0 };
 	struct capture_set cs;
+	struct rig *mrig = NULL;
 	struct vt_image mon[2] = { { 0 } }, frame = { 0 }, merged = { 0 }, var = { 0 }, flags = { 0 };
 	double *arcs = NULL, t0 = mono_s(), exposures[PLAN_MAX_BRACKET];
 	float *levels = NULL;
@@ -474,7 +483,31 @@ static int cmd_capture_set(struct args *a, struct vt_err *err)
 				    &ref, err)))
 			goto out;
 	}
-	const struct rig_camera *cam = &rig.cam[a->camera];
+	const struct rig_camera *cam = &rig.cam[a->camera], *mcam = cam;
+	if (a->merge_rig) {
+		if (!(mrig = malloc(sizeof(*mrig)))) {
+			rc = -ENOMEM;
+			goto out;
+		}
+		if ((rc = rig_load(a->merge_rig, mrig, err)))
+			goto out;
+		if ((size_t)a->camera >= mrig->n_cameras) {
+			rc = vt_errf(err, -VT_EUSAGE, "--merge-rig %s: no camera %d", a->merge_rig,
+				     a->camera);
+			goto out;
+		}
+		mcam = &mrig->cam[a->camera];
+		if (a->w.width && (rc = rig_camera_resize(&mrig->cam[a->camera], a->w.width,
+							   a->w.height, err)))
+			goto out;
+		if (mcam->width != cam->width || mcam->height != cam->height || mcam->bits != cam->bits) {
+			rc = vt_errf(err, -VT_EUSAGE,
+				     "--merge-rig %s: camera %d is %zux%zu at %d bits, the true one %zux%zu at %d",
+				     a->merge_rig, a->camera, mcam->width, mcam->height, mcam->bits,
+				     cam->width, cam->height, cam->bits);
+			goto out;
+		}
+	}
 	snprintf(cs.dir, sizeof(cs.dir), "%s", a->out);
 	cs.camera = a->camera;
 	snprintf(cs.serial, sizeof(cs.serial), "%s", cam->serial);
@@ -522,7 +555,7 @@ static int cmd_capture_set(struct args *a, struct vt_err *err)
 				 * noise, not the capture's draws again (C - B would cancel it) */
 				char rspec[600];
 				snprintf(rspec, sizeof(rspec), "%s%s", spec, pass ? " reference" : "");
-				if ((rc = shoot(cam, &frame, exposures, n_exp, pow(10, plan.gain_db / 20),
+				if ((rc = shoot(cam, mcam, &frame, exposures, n_exp, pow(10, plan.gain_db / 20),
 						a->w.seed, a->camera, a->turntable_deg, rspec, st.light,
 						st.arc_deg, &merged, &var, &flags, err)))
 					goto out;
@@ -568,6 +601,7 @@ out:
 	img_free(&merged);
 	img_free(&var);
 	img_free(&flags);
+	free(mrig);
 	tr_free(&tr);
 	tr_free(&ref);
 	cs_free(&cs);
