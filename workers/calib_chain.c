@@ -545,10 +545,38 @@ static int stage_noise(struct chain *ch, struct vt_err *err)
 	}
 	if (rc)
 		return rc;
+	/*
+	 * The sensitivity (e_per_radiance_ms: the merged radiance's scale) from the same
+	 * pairs: electrons per ms under the flat field over the radiance it shows. Flat
+	 * fields of full white on every monitor show the monitors' white radiance; the
+	 * mask (calib_noise.h) cannot tell the monitors apart, so they must agree.
+	 * Otherwise the nominal value stays, and the progress says so.
+	 */
+	double white_L = 0, lo = INFINITY, hi = 0;
+	json_t *pats = json_object_get(json_object_get(ch->set, "flat"), "patterns");
+	for (size_t m = 0; m < json_array_size(pats) && m < ch->rig.n_monitors; m++) {
+		const char *pm = json_string_value(json_array_get(pats, m));
+		if (!pm || strcmp(pm, "white")) {
+			lo = INFINITY;
+			break;
+		}
+		lo = fmin(lo, ch->rig.mon[m].max_radiance);
+		hi = fmax(hi, ch->rig.mon[m].max_radiance);
+	}
+	if (lo > 0 && isfinite(lo) && hi <= 1.01 * lo)
+		white_L = 0.5 * (lo + hi);
+	else
+		progress(ch, "5/5 noise: the flat fields are not full white on monitors of one white "
+			     "radiance: the nominal sensitivity (e_per_radiance_ms) stays");
 	for (size_t c = 0; c < ch->rig.n_cameras; c++) {
 		struct rig_camera *cm = &ch->rig.cam[c];
 		if (!ch->have_noise[c])
 			continue;
+		if (white_L > 0 && ch->noise[c].e_per_ms > 0) {
+			cm->e_per_radiance_ms = ch->noise[c].e_per_ms / white_L;
+			progress(ch, "5/5 noise: camera %s: %.1f e per ms per unit radiance", cm->serial,
+				 cm->e_per_radiance_ms);
+		}
 		calnoise_to_rig_noise(&ch->noise[c], cm->bits, &cm->noise);
 		/* the sensor figures are the same estimates (hdr.c falls back to them) */
 		cm->read_noise_e = ch->noise[c].read_noise_e;

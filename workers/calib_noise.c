@@ -251,6 +251,8 @@ static int solve_pairs(const struct calnoise_pair *pairs, size_t n, int bits, do
 			       kappa);
 	double K = kappa * R;
 	r->gain_dn_per_e = K;
+	r->e_per_ms = 1 / kappa;
+	r->sigma_e_per_ms = sk / (kappa * kappa);
 	r->sigma_gain = K * hypot(sk / kappa, R > 0 ? sR / R : 0);
 	r->read_noise_e = ai > 0 ? sqrt(ai) / kappa : 0;
 	r->sigma_read_noise = ai > 0 ? hypot(sai / (2 * sqrt(ai) * kappa), r->read_noise_e * sk / kappa) : 0;
@@ -282,8 +284,9 @@ json_t *calnoise_result_json(const struct calnoise_result *r)
 		json_array_append_new(pairs, json_pack("{s:f, s:f, s:f}", "mean_dn", r->mu[k],
 						       "variance_dn2", r->s2[k], "saturated_fraction",
 						       r->sat_frac[k]));
-	return json_pack("{s:s, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:b, s:I, s:I, s:o}",
-			 "method", "emva1288-photon-transfer", "K_dn_per_e", r->gain_dn_per_e,
+	return json_pack("{s:s, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:f, s:b, s:I, s:I, s:o}",
+			 "method", "emva1288-photon-transfer", "e_per_ms", r->e_per_ms,
+			 "sigma_e_per_ms", r->sigma_e_per_ms, "K_dn_per_e", r->gain_dn_per_e,
 			 "sigma_K_dn_per_e", r->sigma_gain, "read_noise_e", r->read_noise_e,
 			 "sigma_read_noise_e", r->sigma_read_noise, "dark_dn", r->dark_dn,
 			 "sigma_dark_dn", r->sigma_dark, "saturation_e", r->saturation_e,

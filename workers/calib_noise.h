@@ -18,6 +18,8 @@
  * dark level come from the means through the response where it is best
  * determined (pairs between 20 % and 90 % of the raw range): L = dark + R t.
  * Then K = kappa R, read noise sigma_d = sqrt(intercept) / kappa electrons,
+ * the flat field's electrons per ms R / K = 1 / kappa (the sensitivity: over
+ * the radiance the flat field shows, the rig's e_per_radiance_ms),
  * saturation capacity (L at the clip - dark) / K, L at the clip being
  * 2^bits - 1 (the response is normalised to 1 there, rig.h).
  *
@@ -49,6 +51,8 @@ struct calnoise_result {
 	double read_noise_e, sigma_read_noise;
 	double dark_dn, sigma_dark;
 	double saturation_e, sigma_saturation;
+	double e_per_ms, sigma_e_per_ms; /* electrons per ms under the flat field: R / K = 1 / kappa
+					  * (the rig's e_per_radiance_ms times its radiance) */
 	bool saturation_seen;
 	double clip_dn;             /* raw DN of a saturated pixel */
 	size_t n_mask;              /* samples per pair */

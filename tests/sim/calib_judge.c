@@ -52,7 +52,7 @@ int calib_judge_rig(const struct rig *truth, const struct rig *est, const json_t
 {
 	struct worst rms = { 0 }, foc = { 0 }, pp = { 0 }, dist = { 0 }, cen = { 0 }, rot = { 0 },
 		     axd = { 0 }, axp = { 0 }, mo = { 0 }, mn = { 0 }, mp = { 0 }, mr = { 0 }, rr = { 0 },
-		     rm = { 0 }, kg = { 0 }, rn = { 0 }, ld = { 0 }, lp = { 0 };
+		     rm = { 0 }, kg = { 0 }, rn = { 0 }, ld = { 0 }, lp = { 0 }, se = { 0 };
 	int nfail = 0;
 	const json_t *cams = json_object_get(doc, "cameras");
 
@@ -82,6 +82,7 @@ int calib_judge_rig(const struct rig *truth, const struct rig *est, const json_t
 		take(&kg, e->noise.K_dn_per_e > 0 ? fabs(e->noise.K_dn_per_e / K - 1) : NAN, t->serial);
 		take(&rn, e->noise.K_dn_per_e > 0 ? fabs(e->noise.read_noise_e / t->read_noise_e - 1) : NAN,
 		     t->serial);
+		take(&se, fabs(e->e_per_radiance_ms / t->e_per_radiance_ms - 1), t->serial);
 	}
 	double ad, ap;
 	calib_axis_compare(est, truth, &ad, &ap);
@@ -131,6 +132,10 @@ int calib_judge_rig(const struct rig *truth, const struct rig *est, const json_t
 	row(f, failed, size, &nfail, "inverse response max, DN 5-95 %", &rm, 0.03, scale, "%", 100);
 	row(f, failed, size, &nfail, "system gain", &kg, 0.03, scale, "%", 100);
 	row(f, failed, size, &nfail, "read noise", &rn, 0.05, scale, "%", 100);
+	/* the radiance scale of the merge: no target in issue 15's table */
+	if (f && se.seen)
+		fprintf(f, "| sensitivity (e_per_radiance_ms) | (reported) | %.4g %% | %s | |\n", 100 * se.v,
+			se.who);
 	row(f, failed, size, &nfail, "light direction from the object centre", &ld, 0.25, scale, "deg", 1);
 	row(f, failed, size, &nfail, "light position", &lp, 25, scale, "mm", 1);
 	return nfail;

@@ -172,6 +172,11 @@ static void test_noise(void)
 	CHECK(r.saturation_seen && fabs(r.saturation_e / c->full_well_e - 1) < 0.03);
 	CHECK(fabs(r.dark_dn) < 3);
 	CHECK(r.n_saturated >= 1 && r.n_saturated <= 3);
+	/* the sensitivity: the flat field is the back monitor's full white */
+	double e_ms = c->e_per_radiance_ms * g_rig.mon[RIG_BACK].max_radiance;
+	printf("  sensitivity: %.1f e/ms under the flat field (true %.1f, sigma %.1f)\n", r.e_per_ms, e_ms,
+	       r.sigma_e_per_ms);
+	CHECK(fabs(r.e_per_ms / e_ms - 1) < 0.02 && r.sigma_e_per_ms > 0 && r.sigma_e_per_ms < 0.02 * e_ms);
 	}
 	/* the same frames through an 8-bit pixel format, as drivers/camera_aravis.c hands
 	 * them on (16-DN codes, half a step added back): the variance carries 16^2 / 12
