@@ -14,6 +14,14 @@
 # The two scans' captures differ only through the rig (the same simulator, the
 # same seeds): the HDR merge's response and noise, the hull's cameras, the
 # monitors and lights of the renderer.
+# Caution (measured 2026-12-24, 96x72): through scannerd camera 0's alpha sits at
+# IoU ~0.7 (false silhouette along the back/bottom monitor seam, which camera 0
+# sees at a grazing angle, where the scan's capture and reference differ; scansim
+# capture-set's fits of the same viewpoints reach 0.99), and there any change of
+# the merge flips many pixels (p0 c0: +0.050 between the two rigs, cameras 2-4
+# within +-0.001); and a loaded machine fails some viewpoints outright (camera
+# timeouts: IoU ~0.13 in 8 of 72 views of one of two scans with the same rig).
+# tests/bench/bench_calib_causes.sh separates the rig's own effect.
 #   sh tests/bench/bench_calib_downstream.sh [--rig CAL.json] [--frames N] [--size WxH]
 # Prints the table and writes it to $BUILD/bench/calib-downstream.md (the demo
 # report includes it).
