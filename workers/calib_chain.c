@@ -722,8 +722,8 @@ static void report_md(FILE *f, const struct chain *ch, const char *set_dir, cons
 	}
 	fprintf(f, "\n## Response and noise (per camera)\n\n");
 	fprintf(f, "| camera | response residual (ln) | knot sd 5-95 %% | samples | K DN/e | read noise e | "
-		   "saturation e | dark DN | pairs (saturated) |\n");
-	fprintf(f, "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+		   "saturation e | dark DN | e/ms, flat field | e/ms/radiance | pairs (saturated) |\n");
+	fprintf(f, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
 	for (size_t c = 0; c < ch->rig.n_cameras; c++) {
 		fprintf(f, "| %s |", ch->rig.cam[c].serial);
 		if (ch->have_resp[c])
@@ -733,12 +733,13 @@ static void report_md(FILE *f, const struct chain *ch, const char *set_dir, cons
 			fprintf(f, " nominal | | |");
 		if (ch->have_noise[c]) {
 			const struct calnoise_result *n = &ch->noise[c];
-			fprintf(f, " %.5f ± %.5f | %.3f ± %.3f | %.0f ± %.0f | %.3f ± %.3f | %zu (%zu) |\n",
+			fprintf(f, " %.5f ± %.5f | %.3f ± %.3f | %.0f ± %.0f | %.3f ± %.3f | %.1f ± %.1f | %.1f | "
+				   "%zu (%zu) |\n",
 				n->gain_dn_per_e, n->sigma_gain, n->read_noise_e, n->sigma_read_noise,
-				n->saturation_e, n->sigma_saturation, n->dark_dn, n->sigma_dark, n->n_pairs,
-				n->n_saturated);
+				n->saturation_e, n->sigma_saturation, n->dark_dn, n->sigma_dark, n->e_per_ms,
+				n->sigma_e_per_ms, ch->rig.cam[c].e_per_radiance_ms, n->n_pairs, n->n_saturated);
 		} else {
-			fprintf(f, " nominal | | | | |\n");
+			fprintf(f, " nominal | | | | | | |\n");
 		}
 	}
 }
