@@ -568,10 +568,38 @@ static int stage_noise(struct chain *ch, struct vt_err *err)
 	}
 	if (rc)
 		return rc;
+	/*
+	 * The sensitivity (e_per_radiance_ms: the merged radiance's scale) from the same
+	 * pairs: electrons per ms under the flat field over the radiance it shows. Flat
+	 * fields of full white on every monitor show the monitors' white radiance; the
+	 * mask (calib_noise.h) cannot tell the monitors apart, so they must agree.
+	 * Otherwise the nominal value stays, and the progress says so.
+	 */
+	double white_L = 0, lo = INFINITY, hi = 0;
+	json_t *pats = json_object_get(json_object_get(ch->set, "flat"), "patterns");
+	for (size_t m = 0; m < json_array_size(pats) && m < ch->rig.n_monitors; m++) {
+		const char *pm = json_string_value(json_array_get(pats, m));
+		if (!pm || strcmp(pm, "white")) {
+			lo = INFINITY;
+			break;
+		}
+		lo = fmin(lo, ch->rig.mon[m].max_radiance);
+		hi = fmax(hi, ch->rig.mon[m].max_radiance);
+	}
+	if (lo > 0 && isfinite(lo) && hi <= 1.01 * lo)
+		white_L = 0.5 * (lo + hi);
+	else
+		progress(ch, "5/5 noise: the flat fields are not full white on monitors of one white "
+			     "radiance: the nominal sensitivity (e_per_radiance_ms) stays");
 	for (size_t c = 0; c < ch->rig.n_cameras; c++) {
 		struct rig_camera *cm = &ch->rig.cam[c];
 		if (!ch->have_noise[c])
 			continue;
+		if (white_L > 0 && ch->noise[c].e_per_ms > 0) {
+			cm->e_per_radiance_ms = ch->noise[c].e_per_ms / white_L;
+			progress(ch, "5/5 noise: camera %s: %.1f e per ms per unit radiance", cm->serial,
+				 cm->e_per_radiance_ms);
+		}
 		calnoise_to_rig_noise(&ch->noise[c], cm->bits, &cm->noise);
 		/* the sensor figures are the same estimates (hdr.c falls back to them) */
 		cm->read_noise_e = ch->noise[c].read_noise_e;
@@ -717,8 +745,8 @@ static void report_md(FILE *f, const struct chain *ch, const char *set_dir, cons
 	}
 	fprintf(f, "\n## Response and noise (per camera)\n\n");
 	fprintf(f, "| camera | response residual (ln) | knot sd 5-95 %% | samples | K DN/e | read noise e | "
-		   "saturation e | dark DN | pairs (saturated) |\n");
-	fprintf(f, "|---|---:|---:|---:|---:|---:|---:|---:|---:|\n");
+		   "saturation e | dark DN | e/ms, flat field | e/ms/radiance | pairs (saturated) |\n");
+	fprintf(f, "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|\n");
 	for (size_t c = 0; c < ch->rig.n_cameras; c++) {
 		fprintf(f, "| %s |", ch->rig.cam[c].serial);
 		if (ch->have_resp[c])
@@ -728,12 +756,13 @@ static void report_md(FILE *f, const struct chain *ch, const char *set_dir, cons
 			fprintf(f, " nominal | | |");
 		if (ch->have_noise[c]) {
 			const struct calnoise_result *n = &ch->noise[c];
-			fprintf(f, " %.5f ± %.5f | %.3f ± %.3f | %.0f ± %.0f | %.3f ± %.3f | %zu (%zu) |\n",
+			fprintf(f, " %.5f ± %.5f | %.3f ± %.3f | %.0f ± %.0f | %.3f ± %.3f | %.1f ± %.1f | %.1f | "
+				   "%zu (%zu) |\n",
 				n->gain_dn_per_e, n->sigma_gain, n->read_noise_e, n->sigma_read_noise,
-				n->saturation_e, n->sigma_saturation, n->dark_dn, n->sigma_dark, n->n_pairs,
-				n->n_saturated);
+				n->saturation_e, n->sigma_saturation, n->dark_dn, n->sigma_dark, n->e_per_ms,
+				n->sigma_e_per_ms, ch->rig.cam[c].e_per_radiance_ms, n->n_pairs, n->n_saturated);
 		} else {
-			fprintf(f, " nominal | | | | |\n");
+			fprintf(f, " nominal | | | | | | |\n");
 		}
 	}
 }
