@@ -209,7 +209,7 @@ static void lobe_convolve(const struct env_map *env, struct vec3 c, double sigma
 	long y0 = (long)floor((pol_c - reach) / dv), y1 = (long)floor((pol_c + reach) / dv);
 	y0 = y0 < 0 ? 0 : y0;
 	y1 = y1 >= (long)H ? (long)H - 1 : y1;
-	double wsum = 0, two_s2 = 2 * sigma * sigma, cos_reach = cos(reach);
+	double wsum = 0, two_s2 = 2 * sigma * sigma, cos_reach = cos(reach), cdu = cos(du), sdu = sin(du);
 	for (long y = y0; y <= y1; y++) {
 		double pol = ((double)y + 0.5) * dv, sp = sin(pol), cp = cos(pol);
 		/* the azimuths within reach at this row (all of them near a pole) */
@@ -222,10 +222,18 @@ static void lobe_convolve(const struct env_map *env, struct vec3 c, double sigma
 		if (2 * nx + 1 > (long)W)
 			nx = ((long)W - 1) / 2;
 		long xc = (long)floor((az_c + VT_PI) / du);
+		/*
+		 * The azimuth steps by du from texel to texel (a wrap adds 2 pi, which
+		 * cos and sin do not see), so its cosine and sine follow by rotation:
+		 * one sincos a row, not one a texel (they were a tenth of a frame).
+		 */
+		double az0 = ((double)(xc - nx) + 0.5) * du - VT_PI, ca = cos(az0), sa = sin(az0);
 		for (long k = -nx; k <= nx; k++) {
 			long x = ((xc + k) % (long)W + (long)W) % (long)W;
-			double az = ((double)x + 0.5) * du - VT_PI;
-			struct vec3 d = v3(sp * cos(az), sp * sin(az), cp);
+			struct vec3 d = v3(sp * ca, sp * sa, cp);
+			double ca1 = ca * cdu - sa * sdu;
+			sa = sa * cdu + ca * sdu;
+			ca = ca1;
 			double cd = v3_dot(d, c);
 			if (cd < cos_reach)
 				continue;
