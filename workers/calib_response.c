@@ -27,6 +27,122 @@ static int cmp_dbl(const void *a, const void *b)
 	return x < y ? -1 : x > y;
 }
 
+/* ln E_i of one sample from its exposures at DN >= zd only (the well-measured
+ * range), weighted as in the fit; 0 when it has none there */
+static int sample_ln_e(const double *dz, const double *exposure_ms, size_t n_exp, double maxdn,
+		       double lo, size_t kn, size_t K, const double *g, double zd, double *e)
+{
+	double D = 0, c = 0;
+
+	for (size_t j = 0; j < n_exp; j++) {
+		double z = dz[j], w = hat(z, maxdn, lo);
+		if (!(w > 0) || z < zd)
+			continue;
+		double q = z / (double)kn;
+		size_t k = (size_t)q < K - 1 ? (size_t)q : K - 2;
+		double f = q - (double)k, gz = (1 - f) * g[k] + f * g[k + 1];
+		D += w * w;
+		c += w * w * (gz - log(exposure_ms[j]));
+	}
+	if (!(D > 0))
+		return 0;
+	*e = c / D;
+	return 1;
+}
+
+/*
+ * The dark end, below 5 % of the range. There the hat weight is small and the
+ * smoothness term, constant in ln f^-1 where ln f^-1 bends most (it goes to
+ * -inf at the dark level), extrapolates a straight ln f^-1: 3x the true f^-1
+ * at 8-bit code 24, 7x at code 8. Instead, each knot there gets what the data
+ * say directly: the mean of E_i t_j over the observations that fall on it,
+ * with E_i from the same sample's exposures in the well-measured range (the
+ * fitted g, above 5 %). Knots with no observations take ln f^-1 interpolated
+ * between their measured neighbours; below the lowest measured knot, f^-1 is
+ * linear down to 0 at DN 0 (the table's y is relative to the dark level, and
+ * the sensor is linear in electrons there). The lowest code of frames read
+ * at a coarser step (black) is left out: it holds every exposure below it,
+ * so its mean says nothing about its code.
+ */
+static int dark_end(const double *dn, size_t n_samples, const double *exposure_ms, size_t n_exp,
+		    double maxdn, double lo, size_t kn, size_t K, const double *g, double *xz,
+		    struct vt_err *err)
+{
+	double zd = 0.05 * maxdn;
+	size_t kd = (size_t)(zd / (double)kn); /* knots 1..kd are replaced */
+	double *sx = calloc(kd + 1, sizeof(double)), *sw = calloc(kd + 1, sizeof(double));
+
+	if (!sx || !sw) {
+		free(sx);
+		free(sw);
+		return vt_errf(err, -ENOMEM, "response: out of memory");
+	}
+	if (kd + 1 >= K)
+		kd = K - 2;
+	for (size_t i = 0; i < n_samples; i++) {
+		const double *dz = dn + i * n_exp;
+		double e;
+		if (!sample_ln_e(dz, exposure_ms, n_exp, maxdn, lo, kn, K, g, zd, &e))
+			continue;
+		for (size_t j = 0; j < n_exp; j++) {
+			double z = dz[j];
+			if (!(hat(z, maxdn, lo) > 0) || z >= (double)kd * (double)kn + (double)kn / 2)
+				continue;
+			/* the observation's knot, nearest: codes of a coarse step sit on knots */
+			size_t k = (size_t)floor(z / (double)kn + 0.5);
+			if (k < 1 || k > kd)
+				continue;
+			sx[k] += exp(e) * exposure_ms[j];
+			sw[k] += 1;
+		}
+	}
+	/*
+	 * A knot is measured when it has at least 10 observations and half the median
+	 * count of the knots that have any: where the observations thin out (the
+	 * dimmest sample at the shortest exposure) only the upper part of a knot's
+	 * span is reached, and the mean comes out high (+15 % at 12 bits).
+	 */
+	double *cnt = malloc((kd + 1) * sizeof(double)), need;
+	size_t nc = 0;
+	if (!cnt) {
+		free(sx);
+		free(sw);
+		return vt_errf(err, -ENOMEM, "response: out of memory");
+	}
+	for (size_t k = 1; k <= kd; k++)
+		if (sw[k] > 0)
+			cnt[nc++] = sw[k];
+	qsort(cnt, nc, sizeof(double), cmp_dbl);
+	need = nc ? fmax(10, 0.5 * cnt[nc / 2]) : 1;
+	size_t klow = 0, prev = 0;
+	for (size_t k = 1; k <= kd; k++) {
+		if (sw[k] < need)
+			continue;
+		xz[k] = sx[k] / sw[k];
+		if (!klow)
+			klow = k;
+		/* the unmeasured knots between two measured ones: ln f^-1 interpolated */
+		if (prev)
+			for (size_t m = prev + 1; m < k; m++)
+				xz[m] = exp(log(xz[prev]) + (log(xz[k]) - log(xz[prev])) *
+					    (double)(m - prev) / (double)(k - prev));
+		prev = k;
+	}
+	if (prev) {
+		/* up to the fitted curve at kd + 1 */
+		size_t k = kd + 1;
+		for (size_t m = prev + 1; m < k; m++)
+			xz[m] = exp(log(xz[prev]) + (g[k] - log(xz[prev])) * (double)(m - prev) /
+				    (double)(k - prev));
+		for (size_t m = 1; m < klow; m++)
+			xz[m] = xz[klow] * (double)m / (double)klow;
+	}
+	free(cnt);
+	free(sx);
+	free(sw);
+	return 0;
+}
+
 int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms, size_t n_exp,
 		  int bits, const struct calresp_opts *o, struct calresp_result *r,
 		  struct vt_err *err)
@@ -232,6 +348,10 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 		(void)z;
 	}
 	xz[0] = 0;
+	if ((rc = dark_end(dn, n_samples, exposure_ms, n_exp, maxdn, lo, kn, K, g, xz, err))) {
+		free(xz);
+		goto out;
+	}
 	for (size_t k = 1; k < K; k++)
 		if (!(xz[k] > xz[k - 1]))
 			xz[k] = xz[k - 1] + 1e-12;

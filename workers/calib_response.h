@@ -17,6 +17,11 @@
  * (LAPACK). Gauge: g(z_max) = 0, reached through the smooth extrapolation
  * of the last knots, so f^-1 is normalised to 1 at saturation, as the rig
  * file's response table is (rig.h: normalised irradiance x in [0, 1]).
+ * Below 5 % of the range, where the smoothness term would extrapolate a
+ * straight ln f^-1 (3x the true f^-1 near black), each knot is instead the
+ * mean of E_i t_j of the observations on it (E_i from the sample's exposures
+ * above 5 %), and f^-1 is linear to 0 at DN 0 below the lowest knot with
+ * enough of them.
  *
  * The data: a smooth ramp on a monitor, seen by the camera at several
  * exposures; the caller picks the sample pixels (calresp_pick_samples picks

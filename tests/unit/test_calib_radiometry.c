@@ -55,6 +55,22 @@ static int shoot(const char *spec, double t_ms, uint64_t seed, struct vt_image *
 
 #define NEXP 17
 
+/* |f^-1 / true f^-1 - 1| at DN 8, 24, .. 200 of 4095 (the 8-bit codes there) */
+static void low_end(const struct rig_response *fit, double *rms, double *mx)
+{
+	double s = 0, m = 0, maxdn = 4095;
+	int n = 0;
+
+	for (double z = 8; z < 0.05 * maxdn; z += 16, n++) {
+		double e = rig_response_inverse(fit, z / maxdn) /
+			   rig_response_inverse(&g_rig.cam[0].response, z / maxdn) - 1;
+		s += e * e;
+		m = fmax(m, fabs(e));
+	}
+	*rms = sqrt(s / n);
+	*mx = m;
+}
+
 static void test_response(void)
 {
 	struct vt_err err = { "" };
@@ -89,6 +105,10 @@ static void test_response(void)
 	       r.rms_residual);
 	CHECK(rms < 0.01);
 	CHECK(mx < 0.03);
+	low_end(&r.response, &rms, &mx);
+	printf("  DN 8..200 (below 5 %%): inverse response RMS %.1f %%, max %.1f %%\n", 100 * rms,
+	       100 * mx);
+	CHECK(rms < 0.1 && mx < 0.25);
 	/* 9 of the exposures over the same span: 2x apart (every ratio the same: g is
 	 * then free up to a function periodic in log exposure, which the smoothness
 	 * term barely sees), or steps alternating 1:3 (0.5 and 1.5 octaves: only a
@@ -133,6 +153,13 @@ static void test_response(void)
 		       "%.3f %%, max %.3f %%\n", 100 * q_rms[0], 100 * q_mx[0], 100 * q_rms[1],
 		       100 * q_mx[1]);
 		CHECK(q_rms[1] < 0.01 && q_mx[1] < 0.03);
+		/* the dark end, below 5 %: where an envmatte sweep's mostly black frames sit.
+		 * A straight ln f^-1 extrapolated there gave 3x the true f^-1 at code 24 */
+		double l_rms, l_mx;
+		low_end(&r.response, &l_rms, &l_mx);
+		printf("  8-bit codes 8..200 (below 5 %%): inverse response RMS %.1f %%, max %.1f %%\n",
+		       100 * l_rms, 100 * l_mx);
+		CHECK(l_rms < 0.1 && l_mx < 0.25);
 		CHECK(q_rms[0] > 3 * q_rms[1]);
 		qo.dn_step = 1000; /* not a step of a 12-bit camera */
 		CHECK(calresp_solve(dq, n, t, NEXP, g_rig.cam[0].bits, &qo, &r, &err) == -VT_ERANGE);
