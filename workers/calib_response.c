@@ -60,9 +60,10 @@ static int sample_ln_e(const double *dz, const double *exposure_ms, size_t n_exp
  * fitted g, above 5 %). Knots with no observations take ln f^-1 interpolated
  * between their measured neighbours; below the lowest measured knot, f^-1 is
  * linear down to 0 at DN 0 (the table's y is relative to the dark level, and
- * the sensor is linear in electrons there). The lowest code of frames read
- * at a coarser step (black) is left out: it holds every exposure below it,
- * so its mean says nothing about its code.
+ * the sensor is linear in electrons there). From 2.5 % to 5 % the fit takes
+ * over. The lowest code of frames read at a coarser step (black) is left
+ * out: it holds every exposure below it, so its mean says nothing about its
+ * code.
  */
 static int dark_end(const double *dn, size_t n_samples, const double *exposure_ms, size_t n_exp,
 		    double maxdn, double lo, size_t kn, size_t K, const double *g, double *xz,
@@ -134,6 +135,14 @@ static int dark_end(const double *dn, size_t n_samples, const double *exposure_m
 		for (size_t m = prev + 1; m < k; m++)
 			xz[m] = exp(log(xz[prev]) + (g[k] - log(xz[prev])) * (double)(m - prev) /
 				    (double)(k - prev));
+		/* from 2.5 % to 5 % a blend in ln f^-1 into the fit, which is good there:
+		 * the forward table's samples are ~20 DN apart at 5 %, so a step between
+		 * the two would show above 5 % */
+		for (size_t m = klow; m <= kd; m++) {
+			double w = ((double)(m * kn) - zd / 2) / (zd / 2);
+			if (w > 0)
+				xz[m] = exp((1 - w) * log(xz[m]) + w * g[m]);
+		}
 		for (size_t m = 1; m < klow; m++)
 			xz[m] = xz[klow] * (double)m / (double)klow;
 	}
