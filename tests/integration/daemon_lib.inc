@@ -175,14 +175,16 @@ PY
 }
 
 # vt_wait_hull SPOOL_SUFFIX: wait (bounded) until scannerd has logged the end
-# of the opacity hull of the scan *-SUFFIX (built, or failed: "hull of scan
-# ID: ..."; it writes model/hull.bin through a .tmp until then); prints that line.
+# of the opacity hull of the scan *-SUFFIX (built, or failed: "scannerd: hull
+# of scan ID: ..."; it writes model/hull.bin through a .tmp until then); prints
+# that line. Only scannerd's own line: the Slurm backend's "slurm: hull of scan
+# ID: Slurm job N" says the hull was submitted, not that it is done.
 vt_wait_hull() {
     i=0
-    while ! grep -q "hull of scan .*-$1: " "$W/daemon.log" && [ $i -lt 1200 ]; do
+    while ! grep -q "scannerd: hull of scan .*-$1: " "$W/daemon.log" && [ $i -lt 1200 ]; do
         sleep 0.1; i=$((i + 1))
     done
-    grep "hull of scan .*-$1: " "$W/daemon.log" | tail -n1
+    grep "scannerd: hull of scan .*-$1: " "$W/daemon.log" | tail -n1
 }
 
 # Wait until at least N steps are done (bounded, on progress events).
