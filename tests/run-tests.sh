@@ -40,27 +40,30 @@ report_one() { # name: count and print what run_exec left
     fi
 }
 
-# Unit tests run in TEST_JOBS lanes (default 2: CI's cores), each lane taking
-# every TEST_JOBS-th test in turn; they are reported in name order once all
-# are done. Integration tests (daemons, timing) run one at a time.
+# Unit tests run in TEST_JOBS lanes (default 2: CI's cores). A lane that is
+# free takes the next test nobody has taken (mkdir is the atomic claim), so one
+# long test does not leave the other lane idle (fixed turns left lanes of 100 s
+# and 55 s); they are reported in name order once all are done. Integration
+# tests (daemons, timing) run one at a time.
 if [ "$what" = all ] || [ "$what" = unit ]; then
     jobs=${TEST_JOBS:-2}
     units=""
     for t in "$BUILD"/tests/test_*; do
         [ -x "$t" ] && units="$units $t"
     done
+    claims=$logdir/.claims
+    rm -rf "$claims" && mkdir -p "$claims"
     lane=0
     while [ "$lane" -lt "$jobs" ]; do
         (
-            i=0
             for t in $units; do
-                [ $((i % jobs)) -eq "$lane" ] && run_exec "$(basename "$t")" "$t"
-                i=$((i + 1))
+                mkdir "$claims/$(basename "$t")" 2>/dev/null && run_exec "$(basename "$t")" "$t"
             done
         ) &
         lane=$((lane + 1))
     done
     wait
+    rm -rf "$claims"
     for t in $units; do
         report_one "$(basename "$t")"
     done
