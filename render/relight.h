@@ -111,7 +111,7 @@ int relight_weights(const struct rig *rig, const struct pca_model *pca, double v
  * C' = (1 - g) (eq. 6) + g sum over the whole map of max(0, b . d) E(d) dOmega
  * (a lab-frame table over the normal's direction, once per map in the
  * cache). The renderer weights the pixel's lobes by 1 - g (render.c
- * env_term): a diffuse pixel's monitor light is in that sum. Where smooth
+ * rnd_blend_term): a diffuse pixel's monitor light is in that sum. Where smooth
  * holds a lobe (channels RELIGHT_LOBE_CHANNEL.., render/relight_lobe.h: a
  * pixel whose responses are concentrated) that lies in the cells as they
  * stand for this render, it takes eq. 6's place: (1 - q) (eq. 6) + q (the

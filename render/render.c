@@ -11,6 +11,7 @@
 
 #include "lib/monoclock.h"
 #include "lib/parallel.h"
+#include "render/env_blend.h"
 #include "render/lobe_reproject.h"
 #include "render/lobe_table.h"
 #include "render/raycast.h"
@@ -123,174 +124,8 @@ struct shade_ctx {
 	long only_view;         /* rnd_composite_view: that view alone, pixel-exact */
 	bool *eye_on;           /* per hull view: the eye sits on its camera (within 1 um) */
 	struct relit_lazy *relit; /* C' (NULL: the term is left out) */
+	struct rnd_blend_frame bf; /* the C'' blend's view of the above (env_blend.h) */
 };
-
-#define MAX_TAPS (4 * ULR_MAX_K)
-
-/*
- * C'' from blended reflective and transmissive lobes (eq. 7). Each viewpoint
- * contributes the lobes of the 4 pixels around P's projection with bilinear
- * weights (times its ULR weight), so the matte is interpolated across pixels
- * as well as across viewpoints; at a pixel centre that is the pixel alone.
- */
-/*
- * One view's taps for env_term at a point: the lobes of the 4 matte pixels
- * around P's projection, classified (they do not depend on the blend's
- * weights, so the measured blend and a missing matte's imputation share
- * them), with each pixel's bilinear weight and diffuse weight g.
- */
-struct tap_set {
-	size_t view;
-	int nt;
-	struct rlobe lob[4][2];
-	bool have[4][2];
-	double bw[4], gd[4];
-};
-
-struct tap_cache {
-	int n;
-	struct tap_set set[2 * ULR_MAX_K];
-};
-
-static void view_taps(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n, size_t vi,
-		      const double pxy[2], struct tap_set *t)
-{
-	const struct rnd_view *v = &s->m->view[vi];
-	const struct vt_image *em = view_em(v, monitor);
-	double fx = pxy[0] - 0.5, fy = pxy[1] - 0.5;
-	long x0 = (long)floor(fx), y0 = (long)floor(fy);
-	double ax = fx - (double)x0, ay = fy - (double)y0;
-	struct vec3 vj = v3_norm(v3_sub(p, v->cam.center)), ve = v3_norm(v3_sub(p, s->eye));
-	t->view = vi;
-	t->nt = 0;
-	for (int k = 0; k < 4; k++) {
-		double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
-		long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
-		if (bw <= 1e-9)
-			continue;
-		x = x < 0 ? 0 : x >= (long)em->width ? (long)em->width - 1 : x;
-		y = y < 0 ? 0 : y >= (long)em->height ? (long)em->height - 1 : y;
-		/* a diffuse pixel's monitor light is its Lambertian term in C' (relight.h) */
-		double gd = v->smooth.data && !s->m->no_extrapolation ? img_px(&v->smooth, (size_t)x, (size_t)y)[0] : 0;
-		if (gd >= 1)
-			continue;
-		rnd_lobe_classify(v, monitor, (size_t)x, (size_t)y, p, n, vj, ve, t->lob[t->nt], t->have[t->nt]);
-		t->bw[t->nt] = bw;
-		t->gd[t->nt++] = gd;
-	}
-}
-
-/*
- * The blended lobes' C'' of `monitor` over views vi with weights w: the sum
- * over both classes into rgb; with cls_rgb, cls_amp (may be NULL) each
- * class's C'' and amplitudes apart (0 reflective, 1 transmissive).
- */
-static void env_term(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n,
-		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
-		     struct tap_cache *tc, double rgb[3], double cls_rgb[2][3], double cls_amp[2][3])
-{
-	struct rlobe lob[MAX_TAPS][2];
-	bool have[MAX_TAPS][2];
-	double tw[MAX_TAPS];
-	size_t nt = 0;
-
-	rgb[0] = rgb[1] = rgb[2] = 0;
-	for (int cls = 0; cls < 2; cls++)
-		for (int k = 0; k < 3; k++) {
-			if (cls_rgb)
-				cls_rgb[cls][k] = 0;
-			if (cls_amp)
-				cls_amp[cls][k] = 0;
-		}
-	for (size_t j = 0; j < nv; j++) {
-		struct tap_set local, *t = NULL;
-		for (int i = 0; i < tc->n && !t; i++)
-			if (tc->set[i].view == vi[j])
-				t = &tc->set[i];
-		if (!t) {
-			t = tc->n < 2 * ULR_MAX_K ? &tc->set[tc->n++] : &local;
-			view_taps(s, monitor, p, n, vi[j], pxy[j], t);
-		}
-		for (int k = 0; k < t->nt; k++) {
-			memcpy(lob[nt], t->lob[k], sizeof(lob[nt]));
-			memcpy(have[nt], t->have[k], sizeof(have[nt]));
-			tw[nt++] = w[j] * t->bw[k] * (1 - t->gd[k]);
-		}
-	}
-	for (int cls = 0; cls < 2; cls++) {
-		double a[3] = { 0, 0, 0 }, wsum = 0, smaj = 0, smin = 0;
-		struct vec3 c = v3(0, 0, 0);
-		struct quat q[MAX_TAPS];
-		double qw[MAX_TAPS];
-		int nq = 0;
-		for (size_t j = 0; j < nt; j++) {
-			if (!have[j][cls])
-				continue;
-			const struct rlobe *l = &lob[j][cls];
-			double lum = l->a[0] + l->a[1] + l->a[2];
-			for (int k = 0; k < 3; k++)
-				a[k] += tw[j] * l->a[k];
-			c = v3_madd(c, l->c, tw[j] * fmax(lum, 1e-12));
-			smaj += tw[j] * l->s_major;
-			smin += tw[j] * l->s_minor;
-			wsum += tw[j];
-			q[nq] = rnd_lobe_frame_quat(l->c, l->major);
-			qw[nq++] = tw[j];
-		}
-		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
-			continue;
-		c = v3_norm(c);
-		struct quat qm = nq == 1 ? q[0] : q_weighted_mean(q, qw, nq);
-		struct mat3 fm = q_to_m3(qm);
-		struct vec3 mj = v3(fm.m[0][0], fm.m[1][0], fm.m[2][0]);
-		mj = v3_sub(mj, v3_scale(c, v3_dot(mj, c)));
-		if (v3_len(mj) < 1e-9) {
-			struct vec3 b2;
-			v3_basis(c, &mj, &b2);
-		}
-		struct env_lobe g = { .centre = m3_apply(&s->to_lab, c),
-				      .major = m3_apply(&s->to_lab, v3_norm(mj)),
-				      .sigma_major = smaj / wsum,
-				      .sigma_minor = smin / wsum };
-		double e[3];
-		env_gauss(s->env, &g, e);
-		for (int k = 0; k < 3; k++) {
-			rgb[k] += a[k] * e[k];
-			if (cls_rgb)
-				cls_rgb[cls][k] = a[k] * e[k];
-			if (cls_amp)
-				cls_amp[cls][k] = a[k];
-		}
-	}
-}
-
-/*
- * The amplitudes of view v's lobes on `monitor` at its image point (px, py),
- * every valid lobe of both classes, bilinear over the 4 pixels around it, per
- * channel: the fraction of that monitor's light its mattes say reach the
- * pixel (premultiplied by alpha, render.h).
- */
-static void lobe_amplitude(const struct rnd_view *v, int monitor, double px, double py, double amp[3])
-{
-	const struct vt_image *em = view_em(v, monitor);
-	const struct rnd_lobe_table *t = &v->lobes[monitor];
-	amp[0] = amp[1] = amp[2] = 0;
-	if (!em->data || !t->first || t->src != em->data || t->w != em->width || t->h != em->height)
-		return;
-	double fx = px - 0.5, fy = py - 0.5;
-	long x0 = (long)floor(fx), y0 = (long)floor(fy);
-	double ax = fx - (double)x0, ay = fy - (double)y0;
-	for (int k = 0; k < 4; k++) {
-		double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
-		long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
-		x = x < 0 ? 0 : x >= (long)t->w ? (long)t->w - 1 : x;
-		y = y < 0 ? 0 : y >= (long)t->h ? (long)t->h - 1 : y;
-		size_t i = (size_t)y * t->w + (size_t)x;
-		for (uint32_t l = t->first[i]; l < t->first[i + 1]; l++)
-			for (int c = 0; c < 3; c++)
-				amp[c] += bw * t->lobe[l].a[c];
-	}
-}
 
 /* First pass: every pixel's centre ray cast against the hull. */
 static void cast_rows(void *ctx, size_t begin, size_t end, int thread)
@@ -400,37 +235,6 @@ struct shade_scratch {
 };
 
 
-/*
- * The amplitudes per lobe class (0 reflective, 1 transmissive) and channel
- * of `monitor`'s lobes over views vi with weights w at their image points
- * pxy: per view the 4 pixels around its point, bilinear, as env_term
- * classifies them from p, unscaled by g (what the sweeps measured). Views
- * without that monitor's matte add 0. tc is `monitor`'s tap cache, shared
- * with env_term (a view's taps of one monitor at p are the same whichever
- * list asks).
- */
-static void class_amplitude(const struct shade_ctx *s, int monitor, struct vec3 p, struct vec3 n,
-			    const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
-			    struct tap_cache *tc, double amp[2][3])
-{
-	memset(amp, 0, 2 * sizeof(amp[0]));
-	for (size_t j = 0; j < nv; j++) {
-		struct tap_set local, *t = NULL;
-		if (!view_em(&s->m->view[vi[j]], monitor)->data)
-			continue;
-		for (int i = 0; i < tc->n && !t; i++)
-			if (tc->set[i].view == vi[j])
-				t = &tc->set[i];
-		if (!t) {
-			t = tc->n < 2 * ULR_MAX_K ? &tc->set[tc->n++] : &local;
-			view_taps(s, monitor, p, n, vi[j], pxy[j], t);
-		}
-		for (int k = 0; k < t->nt; k++)
-			for (int cls = 0; cls < 2; cls++)
-				for (int c = 0; t->have[k][cls] && c < 3; c++)
-					amp[cls][c] += w[j] * t->bw[k] * t->lob[k][cls].a[c];
-	}
-}
 
 /*
  * The terms of the surface point `hit` seen through pixel (x, y): the blended
@@ -650,13 +454,13 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		}
 	}
 	/* per monitor: each view's taps at this point, computed once (tap_set) */
-	struct tap_cache tc[2];
+	struct rnd_tap_cache tc[2];
 	tc[0].n = tc[1].n = 0;
 	for (int mo = 0; lobes && mo < 2; mo++) {
 		if (!(s->o.terms & RND_TERM_ENVMATTE) || !(mons & (1u << mo)))
 			continue;
 		if (nsel_e[mo])
-			env_term(s, mo, hit->p, hit->n, vie[mo], we[mo], nsel_e[mo],
+			rnd_blend_term(&s->bf, mo, hit->p, hit->n, vie[mo], we[mo], nsel_e[mo],
 				 (const double(*)[2])pxye[mo], &tc[mo], e[mo], NULL, NULL);
 		/*
 		 * A view of the blend without this monitor's matte: its share is the
@@ -672,14 +476,14 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 			fac[j] = 0;
 			if (view_em(v, mo)->data)
 				continue;
-			/* a diffuse pixel's monitor light is its Lambertian term in C', as in env_term */
+			/* a diffuse pixel's monitor light is its Lambertian term in C', as in rnd_blend_term */
 			double aj, other[3], gd = 0;
 			bilerp(&v->alpha, pN[j][0], pN[j][1], 0, 1, &aj);
 			if (v->smooth.data && !m->no_extrapolation)
 				bilerp(&v->smooth, pN[j][0], pN[j][1], 0, 1, &gd);
-			lobe_amplitude(v, 1 - mo, pN[j][0], pN[j][1], other);
+			rnd_blend_lobe_amp(v, 1 - mo, pN[j][0], pN[j][1], other);
 			/* its own bundles on the other monitor, by class */
-			class_amplitude(s, 1 - mo, hit->p, hit->n, &vN[j], (const double[]){ 1 }, 1,
+			rnd_blend_class_amp(&s->bf, 1 - mo, hit->p, hit->n, &vN[j], (const double[]){ 1 }, 1,
 					(const double(*)[2])pN[j], &tc[1 - mo], own[j]);
 			fac[j] = wN[j] * fmax(0, 1 - gd);
 			for (int c = 0; c < 3; c++) {
@@ -696,9 +500,9 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		 * already; it gets the rest, at most camp (render.h).
 		 */
 		double chat[3], crgb[2][3], camp[2][3], oamp[2][3];
-		env_term(s, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], &tc[mo],
+		rnd_blend_term(&s->bf, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], &tc[mo],
 			 chat, crgb, camp);
-		class_amplitude(s, 1 - mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo],
+		rnd_blend_class_amp(&s->bf, 1 - mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo],
 				&tc[1 - mo], oamp);
 		for (size_t j = 0; j < nN; j++)
 			for (int c = 0; fac[j] > 0 && c < 3; c++) {
@@ -851,7 +655,7 @@ static void smooth_views(void *ctx, size_t begin, size_t end, int thread)
 
 /*
  * Make the model's relit images those of env at turntable angle tt_deg:
- * every view's Lambertian model once (relight_smoothness: env_term reads it
+ * every view's Lambertian model once (relight_smoothness: rnd_blend_term reads it
  * too), the relit images of another map dropped; lz is set up for relighting
  * the views as the frame needs them (lazy_relit; relit_lazy_free after).
  */
@@ -937,6 +741,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	s.to_obj = m3_rot_z(-tt_deg * DEG);
 	s.to_lab = m3_rot_z(tt_deg * DEG);
 	s.eye = m3_apply(&s.to_obj, cam->center);
+	s.bf = (struct rnd_blend_frame){ .m = m, .env = env, .to_lab = s.to_lab, .eye = s.eye };
 	s.only_view = only_view;
 	double e[3] = { s.eye.x, s.eye.y, s.eye.z };
 	if (hull_occupancy(&m->hull, e) > 0.5)

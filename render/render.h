@@ -139,7 +139,7 @@
  * Workload: a 512x512 orbit frame (build/bench/bench_frame, median CPU per
  * frame, the map new each frame): beer demo scan (72 viewpoints, 20k object
  * pixels) 0.19 s, glass sphere (48 viewpoints, 12k) 0.12 s, one thread or
- * two alike; most of it the lobes' reprojection and convolution (env_term),
+ * two alike; most of it the lobes' reprojection and convolution (rnd_blend_term),
  * then the centre rays of the pixels that can meet the hull.
  */
 #ifndef VT_RENDER_H

@@ -1,0 +1,190 @@
+/*
+ * env_blend — C'' of one monitor at a surface point, blended over views
+ * (paper §6.3 eq. 7): a view's taps (the lobes of the 4 matte pixels around
+ * the point's projection, classified), their blend into one lobe per class
+ * convolved with the map, the amplitudes per class that the imputation of a
+ * missing matte needs (render.h), and a view's lobe amplitude at an image
+ * point. render.c's shading calls it.
+ */
+#include "render/env_blend.h"
+
+#include <math.h>
+#include <string.h>
+
+#include "render/lobe_table.h"
+
+#define MAX_TAPS (4 * ULR_MAX_K)
+
+static void view_taps(const struct rnd_blend_frame *f, int monitor, struct vec3 p, struct vec3 n, size_t vi,
+		      const double pxy[2], struct rnd_tap_set *t)
+{
+	const struct rnd_view *v = &f->m->view[vi];
+	const struct vt_image *em = view_em(v, monitor);
+	double fx = pxy[0] - 0.5, fy = pxy[1] - 0.5;
+	long x0 = (long)floor(fx), y0 = (long)floor(fy);
+	double ax = fx - (double)x0, ay = fy - (double)y0;
+	struct vec3 vj = v3_norm(v3_sub(p, v->cam.center)), ve = v3_norm(v3_sub(p, f->eye));
+	t->view = vi;
+	t->nt = 0;
+	for (int k = 0; k < 4; k++) {
+		double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
+		long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
+		if (bw <= 1e-9)
+			continue;
+		x = x < 0 ? 0 : x >= (long)em->width ? (long)em->width - 1 : x;
+		y = y < 0 ? 0 : y >= (long)em->height ? (long)em->height - 1 : y;
+		/* a diffuse pixel's monitor light is its Lambertian term in C' (relight.h) */
+		double gd = v->smooth.data && !f->m->no_extrapolation ? img_px(&v->smooth, (size_t)x, (size_t)y)[0] : 0;
+		if (gd >= 1)
+			continue;
+		rnd_lobe_classify(v, monitor, (size_t)x, (size_t)y, p, n, vj, ve, t->lob[t->nt], t->have[t->nt]);
+		t->bw[t->nt] = bw;
+		t->gd[t->nt++] = gd;
+	}
+}
+
+/* View vi's taps from the cache; computed into it (or *local when it is full) on first use. */
+static const struct rnd_tap_set *cached_taps(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
+					     struct vec3 n, size_t vi, const double pxy[2],
+					     struct rnd_tap_cache *tc, struct rnd_tap_set *local)
+{
+	for (int i = 0; i < tc->n; i++)
+		if (tc->set[i].view == vi)
+			return &tc->set[i];
+	struct rnd_tap_set *t = tc->n < 2 * ULR_MAX_K ? &tc->set[tc->n++] : local;
+	view_taps(f, monitor, p, n, vi, pxy, t);
+	return t;
+}
+
+/*
+ * The blended lobes' C'' of `monitor` over views vi with weights w: the sum
+ * over both classes into rgb; with cls_rgb, cls_amp (may be NULL) each
+ * class's C'' and amplitudes apart (0 reflective, 1 transmissive).
+ */
+void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p, struct vec3 n,
+		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
+		     struct rnd_tap_cache *tc, double rgb[3], double cls_rgb[2][3], double cls_amp[2][3])
+{
+	struct rlobe lob[MAX_TAPS][2];
+	bool have[MAX_TAPS][2];
+	double tw[MAX_TAPS];
+	size_t nt = 0;
+
+	rgb[0] = rgb[1] = rgb[2] = 0;
+	for (int cls = 0; cls < 2; cls++)
+		for (int k = 0; k < 3; k++) {
+			if (cls_rgb)
+				cls_rgb[cls][k] = 0;
+			if (cls_amp)
+				cls_amp[cls][k] = 0;
+		}
+	for (size_t j = 0; j < nv; j++) {
+		struct rnd_tap_set local;
+		const struct rnd_tap_set *t = cached_taps(f, monitor, p, n, vi[j], pxy[j], tc, &local);
+		for (int k = 0; k < t->nt; k++) {
+			memcpy(lob[nt], t->lob[k], sizeof(lob[nt]));
+			memcpy(have[nt], t->have[k], sizeof(have[nt]));
+			tw[nt++] = w[j] * t->bw[k] * (1 - t->gd[k]);
+		}
+	}
+	for (int cls = 0; cls < 2; cls++) {
+		double a[3] = { 0, 0, 0 }, wsum = 0, smaj = 0, smin = 0;
+		struct vec3 c = v3(0, 0, 0);
+		struct quat q[MAX_TAPS];
+		double qw[MAX_TAPS];
+		int nq = 0;
+		for (size_t j = 0; j < nt; j++) {
+			if (!have[j][cls])
+				continue;
+			const struct rlobe *l = &lob[j][cls];
+			double lum = l->a[0] + l->a[1] + l->a[2];
+			for (int k = 0; k < 3; k++)
+				a[k] += tw[j] * l->a[k];
+			c = v3_madd(c, l->c, tw[j] * fmax(lum, 1e-12));
+			smaj += tw[j] * l->s_major;
+			smin += tw[j] * l->s_minor;
+			wsum += tw[j];
+			q[nq] = rnd_lobe_frame_quat(l->c, l->major);
+			qw[nq++] = tw[j];
+		}
+		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
+			continue;
+		c = v3_norm(c);
+		struct quat qm = nq == 1 ? q[0] : q_weighted_mean(q, qw, nq);
+		struct mat3 fm = q_to_m3(qm);
+		struct vec3 mj = v3(fm.m[0][0], fm.m[1][0], fm.m[2][0]);
+		mj = v3_sub(mj, v3_scale(c, v3_dot(mj, c)));
+		if (v3_len(mj) < 1e-9) {
+			struct vec3 b2;
+			v3_basis(c, &mj, &b2);
+		}
+		struct env_lobe g = { .centre = m3_apply(&f->to_lab, c),
+				      .major = m3_apply(&f->to_lab, v3_norm(mj)),
+				      .sigma_major = smaj / wsum,
+				      .sigma_minor = smin / wsum };
+		double e[3];
+		env_gauss(f->env, &g, e);
+		for (int k = 0; k < 3; k++) {
+			rgb[k] += a[k] * e[k];
+			if (cls_rgb)
+				cls_rgb[cls][k] = a[k] * e[k];
+			if (cls_amp)
+				cls_amp[cls][k] = a[k];
+		}
+	}
+}
+
+/*
+ * The amplitudes of view v's lobes on `monitor` at its image point (px, py),
+ * every valid lobe of both classes, bilinear over the 4 pixels around it, per
+ * channel: the fraction of that monitor's light its mattes say reach the
+ * pixel (premultiplied by alpha, render.h).
+ */
+void rnd_blend_lobe_amp(const struct rnd_view *v, int monitor, double px, double py, double amp[3])
+{
+	const struct vt_image *em = view_em(v, monitor);
+	const struct rnd_lobe_table *t = &v->lobes[monitor];
+	amp[0] = amp[1] = amp[2] = 0;
+	if (!em->data || !t->first || t->src != em->data || t->w != em->width || t->h != em->height)
+		return;
+	double fx = px - 0.5, fy = py - 0.5;
+	long x0 = (long)floor(fx), y0 = (long)floor(fy);
+	double ax = fx - (double)x0, ay = fy - (double)y0;
+	for (int k = 0; k < 4; k++) {
+		double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
+		long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
+		x = x < 0 ? 0 : x >= (long)t->w ? (long)t->w - 1 : x;
+		y = y < 0 ? 0 : y >= (long)t->h ? (long)t->h - 1 : y;
+		size_t i = (size_t)y * t->w + (size_t)x;
+		for (uint32_t l = t->first[i]; l < t->first[i + 1]; l++)
+			for (int c = 0; c < 3; c++)
+				amp[c] += bw * t->lobe[l].a[c];
+	}
+}
+
+
+/*
+ * The amplitudes per lobe class (0 reflective, 1 transmissive) and channel
+ * of `monitor`'s lobes over views vi with weights w at their image points
+ * pxy: per view the 4 pixels around its point, bilinear, as rnd_blend_term
+ * classifies them from p, unscaled by g (what the sweeps measured). Views
+ * without that monitor's matte add 0. tc is `monitor`'s tap cache, shared
+ * with rnd_blend_term (a view's taps of one monitor at p are the same whichever
+ * list asks).
+ */
+void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct vec3 p, struct vec3 n,
+			    const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
+			    struct rnd_tap_cache *tc, double amp[2][3])
+{
+	memset(amp, 0, 2 * sizeof(amp[0]));
+	for (size_t j = 0; j < nv; j++) {
+		struct rnd_tap_set local;
+		if (!view_em(&f->m->view[vi[j]], monitor)->data)
+			continue;
+		const struct rnd_tap_set *t = cached_taps(f, monitor, p, n, vi[j], pxy[j], tc, &local);
+		for (int k = 0; k < t->nt; k++)
+			for (int cls = 0; cls < 2; cls++)
+				for (int c = 0; t->have[k][cls] && c < 3; c++)
+					amp[cls][c] += w[j] * t->bw[k] * t->lob[k][cls].a[c];
+	}
+}

@@ -1,0 +1,68 @@
+/*
+ * env_blend — C'' of one monitor at a surface point, blended over views
+ * (paper §6.3 eq. 7; env_blend.c says how). render.c's shading calls it.
+ */
+#ifndef VT_RENDER_ENV_BLEND_H
+#define VT_RENDER_ENV_BLEND_H
+
+#include <stdbool.h>
+#include <stddef.h>
+
+#include "lib/vecmath.h"
+#include "render/envmap.h"
+#include "render/lobe_reproject.h"
+#include "render/model.h"
+#include "render/ulr.h"
+
+/* What the blend needs of a frame: the model, the map, turntable to lab, the eye (object frame). */
+struct rnd_blend_frame {
+	const struct rnd_model *m;
+	const struct env_map *env;
+	struct mat3 to_lab;
+	struct vec3 eye;
+};
+
+/*
+ * C'' from blended reflective and transmissive lobes (eq. 7). Each viewpoint
+ * contributes the lobes of the 4 pixels around P's projection with bilinear
+ * weights (times its ULR weight), so the matte is interpolated across pixels
+ * as well as across viewpoints; at a pixel centre that is the pixel alone.
+ */
+/*
+ * One view's taps for rnd_blend_term at a point: the lobes of the 4 matte pixels
+ * around P's projection, classified (they do not depend on the blend's
+ * weights, so the measured blend and a missing matte's imputation share
+ * them), with each pixel's bilinear weight and diffuse weight g.
+ */
+struct rnd_tap_set {
+	size_t view;
+	int nt;
+	struct rlobe lob[4][2];
+	bool have[4][2];
+	double bw[4], gd[4];
+};
+
+struct rnd_tap_cache {
+	int n;
+	struct rnd_tap_set set[2 * ULR_MAX_K];
+};
+
+/*
+ * The blended lobes' C'' of `monitor` over views vi with weights w at their
+ * image points pxy: the sum over both classes into rgb; with cls_rgb, cls_amp
+ * (may be NULL) each class's C'' and amplitudes apart (0 reflective, 1
+ * transmissive). tc caches each view's taps of this monitor at p.
+ */
+void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p, struct vec3 n,
+		    const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
+		    struct rnd_tap_cache *tc, double rgb[3], double cls_rgb[2][3], double cls_amp[2][3]);
+
+/* The amplitudes per lobe class and channel of `monitor`'s lobes over views vi, unscaled by g (env_blend.c). */
+void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct vec3 p, struct vec3 n,
+			 const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
+			 struct rnd_tap_cache *tc, double amp[2][3]);
+
+/* View v's lobe amplitude on `monitor` at image point (px, py), both classes, per channel. */
+void rnd_blend_lobe_amp(const struct rnd_view *v, int monitor, double px, double py, double amp[3]);
+
+#endif
