@@ -27,8 +27,17 @@ static int cmp_dbl(const void *a, const void *b)
 	return x < y ? -1 : x > y;
 }
 
+/* g (ln f^-1) at DN z: linear between the knots kn DN apart, K of them */
+static double g_at(double z, size_t kn, size_t K, const double *g)
+{
+	double q = z / (double)kn;
+	size_t k = (size_t)q < K - 1 ? (size_t)q : K - 2;
+	double f = q - (double)k;
+	return (1 - f) * g[k] + f * g[k + 1];
+}
+
 /* ln E_i of one sample from its exposures at DN >= zd only (the well-measured
- * range), weighted as in the fit; 0 when it has none there */
+ * range; -INFINITY: all), weighted as in the fit; 0 when it has none there */
 static int sample_ln_e(const double *dz, const double *exposure_ms, size_t n_exp, double maxdn,
 		       double lo, size_t kn, size_t K, const double *g, double zd, double *e)
 {
@@ -38,11 +47,8 @@ static int sample_ln_e(const double *dz, const double *exposure_ms, size_t n_exp
 		double z = dz[j], w = hat(z, maxdn, lo);
 		if (!(w > 0) || z < zd)
 			continue;
-		double q = z / (double)kn;
-		size_t k = (size_t)q < K - 1 ? (size_t)q : K - 2;
-		double f = q - (double)k, gz = (1 - f) * g[k] + f * g[k + 1];
 		D += w * w;
-		c += w * w * (gz - log(exposure_ms[j]));
+		c += w * w * (g_at(z, kn, K, g) - log(exposure_ms[j]));
 	}
 	if (!(D > 0))
 		return 0;
@@ -301,28 +307,15 @@ int calresp_solve(const double *dn, size_t n_samples, const double *exposure_ms,
 	/* residuals: e_i from g, then the data rows */
 	double ss = 0, nn = 0, nrow = 0;
 	for (size_t i = 0; i < n_samples; i++) {
-		double D = 0, c = 0;
-		for (size_t j = 0; j < n_exp; j++) {
-			double z = dn[i * n_exp + j], w = hat(z, maxdn, lo);
-			if (!(w > 0))
-				continue;
-			double q = z / (double)kn;
-			size_t k = (size_t)q < K - 1 ? (size_t)q : K - 2;
-			double f = q - (double)k, gz = (1 - f) * g[k] + f * g[k + 1];
-			D += w * w;
-			c += w * w * (gz - log(exposure_ms[j]));
-		}
-		if (!(D > 0))
+		double e;
+		if (!sample_ln_e(dn + i * n_exp, exposure_ms, n_exp, maxdn, lo, kn, K, g, -INFINITY,
+				 &e))
 			continue;
-		double e = c / D;
 		for (size_t j = 0; j < n_exp; j++) {
 			double z = dn[i * n_exp + j], w = hat(z, maxdn, lo);
 			if (!(w > 0))
 				continue;
-			double q = z / (double)kn;
-			size_t k = (size_t)q < K - 1 ? (size_t)q : K - 2;
-			double f = q - (double)k, gz = (1 - f) * g[k] + f * g[k + 1];
-			double res = gz - e - log(exposure_ms[j]);
+			double res = g_at(z, kn, K, g) - e - log(exposure_ms[j]);
 			ss += w * w * res * res;
 			nn += w * w;
 			nrow++;
