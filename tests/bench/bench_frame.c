@@ -136,8 +136,14 @@ int main(int argc, char **argv)
 			compare = argv[++i];
 		else if (!strcmp(argv[i], "--repeat") && i + 1 < argc)
 			rc = cliarg_long("--repeat", argv[++i], 1, 1000, &repeat, &e);
-		else {
-			fprintf(stderr, "bench_frame: unknown option %s\n", argv[i]);
+		else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
+			puts("usage: bench_frame [--spool DIR] [--env NAME] [--frames N] [--size N] [--threads T]\n"
+			     "                   [--repeat N] [--save DIR] [--compare DIR] [--quick]\n"
+			     "(described at the top of tests/bench/bench_frame.c; pass --spool: the default\n"
+			     "is a bench_render glass-sphere spool that may not exist)");
+			return 0;
+		} else {
+			fprintf(stderr, "bench_frame: unknown option %s (--help lists them)\n", argv[i]);
 			return 2;
 		}
 		if (rc) {

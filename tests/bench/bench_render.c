@@ -1243,6 +1243,16 @@ static int account_spool(const char *spool, const char *sc, const char *env_name
 	return rc ? 1 : 0;
 }
 
+static const char usage[] =
+	"usage: bench_render [--quick] [--size WxH] [--positions N] [--rotations N]\n"
+	"                    [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]\n"
+	"                    [--no-footprint-floor] [--no-extrapolation] [--no-rim-lobes]\n"
+	"                    [--all-scenes] [--env a,b,...] [--views i,j,...]\n"
+	"                    [--judge | --no-judge] [--plan FILE]\n"
+	"       bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]\n"
+	"The default run builds missing spools and ends with the judge (tens of minutes);\n"
+	"the options are described at the top of tests/bench/bench_render.c.\n";
+
 int main(int argc, char **argv)
 {
 	bool quick = false, diag = false, bottom = true, paper_em = false, floor = true,
@@ -1298,6 +1308,12 @@ int main(int argc, char **argv)
 			}
 			*(argv[i][2] == 'r' ? &rotations : &positions) = (size_t)l;
 			i++;
+		} else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
+			fputs(usage, stdout);
+			return 0;
+		} else {
+			fprintf(stderr, "bench_render: unknown option %s (--help lists them)\n", argv[i]);
+			return 2;
 		}
 	}
 	if (quick) {
