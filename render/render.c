@@ -122,7 +122,9 @@ struct shade_ctx {
 				 * (ray_pinhole_mask), or NULL: cast every pixel */
 	size_t *obj_rows, *unseen_rows;
 	long only_view;         /* rnd_composite_view: that view alone, pixel-exact */
-	bool *eye_on;           /* per hull view: the eye sits on its camera (within 1 um) */
+	uint64_t *eye_on;       /* vis_words bits by hull view: the eye sits on its camera
+				 * (within 1 um) */
+	struct sel_view *sv;    /* per hull view: what the view selection reads (sel_table) */
 	struct relit_lazy *relit; /* C' (NULL: the term is left out) */
 	struct rnd_blend_frame bf; /* the C'' blend's view of the above (env_blend.h) */
 };
@@ -227,6 +229,17 @@ static bool sel_wants(const struct rnd_view *v, unsigned mons, int li)
 	}
 }
 
+/*
+ * A hull view as shade_point's selection reads it, gathered once per frame
+ * into one array: the per-pixel loop over all views touched a camera centre
+ * in each (large) rnd_view; the same values.
+ */
+struct sel_view {
+	struct vec3 c;          /* its camera centre, object frame */
+	long v;                 /* its view (-1: missing) */
+	unsigned want;          /* bit li: sel_wants(view, mons, li) */
+};
+
 /* Per-thread candidate lists of shade_point (n_views each). */
 struct shade_scratch {
 	struct vec3 *cen;       /* SEL_LISTS x ULR_MAX_K: each list's camera centres */
@@ -293,30 +306,37 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		for (int pass = 0; pass < 2 && !nc; pass++) {
 			size_t ne = 0, n2[SEL_LISTS] = { 0 }, top[SEL_LISTS][ULR_MAX_K];
 			double tkey[SEL_LISTS][ULR_MAX_K];
-			for (size_t hv = 0; hv < nvw; hv++) {
-				long v = m->hull_to_view[hv];
-				if (v < 0)
-					continue;
-				/* a viewpoint the eye sits on sees this point (it is the first hit) */
-				if (pass == 0 && !hull_visible(h, hit->point, hv) && !s->eye_on[hv])
-					continue;
-				/* the cosine as ulr_weights has it */
-				struct vec3 vc = v3_sub(m->view[v].cam.center, hit->p);
-				double l = v3_len(vc) * lve, cs = l > 0 ? v3_dot(vc, ve) / l : -2;
-				sc->key[ne] = cs;
-				sc->order[ne++] = hv;
-				for (int li = 0; li < SEL_LISTS; li++) {
-					if (!sel_wants(&m->view[v], mons, li))
+			/* pass 0: the views whose visibility bit holds P, or that the eye sits on
+			 * (a viewpoint the eye sits on sees this point: it is the first hit), in
+			 * the views' order, one word of bits at a time; pass 1: every view */
+			const uint64_t *vis = h->vis + (size_t)hit->point * h->vis_words;
+			for (size_t wi = 0; wi * 64 < nvw; wi++) {
+				uint64_t bits = pass ? ~(uint64_t)0 : vis[wi] | s->eye_on[wi];
+				if (nvw - wi * 64 < 64)
+					bits &= ((uint64_t)1 << (nvw - wi * 64)) - 1;
+				for (; bits; bits &= bits - 1) {
+					size_t hv = wi * 64 + (size_t)__builtin_ctzll(bits);
+					const struct sel_view *q = &s->sv[hv];
+					if (q->v < 0)
 						continue;
-					if (n2[li] < k || cs > tkey[li][n2[li] - 1]) {
-						size_t j = n2[li] < k ? n2[li]++ : n2[li] - 1;
-						while (j > 0 && tkey[li][j - 1] < cs) {
-							tkey[li][j] = tkey[li][j - 1];
-							top[li][j] = top[li][j - 1];
-							j--;
+					/* the cosine as ulr_weights has it */
+					struct vec3 vc = v3_sub(q->c, hit->p);
+					double l = v3_len(vc) * lve, cs = l > 0 ? v3_dot(vc, ve) / l : -2;
+					sc->key[ne] = cs;
+					sc->order[ne++] = hv;
+					for (int li = 0; li < SEL_LISTS; li++) {
+						if (!((q->want >> li) & 1))
+							continue;
+						if (n2[li] < k || cs > tkey[li][n2[li] - 1]) {
+							size_t j = n2[li] < k ? n2[li]++ : n2[li] - 1;
+							while (j > 0 && tkey[li][j - 1] < cs) {
+								tkey[li][j] = tkey[li][j - 1];
+								top[li][j] = top[li][j - 1];
+								j--;
+							}
+							tkey[li][j] = cs;
+							top[li][j] = hv;
 						}
-						tkey[li][j] = cs;
-						top[li][j] = hv;
 					}
 				}
 			}
@@ -347,11 +367,11 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 				}
 				memset(n3, 0, sizeof(n3));
 				for (size_t r = 0; r < ne; r++) {
-					size_t hv = sc->order[r], v = (size_t)m->hull_to_view[hv];
+					size_t hv = sc->order[r], v = (size_t)s->sv[hv].v;
 					double qx, qy;
 					bool want[SEL_LISTS], any = false;
 					for (int li = 0; li < SEL_LISTS; li++)
-						any |= want[li] = n3[li] < k && sel_wants(&m->view[v], mons, li);
+						any |= want[li] = n3[li] < k && ((s->sv[hv].want >> li) & 1);
 					if (!any || !project_in(&m->view[v], hit->p, &qx, &qy))
 						continue;
 					for (int li = 0; li < SEL_LISTS; li++)
@@ -705,6 +725,26 @@ static void relit_lazy_free(struct relit_lazy *lz)
 	lz->ready = NULL;
 }
 
+/* The frame's eye_on bits and selection table (shade_ctx.sv). */
+static void sel_table(struct shade_ctx *s)
+{
+	const struct rnd_model *m = s->m;
+	unsigned mons = s->o.em_monitors ? s->o.em_monitors : (1u << RIG_BACK) | (1u << RIG_BOTTOM);
+	for (size_t hv = 0; hv < m->hull.n_views; hv++) {
+		long v = m->hull_to_view[hv];
+		struct sel_view *q = &s->sv[hv];
+		q->v = v;
+		q->want = 0;
+		if (v < 0)
+			continue;
+		q->c = m->view[v].cam.center;
+		for (int li = 0; li < SEL_LISTS; li++)
+			q->want |= (unsigned)sel_wants(&m->view[v], mons, li) << li;
+		if (!(v3_len(v3_sub(m->view[v].cam.center, s->eye)) > 1e-6))
+			s->eye_on[hv / 64] |= (uint64_t)1 << (hv % 64);
+	}
+}
+
 static int render_frame(struct rnd_model *m, const struct env_map *env,
 			const struct rig_camera *cam, double tt_deg, const struct rnd_opts *opts,
 			long only_view, struct vt_image *out, struct vt_image *alpha,
@@ -776,15 +816,13 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		goto fail;
 	}
 	double t_cast = mono_s();
-	s.eye_on = calloc(m->hull.n_views ? m->hull.n_views : 1, sizeof(bool));
-	if (!s.eye_on) {
+	s.eye_on = calloc(m->hull.vis_words ? m->hull.vis_words : 1, sizeof(uint64_t));
+	s.sv = calloc(m->hull.n_views ? m->hull.n_views : 1, sizeof(*s.sv));
+	if (!s.eye_on || !s.sv) {
 		rc = -ENOMEM;
 		goto fail;
 	}
-	for (size_t hv = 0; hv < m->hull.n_views; hv++) {
-		long v = m->hull_to_view[hv];
-		s.eye_on[hv] = v >= 0 && !(v3_len(v3_sub(m->view[v].cam.center, s.eye)) > 1e-6);
-	}
+	sel_table(&s);
 	s.cast_mask = malloc(cam->width * cam->height);
 	if (s.cast_mask && !ray_pinhole_mask(&m->hull, cam, &s.to_lab, s.cast_mask)) {
 		free(s.cast_mask);
@@ -801,6 +839,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	}
 	relit_lazy_free(&lz);
 	free(s.eye_on);
+	free(s.sv);
 	if (stats) {
 		stats->s_prepare = t_prep - t0;
 		stats->s_cast = t_shade - t_cast;
@@ -818,6 +857,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 fail:
 	relit_lazy_free(&lz);
 	free(s.eye_on);
+	free(s.sv);
 	free(s.obj_rows);
 	free(s.unseen_rows);
 	free(s.hits);
