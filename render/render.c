@@ -240,11 +240,25 @@ struct sel_view {
 	unsigned want;          /* bit li: sel_wants(view, mons, li) */
 };
 
+/*
+ * shade_point's result for a pixel whose centre ray meets the hull, kept
+ * for the rows y - 1 .. y + 1 around the row being shaded: a rim pixel's
+ * C'' is its neighbour's (rim_lobes), and that neighbour is shaded with the
+ * same arguments when its own turn comes, so whichever comes first computes
+ * it and the other reads it (the same numbers; 3.5 % of the calls, beer).
+ */
+struct shade_memo {
+	long y;                 /* the row it holds (-1: none) */
+	bool unseen;
+	double al, c1[3], e[2][3];
+};
+
 /* Per-thread candidate lists of shade_point (n_views each). */
 struct shade_scratch {
 	struct vec3 *cen;       /* SEL_LISTS x ULR_MAX_K: each list's camera centres */
 	double *key;            /* the views that see the point, by cosine to the eye */
 	size_t *order;
+	struct shade_memo *memo; /* 3 x width: pixel (x, y) at (y % 3) * width + x */
 };
 
 
@@ -555,6 +569,21 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
  */
 #define RND_RIM_MIN_ALPHA 0.25
 
+/* shade_point of own pixel (x, y) (its centre ray's hit, lobes), read from sc's memo or computed into it. */
+static void shade_own(const struct shade_ctx *s, struct shade_scratch *sc, size_t x, size_t y,
+		      const struct ray_hit *hit, double *al, double c1[3], double e[2][3], bool *unseen)
+{
+	struct shade_memo *mm = &sc->memo[(y % 3) * s->out->width + x];
+	if (mm->y != (long)y) {
+		shade_point(s, sc, x, y, hit, true, &mm->al, mm->c1, mm->e, &mm->unseen);
+		mm->y = (long)y;
+	}
+	*al = mm->al;
+	*unseen = mm->unseen;
+	memcpy(c1, mm->c1, sizeof(mm->c1));
+	memcpy(e, mm->e, sizeof(mm->e));
+}
+
 static void rim_lobes(const struct shade_ctx *s, struct shade_scratch *sc, size_t qx, size_t qy,
 		      double al, double e[2][3])
 {
@@ -568,7 +597,7 @@ static void rim_lobes(const struct shade_ctx *s, struct shade_scratch *sc, size_
 	hit.point = ph->point;
 	hit.p = v3_madd(m3_apply(&s->to_obj, o), m3_apply(&s->to_obj, d), ph->t);
 	hit.n = v3(ph->n[0], ph->n[1], ph->n[2]);
-	shade_point(s, sc, qx, qy, &hit, true, &alq, c1, e, &unseen);
+	shade_own(s, sc, qx, qy, &hit, &alq, c1, e, &unseen);
 	double f = alq >= RND_RIM_MIN_ALPHA ? al / alq : 0;
 	for (int mo = 0; mo < 2; mo++)
 		for (int c = 0; c < 3; c++)
@@ -582,13 +611,17 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 	struct vec3 *cen = malloc(SEL_LISTS * ULR_MAX_K * sizeof(*cen));
 	size_t *order = malloc((nvw ? nvw : 1) * sizeof(size_t));
 	double *key = malloc((nvw ? nvw : 1) * sizeof(double));
-	if (!cen || !order || !key) {
+	struct shade_memo *memo = malloc(3 * s->out->width * sizeof(*memo));
+	if (!cen || !order || !key || !memo) {
 		free(cen);
 		free(order);
 		free(key);
+		free(memo);
 		return; /* rows stay background; counted as no object */
 	}
-	struct shade_scratch sc = { cen, key, order };
+	for (size_t i = 0; i < 3 * s->out->width; i++)
+		memo[i].y = -1;
+	struct shade_scratch sc = { cen, key, order, memo };
 	(void)thread;
 
 	for (size_t y = begin; y < end; y++) {
@@ -616,7 +649,10 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 				continue;
 			}
 			n_obj++;
-			shade_point(s, &sc, x, y, &hit, own, &al, rgb, e, &unseen);
+			if (own && !s->o.no_rim_lobes)
+				shade_own(s, &sc, x, y, &hit, &al, rgb, e, &unseen);
+			else
+				shade_point(s, &sc, x, y, &hit, own, &al, rgb, e, &unseen);
 			n_unseen += unseen && own;
 			/* the map seen past the object, unless it covers the pixel */
 			if (al < 1)
@@ -650,6 +686,7 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 	free(cen);
 	free(order);
 	free(key);
+	free(memo);
 }
 
 struct smooth_ctx {
@@ -832,7 +869,8 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	free(s.cast_mask);
 	s.cast_mask = NULL;
 	double t_shade = mono_s();
-	par_for(cam->height, 1, s.o.threads, shade_rows, &s);
+	/* chunks of rows, so that a thread's memo (shade_own) holds the rows around */
+	par_for(cam->height, 8, s.o.threads, shade_rows, &s);
 	if (lz.ready && lz.rc) {
 		rc = vt_errf(err, lz.rc, "%s", lz.msg);
 		goto fail;
