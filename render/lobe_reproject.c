@@ -22,9 +22,12 @@ static void lobe_angles(struct vec3 c, struct vec3 d1, struct vec3 d2, struct rl
 	r->s_major = angle_between(c, d1);
 	r->s_minor = angle_between(c, d2);
 	struct vec3 mj = v3_sub(d1, v3_scale(c, v3_dot(d1, c)));
-	if (v3_len(mj) < 1e-12)
+	double lm = v3_len(mj);
+	if (lm < 1e-12) {
 		v3_basis(c, &mj, &d2);
-	mj = v3_norm(mj);
+		lm = v3_len(mj);
+	}
+	mj = lm > 0 ? v3_scale(mj, 1.0 / lm) : mj; /* v3_norm, its length taken once */
 	if (r->s_minor > r->s_major) {
 		double s = r->s_minor;
 		r->s_minor = r->s_major;
@@ -157,11 +160,13 @@ static void carry_major(const struct carry *k, struct vec3 cc, struct rlobe *r)
 	r->c = cc;
 	struct vec3 mj = carry_rotate(k, r->major);
 	mj = v3_sub(mj, v3_scale(r->c, v3_dot(mj, r->c)));
-	if (v3_len(mj) < 1e-12) {
+	double lm = v3_len(mj);
+	if (lm < 1e-12) {
 		struct vec3 b2;
 		v3_basis(r->c, &mj, &b2);
+		lm = v3_len(mj);
 	}
-	mj = v3_norm(mj);
+	mj = lm > 0 ? v3_scale(mj, 1.0 / lm) : mj; /* v3_norm, its length taken once */
 	struct vec3 ref = fabs(r->c.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0);
 	r->major = v3_dot(mj, ref) < 0 ? v3_neg(mj) : mj;
 }
@@ -227,32 +232,34 @@ void rnd_lobe_classify(const struct rnd_view *v, int monitor, size_t x, size_t y
 	have[0] = have[1] = false;
 	struct carry k;
 	bool k_set = false;
-	for (int i = 0; i < count; i++) {
-		struct rlobe r;
-		if (table) {
-			/* the class and strength first: a weaker lobe of a class already held is
-			 * dropped whether or not it survives the carry, so it is not reprojected;
-			 * nor is a reflective one whose carried centre leaves the monitor */
-			const struct rnd_lobe *tl = &t->lobe[i0 + (size_t)i];
-			struct vec3 c = v3_norm(v3_sub(v3(tl->m0[0], tl->m0[1], tl->m0[2]), p)), cc;
-			double sum = (double)tl->a[0] + (double)tl->a[1] + (double)tl->a[2];
-			int cls = v3_dot(c, n) >= 0 ? 0 : 1;
-			if (have[cls] && out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum)
-				continue;
-			if (cls == 0 && !k_set) {
-				carry_init(&k, &fr, n, vj, ve);
-				k_set = true;
-			}
-			bool carried = cls == 0 && !k.same;
-			if (carried && !carry_centre(&k, &fr, p, c, &cc))
-				continue; /* its light is C''s now */
-			reproject_table(tl, p, c, &r);
-			if (carried)
-				carry_major(&k, cc, &r);
-			out[cls] = r;
-			have[cls] = true;
+	/* the amplitude sum of the lobe class c holds (out[c].a's sum, as the table's floats add up) */
+	double held[2] = { 0, 0 };
+	for (int i = 0; table && i < count; i++) {
+		/* the class and strength first: a weaker lobe of a class already held is
+		 * dropped whether or not it survives the carry, so it is not reprojected;
+		 * nor is a reflective one whose carried centre leaves the monitor. A lobe
+		 * that passes is the class's: reprojected into out[cls] in place */
+		const struct rnd_lobe *tl = &t->lobe[i0 + (size_t)i];
+		struct vec3 c = v3_norm(v3_sub(v3(tl->m0[0], tl->m0[1], tl->m0[2]), p)), cc;
+		double sum = (double)tl->a[0] + (double)tl->a[1] + (double)tl->a[2];
+		int cls = v3_dot(c, n) >= 0 ? 0 : 1;
+		if (have[cls] && held[cls] >= sum)
 			continue;
+		if (cls == 0 && !k_set) {
+			carry_init(&k, &fr, n, vj, ve);
+			k_set = true;
 		}
+		bool carried = cls == 0 && !k.same;
+		if (carried && !carry_centre(&k, &fr, p, c, &cc))
+			continue; /* its light is C''s now */
+		reproject_table(tl, p, c, &out[cls]);
+		if (carried)
+			carry_major(&k, cc, &out[cls]);
+		held[cls] = sum;
+		have[cls] = true;
+	}
+	for (int i = 0; !table && i < count; i++) {
+		struct rlobe r;
 		if (!rnd_lobe_ok(&fr, &f.lobe[i]))
 			continue;
 		reproject(&fr, &f.lobe[i], p, &r);
