@@ -122,7 +122,9 @@ struct shade_ctx {
 				 * (ray_pinhole_mask), or NULL: cast every pixel */
 	size_t *obj_rows, *unseen_rows;
 	long only_view;         /* rnd_composite_view: that view alone, pixel-exact */
-	bool *eye_on;           /* per hull view: the eye sits on its camera (within 1 um) */
+	uint64_t *eye_on;       /* vis_words bits by hull view: the eye sits on its camera
+				 * (within 1 um) */
+	struct sel_view *sv;    /* per hull view: what the view selection reads (sel_table) */
 	struct relit_lazy *relit; /* C' (NULL: the term is left out) */
 	struct rnd_blend_frame bf; /* the C'' blend's view of the above (env_blend.h) */
 };
@@ -227,11 +229,36 @@ static bool sel_wants(const struct rnd_view *v, unsigned mons, int li)
 	}
 }
 
+/*
+ * A hull view as shade_point's selection reads it, gathered once per frame
+ * into one array: the per-pixel loop over all views touched a camera centre
+ * in each (large) rnd_view; the same values.
+ */
+struct sel_view {
+	struct vec3 c;          /* its camera centre, object frame */
+	long v;                 /* its view (-1: missing) */
+	unsigned want;          /* bit li: sel_wants(view, mons, li) */
+};
+
+/*
+ * shade_point's result for a pixel whose centre ray meets the hull, kept
+ * for the rows y - 1 .. y + 1 around the row being shaded: a rim pixel's
+ * C'' is its neighbour's (rim_lobes), and that neighbour is shaded with the
+ * same arguments when its own turn comes, so whichever comes first computes
+ * it and the other reads it (the same numbers; 3.5 % of the calls, beer).
+ */
+struct shade_memo {
+	long y;                 /* the row it holds (-1: none) */
+	bool unseen;
+	double al, c1[3], e[2][3];
+};
+
 /* Per-thread candidate lists of shade_point (n_views each). */
 struct shade_scratch {
 	struct vec3 *cen;       /* SEL_LISTS x ULR_MAX_K: each list's camera centres */
 	double *key;            /* the views that see the point, by cosine to the eye */
 	size_t *order;
+	struct shade_memo *memo; /* 3 x width: pixel (x, y) at (y % 3) * width + x */
 };
 
 
@@ -293,30 +320,37 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		for (int pass = 0; pass < 2 && !nc; pass++) {
 			size_t ne = 0, n2[SEL_LISTS] = { 0 }, top[SEL_LISTS][ULR_MAX_K];
 			double tkey[SEL_LISTS][ULR_MAX_K];
-			for (size_t hv = 0; hv < nvw; hv++) {
-				long v = m->hull_to_view[hv];
-				if (v < 0)
-					continue;
-				/* a viewpoint the eye sits on sees this point (it is the first hit) */
-				if (pass == 0 && !hull_visible(h, hit->point, hv) && !s->eye_on[hv])
-					continue;
-				/* the cosine as ulr_weights has it */
-				struct vec3 vc = v3_sub(m->view[v].cam.center, hit->p);
-				double l = v3_len(vc) * lve, cs = l > 0 ? v3_dot(vc, ve) / l : -2;
-				sc->key[ne] = cs;
-				sc->order[ne++] = hv;
-				for (int li = 0; li < SEL_LISTS; li++) {
-					if (!sel_wants(&m->view[v], mons, li))
+			/* pass 0: the views whose visibility bit holds P, or that the eye sits on
+			 * (a viewpoint the eye sits on sees this point: it is the first hit), in
+			 * the views' order, one word of bits at a time; pass 1: every view */
+			const uint64_t *vis = h->vis + (size_t)hit->point * h->vis_words;
+			for (size_t wi = 0; wi * 64 < nvw; wi++) {
+				uint64_t bits = pass ? ~(uint64_t)0 : vis[wi] | s->eye_on[wi];
+				if (nvw - wi * 64 < 64)
+					bits &= ((uint64_t)1 << (nvw - wi * 64)) - 1;
+				for (; bits; bits &= bits - 1) {
+					size_t hv = wi * 64 + (size_t)__builtin_ctzll(bits);
+					const struct sel_view *q = &s->sv[hv];
+					if (q->v < 0)
 						continue;
-					if (n2[li] < k || cs > tkey[li][n2[li] - 1]) {
-						size_t j = n2[li] < k ? n2[li]++ : n2[li] - 1;
-						while (j > 0 && tkey[li][j - 1] < cs) {
-							tkey[li][j] = tkey[li][j - 1];
-							top[li][j] = top[li][j - 1];
-							j--;
+					/* the cosine as ulr_weights has it */
+					struct vec3 vc = v3_sub(q->c, hit->p);
+					double l = v3_len(vc) * lve, cs = l > 0 ? v3_dot(vc, ve) / l : -2;
+					sc->key[ne] = cs;
+					sc->order[ne++] = hv;
+					for (int li = 0; li < SEL_LISTS; li++) {
+						if (!((q->want >> li) & 1))
+							continue;
+						if (n2[li] < k || cs > tkey[li][n2[li] - 1]) {
+							size_t j = n2[li] < k ? n2[li]++ : n2[li] - 1;
+							while (j > 0 && tkey[li][j - 1] < cs) {
+								tkey[li][j] = tkey[li][j - 1];
+								top[li][j] = top[li][j - 1];
+								j--;
+							}
+							tkey[li][j] = cs;
+							top[li][j] = hv;
 						}
-						tkey[li][j] = cs;
-						top[li][j] = hv;
 					}
 				}
 			}
@@ -347,11 +381,11 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 				}
 				memset(n3, 0, sizeof(n3));
 				for (size_t r = 0; r < ne; r++) {
-					size_t hv = sc->order[r], v = (size_t)m->hull_to_view[hv];
+					size_t hv = sc->order[r], v = (size_t)s->sv[hv].v;
 					double qx, qy;
 					bool want[SEL_LISTS], any = false;
 					for (int li = 0; li < SEL_LISTS; li++)
-						any |= want[li] = n3[li] < k && sel_wants(&m->view[v], mons, li);
+						any |= want[li] = n3[li] < k && ((s->sv[hv].want >> li) & 1);
 					if (!any || !project_in(&m->view[v], hit->p, &qx, &qy))
 						continue;
 					for (int li = 0; li < SEL_LISTS; li++)
@@ -535,6 +569,21 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
  */
 #define RND_RIM_MIN_ALPHA 0.25
 
+/* shade_point of own pixel (x, y) (its centre ray's hit, lobes), read from sc's memo or computed into it. */
+static void shade_own(const struct shade_ctx *s, struct shade_scratch *sc, size_t x, size_t y,
+		      const struct ray_hit *hit, double *al, double c1[3], double e[2][3], bool *unseen)
+{
+	struct shade_memo *mm = &sc->memo[(y % 3) * s->out->width + x];
+	if (mm->y != (long)y) {
+		shade_point(s, sc, x, y, hit, true, &mm->al, mm->c1, mm->e, &mm->unseen);
+		mm->y = (long)y;
+	}
+	*al = mm->al;
+	*unseen = mm->unseen;
+	memcpy(c1, mm->c1, sizeof(mm->c1));
+	memcpy(e, mm->e, sizeof(mm->e));
+}
+
 static void rim_lobes(const struct shade_ctx *s, struct shade_scratch *sc, size_t qx, size_t qy,
 		      double al, double e[2][3])
 {
@@ -548,7 +597,7 @@ static void rim_lobes(const struct shade_ctx *s, struct shade_scratch *sc, size_
 	hit.point = ph->point;
 	hit.p = v3_madd(m3_apply(&s->to_obj, o), m3_apply(&s->to_obj, d), ph->t);
 	hit.n = v3(ph->n[0], ph->n[1], ph->n[2]);
-	shade_point(s, sc, qx, qy, &hit, true, &alq, c1, e, &unseen);
+	shade_own(s, sc, qx, qy, &hit, &alq, c1, e, &unseen);
 	double f = alq >= RND_RIM_MIN_ALPHA ? al / alq : 0;
 	for (int mo = 0; mo < 2; mo++)
 		for (int c = 0; c < 3; c++)
@@ -562,13 +611,17 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 	struct vec3 *cen = malloc(SEL_LISTS * ULR_MAX_K * sizeof(*cen));
 	size_t *order = malloc((nvw ? nvw : 1) * sizeof(size_t));
 	double *key = malloc((nvw ? nvw : 1) * sizeof(double));
-	if (!cen || !order || !key) {
+	struct shade_memo *memo = malloc(3 * s->out->width * sizeof(*memo));
+	if (!cen || !order || !key || !memo) {
 		free(cen);
 		free(order);
 		free(key);
+		free(memo);
 		return; /* rows stay background; counted as no object */
 	}
-	struct shade_scratch sc = { cen, key, order };
+	for (size_t i = 0; i < 3 * s->out->width; i++)
+		memo[i].y = -1;
+	struct shade_scratch sc = { cen, key, order, memo };
 	(void)thread;
 
 	for (size_t y = begin; y < end; y++) {
@@ -596,7 +649,10 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 				continue;
 			}
 			n_obj++;
-			shade_point(s, &sc, x, y, &hit, own, &al, rgb, e, &unseen);
+			if (own && !s->o.no_rim_lobes)
+				shade_own(s, &sc, x, y, &hit, &al, rgb, e, &unseen);
+			else
+				shade_point(s, &sc, x, y, &hit, own, &al, rgb, e, &unseen);
 			n_unseen += unseen && own;
 			/* the map seen past the object, unless it covers the pixel */
 			if (al < 1)
@@ -630,6 +686,7 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 	free(cen);
 	free(order);
 	free(key);
+	free(memo);
 }
 
 struct smooth_ctx {
@@ -705,6 +762,26 @@ static void relit_lazy_free(struct relit_lazy *lz)
 	lz->ready = NULL;
 }
 
+/* The frame's eye_on bits and selection table (shade_ctx.sv). */
+static void sel_table(struct shade_ctx *s)
+{
+	const struct rnd_model *m = s->m;
+	unsigned mons = s->o.em_monitors ? s->o.em_monitors : (1u << RIG_BACK) | (1u << RIG_BOTTOM);
+	for (size_t hv = 0; hv < m->hull.n_views; hv++) {
+		long v = m->hull_to_view[hv];
+		struct sel_view *q = &s->sv[hv];
+		q->v = v;
+		q->want = 0;
+		if (v < 0)
+			continue;
+		q->c = m->view[v].cam.center;
+		for (int li = 0; li < SEL_LISTS; li++)
+			q->want |= (unsigned)sel_wants(&m->view[v], mons, li) << li;
+		if (!(v3_len(v3_sub(m->view[v].cam.center, s->eye)) > 1e-6))
+			s->eye_on[hv / 64] |= (uint64_t)1 << (hv % 64);
+	}
+}
+
 static int render_frame(struct rnd_model *m, const struct env_map *env,
 			const struct rig_camera *cam, double tt_deg, const struct rnd_opts *opts,
 			long only_view, struct vt_image *out, struct vt_image *alpha,
@@ -776,15 +853,13 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		goto fail;
 	}
 	double t_cast = mono_s();
-	s.eye_on = calloc(m->hull.n_views ? m->hull.n_views : 1, sizeof(bool));
-	if (!s.eye_on) {
+	s.eye_on = calloc(m->hull.vis_words ? m->hull.vis_words : 1, sizeof(uint64_t));
+	s.sv = calloc(m->hull.n_views ? m->hull.n_views : 1, sizeof(*s.sv));
+	if (!s.eye_on || !s.sv) {
 		rc = -ENOMEM;
 		goto fail;
 	}
-	for (size_t hv = 0; hv < m->hull.n_views; hv++) {
-		long v = m->hull_to_view[hv];
-		s.eye_on[hv] = v >= 0 && !(v3_len(v3_sub(m->view[v].cam.center, s.eye)) > 1e-6);
-	}
+	sel_table(&s);
 	s.cast_mask = malloc(cam->width * cam->height);
 	if (s.cast_mask && !ray_pinhole_mask(&m->hull, cam, &s.to_lab, s.cast_mask)) {
 		free(s.cast_mask);
@@ -794,13 +869,15 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	free(s.cast_mask);
 	s.cast_mask = NULL;
 	double t_shade = mono_s();
-	par_for(cam->height, 1, s.o.threads, shade_rows, &s);
+	/* chunks of rows, so that a thread's memo (shade_own) holds the rows around */
+	par_for(cam->height, 8, s.o.threads, shade_rows, &s);
 	if (lz.ready && lz.rc) {
 		rc = vt_errf(err, lz.rc, "%s", lz.msg);
 		goto fail;
 	}
 	relit_lazy_free(&lz);
 	free(s.eye_on);
+	free(s.sv);
 	if (stats) {
 		stats->s_prepare = t_prep - t0;
 		stats->s_cast = t_shade - t_cast;
@@ -818,6 +895,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 fail:
 	relit_lazy_free(&lz);
 	free(s.eye_on);
+	free(s.sv);
 	free(s.obj_rows);
 	free(s.unseen_rows);
 	free(s.hits);
