@@ -16,13 +16,22 @@
  *
  *   build/bench/bench_lightcells --spool DIR --scene NAME [--pos P] [--camera C]
  *                                [--env NAME|uniform] [--spp N] [--lamps] [--smooth]
- *                                [--classes [--disc-deg D]]
+ *                                [--classes [--disc-deg D]] [--lampfield]
  *
  * --classes: also the light arc's part by pixel class (print_classes), with
  * the lamps at infinity D degrees wide (default: the lamp's own radius; the
  * foam needs ~6 for the truth's BSDF sampling to find them).
  * --smooth: instead, render/relight.h relight_smoothness over the foam's
  * pixels and the others (quantiles): which pixels get the extrapolated light.
+ *
+ * --lampfield: how a lamp's light reaches the foam in the simulator's captures
+ * against how a map's light does in its truth (lampfield() below): per lamp
+ * elevation, the foam's light from the rig's lamps as traced for the captures
+ * (next-event estimation at 700 mm, no sensor, HDR or PCA), from the same
+ * lamps 100 x as far and as wide (the same solid angle from the arc centre:
+ * the map at infinity, the same shadow rays), from far lamps 3 degrees wide,
+ * and from the truth's environment holding 3-degree discs of the lamps' power
+ * at their directions (BSDF sampling, refraction through every glass).
  *
  * Without arguments (make bench) it says it needs them and exits 0.
  */
@@ -111,6 +120,217 @@ static double mean_sel(const struct vt_image *im, size_t c0, const uint8_t *sel,
  * model means, and the class's share of the box's squared error.
  */
 static const struct scene *g_scene;
+
+struct lf_acc {
+	double *sum; /* per slot: luminance at the camera, summed over the foam's samples */
+	double *spike; /* the part of sum from single hits above `big` (a lamp met by a BSDF-sampled ray) */
+	double big;
+};
+
+static void lf_sink(void *ctx, const struct trace_hit *h)
+{
+	struct lf_acc *a = ctx;
+	if (h->kind != TRACE_LIGHT)
+		return;
+	double y = lum3((const float[]){ (float)h->w[0], (float)h->w[1], (float)h->w[2] });
+	a->sum[h->light_slot] += y;
+	if (a->spike && y > a->big)
+		a->spike[h->light_slot] += y;
+}
+
+/*
+ * The foam's mean luminance per light slot (arc index x n_lights + light) with
+ * the rig's lamps scaled `far` times in distance and `grow` x far in radius
+ * (radiance scaled to keep each lamp's power), spp jittered rays a foam pixel.
+ */
+static void lf_rig(const struct rig *rig0, const struct scene *scene, const struct rig_camera *cam, double tt,
+		   const double *arc, int n_arc, const uint8_t *foam, double far, double grow, int spp, double *out,
+		   double *spike)
+{
+	struct rig rig = *rig0;
+	for (size_t l = 0; l < rig.n_lights; l++) {
+		struct rig_light *lt = &rig.light[l];
+		double s0 = lt->radius_mm / lt->distance_mm, s1 = fmin(0.5, s0 * grow);
+		double om0 = 2 * VT_PI * (1 - sqrt(1 - s0 * s0)), om1 = 2 * VT_PI * (1 - sqrt(1 - s1 * s1));
+		lt->distance_mm *= far;
+		lt->radius_mm = lt->distance_mm * s1;
+		for (int c = 0; c < 3; c++)
+			lt->radiance[c] *= om0 / om1;
+	}
+	struct trace_setup ts = { .scene = scene, .rig = &rig, .turntable_deg = tt, .arc_deg = arc, .n_arc = n_arc };
+	struct trace_world *w = NULL;
+	size_t ns = (size_t)n_arc * rig.n_lights, nf = 0;
+	memset(out, 0, ns * sizeof(double));
+	if (spike)
+		memset(spike, 0, ns * sizeof(double));
+	if (trace_world_new(&ts, &w, NULL))
+		return;
+	/* a hit worth a tenth of the lamp's radiance on a ray: a BSDF-sampled ray that met the lamp
+	 * (next-event estimation gives ~ albedo cos Omega / pi of it, 1e-4) */
+	struct lf_acc a = { out, spike, 0.1 * rig.light[0].radiance[1] / spp };
+	struct rng rng;
+	rng_seed(&rng, 7);
+	int foam_obj = -1, liquid = -1;
+	for (size_t i = 0; i < scene->n_objects; i++) {
+		foam_obj = !strcmp(scene->obj[i].name, "foam") ? (int)i : foam_obj;
+		liquid = !strcmp(scene->obj[i].name, "beer") ? (int)i : liquid;
+	}
+	size_t n_wet = 0;
+	double wet_sum = 0, wet_spike = 0, tot_sum = 0, tot_spike = 0;
+	for (size_t y = 0; y < cam->height; y++)
+		for (size_t x = 0; x < cam->width; x++) {
+			if (!foam[y * cam->width + x])
+				continue;
+			nf++;
+			/* the foam seen through the liquid (the vertex before it on the beer): no light samples there */
+			struct vec3 o0, d0;
+			struct trace_vertex tv[16];
+			rig_camera_ray(cam, (double)x + 0.5, (double)y + 0.5, &o0, &d0);
+			int nv = trace_path(w, o0, d0, 0, tv, 16);
+			bool wet = false;
+			for (int i = 1; i < nv; i++)
+				if (tv[i].object == foam_obj && tv[i - 1].object == liquid && liquid >= 0)
+					wet = true;
+			double s0 = 0, k0 = 0;
+			for (size_t j = 0; j < ns; j++)
+				s0 += out[j], k0 += spike ? spike[j] : 0;
+			for (int k = 0; k < spp; k++) {
+				struct vec3 o, d;
+				rig_camera_ray(cam, (double)x + rng_uniform(&rng), (double)y + rng_uniform(&rng), &o, &d);
+				trace_ray(w, o, d, (const double[]){ 1.0 / spp, 1.0 / spp, 1.0 / spp }, &rng, lf_sink, &a);
+			}
+			double s1 = 0, k1 = 0;
+			for (size_t j = 0; j < ns; j++)
+				s1 += out[j], k1 += spike ? spike[j] : 0;
+			tot_sum += s1 - s0, tot_spike += k1 - k0;
+			if (wet)
+				n_wet++, wet_sum += s1 - s0, wet_spike += k1 - k0;
+		}
+	if (spike)
+		printf("(the foam's pixels seen through the liquid, where no light is sampled: %zu of %zu, %.3f of "
+		       "the foam's lamp light and %.3f of its BSDF-sampled lamp hits)\n", n_wet, nf,
+		       tot_sum > 0 ? wet_sum / tot_sum : 0, tot_spike > 0 ? wet_spike / tot_spike : 0);
+	for (size_t j = 0; j < ns; j++) {
+		out[j] /= (double)(nf ? nf : 1);
+		if (spike)
+			spike[j] /= (double)(nf ? nf : 1);
+	}
+	trace_world_free(w);
+}
+
+/* --lampfield (header): the foam's light per lamp elevation, four ways. */
+static int lampfield(const struct rig *rig, const struct scene *scene, const struct rig_camera *cam, double tt,
+		     const struct pca_model *pca, const uint8_t *foam, const size_t box[4], int spp)
+{
+	double arc[64];
+	int n_arc = 0;
+	for (size_t j = 0; j < pca->n_images; j++) {
+		bool have = false;
+		for (int a = 0; a < n_arc; a++)
+			have |= fabs(arc[a] - pca->rotation_deg[j]) < 1e-6;
+		if (!have && n_arc < 64)
+			arc[n_arc++] = pca->rotation_deg[j];
+	}
+	size_t nl = rig->n_lights, ns = (size_t)n_arc * nl;
+	double *near = calloc(7 * ns, sizeof(double)), *farl = near + ns, *far3 = farl + ns, *env3 = far3 + ns;
+	double *img = env3 + ns, *spk = img + ns, *glass = spk + ns;
+	struct vt_err err = { "" };
+	if (!near)
+		return 1;
+	/* the light images as the renderer reads them (the PCA's reconstruction) */
+	for (size_t j = 0; j < pca->n_images; j++) {
+		struct vt_image r = { 0 };
+		int a = 0;
+		while (a < n_arc && fabs(arc[a] - pca->rotation_deg[j]) > 1e-6)
+			a++;
+		if (pca->light[j] < 0 || (size_t)pca->light[j] >= rig->n_lights || pca_reconstruct(pca, j, &r, &err))
+			continue;
+		if (r.width == cam->width && r.height == cam->height)
+			img[(size_t)a * rig->n_lights + (size_t)pca->light[j]] = mean_sel(&r, 0, foam, box);
+		img_free(&r);
+	}
+	double grow3 = sin(3 * DEG) / (rig->light[0].radius_mm / rig->light[0].distance_mm);
+	lf_rig(rig, scene, cam, tt, arc, n_arc, foam, 1, 1, spp, near, spk);
+	lf_rig(rig, scene, cam, tt, arc, n_arc, foam, 100, 1, spp, farl, NULL);
+	lf_rig(rig, scene, cam, tt, arc, n_arc, foam, 100, grow3, spp, far3, NULL);
+	/* the same pixels with the foam black: the lamps' light off and through the glass alone */
+	struct scene *dark = malloc(sizeof(*dark));
+	if (dark) {
+		*dark = *scene;
+		for (size_t i = 0; i < dark->n_objects; i++)
+			if (!strcmp(dark->obj[i].name, "foam"))
+				memset(dark->obj[i].mat.albedo, 0, sizeof(dark->obj[i].mat.albedo));
+		lf_rig(rig, dark, cam, tt, arc, n_arc, foam, 1, 1, spp, glass, NULL);
+		free(dark);
+	}
+	/* the truth: discs of 3 degrees at the lamps' directions from the arc centre, their power */
+	size_t LW = 2048, LH = 1024;
+	struct vt_image lm = { 0 };
+	uint8_t *lab = malloc(LW * LH);
+	if (!lab || img_alloc(&lm, LW, LH, 3, &err))
+		return 1;
+	struct vec3 centre = v3(0, 0, rig->light_arc_z0_mm);
+	for (size_t s0 = 0; s0 < ns; s0 += 15) {
+		memset(lm.data, 0, LW * LH * 3 * sizeof(float));
+		memset(lab, 15, LW * LH);
+		double om_px[15] = { 0 };
+		for (size_t y = 0; y < LH; y++) {
+			double po = ((double)y + 0.5) / (double)LH * VT_PI, sp = sin(po), cp = cos(po);
+			for (size_t x = 0; x < LW; x++) {
+				double az = ((double)x + 0.5) / (double)LW * 2 * VT_PI - VT_PI;
+				struct vec3 d = v3(sp * cos(az), sp * sin(az), cp);
+				for (size_t s = s0; s < s0 + 15 && s < ns; s++) {
+					struct vec3 ld = v3_norm(v3_sub(rig_light_position(rig, s % nl, arc[s / nl]), centre));
+					if (v3_dot(d, ld) >= cos(3 * DEG)) {
+						lab[y * LW + x] = (uint8_t)(s - s0);
+						om_px[s - s0] += (2 * VT_PI / (double)LW) * (VT_PI / (double)LH) * sp;
+					}
+				}
+			}
+		}
+		for (size_t i = 0; i < LW * LH; i++)
+			if (lab[i] < 15) {
+				const struct rig_light *lt = &rig->light[(s0 + lab[i]) % nl];
+				double sr = lt->radius_mm / lt->distance_mm, om = 2 * VT_PI * (1 - sqrt(1 - sr * sr));
+				for (int c = 0; c < 3; c++)
+					lm.data[3 * i + (size_t)c] = (float)(lt->radiance[c] * om / om_px[lab[i]]);
+			}
+		struct vt_image parts = { 0 };
+		struct truth_render_opts to = { .spp = spp, .seed = 3, .threads = 0 };
+		if (truth_render_parts(cam, scene, tt, &lm, lab, 16, &to, &parts, NULL, &err)) {
+			printf("FAIL bench_lightcells: %s\n", err.msg);
+			return 1;
+		}
+		for (size_t s = s0; s < s0 + 15 && s < ns; s++)
+			env3[s] = mean_sel(&parts, 3 * (s - s0), foam, box);
+		img_free(&parts);
+	}
+	printf("lampfield: the foam's mean luminance (%ld spp), summed over the %d arc rotations, per lamp: "
+	       "as captured (700 mm), the lamps 100 x as far and as wide (the map at infinity), far and 3 "
+	       "degrees wide, and the truth's map with 3-degree discs of the lamps' power\n\n"
+	       "(last: the PCA's light images, what the renderer reads, against the captures' transport)\n\n"
+	       "| light | elevation | captured | far | far, 3 deg | truth, discs | captured / far | far 3 / truth | "
+	       "PCA images | PCA / captured | captured: share of single hits above 0.1 x the lamp | captured: share with the foam black |\n"
+	       "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n", (long)spp, n_arc);
+	double t[7] = { 0 };
+	for (size_t l = 0; l < nl; l++) {
+		double a[7] = { 0 };
+		for (int r = 0; r < n_arc; r++)
+			for (int q = 0; q < 7; q++)
+				a[q] += near[q * ns + (size_t)r * nl + l];
+		for (int q = 0; q < 7; q++)
+			t[q] += a[q];
+		printf("| %zu | %.0f | %.4g | %.4g | %.4g | %.4g | %.3f | %.3f | %.4g | %.3f | %.3f | %.3f |\n", l,
+		       rig->light[l].elevation_deg, a[0], a[1], a[2], a[3], a[0] / a[1], a[2] / a[3], a[4], a[4] / a[0],
+		       a[5] / a[0], a[6] / a[0]);
+	}
+	printf("| all | | %.4g | %.4g | %.4g | %.4g | %.3f | %.3f | %.4g | %.3f | %.3f | %.3f |\n", t[0], t[1], t[2],
+	       t[3], t[0] / t[1], t[2] / t[3], t[4], t[4] / t[0], t[5] / t[0], t[6] / t[0]);
+	free(near);
+	free(lab);
+	img_free(&lm);
+	return 0;
+}
 static double g_disc_deg; /* --disc-deg: the ideal lamps' radius (0: the lamp's own) */
 
 static void print_classes(struct rnd_model *m, struct rnd_view *v, const char *spool, long pos,
@@ -402,7 +622,7 @@ int main(int argc, char **argv)
 {
 	const char *spool = NULL, *scn = NULL, *envn = "uniform";
 	long pos = 0, camera = 0, spp = 16;
-	bool lamps = false, bands = false, smooth = false, classes = false;
+	bool lamps = false, bands = false, smooth = false, classes = false, lampf = false;
 	for (int i = 1; i < argc; i++) {
 		struct vt_err e = { "" };
 		int rc = 0;
@@ -424,6 +644,8 @@ int main(int argc, char **argv)
 			bands = true;
 		else if (!strcmp(argv[i], "--smooth"))
 			smooth = true;
+		else if (!strcmp(argv[i], "--lampfield"))
+			lampf = true;
 		else if (!strcmp(argv[i], "--classes"))
 			classes = true;
 		else if (!strcmp(argv[i], "--disc-deg") && i + 1 < argc)
@@ -551,6 +773,14 @@ int main(int argc, char **argv)
 		}
 		img_free(&sm);
 		return 0;
+	}
+	if (lampf && has_foam) {
+		size_t box0[4] = { 0, 0, cam.width, cam.height };
+		int rc = lampfield(&m.rig, scene, &cam, tt, pca, foam, box0, (int)spp);
+		free(foam);
+		scene_free(scene);
+		rnd_model_free(&m);
+		return rc;
 	}
 	if (bands && has_foam) {
 		/* W of the foam by elevation: 5 deg bands, +-15 deg of azimuth around the camera's side */
