@@ -9,7 +9,7 @@
  *
  *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
  *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
- *                            [--no-footprint-floor] [--no-extrapolation] [--no-rim-lobes] [--all-scenes] [--env a,b,...]
+ *                            [--no-footprint-floor] [--no-extrapolation] [--truth-cosine-only] [--no-rim-lobes] [--all-scenes] [--env a,b,...]
  *                            [--views i,j,...] [--judge | --no-judge] [--plan FILE]
  *   build/bench/bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]
  *
@@ -68,6 +68,9 @@
  * those, --env a,b,... takes any probes of .cache/probes (default park,
  * studio, sunset). The beer's table: bench_render --scene beer --diag --env
  * park,night,studio --views 0,6.
+ * --truth-cosine-only: the judge's truth as before the map's light samples
+ * (tests/sim/trace.c nee_env: diffuse vertices reach the map by their cosine
+ * rays alone), to see what they change.
  * --no-extrapolation renders C' without the Lambertian extrapolation of the
  * directions no light cell holds (render/relight.h relight_smoothness);
  * --no-rim-lobes without the rim pixels' C'' lent by their neighbours
@@ -773,12 +776,15 @@ static int judge_cov_of(const char *spool, const struct rnd_model *m, struct jud
  * its coverage; tparts and talpha allocated here. label: the env's texels'
  * parts at the view's turntable angle, returned too (caller frees).
  */
+/* --truth-cosine-only: the judge's truth without the map's light samples (trace.c nee_env), for A/B */
+static bool g_truth_cosine_only;
+
 static int judge_truth(const struct rnd_model *m, const struct judge_cov *jc, const struct scene *scene,
 		       const struct vcase *v, const struct env_map *env, int spp, struct vt_image *tparts,
 		       struct vt_image *talpha, uint8_t **label, struct vt_err *err)
 {
 	struct cov cv;
-	struct truth_render_opts to = { .spp = spp, .seed = 1, .threads = 0 };
+	struct truth_render_opts to = { .spp = spp, .seed = 1, .threads = 0, .cosine_only = g_truth_cosine_only };
 	*label = malloc(env->level[0].width * env->level[0].height);
 	if (!*label)
 		return vt_errf(err, -ENOMEM, "no memory for the map's labels");
@@ -1282,6 +1288,8 @@ int main(int argc, char **argv)
 			paper_em = true;
 		else if (!strcmp(argv[i], "--no-footprint-floor"))
 			floor = false;
+		else if (!strcmp(argv[i], "--truth-cosine-only"))
+			g_truth_cosine_only = true;
 		else if (!strcmp(argv[i], "--no-extrapolation"))
 			no_extrapolation = true;
 		else if (!strcmp(argv[i], "--no-rim-lobes"))

@@ -102,7 +102,7 @@ int main(int argc, char **argv)
 			fprintf(stderr, "bench_trace: %s\n", err.msg);
 			return 1;
 		}
-		struct trace_setup st = { s, &rig, 0, arc, 11, NULL, 0, 0, 0, false };
+		struct trace_setup st = { s, &rig, 0, arc, 11, NULL, 0, 0, 0, false, false };
 		if (trace_world_new(&st, &w, &err)) {
 			fprintf(stderr, "bench_trace: %s\n", err.msg);
 			return 1;

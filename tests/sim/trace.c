@@ -60,6 +60,12 @@
  *   longer a rare speck. The light samples use c->nee_rng, derived from the
  *   path's stream without drawing from it: monitor and environment hits are
  *   bit-identical with and without lights.
+ * - In an environment map (the truth), diffuse vertices in air sample the map
+ *   as they sample the lights (nee_env: texels by their luminance, shadow
+ *   rays through thin walls only), and a cosine ray that escapes to the map
+ *   straight or through thin walls is weighted against those samples by the
+ *   power heuristic; light reaching a diffuse point through thicker glass
+ *   still comes by the cosine rays alone.
  * - Light spheres do not occlude: a ray reports every light sphere it passes
  *   (at the arc angles traced) and goes on, since the lights at other arc
  *   angles are not physically there when one slot is lit.
@@ -117,6 +123,13 @@ struct trace_world {
 	double min_weight;
 	int light_samples;
 	bool rough_nee;         /* light samples at rough and coat vertices */
+	/* the map's light samples at diffuse vertices (env_sample): rows' and texels' CDFs */
+	bool env_nee;
+	size_t env_w, env_h;
+	double *env_row;        /* env_h + 1: cumulative weight of the rows, 0 .. env_total */
+	double *env_col;        /* env_h x (env_w + 1): cumulative weight within each row, 0 .. 1 */
+	double *env_p;          /* env_w x env_h: each texel's probability */
+	double env_total;
 };
 
 struct media {
@@ -132,6 +145,7 @@ struct pstate {
 	int wall_obj;           /* >= 0: after a diffuse vertex, refracted from air into this
 				 * smooth dielectric where it is a thin wall (header) */
 	double nee_pdf;         /* > 0: the last vertex was rough with NEE; pdf of d there */
+	double diff_pdf;        /* after_diffuse with the map's light samples: the cosine pdf of d */
 	struct media m;
 };
 
@@ -142,6 +156,106 @@ struct recorder {
 	struct trace_vertex *v;
 	int n, max;
 };
+
+/*
+ * The map's light samples (header of trace.c): texel (x, y) is drawn with
+ * probability proportional to (the largest luminance of it and its 8
+ * neighbours + 1e-3 of the mean) x sin(polar),
+ * so every texel can be drawn (the lookup is bilinear: a black texel next to
+ * a bright one is lit), then a point uniform in (azimuth, polar) inside it:
+ * pdf per steradian = P(texel) / (d_az d_polar sin(polar)).
+ */
+static int env_cdf(struct trace_world *w, const struct vt_image *env)
+{
+	size_t W = env->width, H = env->height;
+	w->env_row = calloc(H + 1, sizeof(double));
+	w->env_col = calloc(H * (W + 1), sizeof(double));
+	w->env_p = calloc(W * H, sizeof(double));
+	if (!W || !H || !w->env_row || !w->env_col || !w->env_p)
+		return -1;
+	double mean = 0;
+	for (size_t i = 0; i < W * H; i++) {
+		const float *p = env->data + i * env->channels;
+		double y = env->channels >= 3 ? 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2] : p[0];
+		w->env_p[i] = isfinite(y) && y > 0 ? y : 0;
+		mean += w->env_p[i] / (double)(W * H);
+	}
+	double floor_y = 1e-3 * mean + 1e-30;
+	/* the bilinear lookup reaches the neighbours: each texel drawn by its 3 x 3 maximum,
+	 * so the pdf bounds the light there (a texel beside the sun is not a rare spike) */
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++) {
+			double m = 0;
+			for (int dy = -1; dy <= 1; dy++)
+				for (int dx = -1; dx <= 1; dx++) {
+					long yy = (long)y + dy, xx = ((long)x + dx + (long)W) % (long)W;
+					if (yy >= 0 && yy < (long)H)
+						m = fmax(m, w->env_p[(size_t)yy * W + (size_t)xx]);
+				}
+			w->env_col[y * (W + 1) + x + 1] = m; /* the CDF's slot x + 1, read before it is written */
+		}
+	for (size_t y = 0; y < H; y++) {
+		double st = sin(((double)y + 0.5) / (double)H * VT_PI), row = 0;
+		double *col = w->env_col + y * (W + 1);
+		for (size_t x = 0; x < W; x++) {
+			w->env_p[y * W + x] = (col[x + 1] + floor_y) * st;
+			row += w->env_p[y * W + x];
+			col[x + 1] = row;
+		}
+		for (size_t x = 1; x <= W; x++)
+			col[x] = row > 0 ? col[x] / row : (double)x / (double)W;
+		w->env_row[y + 1] = w->env_row[y] + row;
+	}
+	w->env_total = w->env_row[H];
+	if (!(w->env_total > 0) || !isfinite(w->env_total))
+		return -1;
+	for (size_t i = 0; i < W * H; i++)
+		w->env_p[i] /= w->env_total;
+	w->env_w = W;
+	w->env_h = H;
+	w->env_nee = true;
+	return 0;
+}
+
+/* The map's light-sample pdf per steradian of lab-frame unit direction d. */
+static double env_pdf(const struct trace_world *w, struct vec3 d)
+{
+	double u, v;
+	trace_envmap_uv(d, &u, &v);
+	size_t x = (size_t)fmin((double)w->env_w - 1, fmax(0, floor(u * (double)w->env_w)));
+	size_t y = (size_t)fmin((double)w->env_h - 1, fmax(0, floor(v * (double)w->env_h)));
+	double st = sqrt(fmax(0, 1 - d.z * d.z));
+	double dom = (2 * VT_PI / (double)w->env_w) * (VT_PI / (double)w->env_h) * st;
+	return dom > 1e-300 ? w->env_p[y * w->env_w + x] / dom : 0;
+}
+
+/* First index i in [0, n) with c[i + 1] > t (c ascending, c[0] <= t). */
+static size_t cdf_find(const double *c, size_t n, double t)
+{
+	size_t lo = 0, hi = n - 1;
+	while (lo < hi) {
+		size_t mid = (lo + hi) / 2;
+		if (c[mid + 1] > t)
+			hi = mid;
+		else
+			lo = mid + 1;
+	}
+	return lo;
+}
+
+/* A lab-frame direction drawn from the map's light samples, *pdf per steradian. */
+static struct vec3 env_sample(const struct trace_world *w, struct rng *r, double *pdf)
+{
+	size_t W = w->env_w, H = w->env_h;
+	size_t y = cdf_find(w->env_row, H, rng_uniform(r) * w->env_total);
+	size_t x = cdf_find(w->env_col + y * (W + 1), W, rng_uniform(r));
+	double az = ((double)x + rng_uniform(r)) / (double)W * 2 * VT_PI - VT_PI;
+	double po = ((double)y + rng_uniform(r)) / (double)H * VT_PI;
+	struct vec3 d = v3(sin(po) * cos(az), sin(po) * sin(az), cos(po));
+	double dom = (2 * VT_PI / (double)W) * (VT_PI / (double)H) * sin(po);
+	*pdf = dom > 1e-300 ? w->env_p[y * W + x] / dom : 0;
+	return d;
+}
 
 int trace_world_new(const struct trace_setup *setup, struct trace_world **out,
 		    struct vt_err *err)
@@ -174,6 +288,11 @@ int trace_world_new(const struct trace_setup *setup, struct trace_world **out,
 	w->min_weight = setup->min_weight > 0 ? setup->min_weight : 1e-5;
 	w->light_samples = setup->light_samples ? setup->light_samples : 1;
 	w->rough_nee = !setup->lights_by_bsdf_only;
+	if (w->envmap && setup->scene && setup->envmap->data && !setup->env_by_bsdf_only &&
+	    env_cdf(w, setup->envmap)) {
+		trace_world_free(w);
+		return vt_errf(err, -ENOMEM, "trace: out of memory");
+	}
 	if (!w->envmap) {
 		const struct rig *rig = setup->rig;
 		for (size_t i = 0; i < rig->n_monitors && i < RIG_MAX_MONITORS; i++) {
@@ -221,6 +340,9 @@ void trace_world_free(struct trace_world *w)
 	if (!w)
 		return;
 	free(w->light);
+	free(w->env_row);
+	free(w->env_col);
+	free(w->env_p);
 	free(w);
 }
 
@@ -629,6 +751,41 @@ static void nee(struct ctx *c, struct vec3 p, struct vec3 n, struct vec3 ng_f, c
 }
 
 /*
+ * The map's light samples at a diffuse point p in air (facing normal n,
+ * geometric ng_f): light_samples directions from env_sample, each through
+ * shadow_transmit (blocked by any surface but thin smooth walls, as the
+ * lights' samples are), weighted against the cosine-sampled ray that escapes
+ * to the map straight or through thin walls (run_path) by the power
+ * heuristic. Why: a small bright sun lights a diffuse surface in directions
+ * the cosine sampling finds about once in 1e4 rays, so at 16 - 64 rays a
+ * pixel the beer's foam under the "sky" probe came out at half its light
+ * (bench_lightcells --spp: 16 rays 0.24, 1024 rays 0.46 a pixel).
+ */
+static inline double mis_power(double n_a, double a, double b);
+
+static void nee_env(struct ctx *c, struct vec3 p, struct vec3 n, struct vec3 ng_f, const double w[3],
+		    const double albedo[3])
+{
+	const struct trace_world *W = c->w;
+	struct vec3 o = spawn(p, ng_f, 1);
+	int ns = W->light_samples;
+	for (int k = 0; k < ns; k++) {
+		double pl, T[3];
+		struct vec3 dl = env_sample(W, &c->nee_rng, &pl);
+		struct vec3 dir = m3_apply(&W->to_obj, dl);
+		double cn = v3_dot(dir, n);
+		if (!(pl > 0) || cn <= 0 || v3_dot(dir, ng_f) <= 0)
+			continue;
+		if (!shadow_transmit(W, o, dir, INFINITY, T))
+			continue;
+		double pb = cn / VT_PI, m = mis_power(ns, pl, pb), ww[3];
+		for (int q = 0; q < 3; q++)
+			ww[q] = w[q] * albedo[q] * pb * T[q] / (pl * ns) * m;
+		emit(c, TRACE_ENV, 0, 0, 0, dir, ww, NULL);
+	}
+}
+
+/*
  * The solid-angle pdf with which ggx_vertex() picks wi (local, unit) from wo:
  * the visible-normal pdf G1(wo) (wo.h) D(h) / wo.z of the half vector times
  * the branch probability (F to reflect, 1 - F to refract) times the Jacobian
@@ -841,8 +998,16 @@ static void run_path(struct ctx *c, struct pstate p)
 				return;
 			}
 			if (k < 0) {
-				if (W->envmap)
+				if (W->envmap && p.after_diffuse && p.diff_pdf > 0) {
+					/* the map's light samples met this direction too (nee_env) */
+					double pl = env_pdf(W, m3_apply(&W->to_lab, p.d)), ww[3];
+					double m = mis_power(1, p.diff_pdf, W->light_samples * pl);
+					for (int q = 0; q < 3; q++)
+						ww[q] = p.w[q] * m;
+					emit(c, TRACE_ENV, 0, 0, 0, p.d, ww, NULL);
+				} else if (W->envmap) {
 					emit(c, TRACE_ENV, 0, 0, 0, p.d, p.w, NULL);
+				}
 				record(c, p.o, p.d, -1, -1, false, 0, 0, p.w);
 				return;
 			}
@@ -1025,6 +1190,8 @@ static void run_path(struct ctx *c, struct pstate p)
 		}
 		if (med < 0 && W->n_light > 0)
 			nee(c, x, n_f, ng_f, p.w, mat->albedo);
+		if (med < 0 && W->env_nee)
+			nee_env(c, x, n_f, ng_f, p.w, mat->albedo);
 		for (int q = 0; q < 3; q++)
 			p.w[q] *= mat->albedo[q];
 		struct vec3 t, b;
@@ -1036,6 +1203,7 @@ static void run_path(struct ctx *c, struct pstate p)
 		p.o = spawn(x, ng_f, 1);
 		p.d = v3_norm(nd);
 		p.after_diffuse = true;
+		p.diff_pdf = med < 0 && W->env_nee ? fmax(0, v3_dot(p.d, n_f)) / VT_PI : 0;
 	}
 }
 

@@ -16,7 +16,11 @@
  * multiple importance sampling, at rough dielectric and glossy-coat vertices
  * (light samples drawn from a stream of their own, so that a ray's monitor
  * and environment hits do not depend on the lights), bounded depth and a throughput
- * cut-off. For every emitter the path reaches it calls sink() once with the
+ * cut-off. In an environment map, diffuse vertices in air also sample the
+ * map itself (by its luminance, shadow rays as the lights', combined with
+ * the cosine rays by the power heuristic; env_by_bsdf_only: not), so a small
+ * bright sun on a diffuse surface is not a rare speck.
+ * For every emitter the path reaches it calls sink() once with the
  * RGB throughput: monitor hits with the hit point in monitor pixels, light
  * hits with the light slot (arc index * n_lights + light) and the radiance
  * reaching the camera for that light at full power, environment hits with the
@@ -48,6 +52,8 @@ struct trace_setup {
 	int light_samples;              /* NEE samples per light per diffuse vertex; 0: 1 */
 	bool lights_by_bsdf_only;       /* rough and coat vertices reach lights by their own
 					   sampling alone (the estimator before MIS): tests */
+	bool env_by_bsdf_only;          /* diffuse vertices reach the map by their cosine rays alone
+					   (no light samples of the map, trace.c nee_env): tests */
 };
 
 enum trace_kind { TRACE_BACK = 0, TRACE_BOTTOM = 1, TRACE_LIGHT = 2, TRACE_ENV = 3 };

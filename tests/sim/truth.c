@@ -219,7 +219,8 @@ static int render(const struct rig_camera *cam, const struct scene *scene, doubl
 		  struct vt_err *err)
 {
 	struct trace_setup setup = { .scene = scene, .turntable_deg = turntable_deg,
-				     .envmap = envmap, .min_weight = TR_MIN_WEIGHT };
+				     .envmap = envmap, .min_weight = TR_MIN_WEIGHT,
+				     .env_by_bsdf_only = opts && opts->cosine_only };
 	struct trace_world *world = NULL;
 	struct render_ctx r;
 	int rc;

@@ -13,6 +13,7 @@
 #ifndef VT_TRUTH_H
 #define VT_TRUTH_H
 
+#include <stdbool.h>
 #include <stdint.h>
 
 #include "lib/error.h"
@@ -34,6 +35,8 @@ struct truth_render_opts {
 	int spp;                /* rays per pixel (square numbers stratify); default 64 */
 	uint64_t seed;
 	int threads;
+	bool cosine_only;       /* the map reached by the cosine rays of diffuse vertices alone,
+				 * without its light samples (trace.h env_by_bsdf_only): A/B */
 };
 
 /*

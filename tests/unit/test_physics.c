@@ -14,6 +14,7 @@
 #include "tests/sim/ply.h"
 #include "tests/sim/scene.h"
 #include "tests/sim/trace.h"
+#include "tests/sim/truth.h"
 
 #define DEGR (3.14159265358979323846 / 180.0)
 
@@ -99,7 +100,7 @@ static struct trace_world *world(const struct scene *s, const struct rig *rig, d
 {
 	static const double arc0 = 0;
 	struct trace_setup st = { s, rig, tt, &arc0, rig && rig->n_lights ? 1 : 0, env, depth,
-				  min_w, 0, false };
+				  min_w, 0, false, false };
 	struct trace_world *w = NULL;
 	struct vt_err err = { "" };
 	if (trace_world_new(&st, &w, &err))
@@ -418,7 +419,7 @@ static void test_mirror_reflection_law(void)
 	add_light(&rig, 0, -90, 800, 5, 500);
 	rig.light_arc_z0_mm = 45;
 	double arc = 0;
-	struct trace_setup st = { s, &rig, 0, &arc, 1, NULL, 0, 0, 0, false };
+	struct trace_setup st = { s, &rig, 0, &arc, 1, NULL, 0, 0, 0, false, false };
 	CHECK_OK(trace_world_new(&st, &w, NULL));
 	struct hits *hs = calloc(1, sizeof(*hs));
 	trace_ray(w, v3(0, -650, 45), v3(0, 1, 0), one, &rng, collect, hs);
@@ -451,7 +452,7 @@ static void test_lambert_cos_over_r2(void)
 		struct rig rig;
 		make_rig(&rig, 1);
 		add_light(&rig, 90 - th, 0, r, rl, L);
-		struct trace_setup st = { s, &rig, 0, (double[]){ 0 }, 1, NULL, 8, 0, 8, false };
+		struct trace_setup st = { s, &rig, 0, (double[]){ 0 }, 1, NULL, 8, 0, 8, false, false };
 		struct trace_world *w = NULL;
 		CHECK_OK(trace_world_new(&st, &w, NULL));
 		struct rng rng;
@@ -729,7 +730,7 @@ static void test_hits_object(void)
 	CHECK(!trace_hits_object(w, v3(0, -650, 45), v3(0, -1, 0)));
 	trace_world_free(w);
 	/* an object-free world hits nothing */
-	struct trace_setup st = { NULL, &rig, 0, NULL, 0, NULL, 0, 0, 0, false };
+	struct trace_setup st = { NULL, &rig, 0, NULL, 0, NULL, 0, 0, 0, false, false };
 	CHECK_OK(trace_world_new(&st, &w, NULL));
 	CHECK(!trace_hits_object(w, v3(0, -650, 45), v3(0, 1, 0)));
 	struct hits *hs = calloc(1, sizeof(*hs));
@@ -864,7 +865,7 @@ static void light_stats(const struct scene *s, const struct rig *rig, bool bsdf_
 			uint64_t *other)
 {
 	static const double one[3] = { 1, 1, 1 }, arc0 = 0;
-	struct trace_setup st = { s, rig, 0, &arc0, 1, NULL, 0, 0, 0, bsdf_only };
+	struct trace_setup st = { s, rig, 0, &arc0, 1, NULL, 0, 0, 0, bsdf_only, false };
 	struct trace_world *w = NULL;
 	struct vec3 t, b, ax = v3_norm(v3_sub(target, cam));
 	struct lsum a = { 0, 0 };
@@ -1001,6 +1002,91 @@ static void test_thin_wall_lights(void)
 }
 
 /* The lat-long convention of trace.h: u = (atan2(y, x) + pi) / 2 pi, v = acos(z) / pi. */
+/* The radiance the truth sums for one ray (truth.c): each map hit's weight x the map there. */
+struct env_sum {
+	const struct vt_image *env;
+	double y;
+};
+
+static void env_sink(void *ctx, const struct trace_hit *h)
+{
+	struct env_sum *e = ctx;
+	double rgb[3];
+	if (h->kind != TRACE_ENV)
+		return;
+	truth_envmap_lookup(e->env, h->dir, rgb);
+	e->y += h->w[1] * rgb[1];
+}
+
+static double env_radiance(const struct scene *s, const struct vt_image *env, bool bsdf_only, struct vec3 at,
+			   struct vec3 from, int n)
+{
+	struct trace_setup st = { .scene = s, .envmap = env, .env_by_bsdf_only = bsdf_only };
+	struct trace_world *w = NULL;
+	struct vt_err err = { "" };
+	static const double one[3] = { 1, 1, 1 };
+	struct env_sum e = { env, 0 };
+	struct rng rng;
+	if (trace_world_new(&st, &w, &err)) {
+		printf("  trace_world_new: %s\n", err.msg);
+		return NAN;
+	}
+	rng_seed(&rng, 11);
+	for (int i = 0; i < n; i++)
+		trace_ray(w, v3_madd(at, from, 500), v3_neg(from), one, &rng, env_sink, &e);
+	trace_world_free(w);
+	return e.y / n;
+}
+
+/*
+ * The map's light samples at diffuse vertices (trace.c nee_env): a white
+ * diffuse sphere (albedo 0.8) under a sun 3 deg in radius holding irradiance 10
+ * looks, where it faces the sun, rho E / pi from 1024 rays (64 cosine rays
+ * alone find the sun about once in 400 rays: far off); in a uniform map of 1
+ * it is 0.8 either way (the two estimators' weights sum to one).
+ */
+static void test_env_light_samples(void)
+{
+	struct scene *s = load("tests/sim/scenes/glass-sphere.json");
+	struct vt_image env = { 0 };
+	if (!s)
+		return;
+	s->obj[0].mat.kind = SCENE_DIFFUSE;
+	for (int c = 0; c < 3; c++)
+		s->obj[0].mat.albedo[c] = 0.8;
+	CHECK_OK(img_alloc(&env, 256, 128, 3, NULL));
+	struct vec3 sun = v3(cos(40 * VT_PI / 180) * cos(0.5), cos(40 * VT_PI / 180) * sin(0.5), sin(40 * VT_PI / 180));
+	double om = 0;
+	for (int pass = 0; pass < 2; pass++)
+		for (size_t y = 0; y < 128; y++)
+			for (size_t x = 0; x < 256; x++) {
+				double po = ((double)y + 0.5) / 128 * VT_PI, az = ((double)x + 0.5) / 256 * 2 * VT_PI - VT_PI;
+				struct vec3 d = v3(sin(po) * cos(az), sin(po) * sin(az), cos(po));
+				if (v3_dot(d, sun) < cos(3 * VT_PI / 180))
+					continue;
+				if (!pass)
+					om += (2 * VT_PI / 256) * (VT_PI / 128) * sin(po);
+				else
+					for (int c = 0; c < 3; c++)
+						img_px(&env, x, y)[c] = (float)(10 / om);
+			}
+	struct vec3 top = v3_madd(v3(0, 0, 45), sun, 40);
+	double want = 0.8 * 10 / VT_PI;
+	double nee = env_radiance(s, &env, false, top, sun, 1024), bsdf = env_radiance(s, &env, true, top, sun, 64);
+	printf("  sun: rho E / pi %.4f, with the map's light samples %.4f, cosine rays alone %.4f\n", want, nee, bsdf);
+	CHECK_NEAR(nee / want, 1, 0.05);
+	CHECK(fabs(bsdf / want - 1) > 0.5);
+	for (size_t i = 0; i < 256 * 128 * 3; i++)
+		env.data[i] = 1;
+	struct vec3 side = v3_norm(v3(1, -2, 0.5));
+	double u_nee = env_radiance(s, &env, false, v3_madd(v3(0, 0, 45), side, 40), side, 64);
+	double u_bsdf = env_radiance(s, &env, true, v3_madd(v3(0, 0, 45), side, 40), side, 64);
+	CHECK_NEAR(u_bsdf, 0.8, 1e-3);
+	CHECK_NEAR(u_nee, 0.8, 0.8 * 0.02);
+	img_free(&env);
+	scene_free(s);
+}
+
 static void test_envmap_convention(void)
 {
 	double u, v;
@@ -1038,5 +1124,6 @@ int main(int argc, char **argv)
 	RUN(test_determinism);
 	RUN(test_hits_object);
 	RUN(test_envmap_convention);
+	RUN(test_env_light_samples);
 	return check_done();
 }
