@@ -288,7 +288,10 @@ int trace_world_new(const struct trace_setup *setup, struct trace_world **out,
 	w->min_weight = setup->min_weight > 0 ? setup->min_weight : 1e-5;
 	w->light_samples = setup->light_samples ? setup->light_samples : 1;
 	w->rough_nee = !setup->lights_by_bsdf_only;
-	if (w->envmap && setup->scene && setup->envmap->data && !setup->env_by_bsdf_only &&
+	bool diffuse = false; /* the map's light samples serve diffuse vertices only */
+	for (size_t i = 0; setup->scene && i < setup->scene->n_objects; i++)
+		diffuse |= setup->scene->obj[i].mat.kind == SCENE_DIFFUSE;
+	if (w->envmap && diffuse && setup->envmap->data && !setup->env_by_bsdf_only &&
 	    env_cdf(w, setup->envmap)) {
 		trace_world_free(w);
 		return vt_errf(err, -ENOMEM, "trace: out of memory");
