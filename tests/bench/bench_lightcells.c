@@ -121,6 +121,12 @@ static double mean_sel(const struct vt_image *im, size_t c0, const uint8_t *sel,
  */
 static const struct scene *g_scene;
 
+static int cmp_dbl(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return (x > y) - (x < y);
+}
+
 struct lf_acc {
 	double *sum; /* per slot: luminance at the camera, summed over the foam's samples */
 	double *spike; /* the part of sum from single hits above `big` (a lamp met by a BSDF-sampled ray) */
@@ -145,7 +151,7 @@ static void lf_sink(void *ctx, const struct trace_hit *h)
  */
 static void lf_rig(const struct rig *rig0, const struct scene *scene, const struct rig_camera *cam, double tt,
 		   const double *arc, int n_arc, const uint8_t *foam, double far, double grow, int spp, double *out,
-		   double *spike)
+		   double *spike, uint64_t seed)
 {
 	struct rig rig = *rig0;
 	for (size_t l = 0; l < rig.n_lights; l++) {
@@ -169,7 +175,7 @@ static void lf_rig(const struct rig *rig0, const struct scene *scene, const stru
 	 * (next-event estimation gives ~ albedo cos Omega / pi of it, 1e-4) */
 	struct lf_acc a = { out, spike, 0.1 * rig.light[0].radiance[1] / spp };
 	struct rng rng;
-	rng_seed(&rng, 7);
+	rng_seed(&rng, seed);
 	int foam_obj = -1, liquid = -1;
 	for (size_t i = 0; i < scene->n_objects; i++) {
 		foam_obj = !strcmp(scene->obj[i].name, "foam") ? (int)i : foam_obj;
@@ -206,7 +212,7 @@ static void lf_rig(const struct rig *rig0, const struct scene *scene, const stru
 			if (wet)
 				n_wet++, wet_sum += s1 - s0, wet_spike += k1 - k0;
 		}
-	if (spike)
+	if (spike && seed == 7)
 		printf("(the foam's pixels seen through the liquid, where no light is sampled: %zu of %zu, %.3f of "
 		       "the foam's lamp light and %.3f of its BSDF-sampled lamp hits)\n", n_wet, nf,
 		       tot_sum > 0 ? wet_sum / tot_sum : 0, tot_spike > 0 ? wet_spike / tot_spike : 0);
@@ -250,9 +256,21 @@ static int lampfield(const struct rig *rig, const struct scene *scene, const str
 		img_free(&r);
 	}
 	double grow3 = sin(3 * DEG) / (rig->light[0].radius_mm / rig->light[0].distance_mm);
-	lf_rig(rig, scene, cam, tt, arc, n_arc, foam, 1, 1, spp, near, spk);
-	lf_rig(rig, scene, cam, tt, arc, n_arc, foam, 100, 1, spp, farl, NULL);
-	lf_rig(rig, scene, cam, tt, arc, n_arc, foam, 100, grow3, spp, far3, NULL);
+	lf_rig(rig, scene, cam, tt, arc, n_arc, foam, 1, 1, spp, near, spk, 7);
+	lf_rig(rig, scene, cam, tt, arc, n_arc, foam, 100, 1, spp, farl, NULL, 7);
+	lf_rig(rig, scene, cam, tt, arc, n_arc, foam, 100, grow3, spp, far3, NULL, 7);
+	/* as the captures' transport draws it: 16 rays a pixel, 9 seeds (the median against the mean) */
+	double s16[9], s16m = 0;
+	double *tmp = calloc(ns, sizeof(double));
+	for (int q = 0; tmp && q < 9; q++) {
+		lf_rig(rig, scene, cam, tt, arc, n_arc, foam, 1, 1, 16, tmp, NULL, 100 + (uint64_t)q);
+		s16[q] = 0;
+		for (size_t j = 0; j < ns; j++)
+			s16[q] += tmp[j];
+		s16m += s16[q] / 9;
+	}
+	free(tmp);
+	qsort(s16, 9, sizeof(double), cmp_dbl);
 	/* the same pixels with the foam black: the lamps' light off and through the glass alone */
 	struct scene *dark = malloc(sizeof(*dark));
 	if (dark) {
@@ -260,7 +278,7 @@ static int lampfield(const struct rig *rig, const struct scene *scene, const str
 		for (size_t i = 0; i < dark->n_objects; i++)
 			if (!strcmp(dark->obj[i].name, "foam"))
 				memset(dark->obj[i].mat.albedo, 0, sizeof(dark->obj[i].mat.albedo));
-		lf_rig(rig, dark, cam, tt, arc, n_arc, foam, 1, 1, spp, glass, NULL);
+		lf_rig(rig, dark, cam, tt, arc, n_arc, foam, 1, 1, spp, glass, NULL, 7);
 		free(dark);
 	}
 	/* the truth: discs of 3 degrees at the lamps' directions from the arc centre, their power */
@@ -326,6 +344,8 @@ static int lampfield(const struct rig *rig, const struct scene *scene, const str
 	}
 	printf("| all | | %.4g | %.4g | %.4g | %.4g | %.3f | %.3f | %.4g | %.3f | %.3f | %.3f |\n", t[0], t[1], t[2],
 	       t[3], t[0] / t[1], t[2] / t[3], t[4], t[4] / t[0], t[5] / t[0], t[6] / t[0]);
+	printf("\nas captured at 16 rays a pixel (the transport's spp), 9 seeds: sum over every lamp %.4g .. %.4g, "
+	       "median %.4g, mean %.4g (%ld rays: %.4g)\n", s16[0], s16[8], s16[4], s16m, (long)spp, t[0]);
 	free(near);
 	free(lab);
 	img_free(&lm);
