@@ -1490,7 +1490,7 @@ int main(int argc, char **argv)
 			}
 			for (size_t k = 0; k < nvc; k++) {
 				struct vt_image truth = { 0 }, talpha = { 0 }, tparts = { 0 };
-				struct truth_render_opts to = { .spp = 64, .seed = 1, .threads = 0 };
+				struct truth_render_opts to = { .spp = 64, .seed = 1, .threads = 0, .cosine_only = g_truth_cosine_only };
 				size_t box[4];
 				uint8_t *label = NULL;
 				int trc;
