@@ -65,8 +65,8 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
 		     struct rnd_tap_cache *tc, double rgb[3], double cls_rgb[2][3], double cls_amp[2][3])
 {
-	struct rlobe lob[MAX_TAPS][2];
-	bool have[MAX_TAPS][2];
+	struct rlobe lob[MAX_TAPS][RND_CLASS_SLOTS];
+	bool have[MAX_TAPS][RND_CLASS_SLOTS];
 	double tw[MAX_TAPS];
 	size_t nt = 0;
 
@@ -87,16 +87,18 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 			tw[nt++] = w[j] * t->bw[k] * (1 - t->gd[k]);
 		}
 	}
-	for (int cls = 0; cls < 2; cls++) {
+	/* slot by slot: each class's stronger lobes blended into one, its weaker ones into another */
+	for (int slot = 0; slot < RND_CLASS_SLOTS; slot++) {
+		int cls = slot & 1;
 		double a[3] = { 0, 0, 0 }, wsum = 0, smaj = 0, smin = 0;
 		struct vec3 c = v3(0, 0, 0);
 		struct quat q[MAX_TAPS];
 		double qw[MAX_TAPS];
 		int nq = 0;
 		for (size_t j = 0; j < nt; j++) {
-			if (!have[j][cls])
+			if (!have[j][slot])
 				continue;
-			const struct rlobe *l = &lob[j][cls];
+			const struct rlobe *l = &lob[j][slot];
 			double lum = l->a[0] + l->a[1] + l->a[2];
 			for (int k = 0; k < 3; k++)
 				a[k] += tw[j] * l->a[k];
@@ -127,9 +129,9 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 		for (int k = 0; k < 3; k++) {
 			rgb[k] += a[k] * e[k];
 			if (cls_rgb)
-				cls_rgb[cls][k] = a[k] * e[k];
+				cls_rgb[cls][k] += a[k] * e[k];
 			if (cls_amp)
-				cls_amp[cls][k] = a[k];
+				cls_amp[cls][k] += a[k];
 		}
 	}
 }
@@ -183,8 +185,8 @@ void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct ve
 			continue;
 		const struct rnd_tap_set *t = cached_taps(f, monitor, p, n, vi[j], pxy[j], tc, &local);
 		for (int k = 0; k < t->nt; k++)
-			for (int cls = 0; cls < 2; cls++)
-				for (int c = 0; t->have[k][cls] && c < 3; c++)
-					amp[cls][c] += w[j] * t->bw[k] * t->lob[k][cls].a[c];
+			for (int slot = 0; slot < RND_CLASS_SLOTS; slot++)
+				for (int c = 0; t->have[k][slot] && c < 3; c++)
+					amp[slot & 1][c] += w[j] * t->bw[k] * t->lob[k][slot].a[c];
 	}
 }

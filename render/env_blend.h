@@ -37,8 +37,8 @@ struct rnd_blend_frame {
 struct rnd_tap_set {
 	size_t view;
 	int nt;
-	struct rlobe lob[4][2];
-	bool have[4][2];
+	struct rlobe lob[4][RND_CLASS_SLOTS];
+	bool have[4][RND_CLASS_SLOTS];
 	double bw[4], gd[4];
 };
 

@@ -204,10 +204,30 @@ int rnd_lobe_carried(const struct rnd_view *v, int monitor, const struct em_lobe
 /*
  * The lobes of pixel (x, y) of the view's matte on `monitor` classified
  * against n: out[0] reflective (carried to the eye's mirror ray), out[1]
- * transmissive.
+ * transmissive, out[2], out[3] the weaker of two lobes of one class (both
+ * are measured light: keeping the stronger alone lost a fifth of a two-lobe
+ * pixel's light).
  */
+static void put_lobe(const struct rlobe *r, int cls, struct rlobe out[RND_CLASS_SLOTS], bool have[RND_CLASS_SLOTS])
+{
+	if (!have[cls]) {
+		out[cls] = *r;
+		have[cls] = true;
+		return;
+	}
+	double sum = r->a[0] + r->a[1] + r->a[2];
+	if (out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum) {
+		out[2 + cls] = *r;
+	} else {
+		out[2 + cls] = out[cls];
+		out[cls] = *r;
+	}
+	have[2 + cls] = true;
+}
+
 void rnd_lobe_classify(const struct rnd_view *v, int monitor, size_t x, size_t y, struct vec3 p,
-		       struct vec3 n, struct vec3 vj, struct vec3 ve, struct rlobe out[2], bool have[2])
+		       struct vec3 n, struct vec3 vj, struct vec3 ve, struct rlobe out[RND_CLASS_SLOTS],
+		       bool have[RND_CLASS_SLOTS])
 {
 	struct mon_frame fr;
 	const struct vt_image *em = view_em(v, monitor);
@@ -224,21 +244,17 @@ void rnd_lobe_classify(const struct rnd_view *v, int monitor, size_t x, size_t y
 		em_unpack(img_px(em, x, y), &f);
 		count = f.count;
 	}
-	have[0] = have[1] = false;
+	for (int k = 0; k < RND_CLASS_SLOTS; k++)
+		have[k] = false;
 	struct carry k;
 	bool k_set = false;
 	for (int i = 0; i < count; i++) {
 		struct rlobe r;
 		if (table) {
-			/* the class and strength first: a weaker lobe of a class already held is
-			 * dropped whether or not it survives the carry, so it is not reprojected;
-			 * nor is a reflective one whose carried centre leaves the monitor */
+			/* a reflective lobe whose carried centre leaves the monitor is not reprojected */
 			const struct rnd_lobe *tl = &t->lobe[i0 + (size_t)i];
 			struct vec3 c = v3_norm(v3_sub(v3(tl->m0[0], tl->m0[1], tl->m0[2]), p)), cc;
-			double sum = (double)tl->a[0] + (double)tl->a[1] + (double)tl->a[2];
 			int cls = v3_dot(c, n) >= 0 ? 0 : 1;
-			if (have[cls] && out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum)
-				continue;
 			if (cls == 0 && !k_set) {
 				carry_init(&k, &fr, n, vj, ve);
 				k_set = true;
@@ -249,20 +265,15 @@ void rnd_lobe_classify(const struct rnd_view *v, int monitor, size_t x, size_t y
 			reproject_table(tl, p, c, &r);
 			if (carried)
 				carry_major(&k, cc, &r);
-			out[cls] = r;
-			have[cls] = true;
+			put_lobe(&r, cls, out, have);
 			continue;
 		}
-		if (!rnd_lobe_ok(&fr, &f.lobe[i]))
+		if (!rnd_lobe_ok(&fr, &f.lobe[i]) || !rnd_lobe_on_monitor(&fr, &f.lobe[i]))
 			continue;
 		reproject(&fr, &f.lobe[i], p, &r);
 		int cls = v3_dot(r.c, n) >= 0 ? 0 : 1; /* phi <= 90 deg: reflective */
 		if (cls == 0 && !carry_reflected(&fr, p, n, vj, ve, &r))
 			continue; /* its light is C''s now */
-		double sum = r.a[0] + r.a[1] + r.a[2];
-		if (have[cls] && out[cls].a[0] + out[cls].a[1] + out[cls].a[2] >= sum)
-			continue;
-		out[cls] = r;
-		have[cls] = true;
+		put_lobe(&r, cls, out, have);
 	}
 }

@@ -22,15 +22,20 @@ struct rlobe {
 	double s_major, s_minor;
 };
 
+/* Slots of a classified pixel: 0 reflective, 1 transmissive, 2 + c the weaker lobe of class c. */
+#define RND_CLASS_SLOTS 4
+
 /*
  * The lobes of pixel (x, y) of the view's matte on `monitor` classified
  * against n: out[0] reflective (carried to the eye's mirror ray), out[1]
- * transmissive; have[c] says whether class c holds a lobe. vj, ve: the unit
+ * transmissive, out[2 + c] the weaker when both lobes fall in class c;
+ * have[s] says whether slot s holds a lobe. vj, ve: the unit
  * rays from the view's camera and from the eye to p (one pair for all the
  * pixels of a view classified at p).
  */
 void rnd_lobe_classify(const struct rnd_view *v, int monitor, size_t x, size_t y, struct vec3 p,
-		       struct vec3 n, struct vec3 vj, struct vec3 ve, struct rlobe out[2], bool have[2]);
+		       struct vec3 n, struct vec3 vj, struct vec3 ve, struct rlobe out[RND_CLASS_SLOTS],
+		       bool have[RND_CLASS_SLOTS]);
 
 /* The rotation taking the lobe frame's axes to (c, major). */
 struct quat rnd_lobe_frame_quat(struct vec3 c, struct vec3 mj);

@@ -21,6 +21,73 @@ bool rnd_lobe_ok(const struct mon_frame *f, const struct em_lobe *l)
 	return l->sigma_minor >= 0 && l->sigma_major >= 0 && l->sigma_major <= diag;
 }
 
+static double ncdf(double z)
+{
+	return 0.5 * erfc(-z * M_SQRT1_2);
+}
+
+/*
+ * Mass and moments of a Gaussian on the monitor: y given x is normal (mean
+ * linear in x), so its cut to [0, Y] has closed-form moments, and x is
+ * integrated over [0, X] within 7 sigma by Simpson's rule; x is the axis of
+ * the larger variance (the smoother integrand).
+ */
+bool rnd_lobe_on_monitor(const struct mon_frame *f, struct em_lobe *l)
+{
+	double ct = cos(l->theta), st = sin(l->theta);
+	double a = l->sigma_major * l->sigma_major, b = l->sigma_minor * l->sigma_minor;
+	double suu = a * ct * ct + b * st * st, svv = a * st * st + b * ct * ct, suv = (a - b) * ct * st;
+	double ru = 6 * sqrt(suu), rv = 6 * sqrt(svv);
+	if (l->u - ru >= 0 && l->u + ru <= f->w_px && l->v - rv >= 0 && l->v + rv <= f->h_px)
+		return true;
+	bool swap = svv > suu;
+	double mx = swap ? l->v : l->u, my = swap ? l->u : l->v;
+	double sxx = swap ? svv : suu, syy = swap ? suu : svv, sxy = suv;
+	double X = swap ? f->h_px : f->w_px, Y = swap ? f->w_px : f->h_px;
+	double sx = sqrt(fmax(sxx, 1e-12)), k = sxy / (sx * sx);
+	double s = sqrt(fmax(syy - k * sxy, 1e-12));
+	double x0 = fmax(0, mx - 7 * sx), x1 = fmin(X, mx + 7 * sx);
+	if (!(x1 > x0))
+		return false;
+	enum { N = 64 };
+	double h = (x1 - x0) / N, M = 0, Ex = 0, Exx = 0, Ey = 0, Eyy = 0, Exy = 0;
+	for (int i = 0; i <= N; i++) {
+		double x = x0 + h * i, w = (i == 0 || i == N ? 1 : i & 1 ? 4 : 2) * h / 3;
+		double zx = (x - mx) / sx, px = w * exp(-0.5 * zx * zx) / (sx * sqrt(2 * VT_PI));
+		double m = my + k * (x - mx), al = -m / s, be = (Y - m) / s;
+		double Z = ncdf(be) - ncdf(al);
+		if (!(Z > 1e-12))
+			continue;
+		double pa = exp(-0.5 * al * al) / sqrt(2 * VT_PI), pb = exp(-0.5 * be * be) / sqrt(2 * VT_PI);
+		double r = (pa - pb) / Z, ey = m + s * r;
+		double vy = s * s * fmax(0, 1 + (al * pa - be * pb) / Z - r * r);
+		double q = px * Z;
+		M += q;
+		Ex += q * x;
+		Exx += q * x * x;
+		Ey += q * ey;
+		Eyy += q * (vy + ey * ey);
+		Exy += q * x * ey;
+	}
+	if (!(M >= 1e-4))
+		return false;
+	M = fmin(M, 1);
+	double cx = Ex / M, cy = Ey / M;
+	double vxx = fmax(Exx / M - cx * cx, 0), vyy = fmax(Eyy / M - cy * cy, 0), vxy = Exy / M - cx * cy;
+	double s00 = swap ? vyy : vxx, s11 = swap ? vxx : vyy, s01 = vxy;
+	for (int c = 0; c < 3; c++)
+		l->a[c] *= M;
+	l->u = swap ? cy : cx;
+	l->v = swap ? cx : cy;
+	double tr = 0.5 * (s00 + s11), disc = hypot(0.5 * (s00 - s11), s01);
+	l->sigma_major = sqrt(fmax(tr + disc, EM_SIGMA_MIN * EM_SIGMA_MIN));
+	l->sigma_minor = sqrt(fmax(tr - disc, EM_SIGMA_MIN * EM_SIGMA_MIN));
+	l->theta = 0.5 * atan2(2 * s01, s00 - s11);
+	if (l->theta <= -VT_PI / 2)
+		l->theta += VT_PI;
+	return true;
+}
+
 /* The valid lobe centre of pixel (x, y) of matte em nearest to (u, v); false if none. */
 static bool nearest_centre(const struct vt_image *em, const struct mon_frame *fr, long x, long y,
 			   double u, double v, double *cu, double *cv)
@@ -96,6 +163,60 @@ static void floor_lobe(const struct vt_image *em, const struct mon_frame *fr, si
 		l->theta += VT_PI;
 }
 
+/*
+ * Where pixel (x, y) of view v looks straight through onto monitor fr: (du,
+ * dv) px on its plane; false if its centre ray does not meet the plane ahead.
+ */
+static bool straight_through(const struct rnd_view *v, const struct mon_frame *fr, size_t x, size_t y,
+			     double *du, double *dv)
+{
+	struct vec3 o, d, nm = v3_cross(fr->u, fr->v);
+	rig_camera_ray(&v->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+	double den = v3_dot(d, nm);
+	if (fabs(den) < 1e-12)
+		return false;
+	double t = v3_dot(v3_sub(fr->o, o), nm) / den;
+	if (!(t > 0))
+		return false;
+	struct vec3 q = v3_sub(v3_madd(o, d, t), fr->o);
+	*du = v3_dot(q, fr->u) / fr->pitch;
+	*dv = v3_dot(q, fr->v) / fr->pitch;
+	return true;
+}
+
+/*
+ * A partly covered pixel's matte holds its straight-through light: the fit
+ * takes the whole response of the edge band (workers/em_run.h: D is not
+ * stored, compositing adds no (1 - alpha) B), so the monitor seen past the
+ * object is a lobe at the straight-through point D of amplitude 1 - alpha
+ * (the monitor's own light, 1), merged with the light the edge refracts near
+ * it. The renderer adds (1 - alpha) times the map along the pixel's ray
+ * itself (render.h), so the lobe nearest D, within 3 of its sigmas and 2 px,
+ * gives that up, per channel, down to 0. At the captured viewpoint the sum is
+ * the matte's composite again, whatever the alpha's noise.
+ */
+static void drop_straight_through(const struct rnd_view *v, const struct mon_frame *fr, size_t x, size_t y,
+				  struct em_lobe *lobe, const bool *keep, int n)
+{
+	double du, dv, best = INFINITY;
+	int k = -1;
+	if (!v->alpha.data || x >= v->alpha.width || y >= v->alpha.height)
+		return;
+	double a = img_px(&v->alpha, x, y)[0];
+	if (!(a < 1) || !straight_through(v, fr, x, y, &du, &dv))
+		return;
+	a = fmax(a, 0);
+	for (int i = 0; i < n; i++) {
+		double d = hypot(lobe[i].u - du, lobe[i].v - dv);
+		if (keep[i] && d <= fmax(3 * lobe[i].sigma_major, 2) && d < best)
+			best = d, k = i;
+	}
+	if (k < 0)
+		return;
+	for (int c = 0; c < 3; c++)
+		lobe[k].a[c] = fmax(0, lobe[k].a[c] - (1 - a));
+}
+
 /* The view's lobe table for a monitor, rebuilt when its matte is not the one it was built from. */
 static void build_lobes(struct rnd_view *v, int monitor, const struct mon_frame *fr)
 {
@@ -119,9 +240,13 @@ static void build_lobes(struct rnd_view *v, int monitor, const struct mon_frame 
 		struct em_fit f;
 		t->first[i] = (uint32_t)nl;
 		em_unpack(em->data + i * em->channels, &f);
+		bool keep[EM_MAX_LOBES];
+		for (int k = 0; k < f.count; k++)
+			keep[k] = rnd_lobe_ok(fr, &f.lobe[k]) && rnd_lobe_on_monitor(fr, &f.lobe[k]);
+		drop_straight_through(v, fr, i % em->width, i / em->width, f.lobe, keep, f.count);
 		for (int k = 0; k < f.count; k++) {
 			const struct em_lobe *l = &f.lobe[k];
-			if (!rnd_lobe_ok(fr, l))
+			if (!keep[k] || !(l->a[0] + l->a[1] + l->a[2] > 0))
 				continue;
 			double pitch = fr->pitch, ct = cos(l->theta), st = sin(l->theta);
 			struct vec3 m0 = v3_add(fr->o, v3_add(v3_scale(fr->u, l->u * pitch),

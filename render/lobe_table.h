@@ -37,4 +37,16 @@ static inline const struct vt_image *view_em(const struct rnd_view *v, int monit
 /* A fitted lobe that can be physical (render.h: failed fits are dropped). */
 bool rnd_lobe_ok(const struct mon_frame *f, const struct em_lobe *l);
 
+/*
+ * The part of lobe l that lies on its monitor, [0, w_px] x [0, h_px], in
+ * place: the amplitude times the Gaussian's mass there, the centre and
+ * covariance the moments of that part. The fit models the sweeps' cut at the
+ * monitor's edges (workers/envmatte.h), so its amplitude is the whole
+ * Gaussian's, but the sweeps measured only the light that comes from the
+ * monitor; the directions off it are C's (relight.h) or no part's. A lobe
+ * within 6 sigma of no edge is left as it is. False when less than 1e-4 of
+ * it is on the monitor (drop it).
+ */
+bool rnd_lobe_on_monitor(const struct mon_frame *f, struct em_lobe *l);
+
 #endif

@@ -80,8 +80,11 @@
  *    lab, the bottom monitor where it stood at that viewpoint's turntable
  *    angle — into a direction
  *    from P (its centre) and two angular widths (its axes), classified
- *    reflective (angle to N <= 90 deg) or transmissive, the stronger kept when
- *    both fall in one class; a reflective lobe is carried from its viewpoint's
+ *    reflective (angle to N <= 90 deg) or transmissive, both kept when
+ *    both fall in one class (the stronger lobes of a class blended into one
+ *    lobe, the weaker into another: keeping the stronger alone left 0.75-0.80
+ *    of a two-lobe pixel's light, and merging the two into one lobe spread
+ *    it over directions neither measured); a reflective lobe is carried from its viewpoint's
  *    ray to the eye's with the mirror ray: turned by the least rotation that
  *    takes the viewpoint's ray to P, reflected about N, to the eye's ray
  *    reflected, so it keeps its offset from the mirror direction (exact for a
@@ -127,6 +130,18 @@
  * the backdrop's light reaching the pixel: radiance is conserved, so about 1 at
  * most), a centre more than a quarter of the monitor off it, a width beyond
  * the monitor's diagonal.
+ * Each lobe is then cut to its monitor (lobe_table.h rnd_lobe_on_monitor):
+ * the fit models the sweeps' cut at the monitor's edges, so its amplitude
+ * is the whole Gaussian's, but the data measured only the light from the
+ * monitor; the renderer keeps that part (amplitude times the mass on the
+ * monitor, the centre and widths its moments), the rest of the directions
+ * being C's (relight.h). And a partly covered pixel's lobe at its
+ * straight-through point gives up 1 - alpha (lobe_table.c): the fit takes
+ * the edge band's whole response (workers/em_run.h), the monitor seen past
+ * the object included, which (1 - alpha) times the map along the ray below
+ * counts already (bench_render --diag, white map, captured views, the
+ * partly covered pixels' light against the truth's: glass sphere p0 c5
+ * 1.30x -> 0.99x, beer p0 c0 1.22x -> 0.99x).
  * A point no viewpoint sees (underneath the object) falls back to the k
  * nearest viewpoints it projects into, ignoring visibility (counted in
  * rnd_stats.unseen).

@@ -63,10 +63,11 @@
  * whose refracted centre ray ends on it) truth and render, and at the end
  * a foam table (truth, ceiling, render; ok within 10 % of the ceiling). Then the
  * coverage ceiling: the truth limited to the covered parts against the
- * truth, and the render against the ceiling and the truth. With --diag, 6
- * captured views and 2 novel ones (indices 0-5, 6-7); --views i,j,... keeps
- * those, --env a,b,... takes any probes of .cache/probes (default park,
- * studio, sunset). The beer's table: bench_render --scene beer --diag --env
+ * truth, and the render against the ceiling and the truth; then the back,
+ * bottom and covered parts by pixel class of the truth's alpha (print_classes).
+ * With --diag, 6 captured views and 2 novel ones (indices 0-5, 6-7);
+ * --views i,j,... keeps those, --env a,b,... takes any probes of
+ * .cache/probes, the formula maps and white (default park, studio, sunset). The beer's table: bench_render --scene beer --diag --env
  * park,night,studio --views 0,6.
  * --no-extrapolation renders C' without the Lambertian extrapolation of the
  * directions no light cell holds (render/relight.h relight_smoothness);
@@ -390,6 +391,52 @@ static void print_accounting(FILE *f, const char *sc, const char *view, const ch
 	img_free(&tall);
 	img_free(&tcov);
 	img_free(&rall);
+}
+
+/*
+ * The back and the bottom part and the covered parts by pixel class
+ * (--diag): the box's pixels outside the true coverage (truth alpha <= 0.02),
+ * on its edge (partly covered) and inside (>= 0.98); per class the truth's
+ * and the render's luminance summed over the class and divided by the box's
+ * pixels (so the classes add to the part's mean), the render's alpha C''
+ * (back and bottom mattes) and (1 - alpha) map apart, and the class's share
+ * of the part's squared error.
+ */
+static void print_classes(FILE *f, const char *sc, const char *view, const char *envn,
+			  const struct vt_image *tparts, const struct light_split *ls, const size_t box[4],
+			  const struct vt_image *talpha, unsigned covered)
+{
+	static const char *const cn[3] = { "outside", "edge", "inside" };
+	size_t n = (box[2] - box[0]) * (box[3] - box[1]);
+	for (int row = 0; row < 3; row++) {
+		unsigned parts = row == 0 ? 1u << COV_BACK : row == 1 ? 1u << COV_BOTTOM : covered;
+		double T[3] = { 0 }, R[3] = { 0 }, E[3] = { 0 }, Bg[3] = { 0 }, sek[3] = { 0 }, se = 0;
+		for (size_t y = box[1]; y < box[3]; y++)
+			for (size_t x = box[0]; x < box[2]; x++) {
+				double a = img_px(talpha, x, y)[0], t = 0, r = 0;
+				int k = a <= 0.02 ? 0 : a < 0.98 ? 1 : 2;
+				for (int q = 0; q < COV_N_PARTS; q++) {
+					if (!(parts & (1u << q)))
+						continue;
+					const float *tq = img_px(&ls->term[q], x, y);
+					t += lum(img_px(tparts, x, y) + 3 * q);
+					r += lum(img_px(&ls->part, x, y) + 3 * q);
+					E[k] += lum(tq + 3 * RND_OUT_EM_BACK) + lum(tq + 3 * RND_OUT_EM_BOTTOM);
+					Bg[k] += lum(tq + 3 * RND_OUT_BACKGROUND);
+				}
+				T[k] += t;
+				R[k] += r;
+				sek[k] += (r - t) * (r - t);
+				se += (r - t) * (r - t);
+			}
+		fprintf(f, "| %s | %s | %s | %s by truth alpha |", sc, view, envn,
+			row == 0 ? "back" : row == 1 ? "bottom" : "covered");
+		for (int k = 0; k < 3; k++)
+			fprintf(f, " %s: truth %.4g render %.4g (C'' %.4g, bg %.4g), %.0f %% of the sq. error |",
+				cn[k], T[k] / (double)n, R[k] / (double)n, E[k] / (double)n, Bg[k] / (double)n,
+				se > 0 ? 100 * sek[k] / se : 0);
+		fprintf(f, "\n");
+	}
 }
 
 /*
@@ -1335,7 +1382,8 @@ int main(int argc, char **argv)
 	for (size_t i = 0; i < n_all && ne < n_envs; i++) {
 		char p[256];
 		snprintf(p, sizeof(p), ".cache/probes/%s.exr", envs_all[i]);
-		if (exists(p))
+		/* white and the formula maps (judge_env_load) are built, not read */
+		if (exists(p) || !strcmp(envs_all[i], "white") || envgen_kind_of(envs_all[i]) >= 0)
 			envs[ne++] = envs_all[i];
 		else if (env_list)
 			printf("bench_render: no %s (skipped)\n", p);
@@ -1475,8 +1523,7 @@ int main(int argc, char **argv)
 		}
 		for (size_t ei = 0; ei < ne; ei++) {
 			struct env_map env;
-			snprintf(path, sizeof(path), ".cache/probes/%s.exr", envs[ei]);
-			if (env_load(path, &env, &err)) {
+			if (judge_env_load(envs[ei], &env, &err)) {
 				printf("FAIL bench_render: %s\n", err.msg);
 				return 1;
 			}
@@ -1599,6 +1646,7 @@ int main(int argc, char **argv)
 						double fl[3] = { NAN, NAN, NAN };
 						print_accounting(acc, sc, vn, envs[ei], &tparts, &ls, box,
 								 has_foam ? &foam : NULL, covered, fl);
+						print_classes(acc, sc, vn, envs[ei], &tparts, &ls, box, &talpha, covered);
 						if (has_foam) {
 							bool ok_t = fabs(fl[2] / fl[0] - 1) <= 0.1;
 							bool ok_c = fabs(fl[2] / fl[1] - 1) <= 0.1;

@@ -14,6 +14,9 @@
 #include "lib/rig.h"
 #include "render/envmap.h"
 #include "render/hullio.h"
+#include "render/env_blend.h"
+#include "render/lobe_reproject.h"
+#include "render/lobe_table.h"
 #include "render/relight.h"
 #include "render/render.h"
 #include "render/ulr.h"
@@ -1244,6 +1247,177 @@ static void test_term_out(void)
 	}
 }
 
+/* Mass and moments of lobe l on [0, mw] x [0, mh] by a midpoint sum over cells of `step` px near it. */
+static void lobe_mass_brute(const struct em_lobe *l, double mw, double mh, double step, double mom[6])
+{
+	double ct = cos(l->theta), st = sin(l->theta);
+	double a = l->sigma_major * l->sigma_major, b = l->sigma_minor * l->sigma_minor;
+	double suu = a * ct * ct + b * st * st, svv = a * st * st + b * ct * ct, suv = (a - b) * ct * st;
+	double det = suu * svv - suv * suv, r = 7 * l->sigma_major;
+	memset(mom, 0, 6 * sizeof(double));
+	for (double u = fmax(0, l->u - r) + step / 2; u < fmin(mw, l->u + r); u += step)
+		for (double v = fmax(0, l->v - r) + step / 2; v < fmin(mh, l->v + r); v += step) {
+			double du = u - l->u, dv = v - l->v;
+			double q = (svv * du * du - 2 * suv * du * dv + suu * dv * dv) / det;
+			double p = exp(-0.5 * q) / (2 * VT_PI * sqrt(det)) * step * step;
+			mom[0] += p, mom[1] += p * u, mom[2] += p * v;
+			mom[3] += p * u * u, mom[4] += p * v * v, mom[5] += p * u * v;
+		}
+	for (int k = 1; k < 6; k++)
+		mom[k] /= mom[0];
+	mom[3] -= mom[1] * mom[1], mom[4] -= mom[2] * mom[2], mom[5] -= mom[1] * mom[2];
+}
+
+/*
+ * The part of a lobe on its monitor (lobe_table.h rnd_lobe_on_monitor): an
+ * interior lobe is untouched; one centred on the left edge keeps half its
+ * amplitude, its centre moves in by sigma sqrt(2 / pi) and its variance
+ * across the edge falls to sigma^2 (1 - 2 / pi) (the half-normal); a wide
+ * lobe (sigma 818 px on a 960 x 540 monitor, the beer's) keeps the product of
+ * the two erf differences; an oblique one at a corner agrees with a
+ * brute-force sum; one almost wholly off the monitor is dropped.
+ */
+static void test_lobe_on_monitor(void)
+{
+	struct mon_frame fr = { .pitch = 0.3, .w_px = 960, .h_px = 540 };
+	struct em_lobe in = { { 0.4, 0.5, 0.6 }, 480, 270, 30, 10, 0.7 }, l = in;
+	CHECK(rnd_lobe_on_monitor(&fr, &l));
+	CHECK(memcmp(&l, &in, sizeof(l)) == 0);
+
+	double s = 20;
+	l = (struct em_lobe){ { 0.4, 0.5, 0.6 }, 0, 270, s, s / 2, 0 };
+	CHECK(rnd_lobe_on_monitor(&fr, &l));
+	CHECK_NEAR(l.a[0], 0.2, 1e-4);
+	CHECK_NEAR(l.a[2], 0.3, 1e-4);
+	CHECK_NEAR(l.u, s * sqrt(2 / VT_PI), 1e-3 * s);
+	CHECK_NEAR(l.v, 270, 1e-6);
+	CHECK_NEAR(l.sigma_major, s * sqrt(1 - 2 / VT_PI), 1e-3 * s);
+	CHECK_NEAR(l.sigma_minor, s / 2, 1e-3 * s);
+	CHECK_NEAR(sin(l.theta), 0, 1e-4);
+
+	l = (struct em_lobe){ { 1, 1, 1 }, 480, 270, 818, 818, 0 };
+	CHECK(rnd_lobe_on_monitor(&fr, &l));
+	double fu = erf(480 / (818 * sqrt(2.0))), fv = erf(270 / (818 * sqrt(2.0)));
+	CHECK_NEAR(l.a[1], fu * fv, 1e-4);
+	CHECK_NEAR(l.u, 480, 1e-6);
+	CHECK_NEAR(l.v, 270, 1e-6);
+	CHECK(l.sigma_major < 960 / sqrt(12.0) && l.sigma_minor < 540 / sqrt(12.0) * 1.01);
+
+	in = (struct em_lobe){ { 1, 1, 1 }, 5, 530, 40, 8, 0.6 };
+	l = in;
+	CHECK(rnd_lobe_on_monitor(&fr, &l));
+	double mom[6];
+	lobe_mass_brute(&in, fr.w_px, fr.h_px, 0.25, mom);
+	CHECK_NEAR(l.a[0], mom[0], 2e-3 * mom[0]);
+	CHECK_NEAR(l.u, mom[1], 0.05);
+	CHECK_NEAR(l.v, mom[2], 0.05);
+	double ct = cos(l.theta), st = sin(l.theta);
+	double a = l.sigma_major * l.sigma_major, b = l.sigma_minor * l.sigma_minor;
+	CHECK_NEAR(a * ct * ct + b * st * st, mom[3], 0.01 * mom[3]);
+	CHECK_NEAR(a * st * st + b * ct * ct, mom[4], 0.01 * mom[4]);
+	CHECK_NEAR((a - b) * ct * st, mom[5], 0.01 * fabs(mom[5]) + 0.01);
+
+	l = (struct em_lobe){ { 1, 1, 1 }, -60, 270, 12, 12, 0 };
+	CHECK(!rnd_lobe_on_monitor(&fr, &l));
+}
+
+/* Where pixel (x, y) of v looks straight through onto its back monitor, px. */
+static void straight_point(const struct rnd_view *v, size_t x, size_t y, double *du, double *dv)
+{
+	struct vec3 o, d, nm = v3_cross(v->mon_u, v->mon_v);
+	rig_camera_ray(&v->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+	double t = v3_dot(v3_sub(v->mon_origin, o), nm) / v3_dot(d, nm);
+	struct vec3 q = v3_sub(v3_madd(o, d, t), v->mon_origin);
+	*du = v3_dot(q, v->mon_u) / v->mon_pitch_mm;
+	*dv = v3_dot(q, v->mon_v) / v->mon_pitch_mm;
+}
+
+/*
+ * The edge band's straight-through light (lobe_table.c): the renderer adds
+ * (1 - alpha) map itself, so the lobe at the pixel's straight-through point
+ * gives up 1 - alpha. Camera 0 sees the back monitor past the object: a
+ * covered pixel's lobe there is kept; an edge pixel's (alpha 0.6, amplitude
+ * 0.7) keeps 0.3; one far from the point is kept while the lobe at it
+ * (0.3 <= 1 - alpha) is dropped; alpha 0.3 drops 0.5 to nothing.
+ */
+static void test_straight_through(void)
+{
+	struct rnd_view v;
+	struct rnd_model m = { 0 };
+	needle_view(0, W, H, &v);
+	v.alpha = (struct vt_image){ 0 };
+	CHECK_OK(img_alloc(&v.alpha, W, H, 2, NULL));
+	const double al[4] = { 1, 0.6, 0.6, 0.3 }, amp[4] = { 0.5, 0.7, 0.7, 0.5 };
+	size_t y = H / 2, x0 = W / 2 - 2;
+	for (int k = 0; k < 4; k++) {
+		double du, dv;
+		straight_point(&v, x0 + (size_t)k, y, &du, &dv);
+		CHECK(du > 100 && du < v.mon_w_px - 100 && dv > 100 && dv < v.mon_h_px - 100);
+		struct em_fit f = { 0 };
+		f.count = 1;
+		f.lobe[0] = (struct em_lobe){ { amp[k], amp[k], amp[k] }, du + (k == 2 ? 50 : 0), dv, 2, 2, 0 };
+		if (k == 2) {
+			f.count = 2;
+			f.lobe[1] = (struct em_lobe){ { 0.3, 0.3, 0.3 }, du, dv, 2, 2, 0 };
+		}
+		em_pack(&f, img_px(&v.em, x0 + (size_t)k, y));
+		img_px(&v.alpha, x0 + (size_t)k, y)[0] = (float)al[k];
+	}
+	m.view = &v;
+	m.n_views = 1;
+	v.em_footprint[RIG_BACK] = true; /* the lobes as given */
+	rnd_model_floor_lobes(&m, 1);
+	const struct rnd_lobe_table *t = &v.lobes[RIG_BACK];
+	CHECK(t->first && t->src == v.em.data);
+	const double want[4] = { 0.5, 0.3, 0.7, 0 };
+	for (int k = 0; k < 4; k++) {
+		size_t i = y * W + x0 + (size_t)k;
+		uint32_t n = t->first[i + 1] - t->first[i];
+		CHECK(n == (k == 3 ? 0u : 1u));
+		if (n == 1)
+			CHECK_NEAR(t->lobe[t->first[i]].a[1], want[k], 1e-6);
+	}
+	img_free(&v.em);
+	img_free(&v.alpha);
+	free(v.lobes[RIG_BACK].first);
+	free(v.lobes[RIG_BACK].lobe);
+}
+
+/*
+ * Two lobes of one class are both kept (lobe_reproject.h): a pixel of two
+ * transmissive lobes (0.5 and 0.3) classifies into slot 1 (the stronger)
+ * and slot 3, its light summed 0.8 by rnd_blend_lobe_amp as by the slots.
+ */
+static void test_two_lobes_one_class(void)
+{
+	struct rnd_view v;
+	struct rnd_model m = { 0 };
+	needle_view(0, 4, 4, &v);
+	struct em_fit f = { 0 };
+	f.count = 2;
+	f.lobe[0] = (struct em_lobe){ { 0.3, 0.3, 0.3 }, 400, 300, 3, 2, 0.2 };
+	f.lobe[1] = (struct em_lobe){ { 0.5, 0.5, 0.5 }, 520, 260, 5, 4, -0.3 };
+	em_pack(&f, img_px(&v.em, 1, 1));
+	m.view = &v;
+	m.n_views = 1;
+	v.em_footprint[RIG_BACK] = true;
+	rnd_model_floor_lobes(&m, 1);
+	struct rlobe out[RND_CLASS_SLOTS];
+	bool have[RND_CLASS_SLOTS];
+	struct vec3 p = v3(0, 0, 60), n = v3_norm(v3_sub(v.cam.center, p)); /* facing the camera */
+	struct vec3 vj = v3_norm(v3_sub(p, v.cam.center));
+	rnd_lobe_classify(&v, RIG_BACK, 1, 1, p, n, vj, vj, out, have);
+	CHECK(!have[0] && have[1] && !have[2] && have[3]);
+	CHECK_NEAR(out[1].a[0], 0.5, 1e-6);
+	CHECK_NEAR(out[3].a[0], 0.3, 1e-6);
+	double a[3];
+	rnd_blend_lobe_amp(&v, RIG_BACK, 1.5, 1.5, a);
+	CHECK_NEAR(a[2], 0.8, 1e-6);
+	img_free(&v.em);
+	free(v.lobes[RIG_BACK].first);
+	free(v.lobes[RIG_BACK].lobe);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -1263,6 +1437,9 @@ int main(int argc, char **argv)
 	RUN(test_missing_viewpoints);
 	RUN(test_spool_errors);
 	RUN(test_footprint_floor);
+	RUN(test_lobe_on_monitor);
+	RUN(test_straight_through);
+	RUN(test_two_lobes_one_class);
 	RUN(test_footprint_render);
 	RUN(test_reflective_carried);
 	RUN(test_term_out);

@@ -3,8 +3,14 @@
  * sees only the back monitor (issue 14, tests: "a mirror sphere seeing only
  * the back monitor"): an analytic model on the simulated rig, every
  * viewpoint's back matte holding, per covered pixel, the one lobe where its
- * centre ray's mirror reflection meets the monitor (amplitude alpha: a
- * perfect mirror), no light images, no bottom mattes. Rendered in a smooth
+ * centre ray's mirror reflection meets the monitor's plane, on it or within
+ * the fit's margin of it (amplitude alpha: a perfect mirror; the whole
+ * Gaussian's, as the fit, which models the monitor's edges, returns it, so
+ * the renderer keeps the part on the monitor, lobe_table.h), and, on the
+ * edge band, the straight-through light, 1 - alpha at the point the centre
+ * ray meets the monitor past the sphere (the fit takes the edge band's whole
+ * response, workers/em_run.h; the renderer gives it up to its own (1 - alpha)
+ * background term, lobe_table.c), no light images, no bottom mattes. Rendered in a smooth
  * map, the back part of the render (alpha C'' of the back mattes) must match
  * the truth's back part, alpha E(r) over the pixels whose eye ray's
  * reflection r meets the back monitor and 0 elsewhere, at a captured view
@@ -42,9 +48,12 @@ static bool hit_sphere(struct vec3 o, struct vec3 d, struct vec3 *x, struct vec3
 	return true;
 }
 
-/* Where direction r from x meets monitor (o, u, v, pitch, w x h px): pixel (a, b); false if not. */
+/*
+ * Where direction r from x meets the plane of monitor (o, u, v, pitch, w x h
+ * px): pixel (a, b); false if not within `margin` times its size of it.
+ */
 static bool on_monitor(struct vec3 o, struct vec3 u, struct vec3 v, double pitch, double w, double h,
-		       struct vec3 x, struct vec3 r, double *a, double *b)
+		       double margin, struct vec3 x, struct vec3 r, double *a, double *b)
 {
 	struct vec3 nm = v3_cross(u, v);
 	double den = v3_dot(r, nm);
@@ -56,7 +65,7 @@ static bool on_monitor(struct vec3 o, struct vec3 u, struct vec3 v, double pitch
 	struct vec3 q = v3_sub(v3_madd(x, r, t), o);
 	*a = v3_dot(q, u) / pitch;
 	*b = v3_dot(q, v) / pitch;
-	return *a >= 0 && *a <= w && *b >= 0 && *b <= h;
+	return *a >= -margin * w && *a <= (1 + margin) * w && *b >= -margin * h && *b <= (1 + margin) * h;
 }
 
 static struct rnd_model model;
@@ -99,9 +108,20 @@ static int setup(void)
 					rig_camera_ray(&v->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
 					if (a > 0.05f && hit_sphere(o, d, &X, &N) &&
 					    on_monitor(v->mon_origin, v->mon_u, v->mon_v, v->mon_pitch_mm, v->mon_w_px,
-						       v->mon_h_px, X, v3_reflect(d, N), &mu, &mv)) {
+						       v->mon_h_px, 0.25, X, v3_reflect(d, N), &mu, &mv)) {
 						f.count = 1;
 						f.lobe[0] = (struct em_lobe){ { a, a, a }, mu, mv, 0.5, 0.5, 0 };
+					}
+					/* the edge band's straight-through light, as the fit holds it */
+					double du, dv, b = 1 - a;
+					if (a > 0.05f && a < 1 &&
+					    on_monitor(v->mon_origin, v->mon_u, v->mon_v, v->mon_pitch_mm, v->mon_w_px,
+						       v->mon_h_px, 0, o, d, &du, &dv)) {
+						if (f.count && hypot(f.lobe[0].u - du, f.lobe[0].v - dv) < 2)
+							for (int ch = 0; ch < 3; ch++)
+								f.lobe[0].a[ch] += b;
+						else
+							f.lobe[f.count++] = (struct em_lobe){ { b, b, b }, du, dv, 0.5, 0.5, 0 };
 					}
 					em_pack(&f, img_px(&v->em, x, y));
 				}
@@ -178,7 +198,7 @@ static void account(const struct env_map *env, const struct rig_camera *lab, dou
 				if (!hit_sphere(m3_apply(&to_obj, ok), m3_apply(&to_obj, dk), &X, &N))
 					continue;
 				r = m3_apply(&to_lab, v3_reflect(m3_apply(&to_obj, dk), N));
-				if (on_monitor(mo, mu, mv, v0->mon_pitch_mm, v0->mon_w_px, v0->mon_h_px,
+				if (on_monitor(mo, mu, mv, v0->mon_pitch_mm, v0->mon_w_px, v0->mon_h_px, 0,
 					       m3_apply(&to_lab, X), r, &a, &b))
 					for (int c = 0; c < 3; c++)
 						tv[c] += env_value(r, c) / 16;
