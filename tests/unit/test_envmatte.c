@@ -841,6 +841,60 @@ static void test_weighted_shot_noise(void)
 	em_work_free(w);
 }
 
+/*
+ * Sparse sweeps (the demo plan's 10 + 8 + 12, sigma 18 px on this monitor:
+ * 2-3 samples of a lobe per direction) and one Gaussian of random place,
+ * size and shape, under honest noise (shot noise to SNR 10, 30 and 100 at
+ * the peak, read noise 0.1 of the peak's shot noise variance, the variance
+ * given): the noise-free fit is exact, but the one-lobe fit from the noisy
+ * closed-form start could stop in a worse basin (its chi^2 had a tail to 10x
+ * the 24 degrees of freedom), and a second lobe took up the rest: 4 of these
+ * 300 draws got 2 lobes when this was written (17 of 600 at 200 draws a
+ * level). The one lobe refined again from the two-lobe fit's merged and
+ * stronger lobes before the test: at most 1 of 300 (0 measured).
+ */
+static void test_weighted_sparse_sweeps(void)
+{
+	setup(10, 8, 12, 0, 18);
+	static float clean[3 * 400], y[3 * 400], var[3 * 400];
+	struct em_opts o;
+	em_opts_default(&o);
+	struct em_work *w = em_work_new(&ss);
+	CHECK(w != NULL);
+	if (!w)
+		return;
+	enum { DRAWS = 100 };
+	static const double snrs[3] = { 10, 30, 100 };
+	int two = 0, none = 0;
+	for (int si = 0; si < 3; si++)
+		for (int d = 0; d < DRAWS; d++) {
+			struct rng r;
+			rng_seed(&r, 5000 + (uint64_t)d);
+			struct tlobe l = { { 0.8, 0.7, 0.6 }, 60 + 360 * rng_uniform(&r),
+					   40 + 190 * rng_uniform(&r), 1 + 6 * rng_uniform(&r), 0,
+					   3 * rng_uniform(&r) };
+			l.smin = l.smaj * (0.3 + 0.7 * rng_uniform(&r));
+			synth(&plan, &l, 1, clean, 0, 1);
+			double peak = 0;
+			for (size_t i = 0; i < 3 * ss.n; i++)
+				peak = fmax(peak, clean[i]);
+			double K = peak / (snrs[si] * snrs[si]), r2 = 0.1 * K * peak;
+			for (size_t i = 0; i < 3 * ss.n; i++) {
+				var[i] = (float)(K * fmax(clean[i], 0) + r2);
+				y[i] = (float)(clean[i] + sqrt(var[i]) * rng_normal(&r));
+			}
+			struct em_fit f;
+			CHECK_OK(em_fit_pixel_var(&ss, &o, w, y, var, &f));
+			two += f.count == 2;
+			none += f.count == 0;
+		}
+	printf("  sparse sweeps, one lobe under honest noise: 2 lobes in %d of %d draws, none in %d\n",
+	       two, 3 * DRAWS, none);
+	CHECK(two <= 1);
+	CHECK(none == 0);
+	em_work_free(w);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -855,6 +909,7 @@ int main(int argc, char **argv)
 	RUN(test_no_overfit);
 	RUN(test_weighted_shot_noise);
 	RUN(test_weighted_no_signal);
+	RUN(test_weighted_sparse_sweeps);
 	RUN(test_four_directions);
 	RUN(test_saturated_and_dark);
 	RUN(test_sweepset_errors);
