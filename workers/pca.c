@@ -295,6 +295,37 @@ static size_t rank_for(const double *sv2, size_t r, double budget)
 	return k;
 }
 
+/* z of the noise margin: P(chi^2 tail > mean + 3 sd) ~ 0.2 % a block */
+#define PCA_NOISE_Z 3.0
+
+/*
+ * The rank against the noise: the fewest components whose discarded energy
+ * is within the bound's budget (B^2 per value) plus what the noise puts in
+ * the discarded directions. rows x n values, the block's mean over the
+ * images taken out, noise variance f2 per value on average and q its mean
+ * square: after k components of the signal the residual's noise is
+ * ~f2 (rows - k)(n - 1 - k), with a standard deviation of
+ * sqrt(2 q (rows - k)(n - 1 - k)) (chi^2 of that many degrees of freedom,
+ * Gaussian noise); the budget allows its mean plus PCA_NOISE_Z of them, so
+ * a component is kept when the signal it carries is above the bound and
+ * above the noise's spread, as without noise (f2 = 0: rank_for).
+ */
+static size_t rank_for_noise(const double *sv2, size_t r, double budget, size_t rows, size_t n,
+			     double f2, double q)
+{
+	double tail = 0;
+	size_t k = r;
+	while (k > 0) {
+		double dof = (double)(rows > k - 1 ? rows - (k - 1) : 0) *
+			     (double)(n > k ? n - k : 0);
+		double allow = budget + f2 * dof + PCA_NOISE_Z * sqrt(2 * q * dof);
+		if (!(tail + sv2[k - 1] <= allow))
+			break;
+		tail += sv2[--k];
+	}
+	return k;
+}
+
 static void fit_blocks(void *ctx, size_t begin, size_t end, int thread)
 {
 	struct fit_ctx *c = ctx;
@@ -461,35 +492,41 @@ static size_t select_blocks(struct pca_model *m, size_t *count, const struct vt_
 }
 
 /*
- * Per block the squared error per value the rank aims at (t2[b]): the bound
- * B, or the noise floor where that is higher; *budget_all their sum over the
- * stored values; m->noise_rms the floor's RMS. A noise variance that is
+ * Per block the noise floor f^2 and the mean square q of the variance
+ * (nf[2b], nf[2b + 1], rank_for_noise), max(B^2, f^2) (t2[b]: the global
+ * budget's per-value share) and *budget_all its sum over the stored values;
+ * m->noise_rms the floor's RMS. A noise variance that is
  * negative or not finite is -VT_ERANGE, naming the block.
  */
 static int block_targets(struct pca_model *m, const size_t *count, const struct pca_opts *o,
-			 size_t nvals, double *t2, double *budget_all, struct vt_err *err)
+			 size_t nvals, double *t2, double *nf, double *budget_all, struct vt_err *err)
 {
 	size_t W = m->width, H = m->height, n = m->n_images;
 	double B2 = m->rms_bound * m->rms_bound, floor_sum = 0;
 
 	for (size_t b = 0; b < m->n_blocks; b++) {
-		double f2 = o->noise_rms * o->noise_rms;
+		double f2 = o->noise_rms * o->noise_rms, q = f2 * f2;
 		if (o->noise_var) {
 			const struct vt_image *nv = o->noise_var;
 			const struct pca_block *bl = &m->block[b];
-			double vs = 0;
+			double vs = 0, vq = 0;
 			size_t vc = 0;
 			for (size_t y = bl->by * PCA_BLOCK; y < (bl->by + 1) * PCA_BLOCK && y < H; y++)
 				for (size_t x = bl->bx * PCA_BLOCK; x < (bl->bx + 1) * PCA_BLOCK && x < W;
 				     x++)
-					for (size_t ch = 0; ch < nv->channels; ch++)
-						vs += nv->data[(y * W + x) * nv->channels + ch], vc++;
+					for (size_t ch = 0; ch < nv->channels; ch++) {
+						double v = nv->data[(y * W + x) * nv->channels + ch];
+						vs += v, vq += v * v, vc++;
+					}
 			if (!(vs >= 0) || !isfinite(vs))
 				return vt_errf(err, -VT_ERANGE,
 					       "pca: noise variance negative or not finite in block (%u, %u)",
 					       bl->bx, bl->by);
-			f2 = fmax(f2, vc ? vs / (double)vc : 0);
+			if (vc && vs / (double)vc > f2)
+				f2 = vs / (double)vc, q = vq / (double)vc;
 		}
+		nf[2 * b] = f2;
+		nf[2 * b + 1] = q;
 		floor_sum += f2 * (double)(count[b] * n);
 		t2[b] = fmax(B2, f2);
 		*budget_all += t2[b] * (double)(count[b] * n);
@@ -668,18 +705,21 @@ static int fit_source(const struct source *src, const int *light, const double *
 		sum += c.bsum[b];
 	m->mean_radiance = nvals ? sum / (double)nvals : 0;
 	m->rms_bound = o->rms_rel * fabs(m->mean_radiance);
-	/* per block the squared error per value the rank aims at: the bound B,
-	 * or the noise floor where that is higher */
+	/* per block the noise floor (rank_for_noise), and for the global budget
+	 * max(B^2, floor) per value */
 	double budget_all = 0;
-	if (!(t2 = malloc((m->n_blocks ? m->n_blocks : 1) * sizeof(double)))) {
+	if (!(t2 = malloc((m->n_blocks ? m->n_blocks : 1) * 3 * sizeof(double)))) {
 		rc = -ENOMEM;
 		goto out;
 	}
-	if ((rc = block_targets(m, c.count, o, nvals, t2, &budget_all, err)))
+	double *nf = t2 + m->n_blocks; /* per block the noise's f2 and q (rank_for_noise) */
+	if ((rc = block_targets(m, c.count, o, nvals, t2, nf, &budget_all, err)))
 		goto out;
 	if (!o->global_budget) {
+		double B2 = m->rms_bound * m->rms_bound;
 		for (size_t b = 0; b < m->n_blocks; b++)
-			c.kk[b] = rank_for(c.sv2[b], r, t2[b] * (double)(c.count[b] * n));
+			c.kk[b] = rank_for_noise(c.sv2[b], r, B2 * (double)(c.count[b] * n),
+						 c.count[b], n, nf[2 * b], nf[2 * b + 1]);
 	} else {
 		bool floor = o->noise_rms > 0 || o->noise_var;
 		double B2 = m->rms_bound * m->rms_bound;

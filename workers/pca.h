@@ -35,11 +35,23 @@
  * rule is the bound alone). If the caller
  * knows the captures' noise, as one level `noise_rms` (radiance RMS per
  * value) and/or a per-pixel variance image `noise_var` (W x H x 1 or 3, the
- * same for every image; a block's floor is its mean), each block's rank aims
- * at max(B, its floor) instead of B (global budget: the sum of those): the
- * components below the noise only model the noise, so a low-rank signal plus
- * noise gets the signal's rank instead of min(192, n), and the reconstruction
- * is nearer the noise-free radiance than the data is. Blocks whose floor is
+ * same for every image; a block's floor f^2 is its mean), each block's rank
+ * is the fewest components whose discarded energy is within B^2 per value
+ * plus what the noise puts in the discarded directions: f^2 (rows - k)(n - 1
+ * - k) for k components of a rows x n block less its mean, and 3 of that
+ * chi^2's standard deviations, sqrt(2 q (rows - k)(n - 1 - k)) with q the
+ * mean square of the variance (global budget: the sum of max(B^2, f^2) over
+ * the values, as before). The signal the rank leaves is then within B as
+ * without noise, and the components below the noise, which only model it,
+ * are left: a low-rank signal plus noise gets the signal's rank instead of
+ * min(192, n), and the reconstruction is nearer the noise-free radiance than
+ * the data is. (max(B, f) as the residual's target let the signal's error
+ * grow to ~f sqrt(k (rows + n) / (rows n)): under noise 10x B it dropped
+ * components of 3.5 B, test_pca/test_noise_rank_heavy.) A component whose
+ * energy is below the noise's spread cannot be told from it: where f >> B
+ * the rank is below the noise-free captures' (tests/bench/bench_fit.sh
+ * --noisy; bench_fit pcaoracle: the noise measured against noise-free
+ * captures gives the same k as the merge's variance). Blocks whose floor is
  * above B are over the bound against the data by design; rms_bound stays B,
  * so they are counted as over it. pca.bin does not record the floor (format
  * unchanged). The noise is not estimated from the data: where it is sparse

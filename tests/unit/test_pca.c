@@ -454,12 +454,13 @@ static void test_noise_floor(void)
 		}
 		pca_free(&m);
 	}
-	/* a floor below the bound: the default rule, the same ranks */
+	/* a floor below the bound on noise-free images: the same ranks (the
+	 * noise's allowance takes no component the signal carries above B) */
 	struct pca_model m0;
 	pca_opts_default(&o);
-	CHECK_OK(pca_fit(img, N, NULL, NULL, NULL, &o, &m0, NULL));
+	CHECK_OK(pca_fit(truth, N, NULL, NULL, NULL, &o, &m0, NULL));
 	o.noise_rms = 0.5 * m0.rms_bound;
-	CHECK_OK(pca_fit(img, N, NULL, NULL, NULL, &o, &m, NULL));
+	CHECK_OK(pca_fit(truth, N, NULL, NULL, NULL, &o, &m, NULL));
 	size_t same = 0;
 	for (size_t b = 0; b < m.n_blocks; b++)
 		same += m.block[b].k == m0.block[b].k;
@@ -483,6 +484,63 @@ static void test_noise_floor(void)
 	for (size_t j = 0; j < N; j++)
 		img_free(&truth[j]);
 	free_images();
+}
+
+/*
+ * The rank against heavy noise: a rank-3 signal with a 4th component of
+ * RMS ~3.5 B (above the bound: the noise-free fit keeps it) under white
+ * noise of 10 B per value, its variance given. The rank aims at the signal
+ * error the bound allows plus what the noise puts in the discarded
+ * directions (mean and 3 sd), so the 4th component, whose energy is far above
+ * the noise's spread, is kept (k = 4) and no noise component is (k <= 4);
+ * max(B, noise) as the residual's target dropped it (k = 4 in 7 of the 42
+ * full blocks when this was written; this rule: 40).
+ */
+static void test_noise_rank_heavy(void)
+{
+	struct vt_image var;
+	struct pca_model m;
+	struct pca_opts o;
+	struct vt_err err = { "" };
+	struct rng r;
+	const double s = 0.1; /* 10 B at mean radiance ~1 */
+	rng_seed(&r, 29);
+	img_alloc(&var, W, H, 1, NULL);
+	for (size_t p = 0; p < W * H; p++)
+		var.data[p] = (float)(s * s);
+	for (size_t j = 0; j < N; j++) {
+		double a[4];
+		for (int i = 0; i < 4; i++)
+			a[i] = rng_uniform(&r) - 0.5;
+		img_alloc(&img[j], W, H, 3, NULL);
+		for (size_t y = 0; y < H; y++)
+			for (size_t x = 0; x < W; x++)
+				for (int c = 0; c < 3; c++) {
+					double v = 1 + a[0] * 0.3 * sin(0.4 * x + c) +
+						   a[1] * 0.3 * cos(0.35 * y - c) +
+						   a[2] * 0.3 * sin(0.3 * (x + 2.0 * y) + 0.5 * c) +
+						   a[3] * 0.17 * cos(0.5 * (2.0 * x - y) + c);
+					img[j].data[(y * W + x) * 3 + c] = (float)(v + s * rng_normal(&r));
+				}
+	}
+	pca_opts_default(&o);
+	o.noise_var = &var;
+	CHECK_OK(pca_fit(img, N, NULL, NULL, NULL, &o, &m, &err));
+	size_t at4 = 0, over4 = 0, full = 0;
+	for (size_t b = 0; b < m.n_blocks; b++) {
+		if (m.block[b].bx == W / 8) /* the partial column: fewer rows */
+			continue;
+		full++;
+		at4 += m.block[b].k == 4;
+		over4 += m.block[b].k > 4;
+	}
+	printf("  noise 10 B, 4th component ~3.5 B: %zu of %zu full blocks at k = 4, %zu above; mean k %.2f\n",
+	       at4, full, over4, pca_mean_k(&m));
+	CHECK(at4 >= full - 2 && over4 == 0);
+	pca_free(&m);
+	for (size_t j = 0; j < N; j++)
+		img_free(&img[j]);
+	img_free(&var);
 }
 
 static void test_errors(void)
@@ -626,6 +684,7 @@ int main(int argc, char **argv)
 	RUN(test_mask_and_file);
 	RUN(test_bands_and_redo);
 	RUN(test_noise_floor);
+	RUN(test_noise_rank_heavy);
 	RUN(test_noise_from_merge);
 	RUN(test_errors);
 	return check_done();
