@@ -28,6 +28,13 @@
  *       every back sweep of CS_DIR to within TAU of the responses' sum of
  *       squares, sum (R - R_G)^2 <= TAU sum R^2 (R = sum_k g_k P_j(c_k), R_G =
  *       W sigma / sqrt(sigma^2 + d'Sd) exp(-(d'mu - s)^2 / 2(sigma^2 + d'Sd)))
+ *   bench_fit zscore NOISY_SET CLEAN_SET ALPHA.exr PREFIX...   the merge's
+ *       variance against the noise it reports, as the fits read it (captures
+ *       less the black frame): z = (noisy - clean) / sqrt(var) over the
+ *       silhouette, per file prefix and in brightness bands
+ *   bench_fit pcaoracle NOISY_SET CLEAN_SET ALPHA.exr   PCA's mean k on the
+ *       noisy light images with no floor, with the merge's variance and with
+ *       the noise measured against the clean set, and on the clean images
  *   bench_fit cpu CMD ARG...   runs CMD (output discarded) and prints its CPU
  *       seconds (user + sys, from wait4's rusage: microseconds, where
  *       /usr/bin/time prints hundredths, too coarse for a 0.1 s stage)
@@ -65,6 +72,9 @@
 #include "workers/composite.h"
 #include "workers/em_run.h"
 #include "workers/fitio.h"
+#include "workers/hdr.h"
+#include "workers/pca.h"
+#include "workers/pca_model.h"
 
 static int fail(const char *what, int rc, const struct vt_err *e)
 {
@@ -544,6 +554,183 @@ static int gausslobes(const char *fitdir, const char *tpath, const char *csdir, 
 	return 0;
 }
 
+/*
+ * bench_fit zscore NOISY_SET CLEAN_SET ALPHA.exr PREFIX...   is the merge's
+ * variance honest where the fits read it? Over the silhouette pixels (S >
+ * 0.5) of each capture FILE of NOISY_SET whose name starts with a PREFIX
+ * ("light", "sweep", "black"), less black.exr of the same set (as the fits
+ * subtract it, its variance added), z = (noisy - clean) / sqrt(var), clean
+ * the same capture of CLEAN_SET (noise-free radiance of the same transport):
+ * per prefix "z PREFIX n mean var" and the same in three brightness
+ * bands of the clean response against the set's brightest ("zt PREFIX
+ * BAND n var": < 1 %, 1-10 %, > 10 %); "black" is the black frame alone.
+ */
+static int read_var_capture(const char *dir, const char *file, struct vt_image *rad,
+			    struct vt_image *var, bool want_var)
+{
+	static const char *const rgb[3] = { "R", "G", "B" },
+				 *const vn[3] = { "variance.R", "variance.G", "variance.B" };
+	char p[PATH_MAX];
+	struct vt_err err = { "" };
+	snprintf(p, sizeof(p), "%s/%s", dir, file);
+	int rc = exrio_read(p, rgb, 3, rad, &err);
+	if (!rc && want_var)
+		rc = exrio_read(p, vn, 3, var, &err);
+	if (rc)
+		fail(p, rc, &err);
+	return rc;
+}
+
+static int zscore(int argc, char **argv)
+{
+	const char *nd = argv[2], *cd = argv[3];
+	struct vt_image alpha = { 0 }, nb = { 0 }, nbv = { 0 }, cb = { 0 }, dummy = { 0 };
+	struct vt_err err = { "" };
+	int rc;
+	if ((rc = fitio_read_alpha(argv[4], &alpha, &err)))
+		return fail(argv[4], rc, &err);
+	if (read_var_capture(nd, "black.exr", &nb, &nbv, true) ||
+	    read_var_capture(cd, "black.exr", &cb, &dummy, false))
+		return 1;
+	size_t W = nb.width, H = nb.height;
+	for (int a = 5; a < argc; a++) {
+		const char *pre = argv[a];
+		DIR *d = opendir(nd);
+		struct dirent *e;
+		double s1 = 0, s2 = 0, cnt = 0, ts2[3] = { 0 }, tn[3] = { 0 };
+		double cmax = 0;
+		/* brightness terciles: from the clean response's peak over the set, two passes */
+		for (int pass = 0; pass < 2; pass++) {
+			rewinddir(d);
+			while ((e = readdir(d))) {
+				if (strncmp(e->d_name, pre, strlen(pre)) || strstr(e->d_name, "-ref"))
+					continue;
+				struct vt_image n = { 0 }, v = { 0 }, c = { 0 };
+				bool isblack = !strcmp(pre, "black");
+				if (read_var_capture(nd, e->d_name, &n, &v, true) ||
+				    read_var_capture(cd, e->d_name, &c, &dummy, false))
+					return 1;
+				for (size_t p = 0; p < W * H; p++) {
+					if (!(alpha.data[2 * p + 1] > 0.5f))
+						continue;
+					for (int ch = 0; ch < 3; ch++) {
+						size_t i = 3 * p + ch;
+						double yn = n.data[i], yc = c.data[i], vv = v.data[i];
+						if (!isblack) {
+							yn -= nb.data[i], yc -= cb.data[i], vv += nbv.data[i];
+						}
+						if (!(vv > 0) || !isfinite(yn))
+							continue;
+						if (!pass) {
+							cmax = fmax(cmax, yc);
+							continue;
+						}
+						double z = (yn - yc) / sqrt(vv);
+						s1 += z, s2 += z * z, cnt++;
+						int t = yc < cmax / 100 ? 0 : yc < cmax / 10 ? 1 : 2;
+						ts2[t] += z * z, tn[t]++;
+					}
+				}
+				img_free(&n);
+				img_free(&v);
+				img_free(&c);
+			}
+		}
+		closedir(d);
+		double m = cnt ? s1 / cnt : 0;
+		printf("z %s n %.0f mean %.4f var %.4f\n", pre, cnt, m, cnt ? s2 / cnt - m * m : 0);
+		for (int t = 0; t < 3; t++)
+			printf("zt %s %s n %.0f var %.4f\n", pre, t == 0 ? "<1%" : t == 1 ? "1-10%" : ">10%",
+			       tn[t], tn[t] ? ts2[t] / tn[t] : 0);
+	}
+	img_free(&alpha);
+	img_free(&nb);
+	img_free(&nbv);
+	img_free(&cb);
+	img_free(&dummy);
+	return 0;
+}
+
+/*
+ * bench_fit pcaoracle NOISY_SET CLEAN_SET ALPHA.exr   PCA's rank against
+ * the noise it is told: the noisy set's light images (less nothing: as
+ * pca_run reads them) fitted over the silhouette blocks with no floor, with
+ * the merge's variance (the mean over the images of the "variance"
+ * channels, as pca_run), and with the noise measured against the clean set
+ * (per pixel and channel the mean over the images of (noisy - clean)^2);
+ * the clean set's light images with no floor; "k NAME mean_k" each, and
+ * "floor NAME rms".
+ */
+static int pcaoracle(char **argv)
+{
+	struct capture_set cs;
+	struct vt_err err = { "" };
+	struct vt_image alpha = { 0 }, mask = { 0 }, dummy = { 0 };
+	size_t *idx = NULL;
+	int rc;
+	if ((rc = cs_load(argv[2], &cs, &err)))
+		return fail(argv[2], rc, &err);
+	if ((rc = fitio_read_alpha(argv[4], &alpha, &err)))
+		return fail(argv[4], rc, &err);
+	size_t n = cs_select(&cs, CS_LIGHT, &idx);
+	if (!n)
+		return fail("pcaoracle: no light images", -VT_EMISSING, NULL);
+	struct vt_image *noisy = calloc(n, sizeof(*noisy)), *clean = calloc(n, sizeof(*clean));
+	struct vt_image vm = { 0 }, ve = { 0 };
+	int *light = calloc(n, sizeof(int));
+	double *rot = calloc(n, sizeof(double));
+	if (!noisy || !clean || !light || !rot)
+		return fail("pcaoracle", -ENOMEM, NULL);
+	size_t W = alpha.width, H = alpha.height;
+	img_alloc(&mask, W, H, 1, NULL);
+	for (size_t p = 0; p < W * H; p++)
+		mask.data[p] = alpha.data[2 * p + 1] > 0.5f;
+	img_alloc(&vm, W, H, 3, NULL);
+	img_alloc(&ve, W, H, 3, NULL);
+	for (size_t j = 0; j < n; j++) {
+		const struct cs_image *im = &cs.image[idx[j]];
+		struct vt_image v = { 0 };
+		light[j] = im->light;
+		rot[j] = im->rotation_deg;
+		static const char *const fl[1] = { "flags" };
+		struct vt_image f = { 0 };
+		char fp[PATH_MAX];
+		snprintf(fp, sizeof(fp), "%s/%s", argv[2], im->file);
+		if (read_var_capture(argv[2], im->file, &noisy[j], &v, true) ||
+		    read_var_capture(argv[3], im->file, &clean[j], &dummy, false) ||
+		    exrio_read(fp, fl, 1, &f, &err))
+			return 1;
+		for (size_t i = 0; i < W * H * 3; i++) {
+			if ((int)f.data[i / 3] & HDR_SATURATED) /* as pca_run: a bound, not noise */
+				continue;
+			double d = noisy[j].data[i] - clean[j].data[i];
+			vm.data[i] += v.data[i] / (float)n;
+			ve.data[i] += (float)(d * d / (double)n);
+		}
+		img_free(&v);
+		img_free(&f);
+	}
+	for (int run = 0; run < 4; run++) {
+		static const char *const name[4] = { "noisy_nofloor", "noisy_merge_var", "noisy_measured_var",
+						      "clean" };
+		struct pca_opts o;
+		struct pca_model m;
+		pca_opts_default(&o);
+		o.noise_var = run == 1 ? &vm : run == 2 ? &ve : NULL;
+		if ((rc = pca_fit(run == 3 ? clean : noisy, n, light, rot, &mask, &o, &m, &err)))
+			return fail("pcaoracle: pca_fit", rc, &err);
+		printf("k %s %.3f\nfloor %s %.4g\nbound %s %.4g\n", name[run], pca_mean_k(&m), name[run],
+		       m.noise_rms, name[run], m.rms_bound);
+		pca_free(&m);
+	}
+	for (size_t j = 0; j < n; j++)
+		img_free(&noisy[j]), img_free(&clean[j]);
+	free(noisy), free(clean), free(light), free(rot), free(idx);
+	img_free(&vm), img_free(&ve), img_free(&mask), img_free(&alpha);
+	cs_free(&cs);
+	return 0;
+}
+
 static int copy_file(const char *from, const char *to)
 {
 	FILE *a = fopen(from, "rb"), *b = a ? fopen(to, "wb") : NULL;
@@ -682,6 +869,10 @@ int main(int argc, char **argv)
 {
 	if ((argc == 6 || argc == 7) && !strcmp(argv[1], "gausslobes"))
 		return gausslobes(argv[2], argv[3], argv[4], atof(argv[5]), argc == 7 ? argv[6] : NULL);
+	if (argc == 5 && !strcmp(argv[1], "pcaoracle"))
+		return pcaoracle(argv);
+	if (argc >= 6 && !strcmp(argv[1], "zscore"))
+		return zscore(argc, argv);
 	if (argc >= 4 && !strcmp(argv[1], "radiance"))
 		return radiance(argc, argv);
 	if (argc == 4 && !strcmp(argv[1], "strip"))
