@@ -876,36 +876,30 @@ static int fit_two_lobes(struct pixel_fit *pf)
 		return nl;
 	/* the test compares both models at their best: before the second lobe
 	 * is kept, the one lobe is refined again from the two lobes' moments
-	 * (their merge) and from the stronger alone, with the two's steps. The
-	 * closed-form start of a one-lobe fit is from the noisy responses; where
-	 * it led LM into a worse basin, the second lobe took up what the first
-	 * had not reached (one Gaussian on sparse sweeps under honest noise: the
-	 * one-lobe chi^2 had a tail to 10x its degrees of freedom, and 11 of
-	 * 1200 draws got 2 lobes; with these starts 0) */
+	 * (their merge), with the two's steps. The closed-form start of a
+	 * one-lobe fit is from the noisy responses; where it led LM into a
+	 * worse basin, the second lobe took up what the first had not reached
+	 * (one Gaussian on sparse sweeps under honest noise: the one-lobe chi^2
+	 * had a tail to 10x its degrees of freedom, and 11 of 1200 draws got 2
+	 * lobes; with this start 0; the stronger lobe alone as a further start
+	 * changed 2 of ~5000 real pixels for +5 % of the stage's CPU) */
 	if (o->max_iter > 0 && A1 > 0 && A2 > 0) {
 		const double *xa = pf->x2, *xb = pf->x2 + EMS_LOBE_PARAMS;
-		for (int st = 0; st < 2; st++) {
-			double xr[EMS_LOBE_PARAMS];
-			if (st == 0) {
-				double ca[3], cb[3], f1 = A1 / (A1 + A2), f2 = 1 - f1;
-				sigma_of(xa, &ca[0], &ca[1], &ca[2]);
-				sigma_of(xb, &cb[0], &cb[1], &cb[2]);
-				double mu = f1 * xa[1] + f2 * xb[1], mv = f1 * xa[2] + f2 * xb[2];
-				double ua = xa[1] - mu, va = xa[2] - mv, ub = xb[1] - mu, vb = xb[2] - mv;
-				xr[1] = mu;
-				xr[2] = mv;
-				em_params_from_cov(f1 * (ca[0] + ua * ua) + f2 * (cb[0] + ub * ub),
-						   f1 * (ca[1] + va * va) + f2 * (cb[1] + vb * vb),
-						   f1 * (ca[2] + ua * va) + f2 * (cb[2] + ub * vb), xr);
-			} else {
-				memcpy(xr, A1 >= A2 ? xa : xb, sizeof(xr));
-			}
-			xr[0] = A1 + A2;
-			double rr = refine(ss, &o2, w, xr, 1, pf->noise);
-			if (rr < rss1 && lobe_ok(xr, ss->mon_w, ss->mon_h)) {
-				memcpy(pf->x1, xr, sizeof(xr));
-				pf->rss1 = rss1 = rr;
-			}
+		double ca[3], cb[3], xr[EMS_LOBE_PARAMS], f1 = A1 / (A1 + A2), f2 = 1 - f1;
+		sigma_of(xa, &ca[0], &ca[1], &ca[2]);
+		sigma_of(xb, &cb[0], &cb[1], &cb[2]);
+		double mu = f1 * xa[1] + f2 * xb[1], mv = f1 * xa[2] + f2 * xb[2];
+		double ua = xa[1] - mu, va = xa[2] - mv, ub = xb[1] - mu, vb = xb[2] - mv;
+		xr[0] = A1 + A2;
+		xr[1] = mu;
+		xr[2] = mv;
+		em_params_from_cov(f1 * (ca[0] + ua * ua) + f2 * (cb[0] + ub * ub),
+				   f1 * (ca[1] + va * va) + f2 * (cb[1] + vb * vb),
+				   f1 * (ca[2] + ua * va) + f2 * (cb[2] + ub * vb), xr);
+		double rr = refine(ss, &o2, w, xr, 1, pf->noise);
+		if (rr < rss1 && lobe_ok(xr, ss->mon_w, ss->mon_h)) {
+			memcpy(pf->x1, xr, sizeof(xr));
+			pf->rss1 = rss1 = rr;
 		}
 	}
 	if ((rss1 - best) / s2 > (p2 - p1) * ln_n)

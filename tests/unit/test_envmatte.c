@@ -850,8 +850,8 @@ static void test_weighted_shot_noise(void)
  * closed-form start could stop in a worse basin (its chi^2 had a tail to 10x
  * the 24 degrees of freedom), and a second lobe took up the rest: 4 of these
  * 300 draws got 2 lobes when this was written (17 of 600 at 200 draws a
- * level). The one lobe refined again from the two-lobe fit's merged and
- * stronger lobes before the test: at most 1 of 300 (0 measured).
+ * level). The one lobe refined again from the two-lobe fit's lobes merged
+ * (their moments) before the test: at most 1 of 300 (0 measured).
  */
 static void test_weighted_sparse_sweeps(void)
 {
