@@ -27,7 +27,9 @@
  *       covariance over the texel centres) predicts its true response to
  *       every back sweep of CS_DIR to within TAU of the responses' sum of
  *       squares, sum (R - R_G)^2 <= TAU sum R^2 (R = sum_k g_k P_j(c_k), R_G =
- *       W sigma / sqrt(sigma^2 + d'Sd) exp(-(d'mu - s)^2 / 2(sigma^2 + d'Sd)))
+ *       W sigma / sqrt(sigma^2 + d'Sd) exp(-(d'mu - s)^2 / 2(sigma^2 + d'Sd)));
+ *       BENCH_GL_LIST=1 also lists those of them given 2 lobes ("px X Y ...":
+ *       the mirror ball's lie along the monitor's edges)
  *   bench_fit zscore NOISY_SET CLEAN_SET ALPHA.exr PREFIX...   the merge's
  *       variance against the noise it reports, as the fits read it (captures
  *       less the black frame): z = (noisy - clean) / sqrt(var) over the
@@ -533,6 +535,12 @@ static int gausslobes(const char *fitdir, const char *tpath, const char *csdir, 
 		if (e2 <= tau * r2) {
 			n1++;
 			two_of_1 += f.count == 2;
+			if (f.count == 2 && getenv("BENCH_GL_LIST")) /* the pixels themselves */
+				printf("px %zu %zu e2/r2 %.2e lobes (%.0f %.0f s %.1f %.1f A %.3g) (%.0f %.0f s %.1f %.1f A %.3g) residual %.3g\n",
+				       p % W, p / W, e2 / r2, f.lobe[0].u, f.lobe[0].v, f.lobe[0].sigma_major,
+				       f.lobe[0].sigma_minor, f.lobe[0].a[0] + f.lobe[0].a[1] + f.lobe[0].a[2],
+				       f.lobe[1].u, f.lobe[1].v, f.lobe[1].sigma_major, f.lobe[1].sigma_minor,
+				       f.lobe[1].a[0] + f.lobe[1].a[1] + f.lobe[1].a[2], f.residual);
 			if (refdir && f.count == 2) {
 				struct em_fit g;
 				em_unpack(img_px(&ref, p % W, p / W), &g);
