@@ -350,6 +350,88 @@ out:
 	return snap;
 }
 
+/* When frame f is lit (publish + latency), or -1 if its slot no longer holds it. Under bd->lock. */
+static int64_t lit_at(struct simbd *bd, uint64_t f)
+{
+	struct simbd_slot *s = slot_at(bd->map, bd->slot_bytes, f);
+	uint64_t q1 = __atomic_load_n(&s->seq, __ATOMIC_ACQUIRE);
+	uint64_t fr = __atomic_load_n(&s->frame, __ATOMIC_RELAXED);
+	int64_t pub = __atomic_load_n(&s->publish_ns, __ATOMIC_RELAXED);
+
+	__atomic_thread_fence(__ATOMIC_ACQUIRE);
+	if ((q1 & 1) || fr != f || pub < 0 || __atomic_load_n(&s->seq, __ATOMIC_RELAXED) != q1)
+		return -1;
+	return pub + (int64_t)bd->latency_ns;
+}
+
+uint64_t simbd_frame_at(struct simbd *bd, uint64_t t_ns)
+{
+	struct simbd_header *hd = (struct simbd_header *)bd->map;
+	uint64_t shown;
+
+	pthread_mutex_lock(&bd->lock);
+	if (bd->frozen) {
+		shown = bd->frozen->frame;
+	} else {
+		uint64_t F = __atomic_load_n(&hd->frame_counter, __ATOMIC_ACQUIRE);
+		shown = bd->cur ? bd->cur->frame : 0;
+		for (uint64_t f = F; f >= 1 && f + SIMBD_N_SLOTS > F && f > shown; f--) {
+			int64_t lit = lit_at(bd, f);
+			if (lit >= 0 && (uint64_t)lit <= t_ns) {
+				shown = f;
+				break;
+			}
+		}
+	}
+	pthread_mutex_unlock(&bd->lock);
+	return shown;
+}
+
+size_t simbd_window(struct simbd *bd, uint64_t t0_ns, uint64_t t1_ns,
+		    struct simbd_snapshot **snap, double *share, size_t max)
+{
+	struct simbd_header *hd = (struct simbd_header *)bd->map;
+	uint64_t from[SIMBD_N_SLOTS + 1];
+	size_t n = 0;
+
+	if (!max || !(snap[0] = simbd_acquire(bd, t0_ns)))
+		return 0;
+	from[n++] = t0_ns;
+	pthread_mutex_lock(&bd->lock);
+	bool frozen = bd->frozen != NULL;
+	pthread_mutex_unlock(&bd->lock);
+	/* the frames lit after the first and before t1, in order (lit times grow with f) */
+	uint64_t F = __atomic_load_n(&hd->frame_counter, __ATOMIC_ACQUIRE);
+	for (uint64_t f = snap[0]->frame + 1; !frozen && t1_ns > t0_ns && f <= F && n < max &&
+					       n <= SIMBD_N_SLOTS; f++) {
+		if (f + SIMBD_N_SLOTS <= F)
+			continue; /* overwritten: its time goes to the frame before */
+		pthread_mutex_lock(&bd->lock);
+		int64_t lit = lit_at(bd, f);
+		pthread_mutex_unlock(&bd->lock);
+		if (lit < 0 || (uint64_t)lit >= t1_ns)
+			break;
+		if ((uint64_t)lit <= t0_ns)
+			continue;
+		struct simbd_snapshot *s = simbd_acquire(bd, (uint64_t)lit);
+		if (!s) {
+			for (size_t i = 0; i < n; i++)
+				simbd_release(bd, snap[i]);
+			return 0;
+		}
+		if (s->frame == snap[n - 1]->frame) { /* not readable: stays the frame before */
+			simbd_release(bd, s);
+			continue;
+		}
+		snap[n] = s;
+		from[n++] = (uint64_t)lit;
+	}
+	double span = t1_ns > t0_ns ? (double)(t1_ns - t0_ns) : 1;
+	for (size_t i = 0; i < n; i++)
+		share[i] = n == 1 ? 1 : (double)((i + 1 < n ? from[i + 1] : t1_ns) - from[i]) / span;
+	return n;
+}
+
 void simbd_release(struct simbd *bd, struct simbd_snapshot *s)
 {
 	if (!s)

@@ -76,6 +76,19 @@ uint64_t simbd_latency_ns(const struct simbd *bd);
  */
 struct simbd_snapshot *simbd_acquire(struct simbd *bd, uint64_t t_ns);
 void simbd_release(struct simbd *bd, struct simbd_snapshot *s);
+/*
+ * What the panel showed over the window [t0_ns, t1_ns] (an exposure): up to
+ * max frames in the order shown, each with the share of the window it was on
+ * the glass (shares sum to 1), the first as simbd_acquire(t0_ns) gives it.
+ * Returns the count (>= 1), or 0 on out-of-memory; release each snapshot. A
+ * frame shown in the window but already overwritten in the ring (more than
+ * SIMBD_N_SLOTS - 1 changes in one exposure) is left out, its time given to
+ * the frame before. t1_ns <= t0_ns: the panel at t0_ns alone.
+ */
+size_t simbd_window(struct simbd *bd, uint64_t t0_ns, uint64_t t1_ns,
+		    struct simbd_snapshot **snap, double *share, size_t max);
+/* The frame the panel shows at t_ns (0: black, nothing yet), without copying it. */
+uint64_t simbd_frame_at(struct simbd *bd, uint64_t t_ns);
 
 /* Fault: the panel keeps what it shows now until the fault ends. */
 void simbd_fault_frozen(struct simbd *bd, bool on);

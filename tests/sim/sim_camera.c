@@ -120,6 +120,7 @@ struct simcam {
 	uint64_t revive_at_ns;          /* 0: not scheduled */
 	uint64_t frames;                /* atomic */
 	uint64_t render_ns, late_ns;    /* fill thread only: time rendering, beyond the exposure */
+	uint64_t mixed;                 /* frames whose exposure saw the rig change (atomic) */
 	bool warned;
 	pthread_mutex_t lock;           /* gv, loss, revive_at_ns */
 };
@@ -626,11 +627,96 @@ int simcam_world_set_transport_scene(struct simcam_world *w, struct scene *scene
 	return 0;
 }
 
+/* The mean of each light's output over [t0, t1] (trapezoids: the warm-up ramps are linear). */
+#define LIGHT_WINDOW_STEPS 32
+static void light_window(struct simlight *l, uint64_t t0, uint64_t t1, double *level, size_t n)
+{
+	double a[RIG_MAX_LIGHTS], b[RIG_MAX_LIGHTS];
+
+	simlight_levels(l, t0, level, n);
+	if (t1 <= t0)
+		return;
+	double sum[RIG_MAX_LIGHTS] = { 0 };
+	bool steady = true;
+	memcpy(a, level, n * sizeof(double));
+	for (int k = 1; k <= LIGHT_WINDOW_STEPS; k++) {
+		simlight_levels(l, t0 + (uint64_t)((double)(t1 - t0) * k / LIGHT_WINDOW_STEPS), b, n);
+		for (size_t i = 0; i < n; i++) {
+			steady &= b[i] == level[i];
+			sum[i] += (a[i] + b[i]) / (2.0 * LIGHT_WINDOW_STEPS);
+			a[i] = b[i];
+		}
+	}
+	if (!steady) /* a steady lamp keeps its level exactly (it names the frame's noise) */
+		memcpy(level, sum, n * sizeof(double));
+}
+
 int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposure_ms,
 		  double gain, struct vt_image *dn, struct simcam_capture *cap, struct vt_err *err)
 {
+	return simcam_render_window(w, cam, t_ns, t_ns, exposure_ms, gain, dn, cap, err);
+}
+
+bool simcam_window_changed(struct simcam_world *w, const struct simcam_capture *cap,
+			   uint64_t t0_ns, uint64_t t1_ns)
+{
+	double lv[RIG_MAX_LIGHTS];
+	size_t nl = w->rig.n_lights;
+
+	for (size_t m = 0; m < w->rig.n_monitors && m < 2; m++)
+		if (w->o.backdrop[m] && simbd_frame_at(w->o.backdrop[m], t1_ns) != cap->backdrop_frame[m])
+			return true;
+	if (w->o.lights && nl) {
+		light_window(w->o.lights, t0_ns, t1_ns, lv, nl);
+		for (size_t i = 0; i < nl; i++)
+			if (lv[i] != cap->light_level[i])
+				return true;
+	}
+	return false;
+}
+
+/* A mix of what a panel showed over a window: the shares' weighted sum (light adds linearly). */
+static int blend_frames(struct simbd_snapshot *const *snap, const double *share, size_t n,
+			struct vt_image *out, uint64_t *hash, struct vt_err *err)
+{
+	const struct vt_image *ref = NULL;
+	uint64_t h = 0x77696e646f77ull;
+	int rc;
+
+	for (size_t k = 0; k < n; k++) {
+		if (snap[k]->frame)
+			ref = &snap[k]->img;
+		uint64_t bits;
+		memcpy(&bits, &share[k], sizeof(bits));
+		h = (h ^ (snap[k]->frame ? snap[k]->hash : 0)) * 0x100000001b3ull;
+		h = (h ^ bits) * 0x100000001b3ull;
+	}
+	*hash = h ? h : 1;
+	if (!ref)
+		return 0; /* black throughout */
+	if ((rc = img_alloc(out, ref->width, ref->height, 3, err)))
+		return rc;
+	size_t cnt = img_count(out);
+	for (size_t k = 0; k < n; k++) {
+		if (!snap[k]->frame)
+			continue; /* black adds nothing */
+		const float *p = snap[k]->img.data;
+		float a = (float)share[k];
+		for (size_t i = 0; i < cnt; i++)
+			out->data[i] += a * p[i];
+	}
+	return 0;
+}
+
+int simcam_render_window(struct simcam_world *w, int cam, uint64_t t_ns, uint64_t t1_ns,
+			 double exposure_ms, double gain, struct vt_image *dn,
+			 struct simcam_capture *cap, struct vt_err *err)
+{
 	struct simcam_capture local;
-	struct simbd_snapshot *snap[RIG_MAX_MONITORS] = { NULL };
+	struct simbd_snapshot *snap[RIG_MAX_MONITORS][SIMBD_N_SLOTS + 1] = { { NULL } };
+	double share[SIMBD_N_SLOTS + 1];
+	size_t n_snap[RIG_MAX_MONITORS] = { 0 };
+	struct vt_image mix[RIG_MAX_MONITORS] = { { 0 } };
 	struct vt_image rad = { 0 };
 	float *levels = NULL;
 	int rc;
@@ -671,19 +757,30 @@ int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposur
 	for (size_t m = 0; m < w->rig.n_monitors && m < 2; m++) {
 		if (!w->o.backdrop[m])
 			continue;
-		snap[m] = simbd_acquire(w->o.backdrop[m], t_ns);
-		if (!snap[m]) {
+		/* what the sensor integrates: every frame the panel showed during the exposure */
+		n_snap[m] = simbd_window(w->o.backdrop[m], t_ns, t1_ns, snap[m], share,
+					 SIMBD_N_SLOTS + 1);
+		if (!n_snap[m]) {
 			rc = vt_errf(err, -ENOMEM, "camera %d: out of memory for a backdrop", cam);
 			goto out;
 		}
-		cap->backdrop_frame[m] = snap[m]->frame;
-		cap->backdrop_hash[m] = snap[m]->frame ? snap[m]->hash : 0;
-		if (snap[m]->frame)
-			mon[m] = &snap[m]->img;
+		struct simbd_snapshot *s0 = snap[m][0];
+		cap->backdrop_frame[m] = snap[m][n_snap[m] - 1]->frame;
+		if (n_snap[m] == 1) {
+			cap->backdrop_hash[m] = s0->frame ? s0->hash : 0;
+			if (s0->frame)
+				mon[m] = &s0->img;
+		} else {
+			if ((rc = blend_frames(snap[m], share, n_snap[m], &mix[m],
+					       &cap->backdrop_hash[m], err)))
+				goto out;
+			if (mix[m].data)
+				mon[m] = &mix[m];
+		}
 	}
 	size_t nl = w->rig.n_lights;
 	if (w->o.lights && nl)
-		simlight_levels(w->o.lights, t_ns, cap->light_level, nl);
+		light_window(w->o.lights, t_ns, t1_ns, cap->light_level, nl);
 	levels = calloc(w->o.n_arc * (nl ? nl : 1) * 3, sizeof(float));
 	if (!levels) {
 		rc = vt_errf(err, -ENOMEM, "camera %d: out of memory", cam);
@@ -716,9 +813,9 @@ int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposur
 	}
 	/* the driver's shot tag (a flat-field pair: the same pixels, two captures) */
 	for (int m = 0; m < RIG_MAX_MONITORS && n > 0 && (size_t)n < sizeof(spec); m++)
-		if (snap[m] && snap[m]->shot)
+		if (n_snap[m] && snap[m][0]->shot)
 			n += snprintf(spec + n, sizeof(spec) - (size_t)n, ";shot%d:%llx", m,
-				      (unsigned long long)snap[m]->shot);
+				      (unsigned long long)snap[m][0]->shot);
 	cap->seed = sensor_capture_seed(w->o.noise_seed, cam, cap->turntable_deg, spec, -1,
 					cap->arc_deg, exposure_ms);
 	struct sensor_shot shot = { .exposure_ms = exposure_ms, .gain = gain, .noise = __atomic_load_n(&w->o.noise, __ATOMIC_RELAXED),
@@ -729,9 +826,11 @@ int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposur
 out:
 	free(levels);
 	img_free(&rad);
-	for (int m = 0; m < RIG_MAX_MONITORS; m++)
-		if (snap[m])
-			simbd_release(w->o.backdrop[m], snap[m]);
+	for (int m = 0; m < RIG_MAX_MONITORS; m++) {
+		for (size_t k = 0; k < n_snap[m]; k++)
+			simbd_release(w->o.backdrop[m], snap[m][k]);
+		img_free(&mix[m]);
+	}
 	store_put(w, e);
 	return rc;
 }
@@ -882,9 +981,36 @@ static void fill(ArvBuffer *buffer, void *data, guint32 exposure_us, guint32 gai
 	arv_fake_camera_read_register(f, ARV_FAKE_CAMERA_REGISTER_HEIGHT, &height);
 	double exposure_ms = exposure_us / 1000.0;
 	double gain = pow(10.0, (double)gain_raw / 20.0);
-	int rc = simcam_render(w, c->cam, t0, exposure_ms, gain, &dn, NULL, &err);
+	/*
+	 * The exposure opens at the frame's timestamp (arv_fake_camera_fill_buffer
+	 * takes it from the wall clock, in us, just before this call; the leader
+	 * carries it to the client) and closes exposure_us x time scale later. The frame is
+	 * rendered from the rig at the opening, during the exposure; if the rig
+	 * changed before it closed (a pattern published too early, a lamp still
+	 * warming), it is rendered again from what the sensor integrated.
+	 */
+	uint64_t ts = mono_from_realtime_ns(arv_buffer_get_timestamp(buffer)); /* wall clock, us */
+	if (ts == 0 || ts > t0 || t0 - ts > 1000000) /* not this frame's (1 ms before the call) */
+		ts = t0;
+	uint64_t wait = (uint64_t)(exposure_us * 1000.0 * w->o.time_scale);
+	struct simcam_capture cap;
+	int rc = simcam_render(w, c->cam, ts, exposure_ms, gain, &dn, &cap, &err);
 	long n = rc ? rc : simcam_pack(&dn, w->rig.cam[c->cam].bits, (uint32_t)pf, x0, y0, width,
 					height, p, size);
+	uint64_t spent = mono_ns() - ts;
+	if (wait > spent) {
+		uint64_t end = ts + wait;
+		struct timespec tsp = { (time_t)(end / 1000000000ull), (long)(end % 1000000000ull) };
+		while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &tsp, NULL) == EINTR)
+			;
+	}
+	if (n >= 0 && wait && simcam_window_changed(w, &cap, ts, ts + wait)) {
+		__atomic_add_fetch(&c->mixed, 1, __ATOMIC_RELAXED);
+		img_free(&dn);
+		rc = simcam_render_window(w, c->cam, ts, ts + wait, exposure_ms, gain, &dn, NULL, &err);
+		n = rc ? rc : simcam_pack(&dn, w->rig.cam[c->cam].bits, (uint32_t)pf, x0, y0, width,
+					  height, p, size);
+	}
 	if (n < 0) {
 		memset(p, 0, size);
 		if (!c->warned)
@@ -896,18 +1022,11 @@ static void fill(ArvBuffer *buffer, void *data, guint32 exposure_us, guint32 gai
 		c->warned = true;
 	}
 	img_free(&dn);
-	/* the frame leaves the camera when its exposure has ended: an absolute
-	 * deadline, so neither the render nor a wake-up in between moves it */
-	uint64_t wait = (uint64_t)(exposure_us * 1000.0 * w->o.time_scale), spent = mono_ns() - t0;
+	/* the frame left the camera when its exposure ended (the absolute deadline above,
+	 * so neither the render nor a wake-up in between moves it) */
 	c->render_ns += spent;
 	if (spent > wait)
 		c->late_ns += spent - wait;
-	if (wait > spent) {
-		uint64_t end = t0 + wait;
-		struct timespec ts = { (time_t)(end / 1000000000ull), (long)(end % 1000000000ull) };
-		while (clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &ts, NULL) == EINTR)
-			;
-	}
 	__atomic_add_fetch(&c->frames, 1, __ATOMIC_RELAXED);
 }
 
@@ -1005,8 +1124,9 @@ void simcam_stop(struct simcam *c)
 	uint64_t nf = __atomic_load_n(&c->frames, __ATOMIC_RELAXED);
 	if (nf)
 		vt_info("sim_camera", "camera %s: %llu frames, rendering %.2f ms each, %.3f s "
-			"beyond the exposures", c->serial, (unsigned long long)nf,
-			c->render_ns / 1e6 / (double)nf, c->late_ns / 1e9);
+			"beyond the exposures, %llu exposed while the rig changed", c->serial,
+			(unsigned long long)nf, c->render_ns / 1e6 / (double)nf, c->late_ns / 1e9,
+			(unsigned long long)__atomic_load_n(&c->mixed, __ATOMIC_RELAXED));
 	pthread_mutex_destroy(&c->lock);
 	free(c);
 }

@@ -130,6 +130,19 @@ struct simcam_capture {
 int simcam_render(struct simcam_world *w, int cam, uint64_t t_ns, double exposure_ms,
 		  double gain, struct vt_image *dn, struct simcam_capture *cap, struct vt_err *err);
 /*
+ * The frame of an exposure open over [t_ns, t1_ns] (CLOCK_MONOTONIC): the
+ * sensor integrates what the rig showed in that window, so a pattern change
+ * or a lamp warming inside it shows in the frame as the time-weighted mix
+ * (simbd_window; the lights' mean output). t1_ns <= t_ns: the rig at t_ns
+ * (simcam_render). cap->backdrop_frame is the frame shown at the window's end.
+ */
+int simcam_render_window(struct simcam_world *w, int cam, uint64_t t_ns, uint64_t t1_ns,
+			 double exposure_ms, double gain, struct vt_image *dn,
+			 struct simcam_capture *cap, struct vt_err *err);
+/* Whether the rig's backdrops or lights changed between a capture at t0_ns and t1_ns. */
+bool simcam_window_changed(struct simcam_world *w, const struct simcam_capture *cap,
+			   uint64_t t0_ns, uint64_t t1_ns);
+/*
  * Pack DNs (W x H x 3) of a `bits`-bit sensor into pixel format pf, the
  * region (x0, y0, width, height), into out (out_size bytes). Returns the
  * bytes written, or a negative code (-VT_ERANGE: too small or bad region,

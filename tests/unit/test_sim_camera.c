@@ -231,6 +231,28 @@ static int grab(struct client *c, uint8_t *out, size_t size, uint64_t *t_trigger
 	return st;
 }
 
+/* grab, and the frame's timestamp (the exposure's opening, CLOCK_MONOTONIC ns) */
+static int grab_ts(struct client *c, uint8_t *out, size_t size, uint64_t *ts)
+{
+	GError *e = NULL;
+	arv_camera_software_trigger(c->cam, &e);
+	if (e) {
+		g_clear_error(&e);
+		return -1;
+	}
+	ArvBuffer *b = arv_stream_timeout_pop_buffer(c->stream, 4000000);
+	if (!b)
+		return -2;
+	int st = arv_buffer_get_status(b);
+	size_t n = 0;
+	const void *d = arv_buffer_get_data(b, &n);
+	if (st == ARV_BUFFER_STATUS_SUCCESS && d && n >= size)
+		memcpy(out, d, size);
+	*ts = mono_from_realtime_ns(arv_buffer_get_timestamp(b)); /* the camera's wall clock */
+	arv_stream_push_buffer(c->stream, b);
+	return st;
+}
+
 /* The expected bytes: the simulator's render now, packed like the camera does. */
 static long expected(int cam, double exposure_ms, uint32_t pf, uint64_t t, uint8_t *out, size_t size,
 		     struct vt_image *dn_out)
@@ -574,6 +596,69 @@ static void test_display_latency(void)
 	client_close(&c);
 }
 
+/*
+ * A pattern that lights up while the sensor is exposing shows in the frame as
+ * the time-weighted mix of the two (what a rig that publishes the next pattern
+ * too early gets): the frame equals the render of its exposure window, and
+ * differs from either pattern alone.
+ */
+static void test_exposure_window(void)
+{
+	static uint8_t got[W * H * 3], want[W * H * 3], old_p[W * H * 3], new_p[W * H * 3];
+	struct client c;
+	if (!S.up || !S.id[0][0])
+		{ SKIP("no camera"); return; }
+	/* 10 s at the world's time scale 0.01: a 100 ms window; the panel's latency is 250 ms */
+	const double exp_us = 10e6;
+	uint64_t win = (uint64_t)(exp_us * 1000 * 0.01);
+	if (client_open(&c, S.id[0], ARV_PIXEL_FORMAT_RGB_8_PACKED, exp_us)) {
+		CHECK(0);
+		return;
+	}
+	/* dim patterns: a 10 s exposure of the usual ones saturates */
+	CHECK_OK(publish(RIG_BACK, "sinusoid:wavelength=97:dir=1,0:phase=0:c0=0,0,0:c1=.002,.002,.002"));
+	sleep_until(S.pub_ns + S.latency_ns + 1000000);
+	CHECK_OK(publish(RIG_BACK, "sinusoid:wavelength=31:dir=0,1:phase=2:c0=0,0,0:c1=.002,.002,.002"));
+	uint64_t lit = S.pub_ns + S.latency_ns, ts = 0;
+	/* frames back to back from the change until one straddles it (a trigger's delay varies) */
+	for (int k = 0; k < 8; k++) {
+		uint64_t t_trig = mono_ns();
+		CHECK(grab_ts(&c, got, sizeof(got), &ts) == ARV_BUFFER_STATUS_SUCCESS);
+		if (k == 0)
+			printf("  trigger to exposure: %.2f ms\n", ((double)ts - (double)t_trig) / 1e6);
+		if (!ts || ts + win > lit)
+			break;
+	}
+	if (ts && ts < lit && ts + win > lit) {
+		struct vt_image dn = { 0 };
+		struct vt_err err = { "" };
+		CHECK_OK(simcam_render_window(S.world, 0, ts, ts + win, exp_us / 1000, 1.0, &dn, NULL,
+					      &err));
+		CHECK(simcam_pack(&dn, S.rig.cam[0].bits, SIMCAM_PF_RGB8, 0, 0, W, H, want,
+				  sizeof(want)) == W * H * 3);
+		img_free(&dn);
+		CHECK(memcmp(got, want, sizeof(got)) == 0);
+		CHECK(expected(0, exp_us / 1000, SIMCAM_PF_RGB8, ts, old_p, sizeof(old_p), NULL) ==
+		      W * H * 3);
+		CHECK(expected(0, exp_us / 1000, SIMCAM_PF_RGB8, ts + win, new_p, sizeof(new_p),
+			       NULL) == W * H * 3);
+		CHECK(memcmp(got, old_p, sizeof(got)) != 0);
+		CHECK(memcmp(got, new_p, sizeof(got)) != 0);
+		/* between the two, pixel by pixel (one code of rounding) */
+		int outside = 0;
+		for (size_t i = 0; i < sizeof(got); i++) {
+			int lo = old_p[i] < new_p[i] ? old_p[i] : new_p[i];
+			int hi = old_p[i] < new_p[i] ? new_p[i] : old_p[i];
+			outside += got[i] + 1 < lo || got[i] > hi + 1;
+		}
+		CHECK(outside == 0);
+	} else {
+		printf("  exposure opened %.0f ms from the change: mixed case not checked\n",
+		       ((double)ts - (double)lit) / 1e6);
+	}
+	client_close(&c);
+}
+
 static void test_packet_loss(void)
 {
 	static uint8_t got[W * H * 3];
@@ -692,6 +777,7 @@ int main(int argc, char **argv)
 	RUN(test_pixel_formats);
 	RUN(test_all_six);
 	RUN(test_display_latency);
+	RUN(test_exposure_window);
 	RUN(test_packet_loss);
 	RUN(test_vanish);
 	teardown();
