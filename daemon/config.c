@@ -73,6 +73,11 @@ static const struct cfg_field fields[] = {
 	LNG(job_attempts, 1, 10, "3", "runs of a fitting job whose worker dies before it fails"),
 	LNG(threads_per_job, 0, 256, "0", "threads a fitting job may use (0: cores / workers)"),
 	DBL(time_scale, 1e-6, 1000, "1", "multiply the rig's waits (settle, warm-up) by this"),
+	BOOL(publish_ahead, "yes", "publish the next backdrop pattern during the last exposure, "
+	     "timed to light up once it closes (cameras whose frames carry the host's clock; "
+	     "checked by the frames' timestamps, a step that overlapped is shot again)"),
+	LNG(publish_ahead_margin_us, 0, 1000000, "1000", "publish ahead: the longest time a "
+	    "camera takes from its trigger to opening the exposure, us (real time)"),
 	BOOL(auto_resume, "yes", "resume by itself when a faulted device is back"),
 	BOOL(resume_on_start, "yes", "continue an unfinished scan found in the spool"),
 	BOOL(allow_no_references, "no", "scan a plan with an alpha stage without its calibration's "

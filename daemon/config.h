@@ -48,6 +48,8 @@ struct scannerd_config {
 	long job_attempts;          /* runs of a job whose worker dies before it fails, 1..10 */
 	long threads_per_job;       /* threads a stage may use, 0 = cores / workers */
 	double time_scale;          /* rig waits (settle, warm-up) multiplied by this (simulator) */
+	bool publish_ahead;         /* the next pattern published during the last exposure (seq_rig.c) */
+	long publish_ahead_margin_us; /* a camera's longest trigger-to-exposure delay, us */
 	bool auto_resume;           /* resume by itself when a faulted device is back */
 	bool resume_on_start;       /* continue an unfinished scan found in the spool */
 	bool allow_no_references;   /* scan without alpha reference images (alpha fits skipped) */

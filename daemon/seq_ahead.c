@@ -22,6 +22,64 @@
 #include "daemon/seq_start.h"
 #include "daemon/seq_manual.h"
 
+/*
+ * Publish ahead (armed by seq_capture_step): once every camera of the step
+ * has triggered its last exposure, the next step's patterns are published so
+ * that they light up no earlier than that exposure can close: the latest
+ * trigger + the exposure + the margin (a camera's trigger-to-exposure delay),
+ * less the panel's latency. The scan thread checks the frames' timestamps
+ * against when they lit up (seq_rig.c).
+ */
+#define PA_WAIT_S 10
+static void publish_ahead(struct sequencer *s, const struct plan_step *nx)
+{
+	struct vt_err err;
+	struct timespec dl;
+
+	pthread_mutex_lock(&s->pa_mu);
+	if (!s->pa_armed) {
+		pthread_mutex_unlock(&s->pa_mu);
+		return;
+	}
+	clock_gettime(CLOCK_REALTIME, &dl);
+	dl.tv_sec += PA_WAIT_S; /* bounded: a capture that ends without us cancels */
+	while (!s->pa_cancel && s->pa_done < s->pa_n)
+		if (pthread_cond_timedwait(&s->pa_cv, &s->pa_mu, &dl) == ETIMEDOUT)
+			break;
+	bool go = !s->pa_cancel && s->pa_done >= s->pa_n;
+	uint64_t close_ns = s->pa_trig_ns + (uint64_t)(s->pa_last_us * 1e3 * s->cfg.time_scale) +
+			    (uint64_t)s->cfg.publish_ahead_margin_us * 1000u;
+	pthread_mutex_unlock(&s->pa_mu);
+	if (!go)
+		return;
+	uint64_t lat = UINT64_MAX;
+	for (size_t m = 0; m < s->rig.n_monitors && m < 2; m++)
+		if (bd_latency_ns(s->bd, (int)m) < lat)
+			lat = bd_latency_ns(s->bd, (int)m);
+	if (lat == UINT64_MAX)
+		return;
+	if (close_ns > lat)
+		seq_sleep_until_ns(close_ns - lat);
+	pthread_mutex_lock(&s->pa_mu);
+	go = !s->pa_cancel;
+	pthread_mutex_unlock(&s->pa_mu);
+	if (!go)
+		return;
+	unsigned long f0 = bd_frames(s->bd);
+	uint64_t lit = UINT64_MAX;
+	for (int m = 0; m < 2 && (size_t)m < s->rig.n_monitors; m++) {
+		unsigned long f = bd_frames(s->bd);
+		/* a failure here only means the step's own show publishes it (and reports) */
+		if (bd_show(s->bd, m, m == RIG_BACK ? &nx->back : &nx->bottom, &err) == 0 &&
+		    bd_frames(s->bd) != f && bd_lit_at_ns(s->bd, m) < lit)
+			lit = bd_lit_at_ns(s->bd, m);
+	}
+	pthread_mutex_lock(&s->pa_mu);
+	s->pa_published = bd_frames(s->bd) != f0;
+	s->pa_lit_ns = lit;
+	pthread_mutex_unlock(&s->pa_mu);
+}
+
 static void render_ahead(struct sequencer *s, uint64_t id)
 {
 	struct plan_step nx;
@@ -40,6 +98,7 @@ static void render_ahead(struct sequencer *s, uint64_t id)
 	pthread_mutex_lock(&s->mu);
 	s->t_ahead_ns += mono_ns() - t0;
 	pthread_mutex_unlock(&s->mu);
+	publish_ahead(s, &nx);
 }
 
 static void *ahead_main(void *arg)

@@ -158,6 +158,20 @@ struct sequencer {
 	uint64_t ahead_id;      /* the step to render (under ahead_mu) */
 	pthread_mutex_t ahead_mu;
 	pthread_cond_t ahead_cv;
+	/*
+	 * Publish ahead (seq_rig.c): the next step's patterns published by the
+	 * renderer while the cameras expose this step's last exposure, timed to
+	 * light up once it has closed; the frames' own timestamps check that
+	 * after the fact (under pa_mu; counters under mu).
+	 */
+	pthread_mutex_t pa_mu;
+	pthread_cond_t pa_cv;
+	bool pa_armed, pa_cancel, pa_published;
+	size_t pa_n, pa_done;           /* cameras of the step; those past their last trigger */
+	uint64_t pa_trig_ns;            /* the latest last trigger */
+	double pa_last_us;              /* the last exposure's time */
+	uint64_t pa_lit_ns;             /* when the published patterns light up */
+	uint64_t pa_steps, pa_overlaps; /* steps published ahead; of them, shot again */
 	uint64_t steps_timed;
 	bool table_known, arc_known;
 	double table_deg, arc_deg;

@@ -430,7 +430,100 @@ static void capture_call(struct dev_call *c, struct camera *const *cams, size_t 
 	c->frames = frames;
 }
 
+/* A camera's capture thread has triggered its last exposure of the step (publish ahead). */
+static void pa_on_last_trigger(void *arg, size_t i, uint64_t t_ns)
+{
+	struct sequencer *s = arg;
+
+	(void)i;
+	pthread_mutex_lock(&s->pa_mu);
+	if (s->pa_armed) {
+		if (t_ns > s->pa_trig_ns)
+			s->pa_trig_ns = t_ns;
+		s->pa_done++;
+		pthread_cond_broadcast(&s->pa_cv);
+	}
+	pthread_mutex_unlock(&s->pa_mu);
+}
+
+/*
+ * Whether the next step's patterns may be published during this step's last
+ * exposure: the rig otherwise stays as it is (the same turntable angle, every
+ * lamp off in both), the next step is still to shoot, and every camera of
+ * this step stamps its frames with the host's clock (known from its frames
+ * so far), so that the overlap can be checked.
+ */
+static bool publish_ahead_ok(struct sequencer *s, const struct plan_step *st,
+			     struct camera *const *cams, size_t n)
+{
+	struct plan_step nx;
+
+	if (!s->cfg.publish_ahead || !s->bd || !s->ahead_started || st->light >= 0 ||
+	    st->id + 1 >= plan_total_steps(&s->plan) || is_marked(s->done, st->id + 1))
+		return false;
+	for (size_t i = 0; i < n; i++)
+		if (!cams[i] || !cam_get_status(cams[i])->last_start_ns)
+			return false;
+	plan_step(&s->plan, st->id + 1, s->rig.mon[RIG_BACK].width_px,
+		  s->rig.mon[RIG_BACK].height_px, s->rig.mon[RIG_BOTTOM].width_px,
+		  s->rig.mon[RIG_BOTTOM].height_px, &nx);
+	return nx.light < 0 && nx.turntable_deg == st->turntable_deg;
+}
+
+static int capture_step(struct sequencer *s, const struct plan_step *st, int set, bool ahead_ok);
+
 int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
+{
+	return capture_step(s, st, set, true);
+}
+
+/*
+ * After a step published ahead: every camera's last exposure must have
+ * closed (its frame's timestamp + the exposure) before the new patterns lit
+ * up. One that did not saw them: the step's own patterns are shown again and
+ * the step is shot again, not ahead (then 1; 0 all well, or an error).
+ */
+static int check_ahead(struct sequencer *s, const struct plan_step *st, int set,
+		       struct camera *const *cams, size_t n, double last_us)
+{
+	bool published;
+	uint64_t lit;
+
+	seq_ahead_wait(s); /* the renderer is done with the backdrop */
+	pthread_mutex_lock(&s->pa_mu);
+	published = s->pa_published;
+	lit = s->pa_lit_ns;
+	s->pa_armed = false;
+	pthread_mutex_unlock(&s->pa_mu);
+	if (!published)
+		return 0;
+	/* + 50 us: the stamps' resolution (1 us) and the wall-to-monotonic conversion */
+	uint64_t dur = (uint64_t)(last_us * 1e3 * s->cfg.time_scale) + 50000;
+	for (size_t i = 0; i < n; i++) {
+		uint64_t t0 = cam_get_status(cams[i])->last_start_ns;
+		if (t0 && t0 + dur <= lit)
+			continue;
+		vt_warn("sequencer", "step %llu: camera %s's last exposure %s the next pattern "
+			"(closed %.3f ms after it lit up); shooting the step again",
+			(unsigned long long)st->id, s->rig.cam[st->camera[i]].serial,
+			t0 ? "overlapped" : "cannot be timed against",
+			t0 ? ((double)(t0 + dur) - (double)lit) / 1e6 : 0.0);
+		pthread_mutex_lock(&s->mu);
+		s->pa_overlaps++;
+		pthread_mutex_unlock(&s->mu);
+		int rc;
+		if ((rc = seq_show(s, RIG_BACK, &st->back)) || (rc = seq_show(s, RIG_BOTTOM, &st->bottom)))
+			return rc;
+		bd_wait_visible(s->bd);
+		return (rc = capture_step(s, st, set, false)) ? rc : 1;
+	}
+	pthread_mutex_lock(&s->mu);
+	s->pa_steps++;
+	pthread_mutex_unlock(&s->mu);
+	return 0;
+}
+
+static int capture_step(struct sequencer *s, const struct plan_step *st, int set, bool ahead_ok)
 {
 	struct ahead_job ahead = {s, st->id + 1, 0};
 	const struct plan_step *sc = st; /* the step's cameras (a sweep: its monitor's) */
@@ -454,7 +547,9 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 	 * already set to: one exposure change fewer per step. Frames stay
 	 * indexed by bracket entry, so the merge does not see the order.
 	 */
-	down = n_exp > 1 && sc->n_cameras && cams[0] &&
+	/* published ahead: shot up, the longest exposure last hides the most of the latency */
+	bool pa = ahead_ok && publish_ahead_ok(s, st, cams, sc->n_cameras);
+	down = !pa && n_exp > 1 && sc->n_cameras && cams[0] &&
 	       cam_exposure_us(cams[0]) == s->plan.bracket_us[ent[n_exp - 1]];
 	for (size_t k = 0; k < n_exp; k++) {
 		idx[k] = ent[down ? n_exp - 1 - k : k];
@@ -475,6 +570,18 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 	for (size_t i = 0; i < sc->n_cameras; i++)
 		for (size_t k = 0; k < n_exp; k++)
 			dn[i * n_exp + k] = s->frames[set][sc->camera[i]][idx[k]];
+	if (pa) {
+		pthread_mutex_lock(&s->pa_mu);
+		s->pa_armed = true;
+		s->pa_cancel = s->pa_published = false;
+		s->pa_n = sc->n_cameras;
+		s->pa_done = 0;
+		s->pa_trig_ns = s->pa_lit_ns = 0;
+		s->pa_last_us = t_us[n_exp - 1];
+		pthread_mutex_unlock(&s->pa_mu);
+		for (size_t i = 0; i < sc->n_cameras; i++)
+			cam_set_last_trigger_hook(cams[i], pa_on_last_trigger, s, i);
+	}
 	/* one bracket for every camera of the step: the rig holds still throughout */
 	capture_call(&c, cams, sc->n_cameras, t_us, n_exp, dn);
 	c.on_trigger = bracket_trigger;
@@ -483,6 +590,22 @@ int seq_capture_step(struct sequencer *s, const struct plan_step *st, int set)
 	for (size_t i = 0; i < sc->n_cameras; i++)
 		for (size_t k = 0; k < n_exp; k++) /* buffers allocated on first use */
 			s->frames[set][sc->camera[i]][idx[k]] = dn[i * n_exp + k];
+	if (pa) {
+		for (size_t i = 0; i < sc->n_cameras; i++)
+			cam_set_last_trigger_hook(cams[i], NULL, NULL, 0);
+		if (rc) { /* nothing more is published ahead of a failed capture */
+			pthread_mutex_lock(&s->pa_mu);
+			s->pa_cancel = true;
+			pthread_cond_broadcast(&s->pa_cv);
+			pthread_mutex_unlock(&s->pa_mu);
+			seq_ahead_wait(s);
+			pthread_mutex_lock(&s->pa_mu);
+			s->pa_armed = false;
+			pthread_mutex_unlock(&s->pa_mu);
+		} else if ((rc = check_ahead(s, st, set, cams, sc->n_cameras, t_us[n_exp - 1]))) {
+			return rc < 0 ? rc : 0; /* 1: shot again, all done there */
+		}
+	}
 	if (rc)
 		return rc;
 	pthread_mutex_lock(&s->mu);

@@ -398,6 +398,8 @@ int seq_create(const struct scannerd_config *cfg, int wake_fd, struct sequencer 
 	pthread_cond_init(&s->cv, NULL);
 	pthread_cond_init(&s->writer_cv, NULL);
 	pthread_mutex_init(&s->ahead_mu, NULL);
+	pthread_mutex_init(&s->pa_mu, NULL);
+	pthread_cond_init(&s->pa_cv, NULL);
 	pthread_mutex_init(&s->meter_mu, NULL);
 	pthread_cond_init(&s->ahead_cv, NULL);
 	s->state = SEQ_IDLE;
@@ -573,6 +575,10 @@ json_t *seq_status_json(struct sequencer *s)
 				      s->t_settle_ns / 1e9, "backdrop_ahead", s->t_ahead_ns / 1e9,
 				      "commit", s->t_commit_ns / 1e9, "commit_batches",
 				      (json_int_t)s->commit_batches));
+	/* steps whose next patterns were published during their last exposure; of them shot again */
+	json_object_set_new(o, "publish_ahead",
+			    json_pack("{s:I, s:I}", "steps", (json_int_t)s->pa_steps, "overlaps",
+				      (json_int_t)s->pa_overlaps));
 	pthread_mutex_unlock(&s->mu);
 	return o;
 }

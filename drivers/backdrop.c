@@ -185,6 +185,16 @@ int bd_prepare(struct backdrop *bd, int m, const struct pattern *pat, struct vt_
 	return 0;
 }
 
+uint64_t bd_lit_at_ns(const struct backdrop *bd, int m)
+{
+	return m >= 0 && (size_t)m < bd->n_monitors ? bd->lit_at_ns[m] : 0;
+}
+
+uint64_t bd_latency_ns(const struct backdrop *bd, int m)
+{
+	return m >= 0 && (size_t)m < bd->n_monitors ? bd->latency_ns[m] : 0;
+}
+
 uint64_t bd_wait_visible(struct backdrop *bd)
 {
 	uint64_t until = 0, start = bd_now_ns(), now;

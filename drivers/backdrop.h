@@ -64,6 +64,13 @@ int bd_prepare(struct backdrop *bd, int m, const struct pattern *pat, struct vt_
 void bd_set_shot(struct backdrop *bd, uint64_t tag);
 /* Sleep until every published frame is visible; returns the ns waited. */
 uint64_t bd_wait_visible(struct backdrop *bd);
+/*
+ * When the frame last published on monitor m lights up (CLOCK_MONOTONIC ns,
+ * the panel's publication or vblank time + its latency; 0 before any): no
+ * exposure that closes before it sees that frame. And the panel's latency.
+ */
+uint64_t bd_lit_at_ns(const struct backdrop *bd, int m);
+uint64_t bd_latency_ns(const struct backdrop *bd, int m);
 /* Whether two patterns show the same thing. */
 bool bd_same_pattern(const struct pattern *a, const struct pattern *b);
 

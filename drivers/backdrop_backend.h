@@ -40,6 +40,7 @@ struct backdrop {
 	bool next_in_place[RIG_MAX_MONITORS];      /* rendered into the backend's next frame */
 	uint64_t latency_ns[RIG_MAX_MONITORS];     /* publication to light */
 	uint64_t visible_at_ns[RIG_MAX_MONITORS];  /* when the last frame is on the glass */
+	uint64_t lit_at_ns[RIG_MAX_MONITORS];      /* the same, without the shm backend's margin */
 	unsigned long frames;                      /* frames published */
 	uint64_t shot;                             /* capture identity tag (bd_set_shot) */
 	void *priv;

@@ -420,7 +420,7 @@ static int drm_publish(struct backdrop *bd, int m, const struct vt_image *img,
 	}
 	o->front = back;
 	/* the vblank that scanned the new frame out, plus the panel's own latency */
-	bd->visible_at_ns[m] = t + bd->latency_ns[m];
+	bd->visible_at_ns[m] = bd->lit_at_ns[m] = t + bd->latency_ns[m];
 	return 0;
 }
 

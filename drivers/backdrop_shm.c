@@ -199,7 +199,8 @@ static int shm_bd_publish_begun(struct backdrop *bd, int m, struct vt_err *err)
 	atomic_store_explicit(counter, f, memory_order_release);
 	/* the latency may be re-read: the simulator may change its time scale */
 	bd->latency_ns[m] = rd64(s->base + 56);
-	bd->visible_at_ns[m] = (uint64_t)now + bd->latency_ns[m] + 200000; /* + 0.2 ms margin */
+	bd->lit_at_ns[m] = (uint64_t)now + bd->latency_ns[m]; /* the panel's own rule */
+	bd->visible_at_ns[m] = bd->lit_at_ns[m] + 200000; /* + 0.2 ms margin */
 	return 0;
 }
 

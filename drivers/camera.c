@@ -80,7 +80,7 @@ static int frame_timeout(const struct camera *c, double exposure_us)
  */
 static int capture_one(struct camera *c, double exposure_us, struct vt_image *dn,
 		       int max_retries, void (*on_trigger)(void *arg, size_t j), void *arg,
-		       size_t j, struct vt_err *err)
+		       size_t j, bool last, struct vt_err *err)
 {
 	double t0;
 	int rc;
@@ -103,6 +103,8 @@ static int capture_one(struct camera *c, double exposure_us, struct vt_image *dn
 	c->st.t_trigger_s += mono_s() - t0;
 	if (rc)
 		return rc;
+	if (last && c->last_trigger)
+		c->last_trigger(c->last_trigger_arg, c->last_trigger_i, mono_ns());
 	if (on_trigger)
 		on_trigger(arg, j);
 	for (int attempt = 0;; attempt++) {
@@ -145,7 +147,7 @@ static int capture_bracket_one(struct camera *c, const double *exposure_us, size
 {
 	for (size_t j = 0; j < n_exp; j++) {
 		int rc = capture_one(c, exposure_us[j], &dn[j], max_retries, on_trigger, arg, j,
-				     err);
+				     j + 1 == n_exp, err);
 		if (rc)
 			return rc;
 	}
@@ -331,6 +333,14 @@ void cam_demosaic_rggb(const float *raw, size_t w, size_t h, float *rgb)
 }
 
 const struct cam_status *cam_get_status(const struct camera *c) { return &c->st; }
+
+void cam_set_last_trigger_hook(struct camera *c, void (*fn)(void *arg, size_t i, uint64_t t_ns),
+			       void *arg, size_t i)
+{
+	c->last_trigger = fn;
+	c->last_trigger_arg = arg;
+	c->last_trigger_i = i;
+}
 
 double cam_exposure_us(const struct camera *c) { return c->exposure_us; }
 double cam_dn_step(const struct camera *c) { return c->dn_step > 0 ? c->dn_step : 1; }

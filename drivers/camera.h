@@ -22,6 +22,7 @@
 
 #include <stdbool.h>
 #include <stddef.h>
+#include <stdint.h>
 
 #include "lib/error.h"
 #include "lib/image.h"
@@ -36,6 +37,15 @@ struct cam_status {
 	unsigned long reconnects;   /* found again after vanishing */
 	/* where capture time goes (seconds, summed): exposure writes, triggers, frame waits */
 	double t_set_s, t_trigger_s, t_wait_s;
+	/*
+	 * The exposure start of the last frame delivered, on the host's
+	 * CLOCK_MONOTONIC (ns), from the frame's own timestamp; 0 when the
+	 * camera's clock is not the host's (a real GigE camera without a clock
+	 * mapping: only Aravis's fake cameras, the simulator's, stamp frames with
+	 * the host's wall clock). What tells the sequencer, after the fact, when
+	 * an exposure was open (daemon/seq_rig.c: the next pattern published early).
+	 */
+	uint64_t last_start_ns;
 };
 
 /* An open camera: opaque (its fields are the backends', drivers/camera_backend.h). */
@@ -91,6 +101,14 @@ int cam_capture_all(struct camera *const *cams, size_t n, double exposure_us,
 int cam_capture_bracket(struct camera *const *cams, size_t n, const double *exposure_us,
 			size_t n_exp, struct vt_image *dn, int max_retries,
 			void (*on_trigger)(void *arg, size_t j), void *arg, struct vt_err *err);
+/*
+ * Called by each camera's capture thread right after it has triggered its
+ * last exposure of a bracket (once, not on a re-trigger), with the camera's
+ * place in cams[] and the host's CLOCK_MONOTONIC ns then. NULL: none.
+ * Applies to the next cam_capture_bracket calls on this camera.
+ */
+void cam_set_last_trigger_hook(struct camera *c, void (*fn)(void *arg, size_t i, uint64_t t_ns),
+			       void *arg, size_t i);
 
 /* Bilinear demosaic of an RGGB mosaic (w x h values) into rgb (w x h x 3). */
 void cam_demosaic_rggb(const float *raw, size_t w, size_t h, float *rgb);

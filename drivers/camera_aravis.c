@@ -9,6 +9,7 @@
  * "control-lost" signal (heartbeat failed) marks the camera as vanished.
  */
 #include "drivers/camera_backend.h"
+#include "lib/monoclock.h"
 
 #include <errno.h>
 #include <math.h>
@@ -32,6 +33,7 @@ struct arvcam {
 	atomic_int control_lost;
 	float *raw;             /* w x h workspace for Bayer frames */
 	bool warned_absent;
+	bool host_clock;        /* frames stamped with the host's wall clock (Aravis's fake camera) */
 };
 
 static int gerr(struct camera *c, GError *ge, int code, const char *what, struct vt_err *err)
@@ -240,6 +242,12 @@ static int av_open(struct camera *c, struct vt_err *err)
 			return vt_errf(err, -ENOMEM, "camera %s: out of memory", c->rig.serial);
 		}
 	}
+	{
+		/* Aravis's fake cameras (the simulator's) stamp frames with the host's wall clock */
+		const char *vendor = arv_camera_get_vendor_name(a->cam, NULL);
+		const char *model = arv_camera_get_model_name(a->cam, NULL);
+		a->host_clock = vendor && model && !strcmp(vendor, "Aravis") && !strcmp(model, "Fake");
+	}
 	a->warned_absent = false;
 	c->st.connected = true;
 	return 0;
@@ -379,6 +387,7 @@ static int av_wait(struct camera *c, int timeout_ms, struct vt_image *dn, struct
 			       st == ARV_BUFFER_STATUS_MISSING_PACKETS ? ", missing packets" : "");
 	}
 	rc = convert(c, b, dn, err);
+	c->st.last_start_ns = a->host_clock ? mono_from_realtime_ns(arv_buffer_get_timestamp(b)) : 0;
 	arv_stream_push_buffer(a->stream, b);
 	return rc;
 }

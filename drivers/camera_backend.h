@@ -30,6 +30,9 @@ struct camera {
 	struct cam_status st;
 	void *priv;
 	void *worker;               /* capture thread of cam_capture_all (camera.c) */
+	void (*last_trigger)(void *arg, size_t i, uint64_t t_ns); /* cam_set_last_trigger_hook */
+	void *last_trigger_arg;
+	size_t last_trigger_i;
 };
 
 extern const struct cam_ops cam_aravis_ops;

@@ -43,7 +43,8 @@ fi
 if [ "${VT_BENCH_NOISE:-0}" = 1 ]; then vt_sim_start "$W/plans/$name.json"
 else vt_sim_start "$W/plans/$name.json" --no-noise; fi
 # the sequencing overhead only: no calibration run first, the scan goes without references
-vt_conf "allow_no_references = yes"
+# VT_BENCH_PUBLISH_AHEAD=no: the next pattern published only after the step's frames are in
+vt_conf "allow_no_references = yes" "publish_ahead = ${VT_BENCH_PUBLISH_AHEAD:-yes}"
 vt_daemon_start
 PERF_PIDS=
 if [ -n "${VT_BENCH_PERF:-}" ]; then
@@ -59,10 +60,13 @@ if [ -n "${VT_BENCH_STRACE:-}" ]; then
     strace -c -f -w -o "$VT_BENCH_STRACE.sim" -p "$SIM_PID" 2>/dev/null &
     PERF_PIDS="$PERF_PIDS $!"
 fi
-python3 - "$W/ctl.sock" "$W/plans/$name.json" "$W/rig.json" "$SCALE" "$SIZE" "$W/spool" <<'PY'
-import glob, json, math, socket, struct, sys, time
+python3 - "$W/ctl.sock" "$W/plans/$name.json" "$W/rig.json" "$SCALE" "$SIZE" "$W/spool" \
+    "${VT_BENCH_PUBLISH_AHEAD:-yes}" "$(sed -n 's/^publish_ahead_margin_us = //p' "$W/scannerd.conf")" <<'PY'
+import glob, json, math, os, socket, struct, sys, time
 sock, plan_path, rig_path, scale, size = sys.argv[1], sys.argv[2], sys.argv[3], float(sys.argv[4]), sys.argv[5]
 spool = sys.argv[6]
+pa_on = sys.argv[7] == "yes"
+pa_margin = float(sys.argv[8] or 1000) / 1e6  # daemon/config.c's default
 plan, rig = json.load(open(plan_path)), json.load(open(rig_path))
 
 def move_s(d, v, a):
@@ -122,6 +126,10 @@ while t_done is None:
             if to != "done": print("scan ended", to, m["params"]); sys.exit(1)
     if m.get("id") == 2 and "error" in m: print(m); sys.exit(1)
 wall = t_done - t_run
+f.write('{"jsonrpc":"2.0","method":"scan.status","id":3}\n'); f.flush()
+while True:
+    m = json.loads(f.readline())
+    if m.get("id") == 3: ts = m["result"].get("time_s", {}); pa = m["result"].get("publish_ahead", {}); break
 # adaptive exposure: each step record says which bracket entries it shot (byte 18 of
 # JR_STEP_DONE, 0 = all; daemon/journal.h); the exposures not shot are no wait
 saved = 0.0; adaptive_steps = 0; saved_pos = {}
@@ -187,18 +195,52 @@ if ex.get("mode", "fixed") == "adaptive":
             key = (sid // steps_pp, kind_of(sid % steps_pp))
             saved_kind[key] = saved_kind.get(key, 0) + sum(br[i] for i in range(len(br)) if not pl[18] >> i & 1) / 1e6
         o += 24 + n
-print("rig waits per position and step kind (s, time scale 1; %s exposure):" % ex.get("mode", "fixed"))
+# publish ahead (daemon/seq_rig.c): a step whose step before was shot at the same angle with
+# every lamp off had its patterns published during that step's last exposure, lit at the
+# exposure's close + the margin: its latency wait is max(margin, latency - that exposure).
+# The first step of the scan is never (its cameras' clocks are not known yet). A step shot
+# again after an overlap costs the latency and its exposures once more.
+masks = {}
+if os.path.exists(spool):
+    for jp in sorted(glob.glob("%s/*-%s/journal" % (spool, plan["name"])))[-1:]:
+        d2 = open(jp, "rb").read(); o = 0
+        while o + 24 <= len(d2):
+            magic, n, seq, typ = struct.unpack_from("<4sIQH", d2, o)
+            if magic != b"VTJR": break
+            pl = d2[o + 20:o + 20 + n]
+            if typ == 2 and n >= 20:
+                masks[struct.unpack_from("<Q", pl, 0)[0]] = pl[18]
+            o += 24 + n
+def t_last(sid, kind):
+    if kind == "alpha": return single / 1e6 if not (plan["alpha"].get("hdr", False) and hdr_all) else max(br) / 1e6
+    mk = masks.get(sid, 0) if ex.get("mode", "fixed") == "adaptive" else 0
+    return max(br[i] for i in range(len(br)) if not mk or mk >> i & 1) / 1e6
+hidden_kind = {}; hidden = 0.0
+if pa_on:
+    for sid in range(1, steps_pp * pos):
+        k = sid % steps_pp
+        if k == 0: continue
+        kp, kc = kind_of(k - 1), kind_of(k)
+        if kp == "light" or kc == "light" or sid - 1 == 0: continue
+        h = max(0.0, lat - max(pa_margin, lat - t_last(sid - 1, kp)))
+        hidden += h
+        hidden_kind[(sid // steps_pp, kc)] = hidden_kind.get((sid // steps_pp, kc), 0) + h
+    redo = pa.get("overlaps", 0) * (lat + sum(br) / 1e6)
+    hidden -= redo
+    waits -= hidden * scale
+    print("published ahead: %.2f s of display latency hidden (time scale 1), less %.2f s for %d steps shot again" %
+          (hidden + redo, redo, pa.get("overlaps", 0)))
+print("rig waits per position and step kind (s, time scale 1; %s exposure%s):" %
+      (ex.get("mode", "fixed"), ", published ahead" if pa_on else ""))
 print("| part | steps | " + " | ".join("position %d" % p_ for p_ in range(pos)) + " |")
 print("| --- | ---: |" + " ---: |" * pos)
 for k in kinds:
     if kn[k]:
-        print("| %s | %d | " % (k, kn[k]) + " | ".join("%.1f" % (fixed_kind[k] - saved_kind.get((p_, k), 0)) for p_ in range(pos)) + " |")
+        print("| %s | %d | " % (k, kn[k]) + " | ".join("%.1f" % (fixed_kind[k] - saved_kind.get((p_, k), 0) - hidden_kind.get((p_, k), 0)) for p_ in range(pos)) + " |")
 print("| motion, settling, latencies outside steps | | " + " | ".join("%.1f" % other for p_ in range(pos)) + " |")
-print("| **per position** | %d | " % steps_pp + " | ".join("**%.1f**" % (fixed_pp + other - sum(v for (q, _), v in saved_kind.items() if q == p_)) for p_ in range(pos)) + " |")
-f.write('{"jsonrpc":"2.0","method":"scan.status","id":3}\n'); f.flush()
-while True:
-    m = json.loads(f.readline())
-    if m.get("id") == 3: ts = m["result"].get("time_s", {}); break
+print("| **per position** | %d | " % steps_pp + " | ".join("**%.1f**" % (fixed_pp + other - sum(v for (q, _), v in saved_kind.items() if q == p_) - sum(v for (q, _), v in hidden_kind.items() if q == p_)) for p_ in range(pos)) + " |")
+if pa_on and pa.get("overlaps", 0):
+    print("(the %.1f s of the %d steps shot again are in the total below, not in the table)" % (redo, pa.get("overlaps", 0)))
 print("| plan | size | time scale | steps | unavoidable waits s | wall s | ratio |")
 print("| --- | --- | --- | --- | --- | --- | --- |")
 print("| %s | %s | %g | %d | %.2f | %.2f | %.3f |" % (plan["name"], size, scale, steps, waits, wall, wall / waits))
@@ -207,6 +249,8 @@ print("step time split (s): rig state %.2f, capture %.2f, merge+write %.2f, of %
 if "commit" in ts:
     print("overlapped: commit (fsyncs, renames, journal) %.2f s in %d batches (%.1f steps each)" %
           (ts["commit"], ts.get("commit_batches", 0), steps / max(ts.get("commit_batches", 0), 1)))
+print("published ahead (the next pattern during the last exposure): %d steps, %d shot again (overlap seen by a frame's timestamp)" %
+      (pa.get("steps", 0), pa.get("overlaps", 0)))
 rp = ts.get("rig_state_parts", {})
 print("rig state parts (s): motion %.2f, backdrop render+publish %.2f, lights %.2f, display latency+warm-up %.2f" %
       (rp.get("motion", 0), rp.get("backdrop", 0), rp.get("lights", 0), rp.get("display_and_warmup", 0)))
@@ -241,6 +285,8 @@ echo "cpu s: scannerd $(cpu_us "$DAEMON_PID"); threads:$(cpu_threads "$DAEMON_PI
 echo "cpu s: scansim serve $(cpu_us "$SIM_PID"); threads:$(cpu_threads "$SIM_PID")"
 vt_daemon_stop
 vt_sim_stop
+# the simulator's count of frames whose exposure saw the rig change (a wrong overlap)
+awk '/exposed while the rig changed/ { sub(/.*camera /, "camera "); print "scansim: " $0 }' "$W/sim.log"
 # VT_BENCH_SPOOL_OUT=DIR: keep the scan's spool folder there (bench_scan_noise.sh compares them)
 if [ -n "${VT_BENCH_SPOOL_OUT:-}" ]; then
     rm -rf "$VT_BENCH_SPOOL_OUT" && mv "$(ls -d "$W"/spool/*-"$name" | tail -1)" "$VT_BENCH_SPOOL_OUT" || rc=1

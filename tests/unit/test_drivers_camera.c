@@ -14,6 +14,7 @@
 #include <errno.h>
 #include <limits.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdio.h>
 #include <string.h>
 #include <sys/stat.h>
@@ -23,6 +24,7 @@
 
 #include "drivers/camera_backend.h"
 #include "lib/log.h"
+#include "lib/monoclock.h"
 #include "lib/pattern.h"
 #include "lib/rig.h"
 #include "tests/sim/sim_camera.h"
@@ -272,6 +274,23 @@ static double bracket_error(const struct vt_image *dn, int cams, const double *e
 	return maxd;
 }
 
+struct last_log {
+	pthread_mutex_t mu;
+	int n[2];
+	uint64_t t[2];
+};
+
+static void on_last(void *arg, size_t i, uint64_t t_ns)
+{
+	struct last_log *l = arg;
+	pthread_mutex_lock(&l->mu);
+	if (i < 2) {
+		l->n[i]++;
+		l->t[i] = t_ns;
+	}
+	pthread_mutex_unlock(&l->mu);
+}
+
 static void test_bracket(void)
 {
 	static const double exp_us[3] = {2000, 8000, 500};
@@ -295,7 +314,21 @@ static void test_bracket(void)
 		CHECK(0);
 		goto out;
 	}
+	struct last_log ll = { .mu = PTHREAD_MUTEX_INITIALIZER };
+	for (int i = 0; i < 2; i++)
+		cam_set_last_trigger_hook(c[i], on_last, &ll, (size_t)i);
+	uint64_t t_before = mono_ns();
 	CHECK_OK(cam_capture_bracket(c, 2, exp_us, 3, dn, 3, on_trigger, &log, &err));
+	uint64_t t_after = mono_ns();
+	for (int i = 0; i < 2; i++)
+		cam_set_last_trigger_hook(c[i], NULL, NULL, 0);
+	/* each camera's last trigger reported once; its frame opened after it, on the host's clock */
+	CHECK(ll.n[0] == 1 && ll.n[1] == 1);
+	for (int i = 0; i < 2; i++) {
+		uint64_t t0 = c[i]->st.last_start_ns;
+		CHECK(t0 >= t_before && t0 <= t_after);
+		CHECK(ll.t[i] >= t_before && ll.t[i] <= t_after);
+	}
 	/* the hook runs once per exposure of camera 0, in shooting order */
 	CHECK(log.n == 3 && log.calls[0] == 1 && log.calls[1] == 1 && log.calls[2] == 1);
 	CHECK(log.order[0] == 0 && log.order[1] == 1 && log.order[2] == 2);
