@@ -18,6 +18,9 @@
 #   The plan's exposure target is kept: e.g. the equal-error chooser with
 #   jq '.exposure.vs_fixed = 1 | .exposure.mask_frac = 0.01 | .exposure.mask_min = 0.001'
 #   (no pixel that matters to the error below noisier than the whole bracket).
+#   Both scans publish each step's patterns during the last exposure before it
+#   (scannerd.conf publish_ahead; VT_BENCH_PUBLISH_AHEAD=no for the old order):
+#   the latency hidden and the steps shot again after an overlap are printed.
 #   VT_BENCH_SIZE (160x120), VT_BENCH_SCALE (0.1), VT_BENCH_POSITIONS (2),
 #   BENCH_EVERY (5); the scene is bench_scan's (beer, 4 rays a pixel).
 set -u
@@ -42,6 +45,10 @@ for m in fixed adaptive; do
     echo
     sed -n '/^rig waits per position/,/per position\*\*/p' "$out/$m.txt"
     grep "^| [a-z]* | $SIZE" "$out/$m.txt" | sed 's/^/scan: /'
+    # publish ahead (scannerd.conf publish_ahead): the latency hidden, the steps shot again
+    # after an overlap, and the simulator's own count of frames that saw the rig change
+    grep '^published ahead\|^(the .* shot again' "$out/$m.txt"
+    grep '^scansim: camera' "$out/$m.txt" | awk '{ n += $(NF - 5) } END { printf "scansim: %d frames exposed while the rig changed (all cameras)\n", n }'
 done
 last=$((POS - 1))
 tot() { sed -n 's/^| \*\*per position\*\* | [0-9]* | //p' "$out/$1.txt" | tr -d '*' | tr '|' ' '; }
