@@ -4,7 +4,8 @@
  * GErrors are converted here and go no further. One stream per camera with
  * a few buffers; frames are collected with arv_stream_timeout_pop_buffer and
  * their status checked (missing packets, timeout, size mismatch -> a damaged
- * frame, re-triggered by cam_capture_all). Stale frames (a late answer to an
+ * frame, re-triggered by cam_capture_all); the stream socket has room for a
+ * whole frame's packets (gv_stream_room). Stale frames (a late answer to an
  * earlier trigger) are drained before each trigger. The device's
  * "control-lost" signal (heartbeat failed) marks the camera as vanished.
  */
@@ -14,6 +15,7 @@
 #include <math.h>
 #include <stdatomic.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -49,6 +51,56 @@ static void on_control_lost(ArvGvDevice *dev, gpointer user)
 
 	(void)dev;
 	atomic_store(&a->control_lost, 1);
+}
+
+/* net.core.rmem_max (bytes), or -1 if it cannot be read */
+static long rmem_max(void)
+{
+	FILE *f = fopen("/proc/sys/net/core/rmem_max", "r");
+	long v = -1;
+
+	if (f) {
+		if (fscanf(f, "%ld", &v) != 1)
+			v = -1;
+		fclose(f);
+	}
+	return v;
+}
+
+/*
+ * A GigE frame reaches the stream's UDP socket as one burst of packets
+ * (640x480 RGB8: ~640 of them) that the socket holds until Aravis's stream
+ * thread reads them. Aravis leaves the socket at net.core.rmem_default
+ * (208 KiB: a fifth of such a frame), so whenever that thread was not
+ * running during the burst (a busy host: at load ~13 on 2 cores every
+ * 640x480 frame) the rest of the frame was dropped by the kernel, and with
+ * no packet resend (the simulator's cameras have none, real ones may not
+ * catch up) the frame ended "damaged" (buffer status timeout) however
+ * often it was re-triggered. Room for two frames (the kernel doubles it for
+ * its bookkeeping; it caps it at net.core.rmem_max, so a short one is named).
+ * And Aravis gives up a frame whose packets pause for its frame retention
+ * (100 ms): a sender descheduled mid-frame on a loaded host passes that
+ * (through scannerd at 640x480, load ~13: frames "timed out" 100-210 ms
+ * after their first packet, the rest of their packets arriving after), so
+ * wait a quarter of our own frame timeout, a frame still being given up
+ * and re-triggered well before that timeout.
+ */
+static void gv_stream_room(struct camera *c, struct arvcam *a)
+{
+	static atomic_int warned;
+	long want = a->payload > (size_t)INT32_MAX / 2 ? INT32_MAX : (long)(2 * a->payload);
+	long max = rmem_max();
+
+	g_object_set(a->stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED,
+		     "socket-buffer-size", (gint)want, NULL);
+	if (c->frame_timeout_ms / 4 > 100)
+		g_object_set(a->stream, "frame-retention", (guint)(c->frame_timeout_ms / 4) * 1000u,
+			     NULL);
+	if (max >= 0 && max < want && !atomic_exchange(&warned, 1))
+		vt_warn("camera", "%s (%d): net.core.rmem_max is %ld bytes, below the %ld a "
+			"frame's packets need in the stream socket: frames may lose packets on "
+			"a busy host (sysctl -w net.core.rmem_max=%ld)", c->rig.serial, c->index,
+			max, want, want);
 }
 
 static void release(struct camera *c)
@@ -218,6 +270,8 @@ static int av_open(struct camera *c, struct vt_err *err)
 		release(c);
 		return gerr(c, ge, -VT_EDEVICE, "creating the stream", err);
 	}
+	if (ARV_IS_GV_STREAM(a->stream))
+		gv_stream_room(c, a);
 	for (int i = 0; i < N_BUFFERS; i++)
 		arv_stream_push_buffer(a->stream, arv_buffer_new(a->payload, NULL));
 	if (arv_camera_is_gv_device(a->cam)) {

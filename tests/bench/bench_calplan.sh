@@ -8,8 +8,33 @@
 # mirror ball, pin, Gray codes, ramps, flats, references) and with --full (which
 # models only sections a plan lacks: the demo's has them all).
 #   sh tests/bench/bench_calplan.sh [--quick]   (--quick: the make test size)
+# --demo: etc/plans/demo-calibration.json's calibration section as it is through
+# scannerd at 640x480 (VT_CALPLAN_SIZE), all six cameras, run once to the end, and
+# scansim calib-judge's whole table for the daemon's solved rig against the true rig
+# (every quantity against issue 15's target; exit 1 if one is out). Long: about
+# 3000 frames at 640x480 (transports kept in $BUILD/bench/calplan-cache, VT_CACHE);
+# run it at nice -n 5. VT_KEEP=1 keeps the work folder (its set/ and solved/).
+#   nice -n 5 sh tests/bench/bench_calplan.sh --demo
 full=1
 [ "${1:-}" = --quick ] && full=0
+if [ "${1:-}" = --demo ]; then
+    BUILD=${BUILD:-build}
+    mkdir -p "$BUILD/bench/calplan-cache"
+    log=${TMPDIR:-/tmp}/bench_calplan_demo.$$.log
+    t0=$(date +%s)
+    VT_DAEMON_ENV=${VT_DAEMON_ENV:-ARV_DEBUG=stream-thread:1} VT_CALPLAN_PLAN=demo VT_CALPLAN_ONCE=1 VT_CALPLAN_WAIT=${VT_CALPLAN_WAIT:-21600} \
+        VT_CALPLAN_FRAME_MS=${VT_CALPLAN_FRAME_MS:-60000} VT_CACHE=${VT_CACHE:-$PWD/$BUILD/bench/calplan-cache} \
+        sh tests/integration/daemon_calplan.sh > "$log" 2>&1
+    rc=$?
+    t1=$(date +%s)
+    grep -E '^(FAIL|    )' "$log"
+    echo
+    echo "| calibration plan through scannerd | size | cameras | checks ok | failed | wall s |"
+    echo "| --- | --- | ---: | ---: | ---: | ---: |"
+    echo "| demo-calibration.json's calibration section | ${VT_CALPLAN_SIZE:-640x480} | 6 | $(grep -c '^ok' "$log") | $(grep -c '^FAIL' "$log") | $((t1 - t0)) |"
+    rm -f "$log"
+    exit $rc
+fi
 t0=$(date +%s)
 VT_CALPLAN_FULL=$full sh tests/integration/daemon_calplan.sh > "${TMPDIR:-/tmp}/bench_calplan.$$.log" 2>&1
 rc=$?

@@ -21,15 +21,30 @@
 # tests/bench/bench_calplan.sh): all six cameras. For a measurement at another
 # size: VT_CALPLAN_SIZE (160x120), VT_CALPLAN_ARCS (the ball's arc angles, "0,
 # 240"), VT_CALPLAN_ONCE=1 (run 1 and its checks only), VT_CALPLAN_WAIT (s, 240),
-# VT_CALPLAN_FRAME_MS (scannerd's frame timeout, 3000).
+# VT_CALPLAN_FRAME_MS (scannerd's frame timeout, 3000). VT_CALPLAN_PLAN=demo: the
+# calibration section of etc/plans/demo-calibration.json as it is (15x11 board, 3 tilts x
+# 24 steps, pin, Gray codes at 4 bottom angles, 17 ramp exposures, 18 flat pairs, the ball
+# at 4 places x 11 arcs), all six cameras, the rig's own bottom monitor, at 640x480 unless
+# VT_CALPLAN_SIZE says otherwise, and scansim calib-judge's whole table for the solved
+# rig (tests/bench/bench_calplan.sh --demo).
 T_NAME=daemon_calplan
-VT_TEST_SIZE=${VT_CALPLAN_SIZE:-160x120}
+DEMO=0
+[ "${VT_CALPLAN_PLAN:-}" = demo ] && DEMO=1
+[ "${VT_CALPLAN_PLAN:-demo}" = demo ] || { echo "FAIL daemon_calplan/plan: VT_CALPLAN_PLAN is demo or unset, not ${VT_CALPLAN_PLAN}"; exit 1; }
+[ $DEMO = 1 ] && DEF_SIZE=640x480 || DEF_SIZE=160x120
+VT_TEST_SIZE=${VT_CALPLAN_SIZE:-$DEF_SIZE}
 . tests/integration/daemon_lib.inc
 vt_enter_netns "$@"
 vt_setup
 SIZE=$VT_TEST_SIZE
 cp "$BUILD/bin/scanfit" "$W/bin/scanfit" || exit 1
-if [ "${VT_CALPLAN_FULL:-0}" = 1 ]; then
+if [ $DEMO = 1 ]; then
+    DP=etc/plans/demo-calibration.json
+    CAMS=$(jq -c .calibration.cameras $DP) PICK='.' STEPS=$(jq .calibration.board.steps $DP)
+    MAXDEG=$(jq .calibration.board.max_step_deg $DP) PINS=$(jq .calibration.pin.shots $DP) KILL_AT=5
+    VT_CALPLAN_PAIRS=$(jq .calibration.flat.pairs $DP)
+    VT_CALPLAN_ARCS=$(jq -r '.calibration.ball.arcs_deg | map(tostring) | join(", ")' $DP)
+elif [ "${VT_CALPLAN_FULL:-0}" = 1 ]; then
     CAMS='[0, 1, 2, 3, 4, 5]' PICK='.' STEPS=24 MAXDEG=45 PINS=4 KILL_AT=5
 else
     CAMS='[0, 1, 2]' PICK='[.[1], .[3], .[5]]' STEPS=24 MAXDEG=45 PINS=4 KILL_AT=5
@@ -44,8 +59,13 @@ BALL_JSON= ARC_OPT=
    "ball": {"radius_mm": 40, "places_mm": [[150, 0], [0, 150], [-150, 0], [0, -150]],
             "arcs_deg": ['"$ARCS"'], "exposure_us": 10}' ARC_OPT="--arcs $(echo "$ARCS" | tr -d ' ')"
 # board steps within MAXDEG of the cameras, per tilt
-N_STEP=$(python3 -c "import sys; n, m = int(sys.argv[1]), float(sys.argv[2]); print(sum(1 for k in range(n) if min(360 * k / n, 360 - 360 * k / n) <= m + 1e-9))" $STEPS $MAXDEG)
-N_IMG=$((N_CAM * (2 * N_STEP + PINS)))
+N_STEP=$(python3 -c "import sys; n, m = int(sys.argv[1]), float(sys.argv[2]); print(sum(1 for k in range(n) if m <= 0 or min(360 * k / n, 360 - 360 * k / n) <= m + 1e-9))" $STEPS $MAXDEG)
+# the board's rays a pixel side: 1 at make test's size; the demo's as calib-set's (4, jittered)
+N_TILT=2 N_EXPO=9 N_GRAY=2 SS=${VT_CALPLAN_SS:-1}
+[ $DEMO = 1 ] && SS=${VT_CALPLAN_SS:-4}
+[ $DEMO = 1 ] && N_TILT=$(jq '.calibration.board.tilts_deg | length' $DP) N_EXPO=$(jq .calibration.response.exposures $DP) \
+    N_GRAY=$((1 + $(jq .calibration.graycode.bottom_angles $DP)))
+N_IMG=$((N_CAM * (N_TILT * N_STEP + PINS)))
 jq ".cameras |= $PICK" "$W/rig.json" > "$W/rig.json.new" && mv "$W/rig.json.new" "$W/rig.json"
 # the scannerd side starts from the nominal rig at the test size (the simulator renders the true one)
 w=${SIZE%x*} h=${SIZE#*x}
@@ -54,7 +74,7 @@ jq --argjson w "$w" --argjson h "$h" \
    etc/rig-nominal.json | jq ".cameras |= $PICK" > "$W/rig-nominal.json"
 # at 160x120 the bottom monitor's pin is too small to detect: both rigs get a bottom
 # monitor of 1.5x the pitch, about the same centre (the simulator renders the bigger one)
-for f in "$W/rig.json" "$W/rig-nominal.json"; do
+[ $DEMO = 1 ] || for f in "$W/rig.json" "$W/rig-nominal.json"; do
     python3 - "$f" <<'PY'
 import json, sys
 r = json.load(open(sys.argv[1]))
@@ -87,13 +107,16 @@ cat > "$W/plans/cal.json" <<EOP
    "flat": {"pairs": $PAIRS}$BALL_JSON,
    "solve": true}}
 EOP
+# the demo's calibration section as it is, the test's one-backdrop alpha references
+[ $DEMO = 1 ] && { jq --slurpfile d $DP '.calibration = $d[0].calibration' "$W/plans/cal.json" > "$W/plans/cal.json.new" &&
+    mv "$W/plans/cal.json.new" "$W/plans/cal.json" || exit 1; }
 R=$W/spool/references/cal
 vt_sim_start "$W/plans/cal.json" --scene none --spp 16 --spp-edge 16 --rig "$W/rig.json" $ARC_OPT
 # board frames at this size take the simulator longer than the small tests' frames (~0.1 s; the
 # first frame after a kill -9 times out, so no longer than needed)
 vt_conf "rig = $W/rig-nominal.json" "frame_timeout_ms = ${VT_CALPLAN_FRAME_MS:-3000}" "device_timeout_ms = 4000"
 operator() {
-    "$BIN/scansim" operator --daemon "$W/ctl.sock" --sim "$W/sim.sock" --ss 1 --timeout $((WAIT + 60)) \
+    "$BIN/scansim" operator --daemon "$W/ctl.sock" --sim "$W/sim.sock" --ss $SS --timeout $((WAIT + 60)) \
         >> "$W/operator.log" 2>&1 &
     OP_PID=$!
 }
@@ -103,12 +126,12 @@ trap 'kill $OP_PID $WATCH_PID 2>/dev/null; vt_cleanup' EXIT INT TERM
 # ---- run 1: straight through ----
 vt_daemon_start
 # the operator's view: scanctl watch from the start (its events, bounded by timeout)
-timeout 600 "$BIN/scanctl" --socket "$W/ctl.sock" watch > "$W/watch1" 2>&1 &
+timeout $((WAIT + 600)) "$BIN/scanctl" --socket "$W/ctl.sock" watch > "$W/watch1" 2>&1 &
 WATCH_PID=$!
 ctl calibrate cal >/dev/null && ok calibrate_started || fail calibrate_started
-vt_wait_state paused 60 "operator step: set the wedge to tilt 1" >/dev/null && ok paused_for_wedge ||
+vt_wait_state paused $((60 + WAIT / 10)) "operator step: set the wedge to tilt 1" >/dev/null && ok paused_for_wedge ||
     fail paused_for_wedge
-ctl status | grep -q "^operator:  waiting for you: operator step: set the wedge to tilt 1 of 2" &&
+ctl status | grep -q "^operator:  waiting for you: operator step: set the wedge to tilt 1 of $N_TILT" &&
     ok status_shows_prompt || fail status_shows_prompt "$(ctl status)"
 [ "$(ctl status --json | jq -r .operator_step.action)" = wedge ] && ok status_json_operator_step ||
     fail status_json_operator_step
@@ -118,7 +141,7 @@ grep -qx done "$W/state1" && ok run1_done || fail run1_done "$(cat "$W/state1"; 
 wait $OP_PID && ok operator_saw_done || fail operator_saw_done "$(tail -3 "$W/operator.log")"
 OP_PID=
 kill $WATCH_PID 2>/dev/null; wait $WATCH_PID 2>/dev/null; WATCH_PID=
-grep -q "^paused: operator step: set the wedge to tilt 1 of 2" "$W/watch1" && ok watch_shows_prompt ||
+grep -q "^paused: operator step: set the wedge to tilt 1 of $N_TILT" "$W/watch1" && ok watch_shows_prompt ||
     fail watch_shows_prompt "$(head -5 "$W/watch1")"
 grep -q "^resumed" "$W/watch1" && ok watch_shows_resumed || fail watch_shows_resumed
 if [ "$BALL" = 1 ]; then
@@ -132,8 +155,8 @@ jq -e --argjson n $((N_CAM * N_PLACE * N_ARC * N_LIGHT)) '(.ball.shots | length)
 fi
 n=$(jq '.images | length' "$R/set/set.json")
 [ "$n" = $N_IMG ] && ok set_lists_every_image || fail set_lists_every_image "$n of $N_IMG"
-jq -e --argjson n $N_CAM '.version == 2 and (.graycode.shots | length) == 2 * $n and
-    (.response.shots | length) == $n and (.response.shots[0].files | length) == 9' "$R/set/set.json" >/dev/null &&
+jq -e --argjson n $N_CAM --argjson g $N_GRAY --argjson e $N_EXPO '.version == 2 and (.graycode.shots | length) == $g * $n and
+    (.response.shots | length) == $n and (.response.shots[0].files | length) == $e' "$R/set/set.json" >/dev/null &&
     ok set_empty_rig_sections || fail set_empty_rig_sections
 # the flat-field pairs as calib-set writes them, with the frames' DN step (12-bit cameras
 # delivering RGB8: 16); the two frames of a pair are two captures
@@ -159,8 +182,18 @@ jq -e --argjson n $N_CAM '[.cameras[] | select((.noise | type) == "object" and .
 [ "$BALL" = 1 ] && { jq -e --argjson n $N_LIGHT '(.lights | type) == "object" and .lights.highlights > 0' \
     "$R/solved/calibration-report.json" >/dev/null && ok solve_lights_fitted ||
     fail solve_lights_fitted "$(grep lights "$R/solved/scanfit.log" | tail -2)"
-"$BIN/scansim" calib-judge --rig "$R/solved/rig.json" --truth "$W/rig.json" 2>/dev/null |
+[ $DEMO = 1 ] || "$BIN/scansim" calib-judge --rig "$R/solved/rig.json" --truth "$W/rig.json" 2>/dev/null |
     grep -E '^\| light (direction|position)' | sed 's/^/    /'; }
+# the demo's plan: the whole table, every quantity against its target (calib-judge exits 1
+# naming those out of target)
+if [ $DEMO = 1 ]; then
+    echo "    scansim calib-judge --rig solved/rig.json --truth rig.json ($SIZE, $N_CAM cameras):"
+    "$BIN/scansim" calib-judge --rig "$R/solved/rig.json" --truth "$W/rig.json" > "$W/judge" 2> "$W/judge.err" &&
+        ok calib_judge_within_targets || fail calib_judge_within_targets "$(cat "$W/judge.err")"
+    grep '^|' "$W/judge" | sed 's/^/    /'
+    jq -r '"    solve stages: " + (.stage_seconds | to_entries | map("\(.key) \(.value * 10 | round / 10) s") | join(", "))' \
+        "$R/solved/calibration-report.json" 2>/dev/null
+fi
 # how far from the simulator's truth (printed, not judged: README "Calibration plans")
 jq -r --slurpfile t "$W/rig.json" '.cameras | to_entries[] | .key as $i | .value.noise as $n |
     ($t[0].cameras[$i].noise // {}) as $r | "    noise camera \($i): K \($n.K_dn_per_e * 1e5 | round / 1e5) DN/e (truth \($r.K_dn_per_e)), read noise \($n.read_noise_e * 100 | round / 100) e (truth \($r.read_noise_e))"' \
