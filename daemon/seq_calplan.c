@@ -414,6 +414,28 @@ out:
 	return rc;
 }
 
+/*
+ * The exposure (ms) camera cam applied for ms, read back from it: a ramp's or
+ * flat pair's frame is exposed that long, not as long as asked (the simulated
+ * cameras truncate to whole µs: through scannerd the read noise came out
+ * +5.2..5.7 % with the asked times, +2.5..3.3 % with the applied ones). The
+ * same camera gives the same answer, so set.json is the same bytes on a
+ * resume; a camera away keeps the asked time, named.
+ */
+static double applied_ms(struct sequencer *s, int cam, double ms)
+{
+	struct vt_err e = { "" };
+	double us;
+
+	if (!s->cam[cam] || cam_applied_exposure(s->cam[cam], ms * 1000, &us, &e)) {
+		vt_warn("sequencer", "calibration %s: camera %d: the exposure it applies for %g ms "
+			"is not known (%s); set.json has the time asked", s->scan_id, cam, ms,
+			e.msg[0] ? e.msg : "not open");
+		return ms;
+	}
+	return us / 1000;
+}
+
 /* set.json's graycode and response sections, as calib_session writes them. */
 static int add_empty_rig_sections(struct sequencer *s, json_t *doc, struct vt_err *err)
 {
@@ -462,7 +484,7 @@ static int add_empty_rig_sections(struct sequencer *s, json_t *doc, struct vt_er
 			json_t *t = json_array(), *files = json_array();
 			for (size_t k = 0; k < n; k++) {
 				calib_shots_stack_file(file, sizeof(file), cam, 0, k, 0);
-				json_array_append_new(t, json_real(calib_shots_ramp_ms(k, n)));
+				json_array_append_new(t, json_real(applied_ms(s, cam, calib_shots_ramp_ms(k, n))));
 				json_array_append_new(files, json_string(file));
 			}
 			json_t *shot = json_pack("{s:i, s:f, s:f, s:o, s:o}", "camera", cam,
@@ -487,6 +509,16 @@ static int add_empty_rig_sections(struct sequencer *s, json_t *doc, struct vt_er
 						      (double)((1u << s->rig.cam[cp->camera[c]].bits) - 1),
 						      s->cam[cp->camera[c]] ? cam_dn_step(s->cam[cp->camera[c]]) : 1,
 						      cp->flat_pairs, err);
+		/* each pair at the exposure its camera applied */
+		json_t *shots = json_object_get(json_object_get(doc, "flat"), "shots"), *shot;
+		size_t i;
+		json_array_foreach(shots, i, shot) {
+			json_t *t = json_object_get(shot, "exposure_ms");
+			int cam = (int)json_integer_value(json_object_get(shot, "camera"));
+			if (!rc && json_is_number(t) && cam >= 0 && (size_t)cam < s->rig.n_cameras)
+				json_object_set_new(shot, "exposure_ms",
+						    json_real(applied_ms(s, cam, json_number_value(t))));
+		}
 	}
 	return rc;
 }

@@ -333,4 +333,24 @@ void cam_demosaic_rggb(const float *raw, size_t w, size_t h, float *rgb)
 const struct cam_status *cam_get_status(const struct camera *c) { return &c->st; }
 
 double cam_exposure_us(const struct camera *c) { return c->exposure_us; }
+
+int cam_applied_exposure(struct camera *c, double exposure_us, double *applied_us,
+			 struct vt_err *err)
+{
+	int rc;
+
+	*applied_us = exposure_us;
+	if (!c->st.connected)
+		return vt_errf(err, -ENODEV, "camera %s (%d): not connected", c->rig.serial,
+			       c->index);
+	if (c->exposure_us != exposure_us) {
+		c->applied_us = -1;
+		if ((rc = c->ops->set_exposure(c, exposure_us, err)))
+			return rc;
+		c->exposure_us = exposure_us;
+	}
+	if (c->applied_us > 0)
+		*applied_us = c->applied_us;
+	return 0;
+}
 double cam_dn_step(const struct camera *c) { return c->dn_step > 0 ? c->dn_step : 1; }

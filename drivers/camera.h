@@ -45,6 +45,15 @@ struct camera;
 const struct cam_status *cam_get_status(const struct camera *c);
 /* The exposure last set, µs (< 0 unknown). */
 double cam_exposure_us(const struct camera *c);
+/*
+ * The exposure the camera applies when asked for exposure_us (µs), read back
+ * from it: cameras round to their own step (the simulated ones to whole µs:
+ * 30.026 µs is 30), and a fit that takes the asked time for the frame's is off
+ * by that much (the photon transfer's read noise +2.5 % at 0.02 .. 0.1 ms).
+ * Sets the camera's exposure; not while a capture runs.
+ */
+int cam_applied_exposure(struct camera *c, double exposure_us, double *applied_us,
+			 struct vt_err *err);
 /* The DN between two codes of the frames as delivered: 2^(bits - format bits) when the
  * pixel format is narrower than the sensor (12 bits through RGB8: 16), else 1. */
 double cam_dn_step(const struct camera *c);

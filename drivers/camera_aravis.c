@@ -333,6 +333,11 @@ static int av_set_exposure(struct camera *c, double us, struct vt_err *err)
 		release(c);
 		return rc == -VT_EDEVICE ? -ENODEV : rc;
 	}
+	/* what it applied (its own step: the fake cameras' register holds whole µs) */
+	double got = arv_camera_get_exposure_time(a->cam, &ge);
+	if (ge)
+		g_clear_error(&ge);
+	c->applied_us = got > 0 && isfinite(got) ? got : us;
 	return 0;
 }
 

@@ -25,6 +25,8 @@ struct camera {
 	int index;                  /* rig camera index, for messages */
 	double gain_db;
 	double exposure_us;         /* as set; < 0 unknown */
+	double applied_us;          /* what the camera applied for it (read back; set_exposure
+				     * sets it, the request where the camera cannot tell) */
 	double dn_step;             /* DN between frame codes (cam_dn_step); 0 unknown */
 	int frame_timeout_ms;       /* beyond the exposure */
 	struct cam_status st;

@@ -164,6 +164,11 @@ jq -e --argjson n $N_CAM --argjson p $PAIRS '(.flat.shots | length) == $n * $p a
     (.flat.patterns == ["white", "white"]) and ([.flat.shots[].files | length] | unique) == [2] and
     ([.flat.shots[].dn_step] | unique) == [16]' \
     "$R/set/set.json" >/dev/null && ok set_flat_section || fail set_flat_section
+# the ramps' and pairs' exposures as the cameras applied them (read back: whole µs for
+# the simulated ones), not as asked (0.030026 ms is 30 µs)
+jq -e '[(.flat.shots[].exposure_ms, .response.shots[].exposure_ms[]) * 1000 | . - round | length] | max < 1e-6' \
+    "$R/set/set.json" >/dev/null && ok set_applied_exposures ||
+    fail set_applied_exposures "$(jq -c '[.flat.shots[0:3][].exposure_ms]' "$R/set/set.json")"
 f=$(jq -r '.flat.shots[4].files | join(" ")' "$R/set/set.json")
 set -- $f
 [ -n "$2" ] && ! cmp -s "$R/set/$1" "$R/set/$2" && ok flat_pair_frames_differ ||
