@@ -78,12 +78,12 @@ static long rmem_max(void)
  * catch up) the frame ended "damaged" (buffer status timeout) however
  * often it was re-triggered. Room for two frames (the kernel doubles it for
  * its bookkeeping; it caps it at net.core.rmem_max, so a short one is named).
- * And Aravis gives up a frame whose packets pause for its frame retention
- * (100 ms): a sender descheduled mid-frame on a loaded host passes that
- * (through scannerd at 640x480, load ~13: frames "timed out" 100-210 ms
- * after their first packet, the rest of their packets arriving after), so
- * wait a quarter of our own frame timeout, a frame still being given up
- * and re-triggered well before that timeout.
+ * Aravis enlarges the socket only when a frame's first packet arrives, so
+ * the first frame of a stream can still lose packets (UDP RcvbufErrors);
+ * Aravis's frame retention (100 ms) then gives it up soon and it is
+ * re-triggered. (A longer retention, a quarter of frame_timeout_ms, made
+ * each such frame wait that long for packets that never come: 15 s at
+ * frame_timeout_ms = 60000.)
  */
 static void gv_stream_room(struct camera *c, struct arvcam *a)
 {
@@ -93,9 +93,6 @@ static void gv_stream_room(struct camera *c, struct arvcam *a)
 
 	g_object_set(a->stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED,
 		     "socket-buffer-size", (gint)want, NULL);
-	if (c->frame_timeout_ms / 4 > 100)
-		g_object_set(a->stream, "frame-retention", (guint)(c->frame_timeout_ms / 4) * 1000u,
-			     NULL);
 	if (max >= 0 && max < want && !atomic_exchange(&warned, 1))
 		vt_warn("camera", "%s (%d): net.core.rmem_max is %ld bytes, below the %ld a "
 			"frame's packets need in the stream socket: frames may lose packets on "
