@@ -18,6 +18,10 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/resource.h>
+#include <sys/socket.h>
 
 #include <arv.h>
 
@@ -78,26 +82,52 @@ static long rmem_max(void)
  * catch up) the frame ended "damaged" (buffer status timeout) however
  * often it was re-triggered. Room for two frames (the kernel doubles it for
  * its bookkeeping; it caps it at net.core.rmem_max, so a short one is named).
- * Aravis enlarges the socket only when a frame's first packet arrives, so
- * the first frame of a stream can still lose packets (UDP RcvbufErrors);
- * Aravis's frame retention (100 ms) then gives it up soon and it is
- * re-triggered. (A longer retention, a quarter of frame_timeout_ms, made
- * each such frame wait that long for packets that never come: 15 s at
- * frame_timeout_ms = 60000.)
+ * Aravis enlarges the socket only when a frame's first packet arrives, too
+ * late for that frame: every stream's first 640x480 frame lost 585 of its
+ * 640 packets (UDP RcvbufErrors), a re-trigger after every (re)connect; so
+ * the same size is set at once on the stream's socket, found among ours by
+ * its port (set_stream_socket). Aravis's frame retention (100 ms) stays: a
+ * frame that lost packets is given up soon and re-triggered. (A quarter of
+ * frame_timeout_ms made each such frame wait 15 s at frame_timeout_ms =
+ * 60000 for packets that never come.)
  */
+/* SO_RCVBUF = size on our UDP socket bound to port (the stream's); false if none found */
+static bool set_stream_socket(guint16 port, int size)
+{
+	struct rlimit rl;
+	int n = getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur < 65536 ? (int)rl.rlim_cur : 65536;
+
+	for (int fd = 0; fd < n; fd++) {
+		struct sockaddr_in sa;
+		socklen_t len = sizeof(sa);
+		int type = 0;
+		socklen_t tl = sizeof(type);
+		if (getsockname(fd, (struct sockaddr *)&sa, &len) || sa.sin_family != AF_INET ||
+		    ntohs(sa.sin_port) != port ||
+		    getsockopt(fd, SOL_SOCKET, SO_TYPE, &type, &tl) || type != SOCK_DGRAM)
+			continue;
+		return setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &size, sizeof(size)) == 0;
+	}
+	return false;
+}
+
 static void gv_stream_room(struct camera *c, struct arvcam *a)
 {
 	static atomic_int warned;
-	long want = a->payload > (size_t)INT32_MAX / 2 ? INT32_MAX : (long)(2 * a->payload);
+	long need = a->payload > (size_t)INT32_MAX / 2 ? INT32_MAX : (long)(2 * a->payload);
+	long want = need > 1L << 20 ? need : 1L << 20; /* never below the usual default */
 	long max = rmem_max();
 
 	g_object_set(a->stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED,
 		     "socket-buffer-size", (gint)want, NULL);
-	if (max >= 0 && max < want && !atomic_exchange(&warned, 1))
+	if (!set_stream_socket(arv_gv_stream_get_port(ARV_GV_STREAM(a->stream)), (int)want))
+		vt_debug("camera", "%s (%d): the stream's socket not found; Aravis sizes it at the "
+			 "first frame", c->rig.serial, c->index);
+	if (max >= 0 && max < need && !atomic_exchange(&warned, 1))
 		vt_warn("camera", "%s (%d): net.core.rmem_max is %ld bytes, below the %ld a "
 			"frame's packets need in the stream socket: frames may lose packets on "
 			"a busy host (sysctl -w net.core.rmem_max=%ld)", c->rig.serial, c->index,
-			max, want, want);
+			max, need, need);
 }
 
 static void release(struct camera *c)
