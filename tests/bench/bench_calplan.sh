@@ -13,7 +13,10 @@
 # scansim calib-judge's whole table for the daemon's solved rig against the true rig
 # (every quantity against issue 15's target; exit 1 if one is out). Long: about
 # 3000 frames at 640x480 (transports kept in $BUILD/bench/calplan-cache, VT_CACHE);
-# run it at nice -n 5. VT_KEEP=1 keeps the work folder (its set/ and solved/).
+# run it at nice -n 5. VT_KEEP=1 keeps the work folder (its set/ and solved/, and
+# daemon.log with Aravis's stream warnings: VT_DAEMON_ENV, ARV_DEBUG=stream-thread:1 by
+# default, names every frame Aravis gave up). Measured 2026-12-24: 1117 s at load ~17,
+# 186 s at load ~5, every target met, the same solved rig.
 #   nice -n 5 sh tests/bench/bench_calplan.sh --demo
 full=1
 [ "${1:-}" = --quick ] && full=0
