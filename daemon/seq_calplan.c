@@ -484,7 +484,8 @@ static int add_empty_rig_sections(struct sequencer *s, json_t *doc, struct vt_er
 			json_t *t = json_array(), *files = json_array();
 			for (size_t k = 0; k < n; k++) {
 				calib_shots_stack_file(file, sizeof(file), cam, 0, k, 0);
-				json_array_append_new(t, json_real(applied_ms(s, cam, calib_shots_ramp_ms(k, n))));
+				double ms = applied_ms(s, cam, calib_shots_ramp_ms(k, n));
+				json_array_append_new(t, json_real(ms));
 				json_array_append_new(files, json_string(file));
 			}
 			json_t *shot = json_pack("{s:i, s:f, s:f, s:o, s:o}", "camera", cam,
@@ -515,9 +516,10 @@ static int add_empty_rig_sections(struct sequencer *s, json_t *doc, struct vt_er
 		json_array_foreach(shots, i, shot) {
 			json_t *t = json_object_get(shot, "exposure_ms");
 			int cam = (int)json_integer_value(json_object_get(shot, "camera"));
-			if (!rc && json_is_number(t) && cam >= 0 && (size_t)cam < s->rig.n_cameras)
-				json_object_set_new(shot, "exposure_ms",
-						    json_real(applied_ms(s, cam, json_number_value(t))));
+			if (!rc && json_is_number(t) && cam >= 0 && (size_t)cam < s->rig.n_cameras) {
+				double ms = applied_ms(s, cam, json_number_value(t));
+				json_object_set_new(shot, "exposure_ms", json_real(ms));
+			}
 		}
 	}
 	return rc;

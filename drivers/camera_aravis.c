@@ -95,7 +95,10 @@ static long rmem_max(void)
 static bool set_stream_socket(guint16 port, int size)
 {
 	struct rlimit rl;
-	int n = getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur < 65536 ? (int)rl.rlim_cur : 65536;
+	int n = 65536;
+
+	if (getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur < 65536)
+		n = (int)rl.rlim_cur;
 
 	for (int fd = 0; fd < n; fd++) {
 		struct sockaddr_in sa;
