@@ -343,4 +343,24 @@ void cam_set_last_trigger_hook(struct camera *c, void (*fn)(void *arg, size_t i,
 }
 
 double cam_exposure_us(const struct camera *c) { return c->exposure_us; }
+
+int cam_applied_exposure(struct camera *c, double exposure_us, double *applied_us,
+			 struct vt_err *err)
+{
+	int rc;
+
+	*applied_us = exposure_us;
+	if (!c->st.connected)
+		return vt_errf(err, -ENODEV, "camera %s (%d): not connected", c->rig.serial,
+			       c->index);
+	if (c->exposure_us != exposure_us) {
+		c->applied_us = -1;
+		if ((rc = c->ops->set_exposure(c, exposure_us, err)))
+			return rc;
+		c->exposure_us = exposure_us;
+	}
+	if (c->applied_us > 0)
+		*applied_us = c->applied_us;
+	return 0;
+}
 double cam_dn_step(const struct camera *c) { return c->dn_step > 0 ? c->dn_step : 1; }

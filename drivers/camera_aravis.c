@@ -4,7 +4,8 @@
  * GErrors are converted here and go no further. One stream per camera with
  * a few buffers; frames are collected with arv_stream_timeout_pop_buffer and
  * their status checked (missing packets, timeout, size mismatch -> a damaged
- * frame, re-triggered by cam_capture_all). Stale frames (a late answer to an
+ * frame, re-triggered by cam_capture_all); the stream socket has room for a
+ * whole frame's packets (gv_stream_room). Stale frames (a late answer to an
  * earlier trigger) are drained before each trigger. The device's
  * "control-lost" signal (heartbeat failed) marks the camera as vanished.
  */
@@ -15,8 +16,13 @@
 #include <math.h>
 #include <stdatomic.h>
 #include <stdint.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/resource.h>
+#include <sys/socket.h>
 
 #include <arv.h>
 
@@ -51,6 +57,82 @@ static void on_control_lost(ArvGvDevice *dev, gpointer user)
 
 	(void)dev;
 	atomic_store(&a->control_lost, 1);
+}
+
+/* net.core.rmem_max (bytes), or -1 if it cannot be read */
+static long rmem_max(void)
+{
+	FILE *f = fopen("/proc/sys/net/core/rmem_max", "r");
+	long v = -1;
+
+	if (f) {
+		if (fscanf(f, "%ld", &v) != 1)
+			v = -1;
+		fclose(f);
+	}
+	return v;
+}
+
+/*
+ * A GigE frame reaches the stream's UDP socket as one burst of packets
+ * (640x480 RGB8: ~640 of them) that the socket holds until Aravis's stream
+ * thread reads them. Aravis leaves the socket at net.core.rmem_default
+ * (208 KiB: a fifth of such a frame), so whenever that thread was not
+ * running during the burst (a busy host: at load ~13 on 2 cores every
+ * 640x480 frame) the rest of the frame was dropped by the kernel, and with
+ * no packet resend (the simulator's cameras have none, real ones may not
+ * catch up) the frame ended "damaged" (buffer status timeout) however
+ * often it was re-triggered. Room for two frames (the kernel doubles it for
+ * its bookkeeping; it caps it at net.core.rmem_max, so a short one is named).
+ * Aravis enlarges the socket only when a frame's first packet arrives, too
+ * late for that frame: every stream's first 640x480 frame lost 585 of its
+ * 640 packets (UDP RcvbufErrors), a re-trigger after every (re)connect; so
+ * the same size is set at once on the stream's socket, found among ours by
+ * its port (set_stream_socket). Aravis's frame retention (100 ms) stays: a
+ * frame that lost packets is given up soon and re-triggered. (A quarter of
+ * frame_timeout_ms made each such frame wait 15 s at frame_timeout_ms =
+ * 60000 for packets that never come.)
+ */
+/* SO_RCVBUF = size on our UDP socket bound to port (the stream's); false if none found */
+static bool set_stream_socket(guint16 port, int size)
+{
+	struct rlimit rl;
+	int n = 65536;
+
+	if (getrlimit(RLIMIT_NOFILE, &rl) == 0 && rl.rlim_cur < 65536)
+		n = (int)rl.rlim_cur;
+
+	for (int fd = 0; fd < n; fd++) {
+		struct sockaddr_in sa;
+		socklen_t len = sizeof(sa);
+		int type = 0;
+		socklen_t tl = sizeof(type);
+		if (getsockname(fd, (struct sockaddr *)&sa, &len) || sa.sin_family != AF_INET ||
+		    ntohs(sa.sin_port) != port ||
+		    getsockopt(fd, SOL_SOCKET, SO_TYPE, &type, &tl) || type != SOCK_DGRAM)
+			continue;
+		return setsockopt(fd, SOL_SOCKET, SO_RCVBUF, &size, sizeof(size)) == 0;
+	}
+	return false;
+}
+
+static void gv_stream_room(struct camera *c, struct arvcam *a)
+{
+	static atomic_int warned;
+	long need = a->payload > (size_t)INT32_MAX / 2 ? INT32_MAX : (long)(2 * a->payload);
+	long want = need > 1L << 20 ? need : 1L << 20; /* never below the usual default */
+	long max = rmem_max();
+
+	g_object_set(a->stream, "socket-buffer", ARV_GV_STREAM_SOCKET_BUFFER_FIXED,
+		     "socket-buffer-size", (gint)want, NULL);
+	if (!set_stream_socket(arv_gv_stream_get_port(ARV_GV_STREAM(a->stream)), (int)want))
+		vt_debug("camera", "%s (%d): the stream's socket not found; Aravis sizes it at the "
+			 "first frame", c->rig.serial, c->index);
+	if (max >= 0 && max < need && !atomic_exchange(&warned, 1))
+		vt_warn("camera", "%s (%d): net.core.rmem_max is %ld bytes, below the %ld a "
+			"frame's packets need in the stream socket: frames may lose packets on "
+			"a busy host (sysctl -w net.core.rmem_max=%ld)", c->rig.serial, c->index,
+			max, need, need);
 }
 
 static void release(struct camera *c)
@@ -220,6 +302,8 @@ static int av_open(struct camera *c, struct vt_err *err)
 		release(c);
 		return gerr(c, ge, -VT_EDEVICE, "creating the stream", err);
 	}
+	if (ARV_IS_GV_STREAM(a->stream))
+		gv_stream_room(c, a);
 	for (int i = 0; i < N_BUFFERS; i++)
 		arv_stream_push_buffer(a->stream, arv_buffer_new(a->payload, NULL));
 	if (arv_camera_is_gv_device(a->cam)) {
@@ -287,6 +371,11 @@ static int av_set_exposure(struct camera *c, double us, struct vt_err *err)
 		release(c);
 		return rc == -VT_EDEVICE ? -ENODEV : rc;
 	}
+	/* what it applied (its own step: the fake cameras' register holds whole µs) */
+	double got = arv_camera_get_exposure_time(a->cam, &ge);
+	if (ge)
+		g_clear_error(&ge);
+	c->applied_us = got > 0 && isfinite(got) ? got : us;
 	return 0;
 }
 
