@@ -68,13 +68,48 @@ if [ "$what" = all ] || [ "$what" = unit ]; then
         report_one "$(basename "$t")"
     done
 fi
+# Integration tests that are offline and CPU-bound (no daemon, no timing: the
+# calibration chain's solves) run beside the others at nice 19, so they use
+# the CPU the daemon tests leave idle while they wait on their rigs (make test
+# was at its 10-minute budget); nice 19 gives the timed tests the CPU whenever
+# they want it. Reported after the others, with twice the time limit. Their
+# files (calib_chain: ~400 MB) go to /dev/shm, not the disk whose free space
+# daemon_faults measures; without 1 GB there they run in turn with the rest.
+# TEST_BACKGROUND="" runs every test in turn.
+BG_TESTS=${TEST_BACKGROUND-"calib_chain calib_cli"}
+bg_tmp=""
+if [ -n "$BG_TESTS" ] && [ -d /dev/shm ] && [ -w /dev/shm ] &&
+    [ "$(df -m --output=avail /dev/shm 2>/dev/null | tail -n1 | tr -d ' ')" -ge 1024 ] 2>/dev/null; then
+    bg_tmp=$(mktemp -d /dev/shm/vt-tests-XXXXXX) || bg_tmp=""
+    [ -n "$bg_tmp" ] && trap 'rm -rf "$bg_tmp"' EXIT
+fi
+[ -n "$bg_tmp" ] || BG_TESTS=""
 if [ "$what" = all ] || [ "$what" = integration ]; then
+    bg_pid=""
+    if [ -n "$BG_TESTS" ]; then
+        (
+            export TMPDIR="$bg_tmp"
+            for b in $BG_TESTS; do
+                [ -f "tests/integration/$b.sh" ] &&
+                    TEST_TIMEOUT=$((2 * TEST_TIMEOUT)) run_exec "$b" nice -n 19 sh "tests/integration/$b.sh"
+            done
+        ) &
+        bg_pid=$!
+    fi
     for t in tests/integration/*.sh; do
         [ -f "$t" ] || continue
+        case " $BG_TESTS " in *" $(basename "$t" .sh) "*) continue ;; esac
         run_exec "$(basename "$t" .sh)" sh "$t"
         report_one "$(basename "$t" .sh)"
     done
+    if [ -n "$bg_pid" ]; then
+        wait "$bg_pid"
+        for b in $BG_TESTS; do
+            [ -f "tests/integration/$b.sh" ] && report_one "$b"
+        done
+    fi
 fi
+[ -n "$bg_tmp" ] && rm -rf "$bg_tmp"
 [ -n "$failed_names" ] && echo "failed:$failed_names"
 if [ "$skip" -gt 0 ]; then
     echo "$pass passed, $fail failed, $skip skipped"
