@@ -176,6 +176,16 @@ void rlobe_fit(size_t n, const struct vec3 *dir, const float *l, const double *s
 	s2 = fmax(s2, s2_lamp);
 	if (amplitudes(J, nj, dir, l, c, s2, P) > 0.5)
 		return;
+	/*
+	 * The lamps saw the lobe only where they sit: a peak farther than 2 s
+	 * from every responding lamp is the quadratic's extrapolation (its
+	 * height grows as exp(theta^2 / 2 s^2) with the distance), not a
+	 * measurement, and near a sun it gave a pixel a million times the
+	 * truth (beer, bridge, 160x120, 12 positions, p2 c1). Such a lobe is
+	 * left to eq. 6: its peak may be at most e^2 the strongest response.
+	 */
+	if (!(0.2126 * P[0] + 0.7152 * P[1] + 0.0722 * P[2] <= exp(2.0) * lmax))
+		return;
 	out[0] = 1;
 	out[1] = (float)c.x;
 	out[2] = (float)c.y;

@@ -18,6 +18,7 @@
 #include "render/lobe_reproject.h"
 #include "render/lobe_table.h"
 #include "render/relight.h"
+#include "render/relight_lobe.h"
 #include "render/render.h"
 #include "render/ulr.h"
 #include "tests/sim/geom.h"
@@ -557,6 +558,47 @@ static void test_relight_diffuse_plate(void)
  * the lobe is. Also: two highlights far apart and the diffuse plate keep
  * eq. 6 (no lobe).
  */
+/*
+ * rlobe_fit on a lobe whose peak no lamp saw: a 2-degree lobe with five lamps
+ * 5 to 11 degrees from it (the strongest sees 1 % of the peak). Its height is
+ * the log-quadratic's extrapolation, and near a sun such a lobe gave a pixel
+ * a million times the truth (beer, bridge, 160x120, 12 positions, p2 c1): left
+ * to eq. 6 (weight 0). The same lobe with the lamps at 0.4 of those distances
+ * is kept, its integral right.
+ */
+static void test_relight_lobe_unseen_peak(void)
+{
+	static const double off[5][2] = { { 7, 0 }, { -5, 3 }, { 2, -8 }, { -3, -6 }, { 9, 6 } };
+	double r_lamp = 0.5 * VT_PI / 180, s = 2 * VT_PI / 180, cap = 20 * VT_PI / 180;
+	double se2 = s * s + r_lamp * r_lamp / 2, P = 0.8;
+	for (int near = 0; near < 2; near++) {
+		double scale = (near ? 0.4 : 1) * VT_PI / 180, top = 0;
+		struct vec3 dir[5];
+		float l[15];
+		double sd[5];
+		for (int j = 0; j < 5; j++) {
+			double x = off[j][0] * scale, y = off[j][1] * scale, th = hypot(x, y);
+			dir[j] = v3(sin(th) * x / th, sin(th) * y / th, cos(th));
+			for (int k = 0; k < 3; k++)
+				l[3 * j + k] = (float)(P * exp(-th * th / (2 * se2)));
+			top = fmax(top, l[3 * j] / P);
+			sd[j] = 1e-7;
+		}
+		float out[RLOBE_CHANNELS];
+		rlobe_fit(5, dir, l, sd, r_lamp, cap, out);
+		printf("  a 2-degree lobe, the nearest of five lamps %.1f deg away (%.3g of the peak): weight %g, "
+		       "integral %.4g (true %.4g)\n", 5.83 * (near ? 0.4 : 1), top, out[0], out[6],
+		       2 * VT_PI * P * se2);
+		if (near) {
+			CHECK(out[0] == 1);
+			CHECK(fabs(out[6] / (2 * VT_PI * P * se2) - 1) < 0.05);
+		} else {
+			CHECK(top < exp(-2.0)); /* the case: every lamp over 2 s away */
+			CHECK(out[0] == 0);
+		}
+	}
+}
+
 static void test_relight_lobe(void)
 {
 	enum { NJ = 44 };
@@ -1431,6 +1473,7 @@ int main(int argc, char **argv)
 	RUN(test_relight);
 	RUN(test_relight_diffuse_plate);
 	RUN(test_relight_lobe);
+	RUN(test_relight_lobe_unseen_peak);
 	RUN(test_captured_reproduces);
 	RUN(test_novel_alpha);
 	RUN(test_clear_results);
