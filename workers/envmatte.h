@@ -63,10 +63,10 @@
 #include "lib/error.h"
 #include "workers/em_format.h"
 #include "workers/em_solver.h"
+#include "workers/em_sweepset.h"
 
 _Static_assert(EM_MAX_LOBES == EMS_MAX_LOBES, "the format stores what the solver fits");
 
-#define EM_MAX_GROUPS 16        /* sweep groups (direction, sigma) at most */
 #define EM_VAR_FLOOR 0.0025     /* px^2: sigma 0.05, the solver's lower clamp */
 
 struct em_opts {
@@ -96,25 +96,6 @@ struct em_opts {
 };
 
 void em_opts_default(struct em_opts *o);
-
-/* The sweeps of a capture set, grouped by direction. */
-struct em_sweepset {
-	size_t n;
-	struct ems_sweep *sweep;        /* n, owned */
-	size_t n_groups;
-	size_t *group_start;            /* n_groups + 1 offsets into order, owned */
-	size_t *order;                  /* n sweep indices, by group then offset, owned */
-	double mon_w, mon_h;            /* back monitor, px */
-};
-
-/*
- * Group n sweeps (copied) by direction and sigma. Errors: fewer than two
- * non-parallel directions, sigma <= 0, duplicate offsets, non-unit directions.
- * Free with em_sweepset_free.
- */
-int em_sweepset_init(struct em_sweepset *ss, const struct ems_sweep *sw, size_t n,
-		     double mon_w, double mon_h, struct vt_err *err);
-void em_sweepset_free(struct em_sweepset *ss);
 
 /* Per-thread workspace for em_fit_pixel; NULL on allocation failure. */
 struct em_work *em_work_new(const struct em_sweepset *ss);
