@@ -26,6 +26,7 @@ static void view_taps(const struct rnd_blend_frame *f, int monitor, struct vec3 
 	struct vec3 vj = v3_norm(v3_sub(p, v->cam.center)), ve = v3_norm(v3_sub(p, f->eye));
 	t->view = vi;
 	t->nt = 0;
+	t->quats = false;
 	for (int k = 0; k < 4; k++) {
 		double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
 		long x = x0 + (k & 1), y = y0 + ((k >> 1) & 1);
@@ -44,7 +45,7 @@ static void view_taps(const struct rnd_blend_frame *f, int monitor, struct vec3 
 }
 
 /* View vi's taps from the cache; computed into it (or *local when it is full) on first use. */
-static const struct rnd_tap_set *cached_taps(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
+static struct rnd_tap_set *cached_taps(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 					     struct vec3 n, size_t vi, const double pxy[2],
 					     struct rnd_tap_cache *tc, struct rnd_tap_set *local)
 {
@@ -65,8 +66,11 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
 		     struct rnd_tap_cache *tc, double rgb[3], double cls_rgb[2][3], double cls_amp[2][3])
 {
-	struct rlobe lob[MAX_TAPS][RND_CLASS_SLOTS];
-	bool have[MAX_TAPS][RND_CLASS_SLOTS];
+	/* the taps in the views' order, read in place from their sets (tc, or local when it is full) */
+	struct rnd_tap_set local[ULR_MAX_K];
+	const struct rlobe *lob[MAX_TAPS];
+	const bool *have[MAX_TAPS];
+	const struct quat *tq[MAX_TAPS];
 	double tw[MAX_TAPS];
 	size_t nt = 0;
 
@@ -78,12 +82,20 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 			if (cls_amp)
 				cls_amp[cls][k] = 0;
 		}
-	for (size_t j = 0; j < nv; j++) {
-		struct rnd_tap_set local;
-		const struct rnd_tap_set *t = cached_taps(f, monitor, p, n, vi[j], pxy[j], tc, &local);
+	for (size_t j = 0; j < nv && j < ULR_MAX_K; j++) {
+		struct rnd_tap_set *t = cached_taps(f, monitor, p, n, vi[j], pxy[j], tc, &local[j]);
+		if (!t->quats) {
+			/* each lobe's frame once, however many blends read the set */
+			for (int k = 0; k < t->nt; k++)
+				for (int slot = 0; slot < RND_CLASS_SLOTS; slot++)
+					if (t->have[k][slot])
+						t->q[k][slot] = rnd_lobe_frame_quat(t->lob[k][slot].c, t->lob[k][slot].major);
+			t->quats = true;
+		}
 		for (int k = 0; k < t->nt; k++) {
-			memcpy(lob[nt], t->lob[k], sizeof(lob[nt]));
-			memcpy(have[nt], t->have[k], sizeof(have[nt]));
+			lob[nt] = t->lob[k];
+			have[nt] = t->have[k];
+			tq[nt] = t->q[k];
 			tw[nt++] = w[j] * t->bw[k] * (1 - t->gd[k]);
 		}
 	}
@@ -106,7 +118,7 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 			smaj += tw[j] * l->s_major;
 			smin += tw[j] * l->s_minor;
 			wsum += tw[j];
-			q[nq] = rnd_lobe_frame_quat(l->c, l->major);
+			q[nq] = tq[j][slot];
 			qw[nq++] = tw[j];
 		}
 		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)

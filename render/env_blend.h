@@ -37,8 +37,10 @@ struct rnd_blend_frame {
 struct rnd_tap_set {
 	size_t view;
 	int nt;
+	bool quats;                     /* q holds the frames of the lobes (the first blend sets it) */
 	struct rlobe lob[4][RND_CLASS_SLOTS];
 	bool have[4][RND_CLASS_SLOTS];
+	struct quat q[4][RND_CLASS_SLOTS]; /* rnd_lobe_frame_quat of each lobe held */
 	double bw[4], gd[4];
 };
 
