@@ -16,7 +16,7 @@
 #define MAX_TAPS (4 * ULR_MAX_K)
 
 static void view_taps(const struct rnd_blend_frame *f, int monitor, struct vec3 p, struct vec3 n, size_t vi,
-		      const double pxy[2], struct rnd_tap_set *t)
+		      const double pxy[2], bool full, struct rnd_tap_set *t)
 {
 	const struct rnd_view *v = &f->m->view[vi];
 	const struct vt_image *em = view_em(v, monitor);
@@ -24,8 +24,11 @@ static void view_taps(const struct rnd_blend_frame *f, int monitor, struct vec3 
 	long x0 = (long)floor(fx), y0 = (long)floor(fy);
 	double ax = fx - (double)x0, ay = fy - (double)y0;
 	struct vec3 vj = v3_norm(v3_sub(p, v->cam.center)), ve = v3_norm(v3_sub(p, f->eye));
+	struct rnd_classify_ctx cx;
+	rnd_classify_begin(v, monitor, p, n, vj, ve, &cx);
 	t->view = vi;
 	t->nt = 0;
+	t->full = full;
 	t->quats = false;
 	for (int k = 0; k < 4; k++) {
 		double bw = ((k & 1) ? ax : 1 - ax) * ((k & 2) ? ay : 1 - ay);
@@ -38,22 +41,29 @@ static void view_taps(const struct rnd_blend_frame *f, int monitor, struct vec3 
 		double gd = v->smooth.data && !f->m->no_extrapolation ? img_px(&v->smooth, (size_t)x, (size_t)y)[0] : 0;
 		if (gd >= 1)
 			continue;
-		rnd_lobe_classify(v, monitor, (size_t)x, (size_t)y, p, n, vj, ve, t->lob[t->nt], t->have[t->nt]);
+		rnd_lobe_classify(&cx, (size_t)x, (size_t)y, full, t->lob[t->nt], t->have[t->nt]);
 		t->bw[t->nt] = bw;
 		t->gd[t->nt++] = gd;
 	}
 }
 
-/* View vi's taps from the cache; computed into it (or *local when it is full) on first use. */
+/*
+ * View vi's taps from the cache; computed into it (or *local when it is
+ * full) on first use, and again with the directions when `full` asks for
+ * them of a set that has only the amplitudes.
+ */
 static struct rnd_tap_set *cached_taps(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
-					     struct vec3 n, size_t vi, const double pxy[2],
-					     struct rnd_tap_cache *tc, struct rnd_tap_set *local)
+				       struct vec3 n, size_t vi, const double pxy[2], bool full,
+				       struct rnd_tap_cache *tc, struct rnd_tap_set *local)
 {
 	for (int i = 0; i < tc->n; i++)
-		if (tc->set[i].view == vi)
+		if (tc->set[i].view == vi) {
+			if (full && !tc->set[i].full)
+				view_taps(f, monitor, p, n, vi, pxy, true, &tc->set[i]);
 			return &tc->set[i];
+		}
 	struct rnd_tap_set *t = tc->n < 2 * ULR_MAX_K ? &tc->set[tc->n++] : local;
-	view_taps(f, monitor, p, n, vi, pxy, t);
+	view_taps(f, monitor, p, n, vi, pxy, full, t);
 	return t;
 }
 
@@ -83,7 +93,7 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 				cls_amp[cls][k] = 0;
 		}
 	for (size_t j = 0; j < nv && j < ULR_MAX_K; j++) {
-		struct rnd_tap_set *t = cached_taps(f, monitor, p, n, vi[j], pxy[j], tc, &local[j]);
+		struct rnd_tap_set *t = cached_taps(f, monitor, p, n, vi[j], pxy[j], true, tc, &local[j]);
 		if (!t->quats) {
 			/* each lobe's frame once, however many blends read the set */
 			for (int k = 0; k < t->nt; k++)
@@ -195,7 +205,7 @@ void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct ve
 		struct rnd_tap_set local;
 		if (!view_em(&f->m->view[vi[j]], monitor)->data)
 			continue;
-		const struct rnd_tap_set *t = cached_taps(f, monitor, p, n, vi[j], pxy[j], tc, &local);
+		const struct rnd_tap_set *t = cached_taps(f, monitor, p, n, vi[j], pxy[j], false, tc, &local);
 		for (int k = 0; k < t->nt; k++)
 			for (int slot = 0; slot < RND_CLASS_SLOTS; slot++)
 				for (int c = 0; t->have[k][slot] && c < 3; c++)

@@ -37,6 +37,8 @@ struct rnd_blend_frame {
 struct rnd_tap_set {
 	size_t view;
 	int nt;
+	bool full;                      /* the lobes' directions and widths too, not only their
+					 * slots and amplitudes (what rnd_blend_class_amp reads) */
 	bool quats;                     /* q holds the frames of the lobes (the first blend sets it) */
 	struct rlobe lob[4][RND_CLASS_SLOTS];
 	bool have[4][RND_CLASS_SLOTS];

@@ -102,18 +102,7 @@ int rnd_lobe_direction(const struct rnd_view *v, int monitor, const struct em_lo
 	return 0;
 }
 
-/*
- * The least rotation that takes the view's mirror ray a to the eye's b
- * (carry_reflected), set up once for the lobes classified at a point.
- */
-struct carry {
-	struct vec3 a, b, w;    /* w = a x b */
-	double cab;             /* a . b */
-	bool same;              /* the eye is on the view's ray: lobes stay as measured */
-	struct vec3 nm;         /* the monitor's normal */
-};
-
-static void carry_init(struct carry *k, const struct mon_frame *f, struct vec3 n, struct vec3 vj,
+static void carry_init(struct rnd_carry *k, const struct mon_frame *f, struct vec3 n, struct vec3 vj,
 		       struct vec3 ve)
 {
 	k->a = v3_reflect(vj, n);
@@ -125,7 +114,7 @@ static void carry_init(struct carry *k, const struct mon_frame *f, struct vec3 n
 }
 
 /* x turned by the least rotation that takes unit a to unit b (x itself when they are opposite). */
-static struct vec3 carry_rotate(const struct carry *k, struct vec3 x)
+static struct vec3 carry_rotate(const struct rnd_carry *k, struct vec3 x)
 {
 	if (k->cab <= -1 + 1e-9)
 		return x;
@@ -138,7 +127,7 @@ static struct vec3 carry_rotate(const struct carry *k, struct vec3 x)
  * rnd_lobe_ok allows), seen from p. The centre alone decides, so a lobe that
  * fails is dropped before its widths are reprojected.
  */
-static bool carry_centre(const struct carry *k, const struct mon_frame *f, struct vec3 p, struct vec3 c,
+static bool carry_centre(const struct rnd_carry *k, const struct mon_frame *f, struct vec3 p, struct vec3 c,
 			 struct vec3 *cc)
 {
 	*cc = v3_norm(carry_rotate(k, c));
@@ -155,7 +144,7 @@ static bool carry_centre(const struct carry *k, const struct mon_frame *f, struc
 }
 
 /* The lobe's major axis carried with its centre (now cc), kept perpendicular to it and signed. */
-static void carry_major(const struct carry *k, struct vec3 cc, struct rlobe *r)
+static void carry_major(const struct rnd_carry *k, struct vec3 cc, struct rlobe *r)
 {
 	r->c = cc;
 	struct vec3 mj = carry_rotate(k, r->major);
@@ -179,7 +168,7 @@ static void carry_major(const struct carry *k, struct vec3 cc, struct rlobe *r)
 static bool carry_reflected(const struct mon_frame *f, struct vec3 p, struct vec3 n, struct vec3 vj,
 			    struct vec3 ve, struct rlobe *r)
 {
-	struct carry k;
+	struct rnd_carry k;
 	struct vec3 cc;
 	carry_init(&k, f, n, vj, ve);
 	if (k.same)
@@ -230,54 +219,69 @@ static void put_lobe(const struct rlobe *r, int cls, struct rlobe out[RND_CLASS_
 	have[2 + cls] = true;
 }
 
-void rnd_lobe_classify(const struct rnd_view *v, int monitor, size_t x, size_t y, struct vec3 p,
-		       struct vec3 n, struct vec3 vj, struct vec3 ve, struct rlobe out[RND_CLASS_SLOTS],
-		       bool have[RND_CLASS_SLOTS])
+void rnd_classify_begin(const struct rnd_view *v, int monitor, struct vec3 p, struct vec3 n, struct vec3 vj,
+			struct vec3 ve, struct rnd_classify_ctx *c)
 {
-	struct mon_frame fr;
 	const struct vt_image *em = view_em(v, monitor);
 	const struct rnd_lobe_table *t = &v->lobes[monitor];
-	bool table = t->first && t->src == em->data && t->w == em->width && t->h == em->height;
+	c->v = v;
+	c->monitor = monitor;
+	view_frame(v, monitor, &c->fr);
+	c->t = t->first && t->src == em->data && t->w == em->width && t->h == em->height ? t : NULL;
+	c->p = p;
+	c->n = n;
+	c->vj = vj;
+	c->ve = ve;
+	c->k_set = false;
+}
+
+void rnd_lobe_classify(struct rnd_classify_ctx *c, size_t x, size_t y, bool full,
+		       struct rlobe out[RND_CLASS_SLOTS], bool have[RND_CLASS_SLOTS])
+{
+	const struct rnd_lobe_table *t = c->t;
+	struct vec3 p = c->p, n = c->n;
 	struct em_fit f;
 	int count;
 	size_t i0 = 0;
-	view_frame(v, monitor, &fr);
-	if (table) {
+	if (t) {
 		i0 = t->first[y * t->w + x];
 		count = (int)(t->first[y * t->w + x + 1] - i0);
 	} else {
-		em_unpack(img_px(em, x, y), &f);
+		em_unpack(img_px(view_em(c->v, c->monitor), x, y), &f);
 		count = f.count;
 	}
 	for (int k = 0; k < RND_CLASS_SLOTS; k++)
 		have[k] = false;
-	struct carry k;
-	bool k_set = false;
 	for (int i = 0; i < count; i++) {
 		struct rlobe r;
-		if (table) {
+		if (t) {
 			/* a reflective lobe whose carried centre leaves the monitor is not reprojected */
 			const struct rnd_lobe *tl = &t->lobe[i0 + (size_t)i];
-			struct vec3 c = v3_norm(v3_sub(v3(tl->m0[0], tl->m0[1], tl->m0[2]), p)), cc;
-			int cls = v3_dot(c, n) >= 0 ? 0 : 1;
-			if (cls == 0 && !k_set) {
-				carry_init(&k, &fr, n, vj, ve);
-				k_set = true;
+			struct vec3 d = v3_norm(v3_sub(v3(tl->m0[0], tl->m0[1], tl->m0[2]), p)), cc;
+			int cls = v3_dot(d, n) >= 0 ? 0 : 1;
+			if (cls == 0 && !c->k_set) {
+				carry_init(&c->k, &c->fr, n, c->vj, c->ve);
+				c->k_set = true;
 			}
-			bool carried = cls == 0 && !k.same;
-			if (carried && !carry_centre(&k, &fr, p, c, &cc))
+			bool carried = cls == 0 && !c->k.same;
+			if (carried && !carry_centre(&c->k, &c->fr, p, d, &cc))
 				continue; /* its light is C''s now */
-			reproject_table(tl, p, c, &r);
-			if (carried)
-				carry_major(&k, cc, &r);
+			if (full) {
+				reproject_table(tl, p, d, &r);
+				if (carried)
+					carry_major(&c->k, cc, &r);
+			} else {
+				for (int q = 0; q < 3; q++)
+					r.a[q] = tl->a[q];
+			}
 			put_lobe(&r, cls, out, have);
 			continue;
 		}
-		if (!rnd_lobe_ok(&fr, &f.lobe[i]) || !rnd_lobe_on_monitor(&fr, &f.lobe[i]))
+		if (!rnd_lobe_ok(&c->fr, &f.lobe[i]) || !rnd_lobe_on_monitor(&c->fr, &f.lobe[i]))
 			continue;
-		reproject(&fr, &f.lobe[i], p, &r);
+		reproject(&c->fr, &f.lobe[i], p, &r);
 		int cls = v3_dot(r.c, n) >= 0 ? 0 : 1; /* phi <= 90 deg: reflective */
-		if (cls == 0 && !carry_reflected(&fr, p, n, vj, ve, &r))
+		if (cls == 0 && !carry_reflected(&c->fr, p, n, c->vj, c->ve, &r))
 			continue; /* its light is C''s now */
 		put_lobe(&r, cls, out, have);
 	}

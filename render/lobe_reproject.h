@@ -13,6 +13,7 @@
 #include <stddef.h>
 
 #include "lib/vecmath.h"
+#include "render/lobe_table.h"
 #include "render/render.h"
 
 /* A lobe reprojected into directions from the surface point (object frame). */
@@ -26,16 +27,45 @@ struct rlobe {
 #define RND_CLASS_SLOTS 4
 
 /*
- * The lobes of pixel (x, y) of the view's matte on `monitor` classified
- * against n: out[0] reflective (carried to the eye's mirror ray), out[1]
- * transmissive, out[2 + c] the weaker when both lobes fall in class c;
- * have[s] says whether slot s holds a lobe. vj, ve: the unit
- * rays from the view's camera and from the eye to p (one pair for all the
- * pixels of a view classified at p).
+ * The least rotation that takes the view's mirror ray a to the eye's b
+ * (lobe_reproject.c carry_reflected), set up once for the lobes classified at a point.
  */
-void rnd_lobe_classify(const struct rnd_view *v, int monitor, size_t x, size_t y, struct vec3 p,
-		       struct vec3 n, struct vec3 vj, struct vec3 ve, struct rlobe out[RND_CLASS_SLOTS],
-		       bool have[RND_CLASS_SLOTS]);
+struct rnd_carry {
+	struct vec3 a, b, w;    /* w = a x b */
+	double cab;             /* a . b */
+	bool same;              /* the eye is on the view's ray: lobes stay as measured */
+	struct vec3 nm;         /* the monitor's normal */
+};
+
+/*
+ * What the pixels of one view's matte on one monitor classified at p share
+ * (rnd_classify_begin): the monitor's frame, the lobe table, the carry (set
+ * up with the first reflective lobe).
+ */
+struct rnd_classify_ctx {
+	const struct rnd_view *v;
+	int monitor;
+	struct mon_frame fr;
+	const struct rnd_lobe_table *t; /* NULL: the matte is unpacked pixel by pixel */
+	struct vec3 p, n, vj, ve;
+	struct rnd_carry k;
+	bool k_set;
+};
+
+/* vj, ve: the unit rays from the view's camera and from the eye to p. */
+void rnd_classify_begin(const struct rnd_view *v, int monitor, struct vec3 p, struct vec3 n, struct vec3 vj,
+			struct vec3 ve, struct rnd_classify_ctx *c);
+
+/*
+ * The lobes of pixel (x, y) of c's matte classified against n: out[0]
+ * reflective (carried to the eye's mirror ray), out[1] transmissive,
+ * out[2 + c] the weaker when both lobes fall in class c; have[s] says
+ * whether slot s holds a lobe. !full: the slots and amplitudes alone (the
+ * same as full's), not the directions and widths (a missing matte's
+ * imputation reads only the amplitudes of some views).
+ */
+void rnd_lobe_classify(struct rnd_classify_ctx *c, size_t x, size_t y, bool full,
+		       struct rlobe out[RND_CLASS_SLOTS], bool have[RND_CLASS_SLOTS]);
 
 /* The rotation taking the lobe frame's axes to (c, major). */
 struct quat rnd_lobe_frame_quat(struct vec3 c, struct vec3 mj);

@@ -1448,10 +1448,21 @@ static void test_two_lobes_one_class(void)
 	bool have[RND_CLASS_SLOTS];
 	struct vec3 p = v3(0, 0, 60), n = v3_norm(v3_sub(v.cam.center, p)); /* facing the camera */
 	struct vec3 vj = v3_norm(v3_sub(p, v.cam.center));
-	rnd_lobe_classify(&v, RIG_BACK, 1, 1, p, n, vj, vj, out, have);
+	struct rnd_classify_ctx cx;
+	rnd_classify_begin(&v, RIG_BACK, p, n, vj, vj, &cx);
+	rnd_lobe_classify(&cx, 1, 1, true, out, have);
 	CHECK(!have[0] && have[1] && !have[2] && have[3]);
 	CHECK_NEAR(out[1].a[0], 0.5, 1e-6);
 	CHECK_NEAR(out[3].a[0], 0.3, 1e-6);
+	/* the amplitudes alone (a missing matte's imputation): the same slots and amplitudes */
+	struct rlobe amp[RND_CLASS_SLOTS];
+	bool have_a[RND_CLASS_SLOTS];
+	rnd_lobe_classify(&cx, 1, 1, false, amp, have_a);
+	for (int k = 0; k < RND_CLASS_SLOTS; k++) {
+		CHECK(have_a[k] == have[k]);
+		for (int c = 0; have[k] && c < 3; c++)
+			CHECK(amp[k].a[c] == out[k].a[c]);
+	}
 	double a[3];
 	rnd_blend_lobe_amp(&v, RIG_BACK, 1.5, 1.5, a);
 	CHECK_NEAR(a[2], 0.8, 1e-6);
