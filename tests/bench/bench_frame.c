@@ -10,6 +10,10 @@
  *
  *   build/bench/bench_frame [--spool DIR] [--env NAME] [--frames N] [--size N]
  *                           [--threads T] [--repeat N] [--save DIR] [--compare DIR]
+ *                           [--terms all|envmatte|reflect]
+ *
+ * --terms renders only those terms (rnd_opts.terms), to see what each costs:
+ * the frame without C'' (reflect) against the whole one is C'''s share.
  *
  * The spool defaults to bench_render's glass-sphere spool (built by a
  * bench_render run; without it the bench says so and exits 0). --repeat N
@@ -115,6 +119,7 @@ int main(int argc, char **argv)
 	char spool_def[512], envp[512];
 	const char *spool = NULL, *envn = "park", *save = NULL, *compare = NULL;
 	long frames = 7, size = 512, threads = 0, repeat = 1;
+	int terms = RND_TERM_ALL;
 	for (int i = 1; i < argc; i++) {
 		struct vt_err e = { "" };
 		int rc = 0;
@@ -134,11 +139,20 @@ int main(int argc, char **argv)
 			save = argv[++i];
 		else if (!strcmp(argv[i], "--compare") && i + 1 < argc)
 			compare = argv[++i];
-		else if (!strcmp(argv[i], "--repeat") && i + 1 < argc)
+		else if (!strcmp(argv[i], "--terms") && i + 1 < argc) {
+			const char *t = argv[++i];
+			terms = !strcmp(t, "all") ? RND_TERM_ALL : !strcmp(t, "envmatte") ? RND_TERM_ENVMATTE
+				: !strcmp(t, "reflect") ? RND_TERM_REFLECT : 0;
+			if (!terms) {
+				fprintf(stderr, "bench_frame: --terms %s: all, envmatte or reflect\n", t);
+				return 2;
+			}
+		} else if (!strcmp(argv[i], "--repeat") && i + 1 < argc)
 			rc = cliarg_long("--repeat", argv[++i], 1, 1000, &repeat, &e);
 		else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
 			puts("usage: bench_frame [--spool DIR] [--env NAME] [--frames N] [--size N] [--threads T]\n"
 			     "                   [--repeat N] [--save DIR] [--compare DIR] [--quick]\n"
+			     "                   [--terms all|envmatte|reflect]\n"
 			     "(described at the top of tests/bench/bench_frame.c; pass --spool: the default\n"
 			     "is a bench_render glass-sphere spool that may not exist)");
 			return 0;
@@ -177,9 +191,11 @@ int main(int argc, char **argv)
 	struct rnd_opts o;
 	rnd_opts_default(&o);
 	o.threads = (int)threads;
+	o.terms = terms;
 	printf("render %ldx%ld frames of %s in %s, %ld frames of an orbit (elevation 15 deg, 650 mm), "
-	       "medians\n\n",
-	       size, size, spool, envn, frames);
+	       "terms %s, medians\n\n",
+	       size, size, spool, envn, frames,
+	       terms == RND_TERM_ALL ? "all" : terms == RND_TERM_ENVMATTE ? "envmatte" : "reflect");
 	printf("| relit images | wall s | CPU s | prepare s | cast s | shade s | object px | frames |\n"
 	       "| --- | --- | --- | --- | --- | --- | --- | --- |\n");
 	double max_abs = 0, max_rel = 0, min_psnr = INFINITY;
