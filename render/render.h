@@ -151,11 +151,18 @@
  * (camera c, turntable_deg of its position) and the environment map stays in
  * the lab frame.
  *
- * Workload: a 512x512 orbit frame (build/bench/bench_frame, median CPU per
- * frame, the map new each frame): beer demo scan (72 viewpoints, 20k object
- * pixels) 0.19 s, glass sphere (48 viewpoints, 12k) 0.12 s, one thread or
- * two alike; most of it the lobes' reprojection and convolution (rnd_blend_term),
- * then the centre rays of the pixels that can meet the hull.
+ * Workload: a 512x512 orbit frame (build/bench/bench_frame --threads 1,
+ * median CPU per frame, the map new each frame): beer demo scan (72
+ * viewpoints, 20k object pixels) 0.177 s, glass-sphere bench spool (160x120,
+ * 12 positions, 11k) 0.126 s; CPU one thread or two alike. Where it goes
+ * (beer, perf, shares of the frame): C'' is 0.11 s (--terms reflect: 0.065
+ * s without it); per object pixel 7.6 view tap sets (30 matte pixels
+ * classified, ~19 lobes reprojected with two acos each; the sets that a
+ * missing matte's imputation reads for amplitudes alone, a quarter, are not
+ * reprojected): 27 %; the blend of each slot (frame quaternions, their
+ * weighted mean): 15 %; 5.6 blended lobes convolved with the map, 5.4 map
+ * taps each, trilinear: 23 %; the view selection (ULR), alpha and C': 14 %;
+ * the centre rays: 7 %; the map seen past the object: 6 %.
  */
 #ifndef VT_RENDER_H
 #define VT_RENDER_H
