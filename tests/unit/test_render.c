@@ -1463,6 +1463,28 @@ static void test_two_lobes_one_class(void)
 		for (int c = 0; have[k] && c < 3; c++)
 			CHECK(amp[k].a[c] == out[k].a[c]);
 	}
+	/* reflective (the normal towards the monitor), the eye turned 3, 60 and 90 deg about z:
+	 * the carry keeps both lobes, one, none (the others leave the monitor); the same slots
+	 * and amplitudes with the amplitudes alone */
+	struct vec3 nr = v3_neg(n);
+	static const double turn_deg[3] = { 3, 60, 90 };
+	int kept[3] = { 0, 0, 0 };
+	for (int e = 0; e < 3; e++) {
+		double a = turn_deg[e] * VT_PI / 180;
+		struct vec3 ve = v3(cos(a) * vj.x - sin(a) * vj.y, sin(a) * vj.x + cos(a) * vj.y, vj.z);
+		rnd_classify_begin(&v, RIG_BACK, p, nr, vj, ve, &cx);
+		rnd_lobe_classify(&cx, 1, 1, true, out, have);
+		rnd_classify_begin(&v, RIG_BACK, p, nr, vj, ve, &cx);
+		rnd_lobe_classify(&cx, 1, 1, false, amp, have_a);
+		for (int k = 0; k < RND_CLASS_SLOTS; k++) {
+			CHECK(have_a[k] == have[k]);
+			kept[e] += have[k];
+			CHECK(!have[k] || k == 0 || k == 2);
+			for (int c = 0; have[k] && c < 3; c++)
+				CHECK(amp[k].a[c] == out[k].a[c]);
+		}
+	}
+	CHECK(kept[0] == 2 && kept[1] == 1 && kept[2] == 0);
 	double a[3];
 	rnd_blend_lobe_amp(&v, RIG_BACK, 1.5, 1.5, a);
 	CHECK_NEAR(a[2], 0.8, 1e-6);
