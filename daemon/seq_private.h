@@ -175,6 +175,18 @@ struct sequencer {
 	uint64_t steps_timed;
 	bool table_known, arc_known;
 	double table_deg, arc_deg;
+	/*
+	 * The arc turned ahead (seq_rig.c): a step with every lamp off starts
+	 * the arc's turn to the next light step's rotation and does not wait;
+	 * that light step waits for it. arc_next_id: the next light step after
+	 * the steps looked at (valid while the step id is below it).
+	 */
+	bool arc_turning;
+	double arc_turn_deg;
+	uint64_t arc_next_id, arc_next_from;
+	double arc_next_deg;            /* its rotation; NAN: no light step left */
+	uint64_t arc_turns_ahead;       /* under mu */
+	uint64_t t_arc_wait_ns;         /* the light steps' waits for such a turn (under mu) */
 	uint8_t level[RIG_MAX_LIGHTS];
 	bool levels_unknown;    /* after a (re)start: send the levels even if unchanged */
 	uint64_t lamp_ready_ns;

@@ -129,6 +129,23 @@ static int op_move(struct sequencer *s, struct dev_call *c, struct vt_err *err)
 	return tt_move(c->tt, c->target, MOVE_TIMEOUT_MS, err);
 }
 
+/* The arc to c->target: the turn started ahead waited for, else (or on a retry) a whole move. */
+static int op_arc(struct sequencer *s, struct dev_call *c, struct vt_err *err)
+{
+	if (s->arc_turning && s->arc_turn_deg == c->target) {
+		uint64_t t0 = mono_ns();
+		int rc;
+		s->arc_turning = false;
+		rc = tt_move_wait(c->tt, MOVE_TIMEOUT_MS, err);
+		pthread_mutex_lock(&s->mu);
+		s->t_arc_wait_ns += mono_ns() - t0;
+		pthread_mutex_unlock(&s->mu);
+		return rc;
+	}
+	s->arc_turning = false;
+	return tt_move(c->tt, c->target, MOVE_TIMEOUT_MS, err);
+}
+
 /* Answering, and no latched drive fault (a stall waits for the operator). */
 static int probe_tt(struct sequencer *s, struct dev_call *c, struct vt_err *err)
 {
@@ -273,6 +290,7 @@ void seq_close_devices(struct sequencer *s)
 				img_free(&s->frames[k][c][j]);
 	}
 	s->table_known = s->arc_known = false;
+	s->arc_turning = false;
 }
 
 /* ---- the scan ---- */
@@ -285,7 +303,7 @@ static int move_tt(struct sequencer *s, int which, double target)
 	snprintf(dev, sizeof(dev), "turntable %s", which ? "lights" : "object");
 	c.device = dev;
 	c.hint = "check the drive's power and cable; after a stall clear the table, then scanctl resume";
-	c.op = op_move;
+	c.op = which ? op_arc : op_move;
 	c.probe = probe_tt;
 	c.tt = s->tt[which];
 	c.target = target;
@@ -307,6 +325,8 @@ int seq_home_all(struct sequencer *s)
 	}
 	s->table_known = s->arc_known = true;
 	s->table_deg = s->arc_deg = 0;
+	s->arc_turning = false;
+	s->arc_next_from = s->arc_next_id = 0;
 	return 0;
 }
 
@@ -364,6 +384,58 @@ int seq_show(struct sequencer *s, int m, const struct pattern *pat)
 	return seq_device_call(s, &c);
 }
 
+/*
+ * The arc turned ahead: at a step with every lamp off (its lamps already
+ * switched off), the arc starts turning to the rotation of the position's
+ * next light step still to shoot, and the sequencer goes on; that light step
+ * waits for the turn (op_arc). With reflectance between the sweeps (plan.h)
+ * the arc so turns while the monitors sweep. No camera sees the turn: every
+ * lamp is off until the light step, and the arc holds nothing else. A turn
+ * that cannot be started is left to the light step (with its retries).
+ */
+static void turn_arc_ahead(struct sequencer *s, const struct plan_step *st)
+{
+	struct vt_err err;
+
+	if (!s->tt[1])
+		return;
+	if (st->id < s->arc_next_from || st->id >= s->arc_next_id) {
+		uint64_t end = (uint64_t)(st->pos + 1) * s->plan.steps_per_position, id;
+		s->arc_next_deg = NAN;
+		for (id = st->id + 1; id < end; id++) {
+			struct plan_step nx;
+			if (is_marked(s->done, id) ||
+			    plan_step(&s->plan, id, s->rig.mon[RIG_BACK].width_px,
+				      s->rig.mon[RIG_BACK].height_px, s->rig.mon[RIG_BOTTOM].width_px,
+				      s->rig.mon[RIG_BOTTOM].height_px, &nx) ||
+			    nx.light < 0)
+				continue;
+			s->arc_next_deg = nx.arc_deg;
+			break;
+		}
+		s->arc_next_from = st->id;
+		s->arc_next_id = id;
+	}
+	if (isnan(s->arc_next_deg) ||
+	    (s->arc_turning ? s->arc_turn_deg == s->arc_next_deg
+			    : s->arc_known && s->arc_deg == s->arc_next_deg))
+		return;
+	err.msg[0] = 0;
+	if (tt_move_start(s->tt[1], s->arc_next_deg, &err)) {
+		vt_warn("sequencer", "%s (the light step turns the arc)", err.msg);
+		s->arc_turning = false;
+		s->arc_known = false;
+		return;
+	}
+	s->arc_turning = true;
+	s->arc_turn_deg = s->arc_next_deg;
+	s->arc_known = false; /* until the turn is waited for */
+	pthread_mutex_lock(&s->mu);
+	s->arc_turns_ahead++;
+	pthread_mutex_unlock(&s->mu);
+	crash_point("arc.turning");
+}
+
 /* Put the rig in the step's state and wait until it is there (DESIGN §1). */
 int seq_apply_step(struct sequencer *s, const struct plan_step *st)
 {
@@ -376,7 +448,7 @@ int seq_apply_step(struct sequencer *s, const struct plan_step *st)
 		s->table_deg = st->turntable_deg;
 		s->table_known = true;
 	}
-	if (st->light >= 0 && (!s->arc_known || s->arc_deg != st->arc_deg)) {
+	if (st->light >= 0 && (s->arc_turning || !s->arc_known || s->arc_deg != st->arc_deg)) {
 		/*
 		 * The step's lamp (only it) is switched on before the arc turns, so
 		 * its warm-up runs during the move and settling: no camera exposes
@@ -384,6 +456,7 @@ int seq_apply_step(struct sequencer *s, const struct plan_step *st)
 		 * wait on lamp_ready_ns below), so no light image sees a moving or
 		 * a warming lamp, and the frames are those of lamps switched on
 		 * after the move. The lamp's filament does not care that it moves.
+		 * A turn started ahead (turn_arc_ahead) is waited for here.
 		 */
 		if ((rc = seq_set_lights(s, st->light)) || (rc = move_tt(s, 1, st->arc_deg)))
 			return rc;
@@ -396,6 +469,8 @@ int seq_apply_step(struct sequencer *s, const struct plan_step *st)
 	t2 = mono_ns();
 	if ((rc = seq_set_lights(s, st->light)))
 		return rc;
+	if (st->light < 0)
+		turn_arc_ahead(s, st);
 	t3 = mono_ns();
 	bd_wait_visible(s->bd);
 	if (st->light >= 0)
@@ -646,6 +721,7 @@ int seq_move_arc(struct sequencer *s, double deg)
 	if (s->arc_known && s->arc_deg == deg)
 		return 0;
 	/* lamps off while the arc turns (a light step switches its own lamp on first) */
+	s->arc_turning = false;
 	if ((rc = seq_set_lights(s, -1)) || (rc = move_tt(s, 1, deg)))
 		return rc;
 	s->arc_deg = deg;

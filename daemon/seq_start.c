@@ -496,6 +496,7 @@ static void start_reset_status(struct sequencer *s, const struct replay_ctx *rc_
 	s->t_steps_ns = s->t_apply_ns = s->t_capture_ns = s->t_write_ns = 0;
 	s->t_move_ns = s->t_show_ns = s->t_lights_ns = s->t_settle_ns = s->t_ahead_ns = 0;
 	s->pa_steps = s->pa_overlaps = 0;
+	s->arc_turns_ahead = s->t_arc_wait_ns = 0;
 	s->t_commit_ns = s->commit_batches = 0;
 	s->step[0] = s->substep[0] = s->pause_reason[0] = 0;
 	s->fault_active = false;

@@ -504,6 +504,7 @@ int seq_checkpoint(struct sequencer *s)
 		if (s->rig_moved) {
 			/* moved by hand while paused: every turntable goes back to its step's angle */
 			s->table_known = s->arc_known = false;
+			s->arc_turning = false;
 			s->rig_moved = false;
 		}
 		if (!s->want_abort)

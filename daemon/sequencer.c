@@ -579,6 +579,10 @@ json_t *seq_status_json(struct sequencer *s)
 	json_object_set_new(o, "publish_ahead",
 			    json_pack("{s:I, s:I}", "steps", (json_int_t)s->pa_steps, "overlaps",
 				      (json_int_t)s->pa_overlaps));
+	/* arc turns started at a step with every lamp off; the light steps' waits for them */
+	json_object_set_new(o, "arc_ahead",
+			    json_pack("{s:I, s:f}", "turns", (json_int_t)s->arc_turns_ahead,
+				      "wait_s", s->t_arc_wait_ns / 1e9));
 	pthread_mutex_unlock(&s->mu);
 	return o;
 }

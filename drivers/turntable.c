@@ -171,9 +171,8 @@ int tt_home(struct turntable *tt, int timeout_ms, struct vt_err *err)
 	}
 }
 
-int tt_move(struct turntable *tt, double target_deg, int timeout_ms, struct vt_err *err)
+int tt_move_start(struct turntable *tt, double target_deg, struct vt_err *err)
 {
-	long long deadline = mono_us() + (long long)timeout_ms * 1000;
 	int rc;
 
 	if (!isfinite(target_deg) || fabs(target_deg) > 2e6)
@@ -189,6 +188,15 @@ int tt_move(struct turntable *tt, double target_deg, int timeout_ms, struct vt_e
 				      err)))
 		return rc;
 	tt->st.target_deg = target_deg;
+	return 0;
+}
+
+int tt_move_wait(struct turntable *tt, int timeout_ms, struct vt_err *err)
+{
+	long long deadline = mono_us() + (long long)timeout_ms * 1000;
+	double target_deg = tt->st.target_deg;
+	int rc;
+
 	for (;;) {
 		if ((rc = tt->ops->poll(tt, err)))
 			return rc;
@@ -209,6 +217,13 @@ int tt_move(struct turntable *tt, double target_deg, int timeout_ms, struct vt_e
 		}
 		sleep_us(TT_POLL_US);
 	}
+}
+
+int tt_move(struct turntable *tt, double target_deg, int timeout_ms, struct vt_err *err)
+{
+	int rc = tt_move_start(tt, target_deg, err);
+
+	return rc ? rc : tt_move_wait(tt, timeout_ms, err);
 }
 
 const struct tt_status *tt_get_status(const struct turntable *tt) { return &tt->st; }

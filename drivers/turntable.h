@@ -64,6 +64,14 @@ int tt_home(struct turntable *tt, int timeout_ms, struct vt_err *err);
  * naming the turntable and the drive's fault.
  */
 int tt_move(struct turntable *tt, double target_deg, int timeout_ms, struct vt_err *err);
+/*
+ * tt_move in two halves, so that the caller can work while the table turns:
+ * tt_move_start returns once the drive took the move (after the same checks);
+ * tt_move_wait waits (up to timeout_ms) until the table is in position at the
+ * last target started, with tt_move's errors.
+ */
+int tt_move_start(struct turntable *tt, double target_deg, struct vt_err *err);
+int tt_move_wait(struct turntable *tt, int timeout_ms, struct vt_err *err);
 /* Stop now (decelerate). */
 int tt_stop(struct turntable *tt, struct vt_err *err);
 /* Refresh tt->st from the drive. */

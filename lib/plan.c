@@ -290,7 +290,7 @@ static int parse_reflectance(const json_t *doc, struct plan *p, const char *file
 			     struct vt_err *err)
 {
 	static const char *const keys[] = {"cameras", "hdr", "rotations", "rotation_step_deg",
-					   "lights", NULL};
+					   "lights", "between_sweeps", NULL};
 	char where[256];
 	json_t *st = json_object_get(doc, "reflectance");
 	long rot;
@@ -307,7 +307,8 @@ static int parse_reflectance(const json_t *doc, struct plan *p, const char *file
 	    (rc = vtj_num(st, "rotation_step_deg", 0, 360, &p->rotation_step_deg, where,
 			  err)) ||
 	    (rc = parse_index_list(st, "lights", p->light, PLAN_MAX_LIGHTS, RIG_MAX_LIGHTS - 1,
-				   &p->n_lights, where, err)))
+				   &p->n_lights, where, err)) ||
+	    (rc = vtj_bool_opt(st, "between_sweeps", false, &p->between_sweeps, where, err)))
 		return rc;
 	p->rotations = (size_t)rot;
 	if (p->rotations > 1 && p->rotation_step_deg * (double)(p->rotations - 1) > 360)
@@ -552,6 +553,34 @@ static void black_pattern(struct pattern *pat)
 	pat->kind = PAT_BLACK;
 }
 
+/*
+ * Reflectance between the sweeps (plan.h): the index, in the order without
+ * it (alpha, envmatte, reflectance), of the step at k of a position.
+ */
+static uint64_t order_without_interleave(const struct plan *p, uint64_t k)
+{
+	uint64_t na = stage_steps(p, PLAN_ALPHA), ne = stage_steps(p, PLAN_ENVMATTE);
+	uint64_t nbw = p->stage[PLAN_ENVMATTE].enabled ? (uint64_t)p->env_black + p->env_white : 0;
+	uint64_t nsw = ne - nbw, nl = p->n_lights, rot = p->rotations;
+
+	if (!p->between_sweeps || !stage_steps(p, PLAN_REFLECTANCE) || rot < 2 || !nsw ||
+	    k < na + nbw)
+		return k;
+	k -= na + nbw;
+	for (uint64_t r = 0; r < rot; r++) {
+		if (k < nl)
+			return na + ne + r * nl + k;
+		k -= nl;
+		if (r + 1 < rot) {
+			uint64_t c0 = r * nsw / (rot - 1), c1 = (r + 1) * nsw / (rot - 1);
+			if (k < c1 - c0)
+				return na + nbw + c0 + k;
+			k -= c1 - c0;
+		}
+	}
+	return na + ne + rot * nl; /* unreachable: k < steps_per_position */
+}
+
 int plan_step(const struct plan *p, uint64_t id, size_t back_w, size_t back_h,
 	      size_t bottom_w, size_t bottom_h, struct plan_step *s)
 {
@@ -570,7 +599,7 @@ int plan_step(const struct plan *p, uint64_t id, size_t back_w, size_t back_h,
 	black_pattern(&s->bottom);
 	s->image.monitor = RIG_BACK;
 	s->image.light = -1;
-	k = s->k;
+	k = order_without_interleave(p, s->k);
 
 	n = p->stage[PLAN_ALPHA].enabled ? p->n_backdrops : 0;
 	if (k < n) {

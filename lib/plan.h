@@ -18,7 +18,8 @@
  *                  "sweeps": [{"name": "h", "direction": [1, 0], "count": 100,
  *                              "sigma_px": 6}, ...]},
  *     "reflectance": {"cameras": [0, 1, 2, 3, 4, 5], "hdr": true,
- *                     "rotations": 11, "rotation_step_deg": 24, "lights": [0, 1, 2, 3]},
+ *                     "rotations": 11, "rotation_step_deg": 24, "lights": [0, 1, 2, 3],
+ *                     "between_sweeps": false},
  *     "keep": {"raw_exposures": false},
  *     "output": {"tile_px": 64} }
  *
@@ -61,6 +62,16 @@
  *   monitor (its cameras) → reflectance: monitors black, for each arc
  *   rotation (ascending at even positions, descending at odd ones, so the arc
  *   never rewinds) each light in turn.
+ * With reflectance "between_sweeps": true (and sweeps and more than one
+ * rotation) the light rotations are shot between the sweeps instead, so that
+ * the arc turns while the monitors sweep (every lamp is off then):
+ *   alpha → black, white → rotation 0's lights → sweep chunk 0 → rotation 1's
+ *   lights → ... → chunk R-2 → rotation R-1's lights,
+ * the sweeps (in the order above) cut into R - 1 consecutive chunks of
+ * floor((c + 1) n / (R - 1)) - floor(c n / (R - 1)) steps (n sweep steps).
+ * The sequencer starts the arc's turn to the next rotation at the chunk's
+ * first step (daemon/seq_rig.c). Only the order changes: names, patterns
+ * and captures are the same.
  *
  * Sweep geometry: direction d is the Gaussian's axis (unit, monitor pixels;
  * [1, 0] is a vertical stripe moving left to right, "horizontal" sweep). The
@@ -153,6 +164,7 @@ struct plan {
 	double rotation_step_deg;
 	size_t n_lights;
 	int light[PLAN_MAX_LIGHTS]; /* rig light indices */
+	bool between_sweeps;    /* the rotations between sweep chunks (above) */
 	bool keep_raw;
 	size_t tile_px;         /* EXR tile size, 16..1024 */
 

@@ -80,37 +80,32 @@ lat = max(m.get("latency_frames", 2) / m.get("refresh_hz", 60) for m in mons)
 warm = [l.get("warmup_ms", 0) / 1000 for l in rig["lights"]]
 ex = plan["exposure"]; br = ex["bracket_us"]; single = ex.get("single_us", br[len(br) // 2])
 hdr_all = ex.get("hdr", True)
-def shots(stage, dflt):
-    h = plan[stage].get("hdr", dflt) and hdr_all
-    return sum(br) / 1e6 if h else single / 1e6
-waits = 0.0; steps = 0; expo = 0.0; steps_pp = None
 pos = plan["turntable"]["positions"]; step_deg = plan["turntable"]["step_deg"]
-for p in range(pos):
-    if p: waits += move_s(step_deg, ot["max_speed_dps"], ot["accel_dps2"]) + ot["settle_ms"] / 1000
-    last = None
-    if "alpha" in plan:
-        for b in plan["alpha"]["backdrops"]:
-            waits += lat + shots("alpha", False); steps += 1; expo += shots("alpha", False)
-    if "envmatte" in plan:
-        e = plan["envmatte"]
-        # with "monitors" every sweep is shown on each listed monitor in turn
-        n_mon = len(e["monitors"]) if "monitors" in e else 1
-        n = int(e.get("black", False)) + int(e.get("white", False)) + n_mon * sum(s["count"] for s in e["sweeps"])
-        waits += n * (lat + shots("envmatte", True)); steps += n; expo += n * shots("envmatte", True)
-    if "reflectance" in plan:
-        r = plan["reflectance"]
-        # monitors go black once (one latency); each rotation moves the arc, each light warms up;
-        # a rotation's first lamp is switched on before the arc turns and warms up during the move
-        # (daemon/seq_rig.c seq_apply_step)
-        waits += lat
-        for k in range(r["rotations"]):
-            mv = move_s(r["rotation_step_deg"], lt["max_speed_dps"], lt["accel_dps2"]) + lt["settle_ms"] / 1000 if k else 0
-            waits += mv
-            for i, l in enumerate(r["lights"]):
-                w = max(0.0, warm[l] - mv) if i == 0 else warm[l]
-                waits += w + shots("reflectance", True); steps += 1; expo += shots("reflectance", True)
-    if steps_pp is None: steps_pp = steps
-waits *= scale; expo *= scale
+# the steps of a position in lib/plan.c plan_step's order: (kind, rotation, lamp)
+nb = len(plan["alpha"]["backdrops"]) if "alpha" in plan else 0
+e = plan.get("envmatte", {})
+n_bw = int(e.get("black", False)) + int(e.get("white", False)) if "envmatte" in plan else 0
+nsw = sum(s_["count"] for s_ in e.get("sweeps", []))
+em_mons = e.get("monitors", {"back": []})
+n_back = nsw if "envmatte" in plan and "back" in em_mons else 0
+n_bottom = nsw if "envmatte" in plan and "bottom" in em_mons else 0
+r = plan.get("reflectance", {})
+n_rot = r.get("rotations", 0) if "reflectance" in plan else 0
+lamps = r.get("lights", []) if "reflectance" in plan else []
+sweeps = [("sweep back", 0, 0)] * n_back + [("sweep bottom", 0, 0)] * n_bottom
+lights = [[("light", k, i) for i in range(len(lamps))] for k in range(n_rot)]
+order = [("alpha", 0, 0)] * nb + [("black, white", 0, 0)] * n_bw
+between = r.get("between_sweeps", False) and n_rot > 1 and sweeps and lamps
+if between:  # plan.h: each rotation's lights, then a chunk of the sweeps (R - 1 chunks)
+    for k in range(n_rot):
+        order += lights[k]
+        if k + 1 < n_rot:
+            order += sweeps[k * len(sweeps) // (n_rot - 1):(k + 1) * len(sweeps) // (n_rot - 1)]
+else:
+    order += sweeps + [x for rot in lights for x in rot]
+steps_pp = len(order); steps = steps_pp * pos
+kinds = ["alpha", "black, white", "sweep back", "sweep bottom", "light"]
+kn = {k: sum(1 for o_ in order if o_[0] == k) for k in kinds}
 s = socket.socket(socket.AF_UNIX); s.settimeout(7200); s.connect(sock)
 f = s.makefile("rw")
 f.write('{"jsonrpc":"2.0","method":"events.subscribe","params":{"events":["state"]},"id":1}\n')
@@ -129,77 +124,9 @@ wall = t_done - t_run
 f.write('{"jsonrpc":"2.0","method":"scan.status","id":3}\n'); f.flush()
 while True:
     m = json.loads(f.readline())
-    if m.get("id") == 3: ts = m["result"].get("time_s", {}); pa = m["result"].get("publish_ahead", {}); break
+    if m.get("id") == 3: ts = m["result"].get("time_s", {}); pa = m["result"].get("publish_ahead", {}); arc_ahead = m["result"].get("arc_ahead", {}); break
 # adaptive exposure: each step record says which bracket entries it shot (byte 18 of
 # JR_STEP_DONE, 0 = all; daemon/journal.h); the exposures not shot are no wait
-saved = 0.0; adaptive_steps = 0; saved_pos = {}
-if ex.get("mode", "fixed") == "adaptive":
-    jp = sorted(glob.glob("%s/*-%s/journal" % (spool, plan["name"])))[-1]
-    d = open(jp, "rb").read(); o = 0
-    while o + 24 <= len(d):
-        magic, n, seq, typ = struct.unpack_from("<4sIQH", d, o)
-        if magic != b"VTJR": break
-        pl = d[o + 20:o + 20 + n]
-        if typ == 2 and n >= 20 and pl[18]:
-            adaptive_steps += 1
-            sv = sum(br[i] for i in range(len(br)) if not pl[18] >> i & 1) / 1e6
-            saved += sv
-            sid = struct.unpack_from("<Q", pl, 0)[0]
-            saved_pos[sid // steps_pp] = saved_pos.get(sid // steps_pp, 0) + sv
-        o += 24 + n
-    waits -= saved * scale; expo -= saved * scale
-    print("adaptive exposure: %d steps shot part of the bracket, %.2f s of exposure not shot (time scale %g)" %
-          (adaptive_steps, saved * scale, scale))
-    per_pos = (waits + saved * scale) / pos / scale
-    for p_, sv in sorted(saved_pos.items()):
-        print("  position %d: waits %.1f s of the fixed bracket's %.1f s (%.1f %% less; time scale 1)" %
-              (p_, per_pos - sv, per_pos, 100 * sv / per_pos))
-# rig waits per step kind and position (time scale 1): the fixed bracket's, less what
-# adaptive exposure did not shoot (the step order of lib/plan.c plan_step)
-nb = len(plan["alpha"]["backdrops"]) if "alpha" in plan else 0
-e = plan.get("envmatte", {})
-n_bw = int(e.get("black", False)) + int(e.get("white", False))
-nsw = sum(s_["count"] for s_ in e.get("sweeps", []))
-em_mons = e.get("monitors", {"back": []})
-n_back = nsw if "back" in em_mons else 0
-n_bottom = nsw if "bottom" in em_mons else 0
-def kind_of(k):
-    for name, n in (("alpha", nb), ("black, white", n_bw), ("sweep back", n_back), ("sweep bottom", n_bottom)):
-        if k < n: return name
-        k -= n
-    return "light"
-kinds = ["alpha", "black, white", "sweep back", "sweep bottom", "light"]
-per_step = {"alpha": lat + shots("alpha", False), "black, white": lat + shots("envmatte", True),
-            "sweep back": lat + shots("envmatte", True), "sweep bottom": lat + shots("envmatte", True),
-            "light": shots("reflectance", True)}
-kn = {k: 0 for k in kinds}
-for k in range(steps_pp): kn[kind_of(k)] += 1
-fixed_kind = {k: kn[k] * per_step[k] for k in kinds}
-if "reflectance" in plan:
-    r = plan["reflectance"]
-    fixed_kind["light"] += sum(warm[l] for l in r["lights"]) * r["rotations"]
-    if r["lights"] and r["rotations"] > 1:  # the warm-ups hidden in the arc's moves
-        mv = move_s(r["rotation_step_deg"], lt["max_speed_dps"], lt["accel_dps2"]) + lt["settle_ms"] / 1000
-        fixed_kind["light"] -= (r["rotations"] - 1) * min(warm[r["lights"][0]], mv)
-fixed_pp = sum(fixed_kind.values())
-other = (waits + saved * scale) / pos / scale - fixed_pp  # motion, settling, the latency before the lights
-saved_kind = {}
-if ex.get("mode", "fixed") == "adaptive":
-    o = 0
-    while o + 24 <= len(d):
-        magic, n, seq, typ = struct.unpack_from("<4sIQH", d, o)
-        if magic != b"VTJR": break
-        pl = d[o + 20:o + 20 + n]
-        if typ == 2 and n >= 20 and pl[18]:
-            sid = struct.unpack_from("<Q", pl, 0)[0]
-            key = (sid // steps_pp, kind_of(sid % steps_pp))
-            saved_kind[key] = saved_kind.get(key, 0) + sum(br[i] for i in range(len(br)) if not pl[18] >> i & 1) / 1e6
-        o += 24 + n
-# publish ahead (daemon/seq_rig.c): a step whose step before was shot at the same angle with
-# every lamp off had its patterns published during that step's last exposure, lit at the
-# exposure's close + the margin: its latency wait is max(margin, latency - that exposure).
-# The first step of the scan is never (its cameras' clocks are not known yet). A step shot
-# again after an overlap costs the latency and its exposures once more.
 masks = {}
 if os.path.exists(spool):
     for jp in sorted(glob.glob("%s/*-%s/journal" % (spool, plan["name"])))[-1:]:
@@ -211,35 +138,89 @@ if os.path.exists(spool):
             if typ == 2 and n >= 20:
                 masks[struct.unpack_from("<Q", pl, 0)[0]] = pl[18]
             o += 24 + n
-def t_last(sid, kind):
-    if kind == "alpha": return single / 1e6 if not (plan["alpha"].get("hdr", False) and hdr_all) else max(br) / 1e6
-    mk = masks.get(sid, 0) if ex.get("mode", "fixed") == "adaptive" else 0
-    return max(br[i] for i in range(len(br)) if not mk or mk >> i & 1) / 1e6
-hidden_kind = {}; hidden = 0.0
+adaptive = ex.get("mode", "fixed") == "adaptive"
+def hdr_of(kind):
+    st = {"alpha": "alpha", "light": "reflectance"}.get(kind, "envmatte")
+    return plan[st].get("hdr", kind != "alpha") and hdr_all
+def shot_list(sid, kind):
+    if not hdr_of(kind): return [single / 1e6]
+    mk = masks.get(sid, 0) if adaptive else 0
+    return [br[i] / 1e6 for i in range(len(br)) if not mk or mk >> i & 1]
+# The rig's waits, step by step (time scale 1), as the sequencer runs them (daemon/seq_rig.c):
+#  - a step other than a light: the display latency, then its exposures. Published ahead (a
+#    step after one at the same angle with every lamp off, not the scan's first): its
+#    patterns light up at the last exposure's close + the margin, so max(margin, latency -
+#    that exposure) is left of the latency;
+#  - a light step: the monitors' latency if they had a pattern; a rotation's first lamp is
+#    switched on before the arc's turn is waited for, so it warms up during the turn. The
+#    turn itself: in the plain order between two light steps (max(turn, warm-up)); with the
+#    rotations between the sweeps it starts at the chunk's first step, and only what of it
+#    outlasts the chunk's waits is left (max(left + latency, warm-up));
+#  - the object turntable's move and settling before each position but the first.
+# A step shot again after an overlap costs the latency and its exposures once more.
+mv_arc = move_s(r.get("rotation_step_deg", 0), lt["max_speed_dps"], lt["accel_dps2"]) + lt["settle_ms"] / 1000 if n_rot else 0
+mv_obj = move_s(step_deg, ot["max_speed_dps"], ot["accel_dps2"]) + ot["settle_ms"] / 1000
+kind_w = {}; other = {}; saved_kind = {}; hidden_kind = {}
+waits = expo = saved = hidden = 0.0; adaptive_steps = 0
+for p_ in range(pos):
+    other[p_] = mv_obj if p_ else 0.0
+    prev = None; chunk = 0.0
+    for k, (kind, rot, lamp) in enumerate(order):
+        sid = p_ * steps_pp + k
+        sh = shot_list(sid, kind); t = sum(sh)
+        full = sum(br) / 1e6 if hdr_of(kind) else t
+        if full > t:
+            adaptive_steps += 1; saved += full - t
+            saved_kind[(p_, kind)] = saved_kind.get((p_, kind), 0) + full - t
+        if kind == "light":
+            lat_w = lat if prev is None or prev[0] != "light" else 0.0
+            warm_l = warm[lamps[lamp]]
+            if lamp == 0 and rot > 0:
+                left = max(0.0, mv_arc - chunk) if between else mv_arc
+                w = max(left + lat_w, warm_l) - left
+                other[p_] += left
+            else:
+                w = lat_w + warm_l
+            chunk = 0.0
+        else:
+            lw = lat
+            if pa_on and prev is not None and prev[0] != "light" and kind != "light" and sid > 1:
+                lw = max(pa_margin, lat - max(shot_list(sid - 1, prev[0])))
+                hidden += lat - lw
+                hidden_kind[(p_, kind)] = hidden_kind.get((p_, kind), 0) + lat - lw
+            w = lw
+            chunk += lw + t
+        kind_w[(p_, kind)] = kind_w.get((p_, kind), 0) + w + t
+        expo += t
+        prev = (kind, rot, lamp)
+    waits += other[p_] + sum(v for (q, _), v in kind_w.items() if q == p_)
+redo = pa.get("overlaps", 0) * (lat + sum(br) / 1e6) if pa_on else 0.0
+waits += redo
+waits *= scale; expo *= scale
+if adaptive:
+    print("adaptive exposure: %d steps shot part of the bracket, %.2f s of exposure not shot (time scale %g)" %
+          (adaptive_steps, saved * scale, scale))
+    for p_ in range(pos):
+        sv = sum(v for (q, _), v in saved_kind.items() if q == p_)
+        tot_p = other[p_] + sum(v for (q, _), v in kind_w.items() if q == p_)
+        print("  position %d: waits %.1f s of the fixed bracket's %.1f s (%.1f %% less; time scale 1)" %
+              (p_, tot_p, tot_p + sv, 100 * sv / (tot_p + sv)))
 if pa_on:
-    for sid in range(1, steps_pp * pos):
-        k = sid % steps_pp
-        if k == 0: continue
-        kp, kc = kind_of(k - 1), kind_of(k)
-        if kp == "light" or kc == "light" or sid - 1 == 0: continue
-        h = max(0.0, lat - max(pa_margin, lat - t_last(sid - 1, kp)))
-        hidden += h
-        hidden_kind[(sid // steps_pp, kc)] = hidden_kind.get((sid // steps_pp, kc), 0) + h
-    redo = pa.get("overlaps", 0) * (lat + sum(br) / 1e6)
-    hidden -= redo
-    waits -= hidden * scale
     print("published ahead: %.2f s of display latency hidden (time scale 1), less %.2f s for %d steps shot again" %
-          (hidden + redo, redo, pa.get("overlaps", 0)))
-print("rig waits per position and step kind (s, time scale 1; %s exposure%s):" %
-      (ex.get("mode", "fixed"), ", published ahead" if pa_on else ""))
+          (hidden, redo, pa.get("overlaps", 0)))
+aa = arc_ahead
+print("arc turned ahead (during steps with every lamp off): %d turns, the light steps waited %.2f s for them%s" %
+      (aa.get("turns", 0), aa.get("wait_s", 0), " (rotations between the sweeps)" if between else ""))
+print("rig waits per position and step kind (s, time scale 1; %s exposure%s%s):" %
+      (ex.get("mode", "fixed"), ", published ahead" if pa_on else "", ", rotations between the sweeps" if between else ""))
 print("| part | steps | " + " | ".join("position %d" % p_ for p_ in range(pos)) + " |")
 print("| --- | ---: |" + " ---: |" * pos)
 for k in kinds:
     if kn[k]:
-        print("| %s | %d | " % (k, kn[k]) + " | ".join("%.1f" % (fixed_kind[k] - saved_kind.get((p_, k), 0) - hidden_kind.get((p_, k), 0)) for p_ in range(pos)) + " |")
-print("| motion, settling, latencies outside steps | | " + " | ".join("%.1f" % other for p_ in range(pos)) + " |")
-print("| **per position** | %d | " % steps_pp + " | ".join("**%.1f**" % (fixed_pp + other - sum(v for (q, _), v in saved_kind.items() if q == p_) - sum(v for (q, _), v in hidden_kind.items() if q == p_)) for p_ in range(pos)) + " |")
-if pa_on and pa.get("overlaps", 0):
+        print("| %s | %d | " % (k, kn[k]) + " | ".join("%.1f" % kind_w.get((p_, k), 0) for p_ in range(pos)) + " |")
+print("| motion, settling outside steps | | " + " | ".join("%.1f" % other[p_] for p_ in range(pos)) + " |")
+print("| **per position** | %d | " % steps_pp + " | ".join("**%.1f**" % (other[p_] + sum(v for (q, _), v in kind_w.items() if q == p_)) for p_ in range(pos)) + " |")
+if redo:
     print("(the %.1f s of the %d steps shot again are in the total below, not in the table)" % (redo, pa.get("overlaps", 0)))
 print("| plan | size | time scale | steps | unavoidable waits s | wall s | ratio |")
 print("| --- | --- | --- | --- | --- | --- | --- |")

@@ -816,8 +816,10 @@ int simcam_render_window(struct simcam_world *w, int cam, uint64_t t_ns, uint64_
 		if (n_snap[m] && snap[m][0]->shot)
 			n += snprintf(spec + n, sizeof(spec) - (size_t)n, ";shot%d:%llx", m,
 				      (unsigned long long)snap[m][0]->shot);
+	/* with every lamp off the arc's angle changes nothing in the picture, nor in its
+	 * draws: a frame shot while the arc turns (daemon/seq_rig.c) is the same frame */
 	cap->seed = sensor_capture_seed(w->o.noise_seed, cam, cap->turntable_deg, spec, -1,
-					cap->arc_deg, exposure_ms);
+					any_light ? cap->arc_deg : 0.0, exposure_ms);
 	struct sensor_shot shot = { .exposure_ms = exposure_ms, .gain = gain, .noise = __atomic_load_n(&w->o.noise, __ATOMIC_RELAXED),
 				    .seed = cap->seed };
 	struct rig_camera c = w->rig.cam[cam];

@@ -3,6 +3,7 @@
 #include <stdio.h>
 #include <string.h>
 
+#include "lib/json_util.h"
 #include "lib/plan.h"
 #include "lib/rig.h"
 #include "tests/unit/check.h"
@@ -95,6 +96,98 @@ static void test_demo_enumeration(void)
 	CHECK(plan_step_has_camera(&p, &s, 4) && !plan_step_has_camera(&p, &s, 1));
 }
 
+/*
+ * Reflectance between the sweeps (plan.h): the paper plan's steps of a
+ * position are those of the plain order, each once; the arc changes rotation
+ * only across sweep steps (it turns while the monitors sweep), in the plain
+ * order's direction; every chunk between two rotations has the same length
+ * within one step.
+ */
+static void test_between_sweeps(void)
+{
+	json_t *doc;
+	struct plan on, off;
+	struct vt_err err = {{0}};
+	int rc = vtj_load("etc/plans/paper.json", &doc, &err);
+
+	CHECK(rc == 0);
+	if (rc)
+		return;
+	json_object_set_new(json_object_get(doc, "reflectance"), "between_sweeps", json_true());
+	CHECK_OK(plan_parse(doc, "paper (on)", &on, &err));
+	json_object_set_new(json_object_get(doc, "reflectance"), "between_sweeps", json_false());
+	CHECK_OK(plan_parse(doc, "paper (off)", &off, &err));
+	json_decref(doc);
+	CHECK(on.between_sweeps && !off.between_sweeps);
+	CHECK(on.steps_per_position == off.steps_per_position);
+	for (size_t pos = 0; pos < 2; pos++) {
+		size_t n = on.steps_per_position, chunk = 0, chunk_min = n, chunk_max = 0;
+		size_t turns = 0;
+		static char seen[700];
+		struct plan_step a, b, prev;
+		bool light_seen = false;
+		double last_arc = 0;
+		memset(&prev, 0, sizeof(prev));
+		memset(seen, 0, sizeof(seen));
+		CHECK(n < sizeof(seen));
+		for (size_t k = 0; k < n; k++) {
+			uint64_t id = pos * n + k;
+			CHECK_OK(plan_step(&on, id, 960, 540, 640, 640, &a));
+			CHECK(a.id == id && a.pos == pos && a.k == k);
+			/* the same step is somewhere in the plain order: find it by name */
+			bool found = false;
+			for (size_t j = 0; j < n && !found; j++) {
+				CHECK_OK(plan_step(&off, pos * n + j, 960, 540, 640, 640, &b));
+				if (!strcmp(a.stem, b.stem)) {
+					found = true;
+					CHECK(!seen[j]);
+					seen[j] = 1;
+					CHECK(a.stage == b.stage && a.light == b.light &&
+					      a.arc_deg == b.arc_deg && a.back.kind == b.back.kind &&
+					      a.back.offset_px == b.back.offset_px &&
+					      a.bottom.offset_px == b.bottom.offset_px &&
+					      a.n_cameras == b.n_cameras);
+				}
+			}
+			CHECK(found);
+			if (k < 3)
+				CHECK(a.stage == PLAN_ALPHA);
+			if (a.stage == PLAN_ENVMATTE)
+				chunk++;
+			if (a.stage == PLAN_REFLECTANCE) {
+				if (light_seen && prev.stage == PLAN_REFLECTANCE)
+					CHECK(a.arc_deg == prev.arc_deg); /* lamps of one rotation */
+				if (light_seen && prev.stage != PLAN_REFLECTANCE) {
+					/* a new rotation, after sweeps only, the arc never going back */
+					CHECK(prev.stage == PLAN_ENVMATTE && prev.light < 0);
+					CHECK(pos % 2 ? a.arc_deg < last_arc : a.arc_deg > last_arc);
+					chunk_min = chunk < chunk_min ? chunk : chunk_min;
+					chunk_max = chunk > chunk_max ? chunk : chunk_max;
+					turns++;
+				}
+				if (!light_seen)
+					CHECK(a.rotation == (pos % 2 ? 10u : 0u));
+				chunk = 0;
+				light_seen = true;
+				last_arc = a.arc_deg;
+			}
+			prev = a;
+		}
+		CHECK(prev.stage == PLAN_REFLECTANCE && prev.rotation == (pos % 2 ? 0u : 10u));
+		CHECK(turns == 10 && chunk_max <= chunk_min + 1 && chunk_min >= 60);
+	}
+	/* one rotation, or no sweeps: the plain order */
+	on.rotations = 1;
+	on.steps_per_position = off.steps_per_position = 3 + 600 + 4;
+	off.rotations = 1;
+	for (uint64_t id = 0; id < on.steps_per_position; id++) {
+		struct plan_step a, b;
+		CHECK_OK(plan_step(&on, id, 960, 540, 640, 640, &a));
+		CHECK_OK(plan_step(&off, id, 960, 540, 640, 640, &b));
+		CHECK(!strcmp(a.stem, b.stem));
+	}
+}
+
 static void test_sweep_offset(void)
 {
 	struct plan_sweep d = {"d", {0.6, 0.8}, 10, 4};
@@ -184,6 +277,7 @@ int main(int argc, char **argv)
 	check_init(argc, argv);
 	RUN(test_paper_counts);
 	RUN(test_demo_enumeration);
+	RUN(test_between_sweeps);
 	RUN(test_sweep_offset);
 	RUN(test_bad_plans);
 	return check_done();
