@@ -61,7 +61,7 @@ int cam_reconnect(struct camera *c, struct vt_err *err)
 		return rc;
 	c->st.reconnects++;
 	vt_info("camera", "%s: reconnected", c->rig.serial);
-	c->exposure_us = -1;
+	c->exposure_us = c->applied_us = -1;
 	if (exp > 0)
 		rc = c->ops->set_exposure(c, exp, err);
 	if (!rc)
@@ -90,6 +90,7 @@ static int capture_one(struct camera *c, double exposure_us, struct vt_image *dn
 			       c->index);
 	if (c->exposure_us != exposure_us) {
 		t0 = mono_s();
+		c->applied_us = -1; /* read back only when asked (cam_applied_exposure) */
 		rc = c->ops->set_exposure(c, exposure_us, err);
 		c->st.t_set_s += mono_s() - t0;
 		if (rc)
@@ -359,8 +360,13 @@ int cam_applied_exposure(struct camera *c, double exposure_us, double *applied_u
 			return rc;
 		c->exposure_us = exposure_us;
 	}
-	if (c->applied_us > 0)
-		*applied_us = c->applied_us;
+	if (c->applied_us <= 0) {
+		double got = exposure_us;
+		if (c->ops->read_exposure && (rc = c->ops->read_exposure(c, &got, err)))
+			return rc;
+		c->applied_us = got;
+	}
+	*applied_us = c->applied_us;
 	return 0;
 }
 double cam_dn_step(const struct camera *c) { return c->dn_step > 0 ? c->dn_step : 1; }

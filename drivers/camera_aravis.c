@@ -371,11 +371,24 @@ static int av_set_exposure(struct camera *c, double us, struct vt_err *err)
 		release(c);
 		return rc == -VT_EDEVICE ? -ENODEV : rc;
 	}
-	/* what it applied (its own step: the fake cameras' register holds whole µs) */
+	return 0;
+}
+
+/* What it applied (its own step: the fake cameras' register holds whole µs). */
+static int av_read_exposure(struct camera *c, double *applied_us, struct vt_err *err)
+{
+	struct arvcam *a = c->priv;
+	GError *ge = NULL;
+
+	if (!a || !a->cam)
+		return vt_errf(err, -ENODEV, "camera %s: not connected", c->rig.serial);
 	double got = arv_camera_get_exposure_time(a->cam, &ge);
-	if (ge)
+	if (ge) {
 		g_clear_error(&ge);
-	c->applied_us = got > 0 && isfinite(got) ? got : us;
+		return 0; /* cannot tell: *applied_us stays the request */
+	}
+	if (got > 0 && isfinite(got))
+		*applied_us = got;
 	return 0;
 }
 
@@ -486,6 +499,7 @@ const struct cam_ops cam_aravis_ops = {
 	.open = av_open,
 	.close = av_close,
 	.set_exposure = av_set_exposure,
+	.read_exposure = av_read_exposure,
 	.trigger = av_trigger,
 	.wait = av_wait,
 };

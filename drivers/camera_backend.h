@@ -14,6 +14,9 @@ struct cam_ops {
 	int (*open)(struct camera *c, struct vt_err *err);  /* find by serial, configure */
 	void (*close)(struct camera *c);
 	int (*set_exposure)(struct camera *c, double exposure_us, struct vt_err *err);
+	/* The exposure the camera applied, read back (optional: cam_applied_exposure only, so
+	 * that a scan's exposure changes cost one round trip, not two). */
+	int (*read_exposure)(struct camera *c, double *applied_us, struct vt_err *err);
 	int (*trigger)(struct camera *c, struct vt_err *err);
 	/* Wait for the triggered frame: 0, -VT_ETIMEOUT, -VT_EDEVICE (damaged), -ENODEV. */
 	int (*wait)(struct camera *c, int timeout_ms, struct vt_image *dn, struct vt_err *err);
@@ -25,8 +28,8 @@ struct camera {
 	int index;                  /* rig camera index, for messages */
 	double gain_db;
 	double exposure_us;         /* as set; < 0 unknown */
-	double applied_us;          /* what the camera applied for it (read back; set_exposure
-				     * sets it, the request where the camera cannot tell) */
+	double applied_us;          /* what the camera applied for it (read back by
+				     * cam_applied_exposure); < 0 not read since the last set */
 	double dn_step;             /* DN between frame codes (cam_dn_step); 0 unknown */
 	int frame_timeout_ms;       /* beyond the exposure */
 	struct cam_status st;
