@@ -265,6 +265,8 @@ int main(int argc, char **argv)
 		fprintf(stderr, "bench_hdr: %s\n", err.msg);
 		return 1;
 	}
+	/* the steps in the plain order (lib/plan.h): every BENCH_EVERY-th the same as before */
+	plan.between_sweeps = false;
 	int cam_list[RIG_MAX_CAMERAS];
 	size_t n_cams = 0;
 	{
