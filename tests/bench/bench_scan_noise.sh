@@ -54,10 +54,12 @@ last=$((POS - 1))
 tot() { sed -n 's/^| \*\*per position\*\* | [0-9]* | //p' "$out/$1.txt" | tr -d '*' | tr '|' ' '; }
 npos=$(jq .turntable.positions "$PLAN")
 echo
+# both at the last position (the object's move before it counted); the plan's total:
+# position 0 (no move before it; adaptive shoots the whole bracket there) + the others
 tot fixed | awk -v a="$(tot adaptive)" -v n="$npos" '{
-    f = $1; split(a, s, " "); ad = s[length(s)]
+    f0 = $1; f = $NF; split(a, s, " "); ad = s[length(s)]
     printf "per position: fixed %.1f s, adaptive %.1f s (the last position; %.1f %% less)\n", f, ad, 100 * (1 - ad / f)
-    printf "%d positions: fixed %.2f h, adaptive %.2f h (position 0 with the whole bracket); paper: 47.8 h\n", n, n * f / 3600, (f + (n - 1) * ad) / 3600 }'
+    printf "%d positions: fixed %.2f h, adaptive %.2f h (position 0 with the whole bracket); paper: 47.8 h\n", n, (f0 + (n - 1) * f) / 3600, (f0 + (n - 1) * ad) / 3600 }'
 
 # the true radiance of the last position's steps
 tt=$(jq --argjson p "$last" '.turntable.start_deg + $p * .turntable.step_deg' "$PLAN")
