@@ -379,11 +379,16 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 			const float *lobe = sp + RELIGHT_LOBE_CHANNEL;
 			double lob[3];
 			bool use_lobe = lobe[0] > 0 && lobe_in_cells(c, cl, &to_lab, lobe);
+			long sj = (long)sp[RELIGHT_SPIKE_CHANNEL] - 1;
 			if (use_lobe)
 				rlobe_eval(lobe, env, &to_lab, lob);
 			for (int k = 0; k < 3 && use_lobe; k++) {
 				float *o = &out->data[3 * i + (size_t)k];
-				*o = (float)((1 - lobe[0]) * *o + lobe[0] * lob[k]);
+				if (sj >= 0 && (size_t)sj < pca->n_images) /* a highlight over eq. 6's base */
+					*o = (float)fmax(0, *o - w[3 * (size_t)sj + (size_t)k] *
+								 sp[RELIGHT_SPIKE_CHANNEL + 1 + k]) + (float)lob[k];
+				else
+					*o = (float)((1 - lobe[0]) * *o + lobe[0] * lob[k]);
 			}
 			if (!(sp[0] > 0))
 				continue;
@@ -430,13 +435,15 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 	size_t n = pca->n_images, np = (size_t)pca->width * pca->height;
 	float *l = malloc(n * np * 3 * sizeof(float)); /* per image, pixel, channel: per unit power */
 	double *var = malloc(3 * n * sizeof(double));  /* per image, channel: the noise variance of l */
+	double *pwr = malloc(3 * n * sizeof(double));  /* per image, channel: the lamp's power */
 	struct vec3 *dir = malloc(n * sizeof(*dir));
 	int rc = 0;
 
 	memset(out, 0, sizeof(*out));
-	if (!l || !dir || !var) {
+	if (!l || !dir || !var || !pwr) {
 		free(l);
 		free(var);
+		free(pwr);
 		free(dir);
 		return -ENOMEM;
 	}
@@ -459,6 +466,7 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 		for (int k = 0; k < 3; k++) {
 			double pw = lt->radiance[k] * om, sd = pw > 0 ? pca->rms_bound / pw : 0;
 			var[3 * j + (size_t)k] = isfinite(sd) ? sd * sd : 0;
+			pwr[3 * j + (size_t)k] = pw;
 		}
 		for (size_t i = 0; i < np; i++)
 			for (int k = 0; k < 3; k++) {
@@ -504,6 +512,13 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 		for (size_t j = 0; j < n; j++)
 			memcpy(lp + 3 * j, l + (j * np + i) * 3, 3 * sizeof(float));
 		rlobe_fit(n, dir, lp, sdl, r_lamp, cap, o + RELIGHT_LOBE_CHANNEL);
+		if (!(o[RELIGHT_LOBE_CHANNEL] > 0)) {
+			double sr[3];
+			long sj = rlobe_spike(n, dir, lp, sdl, r_lamp, cap, o + RELIGHT_LOBE_CHANNEL, sr);
+			o[RELIGHT_SPIKE_CHANNEL] = (float)(sj + 1);
+			for (int k = 0; sj >= 0 && k < 3; k++)
+				o[RELIGHT_SPIKE_CHANNEL + 1 + k] = (float)(sr[k] * pwr[3 * (size_t)sj + (size_t)k]);
+		}
 		double s1 = 0, s2 = 0;
 		for (size_t j = 0; j < n; j++) {
 			const float *p = l + (j * np + i) * 3;
@@ -567,6 +582,7 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 	}
 	free(l);
 	free(var);
+	free(pwr);
 	free(dir);
 	free(nn);
 	free(sdl);

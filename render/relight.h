@@ -166,7 +166,15 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
  * sphere's pixels), and the beer's foam 0.9 - 0.95 (median, demo 80x60).
  */
 #define RELIGHT_LOBE_CHANNEL 10 /* channels 10 .. 17: the pixel's lobe, render/relight_lobe.h */
-#define RELIGHT_SMOOTH_CHANNELS (RELIGHT_LOBE_CHANNEL + 8)
+/*
+ * Channels 18 .. 21: a highlight over a smooth response (rlobe_spike): 1 +
+ * the light image j it is in (0: none) and the spike in that image (RGB, the
+ * image's units); the lobe channels then hold the highlight's lobe, and
+ * relight_view gives C' eq. 6 less w_j times the spike, plus the lobe in the
+ * map (the rest of the pixel's responses stay eq. 6's).
+ */
+#define RELIGHT_SPIKE_CHANNEL 18
+#define RELIGHT_SMOOTH_CHANNELS (RELIGHT_SPIKE_CHANNEL + 4)
 int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struct vt_image *out,
 		       struct vt_err *err);
 

@@ -1,6 +1,7 @@
 #include "render/relight_lobe.h"
 
 #include <math.h>
+#include <stdlib.h>
 #include <string.h>
 
 #define RL_MAXJ 64 /* lamps in one lobe's fit (a lobe near one lamp sees a handful) */
@@ -193,6 +194,68 @@ void rlobe_fit(size_t n, const struct vec3 *dir, const float *l, const double *s
 	out[4] = (float)sqrt(fmax(0, s2 - s2_lamp));
 	for (int k = 0; k < 3; k++)
 		out[5 + k] = (float)(2 * VT_PI * P[k] * s2);
+}
+
+static int cmp_dbl(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return (x > y) - (x < y);
+}
+
+/* The median of v[0 .. n) (n >= 1; v is reordered). */
+static double median(double *v, size_t n)
+{
+	qsort(v, n, sizeof(double), cmp_dbl);
+	return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
+}
+
+long rlobe_spike(size_t n, const struct vec3 *dir, const float *l, const double *sd, double r_lamp, double cap,
+		 float *out, double spike_rgb[3])
+{
+	memset(out, 0, RLOBE_CHANNELS * sizeof(float));
+	spike_rgb[0] = spike_rgb[1] = spike_rgb[2] = 0;
+	size_t top = 0, nb = 0;
+	double lmax = -1, nl[RL_MAXJ], nc[3][RL_MAXJ];
+	for (size_t j = 0; j < n; j++) {
+		double y = lum(l + 3 * j);
+		if (y > lmax)
+			lmax = y, top = j;
+	}
+	/* the base at the strongest lamp: its neighbours' median, per channel */
+	for (size_t j = 0; j < n; j++) {
+		if (j == top || angle(dir[j], dir[top]) > 2 * cap)
+			continue;
+		if (nb == RL_MAXJ)
+			return -1;
+		nl[nb] = lum(l + 3 * j);
+		for (int k = 0; k < 3; k++)
+			nc[k][nb] = l[3 * j + (size_t)k];
+		nb++;
+	}
+	if (nb < 3)
+		return -1;
+	double excess_max = 0, tmp[RL_MAXJ];
+	memcpy(tmp, nl, nb * sizeof(double));
+	double base = median(tmp, nb), spike = lmax - base;
+	for (size_t i = 0; i < nb; i++)
+		excess_max = fmax(excess_max, nl[i] - base);
+	/* no base (the neighbours silent): rlobe_fit's case, left to it */
+	if (!(base > 3 * sd[top]) || !(spike > 3 * sd[top]) || !(spike > exp(2.0) * excess_max))
+		return -1;
+	float ls[3 * RL_MAXJ];
+	if (n > RL_MAXJ)
+		return -1;
+	memset(ls, 0, 3 * n * sizeof(float));
+	for (int k = 0; k < 3; k++) {
+		spike_rgb[k] = fmax(0, l[3 * top + (size_t)k] - median(nc[k], nb));
+		ls[3 * top + (size_t)k] = (float)spike_rgb[k];
+	}
+	rlobe_fit(n, dir, ls, sd, r_lamp, cap, out);
+	if (!(out[0] > 0)) {
+		spike_rgb[0] = spike_rgb[1] = spike_rgb[2] = 0;
+		return -1;
+	}
+	return (long)top;
 }
 
 /*

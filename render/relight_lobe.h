@@ -53,6 +53,28 @@
 void rlobe_fit(size_t n, const struct vec3 *dir, const float *l, const double *sd, double r_lamp,
 	       double cap, float *out);
 
+/*
+ * A highlight over a smooth response: one lamp's response stands far above a
+ * base its neighbours share (a glass wall whose mirror direction meets that
+ * lamp, over light the liquid scatters to it from every lamp alike). Neither
+ * model above fits it: the log-quadratic fails on the spike, and eq. 6 gives
+ * the spike the whole cell's light (a 20-degree patch for a lobe a few
+ * degrees wide; measured: beer, 160x120, night, p0 c0: 10x the truth at the
+ * glass above the foam, the spike 300 - 1000x its neighbours). Test (luminance):
+ * the strongest lamp j; its base, the median of the responses of the other
+ * lamps within 2 cell radii (at least 3 of them, else no test), above 3 noise
+ * sigmas (silent neighbours are rlobe_fit's one-lamp case, and one of two
+ * highlights far apart is not a highlight over a base); the spike, j's
+ * response less the base, above 3 noise sigmas and above e^2 times every other
+ * lamp's excess over the base within 2 cell radii (a lobe narrower than half a
+ * cell radius, as for rlobe_fit's lobes). The spike alone (per channel, j's
+ * response less its base, every other lamp 0) is then fitted by rlobe_fit's
+ * one-lamp rule into out (RLOBE_CHANNELS); *spike_rgb the spike per unit lamp
+ * power. Returns j, or -1 (out q = 0) when the pixel has no such highlight.
+ */
+long rlobe_spike(size_t n, const struct vec3 *dir, const float *l, const double *sd, double r_lamp, double cap,
+		 float *out, double spike_rgb[3]);
+
 /* The lobe's light in the map (lab frame: centre turned by to_lab), RGB. */
 void rlobe_eval(const float *lobe, const struct env_map *env, const struct mat3 *to_lab, double rgb[3]);
 

@@ -825,13 +825,15 @@ static int judge_cov_of(const char *spool, const struct rnd_model *m, struct jud
  */
 /* --truth-cosine-only: the judge's truth without the map's light samples (trace.c nee_env), for A/B */
 static bool g_truth_cosine_only;
+/* the truth's seed (--truth-noise renders it again at seed 2) */
+static uint64_t g_truth_seed = 1;
 
 static int judge_truth(const struct rnd_model *m, const struct judge_cov *jc, const struct scene *scene,
 		       const struct vcase *v, const struct env_map *env, int spp, struct vt_image *tparts,
 		       struct vt_image *talpha, uint8_t **label, struct vt_err *err)
 {
 	struct cov cv;
-	struct truth_render_opts to = { .spp = spp, .seed = 1, .threads = 0, .cosine_only = g_truth_cosine_only };
+	struct truth_render_opts to = { .spp = spp, .seed = g_truth_seed, .threads = 0, .cosine_only = g_truth_cosine_only };
 	*label = malloc(env->level[0].width * env->level[0].height);
 	if (!*label)
 		return vt_errf(err, -ENOMEM, "no memory for the map's labels");
@@ -1165,6 +1167,35 @@ static void print_lights_classes(struct rnd_model *m, const struct vcase *vc, co
 		img_free(&sm);
 		return;
 	}
+	/* BENCH_PIXELS="x,y x,y ...": the view's data at those pixels (diagnostics) */
+	const char *pl = getenv("BENCH_PIXELS");
+	struct vt_image li[64];
+	size_t nli = v->pca.n_images < 64 ? v->pca.n_images : 64;
+	memset(li, 0, sizeof(li));
+	for (size_t j = 0; pl && j < nli; j++)
+		pca_reconstruct(&v->pca, j, &li[j], &err);
+	for (const char *q = pl; q && *q;) {
+		unsigned px, py;
+		int nch;
+		if (sscanf(q, "%u,%u%n", &px, &py, &nch) != 2)
+			break;
+		q += nch;
+		while (*q == ' ')
+			q++;
+		if (px >= v->alpha.width || py >= v->alpha.height)
+			continue;
+		const float *smp = img_px(&sm, px, py);
+		printf("pixel %u,%u: alpha %.3f g %.3f lobe q %.2f sigma %.3f; own C' %.4g; truth lights %.4g; "
+		       "responses (lum, light/rotation):", px, py, img_px(&v->alpha, px, py)[0], smp[0],
+		       smp[RELIGHT_LOBE_CHANNEL], smp[RELIGHT_LOBE_CHANNEL + 4], lum(img_px(&own, px, py)),
+		       lum(img_px(tparts, px, py) + 3 * COV_LIGHTS));
+		for (size_t j = 0; j < nli; j++)
+			if (li[j].data)
+				printf(" %.3g", lum(img_px(&li[j], px, py)));
+		printf("\n");
+	}
+	for (size_t j = 0; j < nli; j++)
+		img_free(&li[j]);
 	enum { FOAM, DIFFUSE, RIM, SPECULAR, BACKGROUND, NCLASS };
 	static const char *cname[NCLASS] = { "foam", "diffuse (g > 0.5)", "rim (0.05 < alpha < 0.95)",
 					     "specular / refracting", "background (alpha <= 0.05)" };
@@ -1218,6 +1249,94 @@ static void print_lights_classes(struct rnd_model *m, const struct vcase *vc, co
 }
 
 /*
+ * --truth-noise (account-spool): the truth's own Monte Carlo noise. The truth
+ * is traced again at another seed; the two against each other, over the box,
+ * whole and per part (the full truth's peak), give the noise floor of any
+ * comparison with it: two independent estimates differ by sqrt(2) times the
+ * noise of one, so the truth is that PSNR + 3 dB from its limit, and a
+ * noise-free render of the limit no closer to the truth than that.
+ */
+static bool g_truth_noise;
+
+static void print_truth_noise(const struct rnd_model *m, const struct judge_cov *jc, const struct scene *scene,
+			      const struct vcase *v, const struct env_map *env, int spp,
+			      const struct vt_image *tparts, const struct light_split *ls, const size_t box[4])
+{
+	struct vt_image t2 = { 0 }, a2 = { 0 };
+	uint8_t *label = NULL;
+	struct vt_err err = { "" };
+	g_truth_seed = 2;
+	int rc = judge_truth(m, jc, scene, v, env, spp, &t2, &a2, &label, &err);
+	g_truth_seed = 1;
+	free(label);
+	if (rc) {
+		printf("(no truth noise: %s)\n", err.msg);
+		return;
+	}
+	double peak = 0, se[COV_N_PARTS + 1] = { 0 }, n = 0;
+	for (size_t y = box[1]; y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++)
+			for (int c = 0; c < 3; c++) {
+				double t = 0, u = 0;
+				for (int p = 0; p < COV_N_PARTS; p++) {
+					double a = img_px(tparts, x, y)[3 * p + c], b = img_px(&t2, x, y)[3 * p + c];
+					t += a;
+					u += b;
+					se[p] += (a - b) * (a - b);
+				}
+				peak = fmax(peak, t);
+				se[COV_N_PARTS] += (t - u) * (t - u);
+				n++;
+			}
+	printf("\nthe truth's noise (%d spp, seed 2 against seed 1, the full truth's peak): all %.2f dB", spp,
+	       10 * log10(peak * peak / (se[COV_N_PARTS] / n)));
+	for (int p = 0; p < COV_N_PARTS; p++)
+		printf(", %s %.2f dB", cov_part_name[p], 10 * log10(peak * peak / (se[p] / n)));
+	printf(" (a noise-free render of the limit comes within that + 3 dB of the truth at best)\n");
+	/* the render against each seed, and the pixels of the largest squared error against seed 1 */
+	double sr[2] = { 0, 0 }, top[5] = { 0 };
+	size_t tx[5] = { 0 }, ty[5] = { 0 };
+	for (size_t y = box[1]; y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++) {
+			double d1 = 0;
+			for (int c = 0; c < 3; c++) {
+				double t = 0, u = 0, r = 0;
+				for (int p = 0; p < COV_N_PARTS; p++) {
+					t += img_px(tparts, x, y)[3 * p + c];
+					u += img_px(&t2, x, y)[3 * p + c];
+					r += img_px(&ls->part, x, y)[3 * p + c];
+				}
+				sr[0] += (r - t) * (r - t);
+				sr[1] += (r - u) * (r - u);
+				d1 += (r - t) * (r - t);
+			}
+			for (int j = 0; j < 5; j++)
+				if (d1 > top[j]) {
+					for (int i = 4; i > j; i--)
+						top[i] = top[i - 1], tx[i] = tx[i - 1], ty[i] = ty[i - 1];
+					top[j] = d1, tx[j] = x, ty[j] = y;
+					break;
+				}
+		}
+	printf("render vs truth seed 1: %.2f dB, vs seed 2: %.2f dB; the 5 pixels of the largest error hold %.0f %% of "
+	       "it:", 10 * log10(peak * peak / (sr[0] / n)), 10 * log10(peak * peak / (sr[1] / n)),
+	       100 * (top[0] + top[1] + top[2] + top[3] + top[4]) / sr[0]);
+	for (int j = 0; j < 5; j++) {
+		double t = 0, u = 0, r = 0;
+		for (int p = 0; p < COV_N_PARTS; p++)
+			for (int c = 0; c < 3; c++) {
+				t += img_px(tparts, tx[j], ty[j])[3 * p + c] / 3;
+				u += img_px(&t2, tx[j], ty[j])[3 * p + c] / 3;
+				r += img_px(&ls->part, tx[j], ty[j])[3 * p + c] / 3;
+			}
+		printf(" (%zu,%zu) truth %.3g / %.3g render %.3g;", tx[j], ty[j], t, u, r);
+	}
+	printf("\n");
+	img_free(&t2);
+	img_free(&a2);
+}
+
+/*
  * The light-accounting table (print_accounting) of one view of an existing
  * spool with its hull, e.g. the demo's scan (tests/demo.sh): bench_render
  * --account-spool SPOOL [--scene beer] [--env NAME] [--views i] (i of
@@ -1237,6 +1356,7 @@ static int account_spool(const char *spool, const char *sc, const char *env_name
 		printf("FAIL bench_render: %s\n", err.msg);
 		return 1;
 	}
+	m.no_extrapolation = no_extrapolation;
 	snprintf(path, sizeof(path), "tests/sim/scenes/%s.json", sc);
 	int rc = scene_load(path, &scene, &err);
 	if (!rc)
@@ -1282,6 +1402,21 @@ static int account_spool(const char *spool, const char *sc, const char *env_name
 		       "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
 		print_accounting(stdout, sc, vn, env_name, &tparts, &ls, box, has_foam ? &foam : NULL, jc.covered, fl);
 		print_lights_classes(&m, &vc[k], &env.level[0], label, &tparts, &ls, box, has_foam ? &foam : NULL);
+		if (g_truth_noise)
+			print_truth_noise(&m, &jc, scene, &vc[k], &env, spp, &tparts, &ls, box);
+		const char *dump = getenv("BENCH_ACCOUNT_DUMP");
+		FILE *df = dump ? fopen(dump, "w") : NULL;
+		for (size_t y = box[1]; df && y < box[3]; y++) /* x y alpha foam, per part: truth render */
+			for (size_t x = box[0]; x < box[2]; x++) {
+				fprintf(df, "%zu %zu %.4f %d", x, y, img_px(&talpha, x, y)[0],
+					has_foam && img_px(&foam, x, y)[0] > 0.5f);
+				for (int p = 0; p < COV_N_PARTS; p++)
+					fprintf(df, " %.5g %.5g", lum(img_px(&tparts, x, y) + 3 * p),
+						lum(img_px(&ls.part, x, y) + 3 * p));
+				fprintf(df, "\n");
+			}
+		if (df)
+			fclose(df);
 	} else {
 		printf("FAIL bench_render: %s\n", err.msg);
 	}
@@ -1345,6 +1480,8 @@ int main(int argc, char **argv)
 			paper_em = true;
 		else if (!strcmp(argv[i], "--no-footprint-floor"))
 			floor = false;
+		else if (!strcmp(argv[i], "--truth-noise"))
+			g_truth_noise = true;
 		else if (!strcmp(argv[i], "--truth-cosine-only"))
 			g_truth_cosine_only = true;
 		else if (!strcmp(argv[i], "--no-extrapolation"))

@@ -737,6 +737,101 @@ static void test_relight_lobe(void)
 	img_free(&img);
 }
 
+/*
+ * A highlight over a smooth response (render/relight_lobe.h rlobe_spike): a
+ * 2-degree lobe seen by lamp 17 alone, over a base every lamp sees (1 % of the
+ * highlight's peak, rising with the lamp's elevation, alike at every
+ * rotation: light scattered by a liquid behind a glass wall). Neither lobe
+ * model of rlobe_fit holds it, and eq. 6 gave the highlight the whole cell's
+ * light (beer, 160x120, night, p0 c0: 10x the truth above the foam). The map:
+ * 0.2, and 40 in a disc of 4 degrees 18 degrees from lamp 17, in its cell.
+ * The highlight's part of C' (C' less that of the base alone) against its
+ * truth: the lobe is an upper bound (the widest lobe the silent lamps allow,
+ * so the patch's light reaches it) but nearer than eq. 6; and a base without
+ * the highlight has none.
+ */
+static void test_relight_spike_over_base(void)
+{
+	enum { NJ = 44 };
+	const struct rig *rig = &model.rig;
+	int32_t light[NJ];
+	float rot[NJ];
+	struct vec3 centre = v3(0, 0, rig->light_arc_z0_mm), ldir[NJ];
+	double lpow[NJ];
+	for (int j = 0; j < NJ; j++) {
+		light[j] = j % 4;
+		rot[j] = (float)(24 * (j / 4));
+		const struct rig_light *lt = &rig->light[light[j]];
+		double sr = lt->radius_mm / lt->distance_mm;
+		ldir[j] = v3_norm(v3_sub(rig_light_position(rig, (size_t)light[j], rot[j]), centre));
+		lpow[j] = lt->radiance[1] * 2 * VT_PI * (1 - sqrt(1 - sr * sr));
+	}
+	const struct rig_light *lt0 = &rig->light[0];
+	double r_lamp = asin(lt0->radius_mm / lt0->distance_mm), amp = 0.5;
+	double s2d = 2 * VT_PI / 180, s2e = sqrt(s2d * s2d + r_lamp * r_lamp / 2);
+	float mean[PCA_DIM], pc[PCA_DIM], coef[2][NJ];
+	for (int i = 0; i < PCA_DIM; i++)
+		mean[i] = 0, pc[i] = 1;
+	for (int j = 0; j < NJ; j++) {
+		double base = 0.01 * amp * (0.2 + fmax(0, ldir[j].z)) * lpow[j];
+		coef[0][j] = (float)base;
+		coef[1][j] = (float)(base + (j == 17 ? amp * s2d * s2d / (s2e * s2e) * lpow[j] : 0));
+	}
+	struct vec3 u = ldir[17], tu = v3_norm(v3_cross(u, v3(0, 0, 1)));
+	struct vec3 pp = v3_norm(v3_add(v3_scale(u, cos(18 * VT_PI / 180)), v3_scale(tu, sin(18 * VT_PI / 180))));
+	size_t MW = 512, MH = 256;
+	struct vt_image img = { 0 };
+	CHECK_OK(img_alloc(&img, MW, MH, 3, NULL));
+	double tr = 0;
+	for (size_t y = 0; y < MH; y++)
+		for (size_t x = 0; x < MW; x++) {
+			double pol = (y + 0.5) / (double)MH * VT_PI, az = (x + 0.5) / (double)MW * 2 * VT_PI - VT_PI;
+			struct vec3 d = v3(sin(pol) * cos(az), sin(pol) * sin(az), cos(pol));
+			double e = v3_dot(d, pp) > cos(4 * VT_PI / 180) ? 40 : 0.2;
+			for (int k = 0; k < 3; k++)
+				img_px(&img, x, y)[k] = (float)e;
+			double th = acos(fmax(-1, fmin(1, v3_dot(d, u))));
+			tr += amp * exp(-th * th / (2 * s2d * s2d)) * e * (2 * VT_PI / MW) * (VT_PI / MH) * sin(pol);
+		}
+	struct env_map m;
+	CHECK_OK(env_init(&m, &img, NULL));
+	unsigned flags = RELIGHT_SKIP_BACK | RELIGHT_SKIP_BOTTOM;
+	double c1[2][2]; /* [base, base + highlight][eq. 6 alone, with the models] */
+	float spike_ch[2];
+	struct vt_err err = { "" };
+	for (int h = 0; h < 2; h++) {
+		struct pca_block blk = { .bx = 0, .by = 0, .k = 1, .mean = mean, .pc = pc, .coef = coef[h] };
+		struct pca_model pm = { 0 };
+		pm.n_images = NJ;
+		pm.light = light;
+		pm.rotation_deg = rot;
+		pm.width = pm.height = PCA_BLOCK;
+		pm.n_blocks = 1;
+		pm.block = &blk;
+		pm.rms_bound = pm.rms_error = 1e-3 * amp * lpow[0];
+		struct vt_image sm = { 0 }, with = { 0 }, eq6 = { 0 };
+		CHECK_OK(relight_smoothness(rig, &pm, &sm, &err));
+		spike_ch[h] = sm.data[RELIGHT_SPIKE_CHANNEL];
+		CHECK_OK(relight_view(rig, &pm, 0, &m, 0, flags, NULL, &sm, &with, &err));
+		CHECK_OK(relight_view(rig, &pm, 0, &m, 0, flags, NULL, NULL, &eq6, &err));
+		c1[h][0] = eq6.data[1];
+		c1[h][1] = with.data[1];
+		img_free(&sm);
+		img_free(&with);
+		img_free(&eq6);
+	}
+	double hl = c1[1][1] - c1[0][1], he = c1[1][0] - c1[0][0];
+	printf("  a highlight over a base: the highlight's C' %.4g (eq. 6 %.4g), truth %.4g; image %g\n", hl, he,
+	       tr, spike_ch[1] - 1);
+	CHECK(spike_ch[0] == 0);
+	CHECK(spike_ch[1] == 18); /* 1 + image 17 */
+	CHECK(isfinite(hl));
+	CHECK(hl >= 0.9 * tr);
+	CHECK(hl - tr < 0.8 * (he - tr)); /* measured 0.0081 against 0.0107, truth 0.00077 */
+	env_free(&m);
+	img_free(&img);
+}
+
 /* Lab camera of view v with the object at its turntable angle. */
 static struct rig_camera lab_cam(size_t v)
 {
@@ -1474,6 +1569,7 @@ int main(int argc, char **argv)
 	RUN(test_relight_diffuse_plate);
 	RUN(test_relight_lobe);
 	RUN(test_relight_lobe_unseen_peak);
+	RUN(test_relight_spike_over_base);
 	RUN(test_captured_reproduces);
 	RUN(test_novel_alpha);
 	RUN(test_clear_results);
