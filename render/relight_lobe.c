@@ -239,9 +239,13 @@ long rlobe_spike(size_t n, const struct vec3 *dir, const float *l, const double 
 	double base = median(tmp, nb), spike = lmax - base;
 	for (size_t i = 0; i < nb; i++)
 		excess_max = fmax(excess_max, nl[i] - base);
-	/* no base (the neighbours silent): rlobe_fit's case, left to it */
-	if (!(base > 3 * sd[top]) || !(spike > 3 * sd[top]) || !(spike > exp(2.0) * excess_max))
+	if (!(spike > 3 * sd[top]) || !(spike > exp(2.0) * excess_max))
 		return -1;
+	/* without a base above noise, a second highlight far away of e^-2 the spike or more: two
+	 * highlights, not one over a base (rlobe_fit leaves them to eq. 6) */
+	for (size_t j = 0; !(base > 3 * sd[top]) && j < n; j++)
+		if (j != top && angle(dir[j], dir[top]) > 2 * cap && lum(l + 3 * j) - base > exp(-2.0) * spike)
+			return -1;
 	float ls[3 * RL_MAXJ];
 	if (n > RL_MAXJ)
 		return -1;

@@ -62,12 +62,13 @@ void rlobe_fit(size_t n, const struct vec3 *dir, const float *l, const double *s
  * degrees wide; measured: beer, 160x120, night, p0 c0: 10x the truth at the
  * glass above the foam, the spike 300 - 1000x its neighbours). Test (luminance):
  * the strongest lamp j; its base, the median of the responses of the other
- * lamps within 2 cell radii (at least 3 of them, else no test), above 3 noise
- * sigmas (silent neighbours are rlobe_fit's one-lamp case, and one of two
- * highlights far apart is not a highlight over a base); the spike, j's
+ * lamps within 2 cell radii (at least 3 of them, else no test); the spike, j's
  * response less the base, above 3 noise sigmas and above e^2 times every other
  * lamp's excess over the base within 2 cell radii (a lobe narrower than half a
- * cell radius, as for rlobe_fit's lobes). The spike alone (per channel, j's
+ * cell radius, as for rlobe_fit's lobes); and where the base is not above
+ * noise, no lamp beyond 2 cell radii with an excess of e^-2 the spike or more
+ * (two highlights far apart, which rlobe_fit leaves to eq. 6; measured, the
+ * base above noise required: night p0 c0 above 23.28 -> 22.68 dB). The spike alone (per channel, j's
  * response less its base, every other lamp 0) is then fitted by rlobe_fit's
  * one-lamp rule into out (RLOBE_CHANNELS); *spike_rgb the spike per unit lamp
  * power. Returns j, or -1 (out q = 0) when the pixel has no such highlight.

@@ -1337,6 +1337,136 @@ static void print_truth_noise(const struct rnd_model *m, const struct judge_cov 
 }
 
 /*
+ * --sampled-ceiling (account-spool): what the light arc measured of the map.
+ * The rig lit the object with 44 small lamps, not with the directions between
+ * them, so the light part's truth holds glints and refractions of the map's
+ * sources that no light image saw. The sampled map: every texel of the light
+ * part given to the cell of its nearest lamp (as seen from the arc's centre,
+ * render/coverage.h), each cell's light E_j put on a disc of that lamp's
+ * angular radius at its direction (E_j / Omega_disc: the light images'
+ * weights of eq. 6, render/relight.h, with each lamp as the rig's lamp), the
+ * other parts as they are. Its truth is eq. 6 with exact, noise-free light
+ * images and lamps at infinity: the ceiling of a reflectance field sampled at
+ * the lamps. Printed: that truth against the ceiling (the light arc's
+ * sampling), and the render against it (the fits), all and the light part.
+ */
+static bool g_sampled_ceiling;
+
+static void print_sampled_ceiling(const struct rnd_model *m, const struct judge_cov *jc, const struct scene *scene,
+				  const struct vcase *v, const struct env_map *env, int spp,
+				  const struct vt_image *tparts, const struct light_split *ls, const size_t box[4])
+{
+	struct vt_err err = { "" };
+	const struct vt_image *e0 = &env->level[0];
+	size_t W = e0->width, H = e0->height;
+	struct cov cv;
+	struct vt_image sm = { 0 }, t2 = { 0 }, a2 = { 0 };
+	uint8_t *label = malloc(W * H);
+	double *cell = calloc(3 * (jc->n ? jc->n : 1), sizeof(double)), *disc = calloc(jc->n ? jc->n : 1, sizeof(double));
+	int32_t *near = malloc(W * H * sizeof(int32_t));
+	int rc = !label || !cell || !disc || !near ? vt_errf(&err, -ENOMEM, "no memory") : 0;
+	if (!rc)
+		rc = cov_init(&m->rig, v->tt, NULL, jc->light, jc->rot, jc->n, &cv, &err);
+	if (!rc) {
+		cov_label_map(&cv, W, H, label);
+		rc = img_alloc(&sm, W, H, 3, &err);
+	}
+	for (size_t y = 0; !rc && y < H; y++) {
+		double po = ((double)y + 0.5) / (double)H * VT_PI, sp = sin(po), cp = cos(po);
+		double dom = (2 * VT_PI / (double)W) * (VT_PI / (double)H) * sp;
+		for (size_t x = 0; x < W; x++) {
+			double az = ((double)x + 0.5) / (double)W * 2 * VT_PI - VT_PI;
+			struct vec3 d = v3(sp * cos(az), sp * sin(az), cp);
+			size_t i = y * W + x;
+			near[i] = -1;
+			const float *p = img_px(e0, x, y);
+			if (label[i] != COV_LIGHTS) {
+				memcpy(img_px(&sm, x, y), p, 3 * sizeof(float));
+				continue;
+			}
+			double best = -2;
+			for (size_t j = 0; j < cv.n_lights; j++)
+				if (v3_dot(d, cv.light[j]) > best)
+					best = v3_dot(d, cv.light[j]), near[i] = (int32_t)j;
+			for (int c = 0; c < 3; c++)
+				cell[3 * near[i] + c] += p[c] * dom;
+		}
+	}
+	/* each lamp's disc (its texels' solid angle, so the cell's light is kept) */
+	for (int pass = 0; !rc && pass < 2; pass++)
+		for (size_t y = 0; y < H; y++) {
+			double po = ((double)y + 0.5) / (double)H * VT_PI, sp = sin(po), cp = cos(po);
+			double dom = (2 * VT_PI / (double)W) * (VT_PI / (double)H) * sp;
+			for (size_t x = 0; x < W; x++) {
+				double az = ((double)x + 0.5) / (double)W * 2 * VT_PI - VT_PI;
+				struct vec3 d = v3(sp * cos(az), sp * sin(az), cp);
+				for (size_t j = 0; j < cv.n_lights; j++) {
+					const struct rig_light *lt = &m->rig.light[jc->light[j]];
+					/* at least a texel's half-diagonal, so every disc holds a texel */
+					double r = fmax(asin(fmin(1, lt->radius_mm / lt->distance_mm)), 0.75 * VT_PI / (double)H);
+					if (v3_dot(d, cv.light[j]) < cos(r))
+						continue;
+					if (!pass)
+						disc[j] += dom;
+					else
+						for (int c = 0; c < 3; c++)
+							img_px(&sm, x, y)[c] += (float)(disc[j] > 0 ? cell[3 * j + c] / disc[j] : 0);
+				}
+			}
+		}
+	if (!rc) {
+		cov_free(&cv);
+		struct truth_render_opts to = { .spp = spp, .seed = g_truth_seed, .threads = 0,
+						.cosine_only = g_truth_cosine_only };
+		rc = truth_render_parts(&v->cam, scene, v->tt, &sm, label, COV_N_PARTS, &to, &t2, &a2, &err);
+	}
+	if (rc) {
+		printf("(no sampled ceiling: %s)\n", err.msg);
+	} else {
+		/* over the box, the full truth's peak: sampled vs ceiling, render vs sampled; all and lights */
+		double peak = 0, se[2][2] = { { 0 } }, n = 0, ml[3] = { 0, 0, 0 };
+		for (size_t y = box[1]; y < box[3]; y++)
+			for (size_t x = box[0]; x < box[2]; x++)
+				for (int c = 0; c < 3; c++) {
+					double t = 0, cl = 0, sa = 0, r = 0;
+					for (int p = 0; p < COV_N_PARTS; p++) {
+						t += img_px(tparts, x, y)[3 * p + c];
+						if (!(jc->covered & (1u << p)))
+							continue;
+						cl += img_px(tparts, x, y)[3 * p + c];
+						sa += img_px(&t2, x, y)[3 * p + c];
+						r += img_px(&ls->part, x, y)[3 * p + c];
+					}
+					peak = fmax(peak, t);
+					double tl = img_px(tparts, x, y)[3 * COV_LIGHTS + c], sl = img_px(&t2, x, y)[3 * COV_LIGHTS + c];
+					double rl = img_px(&ls->part, x, y)[3 * COV_LIGHTS + c];
+					se[0][0] += (sa - cl) * (sa - cl);
+					se[0][1] += (r - sa) * (r - sa);
+					se[1][0] += (sl - tl) * (sl - tl);
+					se[1][1] += (rl - sl) * (rl - sl);
+					ml[0] += tl;
+					ml[1] += sl;
+					ml[2] += rl;
+					n++;
+				}
+		printf("\nthe light arc's sampling (the map's light part on its lamps, %zu; the full truth's peak): "
+		       "sampled ceiling vs ceiling %.2f dB (light part %.2f dB), render vs sampled ceiling %.2f dB "
+		       "(light part %.2f dB); the light part's mean: ceiling %.4g, sampled %.4g, render %.4g\n",
+		       jc->n,
+		       10 * log10(peak * peak / (se[0][0] / n)), 10 * log10(peak * peak / (se[1][0] / n)),
+		       10 * log10(peak * peak / (se[0][1] / n)), 10 * log10(peak * peak / (se[1][1] / n)), ml[0] / n,
+		       ml[1] / n, ml[2] / n);
+	}
+	img_free(&sm);
+	img_free(&t2);
+	img_free(&a2);
+	free(label);
+	free(cell);
+	free(disc);
+	free(near);
+}
+
+/*
  * The light-accounting table (print_accounting) of one view of an existing
  * spool with its hull, e.g. the demo's scan (tests/demo.sh): bench_render
  * --account-spool SPOOL [--scene beer] [--env NAME] [--views i] (i of
@@ -1404,6 +1534,8 @@ static int account_spool(const char *spool, const char *sc, const char *env_name
 		print_lights_classes(&m, &vc[k], &env.level[0], label, &tparts, &ls, box, has_foam ? &foam : NULL);
 		if (g_truth_noise)
 			print_truth_noise(&m, &jc, scene, &vc[k], &env, spp, &tparts, &ls, box);
+		if (g_sampled_ceiling)
+			print_sampled_ceiling(&m, &jc, scene, &vc[k], &env, spp, &tparts, &ls, box);
 		const char *dump = getenv("BENCH_ACCOUNT_DUMP");
 		FILE *df = dump ? fopen(dump, "w") : NULL;
 		for (size_t y = box[1]; df && y < box[3]; y++) /* x y alpha foam, per part: truth render */
@@ -1480,6 +1612,8 @@ int main(int argc, char **argv)
 			paper_em = true;
 		else if (!strcmp(argv[i], "--no-footprint-floor"))
 			floor = false;
+		else if (!strcmp(argv[i], "--sampled-ceiling"))
+			g_sampled_ceiling = true;
 		else if (!strcmp(argv[i], "--truth-noise"))
 			g_truth_noise = true;
 		else if (!strcmp(argv[i], "--truth-cosine-only"))
