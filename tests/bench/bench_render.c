@@ -12,6 +12,7 @@
  *                            [--no-footprint-floor] [--no-extrapolation] [--truth-cosine-only] [--no-rim-lobes] [--all-scenes] [--env a,b,...]
  *                            [--views i,j,...] [--judge | --no-judge] [--plan FILE]
  *   build/bench/bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]
+ *                            [--truth-noise] [--sampled-ceiling]
  *
  * The default run ends with the judge (issue 14; judge_all() below; --judge
  * alone runs only it, --no-judge leaves it out, a diagnostic run with --diag,
@@ -23,6 +24,8 @@
  * rotations and monitors are set as above).
  * --account-spool: the light-accounting table of one view (judge_views() index)
  * of an existing spool with its hull, such as the demo's scan (tests/demo.sh).
+ * --truth-noise, --sampled-ceiling (account-spool): print_truth_noise(),
+ * print_sampled_ceiling() below.
  * --env white (account-spool and --diag): a uniform map of 1, each part's
  * energy apart from where the lobes point.
  *
@@ -1365,8 +1368,9 @@ static void print_sampled_ceiling(const struct rnd_model *m, const struct judge_
 	double *cell = calloc(3 * (jc->n ? jc->n : 1), sizeof(double)), *disc = calloc(jc->n ? jc->n : 1, sizeof(double));
 	int32_t *near = malloc(W * H * sizeof(int32_t));
 	int rc = !label || !cell || !disc || !near ? vt_errf(&err, -ENOMEM, "no memory") : 0;
+	bool have_cov = false;
 	if (!rc)
-		rc = cov_init(&m->rig, v->tt, NULL, jc->light, jc->rot, jc->n, &cv, &err);
+		have_cov = !(rc = cov_init(&m->rig, v->tt, NULL, jc->light, jc->rot, jc->n, &cv, &err));
 	if (!rc) {
 		cov_label_map(&cv, W, H, label);
 		rc = img_alloc(&sm, W, H, 3, &err);
@@ -1414,8 +1418,9 @@ static void print_sampled_ceiling(const struct rnd_model *m, const struct judge_
 				}
 			}
 		}
-	if (!rc) {
+	if (have_cov)
 		cov_free(&cv);
+	if (!rc) {
 		struct truth_render_opts to = { .spp = spp, .seed = g_truth_seed, .threads = 0,
 						.cosine_only = g_truth_cosine_only };
 		rc = truth_render_parts(&v->cam, scene, v->tt, &sm, label, COV_N_PARTS, &to, &t2, &a2, &err);
@@ -1569,7 +1574,8 @@ static const char usage[] =
 	"                    [--no-footprint-floor] [--no-extrapolation] [--no-rim-lobes]\n"
 	"                    [--all-scenes] [--env a,b,...] [--views i,j,...]\n"
 	"                    [--judge | --no-judge] [--plan FILE]\n"
-	"       bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]\n"
+	"       bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i] [--truth-noise]\n"
+	"                    [--sampled-ceiling]\n"
 	"The default run builds missing spools and ends with the judge (tens of minutes);\n"
 	"the options are described at the top of tests/bench/bench_render.c.\n";
 
