@@ -75,7 +75,7 @@ void rlobe_fit(size_t n, const struct vec3 *dir, const float *l, const double *s
  * Measured against main (render vs the coverage ceiling at captured views):
  * beer 160x120, 12 positions, views p0 c0 .. p10 c5, night 21.92 -> 24.01 dB,
  * bridge 26.95 -> 28.64, studio 26.55 -> 26.97, sunset 26.11 -> 26.48, park
- * 35.80 -> 35.84 (4 views); the quick judge (80x60, 4 positions, 20 maps)
+ * 34.93 -> 34.97, lab 27.08 -> 28.23 (all 36: 27.26 -> 28.22, none worse); the quick judge (80x60, 4 positions, 20 maps)
  * captured / novel: beer 24.27 / 21.78 -> 24.74 / 21.90, glass sphere
  * 23.88 / 22.28 -> 24.19 / 22.55, wine glass 23.42 / 22.55 -> 23.80 / 22.72,
  * mug 26.20 / 23.73 -> 26.21 / 23.73; the one map worse, glass sphere in sky
