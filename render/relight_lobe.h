@@ -53,6 +53,38 @@
 void rlobe_fit(size_t n, const struct vec3 *dir, const float *l, const double *sd, double r_lamp,
 	       double cap, float *out);
 
+/*
+ * A highlight over a smooth response: one lamp's response stands far above a
+ * base its neighbours share (a glass wall whose mirror direction meets that
+ * lamp, over light the liquid scatters to it from every lamp alike). Neither
+ * model above fits it: the log-quadratic fails on the spike, and eq. 6 gives
+ * the spike the whole cell's light (a 20-degree patch for a lobe a few
+ * degrees wide; measured: beer, 160x120, night, p0 c0: 10x the truth at the
+ * glass above the foam, the spike 300 - 1000x its neighbours). Test (luminance):
+ * the strongest lamp j; its base, the median of the responses of the other
+ * lamps within 2 cell radii (at least 3 of them, else no test); the spike, j's
+ * response less the base, above 3 noise sigmas and above e^2 times every other
+ * lamp's excess over the base within 2 cell radii (a lobe narrower than half a
+ * cell radius, as for rlobe_fit's lobes); and where the base is not above
+ * noise, no lamp beyond 2 cell radii with an excess of e^-2 the spike or more
+ * (two highlights far apart, which rlobe_fit leaves to eq. 6; measured, the
+ * base above noise required: night p0 c0 above 23.28 -> 22.68 dB). The spike alone (per channel, j's
+ * response less its base, every other lamp 0) is then fitted by rlobe_fit's
+ * one-lamp rule into out (RLOBE_CHANNELS); *spike_rgb the spike per unit lamp
+ * power. Returns j, or -1 (out q = 0) when the pixel has no such highlight.
+ * Measured against main (render vs the coverage ceiling at captured views):
+ * beer 160x120, 12 positions, views p0 c0 .. p10 c5, night 21.92 -> 24.01 dB,
+ * bridge 26.95 -> 28.64, studio 26.55 -> 26.97, sunset 26.11 -> 26.48, park
+ * 34.93 -> 34.97, lab 27.08 -> 28.23 (all 36: 27.26 -> 28.22, none worse); the quick judge (80x60, 4 positions, 20 maps)
+ * captured / novel: beer 24.27 / 21.78 -> 24.74 / 21.90, glass sphere
+ * 23.88 / 22.28 -> 24.19 / 22.55, wine glass 23.42 / 22.55 -> 23.80 / 22.72,
+ * mug 26.20 / 23.73 -> 26.21 / 23.73; the one map worse, glass sphere in sky
+ * (captured 24.39 -> 22.61), is one sun glint whose truth itself is 8.0 or
+ * 20.9 by the seed (160x120: sky +1.06 dB, 4 views).
+ */
+long rlobe_spike(size_t n, const struct vec3 *dir, const float *l, const double *sd, double r_lamp, double cap,
+		 float *out, double spike_rgb[3]);
+
 /* The lobe's light in the map (lab frame: centre turned by to_lab), RGB. */
 void rlobe_eval(const float *lobe, const struct env_map *env, const struct mat3 *to_lab, double rgb[3]);
 
