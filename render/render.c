@@ -11,6 +11,7 @@
 
 #include "lib/monoclock.h"
 #include "lib/parallel.h"
+#include "render/depth_refine.h"
 #include "render/env_blend.h"
 #include "render/lobe_reproject.h"
 #include "render/lobe_table.h"
@@ -28,6 +29,7 @@ void rnd_opts_default(struct rnd_opts *o)
 	o->threads = 0;
 	o->term_out = NULL;
 	o->no_rim_lobes = false;
+	o->no_depth_refine = false;
 }
 
 /* ---- per-viewpoint lookups ------------------------------------------------ */
@@ -149,6 +151,10 @@ static void cast_rows(void *ctx, size_t begin, size_t end, int thread)
 				ph->t = -1;
 				continue;
 			}
+			/* a diffuse surface behind the hull's: where the views agree (depth_refine.h) */
+			if (s->only_view < 0 && !s->o.no_depth_refine && !s->m->no_extrapolation)
+				hit.t = rnd_refine_depth(s->m, (uint32_t)hit.point, m3_apply(&s->to_obj, o),
+							 m3_apply(&s->to_obj, d), hit.t, s->eye, s->o.k);
 			ph->t = (float)hit.t;
 			ph->point = (uint32_t)hit.point;
 			ph->n[0] = (float)hit.n.x;

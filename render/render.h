@@ -195,6 +195,9 @@ struct rnd_opts {
 					 * frees (img_free); terms left out by `terms` are 0 */
 	bool no_rim_lobes;              /* rim pixels without their neighbour's C'' (render.c
 					 * rim_lobes), for before/after comparisons */
+	bool no_depth_refine;           /* shade at the hull's first hit, not at the depth where
+					 * the views agree on a diffuse point (render/depth_refine.h),
+					 * for before/after comparisons */
 };
 
 void rnd_opts_default(struct rnd_opts *o);

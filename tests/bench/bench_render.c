@@ -112,6 +112,8 @@
 static bool no_extrapolation;
 /* --no-rim-lobes: rim pixels without their neighbour's C'' (rnd_opts.no_rim_lobes) */
 static bool no_rim_lobes;
+/* --no-depth-refine: shade at the hull's first hit (rnd_opts.no_depth_refine) */
+static bool no_depth_refine;
 
 /* Process CPU seconds (all threads): the machine is shared, so wall time alone misleads. */
 static double cpu_s(void)
@@ -286,6 +288,7 @@ static int render_parts(struct rnd_model *m, const struct vt_image *env0, const 
 		struct rnd_opts o;
 		rnd_opts_default(&o);
 		o.no_rim_lobes = no_rim_lobes;
+		o.no_depth_refine = no_depth_refine;
 		o.term_out = &ls->term[p];
 		if ((rc = cov_mask_map(env0, label, 1u << p, &masked, err)))
 			break;
@@ -893,6 +896,141 @@ static double jmean(double s, int n)
 	return n ? s / n : NAN;
 }
 
+/*
+ * --judge-views: the error budget per judged view, summed over the maps: the
+ * render's squared error against the ceiling over the box, normalised by the
+ * ceiling's peak squared (what PSNR reads), split by part of the map (each
+ * part of the render, rnd_opts.term_out's renders in the masked map, against
+ * the truth's part; "none" against 0, as the ceiling has none) and by pixel
+ * class of the truth's alpha (0, edge, the foam, other 1). The parts' errors
+ * do not sum to the whole (cross terms); they say where it lies.
+ */
+static bool g_judge_views;
+
+enum { JV_ALL, JV_BACK, JV_BOTTOM, JV_LIGHTS, JV_NONE, JV_OUT, JV_EDGE, JV_FOAM, JV_IN, JV_N };
+static const char *const jv_name[JV_N] = { "all", "back", "bottom", "lights", "none",
+					   "alpha 0", "edge", "foam", "inside" };
+
+struct judge_vb {
+	double db, nse[JV_N], foam_t, foam_r, foam_tp[COV_N_PARTS], foam_rp[COV_N_PARTS];
+	int n, foam_n;
+};
+
+/* One frame's budget: out, ceil (W x H x 3), the parts (tparts, ls), truth's alpha, foam (or NULL). */
+static void judge_vb_add(struct judge_vb *vb, double db, const struct vt_image *out, const struct vt_image *ceil,
+			 const struct vt_image *tparts, const struct light_split *ls, const struct vt_image *talpha,
+			 const struct vt_image *foam, const size_t box[4], unsigned covered)
+{
+	double pk = box_peak(ceil, box), se[JV_N] = { 0 };
+	size_t n = 0;
+	if (!(pk > 0) || isnan(db))
+		return;
+	for (size_t y = box[1]; y < box[3]; y++)
+		for (size_t x = box[0]; x < box[2]; x++) {
+			const float *r = img_px(out, x, y), *c = img_px(ceil, x, y);
+			const float *tp = img_px(tparts, x, y), *rp = img_px(&ls->part, x, y);
+			double a = img_px(talpha, x, y)[0], d2 = 0;
+			for (int k = 0; k < 3; k++)
+				d2 += ((double)r[k] - c[k]) * ((double)r[k] - c[k]);
+			se[JV_ALL] += d2;
+			for (int p = 0; p < COV_N_PARTS; p++)
+				for (int k = 0; k < 3; k++) {
+					double t = (covered & (1u << p)) ? tp[3 * p + k] : 0, d = rp[3 * p + k] - t;
+					se[JV_BACK + p] += d * d;
+				}
+			int cls = a <= 0 ? JV_OUT : a < 0.999 ? JV_EDGE
+				  : foam && img_px(foam, x, y)[0] > 0.5f ? JV_FOAM : JV_IN;
+			se[cls] += d2;
+			n += 3;
+		}
+	for (int i = 0; i < JV_N; i++)
+		vb->nse[i] += se[i] / ((double)n * pk * pk);
+	vb->db += psnr_cap(db);
+	vb->n++;
+}
+
+/*
+ * $VT_JUDGE_SAVE=DIR (with --judge-views; $VT_JUDGE_SAVE_ENV: the map, default
+ * the first): each view's ceiling | render | the foam, 4x enlarged, as a PNG
+ * preview DIR/SCENE-VIEW.png (to look at, not judged).
+ */
+static void judge_save(const char *sc, size_t k, const struct vt_image *ceil, const struct vt_image *out,
+		       const struct vt_image *foam)
+{
+	const char *dir = getenv("VT_JUDGE_SAVE");
+	struct vt_image im = { 0 };
+	size_t w = ceil->width, h = ceil->height, z = 4;
+	if (!dir || img_alloc(&im, 3 * w * z, h * z, 3, NULL))
+		return;
+	for (size_t y = 0; y < h * z; y++)
+		for (size_t x = 0; x < 3 * w * z; x++) {
+			size_t pane = x / (w * z), sx = (x % (w * z)) / z, sy = y / z;
+			float *d = img_px(&im, x, y);
+			for (int c = 0; c < 3; c++)
+				d[c] = pane == 0   ? img_px(ceil, sx, sy)[c]
+				       : pane == 1 ? img_px(out, sx, sy)[c]
+				       : foam ? img_px(foam, sx, sy)[0] : 0;
+		}
+	char path[1024];
+	snprintf(path, sizeof(path), "%s/%s-v%02zu.png", dir, sc, k);
+	pngio_write_preview(path, &im, 0, NULL);
+	img_free(&im);
+}
+
+static void judge_vb_print(const char *sc, const struct vcase *vc, size_t nv, const struct judge_vb *vb)
+{
+	printf("\nerror budget of %s by view (--judge-views; means over the maps): render vs ceiling dB; its squared "
+	       "error over the box / (n peak^2) x 1e3, by part of the map (the render's part against the truth's; "
+	       "none against 0) and by pixel class of the truth's alpha (of all); foam render / truth\n\n"
+	       "| view | kind | dB |", sc);
+	for (int i = 0; i < JV_N; i++)
+		printf(" %s |", jv_name[i]);
+	printf(" foam r/t |\n|---|---|---|");
+	for (int i = 0; i < JV_N; i++)
+		printf("---|");
+	printf("---|\n");
+	double kind[2][JV_N] = { { 0 } };
+	int kn[2] = { 0, 0 };
+	for (size_t k = 0; k < nv; k++) {
+		const struct judge_vb *b = &vb[k];
+		if (!b->n)
+			continue;
+		int nov = !strcmp(vc[k].kind, "novel");
+		printf("| %s | %s | %.2f |", vc[k].name, vc[k].kind, b->db / b->n);
+		for (int i = 0; i < JV_N; i++) {
+			printf(" %.3f |", 1e3 * b->nse[i] / b->n);
+			kind[nov][i] += b->nse[i] / b->n;
+		}
+		kn[nov]++;
+		printf(" %.3f |\n", b->foam_t > 0 ? b->foam_r / b->foam_t : NAN);
+	}
+	for (int q = 0; q < 2; q++) {
+		if (!kn[q])
+			continue;
+		printf("| **%s mean** | | |", q ? "novel" : "captured");
+		for (int i = 0; i < JV_N; i++)
+			printf(" %.3f |", 1e3 * kind[q][i] / kn[q]);
+		printf(" |\n");
+	}
+	bool foam = false;
+	for (size_t k = 0; k < nv; k++)
+		foam |= vb[k].foam_n > 0;
+	if (foam) {
+		printf("\nthe foam by part (means over the maps of its mean luminance): truth / render\n\n| view |");
+		for (int p = 0; p < COV_N_PARTS; p++)
+			printf(" %s |", cov_part_name[p]);
+		printf("\n|---|---|---|---|---|\n");
+		for (size_t k = 0; k < nv; k++) {
+			if (!vb[k].foam_n)
+				continue;
+			printf("| %s |", vc[k].name);
+			for (int p = 0; p < COV_N_PARTS; p++)
+				printf(" %.4f / %.4f |", vb[k].foam_tp[p] / vb[k].foam_n, vb[k].foam_rp[p] / vb[k].foam_n);
+			printf("\n");
+		}
+	}
+}
+
 #define JUDGE_LOW_DB 30.0 /* the floor for a scene x environment mean */
 
 /*
@@ -929,6 +1067,8 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 		return -1;
 	}
 	struct vcase vc[JUDGE_VIEWS];
+	struct judge_vb vb[JUDGE_VIEWS];
+	memset(vb, 0, sizeof(vb));
 	size_t nv = judge_views(&m.rig, positions, 360.0 / (double)positions, w, h, vc);
 	for (size_t e = 0; e < ne; e++)
 		for (size_t k = 0; k < nv; k++) {
@@ -945,18 +1085,41 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 				struct rnd_stats st;
 				rnd_opts_default(&o);
 				o.no_rim_lobes = no_rim_lobes;
+				o.no_depth_refine = no_depth_refine;
 				if (!rnd_render(&m, &je[e].env, &vc[k].cam, vc[k].tt, &o, &out, NULL, &st, &err)) {
-					struct metrics ct, rcm, rt;
+					struct metrics ct, rcm = { .psnr_db = NAN }, rt;
 					struct judge_acc *ja = &acc[e][!strcmp(vc[k].kind, "novel")];
 					if (!metrics_compare(&ceil, &truth, &mask, &ct) &&
 					    !metrics_compare(&out, &ceil, &mask, &rcm) &&
 					    !metrics_compare(&out, &truth, &mask, &rt))
 						judge_add(ja, ct.psnr_db, rcm.psnr_db, rt.psnr_db);
 					struct vt_image foam = { 0 };
-					if (foam_mask(scene, &vc[k].cam, vc[k].tt, &je[e].env.level[0], &talpha, &foam))
+					bool has_foam = foam_mask(scene, &vc[k].cam, vc[k].tt, &je[e].env.level[0], &talpha,
+								  &foam);
+					if (has_foam)
 						judge_add_foam(ja, mean_lum(&truth, 0, box, &foam),
 							       mean_lum(&ceil, 0, box, &foam),
 							       mean_lum(&out, 0, box, &foam));
+					struct light_split ls;
+					memset(&ls, 0, sizeof(ls));
+					if (g_judge_views &&
+					    !render_parts(&m, &je[e].env.level[0], label, &vc[k].cam, vc[k].tt, &ls, &err)) {
+						judge_vb_add(&vb[k], rcm.psnr_db, &out, &ceil, &tparts, &ls, &talpha,
+							     has_foam ? &foam : NULL, box, jc.covered);
+						const char *se = getenv("VT_JUDGE_SAVE_ENV");
+						if (se ? !strcmp(se, je[e].name) : e == 0)
+							judge_save(sc, k, &ceil, &out, has_foam ? &foam : NULL);
+						if (has_foam) {
+							vb[k].foam_t += mean_lum(&truth, 0, box, &foam);
+							vb[k].foam_r += mean_lum(&out, 0, box, &foam);
+							for (int p = 0; p < COV_N_PARTS; p++) {
+								vb[k].foam_tp[p] += mean_lum(&tparts, 3 * (size_t)p, box, &foam);
+								vb[k].foam_rp[p] += mean_lum(&ls.part, 3 * (size_t)p, box, &foam);
+							}
+							vb[k].foam_n++;
+						}
+					}
+					light_split_free(&ls);
 					img_free(&foam);
 					*render_s += st.seconds;
 					(*n_frames)++;
@@ -976,6 +1139,8 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 			img_free(&mask);
 			free(label);
 		}
+	if (g_judge_views)
+		judge_vb_print(sc, vc, nv, vb);
 	rnd_model_free(&m);
 	scene_free(scene);
 	return 0;
@@ -1299,7 +1464,8 @@ static int account_spool(const char *spool, const char *sc, const char *env_name
 static const char usage[] =
 	"usage: bench_render [--quick] [--size WxH] [--positions N] [--rotations N]\n"
 	"                    [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]\n"
-	"                    [--no-footprint-floor] [--no-extrapolation] [--no-rim-lobes]\n"
+	"                    [--no-footprint-floor] [--no-extrapolation] [--no-rim-lobes] [--no-depth-refine]\n"
+	"                    [--judge-views]\n"
 	"                    [--all-scenes] [--env a,b,...] [--views i,j,...]\n"
 	"                    [--judge | --no-judge] [--plan FILE]\n"
 	"       bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]\n"
@@ -1349,6 +1515,10 @@ int main(int argc, char **argv)
 			g_truth_cosine_only = true;
 		else if (!strcmp(argv[i], "--no-extrapolation"))
 			no_extrapolation = true;
+		else if (!strcmp(argv[i], "--no-depth-refine"))
+			no_depth_refine = true;
+		else if (!strcmp(argv[i], "--judge-views"))
+			g_judge_views = true;
 		else if (!strcmp(argv[i], "--no-rim-lobes"))
 			no_rim_lobes = true;
 		else if (!strcmp(argv[i], "--all-scenes"))
@@ -1607,6 +1777,7 @@ int main(int argc, char **argv)
 					struct rnd_stats st;
 					rnd_opts_default(&o);
 					o.no_rim_lobes = no_rim_lobes;
+					o.no_depth_refine = no_depth_refine;
 					o.terms = terms[t];
 					if (t == 3)
 						o.em_monitors = 1u << RIG_BACK;

@@ -1,0 +1,130 @@
+#include "render/depth_refine.h"
+
+#include <math.h>
+
+#include "render/relight.h"
+#include "render/ulr.h"
+
+#define DEG (VT_PI / 180.0)
+#define REFINE_MAX_CAND 512 /* candidate viewpoints read per point (more: the first ones) */
+
+/* Channels 0 .. 9 of a view's smooth image (g, then b_c per channel) bilinear at (px, py). */
+static void smooth_at(const struct vt_image *im, double px, double py, double out[10])
+{
+	double x = px - 0.5, y = py - 0.5;
+	long x0 = (long)floor(x), y0 = (long)floor(y);
+	double fx = x - (double)x0, fy = y - (double)y0;
+	for (int c = 0; c < 10; c++)
+		out[c] = 0;
+	for (int j = 0; j < 2; j++)
+		for (int i = 0; i < 2; i++) {
+			long xi = x0 + i, yj = y0 + j;
+			xi = xi < 0 ? 0 : xi >= (long)im->width ? (long)im->width - 1 : xi;
+			yj = yj < 0 ? 0 : yj >= (long)im->height ? (long)im->height - 1 : yj;
+			double w = (i ? fx : 1 - fx) * (j ? fy : 1 - fy);
+			const float *p = img_px(im, (size_t)xi, (size_t)yj);
+			for (int c = 0; c < 10; c++)
+				out[c] += w * p[c];
+		}
+}
+
+static bool project_in(const struct rnd_view *v, struct vec3 p, double *px, double *py)
+{
+	return rig_camera_project(&v->cam, p, px, py) && *px >= 0 && *py >= 0 && *px < (double)v->cam.width &&
+	       *py < (double)v->cam.height;
+}
+
+/*
+ * The views' disagreement at p: the weighted spread of their Lambertian
+ * vectors (object frame) over their weighted mean square, plus 1 - g and the
+ * weight of the views p falls outside of; *g the blended g. INFINITY when
+ * views of less than half the weight see p in their image.
+ */
+static double disagreement(const struct rnd_model *m, const size_t *vi, const double *w, const struct mat3 *rot,
+			   size_t n, struct vec3 p, double *g)
+{
+	double b[ULR_MAX_K][9], wsum = 0, gs = 0, mean[9] = { 0 };
+	bool in[ULR_MAX_K];
+	*g = 0;
+	for (size_t j = 0; j < n; j++) {
+		const struct rnd_view *v = &m->view[vi[j]];
+		double px, py, s[10];
+		in[j] = project_in(v, p, &px, &py);
+		if (!in[j])
+			continue;
+		smooth_at(&v->smooth, px, py, s);
+		for (int c = 0; c < 3; c++) {
+			struct vec3 bo = m3_apply(&rot[j], v3(s[1 + 3 * c], s[2 + 3 * c], s[3 + 3 * c]));
+			b[j][3 * c] = bo.x;
+			b[j][3 * c + 1] = bo.y;
+			b[j][3 * c + 2] = bo.z;
+		}
+		wsum += w[j];
+		gs += w[j] * s[0];
+		for (int q = 0; q < 9; q++)
+			mean[q] += w[j] * b[j][q];
+	}
+	if (!(wsum >= 0.5))
+		return INFINITY;
+	*g = gs / wsum;
+	double spread = 0, size = 0;
+	for (int q = 0; q < 9; q++)
+		mean[q] /= wsum;
+	for (size_t j = 0; j < n; j++) {
+		if (!in[j])
+			continue;
+		for (int q = 0; q < 9; q++) {
+			double d = b[j][q] - mean[q];
+			spread += w[j] * d * d;
+			size += w[j] * b[j][q] * b[j][q];
+		}
+	}
+	spread /= wsum;
+	size /= wsum;
+	return (size > 0 ? spread / size : 1) + (1 - *g) + (1 - wsum);
+}
+
+double rnd_refine_depth(const struct rnd_model *m, uint32_t point, struct vec3 o, struct vec3 d, double t0,
+			struct vec3 eye, size_t k)
+{
+	const struct hull *h = &m->hull;
+	struct vec3 cen[REFINE_MAX_CAND], p0 = v3_madd(o, d, t0);
+	size_t cv[REFINE_MAX_CAND], nc = 0, idx[ULR_MAX_K], vi[ULR_MAX_K];
+	double w[ULR_MAX_K];
+	struct mat3 rot[ULR_MAX_K];
+	if (!(h->spacing > 0) || (size_t)point >= h->n_points)
+		return t0;
+	/* the candidates as the renderer has them: the views whose visibility bit holds the point */
+	for (size_t hv = 0; hv < h->n_views && nc < REFINE_MAX_CAND; hv++) {
+		long v = m->hull_to_view[hv];
+		double px, py;
+		if (v < 0 || !hull_visible(h, point, hv) || !m->view[v].smooth.data ||
+		    !project_in(&m->view[v], p0, &px, &py))
+			continue;
+		cen[nc] = m->view[v].cam.center;
+		cv[nc++] = (size_t)v;
+	}
+	size_t n = nc ? ulr_weights(p0, eye, cen, nc, k, idx, w) : 0;
+	if (n < 2) /* one view (the eye on a viewpoint) agrees with itself at every depth */
+		return t0;
+	for (size_t j = 0; j < n; j++) {
+		vi[j] = cv[idx[j]];
+		rot[j] = m3_rot_z(-m->view[vi[j]].turntable_deg * DEG);
+	}
+	double g0, c0 = disagreement(m, vi, w, rot, n, p0, &g0);
+	if (!isfinite(c0) || g0 < 0.5 * RND_REFINE_MIN_G)
+		return t0;
+	double best = c0, tb = t0;
+	for (int i = 1; i <= RND_REFINE_STEPS; i++) {
+		double t = t0 + (double)i * h->spacing, g;
+		struct vec3 p = v3_madd(o, d, t);
+		if (hull_occupancy(h, (const double[3]){ p.x, p.y, p.z }) < 0.5)
+			break;
+		double c = disagreement(m, vi, w, rot, n, p, &g);
+		if (c < best && g >= RND_REFINE_MIN_G) {
+			best = c;
+			tb = t;
+		}
+	}
+	return best < RND_REFINE_GAIN * c0 ? tb : t0;
+}

@@ -1,0 +1,48 @@
+/*
+ * render/depth_refine — where along a pixel's ray, inside the hull, a
+ * diffuse surface lies: the depth at which the viewpoints nearest the eye
+ * agree on its Lambertian model.
+ *
+ * The visual hull stands outside the object wherever the silhouettes cannot
+ * carve it: over a hollow (the beer's foam lies 13 mm below the hull's cap
+ * at the glass's rim) and between turntable positions (a cylinder seen from
+ * 4 positions is a square). A surface point on the hull projects into the
+ * blended viewpoints at different points of the object, so a novel view
+ * blends two offset images (double foam bands, the foam's edges mixed with
+ * the glass: its light 0.75 - 0.91 of the truth at the quick judge's novel
+ * views against 1.00 - 1.08 at captured ones). A diffuse point has the same
+ * Lambertian vector in every view (relight_smoothness: b_c = (rho_c / pi) n,
+ * measured in the lab frame with the object at the view's turntable angle,
+ * so turned back into the object frame it is the point's own), whatever the
+ * map; so along the ray the views' vectors agree at the surface and not
+ * elsewhere. Per pixel whose hull point the views call diffuse (blended
+ * weight g >= RND_REFINE_MIN_G), the ray is sampled inside the hull at steps
+ * of the hull's spacing, the k nearest viewpoints of the hull point (ULR,
+ * render/ulr.h: the renderer's weights) are read at each depth, and the depth
+ * whose weighted spread of the vectors, relative to their size, plus 1 - g
+ * is least is taken, when it is below RND_REFINE_GAIN of the hull point's.
+ * Refracting and mirror pixels (g near 0) keep the hull's depth, and so does
+ * a captured viewpoint (one view, weight 1: every depth agrees).
+ */
+#ifndef VT_RENDER_DEPTH_REFINE_H
+#define VT_RENDER_DEPTH_REFINE_H
+
+#include <stdint.h>
+
+#include "lib/vecmath.h"
+#include "render/model.h"
+
+#define RND_REFINE_MIN_G 0.5
+#define RND_REFINE_GAIN 0.5
+#define RND_REFINE_STEPS 48 /* the deepest sample, in hull spacings */
+
+/*
+ * The depth at which to shade the ray o + t d (object frame) whose first hull
+ * hit is at t0 on hull point `point`, for an eye at `eye` (object frame), k
+ * nearest viewpoints; t0 when the views' smooth images are absent, the point
+ * is not diffuse or no depth agrees better.
+ */
+double rnd_refine_depth(const struct rnd_model *m, uint32_t point, struct vec3 o, struct vec3 d, double t0,
+			struct vec3 eye, size_t k);
+
+#endif
