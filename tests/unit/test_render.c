@@ -12,11 +12,13 @@
 #include "lib/exrio.h"
 #include "lib/pngio.h"
 #include "lib/rig.h"
+#include "render/depth_refine.h"
 #include "render/envmap.h"
 #include "render/hullio.h"
 #include "render/env_blend.h"
 #include "render/lobe_reproject.h"
 #include "render/lobe_table.h"
+#include "render/raycast.h"
 #include "render/relight.h"
 #include "render/relight_lobe.h"
 #include "render/render.h"
@@ -1460,6 +1462,108 @@ static void test_two_lobes_one_class(void)
 	free(v.lobes[RIG_BACK].lobe);
 }
 
+/*
+ * A diffuse sphere of radius RD inside the hull's sphere (R0, the same
+ * centre), as the views' Lambertian models see it (relight_smoothness's
+ * layout: g, then b_c = (rho_c / pi) n per channel, in the lab frame with the
+ * object at the view's turntable angle), rho varying over the surface; the
+ * pixels that miss it are not diffuse (g 0). A novel eye between two
+ * positions: along rays to the diffuse sphere the refined depth is the inner
+ * sphere's, 15 mm behind the hull's (rnd_refine_depth returning the hull's
+ * depth fails); from a captured viewpoint and on pixels that are not
+ * diffuse the hull's depth stays.
+ */
+#define RD 25.0
+static double rho_at(struct vec3 q, int c)
+{
+	return 0.4 + 0.3 * sin(q.x / 4 + c) * cos(q.z / 5);
+}
+
+static void test_depth_refine_diffuse(void)
+{
+	struct vt_image saved[NPOS * 8];
+	size_t nv = model.n_views < NPOS * 8 ? model.n_views : NPOS * 8;
+	for (size_t v = 0; v < nv; v++) {
+		struct rnd_view *vw = &model.view[v];
+		struct mat3 to_lab = m3_rot_z(vw->turntable_deg * DEG);
+		saved[v] = vw->smooth;
+		memset(&vw->smooth, 0, sizeof(vw->smooth));
+		img_alloc(&vw->smooth, W, H, RELIGHT_SMOOTH_CHANNELS, NULL);
+		for (size_t y = 0; y < H; y++)
+			for (size_t x = 0; x < W; x++) {
+				struct vec3 o, d;
+				struct geom_shape sh;
+				struct geom_hit gh;
+				rig_camera_ray(&vw->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+				geom_sphere(&sh, C0, RD);
+				if (!geom_intersect(&sh, o, d, 0, INFINITY, true, &gh))
+					continue;
+				struct vec3 q = v3_madd(o, d, gh.t), n = v3_norm(v3_sub(q, C0));
+				float *px = img_px(&vw->smooth, x, y);
+				px[0] = 1;
+				for (int c = 0; c < 3; c++) {
+					struct vec3 b = m3_apply(&to_lab, v3_scale(n, rho_at(q, c) / VT_PI));
+					px[1 + 3 * c] = (float)b.x;
+					px[2 + 3 * c] = (float)b.y;
+					px[3 + 3 * c] = (float)b.z;
+				}
+			}
+	}
+	/* the eye: camera 1 of position 0 turned half a position (22.5 deg) about the table's axis */
+	struct mat3 half = m3_rot_z(22.5 * DEG);
+	struct vec3 eye = m3_apply(&half, model.view[1].cam.center);
+	size_t n = 0, near = 0, moved_far = 0;
+	double worst = 0;
+	for (int i = -3; i <= 3; i++)
+		for (int j = -3; j <= 3; j++) {
+			/* rays from the eye to points of the inner sphere facing it */
+			struct vec3 f = v3_norm(v3_sub(eye, C0));
+			struct vec3 r = v3_norm(v3_cross(f, v3(0, 0, 1))), u = v3_cross(r, f);
+			struct vec3 q = v3_add(C0, v3_scale(v3_norm(v3_add(f, v3_add(v3_scale(r, 0.12 * i),
+										    v3_scale(u, 0.12 * j)))), RD));
+			struct vec3 d = v3_norm(v3_sub(q, eye));
+			struct ray_hit hit;
+			struct geom_shape sh;
+			struct geom_hit gh;
+			geom_sphere(&sh, C0, RD);
+			if (!ray_cast(&model.hull, model.grid, eye, d, &hit) ||
+			    !geom_intersect(&sh, eye, d, 0, INFINITY, true, &gh))
+				continue;
+			double t = rnd_refine_depth(&model, (uint32_t)hit.point, eye, d, hit.t, eye, 4);
+			double e = fabs(t - gh.t);
+			n++;
+			near += e <= 1.5 * model.hull.spacing;
+			moved_far += fabs(hit.t - gh.t) > 10;
+			worst = fmax(worst, e);
+		}
+	printf("  %zu rays to the diffuse sphere: %zu refined within 1.5 h (h %.2f mm) of it, the hull's "
+	       "depth 10 mm or more off on %zu, worst %.2f mm\n", n, near, model.hull.spacing, moved_far, worst);
+	CHECK(n >= 30);
+	CHECK(moved_far == n);
+	CHECK(near >= n * 9 / 10);
+	/* from a captured viewpoint (its own camera centre) the hull's depth stays */
+	{
+		struct vec3 c0 = model.view[1].cam.center, d = v3_norm(v3_sub(C0, c0));
+		struct ray_hit hit;
+		CHECK(ray_cast(&model.hull, model.grid, c0, d, &hit));
+		CHECK(rnd_refine_depth(&model, (uint32_t)hit.point, c0, d, hit.t, c0, 4) == hit.t);
+	}
+	/* nothing diffuse (g 0 everywhere): the hull's depth */
+	for (size_t v = 0; v < nv; v++)
+		for (size_t i = 0; i < (size_t)W * H; i++)
+			model.view[v].smooth.data[i * RELIGHT_SMOOTH_CHANNELS] = 0;
+	{
+		struct vec3 d = v3_norm(v3_sub(C0, eye));
+		struct ray_hit hit;
+		CHECK(ray_cast(&model.hull, model.grid, eye, d, &hit));
+		CHECK(rnd_refine_depth(&model, (uint32_t)hit.point, eye, d, hit.t, eye, 4) == hit.t);
+	}
+	for (size_t v = 0; v < nv; v++) {
+		img_free(&model.view[v].smooth);
+		model.view[v].smooth = saved[v];
+	}
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -1486,6 +1590,7 @@ int main(int argc, char **argv)
 	RUN(test_footprint_render);
 	RUN(test_reflective_carried);
 	RUN(test_term_out);
+	RUN(test_depth_refine_diffuse);
 	rnd_model_free(&model);
 	env_free(&env);
 	return check_done();
