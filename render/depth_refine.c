@@ -94,15 +94,55 @@ double rnd_refine_depth(const struct rnd_model *m, uint32_t point, struct vec3 o
 	struct mat3 rot[ULR_MAX_K];
 	if (!(h->spacing > 0) || (size_t)point >= h->n_points)
 		return t0;
-	/* the candidates as the renderer has them: the views whose visibility bit holds the point */
-	for (size_t hv = 0; hv < h->n_views && nc < REFINE_MAX_CAND; hv++) {
+	/*
+	 * The candidates as the renderer has them: the views whose visibility bit
+	 * holds the point and whose image holds it. ulr_weights keeps the k of the
+	 * largest cosine to the eye, so those k are found first by the cosine
+	 * alone and only they are projected; when one of them misses its image,
+	 * every view is projected (rare).
+	 */
+	if (k > ULR_MAX_K)
+		k = ULR_MAX_K;
+	struct vec3 ve = v3_sub(eye, p0);
+	double lve = v3_len(ve), key[ULR_MAX_K];
+	size_t top[ULR_MAX_K], nt = 0;
+	for (size_t hv = 0; hv < h->n_views; hv++) {
 		long v = m->hull_to_view[hv];
-		double px, py;
-		if (v < 0 || !hull_visible(h, point, hv) || !m->view[v].smooth.data ||
-		    !project_in(&m->view[v], p0, &px, &py))
+		/* the eye on a viewpoint: that view's own image (as render.c's eye_on), at the hull's depth */
+		if (v >= 0 && !(v3_len(v3_sub(m->view[v].cam.center, eye)) > 1e-6))
+			return t0;
+		if (v < 0 || !hull_visible(h, point, hv) || !m->view[v].smooth.data)
 			continue;
-		cen[nc] = m->view[v].cam.center;
-		cv[nc++] = (size_t)v;
+		struct vec3 vc = v3_sub(m->view[v].cam.center, p0);
+		double l = v3_len(vc) * lve, cs = l > 0 ? v3_dot(vc, ve) / l : -2;
+		if (nt < k || cs > key[nt - 1]) {
+			size_t j = nt < k ? nt++ : nt - 1;
+			for (; j > 0 && key[j - 1] < cs; j--) {
+				key[j] = key[j - 1];
+				top[j] = top[j - 1];
+			}
+			key[j] = cs;
+			top[j] = (size_t)v;
+		}
+	}
+	bool all_in = true;
+	for (size_t j = 0; j < nt && all_in; j++) {
+		double px, py;
+		all_in = project_in(&m->view[top[j]], p0, &px, &py);
+		cen[nc] = m->view[top[j]].cam.center;
+		cv[nc++] = top[j];
+	}
+	if (!all_in) {
+		nc = 0;
+		for (size_t hv = 0; hv < h->n_views && nc < REFINE_MAX_CAND; hv++) {
+			long v = m->hull_to_view[hv];
+			double px, py;
+			if (v < 0 || !hull_visible(h, point, hv) || !m->view[v].smooth.data ||
+			    !project_in(&m->view[v], p0, &px, &py))
+				continue;
+			cen[nc] = m->view[v].cam.center;
+			cv[nc++] = (size_t)v;
+		}
 	}
 	size_t n = nc ? ulr_weights(p0, eye, cen, nc, k, idx, w) : 0;
 	if (n < 2) /* one view (the eye on a viewpoint) agrees with itself at every depth */
@@ -112,15 +152,26 @@ double rnd_refine_depth(const struct rnd_model *m, uint32_t point, struct vec3 o
 		rot[j] = m3_rot_z(-m->view[vi[j]].turntable_deg * DEG);
 	}
 	double g0, c0 = disagreement(m, vi, w, rot, n, p0, &g0);
-	if (!isfinite(c0) || g0 < 0.5 * RND_REFINE_MIN_G)
+	if (!isfinite(c0) || g0 < RND_REFINE_MIN_G)
 		return t0;
+	/* every second spacing, then the spacings either side of the best (half the reads) */
 	double best = c0, tb = t0;
-	for (int i = 1; i <= RND_REFINE_STEPS; i++) {
+	int ib = 0;
+	for (int i = 2; i <= RND_REFINE_STEPS; i += 2) {
 		double t = t0 + (double)i * h->spacing, g;
 		struct vec3 p = v3_madd(o, d, t);
 		if (hull_occupancy(h, (const double[3]){ p.x, p.y, p.z }) < 0.5)
 			break;
 		double c = disagreement(m, vi, w, rot, n, p, &g);
+		if (c < best && g >= RND_REFINE_MIN_G) {
+			best = c;
+			tb = t;
+			ib = i;
+		}
+	}
+	for (int s = -1; ib && s <= 1; s += 2) {
+		double t = t0 + (double)(ib + s) * h->spacing, g;
+		double c = disagreement(m, vi, w, rot, n, v3_madd(o, d, t), &g);
 		if (c < best && g >= RND_REFINE_MIN_G) {
 			best = c;
 			tb = t;

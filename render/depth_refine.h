@@ -34,7 +34,7 @@
 
 #define RND_REFINE_MIN_G 0.5
 #define RND_REFINE_GAIN 0.5
-#define RND_REFINE_STEPS 48 /* the deepest sample, in hull spacings */
+#define RND_REFINE_STEPS 24 /* the deepest sample, in hull spacings (a 4-position hull of the beer stands 14 mm, 9 h, outside it) */
 
 /*
  * The depth at which to shade the ray o + t d (object frame) whose first hull
