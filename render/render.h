@@ -142,6 +142,12 @@
  * counts already (bench_render --diag, white map, captured views, the
  * partly covered pixels' light against the truth's: glass sphere p0 c5
  * 1.30x -> 0.99x, beer p0 c0 1.22x -> 0.99x).
+ * A pixel whose hull point the views call diffuse (relight_smoothness g) is
+ * shaded deeper along its ray where the nearest views agree on its
+ * Lambertian vector (render/depth_refine.h): the hull stands above a hollow
+ * (the beer's foam 13 mm below its cap) and outside a round object between
+ * turntable positions, and there the views' images of the point were of
+ * different points of the object (double images).
  * A point no viewpoint sees (underneath the object) falls back to the k
  * nearest viewpoints it projects into, ignoring visibility (counted in
  * rnd_stats.unseen).

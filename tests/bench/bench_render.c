@@ -11,6 +11,7 @@
  *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
  *                            [--no-footprint-floor] [--no-extrapolation] [--truth-cosine-only] [--no-rim-lobes] [--all-scenes] [--env a,b,...]
  *                            [--views i,j,...] [--judge | --no-judge] [--plan FILE]
+ *                            [--judge-views] [--no-depth-refine]
  *   build/bench/bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]
  *
  * The default run ends with the judge (issue 14; judge_all() below; --judge
@@ -76,6 +77,11 @@
  * directions no light cell holds (render/relight.h relight_smoothness);
  * --no-rim-lobes without the rim pixels' C'' lent by their neighbours
  * (rnd_opts.no_rim_lobes).
+ * --judge-views (with --judge): the error budget per judged view over the
+ * maps (judge_vb_add: the squared error against the ceiling by part of the
+ * map and by pixel class, the foam by part); --judge --env a,b: the judge in
+ * those maps only; $VT_JUDGE_SAVE (judge_save): the views as PNGs.
+ * --no-depth-refine shades at the hull's first hit (render/depth_refine.h).
  * --no-footprint-floor renders the lobes as fitted,
  * without raising them to their pixels' footprints (render.h), for
  * before/after comparisons.
@@ -760,6 +766,19 @@ static int cmp_str(const void *a, const void *b)
 }
 
 /* Every probe of .cache/probes (sorted by name), then the formula maps; the count loaded. */
+static const char *g_judge_env_only; /* --judge --env a,b: those maps only */
+
+static bool judge_env_wanted(const char *name)
+{
+	if (!g_judge_env_only)
+		return true;
+	size_t n = strlen(name);
+	for (const char *p = g_judge_env_only; (p = strstr(p, name)); p += n)
+		if ((p == g_judge_env_only || p[-1] == ',') && (p[n] == ',' || !p[n]))
+			return true;
+	return false;
+}
+
 static size_t judge_envs(struct judge_env *je, size_t max)
 {
 	glob_t g;
@@ -781,6 +800,8 @@ static size_t judge_envs(struct judge_env *je, size_t max)
 		names[nn++] = envgen_name[k];
 	for (size_t i = 0; i < nn && n < max; i++) {
 		struct vt_err err = { "" };
+		if (!judge_env_wanted(names[i]))
+			continue;
 		if (judge_env_load(names[i], &je[n].env, &err)) {
 			printf("bench_render: map %s: %s (skipped)\n", names[i], err.msg);
 			continue;
@@ -1550,8 +1571,10 @@ int main(int argc, char **argv)
 	if (account)
 		return account_spool(account, only_scene ? only_scene : "beer", env_list ? env_list : "city",
 				     view_list, 64);
-	if (judge_only)
+	if (judge_only) {
+		g_judge_env_only = env_list;
 		return judge_all(build, quick, W, H, positions, rotations, only_scene);
+	}
 	/* the issue's target scenes and the mug by default; --all-scenes or --scene: any of six */
 	static const char *const scenes_all[] = { "glass-sphere", "beer",	"mug",
 						  "mirror-ball",  "wine-glass", "frosted" };
