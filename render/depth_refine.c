@@ -152,7 +152,7 @@ double rnd_refine_depth(const struct rnd_model *m, uint32_t point, struct vec3 o
 		rot[j] = m3_rot_z(-m->view[vi[j]].turntable_deg * DEG);
 	}
 	double g0, c0 = disagreement(m, vi, w, rot, n, p0, &g0);
-	if (!isfinite(c0) || g0 < RND_REFINE_MIN_G)
+	if (!isfinite(c0) || g0 < 0.5 * RND_REFINE_MIN_G)
 		return t0;
 	/* every second spacing, then the spacings either side of the best (half the reads) */
 	double best = c0, tb = t0;

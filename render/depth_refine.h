@@ -15,12 +15,18 @@
  * measured in the lab frame with the object at the view's turntable angle,
  * so turned back into the object frame it is the point's own), whatever the
  * map; so along the ray the views' vectors agree at the surface and not
- * elsewhere. Per pixel whose hull point the views call diffuse (blended
- * weight g >= RND_REFINE_MIN_G), the ray is sampled inside the hull at steps
- * of the hull's spacing, the k nearest viewpoints of the hull point (ULR,
- * render/ulr.h: the renderer's weights) are read at each depth, and the depth
- * whose weighted spread of the vectors, relative to their size, plus 1 - g
- * is least is taken, when it is below RND_REFINE_GAIN of the hull point's.
+ * elsewhere. Per pixel whose hull point the views call half diffuse
+ * (blended weight g >= RND_REFINE_MIN_G / 2: where the views see the foam
+ * and the glass mixed), the ray is sampled inside the hull at every second
+ * spacing to RND_REFINE_STEPS and then either side of the best, the k
+ * nearest viewpoints of the hull point (ULR, render/ulr.h: the renderer's
+ * weights) read at each depth, and the depth whose weighted spread of the
+ * vectors, relative to their size, plus 1 - g is least is taken, when its g
+ * is >= RND_REFINE_MIN_G and its spread below RND_REFINE_GAIN of the hull
+ * point's. Measured (bench_render --judge --quick --scene beer, 20 maps):
+ * with the gate at RND_REFINE_MIN_G itself the foam was within 10 % in 15
+ * maps, with half of it in 19. Cost: demo scan, 512x512, CPU per frame
+ * (bench_frame --threads 1) 0.19 -> 0.22 s.
  * Refracting and mirror pixels (g near 0) keep the hull's depth, and so does
  * a captured viewpoint (one view, weight 1: every depth agrees).
  */
