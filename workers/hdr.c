@@ -8,6 +8,9 @@
 #define HDR_VAR_ROUNDS 2
 /* An exposure whose mean at the estimate is within this many sd of saturation is left out. */
 #define HDR_SAT_MARGIN_SD 3
+/* The floor's censoring is left out of an exposure's variance where the
+ * floor lies more than this many sd below its mean (its share < 1e-9). */
+#define HDR_CENS_SD 6
 
 /*
  * The camera's noise model: its "noise" block, or for a camera made in
@@ -63,6 +66,7 @@ struct exp_k {
 	double fs;              /* electrons of x = 1 */
 	double inv_a2;          /* 1 / a^2 */
 	double L_clear;         /* radiance below which the mean is clear of saturation */
+	double e_floor;         /* electrons below which the sensor reads its floor (dark level) */
 };
 
 /* Variance of one sample's radiance at true radiance L under the noise model. */
@@ -72,6 +76,37 @@ static inline double sample_var(const struct exp_k *k, double read2, double dx, 
 	double ve = (L > 0 ? L * k->a : 0) + read2 + q * q / 12;
 
 	return ve / (k->a * k->a);
+}
+
+/*
+ * One exposure's reading at estimate L, where the sensor clips at its floor:
+ * a sample at or below the dark level (censored) says only that the
+ * electrons X ~ N(mu, s^2) before the DN rounding (mu = L a, s^2 = mu +
+ * read^2) fell below e_floor, so it stands for E[X | X < e_floor] = mu -
+ * s lambda (lambda = phi(b) / Phi(b), b = (e_floor - mu) / s: the truncated
+ * normal's mean), written to *val (radiance). Dropping such samples, or
+ * taking them as the floor, biases a dim pixel high: a black frame by ~0.4
+ * sd, which every capture less the black frame then carries low (its dim
+ * tails, which set a lobe's width). A reading is X where X >= e_floor and
+ * the censored mean below: unbiased at the true L, with variance s^2 (1 -
+ * Phi(b) (1 - b lambda - lambda^2)) (the censored part has no spread) plus
+ * the DN step's q^2 / 12 where it is not censored. Returned is the weight,
+ * its inverse in radiance (a^2 / (mu + e0) clear of the floor, e0 = read^2 +
+ * q^2 / 12, as a sample's); L below 0 (an unbiased estimate near 0 can be)
+ * is taken as 0.
+ */
+static double reading_weight(const struct exp_k *k, double e0, double read2, double L, bool cens,
+			     double *val)
+{
+	double mu = L > 0 ? L * k->a : 0, s2 = mu + read2;
+	if (!cens && k->e_floor - mu < -HDR_CENS_SD * sqrt(s2))
+		return k->a * k->a / (mu + e0);
+	double s = sqrt(s2), b = (k->e_floor - mu) / s;
+	double p = 0.5 * erfc(-b * M_SQRT1_2);
+	double lam = p > 1e-300 ? exp(-0.5 * b * b) / (sqrt(2 * M_PI) * p) : -b;
+	if (cens)
+		*val = (mu - s * lam) / k->a;
+	return k->a * k->a / (s2 * (1 - p * (1 - b * lam - lam * lam)) + (1 - p) * (e0 - read2));
 }
 
 /*
@@ -161,15 +196,17 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 		double u = (-HDR_SAT_MARGIN_SD + sqrt(HDR_SAT_MARGIN_SD * HDR_SAT_MARGIN_SD + 4 * c)) / 2;
 		k[i].inv_a2 = 1 / (k[i].a * k[i].a);
 		k[i].L_clear = (u * u - read2) / k[i].a;
+		/* the floor: the dark level reads where the response is below half a DN above it */
+		k[i].e_floor = rig_curve_inverse(&ic.resp, 0.5 / ic.span) * k[i].fs;
 	}
 	for (size_t p = 0; p < w * h; p++) {
 		int f = HDR_OK;
 		for (int c = 0; c < 3; c++) {
 			double Li[HDR_MAX_EXPOSURES], dxi[HDR_MAX_EXPOSURES], hw[HDR_MAX_EXPOSURES];
 			double e0[HDR_MAX_EXPOSURES]; /* electrons^2: read noise and the DN step */
-			bool use[HDR_MAX_EXPOSURES];
+			bool use[HDR_MAX_EXPOSURES], cens[HDR_MAX_EXPOSURES];
 			bool all_sat = true, all_dark = true;
-			size_t n_use = 0, first = n;
+			size_t n_use = 0, n_cens = 0, first = n;
 			for (size_t i = 0; i < n; i++) {
 				double dn = ex[i].dn->data[p * 3 + c];
 				double y = isfinite(dn) ? (dn - ic.dark) / ic.span : 0;
@@ -185,6 +222,9 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 				 * not saturated, and above the floor (a sample at the dark level
 				 * may stand for negative electrons) */
 				use[i] = hat ? hw[i] > 0 : y < zhi && y > 0;
+				/* at or below the floor: censored (reading_weight), variance merge only */
+				cens[i] = !hat && isfinite(dn) && y <= 0;
+				n_cens += cens[i];
 				if (use[i]) {
 					n_use++;
 					if (first == n || k[i].a < k[first].a)
@@ -204,20 +244,24 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 					if (use[i])
 						sw2v += hw[i] * hw[i] * (L * k[i].a + e0[i]) * k[i].inv_a2;
 				V = sw2v / (den * den);
-			} else if (n_use) {
-				/* weights a^2 / (L a + e0): the inverse of each sample's variance at
-				 * the estimate L; only exposures clear of saturation at L (the
-				 * shortest usable always) */
+			} else if (n_use || n_cens) {
+				/* weights: the inverse of each exposure's reading variance at the
+				 * estimate L (a^2 / (L a + e0) clear of the floor; reading_var
+				 * near it, where a censored sample stands for its conditional
+				 * mean); only exposures clear of saturation at L (the shortest
+				 * usable always); a pixel at the floor everywhere starts at 0 */
 				double den = 0;
-				L = Li[first];
+				L = n_use ? Li[first] : 0;
 				for (int r = 0; r <= HDR_VAR_ROUNDS; r++) {
 					double num = 0;
 					den = 0;
 					for (size_t i = 0; i < n; i++) {
-						if (!use[i] || (i != first && !(L < k[i].L_clear)))
+						if (!(use[i] || cens[i]) ||
+						    (i != first && !cens[i] && !(L < k[i].L_clear)))
 							continue;
-						double wt = k[i].a * k[i].a / ((L > 0 ? L * k[i].a : 0) + e0[i]);
-						num += wt * Li[i];
+						double v = Li[i];
+						double wt = reading_weight(&k[i], e0[i], read2, L, cens[i], &v);
+						num += wt * v;
 						den += wt;
 					}
 					if (r < HDR_VAR_ROUNDS)

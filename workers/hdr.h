@@ -12,9 +12,13 @@
  *    quantisation (through the response's slope), divided by a_i^2 in
  *    radiance. The weights are evaluated at the merged estimate, not at each
  *    sample (weights from the sample itself bias dim pixels low): start from
- *    the longest usable exposure, then two rounds. Every sample the sensor
- *    did not clip is used: below saturation (normalised value z < z_hi) and
- *    above the dark level (z > 0);
+ *    the shortest usable exposure, then two rounds. Every sample below
+ *    saturation (normalised value z < z_hi) is used: above the dark level as
+ *    it reads; at or below it (the sensor clips at its floor) as censored,
+ *    standing for the mean of the noise model truncated at the floor, at the
+ *    estimate, with that reading's smaller variance (hdr.c reading_weight:
+ *    a black pixel stays unbiased, where dropping or flooring such samples
+ *    put it ~0.4 sd high, and may come out a little below 0);
  *  - with HDR_WEIGHT_HAT, the Debevec–Malik hat on the normalised value z in
  *    [0, 1], w(z) = min(z - z_lo, z_hi - z), zero for near-black (z <= z_lo)
  *    and saturated (z >= z_hi) samples (the merge before noise-awareness,
@@ -28,8 +32,8 @@
  * set to the smallest radiance that saturates the shortest exposure (a lower
  * bound, not a guess), with variance L^2; one dark in every exposure
  * (z <= z_lo) is flagged HDR_DARK and estimated from what it has (the
- * variance weights use every sample above the floor; a pixel at the floor
- * everywhere takes the longest exposure's value, 0). Never NaN.
+ * variance weights use every sample, censored ones as above; the hat takes
+ * the longest exposure's value where nothing is inside its limits). Never NaN.
  */
 #ifndef VT_HDR_H
 #define VT_HDR_H

@@ -111,6 +111,39 @@ static void test_honest_8bit(void)
 	check_honest(&cam, Ls, sizeof(Ls) / sizeof(Ls[0]), 21);
 }
 
+/*
+ * Radiance at and just above the sensor's floor: 0, 1.5 and 4.6 electrons in
+ * the longest exposure (read noise 4), through scansim's sensor, which clips
+ * at DN 0. A sample at the floor is censored; the merge takes it as its
+ * conditional mean under the noise model, so the mean stays unbiased (taking
+ * such samples as 0 or dropping them put a black pixel ~0.3 sd high: the black
+ * frame every sweep is less) and the reported variance is the spread's
+ * (within 20 % at 0, where the weights at each pixel's own estimate, above
+ * the truth in half of them, see a little more noise than there is).
+ */
+static void test_floor_censored(void)
+{
+	const struct rig_camera *cam = &rig.cam[0];
+	static const double e_long[] = { 0, 1.5, 4.6 };
+	double a = cam->e_per_radiance_ms * bracket[3];
+
+	for (size_t k = 0; k < 3; k++) {
+		struct vt_image dn[4];
+		struct hdr_exposure ex[4];
+		struct stats iv;
+		double L = e_long[k] / a, sd1 = sqrt(e_long[k] + cam->read_noise_e * cam->read_noise_e) / a;
+		expose_flat(cam, L, 91 + k, dn, ex);
+		merge_stats(cam, ex, HDR_WEIGHT_VARIANCE, &iv);
+		double bias = (iv.mean - L) / sqrt(iv.var_emp / NPX);
+		printf("  floor: %.1f e- in the longest: bias %+.2f sd of the mean (%+.3f sample sd), spread/reported %.3f\n",
+		       e_long[k], bias, (iv.mean - L) / sd1, iv.var_emp / iv.var_rep);
+		CHECK(fabs(iv.mean - L) < 0.05 * sd1);
+		CHECK(iv.var_emp / iv.var_rep > 0.8 && iv.var_emp / iv.var_rep < 1.2);
+		for (int e = 0; e < 4; e++)
+			img_free(&dn[e]);
+	}
+}
+
 /* Poisson(mean) + read noise, by inversion below 30 electrons. */
 /* the simulator's own draw (shot + read noise), so the merge is judged on the sensor's noise */
 static double draw_e(struct rng *r, double mean, double read)
@@ -195,8 +228,12 @@ static void test_weights(void)
 	CHECK_NEAR(L.data[3], sat, 1e-5 * sat);
 	CHECK_NEAR(V.data[3], sat * sat, 1e-3 * sat * sat);
 	CHECK(F.data[1] == HDR_SATURATED);
-	/* black in all: 0, a finite positive variance (read noise), flagged dark */
-	CHECK(L.data[6] == 0 && V.data[6] > 0 && isfinite(V.data[6]));
+	/* black in all: at the floor everywhere, the censored mean at 0 (within
+	 * one read-noise sd of the longest exposure below 0), a finite positive
+	 * variance below that sd's square, flagged dark */
+	double sd_long = cam->read_noise_e / (cam->e_per_radiance_ms * bracket[3]);
+	CHECK(L.data[6] < 0 && L.data[6] > -sd_long);
+	CHECK(V.data[6] > 0 && V.data[6] < sd_long * sd_long && isfinite(V.data[6]));
 	CHECK(F.data[2] == HDR_DARK);
 	/* valid in all four: the inverse-variance mean of the four, and
 	 * 1 / sum(1/v_i); the longest exposure carries the most weight */
@@ -255,6 +292,7 @@ int main(int argc, char **argv)
 	RUN(test_honest_12bit);
 	RUN(test_honest_8bit);
 	RUN(test_dark_level_and_gain);
+	RUN(test_floor_censored);
 	RUN(test_bad_limits);
 	return check_done();
 }
