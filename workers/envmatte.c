@@ -869,6 +869,79 @@ static void fit_amplitudes(struct pixel_fit *pf, int nl, struct em_fit *out)
 	}
 }
 
+/* Weighted RSS over every sweep of one lobe x with its grey amplitude x[0]
+ * refitted by linear least squares (x[0] is set). */
+static double rss_amp(const struct pixel_fit *pf, double *x)
+{
+	const struct em_sweepset *ss = pf->ss;
+	struct em_work *w = pf->w;
+	struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w, ss->mon_h, false, 0 };
+	full.edge = em_near_edge(x, 1, ss->mon_w, ss->mon_h);
+	x[0] = 1;
+	ems_predict(&full, 1, x, w->pred, NULL);
+	double rr = 0, ry = 0, yy = 0;
+	for (size_t k = 0; k < ss->n; k++) {
+		double q = w->w[k] * w->w[k];
+		rr += q * w->pred[k] * w->pred[k];
+		ry += q * w->pred[k] * w->ysum[k];
+		yy += q * w->ysum[k] * w->ysum[k];
+	}
+	x[0] = rr > 0 ? fmax(ry / rr, 0) : 0;
+	return yy - 2 * x[0] * ry + x[0] * x[0] * rr;
+}
+
+/*
+ * Weighted fits: a round lobe unless its elongation earns its keep. On
+ * sweeps much wider than the lobe (the demo's 36 px against a few px) each
+ * direction's response variance s_p^2 + d'Sigma d measures d'Sigma d to a
+ * few px^2 under the sensor's noise, about Sigma's own size; the three
+ * directions' noise then puts one eigenvalue of the fitted Sigma near 0 (the
+ * least eigenvalue of a noisy matrix is biased low), and the lobe comes out
+ * a line (sigma_minor at the solver's floor: on the noisy glass sphere the
+ * widths were 0.4x the noiseless fit's). The round lobe (Sigma = s^2 I, its
+ * s by golden section on the weighted RSS, the centre kept, the amplitude
+ * refitted) has two parameters fewer; it replaces x1 unless the elongated
+ * one is better by more than BIC's 2 ln n noise variances (the noise known:
+ * w->rss_unit, or the residual's if larger).
+ */
+static void prefer_round(struct pixel_fit *pf)
+{
+	struct em_lobe l;
+	double x[EMS_LOBE_PARAMS], a, b;
+	em_lobe_from_params(pf->x1, &l);
+	memcpy(x, pf->x1, sizeof(x));
+	x[5] = 0;
+	a = log(EM_SIGMA_MIN * 1.001);
+	b = log(2 * l.sigma_major + 1);
+	const double g = 0.5 * (sqrt(5.0) - 1);
+	double c = b - g * (b - a), d = a + g * (b - a), fc, fd;
+	x[3] = x[4] = c;
+	fc = rss_amp(pf, x);
+	x[3] = x[4] = d;
+	fd = rss_amp(pf, x);
+	for (int it = 0; it < 24 && b - a > 1e-3; it++) {
+		if (fc < fd) {
+			b = d, d = c, fd = fc;
+			c = b - g * (b - a);
+			x[3] = x[4] = c;
+			fc = rss_amp(pf, x);
+		} else {
+			a = c, c = d, fc = fd;
+			d = a + g * (b - a);
+			x[3] = x[4] = d;
+			fd = rss_amp(pf, x);
+		}
+	}
+	x[3] = x[4] = fc < fd ? c : d;
+	double rr = rss_amp(pf, x);
+	double s2 = fmax(pf->rss1 / (double)(pf->valid - EMS_LOBE_PARAMS), pf->w->rss_unit);
+	if (isfinite(rr) && x[0] > 0 && lobe_ok(x, pf->ss->mon_w, pf->ss->mon_h) &&
+	    (rr - pf->rss1) / s2 <= 2 * log((double)pf->valid)) {
+		memcpy(pf->x1, x, sizeof(x));
+		pf->rss1 = rr;
+	}
+}
+
 int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
 		 const float *y, struct em_fit *out)
 {
@@ -900,7 +973,10 @@ int em_fit_pixel_var(const struct em_sweepset *ss, const struct em_opts *o, stru
 		if ((pf.yy - pf.rss1) / s2 <= EMS_LOBE_PARAMS * log((double)pf.valid))
 			return 0;
 	}
-	fit_amplitudes(&pf, fit_two_lobes(&pf), out);
+	int nl = fit_two_lobes(&pf);
+	if (w->weighted && nl == 1)
+		prefer_round(&pf);
+	fit_amplitudes(&pf, nl, out);
 	return 0;
 }
 

@@ -895,6 +895,73 @@ static void test_weighted_sparse_sweeps(void)
 	em_work_free(w);
 }
 
+/*
+ * Lobe widths on sweeps much wider than the lobe (sigma 18 px against 1.5-3
+ * px, 30 sweeps, ~2.7 sweep sigmas apart: the demo plan's 36 px at 160x120),
+ * under honest shot noise (SNR 100 at the peak): each direction's response
+ * variance measures d'Sigma d to about Sigma's own size, and the fitted
+ * lobe's least eigenvalue went to the solver's floor (the least eigenvalue of
+ * a noisy matrix is biased low): the median geometric-mean width was 0.28x
+ * the truth when this was written (sigma_minor at the floor, the major axis
+ * longer: the trace about right). A round lobe unless the elongation earns
+ * its keep (BIC): median within 15 %, and the mean variance too.
+ */
+static int cmp_double(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return x < y ? -1 : x > y;
+}
+
+static void test_weighted_width_unbiased(void)
+{
+	setup(10, 8, 12, 0, 18);
+	static float clean[3 * 400], y[3 * 400], var[3 * 400];
+	struct em_opts o;
+	em_opts_default(&o);
+	struct em_work *w = em_work_new(&ss);
+	CHECK(w != NULL);
+	if (!w)
+		return;
+	enum { DRAWS = 100 };
+	double lr[DRAWS], sv = 0;
+	int n1 = 0;
+	for (int d = 0; d < DRAWS; d++) {
+		struct rng r;
+		rng_seed(&r, 7100 + (uint64_t)d);
+		struct tlobe l = { { 0.8, 0.7, 0.6 }, 60 + 360 * rng_uniform(&r),
+				   40 + 190 * rng_uniform(&r), 1.5 + 1.5 * rng_uniform(&r), 0,
+				   3 * rng_uniform(&r) };
+		l.smin = l.smaj * (0.6 + 0.4 * rng_uniform(&r));
+		synth(&plan, &l, 1, clean, 0, 1);
+		double peak = 0;
+		for (size_t i = 0; i < 3 * ss.n; i++)
+			peak = fmax(peak, clean[i]);
+		double K = peak / (100.0 * 100.0), r2 = 1e-4 * K * peak;
+		for (size_t i = 0; i < 3 * ss.n; i++) {
+			var[i] = (float)(K * fmax(clean[i], 0) + r2);
+			y[i] = (float)(clean[i] + sqrt(var[i]) * rng_normal(&r));
+		}
+		struct em_fit f;
+		CHECK_OK(em_fit_pixel_var(&ss, &o, w, y, var, &f));
+		if (f.count != 1)
+			continue;
+		const struct em_lobe *g = &f.lobe[0];
+		lr[n1++] = 0.5 * log(g->sigma_major * g->sigma_minor / (l.smaj * l.smin));
+		sv += (g->sigma_major * g->sigma_major + g->sigma_minor * g->sigma_minor) /
+		      (l.smaj * l.smaj + l.smin * l.smin);
+	}
+	CHECK(n1 >= DRAWS * 9 / 10);
+	if (n1 < 1)
+		return;
+	qsort(lr, (size_t)n1, sizeof(double), cmp_double);
+	printf("  narrow lobes on wide sweeps, SNR 100: %d of %d one-lobe fits, width / true: median %.3f"
+	       " (10 %% %.3f, 90 %% %.3f), mean variance %.3f\n",
+	       n1, DRAWS, exp(lr[n1 / 2]), exp(lr[n1 / 10]), exp(lr[9 * n1 / 10]), sv / n1);
+	CHECK(fabs(lr[n1 / 2]) < log(1.15));
+	CHECK(fabs(sv / n1 - 1) < 0.15);
+	em_work_free(w);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -910,6 +977,7 @@ int main(int argc, char **argv)
 	RUN(test_weighted_shot_noise);
 	RUN(test_weighted_no_signal);
 	RUN(test_weighted_sparse_sweeps);
+	RUN(test_weighted_width_unbiased);
 	RUN(test_four_directions);
 	RUN(test_saturated_and_dark);
 	RUN(test_sweepset_errors);
