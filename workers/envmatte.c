@@ -869,22 +869,21 @@ static void fit_amplitudes(struct pixel_fit *pf, int nl, struct em_fit *out)
 	}
 }
 
-/* Weighted RSS over every sweep of one lobe x with its grey amplitude x[0]
- * refitted by linear least squares (x[0] is set). */
-static double rss_amp(const struct pixel_fit *pf, double *x)
+/* Weighted RSS over the sweeps of p of one lobe x with its grey amplitude
+ * x[0] refitted by linear least squares (x[0] is set). */
+static double rss_amp(const struct pixel_fit *pf, struct ems_problem *p, double *x)
 {
 	const struct em_sweepset *ss = pf->ss;
-	struct em_work *w = pf->w;
-	struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w, ss->mon_h, false, 0 };
-	full.edge = em_near_edge(x, 1, ss->mon_w, ss->mon_h);
+	double *pred = pf->w->pred;
+	p->edge = em_near_edge(x, 1, ss->mon_w, ss->mon_h);
 	x[0] = 1;
-	ems_predict(&full, 1, x, w->pred, NULL);
+	ems_predict(p, 1, x, pred, NULL);
 	double rr = 0, ry = 0, yy = 0;
-	for (size_t k = 0; k < ss->n; k++) {
-		double q = w->w[k] * w->w[k];
-		rr += q * w->pred[k] * w->pred[k];
-		ry += q * w->pred[k] * w->ysum[k];
-		yy += q * w->ysum[k] * w->ysum[k];
+	for (size_t k = 0; k < p->n; k++) {
+		double q = p->w[k] * p->w[k];
+		rr += q * pred[k] * pred[k];
+		ry += q * pred[k] * p->y[k];
+		yy += q * p->y[k] * p->y[k];
 	}
 	x[0] = rr > 0 ? fmax(ry / rr, 0) : 0;
 	return yy - 2 * x[0] * ry + x[0] * x[0] * rr;
@@ -906,39 +905,49 @@ static double rss_amp(const struct pixel_fit *pf, double *x)
  */
 static void prefer_round(struct pixel_fit *pf)
 {
+	const struct em_sweepset *ss = pf->ss;
 	struct em_lobe l;
-	double x[EMS_LOBE_PARAMS], a, b;
+	struct ems_problem act = { ss->n, ss->sweep, pf->w->ysum, pf->w->w, ss->mon_w, ss->mon_h,
+				   false, 0 };
+	double x[EMS_LOBE_PARAMS], xf[EMS_LOBE_PARAMS];
 	em_lobe_from_params(pf->x1, &l);
+	/* both lobes on the sweeps the elongated one reaches (the others see
+	 * neither; the round one is no wider) */
+	if (pf->o->active_set)
+		active_problem(ss, pf->w, pf->x1, 1, pf->noise, &act);
+	memcpy(xf, pf->x1, sizeof(xf));
+	double rf = rss_amp(pf, &act, xf);
+	/* the RSS is quadratic in the round lobe's variance v where v is far
+	 * below the sweeps' (the response linear in it): a parabola through v
+	 * at the elongated lobe's two eigenvalues and their mean, its vertex */
+	double v0 = fmax(l.sigma_minor * l.sigma_minor, 1.0001 * EM_SIGMA_MIN * EM_SIGMA_MIN);
+	double v2 = fmax(l.sigma_major * l.sigma_major, 1.0001 * v0), v1 = 0.5 * (v0 + v2);
+	double vv[4] = { v0, v1, v2, 0 }, fv[4];
 	memcpy(x, pf->x1, sizeof(x));
 	x[5] = 0;
-	a = log(EM_SIGMA_MIN * 1.001);
-	b = log(2 * l.sigma_major + 1);
-	const double g = 0.5 * (sqrt(5.0) - 1);
-	double c = b - g * (b - a), d = a + g * (b - a), fc, fd;
-	x[3] = x[4] = c;
-	fc = rss_amp(pf, x);
-	x[3] = x[4] = d;
-	fd = rss_amp(pf, x);
-	for (int it = 0; it < 24 && b - a > 1e-3; it++) {
-		if (fc < fd) {
-			b = d, d = c, fd = fc;
-			c = b - g * (b - a);
-			x[3] = x[4] = c;
-			fc = rss_amp(pf, x);
-		} else {
-			a = c, c = d, fc = fd;
-			d = a + g * (b - a);
-			x[3] = x[4] = d;
-			fd = rss_amp(pf, x);
-		}
+	for (int i = 0; i < 3; i++) {
+		x[3] = x[4] = 0.5 * log(vv[i]);
+		fv[i] = rss_amp(pf, &act, x);
 	}
-	x[3] = x[4] = fc < fd ? c : d;
-	double rr = rss_amp(pf, x);
+	double d1 = (fv[1] - fv[0]) / (v1 - v0), d2 = (fv[2] - fv[1]) / (v2 - v1);
+	double curv = (d2 - d1) / (v2 - v0), best = 0;
+	int ib = fv[1] < fv[0] ? 1 : 0;
+	ib = fv[2] < fv[ib] ? 2 : ib;
+	if (curv > 0) {
+		vv[3] = 0.5 * (v0 + v1) - d1 / (2 * curv);
+		vv[3] = fmin(fmax(vv[3], 1.0001 * EM_SIGMA_MIN * EM_SIGMA_MIN), 4 * v2 + 1);
+		x[3] = x[4] = 0.5 * log(vv[3]);
+		fv[3] = rss_amp(pf, &act, x);
+		ib = fv[3] < fv[ib] ? 3 : ib;
+	}
+	best = vv[ib];
+	x[3] = x[4] = 0.5 * log(best);
+	double rr = rss_amp(pf, &act, x);
 	double s2 = fmax(pf->rss1 / (double)(pf->valid - EMS_LOBE_PARAMS), pf->w->rss_unit);
-	if (isfinite(rr) && x[0] > 0 && lobe_ok(x, pf->ss->mon_w, pf->ss->mon_h) &&
-	    (rr - pf->rss1) / s2 <= 2 * log((double)pf->valid)) {
+	if (isfinite(rr) && isfinite(rf) && x[0] > 0 && lobe_ok(x, ss->mon_w, ss->mon_h) &&
+	    (rr - rf) / s2 <= 2 * log((double)pf->valid)) {
 		memcpy(pf->x1, x, sizeof(x));
-		pf->rss1 = rr;
+		pf->rss1 += rr - rf;
 	}
 }
 
