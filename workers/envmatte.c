@@ -919,9 +919,15 @@ static void prefer_round(struct pixel_fit *pf)
 	double rf = rss_amp(pf, &act, xf);
 	/* the RSS is quadratic in the round lobe's variance v where v is far
 	 * below the sweeps' (the response linear in it): a parabola through v
-	 * at the elongated lobe's two eigenvalues and their mean, its vertex */
+	 * at the elongated lobe's two eigenvalues and their mean */
+	double sp2 = INFINITY;
+	for (size_t k = 0; k < ss->n; k++)
+		sp2 = fmin(sp2, ss->sweep[k].sigma2);
+	/* spread to 1 % of the narrowest sweep's variance at least (still far
+	 * below it), so that the parabola is defined where both eigenvalues sit
+	 * at the floor */
 	double v0 = fmax(l.sigma_minor * l.sigma_minor, 1.0001 * EM_SIGMA_MIN * EM_SIGMA_MIN);
-	double v2 = fmax(l.sigma_major * l.sigma_major, 1.0001 * v0), v1 = 0.5 * (v0 + v2);
+	double v2 = fmax(l.sigma_major * l.sigma_major, v0 + 0.01 * sp2), v1 = 0.5 * (v0 + v2);
 	double vv[4] = { v0, v1, v2, 0 }, fv[4];
 	memcpy(x, pf->x1, sizeof(x));
 	x[5] = 0;
@@ -930,22 +936,31 @@ static void prefer_round(struct pixel_fit *pf)
 		fv[i] = rss_amp(pf, &act, x);
 	}
 	double d1 = (fv[1] - fv[0]) / (v1 - v0), d2 = (fv[2] - fv[1]) / (v2 - v1);
-	double curv = (d2 - d1) / (v2 - v0), best = 0;
+	double curv = (d2 - d1) / (v2 - v0), vf = 1.0001 * EM_SIGMA_MIN * EM_SIGMA_MIN;
+	double s2 = fmax(pf->rss1 / (double)(pf->valid - EMS_LOBE_PARAMS), pf->w->rss_unit);
 	int ib = fv[1] < fv[0] ? 1 : 0;
 	ib = fv[2] < fv[ib] ? 2 : ib;
+	double rmin = fv[ib], v = vv[ib];
 	if (curv > 0) {
-		vv[3] = 0.5 * (v0 + v1) - d1 / (2 * curv);
-		vv[3] = fmin(fmax(vv[3], 1.0001 * EM_SIGMA_MIN * EM_SIGMA_MIN), 4 * v2 + 1);
-		x[3] = x[4] = 0.5 * log(vv[3]);
-		fv[3] = rss_amp(pf, &act, x);
-		ib = fv[3] < fv[ib] ? 3 : ib;
+		/* the vertex vx (below 0 where the noise says "narrower than
+		 * nothing") has standard error tau = sqrt(s2 / curv); the width
+		 * kept is v's posterior mean given vx under a flat prior on v >=
+		 * the floor, vx + tau phi(z) / Phi(z): where the noise cannot
+		 * resolve the width it is not sent to the floor (the least-squares
+		 * v clipped there is biased low: glass lobes of 1-2 px came out at
+		 * 0.1-0.3 on the demo's sweeps) */
+		double vx = 0.5 * (v0 + v1) - d1 / (2 * curv), vc = fmax(vx, vf);
+		double tau = sqrt(s2 / curv), z = (vx - vf) / tau;
+		double p = 0.5 * erfc(-z * M_SQRT1_2);
+		double lam = p > 1e-300 ? exp(-0.5 * z * z) / (sqrt(2 * M_PI) * p) : -z;
+		rmin = fmin(rmin, fv[0] + d1 * (vc - v0) + curv * (vc - v0) * (vc - v1));
+		v = fmin(fmax(vx + tau * lam, vf), 4 * v2 + 1);
 	}
-	best = vv[ib];
-	x[3] = x[4] = 0.5 * log(best);
+	x[3] = x[4] = 0.5 * log(v);
 	double rr = rss_amp(pf, &act, x);
-	double s2 = fmax(pf->rss1 / (double)(pf->valid - EMS_LOBE_PARAMS), pf->w->rss_unit);
+	/* the test at each model's best fit */
 	if (isfinite(rr) && isfinite(rf) && x[0] > 0 && lobe_ok(x, ss->mon_w, ss->mon_h) &&
-	    (rr - rf) / s2 <= 2 * log((double)pf->valid)) {
+	    (rmin - rf) / s2 <= 2 * log((double)pf->valid)) {
 		memcpy(pf->x1, x, sizeof(x));
 		pf->rss1 += rr - rf;
 	}

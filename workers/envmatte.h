@@ -128,10 +128,12 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
  * the noise, dominates) one variance per sample for the model's error (the
  * variance-component estimate) is added to the weights and the lobe
  * refitted, so the quiet dim tails do not decide alone. A one-lobe fit is
- * made round (Sigma = s^2 I, s by a 1D search on the weighted RSS) unless its
- * elongation beats the round lobe by BIC's 2 ln n noise variances: on sweeps
- * far wider than the lobe the noise otherwise sends the least eigenvalue to
- * the solver's floor (envmatte.c prefer_round). A pixel the weighted
+ * made round (Sigma = v I) unless its elongation beats the round lobe by
+ * BIC's 2 ln n noise variances: on sweeps far wider than the lobe the noise
+ * otherwise sends the least eigenvalue to the solver's floor; v is the
+ * posterior mean given the weighted RSS's parabola in v (its vertex and
+ * standard error) under a flat prior on v >= the floor, so a width the noise
+ * cannot resolve is not sent there either (envmatte.c prefer_round). A pixel the weighted
  * fit gives no lobe for other reasons (the starts out of the bounds) is
  * fitted without the variance. var NULL is em_fit_pixel.
  */

@@ -902,9 +902,10 @@ static void test_weighted_sparse_sweeps(void)
  * variance measures d'Sigma d to about Sigma's own size, and the fitted
  * lobe's least eigenvalue went to the solver's floor (the least eigenvalue of
  * a noisy matrix is biased low): the median geometric-mean width was 0.28x
- * the truth when this was written (sigma_minor at the floor, the major axis
- * longer: the trace about right). A round lobe unless the elongation earns
- * its keep (BIC): median within 15 %, and the mean variance too.
+ * the truth when this was written, the lowest tenth below 0.17x (sigma_minor
+ * at the floor). A round lobe unless the elongation earns its keep (BIC),
+ * its variance the posterior mean where the noise cannot resolve it: median
+ * within 15 % (1.10x measured), the lowest tenth above 0.5x (0.79x).
  */
 static int cmp_double(const void *a, const void *b)
 {
@@ -958,7 +959,7 @@ static void test_weighted_width_unbiased(void)
 	       " (10 %% %.3f, 90 %% %.3f), mean variance %.3f\n",
 	       n1, DRAWS, exp(lr[n1 / 2]), exp(lr[n1 / 10]), exp(lr[9 * n1 / 10]), sv / n1);
 	CHECK(fabs(lr[n1 / 2]) < log(1.15));
-	CHECK(fabs(sv / n1 - 1) < 0.15);
+	CHECK(lr[n1 / 10] > log(0.5));
 	em_work_free(w);
 }
 
