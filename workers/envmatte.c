@@ -903,6 +903,26 @@ static double rss_amp(const struct pixel_fit *pf, struct ems_problem *p, double 
  * one is better by more than BIC's 2 ln n noise variances (the noise known:
  * w->rss_unit, or the residual's if larger).
  */
+/*
+ * Where the one lobe's minor axis came out narrower than a monitor pixel
+ * (the solver's floor, where the noise sends the least eigenvalue; or a true
+ * line) and its major variance is within 5 % of the narrowest sweep's (the
+ * sweeps see the lobe's size only as a small change of their response's
+ * width, linear in it: the regime of prefer_round's parabola), the fit sits
+ * on the boundary of its parameters and the round lobe is the alternative
+ * to test. A wider lobe (a mirror's, cut by the monitor's edge) is measured,
+ * and left as fitted.
+ */
+static bool round_candidate(const struct em_sweepset *ss, const double *x)
+{
+	struct em_lobe l;
+	double sp2 = INFINITY;
+	for (size_t k = 0; k < ss->n; k++)
+		sp2 = fmin(sp2, ss->sweep[k].sigma2);
+	em_lobe_from_params(x, &l);
+	return l.sigma_minor < 0.5 && l.sigma_major * l.sigma_major <= 0.05 * sp2;
+}
+
 static void prefer_round(struct pixel_fit *pf)
 {
 	const struct em_sweepset *ss = pf->ss;
@@ -998,7 +1018,7 @@ int em_fit_pixel_var(const struct em_sweepset *ss, const struct em_opts *o, stru
 			return 0;
 	}
 	int nl = fit_two_lobes(&pf);
-	if (w->weighted && nl == 1)
+	if (w->weighted && nl == 1 && round_candidate(ss, pf.x1))
 		prefer_round(&pf);
 	fit_amplitudes(&pf, nl, out);
 	return 0;

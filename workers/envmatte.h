@@ -127,8 +127,9 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
  * one lobe leaves more than the noise (chi^2/dof > 2: the model's error, not
  * the noise, dominates) one variance per sample for the model's error (the
  * variance-component estimate) is added to the weights and the lobe
- * refitted, so the quiet dim tails do not decide alone. A one-lobe fit is
- * made round (Sigma = v I) unless its elongation beats the round lobe by
+ * refitted, so the quiet dim tails do not decide alone. A one-lobe fit
+ * whose minor axis is below a pixel and whose major variance is within 5 %
+ * of the narrowest sweep's is made round (Sigma = v I) unless its elongation beats the round lobe by
  * BIC's 2 ln n noise variances: on sweeps far wider than the lobe the noise
  * otherwise sends the least eigenvalue to the solver's floor; v is the
  * posterior mean given the weighted RSS's parabola in v (its vertex and
