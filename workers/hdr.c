@@ -8,9 +8,10 @@
 #define HDR_VAR_ROUNDS 2
 /* An exposure whose mean at the estimate is within this many sd of saturation is left out. */
 #define HDR_SAT_MARGIN_SD 3
-/* The floor's censoring is left out of an exposure's variance where the
- * floor lies more than this many sd below its mean (its share < 1e-9). */
-#define HDR_CENS_SD 6
+/* The floor's censoring is left out of an uncensored sample's weight where
+ * the floor lies more than this many sd below the mean (it changes the
+ * weight by < 1e-4 there). */
+#define HDR_CENS_SD 3
 
 /*
  * The camera's noise model: its "noise" block, or for a camera made in
@@ -67,6 +68,7 @@ struct exp_k {
 	double inv_a2;          /* 1 / a^2 */
 	double L_clear;         /* radiance below which the mean is clear of saturation */
 	double e_floor;         /* electrons below which the sensor reads its floor (dark level) */
+	double w0, val0;        /* a censored sample's weight and value at L <= 0 (reading_weight) */
 };
 
 /* Variance of one sample's radiance at true radiance L under the noise model. */
@@ -95,18 +97,60 @@ static inline double sample_var(const struct exp_k *k, double read2, double dx, 
  * q^2 / 12, as a sample's); L below 0 (an unbiased estimate near 0 can be)
  * is taken as 0.
  */
-static double reading_weight(const struct exp_k *k, double e0, double read2, double L, bool cens,
-			     double *val)
+/* The truncated normal's terms at b = (floor - mean) / sd: Phi(b), lambda and
+ * the reading's variance factor 1 - Phi(b) (1 - b lambda - lambda^2). */
+static void cens_terms(double b, double *p, double *lam, double *fac)
 {
-	double mu = L > 0 ? L * k->a : 0, s2 = mu + read2;
-	if (!cens && k->e_floor - mu < -HDR_CENS_SD * sqrt(s2))
+	*p = 0.5 * erfc(-b * M_SQRT1_2);
+	*lam = *p > 1e-300 ? exp(-0.5 * b * b) / (sqrt(2 * M_PI) * *p) : -b;
+	*fac = 1 - *p * (1 - b * *lam - *lam * *lam);
+}
+
+/* cens_terms tabulated on [-HDR_CENS_SD, HDR_CENS_SD] (linear
+ * interpolation, relative error < 1e-5): the merge evaluates them for
+ * every dim sample in every round */
+#define CENS_TAB_N 600
+struct cens_tab {
+	double p[CENS_TAB_N + 1], lam[CENS_TAB_N + 1], fac[CENS_TAB_N + 1];
+};
+
+static void cens_tab_init(struct cens_tab *t)
+{
+	for (int i = 0; i <= CENS_TAB_N; i++)
+		cens_terms(-HDR_CENS_SD + 2.0 * HDR_CENS_SD * i / CENS_TAB_N, &t->p[i], &t->lam[i],
+			   &t->fac[i]);
+}
+
+static inline void cens_lookup(const struct cens_tab *t, double b, double *p, double *lam,
+			       double *fac)
+{
+	double u = (b + HDR_CENS_SD) * (CENS_TAB_N / (2.0 * HDR_CENS_SD));
+	if (!(u >= 0 && u < CENS_TAB_N)) {
+		cens_terms(b, p, lam, fac);
+		return;
+	}
+	int i = (int)u;
+	double f = u - i;
+	*p = t->p[i] + f * (t->p[i + 1] - t->p[i]);
+	*lam = t->lam[i] + f * (t->lam[i + 1] - t->lam[i]);
+	*fac = t->fac[i] + f * (t->fac[i + 1] - t->fac[i]);
+}
+
+static double reading_weight(const struct exp_k *k, const struct cens_tab *t, double e0,
+			     double read2, double L, bool cens, double *val)
+{
+	double mu = L > 0 ? L * k->a : 0, s2 = mu + read2, dm = mu - k->e_floor;
+	if (!cens && dm > 0 && dm * dm > HDR_CENS_SD * HDR_CENS_SD * s2)
 		return k->a * k->a / (mu + e0);
-	double s = sqrt(s2), b = (k->e_floor - mu) / s;
-	double p = 0.5 * erfc(-b * M_SQRT1_2);
-	double lam = p > 1e-300 ? exp(-0.5 * b * b) / (sqrt(2 * M_PI) * p) : -b;
+	if (cens && mu == 0 && k->w0 > 0) { /* the common case: a dark pixel */
+		*val = k->val0;
+		return k->w0;
+	}
+	double s = sqrt(s2), b = -dm / s, p, lam, fac;
+	cens_lookup(t, b, &p, &lam, &fac);
 	if (cens)
 		*val = (mu - s * lam) / k->a;
-	return k->a * k->a / (s2 * (1 - p * (1 - b * lam - lam * lam)) + (1 - p) * (e0 - read2));
+	return k->a * k->a / (s2 * fac + (1 - p) * (e0 - read2));
 }
 
 /*
@@ -189,6 +233,9 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 		return rc;
 	}
 	double read2 = nm.read_noise_e * nm.read_noise_e;
+	struct cens_tab ct;
+	if (!hat)
+		cens_tab_init(&ct);
 	double xhi = rig_curve_inverse(&ic.resp, zhi); /* saturation limit in irradiance */
 	for (size_t i = 0; i < n; i++) {
 		/* L a + 3 sqrt(L a + r^2) < xhi fs: with u = sqrt(L a + r^2), u^2 + 3u < xhi fs + r^2 */
@@ -198,6 +245,12 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 		k[i].L_clear = (u * u - read2) / k[i].a;
 		/* the floor: the dark level reads where the response is below half a DN above it */
 		k[i].e_floor = rig_curve_inverse(&ic.resp, 0.5 / ic.span) * k[i].fs;
+		/* a censored sample (at the dark level's DN step) at L <= 0, computed once */
+		double dx0, q0;
+		inverse_at(&ic, nm.dark_dn, 0, &dx0);
+		q0 = k[i].fs * dx0;
+		k[i].w0 = 0;
+		k[i].w0 = reading_weight(&k[i], &ct, read2 + q0 * q0 / 12, read2, 0, true, &k[i].val0);
 	}
 	for (size_t p = 0; p < w * h; p++) {
 		int f = HDR_OK;
@@ -252,19 +305,26 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 				 * usable always); a pixel at the floor everywhere starts at 0 */
 				double den = 0;
 				L = n_use ? Li[first] : 0;
-				for (int r = 0; r <= HDR_VAR_ROUNDS; r++) {
+				/* at the floor everywhere: the estimate stays <= 0, one round */
+				int rounds = n_use ? HDR_VAR_ROUNDS : 0;
+				for (int r = 0; r <= rounds; r++) {
 					double num = 0;
 					den = 0;
 					for (size_t i = 0; i < n; i++) {
 						if (!(use[i] || cens[i]) ||
 						    (i != first && !cens[i] && !(L < k[i].L_clear)))
 							continue;
-						double v = Li[i];
-						double wt = reading_weight(&k[i], e0[i], read2, L, cens[i], &v);
+						double v = Li[i], mu = L > 0 ? L * k[i].a : 0;
+						double dm = mu - k[i].e_floor, wt;
+						if (!cens[i] && dm > 0 &&
+						    dm * dm > HDR_CENS_SD * HDR_CENS_SD * (mu + read2))
+							wt = k[i].a * k[i].a / (mu + e0[i]); /* clear of the floor */
+						else
+							wt = reading_weight(&k[i], &ct, e0[i], read2, L, cens[i], &v);
 						num += wt * v;
 						den += wt;
 					}
-					if (r < HDR_VAR_ROUNDS)
+					if (r < rounds || !n_use)
 						L = num / den;
 				}
 				V = 1 / den; /* at the final estimate's weights */
