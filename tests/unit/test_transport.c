@@ -327,7 +327,11 @@ static void test_hdr_merge(void)
 	CHECK(((int)flags.data[n - 1] & HDR_SATURATED) != 0);
 	CHECK(out.data[(n - 1) * 3] > 30 && isfinite(out.data[(n - 1) * 3])); /* a lower bound */
 	CHECK(((int)flags.data[0] & HDR_DARK) != 0);
-	CHECK(out.data[1] == 0);
+	/* black: at the floor in every exposure, the censored mean under the
+	 * noise model (workers/hdr.h), within a read-noise sd of the longest
+	 * exposure below 0 */
+	CHECK(out.data[1] <= 0 &&
+	      out.data[1] > -cam->read_noise_e / (cam->e_per_radiance_ms * t[3]));
 	CHECK(flags.data[n / 2] == 0);
 	for (int e = 0; e < 4; e++)
 		img_free(&dn[e]);
