@@ -869,6 +869,123 @@ static void fit_amplitudes(struct pixel_fit *pf, int nl, struct em_fit *out)
 	}
 }
 
+/* Weighted RSS over the sweeps of p of one lobe x with its grey amplitude
+ * x[0] refitted by linear least squares (x[0] is set). */
+static double rss_amp(const struct pixel_fit *pf, struct ems_problem *p, double *x)
+{
+	const struct em_sweepset *ss = pf->ss;
+	double *pred = pf->w->pred;
+	p->edge = em_near_edge(x, 1, ss->mon_w, ss->mon_h);
+	x[0] = 1;
+	ems_predict(p, 1, x, pred, NULL);
+	double rr = 0, ry = 0, yy = 0;
+	for (size_t k = 0; k < p->n; k++) {
+		double q = p->w[k] * p->w[k];
+		rr += q * pred[k] * pred[k];
+		ry += q * pred[k] * p->y[k];
+		yy += q * p->y[k] * p->y[k];
+	}
+	x[0] = rr > 0 ? fmax(ry / rr, 0) : 0;
+	return yy - 2 * x[0] * ry + x[0] * x[0] * rr;
+}
+
+/*
+ * Weighted fits: a round lobe unless its elongation earns its keep. On
+ * sweeps much wider than the lobe (the demo's 36 px against a few px) each
+ * direction's response variance s_p^2 + d'Sigma d measures d'Sigma d to a
+ * few px^2 under the sensor's noise, about Sigma's own size; the three
+ * directions' noise then puts one eigenvalue of the fitted Sigma near 0 (the
+ * least eigenvalue of a noisy matrix is biased low), and the lobe comes out
+ * a line (sigma_minor at the solver's floor: on the noisy glass sphere the
+ * widths were 0.4x the noiseless fit's). The round lobe (Sigma = s^2 I, its
+ * s by golden section on the weighted RSS, the centre kept, the amplitude
+ * refitted) has two parameters fewer; it replaces x1 unless the elongated
+ * one is better by more than BIC's 2 ln n noise variances (the noise known:
+ * w->rss_unit, or the residual's if larger).
+ */
+/*
+ * Where the one lobe's minor axis came out narrower than a monitor pixel
+ * (the solver's floor, where the noise sends the least eigenvalue; or a true
+ * line) and its major variance is within 5 % of the narrowest sweep's (the
+ * sweeps see the lobe's size only as a small change of their response's
+ * width, linear in it: the regime of prefer_round's parabola), the fit sits
+ * on the boundary of its parameters and the round lobe is the alternative
+ * to test. A wider lobe (a mirror's, cut by the monitor's edge) is measured,
+ * and left as fitted.
+ */
+static bool round_candidate(const struct em_sweepset *ss, const double *x)
+{
+	struct em_lobe l;
+	double sp2 = INFINITY;
+	for (size_t k = 0; k < ss->n; k++)
+		sp2 = fmin(sp2, ss->sweep[k].sigma2);
+	em_lobe_from_params(x, &l);
+	return l.sigma_minor < 0.5 && l.sigma_major * l.sigma_major <= 0.05 * sp2;
+}
+
+static void prefer_round(struct pixel_fit *pf)
+{
+	const struct em_sweepset *ss = pf->ss;
+	struct em_lobe l;
+	struct ems_problem act = { ss->n, ss->sweep, pf->w->ysum, pf->w->w, ss->mon_w, ss->mon_h,
+				   false, 0 };
+	double x[EMS_LOBE_PARAMS], xf[EMS_LOBE_PARAMS];
+	em_lobe_from_params(pf->x1, &l);
+	/* both lobes on the sweeps the elongated one reaches (the others see
+	 * neither; the round one is no wider) */
+	if (pf->o->active_set)
+		active_problem(ss, pf->w, pf->x1, 1, pf->noise, &act);
+	memcpy(xf, pf->x1, sizeof(xf));
+	double rf = rss_amp(pf, &act, xf);
+	/* the RSS is quadratic in the round lobe's variance v where v is far
+	 * below the sweeps' (the response linear in it): a parabola through v
+	 * at the elongated lobe's two eigenvalues and their mean */
+	double sp2 = INFINITY;
+	for (size_t k = 0; k < ss->n; k++)
+		sp2 = fmin(sp2, ss->sweep[k].sigma2);
+	/* spread to 1 % of the narrowest sweep's variance at least (still far
+	 * below it), so that the parabola is defined where both eigenvalues sit
+	 * at the floor */
+	double v0 = fmax(l.sigma_minor * l.sigma_minor, 1.0001 * EM_SIGMA_MIN * EM_SIGMA_MIN);
+	double v2 = fmax(l.sigma_major * l.sigma_major, v0 + 0.01 * sp2), v1 = 0.5 * (v0 + v2);
+	double vv[4] = { v0, v1, v2, 0 }, fv[4];
+	memcpy(x, pf->x1, sizeof(x));
+	x[5] = 0;
+	for (int i = 0; i < 3; i++) {
+		x[3] = x[4] = 0.5 * log(vv[i]);
+		fv[i] = rss_amp(pf, &act, x);
+	}
+	double d1 = (fv[1] - fv[0]) / (v1 - v0), d2 = (fv[2] - fv[1]) / (v2 - v1);
+	double curv = (d2 - d1) / (v2 - v0), vf = 1.0001 * EM_SIGMA_MIN * EM_SIGMA_MIN;
+	double s2 = fmax(pf->rss1 / (double)(pf->valid - EMS_LOBE_PARAMS), pf->w->rss_unit);
+	int ib = fv[1] < fv[0] ? 1 : 0;
+	ib = fv[2] < fv[ib] ? 2 : ib;
+	double rmin = fv[ib], v = vv[ib];
+	if (curv > 0) {
+		/* the vertex vx (below 0 where the noise says "narrower than
+		 * nothing") has standard error tau = sqrt(s2 / curv); the width
+		 * kept is v's posterior mean given vx under a flat prior on v >=
+		 * the floor, vx + tau phi(z) / Phi(z): where the noise cannot
+		 * resolve the width it is not sent to the floor (the least-squares
+		 * v clipped there is biased low: glass lobes of 1-2 px came out at
+		 * 0.1-0.3 on the demo's sweeps) */
+		double vx = 0.5 * (v0 + v1) - d1 / (2 * curv), vc = fmax(vx, vf);
+		double tau = sqrt(s2 / curv), z = (vx - vf) / tau;
+		double p = 0.5 * erfc(-z * M_SQRT1_2);
+		double lam = p > 1e-300 ? exp(-0.5 * z * z) / (sqrt(2 * M_PI) * p) : -z;
+		rmin = fmin(rmin, fv[0] + d1 * (vc - v0) + curv * (vc - v0) * (vc - v1));
+		v = fmin(fmax(vx + tau * lam, vf), 4 * v2 + 1);
+	}
+	x[3] = x[4] = 0.5 * log(v);
+	double rr = rss_amp(pf, &act, x);
+	/* the test at each model's best fit */
+	if (isfinite(rr) && isfinite(rf) && x[0] > 0 && lobe_ok(x, ss->mon_w, ss->mon_h) &&
+	    (rmin - rf) / s2 <= 2 * log((double)pf->valid)) {
+		memcpy(pf->x1, x, sizeof(x));
+		pf->rss1 += rr - rf;
+	}
+}
+
 int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
 		 const float *y, struct em_fit *out)
 {
@@ -900,7 +1017,10 @@ int em_fit_pixel_var(const struct em_sweepset *ss, const struct em_opts *o, stru
 		if ((pf.yy - pf.rss1) / s2 <= EMS_LOBE_PARAMS * log((double)pf.valid))
 			return 0;
 	}
-	fit_amplitudes(&pf, fit_two_lobes(&pf), out);
+	int nl = fit_two_lobes(&pf);
+	if (w->weighted && nl == 1 && round_candidate(ss, pf.x1))
+		prefer_round(&pf);
+	fit_amplitudes(&pf, nl, out);
 	return 0;
 }
 

@@ -8,6 +8,10 @@
 #define HDR_VAR_ROUNDS 2
 /* An exposure whose mean at the estimate is within this many sd of saturation is left out. */
 #define HDR_SAT_MARGIN_SD 3
+/* The floor's censoring is left out of an uncensored sample's weight where
+ * the floor lies more than this many sd below the mean (it changes the
+ * weight by < 1e-4 there). */
+#define HDR_CENS_SD 3
 
 /*
  * The camera's noise model: its "noise" block, or for a camera made in
@@ -63,6 +67,8 @@ struct exp_k {
 	double fs;              /* electrons of x = 1 */
 	double inv_a2;          /* 1 / a^2 */
 	double L_clear;         /* radiance below which the mean is clear of saturation */
+	double e_floor;         /* electrons below which the sensor reads its floor (dark level) */
+	double w0, val0;        /* a censored sample's weight and value at L <= 0 (reading_weight) */
 };
 
 /* Variance of one sample's radiance at true radiance L under the noise model. */
@@ -72,6 +78,79 @@ static inline double sample_var(const struct exp_k *k, double read2, double dx, 
 	double ve = (L > 0 ? L * k->a : 0) + read2 + q * q / 12;
 
 	return ve / (k->a * k->a);
+}
+
+/*
+ * One exposure's reading at estimate L, where the sensor clips at its floor:
+ * a sample at or below the dark level (censored) says only that the
+ * electrons X ~ N(mu, s^2) before the DN rounding (mu = L a, s^2 = mu +
+ * read^2) fell below e_floor, so it stands for E[X | X < e_floor] = mu -
+ * s lambda (lambda = phi(b) / Phi(b), b = (e_floor - mu) / s: the truncated
+ * normal's mean), written to *val (radiance). Dropping such samples, or
+ * taking them as the floor, biases a dim pixel high: a black frame by ~0.4
+ * sd, which every capture less the black frame then carries low (its dim
+ * tails, which set a lobe's width). A reading is X where X >= e_floor and
+ * the censored mean below: unbiased at the true L, with variance s^2 (1 -
+ * Phi(b) (1 - b lambda - lambda^2)) (the censored part has no spread) plus
+ * the DN step's q^2 / 12 where it is not censored. Returned is the weight,
+ * its inverse in radiance (a^2 / (mu + e0) clear of the floor, e0 = read^2 +
+ * q^2 / 12, as a sample's); L below 0 (an unbiased estimate near 0 can be)
+ * is taken as 0.
+ */
+/* The truncated normal's terms at b = (floor - mean) / sd: Phi(b), lambda and
+ * the reading's variance factor 1 - Phi(b) (1 - b lambda - lambda^2). */
+static void cens_terms(double b, double *p, double *lam, double *fac)
+{
+	*p = 0.5 * erfc(-b * M_SQRT1_2);
+	*lam = *p > 1e-300 ? exp(-0.5 * b * b) / (sqrt(2 * M_PI) * *p) : -b;
+	*fac = 1 - *p * (1 - b * *lam - *lam * *lam);
+}
+
+/* cens_terms tabulated on [-HDR_CENS_SD, HDR_CENS_SD] (linear
+ * interpolation, relative error < 1e-5): the merge evaluates them for
+ * every dim sample in every round */
+#define CENS_TAB_N 600
+struct cens_tab {
+	double p[CENS_TAB_N + 1], lam[CENS_TAB_N + 1], fac[CENS_TAB_N + 1];
+};
+
+static void cens_tab_init(struct cens_tab *t)
+{
+	for (int i = 0; i <= CENS_TAB_N; i++)
+		cens_terms(-HDR_CENS_SD + 2.0 * HDR_CENS_SD * i / CENS_TAB_N, &t->p[i], &t->lam[i],
+			   &t->fac[i]);
+}
+
+static inline void cens_lookup(const struct cens_tab *t, double b, double *p, double *lam,
+			       double *fac)
+{
+	double u = (b + HDR_CENS_SD) * (CENS_TAB_N / (2.0 * HDR_CENS_SD));
+	if (!(u >= 0 && u < CENS_TAB_N)) {
+		cens_terms(b, p, lam, fac);
+		return;
+	}
+	int i = (int)u;
+	double f = u - i;
+	*p = t->p[i] + f * (t->p[i + 1] - t->p[i]);
+	*lam = t->lam[i] + f * (t->lam[i + 1] - t->lam[i]);
+	*fac = t->fac[i] + f * (t->fac[i + 1] - t->fac[i]);
+}
+
+static double reading_weight(const struct exp_k *k, const struct cens_tab *t, double e0,
+			     double read2, double L, bool cens, double *val)
+{
+	double mu = L > 0 ? L * k->a : 0, s2 = mu + read2, dm = mu - k->e_floor;
+	if (!cens && dm > 0 && dm * dm > HDR_CENS_SD * HDR_CENS_SD * s2)
+		return k->a * k->a / (mu + e0);
+	if (cens && mu == 0 && k->w0 > 0) { /* the common case: a dark pixel */
+		*val = k->val0;
+		return k->w0;
+	}
+	double s = sqrt(s2), b = -dm / s, p, lam, fac;
+	cens_lookup(t, b, &p, &lam, &fac);
+	if (cens)
+		*val = (mu - s * lam) / k->a;
+	return k->a * k->a / (s2 * fac + (1 - p) * (e0 - read2));
 }
 
 /*
@@ -154,6 +233,9 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 		return rc;
 	}
 	double read2 = nm.read_noise_e * nm.read_noise_e;
+	struct cens_tab ct;
+	if (!hat)
+		cens_tab_init(&ct);
 	double xhi = rig_curve_inverse(&ic.resp, zhi); /* saturation limit in irradiance */
 	for (size_t i = 0; i < n; i++) {
 		/* L a + 3 sqrt(L a + r^2) < xhi fs: with u = sqrt(L a + r^2), u^2 + 3u < xhi fs + r^2 */
@@ -161,15 +243,23 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 		double u = (-HDR_SAT_MARGIN_SD + sqrt(HDR_SAT_MARGIN_SD * HDR_SAT_MARGIN_SD + 4 * c)) / 2;
 		k[i].inv_a2 = 1 / (k[i].a * k[i].a);
 		k[i].L_clear = (u * u - read2) / k[i].a;
+		/* the floor: the dark level reads where the response is below half a DN above it */
+		k[i].e_floor = rig_curve_inverse(&ic.resp, 0.5 / ic.span) * k[i].fs;
+		/* a censored sample (at the dark level's DN step) at L <= 0, computed once */
+		double dx0, q0;
+		inverse_at(&ic, nm.dark_dn, 0, &dx0);
+		q0 = k[i].fs * dx0;
+		k[i].w0 = 0;
+		k[i].w0 = reading_weight(&k[i], &ct, read2 + q0 * q0 / 12, read2, 0, true, &k[i].val0);
 	}
 	for (size_t p = 0; p < w * h; p++) {
 		int f = HDR_OK;
 		for (int c = 0; c < 3; c++) {
 			double Li[HDR_MAX_EXPOSURES], dxi[HDR_MAX_EXPOSURES], hw[HDR_MAX_EXPOSURES];
 			double e0[HDR_MAX_EXPOSURES]; /* electrons^2: read noise and the DN step */
-			bool use[HDR_MAX_EXPOSURES];
+			bool use[HDR_MAX_EXPOSURES], cens[HDR_MAX_EXPOSURES];
 			bool all_sat = true, all_dark = true;
-			size_t n_use = 0, first = n;
+			size_t n_use = 0, n_cens = 0, first = n;
 			for (size_t i = 0; i < n; i++) {
 				double dn = ex[i].dn->data[p * 3 + c];
 				double y = isfinite(dn) ? (dn - ic.dark) / ic.span : 0;
@@ -185,6 +275,9 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 				 * not saturated, and above the floor (a sample at the dark level
 				 * may stand for negative electrons) */
 				use[i] = hat ? hw[i] > 0 : y < zhi && y > 0;
+				/* at or below the floor: censored (reading_weight), variance merge only */
+				cens[i] = !hat && isfinite(dn) && y <= 0;
+				n_cens += cens[i];
 				if (use[i]) {
 					n_use++;
 					if (first == n || k[i].a < k[first].a)
@@ -204,23 +297,34 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 					if (use[i])
 						sw2v += hw[i] * hw[i] * (L * k[i].a + e0[i]) * k[i].inv_a2;
 				V = sw2v / (den * den);
-			} else if (n_use) {
-				/* weights a^2 / (L a + e0): the inverse of each sample's variance at
-				 * the estimate L; only exposures clear of saturation at L (the
-				 * shortest usable always) */
+			} else if (n_use || n_cens) {
+				/* weights: the inverse of each exposure's reading variance at the
+				 * estimate L (a^2 / (L a + e0) clear of the floor; reading_var
+				 * near it, where a censored sample stands for its conditional
+				 * mean); only exposures clear of saturation at L (the shortest
+				 * usable always); a pixel at the floor everywhere starts at 0 */
 				double den = 0;
-				L = Li[first];
-				for (int r = 0; r <= HDR_VAR_ROUNDS; r++) {
+				L = n_use ? Li[first] : 0;
+				/* at the floor everywhere: the estimate stays <= 0, one round */
+				int rounds = n_use ? HDR_VAR_ROUNDS : 0;
+				for (int r = 0; r <= rounds; r++) {
 					double num = 0;
 					den = 0;
 					for (size_t i = 0; i < n; i++) {
-						if (!use[i] || (i != first && !(L < k[i].L_clear)))
+						if (!(use[i] || cens[i]) ||
+						    (i != first && !cens[i] && !(L < k[i].L_clear)))
 							continue;
-						double wt = k[i].a * k[i].a / ((L > 0 ? L * k[i].a : 0) + e0[i]);
-						num += wt * Li[i];
+						double v = Li[i], mu = L > 0 ? L * k[i].a : 0;
+						double dm = mu - k[i].e_floor, wt;
+						if (!cens[i] && dm > 0 &&
+						    dm * dm > HDR_CENS_SD * HDR_CENS_SD * (mu + read2))
+							wt = k[i].a * k[i].a / (mu + e0[i]); /* clear of the floor */
+						else
+							wt = reading_weight(&k[i], &ct, e0[i], read2, L, cens[i], &v);
+						num += wt * v;
 						den += wt;
 					}
-					if (r < HDR_VAR_ROUNDS)
+					if (r < rounds || !n_use)
 						L = num / den;
 				}
 				V = 1 / den; /* at the final estimate's weights */
