@@ -69,6 +69,7 @@ struct exp_k {
 	double L_clear;         /* radiance below which the mean is clear of saturation */
 	double e_floor;         /* electrons below which the sensor reads its floor (dark level) */
 	double w0, val0;        /* a censored sample's weight and value at L <= 0 (reading_weight) */
+	double p0, fac0;        /* an uncensored sample's floor terms at L <= 0 (the same b for all) */
 };
 
 /* Variance of one sample's radiance at true radiance L under the noise model. */
@@ -136,13 +137,15 @@ static inline void cens_lookup(const struct cens_tab *t, double b, double *p, do
 	*fac = t->fac[i] + f * (t->fac[i + 1] - t->fac[i]);
 }
 
-static double reading_weight(const struct exp_k *k, const struct cens_tab *t, double e0,
+static inline double reading_weight(const struct exp_k *k, const struct cens_tab *t, double e0,
 			     double read2, double L, bool cens, double *val)
 {
 	double mu = L > 0 ? L * k->a : 0, s2 = mu + read2, dm = mu - k->e_floor;
 	if (!cens && dm > 0 && dm * dm > HDR_CENS_SD * HDR_CENS_SD * s2)
 		return k->a * k->a / (mu + e0);
-	if (cens && mu == 0 && k->w0 > 0) { /* the common case: a dark pixel */
+	if (mu == 0 && k->w0 > 0) { /* the common case: a dark pixel, terms computed once */
+		if (!cens)
+			return k->a * k->a / (read2 * k->fac0 + (1 - k->p0) * (e0 - read2));
 		*val = k->val0;
 		return k->w0;
 	}
@@ -250,7 +253,12 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 		inverse_at(&ic, nm.dark_dn, 0, &dx0);
 		q0 = k[i].fs * dx0;
 		k[i].w0 = 0;
-		k[i].w0 = reading_weight(&k[i], &ct, read2 + q0 * q0 / 12, read2, 0, true, &k[i].val0);
+		if (!hat && read2 > 0) { /* else no fast path (reading_weight as is) */
+			double lam0;
+			cens_lookup(&ct, k[i].e_floor / sqrt(read2), &k[i].p0, &lam0, &k[i].fac0);
+			k[i].w0 = reading_weight(&k[i], &ct, read2 + q0 * q0 / 12, read2, 0, true,
+						 &k[i].val0);
+		}
 	}
 	for (size_t p = 0; p < w * h; p++) {
 		int f = HDR_OK;
@@ -324,8 +332,15 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 						num += wt * v;
 						den += wt;
 					}
-					if (r < rounds || !n_use)
-						L = num / den;
+					if (r < rounds || !n_use) {
+						double Ln = num / den;
+						/* settled: the estimate moved by under 1e-3 of its
+						 * sd, so the weights at Ln are those at L */
+						bool settled = fabs(Ln - L) * fabs(Ln - L) * den < 1e-6;
+						L = Ln;
+						if (settled)
+							break;
+					}
 				}
 				V = 1 / den; /* at the final estimate's weights */
 			} else if (all_sat) {
