@@ -190,3 +190,124 @@ void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct ve
 					amp[slot & 1][c] += w[j] * t->bw[k] * t->lob[k][slot].a[c];
 	}
 }
+/*
+ * Joint slots of rnd_blend_joint: reflective lobes keep their monitor (slot
+ * 2 mo + r, r the rank within the pixel's class on that monitor, as in
+ * rnd_blend_term), transmissive lobes of both monitors are ranked together
+ * (slot JOINT_T + r, r 0 the pixel's strongest of either monitor).
+ */
+#define JOINT_T 4
+#define JOINT_SLOTS (JOINT_T + 2 * EM_MAX_LOBES)
+
+struct joint_tap {
+	const struct rlobe *l;
+	double tw;
+	int mo, slot;
+};
+
+/* The transmissive lobes of one pixel of a view, both monitors, by amplitude (strongest first). */
+static int rank_transmissive(const struct rnd_tap_set *t[2], int k, double tw, struct joint_tap *out)
+{
+	int n = 0;
+	for (int mo = 0; mo < 2; mo++)
+		for (int slot = 1; t[mo] && slot < RND_CLASS_SLOTS; slot += 2)
+			if (t[mo]->have[k][slot]) {
+				const struct rlobe *l = &t[mo]->lob[k][slot];
+				double s = l->a[0] + l->a[1] + l->a[2];
+				int j = n++;
+				while (j > 0) {
+					const struct rlobe *q = out[j - 1].l;
+					if (q->a[0] + q->a[1] + q->a[2] >= s)
+						break;
+					out[j] = out[j - 1];
+					j--;
+				}
+				out[j] = (struct joint_tap){ l, tw, mo, 0 };
+			}
+	for (int r = 0; r < n; r++)
+		out[r].slot = JOINT_T + r;
+	return n;
+}
+
+void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3 p, struct vec3 n,
+		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
+		     struct rnd_tap_cache tc[2], bool per_monitor, double e[2][3])
+{
+	enum { MAXJ = MAX_TAPS * 2 * RND_CLASS_SLOTS };
+	struct joint_tap jt[MAXJ];
+	size_t nj = 0;
+
+	memset(e, 0, 2 * sizeof(e[0]));
+	for (size_t j = 0; j < nv; j++) {
+		struct rnd_tap_set local[2];
+		const struct rnd_tap_set *t[2] = { NULL, NULL };
+		for (int mo = 0; mo < 2; mo++)
+			if ((mons & (1u << mo)) && view_em(&f->m->view[vi[j]], mo)->data)
+				t[mo] = cached_taps(f, mo, p, n, vi[j], pxy[j], &tc[mo], &local[mo]);
+		/* both monitors' taps are the same pixels of the view (view_taps skips by bw and g alone) */
+		bool aligned = !t[0] || !t[1] || t[0]->nt == t[1]->nt;
+		for (int mo = 0; mo < 2; mo++)
+			for (int k = 0; t[mo] && k < t[mo]->nt; k++) {
+				double tw = w[j] * t[mo]->bw[k] * (1 - t[mo]->gd[k]);
+				for (int slot = 0; slot < RND_CLASS_SLOTS; slot++) {
+					if (!t[mo]->have[k][slot] || ((slot & 1) && !per_monitor && aligned))
+						continue;
+					/* reflective, or per monitor: rnd_blend_term's slots, one set per monitor */
+					jt[nj++] = (struct joint_tap){ &t[mo]->lob[k][slot], tw, mo,
+								       (slot & 1) ? JOINT_T + 2 * mo + (slot >> 1)
+										  : 2 * mo + (slot >> 1) };
+				}
+			}
+		if (per_monitor || !aligned)
+			continue;
+		const struct rnd_tap_set *any = t[0] ? t[0] : t[1];
+		for (int k = 0; any && k < any->nt; k++) {
+			double tw = w[j] * any->bw[k] * (1 - any->gd[k]);
+			nj += (size_t)rank_transmissive(t, k, tw, jt + nj);
+		}
+	}
+	for (int slot = 0; slot < JOINT_SLOTS; slot++) {
+		double a[3] = { 0, 0, 0 }, am[2][3] = { { 0 } }, wsum = 0, smaj = 0, smin = 0;
+		struct vec3 c = v3(0, 0, 0);
+		struct quat q[MAXJ];
+		double qw[MAXJ];
+		int nq = 0;
+		for (size_t j = 0; j < nj; j++) {
+			if (jt[j].slot != slot)
+				continue;
+			const struct rlobe *l = jt[j].l;
+			double tw = jt[j].tw, lum = l->a[0] + l->a[1] + l->a[2];
+			for (int k = 0; k < 3; k++) {
+				a[k] += tw * l->a[k];
+				am[jt[j].mo][k] += tw * l->a[k];
+			}
+			c = v3_madd(c, l->c, tw * fmax(lum, 1e-12));
+			smaj += tw * l->s_major;
+			smin += tw * l->s_minor;
+			wsum += tw;
+			q[nq] = rnd_lobe_frame_quat(l->c, l->major);
+			qw[nq++] = tw;
+		}
+		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
+			continue;
+		c = v3_norm(c);
+		struct quat qm = nq == 1 ? q[0] : q_weighted_mean(q, qw, nq);
+		struct mat3 fm = q_to_m3(qm);
+		struct vec3 mj = v3(fm.m[0][0], fm.m[1][0], fm.m[2][0]);
+		mj = v3_sub(mj, v3_scale(c, v3_dot(mj, c)));
+		if (v3_len(mj) < 1e-9) {
+			struct vec3 b2;
+			v3_basis(c, &mj, &b2);
+		}
+		struct env_lobe g = { .centre = m3_apply(&f->to_lab, c),
+				      .major = m3_apply(&f->to_lab, v3_norm(mj)),
+				      .sigma_major = smaj / wsum,
+				      .sigma_minor = smin / wsum };
+		double ev[3];
+		env_gauss(f->env, &g, ev);
+		/* each monitor's term gets the part of the lobe's light its lobes brought */
+		for (int mo = 0; mo < 2; mo++)
+			for (int k = 0; k < 3; k++)
+				e[mo][k] += am[mo][k] * ev[k];
+	}
+}

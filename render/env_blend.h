@@ -62,6 +62,22 @@ void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct ve
 			 const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
 			 struct rnd_tap_cache *tc, double amp[2][3]);
 
+/*
+ * C'' of both monitors at p over views vi (weights w, image points pxy), as
+ * the renderer adds it (render.h): reflective lobes blended per monitor as in
+ * rnd_blend_term; transmissive lobes ranked per pixel over both monitors (a
+ * view's strongest of either monitor first) and blended rank by rank across
+ * the views, so one bundle that one view sees on the back monitor and
+ * another on the bottom one becomes one lobe between them, its light shared
+ * between e[RIG_BACK] and e[RIG_BOTTOM] by the amplitudes each brought.
+ * per_monitor: transmissive lobes per monitor too (rnd_blend_term's blend,
+ * for before/after comparisons). Only monitors in mons. tc: both monitors'
+ * tap caches.
+ */
+void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3 p, struct vec3 n,
+		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
+		     struct rnd_tap_cache tc[2], bool per_monitor, double e[2][3]);
+
 /* View v's lobe amplitude on `monitor` at image point (px, py), both classes, per channel. */
 void rnd_blend_lobe_amp(const struct rnd_view *v, int monitor, double px, double py, double amp[3]);
 

@@ -28,6 +28,7 @@ void rnd_opts_default(struct rnd_opts *o)
 	o->threads = 0;
 	o->term_out = NULL;
 	o->no_rim_lobes = false;
+	o->per_monitor_lobes = false;
 }
 
 /* ---- per-viewpoint lookups ------------------------------------------------ */
@@ -277,9 +278,9 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 	const struct hull *h = &m->hull;
 	size_t nvw = h->n_views;
 	unsigned mons = s->o.em_monitors ? s->o.em_monitors : (1u << RIG_BACK) | (1u << RIG_BOTTOM);
-	size_t nc = 0, vi[ULR_MAX_K], vie[2][ULR_MAX_K];
-	double w[ULR_MAX_K], we[2][ULR_MAX_K], pxy[ULR_MAX_K][2], pxye[2][ULR_MAX_K][2], al = 0;
-	size_t nsel = 0, nsel_e[2] = { 0, 0 };
+	size_t nc = 0, vi[ULR_MAX_K];
+	double w[ULR_MAX_K], pxy[ULR_MAX_K][2], al = 0;
+	size_t nsel = 0;
 	/* the views with mattes and their weights; per monitor, the views with its matte */
 	size_t nN = 0, vN[ULR_MAX_K], nr[2] = { 0, 0 }, vr[2][ULR_MAX_K];
 	double wN[ULR_MAX_K], pN[ULR_MAX_K][2], wr[2][ULR_MAX_K], pr[2][ULR_MAX_K][2];
@@ -294,13 +295,12 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		pxy[0][0] = (double)x + 0.5;
 		pxy[0][1] = (double)y + 0.5;
 		nsel = 1;
-		for (int mo = 0; mo < 2; mo++) {
-			vie[mo][0] = vi[0];
-			we[mo][0] = 1;
-			pxye[mo][0][0] = pxy[0][0];
-			pxye[mo][0][1] = pxy[0][1];
-			nsel_e[mo] = view_em(&m->view[vi[0]], mo)->data ? 1 : 0;
-		}
+		/* C'': that view alone (no monitor's matte is imputed: nr stays 0) */
+		nN = 1;
+		vN[0] = vi[0];
+		wN[0] = 1;
+		pN[0][0] = pxy[0][0];
+		pN[0][1] = pxy[0][1];
 	} else {
 		/*
 		 * ulr_weights keeps the k candidates of the largest cosine to the eye
@@ -450,16 +450,6 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 			memcpy(vN, wv[SEL_EM], sizeof(vN));
 			memcpy(wN, ww[SEL_EM], sizeof(wN));
 			memcpy(pN, wp[SEL_EM], sizeof(pN));
-			for (size_t j = 0; j < nN; j++)
-				for (int mo = 0; mo < 2; mo++) {
-					if (!view_em(&m->view[vN[j]], mo)->data)
-						continue;
-					size_t q = nsel_e[mo]++;
-					vie[mo][q] = vN[j];
-					we[mo][q] = wN[j];
-					pxye[mo][q][0] = pN[j][0];
-					pxye[mo][q][1] = pN[j][1];
-				}
 			for (int mo = 0; mo < 2; mo++) {
 				nr[mo] = nw[SEL_BACK + mo];
 				memcpy(vr[mo], wv[SEL_BACK + mo], sizeof(vr[mo]));
@@ -490,12 +480,13 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 	/* per monitor: each view's taps at this point, computed once (tap_set) */
 	struct rnd_tap_cache tc[2];
 	tc[0].n = tc[1].n = 0;
+	/* the measured lobes of both monitors (env_blend.h: transmissive ones across the two) */
+	if (lobes && (s->o.terms & RND_TERM_ENVMATTE) && nN)
+		rnd_blend_joint(&s->bf, mons, hit->p, hit->n, vN, wN, nN, (const double(*)[2])pN, tc,
+				s->o.per_monitor_lobes, e);
 	for (int mo = 0; lobes && mo < 2; mo++) {
 		if (!(s->o.terms & RND_TERM_ENVMATTE) || !(mons & (1u << mo)))
 			continue;
-		if (nsel_e[mo])
-			rnd_blend_term(&s->bf, mo, hit->p, hit->n, vie[mo], we[mo], nsel_e[mo],
-				 (const double(*)[2])pxye[mo], &tc[mo], e[mo], NULL, NULL);
 		/*
 		 * A view of the blend without this monitor's matte: its share is the
 		 * monitor's term blended over the views that have it (ULR), but no more

@@ -195,6 +195,9 @@ struct rnd_opts {
 					 * frees (img_free); terms left out by `terms` are 0 */
 	bool no_rim_lobes;              /* rim pixels without their neighbour's C'' (render.c
 					 * rim_lobes), for before/after comparisons */
+	bool per_monitor_lobes;         /* transmissive lobes blended per monitor, not across the
+					 * two (env_blend.h rnd_blend_joint), for before/after
+					 * comparisons */
 };
 
 void rnd_opts_default(struct rnd_opts *o);

@@ -169,6 +169,9 @@ static int quadrant_env(struct env_map *env)
 	return rc;
 }
 
+/* rnd_opts.per_monitor_lobes of mean_cpp_cam (the blend before the lobes crossed monitors) */
+static bool per_monitor;
+
 /*
  * Mean C'' over the pixels the render covers fully (and ta, when not NULL,
  * too) of camera lab (lab frame) with the object at tt_deg.
@@ -183,6 +186,7 @@ static double mean_cpp_cam(const struct env_map *env, const struct rig_camera *l
 	rnd_opts_default(&o);
 	o.terms = RND_TERM_ENVMATTE;
 	o.em_monitors = monitors;
+	o.per_monitor_lobes = per_monitor;
 	*n = 0;
 	if (rnd_render(&model, env, lab, tt_deg, &o, &out, &al, NULL, &err)) {
 		printf("  render: %s\n", err.msg);
@@ -267,6 +271,59 @@ static void set_cam0_back(double frac)
 	}
 }
 
+/* Where the ray of pixel (x, y) of view vw meets its monitor's plane (monitor px). */
+static void window_px(const struct rnd_view *vw, int monitor, size_t x, size_t y, double *u, double *v)
+{
+	struct vec3 org = monitor == RIG_BOTTOM ? vw->bot_origin : vw->mon_origin;
+	struct vec3 mu = monitor == RIG_BOTTOM ? vw->bot_u : vw->mon_u;
+	struct vec3 mv = monitor == RIG_BOTTOM ? vw->bot_v : vw->mon_v;
+	double pitch = monitor == RIG_BOTTOM ? vw->bot_pitch_mm : vw->mon_pitch_mm;
+	struct vec3 o, d, nm = v3_cross(mu, mv);
+	rig_camera_ray(&vw->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+	double t = v3_dot(v3_sub(org, o), nm) / v3_dot(d, nm);
+	struct vec3 q = v3_sub(v3_madd(o, d, t), org);
+	*u = v3_dot(q, mu) / pitch;
+	*v = v3_dot(q, mv) / pitch;
+}
+
+/*
+ * The mattes of a window (light passes straight through): camera 0's back
+ * matte and cameras 4 and 5's bottom ones get on every covered pixel one lobe
+ * of amplitude alpha where the pixel's ray meets the monitor. window = false:
+ * camera 0 without a matte, the bottom mattes as setup() made them.
+ */
+static void set_window(bool window)
+{
+	double lu, lv;
+	bottom_px(200, 0, &lu, &lv);
+	for (size_t v = 0; v < model.n_views; v++) {
+		struct rnd_view *vw = &model.view[v];
+		int mo = vw->camera == 0 ? RIG_BACK : RIG_BOTTOM;
+		struct vt_image *em = mo == RIG_BACK ? &vw->em : &vw->em_bottom;
+		if (vw->camera != 0 && !em->data)
+			continue;
+		img_free(em);
+		vw->em_footprint[mo] = false;
+		vw->lobes[mo].src = NULL; /* the lobe table is built again */
+		if ((!window && mo == RIG_BACK) || img_alloc(em, W, H, EM_CHANNELS, NULL))
+			continue;
+		for (size_t i = 0; i < W * H; i++) {
+			float a = vw->alpha.data[2 * i];
+			struct em_fit f = { 0 };
+			if (a > 0.05f) {
+				f.count = 1;
+				f.lobe[0] = (struct em_lobe){ { 0.5 * a, 0.5 * a, 0.5 * a }, lu, lv, 3, 2, 0.2 };
+				if (window) {
+					window_px(vw, mo, i % W, i / W, &f.lobe[0].u, &f.lobe[0].v);
+					f.lobe[0].a[0] = f.lobe[0].a[1] = f.lobe[0].a[2] = a;
+					f.lobe[0].theta = 0;
+				}
+			}
+			em_pack(&f, em->data + EM_CHANNELS * i);
+		}
+	}
+}
+
 /*
  * C'' is one blend over the viewpoints that have mattes, and a view of it
  * without the bottom monitor's matte takes the bottom term of the views that
@@ -310,15 +367,25 @@ static void test_bottom_blend(void)
 	double full0 = mean_cpp(&env, 0, 0, 0, &n);
 	CHECK(n > 50);
 	double full_mid = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
+	per_monitor = true;
+	double full_mid_pm = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
+	per_monitor = false;
 	printf("  camera 0's C'': no matte %.3f, empty back matte %.3f, back lobes 0.25 alpha %.3f, "
-	       "0.75 alpha %.3f, alpha %.3f; halfway to camera 4: %.3f -> %.3f\n",
-	       none0, empty0, quarter0, part0, full0, none_mid, full_mid);
+	       "0.75 alpha %.3f, alpha %.3f; halfway to camera 4: %.3f -> %.3f (lobes per monitor %.3f)\n",
+	       none0, empty0, quarter0, part0, full0, none_mid, full_mid, full_mid_pm);
 	CHECK(none0 > 0.25);
 	CHECK_NEAR(empty0, none0, 1e-6);
 	CHECK_NEAR(quarter0, 0.5 * none0, 0.03);
 	CHECK(part0 < 0.01);
 	CHECK_NEAR(full0, 0, 1e-6);
-	CHECK(full_mid > 0.05 && full_mid < 0.8 * none_mid);
+	/*
+	 * Halfway, camera 0's unlit back bundle and camera 4's lit bottom one are
+	 * one transmissive lobe between them (test_cross_monitor_bundle), lit in
+	 * this map: no more light than the imputation alone gave (none of it
+	 * counted twice). Blended per monitor, the imputation's cap shows: less.
+	 */
+	CHECK(full_mid > 0.05 && full_mid < 1.05 * none_mid);
+	CHECK(full_mid_pm > 0.05 && full_mid_pm < 0.8 * none_mid);
 	set_cam0_back(-1);
 	env_free(&env);
 }
@@ -366,6 +433,79 @@ static void test_relight_skip_bottom(void)
 		img_free(&li[j]);
 }
 
+/*
+ * One transmissive bundle that camera 0 sees on the back monitor and camera
+ * 4 on the bottom one (a refractor whose exit ray turns with the view, as
+ * through the beer's upright cylinder: there the exit elevation is minus the
+ * eye's) is one lobe at a view between them, its direction between the two
+ * measured ones (paper §6.4: lobes matched by class, not by monitor). Blended
+ * per monitor, each monitor's lobe kept its own view's direction, and a small
+ * bright source behind the object at camera 0's direction was pasted at
+ * camera 0's weight onto every view up to camera 4 (the demo's sunset orbit,
+ * frames 19-22: the sun as a vertical line through the beer, C'' 14-58
+ * against the truth's 0.14). The mattes of a window (set_window: camera 0's
+ * on the back monitor, cameras 4 and 5's on the bottom one, each pixel's ray
+ * continued); the map a "sun" of radiance 100 within 5 deg of camera 0's
+ * view direction, 0 elsewhere. Camera 0 itself catches it (alpha L, its own
+ * lobes); the mid pose, whose window looks 20 deg lower, does not. Measured:
+ * camera 0 99.9; mid 1.76, per monitor 37.4.
+ */
+static void test_cross_monitor_bundle(void)
+{
+	struct env_map env;
+	struct vt_image img;
+	size_t n;
+	const struct rnd_view *v0 = &model.view[0];
+	struct vec3 sun = v3_norm(v3_sub(C0, model.rig.cam[0].center));
+	CHECK(v0->camera == 0 && v0->turntable_deg == 0);
+	if (img_alloc(&img, 512, 256, 3, NULL)) {
+		CHECK(0);
+		return;
+	}
+	for (size_t y = 0; y < 256; y++)
+		for (size_t x = 0; x < 512; x++) {
+			double az = ((double)x + 0.5) / 512 * 2 * VT_PI - VT_PI;
+			double po = ((double)y + 0.5) / 256 * VT_PI;
+			struct vec3 d = v3(sin(po) * cos(az), sin(po) * sin(az), cos(po));
+			for (int c = 0; c < 3; c++)
+				img_px(&img, x, y)[c] = v3_dot(d, sun) > cos(5 * DEG) ? 100.0f : 0.0f;
+		}
+	int rc = env_init(&env, &img, NULL);
+	img_free(&img);
+	if (rc) {
+		CHECK(0);
+		return;
+	}
+	/* the map as env_lookup reads it: the sun where the lobe of camera 0 points */
+	double probe[3];
+	env_lookup(&env, sun, probe);
+	CHECK(probe[1] > 50);
+	struct rig_camera c0 = model.rig.cam[0], c4 = model.rig.cam[4], mid;
+	rig_camera_resize(&c0, W, H, NULL);
+	rig_camera_resize(&c4, W, H, NULL);
+	mid = c0;
+	mid.center = v3_scale(v3_add(c0.center, c4.center), 0.5);
+	struct vec3 f = v3_norm(v3_sub(C0, mid.center)), r = v3_norm(v3_cross(f, v3(0, 0, 1)));
+	struct vec3 dn = v3_cross(f, r);
+	mid.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+	memset(mid.dist, 0, sizeof(mid.dist));
+	set_window(true);
+	double own0 = mean_cpp(&env, 0, 0, 0, &n);
+	CHECK(n > 50);
+	double joint = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
+	CHECK(n > 50);
+	per_monitor = true;
+	double pm = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
+	per_monitor = false;
+	set_window(false);
+	printf("  sun behind the object: camera 0 %.3g; halfway to camera 4 %.3g (lobes per monitor %.3g)\n",
+	       own0, joint, pm);
+	CHECK(own0 > 50);
+	CHECK(pm > 10);          /* the failure this guards against: camera 0's weight of the sun */
+	CHECK(joint < 0.02 * own0);
+	env_free(&env);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -376,6 +516,7 @@ int main(int argc, char **argv)
 	}
 	RUN(test_bottom_term);
 	RUN(test_bottom_blend);
+	RUN(test_cross_monitor_bundle);
 	RUN(test_relight_skip_bottom);
 	rnd_model_free(&model);
 	return check_done();
