@@ -191,10 +191,9 @@ void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct ve
 	}
 }
 /*
- * Joint slots of rnd_blend_joint: reflective lobes keep their monitor (slot
- * 2 mo + r, r the rank within the pixel's class on that monitor, as in
- * rnd_blend_term), transmissive lobes of both monitors are ranked together
- * (slot JOINT_T + r, r 0 the pixel's strongest of either monitor).
+ * Slots of rnd_blend_joint: each monitor's lobes as rnd_blend_term has them,
+ * slot 2 mo + r reflective, JOINT_T + 2 mo + r transmissive (r 0 the
+ * pixel's stronger lobe of the class on that monitor, 1 the weaker).
  */
 #define JOINT_T 4
 #define JOINT_SLOTS (JOINT_T + 2 * EM_MAX_LOBES)
@@ -203,30 +202,84 @@ struct joint_tap {
 	const struct rlobe *l;
 	double tw;
 	int mo, slot;
+	size_t view;            /* index into the blend's views */
 };
 
-/* The transmissive lobes of one pixel of a view, both monitors, by amplitude (strongest first). */
-static int rank_transmissive(const struct rnd_tap_set *t[2], int k, double tw, struct joint_tap *out)
+/*
+ * Weights lam of views vi (prior weights w, the light each view brings to
+ * this lobe) for the direction of a transmissive lobe, with linear
+ * precision: the views' rays to p (in the tangent plane of the eye's ray at
+ * p) averaged with lam give the eye's ray, so an exit direction that changes
+ * linearly with the view (an upright cylinder's exit elevation is minus the
+ * eye's) comes out right between views, where ULR's weights (sharp, for
+ * epipole consistency: 0.78 on camera 0 at an eye 15 deg above it and 25 deg
+ * below camera 4) leave it near the nearest view's. lam_j = w_j (1 + b.(u_j
+ * - u_w)), the least change of w (in the w-weighted sense) that meets the
+ * constraint, with b = (C + r I)^-1 (u_e - u_w), C the views' w-weighted
+ * covariance and r = DIR_RIDGE rad^2: a direction the views span with less
+ * than that moves the weights little (a view that brings little light says
+ * little about the bundle's direction); then scaled down so that no lam_j <
+ * 0 (no extrapolation past the views). One view: lam = w.
+ */
+#define DIR_RIDGE 0.01
+static void direction_weights(const struct rnd_blend_frame *f, struct vec3 p, const size_t *vi,
+			      const double *w, size_t nv, double *lam)
 {
-	int n = 0;
-	for (int mo = 0; mo < 2; mo++)
-		for (int slot = 1; t[mo] && slot < RND_CLASS_SLOTS; slot += 2)
-			if (t[mo]->have[k][slot]) {
-				const struct rlobe *l = &t[mo]->lob[k][slot];
-				double s = l->a[0] + l->a[1] + l->a[2];
-				int j = n++;
-				while (j > 0) {
-					const struct rlobe *q = out[j - 1].l;
-					if (q->a[0] + q->a[1] + q->a[2] >= s)
-						break;
-					out[j] = out[j - 1];
-					j--;
-				}
-				out[j] = (struct joint_tap){ l, tw, mo, 0 };
-			}
-	for (int r = 0; r < n; r++)
-		out[r].slot = JOINT_T + r;
-	return n;
+	struct vec3 ve = v3_norm(v3_sub(f->eye, p)), b1, b2;
+	double u[ULR_MAX_K][2], uw[2] = { 0, 0 }, ws = 0;
+	v3_basis(ve, &b1, &b2);
+	for (size_t j = 0; j < nv; j++) {
+		struct vec3 vj = v3_norm(v3_sub(f->m->view[vi[j]].cam.center, p));
+		u[j][0] = v3_dot(vj, b1);
+		u[j][1] = v3_dot(vj, b2);
+		uw[0] += w[j] * u[j][0];
+		uw[1] += w[j] * u[j][1];
+		ws += w[j];
+		lam[j] = w[j];
+	}
+	if (nv < 2 || !(ws > 0))
+		return;
+	uw[0] /= ws;
+	uw[1] /= ws;
+	double c00 = DIR_RIDGE, c01 = 0, c11 = DIR_RIDGE;
+	for (size_t j = 0; j < nv; j++) {
+		double dx = u[j][0] - uw[0], dy = u[j][1] - uw[1];
+		c00 += w[j] / ws * dx * dx;
+		c01 += w[j] / ws * dx * dy;
+		c11 += w[j] / ws * dy * dy;
+	}
+	double det = c00 * c11 - c01 * c01, gx = -uw[0], gy = -uw[1];
+	double bx = (c11 * gx - c01 * gy) / det, by = (c00 * gy - c01 * gx) / det, s = 1;
+	for (size_t j = 0; j < nv; j++) {
+		double t = bx * (u[j][0] - uw[0]) + by * (u[j][1] - uw[1]);
+		if (t < -1)
+			s = fmin(s, -1 / t);
+	}
+	for (size_t j = 0; j < nv; j++)
+		lam[j] = w[j] * (1 + s * (bx * (u[j][0] - uw[0]) + by * (u[j][1] - uw[1])));
+}
+
+/*
+ * Whether one bundle: the views that hold transmissive rank r on the back
+ * monitor and those that hold it on the bottom one are mostly not the same
+ * (sum over views of the lesser of a view's two amplitudes under half of the
+ * lesser total). A view with lobes on both sees two bundles; views that
+ * each see the bundle on one monitor see one bundle that crosses between
+ * them as the view moves.
+ */
+static bool one_bundle(const struct joint_tap *jt, size_t nj, int r, size_t nv)
+{
+	double ab[ULR_MAX_K] = { 0 }, at[ULR_MAX_K] = { 0 }, sb = 0, st = 0, both = 0;
+	for (size_t j = 0; j < nj; j++) {
+		double l = jt[j].tw * (jt[j].l->a[0] + jt[j].l->a[1] + jt[j].l->a[2]);
+		if (jt[j].slot == JOINT_T + r)
+			ab[jt[j].view] += l, sb += l;
+		else if (jt[j].slot == JOINT_T + 2 + r)
+			at[jt[j].view] += l, st += l;
+	}
+	for (size_t j = 0; j < nv; j++)
+		both += fmin(ab[j], at[j]);
+	return sb > 0 && st > 0 && both < 0.5 * fmin(sb, st);
 }
 
 void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3 p, struct vec3 n,
@@ -244,34 +297,46 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 		for (int mo = 0; mo < 2; mo++)
 			if ((mons & (1u << mo)) && view_em(&f->m->view[vi[j]], mo)->data)
 				t[mo] = cached_taps(f, mo, p, n, vi[j], pxy[j], &tc[mo], &local[mo]);
-		/* both monitors' taps are the same pixels of the view (view_taps skips by bw and g alone) */
-		bool aligned = !t[0] || !t[1] || t[0]->nt == t[1]->nt;
 		for (int mo = 0; mo < 2; mo++)
 			for (int k = 0; t[mo] && k < t[mo]->nt; k++) {
 				double tw = w[j] * t[mo]->bw[k] * (1 - t[mo]->gd[k]);
-				for (int slot = 0; slot < RND_CLASS_SLOTS; slot++) {
-					if (!t[mo]->have[k][slot] || ((slot & 1) && !per_monitor && aligned))
-						continue;
-					/* reflective, or per monitor: rnd_blend_term's slots, one set per monitor */
-					jt[nj++] = (struct joint_tap){ &t[mo]->lob[k][slot], tw, mo,
-								       (slot & 1) ? JOINT_T + 2 * mo + (slot >> 1)
-										  : 2 * mo + (slot >> 1) };
-				}
+				for (int slot = 0; slot < RND_CLASS_SLOTS; slot++)
+					if (t[mo]->have[k][slot])
+						jt[nj++] = (struct joint_tap){ &t[mo]->lob[k][slot], tw, mo,
+									       ((slot & 1) ? JOINT_T : 0) + 2 * mo + (slot >> 1),
+									       j };
 			}
-		if (per_monitor || !aligned)
-			continue;
-		const struct rnd_tap_set *any = t[0] ? t[0] : t[1];
-		for (int k = 0; any && k < any->nt; k++) {
-			double tw = w[j] * any->bw[k] * (1 - any->gd[k]);
-			nj += (size_t)rank_transmissive(t, k, tw, jt + nj);
-		}
 	}
+	/* one bundle seen on the back monitor by some views and on the bottom one by others: one lobe */
+	for (int r = 0; r < 2 && !per_monitor; r++)
+		if (one_bundle(jt, nj, r, nv))
+			for (size_t j = 0; j < nj; j++)
+				if (jt[j].slot == JOINT_T + 2 + r)
+					jt[j].slot = JOINT_T + r;
 	for (int slot = 0; slot < JOINT_SLOTS; slot++) {
 		double a[3] = { 0, 0, 0 }, am[2][3] = { { 0 } }, wsum = 0, smaj = 0, smin = 0;
 		struct vec3 c = v3(0, 0, 0);
 		struct quat q[MAXJ];
 		double qw[MAXJ];
 		int nq = 0;
+		/* a transmissive lobe across monitors: its direction with linear precision over its views */
+		double vw[ULR_MAX_K] = { 0 }, fac[ULR_MAX_K];
+		for (size_t j = 0; j < nv; j++)
+			fac[j] = 1;
+		if (slot >= JOINT_T && !per_monitor) {
+			for (size_t j = 0; j < nj; j++)
+				if (jt[j].slot == slot)
+					vw[jt[j].view] += jt[j].tw * fmax(jt[j].l->a[0] + jt[j].l->a[1] + jt[j].l->a[2], 1e-12);
+			double lam[ULR_MAX_K];
+			direction_weights(f, p, vi, vw, nv, lam);
+			for (size_t j = 0; j < nv; j++)
+				fac[j] = vw[j] > 0 ? lam[j] / vw[j] : 0;
+			double fs = 0, n0 = 0;
+			for (size_t j = 0; j < nv; j++)
+				fs += fac[j] * vw[j], n0 += vw[j];
+			for (size_t j = 0; j < nv && fs > 0; j++)
+				fac[j] *= n0 / fs;
+		}
 		for (size_t j = 0; j < nj; j++) {
 			if (jt[j].slot != slot)
 				continue;
@@ -281,7 +346,7 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 				a[k] += tw * l->a[k];
 				am[jt[j].mo][k] += tw * l->a[k];
 			}
-			c = v3_madd(c, l->c, tw * fmax(lum, 1e-12));
+			c = v3_madd(c, l->c, fac[jt[j].view] * tw * fmax(lum, 1e-12));
 			smaj += tw * l->s_major;
 			smin += tw * l->s_minor;
 			wsum += tw;

@@ -64,15 +64,16 @@ void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct ve
 
 /*
  * C'' of both monitors at p over views vi (weights w, image points pxy), as
- * the renderer adds it (render.h): reflective lobes blended per monitor as in
- * rnd_blend_term; transmissive lobes ranked per pixel over both monitors (a
- * view's strongest of either monitor first) and blended rank by rank across
- * the views, so one bundle that one view sees on the back monitor and
- * another on the bottom one becomes one lobe between them, its light shared
- * between e[RIG_BACK] and e[RIG_BOTTOM] by the amplitudes each brought.
- * per_monitor: transmissive lobes per monitor too (rnd_blend_term's blend,
- * for before/after comparisons). Only monitors in mons. tc: both monitors'
- * tap caches.
+ * the renderer adds it (render.h): each monitor's lobes in rnd_blend_term's
+ * slots (reflective, transmissive; a pixel's stronger and weaker of each),
+ * but a transmissive slot that the views hold on different monitors (some
+ * views on the back one, others on the bottom one, few on both:
+ * env_blend.c one_bundle) is one bundle and one lobe between them, its light
+ * shared between e[RIG_BACK] and e[RIG_BOTTOM] by the amplitudes each
+ * brought; transmissive directions are blended with linear precision over
+ * the views that hold the lobe (env_blend.c direction_weights). per_monitor:
+ * rnd_blend_term's blend per monitor (before/after comparisons). Only
+ * monitors in mons. tc: both monitors' tap caches.
  */
 void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3 p, struct vec3 n,
 		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],

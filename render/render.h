@@ -74,6 +74,30 @@
  *    nothing lost the light a ball lens does bring from below to camera 0
  *    (glass sphere, p0 c0, apartment: 0.003x). test_render_bottom/
  *    test_bottom_blend.
+ *    The measured lobes are blended in one go over both monitors
+ *    (env_blend.h rnd_blend_joint): each monitor's lobes in their classes,
+ *    but a transmissive lobe that some views of the blend hold on the back
+ *    monitor and others on the bottom one (few on both) is one bundle, blended
+ *    into one lobe between the two (the paper matches lobes by class, §6.4),
+ *    each monitor's term getting the part of its light that monitor's lobes
+ *    brought; and a transmissive lobe's direction is blended with linear
+ *    precision over the views that hold it (env_blend.c direction_weights:
+ *    their rays averaged with those weights give the eye's; no
+ *    extrapolation past them). Why: one bundle that camera 0 (elevation 0)
+ *    sees on the back monitor and cameras 4 and 5 (40, 50 deg) on the bottom
+ *    one (through the beer's upright cylinder the exit elevation is minus
+ *    the eye's) was two lobes, each at its own view's direction, and ULR's
+ *    weights (0.78 on camera 0 for an eye at 15 deg) kept even one blended
+ *    lobe near camera 0's: the sunset probe's sun, on the horizon, shone
+ *    through the beer as a vertical line (demo orbit frames 19-22, C'' 14-94
+ *    against the truth's 0.1-0.7, 8-17 dB). Measured on the demo scan (12
+ *    positions, 24-frame orbit at 128x128, mean PSNR over the object box;
+ *    per monitor -> this): sunset 24.26 -> 25.75 (frames 19-22: 16.9, 8.1,
+ *    7.8, 15.1 -> 23.2, 11.3, 14.9, 23.9), bands 12.93 -> 14.11, sun-sky
+ *    26.73 -> 27.10, park 29.72 -> 30.15 (worst frame 5.0 -> 15.6), studio
+ *    26.75 -> 27.46, sunrise 27.03 -> 27.31, sky 25.30 -> 25.37, city
+ *    22.66 -> 22.71. test_render_bottom/test_cross_monitor_bundle,
+ *    test_window_direction.
  *    The lobes of the 4
  *    pixels around P's projection (bilinear weights, times the view's) are
  *    each reprojected from the monitor plane — the back monitor fixed in the

@@ -379,12 +379,13 @@ static void test_bottom_blend(void)
 	CHECK(part0 < 0.01);
 	CHECK_NEAR(full0, 0, 1e-6);
 	/*
-	 * Halfway, camera 0's unlit back bundle and camera 4's lit bottom one are
-	 * one transmissive lobe between them (test_cross_monitor_bundle), lit in
-	 * this map: no more light than the imputation alone gave (none of it
-	 * counted twice). Blended per monitor, the imputation's cap shows: less.
+	 * Halfway, camera 0's unlit back bundle (alpha) and camera 4's lit bottom
+	 * one (0.5 alpha) are one transmissive lobe between them
+	 * (test_cross_monitor_bundle), its amplitude the blend of the two, so at
+	 * most 0.75 in a map of at most 1 (none of it counted twice; measured
+	 * 0.41). Blended per monitor, the imputation's cap shows: less.
 	 */
-	CHECK(full_mid > 0.05 && full_mid < 1.05 * none_mid);
+	CHECK(full_mid > 0.05 && full_mid < 0.8);
 	CHECK(full_mid_pm > 0.05 && full_mid_pm < 0.8 * none_mid);
 	set_cam0_back(-1);
 	env_free(&env);
@@ -506,6 +507,73 @@ static void test_cross_monitor_bundle(void)
 	env_free(&env);
 }
 
+/*
+ * The direction of a transmissive lobe between views has linear precision
+ * (env_blend.c direction_weights): through a window (set_window) every
+ * view's lobe is its own ray continued, so at any pose C'' is alpha times the
+ * map along the pose's own ray. Pose: a quarter of the way from camera 0 up
+ * to camera 4 (10 deg above camera 0, 30 below camera 4), where ULR's weights
+ * are about 0.8 on camera 0 and the amplitude-weighted mean of the views'
+ * directions lands above the ray. Map: exp(8 z) of the direction (a smooth
+ * ramp in elevation, 14 % per degree). Measured: mean relative error over
+ * the fully covered pixels 7.0 % with linear precision (the ridge keeps part
+ * of the ULR weights' bias), 39.8 % with the ULR weights alone.
+ */
+static void test_window_direction(void)
+{
+	struct env_map env;
+	struct vt_image img, out = { 0 }, al = { 0 };
+	struct rnd_opts o;
+	struct vt_err err = { "" };
+	if (img_alloc(&img, 512, 256, 3, NULL)) {
+		CHECK(0);
+		return;
+	}
+	for (size_t y = 0; y < 256; y++)
+		for (size_t x = 0; x < 512; x++)
+			for (int c = 0; c < 3; c++)
+				img_px(&img, x, y)[c] = (float)exp(8 * cos(((double)y + 0.5) / 256 * VT_PI));
+	int rc = env_init(&env, &img, NULL);
+	img_free(&img);
+	if (rc) {
+		CHECK(0);
+		return;
+	}
+	struct rig_camera c0 = model.rig.cam[0], c4 = model.rig.cam[4], q;
+	rig_camera_resize(&c0, W, H, NULL);
+	rig_camera_resize(&c4, W, H, NULL);
+	q = c0;
+	q.center = v3_add(v3_scale(c0.center, 0.75), v3_scale(c4.center, 0.25));
+	struct vec3 f = v3_norm(v3_sub(C0, q.center)), r = v3_norm(v3_cross(f, v3(0, 0, 1)));
+	struct vec3 dn = v3_cross(f, r);
+	q.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+	memset(q.dist, 0, sizeof(q.dist));
+	set_window(true);
+	rnd_opts_default(&o);
+	o.terms = RND_TERM_ENVMATTE;
+	CHECK_OK(rnd_render(&model, &env, &q, 0, &o, &out, &al, NULL, &err));
+	double se = 0;
+	size_t n = 0;
+	for (size_t y = 0; out.data && y < H; y++)
+		for (size_t x = 0; x < W; x++) {
+			if (img_px(&al, x, y)[0] < 0.999f)
+				continue;
+			struct vec3 org, d;
+			rig_camera_ray(&q, (double)x + 0.5, (double)y + 0.5, &org, &d);
+			double want = exp(8 * d.z);
+			se += fabs(img_px(&out, x, y)[1] / want - 1);
+			n++;
+		}
+	set_window(false);
+	printf("  window a quarter up to camera 4: C'' against the map along the ray, mean relative error "
+	       "%.4f over %zu px\n", n ? se / (double)n : NAN, n);
+	CHECK(n > 50);
+	CHECK(n && se / (double)n < 0.12);
+	img_free(&out);
+	img_free(&al);
+	env_free(&env);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -517,6 +585,7 @@ int main(int argc, char **argv)
 	RUN(test_bottom_term);
 	RUN(test_bottom_blend);
 	RUN(test_cross_monitor_bundle);
+	RUN(test_window_direction);
 	RUN(test_relight_skip_bottom);
 	rnd_model_free(&model);
 	return check_done();
