@@ -96,7 +96,11 @@
  *    7.8, 15.1 -> 23.2, 11.3, 14.9, 23.9), bands 12.93 -> 14.11, sun-sky
  *    26.73 -> 27.10, park 29.72 -> 30.15 (worst frame 5.0 -> 15.6), studio
  *    26.75 -> 27.46, sunrise 27.03 -> 27.31, sky 25.30 -> 25.37, city
- *    22.66 -> 22.71. test_render_bottom/test_cross_monitor_bundle,
+ *    22.66 -> 22.71. The quick judge (beer, 80x60, 4 positions 90 deg
+ *    apart), captured / novel: 24.47 / 21.87 -> 24.64 / 21.81 dB (the one
+ *    bundle alone: 24.70 / 21.99; the linear-precision directions cost the
+ *    novel views there, lobby 24.55 -> 22.74, sky 22.72 -> 21.36: not yet
+ *    understood). test_render_bottom/test_cross_monitor_bundle,
  *    test_window_direction.
  *    The lobes of the 4
  *    pixels around P's projection (bilinear weights, times the view's) are
