@@ -212,3 +212,189 @@ void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct ve
 					amp[slot & 1][c] += w[j] * t->bw[k] * t->lob[k][slot].a[c];
 	}
 }
+/*
+ * Slots of rnd_blend_joint: each monitor's lobes as rnd_blend_term has them,
+ * slot 2 mo + r reflective, JOINT_T + 2 mo + r transmissive (r 0 the
+ * pixel's stronger lobe of the class on that monitor, 1 the weaker).
+ */
+#define JOINT_T 4
+#define JOINT_SLOTS (JOINT_T + 2 * EM_MAX_LOBES)
+
+struct joint_tap {
+	const struct rlobe *l;
+	double tw;
+	int mo, slot;
+	size_t view;            /* index into the blend's views */
+};
+
+/*
+ * Weights lam of views vi (prior weights w, the light each view brings to
+ * this lobe) for the direction of a transmissive lobe, with linear
+ * precision: the views' rays to p (in the tangent plane of the eye's ray at
+ * p) averaged with lam give the eye's ray, so an exit direction that changes
+ * linearly with the view (an upright cylinder's exit elevation is minus the
+ * eye's) comes out right between views, where ULR's weights (sharp, for
+ * epipole consistency: 0.78 on camera 0 at an eye 15 deg above it and 25 deg
+ * below camera 4) leave it near the nearest view's. lam_j = w_j (1 + b.(u_j
+ * - u_w)), the least change of w (in the w-weighted sense) that meets the
+ * constraint, with b = (C + r I)^-1 (u_e - u_w), C the views' w-weighted
+ * covariance and r = DIR_RIDGE rad^2: a direction the views span with less
+ * than that moves the weights little (a view that brings little light says
+ * little about the bundle's direction); then scaled down so that no lam_j <
+ * 0 (no extrapolation past the views). One view: lam = w.
+ */
+#define DIR_RIDGE 0.01
+static void direction_weights(const struct rnd_blend_frame *f, struct vec3 p, const size_t *vi,
+			      const double *w, size_t nv, double *lam)
+{
+	struct vec3 ve = v3_norm(v3_sub(f->eye, p)), b1, b2;
+	double u[ULR_MAX_K][2], uw[2] = { 0, 0 }, ws = 0;
+	v3_basis(ve, &b1, &b2);
+	for (size_t j = 0; j < nv; j++) {
+		struct vec3 vj = v3_norm(v3_sub(f->m->view[vi[j]].cam.center, p));
+		u[j][0] = v3_dot(vj, b1);
+		u[j][1] = v3_dot(vj, b2);
+		uw[0] += w[j] * u[j][0];
+		uw[1] += w[j] * u[j][1];
+		ws += w[j];
+		lam[j] = w[j];
+	}
+	if (nv < 2 || !(ws > 0))
+		return;
+	uw[0] /= ws;
+	uw[1] /= ws;
+	double c00 = DIR_RIDGE, c01 = 0, c11 = DIR_RIDGE;
+	for (size_t j = 0; j < nv; j++) {
+		double dx = u[j][0] - uw[0], dy = u[j][1] - uw[1];
+		c00 += w[j] / ws * dx * dx;
+		c01 += w[j] / ws * dx * dy;
+		c11 += w[j] / ws * dy * dy;
+	}
+	double det = c00 * c11 - c01 * c01, gx = -uw[0], gy = -uw[1];
+	double bx = (c11 * gx - c01 * gy) / det, by = (c00 * gy - c01 * gx) / det, s = 1;
+	for (size_t j = 0; j < nv; j++) {
+		double t = bx * (u[j][0] - uw[0]) + by * (u[j][1] - uw[1]);
+		if (t < -1)
+			s = fmin(s, -1 / t);
+	}
+	for (size_t j = 0; j < nv; j++)
+		lam[j] = w[j] * (1 + s * (bx * (u[j][0] - uw[0]) + by * (u[j][1] - uw[1])));
+}
+
+/*
+ * Whether one bundle: the views that hold transmissive rank r on the back
+ * monitor and those that hold it on the bottom one are mostly not the same
+ * (sum over views of the lesser of a view's two amplitudes under half of the
+ * lesser total). A view with lobes on both sees two bundles; views that
+ * each see the bundle on one monitor see one bundle that crosses between
+ * them as the view moves.
+ */
+static bool one_bundle(const struct joint_tap *jt, size_t nj, int r, size_t nv)
+{
+	double ab[ULR_MAX_K] = { 0 }, at[ULR_MAX_K] = { 0 }, sb = 0, st = 0, both = 0;
+	for (size_t j = 0; j < nj; j++) {
+		double l = jt[j].tw * (jt[j].l->a[0] + jt[j].l->a[1] + jt[j].l->a[2]);
+		if (jt[j].slot == JOINT_T + r)
+			ab[jt[j].view] += l, sb += l;
+		else if (jt[j].slot == JOINT_T + 2 + r)
+			at[jt[j].view] += l, st += l;
+	}
+	for (size_t j = 0; j < nv; j++)
+		both += fmin(ab[j], at[j]);
+	return sb > 0 && st > 0 && both < 0.5 * fmin(sb, st);
+}
+
+void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3 p, struct vec3 n,
+		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
+		     struct rnd_tap_cache tc[2], bool per_monitor, double e[2][3])
+{
+	enum { MAXJ = MAX_TAPS * 2 * RND_CLASS_SLOTS };
+	struct joint_tap jt[MAXJ];
+	size_t nj = 0;
+
+	memset(e, 0, 2 * sizeof(e[0]));
+	for (size_t j = 0; j < nv; j++) {
+		struct rnd_tap_set local[2];
+		const struct rnd_tap_set *t[2] = { NULL, NULL };
+		for (int mo = 0; mo < 2; mo++)
+			if ((mons & (1u << mo)) && view_em(&f->m->view[vi[j]], mo)->data)
+				t[mo] = cached_taps(f, mo, p, n, vi[j], pxy[j], &tc[mo], &local[mo]);
+		for (int mo = 0; mo < 2; mo++)
+			for (int k = 0; t[mo] && k < t[mo]->nt; k++) {
+				double tw = w[j] * t[mo]->bw[k] * (1 - t[mo]->gd[k]);
+				for (int slot = 0; slot < RND_CLASS_SLOTS; slot++)
+					if (t[mo]->have[k][slot])
+						jt[nj++] = (struct joint_tap){ &t[mo]->lob[k][slot], tw, mo,
+									       ((slot & 1) ? JOINT_T : 0) + 2 * mo + (slot >> 1),
+									       j };
+			}
+	}
+	/* one bundle seen on the back monitor by some views and on the bottom one by others: one lobe */
+	for (int r = 0; r < 2 && !per_monitor; r++)
+		if (one_bundle(jt, nj, r, nv))
+			for (size_t j = 0; j < nj; j++)
+				if (jt[j].slot == JOINT_T + 2 + r)
+					jt[j].slot = JOINT_T + r;
+	for (int slot = 0; slot < JOINT_SLOTS; slot++) {
+		double a[3] = { 0, 0, 0 }, am[2][3] = { { 0 } }, wsum = 0, smaj = 0, smin = 0;
+		struct vec3 c = v3(0, 0, 0);
+		struct quat q[MAXJ];
+		double qw[MAXJ];
+		int nq = 0;
+		/* a transmissive lobe across monitors: its direction with linear precision over its views */
+		double vw[ULR_MAX_K] = { 0 }, fac[ULR_MAX_K];
+		for (size_t j = 0; j < nv; j++)
+			fac[j] = 1;
+		if (slot >= JOINT_T && !per_monitor) {
+			for (size_t j = 0; j < nj; j++)
+				if (jt[j].slot == slot)
+					vw[jt[j].view] += jt[j].tw * fmax(jt[j].l->a[0] + jt[j].l->a[1] + jt[j].l->a[2], 1e-12);
+			double lam[ULR_MAX_K];
+			direction_weights(f, p, vi, vw, nv, lam);
+			for (size_t j = 0; j < nv; j++)
+				fac[j] = vw[j] > 0 ? lam[j] / vw[j] : 0;
+			double fs = 0, n0 = 0;
+			for (size_t j = 0; j < nv; j++)
+				fs += fac[j] * vw[j], n0 += vw[j];
+			for (size_t j = 0; j < nv && fs > 0; j++)
+				fac[j] *= n0 / fs;
+		}
+		for (size_t j = 0; j < nj; j++) {
+			if (jt[j].slot != slot)
+				continue;
+			const struct rlobe *l = jt[j].l;
+			double tw = jt[j].tw, lum = l->a[0] + l->a[1] + l->a[2];
+			for (int k = 0; k < 3; k++) {
+				a[k] += tw * l->a[k];
+				am[jt[j].mo][k] += tw * l->a[k];
+			}
+			c = v3_madd(c, l->c, fac[jt[j].view] * tw * fmax(lum, 1e-12));
+			smaj += tw * l->s_major;
+			smin += tw * l->s_minor;
+			wsum += tw;
+			q[nq] = rnd_lobe_frame_quat(l->c, l->major);
+			qw[nq++] = tw;
+		}
+		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
+			continue;
+		c = v3_norm(c);
+		struct quat qm = nq == 1 ? q[0] : q_weighted_mean(q, qw, nq);
+		struct mat3 fm = q_to_m3(qm);
+		struct vec3 mj = v3(fm.m[0][0], fm.m[1][0], fm.m[2][0]);
+		mj = v3_sub(mj, v3_scale(c, v3_dot(mj, c)));
+		if (v3_len(mj) < 1e-9) {
+			struct vec3 b2;
+			v3_basis(c, &mj, &b2);
+		}
+		struct env_lobe g = { .centre = m3_apply(&f->to_lab, c),
+				      .major = m3_apply(&f->to_lab, v3_norm(mj)),
+				      .sigma_major = smaj / wsum,
+				      .sigma_minor = smin / wsum };
+		double ev[3];
+		env_gauss(f->env, &g, ev);
+		/* each monitor's term gets the part of the lobe's light its lobes brought */
+		for (int mo = 0; mo < 2; mo++)
+			for (int k = 0; k < 3; k++)
+				e[mo][k] += am[mo][k] * ev[k];
+	}
+}

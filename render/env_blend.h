@@ -66,6 +66,23 @@ void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct ve
 			 const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
 			 struct rnd_tap_cache *tc, double amp[2][3]);
 
+/*
+ * C'' of both monitors at p over views vi (weights w, image points pxy), as
+ * the renderer adds it (render.h): each monitor's lobes in rnd_blend_term's
+ * slots (reflective, transmissive; a pixel's stronger and weaker of each),
+ * but a transmissive slot that the views hold on different monitors (some
+ * views on the back one, others on the bottom one, few on both:
+ * env_blend.c one_bundle) is one bundle and one lobe between them, its light
+ * shared between e[RIG_BACK] and e[RIG_BOTTOM] by the amplitudes each
+ * brought; transmissive directions are blended with linear precision over
+ * the views that hold the lobe (env_blend.c direction_weights). per_monitor:
+ * rnd_blend_term's blend per monitor (before/after comparisons). Only
+ * monitors in mons. tc: both monitors' tap caches.
+ */
+void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3 p, struct vec3 n,
+		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
+		     struct rnd_tap_cache tc[2], bool per_monitor, double e[2][3]);
+
 /* View v's lobe amplitude on `monitor` at image point (px, py), both classes, per channel. */
 void rnd_blend_lobe_amp(const struct rnd_view *v, int monitor, double px, double py, double amp[3]);
 
