@@ -318,7 +318,7 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 		const struct rnd_tap_set *t[2] = { NULL, NULL };
 		for (int mo = 0; mo < 2; mo++)
 			if ((mons & (1u << mo)) && view_em(&f->m->view[vi[j]], mo)->data)
-				t[mo] = cached_taps(f, mo, p, n, vi[j], pxy[j], &tc[mo], &local[mo]);
+				t[mo] = cached_taps(f, mo, p, n, vi[j], pxy[j], true, &tc[mo], &local[mo]);
 		for (int mo = 0; mo < 2; mo++)
 			for (int k = 0; t[mo] && k < t[mo]->nt; k++) {
 				double tw = w[j] * t[mo]->bw[k] * (1 - t[mo]->gd[k]);
