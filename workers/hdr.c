@@ -1,6 +1,7 @@
 #include "workers/hdr.h"
 
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -156,6 +157,15 @@ static inline double reading_weight(const struct exp_k *k, const struct cens_tab
 	return k->a * k->a / (s2 * fac + (1 - p) * (e0 - read2));
 }
 
+/* kept results of channels near the floor (hdr_merge_var) */
+#define MEMO_BITS 11
+#define MEMO_N (1u << MEMO_BITS)
+struct memo {
+	uint64_t key;
+	float L, V;
+	int f;
+};
+
 /*
  * The variance merge averages, at estimate L, the samples the sensor did not
  * clip (use[]) from exposures whose distribution at L stays clear of
@@ -260,14 +270,55 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 						 &k[i].val0);
 		}
 	}
+	/* A channel's result is a function of its raw samples alone; near the
+	 * floor (the costly rounds) few tuples of whole DN occur (a dark frame,
+	 * a black backdrop), so their results are kept: the same values, once */
+	struct memo *memo = NULL;
+	double dn_near[HDR_MAX_EXPOSURES]; /* a sample can make its channel near the floor below this DN */
+	if (!hat && ic.lut && cam->bits * n <= 60 && (memo = calloc(MEMO_N, sizeof(*memo))))
+		for (size_t i = 0; i < n; i++) {
+			dn_near[i] = 0;
+			for (size_t d = 0; d < ic.n_lut; d++) {
+				double mu1 = ic.lut[d] * k[i].inv * k[i].a, dm1 = mu1 - k[i].e_floor;
+				if (d <= ic.dark || !(dm1 > 0 && dm1 * dm1 > HDR_CENS_SD * HDR_CENS_SD * (mu1 + read2)))
+					dn_near[i] = (double)d + 1;
+			}
+		}
 	for (size_t p = 0; p < w * h; p++) {
 		int f = HDR_OK;
 		for (int c = 0; c < 3; c++) {
 			double Li[HDR_MAX_EXPOSURES], dxi[HDR_MAX_EXPOSURES], hw[HDR_MAX_EXPOSURES];
 			double e0[HDR_MAX_EXPOSURES]; /* electrons^2: read noise and the DN step */
 			bool use[HDR_MAX_EXPOSURES], cens[HDR_MAX_EXPOSURES];
-			bool all_sat = true, all_dark = true;
+			bool all_sat = true, all_dark = true, near = false;
+			int fc = HDR_OK; /* this channel's flags */
 			size_t n_use = 0, n_cens = 0, first = n;
+			uint64_t key = 0; /* 1 + the samples in base maxdn + 1; 0: not kept */
+			struct memo *m = NULL;
+			bool cand = false;
+			for (size_t i = 0; memo && i < n && !cand; i++)
+				cand = ex[i].dn->data[p * 3 + c] < dn_near[i];
+			if (cand) {
+				key = 1;
+				for (size_t i = n; i-- > 0;) {
+					double dn = ex[i].dn->data[p * 3 + c];
+					if (!(dn >= 0 && dn <= maxdn && dn == (double)(uint32_t)dn)) {
+						key = 0;
+						break;
+					}
+					key = key * ((uint64_t)maxdn + 1) + (uint32_t)dn;
+				}
+				if (key) {
+					m = &memo[(key * 0x9E3779B97F4A7C15ull) >> (64 - MEMO_BITS)];
+					if (m->key == key) {
+						f |= m->f;
+						radiance->data[p * 3 + c] = m->L;
+						if (variance)
+							variance->data[p * 3 + c] = m->V;
+						continue;
+					}
+				}
+			}
 			for (size_t i = 0; i < n; i++) {
 				double dn = ex[i].dn->data[p * 3 + c];
 				double y = isfinite(dn) ? (dn - ic.dark) / ic.span : 0;
@@ -313,8 +364,35 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 				 * usable always); a pixel at the floor everywhere starts at 0 */
 				double den = 0;
 				L = n_use ? Li[first] : 0;
-				/* at the floor everywhere: the estimate stays <= 0, one round */
-				int rounds = n_use ? HDR_VAR_ROUNDS : 0;
+				int rounds = HDR_VAR_ROUNDS;
+				bool sec = false; /* secant steps, from (Lp, dp) */
+				double Lp = 0, dp = 0;
+				near = n_cens > 0;
+				for (size_t i = 0; i < n && !near; i++) {
+					double mu1 = Li[i] * k[i].a, dm1 = mu1 - k[i].e_floor;
+					near = use[i] && !(dm1 > 0 && dm1 * dm1 > HDR_CENS_SD * HDR_CENS_SD * (mu1 + read2));
+				}
+				if (near) {
+					/* near the floor: first the estimate from the weights at L <= 0
+					 * (each exposure's constants); at or below 0 it is the fixed
+					 * point (its weights are those at 0), else a start closer to
+					 * it than one sample */
+					double num = 0;
+					for (size_t i = 0; i < n; i++) {
+						if (!(use[i] || cens[i]) ||
+						    (i != first && !cens[i] && !(0 < k[i].L_clear)))
+							continue;
+						double v = Li[i];
+						double wt = reading_weight(&k[i], &ct, e0[i], read2, 0, cens[i], &v);
+						num += wt * v;
+						den += wt;
+					}
+					L = num / den;
+					if (!(L > 0) || !n_use) /* at the floor everywhere: <= 0 */
+						rounds = -1;
+					sec = true; /* d(0) = L */
+					dp = L;
+				}
 				for (int r = 0; r <= rounds; r++) {
 					double num = 0;
 					den = 0;
@@ -332,11 +410,21 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 						num += wt * v;
 						den += wt;
 					}
-					if (r < rounds || !n_use) {
-						double Ln = num / den;
+					if (r < rounds) {
+						double Ln = num / den, d = Ln - L;
 						/* settled: the estimate moved by under 1e-3 of its
 						 * sd, so the weights at Ln are those at L */
-						bool settled = fabs(Ln - L) * fabs(Ln - L) * den < 1e-6;
+						bool settled = d * d * den < 1e-6;
+						if (!settled && sec && d != dp) {
+							/* the secant on d(L) = Ln - L: near the floor the
+							 * weights change with L, and the plain rounds
+							 * creep */
+							double Ls = L - d * (L - Lp) / (d - dp);
+							Lp = L;
+							dp = d;
+							if (Ls > 0 && isfinite(Ls))
+								Ln = Ls;
+						}
 						L = Ln;
 						if (settled)
 							break;
@@ -346,7 +434,7 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 			} else if (all_sat) {
 				L = k[shortest].inv;
 				V = L * L; /* a lower bound: as uncertain as it is large */
-				f |= HDR_SATURATED;
+				fc |= HDR_SATURATED;
 			} else {
 				/* nothing usable (at the floor, or outside the hat's limits
 				 * everywhere): the longest exposure */
@@ -354,18 +442,22 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 				V = (L * k[longest].a + e0[longest]) * k[longest].inv_a2;
 			}
 			if (all_dark && !all_sat)
-				f |= HDR_DARK;
+				fc |= HDR_DARK;
 			if (!isfinite(L) || !isfinite(V)) { /* cannot happen with finite input */
 				L = 0;
 				V = 0;
 			}
+			f |= fc;
 			radiance->data[p * 3 + c] = (float)L;
 			if (variance)
 				variance->data[p * 3 + c] = (float)V;
+			if (m && near)
+				*m = (struct memo){ key, (float)L, (float)V, fc };
 		}
 		if (flags)
 			flags->data[p] = (float)f;
 	}
+	free(memo);
 	free(lut);
 	return 0;
 }

@@ -144,6 +144,51 @@ static void test_floor_censored(void)
 	}
 }
 
+/*
+ * Near the floor the merge keeps each tuple of samples' result (few tuples
+ * occur there): every pixel of a dim, noisy bracket merges to the same
+ * values, bit for bit, as that pixel merged alone (a 1x1 image, which
+ * neither tabulates the response nor keeps results).
+ */
+static void test_kept_results(void)
+{
+	const struct rig_camera *cam = &rig.cam[0];
+	struct vt_image dn[4], L = { 0 }, V = { 0 }, F = { 0 };
+	struct hdr_exposure ex[4];
+	struct vt_err err = { "" };
+	size_t bad = 0;
+
+	expose_flat(cam, 1.5 / (cam->e_per_radiance_ms * bracket[3]), 61, dn, ex);
+	CHECK_OK(hdr_merge_var(cam, ex, 4, NULL, &L, &V, &F, &err));
+	for (size_t p = 0; p < NPX; p += 7) {
+		struct vt_image d1[4], L1 = { 0 }, V1 = { 0 }, F1 = { 0 };
+		struct hdr_exposure e1[4];
+		for (int e = 0; e < 4; e++) {
+			CHECK_OK(img_alloc(&d1[e], 1, 1, 3, &err));
+			for (int c = 0; c < 3; c++)
+				d1[e].data[c] = dn[e].data[p * 3 + c];
+			e1[e] = (struct hdr_exposure){ &d1[e], bracket[e], 1 };
+		}
+		CHECK_OK(hdr_merge_var(cam, e1, 4, NULL, &L1, &V1, &F1, &err));
+		for (int c = 0; c < 3; c++)
+			bad += L1.data[c] != L.data[p * 3 + c] || V1.data[c] != V.data[p * 3 + c];
+		bad += F1.data[0] != F.data[p];
+		for (int e = 0; e < 4; e++)
+			img_free(&d1[e]);
+		img_free(&L1);
+		img_free(&V1);
+		img_free(&F1);
+	}
+	printf("  kept results: %zu values (L, V by channel, flags) of %d pixels differ from the pixel merged alone\n", bad,
+	       (NPX + 6) / 7);
+	CHECK(bad == 0);
+	for (int e = 0; e < 4; e++)
+		img_free(&dn[e]);
+	img_free(&L);
+	img_free(&V);
+	img_free(&F);
+}
+
 /* Poisson(mean) + read noise, by inversion below 30 electrons. */
 /* the simulator's own draw (shot + read noise), so the merge is judged on the sensor's noise */
 static double draw_e(struct rng *r, double mean, double read)
@@ -293,6 +338,7 @@ int main(int argc, char **argv)
 	RUN(test_honest_8bit);
 	RUN(test_dark_level_and_gain);
 	RUN(test_floor_censored);
+	RUN(test_kept_results);
 	RUN(test_bad_limits);
 	return check_done();
 }
