@@ -71,6 +71,8 @@ struct exp_k {
 	double e_floor;         /* electrons below which the sensor reads its floor (dark level) */
 	double w0, val0;        /* a censored sample's weight and value at L <= 0 (reading_weight) */
 	double p0, fac0;        /* an uncensored sample's floor terms at L <= 0 (the same b for all) */
+	const double *mt;       /* reading terms by electrons mu on [0, mu_hi] (mu_tab_init), or NULL */
+	double mu_hi, inv_h;
 };
 
 /* Variance of one sample's radiance at true radiance L under the noise model. */
@@ -155,6 +157,32 @@ static inline double reading_weight(const struct exp_k *k, const struct cens_tab
 	if (cens)
 		*val = (mu - s * lam) / k->a;
 	return k->a * k->a / (s2 * fac + (1 - p) * (e0 - read2));
+}
+
+/*
+ * An exposure's reading terms as functions of the mean electrons mu alone
+ * (b = (e_floor - mu) / sqrt(mu + read^2) is, per exposure), on [0, mu_hi]
+ * where an uncensored sample is not clear of the floor: per node A = s^2 fac
+ * - (1 - p) read^2, B = 1 - p, C = mu - s lambda, so a reading's weight is
+ * a^2 / (A + B e0) and a censored one's value C / a (reading_weight without
+ * its square root and divisions; linear interpolation, relative error
+ * < 1e-5 at MU_TAB_N nodes over the few sd of mu_hi).
+ */
+#define MU_TAB_N 512
+static bool mu_tab_init(struct exp_k *k, double read2, double *t)
+{
+	double r = (HDR_CENS_SD + sqrt(HDR_CENS_SD * HDR_CENS_SD + 4 * (read2 + k->e_floor))) / 2;
+	k->mu_hi = r * r - read2;
+	k->inv_h = MU_TAB_N / k->mu_hi;
+	for (int j = 0; j <= MU_TAB_N; j++) {
+		double mu = k->mu_hi * j / MU_TAB_N, s2 = mu + read2, sd = sqrt(s2), p, lam, fac;
+		cens_terms((k->e_floor - mu) / sd, &p, &lam, &fac);
+		t[3 * j] = s2 * fac - (1 - p) * read2;
+		t[3 * j + 1] = 1 - p;
+		t[3 * j + 2] = mu - sd * lam;
+	}
+	k->mt = t;
+	return true;
 }
 
 /* kept results of channels near the floor (hdr_merge_var) */
@@ -247,8 +275,12 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 	}
 	double read2 = nm.read_noise_e * nm.read_noise_e;
 	struct cens_tab ct;
-	if (!hat)
+	double *mtab = NULL;
+	if (!hat) {
 		cens_tab_init(&ct);
+		if (read2 > 0) /* any size of image: the same values */
+			mtab = malloc(n * 3 * (MU_TAB_N + 1) * sizeof(*mtab));
+	}
 	double xhi = rig_curve_inverse(&ic.resp, zhi); /* saturation limit in irradiance */
 	for (size_t i = 0; i < n; i++) {
 		/* L a + 3 sqrt(L a + r^2) < xhi fs: with u = sqrt(L a + r^2), u^2 + 3u < xhi fs + r^2 */
@@ -269,6 +301,7 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 			k[i].w0 = reading_weight(&k[i], &ct, read2 + q0 * q0 / 12, read2, 0, true,
 						 &k[i].val0);
 		}
+		k[i].mt = NULL; /* made where first needed (mu_tab_init) */
 	}
 	/* A channel's result is a function of its raw samples alone; near the
 	 * floor (the costly rounds) few tuples of whole DN occur (a dark frame,
@@ -405,7 +438,19 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 						if (!cens[i] && dm > 0 &&
 						    dm * dm > HDR_CENS_SD * HDR_CENS_SD * (mu + read2))
 							wt = k[i].a * k[i].a / (mu + e0[i]); /* clear of the floor */
-						else
+						else if (mtab && mu > 0 && k[i].e_floor >= 0 &&
+							 (k[i].mt || mu_tab_init(&k[i], read2, mtab + i * 3 * (MU_TAB_N + 1))) &&
+							 mu * k[i].inv_h < MU_TAB_N) {
+							double u = mu * k[i].inv_h;
+							int j = (int)u;
+							double fr = u - j;
+							const double *t0 = k[i].mt + 3 * j;
+							double A = t0[0] + fr * (t0[3] - t0[0]);
+							double B = t0[1] + fr * (t0[4] - t0[1]);
+							wt = k[i].a * k[i].a / (A + B * e0[i]);
+							if (cens[i])
+								v = (t0[2] + fr * (t0[5] - t0[2])) / k[i].a;
+						} else
 							wt = reading_weight(&k[i], &ct, e0[i], read2, L, cens[i], &v);
 						num += wt * v;
 						den += wt;
@@ -458,6 +503,7 @@ int hdr_merge_var(const struct rig_camera *cam, const struct hdr_exposure *ex, s
 			flags->data[p] = (float)f;
 	}
 	free(memo);
+	free(mtab);
 	free(lut);
 	return 0;
 }
