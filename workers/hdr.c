@@ -186,7 +186,7 @@ static bool mu_tab_init(struct exp_k *k, double read2, double *t)
 }
 
 /* kept results of channels near the floor (hdr_merge_var) */
-#define MEMO_BITS 11
+#define MEMO_BITS 13
 #define MEMO_N (1u << MEMO_BITS)
 struct memo {
 	uint64_t key;
