@@ -41,6 +41,12 @@ void img_free(struct vt_image *img);
 /* Deep copy of src into dst (allocated here). */
 int img_copy(struct vt_image *dst, const struct vt_image *src, struct vt_err *err);
 
+/*
+ * Channels c0 .. c0 + nc - 1 of img at (px, py) (pixel centres at .5),
+ * bilinear, the border pixels held beyond the edges, into out[nc].
+ */
+void img_bilerp(const struct vt_image *img, double px, double py, size_t c0, size_t nc, double *out);
+
 static inline size_t img_count(const struct vt_image *img)
 {
 	return img->width * img->height * img->channels;

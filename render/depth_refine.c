@@ -8,26 +8,6 @@
 #define DEG (VT_PI / 180.0)
 #define REFINE_MAX_CAND 512 /* candidate viewpoints read per point (more: the first ones) */
 
-/* Channels 0 .. 9 of a view's smooth image (g, then b_c per channel) bilinear at (px, py). */
-static void smooth_at(const struct vt_image *im, double px, double py, double out[10])
-{
-	double x = px - 0.5, y = py - 0.5;
-	long x0 = (long)floor(x), y0 = (long)floor(y);
-	double fx = x - (double)x0, fy = y - (double)y0;
-	for (int c = 0; c < 10; c++)
-		out[c] = 0;
-	for (int j = 0; j < 2; j++)
-		for (int i = 0; i < 2; i++) {
-			long xi = x0 + i, yj = y0 + j;
-			xi = xi < 0 ? 0 : xi >= (long)im->width ? (long)im->width - 1 : xi;
-			yj = yj < 0 ? 0 : yj >= (long)im->height ? (long)im->height - 1 : yj;
-			double w = (i ? fx : 1 - fx) * (j ? fy : 1 - fy);
-			const float *p = img_px(im, (size_t)xi, (size_t)yj);
-			for (int c = 0; c < 10; c++)
-				out[c] += w * p[c];
-		}
-}
-
 static bool project_in(const struct rnd_view *v, struct vec3 p, double *px, double *py)
 {
 	return rig_camera_project(&v->cam, p, px, py) && *px >= 0 && *py >= 0 && *px < (double)v->cam.width &&
@@ -52,7 +32,7 @@ static double disagreement(const struct rnd_model *m, const size_t *vi, const do
 		in[j] = project_in(v, p, &px, &py);
 		if (!in[j])
 			continue;
-		smooth_at(&v->smooth, px, py, s);
+		img_bilerp(&v->smooth, px, py, 0, 10, s); /* g, then b_c per channel */
 		for (int c = 0; c < 3; c++) {
 			struct vec3 bo = m3_apply(&rot[j], v3(s[1 + 3 * c], s[2 + 3 * c], s[3 + 3 * c]));
 			b[j][3 * c] = bo.x;

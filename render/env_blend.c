@@ -68,6 +68,30 @@ static struct rnd_tap_set *cached_taps(const struct rnd_blend_frame *f, int moni
 }
 
 /*
+ * The map's light through the blended lobe: centre c (a weighted sum of the
+ * taps' centres), its frame the weighted mean of the taps' frames q (its
+ * major axis made normal to c), widths s_major, s_minor; into e.
+ */
+static void blended_gauss(const struct rnd_blend_frame *f, struct vec3 c, const struct quat *q,
+			  const double *qw, int nq, double s_major, double s_minor, double e[3])
+{
+	c = v3_norm(c);
+	struct quat qm = nq == 1 ? q[0] : q_weighted_mean(q, qw, nq);
+	struct mat3 fm = q_to_m3(qm);
+	struct vec3 mj = v3(fm.m[0][0], fm.m[1][0], fm.m[2][0]);
+	mj = v3_sub(mj, v3_scale(c, v3_dot(mj, c)));
+	if (v3_len(mj) < 1e-9) {
+		struct vec3 b2;
+		v3_basis(c, &mj, &b2);
+	}
+	struct env_lobe g = { .centre = m3_apply(&f->to_lab, c),
+			      .major = m3_apply(&f->to_lab, v3_norm(mj)),
+			      .sigma_major = s_major,
+			      .sigma_minor = s_minor };
+	env_gauss(f->env, &g, e);
+}
+
+/*
  * The blended lobes' C'' of `monitor` over views vi with weights w: the sum
  * over both classes into rgb; with cls_rgb, cls_amp (may be NULL) each
  * class's C'' and amplitudes apart (0 reflective, 1 transmissive).
@@ -133,21 +157,8 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 		}
 		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
 			continue;
-		c = v3_norm(c);
-		struct quat qm = nq == 1 ? q[0] : q_weighted_mean(q, qw, nq);
-		struct mat3 fm = q_to_m3(qm);
-		struct vec3 mj = v3(fm.m[0][0], fm.m[1][0], fm.m[2][0]);
-		mj = v3_sub(mj, v3_scale(c, v3_dot(mj, c)));
-		if (v3_len(mj) < 1e-9) {
-			struct vec3 b2;
-			v3_basis(c, &mj, &b2);
-		}
-		struct env_lobe g = { .centre = m3_apply(&f->to_lab, c),
-				      .major = m3_apply(&f->to_lab, v3_norm(mj)),
-				      .sigma_major = smaj / wsum,
-				      .sigma_minor = smin / wsum };
 		double e[3];
-		env_gauss(f->env, &g, e);
+		blended_gauss(f, c, q, qw, nq, smaj / wsum, smin / wsum, e);
 		for (int k = 0; k < 3; k++) {
 			rgb[k] += a[k] * e[k];
 			if (cls_rgb)
@@ -377,21 +388,8 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 		}
 		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
 			continue;
-		c = v3_norm(c);
-		struct quat qm = nq == 1 ? q[0] : q_weighted_mean(q, qw, nq);
-		struct mat3 fm = q_to_m3(qm);
-		struct vec3 mj = v3(fm.m[0][0], fm.m[1][0], fm.m[2][0]);
-		mj = v3_sub(mj, v3_scale(c, v3_dot(mj, c)));
-		if (v3_len(mj) < 1e-9) {
-			struct vec3 b2;
-			v3_basis(c, &mj, &b2);
-		}
-		struct env_lobe g = { .centre = m3_apply(&f->to_lab, c),
-				      .major = m3_apply(&f->to_lab, v3_norm(mj)),
-				      .sigma_major = smaj / wsum,
-				      .sigma_minor = smin / wsum };
 		double ev[3];
-		env_gauss(f->env, &g, ev);
+		blended_gauss(f, c, q, qw, nq, smaj / wsum, smin / wsum, ev);
 		/* each monitor's term gets the part of the lobe's light its lobes brought */
 		for (int mo = 0; mo < 2; mo++)
 			for (int k = 0; k < 3; k++)

@@ -35,28 +35,6 @@ void rnd_opts_default(struct rnd_opts *o)
 
 /* ---- per-viewpoint lookups ------------------------------------------------ */
 
-static void bilerp(const struct vt_image *im, double px, double py, size_t c0, size_t nc,
-		   double *out)
-{
-	double x = px - 0.5, y = py - 0.5;
-	long x0 = (long)floor(x), y0 = (long)floor(y);
-	double fx = x - (double)x0, fy = y - (double)y0;
-	for (size_t c = 0; c < nc; c++)
-		out[c] = 0;
-	for (int j = 0; j < 2; j++)
-		for (int i = 0; i < 2; i++) {
-			long xi = x0 + i, yj = y0 + j;
-			xi = xi < 0 ? 0 : xi >= (long)im->width ? (long)im->width - 1 : xi;
-			yj = yj < 0 ? 0 : yj >= (long)im->height ? (long)im->height - 1 : yj;
-			double w = (i ? fx : 1 - fx) * (j ? fy : 1 - fy);
-			if (w == 0)
-				continue;
-			const float *p = img_px(im, (size_t)xi, (size_t)yj);
-			for (size_t c = 0; c < nc; c++)
-				out[c] += w * p[c0 + c];
-		}
-}
-
 static bool project_in(const struct rnd_view *v, struct vec3 p, double *px, double *py)
 {
 	return rig_camera_project(&v->cam, p, px, py) && *px >= 0 && *py >= 0 &&
@@ -470,7 +448,7 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 		if (s->only_view >= 0)
 			a = img_px(&v->alpha, x, y)[0];
 		else
-			bilerp(&v->alpha, pxy[j][0], pxy[j][1], 0, 1, &a);
+			img_bilerp(&v->alpha, pxy[j][0], pxy[j][1], 0, 1, &a);
 		al += w[j] * a;
 		const struct vt_image *rl = s->relit ? lazy_relit(s->relit, vi[j]) : NULL;
 		if (rl && rl->data) {
@@ -478,7 +456,7 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 				for (int c = 0; c < 3; c++)
 					c3[c] = img_px(rl, x, y)[c];
 			else
-				bilerp(rl, pxy[j][0], pxy[j][1], 0, 3, c3);
+				img_bilerp(rl, pxy[j][0], pxy[j][1], 0, 3, c3);
 			for (int c = 0; c < 3; c++)
 				c1[c] += w[j] * c3[c];
 		}
@@ -509,9 +487,9 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 				continue;
 			/* a diffuse pixel's monitor light is its Lambertian term in C', as in rnd_blend_term */
 			double aj, other[3], gd = 0;
-			bilerp(&v->alpha, pN[j][0], pN[j][1], 0, 1, &aj);
+			img_bilerp(&v->alpha, pN[j][0], pN[j][1], 0, 1, &aj);
 			if (v->smooth.data && !m->no_extrapolation)
-				bilerp(&v->smooth, pN[j][0], pN[j][1], 0, 1, &gd);
+				img_bilerp(&v->smooth, pN[j][0], pN[j][1], 0, 1, &gd);
 			rnd_blend_lobe_amp(v, 1 - mo, pN[j][0], pN[j][1], other);
 			/* its own bundles on the other monitor, by class */
 			rnd_blend_class_amp(&s->bf, 1 - mo, hit->p, hit->n, &vN[j], (const double[]){ 1 }, 1,
