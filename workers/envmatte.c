@@ -42,64 +42,6 @@ void em_opts_default(struct em_opts *o)
 	o->use_variance = true;
 }
 
-/* ---- lobe parameter conversions ------------------------------------------- */
-
-static void sigma_of(const double *x, double *suu, double *svv, double *suv)
-{
-	double lu = fmin(fmax(x[3], EMS_LOG_SIGMA_MIN), EMS_LOG_SIGMA_MAX);
-	double lv = fmin(fmax(x[4], EMS_LOG_SIGMA_MIN), EMS_LOG_SIGMA_MAX);
-	double eu = exp(lu), ev = exp(lv);
-	*suu = eu * eu;
-	*svv = ev * ev;
-	*suv = tanh(fmin(fmax(x[5], -8), 8)) * eu * ev;
-}
-
-void em_params_from_cov(double suu, double svv, double suv, double *x)
-{
-	/* positive definite with eigenvalues >= EM_VAR_FLOOR */
-	double tr = 0.5 * (suu + svv), df = 0.5 * (suu - svv);
-	double rad = sqrt(df * df + suv * suv);
-	double l1 = tr + rad, l2 = tr - rad, th = 0.5 * atan2(2 * suv, suu - svv);
-	double c = cos(th), s = sin(th);
-	l1 = fmin(fmax(l1, EM_VAR_FLOOR), exp(2 * EMS_LOG_SIGMA_MAX));
-	l2 = fmin(fmax(l2, EM_VAR_FLOOR), l1);
-	suu = l1 * c * c + l2 * s * s;
-	svv = l1 * s * s + l2 * c * c;
-	suv = (l1 - l2) * c * s;
-	x[3] = 0.5 * log(suu);
-	x[4] = 0.5 * log(svv);
-	double r = suv / sqrt(suu * svv);
-	r = fmin(fmax(r, -0.9999), 0.9999);
-	x[5] = atanh(r);
-}
-
-void em_lobe_from_params(const double *x, struct em_lobe *l)
-{
-	double suu, svv, suv;
-	sigma_of(x, &suu, &svv, &suv);
-	double tr = 0.5 * (suu + svv), df = 0.5 * (suu - svv);
-	double rad = sqrt(df * df + suv * suv);
-	l->u = x[1];
-	l->v = x[2];
-	l->sigma_major = sqrt(fmax(tr + rad, EM_VAR_FLOOR));
-	l->sigma_minor = sqrt(fmax(tr - rad, EM_VAR_FLOOR));
-	if (l->sigma_minor > l->sigma_major)
-		l->sigma_minor = l->sigma_major;
-	l->theta = 0.5 * atan2(2 * suv, suu - svv);
-	if (l->theta <= -M_PI / 2)
-		l->theta += M_PI;
-}
-
-void em_params_from_lobe(const struct em_lobe *l, double A, double *x)
-{
-	double c = cos(l->theta), s = sin(l->theta);
-	double a2 = l->sigma_major * l->sigma_major, b2 = l->sigma_minor * l->sigma_minor;
-	x[0] = A;
-	x[1] = l->u;
-	x[2] = l->v;
-	em_params_from_cov(a2 * c * c + b2 * s * s, a2 * s * s + b2 * c * c, (a2 - b2) * c * s, x);
-}
-
 /* ---- per-pixel fit --------------------------------------------------------- */
 
 struct em_work {
@@ -174,7 +116,7 @@ bool em_near_edge(const double *x, int nl, double W, double H)
 	for (int l = 0; l < nl; l++) {
 		const double *p = x + EMS_LOBE_PARAMS * l;
 		double suu, svv, suv;
-		sigma_of(p, &suu, &svv, &suv);
+		em_cov_of_params(p, &suu, &svv, &suv);
 		double su = 5 * sqrt(suu + EMS_BOX_VAR), sv = 5 * sqrt(svv + EMS_BOX_VAR);
 		if (p[1] - su < 0 || p[1] + su > W || p[2] - sv < 0 || p[2] + sv > H)
 			return true;
@@ -201,7 +143,7 @@ static void active_problem(const struct em_sweepset *ss, struct em_work *w, cons
 	size_t n = ss->n, na = 0;
 	double cov[EMS_MAX_LOBES][3];
 	for (int l = 0; l < nl; l++)
-		sigma_of(x + EMS_LOBE_PARAMS * l, &cov[l][0], &cov[l][1], &cov[l][2]);
+		em_cov_of_params(x + EMS_LOBE_PARAMS * l, &cov[l][0], &cov[l][1], &cov[l][2]);
 	memset(w->mark, 0, n);
 	for (size_t k = 0; k < n; k++) {
 		const struct ems_sweep *s = &ss->sweep[k];
@@ -771,8 +713,8 @@ static int fit_two_lobes(struct pixel_fit *pf)
 	if (o->max_iter > 0 && A1 > 0 && A2 > 0) {
 		const double *xa = pf->x2, *xb = pf->x2 + EMS_LOBE_PARAMS;
 		double ca[3], cb[3], xr[EMS_LOBE_PARAMS], f1 = A1 / (A1 + A2), f2 = 1 - f1;
-		sigma_of(xa, &ca[0], &ca[1], &ca[2]);
-		sigma_of(xb, &cb[0], &cb[1], &cb[2]);
+		em_cov_of_params(xa, &ca[0], &ca[1], &ca[2]);
+		em_cov_of_params(xb, &cb[0], &cb[1], &cb[2]);
 		double mu = f1 * xa[1] + f2 * xb[1], mv = f1 * xa[2] + f2 * xb[2];
 		double ua = xa[1] - mu, va = xa[2] - mv, ub = xb[1] - mu, vb = xb[2] - mv;
 		xr[0] = A1 + A2;

@@ -62,12 +62,11 @@
 
 #include "lib/error.h"
 #include "workers/em_format.h"
+#include "workers/em_lobe.h"
 #include "workers/em_solver.h"
 #include "workers/em_sweepset.h"
 
 _Static_assert(EM_MAX_LOBES == EMS_MAX_LOBES, "the format stores what the solver fits");
-
-#define EM_VAR_FLOOR 0.0025     /* px^2: sigma 0.05, the solver's lower clamp */
 
 struct em_opts {
 	int max_iter;           /* LM iterations per solve (default 10) */
@@ -140,16 +139,6 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
  */
 int em_fit_pixel_var(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
 		     const float *y, const float *var, struct em_fit *out);
-
-/* Lobe parameters (em_solver layout, A ignored) <-> sigma major/minor/theta. */
-void em_lobe_from_params(const double *x, struct em_lobe *l);
-void em_params_from_lobe(const struct em_lobe *l, double A, double *x);
-
-/*
- * Lobe parameters x[3..5] from a covariance (px^2), projected to positive
- * definite with eigenvalues >= EM_VAR_FLOOR.
- */
-void em_params_from_cov(double suu, double svv, double suv, double *x);
 
 /*
  * Whether any of the nl lobes x (solver layout) reaches within 5 sigma of the
