@@ -224,11 +224,19 @@ if [ $NOISY = 1 ]; then
         prep "$sc" || continue
         d=$(sdir "$sc"); tr=$d/truth
         # cs-noisy2: the captures with their variance written uncompressed (a
-        # cs-noisy folder of an older cache holds the ZIP form: not reused)
+        # cs-noisy folder of an older cache holds the ZIP form: not reused).
+        # They are the simulator's noise and scansim's HDR merge: made again
+        # (with cs-novar) when scansim is another binary than the one that made them.
+        stamp=$(sha256sum "$B/scansim" | cut -c1-16)
+        if [ -f "$d/cs-noisy2/captures.json" ] && [ "$(cat "$d/cs-noisy2.scansim" 2>/dev/null)" != "$stamp" ]; then
+            echo "bench_fit: $sc: the noisy captures were made by another scansim; making them again"
+            rm -rf "$d/cs-noisy2" "$d/cs-novar"
+        fi
         if [ ! -f "$d/cs-noisy2/captures.json" ]; then
             "$B/scansim" capture-set --scene "$sc" --camera 0 --turntable-deg 0 $(sspp "$sc") \
                 --plan "$PLAN" --out "$d/cs-noisy2" --cache "$CACHE/transport" \
                 >/dev/null 2>>"$d.log" || { echo "bench_fit: noisy capture-set $sc failed"; continue; }
+            echo "$stamp" >"$d/cs-noisy2.scansim"
         fi
         # the same captures as the spool wrote them before the variance (R, G, B, flags, ZIP)
         if [ ! -f "$d/cs-novar/captures.json" ]; then
