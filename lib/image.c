@@ -60,7 +60,17 @@ int img_copy(struct vt_image *dst, const struct vt_image *src, struct vt_err *er
 void img_bilerp(const struct vt_image *img, double px, double py, size_t c0, size_t nc, double *out)
 {
 	double x = px - 0.5, y = py - 0.5;
-	long x0 = (long)floor(x), y0 = (long)floor(y);
+	long x0, y0;
+	/* floor without libm's call where the cast is exact (the renderer's hot path): the same values */
+	if (fabs(x) < 1e15 && fabs(y) < 1e15) {
+		x0 = (long)x;
+		y0 = (long)y;
+		x0 -= x < (double)x0;
+		y0 -= y < (double)y0;
+	} else {
+		x0 = (long)floor(x);
+		y0 = (long)floor(y);
+	}
 	double fx = x - (double)x0, fy = y - (double)y0;
 
 	for (size_t c = 0; c < nc; c++)

@@ -51,4 +51,33 @@
 double rnd_refine_depth(const struct rnd_model *m, uint32_t point, struct vec3 o, struct vec3 d, double t0,
 			struct vec3 eye, size_t k);
 
+/*
+ * What rnd_refine_depth reads of the views, gathered once per frame (the
+ * same numbers): per hull view its view, camera centre and turn back to the
+ * object frame, the hull views that have a smooth image, whether the eye
+ * sits on a viewpoint.
+ */
+struct rnd_refine_view {
+	long v;                 /* -1: missing */
+	struct vec3 c;
+	struct mat3 rot;
+};
+
+struct rnd_refine_frame {
+	const struct rnd_model *m;
+	struct vec3 eye;
+	size_t k;
+	bool off;               /* the eye on a viewpoint: every ray keeps the hull's depth */
+	struct rnd_refine_view *hv; /* n_views of the hull */
+	uint64_t *cand;         /* vis_words bits: the hull view has a view with a smooth image */
+};
+
+/* -ENOMEM, or 0 and f set up (rnd_refine_end frees it). */
+int rnd_refine_begin(const struct rnd_model *m, struct vec3 eye, size_t k, struct rnd_refine_frame *f);
+void rnd_refine_end(struct rnd_refine_frame *f);
+
+/* rnd_refine_depth with the frame's eye and k. */
+double rnd_refine_frame_depth(const struct rnd_refine_frame *f, uint32_t point, struct vec3 o, struct vec3 d,
+			      double t0);
+
 #endif

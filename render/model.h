@@ -84,6 +84,13 @@ struct rnd_model {
 					 * before/after comparisons; clear relit_env after changing it */
 };
 
+/* p's projection into v's image (pixel units), and whether it falls inside the image. */
+static inline bool rnd_view_project_in(const struct rnd_view *v, struct vec3 p, double *px, double *py)
+{
+	return rig_camera_project(&v->cam, p, px, py) && *px >= 0 && *py >= 0 && *px < (double)v->cam.width &&
+	       *py < (double)v->cam.height;
+}
+
 /*
  * Load the fit results of every viewpoint of the spool's plan (DESIGN §3:
  * SPOOL/rig.json, SPOOL/plan.json, SPOOL/fit/p<pos>/c<cam>/alpha.exr, and when

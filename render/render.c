@@ -35,12 +35,6 @@ void rnd_opts_default(struct rnd_opts *o)
 
 /* ---- per-viewpoint lookups ------------------------------------------------ */
 
-static bool project_in(const struct rnd_view *v, struct vec3 p, double *px, double *py)
-{
-	return rig_camera_project(&v->cam, p, px, py) && *px >= 0 && *py >= 0 &&
-	       *px < (double)v->cam.width && *py < (double)v->cam.height;
-}
-
 /*
  * C' of a viewpoint is relit when a frame first needs it (lazy_relit), not
  * for every viewpoint when the map changes: an orbit frame reads the relit
@@ -108,6 +102,7 @@ struct shade_ctx {
 	struct sel_view *sv;    /* per hull view: what the view selection reads (sel_table) */
 	struct relit_lazy *relit; /* C' (NULL: the term is left out) */
 	struct rnd_blend_frame bf; /* the C'' blend's view of the above (env_blend.h) */
+	struct rnd_refine_frame rf; /* depth_refine's (rf.hv NULL: the hull's depth) */
 };
 
 /* First pass: every pixel's centre ray cast against the hull. */
@@ -131,9 +126,9 @@ static void cast_rows(void *ctx, size_t begin, size_t end, int thread)
 				continue;
 			}
 			/* a diffuse surface behind the hull's: where the views agree (depth_refine.h) */
-			if (s->only_view < 0 && !s->o.no_depth_refine && !s->m->no_extrapolation)
-				hit.t = rnd_refine_depth(s->m, (uint32_t)hit.point, m3_apply(&s->to_obj, o),
-							 m3_apply(&s->to_obj, d), hit.t, s->eye, s->o.k);
+			if (s->rf.hv)
+				hit.t = rnd_refine_frame_depth(&s->rf, (uint32_t)hit.point, m3_apply(&s->to_obj, o),
+							       m3_apply(&s->to_obj, d), hit.t);
 			ph->t = (float)hit.t;
 			ph->point = (uint32_t)hit.point;
 			ph->n[0] = (float)hit.n.x;
@@ -345,7 +340,7 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 			for (int li = 0; li < SEL_LISTS && all_in; li++)
 				for (size_t j = 0; j < n2[li] && all_in; j++) {
 					lhv[li][j] = top[li][j];
-					all_in = project_in(&m->view[m->hull_to_view[top[li][j]]], hit->p,
+					all_in = rnd_view_project_in(&m->view[m->hull_to_view[top[li][j]]], hit->p,
 							    &pxc[li][j][0], &pxc[li][j][1]);
 				}
 			if (all_in) {
@@ -370,7 +365,7 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
 					bool want[SEL_LISTS], any = false;
 					for (int li = 0; li < SEL_LISTS; li++)
 						any |= want[li] = n3[li] < k && ((s->sv[hv].want >> li) & 1);
-					if (!any || !project_in(&m->view[v], hit->p, &qx, &qy))
+					if (!any || !rnd_view_project_in(&m->view[v], hit->p, &qx, &qy))
 						continue;
 					for (int li = 0; li < SEL_LISTS; li++)
 						if (want[li]) {
@@ -840,7 +835,11 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		free(s.cast_mask);
 		s.cast_mask = NULL;
 	}
+	if (only_view < 0 && !s.o.no_depth_refine && !m->no_extrapolation &&
+	    (rc = rnd_refine_begin(m, s.eye, s.o.k, &s.rf)))
+		goto fail;
 	par_for(cam->height, 1, s.o.threads, cast_rows, &s);
+	rnd_refine_end(&s.rf);
 	free(s.cast_mask);
 	s.cast_mask = NULL;
 	double t_shade = mono_s();
@@ -868,6 +867,8 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	free(s.hits);
 	return 0;
 fail:
+	rnd_refine_end(&s.rf);
+	free(s.cast_mask);
 	relit_lazy_free(&lz);
 	free(s.eye_on);
 	free(s.sv);
