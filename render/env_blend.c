@@ -67,6 +67,18 @@ static struct rnd_tap_set *cached_taps(const struct rnd_blend_frame *f, int moni
 	return t;
 }
 
+/* Each lobe's frame of a full set, once however many blends read it. */
+static void set_quats(struct rnd_tap_set *t)
+{
+	if (t->quats)
+		return;
+	for (int k = 0; k < t->nt; k++)
+		for (int slot = 0; slot < RND_CLASS_SLOTS; slot++)
+			if (t->have[k][slot])
+				t->q[k][slot] = rnd_lobe_frame_quat(t->lob[k][slot].c, t->lob[k][slot].major);
+	t->quats = true;
+}
+
 /*
  * The map's light through the blended lobe: centre c (a weighted sum of the
  * taps' centres), its frame the weighted mean of the taps' frames q (its
@@ -118,14 +130,7 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 		}
 	for (size_t j = 0; j < nv && j < ULR_MAX_K; j++) {
 		struct rnd_tap_set *t = cached_taps(f, monitor, p, n, vi[j], pxy[j], true, tc, &local[j]);
-		if (!t->quats) {
-			/* each lobe's frame once, however many blends read the set */
-			for (int k = 0; k < t->nt; k++)
-				for (int slot = 0; slot < RND_CLASS_SLOTS; slot++)
-					if (t->have[k][slot])
-						t->q[k][slot] = rnd_lobe_frame_quat(t->lob[k][slot].c, t->lob[k][slot].major);
-			t->quats = true;
-		}
+		set_quats(t);
 		for (int k = 0; k < t->nt; k++) {
 			lob[nt] = t->lob[k];
 			have[nt] = t->have[k];
@@ -233,6 +238,7 @@ void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct ve
 
 struct joint_tap {
 	const struct rlobe *l;
+	const struct quat *q;   /* its frame (rnd_lobe_frame_quat) */
 	double tw;
 	int mo, slot;
 	size_t view;            /* index into the blend's views */
@@ -326,16 +332,18 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 	memset(e, 0, 2 * sizeof(e[0]));
 	for (size_t j = 0; j < nv; j++) {
 		struct rnd_tap_set local[2];
-		const struct rnd_tap_set *t[2] = { NULL, NULL };
+		struct rnd_tap_set *t[2] = { NULL, NULL };
 		for (int mo = 0; mo < 2; mo++)
-			if ((mons & (1u << mo)) && view_em(&f->m->view[vi[j]], mo)->data)
+			if ((mons & (1u << mo)) && view_em(&f->m->view[vi[j]], mo)->data) {
 				t[mo] = cached_taps(f, mo, p, n, vi[j], pxy[j], true, &tc[mo], &local[mo]);
+				set_quats(t[mo]);
+			}
 		for (int mo = 0; mo < 2; mo++)
 			for (int k = 0; t[mo] && k < t[mo]->nt; k++) {
 				double tw = w[j] * t[mo]->bw[k] * (1 - t[mo]->gd[k]);
 				for (int slot = 0; slot < RND_CLASS_SLOTS; slot++)
 					if (t[mo]->have[k][slot])
-						jt[nj++] = (struct joint_tap){ &t[mo]->lob[k][slot], tw, mo,
+						jt[nj++] = (struct joint_tap){ &t[mo]->lob[k][slot], &t[mo]->q[k][slot], tw, mo,
 									       ((slot & 1) ? JOINT_T : 0) + 2 * mo + (slot >> 1),
 									       j };
 			}
@@ -383,7 +391,7 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 			smaj += tw * l->s_major;
 			smin += tw * l->s_minor;
 			wsum += tw;
-			q[nq] = rnd_lobe_frame_quat(l->c, l->major);
+			q[nq] = *jt[j].q;
 			qw[nq++] = tw;
 		}
 		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
