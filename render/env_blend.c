@@ -354,7 +354,13 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 			for (size_t j = 0; j < nj; j++)
 				if (jt[j].slot == JOINT_T + 2 + r)
 					jt[j].slot = JOINT_T + r;
+	/* the slots that hold a tap: an empty one adds nothing (its direction weights are not needed) */
+	unsigned used = 0;
+	for (size_t j = 0; j < nj; j++)
+		used |= 1u << jt[j].slot;
 	for (int slot = 0; slot < JOINT_SLOTS; slot++) {
+		if (!((used >> slot) & 1))
+			continue;
 		double a[3] = { 0, 0, 0 }, am[2][3] = { { 0 } }, wsum = 0, smaj = 0, smin = 0;
 		struct vec3 c = v3(0, 0, 0);
 		struct quat q[MAXJ];
