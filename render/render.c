@@ -31,6 +31,7 @@ void rnd_opts_default(struct rnd_opts *o)
 	o->no_rim_lobes = false;
 	o->no_depth_refine = false;
 	o->per_monitor_lobes = false;
+	o->fill_tol = RND_FILL_TOL;
 }
 
 /* ---- per-viewpoint lookups ------------------------------------------------ */
@@ -79,6 +80,7 @@ static const struct vt_image *lazy_relit(struct relit_lazy *lz, size_t v)
 /* A pixel's centre ray against the hull: depth, nearest disk, blended normal. */
 struct pix_hit {
 	float t;                /* < 0: the ray missed */
+	bool kept;              /* depth_refine kept the hull's depth (or did not run) */
 	uint32_t point;
 	float n[3];
 };
@@ -103,19 +105,63 @@ struct shade_ctx {
 	struct relit_lazy *relit; /* C' (NULL: the term is left out) */
 	struct rnd_blend_frame bf; /* the C'' blend's view of the above (env_blend.h) */
 	struct rnd_refine_frame rf; /* depth_refine's (rf.hv NULL: the hull's depth) */
+	struct shade_res *res;  /* the box bx0 .. bx1 x by0 .. by1 of pixels whose centre ray meets the hull */
+	size_t bx0, by0, bw, bh;
+	double tol;             /* shade_fill's tolerance (0: every pixel shaded) */
+	int cast_phase;         /* cast_rows: 0 the anchors, 1 the other pixels */
 };
 
-/* First pass: every pixel's centre ray cast against the hull. */
+/* Whether pixel (x, y) is an anchor: cast and shaded whatever its neighbours (every second pixel of every second row). */
+static bool is_anchor(const struct shade_ctx *s, size_t x, size_t y)
+{
+	return s->tol <= 0 || (x % 2 == 0 && y % 2 == 0);
+}
+
+/*
+ * The anchors around non-anchor pixel (x, y), into nb: its 2 neighbours
+ * along the row or the column, or its 4 diagonal ones; how many of them lie
+ * in the box x0 .. x1 - 1, y0 .. y1 - 1 (-1: not all of them).
+ */
+static int anchors_around(size_t x, size_t y, size_t x0, size_t y0, size_t x1, size_t y1, size_t nb[4][2])
+{
+	int n = 0;
+	for (int k = 0; k < 4; k++) {
+		long xi = (long)x, yj = (long)y;
+		if (x % 2 && y % 2)
+			xi += k & 1 ? 1 : -1, yj += k & 2 ? 1 : -1;
+		else if (x % 2 && k < 2)
+			xi += k ? 1 : -1;
+		else if (y % 2 && k < 2)
+			yj += k ? 1 : -1;
+		else
+			break;
+		if (xi < (long)x0 || yj < (long)y0 || xi >= (long)x1 || yj >= (long)y1)
+			return -1;
+		nb[n][0] = (size_t)xi;
+		nb[n++][1] = (size_t)yj;
+	}
+	return n;
+}
+
+/*
+ * Every pixel's centre ray cast against the hull: the anchors (cast_phase 0),
+ * then the others (1). A non-anchor whose anchors all met the hull and kept
+ * its depth (depth_refine found no diffuse surface behind it: glass, a
+ * mirror) keeps its own hull depth without the search (with fill_tol > 0).
+ */
 static void cast_rows(void *ctx, size_t begin, size_t end, int thread)
 {
 	struct shade_ctx *s = ctx;
+	size_t W = s->out->width;
 	(void)thread;
 	for (size_t y = begin; y < end; y++)
-		for (size_t x = 0; x < s->out->width; x++) {
+		for (size_t x = 0; x < W; x++) {
 			struct vec3 o, d;
 			struct ray_hit hit;
-			struct pix_hit *ph = &s->hits[y * s->out->width + x];
-			if (s->cast_mask && !s->cast_mask[y * s->out->width + x]) {
+			struct pix_hit *ph = &s->hits[y * W + x];
+			if (is_anchor(s, x, y) != (s->cast_phase == 0))
+				continue;
+			if (s->cast_mask && !s->cast_mask[y * W + x]) {
 				ph->t = -1;
 				continue;
 			}
@@ -125,11 +171,24 @@ static void cast_rows(void *ctx, size_t begin, size_t end, int thread)
 				ph->t = -1;
 				continue;
 			}
+			bool refine = s->rf.hv != NULL;
+			if (refine && s->cast_phase == 1) {
+				size_t nb[4][2];
+				int n = anchors_around(x, y, 0, 0, W, s->out->height, nb);
+				bool kept = n > 0;
+				for (int k = 0; k < n && kept; k++) {
+					const struct pix_hit *q = &s->hits[nb[k][1] * W + nb[k][0]];
+					kept = q->t >= 0 && q->kept;
+				}
+				refine = !kept;
+			}
 			/* a diffuse surface behind the hull's: where the views agree (depth_refine.h) */
-			if (s->rf.hv)
+			double t0 = hit.t;
+			if (refine)
 				hit.t = rnd_refine_frame_depth(&s->rf, (uint32_t)hit.point, m3_apply(&s->to_obj, o),
 							       m3_apply(&s->to_obj, d), hit.t);
 			ph->t = (float)hit.t;
+			ph->kept = hit.t == t0;
 			ph->point = (uint32_t)hit.point;
 			ph->n[0] = (float)hit.n.x;
 			ph->n[1] = (float)hit.n.y;
@@ -221,24 +280,23 @@ struct sel_view {
 };
 
 /*
- * shade_point's result for a pixel whose centre ray meets the hull, kept
- * for the rows y - 1 .. y + 1 around the row being shaded: a rim pixel's
- * C'' is its neighbour's (rim_lobes), and that neighbour is shaded with the
- * same arguments when its own turn comes, so whichever comes first computes
- * it and the other reads it (the same numbers; 3.5 % of the calls, beer).
+ * shade_point's result for a pixel whose centre ray meets the hull (its own
+ * hit, lobes), kept for the frame's box of such pixels (shade_ctx.res): a
+ * rim pixel's C'' is its neighbour's (rim_lobes), and a pixel between
+ * anchors that agree takes their mean (shade_fill).
  */
-struct shade_memo {
-	long y;                 /* the row it holds (-1: none) */
+struct shade_res {
+	uint8_t state;          /* RES_NONE, RES_SHADED (shade_point), RES_MEAN (the anchors' mean) */
 	bool unseen;
 	double al, c1[3], e[2][3];
 };
+enum { RES_NONE, RES_SHADED, RES_MEAN };
 
 /* Per-thread candidate lists of shade_point (n_views each). */
 struct shade_scratch {
 	struct vec3 *cen;       /* SEL_LISTS x ULR_MAX_K: each list's camera centres */
 	double *key;            /* the views that see the point, by cosine to the eye */
 	size_t *order;
-	struct shade_memo *memo; /* 3 x width: pixel (x, y) at (y % 3) * width + x */
 };
 
 
@@ -539,61 +597,149 @@ static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, siz
  */
 #define RND_RIM_MIN_ALPHA 0.25
 
-/* shade_point of own pixel (x, y) (its centre ray's hit, lobes), read from sc's memo or computed into it. */
-static void shade_own(const struct shade_ctx *s, struct shade_scratch *sc, size_t x, size_t y,
-		      const struct ray_hit *hit, double *al, double c1[3], double e[2][3], bool *unseen)
+static struct shade_res *res_at(const struct shade_ctx *s, size_t x, size_t y)
 {
-	struct shade_memo *mm = &sc->memo[(y % 3) * s->out->width + x];
-	if (mm->y != (long)y) {
-		shade_point(s, sc, x, y, hit, true, &mm->al, mm->c1, mm->e, &mm->unseen);
-		mm->y = (long)y;
-	}
-	*al = mm->al;
-	*unseen = mm->unseen;
-	memcpy(c1, mm->c1, sizeof(mm->c1));
-	memcpy(e, mm->e, sizeof(mm->e));
+	return &s->res[(y - s->by0) * s->bw + (x - s->bx0)];
 }
 
-static void rim_lobes(const struct shade_ctx *s, struct shade_scratch *sc, size_t qx, size_t qy,
-		      double al, double e[2][3])
+/* Pixel (x, y)'s centre ray and its own hull hit (ph: its cast). */
+static void own_hit(const struct shade_ctx *s, size_t x, size_t y, struct ray_hit *hit)
 {
-	const struct pix_hit *ph = &s->hits[qy * s->out->width + qx];
+	const struct pix_hit *ph = &s->hits[y * s->out->width + x];
 	struct vec3 o, d;
+	rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+	hit->t = ph->t;
+	hit->point = ph->point;
+	hit->p = v3_madd(m3_apply(&s->to_obj, o), m3_apply(&s->to_obj, d), ph->t);
+	hit->n = v3(ph->n[0], ph->n[1], ph->n[2]);
+}
+
+static void shade_res(const struct shade_ctx *s, struct shade_scratch *sc, size_t x, size_t y)
+{
+	struct shade_res *r = res_at(s, x, y);
 	struct ray_hit hit;
-	double alq, c1[3];
-	bool unseen;
-	rig_camera_ray(s->cam, (double)qx + 0.5, (double)qy + 0.5, &o, &d);
-	hit.t = ph->t;
-	hit.point = ph->point;
-	hit.p = v3_madd(m3_apply(&s->to_obj, o), m3_apply(&s->to_obj, d), ph->t);
-	hit.n = v3(ph->n[0], ph->n[1], ph->n[2]);
-	shade_own(s, sc, qx, qy, &hit, &alq, c1, e, &unseen);
-	double f = alq >= RND_RIM_MIN_ALPHA ? al / alq : 0;
+	own_hit(s, x, y, &hit);
+	shade_point(s, sc, x, y, &hit, true, &r->al, r->c1, r->e, &r->unseen);
+	r->state = RES_SHADED;
+}
+
+static void rim_lobes(const struct shade_ctx *s, size_t qx, size_t qy, double al, double e[2][3])
+{
+	const struct shade_res *q = res_at(s, qx, qy);
+	double f = q->al >= RND_RIM_MIN_ALPHA ? al / q->al : 0;
 	for (int mo = 0; mo < 2; mo++)
 		for (int c = 0; c < 3; c++)
-			e[mo][c] *= f;
+			e[mo][c] = q->e[mo][c] * f;
 }
 
+static bool scratch_init(const struct shade_ctx *s, struct shade_scratch *sc)
+{
+	size_t nvw = s->m->hull.n_views;
+	sc->cen = malloc(SEL_LISTS * ULR_MAX_K * sizeof(*sc->cen));
+	sc->order = malloc((nvw ? nvw : 1) * sizeof(size_t));
+	sc->key = malloc((nvw ? nvw : 1) * sizeof(double));
+	return sc->cen && sc->order && sc->key;
+}
+
+static void scratch_free(struct shade_scratch *sc)
+{
+	free(sc->cen);
+	free(sc->order);
+	free(sc->key);
+}
+
+/* First shading pass: the anchors whose centre ray meets the hull. */
+static void shade_anchors(void *ctx, size_t begin, size_t end, int thread)
+{
+	struct shade_ctx *s = ctx;
+	struct shade_scratch sc;
+	(void)thread;
+	if (!scratch_init(s, &sc)) {
+		scratch_free(&sc);
+		return; /* left RES_NONE: shade_fill shades them */
+	}
+	for (size_t y = s->by0 + begin; y < s->by0 + end; y++)
+		for (size_t x = s->bx0; x < s->bx0 + s->bw; x++)
+			if (s->hits[y * s->out->width + x].t >= 0 && is_anchor(s, x, y))
+				shade_res(s, &sc, x, y);
+	scratch_free(&sc);
+}
+
+/*
+ * Second pass: a pixel between anchors (its 2 neighbours along the row or
+ * the column, or its 4 diagonal ones) takes their mean when all of them met
+ * the hull, were seen and agree: alpha within tol, and each channel of
+ * alpha (C' + C'') within tol of the brightest channel of any of them. Else
+ * (an edge, a highlight, a silhouette) it is shaded. Why: at 512 x 512 a
+ * frame magnifies the captured views about 3 times, so most pixels lie
+ * between pixels of nearly the same terms (bench_frame: the cost against
+ * the lowest PSNR to the frame shaded at every pixel).
+ */
+static void shade_fill(void *ctx, size_t begin, size_t end, int thread)
+{
+	struct shade_ctx *s = ctx;
+	struct shade_scratch sc;
+	bool ok = scratch_init(s, &sc);
+	(void)thread;
+	for (size_t y = s->by0 + begin; y < s->by0 + end; y++)
+		for (size_t x = s->bx0; x < s->bx0 + s->bw; x++) {
+			struct shade_res *r = res_at(s, x, y);
+			if (s->hits[y * s->out->width + x].t < 0 || r->state != RES_NONE)
+				continue;
+			size_t nb[4][2];
+			int n = anchors_around(x, y, s->bx0, s->by0, s->bx0 + s->bw, s->by0 + s->bh, nb);
+			const struct shade_res *q[4];
+			bool agree = s->tol > 0 && n > 0;
+			double lo[4] = { INFINITY, INFINITY, INFINITY, INFINITY }, hi[4] = { -INFINITY, -INFINITY, -INFINITY, -INFINITY }, top = 0;
+			for (int k = 0; k < n && agree; k++) {
+				size_t xi = nb[k][0], yj = nb[k][1];
+				q[k] = res_at(s, xi, yj);
+				if (q[k]->state != RES_SHADED || q[k]->unseen) {
+					agree = false;
+					break;
+				}
+				double v[4] = { q[k]->al, 0, 0, 0 };
+				for (int c = 0; c < 3; c++) {
+					v[1 + c] = q[k]->c1[c] + q[k]->e[0][c] + q[k]->e[1][c];
+					top = fmax(top, fabs(v[1 + c]));
+				}
+				for (int i = 0; i < 4; i++) {
+					lo[i] = fmin(lo[i], v[i]);
+					hi[i] = fmax(hi[i], v[i]);
+				}
+			}
+			agree = agree && hi[0] - lo[0] <= s->tol;
+			for (int c = 1; c < 4 && agree; c++)
+				agree = hi[c] - lo[c] <= s->tol * top;
+			if (!agree) {
+				if (ok)
+					shade_res(s, &sc, x, y);
+				continue;
+			}
+			memset(r, 0, sizeof(*r));
+			for (int k = 0; k < n; k++) {
+				r->al += q[k]->al / n;
+				for (int c = 0; c < 3; c++) {
+					r->c1[c] += q[k]->c1[c] / n;
+					for (int mo = 0; mo < 2; mo++)
+						r->e[mo][c] += q[k]->e[mo][c] / n;
+				}
+			}
+			r->state = RES_MEAN;
+		}
+	scratch_free(&sc);
+}
+
+/* Last pass: every pixel of the frame from the results, its rim and its background. */
 static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 {
 	struct shade_ctx *s = ctx;
-	size_t nvw = s->m->hull.n_views;
-	struct vec3 *cen = malloc(SEL_LISTS * ULR_MAX_K * sizeof(*cen));
-	size_t *order = malloc((nvw ? nvw : 1) * sizeof(size_t));
-	double *key = malloc((nvw ? nvw : 1) * sizeof(double));
-	struct shade_memo *memo = malloc(3 * s->out->width * sizeof(*memo));
-	if (!cen || !order || !key || !memo) {
-		free(cen);
-		free(order);
-		free(key);
-		free(memo);
+	struct shade_scratch sc;
+	(void)thread;
+	if (!scratch_init(s, &sc)) {
+		scratch_free(&sc);
 		return; /* rows stay background; counted as no object */
 	}
-	for (size_t i = 0; i < 3 * s->out->width; i++)
-		memo[i].y = -1;
-	struct shade_scratch sc = { cen, key, order, memo };
-	(void)thread;
-
 	for (size_t y = begin; y < end; y++) {
 		size_t n_obj = 0, n_unseen = 0;
 		for (size_t x = 0; x < s->out->width; x++) {
@@ -607,7 +753,8 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 			size_t qx, qy;
 			float *px = img_px(s->out, x, y);
 			float *tp = s->o.term_out ? img_px(s->o.term_out, x, y) : NULL;
-			if (!pixel_hit(s, x, y, oo, dd, &hit, &own, &qx, &qy)) {
+			if (!pixel_hit(s, x, y, oo, dd, &hit, &own, &qx, &qy) ||
+			    res_at(s, qx, qy)->state == RES_NONE) {
 				env_lookup(s->env, bgd, bg);
 				for (int c = 0; c < 3; c++)
 					px[c] = (float)bg[c];
@@ -619,10 +766,15 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 				continue;
 			}
 			n_obj++;
-			if (own && !s->o.no_rim_lobes)
-				shade_own(s, &sc, x, y, &hit, &al, rgb, e, &unseen);
-			else
-				shade_point(s, &sc, x, y, &hit, own, &al, rgb, e, &unseen);
+			if (own) {
+				const struct shade_res *r = res_at(s, x, y);
+				al = r->al;
+				unseen = r->unseen;
+				memcpy(rgb, r->c1, sizeof(rgb));
+				memcpy(e, r->e, sizeof(e));
+			} else {
+				shade_point(s, &sc, x, y, &hit, false, &al, rgb, e, &unseen);
+			}
 			n_unseen += unseen && own;
 			/* the map seen past the object, unless it covers the pixel */
 			if (al < 1)
@@ -630,7 +782,7 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 			else
 				bg[0] = bg[1] = bg[2] = 0;
 			if (!own && al > 0 && !s->o.no_rim_lobes)
-				rim_lobes(s, &sc, qx, qy, al, e);
+				rim_lobes(s, qx, qy, al, e);
 			if (tp)
 				for (int c = 0; c < 3; c++)
 					tp[3 * RND_OUT_REFLECT + c] = (float)rgb[c];
@@ -653,10 +805,27 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 		s->obj_rows[y] = n_obj;
 		s->unseen_rows[y] = n_unseen;
 	}
-	free(cen);
-	free(order);
-	free(key);
-	free(memo);
+	scratch_free(&sc);
+}
+
+/* The box of the pixels whose centre ray met the hull, and its results (RES_NONE); false: out of memory. */
+static bool res_alloc(struct shade_ctx *s)
+{
+	size_t W = s->out->width, H = s->out->height, x0 = W, y0 = H, x1 = 0, y1 = 0;
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++)
+			if (s->hits[y * W + x].t >= 0) {
+				x0 = x < x0 ? x : x0, x1 = x > x1 ? x : x1;
+				y0 = y < y0 ? y : y0, y1 = y > y1 ? y : y1;
+			}
+	if (x0 > x1 || y0 > y1)
+		x0 = y0 = 0, x1 = y1 = 0;
+	s->bx0 = x0;
+	s->by0 = y0;
+	s->bw = x1 - x0 + 1;
+	s->bh = y1 - y0 + 1;
+	s->res = calloc(s->bw * s->bh, sizeof(*s->res));
+	return s->res != NULL;
 }
 
 struct smooth_ctx {
@@ -838,13 +1007,29 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	if (only_view < 0 && !s.o.no_depth_refine && !m->no_extrapolation &&
 	    (rc = rnd_refine_begin(m, s.eye, s.o.k, &s.rf)))
 		goto fail;
+	/* a captured viewpoint's render reproduces its composite pixel by pixel: every pixel shaded */
+	bool on_view = false;
+	for (size_t i = 0; i < m->hull.vis_words; i++)
+		on_view |= s.eye_on[i] != 0;
+	s.tol = only_view >= 0 || on_view || !isfinite(s.o.fill_tol) ? 0 : s.o.fill_tol;
 	par_for(cam->height, 1, s.o.threads, cast_rows, &s);
+	s.cast_phase = 1;
+	if (s.tol > 0)
+		par_for(cam->height, 1, s.o.threads, cast_rows, &s);
 	rnd_refine_end(&s.rf);
 	free(s.cast_mask);
 	s.cast_mask = NULL;
 	double t_shade = mono_s();
-	/* chunks of rows, so that a thread's memo (shade_own) holds the rows around */
+	if (!res_alloc(&s)) {
+		rc = -ENOMEM;
+		goto fail;
+	}
+	par_for(s.bh, 2, s.o.threads, shade_anchors, &s);
+	if (s.tol > 0)
+		par_for(s.bh, 2, s.o.threads, shade_fill, &s);
 	par_for(cam->height, 8, s.o.threads, shade_rows, &s);
+	free(s.res);
+	s.res = NULL;
 	if (lz.ready && lz.rc) {
 		rc = vt_errf(err, lz.rc, "%s", lz.msg);
 		goto fail;
@@ -867,6 +1052,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	free(s.hits);
 	return 0;
 fail:
+	free(s.res);
 	rnd_refine_end(&s.rf);
 	free(s.cast_mask);
 	relit_lazy_free(&lz);

@@ -214,6 +214,7 @@
 #include "workers/pca_model.h"
 
 #define RND_MAX_AMPLITUDE 2.0
+#define RND_FILL_TOL 0.1
 
 enum { RND_TERM_ENVMATTE = 1, RND_TERM_REFLECT = 2, RND_TERM_ALL = 3 };
 
@@ -234,6 +235,9 @@ struct rnd_opts {
 	struct vt_image *term_out;      /* NULL, or: allocated by rnd_render, W x H x 3 RND_N_OUT,
 					 * channels 3 t .. 3 t + 2 term t (RND_OUT_*), caller
 					 * frees (img_free); terms left out by `terms` are 0 */
+	double fill_tol;                /* a pixel between shaded pixels whose terms agree within
+					 * this takes their mean (render.c shade_fill; default
+					 * RND_FILL_TOL, 0: every pixel shaded) */
 	bool no_rim_lobes;              /* rim pixels without their neighbour's C'' (render.c
 					 * rim_lobes), for before/after comparisons */
 	bool no_depth_refine;           /* shade at the hull's first hit, not at the depth where

@@ -10,8 +10,10 @@
  *
  *   build/bench/bench_frame [--spool DIR] [--env NAME] [--frames N] [--size N]
  *                           [--threads T] [--repeat N] [--save DIR] [--compare DIR]
- *                           [--terms all|envmatte|reflect]
+ *                           [--terms all|envmatte|reflect] [--fill-tol X]
  *
+ * --fill-tol X: rnd_opts.fill_tol (render.h; 0 shades every pixel, the
+ * frame to --compare a filled one against).
  * --terms renders only those terms (rnd_opts.terms), to see what each costs:
  * the frame without C'' (reflect) against the whole one is C'''s share.
  *
@@ -120,6 +122,7 @@ int main(int argc, char **argv)
 	const char *spool = NULL, *envn = "park", *save = NULL, *compare = NULL;
 	long frames = 7, size = 512, threads = 0, repeat = 1;
 	int terms = RND_TERM_ALL;
+	double fill_tol = RND_FILL_TOL;
 	for (int i = 1; i < argc; i++) {
 		struct vt_err e = { "" };
 		int rc = 0;
@@ -135,6 +138,8 @@ int main(int argc, char **argv)
 			rc = cliarg_long("--size", argv[++i], 16, 4096, &size, &e);
 		else if (!strcmp(argv[i], "--threads") && i + 1 < argc)
 			rc = cliarg_long("--threads", argv[++i], 1, 256, &threads, &e);
+		else if (!strcmp(argv[i], "--fill-tol") && i + 1 < argc)
+			rc = cliarg_double("--fill-tol", argv[++i], 0, 1, &fill_tol, &e);
 		else if (!strcmp(argv[i], "--save") && i + 1 < argc)
 			save = argv[++i];
 		else if (!strcmp(argv[i], "--compare") && i + 1 < argc)
@@ -152,7 +157,7 @@ int main(int argc, char **argv)
 		else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
 			puts("usage: bench_frame [--spool DIR] [--env NAME] [--frames N] [--size N] [--threads T]\n"
 			     "                   [--repeat N] [--save DIR] [--compare DIR] [--quick]\n"
-			     "                   [--terms all|envmatte|reflect]\n"
+			     "                   [--terms all|envmatte|reflect] [--fill-tol X]\n"
 			     "(described at the top of tests/bench/bench_frame.c; pass --spool: the default\n"
 			     "is a bench_render glass-sphere spool that may not exist)");
 			return 0;
@@ -192,10 +197,11 @@ int main(int argc, char **argv)
 	rnd_opts_default(&o);
 	o.threads = (int)threads;
 	o.terms = terms;
+	o.fill_tol = fill_tol;
 	printf("render %ldx%ld frames of %s in %s, %ld frames of an orbit (elevation 15 deg, 650 mm), "
-	       "terms %s, medians\n\n",
+	       "terms %s, fill tolerance %g, medians\n\n",
 	       size, size, spool, envn, frames,
-	       terms == RND_TERM_ALL ? "all" : terms == RND_TERM_ENVMATTE ? "envmatte" : "reflect");
+	       terms == RND_TERM_ALL ? "all" : terms == RND_TERM_ENVMATTE ? "envmatte" : "reflect", fill_tol);
 	printf("| relit images | wall s | CPU s | prepare s | cast s | shade s | object px | frames |\n"
 	       "| --- | --- | --- | --- | --- | --- | --- | --- |\n");
 	double max_abs = 0, max_rel = 0, min_psnr = INFINITY;
