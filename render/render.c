@@ -16,6 +16,7 @@
 #include "render/lobe_reproject.h"
 #include "render/lobe_table.h"
 #include "render/raycast.h"
+#include "render/shade.h"
 #include "render/relight.h"
 #include "render/ulr.h"
 
@@ -34,82 +35,7 @@ void rnd_opts_default(struct rnd_opts *o)
 	o->fill_tol = RND_FILL_TOL;
 }
 
-/* ---- per-viewpoint lookups ------------------------------------------------ */
-
-/*
- * C' of a viewpoint is relit when a frame first needs it (lazy_relit), not
- * for every viewpoint when the map changes: an orbit frame reads the relit
- * images of the few viewpoints nearest its eye (beer, 72 viewpoints: a
- * dozen), and relighting all of them was a fifth of a frame's time when the
- * map changed. The same images, computed by the same call.
- */
-struct relit_lazy {
-	struct rnd_model *m;
-	const struct env_map *env;
-	double tt_deg;
-	unsigned flags;
-	_Atomic unsigned char *ready;  /* n_views: the view's relit image is current */
-	pthread_mutex_t mu;            /* held while relighting (cells: one cache) */
-	struct relight_cells cells;    /* views of one position share them */
-	_Atomic int rc;
-	char msg[256];                 /* the first failure's message */
-};
-
-/* The relit image of view v for the frame's map (empty when v has no PCA or it failed). */
-static const struct vt_image *lazy_relit(struct relit_lazy *lz, size_t v)
-{
-	struct rnd_view *vw = &lz->m->view[v];
-	if (atomic_load_explicit(&lz->ready[v], memory_order_acquire))
-		return &vw->relit;
-	pthread_mutex_lock(&lz->mu);
-	if (!atomic_load_explicit(&lz->ready[v], memory_order_relaxed)) {
-		struct vt_err e = { "" };
-		int rc = relight_view(&lz->m->rig, &vw->pca, vw->turntable_deg, lz->env, lz->tt_deg, lz->flags,
-				      &lz->cells, lz->m->no_extrapolation ? NULL : &vw->smooth, &vw->relit, &e);
-		int zero = 0;
-		if (rc && atomic_compare_exchange_strong(&lz->rc, &zero, rc))
-			snprintf(lz->msg, sizeof(lz->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);
-		atomic_store_explicit(&lz->ready[v], 1, memory_order_release);
-	}
-	pthread_mutex_unlock(&lz->mu);
-	return &vw->relit;
-}
-
 /* ---- shading -------------------------------------------------------------- */
-
-/* A pixel's centre ray against the hull: depth, nearest disk, blended normal. */
-struct pix_hit {
-	float t;                /* < 0: the ray missed */
-	bool kept;              /* depth_refine kept the hull's depth (or did not run) */
-	uint32_t point;
-	float n[3];
-};
-
-struct shade_ctx {
-	struct rnd_model *m;
-	const struct env_map *env;
-	const struct rig_camera *cam;
-	double tt_deg;
-	struct mat3 to_obj, to_lab;
-	struct vec3 eye;        /* object frame */
-	struct rnd_opts o;
-	struct vt_image *out, *alpha;
-	struct pix_hit *hits;   /* W x H: the centre ray's first hull hit */
-	uint8_t *cast_mask;     /* W x H: 0 where the centre ray cannot meet the hull
-				 * (ray_pinhole_mask), or NULL: cast every pixel */
-	size_t *obj_rows, *unseen_rows;
-	long only_view;         /* rnd_composite_view: that view alone, pixel-exact */
-	uint64_t *eye_on;       /* vis_words bits by hull view: the eye sits on its camera
-				 * (within 1 um) */
-	struct sel_view *sv;    /* per hull view: what the view selection reads (sel_table) */
-	struct relit_lazy *relit; /* C' (NULL: the term is left out) */
-	struct rnd_blend_frame bf; /* the C'' blend's view of the above (env_blend.h) */
-	struct rnd_refine_frame rf; /* depth_refine's (rf.hv NULL: the hull's depth) */
-	struct shade_res *res;  /* the box bx0 .. bx1 x by0 .. by1 of pixels whose centre ray meets the hull */
-	size_t bx0, by0, bw, bh;
-	double tol;             /* shade_fill's tolerance (0: every pixel shaded) */
-	int cast_phase;         /* cast_rows: 0 the anchors, 1 the other pixels */
-};
 
 /* Whether pixel (x, y) is an anchor: cast and shaded whatever its neighbours (every second pixel of every second row). */
 static bool is_anchor(const struct shade_ctx *s, size_t x, size_t y)
@@ -240,45 +166,6 @@ static bool pixel_hit(const struct shade_ctx *s, size_t x, size_t y, struct vec3
 	return true;
 }
 
-/* Whether v has a matte of a monitor in `mons` (bits 1 << RIG_BACK, 1 << RIG_BOTTOM). */
-static bool view_has_em(const struct rnd_view *v, unsigned mons)
-{
-	return ((mons & (1u << RIG_BACK)) && v->em.data) || ((mons & (1u << RIG_BOTTOM)) && v->em_bottom.data);
-}
-
-/*
- * The views shade_point blends, each list the k nearest (ULR) of its kind:
- * every view (alpha, C'), the views with a matte (C''), and the views with
- * the back, the bottom monitor's matte (a missing matte's imputation).
- */
-enum { SEL_ALL, SEL_EM, SEL_BACK, SEL_BOTTOM, SEL_LISTS };
-
-/* Whether view v belongs in list li (SEL_*) of the views that see a point. */
-static bool sel_wants(const struct rnd_view *v, unsigned mons, int li)
-{
-	switch (li) {
-	case SEL_ALL:
-		return true;
-	case SEL_EM:
-		return view_has_em(v, mons);
-	case SEL_BACK:
-		return (mons & (1u << RIG_BACK)) && v->em.data;
-	default:
-		return (mons & (1u << RIG_BOTTOM)) && v->em_bottom.data;
-	}
-}
-
-/*
- * A hull view as shade_point's selection reads it, gathered once per frame
- * into one array: the per-pixel loop over all views touched a camera centre
- * in each (large) rnd_view; the same values.
- */
-struct sel_view {
-	struct vec3 c;          /* its camera centre, object frame */
-	long v;                 /* its view (-1: missing) */
-	unsigned want;          /* bit li: sel_wants(view, mons, li) */
-};
-
 /*
  * shade_point's result for a pixel whose centre ray meets the hull (its own
  * hit, lobes), kept for the frame's box of such pixels (shade_ctx.res): a
@@ -291,297 +178,6 @@ struct shade_res {
 	double al, c1[3], e[2][3];
 };
 enum { RES_NONE, RES_SHADED, RES_MEAN };
-
-/* Per-thread candidate lists of shade_point (n_views each). */
-struct shade_scratch {
-	struct vec3 *cen;       /* SEL_LISTS x ULR_MAX_K: each list's camera centres */
-	double *key;            /* the views that see the point, by cosine to the eye */
-	size_t *order;
-};
-
-
-
-/*
- * The terms of the surface point `hit` seen through pixel (x, y): the blended
- * alpha, alpha C' and, when `lobes`, alpha C'' per monitor (e[RIG_BACK],
- * e[RIG_BOTTOM]; 0 for a monitor the options leave out). *unseen: no
- * viewpoint's visibility bit holds the point (the fallback was used).
- */
-static void shade_point(const struct shade_ctx *s, struct shade_scratch *sc, size_t x, size_t y,
-			const struct ray_hit *hit, bool lobes, double *al_out, double c1[3], double e[2][3],
-			bool *unseen)
-{
-	struct rnd_model *m = s->m;
-	const struct hull *h = &m->hull;
-	size_t nvw = h->n_views;
-	unsigned mons = s->o.em_monitors ? s->o.em_monitors : (1u << RIG_BACK) | (1u << RIG_BOTTOM);
-	size_t nc = 0, vi[ULR_MAX_K];
-	double w[ULR_MAX_K], pxy[ULR_MAX_K][2], al = 0;
-	size_t nsel = 0;
-	/* the views with mattes and their weights; per monitor, the views with its matte */
-	size_t nN = 0, vN[ULR_MAX_K], nr[2] = { 0, 0 }, vr[2][ULR_MAX_K];
-	double wN[ULR_MAX_K], pN[ULR_MAX_K][2], wr[2][ULR_MAX_K], pr[2][ULR_MAX_K][2];
-
-	*unseen = false;
-	c1[0] = c1[1] = c1[2] = 0;
-	for (int mo = 0; mo < 2; mo++)
-		e[mo][0] = e[mo][1] = e[mo][2] = 0;
-	if (s->only_view >= 0) {
-		vi[0] = (size_t)s->only_view;
-		w[0] = 1;
-		pxy[0][0] = (double)x + 0.5;
-		pxy[0][1] = (double)y + 0.5;
-		nsel = 1;
-		/* C'': that view alone (no monitor's matte is imputed: nr stays 0) */
-		nN = 1;
-		vN[0] = vi[0];
-		wN[0] = 1;
-		pN[0][0] = pxy[0][0];
-		pN[0][1] = pxy[0][1];
-	} else {
-		/*
-		 * ulr_weights keeps the k candidates of the largest cosine to the eye
-		 * (ties: the earlier one), of those that see P and have it inside
-		 * their image. The k of the largest cosine among the views that see P
-		 * are kept as the views are read (list 0; list 1: those with a
-		 * matte), and only they are projected: when all of them have P in
-		 * their image they are ulr_weights' k, and a projection (with the
-		 * lens) is made for a few views, not for all that see P. Else (P off
-		 * a kept view's image, rare) every view is taken in the cosines'
-		 * order until k are found. Either way the same k, handed to
-		 * ulr_weights in the views' order.
-		 */
-		size_t k = s->o.k > ULR_MAX_K ? ULR_MAX_K : s->o.k < 1 ? 1 : s->o.k;
-		struct vec3 ve = v3_sub(s->eye, hit->p);
-		double lve = v3_len(ve);
-		for (int pass = 0; pass < 2 && !nc; pass++) {
-			size_t ne = 0, n2[SEL_LISTS] = { 0 }, top[SEL_LISTS][ULR_MAX_K];
-			double tkey[SEL_LISTS][ULR_MAX_K];
-			/* pass 0: the views whose visibility bit holds P, or that the eye sits on
-			 * (a viewpoint the eye sits on sees this point: it is the first hit), in
-			 * the views' order, one word of bits at a time; pass 1: every view */
-			const uint64_t *vis = h->vis + (size_t)hit->point * h->vis_words;
-			for (size_t wi = 0; wi * 64 < nvw; wi++) {
-				uint64_t bits = pass ? ~(uint64_t)0 : vis[wi] | s->eye_on[wi];
-				if (nvw - wi * 64 < 64)
-					bits &= ((uint64_t)1 << (nvw - wi * 64)) - 1;
-				for (; bits; bits &= bits - 1) {
-					size_t hv = wi * 64 + (size_t)__builtin_ctzll(bits);
-					const struct sel_view *q = &s->sv[hv];
-					if (q->v < 0)
-						continue;
-					/* the cosine as ulr_weights has it */
-					struct vec3 vc = v3_sub(q->c, hit->p);
-					double l = v3_len(vc) * lve, cs = l > 0 ? v3_dot(vc, ve) / l : -2;
-					sc->key[ne] = cs;
-					sc->order[ne++] = hv;
-					for (int li = 0; li < SEL_LISTS; li++) {
-						if (!((q->want >> li) & 1))
-							continue;
-						if (n2[li] < k || cs > tkey[li][n2[li] - 1]) {
-							size_t j = n2[li] < k ? n2[li]++ : n2[li] - 1;
-							while (j > 0 && tkey[li][j - 1] < cs) {
-								tkey[li][j] = tkey[li][j - 1];
-								top[li][j] = top[li][j - 1];
-								j--;
-							}
-							tkey[li][j] = cs;
-							top[li][j] = hv;
-						}
-					}
-				}
-			}
-			/* the lists by hull view, with P's projection */
-			size_t lhv[SEL_LISTS][ULR_MAX_K], n3[SEL_LISTS] = { 0 };
-			double pxc[SEL_LISTS][ULR_MAX_K][2];
-			bool all_in = true;
-			for (int li = 0; li < SEL_LISTS && all_in; li++)
-				for (size_t j = 0; j < n2[li] && all_in; j++) {
-					lhv[li][j] = top[li][j];
-					all_in = rnd_view_project_in(&m->view[m->hull_to_view[top[li][j]]], hit->p,
-							    &pxc[li][j][0], &pxc[li][j][1]);
-				}
-			if (all_in) {
-				memcpy(n3, n2, sizeof(n3));
-			} else {
-				/* every view in the cosines' order (stable), projected until k are found */
-				for (size_t r = 1; r < ne; r++) {
-					double cs = sc->key[r];
-					size_t hv = sc->order[r], j = r;
-					while (j > 0 && sc->key[j - 1] < cs) {
-						sc->key[j] = sc->key[j - 1];
-						sc->order[j] = sc->order[j - 1];
-						j--;
-					}
-					sc->key[j] = cs;
-					sc->order[j] = hv;
-				}
-				memset(n3, 0, sizeof(n3));
-				for (size_t r = 0; r < ne; r++) {
-					size_t hv = sc->order[r], v = (size_t)s->sv[hv].v;
-					double qx, qy;
-					bool want[SEL_LISTS], any = false;
-					for (int li = 0; li < SEL_LISTS; li++)
-						any |= want[li] = n3[li] < k && ((s->sv[hv].want >> li) & 1);
-					if (!any || !rnd_view_project_in(&m->view[v], hit->p, &qx, &qy))
-						continue;
-					for (int li = 0; li < SEL_LISTS; li++)
-						if (want[li]) {
-							lhv[li][n3[li]] = hv;
-							pxc[li][n3[li]][0] = qx;
-							pxc[li][n3[li]][1] = qy;
-							n3[li]++;
-						}
-				}
-			}
-			if (!n3[SEL_ALL]) {
-				if (pass == 0)
-					*unseen = true;
-				continue;
-			}
-			/* each list back in the views' order, weighted (ulr_weights) */
-			size_t nw[SEL_LISTS], wv[SEL_LISTS][ULR_MAX_K];
-			double ww[SEL_LISTS][ULR_MAX_K], wp[SEL_LISTS][ULR_MAX_K][2];
-			for (int li = 0; li < SEL_LISTS; li++) {
-				struct vec3 *cen = sc->cen + li * ULR_MAX_K;
-				size_t slot[ULR_MAX_K], id[ULR_MAX_K];
-				/* a list of the same views as an earlier one (often: every view with a
-				 * matte has the back one) has its weights */
-				int same = -1;
-				for (int lj = 0; lj < li && same < 0; lj++)
-					if (n3[lj] == n3[li] && !memcmp(lhv[lj], lhv[li], n3[li] * sizeof(size_t)))
-						same = lj;
-				if (same >= 0) {
-					nw[li] = nw[same];
-					memcpy(wv[li], wv[same], sizeof(wv[li]));
-					memcpy(ww[li], ww[same], sizeof(ww[li]));
-					memcpy(wp[li], wp[same], sizeof(wp[li]));
-					continue;
-				}
-				for (size_t a2 = 0; a2 < n3[li]; a2++) {
-					size_t b2 = a2;
-					while (b2 > 0 && lhv[li][slot[b2 - 1]] > lhv[li][a2]) {
-						slot[b2] = slot[b2 - 1];
-						b2--;
-					}
-					slot[b2] = a2;
-				}
-				for (size_t a2 = 0; a2 < n3[li]; a2++)
-					cen[a2] = m->view[m->hull_to_view[lhv[li][slot[a2]]]].cam.center;
-				nw[li] = n3[li] ? ulr_weights(hit->p, s->eye, cen, n3[li], s->o.k, id, ww[li]) : 0;
-				for (size_t j = 0; j < nw[li]; j++) {
-					size_t a2 = slot[id[j]];
-					wv[li][j] = (size_t)m->hull_to_view[lhv[li][a2]];
-					wp[li][j][0] = pxc[li][a2][0];
-					wp[li][j][1] = pxc[li][a2][1];
-				}
-			}
-			nc = n3[SEL_ALL];
-			nsel = nw[SEL_ALL];
-			memcpy(vi, wv[SEL_ALL], sizeof(vi));
-			memcpy(w, ww[SEL_ALL], sizeof(w));
-			memcpy(pxy, wp[SEL_ALL], sizeof(pxy));
-			/* C'': one blend over the views with mattes, each monitor's lobes from
-			 * those of them that swept it (render.h) */
-			nN = nw[SEL_EM];
-			memcpy(vN, wv[SEL_EM], sizeof(vN));
-			memcpy(wN, ww[SEL_EM], sizeof(wN));
-			memcpy(pN, wp[SEL_EM], sizeof(pN));
-			for (int mo = 0; mo < 2; mo++) {
-				nr[mo] = nw[SEL_BACK + mo];
-				memcpy(vr[mo], wv[SEL_BACK + mo], sizeof(vr[mo]));
-				memcpy(wr[mo], ww[SEL_BACK + mo], sizeof(wr[mo]));
-				memcpy(pr[mo], wp[SEL_BACK + mo], sizeof(pr[mo]));
-			}
-		}
-	}
-	for (size_t j = 0; j < nsel; j++) {
-		const struct rnd_view *v = &m->view[vi[j]];
-		double a, c3[3];
-		if (s->only_view >= 0)
-			a = img_px(&v->alpha, x, y)[0];
-		else
-			img_bilerp(&v->alpha, pxy[j][0], pxy[j][1], 0, 1, &a);
-		al += w[j] * a;
-		const struct vt_image *rl = s->relit ? lazy_relit(s->relit, vi[j]) : NULL;
-		if (rl && rl->data) {
-			if (s->only_view >= 0)
-				for (int c = 0; c < 3; c++)
-					c3[c] = img_px(rl, x, y)[c];
-			else
-				img_bilerp(rl, pxy[j][0], pxy[j][1], 0, 3, c3);
-			for (int c = 0; c < 3; c++)
-				c1[c] += w[j] * c3[c];
-		}
-	}
-	/* per monitor: each view's taps at this point, computed once (tap_set) */
-	struct rnd_tap_cache tc[2];
-	tc[0].n = tc[1].n = 0;
-	/* the measured lobes of both monitors (env_blend.h: transmissive ones across the two) */
-	if (lobes && (s->o.terms & RND_TERM_ENVMATTE) && nN)
-		rnd_blend_joint(&s->bf, mons, hit->p, hit->n, vN, wN, nN, (const double(*)[2])pN, tc,
-				s->o.per_monitor_lobes, e);
-	for (int mo = 0; lobes && mo < 2; mo++) {
-		if (!(s->o.terms & RND_TERM_ENVMATTE) || !(mons & (1u << mo)))
-			continue;
-		/*
-		 * A view of the blend without this monitor's matte: its share is the
-		 * monitor's term blended over the views that have it (ULR), but no more
-		 * than its own mattes leave of its pixel: alpha minus its lobes of the
-		 * other monitor (radiance is conserved, so a pixel's lobes hold at most
-		 * its alpha), times 1 - g of its pixel. render.h.
-		 */
-		double cap[ULR_MAX_K][3], fac[ULR_MAX_K], own[ULR_MAX_K][2][3];
-		bool need = false;
-		for (size_t j = 0; j < nN && nr[mo]; j++) {
-			const struct rnd_view *v = &m->view[vN[j]];
-			fac[j] = 0;
-			if (view_em(v, mo)->data)
-				continue;
-			/* a diffuse pixel's monitor light is its Lambertian term in C', as in rnd_blend_term */
-			double aj, other[3], gd = 0;
-			img_bilerp(&v->alpha, pN[j][0], pN[j][1], 0, 1, &aj);
-			if (v->smooth.data && !m->no_extrapolation)
-				img_bilerp(&v->smooth, pN[j][0], pN[j][1], 0, 1, &gd);
-			rnd_blend_lobe_amp(v, 1 - mo, pN[j][0], pN[j][1], other);
-			/* its own bundles on the other monitor, by class */
-			rnd_blend_class_amp(&s->bf, 1 - mo, hit->p, hit->n, &vN[j], (const double[]){ 1 }, 1,
-					(const double(*)[2])pN[j], &tc[1 - mo], own[j]);
-			fac[j] = wN[j] * fmax(0, 1 - gd);
-			for (int c = 0; c < 3; c++) {
-				cap[j][c] = fmax(0, aj - other[c]);
-				need |= fac[j] > 0 && cap[j][c] > 0;
-			}
-		}
-		if (!need)
-			continue;
-		/*
-		 * Each class's bundle as the views that swept this monitor see it: its
-		 * amplitude here (camp) and on the other monitor (oamp). A view's own
-		 * lobes of that class on the other monitor hold that much of the bundle
-		 * already; it gets the rest, at most camp (render.h).
-		 */
-		double chat[3], crgb[2][3], camp[2][3], oamp[2][3];
-		rnd_blend_term(&s->bf, mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo], &tc[mo],
-			 chat, crgb, camp);
-		rnd_blend_class_amp(&s->bf, 1 - mo, hit->p, hit->n, vr[mo], wr[mo], nr[mo], (const double(*)[2])pr[mo],
-				&tc[1 - mo], oamp);
-		for (size_t j = 0; j < nN; j++)
-			for (int c = 0; fac[j] > 0 && c < 3; c++) {
-				double ci = 0, ai = 0;
-				for (int cls = 0; cls < 2; cls++) {
-					if (!(camp[cls][c] > 0))
-						continue;
-					double give = fmin(camp[cls][c], fmax(0, camp[cls][c] + oamp[cls][c] - own[j][cls][c]));
-					ci += give / camp[cls][c] * crgb[cls][c];
-					ai += give;
-				}
-				double f = ai > cap[j][c] ? cap[j][c] / ai : 1;
-				e[mo][c] += fac[j] * f * ci;
-			}
-	}
-	*al_out = fmin(1, fmax(0, al));
-}
 
 /*
  * A rim pixel's C'' (its centre ray misses the hull, a neighbour's does not;
@@ -619,7 +215,7 @@ static void shade_res(const struct shade_ctx *s, struct shade_scratch *sc, size_
 	struct shade_res *r = res_at(s, x, y);
 	struct ray_hit hit;
 	own_hit(s, x, y, &hit);
-	shade_point(s, sc, x, y, &hit, true, &r->al, r->c1, r->e, &r->unseen);
+	rnd_shade_point(s, sc, x, y, &hit, true, &r->al, r->c1, r->e, &r->unseen);
 	r->state = RES_SHADED;
 }
 
@@ -773,7 +369,7 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 				memcpy(rgb, r->c1, sizeof(rgb));
 				memcpy(e, r->e, sizeof(e));
 			} else {
-				shade_point(s, &sc, x, y, &hit, false, &al, rgb, e, &unseen);
+				rnd_shade_point(s, &sc, x, y, &hit, false, &al, rgb, e, &unseen);
 			}
 			n_unseen += unseen && own;
 			/* the map seen past the object, unless it covers the pixel */
@@ -856,7 +452,7 @@ static void smooth_views(void *ctx, size_t begin, size_t end, int thread)
  * the views as the frame needs them (lazy_relit; relit_lazy_free after).
  */
 static int prepare_relit(struct rnd_model *m, const struct env_map *env, double tt_deg, int threads,
-			 struct relit_lazy *lz, struct vt_err *err)
+			 struct rnd_relit_lazy *lz, struct vt_err *err)
 {
 	memset(lz, 0, sizeof(*lz));
 	if (!m->no_extrapolation) {
@@ -891,7 +487,7 @@ static int prepare_relit(struct rnd_model *m, const struct env_map *env, double 
 	return 0;
 }
 
-static void relit_lazy_free(struct relit_lazy *lz)
+static void relit_lazy_free(struct rnd_relit_lazy *lz)
 {
 	if (!lz->ready)
 		return;
@@ -899,26 +495,6 @@ static void relit_lazy_free(struct relit_lazy *lz)
 	pthread_mutex_destroy(&lz->mu);
 	relight_cells_free(&lz->cells);
 	lz->ready = NULL;
-}
-
-/* The frame's eye_on bits and selection table (shade_ctx.sv). */
-static void sel_table(struct shade_ctx *s)
-{
-	const struct rnd_model *m = s->m;
-	unsigned mons = s->o.em_monitors ? s->o.em_monitors : (1u << RIG_BACK) | (1u << RIG_BOTTOM);
-	for (size_t hv = 0; hv < m->hull.n_views; hv++) {
-		long v = m->hull_to_view[hv];
-		struct sel_view *q = &s->sv[hv];
-		q->v = v;
-		q->want = 0;
-		if (v < 0)
-			continue;
-		q->c = m->view[v].cam.center;
-		for (int li = 0; li < SEL_LISTS; li++)
-			q->want |= (unsigned)sel_wants(&m->view[v], mons, li) << li;
-		if (!(v3_len(v3_sub(m->view[v].cam.center, s->eye)) > 1e-6))
-			s->eye_on[hv / 64] |= (uint64_t)1 << (hv % 64);
-	}
 }
 
 static int render_frame(struct rnd_model *m, const struct env_map *env,
@@ -966,7 +542,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 			       cam->center.x, cam->center.y, cam->center.z);
 	if (s.o.terms & RND_TERM_ENVMATTE)
 		rnd_model_floor_lobes(m, s.o.threads);
-	struct relit_lazy lz = { 0 };
+	struct rnd_relit_lazy lz = { 0 };
 	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, s.o.threads, &lz, err))) {
 		relit_lazy_free(&lz);
 		return rc;
@@ -998,7 +574,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		rc = -ENOMEM;
 		goto fail;
 	}
-	sel_table(&s);
+	rnd_shade_sel_table(&s);
 	s.cast_mask = malloc(cam->width * cam->height);
 	if (s.cast_mask && !ray_pinhole_mask(&m->hull, cam, &s.to_lab, s.cast_mask)) {
 		free(s.cast_mask);
