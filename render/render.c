@@ -276,6 +276,7 @@ static void shade_fill(void *ctx, size_t begin, size_t end, int thread)
 	struct shade_ctx *s = ctx;
 	struct shade_scratch sc;
 	bool ok = scratch_init(s, &sc);
+	size_t n_filled = 0;
 	(void)thread;
 	for (size_t y = s->by0 + begin; y < s->by0 + end; y++)
 		for (size_t x = s->bx0; x < s->bx0 + s->bw; x++) {
@@ -322,7 +323,9 @@ static void shade_fill(void *ctx, size_t begin, size_t end, int thread)
 				}
 			}
 			r->state = RES_MEAN;
+			n_filled++;
 		}
+	atomic_fetch_add(&s->filled, n_filled);
 	scratch_free(&sc);
 }
 
@@ -535,6 +538,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	s.eye = m3_apply(&s.to_obj, cam->center);
 	s.bf = (struct rnd_blend_frame){ .m = m, .env = env, .to_lab = s.to_lab, .eye = s.eye };
 	s.only_view = only_view;
+	atomic_init(&s.filled, 0);
 	double e[3] = { s.eye.x, s.eye.y, s.eye.z };
 	if (hull_occupancy(&m->hull, e) > 0.5)
 		return vt_errf(err, -VT_ERANGE,
@@ -617,6 +621,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		stats->s_prepare = t_prep - t0;
 		stats->s_cast = t_shade - t_cast;
 		stats->s_shade = mono_s() - t_shade;
+		stats->filled = atomic_load(&s.filled);
 		for (size_t y = 0; y < cam->height; y++) {
 			stats->object_pixels += s.obj_rows[y];
 			stats->unseen += s.unseen_rows[y];

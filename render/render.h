@@ -254,6 +254,7 @@ struct rnd_stats {
 	size_t object_pixels;           /* pixels shaded as the object: the ray met the
 					 * hull, or a neighbour's did (rim pixels) */
 	size_t unseen;                  /* of those hit, seen by no viewpoint (fallback) */
+	size_t filled;                  /* of those hit, given their anchors' mean (fill_tol) */
 	double seconds;                 /* wall, the whole call */
 	double s_prepare;               /* of which: the lobes' floor and the views' Lambertian
 					 * models (once per model) */

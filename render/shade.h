@@ -73,6 +73,7 @@ struct shade_ctx {
 	struct shade_res *res;  /* the box bx0 .. bx1 x by0 .. by1 of pixels whose centre ray meets the hull */
 	size_t bx0, by0, bw, bh;
 	double tol;             /* shade_fill's tolerance (0: every pixel shaded) */
+	_Atomic size_t filled;  /* pixels shade_fill gave their anchors' mean */
 	int cast_phase;         /* cast_rows: 0 the anchors, 1 the other pixels */
 };
 

@@ -202,14 +202,14 @@ int main(int argc, char **argv)
 	       "terms %s, fill tolerance %g, medians\n\n",
 	       size, size, spool, envn, frames,
 	       terms == RND_TERM_ALL ? "all" : terms == RND_TERM_ENVMATTE ? "envmatte" : "reflect", fill_tol);
-	printf("| relit images | wall s | CPU s | prepare s | cast s | shade s | object px | frames |\n"
-	       "| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+	printf("| relit images | wall s | CPU s | prepare s | cast s | shade s | object px | filled px | frames |\n"
+	       "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
 	double max_abs = 0, max_rel = 0, min_psnr = INFINITY;
 	long compared = 0;
 	for (int cached = 0; cached < 2; cached++) {
 		double wall[MAX_FRAMES], cpu[MAX_FRAMES], prep[MAX_FRAMES], cast[MAX_FRAMES],
 			shade[MAX_FRAMES];
-		size_t px = 0;
+		size_t px = 0, filled = 0;
 		for (long f = 0; f < frames; f++) {
 			struct rig_camera cam;
 			rnd_orbit_camera(-90 + 360.0 * (double)f / (double)frames, 15, 650, (size_t)size,
@@ -230,6 +230,7 @@ int main(int argc, char **argv)
 				cast[f] = s.s_cast;
 				shade[f] = s.s_shade;
 				px = s.object_pixels;
+				filled = s.filled;
 				if (!cached && r == 0 && (save || compare)) {
 					char fp[1024];
 					snprintf(fp, sizeof(fp), "%s/frame-%02ld.exr", save ? save : compare, f);
@@ -250,10 +251,10 @@ int main(int argc, char **argv)
 				img_free(&alpha);
 			}
 		}
-		printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %zu | %ld |\n",
+		printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %zu | %zu | %ld |\n",
 		       cached ? "cached (same map)" : "relit every frame", median(wall, (size_t)frames),
 		       median(cpu, (size_t)frames), median(prep, (size_t)frames),
-		       median(cast, (size_t)frames), median(shade, (size_t)frames), px, frames);
+		       median(cast, (size_t)frames), median(shade, (size_t)frames), px, filled, frames);
 	}
 	if (compare)
 		printf("\nagainst %s: %ld frames, largest pixel difference %.3g (%.3g of the frame's "

@@ -893,6 +893,63 @@ static void test_captured_reproduces(void)
 	}
 }
 
+/*
+ * The fill (render.c shade_fill): a novel view rendered with the default
+ * fill_tol against every pixel shaded (fill_tol 0). Some pixels take their
+ * anchors' mean, some are shaded; the same pixels are the object, and the
+ * picture moves little: PSNR over the object's pixels (peak: the exact
+ * frame's largest value) measured 48.1 dB, 1028 of 2703 object pixels
+ * filled; at least 40 dB.
+ */
+static void test_fill(void)
+{
+	struct rig_camera cam = model.rig.cam[0];
+	rig_camera_resize(&cam, 256, 192, NULL);
+	struct vec3 mid = v3_scale(v3_add(model.rig.cam[0].center, model.rig.cam[1].center), 0.5);
+	struct mat3 rz = m3_rot_z(22.5 * DEG);
+	mid = m3_apply(&rz, mid);
+	struct vec3 f = v3_norm(v3_sub(v3(0, 0, 70), mid)), r = v3_norm(v3_cross(f, v3(0, 0, 1))),
+		    dn = v3_cross(f, r);
+	cam.center = mid;
+	cam.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+	struct vt_image out = { 0 }, al = { 0 }, ex = { 0 }, exa = { 0 };
+	struct rnd_opts o;
+	struct rnd_stats st, ste;
+	struct vt_err err = { "" };
+	rnd_opts_default(&o);
+	CHECK(o.fill_tol > 0);
+	CHECK_OK(rnd_render(&model, &env, &cam, 0, &o, &out, &al, &st, &err));
+	o.fill_tol = 0;
+	CHECK_OK(rnd_render(&model, &env, &cam, 0, &o, &ex, &exa, &ste, &err));
+	if (!out.data || !ex.data)
+		return;
+	double peak = 0, se = 0, da = 0;
+	size_t n = 0;
+	for (size_t i = 0; i < img_count(&ex); i++)
+		peak = fmax(peak, ex.data[i]);
+	for (size_t i = 0; i < img_count(&exa); i++) {
+		da = fmax(da, fabs(al.data[i] - exa.data[i]));
+		if (!(exa.data[i] > 0))
+			continue;
+		for (int c = 0; c < 3; c++) {
+			double d = out.data[3 * i + c] - ex.data[3 * i + c];
+			se += d * d;
+		}
+		n += 3;
+	}
+	double psnr = n && se > 0 ? 10 * log10(peak * peak / (se / (double)n)) : INFINITY;
+	printf("  fill: %zu of %zu object px filled, PSNR %.1f dB against every pixel shaded, max |alpha diff| %.3g\n",
+	       st.filled, st.object_pixels, psnr, da);
+	CHECK(ste.filled == 0);
+	CHECK(st.filled > 0 && st.filled < st.object_pixels);
+	CHECK(st.object_pixels == ste.object_pixels);
+	CHECK(psnr > 40);
+	img_free(&out);
+	img_free(&al);
+	img_free(&ex);
+	img_free(&exa);
+}
+
 static void test_novel_alpha(void)
 {
 	/* half-way between cameras 0 and 1 and between turntable positions 0 and 1 */
@@ -1709,6 +1766,7 @@ int main(int argc, char **argv)
 	RUN(test_relight_spike_over_base);
 	RUN(test_captured_reproduces);
 	RUN(test_novel_alpha);
+	RUN(test_fill);
 	RUN(test_clear_results);
 	RUN(test_missing_viewpoints);
 	RUN(test_spool_errors);
