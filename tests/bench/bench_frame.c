@@ -10,8 +10,10 @@
  *
  *   build/bench/bench_frame [--spool DIR] [--env NAME] [--frames N] [--size N]
  *                           [--threads T] [--repeat N] [--save DIR] [--compare DIR]
- *                           [--terms all|envmatte|reflect]
+ *                           [--terms all|envmatte|reflect] [--fill-tol X]
  *
+ * --fill-tol X: rnd_opts.fill_tol (render.h; 0 shades every pixel, the
+ * frame to --compare a filled one against).
  * --terms renders only those terms (rnd_opts.terms), to see what each costs:
  * the frame without C'' (reflect) against the whole one is C'''s share.
  *
@@ -120,6 +122,7 @@ int main(int argc, char **argv)
 	const char *spool = NULL, *envn = "park", *save = NULL, *compare = NULL;
 	long frames = 7, size = 512, threads = 0, repeat = 1;
 	int terms = RND_TERM_ALL;
+	double fill_tol = RND_FILL_TOL;
 	for (int i = 1; i < argc; i++) {
 		struct vt_err e = { "" };
 		int rc = 0;
@@ -135,6 +138,8 @@ int main(int argc, char **argv)
 			rc = cliarg_long("--size", argv[++i], 16, 4096, &size, &e);
 		else if (!strcmp(argv[i], "--threads") && i + 1 < argc)
 			rc = cliarg_long("--threads", argv[++i], 1, 256, &threads, &e);
+		else if (!strcmp(argv[i], "--fill-tol") && i + 1 < argc)
+			rc = cliarg_double("--fill-tol", argv[++i], 0, 1, &fill_tol, &e);
 		else if (!strcmp(argv[i], "--save") && i + 1 < argc)
 			save = argv[++i];
 		else if (!strcmp(argv[i], "--compare") && i + 1 < argc)
@@ -152,7 +157,7 @@ int main(int argc, char **argv)
 		else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
 			puts("usage: bench_frame [--spool DIR] [--env NAME] [--frames N] [--size N] [--threads T]\n"
 			     "                   [--repeat N] [--save DIR] [--compare DIR] [--quick]\n"
-			     "                   [--terms all|envmatte|reflect]\n"
+			     "                   [--terms all|envmatte|reflect] [--fill-tol X]\n"
 			     "(described at the top of tests/bench/bench_frame.c; pass --spool: the default\n"
 			     "is a bench_render glass-sphere spool that may not exist)");
 			return 0;
@@ -192,18 +197,19 @@ int main(int argc, char **argv)
 	rnd_opts_default(&o);
 	o.threads = (int)threads;
 	o.terms = terms;
+	o.fill_tol = fill_tol;
 	printf("render %ldx%ld frames of %s in %s, %ld frames of an orbit (elevation 15 deg, 650 mm), "
-	       "terms %s, medians\n\n",
+	       "terms %s, fill tolerance %g, medians\n\n",
 	       size, size, spool, envn, frames,
-	       terms == RND_TERM_ALL ? "all" : terms == RND_TERM_ENVMATTE ? "envmatte" : "reflect");
-	printf("| relit images | wall s | CPU s | prepare s | cast s | shade s | object px | frames |\n"
-	       "| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+	       terms == RND_TERM_ALL ? "all" : terms == RND_TERM_ENVMATTE ? "envmatte" : "reflect", fill_tol);
+	printf("| relit images | wall s | CPU s | prepare s | cast s | shade s | object px | filled px | frames |\n"
+	       "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
 	double max_abs = 0, max_rel = 0, min_psnr = INFINITY;
 	long compared = 0;
 	for (int cached = 0; cached < 2; cached++) {
 		double wall[MAX_FRAMES], cpu[MAX_FRAMES], prep[MAX_FRAMES], cast[MAX_FRAMES],
 			shade[MAX_FRAMES];
-		size_t px = 0;
+		size_t px = 0, filled = 0;
 		for (long f = 0; f < frames; f++) {
 			struct rig_camera cam;
 			rnd_orbit_camera(-90 + 360.0 * (double)f / (double)frames, 15, 650, (size_t)size,
@@ -224,6 +230,7 @@ int main(int argc, char **argv)
 				cast[f] = s.s_cast;
 				shade[f] = s.s_shade;
 				px = s.object_pixels;
+				filled = s.filled;
 				if (!cached && r == 0 && (save || compare)) {
 					char fp[1024];
 					snprintf(fp, sizeof(fp), "%s/frame-%02ld.exr", save ? save : compare, f);
@@ -244,10 +251,10 @@ int main(int argc, char **argv)
 				img_free(&alpha);
 			}
 		}
-		printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %zu | %ld |\n",
+		printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %zu | %zu | %ld |\n",
 		       cached ? "cached (same map)" : "relit every frame", median(wall, (size_t)frames),
 		       median(cpu, (size_t)frames), median(prep, (size_t)frames),
-		       median(cast, (size_t)frames), median(shade, (size_t)frames), px, frames);
+		       median(cast, (size_t)frames), median(shade, (size_t)frames), px, filled, frames);
 	}
 	if (compare)
 		printf("\nagainst %s: %ld frames, largest pixel difference %.3g (%.3g of the frame's "
