@@ -496,22 +496,31 @@ static void fill_empty(struct vt_image *result)
 		memcpy(result->data + p * EM_CHANNELS, empty, sizeof(empty));
 }
 
-/* 1 in block_used for the 8x8 blocks that hold an object pixel; returns how many. */
+/*
+ * 1 in block_used for the 8x8 blocks that hold an object pixel or one of its
+ * 8-neighbours; returns how many. The ring of background pixels around the
+ * silhouette then always has its straight-through D: an edge pixel that a
+ * noisy alpha leaves out composites as B(D), what its coverage costs, not as
+ * a pixel without data (a block of zeros would read as D = (0, 0)).
+ */
 static size_t mark_blocks(const struct vt_image *alpha, size_t W, size_t H,
 			  struct vt_image *block_used)
 {
-	size_t n_blocks = 0;
+	size_t n_blocks = 0, bw = block_used->width;
 
-	for (size_t by = 0; by < block_used->height; by++)
-		for (size_t bx = 0; bx < block_used->width; bx++) {
-			bool obj = false;
-			for (size_t y = by * 8; y < by * 8 + 8 && y < H; y++)
-				for (size_t x = bx * 8; x < bx * 8 + 8 && x < W; x++)
-					if (is_object(alpha, y * W + x))
-						obj = true;
-			block_used->data[by * block_used->width + bx] = obj ? 1.0f : 0.0f;
-			n_blocks += obj;
+	memset(block_used->data, 0, bw * block_used->height * sizeof(float));
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++) {
+			if (!is_object(alpha, y * W + x))
+				continue;
+			size_t x0 = x ? x - 1 : 0, x1 = x + 1 < W ? x + 1 : x;
+			size_t y0 = y ? y - 1 : 0, y1 = y + 1 < H ? y + 1 : y;
+			for (size_t by = y0 / 8; by <= y1 / 8; by++)
+				for (size_t bx = x0 / 8; bx <= x1 / 8; bx++)
+					block_used->data[by * bw + bx] = 1.0f;
 		}
+	for (size_t i = 0; i < bw * block_used->height; i++)
+		n_blocks += block_used->data[i] > 0.5f;
 	return n_blocks;
 }
 

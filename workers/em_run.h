@@ -1,7 +1,7 @@
 /*
  * em_run — the environment-matte stage over a capture set (DESIGN §4): which
  * pixels are fitted (the object pixels of the alpha matte and the background
- * pixels of their 8x8 blocks), the sweep images read tile by tile into
+ * pixels of the 8x8 blocks that hold them or their 8-neighbours), the sweep images read tile by tile into
  * per-pixel response vectors, the per-pixel fit (workers/envmatte.h) on
  * par_for threads with one workspace each, and the straight-through
  * direction D of the background; the result is an EM_CHANNELS image
@@ -40,7 +40,9 @@ struct em_stats {
 /*
  * The stage over a capture set. alpha (W x H x 2: "A", "S" as from the alpha
  * stage; NULL = fit every pixel with a response) selects the object pixels
- * (S > 0.5); 8x8 blocks with none are skipped. In the stored blocks the
+ * (S > 0.5); 8x8 blocks with none and no 8-neighbour of one are skipped (so
+ * the ring of background pixels around the silhouette always has its D: an
+ * edge pixel a noisy alpha leaves out composites as B(D)). In the stored blocks the
  * background pixels (S = 0) get the closed-form lobe only, to find where they
  * look straight through (D; their composite is B(D)). Object pixels of the
  * edge band (alpha < 1) are fitted on their whole response by default: their

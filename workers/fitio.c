@@ -115,6 +115,39 @@ int fitio_write_envmatte_as(const char *dir, const char *name, const struct vt_i
 	return rc;
 }
 
+/*
+ * path's EM_CHANNELS into em; pixels of the blocks the file did not store
+ * ("block" 0: all zeros, which would read as a straight-through D = (0, 0))
+ * as pixels without data. A file without "block" is read as it is.
+ */
+static int read_em_blocks(const char *path, struct vt_image *em, struct vt_err *err)
+{
+	const char *names[EM_CHANNELS + 1];
+	struct vt_image all = { 0 };
+	int rc;
+
+	for (size_t i = 0; i < EM_CHANNELS; i++)
+		names[i] = em_channel_names[i];
+	names[EM_CHANNELS] = "block";
+	rc = exrio_read(path, names, EM_CHANNELS + 1, &all, NULL);
+	if (rc)
+		return exrio_read(path, em_channel_names, EM_CHANNELS, em, err);
+	if ((rc = img_alloc(em, all.width, all.height, EM_CHANNELS, err))) {
+		img_free(&all);
+		return rc;
+	}
+	struct em_fit none = { 0 };
+	float empty[EM_CHANNELS];
+	em_pack(&none, empty);
+	for (size_t p = 0; p < all.width * all.height; p++) {
+		const float *src = all.data + p * (EM_CHANNELS + 1);
+		memcpy(em->data + p * EM_CHANNELS, src[EM_CHANNELS] > 0.5f ? src : empty,
+		       sizeof(empty));
+	}
+	img_free(&all);
+	return 0;
+}
+
 int fitio_read_envmatte(const char *dir, struct vt_image *em, struct fitio_em_meta *meta,
 			struct vt_err *err)
 {
@@ -131,7 +164,7 @@ int fitio_read_envmatte_as(const char *dir, const char *name, struct vt_image *e
 	if (meta)
 		memset(meta, 0, sizeof(*meta));
 	snprintf(path, sizeof(path), "%s/%s.exr", dir, name);
-	if ((rc = exrio_read(path, em_channel_names, EM_CHANNELS, em, err)))
+	if ((rc = read_em_blocks(path, em, err)))
 		return rc;
 	snprintf(path, sizeof(path), "%s/%s.json", dir, name);
 	if (!meta || access(path, R_OK))

@@ -3,8 +3,10 @@
  *   alpha.exr     channels "A" (final alpha, float) and "S" (silhouette 0/1)
  *   fg.exr        "R", "G", "B": premultiplied foreground of the alpha stage
  *   envmatte.exr  the EM_CHANNELS of workers/em_format.h plus "block" (1 in the
- *                 8x8 blocks that hold object pixels, the block index; the
- *                 other blocks are all zero and compress to a few bytes)
+ *                 8x8 blocks that were fitted, workers/em_run.h, the block
+ *                 index; the other blocks are all zero and compress to a few
+ *                 bytes, and fitio_read_envmatte gives their pixels as
+ *                 without data: no lobe, Du = Dv = -1, F = 0, not D = (0, 0))
  *   envmatte.json the monitor size, the sweeps and options used, the counts
  *   envmatte-bottom.exr, envmatte-bottom.json  the same for the sweeps shown
  *                 on the bottom monitor (workers/em_run.h em_run_monitor;

@@ -16,6 +16,7 @@
 #include "workers/hdr.h"
 #include "workers/em_solver.h"
 #include "workers/em_run.h"
+#include "workers/fitio.h"
 
 #define MW 480
 #define MH 270
@@ -654,6 +655,92 @@ static void test_run_capture_set(void)
 }
 
 /*
+ * The ring around the silhouette: an object pixel on the last column of its
+ * 8x8 block stores the next block too, so its background neighbour across
+ * the block edge has its straight-through D (a noisy alpha that leaves an
+ * edge pixel out composites it as B(D), not as a pixel without data); and
+ * the reader gives the pixels of a block the file did not store as without
+ * data (Du = Dv = -1), not as the zeros that would read as D = (0, 0).
+ */
+static void test_run_ring(void)
+{
+	struct vt_err err = { "" };
+	struct capture_set cs;
+	char dir[1024], out[1100];
+	static const char *const names[3] = { "R", "G", "B" };
+	const size_t W = 24, H = 8;
+	snprintf(dir, sizeof(dir), "%s/ring", check_tmpdir());
+	snprintf(out, sizeof(out), "%s/fit", dir);
+	CHECK(mkdir(dir, 0755) == 0);
+	memset(&cs, 0, sizeof(cs));
+	snprintf(cs.dir, sizeof(cs.dir), "%s", dir);
+	cs.width = W;
+	cs.height = H;
+	cs.n_monitors = 1;
+	snprintf(cs.monitor[0].name, sizeof(cs.monitor[0].name), "back");
+	cs.monitor[0].width_px = MW;
+	cs.monitor[0].height_px = MH;
+	make_sweeps(&plan, 50, 30, 60, 0, 6);
+	struct tlobe l = { { 0.9, 0.9, 0.9 }, 201.3, 90.6, 1.0, 1.0, 0 };
+	synth(&plan, &l, 1, ybuf, 0, 1);
+	struct exrio_write_opts wo = { true, 8, 8, true, EXRIO_ZIP };
+	for (size_t k = 0; k < plan.n; k++) {
+		struct cs_image im;
+		struct vt_image img;
+		memset(&im, 0, sizeof(im));
+		snprintf(im.file, sizeof(im.file), "sweep-%03zu.exr", k);
+		im.kind = CS_SWEEP;
+		im.pat.kind = PAT_SWEEP;
+		im.pat.dir[0] = plan.sw[k].du;
+		im.pat.dir[1] = plan.sw[k].dv;
+		im.pat.offset_px = plan.sw[k].offset_px;
+		im.pat.sigma_px = 6;
+		im.pat.c1[0] = im.pat.c1[1] = im.pat.c1[2] = 1;
+		CHECK_OK(cs_add(&cs, &im));
+		img_alloc(&img, W, H, 3, NULL);
+		for (size_t p = 0; p < W * H; p++)
+			for (int c = 0; c < 3; c++)
+				img.data[3 * p + c] = ybuf[3 * k + c];
+		char path[1200];
+		snprintf(path, sizeof(path), "%s/%s", dir, im.file);
+		CHECK_OK(exrio_write(path, &img, names, &wo, &err));
+		img_free(&img);
+	}
+	CHECK_OK(cs_save(&cs, &err));
+	struct capture_set cs2;
+	CHECK_OK(cs_load(dir, &cs2, &err));
+	struct vt_image alpha, res, blocks, back;
+	img_alloc(&alpha, W, H, 2, NULL);
+	alpha.data[2 * (3 * W + 7)] = alpha.data[2 * (3 * W + 7) + 1] = 1; /* (7, 3) */
+	struct em_stats st;
+	struct em_opts o;
+	em_opts_default(&o);
+	CHECK_OK(em_run(&cs2, &alpha, &o, &res, &blocks, &st, &err));
+	CHECK(st.n_object == 1 && st.n_blocks == 2);
+	CHECK(blocks.data[0] == 1 && blocks.data[1] == 1 && blocks.data[2] == 0);
+	const float *px = img_px(&res, 8, 3); /* background, across the block edge */
+	CHECK_NEAR(px[18], l.u, 0.5);
+	CHECK_NEAR(px[19], l.v, 0.5);
+	/* the file: pixels of the block not stored are without data */
+	CHECK_OK(fitio_write_envmatte(out, &res, &blocks, NULL, &err));
+	CHECK_OK(fitio_read_envmatte(out, &back, NULL, &err));
+	CHECK(back.width == W && back.height == H);
+	CHECK_NEAR(img_px(&back, 8, 3)[18], l.u, 0.5);
+	struct em_fit f;
+	em_unpack(img_px(&back, 7, 3), &f);
+	CHECK(f.count == 1);
+	px = img_px(&back, 20, 3);
+	em_unpack(px, &f);
+	CHECK(f.count == 0 && px[18] == -1 && px[19] == -1);
+	img_free(&back);
+	img_free(&alpha);
+	img_free(&res);
+	img_free(&blocks);
+	cs_free(&cs2);
+	cs_free(&cs);
+}
+
+/*
  * A pixel that sees no monitor, only the sensor's noise (sigma 1e-3, so its
  * peak is well above the `dark` threshold): weighted, the first lobe must
  * beat the known noise like the second, and no draw of 20 gets one.
@@ -985,6 +1072,7 @@ int main(int argc, char **argv)
 	RUN(test_random_single);
 	RUN(test_bounds);
 	RUN(test_run_capture_set);
+	RUN(test_run_ring);
 	RUN(test_run_variance);
 	em_sweepset_free(&ss);
 	return check_done();
