@@ -426,8 +426,15 @@ static void silhouette(struct alpha_result *res, const struct alpha_opts *o, con
 			continue;
 		}
 		bool sig = a > o->alpha_z * se;
-		res->n_insignificant += count && !unexp[p] && a > o->alpha_t && !sig;
-		S[p] = unexp[p] || (a > o->alpha_t && sig) ? 1.0f : 0.0f;
+		/* with the sensor's noise, a significant alpha within one standard
+		 * error below alpha_t is not shown to be below it and counts: an
+		 * edge pixel left out composites as the backdrop straight through
+		 * (glass that sends half its light elsewhere, as if it sent none),
+		 * one taken in is fitted and finds its straight-through light
+		 * (noiseless, se is the render noise's and the rule is alpha_t) */
+		double at = res->from_variance ? o->alpha_t - se : o->alpha_t;
+		res->n_insignificant += count && !unexp[p] && a > at && !sig;
+		S[p] = unexp[p] || (a > at && sig) ? 1.0f : 0.0f;
 	}
 }
 

@@ -46,7 +46,11 @@
  * more than 1.5x: white noise leaves everything as it was).
  * Silhouette S: alpha > alpha_t where alpha is significant, alpha > alpha_z
  * standard errors, se = sigma sqrt((1 + beta^2) / sum dB^2) (where the three
- * backdrops happen to be nearly equal, the least-squares alpha is noise), or
+ * backdrops happen to be nearly equal, the least-squares alpha is noise);
+ * with the sensor's variance (alpha_fit_var) alpha > alpha_t - se: a
+ * significant alpha the noise does not show to be below alpha_t counts (an
+ * edge pixel left out composites as the backdrop straight through, one
+ * taken in is fitted and finds its straight-through light), or
  * the backdrop behind does not explain the pixel: the least-squares residual
  * exceeds resid_thr (default 0.1) of the pixel's variation across backdrops.
  * Where the backdrops are too flat to resolve alpha at all (alpha_z se >= 0.5:

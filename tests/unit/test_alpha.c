@@ -883,6 +883,72 @@ static void test_thresholds_from_noise(void)
 	free_scene();
 }
 
+/*
+ * Edge pixels at the threshold, with the sensor's noise (issue 16): a ring
+ * of pixels around an opaque disc covered 5.5 % (alpha_t is 5 %), measured
+ * under noise sigma 0.003 (alpha's standard error ~0.012 there). A
+ * significant alpha within a standard error below alpha_t counts, so more
+ * than 82 % of the ring is kept (86 %; alpha_t alone keeps the draws above
+ * 5 %: 77 %); the noise alone still makes no object elsewhere.
+ */
+static void test_edge_at_threshold(void)
+{
+	struct vt_image vo[3], vr[3];
+	struct rng r;
+	const double sigma = 0.003;
+	rng_seed(&r, 43);
+	for (int k = 0; k < 3; k++) {
+		img_alloc(&obs[k], W, H, 3, NULL);
+		img_alloc(&ref[k], W, H, 3, NULL);
+		img_alloc(&vo[k], W, H, 3, NULL);
+		img_alloc(&vr[k], W, H, 3, NULL);
+	}
+	unsigned char *ring = calloc(W * H, 1);
+	size_t n_ring = 0;
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++) {
+			double a = coverage(x, y, 48, 40, 20) > 0.5 ? 1 : 0;
+			if (a == 0 && coverage(x, y, 48, 40, 21.5) > 0)
+				a = 0.055, ring[y * W + x] = 1, n_ring++;
+			for (int k = 0; k < 3; k++)
+				for (int c = 0; c < 3; c++) {
+					size_t i = (y * W + x) * 3 + (size_t)c;
+					double B = sinus(x + 0.5, y + 0.5, k) * (0.8 + 0.1 * c);
+					double C = (1 - a) * B + a * 0.2;
+					ref[k].data[i] = (float)(B + sigma * rng_normal(&r));
+					obs[k].data[i] = (float)(C + sigma * rng_normal(&r));
+					vo[k].data[i] = vr[k].data[i] = (float)(sigma * sigma);
+				}
+		}
+	struct alpha_result res;
+	struct vt_err err = { "" };
+	CHECK_OK(alpha_fit_var(obs, ref, vo, vr, 3, NULL, &res, &err));
+	size_t kept = 0, other = 0;
+	for (size_t p = 0; p < W * H; p++) {
+		bool in = res.alpha.data[2 * p + 1] > 0.5f;
+		kept += in && ring[p];
+		other += in && !ring[p] && res.alpha.data[2 * p] < 1.0f &&
+			 coverage(p % W, p / W, 48, 40, 20) == 0;
+	}
+	double m1 = 0, m2 = 0;
+	for (size_t p = 0; p < W * H; p++)
+		if (ring[p])
+			m1 += res.raw.data[p], m2 += res.raw.data[p] * res.raw.data[p];
+	m1 /= (double)n_ring;
+	printf("  ring %zu of %zu kept (measured alpha %.4f +- %.4f), %zu outside the ring and "
+	       "the disc, noise %.3g\n",
+	       kept, n_ring, m1, sqrt(m2 / (double)n_ring - m1 * m1), other, res.noise);
+	CHECK(kept > 0.82 * (double)n_ring);
+	CHECK(other == 0);
+	alpha_result_free(&res);
+	for (int k = 0; k < 3; k++) {
+		img_free(&vo[k]);
+		img_free(&vr[k]);
+	}
+	free(ring);
+	free_scene();
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -899,6 +965,7 @@ int main(int argc, char **argv)
 	RUN(test_saturated);
 	RUN(test_flags_channel);
 	RUN(test_thresholds_from_noise);
+	RUN(test_edge_at_threshold);
 	RUN(test_errors);
 	return check_done();
 }
