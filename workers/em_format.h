@@ -37,6 +37,9 @@ struct em_fit {
 	int count;              /* lobes kept: 0, 1, 2 (lobe[0] the stronger) */
 	struct em_lobe lobe[EM_MAX_LOBES];
 	double residual;        /* RMS RGB residual over the sweeps, radiance; -1 saturated */
+	bool size_free;         /* a weighted one-lobe fit the sweeps cannot size
+				 * (workers/envmatte.h; em_run sizes it from its
+				 * footprint); not stored */
 };
 
 /*

@@ -39,6 +39,7 @@ struct run_ctx {
 	const struct vt_image *alpha;
 	const float *black;             /* W x H x 3 or NULL */
 	struct vt_image *res;
+	unsigned char *size_free;       /* W x H: object pixels whose fit left the size free */
 	struct em_work *work[64];
 	int fit_role;
 	bool has_flags;                 /* sweeps carry the HDR merge's "flags" channel */
@@ -242,6 +243,8 @@ static void fit_slots(void *ctx, size_t begin, size_t end, int thread)
 			/* keep the lobe in the channels for the neighbours, flagged by count */
 		} else {
 			em_pack(&f, out);
+			if (c->size_free)
+				c->size_free[gp] = f.size_free;
 			if (haveD) {
 				out[18] = (float)D[0];
 				out[19] = (float)D[1];
@@ -692,6 +695,79 @@ static void run_chunks(struct run_ctx *c, const struct vt_image *block_used, uns
 		}
 }
 
+/* The one-lobe centre of pixel (x, y) into c; false if it has no single lobe. */
+static bool centre_at(const struct vt_image *res, size_t x, size_t y, double *c)
+{
+	struct em_fit f;
+	em_unpack(img_px(res, x, y), &f);
+	c[0] = f.lobe[0].u;
+	c[1] = f.lobe[0].v;
+	return f.count == 1;
+}
+
+/*
+ * The lobes the weighted fit could not size (size_free: sweeps far wider
+ * than the lobe, whose noise sends its size to the solver's floor or to the
+ * noise's own scale) get the covariance of the pixel's footprint on the
+ * monitor, J J^T / 12 (a camera pixel's box mapped by the optics), J the
+ * change of the lobe centre per camera pixel from the 4-neighbours' one-lobe
+ * centres (central differences, one-sided where one side has none); the
+ * centre and amplitudes stay. On smooth glass a pixel's lobe is its
+ * footprint: the noiseless demo fits (160x120) match it to a median log
+ * ratio of -0.02 / 0.00 / 0.01 (wine glass, glass sphere, beer), where the
+ * noisy fits came out 1.7x it or at the floor. Left as fitted without a
+ * neighbour in x or y, or where the footprint is not itself below the
+ * sweeps' resolution (major variance within 5 % of the narrowest sweep's,
+ * as envmatte.c round_candidate: the sweeps would have seen it).
+ */
+static void footprint_sizes(struct vt_image *res, const unsigned char *size_free,
+			    const struct em_sweepset *ss)
+{
+	size_t W = res->width, H = res->height;
+	double sp2 = INFINITY;
+	for (size_t k = 0; k < ss->n; k++)
+		sp2 = fmin(sp2, ss->sweep[k].sigma2);
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++) {
+			double c[2], a[2], b[2], J[2][2];
+			if (!size_free[y * W + x] || !centre_at(res, x, y, c))
+				continue;
+			bool ok = true;
+			for (int ax = 0; ax < 2 && ok; ax++) {
+				size_t px = ax ? x : x - 1, py = ax ? y - 1 : y;
+				size_t qx = ax ? x : x + 1, qy = ax ? y + 1 : y;
+				bool ha = (ax ? y > 0 : x > 0) && centre_at(res, px, py, a);
+				bool hb = (ax ? y + 1 < H : x + 1 < W) && centre_at(res, qx, qy, b);
+				for (int i = 0; i < 2; i++)
+					J[ax][i] = ha && hb ? 0.5 * (b[i] - a[i]) : hb ? b[i] - c[i]
+								    : c[i] - a[i];
+				ok = ha || hb;
+			}
+			if (!ok)
+				continue;
+			double suu = (J[0][0] * J[0][0] + J[1][0] * J[1][0]) / 12;
+			double svv = (J[0][1] * J[0][1] + J[1][1] * J[1][1]) / 12;
+			double suv = (J[0][0] * J[0][1] + J[1][0] * J[1][1]) / 12;
+			double xp[EMS_LOBE_PARAMS];
+			float *px = img_px(res, x, y), keep[5];
+			struct em_fit f;
+			em_unpack(px, &f);
+			em_params_from_cov(suu, svv, suv, xp);
+			struct em_lobe l = f.lobe[0];
+			em_lobe_from_params(xp, &l);
+			l.u = f.lobe[0].u;
+			l.v = f.lobe[0].v;
+			memcpy(l.a, f.lobe[0].a, sizeof(l.a));
+			if (!(l.sigma_major * l.sigma_major <= 0.05 * sp2) ||
+			    !em_lobe_valid(&l, ss->mon_w, ss->mon_h))
+				continue;
+			f.lobe[0] = l;
+			memcpy(keep, px + 18, sizeof(keep));
+			em_pack(&f, px);
+			memcpy(px + 18, keep, sizeof(keep));
+		}
+}
+
 /*
  * Background pixels carry no lobe in the result (their C is (1 - 0) B(D)):
  * only D and F stay; with split_direct the unknown D of the edge band first
@@ -784,6 +860,10 @@ int em_run_monitor(const struct capture_set *cs, int monitor, const struct vt_im
 	c.alpha = alpha;
 	c.black = black.data;
 	c.black_var = black_var.data;
+	if (c.has_var && !(c.size_free = calloc(W * H, 1))) {
+		rc = -ENOMEM;
+		goto out;
+	}
 	c.res = result;
 	for (int t = 0; t < nt; t++)
 		if (!(c.work[t] = em_work_new(&ss))) {
@@ -807,6 +887,8 @@ int em_run_monitor(const struct capture_set *cs, int monitor, const struct vt_im
 	}
 	if (alpha)
 		clear_background(result, alpha, is_bg, o->split_direct);
+	if (c.size_free)
+		footprint_sizes(result, c.size_free, &ss);
 out:
 	for (int t = 0; t < 64; t++) {
 		if (!c.work[t])
@@ -824,6 +906,7 @@ out:
 	free(c.px_slot);
 	free(c.slot_px);
 	free(c.role);
+	free(c.size_free);
 	free(is_bg);
 	img_free(&black);
 	img_free(&black_var);

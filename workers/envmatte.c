@@ -960,9 +960,11 @@ int em_fit_pixel_var(const struct em_sweepset *ss, const struct em_opts *o, stru
 			return 0;
 	}
 	int nl = fit_two_lobes(&pf);
-	if (w->weighted && nl == 1 && round_candidate(ss, pf.x1))
+	bool size_free = w->weighted && nl == 1 && round_candidate(ss, pf.x1);
+	if (size_free)
 		prefer_round(&pf);
 	fit_amplitudes(&pf, nl, out);
+	out->size_free = size_free && out->count == 1;
 	return 0;
 }
 

@@ -740,6 +740,120 @@ static void test_run_ring(void)
 	cs_free(&cs);
 }
 
+static int cmp_double(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return x < y ? -1 : x > y;
+}
+
+/*
+ * Lobes the sweeps cannot size take their footprint's (em_run.h): 10x10
+ * camera pixels seeing the monitor through a smooth map, lobe centres 4.5 px
+ * apart per camera pixel and each lobe the pixel's footprint (variance
+ * 4.5^2 / 12, sigma 1.30 px), on 18-px sweeps under shot noise at SNR 100
+ * with the variance channel: the fit alone scatters the widths (the sweeps
+ * see them as a 0.5 % change of their response's variance: 12 of 100
+ * within 10 % of the truth, the lowest tenth at the floor, 0.04x); from the
+ * neighbours' centres (the lobes flagged size_free) 78 of 100, the lowest
+ * tenth at 0.96x.
+ */
+static void test_run_footprint(void)
+{
+	struct vt_err err = { "" };
+	struct capture_set cs;
+	char dir[1024];
+	static const char *const names[7] = { "R", "G", "B", "flags", "variance.R", "variance.G",
+					      "variance.B" };
+	enum { N = 10 };
+	const double step = 4.5, s0 = step / sqrt(12.0);
+	snprintf(dir, sizeof(dir), "%s/footprint", check_tmpdir());
+	CHECK(mkdir(dir, 0755) == 0);
+	memset(&cs, 0, sizeof(cs));
+	snprintf(cs.dir, sizeof(cs.dir), "%s", dir);
+	cs.width = cs.height = N;
+	cs.n_monitors = 1;
+	snprintf(cs.monitor[0].name, sizeof(cs.monitor[0].name), "back");
+	cs.monitor[0].width_px = MW;
+	cs.monitor[0].height_px = MH;
+	make_sweeps(&plan, 10, 8, 12, 0, 18);
+	static float y[N * N][3 * 400], var[N * N][3 * 400];
+	struct rng r;
+	rng_seed(&r, 91);
+	for (size_t p = 0; p < N * N; p++) {
+		struct tlobe l = { { 0.8, 0.7, 0.6 }, 190 + step * (double)(p % N),
+				   100 + step * (double)(p / N), s0, s0, 0 };
+		synth(&plan, &l, 1, y[p], 0, 1);
+		double peak = 0;
+		for (size_t i = 0; i < 3 * plan.n; i++)
+			peak = fmax(peak, y[p][i]);
+		double K = peak / (100.0 * 100.0), r2 = 1e-4 * K * peak;
+		for (size_t i = 0; i < 3 * plan.n; i++) {
+			var[p][i] = (float)(K * fmax(y[p][i], 0) + r2);
+			y[p][i] = (float)(y[p][i] + sqrt(var[p][i]) * rng_normal(&r));
+		}
+	}
+	struct exrio_write_opts wo = { true, 8, 8, true, EXRIO_ZIP };
+	for (size_t k = 0; k < plan.n; k++) {
+		struct cs_image im;
+		struct vt_image img;
+		memset(&im, 0, sizeof(im));
+		snprintf(im.file, sizeof(im.file), "sweep-%03zu.exr", k);
+		im.kind = CS_SWEEP;
+		im.pat.kind = PAT_SWEEP;
+		im.pat.dir[0] = plan.sw[k].du;
+		im.pat.dir[1] = plan.sw[k].dv;
+		im.pat.offset_px = plan.sw[k].offset_px;
+		im.pat.sigma_px = 18;
+		im.pat.c1[0] = im.pat.c1[1] = im.pat.c1[2] = 1;
+		CHECK_OK(cs_add(&cs, &im));
+		img_alloc(&img, N, N, 7, NULL);
+		for (size_t p = 0; p < N * N; p++) {
+			for (int c = 0; c < 3; c++) {
+				img.data[7 * p + c] = y[p][3 * k + c];
+				img.data[7 * p + 4 + c] = var[p][3 * k + c];
+			}
+			img.data[7 * p + 3] = 0;
+		}
+		char path[1100];
+		snprintf(path, sizeof(path), "%s/%s", dir, im.file);
+		CHECK_OK(exrio_write_mixed(path, &img, names, &wo, 0x70u, true, &err));
+		img_free(&img);
+	}
+	CHECK_OK(cs_save(&cs, &err));
+	struct capture_set cs2;
+	CHECK_OK(cs_load(dir, &cs2, &err));
+	struct vt_image res, blocks;
+	struct em_stats st;
+	struct em_opts o;
+	em_opts_default(&o);
+	CHECK_OK(em_run(&cs2, NULL, &o, &res, &blocks, &st, &err));
+	CHECK(st.weighted && st.n_object == N * N);
+	double lr[N * N];
+	size_t n1 = 0, close = 0;
+	for (size_t p = 0; p < N * N; p++) {
+		struct em_fit f;
+		em_unpack(res.data + p * EM_CHANNELS, &f);
+		if (f.count != 1)
+			continue;
+		lr[n1] = 0.5 * log(f.lobe[0].sigma_major * f.lobe[0].sigma_minor / (s0 * s0));
+		close += fabs(lr[n1]) < log(1.1);
+		n1++;
+	}
+	CHECK(n1 >= N * N * 9 / 10);
+	if (n1) {
+		qsort(lr, n1, sizeof(double), cmp_double);
+		printf("  %zu one-lobe pixels, width / footprint: median %.3f (10 %% %.3f, 90 %% %.3f), "
+		       "%zu within 10 %%\n",
+		       n1, exp(lr[n1 / 2]), exp(lr[n1 / 10]), exp(lr[9 * n1 / 10]), close);
+	}
+	CHECK(close >= n1 * 7 / 10);
+	CHECK(n1 && lr[n1 / 10] > log(0.8));
+	img_free(&res);
+	img_free(&blocks);
+	cs_free(&cs2);
+	cs_free(&cs);
+}
+
 /*
  * A pixel that sees no monitor, only the sensor's noise (sigma 1e-3, so its
  * peak is well above the `dark` threshold): weighted, the first lobe must
@@ -994,11 +1108,6 @@ static void test_weighted_sparse_sweeps(void)
  * its variance the posterior mean where the noise cannot resolve it: median
  * within 15 % (1.10x measured), the lowest tenth above 0.5x (0.79x).
  */
-static int cmp_double(const void *a, const void *b)
-{
-	double x = *(const double *)a, y = *(const double *)b;
-	return x < y ? -1 : x > y;
-}
 
 static void test_weighted_width_unbiased(void)
 {
@@ -1073,6 +1182,7 @@ int main(int argc, char **argv)
 	RUN(test_bounds);
 	RUN(test_run_capture_set);
 	RUN(test_run_ring);
+	RUN(test_run_footprint);
 	RUN(test_run_variance);
 	em_sweepset_free(&ss);
 	return check_done();
