@@ -54,8 +54,11 @@ struct em_stats {
  * cubic map over the view) is subtracted before fitting instead. Where every
  * sweep (and the black frame, if any) carries the HDR merge's "variance"
  * channels (lib/capture_set.h) and o->use_variance, each pixel is fitted by
- * weighted least squares against them (em_fit_pixel_var; stats->weighted);
- * otherwise unweighted, as before. Sweeps are read tile
+ * weighted least squares against them (em_fit_pixel_var; stats->weighted),
+ * and a one-lobe fit the sweeps cannot size (em_fit.size_free) is given the
+ * covariance of the pixel's footprint on the monitor, J J^T / 12 from the
+ * 4-neighbours' lobe centres (em_run.c footprint_sizes); otherwise
+ * unweighted, as before. Sweeps are read tile
  * by tile (chunks of 256 x tile-height pixels), never whole stacks.
  * result: W x H x EM_CHANNELS (allocated here; free with img_free);
  * block_used: ceil(W/8) x ceil(H/8) x 1, 1 for the stored blocks. stats (may be
