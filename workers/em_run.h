@@ -1,7 +1,7 @@
 /*
  * em_run — the environment-matte stage over a capture set (DESIGN §4): which
  * pixels are fitted (the object pixels of the alpha matte and the background
- * pixels of their 8x8 blocks), the sweep images read tile by tile into
+ * pixels of the 8x8 blocks that hold them or their 8-neighbours), the sweep images read tile by tile into
  * per-pixel response vectors, the per-pixel fit (workers/envmatte.h) on
  * par_for threads with one workspace each, and the straight-through
  * direction D of the background; the result is an EM_CHANNELS image
@@ -40,7 +40,9 @@ struct em_stats {
 /*
  * The stage over a capture set. alpha (W x H x 2: "A", "S" as from the alpha
  * stage; NULL = fit every pixel with a response) selects the object pixels
- * (S > 0.5); 8x8 blocks with none are skipped. In the stored blocks the
+ * (S > 0.5); 8x8 blocks with none and no 8-neighbour of one are skipped (so
+ * the ring of background pixels around the silhouette always has its D: an
+ * edge pixel a noisy alpha leaves out composites as B(D)). In the stored blocks the
  * background pixels (S = 0) get the closed-form lobe only, to find where they
  * look straight through (D; their composite is B(D)). Object pixels of the
  * edge band (alpha < 1) are fitted on their whole response by default: their
@@ -52,8 +54,11 @@ struct em_stats {
  * cubic map over the view) is subtracted before fitting instead. Where every
  * sweep (and the black frame, if any) carries the HDR merge's "variance"
  * channels (lib/capture_set.h) and o->use_variance, each pixel is fitted by
- * weighted least squares against them (em_fit_pixel_var; stats->weighted);
- * otherwise unweighted, as before. Sweeps are read tile
+ * weighted least squares against them (em_fit_pixel_var; stats->weighted),
+ * and a one-lobe fit the sweeps cannot size (em_fit.size_free) is given the
+ * covariance of the pixel's footprint on the monitor, J J^T / 12 from the
+ * 4-neighbours' lobe centres (em_run.c footprint_sizes); otherwise
+ * unweighted, as before. Sweeps are read tile
  * by tile (chunks of 256 x tile-height pixels), never whole stacks.
  * result: W x H x EM_CHANNELS (allocated here; free with img_free);
  * block_used: ceil(W/8) x ceil(H/8) x 1, 1 for the stored blocks. stats (may be

@@ -16,6 +16,7 @@
 #include "workers/hdr.h"
 #include "workers/em_solver.h"
 #include "workers/em_run.h"
+#include "workers/fitio.h"
 
 #define MW 480
 #define MH 270
@@ -654,6 +655,206 @@ static void test_run_capture_set(void)
 }
 
 /*
+ * The ring around the silhouette: an object pixel on the last column of its
+ * 8x8 block stores the next block too, so its background neighbour across
+ * the block edge has its straight-through D (a noisy alpha that leaves an
+ * edge pixel out composites it as B(D), not as a pixel without data); and
+ * the reader gives the pixels of a block the file did not store as without
+ * data (Du = Dv = -1), not as the zeros that would read as D = (0, 0).
+ */
+static void test_run_ring(void)
+{
+	struct vt_err err = { "" };
+	struct capture_set cs;
+	char dir[1024], out[1100];
+	static const char *const names[3] = { "R", "G", "B" };
+	const size_t W = 24, H = 8;
+	snprintf(dir, sizeof(dir), "%s/ring", check_tmpdir());
+	snprintf(out, sizeof(out), "%s/fit", dir);
+	CHECK(mkdir(dir, 0755) == 0);
+	memset(&cs, 0, sizeof(cs));
+	snprintf(cs.dir, sizeof(cs.dir), "%s", dir);
+	cs.width = W;
+	cs.height = H;
+	cs.n_monitors = 1;
+	snprintf(cs.monitor[0].name, sizeof(cs.monitor[0].name), "back");
+	cs.monitor[0].width_px = MW;
+	cs.monitor[0].height_px = MH;
+	make_sweeps(&plan, 50, 30, 60, 0, 6);
+	struct tlobe l = { { 0.9, 0.9, 0.9 }, 201.3, 90.6, 1.0, 1.0, 0 };
+	synth(&plan, &l, 1, ybuf, 0, 1);
+	struct exrio_write_opts wo = { true, 8, 8, true, EXRIO_ZIP };
+	for (size_t k = 0; k < plan.n; k++) {
+		struct cs_image im;
+		struct vt_image img;
+		memset(&im, 0, sizeof(im));
+		snprintf(im.file, sizeof(im.file), "sweep-%03zu.exr", k);
+		im.kind = CS_SWEEP;
+		im.pat.kind = PAT_SWEEP;
+		im.pat.dir[0] = plan.sw[k].du;
+		im.pat.dir[1] = plan.sw[k].dv;
+		im.pat.offset_px = plan.sw[k].offset_px;
+		im.pat.sigma_px = 6;
+		im.pat.c1[0] = im.pat.c1[1] = im.pat.c1[2] = 1;
+		CHECK_OK(cs_add(&cs, &im));
+		img_alloc(&img, W, H, 3, NULL);
+		for (size_t p = 0; p < W * H; p++)
+			for (int c = 0; c < 3; c++)
+				img.data[3 * p + c] = ybuf[3 * k + c];
+		char path[1200];
+		snprintf(path, sizeof(path), "%s/%s", dir, im.file);
+		CHECK_OK(exrio_write(path, &img, names, &wo, &err));
+		img_free(&img);
+	}
+	CHECK_OK(cs_save(&cs, &err));
+	struct capture_set cs2;
+	CHECK_OK(cs_load(dir, &cs2, &err));
+	struct vt_image alpha, res, blocks, back;
+	img_alloc(&alpha, W, H, 2, NULL);
+	alpha.data[2 * (3 * W + 7)] = alpha.data[2 * (3 * W + 7) + 1] = 1; /* (7, 3) */
+	struct em_stats st;
+	struct em_opts o;
+	em_opts_default(&o);
+	CHECK_OK(em_run(&cs2, &alpha, &o, &res, &blocks, &st, &err));
+	CHECK(st.n_object == 1 && st.n_blocks == 2);
+	CHECK(blocks.data[0] == 1 && blocks.data[1] == 1 && blocks.data[2] == 0);
+	const float *px = img_px(&res, 8, 3); /* background, across the block edge */
+	CHECK_NEAR(px[18], l.u, 0.5);
+	CHECK_NEAR(px[19], l.v, 0.5);
+	/* the file: pixels of the block not stored are without data */
+	CHECK_OK(fitio_write_envmatte(out, &res, &blocks, NULL, &err));
+	CHECK_OK(fitio_read_envmatte(out, &back, NULL, &err));
+	CHECK(back.width == W && back.height == H);
+	CHECK_NEAR(img_px(&back, 8, 3)[18], l.u, 0.5);
+	struct em_fit f;
+	em_unpack(img_px(&back, 7, 3), &f);
+	CHECK(f.count == 1);
+	px = img_px(&back, 20, 3);
+	em_unpack(px, &f);
+	CHECK(f.count == 0 && px[18] == -1 && px[19] == -1);
+	img_free(&back);
+	img_free(&alpha);
+	img_free(&res);
+	img_free(&blocks);
+	cs_free(&cs2);
+	cs_free(&cs);
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return x < y ? -1 : x > y;
+}
+
+/*
+ * Lobes the sweeps cannot size take their footprint's (em_run.h): 10x10
+ * camera pixels seeing the monitor through a smooth map, lobe centres 4.5 px
+ * apart per camera pixel and each lobe the pixel's footprint (variance
+ * 4.5^2 / 12, sigma 1.30 px), on 18-px sweeps under shot noise at SNR 100
+ * with the variance channel: the fit alone scatters the widths (the sweeps
+ * see them as a 0.5 % change of their response's variance: 12 of 100
+ * within 10 % of the truth, the lowest tenth at the floor, 0.04x); from the
+ * neighbours' centres (the lobes flagged size_free) 78 of 100, the lowest
+ * tenth at 0.96x.
+ */
+static void test_run_footprint(void)
+{
+	struct vt_err err = { "" };
+	struct capture_set cs;
+	char dir[1024];
+	static const char *const names[7] = { "R", "G", "B", "flags", "variance.R", "variance.G",
+					      "variance.B" };
+	enum { N = 10 };
+	const double step = 4.5, s0 = step / sqrt(12.0);
+	snprintf(dir, sizeof(dir), "%s/footprint", check_tmpdir());
+	CHECK(mkdir(dir, 0755) == 0);
+	memset(&cs, 0, sizeof(cs));
+	snprintf(cs.dir, sizeof(cs.dir), "%s", dir);
+	cs.width = cs.height = N;
+	cs.n_monitors = 1;
+	snprintf(cs.monitor[0].name, sizeof(cs.monitor[0].name), "back");
+	cs.monitor[0].width_px = MW;
+	cs.monitor[0].height_px = MH;
+	make_sweeps(&plan, 10, 8, 12, 0, 18);
+	static float y[N * N][3 * 400], var[N * N][3 * 400];
+	struct rng r;
+	rng_seed(&r, 91);
+	for (size_t p = 0; p < N * N; p++) {
+		struct tlobe l = { { 0.8, 0.7, 0.6 }, 190 + step * (double)(p % N),
+				   100 + step * (double)(p / N), s0, s0, 0 };
+		synth(&plan, &l, 1, y[p], 0, 1);
+		double peak = 0;
+		for (size_t i = 0; i < 3 * plan.n; i++)
+			peak = fmax(peak, y[p][i]);
+		double K = peak / (100.0 * 100.0), r2 = 1e-4 * K * peak;
+		for (size_t i = 0; i < 3 * plan.n; i++) {
+			var[p][i] = (float)(K * fmax(y[p][i], 0) + r2);
+			y[p][i] = (float)(y[p][i] + sqrt(var[p][i]) * rng_normal(&r));
+		}
+	}
+	struct exrio_write_opts wo = { true, 8, 8, true, EXRIO_ZIP };
+	for (size_t k = 0; k < plan.n; k++) {
+		struct cs_image im;
+		struct vt_image img;
+		memset(&im, 0, sizeof(im));
+		snprintf(im.file, sizeof(im.file), "sweep-%03zu.exr", k);
+		im.kind = CS_SWEEP;
+		im.pat.kind = PAT_SWEEP;
+		im.pat.dir[0] = plan.sw[k].du;
+		im.pat.dir[1] = plan.sw[k].dv;
+		im.pat.offset_px = plan.sw[k].offset_px;
+		im.pat.sigma_px = 18;
+		im.pat.c1[0] = im.pat.c1[1] = im.pat.c1[2] = 1;
+		CHECK_OK(cs_add(&cs, &im));
+		img_alloc(&img, N, N, 7, NULL);
+		for (size_t p = 0; p < N * N; p++) {
+			for (int c = 0; c < 3; c++) {
+				img.data[7 * p + c] = y[p][3 * k + c];
+				img.data[7 * p + 4 + c] = var[p][3 * k + c];
+			}
+			img.data[7 * p + 3] = 0;
+		}
+		char path[1100];
+		snprintf(path, sizeof(path), "%s/%s", dir, im.file);
+		CHECK_OK(exrio_write_mixed(path, &img, names, &wo, 0x70u, true, &err));
+		img_free(&img);
+	}
+	CHECK_OK(cs_save(&cs, &err));
+	struct capture_set cs2;
+	CHECK_OK(cs_load(dir, &cs2, &err));
+	struct vt_image res, blocks;
+	struct em_stats st;
+	struct em_opts o;
+	em_opts_default(&o);
+	CHECK_OK(em_run(&cs2, NULL, &o, &res, &blocks, &st, &err));
+	CHECK(st.weighted && st.n_object == N * N);
+	double lr[N * N];
+	size_t n1 = 0, close = 0;
+	for (size_t p = 0; p < N * N; p++) {
+		struct em_fit f;
+		em_unpack(res.data + p * EM_CHANNELS, &f);
+		if (f.count != 1)
+			continue;
+		lr[n1] = 0.5 * log(f.lobe[0].sigma_major * f.lobe[0].sigma_minor / (s0 * s0));
+		close += fabs(lr[n1]) < log(1.1);
+		n1++;
+	}
+	CHECK(n1 >= N * N * 9 / 10);
+	if (n1) {
+		qsort(lr, n1, sizeof(double), cmp_double);
+		printf("  %zu one-lobe pixels, width / footprint: median %.3f (10 %% %.3f, 90 %% %.3f), "
+		       "%zu within 10 %%\n",
+		       n1, exp(lr[n1 / 2]), exp(lr[n1 / 10]), exp(lr[9 * n1 / 10]), close);
+	}
+	CHECK(close >= n1 * 7 / 10);
+	CHECK(n1 && lr[n1 / 10] > log(0.8));
+	img_free(&res);
+	img_free(&blocks);
+	cs_free(&cs2);
+	cs_free(&cs);
+}
+
+/*
  * A pixel that sees no monitor, only the sensor's noise (sigma 1e-3, so its
  * peak is well above the `dark` threshold): weighted, the first lobe must
  * beat the known noise like the second, and no draw of 20 gets one.
@@ -907,11 +1108,6 @@ static void test_weighted_sparse_sweeps(void)
  * its variance the posterior mean where the noise cannot resolve it: median
  * within 15 % (1.10x measured), the lowest tenth above 0.5x (0.79x).
  */
-static int cmp_double(const void *a, const void *b)
-{
-	double x = *(const double *)a, y = *(const double *)b;
-	return x < y ? -1 : x > y;
-}
 
 static void test_weighted_width_unbiased(void)
 {
@@ -985,6 +1181,8 @@ int main(int argc, char **argv)
 	RUN(test_random_single);
 	RUN(test_bounds);
 	RUN(test_run_capture_set);
+	RUN(test_run_ring);
+	RUN(test_run_footprint);
 	RUN(test_run_variance);
 	em_sweepset_free(&ss);
 	return check_done();
