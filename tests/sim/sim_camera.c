@@ -993,9 +993,10 @@ static void fill(ArvBuffer *buffer, void *data, guint32 exposure_us, guint32 gai
 	 */
 	uint64_t ts = mono_from_realtime_ns(arv_buffer_get_timestamp(buffer)); /* wall clock, us */
 	/* fill_buffer stamps the frame just before this call; on a loaded machine the
-	 * call can come tens of ms later, and the window must still open at the
-	 * stamp the client receives (a frame is rendered from its own window) */
-	if (ts == 0 || ts > t0 || t0 - ts > 200000000) /* not this frame's */
+	 * call can come hundreds of ms later (a preempted thread), and the window must
+	 * still open at the stamp the client receives (a frame is rendered from its
+	 * own window): only a stamp ahead of now or seconds old is not this frame's */
+	if (ts == 0 || ts > t0 + 1000000 || t0 - ts > 10000000000ull)
 		ts = t0;
 	uint64_t wait = (uint64_t)(exposure_us * 1000.0 * w->o.time_scale);
 	struct simcam_capture cap;
