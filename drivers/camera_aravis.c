@@ -232,6 +232,16 @@ static int av_open(struct camera *c, struct vt_err *err)
 			release(c);
 			return rc;
 		}
+		/*
+		 * A controller that died mid-acquisition left the camera acquiring.
+		 * Stop that first: a camera that takes over the stream settings only
+		 * when acquisition (re)starts (Aravis's fake camera, when its control
+		 * changed hands within one packet) kept sending to the dead session's
+		 * port, and the first frame timed out (retry_max frame timeouts, then
+		 * a pause and a reconnect) after every kill -9 of scannerd.
+		 */
+		arv_camera_stop_acquisition(a->cam, &ge);
+		g_clear_error(&ge);
 	}
 	{
 		/* colour first: Bayer sensors as BayerRG, others as RGB8, then mono */
