@@ -71,7 +71,7 @@ SlurmctldTimeout=30
 SlurmdTimeout=30
 InactiveLimit=0
 KillWait=5
-SchedulerParameters=defer_batch=0,sched_min_interval=0
+SchedulerParameters=defer_batch=0,sched_min_interval=0,batch_sched_delay=0
 NodeName=vtnode NodeHostname=$host NodeAddr=127.0.0.1 CPUs=$cpus RealMemory=$mem State=UNKNOWN
 PartitionName=vt Nodes=vtnode Default=YES MaxTime=INFINITE State=UP OverSubscribe=NO
 EOC
