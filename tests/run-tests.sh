@@ -68,15 +68,16 @@ if [ "$what" = all ] || [ "$what" = unit ]; then
         report_one "$(basename "$t")"
     done
 fi
-# Integration tests that are offline and CPU-bound (no daemon, no timing: the
-# calibration chain's solves) run beside the others at nice 19, so they use
+# Integration tests that are offline and CPU-bound (no daemon, no socket, no
+# timing: the calibration chain's solves, the fits, renders and file tools of
+# the command-line tests) run beside the others at nice 19, so they use
 # the CPU the daemon tests leave idle while they wait on their rigs (make test
 # was at its 10-minute budget); nice 19 gives the timed tests the CPU whenever
 # they want it. Reported after the others, with twice the time limit. Their
 # files (calib_chain: ~400 MB) go to /dev/shm, not the disk whose free space
 # daemon_faults measures; without 1 GB there they run in turn with the rest.
 # TEST_BACKGROUND="" runs every test in turn.
-BG_TESTS=${TEST_BACKGROUND-"calib_chain calib_cli"}
+BG_TESTS=${TEST_BACKGROUND-"calib_chain calib_cli fit_scansim render_cli scansim_cli pool_fit render_spool exr_tools"}
 bg_tmp=""
 if [ -n "$BG_TESTS" ] && [ -d /dev/shm ] && [ -w /dev/shm ] &&
     [ "$(df -m --output=avail /dev/shm 2>/dev/null | tail -n1 | tr -d ' ')" -ge 1024 ] 2>/dev/null; then
