@@ -112,8 +112,7 @@ EOP
     mv "$W/plans/cal.json.new" "$W/plans/cal.json" || exit 1; }
 R=$W/spool/references/cal
 vt_sim_start "$W/plans/cal.json" --scene none --spp 16 --spp-edge 16 --rig "$W/rig.json" $ARC_OPT
-# board frames at this size take the simulator longer than the small tests' frames (~0.1 s; the
-# first frame after a kill -9 times out, so no longer than needed)
+# board frames at this size take the simulator longer than the small tests' frames (~0.1 s)
 vt_conf "rig = $W/rig-nominal.json" "frame_timeout_ms = ${VT_CALPLAN_FRAME_MS:-3000}" "device_timeout_ms = 4000"
 operator() {
     "$BIN/scansim" operator --daemon "$W/ctl.sock" --sim "$W/sim.sock" --ss $SS --timeout $((WAIT + 60)) \
