@@ -9,6 +9,7 @@
  *
  *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
  *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
+ *                            [--env-back all|i,j,...] [--env-bottom all|i,j,...]
  *                            [--no-footprint-floor] [--no-extrapolation] [--truth-cosine-only] [--no-rim-lobes] [--all-scenes] [--env a,b,...]
  *                            [--views i,j,...] [--judge | --no-judge] [--plan FILE]
  *                            [--judge-views] [--no-depth-refine]
@@ -44,6 +45,10 @@
  * [4, 5]}; spools named ...-bottom); --no-bottom-sweeps builds and uses
  * spools of the plan as it is. The column "both, back mattes only" renders
  * the same model without the bottom monitor's mattes (rnd_opts.em_monitors).
+ * --env-back LIST, --env-bottom LIST ("all" or "0,4,5"): the cameras that
+ * sweep each monitor in the spools (default 0,4,5 and 4,5 as the demo plan;
+ * the envmatte cameras are their union; spools named ...-bottom-back<cams>-
+ * bottom<cams> unless the default), e.g. --env-back all: every camera's matte.
  * --paper-envmatte emulates the paper's §5.3 plan on those spools (the lower
  * camera against the back monitor, the two upper ones against the bottom
  * monitor only): the back mattes of cameras 4 and 5 are dropped after loading.
@@ -626,6 +631,49 @@ static void hull_demo(void)
  * another plan's spool.
  */
 static const char *bench_plan = "etc/plans/demo.json"; /* --plan FILE */
+/* --env-back, --env-bottom: the cameras (bit c: rig camera c) sweeping each monitor in the spools */
+#define EM_BACK_DEFAULT 0x31u /* 0, 4, 5 */
+#define EM_BOTTOM_DEFAULT 0x30u /* 4, 5 */
+static unsigned g_em_back = EM_BACK_DEFAULT, g_em_bottom = EM_BOTTOM_DEFAULT;
+
+/* A camera set as a JSON list "[0, 4, 5]" (json) and as digits "045" (tag). */
+static void em_list(unsigned set, char *json, size_t nj, char *tag, size_t nt)
+{
+	size_t j = 0, t = 0;
+	j += (size_t)snprintf(json + j, nj - j, "[");
+	for (int c = 0; c < PLAN_MAX_CAMERAS; c++)
+		if (set & (1u << c)) {
+			j += (size_t)snprintf(json + j, j < nj ? nj - j : 0, "%s%d", j > 1 ? ", " : "", c);
+			t += (size_t)snprintf(tag + t, t < nt ? nt - t : 0, "%d", c);
+		}
+	snprintf(json + j, j < nj ? nj - j : 0, "]");
+	if (!t && nt)
+		tag[0] = 0;
+}
+
+/* --env-back / --env-bottom LIST: "all" (the six cameras) or camera indices "0,4,5" (0-5). */
+static int em_parse(const char *opt, const char *s, unsigned *set)
+{
+	if (!strcmp(s, "all")) {
+		*set = 0x3f;
+		return 0;
+	}
+	*set = 0;
+	for (const char *p = s; *p;) {
+		if (*p < '0' || *p > '5' || (p[1] && p[1] != ',') || (p[1] == ',' && !p[2])) {
+			fprintf(stderr, "bench_render: %s %s: \"all\" or camera indices 0-5 separated by commas\n",
+				opt, s);
+			return -1;
+		}
+		*set |= 1u << (*p - '0');
+		p += p[1] ? 2 : 1;
+	}
+	if (!*set) {
+		fprintf(stderr, "bench_render: %s: no camera\n", opt);
+		return -1;
+	}
+	return 0;
+}
 
 static void bench_spool(const char *build, const char *sc, size_t w, size_t h, size_t positions,
 			size_t rotations, bool bottom, char *spool, size_t ns, char *cmd, size_t nc)
@@ -636,13 +684,20 @@ static void bench_spool(const char *build, const char *sc, size_t w, size_t h, s
 		hash = (hash ^ (uint32_t)c) * 16777619u;
 	if (f)
 		fclose(f);
-	snprintf(spool, ns, "%s/bench/render-spools/%s-%zux%zu-%zu-r%zu%s-sim%d-plan%08x", build, sc, w, h,
-		 positions, rotations, bottom ? "-bottom" : "", TR_VERSION, (unsigned)hash);
+	/* the monitors' cameras: today's (0, 4, 5 / 4, 5) keep the name "-bottom", others say theirs */
+	char jb[64], ju[64], tb[20], tu[20], em[96] = "", mon[160] = "";
+	em_list(g_em_back, jb, sizeof(jb), tb, sizeof(tb));
+	em_list(g_em_bottom, ju, sizeof(ju), tu, sizeof(tu));
+	if (bottom && (g_em_back != EM_BACK_DEFAULT || g_em_bottom != EM_BOTTOM_DEFAULT))
+		snprintf(em, sizeof(em), "-back%s-bottom%s", tb, tu);
+	if (bottom)
+		snprintf(mon, sizeof(mon), " --env-monitors '{\"back\": %s, \"bottom\": %s}'", jb, ju);
+	snprintf(spool, ns, "%s/bench/render-spools/%s-%zux%zu-%zu-r%zu%s%s-sim%d-plan%08x", build, sc, w, h,
+		 positions, rotations, bottom ? "-bottom" : "", em, TR_VERSION, (unsigned)hash);
 	snprintf(cmd, nc,
 		 "sh tests/integration/render_spool.sh --out %s --scene %s --size %zux%zu "
 		 "--positions %zu --step %g --rotations %zu --cache %s/bench/render-spools/cache --plan '%s'%s",
-		 spool, sc, w, h, positions, 360.0 / (double)positions, rotations, build, bench_plan,
-		 bottom ? " --env-monitors '{\"back\": [0, 4, 5], \"bottom\": [4, 5]}'" : "");
+		 spool, sc, w, h, positions, 360.0 / (double)positions, rotations, build, bench_plan, mon);
 }
 
 /*
@@ -1198,11 +1253,15 @@ static int judge_all(const char *build, bool quick, size_t w, size_t h, size_t p
 	int status = 0;
 	if (!acc)
 		return 1;
+	char jb[64], ju[64], tb[20], tu[20];
+	em_list(g_em_back, jb, sizeof(jb), tb, sizeof(tb));
+	em_list(g_em_bottom, ju, sizeof(ju), tu, sizeof(tu));
 	printf("\njudge: every environment (%zu: the probes of .cache/probes and the formula maps sun-sky, bands), "
-	       "%zux%zu captures, %zu turntable positions, %zu light-arc rotations, bottom sweeps; %d captured and "
+	       "%zux%zu captures, %zu turntable positions, %zu light-arc rotations, envmatte cameras back %s, "
+	       "bottom %s; %d captured and "
 	       "%d novel views (judge_views), truth %d spp; PSNR dB over the object box (DESIGN §9); the ceiling is the "
 	       "truth limited to the parts of the map the rig samples (render/coverage.h)\n\n",
-	       ne, w, h, positions, rotations, JUDGE_CAPTURED, JUDGE_NOVEL, spp);
+	       ne, w, h, positions, rotations, jb, ju, JUDGE_CAPTURED, JUDGE_NOVEL, spp);
 	for (size_t s = 0; s < n_sc; s++) {
 		const char *sc = only_scene ? only_scene : scenes[s];
 		if (only_scene && s)
@@ -1757,6 +1816,7 @@ static int account_spool(const char *spool, const char *sc, const char *env_name
 static const char usage[] =
 	"usage: bench_render [--quick] [--size WxH] [--positions N] [--rotations N]\n"
 	"                    [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]\n"
+	"                    [--env-back all|i,j,...] [--env-bottom all|i,j,...]\n"
 	"                    [--no-footprint-floor] [--no-extrapolation] [--no-rim-lobes] [--no-depth-refine]\n"
 	"                    [--judge-views]\n"
 	"                    [--all-scenes] [--env a,b,...] [--views i,j,...]\n"
@@ -1803,6 +1863,11 @@ int main(int argc, char **argv)
 			bottom = false;
 		else if (!strcmp(argv[i], "--paper-envmatte"))
 			paper_em = true;
+		else if ((!strcmp(argv[i], "--env-back") || !strcmp(argv[i], "--env-bottom")) && i + 1 < argc) {
+			if (em_parse(argv[i], argv[i + 1], argv[i][7] == 'a' ? &g_em_back : &g_em_bottom))
+				return 2;
+			i++;
+		}
 		else if (!strcmp(argv[i], "--no-footprint-floor"))
 			floor = false;
 		else if (!strcmp(argv[i], "--sampled-ceiling"))

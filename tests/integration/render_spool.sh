@@ -13,7 +13,8 @@
 # The plan is etc/plans/demo.json (or --plan FILE) with the turntable set; --env-monitors
 # sets the envmatte cameras per monitor (lib/plan.h "monitors", e.g.
 # '{"back": [0, 4, 5], "bottom": [4, 5]}': cameras 4 and 5 also sweep the bottom
-# monitor, fitted into envmatte-bottom.exr); --rotations sets the
+# monitor, fitted into envmatte-bottom.exr; the envmatte "cameras" become the
+# union of the lists, so '{"back": [0, 1, 2, 3, 4, 5], ...}' sweeps every camera); --rotations sets the
 # light arc's rotations (the demo plan's 3 sample only 72 degrees of azimuth;
 # the paper's 11 x 24 degrees cover the upper hemisphere but for the back).
 # --skip leaves viewpoints out (a spool with missing viewpoints). Run with no
@@ -79,6 +80,15 @@ if [ -n "$envmon" ]; then
     sed -i -e "s|\"monitor\": \"back\",|\"monitors\": $esc,|" -e "s|\"monitors\": {[^}]*},|\"monitors\": $esc,|" \
         "$out/plan.json" && grep -qF "\"monitors\": $envmon," "$out/plan.json" ||
         { echo "render_spool: cannot set the plan's envmatte monitors" >&2; exit 1; }
+    # the envmatte cameras: those of the monitors' lists (a camera swept on no monitor has none)
+    want=$(jq -c '[.envmatte.monitors[]] | add | unique' "$out/plan.json") &&
+        have=$(jq -c '.envmatte.cameras' "$out/plan.json") ||
+        { echo "render_spool: cannot read the plan's envmatte cameras" >&2; exit 1; }
+    if [ "$want" != "$have" ]; then
+        jq ".envmatte.cameras = $want" "$out/plan.json" >"$out/plan.json.tmp" &&
+            mv "$out/plan.json.tmp" "$out/plan.json" ||
+            { echo "render_spool: cannot set the plan's envmatte cameras" >&2; exit 1; }
+    fi
 fi
 if [ -n "$rotations" ]; then
     sed -i "s/\"rotations\": [0-9]*,/\"rotations\": $rotations,/" "$out/plan.json" &&
@@ -131,6 +141,13 @@ if [ $selftest = 1 ]; then
     else
         echo "FAIL render_spool/bottom-monitor-mattes"; fail=1
     fi
+    # the envmatte cameras follow the monitors' lists (a plan laid out, no viewpoint)
+    sh "$0" --out "$tmp/spool2" --positions 1 --cameras "" --cache "$cache" \
+        --env-monitors '{"back": [0, 1, 4, 5], "bottom": [4, 5]}' >"$tmp/spool2.log" 2>&1 &&
+        [ "$(jq -c .envmatte.cameras "$tmp/spool2/plan.json")" = "[0,1,4,5]" ] &&
+        [ "$(jq -c .envmatte.cameras "$out/plan.json")" = "[0,4,5]" ] &&
+        echo "ok render_spool/envmatte-cameras-of-monitors" ||
+        { echo "FAIL render_spool/envmatte-cameras-of-monitors"; cat "$tmp/spool2.log"; fail=1; }
     exit $fail
 fi
 exit 0
