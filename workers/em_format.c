@@ -28,6 +28,22 @@ bool em_lobe_valid(const struct em_lobe *l, double mon_w, double mon_h)
 	       l->theta >= -M_PI / 2 - 1e-6 && l->theta <= M_PI / 2 + 1e-6; /* float storage */
 }
 
+static double ncdf(double z)
+{
+	return 0.5 * erfc(-z * M_SQRT1_2);
+}
+
+double em_lobe_share_on(const struct em_lobe *l, double mon_w, double mon_h)
+{
+	double ct = cos(l->theta), st = sin(l->theta);
+	double a = l->sigma_major * l->sigma_major, b = l->sigma_minor * l->sigma_minor;
+	double su = sqrt(fmax(a * ct * ct + b * st * st, 1e-12)), sv = sqrt(fmax(a * st * st + b * ct * ct, 1e-12));
+	double pu = ncdf((mon_w - l->u) / su) - ncdf(-l->u / su);
+	double pv = ncdf((mon_h - l->v) / sv) - ncdf(-l->v / sv);
+	double q = pu * pv;
+	return isfinite(q) ? fmin(fmax(q, 0), 1) : 0;
+}
+
 void em_pack(const struct em_fit *f, float *px)
 {
 	memset(px, 0, EM_CHANNELS * sizeof(float));

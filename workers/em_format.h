@@ -56,6 +56,20 @@ struct em_fit {
 #define EM_SIGMA_MAX_FRAC 1.0
 bool em_lobe_valid(const struct em_lobe *l, double mon_w, double mon_h);
 
+/*
+ * The share of lobe l's Gaussian that lies on the monitor [0, mon_w] x [0,
+ * mon_h], as the product of its marginals along u and v (exact for a lobe
+ * whose axes are u and v; a count's measure, not a renderer's: those cut a
+ * lobe exactly, render/lobe_table.h rnd_lobe_on_monitor). A lobe near an
+ * edge is fitted with the sweeps' cut there (workers/envmatte.h), so its
+ * part off the monitor is the Gaussian's extrapolation of what the monitor
+ * showed, not a measurement: what reads a matte trusts only the part on the
+ * monitor (render.h), and envmatte.json counts the lobes cut
+ * (EM_CUT_SHARE) and mostly off (below one half) per viewpoint (fitio.h).
+ */
+#define EM_CUT_SHARE 0.99
+double em_lobe_share_on(const struct em_lobe *l, double mon_w, double mon_h);
+
 /* The channels of one pixel, in file order (see the top of this header). */
 #define EM_CHANNELS 23
 extern const char *const em_channel_names[EM_CHANNELS];

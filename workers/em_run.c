@@ -639,6 +639,13 @@ static void count_chunk(const struct run_ctx *c, struct em_stats *st)
 			st->n_object++;
 			st->lobes[(int)r[17] > 2 ? 2 : (int)r[17]]++;
 			st->n_saturated += r[16] == (float)EM_RESIDUAL_SATURATED;
+			struct em_fit f;
+			em_unpack(r, &f);
+			for (int l = 0; l < f.count; l++) {
+				double sh = em_lobe_share_on(&f.lobe[l], c->ss->mon_w, c->ss->mon_h);
+				st->n_lobes_cut += sh < EM_CUT_SHARE;
+				st->n_lobes_off += sh < 0.5;
+			}
 		}
 	}
 }

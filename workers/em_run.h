@@ -29,6 +29,10 @@ struct em_stats {
 	size_t n_blocks;        /* stored 8x8 blocks */
 	size_t lobes[3];        /* object pixels with 0, 1, 2 lobes */
 	size_t n_saturated;     /* object pixels unfittable (saturated) */
+	size_t n_lobes_cut;     /* lobes of object pixels with less than EM_CUT_SHARE of their
+				 * Gaussian on the monitor (em_format.h em_lobe_share_on) */
+	size_t n_lobes_off;     /* of those, lobes with less than half on it: the bundle leaves
+				 * the monitor; what is off it is extrapolated, not measured */
 	size_t n_try2;          /* pixels where a second lobe was tried */
 	bool weighted;          /* the fit was weighted by the captures' variance */
 	size_t n_solves;        /* LM solves, over all pixels */

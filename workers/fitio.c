@@ -93,7 +93,8 @@ int fitio_write_envmatte_as(const char *dir, const char *name, const struct vt_i
 		return rc;
 	const struct em_stats *s = meta->stats;
 	json_t *j = json_pack(
-		"{s:s, s:i, s:{s:I, s:I}, s:{s:i, s:i, s:I, s:i, s:b}, s:{s:I, s:I, s:I, s:I, s:[I,I,I], s:I, s:b},"
+		"{s:s, s:i, s:{s:I, s:I}, s:{s:i, s:i, s:I, s:i, s:b}, s:{s:I, s:I, s:I, s:I, s:[I,I,I], s:I, s:b,"
+		" s:{s:I, s:I}},"
 		" s:{s:f, s:f, s:f}}",
 		"format", "vitrine-envmatte", "version", 1, "monitor", "width_px",
 		(json_int_t)meta->mon_w, "height_px", (json_int_t)meta->mon_h, "options", "max_iter",
@@ -103,6 +104,7 @@ int fitio_write_envmatte_as(const char *dir, const char *name, const struct vt_i
 		(json_int_t)s->n_object, "background_pixels", (json_int_t)s->n_background, "blocks",
 		(json_int_t)s->n_blocks, "lobes", (json_int_t)s->lobes[0], (json_int_t)s->lobes[1],
 		(json_int_t)s->lobes[2], "saturated", (json_int_t)s->n_saturated, "weighted", s->weighted,
+		"edge_lobes", "cut", (json_int_t)s->n_lobes_cut, "mostly_off", (json_int_t)s->n_lobes_off,
 		"seconds", "total",
 		meta->seconds, "read", s->seconds_read, "fit", s->seconds_fit);
 	char *text = j ? json_dumps(j, JSON_INDENT(1)) : NULL;

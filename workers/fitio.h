@@ -6,6 +6,8 @@
  *                 8x8 blocks that hold object pixels, the block index; the
  *                 other blocks are all zero and compress to a few bytes)
  *   envmatte.json the monitor size, the sweeps and options used, the counts
+ *                 (with "edge_lobes": the lobes cut by the monitor's edge and
+ *                 those mostly off it, workers/em_format.h em_lobe_share_on)
  *   envmatte-bottom.exr, envmatte-bottom.json  the same for the sweeps shown
  *                 on the bottom monitor (workers/em_run.h em_run_monitor;
  *                 lobe centres in bottom-monitor pixels, as that monitor

@@ -253,6 +253,31 @@ static void test_edge_lobe(void)
 	CHECK_NEAR(f.lobe[0].v, l.v, 0.5);
 	CHECK_NEAR(f.lobe[0].a[0], l.a[0], 0.07);
 	CHECK(fit_finite(&f));
+	/* what is off the monitor is extrapolated: the share on it (em_format.h) says how much,
+	 * the truth's (u = 2, sigma 6 across the edge: Phi(1/3) = 0.63) within the fit's error */
+	struct em_lobe t = { { 0.7, 0.7, 0.7 }, 2.0, 130, 6, 4, 0 };
+	double want = em_lobe_share_on(&t, MW, MH);
+	CHECK_NEAR(want, 0.6306, 1e-3);
+	CHECK_NEAR(em_lobe_share_on(&f.lobe[0], MW, MH), want, 0.1);
+	CHECK(em_lobe_share_on(&f.lobe[0], MW, MH) < EM_CUT_SHARE);
+}
+
+/* The share of a lobe on its monitor: whole inside, half at an edge, a quarter at a corner, ~0 beyond. */
+static void test_share_on_monitor(void)
+{
+	struct em_lobe l = { { 1, 1, 1 }, 240, 135, 8, 3, 0.7 };
+	CHECK_NEAR(em_lobe_share_on(&l, MW, MH), 1, 1e-9);
+	l.u = 0;
+	l.theta = 0;
+	CHECK_NEAR(em_lobe_share_on(&l, MW, MH), 0.5, 1e-9);
+	l.v = MH;
+	CHECK_NEAR(em_lobe_share_on(&l, MW, MH), 0.25, 1e-9);
+	l.u = -0.25 * MW;
+	CHECK(em_lobe_share_on(&l, MW, MH) < 1e-6);
+	l.theta = 1.2; /* turned: the marginals' widths mix, the share stays in [0, 1] */
+	l.u = 4;
+	double q = em_lobe_share_on(&l, MW, MH);
+	CHECK(q > 0.1 && q < 0.5);
 }
 
 /*
@@ -971,6 +996,7 @@ int main(int argc, char **argv)
 	RUN(test_subpixel_lobe);
 	RUN(test_wide_lobe);
 	RUN(test_edge_lobe);
+	RUN(test_share_on_monitor);
 	RUN(test_two_close_lobes);
 	RUN(test_two_far_lobes);
 	RUN(test_peak_on_plateau);
