@@ -50,7 +50,28 @@
  * bottom monitor; in our rig the upper cameras still get about a third of
  * their light through the object from the back monitor (bench_render
  * --diag), so the shipped plans sweep both for them:
- * {"back": [0, 4, 5], "bottom": [4, 5]}. The black (and white) image is
+ * {"back": [0, 4, 5], "bottom": [4, 5]}. Cameras 1-3 sweep neither, as in
+ * the paper, whose rig showed the monitors' rims through the object from
+ * there; their C'' is blended from the cameras that swept (render.h).
+ * Sweeping them as well costs no rig time (every camera shoots each stripe
+ * at once), only fits (the envmatte fit 0.4-0.5 s wall a viewpoint at
+ * 96x72 on a loaded machine) and storage, and our simulated rig has no
+ * bezel. Measured (bench_render --judge --quick --judge-views: 80x60, 4
+ * positions, 20 maps; --env-back all against the demo plan; render vs
+ * ceiling, captured / novel dB): beer +0.90 / +0.36, glass sphere +0.27 /
+ * +0.02, wine glass +0.57 / +0.27, mug -0.28 / 0.00 (mean +0.37 / +0.16);
+ * the beer at 12 positions (80x60) +0.99 / +0.45. The cameras' own views gain
+ * (beer p0 c1 +2.3, p1 c2 +2.3 dB), c3 little, and some maps lose: the
+ * mug's captured views in sun-sky -5.4 dB (p1 c2's back part: squared
+ * error 0.4 -> 67 x 1e-3 over the maps), the beer's novel ones in park
+ * -1.2, the glass sphere's in sun-sky -1.5, the beer's foam out of 10 %
+ * in 3 of 20 maps (none before); camera 3 on the bottom monitor too:
+ * +-0.1 dB. Not a clear gain, so the demo plan keeps the paper's cameras.
+ * A plan may list more where its rig's bezel does not show; where it
+ * shows, only the clean cameras. Either way a lobe cut by the monitor's
+ * edge is trusted only for its part on the monitor (render.h;
+ * workers/em_format.h em_lobe_share_on; envmatte.json "edge_lobes" counts
+ * such lobes per viewpoint). The black (and white) image is
  * shot on every envmatte camera; white is shown on the back monitor only
  * (the fit does not use it).
  *

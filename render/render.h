@@ -163,7 +163,13 @@
  * is the whole Gaussian's, but the data measured only the light from the
  * monitor; the renderer keeps that part (amplitude times the mass on the
  * monitor, the centre and widths its moments), the rest of the directions
- * being C's (relight.h). And a partly covered pixel's lobe at its
+ * being C's (relight.h). So a pixel whose bundle crosses the monitor's
+ * edge is trusted for the part the monitor showed and no further: on a rig
+ * whose bezel shows through the object (paper §5.3) the sweeps never light
+ * the bezel, the fit's Gaussian past the edge is extrapolation, and the
+ * view's blend share of C'' carries only its measured part (envmatte.json
+ * "edge_lobes" counts such lobes per viewpoint, workers/em_format.h
+ * em_lobe_share_on). And a partly covered pixel's lobe at its
  * straight-through point gives up 1 - alpha (lobe_table.c): the fit takes
  * the edge band's whole response (workers/em_run.h), the monitor seen past
  * the object included, which (1 - alpha) times the map along the ray below
