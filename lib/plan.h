@@ -66,7 +66,15 @@
  * error 0.4 -> 67 x 1e-3 over the maps), the beer's novel ones in park
  * -1.2, the glass sphere's in sun-sky -1.5, the beer's foam out of 10 %
  * in 3 of 20 maps (none before); camera 3 on the bottom monitor too:
- * +-0.1 dB. Not a clear gain, so the demo plan keeps the paper's cameras.
+ * +-0.1 dB. The demo's own orbit (`make demo`: beer, 96x72, 24 frames at
+ * 15 deg elevation, near cameras 1 and 2) gains more: mean PSNR bands
+ * 14.16 -> 14.81, city 23.18 -> 23.75, sunset 24.26 -> 26.63 dB (worst
+ * frame 13.6 -> 22.6). Over the four scenes not a clear gain (the mean
+ * +0.37 dB captured, below 0.5, and maps that lose), so the demo plan keeps
+ * the paper's cameras; etc/plans/demo.json with "cameras" and "back"
+ * [0, 1, 2, 3, 4, 5] is the variant (on a loaded machine, scaled by the
+ * calibration's time, which the plan does not change: scan +5 %, the
+ * envmatte fits' seconds +40 %).
  * A plan may list more where its rig's bezel does not show; where it
  * shows, only the clean cameras. Either way a lobe cut by the monitor's
  * edge is trusted only for its part on the monitor (render.h;
