@@ -8,6 +8,8 @@
  *                 bytes, and fitio_read_envmatte gives their pixels as
  *                 without data: no lobe, Du = Dv = -1, F = 0, not D = (0, 0))
  *   envmatte.json the monitor size, the sweeps and options used, the counts
+ *                 (with "edge_lobes": the lobes cut by the monitor's edge and
+ *                 those mostly off it, workers/em_format.h em_lobe_share_on)
  *   envmatte-bottom.exr, envmatte-bottom.json  the same for the sweeps shown
  *                 on the bottom monitor (workers/em_run.h em_run_monitor;
  *                 lobe centres in bottom-monitor pixels, as that monitor
