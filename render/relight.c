@@ -76,6 +76,8 @@ void relight_cells_free(struct relight_cells *c)
 		return;
 	free(c->cell);
 	free(c->cell_out);
+	free(c->tent_j);
+	free(c->tent_w);
 	free(c->none_g);
 	free(c->omega);
 	free(c->light);
@@ -92,6 +94,165 @@ static bool cells_match(const struct relight_cells *c, const struct pca_model *p
 		return false;
 	return !memcmp(c->light, pca->light, c->n * sizeof(int32_t)) &&
 	       !memcmp(c->rotation, pca->rotation_deg, c->n * sizeof(float));
+}
+
+/*
+ * The tent (hat) weights of the cells' texels: the lamps as rows (one per rig
+ * light, by elevation from the arc's centre), each row its images by arc
+ * rotation. A texel at elevation e and azimuth a (capture frame) is shared
+ * linearly between the two rows around e and, within each row, between the
+ * two rotations around a - (the light's azimuth): bilinear in (rotation,
+ * elevation), so a reflectance smooth in direction is integrated to second
+ * order (the box, one lamp per texel, to first). Beyond the first and last
+ * row, and across a gap of a row wider than 1.5 x its smallest (the part of
+ * the circle the arc did not turn through), a texel goes to the nearer end.
+ * Returns false (the box) when the lamps form no such rows: two lights at one
+ * elevation, or one image twice.
+ */
+#define TENT_MAX_ROWS 32
+struct tent_row {
+	int32_t light;
+	double el, az;          /* the light's elevation and azimuth, degrees */
+	size_t m;               /* its images, by rotation in [0, 360) */
+	size_t *img;
+	double *rot;
+	double gmin;            /* the smallest gap between neighbouring rotations */
+};
+
+static int cmp_row_el(const void *a, const void *b)
+{
+	double x = ((const struct tent_row *)a)->el, y = ((const struct tent_row *)b)->el;
+	return (x > y) - (x < y);
+}
+
+static double wrap360(double a)
+{
+	a = fmod(a, 360);
+	return a < 0 ? a + 360 : a;
+}
+
+/* Row r's share of azimuth u (degrees, relative to the light): up to two images. */
+static size_t tent_row_at(const struct tent_row *r, double u, size_t img[2], double wt[2])
+{
+	if (r->m == 1) {
+		img[0] = r->img[0], wt[0] = 1;
+		return 1;
+	}
+	for (size_t i = 0; i < r->m; i++) {
+		size_t k = (i + 1) % r->m;
+		double g = wrap360(r->rot[k] - r->rot[i]), s = wrap360(u - r->rot[i]);
+		if (g == 0)
+			g = 360;
+		if (s > g)
+			continue;
+		if (g <= 1.5 * r->gmin && g < 180) {
+			img[0] = r->img[i], wt[0] = 1 - s / g;
+			img[1] = r->img[k], wt[1] = s / g;
+			return 2;
+		}
+		img[0] = s < 0.5 * g ? r->img[i] : r->img[k], wt[0] = 1;
+		return 1;
+	}
+	img[0] = r->img[0], wt[0] = 1; /* not reached: the gaps cover the circle */
+	return 1;
+}
+
+static bool make_tent(const struct rig *rig, const struct pca_model *pca, const struct mat3 *back_rot,
+		      size_t W, size_t H, struct relight_cells *c)
+{
+	size_t n = pca->n_images, nr = 0;
+	struct tent_row row[TENT_MAX_ROWS];
+	size_t *img = malloc(n * sizeof(size_t));
+	double *rot = malloc(n * sizeof(double));
+	bool ok = img && rot;
+	/* the rows: distinct lights, each its images by rotation */
+	for (size_t j = 0; ok && j < n; j++) {
+		size_t r = 0;
+		while (r < nr && row[r].light != pca->light[j])
+			r++;
+		if (r == nr) {
+			if (nr == TENT_MAX_ROWS) {
+				ok = false;
+				break;
+			}
+			const struct rig_light *lt = &rig->light[pca->light[j]];
+			row[nr++] = (struct tent_row){ .light = pca->light[j], .el = lt->elevation_deg,
+						       .az = lt->azimuth_deg };
+		}
+		row[r].m++;
+	}
+	for (size_t r = 0, at = 0; ok && r < nr; r++) {
+		row[r].img = img + at;
+		row[r].rot = rot + at;
+		at += row[r].m;
+		row[r].m = 0;
+	}
+	for (size_t j = 0; ok && j < n; j++) {
+		size_t r = 0;
+		while (row[r].light != pca->light[j])
+			r++;
+		size_t i = row[r].m++;
+		double a = wrap360(pca->rotation_deg[j]);
+		for (; i > 0 && row[r].rot[i - 1] > a; i--) /* insertion by rotation */
+			row[r].rot[i] = row[r].rot[i - 1], row[r].img[i] = row[r].img[i - 1];
+		row[r].rot[i] = a, row[r].img[i] = j;
+	}
+	for (size_t r = 0; ok && r < nr; r++) {
+		row[r].gmin = 360;
+		for (size_t i = 0; i + 1 < row[r].m; i++)
+			row[r].gmin = fmin(row[r].gmin, row[r].rot[i + 1] - row[r].rot[i]);
+		if (row[r].m > 1)
+			row[r].gmin = fmin(row[r].gmin, 360 - row[r].rot[row[r].m - 1] + row[r].rot[0]);
+		ok = row[r].gmin > 1e-6;
+	}
+	if (ok)
+		qsort(row, nr, sizeof(row[0]), cmp_row_el);
+	for (size_t r = 0; ok && r + 1 < nr; r++)
+		ok = row[r + 1].el - row[r].el > 1e-6;
+	if (ok) {
+		c->tent_j = malloc(4 * W * H * sizeof(int32_t));
+		c->tent_w = malloc(4 * W * H * sizeof(float));
+		ok = c->tent_j && c->tent_w;
+	}
+	double du = 2 * VT_PI / (double)W, dv = VT_PI / (double)H;
+	for (size_t t = 0; ok && t < W * H; t++) {
+		int32_t *tj = c->tent_j + 4 * t;
+		float *tw = c->tent_w + 4 * t;
+		for (int q = 0; q < 4; q++)
+			tj[q] = -1, tw[q] = 0;
+		if (c->cell[t] < 0)
+			continue;
+		double polar = ((double)(t / W) + 0.5) * dv, az = ((double)(t % W) + 0.5) * du - VT_PI;
+		struct vec3 d = m3_apply(back_rot, v3(sin(polar) * cos(az), sin(polar) * sin(az), cos(polar)));
+		double el = asin(fmax(-1, fmin(1, d.z))) / DEG, a = atan2(d.y, d.x) / DEG;
+		size_t r0 = 0, r1 = 0;
+		double f = 0;
+		if (el >= row[nr - 1].el) {
+			r0 = r1 = nr - 1;
+		} else if (el > row[0].el) {
+			while (r1 < nr && row[r1].el < el)
+				r1++;
+			r0 = r1 - 1;
+			f = (el - row[r0].el) / (row[r1].el - row[r0].el);
+		}
+		int q = 0;
+		for (int side = 0; side < (r0 == r1 ? 1 : 2); side++) {
+			const struct tent_row *rw = &row[side ? r1 : r0];
+			double fs = r0 == r1 ? 1 : side ? f : 1 - f, wt[2];
+			size_t ii[2], k = tent_row_at(rw, wrap360(a - rw->az), ii, wt);
+			for (size_t i = 0; i < k; i++, q++)
+				tj[q] = (int32_t)ii[i], tw[q] = (float)(fs * wt[i]);
+		}
+	}
+	if (!ok) {
+		free(c->tent_j);
+		free(c->tent_w);
+		c->tent_j = NULL;
+		c->tent_w = NULL;
+	}
+	free(img);
+	free(rot);
+	return ok;
 }
 
 /* Each texel's light cell (or -1) and the lights' solid angles, into c. */
@@ -166,6 +327,8 @@ static int make_cells(const struct rig *rig, const struct pca_model *pca, double
 			c->cell_out[y * W + x] = out;
 		}
 	}
+	if (!(flags & RELIGHT_BOX))
+		make_tent(rig, pca, &back_rot, W, H, c); /* false: the box */
 	memcpy(c->light, pca->light, n * sizeof(int32_t));
 	memcpy(c->rotation, pca->rotation_deg, n * sizeof(float));
 	c->n = n;
@@ -215,13 +378,21 @@ int relight_weights_split(const struct rig *rig, const struct pca_model *pca, do
 	for (size_t y = 0; y < im->height; y++) {
 		double dom = du * dv * sin(((double)y + 0.5) * dv);
 		for (size_t x = 0; x < im->width; x++) {
-			int32_t j = c->cell[y * im->width + x];
+			size_t t = y * im->width + x;
+			int32_t j = c->cell[t];
+			const float *p = img_px(im, x, y);
+			if (j >= 0 && c->tent_j) { /* shared between the lamps around it */
+				for (int q = 0; q < 4 && c->tent_j[4 * t + q] >= 0; q++)
+					for (int k = 0; k < 3; k++)
+						cell[3 * (size_t)c->tent_j[4 * t + q] + (size_t)k] +=
+							c->tent_w[4 * t + q] * p[k] * dom;
+				continue;
+			}
 			double *acc = cell;
 			if (j < 0)
-				j = c->cell_out[y * im->width + x], acc = cell_out;
+				j = c->cell_out[t], acc = cell_out;
 			if (j < 0)
 				continue;
-			const float *p = img_px(im, x, y);
 			for (int k = 0; k < 3; k++)
 				acc[3 * (size_t)j + (size_t)k] += p[k] * dom;
 		}

@@ -16,6 +16,25 @@
  *   w_jc = E_cell_jc / (Lrad_jc Omega_j),
  * i.e. the image is rescaled from "lit by the lamp" to "lit by that patch of
  * the environment", and C' = sum_j w_j R_j = pca_relight(w) (eq. 6).
+ * The tent: a cell's texel is not given whole to its nearest lamp (the box,
+ * RELIGHT_BOX: R taken constant over each cell, a first-order quadrature of
+ * the integral of R E) but shared between the lamps around it by bilinear
+ * weights in (arc rotation, lamp elevation) (make_tent in relight.c): the
+ * quadrature of a reflectance smooth in direction is second order
+ * (test_render/test_relight_tent_order: the largest error of a smooth R lit
+ * by one texel 7.1 / 2.1 / 0.58 % at lamps 35 / 17.5 / 8.75 deg apart,
+ * against the box's 24 / 15 / 8.9 %). The cells themselves (which texels
+ * are Omega_l) are unchanged; beyond the first and last lamp row, and
+ * across the part of the circle the arc did not turn through, a texel goes
+ * to the nearer end. Measured (bench_render --judge --quick --scene S, the
+ * four scenes in 20 maps, means of the scene x map rows), render vs ceiling
+ * captured / novel 24.918 / 23.148 -> 24.926 / 23.156 dB, no scene more than
+ * 0.011 dB lower in a column (wine-glass novel), the foam's render / truth
+ * within 0.014 of before in every map: in these renders eq. 6 is mostly
+ * replaced by the Lambertian, lobe and spike models (relight_view), and the
+ * light part's error is not the cells' quadrature. Lamps that form no rows
+ * (two lights at one elevation) keep the box. Cost: 4 weights per texel of the 32-row level
+ * instead of 1, per view; pca_relight is the same single call.
  * With RELIGHT_SKIP_BACK, texels whose direction from the arc centre meets
  * the back monitor (as it stood for the capture) are left out of every
  * cell: those directions belong to the environment-matte term, and a cell
@@ -56,6 +75,7 @@
 #define RELIGHT_MAP_ROWS 32
 #define RELIGHT_SKIP_BACK 1u /* flags: leave the back monitor's directions to the matte term */
 #define RELIGHT_SKIP_BOTTOM 2u /* the same for the bottom monitor (as it stood for the capture) */
+#define RELIGHT_BOX 4u /* each texel of a cell to its lamp alone (eq. 6's box cells), not the tent */
 
 /*
  * The cells of one set of light images at one pair of turntable angles: each
@@ -67,6 +87,9 @@ struct relight_cells {
 	int32_t *cell;          /* w x h */
 	int32_t *cell_out;      /* w x h: a texel in no cell (beyond the cap, not on a monitor
 				 * whose directions are left out): its nearest light, or -1 */
+	int32_t *tent_j;        /* w x h x 4: a cell's texel's images under the tent (-1: none),
+				 * or NULL: the box (RELIGHT_BOX, or lamps that form no rows) */
+	float *tent_w;          /* w x h x 4: their weights (sum 1) */
 	double *omega;          /* n: each image's lamp solid angle */
 	int32_t *light;         /* n: the key */
 	float *rotation;

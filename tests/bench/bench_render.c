@@ -1541,6 +1541,110 @@ static void print_truth_noise(const struct rnd_model *m, const struct judge_cov 
  */
 static bool g_sampled_ceiling;
 
+/*
+ * The sampled ceiling through the renderer's own weights (render/relight.h):
+ * the map's light part alone (label COV_LIGHTS) reduced to the lamps by
+ * relight_weights with `flags` (RELIGHT_BOX: each texel to its nearest lamp;
+ * 0: the tent), lamp j's light E_j = w_j Lrad_j Omega_j put on its disc as
+ * above, the truth rendered in it: eq. 6 with exact light images under that
+ * quadrature. Prints the light part against the ceiling's and the render's
+ * against it.
+ */
+static void sampled_by_weights(const struct rnd_model *m, const struct judge_cov *jc, const struct scene *scene,
+			       const struct vcase *v, const struct vt_image *e0, const uint8_t *label,
+			       const struct cov *cv, unsigned flags, int spp, const struct vt_image *tparts,
+			       const struct light_split *ls, const size_t box[4])
+{
+	struct vt_err err = { "" };
+	size_t W = e0->width, H = e0->height, n = jc->n;
+	struct vt_image lp = { 0 }, sm = { 0 }, t2 = { 0 }, a2 = { 0 };
+	struct env_map le;
+	bool have_le = false;
+	int32_t *light = malloc(n * sizeof(int32_t));
+	float *rot = malloc(n * sizeof(float));
+	double *w = calloc(3 * n, sizeof(double)), *disc = calloc(n, sizeof(double));
+	int rc = !light || !rot || !w || !disc ? vt_errf(&err, -ENOMEM, "no memory") : 0;
+	if (!rc)
+		rc = img_alloc(&lp, W, H, 3, &err);
+	if (!rc)
+		rc = img_alloc(&sm, W, H, 3, &err);
+	for (size_t i = 0; !rc && i < W * H; i++)
+		for (int c = 0; c < 3; c++) {
+			float p = e0->data[3 * i + (size_t)c];
+			lp.data[3 * i + (size_t)c] = label[i] == COV_LIGHTS ? p : 0;
+			sm.data[3 * i + (size_t)c] = label[i] == COV_LIGHTS ? 0 : p;
+		}
+	if (!rc)
+		have_le = !(rc = env_init(&le, &lp, &err));
+	for (size_t j = 0; !rc && j < n; j++)
+		light[j] = jc->light[j], rot[j] = (float)jc->rot[j];
+	struct pca_model pm = { .n_images = (uint32_t)n, .light = light, .rotation_deg = rot };
+	if (!rc)
+		rc = relight_weights(&m->rig, &pm, v->tt, &le, v->tt, flags, w, &err);
+	for (int pass = 0; !rc && pass < 2; pass++)
+		for (size_t y = 0; y < H; y++) {
+			double po = ((double)y + 0.5) / (double)H * VT_PI, sp = sin(po), cp = cos(po);
+			double dom = (2 * VT_PI / (double)W) * (VT_PI / (double)H) * sp;
+			for (size_t x = 0; x < W; x++) {
+				double az = ((double)x + 0.5) / (double)W * 2 * VT_PI - VT_PI;
+				struct vec3 d = v3(sp * cos(az), sp * sin(az), cp);
+				for (size_t j = 0; j < cv->n_lights && j < n; j++) {
+					const struct rig_light *lt = &m->rig.light[jc->light[j]];
+					double sr = fmin(1, lt->radius_mm / lt->distance_mm);
+					double r = fmax(asin(sr), 0.75 * VT_PI / (double)H);
+					double om = 2 * VT_PI * (1 - sqrt(1 - sr * sr));
+					if (v3_dot(d, cv->light[j]) < cos(r))
+						continue;
+					if (!pass)
+						disc[j] += dom;
+					else
+						for (int c = 0; c < 3; c++)
+							img_px(&sm, x, y)[c] += (float)(disc[j] > 0 ? w[3 * j + (size_t)c] *
+											      lt->radiance[c] * om / disc[j] : 0);
+				}
+			}
+		}
+	if (!rc) {
+		struct truth_render_opts to = { .spp = spp, .seed = g_truth_seed, .threads = 0,
+						.cosine_only = g_truth_cosine_only };
+		rc = truth_render_parts(&v->cam, scene, v->tt, &sm, label, COV_N_PARTS, &to, &t2, &a2, &err);
+	}
+	if (rc) {
+		printf("(no sampled ceiling by weights: %s)\n", err.msg);
+	} else {
+		double peak = 0, se[2] = { 0, 0 }, nn = 0, ml[2] = { 0, 0 };
+		for (size_t y = box[1]; y < box[3]; y++)
+			for (size_t x = box[0]; x < box[2]; x++)
+				for (int c = 0; c < 3; c++) {
+					double t = 0;
+					for (int p = 0; p < COV_N_PARTS; p++)
+						t += img_px(tparts, x, y)[3 * p + c];
+					peak = fmax(peak, t);
+					double tl = img_px(tparts, x, y)[3 * COV_LIGHTS + c], sl = img_px(&t2, x, y)[3 * COV_LIGHTS + c];
+					double rl = img_px(&ls->part, x, y)[3 * COV_LIGHTS + c];
+					se[0] += (sl - tl) * (sl - tl);
+					se[1] += (rl - sl) * (rl - sl);
+					ml[0] += tl;
+					ml[1] += sl;
+					nn++;
+				}
+		printf("eq. 6 by the renderer's weights, %s: the light part's sampled ceiling vs ceiling %.2f dB, render vs "
+		       "it %.2f dB; mean %.4g (ceiling %.4g)\n", flags & RELIGHT_BOX ? "box" : "tent",
+		       10 * log10(peak * peak / (se[0] / nn)), 10 * log10(peak * peak / (se[1] / nn)), ml[1] / nn,
+		       ml[0] / nn);
+	}
+	if (have_le)
+		env_free(&le);
+	img_free(&lp);
+	img_free(&sm);
+	img_free(&t2);
+	img_free(&a2);
+	free(light);
+	free(rot);
+	free(w);
+	free(disc);
+}
+
 static void print_sampled_ceiling(const struct rnd_model *m, const struct judge_cov *jc, const struct scene *scene,
 				  const struct vcase *v, const struct env_map *env, int spp,
 				  const struct vt_image *tparts, const struct light_split *ls, const size_t box[4])
@@ -1604,6 +1708,8 @@ static void print_sampled_ceiling(const struct rnd_model *m, const struct judge_
 				}
 			}
 		}
+	for (int q = 0; !rc && q < 2; q++)
+		sampled_by_weights(m, jc, scene, v, e0, label, &cv, q ? 0 : RELIGHT_BOX, spp, tparts, ls, box);
 	if (have_cov)
 		cov_free(&cv);
 	if (!rc) {

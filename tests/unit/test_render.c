@@ -552,6 +552,96 @@ static void test_relight_diffuse_plate(void)
 
 
 /*
+ * Eq. 6's quadrature order (render/relight.h, the tent): a reflectance smooth
+ * in direction, R(d) = 1 + 0.5 d.x + 0.7 d.y^2 + 0.4 d.z, sampled by lamps on
+ * a grid of elevation h (2, 3, 5 lights from 15 to 50 deg) x rotation 0.8 h
+ * (28, 14, 7 deg over 112 deg), and a map of one texel (E dOmega) at each
+ * texel inside the grid in turn: eq. 6 gives dOmega sum_j w_j R(l_j), the
+ * truth is dOmega R(d). The largest relative error over the texels falls as
+ * h^2 with the tent (order > 1.5 at both steps) and as h with the box cells
+ * (RELIGHT_BOX, order < 1.3), and the tent's is below the box's at every h
+ * (measured 7.1 / 2.1 / 0.58 % against 24 / 15 / 8.9 %: orders 1.72, 1.88 against
+ * 0.69, 0.76).
+ */
+static double smooth_r(struct vec3 d)
+{
+	return 1 + 0.5 * d.x + 0.7 * d.y * d.y + 0.4 * d.z;
+}
+
+static void test_relight_tent_order(void)
+{
+	struct vt_err err = { "" };
+	double e_max[2][3];
+	for (int lv = 0; lv < 3; lv++) {
+		struct rig rig = model.rig;
+		size_t nl = lv == 0 ? 2 : lv == 1 ? 3 : 5, nrot = lv == 0 ? 5 : lv == 1 ? 9 : 17;
+		double h = 35.0 / (double)(nl - 1), hr = 112.0 / (double)(nrot - 1);
+		rig.n_lights = nl;
+		for (size_t i = 0; i < nl; i++) {
+			rig.light[i] = model.rig.light[0];
+			rig.light[i].elevation_deg = 15 + h * (double)i;
+			rig.light[i].azimuth_deg = 150;
+		}
+		size_t n = nl * nrot;
+		int32_t *light = malloc(n * sizeof(int32_t));
+		float *rot = malloc(n * sizeof(float));
+		double *w = malloc(3 * n * sizeof(double)), *rj = malloc(n * sizeof(double));
+		CHECK(light && rot && w && rj);
+		struct vec3 centre = v3(0, 0, rig.light_arc_z0_mm);
+		for (size_t j = 0; j < n; j++) {
+			light[j] = (int32_t)(j % nl);
+			rot[j] = (float)(hr * (double)(j / nl));
+			rj[j] = smooth_r(v3_norm(v3_sub(rig_light_position(&rig, (size_t)light[j], rot[j]), centre)));
+		}
+		struct pca_model pm = { .n_images = (uint32_t)n, .light = light, .rotation_deg = rot };
+		for (int box = 0; box < 2; box++) {
+			struct relight_cells cc = { 0 };
+			struct vt_image img = { 0 };
+			struct env_map m;
+			CHECK_OK(img_alloc(&img, 64, 32, 3, NULL));
+			e_max[box][lv] = 0;
+			size_t used = 0;
+			for (size_t t = 0; t < 64 * 32; t++) {
+				double pol = ((double)(t / 64) + 0.5) / 32 * VT_PI, az = ((double)(t % 64) + 0.5) / 64 * 2 * VT_PI - VT_PI;
+				struct vec3 d = v3(sin(pol) * cos(az), sin(pol) * sin(az), cos(pol));
+				double el = 90 - pol / DEG, a = fmod(atan2(d.y, d.x) / DEG - 150 + 720, 360);
+				if (el < 18 || el > 47 || a < 4 || a > 108) /* inside the grid, a texel from its edge */
+					continue;
+				for (size_t k = 0; k < 3; k++)
+					img.data[3 * t + k] = 1;
+				CHECK_OK(env_init(&m, &img, NULL));
+				CHECK_OK(relight_weights_cached(&rig, &pm, 0, &m, 0, box ? RELIGHT_BOX : 0, &cc, w, &err));
+				env_free(&m);
+				for (size_t k = 0; k < 3; k++)
+					img.data[3 * t + k] = 0;
+				double dom = (2 * VT_PI / 64) * (VT_PI / 32) * sin(pol), c = 0;
+				for (size_t j = 0; j < n; j++)
+					c += w[3 * j + 1] * rig.light[light[j]].radiance[1] * cc.omega[j] * rj[j];
+				e_max[box][lv] = fmax(e_max[box][lv], fabs(c / (dom * smooth_r(d)) - 1));
+				used++;
+			}
+			CHECK(used >= 20);
+			CHECK(box ? cc.tent_j == NULL : cc.tent_j != NULL);
+			relight_cells_free(&cc);
+			img_free(&img);
+		}
+		printf("  smooth R, lamps %.3g deg x %.3g deg apart: largest error tent %.3g %%, box %.3g %%\n", h, hr,
+		       100 * e_max[0][lv], 100 * e_max[1][lv]);
+		CHECK(e_max[0][lv] < e_max[1][lv]);
+		free(light);
+		free(rot);
+		free(w);
+		free(rj);
+	}
+	for (int lv = 1; lv < 3; lv++) {
+		double ot = log2(e_max[0][lv - 1] / e_max[0][lv]), ob = log2(e_max[1][lv - 1] / e_max[1][lv]);
+		printf("  order of the step to level %d: tent %.2f, box %.2f\n", lv, ot, ob);
+		CHECK(ot > 1.5);
+		CHECK(ob < 1.3);
+	}
+}
+
+/*
  * render/relight_lobe.h: a refracting pixel whose transport from the arc's
  * directions is a Gaussian lobe (8 degrees) centred between four lamps, in a
  * map with a bright patch inside one light's cell. Eq. 6 hands the patch's
@@ -1704,6 +1794,7 @@ int main(int argc, char **argv)
 	RUN(test_envmap_values);
 	RUN(test_relight);
 	RUN(test_relight_diffuse_plate);
+	RUN(test_relight_tent_order);
 	RUN(test_relight_lobe);
 	RUN(test_relight_lobe_unseen_peak);
 	RUN(test_relight_spike_over_base);
