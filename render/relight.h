@@ -26,15 +26,17 @@
  * against the box's 24 / 15 / 8.9 %). The cells themselves (which texels
  * are Omega_l) are unchanged; beyond the first and last lamp row, and
  * across the part of the circle the arc did not turn through, a texel goes
- * to the nearer end. Measured (bench_render --judge --quick --scene S, the
- * four scenes in 20 maps, means of the scene x map rows), render vs ceiling
- * captured / novel 24.918 / 23.148 -> 24.926 / 23.156 dB, no scene more than
- * 0.011 dB lower in a column (wine-glass novel), the foam's render / truth
- * within 0.014 of before in every map: in these renders eq. 6 is mostly
- * replaced by the Lambertian, lobe and spike models (relight_view), and the
- * light part's error is not the cells' quadrature. Lamps that form no rows
- * (two lights at one elevation) keep the box. Cost: 4 weights per texel of the 32-row level
- * instead of 1, per view; pca_relight is the same single call.
+ * to the nearer end. Lamps that form no rows (two lights at one elevation)
+ * keep the box. Cost: 4 weights per texel instead of 1 and the same single
+ * pca_relight; with the 64-row level (RELIGHT_MAP_ROWS) relight_view took
+ * 0.94 against 0.74 ms of CPU per view (the demo scan's 72 views, park, cells
+ * shared per position as render.c does). Measured with bench_render --judge
+ * --quick (see RELIGHT_MAP_ROWS). Tried and left: a diffuse pixel's C' as
+ * eq. 6 where the tent interpolates (between two rows and two rotations)
+ * plus its cosine over the rest of the map, in place of the cosine over the
+ * whole map (32 rows): render vs ceiling 24.926 / 23.156 -> 24.946 / 23.177
+ * dB, but the foam 1 - 6 % darker and 18 of 20 maps within 10 % (lab, lobby
+ * novel 0.885, 0.895).
  * With RELIGHT_SKIP_BACK, texels whose direction from the arc centre meets
  * the back monitor (as it stood for the capture) are left out of every
  * cell: those directions belong to the environment-matte term, and a cell
@@ -44,8 +46,9 @@
  * RELIGHT_SKIP_BOTTOM does the same for the bottom monitor (where it stood
  * at the viewpoint's turntable angle), for models with bottom-monitor mattes.
  *
- * Workload: once per viewpoint per environment map (and turntable angle): a
- * few thousand texels x 44 lights, then one pca_relight.
+ * Workload: once per viewpoint per environment map (and turntable angle):
+ * 8192 texels x 44 lights (the cells, shared by a position's views) and x 4
+ * (the weights), then one pca_relight.
  */
 #ifndef VT_RELIGHT_H
 #define VT_RELIGHT_H
@@ -61,7 +64,7 @@
 
 /*
  * The map is reduced to the lights at its first pyramid level of at most this
- * many rows (render/envmap.h). 32 rows (5.6 deg texels) move a cell's edge by
+ * many rows (render/envmap.h). With the box, 32 rows (5.6 deg texels) moved a cell's edge by
  * up to half a texel against render/coverage's labels, but measured
  * (bench_render --diag, 8 positions, park/night/studio, views 0 and 6), 128
  * rows traded the beer's foam 0.686/0.958/0.897/0.837/0.850/1.131 ->
@@ -70,9 +73,20 @@
  * 26.55 dB: a sharper cell hands a point source (night's lamps, studio's
  * boxes) whole to its nearest lamp, whose highlight on glass is in the wrong
  * place. The cells' own sampling is the limit (bench_lightcells: the foam's
- * light varies 2x within a 15-deg-row cell), not their texels.
+ * light varies 2x within a 15-deg-row cell), not their texels. With the tent
+ * the point source is shared between the lamps around it, and 64 rows (2.8
+ * deg texels) are better than 32 for every scene: bench_render --judge
+ * --quick --scene S (80x60, 4 positions; the four scenes in 20 maps; means of
+ * the scene x map rows), render vs ceiling captured / novel dB, mean over the
+ * scenes: box 32 rows (before) 24.918 / 23.148, tent 32 rows 24.926 / 23.156,
+ * box 64 rows 24.956 / 23.163, tent 64 rows 24.992 / 23.172 (beer 24.912 /
+ * 22.233 -> 25.010 / 22.258, glass sphere 24.236 / 22.601 -> 24.335 / 22.644,
+ * wine glass 24.315 / 23.879 -> 24.379 / 23.880, mug 26.211 / 23.879 -> 26.242
+ * / 23.906; the foam within 10 % of the truth in 20 of 20 maps, as before);
+ * tent 128 rows: beer 25.026 / 22.259, glass sphere 24.346 / 22.649, for 4x
+ * the texels.
  */
-#define RELIGHT_MAP_ROWS 32
+#define RELIGHT_MAP_ROWS 64
 #define RELIGHT_SKIP_BACK 1u /* flags: leave the back monitor's directions to the matte term */
 #define RELIGHT_SKIP_BOTTOM 2u /* the same for the bottom monitor (as it stood for the capture) */
 #define RELIGHT_BOX 4u /* each texel of a cell to its lamp alone (eq. 6's box cells), not the tent */
