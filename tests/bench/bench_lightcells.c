@@ -5,7 +5,9 @@
  * render/relight.h (each texel the arc light nearest to it, within the cap,
  * the monitors' directions left out); the truth is split by cell in one
  * trace (truth_render_parts, the same paths for every cell), and the model's
- * C' by image (w_j R_j, R_j the PCA reconstruction). Per image: its light,
+ * C' by image (w_j R_j, R_j the PCA reconstruction, w_j the box's weight:
+ * its cell's light, RELIGHT_BOX; the renderer shares a texel between the
+ * lamps around it, render/relight.h). Per image: its light,
  * arc rotation, direction, the cell's solid angle, the truth's and the
  * model's mean luminance over the object box and over the foam (beer), and
  * their ratios; then the sums. With --lamps also the lamp check: the truth in
@@ -830,11 +832,13 @@ int main(int argc, char **argv)
 		free(lb);
 		return 0;
 	}
-	/* the model: weights for the whole map, then each image alone */
+	/* the model: weights for the whole map, then each image alone; the box (RELIGHT_BOX, not the
+	 * renderer's tent), so that image j's weight is its cell's light, as the truth is split */
 	double *w = calloc(3 * n, sizeof(double)), *wj = calloc(3 * n, sizeof(double));
 	struct env_map full;
 	if (!w || !wj || env_init(&full, &envimg, &err) ||
-	    relight_weights(&m.rig, pca, tt, &full, tt, RELIGHT_SKIP_BACK | RELIGHT_SKIP_BOTTOM, w, &err)) {
+	    relight_weights(&m.rig, pca, tt, &full, tt, RELIGHT_SKIP_BACK | RELIGHT_SKIP_BOTTOM | RELIGHT_BOX, w,
+			    &err)) {
 		printf("FAIL bench_lightcells: %s\n", err.msg);
 		return 1;
 	}
