@@ -107,7 +107,7 @@ static bool cells_match(const struct relight_cells *c, const struct pca_model *p
  * row, and across a gap of a row wider than 1.5 x its smallest (the part of
  * the circle the arc did not turn through), a texel goes to the nearer end.
  * Returns false (the box) when the lamps form no such rows: two lights at one
- * elevation, or one image twice.
+ * elevation, one image twice, or a rotation that is not finite.
  */
 #define TENT_MAX_ROWS 32
 struct tent_row {
@@ -168,6 +168,10 @@ static bool make_tent(const struct rig *rig, const struct pca_model *pca, const 
 	/* the rows: distinct lights, each its images by rotation */
 	for (size_t j = 0; ok && j < n; j++) {
 		size_t r = 0;
+		if (!isfinite(pca->rotation_deg[j])) {
+			ok = false;
+			break;
+		}
 		while (r < nr && row[r].light != pca->light[j])
 			r++;
 		if (r == nr) {

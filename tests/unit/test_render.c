@@ -561,7 +561,8 @@ static void test_relight_diffuse_plate(void)
  * h^2 with the tent (order > 1.5 at both steps) and as h with the box cells
  * (RELIGHT_BOX, order < 1.3), and the tent's is below the box's at every h
  * (measured 7.1 / 2.1 / 0.58 % against 24 / 15 / 8.9 %: orders 1.72, 1.88 against
- * 0.69, 0.76).
+ * 0.69, 0.76). Lamps that form no rows (two lights at one elevation) keep
+ * the box's weights.
  */
 static double smooth_r(struct vec3 d)
 {
@@ -632,6 +633,34 @@ static void test_relight_tent_order(void)
 		free(rot);
 		free(w);
 		free(rj);
+	}
+	/* lamps that form no rows (two lights at one elevation): the box, the same weights */
+	{
+		struct rig rig = model.rig;
+		rig.n_lights = 2;
+		rig.light[1] = rig.light[0];
+		rig.light[1].azimuth_deg += 12;
+		int32_t light[8];
+		float rot[8];
+		for (int j = 0; j < 8; j++)
+			light[j] = j % 2, rot[j] = (float)(24 * (j / 2));
+		struct pca_model pm = { .n_images = 8, .light = light, .rotation_deg = rot };
+		struct vt_image img = { 0 };
+		struct env_map m;
+		struct relight_cells cc = { 0 };
+		double wt[24], wb[24];
+		CHECK_OK(img_alloc(&img, 64, 32, 3, NULL));
+		for (size_t i = 0; i < img_count(&img); i++)
+			img.data[i] = (float)(1 + i % 7);
+		CHECK_OK(env_init(&m, &img, NULL));
+		CHECK_OK(relight_weights_cached(&rig, &pm, 0, &m, 0, 0, &cc, wt, &err));
+		CHECK(cc.tent_j == NULL);
+		CHECK_OK(relight_weights(&rig, &pm, 0, &m, 0, RELIGHT_BOX, wb, &err));
+		for (int j = 0; j < 24; j++)
+			CHECK(wt[j] == wb[j]);
+		relight_cells_free(&cc);
+		env_free(&m);
+		img_free(&img);
 	}
 	for (int lv = 1; lv < 3; lv++) {
 		double ot = log2(e_max[0][lv - 1] / e_max[0][lv]), ob = log2(e_max[1][lv - 1] / e_max[1][lv]);
