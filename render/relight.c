@@ -70,6 +70,46 @@ static const struct vt_image *cell_level(const struct env_map *env)
 	return &env->level[l];
 }
 
+/*
+ * The map at the cells' size, each texel the mean of level 0's texels whose
+ * centres fall in it, weighted by solid angle (the pyramid's levels are blurred
+ * by its filter: a small sun spreads over neighbouring cells and monitors).
+ */
+static const struct vt_image *cell_map(const struct env_map *env, struct relight_cells *c)
+{
+	const struct vt_image *lv = cell_level(env), *l0 = &env->level[0];
+	if (lv == l0)
+		return lv;
+	if (c->red.data && c->red_env == env->id && env->id && c->red.width == lv->width &&
+	    c->red.height == lv->height)
+		return &c->red;
+	img_free(&c->red);
+	double *acc = calloc(4 * lv->width * lv->height, sizeof(double));
+	if (!acc || img_alloc(&c->red, lv->width, lv->height, 3, NULL)) {
+		free(acc);
+		img_free(&c->red);
+		return lv;
+	}
+	for (size_t y = 0; y < l0->height; y++) {
+		double dom = sin(((double)y + 0.5) * VT_PI / (double)l0->height);
+		size_t cy = (size_t)(((double)y + 0.5) * (double)lv->height / (double)l0->height);
+		for (size_t x = 0; x < l0->width; x++) {
+			size_t cx = (size_t)(((double)x + 0.5) * (double)lv->width / (double)l0->width);
+			double *a = acc + 4 * (cy * lv->width + cx);
+			const float *p = img_px(l0, x, y);
+			for (int k = 0; k < 3; k++)
+				a[k] += dom * p[k];
+			a[3] += dom;
+		}
+	}
+	for (size_t t = 0; t < lv->width * lv->height; t++)
+		for (int k = 0; k < 3; k++)
+			c->red.data[3 * t + (size_t)k] = acc[4 * t + 3] > 0 ? (float)(acc[4 * t + (size_t)k] / acc[4 * t + 3]) : 0;
+	free(acc);
+	c->red_env = env->id;
+	return &c->red;
+}
+
 void relight_cells_free(struct relight_cells *c)
 {
 	if (!c)
@@ -79,6 +119,7 @@ void relight_cells_free(struct relight_cells *c)
 	free(c->tent_j);
 	free(c->tent_w);
 	free(c->none_g);
+	img_free(&c->red);
 	free(c->omega);
 	free(c->light);
 	free(c->rotation);
@@ -270,11 +311,15 @@ static int make_cells(const struct rig *rig, const struct pca_model *pca, double
 	int rc = 0;
 
 	double *keep_g = c->none_g;
-	unsigned long long keep_env = c->none_env;
-	c->none_g = NULL; /* the map's table does not depend on the cells: kept */
+	unsigned long long keep_env = c->none_env, keep_red_env = c->red_env;
+	struct vt_image keep_red = c->red;
+	c->none_g = NULL; /* the map's table and reduction do not depend on the cells: kept */
+	memset(&c->red, 0, sizeof(c->red));
 	relight_cells_free(c);
 	c->none_g = keep_g;
 	c->none_env = keep_env;
+	c->red = keep_red;
+	c->red_env = keep_red_env;
 	c->cell = malloc(W * H * sizeof(int32_t));
 	c->cell_out = malloc(W * H * sizeof(int32_t));
 	c->light = malloc(n * sizeof(int32_t));
@@ -369,7 +414,7 @@ int relight_weights_split(const struct rig *rig, const struct pca_model *pca, do
 		return vt_errf(err, -VT_EMISSING, "relight: the PCA model records no light images");
 	if (!env || !env->n_levels)
 		return vt_errf(err, -VT_EMISSING, "relight: no environment map");
-	const struct vt_image *im = cell_level(env);
+	const struct vt_image *im = cell_map(env, c);
 	if (!cells_match(c, pca, view_tt_deg, render_tt_deg, flags, im->width, im->height) &&
 	    (rc = make_cells(rig, pca, view_tt_deg, render_tt_deg, flags, im->width, im->height, c, err)))
 		return rc;
@@ -542,13 +587,13 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 		if (!c->none_g)
 			rc = -ENOMEM;
 		else
-			none_table(cell_level(env), c->none_g);
+			none_table(cell_map(env, c), c->none_g);
 		c->none_env = env->id;
 	}
 	if (!rc && smooth) {
 		struct mat3 to_lab = m3_rot_z((render_tt_deg - view_tt_deg) * DEG);
 		memcpy(g, c->none_g, 3 * LT_W * LT_H * sizeof(double));
-		const struct vt_image *cl = cell_level(env);
+		const struct vt_image *cl = cell_map(env, c);
 		for (size_t i = 0; i < out->width * out->height; i++) {
 			const float *sp = smooth->data + RELIGHT_SMOOTH_CHANNELS * i;
 			const float *lobe = sp + RELIGHT_LOBE_CHANNEL;

@@ -8,7 +8,7 @@
  * sqrt(1 - (r/d)^2))) of radiance Lrad_j in direction l_j from the arc centre.
  * In the object frame that direction is R_z(-theta_view) l_j; rendered at
  * turntable angle theta, the environment is looked up at R_z(theta) of it.
- * The map is reduced to the lights: every texel of a coarse level (height
+ * The map is reduced to the lights: every texel of a coarse copy (height
  * <= RELIGHT_MAP_ROWS) within `cap` of its nearest light direction adds E dOmega to that
  * light's cell (cap = the median angle between neighbouring light directions,
  * at least 10 degrees: the cells tile the part of the sphere the arc
@@ -84,7 +84,15 @@
  * wine glass 24.315 / 23.879 -> 24.379 / 23.880, mug 26.211 / 23.879 -> 26.242
  * / 23.906; the foam within 10 % of the truth in 20 of 20 maps, as before);
  * tent 128 rows: beer 25.026 / 22.259, glass sphere 24.346 / 22.649, for 4x
- * the texels.
+ * the texels. The level's texels are not the pyramid's (whose filter blurs a
+ * small sun over the neighbouring texels, and so over more lamps and across
+ * a cell's edge) but level 0 averaged over each of them by solid angle
+ * (cell_map in relight.c, once per map): tent 64 rows 24.992 / 23.172 ->
+ * 25.004 / 23.175 dB, no scene or column lower (beer 25.032 / 22.261, glass
+ * sphere 24.353 / 22.650, wine glass 24.384 / 23.881, mug 26.248 / 23.906;
+ * foam 20 of 20). Cost of a frame whose map or turntable angle changed (12
+ * views of the demo scan, cells and tables made afresh, park 512 x 256):
+ * 9.5 ms CPU with the box at 32 rows, 15.0 ms with all three.
  */
 #define RELIGHT_MAP_ROWS 64
 #define RELIGHT_SKIP_BACK 1u /* flags: leave the back monitor's directions to the matte term */
@@ -113,6 +121,8 @@ struct relight_cells {
 	double *none_g;         /* relight_view's Lambertian table of map none_env (0: none
 				 * yet), lab frame; kept when the cells change */
 	unsigned long long none_env;
+	struct vt_image red;    /* the map reduced to the cells' size (cell_map), map red_env */
+	unsigned long long red_env;
 };
 
 void relight_cells_free(struct relight_cells *c);

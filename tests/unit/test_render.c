@@ -662,6 +662,45 @@ static void test_relight_tent_order(void)
 		env_free(&m);
 		img_free(&img);
 	}
+	/* a map finer than the cells' level (256 x 128) holding one bright texel (a sun) at
+	 * elevation 80 deg or beside a lamp: the lamps get its light E dOmega, and only the
+	 * tent's lamps around it (the map reduced by solid angle, not the pyramid's blurred
+	 * level, which spreads it over the neighbouring texels' lamps) */
+	for (int e = 0; e < 2; e++) {
+		int32_t light[44];
+		float rot[44];
+		for (int j = 0; j < 44; j++)
+			light[j] = j % 4, rot[j] = (float)(24 * (j / 4));
+		struct pca_model pm = { .n_images = 44, .light = light, .rotation_deg = rot };
+		struct vt_image img = { 0 };
+		struct env_map m;
+		double w[3 * 44];
+		CHECK_OK(img_alloc(&img, 256, 128, 3, NULL));
+		/* polar (y + 0.5) / 128 x 180 deg: elevation 79.5 deg (above the top row), or 34.5 deg
+		 * at azimuth -162.4 deg, 0.5 deg from light 1 at rotation 48 */
+		size_t sy = e ? 7 : 39, sx = e ? 100 : 12;
+		for (int k = 0; k < 3; k++)
+			img_px(&img, sx, sy)[k] = 1000;
+		double pol = ((double)sy + 0.5) / 128 * VT_PI, sun = 1000 * (2 * VT_PI / 256) * (VT_PI / 128) * sin(pol);
+		CHECK_OK(env_init(&m, &img, NULL));
+		CHECK_OK(relight_weights(&model.rig, &pm, 0, &m, 0, 0, w, &err));
+		double got = 0, lj[44];
+		for (int j = 0; j < 44; j++) {
+			const struct rig_light *lt = &model.rig.light[light[j]];
+			double sr = lt->radius_mm / lt->distance_mm;
+			lj[j] = w[3 * j + 1] * lt->radiance[1] * 2 * VT_PI * (1 - sqrt(1 - sr * sr));
+			got += lj[j];
+		}
+		int lit = 0;
+		for (int j = 0; j < 44; j++)
+			lit += lj[j] > 1e-3 * sun;
+		printf("  a sun at elevation %.1f deg on a 256 x 128 map: the lamps' light %.5g, the sun's %.5g, on %d "
+		       "lamps\n", 90 - pol / DEG, got, sun, lit);
+		CHECK(fabs(got / sun - 1) < 1e-3);
+		CHECK(lit >= 1 && lit <= 4); /* the tent's lamps around one texel */
+		env_free(&m);
+		img_free(&img);
+	}
 	for (int lv = 1; lv < 3; lv++) {
 		double ot = log2(e_max[0][lv - 1] / e_max[0][lv]), ob = log2(e_max[1][lv - 1] / e_max[1][lv]);
 		printf("  order of the step to level %d: tent %.2f, box %.2f\n", lv, ot, ob);
