@@ -22,6 +22,7 @@
 #include <stdbool.h>
 
 #define EM_MAX_LOBES 2          /* Gaussians per pixel at most */
+#define EM_SIZEQ 14             /* em_fit.size_q: em_sizetest.h */
 #define EM_RESIDUAL_SATURATED (-1.0)
 
 /* One Gaussian (DESIGN §3). */
@@ -40,6 +41,11 @@ struct em_fit {
 	bool size_free;         /* a weighted one-lobe fit the sweeps cannot size
 				 * (workers/envmatte.h; em_run sizes it from its
 				 * footprint); not stored */
+	bool size_test;         /* a weighted one-lobe fit below the sweeps' resolution
+				 * that the sweeps did size: size_q holds its RSS's
+				 * quadratic in the covariance (em_sizetest.h), for
+				 * em_run to test the footprint's size against; not stored */
+	float size_q[EM_SIZEQ];
 };
 
 /*

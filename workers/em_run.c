@@ -16,6 +16,7 @@
 #include "lib/parallel.h"
 #include "lib/rig.h"
 #include "workers/alpha.h"
+#include "workers/em_sizetest.h"
 #include "workers/em_start.h"
 #include "workers/hdr.h"
 
@@ -39,7 +40,9 @@ struct run_ctx {
 	const struct vt_image *alpha;
 	const float *black;             /* W x H x 3 or NULL */
 	struct vt_image *res;
-	unsigned char *size_free;       /* W x H: object pixels whose fit left the size free */
+	unsigned char *size_free;       /* W x H: object pixels whose fit left the size free
+					 * (1), or sized it below the sweeps' resolution (2) */
+	float *size_q;                  /* W x H x EM_SIZEQ: the latter's em_fit.size_q */
 	struct em_work *work[64];
 	int fit_role;
 	bool has_flags;                 /* sweeps carry the HDR merge's "flags" channel */
@@ -243,8 +246,11 @@ static void fit_slots(void *ctx, size_t begin, size_t end, int thread)
 			/* keep the lobe in the channels for the neighbours, flagged by count */
 		} else {
 			em_pack(&f, out);
-			if (c->size_free)
-				c->size_free[gp] = f.size_free;
+			if (c->size_free) {
+				c->size_free[gp] = f.size_free ? 1 : f.size_test ? 2 : 0;
+				if (f.size_test)
+					memcpy(c->size_q + gp * EM_SIZEQ, f.size_q, sizeof(f.size_q));
+			}
 			if (haveD) {
 				out[18] = (float)D[0];
 				out[19] = (float)D[1];
@@ -719,9 +725,14 @@ static bool centre_at(const struct vt_image *res, size_t x, size_t y, double *c)
  * neighbour in x or y, or where the footprint is not itself below the
  * sweeps' resolution (major variance within 5 % of the narrowest sweep's,
  * as envmatte.c round_candidate: the sweeps would have seen it).
+ * A lobe the fit did size below that resolution (size_free 2: its minor
+ * axis 0.5 px or more) takes the footprint only where the data do not
+ * prefer the fitted size by BIC (em_sizetest.h): a size a few px wide on
+ * 36 px sweeps is barely measured, and the noisy wine glass's came out
+ * 1.25x too wide.
  */
 static void footprint_sizes(struct vt_image *res, const unsigned char *size_free,
-			    const struct em_sweepset *ss)
+			    const float *size_q, const struct em_sweepset *ss)
 {
 	size_t W = res->width, H = res->height;
 	double sp2 = INFINITY;
@@ -759,7 +770,9 @@ static void footprint_sizes(struct vt_image *res, const unsigned char *size_free
 			l.v = f.lobe[0].v;
 			memcpy(l.a, f.lobe[0].a, sizeof(l.a));
 			if (!(l.sigma_major * l.sigma_major <= 0.05 * sp2) ||
-			    !em_lobe_valid(&l, ss->mon_w, ss->mon_h))
+			    !em_lobe_valid(&l, ss->mon_w, ss->mon_h) ||
+			    (size_free[y * W + x] == 2 &&
+			     !em_size_accept(size_q + (y * W + x) * EM_SIZEQ, suu, svv, suv)))
 				continue;
 			f.lobe[0] = l;
 			memcpy(keep, px + 18, sizeof(keep));
@@ -860,7 +873,8 @@ int em_run_monitor(const struct capture_set *cs, int monitor, const struct vt_im
 	c.alpha = alpha;
 	c.black = black.data;
 	c.black_var = black_var.data;
-	if (c.has_var && !(c.size_free = calloc(W * H, 1))) {
+	if (c.has_var && (!(c.size_free = calloc(W * H, 1)) ||
+			  !(c.size_q = malloc(W * H * EM_SIZEQ * sizeof(float))))) {
 		rc = -ENOMEM;
 		goto out;
 	}
@@ -888,7 +902,7 @@ int em_run_monitor(const struct capture_set *cs, int monitor, const struct vt_im
 	if (alpha)
 		clear_background(result, alpha, is_bg, o->split_direct);
 	if (c.size_free)
-		footprint_sizes(result, c.size_free, &ss);
+		footprint_sizes(result, c.size_free, c.size_q, &ss);
 out:
 	for (int t = 0; t < 64; t++) {
 		if (!c.work[t])
@@ -907,6 +921,7 @@ out:
 	free(c.slot_px);
 	free(c.role);
 	free(c.size_free);
+	free(c.size_q);
 	free(is_bg);
 	img_free(&black);
 	img_free(&black_var);

@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "lib/kth.h"
+#include "workers/em_sizetest.h"
 #include "workers/em_start.h"
 
 #define MIN_VALID 8             /* usable sweeps below which a pixel is unfittable */
@@ -90,7 +91,7 @@ struct em_work *em_work_new(const struct em_sweepset *ss)
 	w->w = malloc(n * sizeof(double));
 	w->pred = malloc(n * sizeof(double));
 	w->basis = malloc(2 * n * sizeof(double));
-	w->tmp = malloc(2 * n * sizeof(double));
+	w->tmp = malloc(3 * n * sizeof(double)); /* 3n: em_size_quadratic */
 	w->wc = malloc(3 * n * sizeof(double));
 	w->vk = malloc(n * sizeof(double));
 	w->yact = malloc(n * sizeof(double));
@@ -855,14 +856,19 @@ static double rss_amp(const struct pixel_fit *pf, struct ems_problem *p, double 
  * to test. A wider lobe (a mirror's, cut by the monitor's edge) is measured,
  * and left as fitted.
  */
-static bool round_candidate(const struct em_sweepset *ss, const double *x)
+static double min_sweep_var(const struct em_sweepset *ss)
 {
-	struct em_lobe l;
 	double sp2 = INFINITY;
 	for (size_t k = 0; k < ss->n; k++)
 		sp2 = fmin(sp2, ss->sweep[k].sigma2);
+	return sp2;
+}
+
+static bool round_candidate(const struct em_sweepset *ss, const double *x)
+{
+	struct em_lobe l;
 	em_lobe_from_params(x, &l);
-	return l.sigma_minor < 0.5 && l.sigma_major * l.sigma_major <= 0.05 * sp2;
+	return l.sigma_minor < 0.5 && l.sigma_major * l.sigma_major <= 0.05 * min_sweep_var(ss);
 }
 
 static void prefer_round(struct pixel_fit *pf)
@@ -882,9 +888,7 @@ static void prefer_round(struct pixel_fit *pf)
 	/* the RSS is quadratic in the round lobe's variance v where v is far
 	 * below the sweeps' (the response linear in it): a parabola through v
 	 * at the elongated lobe's two eigenvalues and their mean */
-	double sp2 = INFINITY;
-	for (size_t k = 0; k < ss->n; k++)
-		sp2 = fmin(sp2, ss->sweep[k].sigma2);
+	double sp2 = min_sweep_var(ss);
 	/* spread to 1 % of the narrowest sweep's variance at least (still far
 	 * below it), so that the parabola is defined where both eigenvalues sit
 	 * at the floor */
@@ -928,6 +932,20 @@ static void prefer_round(struct pixel_fit *pf)
 	}
 }
 
+/* A one-lobe fit below the sweeps' resolution, sized: the quadratic em_run tests its footprint by */
+static void size_quadratic(struct pixel_fit *pf, struct em_fit *out)
+{
+	const struct em_sweepset *ss = pf->ss;
+	struct ems_problem p = { ss->n, ss->sweep, pf->w->ysum, pf->w->w, ss->mon_w, ss->mon_h,
+				 false, 0 };
+	struct em_lobe l;
+	em_lobe_from_params(pf->x1, &l);
+	double s2 = fmax(pf->rss1 / (double)(pf->valid - EMS_LOBE_PARAMS), pf->w->rss_unit);
+	out->size_test = l.sigma_major * l.sigma_major <= 0.05 * min_sweep_var(ss) &&
+			 em_size_quadratic(&p, pf->x1, s2, pf->valid, pf->w->pred, pf->w->tmp,
+					   out->size_q);
+}
+
 int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct em_work *w,
 		 const float *y, struct em_fit *out)
 {
@@ -965,6 +983,8 @@ int em_fit_pixel_var(const struct em_sweepset *ss, const struct em_opts *o, stru
 		prefer_round(&pf);
 	fit_amplitudes(&pf, nl, out);
 	out->size_free = size_free && out->count == 1;
+	if (w->weighted && nl == 1 && !size_free && out->count == 1)
+		size_quadratic(&pf, out);
 	return 0;
 }
 

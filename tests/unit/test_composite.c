@@ -91,7 +91,7 @@ static void test_lobe_integrals(void)
 		{ { 1, 1, 1 }, 1.2, 200.0, 3, 3, 0 },             /* cut by the left edge */
 	};
 	for (size_t k = 0; k < sizeof(cases) / sizeof(cases[0]); k++) {
-		struct em_fit f = { 1, { cases[k] }, 0, false };
+		struct em_fit f = { 1, { cases[k] }, 0, false, false, { 0 } };
 		for (int b = 0; b < 2; b++) {
 			double got[3], want[3];
 			comp_lobes(b ? &bs : &bt, &f, got);
@@ -115,7 +115,7 @@ static void test_lobe_integrals(void)
 		one.data[i] = 1;
 	struct comp_backdrop b1;
 	CHECK_OK(comp_backdrop_init(&b1, &one, NULL));
-	struct em_fit f = { 1, { cases[5] }, 0, false };
+	struct em_fit f = { 1, { cases[5] }, 0, false, false, { 0 } };
 	double got[3];
 	comp_lobes(&b1, &f, got);
 	CHECK_NEAR(got[0], 0.5 * erfc(-1.2 / 3 * M_SQRT1_2), 1e-5);
@@ -214,7 +214,7 @@ static void test_fit_composite_psnr(void)
 			struct em_fit f;
 			synth(&t, px[p], nls[p], y);
 			CHECK_OK(em_fit_pixel(&ss, &o, w, y, &f));
-			struct em_fit truth = { nls[p], { px[p][0], px[p][1] }, 0, false };
+			struct em_fit truth = { nls[p], { px[p][0], px[p][1] }, 0, false, false, { 0 } };
 			double got[3], want[3];
 			comp_lobes(&bd[b], &f, got);
 			for (int c = 0; c < 3; c++) {

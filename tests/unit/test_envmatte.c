@@ -750,14 +750,19 @@ static int cmp_double(const void *a, const void *b)
  * Lobes the sweeps cannot size take their footprint's (em_run.h): 10x10
  * camera pixels seeing the monitor through a smooth map, lobe centres 4.5 px
  * apart per camera pixel and each lobe the pixel's footprint (variance
- * 4.5^2 / 12, sigma 1.30 px), on 18-px sweeps under shot noise at SNR 100
- * with the variance channel: the fit alone scatters the widths (the sweeps
- * see them as a 0.5 % change of their response's variance: 12 of 100
- * within 10 % of the truth, the lowest tenth at the floor, 0.04x); from the
- * neighbours' centres (the lobes flagged size_free) 78 of 100, the lowest
- * tenth at 0.96x.
+ * 4.5^2 / 12, sigma 1.30 px) times `scale`, on 18-px sweeps under shot noise
+ * at SNR 100 with the variance channel. scale 1: the fit alone scatters the
+ * widths (the sweeps see them as a 0.5 % change of their response's
+ * variance: 12 of 100 within 10 % of the truth, the lowest tenth at the
+ * floor, 0.04x); from the neighbours' centres (the lobes flagged size_free)
+ * 78 of 100, the lowest tenth at 0.96x, the highest at 1.27x (the lobes
+ * sized at 0.5 px or more kept their noisy width); with the BIC test of the
+ * fitted size against the footprint's (em_sizetest.h) 100 of 100, the
+ * highest tenth at 1.03x. scale 3 (lobes 3.9 px, 9x the footprint's
+ * variance, still below the sweeps' resolution): the data prefer the fitted
+ * size, which stays (median within 10 %, not sent to the footprint).
  */
-static void test_run_footprint(void)
+static void run_footprint(double scale)
 {
 	struct vt_err err = { "" };
 	struct capture_set cs;
@@ -765,8 +770,8 @@ static void test_run_footprint(void)
 	static const char *const names[7] = { "R", "G", "B", "flags", "variance.R", "variance.G",
 					      "variance.B" };
 	enum { N = 10 };
-	const double step = 4.5, s0 = step / sqrt(12.0);
-	snprintf(dir, sizeof(dir), "%s/footprint", check_tmpdir());
+	const double step = 4.5, s0 = scale * step / sqrt(12.0);
+	snprintf(dir, sizeof(dir), "%s/footprint-%g", check_tmpdir(), scale);
 	CHECK(mkdir(dir, 0755) == 0);
 	memset(&cs, 0, sizeof(cs));
 	snprintf(cs.dir, sizeof(cs.dir), "%s", dir);
@@ -846,13 +851,20 @@ static void test_run_footprint(void)
 		       "%zu within 10 %%\n",
 		       n1, exp(lr[n1 / 2]), exp(lr[n1 / 10]), exp(lr[9 * n1 / 10]), close);
 	}
-	CHECK(close >= n1 * 7 / 10);
-	CHECK(n1 && lr[n1 / 10] > log(0.8));
+	if (scale == 1) {
+		CHECK(close >= n1 * 95 / 100);
+		CHECK(n1 && lr[n1 / 10] > log(0.9) && lr[9 * n1 / 10] < log(1.1));
+	} else {
+		CHECK(n1 && fabs(lr[n1 / 2]) < log(1.1));
+	}
 	img_free(&res);
 	img_free(&blocks);
 	cs_free(&cs2);
 	cs_free(&cs);
 }
+
+static void test_run_footprint(void) { run_footprint(1); }
+static void test_run_footprint_wide(void) { run_footprint(3); }
 
 /*
  * A pixel that sees no monitor, only the sensor's noise (sigma 1e-3, so its
@@ -1183,6 +1195,7 @@ int main(int argc, char **argv)
 	RUN(test_run_capture_set);
 	RUN(test_run_ring);
 	RUN(test_run_footprint);
+	RUN(test_run_footprint_wide);
 	RUN(test_run_variance);
 	em_sweepset_free(&ss);
 	return check_done();
