@@ -57,7 +57,9 @@ struct em_stats {
  * weighted least squares against them (em_fit_pixel_var; stats->weighted),
  * and a one-lobe fit the sweeps cannot size (em_fit.size_free) is given the
  * covariance of the pixel's footprint on the monitor, J J^T / 12 from the
- * 4-neighbours' lobe centres (em_run.c footprint_sizes); otherwise
+ * 4-neighbours' lobe centres (em_run.c footprint_sizes), as is one the
+ * sweeps did size below their resolution (em_fit.size_test) unless its data
+ * prefer the fitted size by BIC (em_sizetest.h); otherwise
  * unweighted, as before. Sweeps are read tile
  * by tile (chunks of 256 x tile-height pixels), never whole stacks.
  * result: W x H x EM_CHANNELS (allocated here; free with img_free);

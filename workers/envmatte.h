@@ -134,7 +134,10 @@ int em_fit_pixel(const struct em_sweepset *ss, const struct em_opts *o, struct e
  * posterior mean given the weighted RSS's parabola in v (its vertex and
  * standard error) under a flat prior on v >= the floor, so a width the noise
  * cannot resolve is not sent there either (envmatte.c prefer_round); such a
- * lobe is flagged out->size_free (em_run gives it its footprint's size). A pixel the weighted
+ * lobe is flagged out->size_free (em_run gives it its footprint's size); a
+ * one-lobe fit below that resolution with a minor axis of 0.5 px or more is
+ * flagged out->size_test, its RSS's quadratic in the covariance in
+ * out->size_q (em_run tests the footprint's size by it). A pixel the weighted
  * fit gives no lobe for other reasons (the starts out of the bounds) is
  * fitted without the variance. var NULL is em_fit_pixel.
  */
