@@ -148,6 +148,13 @@ $(BUILD)/tests/powercut_restore: tests/powercut/powercut_restore.c
 	@$(if $(Q),echo "  LINK $@")
 	$(Q)$(CC) $(CPPFLAGS) $(CFLAGS) $(LDFLAGS) $< -o $@
 
+# bench_render's parts (tests/bench/render/*.c: not bench_*.c, which would each be a binary)
+BENCH_RENDER_OBJS := $(patsubst %.c,$(BUILD)/obj/%.o,$(wildcard tests/bench/render/*.c))
+$(BUILD)/bench/bench_render: $(BUILD)/obj/tests/bench/bench_render.o $(BENCH_RENDER_OBJS) $(LIBSIM) $(LIBA)
+	@mkdir -p $(dir $@)
+	@$(if $(Q),echo "  LINK $@")
+	$(Q)$(CXX) $(LDFLAGS) $^ $(PKG_LIBS) -o $@
+
 $(BUILD)/bench/%: $(BUILD)/obj/tests/bench/%.o $(LIBSIM) $(LIBA)
 	@mkdir -p $(dir $@)
 	@$(if $(Q),echo "  LINK $@")
