@@ -600,6 +600,34 @@ static void test_bounds(void)
 	em_work_free(w);
 }
 
+/* A capture set of W x H camera pixels against the back monitor (MW x MH), in dir */
+static void sweep_set_init(struct capture_set *cs, const char *dir, size_t w, size_t h)
+{
+	memset(cs, 0, sizeof(*cs));
+	snprintf(cs->dir, sizeof(cs->dir), "%s", dir);
+	cs->width = w;
+	cs->height = h;
+	cs->n_monitors = 1;
+	snprintf(cs->monitor[0].name, sizeof(cs->monitor[0].name), "back");
+	cs->monitor[0].width_px = MW;
+	cs->monitor[0].height_px = MH;
+}
+
+/* The entry of sweep k of `plan` (white, sigma_px wide) on the back monitor */
+static void sweep_image(struct cs_image *im, size_t k, double sigma_px)
+{
+	memset(im, 0, sizeof(*im));
+	snprintf(im->file, sizeof(im->file), "sweep-%03zu.exr", k);
+	im->kind = CS_SWEEP;
+	im->monitor = 0;
+	im->pat.kind = PAT_SWEEP;
+	im->pat.dir[0] = plan.sw[k].du;
+	im->pat.dir[1] = plan.sw[k].dv;
+	im->pat.offset_px = plan.sw[k].offset_px;
+	im->pat.sigma_px = sigma_px;
+	im->pat.c1[0] = im->pat.c1[1] = im->pat.c1[2] = 1;
+}
+
 /*
  * The stage over a capture set on disk: 8x8 camera pixels that all see one
  * lobe, sweeps written as tiled EXR with the HDR merge's "flags" channel;
@@ -611,13 +639,7 @@ static void test_run_capture_set(void)
 	struct capture_set cs;
 	const char *dir = check_tmpdir();
 	static const char *const names[4] = { "R", "G", "B", "flags" };
-	memset(&cs, 0, sizeof(cs));
-	snprintf(cs.dir, sizeof(cs.dir), "%s", dir);
-	cs.width = cs.height = 8;
-	cs.n_monitors = 1;
-	snprintf(cs.monitor[0].name, sizeof(cs.monitor[0].name), "back");
-	cs.monitor[0].width_px = MW;
-	cs.monitor[0].height_px = MH;
+	sweep_set_init(&cs, dir, 8, 8);
 	make_sweeps(&plan, 50, 30, 60, 0, 6);
 	struct tlobe l = { { 0.6, 0.5, 0.4 }, 201.3, 90.6, 2.0, 1.2, 0.4 };
 	synth(&plan, &l, 1, ybuf, 0, 1);
@@ -625,16 +647,7 @@ static void test_run_capture_set(void)
 	for (size_t k = 0; k < plan.n; k++) {
 		struct cs_image im;
 		struct vt_image img;
-		memset(&im, 0, sizeof(im));
-		snprintf(im.file, sizeof(im.file), "sweep-%03zu.exr", k);
-		im.kind = CS_SWEEP;
-		im.monitor = 0;
-		im.pat.kind = PAT_SWEEP;
-		im.pat.dir[0] = plan.sw[k].du;
-		im.pat.dir[1] = plan.sw[k].dv;
-		im.pat.offset_px = plan.sw[k].offset_px;
-		im.pat.sigma_px = 6;
-		im.pat.c1[0] = im.pat.c1[1] = im.pat.c1[2] = 1;
+		sweep_image(&im, k, 6);
 		CHECK_OK(cs_add(&cs, &im));
 		img_alloc(&img, 8, 8, 4, NULL);
 		for (size_t p = 0; p < 64; p++) {
@@ -697,14 +710,7 @@ static void test_run_ring(void)
 	snprintf(dir, sizeof(dir), "%s/ring", check_tmpdir());
 	snprintf(out, sizeof(out), "%s/fit", dir);
 	CHECK(mkdir(dir, 0755) == 0);
-	memset(&cs, 0, sizeof(cs));
-	snprintf(cs.dir, sizeof(cs.dir), "%s", dir);
-	cs.width = W;
-	cs.height = H;
-	cs.n_monitors = 1;
-	snprintf(cs.monitor[0].name, sizeof(cs.monitor[0].name), "back");
-	cs.monitor[0].width_px = MW;
-	cs.monitor[0].height_px = MH;
+	sweep_set_init(&cs, dir, W, H);
 	make_sweeps(&plan, 50, 30, 60, 0, 6);
 	struct tlobe l = { { 0.9, 0.9, 0.9 }, 201.3, 90.6, 1.0, 1.0, 0 };
 	synth(&plan, &l, 1, ybuf, 0, 1);
@@ -712,15 +718,7 @@ static void test_run_ring(void)
 	for (size_t k = 0; k < plan.n; k++) {
 		struct cs_image im;
 		struct vt_image img;
-		memset(&im, 0, sizeof(im));
-		snprintf(im.file, sizeof(im.file), "sweep-%03zu.exr", k);
-		im.kind = CS_SWEEP;
-		im.pat.kind = PAT_SWEEP;
-		im.pat.dir[0] = plan.sw[k].du;
-		im.pat.dir[1] = plan.sw[k].dv;
-		im.pat.offset_px = plan.sw[k].offset_px;
-		im.pat.sigma_px = 6;
-		im.pat.c1[0] = im.pat.c1[1] = im.pat.c1[2] = 1;
+		sweep_image(&im, k, 6);
 		CHECK_OK(cs_add(&cs, &im));
 		img_alloc(&img, W, H, 3, NULL);
 		for (size_t p = 0; p < W * H; p++)
@@ -798,13 +796,7 @@ static void run_footprint(double scale)
 	const double step = 4.5, s0 = scale * step / sqrt(12.0);
 	snprintf(dir, sizeof(dir), "%s/footprint-%g", check_tmpdir(), scale);
 	CHECK(mkdir(dir, 0755) == 0);
-	memset(&cs, 0, sizeof(cs));
-	snprintf(cs.dir, sizeof(cs.dir), "%s", dir);
-	cs.width = cs.height = N;
-	cs.n_monitors = 1;
-	snprintf(cs.monitor[0].name, sizeof(cs.monitor[0].name), "back");
-	cs.monitor[0].width_px = MW;
-	cs.monitor[0].height_px = MH;
+	sweep_set_init(&cs, dir, N, N);
 	make_sweeps(&plan, 10, 8, 12, 0, 18);
 	static float y[N * N][3 * 400], var[N * N][3 * 400];
 	struct rng r;
@@ -826,15 +818,7 @@ static void run_footprint(double scale)
 	for (size_t k = 0; k < plan.n; k++) {
 		struct cs_image im;
 		struct vt_image img;
-		memset(&im, 0, sizeof(im));
-		snprintf(im.file, sizeof(im.file), "sweep-%03zu.exr", k);
-		im.kind = CS_SWEEP;
-		im.pat.kind = PAT_SWEEP;
-		im.pat.dir[0] = plan.sw[k].du;
-		im.pat.dir[1] = plan.sw[k].dv;
-		im.pat.offset_px = plan.sw[k].offset_px;
-		im.pat.sigma_px = 18;
-		im.pat.c1[0] = im.pat.c1[1] = im.pat.c1[2] = 1;
+		sweep_image(&im, k, 18);
 		CHECK_OK(cs_add(&cs, &im));
 		img_alloc(&img, N, N, 7, NULL);
 		for (size_t p = 0; p < N * N; p++) {
@@ -940,13 +924,7 @@ static void test_run_variance(void)
 					      "variance.B" };
 	snprintf(dir, sizeof(dir), "%s/var", check_tmpdir());
 	CHECK(mkdir(dir, 0755) == 0);
-	memset(&cs, 0, sizeof(cs));
-	snprintf(cs.dir, sizeof(cs.dir), "%s", dir);
-	cs.width = cs.height = 8;
-	cs.n_monitors = 1;
-	snprintf(cs.monitor[0].name, sizeof(cs.monitor[0].name), "back");
-	cs.monitor[0].width_px = MW;
-	cs.monitor[0].height_px = MH;
+	sweep_set_init(&cs, dir, 8, 8);
 	make_sweeps(&plan, 100, 75, 125, 0, 6);
 	struct tlobe l = { { 0.8, 0.7, 0.6 }, 250.3, 150.6, 3, 2, 0.4 };
 	synth(&plan, &l, 1, ybuf, 0, 1);
@@ -960,16 +938,7 @@ static void test_run_variance(void)
 	for (size_t k = 0; k < plan.n; k++) {
 		struct cs_image im;
 		struct vt_image img;
-		memset(&im, 0, sizeof(im));
-		snprintf(im.file, sizeof(im.file), "sweep-%03zu.exr", k);
-		im.kind = CS_SWEEP;
-		im.monitor = 0;
-		im.pat.kind = PAT_SWEEP;
-		im.pat.dir[0] = plan.sw[k].du;
-		im.pat.dir[1] = plan.sw[k].dv;
-		im.pat.offset_px = plan.sw[k].offset_px;
-		im.pat.sigma_px = 6;
-		im.pat.c1[0] = im.pat.c1[1] = im.pat.c1[2] = 1;
+		sweep_image(&im, k, 6);
 		CHECK_OK(cs_add(&cs, &im));
 		img_alloc(&img, 8, 8, 7, NULL);
 		for (size_t p = 0; p < 64; p++) {
