@@ -329,13 +329,16 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 	struct joint_tap jt[MAXJ];
 	size_t nj = 0;
 
+	/* where a view's taps go when the cache is full: jt points into them until
+	 * the end, so they live as long as jt (not one loop turn) */
+	struct rnd_tap_set local[ULR_MAX_K][2];
+
 	memset(e, 0, 2 * sizeof(e[0]));
-	for (size_t j = 0; j < nv; j++) {
-		struct rnd_tap_set local[2];
+	for (size_t j = 0; j < nv && j < ULR_MAX_K; j++) {
 		struct rnd_tap_set *t[2] = { NULL, NULL };
 		for (int mo = 0; mo < 2; mo++)
 			if ((mons & (1u << mo)) && view_em(&f->m->view[vi[j]], mo)->data) {
-				t[mo] = cached_taps(f, mo, p, n, vi[j], pxy[j], true, &tc[mo], &local[mo]);
+				t[mo] = cached_taps(f, mo, p, n, vi[j], pxy[j], true, &tc[mo], &local[j][mo]);
 				set_quats(t[mo]);
 			}
 		for (int mo = 0; mo < 2; mo++)
