@@ -170,10 +170,10 @@ static bool pixel_hit(const struct shade_ctx *s, size_t x, size_t y, struct vec3
  * shade_point's result for a pixel whose centre ray meets the hull (its own
  * hit, lobes), kept for the frame's box of such pixels (shade_ctx.res): a
  * rim pixel's C'' is its neighbour's (rim_lobes), and a pixel between
- * anchors that agree takes their mean (shade_fill).
+ * shaded ones that agree takes their interpolation (shade_fill).
  */
 struct shade_res {
-	uint8_t state;          /* RES_NONE, RES_SHADED (shade_point), RES_MEAN (the anchors' mean) */
+	uint8_t state;          /* RES_NONE, RES_SHADED (shade_point), RES_MEAN (interpolated, shade_fill) */
 	bool unseen;
 	double al, c1[3], e[2][3];
 };
@@ -244,7 +244,13 @@ static void scratch_free(struct shade_scratch *sc)
 	free(sc->key);
 }
 
-/* First shading pass: the anchors whose centre ray meets the hull. */
+/*
+ * The fill's coarsest spacing: shade_fill's levels are the grids of
+ * FILL_STEP, FILL_STEP / 2, .., 2 pixels (a power of 2).
+ */
+#define FILL_STEP 4
+
+/* First shading pass: the pixels of the coarsest grid (all of them without a fill) whose centre ray meets the hull. */
 static void shade_anchors(void *ctx, size_t begin, size_t end, int thread)
 {
 	struct shade_ctx *s = ctx;
@@ -256,76 +262,178 @@ static void shade_anchors(void *ctx, size_t begin, size_t end, int thread)
 	}
 	for (size_t y = s->by0 + begin; y < s->by0 + end; y++)
 		for (size_t x = s->bx0; x < s->bx0 + s->bw; x++)
-			if (s->hits[y * s->out->width + x].t >= 0 && is_anchor(s, x, y))
+			if (s->hits[y * s->out->width + x].t >= 0 &&
+			    (s->tol <= 0 || (x % FILL_STEP == 0 && y % FILL_STEP == 0)))
 				shade_res(s, &sc, x, y);
 	scratch_free(&sc);
 }
 
+bool rnd_fill_agree(const double v[][4], int n, double tol, double floor)
+{
+	double lo[4] = { INFINITY, INFINITY, INFINITY, INFINITY }, hi[4] = { -INFINITY, -INFINITY, -INFINITY, -INFINITY };
+	double top = isfinite(floor) && floor > 0 ? floor : 0;
+	if (!(tol > 0) || n <= 0)
+		return false;
+	for (int k = 0; k < n; k++)
+		for (int i = 0; i < 4; i++) {
+			lo[i] = fmin(lo[i], v[k][i]);
+			hi[i] = fmax(hi[i], v[k][i]);
+			if (i > 0)
+				top = fmax(top, fabs(v[k][i]));
+		}
+	if (!(hi[0] - lo[0] <= tol))
+		return false;
+	for (int c = 1; c < 4; c++)
+		if (!(hi[c] - lo[c] <= tol * top))
+			return false;
+	return true;
+}
+
+/* A result's alpha and alpha (C' + C'') per channel, as rnd_fill_agree reads them. */
+static void res_terms(const struct shade_res *r, double v[4])
+{
+	v[0] = r->al;
+	for (int c = 0; c < 3; c++)
+		v[1 + c] = r->c1[c] + r->e[0][c] + r->e[1][c];
+}
+
+/* Whether the results q[0 .. n - 1] are all shaded or filled, seen, and agree (rnd_fill_agree). */
+static bool res_agree(const struct shade_res *const *q, int n, double tol, double floor)
+{
+	double v[4][4];
+	for (int k = 0; k < n; k++) {
+		if (q[k]->state == RES_NONE || q[k]->unseen)
+			return false;
+		res_terms(q[k], v[k]);
+	}
+	return rnd_fill_agree((const double(*)[4])v, n, tol, floor);
+}
+
 /*
- * Second pass: a pixel between anchors (its 2 neighbours along the row or
- * the column, or its 4 diagonal ones) takes their mean when all of them met
- * the hull, were seen and agree: alpha within tol, and each channel of
- * alpha (C' + C'') within tol of the brightest channel of any of them. Else
- * (an edge, a highlight, a silhouette) it is shaded. Why: at 512 x 512 a
- * frame magnifies the captured views about 3 times, so most pixels lie
- * between pixels of nearly the same terms (bench_frame: the cost against
- * the lowest PSNR to the frame shaded at every pixel).
+ * The fill's floor (shade_ctx.fill_floor): RND_FILL_FLOOR times the mean
+ * over the frame's coarsest shaded pixels of their brightest channel of
+ * alpha (C' + C'').
+ */
+static double fill_floor(const struct shade_ctx *s)
+{
+	double sum = 0;
+	size_t n = 0;
+	for (size_t i = 0; i < s->bw * s->bh; i++) {
+		const struct shade_res *r = &s->res[i];
+		double v[4], top = 0;
+		if (r->state != RES_SHADED)
+			continue;
+		res_terms(r, v);
+		for (int c = 1; c < 4; c++)
+			top = fmax(top, fabs(v[c]));
+		if (isfinite(top)) {
+			sum += top;
+			n++;
+		}
+	}
+	return n ? RND_FILL_FLOOR * sum / (double)n : 0;
+}
+
+/*
+ * Pixel (x, y) at the fill's level of spacing `step` (not on its grid): the
+ * corners of its span on that grid (the 2 ends of its row's or column's
+ * span when it lies on a grid line, else the 4 corners of its cell) into
+ * q, with their bilinear weights into w; how many (0: the span leaves the
+ * box, or a pixel of it, corners included, missed the hull: a silhouette
+ * crosses it).
+ */
+static int span_corners(const struct shade_ctx *s, size_t x, size_t y, size_t step,
+			const struct shade_res *q[4], double w[4])
+{
+	size_t x0 = x - x % step, y0 = y - y % step, x1 = x % step ? x0 + step : x0, y1 = y % step ? y0 + step : y0;
+	size_t W = s->out->width;
+	if (x1 >= s->bx0 + s->bw || y1 >= s->by0 + s->bh || x0 < s->bx0 || y0 < s->by0)
+		return 0;
+	for (size_t yj = y0; yj <= y1; yj++)
+		for (size_t xi = x0; xi <= x1; xi++)
+			if (s->hits[yj * W + xi].t < 0)
+				return 0;
+	double fx = (double)(x - x0) / (double)step, fy = (double)(y - y0) / (double)step;
+	int n = 0;
+	for (int k = 0; k < 4; k++) {
+		size_t xi = k & 1 ? x1 : x0, yj = k & 2 ? y1 : y0;
+		if (((k & 1) && x1 == x0) || ((k & 2) && y1 == y0))
+			continue;
+		q[n] = res_at(s, xi, yj);
+		w[n++] = (x1 == x0 ? 1 : k & 1 ? fx : 1 - fx) * (y1 == y0 ? 1 : k & 2 ? fy : 1 - fy);
+	}
+	return n;
+}
+
+/*
+ * The fill, one level (spacing s->step) per call, coarsest first: each
+ * pixel between points of the level's grid whose span's corners
+ * (span_corners: its 2 neighbours on the grid along the row or the column,
+ * or its cell's 4) are shaded or filled, seen, and agree (rnd_fill_agree,
+ * at tol (2 / step)^2: linear interpolation's error grows with the square
+ * of the spacing, so a span twice as long must agree 4 times closer), and
+ * whose span met the hull everywhere, takes their bilinear interpolation
+ * (at spacing 2: their mean). Between levels the finer grid's points that
+ * no coarser level filled are shaded (shade_grid); at the last level (2)
+ * any pixel left is shaded. Why: at 512 x 512 a frame magnifies the
+ * captured views about 3 times, so most pixels lie between pixels of
+ * nearly the same terms (bench_frame: the cost against the lowest PSNR to
+ * the frame shaded at every pixel); an edge, a highlight or a silhouette is
+ * refined to the pixel, as image-space adaptive sampling does.
  */
 static void shade_fill(void *ctx, size_t begin, size_t end, int thread)
 {
 	struct shade_ctx *s = ctx;
 	struct shade_scratch sc;
-	bool ok = scratch_init(s, &sc);
+	bool last = s->step <= 2, ok = !last || scratch_init(s, &sc);
 	size_t n_filled = 0;
 	(void)thread;
 	for (size_t y = s->by0 + begin; y < s->by0 + end; y++)
 		for (size_t x = s->bx0; x < s->bx0 + s->bw; x++) {
 			struct shade_res *r = res_at(s, x, y);
-			if (s->hits[y * s->out->width + x].t < 0 || r->state != RES_NONE)
+			if (s->hits[y * s->out->width + x].t < 0 || r->state != RES_NONE ||
+			    (x % s->step == 0 && y % s->step == 0))
 				continue;
-			size_t nb[4][2];
-			int n = anchors_around(x, y, s->bx0, s->by0, s->bx0 + s->bw, s->by0 + s->bh, nb);
 			const struct shade_res *q[4];
-			bool agree = s->tol > 0 && n > 0;
-			double lo[4] = { INFINITY, INFINITY, INFINITY, INFINITY }, hi[4] = { -INFINITY, -INFINITY, -INFINITY, -INFINITY }, top = 0;
-			for (int k = 0; k < n && agree; k++) {
-				size_t xi = nb[k][0], yj = nb[k][1];
-				q[k] = res_at(s, xi, yj);
-				if (q[k]->state != RES_SHADED || q[k]->unseen) {
-					agree = false;
-					break;
-				}
-				double v[4] = { q[k]->al, 0, 0, 0 };
-				for (int c = 0; c < 3; c++) {
-					v[1 + c] = q[k]->c1[c] + q[k]->e[0][c] + q[k]->e[1][c];
-					top = fmax(top, fabs(v[1 + c]));
-				}
-				for (int i = 0; i < 4; i++) {
-					lo[i] = fmin(lo[i], v[i]);
-					hi[i] = fmax(hi[i], v[i]);
-				}
-			}
-			agree = agree && hi[0] - lo[0] <= s->tol;
-			for (int c = 1; c < 4 && agree; c++)
-				agree = hi[c] - lo[c] <= s->tol * top;
-			if (!agree) {
-				if (ok)
+			double w[4];
+			int n = span_corners(s, x, y, s->step, q, w);
+			if (!res_agree(q, n, s->tol * (2.0 / (double)s->step) * (2.0 / (double)s->step), s->fill_floor)) {
+				if (last && ok)
 					shade_res(s, &sc, x, y);
 				continue;
 			}
 			memset(r, 0, sizeof(*r));
 			for (int k = 0; k < n; k++) {
-				r->al += q[k]->al / n;
+				r->al += w[k] * q[k]->al;
 				for (int c = 0; c < 3; c++) {
-					r->c1[c] += q[k]->c1[c] / n;
+					r->c1[c] += w[k] * q[k]->c1[c];
 					for (int mo = 0; mo < 2; mo++)
-						r->e[mo][c] += q[k]->e[mo][c] / n;
+						r->e[mo][c] += w[k] * q[k]->e[mo][c];
 				}
 			}
 			r->state = RES_MEAN;
 			n_filled++;
 		}
 	atomic_fetch_add(&s->filled, n_filled);
+	if (last)
+		scratch_free(&sc);
+}
+
+/* A fill level's grid points (spacing s->step) that no coarser level filled and whose centre ray meets the hull: shaded. */
+static void shade_grid(void *ctx, size_t begin, size_t end, int thread)
+{
+	struct shade_ctx *s = ctx;
+	struct shade_scratch sc;
+	(void)thread;
+	if (!scratch_init(s, &sc)) {
+		scratch_free(&sc);
+		return; /* left RES_NONE: the last level shades them */
+	}
+	for (size_t y = s->by0 + begin; y < s->by0 + end; y++)
+		for (size_t x = s->bx0; x < s->bx0 + s->bw; x++)
+			if (x % s->step == 0 && y % s->step == 0 && s->hits[y * s->out->width + x].t >= 0 &&
+			    res_at(s, x, y)->state == RES_NONE)
+				shade_res(s, &sc, x, y);
 	scratch_free(&sc);
 }
 
@@ -606,7 +714,12 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	}
 	par_for(s.bh, 2, s.o.threads, shade_anchors, &s);
 	if (s.tol > 0)
+		s.fill_floor = fill_floor(&s);
+	for (s.step = FILL_STEP; s.tol > 0 && s.step >= 2; s.step /= 2) {
+		if (s.step < FILL_STEP)
+			par_for(s.bh, 2, s.o.threads, shade_grid, &s);
 		par_for(s.bh, 2, s.o.threads, shade_fill, &s);
+	}
 	par_for(cam->height, 8, s.o.threads, shade_rows, &s);
 	free(s.res);
 	s.res = NULL;

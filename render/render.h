@@ -220,7 +220,8 @@
 #include "workers/pca_model.h"
 
 #define RND_MAX_AMPLITUDE 2.0
-#define RND_FILL_TOL 0.1
+#define RND_FILL_TOL 0.07
+#define RND_FILL_FLOOR 0.5
 
 enum { RND_TERM_ENVMATTE = 1, RND_TERM_REFLECT = 2, RND_TERM_ALL = 3 };
 
@@ -242,7 +243,8 @@ struct rnd_opts {
 					 * channels 3 t .. 3 t + 2 term t (RND_OUT_*), caller
 					 * frees (img_free); terms left out by `terms` are 0 */
 	double fill_tol;                /* a pixel between shaded pixels whose terms agree within
-					 * this takes their mean (render.c shade_fill; default
+					 * this (rnd_fill_agree) takes their interpolation, on
+					 * grids of 4 then 2 pixels (render.c shade_fill; default
 					 * RND_FILL_TOL, 0: every pixel shaded) */
 	bool no_rim_lobes;              /* rim pixels without their neighbour's C'' (render.c
 					 * rim_lobes), for before/after comparisons */
@@ -256,11 +258,28 @@ struct rnd_opts {
 
 void rnd_opts_default(struct rnd_opts *o);
 
+/*
+ * The fill's test (rnd_opts.fill_tol): whether n shaded pixels agree within
+ * tol, v[k] = { alpha, alpha (C' + C'') r, g, b } of pixel k: alpha within
+ * tol, and each channel within tol times the larger of their brightest
+ * channel and `floor` (render.c: RND_FILL_FLOOR times the frame's mean
+ * brightest channel of its coarsest shaded pixels). The floor: in a dark
+ * region a relative contrast is a small absolute one, which neither the eye
+ * nor the PSNR sees. bench_frame on the demo scan against the exact frame
+ * (park, city, sunset, bands): the default fill_tol 0.07 with the floor and
+ * the 4-pixel level fills 9,341 / 8,256 / 7,451 / 4,333 of 20,170 object
+ * pixels at a lowest PSNR of 53.5 / 44.6 / 47.6 / 42.8 dB; the 2-pixel fill
+ * at 0.1 without the floor (before) 6,927 / 7,515 / 6,358 / 5,231 at 52.3 /
+ * 43.7 / 45.9 / 42.7 dB. False for n <= 0 or tol <= 0.
+ */
+bool rnd_fill_agree(const double v[][4], int n, double tol, double floor);
+
 struct rnd_stats {
 	size_t object_pixels;           /* pixels shaded as the object: the ray met the
 					 * hull, or a neighbour's did (rim pixels) */
 	size_t unseen;                  /* of those hit, seen by no viewpoint (fallback) */
-	size_t filled;                  /* of those hit, given their anchors' mean (fill_tol) */
+	size_t filled;                  /* of those hit, given their shaded neighbours'
+					 * interpolation (fill_tol) */
 	double seconds;                 /* wall, the whole call */
 	double s_prepare;               /* of which: the lobes' floor and the views' Lambertian
 					 * models (once per model) */

@@ -73,6 +73,8 @@ struct shade_ctx {
 	struct shade_res *res;  /* the box bx0 .. bx1 x by0 .. by1 of pixels whose centre ray meets the hull */
 	size_t bx0, by0, bw, bh;
 	double tol;             /* shade_fill's tolerance (0: every pixel shaded) */
+	size_t step;            /* shade_fill's level: the spacing of its grid (render.c) */
+	double fill_floor;      /* rnd_fill_agree's floor for the frame (render.c fill_floor) */
 	_Atomic size_t filled;  /* pixels shade_fill gave their anchors' mean */
 	int cast_phase;         /* cast_rows: 0 the anchors, 1 the other pixels */
 };

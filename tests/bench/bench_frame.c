@@ -12,7 +12,10 @@
  *                           [--threads T] [--repeat N] [--save DIR] [--compare DIR]
  *                           [--terms all|envmatte|reflect] [--fill-tol X]
  *
- * --fill-tol X: rnd_opts.fill_tol (render.h; 0 shades every pixel, the
+ * --env NAME: .cache/probes/NAME.exr, or a map's path when NAME has a '/'
+ * (e.g. the demo's formula map, out/demo/env/bands.exr).
+ * --fill-tol X: rnd_opts.fill_tol (render.h rnd_fill_agree: the test, the
+ * 4- and 2-pixel levels; 0 shades every pixel, the
  * frame to --compare a filled one against).
  * --terms renders only those terms (rnd_opts.terms), to see what each costs:
  * the frame without C'' (reflect) against the whole one is C'''s share.
@@ -181,7 +184,10 @@ int main(int argc, char **argv)
 		printf("skip bench_frame: no model at %s (bench_render builds it)\n", spool);
 		return 0;
 	}
-	snprintf(envp, sizeof(envp), ".cache/probes/%s.exr", envn);
+	if (strchr(envn, '/'))
+		snprintf(envp, sizeof(envp), "%s", envn);
+	else
+		snprintf(envp, sizeof(envp), ".cache/probes/%s.exr", envn);
 	if (stat(envp, &st)) {
 		printf("skip bench_frame: no %s (run `make probes`)\n", envp);
 		return 0;

@@ -1108,6 +1108,89 @@ static void test_fill(void)
 	img_free(&exa);
 }
 
+/*
+ * The fill's test (render.h rnd_fill_agree): alpha within tol; each channel
+ * within tol of the brightest channel, or of the floor where that is
+ * larger: two dark pixels 50 % apart agree under a floor 100 times
+ * brighter, not without it; bright pixels 20 % apart never do.
+ */
+static void test_fill_agree(void)
+{
+	const double dark[2][4] = { { 1, 0.001, 0.001, 0.001 }, { 1, 0.0015, 0.001, 0.001 } };
+	const double bright[2][4] = { { 1, 1.0, 1.0, 1.0 }, { 1, 1.2, 1.0, 1.0 } };
+	const double edge[2][4] = { { 1, 0.5, 0.5, 0.5 }, { 0.8, 0.5, 0.5, 0.5 } };
+	CHECK(!rnd_fill_agree(dark, 2, 0.07, 0));
+	CHECK(rnd_fill_agree(dark, 2, 0.07, 0.1));
+	CHECK(!rnd_fill_agree(bright, 2, 0.07, 0.1));
+	CHECK(rnd_fill_agree(bright, 2, 0.25, 0.1));
+	CHECK(!rnd_fill_agree(edge, 2, 0.07, 10));
+	CHECK(!rnd_fill_agree(dark, 2, 0, 0.1));
+	CHECK(!rnd_fill_agree(dark, 0, 0.07, 0.1));
+	CHECK(!rnd_fill_agree(dark, 2, 0.07, NAN) && rnd_fill_agree(dark, 1, 0.07, NAN));
+}
+
+/*
+ * The fill's levels (render.c shade_fill): under a uniform map the sphere's
+ * terms vary little inside its outline. At fill_tol 1 (the 4-pixel level at
+ * 1/4 of it) most cells of the 4-pixel grid agree and more than 80 % of the
+ * object pixels are filled (measured 89.7 %), which a fill between the
+ * pixels of the 2-pixel grid alone cannot reach: it shades all of them, a
+ * quarter. At the default tolerance the frame stays within 40 dB of every
+ * pixel shaded over the object.
+ */
+static void test_fill_levels(void)
+{
+	struct rig_camera cam = model.rig.cam[0];
+	rig_camera_resize(&cam, 512, 384, NULL);
+	struct vt_image flat = { 0 }, out = { 0 }, ex = { 0 }, exa = { 0 }, loose = { 0 };
+	struct env_map uni;
+	struct rnd_opts o;
+	struct rnd_stats st, ste, stl;
+	struct vt_err err = { "" };
+	CHECK_OK(img_alloc(&flat, 8, 4, 3, &err));
+	for (size_t i = 0; i < img_count(&flat); i++)
+		flat.data[i] = 0.5f;
+	CHECK_OK(env_init(&uni, &flat, &err));
+	/* a novel view half-way between turntable positions 0 and 1, zoomed in 3 times: the sphere fills most of the frame */
+	struct mat3 rz = m3_rot_z(22.5 * DEG);
+	struct vec3 mid = m3_apply(&rz, model.rig.cam[0].center);
+	struct vec3 f = v3_norm(v3_sub(C0, mid)), r = v3_norm(v3_cross(f, v3(0, 0, 1))), dn = v3_cross(f, r);
+	cam.center = mid;
+	cam.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+	cam.fx *= 3;
+	cam.fy *= 3;
+	rnd_opts_default(&o);
+	CHECK_OK(rnd_render(&model, &uni, &cam, 0, &o, &out, NULL, &st, &err));
+	o.fill_tol = 1;
+	CHECK_OK(rnd_render(&model, &uni, &cam, 0, &o, &loose, NULL, &stl, &err));
+	o.fill_tol = 0;
+	CHECK_OK(rnd_render(&model, &uni, &cam, 0, &o, &ex, &exa, &ste, &err));
+	double peak = 0, se = 0;
+	size_t n = 0;
+	for (size_t i = 0; out.data && ex.data && exa.data && i < img_count(&exa); i++) {
+		if (!(exa.data[i] > 0))
+			continue;
+		for (int c = 0; c < 3; c++) {
+			double d = out.data[3 * i + c] - ex.data[3 * i + c];
+			peak = fmax(peak, ex.data[3 * i + c]);
+			se += d * d;
+			n++;
+		}
+	}
+	double psnr = n && se > 0 ? 10 * log10(peak * peak / (se / (double)n)) : INFINITY;
+	printf("  fill levels, uniform map: %zu of %zu object px filled at fill_tol 1, %zu at the default (%.1f dB to every pixel shaded)\n",
+	       stl.filled, stl.object_pixels, st.filled, psnr);
+	CHECK(stl.object_pixels > 10000 && stl.object_pixels == ste.object_pixels);
+	CHECK(5 * stl.filled > 4 * stl.object_pixels);
+	CHECK(st.filled > 0 && psnr > 40);
+	img_free(&flat);
+	img_free(&out);
+	img_free(&loose);
+	img_free(&ex);
+	img_free(&exa);
+	env_free(&uni);
+}
+
 static void test_novel_alpha(void)
 {
 	/* half-way between cameras 0 and 1 and between turntable positions 0 and 1 */
@@ -1926,6 +2009,8 @@ int main(int argc, char **argv)
 	RUN(test_captured_reproduces);
 	RUN(test_novel_alpha);
 	RUN(test_fill);
+	RUN(test_fill_agree);
+	RUN(test_fill_levels);
 	RUN(test_clear_results);
 	RUN(test_missing_viewpoints);
 	RUN(test_spool_errors);
