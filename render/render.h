@@ -195,14 +195,16 @@
  * median CPU per frame, the map new each frame): beer demo scan (72
  * viewpoints, 20k object pixels) 0.177 s, glass-sphere bench spool (160x120,
  * 12 positions, 11k) 0.126 s; CPU one thread or two alike. Where it goes
- * (beer, perf, shares of the frame): C'' is 0.11 s (--terms reflect: 0.065
- * s without it); per object pixel 7.6 view tap sets (30 matte pixels
- * classified, ~19 lobes reprojected with two acos each; the sets that a
- * missing matte's imputation reads for amplitudes alone, a quarter, are not
- * reprojected): 27 %; the blend of each slot (frame quaternions, their
- * weighted mean): 15 %; 5.6 blended lobes convolved with the map, 5.4 map
- * taps each, trilinear: 23 %; the view selection (ULR), alpha and C': 14 %;
- * the centre rays: 7 %; the map seen past the object: 6 %.
+ * (beer demo scan of 12 positions, park, default fill: about 11,600 of
+ * 19,300 pixels that meet the hull shaded; perf with frame pointers, shares
+ * of a frame, the relit and cached rows together): C'' tap sets (lobes
+ * reprojected and classified) 18 %, C'' lobes convolved with the map 17 %,
+ * the view selection (ULR), alpha and C' lookups 12 %, the hull rays 10 %,
+ * depth_refine 9 %, the lazy relighting of C' 9 %, C'' slot blending 7 %,
+ * the final pass (rim pixels, output) 6 %, the map past the object 4 %, the
+ * missing-matte imputation 4 %, the fill's passes 3 %. A filled pixel is
+ * not free of the frame's rays, refine and relighting: at fill_tol 1 (2,900
+ * pixels shaded) the frame is still about half of that of the default.
  */
 #ifndef VT_RENDER_H
 #define VT_RENDER_H

@@ -22,7 +22,8 @@
  *
  * The spool defaults to bench_render's glass-sphere spool (built by a
  * bench_render run; without it the bench says so and exits 0). --repeat N
- * renders each frame N times (for perf record). Medians over the frames.
+ * renders each frame N times (for perf record). Medians over the frames
+ * (the object and filled pixels too).
  * --save DIR writes every frame of the first row (DIR/frame-NN.exr, float);
  * --compare DIR reads such frames (of the same options, e.g. from the
  * binary before a change) and prints the largest difference of any pixel
@@ -214,8 +215,7 @@ int main(int argc, char **argv)
 	long compared = 0;
 	for (int cached = 0; cached < 2; cached++) {
 		double wall[MAX_FRAMES], cpu[MAX_FRAMES], prep[MAX_FRAMES], cast[MAX_FRAMES],
-			shade[MAX_FRAMES];
-		size_t px = 0, filled = 0;
+			shade[MAX_FRAMES], px[MAX_FRAMES], filled[MAX_FRAMES];
 		for (long f = 0; f < frames; f++) {
 			struct rig_camera cam;
 			rnd_orbit_camera(-90 + 360.0 * (double)f / (double)frames, 15, 650, (size_t)size,
@@ -235,8 +235,8 @@ int main(int argc, char **argv)
 				prep[f] = s.s_prepare;
 				cast[f] = s.s_cast;
 				shade[f] = s.s_shade;
-				px = s.object_pixels;
-				filled = s.filled;
+				px[f] = (double)s.object_pixels;
+				filled[f] = (double)s.filled;
 				if (!cached && r == 0 && (save || compare)) {
 					char fp[1024];
 					snprintf(fp, sizeof(fp), "%s/frame-%02ld.exr", save ? save : compare, f);
@@ -257,10 +257,11 @@ int main(int argc, char **argv)
 				img_free(&alpha);
 			}
 		}
-		printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %zu | %zu | %ld |\n",
+		printf("| %s | %.3f | %.3f | %.3f | %.3f | %.3f | %.0f | %.0f | %ld |\n",
 		       cached ? "cached (same map)" : "relit every frame", median(wall, (size_t)frames),
 		       median(cpu, (size_t)frames), median(prep, (size_t)frames),
-		       median(cast, (size_t)frames), median(shade, (size_t)frames), px, filled, frames);
+		       median(cast, (size_t)frames), median(shade, (size_t)frames), median(px, (size_t)frames),
+		       median(filled, (size_t)frames), frames);
 	}
 	if (compare)
 		printf("\nagainst %s: %ld frames, largest pixel difference %.3g (%.3g of the frame's "
