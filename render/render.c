@@ -37,7 +37,7 @@ void rnd_opts_default(struct rnd_opts *o)
 
 /* ---- shading -------------------------------------------------------------- */
 
-/* Whether pixel (x, y) is an anchor: cast and shaded whatever its neighbours (every second pixel of every second row). */
+/* Whether pixel (x, y) is an anchor of the cast: depth-refined whatever its neighbours (every second pixel of every second row; cast_rows). */
 static bool is_anchor(const struct shade_ctx *s, size_t x, size_t y)
 {
 	return s->tol <= 0 || (x % 2 == 0 && y % 2 == 0);
@@ -250,24 +250,6 @@ static void scratch_free(struct shade_scratch *sc)
  */
 #define FILL_STEP 4
 
-/* First shading pass: the pixels of the coarsest grid (all of them without a fill) whose centre ray meets the hull. */
-static void shade_anchors(void *ctx, size_t begin, size_t end, int thread)
-{
-	struct shade_ctx *s = ctx;
-	struct shade_scratch sc;
-	(void)thread;
-	if (!scratch_init(s, &sc)) {
-		scratch_free(&sc);
-		return; /* left RES_NONE: shade_fill shades them */
-	}
-	for (size_t y = s->by0 + begin; y < s->by0 + end; y++)
-		for (size_t x = s->bx0; x < s->bx0 + s->bw; x++)
-			if (s->hits[y * s->out->width + x].t >= 0 &&
-			    (s->tol <= 0 || (x % FILL_STEP == 0 && y % FILL_STEP == 0)))
-				shade_res(s, &sc, x, y);
-	scratch_free(&sc);
-}
-
 bool rnd_fill_agree(const double v[][4], int n, double tol, double floor)
 {
 	double lo[4] = { INFINITY, INFINITY, INFINITY, INFINITY }, hi[4] = { -INFINITY, -INFINITY, -INFINITY, -INFINITY };
@@ -419,7 +401,11 @@ static void shade_fill(void *ctx, size_t begin, size_t end, int thread)
 		scratch_free(&sc);
 }
 
-/* A fill level's grid points (spacing s->step) that no coarser level filled and whose centre ray meets the hull: shaded. */
+/*
+ * The points of a level's grid (spacing s->step: FILL_STEP first, 1 without
+ * a fill) that no coarser level filled and whose centre ray meets the hull:
+ * shaded.
+ */
 static void shade_grid(void *ctx, size_t begin, size_t end, int thread)
 {
 	struct shade_ctx *s = ctx;
@@ -712,10 +698,11 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		rc = -ENOMEM;
 		goto fail;
 	}
-	par_for(s.bh, 2, s.o.threads, shade_anchors, &s);
+	s.step = s.tol > 0 ? FILL_STEP : 1;
+	par_for(s.bh, 2, s.o.threads, shade_grid, &s);
 	if (s.tol > 0)
 		s.fill_floor = fill_floor(&s);
-	for (s.step = FILL_STEP; s.tol > 0 && s.step >= 2; s.step /= 2) {
+	for (; s.tol > 0 && s.step >= 2; s.step /= 2) {
 		if (s.step < FILL_STEP)
 			par_for(s.bh, 2, s.o.threads, shade_grid, &s);
 		par_for(s.bh, 2, s.o.threads, shade_fill, &s);
