@@ -328,13 +328,12 @@ static int span_corners(const struct shade_ctx *s, size_t x, size_t y, size_t st
 			const struct shade_res *q[4], double w[4])
 {
 	size_t x0 = x - x % step, y0 = y - y % step, x1 = x % step ? x0 + step : x0, y1 = y % step ? y0 + step : y0;
-	size_t W = s->out->width;
 	if (x1 >= s->bx0 + s->bw || y1 >= s->by0 + s->bh || x0 < s->bx0 || y0 < s->by0)
 		return 0;
-	for (size_t yj = y0; yj <= y1; yj++)
-		for (size_t xi = x0; xi <= x1; xi++)
-			if (s->hits[yj * W + xi].t < 0)
-				return 0;
+	/* the misses in the span's rectangle, from the box's table of their counts */
+	size_t a = y0 - s->by0, b = y1 + 1 - s->by0, l = x0 - s->bx0, r = x1 + 1 - s->bx0, sw = s->bw + 1;
+	if (s->miss[b * sw + r] - s->miss[a * sw + r] - s->miss[b * sw + l] + s->miss[a * sw + l])
+		return 0;
 	double fx = (double)(x - x0) / (double)step, fy = (double)(y - y0) / (double)step;
 	int n = 0;
 	for (int k = 0; k < 4; k++) {
@@ -518,7 +517,18 @@ static bool res_alloc(struct shade_ctx *s)
 	s->bw = x1 - x0 + 1;
 	s->bh = y1 - y0 + 1;
 	s->res = calloc(s->bw * s->bh, sizeof(*s->res));
-	return s->res != NULL;
+	if (!s->res || s->tol <= 0)
+		return s->res != NULL;
+	/* miss[j (bw + 1) + i]: the box's pixels above row j, left of column i, whose centre ray missed */
+	size_t sw = s->bw + 1;
+	s->miss = calloc(sw * (s->bh + 1), sizeof(*s->miss));
+	if (!s->miss)
+		return false;
+	for (size_t j = 0; j < s->bh; j++)
+		for (size_t i = 0; i < s->bw; i++)
+			s->miss[(j + 1) * sw + i + 1] = s->miss[j * sw + i + 1] + s->miss[(j + 1) * sw + i] -
+							s->miss[j * sw + i] + (s->hits[(s->by0 + j) * W + s->bx0 + i].t < 0);
+	return true;
 }
 
 struct smooth_ctx {
@@ -709,7 +719,9 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	}
 	par_for(cam->height, 8, s.o.threads, shade_rows, &s);
 	free(s.res);
+	free(s.miss);
 	s.res = NULL;
+	s.miss = NULL;
 	if (lz.ready && lz.rc) {
 		rc = vt_errf(err, lz.rc, "%s", lz.msg);
 		goto fail;
@@ -734,6 +746,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	return 0;
 fail:
 	free(s.res);
+	free(s.miss);
 	rnd_refine_end(&s.rf);
 	free(s.cast_mask);
 	relit_lazy_free(&lz);

@@ -72,6 +72,8 @@ struct shade_ctx {
 	struct rnd_refine_frame rf; /* depth_refine's (rf.hv NULL: the hull's depth) */
 	struct shade_res *res;  /* the box bx0 .. bx1 x by0 .. by1 of pixels whose centre ray meets the hull */
 	size_t bx0, by0, bw, bh;
+	uint32_t *miss;         /* (bw + 1) x (bh + 1): the box's misses above and left of each
+				 * corner (a summed-area table; with a fill) */
 	double tol;             /* shade_fill's tolerance (0: every pixel shaded) */
 	size_t step;            /* shade_fill's level: the spacing of its grid (render.c) */
 	double fill_floor;      /* rnd_fill_agree's floor for the frame (render.c fill_floor) */
