@@ -256,12 +256,14 @@ bool rnd_fill_agree(const double v[][4], int n, double tol, double floor)
 	double top = isfinite(floor) && floor > 0 ? floor : 0;
 	if (!(tol > 0) || n <= 0)
 		return false;
+	/* fmin / fmax as comparisons (they are calls; a NaN is skipped either way) */
 	for (int k = 0; k < n; k++)
 		for (int i = 0; i < 4; i++) {
-			lo[i] = fmin(lo[i], v[k][i]);
-			hi[i] = fmax(hi[i], v[k][i]);
+			double x = v[k][i], ax = fabs(x);
+			lo[i] = x < lo[i] ? x : lo[i];
+			hi[i] = x > hi[i] ? x : hi[i];
 			if (i > 0)
-				top = fmax(top, fabs(v[k][i]));
+				top = ax > top ? ax : top;
 		}
 	if (!(hi[0] - lo[0] <= tol))
 		return false;
