@@ -1054,10 +1054,11 @@ static void test_captured_reproduces(void)
 /*
  * The fill (render.c shade_fill): a novel view rendered with the default
  * fill_tol against every pixel shaded (fill_tol 0). Some pixels take their
- * shaded neighbours' interpolation, some are shaded; the same pixels are the object, and the
- * picture moves little: PSNR over the object's pixels (peak: the exact
- * frame's largest value) measured 48.6 dB, 1131 of 2703 object pixels
- * filled (48.1 dB, 1028 with the one-level fill at 0.1); at least 40 dB.
+ * shaded neighbours' interpolation, some are shaded; the same pixels are
+ * the object, and the picture moves little: PSNR over the object's pixels
+ * (peak: the exact frame's largest value) measured 48.6 dB, 1131 of 2703
+ * object pixels filled (48.1 dB, 1028 with the one-level fill at 0.1); at
+ * least 40 dB.
  */
 static void test_fill(void)
 {
