@@ -52,7 +52,9 @@ say() { echo "vitrine demo: $*"; }
 # ---- 0. in the background while the rig scans: the truth of every orbit frame
 # (it does not depend on the scan) and every scene through the virtual rig
 mkdir -p "$OUT/render" "$OUT/env"
-# three environments: two CC0 probes and a formula map (saturated bands round the horizon)
+# three environments: two CC0 probes and a formula map (saturated bands round the horizon);
+# the probes come from npm on the first run (a fresh machine has none yet)
+sh tests/fetch-probes.sh >/dev/null 2>&1 || true
 envs=""
 for e in city sunset; do
     [ -f .cache/probes/$e.exr ] && { cp .cache/probes/$e.exr "$OUT/env/$e.exr"; envs="$envs $e"; }
@@ -175,7 +177,6 @@ t_model=$(( $(now) - t0 ))
 
 # ---- 3. hull, orbit, renders against truth ------------------------------------
 say "3/3 the opacity hull, the orbits, the report"
-sh tests/fetch-probes.sh >/dev/null 2>&1 || true
 t0=$(now)
 if [ "$spool" != "$OUT/model" ] && [ -s "$spool/model/hull.bin" ]; then
     # scannerd builds the hull itself once the last silhouette is in
