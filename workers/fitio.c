@@ -128,12 +128,21 @@ static int read_em_blocks(const char *path, struct vt_image *em, struct vt_err *
 	struct vt_image all = { 0 };
 	int rc;
 
+	/* the header says whether "block" is there: one decode, and a damaged
+	 * file's own error rather than a retry's */
+	struct exrio_info info;
+	bool blocks = false;
+	if ((rc = exrio_info(path, &info, err)))
+		return rc;
+	for (size_t i = 0; i < info.n_channels; i++)
+		blocks = blocks || !strcmp(info.channel[i], "block");
+	if (!blocks)
+		return exrio_read(path, em_channel_names, EM_CHANNELS, em, err);
 	for (size_t i = 0; i < EM_CHANNELS; i++)
 		names[i] = em_channel_names[i];
 	names[EM_CHANNELS] = "block";
-	rc = exrio_read(path, names, EM_CHANNELS + 1, &all, NULL);
-	if (rc)
-		return exrio_read(path, em_channel_names, EM_CHANNELS, em, err);
+	if ((rc = exrio_read(path, names, EM_CHANNELS + 1, &all, err)))
+		return rc;
 	if ((rc = img_alloc(em, all.width, all.height, EM_CHANNELS, err))) {
 		img_free(&all);
 		return rc;

@@ -9,6 +9,7 @@
 
 #include <math.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include "lib/capture_set.h"
 #include "lib/exrio.h"
@@ -763,6 +764,44 @@ static void test_run_ring(void)
 	cs_free(&cs);
 }
 
+/*
+ * A matte written before the "block" channel reads as it is (no pixel taken
+ * for one without data), and a damaged file fails with its path named.
+ */
+static void test_read_old_matte(void)
+{
+	const size_t W = 5, H = 3;
+	char dir[1024];
+	struct vt_err err = { "" };
+	struct vt_image em, back;
+	struct em_fit f = { .count = 1, .residual = 0.01 };
+	f.lobe[0] = (struct em_lobe){ { 0.3, 0.2, 0.1 }, 40.5, 30.25, 2, 1, 0.3 };
+	snprintf(dir, sizeof(dir), "%s/oldmatte", check_tmpdir());
+	CHECK(mkdir(dir, 0755) == 0);
+	img_alloc(&em, W, H, EM_CHANNELS, NULL);
+	for (size_t p = 0; p < W * H; p++) {
+		em_pack(&f, em.data + p * EM_CHANNELS);
+		em.data[p * EM_CHANNELS + 18] = (float)p; /* Du: a pixel's own value */
+	}
+	char path[1200];
+	snprintf(path, sizeof(path), "%s/envmatte.exr", dir);
+	struct exrio_write_opts wo = { 0 };
+	CHECK_OK(exrio_write(path, &em, em_channel_names, &wo, &err));
+	CHECK_OK(fitio_read_envmatte(dir, &back, NULL, &err));
+	CHECK(back.width == W && back.height == H && back.channels == EM_CHANNELS);
+	CHECK(!memcmp(back.data, em.data, W * H * EM_CHANNELS * sizeof(float)));
+	img_free(&back);
+	/* cut the file short: an error naming it, not a matte */
+	FILE *fp = fopen(path, "r+");
+	CHECK(fp && fseek(fp, 0, SEEK_END) == 0);
+	long n = ftell(fp);
+	CHECK(ftruncate(fileno(fp), n / 2) == 0);
+	fclose(fp);
+	CHECK(fitio_read_envmatte(dir, &back, NULL, &err) != 0);
+	CHECK(strstr(err.msg, "envmatte.exr") != NULL);
+	img_free(&em);
+}
+
 static int cmp_double(const void *a, const void *b)
 {
 	double x = *(const double *)a, y = *(const double *)b;
@@ -1189,6 +1228,7 @@ int main(int argc, char **argv)
 	RUN(test_bounds);
 	RUN(test_run_capture_set);
 	RUN(test_run_ring);
+	RUN(test_read_old_matte);
 	RUN(test_run_footprint);
 	RUN(test_run_footprint_wide);
 	RUN(test_run_variance);
