@@ -61,39 +61,6 @@ static double lum3(const float *p)
 	return 0.2126 * p[0] + 0.7152 * p[1] + 0.0722 * p[2];
 }
 
-/* Pixels of the foam (centre ray ends on an object named "foam"), 0/1; false if none. */
-static bool foam_pixels(const struct scene *scene, const struct rig_camera *cam, double tt,
-			const struct vt_image *env, uint8_t *mask)
-{
-	int foam = -1;
-	for (size_t i = 0; i < scene->n_objects; i++)
-		if (!strcmp(scene->obj[i].name, "foam"))
-			foam = (int)i;
-	if (foam < 0)
-		return false;
-	struct trace_setup ts = { .scene = scene, .turntable_deg = tt, .envmap = env };
-	struct trace_world *w = NULL;
-	if (trace_world_new(&ts, &w, NULL))
-		return false;
-	size_t n = 0;
-	for (size_t y = 0; y < cam->height; y++)
-		for (size_t x = 0; x < cam->width; x++) {
-			struct vec3 o, d;
-			struct trace_vertex tv[16];
-			rig_camera_ray(cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
-			int nv = trace_path(w, o, d, 0, tv, 16);
-			mask[y * cam->width + x] = 0;
-			for (int i = 0; i < nv; i++)
-				if (tv[i].object == foam) {
-					mask[y * cam->width + x] = 1;
-					n++;
-					break;
-				}
-		}
-	trace_world_free(w);
-	return n > 0;
-}
-
 /* Mean luminance of channels c0.. over pixels with sel != 0 (sel NULL: box). */
 static double mean_sel(const struct vt_image *im, size_t c0, const uint8_t *sel, const size_t box[4])
 {
@@ -765,7 +732,7 @@ int main(int argc, char **argv)
 		}
 	}
 	uint8_t *foam = malloc(cam.width * cam.height);
-	bool has_foam = foam && foam_pixels(scene, &cam, tt, &envimg, foam);
+	bool has_foam = foam && truth_object_mask(&cam, scene, tt, &envimg, "foam", foam, NULL) > 0;
 	if (smooth) {
 		/* relight_smoothness (the weight of the extrapolated directions) on the foam and elsewhere */
 		struct vt_image sm = { 0 };

@@ -272,3 +272,37 @@ int truth_render_parts(const struct rig_camera *cam, const struct scene *scene,
 					       i, label[i], n_parts);
 	return render(cam, scene, turntable_deg, envmap, label, n_parts, opts, out, alpha, err);
 }
+
+long truth_object_mask(const struct rig_camera *cam, const struct scene *scene,
+		       double turntable_deg, const struct vt_image *envmap, const char *name,
+		       uint8_t *mask, struct vt_err *err)
+{
+	int obj = -1;
+	memset(mask, 0, cam->width * cam->height);
+	for (size_t i = 0; i < scene->n_objects; i++)
+		if (!strcmp(scene->obj[i].name, name))
+			obj = (int)i;
+	if (obj < 0)
+		return 0;
+	struct trace_setup ts = { .scene = scene, .turntable_deg = turntable_deg, .envmap = envmap };
+	struct trace_world *w = NULL;
+	int rc = trace_world_new(&ts, &w, err);
+	if (rc)
+		return rc;
+	long n = 0;
+	for (size_t y = 0; y < cam->height; y++)
+		for (size_t x = 0; x < cam->width; x++) {
+			struct vec3 o, d;
+			struct trace_vertex tv[16];
+			rig_camera_ray(cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+			int nv = trace_path(w, o, d, 0, tv, 16);
+			for (int i = 0; i < nv; i++)
+				if (tv[i].object == obj) {
+					mask[y * cam->width + x] = 1;
+					n++;
+					break;
+				}
+		}
+	trace_world_free(w);
+	return n;
+}

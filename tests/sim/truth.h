@@ -62,6 +62,17 @@ int truth_render_parts(const struct rig_camera *cam, const struct scene *scene,
 		       int n_parts, const struct truth_render_opts *opts, struct vt_image *out,
 		       struct vt_image *alpha, struct vt_err *err);
 
+/*
+ * The pixels of cam whose centre ray, refracted at every smooth interface
+ * (trace_path), meets the scene object named `name` at turntable_deg: mask
+ * (cam->width x height bytes, the caller's) gets 1 there and 0 elsewhere.
+ * Returns the count of such pixels, 0 when the scene has no such object (the
+ * mask is then all 0), or a negative code (err says why).
+ */
+long truth_object_mask(const struct rig_camera *cam, const struct scene *scene,
+		       double turntable_deg, const struct vt_image *envmap, const char *name,
+		       uint8_t *mask, struct vt_err *err);
+
 /* Bilinear lookup of a lat-long map in direction d (lab frame). */
 void truth_envmap_lookup(const struct vt_image *envmap, struct vec3 d, double rgb[3]);
 

@@ -192,6 +192,50 @@ static void test_rim_alpha(void)
 	scene_free(scene);
 }
 
+/*
+ * truth_object_mask: seen from camera 0, the beer's foam is a band of the
+ * pixels whose rays meet the glass, in its upper part (smaller image y); no
+ * pixel outside the object is in either; a name no object has gives none.
+ */
+static void test_object_mask(void)
+{
+	struct scene *scene = load_scene("beer");
+	struct rig r;
+	struct vt_image alpha, env;
+	struct vt_err err = { "" };
+	const size_t W = 80, H = 60;
+	uint8_t foam[80 * 60], glass[80 * 60];
+
+	if (!scene)
+		return;
+	small_rig(&r, 0, W, H);
+	CHECK_OK(truth_alpha(&r, scene, 0, 0, NULL, &alpha, NULL));
+	CHECK_OK(img_alloc(&env, 16, 8, 3, &err));
+	long nf = truth_object_mask(&r.cam[0], scene, 0, &env, "foam", foam, &err);
+	long ng = truth_object_mask(&r.cam[0], scene, 0, &env, "glass", glass, &err);
+	size_t n_obj = 0, outside = 0;
+	double yf = 0, yg = 0;
+	for (size_t p = 0; p < W * H; p++) {
+		n_obj += alpha.data[p] > 0;
+		outside += (foam[p] || glass[p]) && alpha.data[p] == 0;
+		yf += foam[p] ? (double)(p / W) : 0;
+		yg += glass[p] ? (double)(p / W) : 0;
+	}
+	printf("  foam %ld, glass %ld of %zu object pixels\n", nf, ng, n_obj);
+	CHECK(nf > 20 && ng > nf && (size_t)ng <= n_obj);
+	CHECK(outside == 0);
+	CHECK(yf / (double)nf < yg / (double)ng); /* the foam is the glass's upper part */
+	memset(foam, 7, sizeof(foam));
+	CHECK(truth_object_mask(&r.cam[0], scene, 0, &env, "no such object", foam, &err) == 0);
+	size_t set = 0;
+	for (size_t p = 0; p < W * H; p++)
+		set += foam[p] != 0;
+	CHECK(set == 0);
+	img_free(&env);
+	img_free(&alpha);
+	scene_free(scene);
+}
+
 static void test_file_roundtrip_and_damage(void)
 {
 	struct scene *scene = load_scene("beer");
@@ -425,6 +469,7 @@ int main(int argc, char **argv)
 	RUN(test_synth_equals_direct);
 	RUN(test_energy_bound);
 	RUN(test_rim_alpha);
+	RUN(test_object_mask);
 	RUN(test_file_roundtrip_and_damage);
 	RUN(test_sensor_model);
 	RUN(test_hdr_merge);

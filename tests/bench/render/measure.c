@@ -150,35 +150,20 @@ bool foam_mask(const struct scene *scene, const struct rig_camera *cam, double t
 		      const struct vt_image *env, const struct vt_image *talpha,
 		      struct vt_image *mask)
 {
-	int foam = -1;
-	for (size_t i = 0; i < scene->n_objects; i++)
-		if (!strcmp(scene->obj[i].name, "foam"))
-			foam = (int)i;
-	if (foam < 0)
-		return false;
-	struct trace_setup ts = { .scene = scene, .turntable_deg = tt, .envmap = env };
-	struct trace_world *w = NULL;
-	if (trace_world_new(&ts, &w, NULL) || img_alloc(mask, cam->width, cam->height, 1, NULL)) {
-		trace_world_free(w);
+	size_t np = cam->width * cam->height;
+	uint8_t *hit = malloc(np);
+	if (!hit || truth_object_mask(cam, scene, tt, env, "foam", hit, NULL) <= 0 ||
+	    img_alloc(mask, cam->width, cam->height, 1, NULL)) {
+		free(hit);
 		return false;
 	}
 	size_t n = 0;
-	for (size_t y = 0; y < cam->height; y++)
-		for (size_t x = 0; x < cam->width; x++) {
-			struct vec3 o, d;
-			struct trace_vertex tv[16];
-			if (img_px(talpha, x, y)[0] < 0.999f)
-				continue;
-			rig_camera_ray(cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
-			int nv = trace_path(w, o, d, 0, tv, 16);
-			for (int i = 0; i < nv; i++)
-				if (tv[i].object == foam) {
-					img_px(mask, x, y)[0] = 1;
-					n++;
-					break;
-				}
+	for (size_t p = 0; p < np; p++)
+		if (hit[p] && talpha->data[p * talpha->channels] >= 0.999f) {
+			mask->data[p] = 1;
+			n++;
 		}
-	trace_world_free(w);
+	free(hit);
 	if (!n)
 		img_free(mask);
 	return n > 0;
