@@ -343,7 +343,8 @@ static int detect_sink(void *vc, int cam, int tilt, double tt, const struct vt_i
 }
 
 /* Rendered through the true cameras with noise (the steps facing the cameras
- * only: within 60 deg of 0, 3x3 rays a pixel), solved from two seeded nominal rigs. */
+ * only: within 60 deg of 0, 4x4 rays a pixel: at 3x3, camera 0's rotation
+ * missed its 0.03 deg target at 0.034 deg), solved from two seeded nominal rigs. */
 static void test_end_to_end_reduced(void)
 {
 	struct rig truth;
