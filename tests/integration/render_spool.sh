@@ -17,7 +17,8 @@
 # union of the lists, so '{"back": [0, 1, 2, 3, 4, 5], ...}' sweeps every camera); --rotations sets the
 # light arc's rotations (the demo plan's 3 sample only 72 degrees of azimuth;
 # the paper's 11 x 24 degrees cover the upper hemisphere but for the back).
-# --skip leaves viewpoints out (a spool with missing viewpoints). Run with no
+# --skip leaves viewpoints out (a spool with missing viewpoints). Runs on one
+# spool take turns (flock on SPOOL/.render_spool.lock). Run with no
 # arguments (as tests/run-tests.sh does) it builds a tiny spool in a temporary
 # folder and checks its layout.
 set -u
@@ -69,6 +70,15 @@ tool() {
     done
 }
 mkdir -p "$out/model" "$cache" || exit 1
+# one run a spool at a time: a second run (two benches started on one spool)
+# waits, then finds the viewpoints done and skips them
+if command -v flock >/dev/null 2>&1; then
+    exec 8>"$out/.render_spool.lock"
+    if ! flock -n 8; then
+        echo "render_spool: waiting for another run on $out" >&2
+        flock -w 7200 8 || { echo "render_spool: $out still locked by another run after 2 h" >&2; exit 1; }
+    fi
+fi
 cp etc/rig-sim.json "$out/rig.json" || exit 1
 sed "s/\"turntable\": {[^}]*}/\"turntable\": {\"positions\": $positions, \"start_deg\": 0, \"step_deg\": $step}/" \
     "$plan" >"$out/plan.json" || exit 1
@@ -148,6 +158,18 @@ if [ $selftest = 1 ]; then
         [ "$(jq -c .envmatte.cameras "$out/plan.json")" = "[0,4,5]" ] &&
         echo "ok render_spool/envmatte-cameras-of-monitors" ||
         { echo "FAIL render_spool/envmatte-cameras-of-monitors"; cat "$tmp/spool2.log"; fail=1; }
+    # two runs started together on one spool both succeed, one after the other
+    sh "$0" --out "$tmp/spool3" --positions 1 --cameras "0" --size 40x30 --cache "$cache" >"$tmp/spool3a.log" 2>&1 &
+    pa=$!
+    sh "$0" --out "$tmp/spool3" --positions 1 --cameras "0" --size 40x30 --cache "$cache" >"$tmp/spool3b.log" 2>&1
+    rb=$?
+    wait $pa
+    ra=$?
+    if [ $ra -eq 0 ] && [ $rb -eq 0 ] && [ -f "$tmp/spool3/fit/p000/c0/pca.bin" ]; then
+        echo "ok render_spool/two-runs-one-spool"
+    else
+        echo "FAIL render_spool/two-runs-one-spool ($ra, $rb)"; cat "$tmp/spool3a.log" "$tmp/spool3b.log"; fail=1
+    fi
     exit $fail
 fi
 exit 0
