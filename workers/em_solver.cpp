@@ -255,6 +255,27 @@ void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, d
 	}
 }
 
+// The RSS of the points the solver evaluated, summed as ems_rss sums it (the
+// same residuals in the same order, so equal to the bit): refine's RSS before
+// and after the solve without two more predictions. Evaluations past the
+// last slot are not kept (their RSS is then computed again).
+template <int P>
+struct EvalMemo {
+	static const int N = 40;
+	int n = 0;
+	double x[N][P], rss[N];
+	// the RSS ems_rss would give at x, if x was evaluated
+	bool find(const double *xq, double *r) const
+	{
+		for (int i = n - 1; i >= 0; i--)
+			if (std::equal(xq, xq + P, x[i])) {
+				*r = std::isfinite(rss[i]) ? rss[i] : INFINITY;
+				return true;
+			}
+		return false;
+	}
+};
+
 template <int P>
 struct SweepCost {
 	typedef double Scalar;
@@ -263,6 +284,7 @@ struct SweepCost {
 	double *pred = nullptr;  // n scratch
 	double *pred2 = nullptr; // n scratch (numeric Jacobian)
 	size_t *evals = nullptr, *jevals = nullptr;
+	EvalMemo<P> *memo = nullptr;
 	int NumResiduals() const { return (int)p->n; }
 	bool operator()(const double *x, double *res, double *jac) const
 	{
@@ -273,11 +295,17 @@ struct SweepCost {
 			++*jevals;
 		predict(p, nl, x, pred, jac, p->edge);
 		bool ok = true;
+		double rss = 0;
 		for (size_t k = 0; k < n; k++) {
 			double w = p->w ? p->w[k] : 1.0;
 			res[k] = w * (pred[k] - p->y[k]);
+			rss += res[k] * res[k];
 			if (!std::isfinite(res[k]))
 				ok = false;
+		}
+		if (memo && memo->n < EvalMemo<P>::N) {
+			std::copy(x, x + P, memo->x[memo->n]);
+			memo->rss[memo->n++] = rss;
 		}
 		if (jac) {
 			for (int j = 0; j < P; j++)
@@ -359,11 +387,13 @@ static int refine(Solver &solver, ems_solver *s, const ems_problem *p, double *x
 		  double *rss)
 {
 	SweepCost<P> cost;
+	EvalMemo<P> memo;
 	cost.p = p;
 	cost.pred = s->pred.data();
 	cost.pred2 = s->pred2.data();
 	cost.evals = &s->evals;
 	cost.jevals = &s->jevals;
+	cost.memo = &memo;
 	s->solves++;
 	typename Solver::Parameters xv;
 	for (int j = 0; j < P; j++)
@@ -381,12 +411,14 @@ static int refine(Solver &solver, ems_solver *s, const ems_problem *p, double *x
 	for (int j = 0; j < P; j++)
 		if (!std::isfinite(xv[j]))
 			return -VT_ENUMERIC;
-	double before = ems_rss(s, p, P / EMS_LOBE_PARAMS, x);
-	double after;
+	double before, after;
 	double xn[P];
 	for (int j = 0; j < P; j++)
 		xn[j] = xv[j];
-	after = ems_rss(s, p, P / EMS_LOBE_PARAMS, xn);
+	if (!memo.find(x, &before))
+		before = ems_rss(s, p, P / EMS_LOBE_PARAMS, x);
+	if (!memo.find(xn, &after))
+		after = ems_rss(s, p, P / EMS_LOBE_PARAMS, xn);
 	if (!(after <= before)) { // LM never increases the cost; keep the better
 		*rss = before;
 		return std::isfinite(before) ? 0 : -VT_ENUMERIC;
