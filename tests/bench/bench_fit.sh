@@ -36,7 +36,8 @@
 # (all over the noiseless fit's silhouette), the share of pixels given 2
 # lobes where the true transport has one (bench_fit truelobes, cells of the
 # plan's sweep sigma), and per stage the CPU seconds per viewpoint (median of
-# RUNS, bench_fit cpu: microseconds) and their ratios, the target's against
+# RUNS rounds, each running every fit's stages once in turn; bench_fit cpu:
+# microseconds) and their ratios, the target's against
 # the same captures as the spool wrote them before the variance (bench_fit
 # strip: R, G, B, flags, ZIP) fitted with --no-variance; then stops.
 # Envmatte timings: wall and CPU seconds (user + sys) of the same runs,
@@ -207,14 +208,32 @@ fi
 # --noisy: noisy sensor captures against the noiseless ones (issue 16)
 if [ $NOISY = 1 ]; then
     sig=$(jq '[.. | objects | select(has("sigma_px")) | .sigma_px] | min' "$PLAN")
-    stage_t() { # stage cs out options... -> median CPU seconds (user + sys, microseconds) of RUNS runs
-        st=$1; shift
-        for i in $(seq $RUNS); do "$H" cpu "$B/scanfit" "$st" "$@" | awk '{printf "%.3f\n", $2}'; done | median
+    fits="clean:cs: var:cs-noisy2: novar:cs-noisy2:--no-variance before:cs-novar:--no-variance"
+    # CPU seconds (user + sys) of each fit's stages, in RUNS rounds that run
+    # every fit's alpha, envmatte and pca once in turn: the ratios compare
+    # runs minutes apart at most, under the same load (in blocks of RUNS runs
+    # of one fit after the other, the load's drift on a shared machine moved
+    # beer's envmatte ratio between 0.75 and 1.14 for one binary)
+    time_fits() { # scene folder -> "$d/cpu.txt": fit stage seconds, one run a line
+        : >"$1/cpu.txt"
+        for i in $(seq $RUNS); do
+            for run in $fits; do
+                name=${run%%:*}; rest=${run#*:}; csn=${rest%%:*}; opt=${rest#*:}
+                f=$1/n-$name; [ "$i" = 1 ] && { rm -rf "$f"; mkdir -p "$f"; }
+                for st in alpha envmatte pca; do
+                    mo=""; [ $st = pca ] && mo="--mask $1/n-clean/alpha.exr"
+                    echo "$name $st $("$H" cpu "$B/scanfit" $st "$1/$csn" --out "$f" $mo $opt | awk '{printf "%.3f", $2}')"
+                done
+            done
+        done >>"$1/cpu.txt"
+    }
+    stage_t() { # fit stage -> median CPU seconds of its RUNS runs (time_fits)
+        awk -v n="$1" -v s="$2" '$1 == n && $2 == s {print $3}' "$d/cpu.txt" | median
     }
     echo "Noisy sensor captures vs noiseless: camera 0, $SIZE, $PLAN_NAME plan ($nsweeps sweeps, sigma $sig px), $SPP spp (frosted, mug $(spp_of frosted)), $RUNS run(s), $(nproc) cores, load $(cut -d' ' -f1 /proc/loadavg)"
     echo "noisy: scansim capture-set noise on (the plan's brackets, inverse-variance merge, variance channel); fits: default (uses the variance) and --no-variance (as before);"
     echo "k and PSNR over the noiseless fit's silhouette; 2-lobe share: of the silhouette pixels whose true transport has one lobe (cells of $sig px), those fitted with 2,"
-    echo "and of them those the noiseless fit gives 1 (added by the noise); seconds: CPU (user + sys) per viewpoint, median of $RUNS (the machine is shared)"
+    echo "and of them those the noiseless fit gives 1 (added by the noise); seconds: CPU (user + sys) per viewpoint, median of $RUNS rounds that run the four fits in turn (the machine is shared)"
     echo
     echo "| scene | capture | fit | alpha CPU s | envmatte CPU s | pca CPU s | object px | PCA mean k | PSNR mean / min (dB) | lobes 0/1/2 | true 1-lobe px | 2 lobes of them | added by the noise |"
     echo "| --- | --- | --- | ---: | ---: | ---: | ---: | ---: | --- | --- | ---: | ---: | ---: |"
@@ -244,17 +263,18 @@ if [ $NOISY = 1 ]; then
             "$H" strip "$d/cs-noisy2" "$d/cs-novar" || { echo "bench_fit: strip $sc failed"; continue; }
         fi
         mask=$d/n-clean/alpha.exr
-        for run in clean:cs: var:cs-noisy2: novar:cs-noisy2:--no-variance before:cs-novar:--no-variance; do
+        time_fits "$d"
+        for run in $fits; do
             name=${run%%:*}; rest=${run#*:}; csn=${rest%%:*}; opt=${rest#*:}
             f=$d/n-$name; rm -rf "$f"; mkdir -p "$f"
-            ta=$(stage_t alpha "$d/$csn" --out "$f" $opt)
+            ta=$(stage_t $name alpha)
             "$B/scanfit" alpha "$d/$csn" --out "$f" $opt >/dev/null
-            te=$(stage_t envmatte "$d/$csn" --out "$f" $opt)
+            te=$(stage_t $name envmatte)
             line=$("$B/scanfit" envmatte "$d/$csn" --out "$f" $opt)
             npx=$(echo "$line" | awk '{print $2}')
             lobes=$(echo "$line" | sed -n 's/.*lobes: \([0-9/]*\).*/\1/p')
             # PCA over the noiseless silhouette, so k is compared on the same blocks
-            tp=$(stage_t pca "$d/$csn" --out "$f" --mask "$mask" $opt)
+            tp=$(stage_t $name pca)
             k=$("$B/scanfit" pca "$d/$csn" --out "$f" --mask "$mask" $opt | sed -n 's/.*mean k \([0-9.]*\),.*/\1/p')
             ps=$(psnr_of "$f" "$tr" "$mask")
             if [ $name = clean ]; then tl=$("$H" truelobes "$f" "$tr/transport.bin" "$sig")
