@@ -10,6 +10,7 @@
 
 #include "lib/exrio.h"
 #include "lib/kth.h"
+#include "workers/alpha_hole.h"
 #include "workers/hdr.h"
 
 void alpha_opts_default(struct alpha_opts *o)
@@ -30,6 +31,7 @@ void alpha_opts_default(struct alpha_opts *o)
 	o->spur_alpha = 0.5;
 	o->spur_z = 15;
 	o->rim_z = 0;
+	o->hole_z = 0;
 }
 
 /* A pixel count given per 640x480 (ALPHA_REF_AREA) scaled to a W x H image, at least lo. */
@@ -229,20 +231,23 @@ static size_t grow_region(const struct region_rule *r, size_t W, size_t H, size_
 	return nc;
 }
 
-/*
- * Flip 4-connected regions of pixels equal to `val` (0 = empty, 1 = silhouette)
- * with fewer than `limit` pixels to the other value; empty regions touching the
- * image border are never filled (they are the background).
- */
 /* The evidence that fills a hole whatever its size (fill_holes). */
 struct hole_evidence {
 	const float *D, *NL;            /* altered: sum D > sum max(lo, k NL) */
 	double k, lo;
+	double z;                       /* or (z > 0) sum (D - NL) > z of its noise (alpha_hole.h) */
+	const struct vt_image *obs, *ref; /* the samples (z > 0: each pixel's count) */
+	size_t K;
 	const unsigned char *flat;      /* pixels alpha cannot be resolved at */
 	size_t blind_limit;             /* holes all flat and below this are filled */
 	size_t *glass, *blind;          /* pixels filled for each reason */
 };
 
+/*
+ * Flip 4-connected regions of pixels equal to `val` (0 = empty, 1 = silhouette)
+ * with fewer than `limit` pixels to the other value; empty regions touching the
+ * image border are never filled (they are the background).
+ */
 static int flip_regions(float *S, size_t W, size_t H, float val, size_t limit,
 			const struct hole_evidence *ev, size_t *flipped)
 {
@@ -273,7 +278,8 @@ static int flip_regions(float *S, size_t W, size_t H, float val, size_t limit,
 			double d = 0, t = 0;
 			for (size_t i = 0; i < nc; i++)
 				d += ev->D[comp[i]], t += fmax(ev->lo, ev->k * ev->NL[comp[i]]);
-			if (d > t) {
+			if (d > t || (ev->z > 0 && alpha_hole_region_z(ev->D, ev->NL, ev->obs, ev->ref,
+								       ev->K, comp, nc) > ev->z)) {
 				flip = true;
 				*ev->glass += nc;
 			}
@@ -380,13 +386,17 @@ static int flip_small(float *S, size_t W, size_t H, float val, size_t limit, siz
 
 /* Holes: enclosed empty regions below limit pixels, or whose mean difference D
  * exceeds their mean max(diff_min, diff_k NL) (the backdrop seen through them
- * is altered: glass), or below blind_limit pixels and flat at every pixel
+ * is altered: glass), or, with the sensor's variance, whose summed excess
+ * over the noise is more than hole_z of its standard deviations
+ * (alpha_hole.h), or below blind_limit pixels and flat at every pixel
  * (no backdrop behind: nothing shows them to be holes). */
 static int fill_holes(float *S, size_t W, size_t H, size_t limit, size_t blind_limit,
 		      const float *D, const float *NL, const unsigned char *flat,
+		      const struct vt_image *obs, const struct vt_image *ref, size_t K,
 		      const struct alpha_opts *o, struct alpha_result *res)
 {
-	struct hole_evidence ev = { o->diff_k > 0 ? D : NULL, NL, o->diff_k, o->diff_min, flat,
+	struct hole_evidence ev = { o->diff_k > 0 ? D : NULL, NL, o->diff_k, o->diff_min,
+				    res->from_variance ? o->hole_z : 0, obs, ref, K, flat,
 				    blind_limit, &res->n_glass, &res->n_blind };
 	res->n_filled = res->n_glass = res->n_blind = 0;
 	if (!limit) /* no filling at all */
@@ -875,7 +885,7 @@ int alpha_fit_noise(const struct vt_image *obs, const struct vt_image *ref, size
 	 * handle at small sizes); a hole with no backdrop behind it shows nothing */
 	size_t blind = o->n_e == ALPHA_AUTO ? ALPHA_N_E_REF : o->n_e;
 	if ((rc = flip_small(S, W, H, 1.0f, res->n_speck, &res->n_removed)) == 0)
-		rc = fill_holes(S, W, H, res->n_e, blind, D, NL, flat, o, res);
+		rc = fill_holes(S, W, H, res->n_e, blind, D, NL, flat, obs, ref, K, o, res);
 	free(flat);
 	if (rc)
 		goto fail;

@@ -64,7 +64,19 @@
  * sizes) or if the backdrop seen through them is altered: their mean
  * |C - B| exceeds glass_thr = max(diff_min, diff_k x the median difference)
  * (thin glass refracts and reflects even where alpha ~ 0; through a real hole
- * the backdrop is seen unchanged, at the noise), or if no backdrop is behind
+ * the backdrop is seen unchanged, at the noise), or (opt-in, hole_z > 0; 5
+ * is the tested value), with the sensor's variance (alpha_fit_var), if their
+ * summed excess of mean |C - B| over the local noise is more than hole_z
+ * standard deviations of the noise's own sum (workers/alpha_hole.h: a
+ * region's evidence grows with its size). Off by default: it fills the
+ * 7-pixel hole in the 160x120 wine glass's stem (3.1 NL a pixel, z 31) but
+ * the composite does not gain (-0.004 dB at 16 spp, -0.006 at 256), and on
+ * the demo scan's noisy 96x72 spool it changes 11 of 72 views, 10 of them
+ * for the worse against the true alpha (IoU -0.002 to -0.049, camera 0):
+ * there it fills regions enclosed by the false object pixels where camera 0
+ * sees the bottom monitor at a grazing angle, whose sampling noise the
+ * local noise does not reach and the per-pixel rule's margin of diff_k
+ * covers. Or if no backdrop is behind
  * any of their pixels (alpha unresolvable, as above: an upper camera looking
  * past both monitors' edges into a glass's bowl) and they have fewer than
  * n_e pixels at the 640x480 scale — nothing is seen through such a hole, and
@@ -138,6 +150,8 @@ struct alpha_opts {
 	double rim_z;           /* rim pixels: one backdrop's |C - B| > rim_z x its noise (default 0 = off; 5) */
 	double spur_alpha;      /* drop spurs with measured alpha below this (default 0.5; 0 = keep) */
 	double spur_z;          /* ... and below this many standard errors (default 15; 0 = any) */
+	double hole_z;          /* with the variance, holes whose excess |C - B| is above this many
+				 * standard deviations of their noise are glass (default 0 = off; 5) */
 	bool use_variance;      /* alpha_run: thresholds from the captures' variance (default true) */
 };
 

@@ -12,6 +12,7 @@
 #include "lib/capture_set.h"
 #include "lib/exrio.h"
 #include "lib/rng.h"
+#include "workers/alpha_hole.h"
 #include "workers/alpha_run.h"
 
 #define W 96
@@ -949,6 +950,115 @@ static void test_edge_at_threshold(void)
 	free_scene();
 }
 
+/*
+ * The hole test's noise (alpha_hole.h): regions of 7 pixels seen through
+ * unchanged, each pixel's D the mean |C - B| of m = 18 Gaussian samples of
+ * a noise whose mean |C - B| is NL, give z-scores of unit variance (within
+ * 10 %, 4000 regions) and none above 5; the same regions with each pixel's
+ * difference raised to 3 NL (a wine glass's stem) are far above it.
+ */
+static void test_hole_noise_z(void)
+{
+	struct rng r;
+	rng_seed(&r, 61);
+	const size_t n_reg = 4000, npx = 7, m = 18;
+	double s1 = 0, s2 = 0, zmax = -INFINITY;
+	for (size_t i = 0; i < n_reg; i++) {
+		struct alpha_hole_sum sum = { 0, 0 };
+		for (size_t j = 0; j < npx; j++) {
+			double sigma = 0.001 * (1 + (double)(j % 3)), nl = sigma * sqrt(2 / M_PI), d = 0;
+			for (size_t k = 0; k < m; k++)
+				d += fabs(sigma * rng_normal(&r));
+			alpha_hole_add(&sum, d / (double)m, nl, m);
+		}
+		double z = alpha_hole_z(&sum);
+		s1 += z, s2 += z * z, zmax = fmax(zmax, z);
+	}
+	double mean = s1 / (double)n_reg, var = s2 / (double)n_reg - mean * mean;
+	struct alpha_hole_sum glass = { 0, 0 };
+	for (size_t j = 0; j < npx; j++)
+		alpha_hole_add(&glass, 3e-3, 1e-3, m);
+	printf("  see-through regions: z mean %.3f, variance %.3f, max %.2f; at 3 NL: z %.1f\n", mean,
+	       var, zmax, alpha_hole_z(&glass));
+	CHECK(fabs(mean) < 0.1);
+	CHECK(var > 0.9 && var < 1.1);
+	CHECK(zmax < 5);
+	CHECK(alpha_hole_z(&glass) > 25);
+	/* no samples add nothing; an excess without variance is infinite */
+	struct alpha_hole_sum e = { 0, 0 };
+	alpha_hole_add(&e, 1, 0.1, 0);
+	CHECK(alpha_hole_z(&e) == 0);
+	alpha_hole_add(&e, 1, 0, 9);
+	CHECK(alpha_hole_z(&e) == INFINITY);
+}
+
+/*
+ * Thin glass inside an opaque disc that alters the backdrop only a little
+ * (it adds a reflection of 2 NL: mean |C - B| 2.2 NL, below the per-pixel
+ * rule's 4 NL), 8 x 8 pixels, and a real 6 x 6 hole beside it (the handle).
+ * With each image's variance and hole_z 5 (opt-in) the glass is filled for
+ * its summed evidence and the handle stays open; without the variance, or
+ * with hole_z 0 (the default), the glass stays a hole (the per-pixel rule).
+ */
+static void test_weak_glass_hole(void)
+{
+	struct vt_image vo[3], vr[3];
+	struct rng r;
+	const double sigma = 0.002, refl = 2 * sqrt(2 / M_PI) * sqrt(2) * sigma;
+	rng_seed(&r, 47);
+	img_alloc(&truth, W, H, 1, NULL);
+	for (int k = 0; k < 3; k++) {
+		img_alloc(&obs[k], W, H, 3, NULL);
+		img_alloc(&ref[k], W, H, 3, NULL);
+		img_alloc(&vo[k], W, H, 3, NULL);
+		img_alloc(&vr[k], W, H, 3, NULL);
+	}
+	for (size_t y = 0; y < H; y++)
+		for (size_t x = 0; x < W; x++) {
+			double a = handle_px(x, y) || thin_px(x, y) ? 0 : coverage(x, y, 48, 40, 25);
+			for (int k = 0; k < 3; k++)
+				for (int c = 0; c < 3; c++) {
+					size_t i = (y * W + x) * 3 + (size_t)c;
+					double B = sinus(x + 0.5, y + 0.5, k) * (0.8 + 0.1 * c);
+					double C = (1 - a) * B + a * (0.2 + 0.05 * c) + (thin_px(x, y) ? refl : 0);
+					ref[k].data[i] = (float)(B + sigma * rng_normal(&r));
+					obs[k].data[i] = (float)(C + sigma * rng_normal(&r));
+					vo[k].data[i] = vr[k].data[i] = (float)(sigma * sigma);
+				}
+		}
+	struct alpha_opts o;
+	alpha_opts_default(&o);
+	struct alpha_result res;
+	struct vt_err err = { "" };
+	for (int run = 0; run < 3; run++) { /* with the variance; without; hole_z 0 */
+		o.hole_z = run == 2 ? 0 : 5;
+		CHECK_OK(run == 1 ? alpha_fit(obs, ref, 3, &o, &res, &err)
+				  : alpha_fit_var(obs, ref, vo, vr, 3, &o, &res, &err));
+		size_t open = 0, glass = 0;
+		double d = 0;
+		for (size_t y = 0; y < H; y++)
+			for (size_t x = 0; x < W; x++) {
+				open += handle_px(x, y) && res.alpha.data[2 * (y * W + x) + 1] == 0.0f;
+				glass += thin_px(x, y) && res.alpha.data[2 * (y * W + x) + 1] == 1.0f;
+			}
+		for (size_t k = 0; k < 3; k++)
+			for (int c = 0; c < 3; c++)
+				d += fabs(obs[k].data[3 * (40 * W + 40) + c] - ref[k].data[3 * (40 * W + 40) + c]);
+		printf("  %s: glass filled %zu/64, handle open %zu/36 (|C - B| at (40, 40) %.2f x the "
+		       "noise %.3g, %zu filled for evidence)\n",
+		       run == 0 ? "with the variance" : run == 1 ? "without" : "with, hole_z 0", glass,
+		       open, d / 9 / res.noise, res.noise, res.n_glass);
+		CHECK(open == 36);
+		CHECK(glass == (run == 0 ? 64u : 0u));
+		alpha_result_free(&res);
+	}
+	for (int k = 0; k < 3; k++) {
+		img_free(&vo[k]);
+		img_free(&vr[k]);
+	}
+	free_scene();
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -966,6 +1076,8 @@ int main(int argc, char **argv)
 	RUN(test_flags_channel);
 	RUN(test_thresholds_from_noise);
 	RUN(test_edge_at_threshold);
+	RUN(test_hole_noise_z);
+	RUN(test_weak_glass_hole);
 	RUN(test_errors);
 	return check_done();
 }
