@@ -204,8 +204,6 @@ void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, d
 	size_t n = p->n;
 	for (size_t k = 0; k < n; k++)
 		pred[k] = 0;
-	if (jac)
-		std::fill(jac, jac + n * (size_t)(EMS_LOBE_PARAMS * n_lobes), 0.0);
 	for (int l = 0; l < n_lobes; l++) {
 		LobeGeom g = geom(x + EMS_LOBE_PARAMS * l, p->mon_w, p->mon_h);
 		double *J = jac ? jac + (size_t)EMS_LOBE_PARAMS * l * n : nullptr;
@@ -223,8 +221,12 @@ void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, d
 			double T2 = sw.sigma2 + v;
 			double r = U.E * c + V.E * s - sw.offset_px;
 			double q = r * r / (2 * T2);
-			if (q > 50)
+			if (q > 50) { /* out of reach: no response, no derivative */
+				if (J)
+					for (int j = 0; j < EMS_LOBE_PARAMS; j++)
+						J[(size_t)j * n + k] = 0;
 				continue;
+			}
 			double base = sw.gain * std::sqrt(sw.sigma2 / T2) * std::exp(-q);
 			if (edge_l) { /* the product lobe x stripe, if it reaches an edge */
 				/* the product's centre and 5 sigma of its marginals (narrow
