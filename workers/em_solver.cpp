@@ -197,10 +197,49 @@ double inside(const LobeGeom &g, const ems_sweep &sw, double T2, double r, doubl
 	return std::max(m, 0.0);
 }
 
-// Predictions (and optionally the analytic non-edge Jacobian) of n_lobes lobes.
-void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, double *jac,
-	     bool edge)
+// Sweep k's row of lobe g's Jacobian block J (nullptr: none), from its
+// response base and the product's offset r and variance T2 along (c, s).
+// With truncation its own derivative is left out (LM tolerates it).
+inline void jac_row(double *J, size_t n, size_t k, const LobeGeom &g, double base, double r,
+		    double T2, double c, double s)
 {
+	if (!J)
+		return;
+	const Mom &U = g.mu_, &V = g.mv_;
+	double gA = g.A * base;
+	double dr = -r / T2;                           // d ln R / d (E.d)
+	double dv = -0.5 / T2 + r * r / (2 * T2 * T2); // d ln R / d v
+	J[0 * n + k] = base;
+	J[1 * n + k] = gA * (dr * c * U.dE_dm + dv * c * c * U.dV_dm);
+	J[2 * n + k] = gA * (dr * s * V.dE_dm + dv * s * s * V.dV_dm);
+	J[3 * n + k] = gA * (dr * c * U.dE_dl + dv * (c * c * U.dV_dl + 2 * c * s * g.dsuv_dlu));
+	J[4 * n + k] = gA * (dr * s * V.dE_dl + dv * (s * s * V.dV_dl + 2 * c * s * g.dsuv_dlv));
+	J[5 * n + k] = gA * dv * 2 * c * s * g.dsuv_drc;
+}
+
+// Each sweep's response to each lobe (its base, truncation included) at the
+// point the solver evaluated last without a Jacobian: an accepted step is
+// evaluated again with the Jacobian at the same point (TinySolver's Update),
+// which then takes the responses from here instead of their exp and edge
+// integrals again (the same numbers: the Jacobian and predictions are equal
+// to the bit).
+struct BaseCache {
+	bool valid = false;
+	int n_lobes = 0;
+	double x[2 * EMS_LOBE_PARAMS];
+	std::vector<double> base; // [lobe * n + sweep]
+};
+
+// Predictions (and optionally the analytic non-edge Jacobian) of n_lobes lobes;
+// cache (or nullptr): filled by an evaluation without jac, used by one with it
+// at the same x.
+void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, double *jac,
+	     bool edge, BaseCache *cache = nullptr)
+{
+	int np = EMS_LOBE_PARAMS * n_lobes;
+	bool use = cache && jac && cache->valid && cache->n_lobes == n_lobes &&
+		   std::equal(x, x + np, cache->x);
+	bool fill = cache && !jac;
 	size_t n = p->n;
 	for (size_t k = 0; k < n; k++)
 		pred[k] = 0;
@@ -227,6 +266,13 @@ void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, d
 						J[(size_t)j * n + k] = 0;
 				continue;
 			}
+			double *bc = cache ? &cache->base[(size_t)l * n + k] : nullptr;
+			if (use) {
+				double base = *bc;
+				pred[k] += g.A * base;
+				jac_row(J, n, k, g, base, r, T2, c, s);
+				continue;
+			}
 			double base = sw.gain * std::sqrt(sw.sigma2 / T2) * std::exp(-q);
 			if (edge_l) { /* the product lobe x stripe, if it reaches an edge */
 				/* the product's centre and 5 sigma of its marginals (narrow
@@ -239,21 +285,16 @@ void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, d
 				if (pu < ru || pv < rv || p->mon_w - pu < ru || p->mon_h - pv < rv)
 					base *= inside(g, sw, T2, r, p->mon_w, p->mon_h);
 			}
+			if (fill)
+				*bc = base;
 			pred[k] += g.A * base;
-			if (J) { /* with truncation: its own derivative is left out (LM tolerates it) */
-				double gA = g.A * base;
-				double dr = -r / T2;                      // d ln R / d (E.d)
-				double dv = -0.5 / T2 + r * r / (2 * T2 * T2); // d ln R / d v
-				J[0 * n + k] = base;
-				J[1 * n + k] = gA * (dr * c * U.dE_dm + dv * c * c * U.dV_dm);
-				J[2 * n + k] = gA * (dr * s * V.dE_dm + dv * s * s * V.dV_dm);
-				J[3 * n + k] = gA * (dr * c * U.dE_dl +
-						     dv * (c * c * U.dV_dl + 2 * c * s * g.dsuv_dlu));
-				J[4 * n + k] = gA * (dr * s * V.dE_dl +
-						     dv * (s * s * V.dV_dl + 2 * c * s * g.dsuv_dlv));
-				J[5 * n + k] = gA * dv * 2 * c * s * g.dsuv_drc;
-			}
+			jac_row(J, n, k, g, base, r, T2, c, s);
 		}
+	}
+	if (fill) {
+		cache->valid = true;
+		cache->n_lobes = n_lobes;
+		std::copy(x, x + np, cache->x);
 	}
 }
 
@@ -287,6 +328,7 @@ struct SweepCost {
 	double *pred2 = nullptr; // n scratch (numeric Jacobian)
 	size_t *evals = nullptr, *jevals = nullptr;
 	EvalMemo<P> *memo = nullptr;
+	BaseCache *cache = nullptr;
 	int NumResiduals() const { return (int)p->n; }
 	bool operator()(const double *x, double *res, double *jac) const
 	{
@@ -295,7 +337,7 @@ struct SweepCost {
 		++*evals;
 		if (jac)
 			++*jevals;
-		predict(p, nl, x, pred, jac, p->edge);
+		predict(p, nl, x, pred, jac, p->edge, cache);
 		bool ok = true;
 		double rss = 0;
 		for (size_t k = 0; k < n; k++) {
@@ -327,6 +369,7 @@ struct SweepCost {
 
 struct ems_solver {
 	std::vector<double> pred, pred2;
+	BaseCache cache;
 	size_t evals = 0, jevals = 0, solves = 0;
 	ceres::TinySolver<SweepCost<EMS_LOBE_PARAMS>> s1;
 	ceres::TinySolver<SweepCost<2 * EMS_LOBE_PARAMS>> s2;
@@ -340,6 +383,7 @@ extern "C" struct ems_solver *ems_new(size_t max_n)
 	try {
 		s->pred.resize(max_n ? max_n : 1);
 		s->pred2.resize(max_n ? max_n : 1);
+		s->cache.base.resize(2 * (max_n ? max_n : 1));
 	} catch (...) {
 		delete s;
 		return nullptr;
@@ -396,6 +440,8 @@ static int refine(Solver &solver, ems_solver *s, const ems_problem *p, double *x
 	cost.evals = &s->evals;
 	cost.jevals = &s->jevals;
 	cost.memo = &memo;
+	s->cache.valid = false; /* another problem (the active set's arrays are reused) */
+	cost.cache = &s->cache;
 	s->solves++;
 	typename Solver::Parameters xv;
 	for (int j = 0; j < P; j++)
