@@ -219,6 +219,8 @@ static double refine(const struct em_sweepset *ss, const struct em_opts *o, stru
 			break;
 	}
 	full.edge = em_near_edge(x, nl, ss->mon_w, ss->mon_h);
+	if (act.n == ss->n && act.edge == full.edge) /* every sweep active: rss is full's */
+		return rss;
 	return ems_rss(w->solver, &full, nl, x);
 }
 
