@@ -111,6 +111,25 @@ static void free_scene(void)
 	}
 }
 
+/* The three backdrop pairs (obs, ref) and their variances vo, vr, W x H RGB. */
+static void var_scene_alloc(struct vt_image *vo, struct vt_image *vr)
+{
+	for (int k = 0; k < 3; k++) {
+		img_alloc(&obs[k], W, H, 3, NULL);
+		img_alloc(&ref[k], W, H, 3, NULL);
+		img_alloc(&vo[k], W, H, 3, NULL);
+		img_alloc(&vr[k], W, H, 3, NULL);
+	}
+}
+
+static void var_scene_free(struct vt_image *vo, struct vt_image *vr)
+{
+	for (int k = 0; k < 3; k++) {
+		img_free(&vo[k]);
+		img_free(&vr[k]);
+	}
+}
+
 static bool all_finite(const struct vt_image *im)
 {
 	for (size_t i = 0; i < img_count(im); i++)
@@ -835,12 +854,7 @@ static void test_thresholds_from_noise(void)
 	struct rng r;
 	const double sigma = 1e-4;
 	rng_seed(&r, 41);
-	for (int k = 0; k < 3; k++) {
-		img_alloc(&obs[k], W, H, 3, NULL);
-		img_alloc(&ref[k], W, H, 3, NULL);
-		img_alloc(&vo[k], W, H, 3, NULL);
-		img_alloc(&vr[k], W, H, 3, NULL);
-	}
+	var_scene_alloc(vo, vr);
 	for (size_t y = 0; y < H; y++)
 		for (size_t x = 0; x < W; x++) {
 			bool blob = x >= 70 && x < 80 && y >= 30 && y < 40;
@@ -877,10 +891,7 @@ static void test_thresholds_from_noise(void)
 	img_alloc(&vr[2], W, H - 1, 3, NULL);
 	CHECK(alpha_fit_var(obs, ref, vo, vr, 3, NULL, &res, &err) == -VT_EFORMAT);
 	CHECK(strstr(err.msg, "variance") != NULL);
-	for (int k = 0; k < 3; k++) {
-		img_free(&vo[k]);
-		img_free(&vr[k]);
-	}
+	var_scene_free(vo, vr);
 	free_scene();
 }
 
@@ -898,12 +909,7 @@ static void test_edge_at_threshold(void)
 	struct rng r;
 	const double sigma = 0.003;
 	rng_seed(&r, 43);
-	for (int k = 0; k < 3; k++) {
-		img_alloc(&obs[k], W, H, 3, NULL);
-		img_alloc(&ref[k], W, H, 3, NULL);
-		img_alloc(&vo[k], W, H, 3, NULL);
-		img_alloc(&vr[k], W, H, 3, NULL);
-	}
+	var_scene_alloc(vo, vr);
 	unsigned char *ring = calloc(W * H, 1);
 	size_t n_ring = 0;
 	for (size_t y = 0; y < H; y++)
@@ -942,10 +948,7 @@ static void test_edge_at_threshold(void)
 	CHECK(kept > 0.82 * (double)n_ring);
 	CHECK(other == 0);
 	alpha_result_free(&res);
-	for (int k = 0; k < 3; k++) {
-		img_free(&vo[k]);
-		img_free(&vr[k]);
-	}
+	var_scene_free(vo, vr);
 	free(ring);
 	free_scene();
 }
@@ -1007,12 +1010,7 @@ static void test_weak_glass_hole(void)
 	const double sigma = 0.002, refl = 2 * sqrt(2 / M_PI) * sqrt(2) * sigma;
 	rng_seed(&r, 47);
 	img_alloc(&truth, W, H, 1, NULL);
-	for (int k = 0; k < 3; k++) {
-		img_alloc(&obs[k], W, H, 3, NULL);
-		img_alloc(&ref[k], W, H, 3, NULL);
-		img_alloc(&vo[k], W, H, 3, NULL);
-		img_alloc(&vr[k], W, H, 3, NULL);
-	}
+	var_scene_alloc(vo, vr);
 	for (size_t y = 0; y < H; y++)
 		for (size_t x = 0; x < W; x++) {
 			double a = handle_px(x, y) || thin_px(x, y) ? 0 : coverage(x, y, 48, 40, 25);
@@ -1052,10 +1050,7 @@ static void test_weak_glass_hole(void)
 		CHECK(glass == (run == 0 ? 64u : 0u));
 		alpha_result_free(&res);
 	}
-	for (int k = 0; k < 3; k++) {
-		img_free(&vo[k]);
-		img_free(&vr[k]);
-	}
+	var_scene_free(vo, vr);
 	free_scene();
 }
 
