@@ -197,15 +197,52 @@ double inside(const LobeGeom &g, const ems_sweep &sw, double T2, double r, doubl
 	return std::max(m, 0.0);
 }
 
-// Predictions (and optionally the analytic non-edge Jacobian) of n_lobes lobes.
-void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, double *jac,
-	     bool edge)
+// Sweep k's row of lobe g's Jacobian block J (nullptr: none), from its
+// response base and the product's offset r and variance T2 along (c, s).
+// With truncation its own derivative is left out (LM tolerates it).
+inline void jac_row(double *J, size_t n, size_t k, const LobeGeom &g, double base, double r,
+		    double T2, double c, double s)
 {
+	if (!J)
+		return;
+	const Mom &U = g.mu_, &V = g.mv_;
+	double gA = g.A * base;
+	double dr = -r / T2;                           // d ln R / d (E.d)
+	double dv = -0.5 / T2 + r * r / (2 * T2 * T2); // d ln R / d v
+	J[0 * n + k] = base;
+	J[1 * n + k] = gA * (dr * c * U.dE_dm + dv * c * c * U.dV_dm);
+	J[2 * n + k] = gA * (dr * s * V.dE_dm + dv * s * s * V.dV_dm);
+	J[3 * n + k] = gA * (dr * c * U.dE_dl + dv * (c * c * U.dV_dl + 2 * c * s * g.dsuv_dlu));
+	J[4 * n + k] = gA * (dr * s * V.dE_dl + dv * (s * s * V.dV_dl + 2 * c * s * g.dsuv_dlv));
+	J[5 * n + k] = gA * dv * 2 * c * s * g.dsuv_drc;
+}
+
+// Each sweep's response to each lobe (its base, truncation included) at the
+// point the solver evaluated last without a Jacobian: an accepted step is
+// evaluated again with the Jacobian at the same point (TinySolver's Update),
+// which then takes the responses from here instead of their exp and edge
+// integrals again (the same numbers: the Jacobian and predictions are equal
+// to the bit).
+struct BaseCache {
+	bool valid = false;
+	int n_lobes = 0;
+	double x[2 * EMS_LOBE_PARAMS];
+	std::vector<double> base; // [lobe * n + sweep]
+};
+
+// Predictions (and optionally the analytic non-edge Jacobian) of n_lobes lobes;
+// cache (or nullptr): filled by an evaluation without jac, used by one with it
+// at the same x.
+void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, double *jac,
+	     bool edge, BaseCache *cache = nullptr)
+{
+	int np = EMS_LOBE_PARAMS * n_lobes;
+	bool use = cache && jac && cache->valid && cache->n_lobes == n_lobes &&
+		   std::equal(x, x + np, cache->x);
+	bool fill = cache && !jac;
 	size_t n = p->n;
 	for (size_t k = 0; k < n; k++)
 		pred[k] = 0;
-	if (jac)
-		std::fill(jac, jac + n * (size_t)(EMS_LOBE_PARAMS * n_lobes), 0.0);
 	for (int l = 0; l < n_lobes; l++) {
 		LobeGeom g = geom(x + EMS_LOBE_PARAMS * l, p->mon_w, p->mon_h);
 		double *J = jac ? jac + (size_t)EMS_LOBE_PARAMS * l * n : nullptr;
@@ -223,8 +260,19 @@ void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, d
 			double T2 = sw.sigma2 + v;
 			double r = U.E * c + V.E * s - sw.offset_px;
 			double q = r * r / (2 * T2);
-			if (q > 50)
+			if (q > 50) { /* out of reach: no response, no derivative */
+				if (J)
+					for (int j = 0; j < EMS_LOBE_PARAMS; j++)
+						J[(size_t)j * n + k] = 0;
 				continue;
+			}
+			double *bc = cache ? &cache->base[(size_t)l * n + k] : nullptr;
+			if (use) {
+				double base = *bc;
+				pred[k] += g.A * base;
+				jac_row(J, n, k, g, base, r, T2, c, s);
+				continue;
+			}
 			double base = sw.gain * std::sqrt(sw.sigma2 / T2) * std::exp(-q);
 			if (edge_l) { /* the product lobe x stripe, if it reaches an edge */
 				/* the product's centre and 5 sigma of its marginals (narrow
@@ -237,23 +285,39 @@ void predict(const ems_problem *p, int n_lobes, const double *x, double *pred, d
 				if (pu < ru || pv < rv || p->mon_w - pu < ru || p->mon_h - pv < rv)
 					base *= inside(g, sw, T2, r, p->mon_w, p->mon_h);
 			}
+			if (fill)
+				*bc = base;
 			pred[k] += g.A * base;
-			if (J) { /* with truncation: its own derivative is left out (LM tolerates it) */
-				double gA = g.A * base;
-				double dr = -r / T2;                      // d ln R / d (E.d)
-				double dv = -0.5 / T2 + r * r / (2 * T2 * T2); // d ln R / d v
-				J[0 * n + k] = base;
-				J[1 * n + k] = gA * (dr * c * U.dE_dm + dv * c * c * U.dV_dm);
-				J[2 * n + k] = gA * (dr * s * V.dE_dm + dv * s * s * V.dV_dm);
-				J[3 * n + k] = gA * (dr * c * U.dE_dl +
-						     dv * (c * c * U.dV_dl + 2 * c * s * g.dsuv_dlu));
-				J[4 * n + k] = gA * (dr * s * V.dE_dl +
-						     dv * (s * s * V.dV_dl + 2 * c * s * g.dsuv_dlv));
-				J[5 * n + k] = gA * dv * 2 * c * s * g.dsuv_drc;
-			}
+			jac_row(J, n, k, g, base, r, T2, c, s);
 		}
 	}
+	if (fill) {
+		cache->valid = true;
+		cache->n_lobes = n_lobes;
+		std::copy(x, x + np, cache->x);
+	}
 }
+
+// The RSS of the points the solver evaluated, summed as ems_rss sums it (the
+// same residuals in the same order, so equal to the bit): refine's RSS before
+// and after the solve without two more predictions. Evaluations past the
+// last slot are not kept (their RSS is then computed again).
+template <int P>
+struct EvalMemo {
+	static const int N = 40;
+	int n = 0;
+	double x[N][P], rss[N];
+	// the RSS ems_rss would give at x, if x was evaluated
+	bool find(const double *xq, double *r) const
+	{
+		for (int i = n - 1; i >= 0; i--)
+			if (std::equal(xq, xq + P, x[i])) {
+				*r = std::isfinite(rss[i]) ? rss[i] : INFINITY;
+				return true;
+			}
+		return false;
+	}
+};
 
 template <int P>
 struct SweepCost {
@@ -263,6 +327,8 @@ struct SweepCost {
 	double *pred = nullptr;  // n scratch
 	double *pred2 = nullptr; // n scratch (numeric Jacobian)
 	size_t *evals = nullptr, *jevals = nullptr;
+	EvalMemo<P> *memo = nullptr;
+	BaseCache *cache = nullptr;
 	int NumResiduals() const { return (int)p->n; }
 	bool operator()(const double *x, double *res, double *jac) const
 	{
@@ -271,13 +337,19 @@ struct SweepCost {
 		++*evals;
 		if (jac)
 			++*jevals;
-		predict(p, nl, x, pred, jac, p->edge);
+		predict(p, nl, x, pred, jac, p->edge, cache);
 		bool ok = true;
+		double rss = 0;
 		for (size_t k = 0; k < n; k++) {
 			double w = p->w ? p->w[k] : 1.0;
 			res[k] = w * (pred[k] - p->y[k]);
+			rss += res[k] * res[k];
 			if (!std::isfinite(res[k]))
 				ok = false;
+		}
+		if (memo && memo->n < EvalMemo<P>::N) {
+			std::copy(x, x + P, memo->x[memo->n]);
+			memo->rss[memo->n++] = rss;
 		}
 		if (jac) {
 			for (int j = 0; j < P; j++)
@@ -297,6 +369,7 @@ struct SweepCost {
 
 struct ems_solver {
 	std::vector<double> pred, pred2;
+	BaseCache cache;
 	size_t evals = 0, jevals = 0, solves = 0;
 	ceres::TinySolver<SweepCost<EMS_LOBE_PARAMS>> s1;
 	ceres::TinySolver<SweepCost<2 * EMS_LOBE_PARAMS>> s2;
@@ -310,6 +383,7 @@ extern "C" struct ems_solver *ems_new(size_t max_n)
 	try {
 		s->pred.resize(max_n ? max_n : 1);
 		s->pred2.resize(max_n ? max_n : 1);
+		s->cache.base.resize(2 * (max_n ? max_n : 1));
 	} catch (...) {
 		delete s;
 		return nullptr;
@@ -359,11 +433,15 @@ static int refine(Solver &solver, ems_solver *s, const ems_problem *p, double *x
 		  double *rss)
 {
 	SweepCost<P> cost;
+	EvalMemo<P> memo;
 	cost.p = p;
 	cost.pred = s->pred.data();
 	cost.pred2 = s->pred2.data();
 	cost.evals = &s->evals;
 	cost.jevals = &s->jevals;
+	cost.memo = &memo;
+	s->cache.valid = false; /* another problem (the active set's arrays are reused) */
+	cost.cache = &s->cache;
 	s->solves++;
 	typename Solver::Parameters xv;
 	for (int j = 0; j < P; j++)
@@ -381,12 +459,14 @@ static int refine(Solver &solver, ems_solver *s, const ems_problem *p, double *x
 	for (int j = 0; j < P; j++)
 		if (!std::isfinite(xv[j]))
 			return -VT_ENUMERIC;
-	double before = ems_rss(s, p, P / EMS_LOBE_PARAMS, x);
-	double after;
+	double before, after;
 	double xn[P];
 	for (int j = 0; j < P; j++)
 		xn[j] = xv[j];
-	after = ems_rss(s, p, P / EMS_LOBE_PARAMS, xn);
+	if (!memo.find(x, &before))
+		before = ems_rss(s, p, P / EMS_LOBE_PARAMS, x);
+	if (!memo.find(xn, &after))
+		after = ems_rss(s, p, P / EMS_LOBE_PARAMS, xn);
 	if (!(after <= before)) { // LM never increases the cost; keep the better
 		*rss = before;
 		return std::isfinite(before) ? 0 : -VT_ENUMERIC;
