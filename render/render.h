@@ -193,8 +193,9 @@
  *
  * Workload: a 512x512 orbit frame (build/bench/bench_frame --threads 1,
  * median CPU per frame, the map new each frame): beer demo scan (72
- * viewpoints, 20k object pixels) 0.177 s, glass-sphere bench spool (160x120,
- * 12 positions, 11k) 0.126 s; CPU one thread or two alike. Where it goes
+ * viewpoints, 19k pixels meet the hull) 0.18 s at the default fill, alternated
+ * with the one-level fill's 0.20 s on a shared 2-core machine (session 15;
+ * 0.16 s on a quiet one in session 14); CPU one thread or two alike. Where it goes
  * (beer demo scan of 12 positions, park, default fill: about 11,600 of
  * 19,300 pixels that meet the hull shaded; perf with frame pointers, shares
  * of a frame, the relit and cached rows together): C'' tap sets (lobes
