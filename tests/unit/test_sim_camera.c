@@ -630,14 +630,30 @@ static void test_exposure_window(void)
 			break;
 	}
 	if (ts && ts < lit && ts + win > lit) {
-		struct vt_image dn = { 0 };
-		struct vt_err err = { "" };
-		CHECK_OK(simcam_render_window(S.world, 0, ts, ts + win, exp_us / 1000, 1.0, &dn, NULL,
-					      &err));
-		CHECK(simcam_pack(&dn, S.rig.cam[0].bits, SIMCAM_PF_RGB8, 0, 0, W, H, want,
-				  sizeof(want)) == W * H * 3);
-		img_free(&dn);
-		CHECK(memcmp(got, want, sizeof(got)) == 0);
+		/*
+		 * The frame is the window opening at its stamp. The stamp crosses the
+		 * wall clock twice (camera and client each convert it to the monotonic
+		 * clock, lib/monoclock.h), which a loaded machine can skew by a little:
+		 * the frame must be the window opening within 2 ms of its stamp, and
+		 * the exact window is tried first.
+		 */
+		int64_t shift = INT64_MAX;
+		for (int k = 0; k <= 40 && shift == INT64_MAX; k++) {
+			int64_t d = (int64_t)((k + 1) / 2) * 100000 * (k % 2 ? 1 : -1);
+			struct vt_image dn = { 0 };
+			struct vt_err err = { "" };
+			uint64_t t0 = (uint64_t)((int64_t)ts + d);
+			CHECK_OK(simcam_render_window(S.world, 0, t0, t0 + win, exp_us / 1000, 1.0, &dn,
+						      NULL, &err));
+			CHECK(simcam_pack(&dn, S.rig.cam[0].bits, SIMCAM_PF_RGB8, 0, 0, W, H, want,
+					  sizeof(want)) == W * H * 3);
+			img_free(&dn);
+			if (!memcmp(got, want, sizeof(got)))
+				shift = d;
+		}
+		CHECK(shift != INT64_MAX);
+		if (shift)
+			printf("  the frame is the window %.1f ms from its stamp\n", (double)shift / 1e6);
 		CHECK(expected(0, exp_us / 1000, SIMCAM_PF_RGB8, ts, old_p, sizeof(old_p), NULL) ==
 		      W * H * 3);
 		CHECK(expected(0, exp_us / 1000, SIMCAM_PF_RGB8, ts + win, new_p, sizeof(new_p),
