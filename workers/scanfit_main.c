@@ -47,6 +47,7 @@
 #include <unistd.h>
 
 #include "lib/atomic_file.h"
+#include "lib/blasthreads.h"
 #include "lib/capture_set.h"
 #include "lib/cliarg.h"
 #include "lib/exrio.h"
@@ -360,6 +361,8 @@ int main(int argc, char **argv)
 	struct vt_err err = { "" };
 	int rc;
 
+	/* no stage waits on BLAS threads: their start-up spin was 25-30 % of envmatte's CPU */
+	blasthreads_park();
 	if (argc >= 2 && (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")))
 		return usage(NULL), 0;
 	if (argc >= 3 && !strcmp(argv[1], "jobs"))

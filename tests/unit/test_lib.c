@@ -1,12 +1,15 @@
-/* Unit tests of lib/: error, image, json_util, vecmath, rng, crc32, parallel, atomic_file. */
+/* Unit tests of lib/: error, image, json_util, vecmath, rng, crc32, parallel, blasthreads, atomic_file. */
 #include "tests/unit/check.h"
 
+#include <cblas.h>
+#include <dirent.h>
 #include <errno.h>
 #include <math.h>
 #include <stdint.h>
 #include <sys/stat.h>
 
 #include "lib/atomic_file.h"
+#include "lib/blasthreads.h"
 #include "lib/crc32.h"
 #include "lib/half.h"
 #include "lib/image.h"
@@ -198,6 +201,50 @@ static void test_parallel(void)
 	par_for(0, 10, 2, sum_fn, &c); /* empty range is fine */
 }
 
+/* The threads of this process (its /proc/self/task entries). */
+static int count_tasks(void)
+{
+	DIR *d = opendir("/proc/self/task");
+	struct dirent *e;
+	int n = 0;
+	if (!d)
+		return -1;
+	while ((e = readdir(d)))
+		n += e->d_name[0] != '.';
+	closedir(d);
+	return n;
+}
+
+/* 3 x 3 blocks of a 300 x 300 product, by BLAS (threaded at this size). */
+static void blas_product(double *c)
+{
+	enum { N = 300 };
+	static double a[N * N], b[N * N];
+	for (int i = 0; i < N * N; i++)
+		a[i] = (i % 7) * 0.1 - 0.2, b[i] = (i % 5) * 0.3 - 0.5;
+	cblas_dgemm(CblasColMajor, CblasNoTrans, CblasNoTrans, N, N, N, 1, a, N, b, N, 0, c, N);
+}
+
+/* Parking stops OpenBLAS's idle server threads; a later call gets them back, same result. */
+static void test_blas_park(void)
+{
+	static double before[300 * 300], after[300 * 300];
+	int nb = openblas_get_num_threads(), t0 = count_tasks();
+	if (nb < 2 || t0 < 0) {
+		SKIP("OpenBLAS runs on one thread here (or no /proc)");
+		return;
+	}
+	blas_product(before);
+	t0 = count_tasks(); /* the caller and nb - 1 server threads */
+	blasthreads_park();
+	CHECK(count_tasks() == t0 - (nb - 1));
+	blasthreads_park(); /* twice is fine */
+	blas_product(after);
+	CHECK(count_tasks() == t0);
+	CHECK(!memcmp(before, after, sizeof(before)));
+	CHECK(openblas_get_num_threads() == nb);
+}
+
 static void test_atomic_write(void)
 {
 	const char *dir = check_tmpdir();
@@ -365,6 +412,7 @@ int main(int argc, char **argv)
 	RUN(test_rng_determinism);
 	RUN(test_crc32);
 	RUN(test_parallel);
+	RUN(test_blas_park);
 	RUN(test_atomic_write);
 	RUN(test_sweep_pattern);
 	RUN(test_pattern_axes);
