@@ -12,6 +12,7 @@
 #include <cblas.h>
 #include <lapacke.h>
 
+#include "lib/blasthreads.h"
 #include "lib/exrio.h"
 #include "lib/parallel.h"
 #include "workers/hdr.h"
@@ -767,8 +768,12 @@ out:
 	free(buf);
 	free(redo);
 	free(t2);
-	if (blas_threads > 0)
+	if (blas_threads > 0) {
 		openblas_set_num_threads(blas_threads);
+		/* raising the count starts the server threads, which then spin idle:
+		 * they come back with the next threaded call */
+		blasthreads_park();
+	}
 	if (rc)
 		pca_free(m);
 	return rc;
