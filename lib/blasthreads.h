@@ -4,9 +4,10 @@
  * OpenBLAS (pthreads build) starts its server threads when the library is
  * loaded, and each spins on sched_yield for about 2^28 TSC cycles (~0.1 s)
  * waiting for work before it sleeps. A process that never calls a threaded
- * BLAS routine pays that as CPU time: measured 0.05-0.09 s of every scanfit
- * envmatte run on 2 cores (25-30 % of the stage at 160 x 120). Our own
- * threads (lib/parallel.h) do the parallel work.
+ * BLAS routine pays that as CPU time: 0.02-0.09 s of every scanfit envmatte
+ * run on 2 cores (10-30 % of the stage at 160 x 120; alpha and pca alike),
+ * more the longer the run, up to the timeout. Our own threads
+ * (lib/parallel.h) do the parallel work.
  */
 #ifndef VT_BLASTHREADS_H
 #define VT_BLASTHREADS_H
