@@ -26,6 +26,7 @@ static void view_taps(const struct rnd_blend_frame *f, int monitor, struct vec3 
 	struct vec3 vj = v3_norm(v3_sub(p, v->cam.center)), ve = v3_norm(v3_sub(p, f->eye));
 	struct rnd_classify_ctx cx;
 	rnd_classify_begin(v, monitor, p, n, vj, ve, &cx);
+	cx.carry_t = f->carry_transmissive;
 	t->view = vi;
 	t->nt = 0;
 	t->full = full;
@@ -373,7 +374,7 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 		double vw[ULR_MAX_K] = { 0 }, fac[ULR_MAX_K];
 		for (size_t j = 0; j < nv; j++)
 			fac[j] = 1;
-		if (slot >= JOINT_T && !per_monitor) {
+		if (slot >= JOINT_T && !per_monitor && !f->carry_transmissive) {
 			for (size_t j = 0; j < nj; j++)
 				if (jt[j].slot == slot)
 					vw[jt[j].view] += jt[j].tw * fmax(jt[j].l->a[0] + jt[j].l->a[1] + jt[j].l->a[2], 1e-12);

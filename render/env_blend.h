@@ -20,6 +20,7 @@ struct rnd_blend_frame {
 	const struct env_map *env;
 	struct mat3 to_lab;
 	struct vec3 eye;
+	bool carry_transmissive; /* rnd_opts.carry_transmissive */
 };
 
 /*

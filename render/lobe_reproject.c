@@ -233,6 +233,16 @@ void rnd_classify_begin(const struct rnd_view *v, int monitor, struct vec3 p, st
 	c->vj = vj;
 	c->ve = ve;
 	c->k_set = false;
+	c->carry_t = false;
+}
+
+/* A transmissive lobe measured along view ray vj turned by the least rotation that takes vj to the eye's ray ve. */
+static void carry_transmitted(struct vec3 vj, struct vec3 ve, struct rlobe *r)
+{
+	struct rnd_carry k = { .a = vj, .b = ve, .cab = v3_dot(vj, ve), .w = v3_cross(vj, ve) };
+	if (k.cab >= 1 - 1e-15)
+		return;
+	carry_major(&k, v3_norm(carry_rotate(&k, r->c)), r);
 }
 
 void rnd_lobe_classify(struct rnd_classify_ctx *c, size_t x, size_t y, bool full,
@@ -270,6 +280,8 @@ void rnd_lobe_classify(struct rnd_classify_ctx *c, size_t x, size_t y, bool full
 				reproject_table(tl, p, d, &r);
 				if (carried)
 					carry_major(&c->k, cc, &r);
+				if (cls == 1 && c->carry_t)
+					carry_transmitted(c->vj, c->ve, &r);
 			} else {
 				for (int q = 0; q < 3; q++)
 					r.a[q] = tl->a[q];
@@ -283,6 +295,8 @@ void rnd_lobe_classify(struct rnd_classify_ctx *c, size_t x, size_t y, bool full
 		int cls = v3_dot(r.c, n) >= 0 ? 0 : 1; /* phi <= 90 deg: reflective */
 		if (cls == 0 && !carry_reflected(&c->fr, p, n, c->vj, c->ve, &r))
 			continue; /* its light is C''s now */
+		if (cls == 1 && c->carry_t)
+			carry_transmitted(c->vj, c->ve, &r);
 		put_lobe(&r, cls, out, have);
 	}
 }

@@ -50,6 +50,7 @@ struct rnd_classify_ctx {
 	struct vec3 p, n, vj, ve;
 	struct rnd_carry k;
 	bool k_set;
+	bool carry_t; /* transmissive lobes carried from vj to ve (rnd_opts.carry_transmissive); false from begin */
 };
 
 /* vj, ve: the unit rays from the view's camera and from the eye to p. */

@@ -32,6 +32,7 @@ void rnd_opts_default(struct rnd_opts *o)
 	o->no_rim_lobes = false;
 	o->no_depth_refine = false;
 	o->per_monitor_lobes = false;
+	o->carry_transmissive = false;
 	o->fill_tol = RND_FILL_TOL;
 }
 
@@ -642,7 +643,8 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	s.to_obj = m3_rot_z(-tt_deg * DEG);
 	s.to_lab = m3_rot_z(tt_deg * DEG);
 	s.eye = m3_apply(&s.to_obj, cam->center);
-	s.bf = (struct rnd_blend_frame){ .m = m, .env = env, .to_lab = s.to_lab, .eye = s.eye };
+	s.bf = (struct rnd_blend_frame){ .m = m, .env = env, .to_lab = s.to_lab, .eye = s.eye,
+				     .carry_transmissive = s.o.carry_transmissive };
 	s.only_view = only_view;
 	atomic_init(&s.filled, 0);
 	double e[3] = { s.eye.x, s.eye.y, s.eye.z };

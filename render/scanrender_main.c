@@ -7,6 +7,7 @@
  *              [--alpha-out FILE] --out FILE.exr|FILE.png
  *   scanrender orbit SPOOL --envmap E.exr --frames N --out DIR
  *              [--elevation DEG] [--distance MM] [--size WxH] [--frame K] [--exr]
+ *   common: --threads N, --carry-transmissive (rnd_opts.carry_transmissive, for A/B)
  *
  * orbit --frame K renders frame K (0..N-1) alone, with the same camera and file
  * name (DIR/frame-KKKK.png) as the whole orbit: one Slurm array task per frame
@@ -54,6 +55,7 @@ struct args {
 	size_t width, height, frames, resolution;
 	long frame;             /* orbit: only this frame (0..frames-1), -1: all */
 	int terms, threads;
+	bool carry_t;           /* --carry-transmissive: rnd_opts.carry_transmissive */
 };
 
 static void usage(FILE *f)
@@ -68,11 +70,12 @@ static void usage(FILE *f)
 		"         [--distance MM (650)] [--size WxH (512x512)] [--frame K (one frame:\n"
 		"         a cluster task, etc/slurm/orbit.sbatch)]\n"
 		"         [--exr (frames as EXR)]\n"
-		"  common: --threads N\n");
+		"  common: --threads N, --carry-transmissive (transmissive lobes turned with the\n"
+		"          eye's ray, render.h rnd_opts.carry_transmissive)\n");
 }
 
 enum { O_ENV = 1, O_POSE, O_ORBIT, O_SIZE, O_FOV, O_TT, O_TERMS, O_OUT, O_AOUT, O_FRAMES,
-       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME, O_EXR };
+       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME, O_EXR, O_CARRY_T };
 
 static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 {
@@ -86,6 +89,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "resolution", required_argument, 0, O_RES }, { "threads", required_argument, 0, O_THREADS },
 		{ "frame", required_argument, 0, O_FRAME },
 		{ "exr", no_argument, 0, O_EXR },
+		{ "carry-transmissive", no_argument, 0, O_CARRY_T },
 		{ 0, 0, 0, 0 }
 	};
 	/* --orbit AZ,EL,DIST: degrees, degrees, mm from the target */
@@ -143,6 +147,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 			break;
 		case O_THREADS: rc = cliarg_int("--threads", optarg, 1, 256, &a->threads, err); break;
 		case O_EXR: a->exr = true; break;
+		case O_CARRY_T: a->carry_t = true; break;
 		default:
 			return vt_errf(err, -VT_EUSAGE, "unknown or incomplete option %s (see --help)",
 				       argv[optind - 1]);
@@ -251,6 +256,7 @@ static int render_one(struct rnd_model *m, const struct env_map *env, const stru
 	rnd_opts_default(&o);
 	o.terms = a->terms;
 	o.threads = a->threads;
+	o.carry_transmissive = a->carry_t;
 	if ((rc = rnd_render(m, env, cam, tt, &o, &img, a->alpha_out ? &al : NULL, &st, err)))
 		return rc;
 	if (!st.object_pixels)

@@ -519,7 +519,7 @@ static void test_cross_monitor_bundle(void)
  * the fully covered pixels 7.0 % with linear precision (the ridge keeps part
  * of the ULR weights' bias), 39.8 % with the ULR weights alone.
  */
-static void test_window_direction(void)
+static double window_error(bool carry, size_t *n_out)
 {
 	struct env_map env;
 	struct vt_image img, out = { 0 }, al = { 0 };
@@ -527,7 +527,8 @@ static void test_window_direction(void)
 	struct vt_err err = { "" };
 	if (img_alloc(&img, 512, 256, 3, NULL)) {
 		CHECK(0);
-		return;
+		*n_out = 0;
+		return NAN;
 	}
 	for (size_t y = 0; y < 256; y++)
 		for (size_t x = 0; x < 512; x++)
@@ -537,7 +538,8 @@ static void test_window_direction(void)
 	img_free(&img);
 	if (rc) {
 		CHECK(0);
-		return;
+		*n_out = 0;
+		return NAN;
 	}
 	struct rig_camera c0 = model.rig.cam[0], c4 = model.rig.cam[4], q;
 	rig_camera_resize(&c0, W, H, NULL);
@@ -551,6 +553,7 @@ static void test_window_direction(void)
 	set_window(true);
 	rnd_opts_default(&o);
 	o.terms = RND_TERM_ENVMATTE;
+	o.carry_transmissive = carry;
 	CHECK_OK(rnd_render(&model, &env, &q, 0, &o, &out, &al, NULL, &err));
 	double se = 0;
 	size_t n = 0;
@@ -565,13 +568,39 @@ static void test_window_direction(void)
 			n++;
 		}
 	set_window(false);
-	printf("  window a quarter up to camera 4: C'' against the map along the ray, mean relative error "
-	       "%.4f over %zu px\n", n ? se / (double)n : NAN, n);
-	CHECK(n > 50);
-	CHECK(n && se / (double)n < 0.12);
 	img_free(&out);
 	img_free(&al);
 	env_free(&env);
+	*n_out = n;
+	return n ? se / (double)n : NAN;
+}
+
+static void test_window_direction(void)
+{
+	size_t n;
+	double e = window_error(false, &n);
+	printf("  window a quarter up to camera 4: C'' against the map along the ray, mean relative error "
+	       "%.4f over %zu px\n", e, n);
+	CHECK(n > 50);
+	CHECK(n && e < 0.12);
+}
+
+/*
+ * rnd_opts.carry_transmissive: each view's lobe turned from its ray to the
+ * eye's, so through the window (every lobe its own ray continued) C'' is
+ * alpha times the map along the eye's own ray however far the eye is from the
+ * views (the demo's sunset frame 20: camera 0's lobe through the empty glass
+ * above the foam, for an eye 15 deg above it). What is left is the lobes'
+ * widths over a convex map and the bilinear taps. Measured: 0.030 against
+ * 0.070 with linear-precision directions (test_window_direction).
+ */
+static void test_window_carried(void)
+{
+	size_t n;
+	double e = window_error(true, &n);
+	printf("  window, lobes carried to the eye's ray: mean relative error %.4f over %zu px\n", e, n);
+	CHECK(n > 50);
+	CHECK(n && e < 0.045);
 }
 
 int main(int argc, char **argv)
@@ -586,6 +615,7 @@ int main(int argc, char **argv)
 	RUN(test_bottom_blend);
 	RUN(test_cross_monitor_bundle);
 	RUN(test_window_direction);
+	RUN(test_window_carried);
 	RUN(test_relight_skip_bottom);
 	rnd_model_free(&model);
 	return check_done();
