@@ -18,7 +18,7 @@
  *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
  *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
  *                            [--env-back all|i,j,...] [--env-bottom all|i,j,...]
- *                            [--no-footprint-floor] [--no-extrapolation] [--truth-cosine-only] [--no-rim-lobes] [--all-scenes] [--env a,b,...]
+ *                            [--no-footprint-floor] [--no-extrapolation] [--truth-cosine-only] [--no-rim-lobes] [--carry-transmissive] [--all-scenes] [--env a,b,...]
  *                            [--views i,j,...] [--judge | --no-judge] [--plan FILE]
  *                            [--judge-views] [--no-depth-refine]
  *   build/bench/bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]
@@ -92,7 +92,8 @@
  * --no-extrapolation renders C' without the Lambertian extrapolation of the
  * directions no light cell holds (render/relight.h relight_smoothness);
  * --no-rim-lobes without the rim pixels' C'' lent by their neighbours
- * (rnd_opts.no_rim_lobes).
+ * (rnd_opts.no_rim_lobes); --carry-transmissive with the transmissive lobes
+ * turned with the eye's ray (rnd_opts.carry_transmissive, off by default).
  * --judge-views (with --judge): the error budget per judged view over the
  * maps (judge_vb_add: the squared error against the ceiling by part of the
  * map and by pixel class, the foam by part); --judge --env a,b: the judge in
@@ -137,7 +138,7 @@ static const char usage[] =
 	"usage: bench_render [--quick] [--size WxH] [--positions N] [--rotations N]\n"
 	"                    [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]\n"
 	"                    [--env-back all|i,j,...] [--env-bottom all|i,j,...]\n"
-	"                    [--no-footprint-floor] [--no-extrapolation] [--no-rim-lobes] [--no-depth-refine]\n"
+	"                    [--no-footprint-floor] [--no-extrapolation] [--no-rim-lobes] [--carry-transmissive] [--no-depth-refine]\n"
 	"                    [--judge-views]\n"
 	"                    [--all-scenes] [--env a,b,...] [--views i,j,...]\n"
 	"                    [--judge | --no-judge] [--plan FILE]\n"
@@ -204,6 +205,8 @@ int main(int argc, char **argv)
 			g_judge_views = true;
 		else if (!strcmp(argv[i], "--no-rim-lobes"))
 			no_rim_lobes = true;
+		else if (!strcmp(argv[i], "--carry-transmissive"))
+			carry_transmissive = true;
 		else if (!strcmp(argv[i], "--all-scenes"))
 			all_scenes = true;
 		else if ((!strcmp(argv[i], "--rotations") || !strcmp(argv[i], "--positions")) &&
@@ -462,6 +465,7 @@ int main(int argc, char **argv)
 					struct rnd_stats st;
 					rnd_opts_default(&o);
 					o.no_rim_lobes = no_rim_lobes;
+					o.carry_transmissive = carry_transmissive;
 					o.no_depth_refine = no_depth_refine;
 					o.terms = terms[t];
 					if (t == 3)

@@ -408,6 +408,7 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 				struct rnd_stats st;
 				rnd_opts_default(&o);
 				o.no_rim_lobes = no_rim_lobes;
+				o.carry_transmissive = carry_transmissive;
 				o.no_depth_refine = no_depth_refine;
 				if (!rnd_render(&m, &je[e].env, &vc[k].cam, vc[k].tt, &o, &out, NULL, &st, &err)) {
 					struct metrics ct, rcm = { .psnr_db = NAN }, rt;

@@ -33,6 +33,8 @@
 bool no_extrapolation;
 /* --no-rim-lobes: rim pixels without their neighbour's C'' (rnd_opts.no_rim_lobes) */
 bool no_rim_lobes;
+/* --carry-transmissive: transmissive lobes turned with the eye's ray (rnd_opts.carry_transmissive) */
+bool carry_transmissive;
 /* --no-depth-refine: shade at the hull's first hit (rnd_opts.no_depth_refine) */
 bool no_depth_refine;
 

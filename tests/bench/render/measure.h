@@ -26,6 +26,8 @@ struct vcase {
 extern bool no_extrapolation;
 /* --no-rim-lobes: rim pixels without their neighbour's C'' (rnd_opts.no_rim_lobes) */
 extern bool no_rim_lobes;
+/* --carry-transmissive: transmissive lobes turned with the eye's ray (rnd_opts.carry_transmissive) */
+extern bool carry_transmissive;
 /* --no-depth-refine: shade at the hull's first hit (rnd_opts.no_depth_refine) */
 extern bool no_depth_refine;
 
