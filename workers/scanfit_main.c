@@ -361,7 +361,7 @@ int main(int argc, char **argv)
 	struct vt_err err = { "" };
 	int rc;
 
-	/* no stage waits on BLAS threads: their start-up spin was 25-30 % of envmatte's CPU */
+	/* no stage waits on BLAS threads: their start-up spin was 10-30 % of a stage's CPU (lib/blasthreads.h) */
 	blasthreads_park();
 	if (argc >= 2 && (!strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")))
 		return usage(NULL), 0;
