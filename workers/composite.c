@@ -285,10 +285,10 @@ int comp_view(const struct vt_image *alpha, const struct vt_image *em, const str
 				em_unpack(px, &f);
 				comp_lobes(&bd, &f, C);
 				for (int c = 0; c < 3; c++)
-					if (isfinite(px[20 + c]))
-						C[c] += px[20 + c];
-				if (px[18] >= 0 && px[19] >= 0 && isfinite(px[18]) && isfinite(px[19])) {
-					sample(B, px[18], px[19], d);
+					if (isfinite(px[EM_CH_F + c]))
+						C[c] += px[EM_CH_F + c];
+				if (px[EM_CH_DU] >= 0 && px[EM_CH_DV] >= 0 && isfinite(px[EM_CH_DU]) && isfinite(px[EM_CH_DV])) {
+					sample(B, px[EM_CH_DU], px[EM_CH_DV], d);
 					for (int c = 0; c < 3; c++)
 						C[c] += (1 - a) * d[c];
 				}

@@ -8,7 +8,10 @@ const char *const em_channel_names[EM_CHANNELS] = {
 	"g1.aR", "g1.aG", "g1.aB", "g1.u", "g1.v", "g1.smaj", "g1.smin", "g1.theta",
 	"residual", "count", "Du", "Dv", "FR", "FG", "FB",
 };
-
+_Static_assert(EM_CH_LOBE * EM_MAX_LOBES == EM_CH_RESIDUAL && EM_CH_COUNT == EM_CH_RESIDUAL + 1 &&
+		       EM_CH_DU == EM_CH_COUNT + 1 && EM_CH_DV == EM_CH_DU + 1 && EM_CH_F == EM_CH_DV + 1 &&
+		       EM_CH_F + 3 == EM_CHANNELS,
+	       "em_format.h's channel offsets follow em_channel_names");
 
 bool em_lobe_valid(const struct em_lobe *l, double mon_w, double mon_h)
 {
@@ -49,7 +52,7 @@ void em_pack(const struct em_fit *f, float *px)
 	memset(px, 0, EM_CHANNELS * sizeof(float));
 	for (int l = 0; l < f->count && l < EM_MAX_LOBES; l++) {
 		const struct em_lobe *lo = &f->lobe[l];
-		float *q = px + 8 * l;
+		float *q = px + EM_CH_LOBE * l;
 		q[0] = (float)lo->a[0];
 		q[1] = (float)lo->a[1];
 		q[2] = (float)lo->a[2];
@@ -59,29 +62,29 @@ void em_pack(const struct em_fit *f, float *px)
 		q[6] = (float)lo->sigma_minor;
 		q[7] = (float)lo->theta;
 	}
-	for (int i = 0; i < 16; i++)
+	for (int i = 0; i < EM_CH_RESIDUAL; i++)
 		if (!isfinite(px[i]) || fabsf(px[i]) > 1e30f) { /* never write a non-finite matte */
-			memset(px, 0, 16 * sizeof(float));
-			px[16] = isfinite(f->residual) ? (float)f->residual : EM_RESIDUAL_SATURATED;
-			px[17] = 0;
-			px[18] = px[19] = -1;
+			memset(px, 0, EM_CH_RESIDUAL * sizeof(float));
+			px[EM_CH_RESIDUAL] = isfinite(f->residual) ? (float)f->residual : EM_RESIDUAL_SATURATED;
+			px[EM_CH_COUNT] = 0;
+			px[EM_CH_DU] = px[EM_CH_DV] = -1;
 			return;
 		}
-	px[16] = isfinite(f->residual) ? (float)f->residual : (float)EM_RESIDUAL_SATURATED;
-	px[17] = (float)f->count;
-	px[18] = -1;
-	px[19] = -1;
+	px[EM_CH_RESIDUAL] = isfinite(f->residual) ? (float)f->residual : (float)EM_RESIDUAL_SATURATED;
+	px[EM_CH_COUNT] = (float)f->count;
+	px[EM_CH_DU] = -1;
+	px[EM_CH_DV] = -1;
 }
 
 void em_unpack(const float *px, struct em_fit *f)
 {
 	memset(f, 0, sizeof(*f));
-	f->count = (int)px[17];
-	if (f->count < 0 || f->count > EM_MAX_LOBES || !isfinite(px[17]))
+	f->count = (int)px[EM_CH_COUNT];
+	if (f->count < 0 || f->count > EM_MAX_LOBES || !isfinite(px[EM_CH_COUNT]))
 		f->count = 0;
-	f->residual = px[16];
+	f->residual = px[EM_CH_RESIDUAL];
 	for (int l = 0; l < f->count; l++) {
-		const float *q = px + 8 * l;
+		const float *q = px + EM_CH_LOBE * l;
 		struct em_lobe *lo = &f->lobe[l];
 		lo->a[0] = q[0];
 		lo->a[1] = q[1];

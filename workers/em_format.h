@@ -79,8 +79,16 @@ bool em_lobe_valid(const struct em_lobe *l, double mon_w, double mon_h);
 #define EM_CUT_SHARE 0.99
 double em_lobe_share_on(const struct em_lobe *l, double mon_w, double mon_h);
 
-/* The channels of one pixel, in file order (see the top of this header). */
+/* The channels of one pixel, in file order (see the top of this header):
+ * lobe l's 8 at EM_CH_LOBE * l (aR aG aB u v smaj smin theta), then these. */
 #define EM_CHANNELS 23
+#define EM_CH_LOBE 8            /* floats per lobe */
+#define EM_CH_RESIDUAL 16
+#define EM_CH_COUNT 17
+#define EM_CH_DU 18             /* Du, then Dv at EM_CH_DV */
+#define EM_CH_DV 19
+#define EM_CH_F 20              /* FR, FG, FB */
+#define EM_CH_TAIL (EM_CHANNELS - EM_CH_DU) /* Du, Dv, F: what em_pack does not keep */
 extern const char *const em_channel_names[EM_CHANNELS];
 
 /*

@@ -156,7 +156,7 @@ static bool local_direct(const struct run_ctx *c, size_t x, size_t y, double D[2
 			if (c->role[q] != 0)
 				continue;
 			const float *r = img_px(c->res, c->cx + (size_t)xx, c->cy + (size_t)yy);
-			if (r[17] < 1 || !(r[5] < 3))
+			if (r[EM_CH_COUNT] < 1 || !(r[5] < 3))
 				continue;
 			double u = r[3], v = r[4], fx = (double)dx, fy = (double)dy;
 			sx += fx, sy += fy, su += u, sv += v;
@@ -240,8 +240,8 @@ static void fit_slots(void *ctx, size_t begin, size_t end, int thread)
 		if (c->fit_role == 0) { /* background: only where it looks through */
 			em_pack(&f, out);
 			if (f.count) {
-				out[18] = (float)f.lobe[0].u;
-				out[19] = (float)f.lobe[0].v;
+				out[EM_CH_DU] = (float)f.lobe[0].u;
+				out[EM_CH_DV] = (float)f.lobe[0].v;
 			}
 			/* keep the lobe in the channels for the neighbours, flagged by count */
 		} else {
@@ -252,15 +252,15 @@ static void fit_slots(void *ctx, size_t begin, size_t end, int thread)
 					memcpy(c->size_q + gp * EM_SIZEQ, f.size_q, sizeof(f.size_q));
 			}
 			if (haveD) {
-				out[18] = (float)D[0];
-				out[19] = (float)D[1];
+				out[EM_CH_DU] = (float)D[0];
+				out[EM_CH_DV] = (float)D[1];
 			} else if (!f.count) {
-				out[18] = out[19] = -2; /* no response: not looking at this monitor */
+				out[EM_CH_DU] = out[EM_CH_DV] = -2; /* no response: not looking at this monitor */
 			}
 		}
 		if (c->black)
 			for (int ch = 0; ch < 3; ch++)
-				out[20 + ch] = c->black[gp * 3 + ch];
+				out[EM_CH_F + ch] = c->black[gp * 3 + ch];
 	}
 out:
 	free(y);
@@ -282,13 +282,13 @@ static void global_direct(struct vt_image *res, const struct vt_image *alpha,
 		size_t m = 0;
 		for (size_t p = 0; p < W * H; p++) {
 			const float *r = res->data + p * EM_CHANNELS;
-			if (!is_bg[p] || r[17] < 1 || !(r[18] >= 0))
+			if (!is_bg[p] || r[EM_CH_COUNT] < 1 || !(r[EM_CH_DU] >= 0))
 				continue;
 			double x = (double)(p % W) * sx - 1, y = (double)(p / W) * sy - 1;
 			double t[NT] = { 1, x, y, x * x, x * y, y * y, x * x * x, x * x * y, x * y * y,
 					 y * y * y };
 			if (pass) {
-				double eu = r[18], ev = r[19];
+				double eu = r[EM_CH_DU], ev = r[EM_CH_DV];
 				for (int i = 0; i < NT; i++)
 					eu -= coef[0][i] * t[i], ev -= coef[1][i] * t[i];
 				if (eu * eu + ev * ev > 9)
@@ -297,8 +297,8 @@ static void global_direct(struct vt_image *res, const struct vt_image *alpha,
 			for (int i = 0; i < NT; i++) {
 				for (int j = 0; j < NT; j++)
 					M[i][j] += t[i] * t[j];
-				M[i][NT] += t[i] * r[18];
-				M[i][NT + 1] += t[i] * r[19];
+				M[i][NT] += t[i] * r[EM_CH_DU];
+				M[i][NT + 1] += t[i] * r[EM_CH_DV];
 			}
 			m++;
 		}
@@ -334,7 +334,7 @@ static void global_direct(struct vt_image *res, const struct vt_image *alpha,
 	}
 	for (size_t p = 0; p < W * H; p++) {
 		float *r = res->data + p * EM_CHANNELS;
-		if (is_bg[p] || r[18] != -1)
+		if (is_bg[p] || r[EM_CH_DU] != -1)
 			continue; /* known, or -2: the pixel sees no sweep */
 		if (alpha && alpha->data[p * alpha->channels] >= 1.0f)
 			continue;
@@ -345,8 +345,8 @@ static void global_direct(struct vt_image *res, const struct vt_image *alpha,
 		for (int i = 0; i < NT; i++)
 			u += coef[0][i] * t[i], v += coef[1][i] * t[i];
 		if (isfinite(u) && isfinite(v) && u >= 0 && v >= 0) {
-			r[18] = (float)u;
-			r[19] = (float)v;
+			r[EM_CH_DU] = (float)u;
+			r[EM_CH_DV] = (float)v;
 		}
 	}
 }
@@ -655,8 +655,8 @@ static void count_chunk(const struct run_ctx *c, struct em_stats *st)
 			st->n_background++;
 		} else {
 			st->n_object++;
-			st->lobes[(int)r[17] > 2 ? 2 : (int)r[17]]++;
-			st->n_saturated += r[16] == (float)EM_RESIDUAL_SATURATED;
+			st->lobes[(int)r[EM_CH_COUNT] > 2 ? 2 : (int)r[EM_CH_COUNT]]++;
+			st->n_saturated += r[EM_CH_RESIDUAL] == (float)EM_RESIDUAL_SATURATED;
 			struct em_fit f;
 			em_unpack(r, &f);
 			for (int l = 0; l < f.count; l++) {
@@ -767,7 +767,7 @@ static void footprint_sizes(struct vt_image *res, const unsigned char *size_free
 			double svv = (J[0][1] * J[0][1] + J[1][1] * J[1][1]) / 12;
 			double suv = (J[0][0] * J[0][1] + J[1][0] * J[1][1]) / 12;
 			double xp[EMS_LOBE_PARAMS];
-			float *px = img_px(res, x, y), keep[5];
+			float *px = img_px(res, x, y), keep[EM_CH_TAIL];
 			struct em_fit f;
 			em_unpack(px, &f);
 			em_params_from_cov(suu, svv, suv, xp);
@@ -782,9 +782,9 @@ static void footprint_sizes(struct vt_image *res, const unsigned char *size_free
 			     !em_size_accept(size_q + (y * W + x) * EM_SIZEQ, suu, svv, suv)))
 				continue;
 			f.lobe[0] = l;
-			memcpy(keep, px + 18, sizeof(keep));
+			memcpy(keep, px + EM_CH_DU, sizeof(keep));
 			em_pack(&f, px);
-			memcpy(px + 18, keep, sizeof(keep));
+			memcpy(px + EM_CH_DU, keep, sizeof(keep));
 		}
 }
 
@@ -803,10 +803,11 @@ static void clear_background(struct vt_image *result, const struct vt_image *alp
 	for (size_t p = 0; p < W * H; p++)
 		if (is_bg[p]) {
 			float *r = result->data + p * EM_CHANNELS;
-			float du = r[18], dv = r[19], f0 = r[20], f1 = r[21], f2 = r[22];
+			float keep[EM_CH_TAIL];
 			struct em_fit f = { 0 };
+			memcpy(keep, r + EM_CH_DU, sizeof(keep));
 			em_pack(&f, r);
-			r[18] = du, r[19] = dv, r[20] = f0, r[21] = f1, r[22] = f2;
+			memcpy(r + EM_CH_DU, keep, sizeof(keep));
 		}
 }
 
