@@ -29,6 +29,7 @@
 
 #include "daemon/spool.h"
 #include "lib/atomic_file.h"
+#include "lib/blasthreads.h"
 #include "lib/capture_set.h"
 #include "lib/cliarg.h"
 #include "lib/exrio.h"
@@ -1114,6 +1115,9 @@ int main(int argc, char **argv)
 	const char *cmd;
 	int rc;
 
+	/* the simulator's threads are its own (lib/parallel.h): OpenBLAS's idle
+	 * ones would spin beside them for their first 0.1 s (lib/blasthreads.h) */
+	blasthreads_park();
 	if (argc < 2 || !strcmp(argv[1], "--help") || !strcmp(argv[1], "-h")) {
 		usage(argc < 2 ? stderr : stdout);
 		return argc < 2 ? 2 : 0;
