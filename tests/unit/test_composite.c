@@ -268,9 +268,9 @@ static void test_view(void)
 			f.lobe[0] = (struct em_lobe){ { 0.5, 0.5, 0.5 }, 3.5, 2.5, 0.1, 0.1, 0 };
 		}
 		em_pack(&f, px);
-		px[18] = (float)(p % 4) * 4 + 0.5f;
-		px[19] = 4.5f;
-		px[20] = 0.01f;
+		px[EM_CH_DU] = (float)(p % 4) * 4 + 0.5f;
+		px[EM_CH_DV] = 4.5f;
+		px[EM_CH_F] = 0.01f;
 		alpha.data[2 * p] = p == 1 ? 0.75f : 0.0f;
 	}
 	em.data[5 * EM_CHANNELS + 18] = -1; /* D unknown */

@@ -743,19 +743,19 @@ static void test_run_ring(void)
 	CHECK(st.n_object == 1 && st.n_blocks == 2);
 	CHECK(blocks.data[0] == 1 && blocks.data[1] == 1 && blocks.data[2] == 0);
 	const float *px = img_px(&res, 8, 3); /* background, across the block edge */
-	CHECK_NEAR(px[18], l.u, 0.5);
-	CHECK_NEAR(px[19], l.v, 0.5);
+	CHECK_NEAR(px[EM_CH_DU], l.u, 0.5);
+	CHECK_NEAR(px[EM_CH_DV], l.v, 0.5);
 	/* the file: pixels of the block not stored are without data */
 	CHECK_OK(fitio_write_envmatte(out, &res, &blocks, NULL, &err));
 	CHECK_OK(fitio_read_envmatte(out, &back, NULL, &err));
 	CHECK(back.width == W && back.height == H);
-	CHECK_NEAR(img_px(&back, 8, 3)[18], l.u, 0.5);
+	CHECK_NEAR(img_px(&back, 8, 3)[EM_CH_DU], l.u, 0.5);
 	struct em_fit f;
 	em_unpack(img_px(&back, 7, 3), &f);
 	CHECK(f.count == 1);
 	px = img_px(&back, 20, 3);
 	em_unpack(px, &f);
-	CHECK(f.count == 0 && px[18] == -1 && px[19] == -1);
+	CHECK(f.count == 0 && px[EM_CH_DU] == -1 && px[EM_CH_DV] == -1);
 	img_free(&back);
 	img_free(&alpha);
 	img_free(&res);
@@ -781,7 +781,7 @@ static void test_read_old_matte(void)
 	img_alloc(&em, W, H, EM_CHANNELS, NULL);
 	for (size_t p = 0; p < W * H; p++) {
 		em_pack(&f, em.data + p * EM_CHANNELS);
-		em.data[p * EM_CHANNELS + 18] = (float)p; /* Du: a pixel's own value */
+		em.data[p * EM_CHANNELS + EM_CH_DU] = (float)p; /* a pixel's own Du */
 	}
 	char path[1200];
 	snprintf(path, sizeof(path), "%s/envmatte.exr", dir);
