@@ -463,10 +463,7 @@ int main(int argc, char **argv)
 					struct vt_image out = { 0 }, ral = { 0 };
 					struct rnd_opts o;
 					struct rnd_stats st;
-					rnd_opts_default(&o);
-					o.no_rim_lobes = no_rim_lobes;
-					o.carry_transmissive = carry_transmissive;
-					o.no_depth_refine = no_depth_refine;
+					bench_rnd_opts(&o);
 					o.terms = terms[t];
 					if (t == 3)
 						o.em_monitors = 1u << RIG_BACK;

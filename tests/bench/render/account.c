@@ -45,10 +45,7 @@ int render_parts(struct rnd_model *m, const struct vt_image *env0, const uint8_t
 		struct vt_image masked = { 0 }, out = { 0 };
 		struct env_map em;
 		struct rnd_opts o;
-		rnd_opts_default(&o);
-		o.no_rim_lobes = no_rim_lobes;
-		o.carry_transmissive = carry_transmissive;
-		o.no_depth_refine = no_depth_refine;
+		bench_rnd_opts(&o);
 		o.term_out = &ls->term[p];
 		if ((rc = cov_mask_map(env0, label, 1u << p, &masked, err)))
 			break;

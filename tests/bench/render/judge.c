@@ -406,10 +406,7 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 			    !sum_parts(&tparts, jc.covered, &ceil) && !box_mask(w, h, box, &mask)) {
 				struct rnd_opts o;
 				struct rnd_stats st;
-				rnd_opts_default(&o);
-				o.no_rim_lobes = no_rim_lobes;
-				o.carry_transmissive = carry_transmissive;
-				o.no_depth_refine = no_depth_refine;
+				bench_rnd_opts(&o);
 				if (!rnd_render(&m, &je[e].env, &vc[k].cam, vc[k].tt, &o, &out, NULL, &st, &err)) {
 					struct metrics ct, rcm = { .psnr_db = NAN }, rt;
 					struct judge_acc *ja = &acc[e][!strcmp(vc[k].kind, "novel")];

@@ -38,6 +38,14 @@ bool carry_transmissive;
 /* --no-depth-refine: shade at the hull's first hit (rnd_opts.no_depth_refine) */
 bool no_depth_refine;
 
+void bench_rnd_opts(struct rnd_opts *o)
+{
+	rnd_opts_default(o);
+	o->no_rim_lobes = no_rim_lobes;
+	o->carry_transmissive = carry_transmissive;
+	o->no_depth_refine = no_depth_refine;
+}
+
 /* Process CPU seconds (all threads): the machine is shared, so wall time alone misleads. */
 double cpu_s(void)
 {

@@ -30,6 +30,8 @@ extern bool no_rim_lobes;
 extern bool carry_transmissive;
 /* --no-depth-refine: shade at the hull's first hit (rnd_opts.no_depth_refine) */
 extern bool no_depth_refine;
+/* The renderer's defaults with the three switches above: every render the bench judges. */
+void bench_rnd_opts(struct rnd_opts *o);
 
 double cpu_s(void);
 bool exists(const char *p);
