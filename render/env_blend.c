@@ -26,7 +26,6 @@ static void view_taps(const struct rnd_blend_frame *f, int monitor, struct vec3 
 	struct vec3 vj = v3_norm(v3_sub(p, v->cam.center)), ve = v3_norm(v3_sub(p, f->eye));
 	struct rnd_classify_ctx cx;
 	rnd_classify_begin(v, monitor, p, n, vj, ve, &cx);
-	cx.carry_t = f->carry_transmissive;
 	t->view = vi;
 	t->nt = 0;
 	t->full = full;
@@ -81,17 +80,44 @@ static void set_quats(struct rnd_tap_set *t)
 }
 
 /*
+ * rnd_opts.carry_transmissive: whether a blended transmissive lobe of
+ * direction c is turned by the least rotation that takes a (the views' rays
+ * to p, averaged as its direction was) to b (the eye's ray): the views
+ * interpolate the directions they span (direction_weights), and what is left
+ * of the eye's ray is carried as through a window, which a bundle is when it
+ * follows its ray: its deviation from a along the turn is less than the turn
+ * itself. A bundle bent further than that in the plane of the turn (thick
+ * glass, an internal reflection: the beer's base, whose exit elevation flips
+ * between views) keeps its measured direction. The scale is the turn: no
+ * constant.
+ */
+static bool window_turn(struct vec3 c, struct vec3 a, struct vec3 b)
+{
+	struct vec3 t = v3_sub(b, v3_scale(a, v3_dot(a, b)));
+	double tl = v3_len(t);
+	if (!(tl > 1e-12))
+		return false;
+	return fabs(atan2(v3_dot(c, t) / tl, v3_dot(c, a))) < atan2(tl, v3_dot(a, b));
+}
+
+/*
  * The map's light through the blended lobe: centre c (a weighted sum of the
  * taps' centres), its frame the weighted mean of the taps' frames q (its
- * major axis made normal to c), widths s_major, s_minor; into e.
+ * major axis made normal to c), widths s_major, s_minor; turned from
+ * turn[0] to turn[1] when turn is not NULL (window_turn); into e.
  */
 static void blended_gauss(const struct rnd_blend_frame *f, struct vec3 c, const struct quat *q,
-			  const double *qw, int nq, double s_major, double s_minor, double e[3])
+			  const double *qw, int nq, double s_major, double s_minor, const struct vec3 *turn,
+			  double e[3])
 {
 	c = v3_norm(c);
 	struct quat qm = nq == 1 ? q[0] : q_weighted_mean(q, qw, nq);
 	struct mat3 fm = q_to_m3(qm);
 	struct vec3 mj = v3(fm.m[0][0], fm.m[1][0], fm.m[2][0]);
+	if (turn) {
+		c = v3_norm(rnd_turn(turn[0], turn[1], c));
+		mj = rnd_turn(turn[0], turn[1], mj);
+	}
 	mj = v3_sub(mj, v3_scale(c, v3_dot(mj, c)));
 	if (v3_len(mj) < 1e-9) {
 		struct vec3 b2;
@@ -119,6 +145,7 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 	const bool *have[MAX_TAPS];
 	const struct quat *tq[MAX_TAPS];
 	double tw[MAX_TAPS];
+	struct vec3 ray[MAX_TAPS]; /* the tap's view's ray to p (carry_transmissive) */
 	size_t nt = 0;
 
 	rgb[0] = rgb[1] = rgb[2] = 0;
@@ -136,6 +163,8 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 			lob[nt] = t->lob[k];
 			have[nt] = t->have[k];
 			tq[nt] = t->q[k];
+			if (f->carry_transmissive)
+				ray[nt] = v3_norm(v3_sub(p, f->m->view[vi[j]].cam.center));
 			tw[nt++] = w[j] * t->bw[k] * (1 - t->gd[k]);
 		}
 	}
@@ -143,7 +172,8 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 	for (int slot = 0; slot < RND_CLASS_SLOTS; slot++) {
 		int cls = slot & 1;
 		double a[3] = { 0, 0, 0 }, wsum = 0, smaj = 0, smin = 0;
-		struct vec3 c = v3(0, 0, 0);
+		struct vec3 c = v3(0, 0, 0), turn[2] = { v3(0, 0, 0), v3(0, 0, 0) };
+		bool carry = cls == 1 && f->carry_transmissive;
 		struct quat q[MAX_TAPS];
 		double qw[MAX_TAPS];
 		int nq = 0;
@@ -155,6 +185,8 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 			for (int k = 0; k < 3; k++)
 				a[k] += tw[j] * l->a[k];
 			c = v3_madd(c, l->c, tw[j] * fmax(lum, 1e-12));
+			if (carry)
+				turn[0] = v3_madd(turn[0], ray[j], tw[j] * fmax(lum, 1e-12));
 			smaj += tw[j] * l->s_major;
 			smin += tw[j] * l->s_minor;
 			wsum += tw[j];
@@ -164,7 +196,12 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
 			continue;
 		double e[3];
-		blended_gauss(f, c, q, qw, nq, smaj / wsum, smin / wsum, e);
+		if (carry) {
+			turn[0] = v3_norm(turn[0]);
+			turn[1] = v3_norm(v3_sub(p, f->eye));
+			carry = window_turn(v3_norm(c), turn[0], turn[1]);
+		}
+		blended_gauss(f, c, q, qw, nq, smaj / wsum, smin / wsum, carry ? turn : NULL, e);
 		for (int k = 0; k < 3; k++) {
 			rgb[k] += a[k] * e[k];
 			if (cls_rgb)
@@ -372,9 +409,11 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 		int nq = 0;
 		/* a transmissive lobe across monitors: its direction with linear precision over its views */
 		double vw[ULR_MAX_K] = { 0 }, fac[ULR_MAX_K];
+		bool carry = slot >= JOINT_T && !per_monitor && f->carry_transmissive;
+		struct vec3 turn[2] = { v3(0, 0, 0), v3(0, 0, 0) };
 		for (size_t j = 0; j < nv; j++)
 			fac[j] = 1;
-		if (slot >= JOINT_T && !per_monitor && !f->carry_transmissive) {
+		if (slot >= JOINT_T && !per_monitor) {
 			for (size_t j = 0; j < nj; j++)
 				if (jt[j].slot == slot)
 					vw[jt[j].view] += jt[j].tw * fmax(jt[j].l->a[0] + jt[j].l->a[1] + jt[j].l->a[2], 1e-12);
@@ -398,6 +437,9 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 				am[jt[j].mo][k] += tw * l->a[k];
 			}
 			c = v3_madd(c, l->c, fac[jt[j].view] * tw * fmax(lum, 1e-12));
+			if (carry)
+				turn[0] = v3_madd(turn[0], v3_norm(v3_sub(p, f->m->view[vi[jt[j].view]].cam.center)),
+						  fac[jt[j].view] * tw * fmax(lum, 1e-12));
 			smaj += tw * l->s_major;
 			smin += tw * l->s_minor;
 			wsum += tw;
@@ -407,7 +449,12 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
 			continue;
 		double ev[3];
-		blended_gauss(f, c, q, qw, nq, smaj / wsum, smin / wsum, ev);
+		if (carry) {
+			turn[0] = v3_norm(turn[0]);
+			turn[1] = v3_norm(v3_sub(p, f->eye));
+			carry = window_turn(v3_norm(c), turn[0], turn[1]);
+		}
+		blended_gauss(f, c, q, qw, nq, smaj / wsum, smin / wsum, carry ? turn : NULL, ev);
 		/* each monitor's term gets the part of the lobe's light its lobes brought */
 		for (int mo = 0; mo < 2; mo++)
 			for (int k = 0; k < 3; k++)

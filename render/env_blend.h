@@ -76,7 +76,9 @@ void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct ve
  * env_blend.c one_bundle) is one bundle and one lobe between them, its light
  * shared between e[RIG_BACK] and e[RIG_BOTTOM] by the amplitudes each
  * brought; transmissive directions are blended with linear precision over
- * the views that hold the lobe (env_blend.c direction_weights). per_monitor:
+ * the views that hold the lobe (env_blend.c direction_weights), then, with
+ * f->carry_transmissive, turned on to the eye's ray where it is seen through
+ * a window (env_blend.c window_turn). per_monitor:
  * rnd_blend_term's blend per monitor (before/after comparisons). Only
  * monitors in mons. tc: both monitors' tap caches.
  */

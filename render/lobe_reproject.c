@@ -233,16 +233,12 @@ void rnd_classify_begin(const struct rnd_view *v, int monitor, struct vec3 p, st
 	c->vj = vj;
 	c->ve = ve;
 	c->k_set = false;
-	c->carry_t = false;
 }
 
-/* A transmissive lobe measured along view ray vj turned by the least rotation that takes vj to the eye's ray ve. */
-static void carry_transmitted(struct vec3 vj, struct vec3 ve, struct rlobe *r)
+struct vec3 rnd_turn(struct vec3 a, struct vec3 b, struct vec3 x)
 {
-	struct rnd_carry k = { .a = vj, .b = ve, .cab = v3_dot(vj, ve), .w = v3_cross(vj, ve) };
-	if (k.cab >= 1 - 1e-15)
-		return;
-	carry_major(&k, v3_norm(carry_rotate(&k, r->c)), r);
+	struct rnd_carry k = { .a = a, .b = b, .cab = v3_dot(a, b), .w = v3_cross(a, b) };
+	return k.cab >= 1 - 1e-15 ? x : carry_rotate(&k, x);
 }
 
 void rnd_lobe_classify(struct rnd_classify_ctx *c, size_t x, size_t y, bool full,
@@ -280,8 +276,6 @@ void rnd_lobe_classify(struct rnd_classify_ctx *c, size_t x, size_t y, bool full
 				reproject_table(tl, p, d, &r);
 				if (carried)
 					carry_major(&c->k, cc, &r);
-				if (cls == 1 && c->carry_t)
-					carry_transmitted(c->vj, c->ve, &r);
 			} else {
 				for (int q = 0; q < 3; q++)
 					r.a[q] = tl->a[q];
@@ -295,8 +289,6 @@ void rnd_lobe_classify(struct rnd_classify_ctx *c, size_t x, size_t y, bool full
 		int cls = v3_dot(r.c, n) >= 0 ? 0 : 1; /* phi <= 90 deg: reflective */
 		if (cls == 0 && !carry_reflected(&c->fr, p, n, c->vj, c->ve, &r))
 			continue; /* its light is C''s now */
-		if (cls == 1 && c->carry_t)
-			carry_transmitted(c->vj, c->ve, &r);
 		put_lobe(&r, cls, out, have);
 	}
 }

@@ -50,7 +50,6 @@ struct rnd_classify_ctx {
 	struct vec3 p, n, vj, ve;
 	struct rnd_carry k;
 	bool k_set;
-	bool carry_t; /* transmissive lobes carried from vj to ve (rnd_opts.carry_transmissive); false from begin */
 };
 
 /* vj, ve: the unit rays from the view's camera and from the eye to p. */
@@ -67,6 +66,9 @@ void rnd_classify_begin(const struct rnd_view *v, int monitor, struct vec3 p, st
  */
 void rnd_lobe_classify(struct rnd_classify_ctx *c, size_t x, size_t y, bool full,
 		       struct rlobe out[RND_CLASS_SLOTS], bool have[RND_CLASS_SLOTS]);
+
+/* x turned by the least rotation that takes unit a to unit b (x itself when they are opposite). */
+struct vec3 rnd_turn(struct vec3 a, struct vec3 b, struct vec3 x);
 
 /* The rotation taking the lobe frame's axes to (c, major). */
 struct quat rnd_lobe_frame_quat(struct vec3 c, struct vec3 mj);

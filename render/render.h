@@ -257,19 +257,26 @@ struct rnd_opts {
 	bool per_monitor_lobes;         /* transmissive lobes blended per monitor, not across the
 					 * two (env_blend.h rnd_blend_joint), for before/after
 					 * comparisons */
-	bool carry_transmissive;        /* a transmissive lobe turned with the ray, by the least
-					 * rotation that takes its view's ray to the eye's (a
-					 * window's lobe is then the eye's ray continued), and
-					 * blended with the views' weights (no linear-precision
-					 * directions). Off by default: measured on the demo scan
-					 * (24-frame orbit, 128x128, PSNR over the object box,
-					 * off -> on): bands 14.15 -> 15.57 dB (every frame up,
-					 * min 12.18 -> 14.53), sunset 24.29 -> 24.85 (frame 20
-					 * 11.33 -> 25.64: camera 0's lobe through the empty glass
+	bool carry_transmissive;        /* a transmissive lobe's direction blended with linear
+					 * precision as without, then turned by the least rotation
+					 * that takes the views' rays (averaged as the direction
+					 * was) to the eye's: what of the eye's ray the views do
+					 * not span is carried as through a window (the lobe the
+					 * eye's ray continued), but only where the lobe follows
+					 * its ray: its deviation from the views' ray along the
+					 * turn is less than the turn (env_blend.c window_turn; a
+					 * bundle bent further, thick glass or an internal
+					 * reflection, keeps its direction). Off by default (the
+					 * judge over the four scenes: README). Demo orbit (24
+					 * frames, 128x128, PSNR over the object box, off -> on):
+					 * bands 14.15 -> 15.54 dB, sunset 24.29 -> 25.32 (frame 20
+					 * 11.33 -> 22.31: camera 0's lobe through the empty glass
 					 * above the foam held the horizon's sun for an eye 15 deg
-					 * up), city 23.17 -> 23.08; sunset frames 1 and 17 lose
-					 * 2.3 dB (the thick base's glint). scanrender
-					 * --carry-transmissive */
+					 * up; no frame loses more than 0.25 dB), city 23.17 ->
+					 * 23.19. Every lobe turned, without linear precision
+					 * (the first version): 15.57 / 24.85 / 23.08, sunset
+					 * frames 1 and 17 -2.3 dB at the thick base, whose exit
+					 * direction flips. scanrender --carry-transmissive */
 };
 
 void rnd_opts_default(struct rnd_opts *o);

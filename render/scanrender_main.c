@@ -70,8 +70,8 @@ static void usage(FILE *f)
 		"         [--distance MM (650)] [--size WxH (512x512)] [--frame K (one frame:\n"
 		"         a cluster task, etc/slurm/orbit.sbatch)]\n"
 		"         [--exr (frames as EXR)]\n"
-		"  common: --threads N, --carry-transmissive (transmissive lobes turned with the\n"
-		"          eye's ray, render.h rnd_opts.carry_transmissive)\n");
+		"  common: --threads N, --carry-transmissive (transmissive lobes seen through a\n"
+		"          window turned with the eye's ray, render.h rnd_opts.carry_transmissive)\n");
 }
 
 enum { O_ENV = 1, O_POSE, O_ORBIT, O_SIZE, O_FOV, O_TT, O_TERMS, O_OUT, O_AOUT, O_FRAMES,

@@ -93,7 +93,8 @@
  * directions no light cell holds (render/relight.h relight_smoothness);
  * --no-rim-lobes without the rim pixels' C'' lent by their neighbours
  * (rnd_opts.no_rim_lobes); --carry-transmissive with the transmissive lobes
- * turned with the eye's ray (rnd_opts.carry_transmissive, off by default).
+ * seen through a window turned with the eye's ray (rnd_opts.carry_transmissive,
+ * off by default).
  * --judge-views (with --judge): the error budget per judged view over the
  * maps (judge_vb_add: the squared error against the ceiling by part of the
  * map and by pixel class, the foam by part); --judge --env a,b: the judge in

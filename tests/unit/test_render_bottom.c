@@ -272,28 +272,69 @@ static void set_cam0_back(double frac)
 }
 
 /* Where the ray of pixel (x, y) of view vw meets its monitor's plane (monitor px). */
-static void window_px(const struct rnd_view *vw, int monitor, size_t x, size_t y, double *u, double *v)
+/* Where the line o + t d meets the view's monitor, in monitor pixels. */
+static void monitor_px(const struct rnd_view *vw, int monitor, struct vec3 o, struct vec3 d, double *u, double *v)
 {
 	struct vec3 org = monitor == RIG_BOTTOM ? vw->bot_origin : vw->mon_origin;
 	struct vec3 mu = monitor == RIG_BOTTOM ? vw->bot_u : vw->mon_u;
 	struct vec3 mv = monitor == RIG_BOTTOM ? vw->bot_v : vw->mon_v;
 	double pitch = monitor == RIG_BOTTOM ? vw->bot_pitch_mm : vw->mon_pitch_mm;
-	struct vec3 o, d, nm = v3_cross(mu, mv);
-	rig_camera_ray(&vw->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+	struct vec3 nm = v3_cross(mu, mv);
 	double t = v3_dot(v3_sub(org, o), nm) / v3_dot(d, nm);
 	struct vec3 q = v3_sub(v3_madd(o, d, t), org);
 	*u = v3_dot(q, mu) / pitch;
 	*v = v3_dot(q, mv) / pitch;
 }
 
+static void window_px(const struct rnd_view *vw, int monitor, size_t x, size_t y, double *u, double *v)
+{
+	struct vec3 o, d;
+	rig_camera_ray(&vw->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+	monitor_px(vw, monitor, o, d, u, v);
+}
+
+/*
+ * A bundle bent by a flat internal reflection (the beer's thick base, whose
+ * exit elevation flips between views): a ray d leaves the sphere as d
+ * mirrored in a plane tilted MIRROR_DEG from the horizontal, so camera 0's
+ * rays leave 2 MIRROR_DEG above themselves, and an eye's ray lower by E
+ * leaves E higher still.
+ */
+#define MIRROR_DEG 10.0
+static struct vec3 mirrored(struct vec3 d)
+{
+	struct vec3 m = v3(0, -sin(MIRROR_DEG * DEG), cos(MIRROR_DEG * DEG));
+	return v3_sub(d, v3_scale(m, 2 * v3_dot(d, m)));
+}
+
+/* Camera 0's lobe at pixel (x, y) of view vw through the mirror: false when it misses the monitor. */
+static bool mirror_px(const struct rnd_view *vw, size_t x, size_t y, double *u, double *v)
+{
+	struct vec3 o, d;
+	struct geom_shape sh;
+	struct geom_hit h;
+	rig_camera_ray(&vw->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+	geom_sphere(&sh, C0, R0);
+	if (!geom_intersect(&sh, o, d, 0, INFINITY, false, &h))
+		return false;
+	monitor_px(vw, RIG_BACK, v3_madd(o, d, h.t), mirrored(d), u, v);
+	return *u >= 0 && *u <= vw->mon_w_px && *v >= 0 && *v <= vw->mon_h_px;
+}
+
+enum mattes { MATTES_SETUP, MATTES_WINDOW, MATTES_MIRROR };
+
 /*
  * The mattes of a window (light passes straight through): camera 0's back
  * matte and cameras 4 and 5's bottom ones get on every covered pixel one lobe
- * of amplitude alpha where the pixel's ray meets the monitor. window = false:
- * camera 0 without a matte, the bottom mattes as setup() made them.
+ * of amplitude alpha where the pixel's ray meets the monitor. MATTES_MIRROR:
+ * camera 0's back matte at position 0 holds the lobes through the mirror
+ * (mirrored) and every other matte is empty, so that one view holds all the
+ * light, as at the beer's base. MATTES_SETUP: camera 0 without a matte, the
+ * bottom mattes as setup() made them.
  */
-static void set_window(bool window)
+static void set_mattes(enum mattes kind)
 {
+	bool window = kind != MATTES_SETUP;
 	double lu, lv;
 	bottom_px(200, 0, &lu, &lv);
 	for (size_t v = 0; v < model.n_views; v++) {
@@ -318,6 +359,9 @@ static void set_window(bool window)
 					f.lobe[0].a[0] = f.lobe[0].a[1] = f.lobe[0].a[2] = a;
 					f.lobe[0].theta = 0;
 				}
+				if (kind == MATTES_MIRROR &&
+				    (mo != RIG_BACK || vw->pos != 0 || !mirror_px(vw, i % W, i / W, &f.lobe[0].u, &f.lobe[0].v)))
+					f.count = 0;
 			}
 			em_pack(&f, em->data + EM_CHANNELS * i);
 		}
@@ -444,7 +488,7 @@ static void test_relight_skip_bottom(void)
  * bright source behind the object at camera 0's direction was pasted at
  * camera 0's weight onto every view up to camera 4 (the demo's sunset orbit,
  * frames 19-22: the sun as a vertical line through the beer, C'' 14-58
- * against the truth's 0.14). The mattes of a window (set_window: camera 0's
+ * against the truth's 0.14). The mattes of a window (set_mattes: camera 0's
  * on the back monitor, cameras 4 and 5's on the bottom one, each pixel's ray
  * continued); the map a "sun" of radiance 100 within 5 deg of camera 0's
  * view direction, 0 elsewhere. Camera 0 itself catches it (alpha L, its own
@@ -490,7 +534,7 @@ static void test_cross_monitor_bundle(void)
 	struct vec3 dn = v3_cross(f, r);
 	mid.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
 	memset(mid.dist, 0, sizeof(mid.dist));
-	set_window(true);
+	set_mattes(MATTES_WINDOW);
 	double own0 = mean_cpp(&env, 0, 0, 0, &n);
 	CHECK(n > 50);
 	double joint = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
@@ -498,7 +542,7 @@ static void test_cross_monitor_bundle(void)
 	per_monitor = true;
 	double pm = mean_cpp_cam(&env, &mid, 0, 0, NULL, &n);
 	per_monitor = false;
-	set_window(false);
+	set_mattes(MATTES_SETUP);
 	printf("  sun behind the object: camera 0 %.3g; halfway to camera 4 %.3g (lobes per monitor %.3g)\n",
 	       own0, joint, pm);
 	CHECK(own0 > 50);
@@ -509,7 +553,7 @@ static void test_cross_monitor_bundle(void)
 
 /*
  * The direction of a transmissive lobe between views has linear precision
- * (env_blend.c direction_weights): through a window (set_window) every
+ * (env_blend.c direction_weights): through a window (set_mattes) every
  * view's lobe is its own ray continued, so at any pose C'' is alpha times the
  * map along the pose's own ray. Pose: a quarter of the way from camera 0 up
  * to camera 4 (10 deg above camera 0, 30 below camera 4), where ULR's weights
@@ -519,28 +563,24 @@ static void test_cross_monitor_bundle(void)
  * the fully covered pixels 7.0 % with linear precision (the ridge keeps part
  * of the ULR weights' bias), 39.8 % with the ULR weights alone.
  */
-static double window_error(bool carry, size_t *n_out)
+/* The map exp(k z) of the direction (lab frame): a ramp in elevation. */
+static int ramp_env(struct env_map *env, double k)
 {
-	struct env_map env;
-	struct vt_image img, out = { 0 }, al = { 0 };
-	struct rnd_opts o;
-	struct vt_err err = { "" };
-	if (img_alloc(&img, 512, 256, 3, NULL)) {
-		CHECK(0);
-		*n_out = 0;
-		return NAN;
-	}
+	struct vt_image img;
+	if (img_alloc(&img, 512, 256, 3, NULL))
+		return -1;
 	for (size_t y = 0; y < 256; y++)
 		for (size_t x = 0; x < 512; x++)
 			for (int c = 0; c < 3; c++)
-				img_px(&img, x, y)[c] = (float)exp(8 * cos(((double)y + 0.5) / 256 * VT_PI));
-	int rc = env_init(&env, &img, NULL);
+				img_px(&img, x, y)[c] = (float)exp(k * cos(((double)y + 0.5) / 256 * VT_PI));
+	int rc = env_init(env, &img, NULL);
 	img_free(&img);
-	if (rc) {
-		CHECK(0);
-		*n_out = 0;
-		return NAN;
-	}
+	return rc;
+}
+
+/* A pose a quarter of the way from camera 0 up to camera 4, looking at the sphere as camera 0 does. */
+static struct rig_camera quarter_pose(void)
+{
 	struct rig_camera c0 = model.rig.cam[0], c4 = model.rig.cam[4], q;
 	rig_camera_resize(&c0, W, H, NULL);
 	rig_camera_resize(&c4, W, H, NULL);
@@ -550,7 +590,22 @@ static double window_error(bool carry, size_t *n_out)
 	struct vec3 dn = v3_cross(f, r);
 	q.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
 	memset(q.dist, 0, sizeof(q.dist));
-	set_window(true);
+	return q;
+}
+
+static double window_error(bool carry, size_t *n_out)
+{
+	struct env_map env;
+	struct vt_image out = { 0 }, al = { 0 };
+	struct rnd_opts o;
+	struct vt_err err = { "" };
+	if (ramp_env(&env, 8)) {
+		CHECK(0);
+		*n_out = 0;
+		return NAN;
+	}
+	struct rig_camera q = quarter_pose();
+	set_mattes(MATTES_WINDOW);
 	rnd_opts_default(&o);
 	o.terms = RND_TERM_ENVMATTE;
 	o.carry_transmissive = carry;
@@ -567,7 +622,7 @@ static double window_error(bool carry, size_t *n_out)
 			se += fabs(img_px(&out, x, y)[1] / want - 1);
 			n++;
 		}
-	set_window(false);
+	set_mattes(MATTES_SETUP);
 	img_free(&out);
 	img_free(&al);
 	env_free(&env);
@@ -586,13 +641,14 @@ static void test_window_direction(void)
 }
 
 /*
- * rnd_opts.carry_transmissive: each view's lobe turned from its ray to the
- * eye's, so through the window (every lobe its own ray continued) C'' is
- * alpha times the map along the eye's own ray however far the eye is from the
- * views (the demo's sunset frame 20: camera 0's lobe through the empty glass
- * above the foam, for an eye 15 deg above it). What is left is the lobes'
- * widths over a convex map and the bilinear taps. Measured: 0.030 against
- * 0.070 with linear-precision directions (test_window_direction).
+ * rnd_opts.carry_transmissive: the blended lobe turned from the views' rays
+ * to the eye's where it follows its ray (env_blend.c window_turn), so through
+ * the window (every lobe its own ray continued) C'' is alpha times the map
+ * along the eye's own ray however far the eye is from the views (the demo's
+ * sunset frame 20: camera 0's lobe through the empty glass above the foam,
+ * for an eye 15 deg above it). What is left is the lobes' widths over a
+ * convex map and the bilinear taps. Measured: 0.026 against 0.070 without the
+ * turn (test_window_direction).
  */
 static void test_window_carried(void)
 {
@@ -601,6 +657,66 @@ static void test_window_carried(void)
 	printf("  window, lobes carried to the eye's ray: mean relative error %.4f over %zu px\n", e, n);
 	CHECK(n > 50);
 	CHECK(n && e < 0.045);
+}
+
+/*
+ * The same carry through the mirror (MATTES_MIRROR): camera 0's lobes lie 20
+ * deg above its rays and the turn to the quarter pose is 10 deg down, so they
+ * are not seen through a window (env_blend.c window_turn) and keep their
+ * measured direction; turned with the eye they would point further from the
+ * exit direction (the eye's ray mirrored, 10 deg above camera 0's lobes) by
+ * the turn's twice (the demo's sunset frames 1 and 17 at the base, -2.3 dB).
+ * The direction C'' looks along, from the map exp(2 z) over the constant map:
+ * z = ln(ratio) / 2. Measured: 10.5 deg from the exit direction (camera
+ * 0's lobes as measured); 20.9 when every lobe is turned (window_turn always
+ * true).
+ */
+static void test_mirror_kept(void)
+{
+	struct env_map ramp, one;
+	struct vt_image out[2] = { { 0 }, { 0 } }, al[2] = { { 0 }, { 0 } };
+	struct rnd_opts o;
+	struct vt_err err = { "" };
+	if (ramp_env(&ramp, 2)) {
+		CHECK(0);
+		return;
+	}
+	if (ramp_env(&one, 0)) {
+		env_free(&ramp);
+		CHECK(0);
+		return;
+	}
+	struct rig_camera q = quarter_pose();
+	set_mattes(MATTES_MIRROR);
+	rnd_opts_default(&o);
+	o.terms = RND_TERM_ENVMATTE;
+	o.carry_transmissive = true;
+	CHECK_OK(rnd_render(&model, &ramp, &q, 0, &o, &out[0], &al[0], NULL, &err));
+	CHECK_OK(rnd_render(&model, &one, &q, 0, &o, &out[1], &al[1], NULL, &err));
+	double se = 0;
+	size_t n = 0;
+	for (size_t y = 0; out[0].data && out[1].data && y < H; y++)
+		for (size_t x = 0; x < W; x++) {
+			double c = img_px(&out[0], x, y)[1], u = img_px(&out[1], x, y)[1];
+			if (img_px(&al[0], x, y)[0] < 0.999f || !(u > 0.05) || !(c > 0))
+				continue;
+			struct vec3 org, d;
+			rig_camera_ray(&q, (double)x + 0.5, (double)y + 0.5, &org, &d);
+			double z = fmax(-1, fmin(1, log(c / u) / 2));
+			se += fabs(asin(z) - asin(mirrored(d).z)) / DEG;
+			n++;
+		}
+	set_mattes(MATTES_SETUP);
+	for (int k = 0; k < 2; k++) {
+		img_free(&out[k]);
+		img_free(&al[k]);
+	}
+	env_free(&ramp);
+	env_free(&one);
+	double e = n ? se / (double)n : NAN;
+	printf("  mirror, lobes 20 deg above camera 0's rays: C'' looks %.2f deg from the exit direction over %zu px\n", e, n);
+	CHECK(n > 50);
+	CHECK(n && e < 15);
 }
 
 int main(int argc, char **argv)
@@ -616,6 +732,7 @@ int main(int argc, char **argv)
 	RUN(test_cross_monitor_bundle);
 	RUN(test_window_direction);
 	RUN(test_window_carried);
+	RUN(test_mirror_kept);
 	RUN(test_relight_skip_bottom);
 	rnd_model_free(&model);
 	return check_done();
