@@ -258,25 +258,28 @@ struct rnd_opts {
 					 * two (env_blend.h rnd_blend_joint), for before/after
 					 * comparisons */
 	bool carry_transmissive;        /* a transmissive lobe's direction blended with linear
-					 * precision as without, then turned by the least rotation
-					 * that takes the views' rays (averaged as the direction
-					 * was) to the eye's: what of the eye's ray the views do
-					 * not span is carried as through a window (the lobe the
-					 * eye's ray continued), but only where the lobe follows
+					 * precision as without, then, in the eye's own blend,
+					 * turned by the least rotation that takes the views'
+					 * rays (averaged as the direction was) to the eye's:
+					 * what of the eye's ray the views do not span is carried
+					 * as through a window, but only where the lobe follows
 					 * its ray: its deviation from the views' ray along the
 					 * turn is less than the turn (env_blend.c window_turn; a
 					 * bundle bent further, thick glass or an internal
-					 * reflection, keeps its direction). Off by default (the
-					 * judge over the four scenes: README). Demo orbit (24
-					 * frames, 128x128, PSNR over the object box, off -> on):
-					 * bands 14.15 -> 15.54 dB, sunset 24.29 -> 25.32 (frame 20
-					 * 11.33 -> 22.31: camera 0's lobe through the empty glass
-					 * above the foam held the horizon's sun for an eye 15 deg
-					 * up; no frame loses more than 0.25 dB), city 23.17 ->
-					 * 23.19. Every lobe turned, without linear precision
-					 * (the first version): 15.57 / 24.85 / 23.08, sunset
-					 * frames 1 and 17 -2.3 dB at the thick base, whose exit
-					 * direction flips. scanrender --carry-transmissive */
+					 * reflection, keeps its direction; the imputation of a
+					 * missing matte is not turned). Off by default: the judge
+					 * (render vs ceiling, captured / novel, off -> on):
+					 * glass-sphere 27.09 / 26.44 -> 27.05 / 26.31 (sun-sky
+					 * novel -0.76, venice -0.66), wine-glass 26.90 / 26.57 ->
+					 * 27.42 / 27.57 (apartment novel +4.3), mug unchanged (its
+					 * lobes turned with the imputation too: no change);
+					 * beer not judged with this version. Demo orbit (24
+					 * frames, 128x128, PSNR over the object box): bands 14.15
+					 * -> 15.52 dB, sunset 24.29 -> 25.25 (frame 20 11.33 ->
+					 * 22.28: camera 0's lobe through the empty glass above the
+					 * foam held the horizon's sun for an eye 15 deg up), city
+					 * 23.17 -> 23.18; no frame loses more than 0.31 dB.
+					 * scanrender --carry-transmissive */
 };
 
 void rnd_opts_default(struct rnd_opts *o);

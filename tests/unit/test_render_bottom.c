@@ -647,7 +647,8 @@ static void test_window_direction(void)
  * along the eye's own ray however far the eye is from the views (the demo's
  * sunset frame 20: camera 0's lobe through the empty glass above the foam,
  * for an eye 15 deg above it). What is left is the lobes' widths over a
- * convex map and the bilinear taps. Measured: 0.026 against 0.070 without the
+ * convex map and the bilinear taps (and camera 4's back term, imputed from
+ * camera 0's lobes, is not turned). Measured: 0.036 against 0.070 without the
  * turn (test_window_direction).
  */
 static void test_window_carried(void)
