@@ -54,7 +54,7 @@ struct rnd_view {
 	struct pca_model pca;
 	struct vt_image relit;          /* C' for the current map, or empty */
 	struct vt_image smooth;         /* W x H x 1: relight_smoothness of pca (computed with the
-					 * first relit image), or empty */
+					 * first render of C' or C''), or empty */
 	struct vec3 mon_origin, mon_u, mon_v; /* back monitor, object frame, mm */
 	double mon_pitch_mm;
 	double mon_w_px, mon_h_px;      /* back monitor size, monitor pixels */

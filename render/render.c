@@ -556,21 +556,34 @@ static void smooth_views(void *ctx, size_t begin, size_t end, int thread)
 }
 
 /*
- * Make the model's relit images those of env at turntable angle tt_deg:
- * every view's Lambertian model once (relight_smoothness: rnd_blend_term reads it
- * too), the relit images of another map dropped; lz is set up for relighting
- * the views as the frame needs them (lazy_relit; relit_lazy_free after).
+ * Every view's Lambertian model, once per model (relight_smoothness). C'
+ * relights with it, and C'' reads it too: a diffuse pixel's share of a
+ * monitor it has no matte of (rnd_blend_term) and the depth of a diffuse
+ * point (render/depth_refine.h), where alpha is read too. So a render of one
+ * term, or of alpha alone, needs it as much as one of both, or it is not
+ * that part of the full render.
  */
-static int prepare_relit(struct rnd_model *m, const struct env_map *env, double tt_deg, int threads,
-			 struct rnd_relit_lazy *lz, struct vt_err *err)
+static int prepare_smooth(struct rnd_model *m, int threads, struct vt_err *err)
+{
+	if (m->no_extrapolation)
+		return 0;
+	struct smooth_ctx c = { m, 0, "" };
+	par_for(m->n_views, 1, threads > 0 ? threads : par_threads(), smooth_views, &c);
+	if (c.rc)
+		return vt_errf(err, c.rc, "%s", c.msg);
+	return 0;
+}
+
+/*
+ * Make the model's relit images those of env at turntable angle tt_deg (the
+ * smooth images made already: prepare_smooth): the relit images of another
+ * map dropped; lz is set up for relighting the views as the frame needs them
+ * (lazy_relit; relit_lazy_free after).
+ */
+static int prepare_relit(struct rnd_model *m, const struct env_map *env, double tt_deg,
+			 struct rnd_relit_lazy *lz)
 {
 	memset(lz, 0, sizeof(*lz));
-	if (!m->no_extrapolation) {
-		struct smooth_ctx c = { m, 0, "" };
-		par_for(m->n_views, 1, threads > 0 ? threads : par_threads(), smooth_views, &c);
-		if (c.rc)
-			return vt_errf(err, c.rc, "%s", c.msg);
-	}
 	if (m->relit_env != env->id || m->relit_tt_deg != tt_deg) {
 		for (size_t v = 0; v < m->n_views; v++)
 			img_free(&m->view[v].relit);
@@ -655,9 +668,11 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	if (s.o.terms & RND_TERM_ENVMATTE)
 		rnd_model_floor_lobes(m, s.o.threads);
 	struct rnd_relit_lazy lz = { 0 };
-	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, s.o.threads, &lz, err))) {
-		relit_lazy_free(&lz);
+	if ((rc = prepare_smooth(m, s.o.threads, err)))
 		return rc;
+	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, &lz))) {
+		relit_lazy_free(&lz);
+		return vt_errf(err, rc, "render: out of memory");
 	}
 	s.relit = lz.ready ? &lz : NULL;
 	double t_prep = mono_s();

@@ -7,7 +7,14 @@
  *              [--alpha-out FILE] --out FILE.exr|FILE.png
  *   scanrender orbit SPOOL --envmap E.exr --frames N --out DIR
  *              [--elevation DEG] [--distance MM] [--size WxH] [--frame K] [--exr]
- *   common: --threads N, --carry-transmissive (rnd_opts.carry_transmissive, for A/B)
+ *   common: --threads N, --carry-transmissive (rnd_opts.carry_transmissive, for A/B),
+ *           --fill-tol X (rnd_opts.fill_tol; 0: every pixel shaded)
+ *
+ * --terms envmatte (alpha C''), reflect (alpha C') or alpha (neither): each
+ * image is that part of the full render plus the map past the object,
+ * (1 - alpha) times the map, so envmatte + reflect - alpha is the full render.
+ * Pixel for pixel with --fill-tol 0: with the fill, each run fills the pixels
+ * where its own terms agree.
  *
  * orbit --frame K renders frame K (0..N-1) alone, with the same camera and file
  * name (DIR/frame-KKKK.png) as the whole orbit: one Slurm array task per frame
@@ -23,7 +30,7 @@
  * Numeric options are parsed strictly (lib/cliarg.h) and range-checked: AZ
  * and --turntable-deg in [-3600, 3600], EL and --elevation in [-90, 90], DIST
  * and --distance in [1, 1e6] mm, --fov in [0.1, 170], --size 1..16384 a side,
- * --frames 1..100000, --resolution 8..1024, --threads 1..256; anything else
+ * --frames 1..100000, --resolution 8..1024, --threads 1..256, --fill-tol 0..1; anything else
  * (NaN, "inf", trailing text, a sign on a size) is a usage error naming the
  * option (exit 2).
  */
@@ -56,6 +63,7 @@ struct args {
 	long frame;             /* orbit: only this frame (0..frames-1), -1: all */
 	int terms, threads;
 	bool carry_t;           /* --carry-transmissive: rnd_opts.carry_transmissive */
+	double fill_tol;        /* --fill-tol: rnd_opts.fill_tol (default RND_FILL_TOL) */
 };
 
 static void usage(FILE *f)
@@ -64,18 +72,20 @@ static void usage(FILE *f)
 		"usage: scanrender COMMAND SPOOL [options]\n"
 		"  hull   SPOOL [--resolution N (128)]          build SPOOL/model/hull.bin\n"
 		"  image  SPOOL --envmap E.exr (--pose FILE | --orbit AZ,EL,DIST) [--size WxH]\n"
-		"         [--fov DEG (30)] [--turntable-deg T] [--terms all|envmatte|reflect]\n"
+		"         [--fov DEG (30)] [--turntable-deg T] [--terms all|envmatte|reflect|alpha]\n"
 		"         [--alpha-out FILE] --out FILE.exr|FILE.png\n"
 		"  orbit  SPOOL --envmap E.exr --frames N --out DIR [--elevation DEG (15)]\n"
 		"         [--distance MM (650)] [--size WxH (512x512)] [--frame K (one frame:\n"
 		"         a cluster task, etc/slurm/orbit.sbatch)]\n"
 		"         [--exr (frames as EXR)]\n"
 		"  common: --threads N, --carry-transmissive (transmissive lobes turned with the\n"
-		"          eye's ray, render.h rnd_opts.carry_transmissive)\n");
+		"          eye's ray, render.h rnd_opts.carry_transmissive), --fill-tol X (0..1,\n"
+		"          default %g; 0: every pixel shaded, so --terms images sum exactly)\n",
+		RND_FILL_TOL);
 }
 
 enum { O_ENV = 1, O_POSE, O_ORBIT, O_SIZE, O_FOV, O_TT, O_TERMS, O_OUT, O_AOUT, O_FRAMES,
-       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME, O_EXR, O_CARRY_T };
+       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME, O_EXR, O_CARRY_T, O_FILL_TOL };
 
 static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 {
@@ -90,6 +100,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "frame", required_argument, 0, O_FRAME },
 		{ "exr", no_argument, 0, O_EXR },
 		{ "carry-transmissive", no_argument, 0, O_CARRY_T },
+		{ "fill-tol", required_argument, 0, O_FILL_TOL },
 		{ 0, 0, 0, 0 }
 	};
 	/* --orbit AZ,EL,DIST: degrees, degrees, mm from the target */
@@ -99,6 +110,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 	a->elevation = 15;
 	a->distance = 650;
 	a->terms = RND_TERM_ALL;
+	a->fill_tol = RND_FILL_TOL;
 	a->resolution = 128;
 	a->frame = -1;
 	optind = 1;
@@ -132,6 +144,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 				return vt_errf(err, -VT_EUSAGE, "--terms %s: all, envmatte, reflect or alpha",
 					       optarg);
 			break;
+		case O_FILL_TOL: rc = cliarg_double("--fill-tol", optarg, 0, 1, &a->fill_tol, err); break;
 		case O_OUT: a->out = optarg; break;
 		case O_AOUT: a->alpha_out = optarg; break;
 		case O_FRAMES:
@@ -257,6 +270,7 @@ static int render_one(struct rnd_model *m, const struct env_map *env, const stru
 	o.terms = a->terms;
 	o.threads = a->threads;
 	o.carry_transmissive = a->carry_t;
+	o.fill_tol = a->fill_tol;
 	if ((rc = rnd_render(m, env, cam, tt, &o, &img, a->alpha_out ? &al : NULL, &st, err)))
 		return rc;
 	if (!st.object_pixels)

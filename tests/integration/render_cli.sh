@@ -81,6 +81,10 @@ grep -q "object pixels" "$tmp/out" && ! grep -q " 0 object pixels" "$tmp/out" &&
 [ -s "$tmp/cap.exr" ] && [ -s "$tmp/cap-alpha.exr" ] && ok image-files || bad image-files
 check image-orbit-png "$R" image "$spool" --envmap "$probe" --orbit 30,20,600 --size 96x64 \
     --terms envmatte --out "$tmp/orbit.png"
+check image-exact "$R" image "$spool" --envmap "$probe" --orbit 30,20,600 --size 48x32 \
+    --terms reflect --fill-tol 0 --out "$tmp/exact.png"
+expect_fail fill-tol-range "fill-tol 2: expected a number in \[0, 1\]" "$R" image "$spool" --envmap "$probe" \
+    --orbit 30,20,600 --fill-tol 2 --out "$tmp/x.png"
 check orbit "$R" orbit "$spool" --envmap "$probe" --frames 2 --size 48x48 --out "$tmp/anim"
 [ -s "$tmp/anim/frame-0000.png" ] && [ -s "$tmp/anim/frame-0001.png" ] && ok orbit-frames ||
     bad orbit-frames

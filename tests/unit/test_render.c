@@ -1685,6 +1685,51 @@ static void test_term_out(void)
 	}
 }
 
+/*
+ * A render of one term (rnd_opts.terms) is that part of the full render plus
+ * the map past the object: C'' + C' - alpha's image = both, pixel for pixel
+ * without the fill, the C'' alone rendered first on a model whose views'
+ * smooth images are not made yet: C'' reads them (a diffuse pixel's share of
+ * a monitor without its matte, and the depth of a diffuse point), so its
+ * render makes them.
+ */
+static void test_terms_sum(void)
+{
+	struct rig_camera cam;
+	rnd_orbit_camera(-70, 25, 600, W, H, 30, &cam);
+	for (size_t v = 0; v < model.n_views; v++)
+		img_free(&model.view[v].smooth);
+	static const int order[4] = { RND_TERM_ENVMATTE, RND_TERM_REFLECT, 0, RND_TERM_ALL };
+	struct vt_image img[4] = { { 0 } };
+	for (int i = 0; i < 4; i++) {
+		struct rnd_opts o;
+		struct vt_err err = { "" };
+		rnd_opts_default(&o);
+		o.terms = order[i];
+		o.fill_tol = 0;
+		CHECK_OK(rnd_render(&model, &env, &cam, 20, &o, &img[i], NULL, NULL, &err));
+		if (i == 0) {
+			/* what C'' reads of the views is there after a render of C'' alone */
+			size_t missing = 0;
+			for (size_t v = 0; v < model.n_views; v++)
+				missing += model.view[v].has_pca && !model.view[v].smooth.data;
+			CHECK(missing == 0);
+		}
+	}
+	double worst = 0, em = 0;
+	for (size_t i = 0; img[3].data && i < (size_t)W * H * 3; i++) {
+		double d = (double)img[0].data[i] + img[1].data[i] - img[2].data[i] - img[3].data[i];
+		worst = fmax(worst, fabs(d) / fmax(1e-2, fabs(img[3].data[i])));
+		em += fabs((double)img[0].data[i] - img[2].data[i]);
+	}
+	printf("  C'' + C' - alpha's image against both terms: largest relative difference %.2g (C'' %.3g)\n",
+	       worst, em);
+	CHECK(em > 0);
+	CHECK(worst < 1e-4);
+	for (int i = 0; i < 4; i++)
+		img_free(&img[i]);
+}
+
 /* Mass and moments of lobe l on [0, mw] x [0, mh] by a midpoint sum over cells of `step` px near it. */
 static void lobe_mass_brute(const struct em_lobe *l, double mw, double mh, double step, double mom[6])
 {
@@ -2022,6 +2067,7 @@ int main(int argc, char **argv)
 	RUN(test_footprint_render);
 	RUN(test_reflective_carried);
 	RUN(test_term_out);
+	RUN(test_terms_sum);
 	RUN(test_depth_refine_diffuse);
 	rnd_model_free(&model);
 	env_free(&env);
