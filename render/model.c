@@ -11,6 +11,7 @@
 #include "lib/spool_layout.h"
 #include "render/hullio.h"
 #include "render/raycast.h"
+#include "render/relight.h"
 #include "workers/fitio.h"
 
 #define DEG (VT_PI / 180.0)
@@ -42,6 +43,9 @@ void rnd_model_free(struct rnd_model *m)
 	free(m->hull_to_view);
 	hull_free(&m->hull);
 	ray_grid_free(m->grid);
+	for (size_t i = 0; m->relit_cells && i <= m->n_views; i++)
+		relight_cells_free(&m->relit_cells[i]);
+	free(m->relit_cells);
 	memset(m, 0, sizeof(*m));
 }
 

@@ -24,6 +24,7 @@
 #include "workers/pca_model.h"
 
 struct ray_grid;
+struct relight_cells;
 
 /*
  * A matte's valid lobes (render/render.h lobe_ok) ready for reprojection:
@@ -79,6 +80,9 @@ struct rnd_model {
 	struct ray_grid *grid;          /* ray-casting cells (render/raycast.h) */
 	double relit_tt_deg;            /* turntable angle the relit images are for */
 	unsigned long long relit_env;   /* env_map id they are for (0: none) */
+	struct relight_cells *relit_cells; /* n_views + 1, or NULL: the relit images' light cells kept
+					 * across frames, one per turntable angle, and [n_views] the
+					 * map's tables they share (render/shade.h lazy_relit) */
 	bool no_extrapolation;          /* no Lambertian model for diffuse pixels (render/relight.h
 					 * relight_smoothness): eq. 6 and the lobes alone, for
 					 * before/after comparisons; clear relit_env after changing it */

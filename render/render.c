@@ -584,6 +584,8 @@ static int prepare_relit(struct rnd_model *m, const struct env_map *env, double 
 		if (m->view[v].em_bottom.data)
 			lz->flags |= RELIGHT_SKIP_BOTTOM;
 	}
+	if (!m->relit_cells && !(m->relit_cells = calloc(m->n_views + 1, sizeof(*m->relit_cells))))
+		return -ENOMEM;
 	lz->ready = calloc(m->n_views ? m->n_views : 1, sizeof(*lz->ready));
 	if (!lz->ready)
 		return -ENOMEM;
@@ -603,7 +605,6 @@ static void relit_lazy_free(struct rnd_relit_lazy *lz)
 		return;
 	free((void *)lz->ready);
 	pthread_mutex_destroy(&lz->mu);
-	relight_cells_free(&lz->cells);
 	lz->ready = NULL;
 }
 

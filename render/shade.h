@@ -27,6 +27,11 @@
  * images of the few viewpoints nearest its eye (beer, 72 viewpoints: a
  * dozen), and relighting all of them was a fifth of a frame's time when the
  * map changed. The same images, computed by the same call.
+ * The light cells (relight.h) depend on the view's turntable angle and the
+ * map's size, not on the map, so the model keeps one set per angle across
+ * frames (rnd_model.relit_cells; one cache for the frame remade them 5 - 10
+ * times a frame as the views of 3 - 4 positions alternated, 8 % of a frame's
+ * instructions), and the map's tables once per map.
  */
 struct rnd_relit_lazy {
 	struct rnd_model *m;
@@ -34,8 +39,7 @@ struct rnd_relit_lazy {
 	double tt_deg;
 	unsigned flags;
 	_Atomic unsigned char *ready;  /* n_views: the view's relit image is current */
-	pthread_mutex_t mu;            /* held while relighting (cells: one cache) */
-	struct relight_cells cells;    /* views of one position share them */
+	pthread_mutex_t mu;            /* held while relighting (m->relit_cells) */
 	_Atomic int rc;
 	char msg[256];                 /* the first failure's message */
 };

@@ -9,6 +9,40 @@
 #include "render/lobe_table.h"
 #include "render/ulr.h"
 
+/* The map's tables of a cache (relight.h: none_g, red, kept when the cells change) swapped with another's. */
+static void swap_map_tables(struct relight_cells *a, struct relight_cells *b)
+{
+	struct relight_cells t = *a;
+	a->none_g = b->none_g;
+	a->none_env = b->none_env;
+	a->red = b->red;
+	a->red_env = b->red_env;
+	b->none_g = t.none_g;
+	b->none_env = t.none_env;
+	b->red = t.red;
+	b->red_env = t.red_env;
+}
+
+/*
+ * The model's cells for views at turntable angle tt (render_frame allocated
+ * them): the slot that holds that angle, else an empty one (else the first),
+ * holding the map's tables of m->relit_cells[n_views] until they are swapped
+ * back.
+ */
+static struct relight_cells *angle_cells(struct rnd_model *m, double tt)
+{
+	struct relight_cells *c = NULL;
+	for (size_t i = 0; i < m->n_views && !c; i++)
+		if (m->relit_cells[i].cell && m->relit_cells[i].view_tt == tt)
+			c = &m->relit_cells[i];
+	for (size_t i = 0; i < m->n_views && !c; i++)
+		if (!m->relit_cells[i].cell)
+			c = &m->relit_cells[i];
+	c = c ? c : &m->relit_cells[0];
+	swap_map_tables(c, &m->relit_cells[m->n_views]);
+	return c;
+}
+
 /* The relit image of view v for the frame's map (empty when v has no PCA or it failed). */
 static const struct vt_image *lazy_relit(struct rnd_relit_lazy *lz, size_t v)
 {
@@ -18,8 +52,10 @@ static const struct vt_image *lazy_relit(struct rnd_relit_lazy *lz, size_t v)
 	pthread_mutex_lock(&lz->mu);
 	if (!atomic_load_explicit(&lz->ready[v], memory_order_relaxed)) {
 		struct vt_err e = { "" };
+		struct relight_cells *c = angle_cells(lz->m, vw->turntable_deg);
 		int rc = relight_view(&lz->m->rig, &vw->pca, vw->turntable_deg, lz->env, lz->tt_deg, lz->flags,
-				      &lz->cells, lz->m->no_extrapolation ? NULL : &vw->smooth, &vw->relit, &e);
+				      c, lz->m->no_extrapolation ? NULL : &vw->smooth, &vw->relit, &e);
+		swap_map_tables(c, &lz->m->relit_cells[lz->m->n_views]);
 		int zero = 0;
 		if (rc && atomic_compare_exchange_strong(&lz->rc, &zero, rc))
 			snprintf(lz->msg, sizeof(lz->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);
