@@ -56,35 +56,3 @@ int img_copy(struct vt_image *dst, const struct vt_image *src, struct vt_err *er
 	memcpy(dst->data, src->data, img_count(src) * sizeof(float));
 	return 0;
 }
-
-void img_bilerp(const struct vt_image *img, double px, double py, size_t c0, size_t nc, double *out)
-{
-	double x = px - 0.5, y = py - 0.5;
-	long x0, y0;
-	/* floor without libm's call where the cast is exact (the renderer's hot path): the same values */
-	if (fabs(x) < 1e15 && fabs(y) < 1e15) {
-		x0 = (long)x;
-		y0 = (long)y;
-		x0 -= x < (double)x0;
-		y0 -= y < (double)y0;
-	} else {
-		x0 = (long)floor(x);
-		y0 = (long)floor(y);
-	}
-	double fx = x - (double)x0, fy = y - (double)y0;
-
-	for (size_t c = 0; c < nc; c++)
-		out[c] = 0;
-	for (int j = 0; j < 2; j++)
-		for (int i = 0; i < 2; i++) {
-			long xi = x0 + i, yj = y0 + j;
-			xi = xi < 0 ? 0 : xi >= (long)img->width ? (long)img->width - 1 : xi;
-			yj = yj < 0 ? 0 : yj >= (long)img->height ? (long)img->height - 1 : yj;
-			double w = (i ? fx : 1 - fx) * (j ? fy : 1 - fy);
-			if (w == 0)
-				continue;
-			const float *p = img_px(img, (size_t)xi, (size_t)yj);
-			for (size_t c = 0; c < nc; c++)
-				out[c] += w * p[c0 + c];
-		}
-}

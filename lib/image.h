@@ -12,6 +12,7 @@
 #ifndef VT_IMAGE_H
 #define VT_IMAGE_H
 
+#include <math.h>
 #include <stdbool.h>
 #include <stddef.h>
 
@@ -41,12 +42,6 @@ void img_free(struct vt_image *img);
 /* Deep copy of src into dst (allocated here). */
 int img_copy(struct vt_image *dst, const struct vt_image *src, struct vt_err *err);
 
-/*
- * Channels c0 .. c0 + nc - 1 of img at (px, py) (pixel centres at .5),
- * bilinear, the border pixels held beyond the edges, into out[nc].
- */
-void img_bilerp(const struct vt_image *img, double px, double py, size_t c0, size_t nc, double *out);
-
 static inline size_t img_count(const struct vt_image *img)
 {
 	return img->width * img->height * img->channels;
@@ -55,6 +50,44 @@ static inline size_t img_count(const struct vt_image *img)
 static inline float *img_px(const struct vt_image *img, size_t x, size_t y)
 {
 	return img->data + (y * img->width + x) * img->channels;
+}
+
+/*
+ * Channels c0 .. c0 + nc - 1 of img at (px, py) (pixel centres at .5),
+ * bilinear, the border pixels held beyond the edges, into out[nc].
+ * Inline: the renderer's hot path, where nc is a constant the loops unroll on
+ * (the same arithmetic).
+ */
+static inline void img_bilerp(const struct vt_image *img, double px, double py, size_t c0, size_t nc, double *out)
+{
+	double x = px - 0.5, y = py - 0.5;
+	long x0, y0;
+	/* floor without libm's call where the cast is exact (the renderer's hot path): the same values */
+	if (fabs(x) < 1e15 && fabs(y) < 1e15) {
+		x0 = (long)x;
+		y0 = (long)y;
+		x0 -= x < (double)x0;
+		y0 -= y < (double)y0;
+	} else {
+		x0 = (long)floor(x);
+		y0 = (long)floor(y);
+	}
+	double fx = x - (double)x0, fy = y - (double)y0;
+
+	for (size_t c = 0; c < nc; c++)
+		out[c] = 0;
+	for (int j = 0; j < 2; j++)
+		for (int i = 0; i < 2; i++) {
+			long xi = x0 + i, yj = y0 + j;
+			xi = xi < 0 ? 0 : xi >= (long)img->width ? (long)img->width - 1 : xi;
+			yj = yj < 0 ? 0 : yj >= (long)img->height ? (long)img->height - 1 : yj;
+			double w = (i ? fx : 1 - fx) * (j ? fy : 1 - fy);
+			if (w == 0)
+				continue;
+			const float *p = img_px(img, (size_t)xi, (size_t)yj);
+			for (size_t c = 0; c < nc; c++)
+				out[c] += w * p[c0 + c];
+		}
 }
 
 #endif
