@@ -110,9 +110,9 @@ static inline double uv_atan2(double y, double x)
 				     -0.13915413741955213, 0.096553042526092175, -0.05605071348487814,
 				     0.021938314379367135, -0.0040711015649035325 };
 	double ax = fabs(x), ay = fabs(y), hi = ax > ay ? ax : ay, lo = ax > ay ? ay : ax;
-	double t = hi > 0 ? lo / hi : 0, t2 = t * t, p = C[7];
-	for (int i = 6; i >= 0; i--)
-		p = p * t2 + C[i];
+	double t = hi > 0 ? lo / hi : 0, t2 = t * t;
+	/* Horner written out (the loop's overhead was a third of a lookup's instructions): the same operations */
+	double p = ((((((C[7] * t2 + C[6]) * t2 + C[5]) * t2 + C[4]) * t2 + C[3]) * t2 + C[2]) * t2 + C[1]) * t2 + C[0];
 	double a = t * p;
 	a = ay > ax ? VT_PI / 2 - a : a;
 	a = signbit(x) ? VT_PI - a : a;
