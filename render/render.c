@@ -442,13 +442,19 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 			double bg[3], rgb[3], al, e[2][3];
 			rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
 			bgd = d;
-			struct vec3 oo = m3_apply(&s->to_obj, o), dd = m3_apply(&s->to_obj, d);
+			struct vec3 oo, dd;
 			struct ray_hit hit;
 			bool own, unseen;
 			size_t qx, qy;
 			float *px = img_px(s->out, x, y);
 			float *tp = s->o.term_out ? img_px(s->o.term_out, x, y) : NULL;
-			if (!pixel_hit(s, x, y, oo, dd, &hit, &own, &qx, &qy) ||
+			/* beyond a pixel of the box no pixel nor neighbour met the hull (most of a frame) */
+			bool near = x + 1 >= s->bx0 && x <= s->bx0 + s->bw && y + 1 >= s->by0 && y <= s->by0 + s->bh;
+			if (near) {
+				oo = m3_apply(&s->to_obj, o);
+				dd = m3_apply(&s->to_obj, d);
+			}
+			if (!near || !pixel_hit(s, x, y, oo, dd, &hit, &own, &qx, &qy) ||
 			    res_at(s, qx, qy)->state == RES_NONE) {
 				env_lookup(s->env, bgd, bg);
 				for (int c = 0; c < 3; c++)
