@@ -13,7 +13,10 @@ struct ray_grid {
 	size_t dim[3];
 	size_t *start;          /* cells + 1 */
 	uint32_t *idx;          /* point indices */
+	double *pd;             /* per point: p[3], n[3], radius^2 as doubles (GRID_PD apart): what
+				 * ray_cast tests, converted once, not at each of a ray's ~200 disk tests */
 };
+#define GRID_PD 8
 
 void ray_grid_free(struct ray_grid *g)
 {
@@ -21,6 +24,7 @@ void ray_grid_free(struct ray_grid *g)
 		return;
 	free(g->start);
 	free(g->idx);
+	free(g->pd);
 	free(g);
 }
 
@@ -37,9 +41,20 @@ int ray_grid_build(const struct hull *h, struct ray_grid **out)
 		n_cells *= g->dim[k];
 	}
 	g->start = calloc(n_cells + 1, sizeof(size_t));
-	if (!g->start) {
+	g->pd = malloc((h->n_points ? h->n_points : 1) * GRID_PD * sizeof(double));
+	if (!g->start || !g->pd) {
 		ray_grid_free(g);
 		return -ENOMEM;
+	}
+	for (size_t i = 0; i < h->n_points; i++) {
+		const struct hull_point *p = &h->pt[i];
+		double *q = g->pd + GRID_PD * i;
+		for (int k = 0; k < 3; k++) {
+			q[k] = p->p[k];
+			q[3 + k] = p->n[k];
+		}
+		q[6] = (double)p->radius * p->radius;
+		q[7] = 0;
 	}
 	for (int pass = 0; pass < 2; pass++) {
 		for (size_t i = 0; i < h->n_points; i++) {
@@ -133,16 +148,17 @@ bool ray_cast(const struct hull *h, const struct ray_grid *g, struct vec3 o, str
 	for (;;) {
 		size_t ci = ((size_t)c[2] * g->dim[1] + (size_t)c[1]) * g->dim[0] + (size_t)c[0];
 		for (size_t s = g->start[ci]; s < g->start[ci + 1]; s++) {
-			const struct hull_point *p = &h->pt[g->idx[s]];
-			struct vec3 pp = v3(p->p[0], p->p[1], p->p[2]), nn = v3(p->n[0], p->n[1], p->n[2]);
+			const double *pd = g->pd + GRID_PD * (size_t)g->idx[s];
+			struct vec3 nn = v3(pd[3], pd[4], pd[5]);
 			double den = v3_dot(d, nn);
 			if (den > -1e-3)
 				continue;
+			struct vec3 pp = v3(pd[0], pd[1], pd[2]);
 			double t = v3_dot(v3_sub(pp, o), nn) / den;
 			if (t <= 0)
 				continue;
 			struct vec3 q = v3_sub(v3_madd(o, d, t), pp);
-			if (v3_dot(q, q) > (double)p->radius * p->radius)
+			if (v3_dot(q, q) > pd[6])
 				continue;
 			if (t < best) {
 				best = t;
