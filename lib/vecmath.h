@@ -43,6 +43,13 @@ static inline struct vec3 v3_norm(struct vec3 a)
 }
 static inline struct vec3 v3_neg(struct vec3 a) { return v3(-a.x, -a.y, -a.z); }
 static inline double v3_max(struct vec3 a) { return fmax(a.x, fmax(a.y, a.z)); }
+/*
+ * fmax(x, lo), fmin(x, hi) for a bound that is not NaN, as comparisons (libm's
+ * are calls, in the renderer's loops by the million a frame): a NaN x gives
+ * the bound, as fmax and fmin do.
+ */
+static inline double vt_max_lo(double x, double lo) { return x > lo ? x : lo; }
+static inline double vt_min_hi(double x, double hi) { return x < hi ? x : hi; }
 
 /* Reflect d about unit normal n. */
 static inline struct vec3 v3_reflect(struct vec3 d, struct vec3 n)

@@ -154,7 +154,7 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 			double lum = l->a[0] + l->a[1] + l->a[2];
 			for (int k = 0; k < 3; k++)
 				a[k] += tw[j] * l->a[k];
-			c = v3_madd(c, l->c, tw[j] * fmax(lum, 1e-12));
+			c = v3_madd(c, l->c, tw[j] * vt_max_lo(lum, 1e-12));
 			smaj += tw[j] * l->s_major;
 			smin += tw[j] * l->s_minor;
 			wsum += tw[j];
@@ -377,7 +377,7 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 		if (slot >= JOINT_T && !per_monitor && !f->carry_transmissive) {
 			for (size_t j = 0; j < nj; j++)
 				if (jt[j].slot == slot)
-					vw[jt[j].view] += jt[j].tw * fmax(jt[j].l->a[0] + jt[j].l->a[1] + jt[j].l->a[2], 1e-12);
+					vw[jt[j].view] += jt[j].tw * vt_max_lo(jt[j].l->a[0] + jt[j].l->a[1] + jt[j].l->a[2], 1e-12);
 			double lam[ULR_MAX_K];
 			direction_weights(f, p, vi, vw, nv, lam);
 			for (size_t j = 0; j < nv; j++)
@@ -397,7 +397,7 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 				a[k] += tw * l->a[k];
 				am[jt[j].mo][k] += tw * l->a[k];
 			}
-			c = v3_madd(c, l->c, fac[jt[j].view] * tw * fmax(lum, 1e-12));
+			c = v3_madd(c, l->c, fac[jt[j].view] * tw * vt_max_lo(lum, 1e-12));
 			smaj += tw * l->s_major;
 			smin += tw * l->s_minor;
 			wsum += tw;

@@ -170,7 +170,7 @@ void env_lookup(const struct env_map *m, struct vec3 d, double rgb[3])
 static void level_split(const struct env_map *m, double level, size_t *l0, double *f)
 {
 	double top = (double)(m->n_levels - 1);
-	level = isfinite(level) ? fmin(top, fmax(0, level)) : 0;
+	level = isfinite(level) ? vt_min_hi(vt_max_lo(level, 0), top) : 0;
 	*l0 = (size_t)floor(level);
 	*f = level - (double)*l0;
 	if (!(*f > 1e-6 && *l0 + 1 < m->n_levels))
@@ -209,13 +209,13 @@ void env_gauss(const struct env_map *m, const struct env_lobe *g, double rgb[3])
 	if (!m || !m->n_levels || !g)
 		return;
 	double texel = VT_PI / (double)m->level[0].height;
-	double smin = isfinite(g->sigma_minor) ? fmax(0, g->sigma_minor) : 0;
-	double smaj = isfinite(g->sigma_major) ? fmax(smin, g->sigma_major) : smin;
-	double level = smin > 0 ? log2(fmax(1e-12, 2 * smin / texel)) : 0;
+	double smin = isfinite(g->sigma_minor) ? vt_max_lo(g->sigma_minor, 0) : 0;
+	double smaj = isfinite(g->sigma_major) ? vt_max_lo(g->sigma_major, smin) : smin;
+	double level = smin > 0 ? log2(vt_max_lo(2 * smin / texel, 1e-12)) : 0;
 	double extra = smaj * smaj - smin * smin;
 	int n = 1;
 	if (extra > (0.25 * texel) * (0.25 * texel))
-		n = (int)fmin(ENV_MAX_TAPS, fmax(3, 2 * ceil(0.5 * smaj / fmax(smin, 0.5 * texel)) + 1));
+		n = (int)vt_min_hi(vt_max_lo(2 * ceil(0.5 * smaj / vt_max_lo(smin, 0.5 * texel)) + 1, 3), ENV_MAX_TAPS);
 	if (n == 1) {
 		env_lookup_level(m, g->centre, level, rgb);
 		return;

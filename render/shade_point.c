@@ -326,9 +326,9 @@ void rnd_shade_point(const struct shade_ctx *s, struct shade_scratch *sc, size_t
 			/* its own bundles on the other monitor, by class */
 			rnd_blend_class_amp(&s->bf, 1 - mo, hit->p, hit->n, &vN[j], (const double[]){ 1 }, 1,
 					(const double(*)[2])pN[j], &tc[1 - mo], own[j]);
-			fac[j] = wN[j] * fmax(0, 1 - gd);
+			fac[j] = wN[j] * vt_max_lo(1 - gd, 0);
 			for (int c = 0; c < 3; c++) {
-				cap[j][c] = fmax(0, aj - other[c]);
+				cap[j][c] = vt_max_lo(aj - other[c], 0);
 				need |= fac[j] > 0 && cap[j][c] > 0;
 			}
 		}
@@ -351,7 +351,8 @@ void rnd_shade_point(const struct shade_ctx *s, struct shade_scratch *sc, size_t
 				for (int cls = 0; cls < 2; cls++) {
 					if (!(camp[cls][c] > 0))
 						continue;
-					double give = fmin(camp[cls][c], fmax(0, camp[cls][c] + oamp[cls][c] - own[j][cls][c]));
+					/* camp > 0 here, so fmin's operands may swap */
+					double give = vt_min_hi(vt_max_lo(camp[cls][c] + oamp[cls][c] - own[j][cls][c], 0), camp[cls][c]);
 					ci += give / camp[cls][c] * crgb[cls][c];
 					ai += give;
 				}
@@ -359,7 +360,7 @@ void rnd_shade_point(const struct shade_ctx *s, struct shade_scratch *sc, size_t
 				e[mo][c] += fac[j] * f * ci;
 			}
 	}
-	*al_out = fmin(1, fmax(0, al));
+	*al_out = vt_min_hi(vt_max_lo(al, 0), 1);
 }
 
 void rnd_shade_sel_table(struct shade_ctx *s)
