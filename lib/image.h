@@ -74,6 +74,8 @@ static inline void img_bilerp(const struct vt_image *img, double px, double py, 
 	}
 	double fx = x - (double)x0, fy = y - (double)y0;
 
+	/* unrolled where nc is a constant (the renderer's 1, 3 and 10 channels); the same operations */
+#pragma GCC unroll 16
 	for (size_t c = 0; c < nc; c++)
 		out[c] = 0;
 	for (int j = 0; j < 2; j++)
@@ -85,6 +87,7 @@ static inline void img_bilerp(const struct vt_image *img, double px, double py, 
 			if (w == 0)
 				continue;
 			const float *p = img_px(img, (size_t)xi, (size_t)yj);
+#pragma GCC unroll 16
 			for (size_t c = 0; c < nc; c++)
 				out[c] += w * p[c0 + c];
 		}
