@@ -43,7 +43,7 @@ void rnd_model_free(struct rnd_model *m)
 	free(m->hull_to_view);
 	hull_free(&m->hull);
 	ray_grid_free(m->grid);
-	for (size_t i = 0; m->relit_cells && i <= m->n_views; i++)
+	for (size_t i = 0; m->relit_cells && i < m->n_relit_cells; i++)
 		relight_cells_free(&m->relit_cells[i]);
 	free(m->relit_cells);
 	memset(m, 0, sizeof(*m));

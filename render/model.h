@@ -80,9 +80,10 @@ struct rnd_model {
 	struct ray_grid *grid;          /* ray-casting cells (render/raycast.h) */
 	double relit_tt_deg;            /* turntable angle the relit images are for */
 	unsigned long long relit_env;   /* env_map id they are for (0: none) */
-	struct relight_cells *relit_cells; /* n_views + 1, or NULL: the relit images' light cells kept
-					 * across frames, one per turntable angle, and [n_views] the
+	struct relight_cells *relit_cells; /* n_relit_cells, or NULL: the relit images' light cells kept
+					 * across frames, one per turntable angle, and the last the
 					 * map's tables they share (render/shade.h lazy_relit) */
+	size_t n_relit_cells;
 	bool no_extrapolation;          /* no Lambertian model for diffuse pixels (render/relight.h
 					 * relight_smoothness): eq. 6 and the lobes alone, for
 					 * before/after comparisons; clear relit_env after changing it */

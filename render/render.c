@@ -590,8 +590,11 @@ static int prepare_relit(struct rnd_model *m, const struct env_map *env, double 
 		if (m->view[v].em_bottom.data)
 			lz->flags |= RELIGHT_SKIP_BOTTOM;
 	}
-	if (!m->relit_cells && !(m->relit_cells = calloc(m->n_views + 1, sizeof(*m->relit_cells))))
-		return -ENOMEM;
+	if (!m->relit_cells) {
+		if (!(m->relit_cells = calloc(m->n_views + 1, sizeof(*m->relit_cells))))
+			return -ENOMEM;
+		m->n_relit_cells = m->n_views + 1;
+	}
 	lz->ready = calloc(m->n_views ? m->n_views : 1, sizeof(*lz->ready));
 	if (!lz->ready)
 		return -ENOMEM;

@@ -26,20 +26,19 @@ static void swap_map_tables(struct relight_cells *a, struct relight_cells *b)
 /*
  * The model's cells for views at turntable angle tt (render_frame allocated
  * them): the slot that holds that angle, else an empty one (else the first),
- * holding the map's tables of m->relit_cells[n_views] until they are swapped
- * back.
+ * holding the map's tables of the last slot until they are swapped back.
  */
 static struct relight_cells *angle_cells(struct rnd_model *m, double tt)
 {
-	struct relight_cells *c = NULL;
-	for (size_t i = 0; i < m->n_views && !c; i++)
+	struct relight_cells *c = NULL, *maps = &m->relit_cells[m->n_relit_cells - 1];
+	for (size_t i = 0; i + 1 < m->n_relit_cells && !c; i++)
 		if (m->relit_cells[i].cell && m->relit_cells[i].view_tt == tt)
 			c = &m->relit_cells[i];
-	for (size_t i = 0; i < m->n_views && !c; i++)
+	for (size_t i = 0; i + 1 < m->n_relit_cells && !c; i++)
 		if (!m->relit_cells[i].cell)
 			c = &m->relit_cells[i];
 	c = c ? c : &m->relit_cells[0];
-	swap_map_tables(c, &m->relit_cells[m->n_views]);
+	swap_map_tables(c, maps);
 	return c;
 }
 
@@ -55,7 +54,7 @@ static const struct vt_image *lazy_relit(struct rnd_relit_lazy *lz, size_t v)
 		struct relight_cells *c = angle_cells(lz->m, vw->turntable_deg);
 		int rc = relight_view(&lz->m->rig, &vw->pca, vw->turntable_deg, lz->env, lz->tt_deg, lz->flags,
 				      c, lz->m->no_extrapolation ? NULL : &vw->smooth, &vw->relit, &e);
-		swap_map_tables(c, &lz->m->relit_cells[lz->m->n_views]);
+		swap_map_tables(c, &lz->m->relit_cells[lz->m->n_relit_cells - 1]);
 		int zero = 0;
 		if (rc && atomic_compare_exchange_strong(&lz->rc, &zero, rc))
 			snprintf(lz->msg, sizeof(lz->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);

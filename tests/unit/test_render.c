@@ -1060,10 +1060,11 @@ static void test_captured_reproduces(void)
  * object pixels filled (48.1 dB, 1028 with the one-level fill at 0.1); at
  * least 40 dB.
  */
-static void test_fill(void)
+/* A novel view, w x h: between cameras 0 and 1 in elevation, 22.5 deg from their position, at the object. */
+static struct rig_camera novel_cam(size_t w, size_t h)
 {
 	struct rig_camera cam = model.rig.cam[0];
-	rig_camera_resize(&cam, 256, 192, NULL);
+	rig_camera_resize(&cam, w, h, NULL);
 	struct vec3 mid = v3_scale(v3_add(model.rig.cam[0].center, model.rig.cam[1].center), 0.5);
 	struct mat3 rz = m3_rot_z(22.5 * DEG);
 	mid = m3_apply(&rz, mid);
@@ -1071,6 +1072,58 @@ static void test_fill(void)
 		    dn = v3_cross(f, r);
 	cam.center = mid;
 	cam.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+	return cam;
+}
+
+/*
+ * The relit images' light cells kept in the model across frames (one set per
+ * turntable angle) and the map's tables per map (render/shade.h): a frame
+ * relit again after a frame in another map is the same frame, pixel for pixel,
+ * and so is that other map's frame rendered again after the model dropped its
+ * cells (nothing of the first map left in it); the two maps' frames differ.
+ */
+static void test_relit_cells_kept(void)
+{
+	struct rig_camera cam = novel_cam(96, 72);
+	struct vt_image out[4] = { { 0 } }, img;
+	struct env_map e[2];
+	struct rnd_opts o;
+	struct rnd_stats st;
+	struct vt_err err = { "" };
+	rnd_opts_default(&o);
+	make_env(256, 128, &img); /* above RELIGHT_MAP_ROWS: the cells read the map reduced */
+	CHECK_OK(env_init(&e[0], &img, NULL));
+	for (size_t i = 0; i < img_count(&img); i += 3) {
+		float t = img.data[i];
+		img.data[i] = img.data[i + 2];
+		img.data[i + 2] = 2 * t;
+	}
+	CHECK_OK(env_init(&e[1], &img, NULL));
+	img_free(&img);
+	int map[3] = { 0, 1, 0 };
+	for (int k = 0; k < 3; k++)
+		CHECK_OK(rnd_render(&model, &e[map[k]], &cam, 0, &o, &out[k], NULL, &st, &err));
+	CHECK(model.relit_cells != NULL && model.n_relit_cells == model.n_views + 1 && model.relit_cells[0].cell);
+	for (size_t i = 0; model.relit_cells && i < model.n_relit_cells; i++)
+		relight_cells_free(&model.relit_cells[i]);
+	model.relit_env = 0;
+	CHECK_OK(rnd_render(&model, &e[1], &cam, 0, &o, &out[3], NULL, &st, &err));
+	size_t n = img_count(&out[0]), same2 = 0, same3 = 0, same1 = 0;
+	for (size_t i = 0; out[1].data && out[2].data && out[3].data && i < n; i++) {
+		same1 += out[1].data[i] == out[0].data[i];
+		same2 += out[2].data[i] == out[0].data[i];
+		same3 += out[3].data[i] == out[1].data[i];
+	}
+	CHECK(n > 0 && same2 == n && same3 == n && same1 < n);
+	for (int k = 0; k < 4; k++)
+		img_free(&out[k]);
+	env_free(&e[0]);
+	env_free(&e[1]);
+}
+
+static void test_fill(void)
+{
+	struct rig_camera cam = novel_cam(256, 192);
 	struct vt_image out = { 0 }, al = { 0 }, ex = { 0 }, exa = { 0 };
 	struct rnd_opts o;
 	struct rnd_stats st, ste;
@@ -2010,6 +2063,7 @@ int main(int argc, char **argv)
 	RUN(test_captured_reproduces);
 	RUN(test_novel_alpha);
 	RUN(test_fill);
+	RUN(test_relit_cells_kept);
 	RUN(test_fill_agree);
 	RUN(test_fill_levels);
 	RUN(test_clear_results);
