@@ -111,6 +111,12 @@ $(LIBA): $(LIB_OBJS) Makefile
 $(LIBSIM): $(SIM_OBJS) Makefile
 	$(Q)rm -f $@ && ar rcs $@ $(filter %.o,$^)
 
+# The renderer (render/) at -O3 where OPT holds -O2: its per-pixel loops
+# unrolled and vectorised, the same arithmetic (no fast-math; bench_frame
+# --compare: largest pixel difference 0), fewer instructions a frame (11 %,
+# callgrind of bench_frame on the demo scan). An OPT given to make is used as given.
+$(BUILD)/obj/render/%.o: OPT := $(subst -O2,-O3,$(OPT))
+
 $(BUILD)/obj/%.o: %.c
 	@mkdir -p $(dir $@)
 	@$(if $(Q),echo "  CC   $<")
