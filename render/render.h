@@ -206,6 +206,15 @@
  * missing-matte imputation 4 %, the fill's passes 2 %. A filled pixel is
  * not free of the frame's rays, refine and relighting: at fill_tol 1 (2,900
  * pixels shaded) the frame is still about half of that of the default.
+ * Session 16 (exact changes, the frames bit-identical): the relit images'
+ * light cells kept across frames, the renderer at -O3, and smaller ones cut
+ * the instructions a frame by a quarter (callgrind of bench_frame --frames 3:
+ * relit 1.64 / 1.87 -> 1.24 / 1.40 G, the map unchanged 1.43 -> 1.15 G), but
+ * CPU time only by about 12 % (0.203 -> 0.176 s relit, 0.194 -> 0.173 s
+ * cached: medians of 12 runs alternated with the binary before, load 5 - 7
+ * on the shared 2 cores). Now (perf, 40 frames with the model's load): the
+ * hull rays 9 %, the map's bilinear lookups 9 %, acos of the lobes' widths
+ * 4 - 7 %, the view selection 6 %, lobe classification 4 %.
  */
 #ifndef VT_RENDER_H
 #define VT_RENDER_H
