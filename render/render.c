@@ -442,13 +442,19 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 			double bg[3], rgb[3], al, e[2][3];
 			rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
 			bgd = d;
-			struct vec3 oo = m3_apply(&s->to_obj, o), dd = m3_apply(&s->to_obj, d);
+			struct vec3 oo, dd;
 			struct ray_hit hit;
 			bool own, unseen;
 			size_t qx, qy;
 			float *px = img_px(s->out, x, y);
 			float *tp = s->o.term_out ? img_px(s->o.term_out, x, y) : NULL;
-			if (!pixel_hit(s, x, y, oo, dd, &hit, &own, &qx, &qy) ||
+			/* beyond a pixel of the box no pixel nor neighbour met the hull (most of a frame) */
+			bool near = x + 1 >= s->bx0 && x <= s->bx0 + s->bw && y + 1 >= s->by0 && y <= s->by0 + s->bh;
+			if (near) {
+				oo = m3_apply(&s->to_obj, o);
+				dd = m3_apply(&s->to_obj, d);
+			}
+			if (!near || !pixel_hit(s, x, y, oo, dd, &hit, &own, &qx, &qy) ||
 			    res_at(s, qx, qy)->state == RES_NONE) {
 				env_lookup(s->env, bgd, bg);
 				for (int c = 0; c < 3; c++)
@@ -597,6 +603,11 @@ static int prepare_relit(struct rnd_model *m, const struct env_map *env, double 
 		if (m->view[v].em_bottom.data)
 			lz->flags |= RELIGHT_SKIP_BOTTOM;
 	}
+	if (!m->relit_cells) {
+		if (!(m->relit_cells = calloc(m->n_views + 1, sizeof(*m->relit_cells))))
+			return -ENOMEM;
+		m->n_relit_cells = m->n_views + 1;
+	}
 	lz->ready = calloc(m->n_views ? m->n_views : 1, sizeof(*lz->ready));
 	if (!lz->ready)
 		return -ENOMEM;
@@ -616,7 +627,6 @@ static void relit_lazy_free(struct rnd_relit_lazy *lz)
 		return;
 	free((void *)lz->ready);
 	pthread_mutex_destroy(&lz->mu);
-	relight_cells_free(&lz->cells);
 	lz->ready = NULL;
 }
 
