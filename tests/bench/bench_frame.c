@@ -213,6 +213,7 @@ int main(int argc, char **argv)
 	       "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
 	double max_abs = 0, max_rel = 0, min_psnr = INFINITY;
 	long compared = 0;
+	unsigned long long fresh_id = 1ull << 60; /* above env_init's ids */
 	for (int cached = 0; cached < 2; cached++) {
 		double wall[MAX_FRAMES], cpu[MAX_FRAMES], prep[MAX_FRAMES], cast[MAX_FRAMES],
 			shade[MAX_FRAMES], px[MAX_FRAMES], filled[MAX_FRAMES];
@@ -223,8 +224,13 @@ int main(int argc, char **argv)
 			for (long r = 0; r < repeat; r++) {
 				struct vt_image out = { 0 }, alpha = { 0 };
 				struct rnd_stats s;
-				if (!cached)
+				if (!cached) {
+					/* a new map, as far as every cache keyed on its id knows: the
+					 * relit images and the light cells' map tables are remade
+					 * (render/shade.h), as after a real change of map */
 					m.relit_env = 0;
+					env.id = ++fresh_id;
+				}
 				double t0 = mono_s(), c0 = cpu_s();
 				if (rnd_render(&m, &env, &cam, 0, &o, &out, compare ? &alpha : NULL, &s, &err)) {
 					printf("FAIL bench_frame: %s\n", err.msg);
