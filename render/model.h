@@ -24,6 +24,7 @@
 #include "workers/pca_model.h"
 
 struct ray_grid;
+struct relight_cells;
 
 /*
  * A matte's valid lobes (render/render.h lobe_ok) ready for reprojection:
@@ -54,7 +55,7 @@ struct rnd_view {
 	struct pca_model pca;
 	struct vt_image relit;          /* C' for the current map, or empty */
 	struct vt_image smooth;         /* W x H x 1: relight_smoothness of pca (computed with the
-					 * first relit image), or empty */
+					 * first render of C' or C''), or empty */
 	struct vec3 mon_origin, mon_u, mon_v; /* back monitor, object frame, mm */
 	double mon_pitch_mm;
 	double mon_w_px, mon_h_px;      /* back monitor size, monitor pixels */
@@ -79,6 +80,10 @@ struct rnd_model {
 	struct ray_grid *grid;          /* ray-casting cells (render/raycast.h) */
 	double relit_tt_deg;            /* turntable angle the relit images are for */
 	unsigned long long relit_env;   /* env_map id they are for (0: none) */
+	struct relight_cells *relit_cells; /* n_relit_cells, or NULL: the relit images' light cells kept
+					 * across frames, one per turntable angle, and the last the
+					 * map's tables they share (render/shade.h lazy_relit) */
+	size_t n_relit_cells;
 	bool no_extrapolation;          /* no Lambertian model for diffuse pixels (render/relight.h
 					 * relight_smoothness): eq. 6 and the lobes alone, for
 					 * before/after comparisons; clear relit_env after changing it */

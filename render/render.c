@@ -442,13 +442,19 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 			double bg[3], rgb[3], al, e[2][3];
 			rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
 			bgd = d;
-			struct vec3 oo = m3_apply(&s->to_obj, o), dd = m3_apply(&s->to_obj, d);
+			struct vec3 oo, dd;
 			struct ray_hit hit;
 			bool own, unseen;
 			size_t qx, qy;
 			float *px = img_px(s->out, x, y);
 			float *tp = s->o.term_out ? img_px(s->o.term_out, x, y) : NULL;
-			if (!pixel_hit(s, x, y, oo, dd, &hit, &own, &qx, &qy) ||
+			/* beyond a pixel of the box no pixel nor neighbour met the hull (most of a frame) */
+			bool near = x + 1 >= s->bx0 && x <= s->bx0 + s->bw && y + 1 >= s->by0 && y <= s->by0 + s->bh;
+			if (near) {
+				oo = m3_apply(&s->to_obj, o);
+				dd = m3_apply(&s->to_obj, d);
+			}
+			if (!near || !pixel_hit(s, x, y, oo, dd, &hit, &own, &qx, &qy) ||
 			    res_at(s, qx, qy)->state == RES_NONE) {
 				env_lookup(s->env, bgd, bg);
 				for (int c = 0; c < 3; c++)
@@ -556,21 +562,34 @@ static void smooth_views(void *ctx, size_t begin, size_t end, int thread)
 }
 
 /*
- * Make the model's relit images those of env at turntable angle tt_deg:
- * every view's Lambertian model once (relight_smoothness: rnd_blend_term reads it
- * too), the relit images of another map dropped; lz is set up for relighting
- * the views as the frame needs them (lazy_relit; relit_lazy_free after).
+ * Every view's Lambertian model, once per model (relight_smoothness). C'
+ * relights with it, and C'' reads it too: a diffuse pixel's share of a
+ * monitor it has no matte of (rnd_blend_term) and the depth of a diffuse
+ * point (render/depth_refine.h), where alpha is read too. So a render of one
+ * term, or of alpha alone, needs it as much as one of both, or it is not
+ * that part of the full render.
  */
-static int prepare_relit(struct rnd_model *m, const struct env_map *env, double tt_deg, int threads,
-			 struct rnd_relit_lazy *lz, struct vt_err *err)
+static int prepare_smooth(struct rnd_model *m, int threads, struct vt_err *err)
+{
+	if (m->no_extrapolation)
+		return 0;
+	struct smooth_ctx c = { m, 0, "" };
+	par_for(m->n_views, 1, threads > 0 ? threads : par_threads(), smooth_views, &c);
+	if (c.rc)
+		return vt_errf(err, c.rc, "%s", c.msg);
+	return 0;
+}
+
+/*
+ * Make the model's relit images those of env at turntable angle tt_deg (the
+ * smooth images made already: prepare_smooth): the relit images of another
+ * map dropped; lz is set up for relighting the views as the frame needs them
+ * (lazy_relit; relit_lazy_free after).
+ */
+static int prepare_relit(struct rnd_model *m, const struct env_map *env, double tt_deg,
+			 struct rnd_relit_lazy *lz)
 {
 	memset(lz, 0, sizeof(*lz));
-	if (!m->no_extrapolation) {
-		struct smooth_ctx c = { m, 0, "" };
-		par_for(m->n_views, 1, threads > 0 ? threads : par_threads(), smooth_views, &c);
-		if (c.rc)
-			return vt_errf(err, c.rc, "%s", c.msg);
-	}
 	if (m->relit_env != env->id || m->relit_tt_deg != tt_deg) {
 		for (size_t v = 0; v < m->n_views; v++)
 			img_free(&m->view[v].relit);
@@ -583,6 +602,11 @@ static int prepare_relit(struct rnd_model *m, const struct env_map *env, double 
 			lz->flags |= RELIGHT_SKIP_BACK;
 		if (m->view[v].em_bottom.data)
 			lz->flags |= RELIGHT_SKIP_BOTTOM;
+	}
+	if (!m->relit_cells) {
+		if (!(m->relit_cells = calloc(m->n_views + 1, sizeof(*m->relit_cells))))
+			return -ENOMEM;
+		m->n_relit_cells = m->n_views + 1;
 	}
 	lz->ready = calloc(m->n_views ? m->n_views : 1, sizeof(*lz->ready));
 	if (!lz->ready)
@@ -603,7 +627,6 @@ static void relit_lazy_free(struct rnd_relit_lazy *lz)
 		return;
 	free((void *)lz->ready);
 	pthread_mutex_destroy(&lz->mu);
-	relight_cells_free(&lz->cells);
 	lz->ready = NULL;
 }
 
@@ -655,9 +678,11 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	if (s.o.terms & RND_TERM_ENVMATTE)
 		rnd_model_floor_lobes(m, s.o.threads);
 	struct rnd_relit_lazy lz = { 0 };
-	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, s.o.threads, &lz, err))) {
-		relit_lazy_free(&lz);
+	if ((rc = prepare_smooth(m, s.o.threads, err)))
 		return rc;
+	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, &lz))) {
+		relit_lazy_free(&lz);
+		return vt_errf(err, rc, "render: out of memory");
 	}
 	s.relit = lz.ready ? &lz : NULL;
 	double t_prep = mono_s();

@@ -9,6 +9,39 @@
 #include "render/lobe_table.h"
 #include "render/ulr.h"
 
+/* The map's tables of a cache (relight.h: none_g, red, kept when the cells change) swapped with another's. */
+static void swap_map_tables(struct relight_cells *a, struct relight_cells *b)
+{
+	struct relight_cells t = *a;
+	a->none_g = b->none_g;
+	a->none_env = b->none_env;
+	a->red = b->red;
+	a->red_env = b->red_env;
+	b->none_g = t.none_g;
+	b->none_env = t.none_env;
+	b->red = t.red;
+	b->red_env = t.red_env;
+}
+
+/*
+ * The model's cells for views at turntable angle tt (render_frame allocated
+ * them): the slot that holds that angle, else an empty one (else the first),
+ * holding the map's tables of the last slot until they are swapped back.
+ */
+static struct relight_cells *angle_cells(struct rnd_model *m, double tt)
+{
+	struct relight_cells *c = NULL, *maps = &m->relit_cells[m->n_relit_cells - 1];
+	for (size_t i = 0; i + 1 < m->n_relit_cells && !c; i++)
+		if (m->relit_cells[i].cell && m->relit_cells[i].view_tt == tt)
+			c = &m->relit_cells[i];
+	for (size_t i = 0; i + 1 < m->n_relit_cells && !c; i++)
+		if (!m->relit_cells[i].cell)
+			c = &m->relit_cells[i];
+	c = c ? c : &m->relit_cells[0];
+	swap_map_tables(c, maps);
+	return c;
+}
+
 /* The relit image of view v for the frame's map (empty when v has no PCA or it failed). */
 static const struct vt_image *lazy_relit(struct rnd_relit_lazy *lz, size_t v)
 {
@@ -18,8 +51,10 @@ static const struct vt_image *lazy_relit(struct rnd_relit_lazy *lz, size_t v)
 	pthread_mutex_lock(&lz->mu);
 	if (!atomic_load_explicit(&lz->ready[v], memory_order_relaxed)) {
 		struct vt_err e = { "" };
+		struct relight_cells *c = angle_cells(lz->m, vw->turntable_deg);
 		int rc = relight_view(&lz->m->rig, &vw->pca, vw->turntable_deg, lz->env, lz->tt_deg, lz->flags,
-				      &lz->cells, lz->m->no_extrapolation ? NULL : &vw->smooth, &vw->relit, &e);
+				      c, lz->m->no_extrapolation ? NULL : &vw->smooth, &vw->relit, &e);
+		swap_map_tables(c, &lz->m->relit_cells[lz->m->n_relit_cells - 1]);
 		int zero = 0;
 		if (rc && atomic_compare_exchange_strong(&lz->rc, &zero, rc))
 			snprintf(lz->msg, sizeof(lz->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);
@@ -290,9 +325,9 @@ void rnd_shade_point(const struct shade_ctx *s, struct shade_scratch *sc, size_t
 			/* its own bundles on the other monitor, by class */
 			rnd_blend_class_amp(&s->bf, 1 - mo, hit->p, hit->n, &vN[j], (const double[]){ 1 }, 1,
 					(const double(*)[2])pN[j], &tc[1 - mo], own[j]);
-			fac[j] = wN[j] * fmax(0, 1 - gd);
+			fac[j] = wN[j] * vt_max_lo(1 - gd, 0);
 			for (int c = 0; c < 3; c++) {
-				cap[j][c] = fmax(0, aj - other[c]);
+				cap[j][c] = vt_max_lo(aj - other[c], 0);
 				need |= fac[j] > 0 && cap[j][c] > 0;
 			}
 		}
@@ -315,7 +350,8 @@ void rnd_shade_point(const struct shade_ctx *s, struct shade_scratch *sc, size_t
 				for (int cls = 0; cls < 2; cls++) {
 					if (!(camp[cls][c] > 0))
 						continue;
-					double give = fmin(camp[cls][c], fmax(0, camp[cls][c] + oamp[cls][c] - own[j][cls][c]));
+					/* camp > 0 here, so fmin's operands may swap */
+					double give = vt_min_hi(vt_max_lo(camp[cls][c] + oamp[cls][c] - own[j][cls][c], 0), camp[cls][c]);
 					ci += give / camp[cls][c] * crgb[cls][c];
 					ai += give;
 				}
@@ -323,7 +359,7 @@ void rnd_shade_point(const struct shade_ctx *s, struct shade_scratch *sc, size_t
 				e[mo][c] += fac[j] * f * ci;
 			}
 	}
-	*al_out = fmin(1, fmax(0, al));
+	*al_out = vt_min_hi(vt_max_lo(al, 0), 1);
 }
 
 void rnd_shade_sel_table(struct shade_ctx *s)
