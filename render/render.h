@@ -279,10 +279,16 @@ struct rnd_opts {
 					 * missing matte is not turned). Off by default: the judge
 					 * (render vs ceiling, captured / novel, off -> on):
 					 * glass-sphere 27.09 / 26.44 -> 27.05 / 26.31 (sun-sky
-					 * novel -0.76, venice -0.66), wine-glass 26.90 / 26.57 ->
-					 * 27.42 / 27.57 (apartment novel +4.3), mug unchanged (its
-					 * lobes turned with the imputation too: no change);
-					 * beer not judged with this version. Demo orbit (24
+					 * novel -0.76, venice -0.66: a lens's bundles are not
+					 * told from a window's), wine-glass 26.90 / 26.57 ->
+					 * 27.42 / 27.57 (apartment novel +4.3), beer 28.02 /
+					 * 26.73 -> 28.15 / 26.99 (no map below -0.16), mug
+					 * unchanged (an earlier version that turned the
+					 * imputation too changed nothing). And a view whose
+					 * back matte holds no lobes is no longer rendered as one
+					 * without a matte (test_render_bottom/test_bottom_blend:
+					 * C'' 0.276 against 0.252 at camera 0): the eye's blend
+					 * turns, the imputation does not. Demo orbit (24
 					 * frames, 128x128, PSNR over the object box): bands 14.15
 					 * -> 15.52 dB, sunset 24.29 -> 25.25 (frame 20 11.33 ->
 					 * 22.28: camera 0's lobe through the empty glass above the
