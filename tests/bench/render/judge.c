@@ -582,9 +582,10 @@ int judge_all(const char *build, bool quick, size_t w, size_t h, size_t position
 			if (!foam_envs)
 				printf("\nfoam (issue 14): mean luminance over the foam's pixels (truth alpha 1, centre ray "
 				       "ends on the foam), means over the views; ok: render / truth within 10 %% for the "
-				       "captured and for the novel views\n\n| scene | environment | truth: captured / "
+				       "captured and for the novel views (rows start with \"foam\", so a parser of the main "
+				       "table cannot take them for its own)\n\n| foam | scene | environment | truth: captured / "
 				       "novel | ceiling | render | render / truth: captured / novel | worst view | |\n"
-				       "| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+				       "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
 			foam_envs++;
 			double q[2], lo = 1e9, hi = -1e9;
 			bool ok = true;
@@ -597,7 +598,7 @@ int judge_all(const char *build, bool quick, size_t w, size_t h, size_t position
 				}
 			}
 			foam_ok += ok;
-			printf("| %s | %s | %.4g / %.4g | %.4g / %.4g | %.4g / %.4g | %.3f / %.3f | %.2f .. %.2f | %s |\n",
+			printf("| foam | %s | %s | %.4g / %.4g | %.4g / %.4g | %.4g / %.4g | %.3f / %.3f | %.2f .. %.2f | %s |\n",
 			       only_scene ? only_scene : scenes[s], je[e].name, jmean(a[0].foam_t, a[0].foam_n),
 			       jmean(a[1].foam_t, a[1].foam_n), jmean(a[0].foam_c, a[0].foam_n),
 			       jmean(a[1].foam_c, a[1].foam_n), jmean(a[0].foam_r, a[0].foam_n),
