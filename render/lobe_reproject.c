@@ -273,7 +273,13 @@ void rnd_lobe_classify(struct rnd_classify_ctx *c, size_t x, size_t y, bool full
 			if (carried && !carry_centre(&c->k, &c->fr, p, d, &cc))
 				continue; /* its light is C''s now */
 			if (full) {
-				reproject_table(tl, p, d, &r);
+				if (cls == 1 && !isnan(tl->q[0])) {
+					/* seen from where its light leaves the hull (render/lobe_exit.h) */
+					struct vec3 q = v3(tl->q[0], tl->q[1], tl->q[2]);
+					reproject_table(tl, q, v3_norm(v3_sub(v3(tl->m0[0], tl->m0[1], tl->m0[2]), q)), &r);
+				} else {
+					reproject_table(tl, p, d, &r);
+				}
 				if (carried)
 					carry_major(&c->k, cc, &r);
 			} else {

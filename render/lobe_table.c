@@ -7,6 +7,8 @@
 #include <string.h>
 
 #include "lib/parallel.h"
+#include "render/lobe_exit.h"
+#include "render/raycast.h"
 
 bool rnd_lobe_ok(const struct mon_frame *f, const struct em_lobe *l)
 {
@@ -217,8 +219,86 @@ static void drop_straight_through(const struct rnd_view *v, const struct mon_fra
 		lobe[k].a[c] = fmax(0, lobe[k].a[c] - (1 - a));
 }
 
+/* The hull point and outward normal of the view's own ray through pixel (x, y); false if it misses. */
+static bool view_hit(const struct rnd_model *m, const struct rnd_view *v, size_t x, size_t y, struct vec3 *p,
+		     struct vec3 *n, struct vec3 *d)
+{
+	struct vec3 o;
+	struct ray_hit h;
+	if (!m->grid || m->no_exit_points)
+		return false;
+	rig_camera_ray(&v->cam, (double)x + 0.5, (double)y + 0.5, &o, d);
+	*d = v3_norm(*d);
+	if (!ray_cast(&m->hull, m->grid, o, *d, &h))
+		return false;
+	*p = h.p;
+	*n = v3_norm(h.n);
+	return true;
+}
+
+static int cmp_double(const void *a, const void *b)
+{
+	double x = *(const double *)a, y = *(const double *)b;
+	return (x > y) - (x < y);
+}
+
+/*
+ * The view's refractive index (render/lobe_exit.h): the median over the
+ * transmissive lobes of every third pixel of every third row of the index
+ * whose path points at the lobe; 0 when fewer than 5 lobes have one.
+ */
+static double view_eta(const struct rnd_model *m, const struct rnd_view *v, const struct rnd_lobe_table *t)
+{
+	size_t n = 0, cap = (t->w / 3 + 1) * (t->h / 3 + 1) * 2;
+	double *eta = malloc(cap * sizeof(double)), med = 0;
+	if (!eta)
+		return 0;
+	for (size_t y = 1; y < t->h; y += 3)
+		for (size_t x = 1; x < t->w; x += 3) {
+			size_t i = y * t->w + x;
+			struct vec3 p, nn, d;
+			if (t->first[i] == t->first[i + 1] || !view_hit(m, v, x, y, &p, &nn, &d))
+				continue;
+			for (uint32_t k = t->first[i]; k < t->first[i + 1] && n < cap; k++) {
+				const struct rnd_lobe *l = &t->lobe[k];
+				struct vec3 m0 = v3(l->m0[0], l->m0[1], l->m0[2]);
+				if (v3_dot(v3_sub(m0, p), nn) < 0 && rnd_exit_eta(&m->hull, m->grid, p, nn, d, m0, RND_EXIT_ETA_MIN, RND_EXIT_ETA_MAX, &eta[n]))
+					n++;
+			}
+		}
+	if (n >= 5) {
+		qsort(eta, n, sizeof(double), cmp_double);
+		med = n % 2 ? eta[n / 2] : 0.5 * (eta[n / 2 - 1] + eta[n / 2]);
+	}
+	free(eta);
+	return med;
+}
+
+/* The exit points of the table's transmissive lobes (rnd_lobe.q), each at its own index near the view's. */
+static void exit_points(const struct rnd_model *m, const struct rnd_view *v, struct rnd_lobe_table *t)
+{
+	double eta = view_eta(m, v, t);
+	for (size_t y = 0; y < t->h; y++)
+		for (size_t x = 0; x < t->w; x++) {
+			size_t i = y * t->w + x;
+			struct vec3 p, nn, d, q;
+			if (!(eta > 0) || t->first[i] == t->first[i + 1] || !view_hit(m, v, x, y, &p, &nn, &d))
+				continue;
+			for (uint32_t k = t->first[i]; k < t->first[i + 1]; k++) {
+				struct rnd_lobe *l = &t->lobe[k];
+				struct vec3 m0 = v3(l->m0[0], l->m0[1], l->m0[2]);
+				double e;
+				if (v3_dot(v3_sub(m0, p), nn) < 0 &&
+				    rnd_exit_eta(&m->hull, m->grid, p, nn, d, m0, fmax(RND_EXIT_ETA_MIN, eta - RND_EXIT_ETA_SLACK),
+						 fmin(RND_EXIT_ETA_MAX, eta + RND_EXIT_ETA_SLACK), &e) &&
+				    rnd_exit_point(&m->hull, m->grid, p, nn, d, e, m0, &q))
+					l->q[0] = (float)q.x, l->q[1] = (float)q.y, l->q[2] = (float)q.z;
+			}
+		}
+}
+
 /* The view's lobe table for a monitor, rebuilt when its matte is not the one it was built from. */
-static void build_lobes(struct rnd_view *v, int monitor, const struct mon_frame *fr)
+static void build_lobes(const struct rnd_model *m, struct rnd_view *v, int monitor, const struct mon_frame *fr)
 {
 	const struct vt_image *em = view_em(v, monitor);
 	struct rnd_lobe_table *t = &v->lobes[monitor];
@@ -261,12 +341,14 @@ static void build_lobes(struct rnd_view *v, int monitor, const struct mon_frame 
 			r->m0[0] = (float)m0.x, r->m0[1] = (float)m0.y, r->m0[2] = (float)m0.z;
 			r->e1[0] = (float)e1.x, r->e1[1] = (float)e1.y, r->e1[2] = (float)e1.z;
 			r->e2[0] = (float)e2.x, r->e2[1] = (float)e2.y, r->e2[2] = (float)e2.z;
+			r->q[0] = r->q[1] = r->q[2] = NAN;
 		}
 	}
 	t->first[n] = (uint32_t)nl;
 	t->w = em->width;
 	t->h = em->height;
 	t->src = em->data;
+	exit_points(m, v, t);
 }
 
 struct floor_ctx {
@@ -286,7 +368,7 @@ static void floor_views(void *ctx, size_t begin, size_t end, int thread)
 			continue;
 		view_frame(v, c->monitor, &fr);
 		if (v->em_footprint[c->monitor]) {
-			build_lobes(v, c->monitor, &fr);
+			build_lobes(c->m, v, c->monitor, &fr);
 			continue;
 		}
 		/* in place: the floor moves no centre, so neighbours read the same either way */
@@ -306,7 +388,7 @@ static void floor_views(void *ctx, size_t begin, size_t end, int thread)
 					em_pack(&f, px);
 			}
 		v->em_footprint[c->monitor] = true;
-		build_lobes(v, c->monitor, &fr);
+		build_lobes(c->m, v, c->monitor, &fr);
 	}
 }
 

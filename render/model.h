@@ -35,6 +35,9 @@ struct relight_cells;
 struct rnd_lobe {
 	float a[3];             /* RGB amplitude, >= 0 */
 	float m0[3], e1[3], e2[3];
+	float q[3];             /* a transmissive lobe's exit point on the hull, whence its
+				 * direction is taken (render/lobe_exit.h); NaN: none, the
+				 * shaded point's */
 };
 
 struct rnd_lobe_table {
@@ -84,6 +87,9 @@ struct rnd_model {
 					 * across frames, one per turntable angle, and the last the
 					 * map's tables they share (render/shade.h lazy_relit) */
 	size_t n_relit_cells;
+	bool no_exit_points;            /* transmissive lobes seen from the shaded point, not from
+					 * their exit points (render/lobe_exit.h), for before/after
+					 * comparisons; set before the first render */
 	bool no_extrapolation;          /* no Lambertian model for diffuse pixels (render/relight.h
 					 * relight_smoothness): eq. 6 and the lobes alone, for
 					 * before/after comparisons; clear relit_env after changing it */

@@ -107,7 +107,9 @@
  *    each reprojected from the monitor plane — the back monitor fixed in the
  *    lab, the bottom monitor where it stood at that viewpoint's turntable
  *    angle — into a direction
- *    from P (its centre) and two angular widths (its axes), classified
+ *    from P (its centre; a transmissive lobe's from its exit point on the
+ *    hull where the view's refraction explains it, render/lobe_exit.h) and
+ *    two angular widths (its axes), classified
  *    reflective (angle to N <= 90 deg) or transmissive, both kept when
  *    both fall in one class (the stronger lobes of a class blended into one
  *    lobe, the weaker into another: keeping the stronger alone left 0.75-0.80

@@ -18,7 +18,7 @@
  *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
  *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
  *                            [--env-back all|i,j,...] [--env-bottom all|i,j,...]
- *                            [--no-footprint-floor] [--no-extrapolation] [--truth-cosine-only] [--no-rim-lobes] [--carry-transmissive] [--all-scenes] [--env a,b,...]
+ *                            [--no-footprint-floor] [--no-extrapolation] [--no-exit-points] [--truth-cosine-only] [--no-rim-lobes] [--carry-transmissive] [--all-scenes] [--env a,b,...]
  *                            [--views i,j,...] [--judge | --no-judge] [--plan FILE]
  *                            [--judge-views] [--no-depth-refine]
  *   build/bench/bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]
@@ -91,6 +91,9 @@
  * rays alone), to see what they change.
  * --no-extrapolation renders C' without the Lambertian extrapolation of the
  * directions no light cell holds (render/relight.h relight_smoothness);
+ * --no-exit-points with the transmissive lobes seen from the shaded point
+ * (paper §6.2), not from where their light leaves the hull
+ * (rnd_model.no_exit_points, render/lobe_exit.h);
  * --no-rim-lobes without the rim pixels' C'' lent by their neighbours
  * (rnd_opts.no_rim_lobes); --carry-transmissive with the transmissive lobes
  * seen through a window turned with the eye's ray (rnd_opts.carry_transmissive,
@@ -139,7 +142,7 @@ static const char usage[] =
 	"usage: bench_render [--quick] [--size WxH] [--positions N] [--rotations N]\n"
 	"                    [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]\n"
 	"                    [--env-back all|i,j,...] [--env-bottom all|i,j,...]\n"
-	"                    [--no-footprint-floor] [--no-extrapolation] [--no-rim-lobes] [--carry-transmissive] [--no-depth-refine]\n"
+	"                    [--no-footprint-floor] [--no-extrapolation] [--no-exit-points] [--no-rim-lobes] [--carry-transmissive] [--no-depth-refine]\n"
 	"                    [--judge-views]\n"
 	"                    [--all-scenes] [--env a,b,...] [--views i,j,...]\n"
 	"                    [--judge | --no-judge] [--plan FILE]\n"
@@ -200,6 +203,8 @@ int main(int argc, char **argv)
 			g_truth_cosine_only = true;
 		else if (!strcmp(argv[i], "--no-extrapolation"))
 			no_extrapolation = true;
+		else if (!strcmp(argv[i], "--no-exit-points"))
+			no_exit_points = true;
 		else if (!strcmp(argv[i], "--no-depth-refine"))
 			no_depth_refine = true;
 		else if (!strcmp(argv[i], "--judge-views"))
@@ -322,6 +327,7 @@ int main(int argc, char **argv)
 			return 1;
 		}
 		m.no_extrapolation = no_extrapolation;
+		m.no_exit_points = no_exit_points;
 		if (!floor) /* marked as done: rnd_render leaves the fitted lobes as they are */
 			for (size_t v = 0; v < m.n_views; v++)
 				m.view[v].em_footprint[0] = m.view[v].em_footprint[1] = true;

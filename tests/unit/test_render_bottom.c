@@ -3,7 +3,8 @@
  * bottom-monitor lobe into a direction (the monitor turns with the table),
  * the C'' term of a model whose only mattes are bottom-monitor ones (an
  * analytic sphere on the simulated rig), and the reflectance term leaving the
- * bottom monitor's directions to C'' (RELIGHT_SKIP_BOTTOM).
+ * bottom monitor's directions to C'' (RELIGHT_SKIP_BOTTOM), and the exit
+ * points of lobes through a solid sphere (render/lobe_exit).
  */
 #include <math.h>
 #include <stdio.h>
@@ -12,6 +13,8 @@
 #include "check.h"
 #include "lib/rig.h"
 #include "render/envmap.h"
+#include "render/lobe_exit.h"
+#include "render/raycast.h"
 #include "render/relight.h"
 #include "render/render.h"
 #include "tests/sim/geom.h"
@@ -720,6 +723,111 @@ static void test_mirror_kept(void)
 	CHECK(n && e < 15);
 }
 
+/* Unit i refracted at unit normal nn facing it, ratio eta = n1 / n2 (the truth's Snell, for test_exit_sphere). */
+static bool snell(struct vec3 i, struct vec3 nn, double eta, struct vec3 *t)
+{
+	double c = -v3_dot(nn, i), k = 1 - eta * eta * (1 - c * c);
+	if (k < 0)
+		return false;
+	*t = v3_norm(v3_add(v3_scale(i, eta), v3_scale(nn, eta * c - sqrt(k))));
+	return true;
+}
+
+/*
+ * render/lobe_exit on a solid glass sphere (index 1.5, the setup's sphere as
+ * exact splats: the silhouettes' hull of 4 positions is too coarse for its
+ * normals) seen by the upper cameras, the bottom monitor's point of each
+ * pixel's true refracted path. The index the lobes say is the glass's; from
+ * their exit points the directions are the paths' last segments, which the
+ * shaded point's direction is not. A straight path (index 1) keeps its
+ * direction.
+ */
+static void test_exit_sphere(void)
+{
+	const double eta = 1.5, spacing = 1.0;
+	const size_t np = 40000;
+	struct hull h = { 0 };
+	struct ray_grid *g = NULL;
+	h.pt = calloc(np, sizeof(*h.pt));
+	CHECK(h.pt != NULL);
+	if (!h.pt)
+		return;
+	h.n_points = np;
+	h.spacing = spacing;
+	for (int k = 0; k < 3; k++) {
+		h.bmin[k] = (k == 0 ? C0.x : k == 1 ? C0.y : C0.z) - R0 - spacing;
+		h.bmax[k] = (k == 0 ? C0.x : k == 1 ? C0.y : C0.z) + R0 + spacing;
+	}
+	for (size_t i = 0; i < np; i++) { /* a Fibonacci sphere: even splats */
+		double z = 1 - (2.0 * (double)i + 1) / (double)np, r = sqrt(1 - z * z), ph = (double)i * 2.399963229728653;
+		struct vec3 u = v3(r * cos(ph), r * sin(ph), z), q = v3_madd(C0, u, R0);
+		h.pt[i] = (struct hull_point){ { (float)q.x, (float)q.y, (float)q.z },
+					       { (float)u.x, (float)u.y, (float)u.z }, 1.2f, 0 };
+	}
+	CHECK_OK(ray_grid_build(&h, &g));
+	double err_q = 0, err_p = 0, eta_sum = 0, worst_straight = 0;
+	int n = 0, n_eta = 0, n_straight = 0;
+	for (size_t vi = 0; g && vi < model.n_views; vi++) {
+		const struct rnd_view *v = &model.view[vi];
+		if (v->camera < 4)
+			continue;
+		struct vec3 nm = v3_norm(v3_cross(v->bot_u, v->bot_v));
+		for (size_t y = 0; y < H; y += 2)
+			for (size_t x = 0; x < W; x += 2) {
+				struct vec3 o, d, t_in, t_out, m, q;
+				struct ray_hit hh;
+				rig_camera_ray(&v->cam, x + 0.5, y + 0.5, &o, &d);
+				d = v3_norm(d);
+				if (!ray_cast(&h, g, o, d, &hh))
+					continue;
+				/* the true path: the sphere's own point and normal */
+				struct geom_shape s;
+				struct geom_hit gh;
+				geom_sphere(&s, C0, R0);
+				if (!geom_intersect(&s, o, d, 0, INFINITY, true, &gh))
+					continue;
+				struct vec3 P = v3_madd(o, d, gh.t), N = v3_norm(v3_sub(P, C0));
+				if (!snell(d, N, 1 / eta, &t_in))
+					continue;
+				struct vec3 Q = v3_madd(P, t_in, -2 * v3_dot(v3_sub(P, C0), t_in));
+				double den, tm;
+				if (!snell(t_in, v3_neg(v3_norm(v3_sub(Q, C0))), eta, &t_out) ||
+				    !(fabs(den = v3_dot(t_out, nm)) > 1e-9) ||
+				    !((tm = v3_dot(v3_sub(v->bot_origin, Q), nm) / den) > 0))
+					continue;
+				m = v3_madd(Q, t_out, tm);
+				struct vec3 p = hh.p, nn = v3_norm(hh.n);
+				double e;
+				if (rnd_exit_eta(&h, g, p, nn, d, m, RND_EXIT_ETA_MIN, RND_EXIT_ETA_MAX, &e))
+					eta_sum += e, n_eta++;
+				if (rnd_exit_point(&h, g, p, nn, d, eta, m, &q)) {
+					err_q += acos(fmin(1, v3_dot(v3_norm(v3_sub(m, q)), t_out))) / DEG;
+					err_p += acos(fmin(1, v3_dot(v3_norm(v3_sub(m, p)), t_out))) / DEG;
+					n++;
+				}
+				/* straight through: the monitor point on the pixel's own ray */
+				double ts = v3_dot(v3_sub(v->bot_origin, p), nm) / v3_dot(d, nm);
+				struct vec3 ms = v3_madd(p, d, ts);
+				if (ts > 0) {
+					struct vec3 dq = rnd_exit_point(&h, g, p, nn, d, 1.0, ms, &q) ? v3_norm(v3_sub(ms, q)) : d;
+					worst_straight = fmax(worst_straight, acos(fmin(1, v3_dot(dq, d))) / DEG);
+					n_straight++;
+				}
+			}
+	}
+	printf("  %d paths through the sphere: index %.4f (true %.2f); from the exit points %.3f deg off the "
+	       "last segment, from the shaded points %.2f; %d straight paths, directions within %.2g deg\n",
+	       n, n_eta ? eta_sum / n_eta : NAN, eta, n ? err_q / n : NAN, n ? err_p / n : NAN, n_straight,
+	       worst_straight);
+	CHECK(n > 100 && n_eta > 100 && n_straight > 100);
+	CHECK_NEAR(eta_sum / n_eta, eta, 0.01);
+	CHECK(err_q / n < 0.5);
+	CHECK(err_p / n > 3);
+	CHECK(worst_straight < 1e-3);
+	ray_grid_free(g);
+	free(h.pt);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -735,6 +843,7 @@ int main(int argc, char **argv)
 	RUN(test_window_carried);
 	RUN(test_mirror_kept);
 	RUN(test_relight_skip_bottom);
+	RUN(test_exit_sphere);
 	rnd_model_free(&model);
 	return check_done();
 }

@@ -729,6 +729,7 @@ int account_spool(const char *spool, const char *sc, const char *env_name, const
 		return 1;
 	}
 	m.no_extrapolation = no_extrapolation;
+	m.no_exit_points = no_exit_points;
 	snprintf(path, sizeof(path), "tests/sim/scenes/%s.json", sc);
 	int rc = scene_load(path, &scene, &err);
 	if (!rc)

@@ -382,6 +382,7 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 		return -1;
 	}
 	m.no_extrapolation = no_extrapolation;
+	m.no_exit_points = no_exit_points;
 	snprintf(path, sizeof(path), "tests/sim/scenes/%s.json", sc);
 	if (scene_load(path, &scene, &err) || judge_cov_of(spool, &m, &jc, &err)) {
 		printf("FAIL bench_render judge: %s: %s\n", sc, err.msg);

@@ -24,6 +24,8 @@ struct vcase {
 
 /* --no-extrapolation: C' without the Lambertian extrapolation (render/relight.h), for before/after */
 extern bool no_extrapolation;
+/* --no-exit-points: transmissive lobes seen from the shaded point (rnd_model.no_exit_points), for before/after */
+extern bool no_exit_points;
 /* --no-rim-lobes: rim pixels without their neighbour's C'' (rnd_opts.no_rim_lobes) */
 extern bool no_rim_lobes;
 /* --carry-transmissive: transmissive lobes turned with the eye's ray (rnd_opts.carry_transmissive) */
