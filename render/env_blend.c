@@ -89,12 +89,16 @@ static void set_quats(struct rnd_tap_set *t)
  * itself. A bundle bent further than that in the plane of the turn (thick
  * glass, an internal reflection: the beer's base, whose exit elevation flips
  * between views) keeps its measured direction. The scale is the turn: no
- * constant. Only the eye's own blend turns (rnd_blend_joint): the imputation
- * of a view's missing matte (rnd_blend_term) takes it from views that swept
- * the monitor, which can be far from that view (only cameras 4 and 5 sweep
- * the bottom monitor, 40 deg above camera 0), and turned that far the glass sphere's
- * lens-like lobes lost up to 1.6 dB at captured views (the judge's studio
- * and apartment maps; 0.2 dB with the imputation unturned).
+ * constant. A bundle that passes is turned by its gain along the turn
+ * (turn_gain: a window's whole turn, a lens's part of it) and keeps the light
+ * of its monitors only as far as it stays on them (slot_light). The
+ * imputation of a view's missing matte (rnd_blend_term) blends and turns as
+ * the eye's blend does (slot_light), so that a view with an empty matte and
+ * one without a matte render alike (test_render_bottom/test_bottom_blend:
+ * 0.252 against 0.276 when only the eye's blend turned). Turned as a window
+ * the imputation had cost the glass sphere up to 1.6 dB at captured views
+ * (cameras 4 and 5 sweep the bottom monitor, 45 deg above camera 0: its
+ * lens-like lobes were carried the whole way).
  */
 static bool window_turn(struct vec3 c, struct vec3 a, struct vec3 b)
 {
@@ -133,78 +137,6 @@ static void blended_gauss(const struct rnd_blend_frame *f, struct vec3 c, const 
 			      .sigma_major = s_major,
 			      .sigma_minor = s_minor };
 	env_gauss(f->env, &g, e);
-}
-
-/*
- * The blended lobes' C'' of `monitor` over views vi with weights w: the sum
- * over both classes into rgb; with cls_rgb, cls_amp (may be NULL) each
- * class's C'' and amplitudes apart (0 reflective, 1 transmissive).
- */
-void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p, struct vec3 n,
-		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
-		     struct rnd_tap_cache *tc, double rgb[3], double cls_rgb[2][3], double cls_amp[2][3])
-{
-	/* the taps in the views' order, read in place from their sets (tc, or local when it is full) */
-	struct rnd_tap_set local[ULR_MAX_K];
-	const struct rlobe *lob[MAX_TAPS];
-	const bool *have[MAX_TAPS];
-	const struct quat *tq[MAX_TAPS];
-	double tw[MAX_TAPS];
-	size_t nt = 0;
-
-	rgb[0] = rgb[1] = rgb[2] = 0;
-	for (int cls = 0; cls < 2; cls++)
-		for (int k = 0; k < 3; k++) {
-			if (cls_rgb)
-				cls_rgb[cls][k] = 0;
-			if (cls_amp)
-				cls_amp[cls][k] = 0;
-		}
-	for (size_t j = 0; j < nv && j < ULR_MAX_K; j++) {
-		struct rnd_tap_set *t = cached_taps(f, monitor, p, n, vi[j], pxy[j], true, tc, &local[j]);
-		set_quats(t);
-		for (int k = 0; k < t->nt; k++) {
-			lob[nt] = t->lob[k];
-			have[nt] = t->have[k];
-			tq[nt] = t->q[k];
-			tw[nt++] = w[j] * t->bw[k] * (1 - t->gd[k]);
-		}
-	}
-	/* slot by slot: each class's stronger lobes blended into one, its weaker ones into another */
-	for (int slot = 0; slot < RND_CLASS_SLOTS; slot++) {
-		int cls = slot & 1;
-		double a[3] = { 0, 0, 0 }, wsum = 0, smaj = 0, smin = 0;
-		struct vec3 c = v3(0, 0, 0);
-		struct quat q[MAX_TAPS];
-		double qw[MAX_TAPS];
-		int nq = 0;
-		for (size_t j = 0; j < nt; j++) {
-			if (!have[j][slot])
-				continue;
-			const struct rlobe *l = &lob[j][slot];
-			double lum = l->a[0] + l->a[1] + l->a[2];
-			for (int k = 0; k < 3; k++)
-				a[k] += tw[j] * l->a[k];
-			c = v3_madd(c, l->c, tw[j] * vt_max_lo(lum, 1e-12));
-			smaj += tw[j] * l->s_major;
-			smin += tw[j] * l->s_minor;
-			wsum += tw[j];
-			q[nq] = tq[j][slot];
-			qw[nq++] = tw[j];
-		}
-		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
-			continue;
-		double e[3];
-		/* not carried (window_turn) */
-		blended_gauss(f, c, q, qw, nq, smaj / wsum, smin / wsum, NULL, e);
-		for (int k = 0; k < 3; k++) {
-			rgb[k] += a[k] * e[k];
-			if (cls_rgb)
-				cls_rgb[cls][k] += a[k] * e[k];
-			if (cls_amp)
-				cls_amp[cls][k] += a[k];
-		}
-	}
 }
 
 /*
@@ -268,11 +200,19 @@ void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct ve
  */
 #define JOINT_T 4
 #define JOINT_SLOTS (JOINT_T + 2 * EM_MAX_LOBES)
+#define MAXJ (MAX_TAPS * 2 * RND_CLASS_SLOTS)
+
+/* The joint slot of a tap set's slot (lobe_table.h's classes) on monitor mo. */
+static int joint_slot(int slot, int mo)
+{
+	return ((slot & 1) ? JOINT_T : 0) + 2 * mo + (slot >> 1);
+}
 
 struct joint_tap {
 	const struct rlobe *l;
 	const struct quat *q;   /* its frame (rnd_lobe_frame_quat) */
 	double tw;
+	double lw;              /* tw without the view's weight: the pixels' bilinear weight times 1 - g */
 	int mo, slot;
 	size_t view;            /* index into the blend's views */
 };
@@ -354,11 +294,258 @@ static bool one_bundle(const struct joint_tap *jt, size_t nj, int r, size_t nv)
 	return sb > 0 && st > 0 && both < 0.5 * fmin(sb, st);
 }
 
+/*
+ * How far a bundle's direction moves along the turn from a (the views' ray)
+ * to b (the eye's) per unit of the ray, from the views that hold it: a window
+ * 1, a ball lens near its axis a third (n = 1.5: the exit direction turns by
+ * 1 - 2 (1 - 1/n) of the entry's), a bundle that keeps or reverses its
+ * direction 0 or less. Its directions (cv[j] view j's sum of lobe centres,
+ * vw[j] its weight) are fitted to the views' rays as c = c0 + G (a - a0) in
+ * the tangent planes of b and of c (b's frame carried to c by the least
+ * rotation, so that a window's G is I), with the ridge DIR_RIDGE towards an
+ * isotropic gain that is itself fitted (the traces) with the ridge towards a
+ * window's 1: a direction the views do not span takes the gain of those they
+ * span (cameras 4 and 5 are 9 deg apart in elevation, the positions 30 deg in
+ * azimuth), and views that span none, or a single view, a window's. G's gain
+ * along the turn, in [0, 1] (no further than a window).
+ */
+static double turn_gain(const struct rnd_blend_frame *f, struct vec3 p, const size_t *vi, size_t nv,
+			const double *vw, const struct vec3 *cv, struct vec3 c, struct vec3 a, struct vec3 b)
+{
+	struct vec3 b1, b2;
+	if (!(v3_dot(b, c) > 0))
+		return 1;
+	v3_basis(b, &b1, &b2);
+	struct vec3 e1 = rnd_turn(b, c, b1), e2 = rnd_turn(b, c, b2);
+	double u[ULR_MAX_K][2], g[ULR_MAX_K][2], wj[ULR_MAX_K], ws = 0, mu[2] = { 0, 0 }, mg[2] = { 0, 0 };
+	for (size_t j = 0; j < nv; j++) {
+		wj[j] = vw[j] > 0 && v3_len(cv[j]) > 0 ? vw[j] : 0;
+		if (!(wj[j] > 0))
+			continue;
+		struct vec3 aj = v3_norm(v3_sub(p, f->m->view[vi[j]].cam.center)), cj = v3_norm(cv[j]);
+		u[j][0] = v3_dot(aj, b1);
+		u[j][1] = v3_dot(aj, b2);
+		g[j][0] = v3_dot(cj, e1);
+		g[j][1] = v3_dot(cj, e2);
+		ws += wj[j];
+		for (int i = 0; i < 2; i++) {
+			mu[i] += wj[j] * u[j][i];
+			mg[i] += wj[j] * g[j][i];
+		}
+	}
+	if (!(ws > 0))
+		return 1;
+	double saa[2][2] = { { 0 } }, sca[2][2] = { { 0 } };
+	for (int i = 0; i < 2; i++) {
+		mu[i] /= ws;
+		mg[i] /= ws;
+	}
+	for (size_t j = 0; j < nv; j++)
+		for (int r = 0; wj[j] > 0 && r < 2; r++)
+			for (int s = 0; s < 2; s++) {
+				saa[r][s] += wj[j] / ws * (u[j][r] - mu[r]) * (u[j][s] - mu[s]);
+				sca[r][s] += wj[j] / ws * (g[j][r] - mg[r]) * (u[j][s] - mu[s]);
+			}
+	double ta = saa[0][0] + saa[1][1], giso = ta > 1e-12 ? (sca[0][0] + sca[1][1]) / ta : 1;
+	for (int i = 0; i < 2; i++) {
+		saa[i][i] += DIR_RIDGE;
+		sca[i][i] += DIR_RIDGE * giso;
+	}
+	/* G d = sca saa^-1 d, d the turn in b's tangent plane */
+	double d[2] = { -v3_dot(a, b1), -v3_dot(a, b2) }, dd = d[0] * d[0] + d[1] * d[1];
+	if (!(dd > 1e-24))
+		return 1;
+	double det = saa[0][0] * saa[1][1] - saa[0][1] * saa[1][0];
+	double x0 = (saa[1][1] * d[0] - saa[0][1] * d[1]) / det, x1 = (saa[0][0] * d[1] - saa[1][0] * d[0]) / det;
+	double gd0 = sca[0][0] * x0 + sca[0][1] * x1, gd1 = sca[1][0] * x0 + sca[1][1] * x1;
+	double s = (d[0] * gd0 + d[1] * gd1) / dd;
+	return s > 1 ? 1 : s > 0 ? s : 0;
+}
+
+/* The direction a fraction s of the way from a to b along their great circle (unit a, b). */
+static struct vec3 slerp_to(struct vec3 a, struct vec3 b, double s)
+{
+	double th = atan2(v3_len(v3_cross(a, b)), v3_dot(a, b));
+	if (s >= 1 || !(sin(th) > 1e-12))
+		return b;
+	return v3_norm(v3_add(v3_scale(a, sin((1 - s) * th)), v3_scale(b, sin(s * th))));
+}
+
+/*
+ * The part of a lobe (centre c from p, widths s_major, s_minor radians) that
+ * lies on the monitor of frame fr: rnd_lobe_on_monitor of the lobe where its
+ * centre's ray meets the monitor's plane, its widths at that distance
+ * (isotropic, the larger). 0 when the ray meets no plane ahead, or the rig
+ * has no such monitor.
+ */
+static double mass_on_monitor(const struct mon_frame *fr, struct vec3 p, struct vec3 c, double s_major)
+{
+	if (!(fr->w_px > 0) || !(fr->pitch > 0))
+		return 0;
+	struct vec3 nm = v3_cross(fr->u, fr->v);
+	double den = v3_dot(c, nm), t = den != 0 ? v3_dot(v3_sub(fr->o, p), nm) / den : -1;
+	if (!(t > 0))
+		return 0;
+	struct vec3 q = v3_sub(v3_madd(p, c, t), fr->o);
+	double sg = vt_max_lo(s_major * t / fr->pitch, 1e-3);
+	struct em_lobe l = { { 1, 1, 1 }, v3_dot(q, fr->u) / fr->pitch, v3_dot(q, fr->v) / fr->pitch, sg, sg, 0 };
+	return rnd_lobe_on_monitor(fr, &l) ? l.a[0] : 0;
+}
+
+/*
+ * The light of one slot's blended lobe: the taps jt of that slot (over views
+ * vi), its amplitude into a (am: the part each monitor's lobes brought), the
+ * map's light through it into ev; false when it holds none. dirs: its
+ * direction with linear precision over its views (direction_weights); carry:
+ * then turned on to the eye's ray where it is seen through a window
+ * (window_turn), by the bundle's gain along the turn (turn_gain).
+ */
+static bool slot_light(const struct rnd_blend_frame *f, struct vec3 p, const size_t *vi, size_t nv,
+		       const struct joint_tap *jt, size_t nj, int slot, bool dirs, bool carry, double a[3],
+		       double am[2][3], double ev[3])
+{
+	double wsum = 0, smaj = 0, smin = 0;
+	struct vec3 c = v3(0, 0, 0);
+	struct quat q[MAXJ];
+	double qw[MAXJ];
+	int nq = 0;
+	memset(a, 0, 3 * sizeof(a[0]));
+	memset(am, 0, 2 * sizeof(am[0]));
+	double vw[ULR_MAX_K] = { 0 }, fac[ULR_MAX_K];
+	struct vec3 turn[2] = { v3(0, 0, 0), v3(0, 0, 0) }, cv[ULR_MAX_K];
+	for (size_t j = 0; j < nv; j++) {
+		fac[j] = 1;
+		cv[j] = v3(0, 0, 0);
+	}
+	if (dirs) {
+		for (size_t j = 0; j < nj; j++)
+			if (jt[j].slot == slot)
+				vw[jt[j].view] += jt[j].tw * vt_max_lo(jt[j].l->a[0] + jt[j].l->a[1] + jt[j].l->a[2], 1e-12);
+		double lam[ULR_MAX_K];
+		direction_weights(f, p, vi, vw, nv, lam);
+		for (size_t j = 0; j < nv; j++)
+			fac[j] = vw[j] > 0 ? lam[j] / vw[j] : 0;
+		double fs = 0, n0 = 0;
+		for (size_t j = 0; j < nv; j++)
+			fs += fac[j] * vw[j], n0 += vw[j];
+		for (size_t j = 0; j < nv && fs > 0; j++)
+			fac[j] *= n0 / fs;
+	}
+	for (size_t j = 0; j < nj; j++) {
+		if (jt[j].slot != slot)
+			continue;
+		const struct rlobe *l = jt[j].l;
+		double tw = jt[j].tw, lum = l->a[0] + l->a[1] + l->a[2];
+		for (int k = 0; k < 3; k++) {
+			a[k] += tw * l->a[k];
+			am[jt[j].mo][k] += tw * l->a[k];
+		}
+		c = v3_madd(c, l->c, fac[jt[j].view] * tw * vt_max_lo(lum, 1e-12));
+		if (carry) {
+			turn[0] = v3_madd(turn[0], v3_norm(v3_sub(p, f->m->view[vi[jt[j].view]].cam.center)),
+					  fac[jt[j].view] * tw * vt_max_lo(lum, 1e-12));
+			cv[jt[j].view] = v3_madd(cv[jt[j].view], l->c, jt[j].lw * vt_max_lo(lum, 1e-12));
+		}
+		smaj += tw * l->s_major;
+		smin += tw * l->s_minor;
+		wsum += tw;
+		q[nq] = *jt[j].q;
+		qw[nq++] = tw;
+	}
+	if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
+		return false;
+	if (carry) {
+		turn[0] = v3_norm(turn[0]);
+		turn[1] = v3_norm(v3_sub(p, f->eye));
+		carry = window_turn(v3_norm(c), turn[0], turn[1]);
+		double lv[ULR_MAX_K];
+		for (size_t j = 0; j < nv; j++)
+			lv[j] = v3_len(cv[j]);
+		double s = carry ? turn_gain(f, p, vi, nv, lv, cv, v3_norm(c), turn[0], turn[1]) : 0;
+		carry = s > 0;
+		if (carry)
+			turn[1] = slerp_to(turn[0], turn[1], s);
+	}
+	blended_gauss(f, c, q, qw, nq, smaj / wsum, smin / wsum, carry ? turn : NULL, ev);
+	if (carry) {
+		/*
+		 * A carried lobe keeps the light of its monitors (those its taps
+		 * came from) only as far as it stays on them where the eye is: C''
+		 * is the monitors' light, the other directions C's (relight.h). As a
+		 * ratio to the lobe before the turn (a blend of other turntable
+		 * angles need not lie on the eye's back monitor either), at most 1.
+		 */
+		struct vec3 cn = v3_norm(c), ct = v3_norm(rnd_turn(turn[0], turn[1], cn));
+		double before = 0, after = 0;
+		for (int mo = 0; mo < 2; mo++)
+			if (am[mo][0] + am[mo][1] + am[mo][2] > 0) {
+				before += mass_on_monitor(&f->mon[mo], p, cn, smaj / wsum);
+				after += mass_on_monitor(&f->mon[mo], p, ct, smaj / wsum);
+			}
+		double k = before > 0 ? vt_min_hi(after / before, 1) : 1;
+		for (int ch = 0; ch < 3; ch++)
+			ev[ch] *= k;
+	}
+	return true;
+}
+
+/*
+ * rnd_blend_term: each slot blended as rnd_blend_joint blends it on one
+ * monitor (slot_light); with carry_transmissive the transmissive ones with
+ * linear precision and turned, as the eye's blend does, so that a view whose
+ * matte of this monitor is imputed gets what the eye's blend over the same
+ * views would give (a view with an empty matte renders as one without).
+ */
+void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p, struct vec3 n,
+		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
+		     struct rnd_tap_cache *tc, double rgb[3], double cls_rgb[2][3], double cls_amp[2][3])
+{
+	struct rnd_tap_set local[ULR_MAX_K];
+	struct joint_tap jt[MAXJ];
+	size_t nj = 0;
+
+	rgb[0] = rgb[1] = rgb[2] = 0;
+	for (int cls = 0; cls < 2; cls++)
+		for (int k = 0; k < 3; k++) {
+			if (cls_rgb)
+				cls_rgb[cls][k] = 0;
+			if (cls_amp)
+				cls_amp[cls][k] = 0;
+		}
+	for (size_t j = 0; j < nv && j < ULR_MAX_K; j++) {
+		struct rnd_tap_set *t = cached_taps(f, monitor, p, n, vi[j], pxy[j], true, tc, &local[j]);
+		set_quats(t);
+		for (int k = 0; k < t->nt; k++) {
+			double tw = w[j] * t->bw[k] * (1 - t->gd[k]);
+			for (int slot = 0; slot < RND_CLASS_SLOTS; slot++)
+				if (t->have[k][slot])
+					jt[nj++] = (struct joint_tap){ &t->lob[k][slot], &t->q[k][slot], tw,
+								       t->bw[k] * (1 - t->gd[k]), monitor,
+								       joint_slot(slot, monitor), j };
+		}
+	}
+	/* slot by slot: each class's stronger lobes blended into one, its weaker ones into another */
+	for (int slot = 0; slot < RND_CLASS_SLOTS; slot++) {
+		int cls = slot & 1;
+		bool dirs = cls && f->carry_transmissive;
+		double a[3], am[2][3], e[3];
+		if (!slot_light(f, p, vi, nv < ULR_MAX_K ? nv : ULR_MAX_K, jt, nj, joint_slot(slot, monitor), dirs, dirs, a,
+				am, e))
+			continue;
+		for (int k = 0; k < 3; k++) {
+			rgb[k] += a[k] * e[k];
+			if (cls_rgb)
+				cls_rgb[cls][k] += a[k] * e[k];
+			if (cls_amp)
+				cls_amp[cls][k] += a[k];
+		}
+	}
+}
+
 void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3 p, struct vec3 n,
 		     const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
 		     struct rnd_tap_cache tc[2], bool per_monitor, double e[2][3])
 {
-	enum { MAXJ = MAX_TAPS * 2 * RND_CLASS_SLOTS };
 	struct joint_tap jt[MAXJ];
 	size_t nj = 0;
 
@@ -379,9 +566,9 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 				double tw = w[j] * t[mo]->bw[k] * (1 - t[mo]->gd[k]);
 				for (int slot = 0; slot < RND_CLASS_SLOTS; slot++)
 					if (t[mo]->have[k][slot])
-						jt[nj++] = (struct joint_tap){ &t[mo]->lob[k][slot], &t[mo]->q[k][slot], tw, mo,
-									       ((slot & 1) ? JOINT_T : 0) + 2 * mo + (slot >> 1),
-									       j };
+						jt[nj++] = (struct joint_tap){ &t[mo]->lob[k][slot], &t[mo]->q[k][slot], tw,
+									       t[mo]->bw[k] * (1 - t[mo]->gd[k]), mo,
+									       joint_slot(slot, mo), j };
 			}
 	}
 	/* one bundle seen on the back monitor by some views and on the bottom one by others: one lobe */
@@ -397,59 +584,10 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 	for (int slot = 0; slot < JOINT_SLOTS; slot++) {
 		if (!((used >> slot) & 1))
 			continue;
-		double a[3] = { 0, 0, 0 }, am[2][3] = { { 0 } }, wsum = 0, smaj = 0, smin = 0;
-		struct vec3 c = v3(0, 0, 0);
-		struct quat q[MAXJ];
-		double qw[MAXJ];
-		int nq = 0;
-		/* a transmissive lobe across monitors: its direction with linear precision over its views */
-		double vw[ULR_MAX_K] = { 0 }, fac[ULR_MAX_K];
-		bool carry = slot >= JOINT_T && !per_monitor && f->carry_transmissive;
-		struct vec3 turn[2] = { v3(0, 0, 0), v3(0, 0, 0) };
-		for (size_t j = 0; j < nv; j++)
-			fac[j] = 1;
-		if (slot >= JOINT_T && !per_monitor) {
-			for (size_t j = 0; j < nj; j++)
-				if (jt[j].slot == slot)
-					vw[jt[j].view] += jt[j].tw * vt_max_lo(jt[j].l->a[0] + jt[j].l->a[1] + jt[j].l->a[2], 1e-12);
-			double lam[ULR_MAX_K];
-			direction_weights(f, p, vi, vw, nv, lam);
-			for (size_t j = 0; j < nv; j++)
-				fac[j] = vw[j] > 0 ? lam[j] / vw[j] : 0;
-			double fs = 0, n0 = 0;
-			for (size_t j = 0; j < nv; j++)
-				fs += fac[j] * vw[j], n0 += vw[j];
-			for (size_t j = 0; j < nv && fs > 0; j++)
-				fac[j] *= n0 / fs;
-		}
-		for (size_t j = 0; j < nj; j++) {
-			if (jt[j].slot != slot)
-				continue;
-			const struct rlobe *l = jt[j].l;
-			double tw = jt[j].tw, lum = l->a[0] + l->a[1] + l->a[2];
-			for (int k = 0; k < 3; k++) {
-				a[k] += tw * l->a[k];
-				am[jt[j].mo][k] += tw * l->a[k];
-			}
-			c = v3_madd(c, l->c, fac[jt[j].view] * tw * vt_max_lo(lum, 1e-12));
-			if (carry)
-				turn[0] = v3_madd(turn[0], v3_norm(v3_sub(p, f->m->view[vi[jt[j].view]].cam.center)),
-						  fac[jt[j].view] * tw * vt_max_lo(lum, 1e-12));
-			smaj += tw * l->s_major;
-			smin += tw * l->s_minor;
-			wsum += tw;
-			q[nq] = *jt[j].q;
-			qw[nq++] = tw;
-		}
-		if (wsum <= 0 || a[0] + a[1] + a[2] <= 0)
+		bool dirs = slot >= JOINT_T && !per_monitor;
+		double a[3], am[2][3], ev[3];
+		if (!slot_light(f, p, vi, nv, jt, nj, slot, dirs, dirs && f->carry_transmissive, a, am, ev))
 			continue;
-		double ev[3];
-		if (carry) {
-			turn[0] = v3_norm(turn[0]);
-			turn[1] = v3_norm(v3_sub(p, f->eye));
-			carry = window_turn(v3_norm(c), turn[0], turn[1]);
-		}
-		blended_gauss(f, c, q, qw, nq, smaj / wsum, smin / wsum, carry ? turn : NULL, ev);
 		/* each monitor's term gets the part of the lobe's light its lobes brought */
 		for (int mo = 0; mo < 2; mo++)
 			for (int k = 0; k < 3; k++)

@@ -21,6 +21,8 @@ struct rnd_blend_frame {
 	struct mat3 to_lab;
 	struct vec3 eye;
 	bool carry_transmissive; /* rnd_opts.carry_transmissive */
+	struct mon_frame mon[2]; /* the monitors in the object frame at the eye's turntable angle
+				  * (w_px 0: none), where a carried lobe must stay (env_blend.c) */
 };
 
 /*
@@ -56,7 +58,10 @@ struct rnd_tap_cache {
  * The blended lobes' C'' of `monitor` over views vi with weights w at their
  * image points pxy: the sum over both classes into rgb; with cls_rgb, cls_amp
  * (may be NULL) each class's C'' and amplitudes apart (0 reflective, 1
- * transmissive). tc caches each view's taps of this monitor at p.
+ * transmissive). tc caches each view's taps of this monitor at p. Each slot
+ * blended as rnd_blend_joint blends it on one monitor (with
+ * f->carry_transmissive the transmissive ones with linear precision and
+ * turned, as the eye's blend does).
  */
 void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p, struct vec3 n,
 		    const size_t *vi, const double *w, size_t nv, const double (*pxy)[2],
@@ -78,7 +83,8 @@ void rnd_blend_class_amp(const struct rnd_blend_frame *f, int monitor, struct ve
  * brought; transmissive directions are blended with linear precision over
  * the views that hold the lobe (env_blend.c direction_weights), then, with
  * f->carry_transmissive, turned on to the eye's ray where it is seen through
- * a window (env_blend.c window_turn). per_monitor:
+ * a window (env_blend.c window_turn), by the bundle's gain along the turn
+ * (turn_gain), and cut to its monitors where the eye is. per_monitor:
  * rnd_blend_term's blend per monitor (before/after comparisons). Only
  * monitors in mons. tc: both monitors' tap caches.
  */

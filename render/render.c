@@ -668,6 +668,15 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	s.eye = m3_apply(&s.to_obj, cam->center);
 	s.bf = (struct rnd_blend_frame){ .m = m, .env = env, .to_lab = s.to_lab, .eye = s.eye,
 				     .carry_transmissive = s.o.carry_transmissive };
+	{
+		/* the monitors where the eye stands (a carried lobe stays on its monitor) */
+		struct rnd_view ev;
+		memset(&ev, 0, sizeof(ev));
+		ev.turntable_deg = tt_deg;
+		rnd_view_set_monitors(&m->rig, &ev);
+		for (int mo = 0; mo < 2; mo++)
+			view_frame(&ev, mo, &s.bf.mon[mo]);
+	}
 	s.only_view = only_view;
 	atomic_init(&s.filled, 0);
 	double e[3] = { s.eye.x, s.eye.y, s.eye.z };

@@ -171,6 +171,8 @@ static int quadrant_env(struct env_map *env)
 
 /* rnd_opts.per_monitor_lobes of mean_cpp_cam (the blend before the lobes crossed monitors) */
 static bool per_monitor;
+/* rnd_opts.carry_transmissive of mean_cpp_cam */
+static bool carry_cpp;
 
 /*
  * Mean C'' over the pixels the render covers fully (and ta, when not NULL,
@@ -187,6 +189,7 @@ static double mean_cpp_cam(const struct env_map *env, const struct rig_camera *l
 	o.terms = RND_TERM_ENVMATTE;
 	o.em_monitors = monitors;
 	o.per_monitor_lobes = per_monitor;
+	o.carry_transmissive = carry_cpp;
 	*n = 0;
 	if (rnd_render(&model, env, lab, tt_deg, &o, &out, &al, NULL, &err)) {
 		printf("  render: %s\n", err.msg);
@@ -321,7 +324,37 @@ static bool mirror_px(const struct rnd_view *vw, size_t x, size_t y, double *u, 
 	return *u >= 0 && *u <= vw->mon_w_px && *v >= 0 && *v <= vw->mon_h_px;
 }
 
-enum mattes { MATTES_SETUP, MATTES_WINDOW, MATTES_MIRROR };
+/*
+ * A lens-like bundle, rotationally symmetric about the vertical: a ray d
+ * leaves at d's azimuth, its elevation turned by a third of d's from
+ * LENS_REF_DEG (a ball lens of n = 1.5 near its axis turns its exit ray by a
+ * third of the entry's), so that it stays on the bottom monitor for cameras
+ * 0, 4 and 5 and eyes near them; near cameras 4 and 5 it follows their rays
+ * closely enough to pass for a window (env_blend.c window_turn).
+ */
+#define LENS_REF_DEG (-50.0)
+static struct vec3 lens_exit(struct vec3 d)
+{
+	double el = asin(fmax(-1, fmin(1, d.z))), h = hypot(d.x, d.y);
+	double ec = LENS_REF_DEG * DEG + (el - LENS_REF_DEG * DEG) / 3;
+	return v3(cos(ec) * d.x / h, cos(ec) * d.y / h, sin(ec));
+}
+
+/* The lens's lobe at pixel (x, y) of view vw on the bottom monitor: false when it misses it. */
+static bool lens_px(const struct rnd_view *vw, size_t x, size_t y, double *u, double *v)
+{
+	struct vec3 o, d;
+	struct geom_shape sh;
+	struct geom_hit h;
+	rig_camera_ray(&vw->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
+	geom_sphere(&sh, C0, R0);
+	if (!geom_intersect(&sh, o, d, 0, INFINITY, false, &h))
+		return false;
+	monitor_px(vw, RIG_BOTTOM, v3_madd(o, d, h.t), lens_exit(d), u, v);
+	return *u >= 0 && *u <= vw->bot_w_px && *v >= 0 && *v <= vw->bot_h_px;
+}
+
+enum mattes { MATTES_SETUP, MATTES_WINDOW, MATTES_MIRROR, MATTES_LENS };
 
 /*
  * The mattes of a window (light passes straight through): camera 0's back
@@ -329,8 +362,10 @@ enum mattes { MATTES_SETUP, MATTES_WINDOW, MATTES_MIRROR };
  * of amplitude alpha where the pixel's ray meets the monitor. MATTES_MIRROR:
  * camera 0's back matte at position 0 holds the lobes through the mirror
  * (mirrored) and every other matte is empty, so that one view holds all the
- * light, as at the beer's base. MATTES_SETUP: camera 0 without a matte, the
- * bottom mattes as setup() made them.
+ * light, as at the beer's base. MATTES_LENS: cameras 0, 4 and 5 hold on
+ * their bottom mattes (camera 0 none on the back) the lobes through the lens
+ * (lens_exit). MATTES_SETUP: camera 0 without a matte, the bottom mattes as
+ * setup() made them.
  */
 static void set_mattes(enum mattes kind)
 {
@@ -339,9 +374,20 @@ static void set_mattes(enum mattes kind)
 	bottom_px(200, 0, &lu, &lv);
 	for (size_t v = 0; v < model.n_views; v++) {
 		struct rnd_view *vw = &model.view[v];
-		int mo = vw->camera == 0 ? RIG_BACK : RIG_BOTTOM;
+		if (vw->camera == 0 && vw->em_bottom.data) {
+			/* camera 0's bottom matte exists only with MATTES_LENS */
+			img_free(&vw->em_bottom);
+			vw->em_footprint[RIG_BOTTOM] = false;
+			vw->lobes[RIG_BOTTOM].src = NULL;
+		}
+		int mo = vw->camera == 0 && kind != MATTES_LENS ? RIG_BACK : RIG_BOTTOM;
 		struct vt_image *em = mo == RIG_BACK ? &vw->em : &vw->em_bottom;
-		if (vw->camera != 0 && !em->data)
+		if (vw->camera == 0 && kind == MATTES_LENS) {
+			/* its back matte goes: the lens sends every ray down */
+			img_free(&vw->em);
+			vw->em_footprint[RIG_BACK] = false;
+			vw->lobes[RIG_BACK].src = NULL;
+		} else if (vw->camera != 0 && !em->data)
 			continue;
 		img_free(em);
 		vw->em_footprint[mo] = false;
@@ -361,6 +407,8 @@ static void set_mattes(enum mattes kind)
 				}
 				if (kind == MATTES_MIRROR &&
 				    (mo != RIG_BACK || vw->pos != 0 || !mirror_px(vw, i % W, i / W, &f.lobe[0].u, &f.lobe[0].v)))
+					f.count = 0;
+				if (kind == MATTES_LENS && !lens_px(vw, i % W, i / W, &f.lobe[0].u, &f.lobe[0].v))
 					f.count = 0;
 			}
 			em_pack(&f, em->data + EM_CHANNELS * i);
@@ -431,6 +479,21 @@ static void test_bottom_blend(void)
 	 */
 	CHECK(full_mid > 0.05 && full_mid < 0.8);
 	CHECK(full_mid_pm > 0.05 && full_mid_pm < 0.8 * none_mid);
+	/*
+	 * With carry_transmissive the eye's blend turns the bottom bundle of
+	 * cameras 4 and 5 (camera 0 without a matte) as the imputation of camera
+	 * 0's missing bottom matte does (an empty back matte): the same C''.
+	 * Measured 0.268 both; 0.252 against 0.276 when the imputation did not turn.
+	 */
+	carry_cpp = true;
+	set_cam0_back(-1);
+	double none0c = mean_cpp(&env, 0, 0, 0, &n);
+	set_cam0_back(0);
+	double empty0c = mean_cpp(&env, 0, 0, 0, &n);
+	carry_cpp = false;
+	printf("  carried: camera 0's C'': no matte %.3f, empty back matte %.3f\n", none0c, empty0c);
+	CHECK(none0c > 0.25);
+	CHECK_NEAR(empty0c, none0c, 1e-6);
 	set_cam0_back(-1);
 	env_free(&env);
 }
@@ -720,6 +783,61 @@ static void test_mirror_kept(void)
 	CHECK(n && e < 15);
 }
 
+/*
+ * rnd_opts.carry_transmissive through a lens (MATTES_LENS), for an eye half a
+ * camera step above camera 5 (above every view, so the views span none of the
+ * turn): the views' lobes move by a third of their rays, and the blend's turn
+ * is that much of the eye's (env_blend.c turn_gain, fitted over cameras 0, 4
+ * and 5), not a window's whole. C'' against alpha times the map exp(8 z)
+ * along the lens's exit ray for the eye's: mean relative error over the fully
+ * covered pixels. Measured: 0.131 turned by the gain; 0.239 turned as a
+ * window (turn_gain 1), 0.160 not carried (carry_transmissive off).
+ */
+static void test_lens_gain(void)
+{
+	struct env_map env;
+	struct vt_image out = { 0 }, al = { 0 };
+	struct rnd_opts o;
+	struct vt_err err = { "" };
+	if (ramp_env(&env, 8)) {
+		CHECK(0);
+		return;
+	}
+	struct rig_camera c4 = model.rig.cam[4], q = model.rig.cam[5];
+	rig_camera_resize(&c4, W, H, NULL);
+	rig_camera_resize(&q, W, H, NULL);
+	q.center = v3_add(q.center, v3_scale(v3_sub(q.center, c4.center), 0.5));
+	struct vec3 f = v3_norm(v3_sub(C0, q.center)), r = v3_norm(v3_cross(f, v3(0, 0, 1)));
+	struct vec3 dn = v3_cross(f, r);
+	q.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
+	memset(q.dist, 0, sizeof(q.dist));
+	set_mattes(MATTES_LENS);
+	rnd_opts_default(&o);
+	o.terms = RND_TERM_ENVMATTE;
+	o.carry_transmissive = true;
+	CHECK_OK(rnd_render(&model, &env, &q, 0, &o, &out, &al, NULL, &err));
+	double se = 0;
+	size_t n = 0;
+	for (size_t y = 0; out.data && y < H; y++)
+		for (size_t x = 0; x < W; x++) {
+			if (img_px(&al, x, y)[0] < 0.999f)
+				continue;
+			struct vec3 org, d;
+			rig_camera_ray(&q, (double)x + 0.5, (double)y + 0.5, &org, &d);
+			se += fabs(img_px(&out, x, y)[1] / exp(8 * lens_exit(d).z) - 1);
+			n++;
+		}
+	set_mattes(MATTES_SETUP);
+	img_free(&out);
+	img_free(&al);
+	env_free(&env);
+	double e = n ? se / (double)n : NAN;
+	printf("  lens, eye above camera 5: C'' against the map along the lens's exit ray, mean relative error "
+	       "%.4f over %zu px\n", e, n);
+	CHECK(n > 50);
+	CHECK(n && e < 0.145);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -734,6 +852,7 @@ int main(int argc, char **argv)
 	RUN(test_window_direction);
 	RUN(test_window_carried);
 	RUN(test_mirror_kept);
+	RUN(test_lens_gain);
 	RUN(test_relight_skip_bottom);
 	rnd_model_free(&model);
 	return check_done();
