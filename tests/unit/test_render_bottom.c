@@ -641,14 +641,12 @@ static int ramp_env(struct env_map *env, double k)
 	return rc;
 }
 
-/* A pose a quarter of the way from camera 0 up to camera 4, looking at the sphere as camera 0 does. */
-static struct rig_camera quarter_pose(void)
+/* Camera 0's intrinsics at centre, looking at the sphere (undistorted). */
+static struct rig_camera aimed_pose(struct vec3 centre)
 {
-	struct rig_camera c0 = model.rig.cam[0], c4 = model.rig.cam[4], q;
-	rig_camera_resize(&c0, W, H, NULL);
-	rig_camera_resize(&c4, W, H, NULL);
-	q = c0;
-	q.center = v3_add(v3_scale(c0.center, 0.75), v3_scale(c4.center, 0.25));
+	struct rig_camera q = model.rig.cam[0];
+	rig_camera_resize(&q, W, H, NULL);
+	q.center = centre;
 	struct vec3 f = v3_norm(v3_sub(C0, q.center)), r = v3_norm(v3_cross(f, v3(0, 0, 1)));
 	struct vec3 dn = v3_cross(f, r);
 	q.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
@@ -656,7 +654,18 @@ static struct rig_camera quarter_pose(void)
 	return q;
 }
 
-static double window_error(bool carry, size_t *n_out)
+/* A pose a quarter of the way from camera 0 up to camera 4, looking at the sphere as camera 0 does. */
+static struct rig_camera quarter_pose(void)
+{
+	return aimed_pose(v3_add(v3_scale(model.rig.cam[0].center, 0.75), v3_scale(model.rig.cam[4].center, 0.25)));
+}
+
+/*
+ * C'' at pose q over mattes `kind` (MATTES_WINDOW or MATTES_LENS) in the map
+ * exp(8 z) against alpha times the map along the exit ray (the pixel's ray,
+ * or lens_exit of it): mean relative error over the fully covered pixels.
+ */
+static double ramp_error(enum mattes kind, const struct rig_camera *q, bool carry, size_t *n_out)
 {
 	struct env_map env;
 	struct vt_image out = { 0 }, al = { 0 };
@@ -667,12 +676,11 @@ static double window_error(bool carry, size_t *n_out)
 		*n_out = 0;
 		return NAN;
 	}
-	struct rig_camera q = quarter_pose();
-	set_mattes(MATTES_WINDOW);
+	set_mattes(kind);
 	rnd_opts_default(&o);
 	o.terms = RND_TERM_ENVMATTE;
 	o.carry_transmissive = carry;
-	CHECK_OK(rnd_render(&model, &env, &q, 0, &o, &out, &al, NULL, &err));
+	CHECK_OK(rnd_render(&model, &env, q, 0, &o, &out, &al, NULL, &err));
 	double se = 0;
 	size_t n = 0;
 	for (size_t y = 0; out.data && y < H; y++)
@@ -680,8 +688,8 @@ static double window_error(bool carry, size_t *n_out)
 			if (img_px(&al, x, y)[0] < 0.999f)
 				continue;
 			struct vec3 org, d;
-			rig_camera_ray(&q, (double)x + 0.5, (double)y + 0.5, &org, &d);
-			double want = exp(8 * d.z);
+			rig_camera_ray(q, (double)x + 0.5, (double)y + 0.5, &org, &d);
+			double want = exp(8 * (kind == MATTES_LENS ? lens_exit(d) : d).z);
 			se += fabs(img_px(&out, x, y)[1] / want - 1);
 			n++;
 		}
@@ -691,6 +699,12 @@ static double window_error(bool carry, size_t *n_out)
 	env_free(&env);
 	*n_out = n;
 	return n ? se / (double)n : NAN;
+}
+
+static double window_error(bool carry, size_t *n_out)
+{
+	struct rig_camera q = quarter_pose();
+	return ramp_error(MATTES_WINDOW, &q, carry, n_out);
 }
 
 static void test_window_direction(void)
@@ -795,43 +809,10 @@ static void test_mirror_kept(void)
  */
 static void test_lens_gain(void)
 {
-	struct env_map env;
-	struct vt_image out = { 0 }, al = { 0 };
-	struct rnd_opts o;
-	struct vt_err err = { "" };
-	if (ramp_env(&env, 8)) {
-		CHECK(0);
-		return;
-	}
-	struct rig_camera c4 = model.rig.cam[4], q = model.rig.cam[5];
-	rig_camera_resize(&c4, W, H, NULL);
-	rig_camera_resize(&q, W, H, NULL);
-	q.center = v3_add(q.center, v3_scale(v3_sub(q.center, c4.center), 0.5));
-	struct vec3 f = v3_norm(v3_sub(C0, q.center)), r = v3_norm(v3_cross(f, v3(0, 0, 1)));
-	struct vec3 dn = v3_cross(f, r);
-	q.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
-	memset(q.dist, 0, sizeof(q.dist));
-	set_mattes(MATTES_LENS);
-	rnd_opts_default(&o);
-	o.terms = RND_TERM_ENVMATTE;
-	o.carry_transmissive = true;
-	CHECK_OK(rnd_render(&model, &env, &q, 0, &o, &out, &al, NULL, &err));
-	double se = 0;
-	size_t n = 0;
-	for (size_t y = 0; out.data && y < H; y++)
-		for (size_t x = 0; x < W; x++) {
-			if (img_px(&al, x, y)[0] < 0.999f)
-				continue;
-			struct vec3 org, d;
-			rig_camera_ray(&q, (double)x + 0.5, (double)y + 0.5, &org, &d);
-			se += fabs(img_px(&out, x, y)[1] / exp(8 * lens_exit(d).z) - 1);
-			n++;
-		}
-	set_mattes(MATTES_SETUP);
-	img_free(&out);
-	img_free(&al);
-	env_free(&env);
-	double e = n ? se / (double)n : NAN;
+	size_t n;
+	struct vec3 c4 = model.rig.cam[4].center, c5 = model.rig.cam[5].center;
+	struct rig_camera q = aimed_pose(v3_add(c5, v3_scale(v3_sub(c5, c4), 0.5)));
+	double e = ramp_error(MATTES_LENS, &q, true, &n);
 	printf("  lens, eye above camera 5: C'' against the map along the lens's exit ray, mean relative error "
 	       "%.4f over %zu px\n", e, n);
 	CHECK(n > 50);
