@@ -310,8 +310,13 @@ static struct vec3 mirrored(struct vec3 d)
 	return v3_sub(d, v3_scale(m, 2 * v3_dot(d, m)));
 }
 
-/* Camera 0's lobe at pixel (x, y) of view vw through the mirror: false when it misses the monitor. */
-static bool mirror_px(const struct rnd_view *vw, size_t x, size_t y, double *u, double *v)
+/*
+ * The lobe at pixel (x, y) of view vw on `monitor` of a bundle that leaves
+ * the sphere where the pixel's ray meets it along exit_dir(ray): false when it
+ * misses the sphere or the monitor.
+ */
+static bool exit_px(const struct rnd_view *vw, int monitor, struct vec3 (*exit_dir)(struct vec3), size_t x, size_t y,
+		    double *u, double *v)
 {
 	struct vec3 o, d;
 	struct geom_shape sh;
@@ -320,8 +325,9 @@ static bool mirror_px(const struct rnd_view *vw, size_t x, size_t y, double *u, 
 	geom_sphere(&sh, C0, R0);
 	if (!geom_intersect(&sh, o, d, 0, INFINITY, false, &h))
 		return false;
-	monitor_px(vw, RIG_BACK, v3_madd(o, d, h.t), mirrored(d), u, v);
-	return *u >= 0 && *u <= vw->mon_w_px && *v >= 0 && *v <= vw->mon_h_px;
+	monitor_px(vw, monitor, v3_madd(o, d, h.t), exit_dir(d), u, v);
+	double w = monitor == RIG_BOTTOM ? vw->bot_w_px : vw->mon_w_px, hh = monitor == RIG_BOTTOM ? vw->bot_h_px : vw->mon_h_px;
+	return *u >= 0 && *u <= w && *v >= 0 && *v <= hh;
 }
 
 /*
@@ -338,20 +344,6 @@ static struct vec3 lens_exit(struct vec3 d)
 	double el = asin(fmax(-1, fmin(1, d.z))), h = hypot(d.x, d.y);
 	double ec = LENS_REF_DEG * DEG + (el - LENS_REF_DEG * DEG) / 3;
 	return v3(cos(ec) * d.x / h, cos(ec) * d.y / h, sin(ec));
-}
-
-/* The lens's lobe at pixel (x, y) of view vw on the bottom monitor: false when it misses it. */
-static bool lens_px(const struct rnd_view *vw, size_t x, size_t y, double *u, double *v)
-{
-	struct vec3 o, d;
-	struct geom_shape sh;
-	struct geom_hit h;
-	rig_camera_ray(&vw->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);
-	geom_sphere(&sh, C0, R0);
-	if (!geom_intersect(&sh, o, d, 0, INFINITY, false, &h))
-		return false;
-	monitor_px(vw, RIG_BOTTOM, v3_madd(o, d, h.t), lens_exit(d), u, v);
-	return *u >= 0 && *u <= vw->bot_w_px && *v >= 0 && *v <= vw->bot_h_px;
 }
 
 enum mattes { MATTES_SETUP, MATTES_WINDOW, MATTES_MIRROR, MATTES_LENS };
@@ -406,9 +398,9 @@ static void set_mattes(enum mattes kind)
 					f.lobe[0].theta = 0;
 				}
 				if (kind == MATTES_MIRROR &&
-				    (mo != RIG_BACK || vw->pos != 0 || !mirror_px(vw, i % W, i / W, &f.lobe[0].u, &f.lobe[0].v)))
+				    (mo != RIG_BACK || vw->pos != 0 || !exit_px(vw, RIG_BACK, mirrored, i % W, i / W, &f.lobe[0].u, &f.lobe[0].v)))
 					f.count = 0;
-				if (kind == MATTES_LENS && !lens_px(vw, i % W, i / W, &f.lobe[0].u, &f.lobe[0].v))
+				if (kind == MATTES_LENS && !exit_px(vw, RIG_BOTTOM, lens_exit, i % W, i / W, &f.lobe[0].u, &f.lobe[0].v))
 					f.count = 0;
 			}
 			em_pack(&f, em->data + EM_CHANNELS * i);
