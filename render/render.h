@@ -267,34 +267,38 @@ struct rnd_opts {
 					 * two (env_blend.h rnd_blend_joint), for before/after
 					 * comparisons */
 	bool carry_transmissive;        /* a transmissive lobe's direction blended with linear
-					 * precision as without, then, in the eye's own blend,
-					 * turned by the least rotation that takes the views'
-					 * rays (averaged as the direction was) to the eye's:
-					 * what of the eye's ray the views do not span is carried
-					 * as through a window, but only where the lobe follows
-					 * its ray: its deviation from the views' ray along the
-					 * turn is less than the turn (env_blend.c window_turn; a
-					 * bundle bent further, thick glass or an internal
-					 * reflection, keeps its direction; the imputation of a
-					 * missing matte is not turned). Off by default: the judge
-					 * (render vs ceiling, captured / novel, off -> on):
-					 * glass-sphere 27.09 / 26.44 -> 27.05 / 26.31 (sun-sky
-					 * novel -0.76, venice -0.66: a lens's bundles are not
-					 * told from a window's), wine-glass 26.90 / 26.57 ->
-					 * 27.42 / 27.57 (apartment novel +4.3), beer 28.02 /
-					 * 26.73 -> 28.15 / 26.99 (no map below -0.16), mug
-					 * unchanged (an earlier version that turned the
-					 * imputation too changed nothing). And a view whose
-					 * back matte holds no lobes is no longer rendered as one
-					 * without a matte (test_render_bottom/test_bottom_blend:
-					 * C'' 0.276 against 0.252 at camera 0): the eye's blend
-					 * turns, the imputation does not. Demo orbit (24
-					 * frames, 128x128, PSNR over the object box): bands 14.15
-					 * -> 15.52 dB, sunset 24.29 -> 25.25 (frame 20 11.33 ->
-					 * 22.28: camera 0's lobe through the empty glass above the
-					 * foam held the horizon's sun for an eye 15 deg up), city
-					 * 23.17 -> 23.18; no frame loses more than 0.31 dB.
-					 * scanrender --carry-transmissive */
+					 * precision as without, then turned by the least
+					 * rotation that takes the views' rays (averaged as the
+					 * direction was) towards the eye's: what of the eye's
+					 * ray the views do not span is carried, but only where
+					 * the lobe follows its ray (its deviation from the views'
+					 * ray along the turn is less than the turn: env_blend.c
+					 * window_turn; thick glass or an internal reflection
+					 * keeps its direction), by the bundle's gain along the
+					 * turn fitted over the views that hold it (turn_gain: a
+					 * window 1, a ball lens near its axis a third, one view
+					 * a window's), and a carried lobe keeps its monitors'
+					 * light only as far as it stays on them where the eye
+					 * is. The imputation of a missing matte blends and turns
+					 * as the eye's blend does, so a view whose back matte
+					 * holds no lobes renders as one without a matte
+					 * (test_render_bottom/test_bottom_blend: C'' 0.268 both;
+					 * 0.252 against 0.276 when only the eye's blend turned).
+					 * Off by default: the judge (render vs ceiling, captured
+					 * / novel, off -> on) glass-sphere 27.09 / 26.44 ->
+					 * 27.05 / 26.38 (apartment -0.84 / -0.60, sun-sky novel
+					 * -0.76, venice -0.15 / -0.37), wine-glass 26.90 / 26.57
+					 * -> 27.25 / 27.31 (lobby novel -0.33; apartment novel
+					 * +2.7), mug unchanged (29.86 / 28.36), beer 28.02 /
+					 * 26.73 -> 28.10 / 26.89 (apartment novel -0.29); mean
+					 * of the four 27.97 / 27.03 -> 28.07 / 27.24, but five
+					 * scene x map pairs lose more than 0.2 dB.
+					 * Demo orbit (24 frames, 128x128, PSNR over the object
+					 * box) off -> on: bands 14.15 -> 15.07 dB, city 23.17 ->
+					 * 23.16, sunset 24.29 -> 25.17 (frame 20 11.33 -> 21.05:
+					 * camera 0's lobe through the empty glass above the foam
+					 * held the horizon's sun for an eye 15 deg up); no frame
+					 * loses more than 0.27 dB. scanrender --carry-transmissive */
 };
 
 void rnd_opts_default(struct rnd_opts *o);
