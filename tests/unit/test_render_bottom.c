@@ -174,6 +174,8 @@ static int quadrant_env(struct env_map *env)
 
 /* rnd_opts.per_monitor_lobes of mean_cpp_cam (the blend before the lobes crossed monitors) */
 static bool per_monitor;
+/* rnd_opts.carry_transmissive of mean_cpp_cam */
+static bool carry_cpp;
 
 /*
  * Mean C'' over the pixels the render covers fully (and ta, when not NULL,
@@ -190,6 +192,7 @@ static double mean_cpp_cam(const struct env_map *env, const struct rig_camera *l
 	o.terms = RND_TERM_ENVMATTE;
 	o.em_monitors = monitors;
 	o.per_monitor_lobes = per_monitor;
+	o.carry_transmissive = carry_cpp;
 	*n = 0;
 	if (rnd_render(&model, env, lab, tt_deg, &o, &out, &al, NULL, &err)) {
 		printf("  render: %s\n", err.msg);
@@ -310,8 +313,13 @@ static struct vec3 mirrored(struct vec3 d)
 	return v3_sub(d, v3_scale(m, 2 * v3_dot(d, m)));
 }
 
-/* Camera 0's lobe at pixel (x, y) of view vw through the mirror: false when it misses the monitor. */
-static bool mirror_px(const struct rnd_view *vw, size_t x, size_t y, double *u, double *v)
+/*
+ * The lobe at pixel (x, y) of view vw on `monitor` of a bundle that leaves
+ * the sphere where the pixel's ray meets it along exit_dir(ray): false when it
+ * misses the sphere or the monitor.
+ */
+static bool exit_px(const struct rnd_view *vw, int monitor, struct vec3 (*exit_dir)(struct vec3), size_t x, size_t y,
+		    double *u, double *v)
 {
 	struct vec3 o, d;
 	struct geom_shape sh;
@@ -320,11 +328,28 @@ static bool mirror_px(const struct rnd_view *vw, size_t x, size_t y, double *u, 
 	geom_sphere(&sh, C0, R0);
 	if (!geom_intersect(&sh, o, d, 0, INFINITY, false, &h))
 		return false;
-	monitor_px(vw, RIG_BACK, v3_madd(o, d, h.t), mirrored(d), u, v);
-	return *u >= 0 && *u <= vw->mon_w_px && *v >= 0 && *v <= vw->mon_h_px;
+	monitor_px(vw, monitor, v3_madd(o, d, h.t), exit_dir(d), u, v);
+	double w = monitor == RIG_BOTTOM ? vw->bot_w_px : vw->mon_w_px, hh = monitor == RIG_BOTTOM ? vw->bot_h_px : vw->mon_h_px;
+	return *u >= 0 && *u <= w && *v >= 0 && *v <= hh;
 }
 
-enum mattes { MATTES_SETUP, MATTES_WINDOW, MATTES_MIRROR };
+/*
+ * A lens-like bundle, rotationally symmetric about the vertical: a ray d
+ * leaves at d's azimuth, its elevation turned by a third of d's from
+ * LENS_REF_DEG (a ball lens of n = 1.5 near its axis turns its exit ray by a
+ * third of the entry's), so that it stays on the bottom monitor for cameras
+ * 0, 4 and 5 and eyes near them; near cameras 4 and 5 it follows their rays
+ * closely enough to pass for a window (env_blend.c window_turn).
+ */
+#define LENS_REF_DEG (-50.0)
+static struct vec3 lens_exit(struct vec3 d)
+{
+	double el = asin(fmax(-1, fmin(1, d.z))), h = hypot(d.x, d.y);
+	double ec = LENS_REF_DEG * DEG + (el - LENS_REF_DEG * DEG) / 3;
+	return v3(cos(ec) * d.x / h, cos(ec) * d.y / h, sin(ec));
+}
+
+enum mattes { MATTES_SETUP, MATTES_WINDOW, MATTES_MIRROR, MATTES_LENS };
 
 /*
  * The mattes of a window (light passes straight through): camera 0's back
@@ -332,8 +357,10 @@ enum mattes { MATTES_SETUP, MATTES_WINDOW, MATTES_MIRROR };
  * of amplitude alpha where the pixel's ray meets the monitor. MATTES_MIRROR:
  * camera 0's back matte at position 0 holds the lobes through the mirror
  * (mirrored) and every other matte is empty, so that one view holds all the
- * light, as at the beer's base. MATTES_SETUP: camera 0 without a matte, the
- * bottom mattes as setup() made them.
+ * light, as at the beer's base. MATTES_LENS: cameras 0, 4 and 5 hold on
+ * their bottom mattes (camera 0 none on the back) the lobes through the lens
+ * (lens_exit). MATTES_SETUP: camera 0 without a matte, the bottom mattes as
+ * setup() made them.
  */
 static void set_mattes(enum mattes kind)
 {
@@ -342,9 +369,20 @@ static void set_mattes(enum mattes kind)
 	bottom_px(200, 0, &lu, &lv);
 	for (size_t v = 0; v < model.n_views; v++) {
 		struct rnd_view *vw = &model.view[v];
-		int mo = vw->camera == 0 ? RIG_BACK : RIG_BOTTOM;
+		if (vw->camera == 0 && vw->em_bottom.data) {
+			/* camera 0's bottom matte exists only with MATTES_LENS */
+			img_free(&vw->em_bottom);
+			vw->em_footprint[RIG_BOTTOM] = false;
+			vw->lobes[RIG_BOTTOM].src = NULL;
+		}
+		int mo = vw->camera == 0 && kind != MATTES_LENS ? RIG_BACK : RIG_BOTTOM;
 		struct vt_image *em = mo == RIG_BACK ? &vw->em : &vw->em_bottom;
-		if (vw->camera != 0 && !em->data)
+		if (vw->camera == 0 && kind == MATTES_LENS) {
+			/* its back matte goes: the lens sends every ray down */
+			img_free(&vw->em);
+			vw->em_footprint[RIG_BACK] = false;
+			vw->lobes[RIG_BACK].src = NULL;
+		} else if (vw->camera != 0 && !em->data)
 			continue;
 		img_free(em);
 		vw->em_footprint[mo] = false;
@@ -363,7 +401,9 @@ static void set_mattes(enum mattes kind)
 					f.lobe[0].theta = 0;
 				}
 				if (kind == MATTES_MIRROR &&
-				    (mo != RIG_BACK || vw->pos != 0 || !mirror_px(vw, i % W, i / W, &f.lobe[0].u, &f.lobe[0].v)))
+				    (mo != RIG_BACK || vw->pos != 0 || !exit_px(vw, RIG_BACK, mirrored, i % W, i / W, &f.lobe[0].u, &f.lobe[0].v)))
+					f.count = 0;
+				if (kind == MATTES_LENS && !exit_px(vw, RIG_BOTTOM, lens_exit, i % W, i / W, &f.lobe[0].u, &f.lobe[0].v))
 					f.count = 0;
 			}
 			em_pack(&f, em->data + EM_CHANNELS * i);
@@ -434,6 +474,21 @@ static void test_bottom_blend(void)
 	 */
 	CHECK(full_mid > 0.05 && full_mid < 0.8);
 	CHECK(full_mid_pm > 0.05 && full_mid_pm < 0.8 * none_mid);
+	/*
+	 * With carry_transmissive the eye's blend turns the bottom bundle of
+	 * cameras 4 and 5 (camera 0 without a matte) as the imputation of camera
+	 * 0's missing bottom matte does (an empty back matte): the same C''.
+	 * Measured 0.268 both; 0.252 against 0.276 when the imputation did not turn.
+	 */
+	carry_cpp = true;
+	set_cam0_back(-1);
+	double none0c = mean_cpp(&env, 0, 0, 0, &n);
+	set_cam0_back(0);
+	double empty0c = mean_cpp(&env, 0, 0, 0, &n);
+	carry_cpp = false;
+	printf("  carried: camera 0's C'': no matte %.3f, empty back matte %.3f\n", none0c, empty0c);
+	CHECK(none0c > 0.25);
+	CHECK_NEAR(empty0c, none0c, 1e-6);
 	set_cam0_back(-1);
 	env_free(&env);
 }
@@ -581,14 +636,12 @@ static int ramp_env(struct env_map *env, double k)
 	return rc;
 }
 
-/* A pose a quarter of the way from camera 0 up to camera 4, looking at the sphere as camera 0 does. */
-static struct rig_camera quarter_pose(void)
+/* Camera 0's intrinsics at centre, looking at the sphere (undistorted). */
+static struct rig_camera aimed_pose(struct vec3 centre)
 {
-	struct rig_camera c0 = model.rig.cam[0], c4 = model.rig.cam[4], q;
-	rig_camera_resize(&c0, W, H, NULL);
-	rig_camera_resize(&c4, W, H, NULL);
-	q = c0;
-	q.center = v3_add(v3_scale(c0.center, 0.75), v3_scale(c4.center, 0.25));
+	struct rig_camera q = model.rig.cam[0];
+	rig_camera_resize(&q, W, H, NULL);
+	q.center = centre;
 	struct vec3 f = v3_norm(v3_sub(C0, q.center)), r = v3_norm(v3_cross(f, v3(0, 0, 1)));
 	struct vec3 dn = v3_cross(f, r);
 	q.R = (struct mat3){ { { r.x, r.y, r.z }, { dn.x, dn.y, dn.z }, { f.x, f.y, f.z } } };
@@ -596,7 +649,18 @@ static struct rig_camera quarter_pose(void)
 	return q;
 }
 
-static double window_error(bool carry, size_t *n_out)
+/* A pose a quarter of the way from camera 0 up to camera 4, looking at the sphere as camera 0 does. */
+static struct rig_camera quarter_pose(void)
+{
+	return aimed_pose(v3_add(v3_scale(model.rig.cam[0].center, 0.75), v3_scale(model.rig.cam[4].center, 0.25)));
+}
+
+/*
+ * C'' at pose q over mattes `kind` (MATTES_WINDOW or MATTES_LENS) in the map
+ * exp(8 z) against alpha times the map along the exit ray (the pixel's ray,
+ * or lens_exit of it): mean relative error over the fully covered pixels.
+ */
+static double ramp_error(enum mattes kind, const struct rig_camera *q, bool carry, size_t *n_out)
 {
 	struct env_map env;
 	struct vt_image out = { 0 }, al = { 0 };
@@ -607,12 +671,14 @@ static double window_error(bool carry, size_t *n_out)
 		*n_out = 0;
 		return NAN;
 	}
-	struct rig_camera q = quarter_pose();
-	set_mattes(MATTES_WINDOW);
+	/* the lens's light leaves from the point where the pixel's ray meets the sphere (exit_px), as paper
+	 * §6.2 reprojects it; exit points (render/lobe_exit.h) would take it for a refraction through the hull */
+	model.no_exit_points = kind == MATTES_LENS;
+	set_mattes(kind);
 	rnd_opts_default(&o);
 	o.terms = RND_TERM_ENVMATTE;
 	o.carry_transmissive = carry;
-	CHECK_OK(rnd_render(&model, &env, &q, 0, &o, &out, &al, NULL, &err));
+	CHECK_OK(rnd_render(&model, &env, q, 0, &o, &out, &al, NULL, &err));
 	double se = 0;
 	size_t n = 0;
 	for (size_t y = 0; out.data && y < H; y++)
@@ -620,17 +686,24 @@ static double window_error(bool carry, size_t *n_out)
 			if (img_px(&al, x, y)[0] < 0.999f)
 				continue;
 			struct vec3 org, d;
-			rig_camera_ray(&q, (double)x + 0.5, (double)y + 0.5, &org, &d);
-			double want = exp(8 * d.z);
+			rig_camera_ray(q, (double)x + 0.5, (double)y + 0.5, &org, &d);
+			double want = exp(8 * (kind == MATTES_LENS ? lens_exit(d) : d).z);
 			se += fabs(img_px(&out, x, y)[1] / want - 1);
 			n++;
 		}
 	set_mattes(MATTES_SETUP);
+	model.no_exit_points = false;
 	img_free(&out);
 	img_free(&al);
 	env_free(&env);
 	*n_out = n;
 	return n ? se / (double)n : NAN;
+}
+
+static double window_error(bool carry, size_t *n_out)
+{
+	struct rig_camera q = quarter_pose();
+	return ramp_error(MATTES_WINDOW, &q, carry, n_out);
 }
 
 static void test_window_direction(void)
@@ -828,6 +901,28 @@ static void test_exit_sphere(void)
 	free(h.pt);
 }
 
+/*
+ * rnd_opts.carry_transmissive through a lens (MATTES_LENS), for an eye half a
+ * camera step above camera 5 (above every view, so the views span none of the
+ * turn): the views' lobes move by a third of their rays, and the blend's turn
+ * is that much of the eye's (env_blend.c turn_gain, fitted over cameras 0, 4
+ * and 5), not a window's whole. C'' against alpha times the map exp(8 z)
+ * along the lens's exit ray for the eye's: mean relative error over the fully
+ * covered pixels. Measured: 0.131 turned by the gain; 0.239 turned as a
+ * window (turn_gain 1), 0.160 not carried (carry_transmissive off).
+ */
+static void test_lens_gain(void)
+{
+	size_t n;
+	struct vec3 c4 = model.rig.cam[4].center, c5 = model.rig.cam[5].center;
+	struct rig_camera q = aimed_pose(v3_add(c5, v3_scale(v3_sub(c5, c4), 0.5)));
+	double e = ramp_error(MATTES_LENS, &q, true, &n);
+	printf("  lens, eye above camera 5: C'' against the map along the lens's exit ray, mean relative error "
+	       "%.4f over %zu px\n", e, n);
+	CHECK(n > 50);
+	CHECK(n && e < 0.145);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -842,6 +937,7 @@ int main(int argc, char **argv)
 	RUN(test_window_direction);
 	RUN(test_window_carried);
 	RUN(test_mirror_kept);
+	RUN(test_lens_gain);
 	RUN(test_relight_skip_bottom);
 	RUN(test_exit_sphere);
 	rnd_model_free(&model);
