@@ -27,10 +27,11 @@
  * the monitor) the lobe keeps P. On a straight path (index 1) q lies on
  * P -> m, and the direction is P's.
  *
- * Measured against the simulator's true paths (/work/s17/exitdir.c, not in
- * the repository: the judge's spools, 160x120, 12 positions, a third of
- * them; the fitted lobe nearest each pure-refraction path's monitor point;
- * mean angle to the path's last segment, P's -> the exit point's):
+ * Measured against the simulator's true paths (build/bench/bench_exit and
+ * the session's scratch tool it came from: the judge's spools, 160x120, 12
+ * positions, a third of them; the fitted lobe nearest each pure-refraction
+ * path's monitor point; mean angle to the path's last segment, P's -> the
+ * exit point's):
  *   glass sphere back 2.96 -> 1.11 deg, bottom 11.88 -> 5.79;
  *   beer back 2.03 -> 1.74, bottom 11.03 -> 9.69;
  *   wine glass back 1.02 -> 1.02, bottom 5.30 -> 5.40.
@@ -39,6 +40,18 @@
  * 1.80 / 10.01, 1.02 / 6.25.
  * Cost: about 20 casts against the hull per transmissive lobe, once per
  * matte (the lobe table, render/lobe_table.c), in parallel over views.
+ * build/bench/bench_exit on the glass sphere's spool (the renderer's own
+ * table): back 2.98 -> 1.14 deg, bottom 11.98 -> 5.81.
+ * Judged (build/bench/bench_render --judge --scene S, against main before it
+ * on the same spools; --no-exit-points renders as that did, the demo's
+ * accounting table byte for byte: render vs ceiling, captured / novel dB,
+ * 20 maps): glass sphere 27.09 / 26.44 -> 28.34 / 27.41, every map
+ * better (bands +3.1 / +3.2, apartment, sun-sky, workshop +2); beer 28.02 /
+ * 26.73 -> 27.96 / 26.68 (sky -0.97 captured, dawn and sunrise -0.5;
+ * apartment +0.3 / +0.5, park +0.45 captured); wine glass 26.90 / 26.57 ->
+ * 26.90 / 26.55 (no map beyond 0.1 dB); the mug as before. The demo's orbit
+ * (beer, 96x72): bands 14.15 -> 14.22, city 23.17 -> 23.18, sunset 24.29 ->
+ * 24.31 dB.
  */
 #ifndef VT_RENDER_LOBE_EXIT_H
 #define VT_RENDER_LOBE_EXIT_H
