@@ -652,7 +652,11 @@ static void test_exposure_window(void)
 				shift = d;
 		}
 		CHECK(shift != INT64_MAX);
-		if (shift)
+		if (shift == INT64_MAX)
+			printf("  no window opening within 2 ms of the frame's stamp renders the frame (stamp %.3f ms "
+			       "after the change was published; the change lit %.3f ms after the stamp)\n",
+			       ((double)ts - (double)S.pub_ns) / 1e6, ((double)lit - (double)ts) / 1e6);
+		else if (shift)
 			printf("  the frame is the window %.1f ms from its stamp\n", (double)shift / 1e6);
 		CHECK(expected(0, exp_us / 1000, SIMCAM_PF_RGB8, ts, old_p, sizeof(old_p), NULL) ==
 		      W * H * 3);
