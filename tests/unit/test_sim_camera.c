@@ -648,7 +648,13 @@ static void test_exposure_window(void)
 			CHECK(simcam_pack(&dn, S.rig.cam[0].bits, SIMCAM_PF_RGB8, 0, 0, W, H, want,
 					  sizeof(want)) == W * H * 3);
 			img_free(&dn);
-			if (!memcmp(got, want, sizeof(got)))
+			/* within one code: the window's shares are exact to the ns of the stamp, and the
+			 * two conversions of the stamp (camera, client) agree only to a few us (more
+			 * under the sanitizers), so a rounding edge may fall either side */
+			int off = 0;
+			for (size_t i = 0; i < sizeof(got) && off <= 1; i++)
+				off = abs((int)got[i] - (int)want[i]) > off ? abs((int)got[i] - (int)want[i]) : off;
+			if (off <= 1)
 				shift = d;
 		}
 		CHECK(shift != INT64_MAX);
