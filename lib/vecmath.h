@@ -41,6 +41,27 @@ static inline struct vec3 v3_norm(struct vec3 a)
 	double l = v3_len(a);
 	return l > 0 ? v3_scale(a, 1.0 / l) : a;
 }
+/*
+ * The angle between unit vectors a and b, radians: 2 asin(|a - b| / 2), by
+ * its Taylor series below 0.5 rad (truncation under 3e-11 rad; more accurate
+ * than acos of the dot product near 0, which loses half the digits there),
+ * acos above. Why: the renderer takes two such angles per reprojected lobe
+ * (its widths), and libm's acos was 4-6 % of a frame (issue 14).
+ */
+static inline double v3_unit_angle(struct vec3 a, struct vec3 b)
+{
+	struct vec3 d = v3(a.x - b.x, a.y - b.y, a.z - b.z);
+	double q = 0.25 * (d.x * d.x + d.y * d.y + d.z * d.z); /* (|a - b| / 2)^2 = sin^2 of half the angle */
+	if (q < 0.0612) { /* sin^2(0.25) */
+		double x = sqrt(q);
+		double p = 1 + q * (1.0 / 6 + q * (3.0 / 40 + q * (5.0 / 112 + q * (35.0 / 1152 + q * (63.0 / 2816 +
+			   q * (231.0 / 13312 + q * (143.0 / 10240)))))));
+		return 2 * x * p;
+	}
+	double c = a.x * b.x + a.y * b.y + a.z * b.z;
+	c = !(c < 1) ? 1 : c < -1 ? -1 : c; /* NaN to 1, as fmin has it */
+	return acos(c);
+}
 static inline struct vec3 v3_neg(struct vec3 a) { return v3(-a.x, -a.y, -a.z); }
 static inline double v3_max(struct vec3 a) { return fmax(a.x, fmax(a.y, a.z)); }
 /*

@@ -4,13 +4,6 @@
 
 #include "render/lobe_table.h"
 
-static double angle_between(struct vec3 a, struct vec3 b)
-{
-	/* fmax(-1, fmin(1, c)) inline (they are calls), NaN to 1 as fmin has it */
-	double c = v3_dot(a, b);
-	c = !(c < 1) ? 1 : c < -1 ? -1 : c;
-	return acos(c);
-}
 
 /*
  * A lobe seen from P: centre direction c and the directions d1, d2 to its
@@ -19,8 +12,8 @@ static double angle_between(struct vec3 a, struct vec3 b)
 static void lobe_angles(struct vec3 c, struct vec3 d1, struct vec3 d2, struct rlobe *r)
 {
 	r->c = c;
-	r->s_major = angle_between(c, d1);
-	r->s_minor = angle_between(c, d2);
+	r->s_major = v3_unit_angle(c, d1);
+	r->s_minor = v3_unit_angle(c, d2);
 	struct vec3 mj = v3_sub(d1, v3_scale(c, v3_dot(d1, c)));
 	double lm = v3_len(mj);
 	if (lm < 1e-12) {
