@@ -166,6 +166,86 @@ void env_lookup(const struct env_map *m, struct vec3 d, double rgb[3])
 	bilinear_uv(&m->level[0], fu, fv, 1, rgb);
 }
 
+/* The map at level 0 at fractions (fu, fv) (bilinear, u wraps, v clamps). */
+static void lookup_uv(const struct env_map *m, double fu, double fv, float *out)
+{
+	double rgb[3] = { 0, 0, 0 };
+	bilinear_uv(&m->level[0], fu, fv, 1, rgb);
+	for (int c = 0; c < 3; c++)
+		out[c] = (float)rgb[c];
+}
+
+/*
+ * env_lookup_run's span i0 .. i1 (both ends' uv known, ok false where the
+ * direction has none): the midpoint's uv computed; if the line between the
+ * ends meets it within tol texels, the pixels between take the line's uv,
+ * else both halves are split again (a span of 1 has nothing between).
+ */
+static void run_span(const struct env_map *m, const struct vec3 *dir, float *out, size_t stride, double tol,
+		     size_t i0, size_t i1, const double uv0[2], const double uv1[2], bool ok0, bool ok1)
+{
+	if (i1 - i0 < 2)
+		return;
+	size_t im = i0 + (i1 - i0) / 2;
+	double uvm[2] = { 0, 0 };
+	bool okm = env_dir_uv(dir[im], &uvm[0], &uvm[1]);
+	if (okm)
+		lookup_uv(m, uvm[0], uvm[1], out + im * stride);
+	else
+		out[im * stride] = out[im * stride + 1] = out[im * stride + 2] = 0;
+	double W = (double)m->level[0].width, H = (double)m->level[0].height;
+	double f = (double)(im - i0) / (double)(i1 - i0);
+	bool line = ok0 && ok1 && okm && fabs(uv0[0] + f * (uv1[0] - uv0[0]) - uvm[0]) * W <= tol &&
+		    fabs(uv0[1] + f * (uv1[1] - uv0[1]) - uvm[1]) * H <= tol;
+	if (!line) {
+		run_span(m, dir, out, stride, tol, i0, im, uv0, uvm, ok0, okm);
+		run_span(m, dir, out, stride, tol, im, i1, uvm, uv1, okm, ok1);
+		return;
+	}
+	for (size_t i = i0 + 1; i < i1; i++) {
+		if (i == im)
+			continue;
+		double g = (double)(i - i0) / (double)(i1 - i0);
+		lookup_uv(m, uv0[0] + g * (uv1[0] - uv0[0]), uv0[1] + g * (uv1[1] - uv0[1]), out + i * stride);
+	}
+}
+
+void env_lookup_run(const struct env_map *m, const struct vec3 *dir, size_t n, double tol, float *out,
+		    size_t stride)
+{
+	if (!m || !m->n_levels) {
+		for (size_t i = 0; i < n; i++)
+			out[i * stride] = out[i * stride + 1] = out[i * stride + 2] = 0;
+		return;
+	}
+	double uv0[2] = { 0, 0 }, uv1[2] = { 0, 0 };
+	bool ok0 = false, ok1;
+	for (size_t i0 = 0; i0 < n;) {
+		if (i0 == 0 || !(tol > 0)) {
+			ok0 = env_dir_uv(dir[i0], &uv0[0], &uv0[1]);
+			if (ok0)
+				lookup_uv(m, uv0[0], uv0[1], out + i0 * stride);
+			else
+				out[i0 * stride] = out[i0 * stride + 1] = out[i0 * stride + 2] = 0;
+		}
+		if (!(tol > 0)) {
+			i0++;
+			continue;
+		}
+		size_t i1 = i0 + ENV_RUN_SPAN < n ? i0 + ENV_RUN_SPAN : n - 1;
+		if (i1 == i0)
+			break;
+		ok1 = env_dir_uv(dir[i1], &uv1[0], &uv1[1]);
+		if (ok1)
+			lookup_uv(m, uv1[0], uv1[1], out + i1 * stride);
+		else
+			out[i1 * stride] = out[i1 * stride + 1] = out[i1 * stride + 2] = 0;
+		run_span(m, dir, out, stride, tol, i0, i1, uv0, uv1, ok0, ok1);
+		i0 = i1;
+		uv0[0] = uv1[0], uv0[1] = uv1[1], ok0 = ok1;
+	}
+}
+
 /* Fractional level clamped to the pyramid: level l0 and the weight f of l0 + 1 (0: l0 alone). */
 static void level_split(const struct env_map *m, double level, size_t *l0, double *f)
 {

@@ -59,6 +59,21 @@ void env_free(struct env_map *m);
 bool env_dir_uv(struct vec3 d, double *fu, double *fv);
 /* Bilinear lookup at level 0 (the map itself) in direction d. */
 void env_lookup(const struct env_map *m, struct vec3 d, double rgb[3]);
+/*
+ * env_lookup of n directions dir[0..n) along a line of pixels (a row of a
+ * camera's frame, directions varying smoothly), into out[i * stride + 0..2]:
+ * the uv of every ENV_RUN_SPAN-th direction computed, and those between
+ * taken on the line between them wherever the span's midpoint lies within
+ * tol texels of level 0 of it (else the span is halved, down to every
+ * direction its own). Why: the map past the object is most of a frame's
+ * pixels, and their uv (two atan2 and a sqrt each) was 5 % of a frame
+ * (issue 14). A pixel's uv is then off by about the midpoint's miss at most
+ * (the line's error is largest at the middle for a smooth curve): within
+ * tol texels. tol <= 0: every direction its own (env_lookup exactly).
+ */
+#define ENV_RUN_SPAN 16
+void env_lookup_run(const struct env_map *m, const struct vec3 *dir, size_t n, double tol, float *out,
+		    size_t stride);
 /* Trilinear lookup at fractional level (clamped to the pyramid). */
 void env_lookup_level(const struct env_map *m, struct vec3 d, double level, double rgb[3]);
 /* The lobe convolved with the map, normalised (a unit-integral lobe): O(1). */

@@ -34,6 +34,7 @@ void rnd_opts_default(struct rnd_opts *o)
 	o->per_monitor_lobes = false;
 	o->carry_transmissive = false;
 	o->fill_tol = RND_FILL_TOL;
+	o->bg_tol = RND_BG_TOL;
 }
 
 /* ---- shading -------------------------------------------------------------- */
@@ -425,6 +426,35 @@ static void shade_grid(void *ctx, size_t begin, size_t end, int thread)
 	scratch_free(&sc);
 }
 
+/*
+ * The map past the object at pixels xa .. xb - 1 of row y, none of which nor
+ * a neighbour met the hull (most of a frame): env_lookup_run along the row,
+ * within rnd_opts.bg_tol texels (0: each pixel's own lookup), in chunks of
+ * BG_CHUNK directions (each chunk's ends looked up exactly).
+ */
+#define BG_CHUNK 128
+
+static void background_run(const struct shade_ctx *s, size_t y, size_t xa, size_t xb)
+{
+	struct vec3 dir[BG_CHUNK], o;
+	for (size_t x0 = xa; x0 < xb; x0 += BG_CHUNK) {
+		size_t n = xb - x0 < BG_CHUNK ? xb - x0 : BG_CHUNK;
+		for (size_t i = 0; i < n; i++)
+			rig_camera_ray(s->cam, (double)(x0 + i) + 0.5, (double)y + 0.5, &o, &dir[i]);
+		float *px = img_px(s->out, x0, y);
+		env_lookup_run(s->env, dir, n, s->o.bg_tol, px, s->out->channels);
+		for (size_t i = 0; i < n; i++) {
+			if (s->o.term_out) {
+				float *tp = img_px(s->o.term_out, x0 + i, y);
+				for (int c = 0; c < 3; c++)
+					tp[3 * RND_OUT_BACKGROUND + c] = px[i * s->out->channels + c];
+			}
+			if (s->alpha)
+				img_px(s->alpha, x0 + i, y)[0] = 0;
+		}
+	}
+}
+
 /* Last pass: every pixel of the frame from the results, its rim and its background. */
 static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 {
@@ -436,8 +466,14 @@ static void shade_rows(void *ctx, size_t begin, size_t end, int thread)
 		return; /* rows stay background; counted as no object */
 	}
 	for (size_t y = begin; y < end; y++) {
-		size_t n_obj = 0, n_unseen = 0;
-		for (size_t x = 0; x < s->out->width; x++) {
+		size_t n_obj = 0, n_unseen = 0, W = s->out->width;
+		/* the pixels beyond a pixel of the box (the test for `near` below): the map alone */
+		bool row_near = y + 1 >= s->by0 && y <= s->by0 + s->bh;
+		size_t nx0 = !row_near ? W : s->bx0 >= 1 ? s->bx0 - 1 : 0;
+		size_t nx1 = !row_near ? W : s->bx0 + s->bw + 1 < W ? s->bx0 + s->bw + 1 : W;
+		background_run(s, y, 0, nx0);
+		background_run(s, y, nx1, W);
+		for (size_t x = nx0; x < nx1; x++) {
 			struct vec3 o, d, bgd;
 			double bg[3], rgb[3], al, e[2][3];
 			rig_camera_ray(s->cam, (double)x + 0.5, (double)y + 0.5, &o, &d);

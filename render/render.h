@@ -235,6 +235,7 @@
 
 #define RND_MAX_AMPLITUDE 2.0
 #define RND_FILL_TOL 0.07
+#define RND_BG_TOL 0.01
 #define RND_FILL_FLOOR 0.5
 
 enum { RND_TERM_ENVMATTE = 1, RND_TERM_REFLECT = 2, RND_TERM_ALL = 3 };
@@ -260,6 +261,11 @@ struct rnd_opts {
 					 * this (rnd_fill_agree) takes their interpolation, on
 					 * grids of 4 then 2 pixels (render.c shade_fill; default
 					 * RND_FILL_TOL, 0: every pixel shaded) */
+	double bg_tol;                  /* the map past the object, where no pixel of the box is
+					 * near: looked up along each row with the uv of pixels
+					 * between every 16th taken on the line between them,
+					 * within this many texels (envmap.h env_lookup_run;
+					 * default RND_BG_TOL, 0: every pixel's own lookup) */
 	bool no_rim_lobes;              /* rim pixels without their neighbour's C'' (render.c
 					 * rim_lobes), for before/after comparisons */
 	bool no_depth_refine;           /* shade at the hull's first hit, not at the depth where

@@ -10,13 +10,15 @@
  *
  *   build/bench/bench_frame [--spool DIR] [--env NAME] [--frames N] [--size N]
  *                           [--threads T] [--repeat N] [--save DIR] [--compare DIR]
- *                           [--terms all|envmatte|reflect] [--fill-tol X]
+ *                           [--terms all|envmatte|reflect] [--fill-tol X] [--bg-tol X]
  *
  * --env NAME: .cache/probes/NAME.exr, or a map's path when NAME has a '/'
  * (e.g. the demo's formula map, out/demo/env/bands.exr).
  * --fill-tol X: rnd_opts.fill_tol (render.h rnd_fill_agree: the test, the
  * 4- and 2-pixel levels; 0 shades every pixel, the
  * frame to --compare a filled one against).
+ * --bg-tol X: rnd_opts.bg_tol (render.h: the map past the object looked up
+ * along rows, its uv on lines within X texels; 0 every pixel's own lookup).
  * --terms renders only those terms (rnd_opts.terms), to see what each costs:
  * the frame without C'' (reflect) against the whole one is C'''s share.
  *
@@ -126,7 +128,7 @@ int main(int argc, char **argv)
 	const char *spool = NULL, *envn = "park", *save = NULL, *compare = NULL;
 	long frames = 7, size = 512, threads = 0, repeat = 1;
 	int terms = RND_TERM_ALL;
-	double fill_tol = RND_FILL_TOL;
+	double fill_tol = RND_FILL_TOL, bg_tol = RND_BG_TOL;
 	for (int i = 1; i < argc; i++) {
 		struct vt_err e = { "" };
 		int rc = 0;
@@ -144,6 +146,8 @@ int main(int argc, char **argv)
 			rc = cliarg_long("--threads", argv[++i], 1, 256, &threads, &e);
 		else if (!strcmp(argv[i], "--fill-tol") && i + 1 < argc)
 			rc = cliarg_double("--fill-tol", argv[++i], 0, 1, &fill_tol, &e);
+		else if (!strcmp(argv[i], "--bg-tol") && i + 1 < argc)
+			rc = cliarg_double("--bg-tol", argv[++i], 0, 1, &bg_tol, &e);
 		else if (!strcmp(argv[i], "--save") && i + 1 < argc)
 			save = argv[++i];
 		else if (!strcmp(argv[i], "--compare") && i + 1 < argc)
@@ -161,7 +165,7 @@ int main(int argc, char **argv)
 		else if (!strcmp(argv[i], "--help") || !strcmp(argv[i], "-h")) {
 			puts("usage: bench_frame [--spool DIR] [--env NAME] [--frames N] [--size N] [--threads T]\n"
 			     "                   [--repeat N] [--save DIR] [--compare DIR] [--quick]\n"
-			     "                   [--terms all|envmatte|reflect] [--fill-tol X]\n"
+			     "                   [--terms all|envmatte|reflect] [--fill-tol X] [--bg-tol X]\n"
 			     "(described at the top of tests/bench/bench_frame.c; pass --spool: the default\n"
 			     "is a bench_render glass-sphere spool that may not exist)");
 			return 0;
@@ -205,10 +209,11 @@ int main(int argc, char **argv)
 	o.threads = (int)threads;
 	o.terms = terms;
 	o.fill_tol = fill_tol;
+	o.bg_tol = bg_tol;
 	printf("render %ldx%ld frames of %s in %s, %ld frames of an orbit (elevation 15 deg, 650 mm), "
-	       "terms %s, fill tolerance %g, medians\n\n",
+	       "terms %s, fill tolerance %g, background tolerance %g texels, medians\n\n",
 	       size, size, spool, envn, frames,
-	       terms == RND_TERM_ALL ? "all" : terms == RND_TERM_ENVMATTE ? "envmatte" : "reflect", fill_tol);
+	       terms == RND_TERM_ALL ? "all" : terms == RND_TERM_ENVMATTE ? "envmatte" : "reflect", fill_tol, bg_tol);
 	printf("| relit images | wall s | CPU s | prepare s | cast s | shade s | object px | filled px | frames |\n"
 	       "| --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
 	double max_abs = 0, max_rel = 0, min_psnr = INFINITY;

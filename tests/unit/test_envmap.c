@@ -5,7 +5,9 @@
  * longitude seam: env_dir_uv (a polynomial atan2) against the simulator's
  * trace_envmap_uv (libm's atan2 and acos) within 4.1e-8 rad, env_lookup
  * against truth_envmap_lookup within 1e-6 of the map's peak, env_gauss against the anisotropic tap sum of envmap.h written out
- * here tap by tap with env_lookup_level (to 1e-12 of the map's peak).
+ * here tap by tap with env_lookup_level (to 1e-12 of the map's peak), and
+ * env_lookup_run (uv on lines along a camera's row) against env_lookup
+ * within what its tolerance allows, on rows across the seam and the poles.
  */
 #include "tests/unit/check.h"
 
@@ -142,6 +144,90 @@ static void test_gauss_is_tap_sum(void)
 	printf("  env_gauss against the tap sum: largest difference %.3g (map peak 5000)\n", worst);
 }
 
+/*
+ * A row of n directions of a pinhole camera looking along f (right r, up u,
+ * horizontal field fov, the row at height v of the image plane).
+ */
+static void camera_row(struct vec3 f, struct vec3 r, struct vec3 u, double fov, double v, size_t n,
+		       struct vec3 *dir)
+{
+	double t = tan(0.5 * fov);
+	for (size_t i = 0; i < n; i++) {
+		double x = (2 * ((double)i + 0.5) / (double)n - 1) * t;
+		dir[i] = v3_norm(v3_add(f, v3_add(v3_scale(r, x), v3_scale(u, v * t))));
+	}
+}
+
+/*
+ * The largest excess of |env_lookup_run - env_lookup| over what a uv error
+ * of tol texels allows (3 tol times the texel range of the 4 x 4 block
+ * around the direction: a bilinear lookup moves by at most the 2 x 2 range
+ * per texel in u and in v), over rows of cameras in random poses and rows
+ * across the longitude seam and past the poles; > 0 fails.
+ */
+static double run_excess(double tol, double bound_tol, int *seam_rows)
+{
+	struct rng r;
+	rng_seed(&r, 21);
+	enum { N = 512 };
+	static struct vec3 dir[N];
+	static float out[3 * N];
+	double excess = -INFINITY;
+	*seam_rows = 0;
+	for (int k = 0; k < 300; k++) {
+		struct vec3 f = k % 3 == 0 ? v3(-1, 0.02 * (rng_uniform(&r) - 0.5), 0.6 * (rng_uniform(&r) - 0.5))
+				: k % 3 == 1 ? v3(0.05 * (rng_uniform(&r) - 0.5), 0.05 * (rng_uniform(&r) - 0.5), k % 2 ? 1 : -1)
+					     : test_dir(&r, 100);
+		f = v3_norm(f);
+		struct vec3 b1, b2;
+		v3_basis(f, &b1, &b2);
+		double th = 2 * VT_PI * rng_uniform(&r), fov = 0.3 + 1.2 * rng_uniform(&r);
+		struct vec3 rr = v3_add(v3_scale(b1, cos(th)), v3_scale(b2, sin(th))), uu = v3_cross(rr, f);
+		camera_row(f, rr, uu, fov, 2 * rng_uniform(&r) - 1, N, dir);
+		env_lookup_run(&map, dir, N, tol, out, 3);
+		bool seam = false;
+		for (size_t i = 0; i < N; i++) {
+			double a[3], fu, fv;
+			env_lookup(&map, dir[i], a);
+			env_dir_uv(dir[i], &fu, &fv);
+			if (i > 0) {
+				double pu, pv;
+				env_dir_uv(dir[i - 1], &pu, &pv);
+				seam |= fabs(fu - pu) > 0.5;
+			}
+			long W = (long)map.level[0].width, H = (long)map.level[0].height;
+			long x0 = (long)floor(fu * (double)W - 0.5), y0 = (long)floor(fv * (double)H - 0.5);
+			double lo = INFINITY, hi = -INFINITY;
+			for (long y = y0 - 1; y <= y0 + 2; y++)
+				for (long x = x0 - 1; x <= x0 + 2; x++) {
+					long xx = ((x % W) + W) % W, yy = y < 0 ? 0 : y >= H ? H - 1 : y;
+					for (int c = 0; c < 3; c++) {
+						double t = img_px(&map.level[0], (size_t)xx, (size_t)yy)[c];
+						lo = fmin(lo, t), hi = fmax(hi, t);
+					}
+				}
+			for (int c = 0; c < 3; c++)
+				excess = fmax(excess, fabs(out[3 * i + c] - a[c]) - (3 * bound_tol * (hi - lo) + 1e-6 * fabs(a[c])));
+		}
+		*seam_rows += seam;
+	}
+	return excess;
+}
+
+static void test_lookup_run(void)
+{
+	int seam_rows;
+	/* tol 0: every direction its own lookup, as env_lookup (float rounding) */
+	CHECK(run_excess(0, 0, &seam_rows) <= 0);
+	double e = run_excess(0.01, 0.01, &seam_rows);
+	printf("  env_lookup_run (tol 0.01 texel) against env_lookup: largest excess over the bound %.3g, "
+	       "%d rows across the seam\n", e, seam_rows);
+	CHECK(e <= 0);
+	CHECK(seam_rows >= 50);
+	/* the test can fail: every span taken on its line whatever its midpoint (the seam, the poles) */
+	CHECK(run_excess(1e9, 0.01, &seam_rows) > 0);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -152,6 +238,7 @@ int main(int argc, char **argv)
 	RUN(test_uv_is_truth);
 	RUN(test_lookup_is_truth);
 	RUN(test_gauss_is_tap_sum);
+	RUN(test_lookup_run);
 	env_free(&map);
 	img_free(&img);
 	return check_done();
