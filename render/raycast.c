@@ -141,7 +141,7 @@ bool ray_cast(const struct hull *h, const struct ray_grid *g, struct vec3 o, str
 			tdelta[k] = 1e30;
 		}
 	}
-	double best = 1e30, dd2 = v3_dot(d, d);
+	double best = 1e30;
 	size_t best_i = 0;
 	double ht[MAX_HITS];
 	size_t hi_[MAX_HITS], nh = 0;
@@ -154,14 +154,6 @@ bool ray_cast(const struct hull *h, const struct ray_grid *g, struct vec3 o, str
 			if (den > -1e-3)
 				continue;
 			struct vec3 pp = v3(pd[0], pd[1], pd[2]);
-			/*
-			 * The ray farther from the disk's centre than its radius (with a
-			 * margin far above rounding) misses the disk: the test below would
-			 * say so too, but with a division (92 % of the disks tested miss).
-			 */
-			struct vec3 w = v3_cross(v3_sub(pp, o), d);
-			if (v3_dot(w, w) > pd[6] * dd2 * (1 + 1e-9))
-				continue;
 			double t = v3_dot(v3_sub(pp, o), nn) / den;
 			if (t <= 0)
 				continue;
