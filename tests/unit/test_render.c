@@ -1366,21 +1366,26 @@ static void test_clear_results(void)
 	cam = lab_cam(0);
 	struct mat3 flip = m3_rot_z(VT_PI);
 	cam.R = m3_mul(&cam.R, &flip);
-	CHECK_OK(rnd_render(&model, &env, &cam, 0, &o, &out, &al, &st, &err));
-	CHECK(st.object_pixels == 0);
-	if (out.data) {
-		struct vec3 org, d;
-		double bg[3];
-		rig_camera_ray(&cam, 10.5, 20.5, &org, &d);
-		env_lookup(&env, d, bg);
-		CHECK_NEAR(img_px(&out, 10, 20)[1], bg[1], 1e-6);
-		double amax = 0;
-		for (size_t i = 0; i < img_count(&al); i++)
-			amax = fmax(amax, al.data[i]);
-		CHECK(amax == 0);
+	for (int exact = 0; exact < 2; exact++) {
+		/* the default (its uv on lines along rows: within 0.01 texel, a few 1e-5 here), and exact */
+		o.bg_tol = exact ? 0 : RND_BG_TOL;
+		CHECK_OK(rnd_render(&model, &env, &cam, 0, &o, &out, &al, &st, &err));
+		CHECK(st.object_pixels == 0);
+		if (out.data) {
+			struct vec3 org, d;
+			double bg[3];
+			rig_camera_ray(&cam, 10.5, 20.5, &org, &d);
+			env_lookup(&env, d, bg);
+			CHECK_NEAR(img_px(&out, 10, 20)[1], bg[1], exact ? 1e-6 : 1e-4);
+			double amax = 0;
+			for (size_t i = 0; i < img_count(&al); i++)
+				amax = fmax(amax, al.data[i]);
+			CHECK(amax == 0);
+		}
+		img_free(&out);
+		img_free(&al);
 	}
-	img_free(&out);
-	img_free(&al);
+	o.bg_tol = RND_BG_TOL;
 	/* any map size, including 1x1 */
 	struct vt_image one;
 	struct env_map m1;
