@@ -8,7 +8,9 @@
  *   scanrender orbit SPOOL --envmap E.exr --frames N --out DIR
  *              [--elevation DEG] [--distance MM] [--size WxH] [--frame K] [--exr]
  *   common: --threads N, --carry-transmissive (rnd_opts.carry_transmissive, for A/B),
- *           --fill-tol X (rnd_opts.fill_tol; 0: every pixel shaded)
+ *           --fill-tol X (rnd_opts.fill_tol; 0: every pixel shaded),
+ *           --bg-tol X (rnd_opts.bg_tol, texels; 0: the map past the object
+ *           looked up at every pixel, exactly)
  *
  * --terms envmatte (alpha C''), reflect (alpha C') or alpha (neither): each
  * image is that part of the full render plus the map past the object,
@@ -30,7 +32,7 @@
  * Numeric options are parsed strictly (lib/cliarg.h) and range-checked: AZ
  * and --turntable-deg in [-3600, 3600], EL and --elevation in [-90, 90], DIST
  * and --distance in [1, 1e6] mm, --fov in [0.1, 170], --size 1..16384 a side,
- * --frames 1..100000, --resolution 8..1024, --threads 1..256, --fill-tol 0..1; anything else
+ * --frames 1..100000, --resolution 8..1024, --threads 1..256, --fill-tol 0..1, --bg-tol 0..1; anything else
  * (NaN, "inf", trailing text, a sign on a size) is a usage error naming the
  * option (exit 2).
  */
@@ -64,6 +66,7 @@ struct args {
 	int terms, threads;
 	bool carry_t;           /* --carry-transmissive: rnd_opts.carry_transmissive */
 	double fill_tol;        /* --fill-tol: rnd_opts.fill_tol (default RND_FILL_TOL) */
+	double bg_tol;          /* --bg-tol: rnd_opts.bg_tol (default RND_BG_TOL) */
 };
 
 static void usage(FILE *f)
@@ -81,12 +84,13 @@ static void usage(FILE *f)
 		"  common: --threads N, --carry-transmissive (transmissive lobes seen through a\n"
 		"          window turned with the eye's ray, render.h rnd_opts.carry_transmissive),\n"
 		"          --fill-tol X (0..1, default %g; 0: every pixel shaded, so --terms images\n"
-		"          sum exactly)\n",
-		RND_FILL_TOL);
+		"          sum exactly), --bg-tol X (0..1 texel, default %g: the map past the\n"
+		"          object looked up along rows, render.h rnd_opts.bg_tol; 0: every pixel's own)\n",
+		RND_FILL_TOL, RND_BG_TOL);
 }
 
 enum { O_ENV = 1, O_POSE, O_ORBIT, O_SIZE, O_FOV, O_TT, O_TERMS, O_OUT, O_AOUT, O_FRAMES,
-       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME, O_EXR, O_CARRY_T, O_FILL_TOL };
+       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME, O_EXR, O_CARRY_T, O_FILL_TOL, O_BG_TOL };
 
 static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 {
@@ -102,6 +106,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "exr", no_argument, 0, O_EXR },
 		{ "carry-transmissive", no_argument, 0, O_CARRY_T },
 		{ "fill-tol", required_argument, 0, O_FILL_TOL },
+		{ "bg-tol", required_argument, 0, O_BG_TOL },
 		{ 0, 0, 0, 0 }
 	};
 	/* --orbit AZ,EL,DIST: degrees, degrees, mm from the target */
@@ -112,6 +117,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 	a->distance = 650;
 	a->terms = RND_TERM_ALL;
 	a->fill_tol = RND_FILL_TOL;
+	a->bg_tol = RND_BG_TOL;
 	a->resolution = 128;
 	a->frame = -1;
 	optind = 1;
@@ -146,6 +152,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 					       optarg);
 			break;
 		case O_FILL_TOL: rc = cliarg_double("--fill-tol", optarg, 0, 1, &a->fill_tol, err); break;
+		case O_BG_TOL: rc = cliarg_double("--bg-tol", optarg, 0, 1, &a->bg_tol, err); break;
 		case O_OUT: a->out = optarg; break;
 		case O_AOUT: a->alpha_out = optarg; break;
 		case O_FRAMES:
@@ -272,6 +279,7 @@ static int render_one(struct rnd_model *m, const struct env_map *env, const stru
 	o.threads = a->threads;
 	o.carry_transmissive = a->carry_t;
 	o.fill_tol = a->fill_tol;
+	o.bg_tol = a->bg_tol;
 	if ((rc = rnd_render(m, env, cam, tt, &o, &img, a->alpha_out ? &al : NULL, &st, err)))
 		return rc;
 	if (!st.object_pixels)

@@ -85,6 +85,8 @@ check image-exact "$R" image "$spool" --envmap "$probe" --orbit 30,20,600 --size
     --terms reflect --fill-tol 0 --out "$tmp/exact.png"
 expect_fail fill-tol-range "fill-tol 2: expected a number in \[0, 1\]" "$R" image "$spool" --envmap "$probe" \
     --orbit 30,20,600 --fill-tol 2 --out "$tmp/x.png"
+expect_fail bg-tol-range "bg-tol -1: expected a number in \[0, 1\]" "$R" image "$spool" --envmap "$probe" \
+    --orbit 30,20,600 --bg-tol -1 --out "$tmp/x.png"
 check orbit "$R" orbit "$spool" --envmap "$probe" --frames 2 --size 48x48 --out "$tmp/anim"
 [ -s "$tmp/anim/frame-0000.png" ] && [ -s "$tmp/anim/frame-0001.png" ] && ok orbit-frames ||
     bad orbit-frames
