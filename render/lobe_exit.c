@@ -39,17 +39,25 @@ static bool far_side(const struct hull *h, const struct ray_grid *g, struct vec3
 	return true;
 }
 
-bool rnd_exit_at(const struct hull *h, const struct ray_grid *g, struct vec3 p, struct vec3 n, struct vec3 d,
-		 double eta, struct vec3 m, struct vec3 *q, double *res)
+/* rnd_exit_at, and the exit direction e into *e */
+static bool exit_path(const struct hull *h, const struct ray_grid *g, struct vec3 p, struct vec3 n, struct vec3 d,
+		      double eta, struct vec3 m, struct vec3 *q, struct vec3 *e, double *res)
 {
-	struct vec3 r, e, nq;
-	if (!refract(d, n, 1 / eta, &r) || !far_side(h, g, p, r, q, &nq) || !refract(r, v3_neg(nq), eta, &e))
+	struct vec3 r, nq;
+	if (!refract(d, n, 1 / eta, &r) || !far_side(h, g, p, r, q, &nq) || !refract(r, v3_neg(nq), eta, e))
 		return false;
 	struct vec3 qm = v3_sub(m, *q);
 	if (!(v3_dot(qm, qm) > 0))
 		return false;
-	*res = angle(e, qm);
+	*res = angle(*e, qm);
 	return true;
+}
+
+bool rnd_exit_at(const struct hull *h, const struct ray_grid *g, struct vec3 p, struct vec3 n, struct vec3 d,
+		 double eta, struct vec3 m, struct vec3 *q, double *res)
+{
+	struct vec3 e;
+	return exit_path(h, g, p, n, d, eta, m, q, &e, res);
 }
 
 bool rnd_exit_eta(const struct hull *h, const struct ray_grid *g, struct vec3 p, struct vec3 n, struct vec3 d,
@@ -80,12 +88,33 @@ bool rnd_exit_eta(const struct hull *h, const struct ray_grid *g, struct vec3 p,
 }
 
 bool rnd_exit_point(const struct hull *h, const struct ray_grid *g, struct vec3 p, struct vec3 n, struct vec3 d,
-		    double eta, struct vec3 m, struct vec3 *q)
+		    double eta, struct vec3 m, struct vec3 *q, struct vec3 *e)
 {
 	double res;
-	if (!rnd_exit_at(h, g, p, n, d, eta, m, q, &res))
+	struct vec3 e_;
+	if (!exit_path(h, g, p, n, d, eta, m, q, &e_, &res))
 		return false;
+	if (e)
+		*e = e_;
 	struct vec3 pm = v3_sub(m, p), qm = v3_sub(m, *q);
 	/* towards the monitor as from p, and the refraction explains the lobe better than p's direction does */
 	return v3_dot(pm, qm) > 0 && res < angle(pm, qm);
+}
+
+double rnd_exit_size(const struct hull *h)
+{
+	double s = 0;
+	for (int k = 0; k < 3; k++)
+		s += (h->bmax[k] - h->bmin[k]) * (h->bmax[k] - h->bmin[k]);
+	return 0.5 * sqrt(s);
+}
+
+struct vec3 rnd_exit_from(struct vec3 q, struct vec3 e, struct vec3 m, double size)
+{
+	struct vec3 qm = v3_sub(m, q);
+	double l2 = v3_dot(qm, qm), l = sqrt(l2), w = size * size / (size * size + l2);
+	if (!(l > 0) || !(w > 0))
+		return q;
+	struct vec3 c = v3_norm(v3_add(v3_scale(e, w), v3_scale(qm, (1 - w) / l)));
+	return v3_madd(m, c, -l);
 }

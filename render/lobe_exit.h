@@ -88,9 +88,26 @@ bool rnd_exit_eta(const struct hull *h, const struct ray_grid *g, struct vec3 p,
 
 /*
  * The exit point of the lobe at m for the view's index eta (the tests
- * above), into *q; false: keep p.
+ * above), into *q, and the refracted exit direction into *e (NULL: not
+ * wanted); false: keep p.
  */
 bool rnd_exit_point(const struct hull *h, const struct ray_grid *g, struct vec3 p, struct vec3 n, struct vec3 d,
-		    double eta, struct vec3 m, struct vec3 *q);
+		    double eta, struct vec3 m, struct vec3 *q, struct vec3 *e);
+
+/* The object's size for rnd_exit_from: the radius of the hull's box (half its diagonal), mm. */
+double rnd_exit_size(const struct hull *h);
+
+/*
+ * The point whence the renderer sees the lobe at m, exit point q and exit
+ * direction e, for an object of that size (rnd_exit_size): at q's distance L
+ * from m, on the direction that weighs q -> m and e by how much each says.
+ * Paper §6.2 takes a position on the monitor for a direction, which holds
+ * for a monitor far from the object; at a distance like the object's size
+ * the hull's error in q (a fraction of the size) turns q -> m by as much as
+ * the hull's error in its normals turns e. So e weighs size^2 / (size^2 +
+ * L^2): a little for the back monitor (L about 10 sizes), about half for the
+ * bottom one under an object as tall as it is wide. q itself when L is 0.
+ */
+struct vec3 rnd_exit_from(struct vec3 q, struct vec3 e, struct vec3 m, double size);
 
 #endif

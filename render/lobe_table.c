@@ -277,11 +277,11 @@ static double view_eta(const struct rnd_model *m, const struct rnd_view *v, cons
 /* The exit points of the table's transmissive lobes (rnd_lobe.q), each at its own index near the view's. */
 static void exit_points(const struct rnd_model *m, const struct rnd_view *v, struct rnd_lobe_table *t)
 {
-	double eta = view_eta(m, v, t);
+	double eta = view_eta(m, v, t), size = rnd_exit_size(&m->hull);
 	for (size_t y = 0; y < t->h; y++)
 		for (size_t x = 0; x < t->w; x++) {
 			size_t i = y * t->w + x;
-			struct vec3 p, nn, d, q;
+			struct vec3 p, nn, d, q, e_dir;
 			if (!(eta > 0) || t->first[i] == t->first[i + 1] || !view_hit(m, v, x, y, &p, &nn, &d))
 				continue;
 			for (uint32_t k = t->first[i]; k < t->first[i + 1]; k++) {
@@ -291,8 +291,10 @@ static void exit_points(const struct rnd_model *m, const struct rnd_view *v, str
 				if (v3_dot(v3_sub(m0, p), nn) < 0 &&
 				    rnd_exit_eta(&m->hull, m->grid, p, nn, d, m0, fmax(RND_EXIT_ETA_MIN, eta - RND_EXIT_ETA_SLACK),
 						 fmin(RND_EXIT_ETA_MAX, eta + RND_EXIT_ETA_SLACK), &e) &&
-				    rnd_exit_point(&m->hull, m->grid, p, nn, d, e, m0, &q))
+				    rnd_exit_point(&m->hull, m->grid, p, nn, d, e, m0, &q, &e_dir)) {
+					q = rnd_exit_from(q, e_dir, m0, size);
 					l->q[0] = (float)q.x, l->q[1] = (float)q.y, l->q[2] = (float)q.z;
+				}
 			}
 		}
 }

@@ -806,21 +806,24 @@ static bool snell(struct vec3 i, struct vec3 nn, double eta, struct vec3 *t)
 	return true;
 }
 
+/* The directions of test_exit_sphere's paths, as means over them (degrees) */
+struct exit_errs {
+	int n, n_eta, n_straight;
+	double eta, from_q, from_blend, from_p, worst_straight;
+};
+
 /*
- * render/lobe_exit on a solid glass sphere (index 1.5, the setup's sphere as
- * exact splats: the silhouettes' hull of 4 positions is too coarse for its
- * normals) seen by the upper cameras, the bottom monitor's point of each
- * pixel's true refracted path. The index the lobes say is the glass's; from
- * their exit points the directions are the paths' last segments, which the
- * shaded point's direction is not. A straight path (index 1) keeps its
- * direction.
+ * test_exit_sphere's sphere of splats, each moved along its (exact) normal
+ * by up to +-jitter mm: a hull whose points are off but whose normals are
+ * not.
  */
-static void test_exit_sphere(void)
+static void exit_sphere_errs(double jitter, struct exit_errs *out)
 {
 	const double eta = 1.5, spacing = 1.0;
 	const size_t np = 40000;
 	struct hull h = { 0 };
 	struct ray_grid *g = NULL;
+	memset(out, 0, sizeof(*out));
 	h.pt = calloc(np, sizeof(*h.pt));
 	CHECK(h.pt != NULL);
 	if (!h.pt)
@@ -828,18 +831,18 @@ static void test_exit_sphere(void)
 	h.n_points = np;
 	h.spacing = spacing;
 	for (int k = 0; k < 3; k++) {
-		h.bmin[k] = (k == 0 ? C0.x : k == 1 ? C0.y : C0.z) - R0 - spacing;
-		h.bmax[k] = (k == 0 ? C0.x : k == 1 ? C0.y : C0.z) + R0 + spacing;
+		h.bmin[k] = (k == 0 ? C0.x : k == 1 ? C0.y : C0.z) - R0 - spacing - jitter;
+		h.bmax[k] = (k == 0 ? C0.x : k == 1 ? C0.y : C0.z) + R0 + spacing + jitter;
 	}
 	for (size_t i = 0; i < np; i++) { /* a Fibonacci sphere: even splats */
 		double z = 1 - (2.0 * (double)i + 1) / (double)np, r = sqrt(1 - z * z), ph = (double)i * 2.399963229728653;
-		struct vec3 u = v3(r * cos(ph), r * sin(ph), z), q = v3_madd(C0, u, R0);
+		double hash = sin((double)i * 12.9898) * 43758.5453, off = jitter * (2 * (hash - floor(hash)) - 1);
+		struct vec3 u = v3(r * cos(ph), r * sin(ph), z), q = v3_madd(C0, u, R0 + off);
 		h.pt[i] = (struct hull_point){ { (float)q.x, (float)q.y, (float)q.z },
 					       { (float)u.x, (float)u.y, (float)u.z }, 1.2f, 0 };
 	}
 	CHECK_OK(ray_grid_build(&h, &g));
-	double err_q = 0, err_p = 0, eta_sum = 0, worst_straight = 0;
-	int n = 0, n_eta = 0, n_straight = 0;
+	double eta_sum = 0, size = rnd_exit_size(&h);
 	for (size_t vi = 0; g && vi < model.n_views; vi++) {
 		const struct rnd_view *v = &model.view[vi];
 		if (v->camera < 4)
@@ -847,7 +850,7 @@ static void test_exit_sphere(void)
 		struct vec3 nm = v3_norm(v3_cross(v->bot_u, v->bot_v));
 		for (size_t y = 0; y < H; y += 2)
 			for (size_t x = 0; x < W; x += 2) {
-				struct vec3 o, d, t_in, t_out, m, q;
+				struct vec3 o, d, t_in, t_out, m, q, e_dir;
 				struct ray_hit hh;
 				rig_camera_ray(&v->cam, x + 0.5, y + 0.5, &o, &d);
 				d = v3_norm(d);
@@ -872,33 +875,77 @@ static void test_exit_sphere(void)
 				struct vec3 p = hh.p, nn = v3_norm(hh.n);
 				double e;
 				if (rnd_exit_eta(&h, g, p, nn, d, m, RND_EXIT_ETA_MIN, RND_EXIT_ETA_MAX, &e))
-					eta_sum += e, n_eta++;
-				if (rnd_exit_point(&h, g, p, nn, d, eta, m, &q)) {
-					err_q += acos(fmin(1, v3_dot(v3_norm(v3_sub(m, q)), t_out))) / DEG;
-					err_p += acos(fmin(1, v3_dot(v3_norm(v3_sub(m, p)), t_out))) / DEG;
-					n++;
+					eta_sum += e, out->n_eta++;
+				if (rnd_exit_point(&h, g, p, nn, d, eta, m, &q, &e_dir)) {
+					struct vec3 qb = rnd_exit_from(q, e_dir, m, size);
+					out->from_q += acos(fmin(1, v3_dot(v3_norm(v3_sub(m, q)), t_out))) / DEG;
+					out->from_blend += acos(fmin(1, v3_dot(v3_norm(v3_sub(m, qb)), t_out))) / DEG;
+					out->from_p += acos(fmin(1, v3_dot(v3_norm(v3_sub(m, p)), t_out))) / DEG;
+					out->n++;
 				}
 				/* straight through: the monitor point on the pixel's own ray */
 				double ts = v3_dot(v3_sub(v->bot_origin, p), nm) / v3_dot(d, nm);
 				struct vec3 ms = v3_madd(p, d, ts);
 				if (ts > 0) {
-					struct vec3 dq = rnd_exit_point(&h, g, p, nn, d, 1.0, ms, &q) ? v3_norm(v3_sub(ms, q)) : d;
-					worst_straight = fmax(worst_straight, acos(fmin(1, v3_dot(dq, d))) / DEG);
-					n_straight++;
+					struct vec3 dq = d;
+					if (rnd_exit_point(&h, g, p, nn, d, 1.0, ms, &q, &e_dir))
+						dq = v3_norm(v3_sub(ms, rnd_exit_from(q, e_dir, ms, size)));
+					out->worst_straight = fmax(out->worst_straight, acos(fmin(1, v3_dot(dq, d))) / DEG);
+					out->n_straight++;
 				}
 			}
 	}
-	printf("  %d paths through the sphere: index %.4f (true %.2f); from the exit points %.3f deg off the "
-	       "last segment, from the shaded points %.2f; %d straight paths, directions within %.2g deg\n",
-	       n, n_eta ? eta_sum / n_eta : NAN, eta, n ? err_q / n : NAN, n ? err_p / n : NAN, n_straight,
-	       worst_straight);
-	CHECK(n > 100 && n_eta > 100 && n_straight > 100);
-	CHECK_NEAR(eta_sum / n_eta, eta, 0.01);
-	CHECK(err_q / n < 0.5);
-	CHECK(err_p / n > 3);
-	CHECK(worst_straight < 1e-3);
+	out->eta = out->n_eta ? eta_sum / out->n_eta : NAN;
+	if (out->n) {
+		out->from_q /= out->n;
+		out->from_blend /= out->n;
+		out->from_p /= out->n;
+	}
 	ray_grid_free(g);
 	free(h.pt);
+}
+
+/*
+ * render/lobe_exit on a solid glass sphere (index 1.5, the setup's sphere as
+ * exact splats: the silhouettes' hull of 4 positions is too coarse for its
+ * normals) seen by the upper cameras, the bottom monitor's point of each
+ * pixel's true refracted path. The index the lobes say is the glass's; from
+ * their exit points the directions are the paths' last segments, which the
+ * shaded point's direction is not. A straight path (index 1) keeps its
+ * direction.
+ */
+static void test_exit_sphere(void)
+{
+	struct exit_errs r;
+	exit_sphere_errs(0, &r);
+	printf("  %d paths through the sphere: index %.4f (true 1.50); from the exit points %.3f deg off the "
+	       "last segment (the renderer's, weighed with the refraction: %.3f), from the shaded points %.2f; "
+	       "%d straight paths, directions within %.2g deg\n",
+	       r.n, r.eta, r.from_q, r.from_blend, r.from_p, r.n_straight, r.worst_straight);
+	CHECK(r.n > 100 && r.n_eta > 100 && r.n_straight > 100);
+	CHECK_NEAR(r.eta, 1.5, 0.01);
+	CHECK(r.from_q < 0.5);
+	CHECK(r.from_blend < 0.7 * r.from_q); /* flat splats: q is a little off, and m is near */
+	CHECK(r.from_p > 3);
+	CHECK(r.worst_straight < 1e-3);
+}
+
+/*
+ * The bottom monitor lies a few mm under the sphere, so a hull point 1 mm
+ * off turns q -> m by degrees. The refraction at exact normals is turned
+ * too (the path inside starts and ends elsewhere), but less:
+ * rnd_exit_from weighs the two (render/lobe_exit.h).
+ */
+static void test_exit_blend(void)
+{
+	struct exit_errs r;
+	exit_sphere_errs(1.0, &r);
+	printf("  hull points up to 1 mm off, normals exact: %d paths, from the exit points %.2f deg off the last "
+	       "segment, weighed with the refraction %.2f, from the shaded points %.2f\n",
+	       r.n, r.from_q, r.from_blend, r.from_p);
+	CHECK(r.n > 100);
+	CHECK(r.from_q > 1);
+	CHECK(r.from_blend < 0.9 * r.from_q);
 }
 
 /*
@@ -940,6 +987,7 @@ int main(int argc, char **argv)
 	RUN(test_lens_gain);
 	RUN(test_relight_skip_bottom);
 	RUN(test_exit_sphere);
+	RUN(test_exit_blend);
 	rnd_model_free(&model);
 	return check_done();
 }
