@@ -60,6 +60,7 @@
 
 #include "lib/vecmath.h"
 #include "render/hull.h"
+#include "render/lobe_table.h"
 #include "render/raycast.h"
 
 /* The range of refractive indices searched (air, water, glass, crystal). */
@@ -109,5 +110,22 @@ double rnd_exit_size(const struct hull *h);
  * bottom one under an object as tall as it is wide. q itself when L is 0.
  */
 struct vec3 rnd_exit_from(struct vec3 q, struct vec3 e, struct vec3 m, double size);
+
+/*
+ * The widths of table t's transmissive lobes (monitor frame fr; from[k]:
+ * whence lobe k is seen, its exit point or the view's shaded point, x NaN
+ * for a lobe that is not transmissive) from how their directions change
+ * across the pixel. The spread of a pixel's light through a smooth solid is
+ * the change of its direction over the pixel, while its matte's Gaussian
+ * also holds where on the hull the pixel's rays leave, which a near monitor
+ * turns into degrees. So the spread the neighbours' like lobes (the nearest
+ * centre of each of the 4 neighbours) give weighs against the matte's as in
+ * rnd_exit_from, and only where it is narrower (a neighbour on another path
+ * says nothing of this one). The bottom monitor's lobes, RMS width against
+ * the spread of 4 x 4 traced rays over the pixel (build/bench/bench_exit,
+ * mean |difference|, deg): glass sphere 1.90 -> 0.81, beer 10.07 -> 3.85,
+ * wine glass 9.14 -> 3.08; the back monitor's within 0.07.
+ */
+void rnd_exit_widths(struct rnd_lobe_table *t, const struct mon_frame *fr, const struct vec3 *from, double size);
 
 #endif

@@ -274,29 +274,45 @@ static double view_eta(const struct rnd_model *m, const struct rnd_view *v, cons
 	return med;
 }
 
-/* The exit points of the table's transmissive lobes (rnd_lobe.q), each at its own index near the view's. */
-static void exit_points(const struct rnd_model *m, const struct rnd_view *v, struct rnd_lobe_table *t)
+/*
+ * The exit points of the table's transmissive lobes (rnd_lobe.q), each at
+ * its own index near the view's, and their widths (rnd_exit_widths).
+ */
+static void exit_points(const struct rnd_model *m, const struct rnd_view *v, struct rnd_lobe_table *t,
+			const struct mon_frame *fr)
 {
 	double eta = view_eta(m, v, t), size = rnd_exit_size(&m->hull);
+	size_t n = t->first[t->w * t->h];
+	struct vec3 *from = malloc((n + 1) * sizeof(struct vec3)); /* whence each lobe is seen; x NaN: not transmissive */
+	if (!from)
+		return;
+	for (size_t k = 0; k < n; k++)
+		from[k].x = NAN;
 	for (size_t y = 0; y < t->h; y++)
 		for (size_t x = 0; x < t->w; x++) {
 			size_t i = y * t->w + x;
 			struct vec3 p, nn, d, q, e_dir;
-			if (!(eta > 0) || t->first[i] == t->first[i + 1] || !view_hit(m, v, x, y, &p, &nn, &d))
+			if (t->first[i] == t->first[i + 1] || !view_hit(m, v, x, y, &p, &nn, &d))
 				continue;
 			for (uint32_t k = t->first[i]; k < t->first[i + 1]; k++) {
 				struct rnd_lobe *l = &t->lobe[k];
 				struct vec3 m0 = v3(l->m0[0], l->m0[1], l->m0[2]);
 				double e;
-				if (v3_dot(v3_sub(m0, p), nn) < 0 &&
+				if (!(v3_dot(v3_sub(m0, p), nn) < 0))
+					continue;
+				from[k] = p;
+				if (eta > 0 &&
 				    rnd_exit_eta(&m->hull, m->grid, p, nn, d, m0, fmax(RND_EXIT_ETA_MIN, eta - RND_EXIT_ETA_SLACK),
 						 fmin(RND_EXIT_ETA_MAX, eta + RND_EXIT_ETA_SLACK), &e) &&
 				    rnd_exit_point(&m->hull, m->grid, p, nn, d, e, m0, &q, &e_dir)) {
 					q = rnd_exit_from(q, e_dir, m0, size);
 					l->q[0] = (float)q.x, l->q[1] = (float)q.y, l->q[2] = (float)q.z;
+					from[k] = q;
 				}
 			}
 		}
+	rnd_exit_widths(t, fr, from, size);
+	free(from);
 }
 
 /* The view's lobe table for a monitor, rebuilt when its matte is not the one it was built from. */
@@ -350,7 +366,7 @@ static void build_lobes(const struct rnd_model *m, struct rnd_view *v, int monit
 	t->w = em->width;
 	t->h = em->height;
 	t->src = em->data;
-	exit_points(m, v, t);
+	exit_points(m, v, t, fr);
 }
 
 struct floor_ctx {

@@ -98,6 +98,32 @@ static const struct rnd_lobe *path_lobe(const struct rnd_view *v, int mon, size_
 	return best;
 }
 
+/*
+ * The spread of the light's last segments over pixel (x, y): the RMS angle
+ * (deg) to dt of the segments of SUB x SUB rays through the pixel that end on
+ * the same monitor (end), or -1 when fewer than half of them do.
+ */
+static double path_spread(const struct trace_world *w, const struct rnd_view *v, const struct mat3 *to_lab,
+			  const struct mat3 *to_obj, size_t x, size_t y, int end, struct vec3 dt)
+{
+	enum { SUB = 4 };
+	double s2 = 0;
+	int n = 0;
+	for (int j = 0; j < SUB; j++)
+		for (int i = 0; i < SUB; i++) {
+			struct vec3 o, d;
+			struct trace_vertex tv[32];
+			rig_camera_ray(&v->cam, (double)x + (i + 0.5) / SUB, (double)y + (j + 0.5) / SUB, &o, &d);
+			int nv = trace_path(w, m3_apply(to_lab, o), m3_apply(to_lab, v3_norm(d)), 0, tv, 32);
+			if (nv < 3 || tv[nv - 1].end != end)
+				continue;
+			double a = angle_deg(m3_apply(to_obj, tv[nv - 2].dir), dt);
+			s2 += a * a;
+			n++;
+		}
+	return 2 * n >= SUB * SUB ? sqrt(s2 / n) : -1;
+}
+
 int main(int argc, char **argv)
 {
 	const char *spool = NULL, *name = NULL;
@@ -135,7 +161,7 @@ int main(int argc, char **argv)
 		return 1;
 	}
 	rnd_model_floor_lobes(&m, 0);
-	struct errs e_p[2] = { 0 }, e_q[2] = { 0 };
+	struct errs e_p[2] = { 0 }, e_q[2] = { 0 }, w_true[2] = { 0 }, w_lobe[2] = { 0 }, w_err[2] = { 0 };
 	size_t n_q[2] = { 0 };
 	int rc = 0;
 	for (size_t vi = 0; vi < m.n_views && !rc; vi++) {
@@ -175,6 +201,16 @@ int main(int argc, char **argv)
 				if (errs_add(&e_p[mon], angle_deg(v3_sub(m0, h.p), dt)) ||
 				    errs_add(&e_q[mon], angle_deg(v3_sub(m0, from), dt)))
 					rc = 1;
+				double wt = path_spread(w, v, &to_lab, &to_obj, x, y, tv[nv - 1].end, dt);
+				if (wt >= 0) {
+					struct vec3 c = v3_sub(m0, from);
+					double sa = angle_deg(c, v3_sub(v3_add(m0, v3(l->e1[0], l->e1[1], l->e1[2])), from));
+					double sb = angle_deg(c, v3_sub(v3_add(m0, v3(l->e2[0], l->e2[1], l->e2[2])), from));
+					double wl = sqrt(sa * sa + sb * sb);
+					if (errs_add(&w_true[mon], wt) || errs_add(&w_lobe[mon], wl) ||
+					    errs_add(&w_err[mon], fabs(wl - wt)))
+						rc = 1;
+				}
 			}
 		trace_world_free(w);
 	}
@@ -191,6 +227,21 @@ int main(int argc, char **argv)
 		printf("\n");
 		free(e_p[mon].v);
 		free(e_q[mon].v);
+	}
+	printf("\nwidths: the RMS angle of the light's last segments over the pixel (4 x 4 rays) to its centre "
+	       "ray's, against the renderer's lobe (sqrt(s_major^2 + s_minor^2) from where it takes the direction), "
+	       "and the difference of the two, deg\n\n"
+	       "| monitor | pixels | truth: mean | median | p90 | lobe: mean | median | p90 | difference: mean | median | p90 |\n"
+	       "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |\n");
+	for (int mon = 0; mon < 2; mon++) {
+		printf("| %s | %zu |", mon == RIG_BOTTOM ? "bottom" : "back", w_true[mon].n);
+		errs_print(&w_true[mon]);
+		errs_print(&w_lobe[mon]);
+		errs_print(&w_err[mon]);
+		printf("\n");
+		free(w_true[mon].v);
+		free(w_lobe[mon].v);
+		free(w_err[mon].v);
 	}
 	if (rc)
 		printf("FAIL bench_exit: out of memory\n");

@@ -14,6 +14,7 @@
 #include "lib/rig.h"
 #include "render/envmap.h"
 #include "render/lobe_exit.h"
+#include "render/lobe_table.h"
 #include "render/raycast.h"
 #include "render/relight.h"
 #include "render/render.h"
@@ -948,6 +949,111 @@ static void test_exit_blend(void)
 	CHECK(r.from_blend < 0.9 * r.from_q);
 }
 
+/* The exact sphere's path of camera ray (o, d): its exit point *q and last segment *t, the bottom monitor's point *m. */
+static bool sphere_path(const struct rnd_view *v, struct vec3 o, struct vec3 d, double eta, struct vec3 *q,
+			struct vec3 *t, struct vec3 *m)
+{
+	struct geom_shape s;
+	struct geom_hit gh;
+	struct vec3 t_in, nm = v3_norm(v3_cross(v->bot_u, v->bot_v));
+	geom_sphere(&s, C0, R0);
+	if (!geom_intersect(&s, o, d, 0, INFINITY, true, &gh))
+		return false;
+	struct vec3 P = v3_madd(o, d, gh.t), N = v3_norm(v3_sub(P, C0));
+	double den, tm;
+	if (!snell(d, N, 1 / eta, &t_in))
+		return false;
+	*q = v3_madd(P, t_in, -2 * v3_dot(v3_sub(P, C0), t_in));
+	if (!snell(t_in, v3_neg(v3_norm(v3_sub(*q, C0))), eta, t) || !(fabs(den = v3_dot(*t, nm)) > 1e-9) ||
+	    !((tm = v3_dot(v3_sub(v->bot_origin, *q), nm) / den) > 0))
+		return false;
+	*m = v3_madd(*q, *t, tm);
+	return true;
+}
+
+/*
+ * rnd_exit_widths on the glass sphere's bottom lobes: a table of camera 4's
+ * pixels, each with a lobe at its centre ray's true monitor point seen from
+ * its true exit point and a matte's width of 3 mm (what the pixel's
+ * footprint on the hull makes of it 10 - 40 mm away). Their angular widths
+ * against the spread of 4 x 4 rays over the pixel through the sphere.
+ */
+static void test_exit_widths(void)
+{
+	const double eta = 1.5;
+	const struct rnd_view *v = NULL;
+	for (size_t vi = 0; vi < model.n_views && !v; vi++)
+		if (model.view[vi].camera == 4)
+			v = &model.view[vi];
+	CHECK(v != NULL);
+	if (!v)
+		return;
+	struct mon_frame fr;
+	view_frame(v, RIG_BOTTOM, &fr);
+	struct rnd_lobe_table t = { .w = W, .h = H };
+	uint32_t first[W * H + 1];
+	struct rnd_lobe lobe[W * H];
+	struct vec3 from[W * H];
+	double spread[W * H];
+	t.first = first;
+	t.lobe = lobe;
+	size_t nl = 0;
+	for (size_t i = 0; i < W * H; i++) {
+		struct vec3 o, d, q, tt, m;
+		first[i] = (uint32_t)nl;
+		rig_camera_ray(&v->cam, i % W + 0.5, i / W + 0.5, &o, &d);
+		if (!sphere_path(v, o, v3_norm(d), eta, &q, &tt, &m))
+			continue;
+		/* the spread: RMS angle of the pixel's rays' last segments to the centre's */
+		double s2 = 0;
+		int ns = 0;
+		for (int k = 0; k < 16; k++) {
+			struct vec3 o2, d2, q2, t2, m2;
+			rig_camera_ray(&v->cam, i % W + (k % 4 + 0.5) / 4, i / W + (k / 4 + 0.5) / 4, &o2, &d2);
+			if (sphere_path(v, o2, v3_norm(d2), eta, &q2, &t2, &m2)) {
+				double a = acos(fmin(1, v3_dot(t2, tt)));
+				s2 += a * a, ns++;
+			}
+		}
+		if (ns < 16)
+			continue; /* the sphere's rim or the monitor's edge */
+		struct rnd_lobe *l = &lobe[nl];
+		struct vec3 e1 = v3_scale(fr.u, 3.0), e2 = v3_scale(fr.v, 3.0);
+		*l = (struct rnd_lobe){ { 1, 1, 1 }, { (float)m.x, (float)m.y, (float)m.z },
+					{ (float)e1.x, (float)e1.y, (float)e1.z }, { (float)e2.x, (float)e2.y, (float)e2.z },
+					{ (float)q.x, (float)q.y, (float)q.z } };
+		from[nl] = q;
+		spread[nl] = sqrt(s2 / ns);
+		nl++;
+	}
+	first[W * H] = (uint32_t)nl;
+	double before = 0, after = 0, lobe_w[W * H];
+	for (int pass = 0; pass < 2; pass++) {
+		if (pass)
+			rnd_exit_widths(&t, &fr, from, 0.5 * sqrt(3) * 2 * R0);
+		double sum = 0;
+		for (size_t k = 0; k < nl; k++) {
+			const struct rnd_lobe *l = &lobe[k];
+			struct vec3 m0 = v3(l->m0[0], l->m0[1], l->m0[2]);
+			struct vec3 c = v3_norm(v3_sub(m0, from[k]));
+			double sa = acos(fmin(1, v3_dot(c, v3_norm(v3_sub(v3_add(m0, v3(l->e1[0], l->e1[1], l->e1[2])), from[k])))));
+			double sb = acos(fmin(1, v3_dot(c, v3_norm(v3_sub(v3_add(m0, v3(l->e2[0], l->e2[1], l->e2[2])), from[k])))));
+			lobe_w[k] = sqrt(sa * sa + sb * sb);
+			sum += fabs(lobe_w[k] - spread[k]);
+		}
+		*(pass ? &after : &before) = nl ? sum / (double)nl / DEG : NAN;
+	}
+	double mean_spread = 0;
+	for (size_t k = 0; k < nl; k++)
+		mean_spread += spread[k] / DEG / (double)nl;
+	printf("  %zu bottom lobes of camera 4 through the sphere: traced spread %.2f deg; the matte's 3 mm widths "
+	       "%.2f deg off it, from the directions' change over the pixel %.2f deg off\n",
+	       nl, mean_spread, before, after);
+	CHECK(nl > 100);
+	CHECK(after < 0.4 * before);
+	CHECK(after < 0.35 * mean_spread);
+}
+
 /*
  * rnd_opts.carry_transmissive through a lens (MATTES_LENS), for an eye half a
  * camera step above camera 5 (above every view, so the views span none of the
@@ -988,6 +1094,7 @@ int main(int argc, char **argv)
 	RUN(test_relight_skip_bottom);
 	RUN(test_exit_sphere);
 	RUN(test_exit_blend);
+	RUN(test_exit_widths);
 	rnd_model_free(&model);
 	return check_done();
 }
