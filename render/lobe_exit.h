@@ -27,6 +27,13 @@
  * the monitor) the lobe keeps P. On a straight path (index 1) q lies on
  * P -> m, and the direction is P's.
  *
+ * Near a monitor the position says less than the refraction: the renderer
+ * sees a lobe from rnd_exit_from's point, whose direction weighs q -> m and
+ * the refracted e by the monitor's distance against the object's size, and
+ * takes its widths from how the lobes' directions change across the pixel
+ * (rnd_exit_widths), weighed the same way against the matte's Gaussian,
+ * which also holds the pixel's footprint on the hull.
+ *
  * Measured against the simulator's true paths (build/bench/bench_exit and
  * the session's scratch tool it came from: the judge's spools, 160x120, 12
  * positions, a third of them; the fitted lobe nearest each pure-refraction

@@ -11,7 +11,11 @@
  * pixel's hull point P to the lobe's centre, and as the renderer does, from
  * its exit point when it has one. Per monitor: the paths, the share of them
  * with an exit point, and the angle to the truth's segment (mean, median,
- * 90th percentile, degrees) both ways.
+ * 90th percentile, degrees) both ways. Then the widths: the RMS angle of the
+ * last segments of 4 x 4 rays over the pixel to the centre ray's (the
+ * spread of the pixel's light, which the lobe's Gaussian stands for), the
+ * lobe's sqrt(s_major^2 + s_minor^2) as the renderer takes it, and their
+ * difference (render/lobe_exit.h rnd_exit_widths).
  *
  *   build/bench/bench_exit --spool DIR --scene NAME [--stride N (3)]
  *
