@@ -33,6 +33,14 @@
  * takes its widths from how the lobes' directions change across the pixel
  * (rnd_exit_widths), weighed the same way against the matte's Gaussian,
  * which also holds the pixel's footprint on the hull.
+ * Judged with both (bench_render --judge --scene S, carry_transmissive
+ * off, against the exit points alone, render vs ceiling, captured / novel):
+ * glass sphere 28.34 / 27.41 -> 28.50 / 27.63 (no map loses 0.1 dB), beer
+ * 27.96 / 26.68 -> 28.12 / 26.71 (sky +0.99, dawn +0.85 captured: the loss
+ * the exit points had brought; bands -0.30 novel), wine glass 26.90 / 26.55
+ * -> 27.23 / 26.51 (sunset +1.75, bridge +1.37 captured; sky -1.15, studio
+ * -0.99 novel: sharper lobes show the views' disagreement at novel views
+ * more plainly), the mug as before.
  *
  * Measured against the simulator's true paths (build/bench/bench_exit and
  * the session's scratch tool it came from: the judge's spools, 160x120, 12
