@@ -32,7 +32,7 @@ void rnd_opts_default(struct rnd_opts *o)
 	o->no_rim_lobes = false;
 	o->no_depth_refine = false;
 	o->per_monitor_lobes = false;
-	o->carry_transmissive = false;
+	o->carry_transmissive = true;
 	o->fill_tol = RND_FILL_TOL;
 	o->bg_tol = RND_BG_TOL;
 }

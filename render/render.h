@@ -296,21 +296,21 @@ struct rnd_opts {
 					 * holds no lobes renders as one without a matte
 					 * (test_render_bottom/test_bottom_blend: C'' 0.268 both;
 					 * 0.252 against 0.276 when only the eye's blend turned).
-					 * Off by default: the judge (render vs ceiling, captured
-					 * / novel, off -> on) glass-sphere 27.09 / 26.44 ->
-					 * 27.05 / 26.38 (apartment -0.84 / -0.60, sun-sky novel
-					 * -0.76, venice -0.15 / -0.37), wine-glass 26.90 / 26.57
-					 * -> 27.25 / 27.31 (lobby novel -0.33; apartment novel
-					 * +2.7), mug unchanged (29.86 / 28.36), beer 28.02 /
-					 * 26.73 -> 28.10 / 26.89 (apartment novel -0.29); mean
-					 * of the four 27.97 / 27.03 -> 28.07 / 27.24, but five
-					 * scene x map pairs lose more than 0.2 dB.
-					 * Demo orbit (24 frames, 128x128, PSNR over the object
-					 * box) off -> on: bands 14.15 -> 15.07 dB, city 23.17 ->
-					 * 23.16, sunset 24.29 -> 25.17 (frame 20 11.33 -> 21.05:
-					 * camera 0's lobe through the empty glass above the foam
-					 * held the horizon's sun for an eye 15 deg up); no frame
-					 * loses more than 0.27 dB. scanrender --carry-transmissive */
+					 * On by default since the lobes' directions and widths
+					 * near a monitor are taken as render/lobe_exit.h says
+					 * (rnd_exit_from, rnd_exit_widths): the judge (render vs
+					 * ceiling, captured / novel, off -> on, the same spools
+					 * and binary) glass sphere 28.50 / 27.63 -> 28.56 /
+					 * 27.68 (venice novel -0.20; bands +0.81 / +0.52), beer
+					 * 28.12 / 26.71 -> 28.20 / 26.88 (apartment -0.19 /
+					 * -0.26), wine glass 27.23 / 26.51 -> 27.54 / 27.23
+					 * (lobby novel -0.28; apartment, bands, dawn, hall novel
+					 * +2.1 .. +2.5), mug 29.86 / 28.36 either way: no other
+					 * scene x map pair loses more than 0.2 dB (before those
+					 * changes five did). Demo orbit (24 frames, 128x128,
+					 * PSNR over the object box) off -> on: bands 14.24 ->
+					 * 15.20 dB, city 23.18 -> 23.17, sunset 24.47 -> 25.14.
+					 * scanrender --no-carry-transmissive: off */
 };
 
 void rnd_opts_default(struct rnd_opts *o);

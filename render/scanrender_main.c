@@ -64,7 +64,7 @@ struct args {
 	size_t width, height, frames, resolution;
 	long frame;             /* orbit: only this frame (0..frames-1), -1: all */
 	int terms, threads;
-	bool carry_t;           /* --carry-transmissive: rnd_opts.carry_transmissive */
+	bool no_carry_t;        /* --no-carry-transmissive: rnd_opts.carry_transmissive off */
 	double fill_tol;        /* --fill-tol: rnd_opts.fill_tol (default RND_FILL_TOL) */
 	double bg_tol;          /* --bg-tol: rnd_opts.bg_tol (default RND_BG_TOL) */
 };
@@ -81,8 +81,9 @@ static void usage(FILE *f)
 		"         [--distance MM (650)] [--size WxH (512x512)] [--frame K (one frame:\n"
 		"         a cluster task, etc/slurm/orbit.sbatch)]\n"
 		"         [--exr (frames as EXR)]\n"
-		"  common: --threads N, --carry-transmissive (transmissive lobes seen through a\n"
-		"          window turned with the eye's ray, render.h rnd_opts.carry_transmissive),\n"
+		"  common: --threads N, --no-carry-transmissive (transmissive lobes not turned with\n"
+		"          the eye's ray, render.h rnd_opts.carry_transmissive; --carry-transmissive,\n"
+		"          the default, turns them),\n"
 		"          --fill-tol X (0..1, default %g; 0: every pixel shaded, so --terms images\n"
 		"          sum exactly), --bg-tol X (0..1 texel, default %g: the map past the\n"
 		"          object looked up along rows, render.h rnd_opts.bg_tol; 0: every pixel's own)\n",
@@ -90,7 +91,7 @@ static void usage(FILE *f)
 }
 
 enum { O_ENV = 1, O_POSE, O_ORBIT, O_SIZE, O_FOV, O_TT, O_TERMS, O_OUT, O_AOUT, O_FRAMES,
-       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME, O_EXR, O_CARRY_T, O_FILL_TOL, O_BG_TOL };
+       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME, O_EXR, O_CARRY_T, O_NO_CARRY_T, O_FILL_TOL, O_BG_TOL };
 
 static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 {
@@ -105,6 +106,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "frame", required_argument, 0, O_FRAME },
 		{ "exr", no_argument, 0, O_EXR },
 		{ "carry-transmissive", no_argument, 0, O_CARRY_T },
+		{ "no-carry-transmissive", no_argument, 0, O_NO_CARRY_T },
 		{ "fill-tol", required_argument, 0, O_FILL_TOL },
 		{ "bg-tol", required_argument, 0, O_BG_TOL },
 		{ 0, 0, 0, 0 }
@@ -168,7 +170,8 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 			break;
 		case O_THREADS: rc = cliarg_int("--threads", optarg, 1, 256, &a->threads, err); break;
 		case O_EXR: a->exr = true; break;
-		case O_CARRY_T: a->carry_t = true; break;
+		case O_CARRY_T: a->no_carry_t = false; break;
+		case O_NO_CARRY_T: a->no_carry_t = true; break;
 		default:
 			return vt_errf(err, -VT_EUSAGE, "unknown or incomplete option %s (see --help)",
 				       argv[optind - 1]);
@@ -277,7 +280,7 @@ static int render_one(struct rnd_model *m, const struct env_map *env, const stru
 	rnd_opts_default(&o);
 	o.terms = a->terms;
 	o.threads = a->threads;
-	o.carry_transmissive = a->carry_t;
+	o.carry_transmissive = !a->no_carry_t;
 	o.fill_tol = a->fill_tol;
 	o.bg_tol = a->bg_tol;
 	if ((rc = rnd_render(m, env, cam, tt, &o, &img, a->alpha_out ? &al : NULL, &st, err)))

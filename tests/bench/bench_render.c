@@ -18,7 +18,7 @@
  *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
  *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
  *                            [--env-back all|i,j,...] [--env-bottom all|i,j,...]
- *                            [--no-footprint-floor] [--no-extrapolation] [--no-exit-points] [--truth-cosine-only] [--no-rim-lobes] [--carry-transmissive] [--all-scenes] [--env a,b,...]
+ *                            [--no-footprint-floor] [--no-extrapolation] [--no-exit-points] [--truth-cosine-only] [--no-rim-lobes] [--no-carry-transmissive] [--all-scenes] [--env a,b,...]
  *                            [--views i,j,...] [--judge | --no-judge] [--plan FILE]
  *                            [--judge-views] [--no-depth-refine]
  *   build/bench/bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]
@@ -95,9 +95,10 @@
  * (paper §6.2), not from where their light leaves the hull
  * (rnd_model.no_exit_points, render/lobe_exit.h);
  * --no-rim-lobes without the rim pixels' C'' lent by their neighbours
- * (rnd_opts.no_rim_lobes); --carry-transmissive with the transmissive lobes
- * seen through a window turned with the eye's ray (rnd_opts.carry_transmissive,
- * off by default).
+ * (rnd_opts.no_rim_lobes); --no-carry-transmissive without the transmissive
+ * lobes seen through a window turned with the eye's ray
+ * (rnd_opts.carry_transmissive, on by default; --carry-transmissive is the
+ * default).
  * --judge-views (with --judge): the error budget per judged view over the
  * maps (judge_vb_add: the squared error against the ceiling by part of the
  * map and by pixel class, the foam by part); --judge --env a,b: the judge in
@@ -142,7 +143,7 @@ static const char usage[] =
 	"usage: bench_render [--quick] [--size WxH] [--positions N] [--rotations N]\n"
 	"                    [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]\n"
 	"                    [--env-back all|i,j,...] [--env-bottom all|i,j,...]\n"
-	"                    [--no-footprint-floor] [--no-extrapolation] [--no-exit-points] [--no-rim-lobes] [--carry-transmissive] [--no-depth-refine]\n"
+	"                    [--no-footprint-floor] [--no-extrapolation] [--no-exit-points] [--no-rim-lobes] [--no-carry-transmissive] [--no-depth-refine]\n"
 	"                    [--judge-views]\n"
 	"                    [--all-scenes] [--env a,b,...] [--views i,j,...]\n"
 	"                    [--judge | --no-judge] [--plan FILE]\n"
@@ -212,7 +213,9 @@ int main(int argc, char **argv)
 		else if (!strcmp(argv[i], "--no-rim-lobes"))
 			no_rim_lobes = true;
 		else if (!strcmp(argv[i], "--carry-transmissive"))
-			carry_transmissive = true;
+			no_carry_transmissive = false;
+		else if (!strcmp(argv[i], "--no-carry-transmissive"))
+			no_carry_transmissive = true;
 		else if (!strcmp(argv[i], "--all-scenes"))
 			all_scenes = true;
 		else if ((!strcmp(argv[i], "--rotations") || !strcmp(argv[i], "--positions")) &&

@@ -35,8 +35,8 @@ bool no_extrapolation;
 bool no_exit_points;
 /* --no-rim-lobes: rim pixels without their neighbour's C'' (rnd_opts.no_rim_lobes) */
 bool no_rim_lobes;
-/* --carry-transmissive: transmissive lobes turned with the eye's ray (rnd_opts.carry_transmissive) */
-bool carry_transmissive;
+/* --no-carry-transmissive: transmissive lobes not turned with the eye's ray (rnd_opts.carry_transmissive off) */
+bool no_carry_transmissive;
 /* --no-depth-refine: shade at the hull's first hit (rnd_opts.no_depth_refine) */
 bool no_depth_refine;
 
@@ -44,7 +44,7 @@ void bench_rnd_opts(struct rnd_opts *o)
 {
 	rnd_opts_default(o);
 	o->no_rim_lobes = no_rim_lobes;
-	o->carry_transmissive = carry_transmissive;
+	o->carry_transmissive = !no_carry_transmissive;
 	o->no_depth_refine = no_depth_refine;
 }
 

@@ -28,8 +28,8 @@ extern bool no_extrapolation;
 extern bool no_exit_points;
 /* --no-rim-lobes: rim pixels without their neighbour's C'' (rnd_opts.no_rim_lobes) */
 extern bool no_rim_lobes;
-/* --carry-transmissive: transmissive lobes turned with the eye's ray (rnd_opts.carry_transmissive) */
-extern bool carry_transmissive;
+/* --no-carry-transmissive: transmissive lobes not turned with the eye's ray (rnd_opts.carry_transmissive off) */
+extern bool no_carry_transmissive;
 /* --no-depth-refine: shade at the hull's first hit (rnd_opts.no_depth_refine) */
 extern bool no_depth_refine;
 /* The renderer's defaults with the three switches above: every render the bench judges. */
