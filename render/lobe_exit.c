@@ -119,7 +119,7 @@ struct vec3 rnd_exit_from(struct vec3 q, struct vec3 e, struct vec3 m, double si
 	return v3_madd(m, c, -l);
 }
 
-/* The exit-point lobe of pixel (x, y) whose centre is nearest m0: its direction into *c; false if none. */
+/* The transmissive lobe of pixel (x, y) whose centre is nearest m0: its direction into *c; false if none. */
 static bool neighbour_dir(const struct rnd_lobe_table *t, const struct vec3 *from, long x, long y, struct vec3 m0,
 			  struct vec3 *c)
 {
@@ -143,8 +143,8 @@ static bool neighbour_dir(const struct rnd_lobe_table *t, const struct vec3 *fro
  * its neighbours' like lobes (central, else one-sided), into *g; false if
  * neither neighbour has one.
  */
-static bool dir_step(const struct rnd_lobe_table *t, const struct vec3 *from, long x, long y, long dx, long dy, struct vec3 m0, struct vec3 c,
-		     struct vec3 *g)
+static bool dir_step(const struct rnd_lobe_table *t, const struct vec3 *from, long x, long y, long dx, long dy,
+		     struct vec3 m0, struct vec3 c, struct vec3 *g)
 {
 	struct vec3 a, b;
 	bool ha = neighbour_dir(t, from, x - dx, y - dy, m0, &a), hb = neighbour_dir(t, from, x + dx, y + dy, m0, &b);
@@ -172,8 +172,10 @@ void rnd_exit_widths(struct rnd_lobe_table *t, const struct mon_frame *fr, const
 					continue;
 				struct vec3 m0 = v3(l->m0[0], l->m0[1], l->m0[2]), qm = v3_sub(m0, from[k]);
 				double len = v3_len(qm), cn;
+				if (!(len > 0))
+					continue;
 				struct vec3 c = v3_scale(qm, 1 / len), g[2];
-				if (!(len > 0) || !(fabs(cn = v3_dot(c, nm)) > 1e-6) ||
+				if (!(fabs(cn = v3_dot(c, nm)) > 1e-6) ||
 				    !dir_step(t, from, (long)x, (long)y, 1, 0, m0, c, &g[0]) ||
 				    !dir_step(t, from, (long)x, (long)y, 0, 1, m0, c, &g[1]))
 					continue;

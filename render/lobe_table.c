@@ -283,10 +283,9 @@ static void exit_points(const struct rnd_model *m, const struct rnd_view *v, str
 {
 	double eta = view_eta(m, v, t), size = rnd_exit_size(&m->hull);
 	size_t n = t->first[t->w * t->h];
-	struct vec3 *from = malloc((n + 1) * sizeof(struct vec3)); /* whence each lobe is seen; x NaN: not transmissive */
-	if (!from)
-		return;
-	for (size_t k = 0; k < n; k++)
+	/* whence each lobe is seen, x NaN: not transmissive; without memory, the matte's widths */
+	struct vec3 *from = malloc((n + 1) * sizeof(struct vec3));
+	for (size_t k = 0; from && k < n; k++)
 		from[k].x = NAN;
 	for (size_t y = 0; y < t->h; y++)
 		for (size_t x = 0; x < t->w; x++) {
@@ -300,18 +299,21 @@ static void exit_points(const struct rnd_model *m, const struct rnd_view *v, str
 				double e;
 				if (!(v3_dot(v3_sub(m0, p), nn) < 0))
 					continue;
-				from[k] = p;
+				if (from)
+					from[k] = p;
 				if (eta > 0 &&
 				    rnd_exit_eta(&m->hull, m->grid, p, nn, d, m0, fmax(RND_EXIT_ETA_MIN, eta - RND_EXIT_ETA_SLACK),
 						 fmin(RND_EXIT_ETA_MAX, eta + RND_EXIT_ETA_SLACK), &e) &&
 				    rnd_exit_point(&m->hull, m->grid, p, nn, d, e, m0, &q, &e_dir)) {
 					q = rnd_exit_from(q, e_dir, m0, size);
 					l->q[0] = (float)q.x, l->q[1] = (float)q.y, l->q[2] = (float)q.z;
-					from[k] = q;
+					if (from)
+						from[k] = q;
 				}
 			}
 		}
-	rnd_exit_widths(t, fr, from, size);
+	if (from)
+		rnd_exit_widths(t, fr, from, size);
 	free(from);
 }
 
