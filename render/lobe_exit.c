@@ -101,6 +101,12 @@ bool rnd_exit_point(const struct hull *h, const struct ray_grid *g, struct vec3 
 	return v3_dot(pm, qm) > 0 && res < angle(pm, qm);
 }
 
+/* How much the refraction says against the monitor's position, a lobe L (L^2: l2) from q: rnd_exit_from */
+static double refraction_weight(double size, double l2)
+{
+	return size * size / (size * size + l2);
+}
+
 double rnd_exit_size(const struct hull *h)
 {
 	double s = 0;
@@ -112,7 +118,7 @@ double rnd_exit_size(const struct hull *h)
 struct vec3 rnd_exit_from(struct vec3 q, struct vec3 e, struct vec3 m, double size)
 {
 	struct vec3 qm = v3_sub(m, q);
-	double l2 = v3_dot(qm, qm), l = sqrt(l2), w = size * size / (size * size + l2);
+	double l2 = v3_dot(qm, qm), l = sqrt(l2), w = refraction_weight(size, l2);
 	if (!(l > 0) || !(w > 0))
 		return q;
 	struct vec3 c = v3_norm(v3_add(v3_scale(e, w), v3_scale(qm, (1 - w) / l)));
@@ -194,7 +200,7 @@ void rnd_exit_widths(struct rnd_lobe_table *t, const struct mon_frame *fr, const
 				}
 				if (!(sd[0] + sd[2] < sf[0] + sf[2]))
 					continue;
-				double w = size * size / (size * size + len * len), s[3];
+				double w = refraction_weight(size, len * len), s[3];
 				for (int j = 0; j < 3; j++)
 					s[j] = w * sd[j] + (1 - w) * sf[j];
 				double tr = 0.5 * (s[0] + s[2]), df = 0.5 * (s[0] - s[2]), r = sqrt(df * df + s[1] * s[1]);

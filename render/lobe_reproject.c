@@ -4,7 +4,6 @@
 
 #include "render/lobe_table.h"
 
-
 /*
  * A lobe seen from P: centre direction c and the directions d1, d2 to its
  * major and minor 1-sigma points give its opening angles and major axis.
