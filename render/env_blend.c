@@ -373,10 +373,10 @@ static struct vec3 slerp_to(struct vec3 a, struct vec3 b, double s)
 
 /*
  * The part of a lobe (centre c from p, widths s_major, s_minor radians) that
- * lies on the monitor of frame fr: rnd_lobe_on_monitor of the lobe where its
- * centre's ray meets the monitor's plane, its widths at that distance
- * (isotropic, the larger). 0 when the ray meets no plane ahead, or the rig
- * has no such monitor.
+ * lies on the monitor of frame fr: the mass on the monitor (lobe_table.h
+ * rnd_lobe_mass_round) of the lobe where its centre's ray meets the
+ * monitor's plane, its widths at that distance (isotropic, the larger). 0
+ * when the ray meets no plane ahead, or the rig has no such monitor.
  */
 static double mass_on_monitor(const struct mon_frame *fr, struct vec3 p, struct vec3 c, double s_major)
 {
@@ -388,8 +388,7 @@ static double mass_on_monitor(const struct mon_frame *fr, struct vec3 p, struct 
 		return 0;
 	struct vec3 q = v3_sub(v3_madd(p, c, t), fr->o);
 	double sg = vt_max_lo(s_major * t / fr->pitch, 1e-3);
-	struct em_lobe l = { { 1, 1, 1 }, v3_dot(q, fr->u) / fr->pitch, v3_dot(q, fr->v) / fr->pitch, sg, sg, 0 };
-	return rnd_lobe_on_monitor(fr, &l) ? l.a[0] : 0;
+	return rnd_lobe_mass_round(fr, v3_dot(q, fr->u) / fr->pitch, v3_dot(q, fr->v) / fr->pitch, sg);
 }
 
 /*

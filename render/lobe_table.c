@@ -90,6 +90,19 @@ bool rnd_lobe_on_monitor(const struct mon_frame *f, struct em_lobe *l)
 	return true;
 }
 
+double rnd_lobe_mass_round(const struct mon_frame *f, double u, double v, double s)
+{
+	double r = 6 * s;
+	if (u - r >= 0 && u + r <= f->w_px && v - r >= 0 && v + r <= f->h_px)
+		return 1;
+	/* u over rnd_lobe_on_monitor's 7-sigma range (none: nothing on the monitor), v over [0, h_px] */
+	double x0 = fmax(0, u - 7 * s), x1 = fmin(f->w_px, u + 7 * s);
+	if (!(x1 > x0))
+		return 0;
+	double M = (ncdf((x1 - u) / s) - ncdf((x0 - u) / s)) * (ncdf((f->h_px - v) / s) - ncdf(-v / s));
+	return M >= 1e-4 ? fmin(M, 1) : 0;
+}
+
 /* The valid lobe centre of pixel (x, y) of matte em nearest to (u, v); false if none. */
 static bool nearest_centre(const struct vt_image *em, const struct mon_frame *fr, long x, long y,
 			   double u, double v, double *cu, double *cv)

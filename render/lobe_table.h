@@ -49,4 +49,16 @@ bool rnd_lobe_ok(const struct mon_frame *f, const struct em_lobe *l);
  */
 bool rnd_lobe_on_monitor(const struct mon_frame *f, struct em_lobe *l);
 
+/*
+ * The mass rnd_lobe_on_monitor gives a round lobe (centre u, v, both widths
+ * s, monitor px) in closed form: the Gaussian is separable, so its part on
+ * the monitor is the product of two normal cdf differences, 4 erfc calls
+ * where the general lobe's Simpson sum takes 65 nodes of 3 exp and 2 erfc
+ * each. The same rules: 1 within 6 sigma of no edge, 0 below 1e-4 or
+ * beyond 7 sigma of the monitor along u. env_blend.c's carried lobes ask
+ * this twice per monitor and slot, which was half a frame's CPU with the
+ * Simpson sum (perf, bench_frame --threads 1 on the beer demo scan).
+ */
+double rnd_lobe_mass_round(const struct mon_frame *f, double u, double v, double s);
+
 #endif

@@ -1862,6 +1862,29 @@ static void test_lobe_on_monitor(void)
 	CHECK(!rnd_lobe_on_monitor(&fr, &l));
 }
 
+/*
+ * A round lobe's mass on the monitor in closed form (lobe_table.h
+ * rnd_lobe_mass_round) against rnd_lobe_on_monitor's Simpson sum: inside,
+ * on an edge, at a corner, wider than the monitor, past the 7-sigma range,
+ * all but off (below 1e-4), on a monitor that is not square.
+ */
+static void test_lobe_mass_round(void)
+{
+	struct mon_frame fr = { .pitch = 0.3, .w_px = 960, .h_px = 540 };
+	const double c[][3] = { { 480, 270, 30 }, { 0, 270, 20 },    { 955, 3, 12 },   { 480, 270, 818 },
+				{ 10, 530, 80 }, { -60, 270, 12 },   { 1000, 270, 6 }, { 480, -40, 11 },
+				{ 480, 560, 9 }, { 2, 2, 0.5 } };
+	for (size_t i = 0; i < sizeof(c) / sizeof(c[0]); i++) {
+		struct em_lobe l = { { 1, 1, 1 }, c[i][0], c[i][1], c[i][2], c[i][2], 0 };
+		double m = rnd_lobe_on_monitor(&fr, &l) ? l.a[0] : 0;
+		CHECK_NEAR(rnd_lobe_mass_round(&fr, c[i][0], c[i][1], c[i][2]), m, 1e-6);
+	}
+	CHECK_NEAR(rnd_lobe_mass_round(&fr, 0, 0, 20), 0.25, 1e-9);
+	CHECK_NEAR(rnd_lobe_mass_round(&fr, 960, 270, 20), 0.5, 1e-9);
+	CHECK(rnd_lobe_mass_round(&fr, -60, 270, 12) == 0);
+	CHECK(rnd_lobe_mass_round(&fr, 480, 270, 30) == 1);
+}
+
 /* Where pixel (x, y) of v looks straight through onto its back monitor, px. */
 static void straight_point(const struct rnd_view *v, size_t x, size_t y, double *du, double *dv)
 {
@@ -2121,6 +2144,7 @@ int main(int argc, char **argv)
 	RUN(test_spool_errors);
 	RUN(test_footprint_floor);
 	RUN(test_lobe_on_monitor);
+	RUN(test_lobe_mass_round);
 	RUN(test_straight_through);
 	RUN(test_two_lobes_one_class);
 	RUN(test_footprint_render);
