@@ -106,7 +106,14 @@ static bool window_turn(struct vec3 c, struct vec3 a, struct vec3 b)
 	double tl = v3_len(t);
 	if (!(tl > 1e-12))
 		return false;
-	return fabs(atan2(v3_dot(c, t) / tl, v3_dot(c, a))) < atan2(tl, v3_dot(a, b));
+	/*
+	 * |atan2(y, x)| < atan2(tl, ab), both angles in [0, pi], compared by
+	 * their cosines (cos falls on [0, pi]): x / |(x, y)| > ab / |(tl, ab)|,
+	 * without the two atan2 (1.8 % of a frame). c in neither direction: 0.
+	 */
+	double y = v3_dot(c, t) / tl, x = v3_dot(c, a), ab = v3_dot(a, b);
+	double r1 = sqrt(x * x + y * y), r2 = sqrt(tl * tl + ab * ab);
+	return r1 > 0 ? x * r2 > ab * r1 : true;
 }
 
 /*
@@ -218,6 +225,44 @@ struct joint_tap {
 };
 
 /*
+ * What slot_light needs of the point and the blend's views that does not
+ * depend on the slot, computed once per blend (blend_point_init): each
+ * view's ray to p, the eye's ray and the views' rays in its tangent planes
+ * (direction_weights, turn_gain). The same expressions as were written out
+ * per slot, so the same numbers.
+ */
+struct blend_point {
+	struct vec3 p;
+	const size_t *vi;
+	size_t nv;
+	struct vec3 a[ULR_MAX_K];       /* view j's ray to p, unit */
+	struct vec3 b, b1, b2;          /* the eye's ray to p, unit, and v3_basis of it */
+	double ub[ULR_MAX_K][2];        /* a[j] in b's tangent plane (turn_gain) */
+	double ue[ULR_MAX_K][2];        /* the unit direction from p to view j in the tangent
+					 * plane of the direction to the eye (direction_weights) */
+};
+
+static void blend_point_init(const struct rnd_blend_frame *f, struct vec3 p, const size_t *vi, size_t nv,
+			     struct blend_point *bp)
+{
+	struct vec3 ve = v3_norm(v3_sub(f->eye, p)), e1, e2;
+	v3_basis(ve, &e1, &e2);
+	bp->p = p;
+	bp->vi = vi;
+	bp->nv = nv;
+	bp->b = v3_norm(v3_sub(p, f->eye));
+	v3_basis(bp->b, &bp->b1, &bp->b2);
+	for (size_t j = 0; j < nv; j++) {
+		struct vec3 c = f->m->view[vi[j]].cam.center, vj = v3_norm(v3_sub(c, p));
+		bp->a[j] = v3_norm(v3_sub(p, c));
+		bp->ub[j][0] = v3_dot(bp->a[j], bp->b1);
+		bp->ub[j][1] = v3_dot(bp->a[j], bp->b2);
+		bp->ue[j][0] = v3_dot(vj, e1);
+		bp->ue[j][1] = v3_dot(vj, e2);
+	}
+}
+
+/*
  * Weights lam of views vi (prior weights w, the light each view brings to
  * this lobe) for the direction of a transmissive lobe, with linear
  * precision: the views' rays to p (in the tangent plane of the eye's ray at
@@ -234,16 +279,12 @@ struct joint_tap {
  * 0 (no extrapolation past the views). One view: lam = w.
  */
 #define DIR_RIDGE 0.01
-static void direction_weights(const struct rnd_blend_frame *f, struct vec3 p, const size_t *vi,
-			      const double *w, size_t nv, double *lam)
+static void direction_weights(const struct blend_point *bp, const double *w, double *lam)
 {
-	struct vec3 ve = v3_norm(v3_sub(f->eye, p)), b1, b2;
-	double u[ULR_MAX_K][2], uw[2] = { 0, 0 }, ws = 0;
-	v3_basis(ve, &b1, &b2);
+	const double(*u)[2] = bp->ue;
+	size_t nv = bp->nv;
+	double uw[2] = { 0, 0 }, ws = 0;
 	for (size_t j = 0; j < nv; j++) {
-		struct vec3 vj = v3_norm(v3_sub(f->m->view[vi[j]].cam.center, p));
-		u[j][0] = v3_dot(vj, b1);
-		u[j][1] = v3_dot(vj, b2);
 		uw[0] += w[j] * u[j][0];
 		uw[1] += w[j] * u[j][1];
 		ws += w[j];
@@ -309,22 +350,21 @@ static bool one_bundle(const struct joint_tap *jt, size_t nj, int r, size_t nv)
  * azimuth), and views that span none, or a single view, a window's. G's gain
  * along the turn, in [0, 1] (no further than a window).
  */
-static double turn_gain(const struct rnd_blend_frame *f, struct vec3 p, const size_t *vi, size_t nv,
-			const double *vw, const struct vec3 *cv, struct vec3 c, struct vec3 a, struct vec3 b)
+static double turn_gain(const struct blend_point *bp, const double *vw, const struct vec3 *cv, struct vec3 c,
+			struct vec3 a)
 {
-	struct vec3 b1, b2;
+	struct vec3 b = bp->b, b1 = bp->b1, b2 = bp->b2;
+	const double(*u)[2] = bp->ub;
+	size_t nv = bp->nv;
 	if (!(v3_dot(b, c) > 0))
 		return 1;
-	v3_basis(b, &b1, &b2);
 	struct vec3 e1 = rnd_turn(b, c, b1), e2 = rnd_turn(b, c, b2);
-	double u[ULR_MAX_K][2], g[ULR_MAX_K][2], wj[ULR_MAX_K], ws = 0, mu[2] = { 0, 0 }, mg[2] = { 0, 0 };
+	double g[ULR_MAX_K][2], wj[ULR_MAX_K], ws = 0, mu[2] = { 0, 0 }, mg[2] = { 0, 0 };
 	for (size_t j = 0; j < nv; j++) {
 		wj[j] = vw[j] > 0 && v3_len(cv[j]) > 0 ? vw[j] : 0;
 		if (!(wj[j] > 0))
 			continue;
-		struct vec3 aj = v3_norm(v3_sub(p, f->m->view[vi[j]].cam.center)), cj = v3_norm(cv[j]);
-		u[j][0] = v3_dot(aj, b1);
-		u[j][1] = v3_dot(aj, b2);
+		struct vec3 cj = v3_norm(cv[j]);
 		g[j][0] = v3_dot(cj, e1);
 		g[j][1] = v3_dot(cj, e2);
 		ws += wj[j];
@@ -399,10 +439,11 @@ static double mass_on_monitor(const struct mon_frame *fr, struct vec3 p, struct 
  * then turned on to the eye's ray where it is seen through a window
  * (window_turn), by the bundle's gain along the turn (turn_gain).
  */
-static bool slot_light(const struct rnd_blend_frame *f, struct vec3 p, const size_t *vi, size_t nv,
-		       const struct joint_tap *jt, size_t nj, int slot, bool dirs, bool carry, double a[3],
-		       double am[2][3], double ev[3])
+static bool slot_light(const struct rnd_blend_frame *f, const struct blend_point *bp, const struct joint_tap *jt,
+		       size_t nj, int slot, bool dirs, bool carry, double a[3], double am[2][3], double ev[3])
 {
+	struct vec3 p = bp->p;
+	size_t nv = bp->nv;
 	double wsum = 0, smaj = 0, smin = 0;
 	struct vec3 c = v3(0, 0, 0);
 	struct quat q[MAXJ];
@@ -421,7 +462,7 @@ static bool slot_light(const struct rnd_blend_frame *f, struct vec3 p, const siz
 			if (jt[j].slot == slot)
 				vw[jt[j].view] += jt[j].tw * vt_max_lo(jt[j].l->a[0] + jt[j].l->a[1] + jt[j].l->a[2], 1e-12);
 		double lam[ULR_MAX_K];
-		direction_weights(f, p, vi, vw, nv, lam);
+		direction_weights(bp, vw, lam);
 		for (size_t j = 0; j < nv; j++)
 			fac[j] = vw[j] > 0 ? lam[j] / vw[j] : 0;
 		double fs = 0, n0 = 0;
@@ -441,8 +482,7 @@ static bool slot_light(const struct rnd_blend_frame *f, struct vec3 p, const siz
 		}
 		c = v3_madd(c, l->c, fac[jt[j].view] * tw * vt_max_lo(lum, 1e-12));
 		if (carry) {
-			turn[0] = v3_madd(turn[0], v3_norm(v3_sub(p, f->m->view[vi[jt[j].view]].cam.center)),
-					  fac[jt[j].view] * tw * vt_max_lo(lum, 1e-12));
+			turn[0] = v3_madd(turn[0], bp->a[jt[j].view], fac[jt[j].view] * tw * vt_max_lo(lum, 1e-12));
 			cv[jt[j].view] = v3_madd(cv[jt[j].view], l->c, jt[j].lw * vt_max_lo(lum, 1e-12));
 		}
 		smaj += tw * l->s_major;
@@ -455,12 +495,12 @@ static bool slot_light(const struct rnd_blend_frame *f, struct vec3 p, const siz
 		return false;
 	if (carry) {
 		turn[0] = v3_norm(turn[0]);
-		turn[1] = v3_norm(v3_sub(p, f->eye));
+		turn[1] = bp->b;
 		carry = window_turn(v3_norm(c), turn[0], turn[1]);
 		double lv[ULR_MAX_K];
 		for (size_t j = 0; j < nv; j++)
 			lv[j] = v3_len(cv[j]);
-		double s = carry ? turn_gain(f, p, vi, nv, lv, cv, v3_norm(c), turn[0], turn[1]) : 0;
+		double s = carry ? turn_gain(bp, lv, cv, v3_norm(c), turn[0]) : 0;
 		carry = s > 0;
 		if (carry)
 			turn[1] = slerp_to(turn[0], turn[1], s);
@@ -524,12 +564,17 @@ void rnd_blend_term(const struct rnd_blend_frame *f, int monitor, struct vec3 p,
 		}
 	}
 	/* slot by slot: each class's stronger lobes blended into one, its weaker ones into another */
+	struct blend_point bp;
+	blend_point_init(f, p, vi, nv < ULR_MAX_K ? nv : ULR_MAX_K, &bp);
+	unsigned used = 0; /* as in rnd_blend_joint: an empty slot adds nothing */
+	for (size_t j = 0; j < nj; j++)
+		used |= 1u << jt[j].slot;
 	for (int slot = 0; slot < RND_CLASS_SLOTS; slot++) {
 		int cls = slot & 1;
 		bool dirs = cls && f->carry_transmissive;
 		double a[3], am[2][3], e[3];
-		if (!slot_light(f, p, vi, nv < ULR_MAX_K ? nv : ULR_MAX_K, jt, nj, joint_slot(slot, monitor), dirs, dirs, a,
-				am, e))
+		if (!((used >> joint_slot(slot, monitor)) & 1) ||
+		    !slot_light(f, &bp, jt, nj, joint_slot(slot, monitor), dirs, dirs, a, am, e))
 			continue;
 		for (int k = 0; k < 3; k++) {
 			rgb[k] += a[k] * e[k];
@@ -580,12 +625,14 @@ void rnd_blend_joint(const struct rnd_blend_frame *f, unsigned mons, struct vec3
 	unsigned used = 0;
 	for (size_t j = 0; j < nj; j++)
 		used |= 1u << jt[j].slot;
+	struct blend_point bp;
+	blend_point_init(f, p, vi, nv < ULR_MAX_K ? nv : ULR_MAX_K, &bp);
 	for (int slot = 0; slot < JOINT_SLOTS; slot++) {
 		if (!((used >> slot) & 1))
 			continue;
 		bool dirs = slot >= JOINT_T && !per_monitor;
 		double a[3], am[2][3], ev[3];
-		if (!slot_light(f, p, vi, nv, jt, nj, slot, dirs, dirs && f->carry_transmissive, a, am, ev))
+		if (!slot_light(f, &bp, jt, nj, slot, dirs, dirs && f->carry_transmissive, a, am, ev))
 			continue;
 		/* each monitor's term gets the part of the lobe's light its lobes brought */
 		for (int mo = 0; mo < 2; mo++)
