@@ -109,7 +109,8 @@ static bool window_turn(struct vec3 c, struct vec3 a, struct vec3 b)
 	/*
 	 * |atan2(y, x)| < atan2(tl, ab), both angles in [0, pi], compared by
 	 * their cosines (cos falls on [0, pi]): x / |(x, y)| > ab / |(tl, ab)|,
-	 * without the two atan2 (1.8 % of a frame). c in neither direction: 0.
+	 * without the two atan2 (0.9 % of a frame's instructions, callgrind of
+ * bench_frame on the beer demo scan). c in neither direction: 0.
 	 */
 	double y = v3_dot(c, t) / tl, x = v3_dot(c, a), ab = v3_dot(a, b);
 	double r1 = sqrt(x * x + y * y), r2 = sqrt(tl * tl + ab * ab);
