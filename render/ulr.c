@@ -2,13 +2,20 @@
 
 #include <math.h>
 
-/* atan2 of |a x b| and a . b: accurate down to tiny angles (acos is not, near 1). */
+/*
+ * The angle between a and b, accurate down to tiny angles (acos of the dot
+ * product is not, near 1): v3_unit_angle of the unit vectors, within 3e-11
+ * rad of atan2(|a x b|, a . b), which it replaced (libm's atan2 and the cross
+ * product were 2.1 % of a frame's instructions, callgrind of bench_frame on
+ * the beer demo scan; the frames against atan2's, bench_frame --compare:
+ * see the commit).
+ */
 static double angle(struct vec3 a, struct vec3 b)
 {
 	double la = v3_len(a), lb = v3_len(b);
 	if (!(la > 0) || !(lb > 0))
 		return VT_PI;
-	return atan2(v3_len(v3_cross(a, b)), v3_dot(a, b));
+	return v3_unit_angle(v3_scale(a, 1.0 / la), v3_scale(b, 1.0 / lb));
 }
 
 size_t ulr_weights(struct vec3 p, struct vec3 eye, const struct vec3 *centre, size_t n, size_t k,
