@@ -217,6 +217,22 @@
  * on the shared 2 cores). Now (perf, 40 frames with the model's load): the
  * hull rays 9 %, the map's bilinear lookups 9 %, acos of the lobes' widths
  * 4 - 7 %, the view selection 6 %, lobe classification 4 %.
+ * Session 19, with carry_transmissive on (build/bench/bench_frame, 2
+ * threads, medians of 5 runs alternated with main's binary, load 12 on the
+ * shared 2 cores): CPU a frame relit 0.295 -> 0.190 s, cached 0.263 ->
+ * 0.183 s. Half of main's frame was a carried lobe's mass on its monitor
+ * (env_blend.c mass_on_monitor: a Simpson sum of 65 nodes, now in closed
+ * form, lobe_table.h rnd_lobe_mass_round); then the relit lobes read at the
+ * coarsest level fine enough (relight_lobe.c lobe_convolve), ULR's angles
+ * without atan2 (ulr.c), slot_light's per-view work once per blend
+ * (env_blend.c). Where a frame's instructions go now (callgrind of the
+ * frame's parallel loops, 2 frames x 2 rows, 4.75 G): C'' 52 % (the joint
+ * blend 30 %, the missing matte's imputation 22 %; within them the tap sets
+ * 18 %, env_gauss 15 % of which bilinear lookups 10 %, slot blending 7 %),
+ * the hull rays 19 % (ray_cast 7 %, depth_refine 10 %), the view selection,
+ * alpha and C' lookups 15 %, the final pass and the map past the object
+ * 7.5 %, the lazy relighting 6 % (12 % of a frame whose map is new; it runs
+ * under one mutex, so one thread relights while the other may wait).
  */
 #ifndef VT_RENDER_H
 #define VT_RENDER_H
