@@ -46,6 +46,7 @@ void rnd_model_free(struct rnd_model *m)
 	for (size_t i = 0; m->relit_cells && i < m->n_relit_cells; i++)
 		relight_cells_free(&m->relit_cells[i]);
 	free(m->relit_cells);
+	env_free(&m->mirror_map);
 	memset(m, 0, sizeof(*m));
 }
 

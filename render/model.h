@@ -20,6 +20,7 @@
 #include "lib/error.h"
 #include "lib/image.h"
 #include "lib/rig.h"
+#include "render/envmap.h"
 #include "render/hull.h"
 #include "workers/pca_model.h"
 
@@ -93,6 +94,10 @@ struct rnd_model {
 	bool no_extrapolation;          /* no Lambertian model for diffuse pixels (render/relight.h
 					 * relight_smoothness): eq. 6 and the lobes alone, for
 					 * before/after comparisons; clear relit_env after changing it */
+	struct env_map mirror_map;      /* the map of mirror_env masked to Omega_l at mirror_tt
+					 * (render/relight_mirror.h rmirror_map; the last frame's) */
+	unsigned long long mirror_env;
+	double mirror_tt;
 };
 
 /* p's projection into v's image (pixel units), and whether it falls inside the image. */

@@ -731,6 +731,10 @@ int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struc
 		float *o = out->data + RELIGHT_SMOOTH_CHANNELS * i;
 		for (size_t j = 0; j < n; j++)
 			memcpy(lp + 3 * j, l + (j * np + i) * 3, 3 * sizeof(float));
+		bool silent = true;
+		for (size_t j = 0; j < n && silent; j++)
+			silent = 0.2126 * lp[3 * j] + 0.7152 * lp[3 * j + 1] + 0.0722 * lp[3 * j + 2] < 3 * sdl[j];
+		o[RELIGHT_SILENT_CHANNEL] = silent ? 1.0f : 0.0f;
 		rlobe_fit(n, dir, lp, sdl, r_lamp, cap, o + RELIGHT_LOBE_CHANNEL);
 		if (!(o[RELIGHT_LOBE_CHANNEL] > 0)) {
 			double sr[3];

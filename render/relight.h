@@ -221,7 +221,9 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
  * map (the rest of the pixel's responses stay eq. 6's).
  */
 #define RELIGHT_SPIKE_CHANNEL 18
-#define RELIGHT_SMOOTH_CHANNELS (RELIGHT_SPIKE_CHANNEL + 4)
+/* Channel 22: 1 where no light image's response is above 3 noise sigmas (silent to every lamp). */
+#define RELIGHT_SILENT_CHANNEL 22
+#define RELIGHT_SMOOTH_CHANNELS (RELIGHT_SILENT_CHANNEL + 1)
 int relight_smoothness(const struct rig *rig, const struct pca_model *pca, struct vt_image *out,
 		       struct vt_err *err);
 

@@ -18,12 +18,14 @@
 #include "render/raycast.h"
 #include "render/shade.h"
 #include "render/relight.h"
+#include "render/relight_mirror.h"
 #include "render/ulr.h"
 
 #define DEG (VT_PI / 180.0)
 
 void rnd_opts_default(struct rnd_opts *o)
 {
+	memset(o, 0, sizeof(*o));
 	o->terms = RND_TERM_ALL;
 	o->em_monitors = (1u << RIG_BACK) | (1u << RIG_BOTTOM);
 	o->k = 4;
@@ -35,6 +37,7 @@ void rnd_opts_default(struct rnd_opts *o)
 	o->carry_transmissive = true;
 	o->fill_tol = RND_FILL_TOL;
 	o->bg_tol = RND_BG_TOL;
+	o->mirror_eta = RND_MIRROR_ETA;
 }
 
 /* ---- shading -------------------------------------------------------------- */
@@ -666,6 +669,29 @@ static void relit_lazy_free(struct rnd_relit_lazy *lz)
 	lz->ready = NULL;
 }
 
+/* Omega_l at turntable angle tt: the lights of the first view with light images (render/coverage.h). */
+static int mirror_cov(const struct rnd_model *m, double tt, struct cov *c)
+{
+	for (size_t v = 0; v < m->n_views; v++) {
+		const struct pca_model *p = &m->view[v].pca;
+		if (!m->view[v].has_pca || !p->n_images)
+			continue;
+		int *li = malloc(p->n_images * sizeof(int));
+		double *ro = malloc(p->n_images * sizeof(double));
+		int rc = li && ro ? 0 : -ENOMEM;
+		for (size_t j = 0; !rc && j < p->n_images; j++) {
+			li[j] = p->light[j];
+			ro[j] = p->rotation_deg[j];
+		}
+		if (!rc)
+			rc = cov_init(&m->rig, tt, NULL, li, ro, p->n_images, c, NULL);
+		free(li);
+		free(ro);
+		return rc;
+	}
+	return -VT_EMISSING;
+}
+
 static int render_frame(struct rnd_model *m, const struct env_map *env,
 			const struct rig_camera *cam, double tt_deg, const struct rnd_opts *opts,
 			long only_view, struct vt_image *out, struct vt_image *alpha,
@@ -730,9 +756,30 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		return vt_errf(err, rc, "render: out of memory");
 	}
 	s.relit = lz.ready ? &lz : NULL;
+	/* the mirror term of Omega_l (relight_mirror.h): the map masked to it, kept for the next frame */
+	struct cov mcov;
+	bool have_mcov = false;
+	if (s.relit && only_view < 0 && s.o.mirror_eta > 1 && !m->no_extrapolation) {
+		have_mcov = !mirror_cov(m, tt_deg, &mcov);
+		if (have_mcov && (m->mirror_env != env->id || m->mirror_tt != tt_deg || !m->mirror_map.n_levels)) {
+			env_free(&m->mirror_map);
+			m->mirror_env = 0;
+			if ((rc = rmirror_map(env, &mcov, &m->mirror_map, err))) {
+				cov_free(&mcov);
+				relit_lazy_free(&lz);
+				return rc;
+			}
+			m->mirror_env = env->id;
+			m->mirror_tt = tt_deg;
+		}
+		s.mirror_cov = have_mcov ? &mcov : NULL;
+		s.mirror_map = have_mcov ? &m->mirror_map : NULL;
+	}
 	double t_prep = mono_s();
 	if ((rc = img_alloc(out, cam->width, cam->height, 3, err))) {
 		relit_lazy_free(&lz);
+		if (have_mcov)
+			cov_free(&mcov);
 		return rc;
 	}
 	if (alpha && (rc = img_alloc(alpha, cam->width, cam->height, 1, err)))
@@ -801,6 +848,8 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 		goto fail;
 	}
 	relit_lazy_free(&lz);
+	if (have_mcov)
+		cov_free(&mcov);
 	free(s.eye_on);
 	free(s.sv);
 	if (stats) {
@@ -819,6 +868,8 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	free(s.hits);
 	return 0;
 fail:
+	if (have_mcov)
+		cov_free(&mcov);
 	free(s.res);
 	free(s.miss);
 	rnd_refine_end(&s.rf);

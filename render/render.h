@@ -236,6 +236,7 @@
 #define RND_MAX_AMPLITUDE 2.0
 #define RND_FILL_TOL 0.07
 #define RND_BG_TOL 0.01
+#define RND_MIRROR_ETA 1.5 /* rnd_opts.mirror_eta: glass (render/relight_mirror.h) */
 #define RND_FILL_FLOOR 0.5
 
 enum { RND_TERM_ENVMATTE = 1, RND_TERM_REFLECT = 2, RND_TERM_ALL = 3 };
@@ -272,6 +273,10 @@ struct rnd_opts {
 					 * and maps as with 0 to 0.01 dB) */
 	bool no_rim_lobes;              /* rim pixels without their neighbour's C'' (render.c
 					 * rim_lobes), for before/after comparisons */
+	double mirror_eta;              /* the light arc's directions between its lamps at a point no
+					 * lamp lit: its mirror reflection off the hull, Fresnel at
+					 * this index (render/relight_mirror.h; default
+					 * RND_MIRROR_ETA, glass; <= 1: no such term) */
 	bool no_depth_refine;           /* shade at the hull's first hit, not at the depth where
 					 * the views agree on a diffuse point (render/depth_refine.h),
 					 * for before/after comparisons */

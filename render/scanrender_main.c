@@ -67,6 +67,7 @@ struct args {
 	bool no_carry_t;        /* --no-carry-transmissive: rnd_opts.carry_transmissive off */
 	double fill_tol;        /* --fill-tol: rnd_opts.fill_tol (default RND_FILL_TOL) */
 	double bg_tol;          /* --bg-tol: rnd_opts.bg_tol (default RND_BG_TOL) */
+	double mirror_eta;      /* --mirror-eta: rnd_opts.mirror_eta (default RND_MIRROR_ETA) */
 };
 
 static void usage(FILE *f)
@@ -86,12 +87,15 @@ static void usage(FILE *f)
 		"          the default, turns them),\n"
 		"          --fill-tol X (0..1, default %g; 0: every pixel shaded, so --terms images\n"
 		"          sum exactly), --bg-tol X (0..1 texel, default %g: the map past the\n"
-		"          object looked up along rows, render.h rnd_opts.bg_tol; 0: every pixel's own)\n",
-		RND_FILL_TOL, RND_BG_TOL);
+		"          object looked up along rows, render.h rnd_opts.bg_tol; 0: every pixel's own),\n"
+		"          --mirror-eta X (1..4 or 0, default %g: the index of the surface reflecting the\n"
+		"          light arc's directions between its lamps where no lamp lit a pixel,\n"
+		"          render/relight_mirror.h; 0: no such reflection)\n",
+		RND_FILL_TOL, RND_BG_TOL, RND_MIRROR_ETA);
 }
 
 enum { O_ENV = 1, O_POSE, O_ORBIT, O_SIZE, O_FOV, O_TT, O_TERMS, O_OUT, O_AOUT, O_FRAMES,
-       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME, O_EXR, O_CARRY_T, O_NO_CARRY_T, O_FILL_TOL, O_BG_TOL };
+       O_EL, O_DIST, O_RES, O_THREADS, O_FRAME, O_EXR, O_CARRY_T, O_NO_CARRY_T, O_FILL_TOL, O_BG_TOL, O_MIRROR_ETA };
 
 static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 {
@@ -109,6 +113,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 		{ "no-carry-transmissive", no_argument, 0, O_NO_CARRY_T },
 		{ "fill-tol", required_argument, 0, O_FILL_TOL },
 		{ "bg-tol", required_argument, 0, O_BG_TOL },
+		{ "mirror-eta", required_argument, 0, O_MIRROR_ETA },
 		{ 0, 0, 0, 0 }
 	};
 	/* --orbit AZ,EL,DIST: degrees, degrees, mm from the target */
@@ -120,6 +125,7 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 	a->terms = RND_TERM_ALL;
 	a->fill_tol = RND_FILL_TOL;
 	a->bg_tol = RND_BG_TOL;
+	a->mirror_eta = RND_MIRROR_ETA;
 	a->resolution = 128;
 	a->frame = -1;
 	optind = 1;
@@ -155,6 +161,11 @@ static int parse(int argc, char **argv, struct args *a, struct vt_err *err)
 			break;
 		case O_FILL_TOL: rc = cliarg_double("--fill-tol", optarg, 0, 1, &a->fill_tol, err); break;
 		case O_BG_TOL: rc = cliarg_double("--bg-tol", optarg, 0, 1, &a->bg_tol, err); break;
+		case O_MIRROR_ETA:
+			rc = cliarg_double("--mirror-eta", optarg, 0, 4, &a->mirror_eta, err);
+			if (!rc && a->mirror_eta > 0 && a->mirror_eta < 1)
+				rc = vt_errf(err, -VT_EUSAGE, "--mirror-eta %s: an index from 1 to 4, or 0 for none", optarg);
+			break;
 		case O_OUT: a->out = optarg; break;
 		case O_AOUT: a->alpha_out = optarg; break;
 		case O_FRAMES:
@@ -283,6 +294,7 @@ static int render_one(struct rnd_model *m, const struct env_map *env, const stru
 	o.carry_transmissive = !a->no_carry_t;
 	o.fill_tol = a->fill_tol;
 	o.bg_tol = a->bg_tol;
+	o.mirror_eta = a->mirror_eta;
 	if ((rc = rnd_render(m, env, cam, tt, &o, &img, a->alpha_out ? &al : NULL, &st, err)))
 		return rc;
 	if (!st.object_pixels)

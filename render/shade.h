@@ -15,6 +15,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "render/coverage.h"
 #include "render/depth_refine.h"
 #include "render/env_blend.h"
 #include "render/raycast.h"
@@ -83,6 +84,8 @@ struct shade_ctx {
 	double fill_floor;      /* rnd_fill_agree's floor for the frame (render.c fill_floor) */
 	_Atomic size_t filled;  /* pixels shade_fill gave their anchors' mean */
 	int cast_phase;         /* cast_rows: 0 the anchors, 1 the other pixels */
+	const struct cov *mirror_cov; /* Omega_l at the frame's angle for the mirror term (NULL: off) */
+	const struct env_map *mirror_map; /* the map masked to Omega_l (relight_mirror.h rmirror_map) */
 };
 
 /*

@@ -6,6 +6,7 @@
 #include <string.h>
 
 #include "render/lobe_reproject.h"
+#include "render/relight_mirror.h"
 #include "render/lobe_table.h"
 #include "render/ulr.h"
 
@@ -83,6 +84,59 @@ static bool sel_wants(const struct rnd_view *v, unsigned mons, int li)
 	default:
 		return (mons & (1u << RIG_BOTTOM)) && v->em_bottom.data;
 	}
+}
+
+/* The normal of pixel (x, y)'s centre ray's hull hit; false where it missed. */
+static bool hit_normal(const struct shade_ctx *s, long x, long y, struct vec3 *n)
+{
+	size_t W = s->out->width, H = s->out->height;
+	if (x < 0 || y < 0 || (size_t)x >= W || (size_t)y >= H)
+		return false;
+	const struct pix_hit *h = &s->hits[(size_t)y * W + (size_t)x];
+	if (!(h->t >= 0))
+		return false;
+	*n = v3(h->n[0], h->n[1], h->n[2]);
+	return true;
+}
+
+/*
+ * The light arc's mirror term (render/relight_mirror.h) into c1: the blended
+ * alpha of the views whose pixel no lamp lit, times the point's reflection of
+ * the map, spread by the reflection's change across the pixel (twice the
+ * normal's, from the neighbours' on either side, a box of variance 1/12 per
+ * axis).
+ */
+static void mirror_term(const struct shade_ctx *s, size_t x, size_t y, const struct ray_hit *hit, const size_t *vi,
+			const double *w, const double (*pxy)[2], size_t nsel, double c1[3])
+{
+	double sil = 0;
+	for (size_t j = 0; j < nsel; j++) {
+		const struct rnd_view *v = &s->m->view[vi[j]];
+		if (!v->smooth.data || v->smooth.channels != RELIGHT_SMOOTH_CHANNELS)
+			continue;
+		double q, a;
+		img_bilerp(&v->smooth, pxy[j][0], pxy[j][1], RELIGHT_SILENT_CHANNEL, 1, &q);
+		img_bilerp(&v->alpha, pxy[j][0], pxy[j][1], 0, 1, &a);
+		sil += w[j] * q * a;
+	}
+	if (!(sil > 1e-3))
+		return;
+	double var = 0;
+	int nn = 0;
+	for (int k = 0; k < 2; k++) {
+		struct vec3 na, nb;
+		long dx = k == 0, dy = k == 1;
+		if (hit_normal(s, (long)x + dx, (long)y + dy, &na) && hit_normal(s, (long)x - dx, (long)y - dy, &nb)) {
+			double g = v3_len(v3_sub(na, nb)); /* twice the normal's step; the reflection's: 2 g / 2 */
+			var += g * g / 12;
+			nn++;
+		}
+	}
+	double rgb[3];
+	if (rmirror_light(s->mirror_map, s->mirror_cov, &s->to_lab, v3_norm(v3_sub(hit->p, s->eye)), v3_norm(hit->n),
+			  sqrt((nn ? var / nn : 0) + RMIRROR_DIR_SIGMA * RMIRROR_DIR_SIGMA), s->o.mirror_eta, rgb))
+		for (int c = 0; c < 3; c++)
+			c1[c] += sil * rgb[c];
 }
 
 void rnd_shade_point(const struct shade_ctx *s, struct shade_scratch *sc, size_t x, size_t y,
@@ -292,6 +346,8 @@ void rnd_shade_point(const struct shade_ctx *s, struct shade_scratch *sc, size_t
 				c1[c] += w[j] * c3[c];
 		}
 	}
+	if (s->mirror_cov && s->only_view < 0)
+		mirror_term(s, x, y, hit, vi, w, pxy, nsel, c1);
 	/* per monitor: each view's taps at this point, computed once (tap_set) */
 	struct rnd_tap_cache tc[2];
 	tc[0].n = tc[1].n = 0;

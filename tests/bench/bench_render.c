@@ -20,7 +20,7 @@
  *                            [--env-back all|i,j,...] [--env-bottom all|i,j,...]
  *                            [--no-footprint-floor] [--no-extrapolation] [--no-exit-points] [--truth-cosine-only] [--no-rim-lobes] [--no-carry-transmissive] [--all-scenes] [--env a,b,...]
  *                            [--views i,j,...] [--judge | --no-judge] [--plan FILE]
- *                            [--judge-views] [--no-depth-refine]
+ *                            [--judge-views] [--no-depth-refine] [--no-mirror]
  *   build/bench/bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]
  *                            [--truth-noise] [--sampled-ceiling]
  *
@@ -104,6 +104,8 @@
  * map and by pixel class, the foam by part); --judge --env a,b: the judge in
  * those maps only; $VT_JUDGE_SAVE (judge_save): the views as PNGs.
  * --no-depth-refine shades at the hull's first hit (render/depth_refine.h).
+ * --no-mirror renders without the mirror term of the light arc's directions
+ * between its lamps (rnd_opts.mirror_eta 0, render/relight_mirror.h).
  * --no-footprint-floor renders the lobes as fitted,
  * without raising them to their pixels' footprints (render.h), for
  * before/after comparisons.
@@ -143,7 +145,7 @@ static const char usage[] =
 	"usage: bench_render [--quick] [--size WxH] [--positions N] [--rotations N]\n"
 	"                    [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]\n"
 	"                    [--env-back all|i,j,...] [--env-bottom all|i,j,...]\n"
-	"                    [--no-footprint-floor] [--no-extrapolation] [--no-exit-points] [--no-rim-lobes] [--no-carry-transmissive] [--no-depth-refine]\n"
+	"                    [--no-footprint-floor] [--no-extrapolation] [--no-exit-points] [--no-rim-lobes] [--no-carry-transmissive] [--no-depth-refine] [--no-mirror]\n"
 	"                    [--judge-views]\n"
 	"                    [--all-scenes] [--env a,b,...] [--views i,j,...]\n"
 	"                    [--judge | --no-judge] [--plan FILE]\n"
@@ -208,6 +210,8 @@ int main(int argc, char **argv)
 			no_exit_points = true;
 		else if (!strcmp(argv[i], "--no-depth-refine"))
 			no_depth_refine = true;
+		else if (!strcmp(argv[i], "--no-mirror"))
+			no_mirror = true;
 		else if (!strcmp(argv[i], "--judge-views"))
 			g_judge_views = true;
 		else if (!strcmp(argv[i], "--no-rim-lobes"))

@@ -23,9 +23,12 @@
 
 #include "check.h"
 #include "lib/rig.h"
+#include "render/coverage.h"
 #include "render/envmap.h"
+#include "render/relight_mirror.h"
 #include "render/render.h"
 #include "tests/sim/geom.h"
+#include "workers/pca.h"
 #include "workers/em_format.h"
 
 #define NPOS 8
@@ -263,6 +266,195 @@ static void test_mirror_back(void)
 	env_free(&env);
 }
 
+/*
+ * The light arc's part of a glass-like mirror (render/relight_mirror.h;
+ * issue 14, "a mirror sphere seeing only Omega_l"): every view gets the arc's
+ * light images of a Fresnel mirror of index 1.5 (4 lamps x 11 rotations of
+ * 24 deg; a pixel shows a lamp where its reflection meets the lamp's sphere),
+ * so that most of its pixels see no lamp (relight_smoothness marks them
+ * silent). Over the pixels whose reflection lies well inside Omega_l and
+ * that no lamp lit, the render's C' must hold the truth's alpha F(cos i)
+ * E(r), at a captured and a novel view; with the term off (mirror_eta 0) it
+ * holds little there (the lamp-lit neighbours' eq. 6, blended in at a novel
+ * view).
+ */
+#define MR_ROT 11
+#define MR_ETA 1.5
+
+static bool lamp_hit(const struct rig *rig, size_t l, double rot, double tt, struct vec3 x, struct vec3 r)
+{
+	struct mat3 to_obj = m3_rot_z(-tt * VT_PI / 180);
+	struct vec3 p = v3_sub(m3_apply(&to_obj, rig_light_position(rig, l, rot)), x);
+	double t = v3_dot(p, r);
+	return t > 0 && v3_len(v3_sub(p, v3_scale(r, t))) < rig->light[l].radius_mm;
+}
+
+static int mirror_light_images(void)
+{
+	size_t nl = model.rig.n_lights, n = nl * MR_ROT;
+	struct vt_image *li = calloc(n, sizeof(*li));
+	int *light = calloc(n, sizeof(int));
+	double *rot = calloc(n, sizeof(double));
+	int rc = li && light && rot ? 0 : -1;
+	for (size_t j = 0; j < n; j++) {
+		light[j] = (int)(j % nl);
+		rot[j] = 24.0 * (double)(j / nl);
+	}
+	for (size_t v = 0; !rc && v < model.n_views; v++) {
+		struct rnd_view *vw = &model.view[v];
+		for (size_t j = 0; !rc && j < n; j++)
+			rc = img_alloc(&li[j], W, H, 3, NULL);
+		for (size_t y = 0; !rc && y < H; y++)
+			for (size_t x = 0; x < W; x++)
+				for (int k = 0; k < 16; k++) {
+					struct vec3 o, d, X, N;
+					rig_camera_ray(&vw->cam, (double)x + (k % 4 + 0.5) / 4, (double)y + (k / 4 + 0.5) / 4,
+						       &o, &d);
+					d = v3_norm(d);
+					if (!hit_sphere(o, d, &X, &N))
+						continue;
+					struct vec3 r = v3_reflect(d, N);
+					double f = rmirror_fresnel(-v3_dot(d, N), MR_ETA);
+					for (size_t j = 0; j < n; j++)
+						if (lamp_hit(&model.rig, (size_t)light[j], rot[j], vw->turntable_deg, X, r))
+							for (int c = 0; c < 3; c++)
+								img_px(&li[j], x, y)[c] +=
+									(float)(f * model.rig.light[light[j]].radiance[c] / 16);
+				}
+		struct pca_opts po;
+		pca_opts_default(&po);
+		struct vt_err err = { "" };
+		if (!rc && (rc = pca_fit(li, n, light, rot, NULL, &po, &vw->pca, &err)))
+			printf("  pca_fit: %s\n", err.msg);
+		vw->has_pca = !rc;
+		img_free(&vw->smooth);
+		for (size_t j = 0; j < n; j++)
+			img_free(&li[j]);
+	}
+	free(li);
+	free(light);
+	free(rot);
+	return rc;
+}
+
+/* Whether r and the directions 8 deg around it are all in Omega_l. */
+static bool deep_in_lights(const struct cov *cv, struct vec3 r)
+{
+	struct vec3 a = fabs(r.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0);
+	struct vec3 e1 = v3_norm(v3_cross(a, r)), e2 = v3_cross(r, e1);
+	if (cov_classify(cv, r) != COV_LIGHTS)
+		return false;
+	for (int k = 0; k < 4; k++) {
+		double an = k * VT_PI / 2, s = sin(8 * VT_PI / 180), c = cos(8 * VT_PI / 180);
+		struct vec3 t = v3_add(v3_scale(e1, cos(an)), v3_scale(e2, sin(an)));
+		if (cov_classify(cv, v3_norm(v3_add(v3_scale(r, c), v3_scale(t, s)))) != COV_LIGHTS)
+			return false;
+	}
+	return true;
+}
+
+/* Over the judged pixels: the truth's alpha F E(r), C' with the term and without (means), and *n. */
+static void mirror_account(const struct env_map *env, const struct rig_camera *lab, double tt, double *truth,
+			   double *on, double *off, size_t *n)
+{
+	struct rnd_opts o;
+	struct vt_image out = { 0 }, t_on = { 0 }, t_off = { 0 };
+	struct vt_err err = { "" };
+	struct cov cv;
+	size_t nl = model.rig.n_lights, nj = nl * MR_ROT;
+	int light[64];
+	double rot[64];
+	*truth = *on = *off = 0;
+	*n = 0;
+	for (size_t j = 0; j < nj && j < 64; j++) {
+		light[j] = (int)(j % nl);
+		rot[j] = 24.0 * (double)(j / nl);
+	}
+	if (nj > 64 || cov_init(&model.rig, tt, NULL, light, rot, nj, &cv, &err))
+		return;
+	rnd_opts_default(&o);
+	o.fill_tol = 0;
+	o.term_out = &t_on;
+	bool ok = !rnd_render(&model, env, lab, tt, &o, &out, NULL, NULL, &err);
+	img_free(&out);
+	o.term_out = &t_off;
+	o.mirror_eta = 0;
+	ok = ok && !rnd_render(&model, env, lab, tt, &o, &out, NULL, NULL, &err);
+	img_free(&out);
+	if (!ok)
+		printf("  render: %s\n", err.msg);
+	struct mat3 to_obj = m3_rot_z(-tt * VT_PI / 180), to_lab = m3_rot_z(tt * VT_PI / 180);
+	for (size_t y = 0; ok && y < lab->height; y++)
+		for (size_t x = 0; x < lab->width; x++) {
+			double tv[3] = { 0, 0, 0 };
+			bool judged = true;
+			int hits = 0;
+			for (int k = 0; k < 16 && judged; k++) {
+				struct vec3 ok_, dk, X, N;
+				rig_camera_ray(lab, (double)x + (k % 4 + 0.5) / 4, (double)y + (k / 4 + 0.5) / 4, &ok_, &dk);
+				dk = v3_norm(m3_apply(&to_obj, dk));
+				if (!hit_sphere(m3_apply(&to_obj, ok_), dk, &X, &N))
+					continue;
+				hits++;
+				struct vec3 r = v3_reflect(dk, N);
+				judged = deep_in_lights(&cv, m3_apply(&to_lab, r));
+				/* no lamp near the reflection at any rotation: a silent pixel in every view */
+				for (size_t j = 0; judged && j < nj; j++) {
+					struct vec3 p = v3_norm(v3_sub(m3_apply(&to_obj, rig_light_position(&model.rig, (size_t)light[j], rot[j])), X));
+					judged = v3_dot(p, r) < cos(4 * VT_PI / 180);
+				}
+				double f = rmirror_fresnel(-v3_dot(dk, N), MR_ETA);
+				for (int c = 0; c < 3; c++)
+					tv[c] += f * env_value(m3_apply(&to_lab, r), c) / 16;
+			}
+			if (!judged || hits < 16)
+				continue;
+			for (int c = 0; c < 3; c++) {
+				*truth += tv[c];
+				*on += img_px(&t_on, x, y)[3 * RND_OUT_REFLECT + c];
+				*off += img_px(&t_off, x, y)[3 * RND_OUT_REFLECT + c];
+			}
+			(*n)++;
+		}
+	if (*n) {
+		*truth /= 3.0 * (double)*n;
+		*on /= 3.0 * (double)*n;
+		*off /= 3.0 * (double)*n;
+	}
+	cov_free(&cv);
+	img_free(&t_on);
+	img_free(&t_off);
+}
+
+static void test_mirror_lights(void)
+{
+	struct env_map env;
+	if (smooth_env(&env) || mirror_light_images()) {
+		CHECK(0);
+		return;
+	}
+	/* the captured viewpoint at twice its size (the eye on its camera: that view alone) */
+	struct rig_camera cap = model.rig.cam[4], nov = model.rig.cam[4];
+	rig_camera_resize(&cap, 2 * W, 2 * H, NULL);
+	rig_camera_resize(&nov, 2 * W, 2 * H, NULL);
+	memset(cap.dist, 0, sizeof(cap.dist));
+	memset(nov.dist, 0, sizeof(nov.dist));
+	const struct { const char *name; const struct rig_camera *cam; double tt; } cs[2] = {
+		{ "captured c4 p1", &cap, 360.0 / NPOS }, { "novel c4 at 1.5 positions", &nov, 1.5 * 360.0 / NPOS } };
+	for (int k = 0; k < 2; k++) {
+		double truth, on, off;
+		size_t n;
+		mirror_account(&env, cs[k].cam, cs[k].tt, &truth, &on, &off, &n);
+		printf("  %s: %zu px reflecting Omega_l between the lamps: truth %.4f, C' %.4f (%.3f), without the "
+		       "term %.4f\n", cs[k].name, n, truth, on, truth > 0 ? on / truth : 0, off);
+		CHECK(n > 20);
+		CHECK(truth > 0.01);
+		CHECK_NEAR(on / truth, 1, 0.15);
+		CHECK(off < 0.25 * truth); /* novel: eq. 6 of lamp-lit neighbours blended in */
+	}
+	env_free(&env);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -271,6 +463,7 @@ int main(int argc, char **argv)
 		return 1;
 	}
 	RUN(test_mirror_back);
+	RUN(test_mirror_lights);
 	rnd_model_free(&model);
 	return check_done();
 }

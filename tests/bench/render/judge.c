@@ -275,7 +275,8 @@ static void judge_vb_add(struct judge_vb *vb, double db, const struct vt_image *
 /*
  * $VT_JUDGE_SAVE=DIR (with --judge-views; $VT_JUDGE_SAVE_ENV: the map, default
  * the first): each view's ceiling | render | the foam, 4x enlarged, as a PNG
- * preview DIR/SCENE-VIEW.png (to look at, not judged).
+ * preview DIR/SCENE-VIEW.png (to look at, not judged); $VT_JUDGE_SAVE_PART:
+ * one part of the map instead (judge_save_part).
  */
 static void judge_save(const char *sc, size_t k, const struct vt_image *ceil, const struct vt_image *out,
 		       const struct vt_image *foam)
@@ -298,6 +299,54 @@ static void judge_save(const char *sc, size_t k, const struct vt_image *ceil, co
 	snprintf(path, sizeof(path), "%s/%s-v%02zu.png", dir, sc, k);
 	pngio_write_preview(path, &im, 0, NULL);
 	img_free(&im);
+}
+
+/*
+ * $VT_JUDGE_SAVE_PART=back|bottom|lights|none (with $VT_JUDGE_SAVE): in place
+ * of judge_save's panes, that part of the map, the truth's | the render's,
+ * cropped to the object box and 10x enlarged (each pane scaled to its own
+ * peak, so compare shapes, not levels). False when the variable is not set
+ * or names no part (said once).
+ */
+static bool judge_save_part(const char *sc, size_t k, const struct vt_image *tparts, const struct vt_image *rparts,
+			    const size_t box[4])
+{
+	const char *name = getenv("VT_JUDGE_SAVE_PART"), *dir = getenv("VT_JUDGE_SAVE");
+	static bool said;
+	int p = -1;
+	for (int i = 0; name && i < COV_N_PARTS; i++)
+		if (!strcmp(name, cov_part_name[i]))
+			p = i;
+	if (name && p < 0 && !said) {
+		said = true;
+		fprintf(stderr, "bench_render: VT_JUDGE_SAVE_PART=%s: not back, bottom, lights or none\n", name);
+	}
+	if (!dir || p < 0)
+		return false;
+	size_t bw = box[2] - box[0], bh = box[3] - box[1], z = 10, w = tparts->width;
+	struct vt_image im = { 0 };
+	if (img_alloc(&im, 2 * bw * z, bh * z, 3, NULL))
+		return true;
+	for (int pane = 0; pane < 2; pane++) {
+		const struct vt_image *src = pane ? rparts : tparts;
+		double peak = 0;
+		for (size_t y = 0; y < bh; y++)
+			for (size_t x = 0; x < bw; x++)
+				for (int c = 0; c < 3; c++)
+					peak = fmax(peak, src->data[src->channels * ((y + box[1]) * w + x + box[0]) + 3 * (size_t)p + (size_t)c]);
+		for (size_t y = 0; y < bh * z; y++)
+			for (size_t x = 0; x < bw * z; x++) {
+				const float *s = src->data + src->channels * ((y / z + box[1]) * w + x / z + box[0]) + 3 * (size_t)p;
+				float *d = img_px(&im, (size_t)pane * bw * z + x, y);
+				for (int c = 0; c < 3; c++)
+					d[c] = peak > 0 ? (float)(s[c] / peak) : 0;
+			}
+	}
+	char path[1024];
+	snprintf(path, sizeof(path), "%s/%s-v%02zu-%s.png", dir, sc, k, cov_part_name[p]);
+	pngio_write_preview(path, &im, 0, NULL);
+	img_free(&im);
+	return true;
 }
 
 static void judge_vb_print(const char *sc, const struct vcase *vc, size_t nv, const struct judge_vb *vb)
@@ -429,7 +478,8 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 						judge_vb_add(&vb[k], rcm.psnr_db, &out, &ceil, &tparts, &ls, &talpha,
 							     has_foam ? &foam : NULL, box, jc.covered);
 						const char *se = getenv("VT_JUDGE_SAVE_ENV");
-						if (se ? !strcmp(se, je[e].name) : e == 0)
+						if ((se ? !strcmp(se, je[e].name) : e == 0) &&
+						    !judge_save_part(sc, k, &tparts, &ls.part, box))
 							judge_save(sc, k, &ceil, &out, has_foam ? &foam : NULL);
 						if (has_foam) {
 							vb[k].foam_t += mean_lum(&truth, 0, box, &foam);

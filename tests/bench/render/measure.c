@@ -39,6 +39,8 @@ bool no_rim_lobes;
 bool no_carry_transmissive;
 /* --no-depth-refine: shade at the hull's first hit (rnd_opts.no_depth_refine) */
 bool no_depth_refine;
+/* --no-mirror: no mirror term between the light arc's lamps (rnd_opts.mirror_eta 0) */
+bool no_mirror;
 
 void bench_rnd_opts(struct rnd_opts *o)
 {
@@ -46,6 +48,8 @@ void bench_rnd_opts(struct rnd_opts *o)
 	o->no_rim_lobes = no_rim_lobes;
 	o->carry_transmissive = !no_carry_transmissive;
 	o->no_depth_refine = no_depth_refine;
+	if (no_mirror)
+		o->mirror_eta = 0;
 }
 
 /* Process CPU seconds (all threads): the machine is shared, so wall time alone misleads. */

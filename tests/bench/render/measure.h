@@ -30,6 +30,7 @@ extern bool no_exit_points;
 extern bool no_rim_lobes;
 /* --no-carry-transmissive: transmissive lobes not turned with the eye's ray (rnd_opts.carry_transmissive off) */
 extern bool no_carry_transmissive;
+extern bool no_mirror;
 /* --no-depth-refine: shade at the hull's first hit (rnd_opts.no_depth_refine) */
 extern bool no_depth_refine;
 /* The renderer's defaults with the three switches above: every render the bench judges. */
