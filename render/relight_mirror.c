@@ -31,17 +31,35 @@ static double face(struct vec3 d, struct vec3 *n)
 int rmirror_map(const struct env_map *env, const struct cov *cov, struct env_map *out, struct vt_err *err)
 {
 	const struct vt_image *l0 = &env->level[0];
-	struct vt_image masked = { 0 };
-	uint8_t *label = malloc(l0->width * l0->height);
-	int rc = label ? 0 : -ENOMEM;
+	size_t f = 1;
+	while (l0->height / (2 * f) >= RMIRROR_MAP_ROWS && l0->width % (2 * f) == 0 && l0->height % (2 * f) == 0)
+		f *= 2;
+	size_t w = l0->width / f, h = l0->height / f;
+	struct vt_image box = { 0 };
+	uint8_t *label = malloc(w * h);
+	int rc = label ? img_alloc(&box, w, h, 3, err) : -ENOMEM;
 	memset(out, 0, sizeof(*out));
+	/* level 0 averaged over each texel of the smaller map (not a pyramid level, whose blur
+	 * reaches across the mask's edge), then the texels outside Omega_l black */
 	if (!rc) {
-		cov_label_map(cov, l0->width, l0->height, label);
-		rc = cov_mask_map(l0, label, 1u << COV_LIGHTS, &masked, err);
+		cov_label_map(cov, w, h, label);
+		for (size_t y = 0; y < h; y++)
+			for (size_t x = 0; x < w; x++) {
+				if (label[y * w + x] != COV_LIGHTS)
+					continue;
+				double acc[3] = { 0, 0, 0 };
+				for (size_t b = 0; b < f; b++)
+					for (size_t a = 0; a < f; a++) {
+						const float *p = img_px(l0, x * f + a, y * f + b);
+						for (int c = 0; c < 3; c++)
+							acc[c] += p[c];
+					}
+				for (int c = 0; c < 3; c++)
+					img_px(&box, x, y)[c] = (float)(acc[c] / (double)(f * f));
+			}
+		rc = env_init(out, &box, err);
 	}
-	if (!rc)
-		rc = env_init(out, &masked, err);
-	img_free(&masked);
+	img_free(&box);
 	free(label);
 	return rc;
 }

@@ -74,10 +74,13 @@ double rmirror_fresnel(double ci, double eta);
 
 /*
  * The map env with every direction outside cov's COV_LIGHTS black, as its own
- * pyramid into out (allocated here; env_free). Measured on the glass sphere
- * in park: the whole map's pyramid, whose blur reaches the sun beside
- * Omega_l, took the novel views 38.24 -> 37.95 dB; masked 38.23.
+ * pyramid into out (allocated here; env_free), from level 0 averaged down to
+ * at least RMIRROR_MAP_ROWS rows (the term's lobes are RMIRROR_DIR_SIGMA wide
+ * at least, 2 - 4 texels there). Measured on the glass sphere in park: the
+ * whole map's pyramid, whose blur reaches the sun beside Omega_l, took the
+ * novel views 38.24 -> 37.95 dB; masked 38.23.
  */
+#define RMIRROR_MAP_ROWS 64
 int rmirror_map(const struct env_map *env, const struct cov *cov, struct env_map *out, struct vt_err *err);
 
 /*
