@@ -29,7 +29,10 @@
  *    image) with ULR weights (render/ulr.h); P projected into each;
  *  - alpha: bilinear in each alpha matte, blended;
  *  - C' (reflectance, eq. 6): bilinear in each viewpoint's relit image
- *    (render/relight.h), blended;
+ *    (render/relight.h), blended; where those viewpoints' pixels saw no lamp
+ *    at all, plus the mirror reflection of the eye's own ray off the hull
+ *    into the light arc's directions between the lamps
+ *    (render/relight_mirror.h, rnd_opts.mirror_eta);
  *  - C'' (environment matte, eq. 7), per monitor (back: envmatte.exr,
  *    bottom: envmatte-bottom.exr) and summed over the two: ONE blend, the k
  *    nearest visible viewpoints that have a matte (of either monitor), with
