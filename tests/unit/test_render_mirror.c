@@ -426,6 +426,27 @@ static void mirror_account(const struct env_map *env, const struct rig_camera *l
 	img_free(&t_off);
 }
 
+/* Fresnel: ((eta - 1) / (eta + 1))^2 at normal incidence, 1 at grazing, rising between; 0 for eta 1. */
+static void test_fresnel(void)
+{
+	for (double eta = 1.33; eta < 2.5; eta += 0.4) {
+		double r0 = (eta - 1) / (eta + 1), prev = 0;
+		CHECK_NEAR(rmirror_fresnel(1, eta), r0 * r0, 1e-12);
+		CHECK_NEAR(rmirror_fresnel(0, eta), 1, 1e-12);
+		for (double ci = 1; ci >= 0; ci -= 0.05) {
+			double f = rmirror_fresnel(ci, eta);
+			CHECK(f >= prev - 1e-12);
+			prev = f;
+		}
+		/* Brewster's angle: the p part vanishes, the mean is half the s part */
+		double cb = cos(atan(eta)), st = sin(atan(eta)) / eta, ct = sqrt(1 - st * st);
+		double rs = (cb - eta * ct) / (cb + eta * ct);
+		CHECK_NEAR(rmirror_fresnel(cb, eta), 0.5 * rs * rs, 1e-12);
+	}
+	CHECK_NEAR(rmirror_fresnel(0.7, 1), 0, 1e-15);
+	CHECK_NEAR(rmirror_fresnel(2, 1.5), rmirror_fresnel(1, 1.5), 0); /* clamped */
+}
+
 static void test_mirror_lights(void)
 {
 	struct env_map env;
@@ -463,6 +484,7 @@ int main(int argc, char **argv)
 		return 1;
 	}
 	RUN(test_mirror_back);
+	RUN(test_fresnel);
 	RUN(test_mirror_lights);
 	rnd_model_free(&model);
 	return check_done();
