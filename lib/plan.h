@@ -49,32 +49,34 @@
  * lower camera against the back monitor and the two upper ones against the
  * bottom monitor; in our rig the upper cameras still get about a third of
  * their light through the object from the back monitor (bench_render
- * --diag), so the shipped plans sweep both for them:
- * {"back": [0, 4, 5], "bottom": [4, 5]}. Cameras 1-3 sweep neither, as in
- * the paper, whose rig showed the monitors' rims through the object from
- * there; their C'' is blended from the cameras that swept (render.h).
- * Sweeping them as well costs no rig time (every camera shoots each stripe
- * at once), only fits (the envmatte fit 0.4-0.5 s wall a viewpoint at
- * 96x72 on a loaded machine) and storage, and our simulated rig has no
- * bezel. Measured (bench_render --judge --quick --judge-views: 80x60, 4
- * positions, 20 maps; --env-back all against the demo plan; render vs
- * ceiling, captured / novel dB): beer +0.90 / +0.36, glass sphere +0.27 /
- * +0.02, wine glass +0.57 / +0.27, mug -0.28 / 0.00 (mean +0.37 / +0.16);
- * the beer at 12 positions (80x60) +0.99 / +0.45. The cameras' own views gain
- * (beer p0 c1 +2.3, p1 c2 +2.3 dB), c3 little, and some maps lose: the
- * mug's captured views in sun-sky -5.4 dB (p1 c2's back part: squared
- * error 0.4 -> 67 x 1e-3 over the maps), the beer's novel ones in park
- * -1.2, the glass sphere's in sun-sky -1.5, the beer's foam out of 10 %
- * in 3 of 20 maps (none before); camera 3 on the bottom monitor too:
- * +-0.1 dB. The demo's own orbit (`make demo`: beer, 96x72, 24 frames at
- * 15 deg elevation, near cameras 1 and 2) gains more: mean PSNR bands
- * 14.16 -> 14.81, city 23.18 -> 23.75, sunset 24.26 -> 26.63 dB (worst
- * frame 13.6 -> 22.6). Over the four scenes not a clear gain (the mean
- * +0.37 dB captured, below 0.5, and maps that lose), so the demo plan keeps
- * the paper's cameras; etc/plans/demo.json with "cameras" and "back"
- * [0, 1, 2, 3, 4, 5] is the variant (on a loaded machine, scaled by the
- * calibration's time, which the plan does not change: scan +5 %, the
- * envmatte fits' seconds +40 %).
+ * --diag), so the paper's plan here (etc/plans/paper.json) sweeps both
+ * for them: {"back": [0, 4, 5], "bottom": [4, 5]}, cameras 1-3 neither, as
+ * in the paper, whose rig showed the monitors' rims through the object from
+ * there; their C'' is then imputed from the cameras that swept (render.h).
+ * The demo plan sweeps both monitors for every camera: it costs no rig time
+ * (every camera shoots each stripe at once), only fits (envmatte: 12 mattes
+ * a position instead of 5; scanfit envmatte --threads 1, glass sphere p0 at
+ * 160x120, CPU median of 3 on a loaded machine: 0.85 -> 1.98 s a position)
+ * and storage, and our simulated rig has no bezel. Measured (bench_render
+ * --judge, 160x120, 12 positions, 11 rotations, 20 maps; --env-back all
+ * --env-bottom all against {"back": [0, 4, 5], "bottom": [4, 5]}; render vs
+ * ceiling, captured / novel dB): glass sphere 28.56 / 27.68 -> 29.97 /
+ * 28.68, beer 28.20 / 26.88 -> 29.28 / 27.29 (foam within 10 % in 20 of 20
+ * maps), wine glass 27.54 / 27.23 -> 28.56 / 27.76, mug 29.86 / 28.36 ->
+ * 29.80 / 28.37; the four scenes' mean 28.54 / 27.54 -> 29.40 / 28.03 (vs
+ * the truth 28.66 / 27.61 -> 29.52 / 28.09). The views the imputation served
+ * gain most (glass sphere, apartment, city, bands, --judge-views: captured p6
+ * c3's back part 7.76 -> 2.26 x 1e-3, the bottom part over the captured
+ * views 5.63 -> 2.95). Maps that lose: the mug's captured views in sun-sky
+ * -1.15 (p6 c3 28.6 -> 23.4 dB: its own back matte holds, on the mug's
+ * diffuse inside, needle lobes scattered over the monitor, which pick the sun
+ * out; the same defect is at p8 c4 with either plan, 18.5 dB), the beer's
+ * captured views in warehouse -1.34, and -0.25 .. -0.29 dB the beer's novel
+ * ones in dawn and sunrise and the wine glass's in studio. The bottom
+ * monitor alone for every camera (back [0, 4, 5]) gains the glass sphere
+ * only +0.26 / +0.04 (park -0.54 novel). An earlier quick judge (80x60, 4
+ * positions, back monitor only, before the exit points and the carry) gave
+ * +0.37 / +0.16 over the four scenes, with the mug's sun-sky -5.4 dB.
  * A plan may list more where its rig's bezel does not show; where it
  * shows, only the clean cameras. Either way a lobe cut by the monitor's
  * edge is trusted only for its part on the monitor (render.h;

@@ -48,18 +48,20 @@
  * take a few minutes. --quick: 80x60, 4 positions, one scene and map.
  * Scenes: glass-sphere, beer (the issue's targets) and mug; --all-scenes
  * adds mirror-ball, wine-glass and frosted (--scene NAME: any one of six).
- * The plan's envmatte cameras 4 and 5 sweep the bottom monitor as well as
- * the back one (lib/plan.h "monitors": {"back": [0, 4, 5], "bottom":
- * [4, 5]}; spools named ...-bottom); --no-bottom-sweeps builds and uses
+ * Every camera of the plan sweeps both the back and the bottom monitor
+ * (lib/plan.h "monitors": {"back": [0, 1, 2, 3, 4, 5], "bottom": [0, 1, 2,
+ * 3, 4, 5]}; spools named ...-bottom); --no-bottom-sweeps builds and uses
  * spools of the plan as it is. The column "both, back mattes only" renders
  * the same model without the bottom monitor's mattes (rnd_opts.em_monitors).
  * --env-back LIST, --env-bottom LIST ("all" or "0,4,5"): the cameras that
- * sweep each monitor in the spools (default 0,4,5 and 4,5 as the demo plan;
- * the envmatte cameras are their union; spools named ...-bottom-back<cams>-
- * bottom<cams> unless the default), e.g. --env-back all: every camera's matte.
+ * sweep each monitor in the spools (default all six on both, as the demo
+ * plan; the envmatte cameras are their union; spools named ...-bottom-back<cams>-
+ * bottom<cams> unless the default), e.g. --env-back 0,4,5 --env-bottom 4,5:
+ * the paper's cameras with the upper ones on the back monitor too (the demo
+ * plan before issue 14's full-size judge, lib/plan.h).
  * --paper-envmatte emulates the paper's §5.3 plan on those spools (the lower
  * camera against the back monitor, the two upper ones against the bottom
- * monitor only): the back mattes of cameras 4 and 5 are dropped after loading.
+ * monitor only): every other matte is dropped after loading.
  * Truth is tests/sim truth_render() (what `scansim truth-render` runs) of the
  * same camera. The mask: the bounding box of the object's true coverage
  * (truth_render's alpha > 0), padded by 2 px; PSNR and SSIM are lib/metrics.h
@@ -335,9 +337,13 @@ int main(int argc, char **argv)
 			for (size_t v = 0; v < m.n_views; v++)
 				m.view[v].em_footprint[0] = m.view[v].em_footprint[1] = true;
 		if (paper_em)
-			for (size_t v = 0; v < m.n_views; v++)
-				if (m.view[v].camera == 4 || m.view[v].camera == 5)
+			for (size_t v = 0; v < m.n_views; v++) {
+				int c = m.view[v].camera;
+				if (c != 0)
 					img_free(&m.view[v].em);
+				if (c != 4 && c != 5)
+					img_free(&m.view[v].em_bottom);
+			}
 		t0 = mono_s();
 		double c0 = cpu_s();
 		if (rnd_model_build_hull(&m, NULL, &err)) {

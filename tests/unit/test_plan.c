@@ -65,14 +65,14 @@ static void test_demo_enumeration(void)
 	size_t n_mon = 1 + (p.n_env_cameras[RIG_BOTTOM] > 0);
 	CHECK(alpha == 6 && env == 1 + (10 + 8 + 12) * n_mon && refl == 44);
 	/* the paper's angular coverage (issue 14): >= 12 positions all round, 11 arc
-	 * rotations of 24 degrees, the back monitor for cameras 0, 4, 5 and the bottom
-	 * one for the upper cameras 4, 5 */
+	 * rotations of 24 degrees, both monitors swept for every camera (lib/plan.h) */
 	CHECK(p.positions >= 12 && fabs(p.step_deg * (double)p.positions - 360) < 1e-9);
 	CHECK(p.rotations == 11 && fabs(p.rotation_step_deg - 24) < 1e-12 && p.n_lights == 4);
-	CHECK(p.n_env_cameras[RIG_BACK] == 3 && p.env_camera[RIG_BACK][0] == 0 &&
-	      p.env_camera[RIG_BACK][1] == 4 && p.env_camera[RIG_BACK][2] == 5);
-	CHECK(p.n_env_cameras[RIG_BOTTOM] == 2 && p.env_camera[RIG_BOTTOM][0] == 4 &&
-	      p.env_camera[RIG_BOTTOM][1] == 5);
+	for (int m = RIG_BACK; m <= RIG_BOTTOM; m++) {
+		CHECK(p.n_env_cameras[m] == 6);
+		for (size_t c = 0; c < p.n_env_cameras[m] && c < 6; c++)
+			CHECK(p.env_camera[m][c] == (int)c);
+	}
 	CHECK(plan_step(&p, plan_total_steps(&p), 960, 540, 640, 640, &s) == -VT_ERANGE);
 
 	/* last reflectance step of position 0 and first of position 1 share a rotation */
@@ -93,7 +93,7 @@ static void test_demo_enumeration(void)
 	CHECK_OK(plan_step(&p, 7, 960, 540, 640, 640, &s));
 	CHECK(!strcmp(s.stem, "sweep-h-000") && s.back.kind == PAT_SWEEP);
 	CHECK_NEAR(s.back.offset_px, 960.0 / 20, 1e-9);
-	CHECK(plan_step_has_camera(&p, &s, 4) && !plan_step_has_camera(&p, &s, 1));
+	CHECK(plan_step_has_camera(&p, &s, 4) && plan_step_has_camera(&p, &s, 1));
 }
 
 /*

@@ -131,8 +131,8 @@ void hull_demo(void)
  */
 const char *bench_plan = "etc/plans/demo.json"; /* --plan FILE */
 /* --env-back, --env-bottom: the cameras (bit c: rig camera c) sweeping each monitor in the spools */
-#define EM_BACK_DEFAULT 0x31u /* 0, 4, 5 */
-#define EM_BOTTOM_DEFAULT 0x30u /* 4, 5 */
+#define EM_BACK_DEFAULT 0x3fu /* 0-5, as etc/plans/demo.json */
+#define EM_BOTTOM_DEFAULT 0x3fu /* 0-5 */
 unsigned g_em_back = EM_BACK_DEFAULT, g_em_bottom = EM_BOTTOM_DEFAULT;
 
 /* A camera set as a JSON list "[0, 4, 5]" (json) and as digits "045" (tag). */
@@ -183,7 +183,7 @@ void bench_spool(const char *build, const char *sc, size_t w, size_t h, size_t p
 		hash = (hash ^ (uint32_t)c) * 16777619u;
 	if (f)
 		fclose(f);
-	/* the monitors' cameras: today's (0, 4, 5 / 4, 5) keep the name "-bottom", others say theirs */
+	/* the monitors' cameras: the defaults (every camera on both) keep the name "-bottom", others say theirs */
 	char jb[64], ju[64], tb[20], tu[20], em[96] = "", mon[160] = "";
 	em_list(g_em_back, jb, sizeof(jb), tb, sizeof(tb));
 	em_list(g_em_bottom, ju, sizeof(ju), tu, sizeof(tu));
