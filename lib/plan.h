@@ -71,10 +71,11 @@
  * -1.15 (p6 c3 28.6 -> 23.4 dB: its own back matte holds, on the mug's
  * diffuse inside, needle lobes scattered over the monitor, which pick the sun
  * out; the same defect is at p8 c4 with either plan, 18.5 dB), the beer's
- * captured views in warehouse -1.34, and -0.25 .. -0.29 dB the beer's novel
- * ones in dawn and sunrise and the wine glass's in studio. The bottom
- * monitor alone for every camera (back [0, 4, 5]) gains the glass sphere
- * only +0.26 / +0.04 (park -0.54 novel). An earlier quick judge (80x60, 4
+ * captured views in warehouse -1.34 (p6 c3 24.3 -> 14.5 dB, its own back
+ * matte's part on the liquid; cause not found), and -0.25 .. -0.29 dB the
+ * beer's novel ones in dawn and sunrise and the wine glass's in studio.
+ * The bottom monitor alone for every camera (back [0, 4, 5]) gains the
+ * glass sphere only +0.26 / +0.04 (park -0.54 novel). An earlier quick judge (80x60, 4
  * positions, back monitor only, before the exit points and the carry) gave
  * +0.37 / +0.16 over the four scenes, with the mug's sun-sky -5.4 dB.
  * A plan may list more where its rig's bezel does not show; where it
