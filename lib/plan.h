@@ -75,7 +75,12 @@
  * matte's part on the liquid; cause not found), and -0.25 .. -0.29 dB the
  * beer's novel ones in dawn and sunrise and the wine glass's in studio.
  * The bottom monitor alone for every camera (back [0, 4, 5]) gains the
- * glass sphere only +0.26 / +0.04 (park -0.54 novel). An earlier quick judge (80x60, 4
+ * glass sphere only +0.26 / +0.04 (park -0.54 novel). `make demo` (beer,
+ * 96x72, orbit at 15 deg between cameras 1 and 2) against main's: orbit
+ * mean PSNR bands 15.20 -> 16.20, city 23.17 -> 23.77, sunset 25.14 ->
+ * 26.67 dB; 7992 captures against 5436; 675 s at a load of 6-12 against
+ * 192 s, scaled by the calibration's time (326 s against 97 s, which the
+ * plan does not change) about 201 s: the scan 239 s against 66 s (+8 %). An earlier quick judge (80x60, 4
  * positions, back monitor only, before the exit points and the carry) gave
  * +0.37 / +0.16 over the four scenes, with the mug's sun-sky -5.4 dB.
  * A plan may list more where its rig's bezel does not show; where it
