@@ -274,20 +274,18 @@ long rlobe_spike(size_t n, const struct vec3 *dir, const float *l, const double 
  * frame whose map is new (callgrind, bench_frame); against it (bench_frame
  * --compare, park, city, sunset, bands) the frames are within 96.3 - 100.4
  * dB over the object's box. A lobe under half a texel of the map is its
- * direction. A lobe of 0.5 - 2 texels of level 0 is read at the coarsest
- * level, the map's mean (as before: the loop below finds no level fine
- * enough and stops at the top; left as it was, noticed in issue 14).
+ * direction. A lobe of 0.5 - 2 texels of level 0 is read at level 0; until
+ * session 19 it was read at the coarsest level, the map's mean (the loop
+ * found no level fine enough and stopped at the top): on the 512 x 256
+ * probes (0.7 deg texels) that was every one-lamp lobe of about the lamp's
+ * own width (1.2 deg).
  */
 static void lobe_convolve(const struct env_map *env, struct vec3 c, double sigma, double rgb[3])
 {
 	rgb[0] = rgb[1] = rgb[2] = 0;
-	size_t l = 0;
-	if (2 * VT_PI / (double)env->level[0].height > sigma)
-		while (l + 1 < env->n_levels && 2 * VT_PI / (double)env->level[l].height > sigma)
-			l++;
-	else
-		while (l + 1 < env->n_levels && 2 * VT_PI / (double)env->level[l + 1].height <= sigma)
-			l++; /* texel pi / h <= sigma / 2 */
+	size_t l = 0; /* a lobe under 2 texels of level 0: level 0, the finest there is */
+	while (l + 1 < env->n_levels && 2 * VT_PI / (double)env->level[l + 1].height <= sigma)
+		l++; /* texel pi / h <= sigma / 2 */
 	const struct vt_image *im = &env->level[l];
 	size_t W = im->width, H = im->height;
 	double dv = VT_PI / (double)H, du = 2 * VT_PI / (double)W;

@@ -127,7 +127,7 @@ static void mirror_term(const struct shade_ctx *s, size_t x, size_t y, const str
 		struct vec3 na, nb;
 		long dx = k == 0, dy = k == 1;
 		if (hit_normal(s, (long)x + dx, (long)y + dy, &na) && hit_normal(s, (long)x - dx, (long)y - dy, &nb)) {
-			double g = v3_len(v3_sub(na, nb)); /* twice the normal's step; the reflection's: 2 g / 2 */
+			double g = v3_len(v3_sub(na, nb)); /* the normal's change over two pixels: the reflection's over one */
 			var += g * g / 12;
 			nn++;
 		}

@@ -759,6 +759,37 @@ static void test_relight_lobe_unseen_peak(void)
 	}
 }
 
+/*
+ * rlobe_eval of a lobe 1 - 2 texels of the map wide reads the map near its
+ * centre (level 0), not the map's mean: a map dark but for a bright patch
+ * of 5 x 5 texels, a lobe of 1.5 texels at its middle sees most of the
+ * patch's light (relight_lobe.c lobe_convolve; it read the top level before).
+ */
+static void test_relight_lobe_narrow(void)
+{
+	struct vt_image img;
+	struct env_map em;
+	enum { MW = 256, MH = 128 };
+	CHECK_OK(img_alloc(&img, MW, MH, 3, NULL));
+	for (int y = 62; y < 67; y++)
+		for (int x = 126; x < 131; x++)
+			for (int c = 0; c < 3; c++)
+				img_px(&img, (size_t)x, (size_t)y)[c] = 10;
+	CHECK_OK(env_init(&em, &img, NULL));
+	img_free(&img);
+	double texel = VT_PI / MH, pol = 64.5 * texel, az = 128.5 * 2 * VT_PI / MW - VT_PI, rgb[3];
+	struct mat3 id = m3_rot_z(0);
+	for (double w = 0.6; w < 2.01; w += 0.7) {
+		float lobe[RLOBE_CHANNELS] = { 1, (float)(sin(pol) * cos(az)), (float)(sin(pol) * sin(az)), (float)cos(pol),
+					       (float)(w * texel), 1, 1, 1 };
+		rlobe_eval(lobe, &em, &id, rgb);
+		printf("  a lobe %.1f texels wide on a 5 x 5 patch of 10: %.3f (the map's mean %.4f)\n", w, rgb[1],
+		       10.0 * 25 / (MW * MH));
+		CHECK(rgb[1] > 5);
+	}
+	env_free(&em);
+}
+
 static void test_relight_lobe(void)
 {
 	enum { NJ = 44 };
@@ -2130,6 +2161,7 @@ int main(int argc, char **argv)
 	RUN(test_relight);
 	RUN(test_relight_diffuse_plate);
 	RUN(test_relight_tent_order);
+	RUN(test_relight_lobe_narrow);
 	RUN(test_relight_lobe);
 	RUN(test_relight_lobe_unseen_peak);
 	RUN(test_relight_spike_over_base);
