@@ -31,10 +31,10 @@ sh tests/integration/render_spool.sh --out "$S" --positions 2 --cameras "0 1 4" 
     --cache "$W/cache" --captures-only > "$W/spool.log" 2>&1 || { bad spool "$(tail -n 3 "$W/spool.log")"; exit 1; }
 cp -a "$S" "$W/pool"
 
-# the list: 6 alpha, then 3 envmatte (cameras 0 and 4 sweep) + 6 pca... per the capture sets
+# the list: 6 alpha, then 6 envmatte (the demo plan's cameras all sweep) + 6 pca, per the capture sets
 "$B/scanfit" jobs "$S" > "$W/jobs.txt" 2>&1 || bad jobs_runs "$(head -n 2 "$W/jobs.txt")"
 n0=$("$B/scanfit" jobs "$S" --phase 0 | wc -l) n1=$("$B/scanfit" jobs "$S" --phase 1 | wc -l)
-[ "$n0" = 6 ] && [ "$n1" = 10 ] && [ "$(tail -n 1 "$W/jobs.txt")" = hull ] &&
+[ "$n0" = 6 ] && [ "$n1" = 12 ] && [ "$(tail -n 1 "$W/jobs.txt")" = hull ] &&
     [ "$(head -n 1 "$W/jobs.txt")" = "alpha p000 c0" ] && ok list_in_phases ||
     bad list_in_phases "$n0 alpha, $n1 after, last '$(tail -n 1 "$W/jobs.txt")'"
 "$B/scanfit" jobs "$S" --json | head -n 1 | jq -e '.stage == "alpha" and .position == 0 and .camera == 0 and
@@ -98,7 +98,7 @@ while off + 24 <= len(data):
 print(n if off == len(data) else -1)
 EOF
 )
-[ "$nrec" = 16 ] && ok one_record_per_job || bad one_record_per_job "$nrec records"
+[ "$nrec" = 18 ] && ok one_record_per_job || bad one_record_per_job "$nrec records"
 
 # the local pool on a copy: the same files
 args=""
@@ -112,7 +112,7 @@ done
 cmp -s "$S/model/hull.bin" "$W/pool/model/hull.bin" || { diff=1; bad identical_hull "differs from scanrender hull's"; }
 [ $diff = 0 ] && [ $nf -ge 20 ] && ok identical_to_pool || bad identical_to_pool "$nf files compared"
 
-"$B/scanfit" complete "$S" > /dev/null && jq -e '.jobs_done == 16 and .jobs_failed == 0' "$S/model/complete.json" > /dev/null &&
+"$B/scanfit" complete "$S" > /dev/null && jq -e '.jobs_done == 18 and .jobs_failed == 0' "$S/model/complete.json" > /dev/null &&
     ok complete || bad complete "$(cat "$S/model/complete.json" 2>&1)"
 rm "$S/model/hull.bin"
 out=$("$B/scanfit" complete "$S" 2>&1) && bad complete_refused "$out" ||

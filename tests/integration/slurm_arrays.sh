@@ -53,9 +53,9 @@ scontrol show job -o "$h" | grep -q "Dependency=afterany:${a}_\*" && ok hull_aft
     bad hull_after_alpha "$(scontrol show job -o "$h" | grep -o 'Dependency=[^ ]*')"
 sl_wait_jobs 150 "$a" "$b" "$h" "$c" && ok arrays_finish || bad arrays_finish "$(squeue -h)"
 states=$(for j in "$a" "$b" "$h" "$c"; do scontrol show job -o "$j"; done | grep -o 'JobState=[A-Z]*' | sort | uniq -c | tr -s ' ')
-[ "$(echo "$states" | tr -d '\n')" = " 18 JobState=COMPLETED" ] && ok every_task_completed || bad every_task_completed "$states"
+[ "$(echo "$states" | tr -d '\n')" = " 20 JobState=COMPLETED" ] && ok every_task_completed || bad every_task_completed "$states"
 nlog=$(ls "$S/slurm/logs" | grep -c '^vt-fit[01]-[0-9]*_[0-9]*\.log$')
-[ "$nlog" = 16 ] && grep -q "^alpha: " "$S/slurm/logs/vt-fit0-${a}_0.log" && ok log_per_task || bad log_per_task "$nlog task logs"
+[ "$nlog" = 18 ] && grep -q "^alpha: " "$S/slurm/logs/vt-fit0-${a}_0.log" && ok log_per_task || bad log_per_task "$nlog task logs"
 
 diff=0 nf=0
 for f in $(cd "$W/pool/fit" && find . -name '*.exr' -o -name '*.bin' | sort); do
@@ -63,7 +63,7 @@ for f in $(cd "$W/pool/fit" && find . -name '*.exr' -o -name '*.bin' | sort); do
 done
 [ $diff = 0 ] && [ $nf -ge 20 ] && ok fits_identical_to_local_pool || bad fits_identical_to_local_pool "$nf files"
 cmp -s "$S/model/hull.bin" "$W/pool/model/hull.bin" && ok hull_identical || bad hull_identical "model/hull.bin differs"
-jq -e '.jobs_done == 16 and .jobs_failed == 0' "$S/model/complete.json" > /dev/null && ok model_complete ||
+jq -e '.jobs_done == 18 and .jobs_failed == 0' "$S/model/complete.json" > /dev/null && ok model_complete ||
     bad model_complete "$(cat "$S/model/complete.json" 2>&1)"
 # every result recorded by a Slurm task, its id named
 n=$(python3 - "$S/jobs.journal" <<'EOF'
@@ -76,7 +76,7 @@ while off + 24 <= len(data):
 print(n)
 EOF
 )
-[ "$n" = 16 ] && ok journal_records_slurm_tasks || bad journal_records_slurm_tasks "$n of 16"
+[ "$n" = 18 ] && ok journal_records_slurm_tasks || bad journal_records_slurm_tasks "$n of 18"
 # again: nothing left to fit; only the complete job is submitted
 out=$(sh etc/slurm/fit.sbatch "$S" --bin "$B2" 2>&1)
 echo "$out" | grep -q '^alpha=- after=- hull=- complete=[0-9]*$' && ok resubmit_nothing_left || bad resubmit_nothing_left "$out"
