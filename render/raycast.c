@@ -15,8 +15,51 @@ struct ray_grid {
 	uint32_t *idx;          /* point indices */
 	double *pd;             /* per point: p[3], n[3], radius^2 as doubles (GRID_PD apart): what
 				 * ray_cast tests, converted once, not at each of a ray's ~200 disk tests */
+	uint8_t *far;           /* per cell: its Chebyshev distance in cells to the nearest cell
+				 * holding a disk (0: it holds one), at most GRID_FAR (grid_far) */
 };
 #define GRID_PD 8
+#define GRID_FAR 32
+
+/*
+ * g->far from the cells' lists: a cell at distance r > 0 is one the cube of
+ * radius r - 1 around it leaves empty of disks, and ray_cast crosses that
+ * cube in one step. Why: a frame's centre ray walked 41 cells to its hit, 4
+ * of them holding a disk (beer demo scan, bench_frame), and the empty ones
+ * were most of the cast. Made by dilating the non-empty cells one cell (the
+ * 3 x 3 x 3 cube, separably) GRID_FAR times.
+ */
+static int grid_far(struct ray_grid *g, size_t n_cells)
+{
+	uint8_t *in = malloc(n_cells), *tmp = malloc(n_cells);
+	g->far = malloc(n_cells);
+	if (!in || !tmp || !g->far) {
+		free(in);
+		free(tmp);
+		return -ENOMEM;
+	}
+	size_t st[3] = { 1, g->dim[0], g->dim[0] * g->dim[1] };
+	for (size_t c = 0; c < n_cells; c++) {
+		in[c] = g->start[c + 1] > g->start[c];
+		g->far[c] = in[c] ? 0 : GRID_FAR;
+	}
+	for (int r = 1; r < GRID_FAR; r++) {
+		/* in: the cells within r - 1 of a disk's; dilated by one cell along each axis in turn */
+		for (int k = 0; k < 3; k++) {
+			memcpy(tmp, in, n_cells);
+			for (size_t c = 0; c < n_cells; c++) {
+				size_t x = c / st[k] % g->dim[k];
+				in[c] = tmp[c] | (x > 0 && tmp[c - st[k]]) | (x + 1 < g->dim[k] && tmp[c + st[k]]);
+			}
+		}
+		for (size_t c = 0; c < n_cells; c++)
+			if (in[c] && g->far[c] == GRID_FAR)
+				g->far[c] = (uint8_t)r;
+	}
+	free(in);
+	free(tmp);
+	return 0;
+}
 
 void ray_grid_free(struct ray_grid *g)
 {
@@ -25,6 +68,7 @@ void ray_grid_free(struct ray_grid *g)
 	free(g->start);
 	free(g->idx);
 	free(g->pd);
+	free(g->far);
 	free(g);
 }
 
@@ -91,10 +135,45 @@ int ray_grid_build(const struct hull *h, struct ray_grid **out)
 			g->start[0] = 0;
 		}
 	}
+	if (grid_far(g, n_cells)) {
+		ray_grid_free(g);
+		return -ENOMEM;
+	}
 	*out = g;
 	return 0;
 }
 
+
+/*
+ * The cell of the ray o + t dd at t (just past it) into c, clamped to the
+ * grid, and the DDA's steps from there: the ray's next cell face per axis
+ * (tnext) and the t between faces (tdelta).
+ */
+static void seat(const struct ray_grid *g, const double oo[3], const double dd[3], double t, long c[3],
+		 long step[3], double tnext[3], double tdelta[3])
+{
+	for (int k = 0; k < 3; k++) {
+		double x = (oo[k] + (t + 1e-9) * dd[k] - g->bmin[k]) / g->cell;
+		c[k] = (long)floor(x);
+		if (c[k] < 0)
+			c[k] = 0;
+		if (c[k] >= (long)g->dim[k])
+			c[k] = (long)g->dim[k] - 1;
+		if (dd[k] > 0) {
+			step[k] = 1;
+			tnext[k] = (g->bmin[k] + (double)(c[k] + 1) * g->cell - oo[k]) / dd[k];
+			tdelta[k] = g->cell / dd[k];
+		} else if (dd[k] < 0) {
+			step[k] = -1;
+			tnext[k] = (g->bmin[k] + (double)c[k] * g->cell - oo[k]) / dd[k];
+			tdelta[k] = -g->cell / dd[k];
+		} else {
+			step[k] = 0;
+			tnext[k] = 1e30;
+			tdelta[k] = 1e30;
+		}
+	}
+}
 
 bool ray_cast(const struct hull *h, const struct ray_grid *g, struct vec3 o, struct vec3 d,
 	      struct ray_hit *out)
@@ -120,33 +199,32 @@ bool ray_cast(const struct hull *h, const struct ray_grid *g, struct vec3 o, str
 		return false;
 	long c[3], step[3];
 	double tnext[3], tdelta[3];
-	for (int k = 0; k < 3; k++) {
-		double x = (oo[k] + (t0 + 1e-9) * dd[k] - g->bmin[k]) / g->cell;
-		c[k] = (long)floor(x);
-		if (c[k] < 0)
-			c[k] = 0;
-		if (c[k] >= (long)g->dim[k])
-			c[k] = (long)g->dim[k] - 1;
-		if (dd[k] > 0) {
-			step[k] = 1;
-			tnext[k] = (g->bmin[k] + (double)(c[k] + 1) * g->cell - oo[k]) / dd[k];
-			tdelta[k] = g->cell / dd[k];
-		} else if (dd[k] < 0) {
-			step[k] = -1;
-			tnext[k] = (g->bmin[k] + (double)c[k] * g->cell - oo[k]) / dd[k];
-			tdelta[k] = -g->cell / dd[k];
-		} else {
-			step[k] = 0;
-			tnext[k] = 1e30;
-			tdelta[k] = 1e30;
-		}
-	}
+	seat(g, oo, dd, t0, c, step, tnext, tdelta);
 	double best = 1e30;
 	size_t best_i = 0;
 	double ht[MAX_HITS];
 	size_t hi_[MAX_HITS], nh = 0;
+	bool jumped = false;
 	for (;;) {
 		size_t ci = ((size_t)c[2] * g->dim[1] + (size_t)c[1]) * g->dim[0] + (size_t)c[0];
+		int far = g->far[ci];
+		if (far >= 2 && !jumped) {
+			/* no disk within far - 1 cells of this one: on to where the ray leaves that cube */
+			double tj = 1e30;
+			for (int k = 0; k < 3; k++)
+				if (step[k]) {
+					long face = step[k] > 0 ? c[k] + far : c[k] - far + 1;
+					double tk = (g->bmin[k] + (double)face * g->cell - oo[k]) / dd[k];
+					tj = tk < tj ? tk : tj;
+				}
+			if (best <= tj || tj > t1)
+				break;
+			seat(g, oo, dd, tj, c, step, tnext, tdelta);
+			/* an ordinary step next: a seat rounded back into the cube still moves on */
+			jumped = true;
+			continue;
+		}
+		jumped = false;
 		for (size_t s = g->start[ci]; s < g->start[ci + 1]; s++) {
 			const double *pd = g->pd + GRID_PD * (size_t)g->idx[s];
 			struct vec3 nn = v3(pd[3], pd[4], pd[5]);

@@ -533,10 +533,9 @@ static double none_lookup(const double *g, struct vec3 u, int k)
  * texel) out are in some light's cell; else its light is partly the
  * monitors' (the matte term) or unsampled, and eq. 6 stays.
  */
-static bool lobe_in_cells(const struct relight_cells *c, const struct vt_image *cl, const struct mat3 *to_lab,
-			  const float *lobe)
+static bool lobe_in_cells(const struct relight_job *c, const struct mat3 *to_lab, const float *lobe)
 {
-	if (!c->cell || c->w != cl->width || c->h != cl->height)
+	if (!c->cell || c->w != c->map_w || c->h != c->map_h)
 		return false;
 	struct vec3 u = m3_apply(to_lab, v3(lobe[1], lobe[2], lobe[3]));
 	struct vec3 a = fabs(u.z) < 0.9 ? v3(0, 0, 1) : v3(1, 0, 0);
@@ -556,17 +555,21 @@ static bool lobe_in_cells(const struct relight_cells *c, const struct vt_image *
 	return true;
 }
 
-int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
-		 const struct env_map *env, double render_tt_deg, unsigned flags,
-		 struct relight_cells *cache, const struct vt_image *smooth, struct vt_image *out,
-		 struct vt_err *err)
+void relight_job_free(struct relight_job *j)
 {
-	double *w;
-	struct relight_cells local = { 0 };
-	struct relight_cells *c = cache ? cache : &local;
+	free(j->wt);
+	free(j->cell);
+	memset(j, 0, sizeof(*j));
+}
+
+int relight_view_begin(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+		       const struct env_map *env, double render_tt_deg, unsigned flags,
+		       struct relight_cells *c, const struct vt_image *smooth, struct relight_job *j,
+		       struct vt_err *err)
+{
 	int rc;
 
-	memset(out, 0, sizeof(*out));
+	memset(j, 0, sizeof(*j));
 	if (!pca->n_images)
 		return vt_errf(err, -VT_EMISSING, "relight: the PCA model holds no image");
 	if (smooth && (smooth->width != pca->width || smooth->height != pca->height ||
@@ -574,13 +577,15 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 		return vt_errf(err, -VT_ERANGE, "relight: the smoothness image is %zux%zux%zu, the light images "
 			       "%ux%u (x %d)", smooth->width, smooth->height, smooth->channels, pca->width,
 			       pca->height, RELIGHT_SMOOTH_CHANNELS);
-	w = calloc(3 * (size_t)pca->n_images + 3 * LT_W * LT_H, sizeof(double));
-	if (!w)
+	j->wt = calloc(3 * (size_t)pca->n_images + 3 * LT_W * LT_H, sizeof(double));
+	if (!j->wt)
 		return -ENOMEM;
-	double *g = w + 3 * (size_t)pca->n_images;
-	rc = relight_weights_cached(rig, pca, view_tt_deg, env, render_tt_deg, flags, c, w, err);
-	if (!rc)
-		rc = pca_relight(pca, w, out, err);
+	j->pca = pca;
+	j->env = env;
+	j->smooth = smooth;
+	j->to_lab = m3_rot_z((render_tt_deg - view_tt_deg) * DEG);
+	double *g = j->wt + 3 * (size_t)pca->n_images;
+	rc = relight_weights_cached(rig, pca, view_tt_deg, env, render_tt_deg, flags, c, j->wt, err);
 	if (!rc && smooth && (!c->none_g || c->none_env != env->id || !env->id)) {
 		free(c->none_g);
 		c->none_g = malloc(3 * LT_W * LT_H * sizeof(double));
@@ -591,17 +596,40 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 		c->none_env = env->id;
 	}
 	if (!rc && smooth) {
-		struct mat3 to_lab = m3_rot_z((render_tt_deg - view_tt_deg) * DEG);
 		memcpy(g, c->none_g, 3 * LT_W * LT_H * sizeof(double));
 		const struct vt_image *cl = cell_map(env, c);
+		j->map_w = cl->width;
+		j->map_h = cl->height;
+		j->w = c->w;
+		j->h = c->h;
+		if (c->cell) {
+			j->cell = malloc(c->w * c->h * sizeof(int32_t));
+			if (!j->cell)
+				rc = -ENOMEM;
+			else
+				memcpy(j->cell, c->cell, c->w * c->h * sizeof(int32_t));
+		}
+	}
+	if (rc)
+		relight_job_free(j);
+	return rc;
+}
+
+int relight_view_finish(struct relight_job *j, struct vt_image *out, struct vt_err *err)
+{
+	const struct pca_model *pca = j->pca;
+	const struct vt_image *smooth = j->smooth;
+	const double *w = j->wt, *g = j->wt + 3 * (size_t)pca->n_images;
+	int rc = pca_relight(pca, w, out, err);
+	if (!rc && smooth) {
 		for (size_t i = 0; i < out->width * out->height; i++) {
 			const float *sp = smooth->data + RELIGHT_SMOOTH_CHANNELS * i;
 			const float *lobe = sp + RELIGHT_LOBE_CHANNEL;
 			double lob[3];
-			bool use_lobe = lobe[0] > 0 && lobe_in_cells(c, cl, &to_lab, lobe);
+			bool use_lobe = lobe[0] > 0 && lobe_in_cells(j, &j->to_lab, lobe);
 			long sj = (long)sp[RELIGHT_SPIKE_CHANNEL] - 1;
 			if (use_lobe)
-				rlobe_eval(lobe, env, &to_lab, lob);
+				rlobe_eval(lobe, j->env, &j->to_lab, lob);
 			for (int k = 0; k < 3 && use_lobe; k++) {
 				float *o = &out->data[3 * i + (size_t)k];
 				if (sj >= 0 && (size_t)sj < pca->n_images) /* a highlight over eq. 6's base */
@@ -615,7 +643,7 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 			for (int k = 0; k < 3; k++) {
 				struct vec3 b = v3(sp[1 + 3 * k], sp[2 + 3 * k], sp[3 + 3 * k]);
 				double len = v3_len(b);
-				double lam = len > 0 ? len * none_lookup(g, m3_apply(&to_lab, v3_scale(b, 1 / len)), k) : 0;
+				double lam = len > 0 ? len * none_lookup(g, m3_apply(&j->to_lab, v3_scale(b, 1 / len)), k) : 0;
 				float *o = &out->data[3 * i + (size_t)k];
 				*o = (float)((1 - sp[0]) * *o + sp[0] * lam);
 			}
@@ -623,8 +651,23 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 	}
 	if (rc)
 		img_free(out);
+	relight_job_free(j);
+	return rc;
+}
+
+int relight_view(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+		 const struct env_map *env, double render_tt_deg, unsigned flags,
+		 struct relight_cells *cache, const struct vt_image *smooth, struct vt_image *out,
+		 struct vt_err *err)
+{
+	struct relight_cells local = { 0 };
+	struct relight_job j;
+	memset(out, 0, sizeof(*out));
+	int rc = relight_view_begin(rig, pca, view_tt_deg, env, render_tt_deg, flags, cache ? cache : &local, smooth,
+				    &j, err);
+	if (!rc)
+		rc = relight_view_finish(&j, out, err);
 	relight_cells_free(&local);
-	free(w);
 	return rc;
 }
 

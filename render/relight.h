@@ -170,6 +170,32 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 		 struct vt_err *err);
 
 /*
+ * relight_view in two parts, so that views can be relit in parallel over
+ * one cache: relight_view_begin reads and updates the cache (c, not NULL:
+ * the cells, the weights, the map's Lambertian table) and copies into j
+ * what the rest reads of it; relight_view_finish then needs neither the
+ * cache nor a lock (the PCA reconstruction and the per-pixel Lambertian
+ * blend, most of the time; render/shade_point.c lazy_relit) and frees j.
+ * The same numbers as relight_view. j is empty after an error of either.
+ */
+struct relight_job {
+	const struct pca_model *pca;
+	const struct env_map *env;
+	const struct vt_image *smooth;
+	struct mat3 to_lab;     /* capture frame to lab at the render's turntable angle */
+	double *wt;             /* the weights (3 per image), then the map's Lambertian table */
+	int32_t *cell;          /* w x h: the cells' copy (NULL: none) */
+	size_t w, h, map_w, map_h;
+};
+
+int relight_view_begin(const struct rig *rig, const struct pca_model *pca, double view_tt_deg,
+		       const struct env_map *env, double render_tt_deg, unsigned flags,
+		       struct relight_cells *c, const struct vt_image *smooth, struct relight_job *j,
+		       struct vt_err *err);
+int relight_view_finish(struct relight_job *j, struct vt_image *out, struct vt_err *err);
+void relight_job_free(struct relight_job *j);
+
+/*
  * Whether each pixel is diffuse, as the weight g of its Lambertian model
  * (relight_view), and that model (W x H x RELIGHT_SMOOTH_CHANNELS into out,
  * allocated here; channels RELIGHT_LOBE_CHANNEL.. the pixel's lobe,

@@ -656,6 +656,7 @@ static int prepare_relit(struct rnd_model *m, const struct env_map *env, double 
 	lz->env = env;
 	lz->tt_deg = tt_deg;
 	pthread_mutex_init(&lz->mu, NULL);
+	pthread_cond_init(&lz->done, NULL);
 	atomic_init(&lz->rc, 0);
 	return 0;
 }
@@ -666,6 +667,7 @@ static void relit_lazy_free(struct rnd_relit_lazy *lz)
 		return;
 	free((void *)lz->ready);
 	pthread_mutex_destroy(&lz->mu);
+	pthread_cond_destroy(&lz->done);
 	lz->ready = NULL;
 }
 

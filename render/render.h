@@ -236,6 +236,15 @@
  * alpha and C' lookups 15 %, the final pass and the map past the object
  * 7.5 %, the lazy relighting 6 % (12 % of a frame whose map is new; it runs
  * under one mutex, so one thread relights while the other may wait).
+ * Session 20 (exact changes, the frames bit-identical): the hull rays cross
+ * empty cells a cube at a time (raycast.c; a centre ray walked 41 cells,
+ * 4 of them holding a disk) and the views are relit in parallel (the cache's
+ * part of relight_view under the lock, the PCA reconstruction outside it).
+ * Where a frame's CPU goes (perf with frame pointers, bench_frame --repeat
+ * 8, the frame's loops only, both rows): C'' 50 % (lobes classified 19 %,
+ * through the map 13 %, slot blending 14 %, lobe frames 4 %), the hull rays
+ * 12.5 % and depth_refine 11 %, the view selection with alpha and C'
+ * lookups 12 %, the map past the object 5 %, the relighting 3 %.
  */
 #ifndef VT_RENDER_H
 #define VT_RENDER_H

@@ -39,8 +39,10 @@ struct rnd_relit_lazy {
 	const struct env_map *env;
 	double tt_deg;
 	unsigned flags;
-	_Atomic unsigned char *ready;  /* n_views: the view's relit image is current */
-	pthread_mutex_t mu;            /* held while relighting (m->relit_cells) */
+	_Atomic unsigned char *ready;  /* n_views: 1 the view's relit image is current, 0 not yet, 2
+					* being relit (shade_point.c lazy_relit) */
+	pthread_mutex_t mu;            /* held while m->relit_cells is read or changed */
+	pthread_cond_t done;           /* a view relit (those waiting for it go on) */
 	_Atomic int rc;
 	char msg[256];                 /* the first failure's message */
 };

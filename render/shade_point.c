@@ -43,24 +43,46 @@ static struct relight_cells *angle_cells(struct rnd_model *m, double tt)
 	return c;
 }
 
-/* The relit image of view v for the frame's map (empty when v has no PCA or it failed). */
+/*
+ * The relit image of view v for the frame's map (empty when v has no PCA or
+ * it failed). The cache's part (the cells, the weights: relight_view_begin)
+ * runs under lz->mu; the rest, most of the time, outside it, so the threads
+ * relight different views at once (one lock around all of it made a thread
+ * wait while the other relit, at the start of every frame whose map is
+ * new). ready[v]: 0 to be relit, RELIT_BUSY a thread is at it (the others
+ * wait for lz->done), 1 ready.
+ */
+#define RELIT_BUSY 2
 static const struct vt_image *lazy_relit(struct rnd_relit_lazy *lz, size_t v)
 {
 	struct rnd_view *vw = &lz->m->view[v];
-	if (atomic_load_explicit(&lz->ready[v], memory_order_acquire))
+	if (atomic_load_explicit(&lz->ready[v], memory_order_acquire) == 1)
 		return &vw->relit;
 	pthread_mutex_lock(&lz->mu);
-	if (!atomic_load_explicit(&lz->ready[v], memory_order_relaxed)) {
-		struct vt_err e = { "" };
-		struct relight_cells *c = angle_cells(lz->m, vw->turntable_deg);
-		int rc = relight_view(&lz->m->rig, &vw->pca, vw->turntable_deg, lz->env, lz->tt_deg, lz->flags,
-				      c, lz->m->no_extrapolation ? NULL : &vw->smooth, &vw->relit, &e);
-		swap_map_tables(c, &lz->m->relit_cells[lz->m->n_relit_cells - 1]);
-		int zero = 0;
-		if (rc && atomic_compare_exchange_strong(&lz->rc, &zero, rc))
-			snprintf(lz->msg, sizeof(lz->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);
-		atomic_store_explicit(&lz->ready[v], 1, memory_order_release);
+	unsigned char st;
+	while ((st = atomic_load_explicit(&lz->ready[v], memory_order_relaxed)) == RELIT_BUSY)
+		pthread_cond_wait(&lz->done, &lz->mu);
+	if (st == 1) {
+		pthread_mutex_unlock(&lz->mu);
+		return &vw->relit;
 	}
+	atomic_store_explicit(&lz->ready[v], RELIT_BUSY, memory_order_relaxed);
+	struct vt_err e = { "" };
+	struct relight_job j;
+	struct relight_cells *c = angle_cells(lz->m, vw->turntable_deg);
+	memset(&vw->relit, 0, sizeof(vw->relit));
+	int rc = relight_view_begin(&lz->m->rig, &vw->pca, vw->turntable_deg, lz->env, lz->tt_deg, lz->flags, c,
+				    lz->m->no_extrapolation ? NULL : &vw->smooth, &j, &e);
+	swap_map_tables(c, &lz->m->relit_cells[lz->m->n_relit_cells - 1]);
+	pthread_mutex_unlock(&lz->mu);
+	if (!rc)
+		rc = relight_view_finish(&j, &vw->relit, &e);
+	int zero = 0;
+	if (rc && atomic_compare_exchange_strong(&lz->rc, &zero, rc))
+		snprintf(lz->msg, sizeof(lz->msg), "viewpoint p%03d c%d: %s", vw->pos, vw->camera, e.msg);
+	pthread_mutex_lock(&lz->mu);
+	atomic_store_explicit(&lz->ready[v], 1, memory_order_release);
+	pthread_cond_broadcast(&lz->done);
 	pthread_mutex_unlock(&lz->mu);
 	return &vw->relit;
 }

@@ -1116,7 +1116,7 @@ static struct rig_camera novel_cam(size_t w, size_t h)
 static void test_relit_cells_kept(void)
 {
 	struct rig_camera cam = novel_cam(96, 72);
-	struct vt_image out[4] = { { 0 } }, img;
+	struct vt_image out[6] = { { 0 } }, img;
 	struct env_map e[2];
 	struct rnd_opts o;
 	struct rnd_stats st;
@@ -1146,7 +1146,21 @@ static void test_relit_cells_kept(void)
 		same3 += out[3].data[i] == out[1].data[i];
 	}
 	CHECK(n > 0 && same2 == n && same3 == n && same1 < n);
-	for (int k = 0; k < 4; k++)
+	/*
+	 * The relit images made by several threads at once (shade_point.c
+	 * lazy_relit: the cache's part under the lock, the rest outside it) are
+	 * those of one thread: each map new to the render, so relit afresh.
+	 */
+	size_t par0 = 0, par1 = 0;
+	o.threads = 4;
+	for (int k = 0; k < 2; k++) {
+		CHECK_OK(rnd_render(&model, &e[k], &cam, 0, &o, &out[4 + k], NULL, &st, &err));
+		for (size_t i = 0; out[4 + k].data && out[k].data && i < n; i++)
+			*(k ? &par1 : &par0) += out[4 + k].data[i] == out[k].data[i];
+	}
+	printf("  %zu values: 4 threads against 1 alike, map 0 %zu, map 1 %zu\n", n, par0, par1);
+	CHECK(par0 == n && par1 == n);
+	for (int k = 0; k < 6; k++)
 		img_free(&out[k]);
 	env_free(&e[0]);
 	env_free(&e[1]);
@@ -2148,6 +2162,61 @@ static void test_depth_refine_diffuse(void)
 	}
 }
 
+/*
+ * ray_cast's walk of the grid (raycast.c: empty cells crossed a cube at a
+ * time) against every disk tested: rays from all around the hull, aimed at
+ * its disks and at points of its box, must meet the nearest front-facing disk along them (or
+ * none when no disk is met).
+ */
+static void test_ray_cast_nearest(void)
+{
+	const struct hull *h = &model.hull;
+	double c[3], r = 0;
+	for (int k = 0; k < 3; k++) {
+		c[k] = 0.5 * (h->bmin[k] + h->bmax[k]);
+		r = fmax(r, h->bmax[k] - h->bmin[k]);
+	}
+	uint32_t seed = 12345;
+	size_t n = 0, met = 0, bad = 0;
+	for (int i = 0; i < 400; i++) {
+		double u[6];
+		for (int k = 0; k < 6; k++) {
+			seed = seed * 1664525u + 1013904223u;
+			u[k] = (double)(seed >> 8) / (double)(1u << 24);
+		}
+		double z = 2 * u[0] - 1, a = 2 * VT_PI * u[1], s = sqrt(fmax(0, 1 - z * z));
+		struct vec3 o = v3(c[0] + 2 * r * s * cos(a), c[1] + 2 * r * s * sin(a), c[2] + 2 * r * z);
+		/* half the rays at a disk's centre (most meet the hull), half at any point of its box */
+		const struct hull_point *tp = &h->pt[(size_t)(u[3] * (double)h->n_points) % h->n_points];
+		struct vec3 q = i % 2 ? v3(tp->p[0], tp->p[1], tp->p[2])
+				      : v3(h->bmin[0] + u[3] * (h->bmax[0] - h->bmin[0]),
+					   h->bmin[1] + u[4] * (h->bmax[1] - h->bmin[1]),
+					   h->bmin[2] + u[5] * (h->bmax[2] - h->bmin[2]));
+		struct vec3 d = v3_norm(v3_sub(q, o));
+		double best = INFINITY;
+		size_t bi = 0;
+		for (size_t j = 0; j < h->n_points; j++) {
+			const struct hull_point *pt = &h->pt[j];
+			struct vec3 pp = v3(pt->p[0], pt->p[1], pt->p[2]), nn = v3(pt->n[0], pt->n[1], pt->n[2]);
+			double den = v3_dot(d, nn);
+			if (den > -1e-3)
+				continue;
+			double t = v3_dot(v3_sub(pp, o), nn) / den;
+			struct vec3 e = v3_sub(v3_madd(o, d, t), pp);
+			if (t > 0 && v3_dot(e, e) <= (double)pt->radius * pt->radius && t < best)
+				best = t, bi = j;
+		}
+		struct ray_hit hit;
+		bool got = ray_cast(h, model.grid, o, d, &hit);
+		n++;
+		met += got;
+		bad += got != isfinite(best) || (got && (hit.t != best || hit.point != bi));
+	}
+	printf("  %zu rays at the hull's box: %zu met a disk, %zu not the nearest disk along them\n", n, met, bad);
+	CHECK(met >= n / 2);
+	CHECK(bad == 0);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -2184,6 +2253,7 @@ int main(int argc, char **argv)
 	RUN(test_term_out);
 	RUN(test_terms_sum);
 	RUN(test_depth_refine_diffuse);
+	RUN(test_ray_cast_nearest);
 	rnd_model_free(&model);
 	env_free(&env);
 	return check_done();
