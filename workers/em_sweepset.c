@@ -118,3 +118,11 @@ out:
 		em_sweepset_free(ss);
 	return rc;
 }
+
+double em_sweepset_min_var(const struct em_sweepset *ss)
+{
+	double sp2 = INFINITY;
+	for (size_t k = 0; k < ss->n; k++)
+		sp2 = fmin(sp2, ss->sweep[k].sigma2);
+	return sp2;
+}

@@ -32,4 +32,7 @@ int em_sweepset_init(struct em_sweepset *ss, const struct ems_sweep *sw, size_t 
 		     double mon_w, double mon_h, struct vt_err *err);
 void em_sweepset_free(struct em_sweepset *ss);
 
+/* The narrowest sweep's variance (px^2): the sweeps resolve a lobe's size only well above it. */
+double em_sweepset_min_var(const struct em_sweepset *ss);
+
 #endif

@@ -8,6 +8,7 @@
 #include <string.h>
 
 #include "lib/kth.h"
+#include "workers/em_lobe.h"
 #include "workers/em_sizetest.h"
 #include "workers/em_start.h"
 
@@ -23,6 +24,7 @@
 /* one lobe leaving more than this of the energy unexplained: a hard pixel,
  * given the two-lobe starts with a broad remainder and 3 x max_iter */
 #define BROAD_REL 1e-3
+#define NOISE_SDS 3 /* standard deviations of a chi^2 the noise may leave */
 
 void em_opts_default(struct em_opts *o)
 {
@@ -125,18 +127,6 @@ bool em_near_edge(const double *x, int nl, double W, double H)
 	return false;
 }
 
-/* A plausible lobe during the search: finite, within the bounds of em_lobe_valid. */
-static bool lobe_ok(const double *x, double W, double H)
-{
-	for (int i = 0; i < EMS_LOBE_PARAMS; i++)
-		if (!isfinite(x[i]))
-			return false;
-	struct em_lobe l;
-	em_lobe_from_params(x, &l);
-	l.a[0] = l.a[1] = l.a[2] = fmin(x[0], EM_AMP_MAX) / 3;
-	return x[0] > 0 && em_lobe_valid(&l, W, H);
-}
-
 /* The sweeps that the lobes x (or the data) reach, dilated by two along each group. */
 static void active_problem(const struct em_sweepset *ss, struct em_work *w, const double *x,
 			   int nl, double noise, struct ems_problem *p)
@@ -212,7 +202,13 @@ static double refine(const struct em_sweepset *ss, const struct em_opts *o, stru
 		act.edge = edge;
 		if (act.n < (size_t)(EMS_LOBE_PARAMS * nl + 2))
 			act = full, act.edge = edge;
-		act.rss_tol = o->rss_tol * (w->weighted ? w->rss_unit : noise * noise);
+		/* weighted: one sample's variance, but never below the scatter the
+		 * samples show (noise, as without a variance): where the variance
+		 * leaves out what the data carry (the simulator's sampling, a model
+		 * error), LM polished the RSS by steps far below what the data
+		 * resolve (wine glass noisy: the stage's instructions 2.33e9 ->
+		 * 2.14e9, composite PSNR 29.96 -> 29.99 dB) */
+		act.rss_tol = o->rss_tol * (w->weighted ? fmax(w->rss_unit, noise * noise) : noise * noise);
 		if (ems_refine(w->solver, &act, nl, x, o->max_iter, &rss))
 			return INFINITY;
 		if (em_near_edge(x, nl, ss->mon_w, ss->mon_h) == edge)
@@ -322,24 +318,6 @@ static double far_noise2(const struct em_sweepset *ss, struct em_work *w, const 
 	double med = median_inplace(w->tmp, m);
 	double s = 1.4826 * med;
 	return s * s;
-}
-
-/* Clamp lobe parameters x into em_lobe_valid's geometric bounds; false if not finite. */
-static bool project_lobe(double *x, double W, double H)
-{
-	for (int i = 1; i < EMS_LOBE_PARAMS; i++)
-		if (!isfinite(x[i]))
-			return false;
-	struct em_lobe l;
-	em_lobe_from_params(x, &l);
-	double mu = EM_CENTRE_MARGIN * W, mv = EM_CENTRE_MARGIN * H;
-	double smax = EM_SIGMA_MAX_FRAC * fmax(W, H) * (1 - 1e-9);
-	l.u = fmin(fmax(l.u, -mu), W + mu);
-	l.v = fmin(fmax(l.v, -mv), H + mv);
-	l.sigma_major = fmin(fmax(l.sigma_major, EM_SIGMA_MIN * 1.001), smax);
-	l.sigma_minor = fmin(fmax(l.sigma_minor, EM_SIGMA_MIN * 1.001), l.sigma_major);
-	em_params_from_lobe(&l, 1, x);
-	return true;
 }
 
 /* One pixel's fit in progress (em_fit_pixel's steps share it). */
@@ -531,7 +509,7 @@ static bool fit_one_lobe(struct pixel_fit *pf)
 	pf->rss1 = INFINITY;
 	if (pf->ninit)
 		pf->rss1 = o->max_iter > 0 ? refine(ss, o, w, pf->x1, 1, pf->noise) : 0;
-	bool bad1 = !pf->ninit || !isfinite(pf->rss1) || !lobe_ok(pf->x1, ss->mon_w, ss->mon_h);
+	bool bad1 = !pf->ninit || !isfinite(pf->rss1) || !em_lobe_plausible(pf->x1, ss->mon_w, ss->mon_h);
 	if (bad1 || (o->max_iter > 0 && pf->rss1 > MESSY_REL * pf->yy)) {
 		/* no peak lobe, a lobe beyond the bounds, or a response that one peak
 		 * lobe explains badly (many narrow peaks: a rough surface seen
@@ -542,14 +520,14 @@ static bool fit_one_lobe(struct pixel_fit *pf)
 		if (moments_init(ss, w, xm)) {
 			memcpy(xr, xm, sizeof(xm));
 			double rm = o->max_iter > 0 ? refine(ss, o, w, xr, 1, pf->noise) : 0;
-			if (!isfinite(rm) || !lobe_ok(xr, ss->mon_w, ss->mon_h)) {
+			if (!isfinite(rm) || !em_lobe_plausible(xr, ss->mon_w, ss->mon_h)) {
 				struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w,
 							    ss->mon_h, false, 0 };
 				full.edge = em_near_edge(xm, 1, ss->mon_w, ss->mon_h);
 				memcpy(xr, xm, sizeof(xm));
 				rm = o->max_iter > 0 ? ems_rss(w->solver, &full, 1, xr) : 0;
 			}
-			if (lobe_ok(xr, ss->mon_w, ss->mon_h) && isfinite(rm) &&
+			if (em_lobe_plausible(xr, ss->mon_w, ss->mon_h) && isfinite(rm) &&
 			    (bad1 || rm < pf->rss1)) {
 				memcpy(pf->x1, xr, sizeof(xr));
 				pf->rss1 = rm;
@@ -578,8 +556,9 @@ static void residual_of(const struct pixel_fit *pf, const double *x)
 /*
  * Two-lobe start number `start` into cand (x1 and a second lobe): 0 the
  * closed form's other peaks, 1 the residual's peaks, 2 x1 split along its
- * major axis, 3 x1 and the moments of what it leaves, 4 the same from the
- * closed-form lobe before refinement. false if the start does not exist.
+ * major axis into two round lobes, 3 x1 and the moments of what it leaves,
+ * 4 the same from the closed-form lobe before refinement, 5 x1 split into
+ * its two halves along the major axis. false if the start does not exist.
  */
 static bool two_lobe_start(struct pixel_fit *pf, int start, double *cand)
 {
@@ -614,21 +593,16 @@ static bool two_lobe_start(struct pixel_fit *pf, int start, double *cand)
 		residual_of(pf, cand);
 		if (!em_moments_lobe(ss, w->pred, w->w, cand + EMS_LOBE_PARAMS))
 			return false;
-	} else { /* split along the major axis */
-		struct em_lobe l;
-		em_lobe_from_params(pf->x1, &l);
-		double a2 = l.sigma_major * l.sigma_major, b2 = l.sigma_minor * l.sigma_minor;
-		double d = sqrt(fmax(a2 - b2, 0.25 * a2));
-		double c = cos(l.theta), s = sin(l.theta);
-		struct em_lobe la = l, lb = l;
-		la.sigma_major = lb.sigma_major = l.sigma_minor;
-		if (a2 - b2 < 0.25 * a2)
-			la.sigma_minor = lb.sigma_minor = la.sigma_major = lb.sigma_major =
-				sqrt(0.75 * b2);
-		la.u += d * c, la.v += d * s;
-		lb.u -= d * c, lb.v -= d * s;
-		em_params_from_lobe(&la, 0.5 * pf->x1[0], cand);
-		em_params_from_lobe(&lb, 0.5 * pf->x1[0], cand + EMS_LOBE_PARAMS);
+	} else if (start == 5) {
+		/* a one-lobe fit of two sources is a lobe elongated along the line
+		 * through them, often a line itself (minor axis at the floor on the
+		 * demo's sparse sweeps); start 2's round points lose that shape,
+		 * and which basin LM then reaches changed with the sensor's noise
+		 * (wine glass (94,35): RSS 0.261 noisy against 0.165 noiseless, 1
+		 * lobe against 2; from this start 0.064 and 0.157) */
+		em_lobe_halves(pf->x1, cand);
+	} else {
+		em_lobe_split_round(pf->x1, cand);
 	}
 	return true;
 }
@@ -667,30 +641,50 @@ static int fit_two_lobes(struct pixel_fit *pf)
 		return nl;
 	w->n_try2++;
 	double best = INFINITY, cand[2 * EMS_LOBE_PARAMS];
-	static const int order[5] = { 1, 3, 4, 0, 2 };
+	/* with a variance the closed-form lobe's start (4) and x1's halves (5)
+	 * follow the residual's peaks: on a hard pixel the search does not stop
+	 * before the halves have run unless the noise explains the pair (below),
+	 * and a model error keeps every start above the noise, so with the
+	 * halves fourth starts 3 and 4 ran there on every such pixel */
+	static const int order[6] = { 1, 3, 4, 5, 0, 2 }, order_var[6] = { 1, 4, 5, 3, 0, 2 };
+	const int *ord = w->weighted ? order_var : order;
 	/* a response one lobe explains badly (thin glass, rough surfaces at
-	 * low resolution: a sharp lobe beside a broad remainder) gets the
-	 * starts with a broad remainder and more steps (12 parameters from
-	 * rough starts); the others the three classic starts as they were */
+	 * low resolution: a sharp lobe beside a broad remainder, or two
+	 * sources one elongated lobe spans) gets the starts with a broad
+	 * remainder, x1's halves and more steps (12 parameters from rough
+	 * starts); the others the three classic starts as they were */
 	bool hard = rss1 >= BROAD_REL * yy;
 	struct em_opts o2 = *o;
 	if (hard)
 		o2.max_iter = 3 * o->max_iter;
-	for (int si = 0; si < 5; si++) {
-		int start = order[si];
+	/* a start run only because the pair left more than the noise (the
+	 * margin below already cleared) checks for a better basin: max_iter
+	 * steps, not 3x */
+	bool cleared = false;
+	for (int si = 0; si < 6; si++) {
+		int start = ord[si];
 		if (start >= 3 && !hard)
 			continue;
 		if (!two_lobe_start(pf, start, cand))
 			continue;
-		double rss2 = refine(ss, &o2, w, cand, 2, pf->noise);
-		if (rss2 < best && lobe_ok(cand, ss->mon_w, ss->mon_h) &&
-		    lobe_ok(cand + EMS_LOBE_PARAMS, ss->mon_w, ss->mon_h)) {
+		double rss2 = refine(ss, cleared ? o : &o2, w, cand, 2, pf->noise);
+		if (rss2 < best && em_lobe_plausible(cand, ss->mon_w, ss->mon_h) &&
+		    em_lobe_plausible(cand + EMS_LOBE_PARAMS, ss->mon_w, ss->mon_h)) {
 			best = rss2;
 			memcpy(pf->x2, cand, sizeof(pf->x2));
 		}
-		/* a start that clearly earns its keep ends the search */
-		double s2e = fmax(best / (double)(valid - (size_t)p2), s2_far);
-		if (isfinite(best) && (rss1 - best) / s2e > 4 * (p2 - p1) * ln_n)
+		/* a start that clearly earns its keep ends the search; with a
+		 * variance, before start 5 has run on a hard pixel, only if it
+		 * also leaves no more than the noise explains (chi^2 of
+		 * valid - p2 degrees of freedom: mean + NOISE_SDS sds). Under
+		 * noise an earlier start can clear the first test from a worse
+		 * basin (mirror ball (74,54): start 3 left RSS 0.012 and ended the
+		 * search; noiseless, start 5 reached 0.0005) */
+		double dof2 = (double)(valid - (size_t)p2);
+		double s2e = fmax(best / dof2, s2_far);
+		cleared = cleared || (isfinite(best) && (rss1 - best) / s2e > 4 * (p2 - p1) * ln_n);
+		if (cleared && (!w->weighted || !hard || start == 5 ||
+		     best <= s2_far * (dof2 + NOISE_SDS * sqrt(2 * dof2))))
 			break;
 	}
 #ifdef EM_TRACE
@@ -714,20 +708,10 @@ static int fit_two_lobes(struct pixel_fit *pf)
 	 * lobes; with this start 0; the stronger lobe alone as a further start
 	 * changed 2 of ~5000 real pixels for +5 % of the stage's CPU) */
 	if (o->max_iter > 0 && A1 > 0 && A2 > 0) {
-		const double *xa = pf->x2, *xb = pf->x2 + EMS_LOBE_PARAMS;
-		double ca[3], cb[3], xr[EMS_LOBE_PARAMS], f1 = A1 / (A1 + A2), f2 = 1 - f1;
-		em_cov_of_params(xa, &ca[0], &ca[1], &ca[2]);
-		em_cov_of_params(xb, &cb[0], &cb[1], &cb[2]);
-		double mu = f1 * xa[1] + f2 * xb[1], mv = f1 * xa[2] + f2 * xb[2];
-		double ua = xa[1] - mu, va = xa[2] - mv, ub = xb[1] - mu, vb = xb[2] - mv;
-		xr[0] = A1 + A2;
-		xr[1] = mu;
-		xr[2] = mv;
-		em_params_from_cov(f1 * (ca[0] + ua * ua) + f2 * (cb[0] + ub * ub),
-				   f1 * (ca[1] + va * va) + f2 * (cb[1] + vb * vb),
-				   f1 * (ca[2] + ua * va) + f2 * (cb[2] + ub * vb), xr);
+		double xr[EMS_LOBE_PARAMS];
+		em_lobe_merge(pf->x2, pf->x2 + EMS_LOBE_PARAMS, xr);
 		double rr = refine(ss, &o2, w, xr, 1, pf->noise);
-		if (rr < rss1 && lobe_ok(xr, ss->mon_w, ss->mon_h)) {
+		if (rr < rss1 && em_lobe_plausible(xr, ss->mon_w, ss->mon_h)) {
 			memcpy(pf->x1, xr, sizeof(xr));
 			pf->rss1 = rss1 = rr;
 		}
@@ -792,11 +776,11 @@ static void fit_amplitudes(struct pixel_fit *pf, int nl, struct em_fit *out)
 				if (moments_init(ss, w, xm)) {
 					memcpy(x1, xm, sizeof(xm));
 					double r1 = o->max_iter > 0 ? refine(ss, o, w, x1, 1, pf->noise) : 0;
-					x = isfinite(r1) && lobe_ok(x1, ss->mon_w, ss->mon_h) ? x1 : xm;
+					x = isfinite(r1) && em_lobe_plausible(x1, ss->mon_w, ss->mon_h) ? x1 : xm;
 					continue;
 				}
 			}
-			if (!projected && project_lobe(xp, ss->mon_w, ss->mon_h)) {
+			if (!projected && em_lobe_clamp(xp, ss->mon_w, ss->mon_h)) {
 				/* last: the one-lobe geometry clamped into the bounds, its
 				 * amplitudes clamped to EM_AMP_MAX (a lobe beyond the edge
 				 * trades amplitude for distance; compositing sees the rest) */
@@ -858,19 +842,11 @@ static double rss_amp(const struct pixel_fit *pf, struct ems_problem *p, double 
  * to test. A wider lobe (a mirror's, cut by the monitor's edge) is measured,
  * and left as fitted.
  */
-static double min_sweep_var(const struct em_sweepset *ss)
-{
-	double sp2 = INFINITY;
-	for (size_t k = 0; k < ss->n; k++)
-		sp2 = fmin(sp2, ss->sweep[k].sigma2);
-	return sp2;
-}
-
 static bool round_candidate(const struct em_sweepset *ss, const double *x)
 {
 	struct em_lobe l;
 	em_lobe_from_params(x, &l);
-	return l.sigma_minor < 0.5 && l.sigma_major * l.sigma_major <= 0.05 * min_sweep_var(ss);
+	return l.sigma_minor < 0.5 && l.sigma_major * l.sigma_major <= 0.05 * em_sweepset_min_var(ss);
 }
 
 static void prefer_round(struct pixel_fit *pf)
@@ -890,7 +866,7 @@ static void prefer_round(struct pixel_fit *pf)
 	/* the RSS is quadratic in the round lobe's variance v where v is far
 	 * below the sweeps' (the response linear in it): a parabola through v
 	 * at the elongated lobe's two eigenvalues and their mean */
-	double sp2 = min_sweep_var(ss);
+	double sp2 = em_sweepset_min_var(ss);
 	/* spread to 1 % of the narrowest sweep's variance at least (still far
 	 * below it), so that the parabola is defined where both eigenvalues sit
 	 * at the floor */
@@ -927,7 +903,7 @@ static void prefer_round(struct pixel_fit *pf)
 	x[3] = x[4] = 0.5 * log(v);
 	double rr = rss_amp(pf, &act, x);
 	/* the test at each model's best fit */
-	if (isfinite(rr) && isfinite(rf) && x[0] > 0 && lobe_ok(x, ss->mon_w, ss->mon_h) &&
+	if (isfinite(rr) && isfinite(rf) && x[0] > 0 && em_lobe_plausible(x, ss->mon_w, ss->mon_h) &&
 	    (rmin - rf) / s2 <= 2 * log((double)pf->valid)) {
 		memcpy(pf->x1, x, sizeof(x));
 		pf->rss1 += rr - rf;
@@ -943,7 +919,7 @@ static void size_quadratic(struct pixel_fit *pf, struct em_fit *out)
 	struct em_lobe l;
 	em_lobe_from_params(pf->x1, &l);
 	double s2 = fmax(pf->rss1 / (double)(pf->valid - EMS_LOBE_PARAMS), pf->w->rss_unit);
-	out->size_test = l.sigma_major * l.sigma_major <= 0.05 * min_sweep_var(ss) &&
+	out->size_test = l.sigma_major * l.sigma_major <= 0.05 * em_sweepset_min_var(ss) &&
 			 em_size_quadratic(&p, pf->x1, s2, pf->valid, pf->w->pred, pf->w->tmp,
 					   out->size_q);
 }

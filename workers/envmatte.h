@@ -20,18 +20,26 @@
  *     geometry and a grey amplitude on the channel sum, over the active sweeps
  *     (those the start lobe or the data reach; the others are 0 to 1e-20).
  *  3. A second lobe is tried when one lobe leaves more than `try2_rel` (1e-4)
- *     of the signal energy unexplained, from five starts (the other peaks, the
+ *     of the signal energy unexplained, from six starts (the other peaks, the
  *     residual's peaks, the refined or the closed-form first lobe with the
- *     moments lobe of what it leaves, the first lobe split along its major
- *     axis; the two with the moments lobe, and 3 x max_iter, only where one
- *     lobe leaves more than 1e-3 of the energy unexplained), and only if
+ *     moments lobe of what it leaves, the first lobe cut into its two halves
+ *     along its major axis (each the Gaussian of its moments), the first lobe
+ *     split along its major axis into two round lobes; the two with the moments
+ *     lobe, the halves, and 3 x max_iter, only where one lobe leaves more than
+ *     1e-3 of the energy unexplained), and only if
  *     RSS1 exceeds what noise explains ((n - 6 + 6 ln n) s_far^2, s_far from
  *     the median |y| of the sweeps the lobe does not reach, at least the floor
  *     noise_abs^2 + noise_rel^2 mean(y^2), plus (2e-3)^2 mean(y^2) for lobes cut by
  *     the monitor edge, the accuracy of the truncation model). It is kept only when it earns its keep: the
  *     Bayesian information criterion with noise variance s2 = max(RSS2 / (n - 12),
  *     s_far^2), i.e. keep iff (RSS1 - RSS2) / s2 > 6 ln n, and each lobe carries
- *     >= min_amp_frac of the total amplitude.
+ *     >= min_amp_frac of the total amplitude. A start that beats one lobe by
+ *     4x that margin ends the search; with a variance, on those 1e-3 pixels
+ *     before the halves have run, only if its weighted RSS is also within what
+ *     the noise explains (n - 12 + 3 sqrt(2 (n - 12)) variances: chi^2 mean +
+ *     3 sd), as under noise an earlier start can clear the margin from a worse basin;
+ *     with a variance the closed-form lobe's start and the halves come right after
+ *     the residual's peaks, and a start run past that margin gets max_iter, not 3x.
  *     Where one peak lobe leaves > 5 % of the energy (many narrow peaks: rough
  *     glass seen through a few rays), the broad lobe of the responses' moments
  *     is refined too and the better one kept.
@@ -40,7 +48,8 @@
  *     back to one lobe, then to the moments lobe, then to the one-lobe
  *     geometry clamped into the bounds with its amplitudes clamped; never an
  *     out-of-bounds lobe.
- * LM stops when a step changes the RSS by < rss_tol noise^2, and solves over
+ * LM stops when a step changes the RSS by < rss_tol noise^2 (weighted: by
+ * < rss_tol x one sample's variance, at least rss_tol noise^2), and solves over
  * the active sweeps only (~40 of 300 for a sharp lobe).
  * Samples that are not finite, or flagged HDR_SATURATED in the sweep files'
  * optional "flags" channel (workers/hdr.h: saturated in every exposure), are

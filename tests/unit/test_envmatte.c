@@ -1088,6 +1088,56 @@ static void test_weighted_shot_noise(void)
 }
 
 /*
+ * y = clean plus honest noise, var its variance: shot noise to SNR snr at
+ * the peak of clean, read noise rd times the peak's shot variance.
+ */
+static void honest_noise(const float *clean, float *y, float *var, double snr, double rd,
+			 struct rng *r)
+{
+	double peak = 0;
+	for (size_t i = 0; i < 3 * ss.n; i++)
+		peak = fmax(peak, clean[i]);
+	double K = peak / (snr * snr), r2 = rd * K * peak;
+	for (size_t i = 0; i < 3 * ss.n; i++) {
+		var[i] = (float)(K * fmax(clean[i], 0) + r2);
+		y[i] = (float)(clean[i] + sqrt(var[i]) * rng_normal(r));
+	}
+}
+
+/* The demo plan's sparse sweeps (10 + 8 + 12, sigma 18 px), default options
+ * into o, and a workspace (NULL, checked, on allocation failure). */
+static struct em_work *sparse_setup(struct em_opts *o)
+{
+	setup(10, 8, 12, 0, 18);
+	em_opts_default(o);
+	struct em_work *w = em_work_new(&ss);
+	CHECK(w != NULL);
+	return w;
+}
+
+/* One Gaussian of random place, size and shape on the monitor. */
+static struct tlobe random_lobe(struct rng *r)
+{
+	struct tlobe l = { { 0.8, 0.7, 0.6 }, 60 + 360 * rng_uniform(r), 40 + 190 * rng_uniform(r),
+			   1 + 6 * rng_uniform(r), 0, 3 * rng_uniform(r) };
+	l.smin = l.smaj * (0.3 + 0.7 * rng_uniform(r));
+	return l;
+}
+
+/* Two elongated lobes of random size on one line along u or v, 60-140 px apart. */
+static void line_pair(struct rng *r, struct tlobe l[2])
+{
+	double th = rng_uniform(r) < 0.5 ? 0 : M_PI / 2, half = 0.5 * (60 + 80 * rng_uniform(r));
+	double cu = 140 + 200 * rng_uniform(r), cv = 100 + 70 * rng_uniform(r);
+	for (int q = 0; q < 2; q++) {
+		double sg = q ? -1 : 1, a = q ? 0.5 + 0.5 * rng_uniform(r) : 1;
+		l[q] = (struct tlobe){ { 0.4 * a, 0.35 * a, 0.3 * a }, cu + sg * half * cos(th),
+				      cv + sg * half * sin(th), 6 + 14 * rng_uniform(r),
+				      0.5 + rng_uniform(r), th };
+	}
+}
+
+/*
  * Sparse sweeps (the demo plan's 10 + 8 + 12, sigma 18 px on this monitor:
  * 2-3 samples of a lobe per direction) and one Gaussian of random place,
  * size and shape, under honest noise (shot noise to SNR 10, 30 and 100 at
@@ -1101,12 +1151,9 @@ static void test_weighted_shot_noise(void)
  */
 static void test_weighted_sparse_sweeps(void)
 {
-	setup(10, 8, 12, 0, 18);
 	static float clean[3 * 400], y[3 * 400], var[3 * 400];
 	struct em_opts o;
-	em_opts_default(&o);
-	struct em_work *w = em_work_new(&ss);
-	CHECK(w != NULL);
+	struct em_work *w = sparse_setup(&o);
 	if (!w)
 		return;
 	enum { DRAWS = 100 };
@@ -1116,19 +1163,9 @@ static void test_weighted_sparse_sweeps(void)
 		for (int d = 0; d < DRAWS; d++) {
 			struct rng r;
 			rng_seed(&r, 5000 + (uint64_t)d);
-			struct tlobe l = { { 0.8, 0.7, 0.6 }, 60 + 360 * rng_uniform(&r),
-					   40 + 190 * rng_uniform(&r), 1 + 6 * rng_uniform(&r), 0,
-					   3 * rng_uniform(&r) };
-			l.smin = l.smaj * (0.3 + 0.7 * rng_uniform(&r));
+			struct tlobe l = random_lobe(&r);
 			synth(&plan, &l, 1, clean, 0, 1);
-			double peak = 0;
-			for (size_t i = 0; i < 3 * ss.n; i++)
-				peak = fmax(peak, clean[i]);
-			double K = peak / (snrs[si] * snrs[si]), r2 = 0.1 * K * peak;
-			for (size_t i = 0; i < 3 * ss.n; i++) {
-				var[i] = (float)(K * fmax(clean[i], 0) + r2);
-				y[i] = (float)(clean[i] + sqrt(var[i]) * rng_normal(&r));
-			}
+			honest_noise(clean, y, var, snrs[si], 0.1, &r);
 			struct em_fit f;
 			CHECK_OK(em_fit_pixel_var(&ss, &o, w, y, var, &f));
 			two += f.count == 2;
@@ -1156,12 +1193,9 @@ static void test_weighted_sparse_sweeps(void)
 
 static void test_weighted_width_unbiased(void)
 {
-	setup(10, 8, 12, 0, 18);
 	static float clean[3 * 400], y[3 * 400], var[3 * 400];
 	struct em_opts o;
-	em_opts_default(&o);
-	struct em_work *w = em_work_new(&ss);
-	CHECK(w != NULL);
+	struct em_work *w = sparse_setup(&o);
 	if (!w)
 		return;
 	enum { DRAWS = 100 };
@@ -1175,14 +1209,7 @@ static void test_weighted_width_unbiased(void)
 				   3 * rng_uniform(&r) };
 		l.smin = l.smaj * (0.6 + 0.4 * rng_uniform(&r));
 		synth(&plan, &l, 1, clean, 0, 1);
-		double peak = 0;
-		for (size_t i = 0; i < 3 * ss.n; i++)
-			peak = fmax(peak, clean[i]);
-		double K = peak / (100.0 * 100.0), r2 = 1e-4 * K * peak;
-		for (size_t i = 0; i < 3 * ss.n; i++) {
-			var[i] = (float)(K * fmax(clean[i], 0) + r2);
-			y[i] = (float)(clean[i] + sqrt(var[i]) * rng_normal(&r));
-		}
+		honest_noise(clean, y, var, 100, 1e-4, &r);
 		struct em_fit f;
 		CHECK_OK(em_fit_pixel_var(&ss, &o, w, y, var, &f));
 		if (f.count != 1)
@@ -1204,6 +1231,120 @@ static void test_weighted_width_unbiased(void)
 	em_work_free(w);
 }
 
+/*
+ * Two elongated lobes on one line (a line source broken in two, as the wine
+ * glass's rim shows the backdrop), on the demo's sparse sweeps under honest
+ * noise (SNR 30-300 at the peak, the variance given). One lobe fits them as
+ * one long lobe along that line; the two-lobe search then starts from its
+ * two halves (workers/envmatte.c, start 5). Without that start, when this
+ * was written: 2 lobes in 94 of these 100 draws, both centres within 10 px
+ * in 65 (LM from the other starts ended in a worse basin, and the test
+ * rejected the second lobe or kept a wrong one); with it 100 and 75; with
+ * the early stop also asking that the pair leave no more than the noise
+ * explains (a start from a worse basin no longer ends the search before
+ * start 5) 100 and 94; with starts 4 and 5 second and third when weighted
+ * and max_iter for the starts past that stop's margin (their cost,
+ * test_weighted_cost) 100 and 90. The line runs along u or v, where the
+ * synthesis is exact and quick.
+ */
+static void test_weighted_split_pair(void)
+{
+	static float clean[3 * 400], y[3 * 400], var[3 * 400];
+	struct em_opts o;
+	struct em_work *w = sparse_setup(&o);
+	if (!w)
+		return;
+	enum { DRAWS = 100 };
+	int two = 0, found = 0;
+	for (int d = 0; d < DRAWS; d++) {
+		struct rng r;
+		rng_seed(&r, 9100 + (uint64_t)d);
+		struct tlobe l[2];
+		line_pair(&r, l);
+		synth(&plan, l, 2, clean, 0, 1);
+		double snr = 30 * pow(10, rng_uniform(&r));
+		honest_noise(clean, y, var, snr, 0.1, &r);
+		struct em_fit f;
+		CHECK_OK(em_fit_pixel_var(&ss, &o, w, y, var, &f));
+		if (f.count != 2)
+			continue;
+		two++;
+		/* both centres found (either order) within 10 px */
+		double e[2] = { 0, 0 };
+		for (int m = 0; m < 2; m++)
+			for (int q = 0; q < 2; q++)
+				e[m] = fmax(e[m], hypot(f.lobe[q].u - l[q ^ m].u, f.lobe[q].v - l[q ^ m].v));
+		found += fmin(e[0], e[1]) < 10;
+	}
+	printf("  two lobes on a line, sparse sweeps, honest noise: 2 lobes in %d of %d draws, both"
+	       " centres within 10 px in %d\n",
+	       two, DRAWS, found);
+	CHECK(two >= 98);
+	CHECK(found >= 90);
+	em_work_free(w);
+}
+
+/*
+ * The weighted fit's cost against the unweighted one's (issue 16: no stage
+ * slower by more than 10 %), in solver evaluations on the same responses, on
+ * the demo's sparse sweeps: one Gaussian under honest noise whose given
+ * variance leaves out most of the scatter (x 1/100: the simulator's sampling,
+ * a model error), and two elongated lobes on a line (the rim of a glass),
+ * honest noise. The first costs about 2x by design (one lobe leaves more than
+ * the noise, so it is refitted with the model error's weights, and a second
+ * lobe is tried); when this was written 2.13x while LM's tolerance followed
+ * the given variance alone, 1.94x with it at least the samples' scatter. The
+ * second must stay within the issue's 10 %: 1.36x, 1.31x with that tolerance,
+ * while on a hard pixel starts 3 and 4 ran before the halves (start 5) and
+ * the search did not stop before those had run (the pair above the noise),
+ * each start with 3 x max_iter; 1.05x with starts 4 and 5 right after the
+ * residual's peaks and max_iter for a start run only because the pair left
+ * more than the noise (workers/envmatte.c fit_two_lobes). The draws are those
+ * of test_weighted_sparse_sweeps and test_weighted_split_pair, other seeds.
+ */
+static void test_weighted_cost(void)
+{
+	static float clean[3 * 400], y[3 * 400], var[3 * 400];
+	struct em_opts o;
+	struct em_work *w = sparse_setup(&o);
+	if (!w)
+		return;
+	enum { DRAWS = 100 };
+	size_t ev[2][2] = { { 0, 0 }, { 0, 0 } }, s0, e0, j0, t0, e1;
+	for (int kind = 0; kind < 2; kind++)
+		for (int d = 0; d < DRAWS; d++) {
+			struct rng r;
+			rng_seed(&r, 9300 + (uint64_t)d + 1000 * (uint64_t)kind);
+			struct tlobe l[2];
+			if (kind == 0)
+				l[0] = random_lobe(&r);
+			else
+				line_pair(&r, l);
+			synth(&plan, l, kind + 1, clean, 0, 1);
+			honest_noise(clean, y, var, 30 * pow(10, rng_uniform(&r)), 0.1, &r);
+			if (kind == 0)
+				for (size_t i = 0; i < 3 * ss.n; i++)
+					var[i] *= 0.01f;
+			struct em_fit f;
+			for (int v = 0; v < 2; v++) {
+				em_work_counts(w, &s0, &e0, &j0, &t0);
+				CHECK_OK(em_fit_pixel_var(&ss, &o, w, y, v ? var : NULL, &f));
+				em_work_counts(w, &s0, &e1, &j0, &t0);
+				ev[kind][v] += e1 - e0;
+			}
+		}
+	double ratio[2];
+	for (int kind = 0; kind < 2; kind++) {
+		ratio[kind] = (double)ev[kind][1] / (double)ev[kind][0];
+		printf("  %s: solver evaluations weighted / unweighted %zu / %zu = %.3f\n",
+		       kind ? "two lobes on a line, honest noise" : "one lobe, variance x 0.01",
+		       ev[kind][1], ev[kind][0], ratio[kind]);
+	}
+	CHECK(ratio[0] <= 2.05);
+	CHECK(ratio[1] <= 1.10);
+	em_work_free(w);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -1221,6 +1362,8 @@ int main(int argc, char **argv)
 	RUN(test_weighted_no_signal);
 	RUN(test_weighted_sparse_sweeps);
 	RUN(test_weighted_width_unbiased);
+	RUN(test_weighted_split_pair);
+	RUN(test_weighted_cost);
 	RUN(test_four_directions);
 	RUN(test_saturated_and_dark);
 	RUN(test_sweepset_errors);
