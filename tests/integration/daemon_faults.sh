@@ -15,8 +15,13 @@ sed -i 's/"positions": 2,/"positions": 6,/' "$W/plans/small.json"
 grep -q '"positions": 6,' "$W/plans/small.json" || fail plan_positions
 vt_calibrate "$W/plans/small.json" small   # the alpha references, on the empty rig
 vt_sim_start "$W/plans/small.json"
-free=$(df -m --output=avail "$W/spool" | tail -n1 | tr -d ' ')
-vt_conf "min_free_mb = $((free - 300))"
+# min_free_mb 2 GiB below the free space: other writers on a shared disk (a
+# bench beside the tests) must not reach it before the filler below does
+# (300 MiB was crossed by a judge writing its spools: stall_pauses saw "disk")
+avail() { df -m --output=avail "$W/spool" | tail -n1 | tr -d ' '; }
+free=$(avail)
+min_free=$((free - 2048))
+vt_conf "min_free_mb = $min_free"
 vt_daemon_start
 
 rig() { ctl rig --json | jq -r "$1"; }
@@ -65,8 +70,11 @@ held && ok replug_resumes || fail replug_resumes
 r=$(rig '.lights.reopens')
 [ "${r:-0}" -ge 1 ] && ok lights_reopen_counted || fail lights_reopen_counted "${r:-none}"
 
-# the spool disk nearly full before the next write
-fallocate -l 600M "$W/spool/filler" 2>/dev/null || dd if=/dev/zero of="$W/spool/filler" bs=1M count=600 2>/dev/null
+# the spool disk nearly full before the next write: a filler that leaves
+# 300 MiB less than min_free_mb, whatever the disk holds now
+fill=$(($(avail) - min_free + 300))
+[ "$fill" -gt 0 ] || fail filler_size "$fill"
+fallocate -l "${fill}M" "$W/spool/filler" 2>/dev/null || dd if=/dev/zero of="$W/spool/filler" bs=1M count="$fill" 2>/dev/null
 ctl resume >/dev/null
 vt_wait_state paused 60 disk >/dev/null && ok low_disk_pauses || fail low_disk_pauses "$(status_field pause_reason)"
 rm -f "$W/spool/filler"
