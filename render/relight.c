@@ -6,6 +6,8 @@
 #include <stdlib.h>
 #include <string.h>
 
+#include "lib/parallel.h"
+
 #define DEG (VT_PI / 180.0)
 
 static int cmp_double(const void *a, const void *b)
@@ -486,28 +488,114 @@ static struct vec3 lt_dir(size_t t)
  * map's (lab) frame, on the LT_W x LT_H grid of u: the map's light on a unit
  * Lambertian normal u (times rho / pi by the caller's b). A normal in a
  * capture's object frame is looked up turned by R_z(render - view angle).
+ * The nodes are shared out between threads (none_nodes) and each node's sum
+ * runs over the texels in the same order as the one loop over texels did, so
+ * the table is the same bit for bit on any number of threads (test_render/
+ * test_relight_none_table); it was 4 ms of one thread under the relighting's
+ * lock at the start of every frame whose map is new (shade.h lazy_relit).
  */
-static void none_table(const struct vt_image *im, double *g)
+#define LT_N (LT_W * LT_H)
+
+struct none_ctx {
+	const struct vt_image *im;
+	const double *sp, *cp, *dom;    /* per row: sin, cos of the texel centre's polar angle, dOmega */
+	const double *ca, *sa;          /* per column: cos, sin of its azimuth */
+	double *g;
+};
+
+/*
+ * Nodes [b, e) of the table. Inner loop over the nodes (vectorised): a node
+ * facing away from the texel adds 0 * E dOmega = +0, which leaves its sum as
+ * skipping it did; a texel that is not finite takes the branch as before.
+ */
+static void none_nodes(void *ctx, size_t b, size_t e, int thread)
 {
-	double du = 2 * VT_PI / (double)im->width, dv = VT_PI / (double)im->height;
-	struct vec3 node[LT_W * LT_H]; /* lt_dir once, not per texel */
-	for (size_t t = 0; t < LT_W * LT_H; t++)
-		node[t] = lt_dir(t);
-	memset(g, 0, 3 * LT_W * LT_H * sizeof(double));
+	const struct none_ctx *c = ctx;
+	const struct vt_image *im = c->im;
+	double nx[LT_N], ny[LT_N], nz[LT_N], g0[LT_N], g1[LT_N], g2[LT_N];
+	size_t n = e - b;
+	(void)thread;
+	for (size_t i = 0; i < n; i++) {
+		struct vec3 u = lt_dir(b + i);
+		nx[i] = u.x, ny[i] = u.y, nz[i] = u.z;
+		g0[i] = g1[i] = g2[i] = 0;
+	}
 	for (size_t y = 0; y < im->height; y++) {
-		double polar = ((double)y + 0.5) * dv, dom = du * dv * sin(polar);
+		double dz = c->cp[y], dom = c->dom[y];
 		for (size_t x = 0; x < im->width; x++) {
-			double az = ((double)x + 0.5) * du - VT_PI;
-			struct vec3 d = v3(sin(polar) * cos(az), sin(polar) * sin(az), cos(polar));
+			double dx = c->sp[y] * c->ca[x], dy = c->sp[y] * c->sa[x];
 			const float *p = img_px(im, x, y);
-			for (size_t t = 0; t < LT_W * LT_H; t++) {
-				double cs = v3_dot(node[t], d);
-				if (cs > 0)
-					for (int k = 0; k < 3; k++)
-						g[3 * t + (size_t)k] += cs * p[k] * dom;
+			double p0 = p[0], p1 = p[1], p2 = p[2];
+			if (!(isfinite(p0) && isfinite(p1) && isfinite(p2))) {
+				for (size_t i = 0; i < n; i++) {
+					double cs = nx[i] * dx + ny[i] * dy + nz[i] * dz;
+					if (cs > 0) {
+						g0[i] += cs * p0 * dom;
+						g1[i] += cs * p1 * dom;
+						g2[i] += cs * p2 * dom;
+					}
+				}
+				continue;
+			}
+			for (size_t i = 0; i < n; i++) {
+				double cs = nx[i] * dx + ny[i] * dy + nz[i] * dz;
+				cs = cs > 0 ? cs : 0;
+				g0[i] += cs * p0 * dom;
+				g1[i] += cs * p1 * dom;
+				g2[i] += cs * p2 * dom;
 			}
 		}
 	}
+	for (size_t i = 0; i < n; i++) {
+		c->g[3 * (b + i)] = g0[i];
+		c->g[3 * (b + i) + 1] = g1[i];
+		c->g[3 * (b + i) + 2] = g2[i];
+	}
+}
+
+static int none_table(const struct vt_image *im, double *g, int threads)
+{
+	double du = 2 * VT_PI / (double)im->width, dv = VT_PI / (double)im->height;
+	double *row = malloc((3 * im->height + 2 * im->width) * sizeof(double));
+	if (!row)
+		return -ENOMEM;
+	struct none_ctx c = { im, row, row + im->height, row + 2 * im->height, row + 3 * im->height,
+			      row + 3 * im->height + im->width, g };
+	for (size_t y = 0; y < im->height; y++) {
+		double polar = ((double)y + 0.5) * dv;
+		row[y] = sin(polar);
+		row[im->height + y] = cos(polar);
+		row[2 * im->height + y] = du * dv * sin(polar);
+	}
+	for (size_t x = 0; x < im->width; x++) {
+		double az = ((double)x + 0.5) * du - VT_PI;
+		row[3 * im->height + x] = cos(az);
+		row[3 * im->height + im->width + x] = sin(az);
+	}
+	/* chunks of a sixth: two threads balance, and each chunk reads the map once */
+	par_for(LT_N, (LT_N + 5) / 6, threads, none_nodes, &c);
+	free(row);
+	return 0;
+}
+
+int relight_none_table(const struct vt_image *im, int threads, double *g)
+{
+	return none_table(im, g, threads);
+}
+
+int relight_map_tables(const struct env_map *env, struct relight_cells *c, int threads)
+{
+	if (c->none_g && c->none_env == env->id && env->id)
+		return 0;
+	free(c->none_g);
+	c->none_g = malloc(3 * LT_N * sizeof(double));
+	c->none_env = env->id;
+	int rc = c->none_g ? none_table(cell_map(env, c), c->none_g, threads) : -ENOMEM;
+	if (rc) {
+		free(c->none_g);
+		c->none_g = NULL;
+	}
+	return rc;
 }
 
 /* G_c at unit u, bilinear between the nodes (wrapping in azimuth). */
@@ -586,15 +674,8 @@ int relight_view_begin(const struct rig *rig, const struct pca_model *pca, doubl
 	j->to_lab = m3_rot_z((render_tt_deg - view_tt_deg) * DEG);
 	double *g = j->wt + 3 * (size_t)pca->n_images;
 	rc = relight_weights_cached(rig, pca, view_tt_deg, env, render_tt_deg, flags, c, j->wt, err);
-	if (!rc && smooth && (!c->none_g || c->none_env != env->id || !env->id)) {
-		free(c->none_g);
-		c->none_g = malloc(3 * LT_W * LT_H * sizeof(double));
-		if (!c->none_g)
-			rc = -ENOMEM;
-		else
-			none_table(cell_map(env, c), c->none_g);
-		c->none_env = env->id;
-	}
+	if (!rc && smooth)
+		rc = relight_map_tables(env, c, 1);
 	if (!rc && smooth) {
 		memcpy(g, c->none_g, 3 * LT_W * LT_H * sizeof(double));
 		const struct vt_image *cl = cell_map(env, c);

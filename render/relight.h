@@ -170,6 +170,27 @@ int relight_view(const struct rig *rig, const struct pca_model *pca, double view
 		 struct vt_err *err);
 
 /*
+ * The tables of the map that c keeps across cells (relight_cells: the map
+ * reduced to the cells' size, red, and the Lambertian table none_g) made
+ * current for env, the table's nodes shared out between `threads` threads
+ * (<= 0: par_threads()); nothing to do when they are current. The renderer
+ * calls it before a frame's parallel loops when the map is new (render.c
+ * prepare_relit), so that relight_view_begin, which makes them on one thread
+ * under the relighting's lock otherwise, finds them made. The same numbers
+ * on any number of threads.
+ */
+int relight_map_tables(const struct env_map *env, struct relight_cells *c, int threads);
+
+/*
+ * The Lambertian table of map im into g (3 x 24 x 13 doubles: node t = 24 p
+ * + a at g[3 t .. 3 t + 2] is the lab direction at polar angle 15 p deg from
+ * +z, poles included, and azimuth 15 a deg from +x): G_c(u) = sum over the
+ * texels of max(0, u . d) E_c(d) dOmega, each node's sum over the texels row
+ * by row. For the tests.
+ */
+int relight_none_table(const struct vt_image *im, int threads, double *g);
+
+/*
  * relight_view in two parts, so that views can be relit in parallel over
  * one cache: relight_view_begin reads and updates the cache (c, not NULL:
  * the cells, the weights, the map's Lambertian table) and copies into j

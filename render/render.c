@@ -625,7 +625,7 @@ static int prepare_smooth(struct rnd_model *m, int threads, struct vt_err *err)
  * map dropped; lz is set up for relighting the views as the frame needs them
  * (lazy_relit; relit_lazy_free after).
  */
-static int prepare_relit(struct rnd_model *m, const struct env_map *env, double tt_deg,
+static int prepare_relit(struct rnd_model *m, const struct env_map *env, double tt_deg, int threads,
 			 struct rnd_relit_lazy *lz)
 {
 	memset(lz, 0, sizeof(*lz));
@@ -646,6 +646,19 @@ static int prepare_relit(struct rnd_model *m, const struct env_map *env, double 
 		if (!(m->relit_cells = calloc(m->n_views + 1, sizeof(*m->relit_cells))))
 			return -ENOMEM;
 		m->n_relit_cells = m->n_views + 1;
+	}
+	/*
+	 * The map's tables for the views' Lambertian models (relight.h
+	 * relight_map_tables) on every thread now, not on one under lz->mu when
+	 * the first view is relit while the others wait for it.
+	 */
+	bool any_pca = false;
+	for (size_t v = 0; v < m->n_views; v++)
+		any_pca |= m->view[v].has_pca;
+	if (any_pca && !m->no_extrapolation) {
+		int rc = relight_map_tables(env, &m->relit_cells[m->n_relit_cells - 1], threads);
+		if (rc)
+			return rc;
 	}
 	lz->ready = calloc(m->n_views ? m->n_views : 1, sizeof(*lz->ready));
 	if (!lz->ready)
@@ -753,7 +766,7 @@ static int render_frame(struct rnd_model *m, const struct env_map *env,
 	struct rnd_relit_lazy lz = { 0 };
 	if ((rc = prepare_smooth(m, s.o.threads, err)))
 		return rc;
-	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, &lz))) {
+	if ((s.o.terms & RND_TERM_REFLECT) && (rc = prepare_relit(m, env, tt_deg, s.o.threads, &lz))) {
 		relit_lazy_free(&lz);
 		return vt_errf(err, rc, "render: out of memory");
 	}

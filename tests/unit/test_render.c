@@ -569,6 +569,67 @@ static double smooth_r(struct vec3 d)
 	return 1 + 0.5 * d.x + 0.7 * d.y * d.y + 0.4 * d.z;
 }
 
+/*
+ * The map's Lambertian table (relight.h relight_none_table) on 1, 2 and 3
+ * threads, node by node, is bit for bit the one loop over the texels it was
+ * (the reference below: every texel adds to every node facing it, row by
+ * row), on a map with a bright spot, zero texels and a dark half; and
+ * relight_map_tables keeps that table for the map (a map of 64 rows is its
+ * own reduction) until the map changes.
+ */
+static void test_relight_none_table(void)
+{
+	enum { TW = 24, TH = 13 };
+	struct vt_image img;
+	make_env(128, 64, &img);
+	for (size_t y = 0; y < 64; y++)
+		for (size_t x = 0; x < 128; x++) {
+			float *p = img_px(&img, x, y);
+			if (x >= 64 && y > 40)
+				p[0] = p[1] = p[2] = 0;
+			if (x == 20 && y == 10)
+				p[0] = 5000, p[1] = 3000, p[2] = 100;
+		}
+	static double ref[3 * TW * TH], g[3][3 * TW * TH];
+	double du = 2 * VT_PI / 128, dv = VT_PI / 64;
+	for (size_t y = 0; y < 64; y++) {
+		double polar = ((double)y + 0.5) * dv, dom = du * dv * sin(polar);
+		for (size_t x = 0; x < 128; x++) {
+			double az = ((double)x + 0.5) * du - VT_PI;
+			struct vec3 d = v3(sin(polar) * cos(az), sin(polar) * sin(az), cos(polar));
+			const float *p = img_px(&img, x, y);
+			for (size_t t = 0; t < TW * TH; t++) {
+				double pol = (double)(t / TW) * VT_PI / (TH - 1), a = (double)(t % TW) * 2 * VT_PI / TW;
+				double cs = v3_dot(v3(sin(pol) * cos(a), sin(pol) * sin(a), cos(pol)), d);
+				if (cs > 0)
+					for (int k = 0; k < 3; k++)
+						ref[3 * t + (size_t)k] += cs * p[k] * dom;
+			}
+		}
+	}
+	size_t same[3] = { 0, 0, 0 };
+	for (int th = 0; th < 3; th++) {
+		CHECK_OK(relight_none_table(&img, th + 1, g[th]));
+		for (size_t i = 0; i < 3 * TW * TH; i++)
+			same[th] += memcmp(&g[th][i], &ref[i], sizeof(double)) == 0;
+	}
+	printf("  %d values: alike on 1, 2, 3 threads %zu, %zu, %zu; node up %.6g (ref %.6g)\n", 3 * TW * TH, same[0],
+	       same[1], same[2], g[1][0], ref[0]);
+	CHECK(same[0] == 3 * TW * TH && same[1] == 3 * TW * TH && same[2] == 3 * TW * TH);
+	CHECK(ref[0] > 0 && ref[3 * TW * TH - 1] > 0);
+	struct env_map e;
+	struct relight_cells c = { 0 };
+	CHECK_OK(env_init(&e, &img, NULL));
+	CHECK_OK(relight_map_tables(&e, &c, 2));
+	CHECK(c.none_g && c.none_env == e.id && memcmp(c.none_g, ref, sizeof(ref)) == 0);
+	double *kept = c.none_g;
+	CHECK_OK(relight_map_tables(&e, &c, 2));
+	CHECK(c.none_g == kept);
+	relight_cells_free(&c);
+	env_free(&e);
+	img_free(&img);
+}
+
 static void test_relight_tent_order(void)
 {
 	struct vt_err err = { "" };
@@ -2230,6 +2291,7 @@ int main(int argc, char **argv)
 	RUN(test_relight);
 	RUN(test_relight_diffuse_plate);
 	RUN(test_relight_tent_order);
+	RUN(test_relight_none_table);
 	RUN(test_relight_lobe_narrow);
 	RUN(test_relight_lobe);
 	RUN(test_relight_lobe_unseen_peak);
