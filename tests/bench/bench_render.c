@@ -18,7 +18,7 @@
  *   build/bench/bench_render [--quick] [--size WxH] [--positions N] [--rotations N]
  *                            [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]
  *                            [--env-back all|i,j,...] [--env-bottom all|i,j,...]
- *                            [--no-footprint-floor] [--no-extrapolation] [--no-exit-points] [--truth-cosine-only] [--no-rim-lobes] [--no-carry-transmissive] [--all-scenes] [--env a,b,...]
+ *                            [--no-footprint-floor] [--no-extrapolation] [--no-exit-points] [--truth-cosine-only] [--truth-seeds 1|2] [--no-rim-lobes] [--no-carry-transmissive] [--all-scenes] [--env a,b,...]
  *                            [--views i,j,...] [--judge | --no-judge] [--plan FILE]
  *                            [--judge-views] [--no-depth-refine] [--no-mirror]
  *   build/bench/bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i]
@@ -105,6 +105,8 @@
  * maps (judge_vb_add: the squared error against the ceiling by part of the
  * map and by pixel class, the foam by part); --judge --env a,b: the judge in
  * those maps only; $VT_JUDGE_SAVE (judge_save): the views as PNGs.
+ * --truth-seeds 1: the judge without its noise-corrected table (each truth
+ * rendered once, not again at seed 2: 1.6x faster; judge.c judge_noise).
  * --no-depth-refine shades at the hull's first hit (render/depth_refine.h).
  * --no-mirror renders without the mirror term of the light arc's directions
  * between its lamps (rnd_opts.mirror_eta 0, render/relight_mirror.h).
@@ -148,7 +150,7 @@ static const char usage[] =
 	"                    [--scene NAME] [--diag] [--no-bottom-sweeps] [--paper-envmatte]\n"
 	"                    [--env-back all|i,j,...] [--env-bottom all|i,j,...]\n"
 	"                    [--no-footprint-floor] [--no-extrapolation] [--no-exit-points] [--no-rim-lobes] [--no-carry-transmissive] [--no-depth-refine] [--no-mirror]\n"
-	"                    [--judge-views]\n"
+	"                    [--judge-views] [--truth-seeds 1|2]\n"
 	"                    [--all-scenes] [--env a,b,...] [--views i,j,...]\n"
 	"                    [--judge | --no-judge] [--plan FILE]\n"
 	"       bench_render --account-spool SPOOL [--scene S] [--env NAME] [--views i] [--truth-noise]\n"
@@ -206,6 +208,13 @@ int main(int argc, char **argv)
 			g_truth_noise = true;
 		else if (!strcmp(argv[i], "--truth-cosine-only"))
 			g_truth_cosine_only = true;
+		else if (!strcmp(argv[i], "--truth-seeds") && i + 1 < argc) {
+			g_truth_seeds = atoi(argv[++i]);
+			if (g_truth_seeds != 1 && g_truth_seeds != 2) {
+				fprintf(stderr, "bench_render: --truth-seeds %s: 1 or 2\n", argv[i]);
+				return 2;
+			}
+		}
 		else if (!strcmp(argv[i], "--no-extrapolation"))
 			no_extrapolation = true;
 		else if (!strcmp(argv[i], "--no-exit-points"))

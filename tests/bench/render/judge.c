@@ -151,6 +151,7 @@ int judge_cov_of(const char *spool, const struct rnd_model *m, struct judge_cov 
 bool g_truth_cosine_only;
 /* the truth's seed (--truth-noise renders it again at seed 2) */
 uint64_t g_truth_seed = 1;
+int g_truth_seeds = 2;
 
 int judge_truth(const struct rnd_model *m, const struct judge_cov *jc, const struct scene *scene,
 		       const struct vcase *v, const struct env_map *env, int spp, struct vt_image *tparts,
@@ -174,6 +175,9 @@ int judge_truth(const struct rnd_model *m, const struct judge_cov *jc, const str
 struct judge_acc {
 	double ceil_truth, r_ceil, r_truth; /* PSNR dB sums */
 	int n;
+	/* judge_noise: sums of the truth's own noise (seed 2 vs 1) and of the corrected PSNRs */
+	double noise, r_ceil_c, r_truth_c;
+	int n_c, n_floor; /* frames, and PSNRs at judge_noise's floor */
 	/* the foam (scenes with one): sums of its mean luminance, and the worst views' ratios */
 	double foam_t, foam_c, foam_r, foam_lo, foam_hi;
 	int foam_n;
@@ -217,6 +221,43 @@ static void judge_add(struct judge_acc *a, double ct, double rc, double rt)
 static double jmean(double s, int n)
 {
 	return n ? s / n : NAN;
+}
+
+/*
+ * The judge's truths are Monte Carlo renders (64 spp): their own noise is in
+ * every PSNR against them, and where it is near the render's error it is
+ * most of what the judge measures (measured, bench_render --account-spool
+ * --truth-noise, mug p0 c0 venice: seed 2 against seed 1 30.28 dB, the
+ * render 29.34 dB against the ceiling). The render does not depend on the
+ * truth's seed, so with t1, t2 two seeds' truths and r the render,
+ * E|r - t1|^2 = |r - T|^2 + s^2 and E|t1 - t2|^2 = 2 s^2 (T the converged
+ * truth, s^2 its noise per sample): |r - T|^2 is estimated without bias by
+ * MSE(r, t1) - MSE(t1, t2) / 2. The estimate is floored at 1 % of MSE(r, t1)
+ * (a correction of 20 dB at most: where the render is within the truth's
+ * noise the estimate is itself mostly noise), with t1's peak. Returns the
+ * corrected PSNR; rt the render against t1, tt seed 2 against seed 1;
+ * *floored counts the estimates at the floor.
+ */
+static double judge_noise(const struct metrics *rt, const struct metrics *tt, int *floored)
+{
+	if (!(rt->rmse > 0) || !isfinite(rt->rmse) || !isfinite(tt->rmse) || !(rt->peak > 0))
+		return rt->psnr_db;
+	double m = rt->rmse * rt->rmse, d = m - 0.5 * tt->rmse * tt->rmse;
+	if (!(d > 0.01 * m)) {
+		d = 0.01 * m;
+		(*floored)++;
+	}
+	return 10 * log10(rt->peak * rt->peak / d);
+}
+
+static void judge_add_noise(struct judge_acc *a, double noise, double rc, double rt)
+{
+	if (isnan(noise) || isnan(rc) || isnan(rt))
+		return;
+	a->noise += psnr_cap(noise);
+	a->r_ceil_c += psnr_cap(rc);
+	a->r_truth_c += psnr_cap(rt);
+	a->n_c++;
 }
 
 /*
@@ -403,6 +444,37 @@ static void judge_vb_print(const char *sc, const struct vcase *vc, size_t nv, co
 	}
 }
 
+/*
+ * The view's truth again at seed 2 (judge_truth), and the noise-corrected
+ * PSNRs (judge_noise) of the render against the ceiling and the truth into
+ * a; its seconds into *truth_s.
+ */
+static void judge_second_seed(const struct rnd_model *m, const struct judge_cov *jc, const struct scene *scene,
+			      const struct vcase *v, const struct env_map *env, int spp, const struct vt_image *mask,
+			      unsigned covered, const struct vt_image *truth, const struct vt_image *ceil,
+			      const struct metrics *rcm, const struct metrics *rt, struct judge_acc *a, double *truth_s)
+{
+	struct vt_image tp2 = { 0 }, ta2 = { 0 }, t2 = { 0 }, c2 = { 0 };
+	uint8_t *label = NULL;
+	struct vt_err err = { "" };
+	struct metrics nt, nc;
+	double t0 = mono_s();
+	g_truth_seed = 2;
+	int rc = judge_truth(m, jc, scene, v, env, spp, &tp2, &ta2, &label, &err);
+	g_truth_seed = 1;
+	*truth_s += mono_s() - t0;
+	if (!rc && !sum_parts(&tp2, 0xf, &t2) && !sum_parts(&tp2, covered, &c2) &&
+	    !metrics_compare(&t2, truth, mask, &nt) && !metrics_compare(&c2, ceil, mask, &nc))
+		judge_add_noise(a, nt.psnr_db, judge_noise(rcm, &nc, &a->n_floor), judge_noise(rt, &nt, &a->n_floor));
+	else if (rc)
+		printf("| %s | %s | truth at seed 2 failed: %s |\n", v->kind, v->name, err.msg);
+	free(label);
+	img_free(&tp2);
+	img_free(&ta2);
+	img_free(&t2);
+	img_free(&c2);
+}
+
 #define JUDGE_LOW_DB 30.0 /* the issue's floor for a scene x environment mean */
 
 /*
@@ -462,8 +534,13 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 					struct judge_acc *ja = &acc[e][!strcmp(vc[k].kind, "novel")];
 					if (!metrics_compare(&ceil, &truth, &mask, &ct) &&
 					    !metrics_compare(&out, &ceil, &mask, &rcm) &&
-					    !metrics_compare(&out, &truth, &mask, &rt))
+					    !metrics_compare(&out, &truth, &mask, &rt)) {
 						judge_add(ja, ct.psnr_db, rcm.psnr_db, rt.psnr_db);
+						if (g_truth_seeds > 1)
+							judge_second_seed(&m, &jc, scene, &vc[k], &je[e].env, spp, &mask,
+									  jc.covered, &truth, &ceil, &rcm, &rt, ja,
+									  truth_s);
+					}
 					struct vt_image foam = { 0 };
 					bool has_foam = foam_mask(scene, &vc[k].cam, vc[k].tt, &je[e].env.level[0], &talpha,
 								  &foam);
@@ -516,6 +593,49 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 	rnd_model_free(&m);
 	scene_free(scene);
 	return 0;
+}
+
+/* The noise-corrected table (judge_noise): per scene x environment, per scene, and all. */
+static void judge_print_noise(struct judge_acc (*acc)[JUDGE_MAX_ENVS][2], size_t n_sc, size_t ne, const bool *ran,
+			      const char *only_scene, const char *const *scenes, const struct judge_env *je)
+{
+	printf("\nthe truth's own noise and the PSNRs less it (judge_noise: each truth again at seed 2; MSE(render, "
+	       "truth) - MSE(seed 2, seed 1) / 2, the render against the converged truth without bias, at most 20 dB "
+	       "above the raw figure), captured / novel\n\n| noise | scene | environment | truth seed 2 vs seed 1 | "
+	       "render vs ceiling, noise-corrected | render vs truth, noise-corrected | at the floor |\n| --- | --- | --- "
+	       "| --- | --- | --- | --- |\n");
+	struct judge_acc tot[2] = { { 0 } };
+	for (size_t s = 0; s < n_sc; s++) {
+		struct judge_acc sc[2] = { { 0 } };
+		for (size_t e = 0; ran[s] && e < ne; e++) {
+			struct judge_acc *a = acc[s][e];
+			printf("| noise | %s | %s | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f | %d of %d |\n",
+			       only_scene ? only_scene : scenes[s], je[e].name, jmean(a[0].noise, a[0].n_c),
+			       jmean(a[1].noise, a[1].n_c), jmean(a[0].r_ceil_c, a[0].n_c), jmean(a[1].r_ceil_c, a[1].n_c),
+			       jmean(a[0].r_truth_c, a[0].n_c), jmean(a[1].r_truth_c, a[1].n_c), a[0].n_floor + a[1].n_floor,
+			       2 * (a[0].n_c + a[1].n_c));
+			for (int k = 0; k < 2; k++) {
+				sc[k].noise += a[k].noise, sc[k].r_ceil_c += a[k].r_ceil_c;
+				sc[k].r_truth_c += a[k].r_truth_c, sc[k].n_c += a[k].n_c, sc[k].n_floor += a[k].n_floor;
+			}
+		}
+		if (!ran[s])
+			continue;
+		printf("| noise | %s | **mean** | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f | %d of %d |\n",
+		       only_scene ? only_scene : scenes[s], jmean(sc[0].noise, sc[0].n_c), jmean(sc[1].noise, sc[1].n_c),
+		       jmean(sc[0].r_ceil_c, sc[0].n_c), jmean(sc[1].r_ceil_c, sc[1].n_c),
+		       jmean(sc[0].r_truth_c, sc[0].n_c), jmean(sc[1].r_truth_c, sc[1].n_c), sc[0].n_floor + sc[1].n_floor,
+		       2 * (sc[0].n_c + sc[1].n_c));
+		for (int k = 0; k < 2; k++) {
+			tot[k].noise += sc[k].noise, tot[k].r_ceil_c += sc[k].r_ceil_c;
+			tot[k].r_truth_c += sc[k].r_truth_c, tot[k].n_c += sc[k].n_c, tot[k].n_floor += sc[k].n_floor;
+		}
+	}
+	printf("| noise | **all** | | %.2f / %.2f | **%.2f / %.2f** (target 35 / 32) | **%.2f / %.2f** (target 30 / 28) "
+	       "| %d of %d |\n",
+	       jmean(tot[0].noise, tot[0].n_c), jmean(tot[1].noise, tot[1].n_c), jmean(tot[0].r_ceil_c, tot[0].n_c),
+	       jmean(tot[1].r_ceil_c, tot[1].n_c), jmean(tot[0].r_truth_c, tot[0].n_c),
+	       jmean(tot[1].r_truth_c, tot[1].n_c), tot[0].n_floor + tot[1].n_floor, 2 * (tot[0].n_c + tot[1].n_c));
 }
 
 /*
@@ -623,6 +743,8 @@ int judge_all(const char *build, bool quick, size_t w, size_t h, size_t position
 	       jmean(tot[1].r_ceil, tot[1].n), jmean(tot[0].r_truth, tot[0].n), jmean(tot[1].r_truth, tot[1].n));
 	printf("\njudge: %d of %d scene x environment means (captured and novel) below %.0f dB against the "
 	       "ceiling\n", low, n_se, JUDGE_LOW_DB);
+	if (g_truth_seeds > 1)
+		judge_print_noise(acc, n_sc, ne, ran, only_scene, scenes, je);
 	/* the foam (issue 14's hard target: its mean luminance within 10 % of the truth's) */
 	int foam_envs = 0, foam_ok = 0;
 	for (size_t s = 0; s < n_sc; s++)

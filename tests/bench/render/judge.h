@@ -22,6 +22,9 @@ extern bool g_truth_cosine_only;
 extern uint64_t g_truth_seed;
 /* --judge-views: the error budget per judged view */
 extern bool g_judge_views;
+/* --truth-seeds N (1 or 2, default 2): with 2, each truth is rendered again at
+ * seed 2 for the noise-corrected table (judge.c judge_noise) */
+extern int g_truth_seeds;
 /* --judge --env a,b: those maps only */
 extern const char *g_judge_env_only;
 
