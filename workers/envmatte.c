@@ -661,9 +661,15 @@ static int fit_two_lobes(struct pixel_fit *pf)
 	 * margin below already cleared) checks for a better basin: max_iter
 	 * steps, not 3x */
 	bool cleared = false;
+	/* on a hard pixel x1's halves (5) stand for its split into round lobes
+	 * (2): both put two lobes on x1's major axis, and after the others the
+	 * round ones changed few choices (mirror ball --no-variance: 99 two-lobe
+	 * pixels against 94, composites of every scene within 0.03 dB) for 17 %
+	 * of that stage's instructions (beer 15 %, wine glass 11 %, glass
+	 * sphere 8 %) */
 	for (int si = 0; si < 6; si++) {
 		int start = ord[si];
-		if (start >= 3 && !hard)
+		if ((start >= 3 && !hard) || (start == 2 && hard))
 			continue;
 		if (!two_lobe_start(pf, start, cand))
 			continue;

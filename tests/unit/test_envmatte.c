@@ -1345,6 +1345,57 @@ static void test_weighted_cost(void)
 	em_work_free(w);
 }
 
+/*
+ * The unweighted two-lobe search's cost on a hard pixel (issue 16: no stage
+ * slower by more than 10 %): one Gaussian under honest shot noise (SNR 10),
+ * fitted without the variance on the demo's sparse sweeps, leaves more than
+ * BROAD_REL of its energy to one lobe and no pair earns its keep, so the
+ * search runs every start a hard pixel gets. Its LM solves (those of the fit
+ * with max_lobes 2 less those with 1) were 6 on 6 of the 48 pixels that try
+ * a second lobe while x1 split into round lobes (start 2) still ran after
+ * x1's halves (start 5), whose basins it shares there; at most 5 since
+ * (scenes' --no-variance instructions +24 % -> +3 % against be28ebc, composite
+ * PSNR within 0.02 dB: workers/envmatte.c fit_two_lobes).
+ */
+static void test_unweighted_cost(void)
+{
+	static float clean[3 * 400], y[3 * 400], var[3 * 400];
+	struct em_opts o;
+	struct em_work *w = sparse_setup(&o);
+	if (!w)
+		return;
+	enum { DRAWS = 100 };
+	int tried = 0, most = 0, two = 0;
+	for (int d = 0; d < DRAWS; d++) {
+		struct rng r;
+		rng_seed(&r, 9700 + (uint64_t)d);
+		struct tlobe l = random_lobe(&r);
+		synth(&plan, &l, 1, clean, 0, 1);
+		honest_noise(clean, y, var, 10, 0.1, &r);
+		struct em_fit f;
+		size_t s[3], t[3], e, j;
+		em_work_counts(w, &s[0], &e, &j, &t[0]);
+		o.max_lobes = 1;
+		CHECK_OK(em_fit_pixel_var(&ss, &o, w, y, NULL, &f));
+		em_work_counts(w, &s[1], &e, &j, &t[1]);
+		o.max_lobes = 2;
+		CHECK_OK(em_fit_pixel_var(&ss, &o, w, y, NULL, &f));
+		em_work_counts(w, &s[2], &e, &j, &t[2]);
+		two += f.count == 2;
+		if (t[2] > t[1]) {
+			tried++;
+			most = (int)fmax(most, (double)(s[2] - s[1]) - (double)(s[1] - s[0]));
+		}
+	}
+	printf("  one lobe, SNR 10, unweighted: %d of %d pixels try a second lobe, at most %d solves"
+	       " for it; 2 lobes in %d\n",
+	       tried, DRAWS, most, two);
+	CHECK(tried >= 40);
+	CHECK(most <= 5);
+	CHECK(two == 0);
+	em_work_free(w);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -1364,6 +1415,7 @@ int main(int argc, char **argv)
 	RUN(test_weighted_width_unbiased);
 	RUN(test_weighted_split_pair);
 	RUN(test_weighted_cost);
+	RUN(test_unweighted_cost);
 	RUN(test_four_directions);
 	RUN(test_saturated_and_dark);
 	RUN(test_sweepset_errors);
