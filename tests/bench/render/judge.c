@@ -178,6 +178,9 @@ struct judge_acc {
 	/* judge_noise: sums of the truth's own noise (seed 2 vs 1) and of the corrected PSNRs */
 	double noise, r_ceil_c, r_truth_c;
 	int n_c, n_floor; /* frames, and PSNRs at judge_noise's floor */
+	/* pooled over the frames: MSE / peak^2 of the render against the ceiling (raw) and of the
+	 * ceiling's seed 2 against seed 1 */
+	double p_raw, p_noise;
 	/* the foam (scenes with one): sums of its mean luminance, and the worst views' ratios */
 	double foam_t, foam_c, foam_r, foam_lo, foam_hi;
 	int foam_n;
@@ -250,10 +253,14 @@ static double judge_noise(const struct metrics *rt, const struct metrics *tt, in
 	return 10 * log10(rt->peak * rt->peak / d);
 }
 
-static void judge_add_noise(struct judge_acc *a, double noise, double rc, double rt)
+static void judge_add_noise(struct judge_acc *a, double noise, double rc, double rt, const struct metrics *rcm,
+			    const struct metrics *nc)
 {
-	if (isnan(noise) || isnan(rc) || isnan(rt))
+	if (isnan(noise) || isnan(rc) || isnan(rt) || !(rcm->peak > 0) || !isfinite(rcm->rmse) ||
+	    !isfinite(nc->rmse))
 		return;
+	a->p_raw += rcm->rmse * rcm->rmse / (rcm->peak * rcm->peak);
+	a->p_noise += nc->rmse * nc->rmse / (rcm->peak * rcm->peak);
 	a->noise += psnr_cap(noise);
 	a->r_ceil_c += psnr_cap(rc);
 	a->r_truth_c += psnr_cap(rt);
@@ -465,7 +472,8 @@ static void judge_second_seed(const struct rnd_model *m, const struct judge_cov 
 	*truth_s += mono_s() - t0;
 	if (!rc && !sum_parts(&tp2, 0xf, &t2) && !sum_parts(&tp2, covered, &c2) &&
 	    !metrics_compare(&t2, truth, mask, &nt) && !metrics_compare(&c2, ceil, mask, &nc))
-		judge_add_noise(a, nt.psnr_db, judge_noise(rcm, &nc, &a->n_floor), judge_noise(rt, &nt, &a->n_floor));
+		judge_add_noise(a, nt.psnr_db, judge_noise(rcm, &nc, &a->n_floor), judge_noise(rt, &nt, &a->n_floor), rcm,
+				&nc);
 	else if (rc)
 		printf("| %s | %s | truth at seed 2 failed: %s |\n", v->kind, v->name, err.msg);
 	free(label);
@@ -595,6 +603,26 @@ static int judge_scene(const char *build, const char *sc, size_t w, size_t h, si
 	return 0;
 }
 
+/*
+ * The render against the ceiling pooled over a's frames (mean MSE / peak^2 in
+ * dB, the worst frames weigh most), raw and less the noise: "raw -> corrected".
+ * Monte Carlo noise has heavy tails (fireflies of a small sun on the mug's
+ * coat): the estimate is unbiased but where a few pixels hold the noise it
+ * can exceed the whole error, and then it says so.
+ */
+static void pooled(const struct judge_acc *a, char *buf, size_t len)
+{
+	if (!a->n_c) {
+		snprintf(buf, len, "-");
+		return;
+	}
+	double r = a->p_raw / a->n_c, d = r - 0.5 * a->p_noise / a->n_c;
+	if (d > 0.01 * r)
+		snprintf(buf, len, "%.2f -> %.2f", -10 * log10(r), -10 * log10(d));
+	else /* the truth's outliers (a sun's fireflies) weigh more than the render's error */
+		snprintf(buf, len, "%.2f -> (noise >= error)", -10 * log10(r));
+}
+
 /* The noise-corrected table (judge_noise): per scene x environment, per scene, and all. */
 static void judge_print_noise(struct judge_acc (*acc)[JUDGE_MAX_ENVS][2], size_t n_sc, size_t ne, const bool *ran,
 			      const char *only_scene, const char *const *scenes, const struct judge_env *je)
@@ -602,40 +630,49 @@ static void judge_print_noise(struct judge_acc (*acc)[JUDGE_MAX_ENVS][2], size_t
 	printf("\nthe truth's own noise and the PSNRs less it (judge_noise: each truth again at seed 2; MSE(render, "
 	       "truth) - MSE(seed 2, seed 1) / 2, the render against the converged truth without bias, at most 20 dB "
 	       "above the raw figure), captured / novel\n\n| noise | scene | environment | truth seed 2 vs seed 1 | "
-	       "render vs ceiling, noise-corrected | render vs truth, noise-corrected | at the floor |\n| --- | --- | --- "
-	       "| --- | --- | --- | --- |\n");
+	       "render vs ceiling, noise-corrected | render vs truth, noise-corrected | at the floor | render vs ceiling "
+	       "pooled, raw -> noise-corrected: captured / novel |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n");
+	char p0[48], p1[48];
 	struct judge_acc tot[2] = { { 0 } };
 	for (size_t s = 0; s < n_sc; s++) {
 		struct judge_acc sc[2] = { { 0 } };
 		for (size_t e = 0; ran[s] && e < ne; e++) {
 			struct judge_acc *a = acc[s][e];
-			printf("| noise | %s | %s | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f | %d of %d |\n",
+			pooled(&a[0], p0, sizeof(p0));
+			pooled(&a[1], p1, sizeof(p1));
+			printf("| noise | %s | %s | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f | %d of %d | %s / %s |\n",
 			       only_scene ? only_scene : scenes[s], je[e].name, jmean(a[0].noise, a[0].n_c),
 			       jmean(a[1].noise, a[1].n_c), jmean(a[0].r_ceil_c, a[0].n_c), jmean(a[1].r_ceil_c, a[1].n_c),
 			       jmean(a[0].r_truth_c, a[0].n_c), jmean(a[1].r_truth_c, a[1].n_c), a[0].n_floor + a[1].n_floor,
-			       2 * (a[0].n_c + a[1].n_c));
+			       2 * (a[0].n_c + a[1].n_c), p0, p1);
 			for (int k = 0; k < 2; k++) {
 				sc[k].noise += a[k].noise, sc[k].r_ceil_c += a[k].r_ceil_c;
 				sc[k].r_truth_c += a[k].r_truth_c, sc[k].n_c += a[k].n_c, sc[k].n_floor += a[k].n_floor;
+				sc[k].p_raw += a[k].p_raw, sc[k].p_noise += a[k].p_noise;
 			}
 		}
 		if (!ran[s])
 			continue;
-		printf("| noise | %s | **mean** | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f | %d of %d |\n",
+		pooled(&sc[0], p0, sizeof(p0));
+		pooled(&sc[1], p1, sizeof(p1));
+		printf("| noise | %s | **mean** | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f | %d of %d | %s / %s |\n",
 		       only_scene ? only_scene : scenes[s], jmean(sc[0].noise, sc[0].n_c), jmean(sc[1].noise, sc[1].n_c),
 		       jmean(sc[0].r_ceil_c, sc[0].n_c), jmean(sc[1].r_ceil_c, sc[1].n_c),
 		       jmean(sc[0].r_truth_c, sc[0].n_c), jmean(sc[1].r_truth_c, sc[1].n_c), sc[0].n_floor + sc[1].n_floor,
-		       2 * (sc[0].n_c + sc[1].n_c));
+		       2 * (sc[0].n_c + sc[1].n_c), p0, p1);
 		for (int k = 0; k < 2; k++) {
 			tot[k].noise += sc[k].noise, tot[k].r_ceil_c += sc[k].r_ceil_c;
 			tot[k].r_truth_c += sc[k].r_truth_c, tot[k].n_c += sc[k].n_c, tot[k].n_floor += sc[k].n_floor;
+			tot[k].p_raw += sc[k].p_raw, tot[k].p_noise += sc[k].p_noise;
 		}
 	}
+	pooled(&tot[0], p0, sizeof(p0));
+	pooled(&tot[1], p1, sizeof(p1));
 	printf("| noise | **all** | | %.2f / %.2f | **%.2f / %.2f** (target 35 / 32) | **%.2f / %.2f** (target 30 / 28) "
-	       "| %d of %d |\n",
+	       "| %d of %d | %s / %s |\n",
 	       jmean(tot[0].noise, tot[0].n_c), jmean(tot[1].noise, tot[1].n_c), jmean(tot[0].r_ceil_c, tot[0].n_c),
 	       jmean(tot[1].r_ceil_c, tot[1].n_c), jmean(tot[0].r_truth_c, tot[0].n_c),
-	       jmean(tot[1].r_truth_c, tot[1].n_c), tot[0].n_floor + tot[1].n_floor, 2 * (tot[0].n_c + tot[1].n_c));
+	       jmean(tot[1].r_truth_c, tot[1].n_c), tot[0].n_floor + tot[1].n_floor, 2 * (tot[0].n_c + tot[1].n_c), p0, p1);
 }
 
 /*
