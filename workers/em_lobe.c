@@ -89,6 +89,18 @@ void em_lobe_halves(const double *x, double *pair)
 	em_params_from_lobe(&lb, 0.5 * x[0], pair + EMS_LOBE_PARAMS);
 }
 
+bool em_lobe_unfreeze(const double *x, double *out)
+{
+	struct em_lobe l;
+	em_lobe_from_params(x, &l);
+	if (!(l.sigma_minor < EM_UNFREEZE_SIGMA))
+		return false;
+	l.sigma_major = fmax(l.sigma_major, EM_UNFREEZE_SIGMA);
+	l.sigma_minor = fmax(l.sigma_minor, EM_UNFREEZE_SIGMA);
+	em_params_from_lobe(&l, x[0], out);
+	return true;
+}
+
 void em_lobe_merge(const double *xa, const double *xb, double *x)
 {
 	double A1 = xa[0], A2 = xb[0];

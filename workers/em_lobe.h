@@ -52,4 +52,14 @@ void em_lobe_split_round(const double *x, double *pair);
 void em_lobe_halves(const double *x, double *pair);
 void em_lobe_merge(const double *xa, const double *xb, double *x);
 
+/*
+ * A lobe narrower than a pixel is modelled by the pixel masses it covers
+ * (em_solver.h), which move in steps as it moves, and below the solver's
+ * clamp its width has no derivative: LM cannot move it. Where x's minor
+ * sigma is below EM_UNFREEZE_SIGMA, out = x widened to at least that on both
+ * axes (a start LM can move from; true), else false.
+ */
+#define EM_UNFREEZE_SIGMA 1.0
+bool em_lobe_unfreeze(const double *x, double *out);
+
 #endif

@@ -721,6 +721,19 @@ static int fit_two_lobes(struct pixel_fit *pf)
 			memcpy(pf->x1, xr, sizeof(xr));
 			pf->rss1 = rss1 = rr;
 		}
+		/* one lobe narrower than a pixel is stuck where LM left it (its
+		 * pixel masses move in steps, its width below the solver's clamp
+		 * has no derivative): refined again from itself a pixel wide
+		 * (mirror ball noisy (77,55), at the monitor's top edge: 11 px off
+		 * the truth, RSS 8.5e-6 against 5.8e-7 from this start, 2 lobes
+		 * against 1) */
+		if ((rss1 - best) / s2 > (p2 - p1) * ln_n && em_lobe_unfreeze(pf->x1, xr)) {
+			rr = refine(ss, &o2, w, xr, 1, pf->noise);
+			if (rr < rss1 && em_lobe_plausible(xr, ss->mon_w, ss->mon_h)) {
+				memcpy(pf->x1, xr, sizeof(xr));
+				pf->rss1 = rss1 = rr;
+			}
+		}
 	}
 	if ((rss1 - best) / s2 > (p2 - p1) * ln_n)
 		nl = 2;

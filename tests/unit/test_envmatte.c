@@ -1396,6 +1396,53 @@ static void test_unweighted_cost(void)
 	em_work_free(w);
 }
 
+/*
+ * One small Gaussian (sigma 0.3-1.5 px) within 3 px of the monitor's top or
+ * bottom edge, on the demo's sparse sweeps under honest noise (SNR 30-300),
+ * fitted with and without its variance: the mirror ball's pixels that see
+ * the monitor's edge. The one-lobe fit often ends narrower than a pixel,
+ * where LM cannot move it (em_lobe_unfreeze), beside the truth (mirror ball
+ * noisy (77,55): 11 px off, RSS 15x the truth's), and a second lobe took up
+ * the rest: 45 of the 400 fits got 2 lobes when this was written (0 of 400
+ * with the same lobes 100 px from the edge); with the one lobe refined
+ * again from itself widened to a pixel before 2 are kept, 36. Most of those
+ * left are a line along the edge and a second lobe mostly beyond it; and
+ * 22 of the 400 fits get no lobe (neither fixed yet: workers/envmatte.c).
+ */
+static void test_edge_point(void)
+{
+	static float clean[3 * 400], y[3 * 400], var[3 * 400];
+	struct em_opts o;
+	struct em_work *w = sparse_setup(&o);
+	if (!w)
+		return;
+	enum { DRAWS = 200 };
+	int two[2] = { 0, 0 }, none[2] = { 0, 0 };
+	for (int d = 0; d < DRAWS; d++) {
+		struct rng r;
+		rng_seed(&r, 9900 + (uint64_t)d);
+		double sg = 0.3 + 1.2 * rng_uniform(&r);
+		struct tlobe l = { { 0.8, 0.7, 0.6 }, 40 + 400 * rng_uniform(&r),
+				   0.5 + 2.5 * rng_uniform(&r), sg, sg * (0.3 + 0.7 * rng_uniform(&r)),
+				   3 * rng_uniform(&r) };
+		if (d & 1)
+			l.v = MH - l.v;
+		synth(&plan, &l, 1, clean, 0, 1);
+		honest_noise(clean, y, var, 30 * pow(10, rng_uniform(&r)), 0.1, &r);
+		for (int v = 0; v < 2; v++) {
+			struct em_fit f;
+			CHECK_OK(em_fit_pixel_var(&ss, &o, w, y, v ? var : NULL, &f));
+			none[v] += f.count == 0;
+			two[v] += f.count == 2;
+		}
+	}
+	printf("  a small lobe at the monitor's edge: 2 lobes in %d unweighted, %d weighted of %d;"
+	       " none in %d, %d\n",
+	       two[0], two[1], DRAWS, none[0], none[1]);
+	CHECK(two[0] + two[1] <= 38);
+	em_work_free(w);
+}
+
 int main(int argc, char **argv)
 {
 	check_init(argc, argv);
@@ -1416,6 +1463,7 @@ int main(int argc, char **argv)
 	RUN(test_weighted_split_pair);
 	RUN(test_weighted_cost);
 	RUN(test_unweighted_cost);
+	RUN(test_edge_point);
 	RUN(test_four_directions);
 	RUN(test_saturated_and_dark);
 	RUN(test_sweepset_errors);
