@@ -89,6 +89,16 @@ void em_lobe_halves(const double *x, double *pair)
 	em_params_from_lobe(&lb, 0.5 * x[0], pair + EMS_LOBE_PARAMS);
 }
 
+double em_lobe_seen(const struct ems_problem *p, const double *x, double *pred)
+{
+	ems_predict(p, 1, x, pred, NULL);
+	double s = 0;
+	for (size_t k = 0; k < p->n; k++)
+		if (!p->w || p->w[k] > 0)
+			s += pred[k];
+	return s;
+}
+
 bool em_lobe_unfreeze(const double *x, double *out)
 {
 	struct em_lobe l;

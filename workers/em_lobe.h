@@ -52,6 +52,9 @@ void em_lobe_split_round(const double *x, double *pair);
 void em_lobe_halves(const double *x, double *pair);
 void em_lobe_merge(const double *xa, const double *xb, double *x);
 
+/* The sum of lobe x's predicted responses to the valid sweeps of p (pred: p->n scratch). */
+double em_lobe_seen(const struct ems_problem *p, const double *x, double *pred);
+
 /*
  * A lobe narrower than a pixel is modelled by the pixel masses it covers
  * (em_solver.h), which move in steps as it moves, and below the solver's

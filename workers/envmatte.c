@@ -265,6 +265,7 @@ static double amplitudes(const struct em_sweepset *ss, struct em_work *w, const 
 		}
 		double a0 = 0, a1 = 0;
 		if (nl == 2) {
+			a0 = a1 = -1; /* singular (a lobe the sweeps do not see): one lobe */
 			double det = m00 * m11 - m01 * m01;
 			if (det > 1e-12 * m00 * m11) {
 				a0 = (m11 * b0 - m01 * b1) / det;
@@ -661,12 +662,8 @@ static int fit_two_lobes(struct pixel_fit *pf)
 	 * margin below already cleared) checks for a better basin: max_iter
 	 * steps, not 3x */
 	bool cleared = false;
-	/* on a hard pixel x1's halves (5) stand for its split into round lobes
-	 * (2): both put two lobes on x1's major axis, and after the others the
-	 * round ones changed few choices (mirror ball --no-variance: 99 two-lobe
-	 * pixels against 94, composites of every scene within 0.03 dB) for 17 %
-	 * of that stage's instructions (beer 15 %, wine glass 11 %, glass
-	 * sphere 8 %) */
+	/* hard: x1's halves (5) stand for its round split (2), both on its major axis
+	 * (without: composites within 0.03 dB, 8-17 % fewer instructions) */
 	for (int si = 0; si < 6; si++) {
 		int start = ord[si];
 		if ((start >= 3 && !hard) || (start == 2 && hard))
@@ -700,8 +697,21 @@ static int fit_two_lobes(struct pixel_fit *pf)
 	if (!isfinite(best))
 		return nl;
 	double s2 = fmax(best / (double)(valid - (size_t)p2), s2_far);
-	double A1 = pf->x2[0], A2 = pf->x2[EMS_LOBE_PARAMS];
+	/* each lobe's light as the sweeps see it (none beyond the monitor's edge,
+	 * whatever its amplitude); the pair is then the other alone, if better */
+	struct ems_problem full = { ss->n, ss->sweep, w->ysum, w->w, ss->mon_w, ss->mon_h, false, 0 };
+	full.edge = em_near_edge(pf->x2, 2, ss->mon_w, ss->mon_h);
+	double A1 = em_lobe_seen(&full, pf->x2, w->pred);
+	double A2 = em_lobe_seen(&full, pf->x2 + EMS_LOBE_PARAMS, w->pred);
 	bool both = A1 >= o->min_amp_frac * (A1 + A2) && A2 >= o->min_amp_frac * (A1 + A2);
+	if (!both && A1 + A2 > 0) {
+		double *xo = pf->x2 + (A1 >= A2 ? 0 : EMS_LOBE_PARAMS);
+		double rr = ems_rss(w->solver, &full, 1, xo);
+		if (rr < rss1 && em_lobe_plausible(xo, ss->mon_w, ss->mon_h)) {
+			memcpy(pf->x1, xo, sizeof(pf->x1));
+			pf->rss1 = rr;
+		}
+	}
 	if (!(both && (rss1 - best) / s2 > (p2 - p1) * ln_n))
 		return nl;
 	/* the test compares both models at their best: before the second lobe
@@ -721,12 +731,8 @@ static int fit_two_lobes(struct pixel_fit *pf)
 			memcpy(pf->x1, xr, sizeof(xr));
 			pf->rss1 = rss1 = rr;
 		}
-		/* one lobe narrower than a pixel is stuck where LM left it (its
-		 * pixel masses move in steps, its width below the solver's clamp
-		 * has no derivative): refined again from itself a pixel wide
-		 * (mirror ball noisy (77,55), at the monitor's top edge: 11 px off
-		 * the truth, RSS 8.5e-6 against 5.8e-7 from this start, 2 lobes
-		 * against 1) */
+		/* one lobe narrower than a pixel is stuck (em_lobe_unfreeze; mirror
+		 * ball noisy (77,55): 11 px off, RSS 8.5e-6, 5.8e-7 from here) */
 		if ((rss1 - best) / s2 > (p2 - p1) * ln_n && em_lobe_unfreeze(pf->x1, xr)) {
 			rr = refine(ss, &o2, w, xr, 1, pf->noise);
 			if (rr < rss1 && em_lobe_plausible(xr, ss->mon_w, ss->mon_h)) {

@@ -1405,9 +1405,12 @@ static void test_unweighted_cost(void)
  * noisy (77,55): 11 px off, RSS 15x the truth's), and a second lobe took up
  * the rest: 45 of the 400 fits got 2 lobes when this was written (0 of 400
  * with the same lobes 100 px from the edge); with the one lobe refined
- * again from itself widened to a pixel before 2 are kept, 36. Most of those
- * left are a line along the edge and a second lobe mostly beyond it; and
- * 22 of the 400 fits get no lobe (neither fixed yet: workers/envmatte.c).
+ * again from itself widened to a pixel before 2 are kept, 36. And 22 of the
+ * 400 got no lobe: a second lobe beyond the edge, whose amplitude the sweeps
+ * do not see, counted as one and left the amplitudes' 2 x 2 system singular
+ * (both 0); with each lobe's light as the sweeps see it and the singular
+ * system solved for one lobe, none, and 33 with 2 lobes. Most of those are
+ * a line along the edge and a second lobe mostly beyond it (not fixed).
  */
 static void test_edge_point(void)
 {
@@ -1439,7 +1442,8 @@ static void test_edge_point(void)
 	printf("  a small lobe at the monitor's edge: 2 lobes in %d unweighted, %d weighted of %d;"
 	       " none in %d, %d\n",
 	       two[0], two[1], DRAWS, none[0], none[1]);
-	CHECK(two[0] + two[1] <= 38);
+	CHECK(two[0] + two[1] <= 35);
+	CHECK(none[0] + none[1] == 0);
 	em_work_free(w);
 }
 
