@@ -15,12 +15,13 @@ sed -i 's/"positions": 2,/"positions": 6,/' "$W/plans/small.json"
 grep -q '"positions": 6,' "$W/plans/small.json" || fail plan_positions
 vt_calibrate "$W/plans/small.json" small   # the alpha references, on the empty rig
 vt_sim_start "$W/plans/small.json"
-# min_free_mb 2 GiB below the free space: other writers on a shared disk (a
-# bench beside the tests) must not reach it before the filler below does
-# (300 MiB was crossed by a judge writing its spools: stall_pauses saw "disk")
+# min_free_mb 2 GiB below the free space (half of it on a small disk): other
+# writers on a shared disk (a bench beside the tests) must not reach it before
+# the filler below does (300 MiB was crossed by a judge writing its spools:
+# stall_pauses saw "disk")
 avail() { df -m --output=avail "$W/spool" | tail -n1 | tr -d ' '; }
 free=$(avail)
-min_free=$((free - 2048))
+min_free=$((free - (free / 2 < 2048 ? free / 2 : 2048)))
 vt_conf "min_free_mb = $min_free"
 vt_daemon_start
 
