@@ -553,7 +553,7 @@ static void none_nodes(void *ctx, size_t b, size_t e, int thread)
 	}
 }
 
-static int none_table(const struct vt_image *im, double *g, int threads)
+int relight_none_table(const struct vt_image *im, int threads, double *g)
 {
 	double du = 2 * VT_PI / (double)im->width, dv = VT_PI / (double)im->height;
 	double *row = malloc((3 * im->height + 2 * im->width) * sizeof(double));
@@ -578,11 +578,6 @@ static int none_table(const struct vt_image *im, double *g, int threads)
 	return 0;
 }
 
-int relight_none_table(const struct vt_image *im, int threads, double *g)
-{
-	return none_table(im, g, threads);
-}
-
 int relight_map_tables(const struct env_map *env, struct relight_cells *c, int threads)
 {
 	if (c->none_g && c->none_env == env->id && env->id)
@@ -590,7 +585,7 @@ int relight_map_tables(const struct env_map *env, struct relight_cells *c, int t
 	free(c->none_g);
 	c->none_g = malloc(3 * LT_N * sizeof(double));
 	c->none_env = env->id;
-	int rc = c->none_g ? none_table(cell_map(env, c), c->none_g, threads) : -ENOMEM;
+	int rc = c->none_g ? relight_none_table(cell_map(env, c), threads, c->none_g) : -ENOMEM;
 	if (rc) {
 		free(c->none_g);
 		c->none_g = NULL;

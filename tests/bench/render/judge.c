@@ -623,56 +623,52 @@ static void pooled(const struct judge_acc *a, char *buf, size_t len)
 		snprintf(buf, len, "%.2f -> (noise >= error)", -10 * log10(r));
 }
 
+/* One row of the noise table: a[0] captured, a[1] novel. */
+static void noise_row(const char *scene, const char *env, const struct judge_acc a[2])
+{
+	char p0[48], p1[48];
+	pooled(&a[0], p0, sizeof(p0));
+	pooled(&a[1], p1, sizeof(p1));
+	printf("| noise | %s | %s | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f | %d of %d | %s / %s |\n", scene, env,
+	       jmean(a[0].noise, a[0].n_c), jmean(a[1].noise, a[1].n_c), jmean(a[0].r_ceil_c, a[0].n_c),
+	       jmean(a[1].r_ceil_c, a[1].n_c), jmean(a[0].r_truth_c, a[0].n_c), jmean(a[1].r_truth_c, a[1].n_c),
+	       a[0].n_floor + a[1].n_floor, 2 * (a[0].n_c + a[1].n_c), p0, p1);
+}
+
+/* dst += src, the noise table's sums (captured and novel). */
+static void noise_sum(struct judge_acc dst[2], const struct judge_acc src[2])
+{
+	for (int k = 0; k < 2; k++) {
+		dst[k].noise += src[k].noise, dst[k].r_ceil_c += src[k].r_ceil_c, dst[k].r_truth_c += src[k].r_truth_c;
+		dst[k].n_c += src[k].n_c, dst[k].n_floor += src[k].n_floor;
+		dst[k].p_raw += src[k].p_raw, dst[k].p_noise += src[k].p_noise;
+	}
+}
+
 /* The noise-corrected table (judge_noise): per scene x environment, per scene, and all. */
 static void judge_print_noise(struct judge_acc (*acc)[JUDGE_MAX_ENVS][2], size_t n_sc, size_t ne, const bool *ran,
 			      const char *only_scene, const char *const *scenes, const struct judge_env *je)
 {
 	printf("\nthe truth's own noise and the PSNRs less it (judge_noise: each truth again at seed 2; MSE(render, "
 	       "truth) - MSE(seed 2, seed 1) / 2, the render against the converged truth without bias, at most 20 dB "
-	       "above the raw figure), captured / novel\n\n| noise | scene | environment | truth seed 2 vs seed 1 | "
-	       "render vs ceiling, noise-corrected | render vs truth, noise-corrected | at the floor | render vs ceiling "
-	       "pooled, raw -> noise-corrected: captured / novel |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n");
-	char p0[48], p1[48];
+	       "above the raw figure; targets as above: 35 / 32 against the ceiling, 30 / 28 against the truth), "
+	       "captured / novel\n\n| noise | scene | environment | truth seed 2 vs seed 1 | render vs ceiling, "
+	       "noise-corrected | render vs truth, noise-corrected | at the floor | render vs ceiling pooled, raw -> "
+	       "noise-corrected: captured / novel |\n| --- | --- | --- | --- | --- | --- | --- | --- |\n");
 	struct judge_acc tot[2] = { { 0 } };
 	for (size_t s = 0; s < n_sc; s++) {
-		struct judge_acc sc[2] = { { 0 } };
-		for (size_t e = 0; ran[s] && e < ne; e++) {
-			struct judge_acc *a = acc[s][e];
-			pooled(&a[0], p0, sizeof(p0));
-			pooled(&a[1], p1, sizeof(p1));
-			printf("| noise | %s | %s | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f | %d of %d | %s / %s |\n",
-			       only_scene ? only_scene : scenes[s], je[e].name, jmean(a[0].noise, a[0].n_c),
-			       jmean(a[1].noise, a[1].n_c), jmean(a[0].r_ceil_c, a[0].n_c), jmean(a[1].r_ceil_c, a[1].n_c),
-			       jmean(a[0].r_truth_c, a[0].n_c), jmean(a[1].r_truth_c, a[1].n_c), a[0].n_floor + a[1].n_floor,
-			       2 * (a[0].n_c + a[1].n_c), p0, p1);
-			for (int k = 0; k < 2; k++) {
-				sc[k].noise += a[k].noise, sc[k].r_ceil_c += a[k].r_ceil_c;
-				sc[k].r_truth_c += a[k].r_truth_c, sc[k].n_c += a[k].n_c, sc[k].n_floor += a[k].n_floor;
-				sc[k].p_raw += a[k].p_raw, sc[k].p_noise += a[k].p_noise;
-			}
-		}
 		if (!ran[s])
 			continue;
-		pooled(&sc[0], p0, sizeof(p0));
-		pooled(&sc[1], p1, sizeof(p1));
-		printf("| noise | %s | **mean** | %.2f / %.2f | %.2f / %.2f | %.2f / %.2f | %d of %d | %s / %s |\n",
-		       only_scene ? only_scene : scenes[s], jmean(sc[0].noise, sc[0].n_c), jmean(sc[1].noise, sc[1].n_c),
-		       jmean(sc[0].r_ceil_c, sc[0].n_c), jmean(sc[1].r_ceil_c, sc[1].n_c),
-		       jmean(sc[0].r_truth_c, sc[0].n_c), jmean(sc[1].r_truth_c, sc[1].n_c), sc[0].n_floor + sc[1].n_floor,
-		       2 * (sc[0].n_c + sc[1].n_c), p0, p1);
-		for (int k = 0; k < 2; k++) {
-			tot[k].noise += sc[k].noise, tot[k].r_ceil_c += sc[k].r_ceil_c;
-			tot[k].r_truth_c += sc[k].r_truth_c, tot[k].n_c += sc[k].n_c, tot[k].n_floor += sc[k].n_floor;
-			tot[k].p_raw += sc[k].p_raw, tot[k].p_noise += sc[k].p_noise;
+		const char *name = only_scene ? only_scene : scenes[s];
+		struct judge_acc sc[2] = { { 0 } };
+		for (size_t e = 0; e < ne; e++) {
+			noise_row(name, je[e].name, acc[s][e]);
+			noise_sum(sc, acc[s][e]);
 		}
+		noise_row(name, "**mean**", sc);
+		noise_sum(tot, sc);
 	}
-	pooled(&tot[0], p0, sizeof(p0));
-	pooled(&tot[1], p1, sizeof(p1));
-	printf("| noise | **all** | | %.2f / %.2f | **%.2f / %.2f** (target 35 / 32) | **%.2f / %.2f** (target 30 / 28) "
-	       "| %d of %d | %s / %s |\n",
-	       jmean(tot[0].noise, tot[0].n_c), jmean(tot[1].noise, tot[1].n_c), jmean(tot[0].r_ceil_c, tot[0].n_c),
-	       jmean(tot[1].r_ceil_c, tot[1].n_c), jmean(tot[0].r_truth_c, tot[0].n_c),
-	       jmean(tot[1].r_truth_c, tot[1].n_c), tot[0].n_floor + tot[1].n_floor, 2 * (tot[0].n_c + tot[1].n_c), p0, p1);
+	noise_row("**all**", "", tot);
 }
 
 /*
